@@ -1,0 +1,24 @@
+add_library(pcl_ribbons
+  src/estimation_stages.cpp
+  src/ribbon_estimation.cpp
+)
+add_library(pcl_ribbons::pcl_ribbons ALIAS pcl_ribbons)
+
+target_include_directories(pcl_ribbons PUBLIC
+  $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/include>
+  $<INSTALL_INTERFACE:${CMAKE_INSTALL_INCLUDEDIR}>)
+target_compile_features(pcl_ribbons PUBLIC cxx_std_17)
+target_compile_options(pcl_ribbons PRIVATE -Wall -Wextra)
+target_link_libraries(pcl_ribbons
+  PUBLIC pcl_common pcl_search pcl_kdtree pcl_features pcl_io OpenMP::OpenMP_CXX
+  PRIVATE FLANN::FLANN)
+set_target_properties(pcl_ribbons PROPERTIES
+  VERSION ${PROJECT_VERSION}
+  SOVERSION ${PROJECT_VERSION_MAJOR}.${PROJECT_VERSION_MINOR})
+
+install(TARGETS pcl_ribbons
+  EXPORT pcl_ribbonsTargets
+  LIBRARY DESTINATION ${CMAKE_INSTALL_LIBDIR}
+  ARCHIVE DESTINATION ${CMAKE_INSTALL_LIBDIR}
+  RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR})
+install(DIRECTORY include/pcl_ribbons DESTINATION ${CMAKE_INSTALL_INCLUDEDIR})

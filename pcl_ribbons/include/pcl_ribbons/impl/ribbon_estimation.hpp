@@ -1,0 +1,236 @@
+#pragma once
+
+#include <pcl_ribbons/ribbon_estimation.h>
+
+#include <chrono>
+#include <type_traits>
+
+#include <pcl/common/point_tests.h>
+#include <pcl/type_traits.h>
+
+namespace pcl_ribbons {
+
+namespace detail {
+
+class StageClock
+{
+public:
+  double lap()
+  {
+    const auto now = std::chrono::steady_clock::now();
+    const double s = std::chrono::duration<double>(now - last_).count();
+    last_ = now;
+    return s;
+  }
+
+private:
+  std::chrono::steady_clock::time_point last_ = std::chrono::steady_clock::now();
+};
+
+}  // namespace detail
+
+template <typename PointInT, typename PointOutT>
+RibbonEstimation<PointInT, PointOutT>::RibbonEstimation()
+{
+  feature_name_ = "RibbonEstimation";
+  k_ = default_k;
+}
+
+template <typename PointInT, typename PointOutT>
+bool
+RibbonEstimation<PointInT, PointOutT>::initCompute()
+{
+  if (!pcl::PCLBase<PointInT>::initCompute()) {
+    PCL_ERROR("[pcl_ribbons::%s::compute] No input cloud was given.\n", getClassName().c_str());
+    return false;
+  }
+  if (input_->empty() || indices_->empty()) {
+    PCL_ERROR("[pcl_ribbons::%s::compute] The input cloud is empty: nothing to estimate.\n",
+              getClassName().c_str());
+    this->deinitCompute();
+    return false;
+  }
+  if (surface_ && surface_ != input_)
+    PCL_WARN("[pcl_ribbons::%s::compute] setSearchSurface() is not supported and is ignored.\n",
+             getClassName().c_str());
+  if ((k_ > 0) == (search_radius_ > 0.0)) {
+    PCL_ERROR("[pcl_ribbons::%s::compute] Set exactly one of k (%d) and the search radius (%f) to a "
+              "positive value.\n",
+              getClassName().c_str(),
+              k_,
+              search_radius_);
+    this->deinitCompute();
+    return false;
+  }
+  if (normals_ && normals_->size() != input_->size()) {
+    PCL_ERROR("[pcl_ribbons::%s::compute] The normals (%zu) and the input cloud (%zu) differ in "
+              "size.\n",
+              getClassName().c_str(),
+              static_cast<std::size_t>(normals_->size()),
+              static_cast<std::size_t>(input_->size()));
+    this->deinitCompute();
+    return false;
+  }
+  if (link_params_.link_radius_factor <= 0.f) {
+    PCL_ERROR("[pcl_ribbons::%s::compute] The link radius factor must be positive.\n",
+              getClassName().c_str());
+    this->deinitCompute();
+    return false;
+  }
+  user_tree_ = static_cast<bool>(tree_);
+  if (user_tree_)
+    tree_->setInputCloud(input_, indices_);
+  return true;
+}
+
+template <typename PointInT, typename PointOutT>
+PointRows
+RibbonEstimation<PointInT, PointOutT>::gatherRows() const
+{
+  PointRows rows;
+  const std::size_t n = indices_->size();
+  rows.xyz.resize(n);
+  rows.finite.resize(n);
+  for (std::size_t r = 0; r < n; ++r) {
+    const PointInT& pt = (*input_)[(*indices_)[r]];
+    rows.finite[r] = pcl::isXYZFinite(pt) ? 1 : 0;
+    rows.xyz[r] = pt.getVector3fMap();
+  }
+  return rows;
+}
+
+template <typename PointInT, typename PointOutT>
+std::vector<Eigen::Vector3f>
+RibbonEstimation<PointInT, PointOutT>::gatherNormals(bool& have) const
+{
+  std::vector<Eigen::Vector3f> normals;
+  const std::size_t n = indices_->size();
+  have = false;
+  if (normals_) {
+    normals.resize(n);
+    for (std::size_t r = 0; r < n; ++r)
+      normals[r] = (*normals_)[(*indices_)[r]].getNormalVector3fMap();
+    have = true;
+  }
+  else if constexpr (pcl::traits::has_normal_v<PointInT>) {
+    if (use_point_normals_) {
+      normals.resize(n);
+      for (std::size_t r = 0; r < n; ++r)
+        normals[r] = (*input_)[(*indices_)[r]].getNormalVector3fMap();
+      have = true;
+    }
+  }
+  return normals;
+}
+
+template <typename PointInT, typename PointOutT>
+NeighbourTable
+RibbonEstimation<PointInT, PointOutT>::searchWithUserTree(const PointRows& rows) const
+{
+  // The tree was given the indices, so it answers with cloud indices of indexed points only.
+  std::vector<index_t> cloud_to_row(input_->size(), -1);
+  for (std::size_t r = 0; r < indices_->size(); ++r)
+    cloud_to_row[(*indices_)[r]] = static_cast<index_t>(r);
+
+  const std::size_t n = rows.size();
+  std::vector<pcl::Indices> found(n);
+  std::vector<std::vector<float>> dist(n);
+#pragma omp parallel for num_threads(threads_used_) schedule(dynamic, 256)
+  for (std::ptrdiff_t r = 0; r < static_cast<std::ptrdiff_t>(n); ++r) {
+    if (!rows.finite[r])
+      continue;
+    const PointInT& query = (*input_)[(*indices_)[r]];
+    if (k_ > 0)
+      tree_->nearestKSearch(query, k_ + 1, found[r], dist[r]);
+    else
+      tree_->radiusSearch(query, search_radius_, found[r], dist[r]);
+  }
+
+  NeighbourTable table;
+  table.offsets.assign(n + 1, 0);
+  for (std::size_t r = 0; r < n; ++r) {
+    bool skipped = false;
+    for (std::size_t j = 0; j < found[r].size(); ++j) {
+      const index_t q = cloud_to_row[found[r][j]];
+      if (q < 0)
+        continue;
+      if (!skipped && q == static_cast<index_t>(r)) {
+        skipped = true;
+        continue;
+      }
+      if (k_ > 0 && table.indices.size() - table.offsets[r] >= static_cast<std::size_t>(k_))
+        break;
+      table.indices.push_back(q);
+      table.sqr_distances.push_back(dist[r][j]);
+    }
+    table.offsets[r + 1] = table.indices.size();
+  }
+  return table;
+}
+
+template <typename PointInT, typename PointOutT>
+void
+RibbonEstimation<PointInT, PointOutT>::computeFeature(PointCloudOut& output)
+{
+  detail::StageClock clock;
+  timings_ = EstimationTimings{};
+  threads_used_ = resolveThreadCount(static_cast<int>(threads_));
+  PCL_DEBUG("[pcl_ribbons::%s::compute] %zu points, %d threads.\n",
+            getClassName().c_str(),
+            static_cast<std::size_t>(indices_->size()),
+            threads_used_);
+
+  const PointRows rows = gatherRows();
+  neighbours_ = user_tree_ ? searchWithUserTree(rows)
+                           : searchNeighbours(rows, NeighbourQuery{k_, search_radius_}, threads_used_);
+  timings_.neighbours = clock.lap();
+
+  bool have_normals = false;
+  const std::vector<Eigen::Vector3f> normals = gatherNormals(have_normals);
+  LocalFrames frames =
+      estimateLocalFrames(rows, neighbours_, have_normals ? &normals : nullptr, threads_used_);
+  timings_.frames = clock.lap();
+
+  const Links links = alignFramesAndLink(rows, neighbours_, frames, link_params_);
+  timings_.alignment = clock.lap();
+
+  writeOutput(frames, links, output);
+  timings_.total =
+      timings_.neighbours + timings_.frames + timings_.alignment + clock.lap();
+}
+
+template <typename PointInT, typename PointOutT>
+void
+RibbonEstimation<PointInT, PointOutT>::writeOutput(const LocalFrames& frames,
+                                                   const Links& links,
+                                                   PointCloudOut& output) const
+{
+  std::size_t invalid = 0;
+  for (std::size_t r = 0; r < frames.size(); ++r) {
+    PointOutT& o = output[r];
+    o.getNormalVector3fMap() = frames.alpha3[r];
+    o.data_n[3] = 0.f;
+    o.getUVector3fMap() = frames.alpha1[r];
+    o.getVVector3fMap() = frames.alpha2[r];
+    o.scale = frames.scale[r];
+    o.curvature = frames.curvature[r];
+    o.left = links.left[r];
+    o.right = links.right[r];
+    o.up = links.up[r];
+    o.down = links.down[r];
+    o.valid = frames.valid[r];
+    o.oriented = frames.oriented[r];
+    invalid += frames.valid[r] ? 0 : 1;
+  }
+  output.is_dense = invalid == 0;
+  if (invalid > 0)
+    PCL_WARN("[pcl_ribbons::%s::compute] %zu of %zu points have no frame (valid = 0).\n",
+             getClassName().c_str(),
+             invalid,
+             frames.size());
+}
+
+}  // namespace pcl_ribbons
+
+#define PCL_INSTANTIATE_RibbonEstimation(T)                                                    \
+  template class PCL_EXPORTS pcl_ribbons::RibbonEstimation<T, pcl_ribbons::RibbonFrame>;

@@ -1,0 +1,167 @@
+/**
+ * \file ribbon_estimation.h
+ * \brief RibbonEstimation: local frames and Left/Right/Up/Down connectivity (§3.1 of the paper).
+ */
+#pragma once
+
+#include <cstdint>
+
+#include <pcl/features/feature.h>
+#include <pcl/point_cloud.h>
+#include <pcl/point_types.h>
+
+#include <pcl_ribbons/estimation_stages.h>
+#include <pcl_ribbons/point_types.h>
+#include <pcl_ribbons/ribbon_frame.h>
+
+namespace pcl_ribbons {
+
+/** \brief Wall-clock seconds of each stage of the last compute(). */
+struct EstimationTimings
+{
+  double neighbours = 0.0;  ///< the batched k-NN (or radius) pass
+  double frames = 0.0;      ///< H_p, pruning and weighted PCA
+  double alignment = 0.0;   ///< Alg. 1 frame alignment with the connectivity of §3.1.3
+  double total = 0.0;
+};
+
+/**
+ * \brief Estimates, for every point, the frame of §3.1.1 (alpha1 = u, alpha2 = v, alpha3 = normal),
+ * aligns the frames over the surface (Alg. 1) and links each point to its Left, Right, Up and Down
+ * neighbours (§3.1.3).
+ *
+ * Used like pcl::NormalEstimation:
+ * \code
+ * pcl_ribbons::RibbonEstimation<pcl::PointXYZ> est;
+ * est.setInputCloud(cloud);
+ * est.setKSearch(12);          // the default
+ * est.setNumberOfThreads(0);   // all cores
+ * pcl::PointCloud<pcl_ribbons::RibbonFrame> frames;
+ * est.compute(frames);
+ * \endcode
+ *
+ * The output has one row per input point (per index, where setIndices() was called), in the same
+ * order, with the input's width and height when the whole cloud is used. The link fields hold row
+ * numbers of the output. A row whose frame cannot be estimated (a NaN point, fewer than two
+ * neighbours, all neighbours at the same place, a collinear neighbourhood) has valid = 0, NaN in
+ * its float fields and links only to itself; the output's is_dense is then false.
+ *
+ * With setIndices() only the indexed points take part: they are the queries and also the only
+ * candidates for neighbours, so the output is what the same call on the extracted sub-cloud gives.
+ * setSearchSurface() is not supported (a warning is printed and it is ignored).
+ *
+ * Neighbours come from one batched FLANN kd-tree pass over a Morton-ordered copy of the points.
+ * Where setSearchMethod() was called, that search object is used instead (its queries are run in
+ * parallel, as PCL 1.13 runs them serially).
+ *
+ * Normals: where setInputNormals() was called, or PointInT carries normal_x/y/z, the given normal
+ * (where finite and non-zero) is alpha3, the tangent frame is built around it and the row is
+ * marked oriented. setUseInputNormals(false) ignores normals of the point type.
+ *
+ * The result depends on the input and the seed only, never on the thread count.
+ */
+template <typename PointInT, typename PointOutT = RibbonFrame>
+class RibbonEstimation : public pcl::Feature<PointInT, PointOutT>
+{
+public:
+  using Ptr = pcl::shared_ptr<RibbonEstimation<PointInT, PointOutT>>;
+  using ConstPtr = pcl::shared_ptr<const RibbonEstimation<PointInT, PointOutT>>;
+  using PointCloudIn = typename pcl::Feature<PointInT, PointOutT>::PointCloudIn;
+  using PointCloudOut = typename pcl::Feature<PointInT, PointOutT>::PointCloudOut;
+  using Normals = pcl::PointCloud<pcl::Normal>;
+
+  /** \brief The default number of neighbours, as in the paper's figures and the benchmark. */
+  static constexpr int default_k = 12;
+
+  RibbonEstimation();
+
+  /** \brief Use the k nearest neighbours (default 12); clears a radius set before. */
+  void setKSearch(int k)
+  {
+    k_ = k;
+    if (k > 0)
+      search_radius_ = 0.0;
+  }
+
+  /** \brief Use every neighbour within radius r instead of k nearest; clears k when r > 0. */
+  void setRadiusSearch(double radius)
+  {
+    search_radius_ = radius;
+    if (radius > 0.0)
+      k_ = 0;
+  }
+
+  /** \brief Threads for the parallel stages; 0 (the default) uses every core. */
+  void setNumberOfThreads(unsigned int threads) { threads_ = threads; }
+  /** \brief The thread count asked for (0 = all cores). */
+  unsigned int getNumberOfThreads() const { return threads_; }
+  /** \brief How many threads the last compute() ran with. */
+  int getNumberOfThreadsUsed() const { return threads_used_; }
+
+  /** \brief Seed of the pseudo-random start order of frame alignment (default fixed). */
+  void setSeed(std::uint64_t seed) { link_params_.seed = seed; }
+  std::uint64_t getSeed() const { return link_params_.seed; }
+
+  /**
+   * \brief Link candidates are the neighbours within factor * H_p (default 1.5; the paper's 1.0
+   * leaves many points without Left or Right on irregular sampling). The PCA keeps the paper's H_p.
+   */
+  void setLinkRadiusFactor(float factor) { link_params_.link_radius_factor = factor; }
+  float getLinkRadiusFactor() const { return link_params_.link_radius_factor; }
+
+  /** \brief How Left/Right/Up/Down are chosen among the candidates (see LinkRule). */
+  void setLinkRule(LinkRule rule) { link_params_.rule = rule; }
+  LinkRule getLinkRule() const { return link_params_.rule; }
+
+  /** \brief Alg. 1 frame alignment on (default) or off (raw PCA frames). */
+  void setFrameAlignment(bool align) { link_params_.align = align; }
+  bool getFrameAlignment() const { return link_params_.align; }
+
+  /** \brief Oriented normals, one per input point (same size as the input cloud). */
+  void setInputNormals(const typename Normals::ConstPtr& normals) { normals_ = normals; }
+  /** \brief Whether normals carried by PointInT are used (default true). */
+  void setUseInputNormals(bool use) { use_point_normals_ = use; }
+
+  /** \brief Stage timings of the last compute(). */
+  const EstimationTimings& getTimings() const { return timings_; }
+
+  /** \brief The neighbour table of the last compute() (rows as in the output). */
+  const NeighbourTable& getNeighbours() const { return neighbours_; }
+
+protected:
+  using pcl::Feature<PointInT, PointOutT>::feature_name_;
+  using pcl::Feature<PointInT, PointOutT>::getClassName;
+  using pcl::Feature<PointInT, PointOutT>::input_;
+  using pcl::Feature<PointInT, PointOutT>::indices_;
+  using pcl::Feature<PointInT, PointOutT>::k_;
+  using pcl::Feature<PointInT, PointOutT>::search_radius_;
+  using pcl::Feature<PointInT, PointOutT>::tree_;
+  using pcl::Feature<PointInT, PointOutT>::surface_;
+  using pcl::Feature<PointInT, PointOutT>::fake_surface_;
+
+  /** \brief Checks the input once, like pcl::Feature's, but builds no search tree of its own. */
+  bool initCompute() override;
+
+  void computeFeature(PointCloudOut& output) override;
+
+private:
+  PointRows gatherRows() const;
+  std::vector<Eigen::Vector3f> gatherNormals(bool& have) const;
+  NeighbourTable searchWithUserTree(const PointRows& rows) const;
+  void writeOutput(const LocalFrames& frames, const Links& links, PointCloudOut& output) const;
+
+  unsigned int threads_ = 0;
+  int threads_used_ = 0;
+  bool use_point_normals_ = true;
+  LinkParams link_params_;
+  typename Normals::ConstPtr normals_;
+  bool user_tree_ = false;
+  EstimationTimings timings_;
+  NeighbourTable neighbours_;
+};
+
+}  // namespace pcl_ribbons
+
+#ifdef PCL_NO_PRECOMPILE
+#include <pcl_ribbons/impl/ribbon_estimation.hpp>
+#endif

@@ -1,0 +1,527 @@
+#include <pcl_ribbons/estimation_stages.h>
+
+#include <algorithm>
+#include <cmath>
+#include <limits>
+#include <numeric>
+
+#include <Eigen/Eigenvalues>
+#include <flann/flann.hpp>
+
+#ifdef _OPENMP
+#include <omp.h>
+#endif
+
+namespace pcl_ribbons {
+
+int
+resolveThreadCount(int requested)
+{
+#ifdef _OPENMP
+  if (requested <= 0)
+    return std::max(1, omp_get_num_procs());
+  return requested;
+#else
+  (void)requested;
+  return 1;
+#endif
+}
+
+namespace {
+
+/** Spreads the low 21 bits of x so that two zero bits separate each. */
+std::uint64_t
+spreadBits(std::uint64_t x)
+{
+  x &= 0x1fffffULL;
+  x = (x | x << 32) & 0x1f00000000ffffULL;
+  x = (x | x << 16) & 0x1f0000ff0000ffULL;
+  x = (x | x << 8) & 0x100f00f00f00f00fULL;
+  x = (x | x << 4) & 0x10c30c30c30c30c3ULL;
+  x = (x | x << 2) & 0x1249249249249249ULL;
+  return x;
+}
+
+/** Finite rows sorted along a Morton (Z-order) curve over their bounding box. */
+std::vector<index_t>
+mortonOrder(const PointRows& points, Eigen::Vector3f& centre)
+{
+  Eigen::Vector3f lo = Eigen::Vector3f::Constant(std::numeric_limits<float>::max());
+  Eigen::Vector3f hi = -lo;
+  std::vector<index_t> rows;
+  rows.reserve(points.size());
+  for (std::size_t r = 0; r < points.size(); ++r) {
+    if (!points.finite[r])
+      continue;
+    rows.push_back(static_cast<index_t>(r));
+    lo = lo.cwiseMin(points.xyz[r]);
+    hi = hi.cwiseMax(points.xyz[r]);
+  }
+  if (rows.empty()) {
+    centre.setZero();
+    return rows;
+  }
+  centre = 0.5f * (lo + hi);
+  const float extent = std::max((hi - lo).maxCoeff(), std::numeric_limits<float>::min());
+  const double cells = static_cast<double>((1u << 21) - 1);
+  std::vector<std::pair<std::uint64_t, index_t>> keyed(rows.size());
+  for (std::size_t i = 0; i < rows.size(); ++i) {
+    const Eigen::Vector3f q = (points.xyz[rows[i]] - lo) / extent;
+    std::uint64_t code = 0;
+    for (int a = 0; a < 3; ++a)
+      code |= spreadBits(static_cast<std::uint64_t>(q[a] * cells)) << a;
+    keyed[i] = {code, rows[i]};
+  }
+  std::sort(keyed.begin(), keyed.end());
+  for (std::size_t i = 0; i < rows.size(); ++i)
+    rows[i] = keyed[i].second;
+  return rows;
+}
+
+/** Drops the query itself from a result row (by identity, so duplicates of it stay). */
+template <typename IndexIt, typename DistIt>
+std::size_t
+copyWithoutSelf(index_t self_data_index,
+                IndexIt idx,
+                DistIt dst,
+                std::size_t found,
+                std::size_t keep,
+                const std::vector<index_t>& data_to_row,
+                index_t* out_idx,
+                float* out_dst)
+{
+  std::size_t written = 0;
+  bool skipped = false;
+  for (std::size_t j = 0; j < found && written < keep; ++j) {
+    if (!skipped && idx[j] == self_data_index) {
+      skipped = true;
+      continue;
+    }
+    out_idx[written] = data_to_row[idx[j]];
+    out_dst[written] = dst[j];
+    ++written;
+  }
+  return written;
+}
+
+}  // namespace
+
+NeighbourTable
+searchNeighbours(const PointRows& points, const NeighbourQuery& query, int threads)
+{
+  threads = resolveThreadCount(threads);
+  const std::size_t n = points.size();
+  NeighbourTable table;
+  table.offsets.assign(n + 1, 0);
+
+  Eigen::Vector3f centre;
+  const std::vector<index_t> data_to_row = mortonOrder(points, centre);
+  const std::size_t m = data_to_row.size();
+  if (m < 2)
+    return table;
+
+  // Centred copy in Morton order: the tree and the queries share it.
+  std::vector<float> data(3 * m);
+  for (std::size_t i = 0; i < m; ++i) {
+    const Eigen::Vector3f q = points.xyz[data_to_row[i]] - centre;
+    data[3 * i] = q.x();
+    data[3 * i + 1] = q.y();
+    data[3 * i + 2] = q.z();
+  }
+  flann::Matrix<float> matrix(data.data(), m, 3);
+  flann::Index<flann::L2_Simple<float>> index(matrix, flann::KDTreeSingleIndexParams(15));
+  index.buildIndex();
+
+  flann::SearchParams params;
+  params.cores = threads;
+  params.sorted = true;
+  params.eps = 0.0f;
+  params.checks = flann::FLANN_CHECKS_UNLIMITED;
+
+  if (query.k > 0) {
+    const std::size_t keep = std::min<std::size_t>(static_cast<std::size_t>(query.k), m - 1);
+    const std::size_t ask = keep + 1;
+    std::vector<int> idx(m * ask);
+    std::vector<float> dst(m * ask);
+    flann::Matrix<int> idx_m(idx.data(), m, ask);
+    flann::Matrix<float> dst_m(dst.data(), m, ask);
+    index.knnSearch(matrix, idx_m, dst_m, ask, params);
+
+    for (std::size_t i = 0; i < m; ++i)
+      table.offsets[data_to_row[i] + 1] = keep;
+    std::partial_sum(table.offsets.begin(), table.offsets.end(), table.offsets.begin());
+    table.indices.resize(table.offsets.back());
+    table.sqr_distances.resize(table.offsets.back());
+#pragma omp parallel for num_threads(threads) schedule(static)
+    for (std::ptrdiff_t i = 0; i < static_cast<std::ptrdiff_t>(m); ++i) {
+      const std::size_t out = table.offsets[data_to_row[i]];
+      copyWithoutSelf(static_cast<index_t>(i),
+                      idx.data() + i * ask,
+                      dst.data() + i * ask,
+                      ask,
+                      keep,
+                      data_to_row,
+                      table.indices.data() + out,
+                      table.sqr_distances.data() + out);
+    }
+    return table;
+  }
+
+  std::vector<std::vector<int>> idx;
+  std::vector<std::vector<float>> dst;
+  params.max_neighbors = -1;
+  index.radiusSearch(matrix, idx, dst, static_cast<float>(query.radius * query.radius), params);
+  for (std::size_t i = 0; i < m; ++i)
+    table.offsets[data_to_row[i] + 1] = idx[i].empty() ? 0 : idx[i].size() - 1;
+  std::partial_sum(table.offsets.begin(), table.offsets.end(), table.offsets.begin());
+  table.indices.resize(table.offsets.back());
+  table.sqr_distances.resize(table.offsets.back());
+#pragma omp parallel for num_threads(threads) schedule(static)
+  for (std::ptrdiff_t i = 0; i < static_cast<std::ptrdiff_t>(m); ++i) {
+    const index_t row = data_to_row[i];
+    const std::size_t out = table.offsets[row];
+    const std::size_t keep = table.offsets[row + 1] - out;
+    copyWithoutSelf(static_cast<index_t>(i),
+                    idx[i].begin(),
+                    dst[i].begin(),
+                    idx[i].size(),
+                    keep,
+                    data_to_row,
+                    table.indices.data() + out,
+                    table.sqr_distances.data() + out);
+  }
+  return table;
+}
+
+void
+LocalFrames::resize(std::size_t n)
+{
+  alpha1.assign(n, Eigen::Vector3f::Zero());
+  alpha2.assign(n, Eigen::Vector3f::Zero());
+  alpha3.assign(n, Eigen::Vector3f::Zero());
+  scale.assign(n, 0.f);
+  curvature.assign(n, 0.f);
+  valid.assign(n, 0);
+  oriented.assign(n, 0);
+}
+
+namespace {
+
+/**
+ * A collinear neighbourhood: the middle eigenvalue is this small against the largest. The closed
+ * form solver resolves near-double eigenvalues to about sqrt(double eps), so not smaller.
+ */
+constexpr double collinear_ratio = 1e-6;
+
+/** Component of v orthogonal to the unit vector n. */
+inline Eigen::Vector3f
+tangentPart(const Eigen::Vector3f& v, const Eigen::Vector3f& n)
+{
+  return v - v.dot(n) * n;
+}
+
+/** H_p, pruning and WPCA for one row; returns false where the row has no frame. */
+bool
+estimateOneFrame(std::size_t r,
+                 const PointRows& points,
+                 const NeighbourTable& neighbours,
+                 const std::vector<Eigen::Vector3f>* normals,
+                 LocalFrames& out)
+{
+  const std::size_t begin = neighbours.offsets[r];
+  const std::size_t count = neighbours.count(r);
+  if (!points.finite[r] || count < 2)
+    return false;
+
+  double h = 0.0;
+  for (std::size_t j = begin; j < begin + count; ++j)
+    h += std::sqrt(static_cast<double>(neighbours.sqr_distances[j]));
+  h /= static_cast<double>(count);
+  if (!(h > 0.0))
+    return false;
+
+  // Neighbours are sorted by distance: the pruned set is a prefix, at least two long.
+  const double h2 = h * h;
+  std::size_t kept = 0;
+  while (kept < count && neighbours.sqr_distances[begin + kept] <= h2)
+    ++kept;
+  kept = std::max<std::size_t>(kept, 2);
+
+  // Coordinates relative to p and divided by H_p: exact differences, an O(1) covariance.
+  const Eigen::Vector3d p = points.xyz[r].cast<double>();
+  double wsum = 1.0;  // p itself, at distance 0
+  Eigen::Vector3d s1 = Eigen::Vector3d::Zero();
+  Eigen::Matrix3d s2 = Eigen::Matrix3d::Zero();
+  for (std::size_t j = begin; j < begin + kept; ++j) {
+    const Eigen::Vector3d d =
+        (points.xyz[neighbours.indices[j]].cast<double>() - p) / h;
+    const double w = std::exp(-d.squaredNorm());
+    wsum += w;
+    s1 += w * d;
+    s2 += w * d * d.transpose();
+  }
+  const Eigen::Vector3d mean = s1 / wsum;
+  const Eigen::Matrix3d cov = s2 / wsum - mean * mean.transpose();
+
+  Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> solver;
+  solver.computeDirect(cov);
+  const Eigen::Vector3d lambda = solver.eigenvalues();  // ascending
+  if (!(lambda[2] > 0.0) || lambda[1] <= collinear_ratio * lambda[2])
+    return false;
+
+  const Eigen::Vector3f e_max = solver.eigenvectors().col(2).cast<float>().normalized();
+  const Eigen::Vector3f e_mid = solver.eigenvectors().col(1).cast<float>().normalized();
+  Eigen::Vector3f a3 = solver.eigenvectors().col(0).cast<float>().normalized();
+  Eigen::Vector3f a1 = e_max;
+  bool oriented = false;
+
+  if (normals) {
+    const Eigen::Vector3f& given = (*normals)[r];
+    const float len = given.norm();
+    if (std::isfinite(len) && len > 1e-6f) {
+      a3 = given / len;
+      a1 = tangentPart(e_max, a3);
+      if (a1.norm() < 0.1f)
+        a1 = tangentPart(e_mid, a3);
+      a1.normalize();
+      oriented = true;
+    }
+  }
+
+  out.alpha1[r] = a1;
+  out.alpha3[r] = a3;
+  out.alpha2[r] = a3.cross(a1).normalized();
+  out.scale[r] = static_cast<float>(h);
+  const double sum = lambda.sum();
+  out.curvature[r] = sum > 0.0 ? static_cast<float>(std::max(0.0, lambda[0]) / sum) : 0.f;
+  out.oriented[r] = oriented ? 1 : 0;
+  return true;
+}
+
+void
+markInvalid(std::size_t r, LocalFrames& out)
+{
+  const float nan = std::numeric_limits<float>::quiet_NaN();
+  out.alpha1[r].setConstant(nan);
+  out.alpha2[r].setConstant(nan);
+  out.alpha3[r].setConstant(nan);
+  out.scale[r] = nan;
+  out.curvature[r] = nan;
+  out.valid[r] = 0;
+  out.oriented[r] = 0;
+}
+
+}  // namespace
+
+LocalFrames
+estimateLocalFrames(const PointRows& points,
+                    const NeighbourTable& neighbours,
+                    const std::vector<Eigen::Vector3f>* normals,
+                    int threads)
+{
+  threads = resolveThreadCount(threads);
+  const std::size_t n = points.size();
+  LocalFrames out;
+  out.resize(n);
+#pragma omp parallel for num_threads(threads) schedule(static, 256)
+  for (std::ptrdiff_t r = 0; r < static_cast<std::ptrdiff_t>(n); ++r) {
+    if (estimateOneFrame(r, points, neighbours, normals, out))
+      out.valid[r] = 1;
+    else
+      markInvalid(r, out);
+  }
+  return out;
+}
+
+void
+Links::resize(std::size_t n)
+{
+  left.resize(n);
+  right.resize(n);
+  up.resize(n);
+  down.resize(n);
+  std::iota(left.begin(), left.end(), 0);
+  std::iota(right.begin(), right.end(), 0);
+  std::iota(up.begin(), up.end(), 0);
+  std::iota(down.begin(), down.end(), 0);
+}
+
+namespace {
+
+/** The best candidate so far on one half-line: the lowest (key, lateral, row) wins. */
+struct HalfLineBest
+{
+  index_t row = -1;
+  float key = std::numeric_limits<float>::infinity();
+  float lateral = std::numeric_limits<float>::infinity();
+
+  void offer(index_t q, float k, float lat)
+  {
+    if (k < key || (k == key && (lat < lateral || (lat == lateral && q < row)))) {
+      row = q;
+      key = k;
+      lateral = lat;
+    }
+  }
+};
+
+}  // namespace
+
+void
+linkPoint(std::size_t p,
+          const PointRows& points,
+          const NeighbourTable& neighbours,
+          const LocalFrames& frames,
+          const LinkParams& params,
+          Links& links)
+{
+  const index_t self = static_cast<index_t>(p);
+  links.left[p] = links.right[p] = links.up[p] = links.down[p] = self;
+  if (!frames.valid[p])
+    return;
+  const Eigen::Vector3f& origin = points.xyz[p];
+  const Eigen::Vector3f& a1 = frames.alpha1[p];
+  const Eigen::Vector3f& a2 = frames.alpha2[p];
+  const float reach = params.link_radius_factor * frames.scale[p];
+  const float reach2 = reach * reach;
+  const bool nearest = params.rule == LinkRule::nearest_in_cone;
+
+  HalfLineBest left, right, up, down;
+  for (std::size_t j = neighbours.offsets[p]; j < neighbours.offsets[p + 1]; ++j) {
+    const float d2 = neighbours.sqr_distances[j];
+    if (d2 > reach2)
+      break;  // sorted by distance
+    const index_t q = neighbours.indices[j];
+    if (!(d2 > 0.f) || !frames.valid[q])
+      continue;
+    const Eigen::Vector3f d = points.xyz[q] - origin;
+    const float a = d.dot(a1);
+    const float b = d.dot(a2);
+    if (std::abs(a) >= std::abs(b) && a != 0.f)
+      (a < 0.f ? left : right).offer(q, nearest ? d2 : std::abs(a), std::abs(b));
+    if (std::abs(b) >= std::abs(a) && b != 0.f)
+      (b < 0.f ? down : up).offer(q, nearest ? d2 : std::abs(b), std::abs(a));
+  }
+  if (left.row >= 0)
+    links.left[p] = left.row;
+  if (right.row >= 0)
+    links.right[p] = right.row;
+  if (up.row >= 0)
+    links.up[p] = up.row;
+  if (down.row >= 0)
+    links.down[p] = down.row;
+}
+
+std::vector<index_t>
+seededPermutation(std::size_t n, std::uint64_t seed)
+{
+  std::vector<index_t> order(n);
+  std::iota(order.begin(), order.end(), 0);
+  std::uint64_t state = seed;
+  auto next = [&state]() {  // SplitMix64: fixed output on every platform
+    std::uint64_t z = (state += 0x9e3779b97f4a7c15ULL);
+    z = (z ^ (z >> 30)) * 0xbf58476d1ce4e5b9ULL;
+    z = (z ^ (z >> 27)) * 0x94d049bb133111ebULL;
+    return z ^ (z >> 31);
+  };
+  for (std::size_t i = n; i > 1; --i)
+    std::swap(order[i - 1], order[next() % i]);
+  return order;
+}
+
+namespace {
+
+/** Reorients the frame of k after the processed point h (Alg. 1 line 15). */
+void
+reorient(std::size_t k, std::size_t h, LocalFrames& frames)
+{
+  const Eigen::Vector3f n = frames.alpha3[k];
+  constexpr float degenerate = 1e-3f;
+  Eigen::Vector3f new1 = tangentPart(frames.alpha1[h], n);
+  Eigen::Vector3f new2 = tangentPart(frames.alpha2[h], n);
+  const float len1 = new1.norm();
+  if (len1 > degenerate) {
+    new1 /= len1;
+    new2 -= new2.dot(new1) * new1;
+  }
+  const float len2 = new2.norm();
+  if (len1 <= degenerate || len2 <= degenerate) {
+    // h's frame stands almost on k's tangent plane: keep k's own axes, sign-matched to h's.
+    new1 = frames.alpha1[k];
+    if (new1.dot(frames.alpha1[h]) < 0.f)
+      new1 = -new1;
+    new2 = frames.alpha2[k];
+    if (new2.dot(frames.alpha2[h]) < 0.f)
+      new2 = -new2;
+  }
+  else {
+    new2 /= len2;
+  }
+  frames.alpha1[k] = new1;
+  frames.alpha2[k] = new2;
+  if (!frames.oriented[k] && new1.cross(new2).dot(n) < 0.f)
+    frames.alpha3[k] = -n;
+}
+
+}  // namespace
+
+Links
+alignFramesAndLink(const PointRows& points,
+                   const NeighbourTable& neighbours,
+                   LocalFrames& frames,
+                   const LinkParams& params)
+{
+  const std::size_t n = frames.size();
+  Links links;
+  links.resize(n);
+  if (!params.align) {
+    for (std::size_t p = 0; p < n; ++p)
+      linkPoint(p, points, neighbours, frames, params, links);
+    return links;
+  }
+
+  std::vector<std::uint8_t> unprocessed(frames.valid);
+  std::vector<index_t> queue;
+  queue.reserve(n);
+  for (const index_t seed : seededPermutation(n, params.seed)) {
+    if (!unprocessed[seed])
+      continue;
+    unprocessed[seed] = 0;
+    queue.clear();
+    queue.push_back(seed);
+    for (std::size_t head = 0; head < queue.size(); ++head) {
+      const index_t h = queue[head];
+      linkPoint(h, points, neighbours, frames, params, links);
+      for (const index_t k : {links.up[h], links.down[h], links.left[h], links.right[h]}) {
+        if (!unprocessed[k])
+          continue;
+        unprocessed[k] = 0;
+        reorient(k, h, frames);
+        queue.push_back(k);
+      }
+    }
+  }
+  return links;
+}
+
+index_t
+nextAlong(const std::vector<index_t>& first,
+          const std::vector<index_t>& second,
+          const std::vector<Eigen::Vector3f>& xyz,
+          index_t a,
+          index_t b)
+{
+  if (first[b] == a)
+    return second[b];
+  if (second[b] == a)
+    return first[b];
+  const Eigen::Vector3f step = xyz[b] - xyz[a];
+  const index_t c1 = first[b];
+  const index_t c2 = second[b];
+  // b itself scores 0, so a candidate that turns back loses to stopping at b.
+  const float s1 = (xyz[c1] - xyz[b]).dot(step);
+  const float s2 = (xyz[c2] - xyz[b]).dot(step);
+  return s1 >= s2 ? c1 : c2;
+}
+
+}  // namespace pcl_ribbons

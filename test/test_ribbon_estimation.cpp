@@ -1,0 +1,508 @@
+// RibbonEstimation: frames, alignment and connectivity on clouds whose answer is known.
+#include <cmath>
+#include <cstring>
+#include <limits>
+
+#include <gtest/gtest.h>
+#include <pcl/common/io.h>
+#include <pcl/common/point_tests.h>
+#include <pcl/filters/extract_indices.h>
+#include <pcl/io/pcd_io.h>
+#include <pcl/search/kdtree.h>
+
+#include <pcl_ribbons/ribbon_estimation.h>
+
+#include "test_clouds.h"
+
+using pcl_ribbons::RibbonEstimation;
+using pcl_ribbons::RibbonFrame;
+using Frames = pcl::PointCloud<RibbonFrame>;
+
+namespace {
+
+template <typename PointT>
+Frames
+estimate(const typename pcl::PointCloud<PointT>::ConstPtr& cloud,
+         const std::function<void(RibbonEstimation<PointT>&)>& configure = {})
+{
+  RibbonEstimation<PointT> est;
+  est.setInputCloud(cloud);
+  if (configure)
+    configure(est);
+  Frames out;
+  est.compute(out);
+  return out;
+}
+
+Frames
+estimateXYZ(const pcl::PointCloud<pcl::PointXYZ>::ConstPtr& cloud,
+            const std::function<void(RibbonEstimation<pcl::PointXYZ>&)>& configure = {})
+{
+  return estimate<pcl::PointXYZ>(cloud, configure);
+}
+
+double
+degrees(double radians)
+{
+  return radians * 180.0 / M_PI;
+}
+
+/** Unoriented angle between two directions, in degrees. */
+double
+lineAngle(const Eigen::Vector3f& a, const Eigen::Vector3f& b)
+{
+  const double c = std::abs(a.normalized().dot(b.normalized()));
+  return degrees(std::acos(std::min(1.0, c)));
+}
+
+/** Checks what must hold of every row: orthonormal valid frames, NaN-free, links in range. */
+void
+expectWellFormed(const Frames& frames)
+{
+  const auto n = static_cast<pcl_ribbons::index_t>(frames.size());
+  for (pcl_ribbons::index_t r = 0; r < n; ++r) {
+    const RibbonFrame& f = frames[r];
+    for (const auto link : {f.left, f.right, f.up, f.down}) {
+      ASSERT_GE(link, 0);
+      ASSERT_LT(link, n);
+    }
+    if (!f.valid) {
+      EXPECT_TRUE(std::isnan(f.normal_x));
+      EXPECT_EQ(f.left, r);
+      EXPECT_EQ(f.right, r);
+      EXPECT_EQ(f.up, r);
+      EXPECT_EQ(f.down, r);
+      continue;
+    }
+    const Eigen::Vector3f u = f.getUVector3fMap(), v = f.getVVector3fMap(),
+                          nrm = f.getNormalVector3fMap();
+    ASSERT_TRUE(u.allFinite() && v.allFinite() && nrm.allFinite()) << "row " << r;
+    ASSERT_TRUE(std::isfinite(f.scale) && std::isfinite(f.curvature)) << "row " << r;
+    EXPECT_NEAR(u.norm(), 1.f, 1e-4f);
+    EXPECT_NEAR(v.norm(), 1.f, 1e-4f);
+    EXPECT_NEAR(nrm.norm(), 1.f, 1e-4f);
+    EXPECT_NEAR(u.dot(v), 0.f, 1e-4f);
+    EXPECT_NEAR(u.dot(nrm), 0.f, 1e-4f);
+    EXPECT_NEAR(v.dot(nrm), 0.f, 1e-4f);
+    for (const auto link : {f.left, f.right, f.up, f.down})
+      EXPECT_TRUE(link == r || frames[link].valid) << "row " << r << " links an invalid row";
+  }
+}
+
+/** Field by field, bit for bit (NaN equals NaN; padding bytes are not compared). */
+bool
+sameFrames(const Frames& a, const Frames& b)
+{
+  if (a.size() != b.size())
+    return false;
+  auto bits = [](float f) {
+    std::uint32_t u;
+    std::memcpy(&u, &f, sizeof u);
+    return u;
+  };
+  for (std::size_t r = 0; r < a.size(); ++r) {
+    const RibbonFrame &x = a[r], &y = b[r];
+    for (int i = 0; i < 3; ++i)
+      if (bits(x.data_n[i]) != bits(y.data_n[i]) || bits(x.data_u[i]) != bits(y.data_u[i]) ||
+          bits(x.data_v[i]) != bits(y.data_v[i]))
+        return false;
+    if (bits(x.scale) != bits(y.scale) || bits(x.curvature) != bits(y.curvature) ||
+        x.left != y.left || x.right != y.right || x.up != y.up || x.down != y.down ||
+        x.valid != y.valid || x.oriented != y.oriented)
+      return false;
+  }
+  return true;
+}
+
+/** The first seed of Alg. 1 for a given seed value (the start order is public). */
+std::uint64_t
+seedStartingAt(std::size_t n, const std::function<bool(pcl_ribbons::index_t)>& wanted)
+{
+  for (std::uint64_t s = 1;; ++s)
+    if (wanted(pcl_ribbons::seededPermutation(n, s)[0]))
+      return s;
+}
+
+}  // namespace
+
+TEST(RibbonEstimation, AnisotropicGridLinksRowsAndColumns)
+{
+  const int nx = 30, ny = 24;
+  const auto cloud = test_clouds::grid(nx, ny, 1.f, 1.7f);
+  auto interior = [&](int i, int j) { return i >= 3 && i < nx - 3 && j >= 3 && j < ny - 3; };
+  // Start Alg. 1 inside the grid: a boundary point's PCA frame is not axis aligned, and on a
+  // plane alignment carries the first seed's frame everywhere.
+  const auto seed = seedStartingAt(cloud->size(), [&](pcl_ribbons::index_t r) {
+    return interior(r % nx, r / nx);
+  });
+  for (const auto rule :
+       {pcl_ribbons::LinkRule::paper_projection, pcl_ribbons::LinkRule::nearest_in_cone}) {
+    const Frames frames = estimateXYZ(cloud, [&](auto& est) {
+      est.setSeed(seed);
+      est.setLinkRule(rule);
+    });
+    ASSERT_EQ(frames.size(), cloud->size());
+    expectWellFormed(frames);
+    const Eigen::Vector3f u0 = frames[0].getUVector3fMap();
+    const Eigen::Vector3f v0 = frames[0].getVVector3fMap();
+    // The larger spacing (1.7, along y) has the larger variance: alpha1 runs along y.
+    EXPECT_NEAR(std::abs(u0.y()), 1.f, 1e-5f);
+    EXPECT_NEAR(std::abs(v0.x()), 1.f, 1e-5f);
+    const int sy = u0.y() > 0 ? 1 : -1, sx = v0.x() > 0 ? 1 : -1;
+    for (int j = 0; j < ny; ++j)
+      for (int i = 0; i < nx; ++i) {
+        const RibbonFrame& f = frames[j * nx + i];
+        ASSERT_TRUE(f.valid);
+        EXPECT_LT((f.getUVector3fMap() - u0).norm(), 1e-5f) << "frame at " << i << "," << j;
+        EXPECT_LT((f.getVVector3fMap() - v0).norm(), 1e-5f) << "frame at " << i << "," << j;
+        if (!interior(i, j))
+          continue;
+        EXPECT_EQ(f.right, (j + sy) * nx + i) << "at " << i << "," << j;
+        EXPECT_EQ(f.left, (j - sy) * nx + i) << "at " << i << "," << j;
+        EXPECT_EQ(f.up, j * nx + i + sx) << "at " << i << "," << j;
+        EXPECT_EQ(f.down, j * nx + i - sx) << "at " << i << "," << j;
+      }
+  }
+}
+
+TEST(RibbonEstimation, SphereNormalsAndTangentFrames)
+{
+  const auto cloud = test_clouds::sphere(20000, 2.f);
+  const Frames frames = estimateXYZ(cloud);
+  expectWellFormed(frames);
+  double sum = 0.0, tangency = 0.0;
+  int within = 0;
+  for (std::size_t r = 0; r < cloud->size(); ++r) {
+    ASSERT_TRUE(frames[r].valid);
+    const Eigen::Vector3f truth = (*cloud)[r].getVector3fMap().normalized();
+    const double e = lineAngle(frames[r].getNormalVector3fMap(), truth);
+    sum += e;
+    within += e < 5.0;
+    tangency += std::abs(frames[r].getUVector3fMap().dot(truth)) +
+                std::abs(frames[r].getVVector3fMap().dot(truth));
+  }
+  EXPECT_LT(tangency / (2 * cloud->size()), 0.03);
+  EXPECT_LT(sum / cloud->size(), 1.5);
+  EXPECT_GT(within, 0.99 * cloud->size());
+}
+
+TEST(RibbonEstimation, CylinderNormalsAreRadial)
+{
+  const auto cloud = test_clouds::cylinder(20000, 1.f, 6.f);
+  const Frames frames = estimateXYZ(cloud);
+  expectWellFormed(frames);
+  double sum = 0.0;
+  int within = 0, counted = 0;
+  for (std::size_t r = 0; r < cloud->size(); ++r) {
+    const Eigen::Vector3f p = (*cloud)[r].getVector3fMap();
+    if (p.z() < 0.3f || p.z() > 5.7f)
+      continue;  // the open ends have one-sided neighbourhoods
+    const double e = lineAngle(frames[r].getNormalVector3fMap(), Eigen::Vector3f(p.x(), p.y(), 0));
+    sum += e;
+    within += e < 5.0;
+    ++counted;
+  }
+  EXPECT_LT(sum / counted, 1.5);
+  EXPECT_GT(within, 0.99 * counted);
+}
+
+namespace {
+
+/** Mean angle in degrees between u at p and u at Right(p) over points that have a Right. */
+double
+meanRightTurnOfU(const Frames& frames)
+{
+  double sum = 0.0;
+  int n = 0;
+  for (std::size_t r = 0; r < frames.size(); ++r) {
+    const RibbonFrame& f = frames[r];
+    if (!f.valid || f.right == static_cast<int>(r))
+      continue;
+    const double c = f.getUVector3fMap().dot(frames[f.right].getUVector3fMap());
+    sum += degrees(std::acos(std::max(-1.0, std::min(1.0, c))));
+    ++n;
+  }
+  return sum / n;
+}
+
+}  // namespace
+
+TEST(RibbonEstimation, AlignmentMakesNeighbouringFramesAgree)
+{
+  const auto bunny = test_clouds::bunnyMesh();
+  const double aligned = meanRightTurnOfU(estimateXYZ(bunny.cloud));
+  const double raw = meanRightTurnOfU(estimateXYZ(bunny.cloud, [](auto& e) {
+    e.setFrameAlignment(false);
+  }));
+  RecordProperty("aligned_deg", std::to_string(aligned));
+  RecordProperty("raw_deg", std::to_string(raw));
+  EXPECT_LT(aligned, 15.0);
+  EXPECT_GT(raw, 4.0 * aligned);
+}
+
+TEST(RibbonEstimation, BunnyNormalsMatchItsFaces)
+{
+  const auto bunny = test_clouds::bunnyMesh();
+  const auto truth = test_clouds::vertexNormals(bunny);
+  const Frames frames = estimateXYZ(bunny.cloud);
+  expectWellFormed(frames);
+  double sum = 0.0;
+  int n = 0;
+  for (std::size_t r = 0; r < frames.size(); ++r) {
+    if (!frames[r].valid || truth[r].norm() == 0.f)
+      continue;
+    sum += lineAngle(frames[r].getNormalVector3fMap(), truth[r]);
+    ++n;
+  }
+  const double mean = sum / n;
+  RecordProperty("mean_unoriented_error_deg", std::to_string(mean));
+  std::printf("bun_zipper: mean unoriented normal error %.3f deg over %d vertices\n", mean, n);
+  // 1.79 degrees measured with the defaults (k = 12); 1,100 vertices have no face or no frame.
+  EXPECT_GT(n, 34500);
+  EXPECT_LT(mean, 2.0);
+}
+
+TEST(RibbonEstimation, NanRowsOfAnOrganizedCloud)
+{
+  auto cloud = pcl::make_shared<pcl::PointCloud<pcl::PointXYZRGBA>>();
+  ASSERT_EQ(pcl::io::loadPCDFile(test_clouds::dataPath("table_scene_mug_stereo_textured.pcd"),
+                                 *cloud),
+            0);
+  ASSERT_FALSE(cloud->is_dense);
+  const Frames frames = estimate<pcl::PointXYZRGBA>(cloud);
+  ASSERT_EQ(frames.size(), cloud->size());
+  EXPECT_EQ(frames.width, cloud->width);
+  EXPECT_EQ(frames.height, cloud->height);
+  EXPECT_FALSE(frames.is_dense);
+  expectWellFormed(frames);
+  std::size_t valid = 0;
+  for (std::size_t r = 0; r < cloud->size(); ++r) {
+    if (!pcl::isXYZFinite((*cloud)[r])) {
+      EXPECT_FALSE(frames[r].valid) << "row " << r;
+    }
+    valid += frames[r].valid;
+  }
+  EXPECT_GT(valid, 200000u);
+}
+
+TEST(RibbonEstimation, IndicesSelectTheRowsAndTheCandidates)
+{
+  auto cloud = pcl::make_shared<pcl::PointCloud<pcl::PointXYZRGBA>>();
+  ASSERT_EQ(pcl::io::loadPCDFile(test_clouds::dataPath("table_scene_mug_stereo_textured.pcd"),
+                                 *cloud),
+            0);
+  // Every third point of the middle rows, NaN ones among them.
+  auto indices = pcl::make_shared<pcl::Indices>();
+  for (int r = 200 * 640; r < 280 * 640; r += 3)
+    indices->push_back(r);
+  const Frames frames = estimate<pcl::PointXYZRGBA>(cloud, [&](auto& e) { e.setIndices(indices); });
+  ASSERT_EQ(frames.size(), indices->size());
+  EXPECT_EQ(frames.height, 1u);
+  expectWellFormed(frames);
+
+  pcl::PointCloud<pcl::PointXYZRGBA>::Ptr sub(new pcl::PointCloud<pcl::PointXYZRGBA>);
+  pcl::copyPointCloud(*cloud, *indices, *sub);
+  const Frames same = estimate<pcl::PointXYZRGBA>(sub);
+  ASSERT_EQ(same.size(), frames.size());
+  for (std::size_t r = 0; r < frames.size(); ++r) {
+    ASSERT_EQ(frames[r].valid, same[r].valid);
+    ASSERT_EQ(frames[r].left, same[r].left);
+    ASSERT_EQ(frames[r].up, same[r].up);
+    if (frames[r].valid) {
+      ASSERT_EQ(frames[r].getNormalVector3fMap(), same[r].getNormalVector3fMap());
+    }
+  }
+}
+
+TEST(RibbonEstimation, UserSearchMethodGivesTheSameFrames)
+{
+  const auto cloud = test_clouds::sphere(3000, 1.f, 7);
+  const Frames ours = estimateXYZ(cloud);
+  const Frames theirs = estimateXYZ(cloud, [](auto& e) {
+    e.setSearchMethod(pcl::make_shared<pcl::search::KdTree<pcl::PointXYZ>>());
+  });
+  ASSERT_EQ(ours.size(), theirs.size());
+  for (std::size_t r = 0; r < ours.size(); ++r) {
+    EXPECT_EQ(ours[r].left, theirs[r].left);
+    EXPECT_EQ(ours[r].up, theirs[r].up);
+    EXPECT_NEAR(ours[r].scale, theirs[r].scale, 1e-6f);
+  }
+}
+
+TEST(RibbonEstimation, EmptyCloudGivesEmptyOutput)
+{
+  const auto cloud = pcl::make_shared<pcl::PointCloud<pcl::PointXYZ>>();
+  Frames out;
+  out.resize(3);
+  RibbonEstimation<pcl::PointXYZ> est;
+  est.setInputCloud(cloud);
+  est.compute(out);
+  EXPECT_TRUE(out.empty());
+}
+
+TEST(RibbonEstimation, FewerPointsThanKUseAllTheOthers)
+{
+  // Six points of a plane, k = 12: each point gets the five others.
+  auto cloud = pcl::make_shared<pcl::PointCloud<pcl::PointXYZ>>();
+  for (const auto& p : {Eigen::Vector3f(0, 0, 0),
+                        Eigen::Vector3f(1, 0, 0),
+                        Eigen::Vector3f(0, 1, 0),
+                        Eigen::Vector3f(1, 1, 0),
+                        Eigen::Vector3f(2, 0.5f, 0),
+                        Eigen::Vector3f(0.5f, 2, 0)})
+    cloud->push_back(pcl::PointXYZ(p.x(), p.y(), p.z()));
+  RibbonEstimation<pcl::PointXYZ> est;
+  est.setInputCloud(cloud);
+  Frames out;
+  est.compute(out);
+  ASSERT_EQ(out.size(), 6u);
+  expectWellFormed(out);
+  EXPECT_EQ(est.getNeighbours().count(0), 5u);
+  for (const auto& f : out) {
+    ASSERT_TRUE(f.valid);
+    EXPECT_NEAR(std::abs(f.normal_z), 1.f, 1e-5f);
+  }
+}
+
+TEST(RibbonEstimation, IdenticalPointsAreInvalid)
+{
+  auto cloud = pcl::make_shared<pcl::PointCloud<pcl::PointXYZ>>();
+  cloud->resize(40, pcl::PointXYZ(1.f, 2.f, 3.f));
+  const Frames out = estimateXYZ(cloud);
+  ASSERT_EQ(out.size(), 40u);
+  EXPECT_FALSE(out.is_dense);
+  expectWellFormed(out);
+  for (const auto& f : out)
+    EXPECT_FALSE(f.valid);
+}
+
+TEST(RibbonEstimation, CollinearPointsAreInvalid)
+{
+  auto cloud = pcl::make_shared<pcl::PointCloud<pcl::PointXYZ>>();
+  for (int i = 0; i < 50; ++i)
+    cloud->push_back(pcl::PointXYZ(0.1f * i, 0.2f * i, -0.05f * i));
+  const Frames out = estimateXYZ(cloud);
+  ASSERT_EQ(out.size(), 50u);
+  expectWellFormed(out);
+  for (const auto& f : out)
+    EXPECT_FALSE(f.valid);
+}
+
+TEST(RibbonEstimation, OnePointAndTwoPointsAreInvalid)
+{
+  for (const int n : {1, 2}) {
+    auto cloud = pcl::make_shared<pcl::PointCloud<pcl::PointXYZ>>();
+    for (int i = 0; i < n; ++i)
+      cloud->push_back(pcl::PointXYZ(i, 0, 0));
+    const Frames out = estimateXYZ(cloud);
+    ASSERT_EQ(out.size(), static_cast<std::size_t>(n));
+    expectWellFormed(out);
+    for (const auto& f : out)
+      EXPECT_FALSE(f.valid);
+  }
+}
+
+TEST(RibbonEstimation, BothOrNeitherOfKAndRadiusIsRefused)
+{
+  const auto cloud = test_clouds::sphere(100, 1.f);
+  RibbonEstimation<pcl::PointXYZ> est;
+  est.setInputCloud(cloud);
+  est.setKSearch(0);
+  Frames out;
+  est.compute(out);
+  EXPECT_TRUE(out.empty());
+  est.setRadiusSearch(0.5);
+  est.compute(out);
+  EXPECT_EQ(out.size(), 100u);
+}
+
+TEST(RibbonEstimation, RadiusSearchGivesFrames)
+{
+  const auto cloud = test_clouds::sphere(5000, 1.f);
+  const Frames frames = estimateXYZ(cloud, [](auto& e) { e.setRadiusSearch(0.08); });
+  expectWellFormed(frames);
+  double sum = 0.0;
+  for (std::size_t r = 0; r < cloud->size(); ++r)
+    sum += lineAngle(frames[r].getNormalVector3fMap(), (*cloud)[r].getVector3fMap());
+  EXPECT_LT(sum / cloud->size(), 2.0);
+}
+
+TEST(RibbonEstimation, SameSeedSameOutputWithOneAndTwoThreads)
+{
+  const auto bunny = test_clouds::bunnyMesh();
+  RibbonEstimation<pcl::PointXYZ> est;
+  est.setInputCloud(bunny.cloud);
+  est.setSeed(42);
+  Frames one, two;
+  est.setNumberOfThreads(1);
+  est.compute(one);
+  EXPECT_EQ(est.getNumberOfThreadsUsed(), 1);
+  est.setNumberOfThreads(2);
+  est.compute(two);
+  EXPECT_EQ(est.getNumberOfThreadsUsed(), 2);
+  EXPECT_TRUE(sameFrames(one, two));
+
+  est.setSeed(43);
+  Frames other;
+  est.compute(other);
+  EXPECT_FALSE(sameFrames(one, other));
+}
+
+TEST(RibbonEstimation, FarFromTheOriginLikeAtTheOrigin)
+{
+  auto car = pcl::make_shared<pcl::PointCloud<pcl::PointXYZ>>();
+  ASSERT_EQ(pcl::io::loadPCDFile(test_clouds::dataPath("car6.pcd"), *car), 0);
+  auto moved = pcl::make_shared<pcl::PointCloud<pcl::PointXYZ>>(*car);
+  const Eigen::Vector3f shift = (*car)[0].getVector3fMap();
+  for (auto& p : *moved)
+    p.getVector3fMap() -= shift;
+  const Frames far = estimateXYZ(car), near = estimateXYZ(moved);
+  ASSERT_EQ(far.size(), near.size());
+  int close = 0, valid = 0;
+  for (std::size_t r = 0; r < far.size(); ++r) {
+    ASSERT_EQ(far[r].valid, near[r].valid);
+    if (!far[r].valid)
+      continue;
+    ++valid;
+    EXPECT_NEAR(far[r].scale, near[r].scale, 1e-4f * near[r].scale + 1e-6f);
+    close += lineAngle(far[r].getNormalVector3fMap(), near[r].getNormalVector3fMap()) < 0.1;
+  }
+  // Moving the cloud rounds its float coordinates (about 4e-6 m out here): the normals agree to
+  // a tenth of a degree for all but a few nearly degenerate neighbourhoods.
+  EXPECT_GE(close, 0.995 * valid);
+}
+
+TEST(RibbonEstimation, GivenNormalsBecomeOrientedAlpha3)
+{
+  auto chef = pcl::make_shared<pcl::PointCloud<pcl::PointNormal>>();
+  ASSERT_EQ(pcl::io::loadPCDFile(test_clouds::dataPath("chef.pcd"), *chef), 0);
+  const Frames frames = estimate<pcl::PointNormal>(chef);
+  expectWellFormed(frames);
+  int oriented = 0;
+  for (std::size_t r = 0; r < chef->size(); ++r) {
+    if (!frames[r].valid)
+      continue;
+    ASSERT_TRUE(frames[r].oriented);
+    ++oriented;
+    const Eigen::Vector3f given = (*chef)[r].getNormalVector3fMap().normalized();
+    EXPECT_LT((frames[r].getNormalVector3fMap() - given).norm(), 1e-5f);
+  }
+  EXPECT_GT(oriented, 5000);
+
+  // The same normals through setInputNormals on a PointXYZ cloud.
+  auto xyz = pcl::make_shared<pcl::PointCloud<pcl::PointXYZ>>();
+  auto normals = pcl::make_shared<pcl::PointCloud<pcl::Normal>>();
+  pcl::copyPointCloud(*chef, *xyz);
+  pcl::copyPointCloud(*chef, *normals);
+  const Frames viaNormals = estimateXYZ(xyz, [&](auto& e) { e.setInputNormals(normals); });
+  for (std::size_t r = 0; r < chef->size(); ++r)
+    if (frames[r].valid) {
+      ASSERT_EQ(frames[r].getNormalVector3fMap(), viaNormals[r].getNormalVector3fMap());
+    }
+
+  const Frames ignored = estimate<pcl::PointNormal>(chef, [](auto& e) {
+    e.setUseInputNormals(false);
+  });
+  for (const auto& f : ignored)
+    EXPECT_FALSE(f.oriented);
+}
