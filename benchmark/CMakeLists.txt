@@ -1,1 +1,6 @@
-
+# Built by the normal build, never run as a test: run it by hand or with scripts/run-benchmarks.sh.
+add_executable(ribbons_benchmark ribbons_benchmark.cpp)
+target_link_libraries(ribbons_benchmark PRIVATE pcl_ribbons::pcl_ribbons pcl_features pcl_io)
+target_compile_options(ribbons_benchmark PRIVATE -Wall -Wextra)
+target_compile_definitions(ribbons_benchmark PRIVATE
+  PCL_RIBBONS_BENCHMARK_MESH="${PROJECT_SOURCE_DIR}/test/data/bun_zipper.ply")

@@ -351,13 +351,17 @@ TEST(RibbonEstimation, FewerPointsThanKUseAllTheOthers)
                         Eigen::Vector3f(2, 0.5f, 0),
                         Eigen::Vector3f(0.5f, 2, 0)})
     cloud->push_back(pcl::PointXYZ(p.x(), p.y(), p.z()));
-  RibbonEstimation<pcl::PointXYZ> est;
-  est.setInputCloud(cloud);
-  Frames out;
-  est.compute(out);
+  pcl_ribbons::PointRows rows;
+  for (const auto& p : *cloud) {
+    rows.xyz.push_back(p.getVector3fMap());
+    rows.finite.push_back(1);
+  }
+  const auto table = pcl_ribbons::searchNeighbours(rows, {12, 0.0}, 1);
+  for (std::size_t r = 0; r < rows.size(); ++r)
+    EXPECT_EQ(table.count(r), 5u);
+  const Frames out = estimateXYZ(cloud);
   ASSERT_EQ(out.size(), 6u);
   expectWellFormed(out);
-  EXPECT_EQ(est.getNeighbours().count(0), 5u);
   for (const auto& f : out) {
     ASSERT_TRUE(f.valid);
     EXPECT_NEAR(std::abs(f.normal_z), 1.f, 1e-5f);

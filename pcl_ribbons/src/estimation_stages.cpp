@@ -42,9 +42,38 @@ spreadBits(std::uint64_t x)
   return x;
 }
 
-/** Finite rows sorted along a Morton (Z-order) curve over their bounding box. */
+/** Drops the query itself from a result row (by identity, so duplicates of it stay). */
+template <typename IndexIt, typename DistIt>
+std::size_t
+copyWithoutSelf(index_t self_data_index,
+                IndexIt idx,
+                DistIt dst,
+                std::size_t found,
+                std::size_t keep,
+                const std::vector<index_t>& data_to_row,
+                index_t* out_idx,
+                float* out_dst)
+{
+  std::size_t written = 0;
+  bool skipped = false;
+  for (std::size_t j = 0; j < found && written < keep; ++j) {
+    const auto data_index = idx[j];
+    const float d = dst[j];
+    if (!skipped && data_index == self_data_index) {
+      skipped = true;
+      continue;
+    }
+    out_idx[written] = data_to_row[data_index];
+    out_dst[written] = d;
+    ++written;
+  }
+  return written;
+}
+
+}  // namespace
+
 std::vector<index_t>
-mortonOrder(const PointRows& points, Eigen::Vector3f& centre)
+spatialOrder(const PointRows& points)
 {
   Eigen::Vector3f lo = Eigen::Vector3f::Constant(std::numeric_limits<float>::max());
   Eigen::Vector3f hi = -lo;
@@ -57,11 +86,8 @@ mortonOrder(const PointRows& points, Eigen::Vector3f& centre)
     lo = lo.cwiseMin(points.xyz[r]);
     hi = hi.cwiseMax(points.xyz[r]);
   }
-  if (rows.empty()) {
-    centre.setZero();
+  if (rows.empty())
     return rows;
-  }
-  centre = 0.5f * (lo + hi);
   const float extent = std::max((hi - lo).maxCoeff(), std::numeric_limits<float>::min());
   const double cells = static_cast<double>((1u << 21) - 1);
   std::vector<std::pair<std::uint64_t, index_t>> keyed(rows.size());
@@ -78,34 +104,6 @@ mortonOrder(const PointRows& points, Eigen::Vector3f& centre)
   return rows;
 }
 
-/** Drops the query itself from a result row (by identity, so duplicates of it stay). */
-template <typename IndexIt, typename DistIt>
-std::size_t
-copyWithoutSelf(index_t self_data_index,
-                IndexIt idx,
-                DistIt dst,
-                std::size_t found,
-                std::size_t keep,
-                const std::vector<index_t>& data_to_row,
-                index_t* out_idx,
-                float* out_dst)
-{
-  std::size_t written = 0;
-  bool skipped = false;
-  for (std::size_t j = 0; j < found && written < keep; ++j) {
-    if (!skipped && idx[j] == self_data_index) {
-      skipped = true;
-      continue;
-    }
-    out_idx[written] = data_to_row[idx[j]];
-    out_dst[written] = dst[j];
-    ++written;
-  }
-  return written;
-}
-
-}  // namespace
-
 NeighbourTable
 searchNeighbours(const PointRows& points, const NeighbourQuery& query, int threads)
 {
@@ -114,13 +112,21 @@ searchNeighbours(const PointRows& points, const NeighbourQuery& query, int threa
   NeighbourTable table;
   table.offsets.assign(n + 1, 0);
 
-  Eigen::Vector3f centre;
-  const std::vector<index_t> data_to_row = mortonOrder(points, centre);
+  // The tree and the queries share one centred copy of the finite rows, in row order.
+  std::vector<index_t> data_to_row;
+  data_to_row.reserve(n);
+  Eigen::Vector3f lo = Eigen::Vector3f::Constant(std::numeric_limits<float>::max());
+  Eigen::Vector3f hi = -lo;
+  for (std::size_t r = 0; r < n; ++r)
+    if (points.finite[r]) {
+      data_to_row.push_back(static_cast<index_t>(r));
+      lo = lo.cwiseMin(points.xyz[r]);
+      hi = hi.cwiseMax(points.xyz[r]);
+    }
   const std::size_t m = data_to_row.size();
   if (m < 2)
     return table;
-
-  // Centred copy in Morton order: the tree and the queries share it.
+  const Eigen::Vector3f centre = 0.5f * (lo + hi);
   std::vector<float> data(3 * m);
   for (std::size_t i = 0; i < m; ++i) {
     const Eigen::Vector3f q = points.xyz[data_to_row[i]] - centre;
@@ -141,29 +147,29 @@ searchNeighbours(const PointRows& points, const NeighbourQuery& query, int threa
   if (query.k > 0) {
     const std::size_t keep = std::min<std::size_t>(static_cast<std::size_t>(query.k), m - 1);
     const std::size_t ask = keep + 1;
-    std::vector<int> idx(m * ask);
-    std::vector<float> dst(m * ask);
-    flann::Matrix<int> idx_m(idx.data(), m, ask);
-    flann::Matrix<float> dst_m(dst.data(), m, ask);
+    // FLANN writes k + 1 results a row straight into the table; one forward pass then drops each
+    // query itself in place (a row's output never overtakes its input) and maps to rows.
+    static_assert(sizeof(index_t) == sizeof(int), "FLANN writes int indices");
+    table.indices.resize(m * ask);
+    table.sqr_distances.resize(m * ask);
+    flann::Matrix<int> idx_m(reinterpret_cast<int*>(table.indices.data()), m, ask);
+    flann::Matrix<float> dst_m(table.sqr_distances.data(), m, ask);
     index.knnSearch(matrix, idx_m, dst_m, ask, params);
-
     for (std::size_t i = 0; i < m; ++i)
-      table.offsets[data_to_row[i] + 1] = keep;
-    std::partial_sum(table.offsets.begin(), table.offsets.end(), table.offsets.begin());
-    table.indices.resize(table.offsets.back());
-    table.sqr_distances.resize(table.offsets.back());
-#pragma omp parallel for num_threads(threads) schedule(static)
-    for (std::ptrdiff_t i = 0; i < static_cast<std::ptrdiff_t>(m); ++i) {
-      const std::size_t out = table.offsets[data_to_row[i]];
       copyWithoutSelf(static_cast<index_t>(i),
-                      idx.data() + i * ask,
-                      dst.data() + i * ask,
+                      table.indices.data() + i * ask,
+                      table.sqr_distances.data() + i * ask,
                       ask,
                       keep,
                       data_to_row,
-                      table.indices.data() + out,
-                      table.sqr_distances.data() + out);
-    }
+                      table.indices.data() + i * keep,
+                      table.sqr_distances.data() + i * keep);
+    table.indices.resize(m * keep);
+    table.sqr_distances.resize(m * keep);
+    // Finite rows keep their order in the data, so only the offsets need the non-finite rows.
+    for (std::size_t i = 0; i < m; ++i)
+      table.offsets[data_to_row[i] + 1] = keep;
+    std::partial_sum(table.offsets.begin(), table.offsets.end(), table.offsets.begin());
     return table;
   }
 
@@ -435,32 +441,23 @@ namespace {
 void
 reorient(std::size_t k, std::size_t h, LocalFrames& frames)
 {
+  // Below this length the projection of alpha1_h is too short to carry a direction (alpha1_h
+  // stands within 15 degrees of k's normal).
+  constexpr float degenerate = 0.25f;
   const Eigen::Vector3f n = frames.alpha3[k];
-  constexpr float degenerate = 1e-3f;
-  Eigen::Vector3f new1 = tangentPart(frames.alpha1[h], n);
-  Eigen::Vector3f new2 = tangentPart(frames.alpha2[h], n);
-  const float len1 = new1.norm();
-  if (len1 > degenerate) {
-    new1 /= len1;
-    new2 -= new2.dot(new1) * new1;
-  }
-  const float len2 = new2.norm();
-  if (len1 <= degenerate || len2 <= degenerate) {
-    // h's frame stands almost on k's tangent plane: keep k's own axes, sign-matched to h's.
-    new1 = frames.alpha1[k];
-    if (new1.dot(frames.alpha1[h]) < 0.f)
-      new1 = -new1;
-    new2 = frames.alpha2[k];
-    if (new2.dot(frames.alpha2[h]) < 0.f)
-      new2 = -new2;
-  }
-  else {
-    new2 /= len2;
-  }
-  frames.alpha1[k] = new1;
-  frames.alpha2[k] = new2;
-  if (!frames.oriented[k] && new1.cross(new2).dot(n) < 0.f)
-    frames.alpha3[k] = -n;
+  const Eigen::Vector3f new1 = tangentPart(frames.alpha1[h], n);
+  Eigen::Vector3f a1 = new1.norm() >= degenerate ? new1.normalized() : frames.alpha1[k];
+  if (a1.dot(frames.alpha1[h]) < 0.f)
+    a1 = -a1;
+  // Gram-Schmidt of the projected alpha2_h against a1 within the plane is +-(n x a1).
+  Eigen::Vector3f a2 = n.cross(a1).normalized();
+  const bool flip = a2.dot(frames.alpha2[h]) < 0.f;
+  if (flip)
+    a2 = -a2;
+  frames.alpha1[k] = a1;
+  frames.alpha2[k] = a2;
+  if (flip && !frames.oriented[k])
+    frames.alpha3[k] = -n;  // keep the frame right-handed
 }
 
 }  // namespace

@@ -48,12 +48,20 @@ struct NeighbourQuery
 };
 
 /**
+ * \brief The finite rows sorted along a Morton (Z-order) curve of their bounding box.
+ *
+ * Points in this order are near each other in memory when they are near in space: every stage
+ * runs several times faster on rows in this order (RibbonEstimation reorders its input so).
+ */
+std::vector<index_t>
+spatialOrder(const PointRows& points);
+
+/**
  * \brief Stage 1: one batched k-NN (or radius) pass over all finite rows.
  *
- * The points are copied, centred and put in Morton order, so that FLANN's single kd-tree is built
- * and queried in a cache-friendly order; results are mapped back to rows. Deterministic: the
- * result does not depend on `threads`. With fewer than k + 1 finite points every point gets all
- * the others.
+ * A centred copy of the finite points feeds one FLANN kd-tree, queried in a single batch in row
+ * order (so give rows in spatialOrder() for speed). Deterministic: the result does not depend on
+ * `threads`. With fewer than k + 1 finite points every point gets all the others.
  */
 NeighbourTable
 searchNeighbours(const PointRows& points, const NeighbourQuery& query, int threads);

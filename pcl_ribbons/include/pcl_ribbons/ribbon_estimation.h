@@ -125,9 +125,6 @@ public:
   /** \brief Stage timings of the last compute(). */
   const EstimationTimings& getTimings() const { return timings_; }
 
-  /** \brief The neighbour table of the last compute() (rows as in the output). */
-  const NeighbourTable& getNeighbours() const { return neighbours_; }
-
 protected:
   using pcl::Feature<PointInT, PointOutT>::feature_name_;
   using pcl::Feature<PointInT, PointOutT>::getClassName;
@@ -145,10 +142,14 @@ protected:
   void computeFeature(PointCloudOut& output) override;
 
 private:
-  PointRows gatherRows() const;
-  std::vector<Eigen::Vector3f> gatherNormals(bool& have) const;
-  NeighbourTable searchWithUserTree(const PointRows& rows) const;
-  void writeOutput(const LocalFrames& frames, const Links& links, PointCloudOut& output) const;
+  /** The finite points in spatial order; order[i] is the output row of internal row i. */
+  PointRows gatherRows(std::vector<index_t>& order) const;
+  std::vector<Eigen::Vector3f> gatherNormals(const std::vector<index_t>& order, bool& have) const;
+  NeighbourTable searchWithUserTree(const std::vector<index_t>& order) const;
+  void writeOutput(const LocalFrames& frames,
+                   const Links& links,
+                   const std::vector<index_t>& order,
+                   PointCloudOut& output) const;
 
   unsigned int threads_ = 0;
   int threads_used_ = 0;
@@ -157,7 +158,6 @@ private:
   typename Normals::ConstPtr normals_;
   bool user_tree_ = false;
   EstimationTimings timings_;
-  NeighbourTable neighbours_;
 };
 
 }  // namespace pcl_ribbons

@@ -3,6 +3,7 @@
 #include <pcl_ribbons/ribbon_estimation.h>
 
 #include <chrono>
+#include <limits>
 #include <type_traits>
 
 #include <pcl/common/point_tests.h>
@@ -85,38 +86,44 @@ RibbonEstimation<PointInT, PointOutT>::initCompute()
 
 template <typename PointInT, typename PointOutT>
 PointRows
-RibbonEstimation<PointInT, PointOutT>::gatherRows() const
+RibbonEstimation<PointInT, PointOutT>::gatherRows(std::vector<index_t>& order) const
 {
-  PointRows rows;
+  PointRows all;
   const std::size_t n = indices_->size();
-  rows.xyz.resize(n);
-  rows.finite.resize(n);
+  all.xyz.resize(n);
+  all.finite.resize(n);
   for (std::size_t r = 0; r < n; ++r) {
     const PointInT& pt = (*input_)[(*indices_)[r]];
-    rows.finite[r] = pcl::isXYZFinite(pt) ? 1 : 0;
-    rows.xyz[r] = pt.getVector3fMap();
+    all.finite[r] = pcl::isXYZFinite(pt) ? 1 : 0;
+    all.xyz[r] = pt.getVector3fMap();
   }
+  order = spatialOrder(all);
+  PointRows rows;
+  rows.xyz.resize(order.size());
+  rows.finite.assign(order.size(), 1);
+  for (std::size_t i = 0; i < order.size(); ++i)
+    rows.xyz[i] = all.xyz[order[i]];
   return rows;
 }
 
 template <typename PointInT, typename PointOutT>
 std::vector<Eigen::Vector3f>
-RibbonEstimation<PointInT, PointOutT>::gatherNormals(bool& have) const
+RibbonEstimation<PointInT, PointOutT>::gatherNormals(const std::vector<index_t>& order,
+                                                     bool& have) const
 {
   std::vector<Eigen::Vector3f> normals;
-  const std::size_t n = indices_->size();
   have = false;
   if (normals_) {
-    normals.resize(n);
-    for (std::size_t r = 0; r < n; ++r)
-      normals[r] = (*normals_)[(*indices_)[r]].getNormalVector3fMap();
+    normals.resize(order.size());
+    for (std::size_t i = 0; i < order.size(); ++i)
+      normals[i] = (*normals_)[(*indices_)[order[i]]].getNormalVector3fMap();
     have = true;
   }
   else if constexpr (pcl::traits::has_normal_v<PointInT>) {
     if (use_point_normals_) {
-      normals.resize(n);
-      for (std::size_t r = 0; r < n; ++r)
-        normals[r] = (*input_)[(*indices_)[r]].getNormalVector3fMap();
+      normals.resize(order.size());
+      for (std::size_t i = 0; i < order.size(); ++i)
+        normals[i] = (*input_)[(*indices_)[order[i]]].getNormalVector3fMap();
       have = true;
     }
   }
@@ -125,45 +132,43 @@ RibbonEstimation<PointInT, PointOutT>::gatherNormals(bool& have) const
 
 template <typename PointInT, typename PointOutT>
 NeighbourTable
-RibbonEstimation<PointInT, PointOutT>::searchWithUserTree(const PointRows& rows) const
+RibbonEstimation<PointInT, PointOutT>::searchWithUserTree(const std::vector<index_t>& order) const
 {
   // The tree was given the indices, so it answers with cloud indices of indexed points only.
   std::vector<index_t> cloud_to_row(input_->size(), -1);
-  for (std::size_t r = 0; r < indices_->size(); ++r)
-    cloud_to_row[(*indices_)[r]] = static_cast<index_t>(r);
+  for (std::size_t i = 0; i < order.size(); ++i)
+    cloud_to_row[(*indices_)[order[i]]] = static_cast<index_t>(i);
 
-  const std::size_t n = rows.size();
+  const std::size_t n = order.size();
   std::vector<pcl::Indices> found(n);
   std::vector<std::vector<float>> dist(n);
 #pragma omp parallel for num_threads(threads_used_) schedule(dynamic, 256)
-  for (std::ptrdiff_t r = 0; r < static_cast<std::ptrdiff_t>(n); ++r) {
-    if (!rows.finite[r])
-      continue;
-    const PointInT& query = (*input_)[(*indices_)[r]];
+  for (std::ptrdiff_t i = 0; i < static_cast<std::ptrdiff_t>(n); ++i) {
+    const PointInT& query = (*input_)[(*indices_)[order[i]]];
     if (k_ > 0)
-      tree_->nearestKSearch(query, k_ + 1, found[r], dist[r]);
+      tree_->nearestKSearch(query, k_ + 1, found[i], dist[i]);
     else
-      tree_->radiusSearch(query, search_radius_, found[r], dist[r]);
+      tree_->radiusSearch(query, search_radius_, found[i], dist[i]);
   }
 
   NeighbourTable table;
   table.offsets.assign(n + 1, 0);
-  for (std::size_t r = 0; r < n; ++r) {
+  for (std::size_t i = 0; i < n; ++i) {
     bool skipped = false;
-    for (std::size_t j = 0; j < found[r].size(); ++j) {
-      const index_t q = cloud_to_row[found[r][j]];
+    for (std::size_t j = 0; j < found[i].size(); ++j) {
+      const index_t q = cloud_to_row[found[i][j]];
       if (q < 0)
         continue;
-      if (!skipped && q == static_cast<index_t>(r)) {
+      if (!skipped && q == static_cast<index_t>(i)) {
         skipped = true;
         continue;
       }
-      if (k_ > 0 && table.indices.size() - table.offsets[r] >= static_cast<std::size_t>(k_))
+      if (k_ > 0 && table.indices.size() - table.offsets[i] >= static_cast<std::size_t>(k_))
         break;
       table.indices.push_back(q);
-      table.sqr_distances.push_back(dist[r][j]);
+      table.sqr_distances.push_back(dist[i][j]);
     }
-    table.offsets[r + 1] = table.indices.size();
+    table.offsets[i + 1] = table.indices.size();
   }
   return table;
 }
@@ -180,54 +185,73 @@ RibbonEstimation<PointInT, PointOutT>::computeFeature(PointCloudOut& output)
             static_cast<std::size_t>(indices_->size()),
             threads_used_);
 
-  const PointRows rows = gatherRows();
-  neighbours_ = user_tree_ ? searchWithUserTree(rows)
-                           : searchNeighbours(rows, NeighbourQuery{k_, search_radius_}, threads_used_);
+  // Every stage runs on the finite points in spatial order; output rows are restored at the end.
+  std::vector<index_t> order;
+  const PointRows rows = gatherRows(order);
+  const NeighbourTable neighbours =
+      user_tree_ ? searchWithUserTree(order)
+                 : searchNeighbours(rows, NeighbourQuery{k_, search_radius_}, threads_used_);
   timings_.neighbours = clock.lap();
 
   bool have_normals = false;
-  const std::vector<Eigen::Vector3f> normals = gatherNormals(have_normals);
+  const std::vector<Eigen::Vector3f> normals = gatherNormals(order, have_normals);
   LocalFrames frames =
-      estimateLocalFrames(rows, neighbours_, have_normals ? &normals : nullptr, threads_used_);
+      estimateLocalFrames(rows, neighbours, have_normals ? &normals : nullptr, threads_used_);
   timings_.frames = clock.lap();
 
-  const Links links = alignFramesAndLink(rows, neighbours_, frames, link_params_);
+  const Links links = alignFramesAndLink(rows, neighbours, frames, link_params_);
   timings_.alignment = clock.lap();
 
-  writeOutput(frames, links, output);
-  timings_.total =
-      timings_.neighbours + timings_.frames + timings_.alignment + clock.lap();
+  writeOutput(frames, links, order, output);
+  timings_.total = timings_.neighbours + timings_.frames + timings_.alignment + clock.lap();
 }
 
 template <typename PointInT, typename PointOutT>
 void
 RibbonEstimation<PointInT, PointOutT>::writeOutput(const LocalFrames& frames,
                                                    const Links& links,
+                                                   const std::vector<index_t>& order,
                                                    PointCloudOut& output) const
 {
-  std::size_t invalid = 0;
-  for (std::size_t r = 0; r < frames.size(); ++r) {
+  const float nan = std::numeric_limits<float>::quiet_NaN();
+  const auto n = static_cast<std::ptrdiff_t>(output.size());
+#pragma omp parallel for num_threads(threads_used_) schedule(static)
+  for (std::ptrdiff_t r = 0; r < n; ++r) {
     PointOutT& o = output[r];
-    o.getNormalVector3fMap() = frames.alpha3[r];
+    o.getNormalVector3fMap().setConstant(nan);
     o.data_n[3] = 0.f;
-    o.getUVector3fMap() = frames.alpha1[r];
-    o.getVVector3fMap() = frames.alpha2[r];
-    o.scale = frames.scale[r];
-    o.curvature = frames.curvature[r];
-    o.left = links.left[r];
-    o.right = links.right[r];
-    o.up = links.up[r];
-    o.down = links.down[r];
-    o.valid = frames.valid[r];
-    o.oriented = frames.oriented[r];
-    invalid += frames.valid[r] ? 0 : 1;
+    o.getUVector3fMap().setConstant(nan);
+    o.getVVector3fMap().setConstant(nan);
+    o.scale = o.curvature = nan;
+    o.left = o.right = o.up = o.down = static_cast<index_t>(r);
+    o.valid = o.oriented = 0;
   }
-  output.is_dense = invalid == 0;
-  if (invalid > 0)
+  std::size_t valid = 0;
+  const auto m = static_cast<std::ptrdiff_t>(order.size());
+#pragma omp parallel for num_threads(threads_used_) schedule(static) reduction(+ : valid)
+  for (std::ptrdiff_t i = 0; i < m; ++i) {
+    if (!frames.valid[i])
+      continue;
+    PointOutT& o = output[order[i]];
+    o.getNormalVector3fMap() = frames.alpha3[i];
+    o.getUVector3fMap() = frames.alpha1[i];
+    o.getVVector3fMap() = frames.alpha2[i];
+    o.scale = frames.scale[i];
+    o.curvature = frames.curvature[i];
+    o.left = order[links.left[i]];
+    o.right = order[links.right[i]];
+    o.up = order[links.up[i]];
+    o.down = order[links.down[i]];
+    o.valid = 1;
+    o.oriented = frames.oriented[i];
+    ++valid;
+  }
+  output.is_dense = valid == output.size();
+  if (!output.is_dense)
     PCL_WARN("[pcl_ribbons::%s::compute] %zu of %zu points have no frame (valid = 0).\n",
              getClassName().c_str(),
-             invalid,
-             frames.size());
+             output.size() - valid,
+             static_cast<std::size_t>(output.size()));
 }
 
 }  // namespace pcl_ribbons

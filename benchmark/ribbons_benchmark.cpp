@@ -1,0 +1,156 @@
+// ribbons_benchmark: times each stage of pcl_ribbons against PCL's own NormalEstimationOMP on the
+// same cloud, same k and same thread count, in one process.
+//
+//   ribbons_benchmark --points 1000000 --threads 2 [--k 12] [--mesh FILE.ply] [--seed S]
+//
+// The cloud is sampled uniformly from the faces of a triangle mesh (bun_zipper.ply by default),
+// area-weighted, in random order, as real unorganized clouds come. The last line is
+// `ratio_vs_pcl_normals X`: RibbonEstimation's time over NormalEstimationOMP's.
+#include <chrono>
+#include <cstdio>
+#include <cstdlib>
+#include <random>
+#include <string>
+
+#include <pcl/PolygonMesh.h>
+#include <pcl/conversions.h>
+#include <pcl/features/normal_3d_omp.h>
+#include <pcl/io/ply_io.h>
+
+#include <pcl_ribbons/ribbon_estimation.h>
+
+namespace {
+
+struct Options
+{
+  int points = 1000000;
+  int threads = 2;
+  int k = 12;
+  unsigned seed = 1;
+  std::string mesh = PCL_RIBBONS_BENCHMARK_MESH;
+};
+
+[[noreturn]] void
+usage(const char* why)
+{
+  std::fprintf(stderr,
+               "ribbons_benchmark: %s\n"
+               "usage: ribbons_benchmark [--points N] [--threads T] [--k K] [--seed S] "
+               "[--mesh FILE.ply]\n",
+               why);
+  std::exit(2);
+}
+
+Options
+parse(int argc, char** argv)
+{
+  Options o;
+  for (int i = 1; i < argc; ++i) {
+    const std::string a = argv[i];
+    if (i + 1 >= argc)
+      usage(("option " + a + " needs a value").c_str());
+    const char* v = argv[++i];
+    if (a == "--points")
+      o.points = std::atoi(v);
+    else if (a == "--threads")
+      o.threads = std::atoi(v);
+    else if (a == "--k")
+      o.k = std::atoi(v);
+    else if (a == "--seed")
+      o.seed = static_cast<unsigned>(std::atol(v));
+    else if (a == "--mesh")
+      o.mesh = v;
+    else
+      usage(("unknown option " + a).c_str());
+  }
+  if (o.points < 10 || o.threads < 1 || o.k < 3)
+    usage("need --points >= 10, --threads >= 1 and --k >= 3");
+  return o;
+}
+
+/** Uniform, area-weighted samples of a triangle mesh's faces, in random order. */
+pcl::PointCloud<pcl::PointXYZ>::Ptr
+sampleMesh(const std::string& path, int n, unsigned seed)
+{
+  pcl::PolygonMesh mesh;
+  if (pcl::io::loadPLYFile(path, mesh) < 0 || mesh.polygons.empty()) {
+    std::fprintf(stderr, "ribbons_benchmark: cannot read a triangle mesh from %s\n", path.c_str());
+    std::exit(1);
+  }
+  pcl::PointCloud<pcl::PointXYZ> v;
+  pcl::fromPCLPointCloud2(mesh.cloud, v);
+  std::vector<double> cumulative;
+  std::vector<std::array<Eigen::Vector3f, 3>> tris;
+  double total = 0.0;
+  for (const auto& poly : mesh.polygons) {
+    if (poly.vertices.size() != 3)
+      continue;
+    const std::array<Eigen::Vector3f, 3> t{v[poly.vertices[0]].getVector3fMap(),
+                                           v[poly.vertices[1]].getVector3fMap(),
+                                           v[poly.vertices[2]].getVector3fMap()};
+    total += 0.5 * (t[1] - t[0]).cross(t[2] - t[0]).norm();
+    cumulative.push_back(total);
+    tris.push_back(t);
+  }
+  std::mt19937_64 rng(seed);
+  std::uniform_real_distribution<double> area(0.0, total);
+  std::uniform_real_distribution<float> unit(0.f, 1.f);
+  auto cloud = pcl::make_shared<pcl::PointCloud<pcl::PointXYZ>>();
+  cloud->resize(n);
+  for (auto& p : *cloud) {
+    const auto f = std::lower_bound(cumulative.begin(), cumulative.end(), area(rng));
+    const auto& t = tris[std::min<std::size_t>(f - cumulative.begin(), tris.size() - 1)];
+    float a = unit(rng), b = unit(rng);
+    if (a + b > 1.f) {
+      a = 1.f - a;
+      b = 1.f - b;
+    }
+    p.getVector3fMap() = t[0] + a * (t[1] - t[0]) + b * (t[2] - t[0]);
+  }
+  return cloud;
+}
+
+double
+secondsSince(std::chrono::steady_clock::time_point t0)
+{
+  return std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+}
+
+}  // namespace
+
+int
+main(int argc, char** argv)
+{
+  const Options opt = parse(argc, argv);
+  const auto cloud = sampleMesh(opt.mesh, opt.points, opt.seed);
+  std::printf("cloud %d points sampled from %s, k %d, threads %d\n",
+              opt.points,
+              opt.mesh.c_str(),
+              opt.k,
+              opt.threads);
+
+  pcl_ribbons::RibbonEstimation<pcl::PointXYZ> est;
+  est.setInputCloud(cloud);
+  est.setKSearch(opt.k);
+  est.setNumberOfThreads(opt.threads);
+  pcl::PointCloud<pcl_ribbons::RibbonFrame> frames;
+  const auto t_ribbons = std::chrono::steady_clock::now();
+  est.compute(frames);
+  const double ribbons_s = secondsSince(t_ribbons);
+  const auto& t = est.getTimings();
+  std::printf("estimation_neighbours_s %.3f\n", t.neighbours);
+  std::printf("estimation_frames_s %.3f\n", t.frames);
+  std::printf("estimation_alignment_links_s %.3f\n", t.alignment);
+  std::printf("estimation_total_s %.3f (threads used %d)\n", ribbons_s, est.getNumberOfThreadsUsed());
+
+  pcl::NormalEstimationOMP<pcl::PointXYZ, pcl::Normal> ne(opt.threads);
+  ne.setInputCloud(cloud);
+  ne.setKSearch(opt.k);
+  pcl::PointCloud<pcl::Normal> normals;
+  const auto t_pcl = std::chrono::steady_clock::now();
+  ne.compute(normals);
+  const double pcl_s = secondsSince(t_pcl);
+  std::printf("pcl_normal_estimation_omp_s %.3f\n", pcl_s);
+  std::printf("ratio_vs_pcl_normals %.3f\n", ribbons_s / pcl_s);
+  return 0;
+}
