@@ -13,3 +13,13 @@ endfunction()
 
 pcl_ribbons_add_test(test_ribbon_frame)
 pcl_ribbons_add_test(test_ribbon_estimation)
+# With PCL_NO_PRECOMPILE, PCL's own kd-tree headers instantiate FLANN code that needs lz4.
+pcl_ribbons_add_test(test_no_precompile FLANN::FLANN lz4)
+
+add_test(NAME package.find_package_consumer
+  COMMAND ${CMAKE_COMMAND}
+    -DBUILD_DIR=${PROJECT_BINARY_DIR}
+    -DSOURCE_DIR=${CMAKE_CURRENT_SOURCE_DIR}/consumer
+    -DWORK_DIR=${CMAKE_CURRENT_BINARY_DIR}/consumer_work
+    -P ${CMAKE_CURRENT_SOURCE_DIR}/consumer/run_consumer.cmake)
+set_tests_properties(package.find_package_consumer PROPERTIES TIMEOUT 600)

@@ -1,0 +1,29 @@
+<?xml version="1.0"?>
+<?xml-model href="http://download.ros.org/schema/package_format3.xsd" schematypens="http://www.w3.org/2001/XMLSchema"?>
+<package format="3">
+  <name>pcl_ribbons</name>
+  <version>0.1.0</version>
+  <description>
+    Ribbons for the Point Cloud Library: turns an unorganized point cloud into long strips of
+    points that follow consistently aligned local frames (Runions, Samavati, Prusinkiewicz,
+    "Ribbons: a representation for point clouds"), and renders them as hatching, cross-hatching
+    and silhouette strokes.
+  </description>
+  <maintainer email="pcl-ribbons@example.org">pcl_ribbons developers</maintainer>
+  <license>BSD-3-Clause</license>
+
+  <buildtool_depend>cmake</buildtool_depend>
+
+  <depend>libpcl-all-dev</depend>
+  <depend>eigen</depend>
+  <depend>flann</depend>
+  <build_depend>libcli11-dev</build_depend>
+  <build_depend>nlohmann-json-dev</build_depend>
+
+  <test_depend>gtest</test_depend>
+  <test_depend>xvfb</test_depend>
+
+  <export>
+    <build_type>cmake</build_type>
+  </export>
+</package>
