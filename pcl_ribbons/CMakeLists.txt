@@ -1,6 +1,8 @@
 add_library(pcl_ribbons
   src/estimation_stages.cpp
   src/ribbon_estimation.cpp
+  src/ribbon_linker.cpp
+  src/ribbon_statistics.cpp
 )
 add_library(pcl_ribbons::pcl_ribbons ALIAS pcl_ribbons)
 

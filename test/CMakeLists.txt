@@ -23,3 +23,5 @@ add_test(NAME package.find_package_consumer
     -DWORK_DIR=${CMAKE_CURRENT_BINARY_DIR}/consumer_work
     -P ${CMAKE_CURRENT_SOURCE_DIR}/consumer/run_consumer.cmake)
 set_tests_properties(package.find_package_consumer PROPERTIES TIMEOUT 600)
+pcl_ribbons_add_test(test_ribbon_linker)
+pcl_ribbons_add_test(test_ribbon_quality)

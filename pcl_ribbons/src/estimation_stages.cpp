@@ -391,6 +391,7 @@ linkPoint(std::size_t p,
   const float reach = params.link_radius_factor * frames.scale[p];
   const float reach2 = reach * reach;
   const bool nearest = params.rule == LinkRule::nearest_in_cone;
+  const float lw = params.lateral_weight;
 
   HalfLineBest left, right, up, down;
   for (std::size_t j = neighbours.offsets[p]; j < neighbours.offsets[p + 1]; ++j) {
@@ -404,9 +405,9 @@ linkPoint(std::size_t p,
     const float a = d.dot(a1);
     const float b = d.dot(a2);
     if (std::abs(a) >= std::abs(b) && a != 0.f)
-      (a < 0.f ? left : right).offer(q, nearest ? d2 : std::abs(a), std::abs(b));
+      (a < 0.f ? left : right).offer(q, nearest ? d2 + lw * b * b : std::abs(a), std::abs(b));
     if (std::abs(b) >= std::abs(a) && b != 0.f)
-      (b < 0.f ? down : up).offer(q, nearest ? d2 : std::abs(b), std::abs(a));
+      (b < 0.f ? down : up).offer(q, nearest ? d2 + lw * a * a : std::abs(b), std::abs(a));
   }
   if (left.row >= 0)
     links.left[p] = left.row;

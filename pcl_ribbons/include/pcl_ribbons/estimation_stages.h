@@ -103,7 +103,11 @@ enum class LinkRule : std::uint8_t
 {
   /** The paper (§3.1.3): the smallest projection onto the line on that side. */
   paper_projection,
-  /** The nearest point, in Euclidean distance, among the paper's candidates on that side. */
+  /**
+   * Among the paper's candidates on that side, the one with the least |d|^2 + w * lateral^2
+   * (lateral: the offset from the line; w: LinkParams::lateral_weight): the nearest point,
+   * with a pull towards the line so that ribbons zigzag less.
+   */
   nearest_in_cone
 };
 
@@ -113,6 +117,8 @@ struct LinkParams
   /** Candidates for the links are the neighbours within this multiple of H_p (the paper: 1). */
   float link_radius_factor = 1.5f;
   LinkRule rule = LinkRule::nearest_in_cone;
+  /** The w of LinkRule::nearest_in_cone. */
+  float lateral_weight = 1.0f;
   /** Alg. 1 frame alignment; off leaves the raw PCA frames (for direction-field users). */
   bool align = true;
   /** Seed of the pseudo-random order in which Alg. 1 picks its start points. */

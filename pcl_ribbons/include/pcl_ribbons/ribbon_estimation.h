@@ -113,6 +113,10 @@ public:
   void setLinkRule(LinkRule rule) { link_params_.rule = rule; }
   LinkRule getLinkRule() const { return link_params_.rule; }
 
+  /** \brief The pull towards the line of LinkRule::nearest_in_cone (default 1). */
+  void setLateralWeight(float w) { link_params_.lateral_weight = w; }
+  float getLateralWeight() const { return link_params_.lateral_weight; }
+
   /** \brief Alg. 1 frame alignment on (default) or off (raw PCA frames). */
   void setFrameAlignment(bool align) { link_params_.align = align; }
   bool getFrameAlignment() const { return link_params_.align; }

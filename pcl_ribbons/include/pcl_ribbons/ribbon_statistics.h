@@ -1,0 +1,37 @@
+/**
+ * \file ribbon_statistics.h
+ * \brief The numbers by which ribbons are judged; shared by the tests, the tool and the benchmark.
+ */
+#pragma once
+
+#include <cstddef>
+
+#include <pcl_ribbons/ribbon_set.h>
+
+namespace pcl_ribbons {
+
+/** \brief Statistics of one ribbon set. */
+struct RibbonStatistics
+{
+  std::size_t ribbons = 0;
+  std::size_t points = 0;              ///< points in the ribbons
+  double mean_length = 0.0;            ///< points per ribbon
+  double weighted_mean_length = 0.0;   ///< sum L^2 / N: the length of a random point's ribbon
+  double singleton_fraction = 0.0;     ///< fraction of the points in ribbons of length 1
+  double step_over_h_median = 0.0;     ///< |p_i+1 - p_i| / H_p_i, median over all steps
+  double step_over_h_p95 = 0.0;        ///< the same, 95th percentile
+  double turning_angle_deg_mean = 0.0; ///< angle between consecutive segments, mean
+};
+
+/** \brief Statistics of one set over the graph it was grown on. */
+RibbonStatistics
+computeRibbonStatistics(const RibbonSet& set, const RibbonGraph& graph);
+
+/**
+ * \brief Mean |cos| of the angle between the u-ribbon and the v-ribbon tangents at the points
+ * that lie inside a ribbon of both sets (0: everywhere crossing at right angles).
+ */
+double
+meanUVAbsCos(const RibbonSet& u, const RibbonSet& v, const RibbonGraph& graph);
+
+}  // namespace pcl_ribbons

@@ -1,0 +1,181 @@
+// The three kinds of cloud on which ribbon quality is measured (issue: RibbonLinker quality):
+// a jittered grid, a tube sampled with 4:1 density variation, and a partial single-view scan.
+// Shared by the quality floor tests and the benchmark's table.
+#pragma once
+
+#include <algorithm>
+#include <cmath>
+#include <limits>
+#include <random>
+#include <string>
+#include <vector>
+
+#include <pcl/PolygonMesh.h>
+#include <pcl/conversions.h>
+#include <pcl/io/ply_io.h>
+#include <pcl/point_cloud.h>
+#include <pcl/point_types.h>
+
+namespace quality_clouds {
+
+using Cloud = pcl::PointCloud<pcl::PointXYZ>;
+
+/** n x n grid of spacing 1 in z = 0, each point moved by up to +-jitter in x and y. */
+inline Cloud::Ptr
+jitteredGrid(int n = 140, float jitter = 0.25f, unsigned seed = 5)
+{
+  auto cloud = pcl::make_shared<Cloud>();
+  std::mt19937 rng(seed);
+  std::uniform_real_distribution<float> u(-jitter, jitter);
+  for (int j = 0; j < n; ++j)
+    for (int i = 0; i < n; ++i)
+      cloud->push_back(pcl::PointXYZ(i + u(rng), j + u(rng), 0.f));
+  std::shuffle(cloud->begin(), cloud->end(), rng);
+  return cloud;
+}
+
+/** Tube of radius 1 and length 12 along z whose density grows 4:1 from one end to the other. */
+inline Cloud::Ptr
+nonUniformTube(int n = 20000, unsigned seed = 6)
+{
+  auto cloud = pcl::make_shared<Cloud>();
+  std::mt19937 rng(seed);
+  std::uniform_real_distribution<float> unit(0.f, 1.f);
+  const float length = 12.f;
+  for (int i = 0; i < n; ++i) {
+    // Density proportional to 1 + 3 t on t in [0, 1]: invert its cumulative t + 1.5 t^2.
+    const float c = unit(rng) * 2.5f;
+    const float t = (-1.f + std::sqrt(1.f + 6.f * c)) / 3.f;
+    const float a = unit(rng) * 2.f * static_cast<float>(M_PI);
+    cloud->push_back(pcl::PointXYZ(std::cos(a), std::sin(a), t * length));
+  }
+  return cloud;
+}
+
+/**
+ * A range scan of a triangle mesh seen from +z: an orthographic z-buffer of size x size over the
+ * mesh's x-y extent, one point per covered pixel at the nearest surface, plus depth noise.
+ */
+inline Cloud::Ptr
+singleViewScan(const std::string& mesh_path, int size = 260, float noise = 2e-4f, unsigned seed = 7)
+{
+  pcl::PolygonMesh mesh;
+  pcl::io::loadPLYFile(mesh_path, mesh);
+  Cloud v;
+  pcl::fromPCLPointCloud2(mesh.cloud, v);
+  Eigen::Vector3f lo = Eigen::Vector3f::Constant(std::numeric_limits<float>::max()), hi = -lo;
+  for (const auto& p : v) {
+    lo = lo.cwiseMin(p.getVector3fMap());
+    hi = hi.cwiseMax(p.getVector3fMap());
+  }
+  const float pixel = std::max(hi.x() - lo.x(), hi.y() - lo.y()) / static_cast<float>(size);
+  std::vector<float> depth(static_cast<std::size_t>(size) * size,
+                           -std::numeric_limits<float>::infinity());
+  for (const auto& poly : mesh.polygons) {
+    if (poly.vertices.size() != 3)
+      continue;
+    Eigen::Vector3f t[3];
+    for (int k = 0; k < 3; ++k) {
+      const Eigen::Vector3f p = v[poly.vertices[k]].getVector3fMap();
+      t[k] = Eigen::Vector3f((p.x() - lo.x()) / pixel, (p.y() - lo.y()) / pixel, p.z());
+    }
+    const float area = (t[1].x() - t[0].x()) * (t[2].y() - t[0].y()) -
+                       (t[2].x() - t[0].x()) * (t[1].y() - t[0].y());
+    if (std::abs(area) < 1e-12f)
+      continue;
+    const int x0 = std::max(0, static_cast<int>(std::floor(std::min({t[0].x(), t[1].x(), t[2].x()}))));
+    const int x1 = std::min(size - 1, static_cast<int>(std::ceil(std::max({t[0].x(), t[1].x(), t[2].x()}))));
+    const int y0 = std::max(0, static_cast<int>(std::floor(std::min({t[0].y(), t[1].y(), t[2].y()}))));
+    const int y1 = std::min(size - 1, static_cast<int>(std::ceil(std::max({t[0].y(), t[1].y(), t[2].y()}))));
+    for (int y = y0; y <= y1; ++y)
+      for (int x = x0; x <= x1; ++x) {
+        const float px = x + 0.5f, py = y + 0.5f;
+        const float w0 = ((t[1].x() - px) * (t[2].y() - py) - (t[2].x() - px) * (t[1].y() - py)) / area;
+        const float w1 = ((t[2].x() - px) * (t[0].y() - py) - (t[0].x() - px) * (t[2].y() - py)) / area;
+        const float w2 = 1.f - w0 - w1;
+        if (w0 < 0.f || w1 < 0.f || w2 < 0.f)
+          continue;
+        float& d = depth[static_cast<std::size_t>(y) * size + x];
+        d = std::max(d, w0 * t[0].z() + w1 * t[1].z() + w2 * t[2].z());
+      }
+  }
+  auto cloud = pcl::make_shared<Cloud>();
+  std::mt19937 rng(seed);
+  std::normal_distribution<float> g(0.f, noise);
+  for (int y = 0; y < size; ++y)
+    for (int x = 0; x < size; ++x) {
+      const float d = depth[static_cast<std::size_t>(y) * size + x];
+      if (std::isfinite(d))
+        cloud->push_back(pcl::PointXYZ(lo.x() + (x + 0.5f) * pixel, lo.y() + (y + 0.5f) * pixel, d + g(rng)));
+    }
+  std::shuffle(cloud->begin(), cloud->end(), rng);
+  return cloud;
+}
+
+}  // namespace quality_clouds
+
+#include <pcl_ribbons/ribbon_estimation.h>
+#include <pcl_ribbons/ribbon_linker.h>
+#include <pcl_ribbons/ribbon_statistics.h>
+
+namespace quality_clouds {
+
+/** One way of making ribbons: the plain reading of the paper, or ours (the defaults). */
+struct Method
+{
+  const char* name;
+  pcl_ribbons::LinkParams link;
+  pcl_ribbons::LinkerParams linker;
+};
+
+/** The paper as printed: smallest projection, candidates within H_p, Alg. 2 without detours. */
+inline Method
+plainMethod()
+{
+  Method m{"plain", {}, {}};
+  m.link.rule = pcl_ribbons::LinkRule::paper_projection;
+  m.link.link_radius_factor = 1.0f;
+  m.linker.reverse_link_detours = false;
+  return m;
+}
+
+inline Method
+defaultMethod()
+{
+  return {"ours", {}, {}};
+}
+
+/** Ribbon quality of a method on a cloud: u and v statistics averaged. */
+struct Quality
+{
+  double weighted_mean_length = 0.0;
+  double turning_angle_deg = 0.0;
+  double singleton_fraction = 0.0;
+};
+
+inline Quality
+measure(const Cloud::ConstPtr& cloud, const Method& m, std::uint64_t seed = 1)
+{
+  pcl_ribbons::RibbonEstimation<pcl::PointXYZ> est;
+  est.setInputCloud(cloud);
+  est.setLinkRule(m.link.rule);
+  est.setLinkRadiusFactor(m.link.link_radius_factor);
+  est.setLateralWeight(m.link.lateral_weight);
+  est.setSeed(seed);
+  pcl::PointCloud<pcl_ribbons::RibbonFrame> frames;
+  est.compute(frames);
+  const auto graph = pcl_ribbons::makeRibbonGraph(*cloud, frames);
+  Quality q;
+  for (const auto dir : {pcl_ribbons::RibbonDirection::u, pcl_ribbons::RibbonDirection::v}) {
+    auto linker = m.linker;
+    linker.seed = seed;
+    const auto set = pcl_ribbons::linkRibbons(graph, dir, linker);
+    const auto s = pcl_ribbons::computeRibbonStatistics(set, graph);
+    q.weighted_mean_length += 0.5 * s.weighted_mean_length;
+    q.turning_angle_deg += 0.5 * s.turning_angle_deg_mean;
+    q.singleton_fraction += 0.5 * s.singleton_fraction;
+  }
+  return q;
+}
+
+}  // namespace quality_clouds

@@ -1,0 +1,159 @@
+// RibbonLinker: partitions, linked steps, separation, and the grid's rows and columns.
+#include <gtest/gtest.h>
+#include <pcl/common/point_tests.h>
+#include <pcl/io/pcd_io.h>
+
+#include <pcl_ribbons/ribbon_estimation.h>
+#include <pcl_ribbons/ribbon_linker.h>
+#include <pcl_ribbons/ribbon_statistics.h>
+
+#include "ribbon_checks.h"
+#include "test_clouds.h"
+
+using namespace pcl_ribbons;
+
+namespace {
+
+template <typename PointT>
+RibbonGraph
+graphOf(const typename pcl::PointCloud<PointT>::ConstPtr& cloud,
+        const std::function<void(RibbonEstimation<PointT>&)>& configure = {})
+{
+  RibbonEstimation<PointT> est;
+  est.setInputCloud(cloud);
+  if (configure)
+    configure(est);
+  pcl::PointCloud<RibbonFrame> frames;
+  est.compute(frames);
+  return makeRibbonGraph(*cloud, frames);
+}
+
+void
+expectGoodSets(const RibbonGraph& g, const LinkerParams& params = {})
+{
+  for (const auto dir : {RibbonDirection::u, RibbonDirection::v}) {
+    const RibbonSet set = linkRibbons(g, dir, params);
+    EXPECT_EQ(set.direction, dir);
+    ribbon_checks::expectPartition(set, g);
+    ribbon_checks::expectLinkedSteps(set, g);
+  }
+}
+
+}  // namespace
+
+TEST(RibbonLinker, PartitionAndLinkedStepsOnTheBunny)
+{
+  const auto bunny = test_clouds::bunnyMesh();
+  const RibbonGraph g = graphOf<pcl::PointXYZ>(bunny.cloud);
+  for (const bool detours : {false, true})
+    expectGoodSets(g, LinkerParams{7, detours});
+}
+
+TEST(RibbonLinker, NanRowsAreInNoRibbon)
+{
+  auto cloud = pcl::make_shared<pcl::PointCloud<pcl::PointXYZRGBA>>();
+  ASSERT_EQ(pcl::io::loadPCDFile(test_clouds::dataPath("table_scene_mug_stereo_textured.pcd"),
+                                 *cloud),
+            0);
+  const RibbonGraph g = graphOf<pcl::PointXYZRGBA>(cloud);
+  expectGoodSets(g);
+}
+
+TEST(RibbonLinker, TwoSpheresApartShareNoRibbon)
+{
+  auto cloud = test_clouds::sphere(3000, 1.f, 3);
+  const auto other = test_clouds::sphere(3000, 1.f, 4, Eigen::Vector3f(5.f, 0.f, 0.f));
+  *cloud += *other;
+  const RibbonGraph g = graphOf<pcl::PointXYZ>(cloud);
+  for (const auto dir : {RibbonDirection::u, RibbonDirection::v}) {
+    const RibbonSet set = linkRibbons(g, dir);
+    ribbon_checks::expectPartition(set, g);
+    for (std::size_t r = 0; r < set.size(); ++r) {
+      const auto rib = set[r];
+      const bool first = rib[0] < 3000;
+      for (const auto p : rib)
+        ASSERT_EQ(p < 3000, first) << "ribbon " << r << " crosses between the spheres";
+    }
+  }
+}
+
+TEST(RibbonLinker, GridRowsAndColumns)
+{
+  const int nx = 30, ny = 24;
+  const auto cloud = test_clouds::grid(nx, ny, 1.f, 1.7f);
+  // Alg. 1 seeded inside the grid carries an axis-aligned frame everywhere (see the estimation
+  // test); boundary points then link along the grid too.
+  std::uint64_t seed = 1;
+  while (true) {
+    const auto r = seededPermutation(cloud->size(), seed)[0];
+    if (r % nx >= 3 && r % nx < nx - 3 && r / nx >= 3 && r / nx < ny - 3)
+      break;
+    ++seed;
+  }
+  const RibbonGraph g = graphOf<pcl::PointXYZ>(cloud, [&](auto& e) { e.setSeed(seed); });
+  for (const bool detours : {false, true}) {
+    const RibbonSet u = linkRibbons(g, RibbonDirection::u, {3, detours});
+    const RibbonSet v = linkRibbons(g, RibbonDirection::v, {3, detours});
+    // alpha1 runs along y (the larger spacing): u-ribbons are the columns, v-ribbons the rows.
+    ASSERT_EQ(u.size(), static_cast<std::size_t>(nx));
+    ASSERT_EQ(v.size(), static_cast<std::size_t>(ny));
+    for (std::size_t r = 0; r < u.size(); ++r) {
+      const auto rib = u[r];
+      ASSERT_EQ(rib.size(), static_cast<std::size_t>(ny));
+      const int column = rib[0] % nx;
+      const int step = rib[1] - rib[0];
+      ASSERT_TRUE(step == nx || step == -nx);
+      for (std::size_t i = 0; i < rib.size(); ++i)
+        ASSERT_EQ(rib[i], rib[0] + static_cast<int>(i) * step) << "column " << column;
+    }
+    for (std::size_t r = 0; r < v.size(); ++r) {
+      const auto rib = v[r];
+      ASSERT_EQ(rib.size(), static_cast<std::size_t>(nx));
+      const int step = rib[1] - rib[0];
+      ASSERT_TRUE(step == 1 || step == -1);
+      for (std::size_t i = 0; i < rib.size(); ++i)
+        ASSERT_EQ(rib[i], rib[0] + static_cast<int>(i) * step);
+    }
+    EXPECT_NEAR(meanUVAbsCos(u, v, g), 0.0, 1e-6);
+  }
+}
+
+TEST(RibbonLinker, SameSeedSameRibbonsWithOneAndTwoThreads)
+{
+  const auto bunny = test_clouds::bunnyMesh();
+  auto graphWith = [&](unsigned threads) {
+    return graphOf<pcl::PointXYZ>(bunny.cloud, [&](auto& e) { e.setNumberOfThreads(threads); });
+  };
+  const RibbonGraph g1 = graphWith(1), g2 = graphWith(2);
+  for (const auto dir : {RibbonDirection::u, RibbonDirection::v}) {
+    const RibbonSet a = linkRibbons(g1, dir, {11, true});
+    const RibbonSet b = linkRibbons(g2, dir, {11, true});
+    EXPECT_EQ(a.points, b.points);
+    EXPECT_EQ(a.offsets, b.offsets);
+    const RibbonSet c = linkRibbons(g1, dir, {12, true});
+    EXPECT_NE(a.points, c.points);
+  }
+}
+
+TEST(RibbonLinker, BunnyRibbonQuality)
+{
+  const auto bunny = test_clouds::bunnyMesh();
+  const RibbonGraph g = graphOf<pcl::PointXYZ>(bunny.cloud);
+  const RibbonSet u = linkRibbons(g, RibbonDirection::u);
+  const RibbonSet v = linkRibbons(g, RibbonDirection::v);
+  const auto su = computeRibbonStatistics(u, g), sv = computeRibbonStatistics(v, g);
+  const double uv = meanUVAbsCos(u, v, g);
+  std::printf("bun_zipper u: weighted mean length %.1f, turning %.1f deg, singletons %.3f\n",
+              su.weighted_mean_length, su.turning_angle_deg_mean, su.singleton_fraction);
+  std::printf("bun_zipper v: weighted mean length %.1f, turning %.1f deg, singletons %.3f\n",
+              sv.weighted_mean_length, sv.turning_angle_deg_mean, sv.singleton_fraction);
+  std::printf("bun_zipper u/v mean |cos| %.3f\n", uv);
+  EXPECT_EQ(su.points, g.size() - std::count(g.valid.begin(), g.valid.end(), 0));
+  // Measured with the defaults: u 101 and v 144 points, 13.2 degrees, |cos| 0.17.
+  EXPECT_GT(su.weighted_mean_length, 85.0);
+  EXPECT_GT(sv.weighted_mean_length, 120.0);
+  EXPECT_LT(su.turning_angle_deg_mean, 15.0);
+  EXPECT_LT(sv.turning_angle_deg_mean, 15.0);
+  EXPECT_LT(su.singleton_fraction, 0.02);
+  EXPECT_LT(uv, 0.2);
+}

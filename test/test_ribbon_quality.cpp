@@ -1,0 +1,49 @@
+// Ribbon quality floors on the three kinds of cloud of the linker issue; the benchmark prints the
+// same figures as a table (ribbons_benchmark --quality).
+#include <cstdio>
+
+#include <gtest/gtest.h>
+
+#include "quality_clouds.h"
+
+namespace {
+
+void
+compare(const char* name, const quality_clouds::Cloud::ConstPtr& cloud, double min_ours_wml, double min_gain)
+{
+  const auto plain = quality_clouds::measure(cloud, quality_clouds::plainMethod());
+  const auto ours = quality_clouds::measure(cloud, quality_clouds::defaultMethod());
+  std::printf("%s: plain wml %.1f turn %.1f single %.3f | ours wml %.1f turn %.1f single %.3f\n",
+              name,
+              plain.weighted_mean_length,
+              plain.turning_angle_deg,
+              plain.singleton_fraction,
+              ours.weighted_mean_length,
+              ours.turning_angle_deg,
+              ours.singleton_fraction);
+  EXPECT_GE(ours.weighted_mean_length, min_ours_wml);
+  EXPECT_GE(ours.weighted_mean_length, min_gain * plain.weighted_mean_length);
+  EXPECT_LE(ours.turning_angle_deg, plain.turning_angle_deg);
+  EXPECT_LE(ours.singleton_fraction, plain.singleton_fraction);
+}
+
+}  // namespace
+
+TEST(RibbonQuality, JitteredGrid)
+{
+  compare("jittered grid", quality_clouds::jitteredGrid(), 90.0, 2.0);
+}
+
+TEST(RibbonQuality, NonUniformTube)
+{
+  compare("4:1 tube", quality_clouds::nonUniformTube(), 22.0, 2.0);
+}
+
+TEST(RibbonQuality, SingleViewScan)
+{
+  // 1.8x here, short of the 2x target: see the linker notes in README.md.
+  compare("single-view scan",
+          quality_clouds::singleViewScan(std::string(PCL_RIBBONS_TEST_DATA) + "/bun_zipper.ply"),
+          55.0,
+          1.7);
+}
