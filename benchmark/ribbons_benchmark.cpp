@@ -18,6 +18,10 @@
 #include <pcl/io/ply_io.h>
 
 #include <pcl_ribbons/ribbon_estimation.h>
+#include <pcl_ribbons/ribbon_linker.h>
+#include <pcl_ribbons/ribbon_statistics.h>
+
+#include "quality_clouds.h"
 
 namespace {
 
@@ -28,6 +32,8 @@ struct Options
   int k = 12;
   unsigned seed = 1;
   std::string mesh = PCL_RIBBONS_BENCHMARK_MESH;
+  bool quality = true;
+  bool speed = true;
 };
 
 [[noreturn]] void
@@ -36,7 +42,7 @@ usage(const char* why)
   std::fprintf(stderr,
                "ribbons_benchmark: %s\n"
                "usage: ribbons_benchmark [--points N] [--threads T] [--k K] [--seed S] "
-               "[--mesh FILE.ply]\n",
+               "[--mesh FILE.ply] [--quality-only | --speed-only]\n",
                why);
   std::exit(2);
 }
@@ -47,6 +53,10 @@ parse(int argc, char** argv)
   Options o;
   for (int i = 1; i < argc; ++i) {
     const std::string a = argv[i];
+    if (a == "--quality-only" || a == "--speed-only") {
+      (a == "--quality-only" ? o.speed : o.quality) = false;
+      continue;
+    }
     if (i + 1 >= argc)
       usage(("option " + a + " needs a value").c_str());
     const char* v = argv[++i];
@@ -118,10 +128,39 @@ secondsSince(std::chrono::steady_clock::time_point t0)
 
 }  // namespace
 
+/** The linker issue's table: the plain reading of the paper against our defaults. */
+void
+qualityTable(const std::string& mesh)
+{
+  struct Row
+  {
+    const char* name;
+    quality_clouds::Cloud::Ptr cloud;
+  };
+  const Row rows[] = {{"jittered_grid", quality_clouds::jitteredGrid()},
+                      {"tube_4to1_density", quality_clouds::nonUniformTube()},
+                      {"single_view_scan", quality_clouds::singleViewScan(mesh)}};
+  std::printf("%-18s %-6s %8s %12s %10s\n", "cloud", "method", "wml", "turning_deg", "singletons");
+  for (const Row& row : rows)
+    for (const auto& method : {quality_clouds::plainMethod(), quality_clouds::defaultMethod()}) {
+      const auto q = quality_clouds::measure(row.cloud, method);
+      std::printf("%-18s %-6s %8.1f %12.1f %10.3f\n",
+                  row.name,
+                  method.name,
+                  q.weighted_mean_length,
+                  q.turning_angle_deg,
+                  q.singleton_fraction);
+    }
+}
+
 int
 main(int argc, char** argv)
 {
   const Options opt = parse(argc, argv);
+  if (opt.quality)
+    qualityTable(opt.mesh);
+  if (!opt.speed)
+    return 0;
   const auto cloud = sampleMesh(opt.mesh, opt.points, opt.seed);
   std::printf("cloud %d points sampled from %s, k %d, threads %d\n",
               opt.points,
@@ -142,6 +181,24 @@ main(int argc, char** argv)
   std::printf("estimation_frames_s %.3f\n", t.frames);
   std::printf("estimation_alignment_links_s %.3f\n", t.alignment);
   std::printf("estimation_total_s %.3f (threads used %d)\n", ribbons_s, est.getNumberOfThreadsUsed());
+
+  const auto t_graph = std::chrono::steady_clock::now();
+  const auto graph = pcl_ribbons::makeRibbonGraph(*cloud, frames);
+  const double graph_s = secondsSince(t_graph);
+  const auto t_link = std::chrono::steady_clock::now();
+  pcl_ribbons::RibbonLinker linker;
+  linker.setGraph(graph);
+  linker.setNumberOfThreads(opt.threads);
+  pcl_ribbons::RibbonSet u, v;
+  linker.compute(u, v);
+  const double link_s = secondsSince(t_link);
+  const auto su = pcl_ribbons::computeRibbonStatistics(u, graph);
+  std::printf("linker_graph_s %.3f\n", graph_s);
+  std::printf("linker_both_sets_s %.3f (%.1f%% of estimation; %zu u-ribbons, weighted mean length %.1f)\n",
+              link_s,
+              100.0 * link_s / ribbons_s,
+              u.size(),
+              su.weighted_mean_length);
 
   pcl::NormalEstimationOMP<pcl::PointXYZ, pcl::Normal> ne(opt.threads);
   ne.setInputCloud(cloud);

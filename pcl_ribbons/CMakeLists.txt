@@ -3,6 +3,7 @@ add_library(pcl_ribbons
   src/ribbon_estimation.cpp
   src/ribbon_linker.cpp
   src/ribbon_statistics.cpp
+  src/ribbon_io.cpp
 )
 add_library(pcl_ribbons::pcl_ribbons ALIAS pcl_ribbons)
 

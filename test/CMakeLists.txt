@@ -25,3 +25,5 @@ add_test(NAME package.find_package_consumer
 set_tests_properties(package.find_package_consumer PROPERTIES TIMEOUT 600)
 pcl_ribbons_add_test(test_ribbon_linker)
 pcl_ribbons_add_test(test_ribbon_quality)
+find_package(VTK REQUIRED COMPONENTS IOXML CommonDataModel)
+pcl_ribbons_add_test(test_ribbon_io VTK::IOXML VTK::CommonDataModel)

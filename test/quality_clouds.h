@@ -145,7 +145,7 @@ defaultMethod()
   return {"ours", {}, {}};
 }
 
-/** Ribbon quality of a method on a cloud: u and v statistics averaged. */
+/** Ribbon quality of a method on a cloud: u and v statistics averaged over four seeds. */
 struct Quality
 {
   double weighted_mean_length = 0.0;
@@ -154,7 +154,7 @@ struct Quality
 };
 
 inline Quality
-measure(const Cloud::ConstPtr& cloud, const Method& m, std::uint64_t seed = 1)
+measureOnce(const Cloud::ConstPtr& cloud, const Method& m, std::uint64_t seed)
 {
   pcl_ribbons::RibbonEstimation<pcl::PointXYZ> est;
   est.setInputCloud(cloud);
@@ -176,6 +176,20 @@ measure(const Cloud::ConstPtr& cloud, const Method& m, std::uint64_t seed = 1)
     q.singleton_fraction += 0.5 * s.singleton_fraction;
   }
   return q;
+}
+
+inline Quality
+measure(const Cloud::ConstPtr& cloud, const Method& m)
+{
+  Quality mean;
+  const std::uint64_t seeds[] = {1, 2, 3, 4};
+  for (const auto seed : seeds) {
+    const Quality q = measureOnce(cloud, m, seed);
+    mean.weighted_mean_length += q.weighted_mean_length / 4;
+    mean.turning_angle_deg += q.turning_angle_deg / 4;
+    mean.singleton_fraction += q.singleton_fraction / 4;
+  }
+  return mean;
 }
 
 }  // namespace quality_clouds

@@ -149,7 +149,7 @@ TEST(RibbonLinker, BunnyRibbonQuality)
               sv.weighted_mean_length, sv.turning_angle_deg_mean, sv.singleton_fraction);
   std::printf("bun_zipper u/v mean |cos| %.3f\n", uv);
   EXPECT_EQ(su.points, g.size() - std::count(g.valid.begin(), g.valid.end(), 0));
-  // Measured with the defaults: u 101 and v 144 points, 13.2 degrees, |cos| 0.17.
+  // Measured with the defaults: u 89 and v 138 points, 14.3 and 13.9 degrees, |cos| 0.16.
   EXPECT_GT(su.weighted_mean_length, 85.0);
   EXPECT_GT(sv.weighted_mean_length, 120.0);
   EXPECT_LT(su.turning_angle_deg_mean, 15.0);

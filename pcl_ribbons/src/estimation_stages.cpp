@@ -88,19 +88,34 @@ spatialOrder(const PointRows& points)
   }
   if (rows.empty())
     return rows;
+  // 10 bits an axis (a 1024^3 lattice) is plenty for locality, and a 30-bit key sorts in three
+  // stable 10-bit radix passes.
   const float extent = std::max((hi - lo).maxCoeff(), std::numeric_limits<float>::min());
-  const double cells = static_cast<double>((1u << 21) - 1);
-  std::vector<std::pair<std::uint64_t, index_t>> keyed(rows.size());
+  const float cells = 1023.f;
+  std::vector<std::uint32_t> key(rows.size());
   for (std::size_t i = 0; i < rows.size(); ++i) {
-    const Eigen::Vector3f q = (points.xyz[rows[i]] - lo) / extent;
+    const Eigen::Vector3f q = (points.xyz[rows[i]] - lo) / extent * cells;
     std::uint64_t code = 0;
     for (int a = 0; a < 3; ++a)
-      code |= spreadBits(static_cast<std::uint64_t>(q[a] * cells)) << a;
-    keyed[i] = {code, rows[i]};
+      code |= spreadBits(static_cast<std::uint64_t>(std::min(std::max(q[a], 0.f), cells))) << a;
+    key[i] = static_cast<std::uint32_t>(code);
   }
-  std::sort(keyed.begin(), keyed.end());
-  for (std::size_t i = 0; i < rows.size(); ++i)
-    rows[i] = keyed[i].second;
+  std::vector<index_t> sorted(rows.size());
+  std::vector<std::uint32_t> sorted_key(rows.size());
+  for (int shift = 0; shift < 30; shift += 10) {
+    std::size_t count[1025] = {0};
+    for (const std::uint32_t k : key)
+      ++count[((k >> shift) & 1023u) + 1];
+    for (int d = 0; d < 1024; ++d)
+      count[d + 1] += count[d];
+    for (std::size_t i = 0; i < rows.size(); ++i) {
+      const std::size_t at = count[(key[i] >> shift) & 1023u]++;
+      sorted[at] = rows[i];
+      sorted_key[at] = key[i];
+    }
+    rows.swap(sorted);
+    key.swap(sorted_key);
+  }
   return rows;
 }
 
@@ -523,3 +538,4 @@ nextAlong(const std::vector<index_t>& first,
 }
 
 }  // namespace pcl_ribbons
+

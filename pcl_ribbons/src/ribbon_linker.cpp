@@ -284,8 +284,11 @@ flatten(const RibbonGraph& g, RibbonDirection dir, const PathForest& forest)
 
 }  // namespace
 
+namespace {
+
+/** Alg. 2 and §3.2.2 on a graph whose points are all valid and in spatial order. */
 RibbonSet
-linkRibbons(const RibbonGraph& g, RibbonDirection dir, const LinkerParams& params)
+linkOrdered(const RibbonGraph& g, RibbonDirection dir, const LinkerParams& params)
 {
   const std::size_t n = g.size();
   PathForest forest(n);
@@ -305,6 +308,76 @@ linkRibbons(const RibbonGraph& g, RibbonDirection dir, const LinkerParams& param
     linkAt(back, forest);
   }
   return flatten(g, dir, forest);
+}
+
+}  // namespace
+
+OrderedGraph
+orderSpatially(const RibbonGraph& g, int threads)
+{
+  threads = resolveThreadCount(threads);
+  PointRows rows;
+  rows.xyz = g.xyz;
+  rows.finite = g.valid;
+  OrderedGraph o;
+  o.cloud_size = g.size();
+  o.order = spatialOrder(rows);
+  const std::size_t m = o.order.size();
+  std::vector<index_t> local(g.size(), -1);
+#pragma omp parallel for num_threads(threads) schedule(static)
+  for (std::ptrdiff_t i = 0; i < static_cast<std::ptrdiff_t>(m); ++i)
+    local[o.order[i]] = static_cast<index_t>(i);
+  RibbonGraph& l = o.graph;
+  l.xyz.resize(m);
+  l.left.resize(m);
+  l.right.resize(m);
+  l.up.resize(m);
+  l.down.resize(m);
+  l.scale.resize(m);
+  l.valid.assign(m, 1);
+#pragma omp parallel for num_threads(threads) schedule(static)
+  for (std::ptrdiff_t i = 0; i < static_cast<std::ptrdiff_t>(m); ++i) {
+    const index_t p = o.order[i];
+    const auto self = static_cast<index_t>(i);
+    auto map = [&](index_t q) { return local[q] >= 0 ? local[q] : self; };
+    l.xyz[i] = g.xyz[p];
+    l.left[i] = map(g.left[p]);
+    l.right[i] = map(g.right[p]);
+    l.up[i] = map(g.up[p]);
+    l.down[i] = map(g.down[p]);
+    l.scale[i] = g.scale[p];
+  }
+  return o;
+}
+
+RibbonSet
+linkRibbons(const OrderedGraph& o, RibbonDirection direction, const LinkerParams& params)
+{
+  RibbonSet set = linkOrdered(o.graph, direction, params);
+  for (auto& p : set.points)
+    p = o.order[p];
+  set.indexPoints(o.cloud_size);
+  return set;
+}
+
+RibbonSet
+linkRibbons(const RibbonGraph& graph, RibbonDirection direction, const LinkerParams& params)
+{
+  return linkRibbons(orderSpatially(graph), direction, params);
+}
+
+void
+RibbonLinker::compute(RibbonSet& u, RibbonSet& v) const
+{
+  const int threads = resolveThreadCount(static_cast<int>(threads_));
+  const OrderedGraph ordered = orderSpatially(graph_, threads);
+#pragma omp parallel sections num_threads(std::min(threads, 2))
+  {
+#pragma omp section
+    u = linkRibbons(ordered, RibbonDirection::u, params_);
+#pragma omp section
+    v = linkRibbons(ordered, RibbonDirection::v, params_);
+  }
 }
 
 }  // namespace pcl_ribbons

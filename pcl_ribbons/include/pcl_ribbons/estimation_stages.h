@@ -117,8 +117,11 @@ struct LinkParams
   /** Candidates for the links are the neighbours within this multiple of H_p (the paper: 1). */
   float link_radius_factor = 1.5f;
   LinkRule rule = LinkRule::nearest_in_cone;
-  /** The w of LinkRule::nearest_in_cone. */
-  float lateral_weight = 1.0f;
+  /**
+   * The w of LinkRule::nearest_in_cone. 0 (the default) measured best on the quality table; a
+   * few (3) gives straighter ribbons (about 2-4 degrees less turning) for a few more singletons.
+   */
+  float lateral_weight = 0.0f;
   /** Alg. 1 frame alignment; off leaves the raw PCA frames (for direction-field users). */
   bool align = true;
   /** Seed of the pseudo-random order in which Alg. 1 picks its start points. */

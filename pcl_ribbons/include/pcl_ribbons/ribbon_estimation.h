@@ -113,7 +113,7 @@ public:
   void setLinkRule(LinkRule rule) { link_params_.rule = rule; }
   LinkRule getLinkRule() const { return link_params_.rule; }
 
-  /** \brief The pull towards the line of LinkRule::nearest_in_cone (default 1). */
+  /** \brief The pull towards the line of LinkRule::nearest_in_cone (default 0). */
   void setLateralWeight(float w) { link_params_.lateral_weight = w; }
   float getLateralWeight() const { return link_params_.lateral_weight; }
 

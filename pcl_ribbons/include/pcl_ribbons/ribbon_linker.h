@@ -37,6 +37,26 @@ RibbonSet
 linkRibbons(const RibbonGraph& graph, RibbonDirection direction, const LinkerParams& params = {});
 
 /**
+ * \brief The valid points of a graph in spatial order (as a graph of their own), and where each
+ * came from. Linking walks the graph point to point; in this order the walk stays in cache, which
+ * makes it several times faster on large unorganized clouds.
+ */
+struct OrderedGraph
+{
+  RibbonGraph graph;          ///< valid points only, links renumbered
+  std::vector<index_t> order; ///< order[i]: the point of the original graph that is point i here
+  std::size_t cloud_size = 0; ///< points of the original graph
+};
+
+/** \brief Builds the OrderedGraph of a graph (once, for both directions). */
+OrderedGraph
+orderSpatially(const RibbonGraph& graph, int threads = 0);
+
+/** \brief linkRibbons() on an ordered graph; the set's indices are those of the original graph. */
+RibbonSet
+linkRibbons(const OrderedGraph& graph, RibbonDirection direction, const LinkerParams& params = {});
+
+/**
  * \brief PCL-style wrapper: set the graph (or the cloud and frames), then compute both sets.
  */
 class RibbonLinker
@@ -58,16 +78,19 @@ public:
   {
     return linkRibbons(graph_, direction, params_);
   }
-  /** \brief Both sets. */
-  void compute(RibbonSet& u, RibbonSet& v) const
-  {
-    u = compute(RibbonDirection::u);
-    v = compute(RibbonDirection::v);
-  }
+  /**
+   * \brief Both sets, ordering the graph once. With two or more threads the two sets grow at
+   * the same time (they are independent, so the result is the same).
+   */
+  void compute(RibbonSet& u, RibbonSet& v) const;
+
+  /** \brief Threads (0 = all cores); the two sets can use two. */
+  void setNumberOfThreads(unsigned int threads) { threads_ = threads; }
 
 private:
   RibbonGraph graph_;
   LinkerParams params_;
+  unsigned int threads_ = 0;
 };
 
 }  // namespace pcl_ribbons

@@ -1,0 +1,316 @@
+#include <pcl_ribbons/ribbon_io.h>
+
+#include <cerrno>
+#include <cstdio>
+#include <cstring>
+#include <fstream>
+#include <sstream>
+
+#include <unistd.h>
+
+namespace pcl_ribbons {
+
+void
+writeFileAtomically(const std::string& path, const std::string& bytes)
+{
+  const std::string tmp = path + ".tmp" + std::to_string(::getpid());
+  {
+    std::ofstream out(tmp, std::ios::binary | std::ios::trunc);
+    if (!out)
+      throw RibbonFileError("cannot write " + path + ": " + std::strerror(errno) + ".");
+    out.write(bytes.data(), static_cast<std::streamsize>(bytes.size()));
+    out.close();
+    if (!out) {
+      std::remove(tmp.c_str());
+      throw RibbonFileError("cannot write " + path + ": the disk refused the data.");
+    }
+  }
+  if (std::rename(tmp.c_str(), path.c_str()) != 0) {
+    const std::string why = std::strerror(errno);
+    std::remove(tmp.c_str());
+    throw RibbonFileError("cannot write " + path + ": " + why + ".");
+  }
+}
+
+namespace {
+
+// The vertex properties after x y z: name, PLY type, byte size.
+struct Field
+{
+  const char* name;
+  const char* type;
+};
+constexpr Field frame_fields[] = {
+  {"normal_x", "float"}, {"normal_y", "float"}, {"normal_z", "float"}, {"u_x", "float"},
+  {"u_y", "float"},      {"u_z", "float"},      {"v_x", "float"},      {"v_y", "float"},
+  {"v_z", "float"},      {"scale", "float"},    {"curvature", "float"}, {"left", "int"},
+  {"right", "int"},      {"up", "int"},         {"down", "int"},        {"valid", "uchar"},
+  {"oriented", "uchar"}};
+constexpr std::size_t vertex_bytes = 3 * 4 + 11 * 4 + 4 * 4 + 2;
+
+template <typename T>
+void
+put(std::string& out, T v)
+{
+  char b[sizeof(T)];
+  std::memcpy(b, &v, sizeof(T));
+  out.append(b, sizeof(T));
+}
+
+void
+checkContents(const RibbonFileContents& c)
+{
+  if (c.xyz.size() != c.frames.size())
+    throw RibbonFileError("cannot save ribbons: " + std::to_string(c.xyz.size()) +
+                          " positions but " + std::to_string(c.frames.size()) + " frames.");
+  for (const auto& set : c.sets)
+    for (const index_t p : set.points)
+      if (p < 0 || static_cast<std::size_t>(p) >= c.xyz.size())
+        throw RibbonFileError("cannot save ribbons: a ribbon names point " + std::to_string(p) +
+                              " of a cloud of " + std::to_string(c.xyz.size()) + ".");
+}
+
+/** Reads exactly n bytes or explains where the file ended. */
+class Reader
+{
+public:
+  Reader(const std::string& path, std::string data)
+    : path_(path)
+    , data_(std::move(data))
+  {
+  }
+
+  std::string line()
+  {
+    const auto end = data_.find('\n', pos_);
+    if (end == std::string::npos)
+      throw RibbonFileError(path_ + " is not a ribbon PLY file: its header has no end_header line.");
+    std::string l = data_.substr(pos_, end - pos_);
+    pos_ = end + 1;
+    if (!l.empty() && l.back() == '\r')
+      l.pop_back();
+    return l;
+  }
+
+  template <typename T>
+  T get(const char* what)
+  {
+    if (pos_ + sizeof(T) > data_.size())
+      throw RibbonFileError(path_ + " is truncated: it ends inside " + what + ".");
+    T v;
+    std::memcpy(&v, data_.data() + pos_, sizeof(T));
+    pos_ += sizeof(T);
+    return v;
+  }
+
+  std::size_t remaining() const { return data_.size() - pos_; }
+
+private:
+  std::string path_;
+  std::string data_;
+  std::size_t pos_ = 0;
+};
+
+void
+expectLine(Reader& r, const std::string& want, const std::string& path)
+{
+  const std::string got = r.line();
+  if (got != want)
+    throw RibbonFileError(path + " is not a ribbon PLY file of this layout: expected \"" + want +
+                          "\" in the header, found \"" + got + "\".");
+}
+
+}  // namespace
+
+void
+saveRibbonsPLY(const std::string& path, const RibbonFileContents& c)
+{
+  checkContents(c);
+  std::size_t ribbons = 0;
+  for (const auto& set : c.sets)
+    ribbons += set.size();
+  std::ostringstream h;
+  h << "ply\nformat binary_little_endian 1.0\ncomment pcl_ribbons ribbons\n"
+    << "element vertex " << c.xyz.size() << "\n"
+    << "property float x\nproperty float y\nproperty float z\n";
+  for (const auto& f : frame_fields)
+    h << "property " << f.type << " " << f.name << "\n";
+  h << "element ribbon " << ribbons << "\n"
+    << "property uchar direction\nproperty list int int vertex_indices\nend_header\n";
+  std::string out = h.str();
+  out.reserve(out.size() + c.xyz.size() * vertex_bytes);
+  for (std::size_t i = 0; i < c.xyz.size(); ++i) {
+    const RibbonFrame& f = c.frames[i];
+    for (const float v : {c.xyz[i].x(), c.xyz[i].y(), c.xyz[i].z(), f.normal_x, f.normal_y,
+                          f.normal_z, f.u_x, f.u_y, f.u_z, f.v_x, f.v_y, f.v_z, f.scale,
+                          f.curvature})
+      put(out, v);
+    for (const std::int32_t v : {f.left, f.right, f.up, f.down})
+      put(out, v);
+    put(out, f.valid);
+    put(out, f.oriented);
+  }
+  for (const auto& set : c.sets)
+    for (std::size_t r = 0; r < set.size(); ++r) {
+      put(out, static_cast<std::uint8_t>(set.direction));
+      const RibbonView rib = set[r];
+      put(out, static_cast<std::int32_t>(rib.size()));
+      for (const index_t p : rib)
+        put(out, static_cast<std::int32_t>(p));
+    }
+  writeFileAtomically(path, out);
+}
+
+RibbonFileContents
+loadRibbonsPLY(const std::string& path)
+{
+  std::ifstream in(path, std::ios::binary);
+  if (!in)
+    throw RibbonFileError("cannot open " + path + ": " + std::strerror(errno) + ".");
+  std::string data((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+  Reader r(path, std::move(data));
+  if (r.line() != "ply")
+    throw RibbonFileError(path + " is not a PLY file: it does not start with \"ply\".");
+  expectLine(r, "format binary_little_endian 1.0", path);
+  std::string l = r.line();
+  while (l.rfind("comment", 0) == 0 || l.rfind("obj_info", 0) == 0)
+    l = r.line();
+  long long vertices = -1, ribbons = -1;
+  if (std::sscanf(l.c_str(), "element vertex %lld", &vertices) != 1 || vertices < 0)
+    throw RibbonFileError(path + " is not a ribbon PLY file: expected \"element vertex N\", found \"" +
+                          l + "\".");
+  for (const char* xyz : {"x", "y", "z"})
+    expectLine(r, std::string("property float ") + xyz, path);
+  for (const auto& f : frame_fields)
+    expectLine(r, std::string("property ") + f.type + " " + f.name, path);
+  l = r.line();
+  if (std::sscanf(l.c_str(), "element ribbon %lld", &ribbons) != 1 || ribbons < 0)
+    throw RibbonFileError(path + " is not a ribbon PLY file: expected \"element ribbon M\", found \"" +
+                          l + "\".");
+  expectLine(r, "property uchar direction", path);
+  expectLine(r, "property list int int vertex_indices", path);
+  expectLine(r, "end_header", path);
+  if (r.remaining() < static_cast<unsigned long long>(vertices) * vertex_bytes)
+    throw RibbonFileError(path + " is truncated: the header promises " + std::to_string(vertices) +
+                          " vertices but the file holds " +
+                          std::to_string(r.remaining() / vertex_bytes) + ".");
+
+  RibbonFileContents c;
+  const auto n = static_cast<std::size_t>(vertices);
+  c.xyz.resize(n);
+  c.frames.resize(n);
+  for (std::size_t i = 0; i < n; ++i) {
+    for (int a = 0; a < 3; ++a)
+      c.xyz[i][a] = r.get<float>("a vertex");
+    RibbonFrame& f = c.frames[i];
+    for (float* v : {&f.normal_x, &f.normal_y, &f.normal_z, &f.u_x, &f.u_y, &f.u_z, &f.v_x,
+                     &f.v_y, &f.v_z, &f.scale, &f.curvature})
+      *v = r.get<float>("a vertex");
+    for (std::int32_t* v : {&f.left, &f.right, &f.up, &f.down}) {
+      *v = r.get<std::int32_t>("a vertex");
+      if (*v < 0 || static_cast<std::size_t>(*v) >= n)
+        throw RibbonFileError(path + ": vertex " + std::to_string(i) + " links to vertex " +
+                              std::to_string(*v) + ", outside the " + std::to_string(n) +
+                              " vertices.");
+    }
+    f.valid = r.get<std::uint8_t>("a vertex");
+    f.oriented = r.get<std::uint8_t>("a vertex");
+  }
+  c.frames.width = static_cast<std::uint32_t>(n);
+  c.frames.height = 1;
+
+  RibbonSet sets[2];
+  sets[0].reset(RibbonDirection::u, n);
+  sets[1].reset(RibbonDirection::v, n);
+  bool present[2] = {false, false};
+  std::vector<index_t> rib;
+  for (long long k = 0; k < ribbons; ++k) {
+    const auto dir = r.get<std::uint8_t>("a ribbon");
+    if (dir > 1)
+      throw RibbonFileError(path + ": ribbon " + std::to_string(k) + " has direction " +
+                            std::to_string(dir) + "; only 0 (u) and 1 (v) exist.");
+    const auto len = r.get<std::int32_t>("a ribbon");
+    if (len <= 0 || static_cast<std::size_t>(len) > n)
+      throw RibbonFileError(path + ": ribbon " + std::to_string(k) + " claims " +
+                            std::to_string(len) + " points; a ribbon has 1 to " +
+                            std::to_string(n) + ".");
+    rib.resize(static_cast<std::size_t>(len));
+    for (auto& p : rib) {
+      p = r.get<std::int32_t>("a ribbon");
+      if (p < 0 || static_cast<std::size_t>(p) >= n)
+        throw RibbonFileError(path + ": ribbon " + std::to_string(k) + " names vertex " +
+                              std::to_string(p) + " but the file has " + std::to_string(n) +
+                              " vertices.");
+      if (sets[dir].ribbon_of[p] >= 0)
+        throw RibbonFileError(path + ": vertex " + std::to_string(p) + " is in two " +
+                              (dir ? "v" : "u") + "-ribbons.");
+      sets[dir].ribbon_of[p] = 0;  // marks it taken until append() writes the real id
+    }
+    sets[dir].append(rib.data(), rib.size());
+    present[dir] = true;
+  }
+  if (r.remaining() != 0)
+    throw RibbonFileError(path + " has " + std::to_string(r.remaining()) +
+                          " bytes after its last ribbon: it is not a ribbon PLY file.");
+  for (int d = 0; d < 2; ++d)
+    if (present[d])
+      c.sets.push_back(std::move(sets[d]));
+  return c;
+}
+
+void
+saveRibbonsVTP(const std::string& path, const RibbonFileContents& c)
+{
+  checkContents(c);
+  std::ostringstream o;
+  o.precision(9);
+  std::size_t lines = 0;
+  for (const auto& set : c.sets)
+    lines += set.size();
+  o << "<?xml version=\"1.0\"?>\n"
+    << "<VTKFile type=\"PolyData\" version=\"0.1\" byte_order=\"LittleEndian\">\n<PolyData>\n"
+    << "<Piece NumberOfPoints=\"" << c.xyz.size() << "\" NumberOfVerts=\"0\" NumberOfLines=\""
+    << lines << "\" NumberOfStrips=\"0\" NumberOfPolys=\"0\">\n";
+  o << "<Points>\n<DataArray type=\"Float32\" NumberOfComponents=\"3\" format=\"ascii\">\n";
+  for (const auto& p : c.xyz)
+    o << p.x() << ' ' << p.y() << ' ' << p.z() << '\n';
+  o << "</DataArray>\n</Points>\n";
+  o << "<PointData Normals=\"Normals\" Scalars=\"scale\">\n";
+  auto vectors = [&](const char* name, auto get) {
+    o << "<DataArray type=\"Float32\" Name=\"" << name
+      << "\" NumberOfComponents=\"3\" format=\"ascii\">\n";
+    for (const auto& f : c.frames) {
+      const Eigen::Vector3f v = get(f);
+      o << v.x() << ' ' << v.y() << ' ' << v.z() << '\n';
+    }
+    o << "</DataArray>\n";
+  };
+  vectors("Normals", [](const RibbonFrame& f) { return Eigen::Vector3f(f.getNormalVector3fMap()); });
+  vectors("u", [](const RibbonFrame& f) { return Eigen::Vector3f(f.getUVector3fMap()); });
+  vectors("v", [](const RibbonFrame& f) { return Eigen::Vector3f(f.getVVector3fMap()); });
+  o << "<DataArray type=\"Float32\" Name=\"scale\" format=\"ascii\">\n";
+  for (const auto& f : c.frames)
+    o << f.scale << '\n';
+  o << "</DataArray>\n</PointData>\n";
+  o << "<CellData Scalars=\"direction\">\n<DataArray type=\"UInt8\" Name=\"direction\" "
+       "format=\"ascii\">\n";
+  for (const auto& set : c.sets)
+    for (std::size_t r = 0; r < set.size(); ++r)
+      o << static_cast<int>(set.direction) << '\n';
+  o << "</DataArray>\n</CellData>\n";
+  o << "<Lines>\n<DataArray type=\"Int32\" Name=\"connectivity\" format=\"ascii\">\n";
+  for (const auto& set : c.sets)
+    for (const index_t p : set.points)
+      o << p << '\n';
+  o << "</DataArray>\n<DataArray type=\"Int32\" Name=\"offsets\" format=\"ascii\">\n";
+  std::size_t end = 0;
+  for (const auto& set : c.sets)
+    for (std::size_t r = 0; r < set.size(); ++r) {
+      end += set[r].size();
+      o << end << '\n';
+    }
+  o << "</DataArray>\n</Lines>\n</Piece>\n</PolyData>\n</VTKFile>\n";
+  writeFileAtomically(path, o.str());
+}
+
+}  // namespace pcl_ribbons
