@@ -4,6 +4,7 @@ add_library(pcl_ribbons
   src/ribbon_linker.cpp
   src/ribbon_statistics.cpp
   src/ribbon_io.cpp
+  src/stroke_geometry.cpp
 )
 add_library(pcl_ribbons::pcl_ribbons ALIAS pcl_ribbons)
 

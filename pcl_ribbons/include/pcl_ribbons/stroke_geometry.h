@@ -1,0 +1,122 @@
+/**
+ * \file stroke_geometry.h
+ * \brief Ribbons as strokes (§4, §5.1, §5.2): triangle-strip geometry for a camera, pure C++.
+ *
+ * Nothing here needs VTK or a display: the renderer (ribbon_render.h) only copies these arrays.
+ */
+#pragma once
+
+#include <cstdint>
+#include <vector>
+
+#include <Eigen/Core>
+
+#include <pcl_ribbons/ribbon_set.h>
+
+namespace pcl_ribbons {
+
+/** \brief A camera: eye, focal point, view-up and projection (as VTK's vtkCamera). */
+struct Camera
+{
+  Eigen::Vector3f eye{0.f, 0.f, 1.f};
+  Eigen::Vector3f focal{0.f, 0.f, 0.f};
+  Eigen::Vector3f up{0.f, 1.f, 0.f};
+  bool orthographic = false;
+  float view_angle_deg = 30.f;  ///< vertical field of view (perspective)
+  float parallel_scale = 1.f;   ///< half the visible height (orthographic)
+
+  /** \brief The direction from the eye towards p (normalised). */
+  Eigen::Vector3f viewDirection(const Eigen::Vector3f& p) const;
+
+  /**
+   * \brief A camera that frames a bounding sphere: looking at its centre from `azimuth_deg`
+   * about +y (0 = from +z) and `elevation_deg` above the x-z plane, at `distance` (0 = just far
+   * enough to see the whole sphere).
+   */
+  static Camera fit(const Eigen::Vector3f& centre,
+                    float radius,
+                    float azimuth_deg = 0.f,
+                    float elevation_deg = 0.f,
+                    float distance = 0.f);
+};
+
+/** \brief The drawing styles of the paper. */
+enum class StrokeStyle : std::uint8_t
+{
+  shaded,        ///< Fig. 6: constant width, lit
+  hatching,      ///< §5.1: width Wmax (1 - |cos theta| - tau), one set
+  cross_hatching,///< §5.1: hatching of the u- and the v-ribbons together
+  silhouette     ///< §5.2: the shaded quad turned to lie along the normal
+};
+
+/** \brief Style parameters; widths are in units of the local scale H_p, so they fit any cloud. */
+struct StrokeParams
+{
+  StrokeStyle style = StrokeStyle::hatching;
+  float wmax = 0.6f;           ///< the maximum stroke width, times H_p
+  float tau = 0.1f;            ///< the threshold of the width formula (0 <= tau < 1)
+  float offset = 0.05f;        ///< d: the shaded quads lie at +-d * H_p along the normal
+  float occluder_extra = 1.2f; ///< the occluder is (wmax + extra) * H_p wide, on the surface
+  bool extend_ends = true;     ///< extend each ribbon one step along next_LR / next_UD
+  bool one_sided_when_oriented = true; ///< oriented normals: one shaded strip instead of two
+};
+
+/**
+ * \brief Triangle strips: strip i uses vertices [offsets[i], offsets[i+1]); every two vertices
+ * are the two corners of one ribbon point, so a strip of m points has 2m vertices.
+ */
+struct StripMesh
+{
+  std::vector<Eigen::Vector3f> positions;
+  std::vector<Eigen::Vector3f> normals;  ///< unit, facing the camera (empty for occluders)
+  std::vector<std::uint32_t> offsets{0};
+
+  std::size_t strips() const { return offsets.size() - 1; }
+  void clear();
+};
+
+/** \brief What a camera sees: ink strips (shaded) and paper-coloured occluder strips. */
+struct StrokeGeometry
+{
+  StripMesh shaded;
+  StripMesh occluders;
+};
+
+/** \brief The per-point data strokes are drawn from. */
+struct StrokeSource
+{
+  RibbonGraph graph;                    ///< positions, H_p and links (for end extension)
+  std::vector<Eigen::Vector3f> normals; ///< alpha3
+  std::vector<std::uint8_t> oriented;
+  std::vector<RibbonSet> sets;          ///< one set, or both for cross-hatching
+};
+
+/** \brief Collects a StrokeSource from a graph, its frames and one or two ribbon sets. */
+StrokeSource
+makeStrokeSource(RibbonGraph graph,
+                 const pcl::PointCloud<RibbonFrame>& frames,
+                 std::vector<RibbonSet> sets);
+
+/**
+ * \brief The stroke width at p for a view direction: `Wmax (1 - |cos theta| - tau) H_p` for
+ * hatching and silhouettes, `Wmax H_p` for shaded strokes; <= 0 means p draws nothing.
+ */
+float
+strokeWidth(const StrokeParams& style,
+            const Eigen::Vector3f& normal,
+            const Eigen::Vector3f& view_direction,
+            float scale);
+
+/**
+ * \brief Builds the strips for a camera into `out` (its buffers are reused, so rebuilding for a
+ * new camera allocates nothing once warm). Runs in parallel over ribbons; same result for any
+ * thread count.
+ */
+void
+buildStrokes(const StrokeSource& source,
+             const Camera& camera,
+             const StrokeParams& style,
+             StrokeGeometry& out,
+             int threads = 0);
+
+}  // namespace pcl_ribbons
