@@ -26,3 +26,20 @@ install(TARGETS pcl_ribbons
   ARCHIVE DESTINATION ${CMAKE_INSTALL_LIBDIR}
   RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR})
 install(DIRECTORY include/pcl_ribbons DESTINATION ${CMAKE_INSTALL_INCLUDEDIR})
+
+# Rendering: VTK polydata, offscreen PNG and the PCLVisualizer layer (X display needed at run time).
+find_package(X11 REQUIRED)
+add_library(pcl_ribbons_render src/ribbon_render.cpp)
+add_library(pcl_ribbons::pcl_ribbons_render ALIAS pcl_ribbons_render)
+target_compile_options(pcl_ribbons_render PRIVATE -Wall -Wextra)
+target_link_libraries(pcl_ribbons_render
+  PUBLIC pcl_ribbons
+  PRIVATE pcl_visualization X11::X11)
+set_target_properties(pcl_ribbons_render PROPERTIES
+  VERSION ${PROJECT_VERSION}
+  SOVERSION ${PROJECT_VERSION_MAJOR}.${PROJECT_VERSION_MINOR})
+install(TARGETS pcl_ribbons_render
+  EXPORT pcl_ribbonsTargets
+  LIBRARY DESTINATION ${CMAKE_INSTALL_LIBDIR}
+  ARCHIVE DESTINATION ${CMAKE_INSTALL_LIBDIR}
+  RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR})

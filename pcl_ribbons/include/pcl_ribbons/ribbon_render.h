@@ -1,0 +1,115 @@
+/**
+ * \file ribbon_render.h
+ * \brief VTK for the strokes: polydata, offscreen PNG, and a PCLVisualizer layer that follows
+ * the camera. Part of the pcl_ribbons_render library; VTK types are only forward-declared here.
+ */
+#pragma once
+
+#include <memory>
+#include <stdexcept>
+#include <string>
+#include <vector>
+
+#include <pcl_ribbons/stroke_geometry.h>
+
+class vtkPolyData;
+class vtkRenderWindow;
+template <class T>
+class vtkSmartPointer;
+
+namespace pcl {
+namespace visualization {
+class PCLVisualizer;
+}
+}  // namespace pcl
+
+namespace pcl_ribbons {
+
+/** \brief Raised when a picture cannot be made (no display, a file not written); a sentence. */
+class RenderError : public std::runtime_error
+{
+public:
+  using std::runtime_error::runtime_error;
+};
+
+/**
+ * \brief Whether an X display can be opened (Debian's VTK renders through X only: run under
+ * xvfb-run where there is no screen). On false, `why` says so in one sentence.
+ */
+bool
+displayAvailable(std::string* why = nullptr);
+
+/** \brief Triangle strips as vtkPolyData (points, strips, and normals where the mesh has them). */
+vtkSmartPointer<vtkPolyData>
+toPolyData(const StripMesh& mesh);
+
+/** \brief An RGB image, top row first. */
+struct Image
+{
+  int width = 0;
+  int height = 0;
+  std::vector<std::uint8_t> rgb;
+
+  const std::uint8_t* pixel(int x, int y) const { return rgb.data() + 3 * (y * width + x); }
+};
+
+/** \brief Colours and size of a picture. */
+struct RenderOptions
+{
+  int width = 800;
+  int height = 800;
+  Eigen::Vector3f paper{1.f, 1.f, 1.f};
+  bool lit = false;  ///< light the ink (the shaded style) instead of flat ink
+};
+
+/** \brief One set of strokes in one ink colour. */
+struct StrokeLayer
+{
+  const StrokeGeometry* geometry;
+  Eigen::Vector3f ink{0.f, 0.f, 0.f};
+};
+
+/** \brief Renders the layers offscreen for a camera. Throws RenderError without a display. */
+Image
+renderImage(const std::vector<StrokeLayer>& layers, const Camera& camera, const RenderOptions& options);
+
+/** \brief Writes an image as PNG, whole or not at all. Throws RenderError. */
+void
+savePNG(const std::string& path, const Image& image);
+
+/**
+ * \brief Ribbons as a PCLVisualizer layer: two shapes, `id + "_ink"` and `id + "_paper"`, in the
+ * visualizer's own shape map. Before each render it checks the camera and, where it moved,
+ * rebuilds the stroke widths for the new view.
+ */
+class RibbonStrokes
+{
+public:
+  RibbonStrokes(std::shared_ptr<const StrokeSource> source, const StrokeParams& style);
+  ~RibbonStrokes();
+  RibbonStrokes(const RibbonStrokes&) = delete;
+  RibbonStrokes& operator=(const RibbonStrokes&) = delete;
+
+  /** \brief Adds the two shapes under `id`; false where the id is taken. */
+  bool addToViewer(pcl::visualization::PCLVisualizer& viewer, const std::string& id, int viewport = 0);
+  /** \brief Removes the shapes again. */
+  void removeFromViewer();
+  /** \brief New style or source: rebuilds at once. */
+  void setStyle(const StrokeParams& style);
+  void setSource(std::shared_ptr<const StrokeSource> source);
+  void setInk(const Eigen::Vector3f& ink, const Eigen::Vector3f& paper, bool lit);
+  const StrokeParams& style() const { return style_; }
+  /** \brief Rebuilds for the viewer's current camera (called by itself when the camera moves). */
+  void update();
+  /** \brief Seconds the last rebuild took. */
+  double lastRebuildSeconds() const { return last_rebuild_s_; }
+
+private:
+  struct Impl;
+  std::unique_ptr<Impl> impl_;
+  std::shared_ptr<const StrokeSource> source_;
+  StrokeParams style_;
+  double last_rebuild_s_ = 0.0;
+};
+
+}  // namespace pcl_ribbons
