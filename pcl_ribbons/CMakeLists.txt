@@ -5,6 +5,7 @@ add_library(pcl_ribbons
   src/ribbon_statistics.cpp
   src/ribbon_io.cpp
   src/stroke_geometry.cpp
+  src/svg_export.cpp
 )
 add_library(pcl_ribbons::pcl_ribbons ALIAS pcl_ribbons)
 

@@ -125,6 +125,51 @@ extend(const StrokeSource& src, RibbonDirection dir, const RibbonView& body, boo
   return e;
 }
 
+std::vector<float>
+pointWidths(const StrokeSource& src, const Camera& camera, const StrokeParams& style, int threads)
+{
+  const std::size_t n = src.graph.size();
+  if (src.normals.size() != n || src.oriented.size() != n)
+    throw std::invalid_argument("a stroke source needs one normal per point");
+  std::vector<float> width(n);
+#pragma omp parallel for num_threads(threads) schedule(static)
+  for (std::ptrdiff_t p = 0; p < static_cast<std::ptrdiff_t>(n); ++p)
+    width[p] = src.graph.valid[p]
+                   ? strokeWidth(style, src.normals[p], camera.viewDirection(src.graph.xyz[p]),
+                                 src.graph.scale[p])
+                   : 0.f;
+  return width;
+}
+
+std::vector<std::pair<RibbonDirection, RibbonView>>
+allRibbons(const StrokeSource& src)
+{
+  std::vector<std::pair<RibbonDirection, RibbonView>> ribbons;
+  for (const RibbonSet& set : src.sets)
+    for (std::size_t r = 0; r < set.size(); ++r)
+      ribbons.emplace_back(set.direction, set[r]);
+  return ribbons;
+}
+
+/** Calls f(i, j) for each run [i, j) of at least two points with W > 0 of an extended ribbon. */
+template <typename F>
+void
+forEachRun(const ExtendedRibbon& r, const std::vector<float>& width, F&& f)
+{
+  const std::size_t m = r.size();
+  std::size_t i = 0;
+  while (i < m) {
+    while (i < m && !(width[r[i]] > 0.f))
+      ++i;
+    std::size_t j = i;
+    while (j < m && width[r[j]] > 0.f)
+      ++j;
+    if (j - i >= 2)
+      f(i, j);
+    i = j;
+  }
+}
+
 /** What one ribbon adds: vertices and strips, shaded and occluders. */
 struct Counts
 {
@@ -168,25 +213,16 @@ struct Builder
       mesh->occluders.offsets[at.occluder_strips + 1] = at.occluder_vertices + c.occluder_vertices;
     }
     // Shaded: each run of points with W > 0, once per copy (+d, and -d unless one-sided).
-    std::size_t i = 0;
-    while (i < m) {
-      while (i < m && !(width[r[i]] > 0.f))
-        ++i;
-      std::size_t j = i;
-      while (j < m && width[r[j]] > 0.f)
-        ++j;
-      if (j - i >= 2) {
-        const int k = copies(r[i]);
-        for (int copy = 0; copy < k; ++copy) {
-          if (mesh)
-            writeShaded(r, i, j, copy == 0 ? 1.f : -1.f, *mesh, at.shaded_vertices + c.shaded_vertices,
-                        at.shaded_strips + c.shaded_strips);
-          c.shaded_vertices += static_cast<std::uint32_t>(2 * (j - i));
-          c.shaded_strips += 1;
-        }
+    forEachRun(r, width, [&](std::size_t i, std::size_t j) {
+      const int k = copies(r[i]);
+      for (int copy = 0; copy < k; ++copy) {
+        if (mesh)
+          writeShaded(r, i, j, copy == 0 ? 1.f : -1.f, *mesh, at.shaded_vertices + c.shaded_vertices,
+                      at.shaded_strips + c.shaded_strips);
+        c.shaded_vertices += static_cast<std::uint32_t>(2 * (j - i));
+        c.shaded_strips += 1;
       }
-      i = j;
-    }
+    });
     return c;
   }
 
@@ -240,6 +276,25 @@ struct Builder
 
 }  // namespace
 
+std::vector<StrokePolyline>
+strokePolylines(const StrokeSource& src, const Camera& camera, const StrokeParams& style)
+{
+  const std::vector<float> width = pointWidths(src, camera, style, 1);
+  std::vector<StrokePolyline> lines;
+  for (const auto& [dir, body] : allRibbons(src)) {
+    const ExtendedRibbon r = extend(src, dir, body, style.extend_ends);
+    forEachRun(r, width, [&](std::size_t i, std::size_t j) {
+      StrokePolyline line;
+      for (std::size_t q = i; q < j; ++q) {
+        line.points.push_back(r[q]);
+        line.widths.push_back(width[r[q]]);
+      }
+      lines.push_back(std::move(line));
+    });
+  }
+  return lines;
+}
+
 void
 buildStrokes(const StrokeSource& src,
              const Camera& camera,
@@ -248,22 +303,8 @@ buildStrokes(const StrokeSource& src,
              int threads)
 {
   threads = resolveThreadCount(threads);
-  const std::size_t n = src.graph.size();
-  if (src.normals.size() != n || src.oriented.size() != n)
-    throw std::invalid_argument("a stroke source needs one normal per point");
-
-  std::vector<float> width(n);
-#pragma omp parallel for num_threads(threads) schedule(static)
-  for (std::ptrdiff_t p = 0; p < static_cast<std::ptrdiff_t>(n); ++p)
-    width[p] = src.graph.valid[p]
-                   ? strokeWidth(style, src.normals[p], camera.viewDirection(src.graph.xyz[p]),
-                                 src.graph.scale[p])
-                   : 0.f;
-
-  std::vector<std::pair<RibbonDirection, RibbonView>> ribbons;
-  for (const RibbonSet& set : src.sets)
-    for (std::size_t r = 0; r < set.size(); ++r)
-      ribbons.emplace_back(set.direction, set[r]);
+  const std::vector<float> width = pointWidths(src, camera, style, threads);
+  const auto ribbons = allRibbons(src);
   const std::size_t count = ribbons.size();
 
   const Builder builder{src, camera, style, width};

@@ -119,4 +119,18 @@ buildStrokes(const StrokeSource& source,
              StrokeGeometry& out,
              int threads = 0);
 
+/** \brief One stroke as a polyline: ribbon points in order, with their widths (world units). */
+struct StrokePolyline
+{
+  std::vector<index_t> points;
+  std::vector<float> widths;
+};
+
+/**
+ * \brief The centre lines of the shaded strips buildStrokes() makes (one per run of points with
+ * W > 0, ends extended as set), on the surface itself: what a pen plotter draws.
+ */
+std::vector<StrokePolyline>
+strokePolylines(const StrokeSource& source, const Camera& camera, const StrokeParams& style);
+
 }  // namespace pcl_ribbons

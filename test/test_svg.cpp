@@ -1,0 +1,150 @@
+// SVG export: valid XML, one path per visible stroke, hidden parts cut, and agreement with the PNG.
+#include <sstream>
+
+#include <gtest/gtest.h>
+#include <tinyxml2.h>
+
+#include <pcl_ribbons/ribbon_render.h>
+#include <pcl_ribbons/svg_export.h>
+
+#include "pipeline.h"
+#include "test_clouds.h"
+
+using namespace pcl_ribbons;
+
+namespace {
+
+/** Every path's points, parsed back from the document; fails the test on malformed XML. */
+std::vector<std::vector<Eigen::Vector2f>>
+parsePaths(const std::string& svg)
+{
+  tinyxml2::XMLDocument doc;
+  EXPECT_EQ(doc.Parse(svg.c_str()), tinyxml2::XML_SUCCESS) << doc.ErrorStr();
+  const tinyxml2::XMLElement* root = doc.FirstChildElement("svg");
+  EXPECT_NE(root, nullptr);
+  std::vector<std::vector<Eigen::Vector2f>> paths;
+  if (!root)
+    return paths;
+  const tinyxml2::XMLElement* g = root->FirstChildElement("g");
+  for (const tinyxml2::XMLElement* p = g ? g->FirstChildElement("path") : nullptr; p;
+       p = p->NextSiblingElement("path")) {
+    EXPECT_GT(p->FloatAttribute("stroke-width"), 0.f);
+    std::string d = p->Attribute("d");
+    for (char& c : d)
+      if (c == 'M' || c == 'L')
+        c = ' ';
+    std::istringstream in(d);
+    std::vector<Eigen::Vector2f> pts;
+    float x, y;
+    while (in >> x >> y)
+      pts.emplace_back(x, y);
+    paths.push_back(pts);
+  }
+  return paths;
+}
+
+/** Three rows of ten points, spacing 1, ribbons along x; normals +z. */
+StrokeSource
+threeRows()
+{
+  StrokeSource s;
+  RibbonGraph& g = s.graph;
+  const int nx = 10, ny = 3;
+  for (int j = 0; j < ny; ++j)
+    for (int i = 0; i < nx; ++i) {
+      const int p = j * nx + i;
+      g.xyz.emplace_back(static_cast<float>(i), 2.f * j, 0.f);
+      g.left.push_back(i > 0 ? p - 1 : p);
+      g.right.push_back(i + 1 < nx ? p + 1 : p);
+      g.up.push_back(p);
+      g.down.push_back(p);
+      g.scale.push_back(1.f);
+      g.valid.push_back(1);
+    }
+  s.normals.assign(g.size(), Eigen::Vector3f::UnitZ());
+  s.oriented.assign(g.size(), 0);
+  RibbonSet set;
+  set.reset(RibbonDirection::u, g.size());
+  for (int j = 0; j < ny; ++j) {
+    std::vector<index_t> rib;
+    for (int i = 0; i < nx; ++i)
+      rib.push_back(j * nx + i);
+    set.append(rib.data(), rib.size());
+  }
+  s.sets.push_back(set);
+  return s;
+}
+
+}  // namespace
+
+TEST(Svg, OnePathPerVisibleStroke)
+{
+  const StrokeSource src = threeRows();
+  const Camera cam = Camera::fit(Eigen::Vector3f(4.5f, 2.f, 0.f), 6.f, 0.f, 30.f);
+  StrokeParams style;
+  style.style = StrokeStyle::shaded;
+  SvgOptions o;
+  o.width = o.height = 300;
+  const auto paths = parsePaths(strokesToSVG(src, cam, style, o));
+  ASSERT_EQ(paths.size(), 3u);
+  for (const auto& p : paths)
+    EXPECT_EQ(p.size(), 10u);
+
+  style.style = StrokeStyle::hatching;
+  style.tau = 0.99f;  // nothing wide enough: no path at all
+  EXPECT_TRUE(parsePaths(strokesToSVG(src, cam, style, o)).empty());
+}
+
+TEST(Svg, TheFarSideOfASphereIsCutAway)
+{
+  const StrokeSource src = pipeline::strokeSource(test_clouds::sphere(20000, 1.f, 5));
+  const Camera cam = Camera::fit(Eigen::Vector3f::Zero(), 1.f);
+  StrokeParams style;
+  style.style = StrokeStyle::shaded;  // every point has a width: only occlusion removes any
+  SvgOptions o;
+  o.width = o.height = 500;
+  std::size_t drawn = 0;
+  for (const auto& p : parsePaths(strokesToSVG(src, cam, style, o)))
+    drawn += p.size();
+  std::size_t total = 0;
+  for (const auto& line : strokePolylines(src, cam, style))
+    total += line.points.size();
+  // The camera sees a little less than half the sphere from 3.9 radii away.
+  EXPECT_GT(drawn, 0.3 * total);
+  EXPECT_LT(drawn, 0.55 * total);
+}
+
+TEST(Svg, NoPathWhereThePngHasNoInk)
+{
+  std::string why;
+  ASSERT_TRUE(displayAvailable(&why)) << why << " This test needs one: run it under xvfb-run.";
+  const StrokeSource src = pipeline::strokeSource(test_clouds::sphere(20000, 1.f, 5));
+  const Camera cam = Camera::fit(Eigen::Vector3f::Zero(), 1.f, 30.f, 20.f);
+  StrokeParams style;
+  style.style = StrokeStyle::hatching;
+  StrokeGeometry g;
+  buildStrokes(src, cam, style, g);
+  RenderOptions ro;
+  ro.width = ro.height = 400;
+  const Image png = renderImage({{&g, Eigen::Vector3f::Zero()}}, cam, ro);
+  SvgOptions so;
+  so.width = so.height = 400;
+  const auto paths = parsePaths(strokesToSVG(src, cam, style, so));
+  ASSERT_GT(paths.size(), 100u);
+  std::size_t points = 0, without_ink = 0;
+  for (const auto& path : paths)
+    for (const auto& q : path) {
+      ++points;
+      bool inked = false;
+      for (int dy = -2; dy <= 2 && !inked; ++dy)
+        for (int dx = -2; dx <= 2 && !inked; ++dx) {
+          const int x = static_cast<int>(q.x()) + dx, y = static_cast<int>(q.y()) + dy;
+          if (x >= 0 && y >= 0 && x < png.width && y < png.height)
+            inked = png.pixel(x, y)[0] < 128;
+        }
+      without_ink += !inked;
+    }
+  std::printf("svg: %zu paths, %zu points, %zu without ink in the PNG\n", paths.size(), points,
+              without_ink);
+  EXPECT_EQ(without_ink, 0u);
+}
