@@ -20,6 +20,7 @@
 #include <pcl_ribbons/ribbon_estimation.h>
 #include <pcl_ribbons/ribbon_linker.h>
 #include <pcl_ribbons/ribbon_statistics.h>
+#include <pcl_ribbons/stroke_geometry.h>
 
 #include "quality_clouds.h"
 
@@ -193,12 +194,33 @@ main(int argc, char** argv)
   linker.compute(u, v);
   const double link_s = secondsSince(t_link);
   const auto su = pcl_ribbons::computeRibbonStatistics(u, graph);
+  const std::size_t u_ribbons = u.size();
   std::printf("linker_graph_s %.3f\n", graph_s);
   std::printf("linker_both_sets_s %.3f (%.1f%% of estimation; %zu u-ribbons, weighted mean length %.1f)\n",
               link_s,
               100.0 * link_s / ribbons_s,
-              u.size(),
+              u_ribbons,
               su.weighted_mean_length);
+
+  // Stroke geometry for a moving camera: cross-hatching (both sets), buffers warm after the first.
+  const pcl_ribbons::StrokeSource strokes =
+      pcl_ribbons::makeStrokeSource(graph, frames, {std::move(u), std::move(v)});
+  pcl_ribbons::StrokeParams style;
+  style.style = pcl_ribbons::StrokeStyle::cross_hatching;
+  pcl_ribbons::StrokeGeometry geometry;
+  double rebuild_s = 0.0;
+  const int views = 6;
+  for (int i = 0; i <= views; ++i) {
+    const auto cam = pcl_ribbons::Camera::fit(Eigen::Vector3f(-0.017f, 0.11f, 0.f), 0.1f, 60.f * i, 15.f);
+    const auto t0 = std::chrono::steady_clock::now();
+    pcl_ribbons::buildStrokes(strokes, cam, style, geometry, opt.threads);
+    if (i > 0)
+      rebuild_s += secondsSince(t0);
+  }
+  std::printf("strokes_rebuild_s %.3f (cross-hatching, mean of %d views, %zu ink vertices)\n",
+              rebuild_s / views,
+              views,
+              geometry.shaded.positions.size());
 
   pcl::NormalEstimationOMP<pcl::PointXYZ, pcl::Normal> ne(opt.threads);
   ne.setInputCloud(cloud);

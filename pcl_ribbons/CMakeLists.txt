@@ -34,8 +34,8 @@ add_library(pcl_ribbons_render src/ribbon_render.cpp)
 add_library(pcl_ribbons::pcl_ribbons_render ALIAS pcl_ribbons_render)
 target_compile_options(pcl_ribbons_render PRIVATE -Wall -Wextra)
 target_link_libraries(pcl_ribbons_render
-  PUBLIC pcl_ribbons
-  PRIVATE pcl_visualization X11::X11)
+  PUBLIC pcl_ribbons pcl_visualization
+  PRIVATE X11::X11)
 set_target_properties(pcl_ribbons_render PROPERTIES
   VERSION ${PROJECT_VERSION}
   SOVERSION ${PROJECT_VERSION_MAJOR}.${PROJECT_VERSION_MINOR})

@@ -181,3 +181,47 @@ TEST(Render, PngIsWritten)
   EXPECT_EQ(magic[3], 'G');
   EXPECT_THROW(savePNG("/nonexistent/dir/x.png", im), RenderError);
 }
+
+#include <pcl/visualization/pcl_visualizer.h>
+#include <vtkCamera.h>
+#include <vtkRenderWindow.h>
+#include <vtkRenderer.h>
+#include <vtkRendererCollection.h>
+
+TEST(Render, ViewerLayerAddsFollowsTheCameraAndRemoves)
+{
+  requireDisplay();
+  auto source = std::make_shared<StrokeSource>(pipeline::strokeSource(test_clouds::sphere(5000, 1.f)));
+  pcl::visualization::PCLVisualizer viewer("test", false);
+  viewer.getRenderWindow()->SetOffScreenRendering(1);
+  viewer.getRenderWindow()->SetSize(300, 300);
+  viewer.setCameraPosition(0, 0, 4, 0, 0, 0, 0, 1, 0);
+  StrokeParams style;
+  style.style = StrokeStyle::hatching;
+  RibbonStrokes strokes(source, style);
+  ASSERT_TRUE(strokes.addToViewer(viewer, "sphere"));
+  EXPECT_TRUE(viewer.contains("sphere_ink"));
+  EXPECT_TRUE(viewer.contains("sphere_paper"));
+  EXPECT_FALSE(strokes.addToViewer(viewer, "sphere"));  // the id is taken
+
+  auto inkPoints = [&]() {
+    auto actor = vtkActor::SafeDownCast((*viewer.getShapeActorMap())["sphere_ink"]);
+    return actor->GetMapper()->GetInput()->GetNumberOfPoints();
+  };
+  viewer.getRenderWindow()->Render();
+  const auto before = inkPoints();
+  const vtkSmartPointer<vtkDataSet> first =
+      vtkActor::SafeDownCast((*viewer.getShapeActorMap())["sphere_ink"])->GetMapper()->GetInput();
+  // Move the camera: the next render rebuilds the widths for the new view.
+  viewer.getRendererCollection()->GetFirstRenderer()->GetActiveCamera()->Azimuth(50);
+  viewer.getRenderWindow()->Render();
+  const vtkDataSet* second =
+      vtkActor::SafeDownCast((*viewer.getShapeActorMap())["sphere_ink"])->GetMapper()->GetInput();
+  EXPECT_NE(first.GetPointer(), second);
+  EXPECT_GT(inkPoints(), 0);
+  EXPECT_GT(before, 0);
+
+  strokes.removeFromViewer();
+  EXPECT_FALSE(viewer.contains("sphere_ink"));
+  EXPECT_FALSE(viewer.contains("sphere_paper"));
+}

@@ -280,6 +280,13 @@ RibbonStrokes::addToViewer(pcl::visualization::PCLVisualizer& viewer, const std:
   auto shapes = viewer.getShapeActorMap();
   impl_->ink = vtkActor::SafeDownCast((*shapes)[id + "_ink"]);
   impl_->paper = vtkActor::SafeDownCast((*shapes)[id + "_paper"]);
+  // The visualizer's own mapper may not be a poly-data mapper: give each actor one of ours.
+  for (vtkActor* actor : {impl_->ink.GetPointer(), impl_->paper.GetPointer()}) {
+    vtkNew<vtkPolyDataMapper> mapper;
+    mapper->SetInputData(vtkPolyData::SafeDownCast(actor->GetMapper()->GetInput()));
+    mapper->ScalarVisibilityOff();
+    actor->SetMapper(mapper);
+  }
   styleActors(impl_->ink, impl_->paper, impl_->ink_rgb, impl_->paper_rgb, impl_->lit);
   impl_->camera_time = r->GetActiveCamera()->GetMTime();
 

@@ -49,6 +49,130 @@ StripMesh::clear()
   offsets.assign(1, 0);
 }
 
+float
+strokeWidth(const StrokeParams& style,
+            const Eigen::Vector3f& normal,
+            const Eigen::Vector3f& view_direction,
+            float scale)
+{
+  if (style.style == StrokeStyle::shaded)
+    return style.wmax * scale;
+  const float abs_cos = std::abs(normal.dot(view_direction));
+  return style.wmax * (1.f - abs_cos - style.tau) * scale;
+}
+
+namespace {
+
+/** A ribbon's points with the extension of §4: one more point at each end along next_*. */
+void
+extendedRibbon(const StrokeSource& src,
+               RibbonDirection dir,
+               const RibbonView& body,
+               bool extend,
+               std::vector<index_t>& out)
+{
+  out.assign(body.begin(), body.end());
+  if (!extend)
+    return;
+  const RibbonGraph& g = src.graph;
+  index_t f, b;
+  if (body.size() == 1) {
+    f = g.first(dir)[body[0]];
+    b = g.second(dir)[body[0]];
+  }
+  else {
+    f = g.next(dir, body[1], body[0]);
+    b = g.next(dir, body[body.size() - 2], body.back());
+  }
+  const bool front = f != body.front() && g.valid[f];
+  if (b != body.back() && g.valid[b] && !(front && b == f))
+    out.push_back(b);
+  if (front)
+    out.insert(out.begin(), f);
+}
+
+/** Unit vector across the ribbon in the tangent plane: t x n (any perpendicular if t || n). */
+Eigen::Vector3f
+sideAt(const StrokeSource& src, const std::vector<index_t>& r, std::size_t i)
+{
+  const std::size_t a = i == 0 ? 0 : i - 1;
+  const std::size_t b = i + 1 == r.size() ? i : i + 1;
+  const Eigen::Vector3f& n = src.normals[r[i]];
+  const Eigen::Vector3f s = (src.graph.xyz[r[b]] - src.graph.xyz[r[a]]).cross(n);
+  const float len = s.norm();
+  return len > 0.f ? Eigen::Vector3f(s / len) : Eigen::Vector3f(n.unitOrthogonal());
+}
+
+std::vector<std::pair<RibbonDirection, RibbonView>>
+allRibbons(const StrokeSource& src)
+{
+  std::vector<std::pair<RibbonDirection, RibbonView>> ribbons;
+  for (const RibbonSet& set : src.sets)
+    for (std::size_t r = 0; r < set.size(); ++r)
+      ribbons.emplace_back(set.direction, set[r]);
+  return ribbons;
+}
+
+bool
+layoutFits(const StrokeSource& src, bool extend)
+{
+  std::size_t ribbons = 0;
+  for (const RibbonSet& set : src.sets)
+    ribbons += set.size();
+  return src.layout.extended == extend && src.layout.ribbons() == ribbons &&
+         (ribbons == 0 || !src.layout.points.empty());
+}
+
+}  // namespace
+
+StrokeLayout
+layoutStrokes(const StrokeSource& src, bool extend_ends, int threads)
+{
+  threads = resolveThreadCount(threads);
+  const std::size_t n = src.graph.size();
+  if (src.normals.size() != n || src.oriented.size() != n)
+    throw std::invalid_argument("a stroke source needs one normal per point");
+  const auto ribbons = allRibbons(src);
+  StrokeLayout layout;
+  layout.extended = extend_ends;
+  layout.offsets.assign(ribbons.size() + 1, 0);
+  std::vector<index_t> scratch;
+  for (std::size_t r = 0; r < ribbons.size(); ++r)
+    layout.offsets[r + 1] = layout.offsets[r] + static_cast<std::uint32_t>(
+        ribbons[r].second.size() + (extend_ends ? 2 : 0));
+  // Extensions are counted as at most two; fill, then close the gaps of the missing ones.
+  layout.points.resize(layout.offsets.back());
+  std::vector<std::uint32_t> used(ribbons.size());
+#pragma omp parallel for num_threads(threads) schedule(dynamic, 256) private(scratch)
+  for (std::ptrdiff_t r = 0; r < static_cast<std::ptrdiff_t>(ribbons.size()); ++r) {
+    extendedRibbon(src, ribbons[r].first, ribbons[r].second, extend_ends, scratch);
+    StrokeLayout::Point* out = layout.points.data() + layout.offsets[r];
+    for (std::size_t i = 0; i < scratch.size(); ++i) {
+      const index_t p = scratch[i];
+      out[i] = {src.graph.xyz[p], src.normals[p], sideAt(src, scratch, i), src.graph.scale[p], p,
+                src.oriented[p]};
+    }
+    used[r] = static_cast<std::uint32_t>(scratch.size());
+  }
+  std::uint32_t write = 0;
+  for (std::size_t r = 0; r < ribbons.size(); ++r) {
+    const std::uint32_t read = layout.offsets[r];
+    std::copy(layout.points.begin() + read, layout.points.begin() + read + used[r],
+              layout.points.begin() + write);
+    layout.offsets[r] = write;
+    write += used[r];
+  }
+  layout.offsets.back() = write;
+  layout.points.resize(write);
+  return layout;
+}
+
+void
+prepareStrokes(StrokeSource& source, int threads)
+{
+  source.layout = layoutStrokes(source, true, threads);
+}
+
 StrokeSource
 makeStrokeSource(RibbonGraph graph,
                  const pcl::PointCloud<RibbonFrame>& frames,
@@ -65,104 +189,23 @@ makeStrokeSource(RibbonGraph graph,
     s.oriented[i] = frames[i].oriented;
   }
   s.sets = std::move(sets);
+  prepareStrokes(s);
   return s;
-}
-
-float
-strokeWidth(const StrokeParams& style,
-            const Eigen::Vector3f& normal,
-            const Eigen::Vector3f& view_direction,
-            float scale)
-{
-  if (style.style == StrokeStyle::shaded)
-    return style.wmax * scale;
-  const float abs_cos = std::abs(normal.dot(view_direction));
-  return style.wmax * (1.f - abs_cos - style.tau) * scale;
 }
 
 namespace {
 
-/** A ribbon with its end extensions: up to two extra points around the ribbon's own. */
-struct ExtendedRibbon
-{
-  index_t front = -1;
-  RibbonView body;
-  index_t back = -1;
-
-  std::size_t size() const { return body.size() + (front >= 0) + (back >= 0); }
-  index_t operator[](std::size_t i) const
-  {
-    if (front >= 0) {
-      if (i == 0)
-        return front;
-      --i;
-    }
-    return i < body.size() ? body[i] : back;
-  }
-};
-
-ExtendedRibbon
-extend(const StrokeSource& src, RibbonDirection dir, const RibbonView& body, bool on)
-{
-  ExtendedRibbon e;
-  e.body = body;
-  if (!on)
-    return e;
-  const RibbonGraph& g = src.graph;
-  index_t f, b;
-  if (body.size() == 1) {
-    f = g.first(dir)[body[0]];
-    b = g.second(dir)[body[0]];
-  }
-  else {
-    f = g.next(dir, body[1], body[0]);
-    b = g.next(dir, body[body.size() - 2], body.back());
-  }
-  if (f != body.front() && g.valid[f])
-    e.front = f;
-  if (b != body.back() && g.valid[b] && b != e.front)
-    e.back = b;
-  return e;
-}
-
-std::vector<float>
-pointWidths(const StrokeSource& src, const Camera& camera, const StrokeParams& style, int threads)
-{
-  const std::size_t n = src.graph.size();
-  if (src.normals.size() != n || src.oriented.size() != n)
-    throw std::invalid_argument("a stroke source needs one normal per point");
-  std::vector<float> width(n);
-#pragma omp parallel for num_threads(threads) schedule(static)
-  for (std::ptrdiff_t p = 0; p < static_cast<std::ptrdiff_t>(n); ++p)
-    width[p] = src.graph.valid[p]
-                   ? strokeWidth(style, src.normals[p], camera.viewDirection(src.graph.xyz[p]),
-                                 src.graph.scale[p])
-                   : 0.f;
-  return width;
-}
-
-std::vector<std::pair<RibbonDirection, RibbonView>>
-allRibbons(const StrokeSource& src)
-{
-  std::vector<std::pair<RibbonDirection, RibbonView>> ribbons;
-  for (const RibbonSet& set : src.sets)
-    for (std::size_t r = 0; r < set.size(); ++r)
-      ribbons.emplace_back(set.direction, set[r]);
-  return ribbons;
-}
-
-/** Calls f(i, j) for each run [i, j) of at least two points with W > 0 of an extended ribbon. */
+/** Calls f(i, j) for each run [i, j) of at least two points with W > 0 of a laid-out ribbon. */
 template <typename F>
 void
-forEachRun(const ExtendedRibbon& r, const std::vector<float>& width, F&& f)
+forEachRun(const float* width, std::size_t m, F&& f)
 {
-  const std::size_t m = r.size();
   std::size_t i = 0;
   while (i < m) {
-    while (i < m && !(width[r[i]] > 0.f))
+    while (i < m && !(width[i] > 0.f))
       ++i;
     std::size_t j = i;
-    while (j < m && width[r[j]] > 0.f)
+    while (j < m && width[j] > 0.f)
       ++j;
     if (j - i >= 2)
       f(i, j);
@@ -179,23 +222,25 @@ struct Counts
 
 struct Builder
 {
-  const StrokeSource& src;
+  const StrokeLayout& layout;
   const Camera& camera;
   const StrokeParams& style;
-  const std::vector<float>& width;
+  const std::vector<float>& width;  ///< per layout point
 
-  int copies(index_t p) const
+  int copies(const StrokeLayout::Point& p) const
   {
     if (style.style == StrokeStyle::silhouette)
       return 1;
-    return style.one_sided_when_oriented && src.oriented[p] ? 1 : 2;
+    return style.one_sided_when_oriented && p.oriented ? 1 : 2;
   }
 
-  /** Counts, or with `mesh` set writes, the strips of one extended ribbon. */
-  Counts run(const ExtendedRibbon& r, StrokeGeometry* mesh, Counts at) const
+  /** Counts, or with `mesh` set writes, the strips of ribbon r. */
+  Counts run(std::size_t r, StrokeGeometry* mesh, Counts at) const
   {
     Counts c;
-    const std::size_t m = r.size();
+    const StrokeLayout::Point* pts = layout.points.data() + layout.offsets[r];
+    const float* w = width.data() + layout.offsets[r];
+    const std::size_t m = layout.offsets[r + 1] - layout.offsets[r];
     if (m < 2)
       return c;
     // Occluder: the whole extended ribbon, constant width, on the surface.
@@ -203,22 +248,21 @@ struct Builder
     c.occluder_strips = 1;
     if (mesh) {
       Eigen::Vector3f* out = mesh->occluders.positions.data() + at.occluder_vertices;
+      const float k = 0.5f * (style.wmax + style.occluder_extra);
       for (std::size_t i = 0; i < m; ++i) {
-        const index_t p = r[i];
-        const float half = 0.5f * (style.wmax + style.occluder_extra) * src.graph.scale[p];
-        const Eigen::Vector3f s = side(r, i);
-        out[2 * i] = src.graph.xyz[p] + half * s;
-        out[2 * i + 1] = src.graph.xyz[p] - half * s;
+        const float half = k * pts[i].scale;
+        out[2 * i] = pts[i].x + half * pts[i].side;
+        out[2 * i + 1] = pts[i].x - half * pts[i].side;
       }
       mesh->occluders.offsets[at.occluder_strips + 1] = at.occluder_vertices + c.occluder_vertices;
     }
     // Shaded: each run of points with W > 0, once per copy (+d, and -d unless one-sided).
-    forEachRun(r, width, [&](std::size_t i, std::size_t j) {
-      const int k = copies(r[i]);
+    forEachRun(w, m, [&](std::size_t i, std::size_t j) {
+      const int k = copies(pts[i]);
       for (int copy = 0; copy < k; ++copy) {
         if (mesh)
-          writeShaded(r, i, j, copy == 0 ? 1.f : -1.f, *mesh, at.shaded_vertices + c.shaded_vertices,
-                      at.shaded_strips + c.shaded_strips);
+          writeShaded(pts, w, i, j, copy == 0 ? 1.f : -1.f, *mesh,
+                      at.shaded_vertices + c.shaded_vertices, at.shaded_strips + c.shaded_strips);
         c.shaded_vertices += static_cast<std::uint32_t>(2 * (j - i));
         c.shaded_strips += 1;
       }
@@ -226,23 +270,8 @@ struct Builder
     return c;
   }
 
-  Eigen::Vector3f tangent(const ExtendedRibbon& r, std::size_t i) const
-  {
-    const std::size_t a = i == 0 ? 0 : i - 1;
-    const std::size_t b = i + 1 == r.size() ? i : i + 1;
-    return src.graph.xyz[r[b]] - src.graph.xyz[r[a]];
-  }
-
-  /** Unit vector across the ribbon in the tangent plane: t x n. */
-  Eigen::Vector3f side(const ExtendedRibbon& r, std::size_t i) const
-  {
-    const Eigen::Vector3f& n = src.normals[r[i]];
-    Eigen::Vector3f s = tangent(r, i).cross(n);
-    const float len = s.norm();
-    return len > 0.f ? Eigen::Vector3f(s / len) : Eigen::Vector3f(n.unitOrthogonal());
-  }
-
-  void writeShaded(const ExtendedRibbon& r,
+  void writeShaded(const StrokeLayout::Point* pts,
+                   const float* w,
                    std::size_t i,
                    std::size_t j,
                    float sign,
@@ -254,17 +283,14 @@ struct Builder
     Eigen::Vector3f* nrm = mesh.shaded.normals.data() + vertex;
     const bool fin = style.style == StrokeStyle::silhouette;
     for (std::size_t q = i; q < j; ++q) {
-      const index_t p = r[q];
-      const Eigen::Vector3f& x = src.graph.xyz[p];
-      const Eigen::Vector3f& n = src.normals[p];
-      const Eigen::Vector3f s = side(r, q);
-      const Eigen::Vector3f view = camera.viewDirection(x);
-      const float half = 0.5f * width[p];
-      Eigen::Vector3f across = fin ? n : s;
-      Eigen::Vector3f facing = fin ? s : n;
+      const StrokeLayout::Point& p = pts[q];
+      const Eigen::Vector3f view = camera.viewDirection(p.x);
+      const float half = 0.5f * w[q];
+      const Eigen::Vector3f& across = fin ? p.normal : p.side;
+      Eigen::Vector3f facing = fin ? p.side : p.normal;
       if (facing.dot(view) > 0.f)
         facing = -facing;
-      const Eigen::Vector3f base = fin ? x : Eigen::Vector3f(x + sign * style.offset * src.graph.scale[p] * n);
+      const Eigen::Vector3f base = fin ? p.x : Eigen::Vector3f(p.x + (sign * style.offset * p.scale) * p.normal);
       pos[2 * (q - i)] = base + half * across;
       pos[2 * (q - i) + 1] = base - half * across;
       nrm[2 * (q - i)] = facing;
@@ -274,20 +300,44 @@ struct Builder
   }
 };
 
+/** The layout to draw with: the source's own where it fits the style, else a fresh one. */
+const StrokeLayout&
+layoutFor(const StrokeSource& src, const StrokeParams& style, StrokeLayout& fallback, int threads)
+{
+  if (layoutFits(src, style.extend_ends))
+    return src.layout;
+  fallback = layoutStrokes(src, style.extend_ends, threads);
+  return fallback;
+}
+
+std::vector<float>
+layoutWidths(const StrokeLayout& layout, const Camera& camera, const StrokeParams& style, int threads)
+{
+  std::vector<float> width(layout.points.size());
+#pragma omp parallel for num_threads(threads) schedule(static)
+  for (std::ptrdiff_t i = 0; i < static_cast<std::ptrdiff_t>(width.size()); ++i) {
+    const StrokeLayout::Point& p = layout.points[i];
+    width[i] = strokeWidth(style, p.normal, camera.viewDirection(p.x), p.scale);
+  }
+  return width;
+}
+
 }  // namespace
 
 std::vector<StrokePolyline>
 strokePolylines(const StrokeSource& src, const Camera& camera, const StrokeParams& style)
 {
-  const std::vector<float> width = pointWidths(src, camera, style, 1);
+  StrokeLayout fallback;
+  const StrokeLayout& layout = layoutFor(src, style, fallback, 1);
+  const std::vector<float> width = layoutWidths(layout, camera, style, 1);
   std::vector<StrokePolyline> lines;
-  for (const auto& [dir, body] : allRibbons(src)) {
-    const ExtendedRibbon r = extend(src, dir, body, style.extend_ends);
-    forEachRun(r, width, [&](std::size_t i, std::size_t j) {
+  for (std::size_t r = 0; r < layout.ribbons(); ++r) {
+    const std::uint32_t o = layout.offsets[r];
+    forEachRun(width.data() + o, layout.offsets[r + 1] - o, [&](std::size_t i, std::size_t j) {
       StrokePolyline line;
-      for (std::size_t q = i; q < j; ++q) {
-        line.points.push_back(r[q]);
-        line.widths.push_back(width[r[q]]);
+      for (std::size_t q = o + i; q < o + j; ++q) {
+        line.points.push_back(layout.points[q].index);
+        line.widths.push_back(width[q]);
       }
       lines.push_back(std::move(line));
     });
@@ -303,31 +353,39 @@ buildStrokes(const StrokeSource& src,
              int threads)
 {
   threads = resolveThreadCount(threads);
-  const std::vector<float> width = pointWidths(src, camera, style, threads);
-  const auto ribbons = allRibbons(src);
-  const std::size_t count = ribbons.size();
+  StrokeLayout fallback;
+  const StrokeLayout& layout = layoutFor(src, style, fallback, threads);
+  const std::vector<float> width = layoutWidths(layout, camera, style, threads);
+  const std::size_t count = layout.ribbons();
 
-  const Builder builder{src, camera, style, width};
+  const Builder builder{layout, camera, style, width};
   std::vector<Counts> at(count + 1);
-#pragma omp parallel for num_threads(threads) schedule(dynamic, 256)
+#pragma omp parallel for num_threads(threads) schedule(static, 1024)
   for (std::ptrdiff_t r = 0; r < static_cast<std::ptrdiff_t>(count); ++r)
-    at[r + 1] = builder.run(extend(src, ribbons[r].first, ribbons[r].second, style.extend_ends),
-                            nullptr, Counts{});
+    at[r + 1] = builder.run(r, nullptr, Counts{});
   for (std::size_t r = 0; r < count; ++r) {
     at[r + 1].shaded_vertices += at[r].shaded_vertices;
     at[r + 1].shaded_strips += at[r].shaded_strips;
     at[r + 1].occluder_vertices += at[r].occluder_vertices;
     at[r + 1].occluder_strips += at[r].occluder_strips;
   }
+  // Room for the widest view (every point drawn, twice) so that later views never reallocate.
+  const std::size_t most = 4 * layout.points.size();
+  if (out.shaded.positions.capacity() < most) {
+    out.shaded.positions.reserve(most);
+    out.shaded.normals.reserve(most);
+  }
   out.shaded.positions.resize(at[count].shaded_vertices);
   out.shaded.normals.resize(at[count].shaded_vertices);
-  out.shaded.offsets.assign(at[count].shaded_strips + 1, 0);
+  out.shaded.offsets.resize(at[count].shaded_strips + 1);
+  out.shaded.offsets[0] = 0;
   out.occluders.positions.resize(at[count].occluder_vertices);
   out.occluders.normals.clear();
-  out.occluders.offsets.assign(at[count].occluder_strips + 1, 0);
-#pragma omp parallel for num_threads(threads) schedule(dynamic, 256)
+  out.occluders.offsets.resize(at[count].occluder_strips + 1);
+  out.occluders.offsets[0] = 0;
+#pragma omp parallel for num_threads(threads) schedule(static, 1024)
   for (std::ptrdiff_t r = 0; r < static_cast<std::ptrdiff_t>(count); ++r)
-    builder.run(extend(src, ribbons[r].first, ribbons[r].second, style.extend_ends), &out, at[r]);
+    builder.run(r, &out, at[r]);
 }
 
 }  // namespace pcl_ribbons

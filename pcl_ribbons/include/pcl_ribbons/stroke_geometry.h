@@ -82,6 +82,29 @@ struct StrokeGeometry
   StripMesh occluders;
 };
 
+/**
+ * \brief What strokes need that does not depend on the camera: every ribbon with its ends
+ * extended (or not), point after point, with the vector across it (t x n) already computed.
+ * Laid out in drawing order, so a rebuild for a new camera reads memory front to back.
+ */
+struct StrokeLayout
+{
+  struct Point
+  {
+    Eigen::Vector3f x;
+    Eigen::Vector3f normal;
+    Eigen::Vector3f side;
+    float scale;
+    index_t index;  ///< the cloud point
+    std::uint8_t oriented;
+  };
+  std::vector<Point> points;
+  std::vector<std::uint32_t> offsets{0};  ///< ribbon r: points [offsets[r], offsets[r+1])
+  bool extended = false;
+
+  std::size_t ribbons() const { return offsets.size() - 1; }
+};
+
 /** \brief The per-point data strokes are drawn from. */
 struct StrokeSource
 {
@@ -89,7 +112,17 @@ struct StrokeSource
   std::vector<Eigen::Vector3f> normals; ///< alpha3
   std::vector<std::uint8_t> oriented;
   std::vector<RibbonSet> sets;          ///< one set, or both for cross-hatching
+  /** Filled by makeStrokeSource() / prepareStrokes(); rebuilt on the fly where it is missing. */
+  StrokeLayout layout;
 };
+
+/** \brief The layout of a source's ribbons (see StrokeLayout). */
+StrokeLayout
+layoutStrokes(const StrokeSource& source, bool extend_ends, int threads = 0);
+
+/** \brief (Re)computes source.layout with extended ends; call it after changing the source. */
+void
+prepareStrokes(StrokeSource& source, int threads = 0);
 
 /** \brief Collects a StrokeSource from a graph, its frames and one or two ribbon sets. */
 StrokeSource
