@@ -59,7 +59,7 @@ displayAvailable(std::string* why)
 }
 
 vtkSmartPointer<vtkPolyData>
-toPolyData(const StripMesh& mesh)
+toPolyData(const StripMesh& mesh, bool with_normals)
 {
   auto poly = vtkSmartPointer<vtkPolyData>::New();
   const auto n = static_cast<vtkIdType>(mesh.positions.size());
@@ -83,7 +83,7 @@ toPolyData(const StripMesh& mesh)
   strips->SetData(offsets, connectivity);
   poly->SetStrips(strips);
 
-  if (!mesh.normals.empty()) {
+  if (with_normals && !mesh.normals.empty()) {
     vtkNew<vtkFloatArray> normals;
     normals->SetName("Normals");
     normals->SetNumberOfComponents(3);

@@ -39,9 +39,13 @@ public:
 bool
 displayAvailable(std::string* why = nullptr);
 
-/** \brief Triangle strips as vtkPolyData (points, strips, and normals where the mesh has them). */
+/**
+ * \brief Triangle strips as vtkPolyData: points and strips, and with `with_normals` the mesh's
+ * normals as point normals. The renderers here leave the normals out and let VTK light each
+ * triangle two-sided: VTK 9.1 lit the camera-facing point normals as if they faced away.
+ */
 vtkSmartPointer<vtkPolyData>
-toPolyData(const StripMesh& mesh);
+toPolyData(const StripMesh& mesh, bool with_normals = false);
 
 /** \brief An RGB image, top row first. */
 struct Image

@@ -1,0 +1,270 @@
+#include "app_common.h"
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+#include <limits>
+
+#include <sys/stat.h>
+#include <unistd.h>
+
+#include <pcl/common/point_tests.h>
+#include <pcl/conversions.h>
+#include <pcl/io/pcd_io.h>
+#include <pcl/io/ply_io.h>
+
+#include <pcl_ribbons/ribbon_estimation.h>
+
+namespace ribbons_app {
+
+namespace {
+
+double
+now()
+{
+  return std::chrono::duration<double>(std::chrono::steady_clock::now().time_since_epoch()).count();
+}
+
+std::string
+lowerExtension(const std::string& path)
+{
+  const auto slash = path.find_last_of('/');
+  const auto dot = path.find_last_of('.');
+  if (dot == std::string::npos || (slash != std::string::npos && dot < slash))
+    return "";
+  std::string ext = path.substr(dot);
+  std::transform(ext.begin(), ext.end(), ext.begin(), [](unsigned char c) { return std::tolower(c); });
+  return ext;
+}
+
+bool
+hasField(const pcl::PCLPointCloud2& c, const char* name)
+{
+  for (const auto& f : c.fields)
+    if (f.name == name)
+      return true;
+  return false;
+}
+
+template <typename PointT>
+PipelineResult
+estimateAndLink(const typename pcl::PointCloud<PointT>::Ptr& cloud,
+                const PipelineOptions& o,
+                Progress& progress,
+                Timings& t)
+{
+  PipelineResult r;
+  progress.stage("estimating frames and links");
+  double t0 = now();
+  pcl_ribbons::RibbonEstimation<PointT> est;
+  est.setInputCloud(cloud);
+  if (o.radius > 0.0)
+    est.setRadiusSearch(o.radius);
+  else
+    est.setKSearch(o.k);
+  est.setNumberOfThreads(o.threads);
+  est.setSeed(o.seed);
+  est.setUseInputNormals(o.use_normals);
+  est.compute(r.frames);
+  t.estimation = now() - t0;
+  r.threads_used = est.getNumberOfThreadsUsed();
+  progress.done();
+  if (r.frames.size() != cloud->size())
+    throw Failure(internal, "the frame estimation failed (see the messages above).");
+  for (const auto& f : r.frames)
+    r.valid += f.valid;
+  if (r.valid == 0)
+    throw Failure(no_finite_point,
+                  "no point has a frame: the cloud is degenerate (all points identical or on one "
+                  "line) or too sparse for k = " + std::to_string(o.k) + ".");
+
+  progress.stage("linking ribbons");
+  t0 = now();
+  r.graph = pcl_ribbons::makeRibbonGraph(*cloud, r.frames);
+  pcl_ribbons::RibbonLinker linker;
+  linker.setGraph(r.graph);
+  linker.setSeed(o.seed);
+  linker.setNumberOfThreads(o.threads);
+  if (o.want_u && o.want_v)
+    linker.compute(r.u, r.v);
+  else if (o.want_u)
+    r.u = linker.compute(pcl_ribbons::RibbonDirection::u);
+  else
+    r.v = linker.compute(pcl_ribbons::RibbonDirection::v);
+  r.has_u = o.want_u;
+  r.has_v = o.want_v;
+  t.linking = now() - t0;
+  progress.done();
+  return r;
+}
+
+}  // namespace
+
+Progress::Progress(bool quiet, bool verbose)
+  : show_(!quiet && ::isatty(STDERR_FILENO))
+  , verbose_(verbose && !quiet)
+{
+}
+
+void
+Progress::stage(const std::string& what)
+{
+  current_ = what;
+  started_ = now();
+  if (show_)
+    std::fprintf(stderr, "  %s ...", what.c_str());
+  else if (verbose_)
+    std::fprintf(stderr, "%s\n", what.c_str());
+  std::fflush(stderr);
+}
+
+void
+Progress::done()
+{
+  if (show_)
+    std::fprintf(stderr, " %.2f s\n", now() - started_);
+}
+
+void
+Progress::detail(const std::string& what) const
+{
+  if (verbose_)
+    std::fprintf(stderr, "  %s\n", what.c_str());
+}
+
+LoadedCloud
+loadCloud(const std::string& path)
+{
+  struct stat st;
+  if (::stat(path.c_str(), &st) != 0)
+    throw Failure(missing_input, "cannot read " + path + ": there is no such file.");
+  if (S_ISDIR(st.st_mode))
+    throw Failure(missing_input, "cannot read " + path + ": it is a directory, not a cloud file.");
+  const std::string ext = lowerExtension(path);
+  if (ext != ".pcd" && ext != ".ply")
+    throw Failure(unknown_extension,
+                  path + " has " + (ext.empty() ? "no extension" : "the extension " + ext) +
+                      "; clouds are read from .pcd and .ply files.");
+  if (::access(path.c_str(), R_OK) != 0)
+    throw Failure(unreadable_input, "cannot read " + path + ": permission denied.");
+
+  LoadedCloud c;
+  int rc;
+  if (ext == ".pcd") {
+    pcl::PCDReader reader;
+    rc = reader.read(path, c.fields);
+  }
+  else {
+    pcl::PLYReader reader;
+    rc = reader.read(path, c.fields);
+  }
+  if (rc < 0)
+    throw Failure(unreadable_input,
+                  "cannot read " + path + ": it is not a valid " + ext.substr(1) + " file.");
+  if (!hasField(c.fields, "x") || !hasField(c.fields, "y") || !hasField(c.fields, "z"))
+    throw Failure(unreadable_input, path + " has no x, y and z fields: it holds no point positions.");
+  if (c.fields.width * c.fields.height == 0 || c.fields.data.empty())
+    throw Failure(empty_cloud, path + " holds no points.");
+  c.has_normals = hasField(c.fields, "normal_x") && hasField(c.fields, "normal_y") &&
+                  hasField(c.fields, "normal_z");
+  pcl::PointCloud<pcl::PointXYZ> xyz;
+  pcl::fromPCLPointCloud2(c.fields, xyz);
+  for (const auto& p : xyz)
+    c.finite += pcl::isXYZFinite(p);
+  if (c.finite == 0)
+    throw Failure(no_finite_point, path + " holds " + std::to_string(xyz.size()) +
+                                       " points but none with finite coordinates.");
+  return c;
+}
+
+void
+checkPipelineOptions(const PipelineOptions& o)
+{
+  if (o.radius < 0.0 || !std::isfinite(o.radius))
+    throw Failure(bad_k, "--radius must be a positive distance.");
+  if (o.radius == 0.0 && o.k < 3)
+    throw Failure(bad_k, "-k must be at least 3 (a frame needs two neighbours, a link a third); got " +
+                             std::to_string(o.k) + ".");
+  if (o.lod < 0 || o.lod > 8)
+    throw Failure(usage, "--lod must be between 0 and 8; got " + std::to_string(o.lod) + ".");
+}
+
+PipelineResult
+runPipeline(const LoadedCloud& cloud, const PipelineOptions& o, Progress& progress, Timings& t)
+{
+  if (cloud.has_normals && o.use_normals) {
+    auto pts = pcl::make_shared<pcl::PointCloud<pcl::PointNormal>>();
+    pcl::fromPCLPointCloud2(cloud.fields, *pts);
+    return estimateAndLink<pcl::PointNormal>(pts, o, progress, t);
+  }
+  auto pts = pcl::make_shared<pcl::PointCloud<pcl::PointXYZ>>();
+  pcl::fromPCLPointCloud2(cloud.fields, *pts);
+  return estimateAndLink<pcl::PointXYZ>(pts, o, progress, t);
+}
+
+pcl_ribbons::StrokeStyle
+parseStyle(const std::string& name)
+{
+  if (name == "shaded")
+    return pcl_ribbons::StrokeStyle::shaded;
+  if (name == "hatching")
+    return pcl_ribbons::StrokeStyle::hatching;
+  if (name == "cross")
+    return pcl_ribbons::StrokeStyle::cross_hatching;
+  if (name == "silhouette")
+    return pcl_ribbons::StrokeStyle::silhouette;
+  throw Failure(usage, "--style must be shaded, hatching, cross or silhouette; got \"" + name + "\".");
+}
+
+void
+applyStyleDefaults(pcl_ribbons::StrokeParams& style, bool wmax_given, bool tau_given)
+{
+  // Shaded strips must cover the surface; silhouette fins are seen edge on and need more width.
+  if (!wmax_given && style.style == pcl_ribbons::StrokeStyle::shaded)
+    style.wmax = 1.5f;
+  if (!wmax_given && style.style == pcl_ribbons::StrokeStyle::silhouette)
+    style.wmax = 3.0f;
+  if (!tau_given && style.style == pcl_ribbons::StrokeStyle::silhouette)
+    style.tau = 0.6f;
+}
+
+void
+checkStyle(const pcl_ribbons::StrokeParams& s)
+{
+  if (!(s.wmax > 0.f) || !(s.wmax <= 20.f))
+    throw Failure(bad_style_value,
+                  "--wmax must be above 0 and at most 20 (times the local spacing H_p); got " +
+                      std::to_string(s.wmax) + ".");
+  if (!(s.tau >= 0.f) || !(s.tau < 1.f))
+    throw Failure(bad_style_value,
+                  "--tau must be at least 0 and below 1; got " + std::to_string(s.tau) + ".");
+}
+
+pcl_ribbons::Camera
+fittedCamera(const PipelineResult& r, float azimuth, float elevation, float distance)
+{
+  Eigen::Vector3f lo = Eigen::Vector3f::Constant(std::numeric_limits<float>::max()), hi = -lo;
+  for (std::size_t i = 0; i < r.graph.size(); ++i)
+    if (r.graph.valid[i]) {
+      lo = lo.cwiseMin(r.graph.xyz[i]);
+      hi = hi.cwiseMax(r.graph.xyz[i]);
+    }
+  const Eigen::Vector3f centre = 0.5f * (lo + hi);
+  const float radius = std::max(0.5f * (hi - lo).norm(), 1e-6f);
+  return pcl_ribbons::Camera::fit(centre, radius, azimuth, elevation, distance);
+}
+
+std::pair<int, int>
+parseSize(const std::string& text)
+{
+  int w = 0, h = 0;
+  char x = 0, extra = 0;
+  if (std::sscanf(text.c_str(), "%d%c%d%c", &w, &x, &h, &extra) != 3 || (x != 'x' && x != 'X') ||
+      w < 16 || h < 16 || w > 16384 || h > 16384)
+    throw Failure(usage, "--size must be WIDTHxHEIGHT with each side 16 to 16384 pixels, like "
+                         "800x600; got \"" + text + "\".");
+  return {w, h};
+}
+
+}  // namespace ribbons_app
