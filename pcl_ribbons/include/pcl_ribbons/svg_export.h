@@ -26,7 +26,7 @@ struct SvgOptions
   /** A point is visible when it lies at most this many H_p behind the nearest occluder. */
   float depth_tolerance = 1.0f;
   /** Stroke parts narrower than this many pixels are left out, as a rasteriser leaves them. */
-  float min_width_px = 1.0f;
+  float min_width_px = 1.25f;
 };
 
 /** \brief Maps world points to pixels and depth, exactly as VTK's camera does. */
