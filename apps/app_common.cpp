@@ -152,8 +152,17 @@ loadCloud(const std::string& path)
   LoadedCloud c;
   int rc;
   if (ext == ".pcd") {
+    // PCL 1.13's reader can crash on a file whose header it cannot parse: check the header first.
     pcl::PCDReader reader;
-    rc = reader.read(path, c.fields);
+    Eigen::Vector4f origin;
+    Eigen::Quaternionf orientation;
+    int version, data_type;
+    unsigned int data_idx;
+    rc = reader.readHeader(path, c.fields, origin, orientation, version, data_type, data_idx);
+    if (rc >= 0 && c.fields.fields.empty())
+      rc = -1;
+    if (rc >= 0)
+      rc = reader.read(path, c.fields);
   }
   else {
     pcl::PLYReader reader;

@@ -1,0 +1,192 @@
+// pcd_to_ribbons end to end: outputs load back and agree with the library; bad input fails cleanly.
+#include <sys/stat.h>
+#include <sys/wait.h>
+
+#include <cstdio>
+#include <fstream>
+
+#include <gtest/gtest.h>
+#include <nlohmann/json.hpp>
+#include <pcl/io/pcd_io.h>
+#include <tinyxml2.h>
+
+#include <pcl_ribbons/ribbon_estimation.h>
+#include <pcl_ribbons/ribbon_io.h>
+#include <pcl_ribbons/ribbon_linker.h>
+#include <pcl_ribbons/ribbon_statistics.h>
+
+#include "test_clouds.h"
+
+namespace {
+
+struct ToolRun
+{
+  int code;
+  std::string err;
+};
+
+/** Runs the tool with arguments (a shell string), stderr captured. */
+ToolRun
+tool(const std::string& args, const std::string& env = "")
+{
+  const std::string err_file = ::testing::TempDir() + "pcd_to_ribbons_stderr.txt";
+  const std::string cmd = env + " " + PCD_TO_RIBBONS + " " + args + " >/dev/null 2>" + err_file;
+  const int status = std::system(cmd.c_str());
+  std::ifstream in(err_file);
+  std::string err((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+  return {WIFEXITED(status) ? WEXITSTATUS(status) : -1, err};
+}
+
+bool
+exists(const std::string& path)
+{
+  struct stat st;
+  return ::stat(path.c_str(), &st) == 0;
+}
+
+std::string
+tmp(const std::string& name)
+{
+  const std::string p = ::testing::TempDir() + name;
+  std::remove(p.c_str());
+  return p;
+}
+
+}  // namespace
+
+TEST(PcdToRibbons, EveryOutputLoadsBackAndAgreesWithTheLibrary)
+{
+  const std::string ply = tmp("e2e.ply"), frames = tmp("e2e.pcd"), png = tmp("e2e.png"),
+                    svg = tmp("e2e.svg"), stats = tmp("e2e.json");
+  const std::string input = test_clouds::dataPath("bun_zipper.ply");
+  const ToolRun r = tool(input + " --seed 9 --threads 2 -o " + ply + " --frames " + frames + " --png " +
+                     png + " --svg " + svg + " --stats " + stats);
+  ASSERT_EQ(r.code, 0) << r.err;
+
+  // The library, same input and seed.
+  const auto bunny = test_clouds::bunnyMesh();
+  pcl_ribbons::RibbonEstimation<pcl::PointXYZ> est;
+  est.setInputCloud(bunny.cloud);
+  est.setSeed(9);
+  pcl::PointCloud<pcl_ribbons::RibbonFrame> lib_frames;
+  est.compute(lib_frames);
+  const auto graph = pcl_ribbons::makeRibbonGraph(*bunny.cloud, lib_frames);
+  pcl_ribbons::RibbonLinker linker;
+  linker.setGraph(graph);
+  linker.setSeed(9);
+  pcl_ribbons::RibbonSet u, v;
+  linker.compute(u, v);
+  const auto su = pcl_ribbons::computeRibbonStatistics(u, graph);
+  const auto sv = pcl_ribbons::computeRibbonStatistics(v, graph);
+
+  const auto file = pcl_ribbons::loadRibbonsPLY(ply);
+  ASSERT_EQ(file.sets.size(), 2u);
+  EXPECT_EQ(file.sets[0].points, u.points);
+  EXPECT_EQ(file.sets[1].points, v.points);
+  EXPECT_EQ(file.xyz.size(), bunny.cloud->size());
+
+  pcl::PCLPointCloud2 merged;
+  ASSERT_EQ(pcl::io::loadPCDFile(frames, merged), 0);
+  std::string names;
+  for (const auto& f : merged.fields)
+    names += f.name + " ";
+  for (const char* want : {"x ", "confidence ", "intensity ", "normal_x ", "u_x ", "v_z ", "scale ",
+                           "left ", "down ", "valid "})
+    EXPECT_NE(names.find(want), std::string::npos) << want << "missing from " << names;
+  pcl::PointCloud<pcl_ribbons::RibbonFrame> back;
+  pcl::fromPCLPointCloud2(merged, back);
+  ASSERT_EQ(back.size(), lib_frames.size());
+  for (std::size_t i = 0; i < back.size(); ++i) {
+    ASSERT_EQ(back[i].left, lib_frames[i].left);
+    ASSERT_EQ(back[i].getUVector3fMap(), lib_frames[i].getUVector3fMap());
+  }
+
+  std::ifstream pngf(png, std::ios::binary);
+  char magic[4] = {0};
+  pngf.read(magic, 4);
+  EXPECT_EQ(std::string(magic + 1, 3), "PNG");
+  tinyxml2::XMLDocument doc;
+  EXPECT_EQ(doc.LoadFile(svg.c_str()), tinyxml2::XML_SUCCESS);
+
+  std::ifstream sj(stats);
+  const auto j = nlohmann::json::parse(sj);
+  EXPECT_EQ(j["points"], bunny.cloud->size());
+  EXPECT_EQ(j["valid_points"], bunny.cloud->size());
+  EXPECT_EQ(j["threads"], 2);
+  EXPECT_EQ(j["u"]["ribbons"], su.ribbons);
+  EXPECT_DOUBLE_EQ(j["u"]["weighted_mean_length"].get<double>(), su.weighted_mean_length);
+  EXPECT_DOUBLE_EQ(j["u"]["turning_angle_deg_mean"].get<double>(), su.turning_angle_deg_mean);
+  EXPECT_DOUBLE_EQ(j["v"]["mean_length"].get<double>(), sv.mean_length);
+  EXPECT_DOUBLE_EQ(j["v"]["step_over_h_p95"].get<double>(), sv.step_over_h_p95);
+  EXPECT_DOUBLE_EQ(j["uv_abs_cos_mean"].get<double>(), pcl_ribbons::meanUVAbsCos(u, v, graph));
+  for (const char* k : {"load", "estimation", "linking", "rendering", "total"})
+    EXPECT_TRUE(j["timings_s"].contains(k)) << k;
+}
+
+TEST(PcdToRibbons, VtpAndOneSet)
+{
+  const std::string vtp = tmp("one.vtp");
+  const ToolRun r = tool(test_clouds::dataPath("milk.pcd") + " --ribbons u -o " + vtp);
+  ASSERT_EQ(r.code, 0) << r.err;
+  tinyxml2::XMLDocument doc;
+  ASSERT_EQ(doc.LoadFile(vtp.c_str()), tinyxml2::XML_SUCCESS);
+  EXPECT_NE(doc.FirstChildElement("VTKFile"), nullptr);
+}
+
+namespace {
+
+/** A bad run: its code, a message naming the problem, and no output file left behind. */
+void
+expectRefused(const std::string& args, int code, const std::string& message, const std::string& env = "")
+{
+  const std::string out = tmp("refused.ply"), stats = tmp("refused.json");
+  const ToolRun r = tool(args + " -o " + out + " --stats " + stats, env);
+  EXPECT_EQ(r.code, code) << args << ": " << r.err;
+  EXPECT_NE(r.err.find(message), std::string::npos) << args << ": " << r.err;
+  EXPECT_EQ(std::count(r.err.begin(), r.err.end(), '\n'), 1) << "one sentence: " << r.err;
+  EXPECT_FALSE(exists(out)) << args;
+  EXPECT_FALSE(exists(stats)) << args;
+}
+
+std::string
+writeFile(const std::string& name, const std::string& text)
+{
+  const std::string p = tmp(name);
+  std::ofstream(p) << text;
+  return p;
+}
+
+}  // namespace
+
+TEST(PcdToRibbons, BadInputIsRefusedWithItsOwnMessageAndCode)
+{
+  const std::string bunny = test_clouds::dataPath("bunny.pcd");
+  expectRefused("/nonexistent/cloud.pcd", 3, "there is no such file");
+  expectRefused(writeFile("garbage.pcd", "this is not a point cloud\n"), 4, "not a valid pcd file");
+  expectRefused(writeFile("garbage.ply", "ply\nformat ascii 1.0\nelement vertex 3\nend_header\n1 2\n"),
+                4, "");
+  {
+    std::ifstream car(test_clouds::dataPath("car6.pcd"), std::ios::binary);
+    std::string bytes((std::istreambuf_iterator<char>(car)), std::istreambuf_iterator<char>());
+    expectRefused(writeFile("truncated.pcd", bytes.substr(0, bytes.size() / 2)), 4,
+                  "not a valid pcd file");
+  }
+  expectRefused(writeFile("cloud.xyz", "1 2 3\n"), 5, "clouds are read from .pcd and .ply files");
+  expectRefused(writeFile("empty.pcd",
+                          "VERSION .7\nFIELDS x y z\nSIZE 4 4 4\nTYPE F F F\nCOUNT 1 1 1\nWIDTH 0\n"
+                          "HEIGHT 1\nVIEWPOINT 0 0 0 1 0 0 0\nPOINTS 0\nDATA ascii\n"),
+                6, "holds no points");
+  expectRefused(writeFile("nan.pcd",
+                          "VERSION .7\nFIELDS x y z\nSIZE 4 4 4\nTYPE F F F\nCOUNT 1 1 1\nWIDTH 2\n"
+                          "HEIGHT 1\nVIEWPOINT 0 0 0 1 0 0 0\nPOINTS 2\nDATA ascii\nnan nan nan\n"
+                          "nan nan nan\n"),
+                7, "none with finite coordinates");
+  expectRefused(bunny + " -k 2", 8, "-k must be at least 3");
+  expectRefused(bunny + " --tau 1.5", 9, "--tau must be at least 0 and below 1");
+  expectRefused(bunny + " --wmax 0", 9, "--wmax must be above 0");
+  expectRefused(bunny + " --frames /nonexistent/dir/f.pcd", 10, "does not exist");
+  expectRefused(bunny + " --png out.jpg", 10, "must end in .png");
+  expectRefused(bunny + " --png " + tmp("nodisplay.png"), 11, "no display", "env -u DISPLAY");
+  expectRefused(bunny + " --style watercolour", 2, "--style must be");
+  expectRefused(bunny + " --no-such-option", 2, "");
+}
