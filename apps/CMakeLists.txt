@@ -11,3 +11,8 @@ target_link_libraries(pcd_to_ribbons PRIVATE
 target_compile_options(pcd_to_ribbons PRIVATE -Wall -Wextra)
 
 install(TARGETS pcd_to_ribbons RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR})
+
+add_executable(ribbons_viewer ribbons_viewer.cpp)
+target_link_libraries(ribbons_viewer PRIVATE ribbons_app_common pcl_ribbons::pcl_ribbons_render CLI11::CLI11)
+target_compile_options(ribbons_viewer PRIVATE -Wall -Wextra)
+install(TARGETS ribbons_viewer RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR})

@@ -260,7 +260,10 @@ fittedCamera(const PipelineResult& r, float azimuth, float elevation, float dist
       hi = hi.cwiseMax(r.graph.xyz[i]);
     }
   const Eigen::Vector3f centre = 0.5f * (lo + hi);
-  const float radius = std::max(0.5f * (hi - lo).norm(), 1e-6f);
+  float radius = 1e-6f;
+  for (std::size_t i = 0; i < r.graph.size(); ++i)
+    if (r.graph.valid[i])
+      radius = std::max(radius, (r.graph.xyz[i] - centre).norm());
   return pcl_ribbons::Camera::fit(centre, radius, azimuth, elevation, distance);
 }
 

@@ -190,3 +190,22 @@ TEST(PcdToRibbons, BadInputIsRefusedWithItsOwnMessageAndCode)
   expectRefused(bunny + " --style watercolour", 2, "--style must be");
   expectRefused(bunny + " --no-such-option", 2, "");
 }
+
+TEST(RibbonsViewer, StartsRendersAFrameAndExits)
+{
+  const std::string png = tmp("viewer.png");
+  const std::string cmd = std::string(RIBBONS_VIEWER) + " " + test_clouds::dataPath("bunny.pcd") +
+                          " --style cross --size 320x240 --screenshot " + png + " --exit >/dev/null 2>&1";
+  ASSERT_EQ(std::system(cmd.c_str()), 0);
+  ASSERT_TRUE(exists(png));
+  std::ifstream f(png, std::ios::binary);
+  char magic[4] = {0};
+  f.read(magic, 4);
+  EXPECT_EQ(std::string(magic + 1, 3), "PNG");
+  // Without a display it says so and fails cleanly, without a crash.
+  const std::string none = "env -u DISPLAY " + std::string(RIBBONS_VIEWER) + " " +
+                           test_clouds::dataPath("bunny.pcd") + " --exit >/dev/null 2>&1";
+  const int status = std::system(none.c_str());
+  EXPECT_TRUE(WIFEXITED(status));
+  EXPECT_EQ(WEXITSTATUS(status), 11);
+}

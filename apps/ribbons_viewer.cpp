@@ -1,0 +1,241 @@
+// ribbons_viewer: the ribbons of a cloud in a PCLVisualizer window, in any style, live.
+//
+//   ribbons_viewer INPUT [--style S] [--wmax W] [--tau T] [-k K] ... [--screenshot FILE --exit]
+//
+// Keys: 1 u-hatching, 2 v-hatching, 3 cross-hatching, 4 silhouette, 5 shaded; [ ] tau down/up;
+// , . Wmax down/up; x points on/off; k lists the keys; q quits.
+#include <cstdio>
+#include <iostream>
+
+#include <CLI/CLI.hpp>
+#include <pcl/console/print.h>
+#include <pcl/visualization/pcl_visualizer.h>
+#include <vtkLogger.h>
+#include <vtkRenderWindow.h>
+
+#include <pcl_ribbons/ribbon_render.h>
+
+#include "app_common.h"
+#include "output_files.h"
+
+using namespace ribbons_app;
+
+namespace {
+
+const char* const keys_text =
+    "1 u-hatching  2 v-hatching  3 cross  4 silhouette  5 shaded\n"
+    "[ ] tau -/+   , . Wmax -/+   x points   k keys   q quit";
+
+/** The viewer's state: which sets, which style, and the layer that draws them. */
+class Viewer
+{
+public:
+  Viewer(PipelineResult result, const pcl_ribbons::StrokeParams& style)
+    : result_(std::move(result))
+    , style_(style)
+  {
+  }
+
+  void show(pcl::visualization::PCLVisualizer& viewer)
+  {
+    viewer_ = &viewer;
+    viewer.setBackgroundColor(1.0, 1.0, 1.0);
+    rebuildSource();
+    strokes_ = std::make_unique<pcl_ribbons::RibbonStrokes>(source_, style_);
+    applyInk();
+    strokes_->addToViewer(viewer, "ribbons");
+    viewer.addText(keys_text, 10, 30, 12, 0.2, 0.2, 0.2, "keys");
+    viewer.addText(status(), 10, 10, 12, 0.2, 0.2, 0.2, "status");
+  }
+
+  void key(const pcl::visualization::KeyboardEvent& e)
+  {
+    if (!e.keyDown())
+      return;
+    const std::string k = e.getKeySym();
+    using S = pcl_ribbons::StrokeStyle;
+    bool sets_changed = false;
+    if (k == "1" || k == "2") {
+      style_.style = S::hatching;
+      hatch_v_ = k == "2";
+      sets_changed = true;
+    }
+    else if (k == "3" || k == "4" || k == "5") {
+      style_.style = k == "3" ? S::cross_hatching : (k == "4" ? S::silhouette : S::shaded);
+      if (style_.style == S::silhouette && style_.tau < 0.5f)
+        style_.tau = 0.6f;
+      sets_changed = true;
+    }
+    else if (k == "bracketleft" || k == "bracketright")
+      style_.tau = std::clamp(style_.tau + (k == "bracketright" ? 0.05f : -0.05f), 0.f, 0.95f);
+    else if (k == "comma" || k == "period")
+      style_.wmax = std::clamp(style_.wmax * (k == "period" ? 1.25f : 0.8f), 0.05f, 20.f);
+    else if (k == "x") {
+      togglePoints();
+      return;
+    }
+    else if (k == "k") {
+      std::printf("%s\n", keys_text);
+      return;
+    }
+    else
+      return;
+    if (sets_changed) {
+      rebuildSource();
+      strokes_->setSource(source_);
+    }
+    applyInk();
+    strokes_->setStyle(style_);
+    viewer_->updateText(status(), 10, 10, "status");
+  }
+
+private:
+  std::string status() const
+  {
+    static const char* names[] = {"shaded", "hatching", "cross-hatching", "silhouette"};
+    char b[160];
+    std::snprintf(b, sizeof b, "%s%s  tau %.2f  Wmax %.2f",
+                  names[static_cast<int>(style_.style)],
+                  style_.style == pcl_ribbons::StrokeStyle::hatching ? (hatch_v_ ? " (v)" : " (u)") : "",
+                  style_.tau, style_.wmax);
+    return b;
+  }
+
+  void rebuildSource()
+  {
+    std::vector<pcl_ribbons::RibbonSet> sets;
+    const bool one = style_.style == pcl_ribbons::StrokeStyle::hatching;
+    if (result_.has_u && (!one || !hatch_v_ || !result_.has_v))
+      sets.push_back(result_.u);
+    if (result_.has_v && (!one || hatch_v_ || !result_.has_u))
+      sets.push_back(result_.v);
+    if (one && sets.size() > 1)
+      sets.resize(1);
+    source_ = std::make_shared<pcl_ribbons::StrokeSource>(
+        pcl_ribbons::makeStrokeSource(result_.graph, result_.frames, std::move(sets)));
+  }
+
+  void applyInk()
+  {
+    const bool lit = style_.style == pcl_ribbons::StrokeStyle::shaded;
+    strokes_->setInk(lit ? Eigen::Vector3f(0.55f, 0.6f, 0.7f) : Eigen::Vector3f::Zero(),
+                     Eigen::Vector3f::Ones(), lit);
+  }
+
+  void togglePoints()
+  {
+    if (viewer_->contains("points")) {
+      viewer_->removePointCloud("points");
+      return;
+    }
+    auto cloud = pcl::make_shared<pcl::PointCloud<pcl::PointXYZ>>();
+    for (std::size_t i = 0; i < result_.graph.size(); ++i)
+      if (result_.graph.valid[i])
+        cloud->push_back(pcl::PointXYZ(result_.graph.xyz[i].x(), result_.graph.xyz[i].y(),
+                                       result_.graph.xyz[i].z()));
+    viewer_->addPointCloud<pcl::PointXYZ>(cloud, "points");
+    viewer_->setPointCloudRenderingProperties(pcl::visualization::PCL_VISUALIZER_COLOR, 0.8, 0.1, 0.1,
+                                              "points");
+    viewer_->setPointCloudRenderingProperties(pcl::visualization::PCL_VISUALIZER_POINT_SIZE, 2,
+                                              "points");
+  }
+
+  PipelineResult result_;
+  pcl_ribbons::StrokeParams style_;
+  bool hatch_v_ = true;
+  std::shared_ptr<pcl_ribbons::StrokeSource> source_;
+  std::unique_ptr<pcl_ribbons::RibbonStrokes> strokes_;
+  pcl::visualization::PCLVisualizer* viewer_ = nullptr;
+};
+
+}  // namespace
+
+int
+main(int argc, char** argv)
+{
+  CLI::App app{"ribbons_viewer: shows the ribbons of a cloud (.pcd or .ply) in a window.\n"};
+  std::string input, style_name = "hatching", size = "1000x800", screenshot;
+  PipelineOptions po;
+  pcl_ribbons::StrokeParams style;
+  float azimuth = 0.f, elevation = 0.f;
+  bool exit_after = false;
+  app.add_option("INPUT", input, "the cloud, .pcd or .ply")->required();
+  app.add_option("-k", po.k, "neighbours per point")->capture_default_str();
+  app.add_option("--threads", po.threads, "threads, 0 = all cores")->capture_default_str();
+  app.add_option("--seed", po.seed, "seed of the pseudo-random start orders")->capture_default_str();
+  app.add_option("--style", style_name, "shaded, hatching, cross or silhouette")->capture_default_str();
+  auto* wmax_opt = app.add_option("--wmax", style.wmax, "maximum stroke width, times H_p");
+  auto* tau_opt = app.add_option("--tau", style.tau, "width threshold, 0 <= tau < 1");
+  app.add_option("--size", size, "window size WIDTHxHEIGHT")->capture_default_str();
+  app.add_option("--azimuth", azimuth, "camera azimuth in degrees")->capture_default_str();
+  app.add_option("--elevation", elevation, "camera elevation in degrees")->capture_default_str();
+  app.add_option("--screenshot", screenshot, "after the first frame, save it as this .png");
+  app.add_flag("--exit", exit_after, "exit after the first frame (with --screenshot: a test mode)");
+  app.footer(std::string("Keys:\n") + keys_text +
+             "\nExit codes as pcd_to_ribbons: 11 when there is no display.");
+  try {
+    app.parse(argc, argv);
+  } catch (const CLI::CallForHelp& e) {
+    return app.exit(e);
+  } catch (const CLI::ParseError& e) {
+    std::cerr << "ribbons_viewer: " << e.what() << " (see --help)\n";
+    return usage;
+  }
+  try {
+    pcl::console::setVerbosityLevel(pcl::console::L_ALWAYS);
+    vtkLogger::SetStderrVerbosity(vtkLogger::VERBOSITY_ERROR);
+    style.style = parseStyle(style_name);
+    applyStyleDefaults(style, wmax_opt->count() > 0, tau_opt->count() > 0);
+    checkStyle(style);
+    checkPipelineOptions(po);
+    const auto [width, height] = parseSize(size);
+    if (!screenshot.empty())
+      checkOutputPath("--screenshot", screenshot, {".png"});
+    std::string why;
+    if (!pcl_ribbons::displayAvailable(&why))
+      throw Failure(no_display, "cannot open a window: " + why);
+
+    Progress progress(false, false);
+    Timings t;
+    const LoadedCloud cloud = loadCloud(input);
+    PipelineResult result = runPipeline(cloud, po, progress, t);
+    const pcl_ribbons::Camera cam = fittedCamera(result, azimuth, elevation, 0.f);
+
+    pcl::visualization::PCLVisualizer viewer("ribbons_viewer", !exit_after);
+    viewer.setSize(width, height);
+    if (exit_after)
+      viewer.getRenderWindow()->SetOffScreenRendering(1);
+    viewer.setCameraPosition(cam.eye.x(), cam.eye.y(), cam.eye.z(), cam.focal.x(), cam.focal.y(),
+                             cam.focal.z(), cam.up.x(), cam.up.y(), cam.up.z());
+    viewer.setCameraClipDistances(1e-4 * (cam.eye - cam.focal).norm(), 10.0 * (cam.eye - cam.focal).norm());
+    Viewer state(std::move(result), style);
+    state.show(viewer);
+    viewer.registerKeyboardCallback([&state](const pcl::visualization::KeyboardEvent& e) { state.key(e); });
+    viewer.getRenderWindow()->Render();
+    if (!screenshot.empty()) {
+      vtkRenderWindow* w = viewer.getRenderWindow();
+      pcl_ribbons::Image image;
+      image.width = w->GetSize()[0];
+      image.height = w->GetSize()[1];
+      image.rgb.resize(3 * static_cast<std::size_t>(image.width) * image.height);
+      unsigned char* pixels = w->GetPixelData(0, 0, image.width - 1, image.height - 1, 0);
+      for (int y = 0; y < image.height; ++y)
+        std::copy_n(pixels + 3 * (image.height - 1 - y) * image.width, 3 * image.width,
+                    image.rgb.data() + 3 * y * image.width);
+      delete[] pixels;
+      pcl_ribbons::savePNG(screenshot, image);
+      std::printf("wrote %s\n", screenshot.c_str());
+    }
+    if (exit_after)
+      return ok;
+    std::printf("%s\n", keys_text);
+    viewer.spin();
+    return ok;
+  } catch (const Failure& f) {
+    std::fprintf(stderr, "ribbons_viewer: %s\n", f.what());
+    return f.code;
+  } catch (const std::exception& e) {
+    std::fprintf(stderr, "ribbons_viewer: %s\n", e.what());
+    return internal;
+  }
+}

@@ -1,0 +1,14 @@
+#!/usr/bin/env bash
+# Renders the pictures of README.md into docs/images (needs a build; runs under xvfb-run).
+set -euo pipefail
+cd "$(dirname "$0")/.."
+mkdir -p docs/images
+tool=build/apps/pcd_to_ribbons
+for style in hatching cross silhouette shaded; do
+  xvfb-run -a "$tool" test/data/bun_zipper.ply --style "$style" --size 500x500 -q \
+    --png "docs/images/bunny_$style.png"
+done
+xvfb-run -a "$tool" test/data/bun_zipper.ply --style hatching --azimuth 60 --elevation 20 \
+  --size 500x500 -q --png docs/images/bunny_hatching_az60.png
+xvfb-run -a build/apps/ribbons_viewer test/data/bun_zipper.ply --size 700x560 \
+  --screenshot docs/images/viewer.png --exit >/dev/null
