@@ -6,6 +6,7 @@ add_library(pcl_ribbons
   src/ribbon_io.cpp
   src/stroke_geometry.cpp
   src/svg_export.cpp
+  src/ribbon_decimator.cpp
 )
 add_library(pcl_ribbons::pcl_ribbons ALIAS pcl_ribbons)
 

@@ -37,3 +37,4 @@ target_compile_definitions(test_pcd_to_ribbons PRIVATE PCD_TO_RIBBONS="$<TARGET_
 add_dependencies(test_pcd_to_ribbons pcd_to_ribbons)
 target_compile_definitions(test_pcd_to_ribbons PRIVATE RIBBONS_VIEWER="$<TARGET_FILE:ribbons_viewer>")
 add_dependencies(test_pcd_to_ribbons ribbons_viewer)
+pcl_ribbons_add_test(test_ribbon_decimator)

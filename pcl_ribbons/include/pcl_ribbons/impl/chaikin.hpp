@@ -1,0 +1,70 @@
+#pragma once
+
+#include <cassert>
+
+namespace pcl_ribbons {
+
+template <typename T>
+std::vector<T>
+chaikinSubdivide(const std::vector<T>& c)
+{
+  const std::size_t n = c.size();
+  assert(n >= 3);
+  std::vector<T> f(2 * n - 2);
+  const std::size_t N = f.size();
+  f[0] = c[0];
+  f[1] = 0.5f * (c[0] + c[1]);
+  for (std::size_t i = 1; i + 2 < n; ++i) {
+    f[2 * i] = 0.75f * c[i] + 0.25f * c[i + 1];
+    f[2 * i + 1] = 0.25f * c[i] + 0.75f * c[i + 1];
+  }
+  f[N - 2] = 0.5f * (c[n - 2] + c[n - 1]);
+  f[N - 1] = c[n - 1];
+  return f;
+}
+
+template <typename T>
+void
+chaikinReverse(const std::vector<T>& f, std::vector<T>& c, std::vector<T>& d)
+{
+  const std::size_t N = f.size();
+  assert(N % 2 == 0 && N >= 6);
+  const std::size_t n = N / 2 + 1;
+  c.resize(n);
+  d.resize(n - 2);
+  c[0] = f[0];
+  c[1] = -0.5f * f[0] + f[1] + 0.75f * f[2] - 0.25f * f[3];
+  for (std::size_t j = 2; j + 3 <= n; ++j)
+    c[j] = -0.25f * f[2 * j - 2] + 0.75f * f[2 * j - 1] + 0.75f * f[2 * j] - 0.25f * f[2 * j + 1];
+  c[n - 2] = -0.25f * f[N - 4] + 0.75f * f[N - 3] + f[N - 2] - 0.5f * f[N - 1];
+  c[n - 1] = f[N - 1];
+  d[0] = -0.5f * f[0] + f[1] - 0.75f * f[2] + 0.25f * f[3];
+  for (std::size_t k = 1; k + 4 <= n; ++k)
+    d[k] = 0.25f * f[2 * k] - 0.75f * f[2 * k + 1] + 0.75f * f[2 * k + 2] - 0.25f * f[2 * k + 3];
+  d[n - 3] = 0.25f * f[N - 4] - 0.75f * f[N - 3] + f[N - 2] - 0.5f * f[N - 1];
+}
+
+template <typename T>
+std::vector<T>
+chaikinReconstruct(const std::vector<T>& c, const std::vector<T>& d)
+{
+  // f = (subdivision of c) + (the detail basis weighted by d): each detail's fine-level shape is
+  // the column of the inverse of [reverse; details] that the tests check.
+  std::vector<T> f = chaikinSubdivide(c);
+  const std::size_t n = c.size(), N = f.size();
+  f[1] += 0.5f * d[0];
+  f[2] += -0.75f * d[0];
+  f[3] += -0.25f * d[0];
+  for (std::size_t k = 1; k + 4 <= n; ++k) {
+    f[2 * k] += -0.25f * d[k];
+    f[2 * k + 1] += -0.75f * d[k];
+    f[2 * k + 2] += 0.75f * d[k];
+    f[2 * k + 3] += 0.25f * d[k];
+  }
+  f[N - 2] += 0.5f * d[n - 3];
+  f[N - 3] += -0.75f * d[n - 3];
+  f[N - 4] += -0.25f * d[n - 3];
+  return f;
+}
+
+}  // namespace pcl_ribbons

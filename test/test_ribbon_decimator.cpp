@@ -1,0 +1,232 @@
+// RibbonDecimator: the Chaikin filters checked rather than trusted, the length rules, smooth
+// curves, and the bunny's point counts.
+#include <cmath>
+#include <random>
+
+#include <gtest/gtest.h>
+
+#include <pcl_ribbons/ribbon_decimator.h>
+#include <pcl_ribbons/ribbon_estimation.h>
+#include <pcl_ribbons/ribbon_linker.h>
+
+#include "ribbon_checks.h"
+#include "test_clouds.h"
+
+using namespace pcl_ribbons;
+
+namespace {
+
+std::vector<Eigen::Vector3f>
+randomCurve(std::size_t n, unsigned seed)
+{
+  std::mt19937 rng(seed);
+  std::uniform_real_distribution<float> u(-1.f, 1.f);
+  std::vector<Eigen::Vector3f> c(n);
+  for (auto& p : c)
+    p = Eigen::Vector3f(u(rng), u(rng), u(rng));
+  return c;
+}
+
+float
+maxDistance(const std::vector<Eigen::Vector3f>& a, const std::vector<Eigen::Vector3f>& b)
+{
+  EXPECT_EQ(a.size(), b.size());
+  float m = 0.f;
+  for (std::size_t i = 0; i < std::min(a.size(), b.size()); ++i)
+    m = std::max(m, (a[i] - b[i]).norm());
+  return m;
+}
+
+/** A straight ribbon set over points 0..n-1 of a cloud, lengths given. */
+DecimationLevel
+levelOf(const std::vector<std::vector<Eigen::Vector3f>>& curves)
+{
+  DecimationLevel l;
+  l.ribbons.reset(RibbonDirection::u, 0);
+  std::vector<std::vector<index_t>> ids;
+  for (const auto& c : curves) {
+    std::vector<index_t> rib;
+    for (const auto& p : c) {
+      rib.push_back(static_cast<index_t>(l.xyz.size()));
+      l.xyz.push_back(p);
+      RibbonFrame f;
+      f.getNormalVector3fMap() = Eigen::Vector3f::UnitZ();
+      f.getUVector3fMap() = Eigen::Vector3f::UnitX();
+      f.getVVector3fMap() = Eigen::Vector3f::UnitY();
+      f.scale = 0.01f;
+      f.valid = 1;
+      l.frames.push_back(f);
+    }
+    ids.push_back(rib);
+  }
+  l.ribbons.reset(RibbonDirection::u, l.xyz.size());
+  for (const auto& rib : ids)
+    l.ribbons.append(rib.data(), rib.size());
+  return l;
+}
+
+}  // namespace
+
+TEST(Chaikin, ReverseOfSubdivisionGivesTheCoarseCurveAndNoDetail)
+{
+  for (std::size_t n = 4; n <= 24; ++n) {
+    const auto c = randomCurve(n, static_cast<unsigned>(n));
+    const auto f = chaikinSubdivide(c);
+    ASSERT_EQ(f.size(), 2 * n - 2);
+    std::vector<Eigen::Vector3f> back, d;
+    chaikinReverse(f, back, d);
+    EXPECT_LT(maxDistance(back, c), 1e-5f) << "n = " << n;
+    ASSERT_EQ(d.size(), n - 2);
+    for (const auto& x : d)
+      EXPECT_LT(x.norm(), 1e-5f) << "n = " << n;
+  }
+}
+
+TEST(Chaikin, ReconstructionGivesBackAnyFineCurve)
+{
+  for (std::size_t N = 6; N <= 40; N += 2) {
+    const auto f = randomCurve(N, static_cast<unsigned>(100 + N));
+    std::vector<Eigen::Vector3f> c, d;
+    chaikinReverse(f, c, d);
+    EXPECT_EQ(c.size(), N / 2 + 1);
+    EXPECT_LT(maxDistance(chaikinReconstruct(c, d), f), 1e-5f) << "N = " << N;
+  }
+}
+
+TEST(Chaikin, SubdivisionOfALineStaysOnIt)
+{
+  std::vector<Eigen::Vector3f> c;
+  for (int i = 0; i < 6; ++i)
+    c.emplace_back(static_cast<float>(i), 0.f, 0.f);
+  const auto f = chaikinSubdivide(c);
+  EXPECT_EQ(f.front(), c.front());
+  EXPECT_EQ(f.back(), c.back());
+  for (std::size_t i = 1; i < f.size(); ++i)
+    EXPECT_GT(f[i].x(), f[i - 1].x());  // monotone along the line
+}
+
+TEST(RibbonDecimator, LengthRules)
+{
+  std::size_t kept = 0;
+  EXPECT_EQ(decimationRule(5, &kept), DecimationRule::unchanged);
+  EXPECT_EQ(kept, 5u);
+  EXPECT_EQ(decimationRule(1, &kept), DecimationRule::unchanged);
+  EXPECT_EQ(kept, 1u);
+  EXPECT_EQ(decimationRule(6, &kept), DecimationRule::even);
+  EXPECT_EQ(kept, 4u);
+  EXPECT_EQ(decimationRule(100, &kept), DecimationRule::even);
+  EXPECT_EQ(kept, 51u);
+  EXPECT_EQ(decimationRule(7, &kept), DecimationRule::odd_last_kept);  // 6 -> 4, plus the end
+  EXPECT_EQ(kept, 5u);
+  EXPECT_EQ(decimationRule(9, &kept), DecimationRule::odd_last_kept);
+  EXPECT_EQ(kept, 6u);  // 8 -> 5, plus the last point
+}
+
+TEST(RibbonDecimator, CountsFollowTheRulesAndDetailsReconstruct)
+{
+  const std::vector<std::size_t> lengths{1, 3, 5, 6, 7, 9, 20, 33};
+  std::vector<std::vector<Eigen::Vector3f>> curves;
+  for (const auto n : lengths)
+    curves.push_back(randomCurve(n, static_cast<unsigned>(n)));
+  const DecimationLevel fine = levelOf(curves);
+  const DecimationLevel coarse = decimateOnce(fine, 2);
+  ASSERT_EQ(coarse.ribbons.size(), lengths.size());
+  std::size_t total = 0;
+  for (std::size_t r = 0; r < lengths.size(); ++r) {
+    std::size_t kept = 0;
+    decimationRule(lengths[r], &kept);
+    EXPECT_EQ(coarse.ribbons[r].size(), kept) << "ribbon of " << lengths[r];
+    total += kept;
+    if (lengths[r] < 6) {  // unchanged
+      for (std::size_t i = 0; i < lengths[r]; ++i)
+        EXPECT_EQ(coarse.xyz[coarse.ribbons[r][i]], curves[r][i]);
+    }
+  }
+  EXPECT_EQ(coarse.xyz.size(), total);
+  const auto back = coarse.reconstructRibbons();
+  for (std::size_t r = 0; r < lengths.size(); ++r)
+    EXPECT_LT(maxDistance(back[r], curves[r]), 1e-5f) << "ribbon of " << lengths[r];
+  // The new set partitions the new cloud, and its steps are its links.
+  const RibbonGraph g = levelGraph(coarse);
+  ribbon_checks::expectPartition(coarse.ribbons, g);
+  ribbon_checks::expectLinkedSteps(coarse.ribbons, g);
+}
+
+TEST(RibbonDecimator, ASmoothCurveStaysCloseAfterTwoLevels)
+{
+  // 161 points on a quarter of the unit circle (spacing 0.0098): two levels leave 42 points,
+  // 4 times sparser, each within 1e-3 of the circle.
+  std::vector<Eigen::Vector3f> arc;
+  for (int i = 0; i <= 160; ++i) {
+    const float t = static_cast<float>(M_PI) / 2.f * i / 160.f;
+    arc.emplace_back(std::cos(t), std::sin(t), 0.f);
+  }
+  RibbonDecimator dec;
+  const DecimationLevel fine = levelOf({arc});
+  dec.setInput(fine.xyz, fine.frames, fine.ribbons);
+  dec.setLevels(2);
+  const auto levels = dec.compute();
+  ASSERT_EQ(levels.size(), 2u);
+  EXPECT_EQ(levels[0].xyz.size(), 82u);  // odd: 160 -> 81, plus the end
+  EXPECT_EQ(levels[1].xyz.size(), 42u);  // even: 82 -> 42
+  float worst = 0.f;
+  for (const auto& p : levels[1].xyz)
+    worst = std::max(worst, std::abs(p.norm() - 1.f));
+  std::printf("arc after two levels: worst distance to the circle %.2e\n", worst);
+  EXPECT_LT(worst, 1e-3f);
+  // The ends stay put.
+  EXPECT_LT((levels[1].xyz.front() - arc.front()).norm(), 1e-6f);
+  EXPECT_LT((levels[1].xyz.back() - arc.back()).norm(), 1e-6f);
+}
+
+TEST(RibbonDecimator, FramesStayOrthonormal)
+{
+  const auto bunny = test_clouds::bunnyMesh();
+  RibbonEstimation<pcl::PointXYZ> est;
+  est.setInputCloud(bunny.cloud);
+  pcl::PointCloud<RibbonFrame> frames;
+  est.compute(frames);
+  const RibbonGraph g = makeRibbonGraph(*bunny.cloud, frames);
+  RibbonDecimator dec;
+  dec.setInput(g.xyz, frames, linkRibbons(g, RibbonDirection::v));
+  const DecimationLevel l = dec.compute().front();
+  for (const auto& f : l.frames) {
+    const Eigen::Vector3f n = f.getNormalVector3fMap(), u = f.getUVector3fMap(), v = f.getVVector3fMap();
+    ASSERT_NEAR(n.norm(), 1.f, 1e-4f);
+    ASSERT_NEAR(u.norm(), 1.f, 1e-4f);
+    ASSERT_NEAR(v.norm(), 1.f, 1e-4f);
+    ASSERT_NEAR(n.dot(u), 0.f, 1e-4f);
+    ASSERT_NEAR(n.dot(v), 0.f, 1e-4f);
+    ASSERT_GT(f.scale, 0.f);
+  }
+}
+
+TEST(RibbonDecimator, BunnyPointCounts)
+{
+  const auto bunny = test_clouds::bunnyMesh();
+  RibbonEstimation<pcl::PointXYZ> est;
+  est.setInputCloud(bunny.cloud);
+  pcl::PointCloud<RibbonFrame> frames;
+  est.compute(frames);
+  const RibbonGraph g = makeRibbonGraph(*bunny.cloud, frames);
+  for (const auto dir : {RibbonDirection::u, RibbonDirection::v}) {
+    RibbonDecimator dec;
+    dec.setInput(g.xyz, frames, linkRibbons(g, dir));
+    dec.setLevels(2);
+    const auto levels = dec.compute();
+    std::printf("bun_zipper %s-ribbons: 35947 -> %zu -> %zu points\n",
+                dir == RibbonDirection::u ? "u" : "v", levels[0].xyz.size(), levels[1].xyz.size());
+    RecordProperty(dir == RibbonDirection::u ? "u_levels" : "v_levels",
+                   std::to_string(levels[0].xyz.size()) + " " + std::to_string(levels[1].xyz.size()));
+    // Default estimation and linking: long ribbons (mean length 17) lose almost half their
+    // points a level; the paper's 100k -> 96k -> 69k came from shorter ribbons.
+    if (dir == RibbonDirection::u) {
+      EXPECT_EQ(levels[0].xyz.size(), 20286u);
+      EXPECT_EQ(levels[1].xyz.size(), 12626u);
+    }
+    else {
+      EXPECT_EQ(levels[0].xyz.size(), 20212u);
+      EXPECT_EQ(levels[1].xyz.size(), 12552u);
+    }
+  }
+}
