@@ -14,6 +14,7 @@
 #include <pcl/io/pcd_io.h>
 #include <pcl/io/ply_io.h>
 
+#include <pcl_ribbons/ribbon_decimator.h>
 #include <pcl_ribbons/ribbon_estimation.h>
 
 namespace ribbons_app {
@@ -210,6 +211,50 @@ runPipeline(const LoadedCloud& cloud, const PipelineOptions& o, Progress& progre
   auto pts = pcl::make_shared<pcl::PointCloud<pcl::PointXYZ>>();
   pcl::fromPCLPointCloud2(cloud.fields, *pts);
   return estimateAndLink<pcl::PointXYZ>(pts, o, progress, t);
+}
+
+PipelineResult
+decimate(const PipelineResult& full, int levels, unsigned threads, Progress& progress, Timings& t)
+{
+  progress.stage("reverse subdivision, " + std::to_string(levels) + " level(s)");
+  const double t0 = now();
+  PipelineResult r;
+  r.threads_used = full.threads_used;
+  std::vector<Eigen::Vector3f> xyz;
+  auto add = [&](const pcl_ribbons::RibbonSet& set, pcl_ribbons::RibbonSet& out) {
+    pcl_ribbons::RibbonDecimator dec;
+    dec.setInput(full.graph.xyz, full.frames, set);
+    dec.setLevels(levels);
+    dec.setNumberOfThreads(threads);
+    pcl_ribbons::DecimationLevel level = dec.compute().back();
+    const auto offset = static_cast<pcl_ribbons::index_t>(xyz.size());
+    for (auto& f : level.frames) {
+      f.left += offset;
+      f.right += offset;
+      f.up += offset;
+      f.down += offset;
+    }
+    xyz.insert(xyz.end(), level.xyz.begin(), level.xyz.end());
+    r.frames += level.frames;
+    out = std::move(level.ribbons);
+    for (auto& p : out.points)
+      p += offset;
+  };
+  if (full.has_u)
+    add(full.u, r.u);
+  if (full.has_v)
+    add(full.v, r.v);
+  r.has_u = full.has_u;
+  r.has_v = full.has_v;
+  if (r.has_u)
+    r.u.indexPoints(xyz.size());
+  if (r.has_v)
+    r.v.indexPoints(xyz.size());
+  r.valid = xyz.size();
+  r.graph = pcl_ribbons::makeRibbonGraph(std::move(xyz), r.frames);
+  t.decimation = now() - t0;
+  progress.done();
+  return r;
 }
 
 pcl_ribbons::StrokeStyle

@@ -105,6 +105,14 @@ struct PipelineResult
   std::size_t valid = 0;
 };
 
+/**
+ * `levels` of reverse subdivision of each set (§5.3). The u- and v-sets are different partitions,
+ * so each gives a cloud of its own: the result holds both clouds one after the other, each set
+ * over its own part.
+ */
+PipelineResult
+decimate(const PipelineResult& full, int levels, unsigned threads, Progress& progress, Timings& t);
+
 /** Checks the options that do not need the cloud; throws Failure. */
 void
 checkPipelineOptions(const PipelineOptions& options);

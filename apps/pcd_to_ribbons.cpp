@@ -153,6 +153,10 @@ main(int argc, char** argv)
       ->capture_default_str();
   app.add_option("--threads", po.threads, "threads, 0 = all cores")->capture_default_str();
   app.add_option("--seed", po.seed, "seed of the pseudo-random start orders")->capture_default_str();
+  app.add_option("--lod", po.lod,
+                 "levels of reverse subdivision (0-8) applied to the ribbons before drawing and "
+                 "writing; each set gives a cloud of its own (--frames stays at full resolution)")
+      ->capture_default_str();
   app.add_option("--ribbons", ribbons,
                  "which ribbons to make and write: u, v or both (hatching draws v, or u where "
                  "there is no v; cross draws both)")
@@ -230,7 +234,8 @@ main(int argc, char** argv)
                     std::to_string(cloud.finite) + " finite" +
                     (cloud.has_normals ? ", with normals" : ""));
 
-    const PipelineResult r = runPipeline(cloud, po, progress, t);
+    const PipelineResult full = runPipeline(cloud, po, progress, t);
+    const PipelineResult r = po.lod > 0 ? decimate(full, po.lod, po.threads, progress, t) : full;
 
     t0 = std::chrono::steady_clock::now();
     if (!out.ribbons.empty()) {
@@ -245,7 +250,7 @@ main(int argc, char** argv)
     }
     if (!out.frames.empty()) {
       progress.stage("writing " + out.frames);
-      writeFrames(out.frames, cloud, r);
+      writeFrames(out.frames, cloud, full);
       written.add(out.frames);
       progress.done();
     }
@@ -283,17 +288,25 @@ main(int argc, char** argv)
         r.has_u ? pcl_ribbons::computeRibbonStatistics(r.u, r.graph) : pcl_ribbons::RibbonStatistics{};
     const pcl_ribbons::RibbonStatistics sv =
         r.has_v ? pcl_ribbons::computeRibbonStatistics(r.v, r.graph) : pcl_ribbons::RibbonStatistics{};
-    const double uv = r.has_u && r.has_v ? pcl_ribbons::meanUVAbsCos(r.u, r.v, r.graph) : 0.0;
+    // After --lod the u- and v-ribbons lie on different clouds: they cross at no common point.
+    const bool crossing = r.has_u && r.has_v && po.lod == 0;
+    const double uv = crossing ? pcl_ribbons::meanUVAbsCos(r.u, r.v, r.graph) : 0.0;
     if (!out.stats.empty()) {
       nlohmann::ordered_json j;
-      j["points"] = r.frames.size();
-      j["valid_points"] = r.valid;
+      j["points"] = full.frames.size();
+      j["valid_points"] = full.valid;
       j["threads"] = r.threads_used;
       if (r.has_u)
         j["u"] = statsJson(su);
       if (r.has_v)
         j["v"] = statsJson(sv);
-      j["uv_abs_cos_mean"] = uv;
+      if (crossing)
+        j["uv_abs_cos_mean"] = uv;
+      else
+        j["uv_abs_cos_mean"] = nullptr;
+      j["lod"] = po.lod;
+      if (po.lod > 0)
+        j["lod_points"] = r.frames.size();
       nlohmann::ordered_json timings;
       timings["load"] = t.load;
       timings["estimation"] = t.estimation;
@@ -308,16 +321,22 @@ main(int argc, char** argv)
     }
 
     if (!quiet) {
-      std::printf("%s: %zu points, %zu with a frame, %d threads\n", input.c_str(), r.frames.size(),
-                  r.valid, r.threads_used);
+      std::printf("%s: %zu points, %zu with a frame, %d threads\n", input.c_str(), full.frames.size(),
+                  full.valid, r.threads_used);
+      if (po.lod > 0)
+        std::printf("  after %d level(s) of reverse subdivision: %s%s%s\n", po.lod,
+                    r.has_u ? ("u-ribbons on " + std::to_string(r.u.points.size()) + " points").c_str() : "",
+                    r.has_u && r.has_v ? ", " : "",
+                    r.has_v ? ("v-ribbons on " + std::to_string(r.v.points.size()) + " points").c_str() : "");
       if (r.has_u)
         std::printf("  u: %zu ribbons, mean length %.1f, weighted mean length %.1f\n", su.ribbons,
                     su.mean_length, su.weighted_mean_length);
       if (r.has_v)
         std::printf("  v: %zu ribbons, mean length %.1f, weighted mean length %.1f\n", sv.ribbons,
                     sv.mean_length, sv.weighted_mean_length);
-      std::printf("  time: read %.2f s, estimation %.2f s, linking %.2f s, drawing %.2f s, total %.2f s\n",
-                  t.load, t.estimation, t.linking, t.rendering, seconds(t_start));
+      std::printf("  time: read %.2f s, estimation %.2f s, linking %.2f s, decimation %.2f s, "
+                  "drawing %.2f s, total %.2f s\n",
+                  t.load, t.estimation, t.linking, t.decimation, t.rendering, seconds(t_start));
       for (const auto& p : written.paths())
         std::printf("  wrote %s\n", p.c_str());
     }

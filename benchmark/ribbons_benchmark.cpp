@@ -17,6 +17,7 @@
 #include <pcl/features/normal_3d_omp.h>
 #include <pcl/io/ply_io.h>
 
+#include <pcl_ribbons/ribbon_decimator.h>
 #include <pcl_ribbons/ribbon_estimation.h>
 #include <pcl_ribbons/ribbon_linker.h>
 #include <pcl_ribbons/ribbon_statistics.h>
@@ -201,6 +202,19 @@ main(int argc, char** argv)
               100.0 * link_s / ribbons_s,
               u_ribbons,
               su.weighted_mean_length);
+
+  // One level of reverse subdivision of the v-ribbons.
+  pcl_ribbons::RibbonDecimator decimator;
+  decimator.setInput(graph.xyz, frames, v);
+  decimator.setNumberOfThreads(opt.threads);
+  const auto t_lod = std::chrono::steady_clock::now();
+  const auto level = decimator.compute();
+  const double lod_s = secondsSince(t_lod);
+  std::printf("decimation_one_level_s %.3f (%.1f%% of estimation; %zu -> %zu points)\n",
+              lod_s,
+              100.0 * lod_s / ribbons_s,
+              graph.xyz.size(),
+              level.front().xyz.size());
 
   // Stroke geometry for a moving camera: cross-hatching (both sets), buffers warm after the first.
   const pcl_ribbons::StrokeSource strokes =

@@ -10,5 +10,9 @@ for style in hatching cross silhouette shaded; do
 done
 xvfb-run -a "$tool" test/data/bun_zipper.ply --style hatching --azimuth 60 --elevation 20 \
   --size 500x500 -q --png docs/images/bunny_hatching_az60.png
+for lod in 1 2; do
+  xvfb-run -a "$tool" test/data/bun_zipper.ply --style hatching --lod "$lod" --size 500x500 -q \
+    --png "docs/images/bunny_hatching_lod$lod.png"
+done
 xvfb-run -a build/apps/ribbons_viewer test/data/bun_zipper.ply --size 700x560 \
   --screenshot docs/images/viewer.png --exit >/dev/null

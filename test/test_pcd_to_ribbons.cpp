@@ -209,3 +209,39 @@ TEST(RibbonsViewer, StartsRendersAFrameAndExits)
   EXPECT_TRUE(WIFEXITED(status));
   EXPECT_EQ(WEXITSTATUS(status), 11);
 }
+
+#include <pcl_ribbons/ribbon_decimator.h>
+
+TEST(PcdToRibbons, LodDrawsAndWritesTheDecimatedRibbons)
+{
+  const std::string ply = tmp("lod.ply"), stats = tmp("lod.json"), svg = tmp("lod.svg");
+  const ToolRun r = tool(test_clouds::dataPath("bun_zipper.ply") + " --ribbons v --lod 2 -o " + ply +
+                         " --stats " + stats + " --svg " + svg);
+  ASSERT_EQ(r.code, 0) << r.err;
+  // The library: v-ribbons, two levels.
+  const auto bunny = test_clouds::bunnyMesh();
+  pcl_ribbons::RibbonEstimation<pcl::PointXYZ> est;
+  est.setInputCloud(bunny.cloud);
+  pcl::PointCloud<pcl_ribbons::RibbonFrame> frames;
+  est.compute(frames);
+  const auto graph = pcl_ribbons::makeRibbonGraph(*bunny.cloud, frames);
+  pcl_ribbons::RibbonDecimator dec;
+  dec.setInput(graph.xyz, frames, pcl_ribbons::linkRibbons(graph, pcl_ribbons::RibbonDirection::v));
+  dec.setLevels(2);
+  const auto level = dec.compute().back();
+
+  const auto file = pcl_ribbons::loadRibbonsPLY(ply);
+  ASSERT_EQ(file.sets.size(), 1u);
+  EXPECT_EQ(file.xyz.size(), level.xyz.size());
+  EXPECT_EQ(file.sets[0].offsets, level.ribbons.offsets);
+  std::ifstream sj(stats);
+  const auto j = nlohmann::json::parse(sj);
+  EXPECT_EQ(j["lod"], 2);
+  EXPECT_EQ(j["lod_points"], level.xyz.size());
+  EXPECT_EQ(j["points"], bunny.cloud->size());
+  EXPECT_TRUE(j["uv_abs_cos_mean"].is_null());
+  EXPECT_EQ(j["v"]["ribbons"], level.ribbons.size());
+  EXPECT_TRUE(exists(svg));
+
+  expectRefused(test_clouds::dataPath("bunny.pcd") + " --lod 9", 2, "--lod must be between 0 and 8");
+}

@@ -59,10 +59,9 @@ struct RibbonAttributes
   std::vector<float> scale;
 };
 
-RibbonAttributes
-gather(const DecimationLevel& level, const index_t* pts, std::size_t len)
+void
+gather(const DecimationLevel& level, const index_t* pts, std::size_t len, RibbonAttributes& a)
 {
-  RibbonAttributes a;
   a.xyz.resize(len);
   a.normal.resize(len);
   a.u.resize(len);
@@ -84,27 +83,31 @@ gather(const DecimationLevel& level, const index_t* pts, std::size_t len)
         a.v[i] = -a.v[i];
     }
   }
-  return a;
 }
 
-/** The coarse version of one attribute: reversed where the rule says, copied otherwise. */
+/** The coarse version of one attribute into c (details into d): reversed or copied by the rule. */
 template <typename T>
-std::vector<T>
-coarse(const std::vector<T>& f, DecimationRule rule, std::vector<T>* details)
+void
+coarse(const std::vector<T>& f, DecimationRule rule, std::vector<T>& c, std::vector<T>& d)
 {
-  if (rule == DecimationRule::unchanged)
-    return f;
-  std::vector<T> c, d;
-  if (rule == DecimationRule::even)
-    chaikinReverse(f, c, d);
-  else {
-    chaikinReverse(std::vector<T>(f.begin(), f.end() - 1), c, d);
-    c.push_back(f.back());
+  d.clear();
+  if (rule == DecimationRule::unchanged) {
+    c = f;
+    return;
   }
-  if (details)
-    *details = std::move(d);
-  return c;
+  const std::size_t n = rule == DecimationRule::even ? f.size() : f.size() - 1;
+  chaikinReverse(f.data(), n, c, d);
+  if (rule == DecimationRule::odd_last_kept)
+    c.push_back(f.back());
 }
+
+/** What one thread reuses from ribbon to ribbon. */
+struct Scratch
+{
+  RibbonAttributes fine, coarse;
+  std::vector<Eigen::Vector3f> details, unused3;
+  std::vector<float> unused1;
+};
 
 /** A frame from interpolated vectors: unit normal, u made tangent, v = n x u sign-matched. */
 RibbonFrame
@@ -162,18 +165,26 @@ decimateOnce(const DecimationLevel& finer, int threads)
   out.details.resize(out.detail_offsets[count]);
   std::vector<index_t> points(m);
 
-#pragma omp parallel for num_threads(threads) schedule(dynamic, 64)
+  Scratch scratch;
+#pragma omp parallel for num_threads(threads) schedule(dynamic, 64) firstprivate(scratch)
   for (std::ptrdiff_t rs = 0; rs < static_cast<std::ptrdiff_t>(count); ++rs) {
     const auto r = static_cast<std::size_t>(rs);
     const RibbonView rib = set[r];
     const DecimationRule rule = out.rules[r];
-    const RibbonAttributes a = gather(finer, rib.begin(), rib.size());
-    std::vector<Eigen::Vector3f> details;
-    const auto xyz = coarse(a.xyz, rule, &details);
-    const auto n = coarse<Eigen::Vector3f>(a.normal, rule, nullptr);
-    const auto u = coarse<Eigen::Vector3f>(a.u, rule, nullptr);
-    const auto v = coarse<Eigen::Vector3f>(a.v, rule, nullptr);
-    const auto h = coarse<float>(a.scale, rule, nullptr);
+    RibbonAttributes& a = scratch.fine;
+    RibbonAttributes& k = scratch.coarse;
+    gather(finer, rib.begin(), rib.size(), a);
+    coarse(a.xyz, rule, k.xyz, scratch.details);
+    coarse(a.normal, rule, k.normal, scratch.unused3);
+    coarse(a.u, rule, k.u, scratch.unused3);
+    coarse(a.v, rule, k.v, scratch.unused3);
+    coarse(a.scale, rule, k.scale, scratch.unused1);
+    const auto& xyz = k.xyz;
+    const auto& n = k.normal;
+    const auto& u = k.u;
+    const auto& v = k.v;
+    const auto& h = k.scale;
+    const auto& details = scratch.details;
     const std::uint8_t oriented = finer.frames[rib[0]].oriented;
     const std::size_t base = point_at[r];
     for (std::size_t i = 0; i < xyz.size(); ++i) {

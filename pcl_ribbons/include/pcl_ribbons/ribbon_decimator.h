@@ -34,6 +34,11 @@ template <typename T>
 void
 chaikinReverse(const std::vector<T>& f, std::vector<T>& c, std::vector<T>& d);
 
+/** \brief The same on N points at f (no copy; c and d keep their capacity). */
+template <typename T>
+void
+chaikinReverse(const T* f, std::size_t N, std::vector<T>& c, std::vector<T>& d);
+
 /** \brief Reconstruction: coarse points and details -> the fine points they came from, exactly. */
 template <typename T>
 std::vector<T>

@@ -27,7 +27,13 @@ template <typename T>
 void
 chaikinReverse(const std::vector<T>& f, std::vector<T>& c, std::vector<T>& d)
 {
-  const std::size_t N = f.size();
+  chaikinReverse(f.data(), f.size(), c, d);
+}
+
+template <typename T>
+void
+chaikinReverse(const T* f, std::size_t N, std::vector<T>& c, std::vector<T>& d)
+{
   assert(N % 2 == 0 && N >= 6);
   const std::size_t n = N / 2 + 1;
   c.resize(n);
