@@ -157,3 +157,28 @@ TEST(RibbonLinker, BunnyRibbonQuality)
   EXPECT_LT(su.singleton_fraction, 0.02);
   EXPECT_LT(uv, 0.2);
 }
+
+TEST(RibbonLinker, NextLRAndUDOverTheOutputAgreeWithTheGraph)
+{
+  const auto bunny = test_clouds::bunnyMesh();
+  RibbonEstimation<pcl::PointXYZ> est;
+  est.setInputCloud(bunny.cloud);
+  pcl::PointCloud<RibbonFrame> frames;
+  est.compute(frames);
+  const RibbonGraph g = makeRibbonGraph(*bunny.cloud, frames);
+  int checked = 0;
+  for (index_t b = 0; b < static_cast<index_t>(frames.size()); b += 7) {
+    for (const index_t a : {frames[b].left, frames[b].right, frames[b].up, frames[b].down, index_t(0)}) {
+      if (a == b)
+        continue;
+      EXPECT_EQ(nextLR(frames, *bunny.cloud, a, b), g.next(RibbonDirection::u, a, b));
+      EXPECT_EQ(nextUD(frames, *bunny.cloud, a, b), g.next(RibbonDirection::v, a, b));
+      ++checked;
+    }
+  }
+  EXPECT_GT(checked, 10000);
+  // Walking back along a link gives the other link (DESIGN.md item 6, first two cases).
+  const index_t p = 1000;
+  EXPECT_EQ(nextLR(frames, *bunny.cloud, frames[p].left, p), frames[p].right);
+  EXPECT_EQ(nextLR(frames, *bunny.cloud, frames[p].right, p), frames[p].left);
+}

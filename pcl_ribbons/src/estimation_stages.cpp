@@ -524,17 +524,8 @@ nextAlong(const std::vector<index_t>& first,
           index_t a,
           index_t b)
 {
-  if (first[b] == a)
-    return second[b];
-  if (second[b] == a)
-    return first[b];
-  const Eigen::Vector3f step = xyz[b] - xyz[a];
-  const index_t c1 = first[b];
-  const index_t c2 = second[b];
-  // b itself scores 0, so a candidate that turns back loses to stopping at b.
-  const float s1 = (xyz[c1] - xyz[b]).dot(step);
-  const float s2 = (xyz[c2] - xyz[b]).dot(step);
-  return s1 >= s2 ? c1 : c2;
+  const index_t c1 = first[b], c2 = second[b];
+  return nextAfter(a, c1, c2, xyz[a], xyz[b], xyz[c1], xyz[c2]);
 }
 
 }  // namespace pcl_ribbons

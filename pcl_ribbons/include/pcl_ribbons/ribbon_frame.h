@@ -90,6 +90,29 @@ struct EIGEN_ALIGN16 RibbonFrame
   PCL_MAKE_ALIGNED_OPERATOR_NEW
 };
 
+/**
+ * \brief The rule of next_LR / next_UD (DESIGN.md item 6) for b's two links c1, c2 (Left and
+ * Right, or Up and Down) when walking from a to b: the link that is not a, where one of them is a;
+ * otherwise the one that goes farther on, with b itself scoring 0, so that a way on that turns
+ * back loses to stopping at b.
+ */
+inline index_t
+nextAfter(index_t a,
+          index_t c1,
+          index_t c2,
+          const Eigen::Vector3f& pa,
+          const Eigen::Vector3f& pb,
+          const Eigen::Vector3f& p1,
+          const Eigen::Vector3f& p2)
+{
+  if (c1 == a)
+    return c2;
+  if (c2 == a)
+    return c1;
+  const Eigen::Vector3f step = pb - pa;
+  return (p1 - pb).dot(step) >= (p2 - pb).dot(step) ? c1 : c2;
+}
+
 }  // namespace pcl_ribbons
 
 // clang-format off

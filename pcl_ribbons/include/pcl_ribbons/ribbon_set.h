@@ -105,6 +105,40 @@ makeRibbonGraph(const pcl::PointCloud<PointT>& cloud, const pcl::PointCloud<Ribb
 RibbonGraph
 makeRibbonGraph(std::vector<Eigen::Vector3f> xyz, const pcl::PointCloud<RibbonFrame>& frames);
 
+/**
+ * \brief next_LR over RibbonEstimation's output (§3.1.3, DESIGN.md item 6): the point after b when
+ * walking from a to b along Left/Right. If Left(b) == a it is Right(b), if Right(b) == a it is
+ * Left(b); otherwise whichever of Left(b), Right(b) lies farther on beyond b, seen from a (b itself
+ * when going on would turn back). `cloud` gives the positions, one per frame row.
+ */
+template <typename PointT>
+index_t
+nextLR(const pcl::PointCloud<RibbonFrame>& frames, const pcl::PointCloud<PointT>& cloud, index_t a, index_t b);
+
+/** \brief next_UD: the same along Up/Down. */
+template <typename PointT>
+index_t
+nextUD(const pcl::PointCloud<RibbonFrame>& frames, const pcl::PointCloud<PointT>& cloud, index_t a, index_t b);
+
+
+template <typename PointT>
+index_t
+nextLR(const pcl::PointCloud<RibbonFrame>& frames, const pcl::PointCloud<PointT>& cloud, index_t a, index_t b)
+{
+  const index_t l = frames[b].left, r = frames[b].right;
+  return nextAfter(a, l, r, cloud[a].getVector3fMap(), cloud[b].getVector3fMap(),
+                   cloud[l].getVector3fMap(), cloud[r].getVector3fMap());
+}
+
+template <typename PointT>
+index_t
+nextUD(const pcl::PointCloud<RibbonFrame>& frames, const pcl::PointCloud<PointT>& cloud, index_t a, index_t b)
+{
+  const index_t u = frames[b].up, d = frames[b].down;
+  return nextAfter(a, u, d, cloud[a].getVector3fMap(), cloud[b].getVector3fMap(),
+                   cloud[u].getVector3fMap(), cloud[d].getVector3fMap());
+}
+
 template <typename PointT>
 RibbonGraph
 makeRibbonGraph(const pcl::PointCloud<PointT>& cloud, const pcl::PointCloud<RibbonFrame>& frames)
