@@ -7,20 +7,36 @@
 
 namespace pipeline {
 
-inline pcl_ribbons::StrokeSource
-strokeSource(const pcl::PointCloud<pcl::PointXYZ>::ConstPtr& cloud, bool u = true, bool v = false)
+/** A cloud's frames (default estimation) and the graph over them. */
+struct Estimated
+{
+  pcl::PointCloud<pcl_ribbons::RibbonFrame> frames;
+  pcl_ribbons::RibbonGraph graph;
+};
+
+inline Estimated
+estimate(const pcl::PointCloud<pcl::PointXYZ>::ConstPtr& cloud, std::uint64_t seed = 0x5eedULL)
 {
   pcl_ribbons::RibbonEstimation<pcl::PointXYZ> est;
   est.setInputCloud(cloud);
-  pcl::PointCloud<pcl_ribbons::RibbonFrame> frames;
-  est.compute(frames);
-  auto graph = pcl_ribbons::makeRibbonGraph(*cloud, frames);
+  est.setSeed(seed);
+  Estimated e;
+  est.compute(e.frames);
+  e.graph = pcl_ribbons::makeRibbonGraph(*cloud, e.frames);
+  return e;
+}
+
+inline pcl_ribbons::StrokeSource
+strokeSource(const pcl::PointCloud<pcl::PointXYZ>::ConstPtr& cloud, bool u = true, bool v = false)
+{
+  Estimated e = estimate(cloud);
+  auto& graph = e.graph;
   std::vector<pcl_ribbons::RibbonSet> sets;
   if (u)
     sets.push_back(pcl_ribbons::linkRibbons(graph, pcl_ribbons::RibbonDirection::u));
   if (v)
     sets.push_back(pcl_ribbons::linkRibbons(graph, pcl_ribbons::RibbonDirection::v));
-  return pcl_ribbons::makeStrokeSource(std::move(graph), frames, std::move(sets));
+  return pcl_ribbons::makeStrokeSource(std::move(graph), e.frames, std::move(sets));
 }
 
 }  // namespace pipeline

@@ -9,6 +9,7 @@
 #include <pcl_ribbons/ribbon_estimation.h>
 #include <pcl_ribbons/ribbon_linker.h>
 
+#include "pipeline.h"
 #include "ribbon_checks.h"
 #include "test_clouds.h"
 
@@ -182,11 +183,7 @@ TEST(RibbonDecimator, ASmoothCurveStaysCloseAfterTwoLevels)
 TEST(RibbonDecimator, FramesStayOrthonormal)
 {
   const auto bunny = test_clouds::bunnyMesh();
-  RibbonEstimation<pcl::PointXYZ> est;
-  est.setInputCloud(bunny.cloud);
-  pcl::PointCloud<RibbonFrame> frames;
-  est.compute(frames);
-  const RibbonGraph g = makeRibbonGraph(*bunny.cloud, frames);
+  const auto [frames, g] = pipeline::estimate(bunny.cloud);
   RibbonDecimator dec;
   dec.setInput(g.xyz, frames, linkRibbons(g, RibbonDirection::v));
   const DecimationLevel l = dec.compute().front();
@@ -204,11 +201,7 @@ TEST(RibbonDecimator, FramesStayOrthonormal)
 TEST(RibbonDecimator, BunnyPointCounts)
 {
   const auto bunny = test_clouds::bunnyMesh();
-  RibbonEstimation<pcl::PointXYZ> est;
-  est.setInputCloud(bunny.cloud);
-  pcl::PointCloud<RibbonFrame> frames;
-  est.compute(frames);
-  const RibbonGraph g = makeRibbonGraph(*bunny.cloud, frames);
+  const auto [frames, g] = pipeline::estimate(bunny.cloud);
   for (const auto dir : {RibbonDirection::u, RibbonDirection::v}) {
     RibbonDecimator dec;
     dec.setInput(g.xyz, frames, linkRibbons(g, dir));

@@ -7,6 +7,7 @@
 #include <pcl_ribbons/ribbon_linker.h>
 #include <pcl_ribbons/ribbon_statistics.h>
 
+#include "pipeline.h"
 #include "ribbon_checks.h"
 #include "test_clouds.h"
 
@@ -161,11 +162,7 @@ TEST(RibbonLinker, BunnyRibbonQuality)
 TEST(RibbonLinker, NextLRAndUDOverTheOutputAgreeWithTheGraph)
 {
   const auto bunny = test_clouds::bunnyMesh();
-  RibbonEstimation<pcl::PointXYZ> est;
-  est.setInputCloud(bunny.cloud);
-  pcl::PointCloud<RibbonFrame> frames;
-  est.compute(frames);
-  const RibbonGraph g = makeRibbonGraph(*bunny.cloud, frames);
+  const auto [frames, g] = pipeline::estimate(bunny.cloud);
   int checked = 0;
   for (index_t b = 0; b < static_cast<index_t>(frames.size()); b += 7) {
     for (const index_t a : {frames[b].left, frames[b].right, frames[b].up, frames[b].down, index_t(0)}) {
