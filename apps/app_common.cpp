@@ -67,6 +67,7 @@ estimateAndLink(const typename pcl::PointCloud<PointT>::Ptr& cloud,
   est.setNumberOfThreads(o.threads);
   est.setSeed(o.seed);
   est.setUseInputNormals(o.use_normals);
+  est.setKeepOrderedGraph(true);
   est.compute(r.frames);
   t.estimation = now() - t0;
   r.threads_used = est.getNumberOfThreadsUsed();
@@ -84,7 +85,7 @@ estimateAndLink(const typename pcl::PointCloud<PointT>::Ptr& cloud,
   t0 = now();
   r.graph = pcl_ribbons::makeRibbonGraph(*cloud, r.frames);
   pcl_ribbons::RibbonLinker linker;
-  linker.setGraph(r.graph);
+  linker.setOrderedGraph(est.takeOrderedGraph());
   linker.setSeed(o.seed);
   linker.setNumberOfThreads(o.threads);
   if (o.want_u && o.want_v)

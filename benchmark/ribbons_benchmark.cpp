@@ -174,6 +174,7 @@ main(int argc, char** argv)
   est.setInputCloud(cloud);
   est.setKSearch(opt.k);
   est.setNumberOfThreads(opt.threads);
+  est.setKeepOrderedGraph(true);
   pcl::PointCloud<pcl_ribbons::RibbonFrame> frames;
   const auto t_ribbons = std::chrono::steady_clock::now();
   est.compute(frames);
@@ -189,14 +190,14 @@ main(int argc, char** argv)
   const double graph_s = secondsSince(t_graph);
   const auto t_link = std::chrono::steady_clock::now();
   pcl_ribbons::RibbonLinker linker;
-  linker.setGraph(graph);
+  linker.setOrderedGraph(est.takeOrderedGraph());
   linker.setNumberOfThreads(opt.threads);
   pcl_ribbons::RibbonSet u, v;
   linker.compute(u, v);
   const double link_s = secondsSince(t_link);
   const auto su = pcl_ribbons::computeRibbonStatistics(u, graph);
   const std::size_t u_ribbons = u.size();
-  std::printf("linker_graph_s %.3f\n", graph_s);
+  std::printf("linker_graph_s %.3f (positions and links for statistics and strokes)\n", graph_s);
   std::printf("linker_both_sets_s %.3f (%.1f%% of estimation; %zu u-ribbons, weighted mean length %.1f)\n",
               link_s,
               100.0 * link_s / ribbons_s,

@@ -179,3 +179,27 @@ TEST(RibbonLinker, NextLRAndUDOverTheOutputAgreeWithTheGraph)
   EXPECT_EQ(nextLR(frames, *bunny.cloud, frames[p].left, p), frames[p].right);
   EXPECT_EQ(nextLR(frames, *bunny.cloud, frames[p].right, p), frames[p].left);
 }
+
+TEST(RibbonLinker, TheEstimationsKeptGraphGivesTheSameRibbons)
+{
+  auto cloud = pcl::make_shared<pcl::PointCloud<pcl::PointXYZRGBA>>();
+  ASSERT_EQ(pcl::io::loadPCDFile(test_clouds::dataPath("table_scene_mug_stereo_textured.pcd"),
+                                 *cloud),
+            0);
+  RibbonEstimation<pcl::PointXYZRGBA> est;
+  est.setInputCloud(cloud);
+  est.setKeepOrderedGraph(true);
+  pcl::PointCloud<RibbonFrame> frames;
+  est.compute(frames);
+  ASSERT_FALSE(est.getOrderedGraph().order.empty());
+  RibbonLinker fromCloud, fromKept;
+  fromCloud.setInput(*cloud, frames);
+  fromKept.setOrderedGraph(est.getOrderedGraph());
+  RibbonSet u1, v1, u2, v2;
+  fromCloud.compute(u1, v1);
+  fromKept.compute(u2, v2);
+  EXPECT_EQ(u1.points, u2.points);
+  EXPECT_EQ(u1.offsets, u2.offsets);
+  EXPECT_EQ(v1.points, v2.points);
+  EXPECT_EQ(u1.ribbon_of, u2.ribbon_of);
+}

@@ -316,9 +316,12 @@ OrderedGraph
 orderSpatially(const RibbonGraph& g, int threads)
 {
   threads = resolveThreadCount(threads);
+  // The finite points, as RibbonEstimation orders them: its kept graph and this one are the same.
   PointRows rows;
   rows.xyz = g.xyz;
-  rows.finite = g.valid;
+  rows.finite.resize(g.size());
+  for (std::size_t i = 0; i < g.size(); ++i)
+    rows.finite[i] = g.xyz[i].allFinite() ? 1 : 0;
   OrderedGraph o;
   o.cloud_size = g.size();
   o.order = spatialOrder(rows);
@@ -334,7 +337,7 @@ orderSpatially(const RibbonGraph& g, int threads)
   l.up.resize(m);
   l.down.resize(m);
   l.scale.resize(m);
-  l.valid.assign(m, 1);
+  l.valid.resize(m);
 #pragma omp parallel for num_threads(threads) schedule(static)
   for (std::ptrdiff_t i = 0; i < static_cast<std::ptrdiff_t>(m); ++i) {
     const index_t p = o.order[i];
@@ -346,6 +349,7 @@ orderSpatially(const RibbonGraph& g, int threads)
     l.up[i] = map(g.up[p]);
     l.down[i] = map(g.down[p]);
     l.scale[i] = g.scale[p];
+    l.valid[i] = g.valid[p];
   }
   return o;
 }
@@ -370,7 +374,10 @@ void
 RibbonLinker::compute(RibbonSet& u, RibbonSet& v) const
 {
   const int threads = resolveThreadCount(static_cast<int>(threads_));
-  const OrderedGraph ordered = orderSpatially(graph_, threads);
+  OrderedGraph made;
+  if (ordered_.order.empty())
+    made = orderSpatially(graph_, threads);
+  const OrderedGraph& ordered = ordered_.order.empty() ? made : ordered_;
 #pragma omp parallel sections num_threads(std::min(threads, 2))
   {
 #pragma omp section

@@ -13,6 +13,7 @@
 #include <pcl_ribbons/estimation_stages.h>
 #include <pcl_ribbons/point_types.h>
 #include <pcl_ribbons/ribbon_frame.h>
+#include <pcl_ribbons/ribbon_set.h>
 
 namespace pcl_ribbons {
 
@@ -126,6 +127,16 @@ public:
   /** \brief Whether normals carried by PointInT are used (default true). */
   void setUseInputNormals(bool use) { use_point_normals_ = use; }
 
+  /**
+   * \brief Keep the graph of the last compute() in its spatial order (off by default: it holds
+   * about 40 bytes a point). RibbonLinker grows ribbons on it without reordering the cloud.
+   */
+  void setKeepOrderedGraph(bool keep) { keep_graph_ = keep; }
+  /** \brief The kept graph (empty unless setKeepOrderedGraph(true) was called before compute). */
+  const OrderedGraph& getOrderedGraph() const { return ordered_graph_; }
+  /** \brief Moves the kept graph out (no copy of its 40 bytes a point). */
+  OrderedGraph takeOrderedGraph() { return std::move(ordered_graph_); }
+
   /** \brief Stage timings of the last compute(). */
   const EstimationTimings& getTimings() const { return timings_; }
 
@@ -162,6 +173,8 @@ private:
   typename Normals::ConstPtr normals_;
   bool user_tree_ = false;
   EstimationTimings timings_;
+  bool keep_graph_ = false;
+  OrderedGraph ordered_graph_;
 };
 
 }  // namespace pcl_ribbons

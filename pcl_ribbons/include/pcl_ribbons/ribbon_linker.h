@@ -36,18 +36,6 @@ struct LinkerParams
 RibbonSet
 linkRibbons(const RibbonGraph& graph, RibbonDirection direction, const LinkerParams& params = {});
 
-/**
- * \brief The valid points of a graph in spatial order (as a graph of their own), and where each
- * came from. Linking walks the graph point to point; in this order the walk stays in cache, which
- * makes it several times faster on large unorganized clouds.
- */
-struct OrderedGraph
-{
-  RibbonGraph graph;          ///< valid points only, links renumbered
-  std::vector<index_t> order; ///< order[i]: the point of the original graph that is point i here
-  std::size_t cloud_size = 0; ///< points of the original graph
-};
-
 /** \brief Builds the OrderedGraph of a graph (once, for both directions). */
 OrderedGraph
 orderSpatially(const RibbonGraph& graph, int threads = 0);
@@ -62,7 +50,13 @@ linkRibbons(const OrderedGraph& graph, RibbonDirection direction, const LinkerPa
 class RibbonLinker
 {
 public:
-  void setGraph(RibbonGraph graph) { graph_ = std::move(graph); }
+  void setGraph(RibbonGraph graph)
+  {
+    graph_ = std::move(graph);
+    ordered_ = OrderedGraph{};
+  }
+  /** \brief A graph already in spatial order (RibbonEstimation::getOrderedGraph()): no reordering. */
+  void setOrderedGraph(OrderedGraph graph) { ordered_ = std::move(graph); }
   template <typename PointT>
   void setInput(const pcl::PointCloud<PointT>& cloud, const pcl::PointCloud<RibbonFrame>& frames)
   {
@@ -76,7 +70,8 @@ public:
   /** \brief One set. */
   RibbonSet compute(RibbonDirection direction) const
   {
-    return linkRibbons(graph_, direction, params_);
+    return ordered_.order.empty() ? linkRibbons(graph_, direction, params_)
+                                  : linkRibbons(ordered_, direction, params_);
   }
   /**
    * \brief Both sets, ordering the graph once. With two or more threads the two sets grow at
@@ -89,6 +84,7 @@ public:
 
 private:
   RibbonGraph graph_;
+  OrderedGraph ordered_;
   LinkerParams params_;
   unsigned int threads_ = 0;
 };

@@ -93,6 +93,19 @@ struct RibbonGraph
 };
 
 /**
+ * \brief A graph whose points are in spatial order, and where each came from. Linking walks the
+ * graph point to point; in this order the walk stays in cache, which makes it several times
+ * faster on large unorganized clouds. Made by orderSpatially(), or kept by RibbonEstimation
+ * (setKeepOrderedGraph) at no extra cost, since it computes in this order anyway.
+ */
+struct OrderedGraph
+{
+  RibbonGraph graph;          ///< links renumbered to this order
+  std::vector<index_t> order; ///< order[i]: the point of the original graph that is point i here
+  std::size_t cloud_size = 0; ///< points of the original graph
+};
+
+/**
  * \brief The graph of a cloud and its frames (same size, as RibbonEstimation writes them without
  * indices; with indices, pass the extracted sub-cloud). Throws std::invalid_argument on a size
  * mismatch or a link out of range.

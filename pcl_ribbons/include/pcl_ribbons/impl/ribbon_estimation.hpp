@@ -187,7 +187,7 @@ RibbonEstimation<PointInT, PointOutT>::computeFeature(PointCloudOut& output)
 
   // Every stage runs on the finite points in spatial order; output rows are restored at the end.
   std::vector<index_t> order;
-  const PointRows rows = gatherRows(order);
+  PointRows rows = gatherRows(order);
   const NeighbourTable neighbours =
       user_tree_ ? searchWithUserTree(order)
                  : searchNeighbours(rows, NeighbourQuery{k_, search_radius_}, threads_used_);
@@ -199,10 +199,23 @@ RibbonEstimation<PointInT, PointOutT>::computeFeature(PointCloudOut& output)
       estimateLocalFrames(rows, neighbours, have_normals ? &normals : nullptr, threads_used_);
   timings_.frames = clock.lap();
 
-  const Links links = alignFramesAndLink(rows, neighbours, frames, link_params_);
+  Links links = alignFramesAndLink(rows, neighbours, frames, link_params_);
   timings_.alignment = clock.lap();
 
   writeOutput(frames, links, order, output);
+  ordered_graph_ = OrderedGraph{};
+  if (keep_graph_) {
+    RibbonGraph& g = ordered_graph_.graph;
+    g.xyz = std::move(rows.xyz);
+    g.left = std::move(links.left);
+    g.right = std::move(links.right);
+    g.up = std::move(links.up);
+    g.down = std::move(links.down);
+    g.scale = std::move(frames.scale);
+    g.valid = std::move(frames.valid);
+    ordered_graph_.order = std::move(order);
+    ordered_graph_.cloud_size = output.size();
+  }
   timings_.total = timings_.neighbours + timings_.frames + timings_.alignment + clock.lap();
 }
 
