@@ -43,6 +43,18 @@ RibbonSet::indexPoints(std::size_t cloud_size)
     }
 }
 
+void
+RibbonGraph::resize(std::size_t n)
+{
+  xyz.resize(n);
+  left.resize(n);
+  right.resize(n);
+  up.resize(n);
+  down.resize(n);
+  scale.resize(n);
+  valid.resize(n);
+}
+
 index_t
 RibbonGraph::next(RibbonDirection d, index_t a, index_t b) const
 {
@@ -59,12 +71,7 @@ makeRibbonGraph(std::vector<Eigen::Vector3f> xyz, const pcl::PointCloud<RibbonFr
   RibbonGraph g;
   const std::size_t n = frames.size();
   g.xyz = std::move(xyz);
-  g.left.resize(n);
-  g.right.resize(n);
-  g.up.resize(n);
-  g.down.resize(n);
-  g.scale.resize(n);
-  g.valid.resize(n);
+  g.resize(n);
   for (std::size_t i = 0; i < n; ++i) {
     const RibbonFrame& f = frames[i];
     for (const index_t l : {f.left, f.right, f.up, f.down})
@@ -331,13 +338,7 @@ orderSpatially(const RibbonGraph& g, int threads)
   for (std::ptrdiff_t i = 0; i < static_cast<std::ptrdiff_t>(m); ++i)
     local[o.order[i]] = static_cast<index_t>(i);
   RibbonGraph& l = o.graph;
-  l.xyz.resize(m);
-  l.left.resize(m);
-  l.right.resize(m);
-  l.up.resize(m);
-  l.down.resize(m);
-  l.scale.resize(m);
-  l.valid.resize(m);
+  l.resize(m);
 #pragma omp parallel for num_threads(threads) schedule(static)
   for (std::ptrdiff_t i = 0; i < static_cast<std::ptrdiff_t>(m); ++i) {
     const index_t p = o.order[i];

@@ -79,6 +79,8 @@ struct RibbonGraph
   std::vector<std::uint8_t> valid;
 
   std::size_t size() const { return xyz.size(); }
+  /** \brief Sizes every array for n points (contents unspecified). */
+  void resize(std::size_t n);
   /** \brief Left/Right for u, Up/Down for v. */
   const std::vector<index_t>& first(RibbonDirection d) const
   {
