@@ -35,7 +35,8 @@ lowerExtension(const std::string& path)
   if (dot == std::string::npos || (slash != std::string::npos && dot < slash))
     return "";
   std::string ext = path.substr(dot);
-  std::transform(ext.begin(), ext.end(), ext.begin(), [](unsigned char c) { return std::tolower(c); });
+  std::transform(
+    ext.begin(), ext.end(), ext.begin(), [](unsigned char c) { return std::tolower(c); });
   return ext;
 }
 
@@ -48,7 +49,7 @@ hasField(const pcl::PCLPointCloud2& c, const char* name)
   return false;
 }
 
-template <typename PointT>
+template<typename PointT>
 PipelineResult
 estimateAndLink(const typename pcl::PointCloud<PointT>::Ptr& cloud,
                 const PipelineOptions& o,
@@ -79,7 +80,8 @@ estimateAndLink(const typename pcl::PointCloud<PointT>::Ptr& cloud,
   if (r.valid == 0)
     throw Failure(no_finite_point,
                   "no point has a frame: the cloud is degenerate (all points identical or on one "
-                  "line) or too sparse for k = " + std::to_string(o.k) + ".");
+                  "line) or too sparse for k = " +
+                    std::to_string(o.k) + ".");
 
   progress.stage("linking ribbons");
   t0 = now();
@@ -101,7 +103,7 @@ estimateAndLink(const typename pcl::PointCloud<PointT>::Ptr& cloud,
   return r;
 }
 
-}  // namespace
+} // namespace
 
 Progress::Progress(bool quiet, bool verbose)
   : show_(!quiet && ::isatty(STDERR_FILENO))
@@ -147,7 +149,7 @@ loadCloud(const std::string& path)
   if (ext != ".pcd" && ext != ".ply")
     throw Failure(unknown_extension,
                   path + " has " + (ext.empty() ? "no extension" : "the extension " + ext) +
-                      "; clouds are read from .pcd and .ply files.");
+                    "; clouds are read from .pcd and .ply files.");
   if (::access(path.c_str(), R_OK) != 0)
     throw Failure(unreadable_input, "cannot read " + path + ": permission denied.");
 
@@ -174,7 +176,8 @@ loadCloud(const std::string& path)
     throw Failure(unreadable_input,
                   "cannot read " + path + ": it is not a valid " + ext.substr(1) + " file.");
   if (!hasField(c.fields, "x") || !hasField(c.fields, "y") || !hasField(c.fields, "z"))
-    throw Failure(unreadable_input, path + " has no x, y and z fields: it holds no point positions.");
+    throw Failure(unreadable_input,
+                  path + " has no x, y and z fields: it holds no point positions.");
   if (c.fields.width * c.fields.height == 0 || c.fields.data.empty())
     throw Failure(empty_cloud, path + " holds no points.");
   c.has_normals = hasField(c.fields, "normal_x") && hasField(c.fields, "normal_y") &&
@@ -184,8 +187,9 @@ loadCloud(const std::string& path)
   for (const auto& p : xyz)
     c.finite += pcl::isXYZFinite(p);
   if (c.finite == 0)
-    throw Failure(no_finite_point, path + " holds " + std::to_string(xyz.size()) +
-                                       " points but none with finite coordinates.");
+    throw Failure(no_finite_point,
+                  path + " holds " + std::to_string(xyz.size()) +
+                    " points but none with finite coordinates.");
   return c;
 }
 
@@ -195,8 +199,9 @@ checkPipelineOptions(const PipelineOptions& o)
   if (o.radius < 0.0 || !std::isfinite(o.radius))
     throw Failure(bad_k, "--radius must be a positive distance.");
   if (o.radius == 0.0 && o.k < 3)
-    throw Failure(bad_k, "-k must be at least 3 (a frame needs two neighbours, a link a third); got " +
-                             std::to_string(o.k) + ".");
+    throw Failure(bad_k,
+                  "-k must be at least 3 (a frame needs two neighbours, a link a third); got " +
+                    std::to_string(o.k) + ".");
   if (o.lod < 0 || o.lod > 8)
     throw Failure(usage, "--lod must be between 0 and 8; got " + std::to_string(o.lod) + ".");
 }
@@ -269,7 +274,8 @@ parseStyle(const std::string& name)
     return pcl_ribbons::StrokeStyle::cross_hatching;
   if (name == "silhouette")
     return pcl_ribbons::StrokeStyle::silhouette;
-  throw Failure(usage, "--style must be shaded, hatching, cross or silhouette; got \"" + name + "\".");
+  throw Failure(usage,
+                "--style must be shaded, hatching, cross or silhouette; got \"" + name + "\".");
 }
 
 void
@@ -290,7 +296,7 @@ checkStyle(const pcl_ribbons::StrokeParams& s)
   if (!(s.wmax > 0.f) || !(s.wmax <= 20.f))
     throw Failure(bad_style_value,
                   "--wmax must be above 0 and at most 20 (times the local spacing H_p); got " +
-                      std::to_string(s.wmax) + ".");
+                    std::to_string(s.wmax) + ".");
   if (!(s.tau >= 0.f) || !(s.tau < 1.f))
     throw Failure(bad_style_value,
                   "--tau must be at least 0 and below 1; got " + std::to_string(s.tau) + ".");
@@ -320,9 +326,11 @@ parseSize(const std::string& text)
   char x = 0, extra = 0;
   if (std::sscanf(text.c_str(), "%d%c%d%c", &w, &x, &h, &extra) != 3 || (x != 'x' && x != 'X') ||
       w < 16 || h < 16 || w > 16384 || h > 16384)
-    throw Failure(usage, "--size must be WIDTHxHEIGHT with each side 16 to 16384 pixels, like "
-                         "800x600; got \"" + text + "\".");
-  return {w, h};
+    throw Failure(usage,
+                  "--size must be WIDTHxHEIGHT with each side 16 to 16384 pixels, like "
+                  "800x600; got \"" +
+                    text + "\".");
+  return { w, h };
 }
 
-}  // namespace ribbons_app
+} // namespace ribbons_app

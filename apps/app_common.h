@@ -17,8 +17,7 @@
 namespace ribbons_app {
 
 /** Exit codes: one for each kind of failure, documented in --help. */
-enum Exit : int
-{
+enum Exit : int {
   ok = 0,
   usage = 2,
   missing_input = 3,
@@ -71,8 +70,7 @@ struct LoadedCloud
 };
 
 /** Reads a .pcd or .ply (a mesh's vertices count as a cloud); throws Failure. */
-LoadedCloud
-loadCloud(const std::string& path);
+LoadedCloud loadCloud(const std::string& path);
 
 /** What the stages are asked to do. */
 struct PipelineOptions
@@ -110,35 +108,37 @@ struct PipelineResult
  * so each gives a cloud of its own: the result holds both clouds one after the other, each set
  * over its own part.
  */
-PipelineResult
-decimate(const PipelineResult& full, int levels, unsigned threads, Progress& progress, Timings& t);
+PipelineResult decimate(const PipelineResult& full,
+                        int levels,
+                        unsigned threads,
+                        Progress& progress,
+                        Timings& t);
 
 /** Checks the options that do not need the cloud; throws Failure. */
-void
-checkPipelineOptions(const PipelineOptions& options);
+void checkPipelineOptions(const PipelineOptions& options);
 
 /** Estimation and linking; throws Failure. */
-PipelineResult
-runPipeline(const LoadedCloud& cloud, const PipelineOptions& options, Progress& progress, Timings& t);
+PipelineResult runPipeline(const LoadedCloud& cloud,
+                           const PipelineOptions& options,
+                           Progress& progress,
+                           Timings& t);
 
 /** Style names of --style: shaded, hatching, cross, silhouette. */
-pcl_ribbons::StrokeStyle
-parseStyle(const std::string& name);
+pcl_ribbons::StrokeStyle parseStyle(const std::string& name);
 
 /** The defaults that depend on the style, where --wmax / --tau were not given. */
-void
-applyStyleDefaults(pcl_ribbons::StrokeParams& style, bool wmax_given, bool tau_given);
+void applyStyleDefaults(pcl_ribbons::StrokeParams& style, bool wmax_given, bool tau_given);
 
 /** Range checks of --wmax and --tau; throws Failure(bad_style_value). */
-void
-checkStyle(const pcl_ribbons::StrokeParams& style);
+void checkStyle(const pcl_ribbons::StrokeParams& style);
 
 /** The camera of --azimuth / --elevation / --distance, fitted to the valid points. */
-pcl_ribbons::Camera
-fittedCamera(const PipelineResult& result, float azimuth, float elevation, float distance);
+pcl_ribbons::Camera fittedCamera(const PipelineResult& result,
+                                 float azimuth,
+                                 float elevation,
+                                 float distance);
 
 /** Parses "WxH"; throws Failure(usage). */
-std::pair<int, int>
-parseSize(const std::string& text);
+std::pair<int, int> parseSize(const std::string& text);
 
-}  // namespace ribbons_app
+} // namespace ribbons_app

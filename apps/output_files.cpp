@@ -11,27 +11,35 @@
 namespace ribbons_app {
 
 void
-checkOutputPath(const std::string& option, const std::string& path, const std::vector<std::string>& extensions)
+checkOutputPath(const std::string& option,
+                const std::string& path,
+                const std::vector<std::string>& extensions)
 {
   std::string lower = path;
-  std::transform(lower.begin(), lower.end(), lower.begin(), [](unsigned char c) { return std::tolower(c); });
+  std::transform(
+    lower.begin(), lower.end(), lower.begin(), [](unsigned char c) { return std::tolower(c); });
   bool known = false;
   std::string list;
   for (const auto& e : extensions) {
-    known = known || (lower.size() > e.size() && lower.compare(lower.size() - e.size(), e.size(), e) == 0);
+    known = known ||
+            (lower.size() > e.size() && lower.compare(lower.size() - e.size(), e.size(), e) == 0);
     list += (list.empty() ? "" : " or ") + e;
   }
   if (!known)
-    throw Failure(unwritable_output, option + " " + path + ": the file name must end in " + list + ".");
+    throw Failure(unwritable_output,
+                  option + " " + path + ": the file name must end in " + list + ".");
   struct stat st;
   if (::stat(path.c_str(), &st) == 0 && S_ISDIR(st.st_mode))
     throw Failure(unwritable_output, option + " " + path + " is a directory, not a file.");
   const auto slash = path.find_last_of('/');
-  const std::string dir = slash == std::string::npos ? "." : (slash == 0 ? "/" : path.substr(0, slash));
+  const std::string dir =
+    slash == std::string::npos ? "." : (slash == 0 ? "/" : path.substr(0, slash));
   if (::stat(dir.c_str(), &st) != 0 || !S_ISDIR(st.st_mode))
-    throw Failure(unwritable_output, "cannot write " + path + ": the directory " + dir + " does not exist.");
+    throw Failure(unwritable_output,
+                  "cannot write " + path + ": the directory " + dir + " does not exist.");
   if (::access(dir.c_str(), W_OK) != 0)
-    throw Failure(unwritable_output, "cannot write " + path + ": the directory " + dir + " is not writable.");
+    throw Failure(unwritable_output,
+                  "cannot write " + path + ": the directory " + dir + " is not writable.");
 }
 
 void
@@ -42,4 +50,4 @@ WrittenFiles::removeAll()
   paths_.clear();
 }
 
-}  // namespace ribbons_app
+} // namespace ribbons_app

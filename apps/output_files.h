@@ -6,9 +6,11 @@
 
 namespace ribbons_app {
 
-/** Throws Failure(unwritable_output) unless `path` ends in one of `extensions` and can be written. */
-void
-checkOutputPath(const std::string& option, const std::string& path, const std::vector<std::string>& extensions);
+/** Throws Failure(unwritable_output) unless `path` ends in one of `extensions` and can be written.
+ */
+void checkOutputPath(const std::string& option,
+                     const std::string& path,
+                     const std::vector<std::string>& extensions);
 
 /** Remembers what was written, so that a failure later removes it ("nothing half-written"). */
 class WrittenFiles
@@ -22,4 +24,4 @@ private:
   std::vector<std::string> paths_;
 };
 
-}  // namespace ribbons_app
+} // namespace ribbons_app

@@ -33,7 +33,8 @@ struct Outputs
 
 /** The input's fields minus those the frames carry, then the frame fields. */
 pcl::PCLPointCloud2
-inputWithFrames(const pcl::PCLPointCloud2& input, const pcl::PointCloud<pcl_ribbons::RibbonFrame>& frames)
+inputWithFrames(const pcl::PCLPointCloud2& input,
+                const pcl::PointCloud<pcl_ribbons::RibbonFrame>& frames)
 {
   pcl::PCLPointCloud2 f;
   pcl::toPCLPointCloud2(frames, f);
@@ -45,7 +46,7 @@ inputWithFrames(const pcl::PCLPointCloud2& input, const pcl::PointCloud<pcl_ribb
   kept.height = input.height;
   kept.is_bigendian = input.is_bigendian;
   kept.is_dense = input.is_dense;
-  std::vector<std::pair<std::uint32_t, std::uint32_t>> copies;  // offset in input, bytes
+  std::vector<std::pair<std::uint32_t, std::uint32_t>> copies; // offset in input, bytes
   for (const auto& field : input.fields) {
     bool taken = false;
     for (const auto& ff : f.fields)
@@ -54,7 +55,8 @@ inputWithFrames(const pcl::PCLPointCloud2& input, const pcl::PointCloud<pcl_ribb
       continue;
     pcl::PCLPointField k = field;
     k.offset = kept.point_step;
-    const std::uint32_t bytes = pcl::getFieldSize(field.datatype) * std::max<std::uint32_t>(1, field.count);
+    const std::uint32_t bytes =
+      pcl::getFieldSize(field.datatype) * std::max<std::uint32_t>(1, field.count);
     kept.fields.push_back(k);
     copies.emplace_back(field.offset, bytes);
     kept.point_step += bytes;
@@ -65,7 +67,8 @@ inputWithFrames(const pcl::PCLPointCloud2& input, const pcl::PointCloud<pcl_ribb
   for (std::size_t i = 0; i < n; ++i) {
     std::uint32_t at = 0;
     for (const auto& [offset, bytes] : copies) {
-      std::copy_n(&input.data[i * input.point_step + offset], bytes, &kept.data[i * kept.point_step + at]);
+      std::copy_n(
+        &input.data[i * input.point_step + offset], bytes, &kept.data[i * kept.point_step + at]);
       at += bytes;
     }
   }
@@ -82,7 +85,8 @@ writeFrames(const std::string& path, const LoadedCloud& cloud, const PipelineRes
   const pcl::PCLPointCloud2 merged = inputWithFrames(cloud.fields, r.frames);
   const std::string tmp = path + ".tmp-pcd_to_ribbons";
   pcl::PCDWriter writer;
-  if (writer.writeBinaryCompressed(tmp, merged) != 0 || std::rename(tmp.c_str(), path.c_str()) != 0) {
+  if (writer.writeBinaryCompressed(tmp, merged) != 0 ||
+      std::rename(tmp.c_str(), path.c_str()) != 0) {
     std::remove(tmp.c_str());
     throw Failure(unwritable_output, "cannot write " + path + ".");
   }
@@ -107,7 +111,7 @@ std::vector<pcl_ribbons::RibbonSet>
 drawnSets(const PipelineResult& r, pcl_ribbons::StrokeStyle style)
 {
   if (style == pcl_ribbons::StrokeStyle::hatching)
-    return {r.has_v ? r.v : r.u};
+    return { r.has_v ? r.v : r.u };
   std::vector<pcl_ribbons::RibbonSet> sets;
   if (r.has_u)
     sets.push_back(r.u);
@@ -133,13 +137,13 @@ seconds(const std::chrono::steady_clock::time_point& t0)
   return std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
 }
 
-}  // namespace
+} // namespace
 
 int
 main(int argc, char** argv)
 {
-  CLI::App app{"pcd_to_ribbons: turns a point cloud (.pcd or .ply; a mesh's vertices count as a "
-               "cloud) into ribbons (Runions, Samavati, Prusinkiewicz), and draws them.\n"};
+  CLI::App app{ "pcd_to_ribbons: turns a point cloud (.pcd or .ply; a mesh's vertices count as a "
+                "cloud) into ribbons (Runions, Samavati, Prusinkiewicz), and draws them.\n" };
   std::string input;
   PipelineOptions po;
   std::string ribbons = "both", style_name = "hatching", size = "800x800";
@@ -150,31 +154,38 @@ main(int argc, char** argv)
   app.add_option("INPUT", input, "the cloud, .pcd or .ply")->required();
   app.add_option("-k", po.k, "neighbours per point")->capture_default_str();
   app.add_option("--radius", po.radius, "use every neighbour within this distance instead of k")
-      ->capture_default_str();
+    ->capture_default_str();
   app.add_option("--threads", po.threads, "threads, 0 = all cores")->capture_default_str();
-  app.add_option("--seed", po.seed, "seed of the pseudo-random start orders")->capture_default_str();
-  app.add_option("--lod", po.lod,
-                 "levels of reverse subdivision (0-8) applied to the ribbons before drawing and "
-                 "writing; each set gives a cloud of its own (--frames stays at full resolution)")
-      ->capture_default_str();
-  app.add_option("--ribbons", ribbons,
-                 "which ribbons to make and write: u, v or both (hatching draws v, or u where "
-                 "there is no v; cross draws both)")
-      ->check(CLI::IsMember({"u", "v", "both"}))
-      ->capture_default_str();
+  app.add_option("--seed", po.seed, "seed of the pseudo-random start orders")
+    ->capture_default_str();
+  app
+    .add_option("--lod",
+                po.lod,
+                "levels of reverse subdivision (0-8) applied to the ribbons before drawing and "
+                "writing; each set gives a cloud of its own (--frames stays at full resolution)")
+    ->capture_default_str();
+  app
+    .add_option("--ribbons",
+                ribbons,
+                "which ribbons to make and write: u, v or both (hatching draws v, or u where "
+                "there is no v; cross draws both)")
+    ->check(CLI::IsMember({ "u", "v", "both" }))
+    ->capture_default_str();
   app.add_flag("--ignore-normals", "ignore normal_x/y/z fields of the input (default: use them)");
   app.add_option("--style", style_name, "picture style: shaded, hatching, cross or silhouette")
-      ->capture_default_str();
-  auto* wmax_opt = app.add_option("--wmax", style.wmax,
+    ->capture_default_str();
+  auto* wmax_opt = app.add_option("--wmax",
+                                  style.wmax,
                                   "maximum stroke width, times the local spacing H_p (default 0.6; "
                                   "1.5 for shaded, 3 for silhouette)");
-  auto* tau_opt = app.add_option("--tau", style.tau,
-                                 "width threshold, 0 <= tau < 1 (default 0.1; 0.6 for silhouette)");
+  auto* tau_opt = app.add_option(
+    "--tau", style.tau, "width threshold, 0 <= tau < 1 (default 0.1; 0.6 for silhouette)");
   app.add_option("--size", size, "picture size WIDTHxHEIGHT in pixels")->capture_default_str();
   app.add_option("--azimuth", azimuth, "camera azimuth about +y in degrees, 0 = from +z")
-      ->capture_default_str();
+    ->capture_default_str();
   app.add_option("--elevation", elevation, "camera elevation in degrees")->capture_default_str();
-  app.add_option("--distance", distance, "camera distance, 0 = fit the cloud")->capture_default_str();
+  app.add_option("--distance", distance, "camera distance, 0 = fit the cloud")
+    ->capture_default_str();
   app.add_option("-o", out.ribbons, "write the ribbons: .ply (reloadable) or .vtp (ParaView)");
   app.add_option("--frames", out.frames, "write the input with the frame fields added, .pcd");
   app.add_option("--png", out.png, "write a picture, .png (needs an X display; use xvfb-run)");
@@ -210,15 +221,15 @@ main(int argc, char** argv)
     checkStyle(style);
     const auto [width, height] = parseSize(size);
     if (!out.ribbons.empty())
-      checkOutputPath("-o", out.ribbons, {".ply", ".vtp"});
+      checkOutputPath("-o", out.ribbons, { ".ply", ".vtp" });
     if (!out.frames.empty())
-      checkOutputPath("--frames", out.frames, {".pcd"});
+      checkOutputPath("--frames", out.frames, { ".pcd" });
     if (!out.png.empty())
-      checkOutputPath("--png", out.png, {".png"});
+      checkOutputPath("--png", out.png, { ".png" });
     if (!out.svg.empty())
-      checkOutputPath("--svg", out.svg, {".svg"});
+      checkOutputPath("--svg", out.svg, { ".svg" });
     if (!out.stats.empty())
-      checkOutputPath("--stats", out.stats, {".json"});
+      checkOutputPath("--stats", out.stats, { ".json" });
     std::string why;
     if (!out.png.empty() && !pcl_ribbons::displayAvailable(&why))
       throw Failure(no_display, "cannot write --png " + out.png + ": " + why);
@@ -240,7 +251,7 @@ main(int argc, char** argv)
     t0 = std::chrono::steady_clock::now();
     if (!out.ribbons.empty()) {
       progress.stage("writing " + out.ribbons);
-      pcl_ribbons::RibbonFileContents contents{r.graph.xyz, r.frames, chosenSets(r)};
+      pcl_ribbons::RibbonFileContents contents{ r.graph.xyz, r.frames, chosenSets(r) };
       if (out.ribbons.size() > 4 && out.ribbons.compare(out.ribbons.size() - 4, 4, ".vtp") == 0)
         pcl_ribbons::saveRibbonsVTP(out.ribbons, contents);
       else
@@ -260,7 +271,7 @@ main(int argc, char** argv)
       progress.stage("drawing");
       t0 = std::chrono::steady_clock::now();
       const pcl_ribbons::StrokeSource source =
-          pcl_ribbons::makeStrokeSource(r.graph, r.frames, drawnSets(r, style.style));
+        pcl_ribbons::makeStrokeSource(r.graph, r.frames, drawnSets(r, style.style));
       const pcl_ribbons::Camera camera = fittedCamera(r, azimuth, elevation, distance);
       if (!out.png.empty()) {
         pcl_ribbons::StrokeGeometry geometry;
@@ -269,8 +280,9 @@ main(int argc, char** argv)
         ro.width = width;
         ro.height = height;
         ro.lit = style.style == pcl_ribbons::StrokeStyle::shaded;
-        const Eigen::Vector3f ink = ro.lit ? Eigen::Vector3f(0.55f, 0.6f, 0.7f) : Eigen::Vector3f::Zero();
-        pcl_ribbons::savePNG(out.png, pcl_ribbons::renderImage({{&geometry, ink}}, camera, ro));
+        const Eigen::Vector3f ink =
+          ro.lit ? Eigen::Vector3f(0.55f, 0.6f, 0.7f) : Eigen::Vector3f::Zero();
+        pcl_ribbons::savePNG(out.png, pcl_ribbons::renderImage({ { &geometry, ink } }, camera, ro));
         written.add(out.png);
       }
       if (!out.svg.empty()) {
@@ -284,10 +296,12 @@ main(int argc, char** argv)
       progress.done();
     }
 
-    const pcl_ribbons::RibbonStatistics su =
-        r.has_u ? pcl_ribbons::computeRibbonStatistics(r.u, r.graph) : pcl_ribbons::RibbonStatistics{};
-    const pcl_ribbons::RibbonStatistics sv =
-        r.has_v ? pcl_ribbons::computeRibbonStatistics(r.v, r.graph) : pcl_ribbons::RibbonStatistics{};
+    const pcl_ribbons::RibbonStatistics su = r.has_u
+                                               ? pcl_ribbons::computeRibbonStatistics(r.u, r.graph)
+                                               : pcl_ribbons::RibbonStatistics{};
+    const pcl_ribbons::RibbonStatistics sv = r.has_v
+                                               ? pcl_ribbons::computeRibbonStatistics(r.v, r.graph)
+                                               : pcl_ribbons::RibbonStatistics{};
     // After --lod the u- and v-ribbons lie on different clouds: they cross at no common point.
     const bool crossing = r.has_u && r.has_v && po.lod == 0;
     const double uv = crossing ? pcl_ribbons::meanUVAbsCos(r.u, r.v, r.graph) : 0.0;
@@ -321,22 +335,36 @@ main(int argc, char** argv)
     }
 
     if (!quiet) {
-      std::printf("%s: %zu points, %zu with a frame, %d threads\n", input.c_str(), full.frames.size(),
-                  full.valid, r.threads_used);
+      std::printf("%s: %zu points, %zu with a frame, %d threads\n",
+                  input.c_str(),
+                  full.frames.size(),
+                  full.valid,
+                  r.threads_used);
       if (po.lod > 0)
-        std::printf("  after %d level(s) of reverse subdivision: %s%s%s\n", po.lod,
-                    r.has_u ? ("u-ribbons on " + std::to_string(r.u.points.size()) + " points").c_str() : "",
-                    r.has_u && r.has_v ? ", " : "",
-                    r.has_v ? ("v-ribbons on " + std::to_string(r.v.points.size()) + " points").c_str() : "");
+        std::printf(
+          "  after %d level(s) of reverse subdivision: %s%s%s\n",
+          po.lod,
+          r.has_u ? ("u-ribbons on " + std::to_string(r.u.points.size()) + " points").c_str() : "",
+          r.has_u && r.has_v ? ", " : "",
+          r.has_v ? ("v-ribbons on " + std::to_string(r.v.points.size()) + " points").c_str() : "");
       if (r.has_u)
-        std::printf("  u: %zu ribbons, mean length %.1f, weighted mean length %.1f\n", su.ribbons,
-                    su.mean_length, su.weighted_mean_length);
+        std::printf("  u: %zu ribbons, mean length %.1f, weighted mean length %.1f\n",
+                    su.ribbons,
+                    su.mean_length,
+                    su.weighted_mean_length);
       if (r.has_v)
-        std::printf("  v: %zu ribbons, mean length %.1f, weighted mean length %.1f\n", sv.ribbons,
-                    sv.mean_length, sv.weighted_mean_length);
+        std::printf("  v: %zu ribbons, mean length %.1f, weighted mean length %.1f\n",
+                    sv.ribbons,
+                    sv.mean_length,
+                    sv.weighted_mean_length);
       std::printf("  time: read %.2f s, estimation %.2f s, linking %.2f s, decimation %.2f s, "
                   "drawing %.2f s, total %.2f s\n",
-                  t.load, t.estimation, t.linking, t.decimation, t.rendering, seconds(t_start));
+                  t.load,
+                  t.estimation,
+                  t.linking,
+                  t.decimation,
+                  t.rendering,
+                  seconds(t_start));
       for (const auto& p : written.paths())
         std::printf("  wrote %s\n", p.c_str());
     }

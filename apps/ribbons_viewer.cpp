@@ -22,9 +22,8 @@ using namespace ribbons_app;
 
 namespace {
 
-const char* const keys_text =
-    "1 u-hatching  2 v-hatching  3 cross  4 silhouette  5 shaded\n"
-    "[ ] tau -/+   , . Wmax -/+   x points   k keys   q quit";
+const char* const keys_text = "1 u-hatching  2 v-hatching  3 cross  4 silhouette  5 shaded\n"
+                              "[ ] tau -/+   , . Wmax -/+   x points   k keys   q quit";
 
 /** The viewer's state: which sets, which style, and the layer that draws them. */
 class Viewer
@@ -92,12 +91,16 @@ public:
 private:
   std::string status() const
   {
-    static const char* names[] = {"shaded", "hatching", "cross-hatching", "silhouette"};
+    static const char* names[] = { "shaded", "hatching", "cross-hatching", "silhouette" };
     char b[160];
-    std::snprintf(b, sizeof b, "%s%s  tau %.2f  Wmax %.2f",
+    std::snprintf(b,
+                  sizeof b,
+                  "%s%s  tau %.2f  Wmax %.2f",
                   names[static_cast<int>(style_.style)],
-                  style_.style == pcl_ribbons::StrokeStyle::hatching ? (hatch_v_ ? " (v)" : " (u)") : "",
-                  style_.tau, style_.wmax);
+                  style_.style == pcl_ribbons::StrokeStyle::hatching ? (hatch_v_ ? " (v)" : " (u)")
+                                                                     : "",
+                  style_.tau,
+                  style_.wmax);
     return b;
   }
 
@@ -112,14 +115,15 @@ private:
     if (one && sets.size() > 1)
       sets.resize(1);
     source_ = std::make_shared<pcl_ribbons::StrokeSource>(
-        pcl_ribbons::makeStrokeSource(result_.graph, result_.frames, std::move(sets)));
+      pcl_ribbons::makeStrokeSource(result_.graph, result_.frames, std::move(sets)));
   }
 
   void applyInk()
   {
     const bool lit = style_.style == pcl_ribbons::StrokeStyle::shaded;
     strokes_->setInk(lit ? Eigen::Vector3f(0.55f, 0.6f, 0.7f) : Eigen::Vector3f::Zero(),
-                     Eigen::Vector3f::Ones(), lit);
+                     Eigen::Vector3f::Ones(),
+                     lit);
   }
 
   void togglePoints()
@@ -131,13 +135,13 @@ private:
     auto cloud = pcl::make_shared<pcl::PointCloud<pcl::PointXYZ>>();
     for (std::size_t i = 0; i < result_.graph.size(); ++i)
       if (result_.graph.valid[i])
-        cloud->push_back(pcl::PointXYZ(result_.graph.xyz[i].x(), result_.graph.xyz[i].y(),
-                                       result_.graph.xyz[i].z()));
+        cloud->push_back(pcl::PointXYZ(
+          result_.graph.xyz[i].x(), result_.graph.xyz[i].y(), result_.graph.xyz[i].z()));
     viewer_->addPointCloud<pcl::PointXYZ>(cloud, "points");
-    viewer_->setPointCloudRenderingProperties(pcl::visualization::PCL_VISUALIZER_COLOR, 0.8, 0.1, 0.1,
-                                              "points");
-    viewer_->setPointCloudRenderingProperties(pcl::visualization::PCL_VISUALIZER_POINT_SIZE, 2,
-                                              "points");
+    viewer_->setPointCloudRenderingProperties(
+      pcl::visualization::PCL_VISUALIZER_COLOR, 0.8, 0.1, 0.1, "points");
+    viewer_->setPointCloudRenderingProperties(
+      pcl::visualization::PCL_VISUALIZER_POINT_SIZE, 2, "points");
   }
 
   PipelineResult result_;
@@ -148,12 +152,12 @@ private:
   pcl::visualization::PCLVisualizer* viewer_ = nullptr;
 };
 
-}  // namespace
+} // namespace
 
 int
 main(int argc, char** argv)
 {
-  CLI::App app{"ribbons_viewer: shows the ribbons of a cloud (.pcd or .ply) in a window.\n"};
+  CLI::App app{ "ribbons_viewer: shows the ribbons of a cloud (.pcd or .ply) in a window.\n" };
   std::string input, style_name = "hatching", size = "1000x800", screenshot;
   PipelineOptions po;
   pcl_ribbons::StrokeParams style;
@@ -162,8 +166,10 @@ main(int argc, char** argv)
   app.add_option("INPUT", input, "the cloud, .pcd or .ply")->required();
   app.add_option("-k", po.k, "neighbours per point")->capture_default_str();
   app.add_option("--threads", po.threads, "threads, 0 = all cores")->capture_default_str();
-  app.add_option("--seed", po.seed, "seed of the pseudo-random start orders")->capture_default_str();
-  app.add_option("--style", style_name, "shaded, hatching, cross or silhouette")->capture_default_str();
+  app.add_option("--seed", po.seed, "seed of the pseudo-random start orders")
+    ->capture_default_str();
+  app.add_option("--style", style_name, "shaded, hatching, cross or silhouette")
+    ->capture_default_str();
   auto* wmax_opt = app.add_option("--wmax", style.wmax, "maximum stroke width, times H_p");
   auto* tau_opt = app.add_option("--tau", style.tau, "width threshold, 0 <= tau < 1");
   app.add_option("--size", size, "window size WIDTHxHEIGHT")->capture_default_str();
@@ -190,7 +196,7 @@ main(int argc, char** argv)
     checkPipelineOptions(po);
     const auto [width, height] = parseSize(size);
     if (!screenshot.empty())
-      checkOutputPath("--screenshot", screenshot, {".png"});
+      checkOutputPath("--screenshot", screenshot, { ".png" });
     std::string why;
     if (!pcl_ribbons::displayAvailable(&why))
       throw Failure(no_display, "cannot open a window: " + why);
@@ -205,12 +211,21 @@ main(int argc, char** argv)
     viewer.setSize(width, height);
     if (exit_after)
       viewer.getRenderWindow()->SetOffScreenRendering(1);
-    viewer.setCameraPosition(cam.eye.x(), cam.eye.y(), cam.eye.z(), cam.focal.x(), cam.focal.y(),
-                             cam.focal.z(), cam.up.x(), cam.up.y(), cam.up.z());
-    viewer.setCameraClipDistances(1e-4 * (cam.eye - cam.focal).norm(), 10.0 * (cam.eye - cam.focal).norm());
+    viewer.setCameraPosition(cam.eye.x(),
+                             cam.eye.y(),
+                             cam.eye.z(),
+                             cam.focal.x(),
+                             cam.focal.y(),
+                             cam.focal.z(),
+                             cam.up.x(),
+                             cam.up.y(),
+                             cam.up.z());
+    viewer.setCameraClipDistances(1e-4 * (cam.eye - cam.focal).norm(),
+                                  10.0 * (cam.eye - cam.focal).norm());
     Viewer state(std::move(result), style);
     state.show(viewer);
-    viewer.registerKeyboardCallback([&state](const pcl::visualization::KeyboardEvent& e) { state.key(e); });
+    viewer.registerKeyboardCallback(
+      [&state](const pcl::visualization::KeyboardEvent& e) { state.key(e); });
     viewer.getRenderWindow()->Render();
     if (!screenshot.empty()) {
       vtkRenderWindow* w = viewer.getRenderWindow();
@@ -220,7 +235,8 @@ main(int argc, char** argv)
       image.rgb.resize(3 * static_cast<std::size_t>(image.width) * image.height);
       unsigned char* pixels = w->GetPixelData(0, 0, image.width - 1, image.height - 1, 0);
       for (int y = 0; y < image.height; ++y)
-        std::copy_n(pixels + 3 * (image.height - 1 - y) * image.width, 3 * image.width,
+        std::copy_n(pixels + 3 * (image.height - 1 - y) * image.width,
+                    3 * image.width,
                     image.rgb.data() + 3 * y * image.width);
       delete[] pixels;
       pcl_ribbons::savePNG(screenshot, image);

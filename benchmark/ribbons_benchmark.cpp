@@ -97,9 +97,9 @@ sampleMesh(const std::string& path, int n, unsigned seed)
   for (const auto& poly : mesh.polygons) {
     if (poly.vertices.size() != 3)
       continue;
-    const std::array<Eigen::Vector3f, 3> t{v[poly.vertices[0]].getVector3fMap(),
-                                           v[poly.vertices[1]].getVector3fMap(),
-                                           v[poly.vertices[2]].getVector3fMap()};
+    const std::array<Eigen::Vector3f, 3> t{ v[poly.vertices[0]].getVector3fMap(),
+                                            v[poly.vertices[1]].getVector3fMap(),
+                                            v[poly.vertices[2]].getVector3fMap() };
     total += 0.5 * (t[1] - t[0]).cross(t[2] - t[0]).norm();
     cumulative.push_back(total);
     tris.push_back(t);
@@ -128,7 +128,7 @@ secondsSince(std::chrono::steady_clock::time_point t0)
   return std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
 }
 
-}  // namespace
+} // namespace
 
 /** The linker issue's table: the plain reading of the paper against our defaults. */
 void
@@ -139,12 +139,12 @@ qualityTable(const std::string& mesh)
     const char* name;
     quality_clouds::Cloud::Ptr cloud;
   };
-  const Row rows[] = {{"jittered_grid", quality_clouds::jitteredGrid()},
-                      {"tube_4to1_density", quality_clouds::nonUniformTube()},
-                      {"single_view_scan", quality_clouds::singleViewScan(mesh)}};
+  const Row rows[] = { { "jittered_grid", quality_clouds::jitteredGrid() },
+                       { "tube_4to1_density", quality_clouds::nonUniformTube() },
+                       { "single_view_scan", quality_clouds::singleViewScan(mesh) } };
   std::printf("%-18s %-6s %8s %12s %10s\n", "cloud", "method", "wml", "turning_deg", "singletons");
   for (const Row& row : rows)
-    for (const auto& method : {quality_clouds::plainMethod(), quality_clouds::defaultMethod()}) {
+    for (const auto& method : { quality_clouds::plainMethod(), quality_clouds::defaultMethod() }) {
       const auto q = quality_clouds::measure(row.cloud, method);
       std::printf("%-18s %-6s %8.1f %12.1f %10.3f\n",
                   row.name,
@@ -183,7 +183,8 @@ main(int argc, char** argv)
   std::printf("estimation_neighbours_s %.3f\n", t.neighbours);
   std::printf("estimation_frames_s %.3f\n", t.frames);
   std::printf("estimation_alignment_links_s %.3f\n", t.alignment);
-  std::printf("estimation_total_s %.3f (threads used %d)\n", ribbons_s, est.getNumberOfThreadsUsed());
+  std::printf(
+    "estimation_total_s %.3f (threads used %d)\n", ribbons_s, est.getNumberOfThreadsUsed());
 
   const auto t_graph = std::chrono::steady_clock::now();
   const auto graph = pcl_ribbons::makeRibbonGraph(*cloud, frames);
@@ -198,11 +199,12 @@ main(int argc, char** argv)
   const auto su = pcl_ribbons::computeRibbonStatistics(u, graph);
   const std::size_t u_ribbons = u.size();
   std::printf("linker_graph_s %.3f (positions and links for statistics and strokes)\n", graph_s);
-  std::printf("linker_both_sets_s %.3f (%.1f%% of estimation; %zu u-ribbons, weighted mean length %.1f)\n",
-              link_s,
-              100.0 * link_s / ribbons_s,
-              u_ribbons,
-              su.weighted_mean_length);
+  std::printf(
+    "linker_both_sets_s %.3f (%.1f%% of estimation; %zu u-ribbons, weighted mean length %.1f)\n",
+    link_s,
+    100.0 * link_s / ribbons_s,
+    u_ribbons,
+    su.weighted_mean_length);
 
   // One level of reverse subdivision of the v-ribbons.
   pcl_ribbons::RibbonDecimator decimator;
@@ -219,14 +221,15 @@ main(int argc, char** argv)
 
   // Stroke geometry for a moving camera: cross-hatching (both sets), buffers warm after the first.
   const pcl_ribbons::StrokeSource strokes =
-      pcl_ribbons::makeStrokeSource(graph, frames, {std::move(u), std::move(v)});
+    pcl_ribbons::makeStrokeSource(graph, frames, { std::move(u), std::move(v) });
   pcl_ribbons::StrokeParams style;
   style.style = pcl_ribbons::StrokeStyle::cross_hatching;
   pcl_ribbons::StrokeGeometry geometry;
   double rebuild_s = 0.0;
   const int views = 6;
   for (int i = 0; i <= views; ++i) {
-    const auto cam = pcl_ribbons::Camera::fit(Eigen::Vector3f(-0.017f, 0.11f, 0.f), 0.1f, 60.f * i, 15.f);
+    const auto cam =
+      pcl_ribbons::Camera::fit(Eigen::Vector3f(-0.017f, 0.11f, 0.f), 0.1f, 60.f * i, 15.f);
     const auto t0 = std::chrono::steady_clock::now();
     pcl_ribbons::buildStrokes(strokes, cam, style, geometry, opt.threads);
     if (i > 0)

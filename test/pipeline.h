@@ -39,4 +39,4 @@ strokeSource(const pcl::PointCloud<pcl::PointXYZ>::ConstPtr& cloud, bool u = tru
   return pcl_ribbons::makeStrokeSource(std::move(graph), e.frames, std::move(sets));
 }
 
-}  // namespace pipeline
+} // namespace pipeline

@@ -79,19 +79,25 @@ singleViewScan(const std::string& mesh_path, int size = 260, float noise = 2e-4f
       const Eigen::Vector3f p = v[poly.vertices[k]].getVector3fMap();
       t[k] = Eigen::Vector3f((p.x() - lo.x()) / pixel, (p.y() - lo.y()) / pixel, p.z());
     }
-    const float area = (t[1].x() - t[0].x()) * (t[2].y() - t[0].y()) -
-                       (t[2].x() - t[0].x()) * (t[1].y() - t[0].y());
+    const float area =
+      (t[1].x() - t[0].x()) * (t[2].y() - t[0].y()) - (t[2].x() - t[0].x()) * (t[1].y() - t[0].y());
     if (std::abs(area) < 1e-12f)
       continue;
-    const int x0 = std::max(0, static_cast<int>(std::floor(std::min({t[0].x(), t[1].x(), t[2].x()}))));
-    const int x1 = std::min(size - 1, static_cast<int>(std::ceil(std::max({t[0].x(), t[1].x(), t[2].x()}))));
-    const int y0 = std::max(0, static_cast<int>(std::floor(std::min({t[0].y(), t[1].y(), t[2].y()}))));
-    const int y1 = std::min(size - 1, static_cast<int>(std::ceil(std::max({t[0].y(), t[1].y(), t[2].y()}))));
+    const int x0 =
+      std::max(0, static_cast<int>(std::floor(std::min({ t[0].x(), t[1].x(), t[2].x() }))));
+    const int x1 =
+      std::min(size - 1, static_cast<int>(std::ceil(std::max({ t[0].x(), t[1].x(), t[2].x() }))));
+    const int y0 =
+      std::max(0, static_cast<int>(std::floor(std::min({ t[0].y(), t[1].y(), t[2].y() }))));
+    const int y1 =
+      std::min(size - 1, static_cast<int>(std::ceil(std::max({ t[0].y(), t[1].y(), t[2].y() }))));
     for (int y = y0; y <= y1; ++y)
       for (int x = x0; x <= x1; ++x) {
         const float px = x + 0.5f, py = y + 0.5f;
-        const float w0 = ((t[1].x() - px) * (t[2].y() - py) - (t[2].x() - px) * (t[1].y() - py)) / area;
-        const float w1 = ((t[2].x() - px) * (t[0].y() - py) - (t[0].x() - px) * (t[2].y() - py)) / area;
+        const float w0 =
+          ((t[1].x() - px) * (t[2].y() - py) - (t[2].x() - px) * (t[1].y() - py)) / area;
+        const float w1 =
+          ((t[2].x() - px) * (t[0].y() - py) - (t[0].x() - px) * (t[2].y() - py)) / area;
         const float w2 = 1.f - w0 - w1;
         if (w0 < 0.f || w1 < 0.f || w2 < 0.f)
           continue;
@@ -106,13 +112,14 @@ singleViewScan(const std::string& mesh_path, int size = 260, float noise = 2e-4f
     for (int x = 0; x < size; ++x) {
       const float d = depth[static_cast<std::size_t>(y) * size + x];
       if (std::isfinite(d))
-        cloud->push_back(pcl::PointXYZ(lo.x() + (x + 0.5f) * pixel, lo.y() + (y + 0.5f) * pixel, d + g(rng)));
+        cloud->push_back(
+          pcl::PointXYZ(lo.x() + (x + 0.5f) * pixel, lo.y() + (y + 0.5f) * pixel, d + g(rng)));
     }
   std::shuffle(cloud->begin(), cloud->end(), rng);
   return cloud;
 }
 
-}  // namespace quality_clouds
+} // namespace quality_clouds
 
 #include <pcl_ribbons/ribbon_estimation.h>
 #include <pcl_ribbons/ribbon_linker.h>
@@ -132,7 +139,7 @@ struct Method
 inline Method
 plainMethod()
 {
-  Method m{"plain", {}, {}};
+  Method m{ "plain", {}, {} };
   m.link.rule = pcl_ribbons::LinkRule::paper_projection;
   m.link.link_radius_factor = 1.0f;
   m.linker.reverse_link_detours = false;
@@ -142,7 +149,7 @@ plainMethod()
 inline Method
 defaultMethod()
 {
-  return {"ours", {}, {}};
+  return { "ours", {}, {} };
 }
 
 /** Ribbon quality of a method on a cloud: u and v statistics averaged over four seeds. */
@@ -166,7 +173,7 @@ measureOnce(const Cloud::ConstPtr& cloud, const Method& m, std::uint64_t seed)
   est.compute(frames);
   const auto graph = pcl_ribbons::makeRibbonGraph(*cloud, frames);
   Quality q;
-  for (const auto dir : {pcl_ribbons::RibbonDirection::u, pcl_ribbons::RibbonDirection::v}) {
+  for (const auto dir : { pcl_ribbons::RibbonDirection::u, pcl_ribbons::RibbonDirection::v }) {
     auto linker = m.linker;
     linker.seed = seed;
     const auto set = pcl_ribbons::linkRibbons(graph, dir, linker);
@@ -182,7 +189,7 @@ inline Quality
 measure(const Cloud::ConstPtr& cloud, const Method& m)
 {
   Quality mean;
-  const std::uint64_t seeds[] = {1, 2, 3, 4};
+  const std::uint64_t seeds[] = { 1, 2, 3, 4 };
   for (const auto seed : seeds) {
     const Quality q = measureOnce(cloud, m, seed);
     mean.weighted_mean_length += q.weighted_mean_length / 4;
@@ -192,4 +199,4 @@ measure(const Cloud::ConstPtr& cloud, const Method& m)
   return mean;
 }
 
-}  // namespace quality_clouds
+} // namespace quality_clouds

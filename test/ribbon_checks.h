@@ -43,9 +43,9 @@ expectLinkedSteps(const pcl_ribbons::RibbonSet& set, const pcl_ribbons::RibbonGr
     for (std::size_t i = 0; i + 1 < rib.size(); ++i) {
       const auto p = rib[i], q = rib[i + 1];
       ASSERT_TRUE(a[p] == q || b[p] == q || a[q] == p || b[q] == p)
-          << "ribbon " << r << " steps from " << p << " to " << q << " without a link";
+        << "ribbon " << r << " steps from " << p << " to " << q << " without a link";
     }
   }
 }
 
-}  // namespace ribbon_checks
+} // namespace ribbon_checks

@@ -19,7 +19,8 @@ dataPath(const std::string& name)
   return std::string(PCL_RIBBONS_TEST_DATA) + "/" + name;
 }
 
-/** nx * ny grid in the z = 0 plane, spacing sx along x and sy along y; point (i, j) is row j*nx+i. */
+/** nx * ny grid in the z = 0 plane, spacing sx along x and sy along y; point (i, j) is row j*nx+i.
+ */
 inline pcl::PointCloud<pcl::PointXYZ>::Ptr
 grid(int nx, int ny, float sx, float sy, float jitter = 0.f, unsigned seed = 1)
 {
@@ -90,11 +91,11 @@ vertexNormals(const BunnyMesh& b)
     const Eigen::Vector3f p0 = (*b.cloud)[poly.vertices[0]].getVector3fMap();
     const Eigen::Vector3f p1 = (*b.cloud)[poly.vertices[1]].getVector3fMap();
     const Eigen::Vector3f p2 = (*b.cloud)[poly.vertices[2]].getVector3fMap();
-    const Eigen::Vector3f fn = (p1 - p0).cross(p2 - p0);  // length = 2 * area
+    const Eigen::Vector3f fn = (p1 - p0).cross(p2 - p0); // length = 2 * area
     for (const auto v : poly.vertices)
       n[v] += fn;
   }
   return n;
 }
 
-}  // namespace test_clouds
+} // namespace test_clouds

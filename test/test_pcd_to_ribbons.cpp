@@ -34,7 +34,7 @@ tool(const std::string& args, const std::string& env = "")
   const int status = std::system(cmd.c_str());
   std::ifstream in(err_file);
   std::string err((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
-  return {WIFEXITED(status) ? WEXITSTATUS(status) : -1, err};
+  return { WIFEXITED(status) ? WEXITSTATUS(status) : -1, err };
 }
 
 bool
@@ -52,15 +52,15 @@ tmp(const std::string& name)
   return p;
 }
 
-}  // namespace
+} // namespace
 
 TEST(PcdToRibbons, EveryOutputLoadsBackAndAgreesWithTheLibrary)
 {
   const std::string ply = tmp("e2e.ply"), frames = tmp("e2e.pcd"), png = tmp("e2e.png"),
                     svg = tmp("e2e.svg"), stats = tmp("e2e.json");
   const std::string input = test_clouds::dataPath("bun_zipper.ply");
-  const ToolRun r = tool(input + " --seed 9 --threads 2 -o " + ply + " --frames " + frames + " --png " +
-                     png + " --svg " + svg + " --stats " + stats);
+  const ToolRun r = tool(input + " --seed 9 --threads 2 -o " + ply + " --frames " + frames +
+                         " --png " + png + " --svg " + svg + " --stats " + stats);
   ASSERT_EQ(r.code, 0) << r.err;
 
   // The library, same input and seed.
@@ -90,8 +90,16 @@ TEST(PcdToRibbons, EveryOutputLoadsBackAndAgreesWithTheLibrary)
   std::string names;
   for (const auto& f : merged.fields)
     names += f.name + " ";
-  for (const char* want : {"x ", "confidence ", "intensity ", "normal_x ", "u_x ", "v_z ", "scale ",
-                           "left ", "down ", "valid "})
+  for (const char* want : { "x ",
+                            "confidence ",
+                            "intensity ",
+                            "normal_x ",
+                            "u_x ",
+                            "v_z ",
+                            "scale ",
+                            "left ",
+                            "down ",
+                            "valid " })
     EXPECT_NE(names.find(want), std::string::npos) << want << "missing from " << names;
   pcl::PointCloud<pcl_ribbons::RibbonFrame> back;
   pcl::fromPCLPointCloud2(merged, back);
@@ -102,7 +110,7 @@ TEST(PcdToRibbons, EveryOutputLoadsBackAndAgreesWithTheLibrary)
   }
 
   std::ifstream pngf(png, std::ios::binary);
-  char magic[4] = {0};
+  char magic[4] = { 0 };
   pngf.read(magic, 4);
   EXPECT_EQ(std::string(magic + 1, 3), "PNG");
   tinyxml2::XMLDocument doc;
@@ -119,7 +127,7 @@ TEST(PcdToRibbons, EveryOutputLoadsBackAndAgreesWithTheLibrary)
   EXPECT_DOUBLE_EQ(j["v"]["mean_length"].get<double>(), sv.mean_length);
   EXPECT_DOUBLE_EQ(j["v"]["step_over_h_p95"].get<double>(), sv.step_over_h_p95);
   EXPECT_DOUBLE_EQ(j["uv_abs_cos_mean"].get<double>(), pcl_ribbons::meanUVAbsCos(u, v, graph));
-  for (const char* k : {"load", "estimation", "linking", "rendering", "total"})
+  for (const char* k : { "load", "estimation", "linking", "rendering", "total" })
     EXPECT_TRUE(j["timings_s"].contains(k)) << k;
 }
 
@@ -137,7 +145,10 @@ namespace {
 
 /** A bad run: its code, a message naming the problem, and no output file left behind. */
 void
-expectRefused(const std::string& args, int code, const std::string& message, const std::string& env = "")
+expectRefused(const std::string& args,
+              int code,
+              const std::string& message,
+              const std::string& env = "")
 {
   const std::string out = tmp("refused.ply"), stats = tmp("refused.json");
   const ToolRun r = tool(args + " -o " + out + " --stats " + stats, env);
@@ -156,31 +167,33 @@ writeFile(const std::string& name, const std::string& text)
   return p;
 }
 
-}  // namespace
+} // namespace
 
 TEST(PcdToRibbons, BadInputIsRefusedWithItsOwnMessageAndCode)
 {
   const std::string bunny = test_clouds::dataPath("bunny.pcd");
   expectRefused("/nonexistent/cloud.pcd", 3, "there is no such file");
   expectRefused(writeFile("garbage.pcd", "this is not a point cloud\n"), 4, "not a valid pcd file");
-  expectRefused(writeFile("garbage.ply", "ply\nformat ascii 1.0\nelement vertex 3\nend_header\n1 2\n"),
-                4, "");
+  expectRefused(
+    writeFile("garbage.ply", "ply\nformat ascii 1.0\nelement vertex 3\nend_header\n1 2\n"), 4, "");
   {
     std::ifstream car(test_clouds::dataPath("car6.pcd"), std::ios::binary);
     std::string bytes((std::istreambuf_iterator<char>(car)), std::istreambuf_iterator<char>());
-    expectRefused(writeFile("truncated.pcd", bytes.substr(0, bytes.size() / 2)), 4,
-                  "not a valid pcd file");
+    expectRefused(
+      writeFile("truncated.pcd", bytes.substr(0, bytes.size() / 2)), 4, "not a valid pcd file");
   }
   expectRefused(writeFile("cloud.xyz", "1 2 3\n"), 5, "clouds are read from .pcd and .ply files");
   expectRefused(writeFile("empty.pcd",
                           "VERSION .7\nFIELDS x y z\nSIZE 4 4 4\nTYPE F F F\nCOUNT 1 1 1\nWIDTH 0\n"
                           "HEIGHT 1\nVIEWPOINT 0 0 0 1 0 0 0\nPOINTS 0\nDATA ascii\n"),
-                6, "holds no points");
+                6,
+                "holds no points");
   expectRefused(writeFile("nan.pcd",
                           "VERSION .7\nFIELDS x y z\nSIZE 4 4 4\nTYPE F F F\nCOUNT 1 1 1\nWIDTH 2\n"
                           "HEIGHT 1\nVIEWPOINT 0 0 0 1 0 0 0\nPOINTS 2\nDATA ascii\nnan nan nan\n"
                           "nan nan nan\n"),
-                7, "none with finite coordinates");
+                7,
+                "none with finite coordinates");
   expectRefused(bunny + " -k 2", 8, "-k must be at least 3");
   expectRefused(bunny + " --tau 1.5", 9, "--tau must be at least 0 and below 1");
   expectRefused(bunny + " --wmax 0", 9, "--wmax must be above 0");
@@ -195,11 +208,12 @@ TEST(RibbonsViewer, StartsRendersAFrameAndExits)
 {
   const std::string png = tmp("viewer.png");
   const std::string cmd = std::string(RIBBONS_VIEWER) + " " + test_clouds::dataPath("bunny.pcd") +
-                          " --style cross --size 320x240 --screenshot " + png + " --exit >/dev/null 2>&1";
+                          " --style cross --size 320x240 --screenshot " + png +
+                          " --exit >/dev/null 2>&1";
   ASSERT_EQ(std::system(cmd.c_str()), 0);
   ASSERT_TRUE(exists(png));
   std::ifstream f(png, std::ios::binary);
-  char magic[4] = {0};
+  char magic[4] = { 0 };
   f.read(magic, 4);
   EXPECT_EQ(std::string(magic + 1, 3), "PNG");
   // Without a display it says so and fails cleanly, without a crash.
@@ -215,8 +229,8 @@ TEST(RibbonsViewer, StartsRendersAFrameAndExits)
 TEST(PcdToRibbons, LodDrawsAndWritesTheDecimatedRibbons)
 {
   const std::string ply = tmp("lod.ply"), stats = tmp("lod.json"), svg = tmp("lod.svg");
-  const ToolRun r = tool(test_clouds::dataPath("bun_zipper.ply") + " --ribbons v --lod 2 -o " + ply +
-                         " --stats " + stats + " --svg " + svg);
+  const ToolRun r = tool(test_clouds::dataPath("bun_zipper.ply") + " --ribbons v --lod 2 -o " +
+                         ply + " --stats " + stats + " --svg " + svg);
   ASSERT_EQ(r.code, 0) << r.err;
   // The library: v-ribbons, two levels.
   const auto bunny = test_clouds::bunnyMesh();
@@ -243,5 +257,6 @@ TEST(PcdToRibbons, LodDrawsAndWritesTheDecimatedRibbons)
   EXPECT_EQ(j["v"]["ribbons"], level.ribbons.size());
   EXPECT_TRUE(exists(svg));
 
-  expectRefused(test_clouds::dataPath("bunny.pcd") + " --lod 9", 2, "--lod must be between 0 and 8");
+  expectRefused(
+    test_clouds::dataPath("bunny.pcd") + " --lod 9", 2, "--lod must be between 0 and 8");
 }

@@ -31,7 +31,7 @@ struct SphereScene
   {
     StrokeGeometry g;
     buildStrokes(source, camera, style, g);
-    std::vector<StrokeLayer> layers{{&g, Eigen::Vector3f::Zero()}};
+    std::vector<StrokeLayer> layers{ { &g, Eigen::Vector3f::Zero() } };
     layers.insert(layers.end(), extra.begin(), extra.end());
     RenderOptions o;
     o.width = o.height = size;
@@ -60,7 +60,7 @@ requireDisplay()
   ASSERT_TRUE(displayAvailable(&why)) << why << " These tests need one: run them under xvfb-run.";
 }
 
-}  // namespace
+} // namespace
 
 TEST(Render, SilhouetteInkLiesOnTheOutline)
 {
@@ -86,8 +86,10 @@ TEST(Render, SilhouetteInkLiesOnTheOutline)
         bins[static_cast<int>((std::atan2(dy, dx) + M_PI) / (2 * M_PI) * 72) % 72] = 1;
       }
     }
-  std::printf("silhouette: %d ink pixels, %.1f%% in the band, %d of 72 sectors\n", total,
-              100.0 * in_band / std::max(total, 1), std::accumulate(bins.begin(), bins.end(), 0));
+  std::printf("silhouette: %d ink pixels, %.1f%% in the band, %d of 72 sectors\n",
+              total,
+              100.0 * in_band / std::max(total, 1),
+              std::accumulate(bins.begin(), bins.end(), 0));
   ASSERT_GT(total, 500);
   EXPECT_GT(in_band, 0.95 * total);
   EXPECT_GE(std::accumulate(bins.begin(), bins.end(), 0), 65);
@@ -148,12 +150,12 @@ TEST(Render, StrokesBehindTheFrontSurfaceAreHidden)
   shaded.style = StrokeStyle::shaded;
   StrokeGeometry patch_geometry;
   buildStrokes(patch_source, scene.camera, shaded, patch_geometry);
-  const StrokeLayer red_layer{&patch_geometry, Eigen::Vector3f(1.f, 0.f, 0.f)};
+  const StrokeLayer red_layer{ &patch_geometry, Eigen::Vector3f(1.f, 0.f, 0.f) };
 
   RenderOptions o;
   o.width = o.height = size;
-  const Image alone = renderImage({red_layer}, scene.camera, o);
-  const Image behind = scene.render(shaded, {red_layer});
+  const Image alone = renderImage({ red_layer }, scene.camera, o);
+  const Image behind = scene.render(shaded, { red_layer });
   int red_alone = 0, red_behind = 0;
   for (int y = 0; y < size; ++y)
     for (int x = 0; x < size; ++x) {
@@ -173,7 +175,7 @@ TEST(Render, PngIsWritten)
   savePNG(path, im);
   std::FILE* f = std::fopen(path.c_str(), "rb");
   ASSERT_NE(f, nullptr);
-  unsigned char magic[8] = {0};
+  unsigned char magic[8] = { 0 };
   EXPECT_EQ(std::fread(magic, 1, 8, f), 8u);
   std::fclose(f);
   EXPECT_EQ(magic[1], 'P');
@@ -191,7 +193,8 @@ TEST(Render, PngIsWritten)
 TEST(Render, ViewerLayerAddsFollowsTheCameraAndRemoves)
 {
   requireDisplay();
-  auto source = std::make_shared<StrokeSource>(pipeline::strokeSource(test_clouds::sphere(5000, 1.f)));
+  auto source =
+    std::make_shared<StrokeSource>(pipeline::strokeSource(test_clouds::sphere(5000, 1.f)));
   pcl::visualization::PCLVisualizer viewer("test", false);
   viewer.getRenderWindow()->SetOffScreenRendering(1);
   viewer.getRenderWindow()->SetSize(300, 300);
@@ -202,7 +205,7 @@ TEST(Render, ViewerLayerAddsFollowsTheCameraAndRemoves)
   ASSERT_TRUE(strokes.addToViewer(viewer, "sphere"));
   EXPECT_TRUE(viewer.contains("sphere_ink"));
   EXPECT_TRUE(viewer.contains("sphere_paper"));
-  EXPECT_FALSE(strokes.addToViewer(viewer, "sphere"));  // the id is taken
+  EXPECT_FALSE(strokes.addToViewer(viewer, "sphere")); // the id is taken
 
   auto inkPoints = [&]() {
     auto actor = vtkActor::SafeDownCast((*viewer.getShapeActorMap())["sphere_ink"]);
@@ -211,12 +214,12 @@ TEST(Render, ViewerLayerAddsFollowsTheCameraAndRemoves)
   viewer.getRenderWindow()->Render();
   const auto before = inkPoints();
   const vtkSmartPointer<vtkDataSet> first =
-      vtkActor::SafeDownCast((*viewer.getShapeActorMap())["sphere_ink"])->GetMapper()->GetInput();
+    vtkActor::SafeDownCast((*viewer.getShapeActorMap())["sphere_ink"])->GetMapper()->GetInput();
   // Move the camera: the next render rebuilds the widths for the new view.
   viewer.getRendererCollection()->GetFirstRenderer()->GetActiveCamera()->Azimuth(50);
   viewer.getRenderWindow()->Render();
   const vtkDataSet* second =
-      vtkActor::SafeDownCast((*viewer.getShapeActorMap())["sphere_ink"])->GetMapper()->GetInput();
+    vtkActor::SafeDownCast((*viewer.getShapeActorMap())["sphere_ink"])->GetMapper()->GetInput();
   EXPECT_NE(first.GetPointer(), second);
   EXPECT_GT(inkPoints(), 0);
   EXPECT_GT(before, 0);

@@ -66,7 +66,7 @@ levelOf(const std::vector<std::vector<Eigen::Vector3f>>& curves)
   return l;
 }
 
-}  // namespace
+} // namespace
 
 TEST(Chaikin, ReverseOfSubdivisionGivesTheCoarseCurveAndNoDetail)
 {
@@ -103,7 +103,7 @@ TEST(Chaikin, SubdivisionOfALineStaysOnIt)
   EXPECT_EQ(f.front(), c.front());
   EXPECT_EQ(f.back(), c.back());
   for (std::size_t i = 1; i < f.size(); ++i)
-    EXPECT_GT(f[i].x(), f[i - 1].x());  // monotone along the line
+    EXPECT_GT(f[i].x(), f[i - 1].x()); // monotone along the line
 }
 
 TEST(RibbonDecimator, LengthRules)
@@ -117,15 +117,15 @@ TEST(RibbonDecimator, LengthRules)
   EXPECT_EQ(kept, 4u);
   EXPECT_EQ(decimationRule(100, &kept), DecimationRule::even);
   EXPECT_EQ(kept, 51u);
-  EXPECT_EQ(decimationRule(7, &kept), DecimationRule::odd_last_kept);  // 6 -> 4, plus the end
+  EXPECT_EQ(decimationRule(7, &kept), DecimationRule::odd_last_kept); // 6 -> 4, plus the end
   EXPECT_EQ(kept, 5u);
   EXPECT_EQ(decimationRule(9, &kept), DecimationRule::odd_last_kept);
-  EXPECT_EQ(kept, 6u);  // 8 -> 5, plus the last point
+  EXPECT_EQ(kept, 6u); // 8 -> 5, plus the last point
 }
 
 TEST(RibbonDecimator, CountsFollowTheRulesAndDetailsReconstruct)
 {
-  const std::vector<std::size_t> lengths{1, 3, 5, 6, 7, 9, 20, 33};
+  const std::vector<std::size_t> lengths{ 1, 3, 5, 6, 7, 9, 20, 33 };
   std::vector<std::vector<Eigen::Vector3f>> curves;
   for (const auto n : lengths)
     curves.push_back(randomCurve(n, static_cast<unsigned>(n)));
@@ -138,7 +138,7 @@ TEST(RibbonDecimator, CountsFollowTheRulesAndDetailsReconstruct)
     decimationRule(lengths[r], &kept);
     EXPECT_EQ(coarse.ribbons[r].size(), kept) << "ribbon of " << lengths[r];
     total += kept;
-    if (lengths[r] < 6) {  // unchanged
+    if (lengths[r] < 6) { // unchanged
       for (std::size_t i = 0; i < lengths[r]; ++i)
         EXPECT_EQ(coarse.xyz[coarse.ribbons[r][i]], curves[r][i]);
     }
@@ -163,13 +163,13 @@ TEST(RibbonDecimator, ASmoothCurveStaysCloseAfterTwoLevels)
     arc.emplace_back(std::cos(t), std::sin(t), 0.f);
   }
   RibbonDecimator dec;
-  const DecimationLevel fine = levelOf({arc});
+  const DecimationLevel fine = levelOf({ arc });
   dec.setInput(fine.xyz, fine.frames, fine.ribbons);
   dec.setLevels(2);
   const auto levels = dec.compute();
   ASSERT_EQ(levels.size(), 2u);
-  EXPECT_EQ(levels[0].xyz.size(), 82u);  // odd: 160 -> 81, plus the end
-  EXPECT_EQ(levels[1].xyz.size(), 42u);  // even: 82 -> 42
+  EXPECT_EQ(levels[0].xyz.size(), 82u); // odd: 160 -> 81, plus the end
+  EXPECT_EQ(levels[1].xyz.size(), 42u); // even: 82 -> 42
   float worst = 0.f;
   for (const auto& p : levels[1].xyz)
     worst = std::max(worst, std::abs(p.norm() - 1.f));
@@ -188,7 +188,8 @@ TEST(RibbonDecimator, FramesStayOrthonormal)
   dec.setInput(g.xyz, frames, linkRibbons(g, RibbonDirection::v));
   const DecimationLevel l = dec.compute().front();
   for (const auto& f : l.frames) {
-    const Eigen::Vector3f n = f.getNormalVector3fMap(), u = f.getUVector3fMap(), v = f.getVVector3fMap();
+    const Eigen::Vector3f n = f.getNormalVector3fMap(), u = f.getUVector3fMap(),
+                          v = f.getVVector3fMap();
     ASSERT_NEAR(n.norm(), 1.f, 1e-4f);
     ASSERT_NEAR(u.norm(), 1.f, 1e-4f);
     ASSERT_NEAR(v.norm(), 1.f, 1e-4f);
@@ -202,15 +203,18 @@ TEST(RibbonDecimator, BunnyPointCounts)
 {
   const auto bunny = test_clouds::bunnyMesh();
   const auto [frames, g] = pipeline::estimate(bunny.cloud);
-  for (const auto dir : {RibbonDirection::u, RibbonDirection::v}) {
+  for (const auto dir : { RibbonDirection::u, RibbonDirection::v }) {
     RibbonDecimator dec;
     dec.setInput(g.xyz, frames, linkRibbons(g, dir));
     dec.setLevels(2);
     const auto levels = dec.compute();
     std::printf("bun_zipper %s-ribbons: 35947 -> %zu -> %zu points\n",
-                dir == RibbonDirection::u ? "u" : "v", levels[0].xyz.size(), levels[1].xyz.size());
+                dir == RibbonDirection::u ? "u" : "v",
+                levels[0].xyz.size(),
+                levels[1].xyz.size());
     RecordProperty(dir == RibbonDirection::u ? "u_levels" : "v_levels",
-                   std::to_string(levels[0].xyz.size()) + " " + std::to_string(levels[1].xyz.size()));
+                   std::to_string(levels[0].xyz.size()) + " " +
+                     std::to_string(levels[1].xyz.size()));
     // Default estimation and linking: long ribbons (mean length 17) lose almost half their
     // points a level; the paper's 100k -> 96k -> 69k came from shorter ribbons.
     if (dir == RibbonDirection::u) {

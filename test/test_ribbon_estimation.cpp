@@ -20,7 +20,7 @@ using Frames = pcl::PointCloud<RibbonFrame>;
 
 namespace {
 
-template <typename PointT>
+template<typename PointT>
 Frames
 estimate(const typename pcl::PointCloud<PointT>::ConstPtr& cloud,
          const std::function<void(RibbonEstimation<PointT>&)>& configure = {})
@@ -62,7 +62,7 @@ expectWellFormed(const Frames& frames)
   const auto n = static_cast<pcl_ribbons::index_t>(frames.size());
   for (pcl_ribbons::index_t r = 0; r < n; ++r) {
     const RibbonFrame& f = frames[r];
-    for (const auto link : {f.left, f.right, f.up, f.down}) {
+    for (const auto link : { f.left, f.right, f.up, f.down }) {
       ASSERT_GE(link, 0);
       ASSERT_LT(link, n);
     }
@@ -84,7 +84,7 @@ expectWellFormed(const Frames& frames)
     EXPECT_NEAR(u.dot(v), 0.f, 1e-4f);
     EXPECT_NEAR(u.dot(nrm), 0.f, 1e-4f);
     EXPECT_NEAR(v.dot(nrm), 0.f, 1e-4f);
-    for (const auto link : {f.left, f.right, f.up, f.down})
+    for (const auto link : { f.left, f.right, f.up, f.down })
       EXPECT_TRUE(link == r || frames[link].valid) << "row " << r << " links an invalid row";
   }
 }
@@ -123,7 +123,7 @@ seedStartingAt(std::size_t n, const std::function<bool(pcl_ribbons::index_t)>& w
       return s;
 }
 
-}  // namespace
+} // namespace
 
 TEST(RibbonEstimation, AnisotropicGridLinksRowsAndColumns)
 {
@@ -132,11 +132,10 @@ TEST(RibbonEstimation, AnisotropicGridLinksRowsAndColumns)
   auto interior = [&](int i, int j) { return i >= 3 && i < nx - 3 && j >= 3 && j < ny - 3; };
   // Start Alg. 1 inside the grid: a boundary point's PCA frame is not axis aligned, and on a
   // plane alignment carries the first seed's frame everywhere.
-  const auto seed = seedStartingAt(cloud->size(), [&](pcl_ribbons::index_t r) {
-    return interior(r % nx, r / nx);
-  });
+  const auto seed =
+    seedStartingAt(cloud->size(), [&](pcl_ribbons::index_t r) { return interior(r % nx, r / nx); });
   for (const auto rule :
-       {pcl_ribbons::LinkRule::paper_projection, pcl_ribbons::LinkRule::nearest_in_cone}) {
+       { pcl_ribbons::LinkRule::paper_projection, pcl_ribbons::LinkRule::nearest_in_cone }) {
     const Frames frames = estimateXYZ(cloud, [&](auto& est) {
       est.setSeed(seed);
       est.setLinkRule(rule);
@@ -196,7 +195,7 @@ TEST(RibbonEstimation, CylinderNormalsAreRadial)
   for (std::size_t r = 0; r < cloud->size(); ++r) {
     const Eigen::Vector3f p = (*cloud)[r].getVector3fMap();
     if (p.z() < 0.3f || p.z() > 5.7f)
-      continue;  // the open ends have one-sided neighbourhoods
+      continue; // the open ends have one-sided neighbourhoods
     const double e = lineAngle(frames[r].getNormalVector3fMap(), Eigen::Vector3f(p.x(), p.y(), 0));
     sum += e;
     within += e < 5.0;
@@ -225,15 +224,14 @@ meanRightTurnOfU(const Frames& frames)
   return sum / n;
 }
 
-}  // namespace
+} // namespace
 
 TEST(RibbonEstimation, AlignmentMakesNeighbouringFramesAgree)
 {
   const auto bunny = test_clouds::bunnyMesh();
   const double aligned = meanRightTurnOfU(estimateXYZ(bunny.cloud));
-  const double raw = meanRightTurnOfU(estimateXYZ(bunny.cloud, [](auto& e) {
-    e.setFrameAlignment(false);
-  }));
+  const double raw =
+    meanRightTurnOfU(estimateXYZ(bunny.cloud, [](auto& e) { e.setFrameAlignment(false); }));
   RecordProperty("aligned_deg", std::to_string(aligned));
   RecordProperty("raw_deg", std::to_string(raw));
   EXPECT_LT(aligned, 15.0);
@@ -265,9 +263,8 @@ TEST(RibbonEstimation, BunnyNormalsMatchItsFaces)
 TEST(RibbonEstimation, NanRowsOfAnOrganizedCloud)
 {
   auto cloud = pcl::make_shared<pcl::PointCloud<pcl::PointXYZRGBA>>();
-  ASSERT_EQ(pcl::io::loadPCDFile(test_clouds::dataPath("table_scene_mug_stereo_textured.pcd"),
-                                 *cloud),
-            0);
+  ASSERT_EQ(
+    pcl::io::loadPCDFile(test_clouds::dataPath("table_scene_mug_stereo_textured.pcd"), *cloud), 0);
   ASSERT_FALSE(cloud->is_dense);
   const Frames frames = estimate<pcl::PointXYZRGBA>(cloud);
   ASSERT_EQ(frames.size(), cloud->size());
@@ -288,9 +285,8 @@ TEST(RibbonEstimation, NanRowsOfAnOrganizedCloud)
 TEST(RibbonEstimation, IndicesSelectTheRowsAndTheCandidates)
 {
   auto cloud = pcl::make_shared<pcl::PointCloud<pcl::PointXYZRGBA>>();
-  ASSERT_EQ(pcl::io::loadPCDFile(test_clouds::dataPath("table_scene_mug_stereo_textured.pcd"),
-                                 *cloud),
-            0);
+  ASSERT_EQ(
+    pcl::io::loadPCDFile(test_clouds::dataPath("table_scene_mug_stereo_textured.pcd"), *cloud), 0);
   // Every third point of the middle rows, NaN ones among them.
   auto indices = pcl::make_shared<pcl::Indices>();
   for (int r = 200 * 640; r < 280 * 640; r += 3)
@@ -344,19 +340,19 @@ TEST(RibbonEstimation, FewerPointsThanKUseAllTheOthers)
 {
   // Six points of a plane, k = 12: each point gets the five others.
   auto cloud = pcl::make_shared<pcl::PointCloud<pcl::PointXYZ>>();
-  for (const auto& p : {Eigen::Vector3f(0, 0, 0),
-                        Eigen::Vector3f(1, 0, 0),
-                        Eigen::Vector3f(0, 1, 0),
-                        Eigen::Vector3f(1, 1, 0),
-                        Eigen::Vector3f(2, 0.5f, 0),
-                        Eigen::Vector3f(0.5f, 2, 0)})
+  for (const auto& p : { Eigen::Vector3f(0, 0, 0),
+                         Eigen::Vector3f(1, 0, 0),
+                         Eigen::Vector3f(0, 1, 0),
+                         Eigen::Vector3f(1, 1, 0),
+                         Eigen::Vector3f(2, 0.5f, 0),
+                         Eigen::Vector3f(0.5f, 2, 0) })
     cloud->push_back(pcl::PointXYZ(p.x(), p.y(), p.z()));
   pcl_ribbons::PointRows rows;
   for (const auto& p : *cloud) {
     rows.xyz.push_back(p.getVector3fMap());
     rows.finite.push_back(1);
   }
-  const auto table = pcl_ribbons::searchNeighbours(rows, {12, 0.0}, 1);
+  const auto table = pcl_ribbons::searchNeighbours(rows, { 12, 0.0 }, 1);
   for (std::size_t r = 0; r < rows.size(); ++r)
     EXPECT_EQ(table.count(r), 5u);
   const Frames out = estimateXYZ(cloud);
@@ -394,7 +390,7 @@ TEST(RibbonEstimation, CollinearPointsAreInvalid)
 
 TEST(RibbonEstimation, OnePointAndTwoPointsAreInvalid)
 {
-  for (const int n : {1, 2}) {
+  for (const int n : { 1, 2 }) {
     auto cloud = pcl::make_shared<pcl::PointCloud<pcl::PointXYZ>>();
     for (int i = 0; i < n; ++i)
       cloud->push_back(pcl::PointXYZ(i, 0, 0));
@@ -504,9 +500,8 @@ TEST(RibbonEstimation, GivenNormalsBecomeOrientedAlpha3)
       ASSERT_EQ(frames[r].getNormalVector3fMap(), viaNormals[r].getNormalVector3fMap());
     }
 
-  const Frames ignored = estimate<pcl::PointNormal>(chef, [](auto& e) {
-    e.setUseInputNormals(false);
-  });
+  const Frames ignored =
+    estimate<pcl::PointNormal>(chef, [](auto& e) { e.setUseInputNormals(false); });
   for (const auto& f : ignored)
     EXPECT_FALSE(f.oriented);
 }

@@ -44,7 +44,7 @@ TEST(RibbonFrame, PcdRoundTripIsExact)
     cloud.push_back(f);
   }
   const std::string path = ::testing::TempDir() + "ribbon_frame_roundtrip.pcd";
-  for (const bool binary : {true, false}) {
+  for (const bool binary : { true, false }) {
     ASSERT_EQ(pcl::io::savePCDFile(path, cloud, binary), 0);
     pcl::PointCloud<RibbonFrame> back;
     ASSERT_EQ(pcl::io::loadPCDFile(path, back), 0);
@@ -70,23 +70,23 @@ TEST(RibbonFrame, PcdRoundTripIsExact)
 class NextAlong : public ::testing::Test
 {
 protected:
-  std::vector<Eigen::Vector3f> xyz{{0, 0, 0}, {1, 0, 0}, {2, 0, 0}, {1.1f, 1, 0}};
-  std::vector<index_t> left{0, 0, 1, 3};
-  std::vector<index_t> right{1, 2, 2, 3};
+  std::vector<Eigen::Vector3f> xyz{ { 0, 0, 0 }, { 1, 0, 0 }, { 2, 0, 0 }, { 1.1f, 1, 0 } };
+  std::vector<index_t> left{ 0, 0, 1, 3 };
+  std::vector<index_t> right{ 1, 2, 2, 3 };
 };
 
 TEST_F(NextAlong, FollowsTheLinkOppositeTheOneWeCameBy)
 {
-  EXPECT_EQ(pcl_ribbons::nextAlong(left, right, xyz, 0, 1), 2);  // Left(1) == 0 -> Right(1)
-  EXPECT_EQ(pcl_ribbons::nextAlong(left, right, xyz, 2, 1), 0);  // Right(1) == 2 -> Left(1)
+  EXPECT_EQ(pcl_ribbons::nextAlong(left, right, xyz, 0, 1), 2); // Left(1) == 0 -> Right(1)
+  EXPECT_EQ(pcl_ribbons::nextAlong(left, right, xyz, 2, 1), 0); // Right(1) == 2 -> Left(1)
 }
 
 TEST_F(NextAlong, WithoutABackLinkTakesTheFarSide)
 {
   // From 3 to 1: neither link of 1 is 3; Right(1) = 2 lies farther along (1 - 3) than Left(1) = 0.
-  xyz[3] = {0.f, 0.1f, 0.f};
+  xyz[3] = { 0.f, 0.1f, 0.f };
   EXPECT_EQ(pcl_ribbons::nextAlong(left, right, xyz, 3, 1), 2);
-  xyz[3] = {2.f, 0.1f, 0.f};
+  xyz[3] = { 2.f, 0.1f, 0.f };
   EXPECT_EQ(pcl_ribbons::nextAlong(left, right, xyz, 3, 1), 0);
 }
 
@@ -94,9 +94,9 @@ TEST_F(NextAlong, StopsWhereTheOnlyWayOnTurnsBack)
 {
   // At 2, Right(2) == 2 (no link) and Left(2) == 1. Coming from 3, between 1 and 2, going on to
   // 1 would turn back, so the walk stops at 2 itself; coming from beyond 2 it goes on to 1.
-  xyz[3] = {1.5f, 0.5f, 0.f};
+  xyz[3] = { 1.5f, 0.5f, 0.f };
   EXPECT_EQ(pcl_ribbons::nextAlong(left, right, xyz, 3, 2), 2);
-  xyz[3] = {3.f, 0.f, 0.f};
+  xyz[3] = { 3.f, 0.f, 0.f };
   EXPECT_EQ(pcl_ribbons::nextAlong(left, right, xyz, 3, 2), 1);
-  EXPECT_EQ(pcl_ribbons::nextAlong(left, right, xyz, 1, 2), 2);  // Left(2) == 1 -> Right(2) == 2
+  EXPECT_EQ(pcl_ribbons::nextAlong(left, right, xyz, 1, 2), 2); // Left(2) == 1 -> Right(2) == 2
 }

@@ -60,7 +60,7 @@ refusal(const std::string& path)
   return "";
 }
 
-}  // namespace
+} // namespace
 
 TEST(RibbonIO, PlyRoundTripIsExact)
 {
@@ -120,7 +120,7 @@ TEST(RibbonIO, TruncatedFileIsRefused)
   const std::string bytes = readAll(path);
   writeAll(path, bytes.substr(0, bytes.size() - 10));
   EXPECT_NE(refusal(path).find("truncated: it ends inside a ribbon"), std::string::npos)
-      << refusal(path);
+    << refusal(path);
   writeAll(path, bytes.substr(0, bytes.size() / 2));
   EXPECT_NE(refusal(path).find("truncated"), std::string::npos) << refusal(path);
   writeAll(path, bytes.substr(0, 100));
@@ -140,7 +140,7 @@ TEST(RibbonIO, OutOfRangeIndexIsRefused)
   writeAll(path, bytes);
   const std::string why = refusal(path);
   EXPECT_NE(why.find("names vertex 1000000 but the file has 397 vertices"), std::string::npos)
-      << why;
+    << why;
   std::remove(path.c_str());
 }
 

@@ -15,7 +15,7 @@ using namespace pcl_ribbons;
 
 namespace {
 
-template <typename PointT>
+template<typename PointT>
 RibbonGraph
 graphOf(const typename pcl::PointCloud<PointT>::ConstPtr& cloud,
         const std::function<void(RibbonEstimation<PointT>&)>& configure = {})
@@ -32,7 +32,7 @@ graphOf(const typename pcl::PointCloud<PointT>::ConstPtr& cloud,
 void
 expectGoodSets(const RibbonGraph& g, const LinkerParams& params = {})
 {
-  for (const auto dir : {RibbonDirection::u, RibbonDirection::v}) {
+  for (const auto dir : { RibbonDirection::u, RibbonDirection::v }) {
     const RibbonSet set = linkRibbons(g, dir, params);
     EXPECT_EQ(set.direction, dir);
     ribbon_checks::expectPartition(set, g);
@@ -40,22 +40,21 @@ expectGoodSets(const RibbonGraph& g, const LinkerParams& params = {})
   }
 }
 
-}  // namespace
+} // namespace
 
 TEST(RibbonLinker, PartitionAndLinkedStepsOnTheBunny)
 {
   const auto bunny = test_clouds::bunnyMesh();
   const RibbonGraph g = graphOf<pcl::PointXYZ>(bunny.cloud);
-  for (const bool detours : {false, true})
-    expectGoodSets(g, LinkerParams{7, detours});
+  for (const bool detours : { false, true })
+    expectGoodSets(g, LinkerParams{ 7, detours });
 }
 
 TEST(RibbonLinker, NanRowsAreInNoRibbon)
 {
   auto cloud = pcl::make_shared<pcl::PointCloud<pcl::PointXYZRGBA>>();
-  ASSERT_EQ(pcl::io::loadPCDFile(test_clouds::dataPath("table_scene_mug_stereo_textured.pcd"),
-                                 *cloud),
-            0);
+  ASSERT_EQ(
+    pcl::io::loadPCDFile(test_clouds::dataPath("table_scene_mug_stereo_textured.pcd"), *cloud), 0);
   const RibbonGraph g = graphOf<pcl::PointXYZRGBA>(cloud);
   expectGoodSets(g);
 }
@@ -66,7 +65,7 @@ TEST(RibbonLinker, TwoSpheresApartShareNoRibbon)
   const auto other = test_clouds::sphere(3000, 1.f, 4, Eigen::Vector3f(5.f, 0.f, 0.f));
   *cloud += *other;
   const RibbonGraph g = graphOf<pcl::PointXYZ>(cloud);
-  for (const auto dir : {RibbonDirection::u, RibbonDirection::v}) {
+  for (const auto dir : { RibbonDirection::u, RibbonDirection::v }) {
     const RibbonSet set = linkRibbons(g, dir);
     ribbon_checks::expectPartition(set, g);
     for (std::size_t r = 0; r < set.size(); ++r) {
@@ -92,9 +91,9 @@ TEST(RibbonLinker, GridRowsAndColumns)
     ++seed;
   }
   const RibbonGraph g = graphOf<pcl::PointXYZ>(cloud, [&](auto& e) { e.setSeed(seed); });
-  for (const bool detours : {false, true}) {
-    const RibbonSet u = linkRibbons(g, RibbonDirection::u, {3, detours});
-    const RibbonSet v = linkRibbons(g, RibbonDirection::v, {3, detours});
+  for (const bool detours : { false, true }) {
+    const RibbonSet u = linkRibbons(g, RibbonDirection::u, { 3, detours });
+    const RibbonSet v = linkRibbons(g, RibbonDirection::v, { 3, detours });
     // alpha1 runs along y (the larger spacing): u-ribbons are the columns, v-ribbons the rows.
     ASSERT_EQ(u.size(), static_cast<std::size_t>(nx));
     ASSERT_EQ(v.size(), static_cast<std::size_t>(ny));
@@ -126,12 +125,12 @@ TEST(RibbonLinker, SameSeedSameRibbonsWithOneAndTwoThreads)
     return graphOf<pcl::PointXYZ>(bunny.cloud, [&](auto& e) { e.setNumberOfThreads(threads); });
   };
   const RibbonGraph g1 = graphWith(1), g2 = graphWith(2);
-  for (const auto dir : {RibbonDirection::u, RibbonDirection::v}) {
-    const RibbonSet a = linkRibbons(g1, dir, {11, true});
-    const RibbonSet b = linkRibbons(g2, dir, {11, true});
+  for (const auto dir : { RibbonDirection::u, RibbonDirection::v }) {
+    const RibbonSet a = linkRibbons(g1, dir, { 11, true });
+    const RibbonSet b = linkRibbons(g2, dir, { 11, true });
     EXPECT_EQ(a.points, b.points);
     EXPECT_EQ(a.offsets, b.offsets);
-    const RibbonSet c = linkRibbons(g1, dir, {12, true});
+    const RibbonSet c = linkRibbons(g1, dir, { 12, true });
     EXPECT_NE(a.points, c.points);
   }
 }
@@ -145,9 +144,13 @@ TEST(RibbonLinker, BunnyRibbonQuality)
   const auto su = computeRibbonStatistics(u, g), sv = computeRibbonStatistics(v, g);
   const double uv = meanUVAbsCos(u, v, g);
   std::printf("bun_zipper u: weighted mean length %.1f, turning %.1f deg, singletons %.3f\n",
-              su.weighted_mean_length, su.turning_angle_deg_mean, su.singleton_fraction);
+              su.weighted_mean_length,
+              su.turning_angle_deg_mean,
+              su.singleton_fraction);
   std::printf("bun_zipper v: weighted mean length %.1f, turning %.1f deg, singletons %.3f\n",
-              sv.weighted_mean_length, sv.turning_angle_deg_mean, sv.singleton_fraction);
+              sv.weighted_mean_length,
+              sv.turning_angle_deg_mean,
+              sv.singleton_fraction);
   std::printf("bun_zipper u/v mean |cos| %.3f\n", uv);
   EXPECT_EQ(su.points, g.size() - std::count(g.valid.begin(), g.valid.end(), 0));
   // Measured with the defaults: u 89 and v 138 points, 14.3 and 13.9 degrees, |cos| 0.16.
@@ -165,7 +168,8 @@ TEST(RibbonLinker, NextLRAndUDOverTheOutputAgreeWithTheGraph)
   const auto [frames, g] = pipeline::estimate(bunny.cloud);
   int checked = 0;
   for (index_t b = 0; b < static_cast<index_t>(frames.size()); b += 7) {
-    for (const index_t a : {frames[b].left, frames[b].right, frames[b].up, frames[b].down, index_t(0)}) {
+    for (const index_t a :
+         { frames[b].left, frames[b].right, frames[b].up, frames[b].down, index_t(0) }) {
       if (a == b)
         continue;
       EXPECT_EQ(nextLR(frames, *bunny.cloud, a, b), g.next(RibbonDirection::u, a, b));
@@ -183,9 +187,8 @@ TEST(RibbonLinker, NextLRAndUDOverTheOutputAgreeWithTheGraph)
 TEST(RibbonLinker, TheEstimationsKeptGraphGivesTheSameRibbons)
 {
   auto cloud = pcl::make_shared<pcl::PointCloud<pcl::PointXYZRGBA>>();
-  ASSERT_EQ(pcl::io::loadPCDFile(test_clouds::dataPath("table_scene_mug_stereo_textured.pcd"),
-                                 *cloud),
-            0);
+  ASSERT_EQ(
+    pcl::io::loadPCDFile(test_clouds::dataPath("table_scene_mug_stereo_textured.pcd"), *cloud), 0);
   RibbonEstimation<pcl::PointXYZRGBA> est;
   est.setInputCloud(cloud);
   est.setKeepOrderedGraph(true);

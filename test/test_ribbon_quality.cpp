@@ -9,7 +9,10 @@
 namespace {
 
 void
-compare(const char* name, const quality_clouds::Cloud::ConstPtr& cloud, double min_ours_wml, double min_gain)
+compare(const char* name,
+        const quality_clouds::Cloud::ConstPtr& cloud,
+        double min_ours_wml,
+        double min_gain)
 {
   const auto plain = quality_clouds::measure(cloud, quality_clouds::plainMethod());
   const auto ours = quality_clouds::measure(cloud, quality_clouds::defaultMethod());
@@ -27,7 +30,7 @@ compare(const char* name, const quality_clouds::Cloud::ConstPtr& cloud, double m
   EXPECT_LE(ours.singleton_fraction, plain.singleton_fraction);
 }
 
-}  // namespace
+} // namespace
 
 TEST(RibbonQuality, JitteredGrid)
 {

@@ -48,7 +48,7 @@ lookingDown()
   return c;
 }
 
-}  // namespace
+} // namespace
 
 TEST(StrokeGeometry, WidthFormula)
 {
@@ -60,11 +60,11 @@ TEST(StrokeGeometry, WidthFormula)
   const float c60 = std::cos(60.f * static_cast<float>(M_PI) / 180.f);
   const Eigen::Vector3f view(std::sqrt(1.f - c60 * c60), 0.f, -c60);
   EXPECT_NEAR(strokeWidth(p, n, view, 0.5f), 2.f * (1.f - 0.5f - 0.1f) * 0.5f, 1e-6f);
-  EXPECT_NEAR(strokeWidth(p, -n, view, 0.5f), 2.f * (1.f - 0.5f - 0.1f) * 0.5f, 1e-6f);  // |cos|
-  EXPECT_LE(strokeWidth(p, n, -n, 1.f), 0.f);  // facing the viewer: no stroke
-  EXPECT_NEAR(strokeWidth(p, n, Eigen::Vector3f::UnitX(), 1.f), 2.f * 0.9f, 1e-6f);  // edge on
+  EXPECT_NEAR(strokeWidth(p, -n, view, 0.5f), 2.f * (1.f - 0.5f - 0.1f) * 0.5f, 1e-6f); // |cos|
+  EXPECT_LE(strokeWidth(p, n, -n, 1.f), 0.f); // facing the viewer: no stroke
+  EXPECT_NEAR(strokeWidth(p, n, Eigen::Vector3f::UnitX(), 1.f), 2.f * 0.9f, 1e-6f); // edge on
   p.style = StrokeStyle::shaded;
-  EXPECT_NEAR(strokeWidth(p, n, -n, 0.25f), 0.5f, 1e-6f);  // shaded: constant
+  EXPECT_NEAR(strokeWidth(p, n, -n, 0.25f), 0.5f, 1e-6f); // shaded: constant
 }
 
 TEST(StrokeGeometry, QuadsWithNoWidthAreDropped)
@@ -72,11 +72,13 @@ TEST(StrokeGeometry, QuadsWithNoWidthAreDropped)
   // Points 0 and 1 face the camera (W <= 0); 2, 3, 4 are tilted by 60 degrees (W > 0).
   const float s = std::sin(60.f * static_cast<float>(M_PI) / 180.f);
   const float c = std::cos(60.f * static_cast<float>(M_PI) / 180.f);
-  std::vector<Eigen::Vector3f> normals{Eigen::Vector3f::UnitZ(), Eigen::Vector3f::UnitZ(),
-                                       Eigen::Vector3f(0, s, c), Eigen::Vector3f(0, s, c),
-                                       Eigen::Vector3f(0, s, c)};
+  std::vector<Eigen::Vector3f> normals{ Eigen::Vector3f::UnitZ(),
+                                        Eigen::Vector3f::UnitZ(),
+                                        Eigen::Vector3f(0, s, c),
+                                        Eigen::Vector3f(0, s, c),
+                                        Eigen::Vector3f(0, s, c) };
   StrokeSource src = line(5, normals);
-  src.sets.push_back(uSet(5, {0, 1, 2, 3, 4}));
+  src.sets.push_back(uSet(5, { 0, 1, 2, 3, 4 }));
   StrokeParams p;
   p.style = StrokeStyle::hatching;
   p.extend_ends = false;
@@ -86,12 +88,12 @@ TEST(StrokeGeometry, QuadsWithNoWidthAreDropped)
   ASSERT_EQ(g.shaded.strips(), 2u);
   EXPECT_EQ(g.shaded.positions.size(), 12u);
   for (const auto& v : g.shaded.positions)
-    EXPECT_GT(v.x(), 1.5f);  // nothing around points 0 and 1
+    EXPECT_GT(v.x(), 1.5f); // nothing around points 0 and 1
   // The occluder covers the whole ribbon.
   ASSERT_EQ(g.occluders.strips(), 1u);
   EXPECT_EQ(g.occluders.positions.size(), 10u);
 
-  p.tau = 0.99f;  // nothing is wide enough any more
+  p.tau = 0.99f; // nothing is wide enough any more
   buildStrokes(src, lookingDown(), p, g, 1);
   EXPECT_EQ(g.shaded.strips(), 0u);
 }
@@ -99,7 +101,7 @@ TEST(StrokeGeometry, QuadsWithNoWidthAreDropped)
 TEST(StrokeGeometry, OccluderIsWiderAndOnTheSurfaceShadedIsOffset)
 {
   StrokeSource src = line(6);
-  src.sets.push_back(uSet(6, {0, 1, 2, 3, 4, 5}));
+  src.sets.push_back(uSet(6, { 0, 1, 2, 3, 4, 5 }));
   StrokeParams p;
   p.style = StrokeStyle::shaded;
   p.extend_ends = false;
@@ -114,7 +116,7 @@ TEST(StrokeGeometry, OccluderIsWiderAndOnTheSurfaceShadedIsOffset)
   EXPECT_NEAR(ink_width, p.wmax, 1e-5f);
   EXPECT_GT(occ_width, ink_width);
   for (const auto& v : g.occluders.positions)
-    EXPECT_NEAR(v.z(), 0.f, 1e-6f);  // on the surface: no normal component
+    EXPECT_NEAR(v.z(), 0.f, 1e-6f); // on the surface: no normal component
   // First strip at +d, second at -d along the normal (z), H_p = 1.
   for (std::uint32_t i = g.shaded.offsets[0]; i < g.shaded.offsets[1]; ++i)
     EXPECT_NEAR(g.shaded.positions[i].z(), 0.1f, 1e-6f);
@@ -129,7 +131,7 @@ TEST(StrokeGeometry, OrientedNormalsDrawOneStrip)
 {
   StrokeSource src = line(4);
   src.oriented.assign(4, 1);
-  src.sets.push_back(uSet(4, {0, 1, 2, 3}));
+  src.sets.push_back(uSet(4, { 0, 1, 2, 3 }));
   StrokeParams p;
   p.style = StrokeStyle::shaded;
   StrokeGeometry g;
@@ -143,8 +145,8 @@ TEST(StrokeGeometry, OrientedNormalsDrawOneStrip)
 TEST(StrokeGeometry, EndsExtendOneStepWhereNextExists)
 {
   StrokeSource src = line(7);
-  src.sets.push_back(uSet(7, {2, 3, 4}));  // a ribbon inside a longer chain of links
-  src.sets.push_back(uSet(7, {5, 6}));     // a ribbon at the chain's end: only its front extends
+  src.sets.push_back(uSet(7, { 2, 3, 4 })); // a ribbon inside a longer chain of links
+  src.sets.push_back(uSet(7, { 5, 6 }));    // a ribbon at the chain's end: only its front extends
   StrokeParams p;
   p.style = StrokeStyle::shaded;
   StrokeGeometry with, without;
@@ -155,25 +157,25 @@ TEST(StrokeGeometry, EndsExtendOneStepWhereNextExists)
   ASSERT_EQ(without.occluders.strips(), 2u);
   auto points = [](const StripMesh& m, int s) { return (m.offsets[s + 1] - m.offsets[s]) / 2; };
   EXPECT_EQ(points(without.occluders, 0), 3u);
-  EXPECT_EQ(points(with.occluders, 0), 5u);  // 1 and 5 added: one segment at each end
+  EXPECT_EQ(points(with.occluders, 0), 5u); // 1 and 5 added: one segment at each end
   EXPECT_EQ(points(without.occluders, 1), 2u);
-  EXPECT_EQ(points(with.occluders, 1), 3u);  // 4 added in front; nothing after 6
+  EXPECT_EQ(points(with.occluders, 1), 3u); // 4 added in front; nothing after 6
   EXPECT_NEAR(with.occluders.positions[with.occluders.offsets[1]].x(), 4.f, 1e-5f);
 }
 
 TEST(StrokeGeometry, SilhouetteQuadLiesAlongTheNormal)
 {
   StrokeSource src = line(4, std::vector<Eigen::Vector3f>(4, Eigen::Vector3f::UnitY()));
-  src.sets.push_back(uSet(4, {0, 1, 2, 3}));
+  src.sets.push_back(uSet(4, { 0, 1, 2, 3 }));
   StrokeParams p;
   p.style = StrokeStyle::silhouette;
   p.tau = 0.5f;
   p.extend_ends = false;
   StrokeGeometry g;
-  buildStrokes(src, lookingDown(), p, g, 1);  // normals edge-on to the view: full width
-  ASSERT_EQ(g.shaded.strips(), 1u);           // one shaded quad strip, not two
+  buildStrokes(src, lookingDown(), p, g, 1); // normals edge-on to the view: full width
+  ASSERT_EQ(g.shaded.strips(), 1u);          // one shaded quad strip, not two
   const Eigen::Vector3f across = g.shaded.positions[0] - g.shaded.positions[1];
-  EXPECT_NEAR(std::abs(across.normalized().y()), 1.f, 1e-5f);  // along the normal
+  EXPECT_NEAR(std::abs(across.normalized().y()), 1.f, 1e-5f); // along the normal
   EXPECT_NEAR(across.norm(), p.wmax * (1.f - p.tau), 1e-5f);
 }
 

@@ -75,7 +75,7 @@ threeRows()
   return s;
 }
 
-}  // namespace
+} // namespace
 
 TEST(Svg, OnePathPerVisibleStroke)
 {
@@ -91,7 +91,7 @@ TEST(Svg, OnePathPerVisibleStroke)
     EXPECT_EQ(p.size(), 10u);
 
   style.style = StrokeStyle::hatching;
-  style.tau = 0.99f;  // nothing wide enough: no path at all
+  style.tau = 0.99f; // nothing wide enough: no path at all
   EXPECT_TRUE(parsePaths(strokesToSVG(src, cam, style, o)).empty());
 }
 
@@ -100,7 +100,7 @@ TEST(Svg, TheFarSideOfASphereIsCutAway)
   const StrokeSource src = pipeline::strokeSource(test_clouds::sphere(20000, 1.f, 5));
   const Camera cam = Camera::fit(Eigen::Vector3f::Zero(), 1.f);
   StrokeParams style;
-  style.style = StrokeStyle::shaded;  // every point has a width: only occlusion removes any
+  style.style = StrokeStyle::shaded; // every point has a width: only occlusion removes any
   SvgOptions o;
   o.width = o.height = 500;
   std::size_t drawn = 0;
@@ -126,7 +126,7 @@ TEST(Svg, NoPathWhereThePngHasNoInk)
   buildStrokes(src, cam, style, g);
   RenderOptions ro;
   ro.width = ro.height = 400;
-  const Image png = renderImage({{&g, Eigen::Vector3f::Zero()}}, cam, ro);
+  const Image png = renderImage({ { &g, Eigen::Vector3f::Zero() } }, cam, ro);
   SvgOptions so;
   so.width = so.height = 400;
   const auto paths = parsePaths(strokesToSVG(src, cam, style, so));
@@ -144,7 +144,7 @@ TEST(Svg, NoPathWhereThePngHasNoInk)
         }
       without_ink += !inked;
     }
-  std::printf("svg: %zu paths, %zu points, %zu without ink in the PNG\n", paths.size(), points,
-              without_ink);
+  std::printf(
+    "svg: %zu paths, %zu points, %zu without ink in the PNG\n", paths.size(), points, without_ink);
   EXPECT_EQ(without_ink, 0u);
 }

@@ -43,7 +43,7 @@ spreadBits(std::uint64_t x)
 }
 
 /** Drops the query itself from a result row (by identity, so duplicates of it stay). */
-template <typename IndexIt, typename DistIt>
+template<typename IndexIt, typename DistIt>
 std::size_t
 copyWithoutSelf(index_t self_data_index,
                 IndexIt idx,
@@ -70,7 +70,7 @@ copyWithoutSelf(index_t self_data_index,
   return written;
 }
 
-}  // namespace
+} // namespace
 
 std::vector<index_t>
 spatialOrder(const PointRows& points)
@@ -103,7 +103,7 @@ spatialOrder(const PointRows& points)
   std::vector<index_t> sorted(rows.size());
   std::vector<std::uint32_t> sorted_key(rows.size());
   for (int shift = 0; shift < 30; shift += 10) {
-    std::size_t count[1025] = {0};
+    std::size_t count[1025] = { 0 };
     for (const std::uint32_t k : key)
       ++count[((k >> shift) & 1023u) + 1];
     for (int d = 0; d < 1024; ++d)
@@ -270,12 +270,11 @@ estimateOneFrame(std::size_t r,
 
   // Coordinates relative to p and divided by H_p: exact differences, an O(1) covariance.
   const Eigen::Vector3d p = points.xyz[r].cast<double>();
-  double wsum = 1.0;  // p itself, at distance 0
+  double wsum = 1.0; // p itself, at distance 0
   Eigen::Vector3d s1 = Eigen::Vector3d::Zero();
   Eigen::Matrix3d s2 = Eigen::Matrix3d::Zero();
   for (std::size_t j = begin; j < begin + kept; ++j) {
-    const Eigen::Vector3d d =
-        (points.xyz[neighbours.indices[j]].cast<double>() - p) / h;
+    const Eigen::Vector3d d = (points.xyz[neighbours.indices[j]].cast<double>() - p) / h;
     const double w = std::exp(-d.squaredNorm());
     wsum += w;
     s1 += w * d;
@@ -286,7 +285,7 @@ estimateOneFrame(std::size_t r,
 
   Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> solver;
   solver.computeDirect(cov);
-  const Eigen::Vector3d lambda = solver.eigenvalues();  // ascending
+  const Eigen::Vector3d lambda = solver.eigenvalues(); // ascending
   if (!(lambda[2] > 0.0) || lambda[1] <= collinear_ratio * lambda[2])
     return false;
 
@@ -332,7 +331,7 @@ markInvalid(std::size_t r, LocalFrames& out)
   out.oriented[r] = 0;
 }
 
-}  // namespace
+} // namespace
 
 LocalFrames
 estimateLocalFrames(const PointRows& points,
@@ -386,7 +385,7 @@ struct HalfLineBest
   }
 };
 
-}  // namespace
+} // namespace
 
 void
 linkPoint(std::size_t p,
@@ -412,7 +411,7 @@ linkPoint(std::size_t p,
   for (std::size_t j = neighbours.offsets[p]; j < neighbours.offsets[p + 1]; ++j) {
     const float d2 = neighbours.sqr_distances[j];
     if (d2 > reach2)
-      break;  // sorted by distance
+      break; // sorted by distance
     const index_t q = neighbours.indices[j];
     if (!(d2 > 0.f) || !frames.valid[q])
       continue;
@@ -440,7 +439,7 @@ seededPermutation(std::size_t n, std::uint64_t seed)
   std::vector<index_t> order(n);
   std::iota(order.begin(), order.end(), 0);
   std::uint64_t state = seed;
-  auto next = [&state]() {  // SplitMix64: fixed output on every platform
+  auto next = [&state]() { // SplitMix64: fixed output on every platform
     std::uint64_t z = (state += 0x9e3779b97f4a7c15ULL);
     z = (z ^ (z >> 30)) * 0xbf58476d1ce4e5b9ULL;
     z = (z ^ (z >> 27)) * 0x94d049bb133111ebULL;
@@ -473,10 +472,10 @@ reorient(std::size_t k, std::size_t h, LocalFrames& frames)
   frames.alpha1[k] = a1;
   frames.alpha2[k] = a2;
   if (flip && !frames.oriented[k])
-    frames.alpha3[k] = -n;  // keep the frame right-handed
+    frames.alpha3[k] = -n; // keep the frame right-handed
 }
 
-}  // namespace
+} // namespace
 
 Links
 alignFramesAndLink(const PointRows& points,
@@ -505,7 +504,7 @@ alignFramesAndLink(const PointRows& points,
     for (std::size_t head = 0; head < queue.size(); ++head) {
       const index_t h = queue[head];
       linkPoint(h, points, neighbours, frames, params, links);
-      for (const index_t k : {links.up[h], links.down[h], links.left[h], links.right[h]}) {
+      for (const index_t k : { links.up[h], links.down[h], links.left[h], links.right[h] }) {
         if (!unprocessed[k])
           continue;
         unprocessed[k] = 0;
@@ -528,5 +527,4 @@ nextAlong(const std::vector<index_t>& first,
   return nextAfter(a, c1, c2, xyz[a], xyz[b], xyz[c1], xyz[c2]);
 }
 
-}  // namespace pcl_ribbons
-
+} // namespace pcl_ribbons

@@ -86,7 +86,7 @@ gather(const DecimationLevel& level, const index_t* pts, std::size_t len, Ribbon
 }
 
 /** The coarse version of one attribute into c (details into d): reversed or copied by the rule. */
-template <typename T>
+template<typename T>
 void
 coarse(const std::vector<T>& f, DecimationRule rule, std::vector<T>& c, std::vector<T>& d)
 {
@@ -136,7 +136,7 @@ orthonormalFrame(const Eigen::Vector3f& n_in,
   return f;
 }
 
-}  // namespace
+} // namespace
 
 DecimationLevel
 decimateOnce(const DecimationLevel& finer, int threads)
@@ -153,8 +153,10 @@ decimateOnce(const DecimationLevel& finer, int threads)
     out.rules[r] = decimationRule(set[r].size(), &kept);
     point_at[r + 1] = point_at[r] + kept;
     out.detail_offsets[r + 1] =
-        out.detail_offsets[r] + (out.rules[r] == DecimationRule::unchanged ? 0 : kept - 2 -
-                                 (out.rules[r] == DecimationRule::odd_last_kept ? 1 : 0));
+      out.detail_offsets[r] +
+      (out.rules[r] == DecimationRule::unchanged
+         ? 0
+         : kept - 2 - (out.rules[r] == DecimationRule::odd_last_kept ? 1 : 0));
   }
   const std::size_t m = point_at[count];
   out.xyz.resize(m);
@@ -245,4 +247,4 @@ levelGraph(const DecimationLevel& level)
   return makeRibbonGraph(level.xyz, level.frames);
 }
 
-}  // namespace pcl_ribbons
+} // namespace pcl_ribbons

@@ -41,14 +41,15 @@ struct Field
   const char* type;
 };
 constexpr Field frame_fields[] = {
-  {"normal_x", "float"}, {"normal_y", "float"}, {"normal_z", "float"}, {"u_x", "float"},
-  {"u_y", "float"},      {"u_z", "float"},      {"v_x", "float"},      {"v_y", "float"},
-  {"v_z", "float"},      {"scale", "float"},    {"curvature", "float"}, {"left", "int"},
-  {"right", "int"},      {"up", "int"},         {"down", "int"},        {"valid", "uchar"},
-  {"oriented", "uchar"}};
+  { "normal_x", "float" }, { "normal_y", "float" }, { "normal_z", "float" },  { "u_x", "float" },
+  { "u_y", "float" },      { "u_z", "float" },      { "v_x", "float" },       { "v_y", "float" },
+  { "v_z", "float" },      { "scale", "float" },    { "curvature", "float" }, { "left", "int" },
+  { "right", "int" },      { "up", "int" },         { "down", "int" },        { "valid", "uchar" },
+  { "oriented", "uchar" }
+};
 constexpr std::size_t vertex_bytes = 3 * 4 + 11 * 4 + 4 * 4 + 2;
 
-template <typename T>
+template<typename T>
 void
 put(std::string& out, T v)
 {
@@ -84,7 +85,8 @@ public:
   {
     const auto end = data_.find('\n', pos_);
     if (end == std::string::npos)
-      throw RibbonFileError(path_ + " is not a ribbon PLY file: its header has no end_header line.");
+      throw RibbonFileError(path_ +
+                            " is not a ribbon PLY file: its header has no end_header line.");
     std::string l = data_.substr(pos_, end - pos_);
     pos_ = end + 1;
     if (!l.empty() && l.back() == '\r')
@@ -92,7 +94,7 @@ public:
     return l;
   }
 
-  template <typename T>
+  template<typename T>
   T get(const char* what)
   {
     if (pos_ + sizeof(T) > data_.size())
@@ -120,7 +122,7 @@ expectLine(Reader& r, const std::string& want, const std::string& path)
                           "\" in the header, found \"" + got + "\".");
 }
 
-}  // namespace
+} // namespace
 
 void
 saveRibbonsPLY(const std::string& path, const RibbonFileContents& c)
@@ -141,11 +143,22 @@ saveRibbonsPLY(const std::string& path, const RibbonFileContents& c)
   out.reserve(out.size() + c.xyz.size() * vertex_bytes);
   for (std::size_t i = 0; i < c.xyz.size(); ++i) {
     const RibbonFrame& f = c.frames[i];
-    for (const float v : {c.xyz[i].x(), c.xyz[i].y(), c.xyz[i].z(), f.normal_x, f.normal_y,
-                          f.normal_z, f.u_x, f.u_y, f.u_z, f.v_x, f.v_y, f.v_z, f.scale,
-                          f.curvature})
+    for (const float v : { c.xyz[i].x(),
+                           c.xyz[i].y(),
+                           c.xyz[i].z(),
+                           f.normal_x,
+                           f.normal_y,
+                           f.normal_z,
+                           f.u_x,
+                           f.u_y,
+                           f.u_z,
+                           f.v_x,
+                           f.v_y,
+                           f.v_z,
+                           f.scale,
+                           f.curvature })
       put(out, v);
-    for (const std::int32_t v : {f.left, f.right, f.up, f.down})
+    for (const std::int32_t v : { f.left, f.right, f.up, f.down })
       put(out, v);
     put(out, f.valid);
     put(out, f.oriented);
@@ -177,16 +190,16 @@ loadRibbonsPLY(const std::string& path)
     l = r.line();
   long long vertices = -1, ribbons = -1;
   if (std::sscanf(l.c_str(), "element vertex %lld", &vertices) != 1 || vertices < 0)
-    throw RibbonFileError(path + " is not a ribbon PLY file: expected \"element vertex N\", found \"" +
-                          l + "\".");
-  for (const char* xyz : {"x", "y", "z"})
+    throw RibbonFileError(
+      path + " is not a ribbon PLY file: expected \"element vertex N\", found \"" + l + "\".");
+  for (const char* xyz : { "x", "y", "z" })
     expectLine(r, std::string("property float ") + xyz, path);
   for (const auto& f : frame_fields)
     expectLine(r, std::string("property ") + f.type + " " + f.name, path);
   l = r.line();
   if (std::sscanf(l.c_str(), "element ribbon %lld", &ribbons) != 1 || ribbons < 0)
-    throw RibbonFileError(path + " is not a ribbon PLY file: expected \"element ribbon M\", found \"" +
-                          l + "\".");
+    throw RibbonFileError(
+      path + " is not a ribbon PLY file: expected \"element ribbon M\", found \"" + l + "\".");
   expectLine(r, "property uchar direction", path);
   expectLine(r, "property list int int vertex_indices", path);
   expectLine(r, "end_header", path);
@@ -203,10 +216,19 @@ loadRibbonsPLY(const std::string& path)
     for (int a = 0; a < 3; ++a)
       c.xyz[i][a] = r.get<float>("a vertex");
     RibbonFrame& f = c.frames[i];
-    for (float* v : {&f.normal_x, &f.normal_y, &f.normal_z, &f.u_x, &f.u_y, &f.u_z, &f.v_x,
-                     &f.v_y, &f.v_z, &f.scale, &f.curvature})
+    for (float* v : { &f.normal_x,
+                      &f.normal_y,
+                      &f.normal_z,
+                      &f.u_x,
+                      &f.u_y,
+                      &f.u_z,
+                      &f.v_x,
+                      &f.v_y,
+                      &f.v_z,
+                      &f.scale,
+                      &f.curvature })
       *v = r.get<float>("a vertex");
-    for (std::int32_t* v : {&f.left, &f.right, &f.up, &f.down}) {
+    for (std::int32_t* v : { &f.left, &f.right, &f.up, &f.down }) {
       *v = r.get<std::int32_t>("a vertex");
       if (*v < 0 || static_cast<std::size_t>(*v) >= n)
         throw RibbonFileError(path + ": vertex " + std::to_string(i) + " links to vertex " +
@@ -222,7 +244,7 @@ loadRibbonsPLY(const std::string& path)
   RibbonSet sets[2];
   sets[0].reset(RibbonDirection::u, n);
   sets[1].reset(RibbonDirection::v, n);
-  bool present[2] = {false, false};
+  bool present[2] = { false, false };
   std::vector<index_t> rib;
   for (long long k = 0; k < ribbons; ++k) {
     const auto dir = r.get<std::uint8_t>("a ribbon");
@@ -244,7 +266,7 @@ loadRibbonsPLY(const std::string& path)
       if (sets[dir].ribbon_of[p] >= 0)
         throw RibbonFileError(path + ": vertex " + std::to_string(p) + " is in two " +
                               (dir ? "v" : "u") + "-ribbons.");
-      sets[dir].ribbon_of[p] = 0;  // marks it taken until append() writes the real id
+      sets[dir].ribbon_of[p] = 0; // marks it taken until append() writes the real id
     }
     sets[dir].append(rib.data(), rib.size());
     present[dir] = true;
@@ -285,7 +307,8 @@ saveRibbonsVTP(const std::string& path, const RibbonFileContents& c)
     }
     o << "</DataArray>\n";
   };
-  vectors("Normals", [](const RibbonFrame& f) { return Eigen::Vector3f(f.getNormalVector3fMap()); });
+  vectors("Normals",
+          [](const RibbonFrame& f) { return Eigen::Vector3f(f.getNormalVector3fMap()); });
   vectors("u", [](const RibbonFrame& f) { return Eigen::Vector3f(f.getUVector3fMap()); });
   vectors("v", [](const RibbonFrame& f) { return Eigen::Vector3f(f.getVVector3fMap()); });
   o << "<DataArray type=\"Float32\" Name=\"scale\" format=\"ascii\">\n";
@@ -313,4 +336,4 @@ saveRibbonsVTP(const std::string& path, const RibbonFileContents& c)
   writeFileAtomically(path, o.str());
 }
 
-}  // namespace pcl_ribbons
+} // namespace pcl_ribbons

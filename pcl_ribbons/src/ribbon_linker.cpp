@@ -74,7 +74,7 @@ makeRibbonGraph(std::vector<Eigen::Vector3f> xyz, const pcl::PointCloud<RibbonFr
   g.resize(n);
   for (std::size_t i = 0; i < n; ++i) {
     const RibbonFrame& f = frames[i];
-    for (const index_t l : {f.left, f.right, f.up, f.down})
+    for (const index_t l : { f.left, f.right, f.up, f.down })
       if (l < 0 || static_cast<std::size_t>(l) >= n)
         throw std::invalid_argument("frame row " + std::to_string(i) + " links to point " +
                                     std::to_string(l) + ", outside the cloud of " +
@@ -175,7 +175,7 @@ struct ReverseLinks
     const auto& a = g.first(dir);
     const auto& b = g.second(dir);
     for (std::size_t x = 0; x < g.size(); ++x)
-      for (const index_t t : {a[x], b[x]})
+      for (const index_t t : { a[x], b[x] })
         if (t != static_cast<index_t>(x))
           ++offsets[t + 1];
     for (std::size_t i = 1; i < offsets.size(); ++i)
@@ -183,7 +183,7 @@ struct ReverseLinks
     from.resize(offsets.back());
     std::vector<std::size_t> fill(offsets.begin(), offsets.end() - 1);
     for (std::size_t x = 0; x < g.size(); ++x)
-      for (const index_t t : {a[x], b[x]})
+      for (const index_t t : { a[x], b[x] })
         if (t != static_cast<index_t>(x))
           from[fill[t]++] = static_cast<index_t>(x);
   }
@@ -202,7 +202,7 @@ aheadByReverseLink(const RibbonGraph& g,
 {
   const Eigen::Vector3f step = g.xyz[cur] - g.xyz[prev];
   index_t best = -1;
-  float best_cos = 0.5f;  // within 60 degrees of straight on
+  float best_cos = 0.5f; // within 60 degrees of straight on
   for (std::size_t j = rev.offsets[cur]; j < rev.offsets[cur + 1]; ++j) {
     const index_t x = rev.from[j];
     if (forest.used(x) || !g.valid[x])
@@ -230,11 +230,10 @@ grow(const RibbonGraph& g,
   while (q != cur) {
     if (forest.used(q) || !g.valid[q]) {
       const bool joinable = forest.used(q) && forest.isEnd(q);
-      const index_t around = rev && cur != prev && !joinable
-                                 ? aheadByReverseLink(g, *rev, prev, cur, forest)
-                                 : -1;
+      const index_t around =
+        rev && cur != prev && !joinable ? aheadByReverseLink(g, *rev, prev, cur, forest) : -1;
       if (around < 0)
-        return {cur, g.valid[q] ? q : -1};
+        return { cur, g.valid[q] ? q : -1 };
       q = around;
     }
     forest.extend(cur, q);
@@ -242,7 +241,7 @@ grow(const RibbonGraph& g,
     cur = q;
     q = g.next(dir, prev, cur);
   }
-  return {cur, -1};
+  return { cur, -1 };
 }
 
 /** §3.2.2: joins the ribbon end e to the ribbon it ran into, where that point is an end. */
@@ -253,7 +252,8 @@ linkAt(const GrowthEnd& g, PathForest& forest)
     forest.join(g.end, g.blocked_by);
 }
 
-/** Writes the finished paths as ribbons, each ordered from its Left (Up) end to its Right (Down). */
+/** Writes the finished paths as ribbons, each ordered from its Left (Up) end to its Right (Down).
+ */
 RibbonSet
 flatten(const RibbonGraph& g, RibbonDirection dir, const PathForest& forest)
 {
@@ -281,7 +281,8 @@ flatten(const RibbonGraph& g, RibbonDirection dir, const PathForest& forest)
     }
     int forward = 0;
     for (std::size_t i = 0; i + 1 < ribbon.size(); ++i)
-      forward += second[ribbon[i]] == ribbon[i + 1] ? 1 : (second[ribbon[i + 1]] == ribbon[i] ? -1 : 0);
+      forward +=
+        second[ribbon[i]] == ribbon[i + 1] ? 1 : (second[ribbon[i + 1]] == ribbon[i] ? -1 : 0);
     if (forward < 0)
       std::reverse(ribbon.begin(), ribbon.end());
     set.append(ribbon.data(), ribbon.size());
@@ -289,7 +290,7 @@ flatten(const RibbonGraph& g, RibbonDirection dir, const PathForest& forest)
   return set;
 }
 
-}  // namespace
+} // namespace
 
 namespace {
 
@@ -303,7 +304,7 @@ linkOrdered(const RibbonGraph& g, RibbonDirection dir, const LinkerParams& param
   const auto& second = g.second(dir);
 
   const std::optional<ReverseLinks> reverse =
-      params.reverse_link_detours ? std::optional<ReverseLinks>(std::in_place, g, dir) : std::nullopt;
+    params.reverse_link_detours ? std::optional<ReverseLinks>(std::in_place, g, dir) : std::nullopt;
   const ReverseLinks* rev = reverse ? &*reverse : nullptr;
   for (const index_t p : seededPermutation(n, params.seed)) {
     if (!g.valid[p] || forest.used(p))
@@ -317,7 +318,7 @@ linkOrdered(const RibbonGraph& g, RibbonDirection dir, const LinkerParams& param
   return flatten(g, dir, forest);
 }
 
-}  // namespace
+} // namespace
 
 OrderedGraph
 orderSpatially(const RibbonGraph& g, int threads)
@@ -388,4 +389,4 @@ RibbonLinker::compute(RibbonSet& u, RibbonSet& v) const
   }
 }
 
-}  // namespace pcl_ribbons
+} // namespace pcl_ribbons

@@ -66,8 +66,8 @@ toPolyData(const StripMesh& mesh, bool with_normals)
   vtkNew<vtkFloatArray> xyz;
   xyz->SetNumberOfComponents(3);
   xyz->SetNumberOfTuples(n);
-  std::copy_n(mesh.positions.empty() ? nullptr : mesh.positions[0].data(), 3 * n,
-              xyz->GetPointer(0));
+  std::copy_n(
+    mesh.positions.empty() ? nullptr : mesh.positions[0].data(), 3 * n, xyz->GetPointer(0));
   vtkNew<vtkPoints> points;
   points->SetData(xyz);
   poly->SetPoints(points);
@@ -126,8 +126,11 @@ cameraOf(vtkCamera* vc)
 
 /** Ink over paper: the occluders are pushed back a little so ink on the surface wins ties. */
 void
-styleActors(vtkActor* ink, vtkActor* paper, const Eigen::Vector3f& ink_rgb,
-            const Eigen::Vector3f& paper_rgb, bool lit)
+styleActors(vtkActor* ink,
+            vtkActor* paper,
+            const Eigen::Vector3f& ink_rgb,
+            const Eigen::Vector3f& paper_rgb,
+            bool lit)
 {
   vtkProperty* ip = ink->GetProperty();
   ip->SetColor(ink_rgb.x(), ink_rgb.y(), ink_rgb.z());
@@ -158,10 +161,12 @@ actorFor(vtkPolyData* poly)
   return actor;
 }
 
-}  // namespace
+} // namespace
 
 Image
-renderImage(const std::vector<StrokeLayer>& layers, const Camera& camera, const RenderOptions& options)
+renderImage(const std::vector<StrokeLayer>& layers,
+            const Camera& camera,
+            const RenderOptions& options)
 {
   std::string why;
   if (!displayAvailable(&why))
@@ -202,11 +207,10 @@ renderImage(const std::vector<StrokeLayer>& layers, const Camera& camera, const 
   image.rgb.resize(3 * static_cast<std::size_t>(dims[0]) * dims[1]);
   const auto* src = static_cast<const std::uint8_t*>(data->GetScalarPointer());
   const int comps = data->GetNumberOfScalarComponents();
-  for (int y = 0; y < dims[1]; ++y)  // VTK's rows start at the bottom
+  for (int y = 0; y < dims[1]; ++y) // VTK's rows start at the bottom
     for (int x = 0; x < dims[0]; ++x)
       for (int k = 0; k < 3; ++k)
-        image.rgb[3 * ((dims[1] - 1 - y) * dims[0] + x) + k] =
-            src[comps * (y * dims[0] + x) + k];
+        image.rgb[3 * ((dims[1] - 1 - y) * dims[0] + x) + k] = src[comps * (y * dims[0] + x) + k];
   return image;
 }
 
@@ -227,8 +231,9 @@ savePNG(const std::string& path, const Image& image)
   if (!bytes || bytes->GetNumberOfValues() == 0)
     throw RenderError("cannot encode the picture for " + path + " as PNG.");
   try {
-    writeFileAtomically(path, std::string(reinterpret_cast<const char*>(bytes->GetPointer(0)),
-                                          static_cast<std::size_t>(bytes->GetNumberOfValues())));
+    writeFileAtomically(path,
+                        std::string(reinterpret_cast<const char*>(bytes->GetPointer(0)),
+                                    static_cast<std::size_t>(bytes->GetNumberOfValues())));
   } catch (const RibbonFileError& e) {
     throw RenderError(e.what());
   }
@@ -244,7 +249,7 @@ struct RibbonStrokes::Impl
   unsigned long observer_tag = 0;
   vtkMTimeType camera_time = 0;
   StrokeGeometry geometry;
-  Eigen::Vector3f ink_rgb{0.f, 0.f, 0.f}, paper_rgb{1.f, 1.f, 1.f};
+  Eigen::Vector3f ink_rgb{ 0.f, 0.f, 0.f }, paper_rgb{ 1.f, 1.f, 1.f };
   bool lit = false;
 };
 
@@ -261,7 +266,9 @@ RibbonStrokes::~RibbonStrokes()
 }
 
 bool
-RibbonStrokes::addToViewer(pcl::visualization::PCLVisualizer& viewer, const std::string& id, int viewport)
+RibbonStrokes::addToViewer(pcl::visualization::PCLVisualizer& viewer,
+                           const std::string& id,
+                           int viewport)
 {
   if (viewer.contains(id + "_ink") || viewer.contains(id + "_paper") || impl_->viewer)
     return false;
@@ -281,7 +288,7 @@ RibbonStrokes::addToViewer(pcl::visualization::PCLVisualizer& viewer, const std:
   impl_->ink = vtkActor::SafeDownCast((*shapes)[id + "_ink"]);
   impl_->paper = vtkActor::SafeDownCast((*shapes)[id + "_paper"]);
   // The visualizer's own mapper may not be a poly-data mapper: give each actor one of ours.
-  for (vtkActor* actor : {impl_->ink.GetPointer(), impl_->paper.GetPointer()}) {
+  for (vtkActor* actor : { impl_->ink.GetPointer(), impl_->paper.GetPointer() }) {
     vtkNew<vtkPolyDataMapper> mapper;
     mapper->SetInputData(vtkPolyData::SafeDownCast(actor->GetMapper()->GetInput()));
     mapper->ScalarVisibilityOff();
@@ -347,11 +354,11 @@ RibbonStrokes::update()
   vtkCamera* cam = impl_->renderer->GetActiveCamera();
   buildStrokes(*source_, cameraOf(cam), style_, impl_->geometry);
   vtkPolyDataMapper::SafeDownCast(impl_->ink->GetMapper())
-      ->SetInputData(toPolyData(impl_->geometry.shaded));
+    ->SetInputData(toPolyData(impl_->geometry.shaded));
   vtkPolyDataMapper::SafeDownCast(impl_->paper->GetMapper())
-      ->SetInputData(toPolyData(impl_->geometry.occluders));
+    ->SetInputData(toPolyData(impl_->geometry.occluders));
   impl_->camera_time = cam->GetMTime();
   last_rebuild_s_ = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
 }
 
-}  // namespace pcl_ribbons
+} // namespace pcl_ribbons

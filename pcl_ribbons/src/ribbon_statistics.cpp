@@ -33,7 +33,7 @@ tangentAt(const RibbonView& r, std::size_t i, const RibbonGraph& g, Eigen::Vecto
   return true;
 }
 
-}  // namespace
+} // namespace
 
 RibbonStatistics
 computeRibbonStatistics(const RibbonSet& set, const RibbonGraph& g)
@@ -93,4 +93,4 @@ meanUVAbsCos(const RibbonSet& u, const RibbonSet& v, const RibbonGraph& g)
   return n > 0 ? sum / static_cast<double>(n) : 0.0;
 }
 
-}  // namespace pcl_ribbons
+} // namespace pcl_ribbons

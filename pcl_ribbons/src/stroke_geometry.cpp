@@ -29,7 +29,8 @@ Camera::fit(const Eigen::Vector3f& centre,
   const float el = elevation_deg * static_cast<float>(M_PI) / 180.f;
   const Eigen::Vector3f dir(std::sin(az) * std::cos(el), std::sin(el), std::cos(az) * std::cos(el));
   if (!(distance > 0.f))
-    distance = 1.08f * radius / std::sin(0.5f * c.view_angle_deg * static_cast<float>(M_PI) / 180.f);
+    distance =
+      1.08f * radius / std::sin(0.5f * c.view_angle_deg * static_cast<float>(M_PI) / 180.f);
   c.focal = centre;
   c.eye = centre + distance * dir;
   // View-up: +y, made orthogonal to the view (straight up or down falls back to -z).
@@ -123,7 +124,7 @@ layoutFits(const StrokeSource& src, bool extend)
          (ribbons == 0 || !src.layout.points.empty());
 }
 
-}  // namespace
+} // namespace
 
 StrokeLayout
 layoutStrokes(const StrokeSource& src, bool extend_ends, int threads)
@@ -139,7 +140,7 @@ layoutStrokes(const StrokeSource& src, bool extend_ends, int threads)
   std::vector<index_t> scratch;
   for (std::size_t r = 0; r < ribbons.size(); ++r)
     layout.offsets[r + 1] = layout.offsets[r] + static_cast<std::uint32_t>(
-        ribbons[r].second.size() + (extend_ends ? 2 : 0));
+                                                  ribbons[r].second.size() + (extend_ends ? 2 : 0));
   // Extensions are counted as at most two; fill, then close the gaps of the missing ones.
   layout.points.resize(layout.offsets.back());
   std::vector<std::uint32_t> used(ribbons.size());
@@ -149,15 +150,16 @@ layoutStrokes(const StrokeSource& src, bool extend_ends, int threads)
     StrokeLayout::Point* out = layout.points.data() + layout.offsets[r];
     for (std::size_t i = 0; i < scratch.size(); ++i) {
       const index_t p = scratch[i];
-      out[i] = {src.graph.xyz[p], src.normals[p], sideAt(src, scratch, i), src.graph.scale[p], p,
-                src.oriented[p]};
+      out[i] = { src.graph.xyz[p], src.normals[p], sideAt(src, scratch, i), src.graph.scale[p], p,
+                 src.oriented[p] };
     }
     used[r] = static_cast<std::uint32_t>(scratch.size());
   }
   std::uint32_t write = 0;
   for (std::size_t r = 0; r < ribbons.size(); ++r) {
     const std::uint32_t read = layout.offsets[r];
-    std::copy(layout.points.begin() + read, layout.points.begin() + read + used[r],
+    std::copy(layout.points.begin() + read,
+              layout.points.begin() + read + used[r],
               layout.points.begin() + write);
     layout.offsets[r] = write;
     write += used[r];
@@ -196,7 +198,7 @@ makeStrokeSource(RibbonGraph graph,
 namespace {
 
 /** Calls f(i, j) for each run [i, j) of at least two points with W > 0 of a laid-out ribbon. */
-template <typename F>
+template<typename F>
 void
 forEachRun(const float* width, std::size_t m, F&& f)
 {
@@ -225,7 +227,7 @@ struct Builder
   const StrokeLayout& layout;
   const Camera& camera;
   const StrokeParams& style;
-  const std::vector<float>& width;  ///< per layout point
+  const std::vector<float>& width; ///< per layout point
 
   int copies(const StrokeLayout::Point& p) const
   {
@@ -261,8 +263,14 @@ struct Builder
       const int k = copies(pts[i]);
       for (int copy = 0; copy < k; ++copy) {
         if (mesh)
-          writeShaded(pts, w, i, j, copy == 0 ? 1.f : -1.f, *mesh,
-                      at.shaded_vertices + c.shaded_vertices, at.shaded_strips + c.shaded_strips);
+          writeShaded(pts,
+                      w,
+                      i,
+                      j,
+                      copy == 0 ? 1.f : -1.f,
+                      *mesh,
+                      at.shaded_vertices + c.shaded_vertices,
+                      at.shaded_strips + c.shaded_strips);
         c.shaded_vertices += static_cast<std::uint32_t>(2 * (j - i));
         c.shaded_strips += 1;
       }
@@ -290,7 +298,8 @@ struct Builder
       Eigen::Vector3f facing = fin ? p.side : p.normal;
       if (facing.dot(view) > 0.f)
         facing = -facing;
-      const Eigen::Vector3f base = fin ? p.x : Eigen::Vector3f(p.x + (sign * style.offset * p.scale) * p.normal);
+      const Eigen::Vector3f base =
+        fin ? p.x : Eigen::Vector3f(p.x + (sign * style.offset * p.scale) * p.normal);
       pos[2 * (q - i)] = base + half * across;
       pos[2 * (q - i) + 1] = base - half * across;
       nrm[2 * (q - i)] = facing;
@@ -311,7 +320,10 @@ layoutFor(const StrokeSource& src, const StrokeParams& style, StrokeLayout& fall
 }
 
 std::vector<float>
-layoutWidths(const StrokeLayout& layout, const Camera& camera, const StrokeParams& style, int threads)
+layoutWidths(const StrokeLayout& layout,
+             const Camera& camera,
+             const StrokeParams& style,
+             int threads)
 {
   std::vector<float> width(layout.points.size());
 #pragma omp parallel for num_threads(threads) schedule(static)
@@ -322,7 +334,7 @@ layoutWidths(const StrokeLayout& layout, const Camera& camera, const StrokeParam
   return width;
 }
 
-}  // namespace
+} // namespace
 
 std::vector<StrokePolyline>
 strokePolylines(const StrokeSource& src, const Camera& camera, const StrokeParams& style)
@@ -358,7 +370,7 @@ buildStrokes(const StrokeSource& src,
   const std::vector<float> width = layoutWidths(layout, camera, style, threads);
   const std::size_t count = layout.ribbons();
 
-  const Builder builder{layout, camera, style, width};
+  const Builder builder{ layout, camera, style, width };
   std::vector<Counts> at(count + 1);
 #pragma omp parallel for num_threads(threads) schedule(static, 1024)
   for (std::ptrdiff_t r = 0; r < static_cast<std::ptrdiff_t>(count); ++r)
@@ -388,4 +400,4 @@ buildStrokes(const StrokeSource& src,
     builder.run(r, &out, at[r]);
 }
 
-}  // namespace pcl_ribbons
+} // namespace pcl_ribbons

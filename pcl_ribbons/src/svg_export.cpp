@@ -58,14 +58,14 @@ public:
   void triangle(const Eigen::Vector3f& a, const Eigen::Vector3f& b, const Eigen::Vector3f& c)
   {
     if (!(a.z() > 0.f && b.z() > 0.f && c.z() > 0.f))
-      return;  // behind the eye
+      return; // behind the eye
     const float area = (b.x() - a.x()) * (c.y() - a.y()) - (c.x() - a.x()) * (b.y() - a.y());
     if (!(std::abs(area) > 1e-12f))
       return;
-    const int x0 = std::max(0, static_cast<int>(std::floor(std::min({a.x(), b.x(), c.x()}))));
-    const int x1 = std::min(w_ - 1, static_cast<int>(std::ceil(std::max({a.x(), b.x(), c.x()}))));
-    const int y0 = std::max(0, static_cast<int>(std::floor(std::min({a.y(), b.y(), c.y()}))));
-    const int y1 = std::min(h_ - 1, static_cast<int>(std::ceil(std::max({a.y(), b.y(), c.y()}))));
+    const int x0 = std::max(0, static_cast<int>(std::floor(std::min({ a.x(), b.x(), c.x() }))));
+    const int x1 = std::min(w_ - 1, static_cast<int>(std::ceil(std::max({ a.x(), b.x(), c.x() }))));
+    const int y0 = std::max(0, static_cast<int>(std::floor(std::min({ a.y(), b.y(), c.y() }))));
+    const int y1 = std::min(h_ - 1, static_cast<int>(std::ceil(std::max({ a.y(), b.y(), c.y() }))));
     for (int y = y0; y <= y1; ++y)
       for (int x = x0; x <= x1; ++x) {
         const float px = x + 0.5f, py = y + 0.5f;
@@ -101,7 +101,7 @@ hex(const Eigen::Vector3f& c)
   return b;
 }
 
-}  // namespace
+} // namespace
 
 std::string
 strokesToSVG(const StrokeSource& src,
@@ -123,9 +123,11 @@ strokesToSVG(const StrokeSource& src,
 
   std::string out;
   char buf[96];
-  std::snprintf(buf, sizeof buf,
+  std::snprintf(buf,
+                sizeof buf,
                 "<svg xmlns=\"http://www.w3.org/2000/svg\" width=\"%d\" height=\"%d\" ",
-                options.width, options.height);
+                options.width,
+                options.height);
   out = std::string("<?xml version=\"1.0\" encoding=\"UTF-8\"?>\n") + buf;
   std::snprintf(buf, sizeof buf, "viewBox=\"0 0 %d %d\">\n", options.width, options.height);
   out += buf;
@@ -140,7 +142,8 @@ strokesToSVG(const StrokeSource& src,
       std::snprintf(buf, sizeof buf, "<path stroke-width=\"%.3g\" d=\"", width_sum / piece.size());
       out += buf;
       for (std::size_t i = 0; i < piece.size(); ++i) {
-        std::snprintf(buf, sizeof buf, "%s%.2f %.2f", i == 0 ? "M" : " L", piece[i].x(), piece[i].y());
+        std::snprintf(
+          buf, sizeof buf, "%s%.2f %.2f", i == 0 ? "M" : " L", piece[i].x(), piece[i].y());
         out += buf;
       }
       out += "\"/>\n";
@@ -155,8 +158,9 @@ strokesToSVG(const StrokeSource& src,
       const Eigen::Vector3f q = project(src.graph.xyz[p]);
       const bool inside = q.z() > 0.f && q.x() >= 0.f && q.y() >= 0.f && q.x() < w && q.y() < h;
       const float width_px = inside ? line.widths[i] * project.pixelsPerUnit(q.z()) : 0.f;
-      const bool visible = inside && width_px >= options.min_width_px &&
-                           q.z() <= z.at(q.x(), q.y()) + options.depth_tolerance * src.graph.scale[p];
+      const bool visible =
+        inside && width_px >= options.min_width_px &&
+        q.z() <= z.at(q.x(), q.y()) + options.depth_tolerance * src.graph.scale[p];
       if (!visible) {
         flush();
         continue;
@@ -180,4 +184,4 @@ saveSVG(const std::string& path,
   writeFileAtomically(path, strokesToSVG(source, camera, style, options));
 }
 
-}  // namespace pcl_ribbons
+} // namespace pcl_ribbons

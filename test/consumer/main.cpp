@@ -16,7 +16,8 @@ main()
   pcl::PointCloud<pcl_ribbons::RibbonFrame> frames;
   est.compute(frames);
   const auto& f = frames[6 * 12 + 6];
-  const bool ok = frames.size() == cloud->size() && f.valid && std::abs(std::abs(f.normal_z) - 1.f) < 1e-5f;
+  const bool ok =
+    frames.size() == cloud->size() && f.valid && std::abs(std::abs(f.normal_z) - 1.f) < 1e-5f;
   std::printf("consumer: %zu frames, centre normal z %.6f: %s\n",
               frames.size(),
               f.normal_z,

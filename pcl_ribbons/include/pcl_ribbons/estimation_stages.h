@@ -32,7 +32,7 @@ struct PointRows
  */
 struct NeighbourTable
 {
-  std::vector<std::size_t> offsets{0};
+  std::vector<std::size_t> offsets{ 0 };
   std::vector<index_t> indices;
   std::vector<float> sqr_distances;
 
@@ -53,8 +53,7 @@ struct NeighbourQuery
  * Points in this order are near each other in memory when they are near in space: every stage
  * runs several times faster on rows in this order (RibbonEstimation reorders its input so).
  */
-std::vector<index_t>
-spatialOrder(const PointRows& points);
+std::vector<index_t> spatialOrder(const PointRows& points);
 
 /**
  * \brief Stage 1: one batched k-NN (or radius) pass over all finite rows.
@@ -63,17 +62,16 @@ spatialOrder(const PointRows& points);
  * order (so give rows in spatialOrder() for speed). Deterministic: the result does not depend on
  * `threads`. With fewer than k + 1 finite points every point gets all the others.
  */
-NeighbourTable
-searchNeighbours(const PointRows& points, const NeighbourQuery& query, int threads);
+NeighbourTable searchNeighbours(const PointRows& points, const NeighbourQuery& query, int threads);
 
 /** \brief The local frames of §3.1.1, structure of arrays, one entry per row. */
 struct LocalFrames
 {
-  std::vector<Eigen::Vector3f> alpha1;  ///< u direction
-  std::vector<Eigen::Vector3f> alpha2;  ///< v direction
-  std::vector<Eigen::Vector3f> alpha3;  ///< normal
-  std::vector<float> scale;             ///< H_p
-  std::vector<float> curvature;         ///< surface variation
+  std::vector<Eigen::Vector3f> alpha1; ///< u direction
+  std::vector<Eigen::Vector3f> alpha2; ///< v direction
+  std::vector<Eigen::Vector3f> alpha3; ///< normal
+  std::vector<float> scale;            ///< H_p
+  std::vector<float> curvature;        ///< surface variation
   std::vector<std::uint8_t> valid;
   std::vector<std::uint8_t> oriented;
 
@@ -92,15 +90,13 @@ struct LocalFrames
  * collinear (no tangent plane). Where `normals` is non-null and a row's normal is finite and
  * non-zero, alpha3 is that normal, the tangent frame is built around it, and `oriented` is set.
  */
-LocalFrames
-estimateLocalFrames(const PointRows& points,
-                    const NeighbourTable& neighbours,
-                    const std::vector<Eigen::Vector3f>* normals,
-                    int threads);
+LocalFrames estimateLocalFrames(const PointRows& points,
+                                const NeighbourTable& neighbours,
+                                const std::vector<Eigen::Vector3f>* normals,
+                                int threads);
 
 /** \brief Which neighbour of a half-line becomes Left/Right (Up/Down), see linkPoint(). */
-enum class LinkRule : std::uint8_t
-{
+enum class LinkRule : std::uint8_t {
   /** The paper (§3.1.3): the smallest projection onto the line on that side. */
   paper_projection,
   /**
@@ -142,8 +138,8 @@ struct Links
  *
  * Candidates are the valid neighbours within `link_radius_factor * H_p`. Those at least as close
  * to l_p1 as to l_p2 (|d.alpha1| >= |d.alpha2|) are ordered along alpha1: Left takes the negative
- * side, Right the positive one; Up/Down likewise along alpha2. Ties go to the point nearer the line,
- * then to the lower row.
+ * side, Right the positive one; Up/Down likewise along alpha2. Ties go to the point nearer the
+ * line, then to the lower row.
  */
 void linkPoint(std::size_t p,
                const PointRows& points,
@@ -162,26 +158,22 @@ void linkPoint(std::size_t p,
  * which also carries one normal orientation along each breadth-first tree. Serial: the result
  * depends only on the input and the seed.
  */
-Links
-alignFramesAndLink(const PointRows& points,
-                   const NeighbourTable& neighbours,
-                   LocalFrames& frames,
-                   const LinkParams& params);
+Links alignFramesAndLink(const PointRows& points,
+                         const NeighbourTable& neighbours,
+                         LocalFrames& frames,
+                         const LinkParams& params);
 
 /** \brief A deterministic pseudo-random permutation of 0..n-1 (same on every platform). */
-std::vector<index_t>
-seededPermutation(std::size_t n, std::uint64_t seed);
+std::vector<index_t> seededPermutation(std::size_t n, std::uint64_t seed);
 
 /** \brief The point after b when walking from a to b along Left/Right (DESIGN.md item 6). */
-index_t
-nextAlong(const std::vector<index_t>& first,
-          const std::vector<index_t>& second,
-          const std::vector<Eigen::Vector3f>& xyz,
-          index_t a,
-          index_t b);
+index_t nextAlong(const std::vector<index_t>& first,
+                  const std::vector<index_t>& second,
+                  const std::vector<Eigen::Vector3f>& xyz,
+                  index_t a,
+                  index_t b);
 
 /** \brief Resolves 0 to the number of cores, and caps at what OpenMP can give. */
-int
-resolveThreadCount(int requested);
+int resolveThreadCount(int requested);
 
-}  // namespace pcl_ribbons
+} // namespace pcl_ribbons

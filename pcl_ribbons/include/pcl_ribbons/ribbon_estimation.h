@@ -20,9 +20,9 @@ namespace pcl_ribbons {
 /** \brief Wall-clock seconds of each stage of the last compute(). */
 struct EstimationTimings
 {
-  double neighbours = 0.0;  ///< the batched k-NN (or radius) pass
-  double frames = 0.0;      ///< H_p, pruning and weighted PCA
-  double alignment = 0.0;   ///< Alg. 1 frame alignment with the connectivity of §3.1.3
+  double neighbours = 0.0; ///< the batched k-NN (or radius) pass
+  double frames = 0.0;     ///< H_p, pruning and weighted PCA
+  double alignment = 0.0;  ///< Alg. 1 frame alignment with the connectivity of §3.1.3
   double total = 0.0;
 };
 
@@ -61,7 +61,7 @@ struct EstimationTimings
  *
  * The result depends on the input and the seed only, never on the thread count.
  */
-template <typename PointInT, typename PointOutT = RibbonFrame>
+template<typename PointInT, typename PointOutT = RibbonFrame>
 class RibbonEstimation : public pcl::Feature<PointInT, PointOutT>
 {
 public:
@@ -177,7 +177,7 @@ private:
   OrderedGraph ordered_graph_;
 };
 
-}  // namespace pcl_ribbons
+} // namespace pcl_ribbons
 
 #ifdef PCL_NO_PRECOMPILE
 #include <pcl_ribbons/impl/ribbon_estimation.hpp>

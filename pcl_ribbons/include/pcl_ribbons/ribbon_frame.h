@@ -32,8 +32,7 @@ using index_t = std::int32_t;
 struct EIGEN_ALIGN16 RibbonFrame
 {
   PCL_ADD_NORMAL4D;
-  union EIGEN_ALIGN16
-  {
+  union EIGEN_ALIGN16 {
     float data_u[4];
     struct
     {
@@ -42,8 +41,7 @@ struct EIGEN_ALIGN16 RibbonFrame
       float u_z;
     };
   };
-  union EIGEN_ALIGN16
-  {
+  union EIGEN_ALIGN16 {
     float data_v[4];
     struct
     {
@@ -62,9 +60,9 @@ struct EIGEN_ALIGN16 RibbonFrame
   std::uint8_t oriented;
 
   RibbonFrame()
-    : data_n{0.f, 0.f, 0.f, 0.f}
-    , data_u{0.f, 0.f, 0.f, 0.f}
-    , data_v{0.f, 0.f, 0.f, 0.f}
+    : data_n{ 0.f, 0.f, 0.f, 0.f }
+    , data_u{ 0.f, 0.f, 0.f, 0.f }
+    , data_v{ 0.f, 0.f, 0.f, 0.f }
     , scale(0.f)
     , curvature(0.f)
     , left(0)
@@ -76,12 +74,18 @@ struct EIGEN_ALIGN16 RibbonFrame
   {
   }
 
-  inline Eigen::Map<Eigen::Vector3f> getUVector3fMap() { return Eigen::Map<Eigen::Vector3f>(data_u); }
+  inline Eigen::Map<Eigen::Vector3f> getUVector3fMap()
+  {
+    return Eigen::Map<Eigen::Vector3f>(data_u);
+  }
   inline Eigen::Map<const Eigen::Vector3f> getUVector3fMap() const
   {
     return Eigen::Map<const Eigen::Vector3f>(data_u);
   }
-  inline Eigen::Map<Eigen::Vector3f> getVVector3fMap() { return Eigen::Map<Eigen::Vector3f>(data_v); }
+  inline Eigen::Map<Eigen::Vector3f> getVVector3fMap()
+  {
+    return Eigen::Map<Eigen::Vector3f>(data_v);
+  }
   inline Eigen::Map<const Eigen::Vector3f> getVVector3fMap() const
   {
     return Eigen::Map<const Eigen::Vector3f>(data_v);
@@ -113,7 +117,7 @@ nextAfter(index_t a,
   return (p1 - pb).dot(step) >= (p2 - pb).dot(step) ? c1 : c2;
 }
 
-}  // namespace pcl_ribbons
+} // namespace pcl_ribbons
 
 // clang-format off
 POINT_CLOUD_REGISTER_POINT_STRUCT(pcl_ribbons::RibbonFrame,

@@ -39,22 +39,18 @@ struct RibbonFileContents
 };
 
 /** \brief Writes a ribbon PLY; the file appears whole or not at all. Throws RibbonFileError. */
-void
-saveRibbonsPLY(const std::string& path, const RibbonFileContents& contents);
+void saveRibbonsPLY(const std::string& path, const RibbonFileContents& contents);
 
 /** \brief Reads a ribbon PLY written by saveRibbonsPLY. Throws RibbonFileError. */
-RibbonFileContents
-loadRibbonsPLY(const std::string& path);
+RibbonFileContents loadRibbonsPLY(const std::string& path);
 
 /**
  * \brief Writes the ribbons as VTK XML polylines (one polyline a ribbon) with point data Normals,
  * u, v, scale and cell data direction. Throws RibbonFileError.
  */
-void
-saveRibbonsVTP(const std::string& path, const RibbonFileContents& contents);
+void saveRibbonsVTP(const std::string& path, const RibbonFileContents& contents);
 
 /** \brief Writes `bytes` to path through a temporary file renamed into place. */
-void
-writeFileAtomically(const std::string& path, const std::string& bytes);
+void writeFileAtomically(const std::string& path, const std::string& bytes);
 
-}  // namespace pcl_ribbons
+} // namespace pcl_ribbons

@@ -29,20 +29,21 @@ struct LinkerParams
  * Each ribbon starts at a point in no ribbon (in a pseudo-random order from the seed), grows
  * towards Left (Up) and then Right (Down) with next_LR (next_UD) until the next point is already
  * in a ribbon or there is none; where that point is an end of another ribbon, the two are joined.
- * See LinkerParams::reverse_link_detours for the one departure from the paper. Consecutive points of a ribbon are always
- * linked, so separate objects are never joined. Linear in the number of points, serial, and the
- * same for the same graph and seed.
+ * See LinkerParams::reverse_link_detours for the one departure from the paper. Consecutive points
+ * of a ribbon are always linked, so separate objects are never joined. Linear in the number of
+ * points, serial, and the same for the same graph and seed.
  */
-RibbonSet
-linkRibbons(const RibbonGraph& graph, RibbonDirection direction, const LinkerParams& params = {});
+RibbonSet linkRibbons(const RibbonGraph& graph,
+                      RibbonDirection direction,
+                      const LinkerParams& params = {});
 
 /** \brief Builds the OrderedGraph of a graph (once, for both directions). */
-OrderedGraph
-orderSpatially(const RibbonGraph& graph, int threads = 0);
+OrderedGraph orderSpatially(const RibbonGraph& graph, int threads = 0);
 
 /** \brief linkRibbons() on an ordered graph; the set's indices are those of the original graph. */
-RibbonSet
-linkRibbons(const OrderedGraph& graph, RibbonDirection direction, const LinkerParams& params = {});
+RibbonSet linkRibbons(const OrderedGraph& graph,
+                      RibbonDirection direction,
+                      const LinkerParams& params = {});
 
 /**
  * \brief PCL-style wrapper: set the graph (or the cloud and frames), then compute both sets.
@@ -55,9 +56,10 @@ public:
     graph_ = std::move(graph);
     ordered_ = OrderedGraph{};
   }
-  /** \brief A graph already in spatial order (RibbonEstimation::getOrderedGraph()): no reordering. */
+  /** \brief A graph already in spatial order (RibbonEstimation::getOrderedGraph()): no reordering.
+   */
   void setOrderedGraph(OrderedGraph graph) { ordered_ = std::move(graph); }
-  template <typename PointT>
+  template<typename PointT>
   void setInput(const pcl::PointCloud<PointT>& cloud, const pcl::PointCloud<RibbonFrame>& frames)
   {
     graph_ = makeRibbonGraph(cloud, frames);
@@ -89,4 +91,4 @@ private:
   unsigned int threads_ = 0;
 };
 
-}  // namespace pcl_ribbons
+} // namespace pcl_ribbons

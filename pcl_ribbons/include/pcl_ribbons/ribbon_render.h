@@ -14,14 +14,14 @@
 
 class vtkPolyData;
 class vtkRenderWindow;
-template <class T>
+template<class T>
 class vtkSmartPointer;
 
 namespace pcl {
 namespace visualization {
 class PCLVisualizer;
 }
-}  // namespace pcl
+} // namespace pcl
 
 namespace pcl_ribbons {
 
@@ -36,16 +36,14 @@ public:
  * \brief Whether an X display can be opened (Debian's VTK renders through X only: run under
  * xvfb-run where there is no screen). On false, `why` says so in one sentence.
  */
-bool
-displayAvailable(std::string* why = nullptr);
+bool displayAvailable(std::string* why = nullptr);
 
 /**
  * \brief Triangle strips as vtkPolyData: points and strips, and with `with_normals` the mesh's
  * normals as point normals. The renderers here leave the normals out and let VTK light each
  * triangle two-sided: VTK 9.1 lit the camera-facing point normals as if they faced away.
  */
-vtkSmartPointer<vtkPolyData>
-toPolyData(const StripMesh& mesh, bool with_normals = false);
+vtkSmartPointer<vtkPolyData> toPolyData(const StripMesh& mesh, bool with_normals = false);
 
 /** \brief An RGB image, top row first. */
 struct Image
@@ -62,24 +60,24 @@ struct RenderOptions
 {
   int width = 800;
   int height = 800;
-  Eigen::Vector3f paper{1.f, 1.f, 1.f};
-  bool lit = false;  ///< light the ink (the shaded style) instead of flat ink
+  Eigen::Vector3f paper{ 1.f, 1.f, 1.f };
+  bool lit = false; ///< light the ink (the shaded style) instead of flat ink
 };
 
 /** \brief One set of strokes in one ink colour. */
 struct StrokeLayer
 {
   const StrokeGeometry* geometry;
-  Eigen::Vector3f ink{0.f, 0.f, 0.f};
+  Eigen::Vector3f ink{ 0.f, 0.f, 0.f };
 };
 
 /** \brief Renders the layers offscreen for a camera. Throws RenderError without a display. */
-Image
-renderImage(const std::vector<StrokeLayer>& layers, const Camera& camera, const RenderOptions& options);
+Image renderImage(const std::vector<StrokeLayer>& layers,
+                  const Camera& camera,
+                  const RenderOptions& options);
 
 /** \brief Writes an image as PNG, whole or not at all. Throws RenderError. */
-void
-savePNG(const std::string& path, const Image& image);
+void savePNG(const std::string& path, const Image& image);
 
 /**
  * \brief Ribbons as a PCLVisualizer layer: two shapes, `id + "_ink"` and `id + "_paper"`, in the
@@ -95,7 +93,9 @@ public:
   RibbonStrokes& operator=(const RibbonStrokes&) = delete;
 
   /** \brief Adds the two shapes under `id`; false where the id is taken. */
-  bool addToViewer(pcl::visualization::PCLVisualizer& viewer, const std::string& id, int viewport = 0);
+  bool addToViewer(pcl::visualization::PCLVisualizer& viewer,
+                   const std::string& id,
+                   int viewport = 0);
   /** \brief Removes the shapes again. */
   void removeFromViewer();
   /** \brief New style or source: rebuilds at once. */
@@ -116,4 +116,4 @@ private:
   double last_rebuild_s_ = 0.0;
 };
 
-}  // namespace pcl_ribbons
+} // namespace pcl_ribbons

@@ -16,11 +16,7 @@
 namespace pcl_ribbons {
 
 /** \brief Which links a ribbon follows: u-ribbons Left/Right (alpha1), v-ribbons Up/Down. */
-enum class RibbonDirection : std::uint8_t
-{
-  u = 0,
-  v = 1
-};
+enum class RibbonDirection : std::uint8_t { u = 0, v = 1 };
 
 /** \brief A read-only view of one ribbon: its point indices in order. */
 struct RibbonView
@@ -48,7 +44,7 @@ struct RibbonSet
 {
   RibbonDirection direction = RibbonDirection::u;
   std::vector<index_t> points;
-  std::vector<std::size_t> offsets{0};
+  std::vector<std::size_t> offsets{ 0 };
   std::vector<index_t> ribbon_of;
   std::vector<index_t> position_of;
 
@@ -56,7 +52,7 @@ struct RibbonSet
   bool empty() const { return size() == 0; }
   RibbonView operator[](std::size_t i) const
   {
-    return RibbonView{points.data() + offsets[i], offsets[i + 1] - offsets[i]};
+    return RibbonView{ points.data() + offsets[i], offsets[i + 1] - offsets[i] };
   }
 
   /** \brief Empties the set and sizes the per-point maps for a cloud of `cloud_size` points. */
@@ -112,13 +108,13 @@ struct OrderedGraph
  * indices; with indices, pass the extracted sub-cloud). Throws std::invalid_argument on a size
  * mismatch or a link out of range.
  */
-template <typename PointT>
-RibbonGraph
-makeRibbonGraph(const pcl::PointCloud<PointT>& cloud, const pcl::PointCloud<RibbonFrame>& frames);
+template<typename PointT>
+RibbonGraph makeRibbonGraph(const pcl::PointCloud<PointT>& cloud,
+                            const pcl::PointCloud<RibbonFrame>& frames);
 
 /** \brief The same from positions alone. */
-RibbonGraph
-makeRibbonGraph(std::vector<Eigen::Vector3f> xyz, const pcl::PointCloud<RibbonFrame>& frames);
+RibbonGraph makeRibbonGraph(std::vector<Eigen::Vector3f> xyz,
+                            const pcl::PointCloud<RibbonFrame>& frames);
 
 /**
  * \brief next_LR over RibbonEstimation's output (§3.1.3, DESIGN.md item 6): the point after b when
@@ -126,35 +122,54 @@ makeRibbonGraph(std::vector<Eigen::Vector3f> xyz, const pcl::PointCloud<RibbonFr
  * Left(b); otherwise whichever of Left(b), Right(b) lies farther on beyond b, seen from a (b itself
  * when going on would turn back). `cloud` gives the positions, one per frame row.
  */
-template <typename PointT>
-index_t
-nextLR(const pcl::PointCloud<RibbonFrame>& frames, const pcl::PointCloud<PointT>& cloud, index_t a, index_t b);
+template<typename PointT>
+index_t nextLR(const pcl::PointCloud<RibbonFrame>& frames,
+               const pcl::PointCloud<PointT>& cloud,
+               index_t a,
+               index_t b);
 
 /** \brief next_UD: the same along Up/Down. */
-template <typename PointT>
-index_t
-nextUD(const pcl::PointCloud<RibbonFrame>& frames, const pcl::PointCloud<PointT>& cloud, index_t a, index_t b);
+template<typename PointT>
+index_t nextUD(const pcl::PointCloud<RibbonFrame>& frames,
+               const pcl::PointCloud<PointT>& cloud,
+               index_t a,
+               index_t b);
 
-
-template <typename PointT>
+template<typename PointT>
 index_t
-nextLR(const pcl::PointCloud<RibbonFrame>& frames, const pcl::PointCloud<PointT>& cloud, index_t a, index_t b)
+nextLR(const pcl::PointCloud<RibbonFrame>& frames,
+       const pcl::PointCloud<PointT>& cloud,
+       index_t a,
+       index_t b)
 {
   const index_t l = frames[b].left, r = frames[b].right;
-  return nextAfter(a, l, r, cloud[a].getVector3fMap(), cloud[b].getVector3fMap(),
-                   cloud[l].getVector3fMap(), cloud[r].getVector3fMap());
+  return nextAfter(a,
+                   l,
+                   r,
+                   cloud[a].getVector3fMap(),
+                   cloud[b].getVector3fMap(),
+                   cloud[l].getVector3fMap(),
+                   cloud[r].getVector3fMap());
 }
 
-template <typename PointT>
+template<typename PointT>
 index_t
-nextUD(const pcl::PointCloud<RibbonFrame>& frames, const pcl::PointCloud<PointT>& cloud, index_t a, index_t b)
+nextUD(const pcl::PointCloud<RibbonFrame>& frames,
+       const pcl::PointCloud<PointT>& cloud,
+       index_t a,
+       index_t b)
 {
   const index_t u = frames[b].up, d = frames[b].down;
-  return nextAfter(a, u, d, cloud[a].getVector3fMap(), cloud[b].getVector3fMap(),
-                   cloud[u].getVector3fMap(), cloud[d].getVector3fMap());
+  return nextAfter(a,
+                   u,
+                   d,
+                   cloud[a].getVector3fMap(),
+                   cloud[b].getVector3fMap(),
+                   cloud[u].getVector3fMap(),
+                   cloud[d].getVector3fMap());
 }
 
-template <typename PointT>
+template<typename PointT>
 RibbonGraph
 makeRibbonGraph(const pcl::PointCloud<PointT>& cloud, const pcl::PointCloud<RibbonFrame>& frames)
 {
@@ -164,4 +179,4 @@ makeRibbonGraph(const pcl::PointCloud<PointT>& cloud, const pcl::PointCloud<Ribb
   return makeRibbonGraph(std::move(xyz), frames);
 }
 
-}  // namespace pcl_ribbons
+} // namespace pcl_ribbons

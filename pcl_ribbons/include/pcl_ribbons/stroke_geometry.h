@@ -18,12 +18,12 @@ namespace pcl_ribbons {
 /** \brief A camera: eye, focal point, view-up and projection (as VTK's vtkCamera). */
 struct Camera
 {
-  Eigen::Vector3f eye{0.f, 0.f, 1.f};
-  Eigen::Vector3f focal{0.f, 0.f, 0.f};
-  Eigen::Vector3f up{0.f, 1.f, 0.f};
+  Eigen::Vector3f eye{ 0.f, 0.f, 1.f };
+  Eigen::Vector3f focal{ 0.f, 0.f, 0.f };
+  Eigen::Vector3f up{ 0.f, 1.f, 0.f };
   bool orthographic = false;
-  float view_angle_deg = 30.f;  ///< vertical field of view (perspective)
-  float parallel_scale = 1.f;   ///< half the visible height (orthographic)
+  float view_angle_deg = 30.f; ///< vertical field of view (perspective)
+  float parallel_scale = 1.f;  ///< half the visible height (orthographic)
 
   /** \brief The direction from the eye towards p (normalised). */
   Eigen::Vector3f viewDirection(const Eigen::Vector3f& p) const;
@@ -41,12 +41,11 @@ struct Camera
 };
 
 /** \brief The drawing styles of the paper. */
-enum class StrokeStyle : std::uint8_t
-{
-  shaded,        ///< Fig. 6: constant width, lit
-  hatching,      ///< §5.1: width Wmax (1 - |cos theta| - tau), one set
-  cross_hatching,///< §5.1: hatching of the u- and the v-ribbons together
-  silhouette     ///< §5.2: the shaded quad turned to lie along the normal
+enum class StrokeStyle : std::uint8_t {
+  shaded,         ///< Fig. 6: constant width, lit
+  hatching,       ///< §5.1: width Wmax (1 - |cos theta| - tau), one set
+  cross_hatching, ///< §5.1: hatching of the u- and the v-ribbons together
+  silhouette      ///< §5.2: the shaded quad turned to lie along the normal
 };
 
 /** \brief Style parameters; widths are in units of the local scale H_p, so they fit any cloud. */
@@ -68,8 +67,8 @@ struct StrokeParams
 struct StripMesh
 {
   std::vector<Eigen::Vector3f> positions;
-  std::vector<Eigen::Vector3f> normals;  ///< unit, facing the camera (empty for occluders)
-  std::vector<std::uint32_t> offsets{0};
+  std::vector<Eigen::Vector3f> normals; ///< unit, facing the camera (empty for occluders)
+  std::vector<std::uint32_t> offsets{ 0 };
 
   std::size_t strips() const { return offsets.size() - 1; }
   void clear();
@@ -95,11 +94,11 @@ struct StrokeLayout
     Eigen::Vector3f normal;
     Eigen::Vector3f side;
     float scale;
-    index_t index;  ///< the cloud point
+    index_t index; ///< the cloud point
     std::uint8_t oriented;
   };
   std::vector<Point> points;
-  std::vector<std::uint32_t> offsets{0};  ///< ribbon r: points [offsets[r], offsets[r+1])
+  std::vector<std::uint32_t> offsets{ 0 }; ///< ribbon r: points [offsets[r], offsets[r+1])
   bool extended = false;
 
   std::size_t ribbons() const { return offsets.size() - 1; }
@@ -111,46 +110,41 @@ struct StrokeSource
   RibbonGraph graph;                    ///< positions, H_p and links (for end extension)
   std::vector<Eigen::Vector3f> normals; ///< alpha3
   std::vector<std::uint8_t> oriented;
-  std::vector<RibbonSet> sets;          ///< one set, or both for cross-hatching
+  std::vector<RibbonSet> sets; ///< one set, or both for cross-hatching
   /** Filled by makeStrokeSource() / prepareStrokes(); rebuilt on the fly where it is missing. */
   StrokeLayout layout;
 };
 
 /** \brief The layout of a source's ribbons (see StrokeLayout). */
-StrokeLayout
-layoutStrokes(const StrokeSource& source, bool extend_ends, int threads = 0);
+StrokeLayout layoutStrokes(const StrokeSource& source, bool extend_ends, int threads = 0);
 
 /** \brief (Re)computes source.layout with extended ends; call it after changing the source. */
-void
-prepareStrokes(StrokeSource& source, int threads = 0);
+void prepareStrokes(StrokeSource& source, int threads = 0);
 
 /** \brief Collects a StrokeSource from a graph, its frames and one or two ribbon sets. */
-StrokeSource
-makeStrokeSource(RibbonGraph graph,
-                 const pcl::PointCloud<RibbonFrame>& frames,
-                 std::vector<RibbonSet> sets);
+StrokeSource makeStrokeSource(RibbonGraph graph,
+                              const pcl::PointCloud<RibbonFrame>& frames,
+                              std::vector<RibbonSet> sets);
 
 /**
  * \brief The stroke width at p for a view direction: `Wmax (1 - |cos theta| - tau) H_p` for
  * hatching and silhouettes, `Wmax H_p` for shaded strokes; <= 0 means p draws nothing.
  */
-float
-strokeWidth(const StrokeParams& style,
-            const Eigen::Vector3f& normal,
-            const Eigen::Vector3f& view_direction,
-            float scale);
+float strokeWidth(const StrokeParams& style,
+                  const Eigen::Vector3f& normal,
+                  const Eigen::Vector3f& view_direction,
+                  float scale);
 
 /**
  * \brief Builds the strips for a camera into `out` (its buffers are reused, so rebuilding for a
  * new camera allocates nothing once warm). Runs in parallel over ribbons; same result for any
  * thread count.
  */
-void
-buildStrokes(const StrokeSource& source,
-             const Camera& camera,
-             const StrokeParams& style,
-             StrokeGeometry& out,
-             int threads = 0);
+void buildStrokes(const StrokeSource& source,
+                  const Camera& camera,
+                  const StrokeParams& style,
+                  StrokeGeometry& out,
+                  int threads = 0);
 
 /** \brief One stroke as a polyline: ribbon points in order, with their widths (world units). */
 struct StrokePolyline
@@ -163,7 +157,8 @@ struct StrokePolyline
  * \brief The centre lines of the shaded strips buildStrokes() makes (one per run of points with
  * W > 0, ends extended as set), on the surface itself: what a pen plotter draws.
  */
-std::vector<StrokePolyline>
-strokePolylines(const StrokeSource& source, const Camera& camera, const StrokeParams& style);
+std::vector<StrokePolyline> strokePolylines(const StrokeSource& source,
+                                            const Camera& camera,
+                                            const StrokeParams& style);
 
-}  // namespace pcl_ribbons
+} // namespace pcl_ribbons

@@ -21,8 +21,8 @@ struct SvgOptions
 {
   int width = 800;
   int height = 800;
-  Eigen::Vector3f ink{0.f, 0.f, 0.f};
-  Eigen::Vector3f paper{1.f, 1.f, 1.f};
+  Eigen::Vector3f ink{ 0.f, 0.f, 0.f };
+  Eigen::Vector3f paper{ 1.f, 1.f, 1.f };
   /** A point is visible when it lies at most this many H_p behind the nearest occluder. */
   float depth_tolerance = 1.0f;
   /** Stroke parts narrower than this many pixels are left out, as a rasteriser leaves them. */
@@ -49,18 +49,16 @@ private:
 };
 
 /** \brief The SVG document of the strokes for a camera. */
-std::string
-strokesToSVG(const StrokeSource& source,
+std::string strokesToSVG(const StrokeSource& source,
+                         const Camera& camera,
+                         const StrokeParams& style,
+                         const SvgOptions& options);
+
+/** \brief Writes it, whole or not at all. Throws RibbonFileError. */
+void saveSVG(const std::string& path,
+             const StrokeSource& source,
              const Camera& camera,
              const StrokeParams& style,
              const SvgOptions& options);
 
-/** \brief Writes it, whole or not at all. Throws RibbonFileError. */
-void
-saveSVG(const std::string& path,
-        const StrokeSource& source,
-        const Camera& camera,
-        const StrokeParams& style,
-        const SvgOptions& options);
-
-}  // namespace pcl_ribbons
+} // namespace pcl_ribbons

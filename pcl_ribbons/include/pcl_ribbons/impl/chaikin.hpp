@@ -4,7 +4,7 @@
 
 namespace pcl_ribbons {
 
-template <typename T>
+template<typename T>
 std::vector<T>
 chaikinSubdivide(const std::vector<T>& c)
 {
@@ -23,14 +23,14 @@ chaikinSubdivide(const std::vector<T>& c)
   return f;
 }
 
-template <typename T>
+template<typename T>
 void
 chaikinReverse(const std::vector<T>& f, std::vector<T>& c, std::vector<T>& d)
 {
   chaikinReverse(f.data(), f.size(), c, d);
 }
 
-template <typename T>
+template<typename T>
 void
 chaikinReverse(const T* f, std::size_t N, std::vector<T>& c, std::vector<T>& d)
 {
@@ -50,7 +50,7 @@ chaikinReverse(const T* f, std::size_t N, std::vector<T>& c, std::vector<T>& d)
   d[n - 3] = 0.25f * f[N - 4] - 0.75f * f[N - 3] + f[N - 2] - 0.5f * f[N - 1];
 }
 
-template <typename T>
+template<typename T>
 std::vector<T>
 chaikinReconstruct(const std::vector<T>& c, const std::vector<T>& d)
 {
@@ -73,4 +73,4 @@ chaikinReconstruct(const std::vector<T>& c, const std::vector<T>& d)
   return f;
 }
 
-}  // namespace pcl_ribbons
+} // namespace pcl_ribbons

@@ -28,16 +28,16 @@ private:
   std::chrono::steady_clock::time_point last_ = std::chrono::steady_clock::now();
 };
 
-}  // namespace detail
+} // namespace detail
 
-template <typename PointInT, typename PointOutT>
+template<typename PointInT, typename PointOutT>
 RibbonEstimation<PointInT, PointOutT>::RibbonEstimation()
 {
   feature_name_ = "RibbonEstimation";
   k_ = default_k;
 }
 
-template <typename PointInT, typename PointOutT>
+template<typename PointInT, typename PointOutT>
 bool
 RibbonEstimation<PointInT, PointOutT>::initCompute()
 {
@@ -55,11 +55,12 @@ RibbonEstimation<PointInT, PointOutT>::initCompute()
     PCL_WARN("[pcl_ribbons::%s::compute] setSearchSurface() is not supported and is ignored.\n",
              getClassName().c_str());
   if ((k_ > 0) == (search_radius_ > 0.0)) {
-    PCL_ERROR("[pcl_ribbons::%s::compute] Set exactly one of k (%d) and the search radius (%f) to a "
-              "positive value.\n",
-              getClassName().c_str(),
-              k_,
-              search_radius_);
+    PCL_ERROR(
+      "[pcl_ribbons::%s::compute] Set exactly one of k (%d) and the search radius (%f) to a "
+      "positive value.\n",
+      getClassName().c_str(),
+      k_,
+      search_radius_);
     this->deinitCompute();
     return false;
   }
@@ -84,7 +85,7 @@ RibbonEstimation<PointInT, PointOutT>::initCompute()
   return true;
 }
 
-template <typename PointInT, typename PointOutT>
+template<typename PointInT, typename PointOutT>
 PointRows
 RibbonEstimation<PointInT, PointOutT>::gatherRows(std::vector<index_t>& order) const
 {
@@ -106,7 +107,7 @@ RibbonEstimation<PointInT, PointOutT>::gatherRows(std::vector<index_t>& order) c
   return rows;
 }
 
-template <typename PointInT, typename PointOutT>
+template<typename PointInT, typename PointOutT>
 std::vector<Eigen::Vector3f>
 RibbonEstimation<PointInT, PointOutT>::gatherNormals(const std::vector<index_t>& order,
                                                      bool& have) const
@@ -130,7 +131,7 @@ RibbonEstimation<PointInT, PointOutT>::gatherNormals(const std::vector<index_t>&
   return normals;
 }
 
-template <typename PointInT, typename PointOutT>
+template<typename PointInT, typename PointOutT>
 NeighbourTable
 RibbonEstimation<PointInT, PointOutT>::searchWithUserTree(const std::vector<index_t>& order) const
 {
@@ -173,7 +174,7 @@ RibbonEstimation<PointInT, PointOutT>::searchWithUserTree(const std::vector<inde
   return table;
 }
 
-template <typename PointInT, typename PointOutT>
+template<typename PointInT, typename PointOutT>
 void
 RibbonEstimation<PointInT, PointOutT>::computeFeature(PointCloudOut& output)
 {
@@ -189,14 +190,14 @@ RibbonEstimation<PointInT, PointOutT>::computeFeature(PointCloudOut& output)
   std::vector<index_t> order;
   PointRows rows = gatherRows(order);
   const NeighbourTable neighbours =
-      user_tree_ ? searchWithUserTree(order)
-                 : searchNeighbours(rows, NeighbourQuery{k_, search_radius_}, threads_used_);
+    user_tree_ ? searchWithUserTree(order)
+               : searchNeighbours(rows, NeighbourQuery{ k_, search_radius_ }, threads_used_);
   timings_.neighbours = clock.lap();
 
   bool have_normals = false;
   const std::vector<Eigen::Vector3f> normals = gatherNormals(order, have_normals);
   LocalFrames frames =
-      estimateLocalFrames(rows, neighbours, have_normals ? &normals : nullptr, threads_used_);
+    estimateLocalFrames(rows, neighbours, have_normals ? &normals : nullptr, threads_used_);
   timings_.frames = clock.lap();
 
   Links links = alignFramesAndLink(rows, neighbours, frames, link_params_);
@@ -219,7 +220,7 @@ RibbonEstimation<PointInT, PointOutT>::computeFeature(PointCloudOut& output)
   timings_.total = timings_.neighbours + timings_.frames + timings_.alignment + clock.lap();
 }
 
-template <typename PointInT, typename PointOutT>
+template<typename PointInT, typename PointOutT>
 void
 RibbonEstimation<PointInT, PointOutT>::writeOutput(const LocalFrames& frames,
                                                    const Links& links,
@@ -267,7 +268,7 @@ RibbonEstimation<PointInT, PointOutT>::writeOutput(const LocalFrames& frames,
              static_cast<std::size_t>(output.size()));
 }
 
-}  // namespace pcl_ribbons
+} // namespace pcl_ribbons
 
-#define PCL_INSTANTIATE_RibbonEstimation(T)                                                    \
+#define PCL_INSTANTIATE_RibbonEstimation(T)                                                        \
   template class PCL_EXPORTS pcl_ribbons::RibbonEstimation<T, pcl_ribbons::RibbonFrame>;
