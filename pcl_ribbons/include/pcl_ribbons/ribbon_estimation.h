@@ -52,8 +52,8 @@ struct EstimationTimings
  * setSearchSurface() is not supported (a warning is printed and it is ignored).
  *
  * Neighbours come from one batched FLANN kd-tree pass over a Morton-ordered copy of the points.
- * Where setSearchMethod() was called, that search object is used instead (its queries are run in
- * parallel, as PCL 1.13 runs them serially).
+ * Where setSearchMethod() was called, that search object is used instead, its queries run in an
+ * OpenMP loop (PCL 1.13's own batch query is serial).
  *
  * Normals: where setInputNormals() was called, or PointInT carries normal_x/y/z, the given normal
  * (where finite and non-zero) is alpha3, the tangent frame is built around it and the row is
@@ -71,7 +71,10 @@ public:
   using PointCloudOut = typename pcl::Feature<PointInT, PointOutT>::PointCloudOut;
   using Normals = pcl::PointCloud<pcl::Normal>;
 
-  /** \brief The default number of neighbours, as in the paper's figures and the benchmark. */
+  /**
+   * \brief The default number of neighbours: 12, within PCL users' usual 10-20 and enough for
+   * H_p pruning to keep a planar neighbourhood on regular grids (8 leaves only the two nearest).
+   */
   static constexpr int default_k = 12;
 
   RibbonEstimation();
