@@ -73,7 +73,8 @@ public:
 
   /**
    * \brief The default number of neighbours: 12, within PCL users' usual 10-20 and enough for
-   * H_p pruning to keep a planar neighbourhood on regular grids (8 leaves only the two nearest).
+   * H_p pruning to keep a planar neighbourhood on a regular grid (on a 1 x 1.7 grid k = 8 keeps
+   * only the two collinear nearest).
    */
   static constexpr int default_k = 12;
 
