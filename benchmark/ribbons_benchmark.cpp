@@ -7,6 +7,7 @@
 // area-weighted, in random order, as real unorganized clouds come. The last line is
 // `ratio_vs_pcl_normals X`: RibbonEstimation's time over NormalEstimationOMP's.
 #include <chrono>
+#include <cstdint>
 #include <cstdio>
 #include <cstdlib>
 #include <random>
@@ -197,6 +198,14 @@ main(int argc, char** argv)
   linker.compute(u, v);
   const double link_s = secondsSince(t_link);
   const auto su = pcl_ribbons::computeRibbonStatistics(u, graph);
+  // A fingerprint of both sets: an optimisation that keeps the ribbons keeps it.
+  std::uint64_t fingerprint = 1469598103934665603ULL;
+  for (const pcl_ribbons::RibbonSet* set : { &u, &v }) {
+    for (const auto p : set->points)
+      fingerprint = (fingerprint ^ static_cast<std::uint32_t>(p)) * 1099511628211ULL;
+    for (const auto o : set->offsets)
+      fingerprint = (fingerprint ^ o) * 1099511628211ULL;
+  }
   const std::size_t u_ribbons = u.size();
   std::printf("linker_graph_s %.3f (positions and links for statistics and strokes)\n", graph_s);
   std::printf(
@@ -205,6 +214,7 @@ main(int argc, char** argv)
     100.0 * link_s / ribbons_s,
     u_ribbons,
     su.weighted_mean_length);
+  std::printf("linker_sets_fingerprint %016llx\n", static_cast<unsigned long long>(fingerprint));
 
   // One level of reverse subdivision of the v-ribbons.
   pcl_ribbons::RibbonDecimator decimator;

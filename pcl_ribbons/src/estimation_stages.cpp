@@ -1,4 +1,5 @@
 #include <pcl_ribbons/estimation_stages.h>
+#include <pcl_ribbons/large_buffers.h>
 
 #include <algorithm>
 #include <cmath>
@@ -436,7 +437,8 @@ linkPoint(std::size_t p,
 std::vector<index_t>
 seededPermutation(std::size_t n, std::uint64_t seed)
 {
-  std::vector<index_t> order(n);
+  std::vector<index_t> order;
+  resizeLarge(order, n);
   std::iota(order.begin(), order.end(), 0);
   std::uint64_t state = seed;
   auto next = [&state]() { // SplitMix64: fixed output on every platform

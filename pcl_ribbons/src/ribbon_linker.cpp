@@ -6,6 +6,7 @@
 #include <string>
 
 #include <pcl_ribbons/estimation_stages.h>
+#include <pcl_ribbons/large_buffers.h>
 
 namespace pcl_ribbons {
 
@@ -14,9 +15,10 @@ RibbonSet::reset(RibbonDirection dir, std::size_t cloud_size)
 {
   direction = dir;
   points.clear();
+  reserveLarge(points, cloud_size);
   offsets.assign(1, 0);
-  ribbon_of.assign(cloud_size, -1);
-  position_of.assign(cloud_size, -1);
+  assignLarge(ribbon_of, cloud_size, -1);
+  assignLarge(position_of, cloud_size, -1);
 }
 
 void
@@ -34,8 +36,8 @@ RibbonSet::append(const index_t* first, std::size_t length)
 void
 RibbonSet::indexPoints(std::size_t cloud_size)
 {
-  ribbon_of.assign(cloud_size, -1);
-  position_of.assign(cloud_size, -1);
+  assignLarge(ribbon_of, cloud_size, -1);
+  assignLarge(position_of, cloud_size, -1);
   for (std::size_t r = 0; r < size(); ++r)
     for (std::size_t i = offsets[r]; i < offsets[r + 1]; ++i) {
       ribbon_of[points[i]] = static_cast<index_t>(r);
@@ -46,13 +48,13 @@ RibbonSet::indexPoints(std::size_t cloud_size)
 void
 RibbonGraph::resize(std::size_t n)
 {
-  xyz.resize(n);
-  left.resize(n);
-  right.resize(n);
-  up.resize(n);
-  down.resize(n);
-  scale.resize(n);
-  valid.resize(n);
+  resizeLarge(xyz, n);
+  resizeLarge(left, n);
+  resizeLarge(right, n);
+  resizeLarge(up, n);
+  resizeLarge(down, n);
+  resizeLarge(scale, n);
+  resizeLarge(valid, n);
 }
 
 index_t
@@ -94,66 +96,101 @@ makeRibbonGraph(std::vector<Eigen::Vector3f> xyz, const pcl::PointCloud<RibbonFr
 namespace {
 
 /**
- * Ribbons while they grow: each is a path in a graph of degree at most 2 (two neighbour slots a
- * point), and each end knows the other end, so joining two ribbons is one new edge and a cycle is
- * caught in O(1).
+ * One point as Alg. 2 sees it, in half a cache line: its position, its two links along the
+ * direction (Left/Right or Up/Down), and its place in the ribbon growing through it. While they
+ * grow, ribbons are paths in a graph of degree at most 2 (`nbr`, -1 where none) whose two ends
+ * know each other (`other_end`), so joining two ribbons is one new edge and a cycle is caught in
+ * O(1). Growth steps from a point to a nearby one, so in spatial order a step mostly stays in
+ * the cache lines it has.
  */
+struct Node
+{
+  Eigen::Vector3f xyz;
+  index_t first, second;
+  index_t nbr[2];
+  index_t other_end; ///< at an end: the other end of its ribbon (itself for a single point)
+};
+static_assert(sizeof(Node) == 32, "a Node is half a cache line");
+
+/** Per point: in no ribbon yet, in one, or without a frame. One byte, for the random starts. */
+enum State : std::uint8_t { free_point = 0, in_ribbon = 1, no_frame = 2 };
+
+/** The ribbons of one direction while they grow (Alg. 2), over a graph in spatial order. */
 class PathForest
 {
 public:
-  explicit PathForest(std::size_t n)
-    : nbr_(2 * n, -1)
-    , other_end_(n, -1)
-    , used_(n, 0)
+  PathForest(const RibbonGraph& g, RibbonDirection dir)
   {
+    const std::size_t n = g.size();
+    const auto& first = g.first(dir);
+    const auto& second = g.second(dir);
+    resizeLarge(nodes_, n);
+    resizeLarge(state_, n);
+    for (std::size_t i = 0; i < n; ++i) {
+      nodes_[i] = Node{ g.xyz[i], first[i], second[i], { -1, -1 }, -1 };
+      state_[i] = g.valid[i] ? free_point : no_frame;
+    }
   }
 
-  bool used(index_t p) const { return used_[p] != 0; }
+  std::size_t size() const { return nodes_.size(); }
+  const Node& operator[](index_t p) const { return nodes_[p]; }
+  bool isFree(index_t p) const { return state_[p] == free_point; }
+  bool used(index_t p) const { return state_[p] == in_ribbon; }
+  bool valid(index_t p) const { return state_[p] != no_frame; }
   /** An end of some ribbon (a single point is both ends). */
-  bool isEnd(index_t p) const { return used_[p] && nbr_[2 * p + 1] < 0; }
-  index_t otherEnd(index_t end) const { return other_end_[end]; }
+  bool isEnd(index_t p) const { return used(p) && nodes_[p].nbr[1] < 0; }
+
+  /** next_LR (next_UD): the point after b walking from a to b. */
+  index_t next(index_t a, index_t b) const
+  {
+    const Node& nb = nodes_[b];
+    return nextAfter(
+      a, nb.first, nb.second, nodes_[a].xyz, nb.xyz, nodes_[nb.first].xyz, nodes_[nb.second].xyz);
+  }
 
   void start(index_t p)
   {
-    used_[p] = 1;
-    other_end_[p] = p;
+    state_[p] = in_ribbon;
+    nodes_[p].other_end = p;
   }
 
   /** Adds q (in no ribbon) after the end e; returns q, the new end. */
   index_t extend(index_t e, index_t q)
   {
-    const index_t far = other_end_[e];
+    const index_t far = nodes_[e].other_end;
     connect(e, q);
-    used_[q] = 1;
-    other_end_[q] = far;
-    other_end_[far] = q;
+    state_[q] = in_ribbon;
+    nodes_[q].other_end = far;
+    nodes_[far].other_end = q;
     return q;
   }
 
   /** Joins the ribbons ending at a and b; refused (false) where they are one ribbon already. */
   bool join(index_t a, index_t b)
   {
-    const index_t fa = other_end_[a], fb = other_end_[b];
+    const index_t fa = nodes_[a].other_end, fb = nodes_[b].other_end;
     if (fa == b || a == b)
       return false;
     connect(a, b);
-    other_end_[fa] = fb;
-    other_end_[fb] = fa;
+    nodes_[fa].other_end = fb;
+    nodes_[fb].other_end = fa;
     return true;
   }
 
-  index_t neighbour(index_t p, int slot) const { return nbr_[2 * p + slot]; }
+  /** For flatten(): the far end of a ribbon already written is no longer a start. */
+  void retire(index_t p) { state_[p] = free_point; }
 
 private:
   void connect(index_t a, index_t b)
   {
-    nbr_[2 * a + (nbr_[2 * a] < 0 ? 0 : 1)] = b;
-    nbr_[2 * b + (nbr_[2 * b] < 0 ? 0 : 1)] = a;
+    Node& na = nodes_[a];
+    Node& nb = nodes_[b];
+    na.nbr[na.nbr[0] < 0 ? 0 : 1] = b;
+    nb.nbr[nb.nbr[0] < 0 ? 0 : 1] = a;
   }
 
-  std::vector<index_t> nbr_;
-  std::vector<index_t> other_end_;
-  std::vector<std::uint8_t> used_;
+  std::vector<Node> nodes_;
+  std::vector<std::uint8_t> state_;
 };
 
 /** Where one growth of Alg. 2 ended: its end point, and the used point it ran into (or -1). */
@@ -166,48 +203,46 @@ struct GrowthEnd
 /** For each point, the points that name it as a link along the direction (reverse links). */
 struct ReverseLinks
 {
-  std::vector<std::size_t> offsets;
+  std::vector<std::uint32_t> offsets; ///< from[offsets[p] .. offsets[p + 1]) name p
   std::vector<index_t> from;
 
-  ReverseLinks(const RibbonGraph& g, RibbonDirection dir)
-    : offsets(g.size() + 1, 0)
+  explicit ReverseLinks(const PathForest& forest)
   {
-    const auto& a = g.first(dir);
-    const auto& b = g.second(dir);
-    for (std::size_t x = 0; x < g.size(); ++x)
-      for (const index_t t : { a[x], b[x] })
+    const std::size_t n = forest.size();
+    assignLarge(offsets, n + 1, 0u);
+    for (std::size_t x = 0; x < n; ++x)
+      for (const index_t t : { forest[x].first, forest[x].second })
         if (t != static_cast<index_t>(x))
-          ++offsets[t + 1];
-    for (std::size_t i = 1; i < offsets.size(); ++i)
-      offsets[i] += offsets[i - 1];
-    from.resize(offsets.back());
-    std::vector<std::size_t> fill(offsets.begin(), offsets.end() - 1);
-    for (std::size_t x = 0; x < g.size(); ++x)
-      for (const index_t t : { a[x], b[x] })
+          ++offsets[t];
+    std::uint32_t sum = 0;
+    for (std::size_t i = 0; i < n; ++i)
+      offsets[i] = sum += offsets[i];
+    offsets[n] = sum;
+    resizeLarge(from, sum);
+    // Filled from the back of each point's range, which leaves offsets[p] at its front.
+    for (std::size_t x = 0; x < n; ++x)
+      for (const index_t t : { forest[x].first, forest[x].second })
         if (t != static_cast<index_t>(x))
-          from[fill[t]++] = static_cast<index_t>(x);
+          from[--offsets[t]] = static_cast<index_t>(x);
   }
 };
 
 /**
  * Where next_LR is blocked by a used point, a point that names cur as its Left or Right (so the
  * step is still a link), lies ahead (beyond cur, seen from prev) and is in no ribbon; -1 if none.
+ * The choice does not depend on the order of the reverse links.
  */
 index_t
-aheadByReverseLink(const RibbonGraph& g,
-                   const ReverseLinks& rev,
-                   index_t prev,
-                   index_t cur,
-                   const PathForest& forest)
+aheadByReverseLink(const PathForest& forest, const ReverseLinks& rev, index_t prev, index_t cur)
 {
-  const Eigen::Vector3f step = g.xyz[cur] - g.xyz[prev];
+  const Eigen::Vector3f step = forest[cur].xyz - forest[prev].xyz;
   index_t best = -1;
   float best_cos = 0.5f; // within 60 degrees of straight on
-  for (std::size_t j = rev.offsets[cur]; j < rev.offsets[cur + 1]; ++j) {
+  for (std::uint32_t j = rev.offsets[cur]; j < rev.offsets[cur + 1]; ++j) {
     const index_t x = rev.from[j];
-    if (forest.used(x) || !g.valid[x])
+    if (!forest.isFree(x))
       continue;
-    const Eigen::Vector3f d = g.xyz[x] - g.xyz[cur];
+    const Eigen::Vector3f d = forest[x].xyz - forest[cur].xyz;
     const float c = d.dot(step) / (d.norm() * step.norm());
     if (c > best_cos || (c == best_cos && best >= 0 && x < best)) {
       best = x;
@@ -219,27 +254,22 @@ aheadByReverseLink(const RibbonGraph& g,
 
 /** Alg. 2 lines 2-6 (or 7-11): grow from p through `towards` and then next_LR until blocked. */
 GrowthEnd
-grow(const RibbonGraph& g,
-     RibbonDirection dir,
-     const ReverseLinks* rev,
-     index_t p,
-     index_t towards,
-     PathForest& forest)
+grow(const ReverseLinks* rev, index_t p, index_t towards, PathForest& forest)
 {
   index_t prev = p, cur = p, q = towards;
   while (q != cur) {
-    if (forest.used(q) || !g.valid[q]) {
-      const bool joinable = forest.used(q) && forest.isEnd(q);
+    if (!forest.isFree(q)) {
+      const bool joinable = forest.isEnd(q);
       const index_t around =
-        rev && cur != prev && !joinable ? aheadByReverseLink(g, *rev, prev, cur, forest) : -1;
+        rev && cur != prev && !joinable ? aheadByReverseLink(forest, *rev, prev, cur) : -1;
       if (around < 0)
-        return { cur, g.valid[q] ? q : -1 };
+        return { cur, forest.valid(q) ? q : -1 };
       q = around;
     }
     forest.extend(cur, q);
     prev = cur;
     cur = q;
-    q = g.next(dir, prev, cur);
+    q = forest.next(prev, cur);
   }
   return { cur, -1 };
 }
@@ -252,70 +282,66 @@ linkAt(const GrowthEnd& g, PathForest& forest)
     forest.join(g.end, g.blocked_by);
 }
 
-/** Writes the finished paths as ribbons, each ordered from its Left (Up) end to its Right (Down).
+/**
+ * Writes the finished paths as ribbons (points and offsets only), each ordered from its Left
+ * (Up) end to its Right (Down) end.
  */
 RibbonSet
-flatten(const RibbonGraph& g, RibbonDirection dir, const PathForest& forest)
+flatten(RibbonDirection dir, PathForest& forest)
 {
-  const std::size_t n = g.size();
+  const std::size_t n = forest.size();
   RibbonSet set;
-  set.reset(dir, n);
-  std::vector<std::uint8_t> done(n, 0);
+  set.direction = dir;
+  reserveLarge(set.points, n);
   std::vector<index_t> ribbon;
-  const auto& second = g.second(dir);
   for (std::size_t s = 0; s < n; ++s) {
     const auto start = static_cast<index_t>(s);
-    if (done[s] || !forest.used(start) || !forest.isEnd(start))
+    if (!forest.isEnd(start))
       continue;
     ribbon.clear();
     index_t prev = -1, cur = start;
     while (cur >= 0) {
       ribbon.push_back(cur);
-      done[cur] = 1;
-      const index_t a = forest.neighbour(cur, 0), b = forest.neighbour(cur, 1);
+      const index_t a = forest[cur].nbr[0], b = forest[cur].nbr[1];
       const index_t nxt = a != prev ? a : b;
       prev = cur;
-      cur = nxt == prev ? -1 : nxt;
-      if (cur >= 0 && done[cur])
-        break;
+      cur = nxt;
     }
+    forest.retire(ribbon.back());
     int forward = 0;
     for (std::size_t i = 0; i + 1 < ribbon.size(); ++i)
-      forward +=
-        second[ribbon[i]] == ribbon[i + 1] ? 1 : (second[ribbon[i + 1]] == ribbon[i] ? -1 : 0);
+      forward += forest[ribbon[i]].second == ribbon[i + 1]
+                   ? 1
+                   : (forest[ribbon[i + 1]].second == ribbon[i] ? -1 : 0);
     if (forward < 0)
       std::reverse(ribbon.begin(), ribbon.end());
-    set.append(ribbon.data(), ribbon.size());
+    set.points.insert(set.points.end(), ribbon.begin(), ribbon.end());
+    set.offsets.push_back(set.points.size());
   }
   return set;
 }
 
-} // namespace
-
-namespace {
-
-/** Alg. 2 and §3.2.2 on a graph whose points are all valid and in spatial order. */
+/**
+ * Alg. 2 and §3.2.2 on a graph in spatial order. The set's points are indices of that graph and
+ * its per-point maps are left empty.
+ */
 RibbonSet
 linkOrdered(const RibbonGraph& g, RibbonDirection dir, const LinkerParams& params)
 {
-  const std::size_t n = g.size();
-  PathForest forest(n);
-  const auto& first = g.first(dir);
-  const auto& second = g.second(dir);
-
+  PathForest forest(g, dir);
   const std::optional<ReverseLinks> reverse =
-    params.reverse_link_detours ? std::optional<ReverseLinks>(std::in_place, g, dir) : std::nullopt;
+    params.reverse_link_detours ? std::optional<ReverseLinks>(std::in_place, forest) : std::nullopt;
   const ReverseLinks* rev = reverse ? &*reverse : nullptr;
-  for (const index_t p : seededPermutation(n, params.seed)) {
-    if (!g.valid[p] || forest.used(p))
+  for (const index_t p : seededPermutation(g.size(), params.seed)) {
+    if (!forest.isFree(p))
       continue;
     forest.start(p);
-    const GrowthEnd front = grow(g, dir, rev, p, first[p], forest);
-    const GrowthEnd back = grow(g, dir, rev, p, second[p], forest);
+    const GrowthEnd front = grow(rev, p, forest[p].first, forest);
+    const GrowthEnd back = grow(rev, p, forest[p].second, forest);
     linkAt(front, forest);
     linkAt(back, forest);
   }
-  return flatten(g, dir, forest);
+  return flatten(dir, forest);
 }
 
 } // namespace
@@ -334,7 +360,8 @@ orderSpatially(const RibbonGraph& g, int threads)
   o.cloud_size = g.size();
   o.order = spatialOrder(rows);
   const std::size_t m = o.order.size();
-  std::vector<index_t> local(g.size(), -1);
+  std::vector<index_t> local;
+  assignLarge(local, g.size(), -1);
 #pragma omp parallel for num_threads(threads) schedule(static)
   for (std::ptrdiff_t i = 0; i < static_cast<std::ptrdiff_t>(m); ++i)
     local[o.order[i]] = static_cast<index_t>(i);

@@ -1,0 +1,82 @@
+/**
+ * \file large_buffers.h
+ * \brief Sizing the large per-point buffers of the pipeline with transparent huge pages.
+ *
+ * Every stage writes a few fresh buffers of one to a hundred bytes a point. At a million points
+ * the kernel's first-touch page faults on them cost more than the arithmetic: on the 2-core
+ * virtual machines this project is measured on, touching 200 MB of fresh memory takes 0.56 s in
+ * 4 KiB pages and 0.02-0.03 s in 2 MiB pages (`benchmark/ribbons_benchmark`). Linux backs a
+ * range with huge pages when it is asked to (`madvise(MADV_HUGEPAGE)`, transparent huge pages
+ * in "madvise" or "always" mode), so the stages reserve their large buffers first, ask, and only
+ * then fill them. It is a hint: where the kernel says no, or on other systems, nothing changes
+ * but the speed.
+ */
+#pragma once
+
+#include <cstddef>
+#include <cstdint>
+
+#if defined(__linux__)
+#include <sys/mman.h>
+#endif
+
+namespace pcl_ribbons {
+
+/** \brief Buffers smaller than this are left alone (a huge page is 2 MiB). */
+constexpr std::size_t large_buffer_bytes = std::size_t{ 4 } << 20;
+
+/**
+ * \brief Asks the kernel to back the whole 2 MiB pages inside [data, data + bytes) with huge
+ * pages; does nothing for fewer than large_buffer_bytes or off Linux.
+ */
+inline void
+adviseHugePages(const void* data, std::size_t bytes) noexcept
+{
+#if defined(__linux__) && defined(MADV_HUGEPAGE)
+  if (data == nullptr || bytes < large_buffer_bytes)
+    return;
+  constexpr std::uintptr_t huge = std::uintptr_t{ 2 } << 20;
+  const auto first = reinterpret_cast<std::uintptr_t>(data);
+  const std::uintptr_t begin = (first + huge - 1) & ~(huge - 1);
+  const std::uintptr_t end = (first + bytes) & ~(huge - 1);
+  if (end > begin)
+    (void)madvise(reinterpret_cast<void*>(begin), end - begin, MADV_HUGEPAGE);
+#else
+  (void)data;
+  (void)bytes;
+#endif
+}
+
+/**
+ * \brief v.reserve(n), with huge pages asked for on the part of the buffer not yet written.
+ * Call it before the resize or assign that first writes the buffer.
+ */
+template<typename Vector>
+void
+reserveLarge(Vector& v, std::size_t n)
+{
+  if (v.capacity() >= n)
+    return;
+  v.reserve(n);
+  adviseHugePages(v.data() + v.size(), (v.capacity() - v.size()) * sizeof(*v.data()));
+}
+
+/** \brief v.resize(n) into a buffer reserved by reserveLarge. */
+template<typename Vector>
+void
+resizeLarge(Vector& v, std::size_t n)
+{
+  reserveLarge(v, n);
+  v.resize(n);
+}
+
+/** \brief v.assign(n, value) into a buffer reserved by reserveLarge. */
+template<typename Vector, typename T>
+void
+assignLarge(Vector& v, std::size_t n, const T& value)
+{
+  reserveLarge(v, n);
+  v.assign(n, value);
+}
+
+} // namespace pcl_ribbons
