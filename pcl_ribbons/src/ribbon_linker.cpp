@@ -321,6 +321,33 @@ flatten(RibbonDirection dir, PathForest& forest)
   return set;
 }
 
+/** Points a start block holds: 4096 nodes are 128 KiB, which stays in a core's L2 cache. */
+constexpr std::size_t start_block = 4096;
+
+/**
+ * The order in which points start ribbons: pseudo-random from the seed, at two levels. The
+ * points, in spatial order, are cut into blocks of start_block; the blocks come in a shuffled
+ * order and the points of each block in a shuffled order. At the scale of a ribbon (a few to a
+ * few hundred points) this is the paper's random start order; at the scale of the cache it is
+ * local, and starting a ribbon no longer costs a cache miss.
+ */
+std::vector<index_t>
+startOrder(std::size_t n, std::uint64_t seed)
+{
+  const std::size_t blocks = (n + start_block - 1) / start_block;
+  std::vector<index_t> order;
+  reserveLarge(order, n);
+  std::vector<index_t> within;
+  for (const index_t b : seededPermutation(blocks, seed)) {
+    const std::size_t first = static_cast<std::size_t>(b) * start_block;
+    const std::size_t size = std::min(start_block, n - first);
+    within = seededPermutation(size, seed ^ (0x9e3779b97f4a7c15ULL * (b + 1)));
+    for (const index_t i : within)
+      order.push_back(static_cast<index_t>(first + i));
+  }
+  return order;
+}
+
 /**
  * Alg. 2 and §3.2.2 on a graph in spatial order. The set's points are indices of that graph and
  * its per-point maps are left empty.
@@ -332,7 +359,7 @@ linkOrdered(const RibbonGraph& g, RibbonDirection dir, const LinkerParams& param
   const std::optional<ReverseLinks> reverse =
     params.reverse_link_detours ? std::optional<ReverseLinks>(std::in_place, forest) : std::nullopt;
   const ReverseLinks* rev = reverse ? &*reverse : nullptr;
-  for (const index_t p : seededPermutation(g.size(), params.seed)) {
+  for (const index_t p : startOrder(g.size(), params.seed)) {
     if (!forest.isFree(p))
       continue;
     forest.start(p);
