@@ -96,21 +96,17 @@ makeRibbonGraph(std::vector<Eigen::Vector3f> xyz, const pcl::PointCloud<RibbonFr
 namespace {
 
 /**
- * One point as Alg. 2 sees it, in half a cache line: its position, its two links along the
- * direction (Left/Right or Up/Down), and its place in the ribbon growing through it. While they
- * grow, ribbons are paths in a graph of degree at most 2 (`nbr`, -1 where none) whose two ends
- * know each other (`other_end`), so joining two ribbons is one new edge and a cycle is caught in
- * O(1). Growth steps from a point to a nearby one, so in spatial order a step mostly stays in
- * the cache lines it has.
+ * A point's place in the ribbon growing through it. While they grow, ribbons are paths in a
+ * graph of degree at most 2 (`nbr`, -1 where none) whose two ends know each other
+ * (`other_end`), so joining two ribbons is one new edge and a cycle is caught in O(1). Positions
+ * and links are read from the graph in place: fresh memory is slow to touch the first time, and
+ * in spatial order a growth step mostly stays in the cache lines it has.
  */
 struct Node
 {
-  Eigen::Vector3f xyz;
-  index_t first, second;
   index_t nbr[2];
   index_t other_end; ///< at an end: the other end of its ribbon (itself for a single point)
 };
-static_assert(sizeof(Node) == 32, "a Node is half a cache line");
 
 /** Per point: in no ribbon yet, in one, or without a frame. One byte, for the random starts. */
 enum State : std::uint8_t { free_point = 0, in_ribbon = 1, no_frame = 2 };
@@ -122,18 +118,20 @@ public:
   PathForest(const RibbonGraph& g, RibbonDirection dir)
   {
     const std::size_t n = g.size();
-    const auto& first = g.first(dir);
-    const auto& second = g.second(dir);
-    resizeLarge(nodes_, n);
+    xyz_ = g.xyz.data();
+    first_ = g.first(dir).data();
+    second_ = g.second(dir).data();
+    assignLarge(nodes_, n, Node{ { -1, -1 }, -1 });
     resizeLarge(state_, n);
-    for (std::size_t i = 0; i < n; ++i) {
-      nodes_[i] = Node{ g.xyz[i], first[i], second[i], { -1, -1 }, -1 };
+    for (std::size_t i = 0; i < n; ++i)
       state_[i] = g.valid[i] ? free_point : no_frame;
-    }
   }
 
   std::size_t size() const { return nodes_.size(); }
   const Node& operator[](index_t p) const { return nodes_[p]; }
+  const Eigen::Vector3f& xyz(index_t p) const { return xyz_[p]; }
+  index_t first(index_t p) const { return first_[p]; }
+  index_t second(index_t p) const { return second_[p]; }
   bool isFree(index_t p) const { return state_[p] == free_point; }
   bool used(index_t p) const { return state_[p] == in_ribbon; }
   bool valid(index_t p) const { return state_[p] != no_frame; }
@@ -143,9 +141,8 @@ public:
   /** next_LR (next_UD): the point after b walking from a to b. */
   index_t next(index_t a, index_t b) const
   {
-    const Node& nb = nodes_[b];
-    return nextAfter(
-      a, nb.first, nb.second, nodes_[a].xyz, nb.xyz, nodes_[nb.first].xyz, nodes_[nb.second].xyz);
+    const index_t c1 = first_[b], c2 = second_[b];
+    return nextAfter(a, c1, c2, xyz_[a], xyz_[b], xyz_[c1], xyz_[c2]);
   }
 
   void start(index_t p)
@@ -189,6 +186,9 @@ private:
     nb.nbr[nb.nbr[0] < 0 ? 0 : 1] = a;
   }
 
+  const Eigen::Vector3f* xyz_;
+  const index_t* first_;
+  const index_t* second_;
   std::vector<Node> nodes_;
   std::vector<std::uint8_t> state_;
 };
@@ -211,7 +211,7 @@ struct ReverseLinks
     const std::size_t n = forest.size();
     assignLarge(offsets, n + 1, 0u);
     for (std::size_t x = 0; x < n; ++x)
-      for (const index_t t : { forest[x].first, forest[x].second })
+      for (const index_t t : { forest.first(x), forest.second(x) })
         if (t != static_cast<index_t>(x))
           ++offsets[t];
     std::uint32_t sum = 0;
@@ -221,7 +221,7 @@ struct ReverseLinks
     resizeLarge(from, sum);
     // Filled from the back of each point's range, which leaves offsets[p] at its front.
     for (std::size_t x = 0; x < n; ++x)
-      for (const index_t t : { forest[x].first, forest[x].second })
+      for (const index_t t : { forest.first(x), forest.second(x) })
         if (t != static_cast<index_t>(x))
           from[--offsets[t]] = static_cast<index_t>(x);
   }
@@ -235,14 +235,14 @@ struct ReverseLinks
 index_t
 aheadByReverseLink(const PathForest& forest, const ReverseLinks& rev, index_t prev, index_t cur)
 {
-  const Eigen::Vector3f step = forest[cur].xyz - forest[prev].xyz;
+  const Eigen::Vector3f step = forest.xyz(cur) - forest.xyz(prev);
   index_t best = -1;
   float best_cos = 0.5f; // within 60 degrees of straight on
   for (std::uint32_t j = rev.offsets[cur]; j < rev.offsets[cur + 1]; ++j) {
     const index_t x = rev.from[j];
     if (!forest.isFree(x))
       continue;
-    const Eigen::Vector3f d = forest[x].xyz - forest[cur].xyz;
+    const Eigen::Vector3f d = forest.xyz(x) - forest.xyz(cur);
     const float c = d.dot(step) / (d.norm() * step.norm());
     if (c > best_cos || (c == best_cos && best >= 0 && x < best)) {
       best = x;
@@ -310,9 +310,9 @@ flatten(RibbonDirection dir, PathForest& forest)
     forest.retire(ribbon.back());
     int forward = 0;
     for (std::size_t i = 0; i + 1 < ribbon.size(); ++i)
-      forward += forest[ribbon[i]].second == ribbon[i + 1]
+      forward += forest.second(ribbon[i]) == ribbon[i + 1]
                    ? 1
-                   : (forest[ribbon[i + 1]].second == ribbon[i] ? -1 : 0);
+                   : (forest.second(ribbon[i + 1]) == ribbon[i] ? -1 : 0);
     if (forward < 0)
       std::reverse(ribbon.begin(), ribbon.end());
     set.points.insert(set.points.end(), ribbon.begin(), ribbon.end());
@@ -363,8 +363,8 @@ linkOrdered(const RibbonGraph& g, RibbonDirection dir, const LinkerParams& param
     if (!forest.isFree(p))
       continue;
     forest.start(p);
-    const GrowthEnd front = grow(rev, p, forest[p].first, forest);
-    const GrowthEnd back = grow(rev, p, forest[p].second, forest);
+    const GrowthEnd front = grow(rev, p, forest.first(p), forest);
+    const GrowthEnd back = grow(rev, p, forest.second(p), forest);
     linkAt(front, forest);
     linkAt(back, forest);
   }
