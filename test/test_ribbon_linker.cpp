@@ -139,10 +139,26 @@ TEST(RibbonLinker, BunnyRibbonQuality)
 {
   const auto bunny = test_clouds::bunnyMesh();
   const RibbonGraph g = graphOf<pcl::PointXYZ>(bunny.cloud);
-  const RibbonSet u = linkRibbons(g, RibbonDirection::u);
-  const RibbonSet v = linkRibbons(g, RibbonDirection::v);
-  const auto su = computeRibbonStatistics(u, g), sv = computeRibbonStatistics(v, g);
-  const double uv = meanUVAbsCos(u, v, g);
+  // The length-weighted mean length is carried by the few longest ribbons, so it varies from
+  // seed to seed by about 10%: the floors are on the mean of four start orders.
+  RibbonStatistics su{}, sv{};
+  double uv = 0.0;
+  const std::uint64_t seeds[] = { 1, 2, 3, 4 };
+  for (const std::uint64_t seed : seeds) {
+    LinkerParams params;
+    params.seed = seed;
+    const RibbonSet u = linkRibbons(g, RibbonDirection::u, params);
+    const RibbonSet v = linkRibbons(g, RibbonDirection::v, params);
+    const auto qu = computeRibbonStatistics(u, g), qv = computeRibbonStatistics(v, g);
+    EXPECT_EQ(qu.points, g.size() - std::count(g.valid.begin(), g.valid.end(), 0));
+    su.weighted_mean_length += qu.weighted_mean_length / 4;
+    sv.weighted_mean_length += qv.weighted_mean_length / 4;
+    su.turning_angle_deg_mean += qu.turning_angle_deg_mean / 4;
+    sv.turning_angle_deg_mean += qv.turning_angle_deg_mean / 4;
+    su.singleton_fraction += qu.singleton_fraction / 4;
+    sv.singleton_fraction += qv.singleton_fraction / 4;
+    uv += meanUVAbsCos(u, v, g) / 4;
+  }
   std::printf("bun_zipper u: weighted mean length %.1f, turning %.1f deg, singletons %.3f\n",
               su.weighted_mean_length,
               su.turning_angle_deg_mean,
@@ -152,13 +168,14 @@ TEST(RibbonLinker, BunnyRibbonQuality)
               sv.turning_angle_deg_mean,
               sv.singleton_fraction);
   std::printf("bun_zipper u/v mean |cos| %.3f\n", uv);
-  EXPECT_EQ(su.points, g.size() - std::count(g.valid.begin(), g.valid.end(), 0));
-  // Measured with the defaults: u 89 and v 138 points, 14.3 and 13.9 degrees, |cos| 0.16.
-  EXPECT_GT(su.weighted_mean_length, 85.0);
+  // Measured with the defaults (mean of seeds 1-4): u 91 and v 135 points, 14.2 and 13.8
+  // degrees, 1.6% singletons, |cos| 0.16.
+  EXPECT_GT(su.weighted_mean_length, 80.0);
   EXPECT_GT(sv.weighted_mean_length, 120.0);
   EXPECT_LT(su.turning_angle_deg_mean, 15.0);
   EXPECT_LT(sv.turning_angle_deg_mean, 15.0);
   EXPECT_LT(su.singleton_fraction, 0.02);
+  EXPECT_LT(sv.singleton_fraction, 0.02);
   EXPECT_LT(uv, 0.2);
 }
 
