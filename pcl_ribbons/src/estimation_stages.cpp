@@ -79,7 +79,7 @@ spatialOrder(const PointRows& points)
   Eigen::Vector3f lo = Eigen::Vector3f::Constant(std::numeric_limits<float>::max());
   Eigen::Vector3f hi = -lo;
   std::vector<index_t> rows;
-  rows.reserve(points.size());
+  reserveLarge(rows, points.size());
   for (std::size_t r = 0; r < points.size(); ++r) {
     if (!points.finite[r])
       continue;
@@ -93,7 +93,8 @@ spatialOrder(const PointRows& points)
   // stable 10-bit radix passes.
   const float extent = std::max((hi - lo).maxCoeff(), std::numeric_limits<float>::min());
   const float cells = 1023.f;
-  std::vector<std::uint32_t> key(rows.size());
+  std::vector<std::uint32_t> key;
+  resizeLarge(key, rows.size());
   for (std::size_t i = 0; i < rows.size(); ++i) {
     const Eigen::Vector3f q = (points.xyz[rows[i]] - lo) / extent * cells;
     std::uint64_t code = 0;
@@ -101,8 +102,10 @@ spatialOrder(const PointRows& points)
       code |= spreadBits(static_cast<std::uint64_t>(std::min(std::max(q[a], 0.f), cells))) << a;
     key[i] = static_cast<std::uint32_t>(code);
   }
-  std::vector<index_t> sorted(rows.size());
-  std::vector<std::uint32_t> sorted_key(rows.size());
+  std::vector<index_t> sorted;
+  resizeLarge(sorted, rows.size());
+  std::vector<std::uint32_t> sorted_key;
+  resizeLarge(sorted_key, rows.size());
   for (int shift = 0; shift < 30; shift += 10) {
     std::size_t count[1025] = { 0 };
     for (const std::uint32_t k : key)
@@ -126,11 +129,11 @@ searchNeighbours(const PointRows& points, const NeighbourQuery& query, int threa
   threads = resolveThreadCount(threads);
   const std::size_t n = points.size();
   NeighbourTable table;
-  table.offsets.assign(n + 1, 0);
+  assignLarge(table.offsets, n + 1, 0);
 
   // The tree and the queries share one centred copy of the finite rows, in row order.
   std::vector<index_t> data_to_row;
-  data_to_row.reserve(n);
+  reserveLarge(data_to_row, n);
   Eigen::Vector3f lo = Eigen::Vector3f::Constant(std::numeric_limits<float>::max());
   Eigen::Vector3f hi = -lo;
   for (std::size_t r = 0; r < n; ++r)
@@ -143,7 +146,8 @@ searchNeighbours(const PointRows& points, const NeighbourQuery& query, int threa
   if (m < 2)
     return table;
   const Eigen::Vector3f centre = 0.5f * (lo + hi);
-  std::vector<float> data(3 * m);
+  std::vector<float> data;
+  resizeLarge(data, 3 * m);
   for (std::size_t i = 0; i < m; ++i) {
     const Eigen::Vector3f q = points.xyz[data_to_row[i]] - centre;
     data[3 * i] = q.x();
@@ -166,8 +170,8 @@ searchNeighbours(const PointRows& points, const NeighbourQuery& query, int threa
     // FLANN writes k + 1 results a row straight into the table; one forward pass then drops each
     // query itself in place (a row's output never overtakes its input) and maps to rows.
     static_assert(sizeof(index_t) == sizeof(int), "FLANN writes int indices");
-    table.indices.resize(m * ask);
-    table.sqr_distances.resize(m * ask);
+    resizeLarge(table.indices, m * ask);
+    resizeLarge(table.sqr_distances, m * ask);
     flann::Matrix<int> idx_m(reinterpret_cast<int*>(table.indices.data()), m, ask);
     flann::Matrix<float> dst_m(table.sqr_distances.data(), m, ask);
     index.knnSearch(matrix, idx_m, dst_m, ask, params);
@@ -196,8 +200,8 @@ searchNeighbours(const PointRows& points, const NeighbourQuery& query, int threa
   for (std::size_t i = 0; i < m; ++i)
     table.offsets[data_to_row[i] + 1] = idx[i].empty() ? 0 : idx[i].size() - 1;
   std::partial_sum(table.offsets.begin(), table.offsets.end(), table.offsets.begin());
-  table.indices.resize(table.offsets.back());
-  table.sqr_distances.resize(table.offsets.back());
+  resizeLarge(table.indices, table.offsets.back());
+  resizeLarge(table.sqr_distances, table.offsets.back());
 #pragma omp parallel for num_threads(threads) schedule(static)
   for (std::ptrdiff_t i = 0; i < static_cast<std::ptrdiff_t>(m); ++i) {
     const index_t row = data_to_row[i];
@@ -218,13 +222,13 @@ searchNeighbours(const PointRows& points, const NeighbourQuery& query, int threa
 void
 LocalFrames::resize(std::size_t n)
 {
-  alpha1.assign(n, Eigen::Vector3f::Zero());
-  alpha2.assign(n, Eigen::Vector3f::Zero());
-  alpha3.assign(n, Eigen::Vector3f::Zero());
-  scale.assign(n, 0.f);
-  curvature.assign(n, 0.f);
-  valid.assign(n, 0);
-  oriented.assign(n, 0);
+  assignLarge(alpha1, n, Eigen::Vector3f::Zero());
+  assignLarge(alpha2, n, Eigen::Vector3f::Zero());
+  assignLarge(alpha3, n, Eigen::Vector3f::Zero());
+  assignLarge(scale, n, 0.f);
+  assignLarge(curvature, n, 0.f);
+  assignLarge(valid, n, 0);
+  assignLarge(oriented, n, 0);
 }
 
 namespace {
@@ -357,10 +361,10 @@ estimateLocalFrames(const PointRows& points,
 void
 Links::resize(std::size_t n)
 {
-  left.resize(n);
-  right.resize(n);
-  up.resize(n);
-  down.resize(n);
+  resizeLarge(left, n);
+  resizeLarge(right, n);
+  resizeLarge(up, n);
+  resizeLarge(down, n);
   std::iota(left.begin(), left.end(), 0);
   std::iota(right.begin(), right.end(), 0);
   std::iota(up.begin(), up.end(), 0);

@@ -4,6 +4,7 @@
 #include <stdexcept>
 
 #include <pcl_ribbons/estimation_stages.h>
+#include <pcl_ribbons/large_buffers.h>
 
 namespace pcl_ribbons {
 
@@ -159,13 +160,15 @@ decimateOnce(const DecimationLevel& finer, int threads)
          : kept - 2 - (out.rules[r] == DecimationRule::odd_last_kept ? 1 : 0));
   }
   const std::size_t m = point_at[count];
-  out.xyz.resize(m);
+  resizeLarge(out.xyz, m);
+  reserveLarge(out.frames.points, m);
   out.frames.resize(m);
   out.frames.width = static_cast<std::uint32_t>(m);
   out.frames.height = 1;
   out.frames.is_dense = true;
-  out.details.resize(out.detail_offsets[count]);
-  std::vector<index_t> points(m);
+  resizeLarge(out.details, out.detail_offsets[count]);
+  std::vector<index_t> points;
+  resizeLarge(points, m);
 
   Scratch scratch;
 #pragma omp parallel for num_threads(threads) schedule(dynamic, 64) firstprivate(scratch)

@@ -11,6 +11,7 @@
 #include <pcl/point_types.h>
 
 #include <pcl_ribbons/estimation_stages.h>
+#include <pcl_ribbons/large_buffers.h>
 #include <pcl_ribbons/point_types.h>
 #include <pcl_ribbons/ribbon_frame.h>
 #include <pcl_ribbons/ribbon_set.h>
@@ -140,6 +141,18 @@ public:
   const OrderedGraph& getOrderedGraph() const { return ordered_graph_; }
   /** \brief Moves the kept graph out (no copy of its 40 bytes a point). */
   OrderedGraph takeOrderedGraph() { return std::move(ordered_graph_); }
+
+  /**
+   * \brief pcl::Feature::compute(), with the output's buffer reserved first so that a large
+   * output is written into huge pages (large_buffers.h). Called through a pcl::Feature reference
+   * the result is the same.
+   */
+  void compute(PointCloudOut& output)
+  {
+    const std::size_t rows = indices_ ? indices_->size() : (input_ ? input_->size() : 0);
+    reserveLarge(output.points, rows);
+    pcl::Feature<PointInT, PointOutT>::compute(output);
+  }
 
   /** \brief Stage timings of the last compute(). */
   const EstimationTimings& getTimings() const { return timings_; }

@@ -91,8 +91,8 @@ RibbonEstimation<PointInT, PointOutT>::gatherRows(std::vector<index_t>& order) c
 {
   PointRows all;
   const std::size_t n = indices_->size();
-  all.xyz.resize(n);
-  all.finite.resize(n);
+  resizeLarge(all.xyz, n);
+  resizeLarge(all.finite, n);
   for (std::size_t r = 0; r < n; ++r) {
     const PointInT& pt = (*input_)[(*indices_)[r]];
     all.finite[r] = pcl::isXYZFinite(pt) ? 1 : 0;
@@ -100,8 +100,8 @@ RibbonEstimation<PointInT, PointOutT>::gatherRows(std::vector<index_t>& order) c
   }
   order = spatialOrder(all);
   PointRows rows;
-  rows.xyz.resize(order.size());
-  rows.finite.assign(order.size(), 1);
+  resizeLarge(rows.xyz, order.size());
+  assignLarge(rows.finite, order.size(), 1);
   for (std::size_t i = 0; i < order.size(); ++i)
     rows.xyz[i] = all.xyz[order[i]];
   return rows;
