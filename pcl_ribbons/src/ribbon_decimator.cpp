@@ -1,5 +1,6 @@
 #include <pcl_ribbons/ribbon_decimator.h>
 
+#include <algorithm>
 #include <cmath>
 #include <stdexcept>
 
@@ -53,43 +54,62 @@ RibbonDecimator::compute() const
 
 namespace {
 
-/** Attributes of one ribbon, signs made consistent point to point along it. */
-struct RibbonAttributes
+/** Asks for the cache lines of point p of a level (a hint; nothing where the compiler has none). */
+inline void
+prefetch(const DecimationLevel& level, index_t p)
 {
-  std::vector<Eigen::Vector3f> xyz, normal, u, v;
-  std::vector<float> scale;
-};
+#if defined(__GNUC__)
+  __builtin_prefetch(&level.frames[p]);
+  __builtin_prefetch(&level.xyz[p]);
+#else
+  (void)level;
+  (void)p;
+#endif
+}
 
+/**
+ * Everything a point carries through a level, in one vector, so that one pass of the filters
+ * treats them all with the same weights: position (0-2), normal (3-5), u (6-8), v (9-11) and
+ * H_p (12); three floats of padding make it four SIMD registers.
+ */
+using Attributes = Eigen::Matrix<float, 16, 1>;
+
+/** A ribbon's attributes, the signs of n, u and v made consistent point to point along it. */
 void
-gather(const DecimationLevel& level, const index_t* pts, std::size_t len, RibbonAttributes& a)
+gather(const DecimationLevel& level,
+       const index_t* pts,
+       std::size_t len,
+       std::vector<Attributes>& a)
 {
-  a.xyz.resize(len);
-  a.normal.resize(len);
-  a.u.resize(len);
-  a.v.resize(len);
-  a.scale.resize(len);
+  a.resize(len);
+  // The points of a ribbon lie anywhere in the cloud's order: ask for them a few ahead.
+  constexpr std::size_t ahead = 8;
   for (std::size_t i = 0; i < len; ++i) {
+    if (i + ahead < len)
+      prefetch(level, pts[i + ahead]);
     const RibbonFrame& f = level.frames[pts[i]];
-    a.xyz[i] = level.xyz[pts[i]];
-    a.normal[i] = f.getNormalVector3fMap();
-    a.u[i] = f.getUVector3fMap();
-    a.v[i] = f.getVVector3fMap();
-    a.scale[i] = f.scale;
+    Attributes& x = a[i];
+    x.segment<3>(0) = level.xyz[pts[i]];
+    x.segment<3>(3) = f.getNormalVector3fMap();
+    x.segment<3>(6) = f.getUVector3fMap();
+    x.segment<3>(9) = f.getVVector3fMap();
+    x(12) = f.scale;
+    x.tail<3>().setZero();
     if (i > 0) {
-      if (a.normal[i].dot(a.normal[i - 1]) < 0.f)
-        a.normal[i] = -a.normal[i];
-      if (a.u[i].dot(a.u[i - 1]) < 0.f)
-        a.u[i] = -a.u[i];
-      if (a.v[i].dot(a.v[i - 1]) < 0.f)
-        a.v[i] = -a.v[i];
+      const Attributes& before = a[i - 1];
+      for (const int at : { 3, 6, 9 })
+        if (x.segment<3>(at).dot(before.segment<3>(at)) < 0.f)
+          x.segment<3>(at) = -x.segment<3>(at);
     }
   }
 }
 
-/** The coarse version of one attribute into c (details into d): reversed or copied by the rule. */
-template<typename T>
+/** The coarse ribbon into c (its details into d): reversed or copied by the rule. */
 void
-coarse(const std::vector<T>& f, DecimationRule rule, std::vector<T>& c, std::vector<T>& d)
+coarse(const std::vector<Attributes>& f,
+       DecimationRule rule,
+       std::vector<Attributes>& c,
+       std::vector<Attributes>& d)
 {
   d.clear();
   if (rule == DecimationRule::unchanged) {
@@ -105,9 +125,7 @@ coarse(const std::vector<T>& f, DecimationRule rule, std::vector<T>& c, std::vec
 /** What one thread reuses from ribbon to ribbon. */
 struct Scratch
 {
-  RibbonAttributes fine, coarse;
-  std::vector<Eigen::Vector3f> details, unused3;
-  std::vector<float> unused1;
+  std::vector<Attributes> fine, coarse, details;
 };
 
 /** A frame from interpolated vectors: unit normal, u made tangent, v = n x u sign-matched. */
@@ -167,50 +185,52 @@ decimateOnce(const DecimationLevel& finer, int threads)
   out.frames.height = 1;
   out.frames.is_dense = true;
   resizeLarge(out.details, out.detail_offsets[count]);
-  std::vector<index_t> points;
-  resizeLarge(points, m);
+  // The new set's ribbons are runs of consecutive points: the loop writes its maps too.
+  RibbonSet& ribbons = out.ribbons;
+  ribbons.direction = set.direction;
+  ribbons.offsets = point_at;
+  resizeLarge(ribbons.points, m);
+  resizeLarge(ribbons.ribbon_of, m);
+  resizeLarge(ribbons.position_of, m);
 
   Scratch scratch;
 #pragma omp parallel for num_threads(threads) schedule(dynamic, 64) firstprivate(scratch)
   for (std::ptrdiff_t rs = 0; rs < static_cast<std::ptrdiff_t>(count); ++rs) {
     const auto r = static_cast<std::size_t>(rs);
     const RibbonView rib = set[r];
-    const DecimationRule rule = out.rules[r];
-    RibbonAttributes& a = scratch.fine;
-    RibbonAttributes& k = scratch.coarse;
-    gather(finer, rib.begin(), rib.size(), a);
-    coarse(a.xyz, rule, k.xyz, scratch.details);
-    coarse(a.normal, rule, k.normal, scratch.unused3);
-    coarse(a.u, rule, k.u, scratch.unused3);
-    coarse(a.v, rule, k.v, scratch.unused3);
-    coarse(a.scale, rule, k.scale, scratch.unused1);
-    const auto& xyz = k.xyz;
-    const auto& n = k.normal;
-    const auto& u = k.u;
-    const auto& v = k.v;
-    const auto& h = k.scale;
-    const auto& details = scratch.details;
+    if (r + 1 < count) {
+      // Ribbons are short (a few points each at a million points): the next one's points are
+      // asked for while this one is filtered.
+      const RibbonView next = set[r + 1];
+      for (std::size_t i = 0; i < std::min<std::size_t>(next.size(), 8); ++i)
+        prefetch(finer, next[i]);
+    }
+    gather(finer, rib.begin(), rib.size(), scratch.fine);
+    coarse(scratch.fine, out.rules[r], scratch.coarse, scratch.details);
+    const std::vector<Attributes>& k = scratch.coarse;
     const std::uint8_t oriented = finer.frames[rib[0]].oriented;
     const std::size_t base = point_at[r];
-    for (std::size_t i = 0; i < xyz.size(); ++i) {
-      out.xyz[base + i] = xyz[i];
-      RibbonFrame f = orthonormalFrame(n[i], u[i], v[i], h[i], oriented);
+    for (std::size_t i = 0; i < k.size(); ++i) {
+      out.xyz[base + i] = k[i].segment<3>(0);
+      RibbonFrame f = orthonormalFrame(
+        k[i].segment<3>(3), k[i].segment<3>(6), k[i].segment<3>(9), k[i](12), oriented);
       const auto self = static_cast<index_t>(base + i);
       const index_t prev = i > 0 ? self - 1 : self;
-      const index_t next = i + 1 < xyz.size() ? self + 1 : self;
+      const index_t next = i + 1 < k.size() ? self + 1 : self;
       const bool along_u = set.direction == RibbonDirection::u;
       f.left = along_u ? prev : self;
       f.right = along_u ? next : self;
       f.up = along_u ? self : prev;
       f.down = along_u ? self : next;
       out.frames[base + i] = f;
-      points[base + i] = self;
+      ribbons.points[base + i] = self;
+      ribbons.ribbon_of[base + i] = static_cast<index_t>(r);
+      ribbons.position_of[base + i] = static_cast<index_t>(i);
     }
-    std::copy(details.begin(), details.end(), out.details.begin() + out.detail_offsets[r]);
+    const std::vector<Attributes>& details = scratch.details;
+    for (std::size_t j = 0; j < details.size(); ++j)
+      out.details[out.detail_offsets[r] + j] = details[j].segment<3>(0);
   }
-  out.ribbons.reset(set.direction, m);
-  for (std::size_t r = 0; r < count; ++r)
-    out.ribbons.append(points.data() + point_at[r], point_at[r + 1] - point_at[r]);
   return out;
 }
 
