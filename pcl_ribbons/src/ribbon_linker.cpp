@@ -149,7 +149,11 @@ public:
   {
     state_[p] = in_ribbon;
     nodes_[p].other_end = p;
+    ++ribbons_;
   }
+
+  /** How many ribbons there are. */
+  std::size_t ribbons() const { return ribbons_; }
 
   /** Adds q (in no ribbon) after the end e; returns q, the new end. */
   index_t extend(index_t e, index_t q)
@@ -171,6 +175,7 @@ public:
     connect(a, b);
     nodes_[fa].other_end = fb;
     nodes_[fb].other_end = fa;
+    --ribbons_;
     return true;
   }
 
@@ -191,6 +196,7 @@ private:
   const index_t* second_;
   std::vector<Node> nodes_;
   std::vector<std::uint8_t> state_;
+  std::size_t ribbons_ = 0;
 };
 
 /** Where one growth of Alg. 2 ended: its end point, and the used point it ran into (or -1). */
@@ -283,41 +289,45 @@ linkAt(const GrowthEnd& g, PathForest& forest)
 }
 
 /**
- * Writes the finished paths as ribbons (points and offsets only), each ordered from its Left
- * (Up) end to its Right (Down) end.
+ * Writes the finished paths as ribbons, each ordered from its Left (Up) end to its Right (Down)
+ * end, in the indices of the original graph (order[i] is the original index of point i).
  */
 RibbonSet
-flatten(RibbonDirection dir, PathForest& forest)
+flatten(RibbonDirection dir,
+        PathForest& forest,
+        const std::vector<index_t>& order,
+        std::size_t cloud_size)
 {
   const std::size_t n = forest.size();
   RibbonSet set;
   set.direction = dir;
   reserveLarge(set.points, n);
-  std::vector<index_t> ribbon;
+  set.offsets.reserve(forest.ribbons() + 1);
   for (std::size_t s = 0; s < n; ++s) {
     const auto start = static_cast<index_t>(s);
     if (!forest.isEnd(start))
       continue;
-    ribbon.clear();
+    const std::size_t first = set.points.size();
+    int forward = 0;
     index_t prev = -1, cur = start;
     while (cur >= 0) {
-      ribbon.push_back(cur);
+      set.points.push_back(cur);
+      if (prev >= 0)
+        forward += forest.second(prev) == cur ? 1 : (forest.second(cur) == prev ? -1 : 0);
       const index_t a = forest[cur].nbr[0], b = forest[cur].nbr[1];
       const index_t nxt = a != prev ? a : b;
       prev = cur;
       cur = nxt;
     }
-    forest.retire(ribbon.back());
-    int forward = 0;
-    for (std::size_t i = 0; i + 1 < ribbon.size(); ++i)
-      forward += forest.second(ribbon[i]) == ribbon[i + 1]
-                   ? 1
-                   : (forest.second(ribbon[i + 1]) == ribbon[i] ? -1 : 0);
+    forest.retire(prev);
     if (forward < 0)
-      std::reverse(ribbon.begin(), ribbon.end());
-    set.points.insert(set.points.end(), ribbon.begin(), ribbon.end());
+      std::reverse(set.points.begin() + static_cast<std::ptrdiff_t>(first), set.points.end());
     set.offsets.push_back(set.points.size());
   }
+  // In the original indices; a pass of its own, since its writes land anywhere in the cloud.
+  for (auto& p : set.points)
+    p = order[p];
+  set.indexPoints(cloud_size);
   return set;
 }
 
@@ -348,13 +358,11 @@ startOrder(std::size_t n, std::uint64_t seed)
   return order;
 }
 
-/**
- * Alg. 2 and §3.2.2 on a graph in spatial order. The set's points are indices of that graph and
- * its per-point maps are left empty.
- */
+/** Alg. 2 and §3.2.2 on an ordered graph; the set's indices are those of the original graph. */
 RibbonSet
-linkOrdered(const RibbonGraph& g, RibbonDirection dir, const LinkerParams& params)
+linkOrdered(const OrderedGraph& o, RibbonDirection dir, const LinkerParams& params)
 {
+  const RibbonGraph& g = o.graph;
   PathForest forest(g, dir);
   const std::optional<ReverseLinks> reverse =
     params.reverse_link_detours ? std::optional<ReverseLinks>(std::in_place, forest) : std::nullopt;
@@ -368,7 +376,7 @@ linkOrdered(const RibbonGraph& g, RibbonDirection dir, const LinkerParams& param
     linkAt(front, forest);
     linkAt(back, forest);
   }
-  return flatten(dir, forest);
+  return flatten(dir, forest, o.order, o.cloud_size);
 }
 
 } // namespace
@@ -413,11 +421,7 @@ orderSpatially(const RibbonGraph& g, int threads)
 RibbonSet
 linkRibbons(const OrderedGraph& o, RibbonDirection direction, const LinkerParams& params)
 {
-  RibbonSet set = linkOrdered(o.graph, direction, params);
-  for (auto& p : set.points)
-    p = o.order[p];
-  set.indexPoints(o.cloud_size);
-  return set;
+  return linkOrdered(o, direction, params);
 }
 
 RibbonSet
