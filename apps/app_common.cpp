@@ -68,6 +68,7 @@ estimateAndLink(const typename pcl::PointCloud<PointT>::Ptr& cloud,
   est.setNumberOfThreads(o.threads);
   est.setSeed(o.seed);
   est.setUseInputNormals(o.use_normals);
+  est.setMutualLinks(o.mutual_links);
   est.setKeepOrderedGraph(true);
   est.compute(r.frames);
   t.estimation = now() - t0;

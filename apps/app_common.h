@@ -80,6 +80,7 @@ struct PipelineOptions
   unsigned threads = 0;
   std::uint64_t seed = 0x5eedULL;
   bool use_normals = true;
+  bool mutual_links = true;
   bool want_u = true;
   bool want_v = true;
   int lod = 0;

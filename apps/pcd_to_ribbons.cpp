@@ -172,6 +172,9 @@ main(int argc, char** argv)
     ->check(CLI::IsMember({ "u", "v", "both" }))
     ->capture_default_str();
   app.add_flag("--ignore-normals", "ignore normal_x/y/z fields of the input (default: use them)");
+  app.add_flag("--one-sided-links",
+               "the paper's links: each point's nearest neighbour in its cones, not made mutual "
+               "(default: mutual where they can be, for longer ribbons)");
   app.add_option("--style", style_name, "picture style: shaded, hatching, cross or silhouette")
     ->capture_default_str();
   auto* wmax_opt = app.add_option("--wmax",
@@ -211,6 +214,7 @@ main(int argc, char** argv)
     const auto t_start = std::chrono::steady_clock::now();
     pcl::console::setVerbosityLevel(verbose ? pcl::console::L_WARN : pcl::console::L_ALWAYS);
     po.use_normals = app.count("--ignore-normals") == 0;
+    po.mutual_links = app.count("--one-sided-links") == 0;
     po.want_u = ribbons != "v";
     po.want_v = ribbons != "u";
     style.style = parseStyle(style_name);

@@ -135,13 +135,17 @@ struct Method
   pcl_ribbons::LinkerParams linker;
 };
 
-/** The paper as printed: smallest projection, candidates within H_p, Alg. 2 without detours. */
+/**
+ * The paper as printed: smallest projection, candidates within H_p, one-sided links, Alg. 2
+ * without detours.
+ */
 inline Method
 plainMethod()
 {
   Method m{ "plain", {}, {} };
   m.link.rule = pcl_ribbons::LinkRule::paper_projection;
   m.link.link_radius_factor = 1.0f;
+  m.link.mutual_links = false;
   m.linker.reverse_link_detours = false;
   return m;
 }
@@ -168,6 +172,7 @@ measureOnce(const Cloud::ConstPtr& cloud, const Method& m, std::uint64_t seed)
   est.setLinkRule(m.link.rule);
   est.setLinkRadiusFactor(m.link.link_radius_factor);
   est.setLateralWeight(m.link.lateral_weight);
+  est.setMutualLinks(m.link.mutual_links);
   est.setSeed(seed);
   pcl::PointCloud<pcl_ribbons::RibbonFrame> frames;
   est.compute(frames);

@@ -218,12 +218,12 @@ TEST(RibbonDecimator, BunnyPointCounts)
     // Default estimation and linking: long ribbons (mean length 17) lose almost half their
     // points a level; the paper's 100k -> 96k -> 69k came from shorter ribbons.
     if (dir == RibbonDirection::u) {
-      EXPECT_EQ(levels[0].xyz.size(), 20294u);
-      EXPECT_EQ(levels[1].xyz.size(), 12642u);
+      EXPECT_EQ(levels[0].xyz.size(), 19560u);
+      EXPECT_EQ(levels[1].xyz.size(), 11478u);
     }
     else {
-      EXPECT_EQ(levels[0].xyz.size(), 20183u);
-      EXPECT_EQ(levels[1].xyz.size(), 12502u);
+      EXPECT_EQ(levels[0].xyz.size(), 19539u);
+      EXPECT_EQ(levels[1].xyz.size(), 11476u);
     }
   }
 }

@@ -1,7 +1,10 @@
 // RibbonEstimation: frames, alignment and connectivity on clouds whose answer is known.
 #include <cmath>
+#include <cstdio>
 #include <cstring>
 #include <limits>
+#include <random>
+#include <utility>
 
 #include <gtest/gtest.h>
 #include <pcl/common/io.h>
@@ -236,6 +239,55 @@ TEST(RibbonEstimation, AlignmentMakesNeighbouringFramesAgree)
   RecordProperty("raw_deg", std::to_string(raw));
   EXPECT_LT(aligned, 15.0);
   EXPECT_GT(raw, 4.0 * aligned);
+}
+
+namespace {
+
+/** Of the points with a Right (an Up), the fraction whose Right names them as its Left (Down). */
+std::pair<double, double>
+mutualFractions(const Frames& f)
+{
+  std::size_t with_right = 0, with_up = 0, right = 0, up = 0;
+  for (std::size_t p = 0; p < f.size(); ++p) {
+    const auto self = static_cast<pcl_ribbons::index_t>(p);
+    if (f[p].valid && f[p].right != self) {
+      ++with_right;
+      right += f[f[p].right].left == self;
+    }
+    if (f[p].valid && f[p].up != self) {
+      ++with_up;
+      up += f[f[p].up].down == self;
+    }
+  }
+  return { double(right) / double(with_right), double(up) / double(with_up) };
+}
+
+} // namespace
+
+TEST(RibbonEstimation, MutualLinksAreMutual)
+{
+  // A jittered grid: one-sided links leave about one point in nine with a Right whose Left is
+  // another point; mutual links about one in a hundred.
+  auto grid = pcl::make_shared<pcl::PointCloud<pcl::PointXYZ>>();
+  std::mt19937 rng(5);
+  std::uniform_real_distribution<float> jitter(-0.25f, 0.25f);
+  for (int j = 0; j < 60; ++j)
+    for (int i = 0; i < 60; ++i)
+      grid->push_back(pcl::PointXYZ(i + jitter(rng), j + jitter(rng), 0.f));
+  const auto [right_mutual, up_mutual] = mutualFractions(estimateXYZ(grid));
+  const auto [right_one_sided, up_one_sided] =
+    mutualFractions(estimateXYZ(grid, [](auto& e) { e.setMutualLinks(false); }));
+  RecordProperty("mutual", std::to_string(right_mutual) + " " + std::to_string(up_mutual));
+  RecordProperty("one_sided", std::to_string(right_one_sided) + " " + std::to_string(up_one_sided));
+  EXPECT_GT(right_mutual, 0.97);
+  EXPECT_GT(up_mutual, 0.97);
+  EXPECT_LT(right_one_sided, 0.93);
+  EXPECT_LT(up_one_sided, 0.93);
+  std::printf("mutual links %.3f %.3f, one-sided %.3f %.3f\n",
+              right_mutual,
+              up_mutual,
+              right_one_sided,
+              up_one_sided);
 }
 
 TEST(RibbonEstimation, BunnyNormalsMatchItsFaces)

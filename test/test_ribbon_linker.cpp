@@ -168,15 +168,17 @@ TEST(RibbonLinker, BunnyRibbonQuality)
               sv.turning_angle_deg_mean,
               sv.singleton_fraction);
   std::printf("bun_zipper u/v mean |cos| %.3f\n", uv);
-  // Measured with the defaults (mean of seeds 1-4): u 91 and v 135 points, 14.2 and 13.8
-  // degrees, 1.6% singletons, |cos| 0.16.
-  EXPECT_GT(su.weighted_mean_length, 80.0);
-  EXPECT_GT(sv.weighted_mean_length, 120.0);
-  EXPECT_LT(su.turning_angle_deg_mean, 15.0);
-  EXPECT_LT(sv.turning_angle_deg_mean, 15.0);
-  EXPECT_LT(su.singleton_fraction, 0.02);
-  EXPECT_LT(sv.singleton_fraction, 0.02);
-  EXPECT_LT(uv, 0.2);
+  // Measured with the defaults (mean of seeds 1-4): u 113 and v 128 points, 17.2 and 19.5
+  // degrees, 0.5% singletons, |cos| 0.30. With one-sided links (the paper's): u 91, v 135,
+  // 14.2 and 13.8 degrees, 1.6%, |cos| 0.16: mutual links trade some straightness on this
+  // irregular mesh for longer u-ribbons and a third of the singletons.
+  EXPECT_GT(su.weighted_mean_length, 100.0);
+  EXPECT_GT(sv.weighted_mean_length, 115.0);
+  EXPECT_LT(su.turning_angle_deg_mean, 21.0);
+  EXPECT_LT(sv.turning_angle_deg_mean, 21.0);
+  EXPECT_LT(su.singleton_fraction, 0.01);
+  EXPECT_LT(sv.singleton_fraction, 0.01);
+  EXPECT_LT(uv, 0.33);
 }
 
 TEST(RibbonLinker, NextLRAndUDOverTheOutputAgreeWithTheGraph)

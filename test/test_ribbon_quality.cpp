@@ -34,22 +34,23 @@ compare(const char* name,
 
 TEST(RibbonQuality, JitteredGrid)
 {
-  // Averaged over four seeds: 40.8 plain, 60.0 ours (1.47x). On a plane Alg. 1 carries the first
-  // seed's frame everywhere, at a random angle to the lattice, which caps what links can do.
-  compare("jittered grid", quality_clouds::jitteredGrid(), 52.0, 1.35);
+  // Averaged over four seeds: 40.4 plain, 86.0 ours (2.13x). On a plane Alg. 1 carries the first
+  // seed's frame everywhere, at a random angle to the lattice: one seed gives rows (135), a frame
+  // near the diagonal gives 52. Mutual links took it from 59.7 to 86.0.
+  compare("jittered grid", quality_clouds::jitteredGrid(), 80.0, 2.0);
 }
 
 TEST(RibbonQuality, NonUniformTube)
 {
-  // 7.9 plain, 24.9 ours (3.2x): the wider link radius does most of it.
-  compare("4:1 tube", quality_clouds::nonUniformTube(), 22.0, 2.5);
+  // 7.8 plain, 28.9 ours (3.7x): the wider link radius does most of it.
+  compare("4:1 tube", quality_clouds::nonUniformTube(), 26.0, 3.0);
 }
 
 TEST(RibbonQuality, SingleViewScan)
 {
-  // 32.1 plain, 56.0 ours (1.74x), short of the 2x target.
+  // 31.5 plain, 69.2 ours (2.2x).
   compare("single-view scan",
           quality_clouds::singleViewScan(std::string(PCL_RIBBONS_TEST_DATA) + "/bun_zipper.ply"),
-          50.0,
-          1.5);
+          63.0,
+          2.0);
 }

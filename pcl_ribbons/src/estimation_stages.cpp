@@ -483,18 +483,138 @@ reorient(std::size_t k, std::size_t h, LocalFrames& frames)
 
 } // namespace
 
+namespace {
+
+/** Which of p's slots a neighbour could fill mutually, one byte a neighbour-table entry. */
+enum MutualSide : std::uint8_t {
+  not_mutual = 0,
+  right_side = 1, ///< q is p's Right and p is q's Left
+  left_side = 2,
+  up_side = 3,
+  down_side = 4
+};
+
+/**
+ * The side of each neighbour of p: q lies in one of p's cones (those of linkPoint, within p's
+ * reach) and p in the opposite cone of q.
+ */
+void
+classifyMutual(std::size_t p,
+               const PointRows& points,
+               const NeighbourTable& neighbours,
+               const LocalFrames& frames,
+               const LinkParams& params,
+               std::uint8_t* side)
+{
+  const float reach = params.link_radius_factor * frames.scale[p];
+  for (std::size_t j = neighbours.offsets[p]; j < neighbours.offsets[p + 1]; ++j) {
+    side[j] = not_mutual;
+    const float d2 = neighbours.sqr_distances[j];
+    if (d2 > reach * reach)
+      continue;
+    const index_t q = neighbours.indices[j];
+    if (!(d2 > 0.f) || !frames.valid[q])
+      continue;
+    const Eigen::Vector3f d = points.xyz[q] - points.xyz[p];
+    const float a = d.dot(frames.alpha1[p]), b = d.dot(frames.alpha2[p]);
+    const float aq = d.dot(frames.alpha1[q]), bq = d.dot(frames.alpha2[q]);
+    if (std::abs(a) >= std::abs(b) && std::abs(aq) >= std::abs(bq) && a != 0.f && aq != 0.f &&
+        (a > 0.f) == (aq > 0.f))
+      side[j] = a > 0.f ? right_side : left_side;
+    else if (std::abs(b) >= std::abs(a) && std::abs(bq) >= std::abs(aq) && b != 0.f && bq != 0.f &&
+             (b > 0.f) == (bq > 0.f))
+      side[j] = b > 0.f ? up_side : down_side;
+  }
+}
+
+/**
+ * Links that are mutual where they can be (LinkParams::mutual_links): each point in spatial order
+ * takes, for each of its four slots still empty, the nearest candidate whose opposite slot is
+ * still empty, so that p's Right is q exactly when q's Left is p. Slots left empty keep the
+ * one-sided link of linkPoint. Classifying the neighbours runs in parallel; the matching is one
+ * serial pass in a fixed order, so the result does not depend on the thread count.
+ */
+void
+mutualLinks(const PointRows& points,
+            const NeighbourTable& neighbours,
+            const LocalFrames& frames,
+            const LinkParams& params,
+            int threads,
+            Links& links)
+{
+  const std::size_t n = frames.size();
+  std::vector<std::uint8_t> side;
+  resizeLarge(side, neighbours.indices.size());
+#pragma omp parallel for num_threads(threads) schedule(static, 1024)
+  for (std::ptrdiff_t p = 0; p < static_cast<std::ptrdiff_t>(n); ++p)
+    if (frames.valid[p])
+      classifyMutual(p, points, neighbours, frames, params, side.data());
+
+  // mate[s][p]: p's partner in slot s (right, left, up, down), -1 while empty.
+  std::vector<index_t> mate[4];
+  for (auto& m : mate)
+    assignLarge(m, n, -1);
+  const int opposite[5] = { 0, 2, 1, 4, 3 };
+  std::vector<std::size_t> by_cost;
+  for (std::size_t p = 0; p < n; ++p) {
+    if (!frames.valid[p])
+      continue;
+    const std::size_t first = neighbours.offsets[p], last = neighbours.offsets[p + 1];
+    by_cost.clear();
+    for (std::size_t j = first; j < last; ++j)
+      if (side[j] != not_mutual)
+        by_cost.push_back(j);
+    if (params.lateral_weight != 0.f) {
+      // The table is nearest first; the lateral term reorders it (ties: table order).
+      auto cost = [&](std::size_t j) {
+        const Eigen::Vector3f d = points.xyz[neighbours.indices[j]] - points.xyz[p];
+        const auto& across = side[j] <= left_side ? frames.alpha2[p] : frames.alpha1[p];
+        const float b = d.dot(across);
+        return neighbours.sqr_distances[j] + params.lateral_weight * b * b;
+      };
+      std::stable_sort(by_cost.begin(), by_cost.end(), [&](std::size_t x, std::size_t y) {
+        return cost(x) < cost(y);
+      });
+    }
+    for (const std::size_t j : by_cost) {
+      const int s = side[j] - 1, o = opposite[side[j]] - 1;
+      const index_t q = neighbours.indices[j];
+      if (mate[s][p] >= 0 || mate[o][q] >= 0)
+        continue;
+      mate[s][p] = q;
+      mate[o][q] = static_cast<index_t>(p);
+    }
+  }
+  for (std::size_t p = 0; p < n; ++p) {
+    if (mate[0][p] >= 0)
+      links.right[p] = mate[0][p];
+    if (mate[1][p] >= 0)
+      links.left[p] = mate[1][p];
+    if (mate[2][p] >= 0)
+      links.up[p] = mate[2][p];
+    if (mate[3][p] >= 0)
+      links.down[p] = mate[3][p];
+  }
+}
+
+} // namespace
+
 Links
 alignFramesAndLink(const PointRows& points,
                    const NeighbourTable& neighbours,
                    LocalFrames& frames,
-                   const LinkParams& params)
+                   const LinkParams& params,
+                   int threads)
 {
+  threads = resolveThreadCount(threads);
   const std::size_t n = frames.size();
   Links links;
   links.resize(n);
   if (!params.align) {
     for (std::size_t p = 0; p < n; ++p)
       linkPoint(p, points, neighbours, frames, params, links);
+    if (params.mutual_links)
+      mutualLinks(points, neighbours, frames, params, threads, links);
     return links;
   }
 
@@ -519,6 +639,8 @@ alignFramesAndLink(const PointRows& points,
       }
     }
   }
+  if (params.mutual_links)
+    mutualLinks(points, neighbours, frames, params, threads, links);
   return links;
 }
 

@@ -123,6 +123,10 @@ public:
   void setLateralWeight(float w) { link_params_.lateral_weight = w; }
   float getLateralWeight() const { return link_params_.lateral_weight; }
 
+  /** \brief Mutual links where they can be (default on; see LinkParams::mutual_links). */
+  void setMutualLinks(bool mutual) { link_params_.mutual_links = mutual; }
+  bool getMutualLinks() const { return link_params_.mutual_links; }
+
   /** \brief Alg. 1 frame alignment on (default) or off (raw PCA frames). */
   void setFrameAlignment(bool align) { link_params_.align = align; }
   bool getFrameAlignment() const { return link_params_.align; }

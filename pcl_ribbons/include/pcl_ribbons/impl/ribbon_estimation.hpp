@@ -200,7 +200,7 @@ RibbonEstimation<PointInT, PointOutT>::computeFeature(PointCloudOut& output)
     estimateLocalFrames(rows, neighbours, have_normals ? &normals : nullptr, threads_used_);
   timings_.frames = clock.lap();
 
-  Links links = alignFramesAndLink(rows, neighbours, frames, link_params_);
+  Links links = alignFramesAndLink(rows, neighbours, frames, link_params_, threads_used_);
   timings_.alignment = clock.lap();
 
   writeOutput(frames, links, order, output);
