@@ -131,6 +131,30 @@ TEST(PcdToRibbons, EveryOutputLoadsBackAndAgreesWithTheLibrary)
     EXPECT_TRUE(j["timings_s"].contains(k)) << k;
 }
 
+TEST(PcdToRibbons, OneSidedLinksAreThePapers)
+{
+  const std::string stats = tmp("one_sided.json");
+  const ToolRun r = tool(test_clouds::dataPath("bun_zipper.ply") +
+                         " --one-sided-links --ribbons u --seed 9 --stats " + stats);
+  ASSERT_EQ(r.code, 0) << r.err;
+  const auto bunny = test_clouds::bunnyMesh();
+  pcl_ribbons::RibbonEstimation<pcl::PointXYZ> est;
+  est.setInputCloud(bunny.cloud);
+  est.setSeed(9);
+  est.setMutualLinks(false);
+  pcl::PointCloud<pcl_ribbons::RibbonFrame> frames;
+  est.compute(frames);
+  const auto graph = pcl_ribbons::makeRibbonGraph(*bunny.cloud, frames);
+  pcl_ribbons::LinkerParams params;
+  params.seed = 9;
+  const auto u = pcl_ribbons::linkRibbons(graph, pcl_ribbons::RibbonDirection::u, params);
+  std::ifstream sj(stats);
+  const auto j = nlohmann::json::parse(sj);
+  EXPECT_EQ(j["u"]["ribbons"], u.size());
+  EXPECT_DOUBLE_EQ(j["u"]["weighted_mean_length"].get<double>(),
+                   pcl_ribbons::computeRibbonStatistics(u, graph).weighted_mean_length);
+}
+
 TEST(PcdToRibbons, VtpAndOneSet)
 {
   const std::string vtp = tmp("one.vtp");
