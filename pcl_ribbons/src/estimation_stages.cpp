@@ -550,10 +550,11 @@ mutualLinks(const PointRows& points,
     if (frames.valid[p])
       classifyMutual(p, points, neighbours, frames, params, side.data());
 
-  // mate[s][p]: p's partner in slot s (right, left, up, down), -1 while empty.
-  std::vector<index_t> mate[4];
-  for (auto& m : mate)
-    assignLarge(m, n, -1);
+  // Slot s of p (right, left, up, down) is matched when bit s of matched[p] is set; its link is
+  // then the mate, otherwise the one-sided link of linkPoint stays.
+  std::vector<index_t>* slot[4] = { &links.right, &links.left, &links.up, &links.down };
+  std::vector<std::uint8_t> matched;
+  assignLarge(matched, n, 0);
   const int opposite[5] = { 0, 2, 1, 4, 3 };
   std::vector<std::size_t> by_cost;
   for (std::size_t p = 0; p < n; ++p) {
@@ -579,21 +580,13 @@ mutualLinks(const PointRows& points,
     for (const std::size_t j : by_cost) {
       const int s = side[j] - 1, o = opposite[side[j]] - 1;
       const index_t q = neighbours.indices[j];
-      if (mate[s][p] >= 0 || mate[o][q] >= 0)
+      if ((matched[p] >> s & 1) || (matched[q] >> o & 1))
         continue;
-      mate[s][p] = q;
-      mate[o][q] = static_cast<index_t>(p);
+      matched[p] |= static_cast<std::uint8_t>(1 << s);
+      matched[q] |= static_cast<std::uint8_t>(1 << o);
+      (*slot[s])[p] = q;
+      (*slot[o])[q] = static_cast<index_t>(p);
     }
-  }
-  for (std::size_t p = 0; p < n; ++p) {
-    if (mate[0][p] >= 0)
-      links.right[p] = mate[0][p];
-    if (mate[1][p] >= 0)
-      links.left[p] = mate[1][p];
-    if (mate[2][p] >= 0)
-      links.up[p] = mate[2][p];
-    if (mate[3][p] >= 0)
-      links.down[p] = mate[3][p];
   }
 }
 
