@@ -1,6 +1,7 @@
 // pcd_to_ribbons end to end: outputs load back and agree with the library; bad input fails cleanly.
 #include <sys/stat.h>
 #include <sys/wait.h>
+#include <unistd.h>
 
 #include <cstdio>
 #include <fstream>
@@ -29,7 +30,9 @@ struct ToolRun
 ToolRun
 tool(const std::string& args, const std::string& env = "")
 {
-  const std::string err_file = ::testing::TempDir() + "pcd_to_ribbons_stderr.txt";
+  // One file a test process: ctest runs the tests of this file side by side.
+  const std::string err_file =
+    ::testing::TempDir() + "pcd_to_ribbons_stderr_" + std::to_string(::getpid()) + ".txt";
   const std::string cmd = env + " " + PCD_TO_RIBBONS + " " + args + " >/dev/null 2>" + err_file;
   const int status = std::system(cmd.c_str());
   std::ifstream in(err_file);

@@ -26,7 +26,9 @@ struct LinkerParams
 /**
  * \brief Grows one set of ribbons over the graph (Alg. 2) and links them end to end (§3.2.2).
  *
- * Each ribbon starts at a point in no ribbon (in a pseudo-random order from the seed), grows
+ * Each ribbon starts at a point in no ribbon (in a pseudo-random order from the seed: blocks of
+ * 4096 spatially ordered points in shuffled order, each block's points shuffled, which at the
+ * scale of a ribbon is a random order and at the scale of the cache a local one), grows
  * towards Left (Up) and then Right (Down) with next_LR (next_UD) until the next point is already
  * in a ribbon or there is none; where that point is an end of another ribbon, the two are joined.
  * See LinkerParams::reverse_link_detours for the one departure from the paper. Consecutive points
