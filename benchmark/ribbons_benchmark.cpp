@@ -143,11 +143,13 @@ qualityTable(const std::string& mesh)
   const Row rows[] = { { "jittered_grid", quality_clouds::jitteredGrid() },
                        { "tube_4to1_density", quality_clouds::nonUniformTube() },
                        { "single_view_scan", quality_clouds::singleViewScan(mesh) } };
-  std::printf("%-18s %-6s %8s %12s %10s\n", "cloud", "method", "wml", "turning_deg", "singletons");
+  std::printf("%-18s %-22s %8s %12s %10s\n", "cloud", "method", "wml", "turning_deg", "singletons");
   for (const Row& row : rows)
-    for (const auto& method : { quality_clouds::plainMethod(), quality_clouds::defaultMethod() }) {
+    for (const auto& method : { quality_clouds::plainMethod(),
+                                quality_clouds::oneSidedMethod(),
+                                quality_clouds::defaultMethod() }) {
       const auto q = quality_clouds::measure(row.cloud, method);
-      std::printf("%-18s %-6s %8.1f %12.1f %10.3f\n",
+      std::printf("%-18s %-22s %8.1f %12.1f %10.3f\n",
                   row.name,
                   method.name,
                   q.weighted_mean_length,

@@ -156,6 +156,15 @@ defaultMethod()
   return { "ours", {}, {} };
 }
 
+/** The defaults with the paper's one-sided links: what mutual links add. */
+inline Method
+oneSidedMethod()
+{
+  Method m{ "ours, one-sided links", {}, {} };
+  m.link.mutual_links = false;
+  return m;
+}
+
 /** Ribbon quality of a method on a cloud: u and v statistics averaged over four seeds. */
 struct Quality
 {
