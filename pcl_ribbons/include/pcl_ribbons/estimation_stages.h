@@ -121,10 +121,12 @@ struct LinkParams
   /**
    * After Alg. 1, make the links mutual where they can be: p's Right is q exactly when q's Left
    * is p (Up/Down alike), chosen point by point in spatial order, nearest first, among the
-   * candidates that lie in the cones of both points. Where no mutual partner is left a point keeps
-   * its one-sided link. Ribbons then run into each other's middles far less often: on the
-   * quality clouds the length-weighted mean length grows by 20-45% and singletons fall by half or
-   * more. Off is the paper's one-sided choice.
+   * candidates that lie in the cones of both points (nearest by d^2 + lateral_weight * lateral^2,
+   * whatever `rule` is). Where no mutual partner is left a point keeps its one-sided link.
+   * Ribbons then run into each other's middles far less often: on the quality clouds the
+   * length-weighted mean length grows by 18-44% and singletons fall by two thirds or more; on an
+   * irregular mesh (bun_zipper) ribbons turn a few degrees more. Off is the paper's one-sided
+   * choice.
    */
   bool mutual_links = true;
   /** Alg. 1 frame alignment; off leaves the raw PCA frames (for direction-field users). */
