@@ -5,6 +5,7 @@
 #include <gtest/gtest.h>
 
 #include "quality_clouds.h"
+#include "ribbon_checks.h"
 
 namespace {
 
@@ -53,4 +54,28 @@ TEST(RibbonQuality, SingleViewScan)
           quality_clouds::singleViewScan(std::string(PCL_RIBBONS_TEST_DATA) + "/bun_zipper.ply"),
           63.0,
           2.0);
+}
+
+TEST(RibbonQuality, InvariantsHoldOnTheQualityClouds)
+{
+  // Whatever chooses Left/Right or the start order keeps the partition and the linked steps.
+  const quality_clouds::Cloud::Ptr clouds[] = {
+    quality_clouds::jitteredGrid(),
+    quality_clouds::nonUniformTube(),
+    quality_clouds::singleViewScan(std::string(PCL_RIBBONS_TEST_DATA) + "/bun_zipper.ply")
+  };
+  for (const auto& cloud : clouds)
+    for (const bool mutual : { true, false }) {
+      pcl_ribbons::RibbonEstimation<pcl::PointXYZ> est;
+      est.setInputCloud(cloud);
+      est.setMutualLinks(mutual);
+      pcl::PointCloud<pcl_ribbons::RibbonFrame> frames;
+      est.compute(frames);
+      const auto graph = pcl_ribbons::makeRibbonGraph(*cloud, frames);
+      for (const auto dir : { pcl_ribbons::RibbonDirection::u, pcl_ribbons::RibbonDirection::v }) {
+        const auto set = pcl_ribbons::linkRibbons(graph, dir);
+        ribbon_checks::expectPartition(set, graph);
+        ribbon_checks::expectLinkedSteps(set, graph);
+      }
+    }
 }
