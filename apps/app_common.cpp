@@ -69,6 +69,12 @@ estimateAndLink(const typename pcl::PointCloud<PointT>::Ptr& cloud,
   est.setSeed(o.seed);
   est.setUseInputNormals(o.use_normals);
   est.setMutualLinks(o.mutual_links);
+  if (o.viewpoint == "sensor")
+    est.useSensorOriginAsViewPoint();
+  else if (!o.viewpoint.empty()) {
+    const Eigen::Vector3f vp = parseViewpoint(o.viewpoint);
+    est.setViewPoint(vp.x(), vp.y(), vp.z());
+  }
   est.setKeepOrderedGraph(true);
   est.compute(r.frames);
   t.estimation = now() - t0;
@@ -168,6 +174,7 @@ loadCloud(const std::string& path)
       rc = -1;
     if (rc >= 0)
       rc = reader.read(path, c.fields);
+    c.sensor_origin = origin.head<3>();
   }
   else {
     pcl::PLYReader reader;
@@ -205,6 +212,22 @@ checkPipelineOptions(const PipelineOptions& o)
                     std::to_string(o.k) + ".");
   if (o.lod < 0 || o.lod > 8)
     throw Failure(usage, "--lod must be between 0 and 8; got " + std::to_string(o.lod) + ".");
+  if (!o.viewpoint.empty() && o.viewpoint != "sensor")
+    parseViewpoint(o.viewpoint);
+}
+
+Eigen::Vector3f
+parseViewpoint(const std::string& text)
+{
+  Eigen::Vector3f v;
+  char comma1 = 0, comma2 = 0, rest = 0;
+  if (std::sscanf(
+        text.c_str(), "%f %c %f %c %f %c", &v.x(), &comma1, &v.y(), &comma2, &v.z(), &rest) != 5 ||
+      comma1 != ',' || comma2 != ',' || !v.allFinite())
+    throw Failure(usage,
+                  "--viewpoint must be sensor or three numbers X,Y,Z (such as 0,0,0); got " + text +
+                    ".");
+  return v;
 }
 
 PipelineResult
@@ -213,10 +236,12 @@ runPipeline(const LoadedCloud& cloud, const PipelineOptions& o, Progress& progre
   if (cloud.has_normals && o.use_normals) {
     auto pts = pcl::make_shared<pcl::PointCloud<pcl::PointNormal>>();
     pcl::fromPCLPointCloud2(cloud.fields, *pts);
+    pts->sensor_origin_.head<3>() = cloud.sensor_origin;
     return estimateAndLink<pcl::PointNormal>(pts, o, progress, t);
   }
   auto pts = pcl::make_shared<pcl::PointCloud<pcl::PointXYZ>>();
   pcl::fromPCLPointCloud2(cloud.fields, *pts);
+  pts->sensor_origin_.head<3>() = cloud.sensor_origin;
   return estimateAndLink<pcl::PointXYZ>(pts, o, progress, t);
 }
 

@@ -67,6 +67,7 @@ struct LoadedCloud
   pcl::PCLPointCloud2 fields;
   bool has_normals = false;
   std::size_t finite = 0;
+  Eigen::Vector3f sensor_origin = Eigen::Vector3f::Zero(); ///< a PCD's VIEWPOINT; 0 for PLY
 };
 
 /** Reads a .pcd or .ply (a mesh's vertices count as a cloud); throws Failure. */
@@ -81,6 +82,8 @@ struct PipelineOptions
   std::uint64_t seed = 0x5eedULL;
   bool use_normals = true;
   bool mutual_links = true;
+  /** "" (unoriented normals), "sensor" (the input's VIEWPOINT) or "X,Y,Z". */
+  std::string viewpoint;
   bool want_u = true;
   bool want_v = true;
   int lod = 0;
@@ -117,6 +120,9 @@ PipelineResult decimate(const PipelineResult& full,
 
 /** Checks the options that do not need the cloud; throws Failure. */
 void checkPipelineOptions(const PipelineOptions& options);
+
+/** "X,Y,Z" as a point; throws Failure (usage) on anything else. */
+Eigen::Vector3f parseViewpoint(const std::string& text);
 
 /** Estimation and linking; throws Failure. */
 PipelineResult runPipeline(const LoadedCloud& cloud,

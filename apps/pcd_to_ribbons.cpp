@@ -172,6 +172,11 @@ main(int argc, char** argv)
     ->check(CLI::IsMember({ "u", "v", "both" }))
     ->capture_default_str();
   app.add_flag("--ignore-normals", "ignore normal_x/y/z fields of the input (default: use them)");
+  app.add_option("--viewpoint",
+                 po.viewpoint,
+                 "orient the normals towards X,Y,Z, or towards the input's own VIEWPOINT with "
+                 "'sensor' (a scan's sensor), and draw one shaded strip a ribbon "
+                 "(default: unoriented normals, two strips)");
   app.add_flag("--one-sided-links",
                "the paper's links: each point's nearest neighbour in its cones, not made mutual "
                "(default: mutual where they can be, for longer ribbons)");

@@ -158,6 +158,34 @@ TEST(PcdToRibbons, OneSidedLinksAreThePapers)
                    pcl_ribbons::computeRibbonStatistics(u, graph).weighted_mean_length);
 }
 
+TEST(PcdToRibbons, ViewpointOrientsTheFrames)
+{
+  // milk.pcd is a single-view scan whose VIEWPOINT is the origin: both forms agree.
+  const std::string input = test_clouds::dataPath("milk.pcd");
+  const std::string given = tmp("vp_given.pcd"), sensor = tmp("vp_sensor.pcd"),
+                    none = tmp("vp_none.pcd");
+  ASSERT_EQ(tool(input + " --viewpoint 0,0,0 --frames " + given).code, 0);
+  ASSERT_EQ(tool(input + " --viewpoint sensor --frames " + sensor).code, 0);
+  ASSERT_EQ(tool(input + " --frames " + none).code, 0);
+  pcl::PointCloud<pcl::PointXYZ> xyz;
+  pcl::PointCloud<pcl_ribbons::RibbonFrame> a, b, c;
+  ASSERT_EQ(pcl::io::loadPCDFile(given, xyz), 0);
+  ASSERT_EQ(pcl::io::loadPCDFile(given, a), 0);
+  ASSERT_EQ(pcl::io::loadPCDFile(sensor, b), 0);
+  ASSERT_EQ(pcl::io::loadPCDFile(none, c), 0);
+  std::size_t valid = 0;
+  for (std::size_t i = 0; i < a.size(); ++i) {
+    if (!a[i].valid)
+      continue;
+    ++valid;
+    ASSERT_EQ(a[i].oriented, 1);
+    ASSERT_EQ(c[i].oriented, 0);
+    ASSERT_GE(a[i].getNormalVector3fMap().dot(-xyz[i].getVector3fMap()), 0.f) << i;
+    ASSERT_EQ(a[i].getNormalVector3fMap(), b[i].getNormalVector3fMap()) << i;
+  }
+  EXPECT_GT(valid, a.size() / 2);
+}
+
 TEST(PcdToRibbons, VtpAndOneSet)
 {
   const std::string vtp = tmp("one.vtp");
@@ -222,6 +250,7 @@ TEST(PcdToRibbons, BadInputIsRefusedWithItsOwnMessageAndCode)
                 7,
                 "none with finite coordinates");
   expectRefused(bunny + " -k 2", 8, "-k must be at least 3");
+  expectRefused(bunny + " --viewpoint 1,2", 2, "--viewpoint must be sensor or three numbers");
   expectRefused(bunny + " --tau 1.5", 9, "--tau must be at least 0 and below 1");
   expectRefused(bunny + " --wmax 0", 9, "--wmax must be above 0");
   expectRefused(bunny + " --frames /nonexistent/dir/f.pcd", 10, "does not exist");

@@ -188,6 +188,37 @@ TEST(RibbonEstimation, SphereNormalsAndTangentFrames)
   EXPECT_GT(within, 0.99 * cloud->size());
 }
 
+TEST(RibbonEstimation, ViewPointOrientsTheNormals)
+{
+  auto cloud = test_clouds::sphere(5000, 2.f);
+  const Frames unoriented = estimateXYZ(cloud);
+  const Frames inward = estimateXYZ(cloud, [](auto& e) { e.setViewPoint(0.f, 0.f, 0.f); });
+  cloud->sensor_origin_ = Eigen::Vector4f(0.f, 0.f, 10.f, 0.f);
+  const Frames towards_sensor = estimateXYZ(cloud, [](auto& e) { e.useSensorOriginAsViewPoint(); });
+  const Eigen::Vector3f sensor(0.f, 0.f, 10.f);
+  int flipped = 0;
+  for (std::size_t r = 0; r < cloud->size(); ++r) {
+    ASSERT_TRUE(inward[r].valid);
+    EXPECT_EQ(unoriented[r].oriented, 0);
+    EXPECT_EQ(inward[r].oriented, 1);
+    EXPECT_EQ(towards_sensor[r].oriented, 1);
+    const Eigen::Vector3f p = (*cloud)[r].getVector3fMap();
+    const Eigen::Vector3f n = inward[r].getNormalVector3fMap();
+    EXPECT_GE(n.dot(-p), 0.f) << r;
+    EXPECT_GE(towards_sensor[r].getNormalVector3fMap().dot(sensor - p), 0.f) << r;
+    // Still a right-handed frame with u kept, and Up on v's positive side.
+    EXPECT_NEAR(inward[r].getUVector3fMap().cross(inward[r].getVVector3fMap()).dot(n), 1.f, 1e-4f);
+    EXPECT_EQ(inward[r].getUVector3fMap(), unoriented[r].getUVector3fMap());
+    const auto up = inward[r].up;
+    if (up != static_cast<pcl_ribbons::index_t>(r)) {
+      EXPECT_GE(((*cloud)[up].getVector3fMap() - p).dot(inward[r].getVVector3fMap()), 0.f) << r;
+    }
+    flipped += n.dot(unoriented[r].getNormalVector3fMap()) < 0.f;
+  }
+  // Unoriented frames carry one orientation along each breadth-first tree, so some were flipped.
+  EXPECT_GT(flipped, 0);
+}
+
 TEST(RibbonEstimation, CylinderNormalsAreRadial)
 {
   const auto cloud = test_clouds::cylinder(20000, 1.f, 6.f);

@@ -637,6 +637,24 @@ alignFramesAndLink(const PointRows& points,
   return links;
 }
 
+void
+orientTowardsViewpoint(const PointRows& points,
+                       const Eigen::Vector3f& viewpoint,
+                       LocalFrames& frames,
+                       Links& links)
+{
+  for (std::size_t r = 0; r < frames.size(); ++r) {
+    if (!frames.valid[r] || frames.oriented[r])
+      continue;
+    frames.oriented[r] = 1;
+    if (frames.alpha3[r].dot(viewpoint - points.xyz[r]) >= 0.f)
+      continue;
+    frames.alpha3[r] = -frames.alpha3[r];
+    frames.alpha2[r] = -frames.alpha2[r];
+    std::swap(links.up[r], links.down[r]);
+  }
+}
+
 index_t
 nextAlong(const std::vector<index_t>& first,
           const std::vector<index_t>& second,

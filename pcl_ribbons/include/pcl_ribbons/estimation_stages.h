@@ -177,6 +177,18 @@ Links alignFramesAndLink(const PointRows& points,
                          const LinkParams& params,
                          int threads = 1);
 
+/**
+ * \brief Optional last stage: normals turned towards a viewpoint (as PCL's
+ * flipNormalTowardsViewpoint), for a scan seen from its sensor. Where alpha3 points away from
+ * the viewpoint, alpha3 and alpha2 are negated (the frame stays right-handed and alpha1, which
+ * u-ribbons follow, is kept) and Up and Down are swapped, so Up stays on alpha2's positive side.
+ * Every valid row becomes `oriented`; rows whose normal the user gave are left as they are.
+ */
+void orientTowardsViewpoint(const PointRows& points,
+                            const Eigen::Vector3f& viewpoint,
+                            LocalFrames& frames,
+                            Links& links);
+
 /** \brief A deterministic pseudo-random permutation of 0..n-1 (same on every platform). */
 std::vector<index_t> seededPermutation(std::size_t n, std::uint64_t seed);
 

@@ -131,6 +131,35 @@ public:
   void setFrameAlignment(bool align) { link_params_.align = align; }
   bool getFrameAlignment() const { return link_params_.align; }
 
+  /**
+   * \brief Orient the normals towards a viewpoint (a scan's sensor position), as
+   * pcl::NormalEstimation does: every frame is then `oriented`, and strokes draw one shaded strip.
+   * Off by default: the paper's normals are unoriented.
+   */
+  void setViewPoint(float vpx, float vpy, float vpz)
+  {
+    viewpoint_ = Eigen::Vector3f(vpx, vpy, vpz);
+    orient_ = true;
+    use_sensor_origin_ = false;
+  }
+  /** \brief The viewpoint set (the origin if none). */
+  void getViewPoint(float& vpx, float& vpy, float& vpz) const
+  {
+    vpx = viewpoint_.x();
+    vpy = viewpoint_.y();
+    vpz = viewpoint_.z();
+  }
+  /** \brief Orient towards the input cloud's sensor_origin_ (read at compute time). */
+  void useSensorOriginAsViewPoint()
+  {
+    orient_ = true;
+    use_sensor_origin_ = true;
+  }
+  /** \brief Back to unoriented normals (the default). */
+  void unsetViewPoint() { orient_ = false; }
+  /** \brief Whether the normals will be oriented towards a viewpoint. */
+  bool getOrientTowardsViewPoint() const { return orient_; }
+
   /** \brief Oriented normals, one per input point (same size as the input cloud). */
   void setInputNormals(const typename Normals::ConstPtr& normals) { normals_ = normals; }
   /** \brief Whether normals carried by PointInT are used (default true). */
@@ -195,6 +224,9 @@ private:
   bool user_tree_ = false;
   EstimationTimings timings_;
   bool keep_graph_ = false;
+  bool orient_ = false;
+  bool use_sensor_origin_ = false;
+  Eigen::Vector3f viewpoint_ = Eigen::Vector3f::Zero();
   OrderedGraph ordered_graph_;
 };
 

@@ -201,6 +201,11 @@ RibbonEstimation<PointInT, PointOutT>::computeFeature(PointCloudOut& output)
   timings_.frames = clock.lap();
 
   Links links = alignFramesAndLink(rows, neighbours, frames, link_params_, threads_used_);
+  if (orient_) {
+    const Eigen::Vector3f viewpoint =
+      use_sensor_origin_ ? Eigen::Vector3f(input_->sensor_origin_.template head<3>()) : viewpoint_;
+    orientTowardsViewpoint(rows, viewpoint, frames, links);
+  }
   timings_.alignment = clock.lap();
 
   writeOutput(frames, links, order, output);
