@@ -168,6 +168,10 @@ main(int argc, char** argv)
   app.add_option("--threads", po.threads, "threads, 0 = all cores")->capture_default_str();
   app.add_option("--seed", po.seed, "seed of the pseudo-random start orders")
     ->capture_default_str();
+  app.add_option("--viewpoint",
+                 po.viewpoint,
+                 "orient the normals towards X,Y,Z or the input's VIEWPOINT ('sensor')");
+  app.add_flag("--one-sided-links", "the paper's links, not made mutual");
   app.add_option("--style", style_name, "shaded, hatching, cross or silhouette")
     ->capture_default_str();
   auto* wmax_opt = app.add_option("--wmax", style.wmax, "maximum stroke width, times H_p");
@@ -193,6 +197,7 @@ main(int argc, char** argv)
     style.style = parseStyle(style_name);
     applyStyleDefaults(style, wmax_opt->count() > 0, tau_opt->count() > 0);
     checkStyle(style);
+    po.mutual_links = app.count("--one-sided-links") == 0;
     checkPipelineOptions(po);
     const auto [width, height] = parseSize(size);
     if (!screenshot.empty())
