@@ -215,7 +215,7 @@ TEST(RibbonDecimator, BunnyPointCounts)
     RecordProperty(dir == RibbonDirection::u ? "u_levels" : "v_levels",
                    std::to_string(levels[0].xyz.size()) + " " +
                      std::to_string(levels[1].xyz.size()));
-    // Default estimation and linking: long ribbons (mean length 17) lose almost half their
+    // Default estimation and linking: long ribbons (mean length about 27) lose almost half their
     // points a level; the paper's 100k -> 96k -> 69k came from shorter ribbons.
     if (dir == RibbonDirection::u) {
       EXPECT_EQ(levels[0].xyz.size(), 19560u);
