@@ -358,27 +358,6 @@ startOrder(std::size_t n, std::uint64_t seed)
   return order;
 }
 
-/** Alg. 2 and §3.2.2 on an ordered graph; the set's indices are those of the original graph. */
-RibbonSet
-linkOrdered(const OrderedGraph& o, RibbonDirection dir, const LinkerParams& params)
-{
-  const RibbonGraph& g = o.graph;
-  PathForest forest(g, dir);
-  const std::optional<ReverseLinks> reverse =
-    params.reverse_link_detours ? std::optional<ReverseLinks>(std::in_place, forest) : std::nullopt;
-  const ReverseLinks* rev = reverse ? &*reverse : nullptr;
-  for (const index_t p : startOrder(g.size(), params.seed)) {
-    if (!forest.isFree(p))
-      continue;
-    forest.start(p);
-    const GrowthEnd front = grow(rev, p, forest.first(p), forest);
-    const GrowthEnd back = grow(rev, p, forest.second(p), forest);
-    linkAt(front, forest);
-    linkAt(back, forest);
-  }
-  return flatten(dir, forest, o.order, o.cloud_size);
-}
-
 } // namespace
 
 OrderedGraph
@@ -419,9 +398,24 @@ orderSpatially(const RibbonGraph& g, int threads)
 }
 
 RibbonSet
-linkRibbons(const OrderedGraph& o, RibbonDirection direction, const LinkerParams& params)
+linkRibbons(const OrderedGraph& o, RibbonDirection dir, const LinkerParams& params)
 {
-  return linkOrdered(o, direction, params);
+  // Alg. 2 and §3.2.2, on the graph in spatial order; flatten() maps back to the original indices.
+  const RibbonGraph& g = o.graph;
+  PathForest forest(g, dir);
+  const std::optional<ReverseLinks> reverse =
+    params.reverse_link_detours ? std::optional<ReverseLinks>(std::in_place, forest) : std::nullopt;
+  const ReverseLinks* rev = reverse ? &*reverse : nullptr;
+  for (const index_t p : startOrder(g.size(), params.seed)) {
+    if (!forest.isFree(p))
+      continue;
+    forest.start(p);
+    const GrowthEnd front = grow(rev, p, forest.first(p), forest);
+    const GrowthEnd back = grow(rev, p, forest.second(p), forest);
+    linkAt(front, forest);
+    linkAt(back, forest);
+  }
+  return flatten(dir, forest, o.order, o.cloud_size);
 }
 
 RibbonSet
