@@ -14,6 +14,7 @@
 #include <pcl/io/pcd_io.h>
 #include <pcl/io/ply_io.h>
 
+#include <pcl_ribbons/errors.h>
 #include <pcl_ribbons/ribbon_decimator.h>
 #include <pcl_ribbons/ribbon_estimation.h>
 
@@ -75,15 +76,14 @@ estimateAndLink(const typename pcl::PointCloud<PointT>::Ptr& cloud,
     const Eigen::Vector3f vp = parseViewpoint(o.viewpoint);
     est.setViewPoint(vp.x(), vp.y(), vp.z());
   }
-  est.setKeepOrderedGraph(true);
   est.compute(r.frames);
   t.estimation = now() - t0;
   r.threads_used = est.getNumberOfThreadsUsed();
   progress.done();
-  if (r.frames.size() != cloud->size())
+  if (r.frames.size() != cloud->size() || !est.getGraph())
     throw Failure(internal, "the frame estimation failed (see the messages above).");
-  for (const auto& f : r.frames)
-    r.valid += f.valid;
+  for (const std::uint8_t v : est.getGraph()->valid)
+    r.valid += v;
   if (r.valid == 0)
     throw Failure(no_finite_point,
                   "no point has a frame: the cloud is degenerate (all points identical or on one "
@@ -92,22 +92,50 @@ estimateAndLink(const typename pcl::PointCloud<PointT>::Ptr& cloud,
 
   progress.stage("linking ribbons");
   t0 = now();
-  r.graph = pcl_ribbons::makeRibbonGraph(*cloud, r.frames);
+  r.full.graph = est.getGraph();
   pcl_ribbons::RibbonLinker linker;
-  linker.setOrderedGraph(est.takeOrderedGraph());
+  linker.setInputGraph(r.full.graph);
   linker.setSeed(o.seed);
   linker.setNumberOfThreads(o.threads);
-  if (o.want_u && o.want_v)
-    linker.compute(r.u, r.v);
+  if (o.want_u && o.want_v) {
+    auto u = std::make_shared<pcl_ribbons::RibbonSet>();
+    auto v = std::make_shared<pcl_ribbons::RibbonSet>();
+    linker.compute(*u, *v);
+    r.full.u = std::move(u);
+    r.full.v = std::move(v);
+  }
   else if (o.want_u)
-    r.u = linker.compute(pcl_ribbons::RibbonDirection::u);
+    r.full.u = std::make_shared<pcl_ribbons::RibbonSet>(linker.compute(pcl_ribbons::RibbonDirection::u));
   else
-    r.v = linker.compute(pcl_ribbons::RibbonDirection::v);
-  r.has_u = o.want_u;
-  r.has_v = o.want_v;
+    r.full.v = std::make_shared<pcl_ribbons::RibbonSet>(linker.compute(pcl_ribbons::RibbonDirection::v));
   t.linking = now() - t0;
   progress.done();
   return r;
+}
+
+/** Appends graph b (and a set over it) to graph a: b's nodes and rows after a's. */
+void
+append(pcl_ribbons::RibbonGraph& a, const pcl_ribbons::RibbonGraph& b)
+{
+  const auto offset = static_cast<pcl_ribbons::index_t>(a.size());
+  auto cat = [](auto& x, const auto& y) { x.insert(x.end(), y.begin(), y.end()); };
+  cat(a.xyz, b.xyz);
+  cat(a.normal, b.normal);
+  cat(a.u, b.u);
+  cat(a.v, b.v);
+  cat(a.scale, b.scale);
+  cat(a.curvature, b.curvature);
+  cat(a.valid, b.valid);
+  cat(a.oriented, b.oriented);
+  for (auto* links : { &a.left, &a.right, &a.up, &a.down }) {
+    const auto& from = links == &a.left ? b.left : links == &a.right ? b.right : links == &a.up ? b.up : b.down;
+    for (const pcl_ribbons::index_t q : from)
+      links->push_back(q + offset);
+  }
+  for (const pcl_ribbons::index_t r : b.row)
+    a.row.push_back(r + offset);
+  for (const pcl_ribbons::index_t n : b.node)
+    a.node.push_back(n < 0 ? n : n + offset);
 }
 
 } // namespace
@@ -175,6 +203,7 @@ loadCloud(const std::string& path)
     if (rc >= 0)
       rc = reader.read(path, c.fields);
     c.sensor_origin = origin.head<3>();
+    c.sensor_orientation = orientation;
   }
   else {
     pcl::PLYReader reader;
@@ -194,6 +223,16 @@ loadCloud(const std::string& path)
   pcl::fromPCLPointCloud2(c.fields, xyz);
   for (const auto& p : xyz)
     c.finite += pcl::isXYZFinite(p);
+  if (hasField(c.fields, "rgb") || hasField(c.fields, "rgba")) {
+    pcl::PointCloud<pcl::PointXYZRGB> coloured;
+    pcl::fromPCLPointCloud2(c.fields, coloured);
+    c.rgb.resize(3 * coloured.size());
+    for (std::size_t i = 0; i < coloured.size(); ++i) {
+      c.rgb[3 * i] = coloured[i].r;
+      c.rgb[3 * i + 1] = coloured[i].g;
+      c.rgb[3 * i + 2] = coloured[i].b;
+    }
+  }
   if (c.finite == 0)
     throw Failure(no_finite_point,
                   path + " holds " + std::to_string(xyz.size()) +
@@ -245,48 +284,84 @@ runPipeline(const LoadedCloud& cloud, const PipelineOptions& o, Progress& progre
   return estimateAndLink<pcl::PointXYZ>(pts, o, progress, t);
 }
 
-PipelineResult
-decimate(const PipelineResult& full, int levels, unsigned threads, Progress& progress, Timings& t)
+Ribbons
+decimate(const Ribbons& full,
+         int levels,
+         pcl_ribbons::thread_count threads,
+         Progress& progress,
+         Timings& t)
 {
   progress.stage("reverse subdivision, " + std::to_string(levels) + " level(s)");
   const double t0 = now();
-  PipelineResult r;
-  r.threads_used = full.threads_used;
-  std::vector<Eigen::Vector3f> xyz;
-  auto add = [&](const pcl_ribbons::RibbonSet& set, pcl_ribbons::RibbonSet& out) {
+  auto graph = std::make_shared<pcl_ribbons::RibbonGraph>();
+  Ribbons r;
+  auto add = [&](const std::shared_ptr<const pcl_ribbons::RibbonSet>& set) {
     pcl_ribbons::RibbonDecimator dec;
-    dec.setInput(full.graph.xyz, full.frames, set);
+    dec.setInput(full.graph, set);
     dec.setLevels(levels);
     dec.setNumberOfThreads(threads);
-    pcl_ribbons::DecimationLevel level = dec.compute().back();
-    const auto offset = static_cast<pcl_ribbons::index_t>(xyz.size());
-    for (auto& f : level.frames) {
-      f.left += offset;
-      f.right += offset;
-      f.up += offset;
-      f.down += offset;
-    }
-    xyz.insert(xyz.end(), level.xyz.begin(), level.xyz.end());
-    r.frames += level.frames;
-    out = std::move(level.ribbons);
-    for (auto& p : out.points)
+    pcl_ribbons::DecimationLevel level = dec.computeCoarsest();
+    const auto offset = static_cast<pcl_ribbons::index_t>(graph->size());
+    append(*graph, level.graph);
+    auto out = std::make_shared<pcl_ribbons::RibbonSet>(std::move(level.ribbons));
+    for (auto& p : out->points)
       p += offset;
+    return out;
   };
-  if (full.has_u)
-    add(full.u, r.u);
-  if (full.has_v)
-    add(full.v, r.v);
-  r.has_u = full.has_u;
-  r.has_v = full.has_v;
-  if (r.has_u)
-    r.u.indexPoints(xyz.size());
-  if (r.has_v)
-    r.v.indexPoints(xyz.size());
-  r.valid = xyz.size();
-  r.graph = pcl_ribbons::makeRibbonGraph(std::move(xyz), r.frames);
+  std::shared_ptr<pcl_ribbons::RibbonSet> u, v;
+  if (full.u)
+    u = add(full.u);
+  if (full.v)
+    v = add(full.v);
+  if (u)
+    u->indexPoints(graph->size());
+  if (v)
+    v->indexPoints(graph->size());
+  r.graph = std::move(graph);
+  r.sets_share_nodes = false;
+  r.u = std::move(u);
+  r.v = std::move(v);
   t.decimation = now() - t0;
   progress.done();
   return r;
+}
+
+std::vector<std::shared_ptr<const pcl_ribbons::RibbonSet>>
+Ribbons::sets() const
+{
+  std::vector<std::shared_ptr<const pcl_ribbons::RibbonSet>> s;
+  if (u)
+    s.push_back(u);
+  if (v)
+    s.push_back(v);
+  return s;
+}
+
+std::vector<std::shared_ptr<const pcl_ribbons::RibbonSet>>
+Ribbons::drawn(pcl_ribbons::StrokeStyle style, bool hatch_v) const
+{
+  if (style != pcl_ribbons::StrokeStyle::hatching)
+    return sets();
+  if ((hatch_v && v) || !u)
+    return { v };
+  return { u };
+}
+
+RibbonFigures
+figures(const Ribbons& r)
+{
+  RibbonFigures f;
+  f.has_u = r.u != nullptr;
+  f.has_v = r.v != nullptr;
+  if (f.has_u)
+    f.u = pcl_ribbons::computeRibbonStatistics(*r.u, *r.graph);
+  if (f.has_v)
+    f.v = pcl_ribbons::computeRibbonStatistics(*r.v, *r.graph);
+  // After --lod the u- and v-ribbons lie on different clouds: they cross at no common point.
+  f.crossing = f.has_u && f.has_v && r.sets_share_nodes;
+  if (f.crossing)
+    f.uv_abs_cos = pcl_ribbons::meanUVAbsCos(*r.u, *r.v, *r.graph);
+  return f;
 }
 
 pcl_ribbons::StrokeStyle
@@ -329,19 +404,19 @@ checkStyle(const pcl_ribbons::StrokeParams& s)
 }
 
 pcl_ribbons::Camera
-fittedCamera(const PipelineResult& r, float azimuth, float elevation, float distance)
+fittedCamera(const pcl_ribbons::RibbonGraph& g, float azimuth, float elevation, float distance)
 {
   Eigen::Vector3f lo = Eigen::Vector3f::Constant(std::numeric_limits<float>::max()), hi = -lo;
-  for (std::size_t i = 0; i < r.graph.size(); ++i)
-    if (r.graph.valid[i]) {
-      lo = lo.cwiseMin(r.graph.xyz[i]);
-      hi = hi.cwiseMax(r.graph.xyz[i]);
+  for (std::size_t i = 0; i < g.size(); ++i)
+    if (g.valid[i]) {
+      lo = lo.cwiseMin(g.xyz[i]);
+      hi = hi.cwiseMax(g.xyz[i]);
     }
   const Eigen::Vector3f centre = 0.5f * (lo + hi);
   float radius = 1e-6f;
-  for (std::size_t i = 0; i < r.graph.size(); ++i)
-    if (r.graph.valid[i])
-      radius = std::max(radius, (r.graph.xyz[i] - centre).norm());
+  for (std::size_t i = 0; i < g.size(); ++i)
+    if (g.valid[i])
+      radius = std::max(radius, (g.xyz[i] - centre).norm());
   return pcl_ribbons::Camera::fit(centre, radius, azimuth, elevation, distance);
 }
 
@@ -357,6 +432,189 @@ parseSize(const std::string& text)
                   "800x600; got \"" +
                     text + "\".");
   return { w, h };
+}
+
+} // namespace ribbons_app
+
+namespace ribbons_app {
+
+namespace {
+
+/** Edit distance, for "did you mean". */
+std::size_t
+editDistance(const std::string& a, const std::string& b)
+{
+  std::vector<std::size_t> row(b.size() + 1);
+  for (std::size_t j = 0; j <= b.size(); ++j)
+    row[j] = j;
+  for (std::size_t i = 1; i <= a.size(); ++i) {
+    std::size_t diag = row[0];
+    row[0] = i;
+    for (std::size_t j = 1; j <= b.size(); ++j) {
+      const std::size_t up = row[j];
+      row[j] = std::min({ row[j] + 1, row[j - 1] + 1, diag + (a[i - 1] == b[j - 1] ? 0 : 1) });
+      diag = up;
+    }
+  }
+  return row[b.size()];
+}
+
+/** The exit code for a value an option's validator refused. */
+Exit
+codeOf(const std::string& option)
+{
+  if (option == "-k" || option == "--radius")
+    return bad_k;
+  if (option == "--wmax" || option == "--tau")
+    return bad_style_value;
+  return usage;
+}
+
+} // namespace
+
+CLI::Validator
+finiteRange(double lo, double hi, bool open_high)
+{
+  const std::string range =
+    "[" + CLI::detail::to_string(lo) + ", " + CLI::detail::to_string(hi) + (open_high ? ")" : "]");
+  return CLI::Validator(
+    [=](std::string& text) -> std::string {
+      double v = 0.0;
+      std::size_t used = 0;
+      try {
+        v = std::stod(text, &used);
+      } catch (const std::exception&) {
+        used = 0;
+      }
+      if (used != text.size() || text.empty() || !std::isfinite(v))
+        return "expected a finite number in " + range + "; got \"" + text + "\"";
+      if (v < lo || v > hi || (open_high && v >= hi))
+        return "expected a number in " + range + "; got " + text;
+      return {};
+    },
+    "NUMBER in " + range);
+}
+
+void
+SharedOptions::add(CLI::App& app, bool viewer)
+{
+  PipelineOptions& po = pipeline;
+  app.add_option("-k", po.k, "neighbours per point")
+    ->check(finiteRange(3, 1000))
+    ->capture_default_str();
+  if (!viewer)
+    app
+      .add_option("--radius", po.radius, "use every neighbour within this distance instead of k")
+      ->check(finiteRange(0, 1e30))
+      ->capture_default_str();
+  app.add_option("--threads", po.threads, "threads, 0 = all cores (results do not depend on it)")
+    ->check(CLI::Range(0u, 1024u))
+    ->capture_default_str();
+  app.add_option("--seed", po.seed, "seed of the pseudo-random start orders")
+    ->capture_default_str();
+  app
+    .add_option("--viewpoint",
+                po.viewpoint,
+                "orient the normals towards X,Y,Z, or towards the input's own VIEWPOINT with "
+                "'sensor' (a scan's sensor), and draw one shaded strip a ribbon "
+                "(default: unoriented normals, two strips)")
+    ->check(CLI::Validator(
+      [](std::string& text) -> std::string {
+        if (text == "sensor")
+          return {};
+        try {
+          parseViewpoint(text);
+        } catch (const Failure& f) {
+          return f.what();
+        }
+        return {};
+      },
+      "sensor|X,Y,Z"));
+  app.add_flag("--one-sided-links",
+               "the paper's links: each point's nearest neighbour in its cones, not made mutual "
+               "(default: mutual where they can be, for longer ribbons)");
+  app.add_option("--style", style_name, "picture style")
+    ->check(CLI::IsMember({ "shaded", "hatching", "cross", "silhouette" }))
+    ->capture_default_str();
+  wmax = app.add_option("--wmax",
+                        style.wmax,
+                        "maximum stroke width, times the local spacing H_p (default 0.6; 1.5 for "
+                        "shaded, 3 for silhouette)")
+           ->check(finiteRange(1e-3, 20));
+  tau = app.add_option("--tau", style.tau, "width threshold (default 0.1; 0.6 for silhouette)")
+          ->check(finiteRange(0, 1, true));
+  size = viewer ? "1000x800" : "800x800";
+  app
+    .add_option("--size", size, viewer ? "window size WIDTHxHEIGHT" : "picture size WIDTHxHEIGHT")
+    ->check(CLI::Validator(
+      [](std::string& text) -> std::string {
+        try {
+          parseSize(text);
+        } catch (const Failure& f) {
+          return f.what();
+        }
+        return {};
+      },
+      "WIDTHxHEIGHT"))
+    ->capture_default_str();
+  app.add_option("--azimuth", azimuth, "camera azimuth about +y in degrees, 0 = from +z")
+    ->check(finiteRange(-3600, 3600))
+    ->capture_default_str();
+  app.add_option("--elevation", elevation, "camera elevation in degrees")
+    ->check(finiteRange(-90, 90))
+    ->capture_default_str();
+}
+
+void
+SharedOptions::finish(const CLI::App& app)
+{
+  pipeline.mutual_links = app.count("--one-sided-links") == 0;
+  style.style = parseStyle(style_name);
+  if (style.style == pcl_ribbons::StrokeStyle::cross_hatching)
+    pipeline.want_u = pipeline.want_v = true;
+  applyStyleDefaults(style, wmax->count() > 0, tau->count() > 0);
+  checkPipelineOptions(pipeline);
+  checkStyle(style);
+}
+
+int
+parseCommandLine(CLI::App& app, int argc, char** argv, const char* tool)
+{
+  try {
+    app.parse(argc, argv);
+  } catch (const CLI::CallForHelp& e) {
+    return app.exit(e);
+  } catch (const CLI::ExtrasError& e) {
+    // An unknown option: name the nearest known one.
+    std::string message = e.what();
+    for (int i = 1; i < argc; ++i) {
+      const std::string a = argv[i];
+      if (a.size() < 2 || a[0] != '-' || app.get_option_no_throw(a.substr(0, a.find('='))))
+        continue;
+      std::string best;
+      std::size_t best_d = 4;
+      for (const CLI::Option* o : app.get_options())
+        for (const std::string& name : o->get_lnames()) {
+          const std::size_t d = editDistance(a.substr(0, a.find('=')), "--" + name);
+          if (d < best_d) {
+            best_d = d;
+            best = "--" + name;
+          }
+        }
+      message = "unknown option " + a + (best.empty() ? "" : "; did you mean " + best + "?");
+      break;
+    }
+    std::fprintf(stderr, "%s: %s (see --help)\n", tool, message.c_str());
+    return usage;
+  } catch (const CLI::ValidationError& e) {
+    const std::string what = e.what();
+    std::fprintf(stderr, "%s: %s (see --help)\n", tool, what.c_str());
+    return codeOf(what.substr(0, what.find(':')));
+  } catch (const CLI::ParseError& e) {
+    std::fprintf(stderr, "%s: %s (see --help)\n", tool, e.what());
+    return usage;
+  }
+  return -1;
 }
 
 } // namespace ribbons_app

@@ -6,7 +6,9 @@
 #include <memory>
 #include <stdexcept>
 #include <string>
+#include <vector>
 
+#include <CLI/CLI.hpp>
 #include <pcl/PCLPointCloud2.h>
 
 #include <pcl_ribbons/ribbon_frame.h>
@@ -68,6 +70,9 @@ struct LoadedCloud
   bool has_normals = false;
   std::size_t finite = 0;
   Eigen::Vector3f sensor_origin = Eigen::Vector3f::Zero(); ///< a PCD's VIEWPOINT; 0 for PLY
+  Eigen::Quaternionf sensor_orientation = Eigen::Quaternionf::Identity();
+  /** Three bytes per point where the input has rgb or rgba; empty otherwise. */
+  std::vector<std::uint8_t> rgb;
 };
 
 /** Reads a .pcd or .ply (a mesh's vertices count as a cloud); throws Failure. */
@@ -78,7 +83,7 @@ struct PipelineOptions
 {
   int k = 12;
   double radius = 0.0;
-  unsigned threads = 0;
+  pcl_ribbons::thread_count threads = 0;
   std::uint64_t seed = 0x5eedULL;
   bool use_normals = true;
   bool mutual_links = true;
@@ -96,27 +101,52 @@ struct Timings
   double total() const { return load + estimation + linking + decimation + rendering + writing; }
 };
 
+/** Ribbons: a graph and the sets grown on it (null where not made). Shared, never copied. */
+struct Ribbons
+{
+  std::shared_ptr<const pcl_ribbons::RibbonGraph> graph;
+  std::shared_ptr<const pcl_ribbons::RibbonSet> u, v;
+  /** False after --lod: each set then lies on a cloud of its own within the graph. */
+  bool sets_share_nodes = true;
+
+  /** The sets there are, u first. */
+  std::vector<std::shared_ptr<const pcl_ribbons::RibbonSet>> sets() const;
+  /**
+   * The sets a picture draws: hatching one (v where there is a v-set, as the paper's Fig. 7a, or
+   * the one `hatch_v` asks for), every other style all of them.
+   */
+  std::vector<std::shared_ptr<const pcl_ribbons::RibbonSet>> drawn(pcl_ribbons::StrokeStyle style,
+                                                                   bool hatch_v = true) const;
+};
+
 /** Everything the stages produce. */
 struct PipelineResult
 {
-  pcl::PointCloud<pcl_ribbons::RibbonFrame> frames;
-  pcl_ribbons::RibbonGraph graph;
-  pcl_ribbons::RibbonSet u, v;
-  bool has_u = false, has_v = false;
+  pcl::PointCloud<pcl_ribbons::RibbonFrame> frames; ///< full resolution, rows of the input
+  Ribbons full;                                     ///< the ribbons of the input
   int threads_used = 0;
   std::size_t valid = 0;
 };
 
 /**
  * `levels` of reverse subdivision of each set (§5.3). The u- and v-sets are different partitions,
- * so each gives a cloud of its own: the result holds both clouds one after the other, each set
- * over its own part.
+ * so each gives a cloud of its own: the result's graph holds both clouds one after the other,
+ * each set over its own part.
  */
-PipelineResult decimate(const PipelineResult& full,
-                        int levels,
-                        unsigned threads,
-                        Progress& progress,
-                        Timings& t);
+Ribbons decimate(const Ribbons& full,
+                 int levels,
+                 pcl_ribbons::thread_count threads,
+                 Progress& progress,
+                 Timings& t);
+
+/** The statistics block of the stats JSON and the summary: per set and the u/v crossing. */
+struct RibbonFigures
+{
+  bool has_u = false, has_v = false, crossing = false;
+  pcl_ribbons::RibbonStatistics u, v;
+  double uv_abs_cos = 0.0;
+};
+RibbonFigures figures(const Ribbons& r);
 
 /** Checks the options that do not need the cloud; throws Failure. */
 void checkPipelineOptions(const PipelineOptions& options);
@@ -140,12 +170,38 @@ void applyStyleDefaults(pcl_ribbons::StrokeParams& style, bool wmax_given, bool 
 void checkStyle(const pcl_ribbons::StrokeParams& style);
 
 /** The camera of --azimuth / --elevation / --distance, fitted to the valid points. */
-pcl_ribbons::Camera fittedCamera(const PipelineResult& result,
+pcl_ribbons::Camera fittedCamera(const pcl_ribbons::RibbonGraph& graph,
                                  float azimuth,
                                  float elevation,
                                  float distance);
 
 /** Parses "WxH"; throws Failure(usage). */
 std::pair<int, int> parseSize(const std::string& text);
+
+/** The command-line options both tools share (the pipeline's and the style's), with checks. */
+struct SharedOptions
+{
+  PipelineOptions pipeline;
+  std::string style_name = "hatching";
+  pcl_ribbons::StrokeParams style;
+  CLI::Option* wmax = nullptr;
+  CLI::Option* tau = nullptr;
+  float azimuth = 0.f, elevation = 0.f;
+  std::string size;
+
+  /** Adds the options to `app`; `viewer` leaves out what only pcd_to_ribbons has. */
+  void add(CLI::App& app, bool viewer);
+  /** After parsing: flags into the pipeline options, style defaults, checks. Throws Failure. */
+  void finish(const CLI::App& app);
+};
+
+/**
+ * Parses the command line. On --help prints it and returns 0; on a parse error prints one line
+ * (with the nearest known option for an unknown one) and returns the exit code; otherwise -1.
+ */
+int parseCommandLine(CLI::App& app, int argc, char** argv, const char* tool);
+
+/** A validator for a finite number in [lo, hi] (or [lo, hi) with `open_high`). */
+CLI::Validator finiteRange(double lo, double hi, bool open_high = false);
 
 } // namespace ribbons_app

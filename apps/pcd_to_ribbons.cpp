@@ -4,9 +4,14 @@
 //                  [--svg picture.svg] [--stats stats.json] [options]
 //
 // Run with --help for every option, its default, and the exit codes.
+#include <cerrno>
 #include <cstdio>
+#include <cstring>
 #include <fstream>
 #include <iostream>
+
+#include <sys/stat.h>
+#include <unistd.h>
 
 #include <CLI/CLI.hpp>
 #include <nlohmann/json.hpp>
@@ -15,6 +20,8 @@
 #include <pcl/conversions.h>
 #include <pcl/io/pcd_io.h>
 
+#include <pcl_ribbons/detail/files.h>
+#include <pcl_ribbons/errors.h>
 #include <pcl_ribbons/ribbon_io.h>
 #include <pcl_ribbons/ribbon_render.h>
 #include <pcl_ribbons/svg_export.h>
@@ -29,6 +36,29 @@ namespace {
 struct Outputs
 {
   std::string ribbons, frames, png, svg, stats;
+};
+
+/** What the command line asks for. */
+struct Request
+{
+  std::string input;
+  SharedOptions shared;
+  std::string ribbons = "both";
+  float distance = 0.f;
+  bool quiet = false, verbose = false;
+  Outputs out;
+  int width = 800, height = 800;
+};
+
+/** What a run made, for the report. */
+struct Made
+{
+  std::size_t points = 0, valid = 0, lod_points = 0;
+  int threads_used = 0;
+  RibbonFigures figures;
+  Timings t;
+  double total = 0.0;
+  std::vector<std::string> written;
 };
 
 /** The input's fields minus those the frames carry, then the frame fields. */
@@ -79,17 +109,32 @@ inputWithFrames(const pcl::PCLPointCloud2& input,
   return out;
 }
 
+/** The input with the frames, VIEWPOINT kept; through a fresh temporary renamed into place. */
 void
 writeFrames(const std::string& path, const LoadedCloud& cloud, const PipelineResult& r)
 {
   const pcl::PCLPointCloud2 merged = inputWithFrames(cloud.fields, r.frames);
-  const std::string tmp = path + ".tmp-pcd_to_ribbons";
+  const auto slash = path.find_last_of('/');
+  std::string tmp = (slash == std::string::npos ? std::string() : path.substr(0, slash + 1)) + "." +
+                    (slash == std::string::npos ? path : path.substr(slash + 1)) + ".XXXXXX";
+  const int fd = ::mkstemp(&tmp[0]);
+  if (fd < 0)
+    throw Failure(unwritable_output, "cannot write " + path + ": " + std::strerror(errno) + ".");
+  ::close(fd);
   pcl::PCDWriter writer;
-  if (writer.writeBinaryCompressed(tmp, merged) != 0 ||
-      std::rename(tmp.c_str(), path.c_str()) != 0) {
-    std::remove(tmp.c_str());
+  Eigen::Vector4f origin = Eigen::Vector4f::Zero();
+  origin.head<3>() = cloud.sensor_origin;
+  if (writer.writeBinaryCompressed(tmp, merged, origin, cloud.sensor_orientation) != 0 ||
+      ::chmod(tmp.c_str(), 0644) != 0 || std::rename(tmp.c_str(), path.c_str()) != 0) {
+    ::unlink(tmp.c_str());
     throw Failure(unwritable_output, "cannot write " + path + ".");
   }
+}
+
+double
+seconds(const std::chrono::steady_clock::time_point& t0)
+{
+  return std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
 }
 
 nlohmann::ordered_json
@@ -106,35 +151,250 @@ statsJson(const pcl_ribbons::RibbonStatistics& s)
   return j;
 }
 
-/** The sets a picture draws: hatching one (v where there is a v-set, as the paper's Fig. 7a). */
-std::vector<pcl_ribbons::RibbonSet>
-drawnSets(const PipelineResult& r, pcl_ribbons::StrokeStyle style)
+/** Every option that changes a result, so that a run can be repeated from its stats. */
+nlohmann::ordered_json
+parametersJson(const Request& q)
 {
-  if (style == pcl_ribbons::StrokeStyle::hatching)
-    return { r.has_v ? r.v : r.u };
-  std::vector<pcl_ribbons::RibbonSet> sets;
-  if (r.has_u)
-    sets.push_back(r.u);
-  if (r.has_v)
-    sets.push_back(r.v);
-  return sets;
+  const PipelineOptions& po = q.shared.pipeline;
+  nlohmann::ordered_json p;
+  p["k"] = po.radius > 0.0 ? 0 : po.k;
+  p["radius"] = po.radius;
+  p["seed"] = po.seed;
+  p["threads"] = po.threads;
+  p["ribbons"] = q.ribbons;
+  p["links"] = po.mutual_links ? "mutual" : "one-sided";
+  p["viewpoint"] = po.viewpoint.empty() ? nullptr : nlohmann::ordered_json(po.viewpoint);
+  p["use_normals"] = po.use_normals;
+  p["field"] = "paper";
+  p["lod"] = po.lod;
+  p["style"] = q.shared.style_name;
+  p["wmax"] = q.shared.style.wmax;
+  p["tau"] = q.shared.style.tau;
+  p["size"] = std::to_string(q.width) + "x" + std::to_string(q.height);
+  p["azimuth"] = q.shared.azimuth;
+  p["elevation"] = q.shared.elevation;
+  p["distance"] = q.distance;
+  return p;
 }
 
-std::vector<pcl_ribbons::RibbonSet>
-chosenSets(const PipelineResult& r)
+/** Parses and checks the command line; returns -1 to go on, or the exit code. */
+int
+parse(int argc, char** argv, Request& q)
 {
-  std::vector<pcl_ribbons::RibbonSet> sets;
-  if (r.has_u)
-    sets.push_back(r.u);
-  if (r.has_v)
-    sets.push_back(r.v);
-  return sets;
+  CLI::App app{ "pcd_to_ribbons: turns a point cloud (.pcd or .ply; a mesh's vertices count as a "
+                "cloud) into ribbons (Runions, Samavati, Prusinkiewicz), and draws them.\n" };
+  app.add_option("INPUT", q.input, "the cloud, .pcd or .ply")->required();
+  q.shared.add(app, false);
+  app
+    .add_option("--lod",
+                q.shared.pipeline.lod,
+                "levels of reverse subdivision applied to the ribbons before drawing and writing; "
+                "each set gives a cloud of its own (--frames stays at full resolution)")
+    ->check(CLI::Range(0, 8))
+    ->capture_default_str();
+  app
+    .add_option("--ribbons",
+                q.ribbons,
+                "which ribbons to make and write (hatching draws v, or u where there is no v; "
+                "cross draws both)")
+    ->check(CLI::IsMember({ "u", "v", "both" }))
+    ->capture_default_str();
+  app.add_flag("--ignore-normals", "ignore normal_x/y/z fields of the input (default: use them)");
+  app.add_option("--distance", q.distance, "camera distance, 0 = fit the cloud")
+    ->check(finiteRange(0, 1e30))
+    ->capture_default_str();
+  app.add_option("-o,--output", q.out.ribbons, "write the ribbons: .ply (reloadable) or .vtp (ParaView)");
+  app.add_option("--frames", q.out.frames, "write the input with the frame fields added, .pcd");
+  app.add_option("--png", q.out.png, "write a picture, .png (needs an X display; use xvfb-run)");
+  app.add_option("--svg", q.out.svg, "write the visible strokes as vector paths, .svg");
+  app.add_option("--stats", q.out.stats, "write ribbon statistics, parameters and timings, .json");
+  app.add_flag("-q,--quiet", q.quiet, "print nothing but errors");
+  app.add_flag("-v,--verbose", q.verbose, "print more about each stage");
+  app.footer("Exit codes: 0 done; 2 bad usage; 3 no such input; 4 unreadable or corrupt input; "
+             "5 unknown input extension; 6 empty cloud; 7 no finite point or no frame; 8 bad -k or "
+             "--radius; 9 --wmax or --tau out of range; 10 an output cannot be written; 11 no "
+             "display for --png; 12 an unexpected failure.");
+  const int code = parseCommandLine(app, argc, argv, "pcd_to_ribbons");
+  if (code >= 0)
+    return code;
+  PipelineOptions& po = q.shared.pipeline;
+  po.use_normals = app.count("--ignore-normals") == 0;
+  po.want_u = q.ribbons != "v";
+  po.want_v = q.ribbons != "u";
+  q.shared.finish(app);
+  std::tie(q.width, q.height) = parseSize(q.shared.size);
+  if (!q.out.ribbons.empty())
+    checkOutputPath("-o", q.out.ribbons, { ".ply", ".vtp" });
+  if (!q.out.frames.empty())
+    checkOutputPath("--frames", q.out.frames, { ".pcd" });
+  if (!q.out.png.empty())
+    checkOutputPath("--png", q.out.png, { ".png" });
+  if (!q.out.svg.empty())
+    checkOutputPath("--svg", q.out.svg, { ".svg" });
+  if (!q.out.stats.empty())
+    checkOutputPath("--stats", q.out.stats, { ".json" });
+  std::string why;
+  if (!q.out.png.empty() && !pcl_ribbons::displayAvailable(&why))
+    throw Failure(no_display, "cannot write --png " + q.out.png + ": " + why);
+  return -1;
 }
 
-double
-seconds(const std::chrono::steady_clock::time_point& t0)
+bool
+endsWith(const std::string& s, const std::string& tail)
 {
-  return std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  return s.size() >= tail.size() && s.compare(s.size() - tail.size(), tail.size(), tail) == 0;
+}
+
+/** Reads, estimates, links, decimates, writes and draws; every file it writes goes in `written`. */
+Made
+run(const Request& q, WrittenFiles& written)
+{
+  const auto t_start = std::chrono::steady_clock::now();
+  Made m;
+  Timings& t = m.t;
+  Progress progress(q.quiet, q.verbose);
+  progress.stage("reading " + q.input);
+  auto t0 = std::chrono::steady_clock::now();
+  const LoadedCloud cloud = loadCloud(q.input);
+  t.load = seconds(t0);
+  progress.done();
+  progress.detail(std::to_string(cloud.fields.width * cloud.fields.height) + " points, " +
+                  std::to_string(cloud.finite) + " finite" +
+                  (cloud.has_normals ? ", with normals" : ""));
+
+  const PipelineOptions& po = q.shared.pipeline;
+  const PipelineResult full = runPipeline(cloud, po, progress, t);
+  const Ribbons r = po.lod > 0 ? decimate(full.full, po.lod, po.threads, progress, t) : full.full;
+  m.points = full.frames.size();
+  m.valid = full.valid;
+  m.threads_used = full.threads_used;
+  m.lod_points = r.graph->size();
+
+  t0 = std::chrono::steady_clock::now();
+  if (!q.out.ribbons.empty()) {
+    progress.stage("writing " + q.out.ribbons);
+    if (endsWith(q.out.ribbons, ".vtp") || endsWith(q.out.ribbons, ".VTP"))
+      pcl_ribbons::saveRibbonsVTP(
+        q.out.ribbons, *r.graph, r.sets(), po.lod == 0 ? cloud.rgb : std::vector<std::uint8_t>{});
+    else
+      pcl_ribbons::saveRibbonsPLY(q.out.ribbons, *r.graph, r.sets());
+    written.add(q.out.ribbons);
+    progress.done();
+  }
+  if (!q.out.frames.empty()) {
+    progress.stage("writing " + q.out.frames);
+    writeFrames(q.out.frames, cloud, full);
+    written.add(q.out.frames);
+    progress.done();
+  }
+  t.writing += seconds(t0);
+
+  if (!q.out.png.empty() || !q.out.svg.empty()) {
+    progress.stage("drawing");
+    t0 = std::chrono::steady_clock::now();
+    const pcl_ribbons::StrokeParams& style = q.shared.style;
+    const pcl_ribbons::StrokeSource source(r.graph, r.drawn(style.style), po.threads);
+    const pcl_ribbons::Camera camera =
+      fittedCamera(*r.graph, q.shared.azimuth, q.shared.elevation, q.distance);
+    if (!q.out.png.empty()) {
+      pcl_ribbons::StrokeGeometry geometry;
+      pcl_ribbons::buildStrokes(source, camera, style, geometry, po.threads);
+      pcl_ribbons::RenderOptions ro;
+      ro.width = q.width;
+      ro.height = q.height;
+      ro.lit = style.style == pcl_ribbons::StrokeStyle::shaded;
+      const Eigen::Vector3f ink =
+        ro.lit ? Eigen::Vector3f(0.55f, 0.6f, 0.7f) : Eigen::Vector3f::Zero();
+      pcl_ribbons::savePNG(q.out.png, pcl_ribbons::renderImage({ { &geometry, ink } }, camera, ro));
+      written.add(q.out.png);
+    }
+    if (!q.out.svg.empty()) {
+      pcl_ribbons::SvgOptions so;
+      so.width = q.width;
+      so.height = q.height;
+      pcl_ribbons::saveSVG(q.out.svg, source, camera, style, so);
+      written.add(q.out.svg);
+    }
+    t.rendering = seconds(t0);
+    progress.done();
+  }
+
+  m.figures = figures(r);
+  if (!q.out.stats.empty()) {
+    const RibbonFigures& f = m.figures;
+    nlohmann::ordered_json j;
+    j["version"] = PCL_RIBBONS_VERSION;
+    j["input"] = { { "path", q.input }, { "points", m.points } };
+    j["parameters"] = parametersJson(q);
+    j["points"] = m.points;
+    j["valid_points"] = m.valid;
+    j["threads"] = m.threads_used;
+    if (f.has_u)
+      j["u"] = statsJson(f.u);
+    if (f.has_v)
+      j["v"] = statsJson(f.v);
+    if (f.crossing)
+      j["uv_abs_cos_mean"] = f.uv_abs_cos;
+    else
+      j["uv_abs_cos_mean"] = nullptr;
+    j["lod"] = po.lod;
+    if (po.lod > 0)
+      j["lod_points"] = m.lod_points;
+    nlohmann::ordered_json timings;
+    timings["load"] = t.load;
+    timings["estimation"] = t.estimation;
+    timings["linking"] = t.linking;
+    timings["decimation"] = t.decimation;
+    timings["rendering"] = t.rendering;
+    timings["writing"] = t.writing;
+    timings["total"] = seconds(t_start);
+    j["timings_s"] = timings;
+    pcl_ribbons::detail::writeFileAtomically(q.out.stats, j.dump(2) + "\n");
+    written.add(q.out.stats);
+  }
+  m.total = seconds(t_start);
+  m.written = written.paths();
+  return m;
+}
+
+/** The summary on stdout. */
+void
+report(const Request& q, const Made& m)
+{
+  if (q.quiet)
+    return;
+  const RibbonFigures& f = m.figures;
+  std::printf("%s: %zu points, %zu with a frame, %d threads\n",
+              q.input.c_str(),
+              m.points,
+              m.valid,
+              m.threads_used);
+  if (q.shared.pipeline.lod > 0)
+    std::printf("  after %d level(s) of reverse subdivision: %s%s%s\n",
+                q.shared.pipeline.lod,
+                f.has_u ? ("u-ribbons on " + std::to_string(f.u.points) + " points").c_str() : "",
+                f.has_u && f.has_v ? ", " : "",
+                f.has_v ? ("v-ribbons on " + std::to_string(f.v.points) + " points").c_str() : "");
+  if (f.has_u)
+    std::printf("  u: %zu ribbons, mean length %.1f, weighted mean length %.1f\n",
+                f.u.ribbons,
+                f.u.mean_length,
+                f.u.weighted_mean_length);
+  if (f.has_v)
+    std::printf("  v: %zu ribbons, mean length %.1f, weighted mean length %.1f\n",
+                f.v.ribbons,
+                f.v.mean_length,
+                f.v.weighted_mean_length);
+  std::printf("  time: read %.2f s, estimation %.2f s, linking %.2f s, decimation %.2f s, "
+              "drawing %.2f s, total %.2f s\n",
+              m.t.load,
+              m.t.estimation,
+              m.t.linking,
+              m.t.decimation,
+              m.t.rendering,
+              m.total);
+  for (const auto& p : m.written)
+    std::printf("  wrote %s\n", p.c_str());
 }
 
 } // namespace
@@ -142,241 +402,14 @@ seconds(const std::chrono::steady_clock::time_point& t0)
 int
 main(int argc, char** argv)
 {
-  CLI::App app{ "pcd_to_ribbons: turns a point cloud (.pcd or .ply; a mesh's vertices count as a "
-                "cloud) into ribbons (Runions, Samavati, Prusinkiewicz), and draws them.\n" };
-  std::string input;
-  PipelineOptions po;
-  std::string ribbons = "both", style_name = "hatching", size = "800x800";
-  pcl_ribbons::StrokeParams style;
-  float azimuth = 0.f, elevation = 0.f, distance = 0.f;
-  bool quiet = false, verbose = false;
-  Outputs out;
-  app.add_option("INPUT", input, "the cloud, .pcd or .ply")->required();
-  app.add_option("-k", po.k, "neighbours per point")->capture_default_str();
-  app.add_option("--radius", po.radius, "use every neighbour within this distance instead of k")
-    ->capture_default_str();
-  app.add_option("--threads", po.threads, "threads, 0 = all cores")->capture_default_str();
-  app.add_option("--seed", po.seed, "seed of the pseudo-random start orders")
-    ->capture_default_str();
-  app
-    .add_option("--lod",
-                po.lod,
-                "levels of reverse subdivision (0-8) applied to the ribbons before drawing and "
-                "writing; each set gives a cloud of its own (--frames stays at full resolution)")
-    ->capture_default_str();
-  app
-    .add_option("--ribbons",
-                ribbons,
-                "which ribbons to make and write: u, v or both (hatching draws v, or u where "
-                "there is no v; cross draws both)")
-    ->check(CLI::IsMember({ "u", "v", "both" }))
-    ->capture_default_str();
-  app.add_flag("--ignore-normals", "ignore normal_x/y/z fields of the input (default: use them)");
-  app.add_option("--viewpoint",
-                 po.viewpoint,
-                 "orient the normals towards X,Y,Z, or towards the input's own VIEWPOINT with "
-                 "'sensor' (a scan's sensor), and draw one shaded strip a ribbon "
-                 "(default: unoriented normals, two strips)");
-  app.add_flag("--one-sided-links",
-               "the paper's links: each point's nearest neighbour in its cones, not made mutual "
-               "(default: mutual where they can be, for longer ribbons)");
-  app.add_option("--style", style_name, "picture style: shaded, hatching, cross or silhouette")
-    ->capture_default_str();
-  auto* wmax_opt = app.add_option("--wmax",
-                                  style.wmax,
-                                  "maximum stroke width, times the local spacing H_p (default 0.6; "
-                                  "1.5 for shaded, 3 for silhouette)");
-  auto* tau_opt = app.add_option(
-    "--tau", style.tau, "width threshold, 0 <= tau < 1 (default 0.1; 0.6 for silhouette)");
-  app.add_option("--size", size, "picture size WIDTHxHEIGHT in pixels")->capture_default_str();
-  app.add_option("--azimuth", azimuth, "camera azimuth about +y in degrees, 0 = from +z")
-    ->capture_default_str();
-  app.add_option("--elevation", elevation, "camera elevation in degrees")->capture_default_str();
-  app.add_option("--distance", distance, "camera distance, 0 = fit the cloud")
-    ->capture_default_str();
-  app.add_option("-o", out.ribbons, "write the ribbons: .ply (reloadable) or .vtp (ParaView)");
-  app.add_option("--frames", out.frames, "write the input with the frame fields added, .pcd");
-  app.add_option("--png", out.png, "write a picture, .png (needs an X display; use xvfb-run)");
-  app.add_option("--svg", out.svg, "write the visible strokes as vector paths, .svg");
-  app.add_option("--stats", out.stats, "write ribbon statistics and timings, .json");
-  app.add_flag("-q,--quiet", quiet, "print nothing but errors");
-  app.add_flag("-v,--verbose", verbose, "print more about each stage");
-  app.footer("Exit codes: 0 done; 2 bad usage; 3 no such input; 4 unreadable or corrupt input; "
-             "5 unknown input extension; 6 empty cloud; 7 no finite point or no frame; 8 bad -k or "
-             "--radius; 9 --wmax or --tau out of range; 10 an output cannot be written; 11 no "
-             "display for --png.");
-  try {
-    app.parse(argc, argv);
-  } catch (const CLI::CallForHelp& e) {
-    return app.exit(e);
-  } catch (const CLI::ParseError& e) {
-    std::cerr << "pcd_to_ribbons: " << e.what() << " (see --help)\n";
-    return usage;
-  }
-
+  Request q;
   WrittenFiles written;
   try {
-    const auto t_start = std::chrono::steady_clock::now();
-    pcl::console::setVerbosityLevel(verbose ? pcl::console::L_WARN : pcl::console::L_ALWAYS);
-    po.use_normals = app.count("--ignore-normals") == 0;
-    po.mutual_links = app.count("--one-sided-links") == 0;
-    po.want_u = ribbons != "v";
-    po.want_v = ribbons != "u";
-    style.style = parseStyle(style_name);
-    if (style.style == pcl_ribbons::StrokeStyle::cross_hatching)
-      po.want_u = po.want_v = true;
-    applyStyleDefaults(style, wmax_opt->count() > 0, tau_opt->count() > 0);
-    checkPipelineOptions(po);
-    checkStyle(style);
-    const auto [width, height] = parseSize(size);
-    if (!out.ribbons.empty())
-      checkOutputPath("-o", out.ribbons, { ".ply", ".vtp" });
-    if (!out.frames.empty())
-      checkOutputPath("--frames", out.frames, { ".pcd" });
-    if (!out.png.empty())
-      checkOutputPath("--png", out.png, { ".png" });
-    if (!out.svg.empty())
-      checkOutputPath("--svg", out.svg, { ".svg" });
-    if (!out.stats.empty())
-      checkOutputPath("--stats", out.stats, { ".json" });
-    std::string why;
-    if (!out.png.empty() && !pcl_ribbons::displayAvailable(&why))
-      throw Failure(no_display, "cannot write --png " + out.png + ": " + why);
-
-    Progress progress(quiet, verbose);
-    Timings t;
-    progress.stage("reading " + input);
-    auto t0 = std::chrono::steady_clock::now();
-    const LoadedCloud cloud = loadCloud(input);
-    t.load = seconds(t0);
-    progress.done();
-    progress.detail(std::to_string(cloud.fields.width * cloud.fields.height) + " points, " +
-                    std::to_string(cloud.finite) + " finite" +
-                    (cloud.has_normals ? ", with normals" : ""));
-
-    const PipelineResult full = runPipeline(cloud, po, progress, t);
-    const PipelineResult r = po.lod > 0 ? decimate(full, po.lod, po.threads, progress, t) : full;
-
-    t0 = std::chrono::steady_clock::now();
-    if (!out.ribbons.empty()) {
-      progress.stage("writing " + out.ribbons);
-      pcl_ribbons::RibbonFileContents contents{ r.graph.xyz, r.frames, chosenSets(r) };
-      if (out.ribbons.size() > 4 && out.ribbons.compare(out.ribbons.size() - 4, 4, ".vtp") == 0)
-        pcl_ribbons::saveRibbonsVTP(out.ribbons, contents);
-      else
-        pcl_ribbons::saveRibbonsPLY(out.ribbons, contents);
-      written.add(out.ribbons);
-      progress.done();
-    }
-    if (!out.frames.empty()) {
-      progress.stage("writing " + out.frames);
-      writeFrames(out.frames, cloud, full);
-      written.add(out.frames);
-      progress.done();
-    }
-    t.writing += seconds(t0);
-
-    if (!out.png.empty() || !out.svg.empty()) {
-      progress.stage("drawing");
-      t0 = std::chrono::steady_clock::now();
-      const pcl_ribbons::StrokeSource source =
-        pcl_ribbons::makeStrokeSource(r.graph, r.frames, drawnSets(r, style.style));
-      const pcl_ribbons::Camera camera = fittedCamera(r, azimuth, elevation, distance);
-      if (!out.png.empty()) {
-        pcl_ribbons::StrokeGeometry geometry;
-        pcl_ribbons::buildStrokes(source, camera, style, geometry, static_cast<int>(po.threads));
-        pcl_ribbons::RenderOptions ro;
-        ro.width = width;
-        ro.height = height;
-        ro.lit = style.style == pcl_ribbons::StrokeStyle::shaded;
-        const Eigen::Vector3f ink =
-          ro.lit ? Eigen::Vector3f(0.55f, 0.6f, 0.7f) : Eigen::Vector3f::Zero();
-        pcl_ribbons::savePNG(out.png, pcl_ribbons::renderImage({ { &geometry, ink } }, camera, ro));
-        written.add(out.png);
-      }
-      if (!out.svg.empty()) {
-        pcl_ribbons::SvgOptions so;
-        so.width = width;
-        so.height = height;
-        pcl_ribbons::saveSVG(out.svg, source, camera, style, so);
-        written.add(out.svg);
-      }
-      t.rendering = seconds(t0);
-      progress.done();
-    }
-
-    const pcl_ribbons::RibbonStatistics su = r.has_u
-                                               ? pcl_ribbons::computeRibbonStatistics(r.u, r.graph)
-                                               : pcl_ribbons::RibbonStatistics{};
-    const pcl_ribbons::RibbonStatistics sv = r.has_v
-                                               ? pcl_ribbons::computeRibbonStatistics(r.v, r.graph)
-                                               : pcl_ribbons::RibbonStatistics{};
-    // After --lod the u- and v-ribbons lie on different clouds: they cross at no common point.
-    const bool crossing = r.has_u && r.has_v && po.lod == 0;
-    const double uv = crossing ? pcl_ribbons::meanUVAbsCos(r.u, r.v, r.graph) : 0.0;
-    if (!out.stats.empty()) {
-      nlohmann::ordered_json j;
-      j["points"] = full.frames.size();
-      j["valid_points"] = full.valid;
-      j["threads"] = r.threads_used;
-      if (r.has_u)
-        j["u"] = statsJson(su);
-      if (r.has_v)
-        j["v"] = statsJson(sv);
-      if (crossing)
-        j["uv_abs_cos_mean"] = uv;
-      else
-        j["uv_abs_cos_mean"] = nullptr;
-      j["lod"] = po.lod;
-      if (po.lod > 0)
-        j["lod_points"] = r.frames.size();
-      nlohmann::ordered_json timings;
-      timings["load"] = t.load;
-      timings["estimation"] = t.estimation;
-      timings["linking"] = t.linking;
-      timings["decimation"] = t.decimation;
-      timings["rendering"] = t.rendering;
-      timings["writing"] = t.writing;
-      timings["total"] = seconds(t_start);
-      j["timings_s"] = timings;
-      pcl_ribbons::writeFileAtomically(out.stats, j.dump(2) + "\n");
-      written.add(out.stats);
-    }
-
-    if (!quiet) {
-      std::printf("%s: %zu points, %zu with a frame, %d threads\n",
-                  input.c_str(),
-                  full.frames.size(),
-                  full.valid,
-                  r.threads_used);
-      if (po.lod > 0)
-        std::printf(
-          "  after %d level(s) of reverse subdivision: %s%s%s\n",
-          po.lod,
-          r.has_u ? ("u-ribbons on " + std::to_string(r.u.points.size()) + " points").c_str() : "",
-          r.has_u && r.has_v ? ", " : "",
-          r.has_v ? ("v-ribbons on " + std::to_string(r.v.points.size()) + " points").c_str() : "");
-      if (r.has_u)
-        std::printf("  u: %zu ribbons, mean length %.1f, weighted mean length %.1f\n",
-                    su.ribbons,
-                    su.mean_length,
-                    su.weighted_mean_length);
-      if (r.has_v)
-        std::printf("  v: %zu ribbons, mean length %.1f, weighted mean length %.1f\n",
-                    sv.ribbons,
-                    sv.mean_length,
-                    sv.weighted_mean_length);
-      std::printf("  time: read %.2f s, estimation %.2f s, linking %.2f s, decimation %.2f s, "
-                  "drawing %.2f s, total %.2f s\n",
-                  t.load,
-                  t.estimation,
-                  t.linking,
-                  t.decimation,
-                  t.rendering,
-                  seconds(t_start));
-      for (const auto& p : written.paths())
-        std::printf("  wrote %s\n", p.c_str());
-    }
+    const int code = parse(argc, argv, q);
+    if (code >= 0)
+      return code;
+    pcl::console::setVerbosityLevel(q.verbose ? pcl::console::L_WARN : pcl::console::L_ALWAYS);
+    report(q, run(q, written));
     return ok;
   } catch (const Failure& f) {
     written.removeAll();

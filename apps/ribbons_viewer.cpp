@@ -29,8 +29,8 @@ const char* const keys_text = "1 u-hatching  2 v-hatching  3 cross  4 silhouette
 class Viewer
 {
 public:
-  Viewer(PipelineResult result, const pcl_ribbons::StrokeParams& style)
-    : result_(std::move(result))
+  Viewer(Ribbons ribbons, const pcl_ribbons::StrokeParams& style)
+    : ribbons_(std::move(ribbons))
     , style_(style)
   {
   }
@@ -106,16 +106,8 @@ private:
 
   void rebuildSource()
   {
-    std::vector<pcl_ribbons::RibbonSet> sets;
-    const bool one = style_.style == pcl_ribbons::StrokeStyle::hatching;
-    if (result_.has_u && (!one || !hatch_v_ || !result_.has_v))
-      sets.push_back(result_.u);
-    if (result_.has_v && (!one || hatch_v_ || !result_.has_u))
-      sets.push_back(result_.v);
-    if (one && sets.size() > 1)
-      sets.resize(1);
     source_ = std::make_shared<pcl_ribbons::StrokeSource>(
-      pcl_ribbons::makeStrokeSource(result_.graph, result_.frames, std::move(sets)));
+      ribbons_.graph, ribbons_.drawn(style_.style, hatch_v_));
   }
 
   void applyInk()
@@ -133,10 +125,10 @@ private:
       return;
     }
     auto cloud = pcl::make_shared<pcl::PointCloud<pcl::PointXYZ>>();
-    for (std::size_t i = 0; i < result_.graph.size(); ++i)
-      if (result_.graph.valid[i])
-        cloud->push_back(pcl::PointXYZ(
-          result_.graph.xyz[i].x(), result_.graph.xyz[i].y(), result_.graph.xyz[i].z()));
+    const pcl_ribbons::RibbonGraph& g = *ribbons_.graph;
+    for (std::size_t i = 0; i < g.size(); ++i)
+      if (g.valid[i])
+        cloud->push_back(pcl::PointXYZ(g.xyz[i].x(), g.xyz[i].y(), g.xyz[i].z()));
     viewer_->addPointCloud<pcl::PointXYZ>(cloud, "points");
     viewer_->setPointCloudRenderingProperties(
       pcl::visualization::PCL_VISUALIZER_COLOR, 0.8, 0.1, 0.1, "points");
@@ -144,7 +136,7 @@ private:
       pcl::visualization::PCL_VISUALIZER_POINT_SIZE, 2, "points");
   }
 
-  PipelineResult result_;
+  Ribbons ribbons_;
   pcl_ribbons::StrokeParams style_;
   bool hatch_v_ = true;
   std::shared_ptr<pcl_ribbons::StrokeSource> source_;
@@ -152,105 +144,110 @@ private:
   pcl::visualization::PCLVisualizer* viewer_ = nullptr;
 };
 
+/** What the command line asks for. */
+struct Request
+{
+  std::string input, screenshot;
+  SharedOptions shared;
+  bool exit_after = false;
+  int width = 1000, height = 800;
+};
+
+/** Parses and checks the command line; returns -1 to go on, or the exit code. */
+int
+parse(int argc, char** argv, Request& q)
+{
+  CLI::App app{ "ribbons_viewer: shows the ribbons of a cloud (.pcd or .ply) in a window.\n" };
+  app.add_option("INPUT", q.input, "the cloud, .pcd or .ply")->required();
+  q.shared.add(app, true);
+  app.add_option("--screenshot", q.screenshot, "after the first frame, save it as this .png");
+  app.add_flag("--exit", q.exit_after, "exit after the first frame (with --screenshot: a test mode)");
+  app.footer(std::string("Keys:\n") + keys_text +
+             "\nExit codes as pcd_to_ribbons: 11 when there is no display.");
+  const int code = parseCommandLine(app, argc, argv, "ribbons_viewer");
+  if (code >= 0)
+    return code;
+  q.shared.finish(app);
+  std::tie(q.width, q.height) = parseSize(q.shared.size);
+  if (!q.screenshot.empty())
+    checkOutputPath("--screenshot", q.screenshot, { ".png" });
+  std::string why;
+  if (!pcl_ribbons::displayAvailable(&why))
+    throw Failure(no_display, "cannot open a window: " + why);
+  return -1;
+}
+
+/** The window's first frame as an image. */
+pcl_ribbons::Image
+grab(vtkRenderWindow* w)
+{
+  pcl_ribbons::Image image;
+  image.width = w->GetSize()[0];
+  image.height = w->GetSize()[1];
+  image.rgb.resize(3 * static_cast<std::size_t>(image.width) * image.height);
+  unsigned char* pixels = w->GetPixelData(0, 0, image.width - 1, image.height - 1, 0);
+  for (int y = 0; y < image.height; ++y)
+    std::copy_n(pixels + 3 * (image.height - 1 - y) * image.width,
+                3 * image.width,
+                image.rgb.data() + 3 * y * image.width);
+  delete[] pixels;
+  return image;
+}
+
+/** Loads, runs the stages, opens the window; returns when it closes (or after one frame). */
+void
+run(const Request& q)
+{
+  Progress progress(false, false);
+  Timings t;
+  const LoadedCloud cloud = loadCloud(q.input);
+  PipelineResult result = runPipeline(cloud, q.shared.pipeline, progress, t);
+  const pcl_ribbons::Camera cam =
+    fittedCamera(*result.full.graph, q.shared.azimuth, q.shared.elevation, 0.f);
+
+  pcl::visualization::PCLVisualizer viewer("ribbons_viewer", !q.exit_after);
+  viewer.setSize(q.width, q.height);
+  if (q.exit_after)
+    viewer.getRenderWindow()->SetOffScreenRendering(1);
+  viewer.setCameraPosition(cam.eye.x(),
+                           cam.eye.y(),
+                           cam.eye.z(),
+                           cam.focal.x(),
+                           cam.focal.y(),
+                           cam.focal.z(),
+                           cam.up.x(),
+                           cam.up.y(),
+                           cam.up.z());
+  viewer.setCameraClipDistances(1e-4 * (cam.eye - cam.focal).norm(),
+                                10.0 * (cam.eye - cam.focal).norm());
+  Viewer state(std::move(result.full), q.shared.style);
+  state.show(viewer);
+  viewer.registerKeyboardCallback(
+    [&state](const pcl::visualization::KeyboardEvent& e) { state.key(e); });
+  viewer.getRenderWindow()->Render();
+  if (!q.screenshot.empty()) {
+    pcl_ribbons::savePNG(q.screenshot, grab(viewer.getRenderWindow()));
+    std::printf("wrote %s\n", q.screenshot.c_str());
+  }
+  if (q.exit_after)
+    return;
+  std::printf("%s\n", keys_text);
+  viewer.spin();
+}
+
 } // namespace
 
 int
 main(int argc, char** argv)
 {
-  CLI::App app{ "ribbons_viewer: shows the ribbons of a cloud (.pcd or .ply) in a window.\n" };
-  std::string input, style_name = "hatching", size = "1000x800", screenshot;
-  PipelineOptions po;
-  pcl_ribbons::StrokeParams style;
-  float azimuth = 0.f, elevation = 0.f;
-  bool exit_after = false;
-  app.add_option("INPUT", input, "the cloud, .pcd or .ply")->required();
-  app.add_option("-k", po.k, "neighbours per point")->capture_default_str();
-  app.add_option("--threads", po.threads, "threads, 0 = all cores")->capture_default_str();
-  app.add_option("--seed", po.seed, "seed of the pseudo-random start orders")
-    ->capture_default_str();
-  app.add_option("--viewpoint",
-                 po.viewpoint,
-                 "orient the normals towards X,Y,Z or the input's VIEWPOINT ('sensor')");
-  app.add_flag("--one-sided-links", "the paper's links, not made mutual");
-  app.add_option("--style", style_name, "shaded, hatching, cross or silhouette")
-    ->capture_default_str();
-  auto* wmax_opt = app.add_option("--wmax", style.wmax, "maximum stroke width, times H_p");
-  auto* tau_opt = app.add_option("--tau", style.tau, "width threshold, 0 <= tau < 1");
-  app.add_option("--size", size, "window size WIDTHxHEIGHT")->capture_default_str();
-  app.add_option("--azimuth", azimuth, "camera azimuth in degrees")->capture_default_str();
-  app.add_option("--elevation", elevation, "camera elevation in degrees")->capture_default_str();
-  app.add_option("--screenshot", screenshot, "after the first frame, save it as this .png");
-  app.add_flag("--exit", exit_after, "exit after the first frame (with --screenshot: a test mode)");
-  app.footer(std::string("Keys:\n") + keys_text +
-             "\nExit codes as pcd_to_ribbons: 11 when there is no display.");
   try {
-    app.parse(argc, argv);
-  } catch (const CLI::CallForHelp& e) {
-    return app.exit(e);
-  } catch (const CLI::ParseError& e) {
-    std::cerr << "ribbons_viewer: " << e.what() << " (see --help)\n";
-    return usage;
-  }
-  try {
+    Request q;
+    const int code = parse(argc, argv, q);
+    if (code >= 0)
+      return code;
     pcl::console::setVerbosityLevel(pcl::console::L_ALWAYS);
     vtkLogger::SetStderrVerbosity(vtkLogger::VERBOSITY_ERROR);
-    style.style = parseStyle(style_name);
-    applyStyleDefaults(style, wmax_opt->count() > 0, tau_opt->count() > 0);
-    checkStyle(style);
-    po.mutual_links = app.count("--one-sided-links") == 0;
-    checkPipelineOptions(po);
-    const auto [width, height] = parseSize(size);
-    if (!screenshot.empty())
-      checkOutputPath("--screenshot", screenshot, { ".png" });
-    std::string why;
-    if (!pcl_ribbons::displayAvailable(&why))
-      throw Failure(no_display, "cannot open a window: " + why);
-
-    Progress progress(false, false);
-    Timings t;
-    const LoadedCloud cloud = loadCloud(input);
-    PipelineResult result = runPipeline(cloud, po, progress, t);
-    const pcl_ribbons::Camera cam = fittedCamera(result, azimuth, elevation, 0.f);
-
-    pcl::visualization::PCLVisualizer viewer("ribbons_viewer", !exit_after);
-    viewer.setSize(width, height);
-    if (exit_after)
-      viewer.getRenderWindow()->SetOffScreenRendering(1);
-    viewer.setCameraPosition(cam.eye.x(),
-                             cam.eye.y(),
-                             cam.eye.z(),
-                             cam.focal.x(),
-                             cam.focal.y(),
-                             cam.focal.z(),
-                             cam.up.x(),
-                             cam.up.y(),
-                             cam.up.z());
-    viewer.setCameraClipDistances(1e-4 * (cam.eye - cam.focal).norm(),
-                                  10.0 * (cam.eye - cam.focal).norm());
-    Viewer state(std::move(result), style);
-    state.show(viewer);
-    viewer.registerKeyboardCallback(
-      [&state](const pcl::visualization::KeyboardEvent& e) { state.key(e); });
-    viewer.getRenderWindow()->Render();
-    if (!screenshot.empty()) {
-      vtkRenderWindow* w = viewer.getRenderWindow();
-      pcl_ribbons::Image image;
-      image.width = w->GetSize()[0];
-      image.height = w->GetSize()[1];
-      image.rgb.resize(3 * static_cast<std::size_t>(image.width) * image.height);
-      unsigned char* pixels = w->GetPixelData(0, 0, image.width - 1, image.height - 1, 0);
-      for (int y = 0; y < image.height; ++y)
-        std::copy_n(pixels + 3 * (image.height - 1 - y) * image.width,
-                    3 * image.width,
-                    image.rgb.data() + 3 * y * image.width);
-      delete[] pixels;
-      pcl_ribbons::savePNG(screenshot, image);
-      std::printf("wrote %s\n", screenshot.c_str());
-    }
-    if (exit_after)
-      return ok;
-    std::printf("%s\n", keys_text);
-    viewer.spin();
+    run(q);
     return ok;
   } catch (const Failure& f) {
     std::fprintf(stderr, "ribbons_viewer: %s\n", f.what());

@@ -177,7 +177,6 @@ main(int argc, char** argv)
   est.setInputCloud(cloud);
   est.setKSearch(opt.k);
   est.setNumberOfThreads(opt.threads);
-  est.setKeepOrderedGraph(true);
   pcl::PointCloud<pcl_ribbons::RibbonFrame> frames;
   const auto t_ribbons = std::chrono::steady_clock::now();
   est.compute(frames);
@@ -189,27 +188,25 @@ main(int argc, char** argv)
   std::printf(
     "estimation_total_s %.3f (threads used %d)\n", ribbons_s, est.getNumberOfThreadsUsed());
 
-  const auto t_graph = std::chrono::steady_clock::now();
-  const auto graph = pcl_ribbons::makeRibbonGraph(*cloud, frames);
-  const double graph_s = secondsSince(t_graph);
+  const auto graph = est.getGraph();
   const auto t_link = std::chrono::steady_clock::now();
   pcl_ribbons::RibbonLinker linker;
-  linker.setOrderedGraph(est.takeOrderedGraph());
+  linker.setInputGraph(graph);
   linker.setNumberOfThreads(opt.threads);
-  pcl_ribbons::RibbonSet u, v;
-  linker.compute(u, v);
+  auto u = std::make_shared<pcl_ribbons::RibbonSet>(), v = std::make_shared<pcl_ribbons::RibbonSet>();
+  linker.compute(*u, *v);
   const double link_s = secondsSince(t_link);
-  const auto su = pcl_ribbons::computeRibbonStatistics(u, graph);
-  // A fingerprint of both sets: an optimisation that keeps the ribbons keeps it.
+  const auto su = pcl_ribbons::computeRibbonStatistics(*u, *graph);
+  // A fingerprint of both sets, in the rows of the RibbonFrame cloud: an optimisation that keeps
+  // the ribbons keeps it.
   std::uint64_t fingerprint = 1469598103934665603ULL;
-  for (const pcl_ribbons::RibbonSet* set : { &u, &v }) {
+  for (const pcl_ribbons::RibbonSet* set : { u.get(), v.get() }) {
     for (const auto p : set->points)
-      fingerprint = (fingerprint ^ static_cast<std::uint32_t>(p)) * 1099511628211ULL;
+      fingerprint = (fingerprint ^ static_cast<std::uint32_t>(graph->row[p])) * 1099511628211ULL;
     for (const auto o : set->offsets)
       fingerprint = (fingerprint ^ o) * 1099511628211ULL;
   }
-  const std::size_t u_ribbons = u.size();
-  std::printf("linker_graph_s %.3f (positions and links for statistics and strokes)\n", graph_s);
+  const std::size_t u_ribbons = u->size();
   std::printf(
     "linker_both_sets_s %.3f (%.1f%% of estimation; %zu u-ribbons, weighted mean length %.1f)\n",
     link_s,
@@ -220,20 +217,19 @@ main(int argc, char** argv)
 
   // One level of reverse subdivision of the v-ribbons.
   pcl_ribbons::RibbonDecimator decimator;
-  decimator.setInput(graph.xyz, frames, v);
+  decimator.setInput(graph, v);
   decimator.setNumberOfThreads(opt.threads);
   const auto t_lod = std::chrono::steady_clock::now();
-  const auto level = decimator.compute();
+  const auto level = decimator.computeCoarsest();
   const double lod_s = secondsSince(t_lod);
   std::printf("decimation_one_level_s %.3f (%.1f%% of estimation; %zu -> %zu points)\n",
               lod_s,
               100.0 * lod_s / ribbons_s,
-              graph.xyz.size(),
-              level.front().xyz.size());
+              graph->size(),
+              level.graph.size());
 
   // Stroke geometry for a moving camera: cross-hatching (both sets), buffers warm after the first.
-  const pcl_ribbons::StrokeSource strokes =
-    pcl_ribbons::makeStrokeSource(graph, frames, { std::move(u), std::move(v) });
+  const pcl_ribbons::StrokeSource strokes(graph, { u, v }, opt.threads);
   pcl_ribbons::StrokeParams style;
   style.style = pcl_ribbons::StrokeStyle::cross_hatching;
   pcl_ribbons::StrokeGeometry geometry;

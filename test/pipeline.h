@@ -7,11 +7,11 @@
 
 namespace pipeline {
 
-/** A cloud's frames (default estimation) and the graph over them. */
+/** A cloud's frames (default estimation) and the graph the estimation yields with them. */
 struct Estimated
 {
   pcl::PointCloud<pcl_ribbons::RibbonFrame> frames;
-  pcl_ribbons::RibbonGraph graph;
+  std::shared_ptr<const pcl_ribbons::RibbonGraph> graph;
 };
 
 inline Estimated
@@ -22,21 +22,26 @@ estimate(const pcl::PointCloud<pcl::PointXYZ>::ConstPtr& cloud, std::uint64_t se
   est.setSeed(seed);
   Estimated e;
   est.compute(e.frames);
-  e.graph = pcl_ribbons::makeRibbonGraph(*cloud, e.frames);
+  e.graph = est.getGraph();
   return e;
+}
+
+inline std::shared_ptr<const pcl_ribbons::RibbonSet>
+link(const pcl_ribbons::RibbonGraph& graph, pcl_ribbons::RibbonDirection d)
+{
+  return std::make_shared<const pcl_ribbons::RibbonSet>(pcl_ribbons::linkRibbons(graph, d));
 }
 
 inline pcl_ribbons::StrokeSource
 strokeSource(const pcl::PointCloud<pcl::PointXYZ>::ConstPtr& cloud, bool u = true, bool v = false)
 {
   Estimated e = estimate(cloud);
-  auto& graph = e.graph;
-  std::vector<pcl_ribbons::RibbonSet> sets;
+  std::vector<std::shared_ptr<const pcl_ribbons::RibbonSet>> sets;
   if (u)
-    sets.push_back(pcl_ribbons::linkRibbons(graph, pcl_ribbons::RibbonDirection::u));
+    sets.push_back(link(*e.graph, pcl_ribbons::RibbonDirection::u));
   if (v)
-    sets.push_back(pcl_ribbons::linkRibbons(graph, pcl_ribbons::RibbonDirection::v));
-  return pcl_ribbons::makeStrokeSource(std::move(graph), e.frames, std::move(sets));
+    sets.push_back(link(*e.graph, pcl_ribbons::RibbonDirection::v));
+  return pcl_ribbons::StrokeSource(e.graph, std::move(sets));
 }
 
 } // namespace pipeline

@@ -3,7 +3,7 @@
 
 #include <gtest/gtest.h>
 
-#include <pcl_ribbons/ribbon_set.h>
+#include <pcl_ribbons/ribbon_graph.h>
 
 namespace ribbon_checks {
 

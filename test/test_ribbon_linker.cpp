@@ -3,6 +3,7 @@
 #include <pcl/common/point_tests.h>
 #include <pcl/io/pcd_io.h>
 
+#include <pcl_ribbons/errors.h>
 #include <pcl_ribbons/ribbon_estimation.h>
 #include <pcl_ribbons/ribbon_linker.h>
 #include <pcl_ribbons/ribbon_statistics.h>
@@ -70,9 +71,9 @@ TEST(RibbonLinker, TwoSpheresApartShareNoRibbon)
     ribbon_checks::expectPartition(set, g);
     for (std::size_t r = 0; r < set.size(); ++r) {
       const auto rib = set[r];
-      const bool first = rib[0] < 3000;
+      const bool first = g.row[rib[0]] < 3000;
       for (const auto p : rib)
-        ASSERT_EQ(p < 3000, first) << "ribbon " << r << " crosses between the spheres";
+        ASSERT_EQ(g.row[p] < 3000, first) << "ribbon " << r << " crosses between the spheres";
     }
   }
 }
@@ -85,7 +86,7 @@ TEST(RibbonLinker, GridRowsAndColumns)
   // test); boundary points then link along the grid too.
   std::uint64_t seed = 1;
   while (true) {
-    const auto r = seededPermutation(cloud->size(), seed)[0];
+    const auto r = detail::seededPermutation(cloud->size(), seed)[0];
     if (r % nx >= 3 && r % nx < nx - 3 && r / nx >= 3 && r / nx < ny - 3)
       break;
     ++seed;
@@ -98,7 +99,10 @@ TEST(RibbonLinker, GridRowsAndColumns)
     ASSERT_EQ(u.size(), static_cast<std::size_t>(nx));
     ASSERT_EQ(v.size(), static_cast<std::size_t>(ny));
     for (std::size_t r = 0; r < u.size(); ++r) {
-      const auto rib = u[r];
+      const auto nodes = u[r];
+      std::vector<index_t> rib;
+      for (const index_t p : nodes)
+        rib.push_back(g.row[p]);
       ASSERT_EQ(rib.size(), static_cast<std::size_t>(ny));
       const int column = rib[0] % nx;
       const int step = rib[1] - rib[0];
@@ -107,7 +111,10 @@ TEST(RibbonLinker, GridRowsAndColumns)
         ASSERT_EQ(rib[i], rib[0] + static_cast<int>(i) * step) << "column " << column;
     }
     for (std::size_t r = 0; r < v.size(); ++r) {
-      const auto rib = v[r];
+      const auto nodes = v[r];
+      std::vector<index_t> rib;
+      for (const index_t p : nodes)
+        rib.push_back(g.row[p]);
       ASSERT_EQ(rib.size(), static_cast<std::size_t>(nx));
       const int step = rib[1] - rib[0];
       ASSERT_TRUE(step == 1 || step == -1);
@@ -181,47 +188,86 @@ TEST(RibbonLinker, BunnyRibbonQuality)
   EXPECT_LT(uv, 0.33);
 }
 
-TEST(RibbonLinker, NextLRAndUDOverTheOutputAgreeWithTheGraph)
+TEST(RibbonLinker, NextLRAndUDFollowTheLinks)
 {
   const auto bunny = test_clouds::bunnyMesh();
-  const auto [frames, g] = pipeline::estimate(bunny.cloud);
+  const auto e = pipeline::estimate(bunny.cloud);
+  const RibbonGraph& g = *e.graph;
   int checked = 0;
-  for (index_t b = 0; b < static_cast<index_t>(frames.size()); b += 7) {
-    for (const index_t a :
-         { frames[b].left, frames[b].right, frames[b].up, frames[b].down, index_t(0) }) {
-      if (a == b)
-        continue;
-      EXPECT_EQ(nextLR(frames, *bunny.cloud, a, b), g.next(RibbonDirection::u, a, b));
-      EXPECT_EQ(nextUD(frames, *bunny.cloud, a, b), g.next(RibbonDirection::v, a, b));
+  for (index_t b = 0; b < static_cast<index_t>(g.size()); b += 7) {
+    // Walking back along a link gives the other link (docs/design.md, "next_LR").
+    if (g.left[b] != b && g.right[b] != b && g.left[b] != g.right[b]) {
+      EXPECT_EQ(g.nextLR(g.left[b], b), g.right[b]);
+      EXPECT_EQ(g.nextLR(g.right[b], b), g.left[b]);
       ++checked;
     }
+    if (g.up[b] != b && g.down[b] != b && g.up[b] != g.down[b]) {
+      EXPECT_EQ(g.nextUD(g.up[b], b), g.down[b]);
+      EXPECT_EQ(g.nextUD(g.down[b], b), g.up[b]);
+    }
+    // From elsewhere, the link that goes farther on.
+    const index_t a = b == 0 ? 1 : 0;
+    if (g.left[b] != a && g.right[b] != a) {
+      const Eigen::Vector3f step = g.xyz[b] - g.xyz[a];
+      const index_t n = g.nextLR(a, b);
+      const index_t other = n == g.left[b] ? g.right[b] : g.left[b];
+      EXPECT_GE((g.xyz[n] - g.xyz[b]).dot(step), (g.xyz[other] - g.xyz[b]).dot(step));
+    }
   }
-  EXPECT_GT(checked, 10000);
-  // Walking back along a link gives the other link (DESIGN.md item 6, first two cases).
-  const index_t p = 1000;
-  EXPECT_EQ(nextLR(frames, *bunny.cloud, frames[p].left, p), frames[p].right);
-  EXPECT_EQ(nextLR(frames, *bunny.cloud, frames[p].right, p), frames[p].left);
+  EXPECT_GT(checked, 3000);
 }
 
-TEST(RibbonLinker, TheEstimationsKeptGraphGivesTheSameRibbons)
+TEST(RibbonLinker, TheEstimationsGraphEqualsTheGraphOfItsFrames)
 {
   auto cloud = pcl::make_shared<pcl::PointCloud<pcl::PointXYZRGBA>>();
   ASSERT_EQ(
     pcl::io::loadPCDFile(test_clouds::dataPath("table_scene_mug_stereo_textured.pcd"), *cloud), 0);
   RibbonEstimation<pcl::PointXYZRGBA> est;
   est.setInputCloud(cloud);
-  est.setKeepOrderedGraph(true);
   pcl::PointCloud<RibbonFrame> frames;
   est.compute(frames);
-  ASSERT_FALSE(est.getOrderedGraph().order.empty());
-  RibbonLinker fromCloud, fromKept;
-  fromCloud.setInput(*cloud, frames);
-  fromKept.setOrderedGraph(est.getOrderedGraph());
+  ASSERT_TRUE(est.getGraph());
+  const auto rebuilt = std::make_shared<const RibbonGraph>(makeRibbonGraph(*cloud, frames));
+  EXPECT_EQ(rebuilt->row, est.getGraph()->row);
+  EXPECT_EQ(rebuilt->left, est.getGraph()->left);
+  RibbonLinker fromFrames, fromEstimation;
+  fromFrames.setInputGraph(rebuilt);
+  fromEstimation.setInputGraph(est.getGraph());
   RibbonSet u1, v1, u2, v2;
-  fromCloud.compute(u1, v1);
-  fromKept.compute(u2, v2);
+  fromFrames.compute(u1, v1);
+  fromEstimation.compute(u2, v2);
   EXPECT_EQ(u1.points, u2.points);
   EXPECT_EQ(u1.offsets, u2.offsets);
   EXPECT_EQ(v1.points, v2.points);
   EXPECT_EQ(u1.ribbon_of, u2.ribbon_of);
+  // The frame cloud of the graph is the estimation's output, row for row.
+  const auto back = toFrameCloud(*est.getGraph());
+  ASSERT_EQ(back.size(), frames.size());
+  for (std::size_t i = 0; i < frames.size(); ++i) {
+    ASSERT_EQ(back[i].left, frames[i].left);
+    ASSERT_EQ(back[i].valid, frames[i].valid);
+  }
+}
+
+// The stale-state case of issue 9: setOrderedGraph on a 400-point cloud, then setInput on a
+// 900-point one, linked the 400. The linker now has one input, so the graph given last is the
+// one linked.
+TEST(RibbonLinker, TheGraphGivenLastIsTheOneLinked)
+{
+  const auto small = test_clouds::grid(20, 20, 1.f, 1.7f);
+  const auto large = test_clouds::grid(30, 30, 1.f, 1.7f);
+  auto graphOfCloud = [](const pcl::PointCloud<pcl::PointXYZ>::ConstPtr& c) {
+    RibbonEstimation<pcl::PointXYZ> est;
+    est.setInputCloud(c);
+    pcl::PointCloud<RibbonFrame> frames;
+    est.compute(frames);
+    return est.getGraph();
+  };
+  RibbonLinker linker;
+  linker.setInputGraph(graphOfCloud(small));
+  EXPECT_EQ(linker.compute(RibbonDirection::u).points.size(), 400u);
+  linker.setInputGraph(graphOfCloud(large));
+  EXPECT_EQ(linker.compute(RibbonDirection::u).points.size(), 900u);
+  RibbonLinker empty;
+  EXPECT_THROW(empty.compute(RibbonDirection::u), InvalidInputError);
 }

@@ -1,5 +1,6 @@
-#include <pcl_ribbons/estimation_stages.h>
-#include <pcl_ribbons/large_buffers.h>
+#include <pcl_ribbons/detail/estimation_stages.h>
+#include <pcl_ribbons/detail/large_buffers.h>
+#include <pcl_ribbons/errors.h>
 
 #include <algorithm>
 #include <cmath>
@@ -12,16 +13,44 @@
 #ifdef _OPENMP
 #include <omp.h>
 #endif
+#if defined(__linux__)
+#include <sys/mman.h>
+#endif
 
 namespace pcl_ribbons {
+namespace detail {
+
+void
+throwInvalidInput(const std::string& what)
+{
+  throw InvalidInputError(what);
+}
+
+void
+adviseHugePages(const void* data, std::size_t bytes) noexcept
+{
+#if defined(__linux__) && defined(MADV_HUGEPAGE)
+  if (data == nullptr || bytes < large_buffer_bytes)
+    return;
+  constexpr std::uintptr_t huge = std::uintptr_t{ 2 } << 20;
+  const auto first = reinterpret_cast<std::uintptr_t>(data);
+  const std::uintptr_t begin = (first + huge - 1) & ~(huge - 1);
+  const std::uintptr_t end = (first + bytes) & ~(huge - 1);
+  if (end > begin)
+    (void)madvise(reinterpret_cast<void*>(begin), end - begin, MADV_HUGEPAGE);
+#else
+  (void)data;
+  (void)bytes;
+#endif
+}
 
 int
-resolveThreadCount(int requested)
+resolveThreadCount(thread_count requested)
 {
 #ifdef _OPENMP
-  if (requested <= 0)
+  if (requested == 0)
     return std::max(1, omp_get_num_procs());
-  return requested;
+  return static_cast<int>(std::min<thread_count>(requested, 1024));
 #else
   (void)requested;
   return 1;
@@ -124,7 +153,7 @@ spatialOrder(const PointRows& points)
 }
 
 NeighbourTable
-searchNeighbours(const PointRows& points, const NeighbourQuery& query, int threads)
+searchNeighbours(const PointRows& points, const NeighbourQuery& query, thread_count threads)
 {
   threads = resolveThreadCount(threads);
   const std::size_t n = points.size();
@@ -342,7 +371,7 @@ LocalFrames
 estimateLocalFrames(const PointRows& points,
                     const NeighbourTable& neighbours,
                     const std::vector<Eigen::Vector3f>* normals,
-                    int threads)
+                    thread_count threads)
 {
   threads = resolveThreadCount(threads);
   const std::size_t n = points.size();
@@ -392,6 +421,14 @@ struct HalfLineBest
 
 } // namespace
 
+namespace {
+
+/**
+ * Connectivity of one point (§3.1.3) with its current frame. Candidates are the valid neighbours
+ * within link_radius_factor * H_p; those in the cone of alpha1 (inCone) are ordered along it: Left
+ * takes the negative side, Right the positive one; Up/Down likewise along alpha2. Ties go to the
+ * point nearer the line, then to the lower node.
+ */
 void
 linkPoint(std::size_t p,
           const PointRows& points,
@@ -423,9 +460,9 @@ linkPoint(std::size_t p,
     const Eigen::Vector3f d = points.xyz[q] - origin;
     const float a = d.dot(a1);
     const float b = d.dot(a2);
-    if (std::abs(a) >= std::abs(b) && a != 0.f)
+    if (inCone(a, b))
       (a < 0.f ? left : right).offer(q, nearest ? d2 + lw * b * b : std::abs(a), std::abs(b));
-    if (std::abs(b) >= std::abs(a) && b != 0.f)
+    if (inCone(b, a))
       (b < 0.f ? down : up).offer(q, nearest ? d2 + lw * a * a : std::abs(b), std::abs(a));
   }
   if (left.row >= 0)
@@ -437,6 +474,8 @@ linkPoint(std::size_t p,
   if (down.row >= 0)
     links.down[p] = down.row;
 }
+
+} // namespace
 
 std::vector<index_t>
 seededPermutation(std::size_t n, std::uint64_t seed)
@@ -518,11 +557,10 @@ classifyMutual(std::size_t p,
     const Eigen::Vector3f d = points.xyz[q] - points.xyz[p];
     const float a = d.dot(frames.alpha1[p]), b = d.dot(frames.alpha2[p]);
     const float aq = d.dot(frames.alpha1[q]), bq = d.dot(frames.alpha2[q]);
-    if (std::abs(a) >= std::abs(b) && std::abs(aq) >= std::abs(bq) && a != 0.f && aq != 0.f &&
-        (a > 0.f) == (aq > 0.f))
+    // The cones of linkPoint, seen from p and from q (p must lie on q's opposite side).
+    if (inCone(a, b) && inCone(aq, bq) && (a > 0.f) == (aq > 0.f))
       side[j] = a > 0.f ? right_side : left_side;
-    else if (std::abs(b) >= std::abs(a) && std::abs(bq) >= std::abs(aq) && b != 0.f && bq != 0.f &&
-             (b > 0.f) == (bq > 0.f))
+    else if (inCone(b, a) && inCone(bq, aq) && (b > 0.f) == (bq > 0.f))
       side[j] = b > 0.f ? up_side : down_side;
   }
 }
@@ -539,7 +577,7 @@ mutualLinks(const PointRows& points,
             const NeighbourTable& neighbours,
             const LocalFrames& frames,
             const LinkParams& params,
-            int threads,
+            thread_count threads,
             Links& links)
 {
   const std::size_t n = frames.size();
@@ -597,7 +635,7 @@ alignFramesAndLink(const PointRows& points,
                    const NeighbourTable& neighbours,
                    LocalFrames& frames,
                    const LinkParams& params,
-                   int threads)
+                   thread_count threads)
 {
   threads = resolveThreadCount(threads);
   const std::size_t n = frames.size();
@@ -655,15 +693,5 @@ orientTowardsViewpoint(const PointRows& points,
   }
 }
 
-index_t
-nextAlong(const std::vector<index_t>& first,
-          const std::vector<index_t>& second,
-          const std::vector<Eigen::Vector3f>& xyz,
-          index_t a,
-          index_t b)
-{
-  const index_t c1 = first[b], c2 = second[b];
-  return nextAfter(a, c1, c2, xyz[a], xyz[b], xyz[c1], xyz[c2]);
-}
-
+} // namespace detail
 } // namespace pcl_ribbons

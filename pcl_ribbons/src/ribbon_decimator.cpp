@@ -3,11 +3,28 @@
 #include <algorithm>
 #include <cmath>
 #include <stdexcept>
+#include <string>
 
-#include <pcl_ribbons/estimation_stages.h>
-#include <pcl_ribbons/large_buffers.h>
+#include <Eigen/Geometry>
+
+#include <pcl_ribbons/detail/estimation_stages.h>
+#include <pcl_ribbons/detail/large_buffers.h>
+#include <pcl_ribbons/errors.h>
 
 namespace pcl_ribbons {
+
+using detail::reserveLarge;
+using detail::resizeLarge;
+
+namespace detail {
+
+void
+throwShortCurve(std::size_t n, const char* what)
+{
+  throw InvalidInputError(std::string(what) + ": got " + std::to_string(n) + " points.");
+}
+
+} // namespace detail
 
 DecimationRule
 decimationRule(std::size_t length, std::size_t* coarse_length)
@@ -28,38 +45,51 @@ decimationRule(std::size_t length, std::size_t* coarse_length)
 }
 
 void
-RibbonDecimator::setInput(std::vector<Eigen::Vector3f> xyz,
-                          pcl::PointCloud<RibbonFrame> frames,
-                          RibbonSet ribbons)
+RibbonDecimator::setInput(std::shared_ptr<const RibbonGraph> graph,
+                          std::shared_ptr<const RibbonSet> ribbons)
 {
-  if (xyz.size() != frames.size())
-    throw std::invalid_argument("RibbonDecimator: positions and frames differ in size");
-  input_ = DecimationLevel{};
-  input_.xyz = std::move(xyz);
-  input_.frames = std::move(frames);
-  input_.ribbons = std::move(ribbons);
+  graph_ = std::move(graph);
+  ribbons_ = std::move(ribbons);
 }
 
 std::vector<DecimationLevel>
 RibbonDecimator::compute() const
 {
+  if (!graph_ || !ribbons_)
+    throw InvalidInputError("RibbonDecimator::compute: no graph and ribbons were given (setInput).");
+  if (levels_ < 1)
+    throw InvalidInputError("RibbonDecimator: the number of levels must be at least 1; got " +
+                            std::to_string(levels_) + ".");
   std::vector<DecimationLevel> out;
-  const DecimationLevel* finer = &input_;
-  for (int l = 0; l < levels_; ++l) {
-    out.push_back(decimateOnce(*finer, static_cast<int>(threads_)));
-    finer = &out.back();
-  }
+  out.reserve(static_cast<std::size_t>(levels_));
+  out.push_back(decimateOnce(*graph_, *ribbons_, threads_));
+  for (int l = 1; l < levels_; ++l)
+    out.push_back(decimateOnce(out.back().graph, out.back().ribbons, threads_));
   return out;
+}
+
+DecimationLevel
+RibbonDecimator::computeCoarsest() const
+{
+  if (!graph_ || !ribbons_)
+    throw InvalidInputError("RibbonDecimator::compute: no graph and ribbons were given (setInput).");
+  if (levels_ < 1)
+    throw InvalidInputError("RibbonDecimator: the number of levels must be at least 1; got " +
+                            std::to_string(levels_) + ".");
+  DecimationLevel level = decimateOnce(*graph_, *ribbons_, threads_);
+  for (int l = 1; l < levels_; ++l)
+    level = decimateOnce(level.graph, level.ribbons, threads_);
+  return level;
 }
 
 namespace {
 
 /** Asks for the cache lines of point p of a level (a hint; nothing where the compiler has none). */
 inline void
-prefetch(const DecimationLevel& level, index_t p)
+prefetch(const RibbonGraph& level, index_t p)
 {
 #if defined(__GNUC__)
-  __builtin_prefetch(&level.frames[p]);
+  __builtin_prefetch(&level.normal[p]);
   __builtin_prefetch(&level.xyz[p]);
 #else
   (void)level;
@@ -76,7 +106,7 @@ using Attributes = Eigen::Matrix<float, 16, 1>;
 
 /** A ribbon's attributes, the signs of n, u and v made consistent point to point along it. */
 void
-gather(const DecimationLevel& level,
+gather(const RibbonGraph& level,
        const index_t* pts,
        std::size_t len,
        std::vector<Attributes>& a)
@@ -87,13 +117,13 @@ gather(const DecimationLevel& level,
   for (std::size_t i = 0; i < len; ++i) {
     if (i + ahead < len)
       prefetch(level, pts[i + ahead]);
-    const RibbonFrame& f = level.frames[pts[i]];
+    const index_t p = pts[i];
     Attributes& x = a[i];
-    x.segment<3>(0) = level.xyz[pts[i]];
-    x.segment<3>(3) = f.getNormalVector3fMap();
-    x.segment<3>(6) = f.getUVector3fMap();
-    x.segment<3>(9) = f.getVVector3fMap();
-    x(12) = f.scale;
+    x.segment<3>(0) = level.xyz[p];
+    x.segment<3>(3) = level.normal[p];
+    x.segment<3>(6) = level.u[p];
+    x.segment<3>(9) = level.v[p];
+    x(12) = level.scale[p];
     x.tail<3>().setZero();
     if (i > 0) {
       const Attributes& before = a[i - 1];
@@ -128,15 +158,16 @@ struct Scratch
   std::vector<Attributes> fine, coarse, details;
 };
 
-/** A frame from interpolated vectors: unit normal, u made tangent, v = n x u sign-matched. */
-RibbonFrame
+/** Node i of a level from interpolated vectors: unit normal, u made tangent, v = n x u. */
+void
 orthonormalFrame(const Eigen::Vector3f& n_in,
                  const Eigen::Vector3f& u_in,
                  const Eigen::Vector3f& v_in,
                  float scale,
-                 std::uint8_t oriented)
+                 std::uint8_t oriented,
+                 RibbonGraph& g,
+                 std::size_t i)
 {
-  RibbonFrame f;
   Eigen::Vector3f n = n_in.normalized();
   Eigen::Vector3f u = u_in - u_in.dot(n) * n;
   if (u.norm() < 1e-6f)
@@ -145,23 +176,22 @@ orthonormalFrame(const Eigen::Vector3f& n_in,
   Eigen::Vector3f v = n.cross(u);
   if (v.dot(v_in) < 0.f)
     v = -v;
-  f.getNormalVector3fMap() = n;
-  f.getUVector3fMap() = u;
-  f.getVVector3fMap() = v;
-  f.scale = std::abs(scale);
-  f.curvature = 0.f;
-  f.valid = 1;
-  f.oriented = oriented;
-  return f;
+  g.normal[i] = n;
+  g.u[i] = u;
+  g.v[i] = v;
+  g.scale[i] = std::abs(scale);
+  g.curvature[i] = 0.f;
+  g.valid[i] = 1;
+  g.oriented[i] = oriented;
 }
 
 } // namespace
 
 DecimationLevel
-decimateOnce(const DecimationLevel& finer, int threads)
+decimateOnce(const RibbonGraph& finer, const RibbonSet& set, thread_count threads_asked)
 {
-  threads = resolveThreadCount(threads);
-  const RibbonSet& set = finer.ribbons;
+  finer.checkSet(set);
+  const int threads = detail::resolveThreadCount(threads_asked);
   const std::size_t count = set.size();
   DecimationLevel out;
   out.rules.resize(count);
@@ -178,12 +208,8 @@ decimateOnce(const DecimationLevel& finer, int threads)
          : kept - 2 - (out.rules[r] == DecimationRule::odd_last_kept ? 1 : 0));
   }
   const std::size_t m = point_at[count];
-  resizeLarge(out.xyz, m);
-  reserveLarge(out.frames.points, m);
-  out.frames.resize(m);
-  out.frames.width = static_cast<std::uint32_t>(m);
-  out.frames.height = 1;
-  out.frames.is_dense = true;
+  RibbonGraph& g = out.graph;
+  g.resizeIdentity(m);
   resizeLarge(out.details, out.detail_offsets[count]);
   // The new set's ribbons are runs of consecutive points: the loop writes its maps too.
   RibbonSet& ribbons = out.ribbons;
@@ -208,21 +234,25 @@ decimateOnce(const DecimationLevel& finer, int threads)
     gather(finer, rib.begin(), rib.size(), scratch.fine);
     coarse(scratch.fine, out.rules[r], scratch.coarse, scratch.details);
     const std::vector<Attributes>& k = scratch.coarse;
-    const std::uint8_t oriented = finer.frames[rib[0]].oriented;
+    const std::uint8_t oriented = finer.oriented[rib[0]];
     const std::size_t base = point_at[r];
     for (std::size_t i = 0; i < k.size(); ++i) {
-      out.xyz[base + i] = k[i].segment<3>(0);
-      RibbonFrame f = orthonormalFrame(
-        k[i].segment<3>(3), k[i].segment<3>(6), k[i].segment<3>(9), k[i](12), oriented);
+      g.xyz[base + i] = k[i].segment<3>(0);
+      orthonormalFrame(k[i].segment<3>(3),
+                       k[i].segment<3>(6),
+                       k[i].segment<3>(9),
+                       k[i](12),
+                       oriented,
+                       g,
+                       base + i);
       const auto self = static_cast<index_t>(base + i);
       const index_t prev = i > 0 ? self - 1 : self;
       const index_t next = i + 1 < k.size() ? self + 1 : self;
       const bool along_u = set.direction == RibbonDirection::u;
-      f.left = along_u ? prev : self;
-      f.right = along_u ? next : self;
-      f.up = along_u ? self : prev;
-      f.down = along_u ? self : next;
-      out.frames[base + i] = f;
+      g.left[base + i] = along_u ? prev : self;
+      g.right[base + i] = along_u ? next : self;
+      g.up[base + i] = along_u ? self : prev;
+      g.down[base + i] = along_u ? self : next;
       ribbons.points[base + i] = self;
       ribbons.ribbon_of[base + i] = static_cast<index_t>(r);
       ribbons.position_of[base + i] = static_cast<index_t>(i);
@@ -242,7 +272,7 @@ DecimationLevel::reconstructRibbons() const
     const RibbonView rib = ribbons[r];
     std::vector<Eigen::Vector3f> c(rib.size());
     for (std::size_t i = 0; i < rib.size(); ++i)
-      c[i] = xyz[rib[i]];
+      c[i] = graph.xyz[rib[i]];
     const std::vector<Eigen::Vector3f> d(details.begin() + detail_offsets[r],
                                          details.begin() + detail_offsets[r + 1]);
     switch (rules[r]) {
@@ -262,12 +292,6 @@ DecimationLevel::reconstructRibbons() const
     }
   }
   return fine;
-}
-
-RibbonGraph
-levelGraph(const DecimationLevel& level)
-{
-  return makeRibbonGraph(level.xyz, level.frames);
 }
 
 } // namespace pcl_ribbons

@@ -4,30 +4,53 @@
 #include <cstdio>
 #include <cstring>
 #include <fstream>
+#include <limits>
 #include <sstream>
 
+#include <fcntl.h>
+#include <sys/stat.h>
 #include <unistd.h>
+
+#include <pcl_ribbons/detail/files.h>
+#include <pcl_ribbons/errors.h>
+#include <pcl_ribbons/ribbon_frame.h>
 
 namespace pcl_ribbons {
 
 void
-writeFileAtomically(const std::string& path, const std::string& bytes)
+detail::writeFileAtomically(const std::string& path, const std::string& bytes)
 {
-  const std::string tmp = path + ".tmp" + std::to_string(::getpid());
-  {
-    std::ofstream out(tmp, std::ios::binary | std::ios::trunc);
-    if (!out)
-      throw RibbonFileError("cannot write " + path + ": " + std::strerror(errno) + ".");
-    out.write(bytes.data(), static_cast<std::streamsize>(bytes.size()));
-    out.close();
-    if (!out) {
-      std::remove(tmp.c_str());
-      throw RibbonFileError("cannot write " + path + ": the disk refused the data.");
-    }
+  const auto slash = path.find_last_of('/');
+  const std::string dir = slash == std::string::npos ? "" : path.substr(0, slash + 1);
+  const std::string base = slash == std::string::npos ? path : path.substr(slash + 1);
+  std::string tmp = dir + "." + base + ".XXXXXX";
+  const int fd = ::mkstemp(&tmp[0]);
+  if (fd < 0)
+    throw RibbonFileError("cannot write " + path + ": " + std::strerror(errno) + ".");
+  auto fail = [&](const std::string& why) {
+    ::close(fd);
+    ::unlink(tmp.c_str());
+    throw RibbonFileError("cannot write " + path + ": " + why + ".");
+  };
+  std::size_t done = 0;
+  while (done < bytes.size()) {
+    const ssize_t w = ::write(fd, bytes.data() + done, bytes.size() - done);
+    if (w < 0 && errno == EINTR)
+      continue;
+    if (w <= 0)
+      fail(w < 0 ? std::strerror(errno) : "the disk refused the data");
+    done += static_cast<std::size_t>(w);
+  }
+  if (::fchmod(fd, 0644) != 0 || ::fsync(fd) != 0)
+    fail(std::strerror(errno));
+  if (::close(fd) != 0) {
+    const std::string why = std::strerror(errno);
+    ::unlink(tmp.c_str());
+    throw RibbonFileError("cannot write " + path + ": " + why + ".");
   }
   if (std::rename(tmp.c_str(), path.c_str()) != 0) {
     const std::string why = std::strerror(errno);
-    std::remove(tmp.c_str());
+    ::unlink(tmp.c_str());
     throw RibbonFileError("cannot write " + path + ": " + why + ".");
   }
 }
@@ -59,16 +82,14 @@ put(std::string& out, T v)
 }
 
 void
-checkContents(const RibbonFileContents& c)
+checkContents(const RibbonGraph& graph, const std::vector<std::shared_ptr<const RibbonSet>>& sets)
 {
-  if (c.xyz.size() != c.frames.size())
-    throw RibbonFileError("cannot save ribbons: " + std::to_string(c.xyz.size()) +
-                          " positions but " + std::to_string(c.frames.size()) + " frames.");
-  for (const auto& set : c.sets)
-    for (const index_t p : set.points)
-      if (p < 0 || static_cast<std::size_t>(p) >= c.xyz.size())
-        throw RibbonFileError("cannot save ribbons: a ribbon names point " + std::to_string(p) +
-                              " of a cloud of " + std::to_string(c.xyz.size()) + ".");
+  graph.check();
+  for (const auto& set : sets) {
+    if (!set)
+      throw InvalidInputError("cannot save ribbons: a ribbon set pointer is empty.");
+    graph.checkSet(*set);
+  }
 }
 
 /** Reads exactly n bytes or explains where the file ended. */
@@ -125,27 +146,39 @@ expectLine(Reader& r, const std::string& want, const std::string& path)
 } // namespace
 
 void
-saveRibbonsPLY(const std::string& path, const RibbonFileContents& c)
+saveRibbonsPLY(const std::string& path,
+               const RibbonGraph& graph,
+               const std::vector<std::shared_ptr<const RibbonSet>>& sets)
 {
-  checkContents(c);
+  checkContents(graph, sets);
   std::size_t ribbons = 0;
-  for (const auto& set : c.sets)
-    ribbons += set.size();
+  for (const auto& set : sets)
+    ribbons += set->size();
+  const std::size_t rows = graph.rows();
   std::ostringstream h;
   h << "ply\nformat binary_little_endian 1.0\ncomment pcl_ribbons ribbons\n"
-    << "element vertex " << c.xyz.size() << "\n"
+    << "element vertex " << rows << "\n"
     << "property float x\nproperty float y\nproperty float z\n";
   for (const auto& f : frame_fields)
     h << "property " << f.type << " " << f.name << "\n";
   h << "element ribbon " << ribbons << "\n"
     << "property uchar direction\nproperty list int int vertex_indices\nend_header\n";
   std::string out = h.str();
-  out.reserve(out.size() + c.xyz.size() * vertex_bytes);
-  for (std::size_t i = 0; i < c.xyz.size(); ++i) {
-    const RibbonFrame& f = c.frames[i];
-    for (const float v : { c.xyz[i].x(),
-                           c.xyz[i].y(),
-                           c.xyz[i].z(),
+  std::size_t ribbon_bytes = 0;
+  for (const auto& set : sets)
+    ribbon_bytes += 5 * set->size() + 4 * set->points.size();
+  out.reserve(out.size() + rows * vertex_bytes + ribbon_bytes);
+  // Vertices are the rows of the RibbonFrame cloud (links as row numbers), as a PCL user sees
+  // them; a row without a node (a non-finite point) is written as RibbonEstimation writes it.
+  const pcl::PointCloud<RibbonFrame> frames = toFrameCloud(graph);
+  const float nan = std::numeric_limits<float>::quiet_NaN();
+  for (std::size_t r = 0; r < rows; ++r) {
+    const RibbonFrame& f = frames[r];
+    const index_t node = graph.node[r];
+    const Eigen::Vector3f x = node >= 0 ? graph.xyz[node] : Eigen::Vector3f::Constant(nan);
+    for (const float v : { x.x(),
+                           x.y(),
+                           x.z(),
                            f.normal_x,
                            f.normal_y,
                            f.normal_z,
@@ -163,15 +196,15 @@ saveRibbonsPLY(const std::string& path, const RibbonFileContents& c)
     put(out, f.valid);
     put(out, f.oriented);
   }
-  for (const auto& set : c.sets)
-    for (std::size_t r = 0; r < set.size(); ++r) {
-      put(out, static_cast<std::uint8_t>(set.direction));
-      const RibbonView rib = set[r];
+  for (const auto& set : sets)
+    for (std::size_t r = 0; r < set->size(); ++r) {
+      put(out, static_cast<std::uint8_t>(set->direction));
+      const RibbonView rib = (*set)[r];
       put(out, static_cast<std::int32_t>(rib.size()));
       for (const index_t p : rib)
-        put(out, static_cast<std::int32_t>(p));
+        put(out, static_cast<std::int32_t>(graph.row[p]));
     }
-  writeFileAtomically(path, out);
+  detail::writeFileAtomically(path, out);
 }
 
 RibbonFileContents
@@ -208,14 +241,14 @@ loadRibbonsPLY(const std::string& path)
                           " vertices but the file holds " +
                           std::to_string(r.remaining() / vertex_bytes) + ".");
 
-  RibbonFileContents c;
   const auto n = static_cast<std::size_t>(vertices);
-  c.xyz.resize(n);
-  c.frames.resize(n);
+  std::vector<Eigen::Vector3f> xyz(n);
+  pcl::PointCloud<RibbonFrame> frames;
+  frames.resize(n);
   for (std::size_t i = 0; i < n; ++i) {
     for (int a = 0; a < 3; ++a)
-      c.xyz[i][a] = r.get<float>("a vertex");
-    RibbonFrame& f = c.frames[i];
+      xyz[i][a] = r.get<float>("a vertex");
+    RibbonFrame& f = frames[i];
     for (float* v : { &f.normal_x,
                       &f.normal_y,
                       &f.normal_z,
@@ -238,12 +271,14 @@ loadRibbonsPLY(const std::string& path)
     f.valid = r.get<std::uint8_t>("a vertex");
     f.oriented = r.get<std::uint8_t>("a vertex");
   }
-  c.frames.width = static_cast<std::uint32_t>(n);
-  c.frames.height = 1;
+  RibbonFileContents c;
+  c.graph = makeRibbonGraph(xyz, frames);
+  const RibbonGraph& g = c.graph;
+  const std::size_t nodes = g.size();
 
   RibbonSet sets[2];
-  sets[0].reset(RibbonDirection::u, n);
-  sets[1].reset(RibbonDirection::v, n);
+  sets[0].reset(RibbonDirection::u, nodes);
+  sets[1].reset(RibbonDirection::v, nodes);
   bool present[2] = { false, false };
   std::vector<index_t> rib;
   for (long long k = 0; k < ribbons; ++k) {
@@ -263,8 +298,13 @@ loadRibbonsPLY(const std::string& path)
         throw RibbonFileError(path + ": ribbon " + std::to_string(k) + " names vertex " +
                               std::to_string(p) + " but the file has " + std::to_string(n) +
                               " vertices.");
+      const index_t row = p;
+      p = g.node[row];
+      if (p < 0)
+        throw RibbonFileError(path + ": ribbon " + std::to_string(k) + " names vertex " +
+                              std::to_string(row) + ", which has no finite position.");
       if (sets[dir].ribbon_of[p] >= 0)
-        throw RibbonFileError(path + ": vertex " + std::to_string(p) + " is in two " +
+        throw RibbonFileError(path + ": vertex " + std::to_string(row) + " is in two " +
                               (dir ? "v" : "u") + "-ribbons.");
       sets[dir].ribbon_of[p] = 0; // marks it taken until append() writes the real id
     }
@@ -278,62 +318,6 @@ loadRibbonsPLY(const std::string& path)
     if (present[d])
       c.sets.push_back(std::move(sets[d]));
   return c;
-}
-
-void
-saveRibbonsVTP(const std::string& path, const RibbonFileContents& c)
-{
-  checkContents(c);
-  std::ostringstream o;
-  o.precision(9);
-  std::size_t lines = 0;
-  for (const auto& set : c.sets)
-    lines += set.size();
-  o << "<?xml version=\"1.0\"?>\n"
-    << "<VTKFile type=\"PolyData\" version=\"0.1\" byte_order=\"LittleEndian\">\n<PolyData>\n"
-    << "<Piece NumberOfPoints=\"" << c.xyz.size() << "\" NumberOfVerts=\"0\" NumberOfLines=\""
-    << lines << "\" NumberOfStrips=\"0\" NumberOfPolys=\"0\">\n";
-  o << "<Points>\n<DataArray type=\"Float32\" NumberOfComponents=\"3\" format=\"ascii\">\n";
-  for (const auto& p : c.xyz)
-    o << p.x() << ' ' << p.y() << ' ' << p.z() << '\n';
-  o << "</DataArray>\n</Points>\n";
-  o << "<PointData Normals=\"Normals\" Scalars=\"scale\">\n";
-  auto vectors = [&](const char* name, auto get) {
-    o << "<DataArray type=\"Float32\" Name=\"" << name
-      << "\" NumberOfComponents=\"3\" format=\"ascii\">\n";
-    for (const auto& f : c.frames) {
-      const Eigen::Vector3f v = get(f);
-      o << v.x() << ' ' << v.y() << ' ' << v.z() << '\n';
-    }
-    o << "</DataArray>\n";
-  };
-  vectors("Normals",
-          [](const RibbonFrame& f) { return Eigen::Vector3f(f.getNormalVector3fMap()); });
-  vectors("u", [](const RibbonFrame& f) { return Eigen::Vector3f(f.getUVector3fMap()); });
-  vectors("v", [](const RibbonFrame& f) { return Eigen::Vector3f(f.getVVector3fMap()); });
-  o << "<DataArray type=\"Float32\" Name=\"scale\" format=\"ascii\">\n";
-  for (const auto& f : c.frames)
-    o << f.scale << '\n';
-  o << "</DataArray>\n</PointData>\n";
-  o << "<CellData Scalars=\"direction\">\n<DataArray type=\"UInt8\" Name=\"direction\" "
-       "format=\"ascii\">\n";
-  for (const auto& set : c.sets)
-    for (std::size_t r = 0; r < set.size(); ++r)
-      o << static_cast<int>(set.direction) << '\n';
-  o << "</DataArray>\n</CellData>\n";
-  o << "<Lines>\n<DataArray type=\"Int32\" Name=\"connectivity\" format=\"ascii\">\n";
-  for (const auto& set : c.sets)
-    for (const index_t p : set.points)
-      o << p << '\n';
-  o << "</DataArray>\n<DataArray type=\"Int32\" Name=\"offsets\" format=\"ascii\">\n";
-  std::size_t end = 0;
-  for (const auto& set : c.sets)
-    for (std::size_t r = 0; r < set.size(); ++r) {
-      end += set[r].size();
-      o << end << '\n';
-    }
-  o << "</DataArray>\n</Lines>\n</Piece>\n</PolyData>\n</VTKFile>\n";
-  writeFileAtomically(path, o.str());
 }
 
 } // namespace pcl_ribbons

@@ -5,93 +5,15 @@
 #include <stdexcept>
 #include <string>
 
-#include <pcl_ribbons/estimation_stages.h>
-#include <pcl_ribbons/large_buffers.h>
+#include <pcl_ribbons/detail/estimation_stages.h>
+#include <pcl_ribbons/detail/large_buffers.h>
+#include <pcl_ribbons/errors.h>
 
 namespace pcl_ribbons {
 
-void
-RibbonSet::reset(RibbonDirection dir, std::size_t cloud_size)
-{
-  direction = dir;
-  points.clear();
-  reserveLarge(points, cloud_size);
-  offsets.assign(1, 0);
-  assignLarge(ribbon_of, cloud_size, -1);
-  assignLarge(position_of, cloud_size, -1);
-}
-
-void
-RibbonSet::append(const index_t* first, std::size_t length)
-{
-  const auto id = static_cast<index_t>(size());
-  for (std::size_t i = 0; i < length; ++i) {
-    ribbon_of[first[i]] = id;
-    position_of[first[i]] = static_cast<index_t>(i);
-  }
-  points.insert(points.end(), first, first + length);
-  offsets.push_back(points.size());
-}
-
-void
-RibbonSet::indexPoints(std::size_t cloud_size)
-{
-  assignLarge(ribbon_of, cloud_size, -1);
-  assignLarge(position_of, cloud_size, -1);
-  for (std::size_t r = 0; r < size(); ++r)
-    for (std::size_t i = offsets[r]; i < offsets[r + 1]; ++i) {
-      ribbon_of[points[i]] = static_cast<index_t>(r);
-      position_of[points[i]] = static_cast<index_t>(i - offsets[r]);
-    }
-}
-
-void
-RibbonGraph::resize(std::size_t n)
-{
-  resizeLarge(xyz, n);
-  resizeLarge(left, n);
-  resizeLarge(right, n);
-  resizeLarge(up, n);
-  resizeLarge(down, n);
-  resizeLarge(scale, n);
-  resizeLarge(valid, n);
-}
-
-index_t
-RibbonGraph::next(RibbonDirection d, index_t a, index_t b) const
-{
-  return nextAlong(first(d), second(d), xyz, a, b);
-}
-
-RibbonGraph
-makeRibbonGraph(std::vector<Eigen::Vector3f> xyz, const pcl::PointCloud<RibbonFrame>& frames)
-{
-  if (xyz.size() != frames.size())
-    throw std::invalid_argument("the cloud has " + std::to_string(xyz.size()) +
-                                " points but the frames have " + std::to_string(frames.size()) +
-                                " rows");
-  RibbonGraph g;
-  const std::size_t n = frames.size();
-  g.xyz = std::move(xyz);
-  g.resize(n);
-  for (std::size_t i = 0; i < n; ++i) {
-    const RibbonFrame& f = frames[i];
-    for (const index_t l : { f.left, f.right, f.up, f.down })
-      if (l < 0 || static_cast<std::size_t>(l) >= n)
-        throw std::invalid_argument("frame row " + std::to_string(i) + " links to point " +
-                                    std::to_string(l) + ", outside the cloud of " +
-                                    std::to_string(n));
-    const bool valid = f.valid && g.xyz[i].allFinite();
-    g.valid[i] = valid ? 1 : 0;
-    const auto self = static_cast<index_t>(i);
-    g.left[i] = valid ? f.left : self;
-    g.right[i] = valid ? f.right : self;
-    g.up[i] = valid ? f.up : self;
-    g.down[i] = valid ? f.down : self;
-    g.scale[i] = f.scale;
-  }
-  return g;
-}
+using detail::assignLarge;
+using detail::reserveLarge;
+using detail::resizeLarge;
 
 namespace {
 
@@ -116,6 +38,8 @@ class PathForest
 {
 public:
   PathForest(const RibbonGraph& g, RibbonDirection dir)
+    : graph_(g)
+    , dir_(dir)
   {
     const std::size_t n = g.size();
     xyz_ = g.xyz.data();
@@ -139,11 +63,7 @@ public:
   bool isEnd(index_t p) const { return used(p) && nodes_[p].nbr[1] < 0; }
 
   /** next_LR (next_UD): the point after b walking from a to b. */
-  index_t next(index_t a, index_t b) const
-  {
-    const index_t c1 = first_[b], c2 = second_[b];
-    return nextAfter(a, c1, c2, xyz_[a], xyz_[b], xyz_[c1], xyz_[c2]);
-  }
+  index_t next(index_t a, index_t b) const { return graph_.next(dir_, a, b); }
 
   void start(index_t p)
   {
@@ -191,6 +111,8 @@ private:
     nb.nbr[nb.nbr[0] < 0 ? 0 : 1] = a;
   }
 
+  const RibbonGraph& graph_;
+  RibbonDirection dir_;
   const Eigen::Vector3f* xyz_;
   const index_t* first_;
   const index_t* second_;
@@ -290,13 +212,10 @@ linkAt(const GrowthEnd& g, PathForest& forest)
 
 /**
  * Writes the finished paths as ribbons, each ordered from its Left (Up) end to its Right (Down)
- * end, in the indices of the original graph (order[i] is the original index of point i).
+ * end.
  */
 RibbonSet
-flatten(RibbonDirection dir,
-        PathForest& forest,
-        const std::vector<index_t>& order,
-        std::size_t cloud_size)
+flatten(RibbonDirection dir, PathForest& forest)
 {
   const std::size_t n = forest.size();
   RibbonSet set;
@@ -324,10 +243,7 @@ flatten(RibbonDirection dir,
       std::reverse(set.points.begin() + static_cast<std::ptrdiff_t>(first), set.points.end());
     set.offsets.push_back(set.points.size());
   }
-  // In the original indices; a pass of its own, since its writes land anywhere in the cloud.
-  for (auto& p : set.points)
-    p = order[p];
-  set.indexPoints(cloud_size);
+  set.indexPoints(n);
   return set;
 }
 
@@ -348,10 +264,10 @@ startOrder(std::size_t n, std::uint64_t seed)
   std::vector<index_t> order;
   reserveLarge(order, n);
   std::vector<index_t> within;
-  for (const index_t b : seededPermutation(blocks, seed)) {
+  for (const index_t b : detail::seededPermutation(blocks, seed)) {
     const std::size_t first = static_cast<std::size_t>(b) * start_block;
     const std::size_t size = std::min(start_block, n - first);
-    within = seededPermutation(size, seed ^ (0x9e3779b97f4a7c15ULL * (b + 1)));
+    within = detail::seededPermutation(size, seed ^ (0x9e3779b97f4a7c15ULL * (b + 1)));
     for (const index_t i : within)
       order.push_back(static_cast<index_t>(first + i));
   }
@@ -360,48 +276,11 @@ startOrder(std::size_t n, std::uint64_t seed)
 
 } // namespace
 
-OrderedGraph
-orderSpatially(const RibbonGraph& g, int threads)
-{
-  threads = resolveThreadCount(threads);
-  // The finite points, as RibbonEstimation orders them: its kept graph and this one are the same.
-  PointRows rows;
-  rows.xyz = g.xyz;
-  rows.finite.resize(g.size());
-  for (std::size_t i = 0; i < g.size(); ++i)
-    rows.finite[i] = g.xyz[i].allFinite() ? 1 : 0;
-  OrderedGraph o;
-  o.cloud_size = g.size();
-  o.order = spatialOrder(rows);
-  const std::size_t m = o.order.size();
-  std::vector<index_t> local;
-  assignLarge(local, g.size(), -1);
-#pragma omp parallel for num_threads(threads) schedule(static)
-  for (std::ptrdiff_t i = 0; i < static_cast<std::ptrdiff_t>(m); ++i)
-    local[o.order[i]] = static_cast<index_t>(i);
-  RibbonGraph& l = o.graph;
-  l.resize(m);
-#pragma omp parallel for num_threads(threads) schedule(static)
-  for (std::ptrdiff_t i = 0; i < static_cast<std::ptrdiff_t>(m); ++i) {
-    const index_t p = o.order[i];
-    const auto self = static_cast<index_t>(i);
-    auto map = [&](index_t q) { return local[q] >= 0 ? local[q] : self; };
-    l.xyz[i] = g.xyz[p];
-    l.left[i] = map(g.left[p]);
-    l.right[i] = map(g.right[p]);
-    l.up[i] = map(g.up[p]);
-    l.down[i] = map(g.down[p]);
-    l.scale[i] = g.scale[p];
-    l.valid[i] = g.valid[p];
-  }
-  return o;
-}
-
 RibbonSet
-linkRibbons(const OrderedGraph& o, RibbonDirection dir, const LinkerParams& params)
+linkRibbons(const RibbonGraph& g, RibbonDirection dir, const LinkerParams& params)
 {
-  // Alg. 2 and §3.2.2, on the graph in spatial order; flatten() maps back to the original indices.
-  const RibbonGraph& g = o.graph;
+  // Alg. 2 and §3.2.2, walking the graph in its node order (spatial for the estimation's graph).
+  g.check();
   PathForest forest(g, dir);
   const std::optional<ReverseLinks> reverse =
     params.reverse_link_detours ? std::optional<ReverseLinks>(std::in_place, forest) : std::nullopt;
@@ -415,29 +294,41 @@ linkRibbons(const OrderedGraph& o, RibbonDirection dir, const LinkerParams& para
     linkAt(front, forest);
     linkAt(back, forest);
   }
-  return flatten(dir, forest, o.order, o.cloud_size);
+  return flatten(dir, forest);
+}
+
+void
+RibbonLinker::setInputGraph(std::shared_ptr<const RibbonGraph> graph)
+{
+  graph_ = std::move(graph);
+}
+
+const RibbonGraph&
+RibbonLinker::graph() const
+{
+  if (!graph_)
+    throw InvalidInputError("RibbonLinker::compute: no graph was given (setInputGraph).");
+  return *graph_;
 }
 
 RibbonSet
-linkRibbons(const RibbonGraph& graph, RibbonDirection direction, const LinkerParams& params)
+RibbonLinker::compute(RibbonDirection direction) const
 {
-  return linkRibbons(orderSpatially(graph), direction, params);
+  return linkRibbons(graph(), direction, params_);
 }
 
 void
 RibbonLinker::compute(RibbonSet& u, RibbonSet& v) const
 {
-  const int threads = resolveThreadCount(static_cast<int>(threads_));
-  OrderedGraph made;
-  if (ordered_.order.empty())
-    made = orderSpatially(graph_, threads);
-  const OrderedGraph& ordered = ordered_.order.empty() ? made : ordered_;
+  const RibbonGraph& g = graph();
+  g.check();
+  const int threads = detail::resolveThreadCount(threads_);
 #pragma omp parallel sections num_threads(std::min(threads, 2))
   {
 #pragma omp section
-    u = linkRibbons(ordered, RibbonDirection::u, params_);
+    u = linkRibbons(g, RibbonDirection::u, params_);
 #pragma omp section
-    v = linkRibbons(ordered, RibbonDirection::v, params_);
+    v = linkRibbons(g, RibbonDirection::v, params_);
   }
 }
 

@@ -11,6 +11,7 @@
 #include <vtkCallbackCommand.h>
 #include <vtkCamera.h>
 #include <vtkCellArray.h>
+#include <vtkCellData.h>
 #include <vtkFloatArray.h>
 #include <vtkImageData.h>
 #include <vtkNew.h>
@@ -27,8 +28,11 @@
 #include <vtkTypeInt32Array.h>
 #include <vtkUnsignedCharArray.h>
 #include <vtkWindowToImageFilter.h>
+#include <vtkXMLPolyDataWriter.h>
 
-#include <pcl_ribbons/ribbon_io.h>
+#include <pcl_ribbons/detail/estimation_stages.h>
+#include <pcl_ribbons/detail/files.h>
+#include <pcl_ribbons/errors.h>
 
 namespace pcl_ribbons {
 
@@ -231,12 +235,99 @@ savePNG(const std::string& path, const Image& image)
   if (!bytes || bytes->GetNumberOfValues() == 0)
     throw RenderError("cannot encode the picture for " + path + " as PNG.");
   try {
-    writeFileAtomically(path,
+    detail::writeFileAtomically(path,
                         std::string(reinterpret_cast<const char*>(bytes->GetPointer(0)),
                                     static_cast<std::size_t>(bytes->GetNumberOfValues())));
   } catch (const RibbonFileError& e) {
     throw RenderError(e.what());
   }
+}
+
+void
+saveRibbonsVTP(const std::string& path,
+               const RibbonGraph& graph,
+               const std::vector<std::shared_ptr<const RibbonSet>>& sets,
+               const std::vector<std::uint8_t>& rgb_by_row)
+{
+  graph.check();
+  for (const auto& set : sets) {
+    if (!set)
+      throw InvalidInputError("cannot save ribbons: a ribbon set pointer is empty.");
+    graph.checkSet(*set);
+  }
+  const bool colour = !rgb_by_row.empty();
+  if (colour && rgb_by_row.size() != 3 * graph.rows())
+    throw InvalidInputError("the colours for " + path + " are not three bytes per row (" +
+                            std::to_string(rgb_by_row.size()) + " for " +
+                            std::to_string(graph.rows()) + " rows).");
+  const auto n = static_cast<vtkIdType>(graph.size());
+  vtkNew<vtkPoints> points;
+  points->SetDataTypeToFloat();
+  points->SetNumberOfPoints(n);
+  auto vectors = [n](const char* name) {
+    vtkNew<vtkFloatArray> a;
+    a->SetName(name);
+    a->SetNumberOfComponents(3);
+    a->SetNumberOfTuples(n);
+    return vtkSmartPointer<vtkFloatArray>(a.GetPointer());
+  };
+  auto normals = vectors("Normals"), u = vectors("u"), v = vectors("v");
+  vtkNew<vtkFloatArray> scale;
+  scale->SetName("scale");
+  scale->SetNumberOfTuples(n);
+  vtkNew<vtkUnsignedCharArray> rgb;
+  rgb->SetName("RGB");
+  rgb->SetNumberOfComponents(3);
+  if (colour)
+    rgb->SetNumberOfTuples(n);
+  for (vtkIdType i = 0; i < n; ++i) {
+    points->SetPoint(i, graph.xyz[i].x(), graph.xyz[i].y(), graph.xyz[i].z());
+    normals->SetTypedTuple(i, graph.normal[i].data());
+    u->SetTypedTuple(i, graph.u[i].data());
+    v->SetTypedTuple(i, graph.v[i].data());
+    scale->SetValue(i, graph.scale[i]);
+    if (colour)
+      rgb->SetTypedTuple(i, rgb_by_row.data() + 3 * static_cast<std::size_t>(graph.row[i]));
+  }
+  vtkNew<vtkCellArray> lines;
+  vtkNew<vtkUnsignedCharArray> direction;
+  direction->SetName("direction");
+  vtkNew<vtkTypeInt32Array> ribbon_id, length;
+  ribbon_id->SetName("ribbon_id");
+  length->SetName("length");
+  std::vector<vtkIdType> ids;
+  for (const auto& set : sets)
+    for (std::size_t r = 0; r < set->size(); ++r) {
+      const RibbonView rib = (*set)[r];
+      ids.assign(rib.begin(), rib.end());
+      if (ids.size() == 1) // a polyline needs two points: a single point is a line to itself
+        ids.push_back(ids.front());
+      lines->InsertNextCell(static_cast<vtkIdType>(ids.size()), ids.data());
+      direction->InsertNextValue(static_cast<unsigned char>(set->direction));
+      ribbon_id->InsertNextValue(static_cast<std::int32_t>(r));
+      length->InsertNextValue(static_cast<std::int32_t>(rib.size()));
+    }
+  vtkNew<vtkPolyData> poly;
+  poly->SetPoints(points);
+  poly->SetLines(lines);
+  poly->GetPointData()->SetNormals(normals);
+  poly->GetPointData()->AddArray(u);
+  poly->GetPointData()->AddArray(v);
+  poly->GetPointData()->AddArray(scale);
+  if (colour)
+    poly->GetPointData()->SetScalars(rgb);
+  poly->GetCellData()->AddArray(direction);
+  poly->GetCellData()->AddArray(ribbon_id);
+  poly->GetCellData()->AddArray(length);
+  vtkNew<vtkXMLPolyDataWriter> writer;
+  writer->SetInputData(poly);
+  writer->SetDataModeToAppended();
+  writer->EncodeAppendedDataOff();
+  writer->SetCompressorTypeToZLib();
+  writer->WriteToOutputStringOn();
+  if (writer->Write() != 1)
+    throw RibbonFileError("cannot write " + path + ": VTK could not encode the ribbons.");
+  detail::writeFileAtomically(path, writer->GetOutputString());
 }
 
 struct RibbonStrokes::Impl

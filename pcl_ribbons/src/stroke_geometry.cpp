@@ -6,9 +6,13 @@
 
 #include <Eigen/Geometry>
 
-#include <pcl_ribbons/estimation_stages.h>
+#include <pcl_ribbons/detail/estimation_stages.h>
+#include <pcl_ribbons/detail/stroke_layout.h>
+#include <pcl_ribbons/errors.h>
 
 namespace pcl_ribbons {
+
+using detail::StrokeLayout;
 
 Eigen::Vector3f
 Camera::viewDirection(const Eigen::Vector3f& p) const
@@ -66,7 +70,7 @@ namespace {
 
 /** A ribbon's points with the extension of §4: one more point at each end along next_*. */
 void
-extendedRibbon(const StrokeSource& src,
+extendedRibbon(const RibbonGraph& g,
                RibbonDirection dir,
                const RibbonView& body,
                bool extend,
@@ -75,7 +79,6 @@ extendedRibbon(const StrokeSource& src,
   out.assign(body.begin(), body.end());
   if (!extend)
     return;
-  const RibbonGraph& g = src.graph;
   index_t f, b;
   if (body.size() == 1) {
     f = g.first(dir)[body[0]];
@@ -94,46 +97,36 @@ extendedRibbon(const StrokeSource& src,
 
 /** Unit vector across the ribbon in the tangent plane: t x n (any perpendicular if t || n). */
 Eigen::Vector3f
-sideAt(const StrokeSource& src, const std::vector<index_t>& r, std::size_t i)
+sideAt(const RibbonGraph& g, const std::vector<index_t>& r, std::size_t i)
 {
   const std::size_t a = i == 0 ? 0 : i - 1;
   const std::size_t b = i + 1 == r.size() ? i : i + 1;
-  const Eigen::Vector3f& n = src.normals[r[i]];
-  const Eigen::Vector3f s = (src.graph.xyz[r[b]] - src.graph.xyz[r[a]]).cross(n);
+  const Eigen::Vector3f& n = g.normal[r[i]];
+  const Eigen::Vector3f s = (g.xyz[r[b]] - g.xyz[r[a]]).cross(n);
   const float len = s.norm();
   return len > 0.f ? Eigen::Vector3f(s / len) : Eigen::Vector3f(n.unitOrthogonal());
 }
 
 std::vector<std::pair<RibbonDirection, RibbonView>>
-allRibbons(const StrokeSource& src)
+allRibbons(const std::vector<std::shared_ptr<const RibbonSet>>& sets)
 {
   std::vector<std::pair<RibbonDirection, RibbonView>> ribbons;
-  for (const RibbonSet& set : src.sets)
-    for (std::size_t r = 0; r < set.size(); ++r)
-      ribbons.emplace_back(set.direction, set[r]);
+  for (const auto& set : sets)
+    for (std::size_t r = 0; r < set->size(); ++r)
+      ribbons.emplace_back(set->direction, (*set)[r]);
   return ribbons;
-}
-
-bool
-layoutFits(const StrokeSource& src, bool extend)
-{
-  std::size_t ribbons = 0;
-  for (const RibbonSet& set : src.sets)
-    ribbons += set.size();
-  return src.layout.extended == extend && src.layout.ribbons() == ribbons &&
-         (ribbons == 0 || !src.layout.points.empty());
 }
 
 } // namespace
 
 StrokeLayout
-layoutStrokes(const StrokeSource& src, bool extend_ends, int threads)
+detail::layoutStrokes(const RibbonGraph& g,
+                      const std::vector<std::shared_ptr<const RibbonSet>>& sets,
+                      bool extend_ends,
+                      thread_count threads_asked)
 {
-  threads = resolveThreadCount(threads);
-  const std::size_t n = src.graph.size();
-  if (src.normals.size() != n || src.oriented.size() != n)
-    throw std::invalid_argument("a stroke source needs one normal per point");
-  const auto ribbons = allRibbons(src);
+  const int threads = detail::resolveThreadCount(threads_asked);
+  const auto ribbons = allRibbons(sets);
   StrokeLayout layout;
   layout.extended = extend_ends;
   layout.offsets.assign(ribbons.size() + 1, 0);
@@ -146,12 +139,11 @@ layoutStrokes(const StrokeSource& src, bool extend_ends, int threads)
   std::vector<std::uint32_t> used(ribbons.size());
 #pragma omp parallel for num_threads(threads) schedule(dynamic, 256) private(scratch)
   for (std::ptrdiff_t r = 0; r < static_cast<std::ptrdiff_t>(ribbons.size()); ++r) {
-    extendedRibbon(src, ribbons[r].first, ribbons[r].second, extend_ends, scratch);
+    extendedRibbon(g, ribbons[r].first, ribbons[r].second, extend_ends, scratch);
     StrokeLayout::Point* out = layout.points.data() + layout.offsets[r];
     for (std::size_t i = 0; i < scratch.size(); ++i) {
       const index_t p = scratch[i];
-      out[i] = { src.graph.xyz[p], src.normals[p], sideAt(src, scratch, i), src.graph.scale[p], p,
-                 src.oriented[p] };
+      out[i] = { g.xyz[p], g.normal[p], sideAt(g, scratch, i), g.scale[p], p, g.oriented[p] };
     }
     used[r] = static_cast<std::uint32_t>(scratch.size());
   }
@@ -169,30 +161,42 @@ layoutStrokes(const StrokeSource& src, bool extend_ends, int threads)
   return layout;
 }
 
-void
-prepareStrokes(StrokeSource& source, int threads)
+StrokeSource::StrokeSource()
+  : graph_(std::make_shared<const RibbonGraph>())
+  , layout_(std::make_shared<const StrokeLayout>())
 {
-  source.layout = layoutStrokes(source, true, threads);
 }
 
-StrokeSource
-makeStrokeSource(RibbonGraph graph,
-                 const pcl::PointCloud<RibbonFrame>& frames,
-                 std::vector<RibbonSet> sets)
+StrokeSource::StrokeSource(std::shared_ptr<const RibbonGraph> graph,
+                           std::vector<std::shared_ptr<const RibbonSet>> sets,
+                           thread_count threads)
+  : graph_(std::move(graph))
+  , sets_(std::move(sets))
 {
-  if (frames.size() != graph.size())
-    throw std::invalid_argument("strokes need one frame per point of the graph");
-  StrokeSource s;
-  s.graph = std::move(graph);
-  s.normals.resize(frames.size());
-  s.oriented.resize(frames.size());
-  for (std::size_t i = 0; i < frames.size(); ++i) {
-    s.normals[i] = frames[i].getNormalVector3fMap();
-    s.oriented[i] = frames[i].oriented;
+  if (!graph_)
+    throw InvalidInputError("a stroke source needs a graph.");
+  for (const auto& set : sets_) {
+    if (!set)
+      throw InvalidInputError("a stroke source was given an empty ribbon set pointer.");
+    graph_->checkSet(*set);
   }
-  s.sets = std::move(sets);
-  prepareStrokes(s);
-  return s;
+  layout_ = std::make_shared<const StrokeLayout>(
+    detail::layoutStrokes(*graph_, sets_, true, threads));
+}
+
+StrokeSource::~StrokeSource() = default;
+StrokeSource::StrokeSource(const StrokeSource&) = default;
+StrokeSource& StrokeSource::operator=(const StrokeSource&) = default;
+StrokeSource::StrokeSource(StrokeSource&&) noexcept = default;
+StrokeSource& StrokeSource::operator=(StrokeSource&&) noexcept = default;
+
+std::size_t
+StrokeSource::ribbons() const
+{
+  std::size_t n = 0;
+  for (const auto& set : sets_)
+    n += set->size();
+  return n;
 }
 
 namespace {
@@ -313,9 +317,10 @@ struct Builder
 const StrokeLayout&
 layoutFor(const StrokeSource& src, const StrokeParams& style, StrokeLayout& fallback, int threads)
 {
-  if (layoutFits(src, style.extend_ends))
-    return src.layout;
-  fallback = layoutStrokes(src, style.extend_ends, threads);
+  if (src.layout().extended == style.extend_ends)
+    return src.layout();
+  fallback = detail::layoutStrokes(
+    src.graph(), src.sets(), style.extend_ends, static_cast<thread_count>(threads));
   return fallback;
 }
 
@@ -362,9 +367,9 @@ buildStrokes(const StrokeSource& src,
              const Camera& camera,
              const StrokeParams& style,
              StrokeGeometry& out,
-             int threads)
+             thread_count threads_asked)
 {
-  threads = resolveThreadCount(threads);
+  const int threads = detail::resolveThreadCount(threads_asked);
   StrokeLayout fallback;
   const StrokeLayout& layout = layoutFor(src, style, fallback, threads);
   const std::vector<float> width = layoutWidths(layout, camera, style, threads);

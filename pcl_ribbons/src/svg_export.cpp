@@ -5,7 +5,8 @@
 #include <cstdio>
 #include <limits>
 
-#include <pcl_ribbons/ribbon_io.h>
+#include <pcl_ribbons/detail/files.h>
+#include <pcl_ribbons/errors.h>
 
 namespace pcl_ribbons {
 
@@ -155,12 +156,12 @@ strokesToSVG(const StrokeSource& src,
   for (const StrokePolyline& line : strokePolylines(src, camera, style)) {
     for (std::size_t i = 0; i < line.points.size(); ++i) {
       const index_t p = line.points[i];
-      const Eigen::Vector3f q = project(src.graph.xyz[p]);
+      const Eigen::Vector3f q = project(src.graph().xyz[p]);
       const bool inside = q.z() > 0.f && q.x() >= 0.f && q.y() >= 0.f && q.x() < w && q.y() < h;
       const float width_px = inside ? line.widths[i] * project.pixelsPerUnit(q.z()) : 0.f;
       const bool visible =
         inside && width_px >= options.min_width_px &&
-        q.z() <= z.at(q.x(), q.y()) + options.depth_tolerance * src.graph.scale[p];
+        q.z() <= z.at(q.x(), q.y()) + options.depth_tolerance * src.graph().scale[p];
       if (!visible) {
         flush();
         continue;
@@ -181,7 +182,7 @@ saveSVG(const std::string& path,
         const StrokeParams& style,
         const SvgOptions& options)
 {
-  writeFileAtomically(path, strokesToSVG(source, camera, style, options));
+  detail::writeFileAtomically(path, strokesToSVG(source, camera, style, options));
 }
 
 } // namespace pcl_ribbons

@@ -10,24 +10,32 @@
 #pragma once
 
 #include <cstdint>
+#include <memory>
 #include <vector>
 
-#include <pcl_ribbons/ribbon_set.h>
+#include <pcl_ribbons/ribbon_graph.h>
 
 namespace pcl_ribbons {
+
+namespace detail {
+/** \brief Throws InvalidInputError: `what` is the rule the n points broke. */
+[[noreturn]] PCL_RIBBONS_EXPORT void
+throwShortCurve(std::size_t n, const char* what);
+} // namespace detail
 
 /**
  * \brief Open-curve, endpoint-interpolating Chaikin subdivision: n coarse points -> 2n - 2 fine.
  * f0 = c0, f1 = (c0 + c1)/2, f[2i] = 3/4 c[i] + 1/4 c[i+1], f[2i+1] = 1/4 c[i] + 3/4 c[i+1]
- * (1 <= i <= n-3), f[N-2] = (c[n-2] + c[n-1])/2, f[N-1] = c[n-1]. Needs n >= 3.
+ * (1 <= i <= n-3), f[N-2] = (c[n-2] + c[n-1])/2, f[N-1] = c[n-1]. Needs n >= 3: throws
+ * InvalidInputError (errors.h) otherwise, in every build.
  */
 template<typename T>
 std::vector<T> chaikinSubdivide(const std::vector<T>& c);
 
 /**
  * \brief The reverse: N = 2n - 2 fine points (N even, N >= 6) -> n coarse points and n - 2
- * details, by the filters of DESIGN.md; reverse of a subdivided curve gives it back with zero
- * details.
+ * details, by the filters of docs/design.md ("Level of detail"); reverse of a subdivided curve
+ * gives it back with zero details. Other N throw InvalidInputError, in every build.
  */
 template<typename T>
 void chaikinReverse(const std::vector<T>& f, std::vector<T>& c, std::vector<T>& d);
@@ -36,7 +44,10 @@ void chaikinReverse(const std::vector<T>& f, std::vector<T>& c, std::vector<T>& 
 template<typename T>
 void chaikinReverse(const T* f, std::size_t N, std::vector<T>& c, std::vector<T>& d);
 
-/** \brief Reconstruction: coarse points and details -> the fine points they came from, exactly. */
+/**
+ * \brief Reconstruction: coarse points and details -> the fine points they came from, exactly.
+ * Needs n >= 4 coarse points and n - 2 details (InvalidInputError otherwise).
+ */
 template<typename T>
 std::vector<T> chaikinReconstruct(const std::vector<T>& c, const std::vector<T>& d);
 
@@ -51,14 +62,17 @@ enum class DecimationRule : std::uint8_t {
 constexpr std::size_t min_reversible_length = 6;
 
 /** \brief The rule for a ribbon of `length` points, and how many points it keeps. */
-DecimationRule decimationRule(std::size_t length, std::size_t* coarse_length = nullptr);
+PCL_RIBBONS_EXPORT DecimationRule
+decimationRule(std::size_t length, std::size_t* coarse_length = nullptr);
 
-/** \brief One level: a new cloud, its frames and ribbons, and what rebuilds the finer level. */
-struct DecimationLevel
+/**
+ * \brief One level: a new graph (its nodes are its rows; links along its ribbons, none across),
+ * its ribbons, and what rebuilds the finer level.
+ */
+struct PCL_RIBBONS_EXPORT DecimationLevel
 {
-  std::vector<Eigen::Vector3f> xyz;
-  pcl::PointCloud<RibbonFrame> frames;  ///< interpolated with the same weights, re-orthonormalised
-  RibbonSet ribbons;                    ///< over the new cloud, in the order of the finer set's
+  RibbonGraph graph;                    ///< frames interpolated with the same weights
+  RibbonSet ribbons;                    ///< over the new graph, in the order of the finer set's
   std::vector<DecimationRule> rules;    ///< per ribbon
   std::vector<Eigen::Vector3f> details; ///< per ribbon, back to back (positions)
   std::vector<std::size_t> detail_offsets{ 0 };
@@ -69,32 +83,32 @@ struct DecimationLevel
 
 /**
  * \brief Reverse subdivision of every ribbon of one set, `levels` times, in the manner of a PCL
- * filter: set the input, compute the levels.
+ * filter: set the input, compute the levels. Throws InvalidInputError for a missing input, a set
+ * not grown on the graph, or fewer than one level.
  */
-class RibbonDecimator
+class PCL_RIBBONS_EXPORT RibbonDecimator
 {
 public:
-  /** \brief Positions and frames of the cloud (same size) and one ribbon set over it. */
-  void setInput(std::vector<Eigen::Vector3f> xyz,
-                pcl::PointCloud<RibbonFrame> frames,
-                RibbonSet ribbons);
+  /** \brief A graph and one ribbon set over it (shared, never copied). */
+  void setInput(std::shared_ptr<const RibbonGraph> graph, std::shared_ptr<const RibbonSet> ribbons);
   void setLevels(int levels) { levels_ = levels; }
-  void setNumberOfThreads(unsigned threads) { threads_ = threads; }
+  void setNumberOfThreads(thread_count threads) { threads_ = threads; }
 
   /** \brief levels[0] is one level coarser than the input, levels[i] is i + 1 levels coarser. */
   std::vector<DecimationLevel> compute() const;
+  /** \brief The coarsest level alone (the finer ones are dropped as soon as the next is made). */
+  DecimationLevel computeCoarsest() const;
 
 private:
-  DecimationLevel input_;
+  std::shared_ptr<const RibbonGraph> graph_;
+  std::shared_ptr<const RibbonSet> ribbons_;
   int levels_ = 1;
-  unsigned threads_ = 0;
+  thread_count threads_ = 0;
 };
 
-/** \brief One level of reverse subdivision of a level (its ribbons, positions and frames). */
-DecimationLevel decimateOnce(const DecimationLevel& finer, int threads = 0);
-
-/** \brief The graph of a decimated level: links along its ribbons, none across. */
-RibbonGraph levelGraph(const DecimationLevel& level);
+/** \brief One level of reverse subdivision of a set over its graph. */
+PCL_RIBBONS_EXPORT DecimationLevel
+decimateOnce(const RibbonGraph& graph, const RibbonSet& set, thread_count threads = 0);
 
 } // namespace pcl_ribbons
 

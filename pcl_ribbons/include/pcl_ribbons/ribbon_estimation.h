@@ -5,16 +5,18 @@
 #pragma once
 
 #include <cstdint>
+#include <memory>
+#include <type_traits>
 
 #include <pcl/features/feature.h>
 #include <pcl/point_cloud.h>
 #include <pcl/point_types.h>
 
-#include <pcl_ribbons/estimation_stages.h>
-#include <pcl_ribbons/large_buffers.h>
+#include <pcl_ribbons/detail/estimation_stages.h>
+#include <pcl_ribbons/link_params.h>
 #include <pcl_ribbons/point_types.h>
 #include <pcl_ribbons/ribbon_frame.h>
-#include <pcl_ribbons/ribbon_set.h>
+#include <pcl_ribbons/ribbon_graph.h>
 
 namespace pcl_ribbons {
 
@@ -40,6 +42,7 @@ struct EstimationTimings
  * est.setNumberOfThreads(0);   // all cores
  * pcl::PointCloud<pcl_ribbons::RibbonFrame> frames;
  * est.compute(frames);
+ * std::shared_ptr<const pcl_ribbons::RibbonGraph> graph = est.getGraph(); // for the linker
  * \endcode
  *
  * The output has one row per input point (per index, where setIndices() was called), in the same
@@ -50,7 +53,14 @@ struct EstimationTimings
  *
  * With setIndices() only the indexed points take part: they are the queries and also the only
  * candidates for neighbours, so the output is what the same call on the extracted sub-cloud gives.
- * setSearchSurface() is not supported (a warning is printed and it is ignored).
+ * setSearchSurface() with a surface other than the input is refused: compute() prints a PCL_ERROR
+ * and leaves the output empty (links are between input points, so a separate surface has no
+ * meaning here).
+ *
+ * Errors are reported as PCL's features report them: PCL_ERROR and an empty output.
+ *
+ * Besides the RibbonFrame cloud, compute() yields the RibbonGraph of the same frames (getGraph()),
+ * the one value the linker, decimator, statistics and strokes take (docs/design.md, "Stages").
  *
  * Neighbours come from one batched FLANN kd-tree pass over a Morton-ordered copy of the points.
  * Where setSearchMethod() was called, that search object is used instead, its queries run in an
@@ -65,6 +75,10 @@ struct EstimationTimings
 template<typename PointInT, typename PointOutT = RibbonFrame>
 class RibbonEstimation : public pcl::Feature<PointInT, PointOutT>
 {
+  static_assert(std::is_same<PointOutT, RibbonFrame>::value,
+                "RibbonEstimation writes pcl_ribbons::RibbonFrame rows only: use "
+                "pcl::PointCloud<pcl_ribbons::RibbonFrame> as its output");
+
 public:
   using Ptr = pcl::shared_ptr<RibbonEstimation<PointInT, PointOutT>>;
   using ConstPtr = pcl::shared_ptr<const RibbonEstimation<PointInT, PointOutT>>;
@@ -98,9 +112,9 @@ public:
   }
 
   /** \brief Threads for the parallel stages; 0 (the default) uses every core. */
-  void setNumberOfThreads(unsigned int threads) { threads_ = threads; }
+  void setNumberOfThreads(thread_count threads) { threads_ = threads; }
   /** \brief The thread count asked for (0 = all cores). */
-  unsigned int getNumberOfThreads() const { return threads_; }
+  thread_count getNumberOfThreads() const { return threads_; }
   /** \brief How many threads the last compute() ran with. */
   int getNumberOfThreadsUsed() const { return threads_used_; }
 
@@ -166,26 +180,11 @@ public:
   void setUseInputNormals(bool use) { use_point_normals_ = use; }
 
   /**
-   * \brief Keep the graph of the last compute() in its spatial order (off by default: it holds
-   * about 40 bytes a point). RibbonLinker grows ribbons on it without reordering the cloud.
+   * \brief The graph of the last compute(): the same frames and links, nodes in spatial order
+   * (RibbonGraph::row maps them to output rows). Null before a successful compute(); each
+   * compute() makes a new one, so a graph handed on is never changed behind its holder's back.
    */
-  void setKeepOrderedGraph(bool keep) { keep_graph_ = keep; }
-  /** \brief The kept graph (empty unless setKeepOrderedGraph(true) was called before compute). */
-  const OrderedGraph& getOrderedGraph() const { return ordered_graph_; }
-  /** \brief Moves the kept graph out (no copy of its 40 bytes a point). */
-  OrderedGraph takeOrderedGraph() { return std::move(ordered_graph_); }
-
-  /**
-   * \brief pcl::Feature::compute(), with the output's buffer reserved first so that a large
-   * output is written into huge pages (large_buffers.h). Called through a pcl::Feature reference
-   * the result is the same.
-   */
-  void compute(PointCloudOut& output)
-  {
-    const std::size_t rows = indices_ ? indices_->size() : (input_ ? input_->size() : 0);
-    reserveLarge(output.points, rows);
-    pcl::Feature<PointInT, PointOutT>::compute(output);
-  }
+  std::shared_ptr<const RibbonGraph> getGraph() const { return graph_; }
 
   /** \brief Stage timings of the last compute(). */
   const EstimationTimings& getTimings() const { return timings_; }
@@ -208,26 +207,20 @@ protected:
 
 private:
   /** The finite points in spatial order; order[i] is the output row of internal row i. */
-  PointRows gatherRows(std::vector<index_t>& order) const;
+  detail::PointRows gatherRows(std::vector<index_t>& order) const;
   std::vector<Eigen::Vector3f> gatherNormals(const std::vector<index_t>& order, bool& have) const;
-  NeighbourTable searchWithUserTree(const std::vector<index_t>& order) const;
-  void writeOutput(const LocalFrames& frames,
-                   const Links& links,
-                   const std::vector<index_t>& order,
-                   PointCloudOut& output) const;
-
-  unsigned int threads_ = 0;
+  detail::NeighbourTable searchWithUserTree(const std::vector<index_t>& order) const;
+  thread_count threads_ = 0;
   int threads_used_ = 0;
   bool use_point_normals_ = true;
   LinkParams link_params_;
   typename Normals::ConstPtr normals_;
   bool user_tree_ = false;
   EstimationTimings timings_;
-  bool keep_graph_ = false;
   bool orient_ = false;
   bool use_sensor_origin_ = false;
   Eigen::Vector3f viewpoint_ = Eigen::Vector3f::Zero();
-  OrderedGraph ordered_graph_;
+  std::shared_ptr<const RibbonGraph> graph_;
 };
 
 } // namespace pcl_ribbons

@@ -1,18 +1,21 @@
 /**
  * \file ribbon_frame.h
- * \brief The point type that RibbonEstimation writes: a local frame, its scale and four links.
+ * \brief The point type that RibbonEstimation writes (a local frame, its scale and four links),
+ * and the conversions between a RibbonFrame cloud and a RibbonGraph.
  */
 #pragma once
 
 #include <cstdint>
+#include <vector>
 
+#include <pcl/point_cloud.h>
 #include <pcl/point_types.h>
 #include <pcl/register_point_struct.h>
 
-namespace pcl_ribbons {
+#include <pcl_ribbons/ribbon_graph.h>
+#include <pcl_ribbons/types.h>
 
-/** \brief A point index as stored in the link fields (PCD type I4). */
-using index_t = std::int32_t;
+namespace pcl_ribbons {
 
 /**
  * \brief One row of RibbonEstimation's output: the frame of §3.1 of the paper at one input point.
@@ -95,27 +98,37 @@ struct EIGEN_ALIGN16 RibbonFrame
 };
 
 /**
- * \brief The rule of next_LR / next_UD (DESIGN.md item 6) for b's two links c1, c2 (Left and
- * Right, or Up and Down) when walking from a to b: the link that is not a, where one of them is a;
- * otherwise the one that goes farther on, with b itself scoring 0, so that a way on that turns
- * back loses to stopping at b.
+ * \brief The graph of a RibbonFrame cloud (as RibbonEstimation or a `--frames` PCD gives it) and
+ * the positions of its rows, nodes in the same spatial order as RibbonEstimation's own graph, so
+ * that the same frames give the same ribbons. Throws InvalidInputError on a size mismatch or a
+ * link out of range.
  */
-inline index_t
-nextAfter(index_t a,
-          index_t c1,
-          index_t c2,
-          const Eigen::Vector3f& pa,
-          const Eigen::Vector3f& pb,
-          const Eigen::Vector3f& p1,
-          const Eigen::Vector3f& p2)
+PCL_RIBBONS_EXPORT RibbonGraph
+makeRibbonGraph(const std::vector<Eigen::Vector3f>& xyz, const pcl::PointCloud<RibbonFrame>& frames);
+
+/** \brief The same with the positions of a cloud (one point per frame row). */
+template<typename PointT>
+RibbonGraph
+makeRibbonGraph(const pcl::PointCloud<PointT>& cloud, const pcl::PointCloud<RibbonFrame>& frames)
 {
-  if (c1 == a)
-    return c2;
-  if (c2 == a)
-    return c1;
-  const Eigen::Vector3f step = pb - pa;
-  return (p1 - pb).dot(step) >= (p2 - pb).dot(step) ? c1 : c2;
+  std::vector<Eigen::Vector3f> xyz(cloud.size());
+  for (std::size_t i = 0; i < cloud.size(); ++i)
+    xyz[i] = cloud[i].getVector3fMap();
+  return makeRibbonGraph(xyz, frames);
 }
+
+/**
+ * \brief The RibbonFrame cloud of a graph: one row per graph row, links as row numbers, rows
+ * without a node as RibbonEstimation writes invalid rows (NaN, self links, valid = 0).
+ */
+PCL_RIBBONS_EXPORT pcl::PointCloud<RibbonFrame>
+toFrameCloud(const RibbonGraph& graph, thread_count threads = 0);
+
+namespace detail {
+/** \brief Internal: writes graph.rows() rows of RibbonFrame at `out` (toFrameCloud's loop). */
+PCL_RIBBONS_EXPORT void
+writeFrameRows(const RibbonGraph& graph, RibbonFrame* out, thread_count threads);
+} // namespace detail
 
 } // namespace pcl_ribbons
 

@@ -1,6 +1,6 @@
 /**
  * \file ribbon_io.h
- * \brief Ribbon files: PLY (saved and loaded back exactly) and VTK polylines (.vtp, for ParaView).
+ * \brief Ribbon PLY files: saved and loaded back exactly.
  *
  * The PLY layout is part of the interface:
  * \code
@@ -11,46 +11,41 @@
  *   property uchar direction            (0 = u, 1 = v)
  *   property list int int vertex_indices
  * \endcode
- * written as binary_little_endian; one file may hold the u-set, the v-set or both.
+ * written as binary_little_endian; one file may hold the u-set, the v-set or both. For ParaView
+ * and VTK write a .vtp with saveRibbonsVTP() (ribbon_render.h, the render component).
  */
 #pragma once
 
-#include <stdexcept>
+#include <memory>
 #include <string>
 #include <vector>
 
-#include <pcl_ribbons/ribbon_set.h>
+#include <pcl_ribbons/ribbon_graph.h>
 
 namespace pcl_ribbons {
 
-/** \brief Raised for a file that cannot be written, read, or is malformed; what() is a sentence. */
-class RibbonFileError : public std::runtime_error
-{
-public:
-  using std::runtime_error::runtime_error;
-};
-
-/** \brief What a ribbon file holds: positions, frames (same size) and one or two ribbon sets. */
+/** \brief What a ribbon PLY holds: a graph and one or two ribbon sets over it. */
 struct RibbonFileContents
 {
-  std::vector<Eigen::Vector3f> xyz;
-  pcl::PointCloud<RibbonFrame> frames;
+  RibbonGraph graph;
   std::vector<RibbonSet> sets;
 };
 
-/** \brief Writes a ribbon PLY; the file appears whole or not at all. Throws RibbonFileError. */
-void saveRibbonsPLY(const std::string& path, const RibbonFileContents& contents);
-
-/** \brief Reads a ribbon PLY written by saveRibbonsPLY. Throws RibbonFileError. */
-RibbonFileContents loadRibbonsPLY(const std::string& path);
+/**
+ * \brief Writes a ribbon PLY: one vertex per row of the graph's RibbonFrame cloud (links and
+ * ribbons as row numbers); the file appears whole or not at all. Throws RibbonFileError
+ * (errors.h), or InvalidInputError for sets not grown on the graph.
+ */
+PCL_RIBBONS_EXPORT void
+saveRibbonsPLY(const std::string& path,
+               const RibbonGraph& graph,
+               const std::vector<std::shared_ptr<const RibbonSet>>& sets);
 
 /**
- * \brief Writes the ribbons as VTK XML polylines (one polyline a ribbon) with point data Normals,
- * u, v, scale and cell data direction. Throws RibbonFileError.
+ * \brief Reads a ribbon PLY written by saveRibbonsPLY: the graph (nodes in the same spatial order
+ * RibbonEstimation uses, so the same ribbons) and its sets. Throws RibbonFileError.
  */
-void saveRibbonsVTP(const std::string& path, const RibbonFileContents& contents);
-
-/** \brief Writes `bytes` to path through a temporary file renamed into place. */
-void writeFileAtomically(const std::string& path, const std::string& bytes);
+PCL_RIBBONS_EXPORT RibbonFileContents
+loadRibbonsPLY(const std::string& path);
 
 } // namespace pcl_ribbons

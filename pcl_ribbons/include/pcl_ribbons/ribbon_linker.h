@@ -5,8 +5,9 @@
 #pragma once
 
 #include <cstdint>
+#include <memory>
 
-#include <pcl_ribbons/ribbon_set.h>
+#include <pcl_ribbons/ribbon_graph.h>
 
 namespace pcl_ribbons {
 
@@ -26,71 +27,44 @@ struct LinkerParams
 /**
  * \brief Grows one set of ribbons over the graph (Alg. 2) and links them end to end (§3.2.2).
  *
- * Each ribbon starts at a point in no ribbon (in a pseudo-random order from the seed: blocks of
- * 4096 spatially ordered points in shuffled order, each block's points shuffled, which at the
- * scale of a ribbon is a random order and at the scale of the cache a local one), grows
- * towards Left (Up) and then Right (Down) with next_LR (next_UD) until the next point is already
- * in a ribbon or there is none; where that point is an end of another ribbon, the two are joined.
- * See LinkerParams::reverse_link_detours for the one departure from the paper. Consecutive points
- * of a ribbon are always linked, so separate objects are never joined. Linear in the number of
- * points, serial, and the same for the same graph and seed.
+ * Each ribbon starts at a node in no ribbon (in a pseudo-random order from the seed: blocks of
+ * 4096 consecutive nodes in shuffled order, each block's nodes shuffled, which at the scale of a
+ * ribbon is a random order and, on a graph in spatial order, at the scale of the cache a local
+ * one), grows towards Left (Up) and then Right (Down) with next_LR (next_UD) until the next node
+ * is already in a ribbon or there is none; where that node is an end of another ribbon, the two
+ * are joined. See LinkerParams::reverse_link_detours for the one departure from the paper.
+ * Consecutive points of a ribbon are always linked, so separate objects are never joined.
+ * Linear in the number of nodes, serial, and the same for the same graph and seed. Throws
+ * InvalidInputError (errors.h) for a graph whose arrays or links are inconsistent.
  */
-RibbonSet linkRibbons(const RibbonGraph& graph,
-                      RibbonDirection direction,
-                      const LinkerParams& params = {});
-
-/** \brief Builds the OrderedGraph of a graph (once, for both directions). */
-OrderedGraph orderSpatially(const RibbonGraph& graph, int threads = 0);
-
-/** \brief linkRibbons() on an ordered graph; the set's indices are those of the original graph. */
-RibbonSet linkRibbons(const OrderedGraph& graph,
-                      RibbonDirection direction,
-                      const LinkerParams& params = {});
+PCL_RIBBONS_EXPORT RibbonSet
+linkRibbons(const RibbonGraph& graph, RibbonDirection direction, const LinkerParams& params = {});
 
 /**
- * \brief PCL-style wrapper: set the graph (or the cloud and frames), then compute both sets.
+ * \brief PCL-style wrapper: set the graph, then compute one set or both. The graph is the only
+ * input, so what compute() links is always the graph given last.
  */
-class RibbonLinker
+class PCL_RIBBONS_EXPORT RibbonLinker
 {
 public:
-  void setGraph(RibbonGraph graph)
-  {
-    graph_ = std::move(graph);
-    ordered_ = OrderedGraph{};
-  }
-  /** \brief A graph already in spatial order (RibbonEstimation::getOrderedGraph()): no reordering.
-   */
-  void setOrderedGraph(OrderedGraph graph) { ordered_ = std::move(graph); }
-  template<typename PointT>
-  void setInput(const pcl::PointCloud<PointT>& cloud, const pcl::PointCloud<RibbonFrame>& frames)
-  {
-    graph_ = makeRibbonGraph(cloud, frames);
-  }
+  /** \brief The graph to link (RibbonEstimation::getGraph(), or makeRibbonGraph()). */
+  void setInputGraph(std::shared_ptr<const RibbonGraph> graph);
   void setSeed(std::uint64_t seed) { params_.seed = seed; }
   void setReverseLinkDetours(bool on) { params_.reverse_link_detours = on; }
-  const LinkerParams& getParams() const { return params_; }
-  const RibbonGraph& getGraph() const { return graph_; }
+  /** \brief Threads (0 = all cores); the two sets of compute(u, v) grow at once on two. */
+  void setNumberOfThreads(thread_count threads) { threads_ = threads; }
 
-  /** \brief One set. */
-  RibbonSet compute(RibbonDirection direction) const
-  {
-    return ordered_.order.empty() ? linkRibbons(graph_, direction, params_)
-                                  : linkRibbons(ordered_, direction, params_);
-  }
-  /**
-   * \brief Both sets, ordering the graph once. With two or more threads the two sets grow at
-   * the same time (they are independent, so the result is the same).
-   */
+  /** \brief One set. Throws InvalidInputError where no graph was given. */
+  RibbonSet compute(RibbonDirection direction) const;
+  /** \brief Both sets (independent, so the result is the same for any thread count). */
   void compute(RibbonSet& u, RibbonSet& v) const;
 
-  /** \brief Threads (0 = all cores); the two sets can use two. */
-  void setNumberOfThreads(unsigned int threads) { threads_ = threads; }
-
 private:
-  RibbonGraph graph_;
-  OrderedGraph ordered_;
+  const RibbonGraph& graph() const;
+
+  std::shared_ptr<const RibbonGraph> graph_;
   LinkerParams params_;
-  unsigned int threads_ = 0;
+  thread_count threads_ = 0;
 };
 
 } // namespace pcl_ribbons

@@ -1,15 +1,17 @@
 /**
  * \file ribbon_render.h
  * \brief VTK for the strokes: polydata, offscreen PNG, and a PCLVisualizer layer that follows
- * the camera. Part of the pcl_ribbons_render library; VTK types are only forward-declared here.
+ * the camera, and the .vtp writer. Part of the render component (pcl_ribbons::pcl_ribbons_render,
+ * `find_package(pcl_ribbons COMPONENTS render)`); VTK types are only forward-declared here.
  */
 #pragma once
 
 #include <memory>
-#include <stdexcept>
 #include <string>
 #include <vector>
 
+#include <pcl_ribbons/errors.h>
+#include <pcl_ribbons/pcl_ribbons_render_export.h>
 #include <pcl_ribbons/stroke_geometry.h>
 
 class vtkPolyData;
@@ -25,25 +27,35 @@ class PCLVisualizer;
 
 namespace pcl_ribbons {
 
-/** \brief Raised when a picture cannot be made (no display, a file not written); a sentence. */
-class RenderError : public std::runtime_error
-{
-public:
-  using std::runtime_error::runtime_error;
-};
-
 /**
  * \brief Whether an X display can be opened (Debian's VTK renders through X only: run under
  * xvfb-run where there is no screen). On false, `why` says so in one sentence.
  */
-bool displayAvailable(std::string* why = nullptr);
+PCL_RIBBONS_RENDER_EXPORT bool
+displayAvailable(std::string* why = nullptr);
 
 /**
  * \brief Triangle strips as vtkPolyData: points and strips, and with `with_normals` the mesh's
  * normals as point normals. The renderers here leave the normals out and let VTK light each
  * triangle two-sided: VTK 9.1 lit the camera-facing point normals as if they faced away.
  */
-vtkSmartPointer<vtkPolyData> toPolyData(const StripMesh& mesh, bool with_normals = false);
+PCL_RIBBONS_RENDER_EXPORT vtkSmartPointer<vtkPolyData>
+toPolyData(const StripMesh& mesh, bool with_normals = false);
+
+/**
+ * \brief Writes the ribbons as VTK XML polydata (.vtp) with VTK's own writer, binary, appended
+ * and zlib-compressed: it opens in ParaView with nothing to set. Points are the graph's nodes
+ * with point data `Normals` (the active normals), `u`, `v`, `scale` and, where `rgb_by_row` holds
+ * three bytes per graph row, `RGB` (unsigned char, 3 components); cells are one polyline a
+ * ribbon with cell data `direction` (0 u, 1 v), `ribbon_id` (its index in its set) and `length`
+ * (points; a one-point ribbon is a line from the point to itself, length 1). Whole or not at all. Throws RibbonFileError, or InvalidInputError for sets not grown
+ * on the graph.
+ */
+PCL_RIBBONS_RENDER_EXPORT void
+saveRibbonsVTP(const std::string& path,
+               const RibbonGraph& graph,
+               const std::vector<std::shared_ptr<const RibbonSet>>& sets,
+               const std::vector<std::uint8_t>& rgb_by_row = {});
 
 /** \brief An RGB image, top row first. */
 struct Image
@@ -72,19 +84,21 @@ struct StrokeLayer
 };
 
 /** \brief Renders the layers offscreen for a camera. Throws RenderError without a display. */
-Image renderImage(const std::vector<StrokeLayer>& layers,
+PCL_RIBBONS_RENDER_EXPORT Image
+renderImage(const std::vector<StrokeLayer>& layers,
                   const Camera& camera,
                   const RenderOptions& options);
 
 /** \brief Writes an image as PNG, whole or not at all. Throws RenderError. */
-void savePNG(const std::string& path, const Image& image);
+PCL_RIBBONS_RENDER_EXPORT void
+savePNG(const std::string& path, const Image& image);
 
 /**
  * \brief Ribbons as a PCLVisualizer layer: two shapes, `id + "_ink"` and `id + "_paper"`, in the
  * visualizer's own shape map. Before each render it checks the camera and, where it moved,
  * rebuilds the stroke widths for the new view.
  */
-class RibbonStrokes
+class PCL_RIBBONS_RENDER_EXPORT RibbonStrokes
 {
 public:
   RibbonStrokes(std::shared_ptr<const StrokeSource> source, const StrokeParams& style);

@@ -6,7 +6,7 @@
 
 #include <cstddef>
 
-#include <pcl_ribbons/ribbon_set.h>
+#include <pcl_ribbons/ribbon_graph.h>
 
 namespace pcl_ribbons {
 

@@ -7,16 +7,21 @@
 #pragma once
 
 #include <cstdint>
+#include <memory>
 #include <vector>
 
 #include <Eigen/Core>
 
-#include <pcl_ribbons/ribbon_set.h>
+#include <pcl_ribbons/ribbon_graph.h>
 
 namespace pcl_ribbons {
 
+namespace detail {
+struct StrokeLayout;
+} // namespace detail
+
 /** \brief A camera: eye, focal point, view-up and projection (as VTK's vtkCamera). */
-struct Camera
+struct PCL_RIBBONS_EXPORT Camera
 {
   Eigen::Vector3f eye{ 0.f, 0.f, 1.f };
   Eigen::Vector3f focal{ 0.f, 0.f, 0.f };
@@ -64,7 +69,7 @@ struct StrokeParams
  * \brief Triangle strips: strip i uses vertices [offsets[i], offsets[i+1]); every two vertices
  * are the two corners of one ribbon point, so a strip of m points has 2m vertices.
  */
-struct StripMesh
+struct PCL_RIBBONS_EXPORT StripMesh
 {
   std::vector<Eigen::Vector3f> positions;
   std::vector<Eigen::Vector3f> normals; ///< unit, facing the camera (empty for occluders)
@@ -82,55 +87,46 @@ struct StrokeGeometry
 };
 
 /**
- * \brief What strokes need that does not depend on the camera: every ribbon with its ends
- * extended (or not), point after point, with the vector across it (t x n) already computed.
- * Laid out in drawing order, so a rebuild for a new camera reads memory front to back.
+ * \brief What strokes are drawn from: a graph and one or two ribbon sets over it (shared, never
+ * copied), with what does not depend on the camera (each ribbon with its ends extended, the
+ * vector across it) worked out once, so that a rebuild for a new camera only reads it.
  */
-struct StrokeLayout
+class PCL_RIBBONS_EXPORT StrokeSource
 {
-  struct Point
-  {
-    Eigen::Vector3f x;
-    Eigen::Vector3f normal;
-    Eigen::Vector3f side;
-    float scale;
-    index_t index; ///< the cloud point
-    std::uint8_t oriented;
-  };
-  std::vector<Point> points;
-  std::vector<std::uint32_t> offsets{ 0 }; ///< ribbon r: points [offsets[r], offsets[r+1])
-  bool extended = false;
+public:
+  StrokeSource();
+  /**
+   * \brief Strokes of `sets` (one, or two for cross-hatching) over `graph`. Throws
+   * InvalidInputError (errors.h) for a missing graph or a set grown on another graph.
+   */
+  StrokeSource(std::shared_ptr<const RibbonGraph> graph,
+               std::vector<std::shared_ptr<const RibbonSet>> sets,
+               thread_count threads = 0);
+  ~StrokeSource();
+  StrokeSource(const StrokeSource&);
+  StrokeSource& operator=(const StrokeSource&);
+  StrokeSource(StrokeSource&&) noexcept;
+  StrokeSource& operator=(StrokeSource&&) noexcept;
 
-  std::size_t ribbons() const { return offsets.size() - 1; }
+  const RibbonGraph& graph() const { return *graph_; }
+  const std::vector<std::shared_ptr<const RibbonSet>>& sets() const { return sets_; }
+  /** \brief Ribbons of all sets. */
+  std::size_t ribbons() const;
+  /** \brief Internal: the camera-independent layout with extended ends. */
+  const detail::StrokeLayout& layout() const { return *layout_; }
+
+private:
+  std::shared_ptr<const RibbonGraph> graph_;
+  std::vector<std::shared_ptr<const RibbonSet>> sets_;
+  std::shared_ptr<const detail::StrokeLayout> layout_;
 };
-
-/** \brief The per-point data strokes are drawn from. */
-struct StrokeSource
-{
-  RibbonGraph graph;                    ///< positions, H_p and links (for end extension)
-  std::vector<Eigen::Vector3f> normals; ///< alpha3
-  std::vector<std::uint8_t> oriented;
-  std::vector<RibbonSet> sets; ///< one set, or both for cross-hatching
-  /** Filled by makeStrokeSource() / prepareStrokes(); rebuilt on the fly where it is missing. */
-  StrokeLayout layout;
-};
-
-/** \brief The layout of a source's ribbons (see StrokeLayout). */
-StrokeLayout layoutStrokes(const StrokeSource& source, bool extend_ends, int threads = 0);
-
-/** \brief (Re)computes source.layout with extended ends; call it after changing the source. */
-void prepareStrokes(StrokeSource& source, int threads = 0);
-
-/** \brief Collects a StrokeSource from a graph, its frames and one or two ribbon sets. */
-StrokeSource makeStrokeSource(RibbonGraph graph,
-                              const pcl::PointCloud<RibbonFrame>& frames,
-                              std::vector<RibbonSet> sets);
 
 /**
  * \brief The stroke width at p for a view direction: `Wmax (1 - |cos theta| - tau) H_p` for
  * hatching and silhouettes, `Wmax H_p` for shaded strokes; <= 0 means p draws nothing.
  */
-float strokeWidth(const StrokeParams& style,
+PCL_RIBBONS_EXPORT float
+strokeWidth(const StrokeParams& style,
                   const Eigen::Vector3f& normal,
                   const Eigen::Vector3f& view_direction,
                   float scale);
@@ -140,13 +136,14 @@ float strokeWidth(const StrokeParams& style,
  * new camera allocates nothing once warm). Runs in parallel over ribbons; same result for any
  * thread count.
  */
-void buildStrokes(const StrokeSource& source,
-                  const Camera& camera,
-                  const StrokeParams& style,
-                  StrokeGeometry& out,
-                  int threads = 0);
+PCL_RIBBONS_EXPORT void
+buildStrokes(const StrokeSource& source,
+             const Camera& camera,
+             const StrokeParams& style,
+             StrokeGeometry& out,
+             thread_count threads = 0);
 
-/** \brief One stroke as a polyline: ribbon points in order, with their widths (world units). */
+/** \brief One stroke as a polyline: graph nodes in order, with their widths (world units). */
 struct StrokePolyline
 {
   std::vector<index_t> points;
@@ -157,7 +154,8 @@ struct StrokePolyline
  * \brief The centre lines of the shaded strips buildStrokes() makes (one per run of points with
  * W > 0, ends extended as set), on the surface itself: what a pen plotter draws.
  */
-std::vector<StrokePolyline> strokePolylines(const StrokeSource& source,
+PCL_RIBBONS_EXPORT std::vector<StrokePolyline>
+strokePolylines(const StrokeSource& source,
                                             const Camera& camera,
                                             const StrokeParams& style);
 

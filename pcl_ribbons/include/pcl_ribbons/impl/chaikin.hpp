@@ -1,6 +1,7 @@
 #pragma once
 
-#include <cassert>
+#include <cstddef>
+#include <vector>
 
 namespace pcl_ribbons {
 
@@ -9,7 +10,8 @@ std::vector<T>
 chaikinSubdivide(const std::vector<T>& c)
 {
   const std::size_t n = c.size();
-  assert(n >= 3);
+  if (n < 3)
+    detail::throwShortCurve(n, "chaikinSubdivide needs at least 3 points");
   std::vector<T> f(2 * n - 2);
   const std::size_t N = f.size();
   f[0] = c[0];
@@ -34,7 +36,8 @@ template<typename T>
 void
 chaikinReverse(const T* f, std::size_t N, std::vector<T>& c, std::vector<T>& d)
 {
-  assert(N % 2 == 0 && N >= 6);
+  if (f == nullptr || N % 2 != 0 || N < 6)
+    detail::throwShortCurve(N, "chaikinReverse needs an even number of points, at least 6");
   const std::size_t n = N / 2 + 1;
   c.resize(n);
   d.resize(n - 2);
@@ -56,6 +59,9 @@ chaikinReconstruct(const std::vector<T>& c, const std::vector<T>& d)
 {
   // f = (subdivision of c) + (the detail basis weighted by d): each detail's fine-level shape is
   // the column of the inverse of [reverse; details] that the tests check.
+  if (c.size() < 4 || d.size() + 2 != c.size())
+    detail::throwShortCurve(c.size(),
+                            "chaikinReconstruct needs at least 4 coarse points and 2 fewer details");
   std::vector<T> f = chaikinSubdivide(c);
   const std::size_t n = c.size(), N = f.size();
   f[1] += 0.5f * d[0];

@@ -9,6 +9,8 @@
 #include <pcl/common/point_tests.h>
 #include <pcl/type_traits.h>
 
+#include <pcl_ribbons/detail/large_buffers.h>
+
 namespace pcl_ribbons {
 
 namespace detail {
@@ -51,9 +53,15 @@ RibbonEstimation<PointInT, PointOutT>::initCompute()
     this->deinitCompute();
     return false;
   }
-  if (surface_ && surface_ != input_)
-    PCL_WARN("[pcl_ribbons::%s::compute] setSearchSurface() is not supported and is ignored.\n",
-             getClassName().c_str());
+  graph_.reset();
+  if (surface_ && surface_ != input_) {
+    PCL_ERROR("[pcl_ribbons::%s::compute] setSearchSurface() with a surface other than the input "
+              "is not supported: links join input points only. Call setSearchSurface(nullptr) or "
+              "pass the surface as the input.\n",
+              getClassName().c_str());
+    this->deinitCompute();
+    return false;
+  }
   if ((k_ > 0) == (search_radius_ > 0.0)) {
     PCL_ERROR(
       "[pcl_ribbons::%s::compute] Set exactly one of k (%d) and the search radius (%f) to a "
@@ -86,10 +94,12 @@ RibbonEstimation<PointInT, PointOutT>::initCompute()
 }
 
 template<typename PointInT, typename PointOutT>
-PointRows
+detail::PointRows
 RibbonEstimation<PointInT, PointOutT>::gatherRows(std::vector<index_t>& order) const
 {
-  PointRows all;
+  using detail::assignLarge;
+  using detail::resizeLarge;
+  detail::PointRows all;
   const std::size_t n = indices_->size();
   resizeLarge(all.xyz, n);
   resizeLarge(all.finite, n);
@@ -98,8 +108,8 @@ RibbonEstimation<PointInT, PointOutT>::gatherRows(std::vector<index_t>& order) c
     all.finite[r] = pcl::isXYZFinite(pt) ? 1 : 0;
     all.xyz[r] = pt.getVector3fMap();
   }
-  order = spatialOrder(all);
-  PointRows rows;
+  order = detail::spatialOrder(all);
+  detail::PointRows rows;
   resizeLarge(rows.xyz, order.size());
   assignLarge(rows.finite, order.size(), 1);
   for (std::size_t i = 0; i < order.size(); ++i)
@@ -132,7 +142,7 @@ RibbonEstimation<PointInT, PointOutT>::gatherNormals(const std::vector<index_t>&
 }
 
 template<typename PointInT, typename PointOutT>
-NeighbourTable
+detail::NeighbourTable
 RibbonEstimation<PointInT, PointOutT>::searchWithUserTree(const std::vector<index_t>& order) const
 {
   // The tree was given the indices, so it answers with cloud indices of indexed points only.
@@ -152,7 +162,7 @@ RibbonEstimation<PointInT, PointOutT>::searchWithUserTree(const std::vector<inde
       tree_->radiusSearch(query, search_radius_, found[i], dist[i]);
   }
 
-  NeighbourTable table;
+  detail::NeighbourTable table;
   table.offsets.assign(n + 1, 0);
   for (std::size_t i = 0; i < n; ++i) {
     bool skipped = false;
@@ -180,100 +190,58 @@ RibbonEstimation<PointInT, PointOutT>::computeFeature(PointCloudOut& output)
 {
   detail::StageClock clock;
   timings_ = EstimationTimings{};
-  threads_used_ = resolveThreadCount(static_cast<int>(threads_));
+  threads_used_ = detail::resolveThreadCount(threads_);
   PCL_DEBUG("[pcl_ribbons::%s::compute] %zu points, %d threads.\n",
             getClassName().c_str(),
             static_cast<std::size_t>(indices_->size()),
             threads_used_);
 
-  // Every stage runs on the finite points in spatial order; output rows are restored at the end.
+  // Every stage runs on the finite points in spatial order (the graph's nodes); output rows are
+  // written from the graph at the end.
   std::vector<index_t> order;
-  PointRows rows = gatherRows(order);
-  const NeighbourTable neighbours =
-    user_tree_ ? searchWithUserTree(order)
-               : searchNeighbours(rows, NeighbourQuery{ k_, search_radius_ }, threads_used_);
+  detail::PointRows rows = gatherRows(order);
+  const detail::NeighbourTable neighbours =
+    user_tree_
+      ? searchWithUserTree(order)
+      : detail::searchNeighbours(rows, detail::NeighbourQuery{ k_, search_radius_ }, threads_used_);
   timings_.neighbours = clock.lap();
 
   bool have_normals = false;
   const std::vector<Eigen::Vector3f> normals = gatherNormals(order, have_normals);
-  LocalFrames frames =
-    estimateLocalFrames(rows, neighbours, have_normals ? &normals : nullptr, threads_used_);
+  detail::LocalFrames frames = detail::estimateLocalFrames(
+    rows, neighbours, have_normals ? &normals : nullptr, threads_used_);
   timings_.frames = clock.lap();
 
-  Links links = alignFramesAndLink(rows, neighbours, frames, link_params_, threads_used_);
+  detail::Links links =
+    detail::alignFramesAndLink(rows, neighbours, frames, link_params_, threads_used_);
   if (orient_) {
     const Eigen::Vector3f viewpoint =
       use_sensor_origin_ ? Eigen::Vector3f(input_->sensor_origin_.template head<3>()) : viewpoint_;
-    orientTowardsViewpoint(rows, viewpoint, frames, links);
+    detail::orientTowardsViewpoint(rows, viewpoint, frames, links);
   }
   timings_.alignment = clock.lap();
 
-  writeOutput(frames, links, order, output);
-  ordered_graph_ = OrderedGraph{};
-  if (keep_graph_) {
-    RibbonGraph& g = ordered_graph_.graph;
-    g.xyz = std::move(rows.xyz);
-    g.left = std::move(links.left);
-    g.right = std::move(links.right);
-    g.up = std::move(links.up);
-    g.down = std::move(links.down);
-    g.scale = std::move(frames.scale);
-    g.valid = std::move(frames.valid);
-    ordered_graph_.order = std::move(order);
-    ordered_graph_.cloud_size = output.size();
-  }
-  timings_.total = timings_.neighbours + timings_.frames + timings_.alignment + clock.lap();
-}
-
-template<typename PointInT, typename PointOutT>
-void
-RibbonEstimation<PointInT, PointOutT>::writeOutput(const LocalFrames& frames,
-                                                   const Links& links,
-                                                   const std::vector<index_t>& order,
-                                                   PointCloudOut& output) const
-{
-  const float nan = std::numeric_limits<float>::quiet_NaN();
-  const auto n = static_cast<std::ptrdiff_t>(output.size());
-#pragma omp parallel for num_threads(threads_used_) schedule(static)
-  for (std::ptrdiff_t r = 0; r < n; ++r) {
-    PointOutT& o = output[r];
-    o.getNormalVector3fMap().setConstant(nan);
-    o.data_n[3] = 0.f;
-    o.getUVector3fMap().setConstant(nan);
-    o.getVVector3fMap().setConstant(nan);
-    o.scale = o.curvature = nan;
-    o.left = o.right = o.up = o.down = static_cast<index_t>(r);
-    o.valid = o.oriented = 0;
-  }
+  auto graph = std::make_shared<RibbonGraph>(detail::assembleGraph(std::move(rows),
+                                                                   std::move(frames),
+                                                                   std::move(links),
+                                                                   std::move(order),
+                                                                   output.size(),
+                                                                   threads_used_));
+  detail::writeFrameRows(*graph, output.data(), threads_used_);
   std::size_t valid = 0;
-  const auto m = static_cast<std::ptrdiff_t>(order.size());
-#pragma omp parallel for num_threads(threads_used_) schedule(static) reduction(+ : valid)
-  for (std::ptrdiff_t i = 0; i < m; ++i) {
-    if (!frames.valid[i])
-      continue;
-    PointOutT& o = output[order[i]];
-    o.getNormalVector3fMap() = frames.alpha3[i];
-    o.getUVector3fMap() = frames.alpha1[i];
-    o.getVVector3fMap() = frames.alpha2[i];
-    o.scale = frames.scale[i];
-    o.curvature = frames.curvature[i];
-    o.left = order[links.left[i]];
-    o.right = order[links.right[i]];
-    o.up = order[links.up[i]];
-    o.down = order[links.down[i]];
-    o.valid = 1;
-    o.oriented = frames.oriented[i];
-    ++valid;
-  }
+  for (const std::uint8_t v : graph->valid)
+    valid += v;
   output.is_dense = valid == output.size();
   if (!output.is_dense)
     PCL_WARN("[pcl_ribbons::%s::compute] %zu of %zu points have no frame (valid = 0).\n",
              getClassName().c_str(),
              output.size() - valid,
              static_cast<std::size_t>(output.size()));
+  graph_ = std::move(graph);
+  timings_.total = timings_.neighbours + timings_.frames + timings_.alignment + clock.lap();
 }
 
 } // namespace pcl_ribbons
 
 #define PCL_INSTANTIATE_RibbonEstimation(T)                                                        \
-  template class PCL_EXPORTS pcl_ribbons::RibbonEstimation<T, pcl_ribbons::RibbonFrame>;
+  template class PCL_RIBBONS_EXPORT pcl_ribbons::RibbonEstimation<T, pcl_ribbons::RibbonFrame>;

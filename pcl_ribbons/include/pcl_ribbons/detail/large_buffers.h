@@ -1,5 +1,5 @@
 /**
- * \file large_buffers.h
+ * \file detail/large_buffers.h
  * \brief Sizing the large per-point buffers of the pipeline with transparent huge pages.
  *
  * Every stage writes a few fresh buffers of one to a hundred bytes a point. At a million points
@@ -16,11 +16,10 @@
 #include <cstddef>
 #include <cstdint>
 
-#if defined(__linux__)
-#include <sys/mman.h>
-#endif
+#include <pcl_ribbons/types.h>
 
 namespace pcl_ribbons {
+namespace detail {
 
 /** \brief Buffers smaller than this are left alone (a huge page is 2 MiB). */
 constexpr std::size_t large_buffer_bytes = std::size_t{ 4 } << 20;
@@ -29,23 +28,8 @@ constexpr std::size_t large_buffer_bytes = std::size_t{ 4 } << 20;
  * \brief Asks the kernel to back the whole 2 MiB pages inside [data, data + bytes) with huge
  * pages; does nothing for fewer than large_buffer_bytes or off Linux.
  */
-inline void
-adviseHugePages(const void* data, std::size_t bytes) noexcept
-{
-#if defined(__linux__) && defined(MADV_HUGEPAGE)
-  if (data == nullptr || bytes < large_buffer_bytes)
-    return;
-  constexpr std::uintptr_t huge = std::uintptr_t{ 2 } << 20;
-  const auto first = reinterpret_cast<std::uintptr_t>(data);
-  const std::uintptr_t begin = (first + huge - 1) & ~(huge - 1);
-  const std::uintptr_t end = (first + bytes) & ~(huge - 1);
-  if (end > begin)
-    (void)madvise(reinterpret_cast<void*>(begin), end - begin, MADV_HUGEPAGE);
-#else
-  (void)data;
-  (void)bytes;
-#endif
-}
+PCL_RIBBONS_EXPORT void
+adviseHugePages(const void* data, std::size_t bytes) noexcept;
 
 /**
  * \brief v.reserve(n), with huge pages asked for on the part of the buffer not yet written.
@@ -79,4 +63,5 @@ assignLarge(Vector& v, std::size_t n, const T& value)
   v.assign(n, value);
 }
 
+} // namespace detail
 } // namespace pcl_ribbons

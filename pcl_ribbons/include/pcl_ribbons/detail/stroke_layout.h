@@ -1,0 +1,48 @@
+/**
+ * \file detail/stroke_layout.h
+ * \brief Internal: the camera-independent part of the strokes, laid out in drawing order.
+ */
+#pragma once
+
+#include <cstdint>
+#include <vector>
+
+#include <Eigen/Core>
+
+#include <pcl_ribbons/stroke_geometry.h>
+
+namespace pcl_ribbons {
+namespace detail {
+
+/**
+ * \brief Every ribbon with its ends extended (or not), point after point, with the vector across
+ * it (t x n) already computed. Laid out in drawing order, so a rebuild for a new camera reads
+ * memory front to back.
+ */
+struct StrokeLayout
+{
+  struct Point
+  {
+    Eigen::Vector3f x;
+    Eigen::Vector3f normal;
+    Eigen::Vector3f side;
+    float scale;
+    index_t index; ///< the graph node
+    std::uint8_t oriented;
+  };
+  std::vector<Point> points;
+  std::vector<std::uint32_t> offsets{ 0 }; ///< ribbon r: points [offsets[r], offsets[r+1])
+  bool extended = false;
+
+  std::size_t ribbons() const { return offsets.size() - 1; }
+};
+
+/** \brief The layout of the ribbons of `sets` over `graph`. */
+StrokeLayout
+layoutStrokes(const RibbonGraph& graph,
+              const std::vector<std::shared_ptr<const RibbonSet>>& sets,
+              bool extend_ends,
+              thread_count threads);
+
+} // namespace detail
+} // namespace pcl_ribbons

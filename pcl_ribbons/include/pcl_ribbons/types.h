@@ -1,0 +1,38 @@
+/**
+ * \file types.h
+ * \brief The few types every pcl_ribbons header shares: the C++ standard library only, so that
+ * the stage headers (graph, linker, decimator, statistics, strokes) parse without PCL or Boost.
+ */
+#pragma once
+
+#include <cstdint>
+#include <string>
+
+#include <pcl_ribbons/pcl_ribbons_export.h>
+
+namespace pcl_ribbons {
+
+/** \brief A point (node or row) index, as stored in the link fields (PCD type I4). */
+using index_t = std::int32_t;
+
+/**
+ * \brief A thread count, the same type and the same default everywhere: 0 uses every core.
+ * Results never depend on it.
+ */
+using thread_count = unsigned int;
+
+/** \brief Which links a ribbon follows: u-ribbons Left/Right (alpha1), v-ribbons Up/Down. */
+enum class RibbonDirection : std::uint8_t { u = 0, v = 1 };
+
+namespace detail {
+
+/**
+ * \brief Throws pcl_ribbons::InvalidInputError (errors.h) with `what`; lets header templates
+ * check their input in every build without including PCL.
+ */
+[[noreturn]] PCL_RIBBONS_EXPORT void
+throwInvalidInput(const std::string& what);
+
+} // namespace detail
+
+} // namespace pcl_ribbons
