@@ -2,7 +2,7 @@
 <?xml-model href="http://download.ros.org/schema/package_format3.xsd" schematypens="http://www.w3.org/2001/XMLSchema"?>
 <package format="3">
   <name>pcl_ribbons</name>
-  <version>0.1.0</version>
+  <version>0.2.0</version>
   <description>
     Ribbons for the Point Cloud Library: turns an unorganized point cloud into long strips of
     points that follow consistently aligned local frames (Runions, Samavati, Prusinkiewicz,
@@ -14,13 +14,19 @@
 
   <buildtool_depend>cmake</buildtool_depend>
 
+  <!-- PCL (and through it VTK for the render component), Eigen, FLANN (PCL's kd-tree) -->
   <depend>libpcl-all-dev</depend>
   <depend>eigen</depend>
-  <depend>flann</depend>
-  <build_depend>libcli11-dev</build_depend>
+  <depend>libflann-dev</depend>
+  <depend>liblz4-dev</depend>
+  <depend>libx11-dev</depend>
+  <build_depend>cli11</build_depend>
   <build_depend>nlohmann-json-dev</build_depend>
 
   <test_depend>gtest</test_depend>
+  <test_depend>tinyxml2</test_depend>
+  <test_depend>python3</test_depend>
+  <test_depend>python3-catkin-pkg</test_depend>
   <test_depend>xvfb</test_depend>
 
   <export>

@@ -9,6 +9,7 @@ packages=(
   libgtest-dev libbenchmark-dev
   libcli11-dev nlohmann-json3-dev libtinyxml2-dev
   xvfb xauth libgl1-mesa-dri
+  libx11-dev liblz4-dev python3 python3-catkin-pkg
 )
 
 missing=()

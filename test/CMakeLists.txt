@@ -4,8 +4,8 @@ include(GoogleTest)
 # One test executable per file, discovered by ctest.
 function(pcl_ribbons_add_test name)
   add_executable(${name} ${name}.cpp)
-  target_link_libraries(${name} PRIVATE pcl_ribbons::pcl_ribbons GTest::gtest_main ${ARGN})
-  target_compile_options(${name} PRIVATE -Wall -Wextra)
+  target_link_libraries(${name} PRIVATE
+    pcl_ribbons::pcl_ribbons pcl_io GTest::gtest_main pcl_ribbons_warnings ${ARGN})
   target_compile_definitions(${name} PRIVATE
     PCL_RIBBONS_TEST_DATA="${CMAKE_CURRENT_SOURCE_DIR}/data")
   gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 600)
@@ -16,17 +16,33 @@ pcl_ribbons_add_test(test_ribbon_estimation)
 # With PCL_NO_PRECOMPILE, PCL's own kd-tree headers instantiate FLANN code that needs lz4.
 pcl_ribbons_add_test(test_no_precompile FLANN::FLANN lz4)
 
-add_test(NAME package.find_package_consumer
-  COMMAND ${CMAKE_COMMAND}
-    -DBUILD_DIR=${PROJECT_BINARY_DIR}
-    -DSOURCE_DIR=${CMAKE_CURRENT_SOURCE_DIR}/consumer
-    -DWORK_DIR=${CMAKE_CURRENT_BINARY_DIR}/consumer_work
-    -P ${CMAKE_CURRENT_SOURCE_DIR}/consumer/run_consumer.cmake)
-set_tests_properties(package.find_package_consumer PROPERTIES TIMEOUT 600)
+# A downstream project that knows only the installed package: with the render component, and
+# with the core alone while VTK's config cannot be found (find_package(VTK) disabled).
+foreach(kind render core)
+  add_test(NAME package.find_package_consumer_${kind}
+    COMMAND ${CMAKE_COMMAND}
+      -DBUILD_DIR=${PROJECT_BINARY_DIR}
+      -DSOURCE_DIR=${CMAKE_CURRENT_SOURCE_DIR}/consumer
+      -DWORK_DIR=${CMAKE_CURRENT_BINARY_DIR}/consumer_${kind}
+      -DKIND=${kind}
+      -P ${CMAKE_CURRENT_SOURCE_DIR}/consumer/run_consumer.cmake)
+  set_tests_properties(package.find_package_consumer_${kind} PROPERTIES TIMEOUT 600
+                       RESOURCE_LOCK install_prefix)
+endforeach()
+
+# package.xml: rosdep keys that exist, every find_package declared (python3-catkin-pkg).
+# Debian's python3, which has python3-catkin-pkg (a pyenv or venv python3 first on PATH may not).
+find_program(PCL_RIBBONS_SYSTEM_PYTHON3 NAMES python3 PATHS /usr/bin NO_DEFAULT_PATH)
+if(NOT PCL_RIBBONS_SYSTEM_PYTHON3)
+  find_program(PCL_RIBBONS_SYSTEM_PYTHON3 NAMES python3 REQUIRED)
+endif()
+add_test(NAME package.package_xml
+  COMMAND ${PCL_RIBBONS_SYSTEM_PYTHON3} ${CMAKE_CURRENT_SOURCE_DIR}/check_package_xml.py
+    ${PROJECT_SOURCE_DIR})
 pcl_ribbons_add_test(test_ribbon_linker)
 pcl_ribbons_add_test(test_ribbon_quality)
 find_package(VTK REQUIRED COMPONENTS IOXML CommonDataModel)
-pcl_ribbons_add_test(test_ribbon_io VTK::IOXML VTK::CommonDataModel)
+pcl_ribbons_add_test(test_ribbon_io pcl_ribbons::pcl_ribbons_render VTK::IOXML VTK::CommonDataModel)
 pcl_ribbons_add_test(test_stroke_geometry)
 pcl_ribbons_add_test(test_render pcl_ribbons::pcl_ribbons_render)
 find_package(tinyxml2 REQUIRED)

@@ -11,6 +11,7 @@
 #include <pcl/io/pcd_io.h>
 #include <tinyxml2.h>
 
+#include <pcl_ribbons/ribbon_decimator.h>
 #include <pcl_ribbons/ribbon_estimation.h>
 #include <pcl_ribbons/ribbon_io.h>
 #include <pcl_ribbons/ribbon_linker.h>
@@ -73,9 +74,9 @@ TEST(PcdToRibbons, EveryOutputLoadsBackAndAgreesWithTheLibrary)
   est.setSeed(9);
   pcl::PointCloud<pcl_ribbons::RibbonFrame> lib_frames;
   est.compute(lib_frames);
-  const auto graph = pcl_ribbons::makeRibbonGraph(*bunny.cloud, lib_frames);
+  const auto& graph = *est.getGraph();
   pcl_ribbons::RibbonLinker linker;
-  linker.setGraph(graph);
+  linker.setInputGraph(est.getGraph());
   linker.setSeed(9);
   pcl_ribbons::RibbonSet u, v;
   linker.compute(u, v);
@@ -86,7 +87,7 @@ TEST(PcdToRibbons, EveryOutputLoadsBackAndAgreesWithTheLibrary)
   ASSERT_EQ(file.sets.size(), 2u);
   EXPECT_EQ(file.sets[0].points, u.points);
   EXPECT_EQ(file.sets[1].points, v.points);
-  EXPECT_EQ(file.xyz.size(), bunny.cloud->size());
+  EXPECT_EQ(file.graph.rows(), bunny.cloud->size());
 
   pcl::PCLPointCloud2 merged;
   ASSERT_EQ(pcl::io::loadPCDFile(frames, merged), 0);
@@ -132,6 +133,45 @@ TEST(PcdToRibbons, EveryOutputLoadsBackAndAgreesWithTheLibrary)
   EXPECT_DOUBLE_EQ(j["uv_abs_cos_mean"].get<double>(), pcl_ribbons::meanUVAbsCos(u, v, graph));
   for (const char* k : { "load", "estimation", "linking", "rendering", "total" })
     EXPECT_TRUE(j["timings_s"].contains(k)) << k;
+  EXPECT_FALSE(j["version"].get<std::string>().empty());
+  EXPECT_EQ(j["input"]["path"], input);
+  EXPECT_EQ(j["input"]["points"], bunny.cloud->size());
+  for (const char* k : { "k", "radius", "seed", "threads", "style", "wmax", "tau", "lod", "ribbons",
+                         "viewpoint", "links", "field" })
+    EXPECT_TRUE(j["parameters"].contains(k)) << k;
+  EXPECT_EQ(j["parameters"]["seed"], 9);
+  EXPECT_EQ(j["parameters"]["field"], "paper");
+}
+
+TEST(PcdToRibbons, TheRecordedParametersRepeatTheRun)
+{
+  const std::string first = tmp("repeat1.json"), second = tmp("repeat2.json");
+  const std::string input = test_clouds::dataPath("milk.pcd");
+  ASSERT_EQ(tool(input + " --seed 5 -k 14 --one-sided-links --ribbons both --lod 1 --style cross "
+                         "--wmax 0.8 --tau 0.2 --stats " + first)
+              .code,
+            0);
+  std::ifstream in(first);
+  const auto j = nlohmann::json::parse(in);
+  const auto& p = j["parameters"];
+  std::string args = j["input"]["path"].get<std::string>();
+  args += " -k " + std::to_string(p["k"].get<int>()) + " --seed " +
+          std::to_string(p["seed"].get<std::uint64_t>()) + " --threads " +
+          std::to_string(p["threads"].get<unsigned>()) + " --ribbons " +
+          p["ribbons"].get<std::string>() + " --lod " + std::to_string(p["lod"].get<int>()) +
+          " --style " + p["style"].get<std::string>() + " --wmax " +
+          std::to_string(p["wmax"].get<double>()) + " --tau " +
+          std::to_string(p["tau"].get<double>());
+  if (p["links"] == "one-sided")
+    args += " --one-sided-links";
+  if (!p["viewpoint"].is_null())
+    args += " --viewpoint " + p["viewpoint"].get<std::string>();
+  ASSERT_EQ(tool(args + " --stats " + second).code, 0) << args;
+  std::ifstream in2(second);
+  const auto j2 = nlohmann::json::parse(in2);
+  EXPECT_EQ(j2["u"], j["u"]);
+  EXPECT_EQ(j2["v"], j["v"]);
+  EXPECT_EQ(j2["parameters"], j["parameters"]);
 }
 
 TEST(PcdToRibbons, OneSidedLinksAreThePapers)
@@ -191,9 +231,48 @@ TEST(PcdToRibbons, VtpAndOneSet)
   const std::string vtp = tmp("one.vtp");
   const ToolRun r = tool(test_clouds::dataPath("milk.pcd") + " --ribbons u -o " + vtp);
   ASSERT_EQ(r.code, 0) << r.err;
-  tinyxml2::XMLDocument doc;
-  ASSERT_EQ(doc.LoadFile(vtp.c_str()), tinyxml2::XML_SUCCESS);
-  EXPECT_NE(doc.FirstChildElement("VTKFile"), nullptr);
+  std::ifstream in(vtp, std::ios::binary);
+  std::string head(200, '\0');
+  in.read(&head[0], 200);
+  EXPECT_NE(head.find("<VTKFile type=\"PolyData\""), std::string::npos) << head;
+  EXPECT_NE(head.find("vtkZLibDataCompressor"), std::string::npos) << head;
+}
+
+TEST(PcdToRibbons, FramesKeepTheViewpoint)
+{
+  const std::string input = tmp("vp_in.pcd"), out = tmp("vp_out.pcd");
+  pcl::PointCloud<pcl::PointXYZ> cloud;
+  for (int j = 0; j < 20; ++j)
+    for (int i = 0; i < 20; ++i)
+      cloud.push_back(pcl::PointXYZ(0.1f * i, 0.17f * j, 0.01f * ((i * 7 + j * 3) % 5)));
+  cloud.sensor_origin_ = Eigen::Vector4f(1.f, 2.f, 3.f, 0.f);
+  cloud.sensor_orientation_ = Eigen::Quaternionf(Eigen::AngleAxisf(0.5f, Eigen::Vector3f::UnitY()));
+  ASSERT_EQ(pcl::io::savePCDFileBinary(input, cloud), 0);
+  ASSERT_EQ(tool(input + " --frames " + out).code, 0);
+  pcl::PCLPointCloud2 back;
+  Eigen::Vector4f origin;
+  Eigen::Quaternionf orientation;
+  ASSERT_EQ(pcl::io::loadPCDFile(out, back, origin, orientation), 0);
+  EXPECT_TRUE(origin.head<3>().isApprox(Eigen::Vector3f(1.f, 2.f, 3.f)));
+  EXPECT_TRUE(orientation.isApprox(cloud.sensor_orientation_));
+}
+
+TEST(PcdToRibbons, OptionsSayWhatWasExpected)
+{
+  const std::string bunny = test_clouds::dataPath("bunny.pcd");
+  const ToolRun typo = tool(bunny + " --thraeds 2");
+  EXPECT_EQ(typo.code, 2);
+  EXPECT_NE(typo.err.find("did you mean --threads?"), std::string::npos) << typo.err;
+  for (const char* bad : { "--azimuth nan", "--elevation inf", "--distance -1", "--wmax nan" }) {
+    const ToolRun r = tool(bunny + " " + bad);
+    EXPECT_NE(r.code, 0) << bad;
+    EXPECT_NE(r.err.find("expected"), std::string::npos) << bad << ": " << r.err;
+  }
+  const ToolRun size = tool(bunny + " --size 800by600");
+  EXPECT_EQ(size.code, 2);
+  EXPECT_NE(size.err.find("WIDTHxHEIGHT"), std::string::npos) << size.err;
+  EXPECT_EQ(tool(bunny + " --output " + tmp("long_output.ply")).code, 0);
+  EXPECT_TRUE(exists(::testing::TempDir() + "long_output.ply"));
 }
 
 namespace {
@@ -249,14 +328,14 @@ TEST(PcdToRibbons, BadInputIsRefusedWithItsOwnMessageAndCode)
                           "nan nan nan\n"),
                 7,
                 "none with finite coordinates");
-  expectRefused(bunny + " -k 2", 8, "-k must be at least 3");
+  expectRefused(bunny + " -k 2", 8, "-k: expected a number in [3, 1000]; got 2");
   expectRefused(bunny + " --viewpoint 1,2", 2, "--viewpoint must be sensor or three numbers");
-  expectRefused(bunny + " --tau 1.5", 9, "--tau must be at least 0 and below 1");
-  expectRefused(bunny + " --wmax 0", 9, "--wmax must be above 0");
+  expectRefused(bunny + " --tau 1.5", 9, "--tau: expected a number in [0, 1)");
+  expectRefused(bunny + " --wmax 0", 9, "--wmax: expected a number in");
   expectRefused(bunny + " --frames /nonexistent/dir/f.pcd", 10, "does not exist");
   expectRefused(bunny + " --png out.jpg", 10, "must end in .png");
   expectRefused(bunny + " --png " + tmp("nodisplay.png"), 11, "no display", "env -u DISPLAY");
-  expectRefused(bunny + " --style watercolour", 2, "--style must be");
+  expectRefused(bunny + " --style watercolour", 2, "--style");
   expectRefused(bunny + " --no-such-option", 2, "");
 }
 
@@ -294,25 +373,26 @@ TEST(PcdToRibbons, LodDrawsAndWritesTheDecimatedRibbons)
   est.setInputCloud(bunny.cloud);
   pcl::PointCloud<pcl_ribbons::RibbonFrame> frames;
   est.compute(frames);
-  const auto graph = pcl_ribbons::makeRibbonGraph(*bunny.cloud, frames);
   pcl_ribbons::RibbonDecimator dec;
-  dec.setInput(graph.xyz, frames, pcl_ribbons::linkRibbons(graph, pcl_ribbons::RibbonDirection::v));
+  dec.setInput(est.getGraph(),
+               std::make_shared<const pcl_ribbons::RibbonSet>(
+                 pcl_ribbons::linkRibbons(*est.getGraph(), pcl_ribbons::RibbonDirection::v)));
   dec.setLevels(2);
-  const auto level = dec.compute().back();
+  const auto level = dec.computeCoarsest();
 
   const auto file = pcl_ribbons::loadRibbonsPLY(ply);
   ASSERT_EQ(file.sets.size(), 1u);
-  EXPECT_EQ(file.xyz.size(), level.xyz.size());
+  EXPECT_EQ(file.graph.rows(), level.graph.size());
   EXPECT_EQ(file.sets[0].offsets, level.ribbons.offsets);
   std::ifstream sj(stats);
   const auto j = nlohmann::json::parse(sj);
   EXPECT_EQ(j["lod"], 2);
-  EXPECT_EQ(j["lod_points"], level.xyz.size());
+  EXPECT_EQ(j["lod_points"], level.graph.size());
   EXPECT_EQ(j["points"], bunny.cloud->size());
   EXPECT_TRUE(j["uv_abs_cos_mean"].is_null());
   EXPECT_EQ(j["v"]["ribbons"], level.ribbons.size());
   EXPECT_TRUE(exists(svg));
 
   expectRefused(
-    test_clouds::dataPath("bunny.pcd") + " --lod 9", 2, "--lod must be between 0 and 8");
+    test_clouds::dataPath("bunny.pcd") + " --lod 9", 2, "--lod: Value 9 not in range");
 }

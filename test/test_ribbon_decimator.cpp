@@ -5,6 +5,7 @@
 
 #include <gtest/gtest.h>
 
+#include <pcl_ribbons/errors.h>
 #include <pcl_ribbons/ribbon_decimator.h>
 #include <pcl_ribbons/ribbon_estimation.h>
 #include <pcl_ribbons/ribbon_linker.h>
@@ -38,32 +39,46 @@ maxDistance(const std::vector<Eigen::Vector3f>& a, const std::vector<Eigen::Vect
   return m;
 }
 
-/** A straight ribbon set over points 0..n-1 of a cloud, lengths given. */
-DecimationLevel
+/** A graph of the curves' points (node = row) and a u-set with one ribbon a curve. */
+struct Input
+{
+  std::shared_ptr<RibbonGraph> graph = std::make_shared<RibbonGraph>();
+  std::shared_ptr<RibbonSet> ribbons = std::make_shared<RibbonSet>();
+};
+
+Input
 levelOf(const std::vector<std::vector<Eigen::Vector3f>>& curves)
 {
-  DecimationLevel l;
-  l.ribbons.reset(RibbonDirection::u, 0);
+  Input in;
+  std::size_t n = 0;
+  for (const auto& c : curves)
+    n += c.size();
+  RibbonGraph& g = *in.graph;
+  g.resizeIdentity(n);
   std::vector<std::vector<index_t>> ids;
+  index_t at = 0;
   for (const auto& c : curves) {
     std::vector<index_t> rib;
-    for (const auto& p : c) {
-      rib.push_back(static_cast<index_t>(l.xyz.size()));
-      l.xyz.push_back(p);
-      RibbonFrame f;
-      f.getNormalVector3fMap() = Eigen::Vector3f::UnitZ();
-      f.getUVector3fMap() = Eigen::Vector3f::UnitX();
-      f.getVVector3fMap() = Eigen::Vector3f::UnitY();
-      f.scale = 0.01f;
-      f.valid = 1;
-      l.frames.push_back(f);
+    for (std::size_t i = 0; i < c.size(); ++i, ++at) {
+      rib.push_back(at);
+      g.xyz[at] = c[i];
+      g.normal[at] = Eigen::Vector3f::UnitZ();
+      g.u[at] = Eigen::Vector3f::UnitX();
+      g.v[at] = Eigen::Vector3f::UnitY();
+      g.scale[at] = 0.01f;
+      g.curvature[at] = 0.f;
+      g.valid[at] = 1;
+      g.oriented[at] = 0;
+      g.left[at] = i > 0 ? at - 1 : at;
+      g.right[at] = i + 1 < c.size() ? at + 1 : at;
+      g.up[at] = g.down[at] = at;
     }
     ids.push_back(rib);
   }
-  l.ribbons.reset(RibbonDirection::u, l.xyz.size());
+  in.ribbons->reset(RibbonDirection::u, n);
   for (const auto& rib : ids)
-    l.ribbons.append(rib.data(), rib.size());
-  return l;
+    in.ribbons->append(rib.data(), rib.size());
+  return in;
 }
 
 } // namespace
@@ -129,8 +144,8 @@ TEST(RibbonDecimator, CountsFollowTheRulesAndDetailsReconstruct)
   std::vector<std::vector<Eigen::Vector3f>> curves;
   for (const auto n : lengths)
     curves.push_back(randomCurve(n, static_cast<unsigned>(n)));
-  const DecimationLevel fine = levelOf(curves);
-  const DecimationLevel coarse = decimateOnce(fine, 2);
+  const Input fine = levelOf(curves);
+  const DecimationLevel coarse = decimateOnce(*fine.graph, *fine.ribbons, 2);
   ASSERT_EQ(coarse.ribbons.size(), lengths.size());
   std::size_t total = 0;
   for (std::size_t r = 0; r < lengths.size(); ++r) {
@@ -140,15 +155,16 @@ TEST(RibbonDecimator, CountsFollowTheRulesAndDetailsReconstruct)
     total += kept;
     if (lengths[r] < 6) { // unchanged
       for (std::size_t i = 0; i < lengths[r]; ++i)
-        EXPECT_EQ(coarse.xyz[coarse.ribbons[r][i]], curves[r][i]);
+        EXPECT_EQ(coarse.graph.xyz[coarse.ribbons[r][i]], curves[r][i]);
     }
   }
-  EXPECT_EQ(coarse.xyz.size(), total);
+  EXPECT_EQ(coarse.graph.size(), total);
   const auto back = coarse.reconstructRibbons();
   for (std::size_t r = 0; r < lengths.size(); ++r)
     EXPECT_LT(maxDistance(back[r], curves[r]), 1e-5f) << "ribbon of " << lengths[r];
   // The new set partitions the new cloud, and its steps are its links.
-  const RibbonGraph g = levelGraph(coarse);
+  const RibbonGraph& g = coarse.graph;
+  EXPECT_NO_THROW(g.check());
   ribbon_checks::expectPartition(coarse.ribbons, g);
   ribbon_checks::expectLinkedSteps(coarse.ribbons, g);
 }
@@ -163,67 +179,87 @@ TEST(RibbonDecimator, ASmoothCurveStaysCloseAfterTwoLevels)
     arc.emplace_back(std::cos(t), std::sin(t), 0.f);
   }
   RibbonDecimator dec;
-  const DecimationLevel fine = levelOf({ arc });
-  dec.setInput(fine.xyz, fine.frames, fine.ribbons);
+  const Input fine = levelOf({ arc });
+  dec.setInput(fine.graph, fine.ribbons);
   dec.setLevels(2);
   const auto levels = dec.compute();
   ASSERT_EQ(levels.size(), 2u);
-  EXPECT_EQ(levels[0].xyz.size(), 82u); // odd: 160 -> 81, plus the end
-  EXPECT_EQ(levels[1].xyz.size(), 42u); // even: 82 -> 42
+  EXPECT_EQ(levels[0].graph.xyz.size(), 82u); // odd: 160 -> 81, plus the end
+  EXPECT_EQ(levels[1].graph.xyz.size(), 42u); // even: 82 -> 42
   float worst = 0.f;
-  for (const auto& p : levels[1].xyz)
+  for (const auto& p : levels[1].graph.xyz)
     worst = std::max(worst, std::abs(p.norm() - 1.f));
   std::printf("arc after two levels: worst distance to the circle %.2e\n", worst);
   EXPECT_LT(worst, 1e-3f);
   // The ends stay put.
-  EXPECT_LT((levels[1].xyz.front() - arc.front()).norm(), 1e-6f);
-  EXPECT_LT((levels[1].xyz.back() - arc.back()).norm(), 1e-6f);
+  EXPECT_LT((levels[1].graph.xyz.front() - arc.front()).norm(), 1e-6f);
+  EXPECT_LT((levels[1].graph.xyz.back() - arc.back()).norm(), 1e-6f);
 }
 
 TEST(RibbonDecimator, FramesStayOrthonormal)
 {
   const auto bunny = test_clouds::bunnyMesh();
-  const auto [frames, g] = pipeline::estimate(bunny.cloud);
+  const auto e = pipeline::estimate(bunny.cloud);
   RibbonDecimator dec;
-  dec.setInput(g.xyz, frames, linkRibbons(g, RibbonDirection::v));
-  const DecimationLevel l = dec.compute().front();
-  for (const auto& f : l.frames) {
-    const Eigen::Vector3f n = f.getNormalVector3fMap(), u = f.getUVector3fMap(),
-                          v = f.getVVector3fMap();
+  dec.setInput(e.graph, pipeline::link(*e.graph, RibbonDirection::v));
+  const DecimationLevel l = dec.computeCoarsest();
+  for (std::size_t i = 0; i < l.graph.size(); ++i) {
+    const Eigen::Vector3f n = l.graph.normal[i], u = l.graph.u[i], v = l.graph.v[i];
     ASSERT_NEAR(n.norm(), 1.f, 1e-4f);
     ASSERT_NEAR(u.norm(), 1.f, 1e-4f);
     ASSERT_NEAR(v.norm(), 1.f, 1e-4f);
     ASSERT_NEAR(n.dot(u), 0.f, 1e-4f);
     ASSERT_NEAR(n.dot(v), 0.f, 1e-4f);
-    ASSERT_GT(f.scale, 0.f);
+    ASSERT_GT(l.graph.scale[i], 0.f);
   }
 }
 
 TEST(RibbonDecimator, BunnyPointCounts)
 {
   const auto bunny = test_clouds::bunnyMesh();
-  const auto [frames, g] = pipeline::estimate(bunny.cloud);
+  const auto e = pipeline::estimate(bunny.cloud);
   for (const auto dir : { RibbonDirection::u, RibbonDirection::v }) {
     RibbonDecimator dec;
-    dec.setInput(g.xyz, frames, linkRibbons(g, dir));
+    dec.setInput(e.graph, pipeline::link(*e.graph, dir));
     dec.setLevels(2);
     const auto levels = dec.compute();
+    ASSERT_EQ(levels.size(), 2u);
     std::printf("bun_zipper %s-ribbons: 35947 -> %zu -> %zu points\n",
                 dir == RibbonDirection::u ? "u" : "v",
-                levels[0].xyz.size(),
-                levels[1].xyz.size());
+                levels[0].graph.size(),
+                levels[1].graph.size());
     RecordProperty(dir == RibbonDirection::u ? "u_levels" : "v_levels",
-                   std::to_string(levels[0].xyz.size()) + " " +
-                     std::to_string(levels[1].xyz.size()));
+                   std::to_string(levels[0].graph.xyz.size()) + " " +
+                     std::to_string(levels[1].graph.xyz.size()));
     // Default estimation and linking: long ribbons (mean length about 27) lose almost half their
     // points a level; the paper's 100k -> 96k -> 69k came from shorter ribbons.
     if (dir == RibbonDirection::u) {
-      EXPECT_EQ(levels[0].xyz.size(), 19560u);
-      EXPECT_EQ(levels[1].xyz.size(), 11478u);
+      EXPECT_EQ(levels[0].graph.xyz.size(), 19560u);
+      EXPECT_EQ(levels[1].graph.xyz.size(), 11478u);
     }
     else {
-      EXPECT_EQ(levels[0].xyz.size(), 19539u);
-      EXPECT_EQ(levels[1].xyz.size(), 11476u);
+      EXPECT_EQ(levels[0].graph.xyz.size(), 19539u);
+      EXPECT_EQ(levels[1].graph.xyz.size(), 11476u);
     }
   }
+}
+
+TEST(RibbonDecimator, BadInputIsRefusedInEveryBuild)
+{
+  std::vector<Eigen::Vector3f> c, d;
+  EXPECT_THROW(chaikinReverse(std::vector<Eigen::Vector3f>(4), c, d), InvalidInputError);
+  EXPECT_THROW(chaikinReverse(std::vector<Eigen::Vector3f>(7), c, d), InvalidInputError);
+  EXPECT_THROW(chaikinSubdivide(std::vector<Eigen::Vector3f>(2)), InvalidInputError);
+  EXPECT_THROW(chaikinReconstruct(std::vector<Eigen::Vector3f>(4), std::vector<Eigen::Vector3f>(1)),
+               InvalidInputError);
+  RibbonDecimator dec;
+  EXPECT_THROW(dec.compute(), InvalidInputError);
+  const Input in = levelOf({ randomCurve(10, 1) });
+  auto other = std::make_shared<RibbonSet>();
+  other->reset(RibbonDirection::u, 3);
+  dec.setInput(in.graph, other);
+  EXPECT_THROW(dec.compute(), InvalidInputError);
+  dec.setInput(in.graph, in.ribbons);
+  dec.setLevels(0);
+  EXPECT_THROW(dec.compute(), InvalidInputError);
 }

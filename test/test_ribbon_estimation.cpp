@@ -122,7 +122,7 @@ std::uint64_t
 seedStartingAt(std::size_t n, const std::function<bool(pcl_ribbons::index_t)>& wanted)
 {
   for (std::uint64_t s = 1;; ++s)
-    if (wanted(pcl_ribbons::seededPermutation(n, s)[0]))
+    if (wanted(pcl_ribbons::detail::seededPermutation(n, s)[0]))
       return s;
 }
 
@@ -430,12 +430,12 @@ TEST(RibbonEstimation, FewerPointsThanKUseAllTheOthers)
                          Eigen::Vector3f(2, 0.5f, 0),
                          Eigen::Vector3f(0.5f, 2, 0) })
     cloud->push_back(pcl::PointXYZ(p.x(), p.y(), p.z()));
-  pcl_ribbons::PointRows rows;
+  pcl_ribbons::detail::PointRows rows;
   for (const auto& p : *cloud) {
     rows.xyz.push_back(p.getVector3fMap());
     rows.finite.push_back(1);
   }
-  const auto table = pcl_ribbons::searchNeighbours(rows, { 12, 0.0 }, 1);
+  const auto table = pcl_ribbons::detail::searchNeighbours(rows, { 12, 0.0 }, 1);
   for (std::size_t r = 0; r < rows.size(); ++r)
     EXPECT_EQ(table.count(r), 5u);
   const Frames out = estimateXYZ(cloud);

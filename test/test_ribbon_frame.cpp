@@ -5,7 +5,7 @@
 #include <gtest/gtest.h>
 #include <pcl/io/pcd_io.h>
 
-#include <pcl_ribbons/estimation_stages.h>
+#include <pcl_ribbons/ribbon_graph.h>
 #include <pcl_ribbons/ribbon_frame.h>
 
 using pcl_ribbons::index_t;
@@ -73,21 +73,33 @@ protected:
   std::vector<Eigen::Vector3f> xyz{ { 0, 0, 0 }, { 1, 0, 0 }, { 2, 0, 0 }, { 1.1f, 1, 0 } };
   std::vector<index_t> left{ 0, 0, 1, 3 };
   std::vector<index_t> right{ 1, 2, 2, 3 };
+
+  /** next_LR of the graph with these positions and links. */
+  index_t nextLR(index_t a, index_t b) const
+  {
+    pcl_ribbons::RibbonGraph g;
+    g.resizeIdentity(xyz.size());
+    g.xyz = xyz;
+    g.left = left;
+    g.right = right;
+    g.up = g.down = { 0, 1, 2, 3 };
+    return g.nextLR(a, b);
+  }
 };
 
 TEST_F(NextAlong, FollowsTheLinkOppositeTheOneWeCameBy)
 {
-  EXPECT_EQ(pcl_ribbons::nextAlong(left, right, xyz, 0, 1), 2); // Left(1) == 0 -> Right(1)
-  EXPECT_EQ(pcl_ribbons::nextAlong(left, right, xyz, 2, 1), 0); // Right(1) == 2 -> Left(1)
+  EXPECT_EQ(nextLR(0, 1), 2); // Left(1) == 0 -> Right(1)
+  EXPECT_EQ(nextLR(2, 1), 0); // Right(1) == 2 -> Left(1)
 }
 
 TEST_F(NextAlong, WithoutABackLinkTakesTheFarSide)
 {
   // From 3 to 1: neither link of 1 is 3; Right(1) = 2 lies farther along (1 - 3) than Left(1) = 0.
   xyz[3] = { 0.f, 0.1f, 0.f };
-  EXPECT_EQ(pcl_ribbons::nextAlong(left, right, xyz, 3, 1), 2);
+  EXPECT_EQ(nextLR(3, 1), 2);
   xyz[3] = { 2.f, 0.1f, 0.f };
-  EXPECT_EQ(pcl_ribbons::nextAlong(left, right, xyz, 3, 1), 0);
+  EXPECT_EQ(nextLR(3, 1), 0);
 }
 
 TEST_F(NextAlong, StopsWhereTheOnlyWayOnTurnsBack)
@@ -95,8 +107,8 @@ TEST_F(NextAlong, StopsWhereTheOnlyWayOnTurnsBack)
   // At 2, Right(2) == 2 (no link) and Left(2) == 1. Coming from 3, between 1 and 2, going on to
   // 1 would turn back, so the walk stops at 2 itself; coming from beyond 2 it goes on to 1.
   xyz[3] = { 1.5f, 0.5f, 0.f };
-  EXPECT_EQ(pcl_ribbons::nextAlong(left, right, xyz, 3, 2), 2);
+  EXPECT_EQ(nextLR(3, 2), 2);
   xyz[3] = { 3.f, 0.f, 0.f };
-  EXPECT_EQ(pcl_ribbons::nextAlong(left, right, xyz, 3, 2), 1);
-  EXPECT_EQ(pcl_ribbons::nextAlong(left, right, xyz, 1, 2), 2); // Left(2) == 1 -> Right(2) == 2
+  EXPECT_EQ(nextLR(3, 2), 1);
+  EXPECT_EQ(nextLR(1, 2), 2); // Left(2) == 1 -> Right(2) == 2
 }

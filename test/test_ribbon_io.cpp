@@ -1,5 +1,7 @@
 // Ribbon files: exact PLY round trip, refusals with their own messages, and a VTP that VTK reads.
+#include <algorithm>
 #include <cstdio>
+#include <cstring>
 #include <fstream>
 
 #include <gtest/gtest.h>
@@ -10,9 +12,13 @@
 #include <vtkPolyData.h>
 #include <vtkXMLPolyDataReader.h>
 
+#include <pcl_ribbons/errors.h>
 #include <pcl_ribbons/ribbon_estimation.h>
 #include <pcl_ribbons/ribbon_io.h>
 #include <pcl_ribbons/ribbon_linker.h>
+#include <pcl_ribbons/ribbon_render.h>
+#include <vtkCellData.h>
+#include <vtkUnsignedCharArray.h>
 
 #include "test_clouds.h"
 
@@ -20,20 +26,42 @@ using namespace pcl_ribbons;
 
 namespace {
 
-RibbonFileContents
+/** The bunny's graph and both sets, as a file holds them. */
+struct Ribbons
+{
+  std::shared_ptr<const RibbonGraph> graph;
+  std::vector<std::shared_ptr<const RibbonSet>> sets;
+};
+
+Ribbons
 bunnyRibbons()
 {
   auto cloud = pcl::make_shared<pcl::PointCloud<pcl::PointXYZ>>();
   pcl::io::loadPCDFile(test_clouds::dataPath("bunny.pcd"), *cloud);
   RibbonEstimation<pcl::PointXYZ> est;
   est.setInputCloud(cloud);
-  RibbonFileContents c;
-  est.compute(c.frames);
-  const RibbonGraph g = makeRibbonGraph(*cloud, c.frames);
-  c.xyz = g.xyz;
-  c.sets.push_back(linkRibbons(g, RibbonDirection::u));
-  c.sets.push_back(linkRibbons(g, RibbonDirection::v));
+  pcl::PointCloud<RibbonFrame> frames;
+  est.compute(frames);
+  Ribbons c;
+  c.graph = est.getGraph();
+  c.sets.push_back(std::make_shared<const RibbonSet>(linkRibbons(*c.graph, RibbonDirection::u)));
+  c.sets.push_back(std::make_shared<const RibbonSet>(linkRibbons(*c.graph, RibbonDirection::v)));
   return c;
+}
+
+void
+save(const std::string& path, const Ribbons& c)
+{
+  saveRibbonsPLY(path, *c.graph, c.sets);
+}
+
+void
+save(const std::string& path, const RibbonFileContents& c)
+{
+  std::vector<std::shared_ptr<const RibbonSet>> sets;
+  for (const auto& s : c.sets)
+    sets.push_back(std::make_shared<const RibbonSet>(s));
+  saveRibbonsPLY(path, c.graph, sets);
 }
 
 std::string
@@ -64,14 +92,16 @@ refusal(const std::string& path)
 
 TEST(RibbonIO, PlyRoundTripIsExact)
 {
-  const RibbonFileContents c = bunnyRibbons();
+  const Ribbons c = bunnyRibbons();
   const std::string path = ::testing::TempDir() + "ribbons_roundtrip.ply";
-  saveRibbonsPLY(path, c);
+  save(path, c);
   const RibbonFileContents back = loadRibbonsPLY(path);
-  ASSERT_EQ(back.xyz.size(), c.xyz.size());
-  for (std::size_t i = 0; i < c.xyz.size(); ++i) {
-    ASSERT_EQ(back.xyz[i], c.xyz[i]);
-    const RibbonFrame &a = c.frames[i], &b = back.frames[i];
+  ASSERT_EQ(back.graph.size(), c.graph->size());
+  EXPECT_EQ(back.graph.row, c.graph->row);
+  const auto frames = toFrameCloud(*c.graph), back_frames = toFrameCloud(back.graph);
+  for (std::size_t i = 0; i < c.graph->size(); ++i) {
+    ASSERT_EQ(back.graph.xyz[i], c.graph->xyz[i]);
+    const RibbonFrame &a = frames[i], &b = back_frames[i];
     ASSERT_EQ(std::memcmp(a.data_n, b.data_n, 3 * sizeof(float)), 0);
     ASSERT_EQ(std::memcmp(a.data_u, b.data_u, 3 * sizeof(float)), 0);
     ASSERT_EQ(std::memcmp(a.data_v, b.data_v, 3 * sizeof(float)), 0);
@@ -86,15 +116,15 @@ TEST(RibbonIO, PlyRoundTripIsExact)
   }
   ASSERT_EQ(back.sets.size(), 2u);
   for (int d = 0; d < 2; ++d) {
-    EXPECT_EQ(back.sets[d].direction, c.sets[d].direction);
-    EXPECT_EQ(back.sets[d].points, c.sets[d].points);
-    EXPECT_EQ(back.sets[d].offsets, c.sets[d].offsets);
-    EXPECT_EQ(back.sets[d].ribbon_of, c.sets[d].ribbon_of);
-    EXPECT_EQ(back.sets[d].position_of, c.sets[d].position_of);
+    EXPECT_EQ(back.sets[d].direction, c.sets[d]->direction);
+    EXPECT_EQ(back.sets[d].points, c.sets[d]->points);
+    EXPECT_EQ(back.sets[d].offsets, c.sets[d]->offsets);
+    EXPECT_EQ(back.sets[d].ribbon_of, c.sets[d]->ribbon_of);
+    EXPECT_EQ(back.sets[d].position_of, c.sets[d]->position_of);
   }
   // Saving what was loaded gives the same bytes.
   const std::string again = ::testing::TempDir() + "ribbons_roundtrip2.ply";
-  saveRibbonsPLY(again, back);
+  save(again, back);
   EXPECT_EQ(readAll(path), readAll(again));
   std::remove(path.c_str());
   std::remove(again.c_str());
@@ -102,21 +132,21 @@ TEST(RibbonIO, PlyRoundTripIsExact)
 
 TEST(RibbonIO, OneSetAlone)
 {
-  RibbonFileContents c = bunnyRibbons();
+  Ribbons c = bunnyRibbons();
   c.sets.erase(c.sets.begin());
   const std::string path = ::testing::TempDir() + "ribbons_v.ply";
-  saveRibbonsPLY(path, c);
+  save(path, c);
   const auto back = loadRibbonsPLY(path);
   ASSERT_EQ(back.sets.size(), 1u);
   EXPECT_EQ(back.sets[0].direction, RibbonDirection::v);
-  EXPECT_EQ(back.sets[0].points, c.sets[0].points);
+  EXPECT_EQ(back.sets[0].points, c.sets[0]->points);
   std::remove(path.c_str());
 }
 
 TEST(RibbonIO, TruncatedFileIsRefused)
 {
   const std::string path = ::testing::TempDir() + "ribbons_truncated.ply";
-  saveRibbonsPLY(path, bunnyRibbons());
+  save(path, bunnyRibbons());
   const std::string bytes = readAll(path);
   writeAll(path, bytes.substr(0, bytes.size() - 10));
   EXPECT_NE(refusal(path).find("truncated: it ends inside a ribbon"), std::string::npos)
@@ -130,9 +160,9 @@ TEST(RibbonIO, TruncatedFileIsRefused)
 
 TEST(RibbonIO, OutOfRangeIndexIsRefused)
 {
-  RibbonFileContents c = bunnyRibbons();
+  const Ribbons c = bunnyRibbons();
   const std::string path = ::testing::TempDir() + "ribbons_range.ply";
-  saveRibbonsPLY(path, c);
+  save(path, c);
   std::string bytes = readAll(path);
   // The last int of the file is the last index of the last ribbon.
   const std::int32_t bad = 1000000;
@@ -153,22 +183,56 @@ TEST(RibbonIO, OtherFilesAreRefused)
 
 TEST(RibbonIO, UnwritablePathIsRefusedAndLeavesNothing)
 {
-  EXPECT_THROW(saveRibbonsPLY("/nonexistent/dir/out.ply", bunnyRibbons()), RibbonFileError);
+  EXPECT_THROW(save("/nonexistent/dir/out.ply", bunnyRibbons()), RibbonFileError);
 }
 
-TEST(RibbonIO, VtpOpensInVtk)
+TEST(RibbonIO, VtpHasTheArraysParaViewNeeds)
 {
-  const RibbonFileContents c = bunnyRibbons();
+  // A coloured cloud: the milk carton scan, with an invalid row or two.
+  auto cloud = pcl::make_shared<pcl::PointCloud<pcl::PointXYZRGB>>();
+  ASSERT_EQ(pcl::io::loadPCDFile(test_clouds::dataPath("milk.pcd"), *cloud), 0);
+  RibbonEstimation<pcl::PointXYZRGB> est;
+  est.setInputCloud(cloud);
+  pcl::PointCloud<RibbonFrame> frames;
+  est.compute(frames);
+  const auto graph = est.getGraph();
+  const std::vector<std::shared_ptr<const RibbonSet>> sets{
+    std::make_shared<const RibbonSet>(linkRibbons(*graph, RibbonDirection::u)),
+    std::make_shared<const RibbonSet>(linkRibbons(*graph, RibbonDirection::v))
+  };
+  std::vector<std::uint8_t> rgb;
+  for (const auto& p : *cloud)
+    rgb.insert(rgb.end(), { p.r, p.g, p.b });
   const std::string path = ::testing::TempDir() + "ribbons.vtp";
-  saveRibbonsVTP(path, c);
+  saveRibbonsVTP(path, *graph, sets, rgb);
+  EXPECT_NE(readAll(path).find("appended"), std::string::npos);
+  EXPECT_NE(readAll(path).find("vtkZLibDataCompressor"), std::string::npos);
   vtkNew<vtkXMLPolyDataReader> reader;
   reader->SetFileName(path.c_str());
   reader->Update();
   vtkPolyData* poly = reader->GetOutput();
   ASSERT_NE(poly, nullptr);
-  EXPECT_EQ(poly->GetNumberOfPoints(), static_cast<vtkIdType>(c.xyz.size()));
-  EXPECT_EQ(poly->GetNumberOfLines(), static_cast<vtkIdType>(c.sets[0].size() + c.sets[1].size()));
-  EXPECT_NE(poly->GetPointData()->GetNormals(), nullptr);
-  EXPECT_NE(poly->GetPointData()->GetArray("u"), nullptr);
+  ASSERT_EQ(poly->GetNumberOfPoints(), static_cast<vtkIdType>(graph->size()));
+  ASSERT_EQ(poly->GetNumberOfLines(), static_cast<vtkIdType>(sets[0]->size() + sets[1]->size()));
+  ASSERT_NE(poly->GetPointData()->GetNormals(), nullptr);
+  for (const char* name : { "u", "v", "scale", "RGB" })
+    ASSERT_NE(poly->GetPointData()->GetArray(name), nullptr) << name;
+  auto* colour = vtkUnsignedCharArray::SafeDownCast(poly->GetPointData()->GetArray("RGB"));
+  ASSERT_NE(colour, nullptr);
+  ASSERT_EQ(colour->GetNumberOfComponents(), 3);
+  for (vtkIdType i = 0; i < poly->GetNumberOfPoints(); i += 37)
+    for (int c = 0; c < 3; ++c)
+      ASSERT_EQ(colour->GetValue(3 * i + c), rgb[3 * graph->row[i] + c]) << "point " << i;
+  auto* direction = poly->GetCellData()->GetArray("direction");
+  auto* id = poly->GetCellData()->GetArray("ribbon_id");
+  auto* length = poly->GetCellData()->GetArray("length");
+  ASSERT_TRUE(direction && id && length);
+  double sum[2] = { 0, 0 };
+  for (vtkIdType c = 0; c < poly->GetNumberOfLines(); ++c)
+    sum[static_cast<int>(direction->GetTuple1(c))] += length->GetTuple1(c);
+  const double valid = std::count(graph->valid.begin(), graph->valid.end(), 1);
+  EXPECT_EQ(sum[0], valid);
+  EXPECT_EQ(sum[1], valid);
+  EXPECT_EQ(id->GetTuple1(static_cast<vtkIdType>(sets[0]->size())), 0.0); // first v-ribbon
   std::remove(path.c_str());
 }

@@ -9,32 +9,43 @@ using namespace pcl_ribbons;
 
 namespace {
 
+/** A graph and sets being put together; a StrokeSource where one is needed. */
+struct Src
+{
+  std::shared_ptr<RibbonGraph> graph = std::make_shared<RibbonGraph>();
+  std::vector<std::shared_ptr<const RibbonSet>> sets;
+  operator StrokeSource() const { return StrokeSource(graph, sets, 1); }
+};
+
 /** Points 0..n-1 on the x axis, spacing 1, H_p = 1, linked Left/Right in a chain. */
-StrokeSource
+Src
 line(int n, const std::vector<Eigen::Vector3f>& normals = {})
 {
-  StrokeSource s;
-  RibbonGraph& g = s.graph;
+  Src s;
+  RibbonGraph& g = *s.graph;
+  g.resizeIdentity(static_cast<std::size_t>(n));
   for (int i = 0; i < n; ++i) {
-    g.xyz.emplace_back(static_cast<float>(i), 0.f, 0.f);
-    g.left.push_back(i > 0 ? i - 1 : i);
-    g.right.push_back(i + 1 < n ? i + 1 : i);
-    g.up.push_back(i);
-    g.down.push_back(i);
-    g.scale.push_back(1.f);
-    g.valid.push_back(1);
+    g.xyz[i] = Eigen::Vector3f(static_cast<float>(i), 0.f, 0.f);
+    g.left[i] = i > 0 ? i - 1 : i;
+    g.right[i] = i + 1 < n ? i + 1 : i;
+    g.up[i] = g.down[i] = i;
+    g.scale[i] = 1.f;
+    g.valid[i] = 1;
+    g.oriented[i] = 0;
+    g.normal[i] = normals.empty() ? Eigen::Vector3f::UnitZ() : normals[i];
+    g.u[i] = Eigen::Vector3f::UnitX();
+    g.v[i] = g.normal[i].cross(g.u[i]);
+    g.curvature[i] = 0.f;
   }
-  s.normals = normals.empty() ? std::vector<Eigen::Vector3f>(n, Eigen::Vector3f::UnitZ()) : normals;
-  s.oriented.assign(n, 0);
   return s;
 }
 
-RibbonSet
+std::shared_ptr<const RibbonSet>
 uSet(std::size_t cloud, const std::vector<index_t>& ribbon)
 {
-  RibbonSet set;
-  set.reset(RibbonDirection::u, cloud);
-  set.append(ribbon.data(), ribbon.size());
+  auto set = std::make_shared<RibbonSet>();
+  set->reset(RibbonDirection::u, cloud);
+  set->append(ribbon.data(), ribbon.size());
   return set;
 }
 
@@ -77,7 +88,7 @@ TEST(StrokeGeometry, QuadsWithNoWidthAreDropped)
                                         Eigen::Vector3f(0, s, c),
                                         Eigen::Vector3f(0, s, c),
                                         Eigen::Vector3f(0, s, c) };
-  StrokeSource src = line(5, normals);
+  Src src = line(5, normals);
   src.sets.push_back(uSet(5, { 0, 1, 2, 3, 4 }));
   StrokeParams p;
   p.style = StrokeStyle::hatching;
@@ -100,7 +111,7 @@ TEST(StrokeGeometry, QuadsWithNoWidthAreDropped)
 
 TEST(StrokeGeometry, OccluderIsWiderAndOnTheSurfaceShadedIsOffset)
 {
-  StrokeSource src = line(6);
+  Src src = line(6);
   src.sets.push_back(uSet(6, { 0, 1, 2, 3, 4, 5 }));
   StrokeParams p;
   p.style = StrokeStyle::shaded;
@@ -129,8 +140,8 @@ TEST(StrokeGeometry, OccluderIsWiderAndOnTheSurfaceShadedIsOffset)
 
 TEST(StrokeGeometry, OrientedNormalsDrawOneStrip)
 {
-  StrokeSource src = line(4);
-  src.oriented.assign(4, 1);
+  Src src = line(4);
+  src.graph->oriented.assign(4, 1);
   src.sets.push_back(uSet(4, { 0, 1, 2, 3 }));
   StrokeParams p;
   p.style = StrokeStyle::shaded;
@@ -144,7 +155,7 @@ TEST(StrokeGeometry, OrientedNormalsDrawOneStrip)
 
 TEST(StrokeGeometry, EndsExtendOneStepWhereNextExists)
 {
-  StrokeSource src = line(7);
+  Src src = line(7);
   src.sets.push_back(uSet(7, { 2, 3, 4 })); // a ribbon inside a longer chain of links
   src.sets.push_back(uSet(7, { 5, 6 }));    // a ribbon at the chain's end: only its front extends
   StrokeParams p;
@@ -165,7 +176,7 @@ TEST(StrokeGeometry, EndsExtendOneStepWhereNextExists)
 
 TEST(StrokeGeometry, SilhouetteQuadLiesAlongTheNormal)
 {
-  StrokeSource src = line(4, std::vector<Eigen::Vector3f>(4, Eigen::Vector3f::UnitY()));
+  Src src = line(4, std::vector<Eigen::Vector3f>(4, Eigen::Vector3f::UnitY()));
   src.sets.push_back(uSet(4, { 0, 1, 2, 3 }));
   StrokeParams p;
   p.style = StrokeStyle::silhouette;
@@ -181,16 +192,16 @@ TEST(StrokeGeometry, SilhouetteQuadLiesAlongTheNormal)
 
 TEST(StrokeGeometry, SameGeometryForAnyThreadCount)
 {
-  StrokeSource src = line(200);
+  Src src = line(200);
+  auto set = std::make_shared<RibbonSet>();
+  set->reset(RibbonDirection::u, 200);
   for (int r = 0; r < 40; ++r) {
     std::vector<index_t> rib;
     for (int i = 0; i < 5; ++i)
       rib.push_back(r * 5 + i);
-    if (src.sets.empty())
-      src.sets.push_back(uSet(200, rib));
-    else
-      src.sets[0].append(rib.data(), rib.size());
+    set->append(rib.data(), rib.size());
   }
+  src.sets.push_back(set);
   StrokeParams p;
   p.style = StrokeStyle::shaded;
   StrokeGeometry a, b;

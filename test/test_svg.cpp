@@ -47,32 +47,34 @@ parsePaths(const std::string& svg)
 StrokeSource
 threeRows()
 {
-  StrokeSource s;
-  RibbonGraph& g = s.graph;
+  auto graph = std::make_shared<RibbonGraph>();
+  RibbonGraph& g = *graph;
   const int nx = 10, ny = 3;
+  g.resizeIdentity(nx * ny);
   for (int j = 0; j < ny; ++j)
     for (int i = 0; i < nx; ++i) {
       const int p = j * nx + i;
-      g.xyz.emplace_back(static_cast<float>(i), 2.f * j, 0.f);
-      g.left.push_back(i > 0 ? p - 1 : p);
-      g.right.push_back(i + 1 < nx ? p + 1 : p);
-      g.up.push_back(p);
-      g.down.push_back(p);
-      g.scale.push_back(1.f);
-      g.valid.push_back(1);
+      g.xyz[p] = Eigen::Vector3f(static_cast<float>(i), 2.f * j, 0.f);
+      g.left[p] = i > 0 ? p - 1 : p;
+      g.right[p] = i + 1 < nx ? p + 1 : p;
+      g.up[p] = g.down[p] = p;
+      g.scale[p] = 1.f;
+      g.valid[p] = 1;
+      g.oriented[p] = 0;
+      g.normal[p] = Eigen::Vector3f::UnitZ();
+      g.u[p] = Eigen::Vector3f::UnitX();
+      g.v[p] = Eigen::Vector3f::UnitY();
+      g.curvature[p] = 0.f;
     }
-  s.normals.assign(g.size(), Eigen::Vector3f::UnitZ());
-  s.oriented.assign(g.size(), 0);
-  RibbonSet set;
-  set.reset(RibbonDirection::u, g.size());
+  auto set = std::make_shared<RibbonSet>();
+  set->reset(RibbonDirection::u, g.size());
   for (int j = 0; j < ny; ++j) {
     std::vector<index_t> rib;
     for (int i = 0; i < nx; ++i)
       rib.push_back(j * nx + i);
-    set.append(rib.data(), rib.size());
+    set->append(rib.data(), rib.size());
   }
-  s.sets.push_back(set);
-  return s;
+  return StrokeSource(graph, { set });
 }
 
 } // namespace

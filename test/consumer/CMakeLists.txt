@@ -1,7 +1,16 @@
 # A downstream project that knows only the installed package. C++ alone on purpose: the package
-# config turns C on for PCL's VTK dependency.
+# config turns C on for PCL's VTK dependency when the render component is asked for.
 cmake_minimum_required(VERSION 3.16)
 project(pcl_ribbons_consumer LANGUAGES CXX)
-find_package(pcl_ribbons 0.1 REQUIRED)
+option(WITH_RENDER "Use the render component too" OFF)
+if(WITH_RENDER)
+  find_package(pcl_ribbons 0.2 REQUIRED COMPONENTS render)
+else()
+  find_package(pcl_ribbons 0.2 REQUIRED)
+endif()
 add_executable(consumer main.cpp)
 target_link_libraries(consumer PRIVATE pcl_ribbons::pcl_ribbons)
+if(WITH_RENDER)
+  target_link_libraries(consumer PRIVATE pcl_ribbons::pcl_ribbons_render)
+  target_compile_definitions(consumer PRIVATE WITH_RENDER)
+endif()
