@@ -76,6 +76,7 @@ estimateAndLink(const typename pcl::PointCloud<PointT>::Ptr& cloud,
     const Eigen::Vector3f vp = parseViewpoint(o.viewpoint);
     est.setViewPoint(vp.x(), vp.y(), vp.z());
   }
+  pcl_ribbons::reserveFrameCloud(r.frames, cloud->size());
   est.compute(r.frames);
   t.estimation = now() - t0;
   r.threads_used = est.getNumberOfThreadsUsed();

@@ -1,4 +1,4 @@
-# Built by the normal build, never run as a test: run it by hand or with scripts/run-benchmarks.sh.
+# Built by the normal build, never run as a test: run it by hand, or scripts/run-benchmarks.sh for five runs.
 add_executable(ribbons_benchmark ribbons_benchmark.cpp)
 target_link_libraries(ribbons_benchmark PRIVATE pcl_ribbons::pcl_ribbons pcl_features pcl_io)
 target_compile_options(ribbons_benchmark PRIVATE -Wall -Wextra)

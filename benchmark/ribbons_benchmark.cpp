@@ -179,6 +179,7 @@ main(int argc, char** argv)
   est.setNumberOfThreads(opt.threads);
   pcl::PointCloud<pcl_ribbons::RibbonFrame> frames;
   const auto t_ribbons = std::chrono::steady_clock::now();
+  pcl_ribbons::reserveFrameCloud(frames, cloud->size()); // as the tool does, counted in the time
   est.compute(frames);
   const double ribbons_s = secondsSince(t_ribbons);
   const auto& t = est.getTimings();

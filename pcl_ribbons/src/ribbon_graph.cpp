@@ -241,11 +241,17 @@ writeFrameRows(const RibbonGraph& g, RibbonFrame* out, thread_count threads)
 
 } // namespace detail
 
+void
+reserveFrameCloud(pcl::PointCloud<RibbonFrame>& cloud, std::size_t rows)
+{
+  reserveLarge(cloud.points, rows);
+}
+
 pcl::PointCloud<RibbonFrame>
 toFrameCloud(const RibbonGraph& graph, thread_count threads)
 {
   pcl::PointCloud<RibbonFrame> cloud;
-  reserveLarge(cloud.points, graph.rows());
+  reserveFrameCloud(cloud, graph.rows());
   cloud.resize(graph.rows());
   detail::writeFrameRows(graph, cloud.data(), threads);
   std::size_t valid = 0;
