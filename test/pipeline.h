@@ -1,6 +1,9 @@
 // The whole chain for tests: cloud -> frames -> ribbons -> stroke source.
 #pragma once
 
+#include <functional>
+#include <memory>
+
 #include <pcl_ribbons/ribbon_estimation.h>
 #include <pcl_ribbons/ribbon_linker.h>
 #include <pcl_ribbons/stroke_geometry.h>
@@ -14,16 +17,26 @@ struct Estimated
   std::shared_ptr<const pcl_ribbons::RibbonGraph> graph;
 };
 
-inline Estimated
-estimate(const pcl::PointCloud<pcl::PointXYZ>::ConstPtr& cloud, std::uint64_t seed = 0x5eedULL)
+/** The estimation of any point type, configured by `configure` before compute. */
+template<typename PointT>
+Estimated
+estimateWith(const typename pcl::PointCloud<PointT>::ConstPtr& cloud,
+             const std::function<void(pcl_ribbons::RibbonEstimation<PointT>&)>& configure = {})
 {
-  pcl_ribbons::RibbonEstimation<pcl::PointXYZ> est;
+  pcl_ribbons::RibbonEstimation<PointT> est;
   est.setInputCloud(cloud);
-  est.setSeed(seed);
+  if (configure)
+    configure(est);
   Estimated e;
   est.compute(e.frames);
   e.graph = est.getGraph();
   return e;
+}
+
+inline Estimated
+estimate(const pcl::PointCloud<pcl::PointXYZ>::ConstPtr& cloud, std::uint64_t seed = 0x5eedULL)
+{
+  return estimateWith<pcl::PointXYZ>(cloud, [seed](auto& est) { est.setSeed(seed); });
 }
 
 inline std::shared_ptr<const pcl_ribbons::RibbonSet>

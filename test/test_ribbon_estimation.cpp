@@ -15,6 +15,7 @@
 
 #include <pcl_ribbons/ribbon_estimation.h>
 
+#include "pipeline.h"
 #include "test_clouds.h"
 
 using pcl_ribbons::RibbonEstimation;
@@ -28,13 +29,7 @@ Frames
 estimate(const typename pcl::PointCloud<PointT>::ConstPtr& cloud,
          const std::function<void(RibbonEstimation<PointT>&)>& configure = {})
 {
-  RibbonEstimation<PointT> est;
-  est.setInputCloud(cloud);
-  if (configure)
-    configure(est);
-  Frames out;
-  est.compute(out);
-  return out;
+  return pipeline::estimateWith<PointT>(cloud, configure).frames;
 }
 
 Frames
@@ -587,4 +582,23 @@ TEST(RibbonEstimation, GivenNormalsBecomeOrientedAlpha3)
     estimate<pcl::PointNormal>(chef, [](auto& e) { e.setUseInputNormals(false); });
   for (const auto& f : ignored)
     EXPECT_FALSE(f.oriented);
+}
+
+TEST(RibbonEstimation, ASearchSurfaceOtherThanTheInputIsRefused)
+{
+  const auto cloud = test_clouds::grid(10, 10, 1.f, 1.3f);
+  const auto other = test_clouds::grid(12, 12, 1.f, 1.3f);
+  RibbonEstimation<pcl::PointXYZ> est;
+  est.setInputCloud(cloud);
+  est.setSearchSurface(other);
+  Frames out;
+  est.compute(out);
+  EXPECT_TRUE(out.empty());
+  EXPECT_FALSE(est.getGraph());
+  // The input itself as the surface is what PCL's features do without one: accepted.
+  est.setSearchSurface(cloud);
+  est.compute(out);
+  EXPECT_EQ(out.size(), cloud->size());
+  ASSERT_TRUE(est.getGraph());
+  EXPECT_EQ(est.getGraph()->rows(), cloud->size());
 }

@@ -21,13 +21,7 @@ RibbonGraph
 graphOf(const typename pcl::PointCloud<PointT>::ConstPtr& cloud,
         const std::function<void(RibbonEstimation<PointT>&)>& configure = {})
 {
-  RibbonEstimation<PointT> est;
-  est.setInputCloud(cloud);
-  if (configure)
-    configure(est);
-  pcl::PointCloud<RibbonFrame> frames;
-  est.compute(frames);
-  return makeRibbonGraph(*cloud, frames);
+  return *pipeline::estimateWith<PointT>(cloud, configure).graph;
 }
 
 void

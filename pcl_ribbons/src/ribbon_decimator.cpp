@@ -52,14 +52,20 @@ RibbonDecimator::setInput(std::shared_ptr<const RibbonGraph> graph,
   ribbons_ = std::move(ribbons);
 }
 
-std::vector<DecimationLevel>
-RibbonDecimator::compute() const
+void
+RibbonDecimator::checkInput() const
 {
   if (!graph_ || !ribbons_)
     throw InvalidInputError("RibbonDecimator::compute: no graph and ribbons were given (setInput).");
   if (levels_ < 1)
     throw InvalidInputError("RibbonDecimator: the number of levels must be at least 1; got " +
                             std::to_string(levels_) + ".");
+}
+
+std::vector<DecimationLevel>
+RibbonDecimator::compute() const
+{
+  checkInput();
   std::vector<DecimationLevel> out;
   out.reserve(static_cast<std::size_t>(levels_));
   out.push_back(decimateOnce(*graph_, *ribbons_, threads_));
@@ -71,11 +77,7 @@ RibbonDecimator::compute() const
 DecimationLevel
 RibbonDecimator::computeCoarsest() const
 {
-  if (!graph_ || !ribbons_)
-    throw InvalidInputError("RibbonDecimator::compute: no graph and ribbons were given (setInput).");
-  if (levels_ < 1)
-    throw InvalidInputError("RibbonDecimator: the number of levels must be at least 1; got " +
-                            std::to_string(levels_) + ".");
+  checkInput();
   DecimationLevel level = decimateOnce(*graph_, *ribbons_, threads_);
   for (int l = 1; l < levels_; ++l)
     level = decimateOnce(level.graph, level.ribbons, threads_);

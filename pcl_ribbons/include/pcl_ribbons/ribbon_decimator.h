@@ -100,6 +100,8 @@ public:
   DecimationLevel computeCoarsest() const;
 
 private:
+  void checkInput() const;
+
   std::shared_ptr<const RibbonGraph> graph_;
   std::shared_ptr<const RibbonSet> ribbons_;
   int levels_ = 1;
