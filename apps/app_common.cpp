@@ -4,6 +4,7 @@
 #include <chrono>
 #include <cmath>
 #include <cstdio>
+#include <cstring>
 #include <limits>
 
 #include <sys/stat.h>
@@ -48,6 +49,45 @@ hasField(const pcl::PCLPointCloud2& c, const char* name)
     if (f.name == name)
       return true;
   return false;
+}
+
+/** The field called `name` (the caller checked that there is one). */
+const pcl::PCLPointField*
+field(const pcl::PCLPointCloud2& c, const char* name)
+{
+  for (const auto& f : c.fields)
+    if (f.name == name)
+      return &f;
+  return nullptr;
+}
+
+/** Field f of the point whose data start at byte `point`, as a float. */
+float
+readAsFloat(const pcl::PCLPointCloud2& c, std::size_t point, const pcl::PCLPointField& f)
+{
+  const std::uint8_t* b = c.data.data() + point + f.offset;
+  auto get = [b](auto v) {
+    std::memcpy(&v, b, sizeof(v));
+    return static_cast<float>(v);
+  };
+  switch (f.datatype) {
+    case pcl::PCLPointField::FLOAT64:
+      return get(double{});
+    case pcl::PCLPointField::INT8:
+      return get(std::int8_t{});
+    case pcl::PCLPointField::UINT8:
+      return get(std::uint8_t{});
+    case pcl::PCLPointField::INT16:
+      return get(std::int16_t{});
+    case pcl::PCLPointField::UINT16:
+      return get(std::uint16_t{});
+    case pcl::PCLPointField::INT32:
+      return get(std::int32_t{});
+    case pcl::PCLPointField::UINT32:
+      return get(std::uint32_t{});
+    default:
+      return get(float{});
+  }
 }
 
 template<typename PointT>
@@ -220,25 +260,42 @@ loadCloud(const std::string& path)
     throw Failure(empty_cloud, path + " holds no points.");
   c.has_normals = hasField(c.fields, "normal_x") && hasField(c.fields, "normal_y") &&
                   hasField(c.fields, "normal_z");
-  pcl::PointCloud<pcl::PointXYZ> xyz;
-  pcl::fromPCLPointCloud2(c.fields, xyz);
-  for (const auto& p : xyz)
-    c.finite += pcl::isXYZFinite(p);
-  if (hasField(c.fields, "rgb") || hasField(c.fields, "rgba")) {
-    pcl::PointCloud<pcl::PointXYZRGB> coloured;
-    pcl::fromPCLPointCloud2(c.fields, coloured);
-    c.rgb.resize(3 * coloured.size());
-    for (std::size_t i = 0; i < coloured.size(); ++i) {
-      c.rgb[3 * i] = coloured[i].r;
-      c.rgb[3 * i + 1] = coloured[i].g;
-      c.rgb[3 * i + 2] = coloured[i].b;
-    }
+  // Finite points, read in place (no copy of the cloud): x, y, z as PCL converts them.
+  const std::size_t n = static_cast<std::size_t>(c.fields.width) * c.fields.height;
+  if (c.fields.data.size() < n * c.fields.point_step)
+    throw Failure(unreadable_input,
+                  path + " is truncated: it holds less data than its " + std::to_string(n) +
+                    " points need.");
+  const pcl::PCLPointField* axis[3] = { field(c.fields, "x"), field(c.fields, "y"),
+                                        field(c.fields, "z") };
+  for (std::size_t i = 0; i < n; ++i) {
+    bool finite = true;
+    for (const pcl::PCLPointField* f : axis)
+      finite = finite && std::isfinite(readAsFloat(c.fields, i * c.fields.point_step, *f));
+    c.finite += finite;
   }
   if (c.finite == 0)
     throw Failure(no_finite_point,
-                  path + " holds " + std::to_string(xyz.size()) +
+                  path + " holds " + std::to_string(n) +
                     " points but none with finite coordinates.");
   return c;
+}
+
+std::vector<std::uint8_t>
+inputColours(const LoadedCloud& c)
+{
+  std::vector<std::uint8_t> rgb;
+  if (!hasField(c.fields, "rgb") && !hasField(c.fields, "rgba"))
+    return rgb;
+  pcl::PointCloud<pcl::PointXYZRGB> coloured;
+  pcl::fromPCLPointCloud2(c.fields, coloured);
+  rgb.resize(3 * coloured.size());
+  for (std::size_t i = 0; i < coloured.size(); ++i) {
+    rgb[3 * i] = coloured[i].r;
+    rgb[3 * i + 1] = coloured[i].g;
+    rgb[3 * i + 2] = coloured[i].b;
+  }
+  return rgb;
 }
 
 void

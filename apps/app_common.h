@@ -71,12 +71,13 @@ struct LoadedCloud
   std::size_t finite = 0;
   Eigen::Vector3f sensor_origin = Eigen::Vector3f::Zero(); ///< a PCD's VIEWPOINT; 0 for PLY
   Eigen::Quaternionf sensor_orientation = Eigen::Quaternionf::Identity();
-  /** Three bytes per point where the input has rgb or rgba; empty otherwise. */
-  std::vector<std::uint8_t> rgb;
 };
 
 /** Reads a .pcd or .ply (a mesh's vertices count as a cloud); throws Failure. */
 LoadedCloud loadCloud(const std::string& path);
+
+/** Three bytes per point where the input has rgb or rgba fields; empty otherwise. */
+std::vector<std::uint8_t> inputColours(const LoadedCloud& cloud);
 
 /** What the stages are asked to do. */
 struct PipelineOptions

@@ -275,7 +275,7 @@ run(const Request& q, WrittenFiles& written)
     progress.stage("writing " + q.out.ribbons);
     if (endsWith(q.out.ribbons, ".vtp") || endsWith(q.out.ribbons, ".VTP"))
       pcl_ribbons::saveRibbonsVTP(
-        q.out.ribbons, *r.graph, r.sets(), po.lod == 0 ? cloud.rgb : std::vector<std::uint8_t>{});
+        q.out.ribbons, *r.graph, r.sets(), po.lod == 0 ? inputColours(cloud) : std::vector<std::uint8_t>{});
     else
       pcl_ribbons::saveRibbonsPLY(q.out.ribbons, *r.graph, r.sets());
     written.add(q.out.ribbons);

@@ -1,4 +1,12 @@
 find_package(GTest REQUIRED)
+
+# The stage headers parse with Eigen alone: built with no PCL include directory at all.
+add_library(header_check OBJECT header_check.cpp)
+get_target_property(_eigen_includes Eigen3::Eigen INTERFACE_INCLUDE_DIRECTORIES)
+target_include_directories(header_check PRIVATE
+  ${PROJECT_SOURCE_DIR}/pcl_ribbons/include ${PROJECT_BINARY_DIR}/pcl_ribbons/include
+  ${_eigen_includes})
+target_compile_features(header_check PRIVATE cxx_std_17)
 include(GoogleTest)
 
 # One test executable per file, discovered by ctest.
