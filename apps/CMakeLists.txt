@@ -1,7 +1,7 @@
 find_package(CLI11 REQUIRED)
 find_package(nlohmann_json 3 REQUIRED)
 
-add_library(ribbons_app_common STATIC app_common.cpp output_files.cpp)
+add_library(ribbons_app_common STATIC app_common.cpp input_check.cpp output_files.cpp)
 target_link_libraries(ribbons_app_common
   PUBLIC pcl_ribbons::pcl_ribbons pcl_io CLI11::CLI11
   PRIVATE pcl_ribbons_warnings)

@@ -1,12 +1,15 @@
 #include "app_common.h"
+#include "input_check.h"
 
 #include <algorithm>
 #include <chrono>
 #include <cmath>
 #include <cstdio>
 #include <cstring>
+#include <fstream>
 #include <limits>
 
+#include <sys/resource.h>
 #include <sys/stat.h>
 #include <unistd.h>
 
@@ -15,6 +18,7 @@
 #include <pcl/io/pcd_io.h>
 #include <pcl/io/ply_io.h>
 
+#include <pcl_ribbons/detail/estimation_stages.h>
 #include <pcl_ribbons/errors.h>
 #include <pcl_ribbons/ribbon_decimator.h>
 #include <pcl_ribbons/ribbon_estimation.h>
@@ -181,6 +185,32 @@ append(pcl_ribbons::RibbonGraph& a, const pcl_ribbons::RibbonGraph& b)
 
 } // namespace
 
+int
+runTool(const char* tool, const std::function<int()>& body)
+{
+  try {
+    return body();
+  } catch (const Failure& f) {
+    std::fprintf(stderr, "%s: %s\n", tool, f.what());
+    return f.code;
+  } catch (const pcl_ribbons::RibbonFileError& e) {
+    std::fprintf(stderr, "%s: %s\n", tool, e.what());
+    return unwritable_output;
+  } catch (const pcl_ribbons::RenderError& e) {
+    std::fprintf(stderr, "%s: %s\n", tool, e.what());
+    return no_display;
+  } catch (const std::bad_alloc&) {
+    std::fprintf(stderr,
+                 "%s: not enough memory for %zu points.\n",
+                 tool,
+                 current_points);
+    return out_of_memory;
+  } catch (const std::exception& e) {
+    std::fprintf(stderr, "%s: unexpected failure: %s\n", tool, e.what());
+    return internal;
+  }
+}
+
 Progress::Progress(bool quiet, bool verbose)
   : show_(!quiet && ::isatty(STDERR_FILENO))
   , verbose_(verbose && !quiet)
@@ -229,10 +259,17 @@ loadCloud(const std::string& path)
   if (::access(path.c_str(), R_OK) != 0)
     throw Failure(unreadable_input, "cannot read " + path + ": permission denied.");
 
+  // PCL 1.13's readers crash or allocate without bound on some corrupt headers: ours checks every
+  // header completely, and every size against the file's length, first.
+  const HeaderFacts facts = checkCloudFile(path, ext);
+  if (facts.points == 0)
+    throw Failure(empty_cloud, path + " holds no points.");
+  current_points = facts.points;
+  checkMemory(facts.points, facts.points * facts.point_bytes, 0);
   LoadedCloud c;
+  c.double_xyz = facts.double_xyz;
   int rc;
   if (ext == ".pcd") {
-    // PCL 1.13's reader can crash on a file whose header it cannot parse: check the header first.
     pcl::PCDReader reader;
     Eigen::Vector4f origin;
     Eigen::Quaternionf orientation;
@@ -270,8 +307,21 @@ loadCloud(const std::string& path)
                                         field(c.fields, "z") };
   for (std::size_t i = 0; i < n; ++i) {
     bool finite = true;
-    for (const pcl::PCLPointField* f : axis)
-      finite = finite && std::isfinite(readAsFloat(c.fields, i * c.fields.point_step, *f));
+    for (const pcl::PCLPointField* f : axis) {
+      const float v = readAsFloat(c.fields, i * c.fields.point_step, *f);
+      finite = finite && std::isfinite(v);
+      if (std::isfinite(v) && std::abs(v) > pcl_ribbons::detail::max_coordinate) {
+        char b[200];
+        std::snprintf(b,
+                      sizeof b,
+                      " has the coordinate %s = %g at point %zu: coordinates beyond 1e18 in "
+                      "magnitude overflow the squared distances of the neighbour search.",
+                      f->name.c_str(),
+                      v,
+                      i);
+        throw Failure(unreadable_input, "cannot use " + path + ": it" + b);
+      }
+    }
     c.finite += finite;
   }
   if (c.finite == 0)
@@ -327,19 +377,102 @@ parseViewpoint(const std::string& text)
   return v;
 }
 
+namespace {
+
+/** The cloud's points as PointT; x, y, z stored as double are converted to float here. */
+template<typename PointT>
+typename pcl::PointCloud<PointT>::Ptr
+pointsOf(const LoadedCloud& cloud)
+{
+  auto pts = pcl::make_shared<pcl::PointCloud<PointT>>();
+  pcl::fromPCLPointCloud2(cloud.fields, *pts);
+  pts->sensor_origin_.template head<3>() = cloud.sensor_origin;
+  if (cloud.double_xyz) {
+    const pcl::PCLPointField* axis[3] = { field(cloud.fields, "x"),
+                                          field(cloud.fields, "y"),
+                                          field(cloud.fields, "z") };
+    for (std::size_t i = 0; i < pts->size(); ++i)
+      for (int a = 0; a < 3; ++a)
+        (*pts)[i].data[a] = readAsFloat(cloud.fields, i * cloud.fields.point_step, *axis[a]);
+  }
+  return pts;
+}
+
+/**
+ * A radius that would give more than max_radius_neighbours a point is refused before the search:
+ * counted by brute force around 16 spread points, so the cost is 16 passes over the cloud.
+ */
+void
+checkRadius(const pcl::PointCloud<pcl::PointXYZ>& pts, double radius)
+{
+  constexpr std::size_t max_radius_neighbours = 10000;
+  const std::size_t n = pts.size();
+  const float r2 = static_cast<float>(radius * radius);
+  std::size_t samples = 0, within = 0;
+  for (std::size_t s = 0; s < 16 && n > 0; ++s) {
+    const pcl::PointXYZ& q = pts[(s * 2 + 1) * n / 32];
+    if (!pcl::isXYZFinite(q))
+      continue;
+    ++samples;
+    for (const auto& p : pts)
+      within += (p.getVector3fMap() - q.getVector3fMap()).squaredNorm() <= r2;
+  }
+  const std::size_t mean = samples ? within / samples : 0;
+  if (mean > max_radius_neighbours)
+    throw Failure(bad_k,
+                  "--radius " + std::to_string(radius) + " would give about " +
+                    std::to_string(mean) + " neighbours a point; at most " +
+                    std::to_string(max_radius_neighbours) + " make sense (try -k instead).");
+  checkMemory(n, 0, mean);
+}
+
+} // namespace
+
 PipelineResult
 runPipeline(const LoadedCloud& cloud, const PipelineOptions& o, Progress& progress, Timings& t)
 {
-  if (cloud.has_normals && o.use_normals) {
-    auto pts = pcl::make_shared<pcl::PointCloud<pcl::PointNormal>>();
-    pcl::fromPCLPointCloud2(cloud.fields, *pts);
-    pts->sensor_origin_.head<3>() = cloud.sensor_origin;
-    return estimateAndLink<pcl::PointNormal>(pts, o, progress, t);
+  const std::size_t n = static_cast<std::size_t>(cloud.fields.width) * cloud.fields.height;
+  if (o.radius > 0.0)
+    checkRadius(*pointsOf<pcl::PointXYZ>(cloud), o.radius);
+  else
+    checkMemory(n, 0, static_cast<std::size_t>(o.k));
+  if (cloud.has_normals && o.use_normals)
+    return estimateAndLink<pcl::PointNormal>(pointsOf<pcl::PointNormal>(cloud), o, progress, t);
+  return estimateAndLink<pcl::PointXYZ>(pointsOf<pcl::PointXYZ>(cloud), o, progress, t);
+}
+
+std::size_t current_points = 0;
+
+void
+checkMemory(std::size_t points, std::size_t file_bytes, std::size_t neighbours)
+{
+  // Measured peak of pcd_to_ribbons -o out.ply: about 560 bytes a point at k = 12, of which 8 a
+  // neighbour slot; with a margin.
+  const long double need = static_cast<long double>(points) * (600.0L + 8.0L * neighbours) +
+                           static_cast<long double>(file_bytes);
+  long double available = 0;
+  std::ifstream meminfo("/proc/meminfo");
+  std::string key;
+  long double kb = 0;
+  std::string unit;
+  while (meminfo >> key >> kb >> unit)
+    if (key == "MemAvailable:")
+      available = kb * 1024.0L;
+  if (available == 0)
+    available = static_cast<long double>(::sysconf(_SC_PHYS_PAGES)) * ::sysconf(_SC_PAGESIZE);
+  struct rlimit lim;
+  if (::getrlimit(RLIMIT_AS, &lim) == 0 && lim.rlim_cur != RLIM_INFINITY)
+    available = std::min(available, static_cast<long double>(lim.rlim_cur) * 0.8L);
+  if (available > 0 && need > available) {
+    char b[240];
+    std::snprintf(b,
+                  sizeof b,
+                  "not enough memory for %zu points: about %.1f GB needed, %.1f GB available.",
+                  points,
+                  static_cast<double>(need / 1e9L),
+                  static_cast<double>(available / 1e9L));
+    throw Failure(out_of_memory, b);
   }
-  auto pts = pcl::make_shared<pcl::PointCloud<pcl::PointXYZ>>();
-  pcl::fromPCLPointCloud2(cloud.fields, *pts);
-  pts->sensor_origin_.head<3>() = cloud.sensor_origin;
-  return estimateAndLink<pcl::PointXYZ>(pts, o, progress, t);
 }
 
 Ribbons
@@ -479,16 +612,15 @@ fittedCamera(const pcl_ribbons::RibbonGraph& g, float azimuth, float elevation, 
 }
 
 std::pair<int, int>
-parseSize(const std::string& text)
+parseSize(const std::string& text, int most)
 {
   int w = 0, h = 0;
   char x = 0, extra = 0;
   if (std::sscanf(text.c_str(), "%d%c%d%c", &w, &x, &h, &extra) != 3 || (x != 'x' && x != 'X') ||
-      w < 16 || h < 16 || w > 16384 || h > 16384)
+      w < 16 || h < 16 || w > most || h > most)
     throw Failure(usage,
-                  "--size must be WIDTHxHEIGHT with each side 16 to 16384 pixels, like "
-                  "800x600; got \"" +
-                    text + "\".");
+                  "--size must be WIDTHxHEIGHT with each side 16 to " + std::to_string(most) +
+                    " pixels, like 800x600; got \"" + text + "\".");
   return { w, h };
 }
 
@@ -569,6 +701,15 @@ SharedOptions::add(CLI::App& app, bool viewer)
     ->check(CLI::Range(0u, 1024u))
     ->capture_default_str();
   app.add_option("--seed", po.seed, "seed of the pseudo-random start orders")
+    ->check(CLI::Validator(
+      [](std::string& text) -> std::string {
+        const bool digits = !text.empty() && text.size() <= 20 &&
+                            std::all_of(text.begin(), text.end(), [](unsigned char c) {
+                              return std::isdigit(c);
+                            });
+        return digits ? std::string() : "expected a whole number from 0 to 2^64 - 1; got " + text;
+      },
+      "UINT64"))
     ->capture_default_str();
   app
     .add_option("--viewpoint",
@@ -602,12 +743,14 @@ SharedOptions::add(CLI::App& app, bool viewer)
   tau = app.add_option("--tau", style.tau, "width threshold (default 0.1; 0.6 for silhouette)")
           ->check(finiteRange(0, 1, true));
   size = viewer ? "1000x800" : "800x800";
+  // A window larger than the screen's frame buffer hangs the X server's software renderer.
+  max_size = viewer ? 4096 : 16384;
   app
     .add_option("--size", size, viewer ? "window size WIDTHxHEIGHT" : "picture size WIDTHxHEIGHT")
     ->check(CLI::Validator(
-      [](std::string& text) -> std::string {
+      [most = max_size](std::string& text) -> std::string {
         try {
-          parseSize(text);
+          parseSize(text, most);
         } catch (const Failure& f) {
           return f.what();
         }

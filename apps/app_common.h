@@ -3,6 +3,7 @@
 #pragma once
 
 #include <cstdint>
+#include <functional>
 #include <memory>
 #include <stdexcept>
 #include <string>
@@ -31,8 +32,19 @@ enum Exit : int {
   bad_style_value = 9,
   unwritable_output = 10,
   no_display = 11,
-  internal = 12
+  internal = 12,
+  out_of_memory = 13
 };
+
+/** The points of the cloud being worked on, for the out-of-memory sentence (0: none yet). */
+extern std::size_t current_points;
+
+/**
+ * Refuses up front (Failure(out_of_memory)) a run that would need more memory than the machine
+ * has available (or the process may use): `points` points, `file_bytes` of loaded file and
+ * `neighbours` neighbour slots a point.
+ */
+void checkMemory(std::size_t points, std::size_t file_bytes, std::size_t neighbours);
 
 /** A failure the user can act on: one sentence, and the exit code to leave with. */
 class Failure : public std::runtime_error
@@ -45,6 +57,12 @@ public:
   }
   Exit code;
 };
+
+/**
+ * Runs a tool's body and turns every failure into one line on stderr and its exit code:
+ * Failure's own, 10 for files, 11 for pictures, 13 for memory, 12 for anything unexpected.
+ */
+int runTool(const char* tool, const std::function<int()>& body);
 
 /** Prints progress on stderr when it is a terminal (and not --quiet). */
 class Progress
@@ -71,6 +89,7 @@ struct LoadedCloud
   std::size_t finite = 0;
   Eigen::Vector3f sensor_origin = Eigen::Vector3f::Zero(); ///< a PCD's VIEWPOINT; 0 for PLY
   Eigen::Quaternionf sensor_orientation = Eigen::Quaternionf::Identity();
+  bool double_xyz = false; ///< x, y, z were stored as double: converted to float on use
 };
 
 /** Reads a .pcd or .ply (a mesh's vertices count as a cloud); throws Failure. */
@@ -176,8 +195,8 @@ pcl_ribbons::Camera fittedCamera(const pcl_ribbons::RibbonGraph& graph,
                                  float elevation,
                                  float distance);
 
-/** Parses "WxH"; throws Failure(usage). */
-std::pair<int, int> parseSize(const std::string& text);
+/** Parses "WxH" with each side 16 to `most` pixels; throws Failure(usage). */
+std::pair<int, int> parseSize(const std::string& text, int most = 16384);
 
 /** The command-line options both tools share (the pipeline's and the style's), with checks. */
 struct SharedOptions
@@ -189,6 +208,7 @@ struct SharedOptions
   CLI::Option* tau = nullptr;
   float azimuth = 0.f, elevation = 0.f;
   std::string size;
+  int max_size = 16384; ///< pixels a side (the viewer's window: 4096)
 
   /** Adds the options to `app`; `viewer` leaves out what only pcd_to_ribbons has. */
   void add(CLI::App& app, bool viewer);

@@ -1,7 +1,9 @@
 #include "output_files.h"
 
 #include <algorithm>
+#include <cerrno>
 #include <cstdio>
+#include <cstring>
 
 #include <sys/stat.h>
 #include <unistd.h>
@@ -10,10 +12,29 @@
 
 namespace ribbons_app {
 
+namespace {
+
+std::string
+directoryOf(const std::string& path)
+{
+  const auto slash = path.find_last_of('/');
+  return slash == std::string::npos ? "." : (slash == 0 ? "/" : path.substr(0, slash));
+}
+
+bool
+sameFile(const std::string& a, const std::string& b)
+{
+  struct stat sa, sb;
+  return ::stat(a.c_str(), &sa) == 0 && ::stat(b.c_str(), &sb) == 0 && sa.st_dev == sb.st_dev &&
+         sa.st_ino == sb.st_ino;
+}
+
+} // namespace
+
 void
-checkOutputPath(const std::string& option,
-                const std::string& path,
-                const std::vector<std::string>& extensions)
+OutputFiles::add(const std::string& option,
+                 const std::string& path,
+                 const std::vector<std::string>& extensions)
 {
   std::string lower = path;
   std::transform(
@@ -31,23 +52,71 @@ checkOutputPath(const std::string& option,
   struct stat st;
   if (::stat(path.c_str(), &st) == 0 && S_ISDIR(st.st_mode))
     throw Failure(unwritable_output, option + " " + path + " is a directory, not a file.");
-  const auto slash = path.find_last_of('/');
-  const std::string dir =
-    slash == std::string::npos ? "." : (slash == 0 ? "/" : path.substr(0, slash));
+  const std::string dir = directoryOf(path);
   if (::stat(dir.c_str(), &st) != 0 || !S_ISDIR(st.st_mode))
     throw Failure(unwritable_output,
                   "cannot write " + path + ": the directory " + dir + " does not exist.");
   if (::access(dir.c_str(), W_OK) != 0)
     throw Failure(unwritable_output,
                   "cannot write " + path + ": the directory " + dir + " is not writable.");
+  for (const auto& in : inputs_)
+    if (sameFile(in, path))
+      throw Failure(unwritable_output,
+                    option + " " + path + " is the input " + in +
+                      ": refusing to write over it (choose another output name).");
+  for (const auto& e : entries_)
+    if (e.path == path || sameFile(e.path, path))
+      throw Failure(unwritable_output,
+                    option + " " + path + " is already another output of this run.");
+  entries_.push_back({ path, "" });
+}
+
+std::string
+OutputFiles::temporaryFor(const std::string& path)
+{
+  for (auto& e : entries_)
+    if (e.path == path) {
+      if (e.temporary.empty()) {
+        const auto slash = path.find_last_of('/');
+        std::string tmp = (slash == std::string::npos ? std::string() : path.substr(0, slash + 1)) +
+                          "." + (slash == std::string::npos ? path : path.substr(slash + 1)) +
+                          ".XXXXXX";
+        const int fd = ::mkstemp(&tmp[0]);
+        if (fd < 0)
+          throw Failure(unwritable_output,
+                        "cannot write " + path + ": " + std::strerror(errno) + ".");
+        ::close(fd);
+        e.temporary = tmp;
+      }
+      return e.temporary;
+    }
+  throw Failure(internal, "the output " + path + " was not checked before it was written.");
+}
+
+std::vector<std::string>
+OutputFiles::commit()
+{
+  std::vector<std::string> done;
+  for (auto& e : entries_) {
+    if (e.temporary.empty())
+      continue;
+    if (std::rename(e.temporary.c_str(), e.path.c_str()) != 0)
+      throw Failure(unwritable_output,
+                    "cannot put " + e.path + " in place: " + std::strerror(errno) + ".");
+    e.temporary.clear();
+    done.push_back(e.path);
+  }
+  return done;
 }
 
 void
-WrittenFiles::removeAll()
+OutputFiles::abandon()
 {
-  for (const auto& p : paths_)
-    std::remove(p.c_str());
-  paths_.clear();
+  for (auto& e : entries_)
+    if (!e.temporary.empty()) {
+      ::unlink(e.temporary.c_str());
+      e.temporary.clear();
+    }
 }
 
 } // namespace ribbons_app

@@ -1,4 +1,5 @@
-// Output paths of the tools: checked before any work, written whole, removed again on failure.
+// Output paths of the tools: checked before any work, written to fresh temporaries, and put in
+// place together only when every one of them was written (docs/design.md, "Errors").
 #pragma once
 
 #include <string>
@@ -6,22 +7,45 @@
 
 namespace ribbons_app {
 
-/** Throws Failure(unwritable_output) unless `path` ends in one of `extensions` and can be written.
+/**
+ * The outputs of one run. add() checks a path up front (extension, directory, and that it is not
+ * the same file as an input or another output, by device and inode); temporaryFor() gives the
+ * name a writer writes to (a fresh file made with mkstemp beside the target, never a link);
+ * commit() renames every temporary over its target at the end; otherwise the destructor removes
+ * the temporaries, and every file that existed before the run is left as it was.
  */
-void checkOutputPath(const std::string& option,
-                     const std::string& path,
-                     const std::vector<std::string>& extensions);
-
-/** Remembers what was written, so that a failure later removes it ("nothing half-written"). */
-class WrittenFiles
+class OutputFiles
 {
 public:
-  void add(const std::string& path) { paths_.push_back(path); }
-  void removeAll();
-  const std::vector<std::string>& paths() const { return paths_; }
+  explicit OutputFiles(std::vector<std::string> inputs)
+    : inputs_(std::move(inputs))
+  {
+  }
+  /** The files an output must not be (checked by add()). */
+  void setInputs(std::vector<std::string> inputs) { inputs_ = std::move(inputs); }
+  ~OutputFiles() { abandon(); }
+  OutputFiles(const OutputFiles&) = delete;
+  OutputFiles& operator=(const OutputFiles&) = delete;
+
+  /** Throws Failure(unwritable_output) unless `path` ends in one of `extensions`, can be written
+   * and is none of the inputs and no other output. */
+  void add(const std::string& option,
+           const std::string& path,
+           const std::vector<std::string>& extensions);
+  /** The temporary to write `path` to (made on first call). Throws Failure(unwritable_output). */
+  std::string temporaryFor(const std::string& path);
+  /** Puts every written temporary in place; the targets written, in order. */
+  std::vector<std::string> commit();
+  /** Removes the temporaries. */
+  void abandon();
 
 private:
-  std::vector<std::string> paths_;
+  struct Entry
+  {
+    std::string path, temporary;
+  };
+  std::vector<std::string> inputs_;
+  std::vector<Entry> entries_;
 };
 
 } // namespace ribbons_app

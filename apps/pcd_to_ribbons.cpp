@@ -9,6 +9,7 @@
 #include <cstring>
 #include <fstream>
 #include <iostream>
+#include <sstream>
 
 #include <sys/stat.h>
 #include <unistd.h>
@@ -109,26 +110,21 @@ inputWithFrames(const pcl::PCLPointCloud2& input,
   return out;
 }
 
-/** The input with the frames, VIEWPOINT kept; through a fresh temporary renamed into place. */
+/**
+ * The input with the frames, VIEWPOINT kept, written through a stream (PCL's file writer maps the
+ * file and dies by SIGBUS on a full disk) and then whole or not at all.
+ */
 void
 writeFrames(const std::string& path, const LoadedCloud& cloud, const PipelineResult& r)
 {
   const pcl::PCLPointCloud2 merged = inputWithFrames(cloud.fields, r.frames);
-  const auto slash = path.find_last_of('/');
-  std::string tmp = (slash == std::string::npos ? std::string() : path.substr(0, slash + 1)) + "." +
-                    (slash == std::string::npos ? path : path.substr(slash + 1)) + ".XXXXXX";
-  const int fd = ::mkstemp(&tmp[0]);
-  if (fd < 0)
-    throw Failure(unwritable_output, "cannot write " + path + ": " + std::strerror(errno) + ".");
-  ::close(fd);
-  pcl::PCDWriter writer;
   Eigen::Vector4f origin = Eigen::Vector4f::Zero();
   origin.head<3>() = cloud.sensor_origin;
-  if (writer.writeBinaryCompressed(tmp, merged, origin, cloud.sensor_orientation) != 0 ||
-      ::chmod(tmp.c_str(), 0644) != 0 || std::rename(tmp.c_str(), path.c_str()) != 0) {
-    ::unlink(tmp.c_str());
-    throw Failure(unwritable_output, "cannot write " + path + ".");
-  }
+  std::ostringstream bytes;
+  pcl::PCDWriter writer;
+  if (writer.writeBinaryCompressed(bytes, merged, origin, cloud.sensor_orientation) != 0)
+    throw Failure(unwritable_output, "cannot encode the frames for " + path + ".");
+  pcl_ribbons::detail::writeFileAtomically(path, bytes.str());
 }
 
 double
@@ -179,7 +175,7 @@ parametersJson(const Request& q)
 
 /** Parses and checks the command line; returns -1 to go on, or the exit code. */
 int
-parse(int argc, char** argv, Request& q)
+parse(int argc, char** argv, Request& q, OutputFiles& files)
 {
   CLI::App app{ "pcd_to_ribbons: turns a point cloud (.pcd or .ply; a mesh's vertices count as a "
                 "cloud) into ribbons (Runions, Samavati, Prusinkiewicz), and draws them.\n" };
@@ -222,17 +218,18 @@ parse(int argc, char** argv, Request& q)
   po.want_u = q.ribbons != "v";
   po.want_v = q.ribbons != "u";
   q.shared.finish(app);
-  std::tie(q.width, q.height) = parseSize(q.shared.size);
+  std::tie(q.width, q.height) = parseSize(q.shared.size, q.shared.max_size);
+  files.setInputs({ q.input });
   if (!q.out.ribbons.empty())
-    checkOutputPath("-o", q.out.ribbons, { ".ply", ".vtp" });
+    files.add("-o", q.out.ribbons, { ".ply", ".vtp" });
   if (!q.out.frames.empty())
-    checkOutputPath("--frames", q.out.frames, { ".pcd" });
+    files.add("--frames", q.out.frames, { ".pcd" });
   if (!q.out.png.empty())
-    checkOutputPath("--png", q.out.png, { ".png" });
+    files.add("--png", q.out.png, { ".png" });
   if (!q.out.svg.empty())
-    checkOutputPath("--svg", q.out.svg, { ".svg" });
+    files.add("--svg", q.out.svg, { ".svg" });
   if (!q.out.stats.empty())
-    checkOutputPath("--stats", q.out.stats, { ".json" });
+    files.add("--stats", q.out.stats, { ".json" });
   std::string why;
   if (!q.out.png.empty() && !pcl_ribbons::displayAvailable(&why))
     throw Failure(no_display, "cannot write --png " + q.out.png + ": " + why);
@@ -245,9 +242,12 @@ endsWith(const std::string& s, const std::string& tail)
   return s.size() >= tail.size() && s.compare(s.size() - tail.size(), tail.size(), tail) == 0;
 }
 
-/** Reads, estimates, links, decimates, writes and draws; every file it writes goes in `written`. */
+/**
+ * Reads, estimates, links, decimates, draws and writes; every output goes to its temporary in
+ * `files`, and all are put in place at the end.
+ */
 Made
-run(const Request& q, WrittenFiles& written)
+run(const Request& q, OutputFiles& files)
 {
   const auto t_start = std::chrono::steady_clock::now();
   Made m;
@@ -274,17 +274,17 @@ run(const Request& q, WrittenFiles& written)
   if (!q.out.ribbons.empty()) {
     progress.stage("writing " + q.out.ribbons);
     if (endsWith(q.out.ribbons, ".vtp") || endsWith(q.out.ribbons, ".VTP"))
-      pcl_ribbons::saveRibbonsVTP(
-        q.out.ribbons, *r.graph, r.sets(), po.lod == 0 ? inputColours(cloud) : std::vector<std::uint8_t>{});
+      pcl_ribbons::saveRibbonsVTP(files.temporaryFor(q.out.ribbons),
+                                  *r.graph,
+                                  r.sets(),
+                                  po.lod == 0 ? inputColours(cloud) : std::vector<std::uint8_t>{});
     else
-      pcl_ribbons::saveRibbonsPLY(q.out.ribbons, *r.graph, r.sets());
-    written.add(q.out.ribbons);
+      pcl_ribbons::saveRibbonsPLY(files.temporaryFor(q.out.ribbons), *r.graph, r.sets());
     progress.done();
   }
   if (!q.out.frames.empty()) {
     progress.stage("writing " + q.out.frames);
-    writeFrames(q.out.frames, cloud, full);
-    written.add(q.out.frames);
+    writeFrames(files.temporaryFor(q.out.frames), cloud, full);
     progress.done();
   }
   t.writing += seconds(t0);
@@ -305,15 +305,14 @@ run(const Request& q, WrittenFiles& written)
       ro.lit = style.style == pcl_ribbons::StrokeStyle::shaded;
       const Eigen::Vector3f ink =
         ro.lit ? Eigen::Vector3f(0.55f, 0.6f, 0.7f) : Eigen::Vector3f::Zero();
-      pcl_ribbons::savePNG(q.out.png, pcl_ribbons::renderImage({ { &geometry, ink } }, camera, ro));
-      written.add(q.out.png);
+      pcl_ribbons::savePNG(files.temporaryFor(q.out.png),
+                           pcl_ribbons::renderImage({ { &geometry, ink } }, camera, ro));
     }
     if (!q.out.svg.empty()) {
       pcl_ribbons::SvgOptions so;
       so.width = q.width;
       so.height = q.height;
-      pcl_ribbons::saveSVG(q.out.svg, source, camera, style, so);
-      written.add(q.out.svg);
+      pcl_ribbons::saveSVG(files.temporaryFor(q.out.svg), source, camera, style, so);
     }
     t.rendering = seconds(t0);
     progress.done();
@@ -349,11 +348,10 @@ run(const Request& q, WrittenFiles& written)
     timings["writing"] = t.writing;
     timings["total"] = seconds(t_start);
     j["timings_s"] = timings;
-    pcl_ribbons::detail::writeFileAtomically(q.out.stats, j.dump(2) + "\n");
-    written.add(q.out.stats);
+    pcl_ribbons::detail::writeFileAtomically(files.temporaryFor(q.out.stats), j.dump(2) + "\n");
   }
+  m.written = files.commit();
   m.total = seconds(t_start);
-  m.written = written.paths();
   return m;
 }
 
@@ -403,29 +401,14 @@ int
 main(int argc, char** argv)
 {
   Request q;
-  WrittenFiles written;
-  try {
-    const int code = parse(argc, argv, q);
+  OutputFiles files({});
+  // Whatever fails, the temporaries go (OutputFiles' destructor) and older files stay.
+  return runTool("pcd_to_ribbons", [&] {
+    const int code = parse(argc, argv, q, files);
     if (code >= 0)
       return code;
     pcl::console::setVerbosityLevel(q.verbose ? pcl::console::L_WARN : pcl::console::L_ALWAYS);
-    report(q, run(q, written));
-    return ok;
-  } catch (const Failure& f) {
-    written.removeAll();
-    std::fprintf(stderr, "pcd_to_ribbons: %s\n", f.what());
-    return f.code;
-  } catch (const pcl_ribbons::RibbonFileError& e) {
-    written.removeAll();
-    std::fprintf(stderr, "pcd_to_ribbons: %s\n", e.what());
-    return unwritable_output;
-  } catch (const pcl_ribbons::RenderError& e) {
-    written.removeAll();
-    std::fprintf(stderr, "pcd_to_ribbons: %s\n", e.what());
-    return no_display;
-  } catch (const std::exception& e) {
-    written.removeAll();
-    std::fprintf(stderr, "pcd_to_ribbons: unexpected failure: %s\n", e.what());
-    return internal;
-  }
+    report(q, run(q, files));
+    return static_cast<int>(ok);
+  });
 }

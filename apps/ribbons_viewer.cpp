@@ -155,7 +155,7 @@ struct Request
 
 /** Parses and checks the command line; returns -1 to go on, or the exit code. */
 int
-parse(int argc, char** argv, Request& q)
+parse(int argc, char** argv, Request& q, OutputFiles& files)
 {
   CLI::App app{ "ribbons_viewer: shows the ribbons of a cloud (.pcd or .ply) in a window.\n" };
   app.add_option("INPUT", q.input, "the cloud, .pcd or .ply")->required();
@@ -167,10 +167,11 @@ parse(int argc, char** argv, Request& q)
   const int code = parseCommandLine(app, argc, argv, "ribbons_viewer");
   if (code >= 0)
     return code;
+  files.setInputs({ q.input });
   q.shared.finish(app);
-  std::tie(q.width, q.height) = parseSize(q.shared.size);
+  std::tie(q.width, q.height) = parseSize(q.shared.size, q.shared.max_size);
   if (!q.screenshot.empty())
-    checkOutputPath("--screenshot", q.screenshot, { ".png" });
+    files.add("--screenshot", q.screenshot, { ".png" });
   std::string why;
   if (!pcl_ribbons::displayAvailable(&why))
     throw Failure(no_display, "cannot open a window: " + why);
@@ -196,7 +197,7 @@ grab(vtkRenderWindow* w)
 
 /** Loads, runs the stages, opens the window; returns when it closes (or after one frame). */
 void
-run(const Request& q)
+run(const Request& q, OutputFiles& files)
 {
   Progress progress(false, false);
   Timings t;
@@ -226,7 +227,8 @@ run(const Request& q)
     [&state](const pcl::visualization::KeyboardEvent& e) { state.key(e); });
   viewer.getRenderWindow()->Render();
   if (!q.screenshot.empty()) {
-    pcl_ribbons::savePNG(q.screenshot, grab(viewer.getRenderWindow()));
+    pcl_ribbons::savePNG(files.temporaryFor(q.screenshot), grab(viewer.getRenderWindow()));
+    files.commit();
     std::printf("wrote %s\n", q.screenshot.c_str());
   }
   if (q.exit_after)
@@ -240,20 +242,15 @@ run(const Request& q)
 int
 main(int argc, char** argv)
 {
-  try {
-    Request q;
-    const int code = parse(argc, argv, q);
+  Request q;
+  OutputFiles files({});
+  return runTool("ribbons_viewer", [&] {
+    const int code = parse(argc, argv, q, files);
     if (code >= 0)
       return code;
     pcl::console::setVerbosityLevel(pcl::console::L_ALWAYS);
     vtkLogger::SetStderrVerbosity(vtkLogger::VERBOSITY_ERROR);
-    run(q);
-    return ok;
-  } catch (const Failure& f) {
-    std::fprintf(stderr, "ribbons_viewer: %s\n", f.what());
-    return f.code;
-  } catch (const std::exception& e) {
-    std::fprintf(stderr, "ribbons_viewer: %s\n", e.what());
-    return internal;
-  }
+    run(q, files);
+    return static_cast<int>(ok);
+  });
 }

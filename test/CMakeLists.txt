@@ -22,7 +22,7 @@ endfunction()
 pcl_ribbons_add_test(test_ribbon_frame)
 pcl_ribbons_add_test(test_ribbon_estimation)
 # With PCL_NO_PRECOMPILE, PCL's own kd-tree headers instantiate FLANN code that needs lz4.
-pcl_ribbons_add_test(test_no_precompile FLANN::FLANN lz4)
+pcl_ribbons_add_test(test_no_precompile FLANN::FLANN lz4 $<$<BOOL:${PCL_RIBBONS_WITH_OPENMP}>:OpenMP::OpenMP_CXX>)
 
 # A downstream project that knows only the installed package: with the render component, and
 # with the core alone while VTK's config cannot be found (find_package(VTK) disabled).
@@ -62,3 +62,7 @@ add_dependencies(test_pcd_to_ribbons pcd_to_ribbons)
 target_compile_definitions(test_pcd_to_ribbons PRIVATE RIBBONS_VIEWER="$<TARGET_FILE:ribbons_viewer>")
 add_dependencies(test_pcd_to_ribbons ribbons_viewer)
 pcl_ribbons_add_test(test_ribbon_decimator)
+pcl_ribbons_add_test(test_hostile_inputs)
+target_compile_definitions(test_hostile_inputs PRIVATE
+  PCD_TO_RIBBONS="$<TARGET_FILE:pcd_to_ribbons>" RIBBONS_VIEWER="$<TARGET_FILE:ribbons_viewer>")
+add_dependencies(test_hostile_inputs pcd_to_ribbons ribbons_viewer)

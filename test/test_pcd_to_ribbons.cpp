@@ -307,14 +307,14 @@ TEST(PcdToRibbons, BadInputIsRefusedWithItsOwnMessageAndCode)
 {
   const std::string bunny = test_clouds::dataPath("bunny.pcd");
   expectRefused("/nonexistent/cloud.pcd", 3, "there is no such file");
-  expectRefused(writeFile("garbage.pcd", "this is not a point cloud\n"), 4, "not a valid pcd file");
+  expectRefused(writeFile("garbage.pcd", "this is not a point cloud\n"), 4, "unknown line");
   expectRefused(
     writeFile("garbage.ply", "ply\nformat ascii 1.0\nelement vertex 3\nend_header\n1 2\n"), 4, "");
   {
     std::ifstream car(test_clouds::dataPath("car6.pcd"), std::ios::binary);
     std::string bytes((std::istreambuf_iterator<char>(car)), std::istreambuf_iterator<char>());
     expectRefused(
-      writeFile("truncated.pcd", bytes.substr(0, bytes.size() / 2)), 4, "not a valid pcd file");
+      writeFile("truncated.pcd", bytes.substr(0, bytes.size() / 2)), 4, "does not fit");
   }
   expectRefused(writeFile("cloud.xyz", "1 2 3\n"), 5, "clouds are read from .pcd and .ply files");
   expectRefused(writeFile("empty.pcd",

@@ -86,6 +86,7 @@ copyWithoutSelf(index_t self_data_index,
 {
   std::size_t written = 0;
   bool skipped = false;
+  const auto points = static_cast<std::ptrdiff_t>(data_to_row.size());
   for (std::size_t j = 0; j < found && written < keep; ++j) {
     const auto data_index = idx[j];
     const float d = dst[j];
@@ -93,6 +94,9 @@ copyWithoutSelf(index_t self_data_index,
       skipped = true;
       continue;
     }
+    // FLANN leaves a slot at -1 (and its distance at infinity) where it found nothing.
+    if (data_index < 0 || static_cast<std::ptrdiff_t>(data_index) >= points || !(d < INFINITY))
+      continue;
     out_idx[written] = data_to_row[data_index];
     out_dst[written] = d;
     ++written;
@@ -204,20 +208,37 @@ searchNeighbours(const PointRows& points, const NeighbourQuery& query, thread_co
     flann::Matrix<int> idx_m(reinterpret_cast<int*>(table.indices.data()), m, ask);
     flann::Matrix<float> dst_m(table.sqr_distances.data(), m, ask);
     index.knnSearch(matrix, idx_m, dst_m, ask, params);
-    for (std::size_t i = 0; i < m; ++i)
-      copyWithoutSelf(static_cast<index_t>(i),
-                      table.indices.data() + i * ask,
-                      table.sqr_distances.data() + i * ask,
-                      ask,
-                      keep,
-                      data_to_row,
-                      table.indices.data() + i * keep,
-                      table.sqr_distances.data() + i * keep);
-    table.indices.resize(m * keep);
-    table.sqr_distances.resize(m * keep);
+    std::vector<std::uint32_t> found(m);
+    bool short_rows = false;
+    for (std::size_t i = 0; i < m; ++i) {
+      found[i] = static_cast<std::uint32_t>(copyWithoutSelf(static_cast<index_t>(i),
+                                                            table.indices.data() + i * ask,
+                                                            table.sqr_distances.data() + i * ask,
+                                                            ask,
+                                                            keep,
+                                                            data_to_row,
+                                                            table.indices.data() + i * keep,
+                                                            table.sqr_distances.data() + i * keep));
+      short_rows = short_rows || found[i] < keep;
+    }
+    if (short_rows) {
+      // Rows with empty slots (extreme coordinates): close the gaps, front to back.
+      std::size_t at = 0;
+      for (std::size_t i = 0; i < m; ++i) {
+        std::copy_n(table.indices.data() + i * keep, found[i], table.indices.data() + at);
+        std::copy_n(table.sqr_distances.data() + i * keep, found[i], table.sqr_distances.data() + at);
+        at += found[i];
+      }
+      table.indices.resize(at);
+      table.sqr_distances.resize(at);
+    }
+    else {
+      table.indices.resize(m * keep);
+      table.sqr_distances.resize(m * keep);
+    }
     // Finite rows keep their order in the data, so only the offsets need the non-finite rows.
     for (std::size_t i = 0; i < m; ++i)
-      table.offsets[data_to_row[i] + 1] = keep;
+      table.offsets[data_to_row[i] + 1] = found[i];
     std::partial_sum(table.offsets.begin(), table.offsets.end(), table.offsets.begin());
     return table;
   }

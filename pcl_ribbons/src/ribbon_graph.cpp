@@ -138,7 +138,7 @@ makeRibbonGraph(const std::vector<Eigen::Vector3f>& xyz, const pcl::PointCloud<R
   points.xyz = xyz;
   points.finite.resize(rows);
   for (std::size_t i = 0; i < rows; ++i)
-    points.finite[i] = xyz[i].allFinite() ? 1 : 0;
+    points.finite[i] = detail::usablePoint(xyz[i].x(), xyz[i].y(), xyz[i].z()) ? 1 : 0;
   const std::vector<index_t> order = detail::spatialOrder(points);
   const std::size_t n = order.size();
   RibbonGraph g;

@@ -30,7 +30,7 @@ struct SvgOptions
 };
 
 /** \brief Maps world points to pixels and depth, exactly as VTK's camera does. */
-class Projection
+class PCL_RIBBONS_EXPORT Projection
 {
 public:
   Projection(const Camera& camera, int width, int height);
@@ -49,13 +49,15 @@ private:
 };
 
 /** \brief The SVG document of the strokes for a camera. */
-std::string strokesToSVG(const StrokeSource& source,
+PCL_RIBBONS_EXPORT std::string
+strokesToSVG(const StrokeSource& source,
                          const Camera& camera,
                          const StrokeParams& style,
                          const SvgOptions& options);
 
 /** \brief Writes it, whole or not at all. Throws RibbonFileError. */
-void saveSVG(const std::string& path,
+PCL_RIBBONS_EXPORT void
+saveSVG(const std::string& path,
              const StrokeSource& source,
              const Camera& camera,
              const StrokeParams& style,

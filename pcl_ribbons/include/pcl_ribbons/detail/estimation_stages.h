@@ -142,6 +142,21 @@ void orientTowardsViewpoint(const PointRows& points,
 /** \brief A deterministic pseudo-random permutation of 0..n-1 (same on every platform). */
 std::vector<index_t> seededPermutation(std::size_t n, std::uint64_t seed);
 
+/**
+ * \brief The largest coordinate magnitude a point may have to take part: beyond it squared
+ * distances overflow float, and the neighbour search means nothing. Points beyond are treated as
+ * non-finite (no node, an invalid row).
+ */
+constexpr float max_coordinate = 1e18f;
+
+/** \brief Finite and within max_coordinate. */
+inline bool
+usablePoint(float x, float y, float z)
+{
+  return std::abs(x) <= max_coordinate && std::abs(y) <= max_coordinate &&
+         std::abs(z) <= max_coordinate; // false for NaN
+}
+
 /** \brief The threads a thread_count asks for: 0 is every core; 1 without OpenMP. */
 PCL_RIBBONS_EXPORT int
 resolveThreadCount(thread_count requested);

@@ -3,6 +3,7 @@
 #include <pcl_ribbons/ribbon_estimation.h>
 
 #include <chrono>
+#include <cmath>
 #include <limits>
 #include <type_traits>
 
@@ -105,7 +106,7 @@ RibbonEstimation<PointInT, PointOutT>::gatherRows(std::vector<index_t>& order) c
   resizeLarge(all.finite, n);
   for (std::size_t r = 0; r < n; ++r) {
     const PointInT& pt = (*input_)[(*indices_)[r]];
-    all.finite[r] = pcl::isXYZFinite(pt) ? 1 : 0;
+    all.finite[r] = detail::usablePoint(pt.x, pt.y, pt.z) ? 1 : 0;
     all.xyz[r] = pt.getVector3fMap();
   }
   order = detail::spatialOrder(all);
@@ -167,7 +168,10 @@ RibbonEstimation<PointInT, PointOutT>::searchWithUserTree(const std::vector<inde
   for (std::size_t i = 0; i < n; ++i) {
     bool skipped = false;
     for (std::size_t j = 0; j < found[i].size(); ++j) {
-      const index_t q = cloud_to_row[found[i][j]];
+      const auto at = found[i][j];
+      if (at < 0 || static_cast<std::size_t>(at) >= cloud_to_row.size() || !std::isfinite(dist[i][j]))
+        continue; // a slot the search left empty
+      const index_t q = cloud_to_row[at];
       if (q < 0)
         continue;
       if (!skipped && q == static_cast<index_t>(i)) {
