@@ -9,6 +9,9 @@ option(PCL_RIBBONS_BUILD_BENCHMARKS "Build ribbons_benchmark" ON)
 option(PCL_RIBBONS_BUILD_APPS "Build pcd_to_ribbons and ribbons_viewer (needs the render component)"
        ON)
 option(BUILD_SHARED_LIBS "Build pcl_ribbons as a shared library" ON)
+option(PCL_RIBBONS_BUILD_FUZZ "Build the libFuzzer target for the header check (needs clang)" OFF)
+set(PCL_RIBBONS_SANITIZE "" CACHE STRING
+    "Sanitizers for every target, as -fsanitize takes them (address,undefined); empty: none")
 
 set(CMAKE_CXX_STANDARD 17)
 set(CMAKE_CXX_STANDARD_REQUIRED ON)
@@ -20,6 +23,13 @@ endif()
 if(PCL_RIBBONS_BUILD_APPS AND NOT PCL_RIBBONS_BUILD_RENDER)
   message(STATUS "pcl_ribbons: the tools need the render component; they are not built")
   set(PCL_RIBBONS_BUILD_APPS OFF)
+endif()
+
+if(PCL_RIBBONS_SANITIZE)
+  add_compile_options(-fsanitize=${PCL_RIBBONS_SANITIZE} -fno-omit-frame-pointer
+                      -fno-sanitize-recover=all)
+  add_link_options(-fsanitize=${PCL_RIBBONS_SANITIZE})
+  add_compile_definitions(PCL_RIBBONS_SANITIZED)
 endif()
 
 list(APPEND CMAKE_MODULE_PATH "${CMAKE_CURRENT_SOURCE_DIR}/cmake")
@@ -57,6 +67,11 @@ endif()
 if(BUILD_TESTING)
   enable_testing()
   add_subdirectory(test)
+endif()
+
+if(PCL_RIBBONS_BUILD_FUZZ)
+  find_package(CLI11 REQUIRED)
+  add_subdirectory(fuzz)
 endif()
 
 # The exported package: find_package(pcl_ribbons) gives pcl_ribbons::pcl_ribbons;

@@ -459,6 +459,9 @@ TEST(NeverLoseAFile, PlantedLinksAtTemporaryNamesAreNeverFollowed)
 
 TEST(NeverLoseAFile, RunningOutOfMemoryIsItsOwnExitCode)
 {
+#ifdef PCL_RIBBONS_SANITIZED
+  GTEST_SKIP() << "AddressSanitizer reserves terabytes of address space: ulimit -v cannot apply";
+#endif
   // 200,000 points with k = 1000 need about 1.7 GB of neighbour slots; the process may use 1 GB.
   pcl::PointCloud<pcl::PointXYZ> big;
   for (int i = 0; i < 200000; ++i)
