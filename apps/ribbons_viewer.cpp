@@ -35,16 +35,19 @@ public:
   {
   }
 
-  void show(pcl::visualization::PCLVisualizer& viewer)
+  void show(pcl::visualization::PCLVisualizer& viewer, bool overlay)
   {
+    overlay_ = overlay;
     viewer_ = &viewer;
     viewer.setBackgroundColor(1.0, 1.0, 1.0);
     rebuildSource();
     strokes_ = std::make_unique<pcl_ribbons::RibbonStrokes>(source_, style_);
     applyInk();
     strokes_->addToViewer(viewer, "ribbons");
-    viewer.addText(keys_text, 10, 30, 12, 0.2, 0.2, 0.2, "keys");
-    viewer.addText(status(), 10, 10, 12, 0.2, 0.2, 0.2, "status");
+    if (overlay_) {
+      viewer.addText(keys_text, 10, 30, 12, 0.2, 0.2, 0.2, "keys");
+      viewer.addText(status(), 10, 10, 12, 0.2, 0.2, 0.2, "status");
+    }
   }
 
   void key(const pcl::visualization::KeyboardEvent& e)
@@ -85,7 +88,8 @@ public:
     }
     applyInk();
     strokes_->setStyle(style_);
-    viewer_->updateText(status(), 10, 10, "status");
+    if (overlay_)
+      viewer_->updateText(status(), 10, 10, "status");
   }
 
 private:
@@ -139,6 +143,7 @@ private:
   Ribbons ribbons_;
   pcl_ribbons::StrokeParams style_;
   bool hatch_v_ = true;
+  bool overlay_ = true;
   std::shared_ptr<pcl_ribbons::StrokeSource> source_;
   std::unique_ptr<pcl_ribbons::RibbonStrokes> strokes_;
   pcl::visualization::PCLVisualizer* viewer_ = nullptr;
@@ -150,6 +155,7 @@ struct Request
   std::string input, screenshot;
   SharedOptions shared;
   bool exit_after = false;
+  bool no_overlay = false, overlay = false;
   int width = 1000, height = 800;
 };
 
@@ -162,6 +168,11 @@ parse(int argc, char** argv, Request& q, OutputFiles& files)
   q.shared.add(app, true);
   app.add_option("--screenshot", q.screenshot, "after the first frame, save it as this .png");
   app.add_flag("--exit", q.exit_after, "exit after the first frame (with --screenshot: a test mode)");
+  app.add_flag("--no-overlay", q.no_overlay, "no key help and status text on the window");
+  app.add_flag("--overlay",
+               q.overlay,
+               "the key help and status text in a --screenshot too (left out there by default, "
+               "so that the screenshot is the tool's picture)");
   app.footer(std::string("Keys:\n") + keys_text +
              "\nExit codes as pcd_to_ribbons: 11 when there is no display.");
   const int code = parseCommandLine(app, argc, argv, "ribbons_viewer");
@@ -219,10 +230,8 @@ run(const Request& q, OutputFiles& files)
                            cam.up.x(),
                            cam.up.y(),
                            cam.up.z());
-  viewer.setCameraClipDistances(1e-4 * (cam.eye - cam.focal).norm(),
-                                10.0 * (cam.eye - cam.focal).norm());
   Viewer state(std::move(result.full), q.shared.style);
-  state.show(viewer);
+  state.show(viewer, !q.no_overlay && (q.screenshot.empty() || q.overlay));
   viewer.registerKeyboardCallback(
     [&state](const pcl::visualization::KeyboardEvent& e) { state.key(e); });
   viewer.getRenderWindow()->Render();

@@ -66,3 +66,12 @@ pcl_ribbons_add_test(test_hostile_inputs)
 target_compile_definitions(test_hostile_inputs PRIVATE
   PCD_TO_RIBBONS="$<TARGET_FILE:pcd_to_ribbons>" RIBBONS_VIEWER="$<TARGET_FILE:ribbons_viewer>")
 add_dependencies(test_hostile_inputs pcd_to_ribbons ribbons_viewer)
+find_package(VTK REQUIRED COMPONENTS FiltersHybrid IOPLY IOImage RenderingCore RenderingOpenGL2)
+pcl_ribbons_add_test(test_one_rendering_path pcl_ribbons::pcl_ribbons_render
+  VTK::FiltersHybrid VTK::IOPLY VTK::IOImage VTK::RenderingCore VTK::RenderingOpenGL2)
+target_compile_definitions(test_one_rendering_path PRIVATE
+  PCD_TO_RIBBONS="$<TARGET_FILE:pcd_to_ribbons>" RIBBONS_VIEWER="$<TARGET_FILE:ribbons_viewer>")
+add_dependencies(test_one_rendering_path pcd_to_ribbons ribbons_viewer)
+# VTK 9's object factories (the OpenGL render window) register only through its autoinit.
+vtk_module_autoinit(TARGETS test_one_rendering_path
+  MODULES VTK::FiltersHybrid VTK::IOPLY VTK::IOImage VTK::RenderingCore VTK::RenderingOpenGL2)

@@ -136,6 +136,22 @@ styleActors(vtkActor* ink,
             const Eigen::Vector3f& paper_rgb,
             bool lit)
 {
+  // Every property that matters is set here, so an actor drawn by renderImage() and one that
+  // PCLVisualizer made look the same.
+  for (vtkActor* a : { ink, paper }) {
+    vtkProperty* p = a->GetProperty();
+    p->SetRepresentationToSurface();
+    p->SetInterpolationToFlat();
+    p->EdgeVisibilityOff();
+    p->BackfaceCullingOff();
+    p->FrontfaceCullingOff();
+    p->SetOpacity(1.0);
+    p->SetLineWidth(1.f);
+    p->SetPointSize(1.f);
+    a->VisibilityOn();
+    if (auto* m = vtkPolyDataMapper::SafeDownCast(a->GetMapper()))
+      m->ScalarVisibilityOff();
+  }
   vtkProperty* ip = ink->GetProperty();
   ip->SetColor(ink_rgb.x(), ink_rgb.y(), ink_rgb.z());
   ip->SetLighting(lit);
@@ -152,6 +168,20 @@ styleActors(vtkActor* ink,
     pm->SetResolveCoincidentTopologyToPolygonOffset();
     pm->SetRelativeCoincidentTopologyPolygonOffsetParameters(1.0, 2.0);
   }
+}
+
+/**
+ * What every window that shows strokes is set to, the offscreen PNG's and the viewer's alike: no
+ * multisampling (it would blur the thin strokes differently from one GPU to the next).
+ */
+void
+prepareWindow(vtkRenderWindow* window)
+{
+  window->SetMultiSamples(0);
+  window->SetAlphaBitPlanes(0);
+  window->SetPointSmoothing(0);
+  window->SetLineSmoothing(0);
+  window->SetPolygonSmoothing(0);
 }
 
 vtkSmartPointer<vtkActor>
@@ -192,7 +222,7 @@ renderImage(const std::vector<StrokeLayer>& layers,
 
   vtkNew<vtkRenderWindow> window;
   window->SetOffScreenRendering(1);
-  window->SetMultiSamples(0);
+  prepareWindow(window);
   window->AddRenderer(renderer);
   window->SetSize(options.width, options.height);
   window->Render();
@@ -386,6 +416,10 @@ RibbonStrokes::addToViewer(pcl::visualization::PCLVisualizer& viewer,
     actor->SetMapper(mapper);
   }
   styleActors(impl_->ink, impl_->paper, impl_->ink_rgb, impl_->paper_rgb, impl_->lit);
+  prepareWindow(viewer.getRenderWindow());
+  // The clipping range fits the strokes, as renderImage's does: the depth test between ink and
+  // paper depends on it, and a loose range lets strokes behind the surface show through.
+  r->ResetCameraClippingRange();
   impl_->camera_time = r->GetActiveCamera()->GetMTime();
 
   impl_->observer = vtkSmartPointer<vtkCallbackCommand>::New();
@@ -448,6 +482,7 @@ RibbonStrokes::update()
     ->SetInputData(toPolyData(impl_->geometry.shaded));
   vtkPolyDataMapper::SafeDownCast(impl_->paper->GetMapper())
     ->SetInputData(toPolyData(impl_->geometry.occluders));
+  impl_->renderer->ResetCameraClippingRange();
   impl_->camera_time = cam->GetMTime();
   last_rebuild_s_ = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
 }

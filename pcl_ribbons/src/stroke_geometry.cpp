@@ -254,7 +254,10 @@ struct Builder
     c.occluder_strips = 1;
     if (mesh) {
       Eigen::Vector3f* out = mesh->occluders.positions.data() + at.occluder_vertices;
-      const float k = 0.5f * (style.wmax + style.occluder_extra);
+      // Silhouette fins stand along the normal, not on the surface: their width is not what the
+      // occluder has to cover (a wide one hides the fins of thin parts such as the bunny's ears).
+      const float on_surface = style.style == StrokeStyle::silhouette ? 0.f : style.wmax;
+      const float k = 0.5f * (on_surface + style.occluder_extra);
       for (std::size_t i = 0; i < m; ++i) {
         const float half = k * pts[i].scale;
         out[2 * i] = pts[i].x + half * pts[i].side;

@@ -60,7 +60,11 @@ struct StrokeParams
   float wmax = 0.6f;           ///< the maximum stroke width, times H_p
   float tau = 0.1f;            ///< the threshold of the width formula (0 <= tau < 1)
   float offset = 0.2f;         ///< d: the shaded quads lie at +-d * H_p along the normal
-  float occluder_extra = 1.6f; ///< the occluder is (wmax + extra) * H_p wide, on the surface
+  /**
+   * The occluder is (wmax + extra) * H_p wide, on the surface; for silhouettes, whose fins stand
+   * along the normal, extra * H_p (measured against the mesh's true outline: recall 0.62 -> 0.99).
+   */
+  float occluder_extra = 1.6f;
   bool extend_ends = true;     ///< extend each ribbon one step along next_LR / next_UD
   bool one_sided_when_oriented = true; ///< oriented normals: one shaded strip instead of two
 };
