@@ -1,9 +1,11 @@
 #!/usr/bin/env bash
-# Renders the pictures of README.md into docs/images (needs a build; runs under xvfb-run).
+# Renders the pictures of README.md into docs/images (needs a build, BUILD=dir if not build/;
+# runs under xvfb-run).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 mkdir -p docs/images
-tool=build/apps/pcd_to_ribbons
+build=${BUILD:-build}
+tool=$build/apps/pcd_to_ribbons
 for style in hatching cross silhouette shaded; do
   xvfb-run -a "$tool" test/data/bun_zipper.ply --style "$style" --size 500x500 -q \
     --png "docs/images/bunny_$style.png"
@@ -14,5 +16,5 @@ for lod in 1 2; do
   xvfb-run -a "$tool" test/data/bun_zipper.ply --style hatching --lod "$lod" --size 500x500 -q \
     --png "docs/images/bunny_hatching_lod$lod.png"
 done
-xvfb-run -a build/apps/ribbons_viewer test/data/bun_zipper.ply --size 700x560 \
+xvfb-run -a "$build/apps/ribbons_viewer" test/data/bun_zipper.ply --size 700x560 --overlay \
   --screenshot docs/images/viewer.png --exit >/dev/null
