@@ -150,9 +150,11 @@ estimateAndLink(const typename pcl::PointCloud<PointT>::Ptr& cloud,
     r.full.v = std::move(v);
   }
   else if (o.want_u)
-    r.full.u = std::make_shared<pcl_ribbons::RibbonSet>(linker.compute(pcl_ribbons::RibbonDirection::u));
+    r.full.u =
+      std::make_shared<pcl_ribbons::RibbonSet>(linker.compute(pcl_ribbons::RibbonDirection::u));
   else
-    r.full.v = std::make_shared<pcl_ribbons::RibbonSet>(linker.compute(pcl_ribbons::RibbonDirection::v));
+    r.full.v =
+      std::make_shared<pcl_ribbons::RibbonSet>(linker.compute(pcl_ribbons::RibbonDirection::v));
   t.linking = now() - t0;
   progress.done();
   return r;
@@ -172,11 +174,11 @@ append(pcl_ribbons::RibbonGraph& a, const pcl_ribbons::RibbonGraph& b)
   cat(a.curvature, b.curvature);
   cat(a.valid, b.valid);
   cat(a.oriented, b.oriented);
-  for (auto* links : { &a.left, &a.right, &a.up, &a.down }) {
-    const auto& from = links == &a.left ? b.left : links == &a.right ? b.right : links == &a.up ? b.up : b.down;
-    for (const pcl_ribbons::index_t q : from)
-      links->push_back(q + offset);
-  }
+  std::vector<pcl_ribbons::index_t>* to[4] = { &a.left, &a.right, &a.up, &a.down };
+  const std::vector<pcl_ribbons::index_t>* from[4] = { &b.left, &b.right, &b.up, &b.down };
+  for (int l = 0; l < 4; ++l)
+    for (const pcl_ribbons::index_t q : *from[l])
+      to[l]->push_back(q + offset);
   for (const pcl_ribbons::index_t r : b.row)
     a.row.push_back(r + offset);
   for (const pcl_ribbons::index_t n : b.node)
@@ -200,10 +202,7 @@ runTool(const char* tool, const std::function<int()>& body)
     std::fprintf(stderr, "%s: %s\n", tool, e.what());
     return no_display;
   } catch (const std::bad_alloc&) {
-    std::fprintf(stderr,
-                 "%s: not enough memory for %zu points.\n",
-                 tool,
-                 current_points);
+    std::fprintf(stderr, "%s: not enough memory for %zu points.\n", tool, current_points);
     return out_of_memory;
   } catch (const std::exception& e) {
     std::fprintf(stderr, "%s: unexpected failure: %s\n", tool, e.what());
@@ -303,7 +302,8 @@ loadCloud(const std::string& path)
     throw Failure(unreadable_input,
                   path + " is truncated: it holds less data than its " + std::to_string(n) +
                     " points need.");
-  const pcl::PCLPointField* axis[3] = { field(c.fields, "x"), field(c.fields, "y"),
+  const pcl::PCLPointField* axis[3] = { field(c.fields, "x"),
+                                        field(c.fields, "y"),
                                         field(c.fields, "z") };
   for (std::size_t i = 0; i < n; ++i) {
     bool finite = true;
@@ -493,7 +493,10 @@ decimate(const Ribbons& full,
     dec.setNumberOfThreads(threads);
     pcl_ribbons::DecimationLevel level = dec.computeCoarsest();
     const auto offset = static_cast<pcl_ribbons::index_t>(graph->size());
-    append(*graph, level.graph);
+    if (graph->empty())
+      *graph = std::move(level.graph); // the first (or only) set: no copy
+    else
+      append(*graph, level.graph);
     auto out = std::make_shared<pcl_ribbons::RibbonSet>(std::move(level.ribbons));
     for (auto& p : out->points)
       p += offset;
@@ -693,8 +696,7 @@ SharedOptions::add(CLI::App& app, bool viewer)
     ->check(finiteRange(3, 1000))
     ->capture_default_str();
   if (!viewer)
-    app
-      .add_option("--radius", po.radius, "use every neighbour within this distance instead of k")
+    app.add_option("--radius", po.radius, "use every neighbour within this distance instead of k")
       ->check(finiteRange(0, 1e30))
       ->capture_default_str();
   app.add_option("--threads", po.threads, "threads, 0 = all cores (results do not depend on it)")
@@ -703,10 +705,9 @@ SharedOptions::add(CLI::App& app, bool viewer)
   app.add_option("--seed", po.seed, "seed of the pseudo-random start orders")
     ->check(CLI::Validator(
       [](std::string& text) -> std::string {
-        const bool digits = !text.empty() && text.size() <= 20 &&
-                            std::all_of(text.begin(), text.end(), [](unsigned char c) {
-                              return std::isdigit(c);
-                            });
+        const bool digits =
+          !text.empty() && text.size() <= 20 &&
+          std::all_of(text.begin(), text.end(), [](unsigned char c) { return std::isdigit(c); });
         return digits ? std::string() : "expected a whole number from 0 to 2^64 - 1; got " + text;
       },
       "UINT64"))
@@ -735,18 +736,18 @@ SharedOptions::add(CLI::App& app, bool viewer)
   app.add_option("--style", style_name, "picture style")
     ->check(CLI::IsMember({ "shaded", "hatching", "cross", "silhouette" }))
     ->capture_default_str();
-  wmax = app.add_option("--wmax",
-                        style.wmax,
-                        "maximum stroke width, times the local spacing H_p (default 0.6; 1.5 for "
-                        "shaded, 3 for silhouette)")
+  wmax = app
+           .add_option("--wmax",
+                       style.wmax,
+                       "maximum stroke width, times the local spacing H_p (default 0.6; 1.5 for "
+                       "shaded, 3 for silhouette)")
            ->check(finiteRange(1e-3, 20));
   tau = app.add_option("--tau", style.tau, "width threshold (default 0.1; 0.6 for silhouette)")
           ->check(finiteRange(0, 1, true));
   size = viewer ? "1000x800" : "800x800";
   // A window larger than the screen's frame buffer hangs the X server's software renderer.
   max_size = viewer ? 4096 : 16384;
-  app
-    .add_option("--size", size, viewer ? "window size WIDTHxHEIGHT" : "picture size WIDTHxHEIGHT")
+  app.add_option("--size", size, viewer ? "window size WIDTHxHEIGHT" : "picture size WIDTHxHEIGHT")
     ->check(CLI::Validator(
       [most = max_size](std::string& text) -> std::string {
         try {

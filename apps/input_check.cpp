@@ -36,9 +36,8 @@ words(const std::string& line)
 bool
 parseCount(const std::string& s, std::uint64_t& v)
 {
-  if (s.empty() || s.size() > 19 || !std::all_of(s.begin(), s.end(), [](unsigned char c) {
-        return std::isdigit(c);
-      }))
+  if (s.empty() || s.size() > 19 ||
+      !std::all_of(s.begin(), s.end(), [](unsigned char c) { return std::isdigit(c); }))
     return false;
   v = std::stoull(s);
   return true;
@@ -201,9 +200,9 @@ checkPCDHeader(std::string_view head, std::uint64_t file_size)
   const std::uint64_t needed = points * facts.point_bytes;
   if (data == "binary") {
     if (body < needed)
-      refuse("the PCD is truncated: its header promises " + std::to_string(points) +
-             " points of " + std::to_string(facts.point_bytes) + " bytes (" +
-             std::to_string(needed) + " bytes) but the file holds " + std::to_string(body));
+      refuse("the PCD is truncated: its header promises " + std::to_string(points) + " points of " +
+             std::to_string(facts.point_bytes) + " bytes (" + std::to_string(needed) +
+             " bytes) but the file holds " + std::to_string(body));
   }
   else if (data == "binary_compressed") {
     if (points == 0)
@@ -218,8 +217,7 @@ checkPCDHeader(std::string_view head, std::uint64_t file_size)
              " bytes) does not fit the " + std::to_string(body - 8) + " bytes of data in the file");
     if (uncompressed != needed)
       refuse("the PCD's uncompressed size (" + std::to_string(uncompressed) + " bytes) is not " +
-             std::to_string(points) + " points of " + std::to_string(facts.point_bytes) +
-             " bytes");
+             std::to_string(points) + " points of " + std::to_string(facts.point_bytes) + " bytes");
     if (needed > max_lzf_ratio * compressed + 4096)
       refuse("the PCD claims " + std::to_string(needed) + " bytes from " +
              std::to_string(compressed) + " compressed ones, more than LZF can expand");
@@ -239,10 +237,10 @@ std::uint64_t
 plySize(const std::string& t)
 {
   static const std::pair<const char*, std::uint64_t> table[] = {
-    { "char", 1 },  { "uchar", 1 },  { "int8", 1 },  { "uint8", 1 },   { "short", 2 },
-    { "ushort", 2 }, { "int16", 2 }, { "uint16", 2 }, { "int", 4 },    { "uint", 4 },
-    { "int32", 4 },  { "uint32", 4 }, { "float", 4 }, { "float32", 4 }, { "double", 8 },
-    { "float64", 8 }
+    { "char", 1 },  { "uchar", 1 },   { "int8", 1 },   { "uint8", 1 },
+    { "short", 2 }, { "ushort", 2 },  { "int16", 2 },  { "uint16", 2 },
+    { "int", 4 },   { "uint", 4 },    { "int32", 4 },  { "uint32", 4 },
+    { "float", 4 }, { "float32", 4 }, { "double", 8 }, { "float64", 8 }
   };
   for (const auto& [name, bytes] : table)
     if (t == name)
@@ -280,8 +278,8 @@ checkPLYHeader(std::string_view head, std::uint64_t file_size)
     if (w[0] == "comment" || w[0] == "obj_info")
       continue;
     if (w[0] == "format") {
-      if (w.size() != 3 || (w[1] != "ascii" && w[1] != "binary_little_endian" &&
-                            w[1] != "binary_big_endian"))
+      if (w.size() != 3 ||
+          (w[1] != "ascii" && w[1] != "binary_little_endian" && w[1] != "binary_big_endian"))
         refuse("the PLY header's format line \"" + line + "\" is not ascii or binary");
       format = w[1];
     }
@@ -337,9 +335,9 @@ checkPLYHeader(std::string_view head, std::uint64_t file_size)
   const std::uint64_t body = file_size > at ? file_size - at : 0;
   long double least = 0; // in bytes; long double so that absurd counts do not wrap
   for (const auto& e : elements)
-    least += static_cast<long double>(e.count) *
-             (format == "ascii" ? 2.0L * static_cast<long double>(e.min_values)
-                                : static_cast<long double>(e.min_bytes));
+    least += static_cast<long double>(e.count) * (format == "ascii"
+                                                    ? 2.0L * static_cast<long double>(e.min_values)
+                                                    : static_cast<long double>(e.min_bytes));
   if (least > static_cast<long double>(body))
     refuse("the PLY's header promises " + std::to_string(vertex->count) + " vertices" +
            (elements.size() > 1 ? " and more" : std::string()) + " but its " +

@@ -199,7 +199,8 @@ parse(int argc, char** argv, Request& q, OutputFiles& files)
   app.add_option("--distance", q.distance, "camera distance, 0 = fit the cloud")
     ->check(finiteRange(0, 1e30))
     ->capture_default_str();
-  app.add_option("-o,--output", q.out.ribbons, "write the ribbons: .ply (reloadable) or .vtp (ParaView)");
+  app.add_option(
+    "-o,--output", q.out.ribbons, "write the ribbons: .ply (reloadable) or .vtp (ParaView)");
   app.add_option("--frames", q.out.frames, "write the input with the frame fields added, .pcd");
   app.add_option("--png", q.out.png, "write a picture, .png (needs an X display; use xvfb-run)");
   app.add_option("--svg", q.out.svg, "write the visible strokes as vector paths, .svg");

@@ -110,8 +110,8 @@ private:
 
   void rebuildSource()
   {
-    source_ = std::make_shared<pcl_ribbons::StrokeSource>(
-      ribbons_.graph, ribbons_.drawn(style_.style, hatch_v_));
+    source_ = std::make_shared<pcl_ribbons::StrokeSource>(ribbons_.graph,
+                                                          ribbons_.drawn(style_.style, hatch_v_));
   }
 
   void applyInk()
@@ -167,7 +167,8 @@ parse(int argc, char** argv, Request& q, OutputFiles& files)
   app.add_option("INPUT", q.input, "the cloud, .pcd or .ply")->required();
   q.shared.add(app, true);
   app.add_option("--screenshot", q.screenshot, "after the first frame, save it as this .png");
-  app.add_flag("--exit", q.exit_after, "exit after the first frame (with --screenshot: a test mode)");
+  app.add_flag(
+    "--exit", q.exit_after, "exit after the first frame (with --screenshot: a test mode)");
   app.add_flag("--no-overlay", q.no_overlay, "no key help and status text on the window");
   app.add_flag("--overlay",
                q.overlay,

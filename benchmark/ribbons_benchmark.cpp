@@ -194,7 +194,8 @@ main(int argc, char** argv)
   pcl_ribbons::RibbonLinker linker;
   linker.setInputGraph(graph);
   linker.setNumberOfThreads(opt.threads);
-  auto u = std::make_shared<pcl_ribbons::RibbonSet>(), v = std::make_shared<pcl_ribbons::RibbonSet>();
+  auto u = std::make_shared<pcl_ribbons::RibbonSet>(),
+       v = std::make_shared<pcl_ribbons::RibbonSet>();
   linker.compute(*u, *v);
   const double link_s = secondsSince(t_link);
   const auto su = pcl_ribbons::computeRibbonStatistics(*u, *graph);

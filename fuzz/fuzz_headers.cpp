@@ -1,7 +1,8 @@
 // libFuzzer target for the tools' header check: any bytes, as a PCD or a PLY, must end in a
 // refusal (Failure) or facts whose sizes the file can hold, never a crash or a sanitizer report.
 //   cmake -S . -B build-fuzz -DCMAKE_CXX_COMPILER=clang++ -DPCL_RIBBONS_BUILD_FUZZ=ON
-//   cmake --build build-fuzz --target fuzz_headers && build-fuzz/fuzz/fuzz_headers -max_total_time=60
+//   cmake --build build-fuzz --target fuzz_headers && build-fuzz/fuzz/fuzz_headers
+//   -max_total_time=60
 #include <cstddef>
 #include <cstdint>
 #include <string_view>

@@ -33,7 +33,10 @@ struct Mask
   int width = 0, height = 0;
   std::vector<std::uint8_t> on;
 
-  std::size_t count() const { return static_cast<std::size_t>(std::count(on.begin(), on.end(), 1)); }
+  std::size_t count() const
+  {
+    return static_cast<std::size_t>(std::count(on.begin(), on.end(), 1));
+  }
   std::uint8_t at(int x, int y) const { return on[static_cast<std::size_t>(y) * width + x]; }
 };
 
@@ -47,7 +50,9 @@ inkOfPNG(const std::string& path, int threshold = 200)
   vtkImageData* im = reader->GetOutput();
   int dims[3];
   im->GetDimensions(dims);
-  Mask m{ dims[0], dims[1], std::vector<std::uint8_t>(static_cast<std::size_t>(dims[0]) * dims[1]) };
+  Mask m{ dims[0],
+          dims[1],
+          std::vector<std::uint8_t>(static_cast<std::size_t>(dims[0]) * dims[1]) };
   const int comps = im->GetNumberOfScalarComponents();
   const auto* p = static_cast<const std::uint8_t*>(im->GetScalarPointer());
   for (int y = 0; y < dims[1]; ++y)

@@ -170,8 +170,9 @@ corpus()
     c.emplace_back(tag + "fields_short.pcd", withLine(good, "FIELDS", "FIELDS x y"));
     c.emplace_back(tag + "no_z.pcd", withLine(good, "FIELDS", "FIELDS x y w"));
     c.emplace_back(tag + "points_mismatch.pcd", withLine(good, "POINTS", "POINTS 401"));
-    c.emplace_back(tag + "width_huge.pcd",
-                   withLine(withLine(good, "WIDTH", "WIDTH 400000000"), "POINTS", "POINTS 400000000"));
+    c.emplace_back(
+      tag + "width_huge.pcd",
+      withLine(withLine(good, "WIDTH", "WIDTH 400000000"), "POINTS", "POINTS 400000000"));
     c.emplace_back(tag + "width_overflow.pcd",
                    withLine(good, "WIDTH", "WIDTH 99999999999999999999999"));
     c.emplace_back(tag + "height_zero.pcd", withLine(good, "HEIGHT", "HEIGHT 0"));
@@ -236,8 +237,8 @@ corpus()
     for (const auto& p : cloud)
       dbl << p.x << ' ' << p.y << ' ' << p.z << '\n';
     c.emplace_back("double_xyz.pcd", dbl.str());
-    std::string i16 = withLine(withLine(pcdBytes(cloud, 0), "SIZE", "SIZE 2 2 2"), "TYPE",
-                               "TYPE I I I");
+    std::string i16 =
+      withLine(withLine(pcdBytes(cloud, 0), "SIZE", "SIZE 2 2 2"), "TYPE", "TYPE I I I");
     c.emplace_back("int16_xyz.pcd", i16);
   }
   // PLY.
@@ -317,8 +318,12 @@ TEST(HostileInputs, WhatMustWorkWorksAndWhatMustNotIsNamed)
   auto run = [&](const std::string& name) {
     return runCommand(std::string(PCD_TO_RIBBONS) + " " + find(name) + " -q");
   };
-  for (const char* ok : { "ascii_good.pcd", "binary_good.pcd", "compressed_good.pcd",
-                          "double_xyz.pcd", "ply_good.ply", "ply_binary_good.ply",
+  for (const char* ok : { "ascii_good.pcd",
+                          "binary_good.pcd",
+                          "compressed_good.pcd",
+                          "double_xyz.pcd",
+                          "ply_good.ply",
+                          "ply_binary_good.ply",
                           "coord_nan.pcd" })
     EXPECT_EQ(run(ok).code, 0) << ok << ": " << run(ok).err;
   const std::pair<const char*, const char*> refusals[] = {
@@ -356,18 +361,29 @@ TEST(HostileInputs, OptionExtremesAreRefused)
     cloud.push_back(pcl::PointXYZ(0.01f * (i % 200), 0.01f * (i / 200), 0.001f * (i % 7)));
   const std::string input = write("options.pcd", pcdBytes(cloud, 1));
   const std::pair<const char*, int> cases[] = {
-    { "-k 100000", 8 },         { "-k -3", 8 },           { "--radius 1e9", 8 },
-    { "--radius nan", 8 },      { "--radius inf", 8 },    { "--azimuth nan", 2 },
-    { "--distance inf", 2 },    { "--elevation 1e40", 2 }, { "--size 99999x1", 2 },
-    { "--threads 99999", 2 },   { "--lod -1", 2 },        { "--seed -1", 2 },
-    { "--wmax inf", 9 },        { "--tau nan", 9 },       { "--viewpoint nan,0,0", 2 },
+    { "-k 100000", 8 },
+    { "-k -3", 8 },
+    { "--radius 1e9", 8 },
+    { "--radius nan", 8 },
+    { "--radius inf", 8 },
+    { "--azimuth nan", 2 },
+    { "--distance inf", 2 },
+    { "--elevation 1e40", 2 },
+    { "--size 99999x1", 2 },
+    { "--threads 99999", 2 },
+    { "--lod -1", 2 },
+    { "--seed -1", 2 },
+    { "--wmax inf", 9 },
+    { "--tau nan", 9 },
+    { "--viewpoint nan,0,0", 2 },
   };
   for (const auto& [args, code] : cases) {
     const ToolRun r = runCommand(std::string(PCD_TO_RIBBONS) + " " + input + " " + args);
     EXPECT_EQ(r.code, code) << args << ": " << r.err;
     EXPECT_EQ(std::count(r.err.begin(), r.err.end(), '\n'), 1) << args << ": " << r.err;
   }
-  const ToolRun big = runCommand(std::string(RIBBONS_VIEWER) + " " + input + " --size 16384x16384 --exit");
+  const ToolRun big =
+    runCommand(std::string(RIBBONS_VIEWER) + " " + input + " --size 16384x16384 --exit");
   EXPECT_EQ(big.code, 2) << big.err;
 }
 
@@ -378,7 +394,8 @@ TEST(HostileInputs, TheViewerRefusesTheSameFiles)
     for (const auto& [n, b] : corpus())
       if (n == name)
         bytes = b;
-    const ToolRun r = runCommand(std::string(RIBBONS_VIEWER) + " " + write(name, bytes) + " --exit");
+    const ToolRun r =
+      runCommand(std::string(RIBBONS_VIEWER) + " " + write(name, bytes) + " --exit");
     EXPECT_EQ(r.code, 4) << name << ": " << r.err;
   }
 }
@@ -411,8 +428,9 @@ TEST(NeverLoseAFile, AFailedRunLeavesEveryOlderFileAsItWas)
                     frames = write("old.pcd", "old frames");
   // Files may be at most 64 KiB: the ribbons PLY (about 2.7 MB) fails after the stats would
   // have been written. SIGXFSZ is ignored so that the write fails instead of killing the tool.
-  const ToolRun r = runCommand("trap '' XFSZ; ulimit -f 128; " + std::string(PCD_TO_RIBBONS) + " " +
-                           input + " -q -o " + ply + " --frames " + frames + " --stats " + stats);
+  const ToolRun r =
+    runCommand("trap '' XFSZ; ulimit -f 128; " + std::string(PCD_TO_RIBBONS) + " " + input +
+               " -q -o " + ply + " --frames " + frames + " --stats " + stats);
   EXPECT_EQ(r.code, 10) << r.err;
   EXPECT_EQ(std::count(r.err.begin(), r.err.end(), '\n'), 1) << r.err;
   EXPECT_EQ(read(ply), "old ribbons");
@@ -420,14 +438,14 @@ TEST(NeverLoseAFile, AFailedRunLeavesEveryOlderFileAsItWas)
   EXPECT_EQ(read(frames), "old frames");
   EXPECT_TRUE(temporaries().empty());
   // The frames alone on a "full disk": written through a stream, so no SIGBUS.
-  const ToolRun f = runCommand("trap '' XFSZ; ulimit -f 128; " + std::string(PCD_TO_RIBBONS) +
-                               " " + input + " -q --frames " + frames);
+  const ToolRun f = runCommand("trap '' XFSZ; ulimit -f 128; " + std::string(PCD_TO_RIBBONS) + " " +
+                               input + " -q --frames " + frames);
   EXPECT_EQ(f.code, 10) << f.err;
   EXPECT_EQ(read(frames), "old frames");
   EXPECT_TRUE(temporaries().empty());
   // The same run without the limit replaces all three.
   const ToolRun ok = runCommand(std::string(PCD_TO_RIBBONS) + " " + input + " -q -o " + ply +
-                            " --frames " + frames + " --stats " + stats);
+                                " --frames " + frames + " --stats " + stats);
   EXPECT_EQ(ok.code, 0) << ok.err;
   EXPECT_NE(read(ply), "old ribbons");
   EXPECT_NE(read(stats), "old stats");
@@ -447,9 +465,9 @@ TEST(NeverLoseAFile, PlantedLinksAtTemporaryNamesAreNeverFollowed)
       std::remove(name.c_str());
       ASSERT_EQ(::symlink(victim.c_str(), name.c_str()), 0);
     }
-  const ToolRun r = runCommand(std::string(PCD_TO_RIBBONS) + " " +
-                           write("plant.pcd", pcdBytes(smallCloud(), 0)) + " -q -o " + out +
-                           " --frames " + frames + " --stats " + stats);
+  const ToolRun r =
+    runCommand(std::string(PCD_TO_RIBBONS) + " " + write("plant.pcd", pcdBytes(smallCloud(), 0)) +
+               " -q -o " + out + " --frames " + frames + " --stats " + stats);
   EXPECT_EQ(r.code, 0) << r.err;
   EXPECT_EQ(read(victim), "precious");
   struct stat st;

@@ -38,9 +38,8 @@ TEST(OneRenderingPath, TheToolAndTheViewerDrawTheSameInk)
       const std::string shot = tmp(std::string("viewer_") + style + ".png");
       const std::string common = input + " --style " + style + view + " --size 800x800";
       ASSERT_EQ(run(std::string(PCD_TO_RIBBONS) + " " + common + " -q --png " + png), 0);
-      ASSERT_EQ(run(std::string(RIBBONS_VIEWER) + " " + common + " --screenshot " + shot +
-                    " --exit"),
-                0);
+      ASSERT_EQ(
+        run(std::string(RIBBONS_VIEWER) + " " + common + " --screenshot " + shot + " --exit"), 0);
       const auto a = mesh_truth::inkOfPNG(png), b = mesh_truth::inkOfPNG(shot);
       const double overlap = mesh_truth::iou(a, b, 1);
       std::printf("%-10s%s: tool ink %zu, viewer ink %zu, IoU %.3f\n",
@@ -70,8 +69,10 @@ TEST(OneRenderingPath, TheToolsSilhouetteRecallsTheTrueOutline)
       mesh_truth::silhouetteTruth(mesh, mesh_truth::fittedCamera(mesh, az, el), 800, 800);
     const auto ink = mesh_truth::inkOfPNG(png);
     if (const char* keep = std::getenv("PCL_RIBBONS_KEEP_PICTURES")) {
-      mesh_truth::savePGM(truth, std::string(keep) + "/truth_silhouette_" + std::to_string(int(az)) + ".pgm");
-      mesh_truth::savePGM(ink, std::string(keep) + "/ink_silhouette_" + std::to_string(int(az)) + ".pgm");
+      mesh_truth::savePGM(
+        truth, std::string(keep) + "/truth_silhouette_" + std::to_string(int(az)) + ".pgm");
+      mesh_truth::savePGM(
+        ink, std::string(keep) + "/ink_silhouette_" + std::to_string(int(az)) + ".pgm");
     }
     const auto s = mesh_truth::scoreLines(ink, truth, 3);
     std::printf("bun_zipper silhouette, azimuth %g elevation %g: precision %.3f recall %.3f F1 "

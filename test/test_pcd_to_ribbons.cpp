@@ -136,8 +136,18 @@ TEST(PcdToRibbons, EveryOutputLoadsBackAndAgreesWithTheLibrary)
   EXPECT_FALSE(j["version"].get<std::string>().empty());
   EXPECT_EQ(j["input"]["path"], input);
   EXPECT_EQ(j["input"]["points"], bunny.cloud->size());
-  for (const char* k : { "k", "radius", "seed", "threads", "style", "wmax", "tau", "lod", "ribbons",
-                         "viewpoint", "links", "field" })
+  for (const char* k : { "k",
+                         "radius",
+                         "seed",
+                         "threads",
+                         "style",
+                         "wmax",
+                         "tau",
+                         "lod",
+                         "ribbons",
+                         "viewpoint",
+                         "links",
+                         "field" })
     EXPECT_TRUE(j["parameters"].contains(k)) << k;
   EXPECT_EQ(j["parameters"]["seed"], 9);
   EXPECT_EQ(j["parameters"]["field"], "paper");
@@ -147,8 +157,10 @@ TEST(PcdToRibbons, TheRecordedParametersRepeatTheRun)
 {
   const std::string first = tmp("repeat1.json"), second = tmp("repeat2.json");
   const std::string input = test_clouds::dataPath("milk.pcd");
-  ASSERT_EQ(tool(input + " --seed 5 -k 14 --one-sided-links --ribbons both --lod 1 --style cross "
-                         "--wmax 0.8 --tau 0.2 --stats " + first)
+  ASSERT_EQ(tool(input +
+                 " --seed 5 -k 14 --one-sided-links --ribbons both --lod 1 --style cross "
+                 "--wmax 0.8 --tau 0.2 --stats " +
+                 first)
               .code,
             0);
   std::ifstream in(first);
@@ -313,8 +325,7 @@ TEST(PcdToRibbons, BadInputIsRefusedWithItsOwnMessageAndCode)
   {
     std::ifstream car(test_clouds::dataPath("car6.pcd"), std::ios::binary);
     std::string bytes((std::istreambuf_iterator<char>(car)), std::istreambuf_iterator<char>());
-    expectRefused(
-      writeFile("truncated.pcd", bytes.substr(0, bytes.size() / 2)), 4, "does not fit");
+    expectRefused(writeFile("truncated.pcd", bytes.substr(0, bytes.size() / 2)), 4, "does not fit");
   }
   expectRefused(writeFile("cloud.xyz", "1 2 3\n"), 5, "clouds are read from .pcd and .ply files");
   expectRefused(writeFile("empty.pcd",
@@ -393,6 +404,5 @@ TEST(PcdToRibbons, LodDrawsAndWritesTheDecimatedRibbons)
   EXPECT_EQ(j["v"]["ribbons"], level.ribbons.size());
   EXPECT_TRUE(exists(svg));
 
-  expectRefused(
-    test_clouds::dataPath("bunny.pcd") + " --lod 9", 2, "--lod: Value 9 not in range");
+  expectRefused(test_clouds::dataPath("bunny.pcd") + " --lod 9", 2, "--lod: Value 9 not in range");
 }

@@ -226,7 +226,8 @@ searchNeighbours(const PointRows& points, const NeighbourQuery& query, thread_co
       std::size_t at = 0;
       for (std::size_t i = 0; i < m; ++i) {
         std::copy_n(table.indices.data() + i * keep, found[i], table.indices.data() + at);
-        std::copy_n(table.sqr_distances.data() + i * keep, found[i], table.sqr_distances.data() + at);
+        std::copy_n(
+          table.sqr_distances.data() + i * keep, found[i], table.sqr_distances.data() + at);
         at += found[i];
       }
       table.indices.resize(at);

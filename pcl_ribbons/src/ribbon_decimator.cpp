@@ -56,7 +56,8 @@ void
 RibbonDecimator::checkInput() const
 {
   if (!graph_ || !ribbons_)
-    throw InvalidInputError("RibbonDecimator::compute: no graph and ribbons were given (setInput).");
+    throw InvalidInputError(
+      "RibbonDecimator::compute: no graph and ribbons were given (setInput).");
   if (levels_ < 1)
     throw InvalidInputError("RibbonDecimator: the number of levels must be at least 1; got " +
                             std::to_string(levels_) + ".");
@@ -108,10 +109,7 @@ using Attributes = Eigen::Matrix<float, 16, 1>;
 
 /** A ribbon's attributes, the signs of n, u and v made consistent point to point along it. */
 void
-gather(const RibbonGraph& level,
-       const index_t* pts,
-       std::size_t len,
-       std::vector<Attributes>& a)
+gather(const RibbonGraph& level, const index_t* pts, std::size_t len, std::vector<Attributes>& a)
 {
   a.resize(len);
   // The points of a ribbon lie anywhere in the cloud's order: ask for them a few ahead.

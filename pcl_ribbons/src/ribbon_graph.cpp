@@ -83,9 +83,9 @@ void
 RibbonGraph::check() const
 {
   const std::size_t n = size();
-  const std::size_t sizes[] = { normal.size(), u.size(),     v.size(),    scale.size(),
-                                curvature.size(), left.size(), right.size(), up.size(),
-                                down.size(),   valid.size(), oriented.size(), row.size() };
+  const std::size_t sizes[] = { normal.size(),    u.size(),     v.size(),        scale.size(),
+                                curvature.size(), left.size(),  right.size(),    up.size(),
+                                down.size(),      valid.size(), oriented.size(), row.size() };
   for (const std::size_t s : sizes)
     if (s != n)
       detail::throwInvalidInput("the ribbon graph's arrays differ in size (" + std::to_string(s) +

@@ -266,8 +266,8 @@ savePNG(const std::string& path, const Image& image)
     throw RenderError("cannot encode the picture for " + path + " as PNG.");
   try {
     detail::writeFileAtomically(path,
-                        std::string(reinterpret_cast<const char*>(bytes->GetPointer(0)),
-                                    static_cast<std::size_t>(bytes->GetNumberOfValues())));
+                                std::string(reinterpret_cast<const char*>(bytes->GetPointer(0)),
+                                            static_cast<std::size_t>(bytes->GetNumberOfValues())));
   } catch (const RibbonFileError& e) {
     throw RenderError(e.what());
   }

@@ -180,8 +180,8 @@ StrokeSource::StrokeSource(std::shared_ptr<const RibbonGraph> graph,
       throw InvalidInputError("a stroke source was given an empty ribbon set pointer.");
     graph_->checkSet(*set);
   }
-  layout_ = std::make_shared<const StrokeLayout>(
-    detail::layoutStrokes(*graph_, sets_, true, threads));
+  layout_ =
+    std::make_shared<const StrokeLayout>(detail::layoutStrokes(*graph_, sets_, true, threads));
 }
 
 StrokeSource::~StrokeSource() = default;

@@ -30,8 +30,8 @@ main()
   bool ok = frames.size() == cloud->size() && f.valid &&
             std::abs(std::abs(f.normal_z) - 1.f) < 1e-5f && u.points.size() == cloud->size();
 #ifdef WITH_RENDER
-  const pcl_ribbons::StrokeSource source(
-    est.getGraph(), { std::make_shared<const pcl_ribbons::RibbonSet>(u) });
+  const pcl_ribbons::StrokeSource source(est.getGraph(),
+                                         { std::make_shared<const pcl_ribbons::RibbonSet>(u) });
   pcl_ribbons::StrokeGeometry g;
   pcl_ribbons::buildStrokes(
     source, pcl_ribbons::Camera::fit(Eigen::Vector3f(0.55f, 0.9f, 0.f), 1.f), {}, g);

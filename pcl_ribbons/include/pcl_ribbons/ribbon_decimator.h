@@ -19,8 +19,7 @@ namespace pcl_ribbons {
 
 namespace detail {
 /** \brief Throws InvalidInputError: `what` is the rule the n points broke. */
-[[noreturn]] PCL_RIBBONS_EXPORT void
-throwShortCurve(std::size_t n, const char* what);
+[[noreturn]] PCL_RIBBONS_EXPORT void throwShortCurve(std::size_t n, const char* what);
 } // namespace detail
 
 /**
@@ -62,8 +61,8 @@ enum class DecimationRule : std::uint8_t {
 constexpr std::size_t min_reversible_length = 6;
 
 /** \brief The rule for a ribbon of `length` points, and how many points it keeps. */
-PCL_RIBBONS_EXPORT DecimationRule
-decimationRule(std::size_t length, std::size_t* coarse_length = nullptr);
+PCL_RIBBONS_EXPORT DecimationRule decimationRule(std::size_t length,
+                                                 std::size_t* coarse_length = nullptr);
 
 /**
  * \brief One level: a new graph (its nodes are its rows; links along its ribbons, none across),
@@ -109,8 +108,9 @@ private:
 };
 
 /** \brief One level of reverse subdivision of a set over its graph. */
-PCL_RIBBONS_EXPORT DecimationLevel
-decimateOnce(const RibbonGraph& graph, const RibbonSet& set, thread_count threads = 0);
+PCL_RIBBONS_EXPORT DecimationLevel decimateOnce(const RibbonGraph& graph,
+                                                const RibbonSet& set,
+                                                thread_count threads = 0);
 
 } // namespace pcl_ribbons
 

@@ -103,8 +103,8 @@ struct EIGEN_ALIGN16 RibbonFrame
  * that the same frames give the same ribbons. Throws InvalidInputError on a size mismatch or a
  * link out of range.
  */
-PCL_RIBBONS_EXPORT RibbonGraph
-makeRibbonGraph(const std::vector<Eigen::Vector3f>& xyz, const pcl::PointCloud<RibbonFrame>& frames);
+PCL_RIBBONS_EXPORT RibbonGraph makeRibbonGraph(const std::vector<Eigen::Vector3f>& xyz,
+                                               const pcl::PointCloud<RibbonFrame>& frames);
 
 /** \brief The same with the positions of a cloud (one point per frame row). */
 template<typename PointT>
@@ -121,8 +121,8 @@ makeRibbonGraph(const pcl::PointCloud<PointT>& cloud, const pcl::PointCloud<Ribb
  * \brief The RibbonFrame cloud of a graph: one row per graph row, links as row numbers, rows
  * without a node as RibbonEstimation writes invalid rows (NaN, self links, valid = 0).
  */
-PCL_RIBBONS_EXPORT pcl::PointCloud<RibbonFrame>
-toFrameCloud(const RibbonGraph& graph, thread_count threads = 0);
+PCL_RIBBONS_EXPORT pcl::PointCloud<RibbonFrame> toFrameCloud(const RibbonGraph& graph,
+                                                             thread_count threads = 0);
 
 /**
  * \brief Optional, before RibbonEstimation::compute(cloud): reserves `rows` rows with transparent
@@ -130,13 +130,13 @@ toFrameCloud(const RibbonGraph& graph, thread_count threads = 0);
  * a million points about 0.1 to 0.25 s on the virtual machines this is measured on). Does nothing
  * where the capacity is there already.
  */
-PCL_RIBBONS_EXPORT void
-reserveFrameCloud(pcl::PointCloud<RibbonFrame>& cloud, std::size_t rows);
+PCL_RIBBONS_EXPORT void reserveFrameCloud(pcl::PointCloud<RibbonFrame>& cloud, std::size_t rows);
 
 namespace detail {
 /** \brief Internal: writes graph.rows() rows of RibbonFrame at `out` (toFrameCloud's loop). */
-PCL_RIBBONS_EXPORT void
-writeFrameRows(const RibbonGraph& graph, RibbonFrame* out, thread_count threads);
+PCL_RIBBONS_EXPORT void writeFrameRows(const RibbonGraph& graph,
+                                       RibbonFrame* out,
+                                       thread_count threads);
 } // namespace detail
 
 } // namespace pcl_ribbons

@@ -36,16 +36,14 @@ struct RibbonFileContents
  * ribbons as row numbers); the file appears whole or not at all. Throws RibbonFileError
  * (errors.h), or InvalidInputError for sets not grown on the graph.
  */
-PCL_RIBBONS_EXPORT void
-saveRibbonsPLY(const std::string& path,
-               const RibbonGraph& graph,
-               const std::vector<std::shared_ptr<const RibbonSet>>& sets);
+PCL_RIBBONS_EXPORT void saveRibbonsPLY(const std::string& path,
+                                       const RibbonGraph& graph,
+                                       const std::vector<std::shared_ptr<const RibbonSet>>& sets);
 
 /**
  * \brief Reads a ribbon PLY written by saveRibbonsPLY: the graph (nodes in the same spatial order
  * RibbonEstimation uses, so the same ribbons) and its sets. Throws RibbonFileError.
  */
-PCL_RIBBONS_EXPORT RibbonFileContents
-loadRibbonsPLY(const std::string& path);
+PCL_RIBBONS_EXPORT RibbonFileContents loadRibbonsPLY(const std::string& path);
 
 } // namespace pcl_ribbons

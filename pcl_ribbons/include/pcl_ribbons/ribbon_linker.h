@@ -37,8 +37,9 @@ struct LinkerParams
  * Linear in the number of nodes, serial, and the same for the same graph and seed. Throws
  * InvalidInputError (errors.h) for a graph whose arrays or links are inconsistent.
  */
-PCL_RIBBONS_EXPORT RibbonSet
-linkRibbons(const RibbonGraph& graph, RibbonDirection direction, const LinkerParams& params = {});
+PCL_RIBBONS_EXPORT RibbonSet linkRibbons(const RibbonGraph& graph,
+                                         RibbonDirection direction,
+                                         const LinkerParams& params = {});
 
 /**
  * \brief PCL-style wrapper: set the graph, then compute one set or both. The graph is the only

@@ -31,16 +31,15 @@ namespace pcl_ribbons {
  * \brief Whether an X display can be opened (Debian's VTK renders through X only: run under
  * xvfb-run where there is no screen). On false, `why` says so in one sentence.
  */
-PCL_RIBBONS_RENDER_EXPORT bool
-displayAvailable(std::string* why = nullptr);
+PCL_RIBBONS_RENDER_EXPORT bool displayAvailable(std::string* why = nullptr);
 
 /**
  * \brief Triangle strips as vtkPolyData: points and strips, and with `with_normals` the mesh's
  * normals as point normals. The renderers here leave the normals out and let VTK light each
  * triangle two-sided: VTK 9.1 lit the camera-facing point normals as if they faced away.
  */
-PCL_RIBBONS_RENDER_EXPORT vtkSmartPointer<vtkPolyData>
-toPolyData(const StripMesh& mesh, bool with_normals = false);
+PCL_RIBBONS_RENDER_EXPORT vtkSmartPointer<vtkPolyData> toPolyData(const StripMesh& mesh,
+                                                                  bool with_normals = false);
 
 /**
  * \brief Writes the ribbons as VTK XML polydata (.vtp) with VTK's own writer, binary, appended
@@ -48,14 +47,14 @@ toPolyData(const StripMesh& mesh, bool with_normals = false);
  * with point data `Normals` (the active normals), `u`, `v`, `scale` and, where `rgb_by_row` holds
  * three bytes per graph row, `RGB` (unsigned char, 3 components); cells are one polyline a
  * ribbon with cell data `direction` (0 u, 1 v), `ribbon_id` (its index in its set) and `length`
- * (points; a one-point ribbon is a line from the point to itself, length 1). Whole or not at all. Throws RibbonFileError, or InvalidInputError for sets not grown
- * on the graph.
+ * (points; a one-point ribbon is a line from the point to itself, length 1). Whole or not at all.
+ * Throws RibbonFileError, or InvalidInputError for sets not grown on the graph.
  */
-PCL_RIBBONS_RENDER_EXPORT void
-saveRibbonsVTP(const std::string& path,
-               const RibbonGraph& graph,
-               const std::vector<std::shared_ptr<const RibbonSet>>& sets,
-               const std::vector<std::uint8_t>& rgb_by_row = {});
+PCL_RIBBONS_RENDER_EXPORT void saveRibbonsVTP(
+  const std::string& path,
+  const RibbonGraph& graph,
+  const std::vector<std::shared_ptr<const RibbonSet>>& sets,
+  const std::vector<std::uint8_t>& rgb_by_row = {});
 
 /** \brief An RGB image, top row first. */
 struct Image
@@ -84,14 +83,12 @@ struct StrokeLayer
 };
 
 /** \brief Renders the layers offscreen for a camera. Throws RenderError without a display. */
-PCL_RIBBONS_RENDER_EXPORT Image
-renderImage(const std::vector<StrokeLayer>& layers,
-                  const Camera& camera,
-                  const RenderOptions& options);
+PCL_RIBBONS_RENDER_EXPORT Image renderImage(const std::vector<StrokeLayer>& layers,
+                                            const Camera& camera,
+                                            const RenderOptions& options);
 
 /** \brief Writes an image as PNG, whole or not at all. Throws RenderError. */
-PCL_RIBBONS_RENDER_EXPORT void
-savePNG(const std::string& path, const Image& image);
+PCL_RIBBONS_RENDER_EXPORT void savePNG(const std::string& path, const Image& image);
 
 /**
  * \brief Ribbons as a PCLVisualizer layer: two shapes, `id + "_ink"` and `id + "_paper"`, in the

@@ -24,14 +24,15 @@ struct RibbonStatistics
 };
 
 /** \brief Statistics of one set over the graph it was grown on. */
-PCL_RIBBONS_EXPORT RibbonStatistics
-computeRibbonStatistics(const RibbonSet& set, const RibbonGraph& graph);
+PCL_RIBBONS_EXPORT RibbonStatistics computeRibbonStatistics(const RibbonSet& set,
+                                                            const RibbonGraph& graph);
 
 /**
  * \brief Mean |cos| of the angle between the u-ribbon and the v-ribbon tangents at the points
  * that lie inside a ribbon of both sets (0: everywhere crossing at right angles).
  */
-PCL_RIBBONS_EXPORT double
-meanUVAbsCos(const RibbonSet& u, const RibbonSet& v, const RibbonGraph& graph);
+PCL_RIBBONS_EXPORT double meanUVAbsCos(const RibbonSet& u,
+                                       const RibbonSet& v,
+                                       const RibbonGraph& graph);
 
 } // namespace pcl_ribbons

@@ -57,15 +57,15 @@ enum class StrokeStyle : std::uint8_t {
 struct StrokeParams
 {
   StrokeStyle style = StrokeStyle::hatching;
-  float wmax = 0.6f;           ///< the maximum stroke width, times H_p
-  float tau = 0.1f;            ///< the threshold of the width formula (0 <= tau < 1)
-  float offset = 0.2f;         ///< d: the shaded quads lie at +-d * H_p along the normal
+  float wmax = 0.6f;   ///< the maximum stroke width, times H_p
+  float tau = 0.1f;    ///< the threshold of the width formula (0 <= tau < 1)
+  float offset = 0.2f; ///< d: the shaded quads lie at +-d * H_p along the normal
   /**
    * The occluder is (wmax + extra) * H_p wide, on the surface; for silhouettes, whose fins stand
    * along the normal, extra * H_p (measured against the mesh's true outline: recall 0.62 -> 0.99).
    */
   float occluder_extra = 1.6f;
-  bool extend_ends = true;     ///< extend each ribbon one step along next_LR / next_UD
+  bool extend_ends = true;             ///< extend each ribbon one step along next_LR / next_UD
   bool one_sided_when_oriented = true; ///< oriented normals: one shaded strip instead of two
 };
 
@@ -129,23 +129,21 @@ private:
  * \brief The stroke width at p for a view direction: `Wmax (1 - |cos theta| - tau) H_p` for
  * hatching and silhouettes, `Wmax H_p` for shaded strokes; <= 0 means p draws nothing.
  */
-PCL_RIBBONS_EXPORT float
-strokeWidth(const StrokeParams& style,
-                  const Eigen::Vector3f& normal,
-                  const Eigen::Vector3f& view_direction,
-                  float scale);
+PCL_RIBBONS_EXPORT float strokeWidth(const StrokeParams& style,
+                                     const Eigen::Vector3f& normal,
+                                     const Eigen::Vector3f& view_direction,
+                                     float scale);
 
 /**
  * \brief Builds the strips for a camera into `out` (its buffers are reused, so rebuilding for a
  * new camera allocates nothing once warm). Runs in parallel over ribbons; same result for any
  * thread count.
  */
-PCL_RIBBONS_EXPORT void
-buildStrokes(const StrokeSource& source,
-             const Camera& camera,
-             const StrokeParams& style,
-             StrokeGeometry& out,
-             thread_count threads = 0);
+PCL_RIBBONS_EXPORT void buildStrokes(const StrokeSource& source,
+                                     const Camera& camera,
+                                     const StrokeParams& style,
+                                     StrokeGeometry& out,
+                                     thread_count threads = 0);
 
 /** \brief One stroke as a polyline: graph nodes in order, with their widths (world units). */
 struct StrokePolyline
@@ -158,9 +156,8 @@ struct StrokePolyline
  * \brief The centre lines of the shaded strips buildStrokes() makes (one per run of points with
  * W > 0, ends extended as set), on the surface itself: what a pen plotter draws.
  */
-PCL_RIBBONS_EXPORT std::vector<StrokePolyline>
-strokePolylines(const StrokeSource& source,
-                                            const Camera& camera,
-                                            const StrokeParams& style);
+PCL_RIBBONS_EXPORT std::vector<StrokePolyline> strokePolylines(const StrokeSource& source,
+                                                               const Camera& camera,
+                                                               const StrokeParams& style);
 
 } // namespace pcl_ribbons

@@ -49,18 +49,16 @@ private:
 };
 
 /** \brief The SVG document of the strokes for a camera. */
-PCL_RIBBONS_EXPORT std::string
-strokesToSVG(const StrokeSource& source,
-                         const Camera& camera,
-                         const StrokeParams& style,
-                         const SvgOptions& options);
+PCL_RIBBONS_EXPORT std::string strokesToSVG(const StrokeSource& source,
+                                            const Camera& camera,
+                                            const StrokeParams& style,
+                                            const SvgOptions& options);
 
 /** \brief Writes it, whole or not at all. Throws RibbonFileError. */
-PCL_RIBBONS_EXPORT void
-saveSVG(const std::string& path,
-             const StrokeSource& source,
-             const Camera& camera,
-             const StrokeParams& style,
-             const SvgOptions& options);
+PCL_RIBBONS_EXPORT void saveSVG(const std::string& path,
+                                const StrokeSource& source,
+                                const Camera& camera,
+                                const StrokeParams& style,
+                                const SvgOptions& options);
 
 } // namespace pcl_ribbons

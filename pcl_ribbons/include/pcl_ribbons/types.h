@@ -30,8 +30,7 @@ namespace detail {
  * \brief Throws pcl_ribbons::InvalidInputError (errors.h) with `what`; lets header templates
  * check their input in every build without including PCL.
  */
-[[noreturn]] PCL_RIBBONS_EXPORT void
-throwInvalidInput(const std::string& what);
+[[noreturn]] PCL_RIBBONS_EXPORT void throwInvalidInput(const std::string& what);
 
 } // namespace detail
 

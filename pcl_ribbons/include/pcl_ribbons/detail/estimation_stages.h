@@ -67,7 +67,9 @@ std::vector<index_t> spatialOrder(const PointRows& points);
  * order (so give rows in spatialOrder() for speed). Deterministic: the result does not depend on
  * `threads`. With fewer than k + 1 finite points every point gets all the others.
  */
-NeighbourTable searchNeighbours(const PointRows& points, const NeighbourQuery& query, thread_count threads);
+NeighbourTable searchNeighbours(const PointRows& points,
+                                const NeighbourQuery& query,
+                                thread_count threads);
 
 /** \brief The local frames of §3.1.1, structure of arrays, one entry per row. */
 struct LocalFrames
@@ -89,11 +91,12 @@ struct LocalFrames
  *
  * H_p is the mean distance to the neighbours. Neighbours farther than H_p are dropped (the two
  * nearest are always kept); the rest and p itself are weighted with w = exp(-|p - p_i|^2 / H_p^2)
- * (docs/design.md, "H_p and the weight": the paper's printed exponent is not scale-free). The covariance is taken
- * about the weighted mean, in double, relative to p. A row is invalid when it is not finite, has
- * fewer than 2 neighbours, H_p is 0 (all its neighbours coincide with it) or its neighbourhood is
- * collinear (no tangent plane). Where `normals` is non-null and a row's normal is finite and
- * non-zero, alpha3 is that normal, the tangent frame is built around it, and `oriented` is set.
+ * (docs/design.md, "H_p and the weight": the paper's printed exponent is not scale-free). The
+ * covariance is taken about the weighted mean, in double, relative to p. A row is invalid when it
+ * is not finite, has fewer than 2 neighbours, H_p is 0 (all its neighbours coincide with it) or its
+ * neighbourhood is collinear (no tangent plane). Where `normals` is non-null and a row's normal is
+ * finite and non-zero, alpha3 is that normal, the tangent frame is built around it, and `oriented`
+ * is set.
  */
 LocalFrames estimateLocalFrames(const PointRows& points,
                                 const NeighbourTable& neighbours,
@@ -114,9 +117,9 @@ struct Links
  * connectivity of each point computed as it is processed (Alg. 1 lines 7-10).
  *
  * Alignment projects the processed point's alpha1 and alpha2 onto the neighbour's tangent plane
- * and Gram-Schmidts them (docs/design.md, "Alg. 1"); where a projection degenerates the neighbour keeps its
- * own PCA axis, sign-matched. Unoriented normals are flipped so that each frame is right-handed,
- * which also carries one normal orientation along each breadth-first tree. Then, with
+ * and Gram-Schmidts them (docs/design.md, "Alg. 1"); where a projection degenerates the neighbour
+ * keeps its own PCA axis, sign-matched. Unoriented normals are flipped so that each frame is
+ * right-handed, which also carries one normal orientation along each breadth-first tree. Then, with
  * LinkParams::mutual_links, the links are made mutual where they can be. Alignment and the
  * matching are serial (the matching's candidates are classified on `threads` threads): the result
  * depends only on the input and the seed.
@@ -158,8 +161,7 @@ usablePoint(float x, float y, float z)
 }
 
 /** \brief The threads a thread_count asks for: 0 is every core; 1 without OpenMP. */
-PCL_RIBBONS_EXPORT int
-resolveThreadCount(thread_count requested);
+PCL_RIBBONS_EXPORT int resolveThreadCount(thread_count requested);
 
 /**
  * \brief The cone rule of §3.1.3, the one place it is written: a step d with coordinate `along`
@@ -179,13 +181,12 @@ inCone(float along, float across)
  * \brief The graph of the stages' results: nodes are the rows of `points`, `order[i]` the
  * output row of node i, `rows` the output's size. Moves the arrays in.
  */
-PCL_RIBBONS_EXPORT RibbonGraph
-assembleGraph(PointRows&& points,
-              LocalFrames&& frames,
-              Links&& links,
-              std::vector<index_t>&& order,
-              std::size_t rows,
-              thread_count threads);
+PCL_RIBBONS_EXPORT RibbonGraph assembleGraph(PointRows&& points,
+                                             LocalFrames&& frames,
+                                             Links&& links,
+                                             std::vector<index_t>&& order,
+                                             std::size_t rows,
+                                             thread_count threads);
 
 } // namespace detail
 } // namespace pcl_ribbons

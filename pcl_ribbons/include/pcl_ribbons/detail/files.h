@@ -16,8 +16,7 @@ namespace detail {
  * file or link), fsyncs it and renames it over path. Throws RibbonFileError; on failure the
  * temporary is removed and path is left as it was.
  */
-PCL_RIBBONS_EXPORT void
-writeFileAtomically(const std::string& path, const std::string& bytes);
+PCL_RIBBONS_EXPORT void writeFileAtomically(const std::string& path, const std::string& bytes);
 
 } // namespace detail
 } // namespace pcl_ribbons

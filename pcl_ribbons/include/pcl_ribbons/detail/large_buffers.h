@@ -28,8 +28,7 @@ constexpr std::size_t large_buffer_bytes = std::size_t{ 4 } << 20;
  * \brief Asks the kernel to back the whole 2 MiB pages inside [data, data + bytes) with huge
  * pages; does nothing for fewer than large_buffer_bytes or off Linux.
  */
-PCL_RIBBONS_EXPORT void
-adviseHugePages(const void* data, std::size_t bytes) noexcept;
+PCL_RIBBONS_EXPORT void adviseHugePages(const void* data, std::size_t bytes) noexcept;
 
 /**
  * \brief v.reserve(n), with huge pages asked for on the part of the buffer not yet written.

@@ -38,11 +38,10 @@ struct StrokeLayout
 };
 
 /** \brief The layout of the ribbons of `sets` over `graph`. */
-StrokeLayout
-layoutStrokes(const RibbonGraph& graph,
-              const std::vector<std::shared_ptr<const RibbonSet>>& sets,
-              bool extend_ends,
-              thread_count threads);
+StrokeLayout layoutStrokes(const RibbonGraph& graph,
+                           const std::vector<std::shared_ptr<const RibbonSet>>& sets,
+                           bool extend_ends,
+                           thread_count threads);
 
 } // namespace detail
 } // namespace pcl_ribbons

@@ -60,8 +60,8 @@ chaikinReconstruct(const std::vector<T>& c, const std::vector<T>& d)
   // f = (subdivision of c) + (the detail basis weighted by d): each detail's fine-level shape is
   // the column of the inverse of [reverse; details] that the tests check.
   if (c.size() < 4 || d.size() + 2 != c.size())
-    detail::throwShortCurve(c.size(),
-                            "chaikinReconstruct needs at least 4 coarse points and 2 fewer details");
+    detail::throwShortCurve(
+      c.size(), "chaikinReconstruct needs at least 4 coarse points and 2 fewer details");
   std::vector<T> f = chaikinSubdivide(c);
   const std::size_t n = c.size(), N = f.size();
   f[1] += 0.5f * d[0];

@@ -169,7 +169,8 @@ RibbonEstimation<PointInT, PointOutT>::searchWithUserTree(const std::vector<inde
     bool skipped = false;
     for (std::size_t j = 0; j < found[i].size(); ++j) {
       const auto at = found[i][j];
-      if (at < 0 || static_cast<std::size_t>(at) >= cloud_to_row.size() || !std::isfinite(dist[i][j]))
+      if (at < 0 || static_cast<std::size_t>(at) >= cloud_to_row.size() ||
+          !std::isfinite(dist[i][j]))
         continue; // a slot the search left empty
       const index_t q = cloud_to_row[at];
       if (q < 0)
@@ -212,8 +213,8 @@ RibbonEstimation<PointInT, PointOutT>::computeFeature(PointCloudOut& output)
 
   bool have_normals = false;
   const std::vector<Eigen::Vector3f> normals = gatherNormals(order, have_normals);
-  detail::LocalFrames frames = detail::estimateLocalFrames(
-    rows, neighbours, have_normals ? &normals : nullptr, threads_used_);
+  detail::LocalFrames frames =
+    detail::estimateLocalFrames(rows, neighbours, have_normals ? &normals : nullptr, threads_used_);
   timings_.frames = clock.lap();
 
   detail::Links links =
