@@ -387,7 +387,7 @@ TEST(HostileInputs, OptionExtremesAreRefused)
   EXPECT_EQ(big.code, 2) << big.err;
 }
 
-TEST(HostileInputs, TheViewerRefusesTheSameFiles)
+TEST(HostileInputs, TheViewerRefusesTheSameFilesAndShowsTheRest)
 {
   for (const char* name : { "compressed_words_n_0.pcd", "ply_vertex_huge.ply", "coord_3e38.pcd" }) {
     std::string bytes;
@@ -397,6 +397,18 @@ TEST(HostileInputs, TheViewerRefusesTheSameFiles)
     const ToolRun r =
       runCommand(std::string(RIBBONS_VIEWER) + " " + write(name, bytes) + " --exit");
     EXPECT_EQ(r.code, 4) << name << ": " << r.err;
+  }
+  // The whole corpus through the viewer: the same promise (a window for one frame where the
+  // file is good).
+  for (const auto& [name, bytes] : corpus()) {
+    const std::string path = write(name, bytes);
+    const ToolRun r = runCommand(std::string(RIBBONS_VIEWER) + " " + path + " --exit");
+    EXPECT_GE(r.code, 0) << name << ": killed by signal " << -r.code << "\n" << r.err;
+    EXPECT_TRUE(documented.count(r.code)) << name << ": exit " << r.code << "\n" << r.err;
+    if (r.code != 0) {
+      EXPECT_EQ(std::count(r.err.begin(), r.err.end(), '\n'), 1) << name << ": " << r.err;
+    }
+    std::remove(path.c_str());
   }
 }
 
