@@ -33,6 +33,7 @@ foreach(kind render core)
       -DSOURCE_DIR=${CMAKE_CURRENT_SOURCE_DIR}/consumer
       -DWORK_DIR=${CMAKE_CURRENT_BINARY_DIR}/consumer_${kind}
       -DKIND=${kind}
+      "-DSANITIZE=${PCL_RIBBONS_SANITIZE}"
       -P ${CMAKE_CURRENT_SOURCE_DIR}/consumer/run_consumer.cmake)
   set_tests_properties(package.find_package_consumer_${kind} PROPERTIES TIMEOUT 600
                        RESOURCE_LOCK install_prefix)

@@ -17,6 +17,11 @@ if(KIND STREQUAL "core")
 else()
   set(extra -DWITH_RENDER=ON)
 endif()
+if(SANITIZE)
+  # Sanitized libraries need a sanitized consumer.
+  list(APPEND extra "-DCMAKE_CXX_FLAGS=-fsanitize=${SANITIZE}"
+       "-DCMAKE_EXE_LINKER_FLAGS=-fsanitize=${SANITIZE}")
+endif()
 run(${CMAKE_COMMAND} -S "${SOURCE_DIR}" -B "${WORK_DIR}/build"
     -DCMAKE_PREFIX_PATH=${WORK_DIR}/prefix -DCMAKE_BUILD_TYPE=Release ${extra})
 run(${CMAKE_COMMAND} --build "${WORK_DIR}/build")
