@@ -14,3 +14,7 @@ if(WITH_RENDER)
   target_link_libraries(consumer PRIVATE pcl_ribbons::pcl_ribbons_render)
   target_compile_definitions(consumer PRIVATE WITH_RENDER)
 endif()
+
+# Other point types through the headers: pcl_ribbons::no_precompile brings what they need.
+add_executable(consumer_no_precompile no_precompile.cpp)
+target_link_libraries(consumer_no_precompile PRIVATE pcl_ribbons::no_precompile)

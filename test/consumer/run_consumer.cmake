@@ -26,6 +26,7 @@ run(${CMAKE_COMMAND} -S "${SOURCE_DIR}" -B "${WORK_DIR}/build"
     -DCMAKE_PREFIX_PATH=${WORK_DIR}/prefix -DCMAKE_BUILD_TYPE=Release ${extra})
 run(${CMAKE_COMMAND} --build "${WORK_DIR}/build")
 run("${WORK_DIR}/build/consumer")
+run("${WORK_DIR}/build/consumer_no_precompile")
 if(KIND STREQUAL "core")
   file(READ "${WORK_DIR}/build/CMakeCache.txt" cache)
   if(cache MATCHES "VTK_DIR:PATH=/usr")
