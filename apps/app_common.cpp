@@ -364,6 +364,20 @@ checkPipelineOptions(const PipelineOptions& o)
 }
 
 Eigen::Vector3f
+parseTriple(const std::string& text, const std::string& option)
+{
+  Eigen::Vector3f v;
+  char comma1 = 0, comma2 = 0, rest = 0;
+  if (std::sscanf(
+        text.c_str(), "%f %c %f %c %f %c", &v.x(), &comma1, &v.y(), &comma2, &v.z(), &rest) != 5 ||
+      comma1 != ',' || comma2 != ',' || !v.allFinite() || v.norm() == 0.f)
+    throw Failure(usage,
+                  option + " must be three numbers X,Y,Z, not all 0 (such as 0,1,0); got " + text +
+                    ".");
+  return v;
+}
+
+Eigen::Vector3f
 parseViewpoint(const std::string& text)
 {
   Eigen::Vector3f v;
@@ -597,21 +611,104 @@ checkStyle(const pcl_ribbons::StrokeParams& s)
                   "--tau must be at least 0 and below 1; got " + std::to_string(s.tau) + ".");
 }
 
-pcl_ribbons::Camera
-fittedCamera(const pcl_ribbons::RibbonGraph& g, float azimuth, float elevation, float distance)
+namespace {
+
+/**
+ * The valid nodes that make up the bulk of the cloud: inside the box of the 1st to 99th
+ * percentile of each coordinate, grown by a quarter of its size on every side. A clean cloud
+ * keeps every point; stray points far out (outliers, a wall behind a scan) are left out.
+ */
+std::vector<Eigen::Vector3f>
+bulkOf(const pcl_ribbons::RibbonGraph& g, bool all)
 {
-  Eigen::Vector3f lo = Eigen::Vector3f::Constant(std::numeric_limits<float>::max()), hi = -lo;
-  for (std::size_t i = 0; i < g.size(); ++i)
-    if (g.valid[i]) {
-      lo = lo.cwiseMin(g.xyz[i]);
-      hi = hi.cwiseMax(g.xyz[i]);
-    }
-  const Eigen::Vector3f centre = 0.5f * (lo + hi);
-  float radius = 1e-6f;
+  std::vector<Eigen::Vector3f> pts;
   for (std::size_t i = 0; i < g.size(); ++i)
     if (g.valid[i])
-      radius = std::max(radius, (g.xyz[i] - centre).norm());
-  return pcl_ribbons::Camera::fit(centre, radius, azimuth, elevation, distance);
+      pts.push_back(g.xyz[i]);
+  if (all || pts.size() < 100)
+    return pts;
+  Eigen::Vector3f lo, hi;
+  std::vector<float> c(pts.size());
+  for (int a = 0; a < 3; ++a) {
+    for (std::size_t i = 0; i < pts.size(); ++i)
+      c[i] = pts[i][a];
+    const std::size_t k1 = c.size() / 100, k99 = c.size() - 1 - c.size() / 100;
+    std::nth_element(c.begin(), c.begin() + static_cast<std::ptrdiff_t>(k1), c.end());
+    lo[a] = c[k1];
+    std::nth_element(c.begin(), c.begin() + static_cast<std::ptrdiff_t>(k99), c.end());
+    hi[a] = c[k99];
+  }
+  const Eigen::Vector3f margin = 0.25f * (hi - lo);
+  lo -= margin;
+  hi += margin;
+  std::vector<Eigen::Vector3f> bulk;
+  for (const auto& p : pts)
+    if ((p.array() >= lo.array()).all() && (p.array() <= hi.array()).all())
+      bulk.push_back(p);
+  return bulk;
+}
+
+} // namespace
+
+pcl_ribbons::Camera
+fittedCamera(const pcl_ribbons::RibbonGraph& g, const CameraOptions& o, float aspect)
+{
+  const std::vector<Eigen::Vector3f> pts = bulkOf(g, o.fit == "all");
+  Eigen::Vector3f lo = Eigen::Vector3f::Constant(std::numeric_limits<float>::max()), hi = -lo;
+  for (const auto& p : pts) {
+    lo = lo.cwiseMin(p);
+    hi = hi.cwiseMax(p);
+  }
+  const Eigen::Vector3f centre = pts.empty() ? Eigen::Vector3f::Zero() : Eigen::Vector3f(0.5f * (lo + hi));
+  pcl_ribbons::Camera cam;
+  if (o.camera == "sensor") {
+    // PCL's convention, as pcl_viewer applies it: the points are in the sensor's own frame and
+    // VIEWPOINT is the sensor's pose in the world (pcl_viewer draws pose * points). Seen from the
+    // sensor, that is from its origin along its +z, +x to the right and +y down, in the points'
+    // own coordinates, whatever the pose: a Kinect or stereo scan comes out as the sensor saw it.
+    const Eigen::Vector3f eye = Eigen::Vector3f::Zero();
+    const Eigen::Vector3f dir = Eigen::Vector3f::UnitZ(), up = -Eigen::Vector3f::UnitY();
+    const Eigen::Vector3f right = dir.cross(up);
+    double depth_sum = 0.0;
+    std::size_t in_front = 0;
+    float half = 0.f;
+    for (const auto& p : pts) {
+      const Eigen::Vector3f d = p - eye;
+      const float depth = d.dot(dir);
+      if (!(depth > 0.f))
+        continue;
+      ++in_front;
+      depth_sum += depth;
+      half = std::max({ half, std::abs(d.dot(up)) / depth, std::abs(d.dot(right)) / depth / aspect });
+    }
+    if (in_front == 0)
+      throw Failure(usage,
+                    "--camera sensor: no point lies in front of the sensor (it looks along the "
+                    "points' +z axis; the cloud is not a scan in its sensor's frame).");
+    cam.eye = eye;
+    cam.focal = eye + static_cast<float>(depth_sum / in_front) * dir;
+    cam.up = up;
+    cam.view_angle_deg =
+      std::clamp(2.f * std::atan(1.05f * half) * 180.f / static_cast<float>(M_PI), 1.f, 150.f);
+  }
+  else if (o.fit == "all" || o.distance > 0.f) {
+    // The bounding sphere of every point (or a given distance): the framing of earlier versions.
+    float radius = 1e-6f;
+    for (const auto& p : pts)
+      radius = std::max(radius, (p - centre).norm());
+    cam = pcl_ribbons::Camera::fit(centre, radius, o.azimuth, o.elevation, o.distance);
+  }
+  else
+    cam = pcl_ribbons::Camera::fitPoints(pts, o.azimuth, o.elevation, aspect);
+  if (!o.up.empty()) {
+    const Eigen::Vector3f want = parseTriple(o.up, "--up");
+    const Eigen::Vector3f dir = (cam.focal - cam.eye).normalized();
+    const Eigen::Vector3f up = want - want.dot(dir) * dir;
+    if (!(up.norm() > 1e-3f * want.norm()))
+      throw Failure(usage, "--up " + o.up + " points along the view direction; choose another.");
+    cam.up = up.normalized();
+  }
+  return cam;
 }
 
 std::pair<int, int>
@@ -765,11 +862,54 @@ SharedOptions::add(CLI::App& app, bool viewer)
   app.add_option("--elevation", elevation, "camera elevation in degrees")
     ->check(finiteRange(-90, 90))
     ->capture_default_str();
+  app
+    .add_option("--fit",
+                fit,
+                "bulk: the camera frames the bulk of the points tightly (stray points far out are "
+                "left out); all: the bounding sphere of every point (earlier versions' framing)")
+    ->check(CLI::IsMember({ "bulk", "all" }))
+    ->capture_default_str();
+  app
+    .add_option("--camera",
+                camera,
+                "fit: look at the cloud from --azimuth/--elevation; sensor: as the scan's sensor "
+                "saw it (PCL's convention: from the origin of the points' frame along +z, +y "
+                "down in the picture; the PCD's VIEWPOINT is the sensor's pose in the world)")
+    ->check(CLI::IsMember({ "fit", "sensor" }))
+    ->capture_default_str();
+  app.add_option("--up", up, "the picture's up direction X,Y,Z (default +y, or the sensor's)")
+    ->check(CLI::Validator(
+      [](std::string& text) -> std::string {
+        try {
+          parseTriple(text, "--up");
+        } catch (const Failure& f) {
+          return f.what();
+        }
+        return {};
+      },
+      "X,Y,Z"));
+}
+
+CameraOptions
+SharedOptions::cameraFor(float distance) const
+{
+  CameraOptions c;
+  c.azimuth = azimuth;
+  c.elevation = elevation;
+  c.distance = distance;
+  c.fit = fit;
+  c.camera = camera;
+  c.up = up;
+  return c;
 }
 
 void
 SharedOptions::finish(const CLI::App& app)
 {
+  if (camera == "sensor" && (azimuth != 0.f || elevation != 0.f))
+    throw Failure(usage,
+                  "--azimuth and --elevation turn the fitted camera; --camera sensor looks from "
+                  "the sensor itself.");
   pipeline.mutual_links = app.count("--one-sided-links") == 0;
   style.style = parseStyle(style_name);
   if (style.style == pcl_ribbons::StrokeStyle::cross_hatching)

@@ -189,11 +189,26 @@ void applyStyleDefaults(pcl_ribbons::StrokeParams& style, bool wmax_given, bool 
 /** Range checks of --wmax and --tau; throws Failure(bad_style_value). */
 void checkStyle(const pcl_ribbons::StrokeParams& style);
 
-/** The camera of --azimuth / --elevation / --distance, fitted to the valid points. */
+/** Where the camera goes: --azimuth, --elevation, --distance, --fit, --camera, --up. */
+struct CameraOptions
+{
+  float azimuth = 0.f, elevation = 0.f, distance = 0.f;
+  std::string fit = "bulk";   ///< bulk: leave stray points out of the framing; all: every point
+  std::string camera = "fit"; ///< fit: around the cloud; sensor: as the sensor saw it
+  std::string up;             ///< "" or X,Y,Z
+};
+
+/**
+ * The camera for a graph's valid points: fitted to their bulk (or all of them) from an azimuth
+ * and elevation, or the sensor's own (its view angle fitted to the points in front of it, for a
+ * picture of `aspect` = width / height). Throws Failure(usage).
+ */
 pcl_ribbons::Camera fittedCamera(const pcl_ribbons::RibbonGraph& graph,
-                                 float azimuth,
-                                 float elevation,
-                                 float distance);
+                                 const CameraOptions& options,
+                                 float aspect);
+
+/** "X,Y,Z" as a vector, not zero; throws Failure(usage) naming `option`. */
+Eigen::Vector3f parseTriple(const std::string& text, const std::string& option);
 
 /** Parses "WxH" with each side 16 to `most` pixels; throws Failure(usage). */
 std::pair<int, int> parseSize(const std::string& text, int most = 16384);
@@ -207,6 +222,7 @@ struct SharedOptions
   CLI::Option* wmax = nullptr;
   CLI::Option* tau = nullptr;
   float azimuth = 0.f, elevation = 0.f;
+  std::string fit = "bulk", camera = "fit", up;
   std::string size;
   int max_size = 16384; ///< pixels a side (the viewer's window: 4096)
 
@@ -214,6 +230,8 @@ struct SharedOptions
   void add(CLI::App& app, bool viewer);
   /** After parsing: flags into the pipeline options, style defaults, checks. Throws Failure. */
   void finish(const CLI::App& app);
+  /** The camera options, with the distance of --distance (0: fit). */
+  CameraOptions cameraFor(float distance) const;
 };
 
 /**

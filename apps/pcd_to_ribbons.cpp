@@ -170,6 +170,9 @@ parametersJson(const Request& q)
   p["azimuth"] = q.shared.azimuth;
   p["elevation"] = q.shared.elevation;
   p["distance"] = q.distance;
+  p["fit"] = q.shared.fit;
+  p["camera"] = q.shared.camera;
+  p["up"] = q.shared.up.empty() ? nullptr : nlohmann::ordered_json(q.shared.up);
   return p;
 }
 
@@ -296,7 +299,9 @@ run(const Request& q, OutputFiles& files)
     const pcl_ribbons::StrokeParams& style = q.shared.style;
     const pcl_ribbons::StrokeSource source(r.graph, r.drawn(style.style), po.threads);
     const pcl_ribbons::Camera camera =
-      fittedCamera(*r.graph, q.shared.azimuth, q.shared.elevation, q.distance);
+      fittedCamera(*r.graph,
+                   q.shared.cameraFor(q.distance),
+                   static_cast<float>(q.width) / static_cast<float>(q.height));
     if (!q.out.png.empty()) {
       pcl_ribbons::StrokeGeometry geometry;
       pcl_ribbons::buildStrokes(source, camera, style, geometry, po.threads);

@@ -11,7 +11,10 @@
 #include <pcl/console/print.h>
 #include <pcl/visualization/pcl_visualizer.h>
 #include <vtkLogger.h>
+#include <vtkCamera.h>
 #include <vtkRenderWindow.h>
+#include <vtkRenderer.h>
+#include <vtkRendererCollection.h>
 
 #include <pcl_ribbons/ribbon_render.h>
 
@@ -216,7 +219,9 @@ run(const Request& q, OutputFiles& files)
   const LoadedCloud cloud = loadCloud(q.input);
   PipelineResult result = runPipeline(cloud, q.shared.pipeline, progress, t);
   const pcl_ribbons::Camera cam =
-    fittedCamera(*result.full.graph, q.shared.azimuth, q.shared.elevation, 0.f);
+    fittedCamera(*result.full.graph,
+                 q.shared.cameraFor(0.f),
+                 static_cast<float>(q.width) / static_cast<float>(q.height));
 
   pcl::visualization::PCLVisualizer viewer("ribbons_viewer", !q.exit_after);
   viewer.setSize(q.width, q.height);
@@ -231,6 +236,8 @@ run(const Request& q, OutputFiles& files)
                            cam.up.x(),
                            cam.up.y(),
                            cam.up.z());
+  viewer.getRendererCollection()->GetFirstRenderer()->GetActiveCamera()->SetViewAngle(
+    cam.view_angle_deg);
   Viewer state(std::move(result.full), q.shared.style);
   state.show(viewer, !q.no_overlay && (q.screenshot.empty() || q.overlay));
   viewer.registerKeyboardCallback(

@@ -132,22 +132,17 @@ scoreLines(const Mask& ink, const Mask& truth, int r = 3)
   return s;
 }
 
-/** The camera the tools fit to a cloud (centre of the box, farthest point), from a mesh. */
+/** The camera the tools fit to a clean cloud (Camera::fitPoints), from a mesh's vertices. */
 inline pcl_ribbons::Camera
-fittedCamera(vtkPolyData* mesh, float azimuth, float elevation)
+fittedCamera(vtkPolyData* mesh, float azimuth, float elevation, float aspect = 1.f)
 {
-  double b[6];
-  mesh->GetBounds(b);
-  const Eigen::Vector3f centre(0.5f * static_cast<float>(b[0] + b[1]),
-                               0.5f * static_cast<float>(b[2] + b[3]),
-                               0.5f * static_cast<float>(b[4] + b[5]));
-  float radius = 1e-6f;
+  std::vector<Eigen::Vector3f> pts(static_cast<std::size_t>(mesh->GetNumberOfPoints()));
   for (vtkIdType i = 0; i < mesh->GetNumberOfPoints(); ++i) {
     double p[3];
     mesh->GetPoint(i, p);
-    radius = std::max(radius, (Eigen::Vector3d(p[0], p[1], p[2]).cast<float>() - centre).norm());
+    pts[static_cast<std::size_t>(i)] = Eigen::Vector3d(p[0], p[1], p[2]).cast<float>();
   }
-  return pcl_ribbons::Camera::fit(centre, radius, azimuth, elevation);
+  return pcl_ribbons::Camera::fitPoints(pts, azimuth, elevation, aspect);
 }
 
 inline vtkSmartPointer<vtkPolyData>

@@ -6,6 +6,7 @@
 
 #include <cstdio>
 #include <cstdlib>
+#include <utility>
 
 #include <gtest/gtest.h>
 
@@ -88,4 +89,68 @@ TEST(OneRenderingPath, TheToolsSilhouetteRecallsTheTrueOutline)
     EXPECT_GE(s.recall, 0.90);
     std::remove(png.c_str());
   }
+}
+
+namespace {
+
+/** Ink rows: how much ink lies in the upper and in the lower half of a picture. */
+std::pair<std::size_t, std::size_t>
+halves(const mesh_truth::Mask& m)
+{
+  std::size_t upper = 0, lower = 0;
+  for (int y = 0; y < m.height; ++y)
+    for (int x = 0; x < m.width; ++x)
+      (y < m.height / 2 ? upper : lower) += m.at(x, y);
+  return { upper, lower };
+}
+
+/** The share of the frame the ink spans, on its larger side. */
+double
+fillOf(const mesh_truth::Mask& m)
+{
+  int x0 = m.width, x1 = -1, y0 = m.height, y1 = -1;
+  for (int y = 0; y < m.height; ++y)
+    for (int x = 0; x < m.width; ++x)
+      if (m.at(x, y)) {
+        x0 = std::min(x0, x);
+        x1 = std::max(x1, x);
+        y0 = std::min(y0, y);
+        y1 = std::max(y1, y);
+      }
+  return x1 < 0 ? 0.0
+                : std::max(static_cast<double>(x1 - x0) / m.width,
+                           static_cast<double>(y1 - y0) / m.height);
+}
+
+} // namespace
+
+TEST(Framing, TheCameraFramesTheBulkAndTheSensorSeesItUpright)
+{
+  const std::string table = test_clouds::dataPath("table_scene_mug_stereo_textured.pcd");
+  const std::string fitted = tmp("table_fit.png"), all = tmp("table_all.png"),
+                    sensor = tmp("table_sensor.png");
+  ASSERT_EQ(run(std::string(PCD_TO_RIBBONS) + " " + table + " -q --png " + fitted), 0);
+  ASSERT_EQ(run(std::string(PCD_TO_RIBBONS) + " " + table + " -q --fit all --png " + all), 0);
+  ASSERT_EQ(run(std::string(PCD_TO_RIBBONS) + " " + table + " -q --camera sensor --png " + sensor),
+            0);
+  const double fill = fillOf(mesh_truth::inkOfPNG(fitted));
+  const double fill_all = fillOf(mesh_truth::inkOfPNG(all));
+  std::printf("table scene: the drawing spans %.2f of the frame (--fit all: %.2f)\n", fill, fill_all);
+  EXPECT_GE(fill, 0.6);
+  EXPECT_GT(fill, fill_all);
+  // From the sensor, the table (dense strokes) lies below the wall behind it.
+  const auto [upper, lower] = halves(mesh_truth::inkOfPNG(sensor));
+  std::printf("table scene from its sensor: ink %zu in the upper half, %zu in the lower\n",
+              upper,
+              lower);
+  EXPECT_GT(lower, upper + upper / 4);
+  // --up turns the picture: with -y up (the sensor's down) the table goes to the top.
+  const std::string flipped = tmp("table_flipped.png");
+  ASSERT_EQ(run(std::string(PCD_TO_RIBBONS) + " " + table +
+                " -q --camera sensor --up 0,1,0 --png " + flipped),
+            0);
+  const auto [upper_f, lower_f] = halves(mesh_truth::inkOfPNG(flipped));
+  EXPECT_GT(upper_f, lower_f + lower_f / 4);
+  for (const auto& f : { fitted, all, sensor, flipped })
+    std::remove(f.c_str());
 }

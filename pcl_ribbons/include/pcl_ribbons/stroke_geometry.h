@@ -43,6 +43,17 @@ struct PCL_RIBBONS_EXPORT Camera
                     float azimuth_deg = 0.f,
                     float elevation_deg = 0.f,
                     float distance = 0.f);
+
+  /**
+   * \brief A camera that frames `points` tightly: looking at the centre of their box from
+   * `azimuth_deg` and `elevation_deg` (as fit()), as close as it can be with every point inside
+   * `fill` of the picture on its limiting side, for a picture of `aspect` = width / height.
+   */
+  static Camera fitPoints(const std::vector<Eigen::Vector3f>& points,
+                          float azimuth_deg = 0.f,
+                          float elevation_deg = 0.f,
+                          float aspect = 1.f,
+                          float fill = 0.9f);
 };
 
 /** \brief The drawing styles of the paper. */
