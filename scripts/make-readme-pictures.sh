@@ -7,14 +7,14 @@ mkdir -p docs/images
 build=${BUILD:-build}
 tool=$build/apps/pcd_to_ribbons
 for style in hatching cross silhouette shaded; do
-  xvfb-run -a "$tool" test/data/bun_zipper.ply --style "$style" --size 500x500 -q \
+  xvfb-run -a -s "-screen 0 1280x1024x24 -noreset" "$tool" test/data/bun_zipper.ply --style "$style" --size 500x500 -q \
     --png "docs/images/bunny_$style.png"
 done
-xvfb-run -a "$tool" test/data/bun_zipper.ply --style hatching --azimuth 60 --elevation 20 \
+xvfb-run -a -s "-screen 0 1280x1024x24 -noreset" "$tool" test/data/bun_zipper.ply --style hatching --azimuth 60 --elevation 20 \
   --size 500x500 -q --png docs/images/bunny_hatching_az60.png
 for lod in 1 2; do
-  xvfb-run -a "$tool" test/data/bun_zipper.ply --style hatching --lod "$lod" --size 500x500 -q \
+  xvfb-run -a -s "-screen 0 1280x1024x24 -noreset" "$tool" test/data/bun_zipper.ply --style hatching --lod "$lod" --size 500x500 -q \
     --png "docs/images/bunny_hatching_lod$lod.png"
 done
-xvfb-run -a "$build/apps/ribbons_viewer" test/data/bun_zipper.ply --size 700x560 --overlay \
+xvfb-run -a -s "-screen 0 1280x1024x24 -noreset" "$build/apps/ribbons_viewer" test/data/bun_zipper.ply --size 700x560 --overlay \
   --screenshot docs/images/viewer.png --exit >/dev/null

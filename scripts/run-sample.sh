@@ -13,5 +13,5 @@ run=(build/apps/pcd_to_ribbons test/data/bun_zipper.ply
 if [ -n "${DISPLAY:-}" ]; then
   "${run[@]}"
 else
-  xvfb-run -a -s "-screen 0 1280x1024x24" "${run[@]}"
+  xvfb-run -a -s "-screen 0 1280x1024x24 -noreset" "${run[@]}"
 fi

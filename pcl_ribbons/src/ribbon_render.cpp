@@ -58,7 +58,14 @@ displayAvailable(std::string* why)
              " (run under xvfb-run -a to render without a screen).";
     return false;
   }
-  XCloseDisplay(d);
+  // Kept open for the life of the process: closing it would make a server run without
+  // -noreset (plain xvfb-run) reset between this check and VTK's own connection, and VTK aborts
+  // the process when its connection is refused.
+  static Display* kept = nullptr;
+  if (kept)
+    XCloseDisplay(d);
+  else
+    kept = d;
   return true;
 }
 
