@@ -38,6 +38,7 @@ tangentAt(const RibbonView& r, std::size_t i, const RibbonGraph& g, Eigen::Vecto
 RibbonStatistics
 computeRibbonStatistics(const RibbonSet& set, const RibbonGraph& g)
 {
+  g.checkSet(set);
   RibbonStatistics s;
   s.ribbons = set.size();
   double sum_sq = 0.0, turning = 0.0;
@@ -77,6 +78,8 @@ computeRibbonStatistics(const RibbonSet& set, const RibbonGraph& g)
 double
 meanUVAbsCos(const RibbonSet& u, const RibbonSet& v, const RibbonGraph& g)
 {
+  g.checkSet(u);
+  g.checkSet(v);
   double sum = 0.0;
   std::size_t n = 0;
   for (std::size_t p = 0; p < g.size(); ++p) {

@@ -23,7 +23,10 @@ struct RibbonStatistics
   double turning_angle_deg_mean = 0.0; ///< angle between consecutive segments, mean
 };
 
-/** \brief Statistics of one set over the graph it was grown on. */
+/**
+ * \brief Statistics of one set over the graph it was grown on. Throws InvalidInputError for a set
+ * grown on another graph.
+ */
 PCL_RIBBONS_EXPORT RibbonStatistics computeRibbonStatistics(const RibbonSet& set,
                                                             const RibbonGraph& graph);
 
