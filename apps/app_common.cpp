@@ -595,8 +595,11 @@ applyStyleDefaults(pcl_ribbons::StrokeParams& style, bool wmax_given, bool tau_g
     style.wmax = 1.5f;
   if (!wmax_given && style.style == pcl_ribbons::StrokeStyle::silhouette)
     style.wmax = 3.0f;
+  // tau 0.7 measured against bun_zipper's true outline (800 x 800, two views): precision 0.54 ->
+  // 0.78 / 0.71 for recall 0.99 -> 0.98 / 0.92 (F1 0.70 -> 0.86 / 0.80); 0.6 drew the sides of
+  // bumps facing away a little, 0.8 starts to lose the outline.
   if (!tau_given && style.style == pcl_ribbons::StrokeStyle::silhouette)
-    style.tau = 0.6f;
+    style.tau = 0.7f;
 }
 
 void
@@ -839,7 +842,7 @@ SharedOptions::add(CLI::App& app, bool viewer)
                        "maximum stroke width, times the local spacing H_p (default 0.6; 1.5 for "
                        "shaded, 3 for silhouette)")
            ->check(finiteRange(1e-3, 20));
-  tau = app.add_option("--tau", style.tau, "width threshold (default 0.1; 0.6 for silhouette)")
+  tau = app.add_option("--tau", style.tau, "width threshold (default 0.1; 0.7 for silhouette)")
           ->check(finiteRange(0, 1, true));
   size = viewer ? "1000x800" : "800x800";
   // A window larger than the screen's frame buffer hangs the X server's software renderer.

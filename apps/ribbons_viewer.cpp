@@ -68,7 +68,7 @@ public:
     else if (k == "3" || k == "4" || k == "5") {
       style_.style = k == "3" ? S::cross_hatching : (k == "4" ? S::silhouette : S::shaded);
       if (style_.style == S::silhouette && style_.tau < 0.5f)
-        style_.tau = 0.6f;
+        style_.tau = 0.7f;
       sets_changed = true;
     }
     else if (k == "bracketleft" || k == "bracketright")

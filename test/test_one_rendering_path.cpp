@@ -87,6 +87,7 @@ TEST(OneRenderingPath, TheToolsSilhouetteRecallsTheTrueOutline)
                 ink.count());
     EXPECT_GT(truth.count(), 1000u);
     EXPECT_GE(s.recall, 0.90);
+    EXPECT_GE(s.f1, 0.75);
     std::remove(png.c_str());
   }
 }
