@@ -371,9 +371,8 @@ parseTriple(const std::string& text, const std::string& option)
   if (std::sscanf(
         text.c_str(), "%f %c %f %c %f %c", &v.x(), &comma1, &v.y(), &comma2, &v.z(), &rest) != 5 ||
       comma1 != ',' || comma2 != ',' || !v.allFinite() || v.norm() == 0.f)
-    throw Failure(usage,
-                  option + " must be three numbers X,Y,Z, not all 0 (such as 0,1,0); got " + text +
-                    ".");
+    throw Failure(
+      usage, option + " must be three numbers X,Y,Z, not all 0 (such as 0,1,0); got " + text + ".");
   return v;
 }
 
@@ -662,7 +661,8 @@ fittedCamera(const pcl_ribbons::RibbonGraph& g, const CameraOptions& o, float as
     lo = lo.cwiseMin(p);
     hi = hi.cwiseMax(p);
   }
-  const Eigen::Vector3f centre = pts.empty() ? Eigen::Vector3f::Zero() : Eigen::Vector3f(0.5f * (lo + hi));
+  const Eigen::Vector3f centre =
+    pts.empty() ? Eigen::Vector3f::Zero() : Eigen::Vector3f(0.5f * (lo + hi));
   pcl_ribbons::Camera cam;
   if (o.camera == "sensor") {
     // PCL's convention, as pcl_viewer applies it: the points are in the sensor's own frame and
@@ -682,7 +682,8 @@ fittedCamera(const pcl_ribbons::RibbonGraph& g, const CameraOptions& o, float as
         continue;
       ++in_front;
       depth_sum += depth;
-      half = std::max({ half, std::abs(d.dot(up)) / depth, std::abs(d.dot(right)) / depth / aspect });
+      half =
+        std::max({ half, std::abs(d.dot(up)) / depth, std::abs(d.dot(right)) / depth / aspect });
     }
     if (in_front == 0)
       throw Failure(usage,

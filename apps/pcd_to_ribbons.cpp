@@ -213,7 +213,7 @@ parse(int argc, char** argv, Request& q, OutputFiles& files)
   app.footer("Exit codes: 0 done; 2 bad usage; 3 no such input; 4 unreadable or corrupt input; "
              "5 unknown input extension; 6 empty cloud; 7 no finite point or no frame; 8 bad -k or "
              "--radius; 9 --wmax or --tau out of range; 10 an output cannot be written; 11 no "
-             "display for --png; 12 an unexpected failure.");
+             "display for --png; 12 an unexpected failure; 13 not enough memory.");
   const int code = parseCommandLine(app, argc, argv, "pcd_to_ribbons");
   if (code >= 0)
     return code;

@@ -178,7 +178,7 @@ parse(int argc, char** argv, Request& q, OutputFiles& files)
                "the key help and status text in a --screenshot too (left out there by default, "
                "so that the screenshot is the tool's picture)");
   app.footer(std::string("Keys:\n") + keys_text +
-             "\nExit codes as pcd_to_ribbons: 11 when there is no display.");
+             "\nExit codes as pcd_to_ribbons (0 and 2 to 13): 11 when there is no display.");
   const int code = parseCommandLine(app, argc, argv, "ribbons_viewer");
   if (code >= 0)
     return code;

@@ -136,14 +136,14 @@ TEST(Framing, TheCameraFramesTheBulkAndTheSensorSeesItUpright)
             0);
   const double fill = fillOf(mesh_truth::inkOfPNG(fitted));
   const double fill_all = fillOf(mesh_truth::inkOfPNG(all));
-  std::printf("table scene: the drawing spans %.2f of the frame (--fit all: %.2f)\n", fill, fill_all);
+  std::printf(
+    "table scene: the drawing spans %.2f of the frame (--fit all: %.2f)\n", fill, fill_all);
   EXPECT_GE(fill, 0.6);
   EXPECT_GT(fill, fill_all);
   // From the sensor, the table (dense strokes) lies below the wall behind it.
   const auto [upper, lower] = halves(mesh_truth::inkOfPNG(sensor));
-  std::printf("table scene from its sensor: ink %zu in the upper half, %zu in the lower\n",
-              upper,
-              lower);
+  std::printf(
+    "table scene from its sensor: ink %zu in the upper half, %zu in the lower\n", upper, lower);
   EXPECT_GT(lower, upper + upper / 4);
   // --up turns the picture: with -y up (the sensor's down) the table goes to the top.
   const std::string flipped = tmp("table_flipped.png");
