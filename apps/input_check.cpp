@@ -222,7 +222,8 @@ checkPCDHeader(std::string_view head, std::uint64_t file_size)
       refuse("the PCD claims " + std::to_string(needed) + " bytes from " +
              std::to_string(compressed) + " compressed ones, more than LZF can expand");
   }
-  else if (points * values_per_point > body / 2 + 1) {
+  else if (static_cast<long double>(points) * static_cast<long double>(values_per_point) >
+           static_cast<long double>(body / 2 + 1)) {
     // ascii: each value takes at least one character and one separator.
     refuse("the PCD claims " + std::to_string(points) + " points but its " + std::to_string(body) +
            " bytes of text cannot hold them");
