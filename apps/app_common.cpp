@@ -46,16 +46,7 @@ lowerExtension(const std::string& path)
   return ext;
 }
 
-bool
-hasField(const pcl::PCLPointCloud2& c, const char* name)
-{
-  for (const auto& f : c.fields)
-    if (f.name == name)
-      return true;
-  return false;
-}
-
-/** The field called `name` (the caller checked that there is one). */
+/** The field called `name`, or null. */
 const pcl::PCLPointField*
 field(const pcl::PCLPointCloud2& c, const char* name)
 {
@@ -63,6 +54,12 @@ field(const pcl::PCLPointCloud2& c, const char* name)
     if (f.name == name)
       return &f;
   return nullptr;
+}
+
+bool
+hasField(const pcl::PCLPointCloud2& c, const char* name)
+{
+  return field(c, name) != nullptr;
 }
 
 /** Field f of the point whose data start at byte `point`, as a float. */
@@ -179,8 +176,9 @@ append(pcl_ribbons::RibbonGraph& a, const pcl_ribbons::RibbonGraph& b)
   for (int l = 0; l < 4; ++l)
     for (const pcl_ribbons::index_t q : *from[l])
       to[l]->push_back(q + offset);
+  const auto row_offset = static_cast<pcl_ribbons::index_t>(a.rows());
   for (const pcl_ribbons::index_t r : b.row)
-    a.row.push_back(r + offset);
+    a.row.push_back(r + row_offset);
   for (const pcl_ribbons::index_t n : b.node)
     a.node.push_back(n < 0 ? n : n + offset);
 }
@@ -348,29 +346,26 @@ inputColours(const LoadedCloud& c)
   return rgb;
 }
 
-void
-checkPipelineOptions(const PipelineOptions& o)
+namespace {
+
+/** "X,Y,Z" into v; false for anything else or a non-finite number. */
+bool
+readTriple(const std::string& text, Eigen::Vector3f& v)
 {
-  if (o.radius < 0.0 || !std::isfinite(o.radius))
-    throw Failure(bad_k, "--radius must be a positive distance.");
-  if (o.radius == 0.0 && o.k < 3)
-    throw Failure(bad_k,
-                  "-k must be at least 3 (a frame needs two neighbours, a link a third); got " +
-                    std::to_string(o.k) + ".");
-  if (o.lod < 0 || o.lod > 8)
-    throw Failure(usage, "--lod must be between 0 and 8; got " + std::to_string(o.lod) + ".");
-  if (!o.viewpoint.empty() && o.viewpoint != "sensor")
-    parseViewpoint(o.viewpoint);
+  char comma1 = 0, comma2 = 0, rest = 0;
+  return std::sscanf(
+           text.c_str(), "%f %c %f %c %f %c", &v.x(), &comma1, &v.y(), &comma2, &v.z(), &rest) ==
+           5 &&
+         comma1 == ',' && comma2 == ',' && v.allFinite();
 }
+
+} // namespace
 
 Eigen::Vector3f
 parseTriple(const std::string& text, const std::string& option)
 {
   Eigen::Vector3f v;
-  char comma1 = 0, comma2 = 0, rest = 0;
-  if (std::sscanf(
-        text.c_str(), "%f %c %f %c %f %c", &v.x(), &comma1, &v.y(), &comma2, &v.z(), &rest) != 5 ||
-      comma1 != ',' || comma2 != ',' || !v.allFinite() || v.norm() == 0.f)
+  if (!readTriple(text, v) || v.norm() == 0.f)
     throw Failure(
       usage, option + " must be three numbers X,Y,Z, not all 0 (such as 0,1,0); got " + text + ".");
   return v;
@@ -380,10 +375,7 @@ Eigen::Vector3f
 parseViewpoint(const std::string& text)
 {
   Eigen::Vector3f v;
-  char comma1 = 0, comma2 = 0, rest = 0;
-  if (std::sscanf(
-        text.c_str(), "%f %c %f %c %f %c", &v.x(), &comma1, &v.y(), &comma2, &v.z(), &rest) != 5 ||
-      comma1 != ',' || comma2 != ',' || !v.allFinite())
+  if (!readTriple(text, v))
     throw Failure(usage,
                   "--viewpoint must be sensor or three numbers X,Y,Z (such as 0,0,0); got " + text +
                     ".");
@@ -415,15 +407,16 @@ pointsOf(const LoadedCloud& cloud)
  * A radius that would give more than max_radius_neighbours a point is refused before the search:
  * counted by brute force around 16 spread points, so the cost is 16 passes over the cloud.
  */
+template<typename PointT>
 void
-checkRadius(const pcl::PointCloud<pcl::PointXYZ>& pts, double radius)
+checkRadius(const pcl::PointCloud<PointT>& pts, double radius)
 {
   constexpr std::size_t max_radius_neighbours = 10000;
   const std::size_t n = pts.size();
   const float r2 = static_cast<float>(radius * radius);
   std::size_t samples = 0, within = 0;
   for (std::size_t s = 0; s < 16 && n > 0; ++s) {
-    const pcl::PointXYZ& q = pts[(s * 2 + 1) * n / 32];
+    const PointT& q = pts[(s * 2 + 1) * n / 32];
     if (!pcl::isXYZFinite(q))
       continue;
     ++samples;
@@ -444,14 +437,17 @@ checkRadius(const pcl::PointCloud<pcl::PointXYZ>& pts, double radius)
 PipelineResult
 runPipeline(const LoadedCloud& cloud, const PipelineOptions& o, Progress& progress, Timings& t)
 {
-  const std::size_t n = static_cast<std::size_t>(cloud.fields.width) * cloud.fields.height;
-  if (o.radius > 0.0)
-    checkRadius(*pointsOf<pcl::PointXYZ>(cloud), o.radius);
-  else
-    checkMemory(n, 0, static_cast<std::size_t>(o.k));
+  auto run = [&](auto pts) {
+    if (o.radius > 0.0)
+      checkRadius(*pts, o.radius);
+    else
+      checkMemory(pts->size(), 0, static_cast<std::size_t>(o.k));
+    using PointT = typename std::decay_t<decltype(*pts)>::PointType;
+    return estimateAndLink<PointT>(pts, o, progress, t);
+  };
   if (cloud.has_normals && o.use_normals)
-    return estimateAndLink<pcl::PointNormal>(pointsOf<pcl::PointNormal>(cloud), o, progress, t);
-  return estimateAndLink<pcl::PointXYZ>(pointsOf<pcl::PointXYZ>(cloud), o, progress, t);
+    return run(pointsOf<pcl::PointNormal>(cloud));
+  return run(pointsOf<pcl::PointXYZ>(cloud));
 }
 
 std::size_t current_points = 0;
@@ -599,18 +595,6 @@ applyStyleDefaults(pcl_ribbons::StrokeParams& style, bool wmax_given, bool tau_g
   // bumps facing away a little, 0.8 starts to lose the outline.
   if (!tau_given && style.style == pcl_ribbons::StrokeStyle::silhouette)
     style.tau = 0.7f;
-}
-
-void
-checkStyle(const pcl_ribbons::StrokeParams& s)
-{
-  if (!(s.wmax > 0.f) || !(s.wmax <= 20.f))
-    throw Failure(bad_style_value,
-                  "--wmax must be above 0 and at most 20 (times the local spacing H_p); got " +
-                    std::to_string(s.wmax) + ".");
-  if (!(s.tau >= 0.f) || !(s.tau < 1.f))
-    throw Failure(bad_style_value,
-                  "--tau must be at least 0 and below 1; got " + std::to_string(s.tau) + ".");
 }
 
 namespace {
@@ -766,6 +750,26 @@ codeOf(const std::string& option)
 
 } // namespace
 
+namespace {
+
+/** A validator that accepts what `parse` accepts and says what it says otherwise. */
+CLI::Validator
+parsedBy(std::function<void(const std::string&)> parse, const std::string& description)
+{
+  return CLI::Validator(
+    [parse](std::string& text) -> std::string {
+      try {
+        parse(text);
+      } catch (const Failure& f) {
+        return f.what();
+      }
+      return {};
+    },
+    description);
+}
+
+} // namespace
+
 CLI::Validator
 finiteRange(double lo, double hi, bool open_high)
 {
@@ -819,16 +823,10 @@ SharedOptions::add(CLI::App& app, bool viewer)
                 "orient the normals towards X,Y,Z, or towards the input's own VIEWPOINT with "
                 "'sensor' (a scan's sensor), and draw one shaded strip a ribbon "
                 "(default: unoriented normals, two strips)")
-    ->check(CLI::Validator(
-      [](std::string& text) -> std::string {
-        if (text == "sensor")
-          return {};
-        try {
+    ->check(parsedBy(
+      [](const std::string& text) {
+        if (text != "sensor")
           parseViewpoint(text);
-        } catch (const Failure& f) {
-          return f.what();
-        }
-        return {};
       },
       "sensor|X,Y,Z"));
   app.add_flag("--one-sided-links",
@@ -849,16 +847,8 @@ SharedOptions::add(CLI::App& app, bool viewer)
   // A window larger than the screen's frame buffer hangs the X server's software renderer.
   max_size = viewer ? 4096 : 16384;
   app.add_option("--size", size, viewer ? "window size WIDTHxHEIGHT" : "picture size WIDTHxHEIGHT")
-    ->check(CLI::Validator(
-      [most = max_size](std::string& text) -> std::string {
-        try {
-          parseSize(text, most);
-        } catch (const Failure& f) {
-          return f.what();
-        }
-        return {};
-      },
-      "WIDTHxHEIGHT"))
+    ->check(parsedBy([most = max_size](const std::string& text) { parseSize(text, most); },
+                     "WIDTHxHEIGHT"))
     ->capture_default_str();
   app.add_option("--azimuth", azimuth, "camera azimuth about +y in degrees, 0 = from +z")
     ->check(finiteRange(-3600, 3600))
@@ -882,16 +872,7 @@ SharedOptions::add(CLI::App& app, bool viewer)
     ->check(CLI::IsMember({ "fit", "sensor" }))
     ->capture_default_str();
   app.add_option("--up", up, "the picture's up direction X,Y,Z (default +y, or the sensor's)")
-    ->check(CLI::Validator(
-      [](std::string& text) -> std::string {
-        try {
-          parseTriple(text, "--up");
-        } catch (const Failure& f) {
-          return f.what();
-        }
-        return {};
-      },
-      "X,Y,Z"));
+    ->check(parsedBy([](const std::string& text) { parseTriple(text, "--up"); }, "X,Y,Z"));
 }
 
 CameraOptions
@@ -919,8 +900,6 @@ SharedOptions::finish(const CLI::App& app)
   if (style.style == pcl_ribbons::StrokeStyle::cross_hatching)
     pipeline.want_u = pipeline.want_v = true;
   applyStyleDefaults(style, wmax->count() > 0, tau->count() > 0);
-  checkPipelineOptions(pipeline);
-  checkStyle(style);
 }
 
 int

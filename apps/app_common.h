@@ -168,9 +168,6 @@ struct RibbonFigures
 };
 RibbonFigures figures(const Ribbons& r);
 
-/** Checks the options that do not need the cloud; throws Failure. */
-void checkPipelineOptions(const PipelineOptions& options);
-
 /** "X,Y,Z" as a point; throws Failure (usage) on anything else. */
 Eigen::Vector3f parseViewpoint(const std::string& text);
 
@@ -185,9 +182,6 @@ pcl_ribbons::StrokeStyle parseStyle(const std::string& name);
 
 /** The defaults that depend on the style, where --wmax / --tau were not given. */
 void applyStyleDefaults(pcl_ribbons::StrokeParams& style, bool wmax_given, bool tau_given);
-
-/** Range checks of --wmax and --tau; throws Failure(bad_style_value). */
-void checkStyle(const pcl_ribbons::StrokeParams& style);
 
 /** Where the camera goes: --azimuth, --elevation, --distance, --fit, --camera, --up. */
 struct CameraOptions

@@ -151,7 +151,7 @@ expectClean(const std::string& tool, const std::string& args, const std::string&
 
 /** The cases of the corpus: name, file contents. */
 std::vector<std::pair<std::string, std::string>>
-corpus()
+makeCorpus()
 {
   std::vector<std::pair<std::string, std::string>> c;
   const auto cloud = smallCloud();
@@ -288,6 +288,14 @@ corpus()
   return c;
 }
 
+/** The corpus, made once per test process. */
+const std::vector<std::pair<std::string, std::string>>&
+corpus()
+{
+  static const auto c = makeCorpus();
+  return c;
+}
+
 } // namespace
 
 TEST(HostileInputs, EveryCorruptFileIsRefusedCleanlyOrWorks)
@@ -308,7 +316,7 @@ TEST(HostileInputs, EveryCorruptFileIsRefusedCleanlyOrWorks)
 
 TEST(HostileInputs, WhatMustWorkWorksAndWhatMustNotIsNamed)
 {
-  const auto c = corpus();
+  const auto& c = corpus();
   auto find = [&](const std::string& name) {
     for (const auto& [n, b] : c)
       if (n == name)

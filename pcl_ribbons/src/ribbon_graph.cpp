@@ -118,6 +118,17 @@ RibbonGraph::checkSet(const RibbonSet& set) const
                                 ", outside the graph of " + std::to_string(size()) + ".");
 }
 
+void
+RibbonGraph::checkSets(const std::vector<std::shared_ptr<const RibbonSet>>& sets) const
+{
+  check();
+  for (const auto& set : sets) {
+    if (!set)
+      detail::throwInvalidInput("a ribbon set pointer is empty.");
+    checkSet(*set);
+  }
+}
+
 RibbonGraph
 makeRibbonGraph(const std::vector<Eigen::Vector3f>& xyz, const pcl::PointCloud<RibbonFrame>& frames)
 {

@@ -81,17 +81,6 @@ put(std::string& out, T v)
   out.append(b, sizeof(T));
 }
 
-void
-checkContents(const RibbonGraph& graph, const std::vector<std::shared_ptr<const RibbonSet>>& sets)
-{
-  graph.check();
-  for (const auto& set : sets) {
-    if (!set)
-      throw InvalidInputError("cannot save ribbons: a ribbon set pointer is empty.");
-    graph.checkSet(*set);
-  }
-}
-
 /** Reads exactly n bytes or explains where the file ended. */
 class Reader
 {
@@ -150,7 +139,7 @@ saveRibbonsPLY(const std::string& path,
                const RibbonGraph& graph,
                const std::vector<std::shared_ptr<const RibbonSet>>& sets)
 {
-  checkContents(graph, sets);
+  graph.checkSets(sets);
   std::size_t ribbons = 0;
   for (const auto& set : sets)
     ribbons += set->size();

@@ -274,13 +274,11 @@ startOrder(std::size_t n, std::uint64_t seed)
   return order;
 }
 
-} // namespace
-
+/** Alg. 2 and §3.2.2 on a checked graph, walking it in its node order (spatial for the
+ * estimation's graph). */
 RibbonSet
-linkRibbons(const RibbonGraph& g, RibbonDirection dir, const LinkerParams& params)
+linkChecked(const RibbonGraph& g, RibbonDirection dir, const LinkerParams& params)
 {
-  // Alg. 2 and §3.2.2, walking the graph in its node order (spatial for the estimation's graph).
-  g.check();
   PathForest forest(g, dir);
   const std::optional<ReverseLinks> reverse =
     params.reverse_link_detours ? std::optional<ReverseLinks>(std::in_place, forest) : std::nullopt;
@@ -295,6 +293,15 @@ linkRibbons(const RibbonGraph& g, RibbonDirection dir, const LinkerParams& param
     linkAt(back, forest);
   }
   return flatten(dir, forest);
+}
+
+} // namespace
+
+RibbonSet
+linkRibbons(const RibbonGraph& g, RibbonDirection dir, const LinkerParams& params)
+{
+  g.check();
+  return linkChecked(g, dir, params);
 }
 
 void
@@ -321,14 +328,14 @@ void
 RibbonLinker::compute(RibbonSet& u, RibbonSet& v) const
 {
   const RibbonGraph& g = graph();
-  g.check();
+  g.check(); // here, once: an exception must not leave the parallel sections
   const int threads = detail::resolveThreadCount(threads_);
 #pragma omp parallel sections num_threads(std::min(threads, 2))
   {
 #pragma omp section
-    u = linkRibbons(g, RibbonDirection::u, params_);
+    u = linkChecked(g, RibbonDirection::u, params_);
 #pragma omp section
-    v = linkRibbons(g, RibbonDirection::v, params_);
+    v = linkChecked(g, RibbonDirection::v, params_);
   }
 }
 

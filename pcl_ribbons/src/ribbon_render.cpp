@@ -286,12 +286,7 @@ saveRibbonsVTP(const std::string& path,
                const std::vector<std::shared_ptr<const RibbonSet>>& sets,
                const std::vector<std::uint8_t>& rgb_by_row)
 {
-  graph.check();
-  for (const auto& set : sets) {
-    if (!set)
-      throw InvalidInputError("cannot save ribbons: a ribbon set pointer is empty.");
-    graph.checkSet(*set);
-  }
+  graph.checkSets(sets);
   const bool colour = !rgb_by_row.empty();
   if (colour && rgb_by_row.size() != 3 * graph.rows())
     throw InvalidInputError("the colours for " + path + " are not three bytes per row (" +

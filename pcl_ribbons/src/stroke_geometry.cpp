@@ -215,11 +215,7 @@ StrokeSource::StrokeSource(std::shared_ptr<const RibbonGraph> graph,
 {
   if (!graph_)
     throw InvalidInputError("a stroke source needs a graph.");
-  for (const auto& set : sets_) {
-    if (!set)
-      throw InvalidInputError("a stroke source was given an empty ribbon set pointer.");
-    graph_->checkSet(*set);
-  }
+  graph_->checkSets(sets_);
   layout_ =
     std::make_shared<const StrokeLayout>(detail::layoutStrokes(*graph_, sets_, true, threads));
 }

@@ -11,6 +11,7 @@
 
 #include <cstddef>
 #include <cstdint>
+#include <memory>
 #include <vector>
 
 #include <Eigen/Core>
@@ -137,6 +138,9 @@ struct PCL_RIBBONS_EXPORT RibbonGraph
   void check() const;
   /** \brief Checks that `set` was grown on this graph (sizes, node range); throws as check(). */
   void checkSet(const RibbonSet& set) const;
+  /** \brief check(), then checkSet() of each set (none may be null): what every consumer of a
+   * graph and its sets (files, strokes) checks first. */
+  void checkSets(const std::vector<std::shared_ptr<const RibbonSet>>& sets) const;
 };
 
 } // namespace pcl_ribbons
