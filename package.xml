@@ -20,6 +20,7 @@
   <depend>libflann-dev</depend>
   <depend>liblz4-dev</depend>
   <depend>libx11-dev</depend>
+  <build_depend>nanoflann</build_depend>
   <build_depend>cli11</build_depend>
   <build_depend>nlohmann-json-dev</build_depend>
 

@@ -107,6 +107,7 @@ estimateAndLink(const typename pcl::PointCloud<PointT>::Ptr& cloud,
     est.setRadiusSearch(o.radius);
   else
     est.setKSearch(o.k);
+  est.setWideK(o.wide_k);
   est.setNumberOfThreads(o.threads);
   est.setSeed(o.seed);
   est.setUseInputNormals(o.use_normals);
@@ -441,7 +442,7 @@ runPipeline(const LoadedCloud& cloud, const PipelineOptions& o, Progress& progre
     if (o.radius > 0.0)
       checkRadius(*pts, o.radius);
     else
-      checkMemory(pts->size(), 0, static_cast<std::size_t>(o.k));
+      checkMemory(pts->size(), 0, static_cast<std::size_t>(std::max(o.k, o.wide_k)));
     using PointT = typename std::decay_t<decltype(*pts)>::PointType;
     return estimateAndLink<PointT>(pts, o, progress, t);
   };
@@ -797,8 +798,14 @@ void
 SharedOptions::add(CLI::App& app, bool viewer)
 {
   PipelineOptions& po = pipeline;
-  app.add_option("-k", po.k, "neighbours per point")
+  app.add_option("-k", po.k, "neighbours per point (H_p, the local spacing)")
     ->check(finiteRange(3, 1000))
+    ->capture_default_str();
+  app.add_option("--wide-k",
+                 po.wide_k,
+                 "neighbours of the frame's PCA and the link candidates when above -k "
+                 "(0 = the paper's single k; docs/design.md, \"The wide neighbourhood\")")
+    ->check(finiteRange(0, 1000))
     ->capture_default_str();
   if (!viewer)
     app.add_option("--radius", po.radius, "use every neighbour within this distance instead of k")

@@ -102,6 +102,8 @@ std::vector<std::uint8_t> inputColours(const LoadedCloud& cloud);
 struct PipelineOptions
 {
   int k = 12;
+  /** RibbonEstimation::setWideK: the frame's PCA and the links look at this many (0 = k). */
+  int wide_k = 32; // RibbonEstimation::default_wide_k
   double radius = 0.0;
   pcl_ribbons::thread_count threads = 0;
   std::uint64_t seed = 0x5eedULL;

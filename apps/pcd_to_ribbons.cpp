@@ -154,6 +154,7 @@ parametersJson(const Request& q)
   const PipelineOptions& po = q.shared.pipeline;
   nlohmann::ordered_json p;
   p["k"] = po.radius > 0.0 ? 0 : po.k;
+  p["wide_k"] = po.radius > 0.0 ? 0 : po.wide_k;
   p["radius"] = po.radius;
   p["seed"] = po.seed;
   p["threads"] = po.threads;

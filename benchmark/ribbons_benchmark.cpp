@@ -85,40 +85,10 @@ parse(int argc, char** argv)
 pcl::PointCloud<pcl::PointXYZ>::Ptr
 sampleMesh(const std::string& path, int n, unsigned seed)
 {
-  pcl::PolygonMesh mesh;
-  if (pcl::io::loadPLYFile(path, mesh) < 0 || mesh.polygons.empty()) {
+  const auto cloud = quality_clouds::randomResampling(path, static_cast<std::size_t>(n), seed);
+  if (cloud->empty()) {
     std::fprintf(stderr, "ribbons_benchmark: cannot read a triangle mesh from %s\n", path.c_str());
     std::exit(1);
-  }
-  pcl::PointCloud<pcl::PointXYZ> v;
-  pcl::fromPCLPointCloud2(mesh.cloud, v);
-  std::vector<double> cumulative;
-  std::vector<std::array<Eigen::Vector3f, 3>> tris;
-  double total = 0.0;
-  for (const auto& poly : mesh.polygons) {
-    if (poly.vertices.size() != 3)
-      continue;
-    const std::array<Eigen::Vector3f, 3> t{ v[poly.vertices[0]].getVector3fMap(),
-                                            v[poly.vertices[1]].getVector3fMap(),
-                                            v[poly.vertices[2]].getVector3fMap() };
-    total += 0.5 * (t[1] - t[0]).cross(t[2] - t[0]).norm();
-    cumulative.push_back(total);
-    tris.push_back(t);
-  }
-  std::mt19937_64 rng(seed);
-  std::uniform_real_distribution<double> area(0.0, total);
-  std::uniform_real_distribution<float> unit(0.f, 1.f);
-  auto cloud = pcl::make_shared<pcl::PointCloud<pcl::PointXYZ>>();
-  cloud->resize(n);
-  for (auto& p : *cloud) {
-    const auto f = std::lower_bound(cumulative.begin(), cumulative.end(), area(rng));
-    const auto& t = tris[std::min<std::size_t>(f - cumulative.begin(), tris.size() - 1)];
-    float a = unit(rng), b = unit(rng);
-    if (a + b > 1.f) {
-      a = 1.f - a;
-      b = 1.f - b;
-    }
-    p.getVector3fMap() = t[0] + a * (t[1] - t[0]) + b * (t[2] - t[0]);
   }
   return cloud;
 }
@@ -140,21 +110,34 @@ qualityTable(const std::string& mesh)
     const char* name;
     quality_clouds::Cloud::Ptr cloud;
   };
-  const Row rows[] = { { "jittered_grid", quality_clouds::jitteredGrid() },
-                       { "tube_4to1_density", quality_clouds::nonUniformTube() },
-                       { "single_view_scan", quality_clouds::singleViewScan(mesh) } };
-  std::printf("%-18s %-22s %8s %12s %10s\n", "cloud", "method", "wml", "turning_deg", "singletons");
+  const Row rows[] = {
+    { "jittered_grid", quality_clouds::jitteredGrid() },
+    { "tube_4to1_density", quality_clouds::nonUniformTube() },
+    { "single_view_scan", quality_clouds::singleViewScan(mesh) },
+    { "random_36k", quality_clouds::randomResampling(mesh, 36000) },
+    { "poisson_disk", quality_clouds::poissonDiskResampling(mesh, 17000) },
+    { "noisy_scan", quality_clouds::noisySingleViewScan(mesh) }
+  };
+  std::printf("%-18s %-22s %8s %12s %10s %10s\n",
+              "cloud",
+              "method",
+              "wml",
+              "turning_deg",
+              "singletons",
+              "uv_abs_cos");
   for (const Row& row : rows)
     for (const auto& method : { quality_clouds::plainMethod(),
+                                quality_clouds::narrowMethod(),
                                 quality_clouds::oneSidedMethod(),
                                 quality_clouds::defaultMethod() }) {
       const auto q = quality_clouds::measure(row.cloud, method);
-      std::printf("%-18s %-22s %8.1f %12.1f %10.3f\n",
+      std::printf("%-18s %-22s %8.1f %12.1f %10.3f %10.3f\n",
                   row.name,
                   method.name,
                   q.weighted_mean_length,
                   q.turning_angle_deg,
-                  q.singleton_fraction);
+                  q.singleton_fraction,
+                  q.uv_abs_cos);
     }
 }
 

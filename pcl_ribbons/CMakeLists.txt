@@ -20,6 +20,14 @@ target_include_directories(pcl_ribbons PUBLIC
   $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/include>
   $<BUILD_INTERFACE:${PCL_RIBBONS_GENERATED_INCLUDE}>
   $<INSTALL_INTERFACE:${CMAKE_INSTALL_INCLUDEDIR}>)
+# nanoflann (header only, Debian's libnanoflann-dev) answers the k-nearest search; only the
+# library's sources include it, so consumers do not need it.
+find_path(NANOFLANN_INCLUDE_DIR nanoflann.hpp)
+if(NOT NANOFLANN_INCLUDE_DIR)
+  message(FATAL_ERROR "nanoflann.hpp not found: install libnanoflann-dev (scripts/setup-debian.sh) "
+                      "or set NANOFLANN_INCLUDE_DIR")
+endif()
+target_include_directories(pcl_ribbons SYSTEM PRIVATE $<BUILD_INTERFACE:${NANOFLANN_INCLUDE_DIR}>)
 target_compile_features(pcl_ribbons PUBLIC cxx_std_17)
 target_link_libraries(pcl_ribbons
   PUBLIC pcl_common pcl_search pcl_kdtree pcl_features Eigen3::Eigen

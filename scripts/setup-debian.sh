@@ -5,7 +5,7 @@ set -euo pipefail
 
 packages=(
   cmake g++ make pkg-config
-  libpcl-dev pcl-tools libeigen3-dev libflann-dev
+  libpcl-dev pcl-tools libeigen3-dev libflann-dev libnanoflann-dev
   libgtest-dev libbenchmark-dev
   libcli11-dev nlohmann-json3-dev libtinyxml2-dev
   xvfb xauth libgl1-mesa-dri

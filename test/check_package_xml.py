@@ -12,6 +12,7 @@ from catkin_pkg.package import parse_package
 KNOWN_ROSDEP_KEYS = {
     "cmake", "libpcl-all-dev", "eigen", "libflann-dev", "liblz4-dev", "libx11-dev", "cli11",
     "nlohmann-json-dev", "gtest", "tinyxml2", "python3", "python3-catkin-pkg", "xvfb",
+    "nanoflann",  # debian: libnanoflann-dev
 }
 
 # What each find_package() of the CMake files needs declared, and whether only the tests use it.

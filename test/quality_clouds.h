@@ -1,9 +1,14 @@
-// The three kinds of cloud on which ribbon quality is measured (issue: RibbonLinker quality):
-// a jittered grid, a tube sampled with 4:1 density variation, and a partial single-view scan.
-// Shared by the quality floor tests and the benchmark's table.
+// The clouds on which ribbon quality is measured: a jittered grid, a tube sampled with 4:1
+// density variation, a partial single-view scan (the linker issue), and the samplings users bring
+// (the ribbon length issue): points at random on a mesh's faces, a Poisson-disk resampling and a
+// single-view scan with range noise about the point spacing. Shared by the quality floor tests
+// and the benchmark's table.
 #pragma once
 
 #include <algorithm>
+#include <array>
+#include <cstdint>
+#include <unordered_map>
 #include <cmath>
 #include <limits>
 #include <random>
@@ -119,6 +124,129 @@ singleViewScan(const std::string& mesh_path, int size = 260, float noise = 2e-4f
   return cloud;
 }
 
+/** The triangles of a mesh file and their cumulative areas. */
+struct Triangles
+{
+  std::vector<std::array<Eigen::Vector3f, 3>> tris;
+  std::vector<double> cumulative;
+  double area() const { return cumulative.empty() ? 0.0 : cumulative.back(); }
+};
+
+inline Triangles
+loadTriangles(const std::string& path)
+{
+  pcl::PolygonMesh mesh;
+  Triangles t;
+  if (pcl::io::loadPLYFile(path, mesh) < 0)
+    return t;
+  Cloud v;
+  pcl::fromPCLPointCloud2(mesh.cloud, v);
+  double total = 0.0;
+  for (const auto& poly : mesh.polygons) {
+    if (poly.vertices.size() != 3)
+      continue;
+    const std::array<Eigen::Vector3f, 3> tri{ v[poly.vertices[0]].getVector3fMap(),
+                                              v[poly.vertices[1]].getVector3fMap(),
+                                              v[poly.vertices[2]].getVector3fMap() };
+    total += 0.5 * (tri[1] - tri[0]).cross(tri[2] - tri[0]).norm();
+    t.cumulative.push_back(total);
+    t.tris.push_back(tri);
+  }
+  return t;
+}
+
+/** n points uniform on a mesh's faces (area-weighted), in random order; empty if unreadable. */
+inline Cloud::Ptr
+randomResampling(const std::string& mesh_path, std::size_t n, unsigned seed = 8)
+{
+  const Triangles t = loadTriangles(mesh_path);
+  auto cloud = pcl::make_shared<Cloud>();
+  if (t.tris.empty())
+    return cloud;
+  std::mt19937_64 rng(seed);
+  std::uniform_real_distribution<double> area(0.0, t.area());
+  std::uniform_real_distribution<float> unit(0.f, 1.f);
+  cloud->resize(n);
+  for (auto& p : *cloud) {
+    const auto f = std::lower_bound(t.cumulative.begin(), t.cumulative.end(), area(rng));
+    const auto& tri = t.tris[std::min<std::size_t>(f - t.cumulative.begin(), t.tris.size() - 1)];
+    float a = unit(rng), b = unit(rng);
+    if (a + b > 1.f) {
+      a = 1.f - a;
+      b = 1.f - b;
+    }
+    p.getVector3fMap() = tri[0] + a * (tri[1] - tri[0]) + b * (tri[2] - tri[0]);
+  }
+  return cloud;
+}
+
+/**
+ * A Poisson-disk resampling of a mesh's faces: dart throwing over `candidates` random samples,
+ * each kept where no kept point lies within r, with r chosen for about n points. Random order.
+ */
+inline Cloud::Ptr
+poissonDiskResampling(const std::string& mesh_path,
+                      std::size_t n,
+                      std::size_t candidates = 400000,
+                      unsigned seed = 9)
+{
+  const Triangles t = loadTriangles(mesh_path);
+  const auto dense = randomResampling(mesh_path, candidates, seed);
+  auto cloud = pcl::make_shared<Cloud>();
+  if (dense->empty())
+    return cloud;
+  // Random sequential adsorption jams near 0.55 of the area covered by disks of radius r / 2.
+  const float r = static_cast<float>(std::sqrt(0.65 * t.area() / static_cast<double>(n)));
+  auto key = [r](const Eigen::Vector3f& p, int dx, int dy, int dz) {
+    const auto c = [r](float x, int d) {
+      return static_cast<std::int64_t>(std::floor(x / r)) + d + (1 << 20);
+    };
+    return (c(p.x(), dx) << 42) | (c(p.y(), dy) << 21) | c(p.z(), dz);
+  };
+  std::unordered_map<std::int64_t, std::vector<Eigen::Vector3f>> grid;
+  for (const auto& q : *dense) {
+    const Eigen::Vector3f p = q.getVector3fMap();
+    bool free = true;
+    for (int dx = -1; dx <= 1 && free; ++dx)
+      for (int dy = -1; dy <= 1 && free; ++dy)
+        for (int dz = -1; dz <= 1 && free; ++dz) {
+          const auto it = grid.find(key(p, dx, dy, dz));
+          if (it == grid.end())
+            continue;
+          for (const auto& o : it->second)
+            if ((o - p).squaredNorm() < r * r) {
+              free = false;
+              break;
+            }
+        }
+    if (!free)
+      continue;
+    grid[key(p, 0, 0, 0)].push_back(p);
+    cloud->push_back(q);
+  }
+  return cloud;
+}
+
+/**
+ * A single-view scan (singleViewScan) with range noise of about the point spacing (one pixel),
+ * as a Kinect-class sensor gives at range.
+ */
+inline Cloud::Ptr
+noisySingleViewScan(const std::string& mesh_path, int size = 260, unsigned seed = 7)
+{
+  pcl::PolygonMesh mesh;
+  pcl::io::loadPLYFile(mesh_path, mesh);
+  Cloud v;
+  pcl::fromPCLPointCloud2(mesh.cloud, v);
+  Eigen::Vector3f lo = Eigen::Vector3f::Constant(std::numeric_limits<float>::max()), hi = -lo;
+  for (const auto& p : v) {
+    lo = lo.cwiseMin(p.getVector3fMap());
+    hi = hi.cwiseMax(p.getVector3fMap());
+  }
+  const float pixel = std::max(hi.x() - lo.x(), hi.y() - lo.y()) / static_cast<float>(size);
+  return singleViewScan(mesh_path, size, pixel, seed);
+}
+
 } // namespace quality_clouds
 
 #include <pcl_ribbons/ribbon_estimation.h>
@@ -133,6 +261,7 @@ struct Method
   const char* name;
   pcl_ribbons::LinkParams link;
   pcl_ribbons::LinkerParams linker;
+  int wide_k = pcl_ribbons::RibbonEstimation<pcl::PointXYZ>::default_wide_k;
 };
 
 /**
@@ -146,6 +275,7 @@ plainMethod()
   m.link.rule = pcl_ribbons::LinkRule::paper_projection;
   m.link.link_radius_factor = 1.0f;
   m.link.mutual_links = false;
+  m.wide_k = 0;
   m.linker.reverse_link_detours = false;
   return m;
 }
@@ -154,6 +284,20 @@ inline Method
 defaultMethod()
 {
   return { "ours", {}, {} };
+}
+
+/**
+ * pcl_ribbons 0.2's defaults: 12 neighbours for everything, link reach 1.5 H_p, no lateral
+ * weight: what the wide neighbourhood adds.
+ */
+inline Method
+narrowMethod()
+{
+  Method m{ "0.2: k 12 only", {}, {} };
+  m.wide_k = 0;
+  m.link.link_radius_factor = 1.5f;
+  m.link.lateral_weight = 0.f;
+  return m;
 }
 
 /** The defaults with the paper's one-sided links: what mutual links add. */
@@ -171,44 +315,51 @@ struct Quality
   double weighted_mean_length = 0.0;
   double turning_angle_deg = 0.0;
   double singleton_fraction = 0.0;
+  double uv_abs_cos = 0.0; ///< meanUVAbsCos: 0 where u- and v-ribbons cross at right angles
 };
 
 inline Quality
-measureOnce(const Cloud::ConstPtr& cloud, const Method& m, std::uint64_t seed)
+measureOnce(const Cloud::ConstPtr& cloud, const Method& m, std::uint64_t seed, int k = 12)
 {
   pcl_ribbons::RibbonEstimation<pcl::PointXYZ> est;
   est.setInputCloud(cloud);
+  est.setKSearch(k);
   est.setLinkRule(m.link.rule);
   est.setLinkRadiusFactor(m.link.link_radius_factor);
   est.setLateralWeight(m.link.lateral_weight);
   est.setMutualLinks(m.link.mutual_links);
+  est.setWideK(m.wide_k);
   est.setSeed(seed);
   pcl::PointCloud<pcl_ribbons::RibbonFrame> frames;
   est.compute(frames);
   const auto graph = pcl_ribbons::makeRibbonGraph(*cloud, frames);
   Quality q;
+  auto linker = m.linker;
+  linker.seed = seed;
+  pcl_ribbons::RibbonSet sets[2];
   for (const auto dir : { pcl_ribbons::RibbonDirection::u, pcl_ribbons::RibbonDirection::v }) {
-    auto linker = m.linker;
-    linker.seed = seed;
-    const auto set = pcl_ribbons::linkRibbons(graph, dir, linker);
+    auto& set = sets[dir == pcl_ribbons::RibbonDirection::u ? 0 : 1];
+    set = pcl_ribbons::linkRibbons(graph, dir, linker);
     const auto s = pcl_ribbons::computeRibbonStatistics(set, graph);
     q.weighted_mean_length += 0.5 * s.weighted_mean_length;
     q.turning_angle_deg += 0.5 * s.turning_angle_deg_mean;
     q.singleton_fraction += 0.5 * s.singleton_fraction;
   }
+  q.uv_abs_cos = pcl_ribbons::meanUVAbsCos(sets[0], sets[1], graph);
   return q;
 }
 
 inline Quality
-measure(const Cloud::ConstPtr& cloud, const Method& m)
+measure(const Cloud::ConstPtr& cloud, const Method& m, int k = 12)
 {
   Quality mean;
   const std::uint64_t seeds[] = { 1, 2, 3, 4 };
   for (const auto seed : seeds) {
-    const Quality q = measureOnce(cloud, m, seed);
+    const Quality q = measureOnce(cloud, m, seed, k);
     mean.weighted_mean_length += q.weighted_mean_length / 4;
     mean.turning_angle_deg += q.turning_angle_deg / 4;
     mean.singleton_fraction += q.singleton_fraction / 4;
+    mean.uv_abs_cos += q.uv_abs_cos / 4;
   }
   return mean;
 }

@@ -137,6 +137,7 @@ TEST(PcdToRibbons, EveryOutputLoadsBackAndAgreesWithTheLibrary)
   EXPECT_EQ(j["input"]["path"], input);
   EXPECT_EQ(j["input"]["points"], bunny.cloud->size());
   for (const char* k : { "k",
+                         "wide_k",
                          "radius",
                          "seed",
                          "threads",
@@ -158,8 +159,8 @@ TEST(PcdToRibbons, TheRecordedParametersRepeatTheRun)
   const std::string first = tmp("repeat1.json"), second = tmp("repeat2.json");
   const std::string input = test_clouds::dataPath("milk.pcd");
   ASSERT_EQ(tool(input +
-                 " --seed 5 -k 14 --one-sided-links --ribbons both --lod 1 --style cross "
-                 "--wmax 0.8 --tau 0.2 --stats " +
+                 " --seed 5 -k 14 --wide-k 20 --one-sided-links --ribbons both --lod 1 --style "
+                 "cross --wmax 0.8 --tau 0.2 --stats " +
                  first)
               .code,
             0);
@@ -167,7 +168,8 @@ TEST(PcdToRibbons, TheRecordedParametersRepeatTheRun)
   const auto j = nlohmann::json::parse(in);
   const auto& p = j["parameters"];
   std::string args = j["input"]["path"].get<std::string>();
-  args += " -k " + std::to_string(p["k"].get<int>()) + " --seed " +
+  args += " -k " + std::to_string(p["k"].get<int>()) +
+          " --wide-k " + std::to_string(p["wide_k"].get<int>()) + " --seed " +
           std::to_string(p["seed"].get<std::uint64_t>()) + " --threads " +
           std::to_string(p["threads"].get<unsigned>()) + " --ribbons " +
           p["ribbons"].get<std::string>() + " --lod " + std::to_string(p["lod"].get<int>()) +
@@ -184,6 +186,18 @@ TEST(PcdToRibbons, TheRecordedParametersRepeatTheRun)
   EXPECT_EQ(j2["u"], j["u"]);
   EXPECT_EQ(j2["v"], j["v"]);
   EXPECT_EQ(j2["parameters"], j["parameters"]);
+  EXPECT_EQ(p["wide_k"], 20);
+  // Without --wide-k the default (32) gives other ribbons: the option reaches the estimation.
+  const std::string third = tmp("repeat3.json");
+  ASSERT_EQ(tool(input + " --seed 5 -k 14 --one-sided-links --ribbons both --lod 1 --style cross "
+                         "--wmax 0.8 --tau 0.2 --stats " +
+                 third)
+              .code,
+            0);
+  std::ifstream in3(third);
+  const auto j3 = nlohmann::json::parse(in3);
+  EXPECT_EQ(j3["parameters"]["wide_k"], 32);
+  EXPECT_NE(j3["u"], j["u"]);
 }
 
 TEST(PcdToRibbons, OneSidedLinksAreThePapers)

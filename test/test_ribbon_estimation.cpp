@@ -264,7 +264,16 @@ TEST(RibbonEstimation, AlignmentMakesNeighbouringFramesAgree)
   RecordProperty("aligned_deg", std::to_string(aligned));
   RecordProperty("raw_deg", std::to_string(raw));
   EXPECT_LT(aligned, 15.0);
-  EXPECT_GT(raw, 4.0 * aligned);
+  // Measured 9.2 aligned against 22.7 raw: the default wide PCA (32 neighbours) already makes
+  // raw axes smoother than the paper's 12 do, and alignment still more than halves the turn.
+  EXPECT_GT(raw, 2.0 * aligned);
+  const double aligned_narrow =
+    meanRightTurnOfU(estimateXYZ(bunny.cloud, [](auto& e) { e.setWideK(0); }));
+  const double raw_narrow = meanRightTurnOfU(estimateXYZ(bunny.cloud, [](auto& e) {
+    e.setFrameAlignment(false);
+    e.setWideK(0);
+  }));
+  EXPECT_GT(raw_narrow, 3.0 * aligned_narrow); // 29.0 against 8.4
 }
 
 namespace {
@@ -333,9 +342,17 @@ TEST(RibbonEstimation, BunnyNormalsMatchItsFaces)
   const double mean = sum / n;
   RecordProperty("mean_unoriented_error_deg", std::to_string(mean));
   std::printf("bun_zipper: mean unoriented normal error %.3f deg over %d vertices\n", mean, n);
-  // 1.79 degrees measured with the defaults (k = 12); 1,100 vertices have no face or no frame.
+  // 2.17 degrees measured with the defaults (the PCA over 32 neighbours), 1.79 with the paper's
+  // single k = 12: the wide neighbourhood, chosen for noisy and random sampling, smooths the clean
+  // mesh's normals a little. 1,100 vertices have no face or no frame.
   EXPECT_GT(n, 34500);
-  EXPECT_LT(mean, 2.0);
+  EXPECT_LT(mean, 2.3);
+  const Frames narrow = estimateXYZ(bunny.cloud, [](auto& e) { e.setWideK(0); });
+  double narrow_sum = 0.0;
+  for (std::size_t r = 0; r < narrow.size(); ++r)
+    if (narrow[r].valid && truth[r].norm() != 0.f)
+      narrow_sum += lineAngle(narrow[r].getNormalVector3fMap(), truth[r]);
+  EXPECT_LT(narrow_sum / n, 2.0);
 }
 
 TEST(RibbonEstimation, NanRowsOfAnOrganizedCloud)

@@ -1,5 +1,6 @@
-// Ribbon quality floors on the three kinds of cloud of the linker issue; the benchmark prints the
-// same figures as a table (ribbons_benchmark --quality).
+// Ribbon quality floors on the three kinds of cloud of the linker issue and the samplings of the
+// ribbon length issue; the benchmark prints the same figures as a table (ribbons_benchmark
+// --quality-only). Lengths here are the mean of the u and v length-weighted mean lengths.
 #include <cstdio>
 
 #include <gtest/gtest.h>
@@ -29,30 +30,93 @@ compare(const char* name,
   EXPECT_GE(ours.weighted_mean_length, min_gain * plain.weighted_mean_length);
   EXPECT_LE(ours.turning_angle_deg, plain.turning_angle_deg);
   EXPECT_LE(ours.singleton_fraction, plain.singleton_fraction);
+  EXPECT_LE(ours.uv_abs_cos, 0.3);
+}
+
+const std::string bunny_mesh = std::string(PCL_RIBBONS_TEST_DATA) + "/bun_zipper.ply";
+
+/**
+ * The ribbon length issue's floors: today's defaults against pcl_ribbons 0.2's (12 neighbours
+ * for everything): at least `min_gain` times longer, turning and singletons no higher, u and v
+ * near perpendicular.
+ */
+quality_clouds::Quality
+compareWithNarrow(const char* name,
+                  const quality_clouds::Cloud::ConstPtr& cloud,
+                  double min_gain,
+                  double max_singletons)
+{
+  const auto before = quality_clouds::measure(cloud, quality_clouds::narrowMethod());
+  const auto ours = quality_clouds::measure(cloud, quality_clouds::defaultMethod());
+  std::printf("%s (%zu points): 0.2 wml %.1f turn %.1f single %.3f cos %.3f | ours wml %.1f "
+              "turn %.1f single %.3f cos %.3f (%.2fx)\n",
+              name,
+              cloud->size(),
+              before.weighted_mean_length,
+              before.turning_angle_deg,
+              before.singleton_fraction,
+              before.uv_abs_cos,
+              ours.weighted_mean_length,
+              ours.turning_angle_deg,
+              ours.singleton_fraction,
+              ours.uv_abs_cos,
+              ours.weighted_mean_length / before.weighted_mean_length);
+  EXPECT_GE(ours.weighted_mean_length, min_gain * before.weighted_mean_length);
+  EXPECT_LE(ours.turning_angle_deg, before.turning_angle_deg);
+  EXPECT_LE(ours.singleton_fraction, before.singleton_fraction);
+  EXPECT_LE(ours.singleton_fraction, max_singletons);
+  EXPECT_LE(ours.uv_abs_cos, 0.3);
+  return ours;
 }
 
 } // namespace
 
+TEST(RibbonQuality, RandomResampling)
+{
+  // 36k points at random on bun_zipper's faces: 27.5 -> 68.3 (2.49x), turning 35.8 -> 26.0 deg,
+  // singletons 3.8% -> 1.0%, |cos| 0.39 -> 0.28. The issue's floor: 2x its 29 (58 for u + v).
+  const auto cloud = quality_clouds::randomResampling(bunny_mesh, 36000);
+  const auto ours = compareWithNarrow("random resampling", cloud, 2.0, 0.02);
+  EXPECT_GE(ours.weighted_mean_length, 58.0);
+}
+
+TEST(RibbonQuality, PoissonDiskResampling)
+{
+  // About 16k points: 80.9 -> 90.9, turning 30.9 -> 23.4, |cos| 0.33 -> 0.22.
+  compareWithNarrow("Poisson-disk resampling",
+                    quality_clouds::poissonDiskResampling(bunny_mesh, 17000),
+                    1.05,
+                    0.01);
+}
+
+TEST(RibbonQuality, NoisySingleViewScan)
+{
+  // Range noise of one pixel (the point spacing): 23.3 -> 64.5 (2.77x), turning 52.4 -> 43.6.
+  const auto cloud = quality_clouds::noisySingleViewScan(bunny_mesh);
+  const auto ours = compareWithNarrow("noisy single-view scan", cloud, 2.0, 0.02);
+  EXPECT_GE(ours.weighted_mean_length, 40.0); // 2x the issue's 40 for u + v
+}
+
 TEST(RibbonQuality, JitteredGrid)
 {
-  // Averaged over four seeds: 40.4 plain, 86.0 ours (2.13x). On a plane Alg. 1 carries the first
-  // seed's frame everywhere, at a random angle to the lattice: one seed gives rows (135), a frame
-  // near the diagonal gives 52. Mutual links took it from 59.7 to 86.0.
-  compare("jittered grid", quality_clouds::jitteredGrid(), 80.0, 2.0);
+  // Averaged over four seeds: 40.4 plain, 135.5 ours (86.0 with 0.2's 12 neighbours). On a plane
+  // Alg. 1 carries the first seed's frame everywhere, at a random angle to the lattice. Mutual
+  // links took 0.2 from 59.7 to 86.0, the wide neighbourhood to 135.5.
+  compare("jittered grid", quality_clouds::jitteredGrid(), 86.0, 2.0);
 }
 
 TEST(RibbonQuality, NonUniformTube)
 {
-  // 7.8 plain, 28.9 ours (3.7x): the wider link radius does most of it.
-  compare("4:1 tube", quality_clouds::nonUniformTube(), 26.0, 3.0);
+  // 7.8 plain, 87.8 ours (28.9 with 0.2's 12 neighbours): the wider reach does most of it.
+  compare("4:1 tube", quality_clouds::nonUniformTube(), 28.9, 3.0);
 }
 
 TEST(RibbonQuality, SingleViewScan)
 {
-  // 31.5 plain, 69.2 ours (2.2x).
+  // 31.5 plain, 82.9 ours (69.2 with 0.2's 12 neighbours).
   compare("single-view scan",
           quality_clouds::singleViewScan(std::string(PCL_RIBBONS_TEST_DATA) + "/bun_zipper.ply"),
-          63.0,
+          69.2,
           2.0);
 }
 
@@ -62,7 +126,8 @@ TEST(RibbonQuality, InvariantsHoldOnTheQualityClouds)
   const quality_clouds::Cloud::Ptr clouds[] = {
     quality_clouds::jitteredGrid(),
     quality_clouds::nonUniformTube(),
-    quality_clouds::singleViewScan(std::string(PCL_RIBBONS_TEST_DATA) + "/bun_zipper.ply")
+    quality_clouds::singleViewScan(std::string(PCL_RIBBONS_TEST_DATA) + "/bun_zipper.ply"),
+    quality_clouds::noisySingleViewScan(std::string(PCL_RIBBONS_TEST_DATA) + "/bun_zipper.ply")
   };
   for (const auto& cloud : clouds)
     for (const bool mutual : { true, false }) {

@@ -9,6 +9,8 @@
 
 #include <Eigen/Eigenvalues>
 #include <flann/flann.hpp>
+#define NANOFLANN_FIRST_MATCH
+#include <nanoflann.hpp>
 
 #ifdef _OPENMP
 #include <omp.h>
@@ -88,7 +90,7 @@ copyWithoutSelf(index_t self_data_index,
   bool skipped = false;
   const auto points = static_cast<std::ptrdiff_t>(data_to_row.size());
   for (std::size_t j = 0; j < found && written < keep; ++j) {
-    const auto data_index = idx[j];
+    const auto data_index = static_cast<std::ptrdiff_t>(idx[j]); // FLANN's int or nanoflann's
     const float d = dst[j];
     if (!skipped && data_index == self_data_index) {
       skipped = true;
@@ -103,6 +105,29 @@ copyWithoutSelf(index_t self_data_index,
   }
   return written;
 }
+
+/** nanoflann's view of the centred float copy of the finite points. */
+struct CentredCloud
+{
+  const float* xyz;
+  std::size_t count;
+
+  std::size_t kdtree_get_point_count() const { return count; }
+  float kdtree_get_pt(std::size_t i, std::size_t dim) const { return xyz[3 * i + dim]; }
+  template<class Box>
+  bool kdtree_get_bbox(Box&) const
+  {
+    return false;
+  }
+};
+
+using KdTree = nanoflann::KDTreeSingleIndexAdaptor<nanoflann::L2_Simple_Adaptor<float, CentredCloud>,
+                                                   CentredCloud,
+                                                   3,
+                                                   std::uint32_t>;
+
+/** Points a kd-tree leaf holds: 48 measured fastest at k = 32 (12: 2.04 s, 24: 1.72, 48: 1.65, 96: 1.89 at 1M points). */
+constexpr std::size_t kd_leaf_size = 48;
 
 } // namespace
 
@@ -187,40 +212,42 @@ searchNeighbours(const PointRows& points, const NeighbourQuery& query, thread_co
     data[3 * i + 1] = q.y();
     data[3 * i + 2] = q.z();
   }
-  flann::Matrix<float> matrix(data.data(), m, 3);
-  flann::Index<flann::L2_Simple<float>> index(matrix, flann::KDTreeSingleIndexParams(15));
-  index.buildIndex();
-
-  flann::SearchParams params;
-  params.cores = threads;
-  params.sorted = true;
-  params.eps = 0.0f;
-  params.checks = flann::FLANN_CHECKS_UNLIMITED;
-
   if (query.k > 0) {
     const std::size_t keep = std::min<std::size_t>(static_cast<std::size_t>(query.k), m - 1);
     const std::size_t ask = keep + 1;
-    // FLANN writes k + 1 results a row straight into the table; one forward pass then drops each
-    // query itself in place (a row's output never overtakes its input) and maps to rows.
-    static_assert(sizeof(index_t) == sizeof(int), "FLANN writes int indices");
-    resizeLarge(table.indices, m * ask);
-    resizeLarge(table.sqr_distances, m * ask);
-    flann::Matrix<int> idx_m(reinterpret_cast<int*>(table.indices.data()), m, ask);
-    flann::Matrix<float> dst_m(table.sqr_distances.data(), m, ask);
-    index.knnSearch(matrix, idx_m, dst_m, ask, params);
+    // nanoflann's kd-tree over the centred copy; the queries, in row (spatial) order, run in
+    // parallel, each into a small buffer from which the query itself is dropped (by identity, so
+    // its duplicates stay) as the row is written to the table. Ties go to the lower index
+    // (NANOFLANN_FIRST_MATCH), so the table depends neither on the tree's traversal nor on the
+    // thread count.
+    const CentredCloud cloud{ data.data(), m };
+    KdTree tree(3, cloud, nanoflann::KDTreeSingleIndexAdaptorParams(kd_leaf_size));
+    tree.buildIndex();
+    resizeLarge(table.indices, m * keep);
+    resizeLarge(table.sqr_distances, m * keep);
     std::vector<std::uint32_t> found(m);
-    bool short_rows = false;
-    for (std::size_t i = 0; i < m; ++i) {
-      found[i] = static_cast<std::uint32_t>(copyWithoutSelf(static_cast<index_t>(i),
-                                                            table.indices.data() + i * ask,
-                                                            table.sqr_distances.data() + i * ask,
-                                                            ask,
-                                                            keep,
-                                                            data_to_row,
-                                                            table.indices.data() + i * keep,
-                                                            table.sqr_distances.data() + i * keep));
-      short_rows = short_rows || found[i] < keep;
+#pragma omp parallel num_threads(threads)
+    {
+      std::vector<std::uint32_t> idx(ask);
+      std::vector<float> dst(ask);
+#pragma omp for schedule(static, 4096)
+      for (std::ptrdiff_t i = 0; i < static_cast<std::ptrdiff_t>(m); ++i) {
+        nanoflann::KNNResultSet<float, std::uint32_t, std::size_t> result(ask);
+        result.init(idx.data(), dst.data());
+        tree.findNeighbors(result, data.data() + 3 * i, nanoflann::SearchParams(0, 0.f, false));
+        found[i] = static_cast<std::uint32_t>(copyWithoutSelf(static_cast<index_t>(i),
+                                                              idx.data(),
+                                                              dst.data(),
+                                                              result.size(),
+                                                              keep,
+                                                              data_to_row,
+                                                              table.indices.data() + i * keep,
+                                                              table.sqr_distances.data() + i * keep));
+      }
     }
+    bool short_rows = false;
+    for (std::size_t i = 0; i < m; ++i)
+      short_rows = short_rows || found[i] < keep;
     if (short_rows) {
       // Rows with empty slots (extreme coordinates): close the gaps, front to back.
       std::size_t at = 0;
@@ -244,6 +271,14 @@ searchNeighbours(const PointRows& points, const NeighbourQuery& query, thread_co
     return table;
   }
 
+  flann::Matrix<float> matrix(data.data(), m, 3);
+  flann::Index<flann::L2_Simple<float>> index(matrix, flann::KDTreeSingleIndexParams(15));
+  index.buildIndex();
+  flann::SearchParams params;
+  params.cores = threads;
+  params.sorted = true;
+  params.eps = 0.0f;
+  params.checks = flann::FLANN_CHECKS_UNLIMITED;
   std::vector<std::vector<int>> idx;
   std::vector<std::vector<float>> dst;
   params.max_neighbors = -1;
@@ -297,19 +332,29 @@ tangentPart(const Eigen::Vector3f& v, const Eigen::Vector3f& n)
   return v - v.dot(n) * n;
 }
 
-/** H_p, pruning and WPCA for one row; returns false where the row has no frame. */
+/** H_p and the weighted PCA of one row over a prefix of its neighbours. */
+struct Pca
+{
+  double h = 0.0;
+  Eigen::Vector3d lambda; ///< ascending
+  Eigen::Matrix3d axes;   ///< columns: the eigenvectors of lambda
+  /** Surface variation lambda0 / sum. */
+  double variation() const
+  {
+    const double sum = lambda.sum();
+    return sum > 0.0 ? std::max(0.0, lambda[0]) / sum : 0.0;
+  }
+};
+
+/** H_p, pruning and WPCA over the `count` nearest neighbours; false where there is no frame. */
 bool
-estimateOneFrame(std::size_t r,
-                 const PointRows& points,
-                 const NeighbourTable& neighbours,
-                 const std::vector<Eigen::Vector3f>* normals,
-                 LocalFrames& out)
+weightedPca(std::size_t r,
+            const PointRows& points,
+            const NeighbourTable& neighbours,
+            std::size_t count,
+            Pca& out)
 {
   const std::size_t begin = neighbours.offsets[r];
-  const std::size_t count = neighbours.count(r);
-  if (!points.finite[r] || count < 2)
-    return false;
-
   double h = 0.0;
   for (std::size_t j = begin; j < begin + count; ++j)
     h += std::sqrt(static_cast<double>(neighbours.sqr_distances[j]));
@@ -341,13 +386,46 @@ estimateOneFrame(std::size_t r,
 
   Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> solver;
   solver.computeDirect(cov);
-  const Eigen::Vector3d lambda = solver.eigenvalues(); // ascending
-  if (!(lambda[2] > 0.0) || lambda[1] <= collinear_ratio * lambda[2])
-    return false;
+  out.h = h;
+  out.lambda = solver.eigenvalues();
+  out.axes = solver.eigenvectors();
+  return out.lambda[2] > 0.0 && out.lambda[1] > collinear_ratio * out.lambda[2];
+}
 
-  const Eigen::Vector3f e_max = solver.eigenvectors().col(2).cast<float>().normalized();
-  const Eigen::Vector3f e_mid = solver.eigenvectors().col(1).cast<float>().normalized();
-  Eigen::Vector3f a3 = solver.eigenvectors().col(0).cast<float>().normalized();
+/**
+ * H_p over the scale's nearest neighbours, the frame from WPCA over the whole row; false where the
+ * row has no frame.
+ */
+bool
+estimateOneFrame(std::size_t r,
+                 const PointRows& points,
+                 const NeighbourTable& neighbours,
+                 const std::vector<Eigen::Vector3f>* normals,
+                 const FrameScale& scale,
+                 LocalFrames& out)
+{
+  const std::size_t all = neighbours.count(r);
+  if (!points.finite[r] || all < 2)
+    return false;
+  Pca pca;
+  if (!weightedPca(r, points, neighbours, all, pca))
+    return false;
+  double h = pca.h;
+  const std::size_t k = scale.h_neighbours > 0 ? std::min(all, scale.h_neighbours) : all;
+  if (k < all) {
+    const std::size_t begin = neighbours.offsets[r];
+    h = 0.0;
+    for (std::size_t j = begin; j < begin + k; ++j)
+      h += std::sqrt(static_cast<double>(neighbours.sqr_distances[j]));
+    h /= static_cast<double>(k);
+    if (!(h > 0.0))
+      return false;
+  }
+  const Eigen::Matrix3d& axes = pca.axes;
+
+  const Eigen::Vector3f e_max = axes.col(2).cast<float>().normalized();
+  const Eigen::Vector3f e_mid = axes.col(1).cast<float>().normalized();
+  Eigen::Vector3f a3 = axes.col(0).cast<float>().normalized();
   Eigen::Vector3f a1 = e_max;
   bool oriented = false;
 
@@ -368,8 +446,7 @@ estimateOneFrame(std::size_t r,
   out.alpha3[r] = a3;
   out.alpha2[r] = a3.cross(a1).normalized();
   out.scale[r] = static_cast<float>(h);
-  const double sum = lambda.sum();
-  out.curvature[r] = sum > 0.0 ? static_cast<float>(std::max(0.0, lambda[0]) / sum) : 0.f;
+  out.curvature[r] = static_cast<float>(pca.variation());
   out.oriented[r] = oriented ? 1 : 0;
   return true;
 }
@@ -393,7 +470,8 @@ LocalFrames
 estimateLocalFrames(const PointRows& points,
                     const NeighbourTable& neighbours,
                     const std::vector<Eigen::Vector3f>* normals,
-                    thread_count threads)
+                    thread_count threads,
+                    const FrameScale& scale)
 {
   threads = resolveThreadCount(threads);
   const std::size_t n = points.size();
@@ -401,7 +479,7 @@ estimateLocalFrames(const PointRows& points,
   out.resize(n);
 #pragma omp parallel for num_threads(threads) schedule(static, 256)
   for (std::ptrdiff_t r = 0; r < static_cast<std::ptrdiff_t>(n); ++r) {
-    if (estimateOneFrame(r, points, neighbours, normals, out))
+    if (estimateOneFrame(r, points, neighbours, normals, scale, out))
       out.valid[r] = 1;
     else
       markInvalid(r, out);
@@ -557,9 +635,9 @@ enum MutualSide : std::uint8_t {
 
 /**
  * The side of each neighbour of p: q lies in one of p's cones (those of linkPoint, within p's
- * reach) and p in the opposite cone of q.
+ * reach) and p in the opposite cone of q. Returns how many have a side.
  */
-void
+std::size_t
 classifyMutual(std::size_t p,
                const PointRows& points,
                const NeighbourTable& neighbours,
@@ -568,6 +646,7 @@ classifyMutual(std::size_t p,
                std::uint8_t* side)
 {
   const float reach = params.link_radius_factor * frames.scale[p];
+  std::size_t count = 0;
   for (std::size_t j = neighbours.offsets[p]; j < neighbours.offsets[p + 1]; ++j) {
     side[j] = not_mutual;
     const float d2 = neighbours.sqr_distances[j];
@@ -584,7 +663,9 @@ classifyMutual(std::size_t p,
       side[j] = a > 0.f ? right_side : left_side;
     else if (inCone(b, a) && inCone(bq, aq) && (b > 0.f) == (bq > 0.f))
       side[j] = b > 0.f ? up_side : down_side;
+    count += side[j] != not_mutual;
   }
+  return count;
 }
 
 /**
@@ -605,39 +686,60 @@ mutualLinks(const PointRows& points,
   const std::size_t n = frames.size();
   std::vector<std::uint8_t> side;
   resizeLarge(side, neighbours.indices.size());
+  std::vector<std::size_t> first_candidate;
+  assignLarge(first_candidate, n + 1, 0);
 #pragma omp parallel for num_threads(threads) schedule(static, 1024)
   for (std::ptrdiff_t p = 0; p < static_cast<std::ptrdiff_t>(n); ++p)
     if (frames.valid[p])
-      classifyMutual(p, points, neighbours, frames, params, side.data());
+      first_candidate[p + 1] =
+        classifyMutual(p, points, neighbours, frames, params, side.data());
+  for (std::size_t p = 0; p < n; ++p)
+    first_candidate[p + 1] += first_candidate[p];
 
-  // Slot s of p (right, left, up, down) is matched when bit s of matched[p] is set; its link is
-  // then the mate, otherwise the one-sided link of linkPoint stays.
+  // Each point's candidates in the order it takes them: the lowest cost first (|d|^2, plus the
+  // lateral term), ties in table order (nearest first). Sorted in parallel; the matching below
+  // only walks the lists.
+  std::vector<std::uint32_t> candidates; // offsets within the point's table row
+  resizeLarge(candidates, first_candidate[n]);
+#pragma omp parallel num_threads(threads)
+  {
+    std::vector<std::pair<float, std::uint32_t>> by_cost;
+#pragma omp for schedule(static, 1024)
+    for (std::ptrdiff_t p = 0; p < static_cast<std::ptrdiff_t>(n); ++p) {
+      if (first_candidate[p + 1] == first_candidate[p])
+        continue;
+      const std::size_t first = neighbours.offsets[p], last = neighbours.offsets[p + 1];
+      const Eigen::Vector3f& origin = points.xyz[p];
+      by_cost.clear();
+      for (std::size_t j = first; j < last; ++j) {
+        if (side[j] == not_mutual)
+          continue;
+        float cost = neighbours.sqr_distances[j];
+        if (params.lateral_weight != 0.f) {
+          const Eigen::Vector3f d = points.xyz[neighbours.indices[j]] - origin;
+          const float b = d.dot(side[j] <= left_side ? frames.alpha2[p] : frames.alpha1[p]);
+          cost += params.lateral_weight * b * b;
+        }
+        by_cost.emplace_back(cost, static_cast<std::uint32_t>(j - first));
+      }
+      if (params.lateral_weight != 0.f)
+        std::sort(by_cost.begin(), by_cost.end());
+      std::uint32_t* out = candidates.data() + first_candidate[p];
+      for (const auto& c : by_cost)
+        *out++ = c.second;
+    }
+  }
+
   std::vector<index_t>* slot[4] = { &links.right, &links.left, &links.up, &links.down };
   std::vector<std::uint8_t> matched;
   assignLarge(matched, n, 0);
   const int opposite[5] = { 0, 2, 1, 4, 3 };
-  std::vector<std::size_t> by_cost;
   for (std::size_t p = 0; p < n; ++p) {
-    if (!frames.valid[p])
-      continue;
-    const std::size_t first = neighbours.offsets[p], last = neighbours.offsets[p + 1];
-    by_cost.clear();
-    for (std::size_t j = first; j < last; ++j)
-      if (side[j] != not_mutual)
-        by_cost.push_back(j);
-    if (params.lateral_weight != 0.f) {
-      // The table is nearest first; the lateral term reorders it (ties: table order).
-      auto cost = [&](std::size_t j) {
-        const Eigen::Vector3f d = points.xyz[neighbours.indices[j]] - points.xyz[p];
-        const auto& across = side[j] <= left_side ? frames.alpha2[p] : frames.alpha1[p];
-        const float b = d.dot(across);
-        return neighbours.sqr_distances[j] + params.lateral_weight * b * b;
-      };
-      std::stable_sort(by_cost.begin(), by_cost.end(), [&](std::size_t x, std::size_t y) {
-        return cost(x) < cost(y);
-      });
-    }
-    for (const std::size_t j : by_cost) {
+    const std::size_t first = neighbours.offsets[p];
+    for (std::size_t c = first_candidate[p]; c < first_candidate[p + 1]; ++c) {
+      if (matched[p] == 15)
+        break;
+      const std::size_t j = first + candidates[c];
       const int s = side[j] - 1, o = opposite[side[j]] - 1;
       const index_t q = neighbours.indices[j];
       if ((matched[p] >> s & 1) || (matched[q] >> o & 1))

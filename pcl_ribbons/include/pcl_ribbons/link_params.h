@@ -25,11 +25,19 @@ enum class LinkRule : std::uint8_t {
 /** \brief Parameters of frame alignment and connectivity. */
 struct LinkParams
 {
-  /** Candidates for the links are the neighbours within this multiple of H_p (the paper: 1). */
-  float link_radius_factor = 1.5f;
+  /**
+   * Candidates for the links are the neighbours within this multiple of H_p (the paper: 1). 2.5
+   * reaches to about the 32nd neighbour, the end of the default wide neighbourhood
+   * (docs/design.md, "The wide neighbourhood").
+   */
+  float link_radius_factor = 2.5f;
   LinkRule rule = LinkRule::nearest_in_cone;
-  /** The w of LinkRule::nearest_in_cone; 0 measured best (docs/design.md, "Links"). */
-  float lateral_weight = 0.0f;
+  /**
+   * The w of LinkRule::nearest_in_cone, in units where d and the lateral offset are lengths: 32
+   * keeps u- and v-ribbons near perpendicular once the candidates reach far (docs/design.md, "The
+   * wide neighbourhood"; with the paper's 12 neighbours 0 measured best).
+   */
+  float lateral_weight = 32.0f;
   /**
    * After Alg. 1, make the links mutual where they can be: p's Right is q exactly when q's Left
    * is p (Up/Down alike), chosen point by point in spatial order, nearest first, among the

@@ -95,6 +95,19 @@ public:
 
   RibbonEstimation();
 
+  /**
+   * \brief The neighbours of a point's frame and links, with setKSearch(k): the k-NN pass returns
+   * the max(k, wide_k) nearest; the weighted PCA (with its own H, their mean distance) and the
+   * link candidates take them all, while H_p, the local spacing that link reach, stroke widths and
+   * statistics scale with, stays the mean distance to the k nearest. Default 32: on random and
+   * noisy sampling it doubles the ribbons' length (docs/design.md, "The wide neighbourhood"). 0 or
+   * at most k: the paper's single k-neighbourhood. Ignored with a radius search.
+   */
+  static constexpr int default_wide_k = 32;
+
+  void setWideK(int wide_k) { wide_k_ = wide_k; }
+  int getWideK() const { return wide_k_; }
+
   /** \brief Use the k nearest neighbours (default 12); clears a radius set before. */
   void setKSearch(int k)
   {
@@ -128,6 +141,7 @@ public:
    */
   void setLinkRadiusFactor(float factor) { link_params_.link_radius_factor = factor; }
   float getLinkRadiusFactor() const { return link_params_.link_radius_factor; }
+
 
   /** \brief How Left/Right/Up/Down are chosen among the candidates (see LinkRule). */
   void setLinkRule(LinkRule rule) { link_params_.rule = rule; }
@@ -209,10 +223,11 @@ private:
   /** The finite points in spatial order; order[i] is the output row of internal row i. */
   detail::PointRows gatherRows(std::vector<index_t>& order) const;
   std::vector<Eigen::Vector3f> gatherNormals(const std::vector<index_t>& order, bool& have) const;
-  detail::NeighbourTable searchWithUserTree(const std::vector<index_t>& order) const;
+  detail::NeighbourTable searchWithUserTree(const std::vector<index_t>& order, int search_k) const;
   thread_count threads_ = 0;
   int threads_used_ = 0;
   bool use_point_normals_ = true;
+  int wide_k_ = default_wide_k;
   LinkParams link_params_;
   typename Normals::ConstPtr normals_;
   bool user_tree_ = false;

@@ -86,6 +86,13 @@ struct LocalFrames
   std::size_t size() const { return valid.size(); }
 };
 
+/** \brief Which neighbours make a row's H_p (the PCA takes the whole row). */
+struct FrameScale
+{
+  /** H_p is the mean distance to this many nearest (0: the whole row). */
+  std::size_t h_neighbours = 0;
+};
+
 /**
  * \brief Stage 2: H_p, neighbour pruning and weighted PCA with Levin's Gaussian weight.
  *
@@ -96,12 +103,14 @@ struct LocalFrames
  * is not finite, has fewer than 2 neighbours, H_p is 0 (all its neighbours coincide with it) or its
  * neighbourhood is collinear (no tangent plane). Where `normals` is non-null and a row's normal is
  * finite and non-zero, alpha3 is that normal, the tangent frame is built around it, and `oriented`
- * is set.
+ * is set. With `frame_neighbours` > 0 only that many nearest of each row's neighbours make H_p and
+ * the PCA (the table may hold more, for the links).
  */
 LocalFrames estimateLocalFrames(const PointRows& points,
                                 const NeighbourTable& neighbours,
                                 const std::vector<Eigen::Vector3f>* normals,
-                                thread_count threads);
+                                thread_count threads,
+                                const FrameScale& scale = {});
 
 /** \brief The links of §3.1.3, one entry per row; a row's own index where there is none. */
 struct Links

@@ -2,6 +2,7 @@
 
 #include <pcl_ribbons/ribbon_estimation.h>
 
+#include <algorithm>
 #include <chrono>
 #include <cmath>
 #include <limits>
@@ -82,6 +83,13 @@ RibbonEstimation<PointInT, PointOutT>::initCompute()
     this->deinitCompute();
     return false;
   }
+  if (wide_k_ < 0) {
+    PCL_ERROR("[pcl_ribbons::%s::compute] The wide neighbourhood (%d) must not be negative.\n",
+              getClassName().c_str(),
+              wide_k_);
+    this->deinitCompute();
+    return false;
+  }
   if (link_params_.link_radius_factor <= 0.f) {
     PCL_ERROR("[pcl_ribbons::%s::compute] The link radius factor must be positive.\n",
               getClassName().c_str());
@@ -144,7 +152,8 @@ RibbonEstimation<PointInT, PointOutT>::gatherNormals(const std::vector<index_t>&
 
 template<typename PointInT, typename PointOutT>
 detail::NeighbourTable
-RibbonEstimation<PointInT, PointOutT>::searchWithUserTree(const std::vector<index_t>& order) const
+RibbonEstimation<PointInT, PointOutT>::searchWithUserTree(const std::vector<index_t>& order,
+                                                          int search_k) const
 {
   // The tree was given the indices, so it answers with cloud indices of indexed points only.
   std::vector<index_t> cloud_to_row(input_->size(), -1);
@@ -157,8 +166,8 @@ RibbonEstimation<PointInT, PointOutT>::searchWithUserTree(const std::vector<inde
 #pragma omp parallel for num_threads(threads_used_) schedule(dynamic, 256)
   for (std::ptrdiff_t i = 0; i < static_cast<std::ptrdiff_t>(n); ++i) {
     const PointInT& query = (*input_)[(*indices_)[order[i]]];
-    if (k_ > 0)
-      tree_->nearestKSearch(query, k_ + 1, found[i], dist[i]);
+    if (search_k > 0)
+      tree_->nearestKSearch(query, search_k + 1, found[i], dist[i]);
     else
       tree_->radiusSearch(query, search_radius_, found[i], dist[i]);
   }
@@ -179,7 +188,8 @@ RibbonEstimation<PointInT, PointOutT>::searchWithUserTree(const std::vector<inde
         skipped = true;
         continue;
       }
-      if (k_ > 0 && table.indices.size() - table.offsets[i] >= static_cast<std::size_t>(k_))
+      if (search_k > 0 &&
+          table.indices.size() - table.offsets[i] >= static_cast<std::size_t>(search_k))
         break;
       table.indices.push_back(q);
       table.sqr_distances.push_back(dist[i][j]);
@@ -205,16 +215,22 @@ RibbonEstimation<PointInT, PointOutT>::computeFeature(PointCloudOut& output)
   // written from the graph at the end.
   std::vector<index_t> order;
   detail::PointRows rows = gatherRows(order);
+  // With k nearest, the frame's PCA and the links look at the wide neighbourhood; H_p at k.
+  const int search_k = k_ > 0 ? std::max(k_, wide_k_) : 0;
   const detail::NeighbourTable neighbours =
-    user_tree_
-      ? searchWithUserTree(order)
-      : detail::searchNeighbours(rows, detail::NeighbourQuery{ k_, search_radius_ }, threads_used_);
+    user_tree_ ? searchWithUserTree(order, search_k)
+               : detail::searchNeighbours(
+                   rows, detail::NeighbourQuery{ search_k, search_radius_ }, threads_used_);
   timings_.neighbours = clock.lap();
 
   bool have_normals = false;
   const std::vector<Eigen::Vector3f> normals = gatherNormals(order, have_normals);
   detail::LocalFrames frames =
-    detail::estimateLocalFrames(rows, neighbours, have_normals ? &normals : nullptr, threads_used_);
+    detail::estimateLocalFrames(rows,
+                                neighbours,
+                                have_normals ? &normals : nullptr,
+                                threads_used_,
+                                detail::FrameScale{ k_ > 0 ? static_cast<std::size_t>(k_) : 0 });
   timings_.frames = clock.lap();
 
   detail::Links links =
