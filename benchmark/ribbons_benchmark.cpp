@@ -5,7 +5,8 @@
 //
 // The cloud is sampled uniformly from the faces of a triangle mesh (bun_zipper.ply by default),
 // area-weighted, in random order, as real unorganized clouds come. The last line is
-// `ratio_vs_pcl_normals X`: RibbonEstimation's time over NormalEstimationOMP's.
+// `ratio_vs_pcl_normals X`: frames, links and both ribbon sets (RibbonEstimation and
+// RibbonLinker) over NormalEstimationOMP's time at the same k and threads.
 #include <chrono>
 #include <cstdint>
 #include <cstdio>
@@ -33,6 +34,7 @@ struct Options
   int points = 1000000;
   int threads = 2;
   int k = 12;
+  int wide_k = pcl_ribbons::RibbonEstimation<pcl::PointXYZ>::default_wide_k;
   unsigned seed = 1;
   std::string mesh = PCL_RIBBONS_BENCHMARK_MESH;
   bool quality = true;
@@ -44,7 +46,7 @@ usage(const char* why)
 {
   std::fprintf(stderr,
                "ribbons_benchmark: %s\n"
-               "usage: ribbons_benchmark [--points N] [--threads T] [--k K] [--seed S] "
+               "usage: ribbons_benchmark [--points N] [--threads T] [--k K] [--wide-k W] [--seed S] "
                "[--mesh FILE.ply] [--quality-only | --speed-only]\n",
                why);
   std::exit(2);
@@ -69,6 +71,8 @@ parse(int argc, char** argv)
       o.threads = std::atoi(v);
     else if (a == "--k")
       o.k = std::atoi(v);
+    else if (a == "--wide-k")
+      o.wide_k = std::atoi(v);
     else if (a == "--seed")
       o.seed = static_cast<unsigned>(std::atol(v));
     else if (a == "--mesh")
@@ -76,8 +80,8 @@ parse(int argc, char** argv)
     else
       usage(("unknown option " + a).c_str());
   }
-  if (o.points < 10 || o.threads < 1 || o.k < 3)
-    usage("need --points >= 10, --threads >= 1 and --k >= 3");
+  if (o.points < 10 || o.threads < 1 || o.k < 3 || o.wide_k < 0)
+    usage("need --points >= 10, --threads >= 1, --k >= 3 and --wide-k >= 0");
   return o;
 }
 
@@ -150,15 +154,17 @@ main(int argc, char** argv)
   if (!opt.speed)
     return 0;
   const auto cloud = sampleMesh(opt.mesh, opt.points, opt.seed);
-  std::printf("cloud %d points sampled from %s, k %d, threads %d\n",
+  std::printf("cloud %d points sampled from %s, k %d, wide k %d, threads %d\n",
               opt.points,
               opt.mesh.c_str(),
               opt.k,
+              opt.wide_k,
               opt.threads);
 
   pcl_ribbons::RibbonEstimation<pcl::PointXYZ> est;
   est.setInputCloud(cloud);
   est.setKSearch(opt.k);
+  est.setWideK(opt.wide_k);
   est.setNumberOfThreads(opt.threads);
   pcl::PointCloud<pcl_ribbons::RibbonFrame> frames;
   const auto t_ribbons = std::chrono::steady_clock::now();
@@ -166,9 +172,13 @@ main(int argc, char** argv)
   est.compute(frames);
   const double ribbons_s = secondsSince(t_ribbons);
   const auto& t = est.getTimings();
-  std::printf("estimation_neighbours_s %.3f\n", t.neighbours);
-  std::printf("estimation_frames_s %.3f\n", t.frames);
-  std::printf("estimation_alignment_links_s %.3f\n", t.alignment);
+  // Points per second per thread: what a stage does on one core.
+  const auto rate = [&](double s) { return s > 0.0 ? opt.points / s / opt.threads : 0.0; };
+  std::printf("estimation_neighbours_s %.3f (%.0f points/s/thread)\n", t.neighbours, rate(t.neighbours));
+  std::printf("estimation_frames_s %.3f (%.0f points/s/thread)\n", t.frames, rate(t.frames));
+  std::printf("estimation_alignment_links_s %.3f (%.0f points/s/thread)\n",
+              t.alignment,
+              rate(t.alignment));
   std::printf(
     "estimation_total_s %.3f (threads used %d)\n", ribbons_s, est.getNumberOfThreadsUsed());
 
@@ -192,12 +202,13 @@ main(int argc, char** argv)
       fingerprint = (fingerprint ^ o) * 1099511628211ULL;
   }
   const std::size_t u_ribbons = u->size();
-  std::printf(
-    "linker_both_sets_s %.3f (%.1f%% of estimation; %zu u-ribbons, weighted mean length %.1f)\n",
-    link_s,
-    100.0 * link_s / ribbons_s,
-    u_ribbons,
-    su.weighted_mean_length);
+  std::printf("linker_both_sets_s %.3f (%.1f%% of estimation; %zu u-ribbons, weighted mean length "
+              "%.1f; %.0f points/s/thread)\n",
+              link_s,
+              100.0 * link_s / ribbons_s,
+              u_ribbons,
+              su.weighted_mean_length,
+              rate(link_s));
   std::printf("linker_sets_fingerprint %016llx\n", static_cast<unsigned long long>(fingerprint));
 
   // One level of reverse subdivision of the v-ribbons.
@@ -233,14 +244,25 @@ main(int argc, char** argv)
               views,
               geometry.shaded.positions.size());
 
-  pcl::NormalEstimationOMP<pcl::PointXYZ, pcl::Normal> ne(opt.threads);
-  ne.setInputCloud(cloud);
-  ne.setKSearch(opt.k);
-  pcl::PointCloud<pcl::Normal> normals;
-  const auto t_pcl = std::chrono::steady_clock::now();
-  ne.compute(normals);
-  const double pcl_s = secondsSince(t_pcl);
+  // PCL's normals at our wide neighbourhood too (the same neighbours searched), then at k: the
+  // last line, the measure, counts frames, links and both sets against PCL at k.
+  const auto pclNormals = [&](int k) {
+    pcl::NormalEstimationOMP<pcl::PointXYZ, pcl::Normal> ne(opt.threads);
+    ne.setInputCloud(cloud);
+    ne.setKSearch(k);
+    pcl::PointCloud<pcl::Normal> normals;
+    const auto t0 = std::chrono::steady_clock::now();
+    ne.compute(normals);
+    return secondsSince(t0);
+  };
+  const int searched = std::max(opt.k, opt.wide_k);
+  if (searched > opt.k) {
+    const double wide_s = pclNormals(searched);
+    std::printf("pcl_normal_estimation_omp_k%d_s %.3f\n", searched, wide_s);
+    std::printf("ratio_vs_pcl_normals_k%d %.3f\n", searched, (ribbons_s + link_s) / wide_s);
+  }
+  const double pcl_s = pclNormals(opt.k);
   std::printf("pcl_normal_estimation_omp_s %.3f\n", pcl_s);
-  std::printf("ratio_vs_pcl_normals %.3f\n", ribbons_s / pcl_s);
+  std::printf("ratio_vs_pcl_normals %.3f\n", (ribbons_s + link_s) / pcl_s);
   return 0;
 }

@@ -275,6 +275,7 @@ plainMethod()
   m.link.rule = pcl_ribbons::LinkRule::paper_projection;
   m.link.link_radius_factor = 1.0f;
   m.link.mutual_links = false;
+  m.link.alignment_neighbours = 0;
   m.wide_k = 0;
   m.linker.reverse_link_detours = false;
   return m;
@@ -288,13 +289,14 @@ defaultMethod()
 
 /**
  * pcl_ribbons 0.2's defaults: 12 neighbours for everything, link reach 1.5 H_p, no lateral
- * weight: what the wide neighbourhood adds.
+ * weight, Alg. 1 along the links: what the wide neighbourhood adds.
  */
 inline Method
 narrowMethod()
 {
   Method m{ "0.2: k 12 only", {}, {} };
   m.wide_k = 0;
+  m.link.alignment_neighbours = 0;
   m.link.link_radius_factor = 1.5f;
   m.link.lateral_weight = 0.f;
   return m;
@@ -328,6 +330,7 @@ measureOnce(const Cloud::ConstPtr& cloud, const Method& m, std::uint64_t seed, i
   est.setLinkRadiusFactor(m.link.link_radius_factor);
   est.setLateralWeight(m.link.lateral_weight);
   est.setMutualLinks(m.link.mutual_links);
+  est.setAlignmentNeighbours(m.link.alignment_neighbours);
   est.setWideK(m.wide_k);
   est.setSeed(seed);
   pcl::PointCloud<pcl_ribbons::RibbonFrame> frames;

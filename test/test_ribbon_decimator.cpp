@@ -234,12 +234,12 @@ TEST(RibbonDecimator, BunnyPointCounts)
     // Default estimation and linking: long ribbons (mean length about 27) lose almost half their
     // points a level; the paper's 100k -> 96k -> 69k came from shorter ribbons.
     if (dir == RibbonDirection::u) {
-      EXPECT_EQ(levels[0].graph.xyz.size(), 19428u);
-      EXPECT_EQ(levels[1].graph.xyz.size(), 11311u);
+      EXPECT_EQ(levels[0].graph.xyz.size(), 19289u);
+      EXPECT_EQ(levels[1].graph.xyz.size(), 11057u);
     }
     else {
-      EXPECT_EQ(levels[0].graph.xyz.size(), 19482u);
-      EXPECT_EQ(levels[1].graph.xyz.size(), 11388u);
+      EXPECT_EQ(levels[0].graph.xyz.size(), 19297u);
+      EXPECT_EQ(levels[1].graph.xyz.size(), 11061u);
     }
   }
 }

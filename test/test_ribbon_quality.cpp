@@ -73,8 +73,8 @@ compareWithNarrow(const char* name,
 
 TEST(RibbonQuality, RandomResampling)
 {
-  // 36k points at random on bun_zipper's faces: 27.5 -> 68.3 (2.49x), turning 35.8 -> 26.0 deg,
-  // singletons 3.8% -> 1.0%, |cos| 0.39 -> 0.28. The floor: 2x its 29 (58 for u + v).
+  // 36k points at random on bun_zipper's faces: 27.4 -> 72.3 (2.63x), turning 35.8 -> 26.0 deg,
+  // singletons 3.8% -> 0.8%, |cos| 0.39 -> 0.28. The floor: 2x its 29 (58 for u + v).
   const auto cloud = quality_clouds::randomResampling(bunny_mesh, 36000);
   const auto ours = compareWithNarrow("random resampling", cloud, 2.0, 0.02);
   EXPECT_GE(ours.weighted_mean_length, 58.0);
@@ -82,7 +82,7 @@ TEST(RibbonQuality, RandomResampling)
 
 TEST(RibbonQuality, PoissonDiskResampling)
 {
-  // About 16k points: 80.9 -> 90.9, turning 30.9 -> 23.4, |cos| 0.33 -> 0.22.
+  // About 16k points: 80.8 -> 88.7, turning 30.9 -> 23.1, |cos| 0.33 -> 0.22.
   compareWithNarrow("Poisson-disk resampling",
                     quality_clouds::poissonDiskResampling(bunny_mesh, 17000),
                     1.05,
@@ -91,7 +91,7 @@ TEST(RibbonQuality, PoissonDiskResampling)
 
 TEST(RibbonQuality, NoisySingleViewScan)
 {
-  // Range noise of one pixel (the point spacing): 23.3 -> 64.5 (2.77x), turning 52.4 -> 43.6.
+  // Range noise of one pixel (the point spacing): 23.2 -> 60.3 (2.59x), turning 52.4 -> 43.9.
   const auto cloud = quality_clouds::noisySingleViewScan(bunny_mesh);
   const auto ours = compareWithNarrow("noisy single-view scan", cloud, 2.0, 0.02);
   EXPECT_GE(ours.weighted_mean_length, 40.0); // 2x the 40 for u + v
@@ -99,21 +99,21 @@ TEST(RibbonQuality, NoisySingleViewScan)
 
 TEST(RibbonQuality, JitteredGrid)
 {
-  // Averaged over four seeds: 40.4 plain, 135.5 ours (86.0 with 0.2's 12 neighbours). On a plane
+  // Averaged over four seeds: 40.4 plain, 136.4 ours (86.0 with 0.2's 12 neighbours). On a plane
   // Alg. 1 carries the first seed's frame everywhere, at a random angle to the lattice. Mutual
-  // links took 0.2 from 59.7 to 86.0, the wide neighbourhood to 135.5.
+  // links took 0.2 from 59.7 to 86.0, the wide neighbourhood to 136.4.
   compare("jittered grid", quality_clouds::jitteredGrid(), 86.0, 2.0);
 }
 
 TEST(RibbonQuality, NonUniformTube)
 {
-  // 7.8 plain, 87.8 ours (28.9 with 0.2's 12 neighbours): the wider reach does most of it.
+  // 7.8 plain, 86.4 ours (28.9 with 0.2's 12 neighbours): the wider reach does most of it.
   compare("4:1 tube", quality_clouds::nonUniformTube(), 28.9, 3.0);
 }
 
 TEST(RibbonQuality, SingleViewScan)
 {
-  // 31.5 plain, 82.9 ours (69.2 with 0.2's 12 neighbours).
+  // 31.5 plain, 100.7 ours (69.2 with 0.2's 12 neighbours).
   compare("single-view scan",
           quality_clouds::singleViewScan(std::string(PCL_RIBBONS_TEST_DATA) + "/bun_zipper.ply"),
           69.2,

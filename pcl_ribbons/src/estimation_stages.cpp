@@ -126,6 +126,64 @@ using KdTree = nanoflann::KDTreeSingleIndexAdaptor<nanoflann::L2_Simple_Adaptor<
                                                    3,
                                                    std::uint32_t>;
 
+/** Rows a k-NN chunk holds: its first row's search starts cold (see searchNeighbours). */
+constexpr std::ptrdiff_t knn_chunk = 4096;
+
+/**
+ * A k-nearest result set for nanoflann that may be given candidates before the search (a warm
+ * start): a point offered twice is kept once. Sorted by distance, ties by the lower index.
+ */
+class WarmKnn
+{
+public:
+  WarmKnn(std::size_t k, std::size_t points)
+    : k_(k)
+    , idx_(k)
+    , dst_(k)
+    , stamp_(points, 0)
+  {}
+
+  void start()
+  {
+    count_ = 0;
+    if (++query_ == 0) { // the stamps wrapped: clear them
+      std::fill(stamp_.begin(), stamp_.end(), 0u);
+      query_ = 1;
+    }
+  }
+
+  std::size_t size() const { return count_; }
+  bool full() const { return count_ == k_; }
+  float worstDist() const { return full() ? dst_[k_ - 1] : std::numeric_limits<float>::max(); }
+  const std::uint32_t* indices() const { return idx_.data(); }
+  const float* distances() const { return dst_.data(); }
+
+  bool addPoint(float dist, std::uint32_t index)
+  {
+    if (stamp_[index] == query_ || (full() && !(dist < dst_[k_ - 1] ||
+                                                (dist == dst_[k_ - 1] && index < idx_[k_ - 1]))))
+      return true;
+    stamp_[index] = query_;
+    std::size_t at = full() ? k_ - 1 : count_++;
+    while (at > 0 && (dst_[at - 1] > dist || (dst_[at - 1] == dist && idx_[at - 1] > index))) {
+      dst_[at] = dst_[at - 1];
+      idx_[at] = idx_[at - 1];
+      --at;
+    }
+    dst_[at] = dist;
+    idx_[at] = index;
+    return true;
+  }
+
+private:
+  std::size_t k_;
+  std::size_t count_ = 0;
+  std::vector<std::uint32_t> idx_;
+  std::vector<float> dst_;
+  std::vector<std::uint32_t> stamp_; ///< stamp_[i] == query_: i is in this query's set
+  std::uint32_t query_ = 0;
+};
+
 /** Points a kd-tree leaf holds: 48 measured fastest at k = 32 (12: 2.04 s, 24: 1.72, 48: 1.65, 96: 1.89 at 1M points). */
 constexpr std::size_t kd_leaf_size = 48;
 
@@ -228,16 +286,27 @@ searchNeighbours(const PointRows& points, const NeighbourQuery& query, thread_co
     std::vector<std::uint32_t> found(m);
 #pragma omp parallel num_threads(threads)
     {
-      std::vector<std::uint32_t> idx(ask);
-      std::vector<float> dst(ask);
-#pragma omp for schedule(static, 4096)
+      WarmKnn result(ask, m);
+      std::vector<std::uint32_t> previous;
+      previous.reserve(ask);
+#pragma omp for schedule(static, knn_chunk)
       for (std::ptrdiff_t i = 0; i < static_cast<std::ptrdiff_t>(m); ++i) {
-        nanoflann::KNNResultSet<float, std::uint32_t, std::size_t> result(ask);
-        result.init(idx.data(), dst.data());
-        tree.findNeighbors(result, data.data() + 3 * i, nanoflann::SearchParams(0, 0.f, false));
+        const float* q = data.data() + 3 * i;
+        result.start();
+        // Warm start from the previous row's results (queries run in spatial order, so they are
+        // near): the search then begins with a tight bound. A chunk's first row starts cold, so
+        // every row's search is the same whatever thread runs its chunk.
+        if (i % knn_chunk != 0)
+          for (const std::uint32_t c : previous) {
+            const float* x = data.data() + 3 * c;
+            const float dx = x[0] - q[0], dy = x[1] - q[1], dz = x[2] - q[2];
+            result.addPoint(dx * dx + dy * dy + dz * dz, c);
+          }
+        tree.findNeighbors(result, q, nanoflann::SearchParams(0, 0.f, false));
+        previous.assign(result.indices(), result.indices() + result.size());
         found[i] = static_cast<std::uint32_t>(copyWithoutSelf(static_cast<index_t>(i),
-                                                              idx.data(),
-                                                              dst.data(),
+                                                              result.indices(),
+                                                              result.distances(),
                                                               result.size(),
                                                               keep,
                                                               data_to_row,
@@ -624,7 +693,7 @@ reorient(std::size_t k, std::size_t h, LocalFrames& frames)
 
 namespace {
 
-/** Which of p's slots a neighbour could fill mutually, one byte a neighbour-table entry. */
+/** Which of p's slots a neighbour could fill mutually. */
 enum MutualSide : std::uint8_t {
   not_mutual = 0,
   right_side = 1, ///< q is p's Right and p is q's Left
@@ -633,47 +702,102 @@ enum MutualSide : std::uint8_t {
   down_side = 4
 };
 
+/** How many candidates of each side are kept per point for the matching (see mutualLinks). */
+constexpr std::size_t kept_per_side = 6;
+
+/** A candidate for a mutual link: its cost and its offset in p's table row. */
+struct Candidate
+{
+  float cost;
+  std::uint32_t offset;
+  bool operator<(const Candidate& o) const
+  {
+    return cost < o.cost || (cost == o.cost && offset < o.offset);
+  }
+};
+
 /**
- * The side of each neighbour of p: q lies in one of p's cones (those of linkPoint, within p's
- * reach) and p in the opposite cone of q. Returns how many have a side.
+ * Calls take(side, candidate) for p's candidates for mutual links: the neighbours q that lie in
+ * one of p's cones (those of linkPoint, within p's reach) with p in the opposite cone of q; the
+ * cost is linkPoint's (|d|^2 plus the lateral term). Sides are MutualSide values.
  */
-std::size_t
-classifyMutual(std::size_t p,
-               const PointRows& points,
-               const NeighbourTable& neighbours,
-               const LocalFrames& frames,
-               const LinkParams& params,
-               std::uint8_t* side)
+template<typename Take>
+void
+forEachMutualCandidate(std::size_t p,
+                       const PointRows& points,
+                       const NeighbourTable& neighbours,
+                       const LocalFrames& frames,
+                       const LinkParams& params,
+                       Take&& take)
 {
   const float reach = params.link_radius_factor * frames.scale[p];
-  std::size_t count = 0;
-  for (std::size_t j = neighbours.offsets[p]; j < neighbours.offsets[p + 1]; ++j) {
-    side[j] = not_mutual;
+  const float reach2 = reach * reach;
+  const float lw = params.lateral_weight;
+  const std::size_t first = neighbours.offsets[p], last = neighbours.offsets[p + 1];
+  const Eigen::Vector3f& origin = points.xyz[p];
+  const Eigen::Vector3f& a1 = frames.alpha1[p];
+  const Eigen::Vector3f& a2 = frames.alpha2[p];
+  for (std::size_t j = first; j < last; ++j) {
     const float d2 = neighbours.sqr_distances[j];
-    if (d2 > reach * reach)
-      continue;
+    if (d2 > reach2)
+      break; // sorted by distance
     const index_t q = neighbours.indices[j];
     if (!(d2 > 0.f) || !frames.valid[q])
       continue;
-    const Eigen::Vector3f d = points.xyz[q] - points.xyz[p];
-    const float a = d.dot(frames.alpha1[p]), b = d.dot(frames.alpha2[p]);
+    const Eigen::Vector3f d = points.xyz[q] - origin;
+    const float a = d.dot(a1), b = d.dot(a2);
     const float aq = d.dot(frames.alpha1[q]), bq = d.dot(frames.alpha2[q]);
-    // The cones of linkPoint, seen from p and from q (p must lie on q's opposite side).
-    if (inCone(a, b) && inCone(aq, bq) && (a > 0.f) == (aq > 0.f))
-      side[j] = a > 0.f ? right_side : left_side;
-    else if (inCone(b, a) && inCone(bq, aq) && (b > 0.f) == (bq > 0.f))
-      side[j] = b > 0.f ? up_side : down_side;
-    count += side[j] != not_mutual;
+    const auto offset = static_cast<std::uint32_t>(j - first);
+    // The cones of linkPoint, seen from p and from q (p must lie on q's opposite side). Written
+    // without short circuits: the outcomes are random, and branches on them mispredict.
+    const bool lr = inCone(a, b) & inCone(aq, bq) & ((a > 0.f) == (aq > 0.f));
+    const bool ud = !lr & inCone(b, a) & inCone(bq, aq) & ((b > 0.f) == (bq > 0.f));
+    const int side = lr ? (a > 0.f ? right_side : left_side)
+                        : (ud ? (b > 0.f ? up_side : down_side) : not_mutual);
+    const float lateral = lr ? b : a;
+    if (side != not_mutual)
+      take(side, Candidate{ d2 + lw * lateral * lateral, offset });
   }
-  return count;
 }
+
+/** The best kept_per_side candidates of each side of one point, cheapest first. */
+struct KeptCandidates
+{
+  Candidate best[4][kept_per_side];
+  std::uint8_t count[4] = { 0, 0, 0, 0 };
+  bool truncated[4] = { false, false, false, false }; ///< the side had more candidates
+
+  void offer(int side, const Candidate& c)
+  {
+    const int s = side - 1;
+    Candidate* list = best[s];
+    std::size_t at = count[s];
+    if (at == kept_per_side) {
+      truncated[s] = true;
+      if (!(c < list[at - 1]))
+        return;
+      --at; // the last one drops out
+    }
+    else
+      ++count[s];
+    while (at > 0 && c < list[at - 1]) {
+      list[at] = list[at - 1];
+      --at;
+    }
+    list[at] = c;
+  }
+};
 
 /**
  * Links that are mutual where they can be (LinkParams::mutual_links): each point in spatial order
- * takes, for each of its four slots still empty, the nearest candidate whose opposite slot is
- * still empty, so that p's Right is q exactly when q's Left is p. Slots left empty keep the
- * one-sided link of linkPoint. Classifying the neighbours runs in parallel; the matching is one
- * serial pass in a fixed order, so the result does not depend on the thread count.
+ * takes, for each of its four slots still empty, the cheapest candidate (forEachMutualCandidate)
+ * whose opposite slot is still empty, so that p's Right is q exactly when q's Left is p. Slots
+ * left empty keep the one-sided link of linkPoint. The sides are independent (a neighbour lies on
+ * one side, and each side reads and sets its own bits), so each side walks its own list: the best
+ * few of each side are found in parallel, and a side whose few are all taken while more exist
+ * lists the rest then (rare). The matching is one serial pass in a fixed order, so the result does
+ * not depend on the thread count. With `one_sided_first` the one-sided links of linkPoint are
+ * made in the same parallel pass.
  */
 void
 mutualLinks(const PointRows& points,
@@ -681,73 +805,77 @@ mutualLinks(const PointRows& points,
             const LocalFrames& frames,
             const LinkParams& params,
             thread_count threads,
+            bool one_sided_first,
             Links& links)
 {
   const std::size_t n = frames.size();
-  std::vector<std::uint8_t> side;
-  resizeLarge(side, neighbours.indices.size());
-  std::vector<std::size_t> first_candidate;
-  assignLarge(first_candidate, n + 1, 0);
+  constexpr std::size_t per_point = 4 * kept_per_side;
+  std::vector<std::uint8_t> offsets; // per point and side, the kept candidates' row offsets
+  resizeLarge(offsets, per_point * n);
+  std::vector<std::uint8_t> counts; // per point and side: count, bit 7 set where truncated
+  assignLarge(counts, 4 * n, 0);
 #pragma omp parallel for num_threads(threads) schedule(static, 1024)
-  for (std::ptrdiff_t p = 0; p < static_cast<std::ptrdiff_t>(n); ++p)
-    if (frames.valid[p])
-      first_candidate[p + 1] =
-        classifyMutual(p, points, neighbours, frames, params, side.data());
-  for (std::size_t p = 0; p < n; ++p)
-    first_candidate[p + 1] += first_candidate[p];
-
-  // Each point's candidates in the order it takes them: the lowest cost first (|d|^2, plus the
-  // lateral term), ties in table order (nearest first). Sorted in parallel; the matching below
-  // only walks the lists.
-  std::vector<std::uint32_t> candidates; // offsets within the point's table row
-  resizeLarge(candidates, first_candidate[n]);
-#pragma omp parallel num_threads(threads)
-  {
-    std::vector<std::pair<float, std::uint32_t>> by_cost;
-#pragma omp for schedule(static, 1024)
-    for (std::ptrdiff_t p = 0; p < static_cast<std::ptrdiff_t>(n); ++p) {
-      if (first_candidate[p + 1] == first_candidate[p])
-        continue;
-      const std::size_t first = neighbours.offsets[p], last = neighbours.offsets[p + 1];
-      const Eigen::Vector3f& origin = points.xyz[p];
-      by_cost.clear();
-      for (std::size_t j = first; j < last; ++j) {
-        if (side[j] == not_mutual)
-          continue;
-        float cost = neighbours.sqr_distances[j];
-        if (params.lateral_weight != 0.f) {
-          const Eigen::Vector3f d = points.xyz[neighbours.indices[j]] - origin;
-          const float b = d.dot(side[j] <= left_side ? frames.alpha2[p] : frames.alpha1[p]);
-          cost += params.lateral_weight * b * b;
-        }
-        by_cost.emplace_back(cost, static_cast<std::uint32_t>(j - first));
-      }
-      if (params.lateral_weight != 0.f)
-        std::sort(by_cost.begin(), by_cost.end());
-      std::uint32_t* out = candidates.data() + first_candidate[p];
-      for (const auto& c : by_cost)
-        *out++ = c.second;
+  for (std::ptrdiff_t p = 0; p < static_cast<std::ptrdiff_t>(n); ++p) {
+    if (one_sided_first) // the same row, while it is in the cache
+      linkPoint(p, points, neighbours, frames, params, links);
+    if (!frames.valid[p])
+      continue;
+    KeptCandidates kept;
+    // Offsets must fit a byte; a longer row (a radius search) marks every side truncated, and
+    // the matching lists those sides in full.
+    const bool long_row = neighbours.count(p) > 255;
+    forEachMutualCandidate(p, points, neighbours, frames, params, [&](int side, Candidate c) {
+      if (!long_row)
+        kept.offer(side, c);
+    });
+    for (int s = 0; s < 4; ++s) {
+      for (std::size_t i = 0; i < kept.count[s]; ++i)
+        offsets[per_point * p + kept_per_side * s + i] =
+          static_cast<std::uint8_t>(kept.best[s][i].offset);
+      counts[4 * p + s] = static_cast<std::uint8_t>(
+        kept.count[s] | ((kept.truncated[s] || long_row) ? 0x80 : 0));
     }
   }
 
+  // Slot s of p (right, left, up, down) is matched when bit s of matched[p] is set; its link is
+  // then the mate, otherwise the one-sided link of linkPoint stays.
   std::vector<index_t>* slot[4] = { &links.right, &links.left, &links.up, &links.down };
   std::vector<std::uint8_t> matched;
   assignLarge(matched, n, 0);
-  const int opposite[5] = { 0, 2, 1, 4, 3 };
+  const int opposite[4] = { 1, 0, 3, 2 };
+  std::vector<Candidate> all;
   for (std::size_t p = 0; p < n; ++p) {
     const std::size_t first = neighbours.offsets[p];
-    for (std::size_t c = first_candidate[p]; c < first_candidate[p + 1]; ++c) {
-      if (matched[p] == 15)
-        break;
-      const std::size_t j = first + candidates[c];
-      const int s = side[j] - 1, o = opposite[side[j]] - 1;
-      const index_t q = neighbours.indices[j];
-      if ((matched[p] >> s & 1) || (matched[q] >> o & 1))
+    for (int s = 0; s < 4; ++s) {
+      if (matched[p] >> s & 1)
         continue;
-      matched[p] |= static_cast<std::uint8_t>(1 << s);
-      matched[q] |= static_cast<std::uint8_t>(1 << o);
-      (*slot[s])[p] = q;
-      (*slot[o])[q] = static_cast<index_t>(p);
+      const int o = opposite[s];
+      auto tryMate = [&](std::uint32_t offset) {
+        const index_t q = neighbours.indices[first + offset];
+        if (matched[q] >> o & 1)
+          return false;
+        matched[p] |= static_cast<std::uint8_t>(1 << s);
+        matched[q] |= static_cast<std::uint8_t>(1 << o);
+        (*slot[s])[p] = q;
+        (*slot[o])[q] = static_cast<index_t>(p);
+        return true;
+      };
+      const std::uint8_t c = counts[4 * p + s];
+      const std::size_t kept = c & 0x7f;
+      bool done = false;
+      for (std::size_t i = 0; i < kept && !done; ++i)
+        done = tryMate(offsets[per_point * p + kept_per_side * s + i]);
+      if (done || !(c & 0x80))
+        continue;
+      // All kept ones are taken and more exist: the side's whole list, past the kept ones.
+      all.clear();
+      forEachMutualCandidate(p, points, neighbours, frames, params, [&](int side, Candidate x) {
+        if (side - 1 == s)
+          all.push_back(x);
+      });
+      std::sort(all.begin(), all.end());
+      for (std::size_t i = kept; i < all.size() && !done; ++i)
+        done = tryMate(all[i].offset);
     }
   }
 }
@@ -765,17 +893,25 @@ alignFramesAndLink(const PointRows& points,
   const std::size_t n = frames.size();
   Links links;
   links.resize(n);
-  if (!params.align) {
-    for (std::size_t p = 0; p < n; ++p)
+  // Links from final frames, for all points in parallel (one-sided, then mutual).
+  auto linkAll = [&]() {
+    if (params.mutual_links) {
+      mutualLinks(points, neighbours, frames, params, threads, true, links);
+      return;
+    }
+#pragma omp parallel for num_threads(threads) schedule(static, 1024)
+    for (std::ptrdiff_t p = 0; p < static_cast<std::ptrdiff_t>(n); ++p)
       linkPoint(p, points, neighbours, frames, params, links);
-    if (params.mutual_links)
-      mutualLinks(points, neighbours, frames, params, threads, links);
+  };
+  if (!params.align) {
+    linkAll();
     return links;
   }
 
   std::vector<std::uint8_t> unprocessed(frames.valid);
   std::vector<index_t> queue;
-  queue.reserve(n);
+  reserveLarge(queue, n);
+  const std::size_t spread = static_cast<std::size_t>(std::max(0, params.alignment_neighbours));
   for (const index_t seed : seededPermutation(n, params.seed)) {
     if (!unprocessed[seed])
       continue;
@@ -784,18 +920,32 @@ alignFramesAndLink(const PointRows& points,
     queue.push_back(seed);
     for (std::size_t head = 0; head < queue.size(); ++head) {
       const index_t h = queue[head];
-      linkPoint(h, points, neighbours, frames, params, links);
-      for (const index_t k : { links.up[h], links.down[h], links.left[h], links.right[h] }) {
+      auto visit = [&](index_t k) {
         if (!unprocessed[k])
-          continue;
+          return;
         unprocessed[k] = 0;
         reorient(k, h, frames);
         queue.push_back(k);
+      };
+      if (spread > 0) {
+        // Along the nearest neighbours: the links come after, from the final frames.
+        const std::size_t first = neighbours.offsets[h];
+        const std::size_t last = std::min(neighbours.offsets[h + 1], first + spread);
+        for (std::size_t j = first; j < last; ++j)
+          visit(neighbours.indices[j]);
+        continue;
       }
+      // The paper's Alg. 1: h's links from its frame as it is reached (lines 7-10), then its
+      // Up, Down, Left and Right.
+      linkPoint(h, points, neighbours, frames, params, links);
+      for (const index_t k : { links.up[h], links.down[h], links.left[h], links.right[h] })
+        visit(k);
     }
   }
-  if (params.mutual_links)
-    mutualLinks(points, neighbours, frames, params, threads, links);
+  if (spread > 0)
+    linkAll();
+  else if (params.mutual_links)
+    mutualLinks(points, neighbours, frames, params, threads, false, links);
   return links;
 }
 

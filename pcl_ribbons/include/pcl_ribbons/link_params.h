@@ -47,6 +47,14 @@ struct LinkParams
   bool mutual_links = true;
   /** Alg. 1 frame alignment; off leaves the raw PCA frames. */
   bool align = true;
+  /**
+   * Which neighbours Alg. 1 carries a frame to. 0: the paper's, h's Up, Down, Left and Right
+   * computed from h's frame as h is reached (one serial pass). n > 0: h's n nearest; the frames
+   * are then final before any link is made, and the links are made for all points in parallel
+   * from them. 6 measured as long ribbons as the paper's choice on our quality clouds and runs
+   * several times faster (docs/design.md, "Alg. 1 along the nearest neighbours").
+   */
+  int alignment_neighbours = 6;
   /** Seed of the pseudo-random order in which Alg. 1 picks its start points. */
   std::uint64_t seed = 0x5eedULL;
 };

@@ -157,6 +157,12 @@ public:
 
   /** \brief Alg. 1 frame alignment on (default) or off (raw PCA frames). */
   void setFrameAlignment(bool align) { link_params_.align = align; }
+  /**
+   * \brief Alg. 1 carries each frame to the n nearest neighbours (default 6, parallel links) or,
+   * with 0, along the links as the paper does (see LinkParams::alignment_neighbours).
+   */
+  void setAlignmentNeighbours(int n) { link_params_.alignment_neighbours = n; }
+  int getAlignmentNeighbours() const { return link_params_.alignment_neighbours; }
   bool getFrameAlignment() const { return link_params_.align; }
 
   /**

@@ -83,6 +83,13 @@ RibbonEstimation<PointInT, PointOutT>::initCompute()
     this->deinitCompute();
     return false;
   }
+  if (link_params_.alignment_neighbours < 0) {
+    PCL_ERROR("[pcl_ribbons::%s::compute] The alignment neighbours (%d) must not be negative.\n",
+              getClassName().c_str(),
+              link_params_.alignment_neighbours);
+    this->deinitCompute();
+    return false;
+  }
   if (wide_k_ < 0) {
     PCL_ERROR("[pcl_ribbons::%s::compute] The wide neighbourhood (%d) must not be negative.\n",
               getClassName().c_str(),
