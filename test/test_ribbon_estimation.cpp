@@ -1,4 +1,5 @@
 // RibbonEstimation: frames, alignment and connectivity on clouds whose answer is known.
+#include <algorithm>
 #include <cmath>
 #include <cstdio>
 #include <cstring>
@@ -456,6 +457,42 @@ TEST(RibbonEstimation, FewerPointsThanKUseAllTheOthers)
   for (const auto& f : out) {
     ASSERT_TRUE(f.valid);
     EXPECT_NEAR(std::abs(f.normal_z), 1.f, 1e-5f);
+  }
+}
+
+TEST(RibbonEstimation, TheNeighbourSearchIsExactAndIndependentOfThreads)
+{
+  // The k-NN pass is warm-started from the previous row within chunks of 4096 rows: against a
+  // brute force on 20,000 random points in spatial order (five chunks), the same distances.
+  const auto cloud = test_clouds::sphere(20000, 1.f, 3);
+  pcl_ribbons::detail::PointRows all;
+  for (const auto& p : *cloud) {
+    all.xyz.push_back(p.getVector3fMap());
+    all.finite.push_back(1);
+  }
+  pcl_ribbons::detail::PointRows rows;
+  for (const auto r : pcl_ribbons::detail::spatialOrder(all)) {
+    rows.xyz.push_back(all.xyz[r]);
+    rows.finite.push_back(1);
+  }
+  const int k = 32;
+  const auto one = pcl_ribbons::detail::searchNeighbours(rows, { k, 0.0 }, 1);
+  const auto three = pcl_ribbons::detail::searchNeighbours(rows, { k, 0.0 }, 3);
+  EXPECT_EQ(one.indices, three.indices);
+  EXPECT_EQ(one.sqr_distances, three.sqr_distances);
+  std::vector<float> d2(rows.size());
+  for (std::size_t r = 0; r < rows.size(); r += 97) {
+    for (std::size_t q = 0; q < rows.size(); ++q)
+      d2[q] = (rows.xyz[q] - rows.xyz[r]).squaredNorm();
+    d2[r] = std::numeric_limits<float>::infinity(); // not itself
+    std::vector<float> sorted(d2);
+    std::nth_element(sorted.begin(), sorted.begin() + k, sorted.end());
+    std::sort(sorted.begin(), sorted.begin() + k);
+    ASSERT_EQ(one.count(r), static_cast<std::size_t>(k));
+    for (int j = 0; j < k; ++j) {
+      EXPECT_FLOAT_EQ(one.sqr_distances[one.offsets[r] + j], sorted[j]) << r << " " << j;
+      EXPECT_FLOAT_EQ(d2[one.indices[one.offsets[r] + j]], sorted[j]);
+    }
   }
 }
 

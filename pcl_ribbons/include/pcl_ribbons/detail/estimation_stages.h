@@ -61,11 +61,13 @@ struct NeighbourQuery
 std::vector<index_t> spatialOrder(const PointRows& points);
 
 /**
- * \brief Stage 1: one batched k-NN (or radius) pass over all finite rows.
+ * \brief Stage 1: one k-NN (or radius) pass over all finite rows.
  *
- * A centred copy of the finite points feeds one FLANN kd-tree, queried in a single batch in row
- * order (so give rows in spatialOrder() for speed). Deterministic: the result does not depend on
- * `threads`. With fewer than k + 1 finite points every point gets all the others.
+ * A centred copy of the finite points feeds one kd-tree (nanoflann for k nearest, FLANN for a
+ * radius), queried in row order (so give rows in spatialOrder() for speed), each k-NN query
+ * warm-started from the previous row within fixed chunks (docs/design.md, "k-NN"). Exact and
+ * deterministic: the result does not depend on `threads`. With fewer than k + 1 finite points
+ * every point gets all the others.
  */
 NeighbourTable searchNeighbours(const PointRows& points,
                                 const NeighbourQuery& query,
@@ -122,16 +124,18 @@ struct Links
 };
 
 /**
- * \brief Stages 3 and 4: frame alignment (Alg. 1) breadth first from pseudo-random seeds, with the
- * connectivity of each point computed as it is processed (Alg. 1 lines 7-10).
+ * \brief Stages 3 and 4: frame alignment (Alg. 1) breadth first from pseudo-random seeds, and
+ * the connectivity of §3.1.3.
  *
  * Alignment projects the processed point's alpha1 and alpha2 onto the neighbour's tangent plane
  * and Gram-Schmidts them (docs/design.md, "Alg. 1"); where a projection degenerates the neighbour
  * keeps its own PCA axis, sign-matched. Unoriented normals are flipped so that each frame is
- * right-handed, which also carries one normal orientation along each breadth-first tree. Then, with
- * LinkParams::mutual_links, the links are made mutual where they can be. Alignment and the
- * matching are serial (the matching's candidates are classified on `threads` threads): the result
- * depends only on the input and the seed.
+ * right-handed, which also carries one normal orientation along each breadth-first tree. With
+ * LinkParams::alignment_neighbours = n > 0 a frame is carried to the n nearest neighbours and the
+ * links are then made on `threads` threads from the final frames; with 0, as the paper, to the
+ * point's links, computed as it is reached (serial). Then, with LinkParams::mutual_links, the
+ * links are made mutual where they can be (candidates found in parallel, matched in one serial
+ * pass). The result depends only on the input and the seed, never on `threads`.
  */
 Links alignFramesAndLink(const PointRows& points,
                          const NeighbourTable& neighbours,
