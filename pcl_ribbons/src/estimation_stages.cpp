@@ -592,15 +592,47 @@ struct HalfLineBest
 
 namespace {
 
+/** What the links read of a point, one cache line or so: position, alpha1, alpha2, valid. */
+struct LinkFrame
+{
+  Eigen::Vector3f xyz, a1, a2;
+  float valid; ///< 1 or 0
+};
+
+/** The links' view of the stage arrays as they are (Alg. 1 along the links reads it live). */
+struct ArraysView
+{
+  const PointRows& points;
+  const LocalFrames& frames;
+  const Eigen::Vector3f& xyz(index_t q) const { return points.xyz[q]; }
+  const Eigen::Vector3f& a1(index_t q) const { return frames.alpha1[q]; }
+  const Eigen::Vector3f& a2(index_t q) const { return frames.alpha2[q]; }
+  bool valid(index_t q) const { return frames.valid[q] != 0; }
+};
+
+/**
+ * The same from one packed array: a neighbour's data in one place, where the arrays take three
+ * cache misses for it (the link passes read 32 neighbours a point, and are memory bound).
+ */
+struct PackedView
+{
+  const LinkFrame* f;
+  const Eigen::Vector3f& xyz(index_t q) const { return f[q].xyz; }
+  const Eigen::Vector3f& a1(index_t q) const { return f[q].a1; }
+  const Eigen::Vector3f& a2(index_t q) const { return f[q].a2; }
+  bool valid(index_t q) const { return f[q].valid != 0.f; }
+};
+
 /**
  * Connectivity of one point (§3.1.3) with its current frame. Candidates are the valid neighbours
  * within link_radius_factor * H_p; those in the cone of alpha1 (inCone) are ordered along it: Left
  * takes the negative side, Right the positive one; Up/Down likewise along alpha2. Ties go to the
  * point nearer the line, then to the lower node.
  */
+template<typename View>
 void
 linkPoint(std::size_t p,
-          const PointRows& points,
+          const View& view,
           const NeighbourTable& neighbours,
           const LocalFrames& frames,
           const LinkParams& params,
@@ -610,9 +642,9 @@ linkPoint(std::size_t p,
   links.left[p] = links.right[p] = links.up[p] = links.down[p] = self;
   if (!frames.valid[p])
     return;
-  const Eigen::Vector3f& origin = points.xyz[p];
-  const Eigen::Vector3f& a1 = frames.alpha1[p];
-  const Eigen::Vector3f& a2 = frames.alpha2[p];
+  const Eigen::Vector3f origin = view.xyz(self);
+  const Eigen::Vector3f a1 = view.a1(self);
+  const Eigen::Vector3f a2 = view.a2(self);
   const float reach = params.link_radius_factor * frames.scale[p];
   const float reach2 = reach * reach;
   const bool nearest = params.rule == LinkRule::nearest_in_cone;
@@ -624,9 +656,9 @@ linkPoint(std::size_t p,
     if (d2 > reach2)
       break; // sorted by distance
     const index_t q = neighbours.indices[j];
-    if (!(d2 > 0.f) || !frames.valid[q])
+    if (!(d2 > 0.f) || !view.valid(q))
       continue;
-    const Eigen::Vector3f d = points.xyz[q] - origin;
+    const Eigen::Vector3f d = view.xyz(q) - origin;
     const float a = d.dot(a1);
     const float b = d.dot(a2);
     if (inCone(a, b))
@@ -721,42 +753,67 @@ struct Candidate
  * one of p's cones (those of linkPoint, within p's reach) with p in the opposite cone of q; the
  * cost is linkPoint's (|d|^2 plus the lateral term). Sides are MutualSide values.
  */
-template<typename Take>
+template<typename View, typename Take>
 void
 forEachMutualCandidate(std::size_t p,
-                       const PointRows& points,
+                       const View& view,
                        const NeighbourTable& neighbours,
                        const LocalFrames& frames,
                        const LinkParams& params,
+                       Links* one_sided,
                        Take&& take)
 {
+  const auto self = static_cast<index_t>(p);
+  if (one_sided)
+    one_sided->left[p] = one_sided->right[p] = one_sided->up[p] = one_sided->down[p] = self;
+  if (!frames.valid[p])
+    return;
   const float reach = params.link_radius_factor * frames.scale[p];
   const float reach2 = reach * reach;
   const float lw = params.lateral_weight;
+  const bool nearest = params.rule == LinkRule::nearest_in_cone;
   const std::size_t first = neighbours.offsets[p], last = neighbours.offsets[p + 1];
-  const Eigen::Vector3f& origin = points.xyz[p];
-  const Eigen::Vector3f& a1 = frames.alpha1[p];
-  const Eigen::Vector3f& a2 = frames.alpha2[p];
+  const Eigen::Vector3f origin = view.xyz(self);
+  const Eigen::Vector3f a1 = view.a1(self);
+  const Eigen::Vector3f a2 = view.a2(self);
+  HalfLineBest left, right, up, down; // linkPoint's, where one_sided is asked for
   for (std::size_t j = first; j < last; ++j) {
     const float d2 = neighbours.sqr_distances[j];
     if (d2 > reach2)
       break; // sorted by distance
     const index_t q = neighbours.indices[j];
-    if (!(d2 > 0.f) || !frames.valid[q])
+    if (!(d2 > 0.f) || !view.valid(q))
       continue;
-    const Eigen::Vector3f d = points.xyz[q] - origin;
+    const Eigen::Vector3f d = view.xyz(q) - origin;
     const float a = d.dot(a1), b = d.dot(a2);
-    const float aq = d.dot(frames.alpha1[q]), bq = d.dot(frames.alpha2[q]);
+    const bool cone_a = inCone(a, b), cone_b = inCone(b, a);
+    if (one_sided) {
+      if (cone_a)
+        (a < 0.f ? left : right).offer(q, nearest ? d2 + lw * b * b : std::abs(a), std::abs(b));
+      if (cone_b)
+        (b < 0.f ? down : up).offer(q, nearest ? d2 + lw * a * a : std::abs(b), std::abs(a));
+    }
+    const float aq = d.dot(view.a1(q)), bq = d.dot(view.a2(q));
     const auto offset = static_cast<std::uint32_t>(j - first);
     // The cones of linkPoint, seen from p and from q (p must lie on q's opposite side). Written
     // without short circuits: the outcomes are random, and branches on them mispredict.
-    const bool lr = inCone(a, b) & inCone(aq, bq) & ((a > 0.f) == (aq > 0.f));
-    const bool ud = !lr & inCone(b, a) & inCone(bq, aq) & ((b > 0.f) == (bq > 0.f));
+    const bool lr = cone_a & inCone(aq, bq) & ((a > 0.f) == (aq > 0.f));
+    const bool ud = !lr & cone_b & inCone(bq, aq) & ((b > 0.f) == (bq > 0.f));
     const int side = lr ? (a > 0.f ? right_side : left_side)
                         : (ud ? (b > 0.f ? up_side : down_side) : not_mutual);
     const float lateral = lr ? b : a;
     if (side != not_mutual)
       take(side, Candidate{ d2 + lw * lateral * lateral, offset });
+  }
+  if (one_sided) {
+    if (left.row >= 0)
+      one_sided->left[p] = left.row;
+    if (right.row >= 0)
+      one_sided->right[p] = right.row;
+    if (up.row >= 0)
+      one_sided->up[p] = up.row;
+    if (down.row >= 0)
+      one_sided->down[p] = down.row;
   }
 }
 
@@ -797,7 +854,7 @@ struct KeptCandidates
  * few of each side are found in parallel, and a side whose few are all taken while more exist
  * lists the rest then (rare). The matching is one serial pass in a fixed order, so the result does
  * not depend on the thread count. With `one_sided_first` the one-sided links of linkPoint are
- * made in the same parallel pass.
+ * made in the same parallel pass, from the same loop over each row.
  */
 void
 mutualLinks(const PointRows& points,
@@ -809,6 +866,14 @@ mutualLinks(const PointRows& points,
             Links& links)
 {
   const std::size_t n = frames.size();
+  std::vector<LinkFrame> packed;
+  resizeLarge(packed, n);
+#pragma omp parallel for num_threads(threads) schedule(static, 4096)
+  for (std::ptrdiff_t p = 0; p < static_cast<std::ptrdiff_t>(n); ++p)
+    packed[p] = LinkFrame{
+      points.xyz[p], frames.alpha1[p], frames.alpha2[p], frames.valid[p] ? 1.f : 0.f
+    };
+  const PackedView view{ packed.data() };
   constexpr std::size_t per_point = 4 * kept_per_side;
   std::vector<std::uint8_t> offsets; // per point and side, the kept candidates' row offsets
   resizeLarge(offsets, per_point * n);
@@ -816,18 +881,22 @@ mutualLinks(const PointRows& points,
   assignLarge(counts, 4 * n, 0);
 #pragma omp parallel for num_threads(threads) schedule(static, 1024)
   for (std::ptrdiff_t p = 0; p < static_cast<std::ptrdiff_t>(n); ++p) {
-    if (one_sided_first) // the same row, while it is in the cache
-      linkPoint(p, points, neighbours, frames, params, links);
-    if (!frames.valid[p])
-      continue;
     KeptCandidates kept;
     // Offsets must fit a byte; a longer row (a radius search) marks every side truncated, and
     // the matching lists those sides in full.
     const bool long_row = neighbours.count(p) > 255;
-    forEachMutualCandidate(p, points, neighbours, frames, params, [&](int side, Candidate c) {
-      if (!long_row)
-        kept.offer(side, c);
-    });
+    forEachMutualCandidate(p,
+                           view,
+                           neighbours,
+                           frames,
+                           params,
+                           one_sided_first ? &links : nullptr,
+                           [&](int side, Candidate c) {
+                             if (!long_row)
+                               kept.offer(side, c);
+                           });
+    if (!frames.valid[p])
+      continue;
     for (int s = 0; s < 4; ++s) {
       for (std::size_t i = 0; i < kept.count[s]; ++i)
         offsets[per_point * p + kept_per_side * s + i] =
@@ -869,10 +938,11 @@ mutualLinks(const PointRows& points,
         continue;
       // All kept ones are taken and more exist: the side's whole list, past the kept ones.
       all.clear();
-      forEachMutualCandidate(p, points, neighbours, frames, params, [&](int side, Candidate x) {
-        if (side - 1 == s)
-          all.push_back(x);
-      });
+      forEachMutualCandidate(
+        p, view, neighbours, frames, params, nullptr, [&](int side, Candidate x) {
+          if (side - 1 == s)
+            all.push_back(x);
+        });
       std::sort(all.begin(), all.end());
       for (std::size_t i = kept; i < all.size() && !done; ++i)
         done = tryMate(all[i].offset);
@@ -901,7 +971,7 @@ alignFramesAndLink(const PointRows& points,
     }
 #pragma omp parallel for num_threads(threads) schedule(static, 1024)
     for (std::ptrdiff_t p = 0; p < static_cast<std::ptrdiff_t>(n); ++p)
-      linkPoint(p, points, neighbours, frames, params, links);
+      linkPoint(p, ArraysView{ points, frames }, neighbours, frames, params, links);
   };
   if (!params.align) {
     linkAll();
@@ -912,6 +982,7 @@ alignFramesAndLink(const PointRows& points,
   std::vector<index_t> queue;
   reserveLarge(queue, n);
   const std::size_t spread = static_cast<std::size_t>(std::max(0, params.alignment_neighbours));
+  const ArraysView live{ points, frames };
   for (const index_t seed : seededPermutation(n, params.seed)) {
     if (!unprocessed[seed])
       continue;
@@ -937,7 +1008,7 @@ alignFramesAndLink(const PointRows& points,
       }
       // The paper's Alg. 1: h's links from its frame as it is reached (lines 7-10), then its
       // Up, Down, Left and Right.
-      linkPoint(h, points, neighbours, frames, params, links);
+      linkPoint(h, live, neighbours, frames, params, links);
       for (const index_t k : { links.up[h], links.down[h], links.left[h], links.right[h] })
         visit(k);
     }
