@@ -8,7 +8,7 @@ packages=(
   libpcl-dev pcl-tools libeigen3-dev libflann-dev libnanoflann-dev
   libgtest-dev libbenchmark-dev
   libcli11-dev nlohmann-json3-dev libtinyxml2-dev
-  xvfb xauth libgl1-mesa-dri
+  xvfb xauth libgl1-mesa-dri librsvg2-bin
   libx11-dev liblz4-dev python3 python3-catkin-pkg
 )
 

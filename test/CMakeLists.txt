@@ -70,8 +70,11 @@ add_dependencies(test_hostile_inputs pcd_to_ribbons ribbons_viewer)
 find_package(VTK REQUIRED COMPONENTS FiltersHybrid IOPLY IOImage RenderingCore RenderingOpenGL2)
 pcl_ribbons_add_test(test_one_rendering_path pcl_ribbons::pcl_ribbons_render
   VTK::FiltersHybrid VTK::IOPLY VTK::IOImage VTK::RenderingCore VTK::RenderingOpenGL2)
+# rsvg-convert (Debian's librsvg2-bin) rasterises the SVG to compare it with the PNG.
+find_program(RSVG_CONVERT rsvg-convert)
 target_compile_definitions(test_one_rendering_path PRIVATE
-  PCD_TO_RIBBONS="$<TARGET_FILE:pcd_to_ribbons>" RIBBONS_VIEWER="$<TARGET_FILE:ribbons_viewer>")
+  PCD_TO_RIBBONS="$<TARGET_FILE:pcd_to_ribbons>" RIBBONS_VIEWER="$<TARGET_FILE:ribbons_viewer>"
+  RSVG_CONVERT="${RSVG_CONVERT}")
 add_dependencies(test_one_rendering_path pcd_to_ribbons ribbons_viewer)
 # VTK 9's object factories (the OpenGL render window) register only through its autoinit.
 vtk_module_autoinit(TARGETS test_one_rendering_path

@@ -56,6 +56,48 @@ TEST(OneRenderingPath, TheToolAndTheViewerDrawTheSameInk)
   }
 }
 
+TEST(OneRenderingPath, TheSvgDrawsWhatThePngDraws)
+{
+  // The SVG rasterised by rsvg-convert against the PNG of the same run: ink IoU after a one-pixel
+  // dilation. Measured: bun_zipper hatching 0.937, cross 0.943, silhouette 0.876, shaded 0.939;
+  // milk.pcd (a noisy single-view scan) hatching 0.839. (0.50 on the bunny when strokes under
+  // 1.25 px were left out of the SVG and widths ignored foreshortening.)
+  const std::string rsvg = RSVG_CONVERT;
+  ASSERT_TRUE(!rsvg.empty() && rsvg.find("NOTFOUND") == std::string::npos)
+    << "rsvg-convert was not found when the build was configured: install librsvg2-bin "
+       "(scripts/setup-debian.sh) and configure again.";
+  struct Case
+  {
+    const char* cloud;
+    const char* style;
+    double floor;
+  };
+  for (const Case& c : { Case{ "bun_zipper.ply", "hatching", 0.9 },
+                         Case{ "bun_zipper.ply", "cross", 0.9 },
+                         Case{ "bun_zipper.ply", "silhouette", 0.8 },
+                         Case{ "bun_zipper.ply", "shaded", 0.9 },
+                         Case{ "milk.pcd", "hatching", 0.8 } }) {
+    const std::string png = tmp(std::string("svgcmp_") + c.style + ".png");
+    const std::string svg = tmp(std::string("svgcmp_") + c.style + ".svg");
+    const std::string raster = svg + ".png";
+    ASSERT_EQ(run(std::string(PCD_TO_RIBBONS) + " " + test_clouds::dataPath(c.cloud) +
+                  " --style " + c.style + " --size 800x800 -q --png " + png + " --svg " + svg),
+              0);
+    ASSERT_EQ(run(rsvg + " -b white " + svg + " -o " + raster), 0);
+    const auto a = mesh_truth::inkOfPNG(png), b = mesh_truth::inkOfPNG(raster);
+    const double overlap = mesh_truth::iou(a, b, 1);
+    std::printf("%s %s: PNG ink %zu, SVG ink %zu, IoU %.3f\n",
+                c.cloud,
+                c.style,
+                a.count(),
+                b.count(),
+                overlap);
+    EXPECT_GE(overlap, c.floor) << c.cloud << " " << c.style;
+    for (const std::string& f : { png, svg, raster })
+      std::remove(f.c_str());
+  }
+}
+
 TEST(OneRenderingPath, TheToolsSilhouetteRecallsTheTrueOutline)
 {
   const std::string input = test_clouds::dataPath("bun_zipper.ply");

@@ -134,42 +134,107 @@ strokesToSVG(const StrokeSource& src,
   out += buf;
   out += "<rect width=\"100%\" height=\"100%\" fill=\"" + hex(options.paper) + "\"/>\n";
   out += "<g fill=\"none\" stroke=\"" + hex(options.ink) +
-         "\" stroke-linecap=\"round\" stroke-linejoin=\"round\">\n";
+         "\" stroke-linecap=\"butt\" stroke-linejoin=\"bevel\" shape-rendering=\"crispEdges\">\n";
 
+  // The ink strips the PNG draws, as centre lines: ribbon point i of a strip has its two corners
+  // at vertices 2i and 2i + 1; its centre is their middle and its width on screen their distance
+  // (so foreshortening narrows it as in the PNG). A segment is drawn where its middle is not
+  // behind the occluders (within the segment's own length in depth). Consecutive visible
+  // segments of similar width make one path, of their mean width.
+  const StripMesh& ink = geometry.shaded;
+  struct Corner
+  {
+    Eigen::Vector2f centre;
+    Eigen::Vector2f half; ///< from the centre to one corner, on screen
+    float width_px;
+    float depth;
+  };
+  std::vector<Corner> corners;
   std::vector<Eigen::Vector2f> piece;
   float width_sum = 0.f;
+  std::size_t width_count = 0;
   auto flush = [&]() {
-    if (piece.size() >= 2) {
-      std::snprintf(buf, sizeof buf, "<path stroke-width=\"%.3g\" d=\"", width_sum / piece.size());
-      out += buf;
-      for (std::size_t i = 0; i < piece.size(); ++i) {
-        std::snprintf(
-          buf, sizeof buf, "%s%.2f %.2f", i == 0 ? "M" : " L", piece[i].x(), piece[i].y());
+    if (piece.size() >= 2 && width_count > 0) {
+      const float width = width_sum / static_cast<float>(width_count);
+      if (width >= options.min_width_px) {
+        std::snprintf(buf, sizeof buf, "<path stroke-width=\"%.3g\" d=\"", width);
         out += buf;
+        for (std::size_t i = 0; i < piece.size(); ++i) {
+          std::snprintf(
+            buf, sizeof buf, "%s%.2f %.2f", i == 0 ? "M" : " L", piece[i].x(), piece[i].y());
+          out += buf;
+        }
+        out += "\"/>\n";
       }
-      out += "\"/>\n";
     }
     piece.clear();
     width_sum = 0.f;
+    width_count = 0;
   };
   const float w = static_cast<float>(options.width), h = static_cast<float>(options.height);
-  for (const StrokePolyline& line : strokePolylines(src, camera, style)) {
-    for (std::size_t i = 0; i < line.points.size(); ++i) {
-      const index_t p = line.points[i];
-      const Eigen::Vector3f q = project(src.graph().xyz[p]);
-      const bool inside = q.z() > 0.f && q.x() >= 0.f && q.y() >= 0.f && q.x() < w && q.y() < h;
-      const float width_px = inside ? line.widths[i] * project.pixelsPerUnit(q.z()) : 0.f;
-      const bool visible =
-        inside && width_px >= options.min_width_px &&
-        q.z() <= z.at(q.x(), q.y()) + options.depth_tolerance * src.graph().scale[p];
-      if (!visible) {
-        flush();
-        continue;
-      }
-      piece.emplace_back(q.x(), q.y());
-      width_sum += width_px;
+  // Silhouette fins stand out of the surface, and often only their outer half shows: they are
+  // drawn as two lanes of half the width, each tested on its own. Other strokes lie on the
+  // surface and are drawn whole.
+  const bool lanes = style.style == StrokeStyle::silhouette;
+  const float lane_offsets_split[2] = { 0.5f, -0.5f };
+  const float lane_offsets_whole[1] = { 0.f };
+  const float* lane_offset = lanes ? lane_offsets_split : lane_offsets_whole;
+  const int lane_count = lanes ? 2 : 1;
+  for (std::size_t s = 0; s < ink.strips(); ++s) {
+    const std::uint32_t first = ink.offsets[s], last = ink.offsets[s + 1];
+    corners.clear();
+    for (std::uint32_t v = first; v + 1 < last; v += 2) {
+      const Eigen::Vector3f a = project(ink.positions[v]), b = project(ink.positions[v + 1]);
+      corners.push_back({ 0.5f * (a.head<2>() + b.head<2>()),
+                          0.5f * (a.head<2>() - b.head<2>()),
+                          (a.head<2>() - b.head<2>()).norm(),
+                          0.5f * (a.z() + b.z()) });
     }
-    flush();
+    for (int lane = 0; lane < lane_count; ++lane) {
+      const float offset = lane_offset[lane];
+      const float width_share = lanes ? 0.5f : 1.f;
+      for (std::size_t i = 0; i + 1 < corners.size(); ++i) {
+        const std::uint32_t v = first + 2 * static_cast<std::uint32_t>(i);
+        const float tolerance =
+          options.depth_tolerance * (ink.positions[v] - ink.positions[v + 3]).norm();
+        const Corner& a = corners[i];
+        const Corner& b = corners[i + 1];
+        const Eigen::Vector2f a_centre = a.centre + offset * a.half;
+        const Eigen::Vector2f b_centre = b.centre + offset * b.half;
+        // Each segment in two halves, each tested at its middle: a stroke is cut about where
+        // the PNG's depth test cuts it.
+        for (int half = 0; half < 2; ++half) {
+          const float t0 = 0.5f * half, t1 = t0 + 0.5f, tm = 0.5f * (t0 + t1);
+          const Eigen::Vector2f p0 = a_centre + t0 * (b_centre - a_centre);
+          const Eigen::Vector2f p1 = a_centre + t1 * (b_centre - a_centre);
+          const Eigen::Vector2f mid = 0.5f * (p0 + p1);
+          const float depth = a.depth + tm * (b.depth - a.depth);
+          const bool inside = a.depth > 0.f && b.depth > 0.f && mid.x() >= 0.f &&
+                              mid.y() >= 0.f && mid.x() < w && mid.y() < h;
+          const bool visible = inside && depth <= z.at(mid.x(), mid.y()) + tolerance;
+          const float seg_width = width_share * (a.width_px + tm * (b.width_px - a.width_px));
+          if (!visible) {
+            flush();
+            continue;
+          }
+          // A new path where the width changes by more than about 15%.
+          if (!piece.empty() && width_count > 0) {
+            const float mean = width_sum / static_cast<float>(width_count);
+            if (seg_width > 1.15f * mean || seg_width < 0.87f * mean) {
+              const Eigen::Vector2f joint = piece.back();
+              flush();
+              piece.push_back(joint);
+            }
+          }
+          if (piece.empty())
+            piece.push_back(p0);
+          piece.push_back(p1);
+          width_sum += seg_width;
+          ++width_count;
+        }
+      }
+      flush();
+    }
   }
   out += "</g>\n</svg>\n";
   return out;

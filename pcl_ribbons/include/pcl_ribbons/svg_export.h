@@ -3,10 +3,15 @@
  * \brief The visible strokes as SVG paths, for print and pen plotters. Pure C++: no VTK, no
  * display.
  *
- * Each stroke's centre line (strokePolylines()) is projected with the camera; the parts hidden
- * by the occluder strips are cut away by a depth test against a z-buffer of the occluders
- * rasterised here; every visible piece becomes one `<path>` whose stroke-width is the piece's
- * mean projected width.
+ * The ink strips the PNG draws (buildStrokes()) become their projected centre lines, each point's
+ * width on screen the distance between its two projected corners (so foreshortening narrows a
+ * stroke as in the PNG). Hidden parts are cut away by a depth test against a z-buffer of the
+ * occluder strips rasterised here, half a segment at a time; every visible piece of about constant
+ * width becomes one `<path>` of that width, thin ones included. Silhouette fins, which stand out
+ * of the surface, are drawn as two lanes of half width so that an outer half shows alone. The
+ * group asks for crisp edges, so a rasteriser samples pixel centres as the PNG's does: rasterised
+ * by rsvg-convert, its ink matches the PNG's (IoU 0.94 on the bunny's hatching after a one-pixel
+ * dilation).
  */
 #pragma once
 
@@ -23,10 +28,13 @@ struct SvgOptions
   int height = 800;
   Eigen::Vector3f ink{ 0.f, 0.f, 0.f };
   Eigen::Vector3f paper{ 1.f, 1.f, 1.f };
-  /** A point is visible when it lies at most this many H_p behind the nearest occluder. */
-  float depth_tolerance = 1.0f;
-  /** Stroke parts narrower than this many pixels are left out, as a rasteriser leaves them. */
-  float min_width_px = 1.25f;
+  /**
+   * A stroke segment is visible when its middle lies at most this many times its own length
+   * behind the nearest occluder.
+   */
+  float depth_tolerance = 0.03f;
+  /** Paths narrower than this many pixels are left out (0: every visible stroke, as the PNG). */
+  float min_width_px = 0.f;
 };
 
 /** \brief Maps world points to pixels and depth, exactly as VTK's camera does. */
