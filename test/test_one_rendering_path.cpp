@@ -10,7 +10,11 @@
 
 #include <gtest/gtest.h>
 
+#include <pcl/io/pcd_io.h>
+#include <pcl_ribbons/svg_export.h>
+
 #include "mesh_truth.h"
+#include "quality_clouds.h"
 #include "test_clouds.h"
 
 namespace {
@@ -166,6 +170,76 @@ fillOf(const mesh_truth::Mask& m)
 }
 
 } // namespace
+
+namespace {
+
+/**
+ * The silhouette of a cloud made from bun_zipper's mesh against the mesh's true outline, with the
+ * camera the tool fits to the cloud. Where `partial`, only the true lines near the cloud's points
+ * on screen count (a scan sees one side).
+ */
+mesh_truth::LineScore
+silhouetteOfCloud(const char* name, const quality_clouds::Cloud::ConstPtr& cloud, bool partial)
+{
+  const std::string pcd = tmp(std::string("silcloud_") + name + ".pcd");
+  const std::string png = tmp(std::string("silcloud_") + name + ".png");
+  EXPECT_EQ(pcl::io::savePCDFileBinary(pcd, *cloud), 0);
+  EXPECT_EQ(run(std::string(PCD_TO_RIBBONS) + " " + pcd +
+                " --style silhouette --size 800x800 -q --png " + png),
+            0);
+  const auto mesh = mesh_truth::loadMesh(test_clouds::dataPath("bun_zipper.ply"));
+  std::vector<Eigen::Vector3f> pts;
+  for (const auto& p : *cloud)
+    pts.push_back(p.getVector3fMap());
+  const auto cam = pcl_ribbons::Camera::fitPoints(pts, 0.f, 0.f, 1.f);
+  auto truth = mesh_truth::silhouetteTruth(mesh, cam, 800, 800);
+  if (partial) {
+    mesh_truth::Mask seen = truth;
+    std::fill(seen.on.begin(), seen.on.end(), false);
+    const pcl_ribbons::Projection project(cam, 800, 800);
+    for (const auto& p : pts) {
+      const Eigen::Vector3f q = project(p);
+      const int x = static_cast<int>(q.x()), y = static_cast<int>(q.y());
+      if (x >= 0 && y >= 0 && x < 800 && y < 800)
+        seen.on[static_cast<std::size_t>(y) * 800 + x] = true;
+    }
+    seen = mesh_truth::dilate(seen, 4);
+    for (std::size_t i = 0; i < truth.on.size(); ++i)
+      truth.on[i] = truth.on[i] && seen.on[i];
+  }
+  const auto ink = mesh_truth::inkOfPNG(png);
+  const auto s = mesh_truth::scoreLines(ink, truth, 3);
+  std::printf("%s (%zu points) silhouette: precision %.3f recall %.3f F1 %.3f (%zu true line "
+              "pixels, %zu ink)\n",
+              name,
+              cloud->size(),
+              s.precision,
+              s.recall,
+              s.f1,
+              truth.count(),
+              ink.count());
+  EXPECT_GT(truth.count(), 1000u) << name;
+  std::remove(pcd.c_str());
+  std::remove(png.c_str());
+  return s;
+}
+
+} // namespace
+
+TEST(OneRenderingPath, SilhouettesOfResampledAndScannedClouds)
+{
+  const std::string mesh = test_clouds::dataPath("bun_zipper.ply");
+  const auto random = silhouetteOfCloud("random", quality_clouds::randomResampling(mesh, 36000), false);
+  const auto scan = silhouetteOfCloud("scan", quality_clouds::singleViewScan(mesh), true);
+  const auto noisy = silhouetteOfCloud("noisy_scan", quality_clouds::noisySingleViewScan(mesh), true);
+  // Measured (800 x 800, front view): random resampling P 0.79 R 0.95 F1 0.86; single-view scan
+  // F1 0.70; the scan with range noise of one spacing F1 0.71 (0.05 in 0.2, before the wide
+  // neighbourhood). The scans miss the 0.75 where their edges are the outline (the ears,
+  // the base): the silhouette issue's boundary item, still open. These are regression floors.
+  EXPECT_GE(random.f1, 0.8);
+  EXPECT_GE(scan.f1, 0.65);
+  EXPECT_GE(noisy.f1, 0.65);
+}
 
 TEST(Framing, TheCameraFramesTheBulkAndTheSensorSeesItUpright)
 {
