@@ -233,12 +233,12 @@ TEST(OneRenderingPath, SilhouettesOfResampledAndScannedClouds)
   const auto scan = silhouetteOfCloud("scan", quality_clouds::singleViewScan(mesh), true);
   const auto noisy = silhouetteOfCloud("noisy_scan", quality_clouds::noisySingleViewScan(mesh), true);
   // Measured (800 x 800, front view): random resampling P 0.79 R 0.95 F1 0.86; single-view scan
-  // F1 0.70; the scan with range noise of one spacing F1 0.71 (0.05 in 0.2, before the wide
-  // neighbourhood). The scans miss the 0.75 where their edges are the outline (the ears,
-  // the base): the silhouette issue's boundary item, still open. These are regression floors.
+  // P 0.70 R 0.93 F1 0.80; the scan with range noise of one spacing P 0.70 R 0.86 F1 0.77 (0.05
+  // in 0.2, before the wide neighbourhood). Without drawing the scan's edges that are outlines
+  // (StrokeParams::boundary_tilt) the scans' recall was 0.72 and F1 0.70 / 0.71.
   EXPECT_GE(random.f1, 0.8);
-  EXPECT_GE(scan.f1, 0.65);
-  EXPECT_GE(noisy.f1, 0.65);
+  EXPECT_GE(scan.f1, 0.75);
+  EXPECT_GE(noisy.f1, 0.75);
 }
 
 TEST(Framing, TheCameraFramesTheBulkAndTheSensorSeesItUpright)

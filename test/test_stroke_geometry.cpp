@@ -5,6 +5,8 @@
 
 #include <pcl_ribbons/stroke_geometry.h>
 
+#include "pipeline.h"
+
 using namespace pcl_ribbons;
 
 namespace {
@@ -210,4 +212,65 @@ TEST(StrokeGeometry, SameGeometryForAnyThreadCount)
   EXPECT_EQ(a.shaded.positions, b.shaded.positions);
   EXPECT_EQ(a.shaded.offsets, b.shaded.offsets);
   EXPECT_EQ(a.occluders.positions, b.occluders.positions);
+}
+
+namespace {
+
+/** A scan of part of a cylinder (axis y, radius 1) seen from +z: angles a in [lo, pi - lo]. */
+pcl::PointCloud<pcl::PointXYZ>::Ptr
+arc(float lo)
+{
+  auto cloud = pcl::make_shared<pcl::PointCloud<pcl::PointXYZ>>();
+  const int na = 120, ny = 80;
+  for (int j = 0; j < ny; ++j)
+    for (int i = 0; i < na; ++i) {
+      const float a = lo + (static_cast<float>(M_PI) - 2.f * lo) * i / (na - 1);
+      cloud->push_back(pcl::PointXYZ(std::cos(a), 0.05f * j, std::sin(a)));
+    }
+  return cloud;
+}
+
+/** Silhouette ink vertices within `band` of x = +-edge. */
+std::size_t
+inkNear(const StrokeGeometry& g, float edge, float band)
+{
+  std::size_t n = 0;
+  for (const auto& p : g.shaded.positions)
+    n += std::abs(std::abs(p.x()) - edge) < band;
+  return n;
+}
+
+} // namespace
+
+TEST(StrokeGeometry, ScanEdgesThatAreOutlinesAreDrawn)
+{
+  // The arc's rims at 0.4 rad: the normal there is 23 degrees from the view's plane, too far for
+  // the paper's rule (tau 0.7), but the surface goes on out of sight: an occluding contour. A flat
+  // patch facing the eye has edges where the data just ends: nothing to draw.
+  const StrokeSource src = pipeline::strokeSource(arc(0.4f), true, true);
+  Camera cam;
+  cam.eye = Eigen::Vector3f(0.f, 2.f, 50.f);
+  cam.focal = Eigen::Vector3f(0.f, 2.f, 0.f);
+  cam.orthographic = true;
+  StrokeParams style;
+  style.style = StrokeStyle::silhouette;
+  style.wmax = 3.f;
+  style.tau = 0.7f;
+  StrokeGeometry with, without;
+  buildStrokes(src, cam, style, with);
+  style.boundary_tilt = 1.f; // edges off
+  buildStrokes(src, cam, style, without);
+  const float rim = std::cos(0.4f);
+  EXPECT_EQ(inkNear(without, rim, 0.05f), 0u);
+  EXPECT_GT(inkNear(with, rim, 0.05f), 100u);
+  EXPECT_EQ(inkNear(with, 0.f, 0.5f), 0u); // the middle faces the eye
+
+  auto flat = pcl::make_shared<pcl::PointCloud<pcl::PointXYZ>>();
+  for (int j = 0; j < 60; ++j)
+    for (int i = 0; i < 60; ++i)
+      flat->push_back(pcl::PointXYZ(0.05f * i - 1.5f, 0.05f * j, 0.f));
+  StrokeGeometry plane;
+  style.boundary_tilt = StrokeParams{}.boundary_tilt;
+  buildStrokes(pipeline::strokeSource(flat, true, true), cam, style, plane);
+  EXPECT_TRUE(plane.shaded.positions.empty());
 }

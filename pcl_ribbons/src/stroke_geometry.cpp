@@ -147,6 +147,34 @@ sideAt(const RibbonGraph& g, const std::vector<index_t>& r, std::size_t i)
   return len > 0.f ? Eigen::Vector3f(s / len) : Eigen::Vector3f(n.unitOrthogonal());
 }
 
+/**
+ * Where p lies at the edge of the data: the unit tangent direction away from its links. Inside,
+ * a point has a link in each of its four directions (Left/Right/Up/Down) and their directions
+ * cancel; at an edge one or two are missing and the rest lean inwards.
+ */
+Eigen::Vector3f
+outwardAt(const RibbonGraph& g, index_t p)
+{
+  const Eigen::Vector3f& n = g.normal[p];
+  Eigen::Vector3f sum = Eigen::Vector3f::Zero();
+  int missing = 0;
+  for (const index_t q : { g.left[p], g.right[p], g.up[p], g.down[p] }) {
+    if (q == p) {
+      ++missing;
+      continue;
+    }
+    Eigen::Vector3f d = g.xyz[q] - g.xyz[p];
+    d -= d.dot(n) * n;
+    const float len = d.norm();
+    if (len > 0.f)
+      sum += d / len;
+  }
+  const float len = sum.norm();
+  if (missing == 0 || missing == 4 || !(len > 0.5f))
+    return Eigen::Vector3f::Zero();
+  return -sum / len;
+}
+
 std::vector<std::pair<RibbonDirection, RibbonView>>
 allRibbons(const std::vector<std::shared_ptr<const RibbonSet>>& sets)
 {
@@ -183,7 +211,8 @@ detail::layoutStrokes(const RibbonGraph& g,
     StrokeLayout::Point* out = layout.points.data() + layout.offsets[r];
     for (std::size_t i = 0; i < scratch.size(); ++i) {
       const index_t p = scratch[i];
-      out[i] = { g.xyz[p], g.normal[p], sideAt(g, scratch, i), g.scale[p], p, g.oriented[p] };
+      out[i] = { g.xyz[p],     g.normal[p], sideAt(g, scratch, i), outwardAt(g, p),
+                 g.scale[p],   p,           g.oriented[p] };
     }
     used[r] = static_cast<std::uint32_t>(scratch.size());
   }
@@ -373,7 +402,18 @@ layoutWidths(const StrokeLayout& layout,
 #pragma omp parallel for num_threads(threads) schedule(static)
   for (std::ptrdiff_t i = 0; i < static_cast<std::ptrdiff_t>(width.size()); ++i) {
     const StrokeLayout::Point& p = layout.points[i];
-    width[i] = strokeWidth(style, p.normal, camera.viewDirection(p.x), p.scale);
+    const Eigen::Vector3f view = camera.viewDirection(p.x);
+    width[i] = strokeWidth(style, p.normal, view, p.scale);
+    if (style.style == StrokeStyle::silhouette && style.boundary_tilt < 1.f &&
+        p.outward.squaredNorm() > 0.f) {
+      // A scan's edge is an occluding contour where the surface, going on past the edge, goes
+      // away from the eye (its outward tangent points along the view): it went on out of the
+      // sensor's sight. Drawn as a silhouette. Where the data simply ends on a surface that faces
+      // the eye, the outward tangent lies across the view, and nothing is drawn.
+      if (p.outward.dot(view) > style.boundary_tilt)
+        width[i] =
+          std::max(width[i], style.boundary_width * style.wmax * (1.f - style.tau) * p.scale);
+    }
   }
   return width;
 }

@@ -77,6 +77,15 @@ struct StrokeParams
    */
   float occluder_extra = 1.6f;
   bool extend_ends = true;             ///< extend each ribbon one step along next_LR / next_UD
+  /**
+   * Silhouettes: an edge of the data (a point missing links on one side, such as a scan's rim)
+   * is an occluding contour, and drawn, where its outward tangent points away from the eye:
+   * cosine with the view direction above this (1 turns edges off). An edge on a surface that
+   * faces the eye (the data just ends there) is not drawn.
+   */
+  float boundary_tilt = 0.2f;
+  /** The width of an edge's outline, as a share of the widest silhouette stroke (lighter). */
+  float boundary_width = 0.75f;
   bool one_sided_when_oriented = true; ///< oriented normals: one shaded strip instead of two
 };
 
