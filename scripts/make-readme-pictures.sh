@@ -16,5 +16,10 @@ for lod in 1 2; do
   xvfb-run -a -s "-screen 0 1280x1024x24 -noreset" "$tool" test/data/bun_zipper.ply --style hatching --lod "$lod" --size 500x500 -q \
     --png "docs/images/bunny_hatching_lod$lod.png"
 done
+# The raw range scan: its outline (the scan's own edges included) and its hatching.
+for style in silhouette hatching; do
+  xvfb-run -a -s "-screen 0 1280x1024x24 -noreset" "$tool" test/data/bun000.ply --style "$style" --size 500x500 -q \
+    --png "docs/images/bun000_$style.png"
+done
 xvfb-run -a -s "-screen 0 1280x1024x24 -noreset" "$build/apps/ribbons_viewer" test/data/bun_zipper.ply --size 700x560 --overlay \
   --screenshot docs/images/viewer.png --exit >/dev/null
