@@ -9,7 +9,6 @@
 
 #include <Eigen/Eigenvalues>
 #include <flann/flann.hpp>
-#define NANOFLANN_FIRST_MATCH
 #include <nanoflann.hpp>
 
 #ifdef _OPENMP
@@ -130,40 +129,38 @@ using KdTree = nanoflann::KDTreeSingleIndexAdaptor<nanoflann::L2_Simple_Adaptor<
 constexpr std::ptrdiff_t knn_chunk = 4096;
 
 /**
- * A k-nearest result set for nanoflann that may be given candidates before the search (a warm
- * start): a point offered twice is kept once. Sorted by distance, ties by the lower index.
+ * A k-nearest result set for nanoflann that may start with a bound (a warm start): the k-th
+ * nearest distance is known to be at most `bound`, so the tree prunes with it from the first
+ * leaf on. Every point is still offered once by the tree, so nothing is counted twice; sorted by
+ * distance, ties by the lower index. Memory O(k).
  */
 class WarmKnn
 {
 public:
-  WarmKnn(std::size_t k, std::size_t points)
+  explicit WarmKnn(std::size_t k)
     : k_(k)
     , idx_(k)
     , dst_(k)
-    , stamp_(points, 0)
-  {}
+  {
+  }
 
-  void start()
+  /** A new query; `bound` >= its k-th nearest distance (infinity: none known). */
+  void start(float bound)
   {
     count_ = 0;
-    if (++query_ == 0) { // the stamps wrapped: clear them
-      std::fill(stamp_.begin(), stamp_.end(), 0u);
-      query_ = 1;
-    }
+    bound_ = bound;
   }
 
   std::size_t size() const { return count_; }
   bool full() const { return count_ == k_; }
-  float worstDist() const { return full() ? dst_[k_ - 1] : std::numeric_limits<float>::max(); }
+  float worstDist() const { return full() ? dst_[k_ - 1] : bound_; }
   const std::uint32_t* indices() const { return idx_.data(); }
   const float* distances() const { return dst_.data(); }
 
   bool addPoint(float dist, std::uint32_t index)
   {
-    if (stamp_[index] == query_ || (full() && !(dist < dst_[k_ - 1] ||
-                                                (dist == dst_[k_ - 1] && index < idx_[k_ - 1]))))
+    if (full() && !(dist < dst_[k_ - 1] || (dist == dst_[k_ - 1] && index < idx_[k_ - 1])))
       return true;
-    stamp_[index] = query_;
     std::size_t at = full() ? k_ - 1 : count_++;
     while (at > 0 && (dst_[at - 1] > dist || (dst_[at - 1] == dist && idx_[at - 1] > index))) {
       dst_[at] = dst_[at - 1];
@@ -178,13 +175,15 @@ public:
 private:
   std::size_t k_;
   std::size_t count_ = 0;
+  float bound_ = std::numeric_limits<float>::max();
   std::vector<std::uint32_t> idx_;
   std::vector<float> dst_;
-  std::vector<std::uint32_t> stamp_; ///< stamp_[i] == query_: i is in this query's set
-  std::uint32_t query_ = 0;
 };
 
-/** Points a kd-tree leaf holds: 48 measured fastest at k = 32 (12: 2.04 s, 24: 1.72, 48: 1.65, 96: 1.89 at 1M points). */
+/**
+ * Points a kd-tree leaf holds: 48 measured fastest at k = 32 and 1M points (12: 2.04 s, 24: 1.72,
+ * 48: 1.65, 96: 1.89, before the warm start).
+ */
 constexpr std::size_t kd_leaf_size = 48;
 
 } // namespace
@@ -274,10 +273,9 @@ searchNeighbours(const PointRows& points, const NeighbourQuery& query, thread_co
     const std::size_t keep = std::min<std::size_t>(static_cast<std::size_t>(query.k), m - 1);
     const std::size_t ask = keep + 1;
     // nanoflann's kd-tree over the centred copy; the queries, in row (spatial) order, run in
-    // parallel, each into a small buffer from which the query itself is dropped (by identity, so
-    // its duplicates stay) as the row is written to the table. Ties go to the lower index
-    // (NANOFLANN_FIRST_MATCH), so the table depends neither on the tree's traversal nor on the
-    // thread count.
+    // parallel, each into a small result set from which the query itself is dropped (by
+    // identity, so its duplicates stay) as the row is written to the table. Each row's search is
+    // fixed by the data and its chunk (below), so the table does not depend on the thread count.
     const CentredCloud cloud{ data.data(), m };
     KdTree tree(3, cloud, nanoflann::KDTreeSingleIndexAdaptorParams(kd_leaf_size));
     tree.buildIndex();
@@ -286,22 +284,31 @@ searchNeighbours(const PointRows& points, const NeighbourQuery& query, thread_co
     std::vector<std::uint32_t> found(m);
 #pragma omp parallel num_threads(threads)
     {
-      WarmKnn result(ask, m);
+      WarmKnn result(ask);
       std::vector<std::uint32_t> previous;
       previous.reserve(ask);
+      std::vector<float> bounds;
+      bounds.reserve(ask);
 #pragma omp for schedule(static, knn_chunk)
       for (std::ptrdiff_t i = 0; i < static_cast<std::ptrdiff_t>(m); ++i) {
         const float* q = data.data() + 3 * i;
-        result.start();
         // Warm start from the previous row's results (queries run in spatial order, so they are
-        // near): the search then begins with a tight bound. A chunk's first row starts cold, so
-        // every row's search is the same whatever thread runs its chunk.
-        if (i % knn_chunk != 0)
+        // near): the k-th nearest of those points is an upper bound on this row's k-th nearest
+        // distance, and the search prunes with it from the start. A chunk's first row starts
+        // cold, so every row's search is the same whatever thread runs its chunk.
+        float bound = std::numeric_limits<float>::max();
+        if (i % knn_chunk != 0 && previous.size() == ask) {
+          bounds.clear();
           for (const std::uint32_t c : previous) {
             const float* x = data.data() + 3 * c;
             const float dx = x[0] - q[0], dy = x[1] - q[1], dz = x[2] - q[2];
-            result.addPoint(dx * dx + dy * dy + dz * dz, c);
+            bounds.push_back(dx * dx + dy * dy + dz * dz);
           }
+          bound = *std::max_element(bounds.begin(), bounds.end());
+          // Ties at the bound must still be offered: nanoflann keeps only dist < worstDist().
+          bound = std::nextafter(bound * 1.0001f, std::numeric_limits<float>::max());
+        }
+        result.start(bound);
         tree.findNeighbors(result, q, nanoflann::SearchParams(0, 0.f, false));
         previous.assign(result.indices(), result.indices() + result.size());
         found[i] = static_cast<std::uint32_t>(copyWithoutSelf(static_cast<index_t>(i),
