@@ -326,6 +326,25 @@ TEST(RibbonEstimation, MutualLinksAreMutual)
               up_one_sided);
 }
 
+TEST(RibbonEstimation, MutualLinksWithLongRadiusRows)
+{
+  // A radius search of 9 on a grid of spacing 1 gives rows of about 250 to 255 neighbours and more:
+  // past 255 the matching lists a point's candidates in full instead of keeping the best six of
+  // each side. The links must be as mutual as with short rows.
+  auto grid = pcl::make_shared<pcl::PointCloud<pcl::PointXYZ>>();
+  std::mt19937 rng(7);
+  std::uniform_real_distribution<float> jitter(-0.25f, 0.25f);
+  for (int j = 0; j < 50; ++j)
+    for (int i = 0; i < 50; ++i)
+      grid->push_back(pcl::PointXYZ(i + jitter(rng), j + jitter(rng), 0.f));
+  const Frames frames = estimateXYZ(grid, [](auto& e) { e.setRadiusSearch(9.5); });
+  expectWellFormed(frames);
+  const auto [right_mutual, up_mutual] = mutualFractions(frames);
+  std::printf("radius rows: mutual links %.3f %.3f\n", right_mutual, up_mutual);
+  EXPECT_GT(right_mutual, 0.9);
+  EXPECT_GT(up_mutual, 0.9);
+}
+
 TEST(RibbonEstimation, BunnyNormalsMatchItsFaces)
 {
   const auto bunny = test_clouds::bunnyMesh();
