@@ -52,7 +52,7 @@ struct LinkParams
    * computed from h's frame as h is reached (one serial pass). n > 0: h's n nearest; the frames
    * are then final before any link is made, and the links are made for all points in parallel
    * from them. 6 measured as long ribbons as the paper's choice on our quality clouds and runs
-   * several times faster (docs/design.md, "Alg. 1 along the nearest neighbours").
+   * several times faster (docs/design.md, "Alg. 1").
    */
   int alignment_neighbours = 6;
   /** Seed of the pseudo-random order in which Alg. 1 picks its start points. */

@@ -137,18 +137,18 @@ public:
   std::uint64_t getSeed() const { return link_params_.seed; }
 
   /**
-   * \brief Link candidates are the neighbours within factor * H_p (default 1.5; the paper's 1.0
-   * leaves many points without Left or Right on irregular sampling). The PCA keeps the paper's H_p.
+   * \brief Link candidates are the neighbours within factor * H_p (default 2.5, about the end of
+   * the wide neighbourhood; the paper's 1.0 leaves many points without Left or Right on irregular
+   * sampling).
    */
   void setLinkRadiusFactor(float factor) { link_params_.link_radius_factor = factor; }
   float getLinkRadiusFactor() const { return link_params_.link_radius_factor; }
-
 
   /** \brief How Left/Right/Up/Down are chosen among the candidates (see LinkRule). */
   void setLinkRule(LinkRule rule) { link_params_.rule = rule; }
   LinkRule getLinkRule() const { return link_params_.rule; }
 
-  /** \brief The pull towards the line of LinkRule::nearest_in_cone (default 0). */
+  /** \brief The pull towards the line of LinkRule::nearest_in_cone (default 32). */
   void setLateralWeight(float w) { link_params_.lateral_weight = w; }
   float getLateralWeight() const { return link_params_.lateral_weight; }
 

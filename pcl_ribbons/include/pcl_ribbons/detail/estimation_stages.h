@@ -105,8 +105,9 @@ struct FrameScale
  * is not finite, has fewer than 2 neighbours, H_p is 0 (all its neighbours coincide with it) or its
  * neighbourhood is collinear (no tangent plane). Where `normals` is non-null and a row's normal is
  * finite and non-zero, alpha3 is that normal, the tangent frame is built around it, and `oriented`
- * is set. With `frame_neighbours` > 0 only that many nearest of each row's neighbours make H_p and
- * the PCA (the table may hold more, for the links).
+ * is set. With `scale.h_neighbours` > 0, H_p is the mean distance to that many nearest while the
+ * PCA takes the whole row (the wide neighbourhood), pruned and weighed with the row's own mean
+ * distance; the frame's curvature is that PCA's surface variation.
  */
 LocalFrames estimateLocalFrames(const PointRows& points,
                                 const NeighbourTable& neighbours,
