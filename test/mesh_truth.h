@@ -219,4 +219,45 @@ silhouetteTruth(vtkPolyData* mesh, const pcl_ribbons::Camera& c, int width, int 
   return m;
 }
 
+/** The pixels the mesh covers for a camera: its faces drawn black, unlit, on white. */
+inline Mask
+objectMask(vtkPolyData* mesh, const pcl_ribbons::Camera& c, int width, int height)
+{
+  vtkNew<vtkRenderer> renderer;
+  renderer->SetBackground(1, 1, 1);
+  vtkCamera* cam = renderer->GetActiveCamera();
+  cam->SetPosition(c.eye.x(), c.eye.y(), c.eye.z());
+  cam->SetFocalPoint(c.focal.x(), c.focal.y(), c.focal.z());
+  cam->SetViewUp(c.up.x(), c.up.y(), c.up.z());
+  cam->SetViewAngle(c.view_angle_deg);
+  vtkNew<vtkPolyDataMapper> mapper;
+  mapper->SetInputData(mesh);
+  mapper->ScalarVisibilityOff();
+  vtkNew<vtkActor> surface;
+  surface->SetMapper(mapper);
+  surface->GetProperty()->SetColor(0, 0, 0);
+  surface->GetProperty()->LightingOff();
+  renderer->AddActor(surface);
+  renderer->ResetCameraClippingRange();
+  vtkNew<vtkRenderWindow> window;
+  window->SetOffScreenRendering(1);
+  window->SetMultiSamples(0);
+  window->AddRenderer(renderer);
+  window->SetSize(width, height);
+  window->Render();
+  vtkNew<vtkWindowToImageFilter> grab;
+  grab->SetInput(window);
+  grab->SetInputBufferTypeToRGB();
+  grab->ReadFrontBufferOff();
+  grab->Update();
+  vtkImageData* im = grab->GetOutput();
+  Mask m{ width, height, std::vector<std::uint8_t>(static_cast<std::size_t>(width) * height) };
+  const auto* p = static_cast<const std::uint8_t*>(im->GetScalarPointer());
+  for (int y = 0; y < height; ++y)
+    for (int x = 0; x < width; ++x)
+      m.on[static_cast<std::size_t>(height - 1 - y) * width + x] =
+        p[3 * (static_cast<std::size_t>(y) * width + x)] < 128 ? 1 : 0;
+  return m;
+}
+
 } // namespace mesh_truth

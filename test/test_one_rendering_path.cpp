@@ -63,8 +63,8 @@ TEST(OneRenderingPath, TheToolAndTheViewerDrawTheSameInk)
 TEST(OneRenderingPath, TheSvgDrawsWhatThePngDraws)
 {
   // The SVG rasterised by rsvg-convert against the PNG of the same run: ink IoU after a one-pixel
-  // dilation. Measured: bun_zipper hatching 0.937, cross 0.943, silhouette 0.876, shaded 0.939;
-  // milk.pcd (a noisy single-view scan) hatching 0.839. (0.50 on the bunny when strokes under
+  // dilation. Measured: bun_zipper hatching 0.952, cross 0.964, silhouette 0.876, shaded 0.968;
+  // milk.pcd (a noisy single-view scan) hatching 0.950. (0.50 on the bunny when strokes under
   // 1.25 px were left out of the SVG and widths ignored foreshortening.)
   const std::string rsvg = RSVG_CONVERT;
   ASSERT_TRUE(!rsvg.empty() && rsvg.find("NOTFOUND") == std::string::npos)
@@ -239,6 +239,76 @@ TEST(OneRenderingPath, SilhouettesOfResampledAndScannedClouds)
   EXPECT_GE(random.f1, 0.8);
   EXPECT_GE(scan.f1, 0.75);
   EXPECT_GE(noisy.f1, 0.75);
+}
+
+namespace {
+
+/**
+ * The share of the object's area (bun_zipper's faces, same camera) that a shaded picture of a
+ * cloud paints; for a scan, of the area near its points on screen.
+ */
+double
+shadedCoverage(const char* name, const quality_clouds::Cloud::ConstPtr& cloud, bool partial)
+{
+  const std::string pcd = tmp(std::string("cover_") + name + ".pcd");
+  const std::string png = tmp(std::string("cover_") + name + ".png");
+  EXPECT_EQ(pcl::io::savePCDFileBinary(pcd, *cloud), 0);
+  EXPECT_EQ(
+    run(std::string(PCD_TO_RIBBONS) + " " + pcd + " --style shaded --size 800x800 -q --png " + png),
+    0);
+  std::vector<Eigen::Vector3f> pts;
+  for (const auto& p : *cloud)
+    pts.push_back(p.getVector3fMap());
+  const auto cam = pcl_ribbons::Camera::fitPoints(pts, 0.f, 0.f, 1.f);
+  auto object = mesh_truth::objectMask(
+    mesh_truth::loadMesh(test_clouds::dataPath("bun_zipper.ply")), cam, 800, 800);
+  if (partial) {
+    mesh_truth::Mask seen = object;
+    std::fill(seen.on.begin(), seen.on.end(), false);
+    const pcl_ribbons::Projection project(cam, 800, 800);
+    for (const auto& p : pts) {
+      const Eigen::Vector3f q = project(p);
+      const int x = static_cast<int>(q.x()), y = static_cast<int>(q.y());
+      if (x >= 0 && y >= 0 && x < 800 && y < 800)
+        seen.on[static_cast<std::size_t>(y) * 800 + x] = true;
+    }
+    seen = mesh_truth::dilate(seen, 2);
+    for (std::size_t i = 0; i < object.on.size(); ++i)
+      object.on[i] = object.on[i] && seen.on[i];
+  }
+  const auto ink = mesh_truth::inkOfPNG(png);
+  std::size_t painted = 0;
+  for (std::size_t i = 0; i < object.on.size(); ++i)
+    painted += object.on[i] && ink.on[i];
+  const double coverage = object.count() ? static_cast<double>(painted) / object.count() : 0.0;
+  std::printf("%s (%zu points): shaded paints %.3f of the object's %zu pixels\n",
+              name,
+              cloud->size(),
+              coverage,
+              object.count());
+  std::remove(pcd.c_str());
+  std::remove(png.c_str());
+  return coverage;
+}
+
+} // namespace
+
+TEST(OneRenderingPath, ShadedPicturesCoverTheSurface)
+{
+  // Measured (800 x 800, front view): vertices 0.995, random 0.995, scan 0.998, noisy scan 0.916
+  // (0.90 / 0.88 / 0.86 / 0.59 while the occluders lay on the surface and cut the ink of the
+  // next ribbon over wherever the points were a little uneven in depth).
+  const std::string mesh = test_clouds::dataPath("bun_zipper.ply");
+  auto vertices = pcl::make_shared<quality_clouds::Cloud>();
+  pcl::io::loadPLYFile(mesh, *vertices);
+  const double v = shadedCoverage("vertices", vertices, false);
+  const double r = shadedCoverage("random", quality_clouds::randomResampling(mesh, 36000), false);
+  const double s = shadedCoverage("scan", quality_clouds::singleViewScan(mesh), true);
+  const double n = shadedCoverage("noisy_scan", quality_clouds::noisySingleViewScan(mesh), true);
+  EXPECT_GE(v, 0.97);
+  EXPECT_GE(r, 0.97);
+  EXPECT_GE(s, 0.97);
+  EXPECT_GE(n, 0.9);
 }
 
 TEST(Framing, TheCameraFramesTheBulkAndTheSensorSeesItUpright)

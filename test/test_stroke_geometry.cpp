@@ -97,9 +97,9 @@ TEST(StrokeGeometry, QuadsWithNoWidthAreDropped)
   p.extend_ends = false;
   StrokeGeometry g;
   buildStrokes(src, lookingDown(), p, g, 1);
-  // One run (points 2..4) drawn twice (+d and -d): 2 strips of 3 points.
-  ASSERT_EQ(g.shaded.strips(), 2u);
-  EXPECT_EQ(g.shaded.positions.size(), 12u);
+  // One run (points 2..4), one strip (on the eye's side) of 3 points.
+  ASSERT_EQ(g.shaded.strips(), 1u);
+  EXPECT_EQ(g.shaded.positions.size(), 6u);
   for (const auto& v : g.shaded.positions)
     EXPECT_GT(v.x(), 1.5f); // nothing around points 0 and 1
   // The occluder covers the whole ribbon.
@@ -111,7 +111,7 @@ TEST(StrokeGeometry, QuadsWithNoWidthAreDropped)
   EXPECT_EQ(g.shaded.strips(), 0u);
 }
 
-TEST(StrokeGeometry, OccluderIsWiderAndOnTheSurfaceShadedIsOffset)
+TEST(StrokeGeometry, OccluderIsWiderAndBehindShadedIsOffset)
 {
   Src src = line(6);
   src.sets.push_back(uSet(6, { 0, 1, 2, 3, 4, 5 }));
@@ -121,23 +121,41 @@ TEST(StrokeGeometry, OccluderIsWiderAndOnTheSurfaceShadedIsOffset)
   p.offset = 0.1f;
   StrokeGeometry g;
   buildStrokes(src, lookingDown(), p, g, 1);
-  ASSERT_EQ(g.shaded.strips(), 2u);
+  ASSERT_EQ(g.shaded.strips(), 1u);
   ASSERT_EQ(g.occluders.strips(), 1u);
   const float occ_width = (g.occluders.positions[4] - g.occluders.positions[5]).norm();
   const float ink_width = (g.shaded.positions[4] - g.shaded.positions[5]).norm();
   EXPECT_NEAR(occ_width, p.wmax + p.occluder_extra, 1e-5f);
   EXPECT_NEAR(ink_width, p.wmax, 1e-5f);
   EXPECT_GT(occ_width, ink_width);
+  // The camera looks down -z: the occluder lies occluder_depth H_p (H_p = 1) behind the surface.
   for (const auto& v : g.occluders.positions)
-    EXPECT_NEAR(v.z(), 0.f, 1e-6f); // on the surface: no normal component
-  // First strip at +d, second at -d along the normal (z), H_p = 1.
+    EXPECT_NEAR(v.z(), -p.occluder_depth, 1e-6f);
+  // One strip, at +d along the normal (z): the eye's side.
+  for (const auto& v : g.shaded.positions)
+    EXPECT_NEAR(v.z(), 0.1f, 1e-6f);
+  // Shaded normals face the camera.
+  for (const auto& nrm : g.shaded.normals)
+    EXPECT_NEAR(nrm.z(), 1.f, 1e-6f);
+
+  // The paper's layout: the occluder on the surface, two strips at +d and -d.
+  p.occluder_depth = 0.f;
+  p.eye_side_strip = false;
+  buildStrokes(src, lookingDown(), p, g, 1);
+  ASSERT_EQ(g.shaded.strips(), 2u);
+  for (const auto& v : g.occluders.positions)
+    EXPECT_NEAR(v.z(), 0.f, 1e-6f);
   for (std::uint32_t i = g.shaded.offsets[0]; i < g.shaded.offsets[1]; ++i)
     EXPECT_NEAR(g.shaded.positions[i].z(), 0.1f, 1e-6f);
   for (std::uint32_t i = g.shaded.offsets[1]; i < g.shaded.offsets[2]; ++i)
     EXPECT_NEAR(g.shaded.positions[i].z(), -0.1f, 1e-6f);
-  // Shaded normals face the camera.
-  for (const auto& nrm : g.shaded.normals)
-    EXPECT_NEAR(nrm.z(), 1.f, 1e-6f);
+
+  // An unoriented normal pointing away from the eye: the strip is still on the eye's side.
+  Src flipped = line(6, std::vector<Eigen::Vector3f>(6, -Eigen::Vector3f::UnitZ()));
+  flipped.sets.push_back(uSet(6, { 0, 1, 2, 3, 4, 5 }));
+  buildStrokes(flipped, lookingDown(), StrokeParams{ StrokeStyle::shaded }, g, 1);
+  for (const auto& v : g.shaded.positions)
+    EXPECT_GT(v.z(), 0.f);
 }
 
 TEST(StrokeGeometry, OrientedNormalsDrawOneStrip)
@@ -151,6 +169,7 @@ TEST(StrokeGeometry, OrientedNormalsDrawOneStrip)
   buildStrokes(src, lookingDown(), p, g, 1);
   EXPECT_EQ(g.shaded.strips(), 1u);
   p.one_sided_when_oriented = false;
+  p.eye_side_strip = false; // the paper's two strips
   buildStrokes(src, lookingDown(), p, g, 1);
   EXPECT_EQ(g.shaded.strips(), 2u);
 }

@@ -113,11 +113,9 @@ TEST(Svg, TheFarSideOfASphereIsCutAway)
   std::size_t total = 0;
   for (const auto& p : parsePaths(strokesToSVG(src, cam, style, o)))
     total += p.size();
-  // The camera sees a little less than half the sphere from 3.9 radii away, and of the two shaded
-  // strips of each ribbon (one each side of the surface) the outer one: about a fifth of what is
-  // drawn with nothing hidden (measured 0.22).
-  EXPECT_GT(drawn, 0.15 * total);
-  EXPECT_LT(drawn, 0.3 * total);
+  // The camera sees a little less than half the sphere from 3.9 radii away.
+  EXPECT_GT(drawn, 0.3 * total);
+  EXPECT_LT(drawn, 0.55 * total);
 }
 
 TEST(Svg, NoPathWhereThePngHasNoInk)

@@ -302,7 +302,9 @@ struct Builder
   {
     if (style.style == StrokeStyle::silhouette)
       return 1;
-    return style.one_sided_when_oriented && p.oriented ? 1 : 2;
+    if (style.one_sided_when_oriented && p.oriented)
+      return 1;
+    return style.eye_side_strip ? 1 : 2;
   }
 
   /** Counts, or with `mesh` set writes, the strips of ribbon r. */
@@ -323,10 +325,15 @@ struct Builder
       // occluder has to cover (a wide one hides the fins of thin parts such as the bunny's ears).
       const float on_surface = style.style == StrokeStyle::silhouette ? 0.f : style.wmax;
       const float k = 0.5f * (on_surface + style.occluder_extra);
+      // Behind the surface for strokes on it; on the surface for silhouette fins, where a deeper
+      // occluder lets fins of the far side of a rim through (bun_zipper F1 0.86 -> 0.83).
+      const float depth = style.style == StrokeStyle::silhouette ? 0.f : style.occluder_depth;
       for (std::size_t i = 0; i < m; ++i) {
         const float half = k * pts[i].scale;
-        out[2 * i] = pts[i].x + half * pts[i].side;
-        out[2 * i + 1] = pts[i].x - half * pts[i].side;
+        const Eigen::Vector3f base =
+          pts[i].x + (depth * pts[i].scale) * camera.viewDirection(pts[i].x);
+        out[2 * i] = base + half * pts[i].side;
+        out[2 * i + 1] = base - half * pts[i].side;
       }
       mesh->occluders.offsets[at.occluder_strips + 1] = at.occluder_vertices + c.occluder_vertices;
     }
@@ -370,8 +377,11 @@ struct Builder
       Eigen::Vector3f facing = fin ? p.side : p.normal;
       if (facing.dot(view) > 0.f)
         facing = -facing;
+      // One strip for an unoriented normal: on the eye's side of the surface, point by point.
+      const bool eye_side = style.eye_side_strip && !(style.one_sided_when_oriented && p.oriented);
+      const float side_sign = eye_side ? (p.normal.dot(view) <= 0.f ? 1.f : -1.f) : sign;
       const Eigen::Vector3f base =
-        fin ? p.x : Eigen::Vector3f(p.x + (sign * style.offset * p.scale) * p.normal);
+        fin ? p.x : Eigen::Vector3f(p.x + (side_sign * style.offset * p.scale) * p.normal);
       pos[2 * (q - i)] = base + half * across;
       pos[2 * (q - i) + 1] = base - half * across;
       nrm[2 * (q - i)] = facing;

@@ -76,6 +76,14 @@ struct StrokeParams
    * along the normal, extra * H_p (measured against the mesh's true outline: recall 0.62 -> 0.99).
    */
   float occluder_extra = 1.6f;
+  /**
+   * The occluder lies this many H_p behind the surface, along the view: it hides what lies
+   * behind the surface, not the ink of the next ribbon over where the points are a little uneven
+   * in depth (on the surface, 0, it cut strokes into specks and left holes in shaded pictures of
+   * noisy scans: coverage 0.59 -> 0.92, docs/design.md "Strokes"). Silhouette occluders stay on
+   * the surface.
+   */
+  float occluder_depth = 0.5f;
   bool extend_ends = true;             ///< extend each ribbon one step along next_LR / next_UD
   /**
    * Silhouettes: an edge of the data (a point missing links on one side, such as a scan's rim)
@@ -87,6 +95,12 @@ struct StrokeParams
   /** The width of an edge's outline, as a share of the widest silhouette stroke (lighter). */
   float boundary_width = 0.75f;
   bool one_sided_when_oriented = true; ///< oriented normals: one shaded strip instead of two
+  /**
+   * Unoriented normals: one shaded strip, on the eye's side of the surface at each point (the
+   * strokes are rebuilt per camera anyway); false: the paper's two strips at +-d, of which the
+   * occluder hides the one behind only when it lies on the surface (occluder_depth 0).
+   */
+  bool eye_side_strip = true;
 };
 
 /**
