@@ -138,9 +138,9 @@ strokesToSVG(const StrokeSource& src,
 
   // The ink strips the PNG draws, as centre lines: ribbon point i of a strip has its two corners
   // at vertices 2i and 2i + 1; its centre is their middle and its width on screen their distance
-  // (so foreshortening narrows it as in the PNG). A segment is drawn where its middle is not
-  // behind the occluders (within the segment's own length in depth). Consecutive visible
-  // segments of similar width make one path, of their mean width.
+  // (so foreshortening narrows it as in the PNG). Half a segment is drawn where its middle is not
+  // behind the occluders' z-buffer (within SvgOptions::depth_tolerance of the segment's length).
+  // Consecutive visible pieces of similar width make one path, of their mean width.
   const StripMesh& ink = geometry.shaded;
   struct Corner
   {
