@@ -801,10 +801,11 @@ SharedOptions::add(CLI::App& app, bool viewer)
   app.add_option("-k", po.k, "neighbours per point (H_p, the local spacing)")
     ->check(finiteRange(3, 1000))
     ->capture_default_str();
-  app.add_option("--wide-k",
-                 po.wide_k,
-                 "neighbours of the frame's PCA and the link candidates when above -k "
-                 "(0 = the paper's single k; docs/design.md, \"The wide neighbourhood\")")
+  app
+    .add_option("--wide-k",
+                po.wide_k,
+                "neighbours of the frame's PCA and the link candidates when above -k "
+                "(0 = the paper's single k; docs/design.md, \"The wide neighbourhood\")")
     ->check(finiteRange(0, 1000))
     ->capture_default_str();
   if (!viewer)

@@ -44,11 +44,12 @@ struct Options
 [[noreturn]] void
 usage(const char* why)
 {
-  std::fprintf(stderr,
-               "ribbons_benchmark: %s\n"
-               "usage: ribbons_benchmark [--points N] [--threads T] [--k K] [--wide-k W] [--seed S] "
-               "[--mesh FILE.ply] [--quality-only | --speed-only]\n",
-               why);
+  std::fprintf(
+    stderr,
+    "ribbons_benchmark: %s\n"
+    "usage: ribbons_benchmark [--points N] [--threads T] [--k K] [--wide-k W] [--seed S] "
+    "[--mesh FILE.ply] [--quality-only | --speed-only]\n",
+    why);
   std::exit(2);
 }
 
@@ -114,14 +115,12 @@ qualityTable(const std::string& mesh)
     const char* name;
     quality_clouds::Cloud::Ptr cloud;
   };
-  const Row rows[] = {
-    { "jittered_grid", quality_clouds::jitteredGrid() },
-    { "tube_4to1_density", quality_clouds::nonUniformTube() },
-    { "single_view_scan", quality_clouds::singleViewScan(mesh) },
-    { "random_36k", quality_clouds::randomResampling(mesh, 36000) },
-    { "poisson_disk", quality_clouds::poissonDiskResampling(mesh, 17000) },
-    { "noisy_scan", quality_clouds::noisySingleViewScan(mesh) }
-  };
+  const Row rows[] = { { "jittered_grid", quality_clouds::jitteredGrid() },
+                       { "tube_4to1_density", quality_clouds::nonUniformTube() },
+                       { "single_view_scan", quality_clouds::singleViewScan(mesh) },
+                       { "random_36k", quality_clouds::randomResampling(mesh, 36000) },
+                       { "poisson_disk", quality_clouds::poissonDiskResampling(mesh, 17000) },
+                       { "noisy_scan", quality_clouds::noisySingleViewScan(mesh) } };
   std::printf("%-18s %-22s %8s %12s %10s %10s\n",
               "cloud",
               "method",
@@ -174,11 +173,11 @@ main(int argc, char** argv)
   const auto& t = est.getTimings();
   // Points per second per thread: what a stage does on one core.
   const auto rate = [&](double s) { return s > 0.0 ? opt.points / s / opt.threads : 0.0; };
-  std::printf("estimation_neighbours_s %.3f (%.0f points/s/thread)\n", t.neighbours, rate(t.neighbours));
+  std::printf(
+    "estimation_neighbours_s %.3f (%.0f points/s/thread)\n", t.neighbours, rate(t.neighbours));
   std::printf("estimation_frames_s %.3f (%.0f points/s/thread)\n", t.frames, rate(t.frames));
-  std::printf("estimation_alignment_links_s %.3f (%.0f points/s/thread)\n",
-              t.alignment,
-              rate(t.alignment));
+  std::printf(
+    "estimation_alignment_links_s %.3f (%.0f points/s/thread)\n", t.alignment, rate(t.alignment));
   std::printf(
     "estimation_total_s %.3f (threads used %d)\n", ribbons_s, est.getNumberOfThreadsUsed());
 

@@ -260,4 +260,41 @@ objectMask(vtkPolyData* mesh, const pcl_ribbons::Camera& c, int width, int heigh
   return m;
 }
 
+/** The share of the ink in 8-connected specks of fewer than `small` pixels. */
+inline double
+speckle(const Mask& ink, std::size_t small = 10)
+{
+  std::vector<std::uint8_t> seen(ink.on.size(), 0);
+  std::vector<std::size_t> stack, component;
+  std::size_t total = 0, specks = 0;
+  for (std::size_t start = 0; start < ink.on.size(); ++start) {
+    if (!ink.on[start] || seen[start])
+      continue;
+    component.clear();
+    stack.assign(1, start);
+    seen[start] = 1;
+    while (!stack.empty()) {
+      const std::size_t i = stack.back();
+      stack.pop_back();
+      component.push_back(i);
+      const int x = static_cast<int>(i % ink.width), y = static_cast<int>(i / ink.width);
+      for (int dy = -1; dy <= 1; ++dy)
+        for (int dx = -1; dx <= 1; ++dx) {
+          const int xx = x + dx, yy = y + dy;
+          if (xx < 0 || yy < 0 || xx >= ink.width || yy >= ink.height)
+            continue;
+          const std::size_t j = static_cast<std::size_t>(yy) * ink.width + xx;
+          if (ink.on[j] && !seen[j]) {
+            seen[j] = 1;
+            stack.push_back(j);
+          }
+        }
+    }
+    total += component.size();
+    if (component.size() < small)
+      specks += component.size();
+  }
+  return total ? static_cast<double>(specks) / total : 0.0;
+}
+
 } // namespace mesh_truth

@@ -84,8 +84,8 @@ TEST(OneRenderingPath, TheSvgDrawsWhatThePngDraws)
     const std::string png = tmp(std::string("svgcmp_") + c.style + ".png");
     const std::string svg = tmp(std::string("svgcmp_") + c.style + ".svg");
     const std::string raster = svg + ".png";
-    ASSERT_EQ(run(std::string(PCD_TO_RIBBONS) + " " + test_clouds::dataPath(c.cloud) +
-                  " --style " + c.style + " --size 800x800 -q --png " + png + " --svg " + svg),
+    ASSERT_EQ(run(std::string(PCD_TO_RIBBONS) + " " + test_clouds::dataPath(c.cloud) + " --style " +
+                  c.style + " --size 800x800 -q --png " + png + " --svg " + svg),
               0);
     ASSERT_EQ(run(rsvg + " -b white " + svg + " -o " + raster), 0);
     const auto a = mesh_truth::inkOfPNG(png), b = mesh_truth::inkOfPNG(raster);
@@ -229,9 +229,11 @@ silhouetteOfCloud(const char* name, const quality_clouds::Cloud::ConstPtr& cloud
 TEST(OneRenderingPath, SilhouettesOfResampledAndScannedClouds)
 {
   const std::string mesh = test_clouds::dataPath("bun_zipper.ply");
-  const auto random = silhouetteOfCloud("random", quality_clouds::randomResampling(mesh, 36000), false);
+  const auto random =
+    silhouetteOfCloud("random", quality_clouds::randomResampling(mesh, 36000), false);
   const auto scan = silhouetteOfCloud("scan", quality_clouds::singleViewScan(mesh), true);
-  const auto noisy = silhouetteOfCloud("noisy_scan", quality_clouds::noisySingleViewScan(mesh), true);
+  const auto noisy =
+    silhouetteOfCloud("noisy_scan", quality_clouds::noisySingleViewScan(mesh), true);
   // Measured (800 x 800, front view): random resampling P 0.79 R 0.95 F1 0.86; single-view scan
   // P 0.70 R 0.93 F1 0.80; the scan with range noise of one spacing P 0.70 R 0.86 F1 0.77 (0.05
   // in 0.2, before the wide neighbourhood). Without drawing the scan's edges that are outlines
@@ -309,6 +311,39 @@ TEST(OneRenderingPath, ShadedPicturesCoverTheSurface)
   EXPECT_GE(r, 0.97);
   EXPECT_GE(s, 0.97);
   EXPECT_GE(n, 0.9);
+}
+
+TEST(OneRenderingPath, HatchingIsStrokesNotSpecks)
+{
+  // The share of the hatching's ink in 8-connected specks under 10 px (800 x 800, default flags).
+  // Measured: bun_zipper's vertices 0.10, the noisy scan 0.21, 300k random points 0.20; with the
+  // paper's two strips and the occluder on the surface 0.10 / 0.31 / -, and 0.2's 12 neighbours
+  // gave 0.63 on a noisy scan. The pictures issue wants 0.15 on the noisy scan and 0.12 on 1M
+  // random points: regression floors on the way there.
+  const std::string mesh = test_clouds::dataPath("bun_zipper.ply");
+  struct Case
+  {
+    const char* name;
+    quality_clouds::Cloud::Ptr cloud;
+    double most;
+  };
+  auto vertices = pcl::make_shared<quality_clouds::Cloud>();
+  pcl::io::loadPLYFile(mesh, *vertices);
+  for (const Case& c :
+       { Case{ "vertices", vertices, 0.15 },
+         Case{ "noisy_scan", quality_clouds::noisySingleViewScan(mesh), 0.26 },
+         Case{ "random_300k", quality_clouds::randomResampling(mesh, 300000), 0.25 } }) {
+    const std::string pcd = tmp(std::string("speck_") + c.name + ".pcd");
+    const std::string png = tmp(std::string("speck_") + c.name + ".png");
+    ASSERT_EQ(pcl::io::savePCDFileBinary(pcd, *c.cloud), 0);
+    ASSERT_EQ(run(std::string(PCD_TO_RIBBONS) + " " + pcd + " --size 800x800 -q --png " + png), 0);
+    const double s = mesh_truth::speckle(mesh_truth::inkOfPNG(png));
+    std::printf(
+      "%s (%zu points): %.3f of the hatching's ink in specks\n", c.name, c.cloud->size(), s);
+    EXPECT_LE(s, c.most) << c.name;
+    std::remove(pcd.c_str());
+    std::remove(png.c_str());
+  }
 }
 
 TEST(Framing, TheCameraFramesTheBulkAndTheSensorSeesItUpright)

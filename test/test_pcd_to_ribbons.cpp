@@ -168,8 +168,8 @@ TEST(PcdToRibbons, TheRecordedParametersRepeatTheRun)
   const auto j = nlohmann::json::parse(in);
   const auto& p = j["parameters"];
   std::string args = j["input"]["path"].get<std::string>();
-  args += " -k " + std::to_string(p["k"].get<int>()) +
-          " --wide-k " + std::to_string(p["wide_k"].get<int>()) + " --seed " +
+  args += " -k " + std::to_string(p["k"].get<int>()) + " --wide-k " +
+          std::to_string(p["wide_k"].get<int>()) + " --seed " +
           std::to_string(p["seed"].get<std::uint64_t>()) + " --threads " +
           std::to_string(p["threads"].get<unsigned>()) + " --ribbons " +
           p["ribbons"].get<std::string>() + " --lod " + std::to_string(p["lod"].get<int>()) +
@@ -189,8 +189,9 @@ TEST(PcdToRibbons, TheRecordedParametersRepeatTheRun)
   EXPECT_EQ(p["wide_k"], 20);
   // Without --wide-k the default (32) gives other ribbons: the option reaches the estimation.
   const std::string third = tmp("repeat3.json");
-  ASSERT_EQ(tool(input + " --seed 5 -k 14 --one-sided-links --ribbons both --lod 1 --style cross "
-                         "--wmax 0.8 --tau 0.2 --stats " +
+  ASSERT_EQ(tool(input +
+                 " --seed 5 -k 14 --one-sided-links --ribbons both --lod 1 --style cross "
+                 "--wmax 0.8 --tau 0.2 --stats " +
                  third)
               .code,
             0);

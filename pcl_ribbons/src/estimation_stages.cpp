@@ -120,10 +120,11 @@ struct CentredCloud
   }
 };
 
-using KdTree = nanoflann::KDTreeSingleIndexAdaptor<nanoflann::L2_Simple_Adaptor<float, CentredCloud>,
-                                                   CentredCloud,
-                                                   3,
-                                                   std::uint32_t>;
+using KdTree =
+  nanoflann::KDTreeSingleIndexAdaptor<nanoflann::L2_Simple_Adaptor<float, CentredCloud>,
+                                      CentredCloud,
+                                      3,
+                                      std::uint32_t>;
 
 /** Rows a k-NN chunk holds: its first row's search starts cold (see searchNeighbours). */
 constexpr std::ptrdiff_t knn_chunk = 4096;
@@ -311,14 +312,15 @@ searchNeighbours(const PointRows& points, const NeighbourQuery& query, thread_co
         result.start(bound);
         tree.findNeighbors(result, q, nanoflann::SearchParams(0, 0.f, false));
         previous.assign(result.indices(), result.indices() + result.size());
-        found[i] = static_cast<std::uint32_t>(copyWithoutSelf(static_cast<index_t>(i),
-                                                              result.indices(),
-                                                              result.distances(),
-                                                              result.size(),
-                                                              keep,
-                                                              data_to_row,
-                                                              table.indices.data() + i * keep,
-                                                              table.sqr_distances.data() + i * keep));
+        found[i] =
+          static_cast<std::uint32_t>(copyWithoutSelf(static_cast<index_t>(i),
+                                                     result.indices(),
+                                                     result.distances(),
+                                                     result.size(),
+                                                     keep,
+                                                     data_to_row,
+                                                     table.indices.data() + i * keep,
+                                                     table.sqr_distances.data() + i * keep));
       }
     }
     bool short_rows = false;
@@ -806,8 +808,8 @@ forEachMutualCandidate(std::size_t p,
     // without short circuits: the outcomes are random, and branches on them mispredict.
     const bool lr = cone_a & inCone(aq, bq) & ((a > 0.f) == (aq > 0.f));
     const bool ud = !lr & cone_b & inCone(bq, aq) & ((b > 0.f) == (bq > 0.f));
-    const int side = lr ? (a > 0.f ? right_side : left_side)
-                        : (ud ? (b > 0.f ? up_side : down_side) : not_mutual);
+    const int side =
+      lr ? (a > 0.f ? right_side : left_side) : (ud ? (b > 0.f ? up_side : down_side) : not_mutual);
     const float lateral = lr ? b : a;
     if (side != not_mutual)
       take(side, Candidate{ d2 + lw * lateral * lateral, offset });
@@ -877,9 +879,8 @@ mutualLinks(const PointRows& points,
   resizeLarge(packed, n);
 #pragma omp parallel for num_threads(threads) schedule(static, 4096)
   for (std::ptrdiff_t p = 0; p < static_cast<std::ptrdiff_t>(n); ++p)
-    packed[p] = LinkFrame{
-      points.xyz[p], frames.alpha1[p], frames.alpha2[p], frames.valid[p] ? 1.f : 0.f
-    };
+    packed[p] =
+      LinkFrame{ points.xyz[p], frames.alpha1[p], frames.alpha2[p], frames.valid[p] ? 1.f : 0.f };
   const PackedView view{ packed.data() };
   constexpr std::size_t per_point = 4 * kept_per_side;
   std::vector<std::uint8_t> offsets; // per point and side, the kept candidates' row offsets
@@ -908,8 +909,8 @@ mutualLinks(const PointRows& points,
       for (std::size_t i = 0; i < kept.count[s]; ++i)
         offsets[per_point * p + kept_per_side * s + i] =
           static_cast<std::uint8_t>(kept.best[s][i].offset);
-      counts[4 * p + s] = static_cast<std::uint8_t>(
-        kept.count[s] | ((kept.truncated[s] || long_row) ? 0x80 : 0));
+      counts[4 * p + s] =
+        static_cast<std::uint8_t>(kept.count[s] | ((kept.truncated[s] || long_row) ? 0x80 : 0));
     }
   }
 

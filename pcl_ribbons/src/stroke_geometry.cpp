@@ -211,8 +211,8 @@ detail::layoutStrokes(const RibbonGraph& g,
     StrokeLayout::Point* out = layout.points.data() + layout.offsets[r];
     for (std::size_t i = 0; i < scratch.size(); ++i) {
       const index_t p = scratch[i];
-      out[i] = { g.xyz[p],     g.normal[p], sideAt(g, scratch, i), outwardAt(g, p),
-                 g.scale[p],   p,           g.oriented[p] };
+      out[i] = { g.xyz[p],   g.normal[p], sideAt(g, scratch, i), outwardAt(g, p),
+                 g.scale[p], p,           g.oriented[p] };
     }
     used[r] = static_cast<std::uint32_t>(scratch.size());
   }

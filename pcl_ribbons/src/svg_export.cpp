@@ -209,8 +209,8 @@ strokesToSVG(const StrokeSource& src,
           const Eigen::Vector2f p1 = a_centre + t1 * (b_centre - a_centre);
           const Eigen::Vector2f mid = 0.5f * (p0 + p1);
           const float depth = a.depth + tm * (b.depth - a.depth);
-          const bool inside = a.depth > 0.f && b.depth > 0.f && mid.x() >= 0.f &&
-                              mid.y() >= 0.f && mid.x() < w && mid.y() < h;
+          const bool inside = a.depth > 0.f && b.depth > 0.f && mid.x() >= 0.f && mid.y() >= 0.f &&
+                              mid.x() < w && mid.y() < h;
           const bool visible = inside && depth <= z.at(mid.x(), mid.y()) + tolerance;
           const float seg_width = width_share * (a.width_px + tm * (b.width_px - a.width_px));
           if (!visible) {

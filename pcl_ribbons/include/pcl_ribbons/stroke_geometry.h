@@ -84,7 +84,7 @@ struct StrokeParams
    * the surface.
    */
   float occluder_depth = 0.5f;
-  bool extend_ends = true;             ///< extend each ribbon one step along next_LR / next_UD
+  bool extend_ends = true; ///< extend each ribbon one step along next_LR / next_UD
   /**
    * Silhouettes: an edge of the data (a point missing links on one side, such as a scan's rim)
    * is an occluding contour, and drawn, where its outward tangent points away from the eye:
