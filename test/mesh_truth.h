@@ -155,6 +155,44 @@ loadMesh(const std::string& ply)
   return mesh;
 }
 
+/** A renderer on white with the camera set as `c` (VTK's own camera, as the tools'). */
+inline vtkCamera*
+whiteRendererFor(vtkRenderer* renderer, const pcl_ribbons::Camera& c)
+{
+  renderer->SetBackground(1, 1, 1);
+  vtkCamera* cam = renderer->GetActiveCamera();
+  cam->SetPosition(c.eye.x(), c.eye.y(), c.eye.z());
+  cam->SetFocalPoint(c.focal.x(), c.focal.y(), c.focal.z());
+  cam->SetViewUp(c.up.x(), c.up.y(), c.up.z());
+  cam->SetViewAngle(c.view_angle_deg);
+  return cam;
+}
+
+/** Renders offscreen (no multisampling) and returns the pixels darker than mid-grey. */
+inline Mask
+darkPixels(vtkRenderer* renderer, int width, int height)
+{
+  vtkNew<vtkRenderWindow> window;
+  window->SetOffScreenRendering(1);
+  window->SetMultiSamples(0);
+  window->AddRenderer(renderer);
+  window->SetSize(width, height);
+  window->Render();
+  vtkNew<vtkWindowToImageFilter> grab;
+  grab->SetInput(window);
+  grab->SetInputBufferTypeToRGB();
+  grab->ReadFrontBufferOff();
+  grab->Update();
+  vtkImageData* im = grab->GetOutput();
+  Mask m{ width, height, std::vector<std::uint8_t>(static_cast<std::size_t>(width) * height) };
+  const auto* p = static_cast<const std::uint8_t*>(im->GetScalarPointer());
+  for (int y = 0; y < height; ++y)
+    for (int x = 0; x < width; ++x)
+      m.on[static_cast<std::size_t>(height - 1 - y) * width + x] =
+        p[3 * (static_cast<std::size_t>(y) * width + x)] < 128 ? 1 : 0;
+  return m;
+}
+
 /**
  * The mesh's visible silhouette lines for a camera: vtkPolyDataSilhouette (feature edges off),
  * 1-pixel black lines, the mesh itself drawn in white so that lines behind it are hidden.
@@ -163,12 +201,7 @@ inline Mask
 silhouetteTruth(vtkPolyData* mesh, const pcl_ribbons::Camera& c, int width, int height)
 {
   vtkNew<vtkRenderer> renderer;
-  renderer->SetBackground(1, 1, 1);
-  vtkCamera* cam = renderer->GetActiveCamera();
-  cam->SetPosition(c.eye.x(), c.eye.y(), c.eye.z());
-  cam->SetFocalPoint(c.focal.x(), c.focal.y(), c.focal.z());
-  cam->SetViewUp(c.up.x(), c.up.y(), c.up.z());
-  cam->SetViewAngle(c.view_angle_deg);
+  vtkCamera* cam = whiteRendererFor(renderer, c);
 
   vtkNew<vtkPolyDataSilhouette> silhouette;
   silhouette->SetInputData(mesh);
@@ -198,25 +231,7 @@ silhouetteTruth(vtkPolyData* mesh, const pcl_ribbons::Camera& c, int width, int 
   renderer->AddActor(surface);
   renderer->AddActor(lines);
   renderer->ResetCameraClippingRange();
-  vtkNew<vtkRenderWindow> window;
-  window->SetOffScreenRendering(1);
-  window->SetMultiSamples(0);
-  window->AddRenderer(renderer);
-  window->SetSize(width, height);
-  window->Render();
-  vtkNew<vtkWindowToImageFilter> grab;
-  grab->SetInput(window);
-  grab->SetInputBufferTypeToRGB();
-  grab->ReadFrontBufferOff();
-  grab->Update();
-  vtkImageData* im = grab->GetOutput();
-  Mask m{ width, height, std::vector<std::uint8_t>(static_cast<std::size_t>(width) * height) };
-  const auto* p = static_cast<const std::uint8_t*>(im->GetScalarPointer());
-  for (int y = 0; y < height; ++y)
-    for (int x = 0; x < width; ++x)
-      m.on[static_cast<std::size_t>(height - 1 - y) * width + x] =
-        p[3 * (static_cast<std::size_t>(y) * width + x)] < 128 ? 1 : 0;
-  return m;
+  return darkPixels(renderer, width, height);
 }
 
 /** The pixels the mesh covers for a camera: its faces drawn black, unlit, on white. */
@@ -224,12 +239,7 @@ inline Mask
 objectMask(vtkPolyData* mesh, const pcl_ribbons::Camera& c, int width, int height)
 {
   vtkNew<vtkRenderer> renderer;
-  renderer->SetBackground(1, 1, 1);
-  vtkCamera* cam = renderer->GetActiveCamera();
-  cam->SetPosition(c.eye.x(), c.eye.y(), c.eye.z());
-  cam->SetFocalPoint(c.focal.x(), c.focal.y(), c.focal.z());
-  cam->SetViewUp(c.up.x(), c.up.y(), c.up.z());
-  cam->SetViewAngle(c.view_angle_deg);
+  whiteRendererFor(renderer, c);
   vtkNew<vtkPolyDataMapper> mapper;
   mapper->SetInputData(mesh);
   mapper->ScalarVisibilityOff();
@@ -239,25 +249,7 @@ objectMask(vtkPolyData* mesh, const pcl_ribbons::Camera& c, int width, int heigh
   surface->GetProperty()->LightingOff();
   renderer->AddActor(surface);
   renderer->ResetCameraClippingRange();
-  vtkNew<vtkRenderWindow> window;
-  window->SetOffScreenRendering(1);
-  window->SetMultiSamples(0);
-  window->AddRenderer(renderer);
-  window->SetSize(width, height);
-  window->Render();
-  vtkNew<vtkWindowToImageFilter> grab;
-  grab->SetInput(window);
-  grab->SetInputBufferTypeToRGB();
-  grab->ReadFrontBufferOff();
-  grab->Update();
-  vtkImageData* im = grab->GetOutput();
-  Mask m{ width, height, std::vector<std::uint8_t>(static_cast<std::size_t>(width) * height) };
-  const auto* p = static_cast<const std::uint8_t*>(im->GetScalarPointer());
-  for (int y = 0; y < height; ++y)
-    for (int x = 0; x < width; ++x)
-      m.on[static_cast<std::size_t>(height - 1 - y) * width + x] =
-        p[3 * (static_cast<std::size_t>(y) * width + x)] < 128 ? 1 : 0;
-  return m;
+  return darkPixels(renderer, width, height);
 }
 
 /** The share of the ink in 8-connected specks of fewer than `small` pixels. */

@@ -234,15 +234,12 @@ poissonDiskResampling(const std::string& mesh_path,
 inline Cloud::Ptr
 noisySingleViewScan(const std::string& mesh_path, int size = 260, unsigned seed = 7)
 {
-  pcl::PolygonMesh mesh;
-  pcl::io::loadPLYFile(mesh_path, mesh);
-  Cloud v;
-  pcl::fromPCLPointCloud2(mesh.cloud, v);
   Eigen::Vector3f lo = Eigen::Vector3f::Constant(std::numeric_limits<float>::max()), hi = -lo;
-  for (const auto& p : v) {
-    lo = lo.cwiseMin(p.getVector3fMap());
-    hi = hi.cwiseMax(p.getVector3fMap());
-  }
+  for (const auto& t : loadTriangles(mesh_path).tris)
+    for (const auto& p : t) {
+      lo = lo.cwiseMin(p);
+      hi = hi.cwiseMax(p);
+    }
   const float pixel = std::max(hi.x() - lo.x(), hi.y() - lo.y()) / static_cast<float>(size);
   return singleViewScan(mesh_path, size, pixel, seed);
 }

@@ -173,6 +173,27 @@ fillOf(const mesh_truth::Mask& m)
 
 namespace {
 
+/** Keeps only the pixels of `m` within `r` px of a point of `pts` on screen (a scan's side). */
+void
+keepNear(mesh_truth::Mask& m,
+         const std::vector<Eigen::Vector3f>& pts,
+         const pcl_ribbons::Camera& cam,
+         int r)
+{
+  mesh_truth::Mask seen = m;
+  std::fill(seen.on.begin(), seen.on.end(), false);
+  const pcl_ribbons::Projection project(cam, m.width, m.height);
+  for (const auto& p : pts) {
+    const Eigen::Vector3f q = project(p);
+    const int x = static_cast<int>(q.x()), y = static_cast<int>(q.y());
+    if (x >= 0 && y >= 0 && x < m.width && y < m.height)
+      seen.on[static_cast<std::size_t>(y) * m.width + x] = true;
+  }
+  seen = mesh_truth::dilate(seen, r);
+  for (std::size_t i = 0; i < m.on.size(); ++i)
+    m.on[i] = m.on[i] && seen.on[i];
+}
+
 /**
  * The silhouette of a cloud made from bun_zipper's mesh against the mesh's true outline, with the
  * camera the tool fits to the cloud. Where `partial`, only the true lines near the cloud's points
@@ -193,20 +214,8 @@ silhouetteOfCloud(const char* name, const quality_clouds::Cloud::ConstPtr& cloud
     pts.push_back(p.getVector3fMap());
   const auto cam = pcl_ribbons::Camera::fitPoints(pts, 0.f, 0.f, 1.f);
   auto truth = mesh_truth::silhouetteTruth(mesh, cam, 800, 800);
-  if (partial) {
-    mesh_truth::Mask seen = truth;
-    std::fill(seen.on.begin(), seen.on.end(), false);
-    const pcl_ribbons::Projection project(cam, 800, 800);
-    for (const auto& p : pts) {
-      const Eigen::Vector3f q = project(p);
-      const int x = static_cast<int>(q.x()), y = static_cast<int>(q.y());
-      if (x >= 0 && y >= 0 && x < 800 && y < 800)
-        seen.on[static_cast<std::size_t>(y) * 800 + x] = true;
-    }
-    seen = mesh_truth::dilate(seen, 4);
-    for (std::size_t i = 0; i < truth.on.size(); ++i)
-      truth.on[i] = truth.on[i] && seen.on[i];
-  }
+  if (partial)
+    keepNear(truth, pts, cam, 4);
   const auto ink = mesh_truth::inkOfPNG(png);
   const auto s = mesh_truth::scoreLines(ink, truth, 3);
   std::printf("%s (%zu points) silhouette: precision %.3f recall %.3f F1 %.3f (%zu true line "
@@ -264,20 +273,8 @@ shadedCoverage(const char* name, const quality_clouds::Cloud::ConstPtr& cloud, b
   const auto cam = pcl_ribbons::Camera::fitPoints(pts, 0.f, 0.f, 1.f);
   auto object = mesh_truth::objectMask(
     mesh_truth::loadMesh(test_clouds::dataPath("bun_zipper.ply")), cam, 800, 800);
-  if (partial) {
-    mesh_truth::Mask seen = object;
-    std::fill(seen.on.begin(), seen.on.end(), false);
-    const pcl_ribbons::Projection project(cam, 800, 800);
-    for (const auto& p : pts) {
-      const Eigen::Vector3f q = project(p);
-      const int x = static_cast<int>(q.x()), y = static_cast<int>(q.y());
-      if (x >= 0 && y >= 0 && x < 800 && y < 800)
-        seen.on[static_cast<std::size_t>(y) * 800 + x] = true;
-    }
-    seen = mesh_truth::dilate(seen, 2);
-    for (std::size_t i = 0; i < object.on.size(); ++i)
-      object.on[i] = object.on[i] && seen.on[i];
-  }
+  if (partial)
+    keepNear(object, pts, cam, 2);
   const auto ink = mesh_truth::inkOfPNG(png);
   std::size_t painted = 0;
   for (std::size_t i = 0; i < object.on.size(); ++i)
