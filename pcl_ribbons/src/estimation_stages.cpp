@@ -410,7 +410,7 @@ tangentPart(const Eigen::Vector3f& v, const Eigen::Vector3f& n)
   return v - v.dot(n) * n;
 }
 
-/** H_p and the weighted PCA of one row over a prefix of its neighbours. */
+/** The weighted PCA of one row: its H (mean neighbour distance), eigenvalues and axes. */
 struct Pca
 {
   double h = 0.0;
@@ -424,15 +424,12 @@ struct Pca
   }
 };
 
-/** H_p, pruning and WPCA over the `count` nearest neighbours; false where there is no frame. */
+/** Pruning and WPCA over the whole row, with its mean distance as H; false without a frame. */
 bool
-weightedPca(std::size_t r,
-            const PointRows& points,
-            const NeighbourTable& neighbours,
-            std::size_t count,
-            Pca& out)
+weightedPca(std::size_t r, const PointRows& points, const NeighbourTable& neighbours, Pca& out)
 {
   const std::size_t begin = neighbours.offsets[r];
+  const std::size_t count = neighbours.count(r);
   double h = 0.0;
   for (std::size_t j = begin; j < begin + count; ++j)
     h += std::sqrt(static_cast<double>(neighbours.sqr_distances[j]));
@@ -486,7 +483,7 @@ estimateOneFrame(std::size_t r,
   if (!points.finite[r] || all < 2)
     return false;
   Pca pca;
-  if (!weightedPca(r, points, neighbours, all, pca))
+  if (!weightedPca(r, points, neighbours, pca))
     return false;
   double h = pca.h;
   const std::size_t k = scale.h_neighbours > 0 ? std::min(all, scale.h_neighbours) : all;
@@ -601,14 +598,7 @@ struct HalfLineBest
 
 namespace {
 
-/** What the links read of a point, one cache line or so: position, alpha1, alpha2, valid. */
-struct LinkFrame
-{
-  Eigen::Vector3f xyz, a1, a2;
-  float valid; ///< 1 or 0
-};
-
-/** The links' view of the stage arrays as they are (Alg. 1 along the links reads it live). */
+/** What the links read of a point: position, alpha1, alpha2, valid, from the stage arrays. */
 struct ArraysView
 {
   const PointRows& points;
@@ -620,28 +610,14 @@ struct ArraysView
 };
 
 /**
- * The same from one packed array: a neighbour's data in one place, where the arrays take three
- * cache misses for it (the link passes read 32 neighbours a point, and are memory bound).
- */
-struct PackedView
-{
-  const LinkFrame* f;
-  const Eigen::Vector3f& xyz(index_t q) const { return f[q].xyz; }
-  const Eigen::Vector3f& a1(index_t q) const { return f[q].a1; }
-  const Eigen::Vector3f& a2(index_t q) const { return f[q].a2; }
-  bool valid(index_t q) const { return f[q].valid != 0.f; }
-};
-
-/**
  * Connectivity of one point (§3.1.3) with its current frame. Candidates are the valid neighbours
  * within link_radius_factor * H_p; those in the cone of alpha1 (inCone) are ordered along it: Left
  * takes the negative side, Right the positive one; Up/Down likewise along alpha2. Ties go to the
  * point nearer the line, then to the lower node.
  */
-template<typename View>
 void
 linkPoint(std::size_t p,
-          const View& view,
+          const ArraysView& view,
           const NeighbourTable& neighbours,
           const LocalFrames& frames,
           const LinkParams& params,
@@ -762,10 +738,10 @@ struct Candidate
  * one of p's cones (those of linkPoint, within p's reach) with p in the opposite cone of q; the
  * cost is linkPoint's (|d|^2 plus the lateral term). Sides are MutualSide values.
  */
-template<typename View, typename Take>
+template<typename Take>
 void
 forEachMutualCandidate(std::size_t p,
-                       const View& view,
+                       const ArraysView& view,
                        const NeighbourTable& neighbours,
                        const LocalFrames& frames,
                        const LinkParams& params,
@@ -875,13 +851,7 @@ mutualLinks(const PointRows& points,
             Links& links)
 {
   const std::size_t n = frames.size();
-  std::vector<LinkFrame> packed;
-  resizeLarge(packed, n);
-#pragma omp parallel for num_threads(threads) schedule(static, 4096)
-  for (std::ptrdiff_t p = 0; p < static_cast<std::ptrdiff_t>(n); ++p)
-    packed[p] =
-      LinkFrame{ points.xyz[p], frames.alpha1[p], frames.alpha2[p], frames.valid[p] ? 1.f : 0.f };
-  const PackedView view{ packed.data() };
+  const ArraysView view{ points, frames };
   constexpr std::size_t per_point = 4 * kept_per_side;
   std::vector<std::uint8_t> offsets; // per point and side, the kept candidates' row offsets
   resizeLarge(offsets, per_point * n);
