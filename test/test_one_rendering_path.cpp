@@ -173,6 +173,34 @@ fillOf(const mesh_truth::Mask& m)
 
 namespace {
 
+/** A cloud drawn by the tool at 800 x 800 from the front: its ink, points and fitted camera. */
+struct Drawn
+{
+  mesh_truth::Mask ink;
+  std::vector<Eigen::Vector3f> points;
+  pcl_ribbons::Camera camera; ///< the one the tool fits to a clean cloud
+  bool ran = false;
+};
+
+Drawn
+drawCloud(const std::string& name, const quality_clouds::Cloud& cloud, const std::string& style)
+{
+  const std::string pcd = tmp("drawn_" + name + ".pcd"), png = tmp("drawn_" + name + ".png");
+  Drawn d;
+  d.ran = pcl::io::savePCDFileBinary(pcd, cloud) == 0 &&
+          run(std::string(PCD_TO_RIBBONS) + " " + pcd + " --style " + style +
+              " --size 800x800 -q --png " + png) == 0;
+  EXPECT_TRUE(d.ran) << name << " " << style;
+  if (d.ran)
+    d.ink = mesh_truth::inkOfPNG(png);
+  for (const auto& p : cloud)
+    d.points.push_back(p.getVector3fMap());
+  d.camera = pcl_ribbons::Camera::fitPoints(d.points, 0.f, 0.f, 1.f);
+  std::remove(pcd.c_str());
+  std::remove(png.c_str());
+  return d;
+}
+
 /** Keeps only the pixels of `m` within `r` px of a point of `pts` on screen (a scan's side). */
 void
 keepNear(mesh_truth::Mask& m,
@@ -202,21 +230,14 @@ keepNear(mesh_truth::Mask& m,
 mesh_truth::LineScore
 silhouetteOfCloud(const char* name, const quality_clouds::Cloud::ConstPtr& cloud, bool partial)
 {
-  const std::string pcd = tmp(std::string("silcloud_") + name + ".pcd");
-  const std::string png = tmp(std::string("silcloud_") + name + ".png");
-  EXPECT_EQ(pcl::io::savePCDFileBinary(pcd, *cloud), 0);
-  EXPECT_EQ(run(std::string(PCD_TO_RIBBONS) + " " + pcd +
-                " --style silhouette --size 800x800 -q --png " + png),
-            0);
+  const Drawn d = drawCloud(name, *cloud, "silhouette");
+  if (!d.ran)
+    return {};
   const auto mesh = mesh_truth::loadMesh(test_clouds::dataPath("bun_zipper.ply"));
-  std::vector<Eigen::Vector3f> pts;
-  for (const auto& p : *cloud)
-    pts.push_back(p.getVector3fMap());
-  const auto cam = pcl_ribbons::Camera::fitPoints(pts, 0.f, 0.f, 1.f);
-  auto truth = mesh_truth::silhouetteTruth(mesh, cam, 800, 800);
+  auto truth = mesh_truth::silhouetteTruth(mesh, d.camera, 800, 800);
   if (partial)
-    keepNear(truth, pts, cam, 4);
-  const auto ink = mesh_truth::inkOfPNG(png);
+    keepNear(truth, d.points, d.camera, 4);
+  const auto& ink = d.ink;
   const auto s = mesh_truth::scoreLines(ink, truth, 3);
   std::printf("%s (%zu points) silhouette: precision %.3f recall %.3f F1 %.3f (%zu true line "
               "pixels, %zu ink)\n",
@@ -228,8 +249,6 @@ silhouetteOfCloud(const char* name, const quality_clouds::Cloud::ConstPtr& cloud
               truth.count(),
               ink.count());
   EXPECT_GT(truth.count(), 1000u) << name;
-  std::remove(pcd.c_str());
-  std::remove(png.c_str());
   return s;
 }
 
@@ -261,21 +280,14 @@ namespace {
 double
 shadedCoverage(const char* name, const quality_clouds::Cloud::ConstPtr& cloud, bool partial)
 {
-  const std::string pcd = tmp(std::string("cover_") + name + ".pcd");
-  const std::string png = tmp(std::string("cover_") + name + ".png");
-  EXPECT_EQ(pcl::io::savePCDFileBinary(pcd, *cloud), 0);
-  EXPECT_EQ(
-    run(std::string(PCD_TO_RIBBONS) + " " + pcd + " --style shaded --size 800x800 -q --png " + png),
-    0);
-  std::vector<Eigen::Vector3f> pts;
-  for (const auto& p : *cloud)
-    pts.push_back(p.getVector3fMap());
-  const auto cam = pcl_ribbons::Camera::fitPoints(pts, 0.f, 0.f, 1.f);
+  const Drawn d = drawCloud(name, *cloud, "shaded");
+  if (!d.ran)
+    return 0.0;
   auto object = mesh_truth::objectMask(
-    mesh_truth::loadMesh(test_clouds::dataPath("bun_zipper.ply")), cam, 800, 800);
+    mesh_truth::loadMesh(test_clouds::dataPath("bun_zipper.ply")), d.camera, 800, 800);
   if (partial)
-    keepNear(object, pts, cam, 2);
-  const auto ink = mesh_truth::inkOfPNG(png);
+    keepNear(object, d.points, d.camera, 2);
+  const auto& ink = d.ink;
   std::size_t painted = 0;
   for (std::size_t i = 0; i < object.on.size(); ++i)
     painted += object.on[i] && ink.on[i];
@@ -285,8 +297,6 @@ shadedCoverage(const char* name, const quality_clouds::Cloud::ConstPtr& cloud, b
               cloud->size(),
               coverage,
               object.count());
-  std::remove(pcd.c_str());
-  std::remove(png.c_str());
   return coverage;
 }
 
@@ -330,16 +340,12 @@ TEST(OneRenderingPath, HatchingIsStrokesNotSpecks)
        { Case{ "vertices", vertices, 0.15 },
          Case{ "noisy_scan", quality_clouds::noisySingleViewScan(mesh), 0.26 },
          Case{ "random_300k", quality_clouds::randomResampling(mesh, 300000), 0.25 } }) {
-    const std::string pcd = tmp(std::string("speck_") + c.name + ".pcd");
-    const std::string png = tmp(std::string("speck_") + c.name + ".png");
-    ASSERT_EQ(pcl::io::savePCDFileBinary(pcd, *c.cloud), 0);
-    ASSERT_EQ(run(std::string(PCD_TO_RIBBONS) + " " + pcd + " --size 800x800 -q --png " + png), 0);
-    const double s = mesh_truth::speckle(mesh_truth::inkOfPNG(png));
+    const Drawn d = drawCloud(c.name, *c.cloud, "hatching");
+    ASSERT_TRUE(d.ran);
+    const double s = mesh_truth::speckle(d.ink);
     std::printf(
       "%s (%zu points): %.3f of the hatching's ink in specks\n", c.name, c.cloud->size(), s);
     EXPECT_LE(s, c.most) << c.name;
-    std::remove(pcd.c_str());
-    std::remove(png.c_str());
   }
 }
 
