@@ -584,8 +584,21 @@ parseStyle(const std::string& name)
 }
 
 void
-applyStyleDefaults(pcl_ribbons::StrokeParams& style, bool wmax_given, bool tau_given)
+applyStyleDefaults(pcl_ribbons::StrokeParams& style,
+                   bool wmax_given,
+                   bool tau_given,
+                   bool spacing_given)
 {
+  // Hatching is thinned to 4 px between strokes by default (docs/design.md "Stroke density": on
+  // 1M random points the share of the ink in specks 0.21 -> 0.03). Shaded strips must cover the
+  // surface, and silhouettes are lines along the outline, not a texture to thin: both draw every
+  // ribbon unless --spacing says otherwise (thinned, bun_zipper's silhouette recall fell 0.99 ->
+  // 0.85 and the noisy scan's shaded coverage 0.92 -> 0.73).
+  if (!spacing_given)
+    style.spacing = style.style == pcl_ribbons::StrokeStyle::hatching ||
+                        style.style == pcl_ribbons::StrokeStyle::cross_hatching
+                      ? 4.f
+                      : 0.f;
   // Shaded strips must cover the surface; silhouette fins are seen edge on and need more width.
   if (!wmax_given && style.style == pcl_ribbons::StrokeStyle::shaded)
     style.wmax = 1.5f;
@@ -851,6 +864,13 @@ SharedOptions::add(CLI::App& app, bool viewer)
            ->check(finiteRange(1e-3, 20));
   tau = app.add_option("--tau", style.tau, "width threshold (default 0.1; 0.7 for silhouette)")
           ->check(finiteRange(0, 1, true));
+  spacing = app
+    .add_option("--spacing",
+                style.spacing,
+                "strokes about this many pixels apart on screen, whatever the point density "
+                "(0: every ribbon, as the paper draws them; default 4 for hatching and cross, 0 "
+                "for shaded and silhouette)")
+    ->check(finiteRange(0, 1000));
   size = viewer ? "1000x800" : "800x800";
   // A window larger than the screen's frame buffer hangs the X server's software renderer.
   max_size = viewer ? 4096 : 16384;
@@ -907,7 +927,7 @@ SharedOptions::finish(const CLI::App& app)
   style.style = parseStyle(style_name);
   if (style.style == pcl_ribbons::StrokeStyle::cross_hatching)
     pipeline.want_u = pipeline.want_v = true;
-  applyStyleDefaults(style, wmax->count() > 0, tau->count() > 0);
+  applyStyleDefaults(style, wmax->count() > 0, tau->count() > 0, spacing->count() > 0);
 }
 
 int

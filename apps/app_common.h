@@ -182,8 +182,11 @@ PipelineResult runPipeline(const LoadedCloud& cloud,
 /** Style names of --style: shaded, hatching, cross, silhouette. */
 pcl_ribbons::StrokeStyle parseStyle(const std::string& name);
 
-/** The defaults that depend on the style, where --wmax / --tau were not given. */
-void applyStyleDefaults(pcl_ribbons::StrokeParams& style, bool wmax_given, bool tau_given);
+/** The defaults that depend on the style, where --wmax / --tau / --spacing were not given. */
+void applyStyleDefaults(pcl_ribbons::StrokeParams& style,
+                        bool wmax_given,
+                        bool tau_given,
+                        bool spacing_given = false);
 
 /** Where the camera goes: --azimuth, --elevation, --distance, --fit, --camera, --up. */
 struct CameraOptions
@@ -216,6 +219,7 @@ struct SharedOptions
   std::string style_name = "hatching";
   pcl_ribbons::StrokeParams style;
   CLI::Option* wmax = nullptr;
+  CLI::Option* spacing = nullptr;
   CLI::Option* tau = nullptr;
   float azimuth = 0.f, elevation = 0.f;
   std::string fit = "bulk", camera = "fit", up;

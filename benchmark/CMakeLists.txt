@@ -5,3 +5,11 @@ target_compile_options(ribbons_benchmark PRIVATE -Wall -Wextra)
 target_include_directories(ribbons_benchmark PRIVATE ${PROJECT_SOURCE_DIR}/test)
 target_compile_definitions(ribbons_benchmark PRIVATE
   PCL_RIBBONS_BENCHMARK_MESH="${PROJECT_SOURCE_DIR}/test/data/bun_zipper.ply")
+
+# The judged clouds as PCD files, for the picture scripts.
+add_executable(make_clouds make_clouds.cpp)
+target_link_libraries(make_clouds PRIVATE pcl_ribbons::pcl_ribbons pcl_io)
+target_compile_options(make_clouds PRIVATE -Wall -Wextra)
+target_include_directories(make_clouds PRIVATE ${PROJECT_SOURCE_DIR}/test)
+target_compile_definitions(make_clouds PRIVATE
+  PCL_RIBBONS_BENCHMARK_MESH="${PROJECT_SOURCE_DIR}/test/data/bun_zipper.ply")

@@ -67,7 +67,7 @@ pcl_ribbons_add_test(test_hostile_inputs)
 target_compile_definitions(test_hostile_inputs PRIVATE
   PCD_TO_RIBBONS="$<TARGET_FILE:pcd_to_ribbons>" RIBBONS_VIEWER="$<TARGET_FILE:ribbons_viewer>")
 add_dependencies(test_hostile_inputs pcd_to_ribbons ribbons_viewer)
-find_package(VTK REQUIRED COMPONENTS FiltersHybrid IOPLY IOImage RenderingCore RenderingOpenGL2)
+find_package(VTK REQUIRED COMPONENTS FiltersCore FiltersHybrid IOPLY IOImage RenderingCore RenderingOpenGL2)
 pcl_ribbons_add_test(test_one_rendering_path pcl_ribbons::pcl_ribbons_render
   VTK::FiltersHybrid VTK::IOPLY VTK::IOImage VTK::RenderingCore VTK::RenderingOpenGL2)
 # rsvg-convert (Debian's librsvg2-bin) rasterises the SVG to compare it with the PNG.
@@ -78,4 +78,12 @@ target_compile_definitions(test_one_rendering_path PRIVATE
 add_dependencies(test_one_rendering_path pcd_to_ribbons ribbons_viewer)
 # VTK 9's object factories (the OpenGL render window) register only through its autoinit.
 vtk_module_autoinit(TARGETS test_one_rendering_path
+  MODULES VTK::FiltersHybrid VTK::IOPLY VTK::IOImage VTK::RenderingCore VTK::RenderingOpenGL2)
+# Not a test: scores a picture against bun_zipper's mesh (scripts/score-pictures.sh).
+add_executable(score_picture score_picture.cpp)
+target_link_libraries(score_picture PRIVATE pcl_ribbons::pcl_ribbons pcl_io
+  VTK::FiltersCore VTK::FiltersHybrid VTK::IOPLY VTK::IOImage VTK::RenderingCore VTK::RenderingOpenGL2)
+target_compile_definitions(score_picture PRIVATE
+  MESH_PATH="${CMAKE_CURRENT_SOURCE_DIR}/data/bun_zipper.ply")
+vtk_module_autoinit(TARGETS score_picture
   MODULES VTK::FiltersHybrid VTK::IOPLY VTK::IOImage VTK::RenderingCore VTK::RenderingOpenGL2)

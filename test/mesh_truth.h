@@ -17,6 +17,10 @@
 #include <vtkPNGReader.h>
 #include <vtkPolyData.h>
 #include <vtkPolyDataMapper.h>
+#include <vtkPolyDataNormals.h>
+#include <vtkPointData.h>
+#include <vtkUnsignedCharArray.h>
+#include <vtkFloatArray.h>
 #include <vtkPolyDataSilhouette.h>
 #include <vtkProperty.h>
 #include <vtkRenderWindow.h>
@@ -287,6 +291,175 @@ speckle(const Mask& ink, std::size_t small = 10)
       specks += component.size();
   }
   return total ? static_cast<double>(specks) / total : 0.0;
+}
+
+/** A grey image, top row first. */
+struct Grey
+{
+  int width = 0, height = 0;
+  std::vector<float> v;
+
+  float at(int x, int y) const { return v[static_cast<std::size_t>(y) * width + x]; }
+};
+
+/**
+ * The mesh's tone for a camera: 1 - |n.v| of the surface seen at each pixel (n the mesh's vertex
+ * normals, v the direction from the eye), interpolated over the faces, unlit; NaN off the object.
+ */
+inline Grey
+toneTruth(vtkPolyData* mesh, const pcl_ribbons::Camera& c, int width, int height)
+{
+  vtkNew<vtkPolyDataNormals> normals;
+  normals->SetInputData(mesh);
+  normals->SplittingOff();
+  normals->ComputePointNormalsOn();
+  normals->Update();
+  vtkPolyData* m = normals->GetOutput();
+  vtkDataArray* n = m->GetPointData()->GetNormals();
+  vtkNew<vtkUnsignedCharArray> rgb;
+  rgb->SetNumberOfComponents(3);
+  rgb->SetNumberOfTuples(m->GetNumberOfPoints());
+  for (vtkIdType i = 0; i < m->GetNumberOfPoints(); ++i) {
+    double p[3], nn[3];
+    m->GetPoint(i, p);
+    n->GetTuple(i, nn);
+    const Eigen::Vector3f view =
+      c.viewDirection(Eigen::Vector3d(p[0], p[1], p[2]).cast<float>());
+    const float tone = 1.f - std::abs(view.dot(Eigen::Vector3d(nn[0], nn[1], nn[2]).cast<float>()));
+    const auto g = static_cast<unsigned char>(std::lround(std::clamp(tone, 0.f, 1.f) * 250.f));
+    rgb->SetTuple3(i, g, g, g);
+  }
+  vtkNew<vtkPolyData> coloured;
+  coloured->ShallowCopy(m);
+  coloured->GetPointData()->SetScalars(rgb);
+
+  vtkNew<vtkRenderer> renderer;
+  whiteRendererFor(renderer, c);
+  renderer->SetBackground(1, 0, 0); // red: off the object
+  vtkNew<vtkPolyDataMapper> mapper;
+  mapper->SetInputData(coloured);
+  mapper->SetColorModeToDirectScalars();
+  mapper->ScalarVisibilityOn();
+  vtkNew<vtkActor> surface;
+  surface->SetMapper(mapper);
+  surface->GetProperty()->LightingOff();
+  renderer->AddActor(surface);
+  renderer->ResetCameraClippingRange();
+
+  vtkNew<vtkRenderWindow> window;
+  window->SetOffScreenRendering(1);
+  window->SetMultiSamples(0);
+  window->AddRenderer(renderer);
+  window->SetSize(width, height);
+  window->Render();
+  vtkNew<vtkWindowToImageFilter> grab;
+  grab->SetInput(window);
+  grab->SetInputBufferTypeToRGB();
+  grab->ReadFrontBufferOff();
+  grab->Update();
+  const auto* px = static_cast<const std::uint8_t*>(grab->GetOutput()->GetScalarPointer());
+  Grey out{ width, height, std::vector<float>(static_cast<std::size_t>(width) * height) };
+  for (int y = 0; y < height; ++y)
+    for (int x = 0; x < width; ++x) {
+      const std::uint8_t* q = px + 3 * (static_cast<std::size_t>(y) * width + x);
+      const bool off = q[0] == 255 && q[1] == 0 && q[2] == 0;
+      out.v[static_cast<std::size_t>(height - 1 - y) * width + x] =
+        off ? std::nanf("") : static_cast<float>(q[1]) / 250.f;
+    }
+  return out;
+}
+
+/** A mask as a grey image (1 ink, 0 paper), box-blurred twice with radius `r`. */
+inline Grey
+blurred(const Mask& m, int r)
+{
+  Grey g{ m.width, m.height, std::vector<float>(m.on.begin(), m.on.end()) };
+  std::vector<float> tmp(g.v.size());
+  for (int pass = 0; pass < 2; ++pass) {
+    for (int y = 0; y < g.height; ++y) // rows
+      for (int x = 0; x < g.width; ++x) {
+        float sum = 0.f;
+        int count = 0;
+        for (int d = -r; d <= r; ++d)
+          if (x + d >= 0 && x + d < g.width) {
+            sum += g.at(x + d, y);
+            ++count;
+          }
+        tmp[static_cast<std::size_t>(y) * g.width + x] = sum / static_cast<float>(count);
+      }
+    for (int y = 0; y < g.height; ++y) // columns
+      for (int x = 0; x < g.width; ++x) {
+        float sum = 0.f;
+        int count = 0;
+        for (int d = -r; d <= r; ++d)
+          if (y + d >= 0 && y + d < g.height) {
+            sum += tmp[static_cast<std::size_t>(y + d) * g.width + x];
+            ++count;
+          }
+        g.v[static_cast<std::size_t>(y) * g.width + x] = sum / static_cast<float>(count);
+      }
+  }
+  return g;
+}
+
+/**
+ * Tone: the correlation of the blurred ink (box radius `r`, twice) with the true 1 - |n.v| over
+ * the object's pixels (where `keep`, if given, is set too: a scan's side).
+ */
+inline double
+toneCorrelation(const Mask& ink, const Grey& truth, int r = 5, const Mask* keep = nullptr)
+{
+  const Grey b = blurred(ink, r);
+  double sx = 0, sy = 0, sxx = 0, syy = 0, sxy = 0;
+  std::size_t n = 0;
+  for (std::size_t i = 0; i < b.v.size(); ++i) {
+    const double t = truth.v[i];
+    if (std::isnan(t) || (keep && !keep->on[i]))
+      continue;
+    const double x = b.v[i];
+    sx += x;
+    sy += t;
+    sxx += x * x;
+    syy += t * t;
+    sxy += x * t;
+    ++n;
+  }
+  if (n < 2)
+    return 0.0;
+  const double cov = sxy - sx * sy / n, vx = sxx - sx * sx / n, vy = syy - sy * sy / n;
+  return vx > 0 && vy > 0 ? cov / std::sqrt(vx * vy) : 0.0;
+}
+
+/** The share of the object's pixels (not NaN in `truth`) that are ink. */
+inline double
+inkShare(const Mask& ink, const Grey& truth)
+{
+  std::size_t object = 0, inked = 0;
+  for (std::size_t i = 0; i < ink.on.size(); ++i)
+    if (!std::isnan(truth.v[i])) {
+      ++object;
+      inked += ink.on[i];
+    }
+  return object ? static_cast<double>(inked) / object : 0.0;
+}
+
+/** The pixels within `r` px of a point of `pts` on screen (the side of the object a scan saw). */
+inline Mask
+nearPoints(const std::vector<Eigen::Vector3f>& pts,
+           const pcl_ribbons::Camera& cam,
+           int width,
+           int height,
+           int r)
+{
+  Mask seen{ width, height, std::vector<std::uint8_t>(static_cast<std::size_t>(width) * height) };
+  const pcl_ribbons::Projection project(cam, width, height);
+  for (const auto& p : pts) {
+    const Eigen::Vector3f q = project(p);
+    const int x = static_cast<int>(q.x()), y = static_cast<int>(q.y());
+    if (q.z() > 0.f && x >= 0 && y >= 0 && x < width && y < height)
+      seen.on[static_cast<std::size_t>(y) * width + x] = 1;
+  }
+  return dilate(seen, r);
 }
 
 } // namespace mesh_truth

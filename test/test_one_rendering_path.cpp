@@ -208,16 +208,7 @@ keepNear(mesh_truth::Mask& m,
          const pcl_ribbons::Camera& cam,
          int r)
 {
-  mesh_truth::Mask seen = m;
-  std::fill(seen.on.begin(), seen.on.end(), false);
-  const pcl_ribbons::Projection project(cam, m.width, m.height);
-  for (const auto& p : pts) {
-    const Eigen::Vector3f q = project(p);
-    const int x = static_cast<int>(q.x()), y = static_cast<int>(q.y());
-    if (x >= 0 && y >= 0 && x < m.width && y < m.height)
-      seen.on[static_cast<std::size_t>(y) * m.width + x] = true;
-  }
-  seen = mesh_truth::dilate(seen, r);
+  const mesh_truth::Mask seen = mesh_truth::nearPoints(pts, cam, m.width, m.height, r);
   for (std::size_t i = 0; i < m.on.size(); ++i)
     m.on[i] = m.on[i] && seen.on[i];
 }

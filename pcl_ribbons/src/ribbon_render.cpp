@@ -119,9 +119,13 @@ applyCamera(vtkCamera* vc, const Camera& c)
 }
 
 Camera
-cameraOf(vtkCamera* vc)
+cameraOf(vtkRenderer* renderer)
 {
+  vtkCamera* vc = renderer->GetActiveCamera();
   Camera c;
+  const int* size = renderer->GetSize();
+  c.width_px = size[0];
+  c.height_px = size[1];
   double p[3], f[3], u[3];
   vc->GetPosition(p);
   vc->GetFocalPoint(f);
@@ -403,7 +407,7 @@ RibbonStrokes::addToViewer(pcl::visualization::PCLVisualizer& viewer,
   for (int i = 1; i <= viewport && r; ++i)
     r = renderers->GetNextItem();
   impl_->renderer = r;
-  const Camera cam = cameraOf(r->GetActiveCamera());
+  const Camera cam = cameraOf(r);
   buildStrokes(*source_, cam, style_, impl_->geometry);
   viewer.addModelFromPolyData(toPolyData(impl_->geometry.shaded), id + "_ink", viewport);
   viewer.addModelFromPolyData(toPolyData(impl_->geometry.occluders), id + "_paper", viewport);
@@ -479,7 +483,7 @@ RibbonStrokes::update()
     return;
   const auto t0 = std::chrono::steady_clock::now();
   vtkCamera* cam = impl_->renderer->GetActiveCamera();
-  buildStrokes(*source_, cameraOf(cam), style_, impl_->geometry);
+  buildStrokes(*source_, cameraOf(impl_->renderer), style_, impl_->geometry);
   vtkPolyDataMapper::SafeDownCast(impl_->ink->GetMapper())
     ->SetInputData(toPolyData(impl_->geometry.shaded));
   vtkPolyDataMapper::SafeDownCast(impl_->paper->GetMapper())

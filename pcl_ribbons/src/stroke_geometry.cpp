@@ -9,6 +9,7 @@
 
 #include <pcl_ribbons/detail/estimation_stages.h>
 #include <pcl_ribbons/detail/stroke_layout.h>
+#include <pcl_ribbons/ribbon_decimator.h>
 #include <pcl_ribbons/errors.h>
 
 namespace pcl_ribbons {
@@ -84,6 +85,39 @@ Camera::fitPoints(const std::vector<Eigen::Vector3f>& points,
   c.eye = centre + distance * back;
   c.parallel_scale = lateral_max / fill;
   return c;
+}
+
+Projection::Projection(const Camera& c, int width, int height)
+  : eye_(c.eye)
+  , orthographic_(c.orthographic)
+  , cx_(0.5f * width)
+  , cy_(0.5f * height)
+{
+  // View axes as vtkCamera: z backwards (from focal point to eye), y the view-up.
+  const Eigen::Vector3f back = (c.eye - c.focal).normalized();
+  const Eigen::Vector3f right = c.up.cross(back).normalized();
+  const Eigen::Vector3f up = back.cross(right);
+  rotation_.row(0) = right;
+  rotation_.row(1) = up;
+  rotation_.row(2) = back;
+  // VTK's view angle is vertical; pixels are square.
+  focal_px_ = 0.5f * height / std::tan(0.5f * c.view_angle_deg * static_cast<float>(M_PI) / 180.f);
+  ortho_px_ = 0.5f * height / c.parallel_scale;
+}
+
+Eigen::Vector3f
+Projection::operator()(const Eigen::Vector3f& p) const
+{
+  const Eigen::Vector3f v = rotation_ * (p - eye_);
+  const float depth = -v.z();
+  const float scale = orthographic_ ? ortho_px_ : focal_px_ / depth;
+  return Eigen::Vector3f(cx_ + v.x() * scale, cy_ - v.y() * scale, depth);
+}
+
+float
+Projection::pixelsPerUnit(float depth) const
+{
+  return orthographic_ ? ortho_px_ : focal_px_ / depth;
 }
 
 void
@@ -227,6 +261,16 @@ detail::layoutStrokes(const RibbonGraph& g,
   }
   layout.offsets.back() = write;
   layout.points.resize(write);
+  layout.set_begin.assign(1, 0);
+  for (const auto& set : sets)
+    layout.set_begin.push_back(layout.set_begin.back() + static_cast<std::uint32_t>(set->size()));
+  layout.by_length.resize(ribbons.size());
+  for (std::size_t r = 0; r < ribbons.size(); ++r)
+    layout.by_length[r] = static_cast<std::uint32_t>(r);
+  std::stable_sort(
+    layout.by_length.begin(), layout.by_length.end(), [&](std::uint32_t a, std::uint32_t b) {
+      return layout.offsets[a + 1] - layout.offsets[a] > layout.offsets[b + 1] - layout.offsets[b];
+    });
   return layout;
 }
 
@@ -266,6 +310,184 @@ StrokeSource::ribbons() const
 
 namespace {
 
+/** Where a layout point lands in the picture. */
+struct ScreenPoint
+{
+  float x, y;        ///< pixels, x right, y down
+  float depth;       ///< along the view axis (<= 0: behind the eye)
+  float px_per_unit; ///< pixels per world unit at that depth
+};
+
+/** Stroke density in screen space (StrokeParams::spacing): what a camera needs to thin. */
+struct Spacing
+{
+  float px = 0.f;
+  float min_width_px = 1.5f; ///< thinner strokes are drawn this wide, further apart
+  float max_stretch = 4.f;   ///< at most this many spacings apart; lighter is left blank
+  /** Strokes keep at least this share of their separation from others' ... */
+  float keep_out = 0.6f;
+  /** ... so drawn neighbours lie about this many spacings apart: the scale of their widths. */
+  float mean_gap = 1.5f;
+  /** Pieces shorter than this many spacings on screen are not drawn (they would be specks). */
+  float min_length = 3.f;
+  int width = 0, height = 0;
+  std::vector<ScreenPoint> screen; ///< per layout point
+
+  bool active() const { return px > 0.f && width > 0 && height > 0; }
+  bool onScreen(std::size_t i) const
+  {
+    const ScreenPoint& s = screen[i];
+    return s.depth > 0.f && s.x >= 0.f && s.y >= 0.f && s.x < static_cast<float>(width) &&
+           s.y < static_cast<float>(height);
+  }
+  /** The spacing's size in the world at point i. */
+  float world(std::size_t i) const { return px / screen[i].px_per_unit; }
+  /** The scale of strokes at point i: the larger of H_p and the mean gap in the world. */
+  float strokeScale(std::size_t i, float h) const
+  {
+    return screen[i].depth > 0.f ? std::max(h, mean_gap * world(i)) : h;
+  }
+};
+
+Spacing
+spacingFor(const StrokeLayout& layout, const Camera& camera, const StrokeParams& style, int threads)
+{
+  Spacing s;
+  s.px = style.spacing;
+  s.width = camera.width_px;
+  s.height = camera.height_px;
+  if (!s.active())
+    return s;
+  const Projection project(camera, s.width, s.height);
+  s.screen.resize(layout.points.size());
+#pragma omp parallel for num_threads(threads) schedule(static)
+  for (std::ptrdiff_t i = 0; i < static_cast<std::ptrdiff_t>(s.screen.size()); ++i) {
+    const Eigen::Vector3f q = project(layout.points[i].x);
+    s.screen[i] = { q.x(), q.y(), q.z(), q.z() > 0.f ? project.pixelsPerUnit(q.z()) : 1.f };
+  }
+  return s;
+}
+
+/**
+ * The pixels drawn strokes of one set pass over: a grid of cells half the spacing wide, each
+ * keeping the two nearest claims (ribbon and depth). Two layers of surface that overlap on screen
+ * (the near and the far side of the object) do not block each other.
+ */
+class ClaimGrid
+{
+public:
+  ClaimGrid(int width_px, int height_px, float cell_px)
+    : inv_cell_(1.f / cell_px)
+    , w_(std::max(1, static_cast<int>(std::ceil(static_cast<float>(width_px) * inv_cell_))))
+    , h_(std::max(1, static_cast<int>(std::ceil(static_cast<float>(height_px) * inv_cell_))))
+    , cells_(static_cast<std::size_t>(w_) * h_)
+  {
+  }
+
+  std::pair<int, int> cellOf(float x, float y) const
+  {
+    return { std::clamp(static_cast<int>(x * inv_cell_), 0, w_ - 1),
+             std::clamp(static_cast<int>(y * inv_cell_), 0, h_ - 1) };
+  }
+
+  /**
+   * Whether another ribbon than `ribbon` claims a cell whose centre lies within `radius_px` of
+   * (x, y), at a depth within `tolerance` of `depth`.
+   */
+  bool blocked(float x, float y, float radius_px, float depth, float tolerance, std::uint32_t ribbon)
+    const
+  {
+    const float r = radius_px * inv_cell_;
+    const int cx = static_cast<int>(x * inv_cell_), cy = static_cast<int>(y * inv_cell_);
+    const int reach = static_cast<int>(std::ceil(r));
+    const float fx = x * inv_cell_ - 0.5f, fy = y * inv_cell_ - 0.5f;
+    for (int yy = std::max(0, cy - reach); yy <= std::min(h_ - 1, cy + reach); ++yy)
+      for (int xx = std::max(0, cx - reach); xx <= std::min(w_ - 1, cx + reach); ++xx) {
+        const float dx = static_cast<float>(xx) - fx, dy = static_cast<float>(yy) - fy;
+        if (dx * dx + dy * dy > r * r)
+          continue;
+        for (const Claim& c : cells_[static_cast<std::size_t>(yy) * w_ + xx].claims)
+          if (c.ribbon != 0 && c.ribbon != ribbon + 1 && std::abs(c.depth - depth) < tolerance)
+            return true;
+      }
+    return false;
+  }
+
+  void claim(float x, float y, float depth, std::uint32_t ribbon)
+  {
+    const auto [cx, cy] = cellOf(x, y);
+    Cell& cell = cells_[static_cast<std::size_t>(cy) * w_ + cx];
+    Claim* slot = nullptr;
+    for (Claim& c : cell.claims) {
+      if (c.ribbon == ribbon + 1) {
+        c.depth = std::min(c.depth, depth);
+        return;
+      }
+      if (c.ribbon == 0 && !slot)
+        slot = &c;
+    }
+    if (!slot) { // both taken: keep the nearest two
+      slot = cell.claims[0].depth > cell.claims[1].depth ? &cell.claims[0] : &cell.claims[1];
+      if (!(depth < slot->depth))
+        return;
+    }
+    *slot = { ribbon + 1, depth };
+  }
+
+  float cellPx() const { return 1.f / inv_cell_; }
+
+private:
+  struct Claim
+  {
+    std::uint32_t ribbon = 0; ///< the ribbon + 1; 0 = free
+    float depth = 0.f;
+  };
+  struct Cell
+  {
+    Claim claims[2];
+  };
+  float inv_cell_;
+  int w_, h_;
+  std::vector<Cell> cells_;
+};
+
+/** A stroke point as one vector, for the linear filters of reverse subdivision. */
+using Sample = Eigen::Matrix<float, 8, 1>; ///< x (3), normal (3), width, scale
+
+/**
+ * How many times a run of n points, `length_px` long on screen, is reverse-subdivided so that
+ * its segments are about `spacing_px` long (not shorter than half), and how many points it keeps.
+ */
+std::pair<int, std::size_t>
+levelsAlong(std::size_t n, float length_px, float spacing_px)
+{
+  int levels = 0;
+  while (n >= min_reversible_length) {
+    std::size_t coarse = n;
+    decimationRule(n, &coarse);
+    if (coarse == n || 2.f * length_px / static_cast<float>(n - 1) > spacing_px)
+      break;
+    n = coarse;
+    ++levels;
+  }
+  return { levels, n };
+}
+
+/** One level of reverse subdivision of a run (an odd one keeps its last point, as §5.3's). */
+void
+reverseOnce(std::vector<Sample>& f, std::vector<Sample>& c, std::vector<Sample>& d)
+{
+  const std::size_t n = f.size();
+  if (n % 2 == 0) {
+    chaikinReverse(f.data(), n, c, d);
+  }
+  else {
+    chaikinReverse(f.data(), n - 1, c, d);
+    c.push_back(f.back());
+  }
+  f.swap(c);
+}
+
 /** Calls f(i, j) for each run [i, j) of at least two points with W > 0 of a laid-out ribbon. */
 template<typename F>
 void
@@ -291,12 +513,227 @@ struct Counts
   std::uint32_t occluder_vertices = 0, occluder_strips = 0;
 };
 
+/**
+ * The strokes chosen for a spacing: each run of a ribbon's points with W > 0, reverse-subdivided
+ * along, with widths and where its points land; `drawn` are the pieces the thinning across keeps.
+ */
+struct Runs
+{
+  std::vector<StrokeLayout::Point> pts;
+  std::vector<float> w;
+  std::vector<ScreenPoint> screen;
+  /** How far (px) the other strokes keep from this point: the spacing, more where it is light. */
+  std::vector<float> separation;
+  std::vector<std::uint32_t> offsets{ 0 }; ///< run k: points [offsets[k], offsets[k+1])
+  std::vector<std::uint32_t> ribbon_runs;  ///< ribbon r: runs [ribbon_runs[r], ribbon_runs[r+1])
+  std::vector<std::pair<std::uint32_t, std::uint32_t>> drawn; ///< [begin, end) of pts
+};
+
+float
+screenLength(const ScreenPoint* s, std::size_t n)
+{
+  float length = 0.f;
+  for (std::size_t q = 1; q < n; ++q)
+    length += std::hypot(s[q].x - s[q - 1].x, s[q].y - s[q - 1].y);
+  return length;
+}
+
+/** Run [i, j) of pts reverse-subdivided `levels` times, into out_pts / out_w (n points). */
+void
+coarsenRun(const StrokeLayout::Point* pts,
+           const float* w,
+           std::size_t i,
+           std::size_t j,
+           int levels,
+           StrokeLayout::Point* out_pts,
+           float* out_w)
+{
+  std::vector<Sample> f(j - i), c, d;
+  Eigen::Vector3f previous = pts[i].normal;
+  for (std::size_t q = i; q < j; ++q) {
+    // Unoriented normals may flip along a run: filter them on one side.
+    const Eigen::Vector3f n = pts[q].normal.dot(previous) < 0.f ? -pts[q].normal : pts[q].normal;
+    previous = n;
+    f[q - i] << pts[q].x, n, w[q], pts[q].scale;
+  }
+  for (int l = 0; l < levels; ++l)
+    reverseOnce(f, c, d);
+  const std::size_t n = f.size();
+  for (std::size_t q = 0; q < n; ++q) {
+    StrokeLayout::Point& p = out_pts[q];
+    // What is not filtered (index, oriented, outward) is the nearest fine point's.
+    p = pts[std::min(j - 1, i + (q << levels))];
+    p.x = f[q].head<3>();
+    const Eigen::Vector3f normal = f[q].segment<3>(3);
+    p.normal = normal.norm() > 0.f ? Eigen::Vector3f(normal.normalized()) : pts[i].normal;
+    p.scale = std::max(f[q][7], 0.f);
+    out_w[q] = std::max(f[q][6], 0.f);
+  }
+  for (std::size_t q = 0; q < n; ++q) {
+    const std::size_t a = q == 0 ? 0 : q - 1, b = q + 1 == n ? q : q + 1;
+    const Eigen::Vector3f side = (out_pts[b].x - out_pts[a].x).cross(out_pts[q].normal);
+    const float len = side.norm();
+    out_pts[q].side =
+      len > 0.f ? Eigen::Vector3f(side / len) : Eigen::Vector3f(out_pts[q].normal.unitOrthogonal());
+  }
+}
+
+/**
+ * Along: every run of points with W > 0 of every ribbon, reverse-subdivided (§5.3) until its
+ * segments are about the spacing long on screen, then projected; widths scale from H_p to the
+ * larger of H_p and the spacing's size in the world. In parallel over ribbons, two passes (count,
+ * fill): the same for any thread count.
+ */
+Runs
+coarseRuns(const StrokeLayout& layout,
+           const std::vector<float>& width,
+           const Spacing& sp,
+           const Camera& camera,
+           int threads)
+{
+  const std::size_t count = layout.ribbons();
+  std::vector<std::uint32_t> point_at(count + 1, 0), run_at(count + 1, 0);
+  auto eachRun = [&](std::size_t r, auto&& f) {
+    const std::uint32_t o = layout.offsets[r], m = layout.offsets[r + 1] - o;
+    forEachRun(width.data() + o, m, [&](std::size_t i, std::size_t j) {
+      const float length = screenLength(sp.screen.data() + o + i, j - i);
+      const auto [levels, n] = levelsAlong(j - i, length, sp.px);
+      f(o, i, j, levels, n);
+    });
+  };
+#pragma omp parallel for num_threads(threads) schedule(dynamic, 256)
+  for (std::ptrdiff_t r = 0; r < static_cast<std::ptrdiff_t>(count); ++r)
+    eachRun(r, [&](std::uint32_t, std::size_t, std::size_t, int, std::size_t n) {
+      point_at[r + 1] += static_cast<std::uint32_t>(n);
+      run_at[r + 1] += 1;
+    });
+  for (std::size_t r = 0; r < count; ++r) {
+    point_at[r + 1] += point_at[r];
+    run_at[r + 1] += run_at[r];
+  }
+  Runs runs;
+  runs.pts.resize(point_at[count]);
+  runs.w.resize(point_at[count]);
+  runs.screen.resize(point_at[count]);
+  runs.separation.resize(point_at[count]);
+  runs.offsets.assign(run_at[count] + 1, 0);
+  runs.ribbon_runs = run_at;
+  const Projection project(camera, sp.width, sp.height);
+#pragma omp parallel for num_threads(threads) schedule(dynamic, 256)
+  for (std::ptrdiff_t r = 0; r < static_cast<std::ptrdiff_t>(count); ++r) {
+    std::uint32_t at = point_at[r], k = run_at[r];
+    eachRun(r, [&](std::uint32_t o, std::size_t i, std::size_t j, int levels, std::size_t n) {
+      const StrokeLayout::Point* pts = layout.points.data() + o;
+      if (levels > 0)
+        coarsenRun(pts, width.data() + o, i, j, levels, runs.pts.data() + at, runs.w.data() + at);
+      else
+        for (std::size_t q = i; q < j; ++q) {
+          runs.pts[at + q - i] = pts[q];
+          runs.w[at + q - i] = width[o + q];
+        }
+      for (std::size_t q = at; q < at + n; ++q) {
+        const Eigen::Vector3f s = project(runs.pts[q].x);
+        runs.screen[q] = { s.x(), s.y(), s.z(), s.z() > 0.f ? project.pixelsPerUnit(s.z()) : 1.f };
+        const float h = runs.pts[q].scale, ppu = runs.screen[q].px_per_unit;
+        if (h > 0.f && s.z() > 0.f) {
+          // The stroke's scale is now the spacing's: its width, and its offset from the surface
+          // (a wide stroke on a curved surface must clear the occluders beside it).
+          const float scale = std::max(h, sp.mean_gap * sp.px / ppu);
+          runs.w[q] *= scale / h;
+          runs.pts[q].scale = scale;
+        }
+        // A stroke under a pixel wide breaks into dots: drawn min_width_px wide instead, with its
+        // neighbours as much further away, so that the tone (ink per area) stays; too light for
+        // that, it is not drawn.
+        // Its width on screen: foreshortened where the strip turns its side to the eye.
+        const float along_view = runs.pts[q].side.dot(camera.viewDirection(runs.pts[q].x));
+        const float shown = std::sqrt(std::max(0.04f, 1.f - along_view * along_view));
+        const float w_px = runs.w[q] * ppu * shown;
+        runs.separation[q] = sp.px;
+        if (w_px < sp.min_width_px) {
+          const float stretch = sp.min_width_px / std::max(w_px, 1e-6f);
+          runs.separation[q] = stretch <= sp.max_stretch ? sp.px * stretch : 0.f;
+          runs.w[q] = sp.min_width_px / (ppu * shown);
+        }
+      }
+      at += static_cast<std::uint32_t>(n);
+      runs.offsets[++k] = at;
+    });
+  }
+  return runs;
+}
+
+/**
+ * Across: Jobard and Lefer's evenly spaced streamlines with ribbons for streamlines. Ribbons are
+ * taken longest first; a point of a run is kept where no piece of its set already drawn passes
+ * within about 3/4 of the spacing on screen at about its depth; pieces of kept points shorter
+ * than `min_length` spacings on screen are dropped (they would be specks). Serial, in a fixed
+ * order: the same strokes for any thread count.
+ */
+void
+thinAcross(const StrokeLayout& layout, const Spacing& sp, Runs& runs)
+{
+  std::vector<ClaimGrid> grids;
+  for (std::size_t s = 0; s < layout.sets(); ++s)
+    grids.emplace_back(sp.width, sp.height, 0.5f * sp.px);
+  std::vector<std::uint8_t> accept;
+  for (const std::uint32_t r : layout.by_length) {
+    const std::size_t set = static_cast<std::size_t>(
+      std::upper_bound(layout.set_begin.begin(), layout.set_begin.end(), r) -
+      layout.set_begin.begin() - 1);
+    ClaimGrid& grid = grids[set];
+    for (std::uint32_t k = runs.ribbon_runs[r]; k < runs.ribbon_runs[r + 1]; ++k) {
+      const std::uint32_t o = runs.offsets[k], m = runs.offsets[k + 1] - o;
+      accept.assign(m, 0);
+      for (std::uint32_t i = 0; i < m; ++i) {
+        const ScreenPoint& s = runs.screen[o + i];
+        if (!(s.depth > 0.f) || s.x < 0.f || s.y < 0.f || s.x >= static_cast<float>(sp.width) ||
+            s.y >= static_cast<float>(sp.height))
+          continue;
+        const float tolerance = 2.f * std::max(runs.pts[o + i].scale, sp.px / s.px_per_unit);
+        const float sep = runs.separation[o + i];
+        accept[i] = sep > 0.f && !grid.blocked(s.x, s.y, sp.keep_out * sep, s.depth, tolerance, r);
+      }
+      std::uint32_t i = 0;
+      while (i < m) {
+        while (i < m && !accept[i])
+          ++i;
+        std::uint32_t j = i;
+        while (j < m && accept[j])
+          ++j;
+        if (j - i >= 2 && screenLength(runs.screen.data() + o + i, j - i) >= sp.min_length * sp.px) {
+          runs.drawn.emplace_back(o + i, o + j);
+          for (std::uint32_t a = i; a < j; ++a) {
+            const ScreenPoint& s0 = runs.screen[o + a];
+            grid.claim(s0.x, s0.y, s0.depth, r);
+            if (a + 1 == j)
+              continue;
+            const ScreenPoint& s1 = runs.screen[o + a + 1];
+            const int steps =
+              static_cast<int>(std::hypot(s1.x - s0.x, s1.y - s0.y) / (0.5f * grid.cellPx()));
+            for (int q = 1; q <= steps; ++q) {
+              const float t = static_cast<float>(q) / static_cast<float>(steps + 1);
+              grid.claim(s0.x + t * (s1.x - s0.x),
+                         s0.y + t * (s1.y - s0.y),
+                         s0.depth + t * (s1.depth - s0.depth),
+                         r);
+            }
+          }
+        }
+        i = j;
+      }
+    }
+  }
+  std::sort(runs.drawn.begin(), runs.drawn.end());
+}
+
 struct Builder
 {
   const StrokeLayout& layout;
   const Camera& camera;
   const StrokeParams& style;
   const std::vector<float>& width; ///< per layout point
+  const Spacing& spacing;
 
   int copies(const StrokeLayout::Point& p) const
   {
@@ -328,16 +765,24 @@ struct Builder
       // Behind the surface for strokes on it; on the surface for silhouette fins, where a deeper
       // occluder lets fins of the far side of a rim through (bun_zipper F1 0.86 -> 0.83).
       const float depth = style.style == StrokeStyle::silhouette ? 0.f : style.occluder_depth;
+      const std::size_t o = layout.offsets[r];
       for (std::size_t i = 0; i < m; ++i) {
         const float half = k * pts[i].scale;
+        // With a spacing, the strokes' scale is the spacing's where that is larger than H_p, and
+        // the occluders keep as far behind them.
+        const float scale =
+          spacing.active() ? spacing.strokeScale(o + i, pts[i].scale) : pts[i].scale;
         const Eigen::Vector3f base =
-          pts[i].x + (depth * pts[i].scale) * camera.viewDirection(pts[i].x);
+          pts[i].x + (depth * scale) * camera.viewDirection(pts[i].x);
         out[2 * i] = base + half * pts[i].side;
         out[2 * i + 1] = base - half * pts[i].side;
       }
       mesh->occluders.offsets[at.occluder_strips + 1] = at.occluder_vertices + c.occluder_vertices;
     }
     // Shaded: each run of points with W > 0, once per copy (+d, and -d unless one-sided).
+    // With a spacing, the shaded strips come from the chosen strokes instead (Runs).
+    if (spacing.active())
+      return c;
     forEachRun(w, m, [&](std::size_t i, std::size_t j) {
       const int k = copies(pts[i]);
       for (int copy = 0; copy < k; ++copy) {
@@ -461,10 +906,16 @@ buildStrokes(const StrokeSource& src,
   const int threads = detail::resolveThreadCount(threads_asked);
   StrokeLayout fallback;
   const StrokeLayout& layout = layoutFor(src, style, fallback, threads);
-  const std::vector<float> width = layoutWidths(layout, camera, style, threads);
+  std::vector<float> width = layoutWidths(layout, camera, style, threads);
+  const Spacing spacing = spacingFor(layout, camera, style, threads);
+  Runs runs;
+  if (spacing.active()) {
+    runs = coarseRuns(layout, width, spacing, camera, threads);
+    thinAcross(layout, spacing, runs);
+  }
   const std::size_t count = layout.ribbons();
 
-  const Builder builder{ layout, camera, style, width };
+  const Builder builder{ layout, camera, style, width, spacing };
   std::vector<Counts> at(count + 1);
 #pragma omp parallel for num_threads(threads) schedule(static, 1024)
   for (std::ptrdiff_t r = 0; r < static_cast<std::ptrdiff_t>(count); ++r)
@@ -475,6 +926,18 @@ buildStrokes(const StrokeSource& src,
     at[r + 1].occluder_vertices += at[r].occluder_vertices;
     at[r + 1].occluder_strips += at[r].occluder_strips;
   }
+  // With a spacing, the shaded strips are the pieces chosen, after the ribbons' (none).
+  const std::size_t pieces = runs.drawn.size();
+  std::vector<std::uint32_t> piece_vertex(pieces + 1, at[count].shaded_vertices);
+  std::vector<std::uint32_t> piece_strip(pieces + 1, at[count].shaded_strips);
+  for (std::size_t k = 0; k < pieces; ++k) {
+    const auto [b, e] = runs.drawn[k];
+    const int copies = builder.copies(runs.pts[b]);
+    piece_vertex[k + 1] = piece_vertex[k] + static_cast<std::uint32_t>(2 * copies * (e - b));
+    piece_strip[k + 1] = piece_strip[k] + static_cast<std::uint32_t>(copies);
+  }
+  at[count].shaded_vertices = piece_vertex[pieces];
+  at[count].shaded_strips = piece_strip[pieces];
   // Room for the widest view (every point drawn, twice) so that later views never reallocate.
   const std::size_t most = 4 * layout.points.size();
   if (out.shaded.positions.capacity() < most) {
@@ -492,6 +955,20 @@ buildStrokes(const StrokeSource& src,
 #pragma omp parallel for num_threads(threads) schedule(static, 1024)
   for (std::ptrdiff_t r = 0; r < static_cast<std::ptrdiff_t>(count); ++r)
     builder.run(r, &out, at[r]);
+#pragma omp parallel for num_threads(threads) schedule(static, 256)
+  for (std::ptrdiff_t k = 0; k < static_cast<std::ptrdiff_t>(pieces); ++k) {
+    const auto [b, e] = runs.drawn[k];
+    const int copies = builder.copies(runs.pts[b]);
+    for (int copy = 0; copy < copies; ++copy)
+      builder.writeShaded(runs.pts.data() + b,
+                          runs.w.data() + b,
+                          0,
+                          e - b,
+                          copy == 0 ? 1.f : -1.f,
+                          out,
+                          piece_vertex[k] + static_cast<std::uint32_t>(2 * copy * (e - b)),
+                          piece_strip[k] + static_cast<std::uint32_t>(copy));
+  }
 }
 
 } // namespace pcl_ribbons

@@ -10,39 +10,6 @@
 
 namespace pcl_ribbons {
 
-Projection::Projection(const Camera& c, int width, int height)
-  : eye_(c.eye)
-  , orthographic_(c.orthographic)
-  , cx_(0.5f * width)
-  , cy_(0.5f * height)
-{
-  // View axes as vtkCamera: z backwards (from focal point to eye), y the view-up.
-  const Eigen::Vector3f back = (c.eye - c.focal).normalized();
-  const Eigen::Vector3f right = c.up.cross(back).normalized();
-  const Eigen::Vector3f up = back.cross(right);
-  rotation_.row(0) = right;
-  rotation_.row(1) = up;
-  rotation_.row(2) = back;
-  // VTK's view angle is vertical; pixels are square.
-  focal_px_ = 0.5f * height / std::tan(0.5f * c.view_angle_deg * static_cast<float>(M_PI) / 180.f);
-  ortho_px_ = 0.5f * height / c.parallel_scale;
-}
-
-Eigen::Vector3f
-Projection::operator()(const Eigen::Vector3f& p) const
-{
-  const Eigen::Vector3f v = rotation_ * (p - eye_);
-  const float depth = -v.z();
-  const float scale = orthographic_ ? ortho_px_ : focal_px_ / depth;
-  return Eigen::Vector3f(cx_ + v.x() * scale, cy_ - v.y() * scale, depth);
-}
-
-float
-Projection::pixelsPerUnit(float depth) const
-{
-  return orthographic_ ? ortho_px_ : focal_px_ / depth;
-}
-
 namespace {
 
 /** Nearest depth per pixel of the occluder strips. */

@@ -29,6 +29,12 @@ struct PCL_RIBBONS_EXPORT Camera
   bool orthographic = false;
   float view_angle_deg = 30.f; ///< vertical field of view (perspective)
   float parallel_scale = 1.f;  ///< half the visible height (orthographic)
+  /**
+   * The picture's size in pixels, what StrokeParams::spacing is measured in (0: unknown, and
+   * every ribbon is drawn whatever the spacing).
+   */
+  int width_px = 0;
+  int height_px = 0;
 
   /** \brief The direction from the eye towards p (normalised). */
   Eigen::Vector3f viewDirection(const Eigen::Vector3f& p) const;
@@ -54,6 +60,25 @@ struct PCL_RIBBONS_EXPORT Camera
                           float elevation_deg = 0.f,
                           float aspect = 1.f,
                           float fill = 0.9f);
+};
+
+/** \brief Maps world points to pixels and depth, exactly as VTK's camera does. */
+class PCL_RIBBONS_EXPORT Projection
+{
+public:
+  Projection(const Camera& camera, int width, int height);
+  /** \brief Pixel coordinates (x right, y down) and depth along the view axis. */
+  Eigen::Vector3f operator()(const Eigen::Vector3f& p) const;
+  /** \brief Pixels per world unit at a depth. */
+  float pixelsPerUnit(float depth) const;
+
+private:
+  Eigen::Matrix3f rotation_;
+  Eigen::Vector3f eye_;
+  bool orthographic_;
+  float focal_px_;
+  float ortho_px_;
+  float cx_, cy_;
 };
 
 /** \brief The drawing styles of the paper. */
@@ -101,6 +126,17 @@ struct StrokeParams
    * occluder hides the one behind only when it lies on the surface (occluder_depth 0).
    */
   bool eye_side_strip = true;
+  /**
+   * Stroke density in screen space: where > 0 and the camera knows its picture's size, drawn
+   * strokes keep about this many pixels apart whatever the point density. Across ribbons, the
+   * longest ribbons are drawn first and a point is left out where another ribbon of its set
+   * already passes within `spacing` on screen at about its depth (evenly spaced streamlines,
+   * Jobard and Lefer 1997); along them, each drawn run is reverse-subdivided (§5.3) until its
+   * segments are about `spacing` long on screen. Widths then scale with the larger of H_p and
+   * the spacing's size in the world at that point, so the tone does not depend on the density.
+   * 0 draws every ribbon, as the paper does. docs/design.md "Stroke density".
+   */
+  float spacing = 0.f;
 };
 
 /**
@@ -187,8 +223,9 @@ struct StrokePolyline
 };
 
 /**
- * \brief The centre lines of the shaded strips buildStrokes() makes (one per run of points with
- * W > 0, ends extended as set), on the surface itself: what a pen plotter draws.
+ * \brief The centre lines of the shaded strips buildStrokes() makes with `spacing` 0 (one per
+ * run of points with W > 0, ends extended as set), on the surface itself, as graph nodes: every
+ * ribbon, whatever StrokeParams::spacing says (thinned strokes are no longer graph nodes).
  */
 PCL_RIBBONS_EXPORT std::vector<StrokePolyline> strokePolylines(const StrokeSource& source,
                                                                const Camera& camera,

@@ -37,25 +37,6 @@ struct SvgOptions
   float min_width_px = 0.f;
 };
 
-/** \brief Maps world points to pixels and depth, exactly as VTK's camera does. */
-class PCL_RIBBONS_EXPORT Projection
-{
-public:
-  Projection(const Camera& camera, int width, int height);
-  /** \brief Pixel coordinates (x right, y down) and depth along the view axis. */
-  Eigen::Vector3f operator()(const Eigen::Vector3f& p) const;
-  /** \brief Pixels per world unit at a depth. */
-  float pixelsPerUnit(float depth) const;
-
-private:
-  Eigen::Matrix3f rotation_;
-  Eigen::Vector3f eye_;
-  bool orthographic_;
-  float focal_px_;
-  float ortho_px_;
-  float cx_, cy_;
-};
-
 /** \brief The SVG document of the strokes for a camera. */
 PCL_RIBBONS_EXPORT std::string strokesToSVG(const StrokeSource& source,
                                             const Camera& camera,

@@ -37,9 +37,14 @@ struct StrokeLayout
   };
   std::vector<Point> points;
   std::vector<std::uint32_t> offsets{ 0 }; ///< ribbon r: points [offsets[r], offsets[r+1])
+  /** Set s holds ribbons [set_begin[s], set_begin[s+1]). */
+  std::vector<std::uint32_t> set_begin{ 0 };
+  /** The ribbons longest first (ties: lower index first), the order strokes are chosen in. */
+  std::vector<std::uint32_t> by_length;
   bool extended = false;
 
   std::size_t ribbons() const { return offsets.size() - 1; }
+  std::size_t sets() const { return set_begin.size() - 1; }
 };
 
 /** \brief The layout of the ribbons of `sets` over `graph`. */
