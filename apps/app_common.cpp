@@ -589,15 +589,15 @@ applyStyleDefaults(pcl_ribbons::StrokeParams& style,
                    bool tau_given,
                    bool spacing_given)
 {
-  // Hatching is thinned to 4 px between strokes by default (docs/design.md "Stroke density": on
-  // 1M random points the share of the ink in specks 0.21 -> 0.03). Shaded strips must cover the
+  // Hatching is thinned to 3 px between strokes by default (docs/design.md "Stroke density": on
+  // 1M random points the share of the ink in specks 0.21 -> 0.01). Shaded strips must cover the
   // surface, and silhouettes are lines along the outline, not a texture to thin: both draw every
   // ribbon unless --spacing says otherwise (thinned, bun_zipper's silhouette recall fell 0.99 ->
   // 0.85 and the noisy scan's shaded coverage 0.92 -> 0.73).
   if (!spacing_given)
     style.spacing = style.style == pcl_ribbons::StrokeStyle::hatching ||
                         style.style == pcl_ribbons::StrokeStyle::cross_hatching
-                      ? 4.f
+                      ? 3.f
                       : 0.f;
   // Shaded strips must cover the surface; silhouette fins are seen edge on and need more width.
   if (!wmax_given && style.style == pcl_ribbons::StrokeStyle::shaded)
@@ -868,7 +868,7 @@ SharedOptions::add(CLI::App& app, bool viewer)
     .add_option("--spacing",
                 style.spacing,
                 "strokes about this many pixels apart on screen, whatever the point density "
-                "(0: every ribbon, as the paper draws them; default 4 for hatching and cross, 0 "
+                "(0: every ribbon, as the paper draws them; default 3 for hatching and cross, 0 "
                 "for shaded and silhouette)")
     ->check(finiteRange(0, 1000));
   size = viewer ? "1000x800" : "800x800";

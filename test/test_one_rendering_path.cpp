@@ -314,10 +314,9 @@ TEST(OneRenderingPath, ShadedPicturesCoverTheSurface)
 TEST(OneRenderingPath, HatchingIsStrokesNotSpecks)
 {
   // The share of the hatching's ink in 8-connected specks under 10 px (800 x 800, default flags).
-  // Measured: bun_zipper's vertices 0.10, the noisy scan 0.21, 300k random points 0.20; with the
-  // paper's two strips and the occluder on the surface 0.10 / 0.31 / -, and 0.2's 12 neighbours
-  // gave 0.63 on a noisy scan. The pictures issue wants 0.15 on the noisy scan and 0.12 on 1M
-  // random points: regression floors on the way there.
+  // Measured, thinned to 3 px (the default): bun_zipper's vertices 0.02, the noisy scan 0.09,
+  // 300k random points 0.02; every ribbon drawn (--spacing 0) 0.10 / 0.21 / 0.20, and 0.2's 12
+  // neighbours gave 0.63 on a noisy scan.
   const std::string mesh = test_clouds::dataPath("bun_zipper.ply");
   struct Case
   {
@@ -328,9 +327,9 @@ TEST(OneRenderingPath, HatchingIsStrokesNotSpecks)
   auto vertices = pcl::make_shared<quality_clouds::Cloud>();
   pcl::io::loadPLYFile(mesh, *vertices);
   for (const Case& c :
-       { Case{ "vertices", vertices, 0.15 },
-         Case{ "noisy_scan", quality_clouds::noisySingleViewScan(mesh), 0.26 },
-         Case{ "random_300k", quality_clouds::randomResampling(mesh, 300000), 0.25 } }) {
+       { Case{ "vertices", vertices, 0.06 },
+         Case{ "noisy_scan", quality_clouds::noisySingleViewScan(mesh), 0.15 },
+         Case{ "random_300k", quality_clouds::randomResampling(mesh, 300000), 0.06 } }) {
     const Drawn d = drawCloud(c.name, *c.cloud, "hatching");
     ASSERT_TRUE(d.ran);
     const double s = mesh_truth::speckle(d.ink);
@@ -338,6 +337,53 @@ TEST(OneRenderingPath, HatchingIsStrokesNotSpecks)
       "%s (%zu points): %.3f of the hatching's ink in specks\n", c.name, c.cloud->size(), s);
     EXPECT_LE(s, c.most) << c.name;
   }
+}
+
+TEST(OneRenderingPath, DenseAndNoisyCloudsDrawHatchingWithTheSurfacesTone)
+{
+  // The pictures issue's floors (800 x 800, default flags, hatching): 1M random points on
+  // bun_zipper's faces: speckle under 0.12, tone (blurred ink against the mesh's 1 - |n.v|,
+  // mesh_truth::toneCorrelation) at least 0.85; the noisy single-view scan: speckle under 0.15,
+  // tone at least 0.8; 100k and 1M points: ink shares within 20% of each other. Measured: 1M
+  // speckle 0.012 tone 0.854 ink 0.144; 100k 0.021 / 0.839 / 0.124; noisy scan 0.091 / 0.833;
+  // every ribbon drawn (--spacing 0): 1M 0.211 / 0.932 / 0.227 (a stippling), noisy 0.206 / 0.919.
+  const std::string mesh_path = test_clouds::dataPath("bun_zipper.ply");
+  const auto mesh = mesh_truth::loadMesh(mesh_path);
+  struct Score
+  {
+    double speckle, tone, ink;
+  };
+  auto score = [&](const char* name, const quality_clouds::Cloud::ConstPtr& cloud, bool scan) {
+    const Drawn d = drawCloud(name, *cloud, "hatching");
+    if (!d.ran)
+      return Score{ 1.0, 0.0, 0.0 };
+    auto tone = mesh_truth::toneTruth(mesh, d.camera, 800, 800);
+    if (scan) {
+      const auto near = mesh_truth::nearPoints(d.points, d.camera, 800, 800, 2);
+      for (std::size_t i = 0; i < tone.v.size(); ++i)
+        if (!near.on[i])
+          tone.v[i] = std::nanf("");
+    }
+    const Score s{ mesh_truth::speckle(d.ink),
+                   mesh_truth::toneCorrelation(d.ink, tone),
+                   mesh_truth::inkShare(d.ink, tone) };
+    std::printf("%s (%zu points): speckle %.3f tone %.3f ink share %.3f\n",
+                name,
+                cloud->size(),
+                s.speckle,
+                s.tone,
+                s.ink);
+    return s;
+  };
+  const Score dense = score("random_1m", quality_clouds::randomResampling(mesh_path, 1000000), false);
+  const Score light = score("random_100k", quality_clouds::randomResampling(mesh_path, 100000), false);
+  const Score noisy = score("noisy_scan", quality_clouds::noisySingleViewScan(mesh_path), true);
+  EXPECT_LT(dense.speckle, 0.12);
+  EXPECT_GE(dense.tone, 0.85);
+  EXPECT_LT(noisy.speckle, 0.15);
+  EXPECT_GE(noisy.tone, 0.8);
+  EXPECT_GT(light.ink, 0.0);
+  EXPECT_LT(std::abs(dense.ink / light.ink - 1.0), 0.2);
 }
 
 TEST(Framing, TheCameraFramesTheBulkAndTheSensorSeesItUpright)

@@ -3,9 +3,12 @@
 
 #include <gtest/gtest.h>
 
+#include <pcl/kdtree/kdtree_flann.h>
 #include <pcl_ribbons/stroke_geometry.h>
 
 #include "pipeline.h"
+#include "quality_clouds.h"
+#include "test_clouds.h"
 
 using namespace pcl_ribbons;
 
@@ -292,4 +295,180 @@ TEST(StrokeGeometry, ScanEdgesThatAreOutlinesAreDrawn)
   style.boundary_tilt = StrokeParams{}.boundary_tilt;
   buildStrokes(pipeline::strokeSource(flat, true, true), cam, style, plane);
   EXPECT_TRUE(plane.shaded.positions.empty());
+}
+
+namespace {
+
+/** The centre of each point of each ink strip, on screen. */
+std::vector<std::vector<Eigen::Vector3f>>
+strokeCentres(const StrokeGeometry& g, const Camera& cam)
+{
+  const Projection project(cam, cam.width_px, cam.height_px);
+  std::vector<std::vector<Eigen::Vector3f>> out;
+  const StripMesh& m = g.shaded;
+  for (std::size_t s = 0; s < m.strips(); ++s) {
+    out.emplace_back();
+    for (std::uint32_t v = m.offsets[s]; v + 1 < m.offsets[s + 1]; v += 2)
+      out.back().push_back(project(0.5f * (m.positions[v] + m.positions[v + 1])));
+  }
+  return out;
+}
+
+struct Drawing
+{
+  StrokeGeometry geometry;
+  Camera camera;
+};
+
+Drawing
+drawAt(const StrokeSource& src, const std::vector<Eigen::Vector3f>& pts, float spacing, int threads)
+{
+  Drawing d;
+  d.camera = Camera::fitPoints(pts);
+  d.camera.width_px = d.camera.height_px = 800;
+  StrokeParams style;
+  style.spacing = spacing;
+  buildStrokes(src, d.camera, style, d.geometry, threads);
+  return d;
+}
+
+std::vector<Eigen::Vector3f>
+positions(const quality_clouds::Cloud& c)
+{
+  std::vector<Eigen::Vector3f> p;
+  for (const auto& q : c)
+    p.push_back(q.getVector3fMap());
+  return p;
+}
+
+/** Ink strip length on screen, pixels, summed over every strip. */
+double
+inkLength(const Drawing& d)
+{
+  double sum = 0.0;
+  for (const auto& line : strokeCentres(d.geometry, d.camera))
+    for (std::size_t i = 1; i < line.size(); ++i)
+      sum += (line[i].head<2>() - line[i - 1].head<2>()).norm();
+  return sum;
+}
+
+} // namespace
+
+TEST(StrokeDensity, SpacingZeroOrNoPictureSizeDrawsEveryRibbon)
+{
+  const auto cloud =
+    quality_clouds::randomResampling(test_clouds::dataPath("bun_zipper.ply"), 20000);
+  const StrokeSource src = pipeline::strokeSource(cloud);
+  const Drawing paper = drawAt(src, positions(*cloud), 0.f, 2);
+  // A spacing without the picture's size cannot be measured: every ribbon, as with 0.
+  Camera unsized = paper.camera;
+  unsized.width_px = unsized.height_px = 0;
+  StrokeParams style;
+  style.spacing = 3.f;
+  StrokeGeometry g;
+  buildStrokes(src, unsized, style, g, 2);
+  EXPECT_EQ(g.shaded.positions, paper.geometry.shaded.positions);
+  EXPECT_EQ(g.occluders.positions, paper.geometry.occluders.positions);
+}
+
+TEST(StrokeDensity, InkOnScreenDoesNotGrowWithThePointCount)
+{
+  // The same surface at 30k and at 120k points: every ribbon drawn, the strokes' length on
+  // screen grows with the point count (as its square root: ribbons are about H_p apart); thinned
+  // to 3 px, it stays within 20%, and segments are not much shorter than the spacing on screen.
+  const std::string mesh = test_clouds::dataPath("bun_zipper.ply");
+  double thinned[2], all[2];
+  std::size_t segments[2], thinned_segments[2];
+  int k = 0;
+  for (const std::size_t n : { 30000u, 120000u }) {
+    const auto cloud = quality_clouds::randomResampling(mesh, n);
+    const StrokeSource src = pipeline::strokeSource(cloud);
+    const Drawing a = drawAt(src, positions(*cloud), 0.f, 2);
+    const Drawing t = drawAt(src, positions(*cloud), 3.f, 2);
+    all[k] = inkLength(a);
+    thinned[k] = inkLength(t);
+    segments[k] = a.geometry.shaded.positions.size() / 2 - a.geometry.shaded.strips();
+    thinned_segments[k] = t.geometry.shaded.positions.size() / 2 - t.geometry.shaded.strips();
+    std::printf("%zu points: ink length %.0f px in %zu segments every ribbon, %.0f px in %zu "
+                "segments thinned to 3 px (mean segment %.2f px)\n",
+                n,
+                all[k],
+                segments[k],
+                thinned[k],
+                thinned_segments[k],
+                thinned[k] / static_cast<double>(thinned_segments[k]));
+    EXPECT_GT(thinned[k] / static_cast<double>(thinned_segments[k]), 1.5); // not much under 3 px
+    ++k;
+  }
+  EXPECT_GT(all[1], 1.6 * all[0]);
+  EXPECT_LT(std::abs(thinned[1] / thinned[0] - 1.0), 0.2);
+  EXPECT_LT(thinned[1], 0.4 * all[1]);
+}
+
+TEST(StrokeDensity, TheSameStrokesForAnyThreadCount)
+{
+  const auto cloud =
+    quality_clouds::randomResampling(test_clouds::dataPath("bun_zipper.ply"), 40000);
+  const StrokeSource src = pipeline::strokeSource(cloud, true, true);
+  const Drawing one = drawAt(src, positions(*cloud), 3.f, 1);
+  const Drawing two = drawAt(src, positions(*cloud), 3.f, 2);
+  const Drawing four = drawAt(src, positions(*cloud), 3.f, 4);
+  ASSERT_GT(one.geometry.shaded.strips(), 100u);
+  EXPECT_EQ(one.geometry.shaded.positions, two.geometry.shaded.positions);
+  EXPECT_EQ(one.geometry.shaded.offsets, two.geometry.shaded.offsets);
+  EXPECT_EQ(one.geometry.shaded.positions, four.geometry.shaded.positions);
+  EXPECT_EQ(one.geometry.occluders.positions, two.geometry.occluders.positions);
+}
+
+TEST(StrokeDensity, NoSpikesOnANoisyScan)
+{
+  // A single-view scan with range noise about the spacing, thinned as the tools draw it: no
+  // stroke segment, and no stroke's width, spans more than a few H_p of the points it lies at,
+  // on screen (or, where strokes are thinned, a few of their gaps). Measured: every ribbon 7.7 /
+  // 3.0; thinned (steps over 3 H_p end strokes) 5.4 / 1.8. The longest lie where the scan's
+  // rays graze the bunny's underside and its points are sparse.
+  const auto cloud =
+    quality_clouds::noisySingleViewScan(test_clouds::dataPath("bun_zipper.ply"));
+  const pipeline::Estimated e = pipeline::estimate(cloud);
+  const StrokeSource src(e.graph, { pipeline::link(*e.graph, RibbonDirection::u) });
+  pcl::KdTreeFLANN<pcl::PointXYZ> tree;
+  tree.setInputCloud(cloud);
+  const Camera camera = drawAt(src, positions(*cloud), 3.f, 2).camera;
+  const Projection project(camera, 800, 800);
+  /** H_p on screen at a stroke point: the nearest point's. */
+  auto h_px = [&](const Eigen::Vector3f& x) {
+    std::vector<int> k(1);
+    std::vector<float> d2(1);
+    pcl::PointXYZ q;
+    q.getVector3fMap() = x;
+    tree.nearestKSearch(q, 1, k, d2);
+    return e.graph->scale[k[0]] * project.pixelsPerUnit(project(x).z());
+  };
+  for (const float spacing : { 0.f, 3.f }) {
+  const Drawing d = drawAt(src, positions(*cloud), spacing, 2);
+  const float gap_px = 2.5f * spacing; // the thinned strokes' scale: their mean gap
+  const StripMesh& m = d.geometry.shaded;
+  float longest = 0.f, widest = 0.f;
+  for (std::size_t s = 0; s < m.strips(); ++s)
+    for (std::uint32_t v = m.offsets[s]; v + 1 < m.offsets[s + 1]; v += 2) {
+      const Eigen::Vector3f x = 0.5f * (m.positions[v] + m.positions[v + 1]);
+      const float scale = std::max(h_px(x), gap_px);
+      const Eigen::Vector3f a = project(m.positions[v]), b = project(m.positions[v + 1]);
+      widest = std::max(widest, (a - b).head<2>().norm() / scale);
+      if (v + 3 < m.offsets[s + 1]) {
+        const Eigen::Vector3f c = project(0.5f * (m.positions[v + 2] + m.positions[v + 3]));
+        longest = std::max(longest, (c - 0.5f * (a + b)).head<2>().norm() / scale);
+      }
+    }
+  std::printf("spacing %.0f: longest segment %.2f, widest stroke %.2f (times the larger of the "
+              "local H_p and the strokes' gap, on screen)\n",
+              spacing,
+              longest,
+              widest);
+  EXPECT_GT(m.strips(), 100u);
+  if (spacing > 0.f) { // the tools' hatching; with 0, the paper's drawing as it is
+    EXPECT_LT(longest, 6.f);
+    EXPECT_LT(widest, 6.f);
+  }
+  }
 }

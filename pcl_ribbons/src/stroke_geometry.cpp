@@ -323,11 +323,11 @@ struct Spacing
 {
   float px = 0.f;
   float min_width_px = 1.5f; ///< thinner strokes are drawn this wide, further apart
-  float max_stretch = 4.f;   ///< at most this many spacings apart; lighter is left blank
+  float max_stretch = 6.f;   ///< at most this many spacings apart; lighter is left blank
   /** Strokes keep at least this share of their separation from others' ... */
   float keep_out = 0.6f;
   /** ... so drawn neighbours lie about this many spacings apart: the scale of their widths. */
-  float mean_gap = 1.5f;
+  float mean_gap = 2.5f;
   /** Pieces shorter than this many spacings on screen are not drawn (they would be specks). */
   float min_length = 3.f;
   int width = 0, height = 0;
@@ -488,17 +488,26 @@ reverseOnce(std::vector<Sample>& f, std::vector<Sample>& c, std::vector<Sample>&
   f.swap(c);
 }
 
-/** Calls f(i, j) for each run [i, j) of at least two points with W > 0 of a laid-out ribbon. */
-template<typename F>
+/** Never cuts a run. */
+struct NoCut
+{
+  bool operator()(std::size_t) const { return false; }
+};
+
+/**
+ * Calls f(i, j) for each run [i, j) of at least two points with W > 0 of a laid-out ribbon;
+ * `cut(q)` true ends a run between points q and q + 1.
+ */
+template<typename F, typename Cut = NoCut>
 void
-forEachRun(const float* width, std::size_t m, F&& f)
+forEachRun(const float* width, std::size_t m, F&& f, Cut cut = {})
 {
   std::size_t i = 0;
   while (i < m) {
     while (i < m && !(width[i] > 0.f))
       ++i;
     std::size_t j = i;
-    while (j < m && width[j] > 0.f)
+    while (j < m && width[j] > 0.f && (j == i || !cut(j - 1)))
       ++j;
     if (j - i >= 2)
       f(i, j);
@@ -593,13 +602,24 @@ coarseRuns(const StrokeLayout& layout,
 {
   const std::size_t count = layout.ribbons();
   std::vector<std::uint32_t> point_at(count + 1, 0), run_at(count + 1, 0);
+  // No spikes: a step longer than `spike` times the smaller H_p of its two points (a sparse
+  // point's long link into a denser part, as where a scan's rays graze) ends the stroke.
+  const float spike = 3.f;
   auto eachRun = [&](std::size_t r, auto&& f) {
     const std::uint32_t o = layout.offsets[r], m = layout.offsets[r + 1] - o;
-    forEachRun(width.data() + o, m, [&](std::size_t i, std::size_t j) {
-      const float length = screenLength(sp.screen.data() + o + i, j - i);
-      const auto [levels, n] = levelsAlong(j - i, length, sp.px);
-      f(o, i, j, levels, n);
-    });
+    const StrokeLayout::Point* pts = layout.points.data() + o;
+    forEachRun(
+      width.data() + o,
+      m,
+      [&](std::size_t i, std::size_t j) {
+        const float length = screenLength(sp.screen.data() + o + i, j - i);
+        const auto [levels, n] = levelsAlong(j - i, length, sp.px);
+        f(o, i, j, levels, n);
+      },
+      [&](std::size_t q) {
+        const float h = std::min(pts[q].scale, pts[q + 1].scale);
+        return (pts[q + 1].x - pts[q].x).squaredNorm() > spike * spike * h * h;
+      });
   };
 #pragma omp parallel for num_threads(threads) schedule(dynamic, 256)
   for (std::ptrdiff_t r = 0; r < static_cast<std::ptrdiff_t>(count); ++r)
