@@ -242,6 +242,28 @@ main(int argc, char** argv)
               rebuild_s / views,
               views,
               geometry.shaded.positions.size());
+  // The drawing stage as the tools run it: the stroke layout, then strokes thinned to 3 px at
+  // 800 x 800 (choosing what to draw and building it), cross-hatching; and a rebuild after a zoom.
+  {
+    style.spacing = 3.f;
+    const auto t0 = std::chrono::steady_clock::now();
+    const pcl_ribbons::StrokeSource source(graph, { u, v }, opt.threads);
+    auto cam = pcl_ribbons::Camera::fit(Eigen::Vector3f(-0.017f, 0.11f, 0.f), 0.1f, 0.f, 0.f);
+    cam.width_px = cam.height_px = 800;
+    pcl_ribbons::buildStrokes(source, cam, style, geometry, opt.threads);
+    const double drawing_s = secondsSince(t0);
+    std::printf("drawing_spacing3_s %.3f (%.1f%% of estimation; %zu ink vertices)\n",
+                drawing_s,
+                100.0 * drawing_s / ribbons_s,
+                geometry.shaded.positions.size());
+    cam.view_angle_deg *= 0.5f; // zoom in twice
+    const auto t1 = std::chrono::steady_clock::now();
+    pcl_ribbons::buildStrokes(source, cam, style, geometry, opt.threads);
+    const double zoom_s = secondsSince(t1);
+    std::printf("drawing_zoom_rebuild_s %.3f (%.1f ms per million points)\n",
+                zoom_s,
+                1e3 * zoom_s / (static_cast<double>(graph->size()) / 1e6));
+  }
 
   // PCL's normals at our wide neighbourhood too (the same neighbours searched), then at k: the
   // last line, the measure, counts frames, links and both sets against PCL at k.

@@ -21,5 +21,16 @@ for style in silhouette hatching; do
   xvfb-run -a -s "-screen 0 1280x1024x24 -noreset" "$tool" test/data/bun000.ply --style "$style" --size 500x500 -q \
     --png "docs/images/bun000_$style.png"
 done
+# Dense and noisy clouds from the bunny's faces: hatching by default and with every ribbon.
+clouds=$(mktemp -d)
+trap 'rm -rf "$clouds"' EXIT
+"$build/benchmark/make_clouds" random 1000000 "$clouds/random1m.pcd" >/dev/null
+"$build/benchmark/make_clouds" noisy_scan "$clouds/noisy_scan.pcd" >/dev/null
+for cloud in random1m noisy_scan; do
+  xvfb-run -a -s "-screen 0 1280x1024x24 -noreset" "$tool" "$clouds/$cloud.pcd" --size 500x500 -q \
+    --png "docs/images/${cloud}_hatching.png"
+  xvfb-run -a -s "-screen 0 1280x1024x24 -noreset" "$tool" "$clouds/$cloud.pcd" --size 500x500 -q --spacing 0 \
+    --png "docs/images/${cloud}_hatching_spacing0.png"
+done
 xvfb-run -a -s "-screen 0 1280x1024x24 -noreset" "$build/apps/ribbons_viewer" test/data/bun_zipper.ply --size 700x560 --overlay \
   --screenshot docs/images/viewer.png --exit >/dev/null
