@@ -334,12 +334,6 @@ struct Spacing
   std::vector<ScreenPoint> screen; ///< per layout point
 
   bool active() const { return px > 0.f && width > 0 && height > 0; }
-  bool onScreen(std::size_t i) const
-  {
-    const ScreenPoint& s = screen[i];
-    return s.depth > 0.f && s.x >= 0.f && s.y >= 0.f && s.x < static_cast<float>(width) &&
-           s.y < static_cast<float>(height);
-  }
   /** The spacing's size in the world at point i. */
   float world(std::size_t i) const { return px / screen[i].px_per_unit; }
   /** The scale of strokes at point i: the larger of H_p and the mean gap in the world. */
@@ -686,16 +680,20 @@ coarseRuns(const StrokeLayout& layout,
 /**
  * Across: Jobard and Lefer's evenly spaced streamlines with ribbons for streamlines. Ribbons are
  * taken longest first; a point of a run is kept where no piece of its set already drawn passes
- * within about 3/4 of the spacing on screen at about its depth; pieces of kept points shorter
- * than `min_length` spacings on screen are dropped (they would be specks). Serial, in a fixed
- * order: the same strokes for any thread count.
+ * within `keep_out` of its separation on screen at about its depth; pieces of kept points
+ * shorter than `min_length` spacings on screen are dropped (they would be specks). Serial, in a
+ * fixed order: the same strokes for any thread count.
  */
 void
 thinAcross(const StrokeLayout& layout, const Spacing& sp, Runs& runs)
 {
+  // Cells half a spacing wide, but never more than about 4M of them (16 bytes each) for a tiny
+  // spacing or a huge picture.
+  const float area = static_cast<float>(sp.width) * static_cast<float>(sp.height);
+  const float cell = std::max({ 0.5f * sp.px, 0.25f, std::sqrt(area / 4e6f) });
   std::vector<ClaimGrid> grids;
   for (std::size_t s = 0; s < layout.sets(); ++s)
-    grids.emplace_back(sp.width, sp.height, 0.5f * sp.px);
+    grids.emplace_back(sp.width, sp.height, cell);
   std::vector<std::uint8_t> accept;
   for (const std::uint32_t r : layout.by_length) {
     const std::size_t set = static_cast<std::size_t>(
