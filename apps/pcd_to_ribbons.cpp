@@ -167,6 +167,7 @@ parametersJson(const Request& q)
   p["style"] = q.shared.style_name;
   p["wmax"] = q.shared.style.wmax;
   p["tau"] = q.shared.style.tau;
+  p["spacing"] = q.shared.style.spacing;
   p["size"] = std::to_string(q.width) + "x" + std::to_string(q.height);
   p["azimuth"] = q.shared.azimuth;
   p["elevation"] = q.shared.elevation;

@@ -144,6 +144,7 @@ TEST(PcdToRibbons, EveryOutputLoadsBackAndAgreesWithTheLibrary)
                          "style",
                          "wmax",
                          "tau",
+                         "spacing",
                          "lod",
                          "ribbons",
                          "viewpoint",
@@ -160,7 +161,7 @@ TEST(PcdToRibbons, TheRecordedParametersRepeatTheRun)
   const std::string input = test_clouds::dataPath("milk.pcd");
   ASSERT_EQ(tool(input +
                  " --seed 5 -k 14 --wide-k 20 --one-sided-links --ribbons both --lod 1 --style "
-                 "cross --wmax 0.8 --tau 0.2 --stats " +
+                 "cross --wmax 0.8 --tau 0.2 --spacing 5 --stats " +
                  first)
               .code,
             0);
@@ -175,7 +176,8 @@ TEST(PcdToRibbons, TheRecordedParametersRepeatTheRun)
           p["ribbons"].get<std::string>() + " --lod " + std::to_string(p["lod"].get<int>()) +
           " --style " + p["style"].get<std::string>() + " --wmax " +
           std::to_string(p["wmax"].get<double>()) + " --tau " +
-          std::to_string(p["tau"].get<double>());
+          std::to_string(p["tau"].get<double>()) + " --spacing " +
+          std::to_string(p["spacing"].get<double>());
   if (p["links"] == "one-sided")
     args += " --one-sided-links";
   if (!p["viewpoint"].is_null())
