@@ -172,9 +172,9 @@ whiteRendererFor(vtkRenderer* renderer, const pcl_ribbons::Camera& c)
   return cam;
 }
 
-/** Renders offscreen (no multisampling) and returns the pixels darker than mid-grey. */
-inline Mask
-darkPixels(vtkRenderer* renderer, int width, int height)
+/** Renders offscreen (no multisampling) and returns the RGB pixels, bottom row first (VTK's). */
+inline std::vector<std::uint8_t>
+grabRGB(vtkRenderer* renderer, int width, int height)
 {
   vtkNew<vtkRenderWindow> window;
   window->SetOffScreenRendering(1);
@@ -187,9 +187,16 @@ darkPixels(vtkRenderer* renderer, int width, int height)
   grab->SetInputBufferTypeToRGB();
   grab->ReadFrontBufferOff();
   grab->Update();
-  vtkImageData* im = grab->GetOutput();
+  const auto* p = static_cast<const std::uint8_t*>(grab->GetOutput()->GetScalarPointer());
+  return std::vector<std::uint8_t>(p, p + 3 * static_cast<std::size_t>(width) * height);
+}
+
+/** Renders offscreen (no multisampling) and returns the pixels darker than mid-grey. */
+inline Mask
+darkPixels(vtkRenderer* renderer, int width, int height)
+{
+  const std::vector<std::uint8_t> p = grabRGB(renderer, width, height);
   Mask m{ width, height, std::vector<std::uint8_t>(static_cast<std::size_t>(width) * height) };
-  const auto* p = static_cast<const std::uint8_t*>(im->GetScalarPointer());
   for (int y = 0; y < height; ++y)
     for (int x = 0; x < width; ++x)
       m.on[static_cast<std::size_t>(height - 1 - y) * width + x] =
@@ -346,18 +353,8 @@ toneTruth(vtkPolyData* mesh, const pcl_ribbons::Camera& c, int width, int height
   renderer->AddActor(surface);
   renderer->ResetCameraClippingRange();
 
-  vtkNew<vtkRenderWindow> window;
-  window->SetOffScreenRendering(1);
-  window->SetMultiSamples(0);
-  window->AddRenderer(renderer);
-  window->SetSize(width, height);
-  window->Render();
-  vtkNew<vtkWindowToImageFilter> grab;
-  grab->SetInput(window);
-  grab->SetInputBufferTypeToRGB();
-  grab->ReadFrontBufferOff();
-  grab->Update();
-  const auto* px = static_cast<const std::uint8_t*>(grab->GetOutput()->GetScalarPointer());
+  const std::vector<std::uint8_t> pixels = grabRGB(renderer, width, height);
+  const std::uint8_t* px = pixels.data();
   Grey out{ width, height, std::vector<float>(static_cast<std::size_t>(width) * height) };
   for (int y = 0; y < height; ++y)
     for (int x = 0; x < width; ++x) {
