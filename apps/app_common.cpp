@@ -864,13 +864,14 @@ SharedOptions::add(CLI::App& app, bool viewer)
            ->check(finiteRange(1e-3, 20));
   tau = app.add_option("--tau", style.tau, "width threshold (default 0.1; 0.7 for silhouette)")
           ->check(finiteRange(0, 1, true));
-  spacing = app
-    .add_option("--spacing",
-                style.spacing,
-                "strokes about this many pixels apart on screen, whatever the point density "
-                "(0: every ribbon, as the paper draws them; default 3 for hatching and cross, 0 "
-                "for shaded and silhouette)")
-    ->check(finiteRange(0, 1000));
+  spacing =
+    app
+      .add_option("--spacing",
+                  style.spacing,
+                  "strokes about this many pixels apart on screen, whatever the point density "
+                  "(0: every ribbon, as the paper draws them; default 3 for hatching and cross, 0 "
+                  "for shaded and silhouette)")
+      ->check(finiteRange(0, 1000));
   size = viewer ? "1000x800" : "800x800";
   // A window larger than the screen's frame buffer hangs the X server's software renderer.
   max_size = viewer ? 4096 : 16384;

@@ -22,7 +22,8 @@ main(int argc, char** argv)
   if (kind == "random" && argc == 4) {
     const long n = std::strtol(argv[2], nullptr, 10);
     if (n <= 0) {
-      std::fprintf(stderr, "make_clouds: N must be a positive number of points, got %s.\n", argv[2]);
+      std::fprintf(
+        stderr, "make_clouds: N must be a positive number of points, got %s.\n", argv[2]);
       return 2;
     }
     cloud = quality_clouds::randomResampling(mesh, static_cast<std::size_t>(n));

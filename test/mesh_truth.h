@@ -330,8 +330,7 @@ toneTruth(vtkPolyData* mesh, const pcl_ribbons::Camera& c, int width, int height
     double p[3], nn[3];
     m->GetPoint(i, p);
     n->GetTuple(i, nn);
-    const Eigen::Vector3f view =
-      c.viewDirection(Eigen::Vector3d(p[0], p[1], p[2]).cast<float>());
+    const Eigen::Vector3f view = c.viewDirection(Eigen::Vector3d(p[0], p[1], p[2]).cast<float>());
     const float tone = 1.f - std::abs(view.dot(Eigen::Vector3d(nn[0], nn[1], nn[2]).cast<float>()));
     const auto g = static_cast<unsigned char>(std::lround(std::clamp(tone, 0.f, 1.f) * 250.f));
     rgb->SetTuple3(i, g, g, g);

@@ -31,8 +31,8 @@ main(int argc, char** argv)
   for (const auto& p : cloud)
     pts.push_back(p.getVector3fMap());
   const auto ink = mesh_truth::inkOfPNG(argv[1]);
-  const auto cam = pcl_ribbons::Camera::fitPoints(pts, 0.f, 0.f,
-                                                  static_cast<float>(ink.width) / ink.height);
+  const auto cam =
+    pcl_ribbons::Camera::fitPoints(pts, 0.f, 0.f, static_cast<float>(ink.width) / ink.height);
   const auto mesh = mesh_truth::loadMesh(MESH_PATH);
   auto tone = mesh_truth::toneTruth(mesh, cam, ink.width, ink.height);
   if (scan) {

@@ -375,8 +375,10 @@ TEST(OneRenderingPath, DenseAndNoisyCloudsDrawHatchingWithTheSurfacesTone)
                 s.ink);
     return s;
   };
-  const Score dense = score("random_1m", quality_clouds::randomResampling(mesh_path, 1000000), false);
-  const Score light = score("random_100k", quality_clouds::randomResampling(mesh_path, 100000), false);
+  const Score dense =
+    score("random_1m", quality_clouds::randomResampling(mesh_path, 1000000), false);
+  const Score light =
+    score("random_100k", quality_clouds::randomResampling(mesh_path, 100000), false);
   const Score noisy = score("noisy_scan", quality_clouds::noisySingleViewScan(mesh_path), true);
   EXPECT_LT(dense.speckle, 0.12);
   EXPECT_GE(dense.tone, 0.85);

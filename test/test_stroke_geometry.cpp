@@ -427,8 +427,7 @@ TEST(StrokeDensity, NoSpikesOnANoisyScan)
   // on screen (or, where strokes are thinned, a few of their gaps). Measured: every ribbon 7.7 /
   // 3.0; thinned (steps over 3 H_p end strokes) 5.4 / 1.8. The longest lie where the scan's
   // rays graze the bunny's underside and its points are sparse.
-  const auto cloud =
-    quality_clouds::noisySingleViewScan(test_clouds::dataPath("bun_zipper.ply"));
+  const auto cloud = quality_clouds::noisySingleViewScan(test_clouds::dataPath("bun_zipper.ply"));
   const pipeline::Estimated e = pipeline::estimate(cloud);
   const StrokeSource src(e.graph, { pipeline::link(*e.graph, RibbonDirection::u) });
   pcl::KdTreeFLANN<pcl::PointXYZ> tree;
@@ -445,30 +444,30 @@ TEST(StrokeDensity, NoSpikesOnANoisyScan)
     return e.graph->scale[k[0]] * project.pixelsPerUnit(project(x).z());
   };
   for (const float spacing : { 0.f, 3.f }) {
-  const Drawing d = drawAt(src, positions(*cloud), spacing, 2);
-  const float gap_px = 2.5f * spacing; // the thinned strokes' scale: their mean gap
-  const StripMesh& m = d.geometry.shaded;
-  float longest = 0.f, widest = 0.f;
-  for (std::size_t s = 0; s < m.strips(); ++s)
-    for (std::uint32_t v = m.offsets[s]; v + 1 < m.offsets[s + 1]; v += 2) {
-      const Eigen::Vector3f x = 0.5f * (m.positions[v] + m.positions[v + 1]);
-      const float scale = std::max(h_px(x), gap_px);
-      const Eigen::Vector3f a = project(m.positions[v]), b = project(m.positions[v + 1]);
-      widest = std::max(widest, (a - b).head<2>().norm() / scale);
-      if (v + 3 < m.offsets[s + 1]) {
-        const Eigen::Vector3f c = project(0.5f * (m.positions[v + 2] + m.positions[v + 3]));
-        longest = std::max(longest, (c - 0.5f * (a + b)).head<2>().norm() / scale);
+    const Drawing d = drawAt(src, positions(*cloud), spacing, 2);
+    const float gap_px = 2.5f * spacing; // the thinned strokes' scale: their mean gap
+    const StripMesh& m = d.geometry.shaded;
+    float longest = 0.f, widest = 0.f;
+    for (std::size_t s = 0; s < m.strips(); ++s)
+      for (std::uint32_t v = m.offsets[s]; v + 1 < m.offsets[s + 1]; v += 2) {
+        const Eigen::Vector3f x = 0.5f * (m.positions[v] + m.positions[v + 1]);
+        const float scale = std::max(h_px(x), gap_px);
+        const Eigen::Vector3f a = project(m.positions[v]), b = project(m.positions[v + 1]);
+        widest = std::max(widest, (a - b).head<2>().norm() / scale);
+        if (v + 3 < m.offsets[s + 1]) {
+          const Eigen::Vector3f c = project(0.5f * (m.positions[v + 2] + m.positions[v + 3]));
+          longest = std::max(longest, (c - 0.5f * (a + b)).head<2>().norm() / scale);
+        }
       }
+    std::printf("spacing %.0f: longest segment %.2f, widest stroke %.2f (times the larger of the "
+                "local H_p and the strokes' gap, on screen)\n",
+                spacing,
+                longest,
+                widest);
+    EXPECT_GT(m.strips(), 100u);
+    if (spacing > 0.f) { // the tools' hatching; with 0, the paper's drawing as it is
+      EXPECT_LT(longest, 6.f);
+      EXPECT_LT(widest, 6.f);
     }
-  std::printf("spacing %.0f: longest segment %.2f, widest stroke %.2f (times the larger of the "
-              "local H_p and the strokes' gap, on screen)\n",
-              spacing,
-              longest,
-              widest);
-  EXPECT_GT(m.strips(), 100u);
-  if (spacing > 0.f) { // the tools' hatching; with 0, the paper's drawing as it is
-    EXPECT_LT(longest, 6.f);
-    EXPECT_LT(widest, 6.f);
-  }
   }
 }

@@ -134,24 +134,6 @@ gather(const RibbonGraph& level, const index_t* pts, std::size_t len, std::vecto
   }
 }
 
-/** The coarse ribbon into c (its details into d): reversed or copied by the rule. */
-void
-coarse(const std::vector<Attributes>& f,
-       DecimationRule rule,
-       std::vector<Attributes>& c,
-       std::vector<Attributes>& d)
-{
-  d.clear();
-  if (rule == DecimationRule::unchanged) {
-    c = f;
-    return;
-  }
-  const std::size_t n = rule == DecimationRule::even ? f.size() : f.size() - 1;
-  chaikinReverse(f.data(), n, c, d);
-  if (rule == DecimationRule::odd_last_kept)
-    c.push_back(f.back());
-}
-
 /** What one thread reuses from ribbon to ribbon. */
 struct Scratch
 {
@@ -232,7 +214,7 @@ decimateOnce(const RibbonGraph& finer, const RibbonSet& set, thread_count thread
         prefetch(finer, next[i]);
     }
     gather(finer, rib.begin(), rib.size(), scratch.fine);
-    coarse(scratch.fine, out.rules[r], scratch.coarse, scratch.details);
+    chaikinReverseByRule(scratch.fine, scratch.coarse, scratch.details);
     const std::vector<Attributes>& k = scratch.coarse;
     const std::uint8_t oriented = finer.oriented[rib[0]];
     const std::size_t base = point_at[r];

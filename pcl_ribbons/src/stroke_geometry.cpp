@@ -318,6 +318,13 @@ struct ScreenPoint
   float px_per_unit; ///< pixels per world unit at that depth
 };
 
+ScreenPoint
+screenPoint(const Projection& project, const Eigen::Vector3f& x)
+{
+  const Eigen::Vector3f q = project(x);
+  return { q.x(), q.y(), q.z(), q.z() > 0.f ? project.pixelsPerUnit(q.z()) : 1.f };
+}
+
 /** Stroke density in screen space (StrokeParams::spacing): what a camera needs to thin. */
 struct Spacing
 {
@@ -334,12 +341,10 @@ struct Spacing
   std::vector<ScreenPoint> screen; ///< per layout point
 
   bool active() const { return px > 0.f && width > 0 && height > 0; }
-  /** The spacing's size in the world at point i. */
-  float world(std::size_t i) const { return px / screen[i].px_per_unit; }
-  /** The scale of strokes at point i: the larger of H_p and the mean gap in the world. */
-  float strokeScale(std::size_t i, float h) const
+  /** The scale of strokes at a point of H_p h: the larger of h and the mean gap in the world. */
+  float strokeScale(const ScreenPoint& s, float h) const
   {
-    return screen[i].depth > 0.f ? std::max(h, mean_gap * world(i)) : h;
+    return s.depth > 0.f ? std::max(h, mean_gap * px / s.px_per_unit) : h;
   }
 };
 
@@ -355,10 +360,8 @@ spacingFor(const StrokeLayout& layout, const Camera& camera, const StrokeParams&
   const Projection project(camera, s.width, s.height);
   s.screen.resize(layout.points.size());
 #pragma omp parallel for num_threads(threads) schedule(static)
-  for (std::ptrdiff_t i = 0; i < static_cast<std::ptrdiff_t>(s.screen.size()); ++i) {
-    const Eigen::Vector3f q = project(layout.points[i].x);
-    s.screen[i] = { q.x(), q.y(), q.z(), q.z() > 0.f ? project.pixelsPerUnit(q.z()) : 1.f };
-  }
+  for (std::ptrdiff_t i = 0; i < static_cast<std::ptrdiff_t>(s.screen.size()); ++i)
+    s.screen[i] = screenPoint(project, layout.points[i].x);
   return s;
 }
 
@@ -388,8 +391,12 @@ public:
    * Whether another ribbon than `ribbon` claims a cell whose centre lies within `radius_px` of
    * (x, y), at a depth within `tolerance` of `depth`.
    */
-  bool blocked(float x, float y, float radius_px, float depth, float tolerance, std::uint32_t ribbon)
-    const
+  bool blocked(float x,
+               float y,
+               float radius_px,
+               float depth,
+               float tolerance,
+               std::uint32_t ribbon) const
   {
     const float r = radius_px * inv_cell_;
     const int cx = static_cast<int>(x * inv_cell_), cy = static_cast<int>(y * inv_cell_);
@@ -465,21 +472,6 @@ levelsAlong(std::size_t n, float length_px, float spacing_px)
     ++levels;
   }
   return { levels, n };
-}
-
-/** One level of reverse subdivision of a run (an odd one keeps its last point, as §5.3's). */
-void
-reverseOnce(std::vector<Sample>& f, std::vector<Sample>& c, std::vector<Sample>& d)
-{
-  const std::size_t n = f.size();
-  if (n % 2 == 0) {
-    chaikinReverse(f.data(), n, c, d);
-  }
-  else {
-    chaikinReverse(f.data(), n - 1, c, d);
-    c.push_back(f.back());
-  }
-  f.swap(c);
 }
 
 /** Never cuts a run. */
@@ -559,8 +551,10 @@ coarsenRun(const StrokeLayout::Point* pts,
     previous = n;
     f[q - i] << pts[q].x, n, w[q], pts[q].scale;
   }
-  for (int l = 0; l < levels; ++l)
-    reverseOnce(f, c, d);
+  for (int l = 0; l < levels; ++l) {
+    chaikinReverseByRule(f, c, d); // §5.3's rule: an odd run keeps its last point
+    f.swap(c);
+  }
   const std::size_t n = f.size();
   for (std::size_t q = 0; q < n; ++q) {
     StrokeLayout::Point& p = out_pts[q];
@@ -638,28 +632,29 @@ coarseRuns(const StrokeLayout& layout,
     std::uint32_t at = point_at[r], k = run_at[r];
     eachRun(r, [&](std::uint32_t o, std::size_t i, std::size_t j, int levels, std::size_t n) {
       const StrokeLayout::Point* pts = layout.points.data() + o;
-      if (levels > 0)
+      if (levels > 0) {
         coarsenRun(pts, width.data() + o, i, j, levels, runs.pts.data() + at, runs.w.data() + at);
+        for (std::size_t q = at; q < at + n; ++q)
+          runs.screen[q] = screenPoint(project, runs.pts[q].x);
+      }
       else
-        for (std::size_t q = i; q < j; ++q) {
+        for (std::size_t q = i; q < j; ++q) { // projected already
           runs.pts[at + q - i] = pts[q];
           runs.w[at + q - i] = width[o + q];
+          runs.screen[at + q - i] = sp.screen[o + q];
         }
       for (std::size_t q = at; q < at + n; ++q) {
-        const Eigen::Vector3f s = project(runs.pts[q].x);
-        runs.screen[q] = { s.x(), s.y(), s.z(), s.z() > 0.f ? project.pixelsPerUnit(s.z()) : 1.f };
         const float h = runs.pts[q].scale, ppu = runs.screen[q].px_per_unit;
-        if (h > 0.f && s.z() > 0.f) {
+        if (h > 0.f) {
           // The stroke's scale is now the spacing's: its width, and its offset from the surface
           // (a wide stroke on a curved surface must clear the occluders beside it).
-          const float scale = std::max(h, sp.mean_gap * sp.px / ppu);
+          const float scale = sp.strokeScale(runs.screen[q], h);
           runs.w[q] *= scale / h;
           runs.pts[q].scale = scale;
         }
-        // A stroke under a pixel wide breaks into dots: drawn min_width_px wide instead, with its
-        // neighbours as much further away, so that the tone (ink per area) stays; too light for
-        // that, it is not drawn.
-        // Its width on screen: foreshortened where the strip turns its side to the eye.
+        // A stroke under a pixel wide on screen (foreshortened where the strip turns its side to
+        // the eye) breaks into dots: drawn min_width_px wide instead, with its neighbours as much
+        // further away, so that the tone (ink per area) stays; too light for that, not drawn.
         const float along_view = runs.pts[q].side.dot(camera.viewDirection(runs.pts[q].x));
         const float shown = std::sqrt(std::max(0.04f, 1.f - along_view * along_view));
         const float w_px = runs.w[q] * ppu * shown;
@@ -719,7 +714,8 @@ thinAcross(const StrokeLayout& layout, const Spacing& sp, Runs& runs)
         std::uint32_t j = i;
         while (j < m && accept[j])
           ++j;
-        if (j - i >= 2 && screenLength(runs.screen.data() + o + i, j - i) >= sp.min_length * sp.px) {
+        if (j - i >= 2 &&
+            screenLength(runs.screen.data() + o + i, j - i) >= sp.min_length * sp.px) {
           runs.drawn.emplace_back(o + i, o + j);
           for (std::uint32_t a = i; a < j; ++a) {
             const ScreenPoint& s0 = runs.screen[o + a];
@@ -788,10 +784,10 @@ struct Builder
         const float half = k * pts[i].scale;
         // With a spacing, the strokes' scale is the spacing's where that is larger than H_p, and
         // the occluders keep as far behind them.
-        const float scale =
-          spacing.active() ? spacing.strokeScale(o + i, pts[i].scale) : pts[i].scale;
-        const Eigen::Vector3f base =
-          pts[i].x + (depth * scale) * camera.viewDirection(pts[i].x);
+        const float scale = spacing.active()
+                              ? spacing.strokeScale(spacing.screen[o + i], pts[i].scale)
+                              : pts[i].scale;
+        const Eigen::Vector3f base = pts[i].x + (depth * scale) * camera.viewDirection(pts[i].x);
         out[2 * i] = base + half * pts[i].side;
         out[2 * i + 1] = base - half * pts[i].side;
       }

@@ -65,6 +65,13 @@ PCL_RIBBONS_EXPORT DecimationRule decimationRule(std::size_t length,
                                                  std::size_t* coarse_length = nullptr);
 
 /**
+ * \brief One level of one curve by its rule (decimationRule() of f's size): f reversed into c and
+ * d, the last point kept as an end when odd, or copied into c (no details) when too short.
+ */
+template<typename T>
+void chaikinReverseByRule(const std::vector<T>& f, std::vector<T>& c, std::vector<T>& d);
+
+/**
  * \brief One level: a new graph (its nodes are its rows; links along its ribbons, none across),
  * its ribbons, and what rebuilds the finer level.
  */

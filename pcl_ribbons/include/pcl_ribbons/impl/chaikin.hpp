@@ -54,6 +54,22 @@ chaikinReverse(const T* f, std::size_t N, std::vector<T>& c, std::vector<T>& d)
 }
 
 template<typename T>
+void
+chaikinReverseByRule(const std::vector<T>& f, std::vector<T>& c, std::vector<T>& d)
+{
+  const DecimationRule rule = decimationRule(f.size());
+  d.clear();
+  if (rule == DecimationRule::unchanged) {
+    c = f;
+    return;
+  }
+  const std::size_t n = rule == DecimationRule::even ? f.size() : f.size() - 1;
+  chaikinReverse(f.data(), n, c, d);
+  if (rule == DecimationRule::odd_last_kept)
+    c.push_back(f.back());
+}
+
+template<typename T>
 std::vector<T>
 chaikinReconstruct(const std::vector<T>& c, const std::vector<T>& d)
 {
