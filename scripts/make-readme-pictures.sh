@@ -32,5 +32,14 @@ for cloud in random1m noisy_scan; do
   xvfb-run -a -s "-screen 0 1280x1024x24 -noreset" "$tool" "$clouds/$cloud.pcd" --size 500x500 -q --spacing 0 \
     --png "docs/images/${cloud}_hatching_spacing0.png"
 done
+# Real scans: the milk carton, and the stereo table scene as its sensor saw it.
+for style in hatching shaded; do
+  xvfb-run -a -s "-screen 0 1280x1024x24 -noreset" "$tool" test/data/milk.pcd --style "$style" --size 500x500 -q \
+    --png "docs/images/milk_$style.png"
+done
+xvfb-run -a -s "-screen 0 1280x1024x24 -noreset" "$tool" test/data/table_scene_mug_stereo_textured.pcd --camera sensor \
+  --size 500x500 -q --png docs/images/table_sensor_hatching.png
+xvfb-run -a -s "-screen 0 1280x1024x24 -noreset" "$tool" test/data/table_scene_mug_stereo_textured.pcd --camera sensor \
+  --size 500x500 -q --spacing 0 --png docs/images/table_sensor_hatching_spacing0.png
 xvfb-run -a -s "-screen 0 1280x1024x24 -noreset" "$build/apps/ribbons_viewer" test/data/bun_zipper.ply --size 700x560 --overlay \
   --screenshot docs/images/viewer.png --exit >/dev/null
