@@ -243,24 +243,37 @@ main(int argc, char** argv)
               views,
               geometry.shaded.positions.size());
   // The drawing stage as the tools run it: the stroke layout, then strokes thinned to 3 px at
-  // 800 x 800 (choosing what to draw and building it), cross-hatching; and a rebuild after a zoom.
-  {
+  // 800 x 800 (choosing what to draw and building it), for hatching (the tools' default style,
+  // v-ribbons) and cross-hatching (both sets); and a rebuild after a zoom. The least of three
+  // runs each (this stage is short, and the machine's noise is not).
+  for (const bool cross : { false, true }) {
+    style.style =
+      cross ? pcl_ribbons::StrokeStyle::cross_hatching : pcl_ribbons::StrokeStyle::hatching;
     style.spacing = 3.f;
-    const auto t0 = std::chrono::steady_clock::now();
-    const pcl_ribbons::StrokeSource source(graph, { u, v }, opt.threads);
-    auto cam = pcl_ribbons::Camera::fit(Eigen::Vector3f(-0.017f, 0.11f, 0.f), 0.1f, 0.f, 0.f);
-    cam.width_px = cam.height_px = 800;
-    pcl_ribbons::buildStrokes(source, cam, style, geometry, opt.threads);
-    const double drawing_s = secondsSince(t0);
-    std::printf("drawing_spacing3_s %.3f (%.1f%% of estimation; %zu ink vertices)\n",
+    const char* name = cross ? "cross" : "hatching";
+    double drawing_s = 1e30, zoom_s = 1e30;
+    for (int run = 0; run < 3; ++run) {
+      const auto t0 = std::chrono::steady_clock::now();
+      const pcl_ribbons::StrokeSource source(
+        graph,
+        cross ? std::vector<std::shared_ptr<const pcl_ribbons::RibbonSet>>{ u, v }
+              : std::vector<std::shared_ptr<const pcl_ribbons::RibbonSet>>{ v },
+        opt.threads);
+      auto cam = pcl_ribbons::Camera::fit(Eigen::Vector3f(-0.017f, 0.11f, 0.f), 0.1f, 0.f, 0.f);
+      cam.width_px = cam.height_px = 800;
+      pcl_ribbons::buildStrokes(source, cam, style, geometry, opt.threads);
+      drawing_s = std::min(drawing_s, secondsSince(t0));
+      cam.view_angle_deg *= 0.5f; // zoom in twice
+      const auto t1 = std::chrono::steady_clock::now();
+      pcl_ribbons::buildStrokes(source, cam, style, geometry, opt.threads);
+      zoom_s = std::min(zoom_s, secondsSince(t1));
+    }
+    std::printf("drawing_%s_spacing3_s %.3f (%.1f%% of estimation)\n",
+                name,
                 drawing_s,
-                100.0 * drawing_s / ribbons_s,
-                geometry.shaded.positions.size());
-    cam.view_angle_deg *= 0.5f; // zoom in twice
-    const auto t1 = std::chrono::steady_clock::now();
-    pcl_ribbons::buildStrokes(source, cam, style, geometry, opt.threads);
-    const double zoom_s = secondsSince(t1);
-    std::printf("drawing_zoom_rebuild_s %.3f (%.1f ms per million points)\n",
+                100.0 * drawing_s / ribbons_s);
+    std::printf("drawing_%s_zoom_rebuild_s %.3f (%.1f ms per million points)\n",
+                name,
                 zoom_s,
                 1e3 * zoom_s / (static_cast<double>(graph->size()) / 1e6));
   }

@@ -420,6 +420,44 @@ TEST(StrokeDensity, TheSameStrokesForAnyThreadCount)
   EXPECT_EQ(one.geometry.occluders.positions, two.geometry.occluders.positions);
 }
 
+TEST(StrokeDensity, AZoomedViewLeavesOutOnlyOccludersOutsideThePicture)
+{
+  // Zoomed in four times, most of the bunny lies outside the picture: its occluders are left
+  // out, and every occluder kept reaches into the picture or near it.
+  const auto cloud =
+    quality_clouds::randomResampling(test_clouds::dataPath("bun_zipper.ply"), 20000);
+  const StrokeSource src = pipeline::strokeSource(cloud);
+  Drawing d = drawAt(src, positions(*cloud), 3.f, 2);
+  const std::size_t all = d.geometry.occluders.strips();
+  Camera zoomed = d.camera;
+  zoomed.view_angle_deg *= 0.25f;
+  StrokeParams style;
+  style.spacing = 3.f;
+  StrokeGeometry g;
+  buildStrokes(src, zoomed, style, g, 2);
+  const Projection project(zoomed, 800, 800);
+  for (std::size_t k = 0; k < g.occluders.strips(); ++k) {
+    // Kept where its centre line, grown by its half width, reaches the picture (within a pixel).
+    float x0 = 1e30f, y0 = 1e30f, x1 = -1e30f, y1 = -1e30f;
+    for (std::uint32_t q = g.occluders.offsets[k]; q < g.occluders.offsets[k + 1]; q += 2) {
+      const Eigen::Vector3f& a = g.occluders.positions[q];
+      const Eigen::Vector3f& b = g.occluders.positions[q + 1];
+      const Eigen::Vector3f s = project(0.5f * (a + b));
+      const float grow = 0.5f * (a - b).norm() * project.pixelsPerUnit(s.z()) + 1.5f;
+      x0 = std::min(x0, s.x() - grow);
+      x1 = std::max(x1, s.x() + grow);
+      y0 = std::min(y0, s.y() - grow);
+      y1 = std::max(y1, s.y() + grow);
+    }
+    ASSERT_TRUE(x1 >= 0.f && y1 >= 0.f && x0 <= 800.f && y0 <= 800.f)
+      << "occluder " << k << ": x " << x0 << " to " << x1 << ", y " << y0 << " to " << y1;
+  }
+  std::printf(
+    "occluders: %zu in the full view, %zu zoomed in four times\n", all, g.occluders.strips());
+  EXPECT_LT(g.occluders.strips(), all / 2);
+  EXPECT_GT(g.shaded.strips(), 50u);
+}
+
 TEST(StrokeDensity, NoSpikesOnANoisyScan)
 {
   // A single-view scan with range noise about the spacing, thinned as the tools draw it: no

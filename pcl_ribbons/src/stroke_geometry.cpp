@@ -8,6 +8,7 @@
 #include <Eigen/Geometry>
 
 #include <pcl_ribbons/detail/estimation_stages.h>
+#include <pcl_ribbons/detail/large_buffers.h>
 #include <pcl_ribbons/detail/stroke_layout.h>
 #include <pcl_ribbons/ribbon_decimator.h>
 #include <pcl_ribbons/errors.h>
@@ -142,17 +143,13 @@ strokeWidth(const StrokeParams& style,
 
 namespace {
 
-/** A ribbon's points with the extension of §4: one more point at each end along next_*. */
-void
-extendedRibbon(const RibbonGraph& g,
-               RibbonDirection dir,
-               const RibbonView& body,
-               bool extend,
-               std::vector<index_t>& out)
+/** The extension of §4 of a ribbon: the points one step past each end along next_* (kNone). */
+std::pair<index_t, index_t>
+extensionOf(const RibbonGraph& g, RibbonDirection dir, const RibbonView& body, bool extend)
 {
-  out.assign(body.begin(), body.end());
+  constexpr index_t none = std::numeric_limits<index_t>::max();
   if (!extend)
-    return;
+    return { none, none };
   index_t f, b;
   if (body.size() == 1) {
     f = g.first(dir)[body[0]];
@@ -163,10 +160,21 @@ extendedRibbon(const RibbonGraph& g,
     b = g.next(dir, body[body.size() - 2], body.back());
   }
   const bool front = f != body.front() && g.valid[f];
-  if (b != body.back() && g.valid[b] && !(front && b == f))
-    out.push_back(b);
-  if (front)
-    out.insert(out.begin(), f);
+  const bool back = b != body.back() && g.valid[b] && !(front && b == f);
+  return { front ? f : none, back ? b : none };
+}
+
+/** A ribbon's points with the extension of §4: one more point at each end along next_*. */
+void
+extendedRibbon(const RibbonView& body, std::pair<index_t, index_t> ends, std::vector<index_t>& out)
+{
+  constexpr index_t none = std::numeric_limits<index_t>::max();
+  out.clear();
+  if (ends.first != none)
+    out.push_back(ends.first);
+  out.insert(out.end(), body.begin(), body.end());
+  if (ends.second != none)
+    out.push_back(ends.second);
 }
 
 /** Unit vector across the ribbon in the tangent plane: t x n (any perpendicular if t || n). */
@@ -231,36 +239,30 @@ detail::layoutStrokes(const RibbonGraph& g,
   const auto ribbons = allRibbons(sets);
   StrokeLayout layout;
   layout.extended = extend_ends;
+  // Two passes, count and fill, so that each ribbon is written in place.
+  constexpr index_t none = std::numeric_limits<index_t>::max();
+  std::vector<std::pair<index_t, index_t>> ends(ribbons.size());
   layout.offsets.assign(ribbons.size() + 1, 0);
-  std::vector<index_t> scratch;
+#pragma omp parallel for num_threads(threads) schedule(dynamic, 1024)
+  for (std::ptrdiff_t r = 0; r < static_cast<std::ptrdiff_t>(ribbons.size()); ++r) {
+    ends[r] = extensionOf(g, ribbons[r].first, ribbons[r].second, extend_ends);
+    layout.offsets[r + 1] = static_cast<std::uint32_t>(ribbons[r].second.size()) +
+                            (ends[r].first != none) + (ends[r].second != none);
+  }
   for (std::size_t r = 0; r < ribbons.size(); ++r)
-    layout.offsets[r + 1] = layout.offsets[r] + static_cast<std::uint32_t>(
-                                                  ribbons[r].second.size() + (extend_ends ? 2 : 0));
-  // Extensions are counted as at most two; fill, then close the gaps of the missing ones.
-  layout.points.resize(layout.offsets.back());
-  std::vector<std::uint32_t> used(ribbons.size());
+    layout.offsets[r + 1] += layout.offsets[r];
+  detail::resizeLarge(layout.points, layout.offsets.back());
+  std::vector<index_t> scratch;
 #pragma omp parallel for num_threads(threads) schedule(dynamic, 256) private(scratch)
   for (std::ptrdiff_t r = 0; r < static_cast<std::ptrdiff_t>(ribbons.size()); ++r) {
-    extendedRibbon(g, ribbons[r].first, ribbons[r].second, extend_ends, scratch);
+    extendedRibbon(ribbons[r].second, ends[r], scratch);
     StrokeLayout::Point* out = layout.points.data() + layout.offsets[r];
     for (std::size_t i = 0; i < scratch.size(); ++i) {
       const index_t p = scratch[i];
       out[i] = { g.xyz[p],   g.normal[p], sideAt(g, scratch, i), outwardAt(g, p),
                  g.scale[p], p,           g.oriented[p] };
     }
-    used[r] = static_cast<std::uint32_t>(scratch.size());
   }
-  std::uint32_t write = 0;
-  for (std::size_t r = 0; r < ribbons.size(); ++r) {
-    const std::uint32_t read = layout.offsets[r];
-    std::copy(layout.points.begin() + read,
-              layout.points.begin() + read + used[r],
-              layout.points.begin() + write);
-    layout.offsets[r] = write;
-    write += used[r];
-  }
-  layout.offsets.back() = write;
-  layout.points.resize(write);
   layout.set_begin.assign(1, 0);
   for (const auto& set : sets)
     layout.set_begin.push_back(layout.set_begin.back() + static_cast<std::uint32_t>(set->size()));
@@ -338,9 +340,15 @@ struct Spacing
   /** Pieces shorter than this many spacings on screen are not drawn (they would be specks). */
   float min_length = 3.f;
   int width = 0, height = 0;
-  std::vector<ScreenPoint> screen; ///< per layout point
+  detail::UninitialisedVector<ScreenPoint> screen; ///< per layout point
 
   bool active() const { return px > 0.f && width > 0 && height > 0; }
+  /** In front of the eye and inside the picture. */
+  bool inPicture(const ScreenPoint& s) const
+  {
+    return s.depth > 0.f && s.x >= 0.f && s.y >= 0.f && s.x < static_cast<float>(width) &&
+           s.y < static_cast<float>(height);
+  }
   /** The scale of strokes at a point of H_p h: the larger of h and the mean gap in the world. */
   float strokeScale(const ScreenPoint& s, float h) const
   {
@@ -358,7 +366,7 @@ spacingFor(const StrokeLayout& layout, const Camera& camera, const StrokeParams&
   if (!s.active())
     return s;
   const Projection project(camera, s.width, s.height);
-  s.screen.resize(layout.points.size());
+  detail::resizeLarge(s.screen, layout.points.size());
 #pragma omp parallel for num_threads(threads) schedule(static)
   for (std::ptrdiff_t i = 0; i < static_cast<std::ptrdiff_t>(s.screen.size()); ++i)
     s.screen[i] = screenPoint(project, layout.points[i].x);
@@ -366,9 +374,9 @@ spacingFor(const StrokeLayout& layout, const Camera& camera, const StrokeParams&
 }
 
 /**
- * The pixels drawn strokes of one set pass over: a grid of cells half the spacing wide, each
- * keeping the two nearest claims (ribbon and depth). Two layers of surface that overlap on screen
- * (the near and the far side of the object) do not block each other.
+ * The pixels drawn strokes of one set pass over: a grid of cells three quarters of the spacing
+ * wide, each keeping the two nearest claims (ribbon and depth). Two layers of surface that overlap
+ * on screen (the near and the far side of the object) do not block each other.
  */
 class ClaimGrid
 {
@@ -378,6 +386,8 @@ public:
     , w_(std::max(1, static_cast<int>(std::ceil(static_cast<float>(width_px) * inv_cell_))))
     , h_(std::max(1, static_cast<int>(std::ceil(static_cast<float>(height_px) * inv_cell_))))
     , cells_(static_cast<std::size_t>(w_) * h_)
+    , bw_(((w_ - 1) >> block_shift) + 1)
+    , used_(static_cast<std::size_t>(bw_) * (((h_ - 1) >> block_shift) + 1), 0)
   {
   }
 
@@ -402,14 +412,39 @@ public:
     const int cx = static_cast<int>(x * inv_cell_), cy = static_cast<int>(y * inv_cell_);
     const int reach = static_cast<int>(std::ceil(r));
     const float fx = x * inv_cell_ - 0.5f, fy = y * inv_cell_ - 0.5f;
-    for (int yy = std::max(0, cy - reach); yy <= std::min(h_ - 1, cy + reach); ++yy)
-      for (int xx = std::max(0, cx - reach); xx <= std::min(w_ - 1, cx + reach); ++xx) {
-        const float dx = static_cast<float>(xx) - fx, dy = static_cast<float>(yy) - fy;
-        if (dx * dx + dy * dy > r * r)
+    const auto claimed = [&](int xx, int yy) {
+      if (xx < 0 || yy < 0 || xx >= w_ || yy >= h_)
+        return false;
+      const float dx = static_cast<float>(xx) - fx, dy = static_cast<float>(yy) - fy;
+      if (dx * dx + dy * dy > r * r)
+        return false;
+      for (const Claim& c : cells_[static_cast<std::size_t>(yy) * w_ + xx].claims)
+        if (c.ribbon != 0 && c.ribbon != ribbon + 1 && std::abs(c.depth - depth) < tolerance)
+          return true;
+      return false;
+    };
+    // The point's own cell and those around it first: most points are blocked, and by a near
+    // claim. Then the rest of the disc, block by block, skipping blocks nobody claimed.
+    for (int yy = cy - 1; yy <= cy + 1; ++yy)
+      for (int xx = cx - 1; xx <= cx + 1; ++xx)
+        if (claimed(xx, yy))
+          return true;
+    if (reach <= 1)
+      return false;
+    const int x0 = std::max(0, cx - reach), x1 = std::min(w_ - 1, cx + reach);
+    const int y0 = std::max(0, cy - reach), y1 = std::min(h_ - 1, cy + reach);
+    for (int by = y0 >> block_shift; by <= y1 >> block_shift; ++by)
+      for (int bx = x0 >> block_shift; bx <= x1 >> block_shift; ++bx) {
+        if (!used_[static_cast<std::size_t>(by) * bw_ + bx])
           continue;
-        for (const Claim& c : cells_[static_cast<std::size_t>(yy) * w_ + xx].claims)
-          if (c.ribbon != 0 && c.ribbon != ribbon + 1 && std::abs(c.depth - depth) < tolerance)
-            return true;
+        const int ya = std::max(y0, by << block_shift),
+                  yb = std::min(y1, ((by + 1) << block_shift) - 1);
+        const int xa = std::max(x0, bx << block_shift),
+                  xb = std::min(x1, ((bx + 1) << block_shift) - 1);
+        for (int yy = ya; yy <= yb; ++yy)
+          for (int xx = xa; xx <= xb; ++xx)
+            if (claimed(xx, yy))
+              return true;
       }
     return false;
   }
@@ -417,7 +452,11 @@ public:
   void claim(float x, float y, float depth, std::uint32_t ribbon)
   {
     const auto [cx, cy] = cellOf(x, y);
-    Cell& cell = cells_[static_cast<std::size_t>(cy) * w_ + cx];
+    const std::size_t index = static_cast<std::size_t>(cy) * w_ + cx;
+    Cell& cell = cells_[index];
+    used_[static_cast<std::size_t>(cy >> block_shift) * bw_ + (cx >> block_shift)] = 1;
+    if (cell.claims[0].ribbon == 0 && cell.claims[1].ribbon == 0)
+      touched_.push_back(static_cast<std::uint32_t>(index));
     Claim* slot = nullptr;
     for (Claim& c : cell.claims) {
       if (c.ribbon == ribbon + 1) {
@@ -437,6 +476,18 @@ public:
 
   float cellPx() const { return 1.f / inv_cell_; }
 
+  /** Frees every claimed cell (in the time of the claims, not of the grid's size). */
+  void clear()
+  {
+    for (const std::uint32_t index : touched_) {
+      cells_[index] = Cell{};
+      const int cx = static_cast<int>(index % static_cast<std::uint32_t>(w_));
+      const int cy = static_cast<int>(index / static_cast<std::uint32_t>(w_));
+      used_[static_cast<std::size_t>(cy >> block_shift) * bw_ + (cx >> block_shift)] = 0;
+    }
+    touched_.clear();
+  }
+
 private:
   struct Claim
   {
@@ -447,9 +498,13 @@ private:
   {
     Claim claims[2];
   };
+  static constexpr int block_shift = 3; ///< blocks of 8 x 8 cells
   float inv_cell_;
   int w_, h_;
   std::vector<Cell> cells_;
+  int bw_;                             ///< blocks per row
+  std::vector<std::uint8_t> used_;     ///< per block: whether any of its cells is claimed
+  std::vector<std::uint32_t> touched_; ///< the cells claimed since the last clear()
 };
 
 /** A stroke point as one vector, for the linear filters of reverse subdivision. */
@@ -514,11 +569,11 @@ struct Counts
  */
 struct Runs
 {
-  std::vector<StrokeLayout::Point> pts;
-  std::vector<float> w;
-  std::vector<ScreenPoint> screen;
+  detail::UninitialisedVector<StrokeLayout::Point> pts;
+  detail::UninitialisedVector<float> w;
+  detail::UninitialisedVector<ScreenPoint> screen;
   /** How far (px) the other strokes keep from this point: the spacing, more where it is light. */
-  std::vector<float> separation;
+  detail::UninitialisedVector<float> separation;
   std::vector<std::uint32_t> offsets{ 0 }; ///< run k: points [offsets[k], offsets[k+1])
   std::vector<std::uint32_t> ribbon_runs;  ///< ribbon r: runs [ribbon_runs[r], ribbon_runs[r+1])
   std::vector<std::pair<std::uint32_t, std::uint32_t>> drawn; ///< [begin, end) of pts
@@ -543,7 +598,9 @@ coarsenRun(const StrokeLayout::Point* pts,
            StrokeLayout::Point* out_pts,
            float* out_w)
 {
-  std::vector<Sample> f(j - i), c, d;
+  // Scratch kept per thread: a run is short, and there are a hundred thousand of them.
+  static thread_local std::vector<Sample> f, c, d;
+  f.resize(j - i);
   Eigen::Vector3f previous = pts[i].normal;
   for (std::size_t q = i; q < j; ++q) {
     // Unoriented normals may flip along a run: filter them on one side.
@@ -600,7 +657,14 @@ coarseRuns(const StrokeLayout& layout,
       width.data() + o,
       m,
       [&](std::size_t i, std::size_t j) {
-        const float length = screenLength(sp.screen.data() + o + i, j - i);
+        const ScreenPoint* s = sp.screen.data() + o + i;
+        // A run with no point in the picture, or too short on screen to leave a piece after the
+        // thinning across, is never drawn: not coarsened either.
+        if (!std::any_of(s, s + (j - i), [&](const ScreenPoint& q) { return sp.inPicture(q); }))
+          return;
+        const float length = screenLength(s, j - i);
+        if (length < sp.min_length * sp.px)
+          return;
         const auto [levels, n] = levelsAlong(j - i, length, sp.px);
         f(o, i, j, levels, n);
       },
@@ -620,10 +684,10 @@ coarseRuns(const StrokeLayout& layout,
     run_at[r + 1] += run_at[r];
   }
   Runs runs;
-  runs.pts.resize(point_at[count]);
-  runs.w.resize(point_at[count]);
-  runs.screen.resize(point_at[count]);
-  runs.separation.resize(point_at[count]);
+  detail::resizeLarge(runs.pts, point_at[count]);
+  detail::resizeLarge(runs.w, point_at[count]);
+  detail::resizeLarge(runs.screen, point_at[count]);
+  detail::resizeLarge(runs.separation, point_at[count]);
   runs.offsets.assign(run_at[count] + 1, 0);
   runs.ribbon_runs = run_at;
   const Projection project(camera, sp.width, sp.height);
@@ -676,67 +740,111 @@ coarseRuns(const StrokeLayout& layout,
  * Across: Jobard and Lefer's evenly spaced streamlines with ribbons for streamlines. Ribbons are
  * taken longest first; a point of a run is kept where no piece of its set already drawn passes
  * within `keep_out` of its separation on screen at about its depth; pieces of kept points
- * shorter than `min_length` spacings on screen are dropped (they would be specks). Serial, in a
- * fixed order: the same strokes for any thread count.
+ * shorter than `min_length` spacings on screen are dropped (they would be specks).
+ *
+ * In batches of `batch` ribbons: the points of a batch are first tested in parallel against the
+ * pieces of the batches before it (most are dropped there), then the batch's ribbons, in order,
+ * test the points that passed against the pieces drawn so far and claim theirs. A point is kept
+ * when it passes both. The batches are fixed, so the strokes are the same for any thread count.
  */
 void
-thinAcross(const StrokeLayout& layout, const Spacing& sp, Runs& runs)
+thinAcross(const StrokeLayout& layout, const Spacing& sp, Runs& runs, int threads)
 {
-  // Cells half a spacing wide, but never more than about 4M of them (16 bytes each) for a tiny
-  // spacing or a huge picture.
+  // Cells three quarters of a spacing wide (half: the same picture, 1.5x the time), but never more
+  // than about 4M of them (16 bytes each) for a tiny spacing or a huge picture.
   const float area = static_cast<float>(sp.width) * static_cast<float>(sp.height);
-  const float cell = std::max({ 0.5f * sp.px, 0.25f, std::sqrt(area / 4e6f) });
-  std::vector<ClaimGrid> grids;
-  for (std::size_t s = 0; s < layout.sets(); ++s)
+  const float cell = std::max({ 0.75f * sp.px, 0.25f, std::sqrt(area / 4e6f) });
+  std::vector<ClaimGrid> grids, batch_grids; // all pieces drawn; those of the current batch
+  for (std::size_t s = 0; s < layout.sets(); ++s) {
     grids.emplace_back(sp.width, sp.height, cell);
-  std::vector<std::uint8_t> accept;
-  for (const std::uint32_t r : layout.by_length) {
-    const std::size_t set = static_cast<std::size_t>(
+    batch_grids.emplace_back(sp.width, sp.height, cell);
+  }
+  const auto setOf = [&](std::uint32_t r) {
+    return static_cast<std::size_t>(
       std::upper_bound(layout.set_begin.begin(), layout.set_begin.end(), r) -
       layout.set_begin.begin() - 1);
-    ClaimGrid& grid = grids[set];
-    for (std::uint32_t k = runs.ribbon_runs[r]; k < runs.ribbon_runs[r + 1]; ++k) {
-      const std::uint32_t o = runs.offsets[k], m = runs.offsets[k + 1] - o;
-      accept.assign(m, 0);
-      for (std::uint32_t i = 0; i < m; ++i) {
-        const ScreenPoint& s = runs.screen[o + i];
-        if (!(s.depth > 0.f) || s.x < 0.f || s.y < 0.f || s.x >= static_cast<float>(sp.width) ||
-            s.y >= static_cast<float>(sp.height))
-          continue;
-        const float tolerance = 2.f * std::max(runs.pts[o + i].scale, sp.px / s.px_per_unit);
-        const float sep = runs.separation[o + i];
-        accept[i] = sep > 0.f && !grid.blocked(s.x, s.y, sp.keep_out * sep, s.depth, tolerance, r);
-      }
-      std::uint32_t i = 0;
-      while (i < m) {
-        while (i < m && !accept[i])
-          ++i;
-        std::uint32_t j = i;
-        while (j < m && accept[j])
-          ++j;
-        if (j - i >= 2 &&
-            screenLength(runs.screen.data() + o + i, j - i) >= sp.min_length * sp.px) {
-          runs.drawn.emplace_back(o + i, o + j);
-          for (std::uint32_t a = i; a < j; ++a) {
-            const ScreenPoint& s0 = runs.screen[o + a];
-            grid.claim(s0.x, s0.y, s0.depth, r);
-            if (a + 1 == j)
-              continue;
-            const ScreenPoint& s1 = runs.screen[o + a + 1];
-            const int steps =
-              static_cast<int>(std::hypot(s1.x - s0.x, s1.y - s0.y) / (0.5f * grid.cellPx()));
-            for (int q = 1; q <= steps; ++q) {
-              const float t = static_cast<float>(q) / static_cast<float>(steps + 1);
-              grid.claim(s0.x + t * (s1.x - s0.x),
-                         s0.y + t * (s1.y - s0.y),
-                         s0.depth + t * (s1.depth - s0.depth),
-                         r);
-            }
+  };
+  const auto free = [&](const ClaimGrid& grid, std::uint32_t r, std::uint32_t q) {
+    const ScreenPoint& s = runs.screen[q];
+    const float tolerance = 2.f * std::max(runs.pts[q].scale, sp.px / s.px_per_unit);
+    const float sep = runs.separation[q];
+    return sep > 0.f && !grid.blocked(s.x, s.y, sp.keep_out * sep, s.depth, tolerance, r);
+  };
+  detail::UninitialisedVector<std::uint8_t> accept;
+  detail::resizeLarge(accept, runs.pts.size());
+  const std::vector<std::uint32_t>& order = layout.by_length;
+  constexpr std::size_t batch = 256;
+  for (std::size_t b0 = 0; b0 < order.size(); b0 += batch) {
+    const std::size_t b1 = std::min(order.size(), b0 + batch);
+#pragma omp parallel for num_threads(threads) schedule(dynamic, 4)
+    for (std::ptrdiff_t t = static_cast<std::ptrdiff_t>(b0); t < static_cast<std::ptrdiff_t>(b1);
+         ++t) {
+      const std::uint32_t r = order[t];
+      const ClaimGrid& grid = grids[setOf(r)];
+      for (std::uint32_t k = runs.ribbon_runs[r]; k < runs.ribbon_runs[r + 1]; ++k) {
+        const std::uint32_t o = runs.offsets[k], m = runs.offsets[k + 1] - o;
+        // Samples at most `gap` px of arc apart: a piece min_length spacings long holds one, so
+        // where every sample is taken, no piece can be kept (most runs, once the picture fills).
+        const ScreenPoint* s = runs.screen.data() + o;
+        const float gap = sp.min_length * sp.px - sp.px; // >= the spacing: segments are shorter
+        bool any = false;
+        float since = gap;
+        for (std::uint32_t i = 0; i < m && !any; ++i) {
+          if (i > 0)
+            since += std::hypot(s[i].x - s[i - 1].x, s[i].y - s[i - 1].y);
+          if (since >= gap) {
+            any = sp.inPicture(s[i]) && free(grid, r, o + i);
+            since = 0.f;
           }
         }
-        i = j;
+        for (std::uint32_t i = 0; i < m; ++i)
+          accept[o + i] = any && sp.inPicture(s[i]) && free(grid, r, o + i);
       }
     }
+    for (std::size_t t = b0; t < b1; ++t) {
+      const std::uint32_t r = order[t];
+      ClaimGrid& grid = grids[setOf(r)];
+      ClaimGrid& batch_grid = batch_grids[setOf(r)];
+      for (std::uint32_t k = runs.ribbon_runs[r]; k < runs.ribbon_runs[r + 1]; ++k) {
+        const std::uint32_t o = runs.offsets[k], m = runs.offsets[k + 1] - o;
+        std::uint8_t* ok = accept.data() + o;
+        for (std::uint32_t i = 0; i < m; ++i)
+          if (ok[i] && t != b0) // the batch's first ribbon was tested against all there is
+            ok[i] = free(batch_grid, r, o + i);
+        std::uint32_t i = 0;
+        while (i < m) {
+          while (i < m && !ok[i])
+            ++i;
+          std::uint32_t j = i;
+          while (j < m && ok[j])
+            ++j;
+          if (j - i >= 2 &&
+              screenLength(runs.screen.data() + o + i, j - i) >= sp.min_length * sp.px) {
+            runs.drawn.emplace_back(o + i, o + j);
+            for (std::uint32_t a = i; a < j; ++a) {
+              const ScreenPoint& s0 = runs.screen[o + a];
+              grid.claim(s0.x, s0.y, s0.depth, r);
+              batch_grid.claim(s0.x, s0.y, s0.depth, r);
+              if (a + 1 == j)
+                continue;
+              const ScreenPoint& s1 = runs.screen[o + a + 1];
+              const int steps =
+                static_cast<int>(std::hypot(s1.x - s0.x, s1.y - s0.y) / (0.5f * grid.cellPx()));
+              for (int q = 1; q <= steps; ++q) {
+                const float f = static_cast<float>(q) / static_cast<float>(steps + 1);
+                const float x = s0.x + f * (s1.x - s0.x), y = s0.y + f * (s1.y - s0.y);
+                const float depth = s0.depth + f * (s1.depth - s0.depth);
+                grid.claim(x, y, depth, r);
+                batch_grid.claim(x, y, depth, r);
+              }
+            }
+          }
+          i = j;
+        }
+      }
+    }
+    for (ClaimGrid& g : batch_grids)
+      g.clear();
   }
   std::sort(runs.drawn.begin(), runs.drawn.end());
 }
@@ -758,6 +866,29 @@ struct Builder
     return style.eye_side_strip ? 1 : 2;
   }
 
+  /**
+   * Whether ribbon r's occluder (half width k H_p) lies wholly outside the picture: every point
+   * in front of the eye, and the box of their projections, grown by the occluder's half width
+   * (and a pixel), clear of it. The occluder's offset behind the surface runs along the ray
+   * through the point: it moves the point away, never across the picture.
+   */
+  bool outsidePicture(std::size_t r, float k) const
+  {
+    float x0 = std::numeric_limits<float>::max(), y0 = x0, x1 = -x0, y1 = -x0;
+    for (std::uint32_t q = layout.offsets[r]; q < layout.offsets[r + 1]; ++q) {
+      const ScreenPoint& s = spacing.screen[q];
+      if (!(s.depth > 0.f))
+        return false;
+      const float grow = k * layout.points[q].scale * s.px_per_unit + 1.f;
+      x0 = std::min(x0, s.x - grow);
+      x1 = std::max(x1, s.x + grow);
+      y0 = std::min(y0, s.y - grow);
+      y1 = std::max(y1, s.y + grow);
+    }
+    return x1 < 0.f || y1 < 0.f || x0 > static_cast<float>(spacing.width) ||
+           y0 > static_cast<float>(spacing.height);
+  }
+
   /** Counts, or with `mesh` set writes, the strips of ribbon r. */
   Counts run(std::size_t r, StrokeGeometry* mesh, Counts at) const
   {
@@ -767,15 +898,19 @@ struct Builder
     const std::size_t m = layout.offsets[r + 1] - layout.offsets[r];
     if (m < 2)
       return c;
+    // Silhouette fins stand along the normal, not on the surface: their width is not what the
+    // occluder has to cover (a wide one hides the fins of thin parts such as the bunny's ears).
+    const float on_surface = style.style == StrokeStyle::silhouette ? 0.f : style.wmax;
+    const float k = 0.5f * (on_surface + style.occluder_extra);
+    // With a spacing (and so a picture size), an occluder wholly outside the picture hides
+    // nothing in it: left out (a zoomed view draws a part of the object).
+    if (spacing.active() && outsidePicture(r, k))
+      return c;
     // Occluder: the whole extended ribbon, constant width, on the surface.
     c.occluder_vertices = static_cast<std::uint32_t>(2 * m);
     c.occluder_strips = 1;
     if (mesh) {
       Eigen::Vector3f* out = mesh->occluders.positions.data() + at.occluder_vertices;
-      // Silhouette fins stand along the normal, not on the surface: their width is not what the
-      // occluder has to cover (a wide one hides the fins of thin parts such as the bunny's ears).
-      const float on_surface = style.style == StrokeStyle::silhouette ? 0.f : style.wmax;
-      const float k = 0.5f * (on_surface + style.occluder_extra);
       // Behind the surface for strokes on it; on the surface for silhouette fins, where a deeper
       // occluder lets fins of the far side of a rim through (bun_zipper F1 0.86 -> 0.83).
       const float depth = style.style == StrokeStyle::silhouette ? 0.f : style.occluder_depth;
@@ -867,7 +1002,8 @@ layoutWidths(const StrokeLayout& layout,
              const StrokeParams& style,
              int threads)
 {
-  std::vector<float> width(layout.points.size());
+  std::vector<float> width;
+  detail::resizeLarge(width, layout.points.size());
 #pragma omp parallel for num_threads(threads) schedule(static)
   for (std::ptrdiff_t i = 0; i < static_cast<std::ptrdiff_t>(width.size()); ++i) {
     const StrokeLayout::Point& p = layout.points[i];
@@ -925,7 +1061,7 @@ buildStrokes(const StrokeSource& src,
   Runs runs;
   if (spacing.active()) {
     runs = coarseRuns(layout, width, spacing, camera, threads);
-    thinAcross(layout, spacing, runs);
+    thinAcross(layout, spacing, runs, threads);
   }
   const std::size_t count = layout.ribbons();
 
@@ -954,10 +1090,9 @@ buildStrokes(const StrokeSource& src,
   at[count].shaded_strips = piece_strip[pieces];
   // Room for the widest view (every point drawn, twice) so that later views never reallocate.
   const std::size_t most = 4 * layout.points.size();
-  if (out.shaded.positions.capacity() < most) {
-    out.shaded.positions.reserve(most);
-    out.shaded.normals.reserve(most);
-  }
+  detail::reserveLarge(out.shaded.positions, most);
+  detail::reserveLarge(out.shaded.normals, most);
+  detail::reserveLarge(out.occluders.positions, at[count].occluder_vertices);
   out.shaded.positions.resize(at[count].shaded_vertices);
   out.shaded.normals.resize(at[count].shaded_vertices);
   out.shaded.offsets.resize(at[count].shaded_strips + 1);

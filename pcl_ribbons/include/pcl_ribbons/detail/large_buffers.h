@@ -15,6 +15,10 @@
 
 #include <cstddef>
 #include <cstdint>
+#include <memory>
+#include <new>
+#include <utility>
+#include <vector>
 
 #include <pcl_ribbons/types.h>
 
@@ -61,6 +65,40 @@ assignLarge(Vector& v, std::size_t n, const T& value)
   reserveLarge(v, n);
   v.assign(n, value);
 }
+
+/**
+ * \brief An allocator whose resize leaves new elements default-initialised (for floats and plain
+ * structs: unwritten) instead of zeroed, for buffers that a parallel pass fills right after: the
+ * zeroing would be a serial pass over the whole buffer, and its first touch of every page.
+ */
+template<typename T>
+struct UninitialisedAllocator : std::allocator<T>
+{
+  template<typename U>
+  struct rebind
+  {
+    using other = UninitialisedAllocator<U>;
+  };
+  UninitialisedAllocator() noexcept = default;
+  template<typename U>
+  UninitialisedAllocator(const UninitialisedAllocator<U>&) noexcept
+  {
+  }
+  template<typename U>
+  void construct(U* p) noexcept
+  {
+    ::new (static_cast<void*>(p)) U;
+  }
+  template<typename U, typename... Args>
+  void construct(U* p, Args&&... args)
+  {
+    ::new (static_cast<void*>(p)) U(std::forward<Args>(args)...);
+  }
+};
+
+/** \brief A vector whose resize does not zero (UninitialisedAllocator). */
+template<typename T>
+using UninitialisedVector = std::vector<T, UninitialisedAllocator<T>>;
 
 } // namespace detail
 } // namespace pcl_ribbons

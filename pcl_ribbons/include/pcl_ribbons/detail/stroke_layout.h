@@ -9,6 +9,7 @@
 
 #include <Eigen/Core>
 
+#include <pcl_ribbons/detail/large_buffers.h>
 #include <pcl_ribbons/stroke_geometry.h>
 
 namespace pcl_ribbons {
@@ -35,7 +36,7 @@ struct StrokeLayout
     index_t index; ///< the graph node
     std::uint8_t oriented;
   };
-  std::vector<Point> points;
+  UninitialisedVector<Point> points;
   std::vector<std::uint32_t> offsets{ 0 }; ///< ribbon r: points [offsets[r], offsets[r+1])
   /** Set s holds ribbons [set_begin[s], set_begin[s+1]). */
   std::vector<std::uint32_t> set_begin{ 0 };
