@@ -91,9 +91,20 @@ readAsFloat(const pcl::PCLPointCloud2& c, std::size_t point, const pcl::PCLPoint
   }
 }
 
+pcl_ribbons::DirectionField
+parseField(const std::string& name)
+{
+  if (name == "curvature")
+    return pcl_ribbons::DirectionField::curvature;
+  if (name == "input")
+    return pcl_ribbons::DirectionField::input;
+  return pcl_ribbons::DirectionField::paper;
+}
+
 template<typename PointT>
 PipelineResult
 estimateAndLink(const typename pcl::PointCloud<PointT>::Ptr& cloud,
+                const pcl::PointCloud<pcl_ribbons::Direction>::ConstPtr& directions,
                 const PipelineOptions& o,
                 Progress& progress,
                 Timings& t)
@@ -112,6 +123,9 @@ estimateAndLink(const typename pcl::PointCloud<PointT>::Ptr& cloud,
   est.setSeed(o.seed);
   est.setUseInputNormals(o.use_normals);
   est.setMutualLinks(o.mutual_links);
+  est.setDirectionField(parseField(o.field));
+  if (directions)
+    est.setInputDirections(directions);
   if (o.viewpoint == "sensor")
     est.useSensorOriginAsViewPoint();
   else if (!o.viewpoint.empty()) {
@@ -170,6 +184,8 @@ append(pcl_ribbons::RibbonGraph& a, const pcl_ribbons::RibbonGraph& b)
   cat(a.v, b.v);
   cat(a.scale, b.scale);
   cat(a.curvature, b.curvature);
+  cat(a.k1, b.k1);
+  cat(a.k2, b.k2);
   cat(a.valid, b.valid);
   cat(a.oriented, b.oriented);
   std::vector<pcl_ribbons::index_t>* to[4] = { &a.left, &a.right, &a.up, &a.down };
@@ -265,6 +281,7 @@ loadCloud(const std::string& path)
   current_points = facts.points;
   checkMemory(facts.points, facts.points * facts.point_bytes, 0);
   LoadedCloud c;
+  c.path = path;
   c.double_xyz = facts.double_xyz;
   int rc;
   if (ext == ".pcd") {
@@ -438,13 +455,25 @@ checkRadius(const pcl::PointCloud<PointT>& pts, double radius)
 PipelineResult
 runPipeline(const LoadedCloud& cloud, const PipelineOptions& o, Progress& progress, Timings& t)
 {
+  pcl::PointCloud<pcl_ribbons::Direction>::Ptr directions;
+  if (o.field == "input") {
+    // The user's field: dir_x, dir_y and dir_z of every point.
+    if (!hasField(cloud.fields, "dir_x") || !hasField(cloud.fields, "dir_y") ||
+        !hasField(cloud.fields, "dir_z"))
+      throw Failure(usage,
+                    "--field input follows the direction fields dir_x, dir_y and dir_z of the "
+                    "input, and " +
+                      cloud.path + " has none of them (or not all three).");
+    directions = pcl::make_shared<pcl::PointCloud<pcl_ribbons::Direction>>();
+    pcl::fromPCLPointCloud2(cloud.fields, *directions);
+  }
   auto run = [&](auto pts) {
     if (o.radius > 0.0)
       checkRadius(*pts, o.radius);
     else
       checkMemory(pts->size(), 0, static_cast<std::size_t>(std::max(o.k, o.wide_k)));
     using PointT = typename std::decay_t<decltype(*pts)>::PointType;
-    return estimateAndLink<PointT>(pts, o, progress, t);
+    return estimateAndLink<PointT>(pts, directions, o, progress, t);
   };
   if (cloud.has_normals && o.use_normals)
     return run(pointsOf<pcl::PointNormal>(cloud));
@@ -850,6 +879,14 @@ SharedOptions::add(CLI::App& app, bool viewer)
           parseViewpoint(text);
       },
       "sensor|X,Y,Z"));
+  app
+    .add_option("--field",
+                po.field,
+                "what u-ribbons follow: the paper's aligned frames, the directions of largest "
+                "curvature (v: smallest), or the input's dir_x dir_y dir_z fields "
+                "(docs/design.md, \"Direction fields\")")
+    ->check(CLI::IsMember({ "paper", "curvature", "input" }))
+    ->capture_default_str();
   app.add_flag("--one-sided-links",
                "the paper's links: each point's nearest neighbour in its cones, not made mutual "
                "(default: mutual where they can be, for longer ribbons)");

@@ -84,6 +84,7 @@ private:
 /** The cloud as loaded: all its fields, and its positions (and normals where it has them). */
 struct LoadedCloud
 {
+  std::string path;
   pcl::PCLPointCloud2 fields;
   bool has_normals = false;
   std::size_t finite = 0;
@@ -114,6 +115,8 @@ struct PipelineOptions
   bool want_u = true;
   bool want_v = true;
   int lod = 0;
+  /** RibbonEstimation::setDirectionField: "paper", "curvature" or "input" (dir_x dir_y dir_z). */
+  std::string field = "paper";
 };
 
 /** Seconds per stage. */

@@ -162,7 +162,7 @@ parametersJson(const Request& q)
   p["links"] = po.mutual_links ? "mutual" : "one-sided";
   p["viewpoint"] = po.viewpoint.empty() ? nullptr : nlohmann::ordered_json(po.viewpoint);
   p["use_normals"] = po.use_normals;
-  p["field"] = "paper";
+  p["field"] = po.field;
   p["lod"] = po.lod;
   p["style"] = q.shared.style_name;
   p["wmax"] = q.shared.style.wmax;

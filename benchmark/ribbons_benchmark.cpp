@@ -182,6 +182,24 @@ main(int argc, char** argv)
     "estimation_total_s %.3f (threads used %d)\n", ribbons_s, est.getNumberOfThreadsUsed());
 
   const auto graph = est.getGraph();
+  {
+    // The curvature direction field (estimate and smooth), the same cloud and neighbourhood: its
+    // own stage of a second estimation (the budget: half of the estimation above).
+    pcl_ribbons::RibbonEstimation<pcl::PointXYZ> curved;
+    curved.setInputCloud(cloud);
+    curved.setKSearch(opt.k);
+    curved.setWideK(opt.wide_k);
+    curved.setNumberOfThreads(opt.threads);
+    curved.setDirectionField(pcl_ribbons::DirectionField::curvature);
+    pcl::PointCloud<pcl_ribbons::RibbonFrame> curved_frames;
+    pcl_ribbons::reserveFrameCloud(curved_frames, cloud->size());
+    curved.compute(curved_frames);
+    const double field_s = curved.getTimings().field;
+    std::printf("field_curvature_s %.3f (%.1f%% of estimation; %.0f points/s/thread)\n",
+                field_s,
+                100.0 * field_s / ribbons_s,
+                rate(field_s));
+  }
   const auto t_link = std::chrono::steady_clock::now();
   pcl_ribbons::RibbonLinker linker;
   linker.setInputGraph(graph);

@@ -1,6 +1,7 @@
 # The core: estimation, linking, decimation, statistics, strokes, SVG and PLY. PCL without VTK.
 add_library(pcl_ribbons
   src/estimation_stages.cpp
+  src/direction_field.cpp
   src/ribbon_estimation.cpp
   src/ribbon_graph.cpp
   src/ribbon_linker.cpp
@@ -74,3 +75,9 @@ install(TARGETS pcl_ribbons_render
   RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR})
 install(FILES "${PCL_RIBBONS_GENERATED_INCLUDE}/pcl_ribbons/pcl_ribbons_render_export.h"
         DESTINATION ${CMAKE_INSTALL_INCLUDEDIR}/pcl_ribbons)
+# The direction field's smoothing multiplies complex numbers in its inner loops: without this,
+# GCC calls a library function for each product to recover infinities and NaNs by C99's Annex G
+# (the values here are finite unit numbers).
+if(CMAKE_CXX_COMPILER_ID MATCHES "GNU|Clang")
+  set_source_files_properties(src/direction_field.cpp PROPERTIES COMPILE_OPTIONS -fcx-limited-range)
+endif()

@@ -21,6 +21,7 @@ endfunction()
 
 pcl_ribbons_add_test(test_ribbon_frame)
 pcl_ribbons_add_test(test_ribbon_estimation)
+pcl_ribbons_add_test(test_direction_field)
 # With PCL_NO_PRECOMPILE, PCL's own kd-tree headers instantiate FLANN code that needs lz4.
 pcl_ribbons_add_test(test_no_precompile FLANN::FLANN lz4 $<$<BOOL:${PCL_RIBBONS_WITH_OPENMP}>:OpenMP::OpenMP_CXX>)
 

@@ -1,5 +1,7 @@
 // The RibbonFrame point type: registered fields, PCD round trip, and next_LR / next_UD.
+#include <cmath>
 #include <cstdio>
+#include <limits>
 #include <string>
 
 #include <gtest/gtest.h>
@@ -15,8 +17,8 @@ TEST(RibbonFrame, FieldNamesAreTheInterface)
 {
   std::string names = pcl::getFieldsList(pcl::PointCloud<RibbonFrame>());
   EXPECT_EQ(names,
-            "normal_x normal_y normal_z u_x u_y u_z v_x v_y v_z scale curvature left right up down "
-            "valid oriented");
+            "normal_x normal_y normal_z u_x u_y u_z v_x v_y v_z scale curvature k1 k2 left right up "
+            "down valid oriented");
 }
 
 TEST(RibbonFrame, PcdRoundTripIsExact)
@@ -35,6 +37,8 @@ TEST(RibbonFrame, PcdRoundTripIsExact)
     f.v_z = i;
     f.scale = 0.01f * i;
     f.curvature = 0.002f;
+    f.k1 = -3.5f * i;
+    f.k2 = i == 3 ? std::numeric_limits<float>::quiet_NaN() : 0.25f;
     f.left = i > 0 ? i - 1 : i;
     f.right = i < 6 ? i + 1 : i;
     f.up = 100000 + i;
@@ -55,6 +59,11 @@ TEST(RibbonFrame, PcdRoundTripIsExact)
       EXPECT_EQ(back[i].getVVector3fMap(), cloud[i].getVVector3fMap());
       EXPECT_EQ(back[i].scale, cloud[i].scale);
       EXPECT_EQ(back[i].curvature, cloud[i].curvature);
+      EXPECT_EQ(back[i].k1, cloud[i].k1);
+      if (i == 3)
+        EXPECT_TRUE(std::isnan(back[i].k2));
+      else
+        EXPECT_EQ(back[i].k2, cloud[i].k2);
       EXPECT_EQ(back[i].left, cloud[i].left);
       EXPECT_EQ(back[i].right, cloud[i].right);
       EXPECT_EQ(back[i].up, cloud[i].up);

@@ -391,8 +391,12 @@ LocalFrames::resize(std::size_t n)
   assignLarge(alpha3, n, Eigen::Vector3f::Zero());
   assignLarge(scale, n, 0.f);
   assignLarge(curvature, n, 0.f);
+  assignLarge(k1, n, std::numeric_limits<float>::quiet_NaN());
+  assignLarge(k2, n, std::numeric_limits<float>::quiet_NaN());
   assignLarge(valid, n, 0);
   assignLarge(oriented, n, 0);
+  field = false;
+  free_arm.clear();
 }
 
 namespace {
@@ -535,6 +539,7 @@ markInvalid(std::size_t r, LocalFrames& out)
   out.alpha3[r].setConstant(nan);
   out.scale[r] = nan;
   out.curvature[r] = nan;
+  out.k1[r] = out.k2[r] = nan;
   out.valid[r] = 0;
   out.oriented[r] = 0;
 }
@@ -687,6 +692,36 @@ namespace {
 void
 reorient(std::size_t k, std::size_t h, LocalFrames& frames)
 {
+  if (frames.field) {
+    // A direction field: k keeps its own axis, or with a free arm the arm of its cross nearest
+    // h's, with the sign nearest h's (§6: "omit the alignment of local frames").
+    const Eigen::Vector3f n = frames.alpha3[k];
+    const Eigen::Vector3f& from = frames.alpha1[h];
+    Eigen::Vector3f a1 = frames.alpha1[k];
+    if (frames.free_arm[k]) {
+      const Eigen::Vector3f other = n.cross(a1);
+      if (std::abs(other.dot(from)) > std::abs(a1.dot(from))) {
+        a1 = other;
+        std::swap(frames.k1[k], frames.k2[k]);
+      }
+      frames.free_arm[k] = 0;
+    }
+    if (a1.dot(from) < 0.f)
+      a1 = -a1;
+    Eigen::Vector3f a2 = n.cross(a1).normalized();
+    const bool flip = a2.dot(frames.alpha2[h]) < 0.f;
+    if (flip)
+      a2 = -a2;
+    frames.alpha1[k] = a1;
+    frames.alpha2[k] = a2;
+    if (flip && !frames.oriented[k]) {
+      frames.alpha3[k] = -n; // keep the frame right-handed
+      // Curvatures are signed against the normal.
+      frames.k1[k] = -frames.k1[k];
+      frames.k2[k] = -frames.k2[k];
+    }
+    return;
+  }
   // Below this length the projection of alpha1_h is too short to carry a direction (alpha1_h
   // stands within 15 degrees of k's normal).
   constexpr float degenerate = 0.25f;

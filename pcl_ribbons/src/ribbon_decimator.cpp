@@ -1,6 +1,7 @@
 #include <pcl_ribbons/ribbon_decimator.h>
 
 #include <algorithm>
+#include <limits>
 #include <cmath>
 #include <stdexcept>
 #include <string>
@@ -163,6 +164,8 @@ orthonormalFrame(const Eigen::Vector3f& n_in,
   g.v[i] = v;
   g.scale[i] = std::abs(scale);
   g.curvature[i] = 0.f;
+  // Not filtered: a coarse point's principal curvatures are not its fine points' mean.
+  g.k1[i] = g.k2[i] = std::numeric_limits<float>::quiet_NaN();
   g.valid[i] = 1;
   g.oriented[i] = oriented;
 }

@@ -61,6 +61,8 @@ RibbonGraph::resize(std::size_t nodes, std::size_t rows)
   resizeLarge(v, nodes);
   resizeLarge(scale, nodes);
   resizeLarge(curvature, nodes);
+  resizeLarge(k1, nodes);
+  resizeLarge(k2, nodes);
   resizeLarge(left, nodes);
   resizeLarge(right, nodes);
   resizeLarge(up, nodes);
@@ -83,9 +85,10 @@ void
 RibbonGraph::check() const
 {
   const std::size_t n = size();
-  const std::size_t sizes[] = { normal.size(),    u.size(),     v.size(),        scale.size(),
-                                curvature.size(), left.size(),  right.size(),    up.size(),
-                                down.size(),      valid.size(), oriented.size(), row.size() };
+  const std::size_t sizes[] = { normal.size(),    u.size(),  v.size(),    scale.size(),
+                                curvature.size(), k1.size(), k2.size(),   left.size(),
+                                right.size(),     up.size(), down.size(), valid.size(),
+                                oriented.size(),  row.size() };
   for (const std::size_t s : sizes)
     if (s != n)
       detail::throwInvalidInput("the ribbon graph's arrays differ in size (" + std::to_string(s) +
@@ -169,6 +172,8 @@ makeRibbonGraph(const std::vector<Eigen::Vector3f>& xyz, const pcl::PointCloud<R
     g.v[i] = f.getVVector3fMap();
     g.scale[i] = f.scale;
     g.curvature[i] = f.curvature;
+    g.k1[i] = f.k1;
+    g.k2[i] = f.k2;
     g.left[i] = map(f.left);
     g.right[i] = map(f.right);
     g.up[i] = map(f.up);
@@ -198,6 +203,8 @@ assembleGraph(PointRows&& points,
   g.v = std::move(frames.alpha2);
   g.scale = std::move(frames.scale);
   g.curvature = std::move(frames.curvature);
+  g.k1 = std::move(frames.k1);
+  g.k2 = std::move(frames.k2);
   g.valid = std::move(frames.valid);
   g.oriented = std::move(frames.oriented);
   g.left = std::move(links.left);
@@ -226,7 +233,7 @@ writeFrameRows(const RibbonGraph& g, RibbonFrame* out, thread_count threads)
     o.data_n[3] = 0.f;
     o.getUVector3fMap().setConstant(nan);
     o.getVVector3fMap().setConstant(nan);
-    o.scale = o.curvature = nan;
+    o.scale = o.curvature = o.k1 = o.k2 = nan;
     o.left = o.right = o.up = o.down = static_cast<index_t>(r);
     o.valid = o.oriented = 0;
   }
@@ -241,6 +248,8 @@ writeFrameRows(const RibbonGraph& g, RibbonFrame* out, thread_count threads)
     o.getVVector3fMap() = g.v[i];
     o.scale = g.scale[i];
     o.curvature = g.curvature[i];
+    o.k1 = g.k1[i];
+    o.k2 = g.k2[i];
     o.left = g.row[g.left[i]];
     o.right = g.row[g.right[i]];
     o.up = g.row[g.up[i]];

@@ -1,6 +1,8 @@
 #include <pcl_ribbons/ribbon_render.h>
 
+#include <algorithm>
 #include <chrono>
+#include <cmath>
 #include <cstdlib>
 #include <thread>
 
@@ -311,6 +313,16 @@ saveRibbonsVTP(const std::string& path,
   vtkNew<vtkFloatArray> scale;
   scale->SetName("scale");
   scale->SetNumberOfTuples(n);
+  // The principal curvatures along u and v, where a curvature field gave them.
+  const bool curvatures =
+    std::any_of(graph.k1.begin(), graph.k1.end(), [](float k) { return std::isfinite(k); });
+  vtkNew<vtkFloatArray> k1, k2;
+  k1->SetName("k1");
+  k2->SetName("k2");
+  if (curvatures) {
+    k1->SetNumberOfTuples(n);
+    k2->SetNumberOfTuples(n);
+  }
   vtkNew<vtkUnsignedCharArray> rgb;
   rgb->SetName("RGB");
   rgb->SetNumberOfComponents(3);
@@ -322,6 +334,10 @@ saveRibbonsVTP(const std::string& path,
     u->SetTypedTuple(i, graph.u[i].data());
     v->SetTypedTuple(i, graph.v[i].data());
     scale->SetValue(i, graph.scale[i]);
+    if (curvatures) {
+      k1->SetValue(i, graph.k1[i]);
+      k2->SetValue(i, graph.k2[i]);
+    }
     if (colour)
       rgb->SetTypedTuple(i, rgb_by_row.data() + 3 * static_cast<std::size_t>(graph.row[i]));
   }
@@ -350,6 +366,10 @@ saveRibbonsVTP(const std::string& path,
   poly->GetPointData()->AddArray(u);
   poly->GetPointData()->AddArray(v);
   poly->GetPointData()->AddArray(scale);
+  if (curvatures) {
+    poly->GetPointData()->AddArray(k1);
+    poly->GetPointData()->AddArray(k2);
+  }
   if (colour)
     poly->GetPointData()->SetScalars(rgb);
   poly->GetCellData()->AddArray(direction);

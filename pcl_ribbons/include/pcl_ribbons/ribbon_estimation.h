@@ -13,6 +13,7 @@
 #include <pcl/point_types.h>
 
 #include <pcl_ribbons/detail/estimation_stages.h>
+#include <pcl_ribbons/direction_field.h>
 #include <pcl_ribbons/link_params.h>
 #include <pcl_ribbons/point_types.h>
 #include <pcl_ribbons/ribbon_frame.h>
@@ -25,6 +26,7 @@ struct EstimationTimings
 {
   double neighbours = 0.0; ///< the batched k-NN (or radius) pass
   double frames = 0.0;     ///< H_p, pruning and weighted PCA
+  double field = 0.0;      ///< the direction field (estimate and smooth); 0 for the paper's
   double alignment = 0.0;  ///< Alg. 1 frame alignment with the connectivity of §3.1.3
   double total = 0.0;
 };
@@ -195,6 +197,27 @@ public:
   /** \brief Whether the normals will be oriented towards a viewpoint. */
   bool getOrientTowardsViewPoint() const { return orient_; }
 
+  /**
+   * \brief What the frames follow (§6 of the paper): Alg. 1's carried axis (the default), the
+   * principal curvature directions, or a field given with setInputDirections(). With a field, u
+   * is the field's direction (up to its sign, which Alg. 1 makes consistent) and v = n x u; the
+   * output's k1, k2 are the principal curvatures along u and v with DirectionField::curvature.
+   */
+  void setDirectionField(DirectionField field) { field_ = field; }
+  DirectionField getDirectionField() const { return field_; }
+  /** \brief How a curvature or input field is estimated and smoothed. */
+  void setFieldParams(const FieldParams& params) { field_params_ = params; }
+  const FieldParams& getFieldParams() const { return field_params_; }
+  /**
+   * \brief The field of DirectionField::input: one direction per input point (same size as the
+   * input cloud), projected onto each point's tangent plane; points whose direction is not
+   * finite, zero or near their normal take their neighbours'.
+   */
+  void setInputDirections(const typename pcl::PointCloud<Direction>::ConstPtr& directions)
+  {
+    directions_ = directions;
+  }
+
   /** \brief Oriented normals, one per input point (same size as the input cloud). */
   void setInputNormals(const typename Normals::ConstPtr& normals) { normals_ = normals; }
   /** \brief Whether normals carried by PointInT are used (default true). */
@@ -237,6 +260,9 @@ private:
   int wide_k_ = default_wide_k;
   LinkParams link_params_;
   typename Normals::ConstPtr normals_;
+  DirectionField field_ = DirectionField::paper;
+  FieldParams field_params_;
+  typename pcl::PointCloud<Direction>::ConstPtr directions_;
   bool user_tree_ = false;
   EstimationTimings timings_;
   bool orient_ = false;

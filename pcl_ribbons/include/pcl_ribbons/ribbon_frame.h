@@ -26,6 +26,9 @@ namespace pcl_ribbons {
  * - `v_x v_y v_z`: alpha2, the second tangent direction (v-ribbons follow it);
  * - `scale`: H_p, the mean distance from the point to its k nearest neighbours;
  * - `curvature`: surface variation lambda_min / (lambda_0 + lambda_1 + lambda_2);
+ * - `k1 k2`: with the curvature direction field (DirectionField::curvature), the principal
+ *   curvatures along u and along v (k1 the larger in magnitude), signed against the normal (a
+ *   surface curving away from the normal is negative); NaN with the other fields;
  * - `left right up down`: the links of §3.1.3 as point indices (rows of the output); a point's
  *   own index where there is no such neighbour;
  * - `valid`: 1 where a frame could be estimated; 0 rows hold NaN in every float field and link
@@ -55,6 +58,8 @@ struct EIGEN_ALIGN16 RibbonFrame
   };
   float scale;
   float curvature;
+  float k1;
+  float k2;
   index_t left;
   index_t right;
   index_t up;
@@ -68,6 +73,8 @@ struct EIGEN_ALIGN16 RibbonFrame
     , data_v{ 0.f, 0.f, 0.f, 0.f }
     , scale(0.f)
     , curvature(0.f)
+    , k1(0.f)
+    , k2(0.f)
     , left(0)
     , right(0)
     , up(0)
@@ -94,6 +101,34 @@ struct EIGEN_ALIGN16 RibbonFrame
     return Eigen::Map<const Eigen::Vector3f>(data_v);
   }
 
+  PCL_MAKE_ALIGNED_OPERATOR_NEW
+};
+
+/**
+ * \brief One direction per point, the point type of a user-given field
+ * (RibbonEstimation::setInputDirections; PCD fields `dir_x dir_y dir_z`). A direction is
+ * projected onto the point's tangent plane; where it is not finite, zero or along the normal the
+ * point takes its neighbours' direction.
+ */
+struct EIGEN_ALIGN16 Direction
+{
+  union EIGEN_ALIGN16 {
+    float data_dir[4];
+    struct
+    {
+      float dir_x;
+      float dir_y;
+      float dir_z;
+    };
+  };
+  Direction()
+    : data_dir{ 0.f, 0.f, 0.f, 0.f }
+  {
+  }
+  Direction(float x, float y, float z)
+    : data_dir{ x, y, z, 0.f }
+  {
+  }
   PCL_MAKE_ALIGNED_OPERATOR_NEW
 };
 
@@ -154,10 +189,17 @@ POINT_CLOUD_REGISTER_POINT_STRUCT(pcl_ribbons::RibbonFrame,
     (float, v_z, v_z)
     (float, scale, scale)
     (float, curvature, curvature)
+    (float, k1, k1)
+    (float, k2, k2)
     (std::int32_t, left, left)
     (std::int32_t, right, right)
     (std::int32_t, up, up)
     (std::int32_t, down, down)
     (std::uint8_t, valid, valid)
     (std::uint8_t, oriented, oriented))
+
+POINT_CLOUD_REGISTER_POINT_STRUCT(pcl_ribbons::Direction,
+    (float, dir_x, dir_x)
+    (float, dir_y, dir_y)
+    (float, dir_z, dir_z))
 // clang-format on

@@ -84,6 +84,11 @@ struct PCL_RIBBONS_EXPORT RibbonGraph
   std::vector<Eigen::Vector3f> v;      ///< alpha2: v-ribbons follow it
   std::vector<float> scale;            ///< H_p
   std::vector<float> curvature;        ///< surface variation
+  /**
+   * Principal curvatures along u and v with DirectionField::curvature (k1 the larger in
+   * magnitude), signed against the normal; NaN otherwise.
+   */
+  std::vector<float> k1, k2;
   std::vector<index_t> left, right, up, down;
   std::vector<std::uint8_t> valid;
   std::vector<std::uint8_t> oriented;

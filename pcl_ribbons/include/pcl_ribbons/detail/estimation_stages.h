@@ -15,6 +15,7 @@
 
 #include <Eigen/Core>
 
+#include <pcl_ribbons/direction_field.h>
 #include <pcl_ribbons/link_params.h>
 #include <pcl_ribbons/ribbon_graph.h>
 #include <pcl_ribbons/types.h>
@@ -81,8 +82,20 @@ struct LocalFrames
   std::vector<Eigen::Vector3f> alpha3; ///< normal
   std::vector<float> scale;            ///< H_p
   std::vector<float> curvature;        ///< surface variation
+  std::vector<float> k1, k2;           ///< along alpha1 and alpha2 (curvature field); else NaN
   std::vector<std::uint8_t> valid;
   std::vector<std::uint8_t> oriented;
+  /**
+   * Set by estimateDirectionField: alpha1 is a field's direction, which Alg. 1 keeps (up to its
+   * sign) instead of carrying its neighbour's.
+   */
+  bool field = false;
+  /**
+   * With `field`, per row: 1 where the field is a cross without a measured u (flat, umbilic, no
+   * direction given), so that Alg. 1 may take any of its four arms for alpha1 (the one nearest
+   * the frame it is carried from).
+   */
+  std::vector<std::uint8_t> free_arm;
 
   void resize(std::size_t n);
   std::size_t size() const { return valid.size(); }
@@ -114,6 +127,31 @@ LocalFrames estimateLocalFrames(const PointRows& points,
                                 const std::vector<Eigen::Vector3f>* normals,
                                 thread_count threads,
                                 const FrameScale& scale = {});
+
+/**
+ * \brief Optional stage 2b (§6 of the paper): the frames follow a direction field instead of
+ * Alg. 1's carried axis.
+ *
+ * DirectionField::curvature fits a quadric z = ax^2 + bxy + cy^2 + dx + ey + f to each row's
+ * neighbours in its PCA frame (Gaussian weights over the row's RMS distance), takes the shape
+ * operator at the point as a curvature tensor and averages the tensors over the neighbours
+ * (FieldParams::tensor_sweeps); DirectionField::input projects `directions` (one per row) onto
+ * the tangent plane. The field is then smoothed as a cross field (u, v, -u, -v alike) together
+ * with the line field of u: Jacobi sweeps in which each row averages its nearest neighbours'
+ * crosses and lines (4- and 2-fold angles in its tangent plane) and adds its own raw ones,
+ * weighted by their confidence (curvature: |k1 - k2|, and for the line | |k1| - |k2| |, against
+ * the tensor's standard error; input: 1 where usable, else 0). Where the line field is coherent
+ * alpha1 is the arm of the cross nearest it; elsewhere the row is a free arm. alpha2 = n x
+ * alpha1; k1, k2 are the normal curvatures along alpha1 and alpha2. Sets frames.field. The result
+ * does not depend on `threads`. DirectionField::paper does nothing.
+ */
+void estimateDirectionField(const PointRows& points,
+                            const NeighbourTable& neighbours,
+                            LocalFrames& frames,
+                            DirectionField field,
+                            const FieldParams& params,
+                            const std::vector<Eigen::Vector3f>* directions,
+                            thread_count threads);
 
 /** \brief The links of §3.1.3, one entry per row; a row's own index where there is none. */
 struct Links

@@ -83,6 +83,22 @@ RibbonEstimation<PointInT, PointOutT>::initCompute()
     this->deinitCompute();
     return false;
   }
+  if (field_ == DirectionField::input && (!directions_ || directions_->size() != input_->size())) {
+    PCL_ERROR("[pcl_ribbons::%s::compute] The input direction field needs setInputDirections() "
+              "with one direction per input point (%zu given, %zu points).\n",
+              getClassName().c_str(),
+              directions_ ? static_cast<std::size_t>(directions_->size()) : std::size_t{ 0 },
+              static_cast<std::size_t>(input_->size()));
+    this->deinitCompute();
+    return false;
+  }
+  if (field_params_.smoothing_iterations < 0 || field_params_.smoothing_neighbours < 0 ||
+      !(field_params_.data_weight >= 0.f) || !(field_params_.noise_factor >= 0.f)) {
+    PCL_ERROR("[pcl_ribbons::%s::compute] The field parameters must not be negative.\n",
+              getClassName().c_str());
+    this->deinitCompute();
+    return false;
+  }
   if (link_params_.alignment_neighbours < 0) {
     PCL_ERROR("[pcl_ribbons::%s::compute] The alignment neighbours (%d) must not be negative.\n",
               getClassName().c_str(),
@@ -240,6 +256,25 @@ RibbonEstimation<PointInT, PointOutT>::computeFeature(PointCloudOut& output)
                                 detail::FrameScale{ k_ > 0 ? static_cast<std::size_t>(k_) : 0 });
   timings_.frames = clock.lap();
 
+  if (field_ != DirectionField::paper) {
+    std::vector<Eigen::Vector3f> directions;
+    if (field_ == DirectionField::input) {
+      directions.resize(order.size());
+      for (std::size_t i = 0; i < order.size(); ++i) {
+        const Direction& d = (*directions_)[(*indices_)[order[i]]];
+        directions[i] = Eigen::Vector3f(d.dir_x, d.dir_y, d.dir_z);
+      }
+    }
+    detail::estimateDirectionField(rows,
+                                   neighbours,
+                                   frames,
+                                   field_,
+                                   field_params_,
+                                   field_ == DirectionField::input ? &directions : nullptr,
+                                   threads_used_);
+  }
+  timings_.field = clock.lap();
+
   detail::Links links =
     detail::alignFramesAndLink(rows, neighbours, frames, link_params_, threads_used_);
   if (orient_) {
@@ -266,7 +301,8 @@ RibbonEstimation<PointInT, PointOutT>::computeFeature(PointCloudOut& output)
              output.size() - valid,
              static_cast<std::size_t>(output.size()));
   graph_ = std::move(graph);
-  timings_.total = timings_.neighbours + timings_.frames + timings_.alignment + clock.lap();
+  timings_.total =
+    timings_.neighbours + timings_.frames + timings_.field + timings_.alignment + clock.lap();
 }
 
 } // namespace pcl_ribbons

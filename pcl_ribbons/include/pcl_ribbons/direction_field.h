@@ -1,0 +1,65 @@
+/**
+ * \file direction_field.h
+ * \brief Which direction field the frames follow (§6 of the paper: "ribbons along any direction
+ * field") and its parameters. The point type of a user-given field, pcl_ribbons::Direction, is in
+ * ribbon_frame.h.
+ */
+#pragma once
+
+#include <cstdint>
+
+namespace pcl_ribbons {
+
+/** \brief What u (alpha1) follows; v is n x u. */
+enum class DirectionField : std::uint8_t {
+  /** Alg. 1: one seed's PCA axis carried over the surface (the paper's ribbons). */
+  paper,
+  /**
+   * The principal curvature directions: u along the larger curvature in magnitude, v along the
+   * smaller, from a quadric fitted to each point's wide neighbourhood, smoothed as a cross field
+   * weighted by how distinct the two curvatures are (docs/design.md, "Direction fields").
+   */
+  curvature,
+  /** A field the user gives (RibbonEstimation::setInputDirections, or dir_x dir_y dir_z). */
+  input
+};
+
+/** \brief "paper", "curvature" or "input". */
+inline const char*
+toString(DirectionField f)
+{
+  switch (f) {
+    case DirectionField::curvature:
+      return "curvature";
+    case DirectionField::input:
+      return "input";
+    default:
+      return "paper";
+  }
+}
+
+/** \brief How a curvature or input field is made. */
+struct FieldParams
+{
+  /** Curvature: Jacobi sweeps averaging the shape tensors over the neighbours (0: the raw fit). */
+  int tensor_sweeps = 6;
+  /** ... over this many nearest neighbours. */
+  int tensor_neighbours = 32;
+  /** Jacobi sweeps of the cross-field smoothing (0: the raw field, unsmoothed). */
+  int smoothing_iterations = 8;
+  /** Each sweep averages over this many nearest neighbours of a point. */
+  int smoothing_neighbours = 8;
+  /**
+   * The pull of a point's own raw direction against its neighbours' mean, at full confidence
+   * (the confidence of a raw direction is between 0 and 1).
+   */
+  float data_weight = 0.1f;
+  /**
+   * A curvature direction counts as measured (confidence 1/2) where |k1 - k2| of the averaged
+   * tensor is this many times its standard error (the spread of the tensors averaged); its u (the
+   * larger magnitude) where | |k1| - |k2| | is.
+   */
+  float noise_factor = 3.0f;
+};
+
+} // namespace pcl_ribbons

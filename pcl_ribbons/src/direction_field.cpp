@@ -1,0 +1,400 @@
+// Direction fields (§6 of the paper): principal curvature directions from a quadric fit, or a
+// user's field, smoothed as a cross field. docs/design.md, "Direction fields".
+#include <algorithm>
+#include <cmath>
+#include <complex>
+#include <limits>
+#include <vector>
+
+#include <Eigen/Cholesky>
+#include <Eigen/Eigenvalues>
+#include <Eigen/Geometry>
+
+#include <pcl_ribbons/detail/estimation_stages.h>
+#include <pcl_ribbons/detail/large_buffers.h>
+
+namespace pcl_ribbons {
+namespace detail {
+
+namespace {
+
+using Complex = std::complex<float>;
+
+/** z / |z| (0 for 0), without the hypot of std::abs. */
+Complex
+unit(Complex z)
+{
+  const float n = std::norm(z);
+  return n > 1e-30f ? z * (1.f / std::sqrt(n)) : Complex(0.f, 0.f);
+}
+
+/**
+ * A curvature tensor in a row's basis (alpha1, alpha2): its mean curvature h = (k_a + k_b) / 2
+ * and deviator D = (k_a - k_b) / 2 exp(2i theta_a), k_a >= k_b, theta_a the angle of k_a's
+ * direction; signed against the row's normal (a surface curving away from it is negative).
+ */
+struct Tensor
+{
+  bool ok = false;
+  float h = 0.f;
+  Complex dev{ 0.f, 0.f };
+};
+
+/**
+ * The quadric z = a x^2 + b xy + c y^2 + d x + e y + f through the row's neighbours, in its PCA
+ * frame (x along alpha1, y along alpha2, z along the normal), weighted exp(-r^2 / R^2) with R^2
+ * the row's mean squared neighbour distance; the point itself counts once. Its shape operator
+ * I^-1 II at the point (x = y = 0), as a Tensor.
+ */
+Tensor
+curvatureAt(std::size_t r,
+            const PointRows& points,
+            const NeighbourTable& neighbours,
+            const LocalFrames& frames)
+{
+  Tensor out;
+  const std::size_t first = neighbours.offsets[r], last = neighbours.offsets[r + 1];
+  if (last - first < 6)
+    return out;
+  float r2 = 0.f;
+  for (std::size_t j = first; j < last; ++j)
+    r2 += neighbours.sqr_distances[j];
+  r2 /= static_cast<float>(last - first);
+  if (!(r2 > 0.f))
+    return out;
+  const float inv_r = 1.f / std::sqrt(r2), inv_r2 = 1.f / r2; // in units of R: well scaled
+  const Eigen::Vector3f& p = points.xyz[r];
+  const Eigen::Vector3f t = frames.alpha1[r] * inv_r, b = frames.alpha2[r] * inv_r,
+                        n = frames.alpha3[r] * inv_r;
+  // The normal equations, their 21 distinct sums (phi = x^2, xy, y^2, x, y, 1) and the right side.
+  float s[6][6] = {}, rhs[6] = {};
+  auto add = [&](float x, float y, float z, float w) {
+    const float phi[6] = { x * x, x * y, y * y, x, y, 1.f };
+    for (int i = 0; i < 6; ++i) {
+      const float wp = w * phi[i];
+      for (int j = 0; j <= i; ++j)
+        s[i][j] += wp * phi[j];
+      rhs[i] += wp * z;
+    }
+  };
+  add(0.f, 0.f, 0.f, 1.f);
+  for (std::size_t j = first; j < last; ++j) {
+    const Eigen::Vector3f d = points.xyz[neighbours.indices[j]] - p;
+    add(d.dot(t), d.dot(b), d.dot(n), std::exp(-neighbours.sqr_distances[j] * inv_r2));
+  }
+  Eigen::Matrix<double, 6, 6> m;
+  Eigen::Matrix<double, 6, 1> v;
+  for (int i = 0; i < 6; ++i) {
+    for (int j = 0; j <= i; ++j)
+      m(i, j) = m(j, i) = s[i][j];
+    v[i] = rhs[i];
+  }
+  const Eigen::LDLT<Eigen::Matrix<double, 6, 6>> ldlt(m);
+  if (ldlt.info() != Eigen::Success || !(ldlt.rcond() > 1e-9))
+    return out;
+  const Eigen::Matrix<double, 6, 1> c = ldlt.solve(v);
+  if (!c.allFinite())
+    return out;
+  // S = I^-1 II at the origin: I = [1 + fx^2, fx fy; fx fy, 1 + fy^2], II = Hessian / g.
+  const double fx = c[3], fy = c[4];
+  const double g = std::sqrt(1.0 + fx * fx + fy * fy);
+  const double i00 = 1.0 + fx * fx, i01 = fx * fy, i11 = 1.0 + fy * fy;
+  const double det_i = i00 * i11 - i01 * i01;
+  const double h00 = 2.0 * c[0] / g, h01 = c[1] / g, h11 = 2.0 * c[2] / g;
+  const double s00 = (i11 * h00 - i01 * h01) / det_i, s01 = (i11 * h01 - i01 * h11) / det_i;
+  const double s10 = (i00 * h01 - i01 * h00) / det_i, s11 = (i00 * h11 - i01 * h01) / det_i;
+  const double mean = 0.5 * (s00 + s11);
+  const double half = std::sqrt(std::max(0.0, 0.25 * (s00 - s11) * (s00 - s11) + s01 * s10));
+  // The eigenvector of k_a = mean + half; its projection onto the plane has the same (x, y).
+  const double ka = mean + half;
+  double ex = s01, ey = ka - s00;
+  if (ex * ex + ey * ey < 1e-24 * (1.0 + ka * ka)) {
+    ex = ka - s11;
+    ey = s10;
+  }
+  const Complex e2 = unit(Complex(static_cast<float>(ex), static_cast<float>(ey)));
+  out.ok = true;
+  out.h = static_cast<float>(mean) * inv_r; // per R, back to the cloud's units
+  out.dev = static_cast<float>(half) * inv_r * (half > 0.0 ? e2 * e2 : Complex(1.f, 0.f));
+  return out;
+}
+
+/**
+ * How a neighbour q's tangent basis sits in row r's: the unit complex `turn` of q's alpha1
+ * projected onto r's plane (angle from r's alpha1), and whether q's normal points the other way
+ * (then q's basis is mirrored in r's: angles change sign, curvatures too). A quantity at angle phi
+ * in q's basis lies at about `turn` + phi in r's (mirrored: `turn` - phi).
+ */
+struct Edge
+{
+  Complex turn{ 1.f, 0.f };
+  bool mirrored = false;
+};
+
+/** How q's basis sits in r's (computed where needed: storing them would cost 12 bytes an edge). */
+Edge
+edgeBetween(std::size_t r, std::size_t q, const LocalFrames& frames)
+{
+  Edge e;
+  const Complex z(frames.alpha1[q].dot(frames.alpha1[r]), frames.alpha1[q].dot(frames.alpha2[r]));
+  if (std::norm(z) > 1e-12f)
+    e.turn = unit(z);
+  e.mirrored = frames.alpha3[q].dot(frames.alpha3[r]) < 0.f;
+  return e;
+}
+
+/** The unit complex of angle m * (the angle of z). */
+Complex
+power(Complex z, int m)
+{
+  Complex out(1.f, 0.f);
+  for (int i = 0; i < m; ++i)
+    out *= z;
+  return out;
+}
+
+/** A value of `fold`-fold symmetry at q, seen in r's basis (mirrored: conjugated). */
+Complex
+transported(Complex value, const Edge& e, int fold)
+{
+  return power(e.turn, fold) * (e.mirrored ? std::conj(value) : value);
+}
+
+} // namespace
+
+void
+estimateDirectionField(const PointRows& points,
+                       const NeighbourTable& neighbours,
+                       LocalFrames& frames,
+                       DirectionField field,
+                       const FieldParams& params,
+                       const std::vector<Eigen::Vector3f>* directions,
+                       thread_count threads_asked)
+{
+  if (field == DirectionField::paper)
+    return;
+  if (field == DirectionField::input && (!directions || directions->size() != frames.size()))
+    throwInvalidInput("the input direction field needs one direction per point.");
+  const int threads = resolveThreadCount(threads_asked);
+  const std::size_t rows = frames.size();
+  const auto n = static_cast<std::ptrdiff_t>(rows);
+  auto edgeCount = [&](std::ptrdiff_t r, int wanted) {
+    return std::min<std::size_t>(neighbours.offsets[r + 1] - neighbours.offsets[r],
+                                 static_cast<std::size_t>(wanted));
+  };
+
+  // Everything lives in each row's PCA basis (alpha1, alpha2) as complex numbers: a direction
+  // at angle phi is exp(i phi); a line (u ~ -u) exp(2i phi); a cross (u ~ v ~ -u ~ -v) exp(4i phi).
+  // A curvature tensor is its mean curvature h = (k_a + k_b) / 2 and its deviator
+  // D = (k_a - k_b) / 2 exp(2i theta_a) (k_a >= k_b, theta_a the direction of k_a).
+  std::vector<float> h(rows, 0.f);
+  std::vector<Complex> dev(rows, Complex(0.f, 0.f));
+  std::vector<Complex> cross_raw(rows), line_raw(rows); // weighted by confidence
+  std::vector<std::uint8_t> measured(rows, 0);
+#pragma omp parallel for num_threads(threads) schedule(dynamic, 1024)
+  for (std::ptrdiff_t r = 0; r < n; ++r) {
+    if (!frames.valid[r])
+      continue;
+    if (field == DirectionField::curvature) {
+      const Tensor c = curvatureAt(r, points, neighbours, frames);
+      if (!c.ok)
+        continue;
+      h[r] = c.h;
+      dev[r] = c.dev;
+      measured[r] = 1;
+      continue;
+    }
+    const Eigen::Vector3f& given = (*directions)[r];
+    const Eigen::Vector3f& normal = frames.alpha3[r];
+    if (!given.allFinite())
+      continue;
+    const float length = given.norm();
+    const Eigen::Vector3f tangent = given - given.dot(normal) * normal;
+    // Within about 15 degrees of the normal a direction says little about the tangent plane.
+    if (!(length > 0.f) || !(tangent.norm() >= 0.25f * length))
+      continue;
+    const Complex e = unit(Complex(tangent.dot(frames.alpha1[r]), tangent.dot(frames.alpha2[r])));
+    line_raw[r] = e * e;
+    cross_raw[r] = line_raw[r] * line_raw[r];
+    measured[r] = 1;
+  }
+
+  // Curvature: the tensors averaged over the neighbours in Jacobi sweeps (each reads the last
+  // sweep's only, so the result is the same for any thread count). A raw fit is noisy at the
+  // wide neighbourhood's scale; an average of tensors, unlike one of directions, also gives the
+  // curvatures. The confidence of a direction is then the spread of the mean curvatures against
+  // the standard error of the mean.
+  std::vector<float> confidence(rows, 0.f), label_confidence(rows, 0.f);
+  if (field == DirectionField::curvature) {
+    // Summed as 3D tensors (k_a e_a e_a^T + k_b e_b e_b^T, six numbers), so that a neighbour
+    // costs six additions, not a change of basis; the sum is projected onto the row's plane once.
+    using Sym = Eigen::Matrix<float, 6, 1>; // xx xy xz yy yz zz
+    auto toSym = [&](std::ptrdiff_t r, float hh, Complex d) {
+      const Eigen::Vector3f& t = frames.alpha1[r];
+      const Eigen::Vector3f& b = frames.alpha2[r];
+      const float m00 = hh + d.real(), m01 = d.imag(), m11 = hh - d.real();
+      const Eigen::Matrix3f m = m00 * t * t.transpose() +
+                                m01 * (t * b.transpose() + b * t.transpose()) +
+                                m11 * b * b.transpose();
+      Sym out;
+      out << m(0, 0), m(0, 1), m(0, 2), m(1, 1), m(1, 2), m(2, 2);
+      return out;
+    };
+    std::vector<Sym> tensor(rows, Sym::Zero()), next(rows);
+    std::vector<float> norm2(rows, 0.f), error(rows, 0.f);
+#pragma omp parallel for num_threads(threads) schedule(static, 1024)
+    for (std::ptrdiff_t r = 0; r < n; ++r)
+      if (measured[r]) {
+        tensor[r] = toSym(r, h[r], dev[r]);
+        norm2[r] = 2.f * (h[r] * h[r] + std::norm(dev[r])); // |M|^2 of its 2 x 2 form
+      }
+    const int sweeps = params.tensor_sweeps;
+    for (int sweep = 0; sweep < sweeps; ++sweep) {
+      const bool last = sweep + 1 == sweeps;
+#pragma omp parallel for num_threads(threads) schedule(static, 1024)
+      for (std::ptrdiff_t r = 0; r < n; ++r) {
+        next[r] = tensor[r];
+        if (!measured[r])
+          continue;
+        const Eigen::Vector3f& normal = frames.alpha3[r];
+        Sym sum = tensor[r];
+        float sum_sq = norm2[r];
+        int count = 1;
+        const std::size_t first = neighbours.offsets[r];
+        const std::size_t m = edgeCount(r, params.tensor_neighbours);
+        for (std::size_t j = 0; j < m; ++j) {
+          const index_t q = neighbours.indices[first + j];
+          if (!measured[q])
+            continue;
+          // Curvatures are signed against the normal: a neighbour whose normal points the other
+          // way counts negated.
+          if (frames.alpha3[q].dot(normal) >= 0.f)
+            sum += tensor[q];
+          else
+            sum -= tensor[q];
+          sum_sq += norm2[q];
+          ++count;
+        }
+        const float inv = 1.f / static_cast<float>(count);
+        sum *= inv;
+        // Onto the row's plane, in its basis.
+        const Eigen::Vector3f& t = frames.alpha1[r];
+        const Eigen::Vector3f& b = frames.alpha2[r];
+        Eigen::Matrix3f full;
+        full << sum[0], sum[1], sum[2], sum[1], sum[3], sum[4], sum[2], sum[4], sum[5];
+        const float m00 = t.dot(full * t), m01 = t.dot(full * b), m11 = b.dot(full * b);
+        h[r] = 0.5f * (m00 + m11);
+        dev[r] = Complex(0.5f * (m00 - m11), m01);
+        next[r] = toSym(r, h[r], dev[r]);
+        if (last) {
+          const float mean2 = 2.f * (h[r] * h[r] + std::norm(dev[r]));
+          error[r] = std::sqrt(std::max(0.f, sum_sq * inv - mean2) * inv);
+        }
+      }
+      tensor.swap(next);
+#pragma omp parallel for num_threads(threads) schedule(static, 1024)
+      for (std::ptrdiff_t r = 0; r < n; ++r)
+        if (measured[r])
+          norm2[r] = 2.f * (h[r] * h[r] + std::norm(dev[r]));
+    }
+#pragma omp parallel for num_threads(threads) schedule(static, 1024)
+    for (std::ptrdiff_t r = 0; r < n; ++r) {
+      if (!measured[r])
+        continue;
+      const float dev_abs = std::sqrt(std::norm(dev[r]));
+      const float spread = 2.f * dev_abs;
+      const float faked = params.noise_factor * error[r] + 1e-20f;
+      // The cross is measured where k_a and k_b differ; which of its arms is the larger in
+      // magnitude, where |k_a| and |k_b| differ (by 2 min(|h|, |D|)).
+      confidence[r] = spread / (spread + faked);
+      const float label = 2.f * std::min(std::abs(h[r]), dev_abs);
+      label_confidence[r] = label / (label + faked);
+      const Complex a = unit(dev[r]); // exp(2i theta_a)
+      cross_raw[r] = confidence[r] * a * a;
+      // The larger magnitude: k_a where h >= 0, else k_b (theta_a + 90 degrees: -a).
+      line_raw[r] = label_confidence[r] * (h[r] >= 0.f ? a : -a);
+    }
+  }
+  else
+    for (std::ptrdiff_t r = 0; r < n; ++r)
+      confidence[r] = label_confidence[r] = measured[r] ? 1.f : 0.f;
+
+  // The cross field and the line field of u smoothed together, Jacobi sweeps: each row averages
+  // its nearest neighbours' and adds its own raw value with the data weight.
+  std::vector<Complex> cross(rows), line(rows), cross_next(rows), line_next(rows);
+  std::vector<float> coherence(rows, 0.f);
+  for (std::ptrdiff_t r = 0; r < n; ++r) {
+    cross[r] = measured[r] ? unit(cross_raw[r]) : Complex(1.f, 0.f);
+    line[r] = unit(line_raw[r]);
+  }
+  const float w = params.data_weight;
+  for (int sweep = 0; sweep < params.smoothing_iterations; ++sweep) {
+#pragma omp parallel for num_threads(threads) schedule(static, 1024)
+    for (std::ptrdiff_t r = 0; r < n; ++r) {
+      cross_next[r] = cross[r];
+      line_next[r] = line[r];
+      if (!frames.valid[r])
+        continue;
+      Complex sum_c(0.f, 0.f), sum_l(0.f, 0.f);
+      int count = 0;
+      const std::size_t first = neighbours.offsets[r];
+      const std::size_t m = edgeCount(r, params.smoothing_neighbours);
+      for (std::size_t j = 0; j < m; ++j) {
+        const index_t q = neighbours.indices[first + j];
+        if (!frames.valid[q])
+          continue;
+        const Edge e = edgeBetween(r, q, frames);
+        sum_c += transported(cross[q], e, 4);
+        sum_l += transported(line[q], e, 2);
+        ++count;
+      }
+      if (count > 0) {
+        sum_c /= static_cast<float>(count);
+        sum_l /= static_cast<float>(count);
+      }
+      sum_c += w * cross_raw[r];
+      sum_l += w * line_raw[r];
+      if (std::norm(sum_c) > 1e-20f)
+        cross_next[r] = unit(sum_c);
+      line_next[r] = unit(sum_l);
+      coherence[r] = std::sqrt(std::norm(sum_l)) / (1.f + w);
+    }
+    cross.swap(cross_next);
+    line.swap(line_next);
+  }
+  if (params.smoothing_iterations == 0)
+    for (std::ptrdiff_t r = 0; r < n; ++r)
+      coherence[r] = std::sqrt(std::norm(line_raw[r]));
+
+  // u: the arm of the cross nearest the line field where that is coherent; elsewhere any arm,
+  // free for Alg. 1 to choose.
+  assignLarge(frames.free_arm, rows, std::uint8_t{ 0 });
+#pragma omp parallel for num_threads(threads) schedule(static, 1024)
+  for (std::ptrdiff_t r = 0; r < n; ++r) {
+    if (!frames.valid[r])
+      continue;
+    const Eigen::Vector3f t = frames.alpha1[r], b = frames.alpha2[r], normal = frames.alpha3[r];
+    float theta = 0.25f * std::arg(cross[r]);
+    if (coherence[r] >= 0.5f) {
+      // Of the arms theta and theta + 90 degrees (as lines), the one nearer the line field's.
+      const Complex arm = std::polar(1.f, 2.f * theta);
+      if (std::real(arm * std::conj(line[r])) < 0.f)
+        theta += 0.5f * float(M_PI);
+    }
+    else
+      frames.free_arm[r] = 1;
+    const Eigen::Vector3f u = (std::cos(theta) * t + std::sin(theta) * b).normalized();
+    frames.alpha1[r] = u;
+    frames.alpha2[r] = normal.cross(u);
+    if (field == DirectionField::curvature && measured[r]) {
+      // Euler: k(phi) = h + |D| cos 2(phi - theta_a) = h + Re(D exp(-2i phi)).
+      const float along = std::real(dev[r] * std::polar(1.f, -2.f * theta));
+      frames.k1[r] = h[r] + along;
+      frames.k2[r] = h[r] - along;
+    }
+  }
+  frames.field = true;
+}
+
+} // namespace detail
+} // namespace pcl_ribbons
