@@ -41,5 +41,12 @@ xvfb-run -a -s "-screen 0 1280x1024x24 -noreset" "$tool" test/data/table_scene_m
   --size 500x500 -q --png docs/images/table_sensor_hatching.png
 xvfb-run -a -s "-screen 0 1280x1024x24 -noreset" "$tool" test/data/table_scene_mug_stereo_textured.pcd --camera sensor \
   --size 500x500 -q --spacing 0 --png docs/images/table_sensor_hatching_spacing0.png
+# Direction fields: the paper's aligned frames against the principal curvature directions.
+for cloud in bun_zipper.ply bun000.ply chef.pcd; do
+  for field in paper curvature; do
+    xvfb-run -a -s "-screen 0 1280x1024x24 -noreset" "$tool" "test/data/$cloud" --field "$field" --size 500x500 -q \
+      --png "docs/images/${cloud%.*}_field_$field.png"
+  done
+done
 xvfb-run -a -s "-screen 0 1280x1024x24 -noreset" "$build/apps/ribbons_viewer" test/data/bun_zipper.ply --size 700x560 --overlay \
   --screenshot docs/images/viewer.png --exit >/dev/null

@@ -161,7 +161,7 @@ TEST(PcdToRibbons, TheRecordedParametersRepeatTheRun)
   const std::string input = test_clouds::dataPath("milk.pcd");
   ASSERT_EQ(tool(input +
                  " --seed 5 -k 14 --wide-k 20 --one-sided-links --ribbons both --lod 1 --style "
-                 "cross --wmax 0.8 --tau 0.2 --spacing 5 --stats " +
+                 "cross --wmax 0.8 --tau 0.2 --spacing 5 --field curvature --stats " +
                  first)
               .code,
             0);
@@ -177,7 +177,7 @@ TEST(PcdToRibbons, TheRecordedParametersRepeatTheRun)
           " --style " + p["style"].get<std::string>() + " --wmax " +
           std::to_string(p["wmax"].get<double>()) + " --tau " +
           std::to_string(p["tau"].get<double>()) + " --spacing " +
-          std::to_string(p["spacing"].get<double>());
+          std::to_string(p["spacing"].get<double>()) + " --field " + p["field"].get<std::string>();
   if (p["links"] == "one-sided")
     args += " --one-sided-links";
   if (!p["viewpoint"].is_null())
@@ -189,6 +189,7 @@ TEST(PcdToRibbons, TheRecordedParametersRepeatTheRun)
   EXPECT_EQ(j2["v"], j["v"]);
   EXPECT_EQ(j2["parameters"], j["parameters"]);
   EXPECT_EQ(p["wide_k"], 20);
+  EXPECT_EQ(p["field"], "curvature");
   // Without --wide-k the default (32) gives other ribbons: the option reaches the estimation.
   const std::string third = tmp("repeat3.json");
   ASSERT_EQ(tool(input +
@@ -265,6 +266,69 @@ TEST(PcdToRibbons, VtpAndOneSet)
   in.read(&head[0], 200);
   EXPECT_NE(head.find("<VTKFile type=\"PolyData\""), std::string::npos) << head;
   EXPECT_NE(head.find("vtkZLibDataCompressor"), std::string::npos) << head;
+}
+
+TEST(PcdToRibbons, FieldCurvatureWritesPrincipalCurvaturesAndFieldInputFollowsTheFile)
+{
+  // --field curvature: k1 and k2 in the frames PCD (finite where there is a frame) and the VTP.
+  const std::string frames = tmp("field_frames.pcd"), vtp = tmp("field.vtp");
+  const ToolRun r = tool(test_clouds::dataPath("bun_zipper.ply") + " --field curvature --frames " +
+                         frames + " -o " + vtp);
+  ASSERT_EQ(r.code, 0) << r.err;
+  pcl::PointCloud<pcl_ribbons::RibbonFrame> f;
+  ASSERT_EQ(pcl::io::loadPCDFile(frames, f), 0);
+  std::size_t finite = 0, valid = 0;
+  for (const auto& x : f) {
+    valid += x.valid;
+    finite += x.valid && std::isfinite(x.k1) && std::isfinite(x.k2) &&
+              std::abs(x.k1) >= std::abs(x.k2) * 0.5f;
+  }
+  EXPECT_GT(finite, valid * 9 / 10);
+  std::ifstream in(vtp, std::ios::binary);
+  const std::string text((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+  EXPECT_NE(text.find("Name=\"k1\""), std::string::npos);
+  EXPECT_NE(text.find("Name=\"k2\""), std::string::npos);
+
+  // --field input: the file's dir_x dir_y dir_z, here 30 degrees off the circles of a cylinder.
+  const std::string cloud = tmp("helix.pcd"), helix_frames = tmp("helix_frames.pcd");
+  {
+    const auto c = test_clouds::cylinder(4000, 1.f, 2.f, 3);
+    std::ofstream out(cloud);
+    out << "VERSION 0.7\nFIELDS x y z dir_x dir_y dir_z\nSIZE 4 4 4 4 4 4\nTYPE F F F F F F\n"
+           "COUNT 1 1 1 1 1 1\nWIDTH "
+        << c->size() << "\nHEIGHT 1\nVIEWPOINT 0 0 0 1 0 0 0\nPOINTS " << c->size()
+        << "\nDATA ascii\n";
+    const float a = 30.f * float(M_PI) / 180.f;
+    for (const auto& p : *c) {
+      const Eigen::Vector3f circle = Eigen::Vector3f(-p.y, p.x, 0.f).normalized();
+      const Eigen::Vector3f d = std::cos(a) * circle + std::sin(a) * Eigen::Vector3f::UnitZ();
+      out << p.x << " " << p.y << " " << p.z << " " << d.x() << " " << d.y() << " " << d.z()
+          << "\n";
+    }
+  }
+  const ToolRun h = tool(cloud + " --field input --frames " + helix_frames);
+  ASSERT_EQ(h.code, 0) << h.err;
+  pcl::PointCloud<pcl_ribbons::RibbonFrame> hf;
+  pcl::PointCloud<pcl_ribbons::Direction> dirs;
+  ASSERT_EQ(pcl::io::loadPCDFile(helix_frames, hf), 0);
+  ASSERT_EQ(pcl::io::loadPCDFile(cloud, dirs), 0);
+  double angle = 0.0;
+  std::size_t n = 0;
+  for (std::size_t i = 0; i < hf.size(); ++i)
+    if (hf[i].valid) {
+      const Eigen::Vector3f d(dirs[i].dir_x, dirs[i].dir_y, dirs[i].dir_z);
+      angle += std::acos(std::min(1.f, std::abs(hf[i].getUVector3fMap().dot(d.normalized()))));
+      ++n;
+    }
+  EXPECT_LT(angle / static_cast<double>(n) * 180.0 / M_PI, 5.0);
+
+  // Without the fields: a sentence that names them, exit 2, nothing written.
+  const std::string nothing = tmp("no_field.pcd");
+  const ToolRun bad =
+    tool(test_clouds::dataPath("milk.pcd") + " --field input --frames " + nothing);
+  EXPECT_EQ(bad.code, 2);
+  EXPECT_NE(bad.err.find("dir_x"), std::string::npos) << bad.err;
+  EXPECT_FALSE(exists(nothing));
 }
 
 TEST(PcdToRibbons, FramesKeepTheViewpoint)

@@ -6,6 +6,7 @@
 #pragma once
 
 #include <cstdint>
+#include <limits>
 #include <vector>
 
 #include <pcl/point_cloud.h>
@@ -73,8 +74,8 @@ struct EIGEN_ALIGN16 RibbonFrame
     , data_v{ 0.f, 0.f, 0.f, 0.f }
     , scale(0.f)
     , curvature(0.f)
-    , k1(0.f)
-    , k2(0.f)
+    , k1(std::numeric_limits<float>::quiet_NaN())
+    , k2(std::numeric_limits<float>::quiet_NaN())
     , left(0)
     , right(0)
     , up(0)
