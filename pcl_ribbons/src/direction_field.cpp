@@ -143,23 +143,6 @@ edgeBetween(std::size_t r, std::size_t q, const LocalFrames& frames)
   return e;
 }
 
-/** The unit complex of angle m * (the angle of z). */
-Complex
-power(Complex z, int m)
-{
-  Complex out(1.f, 0.f);
-  for (int i = 0; i < m; ++i)
-    out *= z;
-  return out;
-}
-
-/** A value of `fold`-fold symmetry at q, seen in r's basis (mirrored: conjugated). */
-Complex
-transported(Complex value, const Edge& e, int fold)
-{
-  return power(e.turn, fold) * (e.mirrored ? std::conj(value) : value);
-}
-
 } // namespace
 
 void
@@ -248,6 +231,18 @@ estimateDirectionField(const PointRows& points,
         tensor[r] = toSym(r, h[r], dev[r]);
         norm2[r] = 2.f * (h[r] * h[r] + std::norm(dev[r])); // |M|^2 of its 2 x 2 form
       }
+    // Which of a point's first 32 neighbours has its normal the other way: one word a point.
+    const std::size_t tensor_reach =
+      std::min<std::size_t>(32, static_cast<std::size_t>(std::max(0, params.tensor_neighbours)));
+    std::vector<std::uint32_t> flipped(rows, 0);
+#pragma omp parallel for num_threads(threads) schedule(static, 1024)
+    for (std::ptrdiff_t r = 0; r < n; ++r) {
+      const std::size_t first = neighbours.offsets[r];
+      const std::size_t m = std::min(edgeCount(r, params.tensor_neighbours), tensor_reach);
+      for (std::size_t j = 0; j < m; ++j)
+        if (frames.alpha3[neighbours.indices[first + j]].dot(frames.alpha3[r]) < 0.f)
+          flipped[r] |= std::uint32_t{ 1 } << j;
+    }
     const int sweeps = params.tensor_sweeps;
     for (int sweep = 0; sweep < sweeps; ++sweep) {
       const bool last = sweep + 1 == sweeps;
@@ -256,22 +251,21 @@ estimateDirectionField(const PointRows& points,
         next[r] = tensor[r];
         if (!measured[r])
           continue;
-        const Eigen::Vector3f& normal = frames.alpha3[r];
         Sym sum = tensor[r];
         float sum_sq = norm2[r];
         int count = 1;
         const std::size_t first = neighbours.offsets[r];
-        const std::size_t m = edgeCount(r, params.tensor_neighbours);
+        const std::size_t m = std::min(edgeCount(r, params.tensor_neighbours), tensor_reach);
         for (std::size_t j = 0; j < m; ++j) {
           const index_t q = neighbours.indices[first + j];
           if (!measured[q])
             continue;
           // Curvatures are signed against the normal: a neighbour whose normal points the other
           // way counts negated.
-          if (frames.alpha3[q].dot(normal) >= 0.f)
-            sum += tensor[q];
-          else
+          if (flipped[r] >> j & 1u)
             sum -= tensor[q];
+          else
+            sum += tensor[q];
           sum_sq += norm2[q];
           ++count;
         }
@@ -344,8 +338,9 @@ estimateDirectionField(const PointRows& points,
         if (!frames.valid[q])
           continue;
         const Edge e = edgeBetween(r, q, frames);
-        sum_c += transported(cross[q], e, 4);
-        sum_l += transported(line[q], e, 2);
+        const Complex turn2 = e.turn * e.turn;
+        sum_c += turn2 * turn2 * (e.mirrored ? std::conj(cross[q]) : cross[q]);
+        sum_l += turn2 * (e.mirrored ? std::conj(line[q]) : line[q]);
         ++count;
       }
       if (count > 0) {

@@ -43,7 +43,7 @@ struct FieldParams
 {
   /** Curvature: Jacobi sweeps averaging the shape tensors over the neighbours (0: the raw fit). */
   int tensor_sweeps = 6;
-  /** ... over this many nearest neighbours. */
+  /** ... over this many nearest neighbours (at most 32). */
   int tensor_neighbours = 32;
   /** Jacobi sweeps of the cross-field smoothing (0: the raw field, unsmoothed). */
   int smoothing_iterations = 8;
