@@ -688,46 +688,34 @@ seededPermutation(std::size_t n, std::uint64_t seed)
 
 namespace {
 
-/** Reorients the frame of k after the processed point h (Alg. 1 line 15). */
+/**
+ * Reorients the frame of k after the processed point h (Alg. 1 line 15). With a direction field
+ * k keeps its own axis (§6: "omit the alignment of local frames"), or with a free arm the arm of
+ * its cross nearest h's; only the sign comes from h.
+ */
 void
 reorient(std::size_t k, std::size_t h, LocalFrames& frames)
 {
+  const Eigen::Vector3f n = frames.alpha3[k];
+  Eigen::Vector3f a1 = frames.alpha1[k];
   if (frames.field) {
-    // A direction field: k keeps its own axis, or with a free arm the arm of its cross nearest
-    // h's, with the sign nearest h's (§6: "omit the alignment of local frames").
-    const Eigen::Vector3f n = frames.alpha3[k];
-    const Eigen::Vector3f& from = frames.alpha1[h];
-    Eigen::Vector3f a1 = frames.alpha1[k];
     if (frames.free_arm[k]) {
       const Eigen::Vector3f other = n.cross(a1);
-      if (std::abs(other.dot(from)) > std::abs(a1.dot(from))) {
+      if (std::abs(other.dot(frames.alpha1[h])) > std::abs(a1.dot(frames.alpha1[h]))) {
         a1 = other;
         std::swap(frames.k1[k], frames.k2[k]);
       }
       frames.free_arm[k] = 0;
     }
-    if (a1.dot(from) < 0.f)
-      a1 = -a1;
-    Eigen::Vector3f a2 = n.cross(a1).normalized();
-    const bool flip = a2.dot(frames.alpha2[h]) < 0.f;
-    if (flip)
-      a2 = -a2;
-    frames.alpha1[k] = a1;
-    frames.alpha2[k] = a2;
-    if (flip && !frames.oriented[k]) {
-      frames.alpha3[k] = -n; // keep the frame right-handed
-      // Curvatures are signed against the normal.
-      frames.k1[k] = -frames.k1[k];
-      frames.k2[k] = -frames.k2[k];
-    }
-    return;
   }
-  // Below this length the projection of alpha1_h is too short to carry a direction (alpha1_h
-  // stands within 15 degrees of k's normal).
-  constexpr float degenerate = 0.25f;
-  const Eigen::Vector3f n = frames.alpha3[k];
-  const Eigen::Vector3f new1 = tangentPart(frames.alpha1[h], n);
-  Eigen::Vector3f a1 = new1.norm() >= degenerate ? new1.normalized() : frames.alpha1[k];
+  else {
+    // Below this length the projection of alpha1_h is too short to carry a direction (alpha1_h
+    // stands within 15 degrees of k's normal): k keeps its own axis.
+    constexpr float degenerate = 0.25f;
+    const Eigen::Vector3f new1 = tangentPart(frames.alpha1[h], n);
+    if (new1.norm() >= degenerate)
+      a1 = new1.normalized();
+  }
   if (a1.dot(frames.alpha1[h]) < 0.f)
     a1 = -a1;
   // Gram-Schmidt of the projected alpha2_h against a1 within the plane is +-(n x a1).
@@ -737,8 +725,13 @@ reorient(std::size_t k, std::size_t h, LocalFrames& frames)
     a2 = -a2;
   frames.alpha1[k] = a1;
   frames.alpha2[k] = a2;
-  if (flip && !frames.oriented[k])
+  if (flip && !frames.oriented[k]) {
     frames.alpha3[k] = -n; // keep the frame right-handed
+    if (frames.field) {
+      frames.k1[k] = -frames.k1[k]; // curvatures are signed against the normal
+      frames.k2[k] = -frames.k2[k];
+    }
+  }
 }
 
 } // namespace
@@ -1047,6 +1040,8 @@ orientTowardsViewpoint(const PointRows& points,
       continue;
     frames.alpha3[r] = -frames.alpha3[r];
     frames.alpha2[r] = -frames.alpha2[r];
+    frames.k1[r] = -frames.k1[r]; // signed against the normal
+    frames.k2[r] = -frames.k2[r];
     std::swap(links.up[r], links.down[r]);
   }
 }

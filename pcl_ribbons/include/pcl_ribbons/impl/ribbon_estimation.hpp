@@ -93,6 +93,7 @@ RibbonEstimation<PointInT, PointOutT>::initCompute()
     return false;
   }
   if (field_params_.smoothing_iterations < 0 || field_params_.smoothing_neighbours < 0 ||
+      field_params_.tensor_sweeps < 0 || field_params_.tensor_neighbours < 0 ||
       !(field_params_.data_weight >= 0.f) || !(field_params_.noise_factor >= 0.f)) {
     PCL_ERROR("[pcl_ribbons::%s::compute] The field parameters must not be negative.\n",
               getClassName().c_str());
