@@ -468,3 +468,28 @@ TEST(DirectionField, InputWithoutDirectionsIsAnErrorNotACrash)
   est.compute(out);
   EXPECT_TRUE(out.empty()); // 10 directions for 500 points
 }
+
+TEST(DirectionField, CurvaturesAreSignedAgainstTheNormalAlsoWhenOrientedToAViewpoint)
+{
+  // Normals turned towards a viewpoint on the axis of a cylinder: the surface curves towards
+  // them, so k1 = +1/r (and -1/r against outward normals, as the torus test checks).
+  const Surface s = withNoise(cylinder(20000, 1.f, 4.f, 17), 0.0035f, 18);
+  const pipeline::Estimated e = pipeline::estimateWith<pcl::PointXYZ>(s.cloud, [](auto& est) {
+    est.setDirectionField(DirectionField::curvature);
+    est.setViewPoint(0.f, 0.f, 2.f);
+  });
+  ASSERT_TRUE(e.graph);
+  const auto& g = *e.graph;
+  double sum = 0.0;
+  std::size_t n = 0, inward = 0;
+  for (std::size_t i = 0; i < g.size(); ++i) {
+    if (!g.valid[i] || !s.truth[g.row[i]].judged)
+      continue;
+    ++n;
+    inward += g.normal[i].dot(s.truth[g.row[i]].normal) < 0.f;
+    sum += g.k1[i];
+  }
+  std::printf("normals towards the axis: %zu of %zu, mean k1 %.3f (1/r = 1)\n", inward, n, sum / n);
+  EXPECT_EQ(inward, n);
+  EXPECT_NEAR(sum / static_cast<double>(n), 1.0, 0.1);
+}
