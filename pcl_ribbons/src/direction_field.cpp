@@ -80,7 +80,10 @@ curvatureAt(std::size_t r,
   add(0.f, 0.f, 0.f, 1.f);
   for (std::size_t j = first; j < last; ++j) {
     const Eigen::Vector3f d = points.xyz[neighbours.indices[j]] - p;
-    add(d.dot(t), d.dot(b), d.dot(n), std::exp(-neighbours.sqr_distances[j] * inv_r2));
+    // exp(-x) by the reciprocal of its Taylor polynomial (within 0.03 of it up to x = 2.5, the
+    // 32nd neighbour): expf was a sixth of the fit's time.
+    const float x = neighbours.sqr_distances[j] * inv_r2;
+    add(d.dot(t), d.dot(b), d.dot(n), 1.f / (1.f + x * (1.f + x * (0.5f + x * (1.f / 6.f)))));
   }
   Eigen::Matrix<double, 6, 6> m;
   Eigen::Matrix<double, 6, 1> v;
@@ -89,10 +92,15 @@ curvatureAt(std::size_t r,
       m(i, j) = m(j, i) = s[i][j];
     v[i] = rhs[i];
   }
-  const Eigen::LDLT<Eigen::Matrix<double, 6, 6>> ldlt(m);
-  if (ldlt.info() != Eigen::Success || !(ldlt.rcond() > 1e-9))
+  const Eigen::LLT<Eigen::Matrix<double, 6, 6>> llt(m);
+  if (llt.info() != Eigen::Success)
     return out;
-  const Eigen::Matrix<double, 6, 1> c = ldlt.solve(v);
+  // A neighbourhood without a quadric's worth of spread (collinear, or coincident points): a
+  // pivot of the factor tiny against the largest.
+  const Eigen::Matrix<double, 6, 1> pivots = llt.matrixLLT().diagonal().cwiseAbs();
+  if (!(pivots.minCoeff() > 1e-5 * pivots.maxCoeff()))
+    return out;
+  const Eigen::Matrix<double, 6, 1> c = llt.solve(v);
   if (!c.allFinite())
     return out;
   // S = I^-1 II at the origin: I = [1 + fx^2, fx fy; fx fy, 1 + fy^2], II = Hessian / g.
@@ -170,10 +178,16 @@ estimateDirectionField(const PointRows& points,
   // at angle phi is exp(i phi); a line (u ~ -u) exp(2i phi); a cross (u ~ v ~ -u ~ -v) exp(4i phi).
   // A curvature tensor is its mean curvature h = (k_a + k_b) / 2 and its deviator
   // D = (k_a - k_b) / 2 exp(2i theta_a) (k_a >= k_b, theta_a the direction of k_a).
-  std::vector<float> h(rows, 0.f);
-  std::vector<Complex> dev(rows, Complex(0.f, 0.f));
-  std::vector<Complex> cross_raw(rows), line_raw(rows); // weighted by confidence
-  std::vector<std::uint8_t> measured(rows, 0);
+  // Every per-point buffer huge-page backed (detail/large_buffers.h): at a million points they
+  // come to 200 MB, whose first touch in 4 KiB pages would cost a fifth of the field's time.
+  std::vector<float> h;
+  std::vector<Complex> dev, cross_raw, line_raw; // raw: weighted by confidence
+  std::vector<std::uint8_t> measured;
+  assignLarge(h, rows, 0.f);
+  assignLarge(dev, rows, Complex(0.f, 0.f));
+  assignLarge(cross_raw, rows, Complex(0.f, 0.f));
+  assignLarge(line_raw, rows, Complex(0.f, 0.f));
+  assignLarge(measured, rows, std::uint8_t{ 0 });
 #pragma omp parallel for num_threads(threads) schedule(dynamic, 1024)
   for (std::ptrdiff_t r = 0; r < n; ++r) {
     if (!frames.valid[r])
@@ -207,7 +221,9 @@ estimateDirectionField(const PointRows& points,
   // wide neighbourhood's scale; an average of tensors, unlike one of directions, also gives the
   // curvatures. The confidence of a direction is then the spread of the mean curvatures against
   // the standard error of the mean.
-  std::vector<float> confidence(rows, 0.f), label_confidence(rows, 0.f);
+  std::vector<float> confidence, label_confidence;
+  assignLarge(confidence, rows, 0.f);
+  assignLarge(label_confidence, rows, 0.f);
   if (field == DirectionField::curvature) {
     // Summed as 3D tensors (k_a e_a e_a^T + k_b e_b e_b^T, six numbers), so that a neighbour
     // costs six additions, not a change of basis; the sum is projected onto the row's plane once.
@@ -216,15 +232,19 @@ estimateDirectionField(const PointRows& points,
       const Eigen::Vector3f& t = frames.alpha1[r];
       const Eigen::Vector3f& b = frames.alpha2[r];
       const float m00 = hh + d.real(), m01 = d.imag(), m11 = hh - d.real();
-      const Eigen::Matrix3f m = m00 * t * t.transpose() +
-                                m01 * (t * b.transpose() + b * t.transpose()) +
-                                m11 * b * b.transpose();
+      // m00 t t^T + m01 (t b^T + b t^T) + m11 b b^T, its six distinct entries.
+      const Eigen::Vector3f p = m00 * t + m01 * b, q = m01 * t + m11 * b;
       Sym out;
-      out << m(0, 0), m(0, 1), m(0, 2), m(1, 1), m(1, 2), m(2, 2);
+      out << p[0] * t[0] + q[0] * b[0], p[1] * t[0] + q[1] * b[0], p[2] * t[0] + q[2] * b[0],
+        p[1] * t[1] + q[1] * b[1], p[2] * t[1] + q[2] * b[1], p[2] * t[2] + q[2] * b[2];
       return out;
     };
-    std::vector<Sym> tensor(rows, Sym::Zero()), next(rows);
-    std::vector<float> norm2(rows, 0.f), error(rows, 0.f);
+    std::vector<Sym> tensor, next;
+    std::vector<float> norm2, error;
+    assignLarge(tensor, rows, Sym::Zero());
+    resizeLarge(next, rows);
+    assignLarge(norm2, rows, 0.f);
+    assignLarge(error, rows, 0.f);
 #pragma omp parallel for num_threads(threads) schedule(static, 1024)
     for (std::ptrdiff_t r = 0; r < n; ++r)
       if (measured[r]) {
@@ -234,14 +254,23 @@ estimateDirectionField(const PointRows& points,
     // Which of a point's first 32 neighbours has its normal the other way: one word a point.
     const std::size_t tensor_reach =
       std::min<std::size_t>(32, static_cast<std::size_t>(std::max(0, params.tensor_neighbours)));
-    std::vector<std::uint32_t> flipped(rows, 0);
+    // And how many are measured (the others' tensors stay zero and add nothing).
+    std::vector<std::uint32_t> flipped;
+    std::vector<std::uint8_t> measured_count;
+    assignLarge(flipped, rows, std::uint32_t{ 0 });
+    assignLarge(measured_count, rows, std::uint8_t{ 1 });
 #pragma omp parallel for num_threads(threads) schedule(static, 1024)
     for (std::ptrdiff_t r = 0; r < n; ++r) {
       const std::size_t first = neighbours.offsets[r];
       const std::size_t m = std::min(edgeCount(r, params.tensor_neighbours), tensor_reach);
-      for (std::size_t j = 0; j < m; ++j)
-        if (frames.alpha3[neighbours.indices[first + j]].dot(frames.alpha3[r]) < 0.f)
+      for (std::size_t j = 0; j < m; ++j) {
+        const index_t q = neighbours.indices[first + j];
+        if (!measured[q])
+          continue;
+        ++measured_count[r];
+        if (frames.alpha3[q].dot(frames.alpha3[r]) < 0.f)
           flipped[r] |= std::uint32_t{ 1 } << j;
+      }
     }
     const int sweeps = params.tensor_sweeps;
     for (int sweep = 0; sweep < sweeps; ++sweep) {
@@ -252,31 +281,35 @@ estimateDirectionField(const PointRows& points,
         if (!measured[r])
           continue;
         Sym sum = tensor[r];
-        float sum_sq = norm2[r];
-        int count = 1;
         const std::size_t first = neighbours.offsets[r];
         const std::size_t m = std::min(edgeCount(r, params.tensor_neighbours), tensor_reach);
         for (std::size_t j = 0; j < m; ++j) {
           const index_t q = neighbours.indices[first + j];
-          if (!measured[q])
-            continue;
           // Curvatures are signed against the normal: a neighbour whose normal points the other
           // way counts negated.
           if (flipped[r] >> j & 1u)
             sum -= tensor[q];
           else
             sum += tensor[q];
-          sum_sq += norm2[q];
-          ++count;
         }
-        const float inv = 1.f / static_cast<float>(count);
+        float sum_sq = 0.f; // the spread about the mean, on the last sweep
+        if (last) {
+          sum_sq = norm2[r];
+          for (std::size_t j = 0; j < m; ++j)
+            sum_sq += norm2[neighbours.indices[first + j]];
+        }
+        const float inv = 1.f / static_cast<float>(measured_count[r]);
         sum *= inv;
         // Onto the row's plane, in its basis.
         const Eigen::Vector3f& t = frames.alpha1[r];
         const Eigen::Vector3f& b = frames.alpha2[r];
-        Eigen::Matrix3f full;
-        full << sum[0], sum[1], sum[2], sum[1], sum[3], sum[4], sum[2], sum[4], sum[5];
-        const float m00 = t.dot(full * t), m01 = t.dot(full * b), m11 = b.dot(full * b);
+        const Eigen::Vector3f st(sum[0] * t[0] + sum[1] * t[1] + sum[2] * t[2],
+                                 sum[1] * t[0] + sum[3] * t[1] + sum[4] * t[2],
+                                 sum[2] * t[0] + sum[4] * t[1] + sum[5] * t[2]);
+        const Eigen::Vector3f sb(sum[0] * b[0] + sum[1] * b[1] + sum[2] * b[2],
+                                 sum[1] * b[0] + sum[3] * b[1] + sum[4] * b[2],
+                                 sum[2] * b[0] + sum[4] * b[1] + sum[5] * b[2]);
+        const float m00 = t.dot(st), m01 = t.dot(sb), m11 = b.dot(sb);
         h[r] = 0.5f * (m00 + m11);
         dev[r] = Complex(0.5f * (m00 - m11), m01);
         next[r] = toSym(r, h[r], dev[r]);
@@ -286,10 +319,11 @@ estimateDirectionField(const PointRows& points,
         }
       }
       tensor.swap(next);
+      if (sweep + 2 == sweeps) // the norms the last sweep's spread needs
 #pragma omp parallel for num_threads(threads) schedule(static, 1024)
-      for (std::ptrdiff_t r = 0; r < n; ++r)
-        if (measured[r])
-          norm2[r] = 2.f * (h[r] * h[r] + std::norm(dev[r]));
+        for (std::ptrdiff_t r = 0; r < n; ++r)
+          if (measured[r])
+            norm2[r] = 2.f * (h[r] * h[r] + std::norm(dev[r]));
     }
 #pragma omp parallel for num_threads(threads) schedule(static, 1024)
     for (std::ptrdiff_t r = 0; r < n; ++r) {
@@ -315,11 +349,47 @@ estimateDirectionField(const PointRows& points,
 
   // The cross field and the line field of u smoothed together, Jacobi sweeps: each row averages
   // its nearest neighbours' and adds its own raw value with the data weight.
-  std::vector<Complex> cross(rows), line(rows), cross_next(rows), line_next(rows);
-  std::vector<float> coherence(rows, 0.f);
+  std::vector<Complex> cross, line, cross_next, line_next;
+  std::vector<float> coherence;
+  resizeLarge(cross, rows);
+  resizeLarge(line, rows);
+  resizeLarge(cross_next, rows);
+  resizeLarge(line_next, rows);
+  assignLarge(coherence, rows, 0.f);
   for (std::ptrdiff_t r = 0; r < n; ++r) {
     cross[r] = measured[r] ? unit(cross_raw[r]) : Complex(1.f, 0.f);
     line[r] = unit(line_raw[r]);
+  }
+  // Each neighbour's turn, squared (a line's transport; a cross's is its square), kept for the
+  // sweeps: 8 bytes an edge, zero for an invalid neighbour; which ones are mirrored, a bit each.
+  const std::size_t reach =
+    std::min<std::size_t>(32, static_cast<std::size_t>(std::max(0, params.smoothing_neighbours)));
+  std::vector<Complex> turn2;
+  std::vector<std::uint32_t> mirrored;
+  std::vector<std::uint8_t> valid_count;
+  assignLarge(mirrored, rows, std::uint32_t{ 0 });
+  assignLarge(valid_count, rows, std::uint8_t{ 0 });
+  if (params.smoothing_iterations > 0) {
+    resizeLarge(turn2, rows * reach);
+#pragma omp parallel for num_threads(threads) schedule(static, 1024)
+    for (std::ptrdiff_t r = 0; r < n; ++r) {
+      Complex* t2 = turn2.data() + static_cast<std::size_t>(r) * reach;
+      std::fill(t2, t2 + reach, Complex(0.f, 0.f));
+      if (!frames.valid[r])
+        continue;
+      const std::size_t first = neighbours.offsets[r];
+      const std::size_t m = std::min(edgeCount(r, params.smoothing_neighbours), reach);
+      for (std::size_t j = 0; j < m; ++j) {
+        const index_t q = neighbours.indices[first + j];
+        if (!frames.valid[q])
+          continue;
+        const Edge e = edgeBetween(r, q, frames);
+        t2[j] = e.turn * e.turn;
+        if (e.mirrored)
+          mirrored[r] |= std::uint32_t{ 1 } << j;
+        ++valid_count[r];
+      }
+    }
   }
   const float w = params.data_weight;
   for (int sweep = 0; sweep < params.smoothing_iterations; ++sweep) {
@@ -330,22 +400,19 @@ estimateDirectionField(const PointRows& points,
       if (!frames.valid[r])
         continue;
       Complex sum_c(0.f, 0.f), sum_l(0.f, 0.f);
-      int count = 0;
       const std::size_t first = neighbours.offsets[r];
-      const std::size_t m = edgeCount(r, params.smoothing_neighbours);
+      const std::size_t m = std::min(edgeCount(r, params.smoothing_neighbours), reach);
+      const Complex* t2 = turn2.data() + static_cast<std::size_t>(r) * reach;
       for (std::size_t j = 0; j < m; ++j) {
         const index_t q = neighbours.indices[first + j];
-        if (!frames.valid[q])
-          continue;
-        const Edge e = edgeBetween(r, q, frames);
-        const Complex turn2 = e.turn * e.turn;
-        sum_c += turn2 * turn2 * (e.mirrored ? std::conj(cross[q]) : cross[q]);
-        sum_l += turn2 * (e.mirrored ? std::conj(line[q]) : line[q]);
-        ++count;
+        const bool flip = mirrored[r] >> j & 1u;
+        sum_c += t2[j] * t2[j] * (flip ? std::conj(cross[q]) : cross[q]);
+        sum_l += t2[j] * (flip ? std::conj(line[q]) : line[q]);
       }
-      if (count > 0) {
-        sum_c /= static_cast<float>(count);
-        sum_l /= static_cast<float>(count);
+      if (valid_count[r] > 0) {
+        const float inv = 1.f / static_cast<float>(valid_count[r]);
+        sum_c *= inv;
+        sum_l *= inv;
       }
       sum_c += w * cross_raw[r];
       sum_l += w * line_raw[r];

@@ -42,12 +42,12 @@ toString(DirectionField f)
 struct FieldParams
 {
   /** Curvature: Jacobi sweeps averaging the shape tensors over the neighbours (0: the raw fit). */
-  int tensor_sweeps = 6;
+  int tensor_sweeps = 5;
   /** ... over this many nearest neighbours (at most 32). */
   int tensor_neighbours = 32;
   /** Jacobi sweeps of the cross-field smoothing (0: the raw field, unsmoothed). */
   int smoothing_iterations = 8;
-  /** Each sweep averages over this many nearest neighbours of a point. */
+  /** Each sweep averages over this many nearest neighbours of a point (at most 32). */
   int smoothing_neighbours = 8;
   /**
    * The pull of a point's own raw direction against its neighbours' mean, at full confidence
