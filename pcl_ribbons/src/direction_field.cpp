@@ -277,9 +277,10 @@ estimateDirectionField(const PointRows& points,
       const bool last = sweep + 1 == sweeps;
 #pragma omp parallel for num_threads(threads) schedule(static, 1024)
       for (std::ptrdiff_t r = 0; r < n; ++r) {
-        next[r] = tensor[r];
-        if (!measured[r])
+        if (!measured[r]) {
+          next[r] = tensor[r];
           continue;
+        }
         Sym sum = tensor[r];
         const std::size_t first = neighbours.offsets[r];
         const std::size_t m = std::min(edgeCount(r, params.tensor_neighbours), tensor_reach);
@@ -419,7 +420,8 @@ estimateDirectionField(const PointRows& points,
       if (std::norm(sum_c) > 1e-20f)
         cross_next[r] = unit(sum_c);
       line_next[r] = unit(sum_l);
-      coherence[r] = std::sqrt(std::norm(sum_l)) / (1.f + w);
+      if (sweep + 1 == params.smoothing_iterations)
+        coherence[r] = std::sqrt(std::norm(sum_l)) / (1.f + w);
     }
     cross.swap(cross_next);
     line.swap(line_next);
