@@ -178,8 +178,7 @@ estimateDirectionField(const PointRows& points,
   // at angle phi is exp(i phi); a line (u ~ -u) exp(2i phi); a cross (u ~ v ~ -u ~ -v) exp(4i phi).
   // A curvature tensor is its mean curvature h = (k_a + k_b) / 2 and its deviator
   // D = (k_a - k_b) / 2 exp(2i theta_a) (k_a >= k_b, theta_a the direction of k_a).
-  // Every per-point buffer huge-page backed (detail/large_buffers.h): at a million points they
-  // come to 200 MB, whose first touch in 4 KiB pages would cost a fifth of the field's time.
+  // Per-point buffers huge-page backed, as the other stages' (detail/large_buffers.h).
   std::vector<float> h;
   std::vector<Complex> dev, cross_raw, line_raw; // raw: weighted by confidence
   std::vector<std::uint8_t> measured;

@@ -143,7 +143,7 @@ strokeWidth(const StrokeParams& style,
 
 namespace {
 
-/** The extension of §4 of a ribbon: the points one step past each end along next_* (kNone). */
+/** The extension of §4 of a ribbon: the points one step past each end along next_* (or none). */
 std::pair<index_t, index_t>
 extensionOf(const RibbonGraph& g, RibbonDirection dir, const RibbonView& body, bool extend)
 {
