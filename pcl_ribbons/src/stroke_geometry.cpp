@@ -744,8 +744,9 @@ coarseRuns(const StrokeLayout& layout,
  *
  * In batches of `batch` ribbons: the points of a batch are first tested in parallel against the
  * pieces of the batches before it (most are dropped there), then the batch's ribbons, in order,
- * test the points that passed against the pieces drawn so far and claim theirs. A point is kept
- * when it passes both. The batches are fixed, so the strokes are the same for any thread count.
+ * test the points that passed against the batch's pieces drawn so far and claim theirs (each set
+ * on a thread of its own: the sets' grids are apart). A point is kept when it passes both. The
+ * batches are fixed, so the strokes are the same for any thread count.
  */
 void
 thinAcross(const StrokeLayout& layout, const Spacing& sp, Runs& runs, int threads)
@@ -774,6 +775,7 @@ thinAcross(const StrokeLayout& layout, const Spacing& sp, Runs& runs, int thread
   detail::resizeLarge(accept, runs.pts.size());
   const std::vector<std::uint32_t>& order = layout.by_length;
   constexpr std::size_t batch = 256;
+  std::vector<std::vector<std::pair<std::uint32_t, std::uint32_t>>> drawn_by_set(layout.sets());
   for (std::size_t b0 = 0; b0 < order.size(); b0 += batch) {
     const std::size_t b1 = std::min(order.size(), b0 + batch);
 #pragma omp parallel for num_threads(threads) schedule(dynamic, 4)
@@ -801,51 +803,60 @@ thinAcross(const StrokeLayout& layout, const Spacing& sp, Runs& runs, int thread
           accept[o + i] = any && sp.inPicture(s[i]) && free(grid, r, o + i);
       }
     }
-    for (std::size_t t = b0; t < b1; ++t) {
-      const std::uint32_t r = order[t];
-      ClaimGrid& grid = grids[setOf(r)];
-      ClaimGrid& batch_grid = batch_grids[setOf(r)];
-      for (std::uint32_t k = runs.ribbon_runs[r]; k < runs.ribbon_runs[r + 1]; ++k) {
-        const std::uint32_t o = runs.offsets[k], m = runs.offsets[k + 1] - o;
-        std::uint8_t* ok = accept.data() + o;
-        for (std::uint32_t i = 0; i < m; ++i)
-          if (ok[i] && t != b0) // the batch's first ribbon was tested against all there is
-            ok[i] = free(batch_grid, r, o + i);
-        std::uint32_t i = 0;
-        while (i < m) {
-          while (i < m && !ok[i])
-            ++i;
-          std::uint32_t j = i;
-          while (j < m && ok[j])
-            ++j;
-          if (j - i >= 2 &&
-              screenLength(runs.screen.data() + o + i, j - i) >= sp.min_length * sp.px) {
-            runs.drawn.emplace_back(o + i, o + j);
-            for (std::uint32_t a = i; a < j; ++a) {
-              const ScreenPoint& s0 = runs.screen[o + a];
-              grid.claim(s0.x, s0.y, s0.depth, r);
-              batch_grid.claim(s0.x, s0.y, s0.depth, r);
-              if (a + 1 == j)
-                continue;
-              const ScreenPoint& s1 = runs.screen[o + a + 1];
-              const int steps =
-                static_cast<int>(std::hypot(s1.x - s0.x, s1.y - s0.y) / (0.5f * grid.cellPx()));
-              for (int q = 1; q <= steps; ++q) {
-                const float f = static_cast<float>(q) / static_cast<float>(steps + 1);
-                const float x = s0.x + f * (s1.x - s0.x), y = s0.y + f * (s1.y - s0.y);
-                const float depth = s0.depth + f * (s1.depth - s0.depth);
-                grid.claim(x, y, depth, r);
-                batch_grid.claim(x, y, depth, r);
+    // The sets' grids are apart: each set's ribbons are claimed in order on a thread of its own.
+    const int sets = static_cast<int>(layout.sets());
+#pragma omp parallel for num_threads(std::max(1, std::min(threads, sets))) schedule(static, 1)
+    for (int set = 0; set < sets; ++set)
+      for (std::size_t t = b0; t < b1; ++t) {
+        const std::uint32_t r = order[t];
+        if (static_cast<int>(setOf(r)) != set)
+          continue;
+        ClaimGrid& grid = grids[set];
+        ClaimGrid& batch_grid = batch_grids[set];
+        auto& drawn = drawn_by_set[set];
+        for (std::uint32_t k = runs.ribbon_runs[r]; k < runs.ribbon_runs[r + 1]; ++k) {
+          const std::uint32_t o = runs.offsets[k], m = runs.offsets[k + 1] - o;
+          std::uint8_t* ok = accept.data() + o;
+          for (std::uint32_t i = 0; i < m; ++i)
+            if (ok[i]) // against the batch's strokes so far (none yet: nothing changes)
+              ok[i] = free(batch_grid, r, o + i);
+          std::uint32_t i = 0;
+          while (i < m) {
+            while (i < m && !ok[i])
+              ++i;
+            std::uint32_t j = i;
+            while (j < m && ok[j])
+              ++j;
+            if (j - i >= 2 &&
+                screenLength(runs.screen.data() + o + i, j - i) >= sp.min_length * sp.px) {
+              drawn.emplace_back(o + i, o + j);
+              for (std::uint32_t a = i; a < j; ++a) {
+                const ScreenPoint& s0 = runs.screen[o + a];
+                grid.claim(s0.x, s0.y, s0.depth, r);
+                batch_grid.claim(s0.x, s0.y, s0.depth, r);
+                if (a + 1 == j)
+                  continue;
+                const ScreenPoint& s1 = runs.screen[o + a + 1];
+                const int steps =
+                  static_cast<int>(std::hypot(s1.x - s0.x, s1.y - s0.y) / (0.5f * grid.cellPx()));
+                for (int q = 1; q <= steps; ++q) {
+                  const float f = static_cast<float>(q) / static_cast<float>(steps + 1);
+                  const float x = s0.x + f * (s1.x - s0.x), y = s0.y + f * (s1.y - s0.y);
+                  const float depth = s0.depth + f * (s1.depth - s0.depth);
+                  grid.claim(x, y, depth, r);
+                  batch_grid.claim(x, y, depth, r);
+                }
               }
             }
+            i = j;
           }
-          i = j;
         }
       }
-    }
     for (ClaimGrid& g : batch_grids)
       g.clear();
   }
+  for (const auto& drawn : drawn_by_set)
+    runs.drawn.insert(runs.drawn.end(), drawn.begin(), drawn.end());
   std::sort(runs.drawn.begin(), runs.drawn.end());
 }
 
