@@ -4,6 +4,7 @@
 #include <gtest/gtest.h>
 
 #include <pcl/kdtree/kdtree_flann.h>
+#include <pcl_ribbons/detail/stroke_layout.h>
 #include <pcl_ribbons/stroke_geometry.h>
 
 #include "pipeline.h"
@@ -508,4 +509,54 @@ TEST(StrokeDensity, NoSpikesOnANoisyScan)
       EXPECT_LT(widest, 6.f);
     }
   }
+}
+
+namespace {
+
+/** Mean angle (degrees) between the normals of consecutive points along the laid-out ribbons. */
+double
+normalRoughness(const pcl_ribbons::detail::StrokeLayout& layout)
+{
+  double sum = 0.0;
+  std::size_t count = 0;
+  for (std::size_t r = 0; r < layout.ribbons(); ++r)
+    for (std::uint32_t i = layout.offsets[r] + 1; i < layout.offsets[r + 1]; ++i) {
+      const float c = std::abs(layout.points[i].normal.dot(layout.points[i - 1].normal));
+      sum += std::acos(std::min(1.f, c)) * 180.0 / M_PI;
+      ++count;
+    }
+  return sum / static_cast<double>(count);
+}
+
+} // namespace
+
+TEST(StrokeNormals, ANoisyScanIsDrawnWithSmoothedNormalsAndACleanModelWithItsOwn)
+{
+  // The strokes' widths (|cos|) and their sides come from the layout's normals: on a scan with
+  // range noise of a spacing they are averaged over the links (the noise is measured, about 9
+  // degrees between a normal and its neighbours'), on the clean bunny they are the estimation's.
+  const auto noisy = quality_clouds::noisySingleViewScan(test_clouds::dataPath("bun_zipper.ply"));
+  const pipeline::Estimated e = pipeline::estimate(noisy);
+  const StrokeSource src(e.graph, { pipeline::link(*e.graph, RibbonDirection::u) });
+  double raw = 0.0;
+  std::size_t count = 0;
+  const auto& layout = src.layout();
+  for (std::size_t r = 0; r < layout.ribbons(); ++r)
+    for (std::uint32_t i = layout.offsets[r] + 1; i < layout.offsets[r + 1]; ++i) {
+      const float c = std::abs(
+        e.graph->normal[layout.points[i].index].dot(e.graph->normal[layout.points[i - 1].index]));
+      raw += std::acos(std::min(1.f, c)) * 180.0 / M_PI;
+      ++count;
+    }
+  raw /= static_cast<double>(count);
+  const double drawn = normalRoughness(layout);
+  std::printf(
+    "noisy scan: normals along the ribbons %.2f deg apart, drawn with %.2f\n", raw, drawn);
+  EXPECT_LT(drawn, 0.75 * raw);
+
+  const auto bunny = test_clouds::bunnyMesh();
+  const pipeline::Estimated b = pipeline::estimate(bunny.cloud);
+  const StrokeSource clean(b.graph, { pipeline::link(*b.graph, RibbonDirection::u) });
+  for (const auto& p : clean.layout().points)
+    ASSERT_EQ(p.normal, b.graph->normal[p.index]);
 }

@@ -179,11 +179,14 @@ extendedRibbon(const RibbonView& body, std::pair<index_t, index_t> ends, std::ve
 
 /** Unit vector across the ribbon in the tangent plane: t x n (any perpendicular if t || n). */
 Eigen::Vector3f
-sideAt(const RibbonGraph& g, const std::vector<index_t>& r, std::size_t i)
+sideAt(const RibbonGraph& g,
+       const std::vector<Eigen::Vector3f>& normals,
+       const std::vector<index_t>& r,
+       std::size_t i)
 {
   const std::size_t a = i == 0 ? 0 : i - 1;
   const std::size_t b = i + 1 == r.size() ? i : i + 1;
-  const Eigen::Vector3f& n = g.normal[r[i]];
+  const Eigen::Vector3f& n = normals[r[i]];
   const Eigen::Vector3f s = (g.xyz[r[b]] - g.xyz[r[a]]).cross(n);
   const float len = s.norm();
   return len > 0.f ? Eigen::Vector3f(s / len) : Eigen::Vector3f(n.unitOrthogonal());
@@ -215,6 +218,59 @@ outwardAt(const RibbonGraph& g, index_t p)
   if (missing == 0 || missing == 4 || !(len > 0.5f))
     return Eigen::Vector3f::Zero();
   return -sum / len;
+}
+
+/**
+ * The normals strokes are drawn with: the estimation's, or where the cloud is noisy, averaged
+ * over the links. Noise is measured as the median angle between a normal and the mean of its
+ * linked neighbours' (sign-matched): about 2 degrees on clean models; a sweep of averaging per
+ * 3 degrees past 4, at most 8 (each sweep reaches one link further).
+ */
+std::vector<Eigen::Vector3f>
+drawingNormals(const RibbonGraph& g, int threads)
+{
+  const auto n = static_cast<std::ptrdiff_t>(g.size());
+  auto linkedMean = [&](const std::vector<Eigen::Vector3f>& normals, std::ptrdiff_t p) {
+    Eigen::Vector3f sum = Eigen::Vector3f::Zero();
+    for (const index_t q : { g.left[p], g.right[p], g.up[p], g.down[p] })
+      if (q != p && g.valid[q])
+        sum += normals[q].dot(normals[p]) >= 0.f ? normals[q] : Eigen::Vector3f(-normals[q]);
+    return sum;
+  };
+  // Measured on every 8th node (spread over the cloud by the spatial order): the median of a
+  // million angles is no better than of 125,000.
+  constexpr std::ptrdiff_t stride = 8;
+  std::vector<float> angle(static_cast<std::size_t>((n + stride - 1) / stride), -1.f);
+#pragma omp parallel for num_threads(threads) schedule(static, 1024)
+  for (std::ptrdiff_t i = 0; i < static_cast<std::ptrdiff_t>(angle.size()); ++i) {
+    const std::ptrdiff_t p = i * stride;
+    if (!g.valid[p])
+      continue;
+    const Eigen::Vector3f m = linkedMean(g.normal, p);
+    if (m.squaredNorm() > 0.f)
+      angle[i] = std::acos(std::min(1.f, m.normalized().dot(g.normal[p])));
+  }
+  angle.erase(std::remove(angle.begin(), angle.end(), -1.f), angle.end());
+  std::vector<Eigen::Vector3f> normals = g.normal;
+  if (angle.empty())
+    return normals;
+  std::nth_element(angle.begin(), angle.begin() + angle.size() / 2, angle.end());
+  const float noise_deg = angle[angle.size() / 2] * 180.f / float(M_PI);
+  const int sweeps = std::clamp(static_cast<int>((noise_deg - 4.f) / 3.f + 1.f), 0, 8);
+  std::vector<Eigen::Vector3f> next(normals.size());
+  for (int sweep = 0; sweep < sweeps; ++sweep) {
+#pragma omp parallel for num_threads(threads) schedule(static, 1024)
+    for (std::ptrdiff_t p = 0; p < n; ++p) {
+      next[p] = normals[p];
+      if (!g.valid[p])
+        continue;
+      const Eigen::Vector3f m = normals[p] + linkedMean(normals, p);
+      if (m.squaredNorm() > 0.f)
+        next[p] = m.normalized();
+    }
+    normals.swap(next);
+  }
+  return normals;
 }
 
 std::vector<std::pair<RibbonDirection, RibbonView>>
@@ -252,6 +308,7 @@ detail::layoutStrokes(const RibbonGraph& g,
   for (std::size_t r = 0; r < ribbons.size(); ++r)
     layout.offsets[r + 1] += layout.offsets[r];
   detail::resizeLarge(layout.points, layout.offsets.back());
+  const std::vector<Eigen::Vector3f> normals = drawingNormals(g, threads);
   std::vector<index_t> scratch;
 #pragma omp parallel for num_threads(threads) schedule(dynamic, 256) private(scratch)
   for (std::ptrdiff_t r = 0; r < static_cast<std::ptrdiff_t>(ribbons.size()); ++r) {
@@ -259,8 +316,9 @@ detail::layoutStrokes(const RibbonGraph& g,
     StrokeLayout::Point* out = layout.points.data() + layout.offsets[r];
     for (std::size_t i = 0; i < scratch.size(); ++i) {
       const index_t p = scratch[i];
-      out[i] = { g.xyz[p],   g.normal[p], sideAt(g, scratch, i), outwardAt(g, p),
-                 g.scale[p], p,           g.oriented[p] };
+      out[i] = { g.xyz[p],        normals[p], sideAt(g, normals, scratch, i),
+                 outwardAt(g, p), g.scale[p], p,
+                 g.oriented[p] };
     }
   }
   layout.set_begin.assign(1, 0);
