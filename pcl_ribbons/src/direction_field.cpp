@@ -128,27 +128,16 @@ curvatureAt(std::size_t r,
 }
 
 /**
- * How a neighbour q's tangent basis sits in row r's: the unit complex `turn` of q's alpha1
- * projected onto r's plane (angle from r's alpha1), and whether q's normal points the other way
- * (then q's basis is mirrored in r's: angles change sign, curvatures too). A quantity at angle phi
- * in q's basis lies at about `turn` + phi in r's (mirrored: `turn` - phi).
+ * How a neighbour q's tangent basis sits in row r's: the unit complex of q's alpha1 projected onto
+ * r's plane (its angle from r's alpha1). A quantity at angle phi in q's basis lies at about that
+ * angle + phi in r's; where q's normal points the other way q's basis is mirrored in r's (the
+ * angle - phi, and curvatures change sign).
  */
-struct Edge
+Complex
+turnBetween(std::size_t r, std::size_t q, const LocalFrames& frames)
 {
-  Complex turn{ 1.f, 0.f };
-  bool mirrored = false;
-};
-
-/** How q's basis sits in r's (computed where needed: storing them would cost 12 bytes an edge). */
-Edge
-edgeBetween(std::size_t r, std::size_t q, const LocalFrames& frames)
-{
-  Edge e;
   const Complex z(frames.alpha1[q].dot(frames.alpha1[r]), frames.alpha1[q].dot(frames.alpha2[r]));
-  if (std::norm(z) > 1e-12f)
-    e.turn = unit(z);
-  e.mirrored = frames.alpha3[q].dot(frames.alpha3[r]) < 0.f;
-  return e;
+  return std::norm(z) > 1e-12f ? unit(z) : Complex(1.f, 0.f);
 }
 
 } // namespace
@@ -215,14 +204,25 @@ estimateDirectionField(const PointRows& points,
     measured[r] = 1;
   }
 
+  // Which of a point's first 32 neighbours has its normal the other way (its basis mirrored, its
+  // curvatures negated): a bit each, one word a point; both smoothings read it.
+  constexpr std::size_t max_reach = 32;
+  std::vector<std::uint32_t> mirrored;
+  assignLarge(mirrored, rows, std::uint32_t{ 0 });
+#pragma omp parallel for num_threads(threads) schedule(static, 1024)
+  for (std::ptrdiff_t r = 0; r < n; ++r) {
+    const std::size_t first = neighbours.offsets[r];
+    const std::size_t m = std::min(neighbours.offsets[r + 1] - first, max_reach);
+    for (std::size_t j = 0; j < m; ++j)
+      if (frames.alpha3[neighbours.indices[first + j]].dot(frames.alpha3[r]) < 0.f)
+        mirrored[r] |= std::uint32_t{ 1 } << j;
+  }
+
   // Curvature: the tensors averaged over the neighbours in Jacobi sweeps (each reads the last
   // sweep's only, so the result is the same for any thread count). A raw fit is noisy at the
   // wide neighbourhood's scale; an average of tensors, unlike one of directions, also gives the
   // curvatures. The confidence of a direction is then the spread of the mean curvatures against
   // the standard error of the mean.
-  std::vector<float> confidence, label_confidence;
-  assignLarge(confidence, rows, 0.f);
-  assignLarge(label_confidence, rows, 0.f);
   if (field == DirectionField::curvature) {
     // Summed as 3D tensors (k_a e_a e_a^T + k_b e_b e_b^T, six numbers), so that a neighbour
     // costs six additions, not a change of basis; the sum is projected onto the row's plane once.
@@ -250,26 +250,18 @@ estimateDirectionField(const PointRows& points,
         tensor[r] = toSym(r, h[r], dev[r]);
         norm2[r] = 2.f * (h[r] * h[r] + std::norm(dev[r])); // |M|^2 of its 2 x 2 form
       }
-    // Which of a point's first 32 neighbours has its normal the other way: one word a point.
-    const std::size_t tensor_reach =
-      std::min<std::size_t>(32, static_cast<std::size_t>(std::max(0, params.tensor_neighbours)));
-    // And how many are measured (the others' tensors stay zero and add nothing).
-    std::vector<std::uint32_t> flipped;
+    // How many of a point's neighbours are measured (the others' tensors stay zero and add
+    // nothing), the point itself counted.
+    const std::size_t tensor_reach = std::min<std::size_t>(
+      max_reach, static_cast<std::size_t>(std::max(0, params.tensor_neighbours)));
     std::vector<std::uint8_t> measured_count;
-    assignLarge(flipped, rows, std::uint32_t{ 0 });
     assignLarge(measured_count, rows, std::uint8_t{ 1 });
 #pragma omp parallel for num_threads(threads) schedule(static, 1024)
     for (std::ptrdiff_t r = 0; r < n; ++r) {
       const std::size_t first = neighbours.offsets[r];
       const std::size_t m = std::min(edgeCount(r, params.tensor_neighbours), tensor_reach);
-      for (std::size_t j = 0; j < m; ++j) {
-        const index_t q = neighbours.indices[first + j];
-        if (!measured[q])
-          continue;
-        ++measured_count[r];
-        if (frames.alpha3[q].dot(frames.alpha3[r]) < 0.f)
-          flipped[r] |= std::uint32_t{ 1 } << j;
-      }
+      for (std::size_t j = 0; j < m; ++j)
+        measured_count[r] += measured[neighbours.indices[first + j]];
     }
     const int sweeps = params.tensor_sweeps;
     for (int sweep = 0; sweep < sweeps; ++sweep) {
@@ -287,7 +279,7 @@ estimateDirectionField(const PointRows& points,
           const index_t q = neighbours.indices[first + j];
           // Curvatures are signed against the normal: a neighbour whose normal points the other
           // way counts negated.
-          if (flipped[r] >> j & 1u)
+          if (mirrored[r] >> j & 1u)
             sum -= tensor[q];
           else
             sum += tensor[q];
@@ -334,18 +326,15 @@ estimateDirectionField(const PointRows& points,
       const float faked = params.noise_factor * error[r] + 1e-20f;
       // The cross is measured where k_a and k_b differ; which of its arms is the larger in
       // magnitude, where |k_a| and |k_b| differ (by 2 min(|h|, |D|)).
-      confidence[r] = spread / (spread + faked);
+      const float confidence = spread / (spread + faked);
       const float label = 2.f * std::min(std::abs(h[r]), dev_abs);
-      label_confidence[r] = label / (label + faked);
+      const float label_confidence = label / (label + faked);
       const Complex a = unit(dev[r]); // exp(2i theta_a)
-      cross_raw[r] = confidence[r] * a * a;
+      cross_raw[r] = confidence * a * a;
       // The larger magnitude: k_a where h >= 0, else k_b (theta_a + 90 degrees: -a).
-      line_raw[r] = label_confidence[r] * (h[r] >= 0.f ? a : -a);
+      line_raw[r] = label_confidence * (h[r] >= 0.f ? a : -a);
     }
   }
-  else
-    for (std::ptrdiff_t r = 0; r < n; ++r)
-      confidence[r] = label_confidence[r] = measured[r] ? 1.f : 0.f;
 
   // The cross field and the line field of u smoothed together, Jacobi sweeps: each row averages
   // its nearest neighbours' and adds its own raw value with the data weight.
@@ -361,13 +350,11 @@ estimateDirectionField(const PointRows& points,
     line[r] = unit(line_raw[r]);
   }
   // Each neighbour's turn, squared (a line's transport; a cross's is its square), kept for the
-  // sweeps: 8 bytes an edge, zero for an invalid neighbour; which ones are mirrored, a bit each.
-  const std::size_t reach =
-    std::min<std::size_t>(32, static_cast<std::size_t>(std::max(0, params.smoothing_neighbours)));
+  // sweeps: 8 bytes an edge, zero for an invalid neighbour.
+  const std::size_t reach = std::min<std::size_t>(
+    max_reach, static_cast<std::size_t>(std::max(0, params.smoothing_neighbours)));
   std::vector<Complex> turn2;
-  std::vector<std::uint32_t> mirrored;
   std::vector<std::uint8_t> valid_count;
-  assignLarge(mirrored, rows, std::uint32_t{ 0 });
   assignLarge(valid_count, rows, std::uint8_t{ 0 });
   if (params.smoothing_iterations > 0) {
     resizeLarge(turn2, rows * reach);
@@ -383,10 +370,8 @@ estimateDirectionField(const PointRows& points,
         const index_t q = neighbours.indices[first + j];
         if (!frames.valid[q])
           continue;
-        const Edge e = edgeBetween(r, q, frames);
-        t2[j] = e.turn * e.turn;
-        if (e.mirrored)
-          mirrored[r] |= std::uint32_t{ 1 } << j;
+        const Complex turn = turnBetween(r, q, frames);
+        t2[j] = turn * turn;
         ++valid_count[r];
       }
     }

@@ -24,20 +24,6 @@ enum class DirectionField : std::uint8_t {
   input
 };
 
-/** \brief "paper", "curvature" or "input". */
-inline const char*
-toString(DirectionField f)
-{
-  switch (f) {
-    case DirectionField::curvature:
-      return "curvature";
-    case DirectionField::input:
-      return "input";
-    default:
-      return "paper";
-  }
-}
-
 /** \brief How a curvature or input field is made. */
 struct FieldParams
 {
