@@ -371,29 +371,26 @@ blurred(const Mask& m, int r)
 {
   Grey g{ m.width, m.height, std::vector<float>(m.on.begin(), m.on.end()) };
   std::vector<float> tmp(g.v.size());
-  for (int pass = 0; pass < 2; ++pass) {
+  // One box pass along a line of `n` values `step` apart, from `in` to `out`.
+  auto pass = [r](const float* in, float* out, int n, int step) {
+    for (int i = 0; i < n; ++i) {
+      float sum = 0.f;
+      int count = 0;
+      for (int d = std::max(0, i - r); d <= std::min(n - 1, i + r); ++d) {
+        sum += in[static_cast<std::ptrdiff_t>(d) * step];
+        ++count;
+      }
+      out[static_cast<std::ptrdiff_t>(i) * step] = sum / static_cast<float>(count);
+    }
+  };
+  for (int twice = 0; twice < 2; ++twice) {
     for (int y = 0; y < g.height; ++y) // rows
-      for (int x = 0; x < g.width; ++x) {
-        float sum = 0.f;
-        int count = 0;
-        for (int d = -r; d <= r; ++d)
-          if (x + d >= 0 && x + d < g.width) {
-            sum += g.at(x + d, y);
-            ++count;
-          }
-        tmp[static_cast<std::size_t>(y) * g.width + x] = sum / static_cast<float>(count);
-      }
-    for (int y = 0; y < g.height; ++y) // columns
-      for (int x = 0; x < g.width; ++x) {
-        float sum = 0.f;
-        int count = 0;
-        for (int d = -r; d <= r; ++d)
-          if (y + d >= 0 && y + d < g.height) {
-            sum += tmp[static_cast<std::size_t>(y + d) * g.width + x];
-            ++count;
-          }
-        g.v[static_cast<std::size_t>(y) * g.width + x] = sum / static_cast<float>(count);
-      }
+      pass(g.v.data() + static_cast<std::size_t>(y) * g.width,
+           tmp.data() + static_cast<std::size_t>(y) * g.width,
+           g.width,
+           1);
+    for (int x = 0; x < g.width; ++x) // columns
+      pass(tmp.data() + x, g.v.data() + x, g.height, g.width);
   }
   return g;
 }
