@@ -6,19 +6,21 @@ cd "$(dirname "$0")/.."
 mkdir -p docs/images
 build=${BUILD:-build}
 tool=$build/apps/pcd_to_ribbons
+# The tool (or another program) under a virtual screen.
+x() { xvfb-run -a -s "-screen 0 1280x1024x24 -noreset" "$@"; }
 for style in hatching cross silhouette shaded; do
-  xvfb-run -a -s "-screen 0 1280x1024x24 -noreset" "$tool" test/data/bun_zipper.ply --style "$style" --size 500x500 -q \
+  x "$tool" test/data/bun_zipper.ply --style "$style" --size 500x500 -q \
     --png "docs/images/bunny_$style.png"
 done
-xvfb-run -a -s "-screen 0 1280x1024x24 -noreset" "$tool" test/data/bun_zipper.ply --style hatching --azimuth 60 --elevation 20 \
+x "$tool" test/data/bun_zipper.ply --style hatching --azimuth 60 --elevation 20 \
   --size 500x500 -q --png docs/images/bunny_hatching_az60.png
 for lod in 1 2; do
-  xvfb-run -a -s "-screen 0 1280x1024x24 -noreset" "$tool" test/data/bun_zipper.ply --style hatching --lod "$lod" --size 500x500 -q \
+  x "$tool" test/data/bun_zipper.ply --style hatching --lod "$lod" --size 500x500 -q \
     --png "docs/images/bunny_hatching_lod$lod.png"
 done
 # The raw range scan: its outline (the scan's own edges included) and its hatching.
 for style in silhouette hatching; do
-  xvfb-run -a -s "-screen 0 1280x1024x24 -noreset" "$tool" test/data/bun000.ply --style "$style" --size 500x500 -q \
+  x "$tool" test/data/bun000.ply --style "$style" --size 500x500 -q \
     --png "docs/images/bun000_$style.png"
 done
 # Dense and noisy clouds from the bunny's faces: hatching by default and with every ribbon.
@@ -27,26 +29,26 @@ trap 'rm -rf "$clouds"' EXIT
 "$build/benchmark/make_clouds" random 1000000 "$clouds/random1m.pcd" >/dev/null
 "$build/benchmark/make_clouds" noisy_scan "$clouds/noisy_scan.pcd" >/dev/null
 for cloud in random1m noisy_scan; do
-  xvfb-run -a -s "-screen 0 1280x1024x24 -noreset" "$tool" "$clouds/$cloud.pcd" --size 500x500 -q \
+  x "$tool" "$clouds/$cloud.pcd" --size 500x500 -q \
     --png "docs/images/${cloud}_hatching.png"
-  xvfb-run -a -s "-screen 0 1280x1024x24 -noreset" "$tool" "$clouds/$cloud.pcd" --size 500x500 -q --spacing 0 \
+  x "$tool" "$clouds/$cloud.pcd" --size 500x500 -q --spacing 0 \
     --png "docs/images/${cloud}_hatching_spacing0.png"
 done
 # Real scans: the milk carton, and the stereo table scene as its sensor saw it.
 for style in hatching shaded; do
-  xvfb-run -a -s "-screen 0 1280x1024x24 -noreset" "$tool" test/data/milk.pcd --style "$style" --size 500x500 -q \
+  x "$tool" test/data/milk.pcd --style "$style" --size 500x500 -q \
     --png "docs/images/milk_$style.png"
 done
-xvfb-run -a -s "-screen 0 1280x1024x24 -noreset" "$tool" test/data/table_scene_mug_stereo_textured.pcd --camera sensor \
+x "$tool" test/data/table_scene_mug_stereo_textured.pcd --camera sensor \
   --size 500x500 -q --png docs/images/table_sensor_hatching.png
-xvfb-run -a -s "-screen 0 1280x1024x24 -noreset" "$tool" test/data/table_scene_mug_stereo_textured.pcd --camera sensor \
+x "$tool" test/data/table_scene_mug_stereo_textured.pcd --camera sensor \
   --size 500x500 -q --spacing 0 --png docs/images/table_sensor_hatching_spacing0.png
 # Direction fields: the paper's aligned frames against the principal curvature directions.
 for cloud in bun_zipper.ply bun000.ply chef.pcd; do
   for field in paper curvature; do
-    xvfb-run -a -s "-screen 0 1280x1024x24 -noreset" "$tool" "test/data/$cloud" --field "$field" --size 500x500 -q \
+    x "$tool" "test/data/$cloud" --field "$field" --size 500x500 -q \
       --png "docs/images/${cloud%.*}_field_$field.png"
   done
 done
-xvfb-run -a -s "-screen 0 1280x1024x24 -noreset" "$build/apps/ribbons_viewer" test/data/bun_zipper.ply --size 700x560 --overlay \
+x "$build/apps/ribbons_viewer" test/data/bun_zipper.ply --size 700x560 --overlay \
   --screenshot docs/images/viewer.png --exit >/dev/null
