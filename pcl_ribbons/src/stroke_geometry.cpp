@@ -224,7 +224,8 @@ outwardAt(const RibbonGraph& g, index_t p)
  * The normals strokes are drawn with: the estimation's, or where the cloud is noisy, averaged
  * over the links. Noise is measured as the median angle between a normal and the mean of its
  * linked neighbours' (sign-matched): about 2 degrees on clean models; a sweep of averaging per
- * 3 degrees past 4, at most 8 (each sweep reaches one link further).
+ * 3 degrees past 4, at most 8 (each sweep reaches one link further). Empty where the estimation's
+ * normals are drawn as they are (no copy of them).
  */
 std::vector<Eigen::Vector3f>
 drawingNormals(const RibbonGraph& g, int threads)
@@ -251,13 +252,14 @@ drawingNormals(const RibbonGraph& g, int threads)
       angle[i] = std::acos(std::min(1.f, m.normalized().dot(g.normal[p])));
   }
   angle.erase(std::remove(angle.begin(), angle.end(), -1.f), angle.end());
-  std::vector<Eigen::Vector3f> normals = g.normal;
   if (angle.empty())
-    return normals;
+    return {};
   std::nth_element(angle.begin(), angle.begin() + angle.size() / 2, angle.end());
   const float noise_deg = angle[angle.size() / 2] * 180.f / float(M_PI);
   const int sweeps = std::clamp(static_cast<int>((noise_deg - 4.f) / 3.f + 1.f), 0, 8);
-  std::vector<Eigen::Vector3f> next(normals.size());
+  if (sweeps == 0)
+    return {};
+  std::vector<Eigen::Vector3f> normals = g.normal, next(g.normal.size());
   for (int sweep = 0; sweep < sweeps; ++sweep) {
 #pragma omp parallel for num_threads(threads) schedule(static, 1024)
     for (std::ptrdiff_t p = 0; p < n; ++p) {
@@ -308,7 +310,8 @@ detail::layoutStrokes(const RibbonGraph& g,
   for (std::size_t r = 0; r < ribbons.size(); ++r)
     layout.offsets[r + 1] += layout.offsets[r];
   detail::resizeLarge(layout.points, layout.offsets.back());
-  const std::vector<Eigen::Vector3f> normals = drawingNormals(g, threads);
+  const std::vector<Eigen::Vector3f> smoothed = drawingNormals(g, threads);
+  const std::vector<Eigen::Vector3f>& normals = smoothed.empty() ? g.normal : smoothed;
   std::vector<index_t> scratch;
 #pragma omp parallel for num_threads(threads) schedule(dynamic, 256) private(scratch)
   for (std::ptrdiff_t r = 0; r < static_cast<std::ptrdiff_t>(ribbons.size()); ++r) {
