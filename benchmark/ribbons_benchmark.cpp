@@ -7,18 +7,21 @@
 // area-weighted, in random order, as real unorganized clouds come. The last line is
 // `ratio_vs_pcl_normals X`: frames, links and both ribbon sets (RibbonEstimation and
 // RibbonLinker) over NormalEstimationOMP's time at the same k and threads.
+#include <algorithm>
 #include <chrono>
 #include <cstdint>
 #include <cstdio>
 #include <cstdlib>
 #include <random>
 #include <string>
+#include <vector>
 
 #include <pcl/PolygonMesh.h>
 #include <pcl/conversions.h>
 #include <pcl/features/normal_3d_omp.h>
 #include <pcl/io/ply_io.h>
 
+#include <pcl_ribbons/detail/estimation_stages.h>
 #include <pcl_ribbons/ribbon_decimator.h>
 #include <pcl_ribbons/ribbon_estimation.h>
 #include <pcl_ribbons/ribbon_linker.h>
@@ -180,6 +183,44 @@ main(int argc, char** argv)
     "estimation_alignment_links_s %.3f (%.0f points/s/thread)\n", t.alignment, rate(t.alignment));
   std::printf(
     "estimation_total_s %.3f (threads used %d)\n", ribbons_s, est.getNumberOfThreadsUsed());
+
+  {
+    // The k-NN search alone, on the rows in spatial order as the estimation runs it: the grid
+    // (the default) against nanoflann's kd-tree, the same table (docs/design.md, "k-NN").
+    pcl_ribbons::detail::PointRows all;
+    for (const auto& p : *cloud) {
+      all.xyz.push_back(p.getVector3fMap());
+      all.finite.push_back(1);
+    }
+    pcl_ribbons::detail::PointRows rows;
+    for (const auto r : pcl_ribbons::detail::spatialOrder(all)) {
+      rows.xyz.push_back(all.xyz[r]);
+      rows.finite.push_back(1);
+    }
+    const int k = std::max(opt.k, opt.wide_k);
+    double best[2] = { 1e30, 1e30 };
+    bool same = true;
+    for (int rep = 0; rep < 3; ++rep) {
+      std::vector<pcl_ribbons::index_t> first;
+      for (const auto method :
+           { pcl_ribbons::detail::KnnMethod::grid, pcl_ribbons::detail::KnnMethod::kd_tree }) {
+        const auto t0 = std::chrono::steady_clock::now();
+        const auto table = pcl_ribbons::detail::searchNeighbours(
+          rows, pcl_ribbons::detail::NeighbourQuery{ k, 0.0, method }, opt.threads);
+        double& b = best[method == pcl_ribbons::detail::KnnMethod::grid ? 0 : 1];
+        b = std::min(b, secondsSince(t0));
+        if (first.empty())
+          first = table.indices;
+        else
+          same = same && first == table.indices;
+      }
+    }
+    std::printf("knn_grid_s %.3f (least of 3; %.0f points/s/thread)\n", best[0], rate(best[0]));
+    std::printf("knn_kd_tree_s %.3f (least of 3; %.0f points/s/thread; %s table)\n",
+                best[1],
+                rate(best[1]),
+                same ? "the same" : "A DIFFERENT");
+  }
 
   const auto graph = est.getGraph();
   {

@@ -1,6 +1,7 @@
 # The core: estimation, linking, decimation, statistics, strokes, SVG and PLY. PCL without VTK.
 add_library(pcl_ribbons
   src/estimation_stages.cpp
+  src/grid_knn.cpp
   src/direction_field.cpp
   src/ribbon_estimation.cpp
   src/ribbon_graph.cpp

@@ -14,6 +14,7 @@
 #include <pcl/io/pcd_io.h>
 #include <pcl/search/kdtree.h>
 
+#include <pcl_ribbons/detail/grid_knn.h>
 #include <pcl_ribbons/ribbon_estimation.h>
 
 #include "pipeline.h"
@@ -511,6 +512,132 @@ TEST(RibbonEstimation, TheNeighbourSearchIsExactAndIndependentOfThreads)
     for (int j = 0; j < k; ++j) {
       EXPECT_FLOAT_EQ(one.sqr_distances[one.offsets[r] + j], sorted[j]) << r << " " << j;
       EXPECT_FLOAT_EQ(d2[one.indices[one.offsets[r] + j]], sorted[j]);
+    }
+  }
+}
+
+namespace {
+
+/** Rows in spatial order, as RibbonEstimation runs the search. */
+pcl_ribbons::detail::PointRows
+spatialRows(const std::vector<Eigen::Vector3f>& points)
+{
+  pcl_ribbons::detail::PointRows all;
+  for (const auto& p : points) {
+    all.xyz.push_back(p);
+    all.finite.push_back(1);
+  }
+  pcl_ribbons::detail::PointRows rows;
+  for (const auto r : pcl_ribbons::detail::spatialOrder(all)) {
+    rows.xyz.push_back(all.xyz[r]);
+    rows.finite.push_back(1);
+  }
+  return rows;
+}
+
+/**
+ * A cloud that every shortcut of a grid search trips on: an even sphere, a patch a hundred
+ * times denser, 400 copies of one point, a flat square, a few far outliers.
+ */
+std::vector<Eigen::Vector3f>
+awkwardCloud()
+{
+  std::vector<Eigen::Vector3f> points;
+  const auto sphere = test_clouds::sphere(15000, 1.f, 5);
+  for (const auto& p : *sphere)
+    points.push_back(p.getVector3fMap());
+  std::mt19937 rng(9);
+  std::uniform_real_distribution<float> unit(-1.f, 1.f);
+  for (int i = 0; i < 3000; ++i)
+    points.emplace_back(1.5f + 0.02f * unit(rng), 0.02f * unit(rng), 0.02f * unit(rng));
+  for (int i = 0; i < 400; ++i)
+    points.emplace_back(-1.2f, 0.3f, 0.1f);
+  for (int i = 0; i < 2000; ++i)
+    points.emplace_back(unit(rng), unit(rng) - 3.f, 0.5f);
+  for (int i = 0; i < 30; ++i)
+    points.emplace_back(100.f * unit(rng), 100.f * unit(rng), 100.f * unit(rng));
+  return points;
+}
+
+} // namespace
+
+TEST(RibbonEstimation, TheGridSearchAnswersMostRowsAndLeavesTheRestToTheTree)
+{
+  // On an even sphere the grid answers nearly every row itself; on the awkward cloud too (the
+  // dense patch takes a second level of finer cells), but for a few (the far outliers).
+  struct Count : pcl_ribbons::detail::KnnRowSink
+  {
+    std::vector<int> written;
+    void write(std::uint32_t row, const std::uint32_t*, const float*, std::size_t) override
+    {
+      ++written[row];
+    }
+  };
+  for (const bool awkward : { false, true }) {
+    std::vector<Eigen::Vector3f> points;
+    if (awkward)
+      points = awkwardCloud();
+    else {
+      const auto sphere = test_clouds::sphere(20000, 1.f, 3);
+      for (const auto& p : *sphere)
+        points.push_back(p.getVector3fMap());
+    }
+    const auto rows = spatialRows(points);
+    std::vector<float> xyz;
+    for (const auto& p : rows.xyz)
+      xyz.insert(xyz.end(), { p.x(), p.y(), p.z() });
+    Count count;
+    count.written.assign(rows.size(), 0);
+    std::vector<pcl_ribbons::detail::HardRow> hard;
+    ASSERT_TRUE(pcl_ribbons::detail::gridNearest(xyz.data(), rows.size(), 33, 2, count, hard));
+    for (const auto& h : hard)
+      EXPECT_EQ(count.written[h.row], 0);
+    std::size_t answered = 0;
+    for (const int w : count.written) {
+      EXPECT_LE(w, 1);
+      answered += static_cast<std::size_t>(w);
+    }
+    EXPECT_EQ(answered + hard.size(), rows.size());
+    EXPECT_LE(hard.size(), rows.size() / 100);
+  }
+}
+
+TEST(RibbonEstimation, TheGridAndTheTreeGiveTheSameNeighboursOnAnAwkwardCloud)
+{
+  // Both searches are exact with ties to the lower index: the same table to the bit, with one
+  // thread and with three, and the brute force's answer on a sample of rows (distances between
+  // the points centred on their box, as the search takes them).
+  const auto rows = spatialRows(awkwardCloud());
+  Eigen::Vector3f lo = rows.xyz[0], hi = rows.xyz[0];
+  for (const auto& p : rows.xyz) {
+    lo = lo.cwiseMin(p);
+    hi = hi.cwiseMax(p);
+  }
+  const Eigen::Vector3f centre = 0.5f * (lo + hi);
+  using pcl_ribbons::detail::KnnMethod;
+  for (const int k : { 12, 32 }) {
+    const auto grid = pcl_ribbons::detail::searchNeighbours(rows, { k, 0.0, KnnMethod::grid }, 1);
+    const auto grid3 = pcl_ribbons::detail::searchNeighbours(rows, { k, 0.0, KnnMethod::grid }, 3);
+    const auto tree =
+      pcl_ribbons::detail::searchNeighbours(rows, { k, 0.0, KnnMethod::kd_tree }, 2);
+    EXPECT_EQ(grid.offsets, tree.offsets);
+    EXPECT_EQ(grid.indices, tree.indices);
+    EXPECT_EQ(grid.sqr_distances, tree.sqr_distances);
+    EXPECT_EQ(grid.indices, grid3.indices);
+    EXPECT_EQ(grid.sqr_distances, grid3.sqr_distances);
+    std::vector<std::pair<float, int>> d2(rows.size());
+    for (std::size_t r = 0; r < rows.size(); r += 61) {
+      for (std::size_t q = 0; q < rows.size(); ++q) {
+        const Eigen::Vector3f e = (rows.xyz[r] - centre) - (rows.xyz[q] - centre);
+        d2[q] = { e.x() * e.x() + e.y() * e.y() + e.z() * e.z(), static_cast<int>(q) };
+      }
+      d2[r].first = std::numeric_limits<float>::infinity(); // not itself
+      std::partial_sort(d2.begin(), d2.begin() + k, d2.end());
+      ASSERT_EQ(grid.count(r), static_cast<std::size_t>(k));
+      for (int j = 0; j < k; ++j) {
+        EXPECT_EQ(grid.sqr_distances[grid.offsets[r] + j], d2[j].first) << r << " " << j;
+        EXPECT_EQ(grid.indices[grid.offsets[r] + j], d2[j].second) << r << " " << j;
+      }
     }
   }
 }

@@ -1,4 +1,5 @@
 #include <pcl_ribbons/detail/estimation_stages.h>
+#include <pcl_ribbons/detail/grid_knn.h>
 #include <pcl_ribbons/detail/large_buffers.h>
 #include <pcl_ribbons/errors.h>
 
@@ -154,7 +155,14 @@ public:
 
   std::size_t size() const { return count_; }
   bool full() const { return count_ == k_; }
-  float worstDist() const { return full() ? dst_[k_ - 1] : bound_; }
+  /**
+   * nanoflann offers a point only when it is nearer than this: just past the k-th distance, so
+   * that a point as far as the k-th but of a lower index still comes (ties to the lower index).
+   */
+  float worstDist() const
+  {
+    return full() ? std::nextafter(dst_[k_ - 1], std::numeric_limits<float>::infinity()) : bound_;
+  }
   const std::uint32_t* indices() const { return idx_.data(); }
   const float* distances() const { return dst_.data(); }
 
@@ -273,54 +281,82 @@ searchNeighbours(const PointRows& points, const NeighbourQuery& query, thread_co
   if (query.k > 0) {
     const std::size_t keep = std::min<std::size_t>(static_cast<std::size_t>(query.k), m - 1);
     const std::size_t ask = keep + 1;
-    // nanoflann's kd-tree over the centred copy; the queries, in row (spatial) order, run in
-    // parallel, each into a small result set from which the query itself is dropped (by
-    // identity, so its duplicates stay) as the row is written to the table. Each row's search is
-    // fixed by the data and its chunk (below), so the table does not depend on the thread count.
-    const CentredCloud cloud{ data.data(), m };
-    KdTree tree(3, cloud, nanoflann::KDTreeSingleIndexAdaptorParams(kd_leaf_size));
-    tree.buildIndex();
+    // Most rows are answered on a grid of cells (gridNearest); the rest, and every row where a
+    // grid does not suit the cloud, by nanoflann's kd-tree over the centred copy. Either way each
+    // row's answer is exact, ties to the lower index, and the query itself is dropped (by
+    // identity, so its duplicates stay) as the row is written to the table; the table does not
+    // depend on the thread count.
     resizeLarge(table.indices, m * keep);
     resizeLarge(table.sqr_distances, m * keep);
     std::vector<std::uint32_t> found(m);
-#pragma omp parallel num_threads(threads)
-    {
-      WarmKnn result(ask);
-      std::vector<std::uint32_t> previous;
-      previous.reserve(ask);
-      std::vector<float> bounds;
-      bounds.reserve(ask);
-#pragma omp for schedule(static, knn_chunk)
-      for (std::ptrdiff_t i = 0; i < static_cast<std::ptrdiff_t>(m); ++i) {
-        const float* q = data.data() + 3 * i;
-        // Warm start from the previous row's results (queries run in spatial order, so they are
-        // near): the k-th nearest of those points is an upper bound on this row's k-th nearest
-        // distance, and the search prunes with it from the start. A chunk's first row starts
-        // cold, so every row's search is the same whatever thread runs its chunk.
-        float bound = std::numeric_limits<float>::max();
-        if (i % knn_chunk != 0 && previous.size() == ask) {
-          bounds.clear();
-          for (const std::uint32_t c : previous) {
-            const float* x = data.data() + 3 * c;
-            const float dx = x[0] - q[0], dy = x[1] - q[1], dz = x[2] - q[2];
-            bounds.push_back(dx * dx + dy * dy + dz * dz);
-          }
-          bound = *std::max_element(bounds.begin(), bounds.end());
-          // Ties at the bound must still be offered: nanoflann keeps only dist < worstDist().
-          bound = std::nextafter(bound * 1.0001f, std::numeric_limits<float>::max());
-        }
-        result.start(bound);
-        tree.findNeighbors(result, q, nanoflann::SearchParams(0, 0.f, false));
-        previous.assign(result.indices(), result.indices() + result.size());
+    const auto writeRow =
+      [&](std::size_t i, const std::uint32_t* idx, const float* dst, std::size_t count) {
         found[i] =
           static_cast<std::uint32_t>(copyWithoutSelf(static_cast<index_t>(i),
-                                                     result.indices(),
-                                                     result.distances(),
-                                                     result.size(),
+                                                     idx,
+                                                     dst,
+                                                     count,
                                                      keep,
                                                      data_to_row,
                                                      table.indices.data() + i * keep,
                                                      table.sqr_distances.data() + i * keep));
+      };
+    struct TableSink : KnnRowSink
+    {
+      const decltype(writeRow)& write_row;
+      explicit TableSink(const decltype(writeRow)& w)
+        : write_row(w)
+      {
+      }
+      void write(std::uint32_t row,
+                 const std::uint32_t* idx,
+                 const float* dst,
+                 std::size_t count) override
+      {
+        write_row(row, idx, dst, count);
+      }
+    } sink(writeRow);
+    std::vector<HardRow> hard;
+    const bool gridded =
+      query.method == KnnMethod::grid && gridNearest(data.data(), m, ask, threads, sink, hard);
+    if (!gridded || !hard.empty()) {
+      const CentredCloud cloud{ data.data(), m };
+      KdTree tree(3, cloud, nanoflann::KDTreeSingleIndexAdaptorParams(kd_leaf_size));
+      tree.buildIndex();
+      const std::ptrdiff_t rows =
+        gridded ? static_cast<std::ptrdiff_t>(hard.size()) : static_cast<std::ptrdiff_t>(m);
+#pragma omp parallel num_threads(threads)
+      {
+        WarmKnn result(ask);
+        std::vector<std::uint32_t> previous;
+        previous.reserve(ask);
+#pragma omp for schedule(static, knn_chunk)
+        for (std::ptrdiff_t r = 0; r < rows; ++r) {
+          const std::size_t i = gridded ? hard[r].row : static_cast<std::size_t>(r);
+          const float* q = data.data() + 3 * i;
+          // A bound on this row's (k+1)-th nearest distance lets the tree prune from its first
+          // leaf on: from the grid's candidates, or (warm start) from the previous row's results
+          // (queries run in spatial order, so they are near); a chunk's first row starts cold,
+          // so every row's search is the same whatever thread runs its chunk.
+          float bound = std::numeric_limits<float>::max();
+          if (gridded)
+            bound = hard[r].bound;
+          else if (r % knn_chunk != 0 && previous.size() == ask) {
+            bound = 0.f;
+            for (const std::uint32_t c : previous) {
+              const float* x = data.data() + 3 * c;
+              const float dx = x[0] - q[0], dy = x[1] - q[1], dz = x[2] - q[2];
+              bound = std::max(bound, dx * dx + dy * dy + dz * dz);
+            }
+          }
+          // Ties at the bound must still be offered: nanoflann keeps only dist < worstDist().
+          if (bound < std::numeric_limits<float>::max())
+            bound = std::nextafter(bound * 1.0001f, std::numeric_limits<float>::max());
+          result.start(bound);
+          tree.findNeighbors(result, q, nanoflann::SearchParams(0, 0.f, false));
+          previous.assign(result.indices(), result.indices() + result.size());
+          writeRow(i, result.indices(), result.distances(), result.size());
+        }
       }
     }
     bool short_rows = false;

@@ -64,8 +64,9 @@ struct EstimationTimings
  * Besides the RibbonFrame cloud, compute() yields the RibbonGraph of the same frames (getGraph()),
  * the one value the linker, decimator, statistics and strokes take (docs/design.md, "Stages").
  *
- * Neighbours come from one parallel nanoflann kd-tree pass over a Morton-ordered copy of the
- * points (FLANN for a radius search), the max(k, wide k) nearest (setWideK).
+ * Neighbours come from one parallel pass over a Morton-ordered copy of the points, the
+ * max(k, wide k) nearest (setWideK): on a grid of cells, with a nanoflann kd-tree for the rows
+ * the grid cannot answer (FLANN for a radius search); exact, ties to the lower index.
  * Where setSearchMethod() was called, that search object is used instead, its queries run in an
  * OpenMP loop (PCL 1.13's own batch query is serial).
  *

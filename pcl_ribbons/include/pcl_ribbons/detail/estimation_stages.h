@@ -46,11 +46,16 @@ struct NeighbourTable
   std::size_t count(std::size_t r) const { return offsets[r + 1] - offsets[r]; }
 };
 
+/** \brief How searchNeighbours finds k nearest (the same answer either way). */
+enum class KnnMethod : std::uint8_t { grid, kd_tree };
+
 /** \brief What the neighbour search looks for: k nearest (k > 0) or all within radius (> 0). */
 struct NeighbourQuery
 {
   int k = 0;
   double radius = 0.0;
+  /** For k nearest: the grid with the kd-tree where it cannot answer, or the kd-tree alone. */
+  KnnMethod method = KnnMethod::grid;
 };
 
 /**
@@ -64,11 +69,11 @@ std::vector<index_t> spatialOrder(const PointRows& points);
 /**
  * \brief Stage 1: one k-NN (or radius) pass over all finite rows.
  *
- * A centred copy of the finite points feeds one kd-tree (nanoflann for k nearest, FLANN for a
- * radius), queried in row order (so give rows in spatialOrder() for speed), each k-NN query
- * warm-started from the previous row within fixed chunks (docs/design.md, "k-NN"). Exact and
- * deterministic: the result does not depend on `threads`. With fewer than k + 1 finite points
- * every point gets all the others.
+ * A centred copy of the finite points: k nearest on a grid of cells (gridNearest) with a
+ * nanoflann kd-tree for the rows it leaves (or the tree alone, `query.method`), queried in row
+ * order (so give rows in spatialOrder() for speed); FLANN for a radius (docs/design.md, "k-NN").
+ * Exact, ties to the lower index, and deterministic: the result does not depend on `threads`
+ * nor on the method. With fewer than k + 1 finite points every point gets all the others.
  */
 NeighbourTable searchNeighbours(const PointRows& points,
                                 const NeighbourQuery& query,

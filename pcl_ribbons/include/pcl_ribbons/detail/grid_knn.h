@@ -1,0 +1,59 @@
+/**
+ * \file detail/grid_knn.h
+ * \brief Internal: the exact k-nearest search of searchNeighbours on a uniform grid of cells
+ * (docs/design.md, "k-NN"). Not part of the product's API.
+ */
+#pragma once
+
+#include <cstddef>
+#include <cstdint>
+#include <utility>
+#include <vector>
+
+namespace pcl_ribbons {
+namespace detail {
+
+/** \brief Where gridNearest puts each row it answers. */
+class KnnRowSink
+{
+public:
+  virtual ~KnnRowSink() = default;
+  /**
+   * Row `row`'s `count` nearest (itself included), by distance then lower index: indices into
+   * the data and squared distances. Called from several threads, once per row, for distinct rows.
+   */
+  virtual void write(std::uint32_t row,
+                     const std::uint32_t* indices,
+                     const float* sqr_distances,
+                     std::size_t count) = 0;
+};
+
+/** \brief A row the grid left to the kd-tree, with an upper bound on its ask-th nearest distance.
+ */
+struct HardRow
+{
+  std::uint32_t row;
+  float bound; ///< squared; std::numeric_limits<float>::max() where none is known
+};
+
+/**
+ * \brief The `ask` nearest of each of the `m` points of `xyz` (x y z floats, row after row)
+ * among the same points, by distance then lower index, the point itself included.
+ *
+ * The points are binned in cubic cells about as wide as the distance to the ask-th nearest, and
+ * each row compares itself with the points of its own and the 26 cells around it. A row is
+ * answered where its ask-th nearest is closer than any point outside those cells can be (so the
+ * answer is exact); the others (sparse places, cells crowded by duplicates) are returned in
+ * `hard`, sorted by row, for the caller to search otherwise. Returns false, answering nothing,
+ * where a grid does not suit the cloud (few points, a zero or astronomically large extent
+ * against the spacing). The answer does not depend on `threads`.
+ */
+bool gridNearest(const float* xyz,
+                 std::size_t m,
+                 std::size_t ask,
+                 int threads,
+                 KnnRowSink& sink,
+                 std::vector<HardRow>& hard);
+
+} // namespace detail
+} // namespace pcl_ribbons

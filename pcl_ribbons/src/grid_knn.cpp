@@ -1,0 +1,549 @@
+#include <pcl_ribbons/detail/grid_knn.h>
+#include <pcl_ribbons/detail/large_buffers.h>
+
+#include <algorithm>
+#include <cmath>
+#include <cstring>
+#include <limits>
+
+#include <nanoflann.hpp>
+
+#ifdef _OPENMP
+#include <omp.h>
+#endif
+
+namespace pcl_ribbons {
+namespace detail {
+
+namespace {
+
+/** Spreads the low 21 bits of x so that two zero bits separate each. */
+std::uint64_t
+spread3(std::uint64_t x)
+{
+  x &= 0x1fffffULL;
+  x = (x | x << 32) & 0x1f00000000ffffULL;
+  x = (x | x << 16) & 0x1f0000ff0000ffULL;
+  x = (x | x << 8) & 0x100f00f00f00f00fULL;
+  x = (x | x << 4) & 0x10c30c30c30c30c3ULL;
+  x = (x | x << 2) & 0x1249249249249249ULL;
+  return x;
+}
+
+std::uint64_t
+cellKey(std::int64_t x, std::int64_t y, std::int64_t z)
+{
+  return spread3(static_cast<std::uint64_t>(x)) | spread3(static_cast<std::uint64_t>(y)) << 1 |
+         spread3(static_cast<std::uint64_t>(z)) << 2;
+}
+
+/** Every `stride`-th point of the data, for nanoflann. */
+struct StridedPoints
+{
+  const float* xyz;
+  std::size_t count;
+  std::size_t stride; ///< in floats
+
+  std::size_t kdtree_get_point_count() const { return count; }
+  float kdtree_get_pt(std::size_t i, std::size_t dim) const { return xyz[stride * i + dim]; }
+  template<class Box>
+  bool kdtree_get_bbox(Box&) const
+  {
+    return false;
+  }
+};
+
+using SampleTree =
+  nanoflann::KDTreeSingleIndexAdaptor<nanoflann::L2_Simple_Adaptor<float, StridedPoints>,
+                                      StridedPoints,
+                                      3,
+                                      std::uint32_t>;
+
+/**
+ * The typical distance to the ask-th nearest (the upper quartile over a sample of rows: where
+ * the spacing varies, as in a scan, the median leaves a third of the rows to a second try at
+ * 5 x 5 x 5 cells), from a tree
+ * over every 16th point: among those, the ask/16-th nearest is about as far as the ask-th among
+ * all on a surface or in a volume sampled evenly enough.
+ */
+class ReachSampler
+{
+public:
+  ReachSampler(const float* xyz, std::size_t m, std::size_t ask)
+    : xyz_(xyz)
+    , points_{ xyz, m / step, 3 * step }
+    , j_(std::max<std::size_t>(1, (ask + step / 2) / step))
+    , tree_(3, points_, nanoflann::KDTreeSingleIndexAdaptorParams(16))
+  {
+    if (points_.count >= 64 + j_)
+      tree_.buildIndex();
+  }
+
+  /** 0 where there are too few points. */
+  template<typename RowOf>
+  double median(std::size_t rows, const RowOf& rowOf) const
+  {
+    if (points_.count < 64 + j_ || rows == 0)
+      return 0.0;
+    const std::size_t samples = std::min<std::size_t>(rows, 1024);
+    std::vector<float> reach;
+    reach.reserve(samples);
+    std::vector<std::uint32_t> idx(j_ + 1);
+    std::vector<float> dst(j_ + 1);
+    for (std::size_t s = 0; s < samples; ++s) {
+      const float* q = xyz_ + 3 * static_cast<std::size_t>(rowOf(s * rows / samples));
+      // The row itself may or may not be in the tree: take the (j+1)-th, an upper bound.
+      nanoflann::KNNResultSet<float, std::uint32_t> result(j_ + 1);
+      result.init(idx.data(), dst.data());
+      tree_.findNeighbors(result, q, nanoflann::SearchParams());
+      if (result.size() == j_ + 1)
+        reach.push_back(dst[j_]);
+    }
+    if (reach.empty())
+      return 0.0;
+    std::nth_element(reach.begin(), reach.begin() + reach.size() * 3 / 4, reach.end());
+    return std::sqrt(static_cast<double>(reach[reach.size() * 3 / 4]));
+  }
+
+private:
+  static constexpr std::size_t step = 16;
+  const float* xyz_;
+  StridedPoints points_;
+  std::size_t j_;
+  SampleTree tree_;
+};
+
+/**
+ * Cell width against the typical reach of the ask-th nearest. Wider cells answer more rows on
+ * the first try but compare each with more points (docs/design.md, "k-NN").
+ */
+constexpr double cell_per_reach = 1.0;
+
+/** A 27-cell block holding more points than this many times `ask` is left to the tree. */
+constexpr std::size_t crowded_block = 16;
+
+/** Levels of grids at most, and the fewest rows left that take another. */
+constexpr int levels = 3;
+constexpr std::size_t min_level_rows = 256;
+
+/**
+ * One level of gridNearest: cells `width` wide; answers the rows marked in `wanted` (all where
+ * null) that it can and puts the others in `left`, by row. False, answering nothing, where the
+ * grid would have too many cells.
+ */
+bool
+answerOnGrid(const float* xyz,
+             std::size_t m,
+             std::size_t ask,
+             int threads,
+             const double lo[3],
+             const double hi[3],
+             double width,
+             const std::vector<std::uint8_t>* wanted,
+             KnnRowSink& sink,
+             std::vector<HardRow>& left)
+{
+  std::int64_t cells_along[3];
+  int bits = 0;
+  for (int a = 0; a < 3; ++a) {
+    // Cell coordinates stay well inside 21 bits (the Morton key) and exact in the doubles.
+    const double along = width > 0.0 ? (hi[a] - lo[a]) / width : INFINITY;
+    if (!(along < double(1 << 16)))
+      return false;
+    cells_along[a] = static_cast<std::int64_t>(along) + 1;
+    int b = 1;
+    while ((std::int64_t{ 1 } << b) < cells_along[a])
+      ++b;
+    bits = std::max(bits, b);
+  }
+  const auto cellOf = [&](const float* p, int a) {
+    const double u = (static_cast<double>(p[a]) - lo[a]) / width;
+    return std::min<std::int64_t>(static_cast<std::int64_t>(u), cells_along[a] - 1);
+  };
+
+  // The points sorted by their cell's Morton key (stable: rows keep their order in a cell).
+  std::vector<std::uint64_t> key, sorted_key;
+  std::vector<std::uint32_t> order, sorted_order;
+  resizeLarge(key, m);
+  resizeLarge(order, m);
+  resizeLarge(sorted_key, m);
+  resizeLarge(sorted_order, m);
+#pragma omp parallel for num_threads(threads) schedule(static)
+  for (std::ptrdiff_t i = 0; i < static_cast<std::ptrdiff_t>(m); ++i) {
+    const float* p = xyz + 3 * i;
+    key[i] = cellKey(cellOf(p, 0), cellOf(p, 1), cellOf(p, 2));
+    order[i] = static_cast<std::uint32_t>(i);
+  }
+  constexpr int digit = 11;
+  for (int shift = 0; shift < 3 * bits; shift += digit) {
+    std::vector<std::size_t> count((std::size_t{ 1 } << digit) + 1, 0);
+    const std::uint64_t mask = (std::uint64_t{ 1 } << digit) - 1;
+    for (std::size_t i = 0; i < m; ++i)
+      ++count[((key[i] >> shift) & mask) + 1];
+    for (std::size_t d = 1; d < count.size(); ++d)
+      count[d] += count[d - 1];
+    for (std::size_t i = 0; i < m; ++i) {
+      const std::size_t at = count[(key[i] >> shift) & mask]++;
+      sorted_key[at] = key[i];
+      sorted_order[at] = order[i];
+    }
+    key.swap(sorted_key);
+    order.swap(sorted_order);
+  }
+  std::vector<std::uint64_t>().swap(sorted_key);
+  std::vector<std::uint32_t>().swap(sorted_order);
+
+  // Cells: their keys and where their points start; the points' coordinates in cell order.
+  std::vector<std::uint64_t> cell_key;
+  std::vector<std::uint32_t> cell_start;
+  for (std::size_t i = 0; i < m; ++i)
+    if (i == 0 || key[i] != key[i - 1]) {
+      cell_key.push_back(key[i]);
+      cell_start.push_back(static_cast<std::uint32_t>(i));
+    }
+  cell_start.push_back(static_cast<std::uint32_t>(m));
+  std::vector<std::uint64_t>().swap(key);
+  const std::size_t cells = cell_key.size();
+  std::vector<float> px, py, pz;
+  resizeLarge(px, m);
+  resizeLarge(py, m);
+  resizeLarge(pz, m);
+#pragma omp parallel for num_threads(threads) schedule(static)
+  for (std::ptrdiff_t i = 0; i < static_cast<std::ptrdiff_t>(m); ++i) {
+    const float* p = xyz + 3 * static_cast<std::size_t>(order[i]);
+    px[i] = p[0];
+    py[i] = p[1];
+    pz[i] = p[2];
+  }
+  // An open-addressing hash from a cell's key to the cell (0 = empty, else cell + 1).
+  std::size_t slots = 16;
+  while (slots < 2 * cells)
+    slots <<= 1;
+  int slot_bits = 0;
+  while ((std::size_t{ 1 } << slot_bits) < slots)
+    ++slot_bits;
+  std::vector<std::uint32_t> table(slots, 0);
+  const auto slotOf = [&](std::uint64_t k) {
+    return static_cast<std::size_t>((k * 0x9E3779B97F4A7C15ULL) >> (64 - slot_bits));
+  };
+  for (std::size_t c = 0; c < cells; ++c) {
+    std::size_t s = slotOf(cell_key[c]);
+    while (table[s] != 0)
+      s = (s + 1) & (slots - 1);
+    table[s] = static_cast<std::uint32_t>(c + 1);
+  }
+  const auto findCell = [&](std::uint64_t k) -> std::ptrdiff_t {
+    for (std::size_t s = slotOf(k);; s = (s + 1) & (slots - 1)) {
+      const std::uint32_t c = table[s];
+      if (c == 0)
+        return -1;
+      if (cell_key[c - 1] == k)
+        return static_cast<std::ptrdiff_t>(c - 1);
+    }
+  };
+
+  // The (2 reach + 1)^3 block of cells around cell `at`: the ranges of its points, unless it
+  // holds fewer than ask or is crowded (duplicates, a dense patch: a row there goes to the tree).
+  struct Block
+  {
+    std::vector<std::uint32_t> begin, end;
+    std::size_t total = 0;
+  };
+  enum class Found { block, sparse, crowded };
+  const auto findBlock = [&](const std::int64_t at[3], int reach_cells, Block& block) {
+    block.begin.clear();
+    block.end.clear();
+    block.total = 0;
+    const std::size_t side = 2 * static_cast<std::size_t>(reach_cells) + 1;
+    const std::size_t cap = crowded_block * ask * side * side / 9;
+    for (std::int64_t x = at[0] - reach_cells; x <= at[0] + reach_cells; ++x)
+      for (std::int64_t y = at[1] - reach_cells; y <= at[1] + reach_cells; ++y)
+        for (std::int64_t z = at[2] - reach_cells; z <= at[2] + reach_cells; ++z) {
+          if (x < 0 || y < 0 || z < 0 || x >= cells_along[0] || y >= cells_along[1] ||
+              z >= cells_along[2])
+            continue;
+          const std::ptrdiff_t n = findCell(cellKey(x, y, z));
+          if (n < 0)
+            continue;
+          block.begin.push_back(cell_start[n]);
+          block.end.push_back(cell_start[n + 1]);
+          block.total += cell_start[n + 1] - cell_start[n];
+          if (block.total > cap)
+            return Found::crowded;
+        }
+    return block.total >= ask ? Found::block : Found::sparse;
+  };
+
+  std::vector<std::vector<HardRow>> hard_by_thread(static_cast<std::size_t>(threads));
+#pragma omp parallel num_threads(threads)
+  {
+    int thread = 0;
+#ifdef _OPENMP
+    thread = omp_get_thread_num();
+#endif
+    std::vector<HardRow>& my_hard = hard_by_thread[static_cast<std::size_t>(thread)];
+    std::vector<HardRow> retry;
+    Block block;
+    std::vector<float> cx, cy, cz, d;
+    std::vector<std::uint32_t> cid;
+    std::vector<std::uint64_t> chosen, sorted;
+    std::vector<std::uint32_t> bucket_of, bucket_count;
+    std::vector<std::uint32_t> out_idx(ask);
+    std::vector<float> out_dst(ask), previous(3 * ask);
+    bool have_previous = false;
+    const auto gather = [&]() {
+      const std::size_t total = block.total;
+      cx.resize(total);
+      cy.resize(total);
+      cz.resize(total);
+      cid.resize(total);
+      d.resize(total);
+      chosen.resize(total);
+      sorted.resize(total);
+      bucket_of.resize(total);
+      bucket_count.resize(total + 1);
+      std::size_t w = 0;
+      for (std::size_t r = 0; r < block.begin.size(); ++r) {
+        const std::uint32_t b = block.begin[r], e = block.end[r];
+        std::copy(px.begin() + b, px.begin() + e, cx.begin() + w);
+        std::copy(py.begin() + b, py.begin() + e, cy.begin() + w);
+        std::copy(pz.begin() + b, pz.begin() + e, cz.begin() + w);
+        std::copy(order.begin() + b, order.begin() + e, cid.begin() + w);
+        w += e - b;
+      }
+      have_previous = false;
+    };
+    // Answers one row from the gathered block (`reach_cells` around cell `at`); returns the
+    // squared distance of its ask-th nearest there, and whether no point outside is nearer.
+    const auto answer = [&](std::uint32_t row, const std::int64_t at[3], int reach_cells) {
+      const float* q = xyz + 3 * static_cast<std::size_t>(row);
+      const float qx = q[0], qy = q[1], qz = q[2];
+      const std::size_t total = block.total;
+      {
+        // The squared distance as nanoflann's L2_Simple_Adaptor sums it, so that rows the tree
+        // answers and rows the grid answers agree to the bit.
+        const float* __restrict x = cx.data();
+        const float* __restrict y = cy.data();
+        const float* __restrict z = cz.data();
+        float* __restrict out = d.data();
+        for (std::size_t j = 0; j < total; ++j) {
+          const float ex = qx - x[j], ey = qy - y[j], ez = qz - z[j];
+          out[j] = ex * ex + ey * ey + ez * ez;
+        }
+      }
+      // The previous row's answer (its points, in this block) bounds this row's ask-th nearest.
+      float bound = std::numeric_limits<float>::infinity();
+      if (have_previous) {
+        bound = 0.f;
+        for (std::size_t j = 0; j < ask; ++j) {
+          const float ex = qx - previous[3 * j], ey = qy - previous[3 * j + 1],
+                      ez = qz - previous[3 * j + 2];
+          bound = std::max(bound, ex * ex + ey * ey + ez * ez);
+        }
+      }
+      if (!(bound < std::numeric_limits<float>::infinity())) {
+        bound = 0.f;
+        for (std::size_t j = 0; j < total; ++j)
+          bound = std::max(bound, d[j]);
+      }
+      // Narrow the bound by bisection while more than a few candidates lie within it (the
+      // counts are branch-free, so vectorised), then sort what is left. Each candidate is one
+      // key: the distance's bits (non-negative floats order as their bits) then the index, so
+      // that ties go to the lower index.
+      const float* __restrict dist = d.data();
+      float below = 0.f;
+      for (int step = 0; step < 12; ++step) {
+        const float mid = 0.5f * (below + bound);
+        std::uint32_t within = 0;
+        for (std::size_t j = 0; j < total; ++j)
+          within += dist[j] <= mid ? 1u : 0u;
+        if (within >= ask) {
+          bound = mid;
+          if (within <= ask + ask / 4)
+            break;
+        }
+        else
+          below = mid;
+      }
+      std::uint32_t n = 0;
+      for (std::size_t j = 0; j < total; ++j) {
+        std::uint32_t bits_of_d;
+        std::memcpy(&bits_of_d, &dist[j], sizeof bits_of_d);
+        chosen[n] = static_cast<std::uint64_t>(bits_of_d) << 32 | cid[j];
+        n += dist[j] <= bound ? 1u : 0u;
+      }
+      // A counting sort into n buckets of distance (on a surface, distances squared spread
+      // about evenly up to the bound) leaves the keys nearly sorted for an insertion sort.
+      std::fill(bucket_count.begin(), bucket_count.begin() + n + 1, 0u);
+      const float per_bucket = bound > 0.f ? static_cast<float>(n) / bound : 0.f;
+      for (std::uint32_t j = 0; j < n; ++j) {
+        const auto bits_of_d = static_cast<std::uint32_t>(chosen[j] >> 32);
+        float dj;
+        std::memcpy(&dj, &bits_of_d, sizeof dj);
+        const auto b =
+          static_cast<std::uint32_t>(std::min(dj * per_bucket, static_cast<float>(n - 1)));
+        bucket_of[j] = b;
+        ++bucket_count[b + 1];
+      }
+      for (std::uint32_t b = 1; b <= n; ++b)
+        bucket_count[b] += bucket_count[b - 1];
+      for (std::uint32_t j = 0; j < n; ++j)
+        sorted[bucket_count[bucket_of[j]]++] = chosen[j];
+      for (std::uint32_t j = 1; j < n; ++j) {
+        const std::uint64_t key = sorted[j];
+        std::uint32_t at_j = j;
+        for (; at_j > 0 && sorted[at_j - 1] > key; --at_j)
+          sorted[at_j] = sorted[at_j - 1];
+        sorted[at_j] = key;
+      }
+      chosen.swap(sorted);
+      for (std::size_t j = 0; j < ask; ++j) {
+        const auto bits_of_d = static_cast<std::uint32_t>(chosen[j] >> 32);
+        std::memcpy(&out_dst[j], &bits_of_d, sizeof bits_of_d);
+        out_idx[j] = static_cast<std::uint32_t>(chosen[j]);
+        const float* p = xyz + 3 * static_cast<std::size_t>(out_idx[j]);
+        previous[3 * j] = p[0];
+        previous[3 * j + 1] = p[1];
+        previous[3 * j + 2] = p[2];
+      }
+      have_previous = true;
+      double margin = std::numeric_limits<double>::max();
+      for (int a = 0; a < 3; ++a) {
+        const double u = (static_cast<double>(q[a]) - lo[a]) / width;
+        margin = std::min({ margin,
+                            u - static_cast<double>(at[a] - reach_cells),
+                            static_cast<double>(at[a] + reach_cells + 1) - u });
+      }
+      margin *= width;
+      return static_cast<double>(out_dst[ask - 1]) < margin * margin * (1.0 - 1e-6);
+    };
+
+#pragma omp for schedule(dynamic, 16)
+    for (std::ptrdiff_t c = 0; c < static_cast<std::ptrdiff_t>(cells); ++c) {
+      const std::uint32_t first = cell_start[c], last = cell_start[c + 1];
+      const auto isWanted = [&](std::uint32_t i) {
+        return wanted == nullptr || (*wanted)[order[i]] != 0;
+      };
+      if (wanted != nullptr) {
+        std::uint32_t i = first;
+        while (i < last && !isWanted(i))
+          ++i;
+        if (i == last)
+          continue;
+      }
+      const float* p0 = xyz + 3 * static_cast<std::size_t>(order[first]);
+      const std::int64_t at[3] = { cellOf(p0, 0), cellOf(p0, 1), cellOf(p0, 2) };
+      const Found found = findBlock(at, 1, block);
+      if (found != Found::block) {
+        for (std::uint32_t i = first; i < last; ++i)
+          if (isWanted(i))
+            (found == Found::sparse ? retry : my_hard)
+              .push_back({ order[i], std::numeric_limits<float>::max() });
+        continue;
+      }
+      gather();
+      for (std::uint32_t i = first; i < last; ++i) {
+        if (!isWanted(i))
+          continue;
+        if (answer(order[i], at, 1))
+          sink.write(order[i], out_idx.data(), out_dst.data(), ask);
+        else
+          retry.push_back({ order[i], out_dst[ask - 1] });
+      }
+    }
+    // Rows whose ask-th nearest may lie past the 27 cells: wider blocks, up to 7 cells across,
+    // first until one holds ask points (sparse places) then one that holds the whole ball found
+    // so far (its radius bounds the answer).
+    constexpr int widest = 3;
+    for (HardRow r : retry) {
+      const float* q = xyz + 3 * static_cast<std::size_t>(r.row);
+      const std::int64_t at[3] = { cellOf(q, 0), cellOf(q, 1), cellOf(q, 2) };
+      bool answered = false;
+      int reach_cells = 1;
+      while (!answered) {
+        if (r.bound < std::numeric_limits<float>::max()) {
+          const double needed = std::sqrt(static_cast<double>(r.bound)) / width;
+          if (!(needed < widest))
+            break;
+          reach_cells = std::max(reach_cells + 1, static_cast<int>(needed) + 1);
+        }
+        else
+          ++reach_cells;
+        const Found found =
+          reach_cells <= widest ? findBlock(at, reach_cells, block) : Found::crowded;
+        if (found == Found::crowded)
+          break;
+        if (found == Found::sparse)
+          continue;
+        gather();
+        answered = answer(r.row, at, reach_cells);
+        r.bound = out_dst[ask - 1];
+      }
+      if (answered)
+        sink.write(r.row, out_idx.data(), out_dst.data(), ask);
+      else
+        my_hard.push_back(r);
+    }
+  }
+  left.clear();
+  for (const std::vector<HardRow>& h : hard_by_thread)
+    left.insert(left.end(), h.begin(), h.end());
+  std::sort(
+    left.begin(), left.end(), [](const HardRow& a, const HardRow& b) { return a.row < b.row; });
+  return true;
+}
+
+} // namespace
+
+bool
+gridNearest(const float* xyz,
+            std::size_t m,
+            std::size_t ask,
+            int threads,
+            KnnRowSink& sink,
+            std::vector<HardRow>& hard)
+{
+  hard.clear();
+  if (ask == 0 || m <= ask || m > std::numeric_limits<std::uint32_t>::max())
+    return false;
+  double lo[3], hi[3];
+  for (int a = 0; a < 3; ++a) {
+    lo[a] = std::numeric_limits<double>::max();
+    hi[a] = std::numeric_limits<double>::lowest();
+  }
+  for (std::size_t i = 0; i < m; ++i)
+    for (int a = 0; a < 3; ++a) {
+      lo[a] = std::min(lo[a], static_cast<double>(xyz[3 * i + a]));
+      hi[a] = std::max(hi[a], static_cast<double>(xyz[3 * i + a]));
+    }
+  const ReachSampler sampler(xyz, m, ask);
+  // Level 0 takes the cloud's typical spacing; where the density differs much from it (a scan
+  // near and far from its sensor, a dense patch), the rows left take another level with their
+  // own typical spacing, up to `levels`.
+  const double reach = sampler.median(m, [](std::size_t i) { return i; });
+  if (!answerOnGrid(xyz, m, ask, threads, lo, hi, cell_per_reach * reach, nullptr, sink, hard))
+    return false;
+  std::vector<std::uint8_t> wanted;
+  std::vector<HardRow> left;
+  for (int level = 1; level < levels && hard.size() >= min_level_rows; ++level) {
+    const double level_reach =
+      sampler.median(hard.size(), [&](std::size_t i) { return hard[i].row; });
+    assignLarge(wanted, m, std::uint8_t{ 0 });
+    for (const HardRow& h : hard)
+      wanted[h.row] = 1;
+    if (!answerOnGrid(
+          xyz, m, ask, threads, lo, hi, cell_per_reach * level_reach, &wanted, sink, left))
+      break;
+    // A row keeps the least bound it has had (the tree starts from it).
+    for (std::size_t i = 0, j = 0; i < left.size(); ++i) {
+      while (hard[j].row != left[i].row)
+        ++j;
+      left[i].bound = std::min(left[i].bound, hard[j].bound);
+    }
+    hard.swap(left);
+  }
+  return true;
+}
+
+} // namespace detail
+} // namespace pcl_ribbons
