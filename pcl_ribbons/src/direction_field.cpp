@@ -66,25 +66,50 @@ curvatureAt(std::size_t r,
   const Eigen::Vector3f& p = points.xyz[r];
   const Eigen::Vector3f t = frames.alpha1[r] * inv_r, b = frames.alpha2[r] * inv_r,
                         n = frames.alpha3[r] * inv_r;
-  // The normal equations, their 21 distinct sums (phi = x^2, xy, y^2, x, y, 1) and the right side.
-  float s[6][6] = {}, rhs[6] = {};
-  auto add = [&](float x, float y, float z, float w) {
-    const float phi[6] = { x * x, x * y, y * y, x, y, 1.f };
-    for (int i = 0; i < 6; ++i) {
-      const float wp = w * phi[i];
-      for (int j = 0; j <= i; ++j)
-        s[i][j] += wp * phi[j];
-      rhs[i] += wp * z;
+  // The normal equations, their 21 distinct sums (phi = x^2, xy, y^2, x, y, 1) and the right
+  // side, over the point itself (at the origin, weight 1) and its neighbours. The neighbours'
+  // terms go to arrays first, so that each sum is a dot product over them, summed in four lanes
+  // (vectorised, and the same on every machine).
+  // At most the 64 nearest (wide k is 32 by default).
+  constexpr std::size_t lanes = 4, most = 64;
+  const std::size_t count = std::min<std::size_t>(last - first, most);
+  const std::size_t padded = (count + lanes - 1) / lanes * lanes;
+  alignas(16) float phi[7][most], weight[most];
+  for (std::size_t j = 0; j < padded; ++j) {
+    if (j >= count) {
+      for (int i = 0; i < 7; ++i)
+        phi[i][j] = 0.f;
+      weight[j] = 0.f;
+      continue;
     }
-  };
-  add(0.f, 0.f, 0.f, 1.f);
-  for (std::size_t j = first; j < last; ++j) {
-    const Eigen::Vector3f d = points.xyz[neighbours.indices[j]] - p;
+    const Eigen::Vector3f d = points.xyz[neighbours.indices[first + j]] - p;
+    const float x = d.dot(t), y = d.dot(b), z = d.dot(n);
+    phi[0][j] = x * x;
+    phi[1][j] = x * y;
+    phi[2][j] = y * y;
+    phi[3][j] = x;
+    phi[4][j] = y;
+    phi[5][j] = 1.f;
+    phi[6][j] = z;
     // exp(-x) by the reciprocal of its Taylor polynomial (within 0.03 of it up to x = 2.5, the
     // 32nd neighbour): expf was a sixth of the fit's time.
-    const float x = neighbours.sqr_distances[j] * inv_r2;
-    add(d.dot(t), d.dot(b), d.dot(n), 1.f / (1.f + x * (1.f + x * (0.5f + x * (1.f / 6.f)))));
+    const float e = neighbours.sqr_distances[first + j] * inv_r2;
+    weight[j] = 1.f / (1.f + e * (1.f + e * (0.5f + e * (1.f / 6.f))));
   }
+  const auto weightedDot = [&](const float* a, const float* c) {
+    float acc[lanes] = { 0.f, 0.f, 0.f, 0.f };
+    for (std::size_t j = 0; j < padded; j += lanes)
+      for (std::size_t l = 0; l < lanes; ++l)
+        acc[l] += weight[j + l] * a[j + l] * c[j + l];
+    return (acc[0] + acc[1]) + (acc[2] + acc[3]);
+  };
+  float s[6][6] = {}, rhs[6] = {};
+  for (int i = 0; i < 6; ++i) {
+    for (int j = 0; j <= i; ++j)
+      s[i][j] = weightedDot(phi[i], phi[j]);
+    rhs[i] = weightedDot(phi[i], phi[6]);
+  }
+  s[5][5] += 1.f; // the point itself: phi = (0, 0, 0, 0, 0, 1), z = 0
   Eigen::Matrix<double, 6, 6> m;
   Eigen::Matrix<double, 6, 1> v;
   for (int i = 0; i < 6; ++i) {
@@ -213,9 +238,13 @@ estimateDirectionField(const PointRows& points,
   for (std::ptrdiff_t r = 0; r < n; ++r) {
     const std::size_t first = neighbours.offsets[r];
     const std::size_t m = std::min(neighbours.offsets[r + 1] - first, max_reach);
+    const Eigen::Vector3f normal = frames.alpha3[r];
+    std::uint32_t bits = 0;
     for (std::size_t j = 0; j < m; ++j)
-      if (frames.alpha3[neighbours.indices[first + j]].dot(frames.alpha3[r]) < 0.f)
-        mirrored[r] |= std::uint32_t{ 1 } << j;
+      bits |=
+        static_cast<std::uint32_t>(frames.alpha3[neighbours.indices[first + j]].dot(normal) < 0.f)
+        << j;
+    mirrored[r] = bits;
   }
 
   // Curvature: the tensors averaged over the neighbours in Jacobi sweeps (each reads the last
@@ -278,11 +307,10 @@ estimateDirectionField(const PointRows& points,
         for (std::size_t j = 0; j < m; ++j) {
           const index_t q = neighbours.indices[first + j];
           // Curvatures are signed against the normal: a neighbour whose normal points the other
-          // way counts negated.
-          if (mirrored[r] >> j & 1u)
-            sum -= tensor[q];
-          else
-            sum += tensor[q];
+          // way counts negated (by a factor, not a branch: PCA normals flip at random, so a
+          // branch would be mispredicted half the time).
+          const float sign = 1.f - 2.f * static_cast<float>(mirrored[r] >> j & 1u);
+          sum += sign * tensor[q];
         }
         float sum_sq = 0.f; // the spread about the mean, on the last sweep
         if (last) {
@@ -390,9 +418,10 @@ estimateDirectionField(const PointRows& points,
       const Complex* t2 = turn2.data() + static_cast<std::size_t>(r) * reach;
       for (std::size_t j = 0; j < m; ++j) {
         const index_t q = neighbours.indices[first + j];
-        const bool flip = mirrored[r] >> j & 1u;
-        sum_c += t2[j] * t2[j] * (flip ? std::conj(cross[q]) : cross[q]);
-        sum_l += t2[j] * (flip ? std::conj(line[q]) : line[q]);
+        // A mirrored neighbour's angles count conjugated (by a factor, not a branch, as above).
+        const float sign = 1.f - 2.f * static_cast<float>(mirrored[r] >> j & 1u);
+        sum_c += t2[j] * t2[j] * Complex(cross[q].real(), sign * cross[q].imag());
+        sum_l += t2[j] * Complex(line[q].real(), sign * line[q].imag());
       }
       if (valid_count[r] > 0) {
         const float inv = 1.f / static_cast<float>(valid_count[r]);
