@@ -61,19 +61,6 @@ resolveThreadCount(thread_count requested)
 
 namespace {
 
-/** Spreads the low 21 bits of x so that two zero bits separate each. */
-std::uint64_t
-spreadBits(std::uint64_t x)
-{
-  x &= 0x1fffffULL;
-  x = (x | x << 32) & 0x1f00000000ffffULL;
-  x = (x | x << 16) & 0x1f0000ff0000ffULL;
-  x = (x | x << 8) & 0x100f00f00f00f00fULL;
-  x = (x | x << 4) & 0x10c30c30c30c30c3ULL;
-  x = (x | x << 2) & 0x1249249249249249ULL;
-  return x;
-}
-
 /** Drops the query itself from a result row (by identity, so duplicates of it stay). */
 template<typename IndexIt, typename DistIt>
 std::size_t

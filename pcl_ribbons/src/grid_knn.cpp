@@ -17,24 +17,12 @@ namespace detail {
 
 namespace {
 
-/** Spreads the low 21 bits of x so that two zero bits separate each. */
-std::uint64_t
-spread3(std::uint64_t x)
-{
-  x &= 0x1fffffULL;
-  x = (x | x << 32) & 0x1f00000000ffffULL;
-  x = (x | x << 16) & 0x1f0000ff0000ffULL;
-  x = (x | x << 8) & 0x100f00f00f00f00fULL;
-  x = (x | x << 4) & 0x10c30c30c30c30c3ULL;
-  x = (x | x << 2) & 0x1249249249249249ULL;
-  return x;
-}
-
 std::uint64_t
 cellKey(std::int64_t x, std::int64_t y, std::int64_t z)
 {
-  return spread3(static_cast<std::uint64_t>(x)) | spread3(static_cast<std::uint64_t>(y)) << 1 |
-         spread3(static_cast<std::uint64_t>(z)) << 2;
+  return spreadBits(static_cast<std::uint64_t>(x)) |
+         spreadBits(static_cast<std::uint64_t>(y)) << 1 |
+         spreadBits(static_cast<std::uint64_t>(z)) << 2;
 }
 
 /** Every `stride`-th point of the data, for nanoflann. */
