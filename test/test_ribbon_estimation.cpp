@@ -480,14 +480,15 @@ TEST(RibbonEstimation, FewerPointsThanKUseAllTheOthers)
   }
 }
 
-TEST(RibbonEstimation, TheNeighbourSearchIsExactAndIndependentOfThreads)
+namespace {
+
+/** Rows in spatial order, as RibbonEstimation runs the search. */
+pcl_ribbons::detail::PointRows
+spatialRows(const std::vector<Eigen::Vector3f>& points)
 {
-  // The k-NN pass is warm-started from the previous row within chunks of 4096 rows: against a
-  // brute force on 20,000 random points in spatial order (five chunks), the same distances.
-  const auto cloud = test_clouds::sphere(20000, 1.f, 3);
   pcl_ribbons::detail::PointRows all;
-  for (const auto& p : *cloud) {
-    all.xyz.push_back(p.getVector3fMap());
+  for (const auto& p : points) {
+    all.xyz.push_back(p);
     all.finite.push_back(1);
   }
   pcl_ribbons::detail::PointRows rows;
@@ -495,6 +496,20 @@ TEST(RibbonEstimation, TheNeighbourSearchIsExactAndIndependentOfThreads)
     rows.xyz.push_back(all.xyz[r]);
     rows.finite.push_back(1);
   }
+  return rows;
+}
+
+} // namespace
+
+TEST(RibbonEstimation, TheNeighbourSearchIsExactAndIndependentOfThreads)
+{
+  // The k-NN pass is warm-started from the previous row within chunks of 4096 rows: against a
+  // brute force on 20,000 random points in spatial order (five chunks), the same distances.
+  const auto cloud = test_clouds::sphere(20000, 1.f, 3);
+  std::vector<Eigen::Vector3f> points;
+  for (const auto& p : *cloud)
+    points.push_back(p.getVector3fMap());
+  const auto rows = spatialRows(points);
   const int k = 32;
   const auto one = pcl_ribbons::detail::searchNeighbours(rows, { k, 0.0 }, 1);
   const auto three = pcl_ribbons::detail::searchNeighbours(rows, { k, 0.0 }, 3);
@@ -517,23 +532,6 @@ TEST(RibbonEstimation, TheNeighbourSearchIsExactAndIndependentOfThreads)
 }
 
 namespace {
-
-/** Rows in spatial order, as RibbonEstimation runs the search. */
-pcl_ribbons::detail::PointRows
-spatialRows(const std::vector<Eigen::Vector3f>& points)
-{
-  pcl_ribbons::detail::PointRows all;
-  for (const auto& p : points) {
-    all.xyz.push_back(p);
-    all.finite.push_back(1);
-  }
-  pcl_ribbons::detail::PointRows rows;
-  for (const auto r : pcl_ribbons::detail::spatialOrder(all)) {
-    rows.xyz.push_back(all.xyz[r]);
-    rows.finite.push_back(1);
-  }
-  return rows;
-}
 
 /**
  * A cloud that every shortcut of a grid search trips on: an even sphere, a patch a hundred
