@@ -5,7 +5,9 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstring>
 #include <limits>
+#include <memory>
 #include <numeric>
 
 #include <Eigen/Eigenvalues>
@@ -612,13 +614,15 @@ struct HalfLineBest
   float key = std::numeric_limits<float>::infinity();
   float lateral = std::numeric_limits<float>::infinity();
 
+  /** A NaN key never wins (a candidate outside the cone, offered without a branch). */
   void offer(index_t q, float k, float lat)
   {
-    if (k < key || (k == key && (lat < lateral || (lat == lateral && q < row)))) {
-      row = q;
-      key = k;
-      lateral = lat;
-    }
+    // Without short circuits: the outcomes are random, and branches on them mispredict.
+    const bool better =
+      (k < key) | ((k == key) & ((lat < lateral) | ((lat == lateral) & (q < row))));
+    row = better ? q : row;
+    key = better ? k : key;
+    lateral = better ? lat : lateral;
   }
 };
 
@@ -787,7 +791,8 @@ struct Candidate
 /**
  * Calls take(side, candidate) for p's candidates for mutual links: the neighbours q that lie in
  * one of p's cones (those of linkPoint, within p's reach) with p in the opposite cone of q; the
- * cost is linkPoint's (|d|^2 plus the lateral term). Sides are MutualSide values.
+ * cost is linkPoint's (|d|^2 plus the lateral term). Sides are MutualSide values; every other
+ * neighbour within reach comes with not_mutual (so that a caller need not branch on it).
  */
 template<typename Take>
 void
@@ -824,10 +829,11 @@ forEachMutualCandidate(std::size_t p,
     const float a = d.dot(a1), b = d.dot(a2);
     const bool cone_a = inCone(a, b), cone_b = inCone(b, a);
     if (one_sided) {
-      if (cone_a)
-        (a < 0.f ? left : right).offer(q, nearest ? d2 + lw * b * b : std::abs(a), std::abs(b));
-      if (cone_b)
-        (b < 0.f ? down : up).offer(q, nearest ? d2 + lw * a * a : std::abs(b), std::abs(a));
+      const float none = std::numeric_limits<float>::quiet_NaN();
+      const float key_a = nearest ? d2 + lw * b * b : std::abs(a);
+      const float key_b = nearest ? d2 + lw * a * a : std::abs(b);
+      (a < 0.f ? left : right).offer(q, cone_a ? key_a : none, std::abs(b));
+      (b < 0.f ? down : up).offer(q, cone_b ? key_b : none, std::abs(a));
     }
     const float aq = d.dot(view.a1(q)), bq = d.dot(view.a2(q));
     const auto offset = static_cast<std::uint32_t>(j - first);
@@ -838,8 +844,7 @@ forEachMutualCandidate(std::size_t p,
     const int side =
       lr ? (a > 0.f ? right_side : left_side) : (ud ? (b > 0.f ? up_side : down_side) : not_mutual);
     const float lateral = lr ? b : a;
-    if (side != not_mutual)
-      take(side, Candidate{ d2 + lw * lateral * lateral, offset });
+    take(side, Candidate{ d2 + lw * lateral * lateral, offset });
   }
   if (one_sided) {
     if (left.row >= 0)
@@ -853,31 +858,37 @@ forEachMutualCandidate(std::size_t p,
   }
 }
 
-/** The best kept_per_side candidates of each side of one point, cheapest first. */
-struct KeptCandidates
+/**
+ * The candidates of each side of one point as sortable keys: the cost's bits (non-negative floats
+ * order as their bits) then the row offset, Candidate's order. Appended without a branch (the
+ * sides come at random: an insertion per candidate into a sorted list mispredicted, and was 30%
+ * of a run's time at 1M points); row 0 takes the not_mutual ones and is never read.
+ */
+struct SideCandidates
 {
-  Candidate best[4][kept_per_side];
-  std::uint8_t count[4] = { 0, 0, 0, 0 };
-  bool truncated[4] = { false, false, false, false }; ///< the side had more candidates
+  static constexpr std::size_t most = 256; ///< rows longer than 255 are not kept (see below)
+  std::uint64_t key[5][most];
+  std::uint32_t count[5];
 
-  void offer(int side, const Candidate& c)
+  void clear() { std::fill(count, count + 5, 0u); }
+  void add(int side, const Candidate& c)
   {
-    const int s = side - 1;
-    Candidate* list = best[s];
-    std::size_t at = count[s];
-    if (at == kept_per_side) {
-      truncated[s] = true;
-      if (!(c < list[at - 1]))
-        return;
-      --at; // the last one drops out
+    std::uint32_t bits;
+    std::memcpy(&bits, &c.cost, sizeof bits);
+    key[side][count[side] % most] = static_cast<std::uint64_t>(bits) << 32 | c.offset;
+    ++count[side];
+  }
+  /** Side s (1-4) sorted, cheapest first. */
+  void sort(int s)
+  {
+    std::uint64_t* k = key[s];
+    for (std::uint32_t j = 1; j < count[s]; ++j) {
+      const std::uint64_t x = k[j];
+      std::uint32_t at = j;
+      for (; at > 0 && k[at - 1] > x; --at)
+        k[at] = k[at - 1];
+      k[at] = x;
     }
-    else
-      ++count[s];
-    while (at > 0 && c < list[at - 1]) {
-      list[at] = list[at - 1];
-      --at;
-    }
-    list[at] = c;
   }
 };
 
@@ -908,30 +919,37 @@ mutualLinks(const PointRows& points,
   resizeLarge(offsets, per_point * n);
   std::vector<std::uint8_t> counts; // per point and side: count, bit 7 set where truncated
   assignLarge(counts, 4 * n, 0);
-#pragma omp parallel for num_threads(threads) schedule(static, 1024)
-  for (std::ptrdiff_t p = 0; p < static_cast<std::ptrdiff_t>(n); ++p) {
-    KeptCandidates kept;
-    // Offsets must fit a byte; a longer row (a radius search) marks every side truncated, and
-    // the matching lists those sides in full.
-    const bool long_row = neighbours.count(p) > 255;
-    forEachMutualCandidate(p,
-                           view,
-                           neighbours,
-                           frames,
-                           params,
-                           one_sided_first ? &links : nullptr,
-                           [&](int side, Candidate c) {
-                             if (!long_row)
-                               kept.offer(side, c);
-                           });
-    if (!frames.valid[p])
-      continue;
-    for (int s = 0; s < 4; ++s) {
-      for (std::size_t i = 0; i < kept.count[s]; ++i)
-        offsets[per_point * p + kept_per_side * s + i] =
-          static_cast<std::uint8_t>(kept.best[s][i].offset);
-      counts[4 * p + s] =
-        static_cast<std::uint8_t>(kept.count[s] | ((kept.truncated[s] || long_row) ? 0x80 : 0));
+#pragma omp parallel num_threads(threads)
+  {
+    std::unique_ptr<SideCandidates> sides(new SideCandidates);
+#pragma omp for schedule(static, 1024)
+    for (std::ptrdiff_t p = 0; p < static_cast<std::ptrdiff_t>(n); ++p) {
+      // Offsets must fit a byte; a longer row (a radius search) marks every side truncated, and
+      // the matching lists those sides in full.
+      const bool long_row = neighbours.count(p) > 255;
+      sides->clear();
+      forEachMutualCandidate(p,
+                             view,
+                             neighbours,
+                             frames,
+                             params,
+                             one_sided_first ? &links : nullptr,
+                             [&](int side, Candidate c) {
+                               if (!long_row)
+                                 sides->add(side, c);
+                             });
+      if (!frames.valid[p])
+        continue;
+      for (int s = 0; s < 4; ++s) {
+        sides->sort(s + 1);
+        const std::uint32_t found = sides->count[s + 1];
+        const std::size_t kept = std::min<std::size_t>(found, kept_per_side);
+        for (std::size_t i = 0; i < kept; ++i)
+          offsets[per_point * p + kept_per_side * s + i] =
+            static_cast<std::uint8_t>(sides->key[s + 1][i]);
+        counts[4 * p + s] =
+          static_cast<std::uint8_t>(kept | ((found > kept_per_side || long_row) ? 0x80 : 0));
+      }
     }
   }
 
