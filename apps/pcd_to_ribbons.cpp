@@ -4,6 +4,7 @@
 //                  [--svg picture.svg] [--stats stats.json] [options]
 //
 // Run with --help for every option, its default, and the exit codes.
+#include <algorithm>
 #include <cerrno>
 #include <cstdio>
 #include <cstring>
@@ -111,20 +112,61 @@ inputWithFrames(const pcl::PCLPointCloud2& input,
 }
 
 /**
- * The input with the frames, VIEWPOINT kept, written through a stream (PCL's file writer maps the
- * file and dies by SIGBUS on a full disk) and then whole or not at all.
+ * The input with the frames, VIEWPOINT kept, as a binary PCD: the cloud's fields packed point by
+ * point without the padding between them, written in blocks of about 8 MB as they are packed,
+ * whole or not at all (PCL's file writer maps the file and dies by SIGBUS on a full disk). Not
+ * compressed: PCL's LZF took 1.4 s at a million points and saved 8%.
  */
 void
 writeFrames(const std::string& path, const LoadedCloud& cloud, const PipelineResult& r)
 {
   const pcl::PCLPointCloud2 merged = inputWithFrames(cloud.fields, r.frames);
-  Eigen::Vector4f origin = Eigen::Vector4f::Zero();
-  origin.head<3>() = cloud.sensor_origin;
-  std::ostringstream bytes;
-  pcl::PCDWriter writer;
-  if (writer.writeBinaryCompressed(bytes, merged, origin, cloud.sensor_orientation) != 0)
-    throw Failure(unwritable_output, "cannot encode the frames for " + path + ".");
-  pcl_ribbons::detail::writeFileAtomically(path, bytes.str());
+  std::vector<pcl::PCLPointField> fields = merged.fields;
+  std::sort(
+    fields.begin(), fields.end(), [](const auto& a, const auto& b) { return a.offset < b.offset; });
+  std::ostringstream h;
+  h << "# .PCD v0.7 - Point Cloud Data file format\nVERSION 0.7\nFIELDS";
+  for (const auto& f : fields)
+    h << " " << f.name;
+  h << "\nSIZE";
+  for (const auto& f : fields)
+    h << " " << pcl::getFieldSize(f.datatype);
+  h << "\nTYPE";
+  for (const auto& f : fields)
+    h << " " << pcl::getFieldType(f.datatype);
+  h << "\nCOUNT";
+  for (const auto& f : fields)
+    h << " " << std::max<std::uint32_t>(1, f.count);
+  const Eigen::Quaternionf& q = cloud.sensor_orientation;
+  h << "\nWIDTH " << merged.width << "\nHEIGHT " << merged.height << "\nVIEWPOINT "
+    << cloud.sensor_origin.x() << " " << cloud.sensor_origin.y() << " " << cloud.sensor_origin.z()
+    << " " << q.w() << " " << q.x() << " " << q.y() << " " << q.z() << "\nPOINTS "
+    << static_cast<std::size_t>(merged.width) * merged.height << "\nDATA binary\n";
+  pcl_ribbons::detail::AtomicFile file(path);
+  file.write(h.str());
+  std::vector<std::pair<std::size_t, std::size_t>> copies; // offset, bytes
+  std::size_t packed = 0;
+  for (const auto& f : fields) {
+    const std::size_t bytes = pcl::getFieldSize(f.datatype) * std::max<std::uint32_t>(1, f.count);
+    copies.emplace_back(f.offset, bytes);
+    packed += bytes;
+  }
+  const std::size_t points = static_cast<std::size_t>(merged.width) * merged.height;
+  const std::size_t per_block = std::max<std::size_t>(1, (std::size_t{ 8 } << 20) / packed);
+  std::vector<std::uint8_t> block(per_block * packed);
+  for (std::size_t first = 0; first < points; first += per_block) {
+    const std::size_t last = std::min(points, first + per_block);
+    std::uint8_t* out = block.data();
+    for (std::size_t i = first; i < last; ++i) {
+      const std::uint8_t* row = merged.data.data() + i * merged.point_step;
+      for (const auto& [offset, bytes] : copies) {
+        std::memcpy(out, row + offset, bytes);
+        out += bytes;
+      }
+    }
+    file.write(block.data(), static_cast<std::size_t>(out - block.data()));
+  }
+  file.commit();
 }
 
 double
@@ -328,6 +370,7 @@ run(const Request& q, OutputFiles& files)
     progress.done();
   }
 
+  t0 = std::chrono::steady_clock::now();
   m.figures = figures(r);
   if (!q.out.stats.empty()) {
     const RibbonFigures& f = m.figures;
@@ -349,6 +392,12 @@ run(const Request& q, OutputFiles& files)
     j["lod"] = po.lod;
     if (po.lod > 0)
       j["lod_points"] = m.lod_points;
+    // Every second of the run up to here: the stages, the statistics (the figures and this
+    // file), and what none of them covers (`other`), so that `total` is their sum.
+    const double statistics = seconds(t0);
+    const double total = seconds(t_start);
+    const double staged =
+      t.load + t.estimation + t.linking + t.decimation + t.rendering + t.writing + statistics;
     nlohmann::ordered_json timings;
     timings["load"] = t.load;
     timings["estimation"] = t.estimation;
@@ -356,7 +405,9 @@ run(const Request& q, OutputFiles& files)
     timings["decimation"] = t.decimation;
     timings["rendering"] = t.rendering;
     timings["writing"] = t.writing;
-    timings["total"] = seconds(t_start);
+    timings["statistics"] = statistics;
+    timings["other"] = std::max(0.0, total - staged);
+    timings["total"] = std::max(total, staged);
     j["timings_s"] = timings;
     pcl_ribbons::detail::writeFileAtomically(files.temporaryFor(q.out.stats), j.dump(2) + "\n");
   }

@@ -4,6 +4,7 @@
 #include <unistd.h>
 
 #include <cstdio>
+#include <cstring>
 #include <fstream>
 
 #include <gtest/gtest.h>
@@ -105,12 +106,42 @@ TEST(PcdToRibbons, EveryOutputLoadsBackAndAgreesWithTheLibrary)
                             "down ",
                             "valid " })
     EXPECT_NE(names.find(want), std::string::npos) << want << "missing from " << names;
+  EXPECT_EQ(names.find("_ "), std::string::npos) << "padding written: " << names;
+  {
+    // A binary PCD, written in blocks by the tool (not PCL's mapped writer).
+    std::ifstream head(frames, std::ios::binary);
+    std::string line, data;
+    while (std::getline(head, line) && line.rfind("DATA", 0) != 0) {
+    }
+    EXPECT_EQ(line, "DATA binary");
+  }
   pcl::PointCloud<pcl_ribbons::RibbonFrame> back;
   pcl::fromPCLPointCloud2(merged, back);
   ASSERT_EQ(back.size(), lib_frames.size());
+  // Every field of every row, to the bit (NaN where there is no frame).
+  const auto same = [](float a, float b) { return std::memcmp(&a, &b, sizeof a) == 0; };
+  const pcl::PointCloud<pcl_ribbons::RibbonFrame> graph_back =
+    pcl_ribbons::toFrameCloud(file.graph);
+  const pcl::PointCloud<pcl_ribbons::RibbonFrame>* both[] = { &back, &graph_back };
   for (std::size_t i = 0; i < back.size(); ++i) {
-    ASSERT_EQ(back[i].left, lib_frames[i].left);
-    ASSERT_EQ(back[i].getUVector3fMap(), lib_frames[i].getUVector3fMap());
+    for (const pcl::PointCloud<pcl_ribbons::RibbonFrame>* c : both) {
+      const pcl_ribbons::RibbonFrame &a = (*c)[i], &b = lib_frames[i];
+      ASSERT_EQ(a.left, b.left);
+      ASSERT_EQ(a.right, b.right);
+      ASSERT_EQ(a.up, b.up);
+      ASSERT_EQ(a.down, b.down);
+      ASSERT_EQ(a.valid, b.valid);
+      ASSERT_EQ(a.oriented, b.oriented);
+      for (const auto& [x, y] : { std::pair{ a.normal_x, b.normal_x },
+                                  std::pair{ a.normal_z, b.normal_z },
+                                  std::pair{ a.u_x, b.u_x },
+                                  std::pair{ a.u_z, b.u_z },
+                                  std::pair{ a.v_y, b.v_y },
+                                  std::pair{ a.scale, b.scale },
+                                  std::pair{ a.curvature, b.curvature } })
+        ASSERT_TRUE(same(x, y)) << i;
+    }
+    ASSERT_TRUE(same(back[i].k1, lib_frames[i].k1)) << i; // the PLY has no k1, k2
   }
 
   std::ifstream pngf(png, std::ios::binary);
@@ -131,8 +162,22 @@ TEST(PcdToRibbons, EveryOutputLoadsBackAndAgreesWithTheLibrary)
   EXPECT_DOUBLE_EQ(j["v"]["mean_length"].get<double>(), sv.mean_length);
   EXPECT_DOUBLE_EQ(j["v"]["step_over_h_p95"].get<double>(), sv.step_over_h_p95);
   EXPECT_DOUBLE_EQ(j["uv_abs_cos_mean"].get<double>(), pcl_ribbons::meanUVAbsCos(u, v, graph));
-  for (const char* k : { "load", "estimation", "linking", "rendering", "total" })
-    EXPECT_TRUE(j["timings_s"].contains(k)) << k;
+  // Every second of the run accounted for: total is the sum of the others.
+  double sum = 0.0;
+  for (const char* k : { "load",
+                         "estimation",
+                         "linking",
+                         "decimation",
+                         "rendering",
+                         "writing",
+                         "statistics",
+                         "other" }) {
+    ASSERT_TRUE(j["timings_s"].contains(k)) << k;
+    EXPECT_GE(j["timings_s"][k].get<double>(), 0.0) << k;
+    sum += j["timings_s"][k].get<double>();
+  }
+  EXPECT_NEAR(j["timings_s"]["total"].get<double>(), sum, 1e-9);
+  EXPECT_GT(j["timings_s"]["writing"].get<double>(), 0.0);
   EXPECT_FALSE(j["version"].get<std::string>().empty());
   EXPECT_EQ(j["input"]["path"], input);
   EXPECT_EQ(j["input"]["points"], bunny.cloud->size());

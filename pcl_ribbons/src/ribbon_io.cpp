@@ -1,11 +1,13 @@
 #include <pcl_ribbons/ribbon_io.h>
 
+#include <algorithm>
 #include <cerrno>
 #include <cstdio>
 #include <cstring>
 #include <fstream>
 #include <limits>
 #include <sstream>
+#include <vector>
 
 #include <fcntl.h>
 #include <sys/stat.h>
@@ -17,42 +19,75 @@
 
 namespace pcl_ribbons {
 
-void
-detail::writeFileAtomically(const std::string& path, const std::string& bytes)
+detail::AtomicFile::AtomicFile(const std::string& path)
+  : path_(path)
 {
   const auto slash = path.find_last_of('/');
   const std::string dir = slash == std::string::npos ? "" : path.substr(0, slash + 1);
   const std::string base = slash == std::string::npos ? path : path.substr(slash + 1);
-  std::string tmp = dir + "." + base + ".XXXXXX";
-  const int fd = ::mkstemp(&tmp[0]);
-  if (fd < 0)
+  tmp_ = dir + "." + base + ".XXXXXX";
+  fd_ = ::mkstemp(&tmp_[0]);
+  if (fd_ < 0)
     throw RibbonFileError("cannot write " + path + ": " + std::strerror(errno) + ".");
-  auto fail = [&](const std::string& why) {
-    ::close(fd);
-    ::unlink(tmp.c_str());
-    throw RibbonFileError("cannot write " + path + ": " + why + ".");
-  };
+}
+
+detail::AtomicFile::~AtomicFile()
+{
+  if (fd_ >= 0) {
+    ::close(fd_);
+    ::unlink(tmp_.c_str());
+  }
+}
+
+void
+detail::AtomicFile::fail(const std::string& why)
+{
+  ::close(fd_);
+  fd_ = -1;
+  ::unlink(tmp_.c_str());
+  throw RibbonFileError("cannot write " + path_ + ": " + why + ".");
+}
+
+void
+detail::AtomicFile::write(const void* data, std::size_t bytes)
+{
+  const char* at = static_cast<const char*>(data);
   std::size_t done = 0;
-  while (done < bytes.size()) {
-    const ssize_t w = ::write(fd, bytes.data() + done, bytes.size() - done);
+  while (done < bytes) {
+    const ssize_t w = ::write(fd_, at + done, bytes - done);
     if (w < 0 && errno == EINTR)
       continue;
     if (w <= 0)
       fail(w < 0 ? std::strerror(errno) : "the disk refused the data");
     done += static_cast<std::size_t>(w);
   }
-  if (::fchmod(fd, 0644) != 0 || ::fsync(fd) != 0)
+}
+
+void
+detail::AtomicFile::commit()
+{
+  if (::fchmod(fd_, 0644) != 0 || ::fsync(fd_) != 0)
     fail(std::strerror(errno));
+  const int fd = fd_;
+  fd_ = -1;
   if (::close(fd) != 0) {
     const std::string why = std::strerror(errno);
-    ::unlink(tmp.c_str());
-    throw RibbonFileError("cannot write " + path + ": " + why + ".");
+    ::unlink(tmp_.c_str());
+    throw RibbonFileError("cannot write " + path_ + ": " + why + ".");
   }
-  if (std::rename(tmp.c_str(), path.c_str()) != 0) {
+  if (std::rename(tmp_.c_str(), path_.c_str()) != 0) {
     const std::string why = std::strerror(errno);
-    ::unlink(tmp.c_str());
-    throw RibbonFileError("cannot write " + path + ": " + why + ".");
+    ::unlink(tmp_.c_str());
+    throw RibbonFileError("cannot write " + path_ + ": " + why + ".");
   }
+}
+
+void
+detail::writeFileAtomically(const std::string& path, const std::string& bytes)
+{
+  AtomicFile file(path);
+  file.write(bytes);
+  file.commit();
 }
 
 namespace {
@@ -72,14 +107,18 @@ constexpr Field frame_fields[] = {
 };
 constexpr std::size_t vertex_bytes = 3 * 4 + 11 * 4 + 4 * 4 + 2;
 
-template<typename T>
-void
-put(std::string& out, T v)
+/** Copies values one after the other into a buffer large enough for them. */
+struct Packer
 {
-  char b[sizeof(T)];
-  std::memcpy(b, &v, sizeof(T));
-  out.append(b, sizeof(T));
-}
+  char* at;
+
+  template<typename T>
+  void put(T v)
+  {
+    std::memcpy(at, &v, sizeof(T));
+    at += sizeof(T);
+  }
+};
 
 /** Reads exactly n bytes or explains where the file ended. */
 class Reader
@@ -152,48 +191,70 @@ saveRibbonsPLY(const std::string& path,
     h << "property " << f.type << " " << f.name << "\n";
   h << "element ribbon " << ribbons << "\n"
     << "property uchar direction\nproperty list int int vertex_indices\nend_header\n";
-  std::string out = h.str();
-  std::size_t ribbon_bytes = 0;
-  for (const auto& set : sets)
-    ribbon_bytes += 5 * set->size() + 4 * set->points.size();
-  out.reserve(out.size() + rows * vertex_bytes + ribbon_bytes);
+  // Written in blocks of about 4 MB as they are packed (no copy of the file nor of the frame
+  // cloud in memory: 83 MB at a million points), each value copied to its place in the block
+  // (appending them one by one to a string cost 0.5 s at a million points).
+  detail::AtomicFile file(path);
+  file.write(h.str());
+  constexpr std::size_t block_bytes = std::size_t{ 4 } << 20;
+  std::vector<char> block(block_bytes);
   // Vertices are the rows of the RibbonFrame cloud (links as row numbers), as a PCL user sees
-  // them; a row without a node (a non-finite point) is written as RibbonEstimation writes it.
-  const pcl::PointCloud<RibbonFrame> frames = toFrameCloud(graph);
+  // them; a row without a node (a non-finite point) or without a frame is written as
+  // RibbonEstimation writes it (detail::writeFrameRows): NaN frame, links to itself.
   const float nan = std::numeric_limits<float>::quiet_NaN();
-  for (std::size_t r = 0; r < rows; ++r) {
-    const RibbonFrame& f = frames[r];
-    const index_t node = graph.node[r];
-    const Eigen::Vector3f x = node >= 0 ? graph.xyz[node] : Eigen::Vector3f::Constant(nan);
-    for (const float v : { x.x(),
-                           x.y(),
-                           x.z(),
-                           f.normal_x,
-                           f.normal_y,
-                           f.normal_z,
-                           f.u_x,
-                           f.u_y,
-                           f.u_z,
-                           f.v_x,
-                           f.v_y,
-                           f.v_z,
-                           f.scale,
-                           f.curvature })
-      put(out, v);
-    for (const std::int32_t v : { f.left, f.right, f.up, f.down })
-      put(out, v);
-    put(out, f.valid);
-    put(out, f.oriented);
-  }
-  for (const auto& set : sets)
-    for (std::size_t r = 0; r < set->size(); ++r) {
-      put(out, static_cast<std::uint8_t>(set->direction));
-      const RibbonView rib = (*set)[r];
-      put(out, static_cast<std::int32_t>(rib.size()));
-      for (const index_t p : rib)
-        put(out, static_cast<std::int32_t>(graph.row[p]));
+  const std::size_t rows_per_block = block_bytes / vertex_bytes;
+  for (std::size_t first = 0; first < rows; first += rows_per_block) {
+    const std::size_t last = std::min(rows, first + rows_per_block);
+    Packer out{ block.data() };
+    for (std::size_t r = first; r < last; ++r) {
+      const index_t node = graph.node[r];
+      const Eigen::Vector3f x = node >= 0 ? graph.xyz[node] : Eigen::Vector3f::Constant(nan);
+      out.put(x.x());
+      out.put(x.y());
+      out.put(x.z());
+      if (node >= 0 && graph.valid[node]) {
+        for (const Eigen::Vector3f* a : { &graph.normal[node], &graph.u[node], &graph.v[node] })
+          for (int c = 0; c < 3; ++c)
+            out.put((*a)[c]);
+        out.put(graph.scale[node]);
+        out.put(graph.curvature[node]);
+        for (const std::vector<index_t>* link :
+             { &graph.left, &graph.right, &graph.up, &graph.down })
+          out.put(static_cast<std::int32_t>(graph.row[(*link)[node]]));
+        out.put(std::uint8_t{ 1 });
+        out.put(graph.oriented[node]);
+      }
+      else {
+        for (int c = 0; c < 11; ++c)
+          out.put(nan);
+        for (int c = 0; c < 4; ++c)
+          out.put(static_cast<std::int32_t>(r));
+        out.put(std::uint8_t{ 0 });
+        out.put(std::uint8_t{ 0 });
+      }
     }
-  detail::writeFileAtomically(path, out);
+    file.write(block.data(), static_cast<std::size_t>(out.at - block.data()));
+  }
+  for (const auto& set : sets) {
+    Packer out{ block.data() };
+    const auto used = [&] { return static_cast<std::size_t>(out.at - block.data()); };
+    for (std::size_t r = 0; r < set->size(); ++r) {
+      const RibbonView rib = (*set)[r];
+      const std::size_t bytes = 5 + 4 * rib.size();
+      if (used() + bytes > block.size()) {
+        file.write(block.data(), used());
+        if (bytes > block.size())
+          block.resize(bytes);
+        out.at = block.data();
+      }
+      out.put(static_cast<std::uint8_t>(set->direction));
+      out.put(static_cast<std::int32_t>(rib.size()));
+      for (const index_t p : rib)
+        out.put(static_cast<std::int32_t>(graph.row[p]));
+    }
+    file.write(block.data(), used());
+  }
+  file.commit();
 }
 
 RibbonFileContents

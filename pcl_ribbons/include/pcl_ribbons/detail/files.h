@@ -4,6 +4,7 @@
  */
 #pragma once
 
+#include <cstddef>
 #include <string>
 
 #include <pcl_ribbons/types.h>
@@ -17,6 +18,33 @@ namespace detail {
  * temporary is removed and path is left as it was.
  */
 PCL_RIBBONS_EXPORT void writeFileAtomically(const std::string& path, const std::string& bytes);
+
+/**
+ * \brief A file written whole or not at all, in blocks as they are made (so that a large file
+ * needs no copy of itself in memory): a fresh temporary in path's directory (mkstemp), renamed
+ * over path by commit() after an fsync. Destroyed uncommitted, the temporary goes and path is
+ * left as it was. Every failure throws RibbonFileError naming path.
+ */
+class PCL_RIBBONS_EXPORT AtomicFile
+{
+public:
+  explicit AtomicFile(const std::string& path);
+  ~AtomicFile();
+  AtomicFile(const AtomicFile&) = delete;
+  AtomicFile& operator=(const AtomicFile&) = delete;
+
+  /** Appends `bytes` bytes (pass large blocks: each is one write call). */
+  void write(const void* data, std::size_t bytes);
+  void write(const std::string& bytes) { write(bytes.data(), bytes.size()); }
+  /** fsync, close, rename over path. */
+  void commit();
+
+private:
+  [[noreturn]] void fail(const std::string& why);
+
+  std::string path_, tmp_;
+  int fd_ = -1;
+};
 
 } // namespace detail
 } // namespace pcl_ribbons
