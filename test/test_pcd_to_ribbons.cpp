@@ -310,7 +310,7 @@ TEST(PcdToRibbons, VtpAndOneSet)
   std::string head(200, '\0');
   in.read(&head[0], 200);
   EXPECT_NE(head.find("<VTKFile type=\"PolyData\""), std::string::npos) << head;
-  EXPECT_NE(head.find("vtkZLibDataCompressor"), std::string::npos) << head;
+  EXPECT_NE(head.find("vtkLZ4DataCompressor"), std::string::npos) << head;
 }
 
 TEST(PcdToRibbons, FieldCurvatureWritesPrincipalCurvaturesAndFieldInputFollowsTheFile)

@@ -206,7 +206,7 @@ TEST(RibbonIO, VtpHasTheArraysParaViewNeeds)
   const std::string path = ::testing::TempDir() + "ribbons.vtp";
   saveRibbonsVTP(path, *graph, sets, rgb);
   EXPECT_NE(readAll(path).find("appended"), std::string::npos);
-  EXPECT_NE(readAll(path).find("vtkZLibDataCompressor"), std::string::npos);
+  EXPECT_NE(readAll(path).find("vtkLZ4DataCompressor"), std::string::npos);
   vtkNew<vtkXMLPolyDataReader> reader;
   reader->SetFileName(path.c_str());
   reader->Update();

@@ -379,7 +379,7 @@ saveRibbonsVTP(const std::string& path,
   writer->SetInputData(poly);
   writer->SetDataModeToAppended();
   writer->EncodeAppendedDataOff();
-  writer->SetCompressorTypeToZLib();
+  writer->SetCompressorTypeToLZ4();
   writer->WriteToOutputStringOn();
   if (writer->Write() != 1)
     throw RibbonFileError("cannot write " + path + ": VTK could not encode the ribbons.");

@@ -43,7 +43,8 @@ PCL_RIBBONS_RENDER_EXPORT vtkSmartPointer<vtkPolyData> toPolyData(const StripMes
 
 /**
  * \brief Writes the ribbons as VTK XML polydata (.vtp) with VTK's own writer, binary, appended
- * and zlib-compressed: it opens in ParaView with nothing to set. Points are the graph's nodes
+ * and LZ4-compressed (zlib took eight times as long for a fifth less): it opens in ParaView
+ * (5.6 or later) with nothing to set. Points are the graph's nodes
  * with point data `Normals` (the active normals), `u`, `v`, `scale` and, where `rgb_by_row` holds
  * three bytes per graph row, `RGB` (unsigned char, 3 components); cells are one polyline a
  * ribbon with cell data `direction` (0 u, 1 v), `ribbon_id` (its index in its set) and `length`
