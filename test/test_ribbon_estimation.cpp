@@ -562,7 +562,8 @@ awkwardCloud()
 TEST(RibbonEstimation, TheGridSearchAnswersMostRowsAndLeavesTheRestToTheTree)
 {
   // On an even sphere the grid answers nearly every row itself; on the awkward cloud too (the
-  // dense patch takes a second level of finer cells), but for a few (the far outliers).
+  // dense patch takes a second level of finer cells), but for a few (the far outliers); and on
+  // two spheres far apart (only the cells that hold points are stored).
   struct Count : pcl_ribbons::detail::KnnRowSink
   {
     std::vector<int> written;
@@ -571,14 +572,17 @@ TEST(RibbonEstimation, TheGridSearchAnswersMostRowsAndLeavesTheRestToTheTree)
       ++written[row];
     }
   };
-  for (const bool awkward : { false, true }) {
+  for (const int kind : { 0, 1, 2 }) {
     std::vector<Eigen::Vector3f> points;
-    if (awkward)
+    if (kind == 1)
       points = awkwardCloud();
     else {
       const auto sphere = test_clouds::sphere(20000, 1.f, 3);
       for (const auto& p : *sphere)
         points.push_back(p.getVector3fMap());
+      if (kind == 2) // a second sphere 30,000 units away: some 400,000 cells of the grid apart
+        for (const auto& p : *sphere)
+          points.push_back(p.getVector3fMap() + Eigen::Vector3f(30000.f, 0.f, 0.f));
     }
     const auto rows = spatialRows(points);
     std::vector<float> xyz;

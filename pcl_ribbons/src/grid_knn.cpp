@@ -134,9 +134,10 @@ answerOnGrid(const float* xyz,
   std::int64_t cells_along[3];
   int bits = 0;
   for (int a = 0; a < 3; ++a) {
-    // Cell coordinates stay well inside 21 bits (the Morton key) and exact in the doubles.
+    // Cell coordinates stay inside 21 bits (the Morton key; a scan 100 m across at 0.1 mm still
+    // fits) and exact in the doubles; only cells that hold points are stored.
     const double along = width > 0.0 ? (hi[a] - lo[a]) / width : INFINITY;
-    if (!(along < double(1 << 16)))
+    if (!(along < double(1 << 20)))
       return false;
     cells_along[a] = static_cast<std::int64_t>(along) + 1;
     int b = 1;
