@@ -834,7 +834,13 @@ thinAcross(const StrokeLayout& layout, const Spacing& sp, Runs& runs, int thread
   };
   detail::UninitialisedVector<std::uint8_t> accept;
   detail::resizeLarge(accept, runs.pts.size());
-  const std::vector<std::uint32_t>& order = layout.by_length;
+  // Longest first, only the ribbons with a run to draw (a zoomed view leaves most without):
+  // batches of ribbons that have something to test, and no parallel pass for empty ones.
+  std::vector<std::uint32_t> order;
+  order.reserve(layout.by_length.size());
+  for (const std::uint32_t r : layout.by_length)
+    if (runs.ribbon_runs[r + 1] > runs.ribbon_runs[r])
+      order.push_back(r);
   constexpr std::size_t batch = 256;
   std::vector<std::vector<std::pair<std::uint32_t, std::uint32_t>>> drawn_by_set(layout.sets());
   for (std::size_t b0 = 0; b0 < order.size(); b0 += batch) {
