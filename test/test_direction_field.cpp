@@ -230,6 +230,55 @@ TEST(DirectionField, CurvatureFollowsThePrincipalDirectionsOfATorusACylinderAndA
   }
 }
 
+TEST(DirectionField, ADenseCloudIsMeasuredOnASampleAndFollowsTheShapeNotItsBumps)
+{
+  // A torus with fine bumps (an egg-crate ripple 0.4 long, 0.012 high: its curvature three
+  // times the tube's), densely sampled. Measured at every point, the wide neighbourhood spans a
+  // quarter of a bump and the field follows the bumps; measured on a sample of an eighth
+  // (max_points), the neighbourhood spans the bumps and the field follows the torus. Every point
+  // gets the sample's field, the same for one thread and two.
+  std::vector<Truth> truth = torus(120000, 3.f, 1.f, 4);
+  for (Truth& t : truth) {
+    const Eigen::Vector3f c = t.p - t.normal; // on the tube's centre circle
+    const float phi = std::atan2(c.y(), c.x());
+    const float theta = std::atan2(t.normal.z(), std::hypot(t.normal.x(), t.normal.y()));
+    const float k = 2.f * float(M_PI) / 0.4f;
+    t.p += 0.012f * std::sin(k * 3.f * phi) * std::sin(k * theta) * t.normal;
+  }
+  const Surface s = withNoise(truth, 0.f, 1);
+  double full = 0.0, sampled = 0.0;
+  std::vector<Eigen::Vector3f> u_one;
+  for (const std::uint32_t cap : { 0u, 15000u, 15001u }) {
+    const pipeline::Estimated e = pipeline::estimateWith<pcl::PointXYZ>(s.cloud, [&](auto& est) {
+      est.setDirectionField(DirectionField::curvature);
+      pcl_ribbons::FieldParams params;
+      params.max_points = cap == 15001u ? 15000u : cap;
+      est.setFieldParams(params);
+      est.setNumberOfThreads(cap == 15001u ? 1 : 2);
+    });
+    ASSERT_TRUE(e.graph);
+    const FieldErrors err = errorsOf(s, *e.graph);
+    if (cap == 0u)
+      full = err.angle_deg;
+    else if (cap == 15000u) {
+      sampled = err.angle_deg;
+      u_one = e.graph->u;
+      std::size_t framed = 0;
+      for (std::size_t i = 0; i < e.graph->size(); ++i)
+        framed += e.graph->valid[i] && std::isfinite(e.graph->k1[i]) ? 1 : 0;
+      EXPECT_EQ(framed, e.graph->size());
+    }
+    else
+      EXPECT_EQ(e.graph->u, u_one);
+  }
+  std::printf("bumpy torus, 120k points: u to the torus's larger principal direction %.1f deg "
+              "measured at every point, %.1f on a sample of 15k\n",
+              full,
+              sampled);
+  EXPECT_LE(sampled, 6.0);
+  EXPECT_LE(sampled, 0.5 * full);
+}
+
 namespace {
 
 /** The helix at `angle` from the circles about z through each point of a cylinder. */

@@ -13,6 +13,8 @@
 #include <pcl_ribbons/detail/estimation_stages.h>
 #include <pcl_ribbons/detail/large_buffers.h>
 
+#include <nanoflann.hpp>
+
 namespace pcl_ribbons {
 namespace detail {
 
@@ -165,6 +167,138 @@ turnBetween(std::size_t r, std::size_t q, const LocalFrames& frames)
   return std::norm(z) > 1e-12f ? unit(z) : Complex(1.f, 0.f);
 }
 
+/** The sample's points, for nanoflann. */
+struct SamplePoints
+{
+  const std::vector<Eigen::Vector3f>& xyz;
+  std::size_t kdtree_get_point_count() const { return xyz.size(); }
+  float kdtree_get_pt(std::size_t i, std::size_t d) const { return xyz[i][d]; }
+  template<class Box>
+  bool kdtree_get_bbox(Box&) const
+  {
+    return false;
+  }
+};
+
+/**
+ * The curvature field of a dense cloud measured on an even sample: every step-th valid row along
+ * the spatial order (so about max_points of them), with frames copied from the rows and a k-NN
+ * of its own as wide as the rows'; each row then takes the field of its nearest sample point
+ * (found among its own neighbours, nearest first, or else by a kd-tree over the sample), projected
+ * onto its tangent plane, with the sample's curvatures (negated where the normals disagree).
+ */
+void
+sampledCurvatureField(const PointRows& points,
+                      const NeighbourTable& neighbours,
+                      LocalFrames& frames,
+                      const FieldParams& params,
+                      std::size_t valid,
+                      int threads)
+{
+  const std::size_t rows = frames.size();
+  const std::size_t step = (valid + params.max_points - 1) / params.max_points;
+  std::vector<index_t> sample_of(rows, -1); // a row's index in the sample, or -1
+  std::vector<index_t> row_of;              // a sample point's row
+  for (std::size_t r = 0, seen = 0; r < rows; ++r)
+    if (frames.valid[r] && seen++ % step == 0) {
+      sample_of[r] = static_cast<index_t>(row_of.size());
+      row_of.push_back(static_cast<index_t>(r));
+    }
+  const std::size_t m = row_of.size();
+  PointRows sub_points;
+  sub_points.xyz.resize(m);
+  sub_points.finite.assign(m, 1);
+  LocalFrames sub;
+  sub.resize(m);
+  for (std::size_t i = 0; i < m; ++i) {
+    const index_t r = row_of[i];
+    sub_points.xyz[i] = points.xyz[r];
+    sub.alpha1[i] = frames.alpha1[r];
+    sub.alpha2[i] = frames.alpha2[r];
+    sub.alpha3[i] = frames.alpha3[r];
+    sub.scale[i] = frames.scale[r];
+    sub.curvature[i] = frames.curvature[r];
+    sub.valid[i] = 1;
+    sub.oriented[i] = frames.oriented[r];
+  }
+  std::size_t wide = 0;
+  for (std::size_t r = 0; r < rows; ++r)
+    wide = std::max(wide, neighbours.count(r));
+  const NeighbourTable sub_neighbours = searchNeighbours(
+    sub_points, NeighbourQuery{ static_cast<int>(std::max<std::size_t>(wide, 6)), 0.0 }, threads);
+  FieldParams whole = params;
+  whole.max_points = 0;
+  estimateDirectionField(sub_points,
+                         sub_neighbours,
+                         sub,
+                         DirectionField::curvature,
+                         whole,
+                         nullptr,
+                         static_cast<thread_count>(threads));
+
+  // Each row's nearest sample point: among its neighbours (nearest first) where one is there,
+  // else from a kd-tree over the sample.
+  std::vector<index_t> nearest(rows, -1);
+#pragma omp parallel for num_threads(threads) schedule(static, 1024)
+  for (std::ptrdiff_t r = 0; r < static_cast<std::ptrdiff_t>(rows); ++r) {
+    if (!frames.valid[r])
+      continue;
+    if (sample_of[r] >= 0) {
+      nearest[r] = sample_of[r];
+      continue;
+    }
+    for (std::size_t j = neighbours.offsets[r]; j < neighbours.offsets[r + 1]; ++j)
+      if (sample_of[neighbours.indices[j]] >= 0) {
+        nearest[r] = sample_of[neighbours.indices[j]];
+        break;
+      }
+  }
+  std::vector<index_t> missing;
+  for (std::size_t r = 0; r < rows; ++r)
+    if (frames.valid[r] && nearest[r] < 0)
+      missing.push_back(static_cast<index_t>(r));
+  if (!missing.empty()) {
+    const SamplePoints sample{ sub_points.xyz };
+    using Tree =
+      nanoflann::KDTreeSingleIndexAdaptor<nanoflann::L2_Simple_Adaptor<float, SamplePoints>,
+                                          SamplePoints,
+                                          3,
+                                          std::uint32_t>;
+    Tree tree(3, sample, nanoflann::KDTreeSingleIndexAdaptorParams(16));
+    tree.buildIndex();
+#pragma omp parallel for num_threads(threads) schedule(static, 256)
+    for (std::ptrdiff_t i = 0; i < static_cast<std::ptrdiff_t>(missing.size()); ++i) {
+      std::uint32_t idx = 0;
+      float d2 = 0.f;
+      nanoflann::KNNResultSet<float, std::uint32_t> result(1);
+      result.init(&idx, &d2);
+      tree.findNeighbors(result, points.xyz[missing[i]].data(), nanoflann::SearchParams());
+      nearest[missing[i]] = static_cast<index_t>(idx);
+    }
+  }
+
+  assignLarge(frames.free_arm, rows, std::uint8_t{ 0 });
+#pragma omp parallel for num_threads(threads) schedule(static, 1024)
+  for (std::ptrdiff_t r = 0; r < static_cast<std::ptrdiff_t>(rows); ++r) {
+    if (!frames.valid[r])
+      continue;
+    const index_t s = nearest[r];
+    const Eigen::Vector3f normal = frames.alpha3[r];
+    const Eigen::Vector3f along = sub.alpha1[s] - sub.alpha1[s].dot(normal) * normal;
+    // The sample's u within 15 degrees of this normal says nothing of this tangent plane: the
+    // row keeps its PCA axis, free for Alg. 1 to turn.
+    const bool usable = along.norm() >= 0.25f;
+    const Eigen::Vector3f u = usable ? along.normalized() : frames.alpha1[r];
+    frames.alpha1[r] = u;
+    frames.alpha2[r] = normal.cross(u);
+    frames.free_arm[r] = usable ? sub.free_arm[s] : 1;
+    const float sign = sub.alpha3[s].dot(normal) < 0.f ? -1.f : 1.f;
+    frames.k1[r] = sign * sub.k1[s];
+    frames.k2[r] = sign * sub.k2[s];
+  }
+  frames.field = true;
+}
+
 } // namespace
 
 void
@@ -181,6 +315,15 @@ estimateDirectionField(const PointRows& points,
   if (field == DirectionField::input && (!directions || directions->size() != frames.size()))
     throwInvalidInput("the input direction field needs one direction per point.");
   const int threads = resolveThreadCount(threads_asked);
+  if (field == DirectionField::curvature && params.max_points > 0) {
+    std::size_t valid = 0;
+    for (const std::uint8_t v : frames.valid)
+      valid += v;
+    if (valid > params.max_points) {
+      sampledCurvatureField(points, neighbours, frames, params, valid, threads);
+      return;
+    }
+  }
   const std::size_t rows = frames.size();
   const auto n = static_cast<std::ptrdiff_t>(rows);
   auto edgeCount = [&](std::ptrdiff_t r, int wanted) {

@@ -46,6 +46,15 @@ struct FieldParams
    * larger magnitude) where | |k1| - |k2| | is.
    */
   float noise_factor = 3.0f;
+  /**
+   * Curvature: a cloud with more valid points than this is measured on an even sample of about
+   * this many (every n-th point along the spatial order, neighbours of its own), and each point
+   * takes the field of its nearest sample point; 0 measures every point. The field's scale is
+   * then the sample's: on a dense cloud the wide neighbourhood (32 points) spans a tiny patch, and
+   * its curvature follows the surface's bumps, so that strokes swirl (docs/design.md, "Direction
+   * fields"); a picture needs no more field than this.
+   */
+  std::uint32_t max_points = 100000;
 };
 
 } // namespace pcl_ribbons
