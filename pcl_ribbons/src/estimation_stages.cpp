@@ -116,6 +116,9 @@ using KdTree =
                                       3,
                                       std::uint32_t>;
 
+/** At most this many distances for the grid's leftover rows by brute force, else a tree. */
+constexpr std::size_t brute_force_comparisons = std::size_t{ 1 } << 28;
+
 /** Rows a k-NN chunk holds: its first row's search starts cold (see searchNeighbours). */
 constexpr std::ptrdiff_t knn_chunk = 4096;
 
@@ -308,6 +311,33 @@ searchNeighbours(const PointRows& points, const NeighbourQuery& query, thread_co
     std::vector<HardRow> hard;
     const bool gridded =
       query.method == KnnMethod::grid && gridNearest(data.data(), m, ask, threads, sink, hard);
+    // A few rows left (far outliers): each compared with every point, which costs less than
+    // building a tree over the whole cloud (0.2 s at 1M points) for them.
+    if (gridded && !hard.empty() && hard.size() * m <= brute_force_comparisons) {
+#pragma omp parallel num_threads(threads)
+      {
+        WarmKnn result(ask);
+#pragma omp for schedule(dynamic, 1)
+        for (std::ptrdiff_t r = 0; r < static_cast<std::ptrdiff_t>(hard.size()); ++r) {
+          const std::size_t i = hard[r].row;
+          const float* q = data.data() + 3 * i;
+          float bound = hard[r].bound;
+          if (bound < std::numeric_limits<float>::max())
+            bound = std::nextafter(bound * 1.0001f, std::numeric_limits<float>::max());
+          result.start(bound);
+          for (std::size_t j = 0; j < m; ++j) {
+            const float* x = data.data() + 3 * j;
+            // Summed as nanoflann sums it, so that every search agrees to the bit.
+            const float dx = q[0] - x[0], dy = q[1] - x[1], dz = q[2] - x[2];
+            const float d = dx * dx + dy * dy + dz * dz;
+            if (d < result.worstDist())
+              result.addPoint(d, static_cast<std::uint32_t>(j));
+          }
+          writeRow(i, result.indices(), result.distances(), result.size());
+        }
+      }
+      hard.clear();
+    }
     if (!gridded || !hard.empty()) {
       const CentredCloud cloud{ data.data(), m };
       KdTree tree(3, cloud, nanoflann::KDTreeSingleIndexAdaptorParams(kd_leaf_size));
