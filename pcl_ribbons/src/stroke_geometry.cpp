@@ -200,6 +200,10 @@ sideAt(const RibbonGraph& g,
 Eigen::Vector3f
 outwardAt(const RibbonGraph& g, index_t p)
 {
+  // Inside (every link there, most points) or alone: zero, without the four normalisations.
+  const int links = (g.left[p] != p) + (g.right[p] != p) + (g.up[p] != p) + (g.down[p] != p);
+  if (links == 0 || links == 4)
+    return Eigen::Vector3f::Zero();
   const Eigen::Vector3f& n = g.normal[p];
   Eigen::Vector3f sum = Eigen::Vector3f::Zero();
   int missing = 0;
