@@ -93,6 +93,19 @@ OutputFiles::temporaryFor(const std::string& path)
   throw Failure(internal, "the output " + path + " was not checked before it was written.");
 }
 
+std::string
+OutputFiles::withTargetNames(std::string message) const
+{
+  for (const auto& e : entries_) {
+    if (e.temporary.empty())
+      continue;
+    for (auto at = message.find(e.temporary); at != std::string::npos;
+         at = message.find(e.temporary, at + e.path.size()))
+      message.replace(at, e.temporary.size(), e.path);
+  }
+  return message;
+}
+
 std::vector<std::string>
 OutputFiles::commit()
 {

@@ -38,6 +38,8 @@ public:
   std::vector<std::string> commit();
   /** Removes the temporaries. */
   void abandon();
+  /** `message` with each temporary's name replaced by its target's (for error messages). */
+  std::string withTargetNames(std::string message) const;
 
 private:
   struct Entry

@@ -469,7 +469,12 @@ main(int argc, char** argv)
     if (code >= 0)
       return code;
     pcl::console::setVerbosityLevel(q.verbose ? pcl::console::L_WARN : pcl::console::L_ALWAYS);
-    report(q, run(q, files));
+    try {
+      report(q, run(q, files));
+    } catch (const pcl_ribbons::RibbonFileError& e) {
+      // A file that could not be written is named as the user named it, not by its temporary.
+      throw Failure(unwritable_output, files.withTargetNames(e.what()));
+    }
     return static_cast<int>(ok);
   });
 }

@@ -453,6 +453,8 @@ TEST(NeverLoseAFile, AFailedRunLeavesEveryOlderFileAsItWas)
                " -q -o " + ply + " --frames " + frames + " --stats " + stats);
   EXPECT_EQ(r.code, 10) << r.err;
   EXPECT_EQ(std::count(r.err.begin(), r.err.end(), '\n'), 1) << r.err;
+  // The file is named as given, not by the temporary it was being written to.
+  EXPECT_NE(r.err.find("cannot write " + ply + ":"), std::string::npos) << r.err;
   EXPECT_EQ(read(ply), "old ribbons");
   EXPECT_EQ(read(stats), "old stats");
   EXPECT_EQ(read(frames), "old frames");
