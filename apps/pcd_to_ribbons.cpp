@@ -10,6 +10,7 @@
 #include <cstring>
 #include <fstream>
 #include <iostream>
+#include <limits>
 #include <sstream>
 
 #include <sys/stat.h>
@@ -138,6 +139,7 @@ writeFrames(const std::string& path, const LoadedCloud& cloud, const PipelineRes
   for (const auto& f : fields)
     h << " " << std::max<std::uint32_t>(1, f.count);
   const Eigen::Quaternionf& q = cloud.sensor_orientation;
+  h.precision(std::numeric_limits<float>::max_digits10); // the viewpoint to the bit
   h << "\nWIDTH " << merged.width << "\nHEIGHT " << merged.height << "\nVIEWPOINT "
     << cloud.sensor_origin.x() << " " << cloud.sensor_origin.y() << " " << cloud.sensor_origin.z()
     << " " << q.w() << " " << q.x() << " " << q.y() << " " << q.z() << "\nPOINTS "
