@@ -34,6 +34,9 @@ for cloud in random1m noisy_scan; do
   x "$tool" "$clouds/$cloud.pcd" --size 500x500 -q --spacing 0 \
     --png "docs/images/${cloud}_hatching_spacing0.png"
 done
+# The curvature field of a dense cloud, measured on a sample (FieldParams::max_points).
+x "$tool" "$clouds/random1m.pcd" --field curvature --size 500x500 -q \
+  --png docs/images/random1m_field_curvature.png
 # Real scans: the milk carton, and the stereo table scene as its sensor saw it.
 for style in hatching shaded; do
   x "$tool" test/data/milk.pcd --style "$style" --size 500x500 -q \
