@@ -13,7 +13,7 @@
 #include <pcl_ribbons/detail/estimation_stages.h>
 #include <pcl_ribbons/detail/large_buffers.h>
 
-#include <nanoflann.hpp>
+#include "float_points.h"
 
 namespace pcl_ribbons {
 namespace detail {
@@ -167,19 +167,6 @@ turnBetween(std::size_t r, std::size_t q, const LocalFrames& frames)
   return std::norm(z) > 1e-12f ? unit(z) : Complex(1.f, 0.f);
 }
 
-/** The sample's points, for nanoflann. */
-struct SamplePoints
-{
-  const std::vector<Eigen::Vector3f>& xyz;
-  std::size_t kdtree_get_point_count() const { return xyz.size(); }
-  float kdtree_get_pt(std::size_t i, std::size_t d) const { return xyz[i][d]; }
-  template<class Box>
-  bool kdtree_get_bbox(Box&) const
-  {
-    return false;
-  }
-};
-
 /**
  * The curvature field of a dense cloud measured on an even sample: every step-th valid row along
  * the spatial order (so about max_points of them), with frames copied from the rows and a k-NN
@@ -258,13 +245,10 @@ sampledCurvatureField(const PointRows& points,
     if (frames.valid[r] && nearest[r] < 0)
       missing.push_back(static_cast<index_t>(r));
   if (!missing.empty()) {
-    const SamplePoints sample{ sub_points.xyz };
-    using Tree =
-      nanoflann::KDTreeSingleIndexAdaptor<nanoflann::L2_Simple_Adaptor<float, SamplePoints>,
-                                          SamplePoints,
-                                          3,
-                                          std::uint32_t>;
-    Tree tree(3, sample, nanoflann::KDTreeSingleIndexAdaptorParams(16));
+    // Eigen's 3-vectors of floats are three floats each, one after the other.
+    static_assert(sizeof(Eigen::Vector3f) == 3 * sizeof(float));
+    const FloatPoints<> sample{ sub_points.xyz.data()->data(), sub_points.xyz.size() };
+    FloatTree<> tree(3, sample, nanoflann::KDTreeSingleIndexAdaptorParams(16));
     tree.buildIndex();
 #pragma omp parallel for num_threads(threads) schedule(static, 256)
     for (std::ptrdiff_t i = 0; i < static_cast<std::ptrdiff_t>(missing.size()); ++i) {

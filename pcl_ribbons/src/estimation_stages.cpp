@@ -3,6 +3,8 @@
 #include <pcl_ribbons/detail/large_buffers.h>
 #include <pcl_ribbons/errors.h>
 
+#include "float_points.h"
+
 #include <algorithm>
 #include <cmath>
 #include <cstring>
@@ -12,7 +14,6 @@
 
 #include <Eigen/Eigenvalues>
 #include <flann/flann.hpp>
-#include <nanoflann.hpp>
 
 #ifdef _OPENMP
 #include <omp.h>
@@ -95,26 +96,9 @@ copyWithoutSelf(index_t self_data_index,
   return written;
 }
 
-/** nanoflann's view of the centred float copy of the finite points. */
-struct CentredCloud
-{
-  const float* xyz;
-  std::size_t count;
-
-  std::size_t kdtree_get_point_count() const { return count; }
-  float kdtree_get_pt(std::size_t i, std::size_t dim) const { return xyz[3 * i + dim]; }
-  template<class Box>
-  bool kdtree_get_bbox(Box&) const
-  {
-    return false;
-  }
-};
-
-using KdTree =
-  nanoflann::KDTreeSingleIndexAdaptor<nanoflann::L2_Simple_Adaptor<float, CentredCloud>,
-                                      CentredCloud,
-                                      3,
-                                      std::uint32_t>;
+/** nanoflann's view of the centred float copy of the finite points, and its tree. */
+using CentredCloud = FloatPoints<>;
+using KdTree = FloatTree<>;
 
 /** At most this many distances for the grid's leftover rows by brute force, else a tree. */
 constexpr std::size_t brute_force_comparisons = std::size_t{ 1 } << 28;

@@ -6,7 +6,7 @@
 #include <cstring>
 #include <limits>
 
-#include <nanoflann.hpp>
+#include "float_points.h"
 
 #ifdef _OPENMP
 #include <omp.h>
@@ -25,41 +25,18 @@ cellKey(std::int64_t x, std::int64_t y, std::int64_t z)
          spreadBits(static_cast<std::uint64_t>(z)) << 2;
 }
 
-/** Every `stride`-th point of the data, for nanoflann. */
-struct StridedPoints
-{
-  const float* xyz;
-  std::size_t count;
-  std::size_t stride; ///< in floats
-
-  std::size_t kdtree_get_point_count() const { return count; }
-  float kdtree_get_pt(std::size_t i, std::size_t dim) const { return xyz[stride * i + dim]; }
-  template<class Box>
-  bool kdtree_get_bbox(Box&) const
-  {
-    return false;
-  }
-};
-
-using SampleTree =
-  nanoflann::KDTreeSingleIndexAdaptor<nanoflann::L2_Simple_Adaptor<float, StridedPoints>,
-                                      StridedPoints,
-                                      3,
-                                      std::uint32_t>;
-
 /**
  * The typical distance to the ask-th nearest (the upper quartile over a sample of rows: where
  * the spacing varies, as in a scan, the median leaves a third of the rows to a second try at
- * 5 x 5 x 5 cells), from a tree
- * over every 16th point: among those, the ask/16-th nearest is about as far as the ask-th among
- * all on a surface or in a volume sampled evenly enough.
+ * 5 x 5 x 5 cells), from a tree over every 16th point: among those, the ask/16-th nearest is about
+ * as far as the ask-th among all on a surface or in a volume sampled evenly enough.
  */
 class ReachSampler
 {
 public:
   ReachSampler(const float* xyz, std::size_t m, std::size_t ask)
     : xyz_(xyz)
-    , points_{ xyz, m / step, 3 * step }
+    , points_{ xyz, m / step }
     , j_(std::max<std::size_t>(1, (ask + step / 2) / step))
     , tree_(3, points_, nanoflann::KDTreeSingleIndexAdaptorParams(16))
   {
@@ -69,7 +46,7 @@ public:
 
   /** 0 where there are too few points. */
   template<typename RowOf>
-  double median(std::size_t rows, const RowOf& rowOf) const
+  double typical(std::size_t rows, const RowOf& rowOf) const
   {
     if (points_.count < 64 + j_ || rows == 0)
       return 0.0;
@@ -96,9 +73,9 @@ public:
 private:
   static constexpr std::size_t step = 16;
   const float* xyz_;
-  StridedPoints points_;
+  FloatPoints<3 * step> points_; ///< every step-th point
   std::size_t j_;
-  SampleTree tree_;
+  FloatTree<3 * step> tree_;
 };
 
 /**
@@ -509,14 +486,14 @@ gridNearest(const float* xyz,
   // Level 0 takes the cloud's typical spacing; where the density differs much from it (a scan
   // near and far from its sensor, a dense patch), the rows left take another level with their
   // own typical spacing, up to `levels`.
-  const double reach = sampler.median(m, [](std::size_t i) { return i; });
+  const double reach = sampler.typical(m, [](std::size_t i) { return i; });
   if (!answerOnGrid(xyz, m, ask, threads, lo, hi, cell_per_reach * reach, nullptr, sink, hard))
     return false;
   std::vector<std::uint8_t> wanted;
   std::vector<HardRow> left;
   for (int level = 1; level < levels && hard.size() >= min_level_rows; ++level) {
     const double level_reach =
-      sampler.median(hard.size(), [&](std::size_t i) { return hard[i].row; });
+      sampler.typical(hard.size(), [&](std::size_t i) { return hard[i].row; });
     assignLarge(wanted, m, std::uint8_t{ 0 });
     for (const HardRow& h : hard)
       wanted[h.row] = 1;
