@@ -3,6 +3,9 @@
 
 #include <gtest/gtest.h>
 
+#include <cstring>
+
+#include <pcl_ribbons/ribbon_frame.h>
 #include <pcl_ribbons/ribbon_graph.h>
 
 namespace ribbon_checks {
@@ -46,6 +49,27 @@ expectLinkedSteps(const pcl_ribbons::RibbonSet& set, const pcl_ribbons::RibbonGr
         << "ribbon " << r << " steps from " << p << " to " << q << " without a link";
     }
   }
+}
+
+/**
+ * The same frame to the bit (NaN where there is none): normal, u, v, H_p, curvature, the four
+ * links, valid and oriented, what a ribbons PLY holds (not k1, k2). Fatal on the first difference:
+ * call it in ASSERT_NO_FATAL_FAILURE.
+ */
+inline void
+expectSameFrame(const pcl_ribbons::RibbonFrame& a, const pcl_ribbons::RibbonFrame& b)
+{
+  ASSERT_EQ(std::memcmp(a.data_n, b.data_n, 3 * sizeof(float)), 0);
+  ASSERT_EQ(std::memcmp(a.data_u, b.data_u, 3 * sizeof(float)), 0);
+  ASSERT_EQ(std::memcmp(a.data_v, b.data_v, 3 * sizeof(float)), 0);
+  ASSERT_EQ(std::memcmp(&a.scale, &b.scale, sizeof(float)), 0);
+  ASSERT_EQ(std::memcmp(&a.curvature, &b.curvature, sizeof(float)), 0);
+  ASSERT_EQ(a.left, b.left);
+  ASSERT_EQ(a.right, b.right);
+  ASSERT_EQ(a.up, b.up);
+  ASSERT_EQ(a.down, b.down);
+  ASSERT_EQ(a.valid, b.valid);
+  ASSERT_EQ(a.oriented, b.oriented);
 }
 
 } // namespace ribbon_checks

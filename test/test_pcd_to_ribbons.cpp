@@ -18,6 +18,7 @@
 #include <pcl_ribbons/ribbon_linker.h>
 #include <pcl_ribbons/ribbon_statistics.h>
 
+#include "ribbon_checks.h"
 #include "test_clouds.h"
 
 namespace {
@@ -118,30 +119,15 @@ TEST(PcdToRibbons, EveryOutputLoadsBackAndAgreesWithTheLibrary)
   pcl::PointCloud<pcl_ribbons::RibbonFrame> back;
   pcl::fromPCLPointCloud2(merged, back);
   ASSERT_EQ(back.size(), lib_frames.size());
-  // Every field of every row, to the bit (NaN where there is no frame).
-  const auto same = [](float a, float b) { return std::memcmp(&a, &b, sizeof a) == 0; };
+  // Every field of every row, to the bit (NaN where there is no frame), from the frames PCD and
+  // from the ribbons PLY.
   const pcl::PointCloud<pcl_ribbons::RibbonFrame> graph_back =
     pcl_ribbons::toFrameCloud(file.graph);
-  const pcl::PointCloud<pcl_ribbons::RibbonFrame>* both[] = { &back, &graph_back };
   for (std::size_t i = 0; i < back.size(); ++i) {
-    for (const pcl::PointCloud<pcl_ribbons::RibbonFrame>* c : both) {
-      const pcl_ribbons::RibbonFrame &a = (*c)[i], &b = lib_frames[i];
-      ASSERT_EQ(a.left, b.left);
-      ASSERT_EQ(a.right, b.right);
-      ASSERT_EQ(a.up, b.up);
-      ASSERT_EQ(a.down, b.down);
-      ASSERT_EQ(a.valid, b.valid);
-      ASSERT_EQ(a.oriented, b.oriented);
-      for (const auto& [x, y] : { std::pair{ a.normal_x, b.normal_x },
-                                  std::pair{ a.normal_z, b.normal_z },
-                                  std::pair{ a.u_x, b.u_x },
-                                  std::pair{ a.u_z, b.u_z },
-                                  std::pair{ a.v_y, b.v_y },
-                                  std::pair{ a.scale, b.scale },
-                                  std::pair{ a.curvature, b.curvature } })
-        ASSERT_TRUE(same(x, y)) << i;
-    }
-    ASSERT_TRUE(same(back[i].k1, lib_frames[i].k1)) << i; // the PLY has no k1, k2
+    ASSERT_NO_FATAL_FAILURE(ribbon_checks::expectSameFrame(back[i], lib_frames[i])) << i;
+    ASSERT_NO_FATAL_FAILURE(ribbon_checks::expectSameFrame(graph_back[i], lib_frames[i])) << i;
+    // The PLY has no k1, k2; the PCD has.
+    ASSERT_EQ(std::memcmp(&back[i].k1, &lib_frames[i].k1, sizeof(float)), 0) << i;
   }
 
   std::ifstream pngf(png, std::ios::binary);

@@ -20,6 +20,7 @@
 #include <vtkCellData.h>
 #include <vtkUnsignedCharArray.h>
 
+#include "ribbon_checks.h"
 #include "test_clouds.h"
 
 using namespace pcl_ribbons;
@@ -101,18 +102,7 @@ TEST(RibbonIO, PlyRoundTripIsExact)
   const auto frames = toFrameCloud(*c.graph), back_frames = toFrameCloud(back.graph);
   for (std::size_t i = 0; i < c.graph->size(); ++i) {
     ASSERT_EQ(back.graph.xyz[i], c.graph->xyz[i]);
-    const RibbonFrame &a = frames[i], &b = back_frames[i];
-    ASSERT_EQ(std::memcmp(a.data_n, b.data_n, 3 * sizeof(float)), 0);
-    ASSERT_EQ(std::memcmp(a.data_u, b.data_u, 3 * sizeof(float)), 0);
-    ASSERT_EQ(std::memcmp(a.data_v, b.data_v, 3 * sizeof(float)), 0);
-    ASSERT_EQ(std::memcmp(&a.scale, &b.scale, sizeof(float)), 0);
-    ASSERT_EQ(std::memcmp(&a.curvature, &b.curvature, sizeof(float)), 0);
-    ASSERT_EQ(a.left, b.left);
-    ASSERT_EQ(a.right, b.right);
-    ASSERT_EQ(a.up, b.up);
-    ASSERT_EQ(a.down, b.down);
-    ASSERT_EQ(a.valid, b.valid);
-    ASSERT_EQ(a.oriented, b.oriented);
+    ASSERT_NO_FATAL_FAILURE(ribbon_checks::expectSameFrame(frames[i], back_frames[i])) << i;
   }
   ASSERT_EQ(back.sets.size(), 2u);
   for (int d = 0; d < 2; ++d) {
