@@ -257,8 +257,8 @@ Progress::detail(const std::string& what) const
     std::fprintf(stderr, "  %s\n", what.c_str());
 }
 
-LoadedCloud
-loadCloud(const std::string& path)
+HeaderFacts
+checkInput(const std::string& path)
 {
   struct stat st;
   if (::stat(path.c_str(), &st) != 0)
@@ -278,6 +278,14 @@ loadCloud(const std::string& path)
   const HeaderFacts facts = checkCloudFile(path, ext);
   if (facts.points == 0)
     throw Failure(empty_cloud, path + " holds no points.");
+  return facts;
+}
+
+LoadedCloud
+loadCloud(const std::string& path)
+{
+  const HeaderFacts facts = checkInput(path);
+  const std::string ext = lowerExtension(path);
   current_points = facts.points;
   checkMemory(facts.points, facts.points * facts.point_bytes, 0);
   LoadedCloud c;

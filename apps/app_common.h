@@ -2,6 +2,8 @@
 // that carry their own exit code.
 #pragma once
 
+#include "input_check.h"
+
 #include <cstdint>
 #include <functional>
 #include <memory>
@@ -92,6 +94,12 @@ struct LoadedCloud
   Eigen::Quaternionf sensor_orientation = Eigen::Quaternionf::Identity();
   bool double_xyz = false; ///< x, y, z were stored as double: converted to float on use
 };
+
+/**
+ * Checks that `path` is a readable .pcd or .ply with points and a sound header (input_check.h);
+ * throws Failure.
+ */
+HeaderFacts checkInput(const std::string& path);
 
 /** Reads a .pcd or .ply (a mesh's vertices count as a cloud); throws Failure. */
 LoadedCloud loadCloud(const std::string& path);

@@ -23,13 +23,16 @@
 #include <pcl/conversions.h>
 #include <pcl/io/pcd_io.h>
 
+#include <pcl_ribbons/detail/estimation_stages.h>
 #include <pcl_ribbons/detail/files.h>
 #include <pcl_ribbons/errors.h>
 #include <pcl_ribbons/ribbon_io.h>
 #include <pcl_ribbons/ribbon_render.h>
 #include <pcl_ribbons/svg_export.h>
+#include <pcl_ribbons/tiled_ribbons.h>
 
 #include "app_common.h"
+#include "input_check.h"
 #include "output_files.h"
 
 using namespace ribbons_app;
@@ -51,6 +54,10 @@ struct Request
   bool quiet = false, verbose = false;
   Outputs out;
   int width = 800, height = 800;
+  /** Tiles (docs/design.md, "Tiles"): < 0 one piece; 0 a size from `memory_gb`; > 0 the edge. */
+  double tile_size = -1.0;
+  double memory_gb = 0.0; ///< 0: half the memory available
+  std::string temp_dir;
 };
 
 /** What a run made, for the report. */
@@ -222,6 +229,12 @@ parametersJson(const Request& q)
   return p;
 }
 
+bool
+endsWith(const std::string& s, const std::string& tail)
+{
+  return s.size() >= tail.size() && s.compare(s.size() - tail.size(), tail.size(), tail) == 0;
+}
+
 /** Parses and checks the command line; returns -1 to go on, or the exit code. */
 int
 parse(int argc, char** argv, Request& q, OutputFiles& files)
@@ -254,6 +267,22 @@ parse(int argc, char** argv, Request& q, OutputFiles& files)
   app.add_option("--png", q.out.png, "write a picture, .png (needs an X display; use xvfb-run)");
   app.add_option("--svg", q.out.svg, "write the visible strokes as vector paths, .svg");
   app.add_option("--stats", q.out.stats, "write ribbon statistics, parameters and timings, .json");
+  app
+    .add_option("--tile-size",
+                q.tile_size,
+                "cut the cloud into cubic tiles this wide (in its units), estimated one after "
+                "the other in bounded memory; 0 = a size from --memory (docs/design.md, "
+                "\"Tiles\"); default: one piece")
+    ->check(finiteRange(0, 1e30));
+  app
+    .add_option("--memory",
+                q.memory_gb,
+                "GB the tiled run may use to choose --tile-size 0 (default: half the memory "
+                "available)")
+    ->check(finiteRange(0.01, 1e6));
+  app.add_option("--temp-dir",
+                 q.temp_dir,
+                 "where a tiled run keeps its temporary files (default: $TMPDIR or /tmp)");
   app.add_flag("-q,--quiet", q.quiet, "print nothing but errors");
   app.add_flag("-v,--verbose", q.verbose, "print more about each stage");
   app.footer("Exit codes: 0 done; 2 bad usage; 3 no such input; 4 unreadable or corrupt input; "
@@ -280,16 +309,221 @@ parse(int argc, char** argv, Request& q, OutputFiles& files)
     files.add("--svg", q.out.svg, { ".svg" });
   if (!q.out.stats.empty())
     files.add("--stats", q.out.stats, { ".json" });
+  if (q.tile_size >= 0.0) {
+    const char* refused = !q.out.png.empty()      ? "--png"
+                          : !q.out.svg.empty()    ? "--svg"
+                          : !q.out.frames.empty() ? "--frames"
+                          : po.lod > 0            ? "--lod"
+                          : po.radius > 0.0       ? "--radius"
+                          : po.field != "paper"   ? "--field"
+                                                  : nullptr;
+    if (refused)
+      throw Failure(usage,
+                    std::string(refused) +
+                      " needs the whole cloud in memory: a tiled run (--tile-size) makes frames, "
+                      "links and ribbons and writes the ribbons (-o, .ply) and --stats only.");
+    if (!q.out.ribbons.empty() && !endsWith(q.out.ribbons, ".ply") &&
+        !endsWith(q.out.ribbons, ".PLY"))
+      throw Failure(usage,
+                    "a tiled run (--tile-size) writes its ribbons as .ply only, not " +
+                      q.out.ribbons + ".");
+  }
   std::string why;
   if (!q.out.png.empty() && !pcl_ribbons::displayAvailable(&why))
     throw Failure(no_display, "cannot write --png " + q.out.png + ": " + why);
   return -1;
 }
 
-bool
-endsWith(const std::string& s, const std::string& tail)
+/** A source whose read failures are the input's (exit 4), not an output's. */
+class InputSource : public pcl_ribbons::PointSource
 {
-  return s.size() >= tail.size() && s.compare(s.size() - tail.size(), tail.size(), tail) == 0;
+public:
+  InputSource(pcl_ribbons::PointSource& s)
+    : s_(s)
+  {
+  }
+  std::uint64_t rows() const override { return s_.rows(); }
+  void rewind() override
+  {
+    guard([&] { s_.rewind(); });
+  }
+  std::size_t read(float* xyz, std::size_t max) override
+  {
+    std::size_t n = 0;
+    guard([&] { n = s_.read(xyz, max); });
+    return n;
+  }
+  Eigen::Vector3f sensorOrigin() const override { return s_.sensorOrigin(); }
+
+private:
+  template<class F>
+  void guard(F f)
+  {
+    try {
+      f();
+    } catch (const pcl_ribbons::RibbonFileError& e) {
+      throw Failure(unreadable_input, e.what());
+    }
+  }
+  pcl_ribbons::PointSource& s_;
+};
+
+/** Half of MemAvailable (or of the machine's memory). */
+double
+defaultMemoryBytes()
+{
+  std::ifstream meminfo("/proc/meminfo");
+  std::string key, unit;
+  double kb = 0;
+  while (meminfo >> key >> kb >> unit)
+    if (key == "MemAvailable:")
+      return 0.5 * kb * 1024.0;
+  return 0.5 * static_cast<double>(::sysconf(_SC_PHYS_PAGES)) * ::sysconf(_SC_PAGESIZE);
+}
+
+/** The tiled run (docs/design.md, "Tiles"): ribbons PLY and statistics, in bounded memory. */
+Made
+runTiled(const Request& q, OutputFiles& files)
+{
+  const auto t_start = std::chrono::steady_clock::now();
+  Made m;
+  Timings& t = m.t;
+  Progress progress(q.quiet, q.verbose);
+  const PipelineOptions& po = q.shared.pipeline;
+  checkInput(q.input);
+  std::unique_ptr<pcl_ribbons::PointSource> file_source;
+  LoadedCloud whole; // ASCII and compressed files are loaded whole
+  try {
+    if (pcl_ribbons::FilePointSource::canRead(q.input))
+      file_source = std::make_unique<pcl_ribbons::FilePointSource>(q.input);
+    else {
+      progress.stage("reading " + q.input + " (whole: not a binary file)");
+      auto t0 = std::chrono::steady_clock::now();
+      whole = loadCloud(q.input);
+      t.load = seconds(t0);
+      progress.done();
+      file_source =
+        std::make_unique<pcl_ribbons::CloudPointSource>(whole.fields, whole.sensor_origin);
+    }
+  } catch (const pcl_ribbons::RibbonFileError& e) {
+    throw Failure(unreadable_input, e.what());
+  }
+  InputSource source(*file_source);
+  pcl_ribbons::TiledParams p;
+  p.k = po.k;
+  p.wide_k = po.wide_k;
+  p.links.seed = po.seed;
+  p.links.mutual_links = po.mutual_links;
+  p.linker.seed = po.seed;
+  p.want_u = po.want_u;
+  p.want_v = po.want_v;
+  p.threads = po.threads;
+  p.orient = !po.viewpoint.empty();
+  p.sensor_viewpoint = po.viewpoint == "sensor";
+  if (p.orient && !p.sensor_viewpoint)
+    p.viewpoint = parseViewpoint(po.viewpoint);
+  const char* tmp = std::getenv("TMPDIR");
+  p.work_dir = !q.temp_dir.empty() ? q.temp_dir : tmp && *tmp ? tmp : "/tmp";
+  double tile = q.tile_size;
+  if (tile == 0.0) {
+    progress.stage("choosing the tile size");
+    const double memory = q.memory_gb > 0 ? q.memory_gb * 1e9 : defaultMemoryBytes();
+    tile = pcl_ribbons::automaticTileSize(source, memory);
+    if (tile == 0.0) // one tile holds it all
+      tile = 1e30;
+    progress.done();
+  }
+  p.tile_size = tile;
+  std::string shown;
+  p.progress = [&](const std::string& stage, double) {
+    if (stage == shown)
+      return;
+    if (!shown.empty())
+      progress.done();
+    shown = stage;
+    progress.stage(stage);
+  };
+  pcl_ribbons::TiledResult r;
+  if (!q.out.ribbons.empty()) {
+    pcl_ribbons::RibbonPlyWriter writer(files.temporaryFor(q.out.ribbons));
+    r = pcl_ribbons::computeTiledRibbons(source, p, writer);
+  }
+  else {
+    struct Nothing : pcl_ribbons::TiledRibbonWriter
+    {
+      void begin(std::uint64_t, std::uint64_t) override {}
+      void frames(const pcl_ribbons::FrameRow*, std::size_t) override {}
+      void ribbon(pcl_ribbons::RibbonDirection, const pcl_ribbons::index_t*, std::size_t) override
+      {
+      }
+      void commit() override {}
+    } nothing;
+    r = pcl_ribbons::computeTiledRibbons(source, p, nothing);
+  }
+  if (!shown.empty())
+    progress.done();
+  if (r.valid == 0)
+    throw Failure(no_finite_point,
+                  "no point has a frame: the cloud is degenerate (all points identical or on one "
+                  "line) or too sparse for k = " +
+                    std::to_string(po.k) + ".");
+  t.load += r.seconds_binning;
+  t.estimation = r.seconds_estimation;
+  t.linking = r.seconds_linking;
+  t.writing = r.seconds_writing;
+  m.points = r.rows;
+  m.valid = r.valid;
+  m.threads_used = pcl_ribbons::detail::resolveThreadCount(po.threads);
+  RibbonFigures& f = m.figures;
+  f.has_u = r.has_u;
+  f.has_v = r.has_v;
+  f.u = r.u;
+  f.v = r.v;
+  f.crossing = r.has_u && r.has_v;
+  f.uv_abs_cos = r.uv_abs_cos;
+  progress.detail(std::to_string(r.tiles) + " tiles of " + std::to_string(tile) + ", " +
+                  std::to_string(r.halo_points) + " halo points, " +
+                  std::to_string(r.cross_tile_links) + " links across tiles");
+  const auto t0 = std::chrono::steady_clock::now();
+  if (!q.out.stats.empty()) {
+    nlohmann::ordered_json j;
+    j["version"] = PCL_RIBBONS_VERSION;
+    j["input"] = { { "path", q.input }, { "points", m.points } };
+    nlohmann::ordered_json params = parametersJson(q);
+    params["tile_size"] = tile >= 1e30 ? 0.0 : tile;
+    j["parameters"] = params;
+    j["points"] = m.points;
+    j["valid_points"] = m.valid;
+    j["threads"] = m.threads_used;
+    if (f.has_u)
+      j["u"] = statsJson(f.u);
+    if (f.has_v)
+      j["v"] = statsJson(f.v);
+    j["uv_abs_cos_mean"] = f.crossing ? nlohmann::ordered_json(f.uv_abs_cos) : nullptr;
+    j["lod"] = 0;
+    j["tiles"] = { { "tiles", r.tiles },
+                   { "halo_points", r.halo_points },
+                   { "cross_tile_links", r.cross_tile_links },
+                   { "inexact_points", r.inexact_points } };
+    const double statistics = seconds(t0);
+    const double total = seconds(t_start);
+    const double staged = t.load + t.estimation + t.linking + t.writing + statistics;
+    nlohmann::ordered_json timings;
+    timings["load"] = t.load;
+    timings["estimation"] = t.estimation;
+    timings["linking"] = t.linking;
+    timings["decimation"] = 0.0;
+    timings["rendering"] = 0.0;
+    timings["writing"] = t.writing;
+    timings["statistics"] = statistics;
+    timings["other"] = std::max(0.0, total - staged);
+    timings["total"] = std::max(total, staged);
+    j["timings_s"] = timings;
+    pcl_ribbons::detail::writeFileAtomically(files.temporaryFor(q.out.stats), j.dump(2) + "\n");
+  }
+  m.written = files.commit();
+  m.total = seconds(t_start);
+  return m;
 }
 
 /**
@@ -472,7 +706,7 @@ main(int argc, char** argv)
       return code;
     pcl::console::setVerbosityLevel(q.verbose ? pcl::console::L_WARN : pcl::console::L_ALWAYS);
     try {
-      report(q, run(q, files));
+      report(q, q.tile_size >= 0.0 ? runTiled(q, files) : run(q, files));
     } catch (const pcl_ribbons::RibbonFileError& e) {
       // A file that could not be written is named as the user named it, not by its temporary.
       throw Failure(unwritable_output, files.withTargetNames(e.what()));

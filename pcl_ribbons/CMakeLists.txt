@@ -11,6 +11,8 @@ add_library(pcl_ribbons
   src/stroke_geometry.cpp
   src/svg_export.cpp
   src/ribbon_decimator.cpp
+  src/tiled_ribbons.cpp
+  src/point_source.cpp
 )
 add_library(pcl_ribbons::pcl_ribbons ALIAS pcl_ribbons)
 set(PCL_RIBBONS_GENERATED_INCLUDE "${CMAKE_CURRENT_BINARY_DIR}/include")

@@ -64,6 +64,7 @@ add_dependencies(test_pcd_to_ribbons pcd_to_ribbons)
 target_compile_definitions(test_pcd_to_ribbons PRIVATE RIBBONS_VIEWER="$<TARGET_FILE:ribbons_viewer>")
 add_dependencies(test_pcd_to_ribbons ribbons_viewer)
 pcl_ribbons_add_test(test_ribbon_decimator)
+pcl_ribbons_add_test(test_tiled_ribbons)
 pcl_ribbons_add_test(test_hostile_inputs)
 target_compile_definitions(test_hostile_inputs PRIVATE
   PCD_TO_RIBBONS="$<TARGET_FILE:pcd_to_ribbons>" RIBBONS_VIEWER="$<TARGET_FILE:ribbons_viewer>")

@@ -245,7 +245,7 @@ searchNeighbours(const PointRows& points, const NeighbourQuery& query, thread_co
   const std::size_t m = data_to_row.size();
   if (m < 2)
     return table;
-  const Eigen::Vector3f centre = 0.5f * (lo + hi);
+  const Eigen::Vector3f centre = query.centre ? *query.centre : Eigen::Vector3f(0.5f * (lo + hi));
   std::vector<float> data;
   resizeLarge(data, 3 * m);
   for (std::size_t i = 0; i < m; ++i) {
@@ -924,7 +924,8 @@ mutualLinks(const PointRows& points,
             const LinkParams& params,
             thread_count threads,
             bool one_sided_first,
-            Links& links)
+            Links& links,
+            const std::vector<FixedLink>& fixed)
 {
   const std::size_t n = frames.size();
   const ArraysView view{ points, frames };
@@ -973,6 +974,15 @@ mutualLinks(const PointRows& points,
   std::vector<std::uint8_t> matched;
   assignLarge(matched, n, 0);
   const int opposite[4] = { 1, 0, 3, 2 };
+  for (const FixedLink& f : fixed) {
+    const int o = opposite[f.slot];
+    if ((matched[f.p] >> f.slot & 1) || (matched[f.q] >> o & 1))
+      continue;
+    matched[f.p] |= static_cast<std::uint8_t>(1 << f.slot);
+    matched[f.q] |= static_cast<std::uint8_t>(1 << o);
+    (*slot[f.slot])[f.p] = f.q;
+    (*slot[o])[f.q] = f.p;
+  }
   std::vector<Candidate> all;
   for (std::size_t p = 0; p < n; ++p) {
     const std::size_t first = neighbours.offsets[p];
@@ -1018,7 +1028,9 @@ alignFramesAndLink(const PointRows& points,
                    const NeighbourTable& neighbours,
                    LocalFrames& frames,
                    const LinkParams& params,
-                   thread_count threads)
+                   thread_count threads,
+                   const std::vector<index_t>& preset,
+                   const std::vector<FixedLink>& fixed)
 {
   threads = resolveThreadCount(threads);
   const std::size_t n = frames.size();
@@ -1027,7 +1039,7 @@ alignFramesAndLink(const PointRows& points,
   // Links from final frames, for all points in parallel (one-sided, then mutual).
   auto linkAll = [&]() {
     if (params.mutual_links) {
-      mutualLinks(points, neighbours, frames, params, threads, true, links);
+      mutualLinks(points, neighbours, frames, params, threads, true, links, fixed);
       return;
     }
 #pragma omp parallel for num_threads(threads) schedule(static, 1024)
@@ -1044,12 +1056,8 @@ alignFramesAndLink(const PointRows& points,
   reserveLarge(queue, n);
   const std::size_t spread = static_cast<std::size_t>(std::max(0, params.alignment_neighbours));
   const ArraysView live{ points, frames };
-  for (const index_t seed : seededPermutation(n, params.seed)) {
-    if (!unprocessed[seed])
-      continue;
-    unprocessed[seed] = 0;
-    queue.clear();
-    queue.push_back(seed);
+  // Breadth first from what the queue holds.
+  auto drain = [&]() {
     for (std::size_t head = 0; head < queue.size(); ++head) {
       const index_t h = queue[head];
       auto visit = [&](index_t k) {
@@ -1073,11 +1081,27 @@ alignFramesAndLink(const PointRows& points,
       for (const index_t k : { links.up[h], links.down[h], links.left[h], links.right[h] })
         visit(k);
     }
+  };
+  // Frames already aligned (a neighbouring tile's) are one front that the others continue.
+  queue.clear();
+  for (const index_t p : preset)
+    if (unprocessed[p]) {
+      unprocessed[p] = 0;
+      queue.push_back(p);
+    }
+  drain();
+  for (const index_t seed : seededPermutation(n, params.seed)) {
+    if (!unprocessed[seed])
+      continue;
+    unprocessed[seed] = 0;
+    queue.clear();
+    queue.push_back(seed);
+    drain();
   }
   if (spread > 0)
     linkAll();
   else if (params.mutual_links)
-    mutualLinks(points, neighbours, frames, params, threads, false, links);
+    mutualLinks(points, neighbours, frames, params, threads, false, links, fixed);
   return links;
 }
 

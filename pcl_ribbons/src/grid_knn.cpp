@@ -511,5 +511,12 @@ gridNearest(const float* xyz,
   return true;
 }
 
+double
+typicalReach(const float* xyz, std::size_t m, std::size_t ask)
+{
+  const ReachSampler sampler(xyz, m, ask);
+  return sampler.typical(m, [](std::size_t i) { return i; });
+}
+
 } // namespace detail
 } // namespace pcl_ribbons

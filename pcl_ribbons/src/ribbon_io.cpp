@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <cerrno>
 #include <cstdio>
+#include <cstddef>
 #include <cstring>
 #include <fstream>
 #include <limits>
@@ -16,6 +17,7 @@
 #include <pcl_ribbons/detail/files.h>
 #include <pcl_ribbons/errors.h>
 #include <pcl_ribbons/ribbon_frame.h>
+#include <pcl_ribbons/tiled_ribbons.h>
 
 namespace pcl_ribbons {
 
@@ -171,6 +173,20 @@ expectLine(Reader& r, const std::string& want, const std::string& path)
                           "\" in the header, found \"" + got + "\".");
 }
 
+std::string
+plyHeader(std::uint64_t rows, std::uint64_t ribbons)
+{
+  std::ostringstream h;
+  h << "ply\nformat binary_little_endian 1.0\ncomment pcl_ribbons ribbons\n"
+    << "element vertex " << rows << "\n"
+    << "property float x\nproperty float y\nproperty float z\n";
+  for (const auto& f : frame_fields)
+    h << "property " << f.type << " " << f.name << "\n";
+  h << "element ribbon " << ribbons << "\n"
+    << "property uchar direction\nproperty list int int vertex_indices\nend_header\n";
+  return h.str();
+}
+
 } // namespace
 
 void
@@ -183,19 +199,11 @@ saveRibbonsPLY(const std::string& path,
   for (const auto& set : sets)
     ribbons += set->size();
   const std::size_t rows = graph.rows();
-  std::ostringstream h;
-  h << "ply\nformat binary_little_endian 1.0\ncomment pcl_ribbons ribbons\n"
-    << "element vertex " << rows << "\n"
-    << "property float x\nproperty float y\nproperty float z\n";
-  for (const auto& f : frame_fields)
-    h << "property " << f.type << " " << f.name << "\n";
-  h << "element ribbon " << ribbons << "\n"
-    << "property uchar direction\nproperty list int int vertex_indices\nend_header\n";
   // Written in blocks of about 4 MB as they are packed (no copy of the file nor of the frame
   // cloud in memory: 83 MB at a million points), each value copied to its place in the block
   // (appending them one by one to a string cost 0.5 s at a million points).
   detail::AtomicFile file(path);
-  file.write(h.str());
+  file.write(plyHeader(rows, ribbons));
   constexpr std::size_t block_bytes = std::size_t{ 4 } << 20;
   std::vector<char> block(block_bytes);
   // Vertices are the rows of the RibbonFrame cloud (links as row numbers), as a PCL user sees
@@ -368,6 +376,91 @@ loadRibbonsPLY(const std::string& path)
     if (present[d])
       c.sets.push_back(std::move(sets[d]));
   return c;
+}
+
+// A FrameRow is a vertex of the PLY as it lies in memory (floats, then ints, then bytes).
+static_assert(offsetof(FrameRow, left) == 14 * 4 &&
+                offsetof(FrameRow, oriented) == vertex_bytes - 1,
+              "FrameRow must be laid out as a ribbon PLY vertex");
+
+struct RibbonPlyWriter::Impl
+{
+  explicit Impl(const std::string& p)
+    : path(p)
+  {
+  }
+
+  void put(const void* data, std::size_t bytes)
+  {
+    if (used + bytes > block.size()) {
+      file->write(block.data(), used);
+      used = 0;
+      if (bytes > block.size())
+        block.resize(bytes);
+    }
+    std::memcpy(block.data() + used, data, bytes);
+    used += bytes;
+  }
+
+  std::string path;
+  std::unique_ptr<detail::AtomicFile> file;
+  std::vector<char> block = std::vector<char>(std::size_t{ 4 } << 20);
+  std::size_t used = 0;
+  std::uint64_t rows = 0, ribbons = 0, rows_given = 0, ribbons_given = 0;
+};
+
+RibbonPlyWriter::RibbonPlyWriter(const std::string& path)
+  : impl_(std::make_unique<Impl>(path))
+{
+}
+
+RibbonPlyWriter::~RibbonPlyWriter() = default;
+
+void
+RibbonPlyWriter::begin(std::uint64_t rows, std::uint64_t ribbons)
+{
+  impl_->file = std::make_unique<detail::AtomicFile>(impl_->path);
+  impl_->rows = rows;
+  impl_->ribbons = ribbons;
+  const std::string h = plyHeader(rows, ribbons);
+  impl_->put(h.data(), h.size());
+}
+
+void
+RibbonPlyWriter::frames(const FrameRow* rows, std::size_t count)
+{
+  if (!impl_->file || impl_->ribbons_given > 0)
+    throw RibbonFileError("cannot write " + impl_->path + ": rows given out of order.");
+  for (std::size_t i = 0; i < count; ++i)
+    impl_->put(&rows[i], vertex_bytes);
+  impl_->rows_given += count;
+}
+
+void
+RibbonPlyWriter::ribbon(RibbonDirection direction, const index_t* rows, std::size_t count)
+{
+  if (!impl_->file || impl_->rows_given != impl_->rows)
+    throw RibbonFileError("cannot write " + impl_->path + ": a ribbon given before all rows.");
+  const auto d = static_cast<std::uint8_t>(direction);
+  const auto c = static_cast<std::int32_t>(count);
+  impl_->put(&d, 1);
+  impl_->put(&c, 4);
+  impl_->put(rows, 4 * count);
+  ++impl_->ribbons_given;
+}
+
+void
+RibbonPlyWriter::commit()
+{
+  if (!impl_->file || impl_->rows_given != impl_->rows || impl_->ribbons_given != impl_->ribbons)
+    throw RibbonFileError("cannot write " + impl_->path + ": " + std::to_string(impl_->rows_given) +
+                          " rows and " + std::to_string(impl_->ribbons_given) +
+                          " ribbons were given, not the " + std::to_string(impl_->rows) + " and " +
+                          std::to_string(impl_->ribbons) + " promised.");
+  impl_->file->write(impl_->block.data(), impl_->used);
+  impl_->used = 0;
+  impl_->file->commit();
+  impl_->file.reset();
 }
 
 } // namespace pcl_ribbons

@@ -41,6 +41,19 @@ PCL_RIBBONS_EXPORT RibbonSet linkRibbons(const RibbonGraph& graph,
                                          RibbonDirection direction,
                                          const LinkerParams& params = {});
 
+namespace detail {
+
+/**
+ * \brief linkRibbons for a graph that holds positions, links and `valid` only (the other
+ * arrays may be empty): the tiled pipeline's whole-cloud graph (tiled_ribbons.h). Checks the
+ * links' range; throws InvalidInputError.
+ */
+PCL_RIBBONS_EXPORT RibbonSet linkRibbonsOnLinks(const RibbonGraph& graph,
+                                                RibbonDirection direction,
+                                                const LinkerParams& params = {});
+
+} // namespace detail
+
 /**
  * \brief PCL-style wrapper: set the graph, then compute one set or both. The graph is the only
  * input, so what compute() links is always the graph given last.

@@ -56,6 +56,11 @@ struct NeighbourQuery
   double radius = 0.0;
   /** For k nearest: the grid with the kd-tree where it cannot answer, or the kd-tree alone. */
   KnnMethod method = KnnMethod::grid;
+  /**
+   * Where the search's float copy of the points is centred (null: the middle of their bounding
+   * box). A tile passes its whole cloud's, so that distances round as they do in one piece.
+   */
+  const Eigen::Vector3f* centre = nullptr;
 };
 
 /**
@@ -158,6 +163,17 @@ void estimateDirectionField(const PointRows& points,
                             const std::vector<Eigen::Vector3f>* directions,
                             thread_count threads);
 
+/**
+ * \brief A mutual link made already: p's slot (0 Right, 1 Left, 2 Up, 3 Down) is q, and q's
+ * opposite slot is p.
+ */
+struct FixedLink
+{
+  index_t p;
+  int slot;
+  index_t q;
+};
+
 /** \brief The links of §3.1.3, one entry per row; a row's own index where there is none. */
 struct Links
 {
@@ -180,12 +196,20 @@ struct Links
  * point's links, computed as it is reached (serial). Then, with LinkParams::mutual_links, the
  * links are made mutual where they can be (candidates found in parallel, matched in one serial
  * pass). The result depends only on the input and the seed, never on `threads`.
+ *
+ * `preset` names rows whose frames are aligned already (for a tile, the rows of the tiles done
+ * before it, docs/design.md "Tiles"): they keep their frames and Alg. 1 starts from all of them
+ * at once, in the order given, before any seed, so that the other rows continue them. With
+ * mutual links, `fixed` are pairs matched already (a done tile's mutual links into this one):
+ * they are matched first, in the order given, where both slots are free.
  */
 Links alignFramesAndLink(const PointRows& points,
                          const NeighbourTable& neighbours,
                          LocalFrames& frames,
                          const LinkParams& params,
-                         thread_count threads = 1);
+                         thread_count threads = 1,
+                         const std::vector<index_t>& preset = {},
+                         const std::vector<FixedLink>& fixed = {});
 
 /**
  * \brief Optional last stage: normals turned towards a viewpoint (as PCL's

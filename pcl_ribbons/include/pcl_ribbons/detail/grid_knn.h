@@ -71,5 +71,12 @@ bool gridNearest(const float* xyz,
                  KnnRowSink& sink,
                  std::vector<HardRow>& hard);
 
+/**
+ * \brief The typical distance from a point of `xyz` (m points) to its ask-th nearest (the
+ * upper quartile over a sample; what gridNearest sizes its cells by); 0 where there are too few
+ * points to tell.
+ */
+double typicalReach(const float* xyz, std::size_t m, std::size_t ask);
+
 } // namespace detail
 } // namespace pcl_ribbons

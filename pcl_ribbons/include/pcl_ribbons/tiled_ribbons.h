@@ -1,0 +1,207 @@
+/**
+ * \file tiled_ribbons.h
+ * \brief Ribbons of clouds larger than memory: the cloud cut into cubic tiles, each estimated
+ * with a halo of its neighbours' points, ribbons linked over the whole cloud, written as they
+ * come (docs/design.md, "Tiles").
+ *
+ * \code
+ * pcl_ribbons::FilePointSource in("scan.pcd");            // or your own PointSource
+ * pcl_ribbons::RibbonPlyWriter out("ribbons.ply");         // or your own TiledRibbonWriter
+ * pcl_ribbons::TiledParams p;
+ * p.tile_size = 2.0;                                       // in the cloud's units
+ * const pcl_ribbons::TiledResult r = pcl_ribbons::computeTiledRibbons(in, p, out);
+ * \endcode
+ */
+#pragma once
+
+#include <cstddef>
+#include <cstdint>
+#include <functional>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include <Eigen/Core>
+#include <pcl/PCLPointCloud2.h>
+
+#include <pcl_ribbons/link_params.h>
+#include <pcl_ribbons/ribbon_linker.h>
+#include <pcl_ribbons/ribbon_statistics.h>
+#include <pcl_ribbons/types.h>
+
+namespace pcl_ribbons {
+
+/**
+ * \brief Where the points come from: read twice from the start (once for the bounds, once to
+ * bin them), a block at a time.
+ */
+class PCL_RIBBONS_EXPORT PointSource
+{
+public:
+  virtual ~PointSource();
+  /** \brief Rows of the cloud (points, finite or not). */
+  virtual std::uint64_t rows() const = 0;
+  /** \brief Back to the first row. */
+  virtual void rewind() = 0;
+  /**
+   * \brief The next rows, at most `max`, as x y z floats one row after another; 0 at the end.
+   * Throws RibbonFileError (errors.h) where the input cannot be read.
+   */
+  virtual std::size_t read(float* xyz, std::size_t max) = 0;
+  /** \brief The sensor's position (a PCD's VIEWPOINT), for TiledParams::sensor_viewpoint. */
+  virtual Eigen::Vector3f sensorOrigin() const { return Eigen::Vector3f::Zero(); }
+};
+
+/**
+ * \brief A binary .pcd or binary little-endian .ply file (vertices first, no lists among their
+ * properties) as a PointSource, read a block at a time. Throws RibbonFileError where the file is
+ * of another kind (load those with PCL and pass a CloudPointSource), cannot be read, is
+ * truncated or has no x, y, z.
+ */
+class PCL_RIBBONS_EXPORT FilePointSource : public PointSource
+{
+public:
+  explicit FilePointSource(const std::string& path);
+  ~FilePointSource() override;
+  /** \brief Whether `path` is a file of a kind FilePointSource reads (its header says so). */
+  static bool canRead(const std::string& path);
+  std::uint64_t rows() const override;
+  void rewind() override;
+  std::size_t read(float* xyz, std::size_t max) override;
+  Eigen::Vector3f sensorOrigin() const override;
+
+private:
+  struct Impl;
+  std::unique_ptr<Impl> impl_;
+};
+
+/** \brief A cloud in memory (kept by reference: it must outlive the source) as a PointSource. */
+class PCL_RIBBONS_EXPORT CloudPointSource : public PointSource
+{
+public:
+  CloudPointSource(const pcl::PCLPointCloud2& cloud,
+                   Eigen::Vector3f sensor_origin = Eigen::Vector3f::Zero());
+  std::uint64_t rows() const override;
+  void rewind() override { next_ = 0; }
+  std::size_t read(float* xyz, std::size_t max) override;
+  Eigen::Vector3f sensorOrigin() const override { return origin_; }
+
+private:
+  const pcl::PCLPointCloud2& cloud_;
+  Eigen::Vector3f origin_;
+  std::size_t offset_[3] = { 0, 0, 0 };
+  std::uint8_t type_[3] = { 0, 0, 0 };
+  std::uint64_t next_ = 0;
+};
+
+/**
+ * \brief One row of the result, as a RibbonFrame holds it (ribbon_frame.h): position, normal
+ * (alpha3), u (alpha1), v (alpha2), H_p, surface variation, links as rows (a row's own where
+ * none; NaN frame where invalid).
+ */
+struct FrameRow
+{
+  float x, y, z;
+  float normal[3], u[3], v[3];
+  float scale, curvature;
+  index_t left, right, up, down;
+  std::uint8_t valid, oriented;
+};
+
+/** \brief Where the result goes, in this order: begin, every row in order, every ribbon, commit.
+ */
+class PCL_RIBBONS_EXPORT TiledRibbonWriter
+{
+public:
+  virtual ~TiledRibbonWriter();
+  virtual void begin(std::uint64_t rows, std::uint64_t ribbons) = 0;
+  /** \brief The next `count` rows (all rows come, in row order, over several calls). */
+  virtual void frames(const FrameRow* rows, std::size_t count) = 0;
+  /** \brief One ribbon, its points as rows. */
+  virtual void ribbon(RibbonDirection direction, const index_t* rows, std::size_t count) = 0;
+  virtual void commit() = 0;
+};
+
+/**
+ * \brief Writes what computeTiledRibbons makes as a ribbon PLY (ribbon_io.h's layout, read back by
+ * loadRibbonsPLY), in large blocks, whole or not at all. Throws RibbonFileError.
+ */
+class PCL_RIBBONS_EXPORT RibbonPlyWriter : public TiledRibbonWriter
+{
+public:
+  explicit RibbonPlyWriter(const std::string& path);
+  ~RibbonPlyWriter() override;
+  void begin(std::uint64_t rows, std::uint64_t ribbons) override;
+  void frames(const FrameRow* rows, std::size_t count) override;
+  void ribbon(RibbonDirection direction, const index_t* rows, std::size_t count) override;
+  void commit() override;
+
+private:
+  struct Impl;
+  std::unique_ptr<Impl> impl_;
+};
+
+/** \brief Parameters of computeTiledRibbons. */
+struct TiledParams
+{
+  /** Edge of the cubic tiles, in the cloud's units (> 0; see automaticTileSize). */
+  double tile_size = 0.0;
+  /** H_p's neighbours and the wide neighbourhood, as RibbonEstimation's setKSearch/setWideK. */
+  int k = 12;
+  int wide_k = 32;
+  LinkParams links;
+  LinkerParams linker;
+  bool want_u = true, want_v = true;
+  /** Turn normals towards `viewpoint` (or the source's sensor origin) as setViewPoint does. */
+  bool orient = false;
+  bool sensor_viewpoint = false;
+  Eigen::Vector3f viewpoint = Eigen::Vector3f::Zero();
+  thread_count threads = 0;
+  /** Directory of the temporary files (the binned points, the rows waiting to be written). */
+  std::string work_dir = "/tmp";
+  /** Called now and then with a stage's name and how far it is (0..1). */
+  std::function<void(const std::string& stage, double done)> progress;
+};
+
+/** \brief What computeTiledRibbons did. */
+struct TiledResult
+{
+  std::uint64_t rows = 0, points = 0, valid = 0;
+  std::size_t tiles = 0;         ///< tiles holding points
+  std::uint64_t halo_points = 0; ///< points loaded as halos, over all tiles
+  /** Links between points of different tiles (each direction of each link counted). */
+  std::uint64_t cross_tile_links = 0;
+  /** Points whose neighbours were not certain to be exact (none but isolated far outliers). */
+  std::uint64_t inexact_points = 0;
+  bool has_u = false, has_v = false;
+  RibbonStatistics u, v;
+  double uv_abs_cos = 0.0;
+  double seconds_binning = 0, seconds_estimation = 0, seconds_linking = 0, seconds_writing = 0;
+};
+
+/**
+ * \brief Frames, links and ribbons of the cloud `source`, tile by tile, in memory bounded by the
+ * largest tile (and about 90 bytes a point for the linking of the whole cloud).
+ *
+ * Each tile's points are estimated with every point within a halo around the tile, wide enough
+ * that each of the tile's own points has the same k nearest as in one piece (widened per tile
+ * until it does). Tiles are done in eight rounds by the parity of their grid coordinates; a tile
+ * starts Alg. 1 from the frames of its neighbours done in earlier rounds, so frames continue
+ * across borders, and links to points of other tiles are kept, so ribbons run through borders.
+ * The result depends on the cloud, the parameters and the tile size, never on `threads`.
+ * Throws InvalidInputError for bad parameters or a cloud without a finite point, RibbonFileError
+ * for files.
+ */
+PCL_RIBBONS_EXPORT TiledResult computeTiledRibbons(PointSource& source,
+                                                   const TiledParams& params,
+                                                   TiledRibbonWriter& writer);
+
+/**
+ * \brief A tile size for `source` such that no tile (with its halo) needs more than
+ * `memory_bytes`: the largest edge, in steps of the bounds' 1/256, whose fullest tile holds at
+ * most memory_bytes / bytes_per_point points, after the whole cloud's share is taken. Reads the
+ * source once; 0 where one tile holds everything within the budget.
+ */
+PCL_RIBBONS_EXPORT double automaticTileSize(PointSource& source, double memory_bytes);
+
+} // namespace pcl_ribbons

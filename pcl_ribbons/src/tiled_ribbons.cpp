@@ -1,0 +1,801 @@
+// The tiled pipeline (docs/design.md, "Tiles"): bounds, bins, tiles with halos in eight rounds,
+// linking of the whole cloud, rows written in row order through buckets on disk.
+#include <pcl_ribbons/tiled_ribbons.h>
+
+#include <algorithm>
+#include <array>
+#include <cerrno>
+#include <chrono>
+#include <cmath>
+#include <cstring>
+#include <limits>
+#include <numeric>
+#include <unordered_map>
+
+#include <fcntl.h>
+#include <unistd.h>
+
+#include <pcl_ribbons/detail/estimation_stages.h>
+#include <pcl_ribbons/detail/grid_knn.h>
+#include <pcl_ribbons/detail/large_buffers.h>
+#include <pcl_ribbons/errors.h>
+#include <pcl_ribbons/ribbon_graph.h>
+
+namespace pcl_ribbons {
+
+PointSource::~PointSource() = default;
+TiledRibbonWriter::~TiledRibbonWriter() = default;
+
+namespace {
+
+using detail::resizeLarge;
+
+/** A scratch file in the work directory, gone when this goes (or the process dies: unlinked). */
+class ScratchFile
+{
+public:
+  explicit ScratchFile(const std::string& dir)
+  {
+    std::string path = (dir.empty() ? std::string("/tmp") : dir) + "/.pcl_ribbons_tiles.XXXXXX";
+    fd_ = ::mkstemp(&path[0]);
+    if (fd_ < 0)
+      throw RibbonFileError("cannot make a temporary file in " + dir + ": " + std::strerror(errno) +
+                            ".");
+    ::unlink(path.c_str()); // nothing is left behind, whatever happens
+    dir_ = dir;
+  }
+  ~ScratchFile() { ::close(fd_); }
+  ScratchFile(const ScratchFile&) = delete;
+  ScratchFile& operator=(const ScratchFile&) = delete;
+
+  std::uint64_t append(const void* data, std::size_t bytes)
+  {
+    const std::uint64_t at = size_;
+    writeAt(at, data, bytes);
+    return at;
+  }
+
+  void writeAt(std::uint64_t at, const void* data, std::size_t bytes)
+  {
+    const char* p = static_cast<const char*>(data);
+    std::size_t done = 0;
+    while (done < bytes) {
+      const ssize_t w = ::pwrite(fd_, p + done, bytes - done, static_cast<off_t>(at + done));
+      if (w < 0 && errno == EINTR)
+        continue;
+      if (w <= 0)
+        throw RibbonFileError("cannot write a temporary file in " + dir_ + ": " +
+                              (w < 0 ? std::strerror(errno) : "the disk refused the data") + ".");
+      done += static_cast<std::size_t>(w);
+    }
+    size_ = std::max(size_, at + bytes);
+  }
+
+  void readAt(std::uint64_t at, void* data, std::size_t bytes) const
+  {
+    char* p = static_cast<char*>(data);
+    std::size_t done = 0;
+    while (done < bytes) {
+      const ssize_t r = ::pread(fd_, p + done, bytes - done, static_cast<off_t>(at + done));
+      if (r < 0 && errno == EINTR)
+        continue;
+      if (r <= 0)
+        throw RibbonFileError("cannot read back a temporary file in " + dir_ + ".");
+      done += static_cast<std::size_t>(r);
+    }
+  }
+
+private:
+  int fd_ = -1;
+  std::string dir_;
+  std::uint64_t size_ = 0;
+};
+
+/**
+ * Records sorted into keys on disk: each key's records wait in a small buffer, and a full buffer
+ * is appended to the file as a chunk; read(key) gives a key's records in the order added.
+ */
+template<class Rec>
+class Spill
+{
+public:
+  Spill(ScratchFile& file, std::size_t keys, std::size_t buffer_bytes)
+    : file_(file)
+    , buffer_records_(std::max<std::size_t>(64, buffer_bytes / sizeof(Rec)))
+    , buffers_(keys)
+    , chunks_(keys)
+  {
+  }
+
+  /** A new key, the next number. */
+  std::size_t addKey()
+  {
+    buffers_.emplace_back();
+    chunks_.emplace_back();
+    return buffers_.size() - 1;
+  }
+
+  void add(std::size_t key, const Rec& r)
+  {
+    std::vector<Rec>& b = buffers_[key];
+    if (b.capacity() == 0)
+      b.reserve(buffer_records_);
+    b.push_back(r);
+    if (b.size() == buffer_records_)
+      flush(key);
+  }
+
+  void flush(std::size_t key)
+  {
+    std::vector<Rec>& b = buffers_[key];
+    if (b.empty())
+      return;
+    chunks_[key].push_back({ file_.append(b.data(), b.size() * sizeof(Rec)), b.size() });
+    b.clear();
+  }
+
+  void flushAll()
+  {
+    for (std::size_t k = 0; k < buffers_.size(); ++k) {
+      flush(k);
+      std::vector<Rec>().swap(buffers_[k]);
+    }
+  }
+
+  /** After flushAll(). */
+  void read(std::size_t key, std::vector<Rec>& out) const
+  {
+    std::size_t n = 0;
+    for (const Chunk& c : chunks_[key])
+      n += c.count;
+    resizeLarge(out, n);
+    std::size_t at = 0;
+    for (const Chunk& c : chunks_[key]) {
+      file_.readAt(c.offset, out.data() + at, c.count * sizeof(Rec));
+      at += c.count;
+    }
+  }
+
+private:
+  struct Chunk
+  {
+    std::uint64_t offset;
+    std::size_t count;
+  };
+  ScratchFile& file_;
+  std::size_t buffer_records_;
+  std::vector<std::vector<Rec>> buffers_;
+  std::vector<std::vector<Chunk>> chunks_;
+};
+
+struct BinRecord
+{
+  float x, y, z;
+  std::uint32_t row;
+};
+
+struct OutRecord
+{
+  std::uint32_t row;
+  FrameRow f; ///< links as nodes of the whole cloud
+};
+
+/** A tile's final frames, kept for the tiles after it (their Alg. 1 starts from them). */
+struct FrameRecord
+{
+  float a1[3], a2[3], a3[3];
+  index_t link[4]; ///< Right, Left, Up, Down as nodes of the whole cloud
+  std::uint8_t valid, oriented;
+  std::uint8_t mutual; ///< bit s: link[s] names this point back on the opposite side
+};
+
+/** The cloud's bounds and the tiles' grid over them; a tile is named by its cell's key. */
+struct Grid
+{
+  Eigen::Vector3d lo;
+  double size = 0;
+  std::array<std::int64_t, 3> dims{ 1, 1, 1 };
+
+  std::array<std::int64_t, 3> coord(double x, double y, double z) const
+  {
+    const double p[3] = { x, y, z };
+    std::array<std::int64_t, 3> c;
+    for (int a = 0; a < 3; ++a)
+      c[a] = static_cast<std::int64_t>(
+        std::clamp(std::floor((p[a] - lo[a]) / size), 0.0, double(dims[a] - 1)));
+    return c;
+  }
+  /** z, then y, then x: keys sort as the cells lie. */
+  static std::uint64_t key(const std::array<std::int64_t, 3>& c)
+  {
+    return std::uint64_t(c[2]) << 42 | std::uint64_t(c[1]) << 21 | std::uint64_t(c[0]);
+  }
+  static std::array<std::int64_t, 3> coordOf(std::uint64_t k)
+  {
+    const std::uint64_t m = (std::uint64_t{ 1 } << 21) - 1;
+    return { std::int64_t(k & m), std::int64_t(k >> 21 & m), std::int64_t(k >> 42) };
+  }
+  Eigen::Vector3d tileLo(std::uint64_t k) const
+  {
+    const auto c = coordOf(k);
+    return lo + size * Eigen::Vector3d(double(c[0]), double(c[1]), double(c[2]));
+  }
+};
+
+constexpr int sub_bits = 3; ///< a tile's points are indexed in 8 x 8 x 8 sub-cells
+constexpr std::size_t subs = std::size_t{ 1 } << (3 * sub_bits);
+
+/** A tile after the sort: its nodes [first, first + count), in Morton order of the tile. */
+struct Tile
+{
+  std::uint64_t cell; ///< its key
+  int round = 0;      ///< the round it is done in (docs/design.md, "Tiles")
+  std::size_t first = 0, count = 0;
+  std::array<std::uint32_t, subs + 1> sub{}; ///< sub-cell s holds nodes first + [sub[s], sub[s+1])
+};
+
+std::array<int, 3>
+subCoord(std::size_t s)
+{
+  std::array<int, 3> c{ 0, 0, 0 };
+  for (int l = 0; l < sub_bits; ++l)
+    for (int a = 0; a < 3; ++a)
+      c[a] |= static_cast<int>((s >> (3 * l + a)) & 1) << l;
+  return c;
+}
+
+/** Where a run is, for progress. */
+struct Reporter
+{
+  const TiledParams& p;
+  void operator()(const std::string& stage, double done) const
+  {
+    if (p.progress)
+      p.progress(stage, done);
+  }
+};
+
+/** Reads the source once: the rows, and the bounds and count of the usable points. */
+void
+scanBounds(PointSource& source,
+           std::uint64_t& rows,
+           std::uint64_t& usable,
+           Eigen::Vector3d& lo,
+           Eigen::Vector3d& hi)
+{
+  constexpr std::size_t block = std::size_t{ 1 } << 16;
+  std::vector<float> xyz(3 * block);
+  source.rewind();
+  lo.setConstant(std::numeric_limits<double>::infinity());
+  hi.setConstant(-std::numeric_limits<double>::infinity());
+  rows = usable = 0;
+  for (std::size_t n; (n = source.read(xyz.data(), block)) > 0;) {
+    for (std::size_t i = 0; i < n; ++i) {
+      const float* p = &xyz[3 * i];
+      if (!detail::usablePoint(p[0], p[1], p[2]))
+        continue;
+      ++usable;
+      for (int a = 0; a < 3; ++a) {
+        lo[a] = std::min(lo[a], double(p[a]));
+        hi[a] = std::max(hi[a], double(p[a]));
+      }
+    }
+    rows += n;
+  }
+}
+
+double
+seconds(const std::chrono::steady_clock::time_point& t0)
+{
+  return std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+}
+
+} // namespace
+
+double
+automaticTileSize(PointSource& source, double memory_bytes)
+{
+  std::uint64_t rows, usable;
+  Eigen::Vector3d lo, hi;
+  scanBounds(source, rows, usable, lo, hi);
+  if (usable == 0)
+    return 0.0;
+  // The whole cloud's share (positions, links, the linking) and a tile's, a point each
+  // (docs/design.md, "Tiles": measured about 90 and 500 bytes), with a margin for the halo.
+  const double whole = 100.0 * double(usable);
+  const double per_tile_point = 650.0;
+  const double budget_points = (memory_bytes - whole) / per_tile_point;
+  if (budget_points >= double(usable))
+    return 0.0;
+  constexpr int cells = 128;
+  const double extent = std::max((hi - lo).maxCoeff(), 1e-30);
+  const double cell = extent / cells * (1.0 + 1e-9);
+  std::vector<std::uint32_t> hist(std::size_t(cells) * cells * cells, 0);
+  constexpr std::size_t block = std::size_t{ 1 } << 16;
+  std::vector<float> xyz(3 * block);
+  source.rewind();
+  for (std::size_t n; (n = source.read(xyz.data(), block)) > 0;)
+    for (std::size_t i = 0; i < n; ++i) {
+      const float* p = &xyz[3 * i];
+      if (!detail::usablePoint(p[0], p[1], p[2]))
+        continue;
+      int c[3];
+      for (int a = 0; a < 3; ++a)
+        c[a] = std::clamp(static_cast<int>((p[a] - lo[a]) / cell), 0, cells - 1);
+      ++hist[(std::size_t(c[2]) * cells + c[1]) * cells + c[0]];
+    }
+  for (int s = cells; s >= 1; --s) {
+    const int t = (cells + s - 1) / s;
+    std::vector<std::uint64_t> count(std::size_t(t) * t * t, 0);
+    for (int z = 0; z < cells; ++z)
+      for (int y = 0; y < cells; ++y)
+        for (int x = 0; x < cells; ++x)
+          count[(std::size_t(z / s) * t + y / s) * t + x / s] +=
+            hist[(std::size_t(z) * cells + y) * cells + x];
+    if (double(*std::max_element(count.begin(), count.end())) <= std::max(budget_points, 0.0))
+      return s * cell;
+  }
+  return cell; // the densest cell alone is over the budget: the smallest tiles the grid gives
+}
+
+TiledResult
+computeTiledRibbons(PointSource& source, const TiledParams& params, TiledRibbonWriter& writer)
+{
+  if (!(params.tile_size > 0.0) || !std::isfinite(params.tile_size))
+    detail::throwInvalidInput("computeTiledRibbons: the tile size must be a positive number.");
+  if (params.k < 1 || params.wide_k < 0)
+    detail::throwInvalidInput("computeTiledRibbons: k must be at least 1 and wide_k at least 0.");
+  if (!params.want_u && !params.want_v)
+    detail::throwInvalidInput("computeTiledRibbons: neither u- nor v-ribbons are asked for.");
+  const Reporter report{ params };
+  const int threads = detail::resolveThreadCount(params.threads);
+  const std::size_t ask = static_cast<std::size_t>(std::max(params.k, params.wide_k));
+  TiledResult result;
+  auto t0 = std::chrono::steady_clock::now();
+
+  // 1. Bounds, then the points binned into tiles on disk.
+  report("reading the bounds", 0.0);
+  std::uint64_t usable;
+  Eigen::Vector3d lo, hi;
+  scanBounds(source, result.rows, usable, lo, hi);
+  if (usable == 0)
+    detail::throwInvalidInput("computeTiledRibbons: the cloud has no finite point.");
+  if (result.rows > static_cast<std::uint64_t>(std::numeric_limits<index_t>::max()))
+    detail::throwInvalidInput("computeTiledRibbons: the cloud has more rows than links can name "
+                              "(2^31 - 1).");
+  result.points = usable;
+  Grid grid;
+  grid.lo = lo;
+  grid.size = params.tile_size;
+  for (int a = 0; a < 3; ++a) {
+    const double cells = std::floor((hi[a] - lo[a]) / grid.size) + 1;
+    if (cells > double(1 << 21))
+      detail::throwInvalidInput("computeTiledRibbons: a tile size of " +
+                                std::to_string(params.tile_size) + " cuts the cloud into more " +
+                                "than 2^21 tiles along an axis.");
+    grid.dims[a] = static_cast<std::int64_t>(cells);
+  }
+  constexpr std::size_t max_tiles = std::size_t{ 1 } << 20;
+  ScratchFile bins_file(params.work_dir);
+  std::unordered_map<std::uint64_t, std::size_t> slot_of; // tile key -> bin, in order first met
+  std::vector<std::uint64_t> slot_key, slot_count;
+  {
+    Spill<BinRecord> bins(bins_file, 0, std::size_t{ 16 } << 10);
+    constexpr std::size_t block = std::size_t{ 1 } << 16;
+    std::vector<float> xyz(3 * block);
+    source.rewind();
+    std::uint32_t row = 0;
+    for (std::size_t n; (n = source.read(xyz.data(), block)) > 0;) {
+      for (std::size_t i = 0; i < n; ++i, ++row) {
+        const float* p = &xyz[3 * i];
+        if (!detail::usablePoint(p[0], p[1], p[2]))
+          continue;
+        const std::uint64_t key = Grid::key(grid.coord(p[0], p[1], p[2]));
+        auto [it, fresh] = slot_of.emplace(key, slot_key.size());
+        if (fresh) {
+          if (slot_key.size() == max_tiles)
+            detail::throwInvalidInput("computeTiledRibbons: a tile size of " +
+                                      std::to_string(params.tile_size) +
+                                      " puts points into more than 2^20 tiles.");
+          bins.addKey();
+          slot_key.push_back(key);
+          slot_count.push_back(0);
+        }
+        ++slot_count[it->second];
+        bins.add(it->second, BinRecord{ p[0], p[1], p[2], row });
+      }
+      report("binning", double(row) / double(std::max<std::uint64_t>(1, result.rows)));
+    }
+    if (row != result.rows)
+      throw RibbonFileError("the cloud changed between two reads (" + std::to_string(result.rows) +
+                            " rows, then " + std::to_string(row) + ").");
+    bins.flushAll();
+
+    // 2. Each tile's points sorted along a Morton curve of the tile: they become the nodes
+    // [first, first + count), and sub-cells of the tile are ranges of them.
+    // Tiles in key order; nodes tile after tile.
+    std::vector<std::size_t> by_key(slot_key.size());
+    std::iota(by_key.begin(), by_key.end(), 0);
+    std::sort(by_key.begin(), by_key.end(), [&](std::size_t a, std::size_t b) {
+      return slot_key[a] < slot_key[b];
+    });
+    std::vector<Tile> tiles(by_key.size());
+    std::unordered_map<std::uint64_t, std::size_t> tile_of; // key -> tile
+    std::size_t next = 0;
+    for (std::size_t i = 0; i < by_key.size(); ++i) {
+      Tile& t = tiles[i];
+      t.cell = slot_key[by_key[i]];
+      t.first = next;
+      t.count = slot_count[by_key[i]];
+      next += t.count;
+      tile_of[t.cell] = i;
+    }
+    auto eachNeighbour = [&](const Tile& t, std::int64_t reach, auto&& f) {
+      const auto c = Grid::coordOf(t.cell);
+      for (std::int64_t z = std::max<std::int64_t>(0, c[2] - reach);
+           z <= std::min(grid.dims[2] - 1, c[2] + reach);
+           ++z)
+        for (std::int64_t y = std::max<std::int64_t>(0, c[1] - reach);
+             y <= std::min(grid.dims[1] - 1, c[1] + reach);
+             ++y)
+          for (std::int64_t x = std::max<std::int64_t>(0, c[0] - reach);
+               x <= std::min(grid.dims[0] - 1, c[0] + reach);
+               ++x) {
+            const auto it = tile_of.find(Grid::key({ x, y, z }));
+            if (it != tile_of.end() && it->second != static_cast<std::size_t>(&t - tiles.data()))
+              f(it->second);
+          }
+    };
+    // Rounds: breadth first over touching tiles from the fullest of each group (the depth), and
+    // within a depth by the parity of the tile's coordinates (eight colours: tiles of one colour
+    // never touch). Each tile but the first of a group starts from the frames of the tiles it
+    // touches that are done in earlier rounds, and of two touching tiles one is always done
+    // before the other: as if done one after the other, but the tiles of a round at once.
+    {
+      std::vector<std::size_t> order(tiles.size());
+      std::iota(order.begin(), order.end(), 0);
+      std::stable_sort(order.begin(), order.end(), [&](std::size_t a, std::size_t b) {
+        return tiles[a].count > tiles[b].count;
+      });
+      std::vector<std::uint8_t> reached(tiles.size(), 0);
+      std::vector<std::size_t> queue;
+      for (const std::size_t start : order) {
+        if (reached[start])
+          continue;
+        reached[start] = 1;
+        tiles[start].round = 0;
+        queue.assign(1, start);
+        for (std::size_t head = 0; head < queue.size(); ++head) {
+          const std::size_t t = queue[head];
+          eachNeighbour(tiles[t], 1, [&](std::size_t o) {
+            if (!reached[o]) {
+              reached[o] = 1;
+              tiles[o].round = tiles[t].round + 1;
+              queue.push_back(o);
+            }
+          });
+        }
+      }
+    }
+    result.tiles = tiles.size();
+    const std::size_t n = next;
+    RibbonGraph whole; // positions, links, valid, H_p: what the linking and statistics need
+    std::vector<index_t> row_of;
+    resizeLarge(whole.xyz, n);
+    resizeLarge(row_of, n);
+    {
+      std::vector<BinRecord> recs;
+      std::vector<std::pair<std::uint64_t, std::uint32_t>> keyed;
+      for (Tile& t : tiles) {
+        bins.read(slot_of.at(t.cell), recs);
+        const Eigen::Vector3d tlo = grid.tileLo(t.cell);
+        const double scale = double(1 << 21) / grid.size;
+        keyed.resize(recs.size());
+        for (std::size_t i = 0; i < recs.size(); ++i) {
+          std::uint64_t key = 0;
+          const double p[3] = { recs[i].x, recs[i].y, recs[i].z };
+          for (int a = 0; a < 3; ++a) {
+            const auto q = static_cast<std::uint64_t>(
+              std::clamp((p[a] - tlo[a]) * scale, 0.0, double((1 << 21) - 1)));
+            key |= detail::spreadBits(q) << a;
+          }
+          keyed[i] = { key, static_cast<std::uint32_t>(i) };
+        }
+        std::sort(keyed.begin(), keyed.end());
+        t.sub.fill(0);
+        for (std::size_t i = 0; i < keyed.size(); ++i) {
+          const BinRecord& r = recs[keyed[i].second];
+          whole.xyz[t.first + i] = Eigen::Vector3f(r.x, r.y, r.z);
+          row_of[t.first + i] = static_cast<index_t>(r.row);
+          ++t.sub[(keyed[i].first >> (63 - 3 * sub_bits)) + 1];
+        }
+        for (std::size_t s = 0; s < subs; ++s)
+          t.sub[s + 1] += t.sub[s];
+      }
+    }
+    result.seconds_binning = seconds(t0);
+
+    // 3. Tiles round after round, each with its halo.
+    const Eigen::Vector3f centre = 0.5f * (lo.cast<float>() + hi.cast<float>());
+    t0 = std::chrono::steady_clock::now();
+    ScratchFile frames_file(params.work_dir), out_file(params.work_dir);
+    constexpr std::size_t bucket_rows = std::size_t{ 1 } << 20;
+    const std::size_t buckets = (result.rows + bucket_rows - 1) / bucket_rows;
+    Spill<OutRecord> out(
+      out_file, buckets, std::clamp<std::size_t>((64u << 20) / buckets, 8192, 1u << 20));
+    for (std::vector<index_t>* l : { &whole.left, &whole.right, &whole.up, &whole.down })
+      resizeLarge(*l, n);
+    resizeLarge(whole.valid, n);
+    resizeLarge(whole.scale, n);
+    const float nan = std::numeric_limits<float>::quiet_NaN();
+    std::size_t tiles_done = 0;
+    std::vector<std::size_t> schedule(tiles.size());
+    std::iota(schedule.begin(), schedule.end(), 0);
+    for (Tile& t : tiles) {
+      const auto c = Grid::coordOf(t.cell);
+      t.round = 8 * t.round + static_cast<int>((c[0] & 1) | (c[1] & 1) << 1 | (c[2] & 1) << 2);
+    }
+    std::stable_sort(schedule.begin(), schedule.end(), [&](std::size_t a, std::size_t b) {
+      return tiles[a].round < tiles[b].round;
+    });
+    for (const std::size_t ti : schedule) {
+      Tile& tile = tiles[ti];
+      const std::size_t core = tile.count;
+      const Eigen::Vector3d tlo = grid.tileLo(tile.cell);
+      const Eigen::Vector3d thi = tlo + Eigen::Vector3d::Constant(grid.size);
+      const double reach = detail::typicalReach(whole.xyz[tile.first].data(), core, ask);
+      double h = reach > 0 ? 3.0 * reach : grid.size / 8;
+      const double h_cap = 2.0 * grid.size;
+      detail::PointRows rows;
+      detail::NeighbourTable table;
+      std::vector<index_t> halo;           // nodes of the halo, after the core's rows
+      std::vector<std::uint8_t> from_done; // per halo node: its tile is done (final frame)
+      std::uint64_t inexact = 0;
+      for (;;) {
+        halo.clear();
+        from_done.clear();
+        const Eigen::Vector3d blo = tlo - Eigen::Vector3d::Constant(h);
+        const Eigen::Vector3d bhi = thi + Eigen::Vector3d::Constant(h);
+        const auto reach = static_cast<std::int64_t>(std::ceil(h / grid.size));
+        eachNeighbour(tile, reach, [&](std::size_t o) {
+          const Tile& other = tiles[o];
+          const Eigen::Vector3d olo = grid.tileLo(other.cell);
+          const double sub = grid.size / (1 << sub_bits);
+          for (std::size_t s = 0; s < subs; ++s) {
+            if (other.sub[s] == other.sub[s + 1])
+              continue;
+            const auto sc = subCoord(s);
+            bool meets = true;
+            for (int a = 0; a < 3; ++a)
+              meets =
+                meets && olo[a] + sc[a] * sub <= bhi[a] && olo[a] + (sc[a] + 1) * sub >= blo[a];
+            if (!meets)
+              continue;
+            for (std::size_t i = other.sub[s]; i < other.sub[s + 1]; ++i) {
+              const std::size_t node = other.first + i;
+              const Eigen::Vector3f& p = whole.xyz[node];
+              if (p.x() >= blo.x() && p.x() <= bhi.x() && p.y() >= blo.y() && p.y() <= bhi.y() &&
+                  p.z() >= blo.z() && p.z() <= bhi.z()) {
+                halo.push_back(static_cast<index_t>(node));
+                from_done.push_back(other.round < tile.round);
+              }
+            }
+          }
+        });
+        rows.xyz.assign(whole.xyz.begin() + tile.first, whole.xyz.begin() + tile.first + core);
+        for (const index_t q : halo)
+          rows.xyz.push_back(whole.xyz[q]);
+        rows.finite.assign(rows.xyz.size(), 1);
+        detail::NeighbourQuery query{ static_cast<int>(ask), 0.0 };
+        query.centre = &centre;
+        table = detail::searchNeighbours(rows, query, threads);
+        // Exact where the farthest of a core point's neighbours is nearer than anything
+        // outside the loaded box can be.
+        const bool everything = rows.size() == usable;
+        double worst = 0;
+        inexact = 0;
+        for (std::size_t r = 0; r < core && !everything; ++r) {
+          const std::size_t c = table.count(r);
+          const double far = c < ask
+                               ? std::numeric_limits<double>::infinity()
+                               : std::sqrt(double(table.sqr_distances[table.offsets[r + 1] - 1]));
+          double margin = std::numeric_limits<double>::infinity();
+          for (int a = 0; a < 3; ++a)
+            margin = std::min({ margin, rows.xyz[r][a] - blo[a], bhi[a] - rows.xyz[r][a] });
+          if (far >= margin * (1.0 - 1e-6)) {
+            ++inexact;
+            worst = std::max(worst, far);
+          }
+        }
+        if (inexact == 0 || h >= h_cap)
+          break;
+        h = std::min(h_cap, std::max(2.0 * h, std::isfinite(worst) ? 1.01 * worst : h_cap));
+      }
+      result.inexact_points += inexact;
+      result.halo_points += halo.size();
+
+      detail::LocalFrames frames = detail::estimateLocalFrames(
+        rows, table, nullptr, threads, detail::FrameScale{ static_cast<std::size_t>(params.k) });
+      // Halo points of tiles done before keep those tiles' frames, and Alg. 1 starts there.
+      std::vector<index_t> preset;
+      std::vector<detail::FixedLink> fixed;
+      {
+        std::vector<FrameRecord> rec;
+        for (std::size_t i = 0; i < halo.size();) {
+          if (!from_done[i]) {
+            ++i;
+            continue;
+          }
+          std::size_t j = i + 1; // a run of consecutive nodes, read at once
+          while (j < halo.size() && from_done[j] && halo[j] == halo[j - 1] + 1)
+            ++j;
+          rec.resize(j - i);
+          frames_file.readAt(std::uint64_t(halo[i]) * sizeof(FrameRecord),
+                             rec.data(),
+                             rec.size() * sizeof(FrameRecord));
+          for (std::size_t m = i; m < j; ++m) {
+            const FrameRecord& f = rec[m - i];
+            const std::size_t r = core + m;
+            if (!f.valid || !frames.valid[r]) {
+              frames.valid[r] = frames.valid[r] && f.valid;
+              continue;
+            }
+            frames.alpha1[r] = Eigen::Vector3f(f.a1[0], f.a1[1], f.a1[2]);
+            frames.alpha2[r] = Eigen::Vector3f(f.a2[0], f.a2[1], f.a2[2]);
+            frames.alpha3[r] = Eigen::Vector3f(f.a3[0], f.a3[1], f.a3[2]);
+            frames.oriented[r] = f.oriented;
+            preset.push_back(static_cast<index_t>(r));
+            // Its mutual links into this tile stay as they were made.
+            for (int sl = 0; sl < 4; ++sl) {
+              const auto g = static_cast<std::size_t>(f.link[sl]);
+              if ((f.mutual >> sl & 1) && g >= tile.first && g < tile.first + core)
+                fixed.push_back(
+                  { static_cast<index_t>(r), sl, static_cast<index_t>(g - tile.first) });
+            }
+          }
+          i = j;
+        }
+      }
+      detail::Links links =
+        detail::alignFramesAndLink(rows, table, frames, params.links, threads, preset, fixed);
+      if (params.orient)
+        detail::orientTowardsViewpoint(
+          rows, params.sensor_viewpoint ? source.sensorOrigin() : params.viewpoint, frames, links);
+      table = detail::NeighbourTable{};
+
+      // The core's rows: to the buckets of the output, the whole cloud's links, the frames
+      // file for the tiles after this one.
+      auto nodeOf = [&](index_t r) {
+        return static_cast<std::size_t>(r) < core ? static_cast<index_t>(tile.first + r)
+                                                  : halo[static_cast<std::size_t>(r) - core];
+      };
+      std::vector<FrameRecord> frec(core);
+      for (std::size_t r = 0; r < core; ++r) {
+        const std::size_t node = tile.first + r;
+        OutRecord o;
+        o.row = static_cast<std::uint32_t>(row_of[node]);
+        FrameRow& f = o.f;
+        f.x = rows.xyz[r].x();
+        f.y = rows.xyz[r].y();
+        f.z = rows.xyz[r].z();
+        const bool valid = frames.valid[r] != 0;
+        FrameRecord& fr = frec[r];
+        for (int c = 0; c < 3; ++c) {
+          f.normal[c] = valid ? frames.alpha3[r][c] : nan;
+          f.u[c] = valid ? frames.alpha1[r][c] : nan;
+          f.v[c] = valid ? frames.alpha2[r][c] : nan;
+          fr.a1[c] = f.u[c];
+          fr.a2[c] = f.v[c];
+          fr.a3[c] = f.normal[c];
+        }
+        f.scale = valid ? frames.scale[r] : nan;
+        f.curvature = valid ? frames.curvature[r] : nan;
+        const auto self = static_cast<index_t>(node);
+        f.left = valid ? nodeOf(links.left[r]) : self;
+        f.right = valid ? nodeOf(links.right[r]) : self;
+        f.up = valid ? nodeOf(links.up[r]) : self;
+        f.down = valid ? nodeOf(links.down[r]) : self;
+        f.valid = valid;
+        f.oriented = valid ? frames.oriented[r] : 0;
+        fr.valid = f.valid;
+        fr.oriented = f.oriented;
+        const std::vector<index_t>* slot[4] = { &links.right, &links.left, &links.up, &links.down };
+        const int opposite[4] = { 1, 0, 3, 2 };
+        fr.mutual = 0;
+        for (int sl = 0; sl < 4; ++sl) {
+          const index_t q = (*slot[sl])[r];
+          fr.link[sl] = nodeOf(q);
+          if (valid && q != static_cast<index_t>(r) &&
+              (*slot[opposite[sl]])[static_cast<std::size_t>(q)] == static_cast<index_t>(r))
+            fr.mutual |= static_cast<std::uint8_t>(1 << sl);
+        }
+        whole.left[node] = f.left;
+        whole.right[node] = f.right;
+        whole.up[node] = f.up;
+        whole.down[node] = f.down;
+        whole.valid[node] = f.valid;
+        whole.scale[node] = f.scale;
+        for (const index_t l : { links.left[r], links.right[r], links.up[r], links.down[r] })
+          result.cross_tile_links += valid && static_cast<std::size_t>(l) >= core;
+        result.valid += valid;
+        out.add(o.row / bucket_rows, o);
+      }
+      frames_file.writeAt(
+        std::uint64_t(tile.first) * sizeof(FrameRecord), frec.data(), core * sizeof(FrameRecord));
+      report("estimating tiles", double(++tiles_done) / double(tiles.size()));
+    }
+    out.flushAll();
+    result.seconds_estimation = seconds(t0);
+
+    // 4. Ribbons over the whole cloud.
+    t0 = std::chrono::steady_clock::now();
+    report("linking ribbons", 0.0);
+    RibbonSet u, v;
+    result.has_u = params.want_u;
+    result.has_v = params.want_v;
+    if (params.want_u) {
+      u = detail::linkRibbonsOnLinks(whole, RibbonDirection::u, params.linker);
+      result.u = computeRibbonStatistics(u, whole);
+    }
+    if (params.want_v) {
+      v = detail::linkRibbonsOnLinks(whole, RibbonDirection::v, params.linker);
+      result.v = computeRibbonStatistics(v, whole);
+    }
+    if (params.want_u && params.want_v)
+      result.uv_abs_cos = meanUVAbsCos(u, v, whole);
+    whole = RibbonGraph{};
+    for (RibbonSet* s : { &u, &v }) {
+      std::vector<index_t>().swap(s->ribbon_of);
+      std::vector<index_t>().swap(s->position_of);
+    }
+    result.seconds_linking = seconds(t0);
+
+    // 5. The rows in row order, bucket after bucket; then the ribbons.
+    t0 = std::chrono::steady_clock::now();
+    report("writing", 0.0);
+    writer.begin(result.rows, u.size() + v.size());
+    std::vector<OutRecord> recs;
+    std::vector<FrameRow> out_rows;
+    for (std::size_t b = 0; b < buckets; ++b) {
+      const std::size_t first = b * bucket_rows;
+      const std::size_t count = std::min<std::size_t>(bucket_rows, result.rows - first);
+      out_rows.resize(count);
+      for (std::size_t i = 0; i < count; ++i) {
+        // A row without a node (not finite), as RibbonEstimation writes it.
+        FrameRow& f = out_rows[i];
+        f.x = f.y = f.z = nan;
+        for (int c = 0; c < 3; ++c)
+          f.normal[c] = f.u[c] = f.v[c] = nan;
+        f.scale = f.curvature = nan;
+        f.left = f.right = f.up = f.down = static_cast<index_t>(first + i);
+        f.valid = f.oriented = 0;
+      }
+      out.read(b, recs);
+      for (const OutRecord& o : recs) {
+        FrameRow f = o.f;
+        f.left = row_of[f.left];
+        f.right = row_of[f.right];
+        f.up = row_of[f.up];
+        f.down = row_of[f.down];
+        out_rows[o.row - first] = f;
+      }
+      writer.frames(out_rows.data(), count);
+      report("writing", double(b + 1) / double(buckets + 1));
+    }
+    std::vector<index_t> ribbon_rows;
+    for (const RibbonSet* s : { &u, &v })
+      for (std::size_t r = 0; r < s->size(); ++r) {
+        const RibbonView rib = (*s)[r];
+        ribbon_rows.resize(rib.size());
+        for (std::size_t i = 0; i < rib.size(); ++i)
+          ribbon_rows[i] = row_of[rib[i]];
+        writer.ribbon(s->direction, ribbon_rows.data(), ribbon_rows.size());
+      }
+    writer.commit();
+    result.seconds_writing = seconds(t0);
+    report("writing", 1.0);
+  }
+  return result;
+}
+
+} // namespace pcl_ribbons
