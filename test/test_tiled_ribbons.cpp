@@ -157,9 +157,10 @@ TEST(TiledRibbons, AgainstOnePieceOnTwoHundredThousandPointsInManyTiles)
       }
     }
     EXPECT_GT(across, cloud->size() / 100);
-    // Counted by the run as links to halo points: the same links (a point within float
-    // rounding of a tile's face may be counted on the other side).
+    // Counted by the run by tile: the same links (a point within float rounding of a tile's face
+    // may be counted on the other side).
     EXPECT_NEAR(double(r.cross_tile_links), double(across), 0.001 * double(across));
+    EXPECT_GT(r.claimed_links, 0u);
 
     // The ribbons' statistics, tiled and in one piece.
     const RibbonGraph tg = graphOf(w);
@@ -185,12 +186,11 @@ TEST(TiledRibbons, AgainstOnePieceOnTwoHundredThousandPointsInManyTiles)
               turning[1] / n,
               singles[0] / n,
               singles[1] / n);
-  // Measured 0.957 (90.6 against 94.7): ribbons still break at some borders. The issue asks for
-  // 3%; this floor keeps today's figure (docs/design.md, "Tiles").
-  EXPECT_NEAR(length[0] / length[1], 1.0, 0.06);
+  EXPECT_NEAR(length[0] / length[1], 1.0, 0.03);
   EXPECT_NEAR(turning[0] / turning[1], 1.0, 0.03);
-  // Singletons: a fraction of a percent; within 0.2 percentage points (docs/design.md, "Tiles").
-  EXPECT_NEAR(singles[0] / n, singles[1] / n, 0.002);
+  // Singletons are under 1% of the points, where 3% of it (0.02 points) is below what the seed
+  // changes: within 0.1 percentage points.
+  EXPECT_NEAR(singles[0] / n, singles[1] / n, 0.001);
 }
 
 TEST(TiledRibbons, SameResultForAnyThreadCount)

@@ -976,6 +976,10 @@ mutualLinks(const PointRows& points,
   const int opposite[4] = { 1, 0, 3, 2 };
   for (const FixedLink& f : fixed) {
     const int o = opposite[f.slot];
+    if (f.q < 0) { // taken by a mate elsewhere
+      matched[f.p] |= static_cast<std::uint8_t>(1 << f.slot);
+      continue;
+    }
     if ((matched[f.p] >> f.slot & 1) || (matched[f.q] >> o & 1))
       continue;
     matched[f.p] |= static_cast<std::uint8_t>(1 << f.slot);

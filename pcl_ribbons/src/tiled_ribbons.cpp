@@ -176,8 +176,8 @@ struct BinRecord
 
 struct OutRecord
 {
-  std::uint32_t row;
-  FrameRow f; ///< links as nodes of the whole cloud
+  std::uint32_t row, node;
+  FrameRow f; ///< links: see the whole cloud's (a later tile may change one)
 };
 
 /** A tile's final frames, kept for the tiles after it (their Alg. 1 starts from them). */
@@ -619,6 +619,7 @@ computeTiledRibbons(PointSource& source, const TiledParams& params, TiledRibbonW
       // Halo points of tiles done before keep those tiles' frames, and Alg. 1 starts there.
       std::vector<index_t> preset;
       std::vector<detail::FixedLink> fixed;
+      std::vector<std::uint8_t> preset_mutual; // per preset row: its record's mutual bits
       {
         std::vector<FrameRecord> rec;
         for (std::size_t i = 0; i < halo.size();) {
@@ -645,12 +646,17 @@ computeTiledRibbons(PointSource& source, const TiledParams& params, TiledRibbonW
             frames.alpha3[r] = Eigen::Vector3f(f.a3[0], f.a3[1], f.a3[2]);
             frames.oriented[r] = f.oriented;
             preset.push_back(static_cast<index_t>(r));
-            // Its mutual links into this tile stay as they were made.
+            preset_mutual.push_back(f.mutual);
+            // Its mutual links stay as they were made: into this tile, matched first; elsewhere,
+            // the slot is taken. Its other slots may still find a mate here, as in one piece.
             for (int sl = 0; sl < 4; ++sl) {
               const auto g = static_cast<std::size_t>(f.link[sl]);
-              if ((f.mutual >> sl & 1) && g >= tile.first && g < tile.first + core)
-                fixed.push_back(
-                  { static_cast<index_t>(r), sl, static_cast<index_t>(g - tile.first) });
+              if (f.mutual >> sl & 1)
+                fixed.push_back({ static_cast<index_t>(r),
+                                  sl,
+                                  g >= tile.first && g < tile.first + core
+                                    ? static_cast<index_t>(g - tile.first)
+                                    : index_t{ -1 } });
             }
           }
           i = j;
@@ -658,6 +664,38 @@ computeTiledRibbons(PointSource& source, const TiledParams& params, TiledRibbonW
       }
       detail::Links links =
         detail::alignFramesAndLink(rows, table, frames, params.links, threads, preset, fixed);
+      // A done point's free slot that found a mate here: its link becomes that mate (in the
+      // whole cloud's links and in its record, so that no later tile takes the slot again).
+      {
+        const std::vector<index_t>* slot[4] = { &links.right, &links.left, &links.up, &links.down };
+        std::vector<index_t>* whole_slot[4] = { &whole.right, &whole.left, &whole.up, &whole.down };
+        const int opposite[4] = { 1, 0, 3, 2 };
+        for (std::size_t i = 0; i < preset.size(); ++i) {
+          const auto r = static_cast<std::size_t>(preset[i]);
+          std::uint8_t claimed = 0;
+          for (int sl = 0; sl < 4; ++sl) {
+            const index_t q = (*slot[sl])[r];
+            if ((preset_mutual[i] >> sl & 1) || static_cast<std::size_t>(q) >= core ||
+                (*slot[opposite[sl]])[static_cast<std::size_t>(q)] != static_cast<index_t>(r))
+              continue;
+            (*whole_slot[sl])[static_cast<std::size_t>(halo[r - core])] =
+              static_cast<index_t>(tile.first + static_cast<std::size_t>(q));
+            claimed |= static_cast<std::uint8_t>(1 << sl);
+          }
+          if (!claimed)
+            continue;
+          const std::uint64_t at = std::uint64_t(halo[r - core]) * sizeof(FrameRecord);
+          FrameRecord f;
+          frames_file.readAt(at, &f, sizeof f);
+          for (int sl = 0; sl < 4; ++sl)
+            if (claimed >> sl & 1)
+              f.link[sl] =
+                static_cast<index_t>(tile.first + static_cast<std::size_t>((*slot[sl])[r]));
+          f.mutual |= claimed;
+          frames_file.writeAt(at, &f, sizeof f);
+          ++result.claimed_links;
+        }
+      }
       if (params.orient)
         detail::orientTowardsViewpoint(
           rows, params.sensor_viewpoint ? source.sensorOrigin() : params.viewpoint, frames, links);
@@ -674,6 +712,7 @@ computeTiledRibbons(PointSource& source, const TiledParams& params, TiledRibbonW
         const std::size_t node = tile.first + r;
         OutRecord o;
         o.row = static_cast<std::uint32_t>(row_of[node]);
+        o.node = static_cast<std::uint32_t>(node);
         FrameRow& f = o.f;
         f.x = rows.xyz[r].x();
         f.y = rows.xyz[r].y();
@@ -715,8 +754,6 @@ computeTiledRibbons(PointSource& source, const TiledParams& params, TiledRibbonW
         whole.down[node] = f.down;
         whole.valid[node] = f.valid;
         whole.scale[node] = f.scale;
-        for (const index_t l : { links.left[r], links.right[r], links.up[r], links.down[r] })
-          result.cross_tile_links += valid && static_cast<std::size_t>(l) >= core;
         result.valid += valid;
         out.add(o.row / bucket_rows, o);
       }
@@ -743,7 +780,26 @@ computeTiledRibbons(PointSource& source, const TiledParams& params, TiledRibbonW
     }
     if (params.want_u && params.want_v)
       result.uv_abs_cos = meanUVAbsCos(u, v, whole);
+    // The links stay for the rows (a later tile may have changed a done tile's): 16 bytes a point.
+    std::vector<index_t> final_links[4] = {
+      std::move(whole.left), std::move(whole.right), std::move(whole.up), std::move(whole.down)
+    };
     whole = RibbonGraph{};
+    {
+      std::vector<std::size_t> firsts(tiles.size());
+      for (std::size_t t = 0; t < tiles.size(); ++t)
+        firsts[t] = tiles[t].first;
+      auto tileOfNode = [&](std::size_t node) {
+        return std::upper_bound(firsts.begin(), firsts.end(), node) - firsts.begin();
+      };
+      for (std::size_t node = 0; node < n; ++node) {
+        const auto own = tileOfNode(node);
+        for (const auto& l : final_links) {
+          const auto q = static_cast<std::size_t>(l[node]);
+          result.cross_tile_links += q != node && tileOfNode(q) != own;
+        }
+      }
+    }
     for (RibbonSet* s : { &u, &v }) {
       std::vector<index_t>().swap(s->ribbon_of);
       std::vector<index_t>().swap(s->position_of);
@@ -773,10 +829,10 @@ computeTiledRibbons(PointSource& source, const TiledParams& params, TiledRibbonW
       out.read(b, recs);
       for (const OutRecord& o : recs) {
         FrameRow f = o.f;
-        f.left = row_of[f.left];
-        f.right = row_of[f.right];
-        f.up = row_of[f.up];
-        f.down = row_of[f.down];
+        f.left = row_of[final_links[0][o.node]];
+        f.right = row_of[final_links[1][o.node]];
+        f.up = row_of[final_links[2][o.node]];
+        f.down = row_of[final_links[3][o.node]];
         out_rows[o.row - first] = f;
       }
       writer.frames(out_rows.data(), count);

@@ -171,6 +171,8 @@ struct TiledResult
   std::uint64_t halo_points = 0; ///< points loaded as halos, over all tiles
   /** Links between points of different tiles (each direction of each link counted). */
   std::uint64_t cross_tile_links = 0;
+  /** Points of tiles done before whose free link slot a later tile's point took (mutually). */
+  std::uint64_t claimed_links = 0;
   /** Points whose neighbours were not certain to be exact (none but isolated far outliers). */
   std::uint64_t inexact_points = 0;
   bool has_u = false, has_v = false;

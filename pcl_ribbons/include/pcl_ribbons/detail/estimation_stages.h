@@ -165,7 +165,7 @@ void estimateDirectionField(const PointRows& points,
 
 /**
  * \brief A mutual link made already: p's slot (0 Right, 1 Left, 2 Up, 3 Down) is q, and q's
- * opposite slot is p.
+ * opposite slot is p; q = -1 where p's slot is taken by a mate outside the rows.
  */
 struct FixedLink
 {
