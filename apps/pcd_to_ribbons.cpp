@@ -503,6 +503,8 @@ runTiled(const Request& q, OutputFiles& files)
     j["lod"] = 0;
     j["tiles"] = { { "tiles", r.tiles },
                    { "halo_points", r.halo_points },
+                   { "halo_widenings", r.halo_widenings },
+                   { "claimed_links", r.claimed_links },
                    { "cross_tile_links", r.cross_tile_links },
                    { "inexact_points", r.inexact_points } };
     const double statistics = seconds(t0);

@@ -518,3 +518,90 @@ TEST(PcdToRibbons, LodDrawsAndWritesTheDecimatedRibbons)
 
   expectRefused(test_clouds::dataPath("bunny.pcd") + " --lod 9", 2, "--lod: Value 9 not in range");
 }
+
+TEST(PcdToRibbons, TiledRunWritesRibbonsThatLoadBackTheSameForAnyThreadCount)
+{
+  // A binary PCD (read a block at a time) of bun_zipper's vertices, three times over with a
+  // small offset, and the ASCII PLY itself (loaded whole).
+  const auto bunny = test_clouds::bunnyMesh();
+  pcl::PointCloud<pcl::PointXYZ> cloud;
+  for (int copy = 0; copy < 3; ++copy)
+    for (const auto& p : *bunny.cloud)
+      cloud.push_back(pcl::PointXYZ(p.x + 0.2f * copy, p.y, p.z));
+  cloud.push_back(pcl::PointXYZ(std::numeric_limits<float>::quiet_NaN(), 0.f, 0.f));
+  const std::string input = tmp("tiled_in.pcd");
+  ASSERT_EQ(pcl::io::savePCDFileBinary(input, cloud), 0);
+  const std::string one = tmp("tiled1.ply"), two = tmp("tiled2.ply"), stats = tmp("tiled.json");
+  ToolRun r = tool(input + " --tile-size 0.05 --threads 1 -o " + one);
+  ASSERT_EQ(r.code, 0) << r.err;
+  r = tool(input + " --tile-size 0.05 --threads 2 -o " + two + " --stats " + stats);
+  ASSERT_EQ(r.code, 0) << r.err;
+  std::ifstream a(one, std::ios::binary), b(two, std::ios::binary);
+  const std::string bytes_one((std::istreambuf_iterator<char>(a)),
+                              std::istreambuf_iterator<char>());
+  const std::string bytes_two((std::istreambuf_iterator<char>(b)),
+                              std::istreambuf_iterator<char>());
+  EXPECT_FALSE(bytes_one.empty());
+  EXPECT_EQ(bytes_one, bytes_two);
+
+  const pcl_ribbons::RibbonFileContents c = pcl_ribbons::loadRibbonsPLY(one);
+  ASSERT_EQ(c.graph.rows(), cloud.size());
+  ASSERT_EQ(c.sets.size(), 2u);
+  EXPECT_LT(c.graph.node[cloud.size() - 1], 0); // the NaN row has no node
+  for (const auto& set : c.sets)
+    for (std::size_t p = 0; p < c.graph.size(); ++p)
+      EXPECT_EQ(set.ribbon_of[p] >= 0, c.graph.valid[p] != 0) << p;
+  std::ifstream js(stats);
+  const auto j = nlohmann::json::parse(js);
+  EXPECT_GE(j["tiles"]["tiles"].get<int>(), 8);
+  EXPECT_GT(j["tiles"]["cross_tile_links"].get<int>(), 0);
+  EXPECT_EQ(j["tiles"]["inexact_points"].get<int>(), 0);
+  EXPECT_GT(j["u"]["weighted_mean_length"].get<double>(), 20.0);
+  double sum = 0;
+  for (const char* k : { "load",
+                         "estimation",
+                         "linking",
+                         "decimation",
+                         "rendering",
+                         "writing",
+                         "statistics",
+                         "other" })
+    sum += j["timings_s"][k].get<double>();
+  EXPECT_NEAR(sum, j["timings_s"]["total"].get<double>(), 1e-6);
+
+  // The ASCII PLY is loaded whole and tiled the same way.
+  const std::string ascii = tmp("tiled_ascii.ply");
+  r = tool(test_clouds::dataPath("bun_zipper.ply") + " --tile-size 0 --memory 0.01 -o " + ascii);
+  ASSERT_EQ(r.code, 0) << r.err;
+  EXPECT_EQ(pcl_ribbons::loadRibbonsPLY(ascii).graph.rows(), bunny.cloud->size());
+}
+
+TEST(PcdToRibbons, TiledRunRefusesWhatNeedsTheWholeCloudAndLeavesNothingOnBadInput)
+{
+  const std::string input = test_clouds::dataPath("bun_zipper.ply");
+  const std::string png = tmp("tiled.png"), ply = tmp("tiled_bad.ply"), vtp = tmp("tiled.vtp");
+  for (const std::string& extra : { " --png " + png,
+                                    " --lod 1 -o " + ply,
+                                    " --frames " + tmp("f.pcd"),
+                                    " --field curvature -o " + ply,
+                                    " -o " + vtp }) {
+    const ToolRun r = tool(input + " --tile-size 0.05" + extra);
+    EXPECT_EQ(r.code, 2) << extra << ": " << r.err;
+    EXPECT_NE(r.err.find("tile"), std::string::npos) << r.err;
+  }
+  EXPECT_FALSE(exists(png));
+  EXPECT_FALSE(exists(ply));
+  EXPECT_FALSE(exists(vtp));
+
+  // A binary PCD cut short: a clear error, exit 4, no output, no temporary left.
+  pcl::PointCloud<pcl::PointXYZ> cloud = *test_clouds::bunnyMesh().cloud;
+  const std::string full = tmp("tiled_full.pcd"), cut = tmp("tiled_cut.pcd");
+  ASSERT_EQ(pcl::io::savePCDFileBinary(full, cloud), 0);
+  std::ifstream in(full, std::ios::binary);
+  std::string bytes((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+  std::ofstream(cut, std::ios::binary) << bytes.substr(0, bytes.size() / 2);
+  const ToolRun r = tool(cut + " --tile-size 0.05 -o " + ply + " --stats " + tmp("cut.json"));
+  EXPECT_EQ(r.code, 4) << r.err;
+  EXPECT_NE(r.err.find("truncated"), std::string::npos) << r.err;
+  EXPECT_FALSE(exists(ply));
+}

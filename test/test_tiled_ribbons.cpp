@@ -4,8 +4,12 @@
 #include <limits>
 #include <map>
 
+#include <sys/stat.h>
+#include <unistd.h>
+
 #include <gtest/gtest.h>
 #include <pcl/conversions.h>
+#include <pcl/io/pcd_io.h>
 
 #include <pcl_ribbons/errors.h>
 #include <pcl_ribbons/ribbon_statistics.h>
@@ -237,6 +241,61 @@ TEST(TiledRibbons, BadParametersAreRefusedWithASentence)
   none.push_back(pcl::PointXYZ(std::numeric_limits<float>::quiet_NaN(), 0.f, 0.f));
   EXPECT_THROW(runTiled(none, 1.0, 1, 1, w), InvalidInputError);
   EXPECT_FALSE(w.committed);
+}
+
+/** A source whose second pass fails half-way, as a disk or a network file system can. */
+struct FailingSource : PointSource
+{
+  const pcl::PointCloud<pcl::PointXYZ>& cloud;
+  std::size_t next = 0;
+  int passes = 0;
+  explicit FailingSource(const pcl::PointCloud<pcl::PointXYZ>& c)
+    : cloud(c)
+  {
+  }
+  std::uint64_t rows() const override { return cloud.size(); }
+  void rewind() override
+  {
+    next = 0;
+    ++passes;
+  }
+  std::size_t read(float* xyz, std::size_t max) override
+  {
+    if (passes == 2 && next > cloud.size() / 2)
+      throw RibbonFileError("the cloud cannot be read after point " + std::to_string(next) + ".");
+    const std::size_t n = std::min(max, cloud.size() - next);
+    for (std::size_t i = 0; i < n; ++i)
+      for (int a = 0; a < 3; ++a)
+        xyz[3 * i + a] = cloud[next + i].data[a];
+    next += n;
+    return n;
+  }
+};
+
+TEST(TiledRibbons, AReadThatFailsHalfWayLeavesNoFile)
+{
+  const auto cloud = quality_clouds::randomResampling(
+    std::string(PCL_RIBBONS_TEST_DATA) + "/bun_zipper.ply", 300000, 5);
+  const std::string path = ::testing::TempDir() + "tiled_failing.ply";
+  std::remove(path.c_str());
+  FailingSource source(*cloud);
+  TiledParams p;
+  p.tile_size = tile;
+  RibbonPlyWriter writer(path);
+  EXPECT_THROW(computeTiledRibbons(source, p, writer), RibbonFileError);
+  struct stat st;
+  EXPECT_NE(::stat(path.c_str(), &st), 0);
+
+  // A binary PCD cut short is refused when opened, with the reason.
+  const std::string full = ::testing::TempDir() + "tiled_full.pcd";
+  ASSERT_EQ(pcl::io::savePCDFileBinary(full, *cloud), 0);
+  ASSERT_EQ(::truncate(full.c_str(), 1000000), 0);
+  try {
+    FilePointSource f(full);
+    ADD_FAILURE() << "a truncated file was opened";
+  } catch (const RibbonFileError& e) {
+    EXPECT_NE(std::string(e.what()).find("truncated"), std::string::npos) << e.what();
+  }
 }
 
 } // namespace

@@ -609,6 +609,7 @@ computeTiledRibbons(PointSource& source, const TiledParams& params, TiledRibbonW
         }
         if (inexact == 0 || h >= h_cap)
           break;
+        ++result.halo_widenings;
         h = std::min(h_cap, std::max(2.0 * h, std::isfinite(worst) ? 1.01 * worst : h_cap));
       }
       result.inexact_points += inexact;

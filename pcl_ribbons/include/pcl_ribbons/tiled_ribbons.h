@@ -169,6 +169,8 @@ struct TiledResult
   std::uint64_t rows = 0, points = 0, valid = 0;
   std::size_t tiles = 0;         ///< tiles holding points
   std::uint64_t halo_points = 0; ///< points loaded as halos, over all tiles
+  /** Times a tile's halo had to be widened (and its neighbours searched again). */
+  std::size_t halo_widenings = 0;
   /** Links between points of different tiles (each direction of each link counted). */
   std::uint64_t cross_tile_links = 0;
   /** Points of tiles done before whose free link slot a later tile's point took (mutually). */
