@@ -13,6 +13,20 @@ target_link_libraries(pcd_to_ribbons PRIVATE
 target_compile_definitions(pcd_to_ribbons PRIVATE PCL_RIBBONS_VERSION="${PROJECT_VERSION}")
 install(TARGETS pcd_to_ribbons RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR})
 
+# The tiles over MPI (docs/design.md, "Tiles"): built where OpenMPI is found.
+find_package(MPI COMPONENTS CXX QUIET)
+if(MPI_CXX_FOUND)
+  add_executable(pcd_to_ribbons_mpi pcd_to_ribbons.cpp)
+  target_link_libraries(pcd_to_ribbons_mpi PRIVATE
+    ribbons_app_common pcl_ribbons::pcl_ribbons_render nlohmann_json::nlohmann_json MPI::MPI_CXX
+    pcl_ribbons_warnings)
+  target_compile_definitions(pcd_to_ribbons_mpi PRIVATE
+    PCL_RIBBONS_VERSION="${PROJECT_VERSION}" PCL_RIBBONS_MPI)
+  install(TARGETS pcd_to_ribbons_mpi RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR})
+else()
+  message(STATUS "OpenMPI not found: pcd_to_ribbons_mpi is not built (libopenmpi-dev)")
+endif()
+
 add_executable(ribbons_viewer ribbons_viewer.cpp)
 target_link_libraries(ribbons_viewer PRIVATE
   ribbons_app_common pcl_ribbons::pcl_ribbons_render pcl_ribbons_warnings)

@@ -13,8 +13,13 @@
 #include <limits>
 #include <sstream>
 
+#include <fcntl.h>
 #include <sys/stat.h>
 #include <unistd.h>
+
+#ifdef PCL_RIBBONS_MPI
+#include <mpi.h>
+#endif
 
 #include <CLI/CLI.hpp>
 #include <nlohmann/json.hpp>
@@ -58,6 +63,9 @@ struct Request
   double tile_size = -1.0;
   double memory_gb = 0.0; ///< 0: half the memory available
   std::string temp_dir;
+  /** pcd_to_ribbons_mpi: the tiles shared among processes; only rank 0 writes. */
+  pcl_ribbons::TileExchange* exchange = nullptr;
+  bool writes() const { return !exchange || exchange->rank() == 0; }
 };
 
 /** What a run made, for the report. */
@@ -434,6 +442,7 @@ runTiled(const Request& q, OutputFiles& files)
     progress.done();
   }
   p.tile_size = tile;
+  p.exchange = q.exchange;
   std::string shown;
   p.progress = [&](const std::string& stage, double) {
     if (stage == shown)
@@ -444,8 +453,33 @@ runTiled(const Request& q, OutputFiles& files)
     progress.stage(stage);
   };
   pcl_ribbons::TiledResult r;
-  if (!q.out.ribbons.empty()) {
-    pcl_ribbons::RibbonPlyWriter writer(files.temporaryFor(q.out.ribbons));
+  if (!q.out.ribbons.empty() && q.writes()) {
+    // The temporary is made when the rows come, after every tile: a run stopped before (a rank
+    // that dies and takes the others with it) leaves no file at all.
+    struct LateWriter : pcl_ribbons::TiledRibbonWriter
+    {
+      OutputFiles& files;
+      const std::string& path;
+      std::unique_ptr<pcl_ribbons::RibbonPlyWriter> w;
+      LateWriter(OutputFiles& f, const std::string& p)
+        : files(f)
+        , path(p)
+      {
+      }
+      void begin(std::uint64_t rows, std::uint64_t ribbons) override
+      {
+        w = std::make_unique<pcl_ribbons::RibbonPlyWriter>(files.temporaryFor(path));
+        w->begin(rows, ribbons);
+      }
+      void frames(const pcl_ribbons::FrameRow* f, std::size_t n) override { w->frames(f, n); }
+      void ribbon(pcl_ribbons::RibbonDirection d,
+                  const pcl_ribbons::index_t* rib,
+                  std::size_t n) override
+      {
+        w->ribbon(d, rib, n);
+      }
+      void commit() override { w->commit(); }
+    } writer(files, q.out.ribbons);
     r = pcl_ribbons::computeTiledRibbons(source, p, writer);
   }
   else {
@@ -462,6 +496,8 @@ runTiled(const Request& q, OutputFiles& files)
   }
   if (!shown.empty())
     progress.done();
+  if (!q.writes())
+    return m; // rank 0 writes and reports
   if (r.valid == 0)
     throw Failure(no_finite_point,
                   "no point has a frame: the cloud is degenerate (all points identical or on one "
@@ -532,7 +568,7 @@ runTiled(const Request& q, OutputFiles& files)
  * Reads, estimates, links, decimates, draws and writes; every output goes to its temporary in
  * `files`, and all are put in place at the end.
  */
-Made
+[[maybe_unused]] Made
 run(const Request& q, OutputFiles& files)
 {
   const auto t_start = std::chrono::steady_clock::now();
@@ -696,6 +732,122 @@ report(const Request& q, const Made& m)
 
 } // namespace
 
+#ifdef PCL_RIBBONS_MPI
+/** The tiles of a round shared over MPI_COMM_WORLD, in pieces that MPI's int counts can take. */
+class MpiExchange : public pcl_ribbons::TileExchange
+{
+public:
+  MpiExchange()
+  {
+    MPI_Comm_rank(MPI_COMM_WORLD, &rank_);
+    MPI_Comm_size(MPI_COMM_WORLD, &size_);
+  }
+  int rank() const override { return rank_; }
+  int size() const override { return size_; }
+  std::vector<char> allGather(const std::vector<char>& mine) override
+  {
+    // For the tests: a rank that dies after its first round, while the others wait for it.
+    static const char* fail = std::getenv("PCL_RIBBONS_MPI_TEST_FAIL_RANK");
+    if (fail && std::atoi(fail) == rank_ && ++rounds_ == 2)
+      throw Failure(internal,
+                    "this rank was told to fail in its second round "
+                    "(PCL_RIBBONS_MPI_TEST_FAIL_RANK).");
+    std::uint64_t n = mine.size();
+    std::vector<std::uint64_t> sizes(static_cast<std::size_t>(size_));
+    MPI_Allgather(&n, 1, MPI_UINT64_T, sizes.data(), 1, MPI_UINT64_T, MPI_COMM_WORLD);
+    std::vector<std::uint64_t> offset(sizes.size() + 1, 0);
+    for (std::size_t r = 0; r < sizes.size(); ++r)
+      offset[r + 1] = offset[r] + sizes[r];
+    std::vector<char> all(offset.back());
+    const std::uint64_t piece = (std::uint64_t{ 1 } << 30) / static_cast<std::uint64_t>(size_);
+    std::vector<int> counts(sizes.size()), displs(sizes.size());
+    std::vector<char> buffer;
+    for (std::uint64_t done = 0;; done += piece) {
+      int total = 0;
+      for (std::size_t r = 0; r < sizes.size(); ++r) {
+        counts[r] = static_cast<int>(std::min(piece, sizes[r] > done ? sizes[r] - done : 0));
+        displs[r] = total;
+        total += counts[r];
+      }
+      if (total == 0)
+        break;
+      buffer.resize(static_cast<std::size_t>(total));
+      MPI_Allgatherv(mine.data() + std::min<std::uint64_t>(done, n),
+                     counts[static_cast<std::size_t>(rank_)],
+                     MPI_BYTE,
+                     buffer.data(),
+                     counts.data(),
+                     displs.data(),
+                     MPI_BYTE,
+                     MPI_COMM_WORLD);
+      for (std::size_t r = 0; r < sizes.size(); ++r)
+        std::memcpy(all.data() + offset[r] + done,
+                    buffer.data() + displs[r],
+                    static_cast<std::size_t>(counts[r]));
+    }
+    return all;
+  }
+
+private:
+  int rank_ = 0, size_ = 1;
+  int rounds_ = 0;
+};
+
+int
+main(int argc, char** argv)
+{
+  MPI_Init(&argc, &argv);
+  MpiExchange exchange;
+  Request q;
+  q.exchange = &exchange;
+  const std::string name = exchange.rank() == 0
+                             ? "pcd_to_ribbons_mpi"
+                             : "pcd_to_ribbons_mpi (rank " + std::to_string(exchange.rank()) + ")";
+  OutputFiles files({});
+  // Every rank parses the same line: only rank 0 says what is wrong with it.
+  int saved_err = -1;
+  if (exchange.rank() != 0) {
+    std::fflush(stderr);
+    saved_err = ::dup(STDERR_FILENO);
+    const int null = ::open("/dev/null", O_WRONLY);
+    ::dup2(null, STDERR_FILENO);
+    ::close(null);
+  }
+  const int parsed = runTool(name.c_str(), [&] { return parse(argc, argv, q, files); });
+  if (saved_err >= 0) {
+    std::fflush(stderr);
+    ::dup2(saved_err, STDERR_FILENO);
+    ::close(saved_err);
+  }
+  if (parsed >= 0) {
+    MPI_Finalize();
+    return parsed;
+  }
+  if (q.tile_size < 0.0)
+    q.tile_size = 0.0; // tiles are the point of this tool: sized from --memory
+  if (exchange.rank() != 0)
+    q.quiet = true;
+  const int code = runTool(name.c_str(), [&] {
+    pcl::console::setVerbosityLevel(q.verbose ? pcl::console::L_WARN : pcl::console::L_ALWAYS);
+    try {
+      const Made m = runTiled(q, files);
+      if (q.writes())
+        report(q, m);
+    } catch (const pcl_ribbons::RibbonFileError& e) {
+      throw Failure(unwritable_output, files.withTargetNames(e.what()));
+    }
+    return static_cast<int>(ok);
+  });
+  if (code != 0) {
+    // The others wait in a collective call: stop them all, with this rank's code.
+    std::fprintf(stderr, "%s: stopping every rank.\n", name.c_str());
+    std::fflush(stderr);
+    MPI_Abort(MPI_COMM_WORLD, code);
+  }
+  MPI_Finalize();
+  return 0;
+}
+#else
 int
 main(int argc, char** argv)
 {
@@ -716,3 +868,4 @@ main(int argc, char** argv)
     return static_cast<int>(ok);
   });
 }
+#endif

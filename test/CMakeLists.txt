@@ -89,3 +89,12 @@ target_compile_definitions(score_picture PRIVATE
   MESH_PATH="${CMAKE_CURRENT_SOURCE_DIR}/data/bun_zipper.ply")
 vtk_module_autoinit(TARGETS score_picture
   MODULES VTK::FiltersHybrid VTK::IOPLY VTK::IOImage VTK::RenderingCore VTK::RenderingOpenGL2)
+
+# The tiles over MPI: two ranks against one process (docs/design.md, "Tiles").
+if(TARGET pcd_to_ribbons_mpi AND TARGET make_clouds)
+  add_test(NAME mpi.two_ranks_write_the_same_bytes
+    COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/mpi/run_mpi_test.sh
+      $<TARGET_FILE:pcd_to_ribbons> $<TARGET_FILE:pcd_to_ribbons_mpi> $<TARGET_FILE:make_clouds>
+      ${CMAKE_CURRENT_BINARY_DIR}/mpi_scratch)
+  set_tests_properties(mpi.two_ranks_write_the_same_bytes PROPERTIES TIMEOUT 600)
+endif()

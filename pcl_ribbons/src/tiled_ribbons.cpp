@@ -25,6 +25,7 @@ namespace pcl_ribbons {
 
 PointSource::~PointSource() = default;
 TiledRibbonWriter::~TiledRibbonWriter() = default;
+TileExchange::~TileExchange() = default;
 
 namespace {
 
@@ -187,6 +188,26 @@ struct FrameRecord
   index_t link[4]; ///< Right, Left, Up, Down as nodes of the whole cloud
   std::uint8_t valid, oriented;
   std::uint8_t mutual; ///< bit s: link[s] names this point back on the opposite side
+};
+
+/** What a tile sends: its rows' frames (with H_p and surface variation) and its claims. */
+struct TileRecord
+{
+  FrameRecord frame;
+  float scale, curvature;
+};
+
+/** A done tile's free slot `slot` of node p that a later tile's node q took mutually. */
+struct Claim
+{
+  index_t p;
+  int slot;
+  index_t q;
+};
+
+struct TileHeader
+{
+  std::uint64_t tile, records, claims, inexact, halo, widenings;
 };
 
 /** The cloud's bounds and the tiles' grid over them; a tile is named by its cell's key. */
@@ -523,12 +544,8 @@ computeTiledRibbons(PointSource& source, const TiledParams& params, TiledRibbonW
     const std::size_t buckets = (result.rows + bucket_rows - 1) / bucket_rows;
     Spill<OutRecord> out(
       out_file, buckets, std::clamp<std::size_t>((64u << 20) / buckets, 8192, 1u << 20));
-    for (std::vector<index_t>* l : { &whole.left, &whole.right, &whole.up, &whole.down })
-      resizeLarge(*l, n);
-    resizeLarge(whole.valid, n);
-    resizeLarge(whole.scale, n);
+
     const float nan = std::numeric_limits<float>::quiet_NaN();
-    std::size_t tiles_done = 0;
     std::vector<std::size_t> schedule(tiles.size());
     std::iota(schedule.begin(), schedule.end(), 0);
     for (Tile& t : tiles) {
@@ -538,7 +555,9 @@ computeTiledRibbons(PointSource& source, const TiledParams& params, TiledRibbonW
     std::stable_sort(schedule.begin(), schedule.end(), [&](std::size_t a, std::size_t b) {
       return tiles[a].round < tiles[b].round;
     });
-    for (const std::size_t ti : schedule) {
+    // One tile's work: its rows' records and its claims on done tiles' slots, as bytes (what a
+    // process sends the others under MPI).
+    auto computeTile = [&](std::size_t ti, std::vector<char>& bytes) {
       Tile& tile = tiles[ti];
       const std::size_t core = tile.count;
       const Eigen::Vector3d tlo = grid.tileLo(tile.cell);
@@ -551,6 +570,7 @@ computeTiledRibbons(PointSource& source, const TiledParams& params, TiledRibbonW
       std::vector<index_t> halo;           // nodes of the halo, after the core's rows
       std::vector<std::uint8_t> from_done; // per halo node: its tile is done (final frame)
       std::uint64_t inexact = 0;
+      std::size_t widenings = 0;
       for (;;) {
         halo.clear();
         from_done.clear();
@@ -609,11 +629,9 @@ computeTiledRibbons(PointSource& source, const TiledParams& params, TiledRibbonW
         }
         if (inexact == 0 || h >= h_cap)
           break;
-        ++result.halo_widenings;
+        ++widenings;
         h = std::min(h_cap, std::max(2.0 * h, std::isfinite(worst) ? 1.01 * worst : h_cap));
       }
-      result.inexact_points += inexact;
-      result.halo_points += halo.size();
 
       detail::LocalFrames frames = detail::estimateLocalFrames(
         rows, table, nullptr, threads, detail::FrameScale{ static_cast<std::size_t>(params.k) });
@@ -665,36 +683,24 @@ computeTiledRibbons(PointSource& source, const TiledParams& params, TiledRibbonW
       }
       detail::Links links =
         detail::alignFramesAndLink(rows, table, frames, params.links, threads, preset, fixed);
-      // A done point's free slot that found a mate here: its link becomes that mate (in the
-      // whole cloud's links and in its record, so that no later tile takes the slot again).
+      // A done point's free slot that found a mate here: its link becomes that mate once the
+      // round is done (applyRound: in the whole cloud's links and in its record, so that no
+      // later tile takes the slot again).
+      std::vector<Claim> claims;
       {
         const std::vector<index_t>* slot[4] = { &links.right, &links.left, &links.up, &links.down };
-        std::vector<index_t>* whole_slot[4] = { &whole.right, &whole.left, &whole.up, &whole.down };
         const int opposite[4] = { 1, 0, 3, 2 };
         for (std::size_t i = 0; i < preset.size(); ++i) {
           const auto r = static_cast<std::size_t>(preset[i]);
-          std::uint8_t claimed = 0;
           for (int sl = 0; sl < 4; ++sl) {
             const index_t q = (*slot[sl])[r];
             if ((preset_mutual[i] >> sl & 1) || static_cast<std::size_t>(q) >= core ||
                 (*slot[opposite[sl]])[static_cast<std::size_t>(q)] != static_cast<index_t>(r))
               continue;
-            (*whole_slot[sl])[static_cast<std::size_t>(halo[r - core])] =
-              static_cast<index_t>(tile.first + static_cast<std::size_t>(q));
-            claimed |= static_cast<std::uint8_t>(1 << sl);
+            claims.push_back({ halo[r - core],
+                               sl,
+                               static_cast<index_t>(tile.first + static_cast<std::size_t>(q)) });
           }
-          if (!claimed)
-            continue;
-          const std::uint64_t at = std::uint64_t(halo[r - core]) * sizeof(FrameRecord);
-          FrameRecord f;
-          frames_file.readAt(at, &f, sizeof f);
-          for (int sl = 0; sl < 4; ++sl)
-            if (claimed >> sl & 1)
-              f.link[sl] =
-                static_cast<index_t>(tile.first + static_cast<std::size_t>((*slot[sl])[r]));
-          f.mutual |= claimed;
-          frames_file.writeAt(at, &f, sizeof f);
-          ++result.claimed_links;
         }
       }
       if (params.orient)
@@ -702,68 +708,165 @@ computeTiledRibbons(PointSource& source, const TiledParams& params, TiledRibbonW
           rows, params.sensor_viewpoint ? source.sensorOrigin() : params.viewpoint, frames, links);
       table = detail::NeighbourTable{};
 
-      // The core's rows: to the buckets of the output, the whole cloud's links, the frames
-      // file for the tiles after this one.
+      // The core's records.
       auto nodeOf = [&](index_t r) {
         return static_cast<std::size_t>(r) < core ? static_cast<index_t>(tile.first + r)
                                                   : halo[static_cast<std::size_t>(r) - core];
       };
-      std::vector<FrameRecord> frec(core);
+      TileHeader head;
+      head.tile = ti;
+      head.records = core;
+      head.claims = claims.size();
+      head.inexact = inexact;
+      head.halo = halo.size();
+      head.widenings = widenings;
+      const std::size_t at = bytes.size();
+      bytes.resize(at + sizeof head + core * sizeof(TileRecord) + claims.size() * sizeof(Claim));
+      std::memcpy(bytes.data() + at, &head, sizeof head);
+      auto* rec = reinterpret_cast<TileRecord*>(bytes.data() + at + sizeof head);
+      const std::vector<index_t>* slot[4] = { &links.right, &links.left, &links.up, &links.down };
+      const int opposite[4] = { 1, 0, 3, 2 };
       for (std::size_t r = 0; r < core; ++r) {
-        const std::size_t node = tile.first + r;
-        OutRecord o;
-        o.row = static_cast<std::uint32_t>(row_of[node]);
-        o.node = static_cast<std::uint32_t>(node);
-        FrameRow& f = o.f;
-        f.x = rows.xyz[r].x();
-        f.y = rows.xyz[r].y();
-        f.z = rows.xyz[r].z();
+        TileRecord t;
+        FrameRecord& fr = t.frame;
         const bool valid = frames.valid[r] != 0;
-        FrameRecord& fr = frec[r];
         for (int c = 0; c < 3; ++c) {
-          f.normal[c] = valid ? frames.alpha3[r][c] : nan;
-          f.u[c] = valid ? frames.alpha1[r][c] : nan;
-          f.v[c] = valid ? frames.alpha2[r][c] : nan;
-          fr.a1[c] = f.u[c];
-          fr.a2[c] = f.v[c];
-          fr.a3[c] = f.normal[c];
+          fr.a1[c] = valid ? frames.alpha1[r][c] : nan;
+          fr.a2[c] = valid ? frames.alpha2[r][c] : nan;
+          fr.a3[c] = valid ? frames.alpha3[r][c] : nan;
         }
-        f.scale = valid ? frames.scale[r] : nan;
-        f.curvature = valid ? frames.curvature[r] : nan;
-        const auto self = static_cast<index_t>(node);
-        f.left = valid ? nodeOf(links.left[r]) : self;
-        f.right = valid ? nodeOf(links.right[r]) : self;
-        f.up = valid ? nodeOf(links.up[r]) : self;
-        f.down = valid ? nodeOf(links.down[r]) : self;
-        f.valid = valid;
-        f.oriented = valid ? frames.oriented[r] : 0;
-        fr.valid = f.valid;
-        fr.oriented = f.oriented;
-        const std::vector<index_t>* slot[4] = { &links.right, &links.left, &links.up, &links.down };
-        const int opposite[4] = { 1, 0, 3, 2 };
+        t.scale = valid ? frames.scale[r] : nan;
+        t.curvature = valid ? frames.curvature[r] : nan;
+        fr.valid = valid;
+        fr.oriented = valid ? frames.oriented[r] : 0;
         fr.mutual = 0;
         for (int sl = 0; sl < 4; ++sl) {
           const index_t q = (*slot[sl])[r];
-          fr.link[sl] = nodeOf(q);
+          fr.link[sl] = valid ? nodeOf(q) : static_cast<index_t>(tile.first + r);
           if (valid && q != static_cast<index_t>(r) &&
               (*slot[opposite[sl]])[static_cast<std::size_t>(q)] == static_cast<index_t>(r))
             fr.mutual |= static_cast<std::uint8_t>(1 << sl);
         }
-        whole.left[node] = f.left;
-        whole.right[node] = f.right;
-        whole.up[node] = f.up;
-        whole.down[node] = f.down;
-        whole.valid[node] = f.valid;
-        whole.scale[node] = f.scale;
-        result.valid += valid;
-        out.add(o.row / bucket_rows, o);
+        std::memcpy(rec + r, &t, sizeof t);
       }
-      frames_file.writeAt(
-        std::uint64_t(tile.first) * sizeof(FrameRecord), frec.data(), core * sizeof(FrameRecord));
-      report("estimating tiles", double(++tiles_done) / double(tiles.size()));
+      std::memcpy(bytes.data() + at + sizeof head + core * sizeof(TileRecord),
+                  claims.data(),
+                  claims.size() * sizeof(Claim));
+    };
+
+    // The records of a round's tiles, all of them, in tile order: the frames file, the whole
+    // cloud's arrays and the output's buckets; then the claims, in tile order (the first claim
+    // of a slot wins). The same whether the tiles were done here or spread over processes.
+    const bool keeps_output = !params.exchange || params.exchange->rank() == 0;
+    if (keeps_output) {
+      for (std::vector<index_t>* l : { &whole.left, &whole.right, &whole.up, &whole.down })
+        resizeLarge(*l, n);
+      resizeLarge(whole.valid, n);
+      resizeLarge(whole.scale, n);
     }
+    std::size_t tiles_done = 0;
+    auto applyRound = [&](const std::vector<char>& bytes) {
+      std::vector<std::pair<std::size_t, std::size_t>> parts; // tile, offset of its header
+      for (std::size_t at = 0; at < bytes.size();) {
+        TileHeader head;
+        std::memcpy(&head, bytes.data() + at, sizeof head);
+        parts.emplace_back(head.tile, at);
+        at += sizeof head + head.records * sizeof(TileRecord) + head.claims * sizeof(Claim);
+      }
+      std::sort(parts.begin(), parts.end());
+      std::vector<TileRecord> recs;
+      std::vector<FrameRecord> frec;
+      for (const auto& [ti, at] : parts) {
+        TileHeader head;
+        std::memcpy(&head, bytes.data() + at, sizeof head);
+        const Tile& tile = tiles[ti];
+        result.inexact_points += head.inexact;
+        result.halo_points += head.halo;
+        result.halo_widenings += head.widenings;
+        recs.resize(head.records);
+        std::memcpy(
+          recs.data(), bytes.data() + at + sizeof head, head.records * sizeof(TileRecord));
+        frec.resize(head.records);
+        for (std::size_t r = 0; r < head.records; ++r) {
+          const TileRecord& t = recs[r];
+          const FrameRecord& fr = t.frame;
+          frec[r] = fr;
+          const std::size_t node = tile.first + r;
+          result.valid += fr.valid;
+          if (!keeps_output)
+            continue;
+          whole.right[node] = fr.link[0];
+          whole.left[node] = fr.link[1];
+          whole.up[node] = fr.link[2];
+          whole.down[node] = fr.link[3];
+          whole.valid[node] = fr.valid;
+          whole.scale[node] = t.scale;
+          OutRecord o;
+          o.row = static_cast<std::uint32_t>(row_of[node]);
+          o.node = static_cast<std::uint32_t>(node);
+          FrameRow& f = o.f;
+          f.x = whole.xyz[node].x();
+          f.y = whole.xyz[node].y();
+          f.z = whole.xyz[node].z();
+          for (int c = 0; c < 3; ++c) {
+            f.normal[c] = fr.a3[c];
+            f.u[c] = fr.a1[c];
+            f.v[c] = fr.a2[c];
+          }
+          f.scale = t.scale;
+          f.curvature = t.curvature;
+          f.left = f.right = f.up = f.down = 0; // the whole cloud's links, when written
+          f.valid = fr.valid;
+          f.oriented = fr.oriented;
+          out.add(o.row / bucket_rows, o);
+        }
+        frames_file.writeAt(std::uint64_t(tile.first) * sizeof(FrameRecord),
+                            frec.data(),
+                            frec.size() * sizeof(FrameRecord));
+        report("estimating tiles", double(++tiles_done) / double(tiles.size()));
+      }
+      std::vector<index_t>* whole_slot[4] = { &whole.right, &whole.left, &whole.up, &whole.down };
+      for (const auto& [ti, at] : parts) {
+        TileHeader head;
+        std::memcpy(&head, bytes.data() + at, sizeof head);
+        std::vector<Claim> claims(head.claims);
+        std::memcpy(claims.data(),
+                    bytes.data() + at + sizeof head + head.records * sizeof(TileRecord),
+                    head.claims * sizeof(Claim));
+        for (const Claim& c : claims) {
+          const std::uint64_t pos = std::uint64_t(c.p) * sizeof(FrameRecord);
+          FrameRecord f;
+          frames_file.readAt(pos, &f, sizeof f);
+          if (f.mutual >> c.slot & 1)
+            continue; // claimed in this round by a tile before
+          f.link[c.slot] = c.q;
+          f.mutual |= static_cast<std::uint8_t>(1 << c.slot);
+          frames_file.writeAt(pos, &f, sizeof f);
+          if (keeps_output)
+            (*whole_slot[c.slot])[static_cast<std::size_t>(c.p)] = c.q;
+          ++result.claimed_links;
+        }
+      }
+    };
+
+    for (std::size_t first = 0; first < schedule.size();) {
+      std::size_t last = first;
+      while (last < schedule.size() && tiles[schedule[last]].round == tiles[schedule[first]].round)
+        ++last;
+      std::vector<char> mine;
+      const int ranks = params.exchange ? params.exchange->size() : 1;
+      const int rank = params.exchange ? params.exchange->rank() : 0;
+      for (std::size_t j = first; j < last; ++j)
+        if (static_cast<int>((j - first) % static_cast<std::size_t>(ranks)) == rank)
+          computeTile(schedule[j], mine);
+      applyRound(params.exchange ? params.exchange->allGather(mine) : mine);
+      first = last;
+    }
+
     out.flushAll();
     result.seconds_estimation = seconds(t0);
+    if (!keeps_output)
+      return result; // rank 0 links and writes
 
     // 4. Ribbons over the whole cloud.
     t0 = std::chrono::steady_clock::now();

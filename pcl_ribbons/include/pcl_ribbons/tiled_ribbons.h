@@ -141,6 +141,22 @@ private:
   std::unique_ptr<Impl> impl_;
 };
 
+/**
+ * \brief How several processes share the tiles of each round (pcd_to_ribbons_mpi implements it
+ * over MPI): process `rank()` of `size()` does the round's tiles j with j % size == rank, and
+ * allGather gives every process what all did. Only rank 0 links and writes; the result is the
+ * same bytes as in one process.
+ */
+class PCL_RIBBONS_EXPORT TileExchange
+{
+public:
+  virtual ~TileExchange();
+  virtual int rank() const = 0;
+  virtual int size() const = 0;
+  /** \brief Every process's `mine`, concatenated in rank order (collective: all call it). */
+  virtual std::vector<char> allGather(const std::vector<char>& mine) = 0;
+};
+
 /** \brief Parameters of computeTiledRibbons. */
 struct TiledParams
 {
@@ -159,6 +175,8 @@ struct TiledParams
   thread_count threads = 0;
   /** Directory of the temporary files (the binned points, the rows waiting to be written). */
   std::string work_dir = "/tmp";
+  /** Null: every tile in this process. Else the tiles are shared (TileExchange). */
+  TileExchange* exchange = nullptr;
   /** Called now and then with a stage's name and how far it is (0..1). */
   std::function<void(const std::string& stage, double done)> progress;
 };
