@@ -321,9 +321,11 @@ automaticTileSize(PointSource& source, double memory_bytes)
   scanBounds(source, rows, usable, lo, hi);
   if (usable == 0)
     return 0.0;
-  // The whole cloud's share (positions, links, the linking) and a tile's, a point each
-  // (docs/design.md, "Tiles": measured about 90 and 500 bytes), with a margin for the halo.
-  const double whole = 100.0 * double(usable);
+  // While tiles are estimated the whole cloud keeps positions, rows, links, flags and H_p (37
+  // bytes a point); a tile takes about 500 bytes a point of it and its halo, 650 with a margin
+  // (docs/design.md, "Tiles"). The linking after the tiles needs about 90 bytes a point whatever
+  // the tile size.
+  const double whole = 40.0 * double(usable);
   const double per_tile_point = 650.0;
   const double budget_points = (memory_bytes - whole) / per_tile_point;
   if (budget_points >= double(usable))
