@@ -435,9 +435,11 @@ runTiled(const Request& q, OutputFiles& files)
   double tile = q.tile_size;
   if (tile == 0.0) {
     progress.stage("choosing the tile size");
+    const auto t0 = std::chrono::steady_clock::now();
     const double memory = q.memory_gb > 0 ? q.memory_gb * 1e9 : defaultMemoryBytes();
     tile = pcl_ribbons::automaticTileSize(source, memory);
-    if (tile == 0.0) // one tile holds it all
+    t.load += seconds(t0); // two more reads of the input
+    if (tile == 0.0)       // one tile holds it all
       tile = 1e30;
     progress.done();
   }

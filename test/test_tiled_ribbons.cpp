@@ -2,7 +2,10 @@
 #include <cmath>
 #include <cstring>
 #include <limits>
+#include <condition_variable>
 #include <map>
+#include <mutex>
+#include <thread>
 
 #include <sys/stat.h>
 #include <unistd.h>
@@ -10,6 +13,7 @@
 #include <gtest/gtest.h>
 #include <pcl/conversions.h>
 #include <pcl/io/pcd_io.h>
+#include <pcl/io/ply_io.h>
 
 #include <pcl_ribbons/errors.h>
 #include <pcl_ribbons/ribbon_statistics.h>
@@ -241,6 +245,135 @@ TEST(TiledRibbons, BadParametersAreRefusedWithASentence)
   none.push_back(pcl::PointXYZ(std::numeric_limits<float>::quiet_NaN(), 0.f, 0.f));
   EXPECT_THROW(runTiled(none, 1.0, 1, 1, w), InvalidInputError);
   EXPECT_FALSE(w.committed);
+}
+
+TEST(TiledRibbons, FilePointSourceReadsBinaryAndCompressedPcdAndBinaryPlyBlockByBlock)
+{
+  auto cloud = quality_clouds::randomResampling(
+    std::string(PCL_RIBBONS_TEST_DATA) + "/bun_zipper.ply", 150000, 7);
+  (*cloud)[5].x = std::numeric_limits<float>::quiet_NaN();
+  const std::string dir = ::testing::TempDir();
+  const std::string binary = dir + "source_binary.pcd", packed = dir + "source_packed.pcd";
+  ASSERT_EQ(pcl::io::savePCDFileBinary(binary, *cloud), 0);
+  ASSERT_EQ(pcl::io::savePCDFileBinaryCompressed(packed, *cloud), 0);
+  const std::string ply = dir + "source_binary.ply";
+  ASSERT_EQ(pcl::io::savePLYFileBinary(ply, *cloud), 0);
+  for (const std::string& path : { binary, packed, ply }) {
+    ASSERT_TRUE(FilePointSource::canRead(path)) << path;
+    FilePointSource source(path);
+    ASSERT_EQ(source.rows(), cloud->size());
+    for (int pass = 0; pass < 2; ++pass) { // read twice, as computeTiledRibbons does
+      source.rewind();
+      std::vector<float> xyz(3 * 4096);
+      std::size_t row = 0, bad = 0;
+      for (std::size_t n; (n = source.read(xyz.data(), 4096)) > 0; row += n)
+        for (std::size_t i = 0; i < n; ++i)
+          for (int a = 0; a < 3; ++a) {
+            const float want = (*cloud)[row + i].data[a], got = xyz[3 * i + a];
+            bad += !(want == got || (std::isnan(want) && std::isnan(got)));
+          }
+      EXPECT_EQ(row, cloud->size()) << path;
+      EXPECT_EQ(bad, 0u) << path;
+    }
+  }
+  // Compressed data cut short are refused with the reason.
+  ASSERT_EQ(::truncate(packed.c_str(), 200000), 0);
+  try {
+    FilePointSource f(packed);
+    ADD_FAILURE() << "truncated compressed data were opened";
+  } catch (const RibbonFileError& e) {
+    EXPECT_NE(std::string(e.what()).find("truncated"), std::string::npos) << e.what();
+  }
+  // An ASCII file is not read here (the tool loads it whole).
+  EXPECT_FALSE(FilePointSource::canRead(std::string(PCL_RIBBONS_TEST_DATA) + "/bun_zipper.ply"));
+}
+
+/** TileExchange between threads of this process: what MPI does between processes. */
+class ThreadExchange
+{
+public:
+  explicit ThreadExchange(int size)
+    : parts_(static_cast<std::size_t>(size))
+  {
+  }
+
+  struct Rank : TileExchange
+  {
+    ThreadExchange* shared;
+    int r;
+    int rank() const override { return r; }
+    int size() const override { return static_cast<int>(shared->parts_.size()); }
+    std::vector<char> allGather(const std::vector<char>& mine) override
+    {
+      return shared->gather(r, mine);
+    }
+  };
+
+private:
+  std::vector<char> gather(int r, const std::vector<char>& mine)
+  {
+    std::unique_lock<std::mutex> lock(m_);
+    const int generation = generation_;
+    parts_[static_cast<std::size_t>(r)] = mine;
+    if (++arrived_ == static_cast<int>(parts_.size())) {
+      all_.clear();
+      for (const auto& p : parts_)
+        all_.insert(all_.end(), p.begin(), p.end());
+      arrived_ = 0;
+      ++generation_;
+      cv_.notify_all();
+    }
+    else
+      cv_.wait(lock, [&] { return generation_ != generation; });
+    return all_;
+  }
+
+  std::mutex m_;
+  std::condition_variable cv_;
+  std::vector<std::vector<char>> parts_;
+  std::vector<char> all_;
+  int arrived_ = 0, generation_ = 0;
+};
+
+TEST(TiledRibbons, TilesSharedAmongThreeProcessesGiveTheSameResult)
+{
+  const auto cloud = quality_clouds::randomResampling(
+    std::string(PCL_RIBBONS_TEST_DATA) + "/bun_zipper.ply", 60000, 6);
+  MemoryWriter alone;
+  runTiled(*cloud, tile, 3, 1, alone);
+
+  pcl::PCLPointCloud2 c2;
+  pcl::toPCLPointCloud2(*cloud, c2);
+  ThreadExchange shared(3);
+  std::vector<MemoryWriter> writers(3);
+  std::vector<TiledResult> results(3);
+  std::vector<std::thread> ranks;
+  for (int r = 0; r < 3; ++r)
+    ranks.emplace_back([&, r] {
+      ThreadExchange::Rank rank;
+      rank.shared = &shared;
+      rank.r = r;
+      CloudPointSource source(c2);
+      TiledParams p;
+      p.tile_size = tile;
+      p.links.seed = p.linker.seed = 3;
+      p.threads = 1;
+      p.exchange = &rank;
+      results[static_cast<std::size_t>(r)] =
+        computeTiledRibbons(source, p, writers[static_cast<std::size_t>(r)]);
+    });
+  for (auto& t : ranks)
+    t.join();
+  ASSERT_TRUE(writers[0].committed);
+  EXPECT_FALSE(writers[1].committed); // only rank 0 writes
+  EXPECT_TRUE(writers[2].rows.empty());
+  ASSERT_EQ(writers[0].rows.size(), alone.rows.size());
+  EXPECT_EQ(
+    std::memcmp(writers[0].rows.data(), alone.rows.data(), alone.rows.size() * sizeof(FrameRow)),
+    0);
+  EXPECT_EQ(writers[0].ribbons, alone.ribbons);
+  EXPECT_EQ(results[0].valid, results[1].valid);
+  EXPECT_GT(results[0].claimed_links, 0u);
 }
 
 /** A source whose second pass fails half-way, as a disk or a network file system can. */

@@ -1,10 +1,15 @@
 // FilePointSource: x, y, z of a .pcd or .ply, a block at a time where the file allows it.
 #include <pcl_ribbons/tiled_ribbons.h>
 
+#include <cerrno>
 #include <cstdio>
+#include <cstdlib>
 #include <cstring>
 #include <fstream>
 #include <sstream>
+
+#include <fcntl.h>
+#include <unistd.h>
 
 #include <pcl/PCLPointCloud2.h>
 
@@ -17,9 +22,27 @@ namespace {
 /** One of x, y, z: where it lies in a point's bytes and how it is stored. */
 struct Axis
 {
-  std::size_t offset = 0;
+  std::size_t offset = 0; ///< in a point's bytes
   std::uint8_t datatype = pcl::PCLPointField::FLOAT32;
+  std::size_t bytes = 4; ///< the field's size times its count
 };
+
+std::size_t
+valueSize(std::uint8_t type)
+{
+  switch (type) {
+    case pcl::PCLPointField::INT8:
+    case pcl::PCLPointField::UINT8:
+      return 1;
+    case pcl::PCLPointField::INT16:
+    case pcl::PCLPointField::UINT16:
+      return 2;
+    case pcl::PCLPointField::FLOAT64:
+      return 8;
+    default:
+      return 4;
+  }
+}
 
 float
 valueAt(const std::uint8_t* p, std::uint8_t type)
@@ -104,11 +127,103 @@ struct FilePointSource::Impl
   Axis axis[3];
   std::uint64_t next = 0;
   std::vector<std::uint8_t> buffer;
+  // binary_compressed: the LZF data, decompressed to a scratch file, field after field.
+  bool compressed = false;
+  int scratch = -1;
 
   ~Impl()
   {
     if (file)
       std::fclose(file);
+    if (scratch >= 0)
+      ::close(scratch);
+  }
+
+  /**
+   * LZF (as PCL writes binary_compressed data), decoded from the file a byte at a time into a
+   * scratch file through a window of 1 MB: memory stays small whatever the cloud's size.
+   */
+  void decompress(std::uint32_t packed, std::uint64_t unpacked)
+  {
+    const char* tmp = std::getenv("TMPDIR");
+    std::string name = std::string(tmp && *tmp ? tmp : "/tmp") + "/.pcl_ribbons_lzf.XXXXXX";
+    scratch = ::mkstemp(&name[0]);
+    if (scratch < 0)
+      throw RibbonFileError("cannot decompress " + path + ": no temporary file (" +
+                            std::strerror(errno) + ").");
+    ::unlink(name.c_str());
+    std::vector<std::uint8_t> in(1 << 20);
+    std::size_t in_at = 0, in_size = 0;
+    std::uint64_t consumed = 0;
+    auto corrupt = [&]() {
+      return RibbonFileError(path + " is corrupt: its compressed data do not decode to the " +
+                             std::to_string(unpacked) + " bytes its header promises.");
+    };
+    auto next = [&]() -> std::uint8_t {
+      if (in_at == in_size) {
+        if (consumed == packed)
+          throw corrupt();
+        in_size =
+          std::fread(in.data(), 1, std::min<std::uint64_t>(in.size(), packed - consumed), file);
+        if (in_size == 0)
+          throw RibbonFileError(path + " is truncated inside its compressed data.");
+        consumed += in_size;
+        in_at = 0;
+      }
+      return in[in_at++];
+    };
+    constexpr std::size_t window = 8192 + 256; // LZF reaches 8 KB back
+    std::vector<std::uint8_t> out(std::size_t{ 1 } << 20);
+    std::size_t op = 0;        // in `out`
+    std::uint64_t written = 0; // to the scratch file, before out[0]
+    auto flush = [&](std::size_t keep) {
+      const std::size_t give = op - keep;
+      std::size_t done = 0;
+      while (done < give) {
+        const ssize_t w =
+          ::pwrite(scratch, out.data() + done, give - done, static_cast<off_t>(written + done));
+        if (w <= 0)
+          throw RibbonFileError("cannot decompress " + path +
+                                ": the temporary file cannot be "
+                                "written.");
+        done += static_cast<std::size_t>(w);
+      }
+      std::memmove(out.data(), out.data() + give, keep);
+      written += give;
+      op = keep;
+    };
+    while (consumed < packed || in_at < in_size) {
+      const unsigned ctrl = next();
+      std::size_t len;
+      std::size_t back = 0;
+      if (ctrl < 32)
+        len = ctrl + 1;
+      else {
+        len = ctrl >> 5;
+        if (len == 7)
+          len += next();
+        len += 2;
+        back = ((ctrl & 0x1f) << 8) + next() + 1;
+        if (back > written + op)
+          throw corrupt();
+      }
+      if (written + op + len > unpacked)
+        throw corrupt();
+      if (op + len > out.size())
+        flush(std::min(op, window));
+      if (back == 0)
+        for (std::size_t i = 0; i < len; ++i)
+          out[op++] = next();
+      else {
+        if (back > op)
+          throw corrupt(); // beyond the window kept (cannot happen in LZF: 8 KB at most)
+        for (std::size_t i = 0; i < len; ++i, ++op)
+          out[op] = out[op - back];
+      }
+    }
+    flush(0);
+    if (written != unpacked)
+      throw corrupt();
   }
 
   void axesFrom(const std::vector<pcl::PCLPointField>& fields)
@@ -120,6 +235,7 @@ struct FilePointSource::Impl
         if (f.name == names[a]) {
           axis[a].offset = f.offset;
           axis[a].datatype = f.datatype;
+          axis[a].bytes = valueSize(f.datatype) * std::max<std::uint32_t>(1, f.count);
           found = true;
         }
       if (!found)
@@ -165,8 +281,9 @@ struct FilePointSource::Impl
       else if (key == "DATA") {
         std::string kind;
         w >> kind;
-        if (kind != "binary")
+        if (kind != "binary" && kind != "binary_compressed")
           return false;
+        compressed = kind == "binary_compressed";
         if (counts.empty())
           counts.assign(names.size(), 1);
         if (names.size() != sizes.size() || names.size() != types.size() ||
@@ -179,7 +296,7 @@ struct FilePointSource::Impl
           pcl::PCLPointField f;
           f.name = names[i];
           f.offset = static_cast<std::uint32_t>(bytes);
-          f.count = 1;
+          f.count = static_cast<std::uint32_t>(counts[i]);
           const char t = types[i];
           const std::size_t z = sizes[i];
           f.datatype = t == 'F'
@@ -273,6 +390,20 @@ struct FilePointSource::Impl
       throw RibbonFileError("cannot read " + path + ": " + std::strerror(errno) + ".");
     std::fseek(file, 0, SEEK_END);
     const long size = std::ftell(file);
+    if (compressed) {
+      std::uint32_t words[2] = { 0, 0 };
+      std::fseek(file, static_cast<long>(data_start), SEEK_SET);
+      if (size < 0 || std::fread(words, 4, 2, file) != 2 ||
+          static_cast<std::uint64_t>(size) < data_start + 8 + words[0])
+        throw RibbonFileError(path + " is truncated: it holds less compressed data than its "
+                                     "header says.");
+      if (words[1] != rows * point_bytes)
+        throw RibbonFileError(path + " is corrupt: its compressed data would decode to " +
+                              std::to_string(words[1]) + " bytes, not the " +
+                              std::to_string(rows * point_bytes) + " of its points.");
+      decompress(words[0], words[1]);
+      return;
+    }
     if (size < 0 || static_cast<std::uint64_t>(size) < data_start + rows * point_bytes)
       throw RibbonFileError(path + " is truncated: it holds less data than its " +
                             std::to_string(rows) + " points need.");
@@ -324,7 +455,8 @@ void
 FilePointSource::rewind()
 {
   impl_->next = 0;
-  if (std::fseek(impl_->file, static_cast<long>(impl_->data_start), SEEK_SET) != 0)
+  if (!impl_->compressed &&
+      std::fseek(impl_->file, static_cast<long>(impl_->data_start), SEEK_SET) != 0)
     throw RibbonFileError("cannot read " + impl_->path + ": " + std::strerror(errno) + ".");
 }
 
@@ -335,6 +467,26 @@ FilePointSource::read(float* xyz, std::size_t max)
   const std::size_t n = static_cast<std::size_t>(std::min<std::uint64_t>(max, m.rows - m.next));
   if (n == 0)
     return 0;
+  if (m.compressed) {
+    // Field after field: x of every point, then y, ...; each axis read from its block.
+    for (int a = 0; a < 3; ++a) {
+      const std::size_t field_bytes = m.axis[a].bytes;
+      m.buffer.resize(n * field_bytes);
+      const std::uint64_t at = m.rows * m.axis[a].offset + m.next * field_bytes;
+      std::size_t done = 0;
+      while (done < m.buffer.size()) {
+        const ssize_t r = ::pread(
+          m.scratch, m.buffer.data() + done, m.buffer.size() - done, static_cast<off_t>(at + done));
+        if (r <= 0)
+          throw RibbonFileError("cannot read back the decompressed " + m.path + ".");
+        done += static_cast<std::size_t>(r);
+      }
+      for (std::size_t i = 0; i < n; ++i)
+        xyz[3 * i + a] = valueAt(m.buffer.data() + i * field_bytes, m.axis[a].datatype);
+    }
+    m.next += n;
+    return n;
+  }
   m.buffer.resize(n * m.point_bytes);
   if (std::fread(m.buffer.data(), m.point_bytes, n, m.file) != n)
     throw RibbonFileError(m.path + " is truncated or cannot be read after point " +

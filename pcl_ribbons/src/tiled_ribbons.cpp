@@ -102,7 +102,7 @@ class Spill
 public:
   Spill(ScratchFile& file, std::size_t keys, std::size_t buffer_bytes)
     : file_(file)
-    , buffer_records_(std::max<std::size_t>(64, buffer_bytes / sizeof(Rec)))
+    , buffer_records_(std::max<std::size_t>(4, buffer_bytes / sizeof(Rec)))
     , buffers_(keys)
     , chunks_(keys)
   {
@@ -113,6 +113,10 @@ public:
   {
     buffers_.emplace_back();
     chunks_.emplace_back();
+    // All buffers together stay under 64 MB: new keys get smaller ones.
+    constexpr std::size_t cap = std::size_t{ 64 } << 20;
+    if (buffers_.size() * buffer_records_ * sizeof(Rec) > cap)
+      buffer_records_ = std::max<std::size_t>(4, cap / (buffers_.size() * sizeof(Rec)));
     return buffers_.size() - 1;
   }
 
@@ -122,7 +126,7 @@ public:
     if (b.capacity() == 0)
       b.reserve(buffer_records_);
     b.push_back(r);
-    if (b.size() == buffer_records_)
+    if (b.size() >= buffer_records_)
       flush(key);
   }
 
@@ -398,7 +402,7 @@ computeTiledRibbons(PointSource& source, const TiledParams& params, TiledRibbonW
                                 "than 2^21 tiles along an axis.");
     grid.dims[a] = static_cast<std::int64_t>(cells);
   }
-  constexpr std::size_t max_tiles = std::size_t{ 1 } << 20;
+  constexpr std::size_t max_tiles = std::size_t{ 1 } << 16; // 2 KB each for its sub-cells
   ScratchFile bins_file(params.work_dir);
   std::unordered_map<std::uint64_t, std::size_t> slot_of; // tile key -> bin, in order first met
   std::vector<std::uint64_t> slot_key, slot_count;
@@ -417,9 +421,9 @@ computeTiledRibbons(PointSource& source, const TiledParams& params, TiledRibbonW
         auto [it, fresh] = slot_of.emplace(key, slot_key.size());
         if (fresh) {
           if (slot_key.size() == max_tiles)
-            detail::throwInvalidInput("computeTiledRibbons: a tile size of " +
-                                      std::to_string(params.tile_size) +
-                                      " puts points into more than 2^20 tiles.");
+            detail::throwInvalidInput(
+              "computeTiledRibbons: a tile size of " + std::to_string(params.tile_size) +
+              " puts points into more than 65536 tiles; choose larger tiles.");
           bins.addKey();
           slot_key.push_back(key);
           slot_count.push_back(0);
@@ -729,7 +733,7 @@ computeTiledRibbons(PointSource& source, const TiledParams& params, TiledRibbonW
       const std::vector<index_t>* slot[4] = { &links.right, &links.left, &links.up, &links.down };
       const int opposite[4] = { 1, 0, 3, 2 };
       for (std::size_t r = 0; r < core; ++r) {
-        TileRecord t;
+        TileRecord t{};
         FrameRecord& fr = t.frame;
         const bool valid = frames.valid[r] != 0;
         for (int c = 0; c < 3; ++c) {
@@ -803,7 +807,7 @@ computeTiledRibbons(PointSource& source, const TiledParams& params, TiledRibbonW
           whole.down[node] = fr.link[3];
           whole.valid[node] = fr.valid;
           whole.scale[node] = t.scale;
-          OutRecord o;
+          OutRecord o{};
           o.row = static_cast<std::uint32_t>(row_of[node]);
           o.node = static_cast<std::uint32_t>(node);
           FrameRow& f = o.f;
