@@ -23,6 +23,9 @@
   <build_depend>nanoflann</build_depend>
   <build_depend>cli11</build_depend>
   <build_depend>nlohmann-json-dev</build_depend>
+  <!-- pcd_to_ribbons_mpi, built where OpenMPI is found (rosdep's key installs nothing on Debian,
+       where libopenmpi-dev comes with PCL's VTK) -->
+  <build_depend>openmpi</build_depend>
 
   <test_depend>gtest</test_depend>
   <test_depend>tinyxml2</test_depend>

@@ -13,6 +13,7 @@ KNOWN_ROSDEP_KEYS = {
     "cmake", "libpcl-all-dev", "eigen", "libflann-dev", "liblz4-dev", "libx11-dev", "cli11",
     "nlohmann-json-dev", "gtest", "tinyxml2", "python3", "python3-catkin-pkg", "xvfb",
     "nanoflann",  # debian: libnanoflann-dev
+    "openmpi",  # debian: nothing (libopenmpi-dev comes with PCL's VTK; the set-up script names it)
 }
 
 # What each find_package() of the CMake files needs declared, and whether only the tests use it.
@@ -24,6 +25,7 @@ FIND_PACKAGE_KEYS = {
     "CLI11": ("cli11", False),
     "nlohmann_json": ("nlohmann-json-dev", False),
     "OpenMP": (None, False),  # the compiler's own
+    "MPI": ("openmpi", False),  # pcd_to_ribbons_mpi, built where found
     "GTest": ("gtest", True),
     "tinyxml2": ("tinyxml2", True),
     "pcl_ribbons": (None, True),  # the consumer test finds this package itself

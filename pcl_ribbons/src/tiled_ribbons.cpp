@@ -582,8 +582,8 @@ computeTiledRibbons(PointSource& source, const TiledParams& params, TiledRibbonW
         from_done.clear();
         const Eigen::Vector3d blo = tlo - Eigen::Vector3d::Constant(h);
         const Eigen::Vector3d bhi = thi + Eigen::Vector3d::Constant(h);
-        const auto reach = static_cast<std::int64_t>(std::ceil(h / grid.size));
-        eachNeighbour(tile, reach, [&](std::size_t o) {
+        const auto tiles_out = static_cast<std::int64_t>(std::ceil(h / grid.size));
+        eachNeighbour(tile, tiles_out, [&](std::size_t o) {
           const Tile& other = tiles[o];
           const Eigen::Vector3d olo = grid.tileLo(other.cell);
           const double sub = grid.size / (1 << sub_bits);
