@@ -511,10 +511,11 @@ checkMemory(std::size_t points, std::size_t file_bytes, std::size_t neighbours)
   if (::getrlimit(RLIMIT_AS, &lim) == 0 && lim.rlim_cur != RLIM_INFINITY)
     available = std::min(available, static_cast<long double>(lim.rlim_cur) * 0.8L);
   if (available > 0 && need > available) {
-    char b[240];
+    char b[320];
     std::snprintf(b,
                   sizeof b,
-                  "not enough memory for %zu points: about %.1f GB needed, %.1f GB available.",
+                  "not enough memory for %zu points: about %.1f GB needed, %.1f GB available "
+                  "(pcd_to_ribbons --tile-size 0 makes ribbons in the memory there is).",
                   points,
                   static_cast<double>(need / 1e9L),
                   static_cast<double>(available / 1e9L));
