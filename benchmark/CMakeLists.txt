@@ -13,3 +13,7 @@ target_compile_options(make_clouds PRIVATE -Wall -Wextra)
 target_include_directories(make_clouds PRIVATE ${PROJECT_SOURCE_DIR}/test)
 target_compile_definitions(make_clouds PRIVATE
   PCL_RIBBONS_BENCHMARK_MESH="${PROJECT_SOURCE_DIR}/test/data/bun_zipper.ply")
+# The drawing stage alone on a ribbons PLY (repeatable under callgrind).
+add_executable(drawing_benchmark drawing_benchmark.cpp)
+target_link_libraries(drawing_benchmark PRIVATE pcl_ribbons::pcl_ribbons)
+target_compile_options(drawing_benchmark PRIVATE -Wall -Wextra)

@@ -17,13 +17,6 @@ namespace pcl_ribbons {
 
 using detail::StrokeLayout;
 
-Eigen::Vector3f
-Camera::viewDirection(const Eigen::Vector3f& p) const
-{
-  const Eigen::Vector3f d = orthographic ? Eigen::Vector3f(focal - eye) : Eigen::Vector3f(p - eye);
-  return d.normalized();
-}
-
 Camera
 Camera::fit(const Eigen::Vector3f& centre,
             float radius,
@@ -104,21 +97,6 @@ Projection::Projection(const Camera& c, int width, int height)
   // VTK's view angle is vertical; pixels are square.
   focal_px_ = 0.5f * height / std::tan(0.5f * c.view_angle_deg * static_cast<float>(M_PI) / 180.f);
   ortho_px_ = 0.5f * height / c.parallel_scale;
-}
-
-Eigen::Vector3f
-Projection::operator()(const Eigen::Vector3f& p) const
-{
-  const Eigen::Vector3f v = rotation_ * (p - eye_);
-  const float depth = -v.z();
-  const float scale = orthographic_ ? ortho_px_ : focal_px_ / depth;
-  return Eigen::Vector3f(cx_ + v.x() * scale, cy_ - v.y() * scale, depth);
-}
-
-float
-Projection::pixelsPerUnit(float depth) const
-{
-  return orthographic_ ? ortho_px_ : focal_px_ / depth;
 }
 
 void
@@ -328,6 +306,22 @@ detail::layoutStrokes(const RibbonGraph& g,
                  g.oriented[p] };
     }
   }
+  layout.box_min.resize(ribbons.size());
+  layout.box_max.resize(ribbons.size());
+  layout.max_scale.resize(ribbons.size());
+#pragma omp parallel for num_threads(threads) schedule(dynamic, 256)
+  for (std::ptrdiff_t r = 0; r < static_cast<std::ptrdiff_t>(ribbons.size()); ++r) {
+    Eigen::Vector3f lo = Eigen::Vector3f::Constant(std::numeric_limits<float>::max()), hi = -lo;
+    float scale = 0.f;
+    for (std::uint32_t q = layout.offsets[r]; q < layout.offsets[r + 1]; ++q) {
+      lo = lo.cwiseMin(layout.points[q].x);
+      hi = hi.cwiseMax(layout.points[q].x);
+      scale = std::max(scale, layout.points[q].scale);
+    }
+    layout.box_min[r] = lo;
+    layout.box_max[r] = hi;
+    layout.max_scale[r] = scale;
+  }
   layout.set_begin.assign(1, 0);
   for (const auto& set : sets)
     layout.set_begin.push_back(layout.set_begin.back() + static_cast<std::uint32_t>(set->size()));
@@ -377,6 +371,18 @@ StrokeSource::ribbons() const
 
 namespace {
 
+/**
+ * An occluder's half width, in units of H_p. Silhouette fins stand along the normal, not on the
+ * surface: their width is not what the occluder has to cover (a wide one hides the fins of thin
+ * parts such as the bunny's ears).
+ */
+float
+occluderHalfWidth(const StrokeParams& style)
+{
+  const float on_surface = style.style == StrokeStyle::silhouette ? 0.f : style.wmax;
+  return 0.5f * (on_surface + style.occluder_extra);
+}
+
 /** Where a layout point lands in the picture. */
 struct ScreenPoint
 {
@@ -384,6 +390,17 @@ struct ScreenPoint
   float depth;       ///< along the view axis (<= 0: behind the eye)
   float px_per_unit; ///< pixels per world unit at that depth
 };
+
+/**
+ * Pixels from a to b on screen. A plain square root: std::hypot guards against overflow that
+ * pixel coordinates never reach, and was 6% of a zoomed redraw.
+ */
+float
+screenStep(const ScreenPoint& a, const ScreenPoint& b)
+{
+  const float dx = b.x - a.x, dy = b.y - a.y;
+  return std::sqrt(dx * dx + dy * dy);
+}
 
 ScreenPoint
 screenPoint(const Projection& project, const Eigen::Vector3f& x)
@@ -421,8 +438,36 @@ struct Spacing
   }
 };
 
+/**
+ * Runs `f(i)` for every point of the ribbons marked in `visible` (every point where it is
+ * empty), in parallel: over ribbons where some are left out, else over points.
+ */
+template<class F>
+void
+forVisiblePoints(const StrokeLayout& layout,
+                 const std::vector<std::uint8_t>& visible,
+                 int threads,
+                 F&& f)
+{
+  if (visible.empty()) {
+#pragma omp parallel for num_threads(threads) schedule(static)
+    for (std::ptrdiff_t i = 0; i < static_cast<std::ptrdiff_t>(layout.points.size()); ++i)
+      f(static_cast<std::size_t>(i));
+    return;
+  }
+#pragma omp parallel for num_threads(threads) schedule(dynamic, 256)
+  for (std::ptrdiff_t r = 0; r < static_cast<std::ptrdiff_t>(layout.ribbons()); ++r)
+    if (visible[r])
+      for (std::uint32_t q = layout.offsets[r]; q < layout.offsets[r + 1]; ++q)
+        f(q);
+}
+
 Spacing
-spacingFor(const StrokeLayout& layout, const Camera& camera, const StrokeParams& style, int threads)
+spacingFor(const StrokeLayout& layout,
+           const Camera& camera,
+           const StrokeParams& style,
+           const std::vector<std::uint8_t>& visible,
+           int threads)
 {
   Spacing s;
   s.px = style.spacing;
@@ -432,10 +477,45 @@ spacingFor(const StrokeLayout& layout, const Camera& camera, const StrokeParams&
     return s;
   const Projection project(camera, s.width, s.height);
   detail::resizeLarge(s.screen, layout.points.size());
-#pragma omp parallel for num_threads(threads) schedule(static)
-  for (std::ptrdiff_t i = 0; i < static_cast<std::ptrdiff_t>(s.screen.size()); ++i)
+  forVisiblePoints(layout, visible, threads, [&](std::size_t i) {
     s.screen[i] = screenPoint(project, layout.points[i].x);
+  });
   return s;
+}
+
+/**
+ * With a spacing (and so a picture size): per ribbon, whether any of it can reach the picture.
+ * A ribbon is left out where the box of its points, grown by its occluder's half width, lies in
+ * front of the eye and its projection (Projection::screenBoxOf), grown by a pixel, misses the
+ * picture: none of its points is in the picture (no run of it is drawn) and its occluder hides
+ * nothing in it (Builder::outsidePicture), and leaving it out changes nothing (a zoomed view shows
+ * a part). Empty: every ribbon is visible.
+ */
+std::vector<std::uint8_t>
+visibleRibbons(const StrokeLayout& layout,
+               const Camera& camera,
+               const StrokeParams& style,
+               int threads)
+{
+  std::vector<std::uint8_t> visible;
+  if (!(style.spacing > 0.f) || camera.width_px <= 0 || camera.height_px <= 0 ||
+      layout.box_min.size() != layout.ribbons())
+    return visible;
+  const Projection project(camera, camera.width_px, camera.height_px);
+  const float k = occluderHalfWidth(style);
+  const float w = static_cast<float>(camera.width_px), h = static_cast<float>(camera.height_px);
+  visible.assign(layout.ribbons(), 1);
+#pragma omp parallel for num_threads(threads) schedule(static, 1024)
+  for (std::ptrdiff_t r = 0; r < static_cast<std::ptrdiff_t>(layout.ribbons()); ++r) {
+    const float grow = k * layout.max_scale[r];
+    const Eigen::Vector3f lo = layout.box_min[r] - Eigen::Vector3f::Constant(grow);
+    const Eigen::Vector3f hi = layout.box_max[r] + Eigen::Vector3f::Constant(grow);
+    Eigen::Vector4f box;
+    if (project.screenBoxOf(lo, hi, box) &&
+        (box[2] + 1.f < 0.f || box[3] + 1.f < 0.f || box[0] - 1.f > w || box[1] - 1.f > h))
+      visible[r] = 0;
+  }
+  return visible;
 }
 
 /**
@@ -649,7 +729,7 @@ screenLength(const ScreenPoint* s, std::size_t n)
 {
   float length = 0.f;
   for (std::size_t q = 1; q < n; ++q)
-    length += std::hypot(s[q].x - s[q - 1].x, s[q].y - s[q - 1].y);
+    length += screenStep(s[q - 1], s[q]);
   return length;
 }
 
@@ -708,6 +788,7 @@ coarseRuns(const StrokeLayout& layout,
            const std::vector<float>& width,
            const Spacing& sp,
            const Camera& camera,
+           const std::vector<std::uint8_t>& visible,
            int threads)
 {
   const std::size_t count = layout.ribbons();
@@ -716,6 +797,8 @@ coarseRuns(const StrokeLayout& layout,
   // point's long link into a denser part, as where a scan's rays graze) ends the stroke.
   const float spike = 3.f;
   auto eachRun = [&](std::size_t r, auto&& f) {
+    if (!visible.empty() && !visible[r])
+      return;
     const std::uint32_t o = layout.offsets[r], m = layout.offsets[r + 1] - o;
     const StrokeLayout::Point* pts = layout.points.data() + o;
     forEachRun(
@@ -864,7 +947,7 @@ thinAcross(const StrokeLayout& layout, const Spacing& sp, Runs& runs, int thread
         float since = gap;
         for (std::uint32_t i = 0; i < m && !any; ++i) {
           if (i > 0)
-            since += std::hypot(s[i].x - s[i - 1].x, s[i].y - s[i - 1].y);
+            since += screenStep(s[i - 1], s[i]);
           if (since >= gap) {
             any = sp.inPicture(s[i]) && free(grid, r, o + i);
             since = 0.f;
@@ -908,8 +991,7 @@ thinAcross(const StrokeLayout& layout, const Spacing& sp, Runs& runs, int thread
                 if (a + 1 == j)
                   continue;
                 const ScreenPoint& s1 = runs.screen[o + a + 1];
-                const int steps =
-                  static_cast<int>(std::hypot(s1.x - s0.x, s1.y - s0.y) / (0.5f * grid.cellPx()));
+                const int steps = static_cast<int>(screenStep(s0, s1) / (0.5f * grid.cellPx()));
                 for (int q = 1; q <= steps; ++q) {
                   const float f = static_cast<float>(q) / static_cast<float>(steps + 1);
                   const float x = s0.x + f * (s1.x - s0.x), y = s0.y + f * (s1.y - s0.y);
@@ -938,6 +1020,7 @@ struct Builder
   const StrokeParams& style;
   const std::vector<float>& width; ///< per layout point
   const Spacing& spacing;
+  const std::vector<std::uint8_t>& visible; ///< per ribbon (empty: all)
 
   int copies(const StrokeLayout::Point& p) const
   {
@@ -982,33 +1065,36 @@ struct Builder
       return c;
     // Silhouette fins stand along the normal, not on the surface: their width is not what the
     // occluder has to cover (a wide one hides the fins of thin parts such as the bunny's ears).
-    const float on_surface = style.style == StrokeStyle::silhouette ? 0.f : style.wmax;
-    const float k = 0.5f * (on_surface + style.occluder_extra);
+    const float k = occluderHalfWidth(style);
     // With a spacing (and so a picture size), an occluder wholly outside the picture hides
     // nothing in it: left out (a zoomed view draws a part of the object).
-    if (spacing.active() && outsidePicture(r, k))
+    if (spacing.active() && ((!visible.empty() && !visible[r]) || outsidePicture(r, k)))
       return c;
     // Occluder: the whole extended ribbon, constant width, on the surface.
-    c.occluder_vertices = static_cast<std::uint32_t>(2 * m);
-    c.occluder_strips = 1;
-    if (mesh) {
-      Eigen::Vector3f* out = mesh->occluders.positions.data() + at.occluder_vertices;
-      // Behind the surface for strokes on it; on the surface for silhouette fins, where a deeper
-      // occluder lets fins of the far side of a rim through (bun_zipper F1 0.86 -> 0.83).
-      const float depth = style.style == StrokeStyle::silhouette ? 0.f : style.occluder_depth;
-      const std::size_t o = layout.offsets[r];
-      for (std::size_t i = 0; i < m; ++i) {
-        const float half = k * pts[i].scale;
-        // With a spacing, the strokes' scale is the spacing's where that is larger than H_p, and
-        // the occluders keep as far behind them.
-        const float scale = spacing.active()
-                              ? spacing.strokeScale(spacing.screen[o + i], pts[i].scale)
-                              : pts[i].scale;
-        const Eigen::Vector3f base = pts[i].x + (depth * scale) * camera.viewDirection(pts[i].x);
-        out[2 * i] = base + half * pts[i].side;
-        out[2 * i + 1] = base - half * pts[i].side;
+    {
+      // Occluder: the whole extended ribbon, constant width, on the surface.
+      c.occluder_vertices = static_cast<std::uint32_t>(2 * m);
+      c.occluder_strips = 1;
+      if (mesh) {
+        Eigen::Vector3f* out = mesh->occluders.positions.data() + at.occluder_vertices;
+        // Behind the surface for strokes on it; on the surface for silhouette fins, where a deeper
+        // occluder lets fins of the far side of a rim through (bun_zipper F1 0.86 -> 0.83).
+        const float depth = style.style == StrokeStyle::silhouette ? 0.f : style.occluder_depth;
+        const std::size_t o = layout.offsets[r];
+        for (std::size_t i = 0; i < m; ++i) {
+          const float half = k * pts[i].scale;
+          // With a spacing, the strokes' scale is the spacing's where that is larger than H_p, and
+          // the occluders keep as far behind them.
+          const float scale = spacing.active()
+                                ? spacing.strokeScale(spacing.screen[o + i], pts[i].scale)
+                                : pts[i].scale;
+          const Eigen::Vector3f base = pts[i].x + (depth * scale) * camera.viewDirection(pts[i].x);
+          out[2 * i] = base + half * pts[i].side;
+          out[2 * i + 1] = base - half * pts[i].side;
+        }
+        mesh->occluders.offsets[at.occluder_strips + 1] =
+          at.occluder_vertices + c.occluder_vertices;
       }
-      mesh->occluders.offsets[at.occluder_strips + 1] = at.occluder_vertices + c.occluder_vertices;
     }
     // Shaded: each run of points with W > 0, once per copy (+d, and -d unless one-sided).
     // With a spacing, the shaded strips come from the chosen strokes instead (Runs).
@@ -1082,12 +1168,12 @@ std::vector<float>
 layoutWidths(const StrokeLayout& layout,
              const Camera& camera,
              const StrokeParams& style,
+             const std::vector<std::uint8_t>& visible,
              int threads)
 {
   std::vector<float> width;
   detail::resizeLarge(width, layout.points.size());
-#pragma omp parallel for num_threads(threads) schedule(static)
-  for (std::ptrdiff_t i = 0; i < static_cast<std::ptrdiff_t>(width.size()); ++i) {
+  forVisiblePoints(layout, visible, threads, [&](std::size_t i) {
     const StrokeLayout::Point& p = layout.points[i];
     const Eigen::Vector3f view = camera.viewDirection(p.x);
     width[i] = strokeWidth(style, p.normal, view, p.scale);
@@ -1101,7 +1187,7 @@ layoutWidths(const StrokeLayout& layout,
         width[i] =
           std::max(width[i], style.boundary_width * style.wmax * (1.f - style.tau) * p.scale);
     }
-  }
+  });
   return width;
 }
 
@@ -1112,7 +1198,7 @@ strokePolylines(const StrokeSource& src, const Camera& camera, const StrokeParam
 {
   StrokeLayout fallback;
   const StrokeLayout& layout = layoutFor(src, style, fallback, 1);
-  const std::vector<float> width = layoutWidths(layout, camera, style, 1);
+  const std::vector<float> width = layoutWidths(layout, camera, style, {}, 1);
   std::vector<StrokePolyline> lines;
   for (std::size_t r = 0; r < layout.ribbons(); ++r) {
     const std::uint32_t o = layout.offsets[r];
@@ -1138,16 +1224,17 @@ buildStrokes(const StrokeSource& src,
   const int threads = detail::resolveThreadCount(threads_asked);
   StrokeLayout fallback;
   const StrokeLayout& layout = layoutFor(src, style, fallback, threads);
-  std::vector<float> width = layoutWidths(layout, camera, style, threads);
-  const Spacing spacing = spacingFor(layout, camera, style, threads);
+  const std::vector<std::uint8_t> visible = visibleRibbons(layout, camera, style, threads);
+  std::vector<float> width = layoutWidths(layout, camera, style, visible, threads);
+  const Spacing spacing = spacingFor(layout, camera, style, visible, threads);
   Runs runs;
   if (spacing.active()) {
-    runs = coarseRuns(layout, width, spacing, camera, threads);
+    runs = coarseRuns(layout, width, spacing, camera, visible, threads);
     thinAcross(layout, spacing, runs, threads);
   }
   const std::size_t count = layout.ribbons();
 
-  const Builder builder{ layout, camera, style, width, spacing };
+  const Builder builder{ layout, camera, style, width, spacing, visible };
   std::vector<Counts> at(count + 1);
 #pragma omp parallel for num_threads(threads) schedule(static, 1024)
   for (std::ptrdiff_t r = 0; r < static_cast<std::ptrdiff_t>(count); ++r)

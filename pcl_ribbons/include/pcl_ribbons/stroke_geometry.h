@@ -6,6 +6,7 @@
  */
 #pragma once
 
+#include <algorithm>
 #include <cstdint>
 #include <memory>
 #include <vector>
@@ -37,7 +38,13 @@ struct PCL_RIBBONS_EXPORT Camera
   int height_px = 0;
 
   /** \brief The direction from the eye towards p (normalised). */
-  Eigen::Vector3f viewDirection(const Eigen::Vector3f& p) const;
+  Eigen::Vector3f viewDirection(const Eigen::Vector3f& p) const
+  {
+    // Inline: the stroke builder asks it for every point of every view.
+    const Eigen::Vector3f d =
+      orthographic ? Eigen::Vector3f(focal - eye) : Eigen::Vector3f(p - eye);
+    return d.normalized();
+  }
 
   /**
    * \brief A camera that frames a bounding sphere: looking at its centre from `azimuth_deg`
@@ -68,9 +75,37 @@ class PCL_RIBBONS_EXPORT Projection
 public:
   Projection(const Camera& camera, int width, int height);
   /** \brief Pixel coordinates (x right, y down) and depth along the view axis. */
-  Eigen::Vector3f operator()(const Eigen::Vector3f& p) const;
+  Eigen::Vector3f operator()(const Eigen::Vector3f& p) const
+  {
+    const Eigen::Vector3f v = rotation_ * (p - eye_);
+    const float depth = -v.z();
+    const float scale = orthographic_ ? ortho_px_ : focal_px_ / depth;
+    return Eigen::Vector3f(cx_ + v.x() * scale, cy_ - v.y() * scale, depth);
+  }
   /** \brief Pixels per world unit at a depth. */
-  float pixelsPerUnit(float depth) const;
+  float pixelsPerUnit(float depth) const { return orthographic_ ? ortho_px_ : focal_px_ / depth; }
+  /**
+   * \brief The pixel rectangle (x0, y0, x1, y1) that holds the projection of every point of the
+   * box [lo, hi]; false where part of the box may lie behind the eye.
+   */
+  bool screenBoxOf(const Eigen::Vector3f& lo, const Eigen::Vector3f& hi, Eigen::Vector4f& box) const
+  {
+    // The box in view space, grown to be axis-aligned there; x / depth is monotone in each.
+    const Eigen::Vector3f c = rotation_ * (0.5f * (lo + hi) - eye_);
+    const Eigen::Vector3f e = rotation_.cwiseAbs() * (0.5f * (hi - lo));
+    const float d0 = -c.z() - e.z(), d1 = -c.z() + e.z();
+    if (!(d0 > 0.f))
+      return false;
+    const float xa = c.x() - e.x(), xb = c.x() + e.x(), ya = c.y() - e.y(), yb = c.y() + e.y();
+    if (orthographic_) {
+      box << cx_ + xa * ortho_px_, cy_ - yb * ortho_px_, cx_ + xb * ortho_px_, cy_ - ya * ortho_px_;
+      return true;
+    }
+    const float s0 = focal_px_ / d0, s1 = focal_px_ / d1;
+    box << cx_ + std::min(xa * s0, xa * s1), cy_ - std::max(yb * s0, yb * s1),
+      cx_ + std::max(xb * s0, xb * s1), cy_ - std::min(ya * s0, ya * s1);
+    return true;
+  }
 
 private:
   Eigen::Matrix3f rotation_;

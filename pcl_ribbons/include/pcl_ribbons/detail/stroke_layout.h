@@ -42,6 +42,9 @@ struct StrokeLayout
   std::vector<std::uint32_t> set_begin{ 0 };
   /** The ribbons longest first (ties: lower index first), the order strokes are chosen in. */
   std::vector<std::uint32_t> by_length;
+  /** Per ribbon: the box of its points (min, max) and their largest H_p, to skip a view misses. */
+  std::vector<Eigen::Vector3f> box_min, box_max;
+  std::vector<float> max_scale;
   bool extended = false;
 
   std::size_t ribbons() const { return offsets.size() - 1; }
