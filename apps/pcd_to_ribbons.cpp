@@ -389,6 +389,23 @@ defaultMemoryBytes()
   return 0.5 * static_cast<double>(::sysconf(_SC_PHYS_PAGES)) * ::sysconf(_SC_PAGESIZE);
 }
 
+/** computeTiledRibbons, its refusals turned into the tool's exit codes. */
+pcl_ribbons::TiledResult
+computeTiled(pcl_ribbons::PointSource& source,
+             const pcl_ribbons::TiledParams& p,
+             pcl_ribbons::TiledRibbonWriter& writer,
+             const std::string& input)
+{
+  try {
+    return pcl_ribbons::computeTiledRibbons(source, p, writer);
+  } catch (const pcl_ribbons::InvalidInputError& e) {
+    const std::string what = e.what();
+    if (what.find("no finite point") != std::string::npos)
+      throw Failure(no_finite_point, input + " holds no finite point.");
+    throw Failure(usage, what); // a tile size that cuts the cloud into too many tiles
+  }
+}
+
 /** The tiled run (docs/design.md, "Tiles"): ribbons PLY and statistics, in bounded memory. */
 Made
 runTiled(const Request& q, OutputFiles& files)
@@ -439,8 +456,8 @@ runTiled(const Request& q, OutputFiles& files)
     const double memory = q.memory_gb > 0 ? q.memory_gb * 1e9 : defaultMemoryBytes();
     tile = pcl_ribbons::automaticTileSize(source, memory);
     t.load += seconds(t0); // two more reads of the input
-    if (tile == 0.0)       // one tile holds it all
-      tile = 1e30;
+    if (tile == 0.0)
+      throw Failure(no_finite_point, q.input + " holds no finite point.");
     progress.done();
   }
   p.tile_size = tile;
@@ -482,7 +499,7 @@ runTiled(const Request& q, OutputFiles& files)
       }
       void commit() override { w->commit(); }
     } writer(files, q.out.ribbons);
-    r = pcl_ribbons::computeTiledRibbons(source, p, writer);
+    r = computeTiled(source, p, writer, q.input);
   }
   else {
     struct Nothing : pcl_ribbons::TiledRibbonWriter
@@ -494,7 +511,7 @@ runTiled(const Request& q, OutputFiles& files)
       }
       void commit() override {}
     } nothing;
-    r = pcl_ribbons::computeTiledRibbons(source, p, nothing);
+    r = computeTiled(source, p, nothing, q.input);
   }
   if (!shown.empty())
     progress.done();
@@ -528,7 +545,7 @@ runTiled(const Request& q, OutputFiles& files)
     j["version"] = PCL_RIBBONS_VERSION;
     j["input"] = { { "path", q.input }, { "points", m.points } };
     nlohmann::ordered_json params = parametersJson(q);
-    params["tile_size"] = tile >= 1e30 ? 0.0 : tile;
+    params["tile_size"] = tile;
     j["parameters"] = params;
     j["points"] = m.points;
     j["valid_points"] = m.valid;

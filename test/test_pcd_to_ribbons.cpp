@@ -604,4 +604,20 @@ TEST(PcdToRibbons, TiledRunRefusesWhatNeedsTheWholeCloudAndLeavesNothingOnBadInp
   EXPECT_EQ(r.code, 4) << r.err;
   EXPECT_NE(r.err.find("truncated"), std::string::npos) << r.err;
   EXPECT_FALSE(exists(ply));
+
+  // Tiles too small to count, and a cloud without a finite point: their own codes, no file.
+  ToolRun t = tool(full + " --tile-size 1e-9 -o " + ply);
+  EXPECT_EQ(t.code, 2) << t.err;
+  EXPECT_NE(t.err.find("1e-09"), std::string::npos) << t.err;
+  pcl::PointCloud<pcl::PointXYZ> none;
+  none.push_back(pcl::PointXYZ(std::numeric_limits<float>::quiet_NaN(), 0.f, 0.f));
+  none.push_back(pcl::PointXYZ(0.f, std::numeric_limits<float>::infinity(), 0.f));
+  const std::string nan = tmp("tiled_nan.pcd");
+  ASSERT_EQ(pcl::io::savePCDFileBinary(nan, none), 0);
+  for (const char* size : { "0", "0.05" }) {
+    t = tool(nan + " --tile-size " + size + " -o " + ply);
+    EXPECT_EQ(t.code, 7) << size << ": " << t.err;
+    EXPECT_NE(t.err.find("no finite point"), std::string::npos) << t.err;
+  }
+  EXPECT_FALSE(exists(ply));
 }

@@ -1,5 +1,5 @@
-// The tiled pipeline (docs/design.md, "Tiles"): bounds, bins, tiles with halos in eight rounds,
-// linking of the whole cloud, rows written in row order through buckets on disk.
+// The tiled pipeline (docs/design.md, "Tiles"): bounds, bins, tiles with halos in rounds, linking
+// of the whole cloud, rows written in row order through buckets on disk.
 #include <pcl_ribbons/tiled_ribbons.h>
 
 #include <algorithm>
@@ -10,6 +10,7 @@
 #include <cstring>
 #include <limits>
 #include <numeric>
+#include <sstream>
 #include <unordered_map>
 
 #include <fcntl.h>
@@ -309,6 +310,14 @@ scanBounds(PointSource& source,
   }
 }
 
+std::string
+number(double x)
+{
+  std::ostringstream o;
+  o << x;
+  return o.str();
+}
+
 double
 seconds(const std::chrono::steady_clock::time_point& t0)
 {
@@ -332,10 +341,10 @@ automaticTileSize(PointSource& source, double memory_bytes)
   const double whole = 40.0 * double(usable);
   const double per_tile_point = 650.0;
   const double budget_points = (memory_bytes - whole) / per_tile_point;
-  if (budget_points >= double(usable))
-    return 0.0;
-  constexpr int cells = 128;
   const double extent = std::max((hi - lo).maxCoeff(), 1e-30);
+  if (budget_points >= double(usable))
+    return extent * (1.0 + 1e-6); // one tile
+  constexpr int cells = 128;
   const double cell = extent / cells * (1.0 + 1e-9);
   std::vector<std::uint32_t> hist(std::size_t(cells) * cells * cells, 0);
   constexpr std::size_t block = std::size_t{ 1 } << 16;
@@ -397,9 +406,8 @@ computeTiledRibbons(PointSource& source, const TiledParams& params, TiledRibbonW
   for (int a = 0; a < 3; ++a) {
     const double cells = std::floor((hi[a] - lo[a]) / grid.size) + 1;
     if (cells > double(1 << 21))
-      detail::throwInvalidInput("computeTiledRibbons: a tile size of " +
-                                std::to_string(params.tile_size) + " cuts the cloud into more " +
-                                "than 2^21 tiles along an axis.");
+      detail::throwInvalidInput("computeTiledRibbons: a tile size of " + number(params.tile_size) +
+                                " cuts the cloud into more " + "than 2^21 tiles along an axis.");
     grid.dims[a] = static_cast<std::int64_t>(cells);
   }
   constexpr std::size_t max_tiles = std::size_t{ 1 } << 16; // 2 KB each for its sub-cells
@@ -422,7 +430,7 @@ computeTiledRibbons(PointSource& source, const TiledParams& params, TiledRibbonW
         if (fresh) {
           if (slot_key.size() == max_tiles)
             detail::throwInvalidInput(
-              "computeTiledRibbons: a tile size of " + std::to_string(params.tile_size) +
+              "computeTiledRibbons: a tile size of " + number(params.tile_size) +
               " puts points into more than 65536 tiles; choose larger tiles.");
           bins.addKey();
           slot_key.push_back(key);

@@ -207,10 +207,12 @@ struct TiledResult
  *
  * Each tile's points are estimated with every point within a halo around the tile, wide enough
  * that each of the tile's own points has the same k nearest as in one piece (widened per tile
- * until it does). Tiles are done in eight rounds by the parity of their grid coordinates; a tile
- * starts Alg. 1 from the frames of its neighbours done in earlier rounds, so frames continue
- * across borders, and links to points of other tiles are kept, so ribbons run through borders.
- * The result depends on the cloud, the parameters and the tile size, never on `threads`.
+ * until it does): its frames are the one piece's. Tiles are done in rounds (breadth first over
+ * touching tiles, then the parity of their grid coordinates), so that of two touching tiles one
+ * is always done first and the other starts Alg. 1 from its frames and keeps its mutual links:
+ * frames continue across borders and links to points of other tiles are kept, so ribbons run
+ * through borders. The result depends on the cloud, the parameters and the tile size, never on
+ * `threads` (nor, with `exchange`, on the number of processes).
  * Throws InvalidInputError for bad parameters or a cloud without a finite point, RibbonFileError
  * for files.
  */
@@ -219,10 +221,11 @@ PCL_RIBBONS_EXPORT TiledResult computeTiledRibbons(PointSource& source,
                                                    TiledRibbonWriter& writer);
 
 /**
- * \brief A tile size for `source` such that no tile (with its halo) needs more than
- * `memory_bytes`: the largest edge, in steps of the bounds' 1/256, whose fullest tile holds at
- * most memory_bytes / bytes_per_point points, after the whole cloud's share is taken. Reads the
- * source once; 0 where one tile holds everything within the budget.
+ * \brief A tile size for `source` such that the tiles fit `memory_bytes`: the largest edge, in
+ * steps of 1/128 of the bounds' largest side, whose fullest tile holds at most (memory_bytes - 40
+ * bytes a point) / 650 bytes of points (docs/design.md, "Tiles"), or a tile holding the whole
+ * cloud where that fits. Reads the source twice; 0 for a cloud without a finite point. The
+ * linking after the tiles needs about 90 bytes a point whatever the tile size.
  */
 PCL_RIBBONS_EXPORT double automaticTileSize(PointSource& source, double memory_bytes);
 
