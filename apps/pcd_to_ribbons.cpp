@@ -237,6 +237,51 @@ parametersJson(const Request& q)
   return p;
 }
 
+/** The stats file's head: version, input, parameters, points, the sets' figures, lod. */
+nlohmann::ordered_json
+statsHead(const Request& q, const Made& m, nlohmann::ordered_json parameters)
+{
+  const RibbonFigures& f = m.figures;
+  nlohmann::ordered_json j;
+  j["version"] = PCL_RIBBONS_VERSION;
+  j["input"] = { { "path", q.input }, { "points", m.points } };
+  j["parameters"] = std::move(parameters);
+  j["points"] = m.points;
+  j["valid_points"] = m.valid;
+  j["threads"] = m.threads_used;
+  if (f.has_u)
+    j["u"] = statsJson(f.u);
+  if (f.has_v)
+    j["v"] = statsJson(f.v);
+  j["uv_abs_cos_mean"] = f.crossing ? nlohmann::ordered_json(f.uv_abs_cos) : nullptr;
+  j["lod"] = q.shared.pipeline.lod;
+  if (q.shared.pipeline.lod > 0)
+    j["lod_points"] = m.lod_points;
+  return j;
+}
+
+/**
+ * Every second of the run: the stages, the statistics (the figures and the file), and what none
+ * of them covers (`other`), so that `total` is their sum.
+ */
+nlohmann::ordered_json
+timingsJson(const Timings& t, double statistics, double total)
+{
+  const double staged =
+    t.load + t.estimation + t.linking + t.decimation + t.rendering + t.writing + statistics;
+  nlohmann::ordered_json timings;
+  timings["load"] = t.load;
+  timings["estimation"] = t.estimation;
+  timings["linking"] = t.linking;
+  timings["decimation"] = t.decimation;
+  timings["rendering"] = t.rendering;
+  timings["writing"] = t.writing;
+  timings["statistics"] = statistics;
+  timings["other"] = std::max(0.0, total - staged);
+  timings["total"] = std::max(total, staged);
+  return timings;
+}
+
 bool
 endsWith(const std::string& s, const std::string& tail)
 {
@@ -417,7 +462,7 @@ runTiled(const Request& q, OutputFiles& files)
   const PipelineOptions& po = q.shared.pipeline;
   checkInput(q.input);
   std::unique_ptr<pcl_ribbons::PointSource> file_source;
-  LoadedCloud whole; // ASCII and compressed files are loaded whole
+  LoadedCloud whole; // ASCII files are loaded whole
   try {
     if (pcl_ribbons::FilePointSource::canRead(q.input))
       file_source = std::make_unique<pcl_ribbons::FilePointSource>(q.input);
@@ -541,41 +586,16 @@ runTiled(const Request& q, OutputFiles& files)
                   std::to_string(r.cross_tile_links) + " links across tiles");
   const auto t0 = std::chrono::steady_clock::now();
   if (!q.out.stats.empty()) {
-    nlohmann::ordered_json j;
-    j["version"] = PCL_RIBBONS_VERSION;
-    j["input"] = { { "path", q.input }, { "points", m.points } };
     nlohmann::ordered_json params = parametersJson(q);
     params["tile_size"] = tile;
-    j["parameters"] = params;
-    j["points"] = m.points;
-    j["valid_points"] = m.valid;
-    j["threads"] = m.threads_used;
-    if (f.has_u)
-      j["u"] = statsJson(f.u);
-    if (f.has_v)
-      j["v"] = statsJson(f.v);
-    j["uv_abs_cos_mean"] = f.crossing ? nlohmann::ordered_json(f.uv_abs_cos) : nullptr;
-    j["lod"] = 0;
+    nlohmann::ordered_json j = statsHead(q, m, std::move(params));
     j["tiles"] = { { "tiles", r.tiles },
                    { "halo_points", r.halo_points },
                    { "halo_widenings", r.halo_widenings },
                    { "claimed_links", r.claimed_links },
                    { "cross_tile_links", r.cross_tile_links },
                    { "inexact_points", r.inexact_points } };
-    const double statistics = seconds(t0);
-    const double total = seconds(t_start);
-    const double staged = t.load + t.estimation + t.linking + t.writing + statistics;
-    nlohmann::ordered_json timings;
-    timings["load"] = t.load;
-    timings["estimation"] = t.estimation;
-    timings["linking"] = t.linking;
-    timings["decimation"] = 0.0;
-    timings["rendering"] = 0.0;
-    timings["writing"] = t.writing;
-    timings["statistics"] = statistics;
-    timings["other"] = std::max(0.0, total - staged);
-    timings["total"] = std::max(total, staged);
-    j["timings_s"] = timings;
+    j["timings_s"] = timingsJson(t, seconds(t0), seconds(t_start));
     pcl_ribbons::detail::writeFileAtomically(files.temporaryFor(q.out.stats), j.dump(2) + "\n");
   }
   m.written = files.commit();
@@ -666,42 +686,8 @@ run(const Request& q, OutputFiles& files)
   t0 = std::chrono::steady_clock::now();
   m.figures = figures(r);
   if (!q.out.stats.empty()) {
-    const RibbonFigures& f = m.figures;
-    nlohmann::ordered_json j;
-    j["version"] = PCL_RIBBONS_VERSION;
-    j["input"] = { { "path", q.input }, { "points", m.points } };
-    j["parameters"] = parametersJson(q);
-    j["points"] = m.points;
-    j["valid_points"] = m.valid;
-    j["threads"] = m.threads_used;
-    if (f.has_u)
-      j["u"] = statsJson(f.u);
-    if (f.has_v)
-      j["v"] = statsJson(f.v);
-    if (f.crossing)
-      j["uv_abs_cos_mean"] = f.uv_abs_cos;
-    else
-      j["uv_abs_cos_mean"] = nullptr;
-    j["lod"] = po.lod;
-    if (po.lod > 0)
-      j["lod_points"] = m.lod_points;
-    // Every second of the run up to here: the stages, the statistics (the figures and this
-    // file), and what none of them covers (`other`), so that `total` is their sum.
-    const double statistics = seconds(t0);
-    const double total = seconds(t_start);
-    const double staged =
-      t.load + t.estimation + t.linking + t.decimation + t.rendering + t.writing + statistics;
-    nlohmann::ordered_json timings;
-    timings["load"] = t.load;
-    timings["estimation"] = t.estimation;
-    timings["linking"] = t.linking;
-    timings["decimation"] = t.decimation;
-    timings["rendering"] = t.rendering;
-    timings["writing"] = t.writing;
-    timings["statistics"] = statistics;
-    timings["other"] = std::max(0.0, total - staged);
-    timings["total"] = std::max(total, staged);
-    j["timings_s"] = timings;
+    nlohmann::ordered_json j = statsHead(q, m, parametersJson(q));
+    j["timings_s"] = timingsJson(t, seconds(t0), seconds(t_start));
     pcl_ribbons::detail::writeFileAtomically(files.temporaryFor(q.out.stats), j.dump(2) + "\n");
   }
   m.written = files.commit();

@@ -58,6 +58,26 @@ tmp(const std::string& name)
   return p;
 }
 
+/** Every second of the run accounted for in a stats file: total is the sum of the others. */
+void
+expectEverySecondCounted(const nlohmann::json& j)
+{
+  double sum = 0.0;
+  for (const char* k : { "load",
+                         "estimation",
+                         "linking",
+                         "decimation",
+                         "rendering",
+                         "writing",
+                         "statistics",
+                         "other" }) {
+    ASSERT_TRUE(j["timings_s"].contains(k)) << k;
+    EXPECT_GE(j["timings_s"][k].get<double>(), 0.0) << k;
+    sum += j["timings_s"][k].get<double>();
+  }
+  EXPECT_NEAR(j["timings_s"]["total"].get<double>(), sum, 1e-9);
+}
+
 } // namespace
 
 TEST(PcdToRibbons, EveryOutputLoadsBackAndAgreesWithTheLibrary)
@@ -148,21 +168,7 @@ TEST(PcdToRibbons, EveryOutputLoadsBackAndAgreesWithTheLibrary)
   EXPECT_DOUBLE_EQ(j["v"]["mean_length"].get<double>(), sv.mean_length);
   EXPECT_DOUBLE_EQ(j["v"]["step_over_h_p95"].get<double>(), sv.step_over_h_p95);
   EXPECT_DOUBLE_EQ(j["uv_abs_cos_mean"].get<double>(), pcl_ribbons::meanUVAbsCos(u, v, graph));
-  // Every second of the run accounted for: total is the sum of the others.
-  double sum = 0.0;
-  for (const char* k : { "load",
-                         "estimation",
-                         "linking",
-                         "decimation",
-                         "rendering",
-                         "writing",
-                         "statistics",
-                         "other" }) {
-    ASSERT_TRUE(j["timings_s"].contains(k)) << k;
-    EXPECT_GE(j["timings_s"][k].get<double>(), 0.0) << k;
-    sum += j["timings_s"][k].get<double>();
-  }
-  EXPECT_NEAR(j["timings_s"]["total"].get<double>(), sum, 1e-9);
+  expectEverySecondCounted(j);
   EXPECT_GT(j["timings_s"]["writing"].get<double>(), 0.0);
   EXPECT_FALSE(j["version"].get<std::string>().empty());
   EXPECT_EQ(j["input"]["path"], input);
@@ -557,17 +563,7 @@ TEST(PcdToRibbons, TiledRunWritesRibbonsThatLoadBackTheSameForAnyThreadCount)
   EXPECT_GT(j["tiles"]["cross_tile_links"].get<int>(), 0);
   EXPECT_EQ(j["tiles"]["inexact_points"].get<int>(), 0);
   EXPECT_GT(j["u"]["weighted_mean_length"].get<double>(), 20.0);
-  double sum = 0;
-  for (const char* k : { "load",
-                         "estimation",
-                         "linking",
-                         "decimation",
-                         "rendering",
-                         "writing",
-                         "statistics",
-                         "other" })
-    sum += j["timings_s"][k].get<double>();
-  EXPECT_NEAR(sum, j["timings_s"]["total"].get<double>(), 1e-6);
+  expectEverySecondCounted(j);
 
   // The ASCII PLY is loaded whole and tiled the same way.
   const std::string ascii = tmp("tiled_ascii.ply");
