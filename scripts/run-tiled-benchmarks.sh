@@ -6,8 +6,8 @@
 # (--tile-size 0). Run after a Release build in build/.
 set -euo pipefail
 cd "$(dirname "$0")/.."
-sizes=("${@:-1000000 10000000 20000000}")
-[ $# -eq 0 ] && sizes=(1000000 10000000 20000000)
+sizes=("$@")
+if [ ${#sizes[@]} -eq 0 ]; then sizes=(1000000 10000000 20000000); fi
 clouds=${CLOUDS:-/tmp/pcl_ribbons_clouds}
 mkdir -p "$clouds"
 tool=build/apps/pcd_to_ribbons
@@ -16,10 +16,9 @@ out=$(mktemp -d)
 trap 'rm -rf "$out"' EXIT
 mpirun=(mpirun --allow-run-as-root --oversubscribe)
 
-# Runs a command under /usr/bin/time; prints "seconds peak_kb" (the largest rank's peak).
+# Runs a command whose processes wrap themselves in `timed`; prints "seconds peak_kb" (the
+# slowest process's time and the largest peak of any rank).
 measure() {
-  local log=$out/time.txt
-  rm -f "$log"
   "$@" 2>"$out/err.txt" >/dev/null || { cat "$out/err.txt" >&2; return 1; }
   grep -h '^peak' "$out"/peak.* | awk '{ if ($3 > kb) kb = $3; if ($2 > s) s = $2 } END { print s, kb }'
   rm -f "$out"/peak.*
