@@ -63,6 +63,8 @@ struct Request
   double tile_size = -1.0;
   double memory_gb = 0.0; ///< 0: half the memory available
   std::string temp_dir;
+  /** INPUT is a ribbons PLY (`-o` of an earlier run, tiled or not): drawn as it is. */
+  bool ribbons_input = false;
   /** pcd_to_ribbons_mpi: the tiles shared among processes; only rank 0 writes. */
   pcl_ribbons::TileExchange* exchange = nullptr;
   bool writes() const { return !exchange || exchange->rank() == 0; }
@@ -336,6 +338,10 @@ parse(int argc, char** argv, Request& q, OutputFiles& files)
   app.add_option("--temp-dir",
                  q.temp_dir,
                  "where a tiled run keeps its temporary files (default: $TMPDIR or /tmp)");
+  app.add_flag("--ribbons-input",
+               q.ribbons_input,
+               "INPUT is a ribbons .ply written by -o (a tiled run's too): its ribbons are drawn, "
+               "decimated, written and measured as they are, without estimating again");
   app.add_flag("-q,--quiet", q.quiet, "print nothing but errors");
   app.add_flag("-v,--verbose", q.verbose, "print more about each stage");
   app.footer("Exit codes: 0 done; 2 bad usage; 3 no such input; 4 unreadable or corrupt input; "
@@ -362,6 +368,21 @@ parse(int argc, char** argv, Request& q, OutputFiles& files)
     files.add("--svg", q.out.svg, { ".svg" });
   if (!q.out.stats.empty())
     files.add("--stats", q.out.stats, { ".json" });
+  if (q.ribbons_input) {
+    if (!q.out.frames.empty())
+      throw Failure(
+        usage,
+        "--frames writes the input cloud with its frames; with --ribbons-input there is "
+        "no input cloud (the ribbons file holds the frames: -o writes it again).");
+    if (q.tile_size >= 0.0)
+      throw Failure(usage,
+                    "--ribbons-input draws ribbons made already: --tile-size has nothing to "
+                    "cut.");
+    if (!endsWith(q.input, ".ply") && !endsWith(q.input, ".PLY"))
+      throw Failure(unknown_extension,
+                    "--ribbons-input reads a ribbons .ply (pcd_to_ribbons -o), not " + q.input +
+                      ".");
+  }
   if (q.tile_size >= 0.0) {
     const char* refused = !q.out.png.empty()      ? "--png"
                           : !q.out.svg.empty()    ? "--svg"
@@ -604,6 +625,50 @@ runTiled(const Request& q, OutputFiles& files)
 }
 
 /**
+ * A ribbons PLY (`-o` of an earlier run) as the pipeline's result: its graph and the sets that
+ * --ribbons asks for. Throws Failure.
+ */
+PipelineResult
+loadRibbons(const std::string& path, const PipelineOptions& po)
+{
+  checkInput(path);
+  pcl_ribbons::RibbonFileContents c;
+  try {
+    c = pcl_ribbons::loadRibbonsPLY(path);
+  } catch (const pcl_ribbons::RibbonFileError& e) {
+    throw Failure(unreadable_input, e.what());
+  }
+  PipelineResult r;
+  for (const std::uint8_t v : c.graph.valid)
+    r.valid += v;
+  if (r.valid == 0)
+    throw Failure(no_finite_point, path + " holds no point with a frame.");
+  r.full.graph = std::make_shared<const pcl_ribbons::RibbonGraph>(std::move(c.graph));
+  for (auto& set : c.sets) {
+    auto kept = std::make_shared<const pcl_ribbons::RibbonSet>(std::move(set));
+    if (kept->direction == pcl_ribbons::RibbonDirection::u && po.want_u)
+      r.full.u = std::move(kept);
+    else if (kept->direction == pcl_ribbons::RibbonDirection::v && po.want_v)
+      r.full.v = std::move(kept);
+  }
+  if (!r.full.u && !r.full.v)
+    throw Failure(usage,
+                  path + " holds none of the ribbons --ribbons asks for (" +
+                    std::string(po.want_u && po.want_v ? "both"
+                                : po.want_u            ? "u"
+                                                       : "v") +
+                    ").");
+  // A file written after --lod holds the u- and the v-cloud one after the other.
+  bool shared = false;
+  if (r.full.u && r.full.v)
+    for (std::size_t p = 0; p < r.full.graph->size() && !shared; ++p)
+      shared = r.full.u->ribbon_of[p] >= 0 && r.full.v->ribbon_of[p] >= 0;
+  r.full.sets_share_nodes = shared || !(r.full.u && r.full.v);
+  r.threads_used = pcl_ribbons::detail::resolveThreadCount(po.threads);
+  return r;
+}
+
+/**
  * Reads, estimates, links, decimates, draws and writes; every output goes to its temporary in
  * `files`, and all are put in place at the end.
  */
@@ -616,17 +681,25 @@ run(const Request& q, OutputFiles& files)
   Progress progress(q.quiet, q.verbose);
   progress.stage("reading " + q.input);
   auto t0 = std::chrono::steady_clock::now();
-  const LoadedCloud cloud = loadCloud(q.input);
-  t.load = seconds(t0);
-  progress.done();
-  progress.detail(std::to_string(cloud.fields.width * cloud.fields.height) + " points, " +
-                  std::to_string(cloud.finite) + " finite" +
-                  (cloud.has_normals ? ", with normals" : ""));
-
+  LoadedCloud cloud;
+  PipelineResult full;
   const PipelineOptions& po = q.shared.pipeline;
-  const PipelineResult full = runPipeline(cloud, po, progress, t);
+  if (q.ribbons_input) {
+    full = loadRibbons(q.input, po);
+    t.load = seconds(t0);
+    progress.done();
+  }
+  else {
+    cloud = loadCloud(q.input);
+    t.load = seconds(t0);
+    progress.done();
+    progress.detail(std::to_string(cloud.fields.width * cloud.fields.height) + " points, " +
+                    std::to_string(cloud.finite) + " finite" +
+                    (cloud.has_normals ? ", with normals" : ""));
+    full = runPipeline(cloud, po, progress, t);
+  }
   const Ribbons r = po.lod > 0 ? decimate(full.full, po.lod, po.threads, progress, t) : full.full;
-  m.points = full.frames.size();
+  m.points = q.ribbons_input ? full.full.graph->rows() : full.frames.size();
   m.valid = full.valid;
   m.threads_used = full.threads_used;
   m.lod_points = r.graph->size();

@@ -34,6 +34,13 @@ for cloud in random1m noisy_scan; do
   x "$tool" "$clouds/$cloud.pcd" --size 500x500 -q --spacing 0 \
     --png "docs/images/${cloud}_hatching_spacing0.png"
 done
+# Tiles: 300,000 random points in one piece and in 79 tiles (a ribbons file drawn as it is).
+"$build/benchmark/make_clouds" random 300000 "$clouds/random300k.pcd" >/dev/null
+x "$tool" "$clouds/random300k.pcd" --style cross --size 500x500 -q \
+  --png docs/images/random300k_cross_one_piece.png
+"$tool" "$clouds/random300k.pcd" --tile-size 0.03 -q -o "$clouds/tiled.ply"
+x "$tool" "$clouds/tiled.ply" --ribbons-input --style cross --size 500x500 -q \
+  --png docs/images/random300k_cross_79_tiles.png
 # The curvature field of a dense cloud, measured on a sample (FieldParams::max_points).
 x "$tool" "$clouds/random1m.pcd" --field curvature --size 500x500 -q \
   --png docs/images/random1m_field_curvature.png

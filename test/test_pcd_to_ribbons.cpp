@@ -617,3 +617,34 @@ TEST(PcdToRibbons, TiledRunRefusesWhatNeedsTheWholeCloudAndLeavesNothingOnBadInp
   }
   EXPECT_FALSE(exists(ply));
 }
+
+TEST(PcdToRibbons, RibbonsInputDrawsAndMeasuresARibbonsFileAsItIs)
+{
+  const std::string input = test_clouds::dataPath("bun_zipper.ply");
+  const std::string ply = tmp("again.ply"), first = tmp("again1.json"), second = tmp("again2.json");
+  const std::string svg = tmp("again.svg"), copy = tmp("again_copy.ply");
+  ToolRun r = tool(input + " --seed 3 -o " + ply + " --stats " + first);
+  ASSERT_EQ(r.code, 0) << r.err;
+  r = tool(ply + " --ribbons-input --seed 3 --svg " + svg + " --stats " + second + " -o " + copy);
+  ASSERT_EQ(r.code, 0) << r.err;
+  std::ifstream a(first), b(second);
+  const auto ja = nlohmann::json::parse(a), jb = nlohmann::json::parse(b);
+  for (const char* set : { "u", "v" })
+    for (const char* k : { "ribbons", "weighted_mean_length", "turning_angle_deg_mean" })
+      EXPECT_DOUBLE_EQ(ja[set][k].get<double>(), jb[set][k].get<double>()) << set << " " << k;
+  EXPECT_DOUBLE_EQ(ja["uv_abs_cos_mean"].get<double>(), jb["uv_abs_cos_mean"].get<double>());
+  EXPECT_EQ(ja["points"], jb["points"]);
+  EXPECT_TRUE(exists(svg));
+  // Written again, the same file.
+  std::ifstream fa(ply, std::ios::binary), fb(copy, std::ios::binary);
+  const std::string ba((std::istreambuf_iterator<char>(fa)), std::istreambuf_iterator<char>());
+  const std::string bb((std::istreambuf_iterator<char>(fb)), std::istreambuf_iterator<char>());
+  EXPECT_EQ(ba, bb);
+
+  // What needs the input cloud is refused; a cloud is not a ribbons file.
+  r = tool(ply + " --ribbons-input --frames " + tmp("again.pcd"));
+  EXPECT_EQ(r.code, 2) << r.err;
+  r = tool(input + " --ribbons-input --svg " + tmp("again2.svg"));
+  EXPECT_EQ(r.code, 4) << r.err;
+  EXPECT_NE(r.err.find("ribbon"), std::string::npos) << r.err;
+}
