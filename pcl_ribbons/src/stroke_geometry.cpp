@@ -569,11 +569,25 @@ public:
       return false;
     };
     // The point's own cell and those around it first: most points are blocked, and by a near
-    // claim. Then the rest of the disc, block by block, skipping blocks nobody claimed.
-    for (int yy = cy - 1; yy <= cy + 1; ++yy)
-      for (int xx = cx - 1; xx <= cx + 1; ++xx)
-        if (claimed(xx, yy))
-          return true;
+    // claim (the same test as `claimed`, with the bounds clamped once and a row's distance
+    // taken once: this loop was a quarter of a zoomed redraw). Then the rest of the disc, block
+    // by block, skipping blocks nobody claimed.
+    const float r2 = r * r;
+    for (int yy = std::max(0, cy - 1); yy <= std::min(h_ - 1, cy + 1); ++yy) {
+      const float dy = static_cast<float>(yy) - fy;
+      const float dy2 = dy * dy;
+      if (dy2 > r2)
+        continue;
+      const Cell* row = cells_.data() + static_cast<std::size_t>(yy) * w_;
+      for (int xx = std::max(0, cx - 1); xx <= std::min(w_ - 1, cx + 1); ++xx) {
+        const float dx = static_cast<float>(xx) - fx;
+        if (dx * dx + dy2 > r2)
+          continue;
+        for (const Claim& c : row[xx].claims)
+          if (c.ribbon != 0 && c.ribbon != ribbon + 1 && std::abs(c.depth - depth) < tolerance)
+            return true;
+      }
+    }
     if (reach <= 1)
       return false;
     const int x0 = std::max(0, cx - reach), x1 = std::min(w_ - 1, cx + reach);
