@@ -129,10 +129,13 @@ TEST(TiledRibbons, AgainstOnePieceOnTwoHundredThousandPointsInManyTiles)
       if (!f.valid)
         continue;
       ++valid;
-      const float dot =
-        f.normal[0] * o.normal_x + f.normal[1] * o.normal_y + f.normal[2] * o.normal_z;
-      differ += std::abs(dot) < 1.f - 1e-5f || std::abs(f.scale - o.scale) > 1e-6f * o.scale ||
-                std::abs(f.curvature - o.curvature) > 1e-5f;
+      // To the bit: the normal (up to its sign), H_p and the surface variation.
+      const float sign =
+        f.normal[0] * o.normal_x + f.normal[1] * o.normal_y + f.normal[2] * o.normal_z < 0.f ? -1.f
+                                                                                             : 1.f;
+      differ += f.normal[0] != sign * o.normal_x || f.normal[1] != sign * o.normal_y ||
+                f.normal[2] != sign * o.normal_z || f.scale != o.scale ||
+                f.curvature != o.curvature;
     }
     EXPECT_EQ(differ, 0u) << "of " << valid;
     EXPECT_EQ(r.valid, valid);
