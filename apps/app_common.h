@@ -162,6 +162,12 @@ struct PipelineResult
 };
 
 /**
+ * A ribbons PLY (`-o` of an earlier run, tiled or not) as the pipeline's result, for
+ * --ribbons-input: its graph and the sets that --ribbons asks for. Throws Failure.
+ */
+PipelineResult loadRibbons(const std::string& path, const PipelineOptions& po);
+
+/**
  * `levels` of reverse subdivision of each set (§5.3). The u- and v-sets are different partitions,
  * so each gives a cloud of its own: the result's graph holds both clouds one after the other,
  * each set over its own part.

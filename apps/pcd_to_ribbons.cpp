@@ -625,50 +625,6 @@ runTiled(const Request& q, OutputFiles& files)
 }
 
 /**
- * A ribbons PLY (`-o` of an earlier run) as the pipeline's result: its graph and the sets that
- * --ribbons asks for. Throws Failure.
- */
-PipelineResult
-loadRibbons(const std::string& path, const PipelineOptions& po)
-{
-  checkInput(path);
-  pcl_ribbons::RibbonFileContents c;
-  try {
-    c = pcl_ribbons::loadRibbonsPLY(path);
-  } catch (const pcl_ribbons::RibbonFileError& e) {
-    throw Failure(unreadable_input, e.what());
-  }
-  PipelineResult r;
-  for (const std::uint8_t v : c.graph.valid)
-    r.valid += v;
-  if (r.valid == 0)
-    throw Failure(no_finite_point, path + " holds no point with a frame.");
-  r.full.graph = std::make_shared<const pcl_ribbons::RibbonGraph>(std::move(c.graph));
-  for (auto& set : c.sets) {
-    auto kept = std::make_shared<const pcl_ribbons::RibbonSet>(std::move(set));
-    if (kept->direction == pcl_ribbons::RibbonDirection::u && po.want_u)
-      r.full.u = std::move(kept);
-    else if (kept->direction == pcl_ribbons::RibbonDirection::v && po.want_v)
-      r.full.v = std::move(kept);
-  }
-  if (!r.full.u && !r.full.v)
-    throw Failure(usage,
-                  path + " holds none of the ribbons --ribbons asks for (" +
-                    std::string(po.want_u && po.want_v ? "both"
-                                : po.want_u            ? "u"
-                                                       : "v") +
-                    ").");
-  // A file written after --lod holds the u- and the v-cloud one after the other.
-  bool shared = false;
-  if (r.full.u && r.full.v)
-    for (std::size_t p = 0; p < r.full.graph->size() && !shared; ++p)
-      shared = r.full.u->ribbon_of[p] >= 0 && r.full.v->ribbon_of[p] >= 0;
-  r.full.sets_share_nodes = shared || !(r.full.u && r.full.v);
-  r.threads_used = pcl_ribbons::detail::resolveThreadCount(po.threads);
-  return r;
-}
-
-/**
  * Reads, estimates, links, decimates, draws and writes; every output goes to its temporary in
  * `files`, and all are put in place at the end.
  */

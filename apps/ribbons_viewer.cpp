@@ -159,6 +159,7 @@ struct Request
   SharedOptions shared;
   bool exit_after = false;
   bool no_overlay = false, overlay = false;
+  bool ribbons_input = false;
   int width = 1000, height = 800;
 };
 
@@ -172,6 +173,10 @@ parse(int argc, char** argv, Request& q, OutputFiles& files)
   app.add_option("--screenshot", q.screenshot, "after the first frame, save it as this .png");
   app.add_flag(
     "--exit", q.exit_after, "exit after the first frame (with --screenshot: a test mode)");
+  app.add_flag("--ribbons-input",
+               q.ribbons_input,
+               "INPUT is a ribbons .ply written by pcd_to_ribbons -o (a tiled run's too): its "
+               "ribbons are shown as they are, without estimating again");
   app.add_flag("--no-overlay", q.no_overlay, "no key help and status text on the window");
   app.add_flag("--overlay",
                q.overlay,
@@ -216,8 +221,11 @@ run(const Request& q, OutputFiles& files)
 {
   Progress progress(false, false);
   Timings t;
-  const LoadedCloud cloud = loadCloud(q.input);
-  PipelineResult result = runPipeline(cloud, q.shared.pipeline, progress, t);
+  PipelineResult result;
+  if (q.ribbons_input)
+    result = loadRibbons(q.input, q.shared.pipeline);
+  else
+    result = runPipeline(loadCloud(q.input), q.shared.pipeline, progress, t);
   const pcl_ribbons::Camera cam =
     fittedCamera(*result.full.graph,
                  q.shared.cameraFor(0.f),

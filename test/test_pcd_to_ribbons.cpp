@@ -480,6 +480,17 @@ TEST(RibbonsViewer, StartsRendersAFrameAndExits)
   char magic[4] = { 0 };
   f.read(magic, 4);
   EXPECT_EQ(std::string(magic + 1, 3), "PNG");
+  // A ribbons file (pcd_to_ribbons -o) shown as it is: the same picture as from the cloud.
+  const std::string ply = tmp("viewer.ply"), again = tmp("viewer_again.png");
+  ASSERT_EQ(tool(test_clouds::dataPath("bunny.pcd") + " -o " + ply).code, 0);
+  const std::string from_file = std::string(RIBBONS_VIEWER) + " " + ply +
+                                " --ribbons-input --style cross --size 320x240 --screenshot " +
+                                again + " --exit >/dev/null 2>&1";
+  ASSERT_EQ(std::system(from_file.c_str()), 0);
+  std::ifstream a(png, std::ios::binary), b(again, std::ios::binary);
+  const std::string pa((std::istreambuf_iterator<char>(a)), std::istreambuf_iterator<char>());
+  const std::string pb((std::istreambuf_iterator<char>(b)), std::istreambuf_iterator<char>());
+  EXPECT_EQ(pa, pb);
   // Without a display it says so and fails cleanly, without a crash.
   const std::string none = "env -u DISPLAY " + std::string(RIBBONS_VIEWER) + " " +
                            test_clouds::dataPath("bunny.pcd") + " --exit >/dev/null 2>&1";
