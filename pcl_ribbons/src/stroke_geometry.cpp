@@ -107,16 +107,30 @@ StripMesh::clear()
   offsets.assign(1, 0);
 }
 
+namespace {
+
+/** strokeWidth, inline for the builder's loop over every point of a view. */
+inline float
+widthOf(const StrokeParams& style,
+        const Eigen::Vector3f& normal,
+        const Eigen::Vector3f& view_direction,
+        float scale)
+{
+  if (style.style == StrokeStyle::shaded)
+    return style.wmax * scale;
+  const float abs_cos = std::abs(normal.dot(view_direction));
+  return style.wmax * (1.f - abs_cos - style.tau) * scale;
+}
+
+} // namespace
+
 float
 strokeWidth(const StrokeParams& style,
             const Eigen::Vector3f& normal,
             const Eigen::Vector3f& view_direction,
             float scale)
 {
-  if (style.style == StrokeStyle::shaded)
-    return style.wmax * scale;
-  const float abs_cos = std::abs(normal.dot(view_direction));
-  return style.wmax * (1.f - abs_cos - style.tau) * scale;
+  return widthOf(style, normal, view_direction, scale);
 }
 
 namespace {
@@ -382,6 +396,9 @@ occluderHalfWidth(const StrokeParams& style)
   const float on_surface = style.style == StrokeStyle::silhouette ? 0.f : style.wmax;
   return 0.5f * (on_surface + style.occluder_extra);
 }
+
+/** Stroke widths, per layout point (not zeroed first: every one read is written). */
+using Widths = detail::UninitialisedVector<float>;
 
 /** Where a layout point lands in the picture. */
 struct ScreenPoint
@@ -825,7 +842,7 @@ coarsenRun(const StrokeLayout::Point* pts,
  */
 Runs
 coarseRuns(const StrokeLayout& layout,
-           const std::vector<float>& width,
+           const Widths& width,
            const Spacing& sp,
            const Camera& camera,
            const std::vector<std::uint8_t>& visible,
@@ -1058,7 +1075,7 @@ struct Builder
   const StrokeLayout& layout;
   const Camera& camera;
   const StrokeParams& style;
-  const std::vector<float>& width; ///< per layout point
+  const Widths& width; ///< per layout point
   const Spacing& spacing;
   const std::vector<std::uint8_t>& visible; ///< per ribbon (empty: all)
 
@@ -1204,19 +1221,19 @@ layoutFor(const StrokeSource& src, const StrokeParams& style, StrokeLayout& fall
   return fallback;
 }
 
-std::vector<float>
+Widths
 layoutWidths(const StrokeLayout& layout,
              const Camera& camera,
              const StrokeParams& style,
              const std::vector<std::uint8_t>& visible,
              int threads)
 {
-  std::vector<float> width;
+  Widths width; // left unset for ribbons out of view: nothing reads those
   detail::resizeLarge(width, layout.points.size());
   forVisiblePoints(layout, visible, threads, [&](std::size_t i) {
     const StrokeLayout::Point& p = layout.points[i];
     const Eigen::Vector3f view = camera.viewDirection(p.x);
-    width[i] = strokeWidth(style, p.normal, view, p.scale);
+    width[i] = widthOf(style, p.normal, view, p.scale);
     if (style.style == StrokeStyle::silhouette && style.boundary_tilt < 1.f &&
         p.outward.squaredNorm() > 0.f) {
       // A scan's edge is an occluding contour where the surface, going on past the edge, goes
@@ -1238,7 +1255,7 @@ strokePolylines(const StrokeSource& src, const Camera& camera, const StrokeParam
 {
   StrokeLayout fallback;
   const StrokeLayout& layout = layoutFor(src, style, fallback, 1);
-  const std::vector<float> width = layoutWidths(layout, camera, style, {}, 1);
+  const Widths width = layoutWidths(layout, camera, style, {}, 1);
   std::vector<StrokePolyline> lines;
   for (std::size_t r = 0; r < layout.ribbons(); ++r) {
     const std::uint32_t o = layout.offsets[r];
@@ -1265,7 +1282,7 @@ buildStrokes(const StrokeSource& src,
   StrokeLayout fallback;
   const StrokeLayout& layout = layoutFor(src, style, fallback, threads);
   const std::vector<std::uint8_t> visible = visibleRibbons(layout, camera, style, threads);
-  std::vector<float> width = layoutWidths(layout, camera, style, visible, threads);
+  const Widths width = layoutWidths(layout, camera, style, visible, threads);
   const Spacing spacing = spacingFor(layout, camera, style, visible, threads);
   Runs runs;
   if (spacing.active()) {
