@@ -764,32 +764,6 @@ screenLength(const ScreenPoint* s, std::size_t n)
   return length;
 }
 
-/**
- * chaikinReverseByRule (§5.3) without the details, which a stroke does not need: the coarse
- * points c of f by f's rule, the same arithmetic as the decimator's (the same strokes), in half
- * the work.
- */
-void
-reverseCoarseByRule(const std::vector<Sample>& f, std::vector<Sample>& c)
-{
-  const DecimationRule rule = decimationRule(f.size());
-  if (rule == DecimationRule::unchanged) {
-    c = f;
-    return;
-  }
-  const std::size_t N = rule == DecimationRule::even ? f.size() : f.size() - 1;
-  const std::size_t n = N / 2 + 1;
-  c.resize(n);
-  c[0] = f[0];
-  c[1] = -0.5f * f[0] + f[1] + 0.75f * f[2] - 0.25f * f[3];
-  for (std::size_t j = 2; j + 3 <= n; ++j)
-    c[j] = -0.25f * f[2 * j - 2] + 0.75f * f[2 * j - 1] + 0.75f * f[2 * j] - 0.25f * f[2 * j + 1];
-  c[n - 2] = -0.25f * f[N - 4] + 0.75f * f[N - 3] + f[N - 2] - 0.5f * f[N - 1];
-  c[n - 1] = f[N - 1];
-  if (rule == DecimationRule::odd_last_kept)
-    c.push_back(f.back());
-}
-
 /** Run [i, j) of pts reverse-subdivided `levels` times, into out_pts / out_w (n points). */
 void
 coarsenRun(const StrokeLayout::Point* pts,
@@ -811,7 +785,7 @@ coarsenRun(const StrokeLayout::Point* pts,
     f[q - i] << pts[q].x, n, w[q], pts[q].scale;
   }
   for (int l = 0; l < levels; ++l) {
-    reverseCoarseByRule(f, c); // §5.3's rule: an odd run keeps its last point
+    chaikinReverseByRule(f, c); // §5.3's rule, without details: an odd run keeps its last point
     f.swap(c);
   }
   const std::size_t n = f.size();

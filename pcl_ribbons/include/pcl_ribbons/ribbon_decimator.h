@@ -71,6 +71,10 @@ PCL_RIBBONS_EXPORT DecimationRule decimationRule(std::size_t length,
 template<typename T>
 void chaikinReverseByRule(const std::vector<T>& f, std::vector<T>& c, std::vector<T>& d);
 
+/** \brief The same without the details (the coarse points alone: what a stroke needs). */
+template<typename T>
+void chaikinReverseByRule(const std::vector<T>& f, std::vector<T>& c);
+
 /**
  * \brief One level: a new graph (its nodes are its rows; links along its ribbons, none across),
  * its ribbons, and what rebuilds the finer level.

@@ -32,6 +32,25 @@ chaikinReverse(const std::vector<T>& f, std::vector<T>& c, std::vector<T>& d)
   chaikinReverse(f.data(), f.size(), c, d);
 }
 
+namespace detail {
+
+/** The coarse points of chaikinReverse (N checked by the caller). */
+template<typename T>
+void
+chaikinCoarse(const T* f, std::size_t N, std::vector<T>& c)
+{
+  const std::size_t n = N / 2 + 1;
+  c.resize(n);
+  c[0] = f[0];
+  c[1] = -0.5f * f[0] + f[1] + 0.75f * f[2] - 0.25f * f[3];
+  for (std::size_t j = 2; j + 3 <= n; ++j)
+    c[j] = -0.25f * f[2 * j - 2] + 0.75f * f[2 * j - 1] + 0.75f * f[2 * j] - 0.25f * f[2 * j + 1];
+  c[n - 2] = -0.25f * f[N - 4] + 0.75f * f[N - 3] + f[N - 2] - 0.5f * f[N - 1];
+  c[n - 1] = f[N - 1];
+}
+
+} // namespace detail
+
 template<typename T>
 void
 chaikinReverse(const T* f, std::size_t N, std::vector<T>& c, std::vector<T>& d)
@@ -39,18 +58,26 @@ chaikinReverse(const T* f, std::size_t N, std::vector<T>& c, std::vector<T>& d)
   if (f == nullptr || N % 2 != 0 || N < 6)
     detail::throwShortCurve(N, "chaikinReverse needs an even number of points, at least 6");
   const std::size_t n = N / 2 + 1;
-  c.resize(n);
+  detail::chaikinCoarse(f, N, c);
   d.resize(n - 2);
-  c[0] = f[0];
-  c[1] = -0.5f * f[0] + f[1] + 0.75f * f[2] - 0.25f * f[3];
-  for (std::size_t j = 2; j + 3 <= n; ++j)
-    c[j] = -0.25f * f[2 * j - 2] + 0.75f * f[2 * j - 1] + 0.75f * f[2 * j] - 0.25f * f[2 * j + 1];
-  c[n - 2] = -0.25f * f[N - 4] + 0.75f * f[N - 3] + f[N - 2] - 0.5f * f[N - 1];
-  c[n - 1] = f[N - 1];
   d[0] = -0.5f * f[0] + f[1] - 0.75f * f[2] + 0.25f * f[3];
   for (std::size_t k = 1; k + 4 <= n; ++k)
     d[k] = 0.25f * f[2 * k] - 0.75f * f[2 * k + 1] + 0.75f * f[2 * k + 2] - 0.25f * f[2 * k + 3];
   d[n - 3] = 0.25f * f[N - 4] - 0.75f * f[N - 3] + f[N - 2] - 0.5f * f[N - 1];
+}
+
+template<typename T>
+void
+chaikinReverseByRule(const std::vector<T>& f, std::vector<T>& c)
+{
+  const DecimationRule rule = decimationRule(f.size());
+  if (rule == DecimationRule::unchanged) {
+    c = f;
+    return;
+  }
+  detail::chaikinCoarse(f.data(), rule == DecimationRule::even ? f.size() : f.size() - 1, c);
+  if (rule == DecimationRule::odd_last_kept)
+    c.push_back(f.back());
 }
 
 template<typename T>
