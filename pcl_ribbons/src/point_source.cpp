@@ -6,14 +6,14 @@
 #include <cstdlib>
 #include <cstring>
 #include <fstream>
+#include <memory>
 #include <sstream>
-
-#include <fcntl.h>
-#include <unistd.h>
 
 #include <pcl/PCLPointCloud2.h>
 
 #include <pcl_ribbons/errors.h>
+
+#include "scratch_file.h"
 
 namespace pcl_ribbons {
 
@@ -129,14 +129,12 @@ struct FilePointSource::Impl
   std::vector<std::uint8_t> buffer;
   // binary_compressed: the LZF data, decompressed to a scratch file, field after field.
   bool compressed = false;
-  int scratch = -1;
+  std::unique_ptr<detail::ScratchFile> scratch;
 
   ~Impl()
   {
     if (file)
       std::fclose(file);
-    if (scratch >= 0)
-      ::close(scratch);
   }
 
   /**
@@ -146,12 +144,11 @@ struct FilePointSource::Impl
   void decompress(std::uint32_t packed, std::uint64_t unpacked)
   {
     const char* tmp = std::getenv("TMPDIR");
-    std::string name = std::string(tmp && *tmp ? tmp : "/tmp") + "/.pcl_ribbons_lzf.XXXXXX";
-    scratch = ::mkstemp(&name[0]);
-    if (scratch < 0)
-      throw RibbonFileError("cannot decompress " + path + ": no temporary file (" +
-                            std::strerror(errno) + ").");
-    ::unlink(name.c_str());
+    try {
+      scratch = std::make_unique<detail::ScratchFile>(tmp && *tmp ? tmp : "/tmp");
+    } catch (const RibbonFileError& e) {
+      throw RibbonFileError("cannot decompress " + path + ": " + e.what());
+    }
     std::vector<std::uint8_t> in(1 << 20);
     std::size_t in_at = 0, in_size = 0;
     std::uint64_t consumed = 0;
@@ -178,15 +175,10 @@ struct FilePointSource::Impl
     std::uint64_t written = 0; // to the scratch file, before out[0]
     auto flush = [&](std::size_t keep) {
       const std::size_t give = op - keep;
-      std::size_t done = 0;
-      while (done < give) {
-        const ssize_t w =
-          ::pwrite(scratch, out.data() + done, give - done, static_cast<off_t>(written + done));
-        if (w <= 0)
-          throw RibbonFileError("cannot decompress " + path +
-                                ": the temporary file cannot be "
-                                "written.");
-        done += static_cast<std::size_t>(w);
+      try {
+        scratch->writeAt(written, out.data(), give);
+      } catch (const RibbonFileError& e) {
+        throw RibbonFileError("cannot decompress " + path + ": " + e.what());
       }
       std::memmove(out.data(), out.data() + give, keep);
       written += give;
@@ -472,15 +464,8 @@ FilePointSource::read(float* xyz, std::size_t max)
     for (int a = 0; a < 3; ++a) {
       const std::size_t field_bytes = m.axis[a].bytes;
       m.buffer.resize(n * field_bytes);
-      const std::uint64_t at = m.rows * m.axis[a].offset + m.next * field_bytes;
-      std::size_t done = 0;
-      while (done < m.buffer.size()) {
-        const ssize_t r = ::pread(
-          m.scratch, m.buffer.data() + done, m.buffer.size() - done, static_cast<off_t>(at + done));
-        if (r <= 0)
-          throw RibbonFileError("cannot read back the decompressed " + m.path + ".");
-        done += static_cast<std::size_t>(r);
-      }
+      m.scratch->readAt(
+        m.rows * m.axis[a].offset + m.next * field_bytes, m.buffer.data(), m.buffer.size());
       for (std::size_t i = 0; i < n; ++i)
         xyz[3 * i + a] = valueAt(m.buffer.data() + i * field_bytes, m.axis[a].datatype);
     }

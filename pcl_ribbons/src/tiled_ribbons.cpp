@@ -13,14 +13,13 @@
 #include <sstream>
 #include <unordered_map>
 
-#include <fcntl.h>
-#include <unistd.h>
-
 #include <pcl_ribbons/detail/estimation_stages.h>
 #include <pcl_ribbons/detail/grid_knn.h>
 #include <pcl_ribbons/detail/large_buffers.h>
 #include <pcl_ribbons/errors.h>
 #include <pcl_ribbons/ribbon_graph.h>
+
+#include "scratch_file.h"
 
 namespace pcl_ribbons {
 
@@ -31,67 +30,7 @@ TileExchange::~TileExchange() = default;
 namespace {
 
 using detail::resizeLarge;
-
-/** A scratch file in the work directory, gone when this goes (or the process dies: unlinked). */
-class ScratchFile
-{
-public:
-  explicit ScratchFile(const std::string& dir)
-  {
-    std::string path = (dir.empty() ? std::string("/tmp") : dir) + "/.pcl_ribbons_tiles.XXXXXX";
-    fd_ = ::mkstemp(&path[0]);
-    if (fd_ < 0)
-      throw RibbonFileError("cannot make a temporary file in " + dir + ": " + std::strerror(errno) +
-                            ".");
-    ::unlink(path.c_str()); // nothing is left behind, whatever happens
-    dir_ = dir;
-  }
-  ~ScratchFile() { ::close(fd_); }
-  ScratchFile(const ScratchFile&) = delete;
-  ScratchFile& operator=(const ScratchFile&) = delete;
-
-  std::uint64_t append(const void* data, std::size_t bytes)
-  {
-    const std::uint64_t at = size_;
-    writeAt(at, data, bytes);
-    return at;
-  }
-
-  void writeAt(std::uint64_t at, const void* data, std::size_t bytes)
-  {
-    const char* p = static_cast<const char*>(data);
-    std::size_t done = 0;
-    while (done < bytes) {
-      const ssize_t w = ::pwrite(fd_, p + done, bytes - done, static_cast<off_t>(at + done));
-      if (w < 0 && errno == EINTR)
-        continue;
-      if (w <= 0)
-        throw RibbonFileError("cannot write a temporary file in " + dir_ + ": " +
-                              (w < 0 ? std::strerror(errno) : "the disk refused the data") + ".");
-      done += static_cast<std::size_t>(w);
-    }
-    size_ = std::max(size_, at + bytes);
-  }
-
-  void readAt(std::uint64_t at, void* data, std::size_t bytes) const
-  {
-    char* p = static_cast<char*>(data);
-    std::size_t done = 0;
-    while (done < bytes) {
-      const ssize_t r = ::pread(fd_, p + done, bytes - done, static_cast<off_t>(at + done));
-      if (r < 0 && errno == EINTR)
-        continue;
-      if (r <= 0)
-        throw RibbonFileError("cannot read back a temporary file in " + dir_ + ".");
-      done += static_cast<std::size_t>(r);
-    }
-  }
-
-private:
-  int fd_ = -1;
-  std::string dir_;
-  std::uint64_t size_ = 0;
-};
+using detail::ScratchFile;
 
 /**
  * Records sorted into keys on disk: each key's records wait in a small buffer, and a full buffer
