@@ -93,16 +93,27 @@ RibbonGraph::check() const
     if (s != n)
       detail::throwInvalidInput("the ribbon graph's arrays differ in size (" + std::to_string(s) +
                                 " against " + std::to_string(n) + " positions).");
-  for (std::size_t i = 0; i < n; ++i) {
+  checkLinks();
+  for (std::size_t i = 0; i < n; ++i)
+    if (row[i] < 0 || static_cast<std::size_t>(row[i]) >= node.size() || node[row[i]] != index_t(i))
+      detail::throwInvalidInput("node " + std::to_string(i) +
+                                " of the ribbon graph has no row that maps back to it.");
+}
+
+void
+RibbonGraph::checkLinks() const
+{
+  const std::size_t n = size();
+  for (const std::size_t s : { left.size(), right.size(), up.size(), down.size(), valid.size() })
+    if (s != n)
+      detail::throwInvalidInput("the ribbon graph's arrays differ in size (" + std::to_string(s) +
+                                " against " + std::to_string(n) + " positions).");
+  for (std::size_t i = 0; i < n; ++i)
     for (const index_t l : { left[i], right[i], up[i], down[i] })
       if (l < 0 || static_cast<std::size_t>(l) >= n)
         detail::throwInvalidInput("node " + std::to_string(i) + " of the ribbon graph links to " +
                                   std::to_string(l) + ", outside its " + std::to_string(n) +
                                   " nodes.");
-    if (row[i] < 0 || static_cast<std::size_t>(row[i]) >= node.size() || node[row[i]] != index_t(i))
-      detail::throwInvalidInput("node " + std::to_string(i) +
-                                " of the ribbon graph has no row that maps back to it.");
-  }
 }
 
 void

@@ -307,18 +307,7 @@ linkRibbons(const RibbonGraph& g, RibbonDirection dir, const LinkerParams& param
 RibbonSet
 detail::linkRibbonsOnLinks(const RibbonGraph& g, RibbonDirection dir, const LinkerParams& params)
 {
-  const std::size_t n = g.size();
-  for (const std::vector<index_t>* l : { &g.left, &g.right, &g.up, &g.down })
-    if (l->size() != n)
-      detail::throwInvalidInput("the ribbon graph's links differ in size from its positions.");
-  if (g.valid.size() != n)
-    detail::throwInvalidInput("the ribbon graph's valid flags differ in size from its positions.");
-  for (std::size_t i = 0; i < n; ++i)
-    for (const index_t l : { g.left[i], g.right[i], g.up[i], g.down[i] })
-      if (l < 0 || static_cast<std::size_t>(l) >= n)
-        detail::throwInvalidInput("node " + std::to_string(i) + " of the ribbon graph links to " +
-                                  std::to_string(l) + ", outside its " + std::to_string(n) +
-                                  " nodes.");
+  g.checkLinks();
   return linkChecked(g, dir, params);
 }
 

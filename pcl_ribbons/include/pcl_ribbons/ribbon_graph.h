@@ -141,6 +141,11 @@ struct PCL_RIBBONS_EXPORT RibbonGraph
    * naming the first problem.
    */
   void check() const;
+  /**
+   * \brief The part of check() that linking needs (links and `valid` sized as the positions,
+   * every link a node), for graphs that hold no more (the tiled pipeline's); throws as check().
+   */
+  void checkLinks() const;
   /** \brief Checks that `set` was grown on this graph (sizes, node range); throws as check(). */
   void checkSet(const RibbonSet& set) const;
   /** \brief check(), then checkSet() of each set (none may be null): what every consumer of a
