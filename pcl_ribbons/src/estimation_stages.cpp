@@ -659,18 +659,19 @@ struct ArraysView
  * Connectivity of one point (§3.1.3) with its current frame. Candidates are the valid neighbours
  * within link_radius_factor * H_p; those in the cone of alpha1 (inCone) are ordered along it: Left
  * takes the negative side, Right the positive one; Up/Down likewise along alpha2. Ties go to the
- * point nearer the line, then to the lower node.
+ * point nearer the line, then to the lower node. `out` is Right, Left, Up, Down (p itself where
+ * there is none).
  */
 void
-linkPoint(std::size_t p,
-          const ArraysView& view,
-          const NeighbourTable& neighbours,
-          const LocalFrames& frames,
-          const LinkParams& params,
-          Links& links)
+oneSidedLinks(std::size_t p,
+              const ArraysView& view,
+              const NeighbourTable& neighbours,
+              const LocalFrames& frames,
+              const LinkParams& params,
+              index_t (&out)[4])
 {
   const index_t self = static_cast<index_t>(p);
-  links.left[p] = links.right[p] = links.up[p] = links.down[p] = self;
+  std::fill(out, out + 4, self);
   if (!frames.valid[p])
     return;
   const Eigen::Vector3f origin = view.xyz(self);
@@ -697,14 +698,29 @@ linkPoint(std::size_t p,
     if (inCone(b, a))
       (b < 0.f ? down : up).offer(q, nearest ? d2 + lw * a * a : std::abs(b), std::abs(a));
   }
-  if (left.row >= 0)
-    links.left[p] = left.row;
-  if (right.row >= 0)
-    links.right[p] = right.row;
-  if (up.row >= 0)
-    links.up[p] = up.row;
-  if (down.row >= 0)
-    links.down[p] = down.row;
+  const HalfLineBest* best[4] = { &right, &left, &up, &down };
+  for (int s = 0; s < 4; ++s)
+    if (best[s]->row >= 0)
+      out[s] = best[s]->row;
+}
+
+/**
+ * Connectivity of one point (§3.1.3) with its current frame, into `links` (oneSidedLinks).
+ */
+void
+linkPoint(std::size_t p,
+          const ArraysView& view,
+          const NeighbourTable& neighbours,
+          const LocalFrames& frames,
+          const LinkParams& params,
+          Links& links)
+{
+  index_t out[4];
+  oneSidedLinks(p, view, neighbours, frames, params, out);
+  links.right[p] = out[0];
+  links.left[p] = out[1];
+  links.up[p] = out[2];
+  links.down[p] = out[3];
 }
 
 } // namespace
@@ -815,23 +831,18 @@ forEachMutualCandidate(std::size_t p,
                        const NeighbourTable& neighbours,
                        const LocalFrames& frames,
                        const LinkParams& params,
-                       Links* one_sided,
                        Take&& take)
 {
   const auto self = static_cast<index_t>(p);
-  if (one_sided)
-    one_sided->left[p] = one_sided->right[p] = one_sided->up[p] = one_sided->down[p] = self;
   if (!frames.valid[p])
     return;
   const float reach = params.link_radius_factor * frames.scale[p];
   const float reach2 = reach * reach;
   const float lw = params.lateral_weight;
-  const bool nearest = params.rule == LinkRule::nearest_in_cone;
   const std::size_t first = neighbours.offsets[p], last = neighbours.offsets[p + 1];
   const Eigen::Vector3f origin = view.xyz(self);
   const Eigen::Vector3f a1 = view.a1(self);
   const Eigen::Vector3f a2 = view.a2(self);
-  HalfLineBest left, right, up, down; // linkPoint's, where one_sided is asked for
   for (std::size_t j = first; j < last; ++j) {
     const float d2 = neighbours.sqr_distances[j];
     if (d2 > reach2)
@@ -842,33 +853,15 @@ forEachMutualCandidate(std::size_t p,
     const Eigen::Vector3f d = view.xyz(q) - origin;
     const float a = d.dot(a1), b = d.dot(a2);
     const bool cone_a = inCone(a, b), cone_b = inCone(b, a);
-    if (one_sided) {
-      const float none = std::numeric_limits<float>::quiet_NaN();
-      const float key_a = nearest ? d2 + lw * b * b : std::abs(a);
-      const float key_b = nearest ? d2 + lw * a * a : std::abs(b);
-      (a < 0.f ? left : right).offer(q, cone_a ? key_a : none, std::abs(b));
-      (b < 0.f ? down : up).offer(q, cone_b ? key_b : none, std::abs(a));
-    }
     const float aq = d.dot(view.a1(q)), bq = d.dot(view.a2(q));
     const auto offset = static_cast<std::uint32_t>(j - first);
     // The cones of linkPoint, seen from p and from q (p must lie on q's opposite side). Written
     // without short circuits: the outcomes are random, and branches on them mispredict.
     const bool lr = cone_a & inCone(aq, bq) & ((a > 0.f) == (aq > 0.f));
     const bool ud = !lr & cone_b & inCone(bq, aq) & ((b > 0.f) == (bq > 0.f));
-    const int side =
-      lr ? (a > 0.f ? right_side : left_side) : (ud ? (b > 0.f ? up_side : down_side) : not_mutual);
+    const int side = lr * (right_side + (a < 0.f)) + ud * (up_side + (b < 0.f));
     const float lateral = lr ? b : a;
     take(side, Candidate{ d2 + lw * lateral * lateral, offset });
-  }
-  if (one_sided) {
-    if (left.row >= 0)
-      one_sided->left[p] = left.row;
-    if (right.row >= 0)
-      one_sided->right[p] = right.row;
-    if (up.row >= 0)
-      one_sided->up[p] = up.row;
-    if (down.row >= 0)
-      one_sided->down[p] = down.row;
   }
 }
 
@@ -892,17 +885,25 @@ struct SideCandidates
     key[side][count[side] % most] = static_cast<std::uint64_t>(bits) << 32 | c.offset;
     ++count[side];
   }
-  /** Side s (1-4) sorted, cheapest first. */
-  void sort(int s)
+  /** The cheapest kept_per_side of side s (1-4) at its front, cheapest first. */
+  void sortFront(int s)
   {
+    // Each key passes through a sorted front of fixed length (a loop of known trip count): an
+    // insertion sort of the whole side, whose exits mispredict at every key, took 0.17-0.2 s of
+    // this pass at 1M points; the front about 0.1 s. The rows beyond the front are never needed
+    // in order (the matching lists the side again where all its front is taken).
+    std::uint64_t front[kept_per_side];
+    std::fill(front, front + kept_per_side, ~std::uint64_t{ 0 });
     std::uint64_t* k = key[s];
-    for (std::uint32_t j = 1; j < count[s]; ++j) {
-      const std::uint64_t x = k[j];
-      std::uint32_t at = j;
-      for (; at > 0 && k[at - 1] > x; --at)
-        k[at] = k[at - 1];
-      k[at] = x;
+    for (std::uint32_t j = 0; j < count[s]; ++j) {
+      std::uint64_t x = k[j];
+      for (std::size_t i = 0; i < kept_per_side; ++i) {
+        const std::uint64_t lo = std::min(front[i], x);
+        x = std::max(front[i], x);
+        front[i] = lo;
+      }
     }
+    std::copy(front, front + kept_per_side, k);
   }
 };
 
@@ -914,8 +915,9 @@ struct SideCandidates
  * one side, and each side reads and sets its own bits), so each side walks its own list: the best
  * few of each side are found in parallel, and a side whose few are all taken while more exist
  * lists the rest then (rare). The matching is one serial pass in a fixed order, so the result does
- * not depend on the thread count. With `one_sided_first` the one-sided links of linkPoint are
- * made in the same parallel pass, from the same loop over each row.
+ * not depend on the thread count. With `one_sided_rest` the slots left without a mate are given
+ * their one-sided link (oneSidedLinks) afterwards, in parallel, for the points that have such a
+ * slot; otherwise they keep what `links` held (Alg. 1's links).
  */
 void
 mutualLinks(const PointRows& points,
@@ -923,7 +925,7 @@ mutualLinks(const PointRows& points,
             const LocalFrames& frames,
             const LinkParams& params,
             thread_count threads,
-            bool one_sided_first,
+            bool one_sided_rest,
             Links& links,
             const std::vector<FixedLink>& fixed)
 {
@@ -943,20 +945,14 @@ mutualLinks(const PointRows& points,
       // the matching lists those sides in full.
       const bool long_row = neighbours.count(p) > 255;
       sides->clear();
-      forEachMutualCandidate(p,
-                             view,
-                             neighbours,
-                             frames,
-                             params,
-                             one_sided_first ? &links : nullptr,
-                             [&](int side, Candidate c) {
-                               if (!long_row)
-                                 sides->add(side, c);
-                             });
+      forEachMutualCandidate(p, view, neighbours, frames, params, [&](int side, Candidate c) {
+        if (!long_row)
+          sides->add(side, c);
+      });
       if (!frames.valid[p])
         continue;
       for (int s = 0; s < 4; ++s) {
-        sides->sort(s + 1);
+        sides->sortFront(s + 1);
         const std::uint32_t found = sides->count[s + 1];
         const std::size_t kept = std::min<std::size_t>(found, kept_per_side);
         for (std::size_t i = 0; i < kept; ++i)
@@ -969,15 +965,17 @@ mutualLinks(const PointRows& points,
   }
 
   // Slot s of p (right, left, up, down) is matched when bit s of matched[p] is set; its link is
-  // then the mate, otherwise the one-sided link of linkPoint stays.
+  // then the mate, otherwise the one-sided link.
   std::vector<index_t>* slot[4] = { &links.right, &links.left, &links.up, &links.down };
   std::vector<std::uint8_t> matched;
   assignLarge(matched, n, 0);
   const int opposite[4] = { 1, 0, 3, 2 };
+  std::vector<const FixedLink*> elsewhere;
   for (const FixedLink& f : fixed) {
     const int o = opposite[f.slot];
-    if (f.q < 0) { // taken by a mate elsewhere
+    if (f.q < 0) { // taken by a mate elsewhere: not matched here, but not free
       matched[f.p] |= static_cast<std::uint8_t>(1 << f.slot);
+      elsewhere.push_back(&f);
       continue;
     }
     if ((matched[f.p] >> f.slot & 1) || (matched[f.q] >> o & 1))
@@ -1013,16 +1011,33 @@ mutualLinks(const PointRows& points,
         continue;
       // All kept ones are taken and more exist: the side's whole list, past the kept ones.
       all.clear();
-      forEachMutualCandidate(
-        p, view, neighbours, frames, params, nullptr, [&](int side, Candidate x) {
-          if (side - 1 == s)
-            all.push_back(x);
-        });
+      forEachMutualCandidate(p, view, neighbours, frames, params, [&](int side, Candidate x) {
+        if (side - 1 == s)
+          all.push_back(x);
+      });
       std::sort(all.begin(), all.end());
       for (std::size_t i = kept; i < all.size() && !done; ++i)
         done = tryMate(all[i].offset);
     }
   }
+  if (!one_sided_rest)
+    return;
+  // The slots left without a mate take the one-sided link, in parallel and only where needed
+  // (the points with all four slots matched, 78% of 1M random points, skip a second pass over
+  // the row).
+  auto oneSided = [&](std::size_t p, std::uint8_t mated) {
+    index_t out[4];
+    oneSidedLinks(p, view, neighbours, frames, params, out);
+    for (int s = 0; s < 4; ++s)
+      if (!(mated >> s & 1))
+        (*slot[s])[p] = out[s];
+  };
+#pragma omp parallel for num_threads(threads) schedule(static, 1024)
+  for (std::ptrdiff_t p = 0; p < static_cast<std::ptrdiff_t>(n); ++p)
+    if (frames.valid[p] && matched[p] != 0xf)
+      oneSided(p, matched[p]);
+  for (const FixedLink* f : elsewhere)
+    oneSided(f->p, static_cast<std::uint8_t>(~(1u << f->slot)));
 }
 
 } // namespace
