@@ -1,7 +1,7 @@
 // The drawing stage alone, repeatably: buildStrokes for cross-hatching at 3 px on a ribbons PLY
 // (pcd_to_ribbons -o), the full view and a 2x zoom, as ribbons_benchmark draws them. Prints the
-// best of N runs and a hash of the geometry (the same hash: the same strokes). For instruction
-// counts that do not depend on the machine's load:
+// best of N runs (and of the layout, StrokeSource, before) and a hash of the geometry (the same
+// hash: the same strokes). For instruction counts that do not depend on the machine's load:
 //   valgrind --tool=callgrind --toggle-collect='pcl_ribbons::buildStrokes*'
 //     build/benchmark/drawing_benchmark ribbons.ply 1 1 zoom
 //
@@ -33,6 +33,17 @@ main(int argc, char** argv)
   pcl_ribbons::StrokeParams style;
   style.style = pcl_ribbons::StrokeStyle::cross_hatching;
   style.spacing = 3.f;
+  // The layout (what a new source costs: the budget of the drawing counts it), best of the runs.
+  double layout_s = 1e30;
+  for (int i = 0; i < std::max(1, runs); ++i) {
+    const auto t0 = std::chrono::steady_clock::now();
+    const pcl_ribbons::StrokeSource s(graph, sets, static_cast<unsigned>(threads));
+    layout_s = std::min(
+      layout_s, std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count());
+  }
+  std::printf("layout %.4f s (%.1f ms per million points)\n",
+              layout_s,
+              1e3 * layout_s / (static_cast<double>(graph->size()) / 1e6));
   const pcl_ribbons::StrokeSource source(graph, sets, static_cast<unsigned>(threads));
   // ribbons_benchmark's camera: the bunny, 800 x 800.
   auto cam = pcl_ribbons::Camera::fit(Eigen::Vector3f(-0.017f, 0.11f, 0.f), 0.1f, 0.f, 0.f);

@@ -81,6 +81,27 @@ RibbonGraph::resizeIdentity(std::size_t nodes)
   std::iota(node.begin(), node.end(), 0);
 }
 
+namespace {
+
+/**
+ * Whether any of `values` lies outside [0, n): one pass without early exits (vectorised: an
+ * element's compare and an OR), so that the checks cost little against a stroke layout (they were
+ * a tenth of it at 1M points); the caller looks for the first bad one only where there is one.
+ */
+bool
+outOfRange(const std::vector<index_t>& values, std::size_t n)
+{
+  if (n > std::numeric_limits<std::uint32_t>::max())
+    return false; // index_t cannot reach it
+  const auto limit = static_cast<std::uint32_t>(n);
+  std::uint32_t bad = 0;
+  for (const index_t v : values) // as unsigned, a negative value is out of range too
+    bad |= static_cast<std::uint32_t>(static_cast<std::uint32_t>(v) >= limit);
+  return bad != 0;
+}
+
+} // namespace
+
 void
 RibbonGraph::check() const
 {
@@ -94,8 +115,21 @@ RibbonGraph::check() const
       detail::throwInvalidInput("the ribbon graph's arrays differ in size (" + std::to_string(s) +
                                 " against " + std::to_string(n) + " positions).");
   checkLinks();
+  // Every node's row maps back to it: passes without early exits (outOfRange), the first bad node
+  // looked for only where there is one.
+  const auto rowOk = [&](std::size_t i) {
+    return static_cast<std::size_t>(static_cast<std::uint32_t>(row[i])) < node.size() &&
+           node[static_cast<std::uint32_t>(row[i])] == index_t(i);
+  };
+  if (!outOfRange(row, node.size())) {
+    std::uint32_t differ = 0;
+    for (std::size_t i = 0; i < n; ++i)
+      differ |= static_cast<std::uint32_t>(node[row[i]] != index_t(i));
+    if (!differ)
+      return;
+  }
   for (std::size_t i = 0; i < n; ++i)
-    if (row[i] < 0 || static_cast<std::size_t>(row[i]) >= node.size() || node[row[i]] != index_t(i))
+    if (!rowOk(i))
       detail::throwInvalidInput("node " + std::to_string(i) +
                                 " of the ribbon graph has no row that maps back to it.");
 }
@@ -108,9 +142,14 @@ RibbonGraph::checkLinks() const
     if (s != n)
       detail::throwInvalidInput("the ribbon graph's arrays differ in size (" + std::to_string(s) +
                                 " against " + std::to_string(n) + " positions).");
+  const auto inRange = [n](index_t l) {
+    return static_cast<std::size_t>(static_cast<std::uint32_t>(l)) < n;
+  };
+  if (!outOfRange(left, n) && !outOfRange(right, n) && !outOfRange(up, n) && !outOfRange(down, n))
+    return;
   for (std::size_t i = 0; i < n; ++i)
     for (const index_t l : { left[i], right[i], up[i], down[i] })
-      if (l < 0 || static_cast<std::size_t>(l) >= n)
+      if (!inRange(l))
         detail::throwInvalidInput("node " + std::to_string(i) + " of the ribbon graph links to " +
                                   std::to_string(l) + ", outside its " + std::to_string(n) +
                                   " nodes.");
@@ -126,6 +165,8 @@ RibbonGraph::checkSet(const RibbonSet& set) const
   if (set.offsets.empty() || set.offsets.back() != set.points.size())
     detail::throwInvalidInput("the ribbon set's offsets do not end at its " +
                               std::to_string(set.points.size()) + " points.");
+  if (!outOfRange(set.points, size()))
+    return;
   for (const index_t p : set.points)
     if (p < 0 || static_cast<std::size_t>(p) >= size())
       detail::throwInvalidInput("the ribbon set names node " + std::to_string(p) +

@@ -1,6 +1,7 @@
 #include <pcl_ribbons/stroke_geometry.h>
 
 #include <algorithm>
+#include <numeric>
 #include <cmath>
 #include <limits>
 #include <stdexcept>
@@ -339,13 +340,19 @@ detail::layoutStrokes(const RibbonGraph& g,
   layout.set_begin.assign(1, 0);
   for (const auto& set : sets)
     layout.set_begin.push_back(layout.set_begin.back() + static_cast<std::uint32_t>(set->size()));
+  // Longest first, ties in ribbon order: a counting sort by length (a stable sort of the 110,000
+  // ribbons of 1M points was a tenth of the layout's time, on one thread).
+  const auto length = [&](std::size_t r) { return layout.offsets[r + 1] - layout.offsets[r]; };
+  std::uint32_t longest = 0;
+  for (std::size_t r = 0; r < ribbons.size(); ++r)
+    longest = std::max(longest, length(r));
+  std::vector<std::uint32_t> start(static_cast<std::size_t>(longest) + 2, 0);
+  for (std::size_t r = 0; r < ribbons.size(); ++r)
+    ++start[longest - length(r) + 1];
+  std::partial_sum(start.begin(), start.end(), start.begin());
   layout.by_length.resize(ribbons.size());
   for (std::size_t r = 0; r < ribbons.size(); ++r)
-    layout.by_length[r] = static_cast<std::uint32_t>(r);
-  std::stable_sort(
-    layout.by_length.begin(), layout.by_length.end(), [&](std::uint32_t a, std::uint32_t b) {
-      return layout.offsets[a + 1] - layout.offsets[a] > layout.offsets[b + 1] - layout.offsets[b];
-    });
+    layout.by_length[start[longest - length(r)]++] = static_cast<std::uint32_t>(r);
   return layout;
 }
 
