@@ -5,6 +5,7 @@
 
 #include <pcl/kdtree/kdtree_flann.h>
 #include <pcl_ribbons/detail/stroke_layout.h>
+#include <pcl_ribbons/errors.h>
 #include <pcl_ribbons/stroke_geometry.h>
 
 #include "pipeline.h"
@@ -559,4 +560,54 @@ TEST(StrokeNormals, ANoisyScanIsDrawnWithSmoothedNormalsAndACleanModelWithItsOwn
   const StrokeSource clean(b.graph, { pipeline::link(*b.graph, RibbonDirection::u) });
   for (const auto& p : clean.layout().points)
     ASSERT_EQ(p.normal, b.graph->normal[p.index]);
+}
+
+TEST(StrokeGeometry, ASourceRefusesAGraphOrSetThatNamesNodesItDoesNotHave)
+{
+  // The checks run as passes without early exits first; the error must still name the first bad
+  // node, whether the index is negative or past the end.
+  const auto refused = [](const Src& s) {
+    try {
+      const StrokeSource source = s;
+    } catch (const InvalidInputError& e) {
+      return std::string(e.what());
+    }
+    return std::string();
+  };
+  {
+    Src s = line(5);
+    s.sets.push_back(uSet(5, { 0, 1, 2, 3, 4 }));
+    EXPECT_EQ(refused(s), "");
+  }
+  {
+    Src s = line(5);
+    s.graph->right[3] = -2;
+    EXPECT_NE(refused(s).find("node 3 of the ribbon graph links to -2, outside its 5 nodes"),
+              std::string::npos)
+      << refused(s);
+    s.graph->right[3] = 4;
+    s.graph->up[1] = 5;
+    EXPECT_NE(refused(s).find("node 1 of the ribbon graph links to 5"), std::string::npos)
+      << refused(s);
+  }
+  {
+    Src s = line(5);
+    s.graph->row[2] = -1;
+    EXPECT_NE(refused(s).find("node 2 of the ribbon graph has no row"), std::string::npos)
+      << refused(s);
+    s.graph->row[2] = 2;
+    std::swap(s.graph->node[3], s.graph->node[4]); // rows 3 and 4 map to each other's node
+    EXPECT_NE(refused(s).find("node 3 of the ribbon graph has no row"), std::string::npos)
+      << refused(s);
+  }
+  {
+    Src s = line(5);
+    auto set = std::make_shared<RibbonSet>();
+    set->reset(RibbonDirection::u, 5);
+    set->points = { 0, 1, 7 }; // as a file might hold it (append would index by it)
+    set->offsets.push_back(3);
+    s.sets.push_back(set);
+    EXPECT_NE(refused(s).find("names node 7, outside the graph of 5"), std::string::npos)
+      << refused(s);
+  }
 }

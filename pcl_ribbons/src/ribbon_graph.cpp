@@ -3,6 +3,7 @@
 #include <pcl_ribbons/ribbon_frame.h>
 #include <pcl_ribbons/ribbon_graph.h>
 
+#include <algorithm>
 #include <limits>
 #include <numeric>
 #include <string>
@@ -91,11 +92,11 @@ namespace {
 bool
 outOfRange(const std::vector<index_t>& values, std::size_t n)
 {
-  if (n > std::numeric_limits<std::uint32_t>::max())
-    return false; // index_t cannot reach it
-  const auto limit = static_cast<std::uint32_t>(n);
+  // As unsigned, a negative value is 2^31 or more: out of range too, whatever n.
+  const auto limit = static_cast<std::uint32_t>(
+    std::min<std::size_t>(n, std::size_t{ 1 } << (8 * sizeof(index_t) - 1)));
   std::uint32_t bad = 0;
-  for (const index_t v : values) // as unsigned, a negative value is out of range too
+  for (const index_t v : values)
     bad |= static_cast<std::uint32_t>(static_cast<std::uint32_t>(v) >= limit);
   return bad != 0;
 }

@@ -1,9 +1,9 @@
 #include <pcl_ribbons/stroke_geometry.h>
 
 #include <algorithm>
-#include <numeric>
 #include <cmath>
 #include <limits>
+#include <numeric>
 #include <stdexcept>
 
 #include <Eigen/Geometry>
