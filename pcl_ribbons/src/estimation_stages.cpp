@@ -890,7 +890,7 @@ struct SideCandidates
   {
     // Each key passes through a sorted front of fixed length (a loop of known trip count): an
     // insertion sort of the whole side, whose exits mispredict at every key, took 0.17-0.2 s of
-    // this pass at 1M points; the front about 0.1 s. The rows beyond the front are never needed
+    // this pass at 1M points; the front about 0.1 s. The keys past the front are never needed
     // in order (the matching lists the side again where all its front is taken).
     std::uint64_t front[kept_per_side];
     std::fill(front, front + kept_per_side, ~std::uint64_t{ 0 });
