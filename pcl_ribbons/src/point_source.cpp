@@ -44,44 +44,36 @@ valueSize(std::uint8_t type)
   }
 }
 
+/** The value of type T stored (unaligned, native order) at p, as a float. */
+template<typename T>
+float
+storedAs(const std::uint8_t* p)
+{
+  T v;
+  std::memcpy(&v, p, sizeof v);
+  return static_cast<float>(v);
+}
+
 float
 valueAt(const std::uint8_t* p, std::uint8_t type)
 {
   switch (type) {
-    case pcl::PCLPointField::FLOAT64: {
-      double d;
-      std::memcpy(&d, p, 8);
-      return static_cast<float>(d);
-    }
+    case pcl::PCLPointField::FLOAT64:
+      return storedAs<double>(p);
     case pcl::PCLPointField::INT8:
-      return static_cast<float>(*reinterpret_cast<const std::int8_t*>(p));
+      return storedAs<std::int8_t>(p);
     case pcl::PCLPointField::UINT8:
-      return static_cast<float>(*p);
-    case pcl::PCLPointField::INT16: {
-      std::int16_t v;
-      std::memcpy(&v, p, 2);
-      return static_cast<float>(v);
-    }
-    case pcl::PCLPointField::UINT16: {
-      std::uint16_t v;
-      std::memcpy(&v, p, 2);
-      return static_cast<float>(v);
-    }
-    case pcl::PCLPointField::INT32: {
-      std::int32_t v;
-      std::memcpy(&v, p, 4);
-      return static_cast<float>(v);
-    }
-    case pcl::PCLPointField::UINT32: {
-      std::uint32_t v;
-      std::memcpy(&v, p, 4);
-      return static_cast<float>(v);
-    }
-    default: {
-      float f;
-      std::memcpy(&f, p, 4);
-      return f;
-    }
+      return storedAs<std::uint8_t>(p);
+    case pcl::PCLPointField::INT16:
+      return storedAs<std::int16_t>(p);
+    case pcl::PCLPointField::UINT16:
+      return storedAs<std::uint16_t>(p);
+    case pcl::PCLPointField::INT32:
+      return storedAs<std::int32_t>(p);
+    case pcl::PCLPointField::UINT32:
+      return storedAs<std::uint32_t>(p);
+    default:
+      return storedAs<float>(p);
   }
 }
 
