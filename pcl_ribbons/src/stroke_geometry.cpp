@@ -968,84 +968,107 @@ thinAcross(const StrokeLayout& layout, const Spacing& sp, Runs& runs, int thread
       order.push_back(r);
   constexpr std::size_t batch = 256;
   std::vector<std::vector<std::pair<std::uint32_t, std::uint32_t>>> drawn_by_set(layout.sets());
-  for (std::size_t b0 = 0; b0 < order.size(); b0 += batch) {
-    const std::size_t b1 = std::min(order.size(), b0 + batch);
-#pragma omp parallel for num_threads(threads) schedule(dynamic, 4)
-    for (std::ptrdiff_t t = static_cast<std::ptrdiff_t>(b0); t < static_cast<std::ptrdiff_t>(b1);
-         ++t) {
-      const std::uint32_t r = order[t];
-      const ClaimGrid& grid = grids[setOf(r)];
-      for (std::uint32_t k = runs.ribbon_runs[r]; k < runs.ribbon_runs[r + 1]; ++k) {
-        const std::uint32_t o = runs.offsets[k], m = runs.offsets[k + 1] - o;
-        // Samples at most `gap` px of arc apart: a piece min_length spacings long holds one, so
-        // where every sample is taken, no piece can be kept (most runs, once the picture fills).
-        const ScreenPoint* s = runs.screen.data() + o;
-        const float gap = sp.min_length * sp.px - sp.px; // >= the spacing: segments are shorter
-        bool any = false;
-        float since = gap;
-        for (std::uint32_t i = 0; i < m && !any; ++i) {
-          if (i > 0)
-            since += screenStep(s[i - 1], s[i]);
-          if (since >= gap) {
-            any = sp.inPicture(s[i]) && free(grid, r, o + i);
-            since = 0.f;
+  // Ribbon r's points against the pieces of the batches before its own (grid): accept[] set.
+  const auto test = [&](std::uint32_t r, const ClaimGrid& grid) {
+    for (std::uint32_t k = runs.ribbon_runs[r]; k < runs.ribbon_runs[r + 1]; ++k) {
+      const std::uint32_t o = runs.offsets[k], m = runs.offsets[k + 1] - o;
+      // Samples at most `gap` px of arc apart: a piece min_length spacings long holds one, so
+      // where every sample is taken, no piece can be kept (most runs, once the picture fills).
+      const ScreenPoint* s = runs.screen.data() + o;
+      const float gap = sp.min_length * sp.px - sp.px; // >= the spacing: segments are shorter
+      bool any = false;
+      float since = gap;
+      for (std::uint32_t i = 0; i < m && !any; ++i) {
+        if (i > 0)
+          since += screenStep(s[i - 1], s[i]);
+        if (since >= gap) {
+          any = sp.inPicture(s[i]) && free(grid, r, o + i);
+          since = 0.f;
+        }
+      }
+      for (std::uint32_t i = 0; i < m; ++i)
+        accept[o + i] = any && sp.inPicture(s[i]) && free(grid, r, o + i);
+    }
+  };
+  // Ribbon r's accepted points against its batch's pieces so far; the pieces kept are claimed.
+  const auto claim = [&](std::uint32_t r, std::size_t set) {
+    ClaimGrid& grid = grids[set];
+    ClaimGrid& batch_grid = batch_grids[set];
+    auto& drawn = drawn_by_set[set];
+    for (std::uint32_t k = runs.ribbon_runs[r]; k < runs.ribbon_runs[r + 1]; ++k) {
+      const std::uint32_t o = runs.offsets[k], m = runs.offsets[k + 1] - o;
+      std::uint8_t* ok = accept.data() + o;
+      for (std::uint32_t i = 0; i < m; ++i)
+        if (ok[i]) // against the batch's strokes so far (none yet: nothing changes)
+          ok[i] = free(batch_grid, r, o + i);
+      std::uint32_t i = 0;
+      while (i < m) {
+        while (i < m && !ok[i])
+          ++i;
+        std::uint32_t j = i;
+        while (j < m && ok[j])
+          ++j;
+        if (j - i >= 2 &&
+            screenLength(runs.screen.data() + o + i, j - i) >= sp.min_length * sp.px) {
+          drawn.emplace_back(o + i, o + j);
+          for (std::uint32_t a = i; a < j; ++a) {
+            const ScreenPoint& s0 = runs.screen[o + a];
+            grid.claim(s0.x, s0.y, s0.depth, r);
+            batch_grid.claim(s0.x, s0.y, s0.depth, r);
+            if (a + 1 == j)
+              continue;
+            const ScreenPoint& s1 = runs.screen[o + a + 1];
+            const int steps = static_cast<int>(screenStep(s0, s1) / (0.5f * grid.cellPx()));
+            for (int q = 1; q <= steps; ++q) {
+              const float f = static_cast<float>(q) / static_cast<float>(steps + 1);
+              const float x = s0.x + f * (s1.x - s0.x), y = s0.y + f * (s1.y - s0.y);
+              const float depth = s0.depth + f * (s1.depth - s0.depth);
+              grid.claim(x, y, depth, r);
+              batch_grid.claim(x, y, depth, r);
+            }
           }
         }
-        for (std::uint32_t i = 0; i < m; ++i)
-          accept[o + i] = any && sp.inPicture(s[i]) && free(grid, r, o + i);
+        i = j;
       }
     }
-    // The sets' grids are apart: each set's ribbons are claimed in order on a thread of its own.
-    const int sets = static_cast<int>(layout.sets());
-#pragma omp parallel for num_threads(std::max(1, std::min(threads, sets))) schedule(static, 1)
+  };
+  std::vector<std::uint8_t> set_of(order.size());
+  for (std::size_t t = 0; t < order.size(); ++t)
+    set_of[t] = static_cast<std::uint8_t>(setOf(order[t]));
+  const int sets = static_cast<int>(layout.sets());
+  if (sets > 1 && threads <= sets) {
+    // As many sets as threads or more (cross-hatching on two): each set goes through all the
+    // batches on a thread of its own, its grid in that core's cache and no thread waiting for
+    // the other at every batch. The batches are the same, so are the strokes.
+#pragma omp parallel for num_threads(threads) schedule(static, 1)
     for (int set = 0; set < sets; ++set)
-      for (std::size_t t = b0; t < b1; ++t) {
-        const std::uint32_t r = order[t];
-        if (static_cast<int>(setOf(r)) != set)
-          continue;
-        ClaimGrid& grid = grids[set];
-        ClaimGrid& batch_grid = batch_grids[set];
-        auto& drawn = drawn_by_set[set];
-        for (std::uint32_t k = runs.ribbon_runs[r]; k < runs.ribbon_runs[r + 1]; ++k) {
-          const std::uint32_t o = runs.offsets[k], m = runs.offsets[k + 1] - o;
-          std::uint8_t* ok = accept.data() + o;
-          for (std::uint32_t i = 0; i < m; ++i)
-            if (ok[i]) // against the batch's strokes so far (none yet: nothing changes)
-              ok[i] = free(batch_grid, r, o + i);
-          std::uint32_t i = 0;
-          while (i < m) {
-            while (i < m && !ok[i])
-              ++i;
-            std::uint32_t j = i;
-            while (j < m && ok[j])
-              ++j;
-            if (j - i >= 2 &&
-                screenLength(runs.screen.data() + o + i, j - i) >= sp.min_length * sp.px) {
-              drawn.emplace_back(o + i, o + j);
-              for (std::uint32_t a = i; a < j; ++a) {
-                const ScreenPoint& s0 = runs.screen[o + a];
-                grid.claim(s0.x, s0.y, s0.depth, r);
-                batch_grid.claim(s0.x, s0.y, s0.depth, r);
-                if (a + 1 == j)
-                  continue;
-                const ScreenPoint& s1 = runs.screen[o + a + 1];
-                const int steps = static_cast<int>(screenStep(s0, s1) / (0.5f * grid.cellPx()));
-                for (int q = 1; q <= steps; ++q) {
-                  const float f = static_cast<float>(q) / static_cast<float>(steps + 1);
-                  const float x = s0.x + f * (s1.x - s0.x), y = s0.y + f * (s1.y - s0.y);
-                  const float depth = s0.depth + f * (s1.depth - s0.depth);
-                  grid.claim(x, y, depth, r);
-                  batch_grid.claim(x, y, depth, r);
-                }
-              }
-            }
-            i = j;
-          }
-        }
+      for (std::size_t b0 = 0; b0 < order.size(); b0 += batch) {
+        const std::size_t b1 = std::min(order.size(), b0 + batch);
+        for (std::size_t t = b0; t < b1; ++t)
+          if (set_of[t] == set)
+            test(order[t], grids[set]);
+        for (std::size_t t = b0; t < b1; ++t)
+          if (set_of[t] == set)
+            claim(order[t], static_cast<std::size_t>(set));
+        batch_grids[set].clear();
       }
-    for (ClaimGrid& g : batch_grids)
-      g.clear();
   }
+  else
+    for (std::size_t b0 = 0; b0 < order.size(); b0 += batch) {
+      const std::size_t b1 = std::min(order.size(), b0 + batch);
+#pragma omp parallel for num_threads(threads) schedule(dynamic, 4)
+      for (std::ptrdiff_t t = static_cast<std::ptrdiff_t>(b0); t < static_cast<std::ptrdiff_t>(b1);
+           ++t)
+        test(order[t], grids[set_of[t]]);
+      // The sets' grids are apart: each set's ribbons are claimed in order on a thread of its own.
+#pragma omp parallel for num_threads(std::max(1, std::min(threads, sets))) schedule(static, 1)
+      for (int set = 0; set < sets; ++set)
+        for (std::size_t t = b0; t < b1; ++t)
+          if (set_of[t] == set)
+            claim(order[t], static_cast<std::size_t>(set));
+      for (ClaimGrid& g : batch_grids)
+        g.clear();
+    }
   for (const auto& drawn : drawn_by_set)
     runs.drawn.insert(runs.drawn.end(), drawn.begin(), drawn.end());
   std::sort(runs.drawn.begin(), runs.drawn.end());
