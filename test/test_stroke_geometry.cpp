@@ -407,6 +407,46 @@ TEST(StrokeDensity, InkOnScreenDoesNotGrowWithThePointCount)
   EXPECT_LT(thinned[1], 0.4 * all[1]);
 }
 
+TEST(StrokeDensity, OccludersOfADenseCloudKeepAboutAPointPerSpacing)
+{
+  // 120k points of the bunny in 200 x 200: consecutive ribbon points lie under a pixel apart on
+  // screen. With a spacing the occluders keep every few of them (segments about the spacing
+  // long, as the strokes'), the same strips; without, every point.
+  const auto cloud =
+    quality_clouds::randomResampling(test_clouds::dataPath("bun_zipper.ply"), 120000);
+  const StrokeSource src = pipeline::strokeSource(cloud);
+  Camera cam = Camera::fitPoints(positions(*cloud));
+  cam.width_px = cam.height_px = 200;
+  StrokeParams style;
+  StrokeGeometry all, thinned;
+  style.spacing = 0.f;
+  buildStrokes(src, cam, style, all, 2);
+  style.spacing = 3.f;
+  buildStrokes(src, cam, style, thinned, 2);
+  const StripMesh& a = all.occluders;
+  const StripMesh& t = thinned.occluders;
+  ASSERT_EQ(a.strips(), t.strips());
+  std::printf("occluder vertices: %zu every point, %zu with a spacing of 3 px\n",
+              a.positions.size(),
+              t.positions.size());
+  EXPECT_LT(t.positions.size(), a.positions.size() / 2);
+  const Projection project(cam, 200, 200);
+  std::vector<float> steps;
+  for (std::size_t k = 0; k < t.strips(); ++k) {
+    ASSERT_GE(t.offsets[k + 1] - t.offsets[k], 4u) << "strip " << k; // both ends kept
+    for (std::uint32_t q = t.offsets[k] + 2; q + 1 < t.offsets[k + 1]; q += 2) {
+      const Eigen::Vector3f s0 = project(0.5f * (t.positions[q - 2] + t.positions[q - 1]));
+      const Eigen::Vector3f s1 = project(0.5f * (t.positions[q] + t.positions[q + 1]));
+      steps.push_back((s1 - s0).head<2>().norm());
+    }
+  }
+  std::nth_element(steps.begin(), steps.begin() + steps.size() / 2, steps.end());
+  const float median = steps[steps.size() / 2];
+  std::printf("median occluder segment on screen %.2f px\n", median);
+  EXPECT_GT(median, 1.5f);
+  EXPECT_LT(median, 6.f);
+}
+
 TEST(StrokeDensity, TheSameStrokesForAnyThreadCount)
 {
   const auto cloud =

@@ -1060,7 +1060,8 @@ thinAcross(const StrokeLayout& layout, const Spacing& sp, Runs& runs, int thread
       for (std::ptrdiff_t t = static_cast<std::ptrdiff_t>(b0); t < static_cast<std::ptrdiff_t>(b1);
            ++t)
         test(order[t], grids[set_of[t]]);
-      // The sets' grids are apart: each set's ribbons are claimed in order on a thread of its own.
+        // The sets' grids are apart: each set's ribbons are claimed in order on a thread of its
+        // own.
 #pragma omp parallel for num_threads(std::max(1, std::min(threads, sets))) schedule(static, 1)
       for (int set = 0; set < sets; ++set)
         for (std::size_t t = b0; t < b1; ++t)
@@ -1115,6 +1116,33 @@ struct Builder
            y0 > static_cast<float>(spacing.height);
   }
 
+  /**
+   * Every how many of ribbon r's points its occluder keeps (and its last). With a spacing, its
+   * segments are about the spacing long on screen, as the strokes' are (coarseRuns): the occluder
+   * only hides what lies behind it, and a chord that short strays from a smooth surface far less
+   * than the occluder lies behind the strokes (occluder_depth times their scale, at least the
+   * spacing's size in the world). Without a spacing, every point.
+   */
+  std::size_t occluderStride(std::size_t r) const
+  {
+    const std::uint32_t o = layout.offsets[r], m = layout.offsets[r + 1] - o;
+    if (!spacing.active() || m < 3)
+      return 1;
+    // Only for a ribbon wholly in front of the eye (behind it, screen steps mean nothing).
+    const ScreenPoint* s = spacing.screen.data() + o;
+    float length = 0.f;
+    for (std::uint32_t q = 0; q < m; ++q) {
+      if (!(s[q].depth > 0.f))
+        return 1;
+      if (q > 0)
+        length += screenStep(s[q - 1], s[q]);
+    }
+    const float step = length / static_cast<float>(m - 1);
+    if (!(step > 0.f) || !std::isfinite(step))
+      return 1;
+    return static_cast<std::size_t>(std::clamp(spacing.px / step, 1.f, static_cast<float>(m)));
+  }
+
   /** Counts, or with `mesh` set writes, the strips of ribbon r. */
   Counts run(std::size_t r, StrokeGeometry* mesh, Counts at) const
   {
@@ -1133,8 +1161,9 @@ struct Builder
       return c;
     // Occluder: the whole extended ribbon, constant width, on the surface.
     {
-      // Occluder: the whole extended ribbon, constant width, on the surface.
-      c.occluder_vertices = static_cast<std::uint32_t>(2 * m);
+      const std::size_t stride = occluderStride(r);
+      const std::size_t kept = (m - 1) / stride + 1 + ((m - 1) % stride != 0 ? 1 : 0);
+      c.occluder_vertices = static_cast<std::uint32_t>(2 * kept);
       c.occluder_strips = 1;
       if (mesh) {
         Eigen::Vector3f* out = mesh->occluders.positions.data() + at.occluder_vertices;
@@ -1142,7 +1171,7 @@ struct Builder
         // occluder lets fins of the far side of a rim through (bun_zipper F1 0.86 -> 0.83).
         const float depth = style.style == StrokeStyle::silhouette ? 0.f : style.occluder_depth;
         const std::size_t o = layout.offsets[r];
-        for (std::size_t i = 0; i < m; ++i) {
+        for (std::size_t i = 0;; i = std::min(i + stride, m - 1)) {
           const float half = k * pts[i].scale;
           // With a spacing, the strokes' scale is the spacing's where that is larger than H_p, and
           // the occluders keep as far behind them.
@@ -1150,8 +1179,10 @@ struct Builder
                                 ? spacing.strokeScale(spacing.screen[o + i], pts[i].scale)
                                 : pts[i].scale;
           const Eigen::Vector3f base = pts[i].x + (depth * scale) * camera.viewDirection(pts[i].x);
-          out[2 * i] = base + half * pts[i].side;
-          out[2 * i + 1] = base - half * pts[i].side;
+          *out++ = base + half * pts[i].side;
+          *out++ = base - half * pts[i].side;
+          if (i == m - 1)
+            break;
         }
         mesh->occluders.offsets[at.occluder_strips + 1] =
           at.occluder_vertices + c.occluder_vertices;
