@@ -972,22 +972,46 @@ thinAcross(const StrokeLayout& layout, const Spacing& sp, Runs& runs, int thread
   const auto test = [&](std::uint32_t r, const ClaimGrid& grid) {
     for (std::uint32_t k = runs.ribbon_runs[r]; k < runs.ribbon_runs[r + 1]; ++k) {
       const std::uint32_t o = runs.offsets[k], m = runs.offsets[k + 1] - o;
-      // Samples at most `gap` px of arc apart: a piece min_length spacings long holds one, so
-      // where every sample is taken, no piece can be kept (most runs, once the picture fills).
+      // Samples less than `gap` px of arc apart (the first point, then the first at least `gap`
+      // past the last sample): the points strictly between two samples, or after the last, span
+      // less than `gap`, shorter than a piece may be, so every piece kept holds a free sample.
+      // Only the stretches of free points through a free sample are tested, from it outwards;
+      // the rest are marked taken (no piece could come of them). Most runs, once the picture
+      // fills, have no free sample and cost a test per sample.
       const ScreenPoint* s = runs.screen.data() + o;
+      std::uint8_t* ok = accept.data() + o;
+      std::fill(ok, ok + m, std::uint8_t{ 0 });
+      const auto isFree = [&](std::uint32_t i) {
+        return sp.inPicture(s[i]) && free(grid, r, o + i);
+      };
       const float gap = sp.min_length * sp.px - sp.px; // >= the spacing: segments are shorter
-      bool any = false;
+      std::uint32_t tested = 0;                        // points [0, tested) are decided
       float since = gap;
-      for (std::uint32_t i = 0; i < m && !any; ++i) {
+      for (std::uint32_t i = 0; i < m; ++i) {
         if (i > 0)
           since += screenStep(s[i - 1], s[i]);
-        if (since >= gap) {
-          any = sp.inPicture(s[i]) && free(grid, r, o + i);
-          since = 0.f;
+        if (since < gap)
+          continue;
+        since = 0.f;
+        if (i < tested)
+          continue;                             // in a stretch decided from an earlier sample
+        const std::uint32_t undecided = tested; // points [undecided, i) are not tested yet
+        tested = i + 1;
+        if (!isFree(i))
+          continue;
+        ok[i] = 1;
+        for (std::uint32_t j = i; j-- > undecided;) {
+          if (!isFree(j))
+            break;
+          ok[j] = 1;
+        }
+        for (std::uint32_t j = i + 1; j < m; ++j) {
+          tested = j + 1;
+          if (!isFree(j))
+            break;
+          ok[j] = 1;
         }
       }
-      for (std::uint32_t i = 0; i < m; ++i)
-        accept[o + i] = any && sp.inPicture(s[i]) && free(grid, r, o + i);
     }
   };
   // Ribbon r's accepted points against its batch's pieces so far; the pieces kept are claimed.
