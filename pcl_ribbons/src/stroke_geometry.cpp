@@ -1118,74 +1118,68 @@ struct Builder
   }
 
   /**
-   * Whether ribbon r's occluder (half width k H_p) lies wholly outside the picture: every point
-   * in front of the eye, and the box of their projections, grown by the occluder's half width
-   * (and a pixel), clear of it. The occluder's offset behind the surface runs along the ray
-   * through the point: it moves the point away, never across the picture.
+   * Ribbon r's occluder (half width k H_p, k = occluderHalfWidth): 0 where it is left out, else
+   * every how many of its points it keeps (and its last). Without a spacing, every point of every
+   * ribbon of two points or more. With a spacing (and so a picture size), an occluder wholly
+   * outside the picture hides nothing in it and is left out (a zoomed view draws a part of the
+   * object): every point in front of the eye, and the box of their projections, grown by the
+   * occluder's half width (and a pixel), clear of it (the occluder's offset behind the surface
+   * runs along the ray through the point: it moves the point away, never across the picture).
+   * The rest keep segments about the spacing long on screen, as the strokes' are (coarseRuns):
+   * an occluder only hides what lies behind it, and a chord that short strays from a smooth
+   * surface far less than the occluder lies behind the strokes (occluder_depth times their
+   * scale, at least the spacing's size in the world). One pass over the ribbon's points.
    */
-  bool outsidePicture(std::size_t r, float k) const
-  {
-    float x0 = std::numeric_limits<float>::max(), y0 = x0, x1 = -x0, y1 = -x0;
-    for (std::uint32_t q = layout.offsets[r]; q < layout.offsets[r + 1]; ++q) {
-      const ScreenPoint& s = spacing.screen[q];
-      if (!(s.depth > 0.f))
-        return false;
-      const float grow = k * layout.points[q].scale * s.px_per_unit + 1.f;
-      x0 = std::min(x0, s.x - grow);
-      x1 = std::max(x1, s.x + grow);
-      y0 = std::min(y0, s.y - grow);
-      y1 = std::max(y1, s.y + grow);
-    }
-    return x1 < 0.f || y1 < 0.f || x0 > static_cast<float>(spacing.width) ||
-           y0 > static_cast<float>(spacing.height);
-  }
-
-  /**
-   * Every how many of ribbon r's points its occluder keeps (and its last). With a spacing, its
-   * segments are about the spacing long on screen, as the strokes' are (coarseRuns): the occluder
-   * only hides what lies behind it, and a chord that short strays from a smooth surface far less
-   * than the occluder lies behind the strokes (occluder_depth times their scale, at least the
-   * spacing's size in the world). Without a spacing, every point.
-   */
-  std::size_t occluderStride(std::size_t r) const
+  std::uint32_t occluderStride(std::size_t r, float k) const
   {
     const std::uint32_t o = layout.offsets[r], m = layout.offsets[r + 1] - o;
-    if (!spacing.active() || m < 3)
+    if (m < 2)
+      return 0;
+    if (!spacing.active())
       return 1;
-    // Only for a ribbon wholly in front of the eye (behind it, screen steps mean nothing).
+    if (!visible.empty() && !visible[r])
+      return 0;
     const ScreenPoint* s = spacing.screen.data() + o;
+    const StrokeLayout::Point* pts = layout.points.data() + o;
+    float x0 = std::numeric_limits<float>::max(), y0 = x0, x1 = -x0, y1 = -x0;
     float length = 0.f;
     for (std::uint32_t q = 0; q < m; ++q) {
       if (!(s[q].depth > 0.f))
-        return 1;
+        return 1; // behind the eye: in the picture for all we know, and steps mean nothing
+      const float grow = k * pts[q].scale * s[q].px_per_unit + 1.f;
+      x0 = std::min(x0, s[q].x - grow);
+      x1 = std::max(x1, s[q].x + grow);
+      y0 = std::min(y0, s[q].y - grow);
+      y1 = std::max(y1, s[q].y + grow);
       if (q > 0)
         length += screenStep(s[q - 1], s[q]);
     }
+    if (x1 < 0.f || y1 < 0.f || x0 > static_cast<float>(spacing.width) ||
+        y0 > static_cast<float>(spacing.height))
+      return 0;
     const float step = length / static_cast<float>(m - 1);
-    if (!(step > 0.f) || !std::isfinite(step))
+    if (m < 3 || !(step > 0.f) || !std::isfinite(step))
       return 1;
-    return static_cast<std::size_t>(std::clamp(spacing.px / step, 1.f, static_cast<float>(m)));
+    return static_cast<std::uint32_t>(std::clamp(spacing.px / step, 1.f, static_cast<float>(m)));
   }
 
-  /** Counts, or with `mesh` set writes, the strips of ribbon r. */
-  Counts run(std::size_t r, StrokeGeometry* mesh, Counts at) const
+  /**
+   * Counts, or with `mesh` set writes, the strips of ribbon r, its occluder keeping every
+   * `stride`-th point (occluderStride; 0: none, and no strips).
+   */
+  Counts run(std::size_t r, std::uint32_t stride, StrokeGeometry* mesh, Counts at) const
   {
     Counts c;
     const StrokeLayout::Point* pts = layout.points.data() + layout.offsets[r];
     const float* w = width.data() + layout.offsets[r];
     const std::size_t m = layout.offsets[r + 1] - layout.offsets[r];
-    if (m < 2)
+    if (stride == 0)
       return c;
     // Silhouette fins stand along the normal, not on the surface: their width is not what the
     // occluder has to cover (a wide one hides the fins of thin parts such as the bunny's ears).
     const float k = occluderHalfWidth(style);
-    // With a spacing (and so a picture size), an occluder wholly outside the picture hides
-    // nothing in it: left out (a zoomed view draws a part of the object).
-    if (spacing.active() && ((!visible.empty() && !visible[r]) || outsidePicture(r, k)))
-      return c;
     // Occluder: the whole extended ribbon, constant width, on the surface.
     {
-      const std::size_t stride = occluderStride(r);
       const std::size_t kept = (m - 1) / stride + 1 + ((m - 1) % stride != 0 ? 1 : 0);
       c.occluder_vertices = static_cast<std::uint32_t>(2 * kept);
       c.occluder_strips = 1;
@@ -1352,9 +1346,13 @@ buildStrokes(const StrokeSource& src,
 
   const Builder builder{ layout, camera, style, width, spacing, visible };
   std::vector<Counts> at(count + 1);
+  std::vector<std::uint32_t> stride(count);
+  const float k = occluderHalfWidth(style);
 #pragma omp parallel for num_threads(threads) schedule(static, 1024)
-  for (std::ptrdiff_t r = 0; r < static_cast<std::ptrdiff_t>(count); ++r)
-    at[r + 1] = builder.run(r, nullptr, Counts{});
+  for (std::ptrdiff_t r = 0; r < static_cast<std::ptrdiff_t>(count); ++r) {
+    stride[r] = builder.occluderStride(r, k);
+    at[r + 1] = builder.run(r, stride[r], nullptr, Counts{});
+  }
   for (std::size_t r = 0; r < count; ++r) {
     at[r + 1].shaded_vertices += at[r].shaded_vertices;
     at[r + 1].shaded_strips += at[r].shaded_strips;
@@ -1388,7 +1386,7 @@ buildStrokes(const StrokeSource& src,
   out.occluders.offsets[0] = 0;
 #pragma omp parallel for num_threads(threads) schedule(static, 1024)
   for (std::ptrdiff_t r = 0; r < static_cast<std::ptrdiff_t>(count); ++r)
-    builder.run(r, &out, at[r]);
+    builder.run(r, stride[r], &out, at[r]);
 #pragma omp parallel for num_threads(threads) schedule(static, 256)
   for (std::ptrdiff_t k = 0; k < static_cast<std::ptrdiff_t>(pieces); ++k) {
     const auto [b, e] = runs.drawn[k];
