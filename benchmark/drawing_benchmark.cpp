@@ -33,9 +33,10 @@ main(int argc, char** argv)
   pcl_ribbons::StrokeParams style;
   style.style = pcl_ribbons::StrokeStyle::cross_hatching;
   style.spacing = 3.f;
-  // The layout (what a new source costs: the budget of the drawing counts it), best of the runs.
+  // The layout (what a new source costs: the budget of the drawing counts it), best of the runs
+  // (of three at most).
   double layout_s = 1e30;
-  for (int i = 0; i < std::max(1, runs); ++i) {
+  for (int i = 0; i < std::min(3, std::max(1, runs)); ++i) { // at most 3: a profile is of the views
     const auto t0 = std::chrono::steady_clock::now();
     const pcl_ribbons::StrokeSource s(graph, sets, static_cast<unsigned>(threads));
     layout_s = std::min(

@@ -447,6 +447,50 @@ TEST(StrokeDensity, OccludersOfADenseCloudKeepAboutAPointPerSpacing)
   EXPECT_LT(median, 6.f);
 }
 
+TEST(StrokeDensity, ARedrawIntoTheSameGeometryDrawsWhatAFreshOneDraws)
+{
+  // buildStrokes keeps its working buffers in the geometry: a redraw after other views (another
+  // zoom, another picture size, cross-hatching's two grids then hatching's one) draws exactly
+  // what a fresh geometry does, and a copy starts without them.
+  const auto cloud =
+    quality_clouds::randomResampling(test_clouds::dataPath("bun_zipper.ply"), 30000);
+  const StrokeSource one = pipeline::strokeSource(cloud);
+  const StrokeSource two = pipeline::strokeSource(cloud, true, true);
+  Camera cam = Camera::fitPoints(positions(*cloud));
+  cam.width_px = cam.height_px = 400;
+  Camera zoomed = cam;
+  zoomed.view_angle_deg *= 0.5f;
+  Camera wide = cam;
+  wide.width_px = 640;
+  StrokeParams style;
+  style.spacing = 3.f;
+  StrokeParams cross = style;
+  cross.style = StrokeStyle::cross_hatching;
+  StrokeGeometry warm;
+  buildStrokes(two, cam, cross, warm, 2);
+  buildStrokes(one, zoomed, style, warm, 2);
+  buildStrokes(one, wide, style, warm, 2);
+  StrokeGeometry copy = warm;
+  for (const Camera& c : { cam, zoomed }) {
+    buildStrokes(one, c, style, warm, 2);
+    buildStrokes(one, c, style, copy, 2);
+    StrokeGeometry fresh;
+    buildStrokes(one, c, style, fresh, 2);
+    ASSERT_GT(fresh.shaded.strips(), 50u);
+    EXPECT_EQ(warm.shaded.positions, fresh.shaded.positions);
+    EXPECT_EQ(warm.shaded.offsets, fresh.shaded.offsets);
+    EXPECT_EQ(warm.occluders.positions, fresh.occluders.positions);
+    EXPECT_EQ(copy.shaded.positions, fresh.shaded.positions);
+  }
+  StrokeGeometry fresh_cross;
+  buildStrokes(two, zoomed, cross, warm, 2);
+  buildStrokes(two, zoomed, cross, fresh_cross, 2);
+  EXPECT_EQ(warm.shaded.positions, fresh_cross.shaded.positions);
+  warm.scratch.release();
+  buildStrokes(two, zoomed, cross, warm, 2);
+  EXPECT_EQ(warm.shaded.positions, fresh_cross.shaded.positions);
+}
+
 TEST(StrokeDensity, TheSameStrokesForAnyThreadCount)
 {
   const auto cloud =

@@ -486,25 +486,25 @@ forVisiblePoints(const StrokeLayout& layout,
         f(q);
 }
 
-Spacing
+/** The spacing for a camera, into `s` (its buffer reused). */
+void
 spacingFor(const StrokeLayout& layout,
            const Camera& camera,
            const StrokeParams& style,
            const std::vector<std::uint8_t>& visible,
-           int threads)
+           int threads,
+           Spacing& s)
 {
-  Spacing s;
   s.px = style.spacing;
   s.width = camera.width_px;
   s.height = camera.height_px;
   if (!s.active())
-    return s;
+    return;
   const Projection project(camera, s.width, s.height);
   detail::resizeLarge(s.screen, layout.points.size());
   forVisiblePoints(layout, visible, threads, [&](std::size_t i) {
     s.screen[i] = screenPoint(project, layout.points[i].x);
   });
-  return s;
 }
 
 /**
@@ -659,6 +659,16 @@ public:
 
   float cellPx() const { return 1.f / inv_cell_; }
 
+  /** Whether this grid is the one ClaimGrid(width_px, height_px, cell_px) would make. */
+  bool fits(int width_px, int height_px, float cell_px) const
+  {
+    return inv_cell_ == 1.f / cell_px &&
+           w_ ==
+             std::max(1, static_cast<int>(std::ceil(static_cast<float>(width_px) * inv_cell_))) &&
+           h_ ==
+             std::max(1, static_cast<int>(std::ceil(static_cast<float>(height_px) * inv_cell_)));
+  }
+
   /** Frees every claimed cell (in the time of the claims, not of the grid's size). */
   void clear()
   {
@@ -760,6 +770,7 @@ struct Runs
   std::vector<std::uint32_t> offsets{ 0 }; ///< run k: points [offsets[k], offsets[k+1])
   std::vector<std::uint32_t> ribbon_runs;  ///< ribbon r: runs [ribbon_runs[r], ribbon_runs[r+1])
   std::vector<std::pair<std::uint32_t, std::uint32_t>> drawn; ///< [begin, end) of pts
+  detail::UninitialisedVector<std::uint8_t> accept;           ///< thinAcross's, per point
 };
 
 float
@@ -821,13 +832,14 @@ coarsenRun(const StrokeLayout::Point* pts,
  * larger of H_p and the spacing's size in the world. In parallel over ribbons, two passes (count,
  * fill): the same for any thread count.
  */
-Runs
+void
 coarseRuns(const StrokeLayout& layout,
            const Widths& width,
            const Spacing& sp,
            const Camera& camera,
            const std::vector<std::uint8_t>& visible,
-           int threads)
+           int threads,
+           Runs& runs)
 {
   const std::size_t count = layout.ribbons();
   std::vector<std::uint32_t> point_at(count + 1, 0), run_at(count + 1, 0);
@@ -869,13 +881,13 @@ coarseRuns(const StrokeLayout& layout,
     point_at[r + 1] += point_at[r];
     run_at[r + 1] += run_at[r];
   }
-  Runs runs;
   detail::resizeLarge(runs.pts, point_at[count]);
   detail::resizeLarge(runs.w, point_at[count]);
   detail::resizeLarge(runs.screen, point_at[count]);
   detail::resizeLarge(runs.separation, point_at[count]);
   runs.offsets.assign(run_at[count] + 1, 0);
   runs.ribbon_runs = run_at;
+  runs.drawn.clear();
   const Projection project(camera, sp.width, sp.height);
 #pragma omp parallel for num_threads(threads) schedule(dynamic, 256)
   for (std::ptrdiff_t r = 0; r < static_cast<std::ptrdiff_t>(count); ++r) {
@@ -919,7 +931,6 @@ coarseRuns(const StrokeLayout& layout,
       runs.offsets[++k] = at;
     });
   }
-  return runs;
 }
 
 /**
@@ -935,16 +946,33 @@ coarseRuns(const StrokeLayout& layout,
  * batches are fixed, so the strokes are the same for any thread count.
  */
 void
-thinAcross(const StrokeLayout& layout, const Spacing& sp, Runs& runs, int threads)
+thinAcross(const StrokeLayout& layout,
+           const Spacing& sp,
+           Runs& runs,
+           int threads,
+           std::vector<ClaimGrid>& grids,
+           std::vector<ClaimGrid>& batch_grids)
 {
   // Cells three quarters of a spacing wide (half: the same picture, 1.5x the time), but never more
   // than about 4M of them (16 bytes each) for a tiny spacing or a huge picture.
   const float area = static_cast<float>(sp.width) * static_cast<float>(sp.height);
   const float cell = std::max({ 0.75f * sp.px, 0.25f, std::sqrt(area / 4e6f) });
-  std::vector<ClaimGrid> grids, batch_grids; // all pieces drawn; those of the current batch
-  for (std::size_t s = 0; s < layout.sets(); ++s) {
-    grids.emplace_back(sp.width, sp.height, cell);
-    batch_grids.emplace_back(sp.width, sp.height, cell);
+  // All pieces drawn and those of the current batch, per set: the last build's grids where they
+  // fit (cleared in the time of their claims), else new ones.
+  const bool fit = grids.size() == layout.sets() && batch_grids.size() == layout.sets() &&
+                   std::all_of(grids.begin(), grids.end(), [&](const ClaimGrid& g) {
+                     return g.fits(sp.width, sp.height, cell);
+                   });
+  if (fit)
+    for (ClaimGrid& g : grids)
+      g.clear();
+  else {
+    grids.clear();
+    batch_grids.clear();
+    for (std::size_t s = 0; s < layout.sets(); ++s) {
+      grids.emplace_back(sp.width, sp.height, cell);
+      batch_grids.emplace_back(sp.width, sp.height, cell);
+    }
   }
   const auto setOf = [&](std::uint32_t r) {
     return static_cast<std::size_t>(
@@ -957,7 +985,7 @@ thinAcross(const StrokeLayout& layout, const Spacing& sp, Runs& runs, int thread
     const float sep = runs.separation[q];
     return sep > 0.f && !grid.blocked(s.x, s.y, sp.keep_out * sep, s.depth, tolerance, r);
   };
-  detail::UninitialisedVector<std::uint8_t> accept;
+  auto& accept = runs.accept;
   detail::resizeLarge(accept, runs.pts.size());
   // Longest first, only the ribbons with a run to draw (a zoomed view leaves most without):
   // batches of ribbons that have something to test, and no parallel pass for empty ones.
@@ -1274,14 +1302,15 @@ layoutFor(const StrokeSource& src, const StrokeParams& style, StrokeLayout& fall
   return fallback;
 }
 
-Widths
+/** The widths for a camera, into `width` (its buffer reused; unset for ribbons out of view). */
+void
 layoutWidths(const StrokeLayout& layout,
              const Camera& camera,
              const StrokeParams& style,
              const std::vector<std::uint8_t>& visible,
-             int threads)
+             int threads,
+             Widths& width)
 {
-  Widths width; // left unset for ribbons out of view: nothing reads those
   detail::resizeLarge(width, layout.points.size());
   forVisiblePoints(layout, visible, threads, [&](std::size_t i) {
     const StrokeLayout::Point& p = layout.points[i];
@@ -1298,7 +1327,6 @@ layoutWidths(const StrokeLayout& layout,
           std::max(width[i], style.boundary_width * style.wmax * (1.f - style.tau) * p.scale);
     }
   });
-  return width;
 }
 
 } // namespace
@@ -1308,7 +1336,8 @@ strokePolylines(const StrokeSource& src, const Camera& camera, const StrokeParam
 {
   StrokeLayout fallback;
   const StrokeLayout& layout = layoutFor(src, style, fallback, 1);
-  const Widths width = layoutWidths(layout, camera, style, {}, 1);
+  Widths width;
+  layoutWidths(layout, camera, style, {}, 1, width);
   std::vector<StrokePolyline> lines;
   for (std::size_t r = 0; r < layout.ribbons(); ++r) {
     const std::uint32_t o = layout.offsets[r];
@@ -1324,6 +1353,41 @@ strokePolylines(const StrokeSource& src, const Camera& camera, const StrokeParam
   return lines;
 }
 
+/** The working buffers of buildStrokes, kept in its StrokeGeometry between builds. */
+struct detail::StrokeScratch
+{
+  Widths width;
+  Spacing spacing;
+  Runs runs;
+  std::vector<ClaimGrid> grids, batch_grids;
+};
+
+detail::StrokeScratchHolder::StrokeScratchHolder() noexcept = default;
+detail::StrokeScratchHolder::~StrokeScratchHolder() = default;
+detail::StrokeScratchHolder::StrokeScratchHolder(const StrokeScratchHolder&) noexcept {}
+detail::StrokeScratchHolder&
+detail::StrokeScratchHolder::operator=(const StrokeScratchHolder&) noexcept
+{
+  return *this; // each keeps its own
+}
+detail::StrokeScratchHolder::StrokeScratchHolder(StrokeScratchHolder&&) noexcept = default;
+detail::StrokeScratchHolder& detail::StrokeScratchHolder::operator=(
+  StrokeScratchHolder&&) noexcept = default;
+
+detail::StrokeScratch&
+detail::StrokeScratchHolder::get()
+{
+  if (!scratch_)
+    scratch_ = std::make_unique<StrokeScratch>();
+  return *scratch_;
+}
+
+void
+detail::StrokeScratchHolder::release() noexcept
+{
+  scratch_.reset();
+}
+
 void
 buildStrokes(const StrokeSource& src,
              const Camera& camera,
@@ -1335,12 +1399,16 @@ buildStrokes(const StrokeSource& src,
   StrokeLayout fallback;
   const StrokeLayout& layout = layoutFor(src, style, fallback, threads);
   const std::vector<std::uint8_t> visible = visibleRibbons(layout, camera, style, threads);
-  const Widths width = layoutWidths(layout, camera, style, visible, threads);
-  const Spacing spacing = spacingFor(layout, camera, style, visible, threads);
-  Runs runs;
+  detail::StrokeScratch& scratch = out.scratch.get();
+  Widths& width = scratch.width;
+  Spacing& spacing = scratch.spacing;
+  Runs& runs = scratch.runs;
+  layoutWidths(layout, camera, style, visible, threads, width);
+  spacingFor(layout, camera, style, visible, threads, spacing);
+  runs.drawn.clear();
   if (spacing.active()) {
-    runs = coarseRuns(layout, width, spacing, camera, visible, threads);
-    thinAcross(layout, spacing, runs, threads);
+    coarseRuns(layout, width, spacing, camera, visible, threads, runs);
+    thinAcross(layout, spacing, runs, threads, scratch.grids, scratch.batch_grids);
   }
   const std::size_t count = layout.ribbons();
 

@@ -188,11 +188,46 @@ struct PCL_RIBBONS_EXPORT StripMesh
   void clear();
 };
 
-/** \brief What a camera sees: ink strips (shaded) and paper-coloured occluder strips. */
+namespace detail {
+
+struct StrokeScratch;
+
+/**
+ * \brief Internal: buildStrokes()' working buffers (widths, screen points, the runs and claim
+ * grids of the thinning), kept for the next build into the same StrokeGeometry, so that a redraw
+ * neither allocates nor has the kernel clear fresh pages. Never shared: a copy starts without.
+ */
+class PCL_RIBBONS_EXPORT StrokeScratchHolder
+{
+public:
+  StrokeScratchHolder() noexcept;
+  ~StrokeScratchHolder();
+  StrokeScratchHolder(const StrokeScratchHolder&) noexcept;
+  StrokeScratchHolder& operator=(const StrokeScratchHolder&) noexcept;
+  StrokeScratchHolder(StrokeScratchHolder&&) noexcept;
+  StrokeScratchHolder& operator=(StrokeScratchHolder&&) noexcept;
+
+  /** The buffers, made on first use. */
+  StrokeScratch& get();
+  /** Frees them (the next build makes them again). */
+  void release() noexcept;
+
+private:
+  std::unique_ptr<StrokeScratch> scratch_;
+};
+
+} // namespace detail
+
+/**
+ * \brief What a camera sees: ink strips (shaded) and paper-coloured occluder strips. Keep one
+ * between redraws: buildStrokes() reuses its buffers.
+ */
 struct StrokeGeometry
 {
   StripMesh shaded;
   StripMesh occluders;
+  /** Internal: buildStrokes()' working buffers, kept for the next build (release() frees them). */
+  detail::StrokeScratchHolder scratch;
 };
 
 /**
