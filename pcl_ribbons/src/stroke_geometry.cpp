@@ -762,15 +762,32 @@ struct Counts
  */
 struct Runs
 {
-  detail::UninitialisedVector<StrokeLayout::Point> pts;
+  /**
+   * The points of the runs that are reverse-subdivided; the others are read where they are, in
+   * the layout (a zoomed view coarsens little, and a copy of every point was a tenth of it).
+   */
+  detail::UninitialisedVector<StrokeLayout::Point> coarse;
+  std::vector<const StrokeLayout::Point*> base; ///< run k's first point, in `coarse` or the layout
+  /** Per point: the stroke's scale (H_p, or the spacing's size in the world where larger). */
+  detail::UninitialisedVector<float> scale;
   detail::UninitialisedVector<float> w;
   detail::UninitialisedVector<ScreenPoint> screen;
   /** How far (px) the other strokes keep from this point: the spacing, more where it is light. */
   detail::UninitialisedVector<float> separation;
   std::vector<std::uint32_t> offsets{ 0 }; ///< run k: points [offsets[k], offsets[k+1])
   std::vector<std::uint32_t> ribbon_runs;  ///< ribbon r: runs [ribbon_runs[r], ribbon_runs[r+1])
-  std::vector<std::pair<std::uint32_t, std::uint32_t>> drawn; ///< [begin, end) of pts
+  std::vector<std::pair<std::uint32_t, std::uint32_t>> drawn; ///< [begin, end) of points
   detail::UninitialisedVector<std::uint8_t> accept;           ///< thinAcross's, per point
+
+  std::size_t points() const { return w.size(); }
+  /** Point q (of all runs' points) and those after it in its run. */
+  const StrokeLayout::Point* pointsFrom(std::uint32_t q) const
+  {
+    const std::size_t k = static_cast<std::size_t>(
+                            std::upper_bound(offsets.begin(), offsets.end(), q) - offsets.begin()) -
+                          1;
+    return base[k] + (q - offsets[k]);
+  }
 };
 
 float
@@ -871,17 +888,23 @@ coarseRuns(const StrokeLayout& layout,
         return (pts[q + 1].x - pts[q].x).squaredNorm() > spike * spike * h * h;
       });
   };
+  std::vector<std::uint32_t> coarse_at(count + 1, 0);
 #pragma omp parallel for num_threads(threads) schedule(dynamic, 256)
   for (std::ptrdiff_t r = 0; r < static_cast<std::ptrdiff_t>(count); ++r)
-    eachRun(r, [&](std::uint32_t, std::size_t, std::size_t, int, std::size_t n) {
+    eachRun(r, [&](std::uint32_t, std::size_t, std::size_t, int levels, std::size_t n) {
       point_at[r + 1] += static_cast<std::uint32_t>(n);
       run_at[r + 1] += 1;
+      if (levels > 0)
+        coarse_at[r + 1] += static_cast<std::uint32_t>(n);
     });
   for (std::size_t r = 0; r < count; ++r) {
     point_at[r + 1] += point_at[r];
     run_at[r + 1] += run_at[r];
+    coarse_at[r + 1] += coarse_at[r];
   }
-  detail::resizeLarge(runs.pts, point_at[count]);
+  detail::resizeLarge(runs.coarse, coarse_at[count]);
+  detail::resizeLarge(runs.scale, point_at[count]);
+  runs.base.resize(run_at[count]);
   detail::resizeLarge(runs.w, point_at[count]);
   detail::resizeLarge(runs.screen, point_at[count]);
   detail::resizeLarge(runs.separation, point_at[count]);
@@ -891,33 +914,39 @@ coarseRuns(const StrokeLayout& layout,
   const Projection project(camera, sp.width, sp.height);
 #pragma omp parallel for num_threads(threads) schedule(dynamic, 256)
   for (std::ptrdiff_t r = 0; r < static_cast<std::ptrdiff_t>(count); ++r) {
-    std::uint32_t at = point_at[r], k = run_at[r];
+    std::uint32_t at = point_at[r], k = run_at[r], coarse = coarse_at[r];
     eachRun(r, [&](std::uint32_t o, std::size_t i, std::size_t j, int levels, std::size_t n) {
       const StrokeLayout::Point* pts = layout.points.data() + o;
+      const StrokeLayout::Point* from = pts + i;
       if (levels > 0) {
-        coarsenRun(pts, width.data() + o, i, j, levels, runs.pts.data() + at, runs.w.data() + at);
-        for (std::size_t q = at; q < at + n; ++q)
-          runs.screen[q] = screenPoint(project, runs.pts[q].x);
+        StrokeLayout::Point* to = runs.coarse.data() + coarse;
+        coarsenRun(pts, width.data() + o, i, j, levels, to, runs.w.data() + at);
+        for (std::size_t q = 0; q < n; ++q)
+          runs.screen[at + q] = screenPoint(project, to[q].x);
+        from = to;
+        coarse += static_cast<std::uint32_t>(n);
       }
       else
         for (std::size_t q = i; q < j; ++q) { // projected already
-          runs.pts[at + q - i] = pts[q];
           runs.w[at + q - i] = width[o + q];
           runs.screen[at + q - i] = sp.screen[o + q];
         }
+      runs.base[k] = from;
       for (std::size_t q = at; q < at + n; ++q) {
-        const float h = runs.pts[q].scale, ppu = runs.screen[q].px_per_unit;
+        const StrokeLayout::Point& p = from[q - at];
+        const float h = p.scale, ppu = runs.screen[q].px_per_unit;
+        runs.scale[q] = h;
         if (h > 0.f) {
           // The stroke's scale is now the spacing's: its width, and its offset from the surface
           // (a wide stroke on a curved surface must clear the occluders beside it).
           const float scale = sp.strokeScale(runs.screen[q], h);
           runs.w[q] *= scale / h;
-          runs.pts[q].scale = scale;
+          runs.scale[q] = scale;
         }
         // A stroke under a pixel wide on screen (foreshortened where the strip turns its side to
         // the eye) breaks into dots: drawn min_width_px wide instead, with its neighbours as much
         // further away, so that the tone (ink per area) stays; too light for that, not drawn.
-        const float along_view = runs.pts[q].side.dot(camera.viewDirection(runs.pts[q].x));
+        const float along_view = p.side.dot(camera.viewDirection(p.x));
         const float shown = std::sqrt(std::max(0.04f, 1.f - along_view * along_view));
         const float w_px = runs.w[q] * ppu * shown;
         runs.separation[q] = sp.px;
@@ -981,12 +1010,12 @@ thinAcross(const StrokeLayout& layout,
   };
   const auto free = [&](const ClaimGrid& grid, std::uint32_t r, std::uint32_t q) {
     const ScreenPoint& s = runs.screen[q];
-    const float tolerance = 2.f * std::max(runs.pts[q].scale, sp.px / s.px_per_unit);
+    const float tolerance = 2.f * std::max(runs.scale[q], sp.px / s.px_per_unit);
     const float sep = runs.separation[q];
     return sep > 0.f && !grid.blocked(s.x, s.y, sp.keep_out * sep, s.depth, tolerance, r);
   };
   auto& accept = runs.accept;
-  detail::resizeLarge(accept, runs.pts.size());
+  detail::resizeLarge(accept, runs.points());
   // Longest first, only the ribbons with a run to draw (a zoomed view leaves most without):
   // batches of ribbons that have something to test, and no parallel pass for empty ones.
   std::vector<std::uint32_t> order;
@@ -1244,6 +1273,7 @@ struct Builder
         if (mesh)
           writeShaded(pts,
                       w,
+                      nullptr,
                       i,
                       j,
                       copy == 0 ? 1.f : -1.f,
@@ -1257,8 +1287,10 @@ struct Builder
     return c;
   }
 
+  /** Points [i, j) of pts as a strip, offset from the surface by `scale` (null: their own). */
   void writeShaded(const StrokeLayout::Point* pts,
                    const float* w,
+                   const float* scale,
                    std::size_t i,
                    std::size_t j,
                    float sign,
@@ -1281,7 +1313,9 @@ struct Builder
       const bool eye_side = style.eye_side_strip && !(style.one_sided_when_oriented && p.oriented);
       const float side_sign = eye_side ? (p.normal.dot(view) <= 0.f ? 1.f : -1.f) : sign;
       const Eigen::Vector3f base =
-        fin ? p.x : Eigen::Vector3f(p.x + (side_sign * style.offset * p.scale) * p.normal);
+        fin ? p.x
+            : Eigen::Vector3f(p.x +
+                              (side_sign * style.offset * (scale ? scale[q] : p.scale)) * p.normal);
       pos[2 * (q - i)] = base + half * across;
       pos[2 * (q - i) + 1] = base - half * across;
       nrm[2 * (q - i)] = facing;
@@ -1433,7 +1467,7 @@ buildStrokes(const StrokeSource& src,
   std::vector<std::uint32_t> piece_strip(pieces + 1, at[count].shaded_strips);
   for (std::size_t k = 0; k < pieces; ++k) {
     const auto [b, e] = runs.drawn[k];
-    const int copies = builder.copies(runs.pts[b]);
+    const int copies = builder.copies(*runs.pointsFrom(b));
     piece_vertex[k + 1] = piece_vertex[k] + static_cast<std::uint32_t>(2 * copies * (e - b));
     piece_strip[k + 1] = piece_strip[k] + static_cast<std::uint32_t>(copies);
   }
@@ -1458,10 +1492,12 @@ buildStrokes(const StrokeSource& src,
 #pragma omp parallel for num_threads(threads) schedule(static, 256)
   for (std::ptrdiff_t k = 0; k < static_cast<std::ptrdiff_t>(pieces); ++k) {
     const auto [b, e] = runs.drawn[k];
-    const int copies = builder.copies(runs.pts[b]);
+    const StrokeLayout::Point* pts = runs.pointsFrom(b);
+    const int copies = builder.copies(*pts);
     for (int copy = 0; copy < copies; ++copy)
-      builder.writeShaded(runs.pts.data() + b,
+      builder.writeShaded(pts,
                           runs.w.data() + b,
+                          runs.scale.data() + b,
                           0,
                           e - b,
                           copy == 0 ? 1.f : -1.f,
