@@ -316,9 +316,9 @@ detail::layoutStrokes(const RibbonGraph& g,
     StrokeLayout::Point* out = layout.points.data() + layout.offsets[r];
     for (std::size_t i = 0; i < scratch.size(); ++i) {
       const index_t p = scratch[i];
-      out[i] = { g.xyz[p],        normals[p], sideAt(g, normals, scratch, i),
-                 outwardAt(g, p), g.scale[p], p,
-                 g.oriented[p] };
+      out[i] = {
+        g.xyz[p], normals[p], sideAt(g, normals, scratch, i), g.scale[p], p, g.oriented[p]
+      };
     }
   }
   layout.box_min.resize(ribbons.size());
@@ -826,7 +826,7 @@ coarsenRun(const StrokeLayout::Point* pts,
   const std::size_t n = f.size();
   for (std::size_t q = 0; q < n; ++q) {
     StrokeLayout::Point& p = out_pts[q];
-    // What is not filtered (index, oriented, outward) is the nearest fine point's.
+    // What is not filtered (index, oriented) is the nearest fine point's.
     p = pts[std::min(j - 1, i + (q << levels))];
     p.x = f[q].head<3>();
     const Eigen::Vector3f normal = f[q].segment<3>(3);
@@ -1339,6 +1339,7 @@ layoutFor(const StrokeSource& src, const StrokeParams& style, StrokeLayout& fall
 /** The widths for a camera, into `width` (its buffer reused; unset for ribbons out of view). */
 void
 layoutWidths(const StrokeLayout& layout,
+             const RibbonGraph& g,
              const Camera& camera,
              const StrokeParams& style,
              const std::vector<std::uint8_t>& visible,
@@ -1350,13 +1351,12 @@ layoutWidths(const StrokeLayout& layout,
     const StrokeLayout::Point& p = layout.points[i];
     const Eigen::Vector3f view = camera.viewDirection(p.x);
     width[i] = widthOf(style, p.normal, view, p.scale);
-    if (style.style == StrokeStyle::silhouette && style.boundary_tilt < 1.f &&
-        p.outward.squaredNorm() > 0.f) {
+    if (style.style == StrokeStyle::silhouette && style.boundary_tilt < 1.f) {
       // A scan's edge is an occluding contour where the surface, going on past the edge, goes
       // away from the eye (its outward tangent points along the view): it went on out of the
       // sensor's sight. Drawn as a silhouette. Where the data simply ends on a surface that faces
       // the eye, the outward tangent lies across the view, and nothing is drawn.
-      if (p.outward.dot(view) > style.boundary_tilt)
+      if (outwardAt(g, p.index).dot(view) > style.boundary_tilt) // zero inside
         width[i] =
           std::max(width[i], style.boundary_width * style.wmax * (1.f - style.tau) * p.scale);
     }
@@ -1371,7 +1371,7 @@ strokePolylines(const StrokeSource& src, const Camera& camera, const StrokeParam
   StrokeLayout fallback;
   const StrokeLayout& layout = layoutFor(src, style, fallback, 1);
   Widths width;
-  layoutWidths(layout, camera, style, {}, 1, width);
+  layoutWidths(layout, src.graph(), camera, style, {}, 1, width);
   std::vector<StrokePolyline> lines;
   for (std::size_t r = 0; r < layout.ribbons(); ++r) {
     const std::uint32_t o = layout.offsets[r];
@@ -1437,7 +1437,7 @@ buildStrokes(const StrokeSource& src,
   Widths& width = scratch.width;
   Spacing& spacing = scratch.spacing;
   Runs& runs = scratch.runs;
-  layoutWidths(layout, camera, style, visible, threads, width);
+  layoutWidths(layout, src.graph(), camera, style, visible, threads, width);
   spacingFor(layout, camera, style, visible, threads, spacing);
   runs.drawn.clear();
   if (spacing.active()) {

@@ -27,11 +27,6 @@ struct StrokeLayout
     Eigen::Vector3f x;
     Eigen::Vector3f normal;
     Eigen::Vector3f side;
-    /**
-     * At the edge of the data (a scan's rim): the unit tangent direction away from the surface
-     * (where its links are missing); zero inside.
-     */
-    Eigen::Vector3f outward;
     float scale;
     index_t index; ///< the graph node
     std::uint8_t oriented;
