@@ -728,6 +728,30 @@ TEST(RibbonEstimation, SameSeedSameOutputWithOneAndTwoThreads)
   EXPECT_FALSE(sameFrames(one, other));
 }
 
+TEST(RibbonEstimation, AlignmentIsTheSameOnAnyThreadCountOverManyPieces)
+{
+  // Alg. 1 walks on one thread while another turns the frames behind it: pieces apart (each a
+  // new seed, a new walk) and any thread count give the frames of one thread, to the bit.
+  const auto bunny = test_clouds::bunnyMesh();
+  auto cloud = pcl::make_shared<pcl::PointCloud<pcl::PointXYZ>>();
+  for (int copy = 0; copy < 3; ++copy)
+    for (const auto& p : *bunny.cloud)
+      cloud->push_back(pcl::PointXYZ(p.x + 0.5f * copy, p.y, p.z));
+  for (int i = 0; i < 40; ++i) // small clumps far from everything
+    cloud->push_back(pcl::PointXYZ(5.f + 0.3f * (i / 8), 0.001f * (i % 8), 0.f));
+  RibbonEstimation<pcl::PointXYZ> est;
+  est.setInputCloud(cloud);
+  Frames one, two, four;
+  est.setNumberOfThreads(1);
+  est.compute(one);
+  est.setNumberOfThreads(2);
+  est.compute(two);
+  est.setNumberOfThreads(4);
+  est.compute(four);
+  EXPECT_TRUE(sameFrames(one, two));
+  EXPECT_TRUE(sameFrames(one, four));
+}
+
 TEST(RibbonEstimation, FarFromTheOriginLikeAtTheOrigin)
 {
   auto car = pcl::make_shared<pcl::PointCloud<pcl::PointXYZ>>();

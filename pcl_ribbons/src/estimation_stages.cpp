@@ -6,11 +6,13 @@
 #include "float_points.h"
 
 #include <algorithm>
+#include <atomic>
 #include <cmath>
 #include <cstring>
 #include <limits>
 #include <memory>
 #include <numeric>
+#include <thread>
 
 #include <Eigen/Eigenvalues>
 #include <flann/flann.hpp>
@@ -1042,6 +1044,111 @@ mutualLinks(const PointRows& points,
 
 } // namespace
 
+namespace {
+
+/**
+ * Alg. 1 along the `spread` nearest neighbours: breadth first from the preset rows (in the order
+ * given), then from seeds in a pseudo-random order, each row reached taking its frame from the
+ * row it was reached from (reorient). A row's frame depends only on its own and on that parent's
+ * final frame, and a parent comes before its children in the walk's order. So one thread walks,
+ * recording only the order and each row's parent, and another follows behind it turning the
+ * frames in that order: the same frames as turning them during the walk, to the bit, whatever
+ * runs when (on one thread, the walk then the turning).
+ */
+void
+alignAlongNearest(const NeighbourTable& neighbours,
+                  LocalFrames& frames,
+                  std::size_t spread,
+                  const std::vector<index_t>& preset,
+                  std::uint64_t seed,
+                  std::vector<std::uint8_t>& unprocessed,
+                  thread_count threads)
+{
+  const std::size_t n = frames.size();
+  detail::UninitialisedVector<index_t> order, parent; // every row at most once
+  resizeLarge(order, n);
+  resizeLarge(parent, n);
+  std::atomic<std::size_t> published{ 0 }; // order[0, published) may be turned
+  std::atomic<bool> walked{ false };
+  const auto walkAll = [&]() {
+    std::size_t size = 0;
+    // The walk visits rows in breadth-first order, all over memory, and would wait on each
+    // row's neighbours: their offsets are fetched 16 rows ahead, the neighbours themselves 8.
+    const auto walk = [&](std::size_t head) {
+      for (; head < size; ++head) {
+        if (head + 16 < size)
+          __builtin_prefetch(neighbours.offsets.data() + order[head + 16]);
+        if (head + 8 < size)
+          __builtin_prefetch(neighbours.indices.data() + neighbours.offsets[order[head + 8]]);
+        const index_t h = order[head];
+        const std::size_t first = neighbours.offsets[h];
+        const std::size_t last = std::min(neighbours.offsets[h + 1], first + spread);
+        for (std::size_t j = first; j < last; ++j) {
+          const index_t k = neighbours.indices[j];
+          if (!unprocessed[k])
+            continue;
+          unprocessed[k] = 0;
+          parent[k] = h;
+          order[size++] = k;
+        }
+        if ((head & 255) == 0)
+          published.store(size, std::memory_order_release);
+      }
+    };
+    const auto start = [&](index_t r) { // a row that keeps its frame: preset, or a seed
+      unprocessed[r] = 0;
+      parent[r] = -1;
+      order[size++] = r;
+    };
+    // Frames already aligned (a neighbouring tile's) are one front that the others continue.
+    for (const index_t p : preset)
+      if (unprocessed[p])
+        start(p);
+    walk(0);
+    for (const index_t r : seededPermutation(n, seed))
+      if (unprocessed[r]) {
+        const std::size_t head = size;
+        start(r);
+        walk(head);
+      }
+    published.store(size, std::memory_order_release);
+    walked.store(true, std::memory_order_release);
+  };
+  const auto turnAll = [&]() {
+    std::size_t i = 0;
+    for (;;) {
+      const bool last = walked.load(std::memory_order_acquire);
+      const std::size_t end = published.load(std::memory_order_acquire);
+      for (; i < end; ++i) {
+        const index_t k = order[i];
+        if (parent[k] >= 0)
+          reorient(k, parent[k], frames);
+      }
+      if (last)
+        return;
+      std::this_thread::yield();
+    }
+  };
+  if (threads < 2) {
+    walkAll();
+    turnAll();
+    return;
+  }
+#pragma omp parallel num_threads(2)
+  {
+    if (omp_get_num_threads() < 2) {
+      walkAll();
+      turnAll();
+    }
+    else if (omp_get_thread_num() == 0)
+      walkAll();
+    else
+      turnAll();
+  }
+}
+
+} // namespace
+
 Links
 alignFramesAndLink(const PointRows& points,
                    const NeighbourTable& neighbours,
@@ -1074,31 +1181,25 @@ alignFramesAndLink(const PointRows& points,
   std::vector<index_t> queue;
   reserveLarge(queue, n);
   const std::size_t spread = static_cast<std::size_t>(std::max(0, params.alignment_neighbours));
+  if (spread > 0) {
+    alignAlongNearest(neighbours, frames, spread, preset, params.seed, unprocessed, threads);
+    linkAll();
+    return links;
+  }
   const ArraysView live{ points, frames };
-  // Breadth first from what the queue holds.
+  // The paper's Alg. 1, breadth first from what the queue holds: h's links from its frame as it
+  // is reached (lines 7-10), then its Up, Down, Left and Right (one serial pass).
   auto drain = [&]() {
     for (std::size_t head = 0; head < queue.size(); ++head) {
       const index_t h = queue[head];
-      auto visit = [&](index_t k) {
+      linkPoint(h, live, neighbours, frames, params, links);
+      for (const index_t k : { links.up[h], links.down[h], links.left[h], links.right[h] }) {
         if (!unprocessed[k])
-          return;
+          continue;
         unprocessed[k] = 0;
         reorient(k, h, frames);
         queue.push_back(k);
-      };
-      if (spread > 0) {
-        // Along the nearest neighbours: the links come after, from the final frames.
-        const std::size_t first = neighbours.offsets[h];
-        const std::size_t last = std::min(neighbours.offsets[h + 1], first + spread);
-        for (std::size_t j = first; j < last; ++j)
-          visit(neighbours.indices[j]);
-        continue;
       }
-      // The paper's Alg. 1: h's links from its frame as it is reached (lines 7-10), then its
-      // Up, Down, Left and Right.
-      linkPoint(h, live, neighbours, frames, params, links);
-      for (const index_t k : { links.up[h], links.down[h], links.left[h], links.right[h] })
-        visit(k);
     }
   };
   // Frames already aligned (a neighbouring tile's) are one front that the others continue.
@@ -1117,9 +1218,7 @@ alignFramesAndLink(const PointRows& points,
     queue.push_back(seed);
     drain();
   }
-  if (spread > 0)
-    linkAll();
-  else if (params.mutual_links)
+  if (params.mutual_links)
     mutualLinks(points, neighbours, frames, params, threads, false, links, fixed);
   return links;
 }
