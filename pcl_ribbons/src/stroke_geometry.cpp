@@ -992,9 +992,12 @@ thinAcross(const StrokeLayout& layout,
                    std::all_of(grids.begin(), grids.end(), [&](const ClaimGrid& g) {
                      return g.fits(sp.width, sp.height, cell);
                    });
-  if (fit)
+  if (fit) {
     for (ClaimGrid& g : grids)
       g.clear();
+    for (ClaimGrid& g : batch_grids) // clear already, unless a build was cut short
+      g.clear();
+  }
   else {
     grids.clear();
     batch_grids.clear();
@@ -1139,10 +1142,10 @@ thinAcross(const StrokeLayout& layout,
       const std::size_t b1 = std::min(order.size(), b0 + batch);
 #pragma omp parallel for num_threads(threads) schedule(dynamic, 4)
       for (std::ptrdiff_t t = static_cast<std::ptrdiff_t>(b0); t < static_cast<std::ptrdiff_t>(b1);
-           ++t)
+           ++t) {
         test(order[t], grids[set_of[t]]);
-        // The sets' grids are apart: each set's ribbons are claimed in order on a thread of its
-        // own.
+      }
+      // The sets' grids are apart: each set's ribbons are claimed in order on a thread of its own.
 #pragma omp parallel for num_threads(std::max(1, std::min(threads, sets))) schedule(static, 1)
       for (int set = 0; set < sets; ++set)
         for (std::size_t t = b0; t < b1; ++t)
