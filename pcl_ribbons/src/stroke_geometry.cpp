@@ -486,25 +486,18 @@ forVisiblePoints(const StrokeLayout& layout,
         f(q);
 }
 
-/** The spacing for a camera, into `s` (its buffer reused). */
+/**
+ * The spacing for a camera, into `s` (its buffer reused, sized for every layout point; the
+ * points are projected with the widths, layoutWidths).
+ */
 void
-spacingFor(const StrokeLayout& layout,
-           const Camera& camera,
-           const StrokeParams& style,
-           const std::vector<std::uint8_t>& visible,
-           int threads,
-           Spacing& s)
+spacingFor(const StrokeLayout& layout, const Camera& camera, const StrokeParams& style, Spacing& s)
 {
   s.px = style.spacing;
   s.width = camera.width_px;
   s.height = camera.height_px;
-  if (!s.active())
-    return;
-  const Projection project(camera, s.width, s.height);
-  detail::resizeLarge(s.screen, layout.points.size());
-  forVisiblePoints(layout, visible, threads, [&](std::size_t i) {
-    s.screen[i] = screenPoint(project, layout.points[i].x);
-  });
+  if (s.active())
+    detail::resizeLarge(s.screen, layout.points.size());
 }
 
 /**
@@ -1339,7 +1332,32 @@ layoutFor(const StrokeSource& src, const StrokeParams& style, StrokeLayout& fall
   return fallback;
 }
 
-/** The widths for a camera, into `width` (its buffer reused; unset for ribbons out of view). */
+/** A layout point's stroke width for a camera. */
+inline float
+widthAt(const StrokeLayout&,
+        const RibbonGraph& g,
+        const Camera& camera,
+        const StrokeParams& style,
+        const StrokeLayout::Point& p)
+{
+  const Eigen::Vector3f view = camera.viewDirection(p.x);
+  float width = widthOf(style, p.normal, view, p.scale);
+  if (style.style == StrokeStyle::silhouette && style.boundary_tilt < 1.f) {
+    // A scan's edge is an occluding contour where the surface, going on past the edge, goes
+    // away from the eye (its outward tangent points along the view): it went on out of the
+    // sensor's sight. Drawn as a silhouette. Where the data simply ends on a surface that faces
+    // the eye, the outward tangent lies across the view, and nothing is drawn.
+    if (outwardAt(g, p.index).dot(view) > style.boundary_tilt) // zero inside
+      width = std::max(width, style.boundary_width * style.wmax * (1.f - style.tau) * p.scale);
+  }
+  return width;
+}
+
+/**
+ * The widths for a camera, into `width` (its buffer reused; unset for ribbons out of view), and
+ * with an active `spacing` the points projected into its screen points in the same pass (one
+ * read of the layout instead of two).
+ */
 void
 layoutWidths(const StrokeLayout& layout,
              const RibbonGraph& g,
@@ -1347,22 +1365,22 @@ layoutWidths(const StrokeLayout& layout,
              const StrokeParams& style,
              const std::vector<std::uint8_t>& visible,
              int threads,
-             Widths& width)
+             Widths& width,
+             Spacing* spacing = nullptr)
 {
   detail::resizeLarge(width, layout.points.size());
+  if (spacing && spacing->active()) {
+    const Projection project(camera, spacing->width, spacing->height);
+    ScreenPoint* screen = spacing->screen.data();
+    forVisiblePoints(layout, visible, threads, [&](std::size_t i) {
+      const StrokeLayout::Point& p = layout.points[i];
+      screen[i] = screenPoint(project, p.x);
+      width[i] = widthAt(layout, g, camera, style, p);
+    });
+    return;
+  }
   forVisiblePoints(layout, visible, threads, [&](std::size_t i) {
-    const StrokeLayout::Point& p = layout.points[i];
-    const Eigen::Vector3f view = camera.viewDirection(p.x);
-    width[i] = widthOf(style, p.normal, view, p.scale);
-    if (style.style == StrokeStyle::silhouette && style.boundary_tilt < 1.f) {
-      // A scan's edge is an occluding contour where the surface, going on past the edge, goes
-      // away from the eye (its outward tangent points along the view): it went on out of the
-      // sensor's sight. Drawn as a silhouette. Where the data simply ends on a surface that faces
-      // the eye, the outward tangent lies across the view, and nothing is drawn.
-      if (outwardAt(g, p.index).dot(view) > style.boundary_tilt) // zero inside
-        width[i] =
-          std::max(width[i], style.boundary_width * style.wmax * (1.f - style.tau) * p.scale);
-    }
+    width[i] = widthAt(layout, g, camera, style, layout.points[i]);
   });
 }
 
@@ -1440,8 +1458,8 @@ buildStrokes(const StrokeSource& src,
   Widths& width = scratch.width;
   Spacing& spacing = scratch.spacing;
   Runs& runs = scratch.runs;
-  layoutWidths(layout, src.graph(), camera, style, visible, threads, width);
-  spacingFor(layout, camera, style, visible, threads, spacing);
+  spacingFor(layout, camera, style, spacing);
+  layoutWidths(layout, src.graph(), camera, style, visible, threads, width, &spacing);
   runs.drawn.clear();
   if (spacing.active()) {
     coarseRuns(layout, width, spacing, camera, visible, threads, runs);
