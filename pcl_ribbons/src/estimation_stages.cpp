@@ -459,6 +459,7 @@ tangentPart(const Eigen::Vector3f& v, const Eigen::Vector3f& n)
 struct Pca
 {
   double h = 0.0;
+  double h_nearest = 0.0; ///< the mean distance to the first `nearest` of the row (weightedPca)
   Eigen::Vector3d lambda; ///< ascending
   Eigen::Matrix3d axes;   ///< columns: the eigenvectors of lambda
   /** Surface variation lambda0 / sum. */
@@ -469,15 +470,25 @@ struct Pca
   }
 };
 
-/** Pruning and WPCA over the whole row, with its mean distance as H; false without a frame. */
+/**
+ * Pruning and WPCA over the whole row, with its mean distance as H; false without a frame. The
+ * mean distance to the row's first `nearest` (0 < nearest < the row) comes in the same pass.
+ */
 bool
-weightedPca(std::size_t r, const PointRows& points, const NeighbourTable& neighbours, Pca& out)
+weightedPca(std::size_t r,
+            const PointRows& points,
+            const NeighbourTable& neighbours,
+            std::size_t nearest,
+            Pca& out)
 {
   const std::size_t begin = neighbours.offsets[r];
   const std::size_t count = neighbours.count(r);
   double h = 0.0;
-  for (std::size_t j = begin; j < begin + count; ++j)
+  for (std::size_t j = begin; j < begin + count; ++j) {
     h += std::sqrt(static_cast<double>(neighbours.sqr_distances[j]));
+    if (j + 1 == begin + nearest)
+      out.h_nearest = h / static_cast<double>(nearest);
+  }
   h /= static_cast<double>(count);
   if (!(h > 0.0))
     return false;
@@ -527,20 +538,13 @@ estimateOneFrame(std::size_t r,
   const std::size_t all = neighbours.count(r);
   if (!points.finite[r] || all < 2)
     return false;
-  Pca pca;
-  if (!weightedPca(r, points, neighbours, pca))
-    return false;
-  double h = pca.h;
   const std::size_t k = scale.h_neighbours > 0 ? std::min(all, scale.h_neighbours) : all;
-  if (k < all) {
-    const std::size_t begin = neighbours.offsets[r];
-    h = 0.0;
-    for (std::size_t j = begin; j < begin + k; ++j)
-      h += std::sqrt(static_cast<double>(neighbours.sqr_distances[j]));
-    h /= static_cast<double>(k);
-    if (!(h > 0.0))
-      return false;
-  }
+  Pca pca;
+  if (!weightedPca(r, points, neighbours, k < all ? k : 0, pca))
+    return false;
+  const double h = k < all ? pca.h_nearest : pca.h;
+  if (!(h > 0.0))
+    return false;
   const Eigen::Matrix3d& axes = pca.axes;
 
   const Eigen::Vector3f e_max = axes.col(2).cast<float>().normalized();
