@@ -730,8 +730,10 @@ TEST(RibbonEstimation, SameSeedSameOutputWithOneAndTwoThreads)
 
 TEST(RibbonEstimation, AlignmentIsTheSameOnAnyThreadCountOverManyPieces)
 {
-  // Alg. 1 walks on one thread while another turns the frames behind it: pieces apart (each a
-  // new seed, a new walk) and any thread count give the frames of one thread, to the bit.
+  // Alg. 1 walks on one thread while another turns the frames behind it, and the mutual
+  // matching runs on one thread as the others hand it rows with their candidates: pieces apart
+  // (each a new seed, a new walk) and any thread count give the frames and links of one thread,
+  // to the bit.
   const auto bunny = test_clouds::bunnyMesh();
   auto cloud = pcl::make_shared<pcl::PointCloud<pcl::PointXYZ>>();
   for (int copy = 0; copy < 3; ++copy)

@@ -942,33 +942,29 @@ mutualLinks(const PointRows& points,
   resizeLarge(offsets, per_point * n);
   std::vector<std::uint8_t> counts; // per point and side: count, bit 7 set where truncated
   assignLarge(counts, 4 * n, 0);
-#pragma omp parallel num_threads(threads)
-  {
-    std::unique_ptr<SideCandidates> sides(new SideCandidates);
-#pragma omp for schedule(static, 1024)
-    for (std::ptrdiff_t p = 0; p < static_cast<std::ptrdiff_t>(n); ++p) {
-      // Offsets must fit a byte; a longer row (a radius search) marks every side truncated, and
-      // the matching lists those sides in full.
-      const bool long_row = neighbours.count(p) > 255;
-      sides->clear();
-      forEachMutualCandidate(p, view, neighbours, frames, params, [&](int side, Candidate c) {
-        if (!long_row)
-          sides->add(side, c);
-      });
-      if (!frames.valid[p])
-        continue;
-      for (int s = 0; s < 4; ++s) {
-        sides->sortFront(s + 1);
-        const std::uint32_t found = sides->count[s + 1];
-        const std::size_t kept = std::min<std::size_t>(found, kept_per_side);
-        for (std::size_t i = 0; i < kept; ++i)
-          offsets[per_point * p + kept_per_side * s + i] =
-            static_cast<std::uint8_t>(sides->key[s + 1][i]);
-        counts[4 * p + s] =
-          static_cast<std::uint8_t>(kept | ((found > kept_per_side || long_row) ? 0x80 : 0));
-      }
+  // The best few candidates of each side of a row.
+  const auto candidates = [&](std::size_t p, SideCandidates& sides) {
+    // Offsets must fit a byte; a longer row (a radius search) marks every side truncated, and
+    // the matching lists those sides in full.
+    const bool long_row = neighbours.count(p) > 255;
+    sides.clear();
+    forEachMutualCandidate(p, view, neighbours, frames, params, [&](int side, Candidate c) {
+      if (!long_row)
+        sides.add(side, c);
+    });
+    if (!frames.valid[p])
+      return;
+    for (int s = 0; s < 4; ++s) {
+      sides.sortFront(s + 1);
+      const std::uint32_t found = sides.count[s + 1];
+      const std::size_t kept = std::min<std::size_t>(found, kept_per_side);
+      for (std::size_t i = 0; i < kept; ++i)
+        offsets[per_point * p + kept_per_side * s + i] =
+          static_cast<std::uint8_t>(sides.key[s + 1][i]);
+      counts[4 * p + s] =
+        static_cast<std::uint8_t>(kept | ((found > kept_per_side || long_row) ? 0x80 : 0));
     }
-  }
+  };
 
   // Slot s of p (right, left, up, down) is matched when bit s of matched[p] is set; its link is
   // then the mate, otherwise the one-sided link.
@@ -991,8 +987,9 @@ mutualLinks(const PointRows& points,
     (*slot[f.slot])[f.p] = f.q;
     (*slot[o])[f.q] = f.p;
   }
+  // Row p's empty slots, each with the cheapest candidate whose opposite slot is free.
   std::vector<Candidate> all;
-  for (std::size_t p = 0; p < n; ++p) {
+  const auto match = [&](std::size_t p) {
     const std::size_t first = neighbours.offsets[p];
     for (int s = 0; s < 4; ++s) {
       if (matched[p] >> s & 1)
@@ -1025,6 +1022,42 @@ mutualLinks(const PointRows& points,
       for (std::size_t i = kept; i < all.size() && !done; ++i)
         done = tryMate(all[i].offset);
     }
+  };
+
+  // The candidates in chunks of rows, on every thread, and the matching, serial in row order, on
+  // thread 0 as the chunks come in (it computes chunks too while the next one to match is not
+  // done): the matching overlaps the candidates instead of following them. Which thread computes
+  // which chunk does not matter, so the links are the same for any thread count.
+  constexpr std::size_t chunk_rows = 4096;
+  const std::size_t chunks = (n + chunk_rows - 1) / chunk_rows;
+  std::unique_ptr<std::atomic<bool>[]> computed(new std::atomic<bool>[chunks]);
+  for (std::size_t c = 0; c < chunks; ++c)
+    computed[c].store(false, std::memory_order_relaxed);
+  std::atomic<std::size_t> next_chunk{ 0 };
+#pragma omp parallel num_threads(threads)
+  {
+    std::unique_ptr<SideCandidates> sides(new SideCandidates);
+    // Computes the next chunk nobody has taken; false when none is left.
+    const auto computeOne = [&]() {
+      const std::size_t c = next_chunk.fetch_add(1, std::memory_order_relaxed);
+      if (c >= chunks)
+        return false;
+      for (std::size_t p = c * chunk_rows; p < std::min(n, (c + 1) * chunk_rows); ++p)
+        candidates(p, *sides);
+      computed[c].store(true, std::memory_order_release);
+      return true;
+    };
+    if (omp_get_thread_num() == 0)
+      for (std::size_t c = 0; c < chunks; ++c) {
+        while (!computed[c].load(std::memory_order_acquire))
+          if (!computeOne())
+            std::this_thread::yield(); // chunk c is being computed elsewhere
+        for (std::size_t p = c * chunk_rows; p < std::min(n, (c + 1) * chunk_rows); ++p)
+          match(p);
+      }
+    else
+      while (computeOne()) {
+      }
   }
   if (!one_sided_rest)
     return;
