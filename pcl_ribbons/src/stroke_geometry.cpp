@@ -309,29 +309,25 @@ detail::layoutStrokes(const RibbonGraph& g,
   detail::resizeLarge(layout.points, layout.offsets.back());
   const std::vector<Eigen::Vector3f> smoothed = drawingNormals(g, threads);
   const std::vector<Eigen::Vector3f>& normals = smoothed.empty() ? g.normal : smoothed;
+  layout.box_min.resize(ribbons.size());
+  layout.box_max.resize(ribbons.size());
+  layout.max_scale.resize(ribbons.size());
   std::vector<index_t> scratch;
 #pragma omp parallel for num_threads(threads) schedule(dynamic, 256) private(scratch)
   for (std::ptrdiff_t r = 0; r < static_cast<std::ptrdiff_t>(ribbons.size()); ++r) {
     extendedRibbon(ribbons[r].second, ends[r], scratch);
     StrokeLayout::Point* out = layout.points.data() + layout.offsets[r];
+    // The box of the ribbon's points and their largest H_p, in the same pass.
+    Eigen::Vector3f lo = Eigen::Vector3f::Constant(std::numeric_limits<float>::max()), hi = -lo;
+    float scale = 0.f;
     for (std::size_t i = 0; i < scratch.size(); ++i) {
       const index_t p = scratch[i];
       out[i] = {
         g.xyz[p], normals[p], sideAt(g, normals, scratch, i), g.scale[p], p, g.oriented[p]
       };
-    }
-  }
-  layout.box_min.resize(ribbons.size());
-  layout.box_max.resize(ribbons.size());
-  layout.max_scale.resize(ribbons.size());
-#pragma omp parallel for num_threads(threads) schedule(dynamic, 256)
-  for (std::ptrdiff_t r = 0; r < static_cast<std::ptrdiff_t>(ribbons.size()); ++r) {
-    Eigen::Vector3f lo = Eigen::Vector3f::Constant(std::numeric_limits<float>::max()), hi = -lo;
-    float scale = 0.f;
-    for (std::uint32_t q = layout.offsets[r]; q < layout.offsets[r + 1]; ++q) {
-      lo = lo.cwiseMin(layout.points[q].x);
-      hi = hi.cwiseMax(layout.points[q].x);
-      scale = std::max(scale, layout.points[q].scale);
+      lo = lo.cwiseMin(out[i].x);
+      hi = hi.cwiseMax(out[i].x);
+      scale = std::max(scale, out[i].scale);
     }
     layout.box_min[r] = lo;
     layout.box_max[r] = hi;
