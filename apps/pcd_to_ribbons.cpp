@@ -693,6 +693,7 @@ run(const Request& q, OutputFiles& files)
     if (!q.out.png.empty()) {
       pcl_ribbons::StrokeGeometry geometry;
       pcl_ribbons::buildStrokes(source, camera, style, geometry, po.threads);
+      geometry.scratch.release(); // one picture: its working buffers are not kept for a redraw
       pcl_ribbons::RenderOptions ro;
       ro.width = q.width;
       ro.height = q.height;

@@ -9,6 +9,7 @@
 #include <atomic>
 #include <cmath>
 #include <cstring>
+#include <exception>
 #include <limits>
 #include <memory>
 #include <numeric>
@@ -1034,6 +1035,8 @@ mutualLinks(const PointRows& points,
   for (std::size_t c = 0; c < chunks; ++c)
     computed[c].store(false, std::memory_order_relaxed);
   std::atomic<std::size_t> next_chunk{ 0 };
+  all.reserve(256);
+  std::exception_ptr failed; // an allocation failure of the matching, rethrown after the threads
 #pragma omp parallel num_threads(threads)
   {
     std::unique_ptr<SideCandidates> sides(new SideCandidates);
@@ -1048,17 +1051,23 @@ mutualLinks(const PointRows& points,
       return true;
     };
     if (omp_get_thread_num() == 0)
-      for (std::size_t c = 0; c < chunks; ++c) {
-        while (!computed[c].load(std::memory_order_acquire))
-          if (!computeOne())
-            std::this_thread::yield(); // chunk c is being computed elsewhere
-        for (std::size_t p = c * chunk_rows; p < std::min(n, (c + 1) * chunk_rows); ++p)
-          match(p);
+      try {
+        for (std::size_t c = 0; c < chunks; ++c) {
+          while (!computed[c].load(std::memory_order_acquire))
+            if (!computeOne())
+              std::this_thread::yield(); // chunk c is being computed elsewhere
+          for (std::size_t p = c * chunk_rows; p < std::min(n, (c + 1) * chunk_rows); ++p)
+            match(p);
+        }
+      } catch (...) {
+        failed = std::current_exception();
       }
     else
       while (computeOne()) {
       }
   }
+  if (failed)
+    std::rethrow_exception(failed);
   if (!one_sided_rest)
     return;
   // The slots left without a mate take the one-sided link, in parallel and only where needed
@@ -1105,6 +1114,8 @@ alignAlongNearest(const NeighbourTable& neighbours,
   detail::UninitialisedVector<index_t> order, parent; // every row at most once
   resizeLarge(order, n);
   resizeLarge(parent, n);
+  // Allocated here, not on the walking thread: nothing below allocates, so nothing throws there.
+  const std::vector<index_t> seeds = seededPermutation(n, seed);
   std::atomic<std::size_t> published{ 0 }; // order[0, published) may be turned
   std::atomic<bool> walked{ false };
   const auto walkAll = [&]() {
@@ -1142,7 +1153,7 @@ alignAlongNearest(const NeighbourTable& neighbours,
       if (unprocessed[p])
         start(p);
     walk(0);
-    for (const index_t r : seededPermutation(n, seed))
+    for (const index_t r : seeds)
       if (unprocessed[r]) {
         const std::size_t head = size;
         start(r);

@@ -80,6 +80,7 @@ strokesToSVG(const StrokeSource& src,
   const Projection project(camera, options.width, options.height);
   StrokeGeometry geometry;
   buildStrokes(src, camera, style, geometry);
+  geometry.scratch.release(); // one drawing: its working buffers are not kept for a redraw
   DepthBuffer z(options.width, options.height);
   const StripMesh& occ = geometry.occluders;
   std::vector<Eigen::Vector3f> projected(occ.positions.size());
