@@ -1080,7 +1080,7 @@ mutualLinks(const PointRows& points,
       if (!(mated >> s & 1))
         (*slot[s])[p] = out[s];
   };
-#pragma omp parallel for num_threads(threads) schedule(static, 1024)
+#pragma omp parallel for num_threads(threads) schedule(dynamic, 1024)
   for (std::ptrdiff_t p = 0; p < static_cast<std::ptrdiff_t>(n); ++p)
     if (frames.valid[p] && matched[p] != 0xf)
       oneSided(p, matched[p]);
