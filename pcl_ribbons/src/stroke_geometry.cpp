@@ -1330,8 +1330,7 @@ layoutFor(const StrokeSource& src, const StrokeParams& style, StrokeLayout& fall
 
 /** A layout point's stroke width for a camera. */
 inline float
-widthAt(const StrokeLayout&,
-        const RibbonGraph& g,
+widthAt(const RibbonGraph& g,
         const Camera& camera,
         const StrokeParams& style,
         const StrokeLayout::Point& p)
@@ -1371,12 +1370,12 @@ layoutWidths(const StrokeLayout& layout,
     forVisiblePoints(layout, visible, threads, [&](std::size_t i) {
       const StrokeLayout::Point& p = layout.points[i];
       screen[i] = screenPoint(project, p.x);
-      width[i] = widthAt(layout, g, camera, style, p);
+      width[i] = widthAt(g, camera, style, p);
     });
     return;
   }
   forVisiblePoints(layout, visible, threads, [&](std::size_t i) {
-    width[i] = widthAt(layout, g, camera, style, layout.points[i]);
+    width[i] = widthAt(g, camera, style, layout.points[i]);
   });
 }
 
