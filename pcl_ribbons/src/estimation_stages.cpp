@@ -504,17 +504,41 @@ weightedPca(std::size_t r,
   // Coordinates relative to p and divided by H_p: exact differences, an O(1) covariance.
   const Eigen::Vector3d p = points.xyz[r].cast<double>();
   double wsum = 1.0; // p itself, at distance 0
-  Eigen::Vector3d s1 = Eigen::Vector3d::Zero();
-  Eigen::Matrix3d s2 = Eigen::Matrix3d::Zero();
-  for (std::size_t j = begin; j < begin + kept; ++j) {
-    const Eigen::Vector3d d = (points.xyz[neighbours.indices[j]].cast<double>() - p) / h;
-    const double w = std::exp(-d.squaredNorm());
-    wsum += w;
-    s1 += w * d;
-    s2 += w * d * d.transpose();
+  double s1[3] = { 0.0, 0.0, 0.0 };
+  double s2[6] = { 0.0, 0.0, 0.0, 0.0, 0.0, 0.0 }; // the lower triangle: 00 10 20 11 21 22
+  // In blocks: first the offsets and weights (std::exp is a call, and every register is lost
+  // across it), then the sums in registers. Kept in one loop the sums went through the stack at
+  // every neighbour, with loads that straddled two stores (a stall each): half of this stage.
+  // The same operations in the same order, so the same bits as Eigen's `s2 += w * d * d^T`;
+  // only the lower triangle is kept, all that computeDirect reads.
+  constexpr std::size_t block = 64;
+  double d[3][block], w[block];
+  for (std::size_t from = begin; from < begin + kept; from += block) {
+    const std::size_t m = std::min(block, begin + kept - from);
+    for (std::size_t i = 0; i < m; ++i) {
+      const Eigen::Vector3f& q = points.xyz[neighbours.indices[from + i]];
+      for (int c = 0; c < 3; ++c)
+        d[c][i] = (static_cast<double>(q[c]) - p[c]) / h;
+      w[i] = std::exp(-((d[0][i] * d[0][i] + d[1][i] * d[1][i]) + d[2][i] * d[2][i]));
+    }
+    for (std::size_t i = 0; i < m; ++i) {
+      const double wi = w[i];
+      const double wd[3] = { wi * d[0][i], wi * d[1][i], wi * d[2][i] };
+      wsum += wi;
+      for (int c = 0; c < 3; ++c)
+        s1[c] += wd[c];
+      s2[0] += wd[0] * d[0][i];
+      s2[1] += wd[1] * d[0][i];
+      s2[2] += wd[2] * d[0][i];
+      s2[3] += wd[1] * d[1][i];
+      s2[4] += wd[2] * d[1][i];
+      s2[5] += wd[2] * d[2][i];
+    }
   }
-  const Eigen::Vector3d mean = s1 / wsum;
-  const Eigen::Matrix3d cov = s2 / wsum - mean * mean.transpose();
+  const Eigen::Vector3d mean = Eigen::Vector3d(s1[0], s1[1], s1[2]) / wsum;
+  Eigen::Matrix3d sum2;
+  sum2 << s2[0], s2[1], s2[2], s2[1], s2[3], s2[4], s2[2], s2[4], s2[5];
+  const Eigen::Matrix3d cov = sum2 / wsum - mean * mean.transpose();
 
   Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> solver;
   solver.computeDirect(cov);
