@@ -16,6 +16,9 @@
 #include <thread>
 
 #include <Eigen/Eigenvalues>
+#if defined(__SSE2__)
+#include <emmintrin.h>
+#endif
 #include <flann/flann.hpp>
 
 #ifdef _OPENMP
@@ -896,6 +899,116 @@ forEachMutualCandidate(std::size_t p,
   }
 }
 
+#if defined(__SSE2__)
+/**
+ * What the candidates loop reads of a row, in one place: its position, then its alpha1 and alpha2
+ * as pairs of components (x of both, y of both, z of both), NaN for a row without a frame.
+ */
+struct LinkRow
+{
+  float xyz[4];
+  float pairs[6];
+};
+
+/** The rows of forEachMutualCandidateSse. */
+std::vector<LinkRow>
+linkRows(const ArraysView& view, thread_count threads)
+{
+  std::vector<LinkRow> rows;
+  resizeLarge(rows, view.points.size());
+  const float nan = std::numeric_limits<float>::quiet_NaN();
+#pragma omp parallel for num_threads(threads) schedule(static, 4096)
+  for (std::ptrdiff_t r = 0; r < static_cast<std::ptrdiff_t>(rows.size()); ++r) {
+    const auto q = static_cast<index_t>(r);
+    LinkRow& row = rows[r];
+    const Eigen::Vector3f& x = view.xyz(q);
+    row.xyz[0] = x[0], row.xyz[1] = x[1], row.xyz[2] = x[2], row.xyz[3] = 0.f;
+    const bool valid = view.valid(q);
+    for (int c = 0; c < 3; ++c) {
+      row.pairs[2 * c] = valid ? view.a1(q)[c] : nan;
+      row.pairs[2 * c + 1] = valid ? view.a2(q)[c] : nan;
+    }
+  }
+  return rows;
+}
+
+/**
+ * Side and lateral term of every outcome of the four cone tests and four signs of
+ * forEachMutualCandidateSse: bits 0-2 the MutualSide, bit 3 set where the lateral offset is b.
+ */
+struct SideTable
+{
+  std::uint8_t entry[256];
+  SideTable()
+  {
+    for (int i = 0; i < 256; ++i) {
+      const auto bit = [i](int b) { return (i >> b & 1) != 0; };
+      // Cones of a (on b), b (on a), aq (on bq), bq (on aq); then the signs of a, b, aq, bq. A
+      // cone holds only where its value is not zero, so there a sign bit is "below zero".
+      const bool lr = bit(0) && bit(2) && bit(4) == bit(6);
+      const bool ud = !lr && bit(1) && bit(3) && bit(5) == bit(7);
+      const int side = lr ? right_side + bit(4) : ud ? up_side + bit(5) : not_mutual;
+      entry[i] = static_cast<std::uint8_t>(side | (lr ? 8 : 0));
+    }
+  }
+};
+
+/**
+ * forEachMutualCandidate over LinkRows, the four projections of an offset (on p's alpha1 and
+ * alpha2, on q's) in one SSE register and the outcome of the cone tests from a table: the same
+ * sides and the same costs to the bit (the same products, summed in Eigen's order x + (y + z)),
+ * with a side-0 key for the neighbours forEachMutualCandidate skips (invalid ones, duplicates of
+ * p). The scalar version took about 100 instructions per neighbour.
+ */
+template<typename Take>
+void
+forEachMutualCandidateSse(std::size_t p,
+                          const std::vector<LinkRow>& rows,
+                          const NeighbourTable& neighbours,
+                          const LinkParams& params,
+                          float scale,
+                          Take&& take)
+{
+  static const SideTable table;
+  const float reach = params.link_radius_factor * scale;
+  const float reach2 = reach * reach;
+  const __m128 lw = _mm_set1_ps(params.lateral_weight);
+  const __m128 zero = _mm_setzero_ps();
+  const __m128 abs_mask = _mm_castsi128_ps(_mm_set1_epi32(0x7fffffff));
+  const LinkRow& me = rows[p];
+  const __m128 origin = _mm_loadu_ps(me.xyz);
+  // Lanes 0 and 1 of each column: p's alpha1 and alpha2 component; lanes 2 and 3 come from q.
+  const __m128 px = _mm_loadl_pi(zero, reinterpret_cast<const __m64*>(me.pairs));
+  const __m128 py = _mm_loadl_pi(zero, reinterpret_cast<const __m64*>(me.pairs + 2));
+  const __m128 pz = _mm_loadl_pi(zero, reinterpret_cast<const __m64*>(me.pairs + 4));
+  const std::size_t first = neighbours.offsets[p], last = neighbours.offsets[p + 1];
+  alignas(16) float lateral[4];
+  for (std::size_t j = first; j < last; ++j) {
+    const float d2 = neighbours.sqr_distances[j];
+    if (d2 > reach2)
+      break; // sorted by distance
+    const LinkRow& row = rows[neighbours.indices[j]];
+    const __m128 d = _mm_sub_ps(_mm_loadu_ps(row.xyz), origin);
+    const __m128 cx = _mm_loadh_pi(px, reinterpret_cast<const __m64*>(row.pairs));
+    const __m128 cy = _mm_loadh_pi(py, reinterpret_cast<const __m64*>(row.pairs + 2));
+    const __m128 cz = _mm_loadh_pi(pz, reinterpret_cast<const __m64*>(row.pairs + 4));
+    const __m128 dx = _mm_shuffle_ps(d, d, _MM_SHUFFLE(0, 0, 0, 0));
+    const __m128 dy = _mm_shuffle_ps(d, d, _MM_SHUFFLE(1, 1, 1, 1));
+    const __m128 dz = _mm_shuffle_ps(d, d, _MM_SHUFFLE(2, 2, 2, 2));
+    // a, b, aq, bq
+    const __m128 v =
+      _mm_add_ps(_mm_mul_ps(dx, cx), _mm_add_ps(_mm_mul_ps(dy, cy), _mm_mul_ps(dz, cz)));
+    const __m128 mag = _mm_and_ps(v, abs_mask);
+    const __m128 across = _mm_shuffle_ps(mag, mag, _MM_SHUFFLE(2, 3, 0, 1));
+    int cones = _mm_movemask_ps(_mm_and_ps(_mm_cmpge_ps(mag, across), _mm_cmpneq_ps(v, zero)));
+    cones &= -static_cast<int>(d2 > 0.f);
+    const std::uint8_t e = table.entry[cones | _mm_movemask_ps(v) << 4];
+    _mm_store_ps(lateral, _mm_mul_ps(_mm_mul_ps(lw, v), v));
+    take(e & 7, Candidate{ d2 + lateral[e >> 3], static_cast<std::uint32_t>(j - first) });
+  }
+}
+#endif
+
 /**
  * The candidates of each side of one point as sortable keys: the cost's bits (non-negative floats
  * order as their bits) then the row offset, Candidate's order. Appended without a branch (the
@@ -908,13 +1021,24 @@ struct SideCandidates
   std::uint64_t key[5][most];
   std::uint32_t count[5];
 
-  void clear() { std::fill(count, count + 5, 0u); }
-  void add(int side, const Candidate& c)
+  /**
+   * Fills the sides with row p's candidates (a row of at most 255). The five counts live in one
+   * register, a byte each, while the row is walked: kept in `count`, each key's index was a load
+   * of the count the previous key had just stored (most keys are not_mutual), a stall per key.
+   */
+  template<typename ForEach>
+  void fill(ForEach&& forEach)
   {
-    std::uint32_t bits;
-    std::memcpy(&bits, &c.cost, sizeof bits);
-    key[side][count[side] % most] = static_cast<std::uint64_t>(bits) << 32 | c.offset;
-    ++count[side];
+    std::uint64_t packed = 0;
+    forEach([&](int side, const Candidate& c) {
+      std::uint32_t bits;
+      std::memcpy(&bits, &c.cost, sizeof bits);
+      const unsigned shift = 8u * static_cast<unsigned>(side);
+      key[side][packed >> shift & 0xff] = static_cast<std::uint64_t>(bits) << 32 | c.offset;
+      packed += std::uint64_t{ 1 } << shift;
+    });
+    for (unsigned s = 0; s < 5; ++s)
+      count[s] = static_cast<std::uint32_t>(packed >> (8u * s) & 0xff);
   }
   /** The cheapest kept_per_side of side s (1-4) at its front, cheapest first. */
   void sortFront(int s)
@@ -967,18 +1091,26 @@ mutualLinks(const PointRows& points,
   resizeLarge(offsets, per_point * n);
   std::vector<std::uint8_t> counts; // per point and side: count, bit 7 set where truncated
   assignLarge(counts, 4 * n, 0);
+#if defined(__SSE2__)
+  const std::vector<LinkRow> link_rows = linkRows(view, threads);
+#endif
   // The best few candidates of each side of a row.
   const auto candidates = [&](std::size_t p, SideCandidates& sides) {
     // Offsets must fit a byte; a longer row (a radius search) marks every side truncated, and
     // the matching lists those sides in full.
-    const bool long_row = neighbours.count(p) > 255;
-    sides.clear();
-    forEachMutualCandidate(p, view, neighbours, frames, params, [&](int side, Candidate c) {
-      if (!long_row)
-        sides.add(side, c);
-    });
     if (!frames.valid[p])
       return;
+    const bool long_row = neighbours.count(p) > 255;
+    if (long_row)
+      std::fill(sides.count, sides.count + 5, 0u);
+    else
+      sides.fill([&](auto&& take) {
+#if defined(__SSE2__)
+        forEachMutualCandidateSse(p, link_rows, neighbours, params, frames.scale[p], take);
+#else
+        forEachMutualCandidate(p, view, neighbours, frames, params, take);
+#endif
+      });
     for (int s = 0; s < 4; ++s) {
       sides.sortFront(s + 1);
       const std::uint32_t found = sides.count[s + 1];
