@@ -1007,6 +1007,90 @@ forEachMutualCandidateSse(std::size_t p,
     take(e & 7, Candidate{ d2 + lateral[e >> 3], static_cast<std::uint32_t>(j - first) });
   }
 }
+
+/**
+ * oneSidedLinks over LinkRows, the four half-lines (Right, Left, Up, Down) in the lanes of one
+ * register: each neighbour is offered to all four, with a NaN cost (never better) where it lies
+ * outside a half-line's cone. The same links: the same costs to the bit, the same order of
+ * offers, HalfLineBest's comparison lane by lane.
+ */
+void
+oneSidedLinksSse(std::size_t p,
+                 const std::vector<LinkRow>& rows,
+                 const NeighbourTable& neighbours,
+                 const LocalFrames& frames,
+                 const LinkParams& params,
+                 index_t (&out)[4])
+{
+  const index_t self = static_cast<index_t>(p);
+  std::fill(out, out + 4, self);
+  if (!frames.valid[p])
+    return;
+  const float reach = params.link_radius_factor * frames.scale[p];
+  const float reach2 = reach * reach;
+  const bool nearest = params.rule == LinkRule::nearest_in_cone;
+  const __m128 lw = _mm_set1_ps(params.lateral_weight);
+  const __m128 zero = _mm_setzero_ps();
+  const __m128 nan = _mm_set1_ps(std::numeric_limits<float>::quiet_NaN());
+  const __m128 abs_mask = _mm_castsi128_ps(_mm_set1_epi32(0x7fffffff));
+  // Lanes Right and Up take the positive side of their axis, Left and Down the negative one.
+  const __m128 positive = _mm_castsi128_ps(_mm_set_epi32(0, -1, 0, -1));
+  const LinkRow& me = rows[p];
+  const __m128 origin = _mm_loadu_ps(me.xyz);
+  const __m128 px = _mm_loadl_pi(zero, reinterpret_cast<const __m64*>(me.pairs));
+  const __m128 py = _mm_loadl_pi(zero, reinterpret_cast<const __m64*>(me.pairs + 2));
+  const __m128 pz = _mm_loadl_pi(zero, reinterpret_cast<const __m64*>(me.pairs + 4));
+  __m128 key = _mm_set1_ps(std::numeric_limits<float>::infinity());
+  __m128 lateral = key;
+  __m128i row = _mm_set1_epi32(-1);
+  for (std::size_t j = neighbours.offsets[p]; j < neighbours.offsets[p + 1]; ++j) {
+    const float d2 = neighbours.sqr_distances[j];
+    if (d2 > reach2)
+      break; // sorted by distance
+    const index_t q = neighbours.indices[j];
+    const LinkRow& other = rows[q];
+    const __m128 d = _mm_sub_ps(_mm_loadu_ps(other.xyz), origin);
+    const __m128 dx = _mm_shuffle_ps(d, d, _MM_SHUFFLE(0, 0, 0, 0));
+    const __m128 dy = _mm_shuffle_ps(d, d, _MM_SHUFFLE(1, 1, 1, 1));
+    const __m128 dz = _mm_shuffle_ps(d, d, _MM_SHUFFLE(2, 2, 2, 2));
+    // a, b, 0, 0
+    const __m128 v =
+      _mm_add_ps(_mm_mul_ps(dx, px), _mm_add_ps(_mm_mul_ps(dy, py), _mm_mul_ps(dz, pz)));
+    const __m128 mag = _mm_and_ps(v, abs_mask);
+    const __m128 cone = _mm_and_ps(
+      _mm_cmpge_ps(mag, _mm_shuffle_ps(mag, mag, _MM_SHUFFLE(2, 3, 0, 1))), _mm_cmpneq_ps(v, zero));
+    // Per half-line: its axis's cone, on its side (a value in a cone is not zero, so its sign
+    // bit is "below zero"); q valid (its frame is not NaN) and not at p.
+    const __m128 negative = _mm_castsi128_ps(_mm_srai_epi32(_mm_castps_si128(v), 31));
+    __m128 in =
+      _mm_and_ps(_mm_shuffle_ps(cone, cone, _MM_SHUFFLE(1, 1, 0, 0)),
+                 _mm_xor_ps(_mm_shuffle_ps(negative, negative, _MM_SHUFFLE(1, 1, 0, 0)), positive));
+    in = d2 > 0.f ? in : zero;
+    // Right/Left: cost d2 + lw b^2 (or |a|), lateral |b|; Up/Down: d2 + lw a^2 (or |b|), |a|.
+    const __m128 term = _mm_mul_ps(_mm_mul_ps(lw, v), v);
+    const __m128 cost =
+      nearest ? _mm_add_ps(_mm_set1_ps(d2), _mm_shuffle_ps(term, term, _MM_SHUFFLE(0, 0, 1, 1)))
+              : _mm_shuffle_ps(mag, mag, _MM_SHUFFLE(1, 1, 0, 0));
+    const __m128 lat = _mm_shuffle_ps(mag, mag, _MM_SHUFFLE(0, 0, 1, 1));
+    const __m128 k = _mm_or_ps(_mm_and_ps(in, cost), _mm_andnot_ps(in, nan));
+    const __m128i qv = _mm_set1_epi32(q);
+    const __m128 better =
+      _mm_or_ps(_mm_cmplt_ps(k, key),
+                _mm_and_ps(_mm_cmpeq_ps(k, key),
+                           _mm_or_ps(_mm_cmplt_ps(lat, lateral),
+                                     _mm_and_ps(_mm_cmpeq_ps(lat, lateral),
+                                                _mm_castsi128_ps(_mm_cmplt_epi32(qv, row))))));
+    key = _mm_or_ps(_mm_and_ps(better, k), _mm_andnot_ps(better, key));
+    lateral = _mm_or_ps(_mm_and_ps(better, lat), _mm_andnot_ps(better, lateral));
+    const __m128i take = _mm_castps_si128(better);
+    row = _mm_or_si128(_mm_and_si128(take, qv), _mm_andnot_si128(take, row));
+  }
+  alignas(16) index_t best[4];
+  _mm_store_si128(reinterpret_cast<__m128i*>(best), row);
+  for (int s = 0; s < 4; ++s)
+    if (best[s] >= 0)
+      out[s] = best[s];
+}
 #endif
 
 /**
@@ -1231,7 +1315,11 @@ mutualLinks(const PointRows& points,
   // the row).
   auto oneSided = [&](std::size_t p, std::uint8_t mated) {
     index_t out[4];
+#if defined(__SSE2__)
+    oneSidedLinksSse(p, link_rows, neighbours, frames, params, out);
+#else
     oneSidedLinks(p, view, neighbours, frames, params, out);
+#endif
     for (int s = 0; s < 4; ++s)
       if (!(mated >> s & 1))
         (*slot[s])[p] = out[s];
