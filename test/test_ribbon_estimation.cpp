@@ -14,6 +14,7 @@
 #include <pcl/io/pcd_io.h>
 #include <pcl/search/kdtree.h>
 
+#include <pcl_ribbons/detail/estimation_stages.h>
 #include <pcl_ribbons/detail/grid_knn.h>
 #include <pcl_ribbons/ribbon_estimation.h>
 
@@ -752,6 +753,60 @@ TEST(RibbonEstimation, AlignmentIsTheSameOnAnyThreadCountOverManyPieces)
   est.compute(four);
   EXPECT_TRUE(sameFrames(one, two));
   EXPECT_TRUE(sameFrames(one, four));
+}
+
+TEST(RibbonEstimation, TheSseLinkLoopsGiveThePortableLoopsLinks)
+{
+  // The mutual candidates and the one-sided rest have SSE versions, used where the compiler
+  // targets SSE2; the portable loops serve elsewhere. Both must give the same links to the bit,
+  // also where rows are invalid (NaN points, duplicates, a line, too few neighbours), long (a
+  // radius search) or oriented by given normals, and under the paper's smallest-projection rule.
+  const auto bunny = test_clouds::bunnyMesh();
+  auto awkward = pcl::make_shared<pcl::PointCloud<pcl::PointXYZ>>(*bunny.cloud);
+  const float nan = std::numeric_limits<float>::quiet_NaN();
+  for (std::size_t i = 0; i < awkward->size(); i += 97)
+    (*awkward)[i].x = nan;
+  for (std::size_t i = 5; i < 2000; i += 50) // duplicates
+    awkward->push_back((*awkward)[i]);
+  for (int i = 0; i < 30; ++i) // a line, beside the bunny
+    awkward->push_back(pcl::PointXYZ(0.3f + 0.001f * i, 0.1f, 0.f));
+  for (int i = 0; i < 40; ++i) // small clumps far from everything
+    awkward->push_back(pcl::PointXYZ(5.f + 0.3f * (i / 8), 0.001f * (i % 8), 0.f));
+  awkward->is_dense = false;
+
+  auto grid = pcl::make_shared<pcl::PointCloud<pcl::PointXYZ>>();
+  std::mt19937 rng(7);
+  std::uniform_real_distribution<float> jitter(-0.25f, 0.25f);
+  for (int j = 0; j < 40; ++j)
+    for (int i = 0; i < 40; ++i)
+      grid->push_back(pcl::PointXYZ(i + jitter(rng), j + jitter(rng), 0.f));
+
+  const auto both = [](const auto& cloud, const auto& configure) {
+    pcl_ribbons::detail::usePortableLinkLoops(true);
+    const Frames portable = estimateXYZ(cloud, configure);
+    pcl_ribbons::detail::usePortableLinkLoops(false);
+    const Frames fast = estimateXYZ(cloud, configure);
+    expectWellFormed(fast);
+    return sameFrames(portable, fast);
+  };
+  const auto defaults = [](RibbonEstimation<pcl::PointXYZ>&) {};
+  EXPECT_TRUE(both(awkward, defaults));
+  EXPECT_TRUE(
+    both(awkward, [](auto& e) { e.setLinkRule(pcl_ribbons::LinkRule::paper_projection); }));
+  EXPECT_TRUE(both(awkward, [](auto& e) { e.setLateralWeight(0.f); }));
+  EXPECT_TRUE(both(grid, [](auto& e) { e.setRadiusSearch(9.5); }));
+  // A radius search on a sphere leaves rows with too few neighbours invalid amid valid ones.
+  const auto sphere = test_clouds::sphere(5000, 1.f);
+  EXPECT_TRUE(both(sphere, [](auto& e) { e.setRadiusSearch(0.08); }));
+
+  // Given normals: rows oriented by them.
+  auto chef = pcl::make_shared<pcl::PointCloud<pcl::PointNormal>>();
+  ASSERT_EQ(pcl::io::loadPCDFile(test_clouds::dataPath("chef.pcd"), *chef), 0);
+  pcl_ribbons::detail::usePortableLinkLoops(true);
+  const Frames portable = estimate<pcl::PointNormal>(chef);
+  pcl_ribbons::detail::usePortableLinkLoops(false);
+  const Frames fast = estimate<pcl::PointNormal>(chef);
+  EXPECT_TRUE(sameFrames(portable, fast));
 }
 
 TEST(RibbonEstimation, FarFromTheOriginLikeAtTheOrigin)

@@ -31,6 +31,16 @@
 namespace pcl_ribbons {
 namespace detail {
 
+namespace {
+std::atomic<bool> portable_link_loops{ false };
+} // namespace
+
+void
+usePortableLinkLoops(bool portable)
+{
+  portable_link_loops.store(portable);
+}
+
 void
 throwInvalidInput(const std::string& what)
 {
@@ -1060,12 +1070,12 @@ oneSidedLinksSse(std::size_t p,
     const __m128 cone = _mm_and_ps(
       _mm_cmpge_ps(mag, _mm_shuffle_ps(mag, mag, _MM_SHUFFLE(2, 3, 0, 1))), _mm_cmpneq_ps(v, zero));
     // Per half-line: its axis's cone, on its side (a value in a cone is not zero, so its sign
-    // bit is "below zero"); q valid (its frame is not NaN) and not at p.
+    // bit is "below zero"); q valid and not at p.
     const __m128 negative = _mm_castsi128_ps(_mm_srai_epi32(_mm_castps_si128(v), 31));
     __m128 in =
       _mm_and_ps(_mm_shuffle_ps(cone, cone, _MM_SHUFFLE(1, 1, 0, 0)),
                  _mm_xor_ps(_mm_shuffle_ps(negative, negative, _MM_SHUFFLE(1, 1, 0, 0)), positive));
-    in = d2 > 0.f ? in : zero;
+    in = d2 > 0.f && frames.valid[q] ? in : zero;
     // Right/Left: cost d2 + lw b^2 (or |a|), lateral |b|; Up/Down: d2 + lw a^2 (or |b|), |a|.
     const __m128 term = _mm_mul_ps(_mm_mul_ps(lw, v), v);
     const __m128 cost =
@@ -1176,7 +1186,8 @@ mutualLinks(const PointRows& points,
   std::vector<std::uint8_t> counts; // per point and side: count, bit 7 set where truncated
   assignLarge(counts, 4 * n, 0);
 #if defined(__SSE2__)
-  const std::vector<LinkRow> link_rows = linkRows(view, threads);
+  const bool sse = !portable_link_loops.load();
+  const std::vector<LinkRow> link_rows = sse ? linkRows(view, threads) : std::vector<LinkRow>();
 #endif
   // The best few candidates of each side of a row.
   const auto candidates = [&](std::size_t p, SideCandidates& sides) {
@@ -1190,10 +1201,12 @@ mutualLinks(const PointRows& points,
     else
       sides.fill([&](auto&& take) {
 #if defined(__SSE2__)
-        forEachMutualCandidateSse(p, link_rows, neighbours, params, frames.scale[p], take);
-#else
-        forEachMutualCandidate(p, view, neighbours, frames, params, take);
+        if (sse) {
+          forEachMutualCandidateSse(p, link_rows, neighbours, params, frames.scale[p], take);
+          return;
+        }
 #endif
+        forEachMutualCandidate(p, view, neighbours, frames, params, take);
       });
     for (int s = 0; s < 4; ++s) {
       sides.sortFront(s + 1);
@@ -1316,10 +1329,11 @@ mutualLinks(const PointRows& points,
   auto oneSided = [&](std::size_t p, std::uint8_t mated) {
     index_t out[4];
 #if defined(__SSE2__)
-    oneSidedLinksSse(p, link_rows, neighbours, frames, params, out);
-#else
-    oneSidedLinks(p, view, neighbours, frames, params, out);
+    if (sse)
+      oneSidedLinksSse(p, link_rows, neighbours, frames, params, out);
+    else
 #endif
+      oneSidedLinks(p, view, neighbours, frames, params, out);
     for (int s = 0; s < 4; ++s)
       if (!(mated >> s & 1))
         (*slot[s])[p] = out[s];

@@ -245,6 +245,13 @@ usablePoint(float x, float y, float z)
 PCL_RIBBONS_EXPORT int resolveThreadCount(thread_count requested);
 
 /**
+ * \brief For tests: the links' portable loops instead of their SSE versions (the mutual
+ * candidates, the one-sided rest), which are used where the compiler targets SSE2. Both give the
+ * same links to the bit. Set it between estimations, not during one.
+ */
+PCL_RIBBONS_EXPORT void usePortableLinkLoops(bool portable);
+
+/**
  * \brief The cone rule of §3.1.3, the one place it is written: a step d with coordinate `along`
  * on a line (alpha1 for Left/Right) and `across` on the other lies in that line's cone when
  * |along| >= |across| and along != 0 (its side is the sign of along). A step on a diagonal lies in
