@@ -1268,10 +1268,16 @@ mutualLinks(const PointRows& points,
         continue;
       // All kept ones are taken and more exist: the side's whole list, past the kept ones.
       all.clear();
-      forEachMutualCandidate(p, view, neighbours, frames, params, [&](int side, Candidate x) {
+      const auto onSide = [&](int side, Candidate x) {
         if (side - 1 == s)
           all.push_back(x);
-      });
+      };
+#if defined(__SSE2__)
+      if (sse)
+        forEachMutualCandidateSse(p, link_rows, neighbours, params, frames.scale[p], onSide);
+      else
+#endif
+        forEachMutualCandidate(p, view, neighbours, frames, params, onSide);
       std::sort(all.begin(), all.end());
       for (std::size_t i = kept; i < all.size() && !done; ++i)
         done = tryMate(all[i].offset);
