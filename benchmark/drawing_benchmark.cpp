@@ -5,7 +5,7 @@
 //   valgrind --tool=callgrind --toggle-collect='pcl_ribbons::buildStrokes*'
 //     build/benchmark/drawing_benchmark ribbons.ply 1 1 zoom
 //
-//   drawing_benchmark RIBBONS.ply [THREADS=2] [RUNS=5] [zoom: the zoomed view only]
+//   drawing_benchmark RIBBONS.ply [THREADS=2] [RUNS=5] [zoom | full: that view only]
 #include <chrono>
 #include <cstdint>
 #include <cstdio>
@@ -19,7 +19,7 @@ int
 main(int argc, char** argv)
 {
   if (argc < 2) {
-    std::fprintf(stderr, "usage: drawing_benchmark RIBBONS.ply [THREADS] [RUNS] [zoom]\n");
+    std::fprintf(stderr, "usage: drawing_benchmark RIBBONS.ply [THREADS] [RUNS] [zoom|full]\n");
     return 2;
   }
   pcl_ribbons::RibbonFileContents c = pcl_ribbons::loadRibbonsPLY(argv[1]);
@@ -29,7 +29,12 @@ main(int argc, char** argv)
     sets.push_back(std::make_shared<const pcl_ribbons::RibbonSet>(std::move(s)));
   const int threads = argc > 2 ? std::atoi(argv[2]) : 2;
   const int runs = argc > 3 ? std::atoi(argv[3]) : 5;
-  const bool only_zoom = argc > 4;
+  const std::string view = argc > 4 ? argv[4] : "";
+  if (!view.empty() && view != "zoom" && view != "full") {
+    std::fprintf(stderr, "drawing_benchmark: the view is zoom or full, not %s\n", argv[4]);
+    return 2;
+  }
+  const bool only_zoom = view == "zoom", only_full = view == "full";
   pcl_ribbons::StrokeParams style;
   style.style = pcl_ribbons::StrokeStyle::cross_hatching;
   style.spacing = 3.f;
@@ -52,7 +57,7 @@ main(int argc, char** argv)
   if (only_zoom)
     cam.view_angle_deg *= 0.5f;
   pcl_ribbons::StrokeGeometry geometry;
-  for (int zoom = only_zoom; zoom < 2; ++zoom) {
+  for (int zoom = only_zoom; zoom < (only_full ? 1 : 2); ++zoom) {
     double best = 1e30;
     for (int i = 0; i < runs; ++i) {
       const auto t0 = std::chrono::steady_clock::now();
