@@ -1388,10 +1388,12 @@ alignAlongNearest(const NeighbourTable& neighbours,
     // row's neighbours: their offsets are fetched 16 rows ahead, the neighbours themselves 8.
     const auto walk = [&](std::size_t head) {
       for (; head < size; ++head) {
+#if defined(__GNUC__)
         if (head + 16 < size)
           __builtin_prefetch(neighbours.offsets.data() + order[head + 16]);
         if (head + 8 < size)
           __builtin_prefetch(neighbours.indices.data() + neighbours.offsets[order[head + 8]]);
+#endif
         const index_t h = order[head];
         const std::size_t first = neighbours.offsets[h];
         const std::size_t last = std::min(neighbours.offsets[h + 1], first + spread);

@@ -322,6 +322,16 @@ detail::layoutStrokes(const RibbonGraph& g,
     float scale = 0.f;
     for (std::size_t i = 0; i < scratch.size(); ++i) {
       const index_t p = scratch[i];
+      // A ribbon's points lie all over the graph's arrays: fetch those of a few points ahead.
+#if defined(__GNUC__)
+      if (i + 8 < scratch.size()) {
+        const index_t ahead = scratch[i + 8];
+        __builtin_prefetch(&g.xyz[ahead]);
+        __builtin_prefetch(&normals[ahead]);
+        __builtin_prefetch(&g.scale[ahead]);
+        __builtin_prefetch(&g.oriented[ahead]);
+      }
+#endif
       out[i] = {
         g.xyz[p], normals[p], sideAt(g, normals, scratch, i), g.scale[p], p, g.oriented[p]
       };
