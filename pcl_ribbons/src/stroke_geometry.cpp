@@ -432,11 +432,11 @@ screenStep(const ScreenPoint& a, const ScreenPoint& b)
   return std::sqrt(dx * dx + dy * dy);
 }
 
-ScreenPoint
+inline ScreenPoint
 screenPoint(const Projection& project, const Eigen::Vector3f& x)
 {
-  const Eigen::Vector3f q = project(x);
-  return { q.x(), q.y(), q.z(), q.z() > 0.f ? project.pixelsPerUnit(q.z()) : 1.f };
+  const Eigen::Vector4f q = project.withScale(x);
+  return { q[0], q[1], q[2], q[3] };
 }
 
 /** Stroke density in screen space (StrokeParams::spacing): what a camera needs to thin. */

@@ -85,6 +85,18 @@ public:
   /** \brief Pixels per world unit at a depth. */
   float pixelsPerUnit(float depth) const { return orthographic_ ? ortho_px_ : focal_px_ / depth; }
   /**
+   * \brief operator()(p), then pixelsPerUnit at its depth (1 behind the eye), in one go: the
+   * same values, one division.
+   */
+  Eigen::Vector4f withScale(const Eigen::Vector3f& p) const
+  {
+    const Eigen::Vector3f v = rotation_ * (p - eye_);
+    const float depth = -v.z();
+    const float scale = orthographic_ ? ortho_px_ : focal_px_ / depth;
+    return Eigen::Vector4f(
+      cx_ + v.x() * scale, cy_ - v.y() * scale, depth, depth > 0.f ? scale : 1.f);
+  }
+  /**
    * \brief The pixel rectangle (x0, y0, x1, y1) that holds the projection of every point of the
    * box [lo, hi]; false where part of the box may lie behind the eye.
    */
