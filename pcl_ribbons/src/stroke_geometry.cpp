@@ -777,6 +777,18 @@ struct Runs
   std::vector<std::uint32_t> ribbon_runs;  ///< ribbon r: runs [ribbon_runs[r], ribbon_runs[r+1])
   std::vector<std::pair<std::uint32_t, std::uint32_t>> drawn; ///< [begin, end) of points
   detail::UninitialisedVector<std::uint8_t> accept;           ///< thinAcross's, per point
+  /**
+   * A run coarseRuns found in its counting pass: points [i, j) of the ribbon whose first layout
+   * point is o, its levels of reverse subdivision and its size after them.
+   */
+  struct Found
+  {
+    std::uint32_t o, i, j;
+    int levels;
+    std::uint32_t n;
+  };
+  /** coarseRuns's, per chunk of ribbons: the runs found, in ribbon order. */
+  std::vector<std::vector<Found>> found;
 
   std::size_t points() const { return w.size(); }
   /** Point q (of all runs' points) and those after it in its run. */
@@ -888,14 +900,28 @@ coarseRuns(const StrokeLayout& layout,
       });
   };
   std::vector<std::uint32_t> coarse_at(count + 1, 0);
-#pragma omp parallel for num_threads(threads) schedule(dynamic, 256)
-  for (std::ptrdiff_t r = 0; r < static_cast<std::ptrdiff_t>(count); ++r)
-    eachRun(r, [&](std::uint32_t, std::size_t, std::size_t, int levels, std::size_t n) {
-      point_at[r + 1] += static_cast<std::uint32_t>(n);
-      run_at[r + 1] += 1;
-      if (levels > 0)
-        coarse_at[r + 1] += static_cast<std::uint32_t>(n);
-    });
+  // The counting pass keeps the runs it finds, per chunk of ribbons, for the filling pass (which
+  // found them again: a tenth of this stage).
+  constexpr std::size_t chunk = 256;
+  const std::size_t chunks = (count + chunk - 1) / chunk;
+  runs.found.resize(chunks);
+#pragma omp parallel for num_threads(threads) schedule(dynamic, 1)
+  for (std::ptrdiff_t c = 0; c < static_cast<std::ptrdiff_t>(chunks); ++c) {
+    std::vector<Runs::Found>& found = runs.found[c];
+    found.clear();
+    for (std::size_t r = c * chunk; r < std::min(count, (c + 1) * chunk); ++r)
+      eachRun(r, [&](std::uint32_t o, std::size_t i, std::size_t j, int levels, std::size_t n) {
+        point_at[r + 1] += static_cast<std::uint32_t>(n);
+        run_at[r + 1] += 1;
+        if (levels > 0)
+          coarse_at[r + 1] += static_cast<std::uint32_t>(n);
+        found.push_back({ o,
+                          static_cast<std::uint32_t>(i),
+                          static_cast<std::uint32_t>(j),
+                          levels,
+                          static_cast<std::uint32_t>(n) });
+      });
+  }
   for (std::size_t r = 0; r < count; ++r) {
     point_at[r + 1] += point_at[r];
     run_at[r + 1] += run_at[r];
@@ -911,10 +937,14 @@ coarseRuns(const StrokeLayout& layout,
   runs.ribbon_runs = run_at;
   runs.drawn.clear();
   const Projection project(camera, sp.width, sp.height);
-#pragma omp parallel for num_threads(threads) schedule(dynamic, 256)
-  for (std::ptrdiff_t r = 0; r < static_cast<std::ptrdiff_t>(count); ++r) {
-    std::uint32_t at = point_at[r], k = run_at[r], coarse = coarse_at[r];
-    eachRun(r, [&](std::uint32_t o, std::size_t i, std::size_t j, int levels, std::size_t n) {
+#pragma omp parallel for num_threads(threads) schedule(dynamic, 1)
+  for (std::ptrdiff_t c = 0; c < static_cast<std::ptrdiff_t>(chunks); ++c) {
+    const std::size_t r0 = c * chunk;
+    std::uint32_t at = point_at[r0], k = run_at[r0], coarse = coarse_at[r0];
+    for (const Runs::Found& run : runs.found[c]) {
+      const std::uint32_t o = run.o;
+      const std::size_t i = run.i, j = run.j, n = run.n;
+      const int levels = run.levels;
       const StrokeLayout::Point* pts = layout.points.data() + o;
       const StrokeLayout::Point* from = pts + i;
       if (levels > 0) {
@@ -957,7 +987,7 @@ coarseRuns(const StrokeLayout& layout,
       }
       at += static_cast<std::uint32_t>(n);
       runs.offsets[++k] = at;
-    });
+    }
   }
 }
 
