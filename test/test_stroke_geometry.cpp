@@ -1,5 +1,6 @@
 // Stroke geometry without VTK: the width formula, dropped quads, occluders, offsets, extensions.
 #include <cmath>
+#include <cstring>
 
 #include <gtest/gtest.h>
 
@@ -445,6 +446,70 @@ TEST(StrokeDensity, OccludersOfADenseCloudKeepAboutAPointPerSpacing)
   std::printf("median occluder segment on screen %.2f px\n", median);
   EXPECT_GT(median, 1.5f);
   EXPECT_LT(median, 6.f);
+}
+
+TEST(StrokeDensity, TheSseWidthsDrawWhatThePortableLoopsDraw)
+{
+  // A view's widths and screen points have an SSE version, used where the compiler targets
+  // SSE2; the portable loop serves elsewhere. Both must draw the same strokes to the bit: for
+  // every style, perspective and orthographic, a view that cuts the bunny, one from inside it;
+  // the widths and screen points themselves too (most of their last bits do not move a stroke).
+  const auto cloud =
+    quality_clouds::randomResampling(test_clouds::dataPath("bun_zipper.ply"), 20000);
+  const StrokeSource two = pipeline::strokeSource(cloud, true, true);
+  Camera cam = Camera::fitPoints(positions(*cloud), 35.f, 20.f); // oblique: no zero in the rotation
+  cam.width_px = 400;
+  cam.height_px = 300;
+  Camera zoomed = cam;
+  zoomed.view_angle_deg *= 0.3f;
+  Camera flat = cam;
+  flat.orthographic = true;
+  flat.parallel_scale = 0.08f;
+  Camera inside = cam;
+  inside.eye = Eigen::Vector3f(-0.02f, 0.1f, 0.f);
+  const auto bits = [](const StripMesh& m) {
+    std::vector<float> out;
+    for (const auto& v : { m.positions, m.normals })
+      for (const Eigen::Vector3f& p : v)
+        out.insert(out.end(), { p.x(), p.y(), p.z() });
+    return out;
+  };
+  int compared = 0;
+  for (const StrokeStyle kind : { StrokeStyle::shaded,
+                                  StrokeStyle::hatching,
+                                  StrokeStyle::cross_hatching,
+                                  StrokeStyle::silhouette })
+    for (const float tilt : { 0.2f, 1.f })
+      for (const Camera& c : { cam, zoomed, flat, inside }) {
+        StrokeParams style;
+        style.style = kind;
+        style.spacing = 3.f;
+        style.boundary_tilt = tilt;
+        StrokeGeometry portable, fast;
+        detail::usePortableStrokeLoops(true);
+        buildStrokes(two, c, style, portable, 2);
+        detail::usePortableStrokeLoops(false);
+        buildStrokes(two, c, style, fast, 2);
+        std::vector<float> w0, w1;
+        std::vector<Eigen::Vector4f> s0, s1;
+        detail::usePortableStrokeLoops(true);
+        detail::viewPoints(two, c, style, 2, w0, s0);
+        detail::usePortableStrokeLoops(false);
+        detail::viewPoints(two, c, style, 2, w1, s1);
+        ASSERT_EQ(w0.size(), w1.size());
+        ASSERT_EQ(s0.size(), s1.size());
+        EXPECT_EQ(0, std::memcmp(w0.data(), w1.data(), w0.size() * sizeof(float)));
+        EXPECT_EQ(0, std::memcmp(s0.data(), s1.data(), s0.size() * sizeof(s0[0])));
+        const std::vector<float> a = bits(portable.shaded), b = bits(fast.shaded);
+        ASSERT_EQ(a.size(), b.size());
+        EXPECT_EQ(0, std::memcmp(a.data(), b.data(), a.size() * sizeof(float)));
+        EXPECT_EQ(portable.shaded.offsets, fast.shaded.offsets);
+        const std::vector<float> c0 = bits(portable.occluders), c1 = bits(fast.occluders);
+        ASSERT_EQ(c0.size(), c1.size());
+        EXPECT_EQ(0, std::memcmp(c0.data(), c1.data(), c0.size() * sizeof(float)));
+        compared += portable.shaded.strips() > 0;
+      }
+  EXPECT_GE(compared, 24); // strokes drawn in most of the 32 views compared
 }
 
 TEST(StrokeDensity, ARedrawIntoTheSameGeometryDrawsWhatAFreshOneDraws)

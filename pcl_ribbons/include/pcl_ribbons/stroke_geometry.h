@@ -119,6 +119,14 @@ public:
     return true;
   }
 
+  /** \brief Its parts, for projecting many points at once with the same operations. */
+  const Eigen::Matrix3f& rotation() const { return rotation_; }
+  const Eigen::Vector3f& eye() const { return eye_; }
+  bool orthographic() const { return orthographic_; }
+  float focalPx() const { return focal_px_; }
+  float orthoPx() const { return ortho_px_; }
+  Eigen::Vector2f centre() const { return Eigen::Vector2f(cx_, cy_); }
+
 private:
   Eigen::Matrix3f rotation_;
   Eigen::Vector3f eye_;

@@ -46,6 +46,25 @@ struct StrokeLayout
   std::size_t sets() const { return set_begin.size() - 1; }
 };
 
+/**
+ * \brief For tests: the drawing's portable loops instead of their SSE versions (the widths and
+ * screen points of a view), which are used where the compiler targets SSE2. Both give the same
+ * strokes to the bit. Set it between drawings, not during one.
+ */
+PCL_RIBBONS_EXPORT void usePortableStrokeLoops(bool portable);
+
+/**
+ * \brief For tests: the width and the screen point (x, y, depth, pixels per unit) of every
+ * layout point for a view with a spacing (the camera's picture size), as buildStrokes computes
+ * them; screen is empty without a spacing.
+ */
+PCL_RIBBONS_EXPORT void viewPoints(const StrokeSource& src,
+                                   const Camera& camera,
+                                   const StrokeParams& style,
+                                   thread_count threads,
+                                   std::vector<float>& widths,
+                                   std::vector<Eigen::Vector4f>& screen);
+
 /** \brief The layout of the ribbons of `sets` over `graph`. */
 StrokeLayout layoutStrokes(const RibbonGraph& graph,
                            const std::vector<std::shared_ptr<const RibbonSet>>& sets,
