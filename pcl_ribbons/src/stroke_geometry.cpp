@@ -771,6 +771,12 @@ struct Counts
 };
 
 /**
+ * A view's passes over the ribbons go in chunks of this many, in any order over threads: the
+ * chunks are the same for any thread count, and so are the runs found in them.
+ */
+constexpr std::size_t ribbon_chunk = 256;
+
+/**
  * The strokes chosen for a spacing: each run of a ribbon's points with W > 0, reverse-subdivided
  * along, with widths and where its points land; `drawn` are the pieces the thinning across keeps.
  */
@@ -802,8 +808,21 @@ struct Runs
     int levels;
     std::uint32_t n;
   };
-  /** coarseRuns's, per chunk of ribbons: the runs found, in ribbon order. */
+  /** findRuns', per chunk of ribbon_chunk ribbons: the runs found, in ribbon order. */
   std::vector<std::vector<Found>> found;
+  /** findRuns', per ribbon r at r + 1: its runs' points, runs, and points reverse-subdivided. */
+  std::vector<std::uint32_t> point_at, run_at, coarse_at;
+
+  /** Ready for findRuns over `ribbons` ribbons. */
+  void startFinding(std::size_t ribbons)
+  {
+    found.resize((ribbons + ribbon_chunk - 1) / ribbon_chunk);
+    for (auto& f : found)
+      f.clear();
+    point_at.assign(ribbons + 1, 0);
+    run_at.assign(ribbons + 1, 0);
+    coarse_at.assign(ribbons + 1, 0);
+  }
 
   std::size_t points() const { return w.size(); }
   /** Point q (of all runs' points) and those after it in its run. */
@@ -870,73 +889,74 @@ coarsenRun(const StrokeLayout::Point* pts,
 }
 
 /**
- * Along: every run of points with W > 0 of every ribbon, reverse-subdivided (§5.3) until its
- * segments are about the spacing long on screen, then projected; widths scale from H_p to the
- * larger of H_p and the spacing's size in the world. In parallel over ribbons, two passes (count,
- * fill): the same for any thread count.
+ * Along, its first part, for ribbon r of a view (right after its widths and screen points, while
+ * they are in the cache): the runs of points with W > 0 that will be drawn, each with the levels
+ * of reverse subdivision (§5.3) that bring its segments to about the spacing on screen, into the
+ * chunk's list of runs.found and the ribbon's counts (Runs::startFinding first).
+ */
+void
+findRuns(const StrokeLayout& layout,
+         const Widths& width,
+         const Spacing& sp,
+         const std::vector<std::uint8_t>& visible,
+         std::size_t r,
+         Runs& runs)
+{
+  if (!visible.empty() && !visible[r])
+    return;
+  // No spikes: a step longer than `spike` times the smaller H_p of its two points (a sparse
+  // point's long link into a denser part, as where a scan's rays graze) ends the stroke.
+  const float spike = 3.f;
+  const std::uint32_t o = layout.offsets[r], m = layout.offsets[r + 1] - o;
+  const StrokeLayout::Point* pts = layout.points.data() + o;
+  std::vector<Runs::Found>& found = runs.found[r / ribbon_chunk];
+  forEachRun(
+    width.data() + o,
+    m,
+    [&](std::size_t i, std::size_t j) {
+      const ScreenPoint* s = sp.screen.data() + o + i;
+      // A run with no point in the picture, or too short on screen to leave a piece after the
+      // thinning across, is never drawn: not coarsened either.
+      if (!std::any_of(s, s + (j - i), [&](const ScreenPoint& q) { return sp.inPicture(q); }))
+        return;
+      const float length = screenLength(s, j - i);
+      if (length < sp.min_length * sp.px)
+        return;
+      const auto [levels, n] = levelsAlong(j - i, length, sp.px);
+      runs.point_at[r + 1] += static_cast<std::uint32_t>(n);
+      runs.run_at[r + 1] += 1;
+      if (levels > 0)
+        runs.coarse_at[r + 1] += static_cast<std::uint32_t>(n);
+      found.push_back({ o,
+                        static_cast<std::uint32_t>(i),
+                        static_cast<std::uint32_t>(j),
+                        levels,
+                        static_cast<std::uint32_t>(n) });
+    },
+    [&](std::size_t q) {
+      const float h = std::min(pts[q].scale, pts[q + 1].scale);
+      return (pts[q + 1].x - pts[q].x).squaredNorm() > spike * spike * h * h;
+    });
+}
+
+/**
+ * Along, its second part: the runs findRuns found (in the pass over the view's widths), each
+ * reverse-subdivided until its segments are about the spacing long on screen, then projected;
+ * widths scale from H_p to the larger of H_p and the spacing's size in the world. In parallel
+ * over the chunks of ribbons: the same for any thread count.
  */
 void
 coarseRuns(const StrokeLayout& layout,
            const Widths& width,
            const Spacing& sp,
            const Camera& camera,
-           const std::vector<std::uint8_t>& visible,
            int threads,
            Runs& runs)
 {
   const std::size_t count = layout.ribbons();
-  std::vector<std::uint32_t> point_at(count + 1, 0), run_at(count + 1, 0);
-  // No spikes: a step longer than `spike` times the smaller H_p of its two points (a sparse
-  // point's long link into a denser part, as where a scan's rays graze) ends the stroke.
-  const float spike = 3.f;
-  auto eachRun = [&](std::size_t r, auto&& f) {
-    if (!visible.empty() && !visible[r])
-      return;
-    const std::uint32_t o = layout.offsets[r], m = layout.offsets[r + 1] - o;
-    const StrokeLayout::Point* pts = layout.points.data() + o;
-    forEachRun(
-      width.data() + o,
-      m,
-      [&](std::size_t i, std::size_t j) {
-        const ScreenPoint* s = sp.screen.data() + o + i;
-        // A run with no point in the picture, or too short on screen to leave a piece after the
-        // thinning across, is never drawn: not coarsened either.
-        if (!std::any_of(s, s + (j - i), [&](const ScreenPoint& q) { return sp.inPicture(q); }))
-          return;
-        const float length = screenLength(s, j - i);
-        if (length < sp.min_length * sp.px)
-          return;
-        const auto [levels, n] = levelsAlong(j - i, length, sp.px);
-        f(o, i, j, levels, n);
-      },
-      [&](std::size_t q) {
-        const float h = std::min(pts[q].scale, pts[q + 1].scale);
-        return (pts[q + 1].x - pts[q].x).squaredNorm() > spike * spike * h * h;
-      });
-  };
-  std::vector<std::uint32_t> coarse_at(count + 1, 0);
-  // The counting pass keeps the runs it finds, per chunk of ribbons, for the filling pass (which
-  // found them again: a tenth of this stage).
-  constexpr std::size_t chunk = 256;
-  const std::size_t chunks = (count + chunk - 1) / chunk;
-  runs.found.resize(chunks);
-#pragma omp parallel for num_threads(threads) schedule(dynamic, 1)
-  for (std::ptrdiff_t c = 0; c < static_cast<std::ptrdiff_t>(chunks); ++c) {
-    std::vector<Runs::Found>& found = runs.found[c];
-    found.clear();
-    for (std::size_t r = c * chunk; r < std::min(count, (c + 1) * chunk); ++r)
-      eachRun(r, [&](std::uint32_t o, std::size_t i, std::size_t j, int levels, std::size_t n) {
-        point_at[r + 1] += static_cast<std::uint32_t>(n);
-        run_at[r + 1] += 1;
-        if (levels > 0)
-          coarse_at[r + 1] += static_cast<std::uint32_t>(n);
-        found.push_back({ o,
-                          static_cast<std::uint32_t>(i),
-                          static_cast<std::uint32_t>(j),
-                          levels,
-                          static_cast<std::uint32_t>(n) });
-      });
-  }
+  const std::size_t chunks = runs.found.size();
+  std::vector<std::uint32_t>&point_at = runs.point_at, &run_at = runs.run_at,
+  &coarse_at = runs.coarse_at;
   for (std::size_t r = 0; r < count; ++r) {
     point_at[r + 1] += point_at[r];
     run_at[r + 1] += run_at[r];
@@ -954,7 +974,7 @@ coarseRuns(const StrokeLayout& layout,
   const Projection project(camera, sp.width, sp.height);
 #pragma omp parallel for num_threads(threads) schedule(dynamic, 1)
   for (std::ptrdiff_t c = 0; c < static_cast<std::ptrdiff_t>(chunks); ++c) {
-    const std::size_t r0 = c * chunk;
+    const std::size_t r0 = c * ribbon_chunk;
     std::uint32_t at = point_at[r0], k = run_at[r0], coarse = coarse_at[r0];
     for (const Runs::Found& run : runs.found[c]) {
       const std::uint32_t o = run.o;
@@ -1507,8 +1527,61 @@ widthsAndScreenSse(const StrokeLayout& layout,
 /**
  * The widths for a camera, into `width` (its buffer reused; unset for ribbons out of view), and
  * with an active `spacing` the points projected into its screen points in the same pass (one
- * read of the layout instead of two).
+ * read of the layout instead of two). With a spacing the ribbons go in chunks of ribbon_chunk,
+ * and `after(r)` is called for each ribbon (in view or not) on the thread that did its points,
+ * right after them: what else reads a ribbon's screen points reads them from the cache.
  */
+template<typename After>
+void
+layoutWidths(const StrokeLayout& layout,
+             const RibbonGraph& g,
+             const Camera& camera,
+             const StrokeParams& style,
+             const std::vector<std::uint8_t>& visible,
+             int threads,
+             Widths& width,
+             Spacing* spacing,
+             After&& after)
+{
+  detail::resizeLarge(width, layout.points.size());
+  if (spacing && spacing->active()) {
+    const Projection project(camera, spacing->width, spacing->height);
+    ScreenPoint* screen = spacing->screen.data();
+    bool sse = false;
+#if defined(__SSE2__)
+    // Not for silhouettes drawn at data edges (widthAt's outward test).
+    sse = !(style.style == StrokeStyle::silhouette && style.boundary_tilt < 1.f) &&
+          !portable_stroke_loops.load();
+#endif
+    const std::size_t count = layout.ribbons();
+    const std::size_t chunks = (count + ribbon_chunk - 1) / ribbon_chunk;
+#pragma omp parallel for num_threads(threads) schedule(dynamic, 1)
+    for (std::ptrdiff_t c = 0; c < static_cast<std::ptrdiff_t>(chunks); ++c)
+      for (std::size_t r = c * ribbon_chunk; r < std::min(count, (c + 1) * ribbon_chunk); ++r) {
+        if (visible.empty() || visible[r]) {
+          const std::size_t b = layout.offsets[r], e = layout.offsets[r + 1];
+#if defined(__SSE2__)
+          if (sse)
+            widthsAndScreenSse(layout, b, e, project, camera, style, width.data(), screen);
+          else
+#endif
+            for (std::size_t i = b; i < e; ++i) {
+              const StrokeLayout::Point& p = layout.points[i];
+              screen[i] = screenPoint(project, p.x);
+              width[i] = widthAt(g, camera, style, p);
+            }
+        }
+        after(r);
+      }
+    (void)sse;
+    return;
+  }
+  forVisiblePoints(layout, visible, threads, [&](std::size_t i) {
+    width[i] = widthAt(g, camera, style, layout.points[i]);
+  });
+}
+
+/** layoutWidths with nothing after each ribbon. */
 void
 layoutWidths(const StrokeLayout& layout,
              const RibbonGraph& g,
@@ -1519,47 +1592,7 @@ layoutWidths(const StrokeLayout& layout,
              Widths& width,
              Spacing* spacing = nullptr)
 {
-  detail::resizeLarge(width, layout.points.size());
-  if (spacing && spacing->active()) {
-    const Projection project(camera, spacing->width, spacing->height);
-    ScreenPoint* screen = spacing->screen.data();
-#if defined(__SSE2__)
-    const bool edges = style.style == StrokeStyle::silhouette && style.boundary_tilt < 1.f;
-    if (!edges && !portable_stroke_loops.load()) {
-      const auto ribbon = [&](std::size_t r) {
-        widthsAndScreenSse(layout,
-                           layout.offsets[r],
-                           layout.offsets[r + 1],
-                           project,
-                           camera,
-                           style,
-                           width.data(),
-                           screen);
-      };
-      if (visible.empty()) {
-#pragma omp parallel for num_threads(threads) schedule(dynamic, 256)
-        for (std::ptrdiff_t r = 0; r < static_cast<std::ptrdiff_t>(layout.ribbons()); ++r)
-          ribbon(r);
-      }
-      else {
-#pragma omp parallel for num_threads(threads) schedule(dynamic, 256)
-        for (std::ptrdiff_t r = 0; r < static_cast<std::ptrdiff_t>(layout.ribbons()); ++r)
-          if (visible[r])
-            ribbon(r);
-      }
-      return;
-    }
-#endif
-    forVisiblePoints(layout, visible, threads, [&](std::size_t i) {
-      const StrokeLayout::Point& p = layout.points[i];
-      screen[i] = screenPoint(project, p.x);
-      width[i] = widthAt(g, camera, style, p);
-    });
-    return;
-  }
-  forVisiblePoints(layout, visible, threads, [&](std::size_t i) {
-    width[i] = widthAt(g, camera, style, layout.points[i]);
-  });
+  layoutWidths(layout, g, camera, style, visible, threads, width, spacing, [](std::size_t) {});
 }
 
 } // namespace
@@ -1658,23 +1691,34 @@ buildStrokes(const StrokeSource& src,
   Spacing& spacing = scratch.spacing;
   Runs& runs = scratch.runs;
   spacingFor(layout, camera, style, spacing);
-  layoutWidths(layout, src.graph(), camera, style, visible, threads, width, &spacing);
+  const std::size_t count = layout.ribbons();
+  const Builder builder{ layout, camera, style, width, spacing, visible };
+  const float k = occluderHalfWidth(style);
+  std::vector<std::uint32_t> stride(count);
   runs.drawn.clear();
   if (spacing.active()) {
-    coarseRuns(layout, width, spacing, camera, visible, threads, runs);
+    // One pass over the view's points: their widths and screen points, and ribbon by ribbon
+    // after them the occluder's stride and the runs to draw, while the points are in the cache.
+    runs.startFinding(count);
+    layoutWidths(
+      layout, src.graph(), camera, style, visible, threads, width, &spacing, [&](std::size_t r) {
+        stride[r] = builder.occluderStride(r, k);
+        findRuns(layout, width, spacing, visible, r, runs);
+      });
+    coarseRuns(layout, width, spacing, camera, threads, runs);
     thinAcross(layout, spacing, runs, threads, scratch.grids, scratch.batch_grids);
   }
-  const std::size_t count = layout.ribbons();
-
-  const Builder builder{ layout, camera, style, width, spacing, visible };
-  std::vector<Counts> at(count + 1);
-  std::vector<std::uint32_t> stride(count);
-  const float k = occluderHalfWidth(style);
+  else {
+    layoutWidths(layout, src.graph(), camera, style, visible, threads, width);
 #pragma omp parallel for num_threads(threads) schedule(static, 1024)
-  for (std::ptrdiff_t r = 0; r < static_cast<std::ptrdiff_t>(count); ++r) {
-    stride[r] = builder.occluderStride(r, k);
-    at[r + 1] = builder.run(r, stride[r], nullptr, Counts{});
+    for (std::ptrdiff_t r = 0; r < static_cast<std::ptrdiff_t>(count); ++r)
+      stride[r] = builder.occluderStride(r, k);
   }
+
+  std::vector<Counts> at(count + 1);
+#pragma omp parallel for num_threads(threads) schedule(static, 1024)
+  for (std::ptrdiff_t r = 0; r < static_cast<std::ptrdiff_t>(count); ++r)
+    at[r + 1] = builder.run(r, stride[r], nullptr, Counts{});
   for (std::size_t r = 0; r < count; ++r) {
     at[r + 1].shaded_vertices += at[r].shaded_vertices;
     at[r + 1].shaded_strips += at[r].shaded_strips;
