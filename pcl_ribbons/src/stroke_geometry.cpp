@@ -799,8 +799,8 @@ struct Runs
   std::vector<std::pair<std::uint32_t, std::uint32_t>> drawn; ///< [begin, end) of points
   detail::UninitialisedVector<std::uint8_t> accept;           ///< thinAcross's, per point
   /**
-   * A run coarseRuns found in its counting pass: points [i, j) of the ribbon whose first layout
-   * point is o, its levels of reverse subdivision and its size after them.
+   * A run findRuns found: points [i, j) of the ribbon whose first layout point is o, its levels
+   * of reverse subdivision and its size after them.
    */
   struct Found
   {
@@ -955,8 +955,9 @@ coarseRuns(const StrokeLayout& layout,
 {
   const std::size_t count = layout.ribbons();
   const std::size_t chunks = runs.found.size();
-  std::vector<std::uint32_t>&point_at = runs.point_at, &run_at = runs.run_at,
-  &coarse_at = runs.coarse_at;
+  std::vector<std::uint32_t>& point_at = runs.point_at;
+  std::vector<std::uint32_t>& run_at = runs.run_at;
+  std::vector<std::uint32_t>& coarse_at = runs.coarse_at;
   for (std::size_t r = 0; r < count; ++r) {
     point_at[r + 1] += point_at[r];
     run_at[r + 1] += run_at[r];
