@@ -493,9 +493,18 @@ runPipeline(const LoadedCloud& cloud, const PipelineOptions& o, Progress& progre
  * A ribbons PLY (`-o` of an earlier run) as the pipeline's result: its graph and the sets that
  * --ribbons asks for. Throws Failure.
  */
+void
+requireRibbonsPly(const std::string& path)
+{
+  if (lowerExtension(path) != ".ply")
+    throw Failure(unknown_extension,
+                  "--ribbons-input reads a ribbons .ply (pcd_to_ribbons -o), not " + path + ".");
+}
+
 PipelineResult
 loadRibbons(const std::string& path, const PipelineOptions& po)
 {
+  requireRibbonsPly(path);
   checkInput(path);
   pcl_ribbons::RibbonFileContents c;
   try {

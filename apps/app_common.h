@@ -161,6 +161,9 @@ struct PipelineResult
   std::size_t valid = 0;
 };
 
+/** Refuses (unknown_extension) an INPUT for --ribbons-input that is not a .ply. */
+void requireRibbonsPly(const std::string& path);
+
 /**
  * A ribbons PLY (`-o` of an earlier run, tiled or not) as the pipeline's result, for
  * --ribbons-input: its graph and the sets that --ribbons asks for. Throws Failure.

@@ -378,10 +378,7 @@ parse(int argc, char** argv, Request& q, OutputFiles& files)
       throw Failure(usage,
                     "--ribbons-input draws ribbons made already: --tile-size has nothing to "
                     "cut.");
-    if (!endsWith(q.input, ".ply") && !endsWith(q.input, ".PLY"))
-      throw Failure(unknown_extension,
-                    "--ribbons-input reads a ribbons .ply (pcd_to_ribbons -o), not " + q.input +
-                      ".");
+    requireRibbonsPly(q.input);
   }
   if (q.tile_size >= 0.0) {
     const char* refused = !q.out.png.empty()      ? "--png"

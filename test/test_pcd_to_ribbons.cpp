@@ -491,6 +491,14 @@ TEST(RibbonsViewer, StartsRendersAFrameAndExits)
   const std::string pa((std::istreambuf_iterator<char>(a)), std::istreambuf_iterator<char>());
   const std::string pb((std::istreambuf_iterator<char>(b)), std::istreambuf_iterator<char>());
   EXPECT_EQ(pa, pb);
+  // A cloud given as a ribbons file: refused with the tool's code and sentence (unknown
+  // extension), not as an unreadable file.
+  const std::string wrong = std::string(RIBBONS_VIEWER) + " " + test_clouds::dataPath("bunny.pcd") +
+                            " --ribbons-input --exit 2>&1";
+  const int refused = std::system((wrong + " >/dev/null").c_str());
+  EXPECT_TRUE(WIFEXITED(refused));
+  EXPECT_EQ(WEXITSTATUS(refused), 5);
+  EXPECT_EQ(tool(test_clouds::dataPath("bunny.pcd") + " --ribbons-input").code, 5);
   // Without a display it says so and fails cleanly, without a crash.
   const std::string none = "env -u DISPLAY " + std::string(RIBBONS_VIEWER) + " " +
                            test_clouds::dataPath("bunny.pcd") + " --exit >/dev/null 2>&1";
