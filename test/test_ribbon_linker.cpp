@@ -265,3 +265,22 @@ TEST(RibbonLinker, TheGraphGivenLastIsTheOneLinked)
   RibbonLinker empty;
   EXPECT_THROW(empty.compute(RibbonDirection::u), InvalidInputError);
 }
+
+TEST(RibbonSet, AppendRefusesANodeOutsideItsMaps)
+{
+  // A library caller's ribbon with a node the set's maps do not have: refused with a sentence,
+  // and the set as it was (before the check, the maps were written past their end).
+  pcl_ribbons::RibbonSet set;
+  set.reset(pcl_ribbons::RibbonDirection::u, 10);
+  const pcl_ribbons::index_t good[] = { 1, 2, 3 };
+  set.append(good, 3);
+  for (const pcl_ribbons::index_t bad : { 10, -1, 1000000 }) {
+    const pcl_ribbons::index_t ribbon[] = { 4, bad, 5 };
+    EXPECT_THROW(set.append(ribbon, 3), pcl_ribbons::InvalidInputError);
+  }
+  EXPECT_EQ(set.size(), 1u);
+  EXPECT_EQ(set.points.size(), 3u);
+  EXPECT_EQ(set.ribbon_of[4], -1);
+  EXPECT_EQ(set.ribbon_of[2], 0);
+  EXPECT_EQ(set.position_of[3], 2);
+}

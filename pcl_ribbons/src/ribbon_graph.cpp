@@ -32,6 +32,14 @@ RibbonSet::reset(RibbonDirection dir, std::size_t nodes)
 void
 RibbonSet::append(const index_t* first, std::size_t length)
 {
+  // Checked before anything is written: a node outside the maps would write past them.
+  for (std::size_t i = 0; i < length; ++i)
+    if (first[i] < 0 || static_cast<std::size_t>(first[i]) >= ribbon_of.size() ||
+        static_cast<std::size_t>(first[i]) >= position_of.size())
+      detail::throwInvalidInput("a ribbon appended to the set names node " +
+                                std::to_string(first[i]) + ", outside its " +
+                                std::to_string(ribbon_of.size()) +
+                                " nodes (RibbonSet::reset sizes it for a graph).");
   const auto id = static_cast<index_t>(size());
   for (std::size_t i = 0; i < length; ++i) {
     ribbon_of[first[i]] = id;

@@ -59,7 +59,10 @@ struct PCL_RIBBONS_EXPORT RibbonSet
 
   /** \brief Empties the set and sizes the per-node maps for a graph of `nodes` nodes. */
   void reset(RibbonDirection dir, std::size_t nodes);
-  /** \brief Appends a ribbon and records where its points are. */
+  /**
+   * \brief Appends a ribbon and records where its points are; throws InvalidInputError (and
+   * changes nothing) where it names a node outside the per-node maps (reset() sizes them).
+   */
   void append(const index_t* first, std::size_t length);
   /** \brief Rebuilds ribbon_of and position_of from the ribbons, for `nodes` nodes. */
   void indexPoints(std::size_t nodes);
