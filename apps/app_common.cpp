@@ -1,5 +1,6 @@
 #include "app_common.h"
 #include "input_check.h"
+#include "output_files.h"
 
 #include <algorithm>
 #include <chrono>
@@ -206,6 +207,7 @@ append(pcl_ribbons::RibbonGraph& a, const pcl_ribbons::RibbonGraph& b)
 int
 runTool(const char* tool, const std::function<int()>& body)
 {
+  installSignalCleanup(); // a run stopped by Ctrl-C leaves no temporary beside its outputs
   try {
     return body();
   } catch (const Failure& f) {

@@ -2,11 +2,15 @@
 
 #include <algorithm>
 #include <cerrno>
+#include <csignal>
 #include <cstdio>
 #include <cstring>
 
+#include <signal.h>
 #include <sys/stat.h>
 #include <unistd.h>
+
+#include <pcl_ribbons/detail/files.h>
 
 #include "app_common.h"
 
@@ -87,6 +91,7 @@ OutputFiles::temporaryFor(const std::string& path)
                         "cannot write " + path + ": " + std::strerror(errno) + ".");
         ::close(fd);
         e.temporary = tmp;
+        e.slot = pcl_ribbons::detail::registerTemporary(tmp);
       }
       return e.temporary;
     }
@@ -116,6 +121,8 @@ OutputFiles::commit()
     if (std::rename(e.temporary.c_str(), e.path.c_str()) != 0)
       throw Failure(unwritable_output,
                     "cannot put " + e.path + " in place: " + std::strerror(errno) + ".");
+    pcl_ribbons::detail::unregisterTemporary(e.slot);
+    e.slot = -1;
     e.temporary.clear();
     done.push_back(e.path);
   }
@@ -128,8 +135,33 @@ OutputFiles::abandon()
   for (auto& e : entries_)
     if (!e.temporary.empty()) {
       ::unlink(e.temporary.c_str());
+      pcl_ribbons::detail::unregisterTemporary(e.slot);
+      e.slot = -1;
       e.temporary.clear();
     }
+}
+
+namespace {
+
+void
+removeTemporariesAndStop(int sig)
+{
+  pcl_ribbons::detail::removeTemporaries(); // async-signal-safe: unlink over fixed slots
+  ::signal(sig, SIG_DFL);
+  ::raise(sig); // ends as the signal would have (a shell sees 128 + sig)
+}
+
+} // namespace
+
+void
+installSignalCleanup()
+{
+  struct sigaction action;
+  std::memset(&action, 0, sizeof action);
+  action.sa_handler = removeTemporariesAndStop;
+  sigemptyset(&action.sa_mask);
+  for (const int sig : { SIGINT, SIGTERM, SIGHUP })
+    ::sigaction(sig, &action, nullptr);
 }
 
 } // namespace ribbons_app

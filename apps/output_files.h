@@ -12,8 +12,15 @@ namespace ribbons_app {
  * the same file as an input or another output, by device and inode); temporaryFor() gives the
  * name a writer writes to (a fresh file made with mkstemp beside the target, never a link);
  * commit() renames every temporary over its target at the end; otherwise the destructor removes
- * the temporaries, and every file that existed before the run is left as it was.
+ * the temporaries, and every file that existed before the run is left as it was. The temporaries
+ * are registered for removal by a signal handler too (installSignalCleanup).
  */
+/**
+ * Makes SIGINT, SIGTERM and SIGHUP remove the registered temporaries (the tools' and the
+ * library's writers') before the process ends as the signal would end it.
+ */
+void installSignalCleanup();
+
 class OutputFiles
 {
 public:
@@ -45,6 +52,7 @@ private:
   struct Entry
   {
     std::string path, temporary;
+    int slot = -1; ///< the temporary's in pcl_ribbons::detail::registerTemporary
   };
   std::vector<std::string> inputs_;
   std::vector<Entry> entries_;

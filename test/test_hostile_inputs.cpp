@@ -6,6 +6,7 @@
 #include <sys/wait.h>
 #include <unistd.h>
 
+#include <chrono>
 #include <cstdio>
 #include <cstring>
 #include <dirent.h>
@@ -473,6 +474,54 @@ TEST(NeverLoseAFile, AFailedRunLeavesEveryOlderFileAsItWas)
   EXPECT_NE(read(stats), "old stats");
   EXPECT_NE(read(frames), "old frames");
   EXPECT_TRUE(temporaries().empty());
+}
+
+TEST(NeverLoseAFile, ARunStoppedByASignalLeavesNoTemporary)
+{
+  // Ctrl-C (SIGINT) or a kill (SIGTERM) while a run writes its outputs: the tool's handler
+  // unlinks its temporaries and the library writers' before it ends as the signal ends it, so no
+  // hidden half-written file is left beside the outputs; an output present is whole.
+  pcl::PointCloud<pcl::PointXYZ> bunny, cloud;
+  ASSERT_EQ(pcl::io::loadPLYFile(test_clouds::dataPath("bun_zipper.ply"), bunny), 0);
+  for (int copy = 0; copy < 12; ++copy) // about 420k points
+    for (const auto& p : bunny)
+      cloud.push_back(pcl::PointXYZ(p.x + 1e-4f * copy, p.y - 7e-5f * copy, p.z + 3e-5f * copy));
+  const std::string input = dir() + "stopped_input.pcd", out = dir() + "stopped";
+  ASSERT_EQ(pcl::io::savePCDFileBinary(input, cloud), 0);
+  const std::string run = std::string(PCD_TO_RIBBONS) + " " + input + " -q -o " + out +
+                          ".ply --frames " + out + ".pcd --svg " + out + ".svg --stats " + out +
+                          ".json";
+  const auto removeOutputs = [&] {
+    for (const char* ext : { ".ply", ".pcd", ".svg", ".json" })
+      ::unlink((out + ext).c_str());
+  };
+  // A whole run first, to aim the signals at its writing (the last part of its time).
+  const auto t0 = std::chrono::steady_clock::now();
+  ASSERT_EQ(runCommand(run).code, 0);
+  const double elapsed =
+    std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  std::ifstream stats(out + ".json");
+  const std::string text((std::istreambuf_iterator<char>(stats)), std::istreambuf_iterator<char>());
+  const auto field = [&](const std::string& name) {
+    const auto at = text.find("\"" + name + "\":");
+    return at == std::string::npos ? 0.0 : std::atof(text.c_str() + at + name.size() + 3);
+  };
+  const double writing = field("writing") + field("statistics") + field("other");
+  ASSERT_GT(writing, 0.0) << text;
+  removeOutputs();
+  int stopped = 0;
+  for (const char* signal : { "INT", "TERM" })
+    for (const double share : { 0.9, 0.7, 0.5, 0.3, 0.1 }) {
+      const double delay = std::max(0.01, elapsed - share * writing);
+      const ToolRun r =
+        runCommand("timeout -s " + std::string(signal) + " " + std::to_string(delay) + " " + run);
+      stopped += r.code == 124; // timeout's code: the signal was sent
+      EXPECT_TRUE(r.code == 0 || r.code == 124) << signal << " after " << delay << " s: " << r.err;
+      const std::set<std::string> left = temporaries();
+      EXPECT_TRUE(left.empty()) << signal << " after " << delay << " s left " << *left.begin();
+      removeOutputs();
+    }
+  EXPECT_GT(stopped, 0); // some runs were stopped, not all finished first
 }
 
 TEST(NeverLoseAFile, PlantedLinksAtTemporaryNamesAreNeverFollowed)

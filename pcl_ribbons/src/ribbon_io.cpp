@@ -1,6 +1,7 @@
 #include <pcl_ribbons/ribbon_io.h>
 
 #include <algorithm>
+#include <atomic>
 #include <cerrno>
 #include <cstdio>
 #include <cstddef>
@@ -21,6 +22,48 @@
 
 namespace pcl_ribbons {
 
+namespace {
+
+// The registered temporaries: fixed slots of fixed size, so that a signal handler reads them
+// without allocating or locking. A slot is 0 (free), 1 (its path being written) or 2 (ready).
+constexpr int temporary_slots = 64;
+constexpr std::size_t temporary_path_bytes = 4096;
+char temporary_path[temporary_slots][temporary_path_bytes];
+std::atomic<int> temporary_state[temporary_slots];
+
+} // namespace
+
+int
+detail::registerTemporary(const std::string& path) noexcept
+{
+  if (path.size() >= temporary_path_bytes)
+    return -1;
+  for (int i = 0; i < temporary_slots; ++i) {
+    int free = 0;
+    if (!temporary_state[i].compare_exchange_strong(free, 1))
+      continue;
+    std::memcpy(temporary_path[i], path.c_str(), path.size() + 1);
+    temporary_state[i].store(2);
+    return i;
+  }
+  return -1;
+}
+
+void
+detail::unregisterTemporary(int slot) noexcept
+{
+  if (slot >= 0 && slot < temporary_slots)
+    temporary_state[slot].store(0);
+}
+
+void
+detail::removeTemporaries() noexcept
+{
+  for (int i = 0; i < temporary_slots; ++i)
+    if (temporary_state[i].load() == 2)
+      ::unlink(temporary_path[i]);
+}
+
 detail::AtomicFile::AtomicFile(const std::string& path)
   : path_(path)
 {
@@ -31,6 +74,7 @@ detail::AtomicFile::AtomicFile(const std::string& path)
   fd_ = ::mkstemp(&tmp_[0]);
   if (fd_ < 0)
     throw RibbonFileError("cannot write " + path + ": " + std::strerror(errno) + ".");
+  slot_ = registerTemporary(tmp_);
 }
 
 detail::AtomicFile::~AtomicFile()
@@ -39,6 +83,7 @@ detail::AtomicFile::~AtomicFile()
     ::close(fd_);
     ::unlink(tmp_.c_str());
   }
+  unregisterTemporary(slot_);
 }
 
 void
@@ -47,6 +92,8 @@ detail::AtomicFile::fail(const std::string& why)
   ::close(fd_);
   fd_ = -1;
   ::unlink(tmp_.c_str());
+  unregisterTemporary(slot_);
+  slot_ = -1;
   throw RibbonFileError("cannot write " + path_ + ": " + why + ".");
 }
 
@@ -80,8 +127,12 @@ detail::AtomicFile::commit()
   if (std::rename(tmp_.c_str(), path_.c_str()) != 0) {
     const std::string why = std::strerror(errno);
     ::unlink(tmp_.c_str());
+    unregisterTemporary(slot_);
+    slot_ = -1;
     throw RibbonFileError("cannot write " + path_ + ": " + why + ".");
   }
+  unregisterTemporary(slot_); // renamed: its name is the output's now
+  slot_ = -1;
 }
 
 void

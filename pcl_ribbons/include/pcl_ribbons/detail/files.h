@@ -13,6 +13,23 @@ namespace pcl_ribbons {
 namespace detail {
 
 /**
+ * \brief Records a temporary file's path (the writers' and the tools' temporaries beside their
+ * outputs) so that removeTemporaries() can take it away if the process is stopped by a signal.
+ * Returns its slot for unregisterTemporary(), or -1 where all 64 slots are taken or the path is
+ * longer than 4095 bytes (the file is then only removed the usual ways).
+ */
+PCL_RIBBONS_EXPORT int registerTemporary(const std::string& path) noexcept;
+
+/** \brief Forgets a slot of registerTemporary() (-1: nothing), once its file is renamed or gone. */
+PCL_RIBBONS_EXPORT void unregisterTemporary(int slot) noexcept;
+
+/**
+ * \brief Unlinks every registered temporary. Async-signal-safe: for a SIGINT or SIGTERM handler
+ * (the tools install one), so that a run stopped half-way leaves no temporary beside its outputs.
+ */
+PCL_RIBBONS_EXPORT void removeTemporaries() noexcept;
+
+/**
  * \brief Writes `bytes` to a fresh temporary in path's directory (mkstemp: never an existing
  * file or link), fsyncs it and renames it over path. Throws RibbonFileError; on failure the
  * temporary is removed and path is left as it was.
@@ -44,6 +61,7 @@ private:
 
   std::string path_, tmp_;
   int fd_ = -1;
+  int slot_ = -1; ///< registerTemporary's
 };
 
 } // namespace detail
