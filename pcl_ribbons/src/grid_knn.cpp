@@ -312,14 +312,20 @@ answerOnGrid(const float* xyz,
         for (std::size_t j = 0; j < total; ++j)
           bound = std::max(bound, d[j]);
       }
-      // Narrow the bound by bisection while more than a few candidates lie within it (the
-      // counts are branch-free, so vectorised), then sort what is left. Each candidate is one
-      // key: the distance's bits (non-negative floats order as their bits) then the index, so
-      // that ties go to the lower index.
+      // Narrow the bound while more than a few candidates lie within it (the counts are
+      // branch-free, so vectorised), then sort what is left. Each guess takes the count within
+      // a squared distance to grow in proportion to it, as on a surface (the secant through
+      // zero), aiming at 1.12 ask; where a guess leaves (below, bound), bisection. Which bound
+      // is reached changes how many candidates are sorted, never the ask nearest. Each
+      // candidate is one key: the distance's bits (non-negative floats order as their bits)
+      // then the index, so that ties go to the lower index.
       const float* __restrict dist = d.data();
+      const float target = 1.12f * static_cast<float>(ask);
       float below = 0.f;
+      // The first count is at the previous row's bound itself (often already narrow enough;
+      // otherwise it gives the secant its slope), or without one at the guess from the block.
+      float mid = have_previous ? bound : std::min(1.f, target / static_cast<float>(total)) * bound;
       for (int step = 0; step < 12; ++step) {
-        const float mid = 0.5f * (below + bound);
         std::uint32_t within = 0;
         for (std::size_t j = 0; j < total; ++j)
           within += dist[j] <= mid ? 1u : 0u;
@@ -330,6 +336,8 @@ answerOnGrid(const float* xyz,
         }
         else
           below = mid;
+        const float guess = within > 0 ? mid * (target / static_cast<float>(within)) : -1.f;
+        mid = guess > below && guess < bound ? guess : 0.5f * (below + bound);
       }
       std::uint32_t n = 0;
       for (std::size_t j = 0; j < total; ++j) {
