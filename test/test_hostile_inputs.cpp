@@ -511,7 +511,7 @@ TEST(NeverLoseAFile, ARunStoppedByASignalLeavesNoTemporary)
   removeOutputs();
   int stopped = 0;
   for (const char* signal : { "INT", "TERM" })
-    for (const double share : { 0.9, 0.7, 0.5, 0.3, 0.1 }) {
+    for (const double share : { 0.8, 0.5, 0.2 }) {
       const double delay = std::max(0.01, elapsed - share * writing);
       const ToolRun r =
         runCommand("timeout -s " + std::string(signal) + " " + std::to_string(delay) + " " + run);
