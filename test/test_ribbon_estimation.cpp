@@ -608,8 +608,9 @@ TEST(RibbonEstimation, TheGridSearchAnswersMostRowsAndLeavesTheRestToTheTree)
 TEST(RibbonEstimation, TheGridAndTheTreeGiveTheSameNeighboursOnAnAwkwardCloud)
 {
   // Both searches are exact with ties to the lower index: the same table to the bit, with one
-  // thread and with three, and the brute force's answer on a sample of rows (distances between
-  // the points centred on their box, as the search takes them).
+  // thread and with three, with the grid's AVX2 loops and without, and the brute force's answer
+  // on a sample of rows (distances between the points centred on their box, as the search takes
+  // them).
   const auto rows = spatialRows(awkwardCloud());
   Eigen::Vector3f lo = rows.xyz[0], hi = rows.xyz[0];
   for (const auto& p : rows.xyz) {
@@ -628,6 +629,13 @@ TEST(RibbonEstimation, TheGridAndTheTreeGiveTheSameNeighboursOnAnAwkwardCloud)
     EXPECT_EQ(grid.sqr_distances, tree.sqr_distances);
     EXPECT_EQ(grid.indices, grid3.indices);
     EXPECT_EQ(grid.sqr_distances, grid3.sqr_distances);
+    // The grid's loops for the baseline CPU, where the AVX2 ones ran above (on a CPU with it).
+    pcl_ribbons::detail::useBaselineKnnLoops(true);
+    const auto baseline =
+      pcl_ribbons::detail::searchNeighbours(rows, { k, 0.0, KnnMethod::grid }, 2);
+    pcl_ribbons::detail::useBaselineKnnLoops(false);
+    EXPECT_EQ(grid.indices, baseline.indices);
+    EXPECT_EQ(grid.sqr_distances, baseline.sqr_distances);
     std::vector<std::pair<float, int>> d2(rows.size());
     for (std::size_t r = 0; r < rows.size(); r += 61) {
       for (std::size_t q = 0; q < rows.size(); ++q) {

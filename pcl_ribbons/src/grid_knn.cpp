@@ -2,6 +2,7 @@
 #include <pcl_ribbons/detail/large_buffers.h>
 
 #include <algorithm>
+#include <atomic>
 #include <cmath>
 #include <cstring>
 #include <limits>
@@ -14,6 +15,104 @@
 
 namespace pcl_ribbons {
 namespace detail {
+
+namespace {
+
+/** Squared distances from (qx, qy, qz) to n points, summed as nanoflann's L2_Simple_Adaptor. */
+inline void
+squaredDistancesBody(const float* __restrict x,
+                     const float* __restrict y,
+                     const float* __restrict z,
+                     std::size_t n,
+                     float qx,
+                     float qy,
+                     float qz,
+                     float* __restrict out)
+{
+  for (std::size_t j = 0; j < n; ++j) {
+    const float ex = qx - x[j], ey = qy - y[j], ez = qz - z[j];
+    out[j] = ex * ex + ey * ey + ez * ez;
+  }
+}
+
+/** How many of n distances are at most `bound`. */
+inline std::uint32_t
+countWithinBody(const float* __restrict d, std::size_t n, float bound)
+{
+  std::uint32_t within = 0;
+  for (std::size_t j = 0; j < n; ++j)
+    within += d[j] <= bound ? 1u : 0u;
+  return within;
+}
+
+void
+squaredDistancesBaseline(const float* x,
+                         const float* y,
+                         const float* z,
+                         std::size_t n,
+                         float qx,
+                         float qy,
+                         float qz,
+                         float* out)
+{
+  squaredDistancesBody(x, y, z, n, qx, qy, qz, out);
+}
+
+std::uint32_t
+countWithinBaseline(const float* d, std::size_t n, float bound)
+{
+  return countWithinBody(d, n, bound);
+}
+
+#if defined(__GNUC__) && defined(__x86_64__)
+// The same loops for CPUs with AVX2, eight lanes instead of four: the same operations per lane
+// (AVX2 without FMA contracts nothing), so the same distances and counts to the bit.
+__attribute__((target("avx2"))) void
+squaredDistancesAvx2(const float* x,
+                     const float* y,
+                     const float* z,
+                     std::size_t n,
+                     float qx,
+                     float qy,
+                     float qz,
+                     float* out)
+{
+  squaredDistancesBody(x, y, z, n, qx, qy, qz, out);
+}
+
+__attribute__((target("avx2"))) std::uint32_t
+countWithinAvx2(const float* d, std::size_t n, float bound)
+{
+  return countWithinBody(d, n, bound);
+}
+#endif
+
+std::atomic<bool> baseline_knn_loops{ false };
+
+/** The grid's inner loops: AVX2 where the CPU has it (and no test asked for the baseline). */
+struct KnnLoops
+{
+  void (
+    *distances)(const float*, const float*, const float*, std::size_t, float, float, float, float*);
+  std::uint32_t (*count)(const float*, std::size_t, float);
+
+  static KnnLoops choose()
+  {
+#if defined(__GNUC__) && defined(__x86_64__)
+    if (!baseline_knn_loops.load() && __builtin_cpu_supports("avx2"))
+      return { squaredDistancesAvx2, countWithinAvx2 };
+#endif
+    return { squaredDistancesBaseline, countWithinBaseline };
+  }
+};
+
+} // namespace
+
+void
+useBaselineKnnLoops(bool baseline)
+{
+  baseline_knn_loops.store(baseline);
+}
 
 namespace {
 
@@ -240,6 +339,7 @@ answerOnGrid(const float* xyz,
     return block.total >= ask ? Found::block : Found::sparse;
   };
 
+  const KnnLoops loops = KnnLoops::choose();
   std::vector<std::vector<HardRow>> hard_by_thread(static_cast<std::size_t>(threads));
 #pragma omp parallel num_threads(threads)
   {
@@ -285,18 +385,9 @@ answerOnGrid(const float* xyz,
       const float* q = xyz + 3 * static_cast<std::size_t>(row);
       const float qx = q[0], qy = q[1], qz = q[2];
       const std::size_t total = block.total;
-      {
-        // The squared distance as nanoflann's L2_Simple_Adaptor sums it, so that rows the tree
-        // answers and rows the grid answers agree to the bit.
-        const float* __restrict x = cx.data();
-        const float* __restrict y = cy.data();
-        const float* __restrict z = cz.data();
-        float* __restrict out = d.data();
-        for (std::size_t j = 0; j < total; ++j) {
-          const float ex = qx - x[j], ey = qy - y[j], ez = qz - z[j];
-          out[j] = ex * ex + ey * ey + ez * ez;
-        }
-      }
+      // The squared distance as nanoflann's L2_Simple_Adaptor sums it, so that rows the tree
+      // answers and rows the grid answers agree to the bit.
+      loops.distances(cx.data(), cy.data(), cz.data(), total, qx, qy, qz, d.data());
       // The previous row's answer (its points, in this block) bounds this row's ask-th nearest.
       float bound = std::numeric_limits<float>::infinity();
       if (have_previous) {
@@ -326,9 +417,7 @@ answerOnGrid(const float* xyz,
       // otherwise it gives the secant its slope), or without one at the guess from the block.
       float mid = have_previous ? bound : std::min(1.f, target / static_cast<float>(total)) * bound;
       for (int step = 0; step < 12; ++step) {
-        std::uint32_t within = 0;
-        for (std::size_t j = 0; j < total; ++j)
-          within += dist[j] <= mid ? 1u : 0u;
+        const std::uint32_t within = loops.count(dist, total, mid);
         if (within >= ask) {
           bound = mid;
           if (within <= ask + ask / 4)

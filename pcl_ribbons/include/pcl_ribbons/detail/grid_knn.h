@@ -10,6 +10,8 @@
 #include <utility>
 #include <vector>
 
+#include <pcl_ribbons/types.h>
+
 namespace pcl_ribbons {
 namespace detail {
 
@@ -77,6 +79,13 @@ bool gridNearest(const float* xyz,
  * points to tell.
  */
 double typicalReach(const float* xyz, std::size_t m, std::size_t ask);
+
+/**
+ * \brief For tests: the grid's distance and counting loops compiled for the baseline CPU
+ * instead of their AVX2 versions (used where the CPU has AVX2). Both give the same table to the
+ * bit. Set it between searches, not during one.
+ */
+PCL_RIBBONS_EXPORT void useBaselineKnnLoops(bool baseline);
 
 } // namespace detail
 } // namespace pcl_ribbons
