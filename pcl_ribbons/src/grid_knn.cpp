@@ -92,9 +92,11 @@ std::atomic<bool> baseline_knn_loops{ false };
 /** The grid's inner loops: AVX2 where the CPU has it (and no test asked for the baseline). */
 struct KnnLoops
 {
-  void (
-    *distances)(const float*, const float*, const float*, std::size_t, float, float, float, float*);
-  std::uint32_t (*count)(const float*, std::size_t, float);
+  using Distances =
+    void (*)(const float*, const float*, const float*, std::size_t, float, float, float, float*);
+  using Count = std::uint32_t (*)(const float*, std::size_t, float);
+  Distances distances;
+  Count count;
 
   static KnnLoops choose()
   {
