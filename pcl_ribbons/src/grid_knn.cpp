@@ -18,16 +18,19 @@ namespace detail {
 
 namespace {
 
-/** Squared distances from (qx, qy, qz) to n points, summed as nanoflann's L2_Simple_Adaptor. */
+/**
+ * Squared distances from (qx, qy, qz) to n points, summed as nanoflann's L2_Simple_Adaptor (the
+ * baseline version; inlined into the AVX2 one below).
+ */
 inline void
-squaredDistancesBody(const float* __restrict x,
-                     const float* __restrict y,
-                     const float* __restrict z,
-                     std::size_t n,
-                     float qx,
-                     float qy,
-                     float qz,
-                     float* __restrict out)
+squaredDistances(const float* __restrict x,
+                 const float* __restrict y,
+                 const float* __restrict z,
+                 std::size_t n,
+                 float qx,
+                 float qy,
+                 float qz,
+                 float* __restrict out)
 {
   for (std::size_t j = 0; j < n; ++j) {
     const float ex = qx - x[j], ey = qy - y[j], ez = qz - z[j];
@@ -35,33 +38,14 @@ squaredDistancesBody(const float* __restrict x,
   }
 }
 
-/** How many of n distances are at most `bound`. */
+/** How many of n distances are at most `bound` (the baseline version, as squaredDistances). */
 inline std::uint32_t
-countWithinBody(const float* __restrict d, std::size_t n, float bound)
+countWithin(const float* __restrict d, std::size_t n, float bound)
 {
   std::uint32_t within = 0;
   for (std::size_t j = 0; j < n; ++j)
     within += d[j] <= bound ? 1u : 0u;
   return within;
-}
-
-void
-squaredDistancesBaseline(const float* x,
-                         const float* y,
-                         const float* z,
-                         std::size_t n,
-                         float qx,
-                         float qy,
-                         float qz,
-                         float* out)
-{
-  squaredDistancesBody(x, y, z, n, qx, qy, qz, out);
-}
-
-std::uint32_t
-countWithinBaseline(const float* d, std::size_t n, float bound)
-{
-  return countWithinBody(d, n, bound);
 }
 
 #if defined(__GNUC__) && defined(__x86_64__)
@@ -77,13 +61,13 @@ squaredDistancesAvx2(const float* x,
                      float qz,
                      float* out)
 {
-  squaredDistancesBody(x, y, z, n, qx, qy, qz, out);
+  squaredDistances(x, y, z, n, qx, qy, qz, out);
 }
 
 __attribute__((target("avx2"))) std::uint32_t
 countWithinAvx2(const float* d, std::size_t n, float bound)
 {
-  return countWithinBody(d, n, bound);
+  return countWithin(d, n, bound);
 }
 #endif
 
@@ -104,7 +88,7 @@ struct KnnLoops
     if (!baseline_knn_loops.load() && __builtin_cpu_supports("avx2"))
       return { squaredDistancesAvx2, countWithinAvx2 };
 #endif
-    return { squaredDistancesBaseline, countWithinBaseline };
+    return { squaredDistances, countWithin };
   }
 };
 
