@@ -948,8 +948,8 @@ linkRows(const ArraysView& view, thread_count threads)
  */
 struct SideTable
 {
-  std::uint8_t entry[256];
-  SideTable()
+  std::uint8_t entry[256] = {};
+  constexpr SideTable()
   {
     for (int i = 0; i < 256; ++i) {
       const auto bit = [i](int b) { return (i >> b & 1) != 0; };
@@ -962,6 +962,9 @@ struct SideTable
     }
   }
 };
+
+/** Made when compiled: no guard for a first use in the candidates loop, one table for all. */
+constexpr SideTable side_table{};
 
 /**
  * forEachMutualCandidate over LinkRows, the four projections of an offset (on p's alpha1 and
@@ -979,7 +982,6 @@ forEachMutualCandidateSse(std::size_t p,
                           float scale,
                           Take&& take)
 {
-  static const SideTable table;
   const float reach = params.link_radius_factor * scale;
   const float reach2 = reach * reach;
   const __m128 lw = _mm_set1_ps(params.lateral_weight);
@@ -1012,7 +1014,7 @@ forEachMutualCandidateSse(std::size_t p,
     const __m128 across = _mm_shuffle_ps(mag, mag, _MM_SHUFFLE(2, 3, 0, 1));
     int cones = _mm_movemask_ps(_mm_and_ps(_mm_cmpge_ps(mag, across), _mm_cmpneq_ps(v, zero)));
     cones &= -static_cast<int>(d2 > 0.f);
-    const std::uint8_t e = table.entry[cones | _mm_movemask_ps(v) << 4];
+    const std::uint8_t e = side_table.entry[cones | _mm_movemask_ps(v) << 4];
     _mm_store_ps(lateral, _mm_mul_ps(_mm_mul_ps(lw, v), v));
     take(e & 7, Candidate{ d2 + lateral[e >> 3], static_cast<std::uint32_t>(j - first) });
   }
