@@ -1426,103 +1426,120 @@ widthAt(const RibbonGraph& g,
 
 #if defined(__SSE2__)
 /**
- * layoutWidths' pass with a spacing over layout points [b, e), four at a time in the lanes of SSE
+ * layoutWidths' pass with a spacing over layout points, four at a time in the lanes of SSE
  * registers: in each lane the operations of screenPoint and widthAt, in their order (Eigen sums
  * three products as x + (y + z)), so the same bits. Not for silhouettes drawn at data edges
- * (widthAt's outward test), which take the scalar pass.
+ * (widthAt's outward test), which take the scalar pass. Made once a view (its constants), run
+ * on each ribbon's points.
  */
-void
-widthsAndScreenSse(const StrokeLayout& layout,
-                   std::size_t b,
-                   std::size_t e,
-                   const Projection& project,
-                   const Camera& camera,
-                   const StrokeParams& style,
-                   float* width,
-                   ScreenPoint* screen)
+class WidthsAndScreenSse
 {
-  using P = StrokeLayout::Point;
-  static_assert(offsetof(P, normal) == 12 && offsetof(P, scale) == 36, "the loads below");
-  const auto splat = [](float v) { return _mm_set1_ps(v); };
-  const Eigen::Matrix3f& m = project.rotation();
-  const __m128 m00 = splat(m(0, 0)), m01 = splat(m(0, 1)), m02 = splat(m(0, 2));
-  const __m128 m10 = splat(m(1, 0)), m11 = splat(m(1, 1)), m12 = splat(m(1, 2));
-  const __m128 m20 = splat(m(2, 0)), m21 = splat(m(2, 1)), m22 = splat(m(2, 2));
-  const __m128 ex = splat(project.eye().x()), ey = splat(project.eye().y()),
-               ez = splat(project.eye().z());
-  const __m128 cx = splat(project.centre().x()), cy = splat(project.centre().y());
-  const bool ortho = project.orthographic();
-  const __m128 focal = splat(project.focalPx()), ortho_px = splat(project.orthoPx());
-  const __m128 zero = _mm_setzero_ps(), one = splat(1.f);
-  const __m128 sign = splat(-0.f), abs_mask = _mm_castsi128_ps(_mm_set1_epi32(0x7fffffff));
-  // The view direction of an orthographic camera is one for all points.
-  const Eigen::Vector3f flat = (camera.focal - camera.eye).normalized();
-  const __m128 cex = splat(camera.eye.x()), cey = splat(camera.eye.y()),
-               cez = splat(camera.eye.z());
-  const bool shaded = style.style == StrokeStyle::shaded;
-  const __m128 wmax = splat(style.wmax), tau = splat(style.tau);
-  const auto select = [](__m128 mask, __m128 a, __m128 b) {
-    return _mm_or_ps(_mm_and_ps(mask, a), _mm_andnot_ps(mask, b));
-  };
-  std::size_t i = b;
-  for (; i + 4 <= e; i += 4) {
-    const P* pts = layout.points.data() + i;
-    __m128 x = _mm_loadu_ps(pts[0].x.data()), y = _mm_loadu_ps(pts[1].x.data()),
-           z = _mm_loadu_ps(pts[2].x.data()), nx = _mm_loadu_ps(pts[3].x.data());
-    _MM_TRANSPOSE4_PS(x, y, z, nx); // x, y, z and the normal's x of the four points
-    __m128 ny = _mm_loadu_ps(pts[0].normal.data() + 1), nz = _mm_loadu_ps(pts[1].normal.data() + 1),
-           s0 = _mm_loadu_ps(pts[2].normal.data() + 1), s1 = _mm_loadu_ps(pts[3].normal.data() + 1);
-    _MM_TRANSPOSE4_PS(ny, nz, s0, s1); // the normal's y and z (then the sides', unused)
-    const __m128 scale = _mm_setr_ps(pts[0].scale, pts[1].scale, pts[2].scale, pts[3].scale);
-    // screenPoint: Projection::withScale.
-    const __m128 dx = _mm_sub_ps(x, ex), dy = _mm_sub_ps(y, ey), dz = _mm_sub_ps(z, ez);
-    const __m128 vx =
-      _mm_add_ps(_mm_mul_ps(m00, dx), _mm_add_ps(_mm_mul_ps(m01, dy), _mm_mul_ps(m02, dz)));
-    const __m128 vy =
-      _mm_add_ps(_mm_mul_ps(m10, dx), _mm_add_ps(_mm_mul_ps(m11, dy), _mm_mul_ps(m12, dz)));
-    const __m128 vz =
-      _mm_add_ps(_mm_mul_ps(m20, dx), _mm_add_ps(_mm_mul_ps(m21, dy), _mm_mul_ps(m22, dz)));
-    const __m128 depth = _mm_xor_ps(vz, sign);
-    const __m128 k = ortho ? ortho_px : _mm_div_ps(focal, depth);
-    __m128 sx = _mm_add_ps(cx, _mm_mul_ps(vx, k)), sy = _mm_sub_ps(cy, _mm_mul_ps(vy, k)),
-           sd = depth, sk = select(_mm_cmpgt_ps(depth, zero), k, one);
-    _MM_TRANSPOSE4_PS(sx, sy, sd, sk);
+public:
+  WidthsAndScreenSse(const Projection& project, const Camera& camera, const StrokeParams& style)
+    : project_(project)
+    , camera_(camera)
+    , style_(style)
+  {
+    const Eigen::Matrix3f& m = project.rotation();
+    for (int r = 0; r < 3; ++r)
+      for (int c = 0; c < 3; ++c)
+        m_[r][c] = _mm_set1_ps(m(r, c));
+    for (int a = 0; a < 3; ++a) {
+      eye_[a] = _mm_set1_ps(project.eye()[a]);
+      camera_eye_[a] = _mm_set1_ps(camera.eye[a]);
+    }
+    // The view direction of an orthographic camera is one for all points.
+    const Eigen::Vector3f flat = (camera.focal - camera.eye).normalized();
+    for (int a = 0; a < 3; ++a)
+      flat_[a] = _mm_set1_ps(flat[a]);
+  }
+
+  void operator()(const StrokeLayout& layout,
+                  std::size_t b,
+                  std::size_t e,
+                  float* width,
+                  ScreenPoint* screen) const
+  {
+    using P = StrokeLayout::Point;
+    static_assert(offsetof(P, normal) == 12 && offsetof(P, scale) == 36, "the loads below");
     static_assert(sizeof(ScreenPoint) == 16, "four floats");
-    _mm_storeu_ps(&screen[i].x, sx);
-    _mm_storeu_ps(&screen[i + 1].x, sy);
-    _mm_storeu_ps(&screen[i + 2].x, sd);
-    _mm_storeu_ps(&screen[i + 3].x, sk);
-    // widthAt: widthOf with Camera::viewDirection.
-    __m128 wx, wy, wz;
-    if (ortho) {
-      wx = splat(flat.x()), wy = splat(flat.y()), wz = splat(flat.z());
+    const auto splat = [](float v) { return _mm_set1_ps(v); };
+    const auto select = [](__m128 mask, __m128 a, __m128 b) {
+      return _mm_or_ps(_mm_and_ps(mask, a), _mm_andnot_ps(mask, b));
+    };
+    const __m128 cx = splat(project_.centre().x()), cy = splat(project_.centre().y());
+    const bool ortho = project_.orthographic();
+    const __m128 focal = splat(project_.focalPx()), ortho_px = splat(project_.orthoPx());
+    const __m128 zero = _mm_setzero_ps(), one = splat(1.f);
+    const __m128 sign = splat(-0.f), abs_mask = _mm_castsi128_ps(_mm_set1_epi32(0x7fffffff));
+    const bool shaded = style_.style == StrokeStyle::shaded;
+    const __m128 wmax = splat(style_.wmax), tau = splat(style_.tau);
+    std::size_t i = b;
+    for (; i + 4 <= e; i += 4) {
+      const P* pts = layout.points.data() + i;
+      __m128 x = _mm_loadu_ps(pts[0].x.data()), y = _mm_loadu_ps(pts[1].x.data()),
+             z = _mm_loadu_ps(pts[2].x.data()), nx = _mm_loadu_ps(pts[3].x.data());
+      _MM_TRANSPOSE4_PS(x, y, z, nx); // x, y, z and the normal's x of the four points
+      __m128 ny = _mm_loadu_ps(pts[0].normal.data() + 1),
+             nz = _mm_loadu_ps(pts[1].normal.data() + 1),
+             s0 = _mm_loadu_ps(pts[2].normal.data() + 1),
+             s1 = _mm_loadu_ps(pts[3].normal.data() + 1);
+      _MM_TRANSPOSE4_PS(ny, nz, s0, s1); // the normal's y and z (then the sides', unused)
+      const __m128 scale = _mm_setr_ps(pts[0].scale, pts[1].scale, pts[2].scale, pts[3].scale);
+      // screenPoint: Projection::withScale.
+      const __m128 dx = _mm_sub_ps(x, eye_[0]), dy = _mm_sub_ps(y, eye_[1]),
+                   dz = _mm_sub_ps(z, eye_[2]);
+      const auto row = [&](int r) {
+        return _mm_add_ps(_mm_mul_ps(m_[r][0], dx),
+                          _mm_add_ps(_mm_mul_ps(m_[r][1], dy), _mm_mul_ps(m_[r][2], dz)));
+      };
+      const __m128 vx = row(0), vy = row(1), vz = row(2);
+      const __m128 depth = _mm_xor_ps(vz, sign);
+      const __m128 k = ortho ? ortho_px : _mm_div_ps(focal, depth);
+      __m128 sx = _mm_add_ps(cx, _mm_mul_ps(vx, k)), sy = _mm_sub_ps(cy, _mm_mul_ps(vy, k)),
+             sd = depth, sk = select(_mm_cmpgt_ps(depth, zero), k, one);
+      _MM_TRANSPOSE4_PS(sx, sy, sd, sk);
+      _mm_storeu_ps(&screen[i].x, sx);
+      _mm_storeu_ps(&screen[i + 1].x, sy);
+      _mm_storeu_ps(&screen[i + 2].x, sd);
+      _mm_storeu_ps(&screen[i + 3].x, sk);
+      // widthAt: widthOf with Camera::viewDirection.
+      __m128 wx = flat_[0], wy = flat_[1], wz = flat_[2];
+      if (!ortho) {
+        wx = _mm_sub_ps(x, camera_eye_[0]), wy = _mm_sub_ps(y, camera_eye_[1]),
+        wz = _mm_sub_ps(z, camera_eye_[2]);
+        const __m128 n2 =
+          _mm_add_ps(_mm_mul_ps(wx, wx), _mm_add_ps(_mm_mul_ps(wy, wy), _mm_mul_ps(wz, wz)));
+        const __m128 positive = _mm_cmpgt_ps(n2, zero), root = _mm_sqrt_ps(n2);
+        wx = select(positive, _mm_div_ps(wx, root), wx);
+        wy = select(positive, _mm_div_ps(wy, root), wy);
+        wz = select(positive, _mm_div_ps(wz, root), wz);
+      }
+      __m128 w;
+      if (shaded)
+        w = _mm_mul_ps(wmax, scale);
+      else {
+        const __m128 dot =
+          _mm_add_ps(_mm_mul_ps(nx, wx), _mm_add_ps(_mm_mul_ps(ny, wy), _mm_mul_ps(nz, wz)));
+        const __m128 abs_cos = _mm_and_ps(dot, abs_mask);
+        w = _mm_mul_ps(_mm_mul_ps(wmax, _mm_sub_ps(_mm_sub_ps(one, abs_cos), tau)), scale);
+      }
+      _mm_storeu_ps(width + i, w);
     }
-    else {
-      wx = _mm_sub_ps(x, cex), wy = _mm_sub_ps(y, cey), wz = _mm_sub_ps(z, cez);
-      const __m128 n2 =
-        _mm_add_ps(_mm_mul_ps(wx, wx), _mm_add_ps(_mm_mul_ps(wy, wy), _mm_mul_ps(wz, wz)));
-      const __m128 positive = _mm_cmpgt_ps(n2, zero), root = _mm_sqrt_ps(n2);
-      wx = select(positive, _mm_div_ps(wx, root), wx);
-      wy = select(positive, _mm_div_ps(wy, root), wy);
-      wz = select(positive, _mm_div_ps(wz, root), wz);
+    for (; i < e; ++i) {
+      const P& p = layout.points[i];
+      screen[i] = screenPoint(project_, p.x);
+      width[i] = widthOf(style_, p.normal, camera_.viewDirection(p.x), p.scale);
     }
-    __m128 w;
-    if (shaded)
-      w = _mm_mul_ps(wmax, scale);
-    else {
-      const __m128 dot =
-        _mm_add_ps(_mm_mul_ps(nx, wx), _mm_add_ps(_mm_mul_ps(ny, wy), _mm_mul_ps(nz, wz)));
-      const __m128 abs_cos = _mm_and_ps(dot, abs_mask);
-      w = _mm_mul_ps(_mm_mul_ps(wmax, _mm_sub_ps(_mm_sub_ps(one, abs_cos), tau)), scale);
-    }
-    _mm_storeu_ps(width + i, w);
   }
-  for (; i < e; ++i) {
-    const P& p = layout.points[i];
-    screen[i] = screenPoint(project, p.x);
-    width[i] = widthOf(style, p.normal, camera.viewDirection(p.x), p.scale);
-  }
-}
+
+private:
+  const Projection& project_;
+  const Camera& camera_;
+  const StrokeParams& style_;
+  __m128 m_[3][3];
+  __m128 eye_[3], camera_eye_[3], flat_[3];
+};
 #endif
 
 /**
@@ -1553,6 +1570,7 @@ layoutWidths(const StrokeLayout& layout,
     // Not for silhouettes drawn at data edges (widthAt's outward test).
     sse = !(style.style == StrokeStyle::silhouette && style.boundary_tilt < 1.f) &&
           !portable_stroke_loops.load();
+    const WidthsAndScreenSse widthsAndScreenSse(project, camera, style);
 #endif
     const std::size_t count = layout.ribbons();
     const std::size_t chunks = (count + ribbon_chunk - 1) / ribbon_chunk;
@@ -1563,7 +1581,7 @@ layoutWidths(const StrokeLayout& layout,
           const std::size_t b = layout.offsets[r], e = layout.offsets[r + 1];
 #if defined(__SSE2__)
           if (sse)
-            widthsAndScreenSse(layout, b, e, project, camera, style, width.data(), screen);
+            widthsAndScreenSse(layout, b, e, width.data(), screen);
           else
 #endif
             for (std::size_t i = b; i < e; ++i) {
