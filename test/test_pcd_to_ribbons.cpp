@@ -494,8 +494,8 @@ TEST(RibbonsViewer, StartsRendersAFrameAndExits)
   // A cloud given as a ribbons file: refused with the tool's code and sentence (unknown
   // extension), not as an unreadable file.
   const std::string wrong = std::string(RIBBONS_VIEWER) + " " + test_clouds::dataPath("bunny.pcd") +
-                            " --ribbons-input --exit 2>&1";
-  const int refused = std::system((wrong + " >/dev/null").c_str());
+                            " --ribbons-input --exit";
+  const int refused = std::system((wrong + " >/dev/null 2>&1").c_str());
   EXPECT_TRUE(WIFEXITED(refused));
   EXPECT_EQ(WEXITSTATUS(refused), 5);
   EXPECT_EQ(tool(test_clouds::dataPath("bunny.pcd") + " --ribbons-input").code, 5);
