@@ -13,6 +13,10 @@
 #include <omp.h>
 #endif
 
+#if defined(__GNUC__) && defined(__x86_64__)
+#include <immintrin.h>
+#endif
+
 namespace pcl_ribbons {
 namespace detail {
 
@@ -71,6 +75,77 @@ countWithinAvx2(const float* d, std::size_t n, float bound)
 }
 #endif
 
+/**
+ * The distances at most `bound` among n, packed to the front: their bits and their `id`s, in
+ * the order met; returns how many. `bits` and `ids` hold n + 8 (the loops below store whole
+ * registers). The baseline version.
+ */
+inline std::uint32_t
+selectWithin(const float* __restrict d,
+             const std::uint32_t* __restrict id,
+             std::size_t n,
+             float bound,
+             std::uint32_t* __restrict bits,
+             std::uint32_t* __restrict ids)
+{
+  std::uint32_t k = 0;
+  for (std::size_t j = 0; j < n; ++j) {
+    std::memcpy(&bits[k], &d[j], sizeof bits[k]);
+    ids[k] = id[j];
+    k += d[j] <= bound ? 1u : 0u;
+  }
+  return k;
+}
+
+#if defined(__GNUC__) && defined(__x86_64__)
+/** For each 8-bit mask, the lanes it sets, lowest first, a byte each (for a left-pack). */
+struct PackTable
+{
+  std::uint64_t lanes[256];
+  constexpr PackTable()
+    : lanes{}
+  {
+    for (int mask = 0; mask < 256; ++mask) {
+      std::uint64_t packed = 0;
+      int at = 0;
+      for (int lane = 0; lane < 8; ++lane)
+        if ((mask >> lane & 1) != 0)
+          packed |= static_cast<std::uint64_t>(lane) << (8 * at++);
+      lanes[mask] = packed;
+    }
+  }
+};
+constexpr PackTable pack_table{};
+
+// Eight at a time: the comparison's mask picks a permutation that packs the chosen lanes to the
+// front; the same comparison (ordered, so a NaN is never chosen), the same choice and order.
+__attribute__((target("avx2,popcnt"))) std::uint32_t
+selectWithinAvx2(const float* d,
+                 const std::uint32_t* id,
+                 std::size_t n,
+                 float bound,
+                 std::uint32_t* bits,
+                 std::uint32_t* ids)
+{
+  const __m256 b = _mm256_set1_ps(bound);
+  std::uint32_t k = 0;
+  std::size_t j = 0;
+  for (; j + 8 <= n; j += 8) {
+    const __m256 v = _mm256_loadu_ps(d + j);
+    const int mask = _mm256_movemask_ps(_mm256_cmp_ps(v, b, _CMP_LE_OQ));
+    const __m256i lanes =
+      _mm256_cvtepu8_epi32(_mm_cvtsi64_si128(static_cast<long long>(pack_table.lanes[mask])));
+    _mm256_storeu_si256(reinterpret_cast<__m256i*>(bits + k),
+                        _mm256_permutevar8x32_epi32(_mm256_castps_si256(v), lanes));
+    _mm256_storeu_si256(reinterpret_cast<__m256i*>(ids + k),
+                        _mm256_permutevar8x32_epi32(
+                          _mm256_loadu_si256(reinterpret_cast<const __m256i*>(id + j)), lanes));
+    k += static_cast<std::uint32_t>(_mm_popcnt_u32(static_cast<unsigned>(mask)));
+  }
+  return k + selectWithin(d + j, id + j, n - j, bound, bits + k, ids + k);
+}
+#endif
+
 std::atomic<bool> baseline_knn_loops{ false };
 
 /** The grid's inner loops: AVX2 where the CPU has it (and no test asked for the baseline). */
@@ -79,16 +154,23 @@ struct KnnLoops
   using Distances =
     void (*)(const float*, const float*, const float*, std::size_t, float, float, float, float*);
   using Count = std::uint32_t (*)(const float*, std::size_t, float);
+  using Select = std::uint32_t (*)(const float*,
+                                   const std::uint32_t*,
+                                   std::size_t,
+                                   float,
+                                   std::uint32_t*,
+                                   std::uint32_t*);
   Distances distances;
   Count count;
+  Select select;
 
   static KnnLoops choose()
   {
 #if defined(__GNUC__) && defined(__x86_64__)
     if (!baseline_knn_loops.load() && __builtin_cpu_supports("avx2"))
-      return { squaredDistancesAvx2, countWithinAvx2 };
+      return { squaredDistancesAvx2, countWithinAvx2, selectWithinAvx2 };
 #endif
-    return { squaredDistances, countWithin };
+    return { squaredDistances, countWithin, selectWithin };
   }
 };
 
@@ -337,7 +419,7 @@ answerOnGrid(const float* xyz,
     std::vector<HardRow> retry;
     Block block;
     std::vector<float> cx, cy, cz, d;
-    std::vector<std::uint32_t> cid;
+    std::vector<std::uint32_t> cid, sel_bits, sel_id;
     std::vector<std::uint64_t> chosen, sorted;
     std::vector<std::uint32_t> bucket_of, bucket_count;
     std::vector<std::uint32_t> out_idx(ask);
@@ -352,6 +434,8 @@ answerOnGrid(const float* xyz,
       d.resize(total);
       chosen.resize(total);
       sorted.resize(total);
+      sel_bits.resize(total + 8);
+      sel_id.resize(total + 8);
       bucket_of.resize(total);
       bucket_count.resize(total + 1);
       std::size_t w = 0;
@@ -393,9 +477,7 @@ answerOnGrid(const float* xyz,
       // branch-free, so vectorised), then sort what is left. Each guess takes the count within
       // a squared distance to grow in proportion to it, as on a surface (the secant through
       // zero), aiming at 1.12 ask; where a guess leaves (below, bound), bisection. Which bound
-      // is reached changes how many candidates are sorted, never the ask nearest. Each
-      // candidate is one key: the distance's bits (non-negative floats order as their bits)
-      // then the index, so that ties go to the lower index.
+      // is reached changes how many candidates are sorted, never the ask nearest.
       const float* __restrict dist = d.data();
       const float target = 1.12f * static_cast<float>(ask);
       float below = 0.f;
@@ -414,46 +496,52 @@ answerOnGrid(const float* xyz,
         const float guess = within > 0 ? mid * (target / static_cast<float>(within)) : -1.f;
         mid = guess > below && guess < bound ? guess : 0.5f * (below + bound);
       }
-      std::uint32_t n = 0;
-      for (std::size_t j = 0; j < total; ++j) {
-        std::uint32_t bits_of_d;
-        std::memcpy(&bits_of_d, &dist[j], sizeof bits_of_d);
-        chosen[n] = static_cast<std::uint64_t>(bits_of_d) << 32 | cid[j];
-        n += dist[j] <= bound ? 1u : 0u;
-      }
+      // The candidates within the bound, packed; then one key each: the distance's bits
+      // (non-negative floats order as their bits) then the index, so that ties go to the lower
+      // index.
+      std::uint32_t* __restrict cand_bits = sel_bits.data();
+      std::uint32_t* __restrict cand_id = sel_id.data();
+      const std::uint32_t n = loops.select(dist, cid.data(), total, bound, cand_bits, cand_id);
       // A counting sort into n buckets of distance (on a surface, distances squared spread
       // about evenly up to the bound) leaves the keys nearly sorted for an insertion sort.
-      std::fill(bucket_count.begin(), bucket_count.begin() + n + 1, 0u);
+      std::uint64_t* __restrict keys = chosen.data();
+      std::uint64_t* __restrict sorted_keys = sorted.data();
+      std::uint32_t* __restrict bucket = bucket_of.data();
+      std::uint32_t* __restrict in_bucket = bucket_count.data();
+      std::fill(in_bucket, in_bucket + n + 1, 0u);
       const float per_bucket = bound > 0.f ? static_cast<float>(n) / bound : 0.f;
+      const float last_bucket = static_cast<float>(n - 1);
       for (std::uint32_t j = 0; j < n; ++j) {
-        const auto bits_of_d = static_cast<std::uint32_t>(chosen[j] >> 32);
         float dj;
-        std::memcpy(&dj, &bits_of_d, sizeof dj);
-        const auto b =
-          static_cast<std::uint32_t>(std::min(dj * per_bucket, static_cast<float>(n - 1)));
-        bucket_of[j] = b;
-        ++bucket_count[b + 1];
+        std::memcpy(&dj, &cand_bits[j], sizeof dj);
+        keys[j] = static_cast<std::uint64_t>(cand_bits[j]) << 32 | cand_id[j];
+        const auto b = static_cast<std::uint32_t>(std::min(dj * per_bucket, last_bucket));
+        bucket[j] = b;
+        ++in_bucket[b + 1];
       }
       for (std::uint32_t b = 1; b <= n; ++b)
-        bucket_count[b] += bucket_count[b - 1];
+        in_bucket[b] += in_bucket[b - 1];
       for (std::uint32_t j = 0; j < n; ++j)
-        sorted[bucket_count[bucket_of[j]]++] = chosen[j];
+        sorted_keys[in_bucket[bucket[j]]++] = keys[j];
       for (std::uint32_t j = 1; j < n; ++j) {
-        const std::uint64_t key = sorted[j];
+        const std::uint64_t key = sorted_keys[j];
         std::uint32_t at_j = j;
-        for (; at_j > 0 && sorted[at_j - 1] > key; --at_j)
-          sorted[at_j] = sorted[at_j - 1];
-        sorted[at_j] = key;
+        for (; at_j > 0 && sorted_keys[at_j - 1] > key; --at_j)
+          sorted_keys[at_j] = sorted_keys[at_j - 1];
+        sorted_keys[at_j] = key;
       }
-      chosen.swap(sorted);
+      float* __restrict answer_dst = out_dst.data();
+      std::uint32_t* __restrict answer_idx = out_idx.data();
+      float* __restrict seen = previous.data();
       for (std::size_t j = 0; j < ask; ++j) {
-        const auto bits_of_d = static_cast<std::uint32_t>(chosen[j] >> 32);
-        std::memcpy(&out_dst[j], &bits_of_d, sizeof bits_of_d);
-        out_idx[j] = static_cast<std::uint32_t>(chosen[j]);
-        const float* p = xyz + 3 * static_cast<std::size_t>(out_idx[j]);
-        previous[3 * j] = p[0];
-        previous[3 * j + 1] = p[1];
-        previous[3 * j + 2] = p[2];
+        const auto bits_of_d = static_cast<std::uint32_t>(sorted_keys[j] >> 32);
+        std::memcpy(&answer_dst[j], &bits_of_d, sizeof bits_of_d);
+        const auto idx = static_cast<std::uint32_t>(sorted_keys[j]);
+        answer_idx[j] = idx;
+        const float* p = xyz + 3 * static_cast<std::size_t>(idx);
+        seen[3 * j] = p[0];
+        seen[3 * j + 1] = p[1];
+        seen[3 * j + 2] = p[2];
       }
       have_previous = true;
       double margin = std::numeric_limits<double>::max();
