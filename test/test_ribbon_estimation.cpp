@@ -558,6 +558,17 @@ awkwardCloud()
   return points;
 }
 
+/** A square lattice, exact in floats: equal distances everywhere, to be ordered by index. */
+std::vector<Eigen::Vector3f>
+latticeCloud()
+{
+  std::vector<Eigen::Vector3f> points;
+  for (int i = 0; i < 80; ++i)
+    for (int j = 0; j < 80; ++j)
+      points.emplace_back(static_cast<float>(i) / 64.f, static_cast<float>(j) / 64.f, 0.25f);
+  return points;
+}
+
 } // namespace
 
 TEST(RibbonEstimation, TheGridSearchAnswersMostRowsAndLeavesTheRestToTheTree)
@@ -610,44 +621,60 @@ TEST(RibbonEstimation, TheGridAndTheTreeGiveTheSameNeighboursOnAnAwkwardCloud)
   // Both searches are exact with ties to the lower index: the same table to the bit, with one
   // thread and with three, with the grid's AVX2 loops and without, and the brute force's answer
   // on a sample of rows (distances between the points centred on their box, as the search takes
-  // them).
-  const auto rows = spatialRows(awkwardCloud());
-  Eigen::Vector3f lo = rows.xyz[0], hi = rows.xyz[0];
-  for (const auto& p : rows.xyz) {
-    lo = lo.cwiseMin(p);
-    hi = hi.cwiseMax(p);
-  }
-  const Eigen::Vector3f centre = 0.5f * (lo + hi);
-  using pcl_ribbons::detail::KnnMethod;
-  for (const int k : { 12, 32 }) {
-    const auto grid = pcl_ribbons::detail::searchNeighbours(rows, { k, 0.0, KnnMethod::grid }, 1);
-    const auto grid3 = pcl_ribbons::detail::searchNeighbours(rows, { k, 0.0, KnnMethod::grid }, 3);
-    const auto tree =
-      pcl_ribbons::detail::searchNeighbours(rows, { k, 0.0, KnnMethod::kd_tree }, 2);
-    EXPECT_EQ(grid.offsets, tree.offsets);
-    EXPECT_EQ(grid.indices, tree.indices);
-    EXPECT_EQ(grid.sqr_distances, tree.sqr_distances);
-    EXPECT_EQ(grid.indices, grid3.indices);
-    EXPECT_EQ(grid.sqr_distances, grid3.sqr_distances);
-    // The grid's loops for the baseline CPU, where the AVX2 ones ran above (on a CPU with it).
-    pcl_ribbons::detail::useBaselineKnnLoops(true);
-    const auto baseline =
-      pcl_ribbons::detail::searchNeighbours(rows, { k, 0.0, KnnMethod::grid }, 2);
-    pcl_ribbons::detail::useBaselineKnnLoops(false);
-    EXPECT_EQ(grid.indices, baseline.indices);
-    EXPECT_EQ(grid.sqr_distances, baseline.sqr_distances);
-    std::vector<std::pair<float, int>> d2(rows.size());
-    for (std::size_t r = 0; r < rows.size(); r += 61) {
-      for (std::size_t q = 0; q < rows.size(); ++q) {
-        const Eigen::Vector3f e = (rows.xyz[r] - centre) - (rows.xyz[q] - centre);
-        d2[q] = { e.x() * e.x() + e.y() * e.y() + e.z() * e.z(), static_cast<int>(q) };
-      }
-      d2[r].first = std::numeric_limits<float>::infinity(); // not itself
-      std::partial_sort(d2.begin(), d2.begin() + k, d2.end());
-      ASSERT_EQ(grid.count(r), static_cast<std::size_t>(k));
-      for (int j = 0; j < k; ++j) {
-        EXPECT_EQ(grid.sqr_distances[grid.offsets[r] + j], d2[j].first) << r << " " << j;
-        EXPECT_EQ(grid.indices[grid.offsets[r] + j], d2[j].second) << r << " " << j;
+  // them). On the awkward cloud and on a lattice, whose equal distances the grid answers itself.
+  for (const bool lattice : { false, true }) {
+    SCOPED_TRACE(lattice ? "lattice" : "awkward cloud");
+    const auto rows = spatialRows(lattice ? latticeCloud() : awkwardCloud());
+    if (lattice) {
+      std::vector<float> xyz;
+      for (const auto& p : rows.xyz)
+        xyz.insert(xyz.end(), { p.x(), p.y(), p.z() });
+      struct Ignore : pcl_ribbons::detail::KnnRowSink
+      {
+        void write(std::uint32_t, const std::uint32_t*, const float*, std::size_t) override {}
+      } ignore;
+      std::vector<pcl_ribbons::detail::HardRow> hard;
+      ASSERT_TRUE(pcl_ribbons::detail::gridNearest(xyz.data(), rows.size(), 33, 2, ignore, hard));
+      EXPECT_LE(hard.size(), rows.size() / 100);
+    }
+    Eigen::Vector3f lo = rows.xyz[0], hi = rows.xyz[0];
+    for (const auto& p : rows.xyz) {
+      lo = lo.cwiseMin(p);
+      hi = hi.cwiseMax(p);
+    }
+    const Eigen::Vector3f centre = 0.5f * (lo + hi);
+    using pcl_ribbons::detail::KnnMethod;
+    for (const int k : { 12, 32 }) {
+      const auto grid = pcl_ribbons::detail::searchNeighbours(rows, { k, 0.0, KnnMethod::grid }, 1);
+      const auto grid3 =
+        pcl_ribbons::detail::searchNeighbours(rows, { k, 0.0, KnnMethod::grid }, 3);
+      const auto tree =
+        pcl_ribbons::detail::searchNeighbours(rows, { k, 0.0, KnnMethod::kd_tree }, 2);
+      EXPECT_EQ(grid.offsets, tree.offsets);
+      EXPECT_EQ(grid.indices, tree.indices);
+      EXPECT_EQ(grid.sqr_distances, tree.sqr_distances);
+      EXPECT_EQ(grid.indices, grid3.indices);
+      EXPECT_EQ(grid.sqr_distances, grid3.sqr_distances);
+      // The grid's loops for the baseline CPU, where the AVX2 ones ran above (on a CPU with it).
+      pcl_ribbons::detail::useBaselineKnnLoops(true);
+      const auto baseline =
+        pcl_ribbons::detail::searchNeighbours(rows, { k, 0.0, KnnMethod::grid }, 2);
+      pcl_ribbons::detail::useBaselineKnnLoops(false);
+      EXPECT_EQ(grid.indices, baseline.indices);
+      EXPECT_EQ(grid.sqr_distances, baseline.sqr_distances);
+      std::vector<std::pair<float, int>> d2(rows.size());
+      for (std::size_t r = 0; r < rows.size(); r += 61) {
+        for (std::size_t q = 0; q < rows.size(); ++q) {
+          const Eigen::Vector3f e = (rows.xyz[r] - centre) - (rows.xyz[q] - centre);
+          d2[q] = { e.x() * e.x() + e.y() * e.y() + e.z() * e.z(), static_cast<int>(q) };
+        }
+        d2[r].first = std::numeric_limits<float>::infinity(); // not itself
+        std::partial_sort(d2.begin(), d2.begin() + k, d2.end());
+        ASSERT_EQ(grid.count(r), static_cast<std::size_t>(k));
+        for (int j = 0; j < k; ++j) {
+          EXPECT_EQ(grid.sqr_distances[grid.offsets[r] + j], d2[j].first) << r << " " << j;
+          EXPECT_EQ(grid.indices[grid.offsets[r] + j], d2[j].second) << r << " " << j;
+        }
       }
     }
   }

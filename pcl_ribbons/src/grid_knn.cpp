@@ -76,22 +76,22 @@ countWithinAvx2(const float* d, std::size_t n, float bound)
 #endif
 
 /**
- * The distances at most `bound` among n, packed to the front: their bits and their `id`s, in
- * the order met; returns how many. `bits` and `ids` hold n + 8 (the loops below store whole
- * registers). The baseline version.
+ * The distances at most `bound` among n, packed to the front: their bits and their positions
+ * (first + j), in the order met; returns how many. `bits` and `at` hold n + 8 (the loops below
+ * store whole registers). The baseline version.
  */
 inline std::uint32_t
 selectWithin(const float* __restrict d,
-             const std::uint32_t* __restrict id,
              std::size_t n,
              float bound,
+             std::uint32_t first,
              std::uint32_t* __restrict bits,
-             std::uint32_t* __restrict ids)
+             std::uint32_t* __restrict at)
 {
   std::uint32_t k = 0;
   for (std::size_t j = 0; j < n; ++j) {
     std::memcpy(&bits[k], &d[j], sizeof bits[k]);
-    ids[k] = id[j];
+    at[k] = first + static_cast<std::uint32_t>(j);
     k += d[j] <= bound ? 1u : 0u;
   }
   return k;
@@ -121,13 +121,16 @@ constexpr PackTable pack_table{};
 // front; the same comparison (ordered, so a NaN is never chosen), the same choice and order.
 __attribute__((target("avx2,popcnt"))) std::uint32_t
 selectWithinAvx2(const float* d,
-                 const std::uint32_t* id,
                  std::size_t n,
                  float bound,
+                 std::uint32_t first,
                  std::uint32_t* bits,
-                 std::uint32_t* ids)
+                 std::uint32_t* at)
 {
   const __m256 b = _mm256_set1_ps(bound);
+  const __m256i eight = _mm256_set1_epi32(8);
+  __m256i position = _mm256_add_epi32(_mm256_set1_epi32(static_cast<int>(first)),
+                                      _mm256_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7));
   std::uint32_t k = 0;
   std::size_t j = 0;
   for (; j + 8 <= n; j += 8) {
@@ -137,12 +140,13 @@ selectWithinAvx2(const float* d,
       _mm256_cvtepu8_epi32(_mm_cvtsi64_si128(static_cast<long long>(pack_table.lanes[mask])));
     _mm256_storeu_si256(reinterpret_cast<__m256i*>(bits + k),
                         _mm256_permutevar8x32_epi32(_mm256_castps_si256(v), lanes));
-    _mm256_storeu_si256(reinterpret_cast<__m256i*>(ids + k),
-                        _mm256_permutevar8x32_epi32(
-                          _mm256_loadu_si256(reinterpret_cast<const __m256i*>(id + j)), lanes));
+    _mm256_storeu_si256(reinterpret_cast<__m256i*>(at + k),
+                        _mm256_permutevar8x32_epi32(position, lanes));
+    position = _mm256_add_epi32(position, eight);
     k += static_cast<std::uint32_t>(_mm_popcnt_u32(static_cast<unsigned>(mask)));
   }
-  return k + selectWithin(d + j, id + j, n - j, bound, bits + k, ids + k);
+  return k +
+         selectWithin(d + j, n - j, bound, first + static_cast<std::uint32_t>(j), bits + k, at + k);
 }
 #endif
 
@@ -155,9 +159,9 @@ struct KnnLoops
     void (*)(const float*, const float*, const float*, std::size_t, float, float, float, float*);
   using Count = std::uint32_t (*)(const float*, std::size_t, float);
   using Select = std::uint32_t (*)(const float*,
-                                   const std::uint32_t*,
                                    std::size_t,
                                    float,
+                                   std::uint32_t,
                                    std::uint32_t*,
                                    std::uint32_t*);
   Distances distances;
@@ -419,11 +423,12 @@ answerOnGrid(const float* xyz,
     std::vector<HardRow> retry;
     Block block;
     std::vector<float> cx, cy, cz, d;
-    std::vector<std::uint32_t> cid, sel_bits, sel_id;
+    std::vector<std::uint32_t> cid, sel_bits, sel_at;
     std::vector<std::uint64_t> chosen, sorted;
     std::vector<std::uint32_t> bucket_of, bucket_count;
     std::vector<std::uint32_t> out_idx(ask);
-    std::vector<float> out_dst(ask), previous(3 * ask);
+    std::vector<float> out_dst(ask);
+    std::vector<std::uint32_t> previous(ask); // the previous row's answer, positions in the block
     bool have_previous = false;
     const auto gather = [&]() {
       const std::size_t total = block.total;
@@ -435,7 +440,7 @@ answerOnGrid(const float* xyz,
       chosen.resize(total);
       sorted.resize(total);
       sel_bits.resize(total + 8);
-      sel_id.resize(total + 8);
+      sel_at.resize(total + 8);
       bucket_of.resize(total);
       bucket_count.resize(total + 1);
       std::size_t w = 0;
@@ -459,14 +464,12 @@ answerOnGrid(const float* xyz,
       // answers and rows the grid answers agree to the bit.
       loops.distances(cx.data(), cy.data(), cz.data(), total, qx, qy, qz, d.data());
       // The previous row's answer (its points, in this block) bounds this row's ask-th nearest.
+      const float* __restrict dist = d.data();
       float bound = std::numeric_limits<float>::infinity();
       if (have_previous) {
         bound = 0.f;
-        for (std::size_t j = 0; j < ask; ++j) {
-          const float ex = qx - previous[3 * j], ey = qy - previous[3 * j + 1],
-                      ez = qz - previous[3 * j + 2];
-          bound = std::max(bound, ex * ex + ey * ey + ez * ez);
-        }
+        for (std::size_t j = 0; j < ask; ++j)
+          bound = std::max(bound, dist[previous[j]]);
       }
       if (!(bound < std::numeric_limits<float>::infinity())) {
         bound = 0.f;
@@ -478,7 +481,6 @@ answerOnGrid(const float* xyz,
       // a squared distance to grow in proportion to it, as on a surface (the secant through
       // zero), aiming at 1.12 ask; where a guess leaves (below, bound), bisection. Which bound
       // is reached changes how many candidates are sorted, never the ask nearest.
-      const float* __restrict dist = d.data();
       const float target = 1.12f * static_cast<float>(ask);
       float below = 0.f;
       // The first count is at the previous row's bound itself (often already narrow enough;
@@ -497,11 +499,10 @@ answerOnGrid(const float* xyz,
         mid = guess > below && guess < bound ? guess : 0.5f * (below + bound);
       }
       // The candidates within the bound, packed; then one key each: the distance's bits
-      // (non-negative floats order as their bits) then the index, so that ties go to the lower
-      // index.
+      // (non-negative floats order as their bits) then the position in the block.
       std::uint32_t* __restrict cand_bits = sel_bits.data();
-      std::uint32_t* __restrict cand_id = sel_id.data();
-      const std::uint32_t n = loops.select(dist, cid.data(), total, bound, cand_bits, cand_id);
+      std::uint32_t* __restrict cand_at = sel_at.data();
+      const std::uint32_t n = loops.select(dist, total, bound, 0, cand_bits, cand_at);
       // A counting sort into n buckets of distance (on a surface, distances squared spread
       // about evenly up to the bound) leaves the keys nearly sorted for an insertion sort.
       std::uint64_t* __restrict keys = chosen.data();
@@ -514,7 +515,7 @@ answerOnGrid(const float* xyz,
       for (std::uint32_t j = 0; j < n; ++j) {
         float dj;
         std::memcpy(&dj, &cand_bits[j], sizeof dj);
-        keys[j] = static_cast<std::uint64_t>(cand_bits[j]) << 32 | cand_id[j];
+        keys[j] = static_cast<std::uint64_t>(cand_bits[j]) << 32 | cand_at[j];
         const auto b = static_cast<std::uint32_t>(std::min(dj * per_bucket, last_bucket));
         bucket[j] = b;
         ++in_bucket[b + 1];
@@ -530,18 +531,33 @@ answerOnGrid(const float* xyz,
           sorted_keys[at_j] = sorted_keys[at_j - 1];
         sorted_keys[at_j] = key;
       }
+      // Equal distances go to the lower index, not the lower position: each run of them that
+      // starts among the ask nearest (all of it is within the bound) is ordered by index.
+      const std::uint32_t* __restrict index_at = cid.data();
+      const auto indexOf = [&](std::uint64_t key) {
+        return index_at[static_cast<std::uint32_t>(key)];
+      };
+      for (std::uint32_t j = 0; j + 1 < n && j < ask;) {
+        std::uint32_t end = j + 1;
+        while (end < n && sorted_keys[end] >> 32 == sorted_keys[j] >> 32)
+          ++end;
+        for (std::uint32_t t = j + 1; t < end; ++t) {
+          const std::uint64_t key = sorted_keys[t];
+          std::uint32_t at_t = t;
+          for (; at_t > j && indexOf(sorted_keys[at_t - 1]) > indexOf(key); --at_t)
+            sorted_keys[at_t] = sorted_keys[at_t - 1];
+          sorted_keys[at_t] = key;
+        }
+        j = end;
+      }
       float* __restrict answer_dst = out_dst.data();
       std::uint32_t* __restrict answer_idx = out_idx.data();
-      float* __restrict seen = previous.data();
+      std::uint32_t* __restrict seen = previous.data();
       for (std::size_t j = 0; j < ask; ++j) {
         const auto bits_of_d = static_cast<std::uint32_t>(sorted_keys[j] >> 32);
         std::memcpy(&answer_dst[j], &bits_of_d, sizeof bits_of_d);
-        const auto idx = static_cast<std::uint32_t>(sorted_keys[j]);
-        answer_idx[j] = idx;
-        const float* p = xyz + 3 * static_cast<std::size_t>(idx);
-        seen[3 * j] = p[0];
-        seen[3 * j + 1] = p[1];
-        seen[3 * j + 2] = p[2];
+        seen[j] = static_cast<std::uint32_t>(sorted_keys[j]);
+        answer_idx[j] = index_at[seen[j]];
       }
       have_previous = true;
       double margin = std::numeric_limits<double>::max();
