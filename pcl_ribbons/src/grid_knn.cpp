@@ -520,8 +520,10 @@ answerOnGrid(const float* xyz,
         bucket[j] = b;
         ++in_bucket[b + 1];
       }
-      for (std::uint32_t b = 1; b <= n; ++b)
-        in_bucket[b] += in_bucket[b - 1];
+      for (std::uint32_t b = 1, sum = 0; b <= n; ++b) {
+        sum += in_bucket[b]; // the running sum in a register, not through memory
+        in_bucket[b] = sum;
+      }
       for (std::uint32_t j = 0; j < n; ++j)
         sorted_keys[in_bucket[bucket[j]]++] = keys[j];
       for (std::uint32_t j = 1; j < n; ++j) {
