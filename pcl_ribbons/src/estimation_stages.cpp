@@ -1146,12 +1146,29 @@ struct SideCandidates
     std::uint64_t front[kept_per_side];
     std::fill(front, front + kept_per_side, ~std::uint64_t{ 0 });
     std::uint64_t* k = key[s];
+    // Each exchange without a branch: GCC made some of std::min's and std::max's branches,
+    // which mispredicted about once a key (cachegrind: 21 mispredictions a point in this pass,
+    // 7.5 after). Two conditional moves on x86-64 (the lesser stays, the greater goes on; the
+    // operands early-clobbered, as `lesser` is written before `f` is read); elsewhere masks
+    // (the same exchange, twice the instructions).
     for (std::uint32_t j = 0; j < count[s]; ++j) {
       std::uint64_t x = k[j];
       for (std::size_t i = 0; i < kept_per_side; ++i) {
-        const std::uint64_t lo = std::min(front[i], x);
-        x = std::max(front[i], x);
-        front[i] = lo;
+        const std::uint64_t f = front[i];
+#if defined(__GNUC__) && defined(__x86_64__)
+        std::uint64_t lesser = f;
+        asm("cmpq %[f], %[x]\n\t"
+            "cmovbq %[x], %[lesser]\n\t"
+            "cmovbq %[f], %[x]"
+            : [lesser] "+&r"(lesser), [x] "+&r"(x)
+            : [f] "r"(f)
+            : "cc");
+        front[i] = lesser;
+#else
+        const std::uint64_t swap = (f ^ x) & (std::uint64_t{ 0 } - std::uint64_t{ x < f });
+        front[i] = f ^ swap; // the lesser
+        x ^= swap;           // the greater goes on
+#endif
       }
     }
     std::copy(front, front + kept_per_side, k);
