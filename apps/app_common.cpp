@@ -64,14 +64,14 @@ hasField(const pcl::PCLPointCloud2& c, const char* name)
   return field(c, name) != nullptr;
 }
 
-/** Field f of the point whose data start at byte `point`, as a float. */
-float
-readAsFloat(const pcl::PCLPointCloud2& c, std::size_t point, const pcl::PCLPointField& f)
+/** Field f of the point whose data start at byte `point`, as a double (exact for every type). */
+double
+readAsDouble(const pcl::PCLPointCloud2& c, std::size_t point, const pcl::PCLPointField& f)
 {
   const std::uint8_t* b = c.data.data() + point + f.offset;
   auto get = [b](auto v) {
     std::memcpy(&v, b, sizeof(v));
-    return static_cast<float>(v);
+    return static_cast<double>(v);
   };
   switch (f.datatype) {
     case pcl::PCLPointField::FLOAT64:
@@ -93,6 +93,13 @@ readAsFloat(const pcl::PCLPointCloud2& c, std::size_t point, const pcl::PCLPoint
   }
 }
 
+/** As readAsDouble, as a float (the same as the stored value cast to float directly). */
+float
+readAsFloat(const pcl::PCLPointCloud2& c, std::size_t point, const pcl::PCLPointField& f)
+{
+  return static_cast<float>(readAsDouble(c, point, f));
+}
+
 pcl_ribbons::DirectionField
 parseField(const std::string& name)
 {
@@ -107,6 +114,7 @@ template<typename PointT>
 PipelineResult
 estimateAndLink(const typename pcl::PointCloud<PointT>::Ptr& cloud,
                 const pcl::PointCloud<pcl_ribbons::Direction>::ConstPtr& directions,
+                const Eigen::Vector3d& origin,
                 const PipelineOptions& o,
                 Progress& progress,
                 Timings& t)
@@ -131,7 +139,8 @@ estimateAndLink(const typename pcl::PointCloud<PointT>::Ptr& cloud,
   if (o.viewpoint == "sensor")
     est.useSensorOriginAsViewPoint();
   else if (!o.viewpoint.empty()) {
-    const Eigen::Vector3f vp = parseViewpoint(o.viewpoint);
+    // Given in the input's coordinates: relative to the origin, as the points are.
+    const Eigen::Vector3f vp = (parseViewpoint(o.viewpoint).cast<double>() - origin).cast<float>();
     est.setViewPoint(vp.x(), vp.y(), vp.z());
   }
   pcl_ribbons::reserveFrameCloud(r.frames, cloud->size());
@@ -355,6 +364,17 @@ loadCloud(const std::string& path)
     throw Failure(no_finite_point,
                   path + " holds " + std::to_string(n) +
                     " points but none with finite coordinates.");
+  if (c.double_xyz)
+    for (std::size_t i = 0; i < n; ++i) {
+      Eigen::Vector3d p;
+      for (int a = 0; a < 3; ++a)
+        p[a] = readAsDouble(c.fields, i * c.fields.point_step, *axis[a]);
+      if (p.allFinite()) {
+        c.origin = pcl_ribbons::doubleCoordinatesOrigin(p);
+        c.sensor_origin = (c.sensor_origin.cast<double>() - c.origin).cast<float>();
+        break;
+      }
+    }
   return c;
 }
 
@@ -413,7 +433,10 @@ parseViewpoint(const std::string& text)
 
 namespace {
 
-/** The cloud's points as PointT; x, y, z stored as double are converted to float here. */
+/**
+ * The cloud's points as PointT; x, y, z stored as double are converted to float here, less the
+ * cloud's origin.
+ */
 template<typename PointT>
 typename pcl::PointCloud<PointT>::Ptr
 pointsOf(const LoadedCloud& cloud)
@@ -427,7 +450,8 @@ pointsOf(const LoadedCloud& cloud)
                                           field(cloud.fields, "z") };
     for (std::size_t i = 0; i < pts->size(); ++i)
       for (int a = 0; a < 3; ++a)
-        (*pts)[i].data[a] = readAsFloat(cloud.fields, i * cloud.fields.point_step, *axis[a]);
+        (*pts)[i].data[a] = static_cast<float>(
+          readAsDouble(cloud.fields, i * cloud.fields.point_step, *axis[a]) - cloud.origin[a]);
   }
   return pts;
 }
@@ -484,7 +508,9 @@ runPipeline(const LoadedCloud& cloud, const PipelineOptions& o, Progress& progre
     else
       checkMemory(pts->size(), 0, static_cast<std::size_t>(std::max(o.k, o.wide_k)));
     using PointT = typename std::decay_t<decltype(*pts)>::PointType;
-    return estimateAndLink<PointT>(pts, directions, o, progress, t);
+    PipelineResult r = estimateAndLink<PointT>(pts, directions, cloud.origin, o, progress, t);
+    r.origin = cloud.origin;
+    return r;
   };
   if (cloud.has_normals && o.use_normals)
     return run(pointsOf<pcl::PointNormal>(cloud));
@@ -541,6 +567,7 @@ loadRibbons(const std::string& path, const PipelineOptions& po)
       shared = r.full.u->ribbon_of[p] >= 0 && r.full.v->ribbon_of[p] >= 0;
   r.full.sets_share_nodes = shared || !(r.full.u && r.full.v);
   r.threads_used = pcl_ribbons::detail::resolveThreadCount(po.threads);
+  r.origin = c.origin;
   return r;
 }
 

@@ -93,6 +93,11 @@ struct LoadedCloud
   Eigen::Vector3f sensor_origin = Eigen::Vector3f::Zero(); ///< a PCD's VIEWPOINT; 0 for PLY
   Eigen::Quaternionf sensor_orientation = Eigen::Quaternionf::Identity();
   bool double_xyz = false; ///< x, y, z were stored as double: converted to float on use
+  /**
+   * What is subtracted from x, y, z stored as double before they become floats
+   * (pcl_ribbons::doubleCoordinatesOrigin); sensor_origin is relative to it too. Zero otherwise.
+   */
+  Eigen::Vector3d origin = Eigen::Vector3d::Zero();
 };
 
 /**
@@ -159,6 +164,8 @@ struct PipelineResult
   Ribbons full;                                     ///< the ribbons of the input
   int threads_used = 0;
   std::size_t valid = 0;
+  /** The input's coordinates are the frames' plus this (LoadedCloud::origin). */
+  Eigen::Vector3d origin = Eigen::Vector3d::Zero();
 };
 
 /** Refuses (unknown_extension) an INPUT for --ribbons-input that is not a .ply. */

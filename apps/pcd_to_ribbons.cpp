@@ -75,6 +75,7 @@ struct Made
 {
   std::size_t points = 0, valid = 0, lod_points = 0;
   int threads_used = 0;
+  Eigen::Vector3d origin = Eigen::Vector3d::Zero(); ///< the input's coordinates less the outputs'
   RibbonFigures figures;
   Timings t;
   double total = 0.0;
@@ -156,11 +157,13 @@ writeFrames(const std::string& path, const LoadedCloud& cloud, const PipelineRes
   for (const auto& f : fields)
     h << " " << std::max<std::uint32_t>(1, f.count);
   const Eigen::Quaternionf& q = cloud.sensor_orientation;
+  // The input's x, y, z are kept as they are (not less the origin), and so is its viewpoint.
+  const Eigen::Vector3f sensor = (cloud.sensor_origin.cast<double>() + cloud.origin).cast<float>();
   h.precision(std::numeric_limits<float>::max_digits10); // the viewpoint to the bit
-  h << "\nWIDTH " << merged.width << "\nHEIGHT " << merged.height << "\nVIEWPOINT "
-    << cloud.sensor_origin.x() << " " << cloud.sensor_origin.y() << " " << cloud.sensor_origin.z()
-    << " " << q.w() << " " << q.x() << " " << q.y() << " " << q.z() << "\nPOINTS "
-    << static_cast<std::size_t>(merged.width) * merged.height << "\nDATA binary\n";
+  h << "\nWIDTH " << merged.width << "\nHEIGHT " << merged.height << "\nVIEWPOINT " << sensor.x()
+    << " " << sensor.y() << " " << sensor.z() << " " << q.w() << " " << q.x() << " " << q.y() << " "
+    << q.z() << "\nPOINTS " << static_cast<std::size_t>(merged.width) * merged.height
+    << "\nDATA binary\n";
   pcl_ribbons::detail::AtomicFile file(path);
   file.write(h.str());
   std::vector<std::pair<std::size_t, std::size_t>> copies; // offset, bytes
@@ -250,6 +253,9 @@ statsHead(const Request& q, const Made& m, nlohmann::ordered_json parameters)
   j["parameters"] = std::move(parameters);
   j["points"] = m.points;
   j["valid_points"] = m.valid;
+  // What the outputs' coordinates are relative to (x, y, z stored as double far from zero keep
+  // their precision as floats): the input's own are theirs plus this.
+  j["origin"] = { m.origin.x(), m.origin.y(), m.origin.z() };
   j["threads"] = m.threads_used;
   if (f.has_u)
     j["u"] = statsJson(f.u);
@@ -425,6 +431,7 @@ public:
     return n;
   }
   Eigen::Vector3f sensorOrigin() const override { return s_.sensorOrigin(); }
+  Eigen::Vector3d origin() const override { return s_.origin(); }
 
 private:
   template<class F>
@@ -490,8 +497,9 @@ runTiled(const Request& q, OutputFiles& files)
       whole = loadCloud(q.input);
       t.load = seconds(t0);
       progress.done();
-      file_source =
-        std::make_unique<pcl_ribbons::CloudPointSource>(whole.fields, whole.sensor_origin);
+      // The source finds the same origin itself, and takes the sensor in the input's coordinates.
+      file_source = std::make_unique<pcl_ribbons::CloudPointSource>(
+        whole.fields, (whole.sensor_origin.cast<double>() + whole.origin).cast<float>());
     }
   } catch (const pcl_ribbons::RibbonFileError& e) {
     throw Failure(unreadable_input, e.what());
@@ -508,8 +516,8 @@ runTiled(const Request& q, OutputFiles& files)
   p.threads = po.threads;
   p.orient = !po.viewpoint.empty();
   p.sensor_viewpoint = po.viewpoint == "sensor";
-  if (p.orient && !p.sensor_viewpoint)
-    p.viewpoint = parseViewpoint(po.viewpoint);
+  if (p.orient && !p.sensor_viewpoint) // relative to the origin, as the rows are
+    p.viewpoint = (parseViewpoint(po.viewpoint).cast<double>() - source.origin()).cast<float>();
   const char* tmp = std::getenv("TMPDIR");
   p.work_dir = !q.temp_dir.empty() ? q.temp_dir : tmp && *tmp ? tmp : "/tmp";
   double tile = q.tile_size;
@@ -542,15 +550,17 @@ runTiled(const Request& q, OutputFiles& files)
     {
       OutputFiles& files;
       const std::string& path;
+      Eigen::Vector3d origin;
       std::unique_ptr<pcl_ribbons::RibbonPlyWriter> w;
-      LateWriter(OutputFiles& f, const std::string& p)
+      LateWriter(OutputFiles& f, const std::string& p, const Eigen::Vector3d& o)
         : files(f)
         , path(p)
+        , origin(o)
       {
       }
       void begin(std::uint64_t rows, std::uint64_t ribbons) override
       {
-        w = std::make_unique<pcl_ribbons::RibbonPlyWriter>(files.temporaryFor(path));
+        w = std::make_unique<pcl_ribbons::RibbonPlyWriter>(files.temporaryFor(path), origin);
         w->begin(rows, ribbons);
       }
       void frames(const pcl_ribbons::FrameRow* f, std::size_t n) override { w->frames(f, n); }
@@ -561,7 +571,7 @@ runTiled(const Request& q, OutputFiles& files)
         w->ribbon(d, rib, n);
       }
       void commit() override { w->commit(); }
-    } writer(files, q.out.ribbons);
+    } writer(files, q.out.ribbons, source.origin());
     r = computeTiled(source, p, writer, q.input);
   }
   else {
@@ -590,6 +600,7 @@ runTiled(const Request& q, OutputFiles& files)
   t.linking = r.seconds_linking;
   t.writing = r.seconds_writing;
   m.points = r.rows;
+  m.origin = source.origin();
   m.valid = r.valid;
   m.threads_used = pcl_ribbons::detail::resolveThreadCount(po.threads);
   RibbonFigures& f = m.figures;
@@ -655,6 +666,7 @@ run(const Request& q, OutputFiles& files)
   m.points = q.ribbons_input ? full.full.graph->rows() : full.frames.size();
   m.valid = full.valid;
   m.threads_used = full.threads_used;
+  m.origin = full.origin;
   m.lod_points = r.graph->size();
 
   t0 = std::chrono::steady_clock::now();
@@ -664,9 +676,11 @@ run(const Request& q, OutputFiles& files)
       pcl_ribbons::saveRibbonsVTP(files.temporaryFor(q.out.ribbons),
                                   *r.graph,
                                   r.sets(),
-                                  po.lod == 0 ? inputColours(cloud) : std::vector<std::uint8_t>{});
+                                  po.lod == 0 ? inputColours(cloud) : std::vector<std::uint8_t>{},
+                                  full.origin);
     else
-      pcl_ribbons::saveRibbonsPLY(files.temporaryFor(q.out.ribbons), *r.graph, r.sets());
+      pcl_ribbons::saveRibbonsPLY(
+        files.temporaryFor(q.out.ribbons), *r.graph, r.sets(), full.origin);
     progress.done();
   }
   if (!q.out.frames.empty()) {
@@ -758,6 +772,12 @@ report(const Request& q, const Made& m)
               m.t.decimation,
               m.t.rendering,
               m.total);
+  if (m.origin != Eigen::Vector3d::Zero())
+    std::printf("  coordinates relative to the origin %.17g %.17g %.17g (the input's are far from "
+                "zero, stored as double: add it back for them)\n",
+                m.origin.x(),
+                m.origin.y(),
+                m.origin.z());
   for (const auto& p : m.written)
     std::printf("  wrote %s\n", p.c_str());
 }

@@ -10,6 +10,7 @@
 #include <gtest/gtest.h>
 #include <nlohmann/json.hpp>
 #include <pcl/io/pcd_io.h>
+#include <pcl/io/ply_io.h>
 #include <tinyxml2.h>
 
 #include <pcl_ribbons/ribbon_decimator.h>
@@ -666,4 +667,96 @@ TEST(PcdToRibbons, RibbonsInputDrawsAndMeasuresARibbonsFileAsItIs)
   r = tool(input + " --ribbons-input --svg " + tmp("again2.svg"));
   EXPECT_EQ(r.code, 4) << r.err;
   EXPECT_NE(r.err.find("ribbon"), std::string::npos) << r.err;
+}
+
+namespace {
+
+/** bun_zipper's vertices plus `offset`, as a binary PLY of double x, y, z. */
+void
+writeDoublePly(const std::string& path, const Eigen::Vector3d& offset)
+{
+  pcl::PointCloud<pcl::PointXYZ> bunny;
+  ASSERT_EQ(pcl::io::loadPLYFile(test_clouds::dataPath("bun_zipper.ply"), bunny), 0);
+  std::ofstream out(path, std::ios::binary);
+  out << "ply\nformat binary_little_endian 1.0\nelement vertex " << bunny.size()
+      << "\nproperty double x\nproperty double y\nproperty double z\nend_header\n";
+  for (const auto& p : bunny) {
+    const double xyz[3] = { p.x + offset.x(), p.y + offset.y(), p.z + offset.z() };
+    out.write(reinterpret_cast<const char*>(xyz), sizeof xyz);
+  }
+}
+
+} // namespace
+
+TEST(PcdToRibbons, DoublesFarFromTheOriginKeepTheirPrecision)
+{
+  // A survey's coordinates (UTM: hundreds of kilometres) as doubles: as floats the bunny's points
+  // would be half a metre apart at best, and no point had a frame. Read relative to an origin
+  // (the first point rounded), they give the ribbons of the bunny at zero, whole and tiled, and
+  // every output says where they are.
+  const Eigen::Vector3d offset(512345.678, 5123456.789, 123.4);
+  const Eigen::Vector3d origin(512346.0, 5123457.0, 123.0); // bun_zipper's first point, rounded
+  const std::string far = tmp("far_doubles.ply"), near = tmp("near_doubles.ply");
+  writeDoublePly(far, offset);
+  writeDoublePly(near, Eigen::Vector3d::Zero());
+  for (const bool tiled : { false, true }) {
+    SCOPED_TRACE(tiled ? "tiled" : "whole");
+    const std::string extra = tiled ? " --tile-size 0.05" : "";
+    const std::string far_ply = tmp("far_ribbons.ply"), far_json = tmp("far.json");
+    const std::string near_ply = tmp("near_ribbons.ply"), near_json = tmp("near.json");
+    const ToolRun a = tool(far + " -o " + far_ply + " --stats " + far_json + extra);
+    ASSERT_EQ(a.code, 0) << a.err;
+    const ToolRun b = tool(near + " -o " + near_ply + " --stats " + near_json + extra);
+    ASSERT_EQ(b.code, 0) << b.err;
+    nlohmann::json ja, jb;
+    std::ifstream(far_json) >> ja;
+    std::ifstream(near_json) >> jb;
+    EXPECT_EQ(ja["origin"], nlohmann::json::array({ origin.x(), origin.y(), origin.z() }));
+    EXPECT_EQ(jb["origin"], nlohmann::json::array({ 0.0, 0.0, 0.0 })); // near zero: not moved
+    EXPECT_EQ(ja["valid_points"], jb["valid_points"]);
+    for (const char* set : { "u", "v" }) {
+      // The same cloud, its float coordinates rounded apart: about the same ribbons.
+      const double ra = ja[set]["ribbons"].get<double>(), rb = jb[set]["ribbons"].get<double>();
+      EXPECT_NEAR(ra, rb, 0.02 * rb) << set;
+      EXPECT_NEAR(ja[set]["weighted_mean_length"].get<double>(),
+                  jb[set]["weighted_mean_length"].get<double>(),
+                  0.05 * jb[set]["weighted_mean_length"].get<double>())
+        << set;
+    }
+    // The ribbons PLY holds the origin; its points plus it are the input's.
+    const pcl_ribbons::RibbonFileContents c = pcl_ribbons::loadRibbonsPLY(far_ply);
+    EXPECT_EQ(c.origin, origin);
+    EXPECT_EQ(pcl_ribbons::loadRibbonsPLY(near_ply).origin, Eigen::Vector3d::Zero());
+    pcl::PointCloud<pcl::PointXYZ> bunny;
+    ASSERT_EQ(pcl::io::loadPLYFile(test_clouds::dataPath("bun_zipper.ply"), bunny), 0);
+    ASSERT_EQ(c.graph.rows(), bunny.size());
+    double worst = 0.0;
+    for (std::size_t node = 0; node < c.graph.size(); ++node) {
+      const Eigen::Vector3d back = c.graph.xyz[node].cast<double>() + origin;
+      const Eigen::Vector3d want =
+        bunny[c.graph.row[node]].getVector3fMap().cast<double>() + offset;
+      worst = std::max(worst, (back - want).cwiseAbs().maxCoeff());
+    }
+    EXPECT_LT(worst, 1e-6); // floats about 1 unit from zero: 1e-7 apart
+  }
+  // Read back as ribbons and written again, the origin stays.
+  const std::string again = tmp("far_again.ply");
+  const std::string kept = tmp("far_kept.ply");
+  ASSERT_EQ(tool(far + " -o " + kept).code, 0);
+  ASSERT_EQ(tool(kept + " --ribbons-input -o " + again).code, 0);
+  EXPECT_EQ(pcl_ribbons::loadRibbonsPLY(again).origin, origin);
+  // The frames PCD keeps the input's x, y, z (doubles, not moved).
+  const std::string frames = tmp("far_frames.pcd");
+  ASSERT_EQ(tool(far + " --frames " + frames).code, 0);
+  pcl::PCLPointCloud2 back;
+  ASSERT_EQ(pcl::io::loadPCDFile(frames, back), 0);
+  double x0 = 0.0;
+  for (const auto& f : back.fields)
+    if (f.name == "x") {
+      ASSERT_EQ(f.datatype, pcl::PCLPointField::FLOAT64);
+      std::memcpy(&x0, back.data.data() + f.offset, sizeof x0);
+    }
+  pcl::PointCloud<pcl::PointXYZ> bunny;
+  ASSERT_EQ(pcl::io::loadPLYFile(test_clouds::dataPath("bun_zipper.ply"), bunny), 0);
+  EXPECT_EQ(x0, bunny[0].x + offset.x());
 }

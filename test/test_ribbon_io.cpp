@@ -18,6 +18,7 @@
 #include <pcl_ribbons/ribbon_linker.h>
 #include <pcl_ribbons/ribbon_render.h>
 #include <vtkCellData.h>
+#include <vtkFieldData.h>
 #include <vtkUnsignedCharArray.h>
 
 #include "ribbon_checks.h"
@@ -225,4 +226,38 @@ TEST(RibbonIO, VtpHasTheArraysParaViewNeeds)
   EXPECT_EQ(sum[1], valid);
   EXPECT_EQ(id->GetTuple1(static_cast<vtkIdType>(sets[0]->size())), 0.0); // first v-ribbon
   std::remove(path.c_str());
+}
+
+TEST(RibbonIO, TheOriginGoesIntoThePlyAndTheVtpAndComesBack)
+{
+  const auto cloud = test_clouds::sphere(2000, 1.f, 4);
+  RibbonEstimation<pcl::PointXYZ> est;
+  est.setInputCloud(cloud);
+  pcl::PointCloud<RibbonFrame> frames;
+  est.compute(frames);
+  const auto graph = est.getGraph();
+  const std::vector<std::shared_ptr<const RibbonSet>> sets{ std::make_shared<const RibbonSet>(
+    linkRibbons(*graph, RibbonDirection::u)) };
+  const Eigen::Vector3d origin(512346.0, -5123457.0, 0.125);
+  const std::string ply = ::testing::TempDir() + "origin.ply",
+                    vtp = ::testing::TempDir() + "origin.vtp";
+  saveRibbonsPLY(ply, *graph, sets, origin);
+  EXPECT_NE(readAll(ply).find("comment origin 512346 -5123457 0.125\n"), std::string::npos);
+  const RibbonFileContents back = loadRibbonsPLY(ply);
+  EXPECT_EQ(back.origin, origin);
+  EXPECT_EQ(back.graph.xyz, graph->xyz);
+  saveRibbonsPLY(ply, *graph, sets); // none: no comment, zero back
+  EXPECT_EQ(readAll(ply).find("comment origin"), std::string::npos);
+  EXPECT_EQ(loadRibbonsPLY(ply).origin, Eigen::Vector3d::Zero());
+  saveRibbonsVTP(vtp, *graph, sets, {}, origin);
+  vtkNew<vtkXMLPolyDataReader> reader;
+  reader->SetFileName(vtp.c_str());
+  reader->Update();
+  vtkDataArray* at = reader->GetOutput()->GetFieldData()->GetArray("origin");
+  ASSERT_NE(at, nullptr);
+  ASSERT_EQ(at->GetNumberOfComponents(), 3);
+  for (int a = 0; a < 3; ++a)
+    EXPECT_EQ(at->GetComponent(0, a), origin[a]);
+  std::remove(ply.c_str());
+  std::remove(vtp.c_str());
 }

@@ -16,6 +16,7 @@
 #include <pcl/io/ply_io.h>
 
 #include <pcl_ribbons/errors.h>
+#include <pcl_ribbons/ribbon_io.h>
 #include <pcl_ribbons/ribbon_statistics.h>
 #include <pcl_ribbons/tiled_ribbons.h>
 
@@ -435,3 +436,90 @@ TEST(TiledRibbons, AReadThatFailsHalfWayLeavesNoFile)
 }
 
 } // namespace
+
+TEST(TiledRibbons, SourcesReadDoublesFarFromZeroRelativeToTheirOrigin)
+{
+  // The rule: near zero nothing moves; far from it, the first finite point rounded.
+  EXPECT_EQ(doubleCoordinatesOrigin(Eigen::Vector3d(999.9, -1000.0, 3.0)), Eigen::Vector3d::Zero());
+  EXPECT_EQ(doubleCoordinatesOrigin(Eigen::Vector3d(0.2, -1000.6, 3.5)),
+            Eigen::Vector3d(0.0, -1001.0, 4.0));
+  EXPECT_EQ(doubleCoordinatesOrigin(Eigen::Vector3d(NAN, 5e6, 0.0)), Eigen::Vector3d::Zero());
+  // A cloud of doubles 5,000 km out (the first row not finite), with a sensor beside it, as a
+  // binary PCD, a compressed one, a binary PLY and a cloud in memory.
+  pcl::PointCloud<pcl::PointXYZ> small;
+  for (int j = 0; j < 30; ++j)
+    for (int i = 0; i < 30; ++i)
+      small.push_back(pcl::PointXYZ(0.01f * i, 0.013f * j, 0.001f * ((i * 7 + j * 3) % 5)));
+  const Eigen::Vector3d offset(512345.678, 5123456.789, 123.4);
+  pcl::PCLPointCloud2 c2;
+  c2.width = static_cast<std::uint32_t>(small.size());
+  c2.height = 1;
+  c2.point_step = 24;
+  c2.row_step = c2.point_step * c2.width;
+  for (int a = 0; a < 3; ++a) {
+    pcl::PCLPointField f;
+    f.name = std::string(1, "xyz"[a]);
+    f.offset = static_cast<std::uint32_t>(8 * a);
+    f.datatype = pcl::PCLPointField::FLOAT64;
+    f.count = 1;
+    c2.fields.push_back(f);
+  }
+  c2.data.resize(c2.row_step);
+  for (std::size_t i = 0; i < small.size(); ++i)
+    for (int a = 0; a < 3; ++a) {
+      const double v = i == 0 ? NAN : small[i].data[a] + offset[a];
+      std::memcpy(c2.data.data() + 24 * i + 8 * a, &v, 8);
+    }
+  const Eigen::Vector3d origin =
+    (small[1].getVector3fMap().cast<double>() + offset).array().round();
+  const Eigen::Vector3f sensor(512400.f, 5123400.f, 150.f);
+  const std::string dir = ::testing::TempDir();
+  const std::string binary = dir + "far_binary.pcd", packed = dir + "far_packed.pcd",
+                    ply = dir + "far_binary.ply";
+  pcl::PCDWriter writer;
+  const Eigen::Vector4f sensor4(sensor.x(), sensor.y(), sensor.z(), 0.f);
+  ASSERT_EQ(writer.writeBinary(binary, c2, sensor4), 0);
+  ASSERT_EQ(writer.writeBinaryCompressed(packed, c2, sensor4), 0);
+  ASSERT_EQ(
+    pcl::io::savePLYFile(ply, c2, Eigen::Vector4f::Zero(), Eigen::Quaternionf::Identity(), true),
+    0);
+  std::vector<std::unique_ptr<PointSource>> sources;
+  for (const std::string& path : { binary, packed, ply })
+    sources.push_back(std::make_unique<FilePointSource>(path));
+  sources.push_back(std::make_unique<CloudPointSource>(c2, sensor));
+  for (std::size_t s = 0; s < sources.size(); ++s) {
+    SCOPED_TRACE(s);
+    PointSource& source = *sources[s];
+    EXPECT_EQ(source.origin(), origin);
+    if (s != 2) { // a PLY has no sensor
+      EXPECT_TRUE(
+        source.sensorOrigin().isApprox((sensor.cast<double>() - origin).cast<float>(), 1e-6f));
+    }
+    for (int pass = 0; pass < 2; ++pass) {
+      source.rewind();
+      std::vector<float> xyz(3 * 100);
+      std::size_t row = 0, bad = 0;
+      for (std::size_t n; (n = source.read(xyz.data(), 100)) > 0; row += n)
+        for (std::size_t i = 0; i < n; ++i)
+          for (int a = 0; a < 3; ++a) {
+            const std::size_t r = row + i;
+            const float got = xyz[3 * i + a];
+            if (r == 0)
+              bad += !std::isnan(got);
+            else // the float of (input - origin): within a float's step of the point
+              bad +=
+                !(std::abs(got - static_cast<float>(small[r].data[a] + offset[a] - origin[a])) <=
+                  1e-6f);
+          }
+      EXPECT_EQ(row, small.size());
+      EXPECT_EQ(bad, 0u);
+    }
+  }
+  // A cloud of floats is not moved, whatever its place.
+  pcl::PointCloud<pcl::PointXYZ> far_floats = small;
+  for (auto& p : far_floats)
+    p.x += 5e6f;
+  pcl::PCLPointCloud2 f2;
+  pcl::toPCLPointCloud2(far_floats, f2);
+  EXPECT_EQ(CloudPointSource(f2).origin(), Eigen::Vector3d::Zero());
+}

@@ -12,6 +12,7 @@
 #include <pcl/PCLPointCloud2.h>
 
 #include <pcl_ribbons/errors.h>
+#include <pcl_ribbons/ribbon_io.h>
 
 #include "scratch_file.h"
 
@@ -44,17 +45,20 @@ valueSize(std::uint8_t type)
   }
 }
 
-/** The value of type T stored (unaligned, native order) at p, as a float. */
+/**
+ * The value of type T stored (unaligned, native order) at p, as a double (exact for every type;
+ * as a float after subtracting a zero origin, it is the value cast to float directly).
+ */
 template<typename T>
-float
+double
 storedAs(const std::uint8_t* p)
 {
   T v;
   std::memcpy(&v, p, sizeof v);
-  return static_cast<float>(v);
+  return static_cast<double>(v);
 }
 
-float
+double
 valueAt(const std::uint8_t* p, std::uint8_t type)
 {
   switch (type) {
@@ -75,6 +79,27 @@ valueAt(const std::uint8_t* p, std::uint8_t type)
     default:
       return storedAs<float>(p);
   }
+}
+
+/**
+ * doubleCoordinatesOrigin of the rows that `readRows` (double x y z, 0 at the end) gives from the
+ * start, where one of the axes is stored as double; zero otherwise.
+ */
+template<typename ReadRows>
+Eigen::Vector3d
+originOf(const std::uint8_t types[3], ReadRows&& readRows)
+{
+  if (types[0] != pcl::PCLPointField::FLOAT64 && types[1] != pcl::PCLPointField::FLOAT64 &&
+      types[2] != pcl::PCLPointField::FLOAT64)
+    return Eigen::Vector3d::Zero();
+  std::vector<double> xyz(3 * 4096);
+  for (std::size_t n; (n = readRows(xyz.data(), 4096)) > 0;)
+    for (std::size_t i = 0; i < n; ++i) {
+      const Eigen::Vector3d p(xyz[3 * i], xyz[3 * i + 1], xyz[3 * i + 2]);
+      if (p.allFinite())
+        return doubleCoordinatesOrigin(p);
+    }
+  return Eigen::Vector3d::Zero();
 }
 
 std::uint8_t
@@ -111,7 +136,9 @@ struct FilePointSource::Impl
 {
   std::string path;
   std::uint64_t rows = 0;
-  Eigen::Vector3f origin = Eigen::Vector3f::Zero();
+  Eigen::Vector3f origin = Eigen::Vector3f::Zero(); ///< VIEWPOINT, as the file gives it
+  Eigen::Vector3d shift = Eigen::Vector3d::Zero();  ///< PointSource::origin()
+  std::vector<double> values;                       ///< read()'s rows as doubles
   // The file from `data_start`, `point_bytes` a point.
   std::FILE* file = nullptr;
   std::uint64_t data_start = 0;
@@ -128,6 +155,9 @@ struct FilePointSource::Impl
     if (file)
       std::fclose(file);
   }
+
+  /** The next rows, at most max, as double x y z (FilePointSource::read before the shift). */
+  std::size_t readRows(double* xyz, std::size_t max);
 
   /**
    * LZF (as PCL writes binary_compressed data), decoded from the file a byte at a time into a
@@ -406,6 +436,10 @@ FilePointSource::FilePointSource(const std::string& path)
                           " file: FilePointSource reads those a block at a time; load the "
                           "others whole and pass them as a CloudPointSource.");
   m.open();
+  rewind();
+  const std::uint8_t types[3] = { m.axis[0].datatype, m.axis[1].datatype, m.axis[2].datatype };
+  m.shift = originOf(types, [&](double* xyz, std::size_t max) { return m.readRows(xyz, max); });
+  rewind();
 }
 
 FilePointSource::~FilePointSource() = default;
@@ -432,7 +466,7 @@ FilePointSource::rows() const
 Eigen::Vector3f
 FilePointSource::sensorOrigin() const
 {
-  return impl_->origin;
+  return (impl_->origin.cast<double>() - impl_->shift).cast<float>();
 }
 
 void
@@ -445,40 +479,56 @@ FilePointSource::rewind()
 }
 
 std::size_t
+FilePointSource::Impl::readRows(double* xyz, std::size_t max)
+{
+  const std::size_t n = static_cast<std::size_t>(std::min<std::uint64_t>(max, rows - next));
+  if (n == 0)
+    return 0;
+  if (compressed) {
+    // Field after field: x of every point, then y, ...; each axis read from its block.
+    for (int a = 0; a < 3; ++a) {
+      const std::size_t field_bytes = axis[a].bytes;
+      buffer.resize(n * field_bytes);
+      scratch->readAt(rows * axis[a].offset + next * field_bytes, buffer.data(), buffer.size());
+      for (std::size_t i = 0; i < n; ++i)
+        xyz[3 * i + a] = valueAt(buffer.data() + i * field_bytes, axis[a].datatype);
+    }
+    next += n;
+    return n;
+  }
+  buffer.resize(n * point_bytes);
+  if (std::fread(buffer.data(), point_bytes, n, file) != n)
+    throw RibbonFileError(path + " is truncated or cannot be read after point " +
+                          std::to_string(next) + ".");
+  const std::uint8_t* data = buffer.data();
+  for (std::size_t i = 0; i < n; ++i)
+    for (int a = 0; a < 3; ++a)
+      xyz[3 * i + a] = valueAt(data + i * point_bytes + axis[a].offset, axis[a].datatype);
+  next += n;
+  return n;
+}
+
+std::size_t
 FilePointSource::read(float* xyz, std::size_t max)
 {
   Impl& m = *impl_;
-  const std::size_t n = static_cast<std::size_t>(std::min<std::uint64_t>(max, m.rows - m.next));
-  if (n == 0)
-    return 0;
-  if (m.compressed) {
-    // Field after field: x of every point, then y, ...; each axis read from its block.
-    for (int a = 0; a < 3; ++a) {
-      const std::size_t field_bytes = m.axis[a].bytes;
-      m.buffer.resize(n * field_bytes);
-      m.scratch->readAt(
-        m.rows * m.axis[a].offset + m.next * field_bytes, m.buffer.data(), m.buffer.size());
-      for (std::size_t i = 0; i < n; ++i)
-        xyz[3 * i + a] = valueAt(m.buffer.data() + i * field_bytes, m.axis[a].datatype);
-    }
-    m.next += n;
-    return n;
-  }
-  m.buffer.resize(n * m.point_bytes);
-  if (std::fread(m.buffer.data(), m.point_bytes, n, m.file) != n)
-    throw RibbonFileError(m.path + " is truncated or cannot be read after point " +
-                          std::to_string(m.next) + ".");
-  const std::uint8_t* data = m.buffer.data();
+  m.values.resize(3 * std::min<std::uint64_t>(max, m.rows - m.next));
+  const std::size_t n = m.readRows(m.values.data(), max);
   for (std::size_t i = 0; i < n; ++i)
     for (int a = 0; a < 3; ++a)
-      xyz[3 * i + a] = valueAt(data + i * m.point_bytes + m.axis[a].offset, m.axis[a].datatype);
-  m.next += n;
+      xyz[3 * i + a] = static_cast<float>(m.values[3 * i + a] - m.shift[a]);
   return n;
+}
+
+Eigen::Vector3d
+FilePointSource::origin() const
+{
+  return impl_->shift;
 }
 
 CloudPointSource::CloudPointSource(const pcl::PCLPointCloud2& cloud, Eigen::Vector3f sensor_origin)
   : cloud_(cloud)
-  , origin_(sensor_origin)
+  , sensor_(sensor_origin)
 {
   const char* names[3] = { "x", "y", "z" };
   for (int a = 0; a < 3; ++a) {
@@ -494,6 +544,16 @@ CloudPointSource::CloudPointSource(const pcl::PCLPointCloud2& cloud, Eigen::Vect
   }
   if (cloud.data.size() < rows() * cloud.point_step)
     detail::throwInvalidInput("CloudPointSource: the cloud holds less data than its points need.");
+  std::uint64_t row = 0;
+  origin_ = originOf(type_, [&](double* xyz, std::size_t max) {
+    const std::size_t n = static_cast<std::size_t>(std::min<std::uint64_t>(max, rows() - row));
+    for (std::size_t i = 0; i < n; ++i, ++row)
+      for (int a = 0; a < 3; ++a)
+        xyz[3 * i + a] =
+          valueAt(cloud_.data.data() + row * cloud_.point_step + offset_[a], type_[a]);
+    return n;
+  });
+  sensor_ = (sensor_origin.cast<double>() - origin_).cast<float>();
 }
 
 std::uint64_t
@@ -509,7 +569,8 @@ CloudPointSource::read(float* xyz, std::size_t max)
   const std::uint8_t* data = cloud_.data.data() + next_ * cloud_.point_step;
   for (std::size_t i = 0; i < n; ++i)
     for (int a = 0; a < 3; ++a)
-      xyz[3 * i + a] = valueAt(data + i * cloud_.point_step + offset_[a], type_[a]);
+      xyz[3 * i + a] = static_cast<float>(
+        valueAt(data + i * cloud_.point_step + offset_[a], type_[a]) - origin_[a]);
   next_ += n;
   return n;
 }

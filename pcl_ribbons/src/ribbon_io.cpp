@@ -225,11 +225,17 @@ expectLine(Reader& r, const std::string& want, const std::string& path)
 }
 
 std::string
-plyHeader(std::uint64_t rows, std::uint64_t ribbons)
+plyHeader(std::uint64_t rows, std::uint64_t ribbons, const Eigen::Vector3d& origin)
 {
   std::ostringstream h;
-  h << "ply\nformat binary_little_endian 1.0\ncomment pcl_ribbons ribbons\n"
-    << "element vertex " << rows << "\n"
+  h << "ply\nformat binary_little_endian 1.0\ncomment pcl_ribbons ribbons\n";
+  if (origin != Eigen::Vector3d::Zero()) {
+    char line[160];
+    std::snprintf(
+      line, sizeof line, "comment origin %.17g %.17g %.17g\n", origin.x(), origin.y(), origin.z());
+    h << line;
+  }
+  h << "element vertex " << rows << "\n"
     << "property float x\nproperty float y\nproperty float z\n";
   for (const auto& f : frame_fields)
     h << "property " << f.type << " " << f.name << "\n";
@@ -240,10 +246,27 @@ plyHeader(std::uint64_t rows, std::uint64_t ribbons)
 
 } // namespace
 
+Eigen::Vector3d
+doubleCoordinatesOrigin(const Eigen::Vector3d& first)
+{
+  if (!first.allFinite() || first.cwiseAbs().maxCoeff() <= 1000.0)
+    return Eigen::Vector3d::Zero();
+  return first.array().round().matrix();
+}
+
 void
 saveRibbonsPLY(const std::string& path,
                const RibbonGraph& graph,
                const std::vector<std::shared_ptr<const RibbonSet>>& sets)
+{
+  saveRibbonsPLY(path, graph, sets, Eigen::Vector3d::Zero());
+}
+
+void
+saveRibbonsPLY(const std::string& path,
+               const RibbonGraph& graph,
+               const std::vector<std::shared_ptr<const RibbonSet>>& sets,
+               const Eigen::Vector3d& origin)
 {
   graph.checkSets(sets);
   std::size_t ribbons = 0;
@@ -254,7 +277,7 @@ saveRibbonsPLY(const std::string& path,
   // cloud in memory: 83 MB at a million points), each value copied to its place in the block
   // (appending them one by one to a string cost 0.5 s at a million points).
   detail::AtomicFile file(path);
-  file.write(plyHeader(rows, ribbons));
+  file.write(plyHeader(rows, ribbons, origin));
   constexpr std::size_t block_bytes = std::size_t{ 4 } << 20;
   std::vector<char> block(block_bytes);
   // Vertices are the rows of the RibbonFrame cloud (links as row numbers), as a PCL user sees
@@ -328,8 +351,17 @@ loadRibbonsPLY(const std::string& path)
     throw RibbonFileError(path + " is not a PLY file: it does not start with \"ply\".");
   expectLine(r, "format binary_little_endian 1.0", path);
   std::string l = r.line();
-  while (l.rfind("comment", 0) == 0 || l.rfind("obj_info", 0) == 0)
+  Eigen::Vector3d origin = Eigen::Vector3d::Zero();
+  while (l.rfind("comment", 0) == 0 || l.rfind("obj_info", 0) == 0) {
+    double o[3];
+    if (std::sscanf(l.c_str(), "comment origin %lf %lf %lf", &o[0], &o[1], &o[2]) == 3) {
+      origin = Eigen::Vector3d(o[0], o[1], o[2]);
+      if (!origin.allFinite())
+        throw RibbonFileError(path + " has an origin that is not three finite numbers: \"" + l +
+                              "\".");
+    }
     l = r.line();
+  }
   long long vertices = -1, ribbons = -1;
   if (std::sscanf(l.c_str(), "element vertex %lld", &vertices) != 1 || vertices < 0)
     throw RibbonFileError(
@@ -426,6 +458,7 @@ loadRibbonsPLY(const std::string& path)
   for (int d = 0; d < 2; ++d)
     if (present[d])
       c.sets.push_back(std::move(sets[d]));
+  c.origin = origin;
   return c;
 }
 
@@ -458,11 +491,18 @@ struct RibbonPlyWriter::Impl
   std::vector<char> block = std::vector<char>(std::size_t{ 4 } << 20);
   std::size_t used = 0;
   std::uint64_t rows = 0, ribbons = 0, rows_given = 0, ribbons_given = 0;
+  Eigen::Vector3d origin = Eigen::Vector3d::Zero();
 };
 
 RibbonPlyWriter::RibbonPlyWriter(const std::string& path)
   : impl_(std::make_unique<Impl>(path))
 {
+}
+
+RibbonPlyWriter::RibbonPlyWriter(const std::string& path, const Eigen::Vector3d& origin)
+  : impl_(std::make_unique<Impl>(path))
+{
+  impl_->origin = origin;
 }
 
 RibbonPlyWriter::~RibbonPlyWriter() = default;
@@ -473,7 +513,7 @@ RibbonPlyWriter::begin(std::uint64_t rows, std::uint64_t ribbons)
   impl_->file = std::make_unique<detail::AtomicFile>(impl_->path);
   impl_->rows = rows;
   impl_->ribbons = ribbons;
-  const std::string h = plyHeader(rows, ribbons);
+  const std::string h = plyHeader(rows, ribbons, impl_->origin);
   impl_->put(h.data(), h.size());
 }
 

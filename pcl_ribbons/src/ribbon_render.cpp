@@ -20,6 +20,8 @@
 #include <vtkPNGWriter.h>
 #include <vtkPointData.h>
 #include <vtkPoints.h>
+#include <vtkDoubleArray.h>
+#include <vtkFieldData.h>
 #include <vtkPolyData.h>
 #include <vtkPolyDataMapper.h>
 #include <vtkProperty.h>
@@ -290,7 +292,8 @@ void
 saveRibbonsVTP(const std::string& path,
                const RibbonGraph& graph,
                const std::vector<std::shared_ptr<const RibbonSet>>& sets,
-               const std::vector<std::uint8_t>& rgb_by_row)
+               const std::vector<std::uint8_t>& rgb_by_row,
+               const Eigen::Vector3d& origin)
 {
   graph.checkSets(sets);
   const bool colour = !rgb_by_row.empty();
@@ -375,6 +378,13 @@ saveRibbonsVTP(const std::string& path,
   poly->GetCellData()->AddArray(direction);
   poly->GetCellData()->AddArray(ribbon_id);
   poly->GetCellData()->AddArray(length);
+  if (origin != Eigen::Vector3d::Zero()) {
+    vtkNew<vtkDoubleArray> at;
+    at->SetName("origin");
+    at->SetNumberOfComponents(3);
+    at->InsertNextTuple3(origin.x(), origin.y(), origin.z());
+    poly->GetFieldData()->AddArray(at);
+  }
   vtkNew<vtkXMLPolyDataWriter> writer;
   writer->SetInputData(poly);
   writer->SetDataModeToAppended();

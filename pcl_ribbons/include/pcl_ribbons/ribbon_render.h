@@ -48,14 +48,17 @@ PCL_RIBBONS_RENDER_EXPORT vtkSmartPointer<vtkPolyData> toPolyData(const StripMes
  * with point data `Normals` (the active normals), `u`, `v`, `scale` and, where `rgb_by_row` holds
  * three bytes per graph row, `RGB` (unsigned char, 3 components); cells are one polyline a
  * ribbon with cell data `direction` (0 u, 1 v), `ribbon_id` (its index in its set) and `length`
- * (points; a one-point ribbon is a line from the point to itself, length 1). Whole or not at all.
+ * (points; a one-point ribbon is a line from the point to itself, length 1). Where `origin` (what
+ * the graph's coordinates are relative to, doubleCoordinatesOrigin in ribbon_io.h) is not zero,
+ * field data `origin` (double, 3 components) holds it. Whole or not at all.
  * Throws RibbonFileError, or InvalidInputError for sets not grown on the graph.
  */
 PCL_RIBBONS_RENDER_EXPORT void saveRibbonsVTP(
   const std::string& path,
   const RibbonGraph& graph,
   const std::vector<std::shared_ptr<const RibbonSet>>& sets,
-  const std::vector<std::uint8_t>& rgb_by_row = {});
+  const std::vector<std::uint8_t>& rgb_by_row = {},
+  const Eigen::Vector3d& origin = Eigen::Vector3d::Zero());
 
 /** \brief An RGB image, top row first. */
 struct Image

@@ -48,8 +48,16 @@ public:
    * Throws RibbonFileError (errors.h) where the input cannot be read.
    */
   virtual std::size_t read(float* xyz, std::size_t max) = 0;
-  /** \brief The sensor's position (a PCD's VIEWPOINT), for TiledParams::sensor_viewpoint. */
+  /**
+   * \brief The sensor's position (a PCD's VIEWPOINT), for TiledParams::sensor_viewpoint; relative
+   * to origin(), as the rows are.
+   */
   virtual Eigen::Vector3f sensorOrigin() const { return Eigen::Vector3f::Zero(); }
+  /**
+   * \brief What read() subtracts from every point: doubleCoordinatesOrigin (ribbon_io.h) for x, y,
+   * z stored as double, zero otherwise. The input's own coordinates are a row's plus this.
+   */
+  virtual Eigen::Vector3d origin() const { return Eigen::Vector3d::Zero(); }
 };
 
 /**
@@ -69,6 +77,7 @@ public:
   void rewind() override;
   std::size_t read(float* xyz, std::size_t max) override;
   Eigen::Vector3f sensorOrigin() const override;
+  Eigen::Vector3d origin() const override;
 
 private:
   struct Impl;
@@ -84,11 +93,13 @@ public:
   std::uint64_t rows() const override;
   void rewind() override { next_ = 0; }
   std::size_t read(float* xyz, std::size_t max) override;
-  Eigen::Vector3f sensorOrigin() const override { return origin_; }
+  Eigen::Vector3f sensorOrigin() const override { return sensor_; }
+  Eigen::Vector3d origin() const override { return origin_; }
 
 private:
   const pcl::PCLPointCloud2& cloud_;
-  Eigen::Vector3f origin_;
+  Eigen::Vector3f sensor_;
+  Eigen::Vector3d origin_ = Eigen::Vector3d::Zero();
   std::size_t offset_[3] = { 0, 0, 0 };
   std::uint8_t type_[3] = { 0, 0, 0 };
   std::uint64_t next_ = 0;
@@ -130,6 +141,8 @@ class PCL_RIBBONS_EXPORT RibbonPlyWriter : public TiledRibbonWriter
 {
 public:
   explicit RibbonPlyWriter(const std::string& path);
+  /** \brief With the origin the rows' coordinates are relative to (PointSource::origin()). */
+  RibbonPlyWriter(const std::string& path, const Eigen::Vector3d& origin);
   ~RibbonPlyWriter() override;
   void begin(std::uint64_t rows, std::uint64_t ribbons) override;
   void frames(const FrameRow* rows, std::size_t count) override;
