@@ -110,6 +110,16 @@ parseField(const std::string& name)
   return pcl_ribbons::DirectionField::paper;
 }
 
+/** Rows with a frame: of a node with one (a point's later rows count, with its frame). */
+std::size_t
+validRows(const pcl_ribbons::RibbonGraph& g)
+{
+  std::size_t valid = 0;
+  for (const pcl_ribbons::index_t node : g.node)
+    valid += node >= 0 && g.valid[node] ? 1 : 0;
+  return valid;
+}
+
 template<typename PointT>
 PipelineResult
 estimateAndLink(const typename pcl::PointCloud<PointT>::Ptr& cloud,
@@ -150,8 +160,8 @@ estimateAndLink(const typename pcl::PointCloud<PointT>::Ptr& cloud,
   progress.done();
   if (r.frames.size() != cloud->size() || !est.getGraph())
     throw Failure(internal, "the frame estimation failed (see the messages above).");
-  for (const std::uint8_t v : est.getGraph()->valid)
-    r.valid += v;
+  r.valid = validRows(*est.getGraph());
+  r.duplicates = est.getGraph()->duplicateRows();
   if (r.valid == 0)
     throw Failure(no_finite_point,
                   "no point has a frame: the cloud is degenerate (all points identical or on one "
@@ -541,8 +551,8 @@ loadRibbons(const std::string& path, const PipelineOptions& po)
     throw Failure(unreadable_input, e.what());
   }
   PipelineResult r;
-  for (const std::uint8_t v : c.graph.valid)
-    r.valid += v;
+  r.valid = validRows(c.graph);
+  r.duplicates = c.graph.duplicateRows();
   if (r.valid == 0)
     throw Failure(no_finite_point, path + " holds no point with a frame.");
   r.full.graph = std::make_shared<const pcl_ribbons::RibbonGraph>(std::move(c.graph));

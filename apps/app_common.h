@@ -163,7 +163,8 @@ struct PipelineResult
   pcl::PointCloud<pcl_ribbons::RibbonFrame> frames; ///< full resolution, rows of the input
   Ribbons full;                                     ///< the ribbons of the input
   int threads_used = 0;
-  std::size_t valid = 0;
+  std::size_t valid = 0;      ///< rows with a frame
+  std::size_t duplicates = 0; ///< rows that repeat an earlier row's point (RibbonGraph)
   /** The input's coordinates are the frames' plus this (LoadedCloud::origin). */
   Eigen::Vector3d origin = Eigen::Vector3d::Zero();
 };

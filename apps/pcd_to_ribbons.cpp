@@ -74,6 +74,7 @@ struct Request
 struct Made
 {
   std::size_t points = 0, valid = 0, lod_points = 0;
+  std::size_t duplicates = 0; ///< rows repeating an earlier row's point (one node a point)
   int threads_used = 0;
   Eigen::Vector3d origin = Eigen::Vector3d::Zero(); ///< the input's coordinates less the outputs'
   RibbonFigures figures;
@@ -253,6 +254,7 @@ statsHead(const Request& q, const Made& m, nlohmann::ordered_json parameters)
   j["parameters"] = std::move(parameters);
   j["points"] = m.points;
   j["valid_points"] = m.valid;
+  j["duplicate_points"] = m.duplicates;
   // What the outputs' coordinates are relative to (x, y, z stored as double far from zero keep
   // their precision as floats): the input's own are theirs plus this.
   j["origin"] = { m.origin.x(), m.origin.y(), m.origin.z() };
@@ -602,6 +604,7 @@ runTiled(const Request& q, OutputFiles& files)
   m.points = r.rows;
   m.origin = source.origin();
   m.valid = r.valid;
+  m.duplicates = r.duplicates;
   m.threads_used = pcl_ribbons::detail::resolveThreadCount(po.threads);
   RibbonFigures& f = m.figures;
   f.has_u = r.has_u;
@@ -665,6 +668,7 @@ run(const Request& q, OutputFiles& files)
   const Ribbons r = po.lod > 0 ? decimate(full.full, po.lod, po.threads, progress, t) : full.full;
   m.points = q.ribbons_input ? full.full.graph->rows() : full.frames.size();
   m.valid = full.valid;
+  m.duplicates = full.duplicates;
   m.threads_used = full.threads_used;
   m.origin = full.origin;
   m.lod_points = r.graph->size();
@@ -772,6 +776,9 @@ report(const Request& q, const Made& m)
               m.t.decimation,
               m.t.rendering,
               m.total);
+  if (m.duplicates > 0)
+    std::printf("  %zu rows repeat an earlier row's point (counted once; they take its frame)\n",
+                m.duplicates);
   if (m.origin != Eigen::Vector3d::Zero())
     std::printf("  coordinates relative to the origin %.17g %.17g %.17g (the input's are far from "
                 "zero, stored as double: add it back for them)\n",

@@ -760,3 +760,51 @@ TEST(PcdToRibbons, DoublesFarFromTheOriginKeepTheirPrecision)
   ASSERT_EQ(pcl::io::loadPLYFile(test_clouds::dataPath("bun_zipper.ply"), bunny), 0);
   EXPECT_EQ(x0, bunny[0].x + offset.x());
 }
+
+TEST(PcdToRibbons, RepeatedPointsAreCountedOnceWholeAndTiled)
+{
+  // bun_zipper's vertices, then each again in a shuffled order, then a third time: the ribbons
+  // of the bunny given once, whole and tiled, every repeat with its first row's frame.
+  pcl::PointCloud<pcl::PointXYZ> bunny;
+  ASSERT_EQ(pcl::io::loadPLYFile(test_clouds::dataPath("bun_zipper.ply"), bunny), 0);
+  pcl::PointCloud<pcl::PointXYZ> repeated = bunny;
+  std::vector<std::size_t> shuffled(bunny.size());
+  for (std::size_t i = 0; i < shuffled.size(); ++i)
+    shuffled[i] = (i * 7919) % bunny.size(); // 7919 is prime: a permutation
+  for (const std::size_t i : shuffled)
+    repeated.push_back(bunny[i]);
+  repeated += bunny;
+  const std::string once = tmp("once.pcd"), thrice = tmp("thrice.pcd");
+  ASSERT_EQ(pcl::io::savePCDFileBinary(once, bunny), 0);
+  ASSERT_EQ(pcl::io::savePCDFileBinary(thrice, repeated), 0);
+  for (const bool tiled : { false, true }) {
+    SCOPED_TRACE(tiled ? "tiled" : "whole");
+    const std::string extra = tiled ? " --tile-size 0.05" : "";
+    const std::string a_ply = tmp("once_r.ply"), a_json = tmp("once.json");
+    const std::string b_ply = tmp("thrice_r.ply"), b_json = tmp("thrice.json");
+    ASSERT_EQ(tool(once + " -o " + a_ply + " --stats " + a_json + extra).code, 0);
+    ASSERT_EQ(tool(thrice + " -o " + b_ply + " --stats " + b_json + extra).code, 0);
+    nlohmann::json ja, jb;
+    std::ifstream(a_json) >> ja;
+    std::ifstream(b_json) >> jb;
+    EXPECT_EQ(jb["points"].get<std::size_t>(), 3 * bunny.size());
+    EXPECT_EQ(jb["duplicate_points"].get<std::size_t>(), 2 * bunny.size());
+    EXPECT_EQ(ja["duplicate_points"].get<std::size_t>(), 0u);
+    EXPECT_EQ(jb["valid_points"].get<std::size_t>(), 3 * ja["valid_points"].get<std::size_t>());
+    for (const char* set : { "u", "v" })
+      EXPECT_EQ(jb[set], ja[set]) << set; // the same ribbons: every figure
+    const pcl_ribbons::RibbonFileContents a = pcl_ribbons::loadRibbonsPLY(a_ply),
+                                          b = pcl_ribbons::loadRibbonsPLY(b_ply);
+    ASSERT_EQ(b.graph.size(), a.graph.size());
+    EXPECT_EQ(b.graph.xyz, a.graph.xyz);
+    EXPECT_EQ(b.graph.normal, a.graph.normal);
+    ASSERT_EQ(b.sets.size(), a.sets.size());
+    for (std::size_t s = 0; s < a.sets.size(); ++s)
+      EXPECT_EQ(b.sets[s].points, a.sets[s].points);
+    for (std::size_t r = bunny.size(); r < repeated.size(); ++r) {
+      const std::size_t first =
+        r < 2 * bunny.size() ? shuffled[r - bunny.size()] : r - 2 * bunny.size();
+      ASSERT_EQ(b.graph.node[r], b.graph.node[first]) << r;
+    }
+  }
+}

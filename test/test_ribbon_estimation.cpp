@@ -920,3 +920,53 @@ TEST(RibbonEstimation, ASearchSurfaceOtherThanTheInputIsRefused)
   ASSERT_TRUE(est.getGraph());
   EXPECT_EQ(est.getGraph()->rows(), cloud->size());
 }
+
+TEST(RibbonEstimation, APointGivenSeveralTimesIsOnePointWithOneFrame)
+{
+  // Merged scans repeat points. Each repeat made the k nearest mostly copies at distance zero
+  // (the bunny given four times drew short, dark ribbons). Now a point's later rows are its first
+  // row's node: the same graph, ribbons and frames as the cloud given once, the frames copied to
+  // the later rows. Copies in order and shuffled, a pile of 40 copies (a long run of equal keys)
+  // among them, and a point whose copy differs in the sign of a zero (the same point).
+  const auto once = test_clouds::sphere(3000, 1.f, 11);
+  (*once)[7].x = 0.f;
+  auto repeated = pcl::make_shared<pcl::PointCloud<pcl::PointXYZ>>(*once);
+  std::mt19937 rng(5);
+  std::vector<std::pair<std::size_t, std::size_t>> copies; // (row, first row)
+  for (int c = 0; c < 3000; ++c) {
+    const std::size_t of = (c < 40) ? 100 : rng() % once->size();
+    copies.emplace_back(repeated->size(), of);
+    repeated->push_back((*once)[of]);
+  }
+  copies.emplace_back(repeated->size(), 7);
+  repeated->push_back(pcl::PointXYZ(-0.f, (*once)[7].y, (*once)[7].z));
+  const pipeline::Estimated a = pipeline::estimate(once), b = pipeline::estimate(repeated);
+  ASSERT_EQ(b.graph->size(), a.graph->size());
+  EXPECT_EQ(b.graph->row, a.graph->row); // each point at its first row
+  EXPECT_EQ(b.graph->xyz, a.graph->xyz);
+  EXPECT_EQ(b.graph->normal, a.graph->normal);
+  EXPECT_EQ(b.graph->left, a.graph->left);
+  EXPECT_EQ(b.graph->up, a.graph->up);
+  EXPECT_EQ(b.graph->duplicateRows(), copies.size());
+  for (const pcl_ribbons::RibbonDirection d :
+       { pcl_ribbons::RibbonDirection::u, pcl_ribbons::RibbonDirection::v }) {
+    const auto sa = pipeline::link(*a.graph, d), sb = pipeline::link(*b.graph, d);
+    EXPECT_EQ(sb->points, sa->points);
+    EXPECT_EQ(sb->offsets, sa->offsets);
+  }
+  EXPECT_TRUE(b.frames.is_dense);
+  for (std::size_t r = 0; r < once->size(); ++r)
+    ASSERT_EQ(std::memcmp(&b.frames[r], &a.frames[r], sizeof(RibbonFrame)), 0) << r;
+  for (const auto& [row, first] : copies) {
+    EXPECT_EQ(b.graph->node[row], b.graph->node[first]) << row;
+    const RibbonFrame &x = b.frames[row], &y = b.frames[first];
+    EXPECT_EQ(x.getNormalVector3fMap(), y.getNormalVector3fMap()) << row;
+    EXPECT_EQ(x.right, y.right) << row;
+    EXPECT_EQ(x.valid, 1) << row;
+  }
+  // The frames alone give the same graph (makeRibbonGraph drops the same copies).
+  const pcl_ribbons::RibbonGraph again = pcl_ribbons::makeRibbonGraph(*repeated, b.frames);
+  EXPECT_EQ(again.node, b.graph->node);
+  EXPECT_EQ(again.row, b.graph->row);
+  EXPECT_NO_THROW(again.check());
+}

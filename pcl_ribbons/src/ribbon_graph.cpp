@@ -36,10 +36,9 @@ RibbonSet::append(const index_t* first, std::size_t length)
   for (std::size_t i = 0; i < length; ++i)
     if (first[i] < 0 || static_cast<std::size_t>(first[i]) >= ribbon_of.size() ||
         static_cast<std::size_t>(first[i]) >= position_of.size())
-      detail::throwInvalidInput("a ribbon appended to the set names node " +
-                                std::to_string(first[i]) + ", outside its " +
-                                std::to_string(ribbon_of.size()) +
-                                " nodes (RibbonSet::reset sizes it for a graph).");
+      detail::throwInvalidInput(
+        "a ribbon appended to the set names node " + std::to_string(first[i]) + ", outside its " +
+        std::to_string(ribbon_of.size()) + " nodes (RibbonSet::reset sizes it for a graph).");
   const auto id = static_cast<index_t>(size());
   for (std::size_t i = 0; i < length; ++i) {
     ribbon_of[first[i]] = id;
@@ -110,6 +109,15 @@ outOfRange(const std::vector<index_t>& values, std::size_t n)
 }
 
 } // namespace
+
+std::size_t
+RibbonGraph::duplicateRows() const
+{
+  std::size_t count = 0;
+  for (std::size_t r = 0; r < node.size(); ++r)
+    count += node[r] >= 0 && static_cast<std::size_t>(row[node[r]]) != r ? 1 : 0;
+  return count;
+}
 
 void
 RibbonGraph::check() const
@@ -214,13 +222,16 @@ makeRibbonGraph(const std::vector<Eigen::Vector3f>& xyz, const pcl::PointCloud<R
   points.finite.resize(rows);
   for (std::size_t i = 0; i < rows; ++i)
     points.finite[i] = detail::usablePoint(xyz[i].x(), xyz[i].y(), xyz[i].z()) ? 1 : 0;
-  const std::vector<index_t> order = detail::spatialOrder(points);
+  std::vector<detail::DuplicateRow> duplicates;
+  const std::vector<index_t> order = detail::spatialOrder(points, &duplicates);
   const std::size_t n = order.size();
   RibbonGraph g;
   g.resize(n, rows);
   std::fill(g.node.begin(), g.node.end(), -1);
   for (std::size_t i = 0; i < n; ++i)
     g.node[order[i]] = static_cast<index_t>(i);
+  for (const auto& [row, first] : duplicates) // as the estimation: one node a point
+    g.node[row] = g.node[first];
   for (std::size_t i = 0; i < n; ++i) {
     const index_t r = order[i];
     const RibbonFrame& f = frames[r];
@@ -254,7 +265,8 @@ assembleGraph(PointRows&& points,
               Links&& links,
               std::vector<index_t>&& order,
               std::size_t rows,
-              thread_count threads)
+              thread_count threads,
+              const std::vector<DuplicateRow>& duplicates)
 {
   const int nt = resolveThreadCount(threads);
   RibbonGraph g;
@@ -278,6 +290,8 @@ assembleGraph(PointRows&& points,
 #pragma omp parallel for num_threads(nt) schedule(static)
   for (std::ptrdiff_t i = 0; i < n; ++i)
     g.node[g.row[i]] = static_cast<index_t>(i);
+  for (const auto& [row, first] : duplicates) // the later rows of a point share its node
+    g.node[row] = g.node[first];
   return g;
 }
 
@@ -317,6 +331,29 @@ writeFrameRows(const RibbonGraph& g, RibbonFrame* out, thread_count threads)
     o.down = g.row[g.down[i]];
     o.valid = 1;
     o.oriented = g.oriented[i];
+  }
+  // A point's later rows (RibbonGraph: one node a point) take the frame of its first row.
+#pragma omp parallel for num_threads(nt) schedule(static)
+  for (std::ptrdiff_t r = 0; r < rows; ++r) {
+    const index_t i = g.node[r];
+    if (i < 0 || g.row[i] == r || !g.valid[i]) // without a frame: as any row without one
+      continue;
+    const RibbonFrame& first = out[g.row[i]];
+    RibbonFrame& o = out[r];
+    o.getNormalVector3fMap() = first.getNormalVector3fMap();
+    o.data_n[3] = first.data_n[3];
+    o.getUVector3fMap() = first.getUVector3fMap();
+    o.getVVector3fMap() = first.getVVector3fMap();
+    o.scale = first.scale;
+    o.curvature = first.curvature;
+    o.k1 = first.k1;
+    o.k2 = first.k2;
+    o.left = first.left;
+    o.right = first.right;
+    o.up = first.up;
+    o.down = first.down;
+    o.valid = first.valid;
+    o.oriented = first.oriented;
   }
 }
 

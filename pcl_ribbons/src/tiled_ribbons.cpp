@@ -10,6 +10,7 @@
 #include <cstring>
 #include <limits>
 #include <numeric>
+#include <tuple>
 #include <sstream>
 #include <unordered_map>
 
@@ -399,7 +400,7 @@ computeTiledRibbons(PointSource& source, const TiledParams& params, TiledRibbonW
     for (std::size_t i = 0; i < by_key.size(); ++i) {
       Tile& t = tiles[i];
       t.cell = slot_key[by_key[i]];
-      t.first = next;
+      t.first = next; // until the duplicates are dropped, below
       t.count = slot_count[by_key[i]];
       next += t.count;
       tile_of[t.cell] = i;
@@ -452,14 +453,19 @@ computeTiledRibbons(PointSource& source, const TiledParams& params, TiledRibbonW
       }
     }
     result.tiles = tiles.size();
-    const std::size_t n = next;
+    std::size_t n = next;
     RibbonGraph whole; // positions, links, valid, H_p: what the linking and statistics need
     std::vector<index_t> row_of;
     resizeLarge(whole.xyz, n);
     resizeLarge(row_of, n);
+    // A point's later rows (the same x, y, z; one tile holds them all): not nodes, but copies of
+    // its first row's node when the rows are written (RibbonEstimation's rule, RibbonGraph).
+    std::vector<std::pair<std::uint32_t, std::uint32_t>> copies; // (node, row), by node
     {
       std::vector<BinRecord> recs;
       std::vector<std::pair<std::uint64_t, std::uint32_t>> keyed;
+      std::vector<std::uint8_t> repeat;
+      next = 0;
       for (Tile& t : tiles) {
         bins.read(slot_of.at(t.cell), recs);
         const Eigen::Vector3d tlo = grid.tileLo(t.cell);
@@ -476,17 +482,75 @@ computeTiledRibbons(PointSource& source, const TiledParams& params, TiledRibbonW
           keyed[i] = { key, static_cast<std::uint32_t>(i) };
         }
         std::sort(keyed.begin(), keyed.end());
+        // Equal points have equal keys, and within equal keys the records come in row order:
+        // each later row of a point is marked with the position of its first (a run compared
+        // pair by pair where short, sorted by position where long: a pile of identical points).
+        const auto at = [&](std::size_t i) {
+          const BinRecord& r = recs[keyed[i].second];
+          return Eigen::Vector3f(r.x, r.y, r.z);
+        };
+        std::vector<std::size_t> first_of(keyed.size());
+        repeat.assign(keyed.size(), 0);
+        for (std::size_t s = 0, e; s < keyed.size(); s = e) {
+          e = s + 1;
+          while (e < keyed.size() && keyed[e].first == keyed[s].first)
+            ++e;
+          for (std::size_t i = s; i < e; ++i)
+            first_of[i] = i;
+          if (e - s <= 16) {
+            for (std::size_t i = s + 1; i < e; ++i)
+              for (std::size_t j = s; j < i; ++j)
+                if (!repeat[j] && at(j) == at(i)) {
+                  repeat[i] = 1;
+                  first_of[i] = j;
+                  break;
+                }
+          }
+          else {
+            std::vector<std::size_t> run(e - s);
+            std::iota(run.begin(), run.end(), s);
+            std::sort(run.begin(), run.end(), [&](std::size_t a, std::size_t b) {
+              const Eigen::Vector3f p = at(a), q = at(b);
+              return std::make_tuple(p.x(), p.y(), p.z(), a) <
+                     std::make_tuple(q.x(), q.y(), q.z(), b);
+            });
+            for (std::size_t i = 1, first = 0; i < run.size(); ++i)
+              if (at(run[i]) == at(run[first])) {
+                repeat[run[i]] = 1;
+                first_of[run[i]] = run[first];
+              }
+              else
+                first = i;
+          }
+        }
+        t.first = next;
         t.sub.fill(0);
+        std::vector<std::size_t> node_at(keyed.size());
+        std::size_t kept = 0;
         for (std::size_t i = 0; i < keyed.size(); ++i) {
           const BinRecord& r = recs[keyed[i].second];
-          whole.xyz[t.first + i] = Eigen::Vector3f(r.x, r.y, r.z);
-          row_of[t.first + i] = static_cast<index_t>(r.row);
+          if (repeat[i]) {
+            copies.emplace_back(static_cast<std::uint32_t>(node_at[first_of[i]]), r.row);
+            continue;
+          }
+          node_at[i] = t.first + kept;
+          whole.xyz[t.first + kept] = Eigen::Vector3f(r.x, r.y, r.z);
+          row_of[t.first + kept] = static_cast<index_t>(r.row);
+          ++kept;
           ++t.sub[(keyed[i].first >> (63 - 3 * sub_bits)) + 1];
         }
+        t.count = kept;
+        next += kept;
         for (std::size_t s = 0; s < subs; ++s)
           t.sub[s + 1] += t.sub[s];
       }
     }
+    n = next;
+    whole.xyz.resize(n);
+    row_of.resize(n);
+    usable = n; // the points, each once
+    std::sort(copies.begin(), copies.end());
+    result.duplicates = copies.size();
     result.seconds_binning = seconds(t0);
 
     // 3. Tiles round after round, each with its halo.
@@ -745,7 +809,13 @@ computeTiledRibbons(PointSource& source, const TiledParams& params, TiledRibbonW
           const FrameRecord& fr = t.frame;
           frec[r] = fr;
           const std::size_t node = tile.first + r;
-          result.valid += fr.valid;
+          // The node's copies: rows that repeat its point.
+          const auto copy_begin = std::lower_bound(
+            copies.begin(), copies.end(), std::make_pair(static_cast<std::uint32_t>(node), 0u));
+          auto copy_end = copy_begin;
+          while (copy_end != copies.end() && copy_end->first == node)
+            ++copy_end;
+          result.valid += fr.valid * (1 + static_cast<std::uint64_t>(copy_end - copy_begin));
           if (!keeps_output)
             continue;
           whole.right[node] = fr.link[0];
@@ -772,6 +842,11 @@ computeTiledRibbons(PointSource& source, const TiledParams& params, TiledRibbonW
           f.valid = fr.valid;
           f.oriented = fr.oriented;
           out.add(o.row / bucket_rows, o);
+          for (auto c = copy_begin; c != copy_end; ++c) {
+            OutRecord copy = o;
+            copy.row = c->second;
+            out.add(copy.row / bucket_rows, copy);
+          }
         }
         frames_file.writeAt(std::uint64_t(tile.first) * sizeof(FrameRecord),
                             frec.data(),
@@ -890,6 +965,8 @@ computeTiledRibbons(PointSource& source, const TiledParams& params, TiledRibbonW
         f.right = row_of[final_links[1][o.node]];
         f.up = row_of[final_links[2][o.node]];
         f.down = row_of[final_links[3][o.node]];
+        if (!f.valid) // without a frame, a point's later row links to itself, as the first does
+          f.left = f.right = f.up = f.down = static_cast<index_t>(o.row);
         out_rows[o.row - first] = f;
       }
       writer.frames(out_rows.data(), count);

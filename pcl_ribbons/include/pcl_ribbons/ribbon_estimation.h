@@ -252,7 +252,8 @@ protected:
 
 private:
   /** The finite points in spatial order; order[i] is the output row of internal row i. */
-  detail::PointRows gatherRows(std::vector<index_t>& order) const;
+  detail::PointRows gatherRows(std::vector<index_t>& order,
+                               std::vector<detail::DuplicateRow>& duplicates) const;
   std::vector<Eigen::Vector3f> gatherNormals(const std::vector<index_t>& order, bool& have) const;
   detail::NeighbourTable searchWithUserTree(const std::vector<index_t>& order, int search_k) const;
   thread_count threads_ = 0;

@@ -75,9 +75,11 @@ struct PCL_RIBBONS_EXPORT RibbonSet
  * Nodes are the finite points, in whatever order the stages run fastest (RibbonEstimation and
  * makeRibbonGraph() put them in spatial, Morton order); `row` maps each node to its row of the
  * RibbonFrame cloud (the input point, or index position with setIndices()), and `node` maps a row
- * back (-1 for a row without a node: a non-finite point). Links are nodes; a node links to
- * itself where it has no such neighbour. Rows whose frame could not be estimated are nodes with
- * valid = 0, NaN frames and self links.
+ * back (-1 for a row without a node: a non-finite point). A point given more than once (the same
+ * x, y and z in several rows, as merged scans have) is one node, at its first row: the later rows
+ * map to that node too (node[r] names a node whose row is not r) and take its frame. Links are
+ * nodes; a node links to itself where it has no such neighbour. Rows whose frame could not be
+ * estimated are nodes with valid = 0, NaN frames and self links.
  */
 struct PCL_RIBBONS_EXPORT RibbonGraph
 {
@@ -97,6 +99,8 @@ struct PCL_RIBBONS_EXPORT RibbonGraph
   std::vector<std::uint8_t> oriented;
   std::vector<index_t> row;  ///< node -> row of the RibbonFrame cloud
   std::vector<index_t> node; ///< row -> node, -1 where the row has none
+  /** \brief Rows that repeat an earlier row's point (their node's row is another). */
+  std::size_t duplicateRows() const;
 
   /** \brief Nodes. */
   std::size_t size() const { return xyz.size(); }

@@ -198,6 +198,8 @@ struct TiledParams
 struct TiledResult
 {
   std::uint64_t rows = 0, points = 0, valid = 0;
+  /** Rows that repeat an earlier row's point: one point each, with its frame (RibbonGraph). */
+  std::uint64_t duplicates = 0;
   std::size_t tiles = 0;         ///< tiles holding points
   std::uint64_t halo_points = 0; ///< points loaded as halos, over all tiles
   /** Times a tile's halo had to be widened (and its neighbours searched again). */

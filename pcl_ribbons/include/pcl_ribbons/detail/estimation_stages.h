@@ -11,6 +11,7 @@
 #include <cmath>
 #include <cstddef>
 #include <cstdint>
+#include <utility>
 #include <vector>
 
 #include <Eigen/Core>
@@ -63,13 +64,21 @@ struct NeighbourQuery
   const Eigen::Vector3f* centre = nullptr;
 };
 
+/** \brief A row whose point an earlier row holds: (the row, the first row with that point). */
+using DuplicateRow = std::pair<index_t, index_t>;
+
 /**
  * \brief The finite rows sorted along a Morton (Z-order) curve of their bounding box.
  *
  * Points in this order are near each other in memory when they are near in space: every stage
  * runs several times faster on rows in this order (RibbonEstimation reorders its input so).
+ * With `duplicates`, a row whose x, y, z equal an earlier row's is left out of the order and
+ * listed there instead, by row (the graph's nodes are distinct points: RibbonGraph). With
+ * `xyz_in_order`, the positions of the rows returned, in their order.
  */
-std::vector<index_t> spatialOrder(const PointRows& points);
+std::vector<index_t> spatialOrder(const PointRows& points,
+                                  std::vector<DuplicateRow>* duplicates = nullptr,
+                                  std::vector<Eigen::Vector3f>* xyz_in_order = nullptr);
 
 /**
  * \brief Stage 1: one k-NN (or radius) pass over all finite rows.
@@ -274,7 +283,8 @@ PCL_RIBBONS_EXPORT RibbonGraph assembleGraph(PointRows&& points,
                                              Links&& links,
                                              std::vector<index_t>&& order,
                                              std::size_t rows,
-                                             thread_count threads);
+                                             thread_count threads,
+                                             const std::vector<DuplicateRow>& duplicates = {});
 
 } // namespace detail
 } // namespace pcl_ribbons

@@ -128,7 +128,9 @@ RibbonEstimation<PointInT, PointOutT>::initCompute()
 
 template<typename PointInT, typename PointOutT>
 detail::PointRows
-RibbonEstimation<PointInT, PointOutT>::gatherRows(std::vector<index_t>& order) const
+RibbonEstimation<PointInT, PointOutT>::gatherRows(
+  std::vector<index_t>& order,
+  std::vector<detail::DuplicateRow>& duplicates) const
 {
   using detail::assignLarge;
   using detail::resizeLarge;
@@ -141,12 +143,9 @@ RibbonEstimation<PointInT, PointOutT>::gatherRows(std::vector<index_t>& order) c
     all.finite[r] = detail::usablePoint(pt.x, pt.y, pt.z) ? 1 : 0;
     all.xyz[r] = pt.getVector3fMap();
   }
-  order = detail::spatialOrder(all);
   detail::PointRows rows;
-  resizeLarge(rows.xyz, order.size());
+  order = detail::spatialOrder(all, &duplicates, &rows.xyz);
   assignLarge(rows.finite, order.size(), 1);
-  for (std::size_t i = 0; i < order.size(); ++i)
-    rows.xyz[i] = all.xyz[order[i]];
   return rows;
 }
 
@@ -238,7 +237,8 @@ RibbonEstimation<PointInT, PointOutT>::computeFeature(PointCloudOut& output)
   // Every stage runs on the finite points in spatial order (the graph's nodes); output rows are
   // written from the graph at the end.
   std::vector<index_t> order;
-  detail::PointRows rows = gatherRows(order);
+  std::vector<detail::DuplicateRow> duplicates; // one node a point (RibbonGraph)
+  detail::PointRows rows = gatherRows(order, duplicates);
   // With k nearest, the frame's PCA and the links look at the wide neighbourhood; H_p at k.
   const int search_k = k_ > 0 ? std::max(k_, wide_k_) : 0;
   const detail::NeighbourTable neighbours =
@@ -290,11 +290,12 @@ RibbonEstimation<PointInT, PointOutT>::computeFeature(PointCloudOut& output)
                                                                    std::move(links),
                                                                    std::move(order),
                                                                    output.size(),
-                                                                   threads_used_));
+                                                                   threads_used_,
+                                                                   duplicates));
   detail::writeFrameRows(*graph, output.data(), threads_used_);
-  std::size_t valid = 0;
-  for (const std::uint8_t v : graph->valid)
-    valid += v;
+  std::size_t valid = 0; // rows with a frame (a point's later rows have its first row's)
+  for (std::size_t r = 0; r < output.size(); ++r)
+    valid += output[r].valid;
   output.is_dense = valid == output.size();
   if (!output.is_dense)
     PCL_WARN("[pcl_ribbons::%s::compute] %zu of %zu points have no frame (valid = 0).\n",
