@@ -798,7 +798,7 @@ fittedCamera(const pcl_ribbons::RibbonGraph& g, const CameraOptions& o, float as
     // VIEWPOINT is the sensor's pose in the world (pcl_viewer draws pose * points). Seen from the
     // sensor, that is from its origin along its +z, +x to the right and +y down, in the points'
     // own coordinates, whatever the pose: a Kinect or stereo scan comes out as the sensor saw it.
-    const Eigen::Vector3f eye = Eigen::Vector3f::Zero();
+    const Eigen::Vector3f eye = (-o.origin).cast<float>(); // (0, 0, 0) in the input's coordinates
     const Eigen::Vector3f dir = Eigen::Vector3f::UnitZ(), up = -Eigen::Vector3f::UnitY();
     const Eigen::Vector3f right = dir.cross(up);
     double depth_sum = 0.0;

@@ -223,6 +223,9 @@ struct CameraOptions
   std::string fit = "bulk";   ///< bulk: leave stray points out of the framing; all: every point
   std::string camera = "fit"; ///< fit: around the cloud; sensor: as the sensor saw it
   std::string up;             ///< "" or X,Y,Z
+  /** What the graph's coordinates are relative to (PipelineResult::origin): the sensor's frame
+   * is the input's, so its origin lies at -origin in the graph's. */
+  Eigen::Vector3d origin = Eigen::Vector3d::Zero();
 };
 
 /**

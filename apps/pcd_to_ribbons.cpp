@@ -699,10 +699,14 @@ run(const Request& q, OutputFiles& files)
     t0 = std::chrono::steady_clock::now();
     const pcl_ribbons::StrokeParams& style = q.shared.style;
     const pcl_ribbons::StrokeSource source(r.graph, r.drawn(style.style), po.threads);
-    pcl_ribbons::Camera camera =
-      fittedCamera(*r.graph,
-                   q.shared.cameraFor(q.distance),
-                   static_cast<float>(q.width) / static_cast<float>(q.height));
+    pcl_ribbons::Camera camera = fittedCamera(
+      *r.graph,
+      [&] {
+        CameraOptions c = q.shared.cameraFor(q.distance);
+        c.origin = full.origin;
+        return c;
+      }(),
+      static_cast<float>(q.width) / static_cast<float>(q.height));
     camera.width_px = q.width;
     camera.height_px = q.height;
     if (!q.out.png.empty()) {

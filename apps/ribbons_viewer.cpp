@@ -228,10 +228,14 @@ run(const Request& q, OutputFiles& files)
     result = loadRibbons(q.input, q.shared.pipeline);
   else
     result = runPipeline(loadCloud(q.input), q.shared.pipeline, progress, t);
-  const pcl_ribbons::Camera cam =
-    fittedCamera(*result.full.graph,
-                 q.shared.cameraFor(0.f),
-                 static_cast<float>(q.width) / static_cast<float>(q.height));
+  const pcl_ribbons::Camera cam = fittedCamera(
+    *result.full.graph,
+    [&] {
+      CameraOptions c = q.shared.cameraFor(0.f);
+      c.origin = result.origin;
+      return c;
+    }(),
+    static_cast<float>(q.width) / static_cast<float>(q.height));
 
   pcl::visualization::PCLVisualizer viewer("ribbons_viewer", !q.exit_after);
   viewer.setSize(q.width, q.height);

@@ -6,6 +6,7 @@
 
 #include <cstdio>
 #include <cstdlib>
+#include <cstring>
 #include <utility>
 
 #include <gtest/gtest.h>
@@ -415,6 +416,52 @@ TEST(Framing, TheCameraFramesTheBulkAndTheSensorSeesItUpright)
             0);
   const auto [upper_f, lower_f] = halves(mesh_truth::inkOfPNG(flipped));
   EXPECT_GT(upper_f, lower_f + lower_f / 4);
-  for (const auto& f : { fitted, all, sensor, flipped })
+  // The scene in millimetres stored as doubles (read relative to an origin, its first point more
+  // than 1000 units from zero): the sensor is still where the input's (0, 0, 0) is, and the
+  // picture the same as the one of the millimetres as floats (which are not moved).
+  pcl::PointCloud<pcl::PointXYZ> scene;
+  ASSERT_EQ(pcl::io::loadPCDFile(table, scene), 0);
+  pcl::PointCloud<pcl::PointXYZ> mm = scene;
+  for (auto& p : mm)
+    p.getVector3fMap() *= 1000.f;
+  pcl::PCLPointCloud2 doubles;
+  doubles.width = mm.width;
+  doubles.height = mm.height;
+  doubles.point_step = 24;
+  doubles.row_step = doubles.point_step * doubles.width;
+  for (int a = 0; a < 3; ++a) {
+    pcl::PCLPointField f;
+    f.name = std::string(1, "xyz"[a]);
+    f.offset = static_cast<std::uint32_t>(8 * a);
+    f.datatype = pcl::PCLPointField::FLOAT64;
+    f.count = 1;
+    doubles.fields.push_back(f);
+  }
+  doubles.data.resize(static_cast<std::size_t>(doubles.row_step) * doubles.height);
+  for (std::size_t i = 0; i < mm.size(); ++i)
+    for (int a = 0; a < 3; ++a) {
+      const double v = mm[i].data[a];
+      std::memcpy(doubles.data.data() + 24 * i + 8 * a, &v, sizeof v);
+    }
+  const std::string mm_floats = tmp("table_mm.pcd"), mm_doubles = tmp("table_mm_doubles.pcd");
+  ASSERT_EQ(pcl::io::savePCDFileBinary(mm_floats, mm), 0);
+  ASSERT_EQ(pcl::PCDWriter().writeBinary(mm_doubles, doubles), 0);
+  const std::string from_floats = tmp("table_mm.png"), from_doubles = tmp("table_mm_doubles.png");
+  ASSERT_EQ(
+    run(std::string(PCD_TO_RIBBONS) + " " + mm_floats + " -q --camera sensor --png " + from_floats),
+    0);
+  ASSERT_EQ(run(std::string(PCD_TO_RIBBONS) + " " + mm_doubles + " -q --camera sensor --png " +
+                from_doubles),
+            0);
+  const auto [upper_a, lower_a] = halves(mesh_truth::inkOfPNG(from_floats));
+  const auto [upper_b, lower_b] = halves(mesh_truth::inkOfPNG(from_doubles));
+  EXPECT_GT(lower_b, upper_b + upper_b / 4);
+  const double ink_a = static_cast<double>(upper_a + lower_a),
+               ink_b = static_cast<double>(upper_b + lower_b);
+  std::printf(
+    "table scene in mm from its sensor: ink %.0f (floats), %.0f (doubles)\n", ink_a, ink_b);
+  EXPECT_NEAR(ink_b, ink_a, 0.05 * ink_a);
+  for (const auto& f :
+       { fitted, all, sensor, flipped, mm_floats, mm_doubles, from_floats, from_doubles })
     std::remove(f.c_str());
 }
