@@ -6,7 +6,6 @@
 #include "float_points.h"
 
 #include <algorithm>
-#include <tuple>
 #include <atomic>
 #include <cmath>
 #include <cstring>
@@ -15,6 +14,7 @@
 #include <memory>
 #include <numeric>
 #include <thread>
+#include <tuple>
 
 #include <Eigen/Eigenvalues>
 #if defined(__SSE2__)
@@ -187,10 +187,6 @@ private:
  * 48: 1.65, 96: 1.89, before the warm start).
  */
 constexpr std::size_t kd_leaf_size = 48;
-
-} // namespace
-
-namespace {
 
 /**
  * spatialOrder's duplicates: `rows` (positions `pos`, cells `key`) sorted stably by cell, so that
