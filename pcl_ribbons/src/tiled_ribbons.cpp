@@ -10,8 +10,8 @@
 #include <cstring>
 #include <limits>
 #include <numeric>
-#include <tuple>
 #include <sstream>
+#include <tuple>
 #include <unordered_map>
 
 #include <pcl_ribbons/detail/estimation_stages.h>
