@@ -2,6 +2,7 @@
 #pragma once
 
 #include <cmath>
+#include <cstring>
 #include <random>
 #include <string>
 
@@ -12,6 +13,35 @@
 #include <pcl/point_types.h>
 
 namespace test_clouds {
+
+/**
+ * A cloud of x, y, z stored as double, width x height: point i is `at(i)` (an Eigen::Vector3d,
+ * NaN for a row without a point).
+ */
+template<typename At>
+pcl::PCLPointCloud2
+doubleXyzCloud(std::uint32_t width, std::uint32_t height, At&& at)
+{
+  pcl::PCLPointCloud2 c;
+  c.width = width;
+  c.height = height;
+  c.point_step = 24;
+  c.row_step = c.point_step * c.width;
+  for (int a = 0; a < 3; ++a) {
+    pcl::PCLPointField f;
+    f.name = std::string(1, "xyz"[a]);
+    f.offset = static_cast<std::uint32_t>(8 * a);
+    f.datatype = pcl::PCLPointField::FLOAT64;
+    f.count = 1;
+    c.fields.push_back(f);
+  }
+  c.data.resize(static_cast<std::size_t>(c.row_step) * c.height);
+  for (std::size_t i = 0; i < static_cast<std::size_t>(width) * height; ++i) {
+    const Eigen::Vector3d p = at(i);
+    std::memcpy(c.data.data() + 24 * i, p.data(), 3 * sizeof(double));
+  }
+  return c;
+}
 
 inline std::string
 dataPath(const std::string& name)

@@ -424,25 +424,8 @@ TEST(Framing, TheCameraFramesTheBulkAndTheSensorSeesItUpright)
   pcl::PointCloud<pcl::PointXYZ> mm = scene;
   for (auto& p : mm)
     p.getVector3fMap() *= 1000.f;
-  pcl::PCLPointCloud2 doubles;
-  doubles.width = mm.width;
-  doubles.height = mm.height;
-  doubles.point_step = 24;
-  doubles.row_step = doubles.point_step * doubles.width;
-  for (int a = 0; a < 3; ++a) {
-    pcl::PCLPointField f;
-    f.name = std::string(1, "xyz"[a]);
-    f.offset = static_cast<std::uint32_t>(8 * a);
-    f.datatype = pcl::PCLPointField::FLOAT64;
-    f.count = 1;
-    doubles.fields.push_back(f);
-  }
-  doubles.data.resize(static_cast<std::size_t>(doubles.row_step) * doubles.height);
-  for (std::size_t i = 0; i < mm.size(); ++i)
-    for (int a = 0; a < 3; ++a) {
-      const double v = mm[i].data[a];
-      std::memcpy(doubles.data.data() + 24 * i + 8 * a, &v, sizeof v);
-    }
+  const pcl::PCLPointCloud2 doubles = test_clouds::doubleXyzCloud(
+    mm.width, mm.height, [&](std::size_t i) { return mm[i].getVector3fMap().cast<double>(); });
   const std::string mm_floats = tmp("table_mm.pcd"), mm_doubles = tmp("table_mm_doubles.pcd");
   ASSERT_EQ(pcl::io::savePCDFileBinary(mm_floats, mm), 0);
   ASSERT_EQ(pcl::PCDWriter().writeBinary(mm_doubles, doubles), 0);

@@ -22,6 +22,7 @@
 
 #include "pipeline.h"
 #include "quality_clouds.h"
+#include "test_clouds.h"
 
 namespace {
 
@@ -451,25 +452,11 @@ TEST(TiledRibbons, SourcesReadDoublesFarFromZeroRelativeToTheirOrigin)
     for (int i = 0; i < 30; ++i)
       small.push_back(pcl::PointXYZ(0.01f * i, 0.013f * j, 0.001f * ((i * 7 + j * 3) % 5)));
   const Eigen::Vector3d offset(512345.678, 5123456.789, 123.4);
-  pcl::PCLPointCloud2 c2;
-  c2.width = static_cast<std::uint32_t>(small.size());
-  c2.height = 1;
-  c2.point_step = 24;
-  c2.row_step = c2.point_step * c2.width;
-  for (int a = 0; a < 3; ++a) {
-    pcl::PCLPointField f;
-    f.name = std::string(1, "xyz"[a]);
-    f.offset = static_cast<std::uint32_t>(8 * a);
-    f.datatype = pcl::PCLPointField::FLOAT64;
-    f.count = 1;
-    c2.fields.push_back(f);
-  }
-  c2.data.resize(c2.row_step);
-  for (std::size_t i = 0; i < small.size(); ++i)
-    for (int a = 0; a < 3; ++a) {
-      const double v = i == 0 ? NAN : small[i].data[a] + offset[a];
-      std::memcpy(c2.data.data() + 24 * i + 8 * a, &v, 8);
-    }
+  const pcl::PCLPointCloud2 c2 =
+    test_clouds::doubleXyzCloud(static_cast<std::uint32_t>(small.size()), 1, [&](std::size_t i) {
+      return i == 0 ? Eigen::Vector3d::Constant(NAN)
+                    : Eigen::Vector3d(small[i].getVector3fMap().cast<double>() + offset);
+    });
   const Eigen::Vector3d origin =
     (small[1].getVector3fMap().cast<double>() + offset).array().round();
   const Eigen::Vector3f sensor(512400.f, 5123400.f, 150.f);
