@@ -467,6 +467,76 @@ pointsOf(const LoadedCloud& cloud)
 }
 
 /**
+ * --remove-outliers: the points whose mean distance to their k nearest (themselves not counted)
+ * exceeds the mean of those over the cloud by more than o.remove_outliers standard deviations,
+ * PCL's StatisticalOutlierRemoval rule, found with the library's own exact search (the grid: a
+ * fraction of the time PCL's FLANN search takes), made non-finite so that they get no frame and
+ * the rows stay as they are; `removed` counts them.
+ */
+template<typename PointT>
+typename pcl::PointCloud<PointT>::Ptr
+withoutOutliers(typename pcl::PointCloud<PointT>::Ptr pts,
+                const PipelineOptions& o,
+                Progress& progress,
+                std::size_t& removed)
+{
+  removed = 0;
+  if (!(o.remove_outliers > 0.0))
+    return pts;
+  progress.stage("finding outliers");
+  pcl_ribbons::detail::PointRows all;
+  all.xyz.resize(pts->size());
+  all.finite.resize(pts->size());
+  for (std::size_t r = 0; r < pts->size(); ++r) {
+    const PointT& p = (*pts)[r];
+    all.finite[r] = pcl_ribbons::detail::usablePoint(p.x, p.y, p.z) ? 1 : 0;
+    all.xyz[r] = p.getVector3fMap();
+  }
+  const std::vector<pcl_ribbons::index_t> order = pcl_ribbons::detail::spatialOrder(all);
+  pcl_ribbons::detail::PointRows rows;
+  rows.xyz.resize(order.size());
+  rows.finite.assign(order.size(), 1);
+  for (std::size_t i = 0; i < order.size(); ++i)
+    rows.xyz[i] = all.xyz[order[i]];
+  const pcl_ribbons::detail::NeighbourTable table =
+    pcl_ribbons::detail::searchNeighbours(rows, { o.k, 0.0 }, o.threads);
+  std::vector<double> mean(order.size(), 0.0);
+  double sum = 0.0, sum2 = 0.0;
+  std::size_t counted = 0;
+  for (std::size_t i = 0; i < order.size(); ++i) {
+    const std::size_t c = table.count(i);
+    if (c == 0)
+      continue;
+    double d = 0.0;
+    for (std::size_t j = table.offsets[i]; j < table.offsets[i + 1]; ++j)
+      d += std::sqrt(static_cast<double>(table.sqr_distances[j]));
+    mean[i] = d / static_cast<double>(c);
+    sum += mean[i];
+    sum2 += mean[i] * mean[i];
+    ++counted;
+  }
+  if (counted < 2) {
+    progress.done();
+    return pts;
+  }
+  const double mu = sum / static_cast<double>(counted);
+  const double sigma = std::sqrt(std::max(
+    0.0, (sum2 - sum * sum / static_cast<double>(counted)) / static_cast<double>(counted - 1)));
+  const double limit = mu + o.remove_outliers * sigma;
+  const float nan = std::numeric_limits<float>::quiet_NaN();
+  for (std::size_t i = 0; i < order.size(); ++i)
+    if (mean[i] > limit) {
+      PointT& p = (*pts)[order[i]];
+      p.x = p.y = p.z = nan;
+      ++removed;
+    }
+  pts->is_dense = pts->is_dense && removed == 0;
+  progress.done();
+  progress.detail(std::to_string(removed) + " outliers taken out");
+  return pts;
+}
+
+/**
  * A radius that would give more than max_radius_neighbours a point is refused before the search:
  * counted by brute force around 16 spread points, so the cost is 16 passes over the cloud.
  */
@@ -513,13 +583,20 @@ runPipeline(const LoadedCloud& cloud, const PipelineOptions& o, Progress& progre
     pcl::fromPCLPointCloud2(cloud.fields, *directions);
   }
   auto run = [&](auto pts) {
+    using PointT = typename std::decay_t<decltype(*pts)>::PointType;
+    // --remove-outliers first, its time the estimation's.
+    std::size_t outliers = 0;
+    const double t0 = now();
+    pts = withoutOutliers<PointT>(pts, o, progress, outliers);
+    const double filtering = now() - t0;
     if (o.radius > 0.0)
       checkRadius(*pts, o.radius);
     else
       checkMemory(pts->size(), 0, static_cast<std::size_t>(std::max(o.k, o.wide_k)));
-    using PointT = typename std::decay_t<decltype(*pts)>::PointType;
     PipelineResult r = estimateAndLink<PointT>(pts, directions, cloud.origin, o, progress, t);
+    t.estimation += filtering;
     r.origin = cloud.origin;
+    r.outliers = outliers;
     return r;
   };
   if (cloud.has_normals && o.use_normals)
@@ -992,6 +1069,15 @@ SharedOptions::add(CLI::App& app, bool viewer)
   app.add_flag("--one-sided-links",
                "the paper's links: each point's nearest neighbour in its cones, not made mutual "
                "(default: mutual where they can be, for longer ribbons)");
+  app
+    .add_option("--remove-outliers",
+                po.remove_outliers,
+                "first take out the points whose mean distance to their k nearest exceeds the "
+                "cloud's mean by more than this many standard deviations (PCL's "
+                "StatisticalOutlierRemoval rule, 1 is usual; 0: keep every point); they get no "
+                "frame, as non-finite points")
+    ->check(finiteRange(0, 100))
+    ->capture_default_str();
   app.add_option("--style", style_name, "picture style")
     ->check(CLI::IsMember({ "shaded", "hatching", "cross", "silhouette" }))
     ->capture_default_str();

@@ -130,6 +130,11 @@ struct PipelineOptions
   int lod = 0;
   /** RibbonEstimation::setDirectionField: "paper", "curvature" or "input" (dir_x dir_y dir_z). */
   std::string field = "paper";
+  /**
+   * Above 0: points whose mean distance to their k nearest exceeds the cloud's mean by more than
+   * this many standard deviations lose their frame first (PCL's StatisticalOutlierRemoval rule).
+   */
+  double remove_outliers = 0.0;
 };
 
 /** Seconds per stage. */
@@ -165,6 +170,7 @@ struct PipelineResult
   int threads_used = 0;
   std::size_t valid = 0;      ///< rows with a frame
   std::size_t duplicates = 0; ///< rows that repeat an earlier row's point (RibbonGraph)
+  std::size_t outliers = 0;   ///< rows --remove-outliers took out
   /** The input's coordinates are the frames' plus this (LoadedCloud::origin). */
   Eigen::Vector3d origin = Eigen::Vector3d::Zero();
 };

@@ -75,6 +75,7 @@ struct Made
 {
   std::size_t points = 0, valid = 0, lod_points = 0;
   std::size_t duplicates = 0; ///< rows repeating an earlier row's point (one node a point)
+  std::size_t outliers = 0;   ///< rows --remove-outliers took out
   int threads_used = 0;
   Eigen::Vector3d origin = Eigen::Vector3d::Zero(); ///< the input's coordinates less the outputs'
   RibbonFigures figures;
@@ -228,6 +229,7 @@ parametersJson(const Request& q)
   p["viewpoint"] = po.viewpoint.empty() ? nullptr : nlohmann::ordered_json(po.viewpoint);
   p["use_normals"] = po.use_normals;
   p["field"] = po.field;
+  p["remove_outliers"] = po.remove_outliers;
   p["lod"] = po.lod;
   p["style"] = q.shared.style_name;
   p["wmax"] = q.shared.style.wmax;
@@ -255,6 +257,7 @@ statsHead(const Request& q, const Made& m, nlohmann::ordered_json parameters)
   j["points"] = m.points;
   j["valid_points"] = m.valid;
   j["duplicate_points"] = m.duplicates;
+  j["outliers_removed"] = m.outliers;
   // What the outputs' coordinates are relative to (x, y, z stored as double far from zero keep
   // their precision as floats): the input's own are theirs plus this.
   j["origin"] = { m.origin.x(), m.origin.y(), m.origin.z() };
@@ -389,13 +392,14 @@ parse(int argc, char** argv, Request& q, OutputFiles& files)
     requireRibbonsPly(q.input);
   }
   if (q.tile_size >= 0.0) {
-    const char* refused = !q.out.png.empty()      ? "--png"
-                          : !q.out.svg.empty()    ? "--svg"
-                          : !q.out.frames.empty() ? "--frames"
-                          : po.lod > 0            ? "--lod"
-                          : po.radius > 0.0       ? "--radius"
-                          : po.field != "paper"   ? "--field"
-                                                  : nullptr;
+    const char* refused = !q.out.png.empty()         ? "--png"
+                          : !q.out.svg.empty()       ? "--svg"
+                          : !q.out.frames.empty()    ? "--frames"
+                          : po.lod > 0               ? "--lod"
+                          : po.radius > 0.0          ? "--radius"
+                          : po.field != "paper"      ? "--field"
+                          : po.remove_outliers > 0.0 ? "--remove-outliers"
+                                                     : nullptr;
     if (refused)
       throw Failure(usage,
                     std::string(refused) +
@@ -669,6 +673,7 @@ run(const Request& q, OutputFiles& files)
   m.points = q.ribbons_input ? full.full.graph->rows() : full.frames.size();
   m.valid = full.valid;
   m.duplicates = full.duplicates;
+  m.outliers = full.outliers;
   m.threads_used = full.threads_used;
   m.origin = full.origin;
   m.lod_points = r.graph->size();
@@ -780,6 +785,8 @@ report(const Request& q, const Made& m)
               m.t.decimation,
               m.t.rendering,
               m.total);
+  if (m.outliers > 0)
+    std::printf("  %zu outliers taken out (--remove-outliers): no frame\n", m.outliers);
   if (m.duplicates > 0)
     std::printf("  %zu rows repeat an earlier row's point (counted once; they take its frame)\n",
                 m.duplicates);

@@ -6,9 +6,12 @@
 #include <cstdio>
 #include <cstring>
 #include <fstream>
+#include <random>
 
 #include <gtest/gtest.h>
 #include <nlohmann/json.hpp>
+#include <pcl/common/common.h>
+#include <pcl/filters/statistical_outlier_removal.h>
 #include <pcl/io/pcd_io.h>
 #include <pcl/io/ply_io.h>
 #include <tinyxml2.h>
@@ -807,4 +810,62 @@ TEST(PcdToRibbons, RepeatedPointsAreCountedOnceWholeAndTiled)
       ASSERT_EQ(b.graph.node[r], b.graph.node[first]) << r;
     }
   }
+}
+
+TEST(PcdToRibbons, RemoveOutliersTakesOutWhatPclsStatisticalFilterDoes)
+{
+  // bun_zipper's vertices and a tenth as many points at random in their box (flying pixels).
+  // --remove-outliers 1 takes out the points PCL's StatisticalOutlierRemoval (mean_k = k,
+  // multiplier 1) does, nearly all of them strays; they get no frame, the rows stay.
+  pcl::PointCloud<pcl::PointXYZ> cloud;
+  ASSERT_EQ(pcl::io::loadPLYFile(test_clouds::dataPath("bun_zipper.ply"), cloud), 0);
+  const std::size_t surface = cloud.size();
+  Eigen::Vector4f lo, hi;
+  pcl::getMinMax3D(cloud, lo, hi);
+  std::mt19937 rng(3);
+  std::uniform_real_distribution<float> unit(0.f, 1.f);
+  for (std::size_t i = 0; i < surface / 10; ++i)
+    cloud.push_back(pcl::PointXYZ(lo.x() + unit(rng) * (hi.x() - lo.x()),
+                                  lo.y() + unit(rng) * (hi.y() - lo.y()),
+                                  lo.z() + unit(rng) * (hi.z() - lo.z())));
+  const std::string input = tmp("strays.pcd"), frames = tmp("strays_frames.pcd"),
+                    stats = tmp("strays.json");
+  ASSERT_EQ(pcl::io::savePCDFileBinary(input, cloud), 0);
+  const ToolRun r = tool(input + " --remove-outliers 1 --frames " + frames + " --stats " + stats);
+  ASSERT_EQ(r.code, 0) << r.err;
+  nlohmann::json j;
+  std::ifstream(stats) >> j;
+  EXPECT_EQ(j["parameters"]["remove_outliers"], 1.0);
+  pcl::StatisticalOutlierRemoval<pcl::PointXYZ> sor;
+  sor.setInputCloud(cloud.makeShared());
+  sor.setMeanK(12);
+  sor.setStddevMulThresh(1.0);
+  pcl::Indices kept;
+  sor.filter(kept);
+  const std::size_t pcl_removed = cloud.size() - kept.size();
+  EXPECT_EQ(j["outliers_removed"].get<std::size_t>(), pcl_removed);
+  pcl::PointCloud<pcl_ribbons::RibbonFrame> out;
+  ASSERT_EQ(pcl::io::loadPCDFile(frames, out), 0);
+  ASSERT_EQ(out.size(), cloud.size());
+  std::size_t strays_out = 0, surface_out = 0;
+  std::vector<std::uint8_t> kept_by_pcl(cloud.size(), 0);
+  for (const auto k : kept)
+    kept_by_pcl[static_cast<std::size_t>(k)] = 1;
+  std::size_t disagree = 0;
+  for (std::size_t i = 0; i < cloud.size(); ++i) {
+    (i < surface ? surface_out : strays_out) += out[i].valid ? 0 : 1;
+    disagree += (out[i].valid != 0) != (kept_by_pcl[i] != 0) ? 1 : 0;
+  }
+  std::printf("strays: %zu of %zu taken out; surface points without a frame: %zu of %zu\n",
+              strays_out,
+              surface / 10,
+              surface_out,
+              surface);
+  EXPECT_GE(strays_out, surface / 10 * 8 / 10);
+  EXPECT_LE(surface_out, surface / 200);
+  EXPECT_EQ(disagree, 0u); // the same rows as PCL's filter
+  // 0 (the default) keeps every point.
+  ASSERT_EQ(tool(input + " --stats " + stats).code, 0);
+  std::ifstream(stats) >> j;
+  EXPECT_EQ(j["outliers_removed"], 0);
 }
