@@ -202,7 +202,8 @@ TEST(PcdToRibbons, TheRecordedParametersRepeatTheRun)
   const std::string input = test_clouds::dataPath("milk.pcd");
   ASSERT_EQ(tool(input +
                  " --seed 5 -k 14 --wide-k 20 --one-sided-links --ribbons both --lod 1 --style "
-                 "cross --wmax 0.8 --tau 0.2 --spacing 5 --field curvature --stats " +
+                 "cross --wmax 0.8 --tau 0.2 --spacing 5 --field curvature --remove-outliers 2 "
+                 "--stats " +
                  first)
               .code,
             0);
@@ -221,6 +222,7 @@ TEST(PcdToRibbons, TheRecordedParametersRepeatTheRun)
           std::to_string(p["spacing"].get<double>()) + " --field " + p["field"].get<std::string>();
   if (p["links"] == "one-sided")
     args += " --one-sided-links";
+  args += " --remove-outliers " + std::to_string(p["remove_outliers"].get<double>());
   if (!p["viewpoint"].is_null())
     args += " --viewpoint " + p["viewpoint"].get<std::string>();
   ASSERT_EQ(tool(args + " --stats " + second).code, 0) << args;
@@ -231,6 +233,8 @@ TEST(PcdToRibbons, TheRecordedParametersRepeatTheRun)
   EXPECT_EQ(j2["parameters"], j["parameters"]);
   EXPECT_EQ(p["wide_k"], 20);
   EXPECT_EQ(p["field"], "curvature");
+  EXPECT_EQ(p["remove_outliers"], 2.0);
+  EXPECT_EQ(j2["outliers_removed"], j["outliers_removed"]);
   // Without --wide-k the default (32) gives other ribbons: the option reaches the estimation.
   const std::string third = tmp("repeat3.json");
   ASSERT_EQ(tool(input +
