@@ -609,6 +609,15 @@ runPipeline(const LoadedCloud& cloud, const PipelineOptions& o, Progress& progre
  * --ribbons asks for. Throws Failure.
  */
 void
+refuseOutliersWithRibbonsInput(const PipelineOptions& po)
+{
+  if (po.remove_outliers > 0.0)
+    throw Failure(usage,
+                  "--remove-outliers filters a cloud before its frames are made; --ribbons-input "
+                  "reads ribbons made already (filter the cloud they were made from).");
+}
+
+void
 requireRibbonsPly(const std::string& path)
 {
   if (lowerExtension(path) != ".ply")

@@ -178,6 +178,9 @@ struct PipelineResult
 /** Refuses (unknown_extension) an INPUT for --ribbons-input that is not a .ply. */
 void requireRibbonsPly(const std::string& path);
 
+/** Refuses (usage) --remove-outliers with --ribbons-input: there is no cloud to filter. */
+void refuseOutliersWithRibbonsInput(const PipelineOptions& po);
+
 /**
  * A ribbons PLY (`-o` of an earlier run, tiled or not) as the pipeline's result, for
  * --ribbons-input: its graph and the sets that --ribbons asks for. Throws Failure.

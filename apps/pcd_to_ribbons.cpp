@@ -389,6 +389,7 @@ parse(int argc, char** argv, Request& q, OutputFiles& files)
       throw Failure(usage,
                     "--ribbons-input draws ribbons made already: --tile-size has nothing to "
                     "cut.");
+    refuseOutliersWithRibbonsInput(q.shared.pipeline);
     requireRibbonsPly(q.input);
   }
   if (q.tile_size >= 0.0) {

@@ -192,8 +192,10 @@ parse(int argc, char** argv, Request& q, OutputFiles& files)
   std::tie(q.width, q.height) = parseSize(q.shared.size, q.shared.max_size);
   if (!q.screenshot.empty())
     files.add("--screenshot", q.screenshot, { ".png" });
-  if (q.ribbons_input)
+  if (q.ribbons_input) {
+    refuseOutliersWithRibbonsInput(q.shared.pipeline);
     requireRibbonsPly(q.input);
+  }
   std::string why;
   if (!pcl_ribbons::displayAvailable(&why))
     throw Failure(no_display, "cannot open a window: " + why);

@@ -869,7 +869,15 @@ TEST(PcdToRibbons, RemoveOutliersTakesOutWhatPclsStatisticalFilterDoes)
   EXPECT_LE(surface_out, surface / 200);
   EXPECT_EQ(disagree, 0u); // the same rows as PCL's filter
   // 0 (the default) keeps every point.
-  ASSERT_EQ(tool(input + " --stats " + stats).code, 0);
+  const std::string ribbons = tmp("strays.ply");
+  ASSERT_EQ(tool(input + " -o " + ribbons + " --stats " + stats).code, 0);
   std::ifstream(stats) >> j;
   EXPECT_EQ(j["outliers_removed"], 0);
+  // Ribbons made already have no cloud to filter: refused with the reason, nothing written.
+  const std::string again = tmp("strays_again.ply");
+  const ToolRun refused = tool(ribbons + " --ribbons-input --remove-outliers 1 -o " + again);
+  EXPECT_EQ(refused.code, 2);
+  EXPECT_NE(refused.err.find("--remove-outliers filters a cloud"), std::string::npos)
+    << refused.err;
+  EXPECT_FALSE(exists(again));
 }
