@@ -1083,8 +1083,9 @@ SharedOptions::add(CLI::App& app, bool viewer)
                 po.remove_outliers,
                 "first take out the points whose mean distance to their k nearest exceeds the "
                 "cloud's mean by more than this many standard deviations (PCL's "
-                "StatisticalOutlierRemoval rule, 1 is usual; 0: keep every point); they get no "
-                "frame, as non-finite points")
+                "StatisticalOutlierRemoval rule; 0: keep every point; 1 takes out nearly every "
+                "stray but also the sparsest sixth of a randomly sampled surface, 2 three "
+                "quarters of the strays and 3% of it); they get no frame, as non-finite points")
     ->check(finiteRange(0, 100))
     ->capture_default_str();
   app.add_option("--style", style_name, "picture style")
