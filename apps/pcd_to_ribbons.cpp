@@ -528,12 +528,14 @@ runTiled(const Request& q, OutputFiles& files)
   const char* tmp = std::getenv("TMPDIR");
   p.work_dir = !q.temp_dir.empty() ? q.temp_dir : tmp && *tmp ? tmp : "/tmp";
   double tile = q.tile_size;
+  pcl_ribbons::SourceBounds bounds; // the automatic size's first pass, the tiled run's too
   if (tile == 0.0) {
     progress.stage("choosing the tile size");
     const auto t0 = std::chrono::steady_clock::now();
     const double memory = q.memory_gb > 0 ? q.memory_gb * 1e9 : defaultMemoryBytes();
-    tile = pcl_ribbons::automaticTileSize(source, memory);
-    t.load += seconds(t0); // two more reads of the input
+    tile = pcl_ribbons::automaticTileSize(source, memory, bounds);
+    p.bounds = &bounds;
+    t.load += seconds(t0); // two reads of the input, one of them the tiled run's first
     if (tile == 0.0)
       throw Failure(no_finite_point, q.input + " holds no finite point.");
     progress.done();

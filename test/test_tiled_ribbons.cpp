@@ -410,6 +410,52 @@ struct FailingSource : PointSource
   }
 };
 
+TEST(TiledRibbons, TheAutomaticSizesBoundsSpareTheRunItsFirstRead)
+{
+  // automaticTileSize reads the source twice and computeTiledRibbons twice; given the bounds of
+  // the first, the run reads it once: three reads in all, and the same rows and ribbons.
+  const auto cloud = quality_clouds::randomResampling(
+    std::string(PCL_RIBBONS_TEST_DATA) + "/bun_zipper.ply", 60000, 4);
+  struct Counting : PointSource
+  {
+    pcl::PCLPointCloud2 c2;
+    std::unique_ptr<CloudPointSource> inner;
+    int passes = 0;
+    explicit Counting(const pcl::PointCloud<pcl::PointXYZ>& c)
+    {
+      pcl::toPCLPointCloud2(c, c2);
+      inner = std::make_unique<CloudPointSource>(c2);
+    }
+    std::uint64_t rows() const override { return inner->rows(); }
+    void rewind() override
+    {
+      ++passes;
+      inner->rewind();
+    }
+    std::size_t read(float* xyz, std::size_t max) override { return inner->read(xyz, max); }
+  };
+  const double memory = 120.0 * static_cast<double>(cloud->size()) + 40.0 * 60000; // several tiles
+  MemoryWriter with, without;
+  Counting a(*cloud), b(*cloud);
+  SourceBounds bounds;
+  TiledParams p;
+  p.tile_size = automaticTileSize(a, memory, bounds);
+  p.bounds = &bounds;
+  const TiledResult ra = computeTiledRibbons(a, p, with);
+  EXPECT_EQ(a.passes, 3);
+  EXPECT_EQ(bounds.rows, cloud->size());
+  p.bounds = nullptr;
+  EXPECT_EQ(automaticTileSize(b, memory), p.tile_size);
+  const TiledResult rb = computeTiledRibbons(b, p, without);
+  EXPECT_EQ(b.passes, 4);
+  EXPECT_GT(ra.tiles, 1u);
+  ASSERT_EQ(with.rows.size(), without.rows.size());
+  EXPECT_EQ(std::memcmp(with.rows.data(), without.rows.data(), with.rows.size() * sizeof(FrameRow)),
+            0);
+  EXPECT_EQ(with.ribbons, without.ribbons);
+  EXPECT_EQ(ra.tiles, rb.tiles);
+}
+
 TEST(TiledRibbons, AReadThatFailsHalfWayLeavesNoFile)
 {
   const auto cloud = quality_clouds::randomResampling(

@@ -269,9 +269,17 @@ seconds(const std::chrono::steady_clock::time_point& t0)
 double
 automaticTileSize(PointSource& source, double memory_bytes)
 {
-  std::uint64_t rows, usable;
-  Eigen::Vector3d lo, hi;
-  scanBounds(source, rows, usable, lo, hi);
+  SourceBounds bounds;
+  return automaticTileSize(source, memory_bytes, bounds);
+}
+
+double
+automaticTileSize(PointSource& source, double memory_bytes, SourceBounds& bounds)
+{
+  scanBounds(source, bounds.rows, bounds.usable, bounds.lo, bounds.hi);
+  const std::uint64_t usable = bounds.usable;
+  const Eigen::Vector3d& lo = bounds.lo;
+  const Eigen::Vector3d& hi = bounds.hi;
   if (usable == 0)
     return 0.0;
   // While tiles are estimated the whole cloud keeps positions, rows, links, flags and H_p (37
@@ -333,7 +341,14 @@ computeTiledRibbons(PointSource& source, const TiledParams& params, TiledRibbonW
   report("reading the bounds", 0.0);
   std::uint64_t usable;
   Eigen::Vector3d lo, hi;
-  scanBounds(source, result.rows, usable, lo, hi);
+  if (params.bounds) { // the caller's pass (the binning below checks the rows again)
+    result.rows = params.bounds->rows;
+    usable = params.bounds->usable;
+    lo = params.bounds->lo;
+    hi = params.bounds->hi;
+  }
+  else
+    scanBounds(source, result.rows, usable, lo, hi);
   if (usable == 0)
     detail::throwInvalidInput("computeTiledRibbons: the cloud has no finite point.");
   if (result.rows > static_cast<std::uint64_t>(std::numeric_limits<index_t>::max()))

@@ -170,6 +170,14 @@ public:
   virtual std::vector<char> allGather(const std::vector<char>& mine) = 0;
 };
 
+/** \brief What one pass over a source finds: its rows, and the count and box of its usable points.
+ */
+struct SourceBounds
+{
+  std::uint64_t rows = 0, usable = 0;
+  Eigen::Vector3d lo = Eigen::Vector3d::Zero(), hi = Eigen::Vector3d::Zero();
+};
+
 /** \brief Parameters of computeTiledRibbons. */
 struct TiledParams
 {
@@ -192,6 +200,11 @@ struct TiledParams
   TileExchange* exchange = nullptr;
   /** Called now and then with a stage's name and how far it is (0..1). */
   std::function<void(const std::string& stage, double done)> progress;
+  /**
+   * The source's bounds from a pass already made (automaticTileSize's): computeTiledRibbons then
+   * skips its own first pass (one read of a cloud larger than memory fewer). Null: it reads them.
+   */
+  const SourceBounds* bounds = nullptr;
 };
 
 /** \brief What computeTiledRibbons did. */
@@ -243,5 +256,10 @@ PCL_RIBBONS_EXPORT TiledResult computeTiledRibbons(PointSource& source,
  * linking after the tiles needs about 90 bytes a point whatever the tile size.
  */
 PCL_RIBBONS_EXPORT double automaticTileSize(PointSource& source, double memory_bytes);
+
+/** \brief The same, with the bounds its first pass found (for TiledParams::bounds). */
+PCL_RIBBONS_EXPORT double automaticTileSize(PointSource& source,
+                                            double memory_bytes,
+                                            SourceBounds& bounds);
 
 } // namespace pcl_ribbons
