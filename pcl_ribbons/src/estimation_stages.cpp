@@ -14,7 +14,6 @@
 #include <memory>
 #include <numeric>
 #include <thread>
-#include <tuple>
 
 #include <Eigen/Eigenvalues>
 #if defined(__SSE2__)
@@ -190,9 +189,8 @@ constexpr std::size_t kd_leaf_size = 48;
 
 /**
  * spatialOrder's duplicates: `rows` (positions `pos`, cells `key`) sorted stably by cell, so that
- * equal points, having equal cells, come in one run of equal keys in row order (most runs are one
- * row long). A run is compared pair by pair where it is short, sorted by position where it is long
- * (a pile of identical points). The later rows of a point leave rows and pos for `duplicates`.
+ * equal points, having equal cells, come in one run of equal keys in row order (firstCopies). The
+ * later rows of a point leave rows and pos for `duplicates`.
  */
 void
 dropDuplicates(const std::vector<std::uint32_t>& key,
@@ -200,54 +198,23 @@ dropDuplicates(const std::vector<std::uint32_t>& key,
                std::vector<Eigen::Vector3f>& pos,
                std::vector<DuplicateRow>& duplicates)
 {
-  std::vector<std::uint8_t> drop; // per row of a run
-  std::vector<std::size_t> run;   // a long run's positions, sorted by point
+  std::vector<std::uint32_t> first;
+  firstCopies(
+    rows.size(),
+    [&](std::size_t i, std::size_t j) { return key[i] == key[j]; },
+    [&](std::size_t i) { return pos[i]; },
+    first);
+  for (std::size_t i = 0; i < rows.size(); ++i)
+    if (first[i] != i)
+      duplicates.emplace_back(rows[i], rows[first[i]]);
+  if (duplicates.empty())
+    return;
   std::size_t kept = 0;
-  bool dropped = false;
-  for (std::size_t s = 0, e; s < rows.size(); s = e) {
-    e = s + 1;
-    while (e < rows.size() && key[e] == key[s])
-      ++e;
-    drop.assign(e - s, 0);
-    bool any = false;
-    if (e - s <= 16) {
-      for (std::size_t i = s + 1; i < e; ++i)
-        for (std::size_t j = s; j < i; ++j)
-          if (!drop[j - s] && pos[j] == pos[i]) {
-            duplicates.emplace_back(rows[i], rows[j]);
-            drop[i - s] = 1;
-            any = true;
-            break;
-          }
+  for (std::size_t i = 0; i < rows.size(); ++i)
+    if (first[i] == i) {
+      rows[kept] = rows[i];
+      pos[kept++] = pos[i];
     }
-    else {
-      run.resize(e - s);
-      for (std::size_t i = s; i < e; ++i)
-        run[i - s] = i;
-      std::sort(run.begin(), run.end(), [&](std::size_t a, std::size_t b) {
-        return std::make_tuple(pos[a].x(), pos[a].y(), pos[a].z(), a) <
-               std::make_tuple(pos[b].x(), pos[b].y(), pos[b].z(), b);
-      });
-      for (std::size_t i = 1, first = 0; i < run.size(); ++i)
-        if (pos[run[i]] == pos[run[first]]) {
-          duplicates.emplace_back(rows[run[i]], rows[run[first]]);
-          drop[run[i] - s] = 1;
-          any = true;
-        }
-        else
-          first = i;
-    }
-    dropped = dropped || any;
-    if (!dropped) { // nothing dropped yet: the rows stay where they are
-      kept = e;
-      continue;
-    }
-    for (std::size_t i = s; i < e; ++i)
-      if (!drop[i - s]) {
-        rows[kept] = rows[i];
-        pos[kept++] = pos[i];
-      }
-  }
   rows.resize(kept);
   pos.resize(kept);
   std::sort(duplicates.begin(), duplicates.end());

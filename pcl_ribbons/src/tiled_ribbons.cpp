@@ -11,7 +11,6 @@
 #include <limits>
 #include <numeric>
 #include <sstream>
-#include <tuple>
 #include <unordered_map>
 
 #include <pcl_ribbons/detail/estimation_stages.h>
@@ -479,7 +478,7 @@ computeTiledRibbons(PointSource& source, const TiledParams& params, TiledRibbonW
     {
       std::vector<BinRecord> recs;
       std::vector<std::pair<std::uint64_t, std::uint32_t>> keyed;
-      std::vector<std::uint8_t> repeat;
+      std::vector<std::uint32_t> first_of; // per record in key order: its point's first copy
       next = 0;
       for (Tile& t : tiles) {
         bins.read(slot_of.at(t.cell), recs);
@@ -498,53 +497,22 @@ computeTiledRibbons(PointSource& source, const TiledParams& params, TiledRibbonW
         }
         std::sort(keyed.begin(), keyed.end());
         // Equal points have equal keys, and within equal keys the records come in row order:
-        // each later row of a point is marked with the position of its first (a run compared
-        // pair by pair where short, sorted by position where long: a pile of identical points).
-        const auto at = [&](std::size_t i) {
-          const BinRecord& r = recs[keyed[i].second];
-          return Eigen::Vector3f(r.x, r.y, r.z);
-        };
-        std::vector<std::size_t> first_of(keyed.size());
-        repeat.assign(keyed.size(), 0);
-        for (std::size_t s = 0, e; s < keyed.size(); s = e) {
-          e = s + 1;
-          while (e < keyed.size() && keyed[e].first == keyed[s].first)
-            ++e;
-          for (std::size_t i = s; i < e; ++i)
-            first_of[i] = i;
-          if (e - s <= 16) {
-            for (std::size_t i = s + 1; i < e; ++i)
-              for (std::size_t j = s; j < i; ++j)
-                if (!repeat[j] && at(j) == at(i)) {
-                  repeat[i] = 1;
-                  first_of[i] = j;
-                  break;
-                }
-          }
-          else {
-            std::vector<std::size_t> run(e - s);
-            std::iota(run.begin(), run.end(), s);
-            std::sort(run.begin(), run.end(), [&](std::size_t a, std::size_t b) {
-              const Eigen::Vector3f p = at(a), q = at(b);
-              return std::make_tuple(p.x(), p.y(), p.z(), a) <
-                     std::make_tuple(q.x(), q.y(), q.z(), b);
-            });
-            for (std::size_t i = 1, first = 0; i < run.size(); ++i)
-              if (at(run[i]) == at(run[first])) {
-                repeat[run[i]] = 1;
-                first_of[run[i]] = run[first];
-              }
-              else
-                first = i;
-          }
-        }
+        // each later row of a point is marked with the position of its first.
+        detail::firstCopies(
+          keyed.size(),
+          [&](std::size_t i, std::size_t j) { return keyed[i].first == keyed[j].first; },
+          [&](std::size_t i) {
+            const BinRecord& r = recs[keyed[i].second];
+            return Eigen::Vector3f(r.x, r.y, r.z);
+          },
+          first_of);
         t.first = next;
         t.sub.fill(0);
         std::vector<std::size_t> node_at(keyed.size());
         std::size_t kept = 0;
         for (std::size_t i = 0; i < keyed.size(); ++i) {
           const BinRecord& r = recs[keyed[i].second];
-          if (repeat[i]) {
+          if (first_of[i] != i) {
             copies.emplace_back(static_cast<std::uint32_t>(node_at[first_of[i]]), r.row);
             continue;
           }

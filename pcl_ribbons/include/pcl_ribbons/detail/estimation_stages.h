@@ -8,9 +8,12 @@
  */
 #pragma once
 
+#include <algorithm>
 #include <cmath>
 #include <cstddef>
 #include <cstdint>
+#include <numeric>
+#include <tuple>
 #include <utility>
 #include <vector>
 
@@ -66,6 +69,48 @@ struct NeighbourQuery
 
 /** \brief A row whose point an earlier row holds: (the row, the first row with that point). */
 using DuplicateRow = std::pair<index_t, index_t>;
+
+/**
+ * \brief The copies among n points sorted stably by a key that equal points share, so that a
+ * point's copies come in one run of equal keys, its first first (`sameKey(i, j)`: whether i and j
+ * have the same key; `at(i)`: point i's position). `first[i]` is the position of point i's first
+ * copy, i itself where it is the first. A run is compared pair by pair up to 16 points, sorted
+ * by position beyond (a pile of identical points). For spatialOrder and the tiles alike.
+ */
+template<typename SameKey, typename At>
+void
+firstCopies(std::size_t n, const SameKey& sameKey, const At& at, std::vector<std::uint32_t>& first)
+{
+  first.resize(n);
+  std::vector<std::uint32_t> run;
+  for (std::size_t s = 0, e; s < n; s = e) {
+    e = s + 1;
+    while (e < n && sameKey(s, e))
+      ++e;
+    for (std::size_t i = s; i < e; ++i)
+      first[i] = static_cast<std::uint32_t>(i);
+    if (e - s <= 16) {
+      for (std::size_t i = s + 1; i < e; ++i)
+        for (std::size_t j = s; j < i; ++j)
+          if (first[j] == j && at(j) == at(i)) {
+            first[i] = static_cast<std::uint32_t>(j);
+            break;
+          }
+      continue;
+    }
+    run.resize(e - s);
+    std::iota(run.begin(), run.end(), static_cast<std::uint32_t>(s));
+    std::sort(run.begin(), run.end(), [&](std::uint32_t a, std::uint32_t b) {
+      const Eigen::Vector3f p = at(a), q = at(b);
+      return std::make_tuple(p.x(), p.y(), p.z(), a) < std::make_tuple(q.x(), q.y(), q.z(), b);
+    });
+    for (std::size_t i = 1, f = 0; i < run.size(); ++i)
+      if (at(run[i]) == at(run[f]))
+        first[run[i]] = run[f];
+      else
+        f = i;
+  }
+}
 
 /**
  * \brief The finite rows sorted along a Morton (Z-order) curve of their bounding box.
