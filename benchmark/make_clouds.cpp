@@ -4,6 +4,7 @@
 //   make_clouds poisson out.pcd         a Poisson-disk resampling of the same faces (17k)
 //   make_clouds scan out.pcd            a single-view scan of bun_zipper (light range noise)
 //   make_clouds noisy_scan out.pcd      the same scan with range noise about the point spacing
+//   make_clouds line_scan out.pcd       a scan of lines six times farther apart than their points
 #include <cstdio>
 #include <cstdlib>
 #include <string>
@@ -29,16 +30,18 @@ main(int argc, char** argv)
     cloud = quality_clouds::randomResampling(mesh, static_cast<std::size_t>(n));
     out = argv[3];
   }
-  else if ((kind == "poisson" || kind == "scan" || kind == "noisy_scan") && argc == 3) {
-    cloud = kind == "poisson" ? quality_clouds::poissonDiskResampling(mesh, 17000)
-            : kind == "scan"  ? quality_clouds::singleViewScan(mesh)
-                              : quality_clouds::noisySingleViewScan(mesh);
+  else if ((kind == "poisson" || kind == "scan" || kind == "noisy_scan" || kind == "line_scan") &&
+           argc == 3) {
+    cloud = kind == "poisson"     ? quality_clouds::poissonDiskResampling(mesh, 17000)
+            : kind == "scan"      ? quality_clouds::singleViewScan(mesh)
+            : kind == "line_scan" ? quality_clouds::lineScan(mesh)
+                                  : quality_clouds::noisySingleViewScan(mesh);
     out = argv[2];
   }
   else {
     std::fprintf(stderr,
                  "usage: make_clouds random N out.pcd | poisson out.pcd | scan out.pcd | "
-                 "noisy_scan out.pcd\n");
+                 "noisy_scan out.pcd | line_scan out.pcd\n");
     return 2;
   }
   if (pcl::io::savePCDFileBinary(out, *cloud) != 0) {

@@ -123,7 +123,8 @@ qualityTable(const std::string& mesh)
                        { "single_view_scan", quality_clouds::singleViewScan(mesh) },
                        { "random_36k", quality_clouds::randomResampling(mesh, 36000) },
                        { "poisson_disk", quality_clouds::poissonDiskResampling(mesh, 17000) },
-                       { "noisy_scan", quality_clouds::noisySingleViewScan(mesh) } };
+                       { "noisy_scan", quality_clouds::noisySingleViewScan(mesh) },
+                       { "line_scan", quality_clouds::lineScan(mesh) } };
   std::printf("%-18s %-22s %8s %12s %10s %10s\n",
               "cloud",
               "method",

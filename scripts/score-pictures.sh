@@ -12,10 +12,11 @@ make=$build/benchmark/make_clouds
 [ -f "$out/random_1m.pcd" ] || "$make" random 1000000 "$out/random_1m.pcd"
 [ -f "$out/random_100k.pcd" ] || "$make" random 100000 "$out/random_100k.pcd"
 [ -f "$out/noisy_scan.pcd" ] || "$make" noisy_scan "$out/noisy_scan.pcd"
+[ -f "$out/line_scan.pcd" ] || "$make" line_scan "$out/line_scan.pcd"
 x="xvfb-run -a -s '-screen 0 1280x1024x24 -noreset'"
-for cloud in random_1m random_100k noisy_scan; do
+for cloud in random_1m random_100k noisy_scan line_scan; do
   scan=""
-  [ "$cloud" = noisy_scan ] && scan="--scan"
+  case "$cloud" in *_scan) scan="--scan" ;; esac
   for spacing in 0 default; do
     flag=""
     [ "$spacing" = 0 ] && flag="--spacing 0"

@@ -59,10 +59,16 @@ nonUniformTube(int n = 20000, unsigned seed = 6)
 
 /**
  * A range scan of a triangle mesh seen from +z: an orthographic z-buffer of size x size over the
- * mesh's x-y extent, one point per covered pixel at the nearest surface, plus depth noise.
+ * mesh's x-y extent, one point per covered pixel at the nearest surface, plus depth noise. With
+ * `row_step` > 1 only every row_step-th pixel row is kept: scan lines row_step times farther apart
+ * than the points along them, as a laser line scanner or a spinning LiDAR's rings give.
  */
 inline Cloud::Ptr
-singleViewScan(const std::string& mesh_path, int size = 260, float noise = 2e-4f, unsigned seed = 7)
+singleViewScan(const std::string& mesh_path,
+               int size = 260,
+               float noise = 2e-4f,
+               unsigned seed = 7,
+               int row_step = 1)
 {
   pcl::PolygonMesh mesh;
   pcl::io::loadPLYFile(mesh_path, mesh);
@@ -113,7 +119,7 @@ singleViewScan(const std::string& mesh_path, int size = 260, float noise = 2e-4f
   auto cloud = pcl::make_shared<Cloud>();
   std::mt19937 rng(seed);
   std::normal_distribution<float> g(0.f, noise);
-  for (int y = 0; y < size; ++y)
+  for (int y = 0; y < size; y += row_step)
     for (int x = 0; x < size; ++x) {
       const float d = depth[static_cast<std::size_t>(y) * size + x];
       if (std::isfinite(d))
@@ -242,6 +248,16 @@ noisySingleViewScan(const std::string& mesh_path, int size = 260, unsigned seed 
     }
   const float pixel = std::max(hi.x() - lo.x(), hi.y() - lo.y()) / static_cast<float>(size);
   return singleViewScan(mesh_path, size, pixel, seed);
+}
+
+/**
+ * A line scan: scan lines six times farther apart than the points along them (520 points a line
+ * across the bunny, light range noise of a third of that spacing; about 27,000 points).
+ */
+inline Cloud::Ptr
+lineScan(const std::string& mesh_path, unsigned seed = 7)
+{
+  return singleViewScan(mesh_path, 520, 1e-4f, seed, 6);
 }
 
 } // namespace quality_clouds

@@ -346,8 +346,12 @@ TEST(OneRenderingPath, DenseAndNoisyCloudsDrawHatchingWithTheSurfacesTone)
   // bun_zipper's faces: speckle under 0.12, tone (blurred ink against the mesh's 1 - |n.v|,
   // mesh_truth::toneCorrelation) at least 0.85; the noisy single-view scan: speckle under 0.15,
   // tone at least 0.8; 100k and 1M points: ink shares within 20% of each other. Measured: 1M
-  // speckle 0.012 tone 0.854 ink 0.144; 100k 0.021 / 0.839 / 0.124; noisy scan 0.091 / 0.833;
+  // speckle 0.012 tone 0.850 ink 0.143; 100k 0.022 / 0.841 / 0.121; noisy scan 0.085 / 0.848;
   // every ribbon drawn (--spacing 0): 1M 0.211 / 0.932 / 0.227 (a stippling), noisy 0.206 / 0.919.
+  // A line scan (quality_clouds::lineScan: lines six times farther apart than their points):
+  // speckle 0.011, tone 0.708; before the frames' PCA reached past a scan line, -0.396 (dark
+  // blotches where the normals were the noise's). The 1M tone varies more with the seed than its
+  // margin (0.850 here; seeds 1, 2, 3: 0.859, 0.859, 0.871).
   const std::string mesh_path = test_clouds::dataPath("bun_zipper.ply");
   const auto mesh = mesh_truth::loadMesh(mesh_path);
   struct Score
@@ -381,10 +385,13 @@ TEST(OneRenderingPath, DenseAndNoisyCloudsDrawHatchingWithTheSurfacesTone)
   const Score light =
     score("random_100k", quality_clouds::randomResampling(mesh_path, 100000), false);
   const Score noisy = score("noisy_scan", quality_clouds::noisySingleViewScan(mesh_path), true);
+  const Score lines = score("line_scan", quality_clouds::lineScan(mesh_path), true);
   EXPECT_LT(dense.speckle, 0.12);
   EXPECT_GE(dense.tone, 0.85);
   EXPECT_LT(noisy.speckle, 0.15);
   EXPECT_GE(noisy.tone, 0.8);
+  EXPECT_LT(lines.speckle, 0.05);
+  EXPECT_GE(lines.tone, 0.65);
   EXPECT_GT(light.ink, 0.0);
   EXPECT_LT(std::abs(dense.ink / light.ink - 1.0), 0.2);
 }

@@ -232,14 +232,15 @@ TEST(RibbonDecimator, BunnyPointCounts)
                    std::to_string(levels[0].graph.xyz.size()) + " " +
                      std::to_string(levels[1].graph.xyz.size()));
     // Default estimation and linking: long ribbons (mean length about 27) lose almost half their
-    // points a level; the paper's 100k -> 96k -> 69k came from shorter ribbons.
+    // points a level; the paper's 100k -> 96k -> 69k came from shorter ribbons. (v: 19297 -> 11061
+    // until the PCA of thin pruned neighbourhoods was checked against the whole row: one vertex.)
     if (dir == RibbonDirection::u) {
       EXPECT_EQ(levels[0].graph.xyz.size(), 19289u);
       EXPECT_EQ(levels[1].graph.xyz.size(), 11057u);
     }
     else {
-      EXPECT_EQ(levels[0].graph.xyz.size(), 19297u);
-      EXPECT_EQ(levels[1].graph.xyz.size(), 11061u);
+      EXPECT_EQ(levels[0].graph.xyz.size(), 19295u);
+      EXPECT_EQ(levels[1].graph.xyz.size(), 11057u);
     }
   }
 }

@@ -19,6 +19,7 @@
 #include <pcl_ribbons/ribbon_estimation.h>
 
 #include "pipeline.h"
+#include "quality_clouds.h"
 #include "test_clouds.h"
 
 using pcl_ribbons::RibbonEstimation;
@@ -375,6 +376,42 @@ TEST(RibbonEstimation, BunnyNormalsMatchItsFaces)
     if (narrow[r].valid && truth[r].norm() != 0.f)
       narrow_sum += lineAngle(narrow[r].getNormalVector3fMap(), truth[r]);
   EXPECT_LT(narrow_sum / n, 2.0);
+}
+
+TEST(RibbonEstimation, ALineScanGetsTheSurfacesNormals)
+{
+  // Scan lines six times farther apart than the points along them (a line scanner, a LiDAR's
+  // rings). The pruned neighbourhood (within its mean distance) is then one line, and its PCA's
+  // second axis the range noise: mean error 46.7 degrees, 66% of the rows over 30, before the
+  // pruned set was checked against the whole row. Measured after: 4.3 degrees, 0.9%.
+  const auto bunny = test_clouds::bunnyMesh();
+  const auto truth = test_clouds::vertexNormals(bunny);
+  pcl::search::KdTree<pcl::PointXYZ> vertices;
+  vertices.setInputCloud(bunny.cloud);
+  const auto scan = quality_clouds::lineScan(test_clouds::dataPath("bun_zipper.ply"));
+  const Frames frames = estimateXYZ(scan);
+  expectWellFormed(frames);
+  double sum = 0.0;
+  int n = 0, wrong = 0;
+  pcl::Indices nearest(1);
+  std::vector<float> d(1);
+  for (std::size_t r = 0; r < frames.size(); ++r) {
+    vertices.nearestKSearch((*scan)[r], 1, nearest, d);
+    const Eigen::Vector3f t = truth[nearest[0]];
+    if (!frames[r].valid || t.norm() == 0.f)
+      continue;
+    const double a = lineAngle(frames[r].getNormalVector3fMap(), t);
+    sum += a;
+    wrong += a > 30.0 ? 1 : 0;
+    ++n;
+  }
+  std::printf("line scan (%zu points): mean unoriented normal error %.2f deg, %.2f%% over 30\n",
+              scan->size(),
+              sum / n,
+              100.0 * wrong / n);
+  EXPECT_GT(n, 0.95 * static_cast<double>(scan->size())); // some vertices have no face
+  EXPECT_LT(sum / n, 6.0);
+  EXPECT_LT(static_cast<double>(wrong) / n, 0.02);
 }
 
 TEST(RibbonEstimation, NanRowsOfAnOrganizedCloud)

@@ -509,6 +509,13 @@ namespace {
  */
 constexpr double collinear_ratio = 1e-6;
 
+/**
+ * A pruned neighbourhood this much longer than wide (middle over largest eigenvalue) is checked
+ * against the whole row: on a line scan the pruning keeps one scan line only (docs/design.md,
+ * "H_p and the weight").
+ */
+constexpr double anisotropic_ratio = 0.25;
+
 /** Component of v orthogonal to the unit vector n. */
 inline Eigen::Vector3f
 tangentPart(const Eigen::Vector3f& v, const Eigen::Vector3f& n)
@@ -532,35 +539,18 @@ struct Pca
 };
 
 /**
- * Pruning and WPCA over the whole row, with its mean distance as H; false without a frame. The
- * mean distance to the row's first `nearest` (0 < nearest < the row) comes in the same pass.
+ * The weighted covariance of p and the row's first `kept` neighbours, offsets relative to p and
+ * divided by h, its eigenvalues and axes into `out`.
  */
-bool
-weightedPca(std::size_t r,
-            const PointRows& points,
-            const NeighbourTable& neighbours,
-            std::size_t nearest,
-            Pca& out)
+void
+covarianceOfPrefix(std::size_t r,
+                   const PointRows& points,
+                   const NeighbourTable& neighbours,
+                   std::size_t kept,
+                   double h,
+                   Pca& out)
 {
   const std::size_t begin = neighbours.offsets[r];
-  const std::size_t count = neighbours.count(r);
-  double h = 0.0;
-  for (std::size_t j = begin; j < begin + count; ++j) {
-    h += std::sqrt(static_cast<double>(neighbours.sqr_distances[j]));
-    if (j + 1 == begin + nearest)
-      out.h_nearest = h / static_cast<double>(nearest);
-  }
-  h /= static_cast<double>(count);
-  if (!(h > 0.0))
-    return false;
-
-  // Neighbours are sorted by distance: the pruned set is a prefix, at least two long.
-  const double h2 = h * h;
-  std::size_t kept = 0;
-  while (kept < count && neighbours.sqr_distances[begin + kept] <= h2)
-    ++kept;
-  kept = std::max<std::size_t>(kept, 2);
-
   // Coordinates relative to p and divided by H_p: exact differences, an O(1) covariance.
   const Eigen::Vector3d p = points.xyz[r].cast<double>();
   double wsum = 1.0; // p itself, at distance 0
@@ -602,9 +592,55 @@ weightedPca(std::size_t r,
 
   Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> solver;
   solver.computeDirect(cov);
-  out.h = h;
   out.lambda = solver.eigenvalues();
   out.axes = solver.eigenvectors();
+}
+
+/**
+ * Pruning and WPCA over the whole row, with its mean distance as H; false without a frame. The
+ * mean distance to the row's first `nearest` (0 < nearest < the row) comes in the same pass.
+ */
+bool
+weightedPca(std::size_t r,
+            const PointRows& points,
+            const NeighbourTable& neighbours,
+            std::size_t nearest,
+            Pca& out)
+{
+  const std::size_t begin = neighbours.offsets[r];
+  const std::size_t count = neighbours.count(r);
+  double h = 0.0;
+  for (std::size_t j = begin; j < begin + count; ++j) {
+    h += std::sqrt(static_cast<double>(neighbours.sqr_distances[j]));
+    if (j + 1 == begin + nearest)
+      out.h_nearest = h / static_cast<double>(nearest);
+  }
+  h /= static_cast<double>(count);
+  if (!(h > 0.0))
+    return false;
+
+  // Neighbours are sorted by distance: the pruned set is a prefix, at least two long.
+  const double h2 = h * h;
+  std::size_t kept = 0;
+  while (kept < count && neighbours.sqr_distances[begin + kept] <= h2)
+    ++kept;
+  kept = std::max<std::size_t>(kept, 2);
+  out.h = h;
+  covarianceOfPrefix(r, points, neighbours, kept, h, out);
+  const auto planarity = [](const Pca& pca) {
+    return pca.lambda[2] > 0.0 ? pca.lambda[1] / pca.lambda[2] : 0.0;
+  };
+  // Where the samples are much closer along one direction than across it (a line scanner's
+  // lines, a spinning LiDAR's rings) the pruned prefix is one scan line: the PCA's second axis is
+  // then noise, and so is the normal. The whole row reaches the next lines; it is taken where it
+  // is at least twice as wide (about 2% of the rows on isotropic samplings, most of a line scan's).
+  const double pruned_planarity = planarity(out);
+  if (kept < count && pruned_planarity < anisotropic_ratio) {
+    Pca whole = out;
+    covarianceOfPrefix(r, points, neighbours, count, h, whole);
+    if (planarity(whole) > 2.0 * pruned_planarity)
+      out = whole;
+  }
   return out.lambda[2] > 0.0 && out.lambda[1] > collinear_ratio * out.lambda[2];
 }
 
