@@ -162,6 +162,7 @@ estimateAndLink(const typename pcl::PointCloud<PointT>::Ptr& cloud,
     throw Failure(internal, "the frame estimation failed (see the messages above).");
   r.valid = validRows(*est.getGraph());
   r.duplicates = est.getGraph()->duplicateRows();
+  r.linear = est.getLinearNeighbourhoods();
   if (r.valid == 0)
     throw Failure(no_finite_point,
                   "no point has a frame: the cloud is degenerate (all points identical or on one "

@@ -171,6 +171,8 @@ struct PipelineResult
   std::size_t valid = 0;      ///< rows with a frame
   std::size_t duplicates = 0; ///< rows that repeat an earlier row's point (RibbonGraph)
   std::size_t outliers = 0;   ///< rows --remove-outliers took out
+  /** Points whose frame's neighbourhood lies along one line (getLinearNeighbourhoods). */
+  std::size_t linear = 0;
   /** The input's coordinates are the frames' plus this (LoadedCloud::origin). */
   Eigen::Vector3d origin = Eigen::Vector3d::Zero();
 };

@@ -70,12 +70,21 @@ struct Request
   bool writes() const { return !exchange || exchange->rank() == 0; }
 };
 
+/** The neighbours a point's frame looks at (0: those within the radius). */
+std::size_t
+searchedNeighbours(const PipelineOptions& po)
+{
+  return po.radius > 0.0 ? 0 : static_cast<std::size_t>(std::max(po.k, po.wide_k));
+}
+
 /** What a run made, for the report. */
 struct Made
 {
   std::size_t points = 0, valid = 0, lod_points = 0;
   std::size_t duplicates = 0; ///< rows repeating an earlier row's point (one node a point)
   std::size_t outliers = 0;   ///< rows --remove-outliers took out
+  std::size_t linear = 0;     ///< points whose neighbourhood lies along one line
+  std::size_t wide_k = 0;     ///< the neighbours searched (0: a radius)
   int threads_used = 0;
   Eigen::Vector3d origin = Eigen::Vector3d::Zero(); ///< the input's coordinates less the outputs'
   RibbonFigures figures;
@@ -258,6 +267,9 @@ statsHead(const Request& q, const Made& m, nlohmann::ordered_json parameters)
   j["valid_points"] = m.valid;
   j["duplicate_points"] = m.duplicates;
   j["outliers_removed"] = m.outliers;
+  // Points whose frame's neighbourhood lies along one line even over the wide one (scan lines
+  // farther apart than it reaches): their normals are the noise's.
+  j["linear_neighbourhoods"] = m.linear;
   // What the outputs' coordinates are relative to (x, y, z stored as double far from zero keep
   // their precision as floats): the input's own are theirs plus this.
   j["origin"] = { m.origin.x(), m.origin.y(), m.origin.z() };
@@ -612,6 +624,8 @@ runTiled(const Request& q, OutputFiles& files)
   m.origin = source.origin();
   m.valid = r.valid;
   m.duplicates = r.duplicates;
+  m.linear = r.linear_points;
+  m.wide_k = searchedNeighbours(po);
   m.threads_used = pcl_ribbons::detail::resolveThreadCount(po.threads);
   RibbonFigures& f = m.figures;
   f.has_u = r.has_u;
@@ -676,6 +690,8 @@ run(const Request& q, OutputFiles& files)
   m.points = q.ribbons_input ? full.full.graph->rows() : full.frames.size();
   m.valid = full.valid;
   m.duplicates = full.duplicates;
+  m.linear = full.linear;
+  m.wide_k = searchedNeighbours(po);
   m.outliers = full.outliers;
   m.threads_used = full.threads_used;
   m.origin = full.origin;
@@ -793,6 +809,18 @@ report(const Request& q, const Made& m)
   if (m.duplicates > 0)
     std::printf("  %zu rows repeat an earlier row's point (counted once; they take its frame)\n",
                 m.duplicates);
+  if (m.linear > 0 && static_cast<double>(m.linear) >
+                        pcl_ribbons::linear_warning_share *
+                          static_cast<double>(m.valid - std::min(m.valid, m.duplicates)))
+    std::printf("  %zu points have a neighbourhood along one line only: their normals are the "
+                "noise's. The scan lines are farther apart than %s; try %s.\n",
+                m.linear,
+                m.wide_k > 0 ? ("the " + std::to_string(m.wide_k) + " nearest reach").c_str()
+                             : "the radius reaches",
+                m.wide_k > 0 ? ("--wide-k " + std::to_string(2 * m.wide_k) +
+                                " (lines twice as far apart) or --radius")
+                                 .c_str()
+                             : "a larger --radius");
   if (m.origin != Eigen::Vector3d::Zero())
     std::printf("  coordinates relative to the origin %.17g %.17g %.17g (the input's are far from "
                 "zero, stored as double: add it back for them)\n",

@@ -22,6 +22,7 @@
 #include <pcl_ribbons/ribbon_linker.h>
 #include <pcl_ribbons/ribbon_statistics.h>
 
+#include "quality_clouds.h"
 #include "ribbon_checks.h"
 #include "test_clouds.h"
 
@@ -814,6 +815,42 @@ TEST(PcdToRibbons, RepeatedPointsAreCountedOnceWholeAndTiled)
       ASSERT_EQ(b.graph.node[r], b.graph.node[first]) << r;
     }
   }
+}
+
+TEST(PcdToRibbons, ScanLinesTooFarApartAreCountedAndTheToolSaysWhatToDo)
+{
+  // The bunny scanned in lines 16 spacings apart: most frames come from one line (their normals
+  // the range noise's); the stats count them, whole and tiled alike, and the tool names the
+  // remedy, after which they are few and it says nothing.
+  const std::string mesh = test_clouds::dataPath("bun_zipper.ply");
+  const std::string cloud = tmp("far_lines.pcd");
+  ASSERT_EQ(
+    pcl::io::savePCDFileBinary(cloud, *quality_clouds::singleViewScan(mesh, 520, 1e-4f, 7, 16)), 0);
+  const auto run = [&](const std::string& extra, nlohmann::json& stats) {
+    const std::string json = tmp("far_lines.json"), out = tmp("far_lines_stdout.txt");
+    const std::string cmd = std::string(PCD_TO_RIBBONS) + " " + cloud + " --stats " + json + " " +
+                            extra + " >" + out + " 2>/dev/null";
+    EXPECT_EQ(std::system(cmd.c_str()), 0) << cmd;
+    std::ifstream(json) >> stats;
+    std::ifstream in(out);
+    return std::string((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+  };
+  nlohmann::json whole, tiled, wider;
+  const std::string said = run("", whole);
+  run("--tile-size 0.05", tiled);
+  const std::string said_wider = run("--wide-k 64", wider);
+  const auto linear = whole["linear_neighbourhoods"].get<std::size_t>();
+  std::printf("lines 16 apart: %zu of %zu along one line (64 nearest: %zu)\n",
+              linear,
+              whole["valid_points"].get<std::size_t>(),
+              wider["linear_neighbourhoods"].get<std::size_t>());
+  EXPECT_GT(static_cast<double>(linear),
+            pcl_ribbons::linear_warning_share * whole["valid_points"].get<double>());
+  EXPECT_EQ(tiled["linear_neighbourhoods"].get<std::size_t>(), linear);
+  EXPECT_NE(said.find("along one line only"), std::string::npos) << said;
+  EXPECT_NE(said.find("--wide-k 64"), std::string::npos) << said;
+  EXPECT_LT(wider["linear_neighbourhoods"].get<double>(), 0.1 * linear);
+  EXPECT_EQ(said_wider.find("along one line"), std::string::npos) << said_wider;
 }
 
 TEST(PcdToRibbons, RemoveOutliersTakesOutWhatPclsStatisticalFilterDoes)

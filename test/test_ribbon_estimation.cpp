@@ -414,6 +414,38 @@ TEST(RibbonEstimation, ALineScanGetsTheSurfacesNormals)
   EXPECT_LT(static_cast<double>(wrong) / n, 0.02);
 }
 
+TEST(RibbonEstimation, NeighbourhoodsAlongOneLineAreCounted)
+{
+  // Lines 16 spacings apart: beyond the 32 nearest (16 each side along the line), so most
+  // neighbourhoods stay on one line, and are counted; 64 nearest reach the next lines. The lines
+  // 6 apart of lineScan, the bunny's vertices and a plane have next to none.
+  const std::string mesh = test_clouds::dataPath("bun_zipper.ply");
+  const auto linearShare = [](const pcl::PointCloud<pcl::PointXYZ>::ConstPtr& cloud, int wide_k) {
+    RibbonEstimation<pcl::PointXYZ> est;
+    est.setInputCloud(cloud);
+    est.setWideK(wide_k);
+    Frames frames;
+    est.compute(frames);
+    std::size_t valid = 0;
+    for (const auto& f : frames)
+      valid += f.valid;
+    return static_cast<double>(est.getLinearNeighbourhoods()) / static_cast<double>(valid);
+  };
+  const auto far = quality_clouds::singleViewScan(mesh, 520, 1e-4f, 7, 16);
+  const double far_32 = linearShare(far, 32), far_64 = linearShare(far, 64);
+  const double near_32 = linearShare(quality_clouds::lineScan(mesh), 32);
+  const double vertices = linearShare(test_clouds::bunnyMesh().cloud, 32);
+  std::printf("along one line: lines 16 apart %.3f (64 nearest: %.3f), 6 apart %.3f, bunny %.4f\n",
+              far_32,
+              far_64,
+              near_32,
+              vertices);
+  EXPECT_GT(far_32, pcl_ribbons::linear_warning_share);
+  EXPECT_LT(far_64, 0.1);
+  EXPECT_LT(near_32, 0.1);
+  EXPECT_LT(vertices, 0.001);
+}
+
 TEST(RibbonEstimation, NanRowsOfAnOrganizedCloud)
 {
   auto cloud = pcl::make_shared<pcl::PointCloud<pcl::PointXYZRGBA>>();

@@ -485,6 +485,15 @@ searchNeighbours(const PointRows& points, const NeighbourQuery& query, thread_co
   return table;
 }
 
+std::size_t
+LocalFrames::linearRows() const
+{
+  std::size_t n = 0;
+  for (std::size_t r = 0; r < size(); ++r)
+    n += valid[r] && linear[r];
+  return n;
+}
+
 void
 LocalFrames::resize(std::size_t n)
 {
@@ -497,6 +506,7 @@ LocalFrames::resize(std::size_t n)
   assignLarge(k2, n, std::numeric_limits<float>::quiet_NaN());
   assignLarge(valid, n, 0);
   assignLarge(oriented, n, 0);
+  assignLarge(linear, n, 0);
   field = false;
   free_arm.clear();
 }
@@ -530,6 +540,7 @@ struct Pca
   double h_nearest = 0.0; ///< the mean distance to the first `nearest` of the row (weightedPca)
   Eigen::Vector3d lambda; ///< ascending
   Eigen::Matrix3d axes;   ///< columns: the eigenvectors of lambda
+  bool linear = false;    ///< along one line even over the whole row (LocalFrames::linear)
   /** Surface variation lambda0 / sum. */
   double variation() const
   {
@@ -641,6 +652,7 @@ weightedPca(std::size_t r,
     if (planarity(whole) > 2.0 * pruned_planarity)
       out = whole;
   }
+  out.linear = planarity(out) < anisotropic_ratio;
   return out.lambda[2] > 0.0 && out.lambda[1] > collinear_ratio * out.lambda[2];
 }
 
@@ -693,6 +705,7 @@ estimateOneFrame(std::size_t r,
   out.scale[r] = static_cast<float>(h);
   out.curvature[r] = static_cast<float>(pca.variation());
   out.oriented[r] = oriented ? 1 : 0;
+  out.linear[r] = pca.linear && !oriented ? 1 : 0; // a given normal is the surface's
   return true;
 }
 
@@ -708,6 +721,7 @@ markInvalid(std::size_t r, LocalFrames& out)
   out.k1[r] = out.k2[r] = nan;
   out.valid[r] = 0;
   out.oriented[r] = 0;
+  out.linear[r] = 0;
 }
 
 } // namespace

@@ -151,7 +151,7 @@ struct Claim
 
 struct TileHeader
 {
-  std::uint64_t tile, records, claims, inexact, halo, widenings;
+  std::uint64_t tile, records, claims, inexact, halo, widenings, linear;
 };
 
 /** The cloud's bounds and the tiles' grid over them; a tile is named by its cell's key. */
@@ -720,6 +720,9 @@ computeTiledRibbons(PointSource& source, const TiledParams& params, TiledRibbonW
       head.inexact = inexact;
       head.halo = halo.size();
       head.widenings = widenings;
+      head.linear = 0;
+      for (std::size_t r = 0; r < core; ++r)
+        head.linear += frames.valid[r] && frames.linear[r];
       const std::size_t at = bytes.size();
       bytes.resize(at + sizeof head + core * sizeof(TileRecord) + claims.size() * sizeof(Claim));
       std::memcpy(bytes.data() + at, &head, sizeof head);
@@ -783,6 +786,7 @@ computeTiledRibbons(PointSource& source, const TiledParams& params, TiledRibbonW
         result.inexact_points += head.inexact;
         result.halo_points += head.halo;
         result.halo_widenings += head.widenings;
+        result.linear_points += head.linear;
         recs.resize(head.records);
         std::memcpy(
           recs.data(), bytes.data() + at + sizeof head, head.records * sizeof(TileRecord));

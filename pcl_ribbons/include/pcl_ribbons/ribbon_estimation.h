@@ -135,6 +135,16 @@ public:
   /** \brief How many threads the last compute() ran with. */
   int getNumberOfThreadsUsed() const { return threads_used_; }
 
+  /**
+   * \brief Points of the last compute() whose frame came from a neighbourhood along one line,
+   * even over the whole wide neighbourhood (middle over largest PCA eigenvalue under 0.25): scan
+   * lines farther apart than the wide_k nearest reach (a LiDAR's rings, a line scanner's lines),
+   * or a wire. Their normals are the range noise's rather than the surface's. Points with a given
+   * normal are not counted. Where they are more than linear_warning_share of the points with a
+   * frame, compute() warns: a larger setWideK (or a radius search) reaches the next lines.
+   */
+  std::size_t getLinearNeighbourhoods() const { return linear_points_; }
+
   /** \brief Seed of the pseudo-random start order of frame alignment (default fixed). */
   void setSeed(std::uint64_t seed) { link_params_.seed = seed; }
   std::uint64_t getSeed() const { return link_params_.seed; }
@@ -258,6 +268,7 @@ private:
   detail::NeighbourTable searchWithUserTree(const std::vector<index_t>& order, int search_k) const;
   thread_count threads_ = 0;
   int threads_used_ = 0;
+  std::size_t linear_points_ = 0;
   bool use_point_normals_ = true;
   int wide_k_ = default_wide_k;
   LinkParams link_params_;

@@ -223,6 +223,9 @@ struct TiledResult
   std::uint64_t claimed_links = 0;
   /** Points whose neighbours were not certain to be exact (none but isolated far outliers). */
   std::uint64_t inexact_points = 0;
+  /** Points whose frame's neighbourhood lies along one line
+   * (RibbonEstimation::getLinearNeighbourhoods). */
+  std::uint64_t linear_points = 0;
   bool has_u = false, has_v = false;
   RibbonStatistics u, v;
   double uv_abs_cos = 0.0;

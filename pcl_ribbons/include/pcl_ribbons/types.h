@@ -24,6 +24,13 @@ using thread_count = unsigned int;
 /** \brief Which links a ribbon follows: u-ribbons Left/Right (alpha1), v-ribbons Up/Down. */
 enum class RibbonDirection : std::uint8_t { u = 0, v = 1 };
 
+/**
+ * \brief Above this share of the points with a frame, neighbourhoods along one line
+ * (RibbonEstimation::getLinearNeighbourhoods) are warned about: the cloud's scan lines lie
+ * farther apart than its neighbourhoods reach.
+ */
+inline constexpr double linear_warning_share = 0.3;
+
 namespace detail {
 
 /**

@@ -150,6 +150,15 @@ struct LocalFrames
   std::vector<std::uint8_t> valid;
   std::vector<std::uint8_t> oriented;
   /**
+   * 1 where the frame's neighbourhood lies along one line even over the whole row (the PCA's
+   * middle eigenvalue under a quarter of the largest): scan lines farther apart than the row
+   * reaches, a wire. Such a normal is the noise's, not the surface's (docs/design.md, "H_p and the
+   * weight").
+   */
+  std::vector<std::uint8_t> linear;
+  /** Rows with a frame and `linear` set. */
+  std::size_t linearRows() const;
+  /**
    * Set by estimateDirectionField: alpha1 is a field's direction, which Alg. 1 keeps (up to its
    * sign) instead of carrying its neighbour's.
    */

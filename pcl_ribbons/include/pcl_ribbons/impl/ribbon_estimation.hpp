@@ -229,6 +229,7 @@ RibbonEstimation<PointInT, PointOutT>::computeFeature(PointCloudOut& output)
   detail::StageClock clock;
   timings_ = EstimationTimings{};
   threads_used_ = detail::resolveThreadCount(threads_);
+  linear_points_ = 0;
   PCL_DEBUG("[pcl_ribbons::%s::compute] %zu points, %d threads.\n",
             getClassName().c_str(),
             static_cast<std::size_t>(indices_->size()),
@@ -256,6 +257,27 @@ RibbonEstimation<PointInT, PointOutT>::computeFeature(PointCloudOut& output)
                                 threads_used_,
                                 detail::FrameScale{ k_ > 0 ? static_cast<std::size_t>(k_) : 0 });
   timings_.frames = clock.lap();
+  linear_points_ = frames.linearRows();
+  {
+    const auto framed = static_cast<std::size_t>(
+      std::count(frames.valid.begin(), frames.valid.end(), std::uint8_t{ 1 }));
+    if (linear_points_ > 0 &&
+        static_cast<double>(linear_points_) > linear_warning_share * static_cast<double>(framed)) {
+      const std::string remedy =
+        search_k > 0
+          ? "the " + std::to_string(search_k) + " nearest reach; setWideK(" +
+              std::to_string(2 * search_k) +
+              ") reaches lines twice as far apart, a radius search any"
+          : std::string("the search radius reaches; a larger radius reaches the next lines");
+      PCL_WARN("[pcl_ribbons::%s::compute] %zu of %zu points have a neighbourhood along one line "
+               "only: their normals are the noise's. The cloud's scan lines are farther apart than "
+               "%s.\n",
+               getClassName().c_str(),
+               linear_points_,
+               framed,
+               remedy.c_str());
+    }
+  }
 
   if (field_ != DirectionField::paper) {
     std::vector<Eigen::Vector3f> directions;
