@@ -549,63 +549,77 @@ struct Pca
   }
 };
 
-/**
- * The weighted covariance of p and the row's first `kept` neighbours, offsets relative to p and
- * divided by h, its eigenvalues and axes into `out`.
- */
-void
-covarianceOfPrefix(std::size_t r,
-                   const PointRows& points,
-                   const NeighbourTable& neighbours,
-                   std::size_t kept,
-                   double h,
-                   Pca& out)
+/** The weighted sums of a WPCA: p itself (weight 1, at distance 0) and the neighbours added. */
+struct WeightedSums
 {
-  const std::size_t begin = neighbours.offsets[r];
-  // Coordinates relative to p and divided by H_p: exact differences, an O(1) covariance.
-  const Eigen::Vector3d p = points.xyz[r].cast<double>();
-  double wsum = 1.0; // p itself, at distance 0
+  double wsum = 1.0;
   double s1[3] = { 0.0, 0.0, 0.0 };
   double s2[6] = { 0.0, 0.0, 0.0, 0.0, 0.0, 0.0 }; // the lower triangle: 00 10 20 11 21 22
-  // In blocks: first the offsets and weights (std::exp is a call, and every register is lost
-  // across it), then the sums in registers. Kept in one loop the sums went through the stack at
-  // every neighbour, with loads that straddled two stores (a stall each): half of this stage.
-  // The same operations in the same order, so the same bits as Eigen's `s2 += w * d * d^T`;
-  // only the lower triangle is kept, all that computeDirect reads.
-  constexpr std::size_t block = 64;
-  double d[3][block], w[block];
-  for (std::size_t from = begin; from < begin + kept; from += block) {
-    const std::size_t m = std::min(block, begin + kept - from);
-    for (std::size_t i = 0; i < m; ++i) {
-      const Eigen::Vector3f& q = points.xyz[neighbours.indices[from + i]];
-      for (int c = 0; c < 3; ++c)
-        d[c][i] = (static_cast<double>(q[c]) - p[c]) / h;
-      w[i] = std::exp(-((d[0][i] * d[0][i] + d[1][i] * d[1][i]) + d[2][i] * d[2][i]));
-    }
-    for (std::size_t i = 0; i < m; ++i) {
-      const double wi = w[i];
-      const double wd[3] = { wi * d[0][i], wi * d[1][i], wi * d[2][i] };
-      wsum += wi;
-      for (int c = 0; c < 3; ++c)
-        s1[c] += wd[c];
-      s2[0] += wd[0] * d[0][i];
-      s2[1] += wd[1] * d[0][i];
-      s2[2] += wd[2] * d[0][i];
-      s2[3] += wd[1] * d[1][i];
-      s2[4] += wd[2] * d[1][i];
-      s2[5] += wd[2] * d[2][i];
-    }
-  }
-  const Eigen::Vector3d mean = Eigen::Vector3d(s1[0], s1[1], s1[2]) / wsum;
-  Eigen::Matrix3d sum2;
-  sum2 << s2[0], s2[1], s2[2], s2[1], s2[3], s2[4], s2[2], s2[4], s2[5];
-  const Eigen::Matrix3d cov = sum2 / wsum - mean * mean.transpose();
 
-  Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> solver;
-  solver.computeDirect(cov);
-  out.lambda = solver.eigenvalues();
-  out.axes = solver.eigenvectors();
-}
+  /**
+   * Adds the row's neighbours [from, to) (positions in its row), offsets relative to p and
+   * divided by h. Added in order, so the sums over a prefix, then the rest, are the bits of the
+   * sums over the whole.
+   */
+  void add(std::size_t r,
+           const PointRows& points,
+           const NeighbourTable& neighbours,
+           std::size_t from,
+           std::size_t to,
+           double h)
+  {
+    const std::size_t begin = neighbours.offsets[r];
+    // Coordinates relative to p and divided by H_p: exact differences, an O(1) covariance.
+    const Eigen::Vector3d p = points.xyz[r].cast<double>();
+    // In blocks: first the offsets and weights (std::exp is a call, and every register is lost
+    // across it), then the sums in registers. Kept in one loop the sums went through the stack at
+    // every neighbour, with loads that straddled two stores (a stall each): half of this stage.
+    // The same operations in the same order, so the same bits as Eigen's `s2 += w * d * d^T`;
+    // only the lower triangle is kept, all that computeDirect reads.
+    constexpr std::size_t block = 64;
+    double d[3][block], w[block];
+    double sw = wsum, t1[3] = { s1[0], s1[1], s1[2] };
+    double t2[6] = { s2[0], s2[1], s2[2], s2[3], s2[4], s2[5] };
+    for (std::size_t at = begin + from; at < begin + to; at += block) {
+      const std::size_t m = std::min(block, begin + to - at);
+      for (std::size_t i = 0; i < m; ++i) {
+        const Eigen::Vector3f& q = points.xyz[neighbours.indices[at + i]];
+        for (int c = 0; c < 3; ++c)
+          d[c][i] = (static_cast<double>(q[c]) - p[c]) / h;
+        w[i] = std::exp(-((d[0][i] * d[0][i] + d[1][i] * d[1][i]) + d[2][i] * d[2][i]));
+      }
+      for (std::size_t i = 0; i < m; ++i) {
+        const double wi = w[i];
+        const double wd[3] = { wi * d[0][i], wi * d[1][i], wi * d[2][i] };
+        sw += wi;
+        for (int c = 0; c < 3; ++c)
+          t1[c] += wd[c];
+        t2[0] += wd[0] * d[0][i];
+        t2[1] += wd[1] * d[0][i];
+        t2[2] += wd[2] * d[0][i];
+        t2[3] += wd[1] * d[1][i];
+        t2[4] += wd[2] * d[1][i];
+        t2[5] += wd[2] * d[2][i];
+      }
+    }
+    wsum = sw;
+    std::copy(t1, t1 + 3, s1);
+    std::copy(t2, t2 + 6, s2);
+  }
+
+  /** The covariance's eigenvalues and axes into `out`. */
+  void solve(Pca& out) const
+  {
+    const Eigen::Vector3d mean = Eigen::Vector3d(s1[0], s1[1], s1[2]) / wsum;
+    Eigen::Matrix3d sum2;
+    sum2 << s2[0], s2[1], s2[2], s2[1], s2[3], s2[4], s2[2], s2[4], s2[5];
+    const Eigen::Matrix3d cov = sum2 / wsum - mean * mean.transpose();
+    Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> solver;
+    solver.computeDirect(cov);
+    out.lambda = solver.eigenvalues();
+    out.axes = solver.eigenvectors();
+  }
+};
 
 /**
  * Pruning and WPCA over the whole row, with its mean distance as H; false without a frame. The
@@ -637,7 +651,9 @@ weightedPca(std::size_t r,
     ++kept;
   kept = std::max<std::size_t>(kept, 2);
   out.h = h;
-  covarianceOfPrefix(r, points, neighbours, kept, h, out);
+  WeightedSums sums;
+  sums.add(r, points, neighbours, 0, kept, h);
+  sums.solve(out);
   const auto planarity = [](const Pca& pca) {
     return pca.lambda[2] > 0.0 ? pca.lambda[1] / pca.lambda[2] : 0.0;
   };
@@ -648,7 +664,8 @@ weightedPca(std::size_t r,
   const double pruned_planarity = planarity(out);
   if (kept < count && pruned_planarity < anisotropic_ratio) {
     Pca whole = out;
-    covarianceOfPrefix(r, points, neighbours, count, h, whole);
+    sums.add(r, points, neighbours, kept, count, h); // the rest of the row
+    sums.solve(whole);
     if (planarity(whole) > 2.0 * pruned_planarity)
       out = whole;
   }
