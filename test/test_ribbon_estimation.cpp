@@ -1024,8 +1024,19 @@ TEST(RibbonEstimation, APointGivenSeveralTimesIsOnePointWithOneFrame)
     EXPECT_EQ(sb->offsets, sa->offsets);
   }
   EXPECT_TRUE(b.frames.is_dense);
+  // Field by field, bit for bit (NaN included): the struct's padding holds whatever was there.
+  const auto sameBits = [](const RibbonFrame& x, const RibbonFrame& y) {
+    const auto eq = [](const auto& f, const auto& g) { return std::memcmp(&f, &g, sizeof f) == 0; };
+    for (int c = 0; c < 3; ++c)
+      if (!eq(x.data_n[c], y.data_n[c]) || !eq(x.data_u[c], y.data_u[c]) ||
+          !eq(x.data_v[c], y.data_v[c]))
+        return false;
+    return eq(x.scale, y.scale) && eq(x.curvature, y.curvature) && eq(x.k1, y.k1) &&
+           eq(x.k2, y.k2) && x.left == y.left && x.right == y.right && x.up == y.up &&
+           x.down == y.down && x.valid == y.valid && x.oriented == y.oriented;
+  };
   for (std::size_t r = 0; r < once->size(); ++r)
-    ASSERT_EQ(std::memcmp(&b.frames[r], &a.frames[r], sizeof(RibbonFrame)), 0) << r;
+    ASSERT_TRUE(sameBits(b.frames[r], a.frames[r])) << r;
   for (const auto& [row, first] : copies) {
     EXPECT_EQ(b.graph->node[row], b.graph->node[first]) << row;
     const RibbonFrame &x = b.frames[row], &y = b.frames[first];
