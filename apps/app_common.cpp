@@ -24,6 +24,7 @@
 #include <pcl_ribbons/ribbon_decimator.h>
 #include <pcl_ribbons/ribbon_estimation.h>
 #include <pcl_ribbons/ribbon_io.h>
+#include <pcl_ribbons/ribbon_statistics.h>
 
 namespace ribbons_app {
 
@@ -163,6 +164,7 @@ estimateAndLink(const typename pcl::PointCloud<PointT>::Ptr& cloud,
   r.valid = validRows(*est.getGraph());
   r.duplicates = est.getGraph()->duplicateRows();
   r.linear = est.getLinearNeighbourhoods();
+  r.float_step = pcl_ribbons::floatStepOverSpacing(*est.getGraph());
   if (r.valid == 0)
     throw Failure(no_finite_point,
                   "no point has a frame: the cloud is degenerate (all points identical or on one "
@@ -640,6 +642,7 @@ loadRibbons(const std::string& path, const PipelineOptions& po)
   PipelineResult r;
   r.valid = validRows(c.graph);
   r.duplicates = c.graph.duplicateRows();
+  r.float_step = pcl_ribbons::floatStepOverSpacing(c.graph);
   if (r.valid == 0)
     throw Failure(no_finite_point, path + " holds no point with a frame.");
   r.full.graph = std::make_shared<const pcl_ribbons::RibbonGraph>(std::move(c.graph));

@@ -173,6 +173,8 @@ struct PipelineResult
   std::size_t outliers = 0;   ///< rows --remove-outliers took out
   /** Points whose frame's neighbourhood lies along one line (getLinearNeighbourhoods). */
   std::size_t linear = 0;
+  /** floatStepOverSpacing of the graph: positions rounded by being stored as float. */
+  double float_step = 0.0;
   /** The input's coordinates are the frames' plus this (LoadedCloud::origin). */
   Eigen::Vector3d origin = Eigen::Vector3d::Zero();
 };

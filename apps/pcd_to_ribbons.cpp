@@ -85,6 +85,7 @@ struct Made
   std::size_t outliers = 0;   ///< rows --remove-outliers took out
   std::size_t linear = 0;     ///< points whose neighbourhood lies along one line
   std::size_t wide_k = 0;     ///< the neighbours searched (0: a radius)
+  double float_step = 0.0;    ///< floatStepOverSpacing of the points
   int threads_used = 0;
   Eigen::Vector3d origin = Eigen::Vector3d::Zero(); ///< the input's coordinates less the outputs'
   RibbonFigures figures;
@@ -270,6 +271,9 @@ statsHead(const Request& q, const Made& m, nlohmann::ordered_json parameters)
   // Points whose frame's neighbourhood lies along one line even over the wide one (scan lines
   // farther apart than it reaches): their normals are the noise's.
   j["linear_neighbourhoods"] = m.linear;
+  // A float's step at the largest coordinate over the median H_p: from 0.25 up the positions
+  // were rounded to a lattice a good part of their spacing wide when stored as float.
+  j["float_step_over_spacing"] = m.float_step;
   // What the outputs' coordinates are relative to (x, y, z stored as double far from zero keep
   // their precision as floats): the input's own are theirs plus this.
   j["origin"] = { m.origin.x(), m.origin.y(), m.origin.z() };
@@ -625,6 +629,7 @@ runTiled(const Request& q, OutputFiles& files)
   m.valid = r.valid;
   m.duplicates = r.duplicates;
   m.linear = r.linear_points;
+  m.float_step = r.float_step_over_spacing;
   m.wide_k = searchedNeighbours(po);
   m.threads_used = pcl_ribbons::detail::resolveThreadCount(po.threads);
   RibbonFigures& f = m.figures;
@@ -691,6 +696,7 @@ run(const Request& q, OutputFiles& files)
   m.valid = full.valid;
   m.duplicates = full.duplicates;
   m.linear = full.linear;
+  m.float_step = full.float_step;
   m.wide_k = searchedNeighbours(po);
   m.outliers = full.outliers;
   m.threads_used = full.threads_used;
@@ -809,9 +815,16 @@ report(const Request& q, const Made& m)
   if (m.duplicates > 0)
     std::printf("  %zu rows repeat an earlier row's point (counted once; they take its frame)\n",
                 m.duplicates);
-  if (m.linear > 0 && static_cast<double>(m.linear) >
-                        pcl_ribbons::linear_warning_share *
-                          static_cast<double>(m.valid - std::min(m.valid, m.duplicates)))
+  if (m.float_step >= pcl_ribbons::float_step_warning)
+    std::printf(
+      "  the coordinates lie so far from zero that a float's step there is %.2g times the "
+      "points' median spacing: their positions were rounded to it when stored as float, "
+      "and the ribbons follow the rounding. Store them as double (read relative to an "
+      "origin), or shift the cloud near zero, before saving it.\n",
+      m.float_step);
+  else if (m.linear > 0 && static_cast<double>(m.linear) >
+                             pcl_ribbons::linear_warning_share *
+                               static_cast<double>(m.valid - std::min(m.valid, m.duplicates)))
     std::printf("  %zu points have a neighbourhood along one line only: their normals are the "
                 "noise's. The scan lines are farther apart than %s; try %s.\n",
                 m.linear,

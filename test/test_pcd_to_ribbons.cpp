@@ -817,6 +817,59 @@ TEST(PcdToRibbons, RepeatedPointsAreCountedOnceWholeAndTiled)
   }
 }
 
+TEST(PcdToRibbons, FloatsFarFromZeroAreSaidToBeRounded)
+{
+  // The survey of DoublesFarFromTheOriginKeepTheirPrecision saved as float: at y = 5,123,456 a
+  // float's step is 0.5, several times the bunny's spacing once scaled to 15 m, so the points lie
+  // on planes half a metre apart and the ribbons follow them. The tool cannot undo it; it says so
+  // (and not that the planes are scan lines), and the stats give the ratio. As doubles the same
+  // points are read relative to an origin and nothing is said.
+  pcl::PointCloud<pcl::PointXYZ> bunny;
+  ASSERT_EQ(pcl::io::loadPLYFile(test_clouds::dataPath("bun_zipper.ply"), bunny), 0);
+  const Eigen::Vector3d offset(512345.678, 5123456.789, 123.4);
+  pcl::PointCloud<pcl::PointXYZ> rounded;
+  for (const auto& p : bunny) {
+    const Eigen::Vector3d q = 100.0 * p.getVector3fMap().cast<double>() + offset;
+    rounded.push_back(pcl::PointXYZ(
+      static_cast<float>(q.x()), static_cast<float>(q.y()), static_cast<float>(q.z())));
+  }
+  const std::string floats = tmp("far_floats.pcd");
+  ASSERT_EQ(pcl::io::savePCDFileBinary(floats, rounded), 0);
+  const auto run = [&](const std::string& input, const std::string& extra, nlohmann::json& stats) {
+    const std::string json = tmp("far_floats.json"), out = tmp("far_floats_stdout.txt");
+    const std::string cmd = std::string(PCD_TO_RIBBONS) + " " + input + " --stats " + json + " " +
+                            extra + " >" + out + " 2>/dev/null";
+    EXPECT_EQ(std::system(cmd.c_str()), 0) << cmd;
+    std::ifstream(json) >> stats;
+    std::ifstream in(out);
+    return std::string((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+  };
+  for (const std::string extra : { "", "--tile-size 5" }) {
+    SCOPED_TRACE(extra);
+    nlohmann::json j;
+    const std::string said = run(floats, extra, j);
+    const double step = j["float_step_over_spacing"].get<double>();
+    std::printf("floats at y = 5.1e6: a float's step %.2f times the median spacing\n", step);
+    EXPECT_GE(step, pcl_ribbons::float_step_warning);
+    EXPECT_NE(said.find("rounded to it when stored as float"), std::string::npos) << said;
+    EXPECT_EQ(said.find("along one line"), std::string::npos) << said;
+  }
+  const std::string doubles = tmp("far_doubles_100.pcd");
+  {
+    pcl::PCLPointCloud2 c =
+      test_clouds::doubleXyzCloud(static_cast<std::uint32_t>(bunny.size()), 1, [&](std::size_t i) {
+        return Eigen::Vector3d(100.0 * bunny[i].getVector3fMap().cast<double>() + offset);
+      });
+    ASSERT_EQ(pcl::io::savePCDFile(
+                doubles, c, Eigen::Vector4f::Zero(), Eigen::Quaternionf::Identity(), true),
+              0);
+  }
+  nlohmann::json j;
+  const std::string said = run(doubles, "", j);
+  EXPECT_LT(j["float_step_over_spacing"].get<double>(), 0.01);
+  EXPECT_EQ(said.find("stored as float"), std::string::npos) << said;
+}
+
 TEST(PcdToRibbons, ScanLinesTooFarApartAreCountedAndTheToolSaysWhatToDo)
 {
   // The bunny scanned in lines 16 spacings apart: most frames come from one line (their normals

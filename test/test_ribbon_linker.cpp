@@ -37,6 +37,21 @@ expectGoodSets(const RibbonGraph& g, const LinkerParams& params = {})
 
 } // namespace
 
+TEST(RibbonStatistics, FloatStepOverSpacing)
+{
+  // A float's step is 0.5 from 4,194,304 to 8,388,608 (a UTM northing), 2^-23 at 1.
+  EXPECT_NEAR(pcl_ribbons::floatStepOverSpacing(5123456.f, { 0.1f, 0.2f, 0.25f }), 2.5, 1e-6);
+  EXPECT_DOUBLE_EQ(pcl_ribbons::floatStepOverSpacing(-1.f, { 1.f }), std::ldexp(1.0, -23));
+  // Spacings that are not finite or zero are skipped; none left, or none given: 0.
+  const float nan = std::numeric_limits<float>::quiet_NaN();
+  EXPECT_DOUBLE_EQ(pcl_ribbons::floatStepOverSpacing(5123456.f, { nan, 0.f, 0.5f }), 1.0);
+  EXPECT_EQ(pcl_ribbons::floatStepOverSpacing(5123456.f, { nan, 0.f }), 0.0);
+  EXPECT_EQ(pcl_ribbons::floatStepOverSpacing(5123456.f, {}), 0.0);
+  // The bunny's vertices near zero: a float's step is a millionth of their spacing or less.
+  const auto e = pipeline::estimate(test_clouds::bunnyMesh().cloud);
+  EXPECT_LT(pcl_ribbons::floatStepOverSpacing(*e.graph), 1e-4);
+}
+
 TEST(RibbonLinker, PartitionAndLinkedStepsOnTheBunny)
 {
   const auto bunny = test_clouds::bunnyMesh();

@@ -2,6 +2,8 @@
 
 #include <algorithm>
 #include <cmath>
+#include <limits>
+#include <vector>
 
 namespace pcl_ribbons {
 
@@ -94,6 +96,37 @@ meanUVAbsCos(const RibbonSet& u, const RibbonSet& v, const RibbonGraph& g)
     ++n;
   }
   return n > 0 ? sum / static_cast<double>(n) : 0.0;
+}
+
+double
+floatStepOverSpacing(float largest_abs_coordinate, std::vector<float> spacings)
+{
+  spacings.erase(std::remove_if(spacings.begin(),
+                                spacings.end(),
+                                [](float h) { return !(std::isfinite(h) && h > 0.f); }),
+                 spacings.end());
+  const float m = std::abs(largest_abs_coordinate);
+  if (spacings.empty() || !std::isfinite(m))
+    return 0.0;
+  const double step =
+    static_cast<double>(std::nextafter(m, std::numeric_limits<float>::infinity())) - m;
+  return step / quantile(spacings, 0.5);
+}
+
+double
+floatStepOverSpacing(const RibbonGraph& graph)
+{
+  // The largest coordinate of every node, the median spacing of at most 65,536 of them.
+  float largest = 0.f;
+  for (std::size_t p = 0; p < graph.size(); ++p)
+    if (graph.valid[p])
+      largest = std::max(largest, graph.xyz[p].cwiseAbs().maxCoeff());
+  const std::size_t stride = std::max<std::size_t>(1, graph.size() / 65536);
+  std::vector<float> spacings;
+  for (std::size_t p = 0; p < graph.size(); p += stride)
+    if (graph.valid[p])
+      spacings.push_back(graph.scale[p]);
+  return floatStepOverSpacing(largest, std::move(spacings));
 }
 
 } // namespace pcl_ribbons

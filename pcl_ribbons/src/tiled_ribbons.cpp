@@ -899,6 +899,7 @@ computeTiledRibbons(PointSource& source, const TiledParams& params, TiledRibbonW
     }
     if (params.want_u && params.want_v)
       result.uv_abs_cos = meanUVAbsCos(u, v, whole);
+    result.float_step_over_spacing = floatStepOverSpacing(whole);
     // The links stay for the rows (a later tile may have changed a done tile's): 16 bytes a point.
     std::vector<index_t> final_links[4] = {
       std::move(whole.left), std::move(whole.right), std::move(whole.up), std::move(whole.down)

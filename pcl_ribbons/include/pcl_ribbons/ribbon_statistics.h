@@ -5,6 +5,7 @@
 #pragma once
 
 #include <cstddef>
+#include <vector>
 
 #include <pcl_ribbons/ribbon_graph.h>
 
@@ -37,5 +38,24 @@ PCL_RIBBONS_EXPORT RibbonStatistics computeRibbonStatistics(const RibbonSet& set
 PCL_RIBBONS_EXPORT double meanUVAbsCos(const RibbonSet& u,
                                        const RibbonSet& v,
                                        const RibbonGraph& graph);
+
+/**
+ * \brief The step between neighbouring floats at the largest coordinate of the given positions
+ * (of any axis), over the median of the given spacings (H_p; non-finite and zero ones skipped);
+ * 0 where there is none. Coordinates stored as float far from zero are rounded to that step: from
+ * about float_step_warning up the points lie on a lattice a good part of their spacing wide and
+ * their normals show it (a survey in UTM saved as float: the step is 0.5 at 5,000,000).
+ */
+PCL_RIBBONS_EXPORT double floatStepOverSpacing(float largest_abs_coordinate,
+                                               std::vector<float> spacings);
+
+/**
+ * \brief floatStepOverSpacing over a graph's valid nodes: their largest coordinate, the median
+ * scale of at most 65,536 of them.
+ */
+PCL_RIBBONS_EXPORT double floatStepOverSpacing(const RibbonGraph& graph);
+
+/** \brief From this floatStepOverSpacing up, the estimation and the tool warn. */
+inline constexpr double float_step_warning = 0.25;
 
 } // namespace pcl_ribbons

@@ -226,6 +226,8 @@ struct TiledResult
   /** Points whose frame's neighbourhood lies along one line
    * (RibbonEstimation::getLinearNeighbourhoods). */
   std::uint64_t linear_points = 0;
+  /** floatStepOverSpacing of the points (ribbon_statistics.h). */
+  double float_step_over_spacing = 0.0;
   bool has_u = false, has_v = false;
   RibbonStatistics u, v;
   double uv_abs_cos = 0.0;

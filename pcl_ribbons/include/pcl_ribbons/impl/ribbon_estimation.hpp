@@ -12,6 +12,7 @@
 #include <pcl/type_traits.h>
 
 #include <pcl_ribbons/detail/large_buffers.h>
+#include <pcl_ribbons/ribbon_statistics.h>
 
 namespace pcl_ribbons {
 
@@ -258,26 +259,8 @@ RibbonEstimation<PointInT, PointOutT>::computeFeature(PointCloudOut& output)
                                 detail::FrameScale{ k_ > 0 ? static_cast<std::size_t>(k_) : 0 });
   timings_.frames = clock.lap();
   linear_points_ = frames.linearRows();
-  {
-    const auto framed = static_cast<std::size_t>(
-      std::count(frames.valid.begin(), frames.valid.end(), std::uint8_t{ 1 }));
-    if (linear_points_ > 0 &&
-        static_cast<double>(linear_points_) > linear_warning_share * static_cast<double>(framed)) {
-      const std::string remedy =
-        search_k > 0
-          ? "the " + std::to_string(search_k) + " nearest reach; setWideK(" +
-              std::to_string(2 * search_k) +
-              ") reaches lines twice as far apart, a radius search any"
-          : std::string("the search radius reaches; a larger radius reaches the next lines");
-      PCL_WARN("[pcl_ribbons::%s::compute] %zu of %zu points have a neighbourhood along one line "
-               "only: their normals are the noise's. The cloud's scan lines are farther apart than "
-               "%s.\n",
-               getClassName().c_str(),
-               linear_points_,
-               framed,
-               remedy.c_str());
-    }
-  }
+  const auto framed = static_cast<std::size_t>(
+    std::count(frames.valid.begin(), frames.valid.end(), std::uint8_t{ 1 }));
 
   if (field_ != DirectionField::paper) {
     std::vector<Eigen::Vector3f> directions;
@@ -324,6 +307,31 @@ RibbonEstimation<PointInT, PointOutT>::computeFeature(PointCloudOut& output)
              getClassName().c_str(),
              output.size() - valid,
              static_cast<std::size_t>(output.size()));
+  // Positions rounded when they were stored as float (far from zero) make a lattice, which the
+  // frames follow: said first, and the lines it makes are not said to be scan lines.
+  const double float_step = floatStepOverSpacing(*graph);
+  if (float_step >= float_step_warning)
+    PCL_WARN("[pcl_ribbons::%s::compute] The coordinates lie so far from zero that a float's step "
+             "there is %.2g times the points' median spacing H_p: their positions were rounded to "
+             "it, and the frames follow the rounding. Keep them as double, or shift the cloud "
+             "near zero, before it is stored as float.\n",
+             getClassName().c_str(),
+             float_step);
+  else if (linear_points_ > 0 && static_cast<double>(linear_points_) >
+                                   linear_warning_share * static_cast<double>(framed)) {
+    const std::string remedy =
+      search_k > 0
+        ? "the " + std::to_string(search_k) + " nearest reach; setWideK(" +
+            std::to_string(2 * search_k) + ") reaches lines twice as far apart, a radius search any"
+        : std::string("the search radius reaches; a larger radius reaches the next lines");
+    PCL_WARN("[pcl_ribbons::%s::compute] %zu of %zu points have a neighbourhood along one line "
+             "only: their normals are the noise's. The cloud's scan lines are farther apart than "
+             "%s.\n",
+             getClassName().c_str(),
+             linear_points_,
+             framed,
+             remedy.c_str());
+  }
   graph_ = std::move(graph);
   timings_.total =
     timings_.neighbours + timings_.frames + timings_.field + timings_.alignment + clock.lap();
