@@ -165,6 +165,8 @@ estimateAndLink(const typename pcl::PointCloud<PointT>::Ptr& cloud,
   r.duplicates = est.getGraph()->duplicateRows();
   r.linear = est.getLinearNeighbourhoods();
   r.float_step = pcl_ribbons::floatStepOverSpacing(*est.getGraph());
+  r.normals_opposite = est.getInputNormalsOppositeShare();
+  r.normal_signs_dropped = est.getInputNormalSignsDropped();
   if (r.valid == 0)
     throw Failure(no_finite_point,
                   "no point has a frame: the cloud is degenerate (all points identical or on one "

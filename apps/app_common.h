@@ -175,6 +175,9 @@ struct PipelineResult
   std::size_t linear = 0;
   /** floatStepOverSpacing of the graph: positions rounded by being stored as float. */
   double float_step = 0.0;
+  /** getInputNormalsOppositeShare, getInputNormalSignsDropped. */
+  double normals_opposite = 0.0;
+  bool normal_signs_dropped = false;
   /** The input's coordinates are the frames' plus this (LoadedCloud::origin). */
   Eigen::Vector3d origin = Eigen::Vector3d::Zero();
 };

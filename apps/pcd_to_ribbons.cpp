@@ -81,11 +81,13 @@ searchedNeighbours(const PipelineOptions& po)
 struct Made
 {
   std::size_t points = 0, valid = 0, lod_points = 0;
-  std::size_t duplicates = 0; ///< rows repeating an earlier row's point (one node a point)
-  std::size_t outliers = 0;   ///< rows --remove-outliers took out
-  std::size_t linear = 0;     ///< points whose neighbourhood lies along one line
-  std::size_t wide_k = 0;     ///< the neighbours searched (0: a radius)
-  double float_step = 0.0;    ///< floatStepOverSpacing of the points
+  std::size_t duplicates = 0;        ///< rows repeating an earlier row's point (one node a point)
+  std::size_t outliers = 0;          ///< rows --remove-outliers took out
+  std::size_t linear = 0;            ///< points whose neighbourhood lies along one line
+  std::size_t wide_k = 0;            ///< the neighbours searched (0: a radius)
+  double float_step = 0.0;           ///< floatStepOverSpacing of the points
+  double normals_opposite = 0.0;     ///< input normals: share of neighbouring pairs opposite
+  bool normal_signs_dropped = false; ///< input normals' directions used, not their signs
   int threads_used = 0;
   Eigen::Vector3d origin = Eigen::Vector3d::Zero(); ///< the input's coordinates less the outputs'
   RibbonFigures figures;
@@ -274,6 +276,10 @@ statsHead(const Request& q, const Made& m, nlohmann::ordered_json parameters)
   // A float's step at the largest coordinate over the median H_p: from 0.25 up the positions
   // were rounded to a lattice a good part of their spacing wide when stored as float.
   j["float_step_over_spacing"] = m.float_step;
+  // The input normals (if any): the share of neighbouring pairs facing opposite ways, and whether
+  // their signs were therefore not used (turned towards a viewpoint, or at random).
+  j["input_normals"] = { { "opposite_pairs", m.normals_opposite },
+                         { "signs_used", !m.normal_signs_dropped } };
   // What the outputs' coordinates are relative to (x, y, z stored as double far from zero keep
   // their precision as floats): the input's own are theirs plus this.
   j["origin"] = { m.origin.x(), m.origin.y(), m.origin.z() };
@@ -697,6 +703,8 @@ run(const Request& q, OutputFiles& files)
   m.duplicates = full.duplicates;
   m.linear = full.linear;
   m.float_step = full.float_step;
+  m.normals_opposite = full.normals_opposite;
+  m.normal_signs_dropped = full.normal_signs_dropped;
   m.wide_k = searchedNeighbours(po);
   m.outliers = full.outliers;
   m.threads_used = full.threads_used;
@@ -815,6 +823,13 @@ report(const Request& q, const Made& m)
   if (m.duplicates > 0)
     std::printf("  %zu rows repeat an earlier row's point (counted once; they take its frame)\n",
                 m.duplicates);
+  if (m.normal_signs_dropped)
+    std::printf(
+      "  the input's normals face opposite ways between %.1f%% of neighbouring points (at "
+      "random, or turned towards the viewpoint on a surface seen from around, as PCL's "
+      "NormalEstimation does): their directions are used, their signs are not "
+      "(--ignore-normals estimates normals instead)\n",
+      100.0 * m.normals_opposite);
   if (m.float_step >= pcl_ribbons::float_step_warning)
     std::printf(
       "  the coordinates lie so far from zero that a float's step there is %.2g times the "

@@ -11,6 +11,8 @@
 #include <gtest/gtest.h>
 #include <nlohmann/json.hpp>
 #include <pcl/common/common.h>
+#include <pcl/common/io.h>
+#include <pcl/features/normal_3d_omp.h>
 #include <pcl/filters/statistical_outlier_removal.h>
 #include <pcl/io/pcd_io.h>
 #include <pcl/io/ply_io.h>
@@ -868,6 +870,40 @@ TEST(PcdToRibbons, FloatsFarFromZeroAreSaidToBeRounded)
   const std::string said = run(doubles, "", j);
   EXPECT_LT(j["float_step_over_spacing"].get<double>(), 0.01);
   EXPECT_EQ(said.find("stored as float"), std::string::npos) << said;
+}
+
+TEST(PcdToRibbons, NormalsTurnedTowardsTheOriginAreUsedWithoutTheirSigns)
+{
+  // bun_zipper with PCL's own normals (NormalEstimation, turned towards the origin): the shaded
+  // picture showed whole regions lit from behind. The tool says it uses their directions only,
+  // and the stats say so; chef.pcd's normals (outwards) keep their signs, and nothing is said.
+  auto xyz = pcl::make_shared<pcl::PointCloud<pcl::PointXYZ>>();
+  ASSERT_EQ(pcl::io::loadPLYFile(test_clouds::dataPath("bun_zipper.ply"), *xyz), 0);
+  pcl::NormalEstimationOMP<pcl::PointXYZ, pcl::Normal> ne(2);
+  ne.setInputCloud(xyz);
+  ne.setKSearch(12);
+  pcl::PointCloud<pcl::Normal> normals;
+  ne.compute(normals);
+  pcl::PointCloud<pcl::PointNormal> with;
+  pcl::concatenateFields(*xyz, normals, with);
+  const std::string turned = tmp("bunny_pcl_normals.pcd");
+  ASSERT_EQ(pcl::io::savePCDFileBinary(turned, with), 0);
+  const auto run = [&](const std::string& input, nlohmann::json& stats) {
+    const std::string json = tmp("normals.json"), out = tmp("normals_stdout.txt");
+    const std::string cmd =
+      std::string(PCD_TO_RIBBONS) + " " + input + " --stats " + json + " >" + out + " 2>/dev/null";
+    EXPECT_EQ(std::system(cmd.c_str()), 0) << cmd;
+    std::ifstream(json) >> stats;
+    std::ifstream in(out);
+    return std::string((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+  };
+  nlohmann::json a, b;
+  const std::string said_a = run(turned, a), said_b = run(test_clouds::dataPath("chef.pcd"), b);
+  EXPECT_FALSE(a["input_normals"]["signs_used"].get<bool>());
+  EXPECT_GT(a["input_normals"]["opposite_pairs"].get<double>(), 0.01);
+  EXPECT_NE(said_a.find("their signs are not"), std::string::npos) << said_a;
+  EXPECT_TRUE(b["input_normals"]["signs_used"].get<bool>());
+  EXPECT_EQ(said_b.find("their signs are not"), std::string::npos) << said_b;
 }
 
 TEST(PcdToRibbons, ScanLinesTooFarApartAreCountedAndTheToolSaysWhatToDo)

@@ -5,11 +5,13 @@
 #include <cstring>
 #include <limits>
 #include <random>
+#include <tuple>
 #include <utility>
 
 #include <gtest/gtest.h>
 #include <pcl/common/io.h>
 #include <pcl/common/point_tests.h>
+#include <pcl/features/normal_3d_omp.h>
 #include <pcl/filters/extract_indices.h>
 #include <pcl/io/pcd_io.h>
 #include <pcl/search/kdtree.h>
@@ -969,6 +971,86 @@ TEST(RibbonEstimation, GivenNormalsBecomeOrientedAlpha3)
     estimate<pcl::PointNormal>(chef, [](auto& e) { e.setUseInputNormals(false); });
   for (const auto& f : ignored)
     EXPECT_FALSE(f.oriented);
+}
+
+TEST(RibbonEstimation, GivenNormalsWhoseSignsMeanNothingAreTakenUnoriented)
+{
+  // PCL's NormalEstimation turns each normal towards the viewpoint (the origin by default): on
+  // an object seen from around they flip along the curve where its surface turns away, and a
+  // picture trusting their signs shaded whole regions from behind. So do normals with random
+  // signs. Their directions are kept; no row is oriented; a getter says so. Normals oriented
+  // outwards (bun_zipper's faces'), or turned towards the sensor of a single-view scan, stay.
+  const auto bunny = test_clouds::bunnyMesh();
+  const auto run = [](const pcl::PointCloud<pcl::PointXYZ>::ConstPtr& xyz,
+                      const pcl::PointCloud<pcl::Normal>::ConstPtr& normals,
+                      bool& dropped,
+                      double& opposite) {
+    RibbonEstimation<pcl::PointXYZ> est;
+    est.setInputCloud(xyz);
+    est.setInputNormals(normals);
+    Frames frames;
+    est.compute(frames);
+    dropped = est.getInputNormalSignsDropped();
+    opposite = est.getInputNormalsOppositeShare();
+    std::size_t oriented = 0, along = 0, valid = 0;
+    for (std::size_t r = 0; r < frames.size(); ++r) {
+      if (!frames[r].valid)
+        continue;
+      ++valid;
+      oriented += frames[r].oriented;
+      const Eigen::Vector3f given = (*normals)[r].getNormalVector3fMap();
+      if (given.norm() > 0.f && std::isfinite(given.norm()))
+        along += std::abs(frames[r].getNormalVector3fMap().dot(given.normalized())) > 0.9999f;
+    }
+    return std::make_tuple(oriented, along, valid);
+  };
+  const auto pclNormals = [](const pcl::PointCloud<pcl::PointXYZ>::ConstPtr& xyz,
+                             const Eigen::Vector3f& viewpoint) {
+    pcl::NormalEstimationOMP<pcl::PointXYZ, pcl::Normal> ne(2);
+    ne.setInputCloud(xyz);
+    ne.setKSearch(12);
+    ne.setViewPoint(viewpoint.x(), viewpoint.y(), viewpoint.z());
+    auto n = pcl::make_shared<pcl::PointCloud<pcl::Normal>>();
+    ne.compute(*n);
+    return n;
+  };
+  bool dropped = false;
+  double opposite = 0.0;
+
+  const auto turned = pclNormals(bunny.cloud, Eigen::Vector3f::Zero());
+  auto [oriented, along, valid] = run(bunny.cloud, turned, dropped, opposite);
+  std::printf("PCL's normals on bun_zipper: %.2f%% of pairs opposite\n", 100.0 * opposite);
+  EXPECT_TRUE(dropped);
+  EXPECT_GT(opposite, 0.01);
+  EXPECT_EQ(oriented, 0u);
+  EXPECT_GT(along, valid - valid / 100); // the directions are the given ones
+
+  auto outwards = pcl::make_shared<pcl::PointCloud<pcl::Normal>>();
+  const auto faces = test_clouds::vertexNormals(bunny);
+  for (const auto& f : faces) {
+    const Eigen::Vector3f u = f.norm() > 0.f ? f.normalized() : Eigen::Vector3f::Zero();
+    outwards->push_back(pcl::Normal(u.x(), u.y(), u.z()));
+  }
+  std::tie(oriented, along, valid) = run(bunny.cloud, outwards, dropped, opposite);
+  std::printf("bun_zipper's face normals: %.3f%% of pairs opposite\n", 100.0 * opposite);
+  EXPECT_FALSE(dropped);
+  EXPECT_GT(oriented, valid - valid / 25); // 1,100 vertices have no face, so no normal
+
+  auto random = pcl::make_shared<pcl::PointCloud<pcl::Normal>>(*outwards);
+  std::mt19937 rng(3);
+  for (auto& n : *random)
+    if (rng() & 1)
+      n.getNormalVector3fMap() *= -1.f;
+  std::tie(oriented, along, valid) = run(bunny.cloud, random, dropped, opposite);
+  EXPECT_TRUE(dropped);
+  EXPECT_EQ(oriented, 0u);
+
+  // A single-view scan from +z with its normals turned towards its sensor: right as they are.
+  const auto scan = quality_clouds::singleViewScan(test_clouds::dataPath("bun_zipper.ply"));
+  const auto towards = pclNormals(scan, Eigen::Vector3f(0.f, 0.1f, 10.f));
+  std::tie(oriented, along, valid) = run(scan, towards, dropped, opposite);
+  EXPECT_FALSE(dropped);
+  EXPECT_EQ(oriented, valid);
 }
 
 TEST(RibbonEstimation, ASearchSurfaceOtherThanTheInputIsRefused)

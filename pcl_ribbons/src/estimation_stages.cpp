@@ -507,6 +507,8 @@ LocalFrames::resize(std::size_t n)
   assignLarge(valid, n, 0);
   assignLarge(oriented, n, 0);
   assignLarge(linear, n, 0);
+  given_pairs = given_opposite = 0;
+  given_signs_dropped = false;
   field = false;
   free_arm.clear();
 }
@@ -762,6 +764,46 @@ estimateLocalFrames(const PointRows& points,
       markInvalid(r, out);
   }
   return out;
+}
+
+void
+checkGivenNormalSigns(const PointRows& points,
+                      const NeighbourTable& neighbours,
+                      const FrameScale& scale,
+                      const Eigen::Vector3f& viewpoint,
+                      thread_count threads,
+                      LocalFrames& frames)
+{
+  threads = resolveThreadCount(threads);
+  const std::size_t n = frames.size();
+  std::size_t pairs = 0, opposite = 0, given = 0, facing = 0;
+#pragma omp parallel for num_threads(threads) schedule(static, 1024)                               \
+  reduction(+ : pairs, opposite, given, facing)
+  for (std::ptrdiff_t r = 0; r < static_cast<std::ptrdiff_t>(n); ++r) {
+    if (!frames.valid[r] || !frames.oriented[r])
+      continue;
+    ++given;
+    facing += frames.alpha3[r].dot(viewpoint - points.xyz[r]) >= 0.f ? 1 : 0;
+    const std::size_t begin = neighbours.offsets[r];
+    const std::size_t all = neighbours.count(r);
+    const std::size_t k = scale.h_neighbours > 0 ? std::min(all, scale.h_neighbours) : all;
+    for (std::size_t j = begin; j < begin + k; ++j) {
+      const index_t q = neighbours.indices[j];
+      if (!frames.valid[q] || !frames.oriented[q])
+        continue;
+      ++pairs;
+      opposite += frames.alpha3[r].dot(frames.alpha3[q]) < 0.f ? 1 : 0;
+    }
+  }
+  frames.given_pairs = pairs;
+  frames.given_opposite = opposite;
+  const double share = pairs > 0 ? static_cast<double>(opposite) / static_cast<double>(pairs) : 0.0;
+  const bool turned =
+    given > 0 && static_cast<double>(facing) >= viewpoint_turned_share * static_cast<double>(given);
+  if (share >= random_signs_share || (turned && share >= turned_opposite_share)) {
+    frames.given_signs_dropped = true;
+    std::fill(frames.oriented.begin(), frames.oriented.end(), std::uint8_t{ 0 });
+  }
 }
 
 void

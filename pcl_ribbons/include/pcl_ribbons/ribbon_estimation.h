@@ -145,6 +145,18 @@ public:
    */
   std::size_t getLinearNeighbourhoods() const { return linear_points_; }
 
+  /**
+   * \brief Of the pairs of neighbours (H_p's k nearest) that both had an input normal in the last
+   * compute(), the share whose normals faced opposite ways. Above 1% (a field PCL's
+   * NormalEstimation turned towards a viewpoint: 3.9% on bun_zipper; consistently oriented
+   * normals leave a few in ten thousand) the input normals' directions are used but not their
+   * signs: no row is `oriented` (a picture would shade whole regions from behind), and compute()
+   * warns. 0 without input normals.
+   */
+  double getInputNormalsOppositeShare() const { return input_normals_opposite_; }
+  /** \brief Whether the last compute() used the input normals' directions but not their signs. */
+  bool getInputNormalSignsDropped() const { return input_normal_signs_dropped_; }
+
   /** \brief Seed of the pseudo-random start order of frame alignment (default fixed). */
   void setSeed(std::uint64_t seed) { link_params_.seed = seed; }
   std::uint64_t getSeed() const { return link_params_.seed; }
@@ -269,6 +281,8 @@ private:
   thread_count threads_ = 0;
   int threads_used_ = 0;
   std::size_t linear_points_ = 0;
+  double input_normals_opposite_ = 0.0;
+  bool input_normal_signs_dropped_ = false;
   bool use_point_normals_ = true;
   int wide_k_ = default_wide_k;
   LinkParams link_params_;

@@ -159,6 +159,13 @@ struct LocalFrames
   /** Rows with a frame and `linear` set. */
   std::size_t linearRows() const;
   /**
+   * Pairs of a row and one of its scale's nearest, both with a given normal, and those whose
+   * given normals face opposite ways (negative dot product); whether that share was too high for
+   * the normals' signs to be kept (estimateLocalFrames).
+   */
+  std::size_t given_pairs = 0, given_opposite = 0;
+  bool given_signs_dropped = false;
+  /**
    * Set by estimateDirectionField: alpha1 is a field's direction, which Alg. 1 keeps (up to its
    * sign) instead of carrying its neighbour's.
    */
@@ -175,6 +182,22 @@ struct LocalFrames
 };
 
 /** \brief Which neighbours make a row's H_p (the PCA takes the whole row). */
+/**
+ * \brief When given normals are not oriented after all (checkGivenNormalSigns): their signs at
+ * random (this share of neighbouring pairs face opposite ways or more) ...
+ */
+inline constexpr double random_signs_share = 0.1;
+/** ... or each turned towards the viewpoint (this share of them face it or more) ... */
+inline constexpr double viewpoint_turned_share = 0.99;
+/**
+ * ... on a surface seen from around, where that flips them along the curve at which it turns
+ * away: this share of neighbouring pairs face opposite ways or more. Measured: bun_zipper with
+ * PCL's NormalEstimation (turned towards the origin, the default) 3.9% of its pairs, 100% facing;
+ * its faces' normals (outwards) 0.03%, 22% facing; chef.pcd's (outwards, sparse) 0.9%, 49%; a
+ * single-view scan turned towards its sensor faces it everywhere and flips nowhere.
+ */
+inline constexpr double turned_opposite_share = 0.001;
+
 struct FrameScale
 {
   /** H_p is the mean distance to this many nearest (0: the whole row). */
@@ -191,15 +214,32 @@ struct FrameScale
  * is not finite, has fewer than 2 neighbours, H_p is 0 (all its neighbours coincide with it) or its
  * neighbourhood is collinear (no tangent plane). Where `normals` is non-null and a row's normal is
  * finite and non-zero, alpha3 is that normal, the tangent frame is built around it, and `oriented`
- * is set. With `scale.h_neighbours` > 0, H_p is the mean distance to that many nearest while the
- * PCA takes the whole row (the wide neighbourhood), pruned and weighed with the row's own mean
- * distance; the frame's curvature is that PCA's surface variation.
+ * is set (checkGivenNormalSigns may then take the signs back). With
+ * `scale.h_neighbours` > 0, H_p is the mean distance to that many nearest while the PCA takes the
+ * whole row (the wide neighbourhood), pruned and weighed with the row's own mean distance; the
+ * frame's curvature is that PCA's surface variation.
  */
 LocalFrames estimateLocalFrames(const PointRows& points,
                                 const NeighbourTable& neighbours,
                                 const std::vector<Eigen::Vector3f>* normals,
                                 thread_count threads,
                                 const FrameScale& scale = {});
+
+/**
+ * \brief Stage 2, given normals: whether their signs mean anything. Counts, over the pairs of a row
+ * and one of its scale's nearest that both have a given normal, those facing opposite ways
+ * (LocalFrames::given_pairs, given_opposite), and how many of the normals face `viewpoint`. Where
+ * the signs are at random or were turned towards the viewpoint on a surface seen from around
+ * (random_signs_share, viewpoint_turned_share, turned_opposite_share), a picture trusting them
+ * would shade whole regions from behind: the directions stay, no row stays oriented
+ * (given_signs_dropped).
+ */
+void checkGivenNormalSigns(const PointRows& points,
+                           const NeighbourTable& neighbours,
+                           const FrameScale& scale,
+                           const Eigen::Vector3f& viewpoint,
+                           thread_count threads,
+                           LocalFrames& frames);
 
 /**
  * \brief Optional stage 2b (§6 of the paper): the frames follow a direction field instead of

@@ -231,6 +231,8 @@ RibbonEstimation<PointInT, PointOutT>::computeFeature(PointCloudOut& output)
   timings_ = EstimationTimings{};
   threads_used_ = detail::resolveThreadCount(threads_);
   linear_points_ = 0;
+  input_normals_opposite_ = 0.0;
+  input_normal_signs_dropped_ = false;
   PCL_DEBUG("[pcl_ribbons::%s::compute] %zu points, %d threads.\n",
             getClassName().c_str(),
             static_cast<std::size_t>(indices_->size()),
@@ -251,14 +253,29 @@ RibbonEstimation<PointInT, PointOutT>::computeFeature(PointCloudOut& output)
 
   bool have_normals = false;
   const std::vector<Eigen::Vector3f> normals = gatherNormals(order, have_normals);
-  detail::LocalFrames frames =
-    detail::estimateLocalFrames(rows,
-                                neighbours,
-                                have_normals ? &normals : nullptr,
-                                threads_used_,
-                                detail::FrameScale{ k_ > 0 ? static_cast<std::size_t>(k_) : 0 });
+  const detail::FrameScale frame_scale{ k_ > 0 ? static_cast<std::size_t>(k_) : 0 };
+  detail::LocalFrames frames = detail::estimateLocalFrames(
+    rows, neighbours, have_normals ? &normals : nullptr, threads_used_, frame_scale);
+  if (have_normals) // their signs may be the viewpoint's, not the surface's
+    detail::checkGivenNormalSigns(rows,
+                                  neighbours,
+                                  frame_scale,
+                                  Eigen::Vector3f(input_->sensor_origin_.template head<3>()),
+                                  threads_used_,
+                                  frames);
   timings_.frames = clock.lap();
   linear_points_ = frames.linearRows();
+  if (frames.given_pairs > 0)
+    input_normals_opposite_ =
+      static_cast<double>(frames.given_opposite) / static_cast<double>(frames.given_pairs);
+  input_normal_signs_dropped_ = frames.given_signs_dropped;
+  if (input_normal_signs_dropped_)
+    PCL_WARN("[pcl_ribbons::%s::compute] The input normals face opposite ways between %.1f%% of "
+             "neighbouring points (at random, or turned towards the viewpoint on a surface seen "
+             "from around, as PCL's NormalEstimation does): their directions are used, their "
+             "signs are not.\n",
+             getClassName().c_str(),
+             100.0 * input_normals_opposite_);
   const auto framed = static_cast<std::size_t>(
     std::count(frames.valid.begin(), frames.valid.end(), std::uint8_t{ 1 }));
 
