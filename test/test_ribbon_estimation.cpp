@@ -1024,6 +1024,11 @@ TEST(RibbonEstimation, GivenNormalsWhoseSignsMeanNothingAreTakenUnoriented)
   EXPECT_GT(opposite, 0.01);
   EXPECT_EQ(oriented, 0u);
   EXPECT_GT(along, valid - valid / 100); // the directions are the given ones
+  // The same with a sensor elsewhere: PCL's default viewpoint is the origin whatever the sensor.
+  auto elsewhere = pcl::make_shared<pcl::PointCloud<pcl::PointXYZ>>(*bunny.cloud);
+  elsewhere->sensor_origin_ = Eigen::Vector4f(1.f, 2.f, 3.f, 0.f);
+  std::tie(oriented, along, valid) = run(elsewhere, turned, dropped, opposite);
+  EXPECT_TRUE(dropped);
 
   auto outwards = pcl::make_shared<pcl::PointCloud<pcl::Normal>>();
   const auto faces = test_clouds::vertexNormals(bunny);

@@ -228,7 +228,8 @@ LocalFrames estimateLocalFrames(const PointRows& points,
 /**
  * \brief Stage 2, given normals: whether their signs mean anything. Counts, over the pairs of a row
  * and one of its scale's nearest that both have a given normal, those facing opposite ways
- * (LocalFrames::given_pairs, given_opposite), and how many of the normals face `viewpoint`. Where
+ * (LocalFrames::given_pairs, given_opposite), and how many of the normals face `viewpoint` (and
+ * the origin, PCL's default viewpoint whatever the sensor's). Where
  * the signs are at random or were turned towards the viewpoint on a surface seen from around
  * (random_signs_share, viewpoint_turned_share, turned_opposite_share), a picture trusting them
  * would shade whole regions from behind: the directions stay, no row stays oriented
