@@ -1212,4 +1212,69 @@ parseCommandLine(CLI::App& app, int argc, char** argv, const char* tool)
   return -1;
 }
 
+std::size_t
+searchedNeighbours(const PipelineOptions& po)
+{
+  return po.radius > 0.0 ? 0 : static_cast<std::size_t>(std::max(po.k, po.wide_k));
+}
+
+std::vector<std::string>
+inputCautions(const InputCautions& c)
+{
+  std::vector<std::string> out;
+  char b[1024];
+  if (c.normal_signs_dropped) {
+    std::snprintf(b,
+                  sizeof b,
+                  "the input's normals face opposite ways between %.1f%% of neighbouring points "
+                  "(at random, or turned towards the viewpoint on a surface seen from around, as "
+                  "PCL's NormalEstimation does): their directions are used, their signs are not "
+                  "(--ignore-normals estimates normals instead)",
+                  100.0 * c.normals_opposite);
+    out.emplace_back(b);
+  }
+  // Positions rounded by floats make a lattice whose planes would be taken for scan lines.
+  if (c.float_step >= pcl_ribbons::float_step_warning) {
+    std::snprintf(b,
+                  sizeof b,
+                  "the coordinates lie so far from zero that a float's step there is %.2g times "
+                  "the points' median spacing: their positions were rounded to it when stored as "
+                  "float, and the ribbons follow the rounding. Store them as double (read "
+                  "relative to an origin), or shift the cloud near zero, before saving it.",
+                  c.float_step);
+    out.emplace_back(b);
+  }
+  else if (c.linear > 0 && static_cast<double>(c.linear) >
+                             pcl_ribbons::linear_warning_share * static_cast<double>(c.framed)) {
+    const std::string reach = c.searched > 0
+                                ? "the " + std::to_string(c.searched) + " nearest reach"
+                                : std::string("the radius reaches");
+    const std::string remedy = c.searched > 0 ? "--wide-k " + std::to_string(2 * c.searched) +
+                                                  " (lines twice as far apart) or --radius"
+                                              : std::string("a larger --radius");
+    std::snprintf(b,
+                  sizeof b,
+                  "%zu points have a neighbourhood along one line only: their normals are the "
+                  "noise's. The scan lines are farther apart than %s; try %s.",
+                  c.linear,
+                  reach.c_str(),
+                  remedy.c_str());
+    out.emplace_back(b);
+  }
+  return out;
+}
+
+InputCautions
+cautionsOf(const PipelineResult& r, const PipelineOptions& po)
+{
+  InputCautions c;
+  c.linear = r.linear;
+  c.framed = r.valid - std::min(r.valid, r.duplicates);
+  c.searched = searchedNeighbours(po);
+  c.float_step = r.float_step;
+  c.normals_opposite = r.normals_opposite;
+  c.normal_signs_dropped = r.normal_signs_dropped;
+  return c;
+}
+
 } // namespace ribbons_app

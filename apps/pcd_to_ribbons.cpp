@@ -70,13 +70,6 @@ struct Request
   bool writes() const { return !exchange || exchange->rank() == 0; }
 };
 
-/** The neighbours a point's frame looks at (0: those within the radius). */
-std::size_t
-searchedNeighbours(const PipelineOptions& po)
-{
-  return po.radius > 0.0 ? 0 : static_cast<std::size_t>(std::max(po.k, po.wide_k));
-}
-
 /** What a run made, for the report. */
 struct Made
 {
@@ -823,32 +816,15 @@ report(const Request& q, const Made& m)
   if (m.duplicates > 0)
     std::printf("  %zu rows repeat an earlier row's point (counted once; they take its frame)\n",
                 m.duplicates);
-  if (m.normal_signs_dropped)
-    std::printf(
-      "  the input's normals face opposite ways between %.1f%% of neighbouring points (at "
-      "random, or turned towards the viewpoint on a surface seen from around, as PCL's "
-      "NormalEstimation does): their directions are used, their signs are not "
-      "(--ignore-normals estimates normals instead)\n",
-      100.0 * m.normals_opposite);
-  if (m.float_step >= pcl_ribbons::float_step_warning)
-    std::printf(
-      "  the coordinates lie so far from zero that a float's step there is %.2g times the "
-      "points' median spacing: their positions were rounded to it when stored as float, "
-      "and the ribbons follow the rounding. Store them as double (read relative to an "
-      "origin), or shift the cloud near zero, before saving it.\n",
-      m.float_step);
-  else if (m.linear > 0 && static_cast<double>(m.linear) >
-                             pcl_ribbons::linear_warning_share *
-                               static_cast<double>(m.valid - std::min(m.valid, m.duplicates)))
-    std::printf("  %zu points have a neighbourhood along one line only: their normals are the "
-                "noise's. The scan lines are farther apart than %s; try %s.\n",
-                m.linear,
-                m.wide_k > 0 ? ("the " + std::to_string(m.wide_k) + " nearest reach").c_str()
-                             : "the radius reaches",
-                m.wide_k > 0 ? ("--wide-k " + std::to_string(2 * m.wide_k) +
-                                " (lines twice as far apart) or --radius")
-                                 .c_str()
-                             : "a larger --radius");
+  InputCautions c;
+  c.linear = m.linear;
+  c.framed = m.valid - std::min(m.valid, m.duplicates);
+  c.searched = m.wide_k;
+  c.float_step = m.float_step;
+  c.normals_opposite = m.normals_opposite;
+  c.normal_signs_dropped = m.normal_signs_dropped;
+  for (const std::string& line : inputCautions(c))
+    std::printf("  %s\n", line.c_str());
   if (m.origin != Eigen::Vector3d::Zero())
     std::printf("  coordinates relative to the origin %.17g %.17g %.17g (the input's are far from "
                 "zero, stored as double: add it back for them)\n",

@@ -909,8 +909,8 @@ TEST(PcdToRibbons, NormalsTurnedTowardsTheOriginAreUsedWithoutTheirSigns)
 TEST(PcdToRibbons, ScanLinesTooFarApartAreCountedAndTheToolSaysWhatToDo)
 {
   // The bunny scanned in lines 16 spacings apart: most frames come from one line (their normals
-  // the range noise's); the stats count them, whole and tiled alike, and the tool names the
-  // remedy, after which they are few and it says nothing.
+  // the range noise's); the stats count them, whole and tiled alike, and the tool (and the
+  // viewer) names the remedy, after which they are few and it says nothing.
   const std::string mesh = test_clouds::dataPath("bun_zipper.ply");
   const std::string cloud = tmp("far_lines.pcd");
   ASSERT_EQ(
@@ -940,6 +940,15 @@ TEST(PcdToRibbons, ScanLinesTooFarApartAreCountedAndTheToolSaysWhatToDo)
   EXPECT_NE(said.find("--wide-k 64"), std::string::npos) << said;
   EXPECT_LT(wider["linear_neighbourhoods"].get<double>(), 0.1 * linear);
   EXPECT_EQ(said_wider.find("along one line"), std::string::npos) << said_wider;
+  // The viewer says it too, as it starts.
+  const std::string viewer_out = tmp("far_lines_viewer.txt");
+  const std::string viewer = std::string(RIBBONS_VIEWER) + " " + cloud +
+                             " --size 160x120 --exit >" + viewer_out + " 2>/dev/null";
+  ASSERT_EQ(std::system(viewer.c_str()), 0) << viewer;
+  std::ifstream in(viewer_out);
+  const std::string viewer_said((std::istreambuf_iterator<char>(in)),
+                                std::istreambuf_iterator<char>());
+  EXPECT_NE(viewer_said.find("along one line only"), std::string::npos) << viewer_said;
 }
 
 TEST(PcdToRibbons, RemoveOutliersTakesOutWhatPclsStatisticalFilterDoes)
