@@ -147,11 +147,12 @@ public:
 
   /**
    * \brief Of the pairs of neighbours (H_p's k nearest) that both had an input normal in the last
-   * compute(), the share whose normals faced opposite ways. Above 1% (a field PCL's
-   * NormalEstimation turned towards a viewpoint: 3.9% on bun_zipper; consistently oriented
-   * normals leave a few in ten thousand) the input normals' directions are used but not their
-   * signs: no row is `oriented` (a picture would shade whole regions from behind), and compute()
-   * warns. 0 without input normals.
+   * compute(), the share whose normals faced opposite ways; 0 without input normals. Where the
+   * signs are at random (10% or more) or were each turned towards the viewpoint or the origin on a
+   * surface seen from around (99% of the normals face it, 0.1% of the pairs or more opposite: PCL's
+   * NormalEstimation on a closed object, 3.9% on bun_zipper; outward normals leave a few in ten
+   * thousand), the input normals' directions are used but not their signs: no row is `oriented`
+   * (a picture would shade whole regions from behind), and compute() warns.
    */
   double getInputNormalsOppositeShare() const { return input_normals_opposite_; }
   /** \brief Whether the last compute() used the input normals' directions but not their signs. */
