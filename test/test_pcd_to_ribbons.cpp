@@ -50,6 +50,31 @@ tool(const std::string& args, const std::string& env = "")
   return { WIFEXITED(status) ? WEXITSTATUS(status) : -1, err };
 }
 
+/** A file's whole text ("" if it cannot be read). */
+std::string
+fileText(const std::string& path)
+{
+  std::ifstream in(path);
+  return std::string((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+}
+
+/**
+ * Runs the tool with arguments and --stats (expecting success): what it printed on stdout (its
+ * report), the stats into `stats`.
+ */
+std::string
+toolReport(const std::string& args, nlohmann::json& stats)
+{
+  const std::string base =
+    ::testing::TempDir() + "pcd_to_ribbons_report_" + std::to_string(::getpid());
+  const std::string json = base + ".json", out = base + ".txt";
+  const std::string cmd =
+    std::string(PCD_TO_RIBBONS) + " " + args + " --stats " + json + " >" + out + " 2>/dev/null";
+  EXPECT_EQ(std::system(cmd.c_str()), 0) << cmd;
+  std::ifstream(json) >> stats;
+  return fileText(out);
+}
+
 bool
 exists(const std::string& path)
 {
@@ -837,19 +862,10 @@ TEST(PcdToRibbons, FloatsFarFromZeroAreSaidToBeRounded)
   }
   const std::string floats = tmp("far_floats.pcd");
   ASSERT_EQ(pcl::io::savePCDFileBinary(floats, rounded), 0);
-  const auto run = [&](const std::string& input, const std::string& extra, nlohmann::json& stats) {
-    const std::string json = tmp("far_floats.json"), out = tmp("far_floats_stdout.txt");
-    const std::string cmd = std::string(PCD_TO_RIBBONS) + " " + input + " --stats " + json + " " +
-                            extra + " >" + out + " 2>/dev/null";
-    EXPECT_EQ(std::system(cmd.c_str()), 0) << cmd;
-    std::ifstream(json) >> stats;
-    std::ifstream in(out);
-    return std::string((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
-  };
   for (const std::string extra : { "", "--tile-size 5" }) {
     SCOPED_TRACE(extra);
     nlohmann::json j;
-    const std::string said = run(floats, extra, j);
+    const std::string said = toolReport(floats + " " + extra, j);
     const double step = j["float_step_over_spacing"].get<double>();
     std::printf("floats at y = 5.1e6: a float's step %.2f times the median spacing\n", step);
     EXPECT_GE(step, pcl_ribbons::float_step_warning);
@@ -867,7 +883,7 @@ TEST(PcdToRibbons, FloatsFarFromZeroAreSaidToBeRounded)
               0);
   }
   nlohmann::json j;
-  const std::string said = run(doubles, "", j);
+  const std::string said = toolReport(doubles, j);
   EXPECT_LT(j["float_step_over_spacing"].get<double>(), 0.01);
   EXPECT_EQ(said.find("stored as float"), std::string::npos) << said;
 }
@@ -888,17 +904,9 @@ TEST(PcdToRibbons, NormalsTurnedTowardsTheOriginAreUsedWithoutTheirSigns)
   pcl::concatenateFields(*xyz, normals, with);
   const std::string turned = tmp("bunny_pcl_normals.pcd");
   ASSERT_EQ(pcl::io::savePCDFileBinary(turned, with), 0);
-  const auto run = [&](const std::string& input, nlohmann::json& stats) {
-    const std::string json = tmp("normals.json"), out = tmp("normals_stdout.txt");
-    const std::string cmd =
-      std::string(PCD_TO_RIBBONS) + " " + input + " --stats " + json + " >" + out + " 2>/dev/null";
-    EXPECT_EQ(std::system(cmd.c_str()), 0) << cmd;
-    std::ifstream(json) >> stats;
-    std::ifstream in(out);
-    return std::string((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
-  };
   nlohmann::json a, b;
-  const std::string said_a = run(turned, a), said_b = run(test_clouds::dataPath("chef.pcd"), b);
+  const std::string said_a = toolReport(turned, a);
+  const std::string said_b = toolReport(test_clouds::dataPath("chef.pcd"), b);
   EXPECT_FALSE(a["input_normals"]["signs_used"].get<bool>());
   EXPECT_GT(a["input_normals"]["opposite_pairs"].get<double>(), 0.01);
   EXPECT_NE(said_a.find("their signs are not"), std::string::npos) << said_a;
@@ -915,19 +923,10 @@ TEST(PcdToRibbons, ScanLinesTooFarApartAreCountedAndTheToolSaysWhatToDo)
   const std::string cloud = tmp("far_lines.pcd");
   ASSERT_EQ(
     pcl::io::savePCDFileBinary(cloud, *quality_clouds::singleViewScan(mesh, 520, 1e-4f, 7, 16)), 0);
-  const auto run = [&](const std::string& extra, nlohmann::json& stats) {
-    const std::string json = tmp("far_lines.json"), out = tmp("far_lines_stdout.txt");
-    const std::string cmd = std::string(PCD_TO_RIBBONS) + " " + cloud + " --stats " + json + " " +
-                            extra + " >" + out + " 2>/dev/null";
-    EXPECT_EQ(std::system(cmd.c_str()), 0) << cmd;
-    std::ifstream(json) >> stats;
-    std::ifstream in(out);
-    return std::string((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
-  };
   nlohmann::json whole, tiled, wider;
-  const std::string said = run("", whole);
-  run("--tile-size 0.05", tiled);
-  const std::string said_wider = run("--wide-k 64", wider);
+  const std::string said = toolReport(cloud, whole);
+  toolReport(cloud + " --tile-size 0.05", tiled);
+  const std::string said_wider = toolReport(cloud + " --wide-k 64", wider);
   const auto linear = whole["linear_neighbourhoods"].get<std::size_t>();
   std::printf("lines 16 apart: %zu of %zu along one line (64 nearest: %zu)\n",
               linear,
@@ -945,9 +944,7 @@ TEST(PcdToRibbons, ScanLinesTooFarApartAreCountedAndTheToolSaysWhatToDo)
   const std::string viewer = std::string(RIBBONS_VIEWER) + " " + cloud +
                              " --size 160x120 --exit >" + viewer_out + " 2>/dev/null";
   ASSERT_EQ(std::system(viewer.c_str()), 0) << viewer;
-  std::ifstream in(viewer_out);
-  const std::string viewer_said((std::istreambuf_iterator<char>(in)),
-                                std::istreambuf_iterator<char>());
+  const std::string viewer_said = fileText(viewer_out);
   EXPECT_NE(viewer_said.find("along one line only"), std::string::npos) << viewer_said;
 }
 
