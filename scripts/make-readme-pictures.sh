@@ -34,6 +34,11 @@ for cloud in random1m noisy_scan; do
   x "$tool" "$clouds/$cloud.pcd" --size 500x500 -q --spacing 0 \
     --png "docs/images/${cloud}_hatching_spacing0.png"
 done
+# A line scan (lines six spacings apart): hatching by default. (The "before" picture beside it in
+# the README, docs/images/line_scan_hatching_before.png, came from 3e2da63, before the frames'
+# PCA reached past a scan line; this script does not make it.)
+"$build/benchmark/make_clouds" line_scan "$clouds/line_scan.pcd" >/dev/null
+x "$tool" "$clouds/line_scan.pcd" --size 500x500 -q --png docs/images/line_scan_hatching.png
 # Tiles: 300,000 random points in one piece and in 79 tiles (a ribbons file drawn as it is).
 "$build/benchmark/make_clouds" random 300000 "$clouds/random300k.pcd" >/dev/null
 x "$tool" "$clouds/random300k.pcd" --style cross --size 500x500 -q \
