@@ -420,7 +420,7 @@ TEST(RibbonEstimation, NeighbourhoodsAlongOneLineAreCounted)
 {
   // Lines 16 spacings apart: beyond the 32 nearest (16 each side along the line), so most
   // neighbourhoods stay on one line, and are counted; 64 nearest reach the next lines. The lines
-  // 6 apart of lineScan, the bunny's vertices and a plane have next to none.
+  // 6 apart of lineScan and the bunny's vertices have next to none.
   const std::string mesh = test_clouds::dataPath("bun_zipper.ply");
   const auto linearShare = [](const pcl::PointCloud<pcl::PointXYZ>::ConstPtr& cloud, int wide_k) {
     RibbonEstimation<pcl::PointXYZ> est;
