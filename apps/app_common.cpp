@@ -163,10 +163,13 @@ estimateAndLink(const typename pcl::PointCloud<PointT>::Ptr& cloud,
     throw Failure(internal, "the frame estimation failed (see the messages above).");
   r.valid = validRows(*est.getGraph());
   r.duplicates = est.getGraph()->duplicateRows();
-  r.linear = est.getLinearNeighbourhoods();
-  r.float_step = pcl_ribbons::floatStepOverSpacing(*est.getGraph());
-  r.normals_opposite = est.getInputNormalsOppositeShare();
-  r.normal_signs_dropped = est.getInputNormalSignsDropped();
+  InputCautions& c = r.cautions;
+  c.linear = est.getLinearNeighbourhoods();
+  c.framed = r.valid - std::min(r.valid, r.duplicates);
+  c.searched = searchedNeighbours(o);
+  c.float_step = pcl_ribbons::floatStepOverSpacing(*est.getGraph());
+  c.normals_opposite = est.getInputNormalsOppositeShare();
+  c.normal_signs_dropped = est.getInputNormalSignsDropped();
   if (r.valid == 0)
     throw Failure(no_finite_point,
                   "no point has a frame: the cloud is degenerate (all points identical or on one "
@@ -644,7 +647,8 @@ loadRibbons(const std::string& path, const PipelineOptions& po)
   PipelineResult r;
   r.valid = validRows(c.graph);
   r.duplicates = c.graph.duplicateRows();
-  r.float_step = pcl_ribbons::floatStepOverSpacing(c.graph);
+  r.cautions.framed = r.valid - std::min(r.valid, r.duplicates);
+  r.cautions.float_step = pcl_ribbons::floatStepOverSpacing(c.graph);
   if (r.valid == 0)
     throw Failure(no_finite_point, path + " holds no point with a frame.");
   r.full.graph = std::make_shared<const pcl_ribbons::RibbonGraph>(std::move(c.graph));
@@ -1262,19 +1266,6 @@ inputCautions(const InputCautions& c)
     out.emplace_back(b);
   }
   return out;
-}
-
-InputCautions
-cautionsOf(const PipelineResult& r, const PipelineOptions& po)
-{
-  InputCautions c;
-  c.linear = r.linear;
-  c.framed = r.valid - std::min(r.valid, r.duplicates);
-  c.searched = searchedNeighbours(po);
-  c.float_step = r.float_step;
-  c.normals_opposite = r.normals_opposite;
-  c.normal_signs_dropped = r.normal_signs_dropped;
-  return c;
 }
 
 } // namespace ribbons_app

@@ -162,6 +162,26 @@ struct Ribbons
                                                                    bool hatch_v = true) const;
 };
 
+/** The neighbours a point's frame looks at (0: those within the radius). */
+std::size_t searchedNeighbours(const PipelineOptions& po);
+
+/** What the estimation found wrong with the input, for inputCautions. */
+struct InputCautions
+{
+  /** Points whose frame's neighbourhood lies along one line (getLinearNeighbourhoods). */
+  std::size_t linear = 0;
+  std::size_t framed = 0;   ///< points with a frame (repeats counted once)
+  std::size_t searched = 0; ///< searchedNeighbours
+  /** floatStepOverSpacing of the graph: positions rounded by being stored as float. */
+  double float_step = 0.0;
+  /** getInputNormalsOppositeShare, getInputNormalSignsDropped. */
+  double normals_opposite = 0.0;
+  bool normal_signs_dropped = false;
+};
+
+/** The cautions for the user, a sentence each (the tool's report, the viewer's start). */
+std::vector<std::string> inputCautions(const InputCautions& c);
+
 /** Everything the stages produce. */
 struct PipelineResult
 {
@@ -171,36 +191,10 @@ struct PipelineResult
   std::size_t valid = 0;      ///< rows with a frame
   std::size_t duplicates = 0; ///< rows that repeat an earlier row's point (RibbonGraph)
   std::size_t outliers = 0;   ///< rows --remove-outliers took out
-  /** Points whose frame's neighbourhood lies along one line (getLinearNeighbourhoods). */
-  std::size_t linear = 0;
-  /** floatStepOverSpacing of the graph: positions rounded by being stored as float. */
-  double float_step = 0.0;
-  /** getInputNormalsOppositeShare, getInputNormalSignsDropped. */
-  double normals_opposite = 0.0;
-  bool normal_signs_dropped = false;
+  InputCautions cautions;
   /** The input's coordinates are the frames' plus this (LoadedCloud::origin). */
   Eigen::Vector3d origin = Eigen::Vector3d::Zero();
 };
-
-/** The neighbours a point's frame looks at (0: those within the radius). */
-std::size_t searchedNeighbours(const PipelineOptions& po);
-
-/** What the estimation found wrong with the input, for inputCautions. */
-struct InputCautions
-{
-  std::size_t linear = 0;   ///< points whose neighbourhood lies along one line
-  std::size_t framed = 0;   ///< points with a frame (repeats counted once)
-  std::size_t searched = 0; ///< searchedNeighbours
-  double float_step = 0.0;  ///< floatStepOverSpacing
-  double normals_opposite = 0.0;
-  bool normal_signs_dropped = false;
-};
-
-/** The cautions for the user, a sentence each (the tool's report, the viewer's start). */
-std::vector<std::string> inputCautions(const InputCautions& c);
-
-/** InputCautions of a whole run's result. */
-InputCautions cautionsOf(const PipelineResult& r, const PipelineOptions& po);
 
 /** Refuses (unknown_extension) an INPUT for --ribbons-input that is not a .ply. */
 void requireRibbonsPly(const std::string& path);

@@ -74,13 +74,9 @@ struct Request
 struct Made
 {
   std::size_t points = 0, valid = 0, lod_points = 0;
-  std::size_t duplicates = 0;        ///< rows repeating an earlier row's point (one node a point)
-  std::size_t outliers = 0;          ///< rows --remove-outliers took out
-  std::size_t linear = 0;            ///< points whose neighbourhood lies along one line
-  std::size_t wide_k = 0;            ///< the neighbours searched (0: a radius)
-  double float_step = 0.0;           ///< floatStepOverSpacing of the points
-  double normals_opposite = 0.0;     ///< input normals: share of neighbouring pairs opposite
-  bool normal_signs_dropped = false; ///< input normals' directions used, not their signs
+  std::size_t duplicates = 0; ///< rows repeating an earlier row's point (one node a point)
+  std::size_t outliers = 0;   ///< rows --remove-outliers took out
+  InputCautions cautions;     ///< what the estimation found wrong with the input
   int threads_used = 0;
   Eigen::Vector3d origin = Eigen::Vector3d::Zero(); ///< the input's coordinates less the outputs'
   RibbonFigures figures;
@@ -265,14 +261,14 @@ statsHead(const Request& q, const Made& m, nlohmann::ordered_json parameters)
   j["outliers_removed"] = m.outliers;
   // Points whose frame's neighbourhood lies along one line even over the wide one (scan lines
   // farther apart than it reaches): their normals are the noise's.
-  j["linear_neighbourhoods"] = m.linear;
+  j["linear_neighbourhoods"] = m.cautions.linear;
   // A float's step at the largest coordinate over the median H_p: from 0.25 up the positions
   // were rounded to a lattice a good part of their spacing wide when stored as float.
-  j["float_step_over_spacing"] = m.float_step;
+  j["float_step_over_spacing"] = m.cautions.float_step;
   // The input normals (if any): the share of neighbouring pairs facing opposite ways, and whether
   // their signs were therefore not used (turned towards a viewpoint, or at random).
-  j["input_normals"] = { { "opposite_pairs", m.normals_opposite },
-                         { "signs_used", !m.normal_signs_dropped } };
+  j["input_normals"] = { { "opposite_pairs", m.cautions.normals_opposite },
+                         { "signs_used", !m.cautions.normal_signs_dropped } };
   // What the outputs' coordinates are relative to (x, y, z stored as double far from zero keep
   // their precision as floats): the input's own are theirs plus this.
   j["origin"] = { m.origin.x(), m.origin.y(), m.origin.z() };
@@ -627,9 +623,10 @@ runTiled(const Request& q, OutputFiles& files)
   m.origin = source.origin();
   m.valid = r.valid;
   m.duplicates = r.duplicates;
-  m.linear = r.linear_points;
-  m.float_step = r.float_step_over_spacing;
-  m.wide_k = searchedNeighbours(po);
+  m.cautions.linear = r.linear_points;
+  m.cautions.framed = r.valid - std::min(r.valid, r.duplicates);
+  m.cautions.searched = searchedNeighbours(po);
+  m.cautions.float_step = r.float_step_over_spacing;
   m.threads_used = pcl_ribbons::detail::resolveThreadCount(po.threads);
   RibbonFigures& f = m.figures;
   f.has_u = r.has_u;
@@ -694,11 +691,7 @@ run(const Request& q, OutputFiles& files)
   m.points = q.ribbons_input ? full.full.graph->rows() : full.frames.size();
   m.valid = full.valid;
   m.duplicates = full.duplicates;
-  m.linear = full.linear;
-  m.float_step = full.float_step;
-  m.normals_opposite = full.normals_opposite;
-  m.normal_signs_dropped = full.normal_signs_dropped;
-  m.wide_k = searchedNeighbours(po);
+  m.cautions = full.cautions;
   m.outliers = full.outliers;
   m.threads_used = full.threads_used;
   m.origin = full.origin;
@@ -816,14 +809,7 @@ report(const Request& q, const Made& m)
   if (m.duplicates > 0)
     std::printf("  %zu rows repeat an earlier row's point (counted once; they take its frame)\n",
                 m.duplicates);
-  InputCautions c;
-  c.linear = m.linear;
-  c.framed = m.valid - std::min(m.valid, m.duplicates);
-  c.searched = m.wide_k;
-  c.float_step = m.float_step;
-  c.normals_opposite = m.normals_opposite;
-  c.normal_signs_dropped = m.normal_signs_dropped;
-  for (const std::string& line : inputCautions(c))
+  for (const std::string& line : inputCautions(m.cautions))
     std::printf("  %s\n", line.c_str());
   if (m.origin != Eigen::Vector3d::Zero())
     std::printf("  coordinates relative to the origin %.17g %.17g %.17g (the input's are far from "

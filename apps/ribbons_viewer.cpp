@@ -230,7 +230,7 @@ run(const Request& q, OutputFiles& files)
     result = loadRibbons(q.input, q.shared.pipeline);
   else
     result = runPipeline(loadCloud(q.input), q.shared.pipeline, progress, t);
-  for (const std::string& line : inputCautions(cautionsOf(result, q.shared.pipeline)))
+  for (const std::string& line : inputCautions(result.cautions))
     std::printf("%s\n", line.c_str());
   const pcl_ribbons::Camera cam = fittedCamera(
     *result.full.graph,
