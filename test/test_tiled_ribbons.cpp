@@ -28,6 +28,24 @@ namespace {
 
 using namespace pcl_ribbons;
 
+/**
+ * Reads `source` from its start in blocks of `block` rows: the rows read, and how many values
+ * `wrong(row, axis, value)` calls wrong.
+ */
+template<typename Wrong>
+std::pair<std::size_t, std::size_t>
+readAndCountWrong(PointSource& source, std::size_t block, Wrong&& wrong)
+{
+  source.rewind();
+  std::vector<float> xyz(3 * block);
+  std::size_t row = 0, bad = 0;
+  for (std::size_t n; (n = source.read(xyz.data(), block)) > 0; row += n)
+    for (std::size_t i = 0; i < n; ++i)
+      for (int a = 0; a < 3; ++a)
+        bad += wrong(row + i, a, xyz[3 * i + a]) ? 1 : 0;
+  return { row, bad };
+}
+
 /** Keeps what computeTiledRibbons writes. */
 struct MemoryWriter : TiledRibbonWriter
 {
@@ -268,15 +286,10 @@ TEST(TiledRibbons, FilePointSourceReadsBinaryAndCompressedPcdAndBinaryPlyBlockBy
     FilePointSource source(path);
     ASSERT_EQ(source.rows(), cloud->size());
     for (int pass = 0; pass < 2; ++pass) { // read twice, as computeTiledRibbons does
-      source.rewind();
-      std::vector<float> xyz(3 * 4096);
-      std::size_t row = 0, bad = 0;
-      for (std::size_t n; (n = source.read(xyz.data(), 4096)) > 0; row += n)
-        for (std::size_t i = 0; i < n; ++i)
-          for (int a = 0; a < 3; ++a) {
-            const float want = (*cloud)[row + i].data[a], got = xyz[3 * i + a];
-            bad += !(want == got || (std::isnan(want) && std::isnan(got)));
-          }
+      const auto [row, bad] = readAndCountWrong(source, 4096, [&](std::size_t r, int a, float got) {
+        const float want = (*cloud)[r].data[a];
+        return !(want == got || (std::isnan(want) && std::isnan(got)));
+      });
       EXPECT_EQ(row, cloud->size()) << path;
       EXPECT_EQ(bad, 0u) << path;
     }
@@ -529,21 +542,13 @@ TEST(TiledRibbons, SourcesReadDoublesFarFromZeroRelativeToTheirOrigin)
         source.sensorOrigin().isApprox((sensor.cast<double>() - origin).cast<float>(), 1e-6f));
     }
     for (int pass = 0; pass < 2; ++pass) {
-      source.rewind();
-      std::vector<float> xyz(3 * 100);
-      std::size_t row = 0, bad = 0;
-      for (std::size_t n; (n = source.read(xyz.data(), 100)) > 0; row += n)
-        for (std::size_t i = 0; i < n; ++i)
-          for (int a = 0; a < 3; ++a) {
-            const std::size_t r = row + i;
-            const float got = xyz[3 * i + a];
-            if (r == 0)
-              bad += !std::isnan(got);
-            else // the float of (input - origin): within a float's step of the point
-              bad +=
-                !(std::abs(got - static_cast<float>(small[r].data[a] + offset[a] - origin[a])) <=
-                  1e-6f);
-          }
+      const auto [row, bad] = readAndCountWrong(source, 100, [&](std::size_t r, int a, float got) {
+        if (r == 0)
+          return !std::isnan(got);
+        // the float of (input - origin): within a float's step of the point
+        return !(std::abs(got - static_cast<float>(small[r].data[a] + offset[a] - origin[a])) <=
+                 1e-6f);
+      });
       EXPECT_EQ(row, small.size());
       EXPECT_EQ(bad, 0u);
     }
