@@ -167,7 +167,7 @@ estimateAndLink(const typename pcl::PointCloud<PointT>::Ptr& cloud,
   c.linear = est.getLinearNeighbourhoods();
   c.framed = r.valid - std::min(r.valid, r.duplicates);
   c.searched = searchedNeighbours(o);
-  c.float_step = pcl_ribbons::floatStepOverSpacing(*est.getGraph());
+  c.float_step = est.getFloatStepOverSpacing();
   c.normals_opposite = est.getInputNormalsOppositeShare();
   c.normal_signs_dropped = est.getInputNormalSignsDropped();
   if (r.valid == 0)

@@ -158,6 +158,12 @@ public:
   /** \brief Whether the last compute() used the input normals' directions but not their signs. */
   bool getInputNormalSignsDropped() const { return input_normal_signs_dropped_; }
 
+  /**
+   * \brief floatStepOverSpacing (ribbon_statistics.h) of the last compute()'s points: from
+   * float_step_warning up their positions were rounded when stored as float, and compute() warns.
+   */
+  double getFloatStepOverSpacing() const { return float_step_; }
+
   /** \brief Seed of the pseudo-random start order of frame alignment (default fixed). */
   void setSeed(std::uint64_t seed) { link_params_.seed = seed; }
   std::uint64_t getSeed() const { return link_params_.seed; }
@@ -284,6 +290,7 @@ private:
   std::size_t linear_points_ = 0;
   double input_normals_opposite_ = 0.0;
   bool input_normal_signs_dropped_ = false;
+  double float_step_ = 0.0;
   bool use_point_normals_ = true;
   int wide_k_ = default_wide_k;
   LinkParams link_params_;

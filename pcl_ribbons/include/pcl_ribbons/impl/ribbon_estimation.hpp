@@ -233,6 +233,7 @@ RibbonEstimation<PointInT, PointOutT>::computeFeature(PointCloudOut& output)
   linear_points_ = 0;
   input_normals_opposite_ = 0.0;
   input_normal_signs_dropped_ = false;
+  float_step_ = 0.0;
   PCL_DEBUG("[pcl_ribbons::%s::compute] %zu points, %d threads.\n",
             getClassName().c_str(),
             static_cast<std::size_t>(indices_->size()),
@@ -326,14 +327,14 @@ RibbonEstimation<PointInT, PointOutT>::computeFeature(PointCloudOut& output)
              static_cast<std::size_t>(output.size()));
   // Positions rounded when they were stored as float (far from zero) make a lattice, which the
   // frames follow: said first, and the lines it makes are not said to be scan lines.
-  const double float_step = floatStepOverSpacing(*graph);
-  if (float_step >= float_step_warning)
+  float_step_ = floatStepOverSpacing(*graph);
+  if (float_step_ >= float_step_warning)
     PCL_WARN("[pcl_ribbons::%s::compute] The coordinates lie so far from zero that a float's step "
              "there is %.2g times the points' median spacing H_p: their positions were rounded to "
              "it, and the frames follow the rounding. Keep them as double, or shift the cloud "
              "near zero, before it is stored as float.\n",
              getClassName().c_str(),
-             float_step);
+             float_step_);
   else if (linear_points_ > 0 && static_cast<double>(linear_points_) >
                                    linear_warning_share * static_cast<double>(framed)) {
     const std::string remedy =
