@@ -251,6 +251,28 @@ noisySingleViewScan(const std::string& mesh_path, int size = 260, unsigned seed 
 }
 
 /**
+ * A single-view scan (singleViewScan, light noise) whose depths are rounded to steps of three
+ * point spacings, as a Kinect-class sensor's disparity gives at range (PCL's
+ * milk_cartoon_all_small_clorox.pcd: 508 distinct depths, steps of 11 mm at 2 m where the spacing
+ * is about 4 mm). The surface becomes terraces.
+ */
+inline Cloud::Ptr
+quantisedSingleViewScan(const std::string& mesh_path, int size = 260, unsigned seed = 7)
+{
+  Eigen::Vector3f lo = Eigen::Vector3f::Constant(std::numeric_limits<float>::max()), hi = -lo;
+  for (const auto& t : loadTriangles(mesh_path).tris)
+    for (const auto& p : t) {
+      lo = lo.cwiseMin(p);
+      hi = hi.cwiseMax(p);
+    }
+  const float step = 3.f * std::max(hi.x() - lo.x(), hi.y() - lo.y()) / static_cast<float>(size);
+  auto cloud = singleViewScan(mesh_path, size, 2e-4f, seed);
+  for (auto& p : *cloud)
+    p.z = std::round(p.z / step) * step;
+  return cloud;
+}
+
+/**
  * A line scan: scan lines six times farther apart than the points along them (520 points a line
  * across the bunny, light range noise of a third of that spacing; about 27,000 points).
  */

@@ -233,14 +233,15 @@ TEST(RibbonDecimator, BunnyPointCounts)
                      std::to_string(levels[1].graph.xyz.size()));
     // Default estimation and linking: long ribbons (mean length about 27) lose almost half their
     // points a level; the paper's 100k -> 96k -> 69k came from shorter ribbons. (v: 19297 -> 11061
-    // until the PCA of thin pruned neighbourhoods was checked against the whole row: one vertex.)
+    // until the PCA of thin pruned neighbourhoods was checked against the whole row: one vertex;
+    // u 19289 -> 11057, v 19295 -> 11057 until the normals of rough ones were: 3.4% of the rows.)
     if (dir == RibbonDirection::u) {
-      EXPECT_EQ(levels[0].graph.xyz.size(), 19289u);
-      EXPECT_EQ(levels[1].graph.xyz.size(), 11057u);
+      EXPECT_EQ(levels[0].graph.xyz.size(), 19285u);
+      EXPECT_EQ(levels[1].graph.xyz.size(), 11042u);
     }
     else {
-      EXPECT_EQ(levels[0].graph.xyz.size(), 19295u);
-      EXPECT_EQ(levels[1].graph.xyz.size(), 11057u);
+      EXPECT_EQ(levels[0].graph.xyz.size(), 19265u);
+      EXPECT_EQ(levels[1].graph.xyz.size(), 11031u);
     }
   }
 }

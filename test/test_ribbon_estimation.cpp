@@ -367,7 +367,7 @@ TEST(RibbonEstimation, BunnyNormalsMatchItsFaces)
   const double mean = sum / n;
   RecordProperty("mean_unoriented_error_deg", std::to_string(mean));
   std::printf("bun_zipper: mean unoriented normal error %.3f deg over %d vertices\n", mean, n);
-  // 2.17 degrees measured with the defaults (the PCA over 32 neighbours), 1.79 with the paper's
+  // 2.21 degrees measured with the defaults (the PCA over 32 neighbours), 1.79 with the paper's
   // single k = 12: the wide neighbourhood, chosen for noisy and random sampling, smooths the clean
   // mesh's normals a little. 1,100 vertices have no face or no frame.
   EXPECT_GT(n, 34500);
@@ -380,40 +380,117 @@ TEST(RibbonEstimation, BunnyNormalsMatchItsFaces)
   EXPECT_LT(narrow_sum / n, 2.0);
 }
 
+/** Normals' errors against bun_zipper's faces, for clouds made from it. */
+struct NormalErrors
+{
+  double mean = 0.0;       ///< mean unoriented error, degrees
+  double over_30 = 0.0;    ///< share of the rows over 30 degrees
+  std::size_t counted = 0; ///< rows with a normal whose nearest vertex has a face
+};
+
+/**
+ * Each row's normal (NaN or zero: none) against its nearest bun_zipper vertex's area-weighted
+ * normal.
+ */
+NormalErrors
+errorsAgainstTheBunnysFaces(const pcl::PointCloud<pcl::PointXYZ>& cloud,
+                            const std::vector<Eigen::Vector3f>& normals)
+{
+  static const auto bunny = test_clouds::bunnyMesh();
+  static const auto truth = test_clouds::vertexNormals(bunny);
+  pcl::search::KdTree<pcl::PointXYZ> vertices;
+  vertices.setInputCloud(bunny.cloud);
+  NormalErrors e;
+  std::size_t wrong = 0;
+  pcl::Indices nearest(1);
+  std::vector<float> d(1);
+  for (std::size_t r = 0; r < cloud.size(); ++r) {
+    vertices.nearestKSearch(cloud[r], 1, nearest, d);
+    const Eigen::Vector3f t = truth[nearest[0]];
+    if (!normals[r].allFinite() || normals[r].norm() == 0.f || t.norm() == 0.f)
+      continue;
+    const double a = lineAngle(normals[r], t);
+    e.mean += a;
+    wrong += a > 30.0 ? 1 : 0;
+    ++e.counted;
+  }
+  e.mean /= static_cast<double>(e.counted);
+  e.over_30 = static_cast<double>(wrong) / static_cast<double>(e.counted);
+  return e;
+}
+
+/** The frames' normals, NaN where a row has no frame. */
+std::vector<Eigen::Vector3f>
+normalsOf(const Frames& frames)
+{
+  std::vector<Eigen::Vector3f> n(frames.size(), Eigen::Vector3f::Constant(NAN));
+  for (std::size_t r = 0; r < frames.size(); ++r)
+    if (frames[r].valid)
+      n[r] = frames[r].getNormalVector3fMap();
+  return n;
+}
+
 TEST(RibbonEstimation, ALineScanGetsTheSurfacesNormals)
 {
   // Scan lines six times farther apart than the points along them (a line scanner, a LiDAR's
   // rings). The pruned neighbourhood (within its mean distance) is then one line, and its PCA's
   // second axis the range noise: mean error 46.7 degrees, 66% of the rows over 30, before the
   // pruned set was checked against the whole row. Measured after: 4.3 degrees, 0.9%.
-  const auto bunny = test_clouds::bunnyMesh();
-  const auto truth = test_clouds::vertexNormals(bunny);
-  pcl::search::KdTree<pcl::PointXYZ> vertices;
-  vertices.setInputCloud(bunny.cloud);
   const auto scan = quality_clouds::lineScan(test_clouds::dataPath("bun_zipper.ply"));
   const Frames frames = estimateXYZ(scan);
   expectWellFormed(frames);
-  double sum = 0.0;
-  int n = 0, wrong = 0;
-  pcl::Indices nearest(1);
-  std::vector<float> d(1);
-  for (std::size_t r = 0; r < frames.size(); ++r) {
-    vertices.nearestKSearch((*scan)[r], 1, nearest, d);
-    const Eigen::Vector3f t = truth[nearest[0]];
-    if (!frames[r].valid || t.norm() == 0.f)
-      continue;
-    const double a = lineAngle(frames[r].getNormalVector3fMap(), t);
-    sum += a;
-    wrong += a > 30.0 ? 1 : 0;
-    ++n;
-  }
+  const NormalErrors e = errorsAgainstTheBunnysFaces(*scan, normalsOf(frames));
   std::printf("line scan (%zu points): mean unoriented normal error %.2f deg, %.2f%% over 30\n",
               scan->size(),
-              sum / n,
-              100.0 * wrong / n);
-  EXPECT_GT(n, 0.95 * static_cast<double>(scan->size())); // some vertices have no face
-  EXPECT_LT(sum / n, 6.0);
-  EXPECT_LT(static_cast<double>(wrong) / n, 0.02);
+              e.mean,
+              100.0 * e.over_30);
+  EXPECT_GT(e.counted, 0.95 * static_cast<double>(scan->size())); // some vertices have no face
+  EXPECT_LT(e.mean, 6.0);
+  EXPECT_LT(e.over_30, 0.02);
+}
+
+TEST(RibbonEstimation, RangeNoiseCostsTheNormalsNoMoreThanPCLsOverTheSameNeighbours)
+{
+  // Single-view scans of bun_zipper with range noise of a third of the spacing and of a whole one.
+  // The PCA's pruning (within the mean distance) halves its points, so under noise its normal was
+  // nearly twice as far from the faces as PCL's plain PCA over the same 32 neighbours (noisy: 12.5
+  // degrees against 6.9; light: 4.9 against 4.05) until rough pruned sets whose lambda0 the whole
+  // row keeps took the whole row's normal. Measured after: 7.4 and 4.3.
+  const std::string mesh = test_clouds::dataPath("bun_zipper.ply");
+  const auto pclK32 = [](const pcl::PointCloud<pcl::PointXYZ>::ConstPtr& cloud) {
+    pcl::NormalEstimationOMP<pcl::PointXYZ, pcl::Normal> ne(2);
+    ne.setInputCloud(cloud);
+    ne.setSearchMethod(pcl::make_shared<pcl::search::KdTree<pcl::PointXYZ>>());
+    ne.setKSearch(32);
+    pcl::PointCloud<pcl::Normal> normals;
+    ne.compute(normals);
+    std::vector<Eigen::Vector3f> n(normals.size());
+    for (std::size_t r = 0; r < normals.size(); ++r)
+      n[r] = normals[r].getNormalVector3fMap();
+    return n;
+  };
+  struct Case
+  {
+    const char* name;
+    pcl::PointCloud<pcl::PointXYZ>::Ptr cloud;
+    double bound;  // degrees, absolute
+    double vs_pcl; // ours over PCL's at k = 32
+  } cases[] = { { "noisy scan", quality_clouds::noisySingleViewScan(mesh), 8.5, 1.15 },
+                { "light noise", quality_clouds::singleViewScan(mesh), 4.6, 1.1 } };
+  for (const auto& c : cases) {
+    const Frames frames = estimateXYZ(c.cloud);
+    expectWellFormed(frames);
+    const NormalErrors ours = errorsAgainstTheBunnysFaces(*c.cloud, normalsOf(frames));
+    const NormalErrors pcl = errorsAgainstTheBunnysFaces(*c.cloud, pclK32(c.cloud));
+    std::printf("%s (%zu points): mean unoriented normal error %.2f deg, PCL k = 32 %.2f\n",
+                c.name,
+                c.cloud->size(),
+                ours.mean,
+                pcl.mean);
+    EXPECT_GT(ours.counted, 0.95 * static_cast<double>(c.cloud->size())) << c.name;
+    EXPECT_LT(ours.mean, c.bound) << c.name;
+    EXPECT_LT(ours.mean, c.vs_pcl * pcl.mean) << c.name;
+  }
 }
 
 TEST(RibbonEstimation, NeighbourhoodsAlongOneLineAreCounted)

@@ -528,6 +528,21 @@ constexpr double collinear_ratio = 1e-6;
  */
 constexpr double anisotropic_ratio = 0.25;
 
+/**
+ * A pruned neighbourhood this far from flat (surface variation lambda0 / sum) may be flat only up
+ * to range noise: its normal is then checked against the whole row's (docs/design.md, "H_p and the
+ * weight"). Clean samplings have few such rows (0.4% of 1M random points on bun_zipper), a scan
+ * with range noise of a spacing most.
+ */
+constexpr double noisy_variation = 0.02;
+
+/**
+ * Range noise leaves lambda0 about the same over the whole row as over the pruned prefix, while
+ * curvature or a surface's far side raises it (curvature by about the fourth power of the
+ * radius): the whole row's normal is taken where its lambda0 grows less than this.
+ */
+constexpr double noise_lambda0_growth = 2.5;
+
 /** Component of v orthogonal to the unit vector n. */
 inline Eigen::Vector3f
 tangentPart(const Eigen::Vector3f& v, const Eigen::Vector3f& n)
@@ -543,6 +558,22 @@ struct Pca
   Eigen::Vector3d lambda; ///< ascending
   Eigen::Matrix3d axes;   ///< columns: the eigenvectors of lambda
   bool linear = false;    ///< along one line even over the whole row (LocalFrames::linear)
+  /**
+   * The normal of `wider` (a PCA of more of the row), with this PCA's largest axis turned into its
+   * tangent plane: the ribbons keep following the pruned set's direction. Unchanged where that
+   * axis is (nearly) the wider normal.
+   */
+  void takeNormalOf(const Pca& wider)
+  {
+    const Eigen::Vector3d n = wider.axes.col(0);
+    Eigen::Vector3d e_max = axes.col(2) - axes.col(2).dot(n) * n;
+    if (!(e_max.norm() > 1e-3))
+      return;
+    e_max.normalize();
+    axes.col(0) = n;
+    axes.col(1) = n.cross(e_max).normalized();
+    axes.col(2) = e_max;
+  }
   /** Surface variation lambda0 / sum. */
   double variation() const
   {
@@ -663,13 +694,21 @@ weightedPca(std::size_t r,
   // lines, a spinning LiDAR's rings) the pruned prefix is one scan line: the PCA's second axis is
   // then noise, and so is the normal. The whole row reaches the next lines; it is taken where it
   // is at least twice as wide (about 2% of the rows on isotropic samplings, most of a line scan's).
+  // Under range noise the pruned prefix (about half the row) gives a normal twice as noisy as the
+  // whole row's: where the prefix is far from flat but the whole row no more so in lambda0 (noise,
+  // not curvature), the whole row's normal is taken (the noisy scan's normals 12.5 -> 7.4 degrees
+  // from the faces).
   const double pruned_planarity = planarity(out);
-  if (kept < count && pruned_planarity < anisotropic_ratio) {
+  const bool thin = pruned_planarity < anisotropic_ratio;
+  const bool noisy = out.variation() > noisy_variation;
+  if (kept < count && (thin || noisy)) {
     Pca whole = out;
     sums.add(r, points, neighbours, kept, count, h); // the rest of the row
     sums.solve(whole);
-    if (planarity(whole) > 2.0 * pruned_planarity)
+    if (thin && planarity(whole) > 2.0 * pruned_planarity)
       out = whole;
+    else if (noisy && whole.lambda[0] < noise_lambda0_growth * out.lambda[0])
+      out.takeNormalOf(whole);
   }
   out.linear = planarity(out) < anisotropic_ratio;
   return out.lambda[2] > 0.0 && out.lambda[1] > collinear_ratio * out.lambda[2];

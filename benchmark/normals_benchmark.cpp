@@ -1,0 +1,139 @@
+// The normals' accuracy on the judged clouds, ours against PCL's NormalEstimationOMP: mean
+// unoriented angle in degrees to bun_zipper's area-weighted vertex normals (the nearest vertex's
+// for the resampled clouds). The table of docs/design.md, "H_p and the weight"; built by the normal
+// build, run by hand:
+//   normals_benchmark [THREADS [WIDE_K]]   (WIDE_K: ours with setWideK, default 32)
+#include <algorithm>
+#include <cmath>
+#include <cstdio>
+#include <cstdlib>
+#include <functional>
+#include <string>
+#include <vector>
+
+#include <pcl/features/normal_3d_omp.h>
+#include <pcl/search/kdtree.h>
+
+#include <pcl_ribbons/ribbon_estimation.h>
+
+#include "quality_clouds.h"
+#include "test_clouds.h"
+
+namespace {
+
+using Cloud = pcl::PointCloud<pcl::PointXYZ>;
+
+/** Unit normals (NaN where none) of one method on a cloud. */
+using NormalsOf = std::function<std::vector<Eigen::Vector3f>(const Cloud::ConstPtr&)>;
+
+std::vector<Eigen::Vector3f>
+ours(const Cloud::ConstPtr& cloud, int threads, int wide_k)
+{
+  pcl_ribbons::RibbonEstimation<pcl::PointXYZ> est;
+  est.setInputCloud(cloud);
+  if (wide_k >= 0)
+    est.setWideK(wide_k);
+  est.setNumberOfThreads(threads);
+  pcl::PointCloud<pcl_ribbons::RibbonFrame> frames;
+  est.compute(frames);
+  std::vector<Eigen::Vector3f> n(frames.size(), Eigen::Vector3f::Constant(NAN));
+  for (std::size_t r = 0; r < frames.size(); ++r)
+    if (frames[r].valid)
+      n[r] = frames[r].getNormalVector3fMap();
+  return n;
+}
+
+std::vector<Eigen::Vector3f>
+pclNormals(const Cloud::ConstPtr& cloud, int k, int threads)
+{
+  pcl::NormalEstimationOMP<pcl::PointXYZ, pcl::Normal> ne(threads);
+  ne.setInputCloud(cloud);
+  ne.setSearchMethod(pcl::make_shared<pcl::search::KdTree<pcl::PointXYZ>>());
+  ne.setKSearch(k);
+  pcl::PointCloud<pcl::Normal> normals;
+  ne.compute(normals);
+  std::vector<Eigen::Vector3f> n(normals.size());
+  for (std::size_t r = 0; r < normals.size(); ++r)
+    n[r] = normals[r].getNormalVector3fMap();
+  return n;
+}
+
+/** Mean unoriented error in degrees against each point's nearest vertex's normal. */
+double
+meanError(const Cloud& cloud,
+          const std::vector<Eigen::Vector3f>& normals,
+          const std::vector<Eigen::Vector3f>& truth,
+          const pcl::search::KdTree<pcl::PointXYZ>& vertices)
+{
+  double sum = 0.0;
+  std::size_t n = 0;
+  pcl::Indices nearest(1);
+  std::vector<float> d(1);
+  for (std::size_t r = 0; r < cloud.size(); ++r) {
+    const Eigen::Vector3f& a = normals[r];
+    if (!a.allFinite() || a.norm() == 0.f)
+      continue;
+    vertices.nearestKSearch(cloud[r], 1, nearest, d);
+    const Eigen::Vector3f& t = truth[nearest[0]];
+    if (t.norm() == 0.f)
+      continue;
+    const double c = std::abs(a.normalized().dot(t.normalized()));
+    sum += std::acos(std::min(1.0, c)) * 180.0 / M_PI;
+    ++n;
+  }
+  return n ? sum / static_cast<double>(n) : NAN;
+}
+
+} // namespace
+
+int
+main(int argc, char** argv)
+{
+  const int threads = argc > 1 ? std::atoi(argv[1]) : 2;
+  if (threads <= 0) {
+    std::fprintf(
+      stderr, "normals_benchmark: THREADS must be a positive number, got %s.\n", argv[1]);
+    return 2;
+  }
+  const int wide_k = argc > 2 ? std::atoi(argv[2]) : -1;
+  if (argc > 2 && wide_k < 0) {
+    std::fprintf(stderr, "normals_benchmark: WIDE_K must be 0 or more, got %s.\n", argv[2]);
+    return 2;
+  }
+  const std::string mesh = PCL_RIBBONS_BENCHMARK_MESH;
+  const auto bunny = test_clouds::bunnyMesh();
+  const auto truth = test_clouds::vertexNormals(bunny);
+  pcl::search::KdTree<pcl::PointXYZ> vertices;
+  vertices.setInputCloud(bunny.cloud);
+
+  struct Row
+  {
+    const char* name;
+    Cloud::Ptr cloud;
+  };
+  const Row rows[] = {
+    { "bun_zipper_vertices", bunny.cloud },
+    { "random_100k", quality_clouds::randomResampling(mesh, 100000) },
+    { "single_view_scan", quality_clouds::singleViewScan(mesh) },
+    { "noisy_scan", quality_clouds::noisySingleViewScan(mesh) },
+    { "quantised_scan", quality_clouds::quantisedSingleViewScan(mesh) },
+    { "line_scan", quality_clouds::lineScan(mesh) },
+  };
+  const std::pair<const char*, NormalsOf> methods[] = {
+    { "ours", [&](const Cloud::ConstPtr& c) { return ours(c, threads, wide_k); } },
+    { "pcl_k12", [&](const Cloud::ConstPtr& c) { return pclNormals(c, 12, threads); } },
+    { "pcl_k32", [&](const Cloud::ConstPtr& c) { return pclNormals(c, 32, threads); } },
+  };
+  std::printf("%-22s %8s", "cloud", "points");
+  for (const auto& m : methods)
+    std::printf(" %9s", m.first);
+  std::printf("   (mean unoriented normal error, degrees)\n");
+  for (const auto& row : rows) {
+    std::printf("%-22s %8zu", row.name, row.cloud->size());
+    for (const auto& m : methods)
+      std::printf(" %9.2f", meanError(*row.cloud, m.second(row.cloud), truth, vertices));
+    std::printf("\n");
+    std::fflush(stdout);
+  }
+  return 0;
+}
