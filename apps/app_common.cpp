@@ -145,6 +145,7 @@ estimateAndLink(const typename pcl::PointCloud<PointT>::Ptr& cloud,
   est.setUseInputNormals(o.use_normals);
   est.setMutualLinks(o.mutual_links);
   est.setDirectionField(parseField(o.field));
+  est.setStrayRejection(!o.keep_strays);
   if (directions)
     est.setInputDirections(directions);
   if (o.viewpoint == "sensor")
@@ -170,6 +171,7 @@ estimateAndLink(const typename pcl::PointCloud<PointT>::Ptr& cloud,
   c.float_step = est.getFloatStepOverSpacing();
   c.normals_opposite = est.getInputNormalsOppositeShare();
   c.normal_signs_dropped = est.getInputNormalSignsDropped();
+  c.strays = est.getStrayPoints();
   if (r.valid == 0)
     throw Failure(no_finite_point,
                   "no point has a frame: the cloud is degenerate (all points identical or on one "
@@ -1098,6 +1100,12 @@ SharedOptions::add(CLI::App& app, bool viewer)
                 "quarters of the strays and 3% of it); they get no frame, as non-finite points")
     ->check(finiteRange(0, 100))
     ->capture_default_str();
+  app.add_flag("--keep-strays",
+               po.keep_strays,
+               "give a frame to every point, strays too: by default points far off the surface "
+               "their neighbours sample (3 times their neighbours' spacing, or 4 times the "
+               "cloud's median in a volume rather than on a surface) have none, as their "
+               "ribbons draw wide wedges (docs/design.md, \"Input\")");
   app.add_option("--style", style_name, "picture style")
     ->check(CLI::IsMember({ "shaded", "hatching", "cross", "silhouette" }))
     ->capture_default_str();
@@ -1227,6 +1235,15 @@ inputCautions(const InputCautions& c)
 {
   std::vector<std::string> out;
   char b[1024];
+  if (c.strays > 0) {
+    std::snprintf(b,
+                  sizeof b,
+                  "%zu points lie far off the surface their neighbours sample (strays: dust, "
+                  "flying pixels): they have no frame and draw nothing (--keep-strays frames "
+                  "them)",
+                  c.strays);
+    out.emplace_back(b);
+  }
   if (c.normal_signs_dropped) {
     std::snprintf(b,
                   sizeof b,

@@ -135,6 +135,8 @@ struct PipelineOptions
    * this many standard deviations lose their frame first (PCL's StatisticalOutlierRemoval rule).
    */
   double remove_outliers = 0.0;
+  /** RibbonEstimation::setStrayRejection(false): strays keep their frames. */
+  bool keep_strays = false;
 };
 
 /** Seconds per stage. */
@@ -177,6 +179,8 @@ struct InputCautions
   /** getInputNormalsOppositeShare, getInputNormalSignsDropped. */
   double normals_opposite = 0.0;
   bool normal_signs_dropped = false;
+  /** Points without a frame because they were strays (getStrayPoints). */
+  std::size_t strays = 0;
 };
 
 /** The cautions for the user, a sentence each (the tool's report, the viewer's start). */

@@ -231,6 +231,7 @@ parametersJson(const Request& q)
   p["use_normals"] = po.use_normals;
   p["field"] = po.field;
   p["remove_outliers"] = po.remove_outliers;
+  p["keep_strays"] = po.keep_strays;
   p["lod"] = po.lod;
   p["style"] = q.shared.style_name;
   p["wmax"] = q.shared.style.wmax;
@@ -259,6 +260,8 @@ statsHead(const Request& q, const Made& m, nlohmann::ordered_json parameters)
   j["valid_points"] = m.valid;
   j["duplicate_points"] = m.duplicates;
   j["outliers_removed"] = m.outliers;
+  // Points far off the surface their neighbours sample: no frame (RibbonEstimation's strays).
+  j["strays"] = m.cautions.strays;
   // Points whose frame's neighbourhood lies along one line even over the wide one (scan lines
   // farther apart than it reaches): their normals are the noise's.
   j["linear_neighbourhoods"] = m.cautions.linear;

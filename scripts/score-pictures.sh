@@ -21,7 +21,9 @@ for cloud in random_1m random_100k noisy_scan line_scan; do
     flag=""
     [ "$spacing" = 0 ] && flag="--spacing 0"
     png="$out/${cloud}_spacing_$spacing.png"
-    eval "$x" "$build/apps/pcd_to_ribbons" "$out/$cloud.pcd" --size 800x800 -q $flag "$@" --png "$png"
-    eval "$x" "$build/test/score_picture" "$png" "$out/$cloud.pcd" $scan
+    frames="$out/${cloud}_spacing_${spacing}_frames.pcd"
+    eval "$x" "$build/apps/pcd_to_ribbons" "$out/$cloud.pcd" --size 800x800 -q $flag "$@" \
+      --png "$png" --frames "$frames"
+    eval "$x" "$build/test/score_picture" "$png" "$out/$cloud.pcd" $scan --frames "$frames"
   done
 done

@@ -7,6 +7,7 @@
 #include <cstdio>
 #include <cstdlib>
 #include <cstring>
+#include <random>
 #include <utility>
 
 #include <gtest/gtest.h>
@@ -179,26 +180,36 @@ struct Drawn
 {
   mesh_truth::Mask ink;
   std::vector<Eigen::Vector3f> points;
-  pcl_ribbons::Camera camera; ///< the one the tool fits to a clean cloud
+  pcl_ribbons::Camera camera; ///< the one the tool fits to a clean cloud's points with a frame
   bool ran = false;
 };
 
 Drawn
-drawCloud(const std::string& name, const quality_clouds::Cloud& cloud, const std::string& style)
+drawCloud(const std::string& name,
+          const quality_clouds::Cloud& cloud,
+          const std::string& style,
+          const std::string& extra = "")
 {
-  const std::string pcd = tmp("drawn_" + name + ".pcd"), png = tmp("drawn_" + name + ".png");
+  const std::string pcd = tmp("drawn_" + name + ".pcd"), png = tmp("drawn_" + name + ".png"),
+                    frames = tmp("drawn_" + name + "_frames.pcd");
   Drawn d;
   d.ran = pcl::io::savePCDFileBinary(pcd, cloud) == 0 &&
           run(std::string(PCD_TO_RIBBONS) + " " + pcd + " --style " + style +
-              " --size 800x800 -q --png " + png) == 0;
+              " --size 800x800 -q --png " + png + " --frames " + frames + " " + extra) == 0;
   EXPECT_TRUE(d.ran) << name << " " << style;
-  if (d.ran)
+  pcl::PointCloud<pcl_ribbons::RibbonFrame> f;
+  if (d.ran) {
     d.ink = mesh_truth::inkOfPNG(png);
-  for (const auto& p : cloud)
-    d.points.push_back(p.getVector3fMap());
+    EXPECT_EQ(pcl::io::loadPCDFile(frames, f), 0);
+  }
+  // The tool frames the points with a frame (strays have none).
+  for (std::size_t i = 0; i < cloud.size(); ++i)
+    if (i >= f.size() || f[i].valid)
+      d.points.push_back(cloud[i].getVector3fMap());
   d.camera = pcl_ribbons::Camera::fitPoints(d.points, 0.f, 0.f, 1.f);
   std::remove(pcd.c_str());
   std::remove(png.c_str());
+  std::remove(frames.c_str());
   return d;
 }
 
@@ -394,6 +405,47 @@ TEST(OneRenderingPath, DenseAndNoisyCloudsDrawHatchingWithTheSurfacesTone)
   EXPECT_GE(lines.tone, 0.65);
   EXPECT_GT(light.ink, 0.0);
   EXPECT_LT(std::abs(dense.ink / light.ink - 1.0), 0.2);
+}
+
+TEST(OneRenderingPath, StraysDrawNoWedges)
+{
+  // 100k points at random on bun_zipper's faces and 1,000 at random in their box (dust, flying
+  // pixels): their ribbons drew wide black wedges over and around the bunny. By default the
+  // strays have no frame (RibbonEstimation::setStrayRejection): the ink off the object (more than
+  // 3 px from it) is about what a clean cloud leaves there. Measured: 0.45% of the ink off the
+  // object (the clean cloud's 0.0%), 37% with --keep-strays.
+  const std::string mesh_path = test_clouds::dataPath("bun_zipper.ply");
+  const auto mesh = mesh_truth::loadMesh(mesh_path);
+  auto cloud = quality_clouds::randomResampling(mesh_path, 100000);
+  const auto clean = *cloud;
+  Eigen::Vector3f lo = Eigen::Vector3f::Constant(1e30f), hi = -lo;
+  for (const auto& p : *cloud) {
+    lo = lo.cwiseMin(p.getVector3fMap());
+    hi = hi.cwiseMax(p.getVector3fMap());
+  }
+  std::mt19937 rng(3);
+  std::uniform_real_distribution<float> unit(0.f, 1.f);
+  for (int i = 0; i < 1000; ++i)
+    cloud->push_back(pcl::PointXYZ(lo.x() + unit(rng) * (hi.x() - lo.x()),
+                                   lo.y() + unit(rng) * (hi.y() - lo.y()),
+                                   lo.z() + unit(rng) * (hi.z() - lo.z())));
+  const auto offObject = [&](const Drawn& d) {
+    const mesh_truth::Mask object =
+      mesh_truth::dilate(mesh_truth::objectMask(mesh, d.camera, 800, 800), 3);
+    std::size_t ink = 0, off = 0;
+    for (std::size_t i = 0; i < d.ink.on.size(); ++i) {
+      ink += d.ink.on[i] ? 1 : 0;
+      off += d.ink.on[i] && !object.on[i] ? 1 : 0;
+    }
+    return ink ? static_cast<double>(off) / static_cast<double>(ink) : 1.0;
+  };
+  const double none = offObject(drawCloud("dust_free", clean, "hatching"));
+  const double rejected = offObject(drawCloud("dust", *cloud, "hatching"));
+  const double kept = offObject(drawCloud("dust_kept", *cloud, "hatching", "--keep-strays"));
+  std::printf(
+    "ink off the object: clean %.4f, strays %.4f, strays kept %.4f\n", none, rejected, kept);
+  EXPECT_LT(rejected, none + 0.01);
+  EXPECT_GT(kept, rejected + 0.02); // what the rule takes away
 }
 
 TEST(Framing, TheCameraFramesTheBulkAndTheSensorSeesItUpright)

@@ -251,6 +251,8 @@ TEST(PcdToRibbons, TheRecordedParametersRepeatTheRun)
   if (p["links"] == "one-sided")
     args += " --one-sided-links";
   args += " --remove-outliers " + std::to_string(p["remove_outliers"].get<double>());
+  if (p["keep_strays"].get<bool>())
+    args += " --keep-strays";
   if (!p["viewpoint"].is_null())
     args += " --viewpoint " + p["viewpoint"].get<std::string>();
   ASSERT_EQ(tool(args + " --stats " + second).code, 0) << args;
@@ -948,6 +950,55 @@ TEST(PcdToRibbons, ScanLinesTooFarApartAreCountedAndTheToolSaysWhatToDo)
   EXPECT_NE(viewer_said.find("along one line only"), std::string::npos) << viewer_said;
 }
 
+TEST(PcdToRibbons, StraysHaveNoFrameUnlessKept)
+{
+  // 100k points at random on bun_zipper's faces and 1% as many at random in their box (dust,
+  // flying pixels): the strays' ribbons drew wide black wedges across the picture. By default
+  // most strays have no frame and no surface point loses its own; the tool says how many, and
+  // --keep-strays frames every point. Measured: 891 of the 1,000 strays, no surface point.
+  auto cloud = quality_clouds::randomResampling(test_clouds::dataPath("bun_zipper.ply"), 100000);
+  const std::size_t surface = cloud->size();
+  Eigen::Vector4f lo, hi;
+  pcl::getMinMax3D(*cloud, lo, hi);
+  std::mt19937 rng(3);
+  std::uniform_real_distribution<float> unit(0.f, 1.f);
+  for (std::size_t i = 0; i < surface / 100; ++i)
+    cloud->push_back(pcl::PointXYZ(lo.x() + unit(rng) * (hi.x() - lo.x()),
+                                   lo.y() + unit(rng) * (hi.y() - lo.y()),
+                                   lo.z() + unit(rng) * (hi.z() - lo.z())));
+  const std::string input = tmp("dust.pcd"), frames = tmp("dust_frames.pcd");
+  ASSERT_EQ(pcl::io::savePCDFileBinary(input, *cloud), 0);
+  for (const bool keep : { false, true }) {
+    nlohmann::json j;
+    const std::string report =
+      toolReport(input + (keep ? " --keep-strays" : "") + " --frames " + frames, j);
+    EXPECT_EQ(j["parameters"]["keep_strays"], keep);
+    pcl::PointCloud<pcl_ribbons::RibbonFrame> out;
+    ASSERT_EQ(pcl::io::loadPCDFile(frames, out), 0);
+    ASSERT_EQ(out.size(), cloud->size());
+    std::size_t strays_out = 0, surface_out = 0;
+    for (std::size_t i = 0; i < out.size(); ++i)
+      (i < surface ? surface_out : strays_out) += out[i].valid ? 0 : 1;
+    std::printf("%s: %zu of %zu strays without a frame, %zu surface points\n",
+                keep ? "--keep-strays" : "default",
+                strays_out,
+                surface / 100,
+                surface_out);
+    EXPECT_EQ(j["strays"].get<std::size_t>(), strays_out + surface_out);
+    EXPECT_EQ(surface_out, 0u);
+    const bool said = report.find("strays") != std::string::npos;
+    if (keep) {
+      EXPECT_EQ(strays_out, 0u);
+      EXPECT_FALSE(said) << report;
+    }
+    else {
+      EXPECT_GE(strays_out, surface / 100 * 3 / 4);
+      EXPECT_TRUE(said) << report;
+      EXPECT_NE(report.find("--keep-strays"), std::string::npos) << report;
+    }
+  }
+}
+
 TEST(PcdToRibbons, RemoveOutliersTakesOutWhatPclsStatisticalFilterDoes)
 {
   // bun_zipper's vertices and a tenth as many points at random in their box (flying pixels).
@@ -967,7 +1018,9 @@ TEST(PcdToRibbons, RemoveOutliersTakesOutWhatPclsStatisticalFilterDoes)
   const std::string input = tmp("strays.pcd"), frames = tmp("strays_frames.pcd"),
                     stats = tmp("strays.json");
   ASSERT_EQ(pcl::io::savePCDFileBinary(input, cloud), 0);
-  const ToolRun r = tool(input + " --remove-outliers 1 --frames " + frames + " --stats " + stats);
+  // --keep-strays: the estimation's own stray rule would take out a few more.
+  const ToolRun r =
+    tool(input + " --remove-outliers 1 --keep-strays --frames " + frames + " --stats " + stats);
   ASSERT_EQ(r.code, 0) << r.err;
   nlohmann::json j;
   std::ifstream(stats) >> j;

@@ -507,6 +507,7 @@ LocalFrames::resize(std::size_t n)
   assignLarge(valid, n, 0);
   assignLarge(oriented, n, 0);
   assignLarge(linear, n, 0);
+  assignLarge(stray, n, 0);
   given_pairs = given_opposite = 0;
   given_signs_dropped = false;
   field = false;
@@ -803,6 +804,69 @@ estimateLocalFrames(const PointRows& points,
       markInvalid(r, out);
   }
   return out;
+}
+
+std::size_t
+rejectStrays(const NeighbourTable& neighbours,
+             const FrameScale& scale,
+             thread_count threads,
+             LocalFrames& frames)
+{
+  threads = resolveThreadCount(threads);
+  const std::size_t n = frames.size();
+  const std::size_t k_min = std::max<std::size_t>(scale.h_neighbours, 2);
+  std::vector<std::uint8_t> stray(n, 0);
+  std::size_t count = 0;
+  // Two rounds: strays near strays hide each other in the first (their nearest' spacing is as
+  // wide as theirs); the second compares with the frames the first left.
+  for (int round = 0; round < stray_rounds; ++round) {
+    std::vector<float> framed_scale;
+    for (std::size_t r = 0; r < n; ++r)
+      if (frames.valid[r])
+        framed_scale.push_back(frames.scale[r]);
+    if (framed_scale.size() < 2 * k_min)
+      break;
+    const auto middle = framed_scale.begin() + static_cast<std::ptrdiff_t>(framed_scale.size() / 2);
+    std::nth_element(framed_scale.begin(), middle, framed_scale.end());
+    const double sparse = stray_sparse_spacing * static_cast<double>(*middle);
+    std::size_t found = 0;
+#pragma omp parallel for num_threads(threads) schedule(static, 1024) reduction(+ : found)
+    for (std::ptrdiff_t r = 0; r < static_cast<std::ptrdiff_t>(n); ++r) {
+      if (!frames.valid[r])
+        continue;
+      const double h = frames.scale[r];
+      bool is_stray = h > sparse && frames.curvature[r] > stray_variation;
+      if (!is_stray) {
+        const std::size_t begin = neighbours.offsets[r];
+        const std::size_t all = neighbours.count(r);
+        const std::size_t k = scale.h_neighbours > 0 ? std::min(all, scale.h_neighbours) : all;
+        float theirs[64];
+        std::size_t m = 0;
+        for (std::size_t j = begin; j < begin + k && m < 64; ++j) {
+          const index_t q = neighbours.indices[j];
+          if (frames.valid[q])
+            theirs[m++] = frames.scale[q];
+        }
+        if (m >= 2) {
+          std::nth_element(theirs, theirs + m / 2, theirs + m);
+          is_stray = h > stray_spacing_jump * static_cast<double>(theirs[m / 2]);
+        }
+      }
+      stray[r] = is_stray ? 1 : 0;
+      found += is_stray ? 1 : 0;
+    }
+    // Decided on the round's frames as they came in, then marked: any order, any thread count.
+    for (std::size_t r = 0; r < n; ++r)
+      if (stray[r]) {
+        markInvalid(r, frames);
+        frames.stray[r] = 1;
+        stray[r] = 0;
+      }
+    count += found;
+    if (found == 0)
+      break;
+  }
+  return count;
 }
 
 void

@@ -159,6 +159,21 @@ public:
   bool getInputNormalSignsDropped() const { return input_normal_signs_dropped_; }
 
   /**
+   * \brief Strays (on by default): points far off the surface their neighbours sample (dust, flying
+   * pixels, a registration's left-overs) get no frame (valid = 0, NaN, as a point with too few
+   * neighbours has no normal in PCL) and so no links: ribbons through them drew wide black wedges.
+   * A stray is 3 times farther from its k nearest than they are from theirs, or 4 times the
+   * cloud's median H_p apart with a neighbourhood that is a volume, not a surface (surface
+   * variation over 0.05), in two rounds. No point of bun_zipper or of random samplings of it is
+   * one; on real scans a few in ten thousand (detail::rejectStrays; docs/design.md, "Input",
+   * stray points). false frames every point.
+   */
+  void setStrayRejection(bool reject) { reject_strays_ = reject; }
+  bool getStrayRejection() const { return reject_strays_; }
+  /** \brief Points of the last compute() that were strays (setStrayRejection) and have no frame. */
+  std::size_t getStrayPoints() const { return stray_points_; }
+
+  /**
    * \brief floatStepOverSpacing (ribbon_statistics.h) of the last compute()'s points: from
    * float_step_warning up their positions were rounded when stored as float, and compute() warns.
    */
@@ -291,6 +306,8 @@ private:
   double input_normals_opposite_ = 0.0;
   bool input_normal_signs_dropped_ = false;
   double float_step_ = 0.0;
+  bool reject_strays_ = true;
+  std::size_t stray_points_ = 0;
   bool use_point_normals_ = true;
   int wide_k_ = default_wide_k;
   LinkParams link_params_;

@@ -156,6 +156,8 @@ struct LocalFrames
    * weight").
    */
   std::vector<std::uint8_t> linear;
+  /** 1 where rejectStrays took the row's frame away (it is then not `valid`). */
+  std::vector<std::uint8_t> stray;
   /** Rows with a frame and `linear` set. */
   std::size_t linearRows() const;
   /**
@@ -241,6 +243,36 @@ void checkGivenNormalSigns(const PointRows& points,
                            const Eigen::Vector3f& viewpoint,
                            thread_count threads,
                            LocalFrames& frames);
+
+/**
+ * \brief A stray is at least this many times farther from its H_p's k nearest than they are from
+ * theirs (the median of their H_p): a point off the surface near it, as dust, a flying pixel or a
+ * registration's left-over gives. Surfaces, however unevenly sampled, stay under 1.7
+ * (docs/design.md, "Input", stray points).
+ */
+inline constexpr double stray_spacing_jump = 3.0;
+/**
+ * \brief Or a stray's H_p is this many times the cloud's median and its neighbourhood is a volume
+ * (surface variation over stray_variation): strays among strays, off any surface.
+ */
+inline constexpr double stray_sparse_spacing = 4.0;
+inline constexpr double stray_variation = 0.05;
+/** \brief Rounds of rejectStrays: the second sees the strays the first one's hid. */
+inline constexpr int stray_rounds = 2;
+
+/**
+ * \brief Stage 2c: strays lose their frames (`valid` = 0, NaN frame, as markInvalid): points whose
+ * H_p (over `scale`'s nearest) is stray_spacing_jump times their nearest's median H_p, or
+ * stray_sparse_spacing times the median H_p of every framed row with a surface variation over
+ * stray_variation; they are marked in `stray`. In stray_rounds rounds, each decided on the
+ * frames the one before left, so in any order and thread count the same rows. Returns how many.
+ * Without frames to compare with (fewer than 2 * k framed rows)
+ * nothing is a stray.
+ */
+std::size_t rejectStrays(const NeighbourTable& neighbours,
+                         const FrameScale& scale,
+                         thread_count threads,
+                         LocalFrames& frames);
 
 /**
  * \brief Optional stage 2b (§6 of the paper): the frames follow a direction field instead of

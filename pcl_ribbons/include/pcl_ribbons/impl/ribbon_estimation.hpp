@@ -234,6 +234,7 @@ RibbonEstimation<PointInT, PointOutT>::computeFeature(PointCloudOut& output)
   input_normals_opposite_ = 0.0;
   input_normal_signs_dropped_ = false;
   float_step_ = 0.0;
+  stray_points_ = 0;
   PCL_DEBUG("[pcl_ribbons::%s::compute] %zu points, %d threads.\n",
             getClassName().c_str(),
             static_cast<std::size_t>(indices_->size()),
@@ -264,6 +265,15 @@ RibbonEstimation<PointInT, PointOutT>::computeFeature(PointCloudOut& output)
                                   Eigen::Vector3f(input_->sensor_origin_.template head<3>()),
                                   threads_used_,
                                   frames);
+  if (reject_strays_) {
+    stray_points_ = detail::rejectStrays(neighbours, frame_scale, threads_used_, frames);
+    if (stray_points_ > 0)
+      PCL_WARN("[pcl_ribbons::%s::compute] %zu points lie far off the surface their neighbours "
+               "sample (strays: dust, flying pixels): they have no frame and no links. "
+               "setStrayRejection(false) frames them.\n",
+               getClassName().c_str(),
+               stray_points_);
+  }
   timings_.frames = clock.lap();
   linear_points_ = frames.linearRows();
   if (frames.given_pairs > 0)
