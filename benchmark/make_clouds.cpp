@@ -5,6 +5,8 @@
 //   make_clouds scan out.pcd            a single-view scan of bun_zipper (light range noise)
 //   make_clouds noisy_scan out.pcd      the same scan with range noise about the point spacing
 //   make_clouds line_scan out.pcd       a scan of lines six times farther apart than their points
+//   make_clouds dust N out.pcd          N points at random on the faces and 1% as many strays at
+//                                       random in their box (dust, flying pixels)
 #include <cstdio>
 #include <cstdlib>
 #include <string>
@@ -20,7 +22,7 @@ main(int argc, char** argv)
   const std::string kind = argc > 1 ? argv[1] : "";
   quality_clouds::Cloud::Ptr cloud;
   std::string out;
-  if (kind == "random" && argc == 4) {
+  if ((kind == "random" || kind == "dust") && argc == 4) {
     const long n = std::strtol(argv[2], nullptr, 10);
     if (n <= 0) {
       std::fprintf(
@@ -28,6 +30,8 @@ main(int argc, char** argv)
       return 2;
     }
     cloud = quality_clouds::randomResampling(mesh, static_cast<std::size_t>(n));
+    if (kind == "dust")
+      cloud = quality_clouds::withStrays(*cloud, 0.01);
     out = argv[3];
   }
   else if ((kind == "poisson" || kind == "scan" || kind == "noisy_scan" || kind == "line_scan") &&
@@ -40,8 +44,8 @@ main(int argc, char** argv)
   }
   else {
     std::fprintf(stderr,
-                 "usage: make_clouds random N out.pcd | poisson out.pcd | scan out.pcd | "
-                 "noisy_scan out.pcd | line_scan out.pcd\n");
+                 "usage: make_clouds random N out.pcd | dust N out.pcd | poisson out.pcd | "
+                 "scan out.pcd | noisy_scan out.pcd | line_scan out.pcd\n");
     return 2;
   }
   if (pcl::io::savePCDFileBinary(out, *cloud) != 0) {

@@ -39,6 +39,11 @@ done
 # PCA reached past a scan line; this script does not make it.)
 "$build/benchmark/make_clouds" line_scan "$clouds/line_scan.pcd" >/dev/null
 x "$tool" "$clouds/line_scan.pcd" --size 500x500 -q --png docs/images/line_scan_hatching.png
+# Strays: 100,000 random points and 1,000 strays in their box, by default and with --keep-strays.
+"$build/benchmark/make_clouds" dust 100000 "$clouds/dust.pcd" >/dev/null
+x "$tool" "$clouds/dust.pcd" --size 500x500 -q --png docs/images/dust_hatching.png
+x "$tool" "$clouds/dust.pcd" --size 500x500 -q --keep-strays \
+  --png docs/images/dust_hatching_keep_strays.png
 # Tiles: 300,000 random points in one piece and in 79 tiles (a ribbons file drawn as it is).
 "$build/benchmark/make_clouds" random 300000 "$clouds/random300k.pcd" >/dev/null
 x "$tool" "$clouds/random300k.pcd" --style cross --size 500x500 -q \

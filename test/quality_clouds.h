@@ -273,6 +273,29 @@ quantisedSingleViewScan(const std::string& mesh_path, int size = 260, unsigned s
 }
 
 /**
+ * `cloud` with `share` as many points again at random in its bounding box (dust, flying pixels, a
+ * registration's left-overs), appended after its own.
+ */
+inline Cloud::Ptr
+withStrays(const Cloud& cloud, double share, unsigned seed = 3)
+{
+  auto out = pcl::make_shared<Cloud>(cloud);
+  Eigen::Vector3f lo = Eigen::Vector3f::Constant(std::numeric_limits<float>::max()), hi = -lo;
+  for (const auto& p : cloud) {
+    lo = lo.cwiseMin(p.getVector3fMap());
+    hi = hi.cwiseMax(p.getVector3fMap());
+  }
+  std::mt19937 rng(seed);
+  std::uniform_real_distribution<float> unit(0.f, 1.f);
+  const auto n = static_cast<std::size_t>(share * static_cast<double>(cloud.size()));
+  for (std::size_t i = 0; i < n; ++i)
+    out->push_back(pcl::PointXYZ(lo.x() + unit(rng) * (hi.x() - lo.x()),
+                                 lo.y() + unit(rng) * (hi.y() - lo.y()),
+                                 lo.z() + unit(rng) * (hi.z() - lo.z())));
+  return out;
+}
+
+/**
  * A line scan: scan lines six times farther apart than the points along them (520 points a line
  * across the bunny, light range noise of a third of that spacing; about 27,000 points).
  */

@@ -7,7 +7,6 @@
 #include <cstdio>
 #include <cstdlib>
 #include <cstring>
-#include <random>
 #include <utility>
 
 #include <gtest/gtest.h>
@@ -416,19 +415,8 @@ TEST(OneRenderingPath, StraysDrawNoWedges)
   // object (the clean cloud's 0.0%), 37% with --keep-strays.
   const std::string mesh_path = test_clouds::dataPath("bun_zipper.ply");
   const auto mesh = mesh_truth::loadMesh(mesh_path);
-  auto cloud = quality_clouds::randomResampling(mesh_path, 100000);
-  const auto clean = *cloud;
-  Eigen::Vector3f lo = Eigen::Vector3f::Constant(1e30f), hi = -lo;
-  for (const auto& p : *cloud) {
-    lo = lo.cwiseMin(p.getVector3fMap());
-    hi = hi.cwiseMax(p.getVector3fMap());
-  }
-  std::mt19937 rng(3);
-  std::uniform_real_distribution<float> unit(0.f, 1.f);
-  for (int i = 0; i < 1000; ++i)
-    cloud->push_back(pcl::PointXYZ(lo.x() + unit(rng) * (hi.x() - lo.x()),
-                                   lo.y() + unit(rng) * (hi.y() - lo.y()),
-                                   lo.z() + unit(rng) * (hi.z() - lo.z())));
+  const auto clean = *quality_clouds::randomResampling(mesh_path, 100000);
+  const auto cloud = quality_clouds::withStrays(clean, 0.01);
   const auto offObject = [&](const Drawn& d) {
     const mesh_truth::Mask object =
       mesh_truth::dilate(mesh_truth::objectMask(mesh, d.camera, 800, 800), 3);

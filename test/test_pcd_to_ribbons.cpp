@@ -956,16 +956,9 @@ TEST(PcdToRibbons, StraysHaveNoFrameUnlessKept)
   // flying pixels): the strays' ribbons drew wide black wedges across the picture. By default
   // most strays have no frame and no surface point loses its own; the tool says how many, and
   // --keep-strays frames every point. Measured: 891 of the 1,000 strays, no surface point.
-  auto cloud = quality_clouds::randomResampling(test_clouds::dataPath("bun_zipper.ply"), 100000);
-  const std::size_t surface = cloud->size();
-  Eigen::Vector4f lo, hi;
-  pcl::getMinMax3D(*cloud, lo, hi);
-  std::mt19937 rng(3);
-  std::uniform_real_distribution<float> unit(0.f, 1.f);
-  for (std::size_t i = 0; i < surface / 100; ++i)
-    cloud->push_back(pcl::PointXYZ(lo.x() + unit(rng) * (hi.x() - lo.x()),
-                                   lo.y() + unit(rng) * (hi.y() - lo.y()),
-                                   lo.z() + unit(rng) * (hi.z() - lo.z())));
+  const std::size_t surface = 100000;
+  const auto cloud = quality_clouds::withStrays(
+    *quality_clouds::randomResampling(test_clouds::dataPath("bun_zipper.ply"), surface), 0.01);
   const std::string input = tmp("dust.pcd"), frames = tmp("dust_frames.pcd");
   ASSERT_EQ(pcl::io::savePCDFileBinary(input, *cloud), 0);
   for (const bool keep : { false, true }) {

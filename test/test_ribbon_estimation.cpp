@@ -493,6 +493,39 @@ TEST(RibbonEstimation, RangeNoiseCostsTheNormalsNoMoreThanPCLsOverTheSameNeighbo
   }
 }
 
+TEST(RibbonEstimation, StraysHaveNoFrameAtAnyThreadCountUnlessKept)
+{
+  // 30k points on bun_zipper's faces and 1% strays in their box: the same rows are strays at 1
+  // and 3 threads, none of them a surface point, and setStrayRejection(false) frames them all.
+  const std::size_t surface = 30000;
+  const auto cloud = quality_clouds::withStrays(
+    *quality_clouds::randomResampling(test_clouds::dataPath("bun_zipper.ply"), surface), 0.01);
+  std::vector<std::uint8_t> valid[2];
+  std::size_t strays[2] = { 0, 0 };
+  for (int t = 0; t < 2; ++t) {
+    RibbonEstimation<pcl::PointXYZ> est;
+    est.setInputCloud(cloud);
+    est.setNumberOfThreads(t == 0 ? 1 : 3);
+    Frames frames;
+    est.compute(frames);
+    expectWellFormed(frames);
+    strays[t] = est.getStrayPoints();
+    for (const auto& f : frames)
+      valid[t].push_back(f.valid);
+  }
+  EXPECT_EQ(valid[0], valid[1]);
+  EXPECT_EQ(strays[0], strays[1]);
+  const std::size_t framed_strays = static_cast<std::size_t>(
+    std::count(valid[0].begin() + surface, valid[0].end(), std::uint8_t{ 1 }));
+  std::printf("strays: %zu of %zu without a frame\n", strays[0], cloud->size() - surface);
+  EXPECT_EQ(std::count(valid[0].begin(), valid[0].begin() + surface, std::uint8_t{ 0 }), 0);
+  EXPECT_EQ(strays[0], cloud->size() - surface - framed_strays);
+  EXPECT_GE(strays[0], (cloud->size() - surface) * 3 / 4);
+  const Frames kept = estimateXYZ(cloud, [](auto& e) { e.setStrayRejection(false); });
+  for (const auto& f : kept)
+    EXPECT_TRUE(f.valid);
+}
+
 TEST(RibbonEstimation, NeighbourhoodsAlongOneLineAreCounted)
 {
   // Lines 16 spacings apart: beyond the 32 nearest (16 each side along the line), so most
