@@ -11,11 +11,9 @@
 #include <string>
 #include <vector>
 
-#include <pcl/features/normal_3d_omp.h>
-#include <pcl/search/kdtree.h>
-
 #include <pcl_ribbons/ribbon_estimation.h>
 
+#include "normal_errors.h"
 #include "quality_clouds.h"
 #include "test_clouds.h"
 
@@ -36,52 +34,7 @@ ours(const Cloud::ConstPtr& cloud, int threads, int wide_k)
   est.setNumberOfThreads(threads);
   pcl::PointCloud<pcl_ribbons::RibbonFrame> frames;
   est.compute(frames);
-  std::vector<Eigen::Vector3f> n(frames.size(), Eigen::Vector3f::Constant(NAN));
-  for (std::size_t r = 0; r < frames.size(); ++r)
-    if (frames[r].valid)
-      n[r] = frames[r].getNormalVector3fMap();
-  return n;
-}
-
-std::vector<Eigen::Vector3f>
-pclNormals(const Cloud::ConstPtr& cloud, int k, int threads)
-{
-  pcl::NormalEstimationOMP<pcl::PointXYZ, pcl::Normal> ne(threads);
-  ne.setInputCloud(cloud);
-  ne.setSearchMethod(pcl::make_shared<pcl::search::KdTree<pcl::PointXYZ>>());
-  ne.setKSearch(k);
-  pcl::PointCloud<pcl::Normal> normals;
-  ne.compute(normals);
-  std::vector<Eigen::Vector3f> n(normals.size());
-  for (std::size_t r = 0; r < normals.size(); ++r)
-    n[r] = normals[r].getNormalVector3fMap();
-  return n;
-}
-
-/** Mean unoriented error in degrees against each point's nearest vertex's normal. */
-double
-meanError(const Cloud& cloud,
-          const std::vector<Eigen::Vector3f>& normals,
-          const std::vector<Eigen::Vector3f>& truth,
-          const pcl::search::KdTree<pcl::PointXYZ>& vertices)
-{
-  double sum = 0.0;
-  std::size_t n = 0;
-  pcl::Indices nearest(1);
-  std::vector<float> d(1);
-  for (std::size_t r = 0; r < cloud.size(); ++r) {
-    const Eigen::Vector3f& a = normals[r];
-    if (!a.allFinite() || a.norm() == 0.f)
-      continue;
-    vertices.nearestKSearch(cloud[r], 1, nearest, d);
-    const Eigen::Vector3f& t = truth[nearest[0]];
-    if (t.norm() == 0.f)
-      continue;
-    const double c = std::abs(a.normalized().dot(t.normalized()));
-    sum += std::acos(std::min(1.0, c)) * 180.0 / M_PI;
-    ++n;
-  }
-  return n ? sum / static_cast<double>(n) : NAN;
+  return normal_errors::normalsOf(frames);
 }
 
 } // namespace
@@ -102,9 +55,6 @@ main(int argc, char** argv)
   }
   const std::string mesh = PCL_RIBBONS_BENCHMARK_MESH;
   const auto bunny = test_clouds::bunnyMesh();
-  const auto truth = test_clouds::vertexNormals(bunny);
-  pcl::search::KdTree<pcl::PointXYZ> vertices;
-  vertices.setInputCloud(bunny.cloud);
 
   struct Row
   {
@@ -121,8 +71,10 @@ main(int argc, char** argv)
   };
   const std::pair<const char*, NormalsOf> methods[] = {
     { "ours", [&](const Cloud::ConstPtr& c) { return ours(c, threads, wide_k); } },
-    { "pcl_k12", [&](const Cloud::ConstPtr& c) { return pclNormals(c, 12, threads); } },
-    { "pcl_k32", [&](const Cloud::ConstPtr& c) { return pclNormals(c, 32, threads); } },
+    { "pcl_k12",
+      [&](const Cloud::ConstPtr& c) { return normal_errors::pclNormals(c, 12, threads); } },
+    { "pcl_k32",
+      [&](const Cloud::ConstPtr& c) { return normal_errors::pclNormals(c, 32, threads); } },
   };
   std::printf("%-22s %8s", "cloud", "points");
   for (const auto& m : methods)
@@ -131,7 +83,8 @@ main(int argc, char** argv)
   for (const auto& row : rows) {
     std::printf("%-22s %8zu", row.name, row.cloud->size());
     for (const auto& m : methods)
-      std::printf(" %9.2f", meanError(*row.cloud, m.second(row.cloud), truth, vertices));
+      std::printf(" %9.2f",
+                  normal_errors::againstTheBunnysFaces(*row.cloud, m.second(row.cloud)).mean);
     std::printf("\n");
     std::fflush(stdout);
   }

@@ -20,6 +20,7 @@
 #include <pcl_ribbons/detail/grid_knn.h>
 #include <pcl_ribbons/ribbon_estimation.h>
 
+#include "normal_errors.h"
 #include "pipeline.h"
 #include "quality_clouds.h"
 #include "test_clouds.h"
@@ -380,55 +381,8 @@ TEST(RibbonEstimation, BunnyNormalsMatchItsFaces)
   EXPECT_LT(narrow_sum / n, 2.0);
 }
 
-/** Normals' errors against bun_zipper's faces, for clouds made from it. */
-struct NormalErrors
-{
-  double mean = 0.0;       ///< mean unoriented error, degrees
-  double over_30 = 0.0;    ///< share of the rows over 30 degrees
-  std::size_t counted = 0; ///< rows with a normal whose nearest vertex has a face
-};
-
-/**
- * Each row's normal (NaN or zero: none) against its nearest bun_zipper vertex's area-weighted
- * normal.
- */
-NormalErrors
-errorsAgainstTheBunnysFaces(const pcl::PointCloud<pcl::PointXYZ>& cloud,
-                            const std::vector<Eigen::Vector3f>& normals)
-{
-  static const auto bunny = test_clouds::bunnyMesh();
-  static const auto truth = test_clouds::vertexNormals(bunny);
-  pcl::search::KdTree<pcl::PointXYZ> vertices;
-  vertices.setInputCloud(bunny.cloud);
-  NormalErrors e;
-  std::size_t wrong = 0;
-  pcl::Indices nearest(1);
-  std::vector<float> d(1);
-  for (std::size_t r = 0; r < cloud.size(); ++r) {
-    vertices.nearestKSearch(cloud[r], 1, nearest, d);
-    const Eigen::Vector3f t = truth[nearest[0]];
-    if (!normals[r].allFinite() || normals[r].norm() == 0.f || t.norm() == 0.f)
-      continue;
-    const double a = lineAngle(normals[r], t);
-    e.mean += a;
-    wrong += a > 30.0 ? 1 : 0;
-    ++e.counted;
-  }
-  e.mean /= static_cast<double>(e.counted);
-  e.over_30 = static_cast<double>(wrong) / static_cast<double>(e.counted);
-  return e;
-}
-
-/** The frames' normals, NaN where a row has no frame. */
-std::vector<Eigen::Vector3f>
-normalsOf(const Frames& frames)
-{
-  std::vector<Eigen::Vector3f> n(frames.size(), Eigen::Vector3f::Constant(NAN));
-  for (std::size_t r = 0; r < frames.size(); ++r)
-    if (frames[r].valid)
-      n[r] = frames[r].getNormalVector3fMap();
-  return n;
-}
+using normal_errors::NormalErrors;
+using normal_errors::normalsOf;
 
 TEST(RibbonEstimation, ALineScanGetsTheSurfacesNormals)
 {
@@ -439,7 +393,7 @@ TEST(RibbonEstimation, ALineScanGetsTheSurfacesNormals)
   const auto scan = quality_clouds::lineScan(test_clouds::dataPath("bun_zipper.ply"));
   const Frames frames = estimateXYZ(scan);
   expectWellFormed(frames);
-  const NormalErrors e = errorsAgainstTheBunnysFaces(*scan, normalsOf(frames));
+  const NormalErrors e = normal_errors::againstTheBunnysFaces(*scan, normalsOf(frames));
   std::printf("line scan (%zu points): mean unoriented normal error %.2f deg, %.2f%% over 30\n",
               scan->size(),
               e.mean,
@@ -457,18 +411,6 @@ TEST(RibbonEstimation, RangeNoiseCostsTheNormalsNoMoreThanPCLsOverTheSameNeighbo
   // degrees against 6.9; light: 4.9 against 4.05) until rough pruned sets whose lambda0 the whole
   // row keeps took the whole row's normal. Measured after: 7.4 and 4.3.
   const std::string mesh = test_clouds::dataPath("bun_zipper.ply");
-  const auto pclK32 = [](const pcl::PointCloud<pcl::PointXYZ>::ConstPtr& cloud) {
-    pcl::NormalEstimationOMP<pcl::PointXYZ, pcl::Normal> ne(2);
-    ne.setInputCloud(cloud);
-    ne.setSearchMethod(pcl::make_shared<pcl::search::KdTree<pcl::PointXYZ>>());
-    ne.setKSearch(32);
-    pcl::PointCloud<pcl::Normal> normals;
-    ne.compute(normals);
-    std::vector<Eigen::Vector3f> n(normals.size());
-    for (std::size_t r = 0; r < normals.size(); ++r)
-      n[r] = normals[r].getNormalVector3fMap();
-    return n;
-  };
   struct Case
   {
     const char* name;
@@ -480,8 +422,9 @@ TEST(RibbonEstimation, RangeNoiseCostsTheNormalsNoMoreThanPCLsOverTheSameNeighbo
   for (const auto& c : cases) {
     const Frames frames = estimateXYZ(c.cloud);
     expectWellFormed(frames);
-    const NormalErrors ours = errorsAgainstTheBunnysFaces(*c.cloud, normalsOf(frames));
-    const NormalErrors pcl = errorsAgainstTheBunnysFaces(*c.cloud, pclK32(c.cloud));
+    const NormalErrors ours = normal_errors::againstTheBunnysFaces(*c.cloud, normalsOf(frames));
+    const NormalErrors pcl =
+      normal_errors::againstTheBunnysFaces(*c.cloud, normal_errors::pclNormals(c.cloud, 32, 2));
     std::printf("%s (%zu points): mean unoriented normal error %.2f deg, PCL k = 32 %.2f\n",
                 c.name,
                 c.cloud->size(),

@@ -266,8 +266,7 @@ inline constexpr int stray_rounds = 2;
  * stray_sparse_spacing times the median H_p of every framed row with a surface variation over
  * stray_variation; they are marked in `stray`. In stray_rounds rounds, each decided on the
  * frames the one before left, so in any order and thread count the same rows. Returns how many.
- * Without frames to compare with (fewer than 2 * k framed rows)
- * nothing is a stray.
+ * With fewer than 2 * k framed rows there is nothing to compare with: no stray.
  */
 std::size_t rejectStrays(const NeighbourTable& neighbours,
                          const FrameScale& scale,
