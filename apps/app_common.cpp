@@ -1238,10 +1238,10 @@ inputCautions(const InputCautions& c)
   if (c.strays > 0) {
     std::snprintf(b,
                   sizeof b,
-                  "%zu points lie far off the surface their neighbours sample (strays: dust, "
-                  "flying pixels): they have no frame and draw nothing (--keep-strays frames "
-                  "them)",
-                  c.strays);
+                  "%zu %s far off the surface their neighbours sample (strays: dust, flying "
+                  "pixels): no frame, nothing drawn (--keep-strays frames them)",
+                  c.strays,
+                  c.strays == 1 ? "point lies" : "points lie");
     out.emplace_back(b);
   }
   if (c.normal_signs_dropped) {

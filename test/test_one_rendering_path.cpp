@@ -359,7 +359,7 @@ TEST(OneRenderingPath, DenseAndNoisyCloudsDrawHatchingWithTheSurfacesTone)
   // speckle 0.013 tone 0.860 ink 0.141; 100k 0.019 / 0.847 / 0.121; noisy scan 0.071 / 0.827;
   // every ribbon drawn (--spacing 0): 1M 0.210 / 0.932 / 0.227 (a stippling), noisy 0.191 / 0.920.
   // A line scan (quality_clouds::lineScan: lines six times farther apart than their points):
-  // speckle 0.012, tone 0.703; before the frames' PCA reached past a scan line, -0.396 (dark
+  // speckle 0.011, tone 0.711; before the frames' PCA reached past a scan line, -0.396 (dark
   // blotches where the normals were the noise's). The 1M tone varies more with the seed than its
   // margin (0.860 here; seeds 1, 2, 3: 0.856, 0.856, 0.868).
   const std::string mesh_path = test_clouds::dataPath("bun_zipper.ply");

@@ -268,11 +268,12 @@ RibbonEstimation<PointInT, PointOutT>::computeFeature(PointCloudOut& output)
   if (reject_strays_) {
     stray_points_ = detail::rejectStrays(neighbours, frame_scale, threads_used_, frames);
     if (stray_points_ > 0)
-      PCL_WARN("[pcl_ribbons::%s::compute] %zu points lie far off the surface their neighbours "
-               "sample (strays: dust, flying pixels): they have no frame and no links. "
+      PCL_WARN("[pcl_ribbons::%s::compute] %zu %s far off the surface their neighbours "
+               "sample (strays: dust, flying pixels): no frame and no links. "
                "setStrayRejection(false) frames them.\n",
                getClassName().c_str(),
-               stray_points_);
+               stray_points_,
+               stray_points_ == 1 ? "point lies" : "points lie");
   }
   timings_.frames = clock.lap();
   linear_points_ = frames.linearRows();
