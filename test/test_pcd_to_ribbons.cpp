@@ -990,6 +990,16 @@ TEST(PcdToRibbons, StraysHaveNoFrameUnlessKept)
       EXPECT_NE(report.find("--keep-strays"), std::string::npos) << report;
     }
   }
+  // The viewer says it too, as it starts, and --keep-strays works there as well.
+  for (const bool keep : { false, true }) {
+    const std::string viewer_out = tmp("dust_viewer.txt");
+    const std::string viewer = std::string(RIBBONS_VIEWER) + " " + input +
+                               (keep ? " --keep-strays" : "") + " --size 160x120 --exit >" +
+                               viewer_out + " 2>/dev/null";
+    ASSERT_EQ(std::system(viewer.c_str()), 0) << viewer;
+    const std::string viewer_said = fileText(viewer_out);
+    EXPECT_EQ(viewer_said.find("strays") != std::string::npos, !keep) << viewer_said;
+  }
 }
 
 TEST(PcdToRibbons, RemoveOutliersTakesOutWhatPclsStatisticalFilterDoes)
