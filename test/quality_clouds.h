@@ -237,8 +237,9 @@ poissonDiskResampling(const std::string& mesh_path,
  * A single-view scan (singleViewScan) with range noise of about the point spacing (one pixel),
  * as a Kinect-class sensor gives at range.
  */
-inline Cloud::Ptr
-noisySingleViewScan(const std::string& mesh_path, int size = 260, unsigned seed = 7)
+/** The pixel (point spacing) of singleViewScan at `size`: the mesh's larger x-y extent over it. */
+inline float
+scanPixel(const std::string& mesh_path, int size)
 {
   Eigen::Vector3f lo = Eigen::Vector3f::Constant(std::numeric_limits<float>::max()), hi = -lo;
   for (const auto& t : loadTriangles(mesh_path).tris)
@@ -246,8 +247,13 @@ noisySingleViewScan(const std::string& mesh_path, int size = 260, unsigned seed 
       lo = lo.cwiseMin(p);
       hi = hi.cwiseMax(p);
     }
-  const float pixel = std::max(hi.x() - lo.x(), hi.y() - lo.y()) / static_cast<float>(size);
-  return singleViewScan(mesh_path, size, pixel, seed);
+  return std::max(hi.x() - lo.x(), hi.y() - lo.y()) / static_cast<float>(size);
+}
+
+inline Cloud::Ptr
+noisySingleViewScan(const std::string& mesh_path, int size = 260, unsigned seed = 7)
+{
+  return singleViewScan(mesh_path, size, scanPixel(mesh_path, size), seed);
 }
 
 /**
@@ -259,13 +265,7 @@ noisySingleViewScan(const std::string& mesh_path, int size = 260, unsigned seed 
 inline Cloud::Ptr
 quantisedSingleViewScan(const std::string& mesh_path, int size = 260, unsigned seed = 7)
 {
-  Eigen::Vector3f lo = Eigen::Vector3f::Constant(std::numeric_limits<float>::max()), hi = -lo;
-  for (const auto& t : loadTriangles(mesh_path).tris)
-    for (const auto& p : t) {
-      lo = lo.cwiseMin(p);
-      hi = hi.cwiseMax(p);
-    }
-  const float step = 3.f * std::max(hi.x() - lo.x(), hi.y() - lo.y()) / static_cast<float>(size);
+  const float step = 3.f * scanPixel(mesh_path, size);
   auto cloud = singleViewScan(mesh_path, size, 2e-4f, seed);
   for (auto& p : *cloud)
     p.z = std::round(p.z / step) * step;

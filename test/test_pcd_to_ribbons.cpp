@@ -1007,17 +1007,11 @@ TEST(PcdToRibbons, RemoveOutliersTakesOutWhatPclsStatisticalFilterDoes)
   // bun_zipper's vertices and a tenth as many points at random in their box (flying pixels).
   // --remove-outliers 1 takes out the points PCL's StatisticalOutlierRemoval (mean_k = k,
   // multiplier 1) does, nearly all of them strays; they get no frame, the rows stay.
-  pcl::PointCloud<pcl::PointXYZ> cloud;
-  ASSERT_EQ(pcl::io::loadPLYFile(test_clouds::dataPath("bun_zipper.ply"), cloud), 0);
-  const std::size_t surface = cloud.size();
-  Eigen::Vector4f lo, hi;
-  pcl::getMinMax3D(cloud, lo, hi);
-  std::mt19937 rng(3);
-  std::uniform_real_distribution<float> unit(0.f, 1.f);
-  for (std::size_t i = 0; i < surface / 10; ++i)
-    cloud.push_back(pcl::PointXYZ(lo.x() + unit(rng) * (hi.x() - lo.x()),
-                                  lo.y() + unit(rng) * (hi.y() - lo.y()),
-                                  lo.z() + unit(rng) * (hi.z() - lo.z())));
+  pcl::PointCloud<pcl::PointXYZ> vertices;
+  ASSERT_EQ(pcl::io::loadPLYFile(test_clouds::dataPath("bun_zipper.ply"), vertices), 0);
+  const std::size_t surface = vertices.size();
+  const pcl::PointCloud<pcl::PointXYZ> cloud = *quality_clouds::withStrays(vertices, 0.1);
+  ASSERT_EQ(cloud.size(), surface + surface / 10);
   const std::string input = tmp("strays.pcd"), frames = tmp("strays_frames.pcd"),
                     stats = tmp("strays.json");
   ASSERT_EQ(pcl::io::savePCDFileBinary(input, cloud), 0);
