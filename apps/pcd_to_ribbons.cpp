@@ -535,6 +535,7 @@ runTiled(const Request& q, OutputFiles& files)
   p.want_u = po.want_u;
   p.want_v = po.want_v;
   p.threads = po.threads;
+  p.reject_strays = !po.keep_strays;
   p.orient = !po.viewpoint.empty();
   p.sensor_viewpoint = po.viewpoint == "sensor";
   if (p.orient && !p.sensor_viewpoint) // relative to the origin, as the rows are
@@ -627,6 +628,7 @@ runTiled(const Request& q, OutputFiles& files)
   m.valid = r.valid;
   m.duplicates = r.duplicates;
   m.cautions.linear = r.linear_points;
+  m.cautions.strays = r.strays;
   m.cautions.framed = r.valid - std::min(r.valid, r.duplicates);
   m.cautions.searched = searchedNeighbours(po);
   m.cautions.float_step = r.float_step_over_spacing;
@@ -651,7 +653,8 @@ runTiled(const Request& q, OutputFiles& files)
                    { "halo_widenings", r.halo_widenings },
                    { "claimed_links", r.claimed_links },
                    { "cross_tile_links", r.cross_tile_links },
-                   { "inexact_points", r.inexact_points } };
+                   { "inexact_points", r.inexact_points },
+                   { "links_to_strays", r.links_to_strays } };
     j["timings_s"] = timingsJson(t, seconds(t0), seconds(t_start));
     pcl_ribbons::detail::writeFileAtomically(files.temporaryFor(q.out.stats), j.dump(2) + "\n");
   }

@@ -72,7 +72,8 @@ runTiled(const pcl::PointCloud<pcl::PointXYZ>& cloud,
          double tile,
          std::uint64_t seed,
          thread_count threads,
-         MemoryWriter& out)
+         MemoryWriter& out,
+         bool reject_strays = true)
 {
   pcl::PCLPointCloud2 c2;
   pcl::toPCLPointCloud2(cloud, c2);
@@ -82,6 +83,7 @@ runTiled(const pcl::PointCloud<pcl::PointXYZ>& cloud,
   p.links.seed = seed;
   p.linker.seed = seed;
   p.threads = threads;
+  p.reject_strays = reject_strays;
   return computeTiledRibbons(source, p, out);
 }
 
@@ -234,6 +236,57 @@ TEST(TiledRibbons, SameResultForAnyThreadCount)
   ASSERT_EQ(one.rows.size(), two.rows.size());
   EXPECT_EQ(std::memcmp(one.rows.data(), two.rows.data(), one.rows.size() * sizeof(FrameRow)), 0);
   EXPECT_EQ(one.ribbons, two.ribbons);
+}
+
+TEST(TiledRibbons, StraysHaveNoFrameAsInOnePieceUnlessKept)
+{
+  // 1% strays in the box of 60,000 points on the bunny's faces (appended after them): each tile
+  // judges its own against its own median H_p; nearly the same rows as in one piece, no surface
+  // point, and no link names a stray.
+  const std::size_t surface = 60000;
+  const auto cloud = quality_clouds::withStrays(
+    *quality_clouds::randomResampling(
+      std::string(PCL_RIBBONS_TEST_DATA) + "/bun_zipper.ply", surface, 3),
+    0.01);
+  const pipeline::Estimated one = pipeline::estimate(cloud, 7);
+  MemoryWriter w;
+  const TiledResult r = runTiled(*cloud, tile, 7, 2, w);
+  ASSERT_EQ(w.rows.size(), cloud->size());
+  EXPECT_GE(r.tiles, 8u);
+  std::size_t one_strays = 0, tiled_strays = 0, differ = 0, surface_lost = 0;
+  for (std::size_t row = 0; row < w.rows.size(); ++row) {
+    const bool o = !one.frames[row].valid, t = !w.rows[row].valid;
+    one_strays += row >= surface && o;
+    tiled_strays += row >= surface && t;
+    differ += o != t;
+    surface_lost += row < surface && t && !o;
+    if (w.rows[row].valid) {
+      for (const index_t l :
+           { w.rows[row].left, w.rows[row].right, w.rows[row].up, w.rows[row].down })
+        ASSERT_TRUE(w.rows[static_cast<std::size_t>(l)].valid) << row;
+    }
+  }
+  std::printf("strays without a frame: one piece %zu, tiled %zu (result %llu), rows that differ "
+              "%zu, links taken out %llu\n",
+              one_strays,
+              tiled_strays,
+              static_cast<unsigned long long>(r.strays),
+              differ,
+              static_cast<unsigned long long>(r.links_to_strays));
+  EXPECT_GT(one_strays, cloud->size() - surface - (cloud->size() - surface) / 5); // over 80%
+  EXPECT_EQ(r.strays, tiled_strays);
+  // The strays' neighbours are searched on their own, not by widening a tile's halo for them
+  // (which loaded 17 times the cloud's points in halos, and took 11 times as long).
+  EXPECT_EQ(r.halo_widenings, 0u);
+  EXPECT_LT(r.halo_points, 4 * cloud->size());
+  EXPECT_EQ(r.inexact_points, 0u);
+  EXPECT_EQ(surface_lost, 0u);
+  EXPECT_LE(differ, (cloud->size() - surface) / 50); // 2% of the strays
+  // Kept: every point framed (the scan has no collinear or duplicate point).
+  MemoryWriter kept;
+  const TiledResult rk = runTiled(*cloud, tile, 7, 2, kept, false);
+  EXPECT_EQ(rk.strays, 0u);
+  EXPECT_EQ(rk.valid, cloud->size());
 }
 
 TEST(TiledRibbons, NonFiniteRowsAndAFarOutlierAreKeptInPlace)

@@ -810,7 +810,9 @@ std::size_t
 rejectStrays(const NeighbourTable& neighbours,
              const FrameScale& scale,
              thread_count threads,
-             LocalFrames& frames)
+             LocalFrames& frames,
+             const std::vector<std::uint8_t>* judged,
+             double cloud_median)
 {
   threads = resolveThreadCount(threads);
   const std::size_t n = frames.size();
@@ -829,11 +831,12 @@ rejectStrays(const NeighbourTable& neighbours,
       break;
     const auto middle = framed_scale.begin() + static_cast<std::ptrdiff_t>(framed_scale.size() / 2);
     std::nth_element(framed_scale.begin(), middle, framed_scale.end());
-    const double sparse = stray_sparse_spacing * static_cast<double>(*middle);
+    const double sparse =
+      stray_sparse_spacing * (cloud_median > 0.0 ? cloud_median : static_cast<double>(*middle));
     std::size_t found = 0;
 #pragma omp parallel for num_threads(threads) schedule(static, 1024) reduction(+ : found)
     for (std::ptrdiff_t r = 0; r < static_cast<std::ptrdiff_t>(n); ++r) {
-      if (!frames.valid[r])
+      if (!frames.valid[r] || (judged && !(*judged)[static_cast<std::size_t>(r)]))
         continue;
       const double h = frames.scale[r];
       bool is_stray = h > sparse && frames.curvature[r] > stray_variation;

@@ -9,6 +9,7 @@
 #include <cmath>
 #include <cstring>
 #include <limits>
+#include <map>
 #include <numeric>
 #include <sstream>
 #include <unordered_map>
@@ -151,7 +152,7 @@ struct Claim
 
 struct TileHeader
 {
-  std::uint64_t tile, records, claims, inexact, halo, widenings, linear;
+  std::uint64_t tile, records, claims, inexact, halo, widenings, linear, strays;
 };
 
 /** The cloud's bounds and the tiles' grid over them; a tile is named by its cell's key. */
@@ -555,6 +556,185 @@ computeTiledRibbons(PointSource& source, const TiledParams& params, TiledRibbonW
     std::stable_sort(schedule.begin(), schedule.end(), [&](std::size_t a, std::size_t b) {
       return tiles[a].round < tiles[b].round;
     });
+    // Levels of searchOnTheirOwn: the rows, the nodes they name, the nodes those name.
+    constexpr int own_search_depth = 3;
+    // Inexact core rows a tile searches on their own instead of widening its halo for them.
+    const auto few_inexact = [](std::size_t core) { return std::max<std::size_t>(256, core / 32); };
+    std::vector<std::size_t> firsts(tiles.size());
+    for (std::size_t t = 0; t < tiles.size(); ++t)
+      firsts[t] = tiles[t].first;
+    const auto tileOfNode = [&](std::size_t node) {
+      return static_cast<std::size_t>(std::upper_bound(firsts.begin(), firsts.end(), node) -
+                                      firsts.begin() - 1);
+    };
+    // The `ask` nearest other nodes of `node` in the whole cloud, nearest first (ties to the lower
+    // node), as (squared distance, node): every node within a ball that grows from `radius`
+    // until it holds them; distances as the search rounds them (centred, summed alike).
+    const auto nearestInWhole = [&](std::size_t node, double radius, std::size_t ask_n) {
+      const Eigen::Vector3f q = whole.xyz[node] - centre;
+      std::vector<std::pair<float, std::uint32_t>> found;
+      const double extent = (hi - lo).norm();
+      double r = radius > 0.0 && std::isfinite(radius) ? radius : grid.size / 8;
+      for (;;) {
+        found.clear();
+        const Eigen::Vector3f& p = whole.xyz[node];
+        const auto c0 = grid.coord(p.x() - r, p.y() - r, p.z() - r);
+        const auto c1 = grid.coord(p.x() + r, p.y() + r, p.z() + r);
+        const float r2 = static_cast<float>(r * r);
+        const auto scan = [&](const Tile& t) {
+          const Eigen::Vector3d olo = grid.tileLo(t.cell);
+          const double sub = grid.size / (1 << sub_bits);
+          for (std::size_t s = 0; s < subs; ++s) {
+            if (t.sub[s] == t.sub[s + 1])
+              continue;
+            const auto sc = subCoord(s);
+            bool meets = true;
+            for (int a = 0; a < 3; ++a)
+              meets =
+                meets && olo[a] + sc[a] * sub <= p[a] + r && olo[a] + (sc[a] + 1) * sub >= p[a] - r;
+            if (!meets)
+              continue;
+            for (std::size_t i = t.first + t.sub[s]; i < t.first + t.sub[s + 1]; ++i) {
+              if (i == node)
+                continue;
+              const Eigen::Vector3f x_c = whole.xyz[i] - centre;
+              const float dx = q[0] - x_c[0], dy = q[1] - x_c[1], dz = q[2] - x_c[2];
+              const float d = dx * dx + dy * dy + dz * dz;
+              if (d <= r2)
+                found.emplace_back(d, static_cast<std::uint32_t>(i));
+            }
+          }
+        };
+        // Cell by cell where the ball's box holds fewer cells than there are tiles (a ball as wide
+        // as a far outlier's would hold billions), else tile by tile.
+        double cells = 1.0;
+        for (int a = 0; a < 3; ++a)
+          cells *= double(c1[a] - c0[a] + 1);
+        if (cells <= double(tiles.size()))
+          for (std::int64_t z = c0[2]; z <= c1[2]; ++z)
+            for (std::int64_t y = c0[1]; y <= c1[1]; ++y)
+              for (std::int64_t x = c0[0]; x <= c1[0]; ++x) {
+                const auto it = tile_of.find(Grid::key({ x, y, z }));
+                if (it != tile_of.end())
+                  scan(tiles[it->second]);
+              }
+        else
+          for (const Tile& t : tiles) {
+            const auto c = Grid::coordOf(t.cell);
+            if (c[0] >= c0[0] && c[0] <= c1[0] && c[1] >= c0[1] && c[1] <= c1[1] && c[2] >= c0[2] &&
+                c[2] <= c1[2])
+              scan(t);
+          }
+        if (found.size() >= ask_n || r >= extent)
+          break;
+        r *= 2.0;
+      }
+      const std::size_t keep = std::min(ask_n, found.size());
+      std::partial_sort(found.begin(), found.begin() + keep, found.end());
+      found.resize(keep);
+      return found;
+    };
+    // Rows `few` of a tile (core rows whose neighbours may lie outside its box) get their exact
+    // neighbours from the whole cloud. The nodes they name that are not rows yet join the halo,
+    // with exact neighbours of their own (their H_p and frames are the one piece's); the nodes
+    // those name join it without neighbours (no frame: positions only).
+    const auto searchOnTheirOwn = [&](const Tile& tile,
+                                      std::size_t core,
+                                      double reach,
+                                      const std::vector<std::size_t>& few,
+                                      detail::PointRows& rows,
+                                      std::vector<index_t>& halo,
+                                      std::vector<std::uint8_t>& from_done,
+                                      detail::NeighbourTable& table) {
+      std::unordered_map<std::uint32_t, index_t> row_of_node;
+      for (std::size_t i = 0; i < halo.size(); ++i)
+        row_of_node.emplace(static_cast<std::uint32_t>(halo[i]), static_cast<index_t>(core + i));
+      const auto rowOf = [&](std::uint32_t node) {
+        if (node >= tile.first && node < tile.first + core)
+          return static_cast<index_t>(node - tile.first);
+        const auto it = row_of_node.find(node);
+        if (it != row_of_node.end())
+          return it->second;
+        const auto r = static_cast<index_t>(rows.xyz.size());
+        rows.xyz.push_back(whole.xyz[node]);
+        rows.finite.push_back(1);
+        halo.push_back(static_cast<index_t>(node));
+        from_done.push_back(tiles[tileOfNode(node)].round < tile.round);
+        row_of_node.emplace(node, r);
+        return r;
+      };
+      std::map<std::size_t, std::vector<std::pair<float, index_t>>> answers; // row -> neighbours
+      std::vector<std::size_t> level = few;
+      for (int depth = 0; depth < own_search_depth; ++depth) {
+        std::vector<std::size_t> next;
+        for (const std::size_t r : level) {
+          const std::size_t node = r < core ? tile.first + r : halo[r - core];
+          // From the row's farthest so far (its ask nearest then lie within), else the tile's
+          // typical reach.
+          const double start = r < table.rows() && table.count(r) > 0
+                                 ? std::sqrt(double(table.sqr_distances[table.offsets[r + 1] - 1]))
+                                 : reach;
+          auto& mine = answers[r];
+          for (const auto& [d, q] : nearestInWhole(node, start, ask)) {
+            const std::size_t before = rows.xyz.size();
+            const index_t qr = rowOf(q);
+            mine.emplace_back(d, qr);
+            if (depth + 1 < own_search_depth && rows.xyz.size() > before)
+              next.push_back(static_cast<std::size_t>(qr)); // new: its own neighbours next
+          }
+        }
+        level = std::move(next);
+      }
+      // The table again, with the answers in place of the old rows and the new rows after.
+      detail::NeighbourTable t;
+      t.offsets.assign(rows.xyz.size() + 1, 0);
+      for (std::size_t r = 0; r < rows.xyz.size(); ++r) {
+        const auto it = answers.find(r);
+        if (it != answers.end())
+          for (const auto& [d, q] : it->second) {
+            t.indices.push_back(q);
+            t.sqr_distances.push_back(d);
+          }
+        else if (r < table.rows())
+          for (std::size_t j = table.offsets[r]; j < table.offsets[r + 1]; ++j) {
+            t.indices.push_back(table.indices[j]);
+            t.sqr_distances.push_back(table.sqr_distances[j]);
+          }
+        t.offsets[r + 1] = t.indices.size();
+      }
+      table = std::move(t);
+    };
+    // The cloud's median H_p, which the stray rule compares with (a tile's own rows, dust and
+    // all, are not the cloud's): over about 16,384 points spread evenly over the nodes, each with
+    // its exact k nearest in the whole cloud. In one piece the median is of every framed point's.
+    double cloud_median = 0.0;
+    if (params.reject_strays && n > 0) {
+      const std::size_t stride = std::max<std::size_t>(1, n / 16384);
+      const std::size_t samples = (n + stride - 1) / stride;
+      std::vector<double> reach_of(tiles.size(), -1.0);
+      for (std::size_t t = 0; t < tiles.size(); ++t) // the start of each tile's searches
+        reach_of[t] = detail::typicalReach(whole.xyz[tiles[t].first].data(), tiles[t].count, ask);
+      std::vector<float> h_p(samples, std::numeric_limits<float>::quiet_NaN());
+      const auto k_h = static_cast<std::size_t>(params.k);
+#pragma omp parallel for num_threads(threads) schedule(dynamic, 64)
+      for (std::ptrdiff_t i = 0; i < static_cast<std::ptrdiff_t>(samples); ++i) {
+        const std::size_t node = static_cast<std::size_t>(i) * stride;
+        const auto found = nearestInWhole(node, reach_of[tileOfNode(node)], k_h);
+        if (found.size() < 2)
+          continue;
+        double sum = 0.0;
+        for (const auto& [d, q] : found)
+          sum += std::sqrt(static_cast<double>(d));
+        h_p[static_cast<std::size_t>(i)] = static_cast<float>(sum / double(found.size()));
+      }
+      h_p.erase(std::remove_if(h_p.begin(), h_p.end(), [](float x) { return !(x > 0.f); }),
+                h_p.end());
+      if (!h_p.empty()) {
+        const auto middle = h_p.begin() + static_cast<std::ptrdiff_t>(h_p.size() / 2);
+        std::nth_element(h_p.begin(), middle, h_p.end());
+        cloud_median = *middle;
+      }
+    }
     // One tile's work: its rows' records and its claims on done tiles' slots, as bytes (what a
     // process sends the others under MPI).
     auto computeTile = [&](std::size_t ti, std::vector<char>& bytes) {
@@ -571,6 +751,7 @@ computeTiledRibbons(PointSource& source, const TiledParams& params, TiledRibbonW
       std::vector<std::uint8_t> from_done; // per halo node: its tile is done (final frame)
       std::uint64_t inexact = 0;
       std::size_t widenings = 0;
+      std::vector<std::size_t> inexact_rows; // core rows whose neighbours may lie outside
       for (;;) {
         halo.clear();
         from_done.clear();
@@ -614,6 +795,7 @@ computeTiledRibbons(PointSource& source, const TiledParams& params, TiledRibbonW
         const bool everything = rows.size() == usable;
         double worst = 0;
         inexact = 0;
+        inexact_rows.clear();
         for (std::size_t r = 0; r < core && !everything; ++r) {
           const std::size_t c = table.count(r);
           const double far = c < ask
@@ -625,60 +807,118 @@ computeTiledRibbons(PointSource& source, const TiledParams& params, TiledRibbonW
           if (far >= margin * (1.0 - 1e-6)) {
             ++inexact;
             worst = std::max(worst, far);
+            inexact_rows.push_back(r);
           }
         }
-        if (inexact == 0 || h >= h_cap)
+        // A few points far from the rest (strays: dust, a far outlier) are searched on their own
+        // (below): widening the halo for them loaded up to 125 tiles' points for one stray.
+        if (inexact == 0 || h >= h_cap || inexact <= few_inexact(core))
           break;
         ++widenings;
         h = std::min(h_cap, std::max(2.0 * h, std::isfinite(worst) ? 1.01 * worst : h_cap));
       }
 
-      detail::LocalFrames frames = detail::estimateLocalFrames(
-        rows, table, nullptr, threads, detail::FrameScale{ static_cast<std::size_t>(params.k) });
+      {
+        // The few core rows left inexact, and the halo points among any core row's H_p nearest
+        // whose own neighbours may lie outside the box (the stray rule compares a point's H_p
+        // with theirs), are searched on their own.
+        const bool few = inexact_rows.size() <= few_inexact(core);
+        const Eigen::Vector3d blo = tlo - Eigen::Vector3d::Constant(h);
+        const Eigen::Vector3d bhi = thi + Eigen::Vector3d::Constant(h);
+        std::vector<std::uint8_t> listed(rows.size(), 0);
+        std::vector<std::size_t> own;
+        if (few)
+          for (const std::size_t r : inexact_rows) {
+            listed[r] = 1;
+            own.push_back(r);
+          }
+        for (std::size_t r = 0; r < core && rows.size() < usable; ++r)
+          for (std::size_t j = table.offsets[r];
+               j < std::min(table.offsets[r + 1], table.offsets[r] + std::size_t(params.k));
+               ++j) {
+            const auto q = static_cast<std::size_t>(table.indices[j]);
+            if (q < core || listed[q])
+              continue;
+            const double far = table.count(q) < ask
+                                 ? std::numeric_limits<double>::infinity()
+                                 : std::sqrt(double(table.sqr_distances[table.offsets[q + 1] - 1]));
+            double margin = std::numeric_limits<double>::infinity();
+            for (int a = 0; a < 3; ++a)
+              margin = std::min({ margin, rows.xyz[q][a] - blo[a], bhi[a] - rows.xyz[q][a] });
+            if (far >= margin * (1.0 - 1e-6)) {
+              listed[q] = 1;
+              own.push_back(q);
+            }
+          }
+        if (!own.empty()) {
+          searchOnTheirOwn(tile, core, reach, own, rows, halo, from_done, table);
+          if (few)
+            inexact = 0;
+        }
+      }
+      const detail::FrameScale frame_scale{ static_cast<std::size_t>(params.k) };
+      detail::LocalFrames frames =
+        detail::estimateLocalFrames(rows, table, nullptr, threads, frame_scale);
+      // The records of the halo points of tiles done before (their final frames and links).
+      std::vector<FrameRecord> done_rec(halo.size());
+      for (std::size_t i = 0; i < halo.size();) {
+        if (!from_done[i]) {
+          ++i;
+          continue;
+        }
+        std::size_t j = i + 1; // a run of consecutive nodes, read at once
+        while (j < halo.size() && from_done[j] && halo[j] == halo[j - 1] + 1)
+          ++j;
+        frames_file.readAt(std::uint64_t(halo[i]) * sizeof(FrameRecord),
+                           done_rec.data() + i,
+                           (j - i) * sizeof(FrameRecord));
+        i = j;
+      }
+      // Strays (detail::rejectStrays) among the core and the halo points not done yet, against
+      // this tile's median H_p for the cloud's; a done point keeps its tile's decision (without
+      // a frame there, none here). A halo point judged here and otherwise in its own tile may be
+      // named by a link: such links are taken out once every tile is done.
+      std::uint64_t strays = 0;
+      if (params.reject_strays) {
+        std::vector<std::uint8_t> judged(rows.size(), 1);
+        for (std::size_t i = 0; i < halo.size(); ++i)
+          if (from_done[i]) {
+            judged[core + i] = 0;
+            frames.valid[core + i] = frames.valid[core + i] && done_rec[i].valid;
+          }
+        detail::rejectStrays(table, frame_scale, threads, frames, &judged, cloud_median);
+        for (std::size_t r = 0; r < core; ++r)
+          strays += frames.stray[r];
+      }
       // Halo points of tiles done before keep those tiles' frames, and Alg. 1 starts there.
       std::vector<index_t> preset;
       std::vector<detail::FixedLink> fixed;
       std::vector<std::uint8_t> preset_mutual; // per preset row: its record's mutual bits
-      {
-        std::vector<FrameRecord> rec;
-        for (std::size_t i = 0; i < halo.size();) {
-          if (!from_done[i]) {
-            ++i;
-            continue;
-          }
-          std::size_t j = i + 1; // a run of consecutive nodes, read at once
-          while (j < halo.size() && from_done[j] && halo[j] == halo[j - 1] + 1)
-            ++j;
-          rec.resize(j - i);
-          frames_file.readAt(std::uint64_t(halo[i]) * sizeof(FrameRecord),
-                             rec.data(),
-                             rec.size() * sizeof(FrameRecord));
-          for (std::size_t m = i; m < j; ++m) {
-            const FrameRecord& f = rec[m - i];
-            const std::size_t r = core + m;
-            if (!f.valid || !frames.valid[r]) {
-              frames.valid[r] = frames.valid[r] && f.valid;
-              continue;
-            }
-            frames.alpha1[r] = Eigen::Vector3f(f.a1[0], f.a1[1], f.a1[2]);
-            frames.alpha2[r] = Eigen::Vector3f(f.a2[0], f.a2[1], f.a2[2]);
-            frames.alpha3[r] = Eigen::Vector3f(f.a3[0], f.a3[1], f.a3[2]);
-            frames.oriented[r] = f.oriented;
-            preset.push_back(static_cast<index_t>(r));
-            preset_mutual.push_back(f.mutual);
-            // Its mutual links stay as they were made: into this tile, matched first; elsewhere,
-            // the slot is taken. Its other slots may still find a mate here, as in one piece.
-            for (int sl = 0; sl < 4; ++sl) {
-              const auto g = static_cast<std::size_t>(f.link[sl]);
-              if (f.mutual >> sl & 1)
-                fixed.push_back({ static_cast<index_t>(r),
-                                  sl,
-                                  g >= tile.first && g < tile.first + core
-                                    ? static_cast<index_t>(g - tile.first)
-                                    : index_t{ -1 } });
-            }
-          }
-          i = j;
+      for (std::size_t m = 0; m < halo.size(); ++m) {
+        if (!from_done[m])
+          continue;
+        const FrameRecord& f = done_rec[m];
+        const std::size_t r = core + m;
+        if (!f.valid || !frames.valid[r]) {
+          frames.valid[r] = frames.valid[r] && f.valid;
+          continue;
+        }
+        frames.alpha1[r] = Eigen::Vector3f(f.a1[0], f.a1[1], f.a1[2]);
+        frames.alpha2[r] = Eigen::Vector3f(f.a2[0], f.a2[1], f.a2[2]);
+        frames.alpha3[r] = Eigen::Vector3f(f.a3[0], f.a3[1], f.a3[2]);
+        frames.oriented[r] = f.oriented;
+        preset.push_back(static_cast<index_t>(r));
+        preset_mutual.push_back(f.mutual);
+        // Its mutual links stay as they were made: into this tile, matched first; elsewhere,
+        // the slot is taken. Its other slots may still find a mate here, as in one piece.
+        // A mate here that this tile found a stray is no mate (the link goes at the end).
+        for (int sl = 0; sl < 4; ++sl) {
+          const auto g = static_cast<std::size_t>(f.link[sl]);
+          const bool here = g >= tile.first && g < tile.first + core;
+          if ((f.mutual >> sl & 1) && (!here || frames.valid[g - tile.first]))
+            fixed.push_back({ static_cast<index_t>(r),
+                              sl,
+                              here ? static_cast<index_t>(g - tile.first) : index_t{ -1 } });
         }
       }
       detail::Links links =
@@ -721,6 +961,7 @@ computeTiledRibbons(PointSource& source, const TiledParams& params, TiledRibbonW
       head.halo = halo.size();
       head.widenings = widenings;
       head.linear = 0;
+      head.strays = strays;
       for (std::size_t r = 0; r < core; ++r)
         head.linear += frames.valid[r] && frames.linear[r];
       const std::size_t at = bytes.size();
@@ -787,6 +1028,7 @@ computeTiledRibbons(PointSource& source, const TiledParams& params, TiledRibbonW
         result.halo_points += head.halo;
         result.halo_widenings += head.widenings;
         result.linear_points += head.linear;
+        result.strays += head.strays;
         recs.resize(head.records);
         std::memcpy(
           recs.data(), bytes.data() + at + sizeof head, head.records * sizeof(TileRecord));
@@ -882,6 +1124,17 @@ computeTiledRibbons(PointSource& source, const TiledParams& params, TiledRibbonW
     result.seconds_estimation = seconds(t0);
     if (!keeps_output)
       return result; // rank 0 links and writes
+
+    // A link to a point without a frame: a halo point that one tile framed and its own tile
+    // found a stray (or the other way round). In one piece no link names such a point.
+    for (std::size_t node = 0; node < n; ++node)
+      for (std::vector<index_t>* l : { &whole.left, &whole.right, &whole.up, &whole.down }) {
+        index_t& q = (*l)[node];
+        if (whole.valid[node] && !whole.valid[static_cast<std::size_t>(q)]) {
+          q = static_cast<index_t>(node);
+          ++result.links_to_strays;
+        }
+      }
 
     // 4. Ribbons over the whole cloud.
     t0 = std::chrono::steady_clock::now();

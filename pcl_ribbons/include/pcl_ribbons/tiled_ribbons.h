@@ -194,6 +194,11 @@ struct TiledParams
   bool sensor_viewpoint = false;
   Eigen::Vector3f viewpoint = Eigen::Vector3f::Zero();
   thread_count threads = 0;
+  /**
+   * Strays (dust, flying pixels) get no frame, as RibbonEstimation::setStrayRejection(true) does,
+   * judged within each tile against the tile's median H_p (docs/design.md, "Tiles").
+   */
+  bool reject_strays = true;
   /** Directory of the temporary files (the binned points, the rows waiting to be written). */
   std::string work_dir = "/tmp";
   /** Null: every tile in this process. Else the tiles are shared (TileExchange). */
@@ -223,6 +228,13 @@ struct TiledResult
   std::uint64_t claimed_links = 0;
   /** Points whose neighbours were not certain to be exact (none but isolated far outliers). */
   std::uint64_t inexact_points = 0;
+  /** Points without a frame as strays (TiledParams::reject_strays). */
+  std::uint64_t strays = 0;
+  /**
+   * Links taken out at the end as they named a point without a frame: a halo point framed by one
+   * tile and found a stray by its own (or the other way round).
+   */
+  std::uint64_t links_to_strays = 0;
   /** Points whose frame's neighbourhood lies along one line
    * (RibbonEstimation::getLinearNeighbourhoods). */
   std::uint64_t linear_points = 0;

@@ -266,12 +266,18 @@ inline constexpr int stray_rounds = 2;
  * stray_sparse_spacing times the median H_p of every framed row with a surface variation over
  * stray_variation; they are marked in `stray`. In stray_rounds rounds, each decided on the
  * frames the one before left, so in any order and thread count the same rows. Returns how many.
- * With fewer than 2 * k framed rows there is nothing to compare with: no stray.
+ * With fewer than 2 * k framed rows there is nothing to compare with: no stray. With `judged`,
+ * only the rows where it is non-zero may become strays (a tile's rows whose decision is its own;
+ * a done tile's halo rows keep theirs) and only those are counted; every framed row still counts
+ * in the medians. With `cloud_median` > 0, that is the median H_p the second rule compares with
+ * (a tile's rows are not the cloud's) instead of the framed rows'.
  */
 std::size_t rejectStrays(const NeighbourTable& neighbours,
                          const FrameScale& scale,
                          thread_count threads,
-                         LocalFrames& frames);
+                         LocalFrames& frames,
+                         const std::vector<std::uint8_t>* judged = nullptr,
+                         double cloud_median = 0.0);
 
 /**
  * \brief Optional stage 2b (§6 of the paper): the frames follow a direction field instead of
