@@ -634,10 +634,12 @@ computeTiledRibbons(PointSource& source, const TiledParams& params, TiledRibbonW
       found.resize(keep);
       return found;
     };
-    // Rows `few` of a tile (core rows whose neighbours may lie outside its box) get their exact
-    // neighbours from the whole cloud. The nodes they name that are not rows yet join the halo,
-    // with exact neighbours of their own (their H_p and frames are the one piece's); the nodes
-    // those name join it without neighbours (no frame: positions only).
+    // Rows `few` of a tile (rows whose neighbours may lie outside its box) get their exact
+    // neighbours from the whole cloud. The nodes they name that are not rows yet join the halo
+    // with exact neighbours of their own (their H_p and frames are the one piece's), and so for
+    // own_search_depth levels; the last level's nodes join it without neighbours (no frame:
+    // positions only). Three levels: a stray's decision reads its nearest' H_p (level 1), and in
+    // the second round whether they were strays, which reads theirs (level 2).
     const auto searchOnTheirOwn = [&](const Tile& tile,
                                       std::size_t core,
                                       double reach,
