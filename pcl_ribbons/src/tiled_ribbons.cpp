@@ -210,6 +210,34 @@ subCoord(std::size_t s)
   return c;
 }
 
+/**
+ * Calls f(node) for the nodes of tile `t` (whose cube starts at `olo`, of edge `size`) in the
+ * sub-cells that meet the box [blo, bhi].
+ */
+template<typename F>
+void
+eachNodeInSubsMeeting(const Tile& t,
+                      const Eigen::Vector3d& olo,
+                      double size,
+                      const Eigen::Vector3d& blo,
+                      const Eigen::Vector3d& bhi,
+                      F&& f)
+{
+  const double sub = size / (1 << sub_bits);
+  for (std::size_t s = 0; s < subs; ++s) {
+    if (t.sub[s] == t.sub[s + 1])
+      continue;
+    const auto sc = subCoord(s);
+    bool meets = true;
+    for (int a = 0; a < 3; ++a)
+      meets = meets && olo[a] + sc[a] * sub <= bhi[a] && olo[a] + (sc[a] + 1) * sub >= blo[a];
+    if (!meets)
+      continue;
+    for (std::size_t i = t.first + t.sub[s]; i < t.first + t.sub[s + 1]; ++i)
+      f(i);
+  }
+}
+
 /** Where a run is, for progress. */
 struct Reporter
 {
@@ -581,29 +609,18 @@ computeTiledRibbons(PointSource& source, const TiledParams& params, TiledRibbonW
         const auto c0 = grid.coord(p.x() - r, p.y() - r, p.z() - r);
         const auto c1 = grid.coord(p.x() + r, p.y() + r, p.z() + r);
         const float r2 = static_cast<float>(r * r);
+        const Eigen::Vector3d blo = p.cast<double>() - Eigen::Vector3d::Constant(r);
+        const Eigen::Vector3d bhi = p.cast<double>() + Eigen::Vector3d::Constant(r);
         const auto scan = [&](const Tile& t) {
-          const Eigen::Vector3d olo = grid.tileLo(t.cell);
-          const double sub = grid.size / (1 << sub_bits);
-          for (std::size_t s = 0; s < subs; ++s) {
-            if (t.sub[s] == t.sub[s + 1])
-              continue;
-            const auto sc = subCoord(s);
-            bool meets = true;
-            for (int a = 0; a < 3; ++a)
-              meets =
-                meets && olo[a] + sc[a] * sub <= p[a] + r && olo[a] + (sc[a] + 1) * sub >= p[a] - r;
-            if (!meets)
-              continue;
-            for (std::size_t i = t.first + t.sub[s]; i < t.first + t.sub[s + 1]; ++i) {
-              if (i == node)
-                continue;
-              const Eigen::Vector3f x_c = whole.xyz[i] - centre;
-              const float dx = q[0] - x_c[0], dy = q[1] - x_c[1], dz = q[2] - x_c[2];
-              const float d = dx * dx + dy * dy + dz * dz;
-              if (d <= r2)
-                found.emplace_back(d, static_cast<std::uint32_t>(i));
-            }
-          }
+          eachNodeInSubsMeeting(t, grid.tileLo(t.cell), grid.size, blo, bhi, [&](std::size_t i) {
+            if (i == node)
+              return;
+            const Eigen::Vector3f x_c = whole.xyz[i] - centre;
+            const float dx = q[0] - x_c[0], dy = q[1] - x_c[1], dz = q[2] - x_c[2];
+            const float d = dx * dx + dy * dy + dz * dz;
+            if (d <= r2)
+              found.emplace_back(d, static_cast<std::uint32_t>(i));
+          });
         };
         // Cell by cell where the ball's box holds fewer cells than there are tiles (a ball as wide
         // as a far outlier's would hold billions), else tile by tile.
@@ -737,6 +754,21 @@ computeTiledRibbons(PointSource& source, const TiledParams& params, TiledRibbonW
         cloud_median = *middle;
       }
     }
+    // The farthest of row r's neighbours where a point outside the loaded box [blo, bhi] could be
+    // nearer (its neighbours are then not certain to be exact), else -1.
+    const auto farIfCut = [&](const detail::NeighbourTable& table,
+                              const detail::PointRows& rows,
+                              std::size_t r,
+                              const Eigen::Vector3d& blo,
+                              const Eigen::Vector3d& bhi) {
+      const double far = table.count(r) < ask
+                           ? std::numeric_limits<double>::infinity()
+                           : std::sqrt(double(table.sqr_distances[table.offsets[r + 1] - 1]));
+      double margin = std::numeric_limits<double>::infinity();
+      for (int a = 0; a < 3; ++a)
+        margin = std::min({ margin, rows.xyz[r][a] - blo[a], bhi[a] - rows.xyz[r][a] });
+      return far >= margin * (1.0 - 1e-6) ? far : -1.0;
+    };
     // One tile's work: its rows' records and its claims on done tiles' slots, as bytes (what a
     // process sends the others under MPI).
     auto computeTile = [&](std::size_t ti, std::vector<char>& bytes) {
@@ -762,28 +794,15 @@ computeTiledRibbons(PointSource& source, const TiledParams& params, TiledRibbonW
         const auto tiles_out = static_cast<std::int64_t>(std::ceil(h / grid.size));
         eachNeighbour(tile, tiles_out, [&](std::size_t o) {
           const Tile& other = tiles[o];
-          const Eigen::Vector3d olo = grid.tileLo(other.cell);
-          const double sub = grid.size / (1 << sub_bits);
-          for (std::size_t s = 0; s < subs; ++s) {
-            if (other.sub[s] == other.sub[s + 1])
-              continue;
-            const auto sc = subCoord(s);
-            bool meets = true;
-            for (int a = 0; a < 3; ++a)
-              meets =
-                meets && olo[a] + sc[a] * sub <= bhi[a] && olo[a] + (sc[a] + 1) * sub >= blo[a];
-            if (!meets)
-              continue;
-            for (std::size_t i = other.sub[s]; i < other.sub[s + 1]; ++i) {
-              const std::size_t node = other.first + i;
+          eachNodeInSubsMeeting(
+            other, grid.tileLo(other.cell), grid.size, blo, bhi, [&](std::size_t node) {
               const Eigen::Vector3f& p = whole.xyz[node];
               if (p.x() >= blo.x() && p.x() <= bhi.x() && p.y() >= blo.y() && p.y() <= bhi.y() &&
                   p.z() >= blo.z() && p.z() <= bhi.z()) {
                 halo.push_back(static_cast<index_t>(node));
                 from_done.push_back(other.round < tile.round);
               }
-            }
-          }
+            });
         });
         rows.xyz.assign(whole.xyz.begin() + tile.first, whole.xyz.begin() + tile.first + core);
         for (const index_t q : halo)
@@ -799,14 +818,8 @@ computeTiledRibbons(PointSource& source, const TiledParams& params, TiledRibbonW
         inexact = 0;
         inexact_rows.clear();
         for (std::size_t r = 0; r < core && !everything; ++r) {
-          const std::size_t c = table.count(r);
-          const double far = c < ask
-                               ? std::numeric_limits<double>::infinity()
-                               : std::sqrt(double(table.sqr_distances[table.offsets[r + 1] - 1]));
-          double margin = std::numeric_limits<double>::infinity();
-          for (int a = 0; a < 3; ++a)
-            margin = std::min({ margin, rows.xyz[r][a] - blo[a], bhi[a] - rows.xyz[r][a] });
-          if (far >= margin * (1.0 - 1e-6)) {
+          const double far = farIfCut(table, rows, r, blo, bhi);
+          if (far >= 0.0) {
             ++inexact;
             worst = std::max(worst, far);
             inexact_rows.push_back(r);
@@ -841,13 +854,7 @@ computeTiledRibbons(PointSource& source, const TiledParams& params, TiledRibbonW
             const auto q = static_cast<std::size_t>(table.indices[j]);
             if (q < core || listed[q])
               continue;
-            const double far = table.count(q) < ask
-                                 ? std::numeric_limits<double>::infinity()
-                                 : std::sqrt(double(table.sqr_distances[table.offsets[q + 1] - 1]));
-            double margin = std::numeric_limits<double>::infinity();
-            for (int a = 0; a < 3; ++a)
-              margin = std::min({ margin, rows.xyz[q][a] - blo[a], bhi[a] - rows.xyz[q][a] });
-            if (far >= margin * (1.0 - 1e-6)) {
+            if (farIfCut(table, rows, q, blo, bhi) >= 0.0) {
               listed[q] = 1;
               own.push_back(q);
             }
