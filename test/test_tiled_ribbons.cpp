@@ -228,10 +228,13 @@ TEST(TiledRibbons, AgainstOnePieceOnTwoHundredThousandPointsInManyTiles)
 
 TEST(TiledRibbons, SameResultForAnyThreadCount)
 {
-  const auto cloud = quality_clouds::randomResampling(
-    std::string(PCL_RIBBONS_TEST_DATA) + "/bun_zipper.ply", 60000, 3);
+  // With 1% strays (the cloud's median H_p is taken in parallel, strays judged in each tile).
+  const auto cloud =
+    quality_clouds::withStrays(*quality_clouds::randomResampling(
+                                 std::string(PCL_RIBBONS_TEST_DATA) + "/bun_zipper.ply", 60000, 3),
+                               0.01);
   MemoryWriter one, two;
-  runTiled(*cloud, tile, 7, 1, one);
+  EXPECT_GT(runTiled(*cloud, tile, 7, 1, one).strays, 300u);
   runTiled(*cloud, tile, 7, 2, two);
   ASSERT_EQ(one.rows.size(), two.rows.size());
   EXPECT_EQ(std::memcmp(one.rows.data(), two.rows.data(), one.rows.size() * sizeof(FrameRow)), 0);
@@ -408,10 +411,14 @@ private:
 
 TEST(TiledRibbons, TilesSharedAmongThreeProcessesGiveTheSameResult)
 {
-  const auto cloud = quality_clouds::randomResampling(
-    std::string(PCL_RIBBONS_TEST_DATA) + "/bun_zipper.ply", 60000, 6);
+  // With 1% strays: their decisions (and the links taken out for them) are the same too.
+  const auto cloud =
+    quality_clouds::withStrays(*quality_clouds::randomResampling(
+                                 std::string(PCL_RIBBONS_TEST_DATA) + "/bun_zipper.ply", 60000, 6),
+                               0.01);
   MemoryWriter alone;
-  runTiled(*cloud, tile, 3, 1, alone);
+  const TiledResult one = runTiled(*cloud, tile, 3, 1, alone);
+  EXPECT_GT(one.strays, 300u);
 
   pcl::PCLPointCloud2 c2;
   pcl::toPCLPointCloud2(*cloud, c2);
@@ -444,6 +451,8 @@ TEST(TiledRibbons, TilesSharedAmongThreeProcessesGiveTheSameResult)
     0);
   EXPECT_EQ(writers[0].ribbons, alone.ribbons);
   EXPECT_EQ(results[0].valid, results[1].valid);
+  EXPECT_EQ(results[0].strays, one.strays);
+  EXPECT_EQ(results[2].strays, one.strays);
   EXPECT_GT(results[0].claimed_links, 0u);
 }
 

@@ -584,8 +584,10 @@ computeTiledRibbons(PointSource& source, const TiledParams& params, TiledRibbonW
     std::stable_sort(schedule.begin(), schedule.end(), [&](std::size_t a, std::size_t b) {
       return tiles[a].round < tiles[b].round;
     });
-    // Levels of searchOnTheirOwn: the rows, the nodes they name, the nodes those name.
-    constexpr int own_search_depth = 3;
+    // Levels of searchOnTheirOwn: the rows, then the nodes among each level's k nearest. Four
+    // gave the one piece's strays row for row in the test (60,600 points: 0 of 517 differ; the
+    // 101k dust cloud 890 of 891); three left 7 and 879.
+    constexpr int own_search_depth = 4;
     // Inexact core rows a tile searches on their own instead of widening its halo for them.
     const auto few_inexact = [](std::size_t core) { return std::max<std::size_t>(256, core / 32); };
     std::vector<std::size_t> firsts(tiles.size());
@@ -652,11 +654,11 @@ computeTiledRibbons(PointSource& source, const TiledParams& params, TiledRibbonW
       return found;
     };
     // Rows `few` of a tile (rows whose neighbours may lie outside its box) get their exact
-    // neighbours from the whole cloud. The nodes they name that are not rows yet join the halo
-    // with exact neighbours of their own (their H_p and frames are the one piece's), and so for
-    // own_search_depth levels; the last level's nodes join it without neighbours (no frame:
-    // positions only). Three levels: a stray's decision reads its nearest' H_p (level 1), and in
-    // the second round whether they were strays, which reads theirs (level 2).
+    // neighbours from the whole cloud. The nodes they name that are not rows yet join the halo;
+    // those among a row's k nearest get exact neighbours of their own (their H_p and frames are
+    // the one piece's), level after level for own_search_depth levels, as a stray's decision
+    // reads its k nearest' H_p and, in its second round, whether they were strays, which reads
+    // theirs. The others join without neighbours (no frame: positions for the PCA).
     const auto searchOnTheirOwn = [&](const Tile& tile,
                                       std::size_t core,
                                       double reach,
@@ -684,22 +686,37 @@ computeTiledRibbons(PointSource& source, const TiledParams& params, TiledRibbonW
       };
       std::map<std::size_t, std::vector<std::pair<float, index_t>>> answers; // row -> neighbours
       std::vector<std::size_t> level = few;
-      for (int depth = 0; depth < own_search_depth; ++depth) {
-        std::vector<std::size_t> next;
-        for (const std::size_t r : level) {
+      const std::size_t first_added = rows.xyz.size();
+      std::vector<std::uint8_t> queued; // per row added: searched, or to be
+      for (int depth = 0; depth < own_search_depth && !level.empty(); ++depth) {
+        // The level's searches in parallel, then their nodes made rows in order.
+        std::vector<std::vector<std::pair<float, std::uint32_t>>> found(level.size());
+#pragma omp parallel for num_threads(threads) schedule(dynamic, 1)
+        for (std::ptrdiff_t i = 0; i < static_cast<std::ptrdiff_t>(level.size()); ++i) {
+          const std::size_t r = level[static_cast<std::size_t>(i)];
           const std::size_t node = r < core ? tile.first + r : halo[r - core];
           // From the row's farthest so far (its ask nearest then lie within), else the tile's
           // typical reach.
           const double start = r < table.rows() && table.count(r) > 0
                                  ? std::sqrt(double(table.sqr_distances[table.offsets[r + 1] - 1]))
                                  : reach;
-          auto& mine = answers[r];
-          for (const auto& [d, q] : nearestInWhole(node, start, ask)) {
-            const std::size_t before = rows.xyz.size();
-            const index_t qr = rowOf(q);
-            mine.emplace_back(d, qr);
-            if (depth + 1 < own_search_depth && rows.xyz.size() > before)
-              next.push_back(static_cast<std::size_t>(qr)); // new: its own neighbours next
+          found[static_cast<std::size_t>(i)] = nearestInWhole(node, start, ask);
+        }
+        std::vector<std::size_t> next;
+        for (std::size_t i = 0; i < level.size(); ++i) {
+          auto& mine = answers[level[i]];
+          for (std::size_t j = 0; j < found[i].size(); ++j) {
+            const auto [d, q] = found[i][j];
+            const auto qr = static_cast<std::size_t>(rowOf(q));
+            mine.emplace_back(d, static_cast<index_t>(qr));
+            // A row added here among the H_p's nearest: its own neighbours at the next level
+            // (the stray rule reads only those; the rest are positions for the PCA).
+            queued.resize(rows.xyz.size(), 0);
+            if (depth + 1 < own_search_depth && qr >= first_added && !queued[qr] &&
+                j < static_cast<std::size_t>(params.k)) {
+              queued[qr] = 1;
+              next.push_back(qr);
+            }
           }
         }
         level = std::move(next);

@@ -195,8 +195,8 @@ struct TiledParams
   Eigen::Vector3f viewpoint = Eigen::Vector3f::Zero();
   thread_count threads = 0;
   /**
-   * Strays (dust, flying pixels) get no frame, as RibbonEstimation::setStrayRejection(true) does,
-   * judged within each tile against the tile's median H_p (docs/design.md, "Tiles").
+   * Strays (dust, flying pixels) get no frame, as RibbonEstimation::setStrayRejection(true) does:
+   * judged within each tile against the cloud's median H_p (docs/design.md, "Tiles").
    */
   bool reject_strays = true;
   /** Directory of the temporary files (the binned points, the rows waiting to be written). */
@@ -226,7 +226,10 @@ struct TiledResult
   std::uint64_t cross_tile_links = 0;
   /** Points of tiles done before whose free link slot a later tile's point took (mutually). */
   std::uint64_t claimed_links = 0;
-  /** Points whose neighbours were not certain to be exact (none but isolated far outliers). */
+  /**
+   * Points whose neighbours were not certain to be exact: a tile's, where more than a few were
+   * beyond a halo of twice its edge (a few are searched on their own in the whole cloud).
+   */
   std::uint64_t inexact_points = 0;
   /** Points without a frame as strays (TiledParams::reject_strays). */
   std::uint64_t strays = 0;
