@@ -224,7 +224,30 @@ eachNodeInSubsMeeting(const Tile& t,
                       F&& f)
 {
   const double sub = size / (1 << sub_bits);
-  for (std::size_t s = 0; s < subs; ++s) {
+  // The sub-cells' range on each axis (one wider each way: the test below decides), then the
+  // sub-cells in it in their order (Morton, as the nodes lie).
+  int from[3], to[3];
+  for (int a = 0; a < 3; ++a) {
+    const double l = std::floor((blo[a] - olo[a]) / sub) - 1,
+                 h = std::floor((bhi[a] - olo[a]) / sub) + 1;
+    from[a] = static_cast<int>(std::clamp(l, 0.0, double((1 << sub_bits) - 1)));
+    to[a] = static_cast<int>(std::clamp(h, 0.0, double((1 << sub_bits) - 1)));
+  }
+  std::array<std::uint16_t, subs> in_range;
+  std::size_t count = 0;
+  for (int z = from[2]; z <= to[2]; ++z)
+    for (int y = from[1]; y <= to[1]; ++y)
+      for (int x = from[0]; x <= to[0]; ++x) {
+        const int c[3] = { x, y, z };
+        std::size_t s = 0;
+        for (int l = 0; l < sub_bits; ++l)
+          for (int a = 0; a < 3; ++a)
+            s |= static_cast<std::size_t>((c[a] >> l) & 1) << (3 * l + a);
+        in_range[count++] = static_cast<std::uint16_t>(s);
+      }
+  std::sort(in_range.begin(), in_range.begin() + static_cast<std::ptrdiff_t>(count));
+  for (std::size_t k = 0; k < count; ++k) {
+    const std::size_t s = in_range[k];
     if (t.sub[s] == t.sub[s + 1])
       continue;
     const auto sc = subCoord(s);
@@ -750,6 +773,7 @@ computeTiledRibbons(PointSource& source, const TiledParams& params, TiledRibbonW
       std::vector<double> reach_of(tiles.size(), -1.0);
       for (std::size_t t = 0; t < tiles.size(); ++t) // the start of each tile's searches
         reach_of[t] = detail::typicalReach(whole.xyz[tiles[t].first].data(), tiles[t].count, ask);
+      std::fprintf(stderr, "reach %.3f s\n", seconds(tdbg));
       std::vector<float> h_p(samples, std::numeric_limits<float>::quiet_NaN());
       const auto k_h = static_cast<std::size_t>(params.k);
 #pragma omp parallel for num_threads(threads) schedule(dynamic, 64)
@@ -771,6 +795,7 @@ computeTiledRibbons(PointSource& source, const TiledParams& params, TiledRibbonW
         cloud_median = *middle;
       }
     }
+    std::fprintf(stderr, "median %.3f s\n", seconds(tdbg));
     // The farthest of row r's neighbours where a point outside the loaded box [blo, bhi] could be
     // nearer (its neighbours are then not certain to be exact), else -1.
     const auto farIfCut = [&](const detail::NeighbourTable& table,
