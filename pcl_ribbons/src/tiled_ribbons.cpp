@@ -773,7 +773,6 @@ computeTiledRibbons(PointSource& source, const TiledParams& params, TiledRibbonW
       std::vector<double> reach_of(tiles.size(), -1.0);
       for (std::size_t t = 0; t < tiles.size(); ++t) // the start of each tile's searches
         reach_of[t] = detail::typicalReach(whole.xyz[tiles[t].first].data(), tiles[t].count, ask);
-      std::fprintf(stderr, "reach %.3f s\n", seconds(tdbg));
       std::vector<float> h_p(samples, std::numeric_limits<float>::quiet_NaN());
       const auto k_h = static_cast<std::size_t>(params.k);
 #pragma omp parallel for num_threads(threads) schedule(dynamic, 64)
@@ -795,7 +794,6 @@ computeTiledRibbons(PointSource& source, const TiledParams& params, TiledRibbonW
         cloud_median = *middle;
       }
     }
-    std::fprintf(stderr, "median %.3f s\n", seconds(tdbg));
     // The farthest of row r's neighbours where a point outside the loaded box [blo, bhi] could be
     // nearer (its neighbours are then not certain to be exact), else -1.
     const auto farIfCut = [&](const detail::NeighbourTable& table,
