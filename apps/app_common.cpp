@@ -172,6 +172,8 @@ estimateAndLink(const typename pcl::PointCloud<PointT>::Ptr& cloud,
   c.normals_opposite = est.getInputNormalsOppositeShare();
   c.normal_signs_dropped = est.getInputNormalSignsDropped();
   c.strays = est.getStrayPoints();
+  c.two_layers = est.getTwoLayerShare();
+  c.two_layer_separation = est.getTwoLayerSeparation();
   if (r.valid == 0)
     throw Failure(no_finite_point,
                   "no point has a frame: the cloud is degenerate (all points identical or on one "
@@ -1242,6 +1244,18 @@ inputCautions(const InputCautions& c)
                   "pixels): no frame, nothing drawn (--keep-strays frames them)",
                   c.strays,
                   c.strays == 1 ? "point lies" : "points lie");
+    out.emplace_back(b);
+  }
+  if (c.two_layers >= pcl_ribbons::detail::two_layer_warning_share) {
+    std::snprintf(b,
+                  sizeof b,
+                  "%.1f%% of the neighbourhoods hold two surfaces about %.1f point spacings apart "
+                  "(overlapping scans not registered onto each other, or both sides of a sheet "
+                  "thinner than the neighbourhood): the ribbons hop between them and come out "
+                  "short; register the scans onto each other first (PCL's "
+                  "IterativeClosestPoint), or make ribbons of each scan on its own",
+                  100.0 * c.two_layers,
+                  c.two_layer_separation);
     out.emplace_back(b);
   }
   if (c.normal_signs_dropped) {

@@ -181,6 +181,9 @@ struct InputCautions
   bool normal_signs_dropped = false;
   /** Points without a frame because they were strays (getStrayPoints). */
   std::size_t strays = 0;
+  /** getTwoLayerShare, getTwoLayerSeparation: overlapping scans not registered. */
+  double two_layers = 0.0;
+  double two_layer_separation = 0.0;
 };
 
 /** The cautions for the user, a sentence each (the tool's report, the viewer's start). */

@@ -262,6 +262,9 @@ statsHead(const Request& q, const Made& m, nlohmann::ordered_json parameters)
   j["outliers_removed"] = m.outliers;
   // Points far off the surface their neighbours sample: no frame (RibbonEstimation's strays).
   j["strays"] = m.cautions.strays;
+  // Neighbourhoods holding two surfaces a little apart (getTwoLayerShare); one piece only.
+  j["two_layers"] = { { "share", m.cautions.two_layers },
+                      { "separation", m.cautions.two_layer_separation } };
   // Points whose frame's neighbourhood lies along one line even over the wide one (scan lines
   // farther apart than it reaches): their normals are the noise's.
   j["linear_neighbourhoods"] = m.cautions.linear;

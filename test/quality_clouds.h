@@ -61,19 +61,25 @@ nonUniformTube(int n = 20000, unsigned seed = 6)
  * A range scan of a triangle mesh seen from +z: an orthographic z-buffer of size x size over the
  * mesh's x-y extent, one point per covered pixel at the nearest surface, plus depth noise. With
  * `row_step` > 1 only every row_step-th pixel row is kept: scan lines row_step times farther apart
- * than the points along them, as a laser line scanner or a spinning LiDAR's rings give.
+ * than the points along them, as a laser line scanner or a spinning LiDAR's rings give. With a
+ * `view`, the mesh is seen turned by it (the scan is of view * mesh) and the points are turned
+ * back.
  */
 inline Cloud::Ptr
 singleViewScan(const std::string& mesh_path,
                int size = 260,
                float noise = 2e-4f,
                unsigned seed = 7,
-               int row_step = 1)
+               int row_step = 1,
+               const Eigen::Matrix3f* view = nullptr)
 {
   pcl::PolygonMesh mesh;
   pcl::io::loadPLYFile(mesh_path, mesh);
   Cloud v;
   pcl::fromPCLPointCloud2(mesh.cloud, v);
+  if (view)
+    for (auto& p : v)
+      p.getVector3fMap() = *view * p.getVector3fMap();
   Eigen::Vector3f lo = Eigen::Vector3f::Constant(std::numeric_limits<float>::max()), hi = -lo;
   for (const auto& p : v) {
     lo = lo.cwiseMin(p.getVector3fMap());
@@ -126,6 +132,9 @@ singleViewScan(const std::string& mesh_path,
         cloud->push_back(
           pcl::PointXYZ(lo.x() + (x + 0.5f) * pixel, lo.y() + (y + 0.5f) * pixel, d + g(rng)));
     }
+  if (view)
+    for (auto& p : *cloud)
+      p.getVector3fMap() = view->transpose() * p.getVector3fMap();
   std::shuffle(cloud->begin(), cloud->end(), rng);
   return cloud;
 }
@@ -233,10 +242,6 @@ poissonDiskResampling(const std::string& mesh_path,
   return cloud;
 }
 
-/**
- * A single-view scan (singleViewScan) with range noise of about the point spacing (one pixel),
- * as a Kinect-class sensor gives at range.
- */
 /** The pixel (point spacing) of singleViewScan at `size`: the mesh's larger x-y extent over it. */
 inline float
 scanPixel(const std::string& mesh_path, int size)
@@ -250,10 +255,40 @@ scanPixel(const std::string& mesh_path, int size)
   return std::max(hi.x() - lo.x(), hi.y() - lo.y()) / static_cast<float>(size);
 }
 
+/**
+ * A single-view scan (singleViewScan) with range noise of about the point spacing (one pixel),
+ * as a Kinect-class sensor gives at range.
+ */
 inline Cloud::Ptr
 noisySingleViewScan(const std::string& mesh_path, int size = 260, unsigned seed = 7)
 {
   return singleViewScan(mesh_path, size, scanPixel(mesh_path, size), seed);
+}
+
+/**
+ * `views` single-view scans (singleViewScan, light noise) from azimuths evenly around y, merged
+ * as overlapping scans are; each after the first moved by `offset` pixels (the scan's spacing) in
+ * a random direction, as a registration left off by that much leaves them.
+ */
+inline Cloud::Ptr
+misregisteredViews(const std::string& mesh_path, int views, float offset, unsigned seed = 11)
+{
+  const float pixel = scanPixel(mesh_path, 260);
+  std::mt19937 rng(seed);
+  std::normal_distribution<float> g(0.f, 1.f);
+  auto all = pcl::make_shared<Cloud>();
+  for (int i = 0; i < views; ++i) {
+    const Eigen::Matrix3f turn =
+      Eigen::AngleAxisf(static_cast<float>(2.0 * M_PI * i / views), Eigen::Vector3f::UnitY())
+        .toRotationMatrix();
+    const auto scan =
+      singleViewScan(mesh_path, 260, 2e-4f, seed + static_cast<unsigned>(i), 1, &turn);
+    Eigen::Vector3f t(g(rng), g(rng), g(rng));
+    t = i == 0 ? Eigen::Vector3f::Zero() : Eigen::Vector3f(t.normalized() * offset * pixel);
+    for (const auto& p : *scan)
+      all->push_back(pcl::PointXYZ(p.x + t.x(), p.y + t.y(), p.z + t.z()));
+  }
+  return all;
 }
 
 /**

@@ -1002,6 +1002,31 @@ TEST(PcdToRibbons, StraysHaveNoFrameUnlessKept)
   }
 }
 
+TEST(PcdToRibbons, MisregisteredScansAreSaid)
+{
+  // Overlapping scans left 3 spacings apart: the tool says so (and how far), and the stats hold
+  // the share; the registered scans are said nothing.
+  const std::string mesh = test_clouds::dataPath("bun_zipper.ply");
+  for (const float offset : { 3.f, 0.f }) {
+    const std::string input = tmp("views.pcd");
+    ASSERT_EQ(
+      pcl::io::savePCDFileBinary(input, *quality_clouds::misregisteredViews(mesh, 4, offset)), 0);
+    nlohmann::json j;
+    const std::string report = toolReport(input, j);
+    const double share = j["two_layers"]["share"].get<double>();
+    const bool said = report.find("two surfaces") != std::string::npos;
+    if (offset > 0.f) {
+      EXPECT_GT(share, 0.06);
+      EXPECT_TRUE(said) << report;
+      EXPECT_NE(report.find("register"), std::string::npos) << report;
+    }
+    else {
+      EXPECT_LT(share, 0.005);
+      EXPECT_FALSE(said) << report;
+    }
+  }
+}
+
 TEST(PcdToRibbons, RemoveOutliersTakesOutWhatPclsStatisticalFilterDoes)
 {
   // bun_zipper's vertices and a tenth as many points at random in their box (flying pixels).

@@ -436,6 +436,42 @@ TEST(RibbonEstimation, RangeNoiseCostsTheNormalsNoMoreThanPCLsOverTheSameNeighbo
   }
 }
 
+TEST(RibbonEstimation, TwoLayersOfMisregisteredScansAreFound)
+{
+  // Four light-noise scans of the bunny from around it, merged: registered, then each but the
+  // first moved by 3 spacings (a registration left off). Measured: 11.5% of the neighbourhoods of
+  // the misregistered ones hold two layers (1 spacing off: 5%), none of the registered ones,
+  // under 0.2% on the clean and the real clouds (car6, sparse LiDAR of two cars: 0.8%).
+  const std::string mesh = test_clouds::dataPath("bun_zipper.ply");
+  const auto share = [&](const quality_clouds::Cloud::ConstPtr& cloud, double* separation) {
+    pcl_ribbons::RibbonEstimation<pcl::PointXYZ> est;
+    est.setInputCloud(cloud);
+    pcl::PointCloud<pcl_ribbons::RibbonFrame> frames;
+    est.compute(frames);
+    if (separation)
+      *separation = est.getTwoLayerSeparation();
+    return est.getTwoLayerShare();
+  };
+  double apart = 0.0;
+  const double off = share(quality_clouds::misregisteredViews(mesh, 4, 3.f), &apart);
+  std::printf("two layers: 3 spacings off %.4f (%.2f H_p apart)\n", off, apart);
+  EXPECT_GT(off, 0.06);
+  // 3 spacings in a random direction: about 0.9 H_p along the normals (H_p here: the mean
+  // distance to 12 nearest of two scans' points).
+  EXPECT_GT(apart, 0.5);
+  EXPECT_LT(apart, 3.0);
+  EXPECT_GT(off, pcl_ribbons::detail::two_layer_warning_share);
+  for (const auto& [name, cloud] :
+       std::vector<std::pair<std::string, quality_clouds::Cloud::ConstPtr>>{
+         { "registered", quality_clouds::misregisteredViews(mesh, 4, 0.f) },
+         { "bun_zipper", test_clouds::bunnyMesh().cloud },
+         { "noisy scan", quality_clouds::noisySingleViewScan(mesh) } }) {
+    const double clean = share(cloud, nullptr);
+    std::printf("two layers: %s %.4f\n", name.c_str(), clean);
+    EXPECT_LT(clean, 0.005) << name;
+  }
+}
+
 TEST(RibbonEstimation, StraysHaveNoFrameAtAnyThreadCountUnlessKept)
 {
   // 30k points on bun_zipper's faces and 1% strays in their box: the same rows are strays at 1

@@ -174,6 +174,17 @@ public:
   std::size_t getStrayPoints() const { return stray_points_; }
 
   /**
+   * \brief Of the last compute()'s neighbourhoods (every 16th), the share holding two surfaces a
+   * little apart, and their median distance apart over H_p (detail::twoLayers): overlapping scans
+   * not registered onto each other, or both sides of a sheet thinner than the neighbourhood. The
+   * normals hold, but links hop between the layers and the ribbons come out short; from
+   * detail::two_layer_warning_share (3%) up, compute() warns. 0 on the clouds measured without
+   * (docs/design.md, "Input").
+   */
+  double getTwoLayerShare() const { return two_layers_.share; }
+  double getTwoLayerSeparation() const { return two_layers_.separation; }
+
+  /**
    * \brief floatStepOverSpacing (ribbon_statistics.h) of the last compute()'s points: from
    * float_step_warning up their positions were rounded when stored as float, and compute() warns.
    */
@@ -308,6 +319,7 @@ private:
   double float_step_ = 0.0;
   bool reject_strays_ = true;
   std::size_t stray_points_ = 0;
+  detail::TwoLayers two_layers_;
   bool use_point_normals_ = true;
   int wide_k_ = default_wide_k;
   LinkParams link_params_;

@@ -279,6 +279,39 @@ std::size_t rejectStrays(const NeighbourTable& neighbours,
                          const std::vector<std::uint8_t>* judged = nullptr,
                          double cloud_median = 0.0);
 
+/** \brief twoLayers samples every this many rows (in spatial order). */
+inline constexpr std::size_t two_layer_stride = 16;
+/**
+ * \brief A neighbourhood holds two layers where its offsets along the normal have a kurtosis
+ * (fourth moment over the squared second) under this (two equal layers: 1, noise on one layer:
+ * 3) and spread over two_layer_spread H_p (below it, layers within the noise).
+ */
+inline constexpr double two_layer_kurtosis = 1.6;
+inline constexpr double two_layer_spread = 0.25;
+/** \brief RibbonEstimation warns from this share of two-layer neighbourhoods up. */
+inline constexpr double two_layer_warning_share = 0.03;
+
+/** \brief What twoLayers found. */
+struct TwoLayers
+{
+  std::size_t sampled = 0; ///< framed rows looked at
+  double share = 0.0;      ///< of them, those whose neighbourhood holds two layers
+  /** Median distance between the two layers where there are two, over the row's H_p. */
+  double separation = 0.0;
+};
+
+/**
+ * \brief Neighbourhoods holding two surfaces a little apart (overlapping scans not registered
+ * onto each other, or both sides of a sheet thinner than the neighbourhood), on every
+ * two_layer_stride-th framed row: the offsets of the row and its neighbours along its normal from
+ * their mean, with a kurtosis under two_layer_kurtosis and a spread over two_layer_spread H_p.
+ * Two layers d apart put half the points at +d/2 and half at -d/2: d is twice the spread. The
+ * frames' normals hold (the layers are parallel), but links hop between the layers. Read only.
+ */
+TwoLayers twoLayers(const PointRows& points,
+                    const NeighbourTable& neighbours,
+                    const LocalFrames& frames);
+
 /**
  * \brief Optional stage 2b (§6 of the paper): the frames follow a direction field instead of
  * Alg. 1's carried axis.

@@ -235,6 +235,7 @@ RibbonEstimation<PointInT, PointOutT>::computeFeature(PointCloudOut& output)
   input_normal_signs_dropped_ = false;
   float_step_ = 0.0;
   stray_points_ = 0;
+  two_layers_ = detail::TwoLayers{};
   PCL_DEBUG("[pcl_ribbons::%s::compute] %zu points, %d threads.\n",
             getClassName().c_str(),
             static_cast<std::size_t>(indices_->size()),
@@ -275,6 +276,16 @@ RibbonEstimation<PointInT, PointOutT>::computeFeature(PointCloudOut& output)
                stray_points_,
                stray_points_ == 1 ? "point lies" : "points lie");
   }
+  two_layers_ = detail::twoLayers(rows, neighbours, frames);
+  if (two_layers_.share >= detail::two_layer_warning_share)
+    PCL_WARN("[pcl_ribbons::%s::compute] %.1f%% of the neighbourhoods hold two surfaces about "
+             "%.1f times the point spacing H_p apart (overlapping scans not registered onto each "
+             "other, or both sides of a sheet thinner than the neighbourhood): the ribbons hop "
+             "between them. Register the scans onto each other first (pcl::"
+             "IterativeClosestPoint), or estimate each scan on its own.\n",
+             getClassName().c_str(),
+             100.0 * two_layers_.share,
+             two_layers_.separation);
   timings_.frames = clock.lap();
   linear_points_ = frames.linearRows();
   if (frames.given_pairs > 0)
