@@ -178,8 +178,8 @@ public:
    * little apart, and their median distance apart over H_p (detail::twoLayers): overlapping scans
    * not registered onto each other, or both sides of a sheet thinner than the neighbourhood. The
    * normals hold, but links hop between the layers and the ribbons come out short; from
-   * detail::two_layer_warning_share (3%) up, compute() warns. 0 on the clouds measured without
-   * (docs/design.md, "Input").
+   * detail::two_layer_warning_share (3%) up, compute() warns. Under 1% on every clean or real
+   * cloud measured, 12% on scans left 3 spacings apart (docs/design.md, "Input").
    */
   double getTwoLayerShare() const { return two_layers_.share; }
   double getTwoLayerSeparation() const { return two_layers_.separation; }
