@@ -44,6 +44,11 @@ x "$tool" "$clouds/line_scan.pcd" --size 500x500 -q --png docs/images/line_scan_
 x "$tool" "$clouds/dust.pcd" --size 500x500 -q --png docs/images/dust_hatching.png
 x "$tool" "$clouds/dust.pcd" --size 500x500 -q --keep-strays \
   --png docs/images/dust_hatching_keep_strays.png
+# The same in 46 tiles of 5 cm, the ribbons file drawn as it is. (The "before" picture beside it,
+# docs/images/dust_tiled_hatching_before.png, came from 237619e, when tiles kept strays.)
+"$tool" "$clouds/dust.pcd" --tile-size 0.05 -q -o "$clouds/dust_tiled.ply"
+x "$tool" --ribbons-input "$clouds/dust_tiled.ply" --size 500x500 -q \
+  --png docs/images/dust_tiled_hatching.png
 # Tiles: 300,000 random points in one piece and in 79 tiles (a ribbons file drawn as it is).
 "$build/benchmark/make_clouds" random 300000 "$clouds/random300k.pcd" >/dev/null
 x "$tool" "$clouds/random300k.pcd" --style cross --size 500x500 -q \
