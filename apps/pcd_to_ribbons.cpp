@@ -262,7 +262,7 @@ statsHead(const Request& q, const Made& m, nlohmann::ordered_json parameters)
   j["outliers_removed"] = m.outliers;
   // Points far off the surface their neighbours sample: no frame (RibbonEstimation's strays).
   j["strays"] = m.cautions.strays;
-  // Neighbourhoods holding two surfaces a little apart (getTwoLayerShare); one piece only.
+  // Neighbourhoods holding two surfaces a little apart (getTwoLayerShare).
   j["two_layers"] = { { "share", m.cautions.two_layers },
                       { "separation", m.cautions.two_layer_separation } };
   // Points whose frame's neighbourhood lies along one line even over the wide one (scan lines
@@ -632,6 +632,8 @@ runTiled(const Request& q, OutputFiles& files)
   m.duplicates = r.duplicates;
   m.cautions.linear = r.linear_points;
   m.cautions.strays = r.strays;
+  m.cautions.two_layers = r.two_layer_share;
+  m.cautions.two_layer_separation = r.two_layer_separation;
   m.cautions.framed = r.valid - std::min(r.valid, r.duplicates);
   m.cautions.searched = searchedNeighbours(po);
   m.cautions.float_step = r.float_step_over_spacing;

@@ -1004,15 +1004,16 @@ TEST(PcdToRibbons, StraysHaveNoFrameUnlessKept)
 
 TEST(PcdToRibbons, MisregisteredScansAreSaid)
 {
-  // Overlapping scans left 3 spacings apart: the tool says so (and how far), and the stats hold
-  // the share; the registered scans are said nothing.
+  // Overlapping scans left 3 spacings apart: the tool says so (and how far), whole and in tiles,
+  // and the stats hold the share; the registered scans are said nothing.
   const std::string mesh = test_clouds::dataPath("bun_zipper.ply");
-  for (const float offset : { 3.f, 0.f }) {
+  for (const auto& [offset, tiled] :
+       std::vector<std::pair<float, bool>>{ { 3.f, false }, { 3.f, true }, { 0.f, false } }) {
     const std::string input = tmp("views.pcd");
     ASSERT_EQ(
       pcl::io::savePCDFileBinary(input, *quality_clouds::misregisteredViews(mesh, 4, offset)), 0);
     nlohmann::json j;
-    const std::string report = toolReport(input, j);
+    const std::string report = toolReport(input + (tiled ? " --tile-size 0.05" : ""), j);
     const double share = j["two_layers"]["share"].get<double>();
     const bool said = report.find("two surfaces") != std::string::npos;
     if (offset > 0.f) {

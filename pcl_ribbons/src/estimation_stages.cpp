@@ -807,15 +807,34 @@ estimateLocalFrames(const PointRows& points,
 }
 
 TwoLayers
-twoLayers(const PointRows& points, const NeighbourTable& neighbours, const LocalFrames& frames)
+twoLayersOf(std::vector<float> apart, std::size_t sampled)
 {
   TwoLayers out;
-  std::vector<double> apart;
+  out.sampled = sampled;
+  if (sampled > 0)
+    out.share = static_cast<double>(apart.size()) / static_cast<double>(sampled);
+  out.apart = apart;
+  if (!apart.empty()) {
+    const auto middle = apart.begin() + static_cast<std::ptrdiff_t>(apart.size() / 2);
+    std::nth_element(apart.begin(), middle, apart.end());
+    out.separation = *middle;
+  }
+  return out;
+}
+
+TwoLayers
+twoLayers(const PointRows& points,
+          const NeighbourTable& neighbours,
+          const LocalFrames& frames,
+          std::size_t rows)
+{
+  std::size_t sampled = 0;
+  std::vector<float> apart;
   std::vector<double> d;
-  for (std::size_t r = 0; r < frames.size(); r += two_layer_stride) {
+  for (std::size_t r = 0; r < std::min(rows, frames.size()); r += two_layer_stride) {
     if (!frames.valid[r] || neighbours.count(r) < 8)
       continue;
-    ++out.sampled;
+    ++sampled;
     const Eigen::Vector3d n = frames.alpha3[r].cast<double>();
     const Eigen::Vector3d p = points.xyz[r].cast<double>();
     d.assign(1, 0.0); // the row itself
@@ -836,16 +855,9 @@ twoLayers(const PointRows& points, const NeighbourTable& neighbours, const Local
     const double spread = std::sqrt(m2);
     if (m2 > 0.0 && m4 / (m2 * m2) < two_layer_kurtosis &&
         spread > two_layer_spread * static_cast<double>(frames.scale[r]))
-      apart.push_back(2.0 * spread / static_cast<double>(frames.scale[r]));
+      apart.push_back(static_cast<float>(2.0 * spread / static_cast<double>(frames.scale[r])));
   }
-  if (out.sampled > 0)
-    out.share = static_cast<double>(apart.size()) / static_cast<double>(out.sampled);
-  if (!apart.empty()) {
-    const auto middle = apart.begin() + static_cast<std::ptrdiff_t>(apart.size() / 2);
-    std::nth_element(apart.begin(), middle, apart.end());
-    out.separation = *middle;
-  }
-  return out;
+  return twoLayersOf(std::move(apart), sampled);
 }
 
 std::size_t

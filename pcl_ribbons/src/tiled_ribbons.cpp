@@ -153,6 +153,8 @@ struct Claim
 struct TileHeader
 {
   std::uint64_t tile, records, claims, inexact, halo, widenings, linear, strays;
+  /** detail::twoLayers on the core: rows sampled, and the two-layer ones (their separations). */
+  std::uint64_t two_sampled, two_layers;
 };
 
 /** The cloud's bounds and the tiles' grid over them; a tile is named by its cell's key. */
@@ -995,6 +997,8 @@ computeTiledRibbons(PointSource& source, const TiledParams& params, TiledRibbonW
       if (params.orient)
         detail::orientTowardsViewpoint(
           rows, params.sensor_viewpoint ? source.sensorOrigin() : params.viewpoint, frames, links);
+      // Two layers (overlapping scans not registered) on the core, as in one piece.
+      const detail::TwoLayers layers = detail::twoLayers(rows, table, frames, core);
       table = detail::NeighbourTable{};
 
       // The core's records.
@@ -1013,8 +1017,11 @@ computeTiledRibbons(PointSource& source, const TiledParams& params, TiledRibbonW
       head.strays = strays;
       for (std::size_t r = 0; r < core; ++r)
         head.linear += frames.valid[r] && frames.linear[r];
+      head.two_sampled = layers.sampled;
+      head.two_layers = layers.apart.size();
       const std::size_t at = bytes.size();
-      bytes.resize(at + sizeof head + core * sizeof(TileRecord) + claims.size() * sizeof(Claim));
+      bytes.resize(at + sizeof head + core * sizeof(TileRecord) + claims.size() * sizeof(Claim) +
+                   layers.apart.size() * sizeof(float));
       std::memcpy(bytes.data() + at, &head, sizeof head);
       auto* rec = reinterpret_cast<TileRecord*>(bytes.data() + at + sizeof head);
       const std::vector<index_t>* slot[4] = { &links.right, &links.left, &links.up, &links.down };
@@ -1045,6 +1052,10 @@ computeTiledRibbons(PointSource& source, const TiledParams& params, TiledRibbonW
       std::memcpy(bytes.data() + at + sizeof head + core * sizeof(TileRecord),
                   claims.data(),
                   claims.size() * sizeof(Claim));
+      std::memcpy(bytes.data() + at + sizeof head + core * sizeof(TileRecord) +
+                    claims.size() * sizeof(Claim),
+                  layers.apart.data(),
+                  layers.apart.size() * sizeof(float));
     };
 
     // The records of a round's tiles, all of them, in tile order: the frames file, the whole
@@ -1058,13 +1069,16 @@ computeTiledRibbons(PointSource& source, const TiledParams& params, TiledRibbonW
       resizeLarge(whole.scale, n);
     }
     std::size_t tiles_done = 0;
+    std::uint64_t two_sampled = 0;
+    std::vector<float> two_apart; // the tiles' two-layer separations, in tile order
     auto applyRound = [&](const std::vector<char>& bytes) {
       std::vector<std::pair<std::size_t, std::size_t>> parts; // tile, offset of its header
       for (std::size_t at = 0; at < bytes.size();) {
         TileHeader head;
         std::memcpy(&head, bytes.data() + at, sizeof head);
         parts.emplace_back(head.tile, at);
-        at += sizeof head + head.records * sizeof(TileRecord) + head.claims * sizeof(Claim);
+        at += sizeof head + head.records * sizeof(TileRecord) + head.claims * sizeof(Claim) +
+              head.two_layers * sizeof(float);
       }
       std::sort(parts.begin(), parts.end());
       std::vector<TileRecord> recs;
@@ -1078,6 +1092,13 @@ computeTiledRibbons(PointSource& source, const TiledParams& params, TiledRibbonW
         result.halo_widenings += head.widenings;
         result.linear_points += head.linear;
         result.strays += head.strays;
+        two_sampled += head.two_sampled;
+        const std::size_t apart_at =
+          at + sizeof head + head.records * sizeof(TileRecord) + head.claims * sizeof(Claim);
+        const std::size_t before = two_apart.size();
+        two_apart.resize(before + head.two_layers);
+        std::memcpy(
+          two_apart.data() + before, bytes.data() + apart_at, head.two_layers * sizeof(float));
         recs.resize(head.records);
         std::memcpy(
           recs.data(), bytes.data() + at + sizeof head, head.records * sizeof(TileRecord));
@@ -1170,6 +1191,12 @@ computeTiledRibbons(PointSource& source, const TiledParams& params, TiledRibbonW
     }
 
     out.flushAll();
+    {
+      const detail::TwoLayers layers =
+        detail::twoLayersOf(std::move(two_apart), static_cast<std::size_t>(two_sampled));
+      result.two_layer_share = layers.share;
+      result.two_layer_separation = layers.separation;
+    }
     result.seconds_estimation = seconds(t0);
     if (!keeps_output)
       return result; // rank 0 links and writes

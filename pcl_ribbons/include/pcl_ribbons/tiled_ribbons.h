@@ -238,6 +238,9 @@ struct TiledResult
    * tile and found a stray by its own (or the other way round).
    */
   std::uint64_t links_to_strays = 0;
+  /** RibbonEstimation::getTwoLayerShare, getTwoLayerSeparation over every tile's core. */
+  double two_layer_share = 0.0;
+  double two_layer_separation = 0.0;
   /** Points whose frame's neighbourhood lies along one line
    * (RibbonEstimation::getLinearNeighbourhoods). */
   std::uint64_t linear_points = 0;

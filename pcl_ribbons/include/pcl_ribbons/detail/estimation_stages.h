@@ -12,6 +12,7 @@
 #include <cmath>
 #include <cstddef>
 #include <cstdint>
+#include <limits>
 #include <numeric>
 #include <tuple>
 #include <utility>
@@ -298,6 +299,8 @@ struct TwoLayers
   double share = 0.0;      ///< of them, those whose neighbourhood holds two layers
   /** Median distance between the two layers where there are two, over the row's H_p. */
   double separation = 0.0;
+  /** Each such distance, in row order (for a tiled run's median over every tile). */
+  std::vector<float> apart;
 };
 
 /**
@@ -306,11 +309,16 @@ struct TwoLayers
  * two_layer_stride-th framed row: the offsets of the row and its neighbours along its normal from
  * their mean, with a kurtosis under two_layer_kurtosis and a spread over two_layer_spread H_p.
  * Two layers d apart put half the points at +d/2 and half at -d/2: d is twice the spread. The
- * frames' normals hold (the layers are parallel), but links hop between the layers. Read only.
+ * frames' normals hold (the layers are parallel), but links hop between the layers. Only rows
+ * under `rows` are looked at (a tile's core). Read only.
  */
 TwoLayers twoLayers(const PointRows& points,
                     const NeighbourTable& neighbours,
-                    const LocalFrames& frames);
+                    const LocalFrames& frames,
+                    std::size_t rows = std::numeric_limits<std::size_t>::max());
+
+/** \brief The share and median separation of the distances `apart` over `sampled` rows. */
+TwoLayers twoLayersOf(std::vector<float> apart, std::size_t sampled);
 
 /**
  * \brief Optional stage 2b (§6 of the paper): the frames follow a direction field instead of
