@@ -876,17 +876,27 @@ rejectStrays(const NeighbourTable& neighbours,
   // Two rounds: strays near strays hide each other in the first (their nearest' spacing is as
   // wide as theirs); the second compares with the frames the first left.
   for (int round = 0; round < stray_rounds; ++round) {
+    // The framed rows' median H_p, unless the cloud's is given (a tile).
     std::vector<float> framed_scale;
-    framed_scale.reserve(n);
+    std::size_t framed = 0;
+    if (!(cloud_median > 0.0))
+      framed_scale.reserve(n);
     for (std::size_t r = 0; r < n; ++r)
-      if (frames.valid[r])
-        framed_scale.push_back(frames.scale[r]);
-    if (framed_scale.size() < 2 * k_min)
+      if (frames.valid[r]) {
+        ++framed;
+        if (!(cloud_median > 0.0))
+          framed_scale.push_back(frames.scale[r]);
+      }
+    if (framed < 2 * k_min)
       break;
-    const auto middle = framed_scale.begin() + static_cast<std::ptrdiff_t>(framed_scale.size() / 2);
-    std::nth_element(framed_scale.begin(), middle, framed_scale.end());
-    const double sparse =
-      stray_sparse_spacing * (cloud_median > 0.0 ? cloud_median : static_cast<double>(*middle));
+    double median = cloud_median;
+    if (!(cloud_median > 0.0)) {
+      const auto middle =
+        framed_scale.begin() + static_cast<std::ptrdiff_t>(framed_scale.size() / 2);
+      std::nth_element(framed_scale.begin(), middle, framed_scale.end());
+      median = *middle;
+    }
+    const double sparse = stray_sparse_spacing * median;
     std::size_t found = 0;
 #pragma omp parallel for num_threads(threads) schedule(static, 1024) reduction(+ : found)
     for (std::ptrdiff_t r = 0; r < static_cast<std::ptrdiff_t>(n); ++r) {

@@ -622,6 +622,15 @@ computeTiledRibbons(PointSource& source, const TiledParams& params, TiledRibbonW
       return static_cast<std::size_t>(std::upper_bound(firsts.begin(), firsts.end(), node) -
                                       firsts.begin() - 1);
     };
+    // Each tile's typical distance to its ask-th nearest (its halo's start, and the start of the
+    // searches on their own from its points), made once: the cloud's median H_p wants every
+    // tile's before the tiles run. Filled serially.
+    std::vector<double> reach_of(tiles.size(), -1.0);
+    const auto tileReach = [&](std::size_t t) {
+      if (reach_of[t] < 0.0)
+        reach_of[t] = detail::typicalReach(whole.xyz[tiles[t].first].data(), tiles[t].count, ask);
+      return reach_of[t];
+    };
     // The `ask` nearest other nodes of `node` in the whole cloud, nearest first (ties to the lower
     // node), as (squared distance, node): every node within a ball that grows from `radius`
     // until it holds them; distances as the search rounds them (centred, summed alike).
@@ -772,9 +781,8 @@ computeTiledRibbons(PointSource& source, const TiledParams& params, TiledRibbonW
     if (params.reject_strays && n > 0) {
       const std::size_t stride = std::max<std::size_t>(1, n / 16384);
       const std::size_t samples = (n + stride - 1) / stride;
-      std::vector<double> reach_of(tiles.size(), -1.0);
-      for (std::size_t t = 0; t < tiles.size(); ++t) // the start of each tile's searches
-        reach_of[t] = detail::typicalReach(whole.xyz[tiles[t].first].data(), tiles[t].count, ask);
+      for (std::size_t t = 0; t < tiles.size(); ++t) // before the parallel loop reads them
+        tileReach(t);
       std::vector<float> h_p(samples, std::numeric_limits<float>::quiet_NaN());
       const auto k_h = static_cast<std::size_t>(params.k);
 #pragma omp parallel for num_threads(threads) schedule(dynamic, 64)
@@ -818,7 +826,7 @@ computeTiledRibbons(PointSource& source, const TiledParams& params, TiledRibbonW
       const std::size_t core = tile.count;
       const Eigen::Vector3d tlo = grid.tileLo(tile.cell);
       const Eigen::Vector3d thi = tlo + Eigen::Vector3d::Constant(grid.size);
-      const double reach = detail::typicalReach(whole.xyz[tile.first].data(), core, ask);
+      const double reach = tileReach(ti);
       double h = reach > 0 ? 3.0 * reach : grid.size / 8;
       const double h_cap = 2.0 * grid.size;
       detail::PointRows rows;
@@ -926,7 +934,7 @@ computeTiledRibbons(PointSource& source, const TiledParams& params, TiledRibbonW
         i = j;
       }
       // Strays (detail::rejectStrays) among the core and the halo points not done yet, against
-      // this tile's median H_p for the cloud's; a done point keeps its tile's decision (without
+      // the cloud's median H_p (cloud_median); a done point keeps its tile's decision (without
       // a frame there, none here). A halo point judged here and otherwise in its own tile may be
       // named by a link: such links are taken out once every tile is done.
       std::uint64_t strays = 0;
@@ -1234,19 +1242,11 @@ computeTiledRibbons(PointSource& source, const TiledParams& params, TiledRibbonW
       std::move(whole.left), std::move(whole.right), std::move(whole.up), std::move(whole.down)
     };
     whole = RibbonGraph{};
-    {
-      std::vector<std::size_t> firsts(tiles.size());
-      for (std::size_t t = 0; t < tiles.size(); ++t)
-        firsts[t] = tiles[t].first;
-      auto tileOfNode = [&](std::size_t node) {
-        return std::upper_bound(firsts.begin(), firsts.end(), node) - firsts.begin();
-      };
-      for (std::size_t node = 0; node < n; ++node) {
-        const auto own = tileOfNode(node);
-        for (const auto& l : final_links) {
-          const auto q = static_cast<std::size_t>(l[node]);
-          result.cross_tile_links += q != node && tileOfNode(q) != own;
-        }
+    for (std::size_t node = 0; node < n; ++node) {
+      const auto own = tileOfNode(node);
+      for (const auto& l : final_links) {
+        const auto q = static_cast<std::size_t>(l[node]);
+        result.cross_tile_links += q != node && tileOfNode(q) != own;
       }
     }
     for (RibbonSet* s : { &u, &v }) {
