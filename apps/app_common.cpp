@@ -146,6 +146,7 @@ estimateAndLink(const typename pcl::PointCloud<PointT>::Ptr& cloud,
   est.setMutualLinks(o.mutual_links);
   est.setDirectionField(parseField(o.field));
   est.setStrayRejection(!o.keep_strays);
+  est.setDepthStepMending(!o.keep_depth_steps);
   if (directions)
     est.setInputDirections(directions);
   if (o.viewpoint == "sensor")
@@ -174,6 +175,9 @@ estimateAndLink(const typename pcl::PointCloud<PointT>::Ptr& cloud,
   c.strays = est.getStrayPoints();
   c.two_layers = est.getTwoLayerShare();
   c.two_layer_separation = est.getTwoLayerSeparation();
+  c.depth_step_share = est.getDepthStepShare();
+  c.depth_step = est.getDepthStep();
+  c.depth_step_mended = est.getDepthStepMended();
   if (r.valid == 0)
     throw Failure(no_finite_point,
                   "no point has a frame: the cloud is degenerate (all points identical or on one "
@@ -466,6 +470,7 @@ pointsOf(const LoadedCloud& cloud)
   auto pts = pcl::make_shared<pcl::PointCloud<PointT>>();
   pcl::fromPCLPointCloud2(cloud.fields, *pts);
   pts->sensor_origin_.template head<3>() = cloud.sensor_origin;
+  pts->sensor_orientation_ = cloud.sensor_orientation; // the depth steps' axis
   if (cloud.double_xyz) {
     const pcl::PCLPointField* axis[3] = { field(cloud.fields, "x"),
                                           field(cloud.fields, "y"),
@@ -1108,6 +1113,13 @@ SharedOptions::add(CLI::App& app, bool viewer)
                "their neighbours sample (3 times their neighbours' spacing, or 4 times the "
                "cloud's median in a volume rather than on a surface) have none, as their "
                "ribbons draw wide wedges (docs/design.md, \"Input\")");
+  app.add_flag("--keep-depth-steps",
+               po.keep_depth_steps,
+               "estimate depths quantised in steps as they are: by default, where the depths "
+               "along the sensor's axis come in steps coarser than the points' spacing (a Kinect "
+               "or stereo camera at range), the frames are estimated on the points moved onto "
+               "their neighbourhood's plane within their step, as the terraces' own normals face "
+               "the sensor (docs/design.md, \"Input\")");
   app.add_option("--style", style_name, "picture style")
     ->check(CLI::IsMember({ "shaded", "hatching", "cross", "silhouette" }))
     ->capture_default_str();
@@ -1256,6 +1268,18 @@ inputCautions(const InputCautions& c)
                   "IterativeClosestPoint), or make ribbons of each scan on its own",
                   100.0 * c.two_layers,
                   c.two_layer_separation);
+    out.emplace_back(b);
+  }
+  if (c.depth_step_mended > 0) {
+    std::snprintf(b,
+                  sizeof b,
+                  "the depths come in steps of about %.1f point spacings along the sensor's axis "
+                  "(a Kinect or stereo camera at range) at %.0f%% of the neighbourhoods: the "
+                  "frames of %zu points were estimated on them moved onto their neighbourhood's "
+                  "plane, within their step (--keep-depth-steps estimates the steps as they are)",
+                  c.depth_step,
+                  100.0 * c.depth_step_share,
+                  c.depth_step_mended);
     out.emplace_back(b);
   }
   if (c.normal_signs_dropped) {

@@ -137,6 +137,8 @@ struct PipelineOptions
   double remove_outliers = 0.0;
   /** RibbonEstimation::setStrayRejection(false): strays keep their frames. */
   bool keep_strays = false;
+  /** RibbonEstimation::setDepthStepMending(false): terraced depths estimated as they are. */
+  bool keep_depth_steps = false;
 };
 
 /** Seconds per stage. */
@@ -184,6 +186,10 @@ struct InputCautions
   /** getTwoLayerShare, getTwoLayerSeparation: overlapping scans not registered. */
   double two_layers = 0.0;
   double two_layer_separation = 0.0;
+  /** getDepthStepShare, getDepthStep, getDepthStepMended: depth quantised in steps. */
+  double depth_step_share = 0.0;
+  double depth_step = 0.0;
+  std::size_t depth_step_mended = 0;
 };
 
 /** The cautions for the user, a sentence each (the tool's report, the viewer's start). */

@@ -232,6 +232,7 @@ parametersJson(const Request& q)
   p["field"] = po.field;
   p["remove_outliers"] = po.remove_outliers;
   p["keep_strays"] = po.keep_strays;
+  p["keep_depth_steps"] = po.keep_depth_steps;
   p["lod"] = po.lod;
   p["style"] = q.shared.style_name;
   p["wmax"] = q.shared.style.wmax;
@@ -265,6 +266,11 @@ statsHead(const Request& q, const Made& m, nlohmann::ordered_json parameters)
   // Neighbourhoods holding two surfaces a little apart (getTwoLayerShare).
   j["two_layers"] = { { "share", m.cautions.two_layers },
                       { "separation", m.cautions.two_layer_separation } };
+  // Depth quantised in steps along the sensor's axis (getDepthStepShare): the share of terraced
+  // neighbourhoods, their median step over H_p, the points whose frames were mended.
+  j["depth_steps"] = { { "share", m.cautions.depth_step_share },
+                       { "step", m.cautions.depth_step },
+                       { "mended", m.cautions.depth_step_mended } };
   // Points whose frame's neighbourhood lies along one line even over the wide one (scan lines
   // farther apart than it reaches): their normals are the noise's.
   j["linear_neighbourhoods"] = m.cautions.linear;
@@ -455,6 +461,7 @@ public:
     return n;
   }
   Eigen::Vector3f sensorOrigin() const override { return s_.sensorOrigin(); }
+  Eigen::Vector3f sensorAxis() const override { return s_.sensorAxis(); }
   Eigen::Vector3d origin() const override { return s_.origin(); }
 
 private:
@@ -523,7 +530,9 @@ runTiled(const Request& q, OutputFiles& files)
       progress.done();
       // The source finds the same origin itself, and takes the sensor in the input's coordinates.
       file_source = std::make_unique<pcl_ribbons::CloudPointSource>(
-        whole.fields, (whole.sensor_origin.cast<double>() + whole.origin).cast<float>());
+        whole.fields,
+        (whole.sensor_origin.cast<double>() + whole.origin).cast<float>(),
+        whole.sensor_orientation * Eigen::Vector3f::UnitZ());
     }
   } catch (const pcl_ribbons::RibbonFileError& e) {
     throw Failure(unreadable_input, e.what());
@@ -539,6 +548,7 @@ runTiled(const Request& q, OutputFiles& files)
   p.want_v = po.want_v;
   p.threads = po.threads;
   p.reject_strays = !po.keep_strays;
+  p.mend_depth_steps = !po.keep_depth_steps;
   p.orient = !po.viewpoint.empty();
   p.sensor_viewpoint = po.viewpoint == "sensor";
   if (p.orient && !p.sensor_viewpoint) // relative to the origin, as the rows are
@@ -634,6 +644,9 @@ runTiled(const Request& q, OutputFiles& files)
   m.cautions.strays = r.strays;
   m.cautions.two_layers = r.two_layer_share;
   m.cautions.two_layer_separation = r.two_layer_separation;
+  m.cautions.depth_step_share = r.depth_step_share;
+  m.cautions.depth_step = r.depth_step;
+  m.cautions.depth_step_mended = r.depth_steps_mended;
   m.cautions.framed = r.valid - std::min(r.valid, r.duplicates);
   m.cautions.searched = searchedNeighbours(po);
   m.cautions.float_step = r.float_step_over_spacing;

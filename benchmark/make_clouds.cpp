@@ -5,6 +5,8 @@
 //   make_clouds scan out.pcd            a single-view scan of bun_zipper (light range noise)
 //   make_clouds noisy_scan out.pcd      the same scan with range noise about the point spacing
 //   make_clouds line_scan out.pcd       a scan of lines six times farther apart than their points
+//   make_clouds quantised_scan out.pcd  the scan with its depths rounded to steps of three point
+//                                       spacings (a Kinect-class sensor at range)
 //   make_clouds dust N out.pcd          N points at random on the faces and 1% as many strays at
 //                                       random in their box (dust, flying pixels)
 #include <cstdio>
@@ -34,18 +36,21 @@ main(int argc, char** argv)
       cloud = quality_clouds::withStrays(*cloud, 0.01);
     out = argv[3];
   }
-  else if ((kind == "poisson" || kind == "scan" || kind == "noisy_scan" || kind == "line_scan") &&
+  else if ((kind == "poisson" || kind == "scan" || kind == "noisy_scan" || kind == "line_scan" ||
+            kind == "quantised_scan") &&
            argc == 3) {
-    cloud = kind == "poisson"     ? quality_clouds::poissonDiskResampling(mesh, 17000)
-            : kind == "scan"      ? quality_clouds::singleViewScan(mesh)
-            : kind == "line_scan" ? quality_clouds::lineScan(mesh)
-                                  : quality_clouds::noisySingleViewScan(mesh);
+    cloud = kind == "poisson"          ? quality_clouds::poissonDiskResampling(mesh, 17000)
+            : kind == "scan"           ? quality_clouds::singleViewScan(mesh)
+            : kind == "line_scan"      ? quality_clouds::lineScan(mesh)
+            : kind == "quantised_scan" ? quality_clouds::quantisedSingleViewScan(mesh)
+                                       : quality_clouds::noisySingleViewScan(mesh);
     out = argv[2];
   }
   else {
-    std::fprintf(stderr,
-                 "usage: make_clouds random N out.pcd | dust N out.pcd | poisson out.pcd | "
-                 "scan out.pcd | noisy_scan out.pcd | line_scan out.pcd\n");
+    std::fprintf(
+      stderr,
+      "usage: make_clouds random N out.pcd | dust N out.pcd | poisson out.pcd | "
+      "scan out.pcd | noisy_scan out.pcd | line_scan out.pcd | quantised_scan out.pcd\n");
     return 2;
   }
   if (pcl::io::savePCDFileBinary(out, *cloud) != 0) {

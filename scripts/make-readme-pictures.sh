@@ -39,6 +39,12 @@ done
 # PCA reached past a scan line; this script does not make it.)
 "$build/benchmark/make_clouds" line_scan "$clouds/line_scan.pcd" >/dev/null
 x "$tool" "$clouds/line_scan.pcd" --size 500x500 -q --png docs/images/line_scan_hatching.png
+# Depth in steps of three spacings (a Kinect at range): hatching by default (mended) and with
+# --keep-depth-steps (the terraces as they are).
+"$build/benchmark/make_clouds" quantised_scan "$clouds/quantised_scan.pcd" >/dev/null
+x "$tool" "$clouds/quantised_scan.pcd" --size 500x500 -q --png docs/images/quantised_scan_hatching.png
+x "$tool" "$clouds/quantised_scan.pcd" --size 500x500 -q --keep-depth-steps \
+  --png docs/images/quantised_scan_hatching_kept.png
 # Strays: 100,000 random points and 1,000 strays in their box, by default and with --keep-strays.
 "$build/benchmark/make_clouds" dust 100000 "$clouds/dust.pcd" >/dev/null
 x "$tool" "$clouds/dust.pcd" --size 500x500 -q --png docs/images/dust_hatching.png

@@ -361,15 +361,19 @@ TEST(OneRenderingPath, DenseAndNoisyCloudsDrawHatchingWithTheSurfacesTone)
   // A line scan (quality_clouds::lineScan: lines six times farther apart than their points):
   // speckle 0.011, tone 0.711; before the frames' PCA reached past a scan line, -0.396 (dark
   // blotches where the normals were the noise's). The 1M tone varies more with the seed than its
-  // margin (0.860 here; seeds 1, 2, 3: 0.856, 0.856, 0.868).
+  // margin (0.860 here; seeds 1, 2, 3: 0.856, 0.856, 0.868). A scan with its depths in steps of
+  // three spacings (quality_clouds::quantisedSingleViewScan): tone at least 0.8, ink at least 0.1.
   const std::string mesh_path = test_clouds::dataPath("bun_zipper.ply");
   const auto mesh = mesh_truth::loadMesh(mesh_path);
   struct Score
   {
     double speckle, tone, ink;
   };
-  auto score = [&](const char* name, const quality_clouds::Cloud::ConstPtr& cloud, bool scan) {
-    const Drawn d = drawCloud(name, *cloud, "hatching");
+  auto score = [&](const char* name,
+                   const quality_clouds::Cloud::ConstPtr& cloud,
+                   bool scan,
+                   const std::string& flags = "") {
+    const Drawn d = drawCloud(name, *cloud, "hatching", flags);
     if (!d.ran)
       return Score{ 1.0, 0.0, 0.0 };
     auto tone = mesh_truth::toneTruth(mesh, d.camera, 800, 800);
@@ -396,12 +400,21 @@ TEST(OneRenderingPath, DenseAndNoisyCloudsDrawHatchingWithTheSurfacesTone)
     score("random_100k", quality_clouds::randomResampling(mesh_path, 100000), false);
   const Score noisy = score("noisy_scan", quality_clouds::noisySingleViewScan(mesh_path), true);
   const Score lines = score("line_scan", quality_clouds::lineScan(mesh_path), true);
+  const auto quantised = quality_clouds::quantisedSingleViewScan(mesh_path);
+  const Score steps = score("quantised_scan", quantised, true);
+  const Score steps_kept = score("quantised_scan_kept", quantised, true, "--keep-depth-steps");
   EXPECT_LT(dense.speckle, 0.12);
   EXPECT_GE(dense.tone, 0.85);
   EXPECT_LT(noisy.speckle, 0.15);
   EXPECT_GE(noisy.tone, 0.8);
   EXPECT_LT(lines.speckle, 0.05);
   EXPECT_GE(lines.tone, 0.65);
+  // Depths in steps of three spacings (RibbonEstimation::setDepthStepMending), mended: tone 0.846,
+  // ink 0.133 measured (the scan without steps: 0.825, 0.146); as they are, the terraces face the
+  // camera and little is drawn where the bunny does (0.757, ink 0.060).
+  EXPECT_GE(steps.tone, 0.8);
+  EXPECT_GE(steps.ink, 0.1);
+  EXPECT_LT(steps_kept.ink, 0.75 * steps.ink);
   EXPECT_GT(light.ink, 0.0);
   EXPECT_LT(std::abs(dense.ink / light.ink - 1.0), 0.2);
 }

@@ -253,6 +253,8 @@ TEST(PcdToRibbons, TheRecordedParametersRepeatTheRun)
   args += " --remove-outliers " + std::to_string(p["remove_outliers"].get<double>());
   if (p["keep_strays"].get<bool>())
     args += " --keep-strays";
+  if (p["keep_depth_steps"].get<bool>())
+    args += " --keep-depth-steps";
   if (!p["viewpoint"].is_null())
     args += " --viewpoint " + p["viewpoint"].get<std::string>();
   ASSERT_EQ(tool(args + " --stats " + second).code, 0) << args;
@@ -1026,6 +1028,60 @@ TEST(PcdToRibbons, MisregisteredScansAreSaid)
       EXPECT_FALSE(said) << report;
     }
   }
+}
+
+TEST(PcdToRibbons, DepthStepsAreMendedAndSaid)
+{
+  // A scan whose depths come in steps of three spacings: the tool mends them (and says so), whole
+  // and in tiles alike, unless --keep-depth-steps; the sensor's axis is the file's VIEWPOINT
+  // orientation, read by the whole load (binary), by the tiles' file reader and from an ASCII
+  // file loaded whole; a scan without steps is said nothing.
+  const std::string mesh = test_clouds::dataPath("bun_zipper.ply");
+  const auto scan = quality_clouds::quantisedSingleViewScan(mesh);
+  const std::string input = tmp("steps.pcd");
+  ASSERT_EQ(pcl::io::savePCDFileBinary(input, *scan), 0);
+  const auto run = [&](const std::string& args, std::size_t& mended, double& share) {
+    nlohmann::json j;
+    const std::string report = toolReport(args, j);
+    mended = j["depth_steps"]["mended"].get<std::size_t>();
+    share = j["depth_steps"]["share"].get<double>();
+    return report.find("the depths come in steps") != std::string::npos;
+  };
+  std::size_t whole = 0, tiled = 0, kept = 0, turned = 0;
+  double share = 0.0, tiled_share = 0.0, kept_share = 0.0, turned_share = 0.0;
+  EXPECT_TRUE(run(input, whole, share));
+  EXPECT_GT(whole, scan->size() / 2);
+  EXPECT_GT(share, 0.5);
+  EXPECT_TRUE(run(input + " --tile-size 0.05", tiled, tiled_share));
+  EXPECT_LT(std::abs(double(tiled) - double(whole)), 0.01 * double(whole));
+  EXPECT_LT(std::abs(tiled_share - share), 0.03); // sampled over the cloud before the tiles
+  EXPECT_FALSE(run(input + " --keep-depth-steps", kept, kept_share));
+  EXPECT_EQ(kept, 0u);
+  EXPECT_FALSE(run(input + " --keep-depth-steps --tile-size 0.05", kept, kept_share));
+  EXPECT_EQ(kept, 0u);
+
+  const Eigen::Quaternionf turn(
+    Eigen::AngleAxisf(0.7f, Eigen::Vector3f(1.f, 2.f, 0.5f).normalized()));
+  pcl::PointCloud<pcl::PointXYZ> seen;
+  for (const auto& p : *scan) {
+    const Eigen::Vector3f q = turn * p.getVector3fMap();
+    seen.push_back(pcl::PointXYZ(q.x(), q.y(), q.z()));
+  }
+  seen.sensor_orientation_ = turn;
+  const std::string binary = tmp("steps_turned.pcd"), ascii = tmp("steps_turned_ascii.pcd");
+  ASSERT_EQ(pcl::io::savePCDFileBinary(binary, seen), 0);
+  ASSERT_EQ(pcl::io::savePCDFileASCII(ascii, seen), 0);
+  for (const std::string& args :
+       { binary, binary + " --tile-size 0.05", ascii + " --tile-size 0.05" }) {
+    EXPECT_TRUE(run(args, turned, turned_share)) << args;
+    EXPECT_GT(turned, whole * 9 / 10) << args;
+  }
+
+  const std::string clean = tmp("no_steps.pcd");
+  ASSERT_EQ(pcl::io::savePCDFileBinary(clean, *quality_clouds::singleViewScan(mesh)), 0);
+  EXPECT_FALSE(run(clean, kept, kept_share));
+  EXPECT_EQ(kept, 0u);
+  EXPECT_LT(kept_share, 0.01);
 }
 
 TEST(PcdToRibbons, RemoveOutliersTakesOutWhatPclsStatisticalFilterDoes)

@@ -436,6 +436,76 @@ TEST(RibbonEstimation, RangeNoiseCostsTheNormalsNoMoreThanPCLsOverTheSameNeighbo
   }
 }
 
+TEST(RibbonEstimation, DepthStepsAreMendedSoTheNormalsLeaveTheTerraces)
+{
+  // A light-noise scan of the bunny whose depths are rounded to steps of three pixel spacings (a
+  // Kinect-class sensor at range): every neighbourhood lies on terraces, and the pruned PCA on
+  // one of them gave normals facing the sensor (22.5 degrees from the faces against PCL k = 32's
+  // 10.4; the hatching nearly blank where the bunny faces the camera). Mended (each terraced
+  // point moved along the axis onto its neighbourhood's plane within its step), 7.0 degrees.
+  const std::string mesh = test_clouds::dataPath("bun_zipper.ply");
+  const auto cloud = quality_clouds::quantisedSingleViewScan(mesh);
+  const auto run = [](const quality_clouds::Cloud::ConstPtr& c, bool mend, int threads) {
+    RibbonEstimation<pcl::PointXYZ> est;
+    est.setInputCloud(c);
+    est.setDepthStepMending(mend);
+    est.setNumberOfThreads(threads);
+    Frames frames;
+    est.compute(frames);
+    return std::make_tuple(frames, est.getDepthStepShare(), est.getDepthStepMended());
+  };
+  const auto [mended, share, moved] = run(cloud, true, 2);
+  const auto [kept, kept_share, kept_moved] = run(cloud, false, 2);
+  expectWellFormed(mended);
+  const double ours = normal_errors::againstTheBunnysFaces(*cloud, normalsOf(mended)).mean;
+  const double as_is = normal_errors::againstTheBunnysFaces(*cloud, normalsOf(kept)).mean;
+  const double pcl =
+    normal_errors::againstTheBunnysFaces(*cloud, normal_errors::pclNormals(cloud, 32, 2)).mean;
+  std::printf("quantised scan: %.1f%% terraced, %zu of %zu points moved; normal error %.2f deg "
+              "(kept as they are %.2f, PCL k = 32 %.2f)\n",
+              100.0 * share,
+              moved,
+              cloud->size(),
+              ours,
+              as_is,
+              pcl);
+  EXPECT_GT(share, 0.5);
+  EXPECT_GT(moved, cloud->size() / 2);
+  EXPECT_EQ(kept_share, share); // said either way
+  EXPECT_EQ(kept_moved, 0u);
+  EXPECT_LT(ours, 8.5);
+  EXPECT_LT(ours, 0.85 * pcl);
+  EXPECT_GT(as_is, 15.0); // what the mending takes away
+  EXPECT_TRUE(sameFrames(mended, std::get<0>(run(cloud, true, 1)))) << "thread count";
+
+  // The sensor's axis is the cloud's sensor_orientation_'s +z: the scan turned with its sensor
+  // is mended alike; turned without it (its depths no longer along z) nothing is terraced.
+  const Eigen::Quaternionf turn(
+    Eigen::AngleAxisf(0.7f, Eigen::Vector3f(1.f, 2.f, 0.5f).normalized()));
+  auto turned = pcl::make_shared<quality_clouds::Cloud>();
+  for (const auto& p : *cloud) {
+    const Eigen::Vector3f q = turn * p.getVector3fMap();
+    turned->push_back(pcl::PointXYZ(q.x(), q.y(), q.z()));
+  }
+  turned->sensor_orientation_ = turn;
+  const auto [turned_frames, turned_share, turned_moved] = run(turned, true, 2);
+  EXPECT_GT(turned_moved, moved * 9 / 10);
+  std::vector<Eigen::Vector3f> turned_back = normalsOf(turned_frames);
+  for (auto& n : turned_back)
+    n = turn.conjugate() * n;
+  EXPECT_LT(normal_errors::againstTheBunnysFaces(*cloud, turned_back).mean, 8.5);
+  turned->sensor_orientation_ = Eigen::Quaternionf::Identity();
+  EXPECT_LT(std::get<1>(run(turned, true, 2)), 0.05);
+  EXPECT_EQ(std::get<2>(run(turned, true, 2)), 0u);
+
+  // A scan whose depths are not quantised: nothing terraced, nothing moved, the same frames.
+  const auto clean = quality_clouds::singleViewScan(mesh);
+  const auto [clean_frames, clean_share, clean_moved] = run(clean, true, 2);
+  EXPECT_LT(clean_share, 0.01);
+  EXPECT_EQ(clean_moved, 0u);
+  EXPECT_TRUE(sameFrames(clean_frames, std::get<0>(run(clean, false, 2))));
+}
+
 TEST(RibbonEstimation, TwoLayersOfMisregisteredScansAreFound)
 {
   // Four light-noise scans of the bunny from around it, merged: registered, then each but the

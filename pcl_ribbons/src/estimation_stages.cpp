@@ -860,6 +860,160 @@ twoLayers(const PointRows& points,
   return twoLayersOf(std::move(apart), sampled);
 }
 
+DepthTerrace
+terraceOfDepths(std::vector<double>& depth, double h, double tolerance)
+{
+  DepthTerrace out;
+  out.h = h;
+  if (depth.size() < 2)
+    return out;
+  std::sort(depth.begin(), depth.end());
+  std::size_t levels = 1;
+  double level = depth[0], step = std::numeric_limits<double>::infinity();
+  for (std::size_t i = 1; i < depth.size(); ++i) {
+    if (depth[i] - depth[i - 1] <= tolerance)
+      continue; // the same level
+    step = std::min(step, depth[i] - level);
+    level = depth[i];
+    ++levels;
+  }
+  out.step = levels >= 2 ? step : 0.0;
+  out.terraced =
+    levels >= 2 && levels * depth_step_points <= depth.size() && step >= depth_step_spacing * h;
+  return out;
+}
+
+DepthSteps
+depthStepsOf(std::vector<double> steps, std::size_t sampled)
+{
+  DepthSteps out;
+  out.sampled = sampled;
+  if (sampled > 0)
+    out.share = static_cast<double>(steps.size()) / static_cast<double>(sampled);
+  if (!steps.empty()) {
+    const auto middle = steps.begin() + static_cast<std::ptrdiff_t>(steps.size() / 2);
+    std::nth_element(steps.begin(), middle, steps.end());
+    out.step = *middle;
+  }
+  return out;
+}
+
+namespace {
+
+/** Row r's DepthTerrace (terraced false where it is not finite or has fewer than 8 neighbours). */
+DepthTerrace
+terraceOf(const PointRows& points,
+          const NeighbourTable& neighbours,
+          std::size_t r,
+          const Eigen::Vector3d& origin,
+          const Eigen::Vector3d& axis,
+          const FrameScale& scale,
+          std::vector<double>& depth)
+{
+  const std::size_t m = neighbours.count(r);
+  if (!points.finite[r] || m < 8)
+    return {};
+  const Eigen::Vector3d p = points.xyz[r].cast<double>();
+  depth.assign(1, 0.0); // the row itself
+  const std::size_t h_count = scale.h_neighbours > 0 ? std::min(scale.h_neighbours, m) : m;
+  double h = 0.0;
+  for (std::size_t j = 0; j < m; ++j) {
+    const std::size_t at = neighbours.offsets[r] + j;
+    depth.push_back(axis.dot(points.xyz[neighbours.indices[at]].cast<double>() - p));
+    if (j < h_count)
+      h += std::sqrt(static_cast<double>(neighbours.sqr_distances[at]));
+  }
+  return terraceOfDepths(
+    depth, h / static_cast<double>(h_count), depth_step_tolerance * (p - origin).norm());
+}
+
+} // namespace
+
+DepthSteps
+depthSteps(const PointRows& points,
+           const NeighbourTable& neighbours,
+           const FrameScale& scale,
+           const Eigen::Vector3f& origin,
+           const Eigen::Vector3f& axis,
+           std::size_t rows)
+{
+  std::size_t sampled = 0;
+  std::vector<double> depth, steps;
+  const Eigen::Vector3d o = origin.cast<double>(), a = axis.cast<double>().normalized();
+  for (std::size_t r = 0; r < std::min(rows, points.size()); r += depth_step_stride) {
+    if (!points.finite[r] || neighbours.count(r) < 8)
+      continue;
+    ++sampled;
+    const DepthTerrace t = terraceOf(points, neighbours, r, o, a, scale, depth);
+    if (t.terraced)
+      steps.push_back(t.step / t.h);
+  }
+  return depthStepsOf(std::move(steps), sampled);
+}
+
+PointRows
+mendDepthSteps(const PointRows& points,
+               const NeighbourTable& neighbours,
+               const FrameScale& scale,
+               const Eigen::Vector3f& origin,
+               const Eigen::Vector3f& axis,
+               thread_count threads,
+               DepthSteps& steps,
+               std::size_t counted_rows)
+{
+  threads = resolveThreadCount(threads);
+  const std::size_t n = points.size();
+  const Eigen::Vector3d o = origin.cast<double>(), a = axis.cast<double>().normalized();
+  std::vector<float> half_step(n, 0.f); // 0: not terraced
+  std::size_t mended = 0;
+#pragma omp parallel num_threads(threads) reduction(+ : mended)
+  {
+    std::vector<double> depth;
+#pragma omp for schedule(static, 256)
+    for (std::ptrdiff_t r = 0; r < static_cast<std::ptrdiff_t>(n); ++r) {
+      const DepthTerrace t =
+        terraceOf(points, neighbours, static_cast<std::size_t>(r), o, a, scale, depth);
+      if (t.terraced) {
+        half_step[r] = static_cast<float>(0.5 * t.step);
+        mended += static_cast<std::size_t>(r) < counted_rows;
+      }
+    }
+  }
+  steps.mended = mended;
+  PointRows out = points;
+  // One pass, on the points as given: a second on the moved points gave the quantised scan's
+  // normals 6.79 degrees against 6.97 and its hatching's tone 0.849 against 0.846, but shorter
+  // u-ribbons (77 against 85 weighted mean length).
+#pragma omp parallel for num_threads(threads) schedule(static, 256)
+  for (std::ptrdiff_t r = 0; r < static_cast<std::ptrdiff_t>(n); ++r) {
+    if (half_step[r] == 0.f)
+      continue;
+    // The whole row's plane, relative to the point, in double.
+    const Eigen::Vector3d p = points.xyz[r].cast<double>();
+    Eigen::Vector3d sum = Eigen::Vector3d::Zero();
+    Eigen::Matrix3d second = Eigen::Matrix3d::Zero();
+    std::size_t count = 1;
+    for (std::size_t j = neighbours.offsets[r]; j < neighbours.offsets[r + 1]; ++j) {
+      const Eigen::Vector3d d = points.xyz[neighbours.indices[j]].cast<double>() - p;
+      sum += d;
+      second += d * d.transpose();
+      ++count;
+    }
+    const Eigen::Vector3d c = sum / static_cast<double>(count);
+    const Eigen::Matrix3d cov = second / static_cast<double>(count) - c * c.transpose();
+    Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> solver;
+    solver.computeDirect(cov);
+    const Eigen::Vector3d normal = solver.eigenvectors().col(0);
+    const double along = normal.dot(a);
+    if (std::abs(along) < 1e-3)
+      continue; // the plane runs along the axis: no point on it along the axis
+    // Onto the plane along the axis, within the point's own level.
+    const double h = static_cast<double>(half_step[r]);
+    out.xyz[r] = (p + std::clamp(normal.dot(c) / along, -h, h) * a).cast<float>();
+  }
+  return out;
+}
+
 std::size_t
 rejectStrays(const NeighbourTable& neighbours,
              const FrameScale& scale,

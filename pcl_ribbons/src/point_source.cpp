@@ -9,6 +9,7 @@
 #include <memory>
 #include <sstream>
 
+#include <Eigen/Geometry>
 #include <pcl/PCLPointCloud2.h>
 
 #include <pcl_ribbons/errors.h>
@@ -136,9 +137,10 @@ struct FilePointSource::Impl
 {
   std::string path;
   std::uint64_t rows = 0;
-  Eigen::Vector3f origin = Eigen::Vector3f::Zero(); ///< VIEWPOINT, as the file gives it
-  Eigen::Vector3d shift = Eigen::Vector3d::Zero();  ///< PointSource::origin()
-  std::vector<double> values;                       ///< read()'s rows as doubles
+  Eigen::Vector3f origin = Eigen::Vector3f::Zero();     ///< VIEWPOINT, as the file gives it
+  Eigen::Vector3f view_axis = Eigen::Vector3f::UnitZ(); ///< VIEWPOINT's orientation turning +z
+  Eigen::Vector3d shift = Eigen::Vector3d::Zero();      ///< PointSource::origin()
+  std::vector<double> values;                           ///< read()'s rows as doubles
   // The file from `data_start`, `point_bytes` a point.
   std::FILE* file = nullptr;
   std::uint64_t data_start = 0;
@@ -290,8 +292,15 @@ struct FilePointSource::Impl
         w >> width;
       else if (key == "HEIGHT")
         w >> height;
-      else if (key == "VIEWPOINT")
+      else if (key == "VIEWPOINT") {
         w >> origin.x() >> origin.y() >> origin.z();
+        float q[4] = { 1.f, 0.f, 0.f, 0.f }; // w x y z, as PCL writes it
+        if (w >> q[0] >> q[1] >> q[2] >> q[3]) {
+          const Eigen::Quaternionf turn(q[0], q[1], q[2], q[3]);
+          if (turn.norm() > 0.f)
+            view_axis = turn.normalized() * Eigen::Vector3f::UnitZ();
+        }
+      }
       else if (key == "DATA") {
         std::string kind;
         w >> kind;
@@ -469,6 +478,12 @@ FilePointSource::sensorOrigin() const
   return (impl_->origin.cast<double>() - impl_->shift).cast<float>();
 }
 
+Eigen::Vector3f
+FilePointSource::sensorAxis() const
+{
+  return impl_->view_axis;
+}
+
 void
 FilePointSource::rewind()
 {
@@ -526,9 +541,12 @@ FilePointSource::origin() const
   return impl_->shift;
 }
 
-CloudPointSource::CloudPointSource(const pcl::PCLPointCloud2& cloud, Eigen::Vector3f sensor_origin)
+CloudPointSource::CloudPointSource(const pcl::PCLPointCloud2& cloud,
+                                   Eigen::Vector3f sensor_origin,
+                                   Eigen::Vector3f sensor_axis)
   : cloud_(cloud)
   , sensor_(sensor_origin)
+  , axis_(sensor_axis.normalized())
 {
   const char* names[3] = { "x", "y", "z" };
   for (int a = 0; a < 3; ++a) {

@@ -155,6 +155,8 @@ struct TileHeader
   std::uint64_t tile, records, claims, inexact, halo, widenings, linear, strays;
   /** detail::twoLayers on the core: rows sampled, and the two-layer ones (their separations). */
   std::uint64_t two_sampled, two_layers;
+  /** Core rows whose frames were estimated with their depth steps mended. */
+  std::uint64_t depth_mended;
 };
 
 /** The cloud's bounds and the tiles' grid over them; a tile is named by its cell's key. */
@@ -775,27 +777,60 @@ computeTiledRibbons(PointSource& source, const TiledParams& params, TiledRibbonW
       table = std::move(t);
     };
     // The cloud's median H_p, which the stray rule compares with (a tile's own rows, dust and
-    // all, are not the cloud's): over about 16,384 points spread evenly over the nodes, each with
-    // its exact k nearest in the whole cloud. In one piece the median is of every framed point's.
+    // all, are not the cloud's), and its share of terraced neighbourhoods (depth steps, which the
+    // tiles then mend or not alike): over about 16,384 points spread evenly over the nodes, each
+    // with its exact nearest in the whole cloud. In one piece the median is of every framed
+    // point's, the share of every 16th row's.
     double cloud_median = 0.0;
-    if (params.reject_strays && n > 0) {
+    detail::DepthSteps depth_steps;
+    const Eigen::Vector3f sensor_origin = source.sensorOrigin();
+    const Eigen::Vector3f sensor_axis = source.sensorAxis().normalized();
+    if (n > 0) {
       const std::size_t stride = std::max<std::size_t>(1, n / 16384);
       const std::size_t samples = (n + stride - 1) / stride;
       for (std::size_t t = 0; t < tiles.size(); ++t) // before the parallel loop reads them
         tileReach(t);
       std::vector<float> h_p(samples, std::numeric_limits<float>::quiet_NaN());
+      // A terraced sample's step over its H_p; -1 where it is not terraced; NaN: not looked at.
+      std::vector<double> step_of(samples, std::numeric_limits<double>::quiet_NaN());
       const auto k_h = static_cast<std::size_t>(params.k);
-#pragma omp parallel for num_threads(threads) schedule(dynamic, 64)
-      for (std::ptrdiff_t i = 0; i < static_cast<std::ptrdiff_t>(samples); ++i) {
-        const std::size_t node = static_cast<std::size_t>(i) * stride;
-        const auto found = nearestInWhole(node, reach_of[tileOfNode(node)], k_h);
-        if (found.size() < 2)
-          continue;
-        double sum = 0.0;
-        for (const auto& [d, q] : found)
-          sum += std::sqrt(static_cast<double>(d));
-        h_p[static_cast<std::size_t>(i)] = static_cast<float>(sum / double(found.size()));
+      const std::size_t k_ask = std::max(ask, k_h);
+      const Eigen::Vector3d o = sensor_origin.cast<double>(), a = sensor_axis.cast<double>();
+#pragma omp parallel num_threads(threads)
+      {
+        std::vector<double> depth;
+#pragma omp for schedule(dynamic, 64)
+        for (std::ptrdiff_t i = 0; i < static_cast<std::ptrdiff_t>(samples); ++i) {
+          const std::size_t node = static_cast<std::size_t>(i) * stride;
+          const auto found = nearestInWhole(node, reach_of[tileOfNode(node)], k_ask);
+          if (found.size() < 2)
+            continue;
+          const std::size_t h_count = std::min(k_h, found.size());
+          double sum = 0.0;
+          for (std::size_t j = 0; j < h_count; ++j)
+            sum += std::sqrt(static_cast<double>(found[j].first));
+          const double h = sum / double(h_count);
+          h_p[static_cast<std::size_t>(i)] = static_cast<float>(h);
+          if (found.size() >= 8) {
+            const Eigen::Vector3d p = whole.xyz[node].cast<double>();
+            depth.assign(1, 0.0);
+            for (const auto& [d, q] : found)
+              depth.push_back(a.dot(whole.xyz[q].cast<double>() - p));
+            const detail::DepthTerrace t =
+              detail::terraceOfDepths(depth, h, detail::depth_step_tolerance * (p - o).norm());
+            step_of[static_cast<std::size_t>(i)] = t.terraced ? t.step / t.h : -1.0;
+          }
+        }
       }
+      std::size_t step_sampled = 0;
+      std::vector<double> steps;
+      for (const double s : step_of)
+        if (!std::isnan(s)) {
+          ++step_sampled;
+          if (s >= 0.0)
+            steps.push_back(s);
+        }
+      depth_steps = detail::depthStepsOf(std::move(steps), step_sampled);
       h_p.erase(std::remove_if(h_p.begin(), h_p.end(), [](float x) { return !(x > 0.f); }),
                 h_p.end());
       if (!h_p.empty()) {
@@ -804,6 +839,10 @@ computeTiledRibbons(PointSource& source, const TiledParams& params, TiledRibbonW
         cloud_median = *middle;
       }
     }
+    result.depth_step_share = depth_steps.share;
+    result.depth_step = depth_steps.step;
+    const bool mend_depth_steps =
+      params.mend_depth_steps && depth_steps.share >= detail::depth_step_share;
     // The farthest of row r's neighbours where a point outside the loaded box [blo, bhi] could be
     // nearer (its neighbours are then not certain to be exact), else -1.
     const auto farIfCut = [&](const detail::NeighbourTable& table,
@@ -916,8 +955,15 @@ computeTiledRibbons(PointSource& source, const TiledParams& params, TiledRibbonW
         }
       }
       const detail::FrameScale frame_scale{ static_cast<std::size_t>(params.k) };
+      // Depth steps mended as in one piece: the frames see the terraced rows moved.
+      detail::DepthSteps tile_steps;
+      detail::PointRows moved;
+      if (mend_depth_steps)
+        moved = detail::mendDepthSteps(
+          rows, table, frame_scale, sensor_origin, sensor_axis, threads, tile_steps, core);
+      const detail::PointRows& framed_rows = mend_depth_steps ? moved : rows;
       detail::LocalFrames frames =
-        detail::estimateLocalFrames(rows, table, nullptr, threads, frame_scale);
+        detail::estimateLocalFrames(framed_rows, table, nullptr, threads, frame_scale);
       // The records of the halo points of tiles done before (their final frames and links).
       std::vector<FrameRecord> done_rec(halo.size());
       for (std::size_t i = 0; i < halo.size();) {
@@ -1006,7 +1052,7 @@ computeTiledRibbons(PointSource& source, const TiledParams& params, TiledRibbonW
         detail::orientTowardsViewpoint(
           rows, params.sensor_viewpoint ? source.sensorOrigin() : params.viewpoint, frames, links);
       // Two layers (overlapping scans not registered) on the core, as in one piece.
-      const detail::TwoLayers layers = detail::twoLayers(rows, table, frames, core);
+      const detail::TwoLayers layers = detail::twoLayers(framed_rows, table, frames, core);
       table = detail::NeighbourTable{};
 
       // The core's records.
@@ -1027,6 +1073,7 @@ computeTiledRibbons(PointSource& source, const TiledParams& params, TiledRibbonW
         head.linear += frames.valid[r] && frames.linear[r];
       head.two_sampled = layers.sampled;
       head.two_layers = layers.apart.size();
+      head.depth_mended = tile_steps.mended;
       const std::size_t at = bytes.size();
       bytes.resize(at + sizeof head + core * sizeof(TileRecord) + claims.size() * sizeof(Claim) +
                    layers.apart.size() * sizeof(float));
@@ -1100,6 +1147,7 @@ computeTiledRibbons(PointSource& source, const TiledParams& params, TiledRibbonW
         result.halo_widenings += head.widenings;
         result.linear_points += head.linear;
         result.strays += head.strays;
+        result.depth_steps_mended += head.depth_mended;
         two_sampled += head.two_sampled;
         const std::size_t apart_at =
           at + sizeof head + head.records * sizeof(TileRecord) + head.claims * sizeof(Claim);

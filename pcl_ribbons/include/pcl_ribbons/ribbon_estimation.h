@@ -185,6 +185,26 @@ public:
   double getTwoLayerSeparation() const { return two_layers_.separation; }
 
   /**
+   * \brief Depth steps (on by default): where the depths along the sensor's axis (the input's
+   * sensor_origin_ and sensor_orientation_; PCL's sensor looks along its +z) are quantised in steps
+   * coarser than the points' spacing, as a Kinect or a stereo camera gives at range, the
+   * neighbourhoods are terraces, and their normals face the sensor. Where a fifth of the sampled
+   * neighbourhoods are terraced or more, the frames are estimated on the points moved along the
+   * axis onto their neighbourhood's plane, each within its own step (detail::mendDepthSteps; the
+   * output keeps the input's positions). false estimates the terraces as they are.
+   */
+  void setDepthStepMending(bool mend) { mend_depth_steps_ = mend; }
+  bool getDepthStepMending() const { return mend_depth_steps_; }
+  /**
+   * \brief Of the last compute()'s neighbourhoods (every 16th), the share that is terraced, the
+   * median step over H_p there, and how many points the mending moved (0 under
+   * detail::depth_step_share or with setDepthStepMending(false)).
+   */
+  double getDepthStepShare() const { return depth_steps_.share; }
+  double getDepthStep() const { return depth_steps_.step; }
+  std::size_t getDepthStepMended() const { return depth_steps_.mended; }
+
+  /**
    * \brief floatStepOverSpacing (ribbon_statistics.h) of the last compute()'s points: from
    * float_step_warning up their positions were rounded when stored as float, and compute() warns.
    */
@@ -320,6 +340,8 @@ private:
   bool reject_strays_ = true;
   std::size_t stray_points_ = 0;
   detail::TwoLayers two_layers_;
+  detail::DepthSteps depth_steps_;
+  bool mend_depth_steps_ = true;
   bool use_point_normals_ = true;
   int wide_k_ = default_wide_k;
   LinkParams link_params_;

@@ -54,6 +54,11 @@ public:
    */
   virtual Eigen::Vector3f sensorOrigin() const { return Eigen::Vector3f::Zero(); }
   /**
+   * \brief The sensor's viewing axis (its +z turned by a PCD's VIEWPOINT orientation), along which
+   * depth steps are looked for (TiledParams::mend_depth_steps); a unit vector.
+   */
+  virtual Eigen::Vector3f sensorAxis() const { return Eigen::Vector3f::UnitZ(); }
+  /**
    * \brief What read() subtracts from every point: doubleCoordinatesOrigin (ribbon_io.h) for x, y,
    * z stored as double, zero otherwise. The input's own coordinates are a row's plus this.
    */
@@ -77,6 +82,7 @@ public:
   void rewind() override;
   std::size_t read(float* xyz, std::size_t max) override;
   Eigen::Vector3f sensorOrigin() const override;
+  Eigen::Vector3f sensorAxis() const override;
   Eigen::Vector3d origin() const override;
 
 private:
@@ -89,16 +95,19 @@ class PCL_RIBBONS_EXPORT CloudPointSource : public PointSource
 {
 public:
   CloudPointSource(const pcl::PCLPointCloud2& cloud,
-                   Eigen::Vector3f sensor_origin = Eigen::Vector3f::Zero());
+                   Eigen::Vector3f sensor_origin = Eigen::Vector3f::Zero(),
+                   Eigen::Vector3f sensor_axis = Eigen::Vector3f::UnitZ());
   std::uint64_t rows() const override;
   void rewind() override { next_ = 0; }
   std::size_t read(float* xyz, std::size_t max) override;
   Eigen::Vector3f sensorOrigin() const override { return sensor_; }
+  Eigen::Vector3f sensorAxis() const override { return axis_; }
   Eigen::Vector3d origin() const override { return origin_; }
 
 private:
   const pcl::PCLPointCloud2& cloud_;
   Eigen::Vector3f sensor_;
+  Eigen::Vector3f axis_;
   Eigen::Vector3d origin_ = Eigen::Vector3d::Zero();
   std::size_t offset_[3] = { 0, 0, 0 };
   std::uint8_t type_[3] = { 0, 0, 0 };
@@ -199,6 +208,12 @@ struct TiledParams
    * judged within each tile against the cloud's median H_p (docs/design.md, "Tiles").
    */
   bool reject_strays = true;
+  /**
+   * Depth steps mended, as RibbonEstimation::setDepthStepMending(true) does: the cloud's share of
+   * terraced neighbourhoods taken before the tiles (the source's sensorOrigin and sensorAxis), the
+   * terraced rows of every tile moved for its frames where it is detail::depth_step_share or more.
+   */
+  bool mend_depth_steps = true;
   /** Directory of the temporary files (the binned points, the rows waiting to be written). */
   std::string work_dir = "/tmp";
   /** Null: every tile in this process. Else the tiles are shared (TileExchange). */
@@ -241,6 +256,13 @@ struct TiledResult
   /** RibbonEstimation::getTwoLayerShare, getTwoLayerSeparation over every tile's core. */
   double two_layer_share = 0.0;
   double two_layer_separation = 0.0;
+  /**
+   * RibbonEstimation::getDepthStepShare and getDepthStep from about 16,384 points spread over the
+   * cloud, and the points whose frames were estimated moved (getDepthStepMended).
+   */
+  double depth_step_share = 0.0;
+  double depth_step = 0.0;
+  std::uint64_t depth_steps_mended = 0;
   /** Points whose frame's neighbourhood lies along one line
    * (RibbonEstimation::getLinearNeighbourhoods). */
   std::uint64_t linear_points = 0;

@@ -320,6 +320,79 @@ TwoLayers twoLayers(const PointRows& points,
 /** \brief The share and median separation of the distances `apart` over `sampled` rows. */
 TwoLayers twoLayersOf(std::vector<float> apart, std::size_t sampled);
 
+/** \brief depthSteps samples every this many rows (in spatial order), as twoLayers. */
+inline constexpr std::size_t depth_step_stride = 16;
+/**
+ * \brief A row's neighbourhood is terraced where its depths along the sensor's axis (the row and
+ * its neighbours) take at most one level for every depth_step_points of them, on two levels or
+ * more, and adjacent levels lie at least depth_step_spacing H_p apart (depth quantised coarser
+ * than the points' spacing: a Kinect or stereo camera at range). Depths within
+ * depth_step_tolerance of the point's distance to the sensor are one level.
+ */
+inline constexpr std::size_t depth_step_points = 3;
+inline constexpr double depth_step_spacing = 0.5;
+inline constexpr double depth_step_tolerance = 1e-5;
+/**
+ * \brief The depths are mended (mendDepthSteps) where this share of the sampled rows is terraced
+ * or more.
+ */
+inline constexpr double depth_step_share = 0.2;
+
+/** \brief What depthSteps found. */
+struct DepthSteps
+{
+  std::size_t sampled = 0; ///< finite rows with 8 neighbours or more looked at
+  double share = 0.0;      ///< of them, the terraced ones
+  /** Median step between adjacent levels where terraced, over the row's H_p. */
+  double step = 0.0;
+  std::size_t mended = 0; ///< rows whose depth mendDepthSteps moved
+};
+
+/** \brief One neighbourhood's depths: whether they are terraced, and their step. */
+struct DepthTerrace
+{
+  bool terraced = false;
+  double step = 0.0; ///< least distance between adjacent levels (0 on one level)
+  double h = 0.0;    ///< the row's H_p
+};
+
+/**
+ * \brief The terrace test on one neighbourhood: `depth` holds the row's and its neighbours' depths
+ * along the axis (any order; sorted here), `h` its H_p, depths within `tolerance` one level.
+ */
+DepthTerrace terraceOfDepths(std::vector<double>& depth, double h, double tolerance);
+
+/** \brief The share and median step over H_p of the terraced `steps` among `sampled` rows. */
+DepthSteps depthStepsOf(std::vector<double> steps, std::size_t sampled);
+
+/**
+ * \brief Depth quantised in steps (terraces) on every depth_step_stride-th row under `rows`: depths
+ * are (p - origin) . axis, axis a unit vector (the sensor's viewing axis: PCL's sensor looks along
+ * its +z). Read only.
+ */
+DepthSteps depthSteps(const PointRows& points,
+                      const NeighbourTable& neighbours,
+                      const FrameScale& scale,
+                      const Eigen::Vector3f& origin,
+                      const Eigen::Vector3f& axis,
+                      std::size_t rows = std::numeric_limits<std::size_t>::max());
+
+/**
+ * \brief Stage 2a where depthSteps found terraces: each terraced row's point moved along `axis`
+ * onto the plane of its whole row (its least-squares plane, unweighted), by at most half the
+ * row's step (the point's true depth lies within its level). The frames are then estimated on the
+ * moved points; the cloud keeps its own. Returns the moved copy; `steps.mended` says how many
+ * of the rows under `counted_rows` (a tile's core) were terraced.
+ */
+PointRows mendDepthSteps(const PointRows& points,
+                         const NeighbourTable& neighbours,
+                         const FrameScale& scale,
+                         const Eigen::Vector3f& origin,
+                         const Eigen::Vector3f& axis,
+                         thread_count threads,
+                         DepthSteps& steps,
+                         std::size_t counted_rows = std::numeric_limits<std::size_t>::max());
+
 /**
  * \brief Optional stage 2b (§6 of the paper): the frames follow a direction field instead of
  * Alg. 1's carried axis.

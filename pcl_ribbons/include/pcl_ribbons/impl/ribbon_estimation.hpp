@@ -236,6 +236,7 @@ RibbonEstimation<PointInT, PointOutT>::computeFeature(PointCloudOut& output)
   float_step_ = 0.0;
   stray_points_ = 0;
   two_layers_ = detail::TwoLayers{};
+  depth_steps_ = detail::DepthSteps{};
   PCL_DEBUG("[pcl_ribbons::%s::compute] %zu points, %d threads.\n",
             getClassName().c_str(),
             static_cast<std::size_t>(indices_->size()),
@@ -257,8 +258,18 @@ RibbonEstimation<PointInT, PointOutT>::computeFeature(PointCloudOut& output)
   bool have_normals = false;
   const std::vector<Eigen::Vector3f> normals = gatherNormals(order, have_normals);
   const detail::FrameScale frame_scale{ k_ > 0 ? static_cast<std::size_t>(k_) : 0 };
+  // Depth quantised in steps coarser than the spacing (terraces): the frames are estimated on the
+  // points moved onto their neighbourhoods' planes (docs/design.md, "Input", depth steps).
+  const Eigen::Vector3f sensor_origin(input_->sensor_origin_.template head<3>());
+  const Eigen::Vector3f sensor_axis = input_->sensor_orientation_ * Eigen::Vector3f::UnitZ();
+  depth_steps_ = detail::depthSteps(rows, neighbours, frame_scale, sensor_origin, sensor_axis);
+  detail::PointRows mended;
+  if (mend_depth_steps_ && depth_steps_.share >= detail::depth_step_share)
+    mended = detail::mendDepthSteps(
+      rows, neighbours, frame_scale, sensor_origin, sensor_axis, threads_used_, depth_steps_);
+  const detail::PointRows& framed_rows = depth_steps_.mended > 0 ? mended : rows;
   detail::LocalFrames frames = detail::estimateLocalFrames(
-    rows, neighbours, have_normals ? &normals : nullptr, threads_used_, frame_scale);
+    framed_rows, neighbours, have_normals ? &normals : nullptr, threads_used_, frame_scale);
   if (have_normals) // their signs may be the viewpoint's, not the surface's
     detail::checkGivenNormalSigns(rows,
                                   neighbours,
@@ -276,7 +287,7 @@ RibbonEstimation<PointInT, PointOutT>::computeFeature(PointCloudOut& output)
                stray_points_,
                stray_points_ == 1 ? "point lies" : "points lie");
   }
-  two_layers_ = detail::twoLayers(rows, neighbours, frames);
+  two_layers_ = detail::twoLayers(framed_rows, neighbours, frames);
   if (two_layers_.share >= detail::two_layer_warning_share)
     PCL_WARN("[pcl_ribbons::%s::compute] %.1f%% of the neighbourhoods hold two surfaces about "
              "%.1f times the point spacing H_p apart (overlapping scans not registered onto each "
