@@ -177,6 +177,7 @@ estimateAndLink(const typename pcl::PointCloud<PointT>::Ptr& cloud,
   c.two_layer_separation = est.getTwoLayerSeparation();
   c.depth_step_share = est.getDepthStepShare();
   c.depth_step = est.getDepthStep();
+  c.depth_step_roughness = est.getDepthStepRoughness();
   c.depth_step_mended = est.getDepthStepMended();
   if (r.valid == 0)
     throw Failure(no_finite_point,

@@ -189,6 +189,7 @@ struct InputCautions
   /** getDepthStepShare, getDepthStep, getDepthStepMended: depth quantised in steps. */
   double depth_step_share = 0.0;
   double depth_step = 0.0;
+  double depth_step_roughness = 0.0;
   std::size_t depth_step_mended = 0;
 };
 

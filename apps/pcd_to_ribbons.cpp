@@ -267,9 +267,11 @@ statsHead(const Request& q, const Made& m, nlohmann::ordered_json parameters)
   j["two_layers"] = { { "share", m.cautions.two_layers },
                       { "separation", m.cautions.two_layer_separation } };
   // Depth quantised in steps along the sensor's axis (getDepthStepShare): the share of terraced
-  // neighbourhoods, their median step over H_p, the points whose frames were mended.
+  // neighbourhoods, their median step over H_p and roughness (detail::depth_step_roughness), the
+  // points whose frames were mended.
   j["depth_steps"] = { { "share", m.cautions.depth_step_share },
                        { "step", m.cautions.depth_step },
+                       { "roughness", m.cautions.depth_step_roughness },
                        { "mended", m.cautions.depth_step_mended } };
   // Points whose frame's neighbourhood lies along one line even over the wide one (scan lines
   // farther apart than it reaches): their normals are the noise's.
@@ -646,6 +648,7 @@ runTiled(const Request& q, OutputFiles& files)
   m.cautions.two_layer_separation = r.two_layer_separation;
   m.cautions.depth_step_share = r.depth_step_share;
   m.cautions.depth_step = r.depth_step;
+  m.cautions.depth_step_roughness = r.depth_step_roughness;
   m.cautions.depth_step_mended = r.depth_steps_mended;
   m.cautions.framed = r.valid - std::min(r.valid, r.duplicates);
   m.cautions.searched = searchedNeighbours(po);

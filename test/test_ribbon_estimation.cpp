@@ -498,6 +498,23 @@ TEST(RibbonEstimation, DepthStepsAreMendedSoTheNormalsLeaveTheTerraces)
   EXPECT_LT(std::get<1>(run(turned, true, 2)), 0.05);
   EXPECT_EQ(std::get<2>(run(turned, true, 2)), 0u);
 
+  // A UV sphere's vertices (30 rings of one z each, as a lathed CAD model exports them): its
+  // neighbourhoods are levels a step apart as well, but its points lie on the surface, not
+  // rounded off it (DepthTerrace::roughness): left as they are (mended, its normals went from
+  // 0.3 to 1.4 degrees off the sphere's).
+  auto sphere = pcl::make_shared<quality_clouds::Cloud>();
+  for (int i = 1; i < 30; ++i)
+    for (int j = 0; j < 60; ++j) {
+      const double theta = M_PI * i / 30, phi = 2.0 * M_PI * j / 60;
+      sphere->push_back(pcl::PointXYZ(static_cast<float>(std::sin(theta) * std::cos(phi)),
+                                      static_cast<float>(std::sin(theta) * std::sin(phi)),
+                                      static_cast<float>(std::cos(theta))));
+    }
+  const auto [sphere_frames, sphere_share, sphere_moved] = run(sphere, true, 2);
+  EXPECT_GT(sphere_share, 0.3); // terraced, ...
+  EXPECT_EQ(sphere_moved, 0u);  // ... but not rounded
+  EXPECT_TRUE(sameFrames(sphere_frames, std::get<0>(run(sphere, false, 2))));
+
   // A scan whose depths are not quantised: nothing terraced, nothing moved, the same frames.
   const auto clean = quality_clouds::singleViewScan(mesh);
   const auto [clean_frames, clean_share, clean_moved] = run(clean, true, 2);

@@ -861,12 +861,17 @@ twoLayers(const PointRows& points,
 }
 
 DepthTerrace
-terraceOfDepths(std::vector<double>& depth, double h, double tolerance)
+terraceOf(const std::vector<Eigen::Vector3d>& offsets,
+          const Eigen::Vector3d& axis,
+          double h,
+          double tolerance,
+          std::vector<double>& depth)
 {
   DepthTerrace out;
   out.h = h;
-  if (depth.size() < 2)
-    return out;
+  depth.assign(1, 0.0); // the row itself
+  for (const Eigen::Vector3d& d : offsets)
+    depth.push_back(axis.dot(d));
   std::sort(depth.begin(), depth.end());
   std::size_t levels = 1;
   double level = depth[0], step = std::numeric_limits<double>::infinity();
@@ -880,54 +885,111 @@ terraceOfDepths(std::vector<double>& depth, double h, double tolerance)
   out.step = levels >= 2 ? step : 0.0;
   out.terraced =
     levels >= 2 && levels * depth_step_points <= depth.size() && step >= depth_step_spacing * h;
-  return out;
-}
-
-DepthSteps
-depthStepsOf(std::vector<double> steps, std::size_t sampled)
-{
-  DepthSteps out;
-  out.sampled = sampled;
-  if (sampled > 0)
-    out.share = static_cast<double>(steps.size()) / static_cast<double>(sampled);
-  if (!steps.empty()) {
-    const auto middle = steps.begin() + static_cast<std::ptrdiff_t>(steps.size() / 2);
-    std::nth_element(steps.begin(), middle, steps.end());
-    out.step = *middle;
+  if (!out.terraced)
+    return out;
+  // The plane of the row and its neighbours, in double.
+  Eigen::Vector3d sum = Eigen::Vector3d::Zero();
+  Eigen::Matrix3d second = Eigen::Matrix3d::Zero();
+  for (const Eigen::Vector3d& d : offsets) {
+    sum += d;
+    second += d * d.transpose();
   }
+  const auto count = static_cast<double>(offsets.size() + 1);
+  out.centroid = sum / count;
+  const Eigen::Matrix3d cov = second / count - out.centroid * out.centroid.transpose();
+  Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> solver;
+  solver.computeDirect(cov);
+  out.normal = solver.eigenvectors().col(0);
+  const double along = std::abs(out.normal.dot(axis));
+  out.roughness = std::numeric_limits<double>::quiet_NaN();
+  if (along <= 0.3)
+    return out;
+  // The spread off a quadric over the plane (z = ax^2 + bxy + cy^2 + dx + ey + f), not off the
+  // plane: a curved surface sampled exactly (rings of a lathed model) lies on it, points rounded to
+  // a step do not.
+  const Eigen::Vector3d eu = solver.eigenvectors().col(2), ev = solver.eigenvectors().col(1);
+  Eigen::Matrix<double, 6, 6> ata = Eigen::Matrix<double, 6, 6>::Zero();
+  Eigen::Matrix<double, 6, 1> atz = Eigen::Matrix<double, 6, 1>::Zero();
+  double zz = 0.0;
+  const auto add = [&](const Eigen::Vector3d& d) {
+    const Eigen::Vector3d q = d - out.centroid;
+    const double x = q.dot(eu), y = q.dot(ev), z = q.dot(out.normal);
+    Eigen::Matrix<double, 6, 1> row;
+    row << x * x, x * y, y * y, x, y, 1.0;
+    ata += row * row.transpose();
+    atz += row * z;
+    zz += z * z;
+  };
+  add(Eigen::Vector3d::Zero());
+  for (const Eigen::Vector3d& d : offsets)
+    add(d);
+  const Eigen::Matrix<double, 6, 1> coef = ata.ldlt().solve(atz);
+  // Least squares: the residual's sum of squares is z.z - coef.(A^T z).
+  const double residual = std::max(0.0, zz - coef.dot(atz)) / count;
+  out.roughness = std::sqrt(residual) / (step * along);
   return out;
 }
 
 namespace {
 
-/** Row r's DepthTerrace (terraced false where it is not finite or has fewer than 8 neighbours). */
+/** The median of `v` (0 when empty). */
+double
+medianOf(std::vector<double>& v)
+{
+  if (v.empty())
+    return 0.0;
+  const auto middle = v.begin() + static_cast<std::ptrdiff_t>(v.size() / 2);
+  std::nth_element(v.begin(), middle, v.end());
+  return *middle;
+}
+
+/** Row r's DepthTerrace (not terraced where it is not finite or has fewer than 8 neighbours). */
 DepthTerrace
-terraceOf(const PointRows& points,
-          const NeighbourTable& neighbours,
-          std::size_t r,
-          const Eigen::Vector3d& origin,
-          const Eigen::Vector3d& axis,
-          const FrameScale& scale,
-          std::vector<double>& depth)
+terraceOfRow(const PointRows& points,
+             const NeighbourTable& neighbours,
+             std::size_t r,
+             const Eigen::Vector3d& origin,
+             const Eigen::Vector3d& axis,
+             const FrameScale& scale,
+             std::vector<Eigen::Vector3d>& offsets,
+             std::vector<double>& depth)
 {
   const std::size_t m = neighbours.count(r);
   if (!points.finite[r] || m < 8)
     return {};
   const Eigen::Vector3d p = points.xyz[r].cast<double>();
-  depth.assign(1, 0.0); // the row itself
   const std::size_t h_count = scale.h_neighbours > 0 ? std::min(scale.h_neighbours, m) : m;
   double h = 0.0;
+  offsets.clear();
   for (std::size_t j = 0; j < m; ++j) {
     const std::size_t at = neighbours.offsets[r] + j;
-    depth.push_back(axis.dot(points.xyz[neighbours.indices[at]].cast<double>() - p));
+    offsets.push_back(points.xyz[neighbours.indices[at]].cast<double>() - p);
     if (j < h_count)
       h += std::sqrt(static_cast<double>(neighbours.sqr_distances[at]));
   }
-  return terraceOfDepths(
-    depth, h / static_cast<double>(h_count), depth_step_tolerance * (p - origin).norm());
+  return terraceOf(offsets,
+                   axis,
+                   h / static_cast<double>(h_count),
+                   depth_step_tolerance * (p - origin).norm(),
+                   depth);
 }
 
 } // namespace
+
+DepthSteps
+depthStepsOf(std::vector<double> steps, std::vector<double> roughness, std::size_t sampled)
+{
+  DepthSteps out;
+  out.sampled = sampled;
+  if (sampled > 0)
+    out.share = static_cast<double>(steps.size()) / static_cast<double>(sampled);
+  out.step = medianOf(steps);
+  roughness.erase(
+    std::remove_if(roughness.begin(), roughness.end(), [](double x) { return std::isnan(x); }),
+    roughness.end());
+  out.roughness = medianOf(roughness);
+  return out;
+}
 
 DepthSteps
 depthSteps(const PointRows& points,
@@ -938,17 +1000,20 @@ depthSteps(const PointRows& points,
            std::size_t rows)
 {
   std::size_t sampled = 0;
-  std::vector<double> depth, steps;
+  std::vector<Eigen::Vector3d> offsets;
+  std::vector<double> depth, steps, roughness;
   const Eigen::Vector3d o = origin.cast<double>(), a = axis.cast<double>().normalized();
   for (std::size_t r = 0; r < std::min(rows, points.size()); r += depth_step_stride) {
     if (!points.finite[r] || neighbours.count(r) < 8)
       continue;
     ++sampled;
-    const DepthTerrace t = terraceOf(points, neighbours, r, o, a, scale, depth);
-    if (t.terraced)
+    const DepthTerrace t = terraceOfRow(points, neighbours, r, o, a, scale, offsets, depth);
+    if (t.terraced) {
       steps.push_back(t.step / t.h);
+      roughness.push_back(t.roughness);
+    }
   }
-  return depthStepsOf(std::move(steps), sampled);
+  return depthStepsOf(std::move(steps), std::move(roughness), sampled);
 }
 
 PointRows
@@ -964,53 +1029,33 @@ mendDepthSteps(const PointRows& points,
   threads = resolveThreadCount(threads);
   const std::size_t n = points.size();
   const Eigen::Vector3d o = origin.cast<double>(), a = axis.cast<double>().normalized();
-  std::vector<float> half_step(n, 0.f); // 0: not terraced
-  std::size_t mended = 0;
-#pragma omp parallel num_threads(threads) reduction(+ : mended)
-  {
-    std::vector<double> depth;
-#pragma omp for schedule(static, 256)
-    for (std::ptrdiff_t r = 0; r < static_cast<std::ptrdiff_t>(n); ++r) {
-      const DepthTerrace t =
-        terraceOf(points, neighbours, static_cast<std::size_t>(r), o, a, scale, depth);
-      if (t.terraced) {
-        half_step[r] = static_cast<float>(0.5 * t.step);
-        mended += static_cast<std::size_t>(r) < counted_rows;
-      }
-    }
-  }
-  steps.mended = mended;
   PointRows out = points;
+  std::size_t mended = 0;
   // One pass, on the points as given: a second on the moved points gave the quantised scan's
   // normals 6.79 degrees against 6.97 and its hatching's tone 0.849 against 0.846, but shorter
   // u-ribbons (77 against 85 weighted mean length).
-#pragma omp parallel for num_threads(threads) schedule(static, 256)
-  for (std::ptrdiff_t r = 0; r < static_cast<std::ptrdiff_t>(n); ++r) {
-    if (half_step[r] == 0.f)
-      continue;
-    // The whole row's plane, relative to the point, in double.
-    const Eigen::Vector3d p = points.xyz[r].cast<double>();
-    Eigen::Vector3d sum = Eigen::Vector3d::Zero();
-    Eigen::Matrix3d second = Eigen::Matrix3d::Zero();
-    std::size_t count = 1;
-    for (std::size_t j = neighbours.offsets[r]; j < neighbours.offsets[r + 1]; ++j) {
-      const Eigen::Vector3d d = points.xyz[neighbours.indices[j]].cast<double>() - p;
-      sum += d;
-      second += d * d.transpose();
-      ++count;
+#pragma omp parallel num_threads(threads) reduction(+ : mended)
+  {
+    std::vector<Eigen::Vector3d> offsets;
+    std::vector<double> depth;
+#pragma omp for schedule(static, 256)
+    for (std::ptrdiff_t r = 0; r < static_cast<std::ptrdiff_t>(n); ++r) {
+      const auto row = static_cast<std::size_t>(r);
+      const DepthTerrace t = terraceOfRow(points, neighbours, row, o, a, scale, offsets, depth);
+      if (!t.terraced)
+        continue;
+      mended += row < counted_rows;
+      const double along = t.normal.dot(a);
+      if (std::abs(along) < 1e-3)
+        continue; // the plane runs along the axis: no point on it along the axis
+      // Onto the plane along the axis, within the point's own level.
+      const double half = 0.5 * t.step;
+      out.xyz[row] = (points.xyz[row].cast<double>() +
+                      std::clamp(t.normal.dot(t.centroid) / along, -half, half) * a)
+                       .cast<float>();
     }
-    const Eigen::Vector3d c = sum / static_cast<double>(count);
-    const Eigen::Matrix3d cov = second / static_cast<double>(count) - c * c.transpose();
-    Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> solver;
-    solver.computeDirect(cov);
-    const Eigen::Vector3d normal = solver.eigenvectors().col(0);
-    const double along = normal.dot(a);
-    if (std::abs(along) < 1e-3)
-      continue; // the plane runs along the axis: no point on it along the axis
-    // Onto the plane along the axis, within the point's own level.
-    const double h = static_cast<double>(half_step[r]);
-    out.xyz[r] = (p + std::clamp(normal.dot(c) / along, -h, h) * a).cast<float>();
   }
+  steps.mended = mended;
   return out;
 }
 

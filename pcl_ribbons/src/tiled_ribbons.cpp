@@ -791,13 +791,15 @@ computeTiledRibbons(PointSource& source, const TiledParams& params, TiledRibbonW
       for (std::size_t t = 0; t < tiles.size(); ++t) // before the parallel loop reads them
         tileReach(t);
       std::vector<float> h_p(samples, std::numeric_limits<float>::quiet_NaN());
-      // A terraced sample's step over its H_p; -1 where it is not terraced; NaN: not looked at.
-      std::vector<double> step_of(samples, std::numeric_limits<double>::quiet_NaN());
+      // Each sample's terrace test (DepthTerrace; `looked` 0 where it had too few neighbours).
+      std::vector<detail::DepthTerrace> terrace_of(samples);
+      std::vector<std::uint8_t> looked(samples, 0);
       const auto k_h = static_cast<std::size_t>(params.k);
       const std::size_t k_ask = std::max(ask, k_h);
       const Eigen::Vector3d o = sensor_origin.cast<double>(), a = sensor_axis.cast<double>();
 #pragma omp parallel num_threads(threads)
       {
+        std::vector<Eigen::Vector3d> offsets;
         std::vector<double> depth;
 #pragma omp for schedule(dynamic, 64)
         for (std::ptrdiff_t i = 0; i < static_cast<std::ptrdiff_t>(samples); ++i) {
@@ -813,24 +815,26 @@ computeTiledRibbons(PointSource& source, const TiledParams& params, TiledRibbonW
           h_p[static_cast<std::size_t>(i)] = static_cast<float>(h);
           if (found.size() >= 8) {
             const Eigen::Vector3d p = whole.xyz[node].cast<double>();
-            depth.assign(1, 0.0);
+            offsets.clear();
             for (const auto& [d, q] : found)
-              depth.push_back(a.dot(whole.xyz[q].cast<double>() - p));
-            const detail::DepthTerrace t =
-              detail::terraceOfDepths(depth, h, detail::depth_step_tolerance * (p - o).norm());
-            step_of[static_cast<std::size_t>(i)] = t.terraced ? t.step / t.h : -1.0;
+              offsets.push_back(whole.xyz[q].cast<double>() - p);
+            terrace_of[static_cast<std::size_t>(i)] = detail::terraceOf(
+              offsets, a, h, detail::depth_step_tolerance * (p - o).norm(), depth);
+            looked[static_cast<std::size_t>(i)] = 1;
           }
         }
       }
       std::size_t step_sampled = 0;
-      std::vector<double> steps;
-      for (const double s : step_of)
-        if (!std::isnan(s)) {
+      std::vector<double> steps, roughness;
+      for (std::size_t i = 0; i < samples; ++i)
+        if (looked[i]) {
           ++step_sampled;
-          if (s >= 0.0)
-            steps.push_back(s);
+          if (terrace_of[i].terraced) {
+            steps.push_back(terrace_of[i].step / terrace_of[i].h);
+            roughness.push_back(terrace_of[i].roughness);
+          }
         }
-      depth_steps = detail::depthStepsOf(std::move(steps), step_sampled);
+      depth_steps = detail::depthStepsOf(std::move(steps), std::move(roughness), step_sampled);
       h_p.erase(std::remove_if(h_p.begin(), h_p.end(), [](float x) { return !(x > 0.f); }),
                 h_p.end());
       if (!h_p.empty()) {
@@ -841,8 +845,8 @@ computeTiledRibbons(PointSource& source, const TiledParams& params, TiledRibbonW
     }
     result.depth_step_share = depth_steps.share;
     result.depth_step = depth_steps.step;
-    const bool mend_depth_steps =
-      params.mend_depth_steps && depth_steps.share >= detail::depth_step_share;
+    result.depth_step_roughness = depth_steps.roughness;
+    const bool mend_depth_steps = params.mend_depth_steps && depth_steps.mend();
     // The farthest of row r's neighbours where a point outside the loaded box [blo, bhi] could be
     // nearer (its neighbours are then not certain to be exact), else -1.
     const auto farIfCut = [&](const detail::NeighbourTable& table,

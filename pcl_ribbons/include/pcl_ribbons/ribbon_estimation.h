@@ -189,7 +189,9 @@ public:
    * sensor_origin_ and sensor_orientation_; PCL's sensor looks along its +z) are quantised in steps
    * coarser than the points' spacing, as a Kinect or a stereo camera gives at range, the
    * neighbourhoods are terraces, and their normals face the sensor. Where a fifth of the sampled
-   * neighbourhoods are terraced or more, the frames are estimated on the points moved along the
+   * neighbourhoods are terraced or more (and their points lie off the planes as rounding puts them,
+   * detail::depth_step_roughness, not on them as a lathed model's rings of vertices do), the
+   * frames are estimated on the points moved along the
    * axis onto their neighbourhood's plane, each within its own step (detail::mendDepthSteps; the
    * output keeps the input's positions). false estimates the terraces as they are.
    */
@@ -202,6 +204,9 @@ public:
    */
   double getDepthStepShare() const { return depth_steps_.share; }
   double getDepthStep() const { return depth_steps_.step; }
+  /** \brief The median DepthTerrace::roughness of the terraced neighbourhoods (detail::depthSteps).
+   */
+  double getDepthStepRoughness() const { return depth_steps_.roughness; }
   std::size_t getDepthStepMended() const { return depth_steps_.mended; }
 
   /**

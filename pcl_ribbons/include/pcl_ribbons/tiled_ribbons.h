@@ -262,6 +262,7 @@ struct TiledResult
    */
   double depth_step_share = 0.0;
   double depth_step = 0.0;
+  double depth_step_roughness = 0.0;
   std::uint64_t depth_steps_mended = 0;
   /** Points whose frame's neighbourhood lies along one line
    * (RibbonEstimation::getLinearNeighbourhoods). */

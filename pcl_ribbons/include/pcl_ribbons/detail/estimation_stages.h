@@ -334,9 +334,18 @@ inline constexpr double depth_step_spacing = 0.5;
 inline constexpr double depth_step_tolerance = 1e-5;
 /**
  * \brief The depths are mended (mendDepthSteps) where this share of the sampled rows is terraced
- * or more.
+ * or more ...
  */
 inline constexpr double depth_step_share = 0.2;
+/**
+ * \brief ... and the median roughness of the terraced ones (DepthTerrace::roughness) is this or
+ * more: depths rounded to a step s lie up to s / 2 off the surface, uniformly, an RMS of 0.29 s
+ * (measured on the quantised scan 0.28, on Kinect and stereo scenes 0.36-0.39 with their noise);
+ * exact samples in rings of one depth (a lathed or UV-sphere model's vertices, their axis along
+ * z) lie on the surface (UV spheres of 20 to 60 rings: 0.015 and less; off the plane, without the
+ * quadric, 0.16-0.3, and mended their normals went from 0.3 to 1.4 degrees).
+ */
+inline constexpr double depth_step_roughness = 0.1;
 
 /** \brief What depthSteps found. */
 struct DepthSteps
@@ -345,25 +354,47 @@ struct DepthSteps
   double share = 0.0;      ///< of them, the terraced ones
   /** Median step between adjacent levels where terraced, over the row's H_p. */
   double step = 0.0;
+  /** Median DepthTerrace::roughness of the terraced rows where it is measured (0: none). */
+  double roughness = 0.0;
   std::size_t mended = 0; ///< rows whose depth mendDepthSteps moved
+  /** \brief Whether the share and roughness call for mendDepthSteps. */
+  bool mend() const { return share >= depth_step_share && roughness >= depth_step_roughness; }
 };
 
-/** \brief One neighbourhood's depths: whether they are terraced, and their step. */
+/** \brief One neighbourhood's depths: whether they are terraced, their step and plane. */
 struct DepthTerrace
 {
   bool terraced = false;
   double step = 0.0; ///< least distance between adjacent levels (0 on one level)
   double h = 0.0;    ///< the row's H_p
+  /** Where terraced: the least-squares plane of the row and its neighbours, relative to the row. */
+  Eigen::Vector3d centroid = Eigen::Vector3d::Zero(), normal = Eigen::Vector3d::Zero();
+  /**
+   * Where terraced and the plane faces the axis (|normal . axis| over 0.3): the RMS distance of
+   * the points from their least-squares quadric over the plane, over step |normal . axis| (the
+   * spread of their depths about the surface, in steps); else NaN.
+   */
+  double roughness = 0.0;
 };
 
 /**
- * \brief The terrace test on one neighbourhood: `depth` holds the row's and its neighbours' depths
- * along the axis (any order; sorted here), `h` its H_p, depths within `tolerance` one level.
+ * \brief The terrace test on one neighbourhood: `offsets` holds its neighbours' positions minus the
+ * row's (the row itself is the origin), `h` its H_p, depths along `axis` (a unit vector) within
+ * `tolerance` one level; `depth` is scratch.
  */
-DepthTerrace terraceOfDepths(std::vector<double>& depth, double h, double tolerance);
+DepthTerrace terraceOf(const std::vector<Eigen::Vector3d>& offsets,
+                       const Eigen::Vector3d& axis,
+                       double h,
+                       double tolerance,
+                       std::vector<double>& depth);
 
-/** \brief The share and median step over H_p of the terraced `steps` among `sampled` rows. */
-DepthSteps depthStepsOf(std::vector<double> steps, std::size_t sampled);
+/**
+ * \brief The share of terraced rows among `sampled` and the medians of their steps over H_p and of
+ * their roughness (`steps` and `roughness`: one per terraced row; NaN roughness not counted).
+ */
+DepthSteps depthStepsOf(std::vector<double> steps,
+                        std::vector<double> roughness,
+                        std::size_t sampled);
 
 /**
  * \brief Depth quantised in steps (terraces) on every depth_step_stride-th row under `rows`: depths
@@ -378,11 +409,11 @@ DepthSteps depthSteps(const PointRows& points,
                       std::size_t rows = std::numeric_limits<std::size_t>::max());
 
 /**
- * \brief Stage 2a where depthSteps found terraces: each terraced row's point moved along `axis`
- * onto the plane of its whole row (its least-squares plane, unweighted), by at most half the
- * row's step (the point's true depth lies within its level). The frames are then estimated on the
- * moved points; the cloud keeps its own. Returns the moved copy; `steps.mended` says how many
- * of the rows under `counted_rows` (a tile's core) were terraced.
+ * \brief Stage 2a where depthSteps calls for it (DepthSteps::mend): each terraced row's point moved
+ * along `axis` onto the plane of its whole row (DepthTerrace: its least-squares plane,
+ * unweighted), by at most half the row's step (the point's true depth lies within its level). The
+ * frames are then estimated on the moved points; the cloud keeps its own. Returns the moved copy;
+ * `steps.mended` says how many of the rows under `counted_rows` (a tile's core) were terraced.
  */
 PointRows mendDepthSteps(const PointRows& points,
                          const NeighbourTable& neighbours,

@@ -264,7 +264,7 @@ RibbonEstimation<PointInT, PointOutT>::computeFeature(PointCloudOut& output)
   const Eigen::Vector3f sensor_axis = input_->sensor_orientation_ * Eigen::Vector3f::UnitZ();
   depth_steps_ = detail::depthSteps(rows, neighbours, frame_scale, sensor_origin, sensor_axis);
   detail::PointRows mended;
-  if (mend_depth_steps_ && depth_steps_.share >= detail::depth_step_share)
+  if (mend_depth_steps_ && depth_steps_.mend())
     mended = detail::mendDepthSteps(
       rows, neighbours, frame_scale, sensor_origin, sensor_axis, threads_used_, depth_steps_);
   const detail::PointRows& framed_rows = depth_steps_.mended > 0 ? mended : rows;
