@@ -865,13 +865,21 @@ terraceOf(const std::vector<Eigen::Vector3d>& offsets,
           const Eigen::Vector3d& axis,
           double h,
           double tolerance,
-          std::vector<double>& depth)
+          std::vector<double>& depth,
+          bool roughness)
 {
   DepthTerrace out;
   out.h = h;
   depth.assign(1, 0.0); // the row itself
-  for (const Eigen::Vector3d& d : offsets)
+  std::size_t same = 0; // neighbours on the row's own level
+  for (const Eigen::Vector3d& d : offsets) {
     depth.push_back(axis.dot(d));
+    same += std::abs(depth.back()) <= tolerance;
+  }
+  // A terraced row shares its level with a few of its neighbours; where fewer than two do (every
+  // row of a cloud whose depths are not rounded), nothing more is looked at.
+  if (same < 2)
+    return out;
   std::sort(depth.begin(), depth.end());
   std::size_t levels = 1;
   double level = depth[0], step = std::numeric_limits<double>::infinity();
@@ -902,7 +910,7 @@ terraceOf(const std::vector<Eigen::Vector3d>& offsets,
   out.normal = solver.eigenvectors().col(0);
   const double along = std::abs(out.normal.dot(axis));
   out.roughness = std::numeric_limits<double>::quiet_NaN();
-  if (along <= 0.3)
+  if (!roughness || along <= 0.3)
     return out;
   // The spread off a quadric over the plane (z = ax^2 + bxy + cy^2 + dx + ey + f), not off the
   // plane: a curved surface sampled exactly (rings of a lathed model) lies on it, points rounded to
@@ -952,12 +960,20 @@ terraceOfRow(const PointRows& points,
              const Eigen::Vector3d& axis,
              const FrameScale& scale,
              std::vector<Eigen::Vector3d>& offsets,
-             std::vector<double>& depth)
+             std::vector<double>& depth,
+             bool roughness)
 {
   const std::size_t m = neighbours.count(r);
   if (!points.finite[r] || m < 8)
     return {};
   const Eigen::Vector3d p = points.xyz[r].cast<double>();
+  const double tolerance = depth_step_tolerance * (p - origin).norm();
+  // terraceOf's first test, before the rest is gathered: most clouds fail it at every row.
+  std::size_t same = 0;
+  for (std::size_t j = neighbours.offsets[r]; j < neighbours.offsets[r + 1] && same < 2; ++j)
+    same += std::abs(axis.dot(points.xyz[neighbours.indices[j]].cast<double>() - p)) <= tolerance;
+  if (same < 2)
+    return {};
   const std::size_t h_count = scale.h_neighbours > 0 ? std::min(scale.h_neighbours, m) : m;
   double h = 0.0;
   offsets.clear();
@@ -967,11 +983,7 @@ terraceOfRow(const PointRows& points,
     if (j < h_count)
       h += std::sqrt(static_cast<double>(neighbours.sqr_distances[at]));
   }
-  return terraceOf(offsets,
-                   axis,
-                   h / static_cast<double>(h_count),
-                   depth_step_tolerance * (p - origin).norm(),
-                   depth);
+  return terraceOf(offsets, axis, h / static_cast<double>(h_count), tolerance, depth, roughness);
 }
 
 } // namespace
@@ -1007,7 +1019,7 @@ depthSteps(const PointRows& points,
     if (!points.finite[r] || neighbours.count(r) < 8)
       continue;
     ++sampled;
-    const DepthTerrace t = terraceOfRow(points, neighbours, r, o, a, scale, offsets, depth);
+    const DepthTerrace t = terraceOfRow(points, neighbours, r, o, a, scale, offsets, depth, true);
     if (t.terraced) {
       steps.push_back(t.step / t.h);
       roughness.push_back(t.roughness);
@@ -1041,7 +1053,8 @@ mendDepthSteps(const PointRows& points,
 #pragma omp for schedule(static, 256)
     for (std::ptrdiff_t r = 0; r < static_cast<std::ptrdiff_t>(n); ++r) {
       const auto row = static_cast<std::size_t>(r);
-      const DepthTerrace t = terraceOfRow(points, neighbours, row, o, a, scale, offsets, depth);
+      const DepthTerrace t =
+        terraceOfRow(points, neighbours, row, o, a, scale, offsets, depth, false);
       if (!t.terraced)
         continue;
       mended += row < counted_rows;

@@ -325,7 +325,8 @@ inline constexpr std::size_t depth_step_stride = 16;
 /**
  * \brief A row's neighbourhood is terraced where its depths along the sensor's axis (the row and
  * its neighbours) take at most one level for every depth_step_points of them, on two levels or
- * more, and adjacent levels lie at least depth_step_spacing H_p apart (depth quantised coarser
+ * more, two of its neighbours or more on its own, and adjacent levels lie at least
+ * depth_step_spacing H_p apart (depth quantised coarser
  * than the points' spacing: a Kinect or stereo camera at range). Depths within
  * depth_step_tolerance of the point's distance to the sensor are one level.
  */
@@ -380,13 +381,15 @@ struct DepthTerrace
 /**
  * \brief The terrace test on one neighbourhood: `offsets` holds its neighbours' positions minus the
  * row's (the row itself is the origin), `h` its H_p, depths along `axis` (a unit vector) within
- * `tolerance` one level; `depth` is scratch.
+ * `tolerance` one level; `depth` is scratch. Without `roughness` it is left NaN (the mending
+ * needs the plane only).
  */
 DepthTerrace terraceOf(const std::vector<Eigen::Vector3d>& offsets,
                        const Eigen::Vector3d& axis,
                        double h,
                        double tolerance,
-                       std::vector<double>& depth);
+                       std::vector<double>& depth,
+                       bool roughness = true);
 
 /**
  * \brief The share of terraced rows among `sampled` and the medians of their steps over H_p and of

@@ -288,6 +288,7 @@ RibbonEstimation<PointInT, PointOutT>::computeFeature(PointCloudOut& output)
                stray_points_ == 1 ? "point lies" : "points lie");
   }
   two_layers_ = detail::twoLayers(framed_rows, neighbours, frames);
+  mended = detail::PointRows{}; // the moved points served the frames only
   if (two_layers_.share >= detail::two_layer_warning_share)
     PCL_WARN("[pcl_ribbons::%s::compute] %.1f%% of the neighbourhoods hold two surfaces about "
              "%.1f times the point spacing H_p apart (overlapping scans not registered onto each "
