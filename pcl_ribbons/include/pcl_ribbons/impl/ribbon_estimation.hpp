@@ -268,6 +268,16 @@ RibbonEstimation<PointInT, PointOutT>::computeFeature(PointCloudOut& output)
     mended = detail::mendDepthSteps(
       rows, neighbours, frame_scale, sensor_origin, sensor_axis, threads_used_, depth_steps_);
   const detail::PointRows& framed_rows = depth_steps_.mended > 0 ? mended : rows;
+  if (depth_steps_.mended > 0)
+    PCL_WARN("[pcl_ribbons::%s::compute] The depths come in steps of about %.1f times the point "
+             "spacing H_p along the sensor's axis (a Kinect or stereo camera at range) at %.0f%% "
+             "of the neighbourhoods: the frames of %zu points were estimated on them moved onto "
+             "their neighbourhood's plane, within their step. setDepthStepMending(false) "
+             "estimates the steps as they are.\n",
+             getClassName().c_str(),
+             depth_steps_.step,
+             100.0 * depth_steps_.share,
+             depth_steps_.mended);
   detail::LocalFrames frames = detail::estimateLocalFrames(
     framed_rows, neighbours, have_normals ? &normals : nullptr, threads_used_, frame_scale);
   if (have_normals) // their signs may be the viewpoint's, not the surface's
