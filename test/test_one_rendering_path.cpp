@@ -409,8 +409,8 @@ TEST(OneRenderingPath, DenseAndNoisyCloudsDrawHatchingWithTheSurfacesTone)
   EXPECT_GE(noisy.tone, 0.8);
   EXPECT_LT(lines.speckle, 0.05);
   EXPECT_GE(lines.tone, 0.65);
-  // Depths in steps of three spacings (RibbonEstimation::setDepthStepMending), mended: tone 0.846,
-  // ink 0.133 measured (the scan without steps: 0.825, 0.146); as they are, the terraces face the
+  // Depths in steps of three spacings (RibbonEstimation::setDepthStepMending), mended: tone 0.844,
+  // ink 0.134 measured (the scan without steps: 0.825, 0.146); as they are, the terraces face the
   // camera and little is drawn where the bunny does (0.757, ink 0.060).
   EXPECT_GE(steps.tone, 0.8);
   EXPECT_GE(steps.ink, 0.1);
