@@ -814,11 +814,7 @@ twoLayersOf(std::vector<float> apart, std::size_t sampled)
   if (sampled > 0)
     out.share = static_cast<double>(apart.size()) / static_cast<double>(sampled);
   out.apart = apart;
-  if (!apart.empty()) {
-    const auto middle = apart.begin() + static_cast<std::ptrdiff_t>(apart.size() / 2);
-    std::nth_element(apart.begin(), middle, apart.end());
-    out.separation = *middle;
-  }
+  out.separation = medianOf(apart);
   return out;
 }
 
@@ -939,17 +935,6 @@ terraceOf(const std::vector<Eigen::Vector3d>& offsets,
 }
 
 namespace {
-
-/** The median of `v` (0 when empty). */
-double
-medianOf(std::vector<double>& v)
-{
-  if (v.empty())
-    return 0.0;
-  const auto middle = v.begin() + static_cast<std::ptrdiff_t>(v.size() / 2);
-  std::nth_element(v.begin(), middle, v.end());
-  return *middle;
-}
 
 /** Row r's DepthTerrace (not terraced where it is not finite or has fewer than 8 neighbours). */
 DepthTerrace
@@ -1101,13 +1086,7 @@ rejectStrays(const NeighbourTable& neighbours,
       }
     if (framed < 2 * k_min)
       break;
-    double median = cloud_median;
-    if (!(cloud_median > 0.0)) {
-      const auto middle =
-        framed_scale.begin() + static_cast<std::ptrdiff_t>(framed_scale.size() / 2);
-      std::nth_element(framed_scale.begin(), middle, framed_scale.end());
-      median = *middle;
-    }
+    const double median = cloud_median > 0.0 ? cloud_median : medianOf(framed_scale);
     const double sparse = stray_sparse_spacing * median;
     std::size_t found = 0;
 #pragma omp parallel for num_threads(threads) schedule(static, 1024) reduction(+ : found)

@@ -837,11 +837,7 @@ computeTiledRibbons(PointSource& source, const TiledParams& params, TiledRibbonW
       depth_steps = detail::depthStepsOf(std::move(steps), std::move(roughness), step_sampled);
       h_p.erase(std::remove_if(h_p.begin(), h_p.end(), [](float x) { return !(x > 0.f); }),
                 h_p.end());
-      if (!h_p.empty()) {
-        const auto middle = h_p.begin() + static_cast<std::ptrdiff_t>(h_p.size() / 2);
-        std::nth_element(h_p.begin(), middle, h_p.end());
-        cloud_median = *middle;
-      }
+      cloud_median = detail::medianOf(h_p);
     }
     result.depth_step_share = depth_steps.share;
     result.depth_step = depth_steps.step;

@@ -28,6 +28,21 @@
 namespace pcl_ribbons {
 namespace detail {
 
+/**
+ * \brief The median of `v`: its element at size / 2, `v` partly sorted to find it (0 when
+ * empty).
+ */
+template<typename T>
+double
+medianOf(std::vector<T>& v)
+{
+  if (v.empty())
+    return 0.0;
+  const auto middle = v.begin() + static_cast<std::ptrdiff_t>(v.size() / 2);
+  std::nth_element(v.begin(), middle, v.end());
+  return static_cast<double>(*middle);
+}
+
 /** \brief Positions of the points, one row each; `finite[r]` is 0 where row r holds NaN/Inf. */
 struct PointRows
 {
