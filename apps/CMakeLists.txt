@@ -1,12 +1,29 @@
 find_package(CLI11 REQUIRED)
 find_package(nlohmann_json 3 REQUIRED)
 
-add_library(ribbons_app_common STATIC app_common.cpp input_check.cpp output_files.cpp)
+# What both tools share: running a tool, the input, the stages, cameras and styles, the options.
+add_library(ribbons_app_common STATIC
+  app_common.cpp
+  camera_style.cpp
+  input_check.cpp
+  load_input.cpp
+  output_files.cpp
+  pipeline.cpp
+  shared_options.cpp)
 target_link_libraries(ribbons_app_common
   PUBLIC pcl_ribbons::pcl_ribbons pcl_io CLI11::CLI11
   PRIVATE pcl_ribbons_warnings)
 
-add_executable(pcd_to_ribbons pcd_to_ribbons.cpp)
+# pcd_to_ribbons' parts (pcd_to_ribbons.h); pcd_to_ribbons.cpp holds both programs' main().
+set(PCD_TO_RIBBONS_SOURCES
+  pcd_to_ribbons.cpp
+  frames_pcd.cpp
+  request.cpp
+  stats_report.cpp
+  tiled_run.cpp
+  whole_run.cpp)
+
+add_executable(pcd_to_ribbons ${PCD_TO_RIBBONS_SOURCES})
 target_link_libraries(pcd_to_ribbons PRIVATE
   ribbons_app_common pcl_ribbons::pcl_ribbons_render nlohmann_json::nlohmann_json
   pcl_ribbons_warnings)
@@ -16,7 +33,7 @@ install(TARGETS pcd_to_ribbons RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR})
 # The tiles over MPI (docs/design.md, "Tiles"): built where OpenMPI is found.
 find_package(MPI COMPONENTS CXX QUIET)
 if(MPI_CXX_FOUND)
-  add_executable(pcd_to_ribbons_mpi pcd_to_ribbons.cpp)
+  add_executable(pcd_to_ribbons_mpi ${PCD_TO_RIBBONS_SOURCES} mpi_exchange.cpp)
   target_link_libraries(pcd_to_ribbons_mpi PRIVATE
     ribbons_app_common pcl_ribbons::pcl_ribbons_render nlohmann_json::nlohmann_json MPI::MPI_CXX
     pcl_ribbons_warnings)

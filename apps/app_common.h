@@ -1,5 +1,6 @@
 // What pcd_to_ribbons and ribbons_viewer share: loading a cloud, running the stages, and errors
-// that carry their own exit code.
+// that carry their own exit code. Defined in app_common.cpp (running a tool), load_input.cpp,
+// pipeline.cpp, camera_style.cpp and shared_options.cpp.
 #pragma once
 
 #include "input_check.h"
@@ -14,6 +15,7 @@
 #include <CLI/CLI.hpp>
 #include <pcl/PCLPointCloud2.h>
 
+#include <pcl_ribbons/estimation_params.h>
 #include <pcl_ribbons/ribbon_frame.h>
 #include <pcl_ribbons/ribbon_linker.h>
 #include <pcl_ribbons/ribbon_statistics.h>
@@ -116,8 +118,8 @@ std::vector<std::uint8_t> inputColours(const LoadedCloud& cloud);
 struct PipelineOptions
 {
   int k = 12;
-  /** RibbonEstimation::setWideK: the frame's PCA and the links look at this many (0 = k). */
-  int wide_k = 32; // RibbonEstimation::default_wide_k
+  /** EstimationParams::wide_k: the frame's PCA and the links look at this many (0 = k). */
+  int wide_k = pcl_ribbons::default_wide_k_search;
   double radius = 0.0;
   pcl_ribbons::thread_count threads = 0;
   std::uint64_t seed = 0x5eedULL;
@@ -128,16 +130,16 @@ struct PipelineOptions
   bool want_u = true;
   bool want_v = true;
   int lod = 0;
-  /** RibbonEstimation::setDirectionField: "paper", "curvature" or "input" (dir_x dir_y dir_z). */
+  /** EstimationParams::field: "paper", "curvature" or "input" (dir_x dir_y dir_z). */
   std::string field = "paper";
   /**
    * Above 0: points whose mean distance to their k nearest exceeds the cloud's mean by more than
    * this many standard deviations lose their frame first (PCL's StatisticalOutlierRemoval rule).
    */
   double remove_outliers = 0.0;
-  /** RibbonEstimation::setStrayRejection(false): strays keep their frames. */
+  /** EstimationParams::reject_strays = false: strays keep their frames. */
   bool keep_strays = false;
-  /** RibbonEstimation::setDepthStepMending(false): terraced depths estimated as they are. */
+  /** EstimationParams::mend_depth_steps = false: terraced depths estimated as they are. */
   bool keep_depth_steps = false;
 };
 
@@ -166,35 +168,12 @@ struct Ribbons
                                                                    bool hatch_v = true) const;
 };
 
-/** The neighbours a point's frame looks at (0: those within the radius). */
-std::size_t searchedNeighbours(const PipelineOptions& po);
-
-/** What the estimation found wrong with the input, for inputCautions. */
-struct InputCautions
-{
-  /** Points whose frame's neighbourhood lies along one line (getLinearNeighbourhoods). */
-  std::size_t linear = 0;
-  std::size_t framed = 0;   ///< points with a frame (repeats counted once)
-  std::size_t searched = 0; ///< searchedNeighbours
-  /** floatStepOverSpacing of the graph: positions rounded by being stored as float. */
-  double float_step = 0.0;
-  /** getInputNormalsOppositeShare, getInputNormalSignsDropped. */
-  double normals_opposite = 0.0;
-  bool normal_signs_dropped = false;
-  /** Points without a frame because they were strays (getStrayPoints). */
-  std::size_t strays = 0;
-  /** getTwoLayerShare, getTwoLayerSeparation: overlapping scans not registered. */
-  double two_layers = 0.0;
-  double two_layer_separation = 0.0;
-  /** getDepthStepShare, getDepthStep, getDepthStepMended: depth quantised in steps. */
-  double depth_step_share = 0.0;
-  double depth_step = 0.0;
-  double depth_step_roughness = 0.0;
-  std::size_t depth_step_mended = 0;
-};
-
-/** The cautions for the user, a sentence each (the tool's report, the viewer's start). */
-std::vector<std::string> inputCautions(const InputCautions& c);
+/**
+ * The stages' parameters the options ask for; a viewpoint given as X,Y,Z is in the input's
+ * coordinates, `origin` what the points are relative to.
+ */
+pcl_ribbons::EstimationParams estimationParams(const PipelineOptions& po,
+                                               const Eigen::Vector3d& origin);
 
 /** Everything the stages produce. */
 struct PipelineResult
@@ -205,7 +184,7 @@ struct PipelineResult
   std::size_t valid = 0;      ///< rows with a frame
   std::size_t duplicates = 0; ///< rows that repeat an earlier row's point (RibbonGraph)
   std::size_t outliers = 0;   ///< rows --remove-outliers took out
-  InputCautions cautions;
+  pcl_ribbons::EstimationReport cautions;
   /** The input's coordinates are the frames' plus this (LoadedCloud::origin). */
   Eigen::Vector3d origin = Eigen::Vector3d::Zero();
 };

@@ -1,3 +1,4 @@
+// The PCD and PLY header checks made before PCL's readers see a file (input_check.h).
 #include "input_check.h"
 
 #include <algorithm>
@@ -69,19 +70,28 @@ nextLine(std::string_view head, std::size_t& at, std::string& line)
 /** LZF, which binary_compressed PCDs use, expands a block at most about 100 times. */
 constexpr std::uint64_t max_lzf_ratio = 128;
 
-} // namespace
-
-HeaderFacts
-checkPCDHeader(std::string_view head, std::uint64_t file_size)
+/** A PCD header's lines as read, up to DATA. */
+struct PcdHeader
 {
   std::vector<std::string> fields, sizes, types, counts;
   std::uint64_t width = 0, height = 1, points = 0;
+  std::string data;
+  std::uint64_t data_at = 0; ///< where the data start: just after the DATA line
+};
+
+/**
+ * Reads the header's lines up to DATA, each checked on its own, then FIELDS, SIZE, TYPE, COUNT,
+ * WIDTH, HEIGHT and POINTS against each other. Throws Failure.
+ */
+PcdHeader
+readPCDHeader(std::string_view head)
+{
+  PcdHeader h;
   bool have_width = false, have_points = false, have_fields = false, have_size = false,
        have_type = false;
-  std::string data;
   std::size_t at = 0;
   std::string line;
-  while (data.empty()) {
+  while (h.data.empty()) {
     if (!nextLine(head, at, line))
       refuse("the PCD header ends before its DATA line (or the file is not a PCD file)");
     const auto w = words(line);
@@ -92,30 +102,30 @@ checkPCDHeader(std::string_view head, std::uint64_t file_size)
     if (key == "VERSION")
       continue;
     if (key == "FIELDS" || key == "COLUMNS") {
-      fields = values;
+      h.fields = values;
       have_fields = true;
     }
     else if (key == "SIZE") {
-      sizes = values;
+      h.sizes = values;
       have_size = true;
     }
     else if (key == "TYPE") {
-      types = values;
+      h.types = values;
       have_type = true;
     }
     else if (key == "COUNT")
-      counts = values;
+      h.counts = values;
     else if (key == "WIDTH") {
-      if (values.size() != 1 || !parseCount(values[0], width))
+      if (values.size() != 1 || !parseCount(values[0], h.width))
         refuse("the PCD header's WIDTH is not a non-negative whole number: \"" + line + "\"");
       have_width = true;
     }
     else if (key == "HEIGHT") {
-      if (values.size() != 1 || !parseCount(values[0], height))
+      if (values.size() != 1 || !parseCount(values[0], h.height))
         refuse("the PCD header's HEIGHT is not a non-negative whole number: \"" + line + "\"");
     }
     else if (key == "POINTS") {
-      if (values.size() != 1 || !parseCount(values[0], points))
+      if (values.size() != 1 || !parseCount(values[0], h.points))
         refuse("the PCD header's POINTS is not a non-negative whole number: \"" + line + "\"");
       have_points = true;
     }
@@ -132,38 +142,53 @@ checkPCDHeader(std::string_view head, std::uint64_t file_size)
     else if (key == "DATA") {
       if (values.size() != 1)
         refuse("the PCD header's DATA line is not DATA ascii, binary or binary_compressed");
-      data = lower(values[0]);
-      if (data != "ascii" && data != "binary" && data != "binary_compressed")
+      h.data = lower(values[0]);
+      if (h.data != "ascii" && h.data != "binary" && h.data != "binary_compressed")
         refuse("the PCD header's DATA is \"" + values[0] +
                "\"; it must be ascii, binary or binary_compressed");
     }
     else
       refuse("the PCD header has an unknown line \"" + line.substr(0, 60) + "\"");
   }
-  if (!have_fields || fields.empty())
+  if (!have_fields || h.fields.empty())
     refuse("the PCD header has no FIELDS");
-  if (!have_size || sizes.size() != fields.size())
-    refuse("the PCD header's SIZE has " + std::to_string(sizes.size()) + " entries for " +
-           std::to_string(fields.size()) + " FIELDS");
-  if (!have_type || types.size() != fields.size())
-    refuse("the PCD header's TYPE has " + std::to_string(types.size()) + " entries for " +
-           std::to_string(fields.size()) + " FIELDS");
-  if (!counts.empty() && counts.size() != fields.size())
-    refuse("the PCD header's COUNT has " + std::to_string(counts.size()) + " entries for " +
-           std::to_string(fields.size()) + " FIELDS");
+  if (!have_size || h.sizes.size() != h.fields.size())
+    refuse("the PCD header's SIZE has " + std::to_string(h.sizes.size()) + " entries for " +
+           std::to_string(h.fields.size()) + " FIELDS");
+  if (!have_type || h.types.size() != h.fields.size())
+    refuse("the PCD header's TYPE has " + std::to_string(h.types.size()) + " entries for " +
+           std::to_string(h.fields.size()) + " FIELDS");
+  if (!h.counts.empty() && h.counts.size() != h.fields.size())
+    refuse("the PCD header's COUNT has " + std::to_string(h.counts.size()) + " entries for " +
+           std::to_string(h.fields.size()) + " FIELDS");
   if (!have_width)
-    width = points, height = 1;
-  if (height != 0 && width > std::numeric_limits<std::uint64_t>::max() / height)
+    h.width = h.points, h.height = 1;
+  if (h.height != 0 && h.width > std::numeric_limits<std::uint64_t>::max() / h.height)
     refuse("the PCD header's WIDTH x HEIGHT overflows");
   if (!have_points)
-    points = width * height;
-  if (points != width * height)
-    refuse("the PCD header's POINTS (" + std::to_string(points) + ") is not WIDTH x HEIGHT (" +
-           std::to_string(width) + " x " + std::to_string(height) + ")");
+    h.points = h.width * h.height;
+  if (h.points != h.width * h.height)
+    refuse("the PCD header's POINTS (" + std::to_string(h.points) + ") is not WIDTH x HEIGHT (" +
+           std::to_string(h.width) + " x " + std::to_string(h.height) + ")");
+  h.data_at = at;
+  return h;
+}
 
+/**
+ * What the fields promise: the bytes a point takes, whether x, y and z are doubles, and in
+ * `values_per_point` the values a point holds. Throws Failure on a size, type or count that is
+ * none, and unless x, y and z are single floats or doubles.
+ */
+HeaderFacts
+pcdFieldFacts(const PcdHeader& h, std::uint64_t& values_per_point)
+{
+  const std::vector<std::string>& fields = h.fields;
+  const std::vector<std::string>& sizes = h.sizes;
+  const std::vector<std::string>& types = h.types;
+  const std::vector<std::string>& counts = h.counts;
   HeaderFacts facts;
-  facts.points = points;
-  std::uint64_t values_per_point = 0;
+  facts.points = h.points;
+  values_per_point = 0;
   int xyz_seen = 0;
   for (std::size_t i = 0; i < fields.size(); ++i) {
     std::uint64_t size = 0, count = 1;
@@ -193,7 +218,23 @@ checkPCDHeader(std::string_view head, std::uint64_t file_size)
   }
   if (xyz_seen != 3)
     refuse("the PCD has no x, y and z fields: it holds no point positions");
-  const std::uint64_t data_at = at;
+  return facts;
+}
+
+/**
+ * Checks that the file's data after the header can hold what it promises: binary in full,
+ * binary_compressed by its two size words, ascii at two characters a value. Throws Failure.
+ */
+void
+checkPCDData(const PcdHeader& h,
+             const HeaderFacts& facts,
+             std::uint64_t values_per_point,
+             std::string_view head,
+             std::uint64_t file_size)
+{
+  const std::uint64_t points = h.points;
+  const std::string& data = h.data;
+  const std::uint64_t data_at = h.data_at;
   const std::uint64_t body = file_size > data_at ? file_size - data_at : 0;
   if (points > 0 && facts.point_bytes > std::numeric_limits<std::uint64_t>::max() / points)
     refuse("the PCD header's point count times its point size overflows");
@@ -206,7 +247,7 @@ checkPCDHeader(std::string_view head, std::uint64_t file_size)
   }
   else if (data == "binary_compressed") {
     if (points == 0)
-      return facts;
+      return;
     if (body < 8 || head.size() < data_at + 8)
       refuse("the PCD is truncated: a binary_compressed file needs its two size words");
     std::uint32_t compressed = 0, uncompressed = 0;
@@ -228,6 +269,17 @@ checkPCDHeader(std::string_view head, std::uint64_t file_size)
     refuse("the PCD claims " + std::to_string(points) + " points but its " + std::to_string(body) +
            " bytes of text cannot hold them");
   }
+}
+
+} // namespace
+
+HeaderFacts
+checkPCDHeader(std::string_view head, std::uint64_t file_size)
+{
+  const PcdHeader h = readPCDHeader(head);
+  std::uint64_t values_per_point = 0;
+  const HeaderFacts facts = pcdFieldFacts(h, values_per_point);
+  checkPCDData(h, facts, values_per_point, head, file_size);
   return facts;
 }
 

@@ -1,3 +1,4 @@
+// The outputs of a run: checked, written to temporaries, put in place together (output_files.h).
 #include "output_files.h"
 
 #include <algorithm>
@@ -10,7 +11,7 @@
 #include <sys/stat.h>
 #include <unistd.h>
 
-#include <pcl_ribbons/detail/files.h>
+#include <pcl_ribbons/files.h>
 
 #include "app_common.h"
 
@@ -91,7 +92,7 @@ OutputFiles::temporaryFor(const std::string& path)
                         "cannot write " + path + ": " + std::strerror(errno) + ".");
         ::close(fd);
         e.temporary = tmp;
-        e.slot = pcl_ribbons::detail::registerTemporary(tmp);
+        e.slot = pcl_ribbons::registerTemporary(tmp);
       }
       return e.temporary;
     }
@@ -121,7 +122,7 @@ OutputFiles::commit()
     if (std::rename(e.temporary.c_str(), e.path.c_str()) != 0)
       throw Failure(unwritable_output,
                     "cannot put " + e.path + " in place: " + std::strerror(errno) + ".");
-    pcl_ribbons::detail::unregisterTemporary(e.slot);
+    pcl_ribbons::unregisterTemporary(e.slot);
     e.slot = -1;
     e.temporary.clear();
     done.push_back(e.path);
@@ -135,7 +136,7 @@ OutputFiles::abandon()
   for (auto& e : entries_)
     if (!e.temporary.empty()) {
       ::unlink(e.temporary.c_str());
-      pcl_ribbons::detail::unregisterTemporary(e.slot);
+      pcl_ribbons::unregisterTemporary(e.slot);
       e.slot = -1;
       e.temporary.clear();
     }
@@ -146,7 +147,7 @@ namespace {
 void
 removeTemporariesAndStop(int sig)
 {
-  pcl_ribbons::detail::removeTemporaries(); // async-signal-safe: unlink over fixed slots
+  pcl_ribbons::removeTemporaries(); // async-signal-safe: unlink over fixed slots
   ::signal(sig, SIG_DFL);
   ::raise(sig); // ends as the signal would have (a shell sees 128 + sig)
 }

@@ -8,6 +8,12 @@
 namespace ribbons_app {
 
 /**
+ * Makes SIGINT, SIGTERM and SIGHUP remove the registered temporaries (the tools' and the
+ * library's writers') before the process ends as the signal would end it.
+ */
+void installSignalCleanup();
+
+/**
  * The outputs of one run. add() checks a path up front (extension, directory, and that it is not
  * the same file as an input or another output, by device and inode); temporaryFor() gives the
  * name a writer writes to (a fresh file made with mkstemp beside the target, never a link);
@@ -15,12 +21,6 @@ namespace ribbons_app {
  * the temporaries, and every file that existed before the run is left as it was. The temporaries
  * are registered for removal by a signal handler too (installSignalCleanup).
  */
-/**
- * Makes SIGINT, SIGTERM and SIGHUP remove the registered temporaries (the tools' and the
- * library's writers') before the process ends as the signal would end it.
- */
-void installSignalCleanup();
-
 class OutputFiles
 {
 public:
@@ -52,7 +52,7 @@ private:
   struct Entry
   {
     std::string path, temporary;
-    int slot = -1; ///< the temporary's in pcl_ribbons::detail::registerTemporary
+    int slot = -1; ///< the temporary's in pcl_ribbons::registerTemporary
   };
   std::vector<std::string> inputs_;
   std::vector<Entry> entries_;

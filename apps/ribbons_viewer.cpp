@@ -230,7 +230,8 @@ run(const Request& q, OutputFiles& files)
     result = loadRibbons(q.input, q.shared.pipeline);
   else
     result = runPipeline(loadCloud(q.input), q.shared.pipeline, progress, t);
-  for (const std::string& line : inputCautions(result.cautions))
+  for (const std::string& line :
+       pcl_ribbons::estimationCautions(result.cautions, pcl_ribbons::RemedyStyle::tool))
     std::printf("%s\n", line.c_str());
   const pcl_ribbons::Camera cam = fittedCamera(
     *result.full.graph,

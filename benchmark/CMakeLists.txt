@@ -2,7 +2,7 @@
 add_executable(ribbons_benchmark ribbons_benchmark.cpp)
 target_link_libraries(ribbons_benchmark PRIVATE pcl_ribbons::pcl_ribbons pcl_features pcl_io)
 target_compile_options(ribbons_benchmark PRIVATE -Wall -Wextra)
-target_include_directories(ribbons_benchmark PRIVATE ${PROJECT_SOURCE_DIR}/test)
+target_include_directories(ribbons_benchmark PRIVATE ${PROJECT_SOURCE_DIR}/test "${PCL_RIBBONS_PRIVATE_INCLUDE}")
 target_compile_definitions(ribbons_benchmark PRIVATE
   PCL_RIBBONS_BENCHMARK_MESH="${PROJECT_SOURCE_DIR}/test/data/bun_zipper.ply")
 

@@ -2,7 +2,7 @@
 // unoriented angle in degrees to bun_zipper's area-weighted vertex normals (the nearest vertex's
 // for the resampled clouds). The table of docs/design.md, "H_p and the weight"; built by the normal
 // build, run by hand:
-//   normals_benchmark [THREADS [WIDE_K]]   (WIDE_K: ours with setWideK, default 32)
+//   normals_benchmark [THREADS [WIDE_K]]   (WIDE_K: ours with EstimationParams::wide_k, default 32)
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
@@ -29,8 +29,11 @@ ours(const Cloud::ConstPtr& cloud, int threads, int wide_k)
 {
   pcl_ribbons::RibbonEstimation<pcl::PointXYZ> est;
   est.setInputCloud(cloud);
-  if (wide_k >= 0)
-    est.setWideK(wide_k);
+  if (wide_k >= 0) {
+    pcl_ribbons::EstimationParams p = est.getParams();
+    p.wide_k = wide_k;
+    est.setParams(p);
+  }
   est.setNumberOfThreads(threads);
   pcl::PointCloud<pcl_ribbons::RibbonFrame> frames;
   est.compute(frames);

@@ -21,7 +21,7 @@
 #include <pcl/features/normal_3d_omp.h>
 #include <pcl/io/ply_io.h>
 
-#include <pcl_ribbons/detail/estimation_stages.h>
+#include "estimation/stages.h"
 #include <pcl_ribbons/ribbon_decimator.h>
 #include <pcl_ribbons/ribbon_estimation.h>
 #include <pcl_ribbons/ribbon_linker.h>
@@ -148,111 +148,128 @@ qualityTable(const std::string& mesh)
     }
 }
 
-int
-main(int argc, char** argv)
-{
-  const Options opt = parse(argc, argv);
-  if (opt.quality)
-    qualityTable(opt.mesh);
-  if (!opt.speed)
-    return 0;
-  const auto cloud = sampleMesh(opt.mesh, opt.points, opt.seed);
-  std::printf("cloud %d points sampled from %s, k %d, wide k %d, threads %d\n",
-              opt.points,
-              opt.mesh.c_str(),
-              opt.k,
-              opt.wide_k,
-              opt.threads);
+namespace {
 
-  pcl_ribbons::RibbonEstimation<pcl::PointXYZ> est;
+/** Points per second per thread: what a stage does on one core. */
+double
+rate(const Options& opt, double s)
+{
+  return s > 0.0 ? opt.points / s / opt.threads : 0.0;
+}
+
+/** The estimation as the tools run it, each stage's time; returns its whole time. */
+double
+timeEstimation(const Options& opt,
+               const pcl::PointCloud<pcl::PointXYZ>::Ptr& cloud,
+               pcl_ribbons::RibbonEstimation<pcl::PointXYZ>& est)
+{
   est.setInputCloud(cloud);
   est.setKSearch(opt.k);
-  est.setWideK(opt.wide_k);
-  est.setNumberOfThreads(opt.threads);
+  pcl_ribbons::EstimationParams p = est.getParams();
+  p.wide_k = opt.wide_k;
+  p.threads = opt.threads;
+  est.setParams(p);
   pcl::PointCloud<pcl_ribbons::RibbonFrame> frames;
   const auto t_ribbons = std::chrono::steady_clock::now();
   pcl_ribbons::reserveFrameCloud(frames, cloud->size()); // as the tool does, counted in the time
   est.compute(frames);
   const double ribbons_s = secondsSince(t_ribbons);
-  const auto& t = est.getTimings();
-  // Points per second per thread: what a stage does on one core.
-  const auto rate = [&](double s) { return s > 0.0 ? opt.points / s / opt.threads : 0.0; };
+  const auto& t = est.getReport().timings;
   std::printf(
-    "estimation_neighbours_s %.3f (%.0f points/s/thread)\n", t.neighbours, rate(t.neighbours));
-  std::printf("estimation_frames_s %.3f (%.0f points/s/thread)\n", t.frames, rate(t.frames));
+    "estimation_neighbours_s %.3f (%.0f points/s/thread)\n", t.neighbours, rate(opt, t.neighbours));
+  std::printf("estimation_frames_s %.3f (%.0f points/s/thread)\n", t.frames, rate(opt, t.frames));
+  std::printf("estimation_alignment_links_s %.3f (%.0f points/s/thread)\n",
+              t.alignment,
+              rate(opt, t.alignment));
   std::printf(
-    "estimation_alignment_links_s %.3f (%.0f points/s/thread)\n", t.alignment, rate(t.alignment));
-  std::printf(
-    "estimation_total_s %.3f (threads used %d)\n", ribbons_s, est.getNumberOfThreadsUsed());
+    "estimation_total_s %.3f (threads used %d)\n", ribbons_s, est.getReport().threads_used);
+  return ribbons_s;
+}
 
-  {
-    // The k-NN search alone, on the rows in spatial order as the estimation runs it: the grid
-    // (the default) against nanoflann's kd-tree, the same table (docs/design.md, "k-NN").
-    pcl_ribbons::detail::PointRows all;
-    for (const auto& p : *cloud) {
-      all.xyz.push_back(p.getVector3fMap());
-      all.finite.push_back(1);
-    }
-    pcl_ribbons::detail::PointRows rows;
-    for (const auto r : pcl_ribbons::detail::spatialOrder(all)) {
-      rows.xyz.push_back(all.xyz[r]);
-      rows.finite.push_back(1);
-    }
-    const int k = std::max(opt.k, opt.wide_k);
-    double best[2] = { 1e30, 1e30 };
-    bool same = true;
-    for (int rep = 0; rep < 3; ++rep) {
-      std::vector<pcl_ribbons::index_t> first;
-      for (const auto method :
-           { pcl_ribbons::detail::KnnMethod::grid, pcl_ribbons::detail::KnnMethod::kd_tree }) {
-        const auto t0 = std::chrono::steady_clock::now();
-        const auto table = pcl_ribbons::detail::searchNeighbours(
-          rows, pcl_ribbons::detail::NeighbourQuery{ k, 0.0, method }, opt.threads);
-        double& b = best[method == pcl_ribbons::detail::KnnMethod::grid ? 0 : 1];
-        b = std::min(b, secondsSince(t0));
-        if (first.empty())
-          first = table.indices;
-        else
-          same = same && first == table.indices;
-      }
-    }
-    std::printf("knn_grid_s %.3f (least of 3; %.0f points/s/thread)\n", best[0], rate(best[0]));
-    std::printf("knn_kd_tree_s %.3f (least of 3; %.0f points/s/thread; %s table)\n",
-                best[1],
-                rate(best[1]),
-                same ? "the same" : "A DIFFERENT");
+/**
+ * The k-NN search alone, on the rows in spatial order as the estimation runs it: the grid (the
+ * default) against nanoflann's kd-tree, the same table (docs/design.md, "k-NN").
+ */
+void
+timeKnn(const Options& opt, const pcl::PointCloud<pcl::PointXYZ>& cloud)
+{
+  pcl_ribbons::detail::PointRows all;
+  for (const auto& p : cloud) {
+    all.xyz.push_back(p.getVector3fMap());
+    all.finite.push_back(1);
   }
+  pcl_ribbons::detail::PointRows rows;
+  for (const auto r : pcl_ribbons::detail::spatialOrder(all)) {
+    rows.xyz.push_back(all.xyz[r]);
+    rows.finite.push_back(1);
+  }
+  const int k = std::max(opt.k, opt.wide_k);
+  double best[2] = { 1e30, 1e30 };
+  bool same = true;
+  for (int rep = 0; rep < 3; ++rep) {
+    std::vector<pcl_ribbons::index_t> first;
+    for (const auto method :
+         { pcl_ribbons::detail::KnnMethod::grid, pcl_ribbons::detail::KnnMethod::kd_tree }) {
+      const auto t0 = std::chrono::steady_clock::now();
+      const auto table = pcl_ribbons::detail::searchNeighbours(
+        rows, pcl_ribbons::detail::NeighbourQuery{ k, 0.0, method }, opt.threads);
+      double& b = best[method == pcl_ribbons::detail::KnnMethod::grid ? 0 : 1];
+      b = std::min(b, secondsSince(t0));
+      if (first.empty())
+        first = table.indices;
+      else
+        same = same && first == table.indices;
+    }
+  }
+  std::printf("knn_grid_s %.3f (least of 3; %.0f points/s/thread)\n", best[0], rate(opt, best[0]));
+  std::printf("knn_kd_tree_s %.3f (least of 3; %.0f points/s/thread; %s table)\n",
+              best[1],
+              rate(opt, best[1]),
+              same ? "the same" : "A DIFFERENT");
+}
 
-  const auto graph = est.getGraph();
-  {
-    // The curvature direction field (estimate and smooth), the same cloud and neighbourhood: its
-    // own stage of a second estimation (the budget: half of the estimation above).
-    pcl_ribbons::RibbonEstimation<pcl::PointXYZ> curved;
-    curved.setInputCloud(cloud);
-    curved.setKSearch(opt.k);
-    curved.setWideK(opt.wide_k);
-    curved.setNumberOfThreads(opt.threads);
-    curved.setDirectionField(pcl_ribbons::DirectionField::curvature);
-    pcl::PointCloud<pcl_ribbons::RibbonFrame> curved_frames;
-    pcl_ribbons::reserveFrameCloud(curved_frames, cloud->size());
-    curved.compute(curved_frames);
-    const double field_s = curved.getTimings().field;
-    std::printf("field_curvature_s %.3f (%.1f%% of estimation; %.0f points/s/thread)\n",
-                field_s,
-                100.0 * field_s / ribbons_s,
-                rate(field_s));
-  }
+/** The curvature direction field (estimate and smooth): its stage of a second estimation. */
+void
+timeField(const Options& opt, const pcl::PointCloud<pcl::PointXYZ>::Ptr& cloud, double ribbons_s)
+{
+  pcl_ribbons::RibbonEstimation<pcl::PointXYZ> curved;
+  curved.setInputCloud(cloud);
+  curved.setKSearch(opt.k);
+  pcl_ribbons::EstimationParams p = curved.getParams();
+  p.wide_k = opt.wide_k;
+  p.threads = opt.threads;
+  p.field = pcl_ribbons::DirectionField::curvature;
+  curved.setParams(p);
+  pcl::PointCloud<pcl_ribbons::RibbonFrame> curved_frames;
+  pcl_ribbons::reserveFrameCloud(curved_frames, cloud->size());
+  curved.compute(curved_frames);
+  const double field_s = curved.getReport().timings.field;
+  std::printf("field_curvature_s %.3f (%.1f%% of estimation; %.0f points/s/thread)\n",
+              field_s,
+              100.0 * field_s / ribbons_s,
+              rate(opt, field_s));
+}
+
+/**
+ * Both ribbon sets, and a fingerprint of them in the rows of the RibbonFrame cloud (an
+ * optimisation that keeps the ribbons keeps it); returns the linking's time.
+ */
+double
+timeLinker(const Options& opt,
+           const std::shared_ptr<const pcl_ribbons::RibbonGraph>& graph,
+           double ribbons_s,
+           std::shared_ptr<pcl_ribbons::RibbonSet>& u,
+           std::shared_ptr<pcl_ribbons::RibbonSet>& v)
+{
   const auto t_link = std::chrono::steady_clock::now();
   pcl_ribbons::RibbonLinker linker;
   linker.setInputGraph(graph);
   linker.setNumberOfThreads(opt.threads);
-  auto u = std::make_shared<pcl_ribbons::RibbonSet>(),
-       v = std::make_shared<pcl_ribbons::RibbonSet>();
+  u = std::make_shared<pcl_ribbons::RibbonSet>();
+  v = std::make_shared<pcl_ribbons::RibbonSet>();
   linker.compute(*u, *v);
   const double link_s = secondsSince(t_link);
   const auto su = pcl_ribbons::computeRibbonStatistics(*u, *graph);
-  // A fingerprint of both sets, in the rows of the RibbonFrame cloud: an optimisation that keeps
-  // the ribbons keeps it.
   std::uint64_t fingerprint = 1469598103934665603ULL;
   for (const pcl_ribbons::RibbonSet* set : { u.get(), v.get() }) {
     for (const auto p : set->points)
@@ -260,17 +277,24 @@ main(int argc, char** argv)
     for (const auto o : set->offsets)
       fingerprint = (fingerprint ^ o) * 1099511628211ULL;
   }
-  const std::size_t u_ribbons = u->size();
   std::printf("linker_both_sets_s %.3f (%.1f%% of estimation; %zu u-ribbons, weighted mean length "
               "%.1f; %.0f points/s/thread)\n",
               link_s,
               100.0 * link_s / ribbons_s,
-              u_ribbons,
+              u->size(),
               su.weighted_mean_length,
-              rate(link_s));
+              rate(opt, link_s));
   std::printf("linker_sets_fingerprint %016llx\n", static_cast<unsigned long long>(fingerprint));
+  return link_s;
+}
 
-  // One level of reverse subdivision of the v-ribbons.
+/** One level of reverse subdivision of the v-ribbons. */
+void
+timeDecimation(const Options& opt,
+               const std::shared_ptr<const pcl_ribbons::RibbonGraph>& graph,
+               const std::shared_ptr<const pcl_ribbons::RibbonSet>& v,
+               double ribbons_s)
+{
   pcl_ribbons::RibbonDecimator decimator;
   decimator.setInput(graph, v);
   decimator.setNumberOfThreads(opt.threads);
@@ -282,8 +306,21 @@ main(int argc, char** argv)
               100.0 * lod_s / ribbons_s,
               graph->size(),
               level.graph.size());
+}
 
-  // Stroke geometry for a moving camera: cross-hatching (both sets), buffers warm after the first.
+/**
+ * Stroke geometry for a moving camera (cross-hatching, buffers warm after the first view); then
+ * the drawing stage as the tools run it: the stroke layout, then strokes thinned to 3 px at
+ * 800 x 800, for hatching (v-ribbons) and cross-hatching (both sets), and a rebuild after a zoom,
+ * the least of three runs each.
+ */
+void
+timeDrawing(const Options& opt,
+            const std::shared_ptr<const pcl_ribbons::RibbonGraph>& graph,
+            const std::shared_ptr<const pcl_ribbons::RibbonSet>& u,
+            const std::shared_ptr<const pcl_ribbons::RibbonSet>& v,
+            double ribbons_s)
+{
   const pcl_ribbons::StrokeSource strokes(graph, { u, v }, opt.threads);
   pcl_ribbons::StrokeParams style;
   style.style = pcl_ribbons::StrokeStyle::cross_hatching;
@@ -302,10 +339,6 @@ main(int argc, char** argv)
               rebuild_s / views,
               views,
               geometry.shaded.positions.size());
-  // The drawing stage as the tools run it: the stroke layout, then strokes thinned to 3 px at
-  // 800 x 800 (choosing what to draw and building it), for hatching (the tools' default style,
-  // v-ribbons) and cross-hatching (both sets); and a rebuild after a zoom. The least of three
-  // runs each (this stage is short, and the machine's noise is not).
   for (const bool cross : { false, true }) {
     style.style =
       cross ? pcl_ribbons::StrokeStyle::cross_hatching : pcl_ribbons::StrokeStyle::hatching;
@@ -337,9 +370,15 @@ main(int argc, char** argv)
                 zoom_s,
                 1e3 * zoom_s / (static_cast<double>(graph->size()) / 1e6));
   }
+}
 
-  // PCL's normals at our wide neighbourhood too (the same neighbours searched), then at k: the
-  // last line, the measure, counts frames, links and both sets against PCL at k.
+/**
+ * PCL's normals at our wide neighbourhood too (the same neighbours searched), then at k: the last
+ * line counts frames, links and both sets against PCL at k.
+ */
+void
+timePclNormals(const Options& opt, const pcl::PointCloud<pcl::PointXYZ>::Ptr& cloud, double ours_s)
+{
   const auto pclNormals = [&](int k) {
     pcl::NormalEstimationOMP<pcl::PointXYZ, pcl::Normal> ne(opt.threads);
     ne.setInputCloud(cloud);
@@ -353,10 +392,39 @@ main(int argc, char** argv)
   if (searched > opt.k) {
     const double wide_s = pclNormals(searched);
     std::printf("pcl_normal_estimation_omp_k%d_s %.3f\n", searched, wide_s);
-    std::printf("ratio_vs_pcl_normals_k%d %.3f\n", searched, (ribbons_s + link_s) / wide_s);
+    std::printf("ratio_vs_pcl_normals_k%d %.3f\n", searched, ours_s / wide_s);
   }
   const double pcl_s = pclNormals(opt.k);
   std::printf("pcl_normal_estimation_omp_s %.3f\n", pcl_s);
-  std::printf("ratio_vs_pcl_normals %.3f\n", (ribbons_s + link_s) / pcl_s);
+  std::printf("ratio_vs_pcl_normals %.3f\n", ours_s / pcl_s);
+}
+
+} // namespace
+
+int
+main(int argc, char** argv)
+{
+  const Options opt = parse(argc, argv);
+  if (opt.quality)
+    qualityTable(opt.mesh);
+  if (!opt.speed)
+    return 0;
+  const auto cloud = sampleMesh(opt.mesh, opt.points, opt.seed);
+  std::printf("cloud %d points sampled from %s, k %d, wide k %d, threads %d\n",
+              opt.points,
+              opt.mesh.c_str(),
+              opt.k,
+              opt.wide_k,
+              opt.threads);
+  pcl_ribbons::RibbonEstimation<pcl::PointXYZ> est;
+  const double ribbons_s = timeEstimation(opt, cloud, est);
+  timeKnn(opt, *cloud);
+  const auto graph = est.getGraph();
+  timeField(opt, cloud, ribbons_s);
+  std::shared_ptr<pcl_ribbons::RibbonSet> u, v;
+  const double link_s = timeLinker(opt, graph, ribbons_s, u, v);
+  timeDecimation(opt, graph, v, ribbons_s);
+  timeDrawing(opt, graph, u, v, ribbons_s);
+  timePclNormals(opt, cloud, ribbons_s + link_s);
   return 0;
 }

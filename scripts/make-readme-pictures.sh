@@ -34,9 +34,8 @@ for cloud in random1m noisy_scan; do
   x "$tool" "$clouds/$cloud.pcd" --size 500x500 -q --spacing 0 \
     --png "docs/images/${cloud}_hatching_spacing0.png"
 done
-# A line scan (lines six spacings apart): hatching by default. (The "before" picture beside it in
-# the README, docs/images/line_scan_hatching_before.png, came from 3e2da63, before the frames'
-# PCA reached past a scan line; this script does not make it.)
+# A line scan (lines six spacings apart): hatching by default. (docs/images/*_before.png are
+# kept for docs/benchmarks.md; this script does not make them.)
 "$build/benchmark/make_clouds" line_scan "$clouds/line_scan.pcd" >/dev/null
 x "$tool" "$clouds/line_scan.pcd" --size 500x500 -q --png docs/images/line_scan_hatching.png
 # Depth in steps of three spacings (a Kinect at range): hatching by default (mended) and with
@@ -50,8 +49,7 @@ x "$tool" "$clouds/quantised_scan.pcd" --size 500x500 -q --keep-depth-steps \
 x "$tool" "$clouds/dust.pcd" --size 500x500 -q --png docs/images/dust_hatching.png
 x "$tool" "$clouds/dust.pcd" --size 500x500 -q --keep-strays \
   --png docs/images/dust_hatching_keep_strays.png
-# The same in 46 tiles of 5 cm, the ribbons file drawn as it is. (The "before" picture beside it,
-# docs/images/dust_tiled_hatching_before.png, came from 237619e, when tiles kept strays.)
+# The same in 46 tiles of 5 cm, the ribbons file drawn as it is.
 "$tool" "$clouds/dust.pcd" --tile-size 0.05 -q -o "$clouds/dust_tiled.ply"
 x "$tool" --ribbons-input "$clouds/dust_tiled.ply" --size 500x500 -q \
   --png docs/images/dust_tiled_hatching.png

@@ -16,6 +16,8 @@ function(pcl_ribbons_add_test name)
     pcl_ribbons::pcl_ribbons pcl_io GTest::gtest_main pcl_ribbons_warnings ${ARGN})
   target_compile_definitions(${name} PRIVATE
     PCL_RIBBONS_TEST_DATA="${CMAKE_CURRENT_SOURCE_DIR}/data")
+  # White-box tests of single stages read the library's internal headers.
+  target_include_directories(${name} PRIVATE "${PCL_RIBBONS_PRIVATE_INCLUDE}")
   gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 600)
 endfunction()
 

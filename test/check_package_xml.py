@@ -24,6 +24,7 @@ FIND_PACKAGE_KEYS = {
     "X11": ("libx11-dev", False),
     "CLI11": ("cli11", False),
     "nlohmann_json": ("nlohmann-json-dev", False),
+    "nanoflann": ("nanoflann", False),  # header only, the library's sources alone
     "OpenMP": (None, False),  # the compiler's own
     "MPI": ("openmpi", False),  # pcd_to_ribbons_mpi, built where found
     "GTest": ("gtest", True),

@@ -7,7 +7,7 @@
 #include <pcl_ribbons/stroke_geometry.h>
 #include <pcl_ribbons/svg_export.h>
 #include <pcl_ribbons/types.h>
-#include <pcl_ribbons/detail/estimation_stages.h>
+#include <pcl_ribbons/detail/stage_values.h>
 
 #if defined(PCL_MAJOR_VERSION) || defined(BOOST_VERSION)
 #error "a stage header pulled in PCL or Boost"

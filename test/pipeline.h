@@ -5,6 +5,8 @@
 #include <memory>
 
 #include <pcl_ribbons/ribbon_estimation.h>
+
+#include "edit_params.h"
 #include <pcl_ribbons/ribbon_linker.h>
 #include <pcl_ribbons/stroke_geometry.h>
 
@@ -36,7 +38,9 @@ estimateWith(const typename pcl::PointCloud<PointT>::ConstPtr& cloud,
 inline Estimated
 estimate(const pcl::PointCloud<pcl::PointXYZ>::ConstPtr& cloud, std::uint64_t seed = 0x5eedULL)
 {
-  return estimateWith<pcl::PointXYZ>(cloud, [seed](auto& est) { est.setSeed(seed); });
+  return estimateWith<pcl::PointXYZ>(cloud, [seed](auto& est) {
+    editParams(est, [&](pcl_ribbons::EstimationParams& p) { p.links.seed = seed; });
+  });
 }
 
 inline std::shared_ptr<const pcl_ribbons::RibbonSet>

@@ -343,6 +343,8 @@ lineScan(const std::string& mesh_path, unsigned seed = 7)
 } // namespace quality_clouds
 
 #include <pcl_ribbons/ribbon_estimation.h>
+
+#include "edit_params.h"
 #include <pcl_ribbons/ribbon_linker.h>
 #include <pcl_ribbons/ribbon_statistics.h>
 
@@ -419,13 +421,19 @@ measureOnce(const Cloud::ConstPtr& cloud, const Method& m, std::uint64_t seed, i
   pcl_ribbons::RibbonEstimation<pcl::PointXYZ> est;
   est.setInputCloud(cloud);
   est.setKSearch(k);
-  est.setLinkRule(m.link.rule);
-  est.setLinkRadiusFactor(m.link.link_radius_factor);
-  est.setLateralWeight(m.link.lateral_weight);
-  est.setMutualLinks(m.link.mutual_links);
-  est.setAlignmentNeighbours(m.link.alignment_neighbours);
-  est.setWideK(m.wide_k);
-  est.setSeed(seed);
+  editParams(est, [&](pcl_ribbons::EstimationParams& p) { p.links.rule = m.link.rule; });
+  editParams(est, [&](pcl_ribbons::EstimationParams& p) {
+    p.links.link_radius_factor = m.link.link_radius_factor;
+  });
+  editParams(
+    est, [&](pcl_ribbons::EstimationParams& p) { p.links.lateral_weight = m.link.lateral_weight; });
+  editParams(est,
+             [&](pcl_ribbons::EstimationParams& p) { p.links.mutual_links = m.link.mutual_links; });
+  editParams(est, [&](pcl_ribbons::EstimationParams& p) {
+    p.links.alignment_neighbours = m.link.alignment_neighbours;
+  });
+  editParams(est, [&](pcl_ribbons::EstimationParams& p) { p.wide_k = m.wide_k; });
+  editParams(est, [&](pcl_ribbons::EstimationParams& p) { p.links.seed = seed; });
   pcl::PointCloud<pcl_ribbons::RibbonFrame> frames;
   est.compute(frames);
   const auto graph = pcl_ribbons::makeRibbonGraph(*cloud, frames);

@@ -12,6 +12,8 @@
 #include <pcl/point_cloud.h>
 #include <pcl/point_types.h>
 
+#include "edit_params.h"
+
 namespace test_clouds {
 
 /**

@@ -148,7 +148,7 @@ estimateField(const Surface& s,
               const pcl::PointCloud<pcl_ribbons::Direction>::ConstPtr& directions = nullptr)
 {
   return pipeline::estimateWith<pcl::PointXYZ>(s.cloud, [&](auto& est) {
-    est.setDirectionField(field);
+    editParams(est, [&](pcl_ribbons::EstimationParams& p) { p.field = field; });
     est.setNumberOfThreads(threads);
     if (directions)
       est.setInputDirections(directions);
@@ -200,34 +200,40 @@ errorsOf(const Surface& s, const pcl_ribbons::RibbonGraph& g)
 
 } // namespace
 
-TEST(DirectionField, CurvatureFollowsThePrincipalDirectionsOfATorusACylinderAndASaddle)
+namespace {
+
+/**
+ * The curvature field on a sample of an analytic surface with light noise (a tenth of the point
+ * spacing, along the normal): u within 5 degrees of the larger principal direction, k1 and k2
+ * within a tenth of |k1|.
+ */
+void
+expectThePrincipalDirections(const std::vector<Truth>& truth, float spacing)
 {
-  struct Case
-  {
-    const char* name;
-    std::vector<Truth> truth;
-    float spacing;
-  };
-  const Case cases[] = { { "torus R 3 r 1", torus(30000, 3.f, 1.f, 1), 0.063f },
-                         { "cylinder r 1 h 4", cylinder(20000, 1.f, 4.f, 2), 0.035f },
-                         { "saddle", saddle(20000, 3), 0.03f } };
-  for (const Case& c : cases) {
-    // Light noise: a tenth of the point spacing, along the normal.
-    const Surface s = withNoise(c.truth, 0.1f * c.spacing, 7);
-    const pipeline::Estimated e = estimateField(s, DirectionField::curvature);
-    ASSERT_TRUE(e.graph);
-    const FieldErrors err = errorsOf(s, *e.graph);
-    std::printf("%-18s u to the larger principal direction %.2f deg; k1 error %.3f, k2 error "
-                "%.3f (of |k1|); %zu points judged\n",
-                c.name,
-                err.angle_deg,
-                err.k1,
-                err.k2,
-                err.judged);
-    EXPECT_LE(err.angle_deg, 5.0) << c.name;
-    EXPECT_LE(err.k1, 0.1) << c.name;
-    EXPECT_LE(err.k2, 0.1) << c.name;
-  }
+  const Surface s = withNoise(truth, 0.1f * spacing, 7);
+  const pipeline::Estimated e = estimateField(s, DirectionField::curvature);
+  ASSERT_TRUE(e.graph);
+  const FieldErrors err = errorsOf(s, *e.graph);
+  EXPECT_LE(err.angle_deg, 5.0) << err.judged << " points judged";
+  EXPECT_LE(err.k1, 0.1);
+  EXPECT_LE(err.k2, 0.1);
+}
+
+} // namespace
+
+TEST(DirectionField, CurvatureFollowsThePrincipalDirectionsOfATorus)
+{
+  expectThePrincipalDirections(torus(30000, 3.f, 1.f, 1), 0.063f); // R 3, r 1
+}
+
+TEST(DirectionField, CurvatureFollowsThePrincipalDirectionsOfACylinder)
+{
+  expectThePrincipalDirections(cylinder(20000, 1.f, 4.f, 2), 0.035f); // r 1, h 4
+}
+
+TEST(DirectionField, CurvatureFollowsThePrincipalDirectionsOfASaddle)
+{
+  expectThePrincipalDirections(saddle(20000, 3), 0.03f);
 }
 
 TEST(DirectionField, ADenseCloudIsMeasuredOnASampleAndFollowsTheShapeNotItsBumps)
@@ -250,10 +256,11 @@ TEST(DirectionField, ADenseCloudIsMeasuredOnASampleAndFollowsTheShapeNotItsBumps
   std::vector<Eigen::Vector3f> u_one;
   for (const std::uint32_t cap : { 0u, 15000u, 15001u }) {
     const pipeline::Estimated e = pipeline::estimateWith<pcl::PointXYZ>(s.cloud, [&](auto& est) {
-      est.setDirectionField(DirectionField::curvature);
+      editParams(est,
+                 [&](pcl_ribbons::EstimationParams& p) { p.field = DirectionField::curvature; });
       pcl_ribbons::FieldParams params;
       params.max_points = cap == 15001u ? 15000u : cap;
-      est.setFieldParams(params);
+      editParams(est, [&](pcl_ribbons::EstimationParams& p) { p.field_params = params; });
       est.setNumberOfThreads(cap == 15001u ? 1 : 2);
     });
     ASSERT_TRUE(e.graph);
@@ -271,12 +278,8 @@ TEST(DirectionField, ADenseCloudIsMeasuredOnASampleAndFollowsTheShapeNotItsBumps
     else
       EXPECT_EQ(e.graph->u, u_one);
   }
-  std::printf("bumpy torus, 120k points: u to the torus's larger principal direction %.1f deg "
-              "measured at every point, %.1f on a sample of 15k\n",
-              full,
-              sampled);
   EXPECT_LE(sampled, 6.0);
-  EXPECT_LE(sampled, 0.5 * full);
+  EXPECT_LE(sampled, 0.5 * full) << "measured at every point";
 }
 
 namespace {
@@ -351,9 +354,6 @@ TEST(DirectionField, InputFollowsAHelicalFieldOnACylinderWithLongRibbons)
   const double angle = meanAngleTo(s, *e.graph, helix);
   const auto u = pipeline::link(*e.graph, pcl_ribbons::RibbonDirection::u);
   const auto stats = pcl_ribbons::computeRibbonStatistics(*u, *e.graph);
-  std::printf("u to the 30 degree helix: %.2f deg; u-ribbons' weighted mean length %.1f\n",
-              angle,
-              stats.weighted_mean_length);
   EXPECT_LE(angle, 5.0);
   EXPECT_GE(stats.weighted_mean_length, 15.0);
 }
@@ -374,7 +374,6 @@ TEST(DirectionField, InputPointsWithoutADirectionTakeTheirNeighbours)
   const pipeline::Estimated e = estimateField(s, DirectionField::input, 2, directionsOf(given));
   ASSERT_TRUE(e.graph);
   const double angle = meanAngleTo(s, *e.graph, helix);
-  std::printf("u to the helix with a third of the directions missing: %.2f deg\n", angle);
   EXPECT_LE(angle, 5.0);
 }
 
@@ -392,18 +391,16 @@ TEST(DirectionField, SmoothingMovesFarLessThanTheNoiseInItsInput)
   }
   auto run = [&](int iterations) {
     return pipeline::estimateWith<pcl::PointXYZ>(s.cloud, [&](auto& est) {
-      est.setDirectionField(DirectionField::input);
+      editParams(est, [&](pcl_ribbons::EstimationParams& p) { p.field = DirectionField::input; });
       est.setInputDirections(directionsOf(noisy));
       pcl_ribbons::FieldParams p;
       p.smoothing_iterations = iterations;
-      est.setFieldParams(p);
+      editParams(est, [&](pcl_ribbons::EstimationParams& e) { e.field_params = p; });
     });
   };
   const double raw = meanAngleTo(s, *run(0).graph, helix);
   const double smoothed =
     meanAngleTo(s, *run(pcl_ribbons::FieldParams{}.smoothing_iterations).graph, helix);
-  std::printf(
-    "25 degrees of noise in the input field: raw %.2f deg off, smoothed %.2f deg\n", raw, smoothed);
   EXPECT_GT(raw, 15.0);
   EXPECT_LT(smoothed, 0.4 * raw);
 }
@@ -416,23 +413,17 @@ TEST(DirectionField, ASphereAllUmbilicGivesASmoothFieldNotNoise)
   s.cloud = test_clouds::sphere(20000, 1.f, 4);
   auto run = [&](DirectionField f, int iterations, int sweeps) {
     return pipeline::estimateWith<pcl::PointXYZ>(s.cloud, [&](auto& est) {
-      est.setDirectionField(f);
+      editParams(est, [&](pcl_ribbons::EstimationParams& p) { p.field = f; });
       pcl_ribbons::FieldParams p;
       p.smoothing_iterations = iterations;
       p.tensor_sweeps = sweeps;
-      est.setFieldParams(p);
+      editParams(est, [&](pcl_ribbons::EstimationParams& e) { e.field_params = p; });
     });
   };
   const pcl_ribbons::FieldParams defaults;
   const double raw = crossRoughness(*run(DirectionField::curvature, 0, 0).graph);
   const double smoothed = crossRoughness(
     *run(DirectionField::curvature, defaults.smoothing_iterations, defaults.tensor_sweeps).graph);
-  const double paper = crossRoughness(*run(DirectionField::paper, 0, 0).graph);
-  std::printf("sphere, mean angle between neighbours' crosses: raw %.2f deg, smoothed %.2f deg, "
-              "the paper's frames %.2f deg\n",
-              raw,
-              smoothed,
-              paper);
   EXPECT_GT(raw, 15.0);
   EXPECT_LT(smoothed, 0.4 * raw);
 }
@@ -466,12 +457,6 @@ TEST(DirectionField, CylinderUribbonsAreCirclesAndVribbonsRunAlongTheAxis)
   const double u_angle = meanAngle(*u, true), v_angle = meanAngle(*v, false);
   const auto su = pcl_ribbons::computeRibbonStatistics(*u, g);
   const auto sv = pcl_ribbons::computeRibbonStatistics(*v, g);
-  std::printf("cylinder: u-ribbons %.2f deg from the circles (length-weighted mean length %.1f), "
-              "v-ribbons %.2f deg from the axis (%.1f)\n",
-              u_angle,
-              su.weighted_mean_length,
-              v_angle,
-              sv.weighted_mean_length);
   EXPECT_LT(u_angle, 10.0);
   EXPECT_LT(v_angle, 10.0);
   EXPECT_GE(su.weighted_mean_length, 30.0);
@@ -495,8 +480,9 @@ TEST(DirectionField, PaperIsTheDefaultAndUnchanged)
 {
   const auto cloud = test_clouds::sphere(3000, 1.f, 15);
   const pipeline::Estimated plain = pipeline::estimate(cloud);
-  const pipeline::Estimated paper = pipeline::estimateWith<pcl::PointXYZ>(
-    cloud, [](auto& est) { est.setDirectionField(DirectionField::paper); });
+  const pipeline::Estimated paper = pipeline::estimateWith<pcl::PointXYZ>(cloud, [](auto& est) {
+    editParams(est, [&](pcl_ribbons::EstimationParams& p) { p.field = DirectionField::paper; });
+  });
   EXPECT_EQ(plain.graph->u, paper.graph->u);
   EXPECT_EQ(plain.graph->left, paper.graph->left);
   for (const float k : plain.graph->k1)
@@ -508,7 +494,7 @@ TEST(DirectionField, InputWithoutDirectionsIsAnErrorNotACrash)
   const auto cloud = test_clouds::sphere(500, 1.f, 16);
   pcl_ribbons::RibbonEstimation<pcl::PointXYZ> est;
   est.setInputCloud(cloud);
-  est.setDirectionField(DirectionField::input);
+  editParams(est, [&](pcl_ribbons::EstimationParams& p) { p.field = DirectionField::input; });
   pcl::PointCloud<pcl_ribbons::RibbonFrame> out;
   est.compute(out);
   EXPECT_TRUE(out.empty());
@@ -524,7 +510,7 @@ TEST(DirectionField, CurvaturesAreSignedAgainstTheNormalAlsoWhenOrientedToAViewp
   // them, so k1 = +1/r (and -1/r against outward normals, as the torus test checks).
   const Surface s = withNoise(cylinder(20000, 1.f, 4.f, 17), 0.0035f, 18);
   const pipeline::Estimated e = pipeline::estimateWith<pcl::PointXYZ>(s.cloud, [](auto& est) {
-    est.setDirectionField(DirectionField::curvature);
+    editParams(est, [&](pcl_ribbons::EstimationParams& p) { p.field = DirectionField::curvature; });
     est.setViewPoint(0.f, 0.f, 2.f);
   });
   ASSERT_TRUE(e.graph);
@@ -538,7 +524,6 @@ TEST(DirectionField, CurvaturesAreSignedAgainstTheNormalAlsoWhenOrientedToAViewp
     inward += g.normal[i].dot(s.truth[g.row[i]].normal) < 0.f;
     sum += g.k1[i];
   }
-  std::printf("normals towards the axis: %zu of %zu, mean k1 %.3f (1/r = 1)\n", inward, n, sum / n);
   EXPECT_EQ(inward, n);
   EXPECT_NEAR(sum / static_cast<double>(n), 1.0, 0.1);
 }

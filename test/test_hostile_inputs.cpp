@@ -18,6 +18,7 @@
 #include <pcl/io/pcd_io.h>
 #include <pcl/io/ply_io.h>
 
+#include "temp_dir.h"
 #include "test_clouds.h"
 
 namespace {
@@ -31,8 +32,8 @@ struct ToolRun
 ToolRun
 runCommand(const std::string& cmd)
 {
-  const std::string err_file =
-    ::testing::TempDir() + "hostile_stderr_" + std::to_string(::getpid()) + ".txt";
+  const TempDir scratch;
+  const std::string err_file = scratch.path("stderr.txt");
   const int status = std::system((cmd + " >/dev/null 2>" + err_file).c_str());
   std::ifstream in(err_file);
   std::string err((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
@@ -43,21 +44,11 @@ runCommand(const std::string& cmd)
   return { code > 128 ? -(code - 128) : code, err };
 }
 
+/** `bytes` written to the file `name` in the test's directory: its path. */
 std::string
-dir()
+write(const TempDir& dir, const std::string& name, const std::string& bytes)
 {
-  static const std::string d = [] {
-    const std::string p = ::testing::TempDir() + "hostile_" + std::to_string(::getpid()) + "/";
-    ::mkdir(p.c_str(), 0755);
-    return p;
-  }();
-  return d;
-}
-
-std::string
-write(const std::string& name, const std::string& bytes)
-{
-  const std::string p = dir() + name;
+  const std::string p = dir.path(name);
   std::ofstream(p, std::ios::binary) << bytes;
   return p;
 }
@@ -76,12 +67,12 @@ exists(const std::string& path)
   return ::lstat(path.c_str(), &st) == 0;
 }
 
-/** Files in the test directory whose names start with '.' (the tools' temporaries). */
+/** Files in the test's directory whose names start with '.' (the tools' temporaries). */
 std::set<std::string>
-temporaries()
+temporaries(const TempDir& dir)
 {
   std::set<std::string> found;
-  if (DIR* d = ::opendir(dir().c_str())) {
+  if (DIR* d = ::opendir(dir.dir().c_str())) {
     while (dirent* e = ::readdir(d)) {
       const std::string n = e->d_name;
       if (n.size() > 2 && n[0] == '.')
@@ -106,7 +97,8 @@ smallCloud()
 std::string
 pcdBytes(const pcl::PointCloud<pcl::PointXYZ>& cloud, int mode) // 0 ascii, 1 binary, 2 compressed
 {
-  const std::string p = dir() + "tmp_cloud.pcd";
+  const TempDir scratch;
+  const std::string p = scratch.path("cloud.pcd");
   pcl::PCDWriter w;
   if (mode == 0)
     w.writeASCII(p, cloud);
@@ -114,9 +106,7 @@ pcdBytes(const pcl::PointCloud<pcl::PointXYZ>& cloud, int mode) // 0 ascii, 1 bi
     w.writeBinary(p, cloud);
   else
     w.writeBinaryCompressed(p, cloud);
-  std::string b = read(p);
-  std::remove(p.c_str());
-  return b;
+  return read(p);
 }
 
 /** Replaces the header line starting with `key` by `line`. */
@@ -132,11 +122,17 @@ withLine(std::string bytes, const std::string& key, const std::string& line)
 
 const std::set<int> documented = { 0, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 13 };
 
-/** A case must end in success or a documented code (not 12), with one line when it fails. */
+/**
+ * A case must end in success or a documented code (not 12), with one line when it fails; its
+ * outputs go to the test's directory.
+ */
 void
-expectClean(const std::string& tool, const std::string& args, const std::string& what)
+expectClean(const TempDir& dir,
+            const std::string& tool,
+            const std::string& args,
+            const std::string& what)
 {
-  const std::string out = dir() + "out.ply", stats = dir() + "out.json";
+  const std::string out = dir.path("out.ply"), stats = dir.path("out.json");
   std::remove(out.c_str());
   std::remove(stats.c_str());
   const ToolRun r = runCommand(tool + " " + args + " -q -o " + out + " --stats " + stats);
@@ -147,7 +143,7 @@ expectClean(const std::string& tool, const std::string& args, const std::string&
     EXPECT_FALSE(exists(out)) << what;
     EXPECT_FALSE(exists(stats)) << what;
   }
-  EXPECT_TRUE(temporaries().empty()) << what << ": a temporary was left behind";
+  EXPECT_TRUE(temporaries(dir).empty()) << what << ": a temporary was left behind";
 }
 
 /** The cases of the corpus: name, file contents. */
@@ -269,10 +265,10 @@ makeCorpus()
                    "ply\nformat ascii 1.0\nelement vertex 1\nproperty float x\nproperty float y\n"
                    "property float z\nelement face 1\nproperty list float int vertex_indices\n"
                    "end_header\n0 0 0\n3 0 0 0\n");
-    const std::string bin_path = dir() + "tmp.ply";
+    const TempDir scratch;
+    const std::string bin_path = scratch.path("cloud.ply");
     pcl::io::savePLYFileBinary(bin_path, cloud);
     const std::string bin = read(bin_path);
-    std::remove(bin_path.c_str());
     c.emplace_back("ply_binary_good.ply", bin);
     c.emplace_back("ply_binary_cut.ply", bin.substr(0, bin.size() - 100));
     std::string binhuge = bin;
@@ -297,36 +293,47 @@ corpus()
   return c;
 }
 
+/** The bytes of the corpus's case `name` ("" if there is none). */
+std::string
+corpusBytes(const std::string& name)
+{
+  for (const auto& [n, b] : corpus())
+    if (n == name)
+      return b;
+  return std::string();
+}
+
+/** pcd_to_ribbons on the corpus's case `name`, written to the test's directory, nothing out. */
+ToolRun
+runOnCorpusFile(const TempDir& dir, const std::string& name)
+{
+  std::string path;
+  for (const auto& [n, b] : corpus())
+    if (n == name)
+      path = write(dir, n, b);
+  return runCommand(std::string(PCD_TO_RIBBONS) + " " + path + " -q");
+}
+
 } // namespace
 
 TEST(HostileInputs, EveryCorruptFileIsRefusedCleanlyOrWorks)
 {
+  const TempDir dir;
   int refused = 0, worked = 0;
   for (const auto& [name, bytes] : corpus()) {
-    const std::string path = write(name, bytes);
-    const std::string out = dir() + "out.ply";
-    expectClean(PCD_TO_RIBBONS, path, name);
+    const std::string path = write(dir, name, bytes);
+    expectClean(dir, PCD_TO_RIBBONS, path, name);
     const ToolRun r = runCommand(std::string(PCD_TO_RIBBONS) + " " + path + " -q");
     (r.code == 0 ? worked : refused) += 1;
     std::remove(path.c_str());
   }
-  std::printf("corpus: %d refused cleanly, %d worked\n", refused, worked);
   EXPECT_GT(refused, 40);
   EXPECT_GT(worked, 5);
 }
 
-TEST(HostileInputs, WhatMustWorkWorksAndWhatMustNotIsNamed)
+TEST(HostileInputs, WhatMustWorkWorks)
 {
-  const auto& c = corpus();
-  auto find = [&](const std::string& name) {
-    for (const auto& [n, b] : c)
-      if (n == name)
-        return write(n, b);
-    return std::string();
-  };
-  auto run = [&](const std::string& name) {
-    return runCommand(std::string(PCD_TO_RIBBONS) + " " + find(name) + " -q");
-  };
+  const TempDir dir;
   for (const char* ok : { "ascii_good.pcd",
                           "binary_good.pcd",
                           "compressed_good.pcd",
@@ -334,7 +341,12 @@ TEST(HostileInputs, WhatMustWorkWorksAndWhatMustNotIsNamed)
                           "ply_good.ply",
                           "ply_binary_good.ply",
                           "coord_nan.pcd" })
-    EXPECT_EQ(run(ok).code, 0) << ok << ": " << run(ok).err;
+    EXPECT_EQ(runOnCorpusFile(dir, ok).code, 0) << ok << ": " << runOnCorpusFile(dir, ok).err;
+}
+
+TEST(HostileInputs, WhatMustNotWorkIsRefusedWithItsReason)
+{
+  const TempDir dir;
   const std::pair<const char*, const char*> refusals[] = {
     { "compressed_size_negative.pcd", "SIZE \"-4\"" },
     { "ascii_count_negative.pcd", "COUNT \"-1\"" },
@@ -352,23 +364,42 @@ TEST(HostileInputs, WhatMustWorkWorksAndWhatMustNotIsNamed)
     { "coord_3e38.pcd", "beyond 1e18" },
   };
   for (const auto& [name, words] : refusals) {
-    const ToolRun r = run(name);
+    const ToolRun r = runOnCorpusFile(dir, name);
     EXPECT_EQ(r.code, 4) << name << ": " << r.err;
     EXPECT_NE(r.err.find(words), std::string::npos) << name << ": " << r.err;
   }
-  EXPECT_EQ(run("identical.pcd").code, 7);
-  EXPECT_EQ(run("ascii_height_zero.pcd").code, 4);
-  EXPECT_EQ(run("ascii_empty.pcd").code, 6);
-  EXPECT_EQ(run("binary_empty.pcd").code, 6);
 }
 
-TEST(HostileInputs, OptionExtremesAreRefused)
+TEST(HostileInputs, DegenerateAndEmptyCloudsEndWithTheirOwnCodes)
 {
-  // 20,000 points, so that a radius of 1e9 would give every point 20,000 neighbours.
+  const TempDir dir;
+  EXPECT_EQ(runOnCorpusFile(dir, "identical.pcd").code, 7);
+  EXPECT_EQ(runOnCorpusFile(dir, "ascii_height_zero.pcd").code, 4);
+  EXPECT_EQ(runOnCorpusFile(dir, "ascii_empty.pcd").code, 6);
+  EXPECT_EQ(runOnCorpusFile(dir, "binary_empty.pcd").code, 6);
+}
+
+namespace {
+
+/**
+ * 20,000 points, so that a radius of 1e9 would give every point 20,000 neighbours, written to the
+ * test's directory: the path.
+ */
+std::string
+writeOptionsCloud(const TempDir& dir)
+{
   pcl::PointCloud<pcl::PointXYZ> cloud;
   for (int i = 0; i < 20000; ++i)
     cloud.push_back(pcl::PointXYZ(0.01f * (i % 200), 0.01f * (i / 200), 0.001f * (i % 7)));
-  const std::string input = write("options.pcd", pcdBytes(cloud, 1));
+  return write(dir, "options.pcd", pcdBytes(cloud, 1));
+}
+
+} // namespace
+
+TEST(HostileInputs, OptionExtremesAreRefused)
+{
+  const TempDir dir;
+  const std::string input = writeOptionsCloud(dir);
   const std::pair<const char*, int> cases[] = {
     { "-k 100000", 8 },
     { "-k -3", 8 },
@@ -391,26 +422,34 @@ TEST(HostileInputs, OptionExtremesAreRefused)
     EXPECT_EQ(r.code, code) << args << ": " << r.err;
     EXPECT_EQ(std::count(r.err.begin(), r.err.end(), '\n'), 1) << args << ": " << r.err;
   }
+}
+
+TEST(HostileInputs, TheViewerRefusesAWindowTooLarge)
+{
+  const TempDir dir;
+  const std::string input = writeOptionsCloud(dir);
   const ToolRun big =
     runCommand(std::string(RIBBONS_VIEWER) + " " + input + " --size 16384x16384 --exit");
   EXPECT_EQ(big.code, 2) << big.err;
 }
 
-TEST(HostileInputs, TheViewerRefusesTheSameFilesAndShowsTheRest)
+TEST(HostileInputs, TheViewerRefusesTheFilesTheToolRefuses)
 {
+  const TempDir dir;
   for (const char* name : { "compressed_words_n_0.pcd", "ply_vertex_huge.ply", "coord_3e38.pcd" }) {
-    std::string bytes;
-    for (const auto& [n, b] : corpus())
-      if (n == name)
-        bytes = b;
-    const ToolRun r =
-      runCommand(std::string(RIBBONS_VIEWER) + " " + write(name, bytes) + " --exit");
+    const std::string path = write(dir, name, corpusBytes(name));
+    const ToolRun r = runCommand(std::string(RIBBONS_VIEWER) + " " + path + " --exit");
     EXPECT_EQ(r.code, 4) << name << ": " << r.err;
   }
+}
+
+TEST(HostileInputs, TheViewerEndsEveryCorruptFileCleanlyOrShowsIt)
+{
   // The whole corpus through the viewer: the same promise (a window for one frame where the
   // file is good).
+  const TempDir dir;
   for (const auto& [name, bytes] : corpus()) {
-    const std::string path = write(name, bytes);
+    const std::string path = write(dir, name, bytes);
     const ToolRun r = runCommand(std::string(RIBBONS_VIEWER) + " " + path + " --exit");
     EXPECT_GE(r.code, 0) << name << ": killed by signal " << -r.code << "\n" << r.err;
     EXPECT_TRUE(documented.count(r.code)) << name << ": exit " << r.code << "\n" << r.err;
@@ -423,57 +462,100 @@ TEST(HostileInputs, TheViewerRefusesTheSameFilesAndShowsTheRest)
 
 TEST(NeverLoseAFile, AnOutputThatIsTheInputIsRefused)
 {
-  const std::string input = write("self.ply", read(test_clouds::dataPath("bun_zipper.ply")));
+  const TempDir dir;
+  const std::string input = write(dir, "self.ply", read(test_clouds::dataPath("bun_zipper.ply")));
   const std::string before = read(input);
-  ToolRun r = runCommand(std::string(PCD_TO_RIBBONS) + " " + input + " -o " + input);
+  const ToolRun r = runCommand(std::string(PCD_TO_RIBBONS) + " " + input + " -o " + input);
   EXPECT_EQ(r.code, 10) << r.err;
   EXPECT_NE(r.err.find("is the input"), std::string::npos) << r.err;
-  // Through a link, and a PCD as --frames.
-  const std::string link = dir() + "link.ply";
-  std::remove(link.c_str());
+  EXPECT_EQ(read(input), before);
+}
+
+TEST(NeverLoseAFile, AnOutputThatIsALinkToTheInputIsRefused)
+{
+  const TempDir dir;
+  const std::string input = write(dir, "self.ply", read(test_clouds::dataPath("bun_zipper.ply")));
+  const std::string before = read(input);
+  const std::string link = dir.path("link.ply");
   ASSERT_EQ(::symlink(input.c_str(), link.c_str()), 0);
-  r = runCommand(std::string(PCD_TO_RIBBONS) + " " + input + " -o " + link);
-  EXPECT_EQ(r.code, 10) << r.err;
-  const std::string pcd = write("self.pcd", pcdBytes(smallCloud(), 1));
-  const std::string pcd_before = read(pcd);
-  r = runCommand(std::string(PCD_TO_RIBBONS) + " " + pcd + " --frames " + pcd);
+  const ToolRun r = runCommand(std::string(PCD_TO_RIBBONS) + " " + input + " -o " + link);
   EXPECT_EQ(r.code, 10) << r.err;
   EXPECT_EQ(read(input), before);
+}
+
+TEST(NeverLoseAFile, FramesThatAreTheInputAreRefused)
+{
+  const TempDir dir;
+  const std::string pcd = write(dir, "self.pcd", pcdBytes(smallCloud(), 1));
+  const std::string pcd_before = read(pcd);
+  const ToolRun r = runCommand(std::string(PCD_TO_RIBBONS) + " " + pcd + " --frames " + pcd);
+  EXPECT_EQ(r.code, 10) << r.err;
   EXPECT_EQ(read(pcd), pcd_before);
 }
 
+namespace {
+
+/** Older outputs in the test's directory, each holding a sentence. */
+struct OlderFiles
+{
+  std::string ply, stats, frames;
+
+  explicit OlderFiles(const TempDir& dir)
+    : ply(write(dir, "old.ply", "old ribbons"))
+    , stats(write(dir, "old.json", "old stats"))
+    , frames(write(dir, "old.pcd", "old frames"))
+  {
+  }
+};
+
+/** Files may be at most 64 KiB; SIGXFSZ is ignored so that a write fails instead of killing. */
+const std::string full_disk = "trap '' XFSZ; ulimit -f 128; ";
+
+} // namespace
+
 TEST(NeverLoseAFile, AFailedRunLeavesEveryOlderFileAsItWas)
 {
+  const TempDir dir;
   const std::string input = test_clouds::dataPath("bun_zipper.ply");
-  const std::string ply = write("old.ply", "old ribbons"), stats = write("old.json", "old stats"),
-                    frames = write("old.pcd", "old frames");
-  // Files may be at most 64 KiB: the ribbons PLY (about 2.7 MB) fails after the stats would
-  // have been written. SIGXFSZ is ignored so that the write fails instead of killing the tool.
-  const ToolRun r =
-    runCommand("trap '' XFSZ; ulimit -f 128; " + std::string(PCD_TO_RIBBONS) + " " + input +
-               " -q -o " + ply + " --frames " + frames + " --stats " + stats);
+  const OlderFiles old(dir);
+  // The ribbons PLY (about 2.7 MB) fails after the stats would have been written.
+  const ToolRun r = runCommand(full_disk + std::string(PCD_TO_RIBBONS) + " " + input + " -q -o " +
+                               old.ply + " --frames " + old.frames + " --stats " + old.stats);
   EXPECT_EQ(r.code, 10) << r.err;
   EXPECT_EQ(std::count(r.err.begin(), r.err.end(), '\n'), 1) << r.err;
   // The file is named as given, not by the temporary it was being written to.
-  EXPECT_NE(r.err.find("cannot write " + ply + ":"), std::string::npos) << r.err;
-  EXPECT_EQ(read(ply), "old ribbons");
-  EXPECT_EQ(read(stats), "old stats");
-  EXPECT_EQ(read(frames), "old frames");
-  EXPECT_TRUE(temporaries().empty());
-  // The frames alone on a "full disk": written through a stream, so no SIGBUS.
-  const ToolRun f = runCommand("trap '' XFSZ; ulimit -f 128; " + std::string(PCD_TO_RIBBONS) + " " +
-                               input + " -q --frames " + frames);
+  EXPECT_NE(r.err.find("cannot write " + old.ply + ":"), std::string::npos) << r.err;
+  EXPECT_EQ(read(old.ply), "old ribbons");
+  EXPECT_EQ(read(old.stats), "old stats");
+  EXPECT_EQ(read(old.frames), "old frames");
+  EXPECT_TRUE(temporaries(dir).empty());
+}
+
+TEST(NeverLoseAFile, FramesAloneOnAFullDiskLeaveTheOlderFramesAsTheyWere)
+{
+  // Written through a stream, so no SIGBUS.
+  const TempDir dir;
+  const std::string input = test_clouds::dataPath("bun_zipper.ply");
+  const OlderFiles old(dir);
+  const ToolRun f = runCommand(full_disk + std::string(PCD_TO_RIBBONS) + " " + input +
+                               " -q --frames " + old.frames);
   EXPECT_EQ(f.code, 10) << f.err;
-  EXPECT_EQ(read(frames), "old frames");
-  EXPECT_TRUE(temporaries().empty());
-  // The same run without the limit replaces all three.
-  const ToolRun ok = runCommand(std::string(PCD_TO_RIBBONS) + " " + input + " -q -o " + ply +
-                                " --frames " + frames + " --stats " + stats);
+  EXPECT_EQ(read(old.frames), "old frames");
+  EXPECT_TRUE(temporaries(dir).empty());
+}
+
+TEST(NeverLoseAFile, ARunThatSucceedsReplacesEveryOlderFile)
+{
+  const TempDir dir;
+  const std::string input = test_clouds::dataPath("bun_zipper.ply");
+  const OlderFiles old(dir);
+  const ToolRun ok = runCommand(std::string(PCD_TO_RIBBONS) + " " + input + " -q -o " + old.ply +
+                                " --frames " + old.frames + " --stats " + old.stats);
   EXPECT_EQ(ok.code, 0) << ok.err;
-  EXPECT_NE(read(ply), "old ribbons");
-  EXPECT_NE(read(stats), "old stats");
-  EXPECT_NE(read(frames), "old frames");
-  EXPECT_TRUE(temporaries().empty());
+  EXPECT_NE(read(old.ply), "old ribbons");
+  EXPECT_NE(read(old.stats), "old stats");
+  EXPECT_NE(read(old.frames), "old frames");
+  EXPECT_TRUE(temporaries(dir).empty());
 }
 
 TEST(NeverLoseAFile, ARunStoppedByASignalLeavesNoTemporary)
@@ -481,12 +563,13 @@ TEST(NeverLoseAFile, ARunStoppedByASignalLeavesNoTemporary)
   // Ctrl-C (SIGINT) or a kill (SIGTERM) while a run writes its outputs: the tool's handler
   // unlinks its temporaries and the library writers' before it ends as the signal ends it, so no
   // hidden half-written file is left beside the outputs; an output present is whole.
+  const TempDir dir;
   pcl::PointCloud<pcl::PointXYZ> bunny, cloud;
   ASSERT_EQ(pcl::io::loadPLYFile(test_clouds::dataPath("bun_zipper.ply"), bunny), 0);
   for (int copy = 0; copy < 12; ++copy) // about 420k points
     for (const auto& p : bunny)
       cloud.push_back(pcl::PointXYZ(p.x + 1e-4f * copy, p.y - 7e-5f * copy, p.z + 3e-5f * copy));
-  const std::string input = dir() + "stopped_input.pcd", out = dir() + "stopped";
+  const std::string input = dir.path("stopped_input.pcd"), out = dir.path("stopped");
   ASSERT_EQ(pcl::io::savePCDFileBinary(input, cloud), 0);
   const std::string run = std::string(PCD_TO_RIBBONS) + " " + input + " -q -o " + out +
                           ".ply --frames " + out + ".pcd --svg " + out + ".svg --stats " + out +
@@ -517,7 +600,7 @@ TEST(NeverLoseAFile, ARunStoppedByASignalLeavesNoTemporary)
         runCommand("timeout -s " + std::string(signal) + " " + std::to_string(delay) + " " + run);
       stopped += r.code == 124; // timeout's code: the signal was sent
       EXPECT_TRUE(r.code == 0 || r.code == 124) << signal << " after " << delay << " s: " << r.err;
-      const std::set<std::string> left = temporaries();
+      const std::set<std::string> left = temporaries(dir);
       EXPECT_TRUE(left.empty()) << signal << " after " << delay << " s left " << *left.begin();
       removeOutputs();
     }
@@ -526,19 +609,19 @@ TEST(NeverLoseAFile, ARunStoppedByASignalLeavesNoTemporary)
 
 TEST(NeverLoseAFile, PlantedLinksAtTemporaryNamesAreNeverFollowed)
 {
-  const std::string victim = write("victim.txt", "precious");
-  const std::string out = dir() + "planted.ply", frames = dir() + "planted.pcd",
-                    stats = dir() + "planted.json";
+  const TempDir dir;
+  const std::string victim = write(dir, "victim.txt", "precious");
+  const std::string out = dir.path("planted.ply"), frames = dir.path("planted.pcd"),
+                    stats = dir.path("planted.json");
   // The names the tool used to use, and the pattern of the new ones.
   for (const std::string& target : { out, frames, stats })
     for (const std::string& name :
          { target + ".tmp-pcd_to_ribbons", target + ".tmp1", target + ".tmp" }) {
-      std::remove(name.c_str());
       ASSERT_EQ(::symlink(victim.c_str(), name.c_str()), 0);
     }
-  const ToolRun r =
-    runCommand(std::string(PCD_TO_RIBBONS) + " " + write("plant.pcd", pcdBytes(smallCloud(), 0)) +
-               " -q -o " + out + " --frames " + frames + " --stats " + stats);
+  const ToolRun r = runCommand(std::string(PCD_TO_RIBBONS) + " " +
+                               write(dir, "plant.pcd", pcdBytes(smallCloud(), 0)) + " -q -o " +
+                               out + " --frames " + frames + " --stats " + stats);
   EXPECT_EQ(r.code, 0) << r.err;
   EXPECT_EQ(read(victim), "precious");
   struct stat st;
@@ -552,10 +635,11 @@ TEST(NeverLoseAFile, RunningOutOfMemoryIsItsOwnExitCode)
   GTEST_SKIP() << "AddressSanitizer reserves terabytes of address space: ulimit -v cannot apply";
 #endif
   // 200,000 points with k = 1000 need about 1.7 GB of neighbour slots; the process may use 1 GB.
+  const TempDir dir;
   pcl::PointCloud<pcl::PointXYZ> big;
   for (int i = 0; i < 200000; ++i)
     big.push_back(pcl::PointXYZ(0.001f * (i % 500), 0.001f * (i / 500), 0.f));
-  const std::string path = dir() + "big.pcd";
+  const std::string path = dir.path("big.pcd");
   pcl::io::savePCDFileBinary(path, big);
   const ToolRun r =
     runCommand("ulimit -v 1000000; " + std::string(PCD_TO_RIBBONS) + " " + path + " -k 1000 -q");

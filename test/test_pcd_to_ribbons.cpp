@@ -26,6 +26,7 @@
 
 #include "quality_clouds.h"
 #include "ribbon_checks.h"
+#include "temp_dir.h"
 #include "test_clouds.h"
 
 namespace {
@@ -40,9 +41,8 @@ struct ToolRun
 ToolRun
 tool(const std::string& args, const std::string& env = "")
 {
-  // One file a test process: ctest runs the tests of this file side by side.
-  const std::string err_file =
-    ::testing::TempDir() + "pcd_to_ribbons_stderr_" + std::to_string(::getpid()) + ".txt";
+  const TempDir scratch;
+  const std::string err_file = scratch.path("stderr.txt");
   const std::string cmd = env + " " + PCD_TO_RIBBONS + " " + args + " >/dev/null 2>" + err_file;
   const int status = std::system(cmd.c_str());
   std::ifstream in(err_file);
@@ -65,9 +65,8 @@ fileText(const std::string& path)
 std::string
 toolReport(const std::string& args, nlohmann::json& stats)
 {
-  const std::string base =
-    ::testing::TempDir() + "pcd_to_ribbons_report_" + std::to_string(::getpid());
-  const std::string json = base + ".json", out = base + ".txt";
+  const TempDir scratch;
+  const std::string json = scratch.path("stats.json"), out = scratch.path("stdout.txt");
   const std::string cmd =
     std::string(PCD_TO_RIBBONS) + " " + args + " --stats " + json + " >" + out + " 2>/dev/null";
   EXPECT_EQ(std::system(cmd.c_str()), 0) << cmd;
@@ -75,19 +74,32 @@ toolReport(const std::string& args, nlohmann::json& stats)
   return fileText(out);
 }
 
+/** A run of the viewer that starts, shows one frame and ends: its command, status and stdout. */
+struct ViewerRun
+{
+  std::string cmd;
+  int status;
+  std::string said;
+};
+
+ViewerRun
+viewer(const std::string& args)
+{
+  const TempDir scratch;
+  const std::string out = scratch.path("stdout.txt");
+  ViewerRun r;
+  r.cmd =
+    std::string(RIBBONS_VIEWER) + " " + args + " --size 160x120 --exit >" + out + " 2>/dev/null";
+  r.status = std::system(r.cmd.c_str());
+  r.said = fileText(out);
+  return r;
+}
+
 bool
 exists(const std::string& path)
 {
   struct stat st;
   return ::stat(path.c_str(), &st) == 0;
-}
-
-std::string
-tmp(const std::string& name)
-{
-  const std::string p = ::testing::TempDir() + name;
-  std::remove(p.c_str());
-  return p;
 }
 
 /** Every second of the run accounted for in a stats file: total is the sum of the others. */
@@ -114,8 +126,10 @@ expectEverySecondCounted(const nlohmann::json& j)
 
 TEST(PcdToRibbons, EveryOutputLoadsBackAndAgreesWithTheLibrary)
 {
-  const std::string ply = tmp("e2e.ply"), frames = tmp("e2e.pcd"), png = tmp("e2e.png"),
-                    svg = tmp("e2e.svg"), stats = tmp("e2e.json");
+  const TempDir dir;
+  const std::string ply = dir.path("e2e.ply"), frames = dir.path("e2e.pcd"),
+                    png = dir.path("e2e.png"), svg = dir.path("e2e.svg"),
+                    stats = dir.path("e2e.json");
   const std::string input = test_clouds::dataPath("bun_zipper.ply");
   const ToolRun r = tool(input + " --seed 9 --threads 2 -o " + ply + " --frames " + frames +
                          " --png " + png + " --svg " + svg + " --stats " + stats);
@@ -125,7 +139,7 @@ TEST(PcdToRibbons, EveryOutputLoadsBackAndAgreesWithTheLibrary)
   const auto bunny = test_clouds::bunnyMesh();
   pcl_ribbons::RibbonEstimation<pcl::PointXYZ> est;
   est.setInputCloud(bunny.cloud);
-  est.setSeed(9);
+  editParams(est, [&](pcl_ribbons::EstimationParams& p) { p.links.seed = 9; });
   pcl::PointCloud<pcl_ribbons::RibbonFrame> lib_frames;
   est.compute(lib_frames);
   const auto& graph = *est.getGraph();
@@ -224,19 +238,32 @@ TEST(PcdToRibbons, EveryOutputLoadsBackAndAgreesWithTheLibrary)
   EXPECT_EQ(j["parameters"]["field"], "paper");
 }
 
+namespace {
+
+/** milk.pcd with every option the stats record set to other than its default. */
+const std::string every_option =
+  " --seed 5 -k 14 --wide-k 20 --one-sided-links --ribbons both --lod 1 --style cross --wmax 0.8 "
+  "--tau 0.2 --spacing 5 --field curvature --remove-outliers 2 ";
+
+/** The run of milk.pcd with every_option: its stats. */
+void
+runWithEveryOption(const TempDir& dir, nlohmann::json& j)
+{
+  const std::string first = dir.path("repeat1.json");
+  ASSERT_EQ(tool(test_clouds::dataPath("milk.pcd") + every_option + "--stats " + first).code, 0);
+  std::ifstream in(first);
+  j = nlohmann::json::parse(in);
+}
+
+} // namespace
+
 TEST(PcdToRibbons, TheRecordedParametersRepeatTheRun)
 {
-  const std::string first = tmp("repeat1.json"), second = tmp("repeat2.json");
-  const std::string input = test_clouds::dataPath("milk.pcd");
-  ASSERT_EQ(tool(input +
-                 " --seed 5 -k 14 --wide-k 20 --one-sided-links --ribbons both --lod 1 --style "
-                 "cross --wmax 0.8 --tau 0.2 --spacing 5 --field curvature --remove-outliers 2 "
-                 "--stats " +
-                 first)
-              .code,
-            0);
-  std::ifstream in(first);
-  const auto j = nlohmann::json::parse(in);
+  const TempDir dir;
+  nlohmann::json first;
+  ASSERT_NO_FATAL_FAILURE(runWithEveryOption(dir, first));
+  const nlohmann::json& j = first;
+  const std::string second = dir.path("repeat2.json");
   const auto& p = j["parameters"];
   std::string args = j["input"]["path"].get<std::string>();
   args += " -k " + std::to_string(p["k"].get<int>()) + " --wide-k " +
@@ -267,9 +294,17 @@ TEST(PcdToRibbons, TheRecordedParametersRepeatTheRun)
   EXPECT_EQ(p["field"], "curvature");
   EXPECT_EQ(p["remove_outliers"], 2.0);
   EXPECT_EQ(j2["outliers_removed"], j["outliers_removed"]);
-  // Without --wide-k the default (32) gives other ribbons: the option reaches the estimation.
-  const std::string third = tmp("repeat3.json");
-  ASSERT_EQ(tool(input +
+}
+
+TEST(PcdToRibbons, WideKReachesTheEstimation)
+{
+  // Without --wide-k the default (32) gives other ribbons than --wide-k 20.
+  const TempDir dir;
+  nlohmann::json first;
+  ASSERT_NO_FATAL_FAILURE(runWithEveryOption(dir, first));
+  const nlohmann::json& j = first;
+  const std::string third = dir.path("repeat3.json");
+  ASSERT_EQ(tool(test_clouds::dataPath("milk.pcd") +
                  " --seed 5 -k 14 --one-sided-links --ribbons both --lod 1 --style cross "
                  "--wmax 0.8 --tau 0.2 --stats " +
                  third)
@@ -283,15 +318,16 @@ TEST(PcdToRibbons, TheRecordedParametersRepeatTheRun)
 
 TEST(PcdToRibbons, OneSidedLinksAreThePapers)
 {
-  const std::string stats = tmp("one_sided.json");
+  const TempDir dir;
+  const std::string stats = dir.path("one_sided.json");
   const ToolRun r = tool(test_clouds::dataPath("bun_zipper.ply") +
                          " --one-sided-links --ribbons u --seed 9 --stats " + stats);
   ASSERT_EQ(r.code, 0) << r.err;
   const auto bunny = test_clouds::bunnyMesh();
   pcl_ribbons::RibbonEstimation<pcl::PointXYZ> est;
   est.setInputCloud(bunny.cloud);
-  est.setSeed(9);
-  est.setMutualLinks(false);
+  editParams(est, [&](pcl_ribbons::EstimationParams& p) { p.links.seed = 9; });
+  editParams(est, [&](pcl_ribbons::EstimationParams& p) { p.links.mutual_links = false; });
   pcl::PointCloud<pcl_ribbons::RibbonFrame> frames;
   est.compute(frames);
   const auto graph = pcl_ribbons::makeRibbonGraph(*bunny.cloud, frames);
@@ -308,9 +344,10 @@ TEST(PcdToRibbons, OneSidedLinksAreThePapers)
 TEST(PcdToRibbons, ViewpointOrientsTheFrames)
 {
   // milk.pcd is a single-view scan whose VIEWPOINT is the origin: both forms agree.
+  const TempDir dir;
   const std::string input = test_clouds::dataPath("milk.pcd");
-  const std::string given = tmp("vp_given.pcd"), sensor = tmp("vp_sensor.pcd"),
-                    none = tmp("vp_none.pcd");
+  const std::string given = dir.path("vp_given.pcd"), sensor = dir.path("vp_sensor.pcd"),
+                    none = dir.path("vp_none.pcd");
   ASSERT_EQ(tool(input + " --viewpoint 0,0,0 --frames " + given).code, 0);
   ASSERT_EQ(tool(input + " --viewpoint sensor --frames " + sensor).code, 0);
   ASSERT_EQ(tool(input + " --frames " + none).code, 0);
@@ -335,7 +372,8 @@ TEST(PcdToRibbons, ViewpointOrientsTheFrames)
 
 TEST(PcdToRibbons, VtpAndOneSet)
 {
-  const std::string vtp = tmp("one.vtp");
+  const TempDir dir;
+  const std::string vtp = dir.path("one.vtp");
   const ToolRun r = tool(test_clouds::dataPath("milk.pcd") + " --ribbons u -o " + vtp);
   ASSERT_EQ(r.code, 0) << r.err;
   std::ifstream in(vtp, std::ios::binary);
@@ -345,10 +383,11 @@ TEST(PcdToRibbons, VtpAndOneSet)
   EXPECT_NE(head.find("vtkLZ4DataCompressor"), std::string::npos) << head;
 }
 
-TEST(PcdToRibbons, FieldCurvatureWritesPrincipalCurvaturesAndFieldInputFollowsTheFile)
+TEST(PcdToRibbons, FieldCurvatureWritesPrincipalCurvatures)
 {
   // --field curvature: k1 and k2 in the frames PCD (finite where there is a frame) and the VTP.
-  const std::string frames = tmp("field_frames.pcd"), vtp = tmp("field.vtp");
+  const TempDir dir;
+  const std::string frames = dir.path("field_frames.pcd"), vtp = dir.path("field.vtp");
   const ToolRun r = tool(test_clouds::dataPath("bun_zipper.ply") + " --field curvature --frames " +
                          frames + " -o " + vtp);
   ASSERT_EQ(r.code, 0) << r.err;
@@ -365,9 +404,13 @@ TEST(PcdToRibbons, FieldCurvatureWritesPrincipalCurvaturesAndFieldInputFollowsTh
   const std::string text((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
   EXPECT_NE(text.find("Name=\"k1\""), std::string::npos);
   EXPECT_NE(text.find("Name=\"k2\""), std::string::npos);
+}
 
+TEST(PcdToRibbons, FieldInputFollowsTheFilesDirections)
+{
   // --field input: the file's dir_x dir_y dir_z, here 30 degrees off the circles of a cylinder.
-  const std::string cloud = tmp("helix.pcd"), helix_frames = tmp("helix_frames.pcd");
+  const TempDir dir;
+  const std::string cloud = dir.path("helix.pcd"), helix_frames = dir.path("helix_frames.pcd");
   {
     const auto c = test_clouds::cylinder(4000, 1.f, 2.f, 3);
     std::ofstream out(cloud);
@@ -398,9 +441,13 @@ TEST(PcdToRibbons, FieldCurvatureWritesPrincipalCurvaturesAndFieldInputFollowsTh
       ++n;
     }
   EXPECT_LT(angle / static_cast<double>(n) * 180.0 / M_PI, 5.0);
+}
 
-  // Without the fields: a sentence that names them, exit 2, nothing written.
-  const std::string nothing = tmp("no_field.pcd");
+TEST(PcdToRibbons, FieldInputWithoutTheFieldsIsRefused)
+{
+  // A sentence that names them, exit 2, nothing written.
+  const TempDir dir;
+  const std::string nothing = dir.path("no_field.pcd");
   const ToolRun bad =
     tool(test_clouds::dataPath("milk.pcd") + " --field input --frames " + nothing);
   EXPECT_EQ(bad.code, 2);
@@ -410,7 +457,8 @@ TEST(PcdToRibbons, FieldCurvatureWritesPrincipalCurvaturesAndFieldInputFollowsTh
 
 TEST(PcdToRibbons, FramesKeepTheViewpoint)
 {
-  const std::string input = tmp("vp_in.pcd"), out = tmp("vp_out.pcd");
+  const TempDir dir;
+  const std::string input = dir.path("vp_in.pcd"), out = dir.path("vp_out.pcd");
   pcl::PointCloud<pcl::PointXYZ> cloud;
   for (int j = 0; j < 20; ++j)
     for (int i = 0; i < 20; ++i)
@@ -441,8 +489,14 @@ TEST(PcdToRibbons, OptionsSayWhatWasExpected)
   const ToolRun size = tool(bunny + " --size 800by600");
   EXPECT_EQ(size.code, 2);
   EXPECT_NE(size.err.find("WIDTHxHEIGHT"), std::string::npos) << size.err;
-  EXPECT_EQ(tool(bunny + " --output " + tmp("long_output.ply")).code, 0);
-  EXPECT_TRUE(exists(::testing::TempDir() + "long_output.ply"));
+}
+
+TEST(PcdToRibbons, OutputHasALongName)
+{
+  const TempDir dir;
+  EXPECT_EQ(
+    tool(test_clouds::dataPath("bunny.pcd") + " --output " + dir.path("long_output.ply")).code, 0);
+  EXPECT_TRUE(exists(dir.path("long_output.ply")));
 }
 
 namespace {
@@ -454,7 +508,8 @@ expectRefused(const std::string& args,
               const std::string& message,
               const std::string& env = "")
 {
-  const std::string out = tmp("refused.ply"), stats = tmp("refused.json");
+  const TempDir scratch;
+  const std::string out = scratch.path("refused.ply"), stats = scratch.path("refused.json");
   const ToolRun r = tool(args + " -o " + out + " --stats " + stats, env);
   EXPECT_EQ(r.code, code) << args << ": " << r.err;
   EXPECT_NE(r.err.find(message), std::string::npos) << args << ": " << r.err;
@@ -463,10 +518,11 @@ expectRefused(const std::string& args,
   EXPECT_FALSE(exists(stats)) << args;
 }
 
+/** `text` written to the file `name` in the test's directory: its path. */
 std::string
-writeFile(const std::string& name, const std::string& text)
+writeFile(const TempDir& dir, const std::string& name, const std::string& text)
 {
-  const std::string p = tmp(name);
+  const std::string p = dir.path(name);
   std::ofstream(p) << text;
   return p;
 }
@@ -475,23 +531,30 @@ writeFile(const std::string& name, const std::string& text)
 
 TEST(PcdToRibbons, BadInputIsRefusedWithItsOwnMessageAndCode)
 {
+  const TempDir dir;
   const std::string bunny = test_clouds::dataPath("bunny.pcd");
   expectRefused("/nonexistent/cloud.pcd", 3, "there is no such file");
-  expectRefused(writeFile("garbage.pcd", "this is not a point cloud\n"), 4, "unknown line");
+  expectRefused(writeFile(dir, "garbage.pcd", "this is not a point cloud\n"), 4, "unknown line");
   expectRefused(
-    writeFile("garbage.ply", "ply\nformat ascii 1.0\nelement vertex 3\nend_header\n1 2\n"), 4, "");
+    writeFile(dir, "garbage.ply", "ply\nformat ascii 1.0\nelement vertex 3\nend_header\n1 2\n"),
+    4,
+    "");
   {
     std::ifstream car(test_clouds::dataPath("car6.pcd"), std::ios::binary);
     std::string bytes((std::istreambuf_iterator<char>(car)), std::istreambuf_iterator<char>());
-    expectRefused(writeFile("truncated.pcd", bytes.substr(0, bytes.size() / 2)), 4, "does not fit");
+    expectRefused(
+      writeFile(dir, "truncated.pcd", bytes.substr(0, bytes.size() / 2)), 4, "does not fit");
   }
-  expectRefused(writeFile("cloud.xyz", "1 2 3\n"), 5, "clouds are read from .pcd and .ply files");
-  expectRefused(writeFile("empty.pcd",
+  expectRefused(
+    writeFile(dir, "cloud.xyz", "1 2 3\n"), 5, "clouds are read from .pcd and .ply files");
+  expectRefused(writeFile(dir,
+                          "empty.pcd",
                           "VERSION .7\nFIELDS x y z\nSIZE 4 4 4\nTYPE F F F\nCOUNT 1 1 1\nWIDTH 0\n"
                           "HEIGHT 1\nVIEWPOINT 0 0 0 1 0 0 0\nPOINTS 0\nDATA ascii\n"),
                 6,
                 "holds no points");
-  expectRefused(writeFile("nan.pcd",
+  expectRefused(writeFile(dir,
+                          "nan.pcd",
                           "VERSION .7\nFIELDS x y z\nSIZE 4 4 4\nTYPE F F F\nCOUNT 1 1 1\nWIDTH 2\n"
                           "HEIGHT 1\nVIEWPOINT 0 0 0 1 0 0 0\nPOINTS 2\nDATA ascii\nnan nan nan\n"
                           "nan nan nan\n"),
@@ -503,43 +566,65 @@ TEST(PcdToRibbons, BadInputIsRefusedWithItsOwnMessageAndCode)
   expectRefused(bunny + " --wmax 0", 9, "--wmax: expected a number in");
   expectRefused(bunny + " --frames /nonexistent/dir/f.pcd", 10, "does not exist");
   expectRefused(bunny + " --png out.jpg", 10, "must end in .png");
-  expectRefused(bunny + " --png " + tmp("nodisplay.png"), 11, "no display", "env -u DISPLAY");
+  expectRefused(bunny + " --png " + dir.path("nodisplay.png"), 11, "no display", "env -u DISPLAY");
   expectRefused(bunny + " --style watercolour", 2, "--style");
   expectRefused(bunny + " --no-such-option", 2, "");
 }
 
-TEST(RibbonsViewer, StartsRendersAFrameAndExits)
+namespace {
+
+/** The viewer's screenshot of `args` in cross-hatching at 320 x 240: the command's status. */
+int
+viewerScreenshot(const std::string& args, const std::string& png)
 {
-  const std::string png = tmp("viewer.png");
-  const std::string cmd = std::string(RIBBONS_VIEWER) + " " + test_clouds::dataPath("bunny.pcd") +
+  const std::string cmd = std::string(RIBBONS_VIEWER) + " " + args +
                           " --style cross --size 320x240 --screenshot " + png +
                           " --exit >/dev/null 2>&1";
-  ASSERT_EQ(std::system(cmd.c_str()), 0);
+  return std::system(cmd.c_str());
+}
+
+} // namespace
+
+TEST(RibbonsViewer, StartsRendersAFrameAndExits)
+{
+  const TempDir dir;
+  const std::string png = dir.path("viewer.png");
+  ASSERT_EQ(viewerScreenshot(test_clouds::dataPath("bunny.pcd"), png), 0);
   ASSERT_TRUE(exists(png));
   std::ifstream f(png, std::ios::binary);
   char magic[4] = { 0 };
   f.read(magic, 4);
   EXPECT_EQ(std::string(magic + 1, 3), "PNG");
+}
+
+TEST(RibbonsViewer, ShowsARibbonsFileAsThePictureOfItsCloud)
+{
   // A ribbons file (pcd_to_ribbons -o) shown as it is: the same picture as from the cloud.
-  const std::string ply = tmp("viewer.ply"), again = tmp("viewer_again.png");
+  const TempDir dir;
+  const std::string png = dir.path("viewer.png");
+  ASSERT_EQ(viewerScreenshot(test_clouds::dataPath("bunny.pcd"), png), 0);
+  const std::string ply = dir.path("viewer.ply"), again = dir.path("viewer_again.png");
   ASSERT_EQ(tool(test_clouds::dataPath("bunny.pcd") + " -o " + ply).code, 0);
-  const std::string from_file = std::string(RIBBONS_VIEWER) + " " + ply +
-                                " --ribbons-input --style cross --size 320x240 --screenshot " +
-                                again + " --exit >/dev/null 2>&1";
-  ASSERT_EQ(std::system(from_file.c_str()), 0);
+  ASSERT_EQ(viewerScreenshot(ply + " --ribbons-input", again), 0);
   std::ifstream a(png, std::ios::binary), b(again, std::ios::binary);
   const std::string pa((std::istreambuf_iterator<char>(a)), std::istreambuf_iterator<char>());
   const std::string pb((std::istreambuf_iterator<char>(b)), std::istreambuf_iterator<char>());
   EXPECT_EQ(pa, pb);
-  // A cloud given as a ribbons file: refused with the tool's code and sentence (unknown
-  // extension), not as an unreadable file.
+}
+
+TEST(RibbonsViewer, ACloudGivenAsARibbonsFileIsRefusedAsTheToolRefusesIt)
+{
+  // With the tool's code and sentence (unknown extension), not as an unreadable file.
   const std::string wrong = std::string(RIBBONS_VIEWER) + " " + test_clouds::dataPath("bunny.pcd") +
                             " --ribbons-input --exit";
   const int refused = std::system((wrong + " >/dev/null 2>&1").c_str());
   EXPECT_TRUE(WIFEXITED(refused));
   EXPECT_EQ(WEXITSTATUS(refused), 5);
   EXPECT_EQ(tool(test_clouds::dataPath("bunny.pcd") + " --ribbons-input").code, 5);
-  // Without a display it says so and fails cleanly, without a crash.
+}
+
+TEST(RibbonsViewer, WithoutADisplayItSaysSoAndFailsCleanly)
+{
   const std::string none = "env -u DISPLAY " + std::string(RIBBONS_VIEWER) + " " +
                            test_clouds::dataPath("bunny.pcd") + " --exit >/dev/null 2>&1";
   const int status = std::system(none.c_str());
@@ -551,7 +636,9 @@ TEST(RibbonsViewer, StartsRendersAFrameAndExits)
 
 TEST(PcdToRibbons, LodDrawsAndWritesTheDecimatedRibbons)
 {
-  const std::string ply = tmp("lod.ply"), stats = tmp("lod.json"), svg = tmp("lod.svg");
+  const TempDir dir;
+  const std::string ply = dir.path("lod.ply"), stats = dir.path("lod.json"),
+                    svg = dir.path("lod.svg");
   const ToolRun r = tool(test_clouds::dataPath("bun_zipper.ply") + " --ribbons v --lod 2 -o " +
                          ply + " --stats " + stats + " --svg " + svg);
   ASSERT_EQ(r.code, 0) << r.err;
@@ -580,23 +667,28 @@ TEST(PcdToRibbons, LodDrawsAndWritesTheDecimatedRibbons)
   EXPECT_TRUE(j["uv_abs_cos_mean"].is_null());
   EXPECT_EQ(j["v"]["ribbons"], level.ribbons.size());
   EXPECT_TRUE(exists(svg));
+}
 
+TEST(PcdToRibbons, LodBeyondTheLevelsIsRefused)
+{
   expectRefused(test_clouds::dataPath("bunny.pcd") + " --lod 9", 2, "--lod: Value 9 not in range");
 }
 
 TEST(PcdToRibbons, TiledRunWritesRibbonsThatLoadBackTheSameForAnyThreadCount)
 {
   // A binary PCD (read a block at a time) of bun_zipper's vertices, three times over with a
-  // small offset, and the ASCII PLY itself (loaded whole).
+  // small offset.
+  const TempDir dir;
   const auto bunny = test_clouds::bunnyMesh();
   pcl::PointCloud<pcl::PointXYZ> cloud;
   for (int copy = 0; copy < 3; ++copy)
     for (const auto& p : *bunny.cloud)
       cloud.push_back(pcl::PointXYZ(p.x + 0.2f * copy, p.y, p.z));
   cloud.push_back(pcl::PointXYZ(std::numeric_limits<float>::quiet_NaN(), 0.f, 0.f));
-  const std::string input = tmp("tiled_in.pcd");
+  const std::string input = dir.path("tiled_in.pcd");
   ASSERT_EQ(pcl::io::savePCDFileBinary(input, cloud), 0);
-  const std::string one = tmp("tiled1.ply"), two = tmp("tiled2.ply"), stats = tmp("tiled.json");
+  const std::string one = dir.path("tiled1.ply"), two = dir.path("tiled2.ply"),
+                    stats = dir.path("tiled.json");
   ToolRun r = tool(input + " --tile-size 0.05 --threads 1 -o " + one);
   ASSERT_EQ(r.code, 0) << r.err;
   r = tool(input + " --tile-size 0.05 --threads 2 -o " + two + " --stats " + stats);
@@ -623,21 +715,28 @@ TEST(PcdToRibbons, TiledRunWritesRibbonsThatLoadBackTheSameForAnyThreadCount)
   EXPECT_EQ(j["tiles"]["inexact_points"].get<int>(), 0);
   EXPECT_GT(j["u"]["weighted_mean_length"].get<double>(), 20.0);
   expectEverySecondCounted(j);
-
-  // The ASCII PLY is loaded whole and tiled the same way.
-  const std::string ascii = tmp("tiled_ascii.ply");
-  r = tool(test_clouds::dataPath("bun_zipper.ply") + " --tile-size 0 --memory 0.01 -o " + ascii);
-  ASSERT_EQ(r.code, 0) << r.err;
-  EXPECT_EQ(pcl_ribbons::loadRibbonsPLY(ascii).graph.rows(), bunny.cloud->size());
 }
 
-TEST(PcdToRibbons, TiledRunRefusesWhatNeedsTheWholeCloudAndLeavesNothingOnBadInput)
+TEST(PcdToRibbons, TiledRunLoadsAnAsciiPlyWholeAndTilesIt)
 {
+  const TempDir dir;
+  const std::string ascii = dir.path("tiled_ascii.ply");
+  const ToolRun r =
+    tool(test_clouds::dataPath("bun_zipper.ply") + " --tile-size 0 --memory 0.01 -o " + ascii);
+  ASSERT_EQ(r.code, 0) << r.err;
+  EXPECT_EQ(pcl_ribbons::loadRibbonsPLY(ascii).graph.rows(),
+            test_clouds::bunnyMesh().cloud->size());
+}
+
+TEST(PcdToRibbons, TiledRunRefusesWhatNeedsTheWholeCloud)
+{
+  const TempDir dir;
   const std::string input = test_clouds::dataPath("bun_zipper.ply");
-  const std::string png = tmp("tiled.png"), ply = tmp("tiled_bad.ply"), vtp = tmp("tiled.vtp");
+  const std::string png = dir.path("tiled.png"), ply = dir.path("tiled_bad.ply"),
+                    vtp = dir.path("tiled.vtp");
   for (const std::string& extra : { " --png " + png,
                                     " --lod 1 -o " + ply,
-                                    " --frames " + tmp("f.pcd"),
+                                    " --frames " + dir.path("f.pcd"),
                                     " --field curvature -o " + ply,
                                     " -o " + vtp }) {
     const ToolRun r = tool(input + " --tile-size 0.05" + extra);
@@ -647,30 +746,57 @@ TEST(PcdToRibbons, TiledRunRefusesWhatNeedsTheWholeCloudAndLeavesNothingOnBadInp
   EXPECT_FALSE(exists(png));
   EXPECT_FALSE(exists(ply));
   EXPECT_FALSE(exists(vtp));
+}
 
-  // A binary PCD cut short: a clear error, exit 4, no output, no temporary left.
-  pcl::PointCloud<pcl::PointXYZ> cloud = *test_clouds::bunnyMesh().cloud;
-  const std::string full = tmp("tiled_full.pcd"), cut = tmp("tiled_cut.pcd");
-  ASSERT_EQ(pcl::io::savePCDFileBinary(full, cloud), 0);
+namespace {
+
+/** bun_zipper's vertices as a binary PCD. */
+void
+writeBunnyPcd(const std::string& path)
+{
+  ASSERT_EQ(pcl::io::savePCDFileBinary(path, *test_clouds::bunnyMesh().cloud), 0) << path;
+}
+
+} // namespace
+
+TEST(PcdToRibbons, TiledRunRefusesABinaryPcdCutShortAndLeavesNothing)
+{
+  // A clear error, exit 4, no output, no temporary left.
+  const TempDir dir;
+  const std::string full = dir.path("tiled_full.pcd"), cut = dir.path("tiled_cut.pcd");
+  const std::string ply = dir.path("tiled_bad.ply");
+  ASSERT_NO_FATAL_FAILURE(writeBunnyPcd(full));
   std::ifstream in(full, std::ios::binary);
   std::string bytes((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
   std::ofstream(cut, std::ios::binary) << bytes.substr(0, bytes.size() / 2);
-  const ToolRun r = tool(cut + " --tile-size 0.05 -o " + ply + " --stats " + tmp("cut.json"));
+  const ToolRun r = tool(cut + " --tile-size 0.05 -o " + ply + " --stats " + dir.path("cut.json"));
   EXPECT_EQ(r.code, 4) << r.err;
   EXPECT_NE(r.err.find("truncated"), std::string::npos) << r.err;
   EXPECT_FALSE(exists(ply));
+}
 
-  // Tiles too small to count, and a cloud without a finite point: their own codes, no file.
-  ToolRun t = tool(full + " --tile-size 1e-9 -o " + ply);
+TEST(PcdToRibbons, TiledRunRefusesTilesTooSmallToCount)
+{
+  const TempDir dir;
+  const std::string full = dir.path("tiled_full.pcd"), ply = dir.path("tiled_bad.ply");
+  ASSERT_NO_FATAL_FAILURE(writeBunnyPcd(full));
+  const ToolRun t = tool(full + " --tile-size 1e-9 -o " + ply);
   EXPECT_EQ(t.code, 2) << t.err;
   EXPECT_NE(t.err.find("1e-09"), std::string::npos) << t.err;
+  EXPECT_FALSE(exists(ply));
+}
+
+TEST(PcdToRibbons, ACloudWithoutAFinitePointIsRefusedWholeAndTiled)
+{
+  const TempDir dir;
+  const std::string ply = dir.path("tiled_bad.ply");
   pcl::PointCloud<pcl::PointXYZ> none;
   none.push_back(pcl::PointXYZ(std::numeric_limits<float>::quiet_NaN(), 0.f, 0.f));
   none.push_back(pcl::PointXYZ(0.f, std::numeric_limits<float>::infinity(), 0.f));
-  const std::string nan = tmp("tiled_nan.pcd");
+  const std::string nan = dir.path("tiled_nan.pcd");
   ASSERT_EQ(pcl::io::savePCDFileBinary(nan, none), 0);
   for (const char* size : { "0", "0.05" }) {
-    t = tool(nan + " --tile-size " + size + " -o " + ply);
+    const ToolRun t = tool(nan + " --tile-size " + size + " -o " + ply);
     EXPECT_EQ(t.code, 7) << size << ": " << t.err;
     EXPECT_NE(t.err.find("no finite point"), std::string::npos) << t.err;
   }
@@ -679,9 +805,11 @@ TEST(PcdToRibbons, TiledRunRefusesWhatNeedsTheWholeCloudAndLeavesNothingOnBadInp
 
 TEST(PcdToRibbons, RibbonsInputDrawsAndMeasuresARibbonsFileAsItIs)
 {
+  const TempDir dir;
   const std::string input = test_clouds::dataPath("bun_zipper.ply");
-  const std::string ply = tmp("again.ply"), first = tmp("again1.json"), second = tmp("again2.json");
-  const std::string svg = tmp("again.svg"), copy = tmp("again_copy.ply");
+  const std::string ply = dir.path("again.ply"), first = dir.path("again1.json"),
+                    second = dir.path("again2.json");
+  const std::string svg = dir.path("again.svg"), copy = dir.path("again_copy.ply");
   ToolRun r = tool(input + " --seed 3 -o " + ply + " --stats " + first);
   ASSERT_EQ(r.code, 0) << r.err;
   r = tool(ply + " --ribbons-input --seed 3 --svg " + svg + " --stats " + second + " -o " + copy);
@@ -699,11 +827,22 @@ TEST(PcdToRibbons, RibbonsInputDrawsAndMeasuresARibbonsFileAsItIs)
   const std::string ba((std::istreambuf_iterator<char>(fa)), std::istreambuf_iterator<char>());
   const std::string bb((std::istreambuf_iterator<char>(fb)), std::istreambuf_iterator<char>());
   EXPECT_EQ(ba, bb);
+}
 
-  // What needs the input cloud is refused; a cloud is not a ribbons file.
-  r = tool(ply + " --ribbons-input --frames " + tmp("again.pcd"));
+TEST(PcdToRibbons, RibbonsInputRefusesWhatNeedsTheInputCloud)
+{
+  const TempDir dir;
+  const std::string ply = dir.path("again.ply");
+  ASSERT_EQ(tool(test_clouds::dataPath("bun_zipper.ply") + " --seed 3 -o " + ply).code, 0);
+  const ToolRun r = tool(ply + " --ribbons-input --frames " + dir.path("again.pcd"));
   EXPECT_EQ(r.code, 2) << r.err;
-  r = tool(input + " --ribbons-input --svg " + tmp("again2.svg"));
+}
+
+TEST(PcdToRibbons, RibbonsInputRefusesACloud)
+{
+  const TempDir dir;
+  const ToolRun r = tool(test_clouds::dataPath("bun_zipper.ply") + " --ribbons-input --svg " +
+                         dir.path("again2.svg"));
   EXPECT_EQ(r.code, 4) << r.err;
   EXPECT_NE(r.err.find("ribbon"), std::string::npos) << r.err;
 }
@@ -725,24 +864,32 @@ writeDoublePly(const std::string& path, const Eigen::Vector3d& offset)
   }
 }
 
+/** A survey's coordinates (UTM: hundreds of kilometres). */
+const Eigen::Vector3d survey_offset(512345.678, 5123456.789, 123.4);
+/** bun_zipper's first point plus survey_offset, rounded. */
+const Eigen::Vector3d survey_origin(512346.0, 5123457.0, 123.0);
+
 } // namespace
 
 TEST(PcdToRibbons, DoublesFarFromTheOriginKeepTheirPrecision)
 {
-  // A survey's coordinates (UTM: hundreds of kilometres) as doubles: as floats the bunny's points
-  // would be half a metre apart at best, and no point had a frame. Read relative to an origin
-  // (the first point rounded), they give the ribbons of the bunny at zero, whole and tiled, and
-  // every output says where they are.
-  const Eigen::Vector3d offset(512345.678, 5123456.789, 123.4);
-  const Eigen::Vector3d origin(512346.0, 5123457.0, 123.0); // bun_zipper's first point, rounded
-  const std::string far = tmp("far_doubles.ply"), near = tmp("near_doubles.ply");
-  writeDoublePly(far, offset);
-  writeDoublePly(near, Eigen::Vector3d::Zero());
+  // A survey's coordinates as doubles: as floats the bunny's points would be half a metre apart
+  // at best, and no point had a frame. Read relative to an origin (the first point rounded), they
+  // give the ribbons of the bunny at zero, whole and tiled, and every output says where they are.
+  const TempDir dir;
+  const Eigen::Vector3d& offset = survey_offset;
+  const Eigen::Vector3d& origin = survey_origin;
+  const std::string far = dir.path("far_doubles.ply"), near = dir.path("near_doubles.ply");
+  ASSERT_NO_FATAL_FAILURE(writeDoublePly(far, offset));
+  ASSERT_NO_FATAL_FAILURE(writeDoublePly(near, Eigen::Vector3d::Zero()));
   for (const bool tiled : { false, true }) {
     SCOPED_TRACE(tiled ? "tiled" : "whole");
     const std::string extra = tiled ? " --tile-size 0.05" : "";
-    const std::string far_ply = tmp("far_ribbons.ply"), far_json = tmp("far.json");
-    const std::string near_ply = tmp("near_ribbons.ply"), near_json = tmp("near.json");
+    const std::string run = tiled ? "tiled_" : "whole_";
+    const std::string far_ply = dir.path(run + "far_ribbons.ply"),
+                      far_json = dir.path(run + "far.json");
+    const std::string near_ply = dir.path(run + "near_ribbons.ply"),
+                      near_json = dir.path(run + "near.json");
     const ToolRun a = tool(far + " -o " + far_ply + " --stats " + far_json + extra);
     ASSERT_EQ(a.code, 0) << a.err;
     const ToolRun b = tool(near + " -o " + near_ply + " --stats " + near_json + extra);
@@ -778,14 +925,28 @@ TEST(PcdToRibbons, DoublesFarFromTheOriginKeepTheirPrecision)
     }
     EXPECT_LT(worst, 1e-6); // floats about 1 unit from zero: 1e-7 apart
   }
+}
+
+TEST(PcdToRibbons, RibbonsFarFromTheOriginKeepTheirOriginWhenWrittenAgain)
+{
   // Read back as ribbons and written again, the origin stays.
-  const std::string again = tmp("far_again.ply");
-  const std::string kept = tmp("far_kept.ply");
+  const TempDir dir;
+  const std::string far = dir.path("far_doubles.ply");
+  ASSERT_NO_FATAL_FAILURE(writeDoublePly(far, survey_offset));
+  const std::string again = dir.path("far_again.ply");
+  const std::string kept = dir.path("far_kept.ply");
   ASSERT_EQ(tool(far + " -o " + kept).code, 0);
   ASSERT_EQ(tool(kept + " --ribbons-input -o " + again).code, 0);
-  EXPECT_EQ(pcl_ribbons::loadRibbonsPLY(again).origin, origin);
+  EXPECT_EQ(pcl_ribbons::loadRibbonsPLY(again).origin, survey_origin);
+}
+
+TEST(PcdToRibbons, TheFramesOfDoublesFarFromTheOriginKeepTheInputsCoordinates)
+{
   // The frames PCD keeps the input's x, y, z (doubles, not moved).
-  const std::string frames = tmp("far_frames.pcd");
+  const TempDir dir;
+  const std::string far = dir.path("far_doubles.ply");
+  ASSERT_NO_FATAL_FAILURE(writeDoublePly(far, survey_offset));
+  const std::string frames = dir.path("far_frames.pcd");
   ASSERT_EQ(tool(far + " --frames " + frames).code, 0);
   pcl::PCLPointCloud2 back;
   ASSERT_EQ(pcl::io::loadPCDFile(frames, back), 0);
@@ -797,13 +958,14 @@ TEST(PcdToRibbons, DoublesFarFromTheOriginKeepTheirPrecision)
     }
   pcl::PointCloud<pcl::PointXYZ> bunny;
   ASSERT_EQ(pcl::io::loadPLYFile(test_clouds::dataPath("bun_zipper.ply"), bunny), 0);
-  EXPECT_EQ(x0, bunny[0].x + offset.x());
+  EXPECT_EQ(x0, bunny[0].x + survey_offset.x());
 }
 
 TEST(PcdToRibbons, RepeatedPointsAreCountedOnceWholeAndTiled)
 {
   // bun_zipper's vertices, then each again in a shuffled order, then a third time: the ribbons
   // of the bunny given once, whole and tiled, every repeat with its first row's frame.
+  const TempDir dir;
   pcl::PointCloud<pcl::PointXYZ> bunny;
   ASSERT_EQ(pcl::io::loadPLYFile(test_clouds::dataPath("bun_zipper.ply"), bunny), 0);
   pcl::PointCloud<pcl::PointXYZ> repeated = bunny;
@@ -813,14 +975,16 @@ TEST(PcdToRibbons, RepeatedPointsAreCountedOnceWholeAndTiled)
   for (const std::size_t i : shuffled)
     repeated.push_back(bunny[i]);
   repeated += bunny;
-  const std::string once = tmp("once.pcd"), thrice = tmp("thrice.pcd");
+  const std::string once = dir.path("once.pcd"), thrice = dir.path("thrice.pcd");
   ASSERT_EQ(pcl::io::savePCDFileBinary(once, bunny), 0);
   ASSERT_EQ(pcl::io::savePCDFileBinary(thrice, repeated), 0);
   for (const bool tiled : { false, true }) {
     SCOPED_TRACE(tiled ? "tiled" : "whole");
     const std::string extra = tiled ? " --tile-size 0.05" : "";
-    const std::string a_ply = tmp("once_r.ply"), a_json = tmp("once.json");
-    const std::string b_ply = tmp("thrice_r.ply"), b_json = tmp("thrice.json");
+    const std::string run = tiled ? "tiled_" : "whole_";
+    const std::string a_ply = dir.path(run + "once_r.ply"), a_json = dir.path(run + "once.json");
+    const std::string b_ply = dir.path(run + "thrice_r.ply"),
+                      b_json = dir.path(run + "thrice.json");
     ASSERT_EQ(tool(once + " -o " + a_ply + " --stats " + a_json + extra).code, 0);
     ASSERT_EQ(tool(thrice + " -o " + b_ply + " --stats " + b_json + extra).code, 0);
     nlohmann::json ja, jb;
@@ -853,34 +1017,39 @@ TEST(PcdToRibbons, FloatsFarFromZeroAreSaidToBeRounded)
   // The survey of DoublesFarFromTheOriginKeepTheirPrecision saved as float: at y = 5,123,456 a
   // float's step is 0.5, several times the bunny's spacing once scaled to 15 m, so the points lie
   // on planes half a metre apart and the ribbons follow them. The tool cannot undo it; it says so
-  // (and not that the planes are scan lines), and the stats give the ratio. As doubles the same
-  // points are read relative to an origin and nothing is said.
+  // (and not that the planes are scan lines), whole and tiled, and the stats give the ratio.
+  const TempDir dir;
   pcl::PointCloud<pcl::PointXYZ> bunny;
   ASSERT_EQ(pcl::io::loadPLYFile(test_clouds::dataPath("bun_zipper.ply"), bunny), 0);
-  const Eigen::Vector3d offset(512345.678, 5123456.789, 123.4);
   pcl::PointCloud<pcl::PointXYZ> rounded;
   for (const auto& p : bunny) {
-    const Eigen::Vector3d q = 100.0 * p.getVector3fMap().cast<double>() + offset;
+    const Eigen::Vector3d q = 100.0 * p.getVector3fMap().cast<double>() + survey_offset;
     rounded.push_back(pcl::PointXYZ(
       static_cast<float>(q.x()), static_cast<float>(q.y()), static_cast<float>(q.z())));
   }
-  const std::string floats = tmp("far_floats.pcd");
+  const std::string floats = dir.path("far_floats.pcd");
   ASSERT_EQ(pcl::io::savePCDFileBinary(floats, rounded), 0);
   for (const std::string extra : { "", "--tile-size 5" }) {
     SCOPED_TRACE(extra);
     nlohmann::json j;
     const std::string said = toolReport(floats + " " + extra, j);
-    const double step = j["float_step_over_spacing"].get<double>();
-    std::printf("floats at y = 5.1e6: a float's step %.2f times the median spacing\n", step);
-    EXPECT_GE(step, pcl_ribbons::float_step_warning);
+    EXPECT_GE(j["float_step_over_spacing"].get<double>(), pcl_ribbons::float_step_warning);
     EXPECT_NE(said.find("rounded to it when stored as float"), std::string::npos) << said;
     EXPECT_EQ(said.find("along one line"), std::string::npos) << said;
   }
-  const std::string doubles = tmp("far_doubles_100.pcd");
+}
+
+TEST(PcdToRibbons, DoublesFarFromZeroAreNotSaidToBeRounded)
+{
+  // The same points as doubles are read relative to an origin and nothing is said.
+  const TempDir dir;
+  pcl::PointCloud<pcl::PointXYZ> bunny;
+  ASSERT_EQ(pcl::io::loadPLYFile(test_clouds::dataPath("bun_zipper.ply"), bunny), 0);
+  const std::string doubles = dir.path("far_doubles_100.pcd");
   {
     pcl::PCLPointCloud2 c =
       test_clouds::doubleXyzCloud(static_cast<std::uint32_t>(bunny.size()), 1, [&](std::size_t i) {
-        return Eigen::Vector3d(100.0 * bunny[i].getVector3fMap().cast<double>() + offset);
+        return Eigen::Vector3d(100.0 * bunny[i].getVector3fMap().cast<double>() + survey_offset);
       });
     ASSERT_EQ(pcl::io::savePCDFile(
                 doubles, c, Eigen::Vector4f::Zero(), Eigen::Quaternionf::Identity(), true),
@@ -896,7 +1065,8 @@ TEST(PcdToRibbons, NormalsTurnedTowardsTheOriginAreUsedWithoutTheirSigns)
 {
   // bun_zipper with PCL's own normals (NormalEstimation, turned towards the origin): the shaded
   // picture showed whole regions lit from behind. The tool says it uses their directions only,
-  // and the stats say so; chef.pcd's normals (outwards) keep their signs, and nothing is said.
+  // and the stats say so.
+  const TempDir dir;
   auto xyz = pcl::make_shared<pcl::PointCloud<pcl::PointXYZ>>();
   ASSERT_EQ(pcl::io::loadPLYFile(test_clouds::dataPath("bun_zipper.ply"), *xyz), 0);
   pcl::NormalEstimationOMP<pcl::PointXYZ, pcl::Normal> ne(2);
@@ -906,160 +1076,295 @@ TEST(PcdToRibbons, NormalsTurnedTowardsTheOriginAreUsedWithoutTheirSigns)
   ne.compute(normals);
   pcl::PointCloud<pcl::PointNormal> with;
   pcl::concatenateFields(*xyz, normals, with);
-  const std::string turned = tmp("bunny_pcl_normals.pcd");
+  const std::string turned = dir.path("bunny_pcl_normals.pcd");
   ASSERT_EQ(pcl::io::savePCDFileBinary(turned, with), 0);
-  nlohmann::json a, b;
+  nlohmann::json a;
   const std::string said_a = toolReport(turned, a);
-  const std::string said_b = toolReport(test_clouds::dataPath("chef.pcd"), b);
   EXPECT_FALSE(a["input_normals"]["signs_used"].get<bool>());
   EXPECT_GT(a["input_normals"]["opposite_pairs"].get<double>(), 0.01);
   EXPECT_NE(said_a.find("their signs are not"), std::string::npos) << said_a;
+}
+
+TEST(PcdToRibbons, NormalsFacingOutwardsKeepTheirSigns)
+{
+  // chef.pcd's normals (outwards) keep their signs, and nothing is said.
+  nlohmann::json b;
+  const std::string said_b = toolReport(test_clouds::dataPath("chef.pcd"), b);
   EXPECT_TRUE(b["input_normals"]["signs_used"].get<bool>());
   EXPECT_EQ(said_b.find("their signs are not"), std::string::npos) << said_b;
 }
 
-TEST(PcdToRibbons, ScanLinesTooFarApartAreCountedAndTheToolSaysWhatToDo)
+namespace {
+
+/**
+ * The bunny scanned in lines 16 spacings apart, as a binary PCD: most frames come from one line
+ * (their normals the range noise's).
+ */
+void
+writeFarLines(const std::string& path)
 {
-  // The bunny scanned in lines 16 spacings apart: most frames come from one line (their normals
-  // the range noise's); the stats count them, whole and tiled alike, and the tool (and the
-  // viewer) names the remedy, after which they are few and it says nothing.
-  const std::string mesh = test_clouds::dataPath("bun_zipper.ply");
-  const std::string cloud = tmp("far_lines.pcd");
   ASSERT_EQ(
-    pcl::io::savePCDFileBinary(cloud, *quality_clouds::singleViewScan(mesh, 520, 1e-4f, 7, 16)), 0);
-  nlohmann::json whole, tiled, wider;
-  const std::string said = toolReport(cloud, whole);
-  toolReport(cloud + " --tile-size 0.05", tiled);
-  const std::string said_wider = toolReport(cloud + " --wide-k 64", wider);
-  const auto linear = whole["linear_neighbourhoods"].get<std::size_t>();
-  std::printf("lines 16 apart: %zu of %zu along one line (64 nearest: %zu)\n",
-              linear,
-              whole["valid_points"].get<std::size_t>(),
-              wider["linear_neighbourhoods"].get<std::size_t>());
-  EXPECT_GT(static_cast<double>(linear),
-            pcl_ribbons::linear_warning_share * whole["valid_points"].get<double>());
-  EXPECT_EQ(tiled["linear_neighbourhoods"].get<std::size_t>(), linear);
-  EXPECT_NE(said.find("along one line only"), std::string::npos) << said;
-  EXPECT_NE(said.find("--wide-k 64"), std::string::npos) << said;
-  EXPECT_LT(wider["linear_neighbourhoods"].get<double>(), 0.1 * linear);
-  EXPECT_EQ(said_wider.find("along one line"), std::string::npos) << said_wider;
-  // The viewer says it too, as it starts.
-  const std::string viewer_out = tmp("far_lines_viewer.txt");
-  const std::string viewer = std::string(RIBBONS_VIEWER) + " " + cloud +
-                             " --size 160x120 --exit >" + viewer_out + " 2>/dev/null";
-  ASSERT_EQ(std::system(viewer.c_str()), 0) << viewer;
-  const std::string viewer_said = fileText(viewer_out);
-  EXPECT_NE(viewer_said.find("along one line only"), std::string::npos) << viewer_said;
+    pcl::io::savePCDFileBinary(
+      path,
+      *quality_clouds::singleViewScan(test_clouds::dataPath("bun_zipper.ply"), 520, 1e-4f, 7, 16)),
+    0);
 }
 
-TEST(PcdToRibbons, StraysHaveNoFrameUnlessKept)
+} // namespace
+
+TEST(PcdToRibbons, ScanLinesTooFarApartAreCountedAndTheToolSaysWhatToDo)
 {
-  // 100k points at random on bun_zipper's faces and 1% as many at random in their box (dust,
-  // flying pixels): the strays' ribbons drew wide black wedges across the picture. By default
-  // most strays have no frame and no surface point loses its own; the tool says how many, and
-  // --keep-strays frames every point. Measured: 891 of the 1,000 strays, no surface point.
-  const std::size_t surface = 100000;
+  const TempDir dir;
+  const std::string cloud = dir.path("far_lines.pcd");
+  ASSERT_NO_FATAL_FAILURE(writeFarLines(cloud));
+  nlohmann::json whole;
+  const std::string said = toolReport(cloud, whole);
+  const auto linear = whole["linear_neighbourhoods"].get<std::size_t>();
+  EXPECT_GT(static_cast<double>(linear),
+            pcl_ribbons::linear_warning_share * whole["valid_points"].get<double>());
+  EXPECT_NE(said.find("along one line only"), std::string::npos) << said;
+  EXPECT_NE(said.find("--wide-k 64"), std::string::npos) << said;
+}
+
+TEST(PcdToRibbons, ScanLinesTooFarApartAreCountedAlikeInTiles)
+{
+  const TempDir dir;
+  const std::string cloud = dir.path("far_lines.pcd");
+  ASSERT_NO_FATAL_FAILURE(writeFarLines(cloud));
+  nlohmann::json whole, tiled;
+  toolReport(cloud, whole);
+  toolReport(cloud + " --tile-size 0.05", tiled);
+  EXPECT_EQ(tiled["linear_neighbourhoods"].get<std::size_t>(),
+            whole["linear_neighbourhoods"].get<std::size_t>());
+}
+
+TEST(PcdToRibbons, ScanLinesTooFarApartMeetInTheWiderNeighbourhoodAndNothingIsSaid)
+{
+  // After the remedy (--wide-k 64) they are few and the tool says nothing.
+  const TempDir dir;
+  const std::string cloud = dir.path("far_lines.pcd");
+  ASSERT_NO_FATAL_FAILURE(writeFarLines(cloud));
+  nlohmann::json whole, wider;
+  toolReport(cloud, whole);
+  const std::string said_wider = toolReport(cloud + " --wide-k 64", wider);
+  const auto linear = whole["linear_neighbourhoods"].get<std::size_t>();
+  EXPECT_LT(wider["linear_neighbourhoods"].get<double>(), 0.1 * linear);
+  EXPECT_EQ(said_wider.find("along one line"), std::string::npos) << said_wider;
+}
+
+TEST(RibbonsViewer, SaysTheScanLinesAreTooFarApartAsItStarts)
+{
+  const TempDir dir;
+  const std::string cloud = dir.path("far_lines.pcd");
+  ASSERT_NO_FATAL_FAILURE(writeFarLines(cloud));
+  const ViewerRun v = viewer(cloud);
+  ASSERT_EQ(v.status, 0) << v.cmd;
+  EXPECT_NE(v.said.find("along one line only"), std::string::npos) << v.said;
+}
+
+namespace {
+
+/**
+ * 100k points at random on bun_zipper's faces and 1% as many at random in their box (dust,
+ * flying pixels), the strays after the surface.
+ */
+constexpr std::size_t dust_surface = 100000;
+
+void
+writeDust(const std::string& path, std::size_t& size)
+{
   const auto cloud = quality_clouds::withStrays(
-    *quality_clouds::randomResampling(test_clouds::dataPath("bun_zipper.ply"), surface), 0.01);
-  const std::string input = tmp("dust.pcd"), frames = tmp("dust_frames.pcd");
-  ASSERT_EQ(pcl::io::savePCDFileBinary(input, *cloud), 0);
-  for (const bool keep : { false, true }) {
-    nlohmann::json j;
-    const std::string report =
-      toolReport(input + (keep ? " --keep-strays" : "") + " --frames " + frames, j);
-    EXPECT_EQ(j["parameters"]["keep_strays"], keep);
-    pcl::PointCloud<pcl_ribbons::RibbonFrame> out;
-    ASSERT_EQ(pcl::io::loadPCDFile(frames, out), 0);
-    ASSERT_EQ(out.size(), cloud->size());
-    std::size_t strays_out = 0, surface_out = 0;
-    for (std::size_t i = 0; i < out.size(); ++i)
-      (i < surface ? surface_out : strays_out) += out[i].valid ? 0 : 1;
-    std::printf("%s: %zu of %zu strays without a frame, %zu surface points\n",
-                keep ? "--keep-strays" : "default",
-                strays_out,
-                surface / 100,
-                surface_out);
-    EXPECT_EQ(j["strays"].get<std::size_t>(), strays_out + surface_out);
-    EXPECT_EQ(surface_out, 0u);
-    const bool said = report.find("strays") != std::string::npos;
-    if (keep) {
-      EXPECT_EQ(strays_out, 0u);
-      EXPECT_FALSE(said) << report;
-    }
-    else {
-      EXPECT_GE(strays_out, surface / 100 * 3 / 4);
-      EXPECT_TRUE(said) << report;
-      EXPECT_NE(report.find("--keep-strays"), std::string::npos) << report;
-    }
-  }
+    *quality_clouds::randomResampling(test_clouds::dataPath("bun_zipper.ply"), dust_surface), 0.01);
+  size = cloud->size();
+  ASSERT_EQ(pcl::io::savePCDFileBinary(path, *cloud), 0);
+}
+
+/** The tool on the dust cloud: its stats, what it said, and the rows without a frame. */
+struct DustRun
+{
+  nlohmann::json stats;
+  std::string report;
+  std::size_t strays_out = 0, surface_out = 0; ///< rows without a frame among each
+};
+
+void
+runOnDust(const TempDir& dir, bool keep, DustRun& run)
+{
+  const std::string input = dir.path("dust.pcd"), frames = dir.path("dust_frames.pcd");
+  std::size_t size = 0;
+  ASSERT_NO_FATAL_FAILURE(writeDust(input, size));
+  run.report =
+    toolReport(input + (keep ? " --keep-strays" : "") + " --frames " + frames, run.stats);
+  pcl::PointCloud<pcl_ribbons::RibbonFrame> out;
+  ASSERT_EQ(pcl::io::loadPCDFile(frames, out), 0);
+  ASSERT_EQ(out.size(), size);
+  for (std::size_t i = 0; i < out.size(); ++i)
+    (i < dust_surface ? run.surface_out : run.strays_out) += out[i].valid ? 0 : 1;
+}
+
+} // namespace
+
+TEST(PcdToRibbons, StraysHaveNoFrameAndTheToolSaysHowMany)
+{
+  // The strays' ribbons drew wide black wedges across the picture. By default most strays have
+  // no frame and no surface point loses its own; the tool says how many. Measured: 891 of the
+  // 1,000 strays, no surface point.
+  const TempDir dir;
+  DustRun run;
+  ASSERT_NO_FATAL_FAILURE(runOnDust(dir, false, run));
+  EXPECT_EQ(run.stats["parameters"]["keep_strays"], false);
+  EXPECT_EQ(run.stats["strays"].get<std::size_t>(), run.strays_out + run.surface_out);
+  EXPECT_EQ(run.surface_out, 0u);
+  EXPECT_GE(run.strays_out, dust_surface / 100 * 3 / 4);
+  EXPECT_TRUE(run.report.find("strays") != std::string::npos) << run.report;
+  EXPECT_NE(run.report.find("--keep-strays"), std::string::npos) << run.report;
+}
+
+TEST(PcdToRibbons, KeepStraysFramesEveryPoint)
+{
+  const TempDir dir;
+  DustRun run;
+  ASSERT_NO_FATAL_FAILURE(runOnDust(dir, true, run));
+  EXPECT_EQ(run.stats["parameters"]["keep_strays"], true);
+  EXPECT_EQ(run.stats["strays"].get<std::size_t>(), run.strays_out + run.surface_out);
+  EXPECT_EQ(run.surface_out, 0u);
+  EXPECT_EQ(run.strays_out, 0u);
+  EXPECT_FALSE(run.report.find("strays") != std::string::npos) << run.report;
+}
+
+TEST(RibbonsViewer, SaysHowManyStraysUnlessKept)
+{
   // The viewer says it too, as it starts, and --keep-strays works there as well.
+  const TempDir dir;
+  const std::string input = dir.path("dust.pcd");
+  std::size_t size = 0;
+  ASSERT_NO_FATAL_FAILURE(writeDust(input, size));
   for (const bool keep : { false, true }) {
-    const std::string viewer_out = tmp("dust_viewer.txt");
-    const std::string viewer = std::string(RIBBONS_VIEWER) + " " + input +
-                               (keep ? " --keep-strays" : "") + " --size 160x120 --exit >" +
-                               viewer_out + " 2>/dev/null";
-    ASSERT_EQ(std::system(viewer.c_str()), 0) << viewer;
-    const std::string viewer_said = fileText(viewer_out);
-    EXPECT_EQ(viewer_said.find("strays") != std::string::npos, !keep) << viewer_said;
+    const ViewerRun v = viewer(input + (keep ? " --keep-strays" : ""));
+    ASSERT_EQ(v.status, 0) << v.cmd;
+    EXPECT_EQ(v.said.find("strays") != std::string::npos, !keep) << v.said;
   }
 }
+
+namespace {
+
+/** Four scans of bun_zipper from around it, each but the first moved by `offset` spacings. */
+void
+writeViews(const std::string& path, float offset)
+{
+  const auto views =
+    quality_clouds::misregisteredViews(test_clouds::dataPath("bun_zipper.ply"), 4, offset);
+  ASSERT_EQ(pcl::io::savePCDFileBinary(path, *views), 0);
+}
+
+} // namespace
 
 TEST(PcdToRibbons, MisregisteredScansAreSaid)
 {
   // Overlapping scans left 3 spacings apart: the tool says so (and how far), whole and in tiles,
-  // and the stats hold the share; the registered scans are said nothing.
-  const std::string mesh = test_clouds::dataPath("bun_zipper.ply");
-  for (const auto& [offset, tiled] :
-       std::vector<std::pair<float, bool>>{ { 3.f, false }, { 3.f, true }, { 0.f, false } }) {
-    const std::string input = tmp("views.pcd");
-    ASSERT_EQ(
-      pcl::io::savePCDFileBinary(input, *quality_clouds::misregisteredViews(mesh, 4, offset)), 0);
+  // and the stats hold the share.
+  const TempDir dir;
+  const std::string input = dir.path("views.pcd");
+  ASSERT_NO_FATAL_FAILURE(writeViews(input, 3.f));
+  for (const bool tiled : { false, true }) {
+    SCOPED_TRACE(tiled ? "tiled" : "whole");
     nlohmann::json j;
     const std::string report = toolReport(input + (tiled ? " --tile-size 0.05" : ""), j);
-    const double share = j["two_layers"]["share"].get<double>();
-    const bool said = report.find("two surfaces") != std::string::npos;
-    if (offset > 0.f) {
-      EXPECT_GT(share, 0.06);
-      EXPECT_TRUE(said) << report;
-      EXPECT_NE(report.find("register"), std::string::npos) << report;
-    }
-    else {
-      EXPECT_LT(share, 0.005);
-      EXPECT_FALSE(said) << report;
-    }
+    EXPECT_GT(j["two_layers"]["share"].get<double>(), 0.06);
+    EXPECT_TRUE(report.find("two surfaces") != std::string::npos) << report;
+    EXPECT_NE(report.find("register"), std::string::npos) << report;
   }
 }
 
+TEST(PcdToRibbons, RegisteredScansAreSaidNothing)
+{
+  const TempDir dir;
+  const std::string input = dir.path("views.pcd");
+  ASSERT_NO_FATAL_FAILURE(writeViews(input, 0.f));
+  nlohmann::json j;
+  const std::string report = toolReport(input, j);
+  EXPECT_LT(j["two_layers"]["share"].get<double>(), 0.005);
+  EXPECT_FALSE(report.find("two surfaces") != std::string::npos) << report;
+}
+
+namespace {
+
+/**
+ * A scan whose depths come in steps of three spacings (quality_clouds::quantisedSingleViewScan),
+ * as a binary PCD.
+ */
+void
+writeSteppedScan(const std::string& path, quality_clouds::Cloud::Ptr& scan)
+{
+  scan = quality_clouds::quantisedSingleViewScan(test_clouds::dataPath("bun_zipper.ply"));
+  ASSERT_EQ(pcl::io::savePCDFileBinary(path, *scan), 0) << path;
+}
+
+/** The tool on `args`: whether it said the depths come in steps; the rows mended, their share. */
+bool
+saysDepthSteps(const std::string& args, std::size_t& mended, double& share)
+{
+  nlohmann::json j;
+  const std::string report = toolReport(args, j);
+  mended = j["depth_steps"]["mended"].get<std::size_t>();
+  share = j["depth_steps"]["share"].get<double>();
+  return report.find("the depths come in steps") != std::string::npos;
+}
+
+} // namespace
+
 TEST(PcdToRibbons, DepthStepsAreMendedAndSaid)
 {
-  // A scan whose depths come in steps of three spacings: the tool mends them (and says so), whole
-  // and in tiles alike, unless --keep-depth-steps; the sensor's axis is the file's VIEWPOINT
-  // orientation, read by the whole load (binary), by the tiles' file reader and from an ASCII
-  // file loaded whole; a scan without steps is said nothing.
-  const std::string mesh = test_clouds::dataPath("bun_zipper.ply");
-  const auto scan = quality_clouds::quantisedSingleViewScan(mesh);
-  const std::string input = tmp("steps.pcd");
-  ASSERT_EQ(pcl::io::savePCDFileBinary(input, *scan), 0);
-  const auto run = [&](const std::string& args, std::size_t& mended, double& share) {
-    nlohmann::json j;
-    const std::string report = toolReport(args, j);
-    mended = j["depth_steps"]["mended"].get<std::size_t>();
-    share = j["depth_steps"]["share"].get<double>();
-    return report.find("the depths come in steps") != std::string::npos;
-  };
-  std::size_t whole = 0, tiled = 0, kept = 0, turned = 0;
-  double share = 0.0, tiled_share = 0.0, kept_share = 0.0, turned_share = 0.0;
-  EXPECT_TRUE(run(input, whole, share));
+  const TempDir dir;
+  const std::string input = dir.path("steps.pcd");
+  quality_clouds::Cloud::Ptr scan;
+  ASSERT_NO_FATAL_FAILURE(writeSteppedScan(input, scan));
+  std::size_t whole = 0;
+  double share = 0.0;
+  EXPECT_TRUE(saysDepthSteps(input, whole, share));
   EXPECT_GT(whole, scan->size() / 2);
   EXPECT_GT(share, 0.5);
-  EXPECT_TRUE(run(input + " --tile-size 0.05", tiled, tiled_share));
+}
+
+TEST(PcdToRibbons, DepthStepsAreMendedAlikeInTiles)
+{
+  const TempDir dir;
+  const std::string input = dir.path("steps.pcd");
+  quality_clouds::Cloud::Ptr scan;
+  ASSERT_NO_FATAL_FAILURE(writeSteppedScan(input, scan));
+  std::size_t whole = 0, tiled = 0;
+  double share = 0.0, tiled_share = 0.0;
+  saysDepthSteps(input, whole, share);
+  EXPECT_TRUE(saysDepthSteps(input + " --tile-size 0.05", tiled, tiled_share));
   EXPECT_LT(std::abs(double(tiled) - double(whole)), 0.01 * double(whole));
   EXPECT_LT(std::abs(tiled_share - share), 0.03); // sampled over the cloud before the tiles
-  EXPECT_FALSE(run(input + " --keep-depth-steps", kept, kept_share));
-  EXPECT_EQ(kept, 0u);
-  EXPECT_FALSE(run(input + " --keep-depth-steps --tile-size 0.05", kept, kept_share));
-  EXPECT_EQ(kept, 0u);
+}
 
+TEST(PcdToRibbons, KeepDepthStepsLeavesThemWholeAndInTiles)
+{
+  const TempDir dir;
+  const std::string input = dir.path("steps.pcd");
+  quality_clouds::Cloud::Ptr scan;
+  ASSERT_NO_FATAL_FAILURE(writeSteppedScan(input, scan));
+  std::size_t kept = 0;
+  double kept_share = 0.0;
+  EXPECT_FALSE(saysDepthSteps(input + " --keep-depth-steps", kept, kept_share));
+  EXPECT_EQ(kept, 0u);
+  EXPECT_FALSE(saysDepthSteps(input + " --keep-depth-steps --tile-size 0.05", kept, kept_share));
+  EXPECT_EQ(kept, 0u);
+}
+
+TEST(PcdToRibbons, TheSensorsAxisForDepthStepsIsTheViewpointsOrientation)
+{
+  // The sensor's axis is the file's VIEWPOINT orientation, read by the whole load (binary), by the
+  // tiles' file reader and from an ASCII file loaded whole.
+  const TempDir dir;
+  const std::string input = dir.path("steps.pcd");
+  quality_clouds::Cloud::Ptr scan;
+  ASSERT_NO_FATAL_FAILURE(writeSteppedScan(input, scan));
+  std::size_t whole = 0, turned = 0;
+  double share = 0.0, turned_share = 0.0;
+  saysDepthSteps(input, whole, share);
   const Eigen::Quaternionf turn(
     Eigen::AngleAxisf(0.7f, Eigen::Vector3f(1.f, 2.f, 0.5f).normalized()));
   pcl::PointCloud<pcl::PointXYZ> seen;
@@ -1068,34 +1373,56 @@ TEST(PcdToRibbons, DepthStepsAreMendedAndSaid)
     seen.push_back(pcl::PointXYZ(q.x(), q.y(), q.z()));
   }
   seen.sensor_orientation_ = turn;
-  const std::string binary = tmp("steps_turned.pcd"), ascii = tmp("steps_turned_ascii.pcd");
+  const std::string binary = dir.path("steps_turned.pcd"),
+                    ascii = dir.path("steps_turned_ascii.pcd");
   ASSERT_EQ(pcl::io::savePCDFileBinary(binary, seen), 0);
   ASSERT_EQ(pcl::io::savePCDFileASCII(ascii, seen), 0);
   for (const std::string& args :
        { binary, binary + " --tile-size 0.05", ascii + " --tile-size 0.05" }) {
-    EXPECT_TRUE(run(args, turned, turned_share)) << args;
+    EXPECT_TRUE(saysDepthSteps(args, turned, turned_share)) << args;
     EXPECT_GT(turned, whole * 9 / 10) << args;
   }
+}
 
-  const std::string clean = tmp("no_steps.pcd");
-  ASSERT_EQ(pcl::io::savePCDFileBinary(clean, *quality_clouds::singleViewScan(mesh)), 0);
-  EXPECT_FALSE(run(clean, kept, kept_share));
+TEST(PcdToRibbons, AScanWithoutDepthStepsIsSaidNothing)
+{
+  const TempDir dir;
+  const std::string clean = dir.path("no_steps.pcd");
+  ASSERT_EQ(pcl::io::savePCDFileBinary(
+              clean, *quality_clouds::singleViewScan(test_clouds::dataPath("bun_zipper.ply"))),
+            0);
+  std::size_t kept = 0;
+  double kept_share = 0.0;
+  EXPECT_FALSE(saysDepthSteps(clean, kept, kept_share));
   EXPECT_EQ(kept, 0u);
   EXPECT_LT(kept_share, 0.01);
 }
 
-TEST(PcdToRibbons, RemoveOutliersTakesOutWhatPclsStatisticalFilterDoes)
+namespace {
+
+/** bun_zipper's vertices and a tenth as many points at random in their box (flying pixels). */
+void
+verticesWithStrays(pcl::PointCloud<pcl::PointXYZ>& cloud, std::size_t& surface)
 {
-  // bun_zipper's vertices and a tenth as many points at random in their box (flying pixels).
-  // --remove-outliers 1 takes out the points PCL's StatisticalOutlierRemoval (mean_k = k,
-  // multiplier 1) does, nearly all of them strays; they get no frame, the rows stay.
   pcl::PointCloud<pcl::PointXYZ> vertices;
   ASSERT_EQ(pcl::io::loadPLYFile(test_clouds::dataPath("bun_zipper.ply"), vertices), 0);
-  const std::size_t surface = vertices.size();
-  const pcl::PointCloud<pcl::PointXYZ> cloud = *quality_clouds::withStrays(vertices, 0.1);
+  surface = vertices.size();
+  cloud = *quality_clouds::withStrays(vertices, 0.1);
+}
+
+} // namespace
+
+TEST(PcdToRibbons, RemoveOutliersTakesOutWhatPclsStatisticalFilterDoes)
+{
+  // --remove-outliers 1 takes out the points PCL's StatisticalOutlierRemoval (mean_k = k,
+  // multiplier 1) does, nearly all of them strays; they get no frame, the rows stay.
+  const TempDir dir;
+  std::size_t surface = 0;
+  pcl::PointCloud<pcl::PointXYZ> cloud;
+  ASSERT_NO_FATAL_FAILURE(verticesWithStrays(cloud, surface));
   ASSERT_EQ(cloud.size(), surface + surface / 10);
-  const std::string input = tmp("strays.pcd"), frames = tmp("strays_frames.pcd"),
-                    stats = tmp("strays.json");
+  const std::string input = dir.path("strays.pcd"), frames = dir.path("strays_frames.pcd"),
+                    stats = dir.path("strays.json");
   ASSERT_EQ(pcl::io::savePCDFileBinary(input, cloud), 0);
   // --keep-strays: the estimation's own stray rule would take out a few more.
   const ToolRun r =
@@ -1124,21 +1451,38 @@ TEST(PcdToRibbons, RemoveOutliersTakesOutWhatPclsStatisticalFilterDoes)
     (i < surface ? surface_out : strays_out) += out[i].valid ? 0 : 1;
     disagree += (out[i].valid != 0) != (kept_by_pcl[i] != 0) ? 1 : 0;
   }
-  std::printf("strays: %zu of %zu taken out; surface points without a frame: %zu of %zu\n",
-              strays_out,
-              surface / 10,
-              surface_out,
-              surface);
   EXPECT_GE(strays_out, surface / 10 * 8 / 10);
   EXPECT_LE(surface_out, surface / 200);
   EXPECT_EQ(disagree, 0u); // the same rows as PCL's filter
+}
+
+TEST(PcdToRibbons, NoOutlierIsRemovedByDefault)
+{
   // 0 (the default) keeps every point.
-  const std::string ribbons = tmp("strays.ply");
+  const TempDir dir;
+  std::size_t surface = 0;
+  pcl::PointCloud<pcl::PointXYZ> cloud;
+  ASSERT_NO_FATAL_FAILURE(verticesWithStrays(cloud, surface));
+  const std::string input = dir.path("strays.pcd"), stats = dir.path("strays.json");
+  ASSERT_EQ(pcl::io::savePCDFileBinary(input, cloud), 0);
+  const std::string ribbons = dir.path("strays.ply");
   ASSERT_EQ(tool(input + " -o " + ribbons + " --stats " + stats).code, 0);
+  nlohmann::json j;
   std::ifstream(stats) >> j;
   EXPECT_EQ(j["outliers_removed"], 0);
+}
+
+TEST(PcdToRibbons, RemoveOutliersIsRefusedForRibbonsMadeAlready)
+{
   // Ribbons made already have no cloud to filter: refused with the reason, nothing written.
-  const std::string again = tmp("strays_again.ply");
+  const TempDir dir;
+  std::size_t surface = 0;
+  pcl::PointCloud<pcl::PointXYZ> cloud;
+  ASSERT_NO_FATAL_FAILURE(verticesWithStrays(cloud, surface));
+  const std::string input = dir.path("strays.pcd"), ribbons = dir.path("strays.ply");
+  ASSERT_EQ(pcl::io::savePCDFileBinary(input, cloud), 0);
+  ASSERT_EQ(tool(input + " -o " + ribbons).code, 0);
+  const std::string again = dir.path("strays_again.ply");
   const ToolRun refused = tool(ribbons + " --ribbons-input --remove-outliers 1 -o " + again);
   EXPECT_EQ(refused.code, 2);
   EXPECT_NE(refused.err.find("--remove-outliers filters a cloud"), std::string::npos)

@@ -6,6 +6,7 @@
 #include <pcl_ribbons/ribbon_render.h>
 
 #include "pipeline.h"
+#include "temp_dir.h"
 #include "test_clouds.h"
 
 using namespace pcl_ribbons;
@@ -86,10 +87,6 @@ TEST(Render, SilhouetteInkLiesOnTheOutline)
         bins[static_cast<int>((std::atan2(dy, dx) + M_PI) / (2 * M_PI) * 72) % 72] = 1;
       }
     }
-  std::printf("silhouette: %d ink pixels, %.1f%% in the band, %d of 72 sectors\n",
-              total,
-              100.0 * in_band / std::max(total, 1),
-              std::accumulate(bins.begin(), bins.end(), 0));
   ASSERT_GT(total, 500);
   EXPECT_GT(in_band, 0.95 * total);
   EXPECT_GE(std::accumulate(bins.begin(), bins.end(), 0), 65);
@@ -115,8 +112,6 @@ TEST(Render, HatchingGetsDenserTowardsTheRim)
       area[k] += 1;
       inked[k] += ink(im, x, y);
     }
-  for (int k = 0; k < rings; ++k)
-    std::printf("hatching ring %d: ink density %.3f\n", k, inked[k] / area[k]);
   for (int k = 1; k < rings; ++k)
     EXPECT_GT(inked[k] / area[k], inked[k - 1] / area[k - 1]) << "ring " << k;
   EXPECT_GT(inked[rings - 1] / area[rings - 1], 3 * inked[0] / area[0]);
@@ -171,7 +166,8 @@ TEST(Render, PngIsWritten)
   requireDisplay();
   const SphereScene scene;
   const Image im = scene.render(StrokeParams{});
-  const std::string path = ::testing::TempDir() + "sphere.png";
+  const TempDir dir;
+  const std::string path = dir.path("sphere.png");
   savePNG(path, im);
   std::FILE* f = std::fopen(path.c_str(), "rb");
   ASSERT_NE(f, nullptr);

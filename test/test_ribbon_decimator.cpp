@@ -189,7 +189,6 @@ TEST(RibbonDecimator, ASmoothCurveStaysCloseAfterTwoLevels)
   float worst = 0.f;
   for (const auto& p : levels[1].graph.xyz)
     worst = std::max(worst, std::abs(p.norm() - 1.f));
-  std::printf("arc after two levels: worst distance to the circle %.2e\n", worst);
   EXPECT_LT(worst, 1e-3f);
   // The ends stay put.
   EXPECT_LT((levels[1].graph.xyz.front() - arc.front()).norm(), 1e-6f);
@@ -214,36 +213,43 @@ TEST(RibbonDecimator, FramesStayOrthonormal)
   }
 }
 
-TEST(RibbonDecimator, BunnyPointCounts)
+namespace {
+
+/** Two levels of bun_zipper's ribbons along `dir` (default estimation and linking). */
+std::vector<DecimationLevel>
+bunnyLevels(RibbonDirection dir)
 {
   const auto bunny = test_clouds::bunnyMesh();
   const auto e = pipeline::estimate(bunny.cloud);
-  for (const auto dir : { RibbonDirection::u, RibbonDirection::v }) {
-    RibbonDecimator dec;
-    dec.setInput(e.graph, pipeline::link(*e.graph, dir));
-    dec.setLevels(2);
-    const auto levels = dec.compute();
-    ASSERT_EQ(levels.size(), 2u);
-    std::printf("bun_zipper %s-ribbons: 35947 -> %zu -> %zu points\n",
-                dir == RibbonDirection::u ? "u" : "v",
-                levels[0].graph.size(),
-                levels[1].graph.size());
-    RecordProperty(dir == RibbonDirection::u ? "u_levels" : "v_levels",
-                   std::to_string(levels[0].graph.xyz.size()) + " " +
-                     std::to_string(levels[1].graph.xyz.size()));
-    // Default estimation and linking: long ribbons (mean length about 27) lose almost half their
-    // points a level; the paper's 100k -> 96k -> 69k came from shorter ribbons. (v: 19297 -> 11061
-    // until the PCA of thin pruned neighbourhoods was checked against the whole row: one vertex;
-    // u 19289 -> 11057, v 19295 -> 11057 until the normals of rough ones were: 3.4% of the rows.)
-    if (dir == RibbonDirection::u) {
-      EXPECT_EQ(levels[0].graph.xyz.size(), 19285u);
-      EXPECT_EQ(levels[1].graph.xyz.size(), 11042u);
-    }
-    else {
-      EXPECT_EQ(levels[0].graph.xyz.size(), 19265u);
-      EXPECT_EQ(levels[1].graph.xyz.size(), 11031u);
-    }
-  }
+  RibbonDecimator dec;
+  dec.setInput(e.graph, pipeline::link(*e.graph, dir));
+  dec.setLevels(2);
+  return dec.compute();
+}
+
+} // namespace
+
+// bun_zipper's 35,947 points: long ribbons (mean length about 27) lose almost half their points a
+// level; the paper's 100k -> 96k -> 69k came from shorter ribbons.
+
+TEST(RibbonDecimator, BunnyPointCountsOfTheUribbons)
+{
+  // u 19289 -> 11057 until the normals of rough pruned neighbourhoods were checked against the
+  // whole row (3.4% of the rows).
+  const auto levels = bunnyLevels(RibbonDirection::u);
+  ASSERT_EQ(levels.size(), 2u);
+  EXPECT_EQ(levels[0].graph.xyz.size(), 19285u);
+  EXPECT_EQ(levels[1].graph.xyz.size(), 11042u);
+}
+
+TEST(RibbonDecimator, BunnyPointCountsOfTheVribbons)
+{
+  // 19297 -> 11061 until the PCA of thin pruned neighbourhoods was checked against the whole row
+  // (one vertex); 19295 -> 11057 until the normals of rough ones were.
+  const auto levels = bunnyLevels(RibbonDirection::v);
+  ASSERT_EQ(levels.size(), 2u);
+  EXPECT_EQ(levels[0].graph.xyz.size(), 19265u);
+  EXPECT_EQ(levels[1].graph.xyz.size(), 11031u);
 }
 
 TEST(RibbonDecimator, BadInputIsRefusedInEveryBuild)

@@ -16,8 +16,8 @@
 #include <pcl/io/pcd_io.h>
 #include <pcl/search/kdtree.h>
 
-#include <pcl_ribbons/detail/estimation_stages.h>
-#include <pcl_ribbons/detail/grid_knn.h>
+#include "estimation/stages.h"
+#include "estimation/grid_knn.h"
 #include <pcl_ribbons/ribbon_estimation.h>
 
 #include "normal_errors.h"
@@ -142,8 +142,8 @@ TEST(RibbonEstimation, AnisotropicGridLinksRowsAndColumns)
   for (const auto rule :
        { pcl_ribbons::LinkRule::paper_projection, pcl_ribbons::LinkRule::nearest_in_cone }) {
     const Frames frames = estimateXYZ(cloud, [&](auto& est) {
-      est.setSeed(seed);
-      est.setLinkRule(rule);
+      editParams(est, [&](pcl_ribbons::EstimationParams& p) { p.links.seed = seed; });
+      editParams(est, [&](pcl_ribbons::EstimationParams& p) { p.links.rule = rule; });
     });
     ASSERT_EQ(frames.size(), cloud->size());
     expectWellFormed(frames);
@@ -196,7 +196,11 @@ TEST(RibbonEstimation, ViewPointOrientsTheNormals)
   const Frames unoriented = estimateXYZ(cloud);
   const Frames inward = estimateXYZ(cloud, [](auto& e) { e.setViewPoint(0.f, 0.f, 0.f); });
   cloud->sensor_origin_ = Eigen::Vector4f(0.f, 0.f, 10.f, 0.f);
-  const Frames towards_sensor = estimateXYZ(cloud, [](auto& e) { e.useSensorOriginAsViewPoint(); });
+  const Frames towards_sensor = estimateXYZ(cloud, [](auto& e) {
+    editParams(e, [&](pcl_ribbons::EstimationParams& p) {
+      p.orientation = pcl_ribbons::Orientation::sensor_origin;
+    });
+  });
   const Eigen::Vector3f sensor(0.f, 0.f, 10.f);
   int flipped = 0;
   for (std::size_t r = 0; r < cloud->size(); ++r) {
@@ -264,23 +268,29 @@ meanRightTurnOfU(const Frames& frames)
 
 TEST(RibbonEstimation, AlignmentMakesNeighbouringFramesAgree)
 {
-  const auto bunny = test_clouds::bunnyMesh();
-  const double aligned = meanRightTurnOfU(estimateXYZ(bunny.cloud));
-  const double raw =
-    meanRightTurnOfU(estimateXYZ(bunny.cloud, [](auto& e) { e.setFrameAlignment(false); }));
-  RecordProperty("aligned_deg", std::to_string(aligned));
-  RecordProperty("raw_deg", std::to_string(raw));
-  EXPECT_LT(aligned, 15.0);
   // Measured 9.2 aligned against 22.7 raw: the default wide PCA (32 neighbours) already makes
   // raw axes smoother than the paper's 12 do, and alignment still more than halves the turn.
-  EXPECT_GT(raw, 2.0 * aligned);
-  const double aligned_narrow =
-    meanRightTurnOfU(estimateXYZ(bunny.cloud, [](auto& e) { e.setWideK(0); }));
-  const double raw_narrow = meanRightTurnOfU(estimateXYZ(bunny.cloud, [](auto& e) {
-    e.setFrameAlignment(false);
-    e.setWideK(0);
+  const auto bunny = test_clouds::bunnyMesh();
+  const double aligned = meanRightTurnOfU(estimateXYZ(bunny.cloud));
+  const double raw = meanRightTurnOfU(estimateXYZ(bunny.cloud, [](auto& e) {
+    editParams(e, [&](pcl_ribbons::EstimationParams& p) { p.links.align = false; });
   }));
-  EXPECT_GT(raw_narrow, 3.0 * aligned_narrow); // 29.0 against 8.4
+  EXPECT_LT(aligned, 15.0);
+  EXPECT_GT(raw, 2.0 * aligned);
+}
+
+TEST(RibbonEstimation, AlignmentMakesNeighbouringFramesAgreeOverThePapersNeighbourhood)
+{
+  // The paper's single k = 12 (no wide PCA): 29.0 raw against 8.4 aligned.
+  const auto bunny = test_clouds::bunnyMesh();
+  const double aligned_narrow = meanRightTurnOfU(estimateXYZ(bunny.cloud, [](auto& e) {
+    editParams(e, [&](pcl_ribbons::EstimationParams& p) { p.wide_k = 0; });
+  }));
+  const double raw_narrow = meanRightTurnOfU(estimateXYZ(bunny.cloud, [](auto& e) {
+    editParams(e, [&](pcl_ribbons::EstimationParams& p) { p.links.align = false; });
+    editParams(e, [&](pcl_ribbons::EstimationParams& p) { p.wide_k = 0; });
+  }));
+  EXPECT_GT(raw_narrow, 3.0 * aligned_narrow);
 }
 
 namespace {
@@ -317,19 +327,13 @@ TEST(RibbonEstimation, MutualLinksAreMutual)
     for (int i = 0; i < 60; ++i)
       grid->push_back(pcl::PointXYZ(i + jitter(rng), j + jitter(rng), 0.f));
   const auto [right_mutual, up_mutual] = mutualFractions(estimateXYZ(grid));
-  const auto [right_one_sided, up_one_sided] =
-    mutualFractions(estimateXYZ(grid, [](auto& e) { e.setMutualLinks(false); }));
-  RecordProperty("mutual", std::to_string(right_mutual) + " " + std::to_string(up_mutual));
-  RecordProperty("one_sided", std::to_string(right_one_sided) + " " + std::to_string(up_one_sided));
+  const auto [right_one_sided, up_one_sided] = mutualFractions(estimateXYZ(grid, [](auto& e) {
+    editParams(e, [&](pcl_ribbons::EstimationParams& p) { p.links.mutual_links = false; });
+  }));
   EXPECT_GT(right_mutual, 0.97);
   EXPECT_GT(up_mutual, 0.97);
   EXPECT_LT(right_one_sided, 0.93);
   EXPECT_LT(up_one_sided, 0.93);
-  std::printf("mutual links %.3f %.3f, one-sided %.3f %.3f\n",
-              right_mutual,
-              up_mutual,
-              right_one_sided,
-              up_one_sided);
 }
 
 TEST(RibbonEstimation, MutualLinksWithLongRadiusRows)
@@ -346,7 +350,6 @@ TEST(RibbonEstimation, MutualLinksWithLongRadiusRows)
   const Frames frames = estimateXYZ(grid, [](auto& e) { e.setRadiusSearch(9.5); });
   expectWellFormed(frames);
   const auto [right_mutual, up_mutual] = mutualFractions(frames);
-  std::printf("radius rows: mutual links %.3f %.3f\n", right_mutual, up_mutual);
   EXPECT_GT(right_mutual, 0.9);
   EXPECT_GT(up_mutual, 0.9);
 }
@@ -366,14 +369,14 @@ TEST(RibbonEstimation, BunnyNormalsMatchItsFaces)
     ++n;
   }
   const double mean = sum / n;
-  RecordProperty("mean_unoriented_error_deg", std::to_string(mean));
-  std::printf("bun_zipper: mean unoriented normal error %.3f deg over %d vertices\n", mean, n);
   // 2.21 degrees measured with the defaults (the PCA over 32 neighbours), 1.79 with the paper's
   // single k = 12: the wide neighbourhood, chosen for noisy and random sampling, smooths the clean
   // mesh's normals a little. 1,100 vertices have no face or no frame.
   EXPECT_GT(n, 34500);
   EXPECT_LT(mean, 2.3);
-  const Frames narrow = estimateXYZ(bunny.cloud, [](auto& e) { e.setWideK(0); });
+  const Frames narrow = estimateXYZ(bunny.cloud, [](auto& e) {
+    editParams(e, [&](pcl_ribbons::EstimationParams& p) { p.wide_k = 0; });
+  });
   double narrow_sum = 0.0;
   for (std::size_t r = 0; r < narrow.size(); ++r)
     if (narrow[r].valid && truth[r].norm() != 0.f)
@@ -394,110 +397,160 @@ TEST(RibbonEstimation, ALineScanGetsTheSurfacesNormals)
   const Frames frames = estimateXYZ(scan);
   expectWellFormed(frames);
   const NormalErrors e = normal_errors::againstTheBunnysFaces(*scan, normalsOf(frames));
-  std::printf("line scan (%zu points): mean unoriented normal error %.2f deg, %.2f%% over 30\n",
-              scan->size(),
-              e.mean,
-              100.0 * e.over_30);
   EXPECT_GT(e.counted, 0.95 * static_cast<double>(scan->size())); // some vertices have no face
   EXPECT_LT(e.mean, 6.0);
   EXPECT_LT(e.over_30, 0.02);
 }
 
-TEST(RibbonEstimation, RangeNoiseCostsTheNormalsNoMoreThanPCLsOverTheSameNeighbours)
+namespace {
+
+/**
+ * The normals of a scan against bun_zipper's faces: within `bound` degrees (mean, unoriented) and
+ * at most `vs_pcl` times PCL's plain PCA over the same 32 neighbours.
+ */
+void
+expectNormalsNoWorseThanPcls(const quality_clouds::Cloud::Ptr& cloud, double bound, double vs_pcl)
 {
-  // Single-view scans of bun_zipper with range noise of a third of the spacing and of a whole one.
-  // The PCA's pruning (within the mean distance) halves its points, so under noise its normal was
-  // nearly twice as far from the faces as PCL's plain PCA over the same 32 neighbours (noisy: 12.5
-  // degrees against 6.9; light: 4.9 against 4.05) until rough pruned sets whose lambda0 the whole
-  // row keeps took the whole row's normal. Measured after: 7.4 and 4.3.
-  const std::string mesh = test_clouds::dataPath("bun_zipper.ply");
-  struct Case
-  {
-    const char* name;
-    pcl::PointCloud<pcl::PointXYZ>::Ptr cloud;
-    double bound;  // degrees, absolute
-    double vs_pcl; // ours over PCL's at k = 32
-  } cases[] = { { "noisy scan", quality_clouds::noisySingleViewScan(mesh), 8.5, 1.15 },
-                { "light noise", quality_clouds::singleViewScan(mesh), 4.6, 1.1 } };
-  for (const auto& c : cases) {
-    const Frames frames = estimateXYZ(c.cloud);
-    expectWellFormed(frames);
-    const NormalErrors ours = normal_errors::againstTheBunnysFaces(*c.cloud, normalsOf(frames));
-    const NormalErrors pcl =
-      normal_errors::againstTheBunnysFaces(*c.cloud, normal_errors::pclNormals(c.cloud, 32, 2));
-    std::printf("%s (%zu points): mean unoriented normal error %.2f deg, PCL k = 32 %.2f\n",
-                c.name,
-                c.cloud->size(),
-                ours.mean,
-                pcl.mean);
-    EXPECT_GT(ours.counted, 0.95 * static_cast<double>(c.cloud->size())) << c.name;
-    EXPECT_LT(ours.mean, c.bound) << c.name;
-    EXPECT_LT(ours.mean, c.vs_pcl * pcl.mean) << c.name;
-  }
+  const Frames frames = estimateXYZ(cloud);
+  expectWellFormed(frames);
+  const NormalErrors ours = normal_errors::againstTheBunnysFaces(*cloud, normalsOf(frames));
+  const NormalErrors pcl =
+    normal_errors::againstTheBunnysFaces(*cloud, normal_errors::pclNormals(cloud, 32, 2));
+  EXPECT_GT(ours.counted, 0.95 * static_cast<double>(cloud->size()));
+  EXPECT_LT(ours.mean, bound);
+  EXPECT_LT(ours.mean, vs_pcl * pcl.mean) << "PCL's " << pcl.mean;
 }
 
-TEST(RibbonEstimation, DepthStepsAreMendedSoTheNormalsLeaveTheTerraces)
-{
-  // A light-noise scan of the bunny whose depths are rounded to steps of three pixel spacings (a
-  // Kinect-class sensor at range): every neighbourhood lies on terraces, and the pruned PCA on
-  // one of them gave normals facing the sensor (22.5 degrees from the faces against PCL k = 32's
-  // 10.4; the hatching nearly blank where the bunny faces the camera). Mended (each terraced
-  // point moved along the axis onto its neighbourhood's plane within its step), 7.0 degrees.
-  const std::string mesh = test_clouds::dataPath("bun_zipper.ply");
-  const auto cloud = quality_clouds::quantisedSingleViewScan(mesh);
-  const auto run = [](const quality_clouds::Cloud::ConstPtr& c, bool mend, int threads) {
-    RibbonEstimation<pcl::PointXYZ> est;
-    est.setInputCloud(c);
-    est.setDepthStepMending(mend);
-    est.setNumberOfThreads(threads);
-    Frames frames;
-    est.compute(frames);
-    return std::make_tuple(frames, est.getDepthStepShare(), est.getDepthStepMended());
-  };
-  const auto [mended, share, moved] = run(cloud, true, 2);
-  const auto [kept, kept_share, kept_moved] = run(cloud, false, 2);
-  expectWellFormed(mended);
-  const double ours = normal_errors::againstTheBunnysFaces(*cloud, normalsOf(mended)).mean;
-  const double as_is = normal_errors::againstTheBunnysFaces(*cloud, normalsOf(kept)).mean;
-  const double pcl =
-    normal_errors::againstTheBunnysFaces(*cloud, normal_errors::pclNormals(cloud, 32, 2)).mean;
-  std::printf("quantised scan: %.1f%% terraced, %zu of %zu points moved; normal error %.2f deg "
-              "(kept as they are %.2f, PCL k = 32 %.2f)\n",
-              100.0 * share,
-              moved,
-              cloud->size(),
-              ours,
-              as_is,
-              pcl);
-  EXPECT_GT(share, 0.5);
-  EXPECT_GT(moved, cloud->size() / 2);
-  EXPECT_EQ(kept_share, share); // said either way
-  EXPECT_EQ(kept_moved, 0u);
-  EXPECT_LT(ours, 8.5);
-  EXPECT_LT(ours, 0.85 * pcl);
-  EXPECT_GT(as_is, 15.0); // what the mending takes away
-  EXPECT_TRUE(sameFrames(mended, std::get<0>(run(cloud, true, 1)))) << "thread count";
+} // namespace
 
-  // The sensor's axis is the cloud's sensor_orientation_'s +z: the scan turned with its sensor
-  // is mended alike; turned without it (its depths no longer along z) nothing is terraced.
-  const Eigen::Quaternionf turn(
-    Eigen::AngleAxisf(0.7f, Eigen::Vector3f(1.f, 2.f, 0.5f).normalized()));
+// Single-view scans of bun_zipper with range noise. The PCA's pruning (within the mean distance)
+// halves its points, so under noise its normal was nearly twice as far from the faces as PCL's
+// plain PCA over the same 32 neighbours until rough pruned sets whose lambda0 the whole row keeps
+// took the whole row's normal.
+
+TEST(RibbonEstimation, RangeNoiseOfASpacingCostsTheNormalsNoMoreThanPCLsOverTheSameNeighbours)
+{
+  // Noise of a whole spacing: 12.5 degrees against PCL's 6.9 before; measured after: 7.4.
+  expectNormalsNoWorseThanPcls(
+    quality_clouds::noisySingleViewScan(test_clouds::dataPath("bun_zipper.ply")), 8.5, 1.15);
+}
+
+TEST(RibbonEstimation, LightRangeNoiseCostsTheNormalsNoMoreThanPCLsOverTheSameNeighbours)
+{
+  // Noise of a third of the spacing: 4.9 degrees against PCL's 4.05 before; measured after: 4.3.
+  expectNormalsNoWorseThanPcls(
+    quality_clouds::singleViewScan(test_clouds::dataPath("bun_zipper.ply")), 4.6, 1.1);
+}
+
+namespace {
+
+/** A cloud's frames with the depth steps mended or not, and what the estimation reports. */
+struct Mended
+{
+  Frames frames;
+  double share;      ///< of the neighbourhoods found terraced
+  std::size_t moved; ///< points moved onto their neighbourhood's plane
+};
+
+Mended
+estimateDepthSteps(const quality_clouds::Cloud::ConstPtr& c, bool mend, int threads)
+{
+  RibbonEstimation<pcl::PointXYZ> est;
+  est.setInputCloud(c);
+  editParams(est, [&](pcl_ribbons::EstimationParams& p) { p.mend_depth_steps = mend; });
+  est.setNumberOfThreads(threads);
+  Mended m;
+  est.compute(m.frames);
+  m.share = est.getReport().depth_step_share;
+  m.moved = est.getReport().depth_steps_mended;
+  return m;
+}
+
+/**
+ * A light-noise scan of the bunny whose depths are rounded to steps of three pixel spacings (a
+ * Kinect-class sensor at range): every neighbourhood lies on terraces.
+ */
+quality_clouds::Cloud::Ptr
+terracedScan()
+{
+  return quality_clouds::quantisedSingleViewScan(test_clouds::dataPath("bun_zipper.ply"));
+}
+
+/** The rotation the terraced scan is turned by, with or without its sensor. */
+const Eigen::Quaternionf turn(Eigen::AngleAxisf(0.7f,
+                                                Eigen::Vector3f(1.f, 2.f, 0.5f).normalized()));
+
+/** The terraced scan turned by `turn`, its depths no longer along z. */
+quality_clouds::Cloud::Ptr
+turnedTerracedScan(const quality_clouds::Cloud& cloud)
+{
   auto turned = pcl::make_shared<quality_clouds::Cloud>();
-  for (const auto& p : *cloud) {
+  for (const auto& p : cloud) {
     const Eigen::Vector3f q = turn * p.getVector3fMap();
     turned->push_back(pcl::PointXYZ(q.x(), q.y(), q.z()));
   }
+  return turned;
+}
+
+} // namespace
+
+TEST(RibbonEstimation, DepthStepsAreMendedSoTheNormalsLeaveTheTerraces)
+{
+  // The pruned PCA on one terrace gave normals facing the sensor (22.5 degrees from the faces
+  // against PCL k = 32's 10.4; the hatching nearly blank where the bunny faces the camera).
+  // Mended (each terraced point moved along the axis onto its neighbourhood's plane within its
+  // step), 7.0 degrees.
+  const auto cloud = terracedScan();
+  const Mended mended = estimateDepthSteps(cloud, true, 2);
+  const Mended kept = estimateDepthSteps(cloud, false, 2);
+  expectWellFormed(mended.frames);
+  const double ours = normal_errors::againstTheBunnysFaces(*cloud, normalsOf(mended.frames)).mean;
+  const double as_is = normal_errors::againstTheBunnysFaces(*cloud, normalsOf(kept.frames)).mean;
+  const double pcl =
+    normal_errors::againstTheBunnysFaces(*cloud, normal_errors::pclNormals(cloud, 32, 2)).mean;
+  EXPECT_GT(mended.share, 0.5);
+  EXPECT_GT(mended.moved, cloud->size() / 2);
+  EXPECT_EQ(kept.share, mended.share); // said either way
+  EXPECT_EQ(kept.moved, 0u);
+  EXPECT_LT(ours, 8.5);
+  EXPECT_LT(ours, 0.85 * pcl) << "PCL k = 32: " << pcl;
+  EXPECT_GT(as_is, 15.0); // what the mending takes away
+}
+
+TEST(RibbonEstimation, DepthStepsAreMendedAlikeOnAnyThreadCount)
+{
+  const auto cloud = terracedScan();
+  EXPECT_TRUE(sameFrames(estimateDepthSteps(cloud, true, 2).frames,
+                         estimateDepthSteps(cloud, true, 1).frames));
+}
+
+TEST(RibbonEstimation, AScanTurnedWithItsSensorIsMendedAlike)
+{
+  // The sensor's axis is the cloud's sensor_orientation_'s +z.
+  const auto cloud = terracedScan();
+  const Mended mended = estimateDepthSteps(cloud, true, 2);
+  auto turned = turnedTerracedScan(*cloud);
   turned->sensor_orientation_ = turn;
-  const auto [turned_frames, turned_share, turned_moved] = run(turned, true, 2);
-  EXPECT_GT(turned_moved, moved * 9 / 10);
-  std::vector<Eigen::Vector3f> turned_back = normalsOf(turned_frames);
+  const Mended t = estimateDepthSteps(turned, true, 2);
+  EXPECT_GT(t.moved, mended.moved * 9 / 10);
+  std::vector<Eigen::Vector3f> turned_back = normalsOf(t.frames);
   for (auto& n : turned_back)
     n = turn.conjugate() * n;
   EXPECT_LT(normal_errors::againstTheBunnysFaces(*cloud, turned_back).mean, 8.5);
-  turned->sensor_orientation_ = Eigen::Quaternionf::Identity();
-  EXPECT_LT(std::get<1>(run(turned, true, 2)), 0.05);
-  EXPECT_EQ(std::get<2>(run(turned, true, 2)), 0u);
+}
 
+TEST(RibbonEstimation, AScanTurnedWithoutItsSensorIsNotTerraced)
+{
+  // Its depths no longer along the sensor's axis (z, the cloud's sensor_orientation_'s +z).
+  auto turned = turnedTerracedScan(*terracedScan());
+  turned->sensor_orientation_ = Eigen::Quaternionf::Identity();
+  const Mended t = estimateDepthSteps(turned, true, 2);
+  EXPECT_LT(t.share, 0.05);
+  EXPECT_EQ(t.moved, 0u);
+}
+
+TEST(RibbonEstimation, AUvSphereIsTerracedButNotRoundedSoItIsLeftAsItIs)
+{
   // A UV sphere's vertices (30 rings of one z each, as a lathed CAD model exports them): its
   // neighbourhoods are levels a step apart as well, but its points lie on the surface, not
   // rounded off it (DepthTerrace::roughness): left as they are (mended, its normals went from
@@ -510,62 +563,96 @@ TEST(RibbonEstimation, DepthStepsAreMendedSoTheNormalsLeaveTheTerraces)
                                       static_cast<float>(std::sin(theta) * std::sin(phi)),
                                       static_cast<float>(std::cos(theta))));
     }
-  const auto [sphere_frames, sphere_share, sphere_moved] = run(sphere, true, 2);
-  EXPECT_GT(sphere_share, 0.3); // terraced, ...
-  EXPECT_EQ(sphere_moved, 0u);  // ... but not rounded
-  EXPECT_TRUE(sameFrames(sphere_frames, std::get<0>(run(sphere, false, 2))));
-
-  // A scan whose depths are not quantised: nothing terraced, nothing moved, the same frames.
-  const auto clean = quality_clouds::singleViewScan(mesh);
-  const auto [clean_frames, clean_share, clean_moved] = run(clean, true, 2);
-  EXPECT_LT(clean_share, 0.01);
-  EXPECT_EQ(clean_moved, 0u);
-  EXPECT_TRUE(sameFrames(clean_frames, std::get<0>(run(clean, false, 2))));
+  const Mended s = estimateDepthSteps(sphere, true, 2);
+  EXPECT_GT(s.share, 0.3); // terraced, ...
+  EXPECT_EQ(s.moved, 0u);  // ... but not rounded
+  EXPECT_TRUE(sameFrames(s.frames, estimateDepthSteps(sphere, false, 2).frames));
 }
+
+TEST(RibbonEstimation, AScanWithoutDepthStepsIsLeftAsItIs)
+{
+  // Depths not quantised: nothing terraced, nothing moved, the same frames.
+  const auto clean = quality_clouds::singleViewScan(test_clouds::dataPath("bun_zipper.ply"));
+  const Mended c = estimateDepthSteps(clean, true, 2);
+  EXPECT_LT(c.share, 0.01);
+  EXPECT_EQ(c.moved, 0u);
+  EXPECT_TRUE(sameFrames(c.frames, estimateDepthSteps(clean, false, 2).frames));
+}
+
+namespace {
+
+/** The share of a cloud's neighbourhoods that hold two layers, and how far apart they are. */
+double
+twoLayerShare(const quality_clouds::Cloud::ConstPtr& cloud, double* separation = nullptr)
+{
+  pcl_ribbons::RibbonEstimation<pcl::PointXYZ> est;
+  est.setInputCloud(cloud);
+  pcl::PointCloud<pcl_ribbons::RibbonFrame> frames;
+  est.compute(frames);
+  if (separation)
+    *separation = est.getReport().two_layer_separation;
+  return est.getReport().two_layer_share;
+}
+
+} // namespace
+
+// Four light-noise scans of the bunny from around it, merged: registered, then each but the first
+// moved by 3 spacings (a registration left off). Measured: 11.5% of the neighbourhoods of the
+// misregistered ones hold two layers (1 spacing off: 5%), none of the registered ones, under 0.2%
+// on the clean and the real clouds (car6, sparse LiDAR of two cars: 0.8%).
 
 TEST(RibbonEstimation, TwoLayersOfMisregisteredScansAreFound)
 {
-  // Four light-noise scans of the bunny from around it, merged: registered, then each but the
-  // first moved by 3 spacings (a registration left off). Measured: 11.5% of the neighbourhoods of
-  // the misregistered ones hold two layers (1 spacing off: 5%), none of the registered ones,
-  // under 0.2% on the clean and the real clouds (car6, sparse LiDAR of two cars: 0.8%).
-  const std::string mesh = test_clouds::dataPath("bun_zipper.ply");
-  const auto share = [&](const quality_clouds::Cloud::ConstPtr& cloud, double* separation) {
-    pcl_ribbons::RibbonEstimation<pcl::PointXYZ> est;
-    est.setInputCloud(cloud);
-    pcl::PointCloud<pcl_ribbons::RibbonFrame> frames;
-    est.compute(frames);
-    if (separation)
-      *separation = est.getTwoLayerSeparation();
-    return est.getTwoLayerShare();
-  };
   double apart = 0.0;
-  const double off = share(quality_clouds::misregisteredViews(mesh, 4, 3.f), &apart);
-  std::printf("two layers: 3 spacings off %.4f (%.2f H_p apart)\n", off, apart);
+  const double off = twoLayerShare(
+    quality_clouds::misregisteredViews(test_clouds::dataPath("bun_zipper.ply"), 4, 3.f), &apart);
   EXPECT_GT(off, 0.06);
   // 3 spacings in a random direction: about 0.9 H_p along the normals (H_p here: the mean
   // distance to 12 nearest of two scans' points).
   EXPECT_GT(apart, 0.5);
   EXPECT_LT(apart, 3.0);
   EXPECT_GT(off, pcl_ribbons::detail::two_layer_warning_share);
-  for (const auto& [name, cloud] :
-       std::vector<std::pair<std::string, quality_clouds::Cloud::ConstPtr>>{
-         { "registered", quality_clouds::misregisteredViews(mesh, 4, 0.f) },
-         { "bun_zipper", test_clouds::bunnyMesh().cloud },
-         { "noisy scan", quality_clouds::noisySingleViewScan(mesh) } }) {
-    const double clean = share(cloud, nullptr);
-    std::printf("two layers: %s %.4f\n", name.c_str(), clean);
-    EXPECT_LT(clean, 0.005) << name;
-  }
 }
 
-TEST(RibbonEstimation, StraysHaveNoFrameAtAnyThreadCountUnlessKept)
+TEST(RibbonEstimation, RegisteredScansHoldNoTwoLayers)
 {
-  // 30k points on bun_zipper's faces and 1% strays in their box: the same rows are strays at 1
-  // and 3 threads, none of them a surface point, and setStrayRejection(false) frames them all.
-  const std::size_t surface = 30000;
-  const auto cloud = quality_clouds::withStrays(
-    *quality_clouds::randomResampling(test_clouds::dataPath("bun_zipper.ply"), surface), 0.01);
+  EXPECT_LT(twoLayerShare(
+              quality_clouds::misregisteredViews(test_clouds::dataPath("bun_zipper.ply"), 4, 0.f)),
+            0.005);
+}
+
+TEST(RibbonEstimation, TheBunnysVerticesHoldNoTwoLayers)
+{
+  EXPECT_LT(twoLayerShare(test_clouds::bunnyMesh().cloud), 0.005);
+}
+
+TEST(RibbonEstimation, ANoisyScanHoldsNoTwoLayers)
+{
+  EXPECT_LT(
+    twoLayerShare(quality_clouds::noisySingleViewScan(test_clouds::dataPath("bun_zipper.ply"))),
+    0.005);
+}
+
+namespace {
+
+/** 30k points on bun_zipper's faces and 1% strays in their box, after them. */
+constexpr std::size_t stray_surface = 30000;
+
+quality_clouds::Cloud::Ptr
+strayCloud()
+{
+  return quality_clouds::withStrays(
+    *quality_clouds::randomResampling(test_clouds::dataPath("bun_zipper.ply"), stray_surface),
+    0.01);
+}
+
+} // namespace
+
+TEST(RibbonEstimation, StraysHaveNoFrameAtAnyThreadCount)
+{
+  // The same rows are strays at 1 and 3 threads, none of them a surface point.
+  const std::size_t surface = stray_surface;
+  const auto cloud = strayCloud();
   std::vector<std::uint8_t> valid[2];
   std::size_t strays[2] = { 0, 0 };
   for (int t = 0; t < 2; ++t) {
@@ -575,7 +662,7 @@ TEST(RibbonEstimation, StraysHaveNoFrameAtAnyThreadCountUnlessKept)
     Frames frames;
     est.compute(frames);
     expectWellFormed(frames);
-    strays[t] = est.getStrayPoints();
+    strays[t] = est.getReport().strays;
     for (const auto& f : frames)
       valid[t].push_back(f.valid);
   }
@@ -583,45 +670,68 @@ TEST(RibbonEstimation, StraysHaveNoFrameAtAnyThreadCountUnlessKept)
   EXPECT_EQ(strays[0], strays[1]);
   const std::size_t framed_strays = static_cast<std::size_t>(
     std::count(valid[0].begin() + surface, valid[0].end(), std::uint8_t{ 1 }));
-  std::printf("strays: %zu of %zu without a frame\n", strays[0], cloud->size() - surface);
   EXPECT_EQ(std::count(valid[0].begin(), valid[0].begin() + surface, std::uint8_t{ 0 }), 0);
   EXPECT_EQ(strays[0], cloud->size() - surface - framed_strays);
   EXPECT_GE(strays[0], (cloud->size() - surface) * 3 / 4);
-  const Frames kept = estimateXYZ(cloud, [](auto& e) { e.setStrayRejection(false); });
+}
+
+TEST(RibbonEstimation, StraysAreFramedWhenKept)
+{
+  // Without stray rejection (EstimationParams::reject_strays) every point has a frame.
+  const Frames kept = estimateXYZ(strayCloud(), [](auto& e) {
+    editParams(e, [&](pcl_ribbons::EstimationParams& p) { p.reject_strays = false; });
+  });
   for (const auto& f : kept)
     EXPECT_TRUE(f.valid);
 }
 
-TEST(RibbonEstimation, NeighbourhoodsAlongOneLineAreCounted)
+namespace {
+
+/** The share of a cloud's frames whose neighbourhood lies along one line, with wide_k nearest. */
+double
+linearShare(const pcl::PointCloud<pcl::PointXYZ>::ConstPtr& cloud, int wide_k)
 {
-  // Lines 16 spacings apart: beyond the 32 nearest (16 each side along the line), so most
-  // neighbourhoods stay on one line, and are counted; 64 nearest reach the next lines. The lines
-  // 6 apart of lineScan and the bunny's vertices have next to none.
-  const std::string mesh = test_clouds::dataPath("bun_zipper.ply");
-  const auto linearShare = [](const pcl::PointCloud<pcl::PointXYZ>::ConstPtr& cloud, int wide_k) {
-    RibbonEstimation<pcl::PointXYZ> est;
-    est.setInputCloud(cloud);
-    est.setWideK(wide_k);
-    Frames frames;
-    est.compute(frames);
-    std::size_t valid = 0;
-    for (const auto& f : frames)
-      valid += f.valid;
-    return static_cast<double>(est.getLinearNeighbourhoods()) / static_cast<double>(valid);
-  };
-  const auto far = quality_clouds::singleViewScan(mesh, 520, 1e-4f, 7, 16);
-  const double far_32 = linearShare(far, 32), far_64 = linearShare(far, 64);
-  const double near_32 = linearShare(quality_clouds::lineScan(mesh), 32);
-  const double vertices = linearShare(test_clouds::bunnyMesh().cloud, 32);
-  std::printf("along one line: lines 16 apart %.3f (64 nearest: %.3f), 6 apart %.3f, bunny %.4f\n",
-              far_32,
-              far_64,
-              near_32,
-              vertices);
-  EXPECT_GT(far_32, pcl_ribbons::linear_warning_share);
-  EXPECT_LT(far_64, 0.1);
-  EXPECT_LT(near_32, 0.1);
-  EXPECT_LT(vertices, 0.001);
+  RibbonEstimation<pcl::PointXYZ> est;
+  est.setInputCloud(cloud);
+  editParams(est, [&](pcl_ribbons::EstimationParams& p) { p.wide_k = wide_k; });
+  Frames frames;
+  est.compute(frames);
+  std::size_t valid = 0;
+  for (const auto& f : frames)
+    valid += f.valid;
+  return static_cast<double>(est.getReport().linear) / static_cast<double>(valid);
+}
+
+/** Scan lines 16 spacings apart: beyond the 32 nearest (16 each side along the line). */
+pcl::PointCloud<pcl::PointXYZ>::Ptr
+scanLinesFarApart()
+{
+  return quality_clouds::singleViewScan(test_clouds::dataPath("bun_zipper.ply"), 520, 1e-4f, 7, 16);
+}
+
+} // namespace
+
+TEST(RibbonEstimation, NeighbourhoodsOfScanLinesFarApartAreCountedAsAlongOneLine)
+{
+  // Most neighbourhoods of the 32 nearest stay on one line, and are counted.
+  EXPECT_GT(linearShare(scanLinesFarApart(), 32), pcl_ribbons::linear_warning_share);
+}
+
+TEST(RibbonEstimation, SixtyFourNearestReachTheNextScanLines)
+{
+  EXPECT_LT(linearShare(scanLinesFarApart(), 64), 0.1);
+}
+
+TEST(RibbonEstimation, ALineScanHasFewNeighbourhoodsAlongOneLine)
+{
+  // The lines 6 apart of lineScan.
+  EXPECT_LT(linearShare(quality_clouds::lineScan(test_clouds::dataPath("bun_zipper.ply")), 32),
+            0.1);
+}
+
+TEST(RibbonEstimation, TheBunnysVerticesHaveNextToNoNeighbourhoodAlongOneLine)
+{
+  EXPECT_LT(linearShare(test_clouds::bunnyMesh().cloud, 32), 0.001);
 }
 
 TEST(RibbonEstimation, NanRowsOfAnOrganizedCloud)
@@ -818,11 +928,26 @@ latticeCloud()
 
 } // namespace
 
-TEST(RibbonEstimation, TheGridSearchAnswersMostRowsAndLeavesTheRestToTheTree)
+namespace {
+
+/** An even sphere of 20,000 points. */
+std::vector<Eigen::Vector3f>
+evenSphere()
 {
-  // On an even sphere the grid answers nearly every row itself; on the awkward cloud too (the
-  // dense patch takes a second level of finer cells), but for a few (the far outliers); and on
-  // two spheres far apart (only the cells that hold points are stored).
+  std::vector<Eigen::Vector3f> points;
+  const auto sphere = test_clouds::sphere(20000, 1.f, 3);
+  for (const auto& p : *sphere)
+    points.push_back(p.getVector3fMap());
+  return points;
+}
+
+/**
+ * The grid search on `points` in spatial order: each row answered once or left to the tree
+ * (HardRow), and at most one row in a hundred left.
+ */
+void
+expectTheGridAnswersMostRows(const std::vector<Eigen::Vector3f>& points)
+{
   struct Count : pcl_ribbons::detail::KnnRowSink
   {
     std::vector<int> written;
@@ -831,100 +956,123 @@ TEST(RibbonEstimation, TheGridSearchAnswersMostRowsAndLeavesTheRestToTheTree)
       ++written[row];
     }
   };
-  for (const int kind : { 0, 1, 2 }) {
-    std::vector<Eigen::Vector3f> points;
-    if (kind == 1)
-      points = awkwardCloud();
-    else {
-      const auto sphere = test_clouds::sphere(20000, 1.f, 3);
-      for (const auto& p : *sphere)
-        points.push_back(p.getVector3fMap());
-      if (kind == 2) // a second sphere 30,000 units away: some 400,000 cells of the grid apart
-        for (const auto& p : *sphere)
-          points.push_back(p.getVector3fMap() + Eigen::Vector3f(30000.f, 0.f, 0.f));
-    }
-    const auto rows = spatialRows(points);
-    std::vector<float> xyz;
-    for (const auto& p : rows.xyz)
-      xyz.insert(xyz.end(), { p.x(), p.y(), p.z() });
-    Count count;
-    count.written.assign(rows.size(), 0);
-    std::vector<pcl_ribbons::detail::HardRow> hard;
-    ASSERT_TRUE(pcl_ribbons::detail::gridNearest(xyz.data(), rows.size(), 33, 2, count, hard));
-    for (const auto& h : hard)
-      EXPECT_EQ(count.written[h.row], 0);
-    std::size_t answered = 0;
-    for (const int w : count.written) {
-      EXPECT_LE(w, 1);
-      answered += static_cast<std::size_t>(w);
-    }
-    EXPECT_EQ(answered + hard.size(), rows.size());
-    EXPECT_LE(hard.size(), rows.size() / 100);
+  const auto rows = spatialRows(points);
+  std::vector<float> xyz;
+  for (const auto& p : rows.xyz)
+    xyz.insert(xyz.end(), { p.x(), p.y(), p.z() });
+  Count count;
+  count.written.assign(rows.size(), 0);
+  std::vector<pcl_ribbons::detail::HardRow> hard;
+  ASSERT_TRUE(pcl_ribbons::detail::gridNearest(xyz.data(), rows.size(), 33, 2, count, hard));
+  for (const auto& h : hard)
+    EXPECT_EQ(count.written[h.row], 0);
+  std::size_t answered = 0;
+  for (const int w : count.written) {
+    EXPECT_LE(w, 1);
+    answered += static_cast<std::size_t>(w);
   }
+  EXPECT_EQ(answered + hard.size(), rows.size());
+  EXPECT_LE(hard.size(), rows.size() / 100);
 }
 
-TEST(RibbonEstimation, TheGridAndTheTreeGiveTheSameNeighboursOnAnAwkwardCloud)
+} // namespace
+
+TEST(RibbonEstimation, TheGridSearchAnswersNearlyEveryRowOfAnEvenSphere)
 {
-  // Both searches are exact with ties to the lower index: the same table to the bit, with one
-  // thread and with three, with the grid's AVX2 loops and without, and the brute force's answer
-  // on a sample of rows (distances between the points centred on their box, as the search takes
-  // them). On the awkward cloud and on a lattice, whose equal distances the grid answers itself.
-  for (const bool lattice : { false, true }) {
-    SCOPED_TRACE(lattice ? "lattice" : "awkward cloud");
-    const auto rows = spatialRows(lattice ? latticeCloud() : awkwardCloud());
-    if (lattice) {
-      std::vector<float> xyz;
-      for (const auto& p : rows.xyz)
-        xyz.insert(xyz.end(), { p.x(), p.y(), p.z() });
-      struct Ignore : pcl_ribbons::detail::KnnRowSink
-      {
-        void write(std::uint32_t, const std::uint32_t*, const float*, std::size_t) override {}
-      } ignore;
-      std::vector<pcl_ribbons::detail::HardRow> hard;
-      ASSERT_TRUE(pcl_ribbons::detail::gridNearest(xyz.data(), rows.size(), 33, 2, ignore, hard));
-      EXPECT_LE(hard.size(), rows.size() / 100);
-    }
-    Eigen::Vector3f lo = rows.xyz[0], hi = rows.xyz[0];
-    for (const auto& p : rows.xyz) {
-      lo = lo.cwiseMin(p);
-      hi = hi.cwiseMax(p);
-    }
-    const Eigen::Vector3f centre = 0.5f * (lo + hi);
-    using pcl_ribbons::detail::KnnMethod;
-    for (const int k : { 12, 32 }) {
-      const auto grid = pcl_ribbons::detail::searchNeighbours(rows, { k, 0.0, KnnMethod::grid }, 1);
-      const auto grid3 =
-        pcl_ribbons::detail::searchNeighbours(rows, { k, 0.0, KnnMethod::grid }, 3);
-      const auto tree =
-        pcl_ribbons::detail::searchNeighbours(rows, { k, 0.0, KnnMethod::kd_tree }, 2);
-      EXPECT_EQ(grid.offsets, tree.offsets);
-      EXPECT_EQ(grid.indices, tree.indices);
-      EXPECT_EQ(grid.sqr_distances, tree.sqr_distances);
-      EXPECT_EQ(grid.indices, grid3.indices);
-      EXPECT_EQ(grid.sqr_distances, grid3.sqr_distances);
-      // The grid's loops for the baseline CPU, where the AVX2 ones ran above (on a CPU with it).
-      pcl_ribbons::detail::useBaselineKnnLoops(true);
-      const auto baseline =
-        pcl_ribbons::detail::searchNeighbours(rows, { k, 0.0, KnnMethod::grid }, 2);
-      pcl_ribbons::detail::useBaselineKnnLoops(false);
-      EXPECT_EQ(grid.indices, baseline.indices);
-      EXPECT_EQ(grid.sqr_distances, baseline.sqr_distances);
-      std::vector<std::pair<float, int>> d2(rows.size());
-      for (std::size_t r = 0; r < rows.size(); r += 61) {
-        for (std::size_t q = 0; q < rows.size(); ++q) {
-          const Eigen::Vector3f e = (rows.xyz[r] - centre) - (rows.xyz[q] - centre);
-          d2[q] = { e.x() * e.x() + e.y() * e.y() + e.z() * e.z(), static_cast<int>(q) };
-        }
-        d2[r].first = std::numeric_limits<float>::infinity(); // not itself
-        std::partial_sort(d2.begin(), d2.begin() + k, d2.end());
-        ASSERT_EQ(grid.count(r), static_cast<std::size_t>(k));
-        for (int j = 0; j < k; ++j) {
-          EXPECT_EQ(grid.sqr_distances[grid.offsets[r] + j], d2[j].first) << r << " " << j;
-          EXPECT_EQ(grid.indices[grid.offsets[r] + j], d2[j].second) << r << " " << j;
-        }
+  expectTheGridAnswersMostRows(evenSphere());
+}
+
+TEST(RibbonEstimation, TheGridSearchAnswersMostRowsOfTheAwkwardCloudAndLeavesTheRestToTheTree)
+{
+  // The dense patch takes a second level of finer cells; a few rows (the far outliers) are left.
+  expectTheGridAnswersMostRows(awkwardCloud());
+}
+
+TEST(RibbonEstimation, TheGridSearchAnswersMostRowsOfTwoSpheresFarApart)
+{
+  // A second sphere 30,000 units away: some 400,000 cells of the grid apart (only the cells that
+  // hold points are stored).
+  std::vector<Eigen::Vector3f> points = evenSphere();
+  const std::size_t n = points.size();
+  for (std::size_t i = 0; i < n; ++i)
+    points.push_back(points[i] + Eigen::Vector3f(30000.f, 0.f, 0.f));
+  expectTheGridAnswersMostRows(points);
+}
+
+namespace {
+
+/**
+ * Both searches are exact with ties to the lower index: the same table to the bit, with one
+ * thread and with three, with the grid's AVX2 loops and without, and the brute force's answer on
+ * a sample of rows (distances between the points centred on their box, as the search takes them).
+ */
+void
+expectTheGridAndTheTreeAgree(const pcl_ribbons::detail::PointRows& rows)
+{
+  Eigen::Vector3f lo = rows.xyz[0], hi = rows.xyz[0];
+  for (const auto& p : rows.xyz) {
+    lo = lo.cwiseMin(p);
+    hi = hi.cwiseMax(p);
+  }
+  const Eigen::Vector3f centre = 0.5f * (lo + hi);
+  using pcl_ribbons::detail::KnnMethod;
+  for (const int k : { 12, 32 }) {
+    SCOPED_TRACE(k);
+    const auto grid = pcl_ribbons::detail::searchNeighbours(rows, { k, 0.0, KnnMethod::grid }, 1);
+    const auto grid3 = pcl_ribbons::detail::searchNeighbours(rows, { k, 0.0, KnnMethod::grid }, 3);
+    const auto tree =
+      pcl_ribbons::detail::searchNeighbours(rows, { k, 0.0, KnnMethod::kd_tree }, 2);
+    EXPECT_EQ(grid.offsets, tree.offsets);
+    EXPECT_EQ(grid.indices, tree.indices);
+    EXPECT_EQ(grid.sqr_distances, tree.sqr_distances);
+    EXPECT_EQ(grid.indices, grid3.indices);
+    EXPECT_EQ(grid.sqr_distances, grid3.sqr_distances);
+    // The grid's loops for the baseline CPU, where the AVX2 ones ran above (on a CPU with it).
+    pcl_ribbons::detail::useBaselineKnnLoops(true);
+    const auto baseline =
+      pcl_ribbons::detail::searchNeighbours(rows, { k, 0.0, KnnMethod::grid }, 2);
+    pcl_ribbons::detail::useBaselineKnnLoops(false);
+    EXPECT_EQ(grid.indices, baseline.indices);
+    EXPECT_EQ(grid.sqr_distances, baseline.sqr_distances);
+    std::vector<std::pair<float, int>> d2(rows.size());
+    for (std::size_t r = 0; r < rows.size(); r += 61) {
+      for (std::size_t q = 0; q < rows.size(); ++q) {
+        const Eigen::Vector3f e = (rows.xyz[r] - centre) - (rows.xyz[q] - centre);
+        d2[q] = { e.x() * e.x() + e.y() * e.y() + e.z() * e.z(), static_cast<int>(q) };
+      }
+      d2[r].first = std::numeric_limits<float>::infinity(); // not itself
+      std::partial_sort(d2.begin(), d2.begin() + k, d2.end());
+      ASSERT_EQ(grid.count(r), static_cast<std::size_t>(k));
+      for (int j = 0; j < k; ++j) {
+        EXPECT_EQ(grid.sqr_distances[grid.offsets[r] + j], d2[j].first) << r << " " << j;
+        EXPECT_EQ(grid.indices[grid.offsets[r] + j], d2[j].second) << r << " " << j;
       }
     }
   }
+}
+
+} // namespace
+
+TEST(RibbonEstimation, TheGridAndTheTreeGiveTheSameNeighboursOnAnAwkwardCloud)
+{
+  expectTheGridAndTheTreeAgree(spatialRows(awkwardCloud()));
+}
+
+TEST(RibbonEstimation, TheGridAndTheTreeGiveTheSameNeighboursOnALatticeWhichTheGridAnswers)
+{
+  // Equal distances everywhere, ordered by index: the grid answers them itself.
+  const auto rows = spatialRows(latticeCloud());
+  std::vector<float> xyz;
+  for (const auto& p : rows.xyz)
+    xyz.insert(xyz.end(), { p.x(), p.y(), p.z() });
+  struct Ignore : pcl_ribbons::detail::KnnRowSink
+  {
+    void write(std::uint32_t, const std::uint32_t*, const float*, std::size_t) override {}
+  } ignore;
+  std::vector<pcl_ribbons::detail::HardRow> hard;
+  ASSERT_TRUE(pcl_ribbons::detail::gridNearest(xyz.data(), rows.size(), 33, 2, ignore, hard));
+  EXPECT_LE(hard.size(), rows.size() / 100);
+  expectTheGridAndTheTreeAgree(rows);
 }
 
 TEST(RibbonEstimation, IdenticalPointsAreInvalid)
@@ -995,17 +1143,28 @@ TEST(RibbonEstimation, SameSeedSameOutputWithOneAndTwoThreads)
   const auto bunny = test_clouds::bunnyMesh();
   RibbonEstimation<pcl::PointXYZ> est;
   est.setInputCloud(bunny.cloud);
-  est.setSeed(42);
+  editParams(est, [&](pcl_ribbons::EstimationParams& p) { p.links.seed = 42; });
   Frames one, two;
   est.setNumberOfThreads(1);
   est.compute(one);
-  EXPECT_EQ(est.getNumberOfThreadsUsed(), 1);
+  EXPECT_EQ(est.getReport().threads_used, 1);
   est.setNumberOfThreads(2);
   est.compute(two);
-  EXPECT_EQ(est.getNumberOfThreadsUsed(), 2);
+  EXPECT_EQ(est.getReport().threads_used, 2);
   EXPECT_TRUE(sameFrames(one, two));
+}
 
-  est.setSeed(43);
+TEST(RibbonEstimation, AnotherSeedGivesOtherFrames)
+{
+  const auto bunny = test_clouds::bunnyMesh();
+  RibbonEstimation<pcl::PointXYZ> est;
+  est.setInputCloud(bunny.cloud);
+  editParams(est, [&](pcl_ribbons::EstimationParams& p) { p.links.seed = 42; });
+  Frames one;
+  est.setNumberOfThreads(1);
+  est.compute(one);
+  editParams(est, [&](pcl_ribbons::EstimationParams& p) { p.links.seed = 43; });
+  est.setNumberOfThreads(2);
   Frames other;
   est.compute(other);
   EXPECT_FALSE(sameFrames(one, other));
@@ -1037,12 +1196,32 @@ TEST(RibbonEstimation, AlignmentIsTheSameOnAnyThreadCountOverManyPieces)
   EXPECT_TRUE(sameFrames(one, four));
 }
 
-TEST(RibbonEstimation, TheSseLinkLoopsGiveThePortableLoopsLinks)
+namespace {
+
+/**
+ * The mutual candidates and the one-sided rest have SSE versions, used where the compiler targets
+ * SSE2; the portable loops serve elsewhere: whether both give the same frames and links to the
+ * bit on `cloud` estimated as `configure` says.
+ */
+template<typename PointT>
+bool
+portableAndSseLinksAgree(const typename pcl::PointCloud<PointT>::ConstPtr& cloud,
+                         const std::function<void(RibbonEstimation<PointT>&)>& configure = {})
 {
-  // The mutual candidates and the one-sided rest have SSE versions, used where the compiler
-  // targets SSE2; the portable loops serve elsewhere. Both must give the same links to the bit,
-  // also where rows are invalid (NaN points, duplicates, a line, too few neighbours), long (a
-  // radius search) or oriented by given normals, and under the paper's smallest-projection rule.
+  pcl_ribbons::detail::usePortableLinkLoops(true);
+  const Frames portable = estimate<PointT>(cloud, configure);
+  pcl_ribbons::detail::usePortableLinkLoops(false);
+  const Frames fast = estimate<PointT>(cloud, configure);
+  expectWellFormed(fast);
+  return sameFrames(portable, fast);
+}
+
+} // namespace
+
+TEST(RibbonEstimation, TheSseLinkLoopsGiveThePortableLoopsLinksOnAnAwkwardCloudUnderEveryRule)
+{
+  // Rows invalid (NaN points, duplicates, a line, too few neighbours), under the default rule, the
+  // paper's smallest-projection rule and without the lateral weight.
   const auto bunny = test_clouds::bunnyMesh();
   auto awkward = pcl::make_shared<pcl::PointCloud<pcl::PointXYZ>>(*bunny.cloud);
   const float nan = std::numeric_limits<float>::quiet_NaN();
@@ -1055,33 +1234,38 @@ TEST(RibbonEstimation, TheSseLinkLoopsGiveThePortableLoopsLinks)
   for (int i = 0; i < 40; ++i) // small clumps far from everything
     awkward->push_back(pcl::PointXYZ(5.f + 0.3f * (i / 8), 0.001f * (i % 8), 0.f));
   awkward->is_dense = false;
+  EXPECT_TRUE(portableAndSseLinksAgree<pcl::PointXYZ>(awkward));
+  EXPECT_TRUE(portableAndSseLinksAgree<pcl::PointXYZ>(awkward, [](auto& e) {
+    editParams(e, [&](pcl_ribbons::EstimationParams& p) {
+      p.links.rule = pcl_ribbons::LinkRule::paper_projection;
+    });
+  }));
+  EXPECT_TRUE(portableAndSseLinksAgree<pcl::PointXYZ>(awkward, [](auto& e) {
+    editParams(e, [&](pcl_ribbons::EstimationParams& p) { p.links.lateral_weight = 0.f; });
+  }));
+}
 
+TEST(RibbonEstimation, TheSseLinkLoopsGiveThePortableLoopsLinksOnLongRadiusRows)
+{
   auto grid = pcl::make_shared<pcl::PointCloud<pcl::PointXYZ>>();
   std::mt19937 rng(7);
   std::uniform_real_distribution<float> jitter(-0.25f, 0.25f);
   for (int j = 0; j < 40; ++j)
     for (int i = 0; i < 40; ++i)
       grid->push_back(pcl::PointXYZ(i + jitter(rng), j + jitter(rng), 0.f));
-
-  const auto both = [](const auto& cloud, const auto& configure) {
-    pcl_ribbons::detail::usePortableLinkLoops(true);
-    const Frames portable = estimateXYZ(cloud, configure);
-    pcl_ribbons::detail::usePortableLinkLoops(false);
-    const Frames fast = estimateXYZ(cloud, configure);
-    expectWellFormed(fast);
-    return sameFrames(portable, fast);
-  };
-  const auto defaults = [](RibbonEstimation<pcl::PointXYZ>&) {};
-  EXPECT_TRUE(both(awkward, defaults));
   EXPECT_TRUE(
-    both(awkward, [](auto& e) { e.setLinkRule(pcl_ribbons::LinkRule::paper_projection); }));
-  EXPECT_TRUE(both(awkward, [](auto& e) { e.setLateralWeight(0.f); }));
-  EXPECT_TRUE(both(grid, [](auto& e) { e.setRadiusSearch(9.5); }));
-  // A radius search on a sphere leaves rows with too few neighbours invalid amid valid ones.
-  const auto sphere = test_clouds::sphere(5000, 1.f);
-  EXPECT_TRUE(both(sphere, [](auto& e) { e.setRadiusSearch(0.08); }));
+    portableAndSseLinksAgree<pcl::PointXYZ>(grid, [](auto& e) { e.setRadiusSearch(9.5); }));
+}
 
-  // Given normals: rows oriented by them.
+TEST(RibbonEstimation, TheSseLinkLoopsGiveThePortableLoopsLinksAmidRowsWithTooFewNeighbours)
+{
+  // A radius search on a sphere leaves rows with too few neighbours invalid amid valid ones.
+  EXPECT_TRUE(portableAndSseLinksAgree<pcl::PointXYZ>(test_clouds::sphere(5000, 1.f),
+                                                      [](auto& e) { e.setRadiusSearch(0.08); }));
+}
+
+TEST(RibbonEstimation, TheSseLinkLoopsGiveThePortableLoopsLinksOnRowsOrientedByGivenNormals)
+{
   auto chef = pcl::make_shared<pcl::PointCloud<pcl::PointNormal>>();
   ASSERT_EQ(pcl::io::loadPCDFile(test_clouds::dataPath("chef.pcd"), *chef), 0);
   pcl_ribbons::detail::usePortableLinkLoops(true);
@@ -1131,8 +1315,14 @@ TEST(RibbonEstimation, GivenNormalsBecomeOrientedAlpha3)
     EXPECT_LT((frames[r].getNormalVector3fMap() - given).norm(), 1e-5f);
   }
   EXPECT_GT(oriented, 5000);
+}
 
+TEST(RibbonEstimation, NormalsGivenBesideTheCloudAreTheCloudsOwn)
+{
   // The same normals through setInputNormals on a PointXYZ cloud.
+  auto chef = pcl::make_shared<pcl::PointCloud<pcl::PointNormal>>();
+  ASSERT_EQ(pcl::io::loadPCDFile(test_clouds::dataPath("chef.pcd"), *chef), 0);
+  const Frames frames = estimate<pcl::PointNormal>(chef);
   auto xyz = pcl::make_shared<pcl::PointCloud<pcl::PointXYZ>>();
   auto normals = pcl::make_shared<pcl::PointCloud<pcl::Normal>>();
   pcl::copyPointCloud(*chef, *xyz);
@@ -1142,96 +1332,140 @@ TEST(RibbonEstimation, GivenNormalsBecomeOrientedAlpha3)
     if (frames[r].valid) {
       ASSERT_EQ(frames[r].getNormalVector3fMap(), viaNormals[r].getNormalVector3fMap());
     }
+}
 
-  const Frames ignored =
-    estimate<pcl::PointNormal>(chef, [](auto& e) { e.setUseInputNormals(false); });
+TEST(RibbonEstimation, GivenNormalsAreIgnoredWhenAskedTo)
+{
+  auto chef = pcl::make_shared<pcl::PointCloud<pcl::PointNormal>>();
+  ASSERT_EQ(pcl::io::loadPCDFile(test_clouds::dataPath("chef.pcd"), *chef), 0);
+  const Frames ignored = estimate<pcl::PointNormal>(chef, [](auto& e) {
+    editParams(e, [&](pcl_ribbons::EstimationParams& p) { p.use_input_normals = false; });
+  });
   for (const auto& f : ignored)
     EXPECT_FALSE(f.oriented);
 }
 
-TEST(RibbonEstimation, GivenNormalsWhoseSignsMeanNothingAreTakenUnoriented)
+namespace {
+
+/** An estimation with given normals: what it says of their signs, and what it did with them. */
+struct GivenNormals
 {
-  // PCL's NormalEstimation turns each normal towards the viewpoint (the origin by default): on
-  // an object seen from around they flip along the curve where its surface turns away, and a
-  // picture trusting their signs shaded whole regions from behind. So do normals with random
-  // signs. Their directions are kept; no row is oriented; a getter says so. Normals oriented
-  // outwards (bun_zipper's faces'), or turned towards the sensor of a single-view scan, stay.
-  const auto bunny = test_clouds::bunnyMesh();
-  const auto run = [](const pcl::PointCloud<pcl::PointXYZ>::ConstPtr& xyz,
-                      const pcl::PointCloud<pcl::Normal>::ConstPtr& normals,
-                      bool& dropped,
-                      double& opposite) {
-    RibbonEstimation<pcl::PointXYZ> est;
-    est.setInputCloud(xyz);
-    est.setInputNormals(normals);
-    Frames frames;
-    est.compute(frames);
-    dropped = est.getInputNormalSignsDropped();
-    opposite = est.getInputNormalsOppositeShare();
-    std::size_t oriented = 0, along = 0, valid = 0;
-    for (std::size_t r = 0; r < frames.size(); ++r) {
-      if (!frames[r].valid)
-        continue;
-      ++valid;
-      oriented += frames[r].oriented;
-      const Eigen::Vector3f given = (*normals)[r].getNormalVector3fMap();
-      if (given.norm() > 0.f && std::isfinite(given.norm()))
-        along += std::abs(frames[r].getNormalVector3fMap().dot(given.normalized())) > 0.9999f;
-    }
-    return std::make_tuple(oriented, along, valid);
-  };
-  const auto pclNormals = [](const pcl::PointCloud<pcl::PointXYZ>::ConstPtr& xyz,
-                             const Eigen::Vector3f& viewpoint) {
-    pcl::NormalEstimationOMP<pcl::PointXYZ, pcl::Normal> ne(2);
-    ne.setInputCloud(xyz);
-    ne.setKSearch(12);
-    ne.setViewPoint(viewpoint.x(), viewpoint.y(), viewpoint.z());
-    auto n = pcl::make_shared<pcl::PointCloud<pcl::Normal>>();
-    ne.compute(*n);
-    return n;
-  };
-  bool dropped = false;
-  double opposite = 0.0;
+  bool dropped;         ///< their signs were not used
+  double opposite;      ///< the share of neighbouring pairs whose normals oppose
+  std::size_t oriented; ///< valid rows oriented
+  std::size_t along;    ///< valid rows whose normal is the given direction
+  std::size_t valid;    ///< valid rows
+};
 
-  const auto turned = pclNormals(bunny.cloud, Eigen::Vector3f::Zero());
-  auto [oriented, along, valid] = run(bunny.cloud, turned, dropped, opposite);
-  std::printf("PCL's normals on bun_zipper: %.2f%% of pairs opposite\n", 100.0 * opposite);
-  EXPECT_TRUE(dropped);
-  EXPECT_GT(opposite, 0.01);
-  EXPECT_EQ(oriented, 0u);
-  EXPECT_GT(along, valid - valid / 100); // the directions are the given ones
-  // The same with a sensor elsewhere: PCL's default viewpoint is the origin whatever the sensor.
-  auto elsewhere = pcl::make_shared<pcl::PointCloud<pcl::PointXYZ>>(*bunny.cloud);
-  elsewhere->sensor_origin_ = Eigen::Vector4f(1.f, 2.f, 3.f, 0.f);
-  std::tie(oriented, along, valid) = run(elsewhere, turned, dropped, opposite);
-  EXPECT_TRUE(dropped);
+GivenNormals
+estimateWithNormals(const pcl::PointCloud<pcl::PointXYZ>::ConstPtr& xyz,
+                    const pcl::PointCloud<pcl::Normal>::ConstPtr& normals)
+{
+  RibbonEstimation<pcl::PointXYZ> est;
+  est.setInputCloud(xyz);
+  est.setInputNormals(normals);
+  Frames frames;
+  est.compute(frames);
+  GivenNormals g{
+    est.getReport().normal_signs_dropped, est.getReport().normals_opposite_share, 0, 0, 0
+  };
+  for (std::size_t r = 0; r < frames.size(); ++r) {
+    if (!frames[r].valid)
+      continue;
+    ++g.valid;
+    g.oriented += frames[r].oriented;
+    const Eigen::Vector3f given = (*normals)[r].getNormalVector3fMap();
+    if (given.norm() > 0.f && std::isfinite(given.norm()))
+      g.along += std::abs(frames[r].getNormalVector3fMap().dot(given.normalized())) > 0.9999f;
+  }
+  return g;
+}
 
+/** PCL's NormalEstimation (k = 12), each normal turned towards `viewpoint`. */
+pcl::PointCloud<pcl::Normal>::Ptr
+pclNormalsTowards(const pcl::PointCloud<pcl::PointXYZ>::ConstPtr& xyz,
+                  const Eigen::Vector3f& viewpoint)
+{
+  pcl::NormalEstimationOMP<pcl::PointXYZ, pcl::Normal> ne(2);
+  ne.setInputCloud(xyz);
+  ne.setKSearch(12);
+  ne.setViewPoint(viewpoint.x(), viewpoint.y(), viewpoint.z());
+  auto n = pcl::make_shared<pcl::PointCloud<pcl::Normal>>();
+  ne.compute(*n);
+  return n;
+}
+
+/** bun_zipper's face normals at its vertices, outwards (zero where a vertex has no face). */
+pcl::PointCloud<pcl::Normal>::Ptr
+outwardNormals(const test_clouds::BunnyMesh& bunny)
+{
   auto outwards = pcl::make_shared<pcl::PointCloud<pcl::Normal>>();
-  const auto faces = test_clouds::vertexNormals(bunny);
-  for (const auto& f : faces) {
+  for (const auto& f : test_clouds::vertexNormals(bunny)) {
     const Eigen::Vector3f u = f.norm() > 0.f ? f.normalized() : Eigen::Vector3f::Zero();
     outwards->push_back(pcl::Normal(u.x(), u.y(), u.z()));
   }
-  std::tie(oriented, along, valid) = run(bunny.cloud, outwards, dropped, opposite);
-  std::printf("bun_zipper's face normals: %.3f%% of pairs opposite\n", 100.0 * opposite);
-  EXPECT_FALSE(dropped);
-  EXPECT_GT(oriented, valid - valid / 25); // 1,100 vertices have no face, so no normal
+  return outwards;
+}
 
-  auto random = pcl::make_shared<pcl::PointCloud<pcl::Normal>>(*outwards);
+} // namespace
+
+// PCL's NormalEstimation turns each normal towards the viewpoint (the origin by default): on an
+// object seen from around they flip along the curve where its surface turns away, and a picture
+// trusting their signs shaded whole regions from behind. So do normals with random signs. Their
+// directions are kept; no row is oriented; the report says so. Normals oriented outwards
+// (bun_zipper's faces'), or turned towards the sensor of a single-view scan, stay.
+
+TEST(RibbonEstimation, PclsNormalsTurnedTowardsTheOriginAreTakenUnoriented)
+{
+  const auto bunny = test_clouds::bunnyMesh();
+  const GivenNormals g =
+    estimateWithNormals(bunny.cloud, pclNormalsTowards(bunny.cloud, Eigen::Vector3f::Zero()));
+  EXPECT_TRUE(g.dropped);
+  EXPECT_GT(g.opposite, 0.01);
+  EXPECT_EQ(g.oriented, 0u);
+  EXPECT_GT(g.along, g.valid - g.valid / 100); // the directions are the given ones
+}
+
+TEST(RibbonEstimation, PclsNormalsAreTakenUnorientedWhereverTheSensorIs)
+{
+  // PCL's default viewpoint is the origin whatever the sensor.
+  const auto bunny = test_clouds::bunnyMesh();
+  auto elsewhere = pcl::make_shared<pcl::PointCloud<pcl::PointXYZ>>(*bunny.cloud);
+  elsewhere->sensor_origin_ = Eigen::Vector4f(1.f, 2.f, 3.f, 0.f);
+  EXPECT_TRUE(
+    estimateWithNormals(elsewhere, pclNormalsTowards(bunny.cloud, Eigen::Vector3f::Zero()))
+      .dropped);
+}
+
+TEST(RibbonEstimation, NormalsFacingOutwardsStayOriented)
+{
+  const auto bunny = test_clouds::bunnyMesh();
+  const GivenNormals g = estimateWithNormals(bunny.cloud, outwardNormals(bunny));
+  EXPECT_FALSE(g.dropped);
+  EXPECT_GT(g.oriented, g.valid - g.valid / 25); // 1,100 vertices have no face, so no normal
+}
+
+TEST(RibbonEstimation, NormalsWithRandomSignsAreTakenUnoriented)
+{
+  const auto bunny = test_clouds::bunnyMesh();
+  auto random = outwardNormals(bunny);
   std::mt19937 rng(3);
   for (auto& n : *random)
     if (rng() & 1)
       n.getNormalVector3fMap() *= -1.f;
-  std::tie(oriented, along, valid) = run(bunny.cloud, random, dropped, opposite);
-  EXPECT_TRUE(dropped);
-  EXPECT_EQ(oriented, 0u);
+  const GivenNormals g = estimateWithNormals(bunny.cloud, random);
+  EXPECT_TRUE(g.dropped);
+  EXPECT_EQ(g.oriented, 0u);
+}
 
-  // A single-view scan from +z with its normals turned towards its sensor: right as they are.
+TEST(RibbonEstimation, NormalsTurnedTowardsASingleViewScansSensorStayOriented)
+{
+  // A scan from +z with its normals turned towards its sensor: right as they are.
   const auto scan = quality_clouds::singleViewScan(test_clouds::dataPath("bun_zipper.ply"));
-  const auto towards = pclNormals(scan, Eigen::Vector3f(0.f, 0.1f, 10.f));
-  std::tie(oriented, along, valid) = run(scan, towards, dropped, opposite);
-  EXPECT_FALSE(dropped);
-  EXPECT_EQ(oriented, valid);
+  const GivenNormals g =
+    estimateWithNormals(scan, pclNormalsTowards(scan, Eigen::Vector3f(0.f, 0.1f, 10.f)));
+  EXPECT_FALSE(g.dropped);
+  EXPECT_EQ(g.oriented, g.valid);
 }
 
 TEST(RibbonEstimation, ASearchSurfaceOtherThanTheInputIsRefused)

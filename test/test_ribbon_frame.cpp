@@ -10,15 +10,18 @@
 #include <pcl_ribbons/ribbon_graph.h>
 #include <pcl_ribbons/ribbon_frame.h>
 
+#include "temp_dir.h"
+
 using pcl_ribbons::index_t;
 using pcl_ribbons::RibbonFrame;
 
 TEST(RibbonFrame, FieldNamesAreTheInterface)
 {
   std::string names = pcl::getFieldsList(pcl::PointCloud<RibbonFrame>());
-  EXPECT_EQ(names,
-            "normal_x normal_y normal_z u_x u_y u_z v_x v_y v_z scale curvature k1 k2 left right up "
-            "down valid oriented");
+  EXPECT_EQ(
+    names,
+    "normal_x normal_y normal_z u_x u_y u_z v_x v_y v_z scale curvature k1 k2 left right up "
+    "down valid oriented");
 }
 
 TEST(RibbonFrame, PcdRoundTripIsExact)
@@ -47,7 +50,8 @@ TEST(RibbonFrame, PcdRoundTripIsExact)
     f.oriented = static_cast<std::uint8_t>(i % 3 == 0);
     cloud.push_back(f);
   }
-  const std::string path = ::testing::TempDir() + "ribbon_frame_roundtrip.pcd";
+  const TempDir dir;
+  const std::string path = dir.path("ribbon_frame_roundtrip.pcd");
   for (const bool binary : { true, false }) {
     ASSERT_EQ(pcl::io::savePCDFile(path, cloud, binary), 0);
     pcl::PointCloud<RibbonFrame> back;
@@ -72,7 +76,6 @@ TEST(RibbonFrame, PcdRoundTripIsExact)
       EXPECT_EQ(back[i].oriented, cloud[i].oriented);
     }
   }
-  std::remove(path.c_str());
 }
 
 // Points on the x axis: 0 at x=0, 1 at x=1, 2 at x=2, 3 at x=1.1 (off to the side, y=1).

@@ -22,6 +22,7 @@
 #include <vtkUnsignedCharArray.h>
 
 #include "ribbon_checks.h"
+#include "temp_dir.h"
 #include "test_clouds.h"
 
 using namespace pcl_ribbons;
@@ -94,8 +95,9 @@ refusal(const std::string& path)
 
 TEST(RibbonIO, PlyRoundTripIsExact)
 {
+  const TempDir dir;
   const Ribbons c = bunnyRibbons();
-  const std::string path = ::testing::TempDir() + "ribbons_roundtrip.ply";
+  const std::string path = dir.path("ribbons_roundtrip.ply");
   save(path, c);
   const RibbonFileContents back = loadRibbonsPLY(path);
   ASSERT_EQ(back.graph.size(), c.graph->size());
@@ -114,29 +116,28 @@ TEST(RibbonIO, PlyRoundTripIsExact)
     EXPECT_EQ(back.sets[d].position_of, c.sets[d]->position_of);
   }
   // Saving what was loaded gives the same bytes.
-  const std::string again = ::testing::TempDir() + "ribbons_roundtrip2.ply";
+  const std::string again = dir.path("ribbons_roundtrip2.ply");
   save(again, back);
   EXPECT_EQ(readAll(path), readAll(again));
-  std::remove(path.c_str());
-  std::remove(again.c_str());
 }
 
 TEST(RibbonIO, OneSetAlone)
 {
+  const TempDir dir;
   Ribbons c = bunnyRibbons();
   c.sets.erase(c.sets.begin());
-  const std::string path = ::testing::TempDir() + "ribbons_v.ply";
+  const std::string path = dir.path("ribbons_v.ply");
   save(path, c);
   const auto back = loadRibbonsPLY(path);
   ASSERT_EQ(back.sets.size(), 1u);
   EXPECT_EQ(back.sets[0].direction, RibbonDirection::v);
   EXPECT_EQ(back.sets[0].points, c.sets[0]->points);
-  std::remove(path.c_str());
 }
 
 TEST(RibbonIO, TruncatedFileIsRefused)
 {
-  const std::string path = ::testing::TempDir() + "ribbons_truncated.ply";
+  const TempDir dir;
+  const std::string path = dir.path("ribbons_truncated.ply");
   save(path, bunnyRibbons());
   const std::string bytes = readAll(path);
   writeAll(path, bytes.substr(0, bytes.size() - 10));
@@ -146,13 +147,13 @@ TEST(RibbonIO, TruncatedFileIsRefused)
   EXPECT_NE(refusal(path).find("truncated"), std::string::npos) << refusal(path);
   writeAll(path, bytes.substr(0, 100));
   EXPECT_NE(refusal(path).find("no end_header"), std::string::npos) << refusal(path);
-  std::remove(path.c_str());
 }
 
 TEST(RibbonIO, OutOfRangeIndexIsRefused)
 {
+  const TempDir dir;
   const Ribbons c = bunnyRibbons();
-  const std::string path = ::testing::TempDir() + "ribbons_range.ply";
+  const std::string path = dir.path("ribbons_range.ply");
   save(path, c);
   std::string bytes = readAll(path);
   // The last int of the file is the last index of the last ribbon.
@@ -162,7 +163,6 @@ TEST(RibbonIO, OutOfRangeIndexIsRefused)
   const std::string why = refusal(path);
   EXPECT_NE(why.find("names vertex 1000000 but the file has 397 vertices"), std::string::npos)
     << why;
-  std::remove(path.c_str());
 }
 
 TEST(RibbonIO, OtherFilesAreRefused)
@@ -194,7 +194,8 @@ TEST(RibbonIO, VtpHasTheArraysParaViewNeeds)
   std::vector<std::uint8_t> rgb;
   for (const auto& p : *cloud)
     rgb.insert(rgb.end(), { p.r, p.g, p.b });
-  const std::string path = ::testing::TempDir() + "ribbons.vtp";
+  const TempDir dir;
+  const std::string path = dir.path("ribbons.vtp");
   saveRibbonsVTP(path, *graph, sets, rgb);
   EXPECT_NE(readAll(path).find("appended"), std::string::npos);
   EXPECT_NE(readAll(path).find("vtkLZ4DataCompressor"), std::string::npos);
@@ -225,31 +226,59 @@ TEST(RibbonIO, VtpHasTheArraysParaViewNeeds)
   EXPECT_EQ(sum[0], valid);
   EXPECT_EQ(sum[1], valid);
   EXPECT_EQ(id->GetTuple1(static_cast<vtkIdType>(sets[0]->size())), 0.0); // first v-ribbon
-  std::remove(path.c_str());
 }
 
-TEST(RibbonIO, TheOriginGoesIntoThePlyAndTheVtpAndComesBack)
+namespace {
+
+/** A sphere's graph and its u-set, and an origin far from zero. */
+struct FarRibbons
 {
-  const auto cloud = test_clouds::sphere(2000, 1.f, 4);
-  RibbonEstimation<pcl::PointXYZ> est;
-  est.setInputCloud(cloud);
-  pcl::PointCloud<RibbonFrame> frames;
-  est.compute(frames);
-  const auto graph = est.getGraph();
-  const std::vector<std::shared_ptr<const RibbonSet>> sets{ std::make_shared<const RibbonSet>(
-    linkRibbons(*graph, RibbonDirection::u)) };
-  const Eigen::Vector3d origin(512346.0, -5123457.0, 0.125);
-  const std::string ply = ::testing::TempDir() + "origin.ply",
-                    vtp = ::testing::TempDir() + "origin.vtp";
-  saveRibbonsPLY(ply, *graph, sets, origin);
+  std::shared_ptr<const RibbonGraph> graph;
+  std::vector<std::shared_ptr<const RibbonSet>> sets;
+  Eigen::Vector3d origin{ 512346.0, -5123457.0, 0.125 };
+
+  FarRibbons()
+  {
+    const auto cloud = test_clouds::sphere(2000, 1.f, 4);
+    RibbonEstimation<pcl::PointXYZ> est;
+    est.setInputCloud(cloud);
+    pcl::PointCloud<RibbonFrame> frames;
+    est.compute(frames);
+    graph = est.getGraph();
+    sets = { std::make_shared<const RibbonSet>(linkRibbons(*graph, RibbonDirection::u)) };
+  }
+};
+
+} // namespace
+
+TEST(RibbonIO, TheOriginGoesIntoThePlyAndComesBack)
+{
+  const TempDir dir;
+  const FarRibbons r;
+  const std::string ply = dir.path("origin.ply");
+  saveRibbonsPLY(ply, *r.graph, r.sets, r.origin);
   EXPECT_NE(readAll(ply).find("comment origin 512346 -5123457 0.125\n"), std::string::npos);
   const RibbonFileContents back = loadRibbonsPLY(ply);
-  EXPECT_EQ(back.origin, origin);
-  EXPECT_EQ(back.graph.xyz, graph->xyz);
-  saveRibbonsPLY(ply, *graph, sets); // none: no comment, zero back
+  EXPECT_EQ(back.origin, r.origin);
+  EXPECT_EQ(back.graph.xyz, r.graph->xyz);
+}
+
+TEST(RibbonIO, APlyWithoutAnOriginHasNoCommentAndComesBackAtZero)
+{
+  const TempDir dir;
+  const FarRibbons r;
+  const std::string ply = dir.path("origin.ply");
+  saveRibbonsPLY(ply, *r.graph, r.sets);
   EXPECT_EQ(readAll(ply).find("comment origin"), std::string::npos);
   EXPECT_EQ(loadRibbonsPLY(ply).origin, Eigen::Vector3d::Zero());
-  saveRibbonsVTP(vtp, *graph, sets, {}, origin);
+}
+
+TEST(RibbonIO, TheOriginGoesIntoTheVtp)
+{
+  const TempDir dir;
+  const FarRibbons r;
+  const std::string vtp = dir.path("origin.vtp");
+  saveRibbonsVTP(vtp, *r.graph, r.sets, {}, r.origin);
   vtkNew<vtkXMLPolyDataReader> reader;
   reader->SetFileName(vtp.c_str());
   reader->Update();
@@ -257,7 +286,5 @@ TEST(RibbonIO, TheOriginGoesIntoThePlyAndTheVtpAndComesBack)
   ASSERT_NE(at, nullptr);
   ASSERT_EQ(at->GetNumberOfComponents(), 3);
   for (int a = 0; a < 3; ++a)
-    EXPECT_EQ(at->GetComponent(0, a), origin[a]);
-  std::remove(ply.c_str());
-  std::remove(vtp.c_str());
+    EXPECT_EQ(at->GetComponent(0, a), r.origin[a]);
 }

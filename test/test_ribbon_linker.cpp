@@ -8,6 +8,7 @@
 #include <pcl_ribbons/ribbon_linker.h>
 #include <pcl_ribbons/ribbon_statistics.h>
 
+#include "estimation/stages.h"
 #include "pipeline.h"
 #include "ribbon_checks.h"
 #include "test_clouds.h"
@@ -100,7 +101,9 @@ TEST(RibbonLinker, GridRowsAndColumns)
       break;
     ++seed;
   }
-  const RibbonGraph g = graphOf<pcl::PointXYZ>(cloud, [&](auto& e) { e.setSeed(seed); });
+  const RibbonGraph g = graphOf<pcl::PointXYZ>(cloud, [&](auto& e) {
+    editParams(e, [&](pcl_ribbons::EstimationParams& p) { p.links.seed = seed; });
+  });
   for (const bool detours : { false, true }) {
     const RibbonSet u = linkRibbons(g, RibbonDirection::u, { 3, detours });
     const RibbonSet v = linkRibbons(g, RibbonDirection::v, { 3, detours });
@@ -175,15 +178,6 @@ TEST(RibbonLinker, BunnyRibbonQuality)
     sv.singleton_fraction += qv.singleton_fraction / 4;
     uv += meanUVAbsCos(u, v, g) / 4;
   }
-  std::printf("bun_zipper u: weighted mean length %.1f, turning %.1f deg, singletons %.3f\n",
-              su.weighted_mean_length,
-              su.turning_angle_deg_mean,
-              su.singleton_fraction);
-  std::printf("bun_zipper v: weighted mean length %.1f, turning %.1f deg, singletons %.3f\n",
-              sv.weighted_mean_length,
-              sv.turning_angle_deg_mean,
-              sv.singleton_fraction);
-  std::printf("bun_zipper u/v mean |cos| %.3f\n", uv);
   // Measured with the defaults (mean of seeds 1-4): u 113 and v 128 points, 17.2 and 19.5
   // degrees, 0.5% singletons, |cos| 0.30. With one-sided links (the paper's): u 91, v 135,
   // 14.2 and 13.8 degrees, 1.6%, |cos| 0.16: mutual links trade some straightness on this

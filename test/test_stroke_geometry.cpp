@@ -5,7 +5,7 @@
 #include <gtest/gtest.h>
 
 #include <pcl/kdtree/kdtree_flann.h>
-#include <pcl_ribbons/detail/stroke_layout.h>
+#include "strokes/stroke_layout.h"
 #include <pcl_ribbons/errors.h>
 #include <pcl_ribbons/stroke_geometry.h>
 
@@ -381,7 +381,7 @@ TEST(StrokeDensity, InkOnScreenDoesNotGrowWithThePointCount)
   // to 3 px, it stays within 20%, and segments are not much shorter than the spacing on screen.
   const std::string mesh = test_clouds::dataPath("bun_zipper.ply");
   double thinned[2], all[2];
-  std::size_t segments[2], thinned_segments[2];
+  std::size_t thinned_segments[2];
   int k = 0;
   for (const std::size_t n : { 30000u, 120000u }) {
     const auto cloud = quality_clouds::randomResampling(mesh, n);
@@ -390,17 +390,9 @@ TEST(StrokeDensity, InkOnScreenDoesNotGrowWithThePointCount)
     const Drawing t = drawAt(src, positions(*cloud), 3.f, 2);
     all[k] = inkLength(a);
     thinned[k] = inkLength(t);
-    segments[k] = a.geometry.shaded.positions.size() / 2 - a.geometry.shaded.strips();
     thinned_segments[k] = t.geometry.shaded.positions.size() / 2 - t.geometry.shaded.strips();
-    std::printf("%zu points: ink length %.0f px in %zu segments every ribbon, %.0f px in %zu "
-                "segments thinned to 3 px (mean segment %.2f px)\n",
-                n,
-                all[k],
-                segments[k],
-                thinned[k],
-                thinned_segments[k],
-                thinned[k] / static_cast<double>(thinned_segments[k]));
-    EXPECT_GT(thinned[k] / static_cast<double>(thinned_segments[k]), 1.5); // not much under 3 px
+    EXPECT_GT(thinned[k] / static_cast<double>(thinned_segments[k]), 1.5) // not much under 3 px
+      << n << " points";
     ++k;
   }
   EXPECT_GT(all[1], 1.6 * all[0]);
@@ -427,9 +419,6 @@ TEST(StrokeDensity, OccludersOfADenseCloudKeepAboutAPointPerSpacing)
   const StripMesh& a = all.occluders;
   const StripMesh& t = thinned.occluders;
   ASSERT_EQ(a.strips(), t.strips());
-  std::printf("occluder vertices: %zu every point, %zu with a spacing of 3 px\n",
-              a.positions.size(),
-              t.positions.size());
   EXPECT_LT(t.positions.size(), a.positions.size() / 2);
   const Projection project(cam, 200, 200);
   std::vector<float> steps;
@@ -443,7 +432,6 @@ TEST(StrokeDensity, OccludersOfADenseCloudKeepAboutAPointPerSpacing)
   }
   std::nth_element(steps.begin(), steps.begin() + steps.size() / 2, steps.end());
   const float median = steps[steps.size() / 2];
-  std::printf("median occluder segment on screen %.2f px\n", median);
   EXPECT_GT(median, 1.5f);
   EXPECT_LT(median, 6.f);
 }
@@ -603,8 +591,6 @@ TEST(StrokeDensity, AZoomedViewLeavesOutOnlyOccludersOutsideThePicture)
     ASSERT_TRUE(x1 >= 0.f && y1 >= 0.f && x0 <= 800.f && y0 <= 800.f)
       << "occluder " << k << ": x " << x0 << " to " << x1 << ", y " << y0 << " to " << y1;
   }
-  std::printf(
-    "occluders: %zu in the full view, %zu zoomed in four times\n", all, g.occluders.strips());
   EXPECT_LT(g.occluders.strips(), all / 2);
   EXPECT_GT(g.shaded.strips(), 50u);
 }
@@ -648,12 +634,7 @@ TEST(StrokeDensity, NoSpikesOnANoisyScan)
           longest = std::max(longest, (c - 0.5f * (a + b)).head<2>().norm() / scale);
         }
       }
-    std::printf("spacing %.0f: longest segment %.2f, widest stroke %.2f (times the larger of the "
-                "local H_p and the strokes' gap, on screen)\n",
-                spacing,
-                longest,
-                widest);
-    EXPECT_GT(m.strips(), 100u);
+    EXPECT_GT(m.strips(), 100u) << "spacing " << spacing;
     if (spacing > 0.f) { // the tools' hatching; with 0, the paper's drawing as it is
       EXPECT_LT(longest, 6.f);
       EXPECT_LT(widest, 6.f);
@@ -680,11 +661,12 @@ normalRoughness(const pcl_ribbons::detail::StrokeLayout& layout)
 
 } // namespace
 
-TEST(StrokeNormals, ANoisyScanIsDrawnWithSmoothedNormalsAndACleanModelWithItsOwn)
+// The strokes' widths (|cos|) and their sides come from the layout's normals.
+
+TEST(StrokeNormals, ANoisyScanIsDrawnWithSmoothedNormals)
 {
-  // The strokes' widths (|cos|) and their sides come from the layout's normals: on a scan with
-  // range noise of a spacing they are averaged over the links (the noise is measured, about 9
-  // degrees between a normal and its neighbours'), on the clean bunny they are the estimation's.
+  // On a scan with range noise of a spacing they are averaged over the links (the noise is
+  // measured, about 9 degrees between a normal and its neighbours').
   const auto noisy = quality_clouds::noisySingleViewScan(test_clouds::dataPath("bun_zipper.ply"));
   const pipeline::Estimated e = pipeline::estimate(noisy);
   const StrokeSource src(e.graph, { pipeline::link(*e.graph, RibbonDirection::u) });
@@ -700,10 +682,12 @@ TEST(StrokeNormals, ANoisyScanIsDrawnWithSmoothedNormalsAndACleanModelWithItsOwn
     }
   raw /= static_cast<double>(count);
   const double drawn = normalRoughness(layout);
-  std::printf(
-    "noisy scan: normals along the ribbons %.2f deg apart, drawn with %.2f\n", raw, drawn);
   EXPECT_LT(drawn, 0.75 * raw);
+}
 
+TEST(StrokeNormals, ACleanModelIsDrawnWithItsOwnNormals)
+{
+  // On the clean bunny they are the estimation's.
   const auto bunny = test_clouds::bunnyMesh();
   const pipeline::Estimated b = pipeline::estimate(bunny.cloud);
   const StrokeSource clean(b.graph, { pipeline::link(*b.graph, RibbonDirection::u) });

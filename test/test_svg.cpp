@@ -118,7 +118,14 @@ TEST(Svg, TheFarSideOfASphereIsCutAway)
   EXPECT_LT(drawn, 0.55 * total);
 }
 
-TEST(Svg, NoPathWhereThePngHasNoInk)
+namespace {
+
+/**
+ * A hatched sphere drawn as a PNG and as an SVG keeping strokes at least `min_width_px` wide
+ * (400 x 400): the SVG's path points, and those with no ink in the PNG within 2 px.
+ */
+void
+svgPointsWithoutInk(float min_width_px, std::size_t& points, std::size_t& without_ink)
 {
   std::string why;
   ASSERT_TRUE(displayAvailable(&why)) << why << " This test needs one: run it under xvfb-run.";
@@ -133,35 +140,40 @@ TEST(Svg, NoPathWhereThePngHasNoInk)
   const Image png = renderImage({ { &g, Eigen::Vector3f::Zero() } }, cam, ro);
   SvgOptions so;
   so.width = so.height = 400;
-  // Where the SVG draws a stroke at least a pixel wide, the PNG has ink there. Thinner strokes are
-  // kept too (as the PNG draws them), but a quad a fraction of a pixel wide covers few pixel
-  // centres, so the PNG may show nothing within 2 px of some of their points.
-  for (const float min_width : { 1.f, 0.f }) {
-    so.min_width_px = min_width;
-    const auto paths = parsePaths(strokesToSVG(src, cam, style, so));
-    ASSERT_GT(paths.size(), 100u);
-    std::size_t points = 0, without_ink = 0;
-    for (const auto& path : paths)
-      for (const auto& q : path) {
-        ++points;
-        bool inked = false;
-        for (int dy = -2; dy <= 2 && !inked; ++dy)
-          for (int dx = -2; dx <= 2 && !inked; ++dx) {
-            const int x = static_cast<int>(q.x()) + dx, y = static_cast<int>(q.y()) + dy;
-            if (x >= 0 && y >= 0 && x < png.width && y < png.height)
-              inked = png.pixel(x, y)[0] < 200;
-          }
-        without_ink += !inked;
-      }
-    std::printf("svg, paths of %.0f px or more: %zu paths, %zu points, %zu without ink in the "
-                "PNG\n",
-                min_width,
-                paths.size(),
-                points,
-                without_ink);
-    if (min_width >= 1.f)
-      EXPECT_EQ(without_ink, 0u);
-    else
-      EXPECT_LT(without_ink, 0.03 * points); // measured 1.7%
-  }
+  so.min_width_px = min_width_px;
+  const auto paths = parsePaths(strokesToSVG(src, cam, style, so));
+  ASSERT_GT(paths.size(), 100u);
+  points = 0;
+  without_ink = 0;
+  for (const auto& path : paths)
+    for (const auto& q : path) {
+      ++points;
+      bool inked = false;
+      for (int dy = -2; dy <= 2 && !inked; ++dy)
+        for (int dx = -2; dx <= 2 && !inked; ++dx) {
+          const int x = static_cast<int>(q.x()) + dx, y = static_cast<int>(q.y()) + dy;
+          if (x >= 0 && y >= 0 && x < png.width && y < png.height)
+            inked = png.pixel(x, y)[0] < 200;
+        }
+      without_ink += !inked;
+    }
+}
+
+} // namespace
+
+TEST(Svg, NoPathWhereThePngHasNoInk)
+{
+  // Where the SVG draws a stroke at least a pixel wide, the PNG has ink there.
+  std::size_t points = 0, without_ink = 0;
+  ASSERT_NO_FATAL_FAILURE(svgPointsWithoutInk(1.f, points, without_ink));
+  EXPECT_EQ(without_ink, 0u) << "of " << points;
+}
+
+TEST(Svg, ThinnerStrokesAreKeptAndLieNearlyAllOnInk)
+{
+  // Thinner strokes are kept too (as the PNG draws them), but a quad a fraction of a pixel wide
+  // covers few pixel centres, so the PNG may show nothing within 2 px of some of their points.
+  std::size_t points = 0, without_ink = 0;
+  ASSERT_NO_FATAL_FAILURE(svgPointsWithoutInk(0.f, points, without_ink));
+  EXPECT_LT(without_ink, 0.03 * points); // measured 1.7%
 }

@@ -22,6 +22,7 @@
 
 #include "pipeline.h"
 #include "quality_clouds.h"
+#include "temp_dir.h"
 #include "test_clouds.h"
 
 namespace {
@@ -80,10 +81,10 @@ runTiled(const pcl::PointCloud<pcl::PointXYZ>& cloud,
   CloudPointSource source(c2);
   TiledParams p;
   p.tile_size = tile;
-  p.links.seed = seed;
+  p.estimation.links.seed = seed;
   p.linker.seed = seed;
-  p.threads = threads;
-  p.reject_strays = reject_strays;
+  p.estimation.threads = threads;
+  p.estimation.reject_strays = reject_strays;
   return computeTiledRibbons(source, p, out);
 }
 
@@ -210,17 +211,10 @@ TEST(TiledRibbons, AgainstOnePieceOnTwoHundredThousandPointsInManyTiles)
     }
   }
   const double n = 2.0 * std::size(seeds);
-  std::printf("tiled / one piece, mean over %zu seeds: length %.1f / %.1f, turning %.2f / %.2f, "
-              "singletons %.4f / %.4f\n",
-              std::size(seeds),
-              length[0] / n,
-              length[1] / n,
-              turning[0] / n,
-              turning[1] / n,
-              singles[0] / n,
-              singles[1] / n);
-  EXPECT_NEAR(length[0] / length[1], 1.0, 0.03);
-  EXPECT_NEAR(turning[0] / turning[1], 1.0, 0.03);
+  EXPECT_NEAR(length[0] / length[1], 1.0, 0.03)
+    << "mean length tiled " << length[0] / n << ", one piece " << length[1] / n;
+  EXPECT_NEAR(turning[0] / turning[1], 1.0, 0.03)
+    << "mean turning tiled " << turning[0] / n << ", one piece " << turning[1] / n;
   // Singletons are under 1% of the points, where 3% of it (0.02 points) is below what the seed
   // changes: within 0.1 percentage points.
   EXPECT_NEAR(singles[0] / n, singles[1] / n, 0.001);
@@ -234,23 +228,34 @@ TEST(TiledRibbons, SameResultForAnyThreadCount)
                                  std::string(PCL_RIBBONS_TEST_DATA) + "/bun_zipper.ply", 60000, 3),
                                0.01);
   MemoryWriter one, two;
-  EXPECT_GT(runTiled(*cloud, tile, 7, 1, one).strays, 300u);
+  EXPECT_GT(runTiled(*cloud, tile, 7, 1, one).estimation.strays, 300u);
   runTiled(*cloud, tile, 7, 2, two);
   ASSERT_EQ(one.rows.size(), two.rows.size());
   EXPECT_EQ(std::memcmp(one.rows.data(), two.rows.data(), one.rows.size() * sizeof(FrameRow)), 0);
   EXPECT_EQ(one.ribbons, two.ribbons);
 }
 
-TEST(TiledRibbons, StraysHaveNoFrameAsInOnePieceUnlessKept)
+/**
+ * 1% strays in the box of 60,000 points on the bunny's faces, appended after them (the scan has no
+ * collinear or duplicate point).
+ */
+constexpr std::size_t stray_surface = 60000;
+
+pcl::PointCloud<pcl::PointXYZ>::Ptr
+cloudWithStrays()
 {
-  // 1% strays in the box of 60,000 points on the bunny's faces (appended after them): each tile
-  // judges its own against its own median H_p; nearly the same rows as in one piece, no surface
-  // point, and no link names a stray.
-  const std::size_t surface = 60000;
-  const auto cloud = quality_clouds::withStrays(
+  return quality_clouds::withStrays(
     *quality_clouds::randomResampling(
-      std::string(PCL_RIBBONS_TEST_DATA) + "/bun_zipper.ply", surface, 3),
+      std::string(PCL_RIBBONS_TEST_DATA) + "/bun_zipper.ply", stray_surface, 3),
     0.01);
+}
+
+TEST(TiledRibbons, StraysHaveNoFrameAsInOnePiece)
+{
+  // Each tile judges its own against its own median H_p: nearly the same rows as in one piece, no
+  // surface point, and no link names a stray.
+  const std::size_t surface = stray_surface;
+  const auto cloud = cloudWithStrays();
   const pipeline::Estimated one = pipeline::estimate(cloud, 7);
   MemoryWriter w;
   const TiledResult r = runTiled(*cloud, tile, 7, 2, w);
@@ -269,26 +274,25 @@ TEST(TiledRibbons, StraysHaveNoFrameAsInOnePieceUnlessKept)
         ASSERT_TRUE(w.rows[static_cast<std::size_t>(l)].valid) << row;
     }
   }
-  std::printf("strays without a frame: one piece %zu, tiled %zu (result %llu), rows that differ "
-              "%zu, links taken out %llu\n",
-              one_strays,
-              tiled_strays,
-              static_cast<unsigned long long>(r.strays),
-              differ,
-              static_cast<unsigned long long>(r.links_to_strays));
   EXPECT_GT(one_strays, cloud->size() - surface - (cloud->size() - surface) / 5); // over 80%
-  EXPECT_EQ(r.strays, tiled_strays);
+  EXPECT_EQ(r.estimation.strays, tiled_strays);
   // The strays' neighbours are searched on their own, not by widening a tile's halo for them
   // (which loaded 17 times the cloud's points in halos, and took 11 times as long).
   EXPECT_EQ(r.halo_widenings, 0u);
   EXPECT_LT(r.halo_points, 4 * cloud->size());
   EXPECT_EQ(r.inexact_points, 0u);
   EXPECT_EQ(surface_lost, 0u);
-  EXPECT_LE(differ, (cloud->size() - surface) / 50); // 2% of the strays
-  // Kept: every point framed (the scan has no collinear or duplicate point).
+  EXPECT_LE(differ, (cloud->size() - surface) / 50) // 2% of the strays
+    << "links taken out for strays: " << r.links_to_strays;
+}
+
+TEST(TiledRibbons, KeptStraysAreFramedInTiles)
+{
+  // Kept: every point framed.
+  const auto cloud = cloudWithStrays();
   MemoryWriter kept;
   const TiledResult rk = runTiled(*cloud, tile, 7, 2, kept, false);
-  EXPECT_EQ(rk.strays, 0u);
+  EXPECT_EQ(rk.estimation.strays, 0u);
   EXPECT_EQ(rk.valid, cloud->size());
 }
 
@@ -326,16 +330,24 @@ TEST(TiledRibbons, BadParametersAreRefusedWithASentence)
   EXPECT_FALSE(w.committed);
 }
 
-TEST(TiledRibbons, FilePointSourceReadsBinaryAndCompressedPcdAndBinaryPlyBlockByBlock)
+/** 150,000 points on bun_zipper's faces, one of them NaN. */
+pcl::PointCloud<pcl::PointXYZ>::Ptr
+sourceCloud()
 {
   auto cloud = quality_clouds::randomResampling(
     std::string(PCL_RIBBONS_TEST_DATA) + "/bun_zipper.ply", 150000, 7);
   (*cloud)[5].x = std::numeric_limits<float>::quiet_NaN();
-  const std::string dir = ::testing::TempDir();
-  const std::string binary = dir + "source_binary.pcd", packed = dir + "source_packed.pcd";
+  return cloud;
+}
+
+TEST(TiledRibbons, FilePointSourceReadsBinaryAndCompressedPcdAndBinaryPlyBlockByBlock)
+{
+  const TempDir dir;
+  const auto cloud = sourceCloud();
+  const std::string binary = dir.path("source_binary.pcd"), packed = dir.path("source_packed.pcd");
   ASSERT_EQ(pcl::io::savePCDFileBinary(binary, *cloud), 0);
   ASSERT_EQ(pcl::io::savePCDFileBinaryCompressed(packed, *cloud), 0);
-  const std::string ply = dir + "source_binary.ply";
+  const std::string ply = dir.path("source_binary.ply");
   ASSERT_EQ(pcl::io::savePLYFileBinary(ply, *cloud), 0);
   for (const std::string& path : { binary, packed, ply }) {
     ASSERT_TRUE(FilePointSource::canRead(path)) << path;
@@ -350,7 +362,13 @@ TEST(TiledRibbons, FilePointSourceReadsBinaryAndCompressedPcdAndBinaryPlyBlockBy
       EXPECT_EQ(bad, 0u) << path;
     }
   }
-  // Compressed data cut short are refused with the reason.
+}
+
+TEST(TiledRibbons, CompressedDataCutShortAreRefusedWithTheReason)
+{
+  const TempDir dir;
+  const std::string packed = dir.path("source_packed.pcd");
+  ASSERT_EQ(pcl::io::savePCDFileBinaryCompressed(packed, *sourceCloud()), 0);
   ASSERT_EQ(::truncate(packed.c_str(), 200000), 0);
   try {
     FilePointSource f(packed);
@@ -358,7 +376,11 @@ TEST(TiledRibbons, FilePointSourceReadsBinaryAndCompressedPcdAndBinaryPlyBlockBy
   } catch (const RibbonFileError& e) {
     EXPECT_NE(std::string(e.what()).find("truncated"), std::string::npos) << e.what();
   }
-  // An ASCII file is not read here (the tool loads it whole).
+}
+
+TEST(TiledRibbons, AnAsciiFileIsNotReadBlockByBlock)
+{
+  // The tool loads it whole.
   EXPECT_FALSE(FilePointSource::canRead(std::string(PCL_RIBBONS_TEST_DATA) + "/bun_zipper.ply"));
 }
 
@@ -418,7 +440,7 @@ TEST(TiledRibbons, TilesSharedAmongThreeProcessesGiveTheSameResult)
                                0.01);
   MemoryWriter alone;
   const TiledResult one = runTiled(*cloud, tile, 3, 1, alone);
-  EXPECT_GT(one.strays, 300u);
+  EXPECT_GT(one.estimation.strays, 300u);
 
   pcl::PCLPointCloud2 c2;
   pcl::toPCLPointCloud2(*cloud, c2);
@@ -434,8 +456,8 @@ TEST(TiledRibbons, TilesSharedAmongThreeProcessesGiveTheSameResult)
       CloudPointSource source(c2);
       TiledParams p;
       p.tile_size = tile;
-      p.links.seed = p.linker.seed = 3;
-      p.threads = 1;
+      p.estimation.links.seed = p.linker.seed = 3;
+      p.estimation.threads = 1;
       p.exchange = &rank;
       results[static_cast<std::size_t>(r)] =
         computeTiledRibbons(source, p, writers[static_cast<std::size_t>(r)]);
@@ -451,8 +473,8 @@ TEST(TiledRibbons, TilesSharedAmongThreeProcessesGiveTheSameResult)
     0);
   EXPECT_EQ(writers[0].ribbons, alone.ribbons);
   EXPECT_EQ(results[0].valid, results[1].valid);
-  EXPECT_EQ(results[0].strays, one.strays);
-  EXPECT_EQ(results[2].strays, one.strays);
+  EXPECT_EQ(results[0].estimation.strays, one.estimation.strays);
+  EXPECT_EQ(results[2].estimation.strays, one.estimation.strays);
   EXPECT_GT(results[0].claimed_links, 0u);
 }
 
@@ -531,12 +553,19 @@ TEST(TiledRibbons, TheAutomaticSizesBoundsSpareTheRunItsFirstRead)
   EXPECT_EQ(ra.tiles, rb.tiles);
 }
 
+/** 300,000 points on bun_zipper's faces. */
+pcl::PointCloud<pcl::PointXYZ>::Ptr
+failingCloud()
+{
+  return quality_clouds::randomResampling(
+    std::string(PCL_RIBBONS_TEST_DATA) + "/bun_zipper.ply", 300000, 5);
+}
+
 TEST(TiledRibbons, AReadThatFailsHalfWayLeavesNoFile)
 {
-  const auto cloud = quality_clouds::randomResampling(
-    std::string(PCL_RIBBONS_TEST_DATA) + "/bun_zipper.ply", 300000, 5);
-  const std::string path = ::testing::TempDir() + "tiled_failing.ply";
-  std::remove(path.c_str());
+  const TempDir dir;
+  const auto cloud = failingCloud();
+  const std::string path = dir.path("tiled_failing.ply");
   FailingSource source(*cloud);
   TiledParams p;
   p.tile_size = tile;
@@ -544,10 +573,13 @@ TEST(TiledRibbons, AReadThatFailsHalfWayLeavesNoFile)
   EXPECT_THROW(computeTiledRibbons(source, p, writer), RibbonFileError);
   struct stat st;
   EXPECT_NE(::stat(path.c_str(), &st), 0);
+}
 
-  // A binary PCD cut short is refused when opened, with the reason.
-  const std::string full = ::testing::TempDir() + "tiled_full.pcd";
-  ASSERT_EQ(pcl::io::savePCDFileBinary(full, *cloud), 0);
+TEST(TiledRibbons, ABinaryPcdCutShortIsRefusedWhenOpenedWithTheReason)
+{
+  const TempDir dir;
+  const std::string full = dir.path("tiled_full.pcd");
+  ASSERT_EQ(pcl::io::savePCDFileBinary(full, *failingCloud()), 0);
   ASSERT_EQ(::truncate(full.c_str(), 1000000), 0);
   try {
     FilePointSource f(full);
@@ -559,19 +591,36 @@ TEST(TiledRibbons, AReadThatFailsHalfWayLeavesNoFile)
 
 } // namespace
 
-TEST(TiledRibbons, SourcesReadDoublesFarFromZeroRelativeToTheirOrigin)
+TEST(TiledRibbons, DoublesFarFromZeroAreReadRelativeToTheirFirstFinitePointRounded)
 {
   // The rule: near zero nothing moves; far from it, the first finite point rounded.
   EXPECT_EQ(doubleCoordinatesOrigin(Eigen::Vector3d(999.9, -1000.0, 3.0)), Eigen::Vector3d::Zero());
   EXPECT_EQ(doubleCoordinatesOrigin(Eigen::Vector3d(0.2, -1000.6, 3.5)),
             Eigen::Vector3d(0.0, -1001.0, 4.0));
   EXPECT_EQ(doubleCoordinatesOrigin(Eigen::Vector3d(NAN, 5e6, 0.0)), Eigen::Vector3d::Zero());
-  // A cloud of doubles 5,000 km out (the first row not finite), with a sensor beside it, as a
-  // binary PCD, a compressed one, a binary PLY and a cloud in memory.
+}
+
+namespace {
+
+/** A bumpy 30 x 30 grid of floats near zero. */
+pcl::PointCloud<pcl::PointXYZ>
+smallGrid()
+{
   pcl::PointCloud<pcl::PointXYZ> small;
   for (int j = 0; j < 30; ++j)
     for (int i = 0; i < 30; ++i)
       small.push_back(pcl::PointXYZ(0.01f * i, 0.013f * j, 0.001f * ((i * 7 + j * 3) % 5)));
+  return small;
+}
+
+} // namespace
+
+TEST(TiledRibbons, SourcesReadDoublesFarFromZeroRelativeToTheirOrigin)
+{
+  // A cloud of doubles 5,000 km out (the first row not finite), with a sensor beside it, as a
+  // binary PCD, a compressed one, a binary PLY and a cloud in memory.
+  const TempDir dir;
+  const pcl::PointCloud<pcl::PointXYZ> small = smallGrid();
   const Eigen::Vector3d offset(512345.678, 5123456.789, 123.4);
   const pcl::PCLPointCloud2 c2 =
     test_clouds::doubleXyzCloud(static_cast<std::uint32_t>(small.size()), 1, [&](std::size_t i) {
@@ -581,9 +630,8 @@ TEST(TiledRibbons, SourcesReadDoublesFarFromZeroRelativeToTheirOrigin)
   const Eigen::Vector3d origin =
     (small[1].getVector3fMap().cast<double>() + offset).array().round();
   const Eigen::Vector3f sensor(512400.f, 5123400.f, 150.f);
-  const std::string dir = ::testing::TempDir();
-  const std::string binary = dir + "far_binary.pcd", packed = dir + "far_packed.pcd",
-                    ply = dir + "far_binary.ply";
+  const std::string binary = dir.path("far_binary.pcd"), packed = dir.path("far_packed.pcd"),
+                    ply = dir.path("far_binary.ply");
   pcl::PCDWriter writer;
   const Eigen::Vector4f sensor4(sensor.x(), sensor.y(), sensor.z(), 0.f);
   ASSERT_EQ(writer.writeBinary(binary, c2, sensor4), 0);
@@ -615,8 +663,11 @@ TEST(TiledRibbons, SourcesReadDoublesFarFromZeroRelativeToTheirOrigin)
       EXPECT_EQ(bad, 0u);
     }
   }
-  // A cloud of floats is not moved, whatever its place.
-  pcl::PointCloud<pcl::PointXYZ> far_floats = small;
+}
+
+TEST(TiledRibbons, ACloudOfFloatsIsNotMovedWhateverItsPlace)
+{
+  pcl::PointCloud<pcl::PointXYZ> far_floats = smallGrid();
   for (auto& p : far_floats)
     p.x += 5e6f;
   pcl::PCLPointCloud2 f2;

@@ -33,3 +33,5 @@ if(KIND STREQUAL "core")
     message(FATAL_ERROR "the core-only consumer found VTK")
   endif()
 endif()
+# Passed: nothing of the run is left (a failed run keeps its prefix and build for a look).
+file(REMOVE_RECURSE "${WORK_DIR}")

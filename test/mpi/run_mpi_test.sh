@@ -1,19 +1,25 @@
 #!/usr/bin/env bash
 # pcd_to_ribbons_mpi on two ranks against pcd_to_ribbons, same tiles: the same bytes; a rank
 # that dies half-way leaves no output and says so. Arguments: the two tools, make_clouds, a
-# scratch directory.
+# scratch directory, in which the run works in a fresh directory of its own, removed when it
+# ends (and the scratch directory with it, if nothing else is there).
 set -euo pipefail
 tool=$1 mpi_tool=$2 make_clouds=$3 dir=$4
 mkdir -p "$dir"
-cd "$dir"
-rm -f one.ply mpi.ply mpi.json dead.ply .dead.ply.* err.txt
+work=$(mktemp -d "$dir/run.XXXXXX")
+cleanup() {
+  cd /
+  rm -rf "$work"
+  rmdir "$dir" 2>/dev/null || true
+}
+trap cleanup EXIT
+cd "$work"
 "$make_clouds" random 200000 cloud.pcd >/dev/null
 mpirun=(mpirun --allow-run-as-root --oversubscribe -np 2)
 "$tool" cloud.pcd --tile-size 0.04 -o one.ply -q
 "${mpirun[@]}" "$mpi_tool" cloud.pcd --tile-size 0.04 -o mpi.ply --stats mpi.json -q
 cmp one.ply mpi.ply
 grep -q '"tiles"' mpi.json
-echo "two ranks wrote the same $(stat -c %s mpi.ply) bytes as one process"
 set +e
 PCL_RIBBONS_MPI_TEST_FAIL_RANK=1 "${mpirun[@]}" "$mpi_tool" cloud.pcd --tile-size 0.04 \
   -o dead.ply -q 2>err.txt
@@ -22,4 +28,3 @@ set -e
 if [ "$code" -eq 0 ]; then echo "a dying rank did not fail the run" >&2; exit 1; fi
 if ls dead.ply .dead.ply.* >/dev/null 2>&1; then echo "a dying rank left a file" >&2; exit 1; fi
 grep -q "rank 1" err.txt || { echo "no error names the rank:" >&2; cat err.txt >&2; exit 1; }
-echo "a dying rank: exit $code, no file, and: $(grep -m1 'rank 1' err.txt)"

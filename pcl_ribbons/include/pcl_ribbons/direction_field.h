@@ -24,7 +24,9 @@ enum class DirectionField : std::uint8_t {
   input
 };
 
-/** \brief How a curvature or input field is made. */
+/**
+ * \brief How a curvature or input field is made; the defaults chosen as measured: docs/tuning.md.
+ */
 struct FieldParams
 {
   /** Curvature: Jacobi sweeps averaging the shape tensors over the neighbours (0: the raw fit). */

@@ -28,14 +28,14 @@ struct LinkParams
   /**
    * Candidates for the links are the neighbours within this multiple of H_p (the paper: 1). 2.5
    * reaches to about the 32nd neighbour, the end of the default wide neighbourhood
-   * (docs/design.md, "The wide neighbourhood").
+   * (docs/design.md, "The wide neighbourhood"); chosen as measured: docs/tuning.md.
    */
   float link_radius_factor = 2.5f;
   LinkRule rule = LinkRule::nearest_in_cone;
   /**
    * The w of LinkRule::nearest_in_cone, in units where d and the lateral offset are lengths: 32
    * keeps u- and v-ribbons near perpendicular once the candidates reach far (docs/design.md, "The
-   * wide neighbourhood"; with the paper's 12 neighbours 0 measured best).
+   * wide neighbourhood"); chosen as measured: docs/tuning.md.
    */
   float lateral_weight = 32.0f;
   /**
@@ -51,8 +51,8 @@ struct LinkParams
    * Which neighbours Alg. 1 carries a frame to. 0: the paper's, h's Up, Down, Left and Right
    * computed from h's frame as h is reached (one serial pass). n > 0: h's n nearest; the frames
    * are then final before any link is made, and the links are made for all points in parallel
-   * from them. 6 measured as long ribbons as the paper's choice on our quality clouds and runs
-   * several times faster (docs/design.md, "Alg. 1").
+   * from them; 6 gives ribbons as long as the paper's choice, faster (docs/design.md, "Alg. 1");
+   * chosen as measured: docs/tuning.md.
    */
   int alignment_neighbours = 6;
   /** Seed of the pseudo-random order in which Alg. 1 picks its start points. */

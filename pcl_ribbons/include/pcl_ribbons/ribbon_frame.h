@@ -162,9 +162,8 @@ PCL_RIBBONS_EXPORT pcl::PointCloud<RibbonFrame> toFrameCloud(const RibbonGraph& 
 
 /**
  * \brief Optional, before RibbonEstimation::compute(cloud): reserves `rows` rows with transparent
- * huge pages asked for, so that the estimation's output is not first touched 4 KiB at a time (at
- * a million points about 0.1 to 0.25 s on the virtual machines this is measured on). Does nothing
- * where the capacity is there already.
+ * huge pages asked for, so that the estimation's output is not first touched 4 KiB at a time
+ * (docs/tuning.md). Does nothing where the capacity is there already.
  */
 PCL_RIBBONS_EXPORT void reserveFrameCloud(pcl::PointCloud<RibbonFrame>& cloud, std::size_t rows);
 

@@ -43,15 +43,15 @@ PCL_RIBBONS_RENDER_EXPORT vtkSmartPointer<vtkPolyData> toPolyData(const StripMes
 
 /**
  * \brief Writes the ribbons as VTK XML polydata (.vtp) with VTK's own writer, binary, appended
- * and LZ4-compressed (zlib took eight times as long for a fifth less): it opens in ParaView
- * (5.6 or later) with nothing to set. Points are the graph's nodes
- * with point data `Normals` (the active normals), `u`, `v`, `scale` and, where `rgb_by_row` holds
- * three bytes per graph row, `RGB` (unsigned char, 3 components); cells are one polyline a
- * ribbon with cell data `direction` (0 u, 1 v), `ribbon_id` (its index in its set) and `length`
- * (points; a one-point ribbon is a line from the point to itself, length 1). Where `origin` (what
- * the graph's coordinates are relative to, doubleCoordinatesOrigin in ribbon_io.h) is not zero,
- * field data `origin` (double, 3 components) holds it. Whole or not at all.
- * Throws RibbonFileError, or InvalidInputError for sets not grown on the graph.
+ * and LZ4-compressed (chosen over zlib as measured: docs/tuning.md): it opens in ParaView (5.6
+ * or later) with nothing to set. Points are the graph's nodes with point data `Normals` (the
+ * active normals), `u`, `v`, `scale` and, where `rgb_by_row` holds three bytes per graph row,
+ * `RGB` (unsigned char, 3 components); cells are one polyline a ribbon with cell data
+ * `direction` (0 u, 1 v), `ribbon_id` (its index in its set) and `length` (points; a one-point
+ * ribbon is a line from the point to itself, length 1). Where `origin` (what the graph's
+ * coordinates are relative to, doubleCoordinatesOrigin in ribbon_io.h) is not zero, field data
+ * `origin` (double, 3 components) holds it. Whole or not at all. Throws RibbonFileError, or
+ * InvalidInputError for sets not grown on the graph.
  */
 PCL_RIBBONS_RENDER_EXPORT void saveRibbonsVTP(
   const std::string& path,

@@ -153,15 +153,16 @@ struct StrokeParams
   float offset = 0.2f; ///< d: the shaded quads lie at +-d * H_p along the normal
   /**
    * The occluder is (wmax + extra) * H_p wide, on the surface; for silhouettes, whose fins stand
-   * along the normal, extra * H_p (measured against the mesh's true outline: recall 0.62 -> 0.99).
+   * along the normal, extra * H_p (chosen as measured against the mesh's true outline:
+   * docs/tuning.md).
    */
   float occluder_extra = 1.6f;
   /**
    * The occluder lies this many H_p behind the surface, along the view: it hides what lies
    * behind the surface, not the ink of the next ribbon over where the points are a little uneven
-   * in depth (on the surface, 0, it cut strokes into specks and left holes in shaded pictures of
-   * noisy scans: coverage 0.59 -> 0.92, docs/design.md "Strokes"). Silhouette occluders stay on
-   * the surface.
+   * in depth (on the surface, 0, it cuts strokes into specks and leaves holes in shaded pictures
+   * of noisy scans: docs/design.md "Strokes"; chosen as measured: docs/tuning.md). Silhouette
+   * occluders stay on the surface.
    */
   float occluder_depth = 0.5f;
   bool extend_ends = true; ///< extend each ribbon one step along next_LR / next_UD

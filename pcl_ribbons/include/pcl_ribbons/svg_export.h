@@ -10,8 +10,7 @@
  * width becomes one `<path>` of that width, thin ones included. Silhouette fins, which stand out
  * of the surface, are drawn as two lanes of half width so that an outer half shows alone. The
  * group asks for crisp edges, so a rasteriser samples pixel centres as the PNG's does: rasterised
- * by rsvg-convert, its ink matches the PNG's (IoU 0.94 on the bunny's hatching after a one-pixel
- * dilation).
+ * by rsvg-convert, its ink matches the PNG's (as measured: docs/benchmarks.md).
  */
 #pragma once
 

@@ -24,7 +24,7 @@
 #include <Eigen/Core>
 #include <pcl/PCLPointCloud2.h>
 
-#include <pcl_ribbons/link_params.h>
+#include <pcl_ribbons/estimation_params.h>
 #include <pcl_ribbons/ribbon_linker.h>
 #include <pcl_ribbons/ribbon_statistics.h>
 #include <pcl_ribbons/types.h>
@@ -49,13 +49,13 @@ public:
    */
   virtual std::size_t read(float* xyz, std::size_t max) = 0;
   /**
-   * \brief The sensor's position (a PCD's VIEWPOINT), for TiledParams::sensor_viewpoint; relative
+   * \brief The sensor's position (a PCD's VIEWPOINT), for Orientation::sensor_origin; relative
    * to origin(), as the rows are.
    */
   virtual Eigen::Vector3f sensorOrigin() const { return Eigen::Vector3f::Zero(); }
   /**
    * \brief The sensor's viewing axis (its +z turned by a PCD's VIEWPOINT orientation), along which
-   * depth steps are looked for (TiledParams::mend_depth_steps); a unit vector.
+   * depth steps are looked for (EstimationParams::mend_depth_steps); a unit vector.
    */
   virtual Eigen::Vector3f sensorAxis() const { return Eigen::Vector3f::UnitZ(); }
   /**
@@ -192,28 +192,16 @@ struct TiledParams
 {
   /** Edge of the cubic tiles, in the cloud's units (> 0; see automaticTileSize). */
   double tile_size = 0.0;
-  /** H_p's neighbours and the wide neighbourhood, as RibbonEstimation's setKSearch/setWideK. */
-  int k = 12;
-  int wide_k = 32;
-  LinkParams links;
+  /**
+   * The stages' parameters, as RibbonEstimation's (docs/design.md, "Stages"): every tile runs the
+   * same stage list. Orientation::sensor_origin turns normals towards the source's sensorOrigin.
+   * Strays are judged within each tile against the cloud's median H_p, depth steps found on
+   * samples of the whole cloud (docs/design.md, "Tiles"). A radius search, given normals and
+   * DirectionField::input are not taken (a PointSource gives positions only).
+   */
+  EstimationParams estimation;
   LinkerParams linker;
   bool want_u = true, want_v = true;
-  /** Turn normals towards `viewpoint` (or the source's sensor origin) as setViewPoint does. */
-  bool orient = false;
-  bool sensor_viewpoint = false;
-  Eigen::Vector3f viewpoint = Eigen::Vector3f::Zero();
-  thread_count threads = 0;
-  /**
-   * Strays (dust, flying pixels) get no frame, as RibbonEstimation::setStrayRejection(true) does:
-   * judged within each tile against the cloud's median H_p (docs/design.md, "Tiles").
-   */
-  bool reject_strays = true;
-  /**
-   * Depth steps mended, as RibbonEstimation::setDepthStepMending(true) does: the cloud's share of
-   * terraced neighbourhoods taken before the tiles (the source's sensorOrigin and sensorAxis), the
-   * terraced rows of every tile moved for its frames where it is detail::depth_step_share or more.
-   */
-  bool mend_depth_steps = true;
   /** Directory of the temporary files (the binned points, the rows waiting to be written). */
   std::string work_dir = "/tmp";
   /** Null: every tile in this process. Else the tiles are shared (TileExchange). */
@@ -246,29 +234,17 @@ struct TiledResult
    * beyond a halo of twice its edge (a few are searched on their own in the whole cloud).
    */
   std::uint64_t inexact_points = 0;
-  /** Points without a frame as strays (TiledParams::reject_strays). */
-  std::uint64_t strays = 0;
   /**
    * Links taken out at the end as they named a point without a frame: a halo point framed by one
    * tile and found a stray by its own (or the other way round).
    */
   std::uint64_t links_to_strays = 0;
-  /** RibbonEstimation::getTwoLayerShare, getTwoLayerSeparation over every tile's core. */
-  double two_layer_share = 0.0;
-  double two_layer_separation = 0.0;
   /**
-   * RibbonEstimation::getDepthStepShare and getDepthStep from about 16,384 points spread over the
-   * cloud, and the points whose frames were estimated moved (getDepthStepMended).
+   * The stages' report over every tile's core: strays, linear neighbourhoods and mended depth
+   * steps summed, two layers over every tile's samples, the depth steps' share from about 16,384
+   * points spread over the cloud, the float step of the whole cloud.
    */
-  double depth_step_share = 0.0;
-  double depth_step = 0.0;
-  double depth_step_roughness = 0.0;
-  std::uint64_t depth_steps_mended = 0;
-  /** Points whose frame's neighbourhood lies along one line
-   * (RibbonEstimation::getLinearNeighbourhoods). */
-  std::uint64_t linear_points = 0;
-  /** floatStepOverSpacing of the points (ribbon_statistics.h). */
-  double float_step_over_spacing = 0.0;
+  EstimationReport estimation;
   bool has_u = false, has_v = false;
   RibbonStatistics u, v;
   double uv_abs_cos = 0.0;
@@ -277,7 +253,7 @@ struct TiledResult
 
 /**
  * \brief Frames, links and ribbons of the cloud `source`, tile by tile, in memory bounded by the
- * largest tile (and about 90 bytes a point for the linking of the whole cloud).
+ * largest tile (and a few arrays of the whole cloud for the linking; docs/tuning.md).
  *
  * Each tile's points are estimated with every point within a halo around the tile, wide enough
  * that each of the tile's own points has the same k nearest as in one piece (widened per tile
@@ -299,7 +275,7 @@ PCL_RIBBONS_EXPORT TiledResult computeTiledRibbons(PointSource& source,
  * steps of 1/128 of the bounds' largest side, whose fullest tile holds at most (memory_bytes - 40
  * bytes a point) / 650 bytes of points (docs/design.md, "Tiles"), or a tile holding the whole
  * cloud where that fits. Reads the source twice; 0 for a cloud without a finite point. The
- * linking after the tiles needs about 90 bytes a point whatever the tile size.
+ * linking after the tiles needs a few arrays of the whole cloud whatever the tile size.
  */
 PCL_RIBBONS_EXPORT double automaticTileSize(PointSource& source, double memory_bytes);
 

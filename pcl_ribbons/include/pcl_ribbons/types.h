@@ -5,6 +5,7 @@
  */
 #pragma once
 
+#include <cmath>
 #include <cstdint>
 #include <string>
 
@@ -30,6 +31,24 @@ enum class RibbonDirection : std::uint8_t { u = 0, v = 1 };
  * farther apart than its neighbourhoods reach.
  */
 inline constexpr double linear_warning_share = 0.3;
+
+/**
+ * \brief The largest coordinate magnitude a point may have to take part: beyond it squared
+ * distances overflow float, and the neighbour search means nothing. Points beyond are treated as
+ * non-finite (no node, an invalid row).
+ */
+inline constexpr float max_coordinate = 1e18f;
+
+/** \brief Finite and within max_coordinate. */
+inline bool
+usablePoint(float x, float y, float z)
+{
+  return std::abs(x) <= max_coordinate && std::abs(y) <= max_coordinate &&
+         std::abs(z) <= max_coordinate; // false for NaN
+}
+
+/** \brief The threads a thread_count asks for: 0 is every core; 1 without OpenMP. */
+PCL_RIBBONS_EXPORT int resolveThreadCount(thread_count requested);
 
 namespace detail {
 

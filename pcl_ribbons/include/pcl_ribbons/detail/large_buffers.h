@@ -3,9 +3,8 @@
  * \brief Sizing the large per-point buffers of the pipeline with transparent huge pages.
  *
  * Every stage writes a few fresh buffers of one to a hundred bytes a point. At a million points
- * the kernel's first-touch page faults on them cost more than the arithmetic: on the 2-core
- * virtual machines this project is measured on, touching 200 MB of fresh memory takes 0.56 s in
- * 4 KiB pages and 0.02-0.03 s in 2 MiB pages (`benchmark/ribbons_benchmark`). Linux backs a
+ * the kernel's first-touch page faults on them in 4 KiB pages can cost more than the arithmetic,
+ * and far less in 2 MiB pages (docs/benchmarks.md, "Linking and decimation"). Linux backs a
  * range with huge pages when it is asked to (`madvise(MADV_HUGEPAGE)`, transparent huge pages
  * in "madvise" or "always" mode), so the stages reserve their large buffers first, ask, and only
  * then fill them. It is a hint: where the kernel says no, or on other systems, nothing changes
@@ -25,7 +24,10 @@
 namespace pcl_ribbons {
 namespace detail {
 
-/** \brief Buffers smaller than this are left alone (a huge page is 2 MiB). */
+/**
+ * \brief Buffers smaller than this are left alone (a huge page is 2 MiB); chosen as measured:
+ * docs/tuning.md.
+ */
 constexpr std::size_t large_buffer_bytes = std::size_t{ 4 } << 20;
 
 /**

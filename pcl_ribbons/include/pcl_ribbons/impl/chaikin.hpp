@@ -1,3 +1,8 @@
+/**
+ * \file impl/chaikin.hpp
+ * \brief The templates of ribbon_decimator.h: Chaikin subdivision, its reverse and the exact
+ * reconstruction (§5.3; the reverse filters of Bartels and Samavati, the paper's [3]).
+ */
 #pragma once
 
 #include <cstddef>

@@ -1,0 +1,66 @@
+// pcd_to_ribbons_mpi's exchange over MPI_COMM_WORLD (built with PCL_RIBBONS_MPI only).
+#include "mpi_exchange.h"
+
+#include <algorithm>
+#include <cstdint>
+#include <cstdlib>
+#include <cstring>
+
+#include <mpi.h>
+
+#include "app_common.h"
+
+namespace ribbons_app::pcd_to_ribbons {
+
+MpiExchange::MpiExchange()
+{
+  MPI_Comm_rank(MPI_COMM_WORLD, &rank_);
+  MPI_Comm_size(MPI_COMM_WORLD, &size_);
+}
+
+std::vector<char>
+MpiExchange::allGather(const std::vector<char>& mine)
+{
+  // For the tests: a rank that dies after its first round, while the others wait for it.
+  static const char* fail = std::getenv("PCL_RIBBONS_MPI_TEST_FAIL_RANK");
+  if (fail && std::atoi(fail) == rank_ && ++rounds_ == 2)
+    throw Failure(internal,
+                  "this rank was told to fail in its second round "
+                  "(PCL_RIBBONS_MPI_TEST_FAIL_RANK).");
+  std::uint64_t n = mine.size();
+  std::vector<std::uint64_t> sizes(static_cast<std::size_t>(size_));
+  MPI_Allgather(&n, 1, MPI_UINT64_T, sizes.data(), 1, MPI_UINT64_T, MPI_COMM_WORLD);
+  std::vector<std::uint64_t> offset(sizes.size() + 1, 0);
+  for (std::size_t r = 0; r < sizes.size(); ++r)
+    offset[r + 1] = offset[r] + sizes[r];
+  std::vector<char> all(offset.back());
+  const std::uint64_t piece = (std::uint64_t{ 1 } << 30) / static_cast<std::uint64_t>(size_);
+  std::vector<int> counts(sizes.size()), displs(sizes.size());
+  std::vector<char> buffer;
+  for (std::uint64_t done = 0;; done += piece) {
+    int total = 0;
+    for (std::size_t r = 0; r < sizes.size(); ++r) {
+      counts[r] = static_cast<int>(std::min(piece, sizes[r] > done ? sizes[r] - done : 0));
+      displs[r] = total;
+      total += counts[r];
+    }
+    if (total == 0)
+      break;
+    buffer.resize(static_cast<std::size_t>(total));
+    MPI_Allgatherv(mine.data() + std::min<std::uint64_t>(done, n),
+                   counts[static_cast<std::size_t>(rank_)],
+                   MPI_BYTE,
+                   buffer.data(),
+                   counts.data(),
+                   displs.data(),
+                   MPI_BYTE,
+                   MPI_COMM_WORLD);
+    for (std::size_t r = 0; r < sizes.size(); ++r)
+      std::memcpy(all.data() + offset[r] + done,
+                  buffer.data() + displs[r],
+                  static_cast<std::size_t>(counts[r]));
+  }
+  return all;
+}
+
+} // namespace ribbons_app::pcd_to_ribbons

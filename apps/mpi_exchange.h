@@ -1,0 +1,24 @@
+// pcd_to_ribbons_mpi's exchange: the tiles of a round shared among the processes over MPI.
+#pragma once
+
+#include <vector>
+
+#include <pcl_ribbons/tiled_ribbons.h>
+
+namespace ribbons_app::pcd_to_ribbons {
+
+/** The tiles of a round shared over MPI_COMM_WORLD, in pieces that MPI's int counts can take. */
+class MpiExchange : public pcl_ribbons::TileExchange
+{
+public:
+  MpiExchange();
+  int rank() const override { return rank_; }
+  int size() const override { return size_; }
+  std::vector<char> allGather(const std::vector<char>& mine) override;
+
+private:
+  int rank_ = 0, size_ = 1;
+  int rounds_ = 0;
+};
+
+} // namespace ribbons_app::pcd_to_ribbons

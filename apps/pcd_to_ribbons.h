@@ -1,0 +1,106 @@
+// What the parts of pcd_to_ribbons share: the request, what a run made, and the run's steps.
+#pragma once
+
+#include <chrono>
+#include <string>
+#include <vector>
+
+#include <nlohmann/json.hpp>
+
+#include <pcl_ribbons/tiled_ribbons.h>
+
+#include "app_common.h"
+#include "output_files.h"
+
+namespace ribbons_app::pcd_to_ribbons {
+
+/** The output paths the command line names ("" where not asked for). */
+struct Outputs
+{
+  std::string ribbons, frames, png, svg, stats;
+};
+
+/** What the command line asks for. */
+struct Request
+{
+  std::string input;
+  SharedOptions shared;
+  std::string ribbons = "both";
+  float distance = 0.f;
+  bool quiet = false, verbose = false;
+  Outputs out;
+  int width = 800, height = 800;
+  /** Tiles (docs/design.md, "Tiles"): < 0 one piece; 0 a size from `memory_gb`; > 0 the edge. */
+  double tile_size = -1.0;
+  double memory_gb = 0.0; ///< 0: half the memory available
+  std::string temp_dir;
+  /** INPUT is a ribbons PLY (`-o` of an earlier run, tiled or not): drawn as it is. */
+  bool ribbons_input = false;
+  /** pcd_to_ribbons_mpi: the tiles shared among processes; only rank 0 writes. */
+  pcl_ribbons::TileExchange* exchange = nullptr;
+  bool writes() const { return !exchange || exchange->rank() == 0; }
+};
+
+/** What a run made, for the report. */
+struct Made
+{
+  std::size_t points = 0, valid = 0, lod_points = 0;
+  std::size_t duplicates = 0; ///< rows repeating an earlier row's point (one node a point)
+  std::size_t outliers = 0;   ///< rows --remove-outliers took out
+  pcl_ribbons::EstimationReport cautions; ///< what the estimation found wrong with the input
+  int threads_used = 0;
+  Eigen::Vector3d origin = Eigen::Vector3d::Zero(); ///< the input's coordinates less the outputs'
+  RibbonFigures figures;
+  Timings t;
+  double total = 0.0;
+  std::vector<std::string> written;
+};
+
+inline double
+seconds(const std::chrono::steady_clock::time_point& t0)
+{
+  return std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+}
+
+inline bool
+endsWith(const std::string& s, const std::string& tail)
+{
+  return s.size() >= tail.size() && s.compare(s.size() - tail.size(), tail.size(), tail) == 0;
+}
+
+/** Parses and checks the command line; returns -1 to go on, or the exit code (request.cpp). */
+int parse(int argc, char** argv, Request& q, OutputFiles& files);
+
+/**
+ * Reads, estimates, links, decimates, draws and writes; every output goes to its temporary in
+ * `files`, and all are put in place at the end (whole_run.cpp).
+ */
+Made run(const Request& q, OutputFiles& files);
+
+/**
+ * The tiled run (docs/design.md, "Tiles"): ribbons PLY and statistics, in bounded memory
+ * (tiled_run.cpp).
+ */
+Made runTiled(const Request& q, OutputFiles& files);
+
+/** --frames: the input with the frame fields, as a binary PCD (frames_pcd.cpp). */
+void writeFrames(const std::string& path, const LoadedCloud& cloud, const PipelineResult& r);
+
+/** Every option that changes a result, so that a run can be repeated from its stats. */
+nlohmann::ordered_json parametersJson(const Request& q);
+
+/** The stats file's head: version, input, parameters, points, the sets' figures, lod. */
+nlohmann::ordered_json statsHead(const Request& q,
+                                 const Made& m,
+                                 nlohmann::ordered_json parameters);
+
+/**
+ * Every second of the run: the stages, the statistics (the figures and the file), and what none
+ * of them covers (`other`), so that `total` is their sum.
+ */
+nlohmann::ordered_json timingsJson(const Timings& t, double statistics, double total);
+
+/** The summary on stdout. */
+void report(const Request& q, const Made& m);
+
+} // namespace ribbons_app::pcd_to_ribbons

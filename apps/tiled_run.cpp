@@ -1,0 +1,289 @@
+// pcd_to_ribbons' tiled run (--tile-size, and pcd_to_ribbons_mpi): ribbons in bounded memory.
+#include "pcd_to_ribbons.h"
+
+#include <cstdlib>
+#include <fstream>
+#include <memory>
+
+#include <unistd.h>
+
+#include <pcl_ribbons/errors.h>
+#include <pcl_ribbons/files.h>
+#include <pcl_ribbons/ribbon_io.h>
+
+namespace ribbons_app::pcd_to_ribbons {
+
+namespace {
+
+/** A source whose read failures are the input's (exit 4), not an output's. */
+class InputSource : public pcl_ribbons::PointSource
+{
+public:
+  InputSource(pcl_ribbons::PointSource& s)
+    : s_(s)
+  {
+  }
+  std::uint64_t rows() const override { return s_.rows(); }
+  void rewind() override
+  {
+    guard([&] { s_.rewind(); });
+  }
+  std::size_t read(float* xyz, std::size_t max) override
+  {
+    std::size_t n = 0;
+    guard([&] { n = s_.read(xyz, max); });
+    return n;
+  }
+  Eigen::Vector3f sensorOrigin() const override { return s_.sensorOrigin(); }
+  Eigen::Vector3f sensorAxis() const override { return s_.sensorAxis(); }
+  Eigen::Vector3d origin() const override { return s_.origin(); }
+
+private:
+  template<class F>
+  void guard(F f)
+  {
+    try {
+      f();
+    } catch (const pcl_ribbons::RibbonFileError& e) {
+      throw Failure(unreadable_input, e.what());
+    }
+  }
+  pcl_ribbons::PointSource& s_;
+};
+
+/** Half of MemAvailable (or of the machine's memory). */
+double
+defaultMemoryBytes()
+{
+  std::ifstream meminfo("/proc/meminfo");
+  std::string key, unit;
+  double kb = 0;
+  while (meminfo >> key >> kb >> unit)
+    if (key == "MemAvailable:")
+      return 0.5 * kb * 1024.0;
+  return 0.5 * static_cast<double>(::sysconf(_SC_PHYS_PAGES)) * ::sysconf(_SC_PAGESIZE);
+}
+
+/** computeTiledRibbons, its refusals turned into the tool's exit codes. */
+pcl_ribbons::TiledResult
+computeTiled(pcl_ribbons::PointSource& source,
+             const pcl_ribbons::TiledParams& p,
+             pcl_ribbons::TiledRibbonWriter& writer,
+             const std::string& input)
+{
+  try {
+    return pcl_ribbons::computeTiledRibbons(source, p, writer);
+  } catch (const pcl_ribbons::InvalidInputError& e) {
+    const std::string what = e.what();
+    if (what.find("no finite point") != std::string::npos)
+      throw Failure(no_finite_point, input + " holds no finite point.");
+    throw Failure(usage, what); // a tile size that cuts the cloud into too many tiles
+  }
+}
+
+/**
+ * The input as a source of points: a binary file read where it lies, any other loaded whole into
+ * `whole` first (its time in t.load). Throws Failure.
+ */
+std::unique_ptr<pcl_ribbons::PointSource>
+openSource(const Request& q, LoadedCloud& whole, Progress& progress, Timings& t)
+{
+  std::unique_ptr<pcl_ribbons::PointSource> file_source;
+  try {
+    if (pcl_ribbons::FilePointSource::canRead(q.input))
+      file_source = std::make_unique<pcl_ribbons::FilePointSource>(q.input);
+    else {
+      progress.stage("reading " + q.input + " (whole: not a binary file)");
+      auto t0 = std::chrono::steady_clock::now();
+      whole = loadCloud(q.input);
+      t.load = seconds(t0);
+      progress.done();
+      // The source finds the same origin itself, and takes the sensor in the input's coordinates.
+      file_source = std::make_unique<pcl_ribbons::CloudPointSource>(
+        whole.fields,
+        (whole.sensor_origin.cast<double>() + whole.origin).cast<float>(),
+        whole.sensor_orientation * Eigen::Vector3f::UnitZ());
+    }
+  } catch (const pcl_ribbons::RibbonFileError& e) {
+    throw Failure(unreadable_input, e.what());
+  }
+  return file_source;
+}
+
+/**
+ * The tiled run's parameters: the stages' as the options ask, the directory of its temporary
+ * files, and the tile size (--tile-size 0: chosen for --memory in a first pass over `source`,
+ * whose bounds `bounds` keeps for the run). Throws Failure.
+ */
+pcl_ribbons::TiledParams
+tiledParams(const Request& q,
+            pcl_ribbons::PointSource& source,
+            pcl_ribbons::SourceBounds& bounds,
+            Progress& progress,
+            Timings& t)
+{
+  const PipelineOptions& po = q.shared.pipeline;
+  pcl_ribbons::TiledParams p;
+  p.estimation = estimationParams(po, source.origin());
+  p.linker.seed = po.seed;
+  p.want_u = po.want_u;
+  p.want_v = po.want_v;
+  const char* tmp = std::getenv("TMPDIR");
+  p.work_dir = !q.temp_dir.empty() ? q.temp_dir : tmp && *tmp ? tmp : "/tmp";
+  double tile = q.tile_size;
+  if (tile == 0.0) {
+    progress.stage("choosing the tile size");
+    const auto t0 = std::chrono::steady_clock::now();
+    const double memory = q.memory_gb > 0 ? q.memory_gb * 1e9 : defaultMemoryBytes();
+    tile = pcl_ribbons::automaticTileSize(source, memory, bounds);
+    p.bounds = &bounds;
+    t.load += seconds(t0); // two reads of the input, one of them the tiled run's first
+    if (tile == 0.0)
+      throw Failure(no_finite_point, q.input + " holds no finite point.");
+    progress.done();
+  }
+  p.tile_size = tile;
+  p.exchange = q.exchange;
+  return p;
+}
+
+/**
+ * The ribbons PLY of -o. The temporary is made when the rows come, after every tile: a run
+ * stopped before (a rank that dies and takes the others with it) leaves no file at all.
+ */
+struct LateWriter : pcl_ribbons::TiledRibbonWriter
+{
+  OutputFiles& files;
+  const std::string& path;
+  Eigen::Vector3d origin;
+  std::unique_ptr<pcl_ribbons::RibbonPlyWriter> w;
+  LateWriter(OutputFiles& f, const std::string& p, const Eigen::Vector3d& o)
+    : files(f)
+    , path(p)
+    , origin(o)
+  {
+  }
+  void begin(std::uint64_t rows, std::uint64_t ribbons) override
+  {
+    w = std::make_unique<pcl_ribbons::RibbonPlyWriter>(files.temporaryFor(path), origin);
+    w->begin(rows, ribbons);
+  }
+  void frames(const pcl_ribbons::FrameRow* f, std::size_t n) override { w->frames(f, n); }
+  void ribbon(pcl_ribbons::RibbonDirection d,
+              const pcl_ribbons::index_t* rib,
+              std::size_t n) override
+  {
+    w->ribbon(d, rib, n);
+  }
+  void commit() override { w->commit(); }
+};
+
+/** The writer of a run that writes no ribbons: no -o, or a rank that does not write. */
+struct Nothing : pcl_ribbons::TiledRibbonWriter
+{
+  void begin(std::uint64_t, std::uint64_t) override {}
+  void frames(const pcl_ribbons::FrameRow*, std::size_t) override {}
+  void ribbon(pcl_ribbons::RibbonDirection, const pcl_ribbons::index_t*, std::size_t) override {}
+  void commit() override {}
+};
+
+/** computeTiled, writing the ribbons PLY where -o asks for it and this process writes. */
+pcl_ribbons::TiledResult
+computeAndWrite(const Request& q,
+                OutputFiles& files,
+                pcl_ribbons::PointSource& source,
+                const pcl_ribbons::TiledParams& p)
+{
+  if (!q.out.ribbons.empty() && q.writes()) {
+    LateWriter writer(files, q.out.ribbons, source.origin());
+    return computeTiled(source, p, writer, q.input);
+  }
+  Nothing nothing;
+  return computeTiled(source, p, nothing, q.input);
+}
+
+/** The tiled run's timings, counts, cautions and figures, into what the run made. */
+void
+takeResult(const pcl_ribbons::TiledResult& r, const Eigen::Vector3d& origin, Made& m)
+{
+  Timings& t = m.t;
+  t.load += r.seconds_binning;
+  t.estimation = r.seconds_estimation;
+  t.linking = r.seconds_linking;
+  t.writing = r.seconds_writing;
+  m.points = r.rows;
+  m.origin = origin;
+  m.valid = r.valid;
+  m.duplicates = r.duplicates;
+  m.cautions = r.estimation;
+  m.threads_used = r.estimation.threads_used;
+  RibbonFigures& f = m.figures;
+  f.has_u = r.has_u;
+  f.has_v = r.has_v;
+  f.u = r.u;
+  f.v = r.v;
+  f.crossing = r.has_u && r.has_v;
+  f.uv_abs_cos = r.uv_abs_cos;
+}
+
+} // namespace
+
+Made
+runTiled(const Request& q, OutputFiles& files)
+{
+  const auto t_start = std::chrono::steady_clock::now();
+  Made m;
+  Progress progress(q.quiet, q.verbose);
+  const PipelineOptions& po = q.shared.pipeline;
+  checkInput(q.input);
+  std::unique_ptr<pcl_ribbons::PointSource> file_source;
+  LoadedCloud whole; // ASCII files are loaded whole
+  file_source = openSource(q, whole, progress, m.t);
+  InputSource source(*file_source);
+  pcl_ribbons::SourceBounds bounds; // the automatic size's first pass, the tiled run's too
+  pcl_ribbons::TiledParams p = tiledParams(q, source, bounds, progress, m.t);
+  const double tile = p.tile_size;
+  std::string shown;
+  p.progress = [&](const std::string& stage, double) {
+    if (stage == shown)
+      return;
+    if (!shown.empty())
+      progress.done();
+    shown = stage;
+    progress.stage(stage);
+  };
+  const pcl_ribbons::TiledResult r = computeAndWrite(q, files, source, p);
+  if (!shown.empty())
+    progress.done();
+  if (!q.writes())
+    return m; // rank 0 writes and reports
+  if (r.valid == 0)
+    throw Failure(no_finite_point,
+                  "no point has a frame: the cloud is degenerate (all points identical or on one "
+                  "line) or too sparse for k = " +
+                    std::to_string(po.k) + ".");
+  takeResult(r, source.origin(), m);
+  progress.detail(std::to_string(r.tiles) + " tiles of " + std::to_string(tile) + ", " +
+                  std::to_string(r.halo_points) + " halo points, " +
+                  std::to_string(r.cross_tile_links) + " links across tiles");
+  const auto t0 = std::chrono::steady_clock::now();
+  if (!q.out.stats.empty()) {
+    nlohmann::ordered_json params = parametersJson(q);
+    params["tile_size"] = tile;
+    nlohmann::ordered_json j = statsHead(q, m, std::move(params));
+    j["tiles"] = { { "tiles", r.tiles },
+                   { "halo_points", r.halo_points },
+                   { "halo_widenings", r.halo_widenings },
+                   { "claimed_links", r.claimed_links },
+                   { "cross_tile_links", r.cross_tile_links },
+                   { "inexact_points", r.inexact_points },
+                   { "links_to_strays", r.links_to_strays } };
+    j["timings_s"] = timingsJson(m.t, seconds(t0), seconds(t_start));
+    pcl_ribbons::writeFileAtomically(files.temporaryFor(q.out.stats), j.dump(2) + "\n");
+  }
+  m.written = files.commit();
+  m.total = seconds(t_start);
+  return m;
+}
+
+} // namespace ribbons_app::pcd_to_ribbons

@@ -1,0 +1,134 @@
+// The numbers by which ribbons are judged: lengths, steps over H_p, turning and u/v crossing
+// angles, and the float step against the spacing.
+#include <pcl_ribbons/ribbon_statistics.h>
+
+#include <algorithm>
+#include <cmath>
+#include <limits>
+#include <vector>
+
+namespace pcl_ribbons {
+
+namespace {
+
+double
+quantile(std::vector<float>& values, double q)
+{
+  if (values.empty())
+    return 0.0;
+  const auto k = static_cast<std::size_t>(q * static_cast<double>(values.size() - 1) + 0.5);
+  std::nth_element(values.begin(), values.begin() + k, values.end());
+  return values[k];
+}
+
+/** Unit tangent of a ribbon at position i: central difference, one-sided at the ends. */
+bool
+tangentAt(const RibbonView& r, std::size_t i, const RibbonGraph& g, Eigen::Vector3f& t)
+{
+  if (r.size() < 2)
+    return false;
+  const std::size_t a = i == 0 ? 0 : i - 1;
+  const std::size_t b = i + 1 == r.size() ? i : i + 1;
+  t = g.xyz[r[b]] - g.xyz[r[a]];
+  const float len = t.norm();
+  if (!(len > 0.f))
+    return false;
+  t /= len;
+  return true;
+}
+
+} // namespace
+
+RibbonStatistics
+computeRibbonStatistics(const RibbonSet& set, const RibbonGraph& g)
+{
+  g.checkSet(set);
+  RibbonStatistics s;
+  s.ribbons = set.size();
+  double sum_sq = 0.0, turning = 0.0;
+  std::size_t singletons = 0, turns = 0;
+  std::vector<float> steps;
+  steps.reserve(set.points.size());
+  for (std::size_t r = 0; r < set.size(); ++r) {
+    const RibbonView rib = set[r];
+    s.points += rib.size();
+    sum_sq += static_cast<double>(rib.size()) * static_cast<double>(rib.size());
+    singletons += rib.size() == 1;
+    for (std::size_t i = 0; i + 1 < rib.size(); ++i) {
+      const Eigen::Vector3f d = g.xyz[rib[i + 1]] - g.xyz[rib[i]];
+      if (g.scale[rib[i]] > 0.f)
+        steps.push_back(d.norm() / g.scale[rib[i]]);
+      if (i + 2 < rib.size()) {
+        const Eigen::Vector3f e = g.xyz[rib[i + 2]] - g.xyz[rib[i + 1]];
+        const double c = d.dot(e) / (static_cast<double>(d.norm()) * e.norm());
+        if (std::isfinite(c)) {
+          turning += std::acos(std::max(-1.0, std::min(1.0, c)));
+          ++turns;
+        }
+      }
+    }
+  }
+  if (s.ribbons > 0) {
+    s.mean_length = static_cast<double>(s.points) / static_cast<double>(s.ribbons);
+    s.weighted_mean_length = sum_sq / static_cast<double>(s.points);
+    s.singleton_fraction = static_cast<double>(singletons) / static_cast<double>(s.points);
+  }
+  s.step_over_h_median = quantile(steps, 0.5);
+  s.step_over_h_p95 = quantile(steps, 0.95);
+  s.turning_angle_deg_mean = turns > 0 ? turning / static_cast<double>(turns) * 180.0 / M_PI : 0.0;
+  return s;
+}
+
+double
+meanUVAbsCos(const RibbonSet& u, const RibbonSet& v, const RibbonGraph& g)
+{
+  g.checkSet(u);
+  g.checkSet(v);
+  double sum = 0.0;
+  std::size_t n = 0;
+  for (std::size_t p = 0; p < g.size(); ++p) {
+    if (p >= u.ribbon_of.size() || p >= v.ribbon_of.size() || u.ribbon_of[p] < 0 ||
+        v.ribbon_of[p] < 0)
+      continue;
+    Eigen::Vector3f tu, tv;
+    if (!tangentAt(u[u.ribbon_of[p]], u.position_of[p], g, tu) ||
+        !tangentAt(v[v.ribbon_of[p]], v.position_of[p], g, tv))
+      continue;
+    sum += std::abs(tu.dot(tv));
+    ++n;
+  }
+  return n > 0 ? sum / static_cast<double>(n) : 0.0;
+}
+
+double
+floatStepOverSpacing(float largest_abs_coordinate, std::vector<float> spacings)
+{
+  spacings.erase(std::remove_if(spacings.begin(),
+                                spacings.end(),
+                                [](float h) { return !(std::isfinite(h) && h > 0.f); }),
+                 spacings.end());
+  const float m = std::abs(largest_abs_coordinate);
+  if (spacings.empty() || !std::isfinite(m))
+    return 0.0;
+  const double step =
+    static_cast<double>(std::nextafter(m, std::numeric_limits<float>::infinity())) - m;
+  return step / quantile(spacings, 0.5);
+}
+
+double
+floatStepOverSpacing(const RibbonGraph& graph)
+{
+  // The largest coordinate of every node, the median spacing of at most 65,536 of them.
+  float largest = 0.f;
+  for (std::size_t p = 0; p < graph.size(); ++p)
+    if (graph.valid[p])
+      largest = std::max(largest, graph.xyz[p].cwiseAbs().maxCoeff());
+  const std::size_t stride = std::max<std::size_t>(1, graph.size() / 65536);
+  std::vector<float> spacings;
+  for (std::size_t p = 0; p < graph.size(); p += stride)
+    if (graph.valid[p])
+      spacings.push_back(graph.scale[p]);
+  return floatStepOverSpacing(largest, std::move(spacings));
+}
+
+} // namespace pcl_ribbons

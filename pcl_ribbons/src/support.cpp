@@ -1,0 +1,58 @@
+// What every part of the library shares: its errors, thread counts and large buffers.
+#include <pcl_ribbons/detail/large_buffers.h>
+#include <pcl_ribbons/errors.h>
+
+#include <algorithm>
+
+#ifdef _OPENMP
+#include <omp.h>
+#endif
+#if defined(__linux__)
+#include <sys/mman.h>
+
+#include "estimation/stages.h"
+#endif
+
+namespace pcl_ribbons {
+namespace detail {
+
+void
+throwInvalidInput(const std::string& what)
+{
+  throw InvalidInputError(what);
+}
+
+void
+adviseHugePages(const void* data, std::size_t bytes) noexcept
+{
+#if defined(__linux__) && defined(MADV_HUGEPAGE)
+  if (data == nullptr || bytes < large_buffer_bytes)
+    return;
+  constexpr std::uintptr_t huge = std::uintptr_t{ 2 } << 20;
+  const auto first = reinterpret_cast<std::uintptr_t>(data);
+  const std::uintptr_t begin = (first + huge - 1) & ~(huge - 1);
+  const std::uintptr_t end = (first + bytes) & ~(huge - 1);
+  if (end > begin)
+    (void)madvise(reinterpret_cast<void*>(begin), end - begin, MADV_HUGEPAGE);
+#else
+  (void)data;
+  (void)bytes;
+#endif
+}
+
+} // namespace detail
+
+int
+resolveThreadCount(thread_count requested)
+{
+#ifdef _OPENMP
+  if (requested == 0)
+    return std::max(1, omp_get_num_procs());
+  return static_cast<int>(std::min<thread_count>(requested, 1024));
+#else
+  (void)requested;
+  return 1;
+#endif
+}
+
+} // namespace pcl_ribbons

@@ -1,0 +1,423 @@
+// A tiled run's phases around the tiles (docs/design.md, "Tiles"): bounds, bins, nodes and
+// rounds; linking of the whole cloud; the rows written in row order through buckets on disk.
+#include "tiled_run.h"
+
+#include <algorithm>
+#include <cmath>
+#include <cstring>
+#include <limits>
+#include <numeric>
+
+#include "estimation/stages.h"
+#include "estimation/grid_knn.h"
+#include <pcl_ribbons/errors.h>
+
+namespace pcl_ribbons {
+namespace tiles {
+
+namespace {
+
+/** Tiles a run may have: 2 KB each for its sub-cells. */
+constexpr std::size_t max_tiles = std::size_t{ 1 } << 16;
+
+/**
+ * The nodes of a cloud that is one tile, as RibbonEstimation orders them (detail::spatialOrder
+ * over the records, in row order): positions, their rows, and the (node, row) of each later row
+ * of a point.
+ */
+void
+wholeCloudOrder(const std::vector<BinRecord>& recs,
+                std::vector<Eigen::Vector3f>& xyz,
+                std::vector<index_t>& row_of,
+                std::vector<std::pair<std::uint32_t, std::uint32_t>>& copies)
+{
+  detail::PointRows all;
+  resizeLarge(all.xyz, recs.size());
+  all.finite.assign(recs.size(), 1);
+  for (std::size_t i = 0; i < recs.size(); ++i)
+    all.xyz[i] = Eigen::Vector3f(recs[i].x, recs[i].y, recs[i].z);
+  std::vector<detail::DuplicateRow> duplicates;
+  const std::vector<index_t> order = detail::spatialOrder(all, &duplicates, &xyz);
+  std::vector<index_t> node_of(recs.size(), -1);
+  row_of.resize(order.size());
+  for (std::size_t i = 0; i < order.size(); ++i) {
+    row_of[i] = static_cast<index_t>(recs[static_cast<std::size_t>(order[i])].row);
+    node_of[static_cast<std::size_t>(order[i])] = static_cast<index_t>(i);
+  }
+  for (const auto& [later, first] : duplicates)
+    copies.emplace_back(static_cast<std::uint32_t>(node_of[static_cast<std::size_t>(first)]),
+                        recs[static_cast<std::size_t>(later)].row);
+}
+
+} // namespace
+
+TiledRun::TiledRun(PointSource& source, const TiledParams& params, TiledRibbonWriter& writer)
+  : source_(source)
+  , params_(params)
+  , est_(params.estimation)
+  , writer_(writer)
+  , report_{ params }
+{
+  if (!(params.tile_size > 0.0) || !std::isfinite(params.tile_size))
+    detail::throwInvalidInput("computeTiledRibbons: the tile size must be a positive number.");
+  if (est_.k < 1 || est_.wide_k < 0)
+    detail::throwInvalidInput("computeTiledRibbons: k must be at least 1 and wide_k at least 0.");
+  if (est_.radius > 0.0)
+    detail::throwInvalidInput("computeTiledRibbons: tiles search k nearest, not a radius.");
+  if (est_.field == DirectionField::input)
+    detail::throwInvalidInput("computeTiledRibbons: a PointSource gives no direction field to "
+                              "follow (DirectionField::input).");
+  if (!params.want_u && !params.want_v)
+    detail::throwInvalidInput("computeTiledRibbons: neither u- nor v-ribbons are asked for.");
+  threads_ = detail::resolveThreadCount(est_.threads);
+  ask_ = static_cast<std::size_t>(est_.searchedNeighbours());
+  result_.estimation.threads_used = threads_;
+  result_.estimation.searched = ask_;
+}
+
+TiledResult
+TiledRun::run()
+{
+  t0_ = std::chrono::steady_clock::now();
+  readBounds();
+  binPoints();
+  makeTiles();
+  assignRounds();
+  makeNodes();
+  result_.seconds_binning = seconds(t0_);
+
+  t0_ = std::chrono::steady_clock::now();
+  prepareRounds();
+  sampleCloud();
+  estimateTiles();
+  result_.seconds_estimation = seconds(t0_);
+  if (!keeps_output_)
+    return result_; // rank 0 links and writes
+  dropLinksToStrays();
+  linkWhole();
+  writeAll();
+  return result_;
+}
+
+/** 1. The bounds: the caller's pass, or one of our own. */
+void
+TiledRun::readBounds()
+{
+  report_("reading the bounds", 0.0);
+  if (params_.bounds) { // the caller's pass (the binning below checks the rows again)
+    result_.rows = params_.bounds->rows;
+    usable_ = params_.bounds->usable;
+    lo_ = params_.bounds->lo;
+    hi_ = params_.bounds->hi;
+  }
+  else
+    scanBounds(source_, result_.rows, usable_, lo_, hi_);
+  if (usable_ == 0)
+    detail::throwInvalidInput("computeTiledRibbons: the cloud has no finite point.");
+  if (result_.rows > static_cast<std::uint64_t>(std::numeric_limits<index_t>::max()))
+    detail::throwInvalidInput("computeTiledRibbons: the cloud has more rows than links can name "
+                              "(2^31 - 1).");
+  result_.points = usable_;
+  grid_.lo = lo_;
+  grid_.size = params_.tile_size;
+  for (int a = 0; a < 3; ++a) {
+    const double cells = std::floor((hi_[a] - lo_[a]) / grid_.size) + 1;
+    if (cells > double(1 << 21))
+      detail::throwInvalidInput("computeTiledRibbons: a tile size of " + number(params_.tile_size) +
+                                " cuts the cloud into more " + "than 2^21 tiles along an axis.");
+    grid_.dims[a] = static_cast<std::int64_t>(cells);
+  }
+}
+
+/** 1. The points binned into tiles on disk, each tile's records in row order. */
+void
+TiledRun::binPoints()
+{
+  bins_file_ = std::make_unique<ScratchFile>(params_.work_dir);
+  bins_ = std::make_unique<Spill<BinRecord>>(*bins_file_, 0, std::size_t{ 16 } << 10);
+  constexpr std::size_t block = std::size_t{ 1 } << 16;
+  std::vector<float> xyz(3 * block);
+  source_.rewind();
+  std::uint32_t row = 0;
+  for (std::size_t n; (n = source_.read(xyz.data(), block)) > 0;) {
+    for (std::size_t i = 0; i < n; ++i, ++row) {
+      const float* p = &xyz[3 * i];
+      if (!detail::usablePoint(p[0], p[1], p[2]))
+        continue;
+      const std::uint64_t key = Grid::key(grid_.coord(p[0], p[1], p[2]));
+      auto [it, fresh] = slot_of_.emplace(key, slot_key_.size());
+      if (fresh) {
+        if (slot_key_.size() == max_tiles)
+          detail::throwInvalidInput(
+            "computeTiledRibbons: a tile size of " + number(params_.tile_size) +
+            " puts points into more than 65536 tiles; choose larger tiles.");
+        bins_->addKey();
+        slot_key_.push_back(key);
+        slot_count_.push_back(0);
+      }
+      ++slot_count_[it->second];
+      bins_->add(it->second, BinRecord{ p[0], p[1], p[2], row });
+    }
+    report_("binning", double(row) / double(std::max<std::uint64_t>(1, result_.rows)));
+  }
+  if (row != result_.rows)
+    throw RibbonFileError("the cloud changed between two reads (" + std::to_string(result_.rows) +
+                          " rows, then " + std::to_string(row) + ").");
+  bins_->flushAll();
+}
+
+/** 2. The tiles in key order; their nodes will come tile after tile. */
+void
+TiledRun::makeTiles()
+{
+  std::vector<std::size_t> by_key(slot_key_.size());
+  std::iota(by_key.begin(), by_key.end(), 0);
+  std::sort(by_key.begin(), by_key.end(), [&](std::size_t a, std::size_t b) {
+    return slot_key_[a] < slot_key_[b];
+  });
+  tiles_.resize(by_key.size());
+  std::size_t next = 0;
+  for (std::size_t i = 0; i < by_key.size(); ++i) {
+    Tile& t = tiles_[i];
+    t.cell = slot_key_[by_key[i]];
+    t.first = next; // until the duplicates are dropped (makeNodes)
+    t.count = slot_count_[by_key[i]];
+    next += t.count;
+    tile_of_[t.cell] = i;
+  }
+  n_ = next;
+  result_.tiles = tiles_.size();
+  one_tile_ = tiles_.size() == 1;
+}
+
+/**
+ * 2. Rounds: breadth first over touching tiles from the fullest of each group (the depth), and
+ * within a depth by the parity of the tile's coordinates (eight colours: tiles of one colour
+ * never touch). Each tile but the first of a group starts from the frames of the tiles it touches
+ * that are done in earlier rounds, and of two touching tiles one is always done before the other:
+ * as if done one after the other, but the tiles of a round at once.
+ */
+void
+TiledRun::assignRounds()
+{
+  std::vector<std::size_t> order(tiles_.size());
+  std::iota(order.begin(), order.end(), 0);
+  std::stable_sort(order.begin(), order.end(), [&](std::size_t a, std::size_t b) {
+    return tiles_[a].count > tiles_[b].count;
+  });
+  std::vector<std::uint8_t> reached(tiles_.size(), 0);
+  std::vector<std::size_t> queue;
+  for (const std::size_t start : order) {
+    if (reached[start])
+      continue;
+    reached[start] = 1;
+    tiles_[start].round = 0;
+    queue.assign(1, start);
+    for (std::size_t head = 0; head < queue.size(); ++head) {
+      const std::size_t t = queue[head];
+      eachNeighbour(tiles_[t], 1, [&](std::size_t o) {
+        if (!reached[o]) {
+          reached[o] = 1;
+          tiles_[o].round = tiles_[t].round + 1;
+          queue.push_back(o);
+        }
+      });
+    }
+  }
+}
+
+/**
+ * 2. The nodes: each tile's points sorted along a Morton curve of the tile, the nodes
+ * [first, first + count), sub-cells of the tile ranges of them; a point's later rows (one tile
+ * holds them all) are not nodes but copies of its first row's node (RibbonGraph's rule).
+ */
+void
+TiledRun::makeNodes()
+{
+  resizeLarge(whole_.xyz, n_);
+  resizeLarge(row_of_, n_);
+  std::vector<BinRecord> recs;
+  std::size_t next = 0;
+  for (Tile& t : tiles_) {
+    bins_->read(slot_of_.at(t.cell), recs);
+    if (one_tile_) {
+      wholeCloudOrder(recs, whole_.xyz, row_of_, copies_);
+      t.first = 0;
+      t.count = whole_.xyz.size();
+      t.sub.fill(static_cast<std::uint32_t>(t.count)); // one sub-cell holds every node
+      t.sub[0] = 0;
+      next = t.count;
+      continue;
+    }
+    orderTile(t, recs, next);
+  }
+  n_ = next;
+  whole_.xyz.resize(n_);
+  row_of_.resize(n_);
+  usable_ = n_; // the points, each once
+  result_.estimation.points = n_;
+  std::sort(copies_.begin(), copies_.end());
+  result_.duplicates = copies_.size();
+}
+
+/** One tile's nodes from its records (makeNodes), from node `next` on. */
+void
+TiledRun::orderTile(Tile& t, const std::vector<BinRecord>& recs, std::size_t& next)
+{
+  const Eigen::Vector3d tlo = grid_.tileLo(t.cell);
+  const double scale = double(1 << 21) / grid_.size;
+  std::vector<std::pair<std::uint64_t, std::uint32_t>> keyed(recs.size());
+  for (std::size_t i = 0; i < recs.size(); ++i) {
+    std::uint64_t key = 0;
+    const double p[3] = { recs[i].x, recs[i].y, recs[i].z };
+    for (int a = 0; a < 3; ++a) {
+      const auto q =
+        static_cast<std::uint64_t>(std::clamp((p[a] - tlo[a]) * scale, 0.0, double((1 << 21) - 1)));
+      key |= detail::spreadBits(q) << a;
+    }
+    keyed[i] = { key, static_cast<std::uint32_t>(i) };
+  }
+  std::sort(keyed.begin(), keyed.end());
+  // Equal points have equal keys, and within equal keys the records come in row order: each
+  // later row of a point is marked with the position of its first.
+  std::vector<std::uint32_t> first_of; // per record in key order: its point's first copy
+  detail::firstCopies(
+    keyed.size(),
+    [&](std::size_t i, std::size_t j) { return keyed[i].first == keyed[j].first; },
+    [&](std::size_t i) {
+      const BinRecord& r = recs[keyed[i].second];
+      return Eigen::Vector3f(r.x, r.y, r.z);
+    },
+    first_of);
+  t.first = next;
+  t.sub.fill(0);
+  std::vector<std::size_t> node_at(keyed.size());
+  std::size_t kept = 0;
+  for (std::size_t i = 0; i < keyed.size(); ++i) {
+    const BinRecord& r = recs[keyed[i].second];
+    if (first_of[i] != i) {
+      copies_.emplace_back(static_cast<std::uint32_t>(node_at[first_of[i]]), r.row);
+      continue;
+    }
+    node_at[i] = t.first + kept;
+    whole_.xyz[t.first + kept] = Eigen::Vector3f(r.x, r.y, r.z);
+    row_of_[t.first + kept] = static_cast<index_t>(r.row);
+    ++kept;
+    ++t.sub[(keyed[i].first >> (63 - 3 * sub_bits)) + 1];
+  }
+  t.count = kept;
+  next += kept;
+  for (std::size_t s = 0; s < subs; ++s)
+    t.sub[s + 1] += t.sub[s];
+}
+
+/**
+ * 4. A link to a point without a frame: a halo point that one tile framed and its own tile found
+ * a stray (or the other way round). In one piece no link names such a point.
+ */
+void
+TiledRun::dropLinksToStrays()
+{
+  for (std::size_t node = 0; node < n_; ++node)
+    for (std::vector<index_t>* l : { &whole_.left, &whole_.right, &whole_.up, &whole_.down }) {
+      index_t& q = (*l)[node];
+      if (whole_.valid[node] && !whole_.valid[static_cast<std::size_t>(q)]) {
+        q = static_cast<index_t>(node);
+        ++result_.links_to_strays;
+      }
+    }
+}
+
+/** 4. Ribbons over the whole cloud (Alg. 2, §3.2.2) and their statistics. */
+void
+TiledRun::linkWhole()
+{
+  t0_ = std::chrono::steady_clock::now();
+  report_("linking ribbons", 0.0);
+  result_.has_u = params_.want_u;
+  result_.has_v = params_.want_v;
+  if (params_.want_u) {
+    u_ = detail::linkRibbonsOnLinks(whole_, RibbonDirection::u, params_.linker);
+    result_.u = computeRibbonStatistics(u_, whole_);
+  }
+  if (params_.want_v) {
+    v_ = detail::linkRibbonsOnLinks(whole_, RibbonDirection::v, params_.linker);
+    result_.v = computeRibbonStatistics(v_, whole_);
+  }
+  if (params_.want_u && params_.want_v)
+    result_.uv_abs_cos = meanUVAbsCos(u_, v_, whole_);
+  result_.estimation.float_step = floatStepOverSpacing(whole_);
+  // The links stay for the rows (a later tile may have changed a done tile's): 16 bytes a point.
+  final_links_[0] = std::move(whole_.left);
+  final_links_[1] = std::move(whole_.right);
+  final_links_[2] = std::move(whole_.up);
+  final_links_[3] = std::move(whole_.down);
+  whole_ = RibbonGraph{};
+  for (std::size_t node = 0; node < n_; ++node) {
+    const auto own = tileOfNode(node);
+    for (const auto& l : final_links_) {
+      const auto q = static_cast<std::size_t>(l[node]);
+      result_.cross_tile_links += q != node && tileOfNode(q) != own;
+    }
+  }
+  for (RibbonSet* s : { &u_, &v_ }) {
+    std::vector<index_t>().swap(s->ribbon_of);
+    std::vector<index_t>().swap(s->position_of);
+  }
+  result_.seconds_linking = seconds(t0_);
+}
+
+/** 5. The rows in row order, bucket after bucket; then the ribbons. */
+void
+TiledRun::writeAll()
+{
+  t0_ = std::chrono::steady_clock::now();
+  report_("writing", 0.0);
+  const float nan = std::numeric_limits<float>::quiet_NaN();
+  writer_.begin(result_.rows, u_.size() + v_.size());
+  std::vector<OutRecord> recs;
+  std::vector<FrameRow> out_rows;
+  for (std::size_t b = 0; b < buckets_; ++b) {
+    const std::size_t first = b * bucket_rows;
+    const std::size_t count = std::min<std::size_t>(bucket_rows, result_.rows - first);
+    out_rows.resize(count);
+    for (std::size_t i = 0; i < count; ++i) {
+      // A row without a node (not finite), as RibbonEstimation writes it.
+      FrameRow& f = out_rows[i];
+      f.x = f.y = f.z = nan;
+      for (int c = 0; c < 3; ++c)
+        f.normal[c] = f.u[c] = f.v[c] = nan;
+      f.scale = f.curvature = nan;
+      f.left = f.right = f.up = f.down = static_cast<index_t>(first + i);
+      f.valid = f.oriented = 0;
+    }
+    out_->read(b, recs);
+    for (const OutRecord& o : recs) {
+      FrameRow f = o.f;
+      f.left = row_of_[final_links_[0][o.node]];
+      f.right = row_of_[final_links_[1][o.node]];
+      f.up = row_of_[final_links_[2][o.node]];
+      f.down = row_of_[final_links_[3][o.node]];
+      if (!f.valid) // without a frame, a point's later row links to itself, as the first does
+        f.left = f.right = f.up = f.down = static_cast<index_t>(o.row);
+      out_rows[o.row - first] = f;
+    }
+    writer_.frames(out_rows.data(), count);
+    report_("writing", double(b + 1) / double(buckets_ + 1));
+  }
+  std::vector<index_t> ribbon_rows;
+  for (const RibbonSet* s : { &u_, &v_ })
+    for (std::size_t r = 0; r < s->size(); ++r) {
+      const RibbonView rib = (*s)[r];
+      ribbon_rows.resize(rib.size());
+      for (std::size_t i = 0; i < rib.size(); ++i)
+        ribbon_rows[i] = row_of_[rib[i]];
+      writer_.ribbon(s->direction, ribbon_rows.data(), ribbon_rows.size());
+    }
+  writer_.commit();
+  result_.seconds_writing = seconds(t0_);
+  report_("writing", 1.0);
+}
+
+} // namespace tiles
+} // namespace pcl_ribbons

@@ -1,0 +1,169 @@
+// Internal to the tiles: one run of computeTiledRibbons (docs/design.md, "Tiles"). Its steps are
+// the run's phases: bounds, bins, nodes and rounds, the cloud's samples, the tiles round after
+// round (each running the estimation's stage list over its core and halo), linking over the
+// whole cloud, the rows written in row order.
+#pragma once
+
+#include <chrono>
+#include <cstdint>
+#include <memory>
+#include <unordered_map>
+#include <utility>
+#include <vector>
+
+#include <pcl_ribbons/detail/stage_list.h>
+#include <pcl_ribbons/ribbon_graph.h>
+#include <pcl_ribbons/tiled_ribbons.h>
+
+#include "tile_records.h"
+
+namespace pcl_ribbons {
+namespace tiles {
+
+/** (squared distance, node) of a search in the whole cloud. */
+using Found = std::vector<std::pair<float, std::uint32_t>>;
+
+/** What a tile's neighbour stage loaded besides its core. */
+struct Halo
+{
+  std::vector<index_t> nodes;          ///< nodes of the halo, after the core's rows
+  std::vector<std::uint8_t> from_done; ///< per halo node: its tile is done (final frame)
+  std::uint64_t inexact = 0;           ///< core rows whose neighbours are not certain
+  std::size_t widenings = 0;
+};
+
+class TiledRun
+{
+public:
+  TiledRun(PointSource& source, const TiledParams& params, TiledRibbonWriter& writer);
+  TiledResult run();
+
+private:
+  // 1. Bounds and bins.
+  void readBounds();
+  void binPoints();
+  // 2. Tiles, their rounds and their nodes.
+  void makeTiles();
+  template<typename F>
+  void eachNeighbour(const Tile& t, std::int64_t reach, F&& f) const;
+  void assignRounds();
+  void makeNodes();
+  void orderTile(Tile& t, const std::vector<BinRecord>& recs, std::size_t& next);
+  // 3. The tiles round after round.
+  void prepareRounds();
+  std::size_t tileOfNode(std::size_t node) const;
+  double tileReach(std::size_t t);
+  Found nearestInWhole(std::size_t node, double radius, std::size_t ask_n) const;
+  void sampleCloud();
+  double farIfCut(const detail::NeighbourTable& table,
+                  const detail::PointRows& rows,
+                  std::size_t r,
+                  const Eigen::Vector3d& blo,
+                  const Eigen::Vector3d& bhi) const;
+  detail::NeighbourTable haloSearch(std::size_t ti, detail::StageContext& ctx, Halo& halo);
+  double loadHalo(std::size_t ti,
+                  detail::StageContext& ctx,
+                  Halo& halo,
+                  detail::NeighbourTable& table,
+                  std::vector<std::size_t>& inexact_rows);
+  void searchOwnRows(std::size_t ti,
+                     double h,
+                     const std::vector<std::size_t>& inexact_rows,
+                     detail::StageContext& ctx,
+                     Halo& halo,
+                     detail::NeighbourTable& table);
+  void searchOnTheirOwn(const Tile& tile,
+                        std::size_t core,
+                        double reach,
+                        const std::vector<std::size_t>& few,
+                        detail::PointRows& rows,
+                        Halo& halo,
+                        detail::NeighbourTable& table);
+  void finishedFrames(const Tile& tile, const Halo& halo, detail::StageContext& ctx);
+  void computeTile(std::size_t ti, std::vector<char>& bytes);
+  void appendRecords(std::size_t ti,
+                     const detail::StageContext& ctx,
+                     const Halo& halo,
+                     const std::vector<Claim>& claims,
+                     std::vector<char>& bytes) const;
+  void estimateTiles();
+  void applyRound(const std::vector<char>& bytes);
+  void applyRecords(std::size_t ti, const TileHeader& head, const char* at);
+  void applyClaims(const TileHeader& head, const char* at);
+  // 4. Ribbons over the whole cloud; 5. the rows and ribbons written.
+  void dropLinksToStrays();
+  void linkWhole();
+  void writeAll();
+
+  PointSource& source_;
+  const TiledParams& params_;
+  const EstimationParams& est_;
+  TiledRibbonWriter& writer_;
+  Reporter report_;
+  int threads_ = 1;
+  std::size_t ask_ = 0; ///< neighbours a search returns
+  TiledResult result_;
+  std::chrono::steady_clock::time_point t0_;
+
+  std::uint64_t usable_ = 0;
+  Eigen::Vector3d lo_, hi_;
+  Grid grid_;
+  std::unique_ptr<ScratchFile> bins_file_;
+  std::unique_ptr<Spill<BinRecord>> bins_;
+  std::unordered_map<std::uint64_t, std::size_t> slot_of_; ///< tile key -> bin, in order met
+  std::vector<std::uint64_t> slot_key_, slot_count_;
+
+  std::vector<Tile> tiles_;
+  std::unordered_map<std::uint64_t, std::size_t> tile_of_; ///< key -> tile
+  /** One tile holds the whole cloud: it runs as RibbonEstimation does, the one piece's bytes. */
+  bool one_tile_ = false;
+  std::size_t n_ = 0; ///< nodes
+  RibbonGraph whole_; ///< positions, links, valid, H_p: what the linking and statistics need
+  std::vector<index_t> row_of_;
+  /** A point's later rows (the same x, y, z): (node, row), by node. */
+  std::vector<std::pair<std::uint32_t, std::uint32_t>> copies_;
+
+  Eigen::Vector3f centre_;
+  std::unique_ptr<ScratchFile> frames_file_, out_file_;
+  static constexpr std::size_t bucket_rows = std::size_t{ 1 } << 20;
+  std::size_t buckets_ = 0;
+  std::unique_ptr<Spill<OutRecord>> out_;
+  std::vector<std::size_t> schedule_;
+  std::vector<std::size_t> firsts_;
+  /** Each tile's typical distance to its ask-th nearest, made once (-1: not yet). */
+  std::vector<double> reach_of_;
+  double cloud_median_ = 0.0;
+  detail::DepthSteps depth_steps_;
+  Eigen::Vector3f sensor_origin_, sensor_axis_;
+  bool keeps_output_ = true;
+  std::size_t tiles_done_ = 0;
+  std::uint64_t two_sampled_ = 0;
+  std::vector<float> two_apart_; ///< the tiles' two-layer separations, in tile order
+  RibbonSet u_, v_;
+  /** The final links, kept for the rows once the graph is gone: Left, Right, Up, Down. */
+  std::vector<index_t> final_links_[4];
+};
+
+/** f(tile) for the tiles within `reach` cells of t, t itself not. */
+template<typename F>
+inline void
+TiledRun::eachNeighbour(const Tile& t, std::int64_t reach, F&& f) const
+{
+  const auto c = Grid::coordOf(t.cell);
+  for (std::int64_t z = std::max<std::int64_t>(0, c[2] - reach);
+       z <= std::min(grid_.dims[2] - 1, c[2] + reach);
+       ++z)
+    for (std::int64_t y = std::max<std::int64_t>(0, c[1] - reach);
+         y <= std::min(grid_.dims[1] - 1, c[1] + reach);
+         ++y)
+      for (std::int64_t x = std::max<std::int64_t>(0, c[0] - reach);
+           x <= std::min(grid_.dims[0] - 1, c[0] + reach);
+           ++x) {
+        const auto it = tile_of_.find(Grid::key({ x, y, z }));
+        if (it != tile_of_.end() && it->second != static_cast<std::size_t>(&t - tiles_.data()))
+          f(it->second);
+      }
+}
+
+} // namespace tiles
+} // namespace pcl_ribbons
