@@ -674,6 +674,59 @@ TEST(PcdToRibbons, LodBeyondTheLevelsIsRefused)
   expectRefused(test_clouds::dataPath("bunny.pcd") + " --lod 9", 2, "--lod: Value 9 not in range");
 }
 
+/**
+ * The ribbons file of `input` in one piece and with tiles larger than the cloud, and the tiled
+ * run's statistics.
+ */
+std::pair<std::string, std::string>
+wholeAndOneTile(const TempDir& dir, const std::string& input, nlohmann::json& j)
+{
+  const std::string whole = dir.path("whole.ply"), tiled = dir.path("one_tile.ply"),
+                    stats = dir.path("one_tile.json");
+  ToolRun r = tool(input + " -o " + whole);
+  EXPECT_EQ(r.code, 0) << r.err;
+  r = tool(input + " --tile-size 1000 -o " + tiled + " --stats " + stats);
+  EXPECT_EQ(r.code, 0) << r.err;
+  std::ifstream js(stats);
+  j = nlohmann::json::parse(js);
+  return { fileText(whole), fileText(tiled) };
+}
+
+TEST(PcdToRibbons, OneTileWritesTheOnePiecesBytes)
+{
+  // The whole cloud is one tile: the same stage list with the whole cloud's scope. Strays, a
+  // repeated point and a NaN row, all of which a tile's own order and medians would treat
+  // otherwise.
+  const TempDir dir;
+  auto cloud = quality_clouds::withStrays(
+    *quality_clouds::randomResampling(test_clouds::dataPath("bun_zipper.ply"), 30000, 4), 0.01);
+  cloud->push_back((*cloud)[17]);
+  cloud->push_back(pcl::PointXYZ(std::numeric_limits<float>::quiet_NaN(), 0.f, 0.f));
+  const std::string input = dir.path("dusty.pcd");
+  ASSERT_EQ(pcl::io::savePCDFileBinary(input, *cloud), 0);
+  nlohmann::json j;
+  const auto [whole, tiled] = wholeAndOneTile(dir, input, j);
+  EXPECT_EQ(j["tiles"]["tiles"].get<int>(), 1);
+  EXPECT_GT(j["strays"].get<int>(), 0);
+  EXPECT_FALSE(whole.empty());
+  EXPECT_TRUE(whole == tiled) << "one tile wrote other ribbons than one piece";
+}
+
+TEST(PcdToRibbons, OneTileMendsDepthStepsAsOnePieceDoes)
+{
+  const TempDir dir;
+  const auto scan =
+    quality_clouds::quantisedSingleViewScan(test_clouds::dataPath("bun_zipper.ply"));
+  const std::string input = dir.path("quantised.pcd");
+  ASSERT_EQ(pcl::io::savePCDFileBinary(input, *scan), 0);
+  nlohmann::json j;
+  const auto [whole, tiled] = wholeAndOneTile(dir, input, j);
+  EXPECT_EQ(j["tiles"]["tiles"].get<int>(), 1);
+  EXPECT_GT(j["depth_steps"]["mended"].get<int>(), 0);
+  EXPECT_FALSE(whole.empty());
+  EXPECT_TRUE(whole == tiled) << "one tile wrote other ribbons than one piece";
+}
+
 TEST(PcdToRibbons, TiledRunWritesRibbonsThatLoadBackTheSameForAnyThreadCount)
 {
   // A binary PCD (read a block at a time) of bun_zipper's vertices, three times over with a
