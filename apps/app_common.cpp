@@ -79,12 +79,27 @@ Progress::detail(const std::string& what) const
 
 std::size_t current_points = 0;
 
+namespace {
+
+/** The bytes a point and a neighbour slot take at most: chosen as measured: docs/tuning.md. */
+constexpr long double bytes_a_point = 600.0L, bytes_a_neighbour = 8.0L;
+
+} // namespace
+
+double
+onePieceBytes(std::uint64_t points, std::uint64_t point_bytes, const PipelineOptions& po)
+{
+  const long double neighbours = static_cast<long double>(std::max(po.k, po.wide_k));
+  return static_cast<double>(static_cast<long double>(points) *
+                             (bytes_a_point + bytes_a_neighbour * neighbours + point_bytes));
+}
+
 void
 checkMemory(std::size_t points, std::size_t file_bytes, std::size_t neighbours)
 {
-  // The bytes a point and a neighbour slot take at most: chosen as measured: docs/tuning.md.
-  const long double need = static_cast<long double>(points) * (600.0L + 8.0L * neighbours) +
-                           static_cast<long double>(file_bytes);
+  const long double need =
+    static_cast<long double>(points) * (bytes_a_point + bytes_a_neighbour * neighbours) +
+    static_cast<long double>(file_bytes);
   long double available = 0;
   std::ifstream meminfo("/proc/meminfo");
   std::string key;

@@ -50,6 +50,13 @@ extern std::size_t current_points;
  */
 void checkMemory(std::size_t points, std::size_t file_bytes, std::size_t neighbours);
 
+struct PipelineOptions;
+/**
+ * What a run in one piece of `points` points of `point_bytes` each needs at its peak: the loaded
+ * cloud and the estimation over max(k, wide k) neighbours (checkMemory's rule).
+ */
+double onePieceBytes(std::uint64_t points, std::uint64_t point_bytes, const PipelineOptions& po);
+
 /** A failure the user can act on: one sentence, and the exit code to leave with. */
 class Failure : public std::runtime_error
 {

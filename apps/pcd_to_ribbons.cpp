@@ -98,6 +98,7 @@ main(int argc, char** argv)
     if (code >= 0)
       return code;
     pcl::console::setVerbosityLevel(q.verbose ? pcl::console::L_WARN : pcl::console::L_ALWAYS);
+    tileWhereNeeded(q);
     try {
       report(q, q.tile_size >= 0.0 ? runTiled(q, files) : run(q, files));
     } catch (const pcl_ribbons::RibbonFileError& e) {

@@ -32,7 +32,9 @@ struct Request
   int width = 800, height = 800;
   /** Tiles (docs/design.md, "Tiles"): < 0 one piece; 0 a size from `memory_gb`; > 0 the edge. */
   double tile_size = -1.0;
-  double memory_gb = 0.0; ///< 0: half the memory available
+  double memory_gb = 0.0; ///< 0: half the memory available (memoryBudget)
+  /** The run tiles itself: the one piece would need more than the memory budget. */
+  bool automatic_tiles = false;
   std::string temp_dir;
   /** INPUT is a ribbons PLY (`-o` of an earlier run, tiled or not): drawn as it is. */
   bool ribbons_input = false;
@@ -70,6 +72,16 @@ endsWith(const std::string& s, const std::string& tail)
 
 /** Parses and checks the command line; returns -1 to go on, or the exit code (request.cpp). */
 int parse(int argc, char** argv, Request& q, OutputFiles& files);
+
+/** The bytes a run may use: --memory, or half of what is available (tiled_run.cpp). */
+double memoryBudget(const Request& q);
+
+/**
+ * Without --tile-size: where the one piece would need more than memoryBudget and everything asked
+ * for can be made in tiles, the run is tiled (tile_size 0, automatic_tiles) and says so in one
+ * line (tiled_run.cpp).
+ */
+void tileWhereNeeded(Request& q);
 
 /**
  * Reads, estimates, links, decimates, draws and writes; every output goes to its temporary in

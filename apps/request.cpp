@@ -50,8 +50,9 @@ parse(int argc, char** argv, Request& q, OutputFiles& files)
   app
     .add_option("--memory",
                 q.memory_gb,
-                "GB the tiled run may use to choose --tile-size 0 (default: half the memory "
-                "available)")
+                "GB a run may use (default: half the memory available): a run that needs more in "
+                "one piece, and asks only for what tiles make (-o .ply, --stats), runs in tiles; "
+                "--tile-size 0 sizes the tiles from it")
     ->check(finiteRange(0.01, 1e6));
   app.add_option("--temp-dir",
                  q.temp_dir,

@@ -5,6 +5,7 @@
 #include <fstream>
 #include <memory>
 
+#include <sys/resource.h>
 #include <unistd.h>
 
 #include <pcl_ribbons/errors.h>
@@ -51,17 +52,22 @@ private:
   pcl_ribbons::PointSource& s_;
 };
 
-/** Half of MemAvailable (or of the machine's memory). */
+/** Half of MemAvailable (or of the machine's memory), and no more than the address-space limit. */
 double
 defaultMemoryBytes()
 {
   std::ifstream meminfo("/proc/meminfo");
   std::string key, unit;
-  double kb = 0;
+  double kb = 0, half = 0;
   while (meminfo >> key >> kb >> unit)
     if (key == "MemAvailable:")
-      return 0.5 * kb * 1024.0;
-  return 0.5 * static_cast<double>(::sysconf(_SC_PHYS_PAGES)) * ::sysconf(_SC_PAGESIZE);
+      half = 0.5 * kb * 1024.0;
+  if (half == 0)
+    half = 0.5 * static_cast<double>(::sysconf(_SC_PHYS_PAGES)) * ::sysconf(_SC_PAGESIZE);
+  struct rlimit lim;
+  if (::getrlimit(RLIMIT_AS, &lim) == 0 && lim.rlim_cur != RLIM_INFINITY)
+    half = std::min(half, 0.5 * static_cast<double>(lim.rlim_cur));
+  return half;
 }
 
 /** computeTiledRibbons, its refusals turned into the tool's exit codes. */
@@ -134,7 +140,7 @@ tiledParams(const Request& q,
   if (tile == 0.0) {
     progress.stage("choosing the tile size");
     const auto t0 = std::chrono::steady_clock::now();
-    const double memory = q.memory_gb > 0 ? q.memory_gb * 1e9 : defaultMemoryBytes();
+    const double memory = memoryBudget(q);
     tile = pcl_ribbons::automaticTileSize(source, memory, bounds);
     p.bounds = &bounds;
     t.load += seconds(t0); // two reads of the input, one of them the tiled run's first
@@ -270,6 +276,7 @@ runTiled(const Request& q, OutputFiles& files)
   if (!q.out.stats.empty()) {
     nlohmann::ordered_json params = parametersJson(q);
     params["tile_size"] = tile;
+    params["automatic_tiles"] = q.automatic_tiles;
     nlohmann::ordered_json j = statsHead(q, m, std::move(params));
     j["tiles"] = { { "tiles", r.tiles },
                    { "halo_points", r.halo_points },
@@ -284,6 +291,39 @@ runTiled(const Request& q, OutputFiles& files)
   m.written = files.commit();
   m.total = seconds(t_start);
   return m;
+}
+
+double
+memoryBudget(const Request& q)
+{
+  return q.memory_gb > 0 ? q.memory_gb * 1e9 : defaultMemoryBytes();
+}
+
+void
+tileWhereNeeded(Request& q)
+{
+  const PipelineOptions& po = q.shared.pipeline;
+  const bool tiles_can = q.out.png.empty() && q.out.svg.empty() && q.out.frames.empty() &&
+                         po.lod == 0 && !(po.radius > 0.0) && po.field == "paper" &&
+                         !(po.remove_outliers > 0.0) &&
+                         (q.out.ribbons.empty() || endsWith(q.out.ribbons, ".ply") ||
+                          endsWith(q.out.ribbons, ".PLY"));
+  if (q.tile_size >= 0.0 || q.ribbons_input || !tiles_can)
+    return;
+  const HeaderFacts facts = checkInput(q.input);
+  const double need = onePieceBytes(facts.points, facts.point_bytes, po);
+  const double budget = memoryBudget(q);
+  if (!(need > budget))
+    return;
+  q.tile_size = 0.0;
+  q.automatic_tiles = true;
+  if (!q.quiet)
+    std::printf("%llu points need about %.2f GB in one piece, more than the %.2f GB %s: making "
+                "the ribbons in tiles (--tile-size 0).\n",
+                static_cast<unsigned long long>(facts.points),
+                need / 1e9,
+                budget / 1e9,
+                q.memory_gb > 0 ? "--memory allows" : "at hand (half the memory available)");
 }
 
 } // namespace ribbons_app::pcd_to_ribbons

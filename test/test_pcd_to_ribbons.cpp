@@ -727,6 +727,42 @@ TEST(PcdToRibbons, OneTileMendsDepthStepsAsOnePieceDoes)
   EXPECT_TRUE(whole == tiled) << "one tile wrote other ribbons than one piece";
 }
 
+TEST(PcdToRibbons, ARunThatNeedsMoreThanItsMemoryTilesItself)
+{
+  const TempDir dir;
+  const std::string out = dir.path("auto.ply");
+  nlohmann::json j;
+  const std::string said =
+    toolReport(test_clouds::dataPath("bun_zipper.ply") + " --memory 0.01 -o " + out, j);
+  EXPECT_NE(said.find("in tiles (--tile-size 0)"), std::string::npos) << said;
+  EXPECT_TRUE(j["parameters"]["automatic_tiles"].get<bool>());
+  ASSERT_TRUE(j.contains("tiles"));
+  EXPECT_GT(j["tiles"]["tiles"].get<int>(), 1);
+  const pcl_ribbons::RibbonFileContents c = pcl_ribbons::loadRibbonsPLY(out);
+  EXPECT_EQ(c.graph.rows(), 35947u);
+  EXPECT_EQ(c.sets.size(), 2u);
+}
+
+TEST(PcdToRibbons, ARunAskingForWhatTilesCannotMakeStaysInOnePiece)
+{
+  const TempDir dir;
+  nlohmann::json j;
+  const std::string said = toolReport(
+    test_clouds::dataPath("bun_zipper.ply") + " --memory 0.01 --svg " + dir.path("p.svg"), j);
+  EXPECT_EQ(said.find("in tiles"), std::string::npos) << said;
+  EXPECT_FALSE(j.contains("tiles"));
+}
+
+TEST(PcdToRibbons, ARunWithinItsMemoryStaysInOnePiece)
+{
+  const TempDir dir;
+  nlohmann::json j;
+  const std::string said =
+    toolReport(test_clouds::dataPath("bun_zipper.ply") + " -o " + dir.path("one.ply"), j);
+  EXPECT_EQ(said.find("in tiles"), std::string::npos) << said;
+  EXPECT_FALSE(j.contains("tiles"));
+}
+
 TEST(PcdToRibbons, TiledRunWritesRibbonsThatLoadBackTheSameForAnyThreadCount)
 {
   // A binary PCD (read a block at a time) of bun_zipper's vertices, three times over with a
