@@ -106,7 +106,7 @@ parse(int argc, char** argv, Request& q, OutputFiles& files)
                           : !q.out.frames.empty()    ? "--frames"
                           : po.lod > 0               ? "--lod"
                           : po.radius > 0.0          ? "--radius"
-                          : po.field != "paper"      ? "--field"
+                          : po.field == "input"      ? "--field input"
                           : po.remove_outliers > 0.0 ? "--remove-outliers"
                                                      : nullptr;
     if (refused)

@@ -304,7 +304,7 @@ tileWhereNeeded(Request& q)
 {
   const PipelineOptions& po = q.shared.pipeline;
   const bool tiles_can = q.out.png.empty() && q.out.svg.empty() && q.out.frames.empty() &&
-                         po.lod == 0 && !(po.radius > 0.0) && po.field == "paper" &&
+                         po.lod == 0 && !(po.radius > 0.0) && po.field != "input" &&
                          !(po.remove_outliers > 0.0) &&
                          (q.out.ribbons.empty() || endsWith(q.out.ribbons, ".ply") ||
                           endsWith(q.out.ribbons, ".PLY"));

@@ -406,6 +406,44 @@ TEST(PcdToRibbons, FieldCurvatureWritesPrincipalCurvatures)
   EXPECT_NE(text.find("Name=\"k2\""), std::string::npos);
 }
 
+TEST(PcdToRibbons, FieldCurvatureInTilesFollowsTheOnePiecesField)
+{
+  // Each tile smooths the field over its core and halo: where the tiles are wider than the
+  // smoothing's reach, u is the one piece's.
+  const TempDir dir;
+  const std::string whole = dir.path("field_whole.ply"), tiled = dir.path("field_tiled.ply"),
+                    stats = dir.path("field_tiled.json");
+  const std::string input = test_clouds::dataPath("bun_zipper.ply") + " --field curvature";
+  ToolRun r = tool(input + " -o " + whole);
+  ASSERT_EQ(r.code, 0) << r.err;
+  r = tool(input + " --tile-size 0.05 -o " + tiled + " --stats " + stats);
+  ASSERT_EQ(r.code, 0) << r.err;
+  std::ifstream js(stats);
+  EXPECT_GE(nlohmann::json::parse(js)["tiles"]["tiles"].get<int>(), 8);
+  const pcl_ribbons::RibbonFileContents a = pcl_ribbons::loadRibbonsPLY(whole);
+  const pcl_ribbons::RibbonFileContents b = pcl_ribbons::loadRibbonsPLY(tiled);
+  ASSERT_EQ(a.graph.rows(), b.graph.rows());
+  std::size_t framed = 0, along = 0;
+  for (std::size_t row = 0; row < a.graph.rows(); ++row) {
+    const auto p = a.graph.node[row], q = b.graph.node[row];
+    if (p < 0 || q < 0 || !a.graph.valid[p] || !b.graph.valid[q])
+      continue;
+    ++framed;
+    along += std::abs(a.graph.u[p].dot(b.graph.u[q])) > std::cos(10.0 * M_PI / 180.0);
+  }
+  EXPECT_GT(framed, 35000u);
+  EXPECT_GT(static_cast<double>(along), 0.97 * static_cast<double>(framed));
+}
+
+TEST(PcdToRibbons, FieldInputInTilesIsRefused)
+{
+  const TempDir dir;
+  const ToolRun r = tool(test_clouds::dataPath("bun_zipper.ply") +
+                         " --field input --tile-size 0.05 -o " + dir.path("x.ply"));
+  EXPECT_EQ(r.code, 2) << r.err;
+  EXPECT_NE(r.err.find("--field input"), std::string::npos) << r.err;
+}
+
 TEST(PcdToRibbons, FieldInputFollowsTheFilesDirections)
 {
   // --field input: the file's dir_x dir_y dir_z, here 30 degrees off the circles of a cylinder.
@@ -826,7 +864,6 @@ TEST(PcdToRibbons, TiledRunRefusesWhatNeedsTheWholeCloud)
   for (const std::string& extra : { " --png " + png,
                                     " --lod 1 -o " + ply,
                                     " --frames " + dir.path("f.pcd"),
-                                    " --field curvature -o " + ply,
                                     " -o " + vtp }) {
     const ToolRun r = tool(input + " --tile-size 0.05" + extra);
     EXPECT_EQ(r.code, 2) << extra << ": " << r.err;
