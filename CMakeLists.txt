@@ -1,6 +1,6 @@
 cmake_minimum_required(VERSION 3.16)
 # C as well as C++: PCL's visualization config pulls VTK's, which needs the target MPI::MPI_C.
-project(pcl_ribbons VERSION 0.2.0 LANGUAGES C CXX)
+project(pcl_ribbons VERSION 0.3.0 LANGUAGES C CXX)
 
 option(BUILD_TESTING "Build the GoogleTest suite (ctest)" ON)
 option(PCL_RIBBONS_BUILD_RENDER

@@ -2,7 +2,7 @@
 <?xml-model href="http://download.ros.org/schema/package_format3.xsd" schematypens="http://www.w3.org/2001/XMLSchema"?>
 <package format="3">
   <name>pcl_ribbons</name>
-  <version>0.2.0</version>
+  <version>0.3.0</version>
   <description>
     Ribbons for the Point Cloud Library: turns an unorganized point cloud into long strips of
     points that follow consistently aligned local frames (Runions, Samavati, Prusinkiewicz,
