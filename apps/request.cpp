@@ -103,7 +103,6 @@ parse(int argc, char** argv, Request& q, OutputFiles& files)
   if (q.tile_size >= 0.0) {
     const char* refused = !q.out.png.empty()         ? "--png"
                           : !q.out.svg.empty()       ? "--svg"
-                          : !q.out.frames.empty()    ? "--frames"
                           : po.lod > 0               ? "--lod"
                           : po.radius > 0.0          ? "--radius"
                           : po.field == "input"      ? "--field input"
@@ -113,7 +112,8 @@ parse(int argc, char** argv, Request& q, OutputFiles& files)
       throw Failure(usage,
                     std::string(refused) +
                       " needs the whole cloud in memory: a tiled run (--tile-size) makes frames, "
-                      "links and ribbons and writes the ribbons (-o, .ply) and --stats only.");
+                      "links and ribbons and writes the ribbons (-o, .ply), --frames and --stats "
+                      "only.");
     if (!q.out.ribbons.empty() && !endsWith(q.out.ribbons, ".ply") &&
         !endsWith(q.out.ribbons, ".PLY"))
       throw Failure(usage,

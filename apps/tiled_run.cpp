@@ -1,9 +1,13 @@
 // pcd_to_ribbons' tiled run (--tile-size, and pcd_to_ribbons_mpi): ribbons in bounded memory.
 #include "pcd_to_ribbons.h"
 
+#include <algorithm>
 #include <cstdlib>
+#include <cstring>
 #include <fstream>
+#include <limits>
 #include <memory>
+#include <sstream>
 
 #include <sys/resource.h>
 #include <unistd.h>
@@ -184,6 +188,112 @@ struct LateWriter : pcl_ribbons::TiledRibbonWriter
   void commit() override { w->commit(); }
 };
 
+/**
+ * --frames of a tiled run: every row's frame as a binary PCD of x, y, z and the RibbonFrame
+ * fields (a tiled run reads positions only, so the input's other fields are not in it; k1, k2
+ * NaN). Coordinates relative to an origin are written back as doubles with it added. Made, like
+ * the PLY, when the rows come.
+ */
+struct FramesWriter
+{
+  OutputFiles& files;
+  const std::string& path;
+  Eigen::Vector3d origin;
+  Eigen::Vector3f viewpoint;
+  std::unique_ptr<pcl_ribbons::AtomicFile> file;
+  std::vector<char> block;
+
+  void begin(std::uint64_t rows)
+  {
+    file = std::make_unique<pcl_ribbons::AtomicFile>(files.temporaryFor(path));
+    const bool doubles = origin != Eigen::Vector3d::Zero();
+    std::ostringstream h;
+    h << "# .PCD v0.7 - Point Cloud Data file format\nVERSION 0.7\n"
+      << "FIELDS x y z normal_x normal_y normal_z u_x u_y u_z v_x v_y v_z scale curvature k1 k2 "
+         "left right up down valid oriented\n"
+      << "SIZE " << (doubles ? "8 8 8" : "4 4 4") << " 4 4 4 4 4 4 4 4 4 4 4 4 4 4 4 4 4 1 1\n"
+      << "TYPE F F F F F F F F F F F F F F F F I I I I U U\n"
+      << "COUNT 1 1 1 1 1 1 1 1 1 1 1 1 1 1 1 1 1 1 1 1 1 1\n"
+      << "WIDTH " << rows << "\nHEIGHT 1\n"
+      << "VIEWPOINT " << viewpoint.x() << ' ' << viewpoint.y() << ' ' << viewpoint.z()
+      << " 1 0 0 0\nPOINTS " << rows << "\nDATA binary\n";
+    file->write(h.str());
+  }
+  void frames(const pcl_ribbons::FrameRow* f, std::size_t n)
+  {
+    const bool doubles = origin != Eigen::Vector3d::Zero();
+    const std::size_t row_bytes = (doubles ? 24 : 12) + 17 * 4 + 2;
+    block.resize(n * row_bytes);
+    const float nan = std::numeric_limits<float>::quiet_NaN();
+    for (std::size_t i = 0; i < n; ++i) {
+      char* at = block.data() + i * row_bytes;
+      const auto put = [&at](const auto& v) {
+        std::memcpy(at, &v, sizeof v);
+        at += sizeof v;
+      };
+      const pcl_ribbons::FrameRow& r = f[i];
+      if (doubles) {
+        put(double(r.x) + origin.x());
+        put(double(r.y) + origin.y());
+        put(double(r.z) + origin.z());
+      }
+      else {
+        put(r.x);
+        put(r.y);
+        put(r.z);
+      }
+      for (const float* v : { r.normal, r.u, r.v })
+        for (int c = 0; c < 3; ++c)
+          put(v[c]);
+      put(r.scale);
+      put(r.curvature);
+      put(nan);
+      put(nan);
+      for (const pcl_ribbons::index_t l : { r.left, r.right, r.up, r.down })
+        put(l);
+      put(r.valid);
+      put(r.oriented);
+    }
+    file->write(block.data(), block.size());
+  }
+  void commit() { file->commit(); }
+};
+
+/** The tiled run's outputs: the ribbons PLY of -o and the frames PCD of --frames, each optional. */
+struct TiledOutputs : pcl_ribbons::TiledRibbonWriter
+{
+  std::unique_ptr<LateWriter> ply;
+  std::unique_ptr<FramesWriter> pcd;
+  void begin(std::uint64_t rows, std::uint64_t ribbons) override
+  {
+    if (ply)
+      ply->begin(rows, ribbons);
+    if (pcd)
+      pcd->begin(rows);
+  }
+  void frames(const pcl_ribbons::FrameRow* f, std::size_t n) override
+  {
+    if (ply)
+      ply->frames(f, n);
+    if (pcd)
+      pcd->frames(f, n);
+  }
+  void ribbon(pcl_ribbons::RibbonDirection d,
+              const pcl_ribbons::index_t* rib,
+              std::size_t n) override
+  {
+    if (ply)
+      ply->ribbon(d, rib, n);
+  }
+  void commit() override
+  {
+    if (ply)
+      ply->commit();
+    if (pcd)
+      pcd->commit();
+  }
+};
+
 /** The writer of a run that writes no ribbons: no -o, or a rank that does not write. */
 struct Nothing : pcl_ribbons::TiledRibbonWriter
 {
@@ -200,8 +310,15 @@ computeAndWrite(const Request& q,
                 pcl_ribbons::PointSource& source,
                 const pcl_ribbons::TiledParams& p)
 {
-  if (!q.out.ribbons.empty() && q.writes()) {
-    LateWriter writer(files, q.out.ribbons, source.origin());
+  if ((!q.out.ribbons.empty() || !q.out.frames.empty()) && q.writes()) {
+    TiledOutputs writer;
+    if (!q.out.ribbons.empty())
+      writer.ply = std::make_unique<LateWriter>(files, q.out.ribbons, source.origin());
+    if (!q.out.frames.empty()) {
+      const Eigen::Vector3f viewpoint =
+        (source.sensorOrigin().cast<double>() + source.origin()).cast<float>();
+      writer.pcd.reset(new FramesWriter{ files, q.out.frames, source.origin(), viewpoint, {}, {} });
+    }
     return computeTiled(source, p, writer, q.input);
   }
   Nothing nothing;
@@ -303,14 +420,18 @@ void
 tileWhereNeeded(Request& q)
 {
   const PipelineOptions& po = q.shared.pipeline;
-  const bool tiles_can = q.out.png.empty() && q.out.svg.empty() && q.out.frames.empty() &&
-                         po.lod == 0 && !(po.radius > 0.0) && po.field != "input" &&
-                         !(po.remove_outliers > 0.0) &&
-                         (q.out.ribbons.empty() || endsWith(q.out.ribbons, ".ply") ||
-                          endsWith(q.out.ribbons, ".PLY"));
-  if (q.tile_size >= 0.0 || q.ribbons_input || !tiles_can)
+  const bool tiles_can =
+    q.out.png.empty() && q.out.svg.empty() && po.lod == 0 && !(po.radius > 0.0) &&
+    po.field != "input" && !(po.remove_outliers > 0.0) &&
+    (q.out.ribbons.empty() || endsWith(q.out.ribbons, ".ply") || endsWith(q.out.ribbons, ".PLY"));
+  // The tiles' memory model (automaticTileSize's bytes a tile point) holds for neighbourhoods up
+  // to this size; beyond it a run stays in one piece and meets checkMemory.
+  constexpr int modelled_neighbours = 64;
+  if (q.tile_size >= 0.0 || q.ribbons_input || !tiles_can ||
+      std::max(po.k, po.wide_k) > modelled_neighbours)
     return;
   const HeaderFacts facts = checkInput(q.input);
+  current_points = facts.points;
   const double need = onePieceBytes(facts.points, facts.point_bytes, po);
   const double budget = memoryBudget(q);
   if (!(need > budget))

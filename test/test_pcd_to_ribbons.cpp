@@ -801,6 +801,41 @@ TEST(PcdToRibbons, ARunWithinItsMemoryStaysInOnePiece)
   EXPECT_FALSE(j.contains("tiles"));
 }
 
+TEST(PcdToRibbons, TiledFramesAreTheOnePiecesFrames)
+{
+  // A tile's halo gives each of its points the one piece's neighbours, so its H_p and its normal
+  // are the one piece's (the normal up to the sign Alg. 1 carries in from where it starts).
+  const TempDir dir;
+  const std::string whole = dir.path("frames_whole.pcd"), tiled = dir.path("frames_tiled.pcd"),
+                    stats = dir.path("frames_tiled.json");
+  const std::string input = test_clouds::dataPath("bun_zipper.ply");
+  ToolRun r = tool(input + " --frames " + whole);
+  ASSERT_EQ(r.code, 0) << r.err;
+  r = tool(input + " --tile-size 0.03 --frames " + tiled + " --stats " + stats);
+  ASSERT_EQ(r.code, 0) << r.err;
+  std::ifstream js(stats);
+  EXPECT_GE(nlohmann::json::parse(js)["tiles"]["tiles"].get<int>(), 8);
+  pcl::PointCloud<pcl_ribbons::RibbonFrame> a, b;
+  pcl::PointCloud<pcl::PointXYZ> pa, pb;
+  ASSERT_EQ(pcl::io::loadPCDFile(whole, a), 0);
+  ASSERT_EQ(pcl::io::loadPCDFile(tiled, b), 0);
+  ASSERT_EQ(pcl::io::loadPCDFile(whole, pa), 0);
+  ASSERT_EQ(pcl::io::loadPCDFile(tiled, pb), 0);
+  ASSERT_EQ(a.size(), b.size());
+  std::size_t framed = 0, same = 0;
+  for (std::size_t i = 0; i < a.size(); ++i) {
+    EXPECT_EQ(pa[i].getVector3fMap(), pb[i].getVector3fMap()) << i;
+    EXPECT_EQ(a[i].valid, b[i].valid) << i;
+    if (!a[i].valid || !b[i].valid)
+      continue;
+    ++framed;
+    same += a[i].scale == b[i].scale &&
+            std::abs(a[i].getNormalVector3fMap().dot(b[i].getNormalVector3fMap())) > 0.99999f;
+  }
+  EXPECT_GT(framed, 35000u);
+  EXPECT_EQ(same, framed);
+}
+
 TEST(PcdToRibbons, TiledRunWritesRibbonsThatLoadBackTheSameForAnyThreadCount)
 {
   // A binary PCD (read a block at a time) of bun_zipper's vertices, three times over with a
@@ -861,10 +896,7 @@ TEST(PcdToRibbons, TiledRunRefusesWhatNeedsTheWholeCloud)
   const std::string input = test_clouds::dataPath("bun_zipper.ply");
   const std::string png = dir.path("tiled.png"), ply = dir.path("tiled_bad.ply"),
                     vtp = dir.path("tiled.vtp");
-  for (const std::string& extra : { " --png " + png,
-                                    " --lod 1 -o " + ply,
-                                    " --frames " + dir.path("f.pcd"),
-                                    " -o " + vtp }) {
+  for (const std::string& extra : { " --png " + png, " --lod 1 -o " + ply, " -o " + vtp }) {
     const ToolRun r = tool(input + " --tile-size 0.05" + extra);
     EXPECT_EQ(r.code, 2) << extra << ": " << r.err;
     EXPECT_NE(r.err.find("tile"), std::string::npos) << r.err;
