@@ -48,11 +48,12 @@ parse(int argc, char** argv, Request& q, OutputFiles& files)
                 "\"Tiles\"); default: one piece")
     ->check(finiteRange(0, 1e30));
   app
-    .add_option("--memory",
-                q.memory_gb,
-                "GB a run may use (default: half the memory available): a run that needs more in "
-                "one piece, and asks only for what tiles make (-o .ply, --stats), runs in tiles; "
-                "--tile-size 0 sizes the tiles from it")
+    .add_option(
+      "--memory",
+      q.memory_gb,
+      "GB a run may use (default: half the memory available): a run that needs more in one "
+      "piece, and asks only for what tiles make (-o .ply, --frames, --stats), runs in tiles; "
+      "--tile-size 0 sizes the tiles from it")
     ->check(finiteRange(0.01, 1e6));
   app.add_option("--temp-dir",
                  q.temp_dir,
