@@ -112,6 +112,12 @@ nlohmann::ordered_json statsHead(const Request& q,
  */
 nlohmann::ordered_json timingsJson(const Timings& t, double statistics, double total);
 
+/**
+ * The camera a picture was drawn with, in the input's coordinates (`origin` added back): eye,
+ * focal point, up, the vertical view angle and the picture's size (stats_report.cpp).
+ */
+nlohmann::ordered_json cameraJson(const pcl_ribbons::Camera& camera, const Eigen::Vector3d& origin);
+
 /** The summary on stdout. */
 void report(const Request& q, const Made& m);
 

@@ -177,4 +177,22 @@ report(const Request& q, const Made& m)
     std::printf("  wrote %s\n", p.c_str());
 }
 
+nlohmann::ordered_json
+cameraJson(const pcl_ribbons::Camera& camera, const Eigen::Vector3d& origin)
+{
+  const auto point = [&](const Eigen::Vector3f& p) {
+    const Eigen::Vector3d q = p.cast<double>() + origin;
+    return nlohmann::ordered_json::array({ q.x(), q.y(), q.z() });
+  };
+  const Eigen::Vector3f& up = camera.up;
+  nlohmann::ordered_json j;
+  j["eye"] = point(camera.eye);
+  j["focal"] = point(camera.focal);
+  j["up"] = nlohmann::ordered_json::array({ up.x(), up.y(), up.z() });
+  j["view_angle_deg"] = camera.view_angle_deg;
+  j["orthographic"] = camera.orthographic;
+  j["size"] = nlohmann::ordered_json::array({ camera.width_px, camera.height_px });
+  return j;
+}
+
 } // namespace ribbons_app::pcd_to_ribbons

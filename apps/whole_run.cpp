@@ -1,6 +1,8 @@
 // pcd_to_ribbons on the whole cloud in memory: reads, estimates, links, decimates, draws, writes.
 #include "pcd_to_ribbons.h"
 
+#include <optional>
+
 #include <pcl_ribbons/files.h>
 #include <pcl_ribbons/ribbon_io.h>
 #include <pcl_ribbons/ribbon_render.h>
@@ -65,6 +67,7 @@ run(const Request& q, OutputFiles& files)
   }
   t.writing += seconds(t0);
 
+  std::optional<pcl_ribbons::Camera> drawn; // the pictures' camera, for the stats
   if (!q.out.png.empty() || !q.out.svg.empty()) {
     progress.stage("drawing");
     t0 = std::chrono::steady_clock::now();
@@ -80,6 +83,7 @@ run(const Request& q, OutputFiles& files)
       static_cast<float>(q.width) / static_cast<float>(q.height));
     camera.width_px = q.width;
     camera.height_px = q.height;
+    drawn = camera;
     if (!q.out.png.empty()) {
       pcl_ribbons::StrokeGeometry geometry;
       pcl_ribbons::buildStrokes(source, camera, style, geometry, po.threads);
@@ -107,6 +111,8 @@ run(const Request& q, OutputFiles& files)
   m.figures = figures(r);
   if (!q.out.stats.empty()) {
     nlohmann::ordered_json j = statsHead(q, m, parametersJson(q));
+    if (drawn)
+      j["camera"] = cameraJson(*drawn, full.origin);
     j["timings_s"] = timingsJson(t, seconds(t0), seconds(t_start));
     pcl_ribbons::writeFileAtomically(files.temporaryFor(q.out.stats), j.dump(2) + "\n");
   }

@@ -765,6 +765,33 @@ TEST(PcdToRibbons, OneTileMendsDepthStepsAsOnePieceDoes)
   EXPECT_TRUE(whole == tiled) << "one tile wrote other ribbons than one piece";
 }
 
+TEST(PcdToRibbons, TheStatsRecordThePicturesCamera)
+{
+  const TempDir dir;
+  nlohmann::json j;
+  toolReport(test_clouds::dataPath("bun_zipper.ply") + " --svg " + dir.path("p.svg") +
+               " --size 400x300 --azimuth 30",
+             j);
+  ASSERT_TRUE(j.contains("camera"));
+  const auto& c = j["camera"];
+  const Eigen::Vector3d eye(c["eye"][0], c["eye"][1], c["eye"][2]);
+  const Eigen::Vector3d focal(c["focal"][0], c["focal"][1], c["focal"][2]);
+  const Eigen::Vector3d up(c["up"][0], c["up"][1], c["up"][2]);
+  EXPECT_GT((eye - focal).norm(), 0.05); // the bunny is 0.15 across
+  EXPECT_NEAR(up.norm(), 1.0, 1e-5);
+  EXPECT_NEAR(std::abs(up.dot((eye - focal).normalized())), 0.0, 1e-4);
+  EXPECT_GT(c["view_angle_deg"].get<double>(), 0.0);
+  EXPECT_EQ(c["size"][0].get<int>(), 400);
+  EXPECT_EQ(c["size"][1].get<int>(), 300);
+}
+
+TEST(PcdToRibbons, WithoutAPictureTheStatsHaveNoCamera)
+{
+  nlohmann::json j;
+  toolReport(test_clouds::dataPath("bun_zipper.ply"), j);
+  EXPECT_FALSE(j.contains("camera"));
+}
+
 TEST(PcdToRibbons, ARunThatNeedsMoreThanItsMemoryTilesItself)
 {
   const TempDir dir;
