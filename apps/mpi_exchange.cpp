@@ -56,7 +56,8 @@ MpiExchange::allGather(const std::vector<char>& mine)
                    MPI_BYTE,
                    MPI_COMM_WORLD);
     for (std::size_t r = 0; r < sizes.size(); ++r)
-      std::memcpy(all.data() + offset[r] + done,
+      if (counts[r] > 0) // a rank with nothing this piece: no pointer for memcpy
+        std::memcpy(all.data() + offset[r] + done,
                   buffer.data() + displs[r],
                   static_cast<std::size_t>(counts[r]));
   }

@@ -478,6 +478,8 @@ struct RibbonPlyWriter::Impl
 
   void put(const void* data, std::size_t bytes)
   {
+    if (bytes == 0)
+      return; // an empty ribbon's data() may be null, which memcpy must not be given
     if (used + bytes > block.size()) {
       file->write(block.data(), used);
       used = 0;

@@ -268,7 +268,8 @@ FilePointSource::Impl::decompress(std::uint32_t packed, std::uint64_t unpacked)
     } catch (const RibbonFileError& e) {
       throw RibbonFileError("cannot decompress " + path + ": " + e.what());
     }
-    std::memmove(out.data(), out.data() + give, keep);
+    if (keep > 0)
+      std::memmove(out.data(), out.data() + give, keep);
     written += give;
     op = keep;
   };

@@ -16,6 +16,15 @@
 namespace pcl_ribbons {
 namespace detail {
 
+/** memcpy for buffers that may be empty: an empty vector's data() may be null, which memcpy must
+ *  never be given, even for zero bytes. */
+inline void
+copyBytes(void* to, const void* from, std::size_t bytes)
+{
+  if (bytes > 0)
+    std::memcpy(to, from, bytes);
+}
+
 /** A scratch file in the work directory, gone when this goes (or the process dies: unlinked). */
 class ScratchFile
 {

@@ -138,10 +138,10 @@ TiledRun::appendRecords(std::size_t ti,
     }
     std::memcpy(rec + r, &t, sizeof t);
   }
-  std::memcpy(bytes.data() + at + sizeof head + core * sizeof(TileRecord),
+  detail::copyBytes(bytes.data() + at + sizeof head + core * sizeof(TileRecord),
               claims.data(),
               claims.size() * sizeof(Claim));
-  std::memcpy(bytes.data() + at + sizeof head + core * sizeof(TileRecord) +
+  detail::copyBytes(bytes.data() + at + sizeof head + core * sizeof(TileRecord) +
                 claims.size() * sizeof(Claim),
               layers.apart.data(),
               layers.apart.size() * sizeof(float));
@@ -229,9 +229,9 @@ TiledRun::applyRecords(std::size_t ti, const TileHeader& head, const char* at)
     sizeof head + head.records * sizeof(TileRecord) + head.claims * sizeof(Claim);
   const std::size_t before = two_apart_.size();
   two_apart_.resize(before + head.two_layers);
-  std::memcpy(two_apart_.data() + before, at + (apart_at), head.two_layers * sizeof(float));
+  detail::copyBytes(two_apart_.data() + before, at + (apart_at), head.two_layers * sizeof(float));
   recs.resize(head.records);
-  std::memcpy(recs.data(), at + sizeof head, head.records * sizeof(TileRecord));
+  detail::copyBytes(recs.data(), at + sizeof head, head.records * sizeof(TileRecord));
   frec.resize(head.records);
   for (std::size_t r = 0; r < head.records; ++r) {
     const TileRecord& t = recs[r];
@@ -290,7 +290,7 @@ TiledRun::applyClaims(const TileHeader& head, const char* at)
 {
   std::vector<index_t>* whole_slot[4] = { &whole_.right, &whole_.left, &whole_.up, &whole_.down };
   std::vector<Claim> claims(head.claims);
-  std::memcpy(claims.data(),
+  detail::copyBytes(claims.data(),
               at + sizeof head + head.records * sizeof(TileRecord),
               head.claims * sizeof(Claim));
   for (const Claim& c : claims) {
