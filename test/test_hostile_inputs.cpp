@@ -20,68 +20,11 @@
 
 #include "temp_dir.h"
 #include "test_clouds.h"
+#include "tool_run.h"
 
 namespace {
 
-struct ToolRun
-{
-  int code;        ///< exit code, or -signal
-  std::string err; ///< stderr
-};
-
-ToolRun
-runCommand(const std::string& cmd)
-{
-  const TempDir scratch;
-  const std::string err_file = scratch.path("stderr.txt");
-  const int status = std::system((cmd + " >/dev/null 2>" + err_file).c_str());
-  std::ifstream in(err_file);
-  std::string err((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
-  if (WIFSIGNALED(status))
-    return { -WTERMSIG(status), err };
-  // The shell reports a child killed by a signal as 128 + signal.
-  const int code = WIFEXITED(status) ? WEXITSTATUS(status) : -1;
-  return { code > 128 ? -(code - 128) : code, err };
-}
-
-/** `bytes` written to the file `name` in the test's directory: its path. */
-std::string
-write(const TempDir& dir, const std::string& name, const std::string& bytes)
-{
-  const std::string p = dir.path(name);
-  std::ofstream(p, std::ios::binary) << bytes;
-  return p;
-}
-
-std::string
-read(const std::string& path)
-{
-  std::ifstream in(path, std::ios::binary);
-  return std::string((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
-}
-
-bool
-exists(const std::string& path)
-{
-  struct stat st;
-  return ::lstat(path.c_str(), &st) == 0;
-}
-
-/** Files in the test's directory whose names start with '.' (the tools' temporaries). */
-std::set<std::string>
-temporaries(const TempDir& dir)
-{
-  std::set<std::string> found;
-  if (DIR* d = ::opendir(dir.dir().c_str())) {
-    while (dirent* e = ::readdir(d)) {
-      const std::string n = e->d_name;
-      if (n.size() > 2 && n[0] == '.')
-        found.insert(n);
-    }
-    ::closedir(d);
-  }
-  return found;
-}
+using namespace tool_run;
 
 /** A small valid cloud: a bumpy 20 x 20 grid. */
 pcl::PointCloud<pcl::PointXYZ>
