@@ -9,6 +9,7 @@
 #include <fstream>
 
 #include <sys/resource.h>
+#include <sys/stat.h>
 #include <unistd.h>
 
 #include <pcl_ribbons/errors.h>
@@ -21,6 +22,89 @@ now()
   return std::chrono::duration<double>(std::chrono::steady_clock::now().time_since_epoch()).count();
 }
 
+std::string
+printable(const std::string& text)
+{
+  std::string out;
+  out.reserve(text.size());
+  const auto escaped = [&out](unsigned char c) {
+    char b[8];
+    std::snprintf(b, sizeof b, "\\x%02x", c);
+    out += b;
+  };
+  for (std::size_t i = 0; i < text.size();) {
+    const auto c = static_cast<unsigned char>(text[i]);
+    if (c < 0x80) {
+      if (c < 0x20 || c == 0x7f)
+        escaped(c);
+      else
+        out += static_cast<char>(c);
+      ++i;
+      continue;
+    }
+    // A whole UTF-8 sequence (shortest form, no surrogate) stays; C1 controls do not.
+    const std::size_t n =
+      c >= 0xf0 && c <= 0xf4 ? 4 : c >= 0xe0 && c < 0xf0 ? 3 : c >= 0xc2 && c < 0xe0 ? 2 : 0;
+    std::uint32_t cp = n == 2 ? c & 0x1fu : n == 3 ? c & 0x0fu : c & 0x07u;
+    bool whole = n > 0 && i + n <= text.size();
+    for (std::size_t k = 1; whole && k < n; ++k) {
+      const auto t = static_cast<unsigned char>(text[i + k]);
+      whole = (t & 0xc0) == 0x80;
+      cp = cp << 6 | (t & 0x3fu);
+    }
+    whole = whole && (n != 3 || cp >= 0x800) && (n != 4 || (cp >= 0x10000 && cp <= 0x10ffff)) &&
+            !(cp >= 0xd800 && cp <= 0xdfff) && !(cp >= 0x80 && cp <= 0x9f);
+    if (whole) {
+      out.append(text, i, n);
+      i += n;
+    } else {
+      escaped(c);
+      ++i;
+    }
+  }
+  return out;
+}
+
+std::string
+kindOfFile(unsigned mode)
+{
+  if (S_ISFIFO(mode))
+    return "a FIFO";
+  if (S_ISCHR(mode) || S_ISBLK(mode))
+    return "a device";
+  if (S_ISSOCK(mode))
+    return "a socket";
+  if (S_ISDIR(mode))
+    return "a directory";
+  return "a special file";
+}
+
+std::string
+number(double v)
+{
+  char b[32];
+  std::snprintf(b, sizeof b, "%g", v);
+  return b;
+}
+
+Failure
+noFrameFailure(double extent, int k, double radius)
+{
+  // Below this side, squared distances between floats underflow (docs/design.md, "Input").
+  constexpr double smallest_extent = 1e-18;
+  const std::string hood = radius > 0.0 ? "--radius " + number(radius) : "k = " + std::to_string(k);
+  if (extent == 0.0)
+    return Failure(no_finite_point, "no point has a frame: all the cloud's points are identical.");
+  if (extent < smallest_extent)
+    return Failure(no_finite_point,
+                   "no point has a frame: the cloud spans only " + number(extent) +
+                     " units, too small for float arithmetic (scale it up).");
+  return Failure(no_finite_point,
+                 "no point has a frame: the cloud is degenerate (its points on one line) or too "
+                 "sparse for " +
+                   hood + ".");
+}
+
 int
 runTool(const char* tool, const std::function<int()>& body)
 {
@@ -28,19 +112,19 @@ runTool(const char* tool, const std::function<int()>& body)
   try {
     return body();
   } catch (const Failure& f) {
-    std::fprintf(stderr, "%s: %s\n", tool, f.what());
+    std::fprintf(stderr, "%s: %s\n", tool, printable(f.what()).c_str());
     return f.code;
   } catch (const pcl_ribbons::RibbonFileError& e) {
-    std::fprintf(stderr, "%s: %s\n", tool, e.what());
+    std::fprintf(stderr, "%s: %s\n", tool, printable(e.what()).c_str());
     return unwritable_output;
   } catch (const pcl_ribbons::RenderError& e) {
-    std::fprintf(stderr, "%s: %s\n", tool, e.what());
+    std::fprintf(stderr, "%s: %s\n", tool, printable(e.what()).c_str());
     return no_display;
   } catch (const std::bad_alloc&) {
     std::fprintf(stderr, "%s: not enough memory for %zu points.\n", tool, current_points);
     return out_of_memory;
   } catch (const std::exception& e) {
-    std::fprintf(stderr, "%s: unexpected failure: %s\n", tool, e.what());
+    std::fprintf(stderr, "%s: unexpected failure: %s\n", tool, printable(e.what()).c_str());
     return internal;
   }
 }
@@ -57,9 +141,9 @@ Progress::stage(const std::string& what)
   current_ = what;
   started_ = now();
   if (show_)
-    std::fprintf(stderr, "  %s ...", what.c_str());
+    std::fprintf(stderr, "  %s ...", printable(what).c_str());
   else if (verbose_)
-    std::fprintf(stderr, "%s\n", what.c_str());
+    std::fprintf(stderr, "%s\n", printable(what).c_str());
   std::fflush(stderr);
 }
 
@@ -74,7 +158,7 @@ void
 Progress::detail(const std::string& what) const
 {
   if (verbose_)
-    std::fprintf(stderr, "  %s\n", what.c_str());
+    std::fprintf(stderr, "  %s\n", printable(what).c_str());
 }
 
 std::size_t current_points = 0;

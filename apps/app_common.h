@@ -63,6 +63,25 @@ public:
 };
 
 /**
+ * `text` safe for a terminal: control bytes (escape sequences among them), C1 controls and bytes
+ * that are not UTF-8 are shown as `\xNN`, so text taken from a file can never drive the terminal.
+ */
+std::string printable(const std::string& text);
+
+/** What a file that is not a regular file is, for a sentence: "a FIFO", "a device", ... */
+std::string kindOfFile(unsigned mode);
+
+/** `v` for a sentence: up to 6 significant digits, in exponent form where small or large. */
+std::string number(double v);
+
+/**
+ * The failure of a run where no point got a frame (exit 7), naming the reason: all points
+ * identical, a cloud too small for float arithmetic (`extent`: its box's largest side), or a
+ * degenerate or too sparse one for the neighbourhood (`k`, or `radius` where it is above 0).
+ */
+Failure noFrameFailure(double extent, int k, double radius);
+
+/**
  * Runs a tool's body and turns every failure into one line on stderr and its exit code:
  * Failure's own, 10 for files, 11 for pictures, 13 for memory, 12 for anything unexpected.
  */

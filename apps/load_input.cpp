@@ -98,6 +98,11 @@ checkInput(const std::string& path)
     throw Failure(missing_input, "cannot read " + path + ": there is no such file.");
   if (S_ISDIR(st.st_mode))
     throw Failure(missing_input, "cannot read " + path + ": it is a directory, not a cloud file.");
+  // A FIFO with no writer would block the read forever, and a device never ends.
+  if (!S_ISREG(st.st_mode))
+    throw Failure(unreadable_input,
+                  "cannot read " + path + ": it is " + kindOfFile(st.st_mode) +
+                    ", not a regular file.");
   const std::string ext = lowerExtension(path);
   if (ext != ".pcd" && ext != ".ply")
     throw Failure(unknown_extension,

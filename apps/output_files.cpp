@@ -57,6 +57,11 @@ OutputFiles::add(const std::string& option,
   struct stat st;
   if (::stat(path.c_str(), &st) == 0 && S_ISDIR(st.st_mode))
     throw Failure(unwritable_output, option + " " + path + " is a directory, not a file.");
+  // Outputs are renamed into place, which would replace a FIFO or a device node: refused.
+  if (::stat(path.c_str(), &st) == 0 && !S_ISREG(st.st_mode))
+    throw Failure(unwritable_output,
+                  option + " " + path + " is " + kindOfFile(st.st_mode) +
+                    ", not a regular file: refusing to replace it.");
   const std::string dir = directoryOf(path);
   if (::stat(dir.c_str(), &st) != 0 || !S_ISDIR(st.st_mode))
     throw Failure(unwritable_output,
@@ -82,10 +87,7 @@ OutputFiles::temporaryFor(const std::string& path)
   for (auto& e : entries_)
     if (e.path == path) {
       if (e.temporary.empty()) {
-        const auto slash = path.find_last_of('/');
-        std::string tmp = (slash == std::string::npos ? std::string() : path.substr(0, slash + 1)) +
-                          "." + (slash == std::string::npos ? path : path.substr(slash + 1)) +
-                          ".XXXXXX";
+        std::string tmp = pcl_ribbons::temporaryPatternFor(path);
         const int fd = ::mkstemp(&tmp[0]);
         if (fd < 0)
           throw Failure(unwritable_output,

@@ -6,6 +6,7 @@
 #include <cmath>
 #include <limits>
 
+#include <pcl/common/common.h>
 #include <pcl/common/point_tests.h>
 #include <pcl/conversions.h>
 
@@ -93,11 +94,12 @@ estimateAndLink(const typename pcl::PointCloud<PointT>::Ptr& cloud,
   r.valid = validRows(*est.getGraph());
   r.duplicates = est.getGraph()->duplicateRows();
   r.cautions = est.getReport();
-  if (r.valid == 0)
-    throw Failure(no_finite_point,
-                  "no point has a frame: the cloud is degenerate (all points identical or on one "
-                  "line) or too sparse for k = " +
-                    std::to_string(o.k) + ".");
+  if (r.valid == 0) {
+    Eigen::Vector4f lo, hi;
+    pcl::getMinMax3D(*cloud, lo, hi);
+    const double extent = (hi - lo).head<3>().cast<double>().maxCoeff();
+    throw noFrameFailure(std::isfinite(extent) ? extent : 0.0, o.k, o.radius);
+  }
 
   progress.stage("linking ribbons");
   t0 = now();
@@ -234,7 +236,7 @@ checkRadius(const pcl::PointCloud<PointT>& pts, double radius)
   const std::size_t mean = samples ? within / samples : 0;
   if (mean > max_radius_neighbours)
     throw Failure(bad_k,
-                  "--radius " + std::to_string(radius) + " would give about " +
+                  "--radius " + number(radius) + " would give about " +
                     std::to_string(mean) + " neighbours a point; at most " +
                     std::to_string(max_radius_neighbours) + " make sense (try -k instead).");
   checkMemory(n, 0, mean);

@@ -16,6 +16,7 @@
 #include <vtkRenderer.h>
 #include <vtkRendererCollection.h>
 
+#include <pcl_ribbons/errors.h>
 #include <pcl_ribbons/ribbon_render.h>
 
 #include "app_common.h"
@@ -232,7 +233,7 @@ run(const Request& q, OutputFiles& files)
     result = runPipeline(loadCloud(q.input), q.shared.pipeline, progress, t);
   for (const std::string& line :
        pcl_ribbons::estimationCautions(result.cautions, pcl_ribbons::RemedyStyle::tool))
-    std::printf("%s\n", line.c_str());
+    std::printf("%s\n", printable(line).c_str());
   const pcl_ribbons::Camera cam = fittedCamera(
     *result.full.graph,
     [&] {
@@ -265,7 +266,7 @@ run(const Request& q, OutputFiles& files)
   if (!q.screenshot.empty()) {
     pcl_ribbons::savePNG(files.temporaryFor(q.screenshot), grab(viewer.getRenderWindow()));
     files.commit();
-    std::printf("wrote %s\n", q.screenshot.c_str());
+    std::printf("wrote %s\n", printable(q.screenshot).c_str());
   }
   if (q.exit_after)
     return;
@@ -286,7 +287,12 @@ main(int argc, char** argv)
       return code;
     pcl::console::setVerbosityLevel(pcl::console::L_ALWAYS);
     vtkLogger::SetStderrVerbosity(vtkLogger::VERBOSITY_ERROR);
-    run(q, files);
+    try {
+      run(q, files);
+    } catch (const pcl_ribbons::RibbonFileError& e) {
+      // A screenshot that could not be written is named as the user named it.
+      throw Failure(unwritable_output, files.withTargetNames(e.what()));
+    }
     return static_cast<int>(ok);
   });
 }

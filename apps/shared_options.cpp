@@ -263,14 +263,14 @@ parseCommandLine(CLI::App& app, int argc, char** argv, const char* tool)
       message = "unknown option " + a + (best.empty() ? "" : "; did you mean " + best + "?");
       break;
     }
-    std::fprintf(stderr, "%s: %s (see --help)\n", tool, message.c_str());
+    std::fprintf(stderr, "%s: %s (see --help)\n", tool, printable(message).c_str());
     return usage;
   } catch (const CLI::ValidationError& e) {
     const std::string what = e.what();
-    std::fprintf(stderr, "%s: %s (see --help)\n", tool, what.c_str());
+    std::fprintf(stderr, "%s: %s (see --help)\n", tool, printable(what).c_str());
     return codeOf(what.substr(0, what.find(':')));
   } catch (const CLI::ParseError& e) {
-    std::fprintf(stderr, "%s: %s (see --help)\n", tool, e.what());
+    std::fprintf(stderr, "%s: %s (see --help)\n", tool, printable(e.what()).c_str());
     return usage;
   }
   return -1;

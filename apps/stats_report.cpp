@@ -131,7 +131,7 @@ report(const Request& q, const Made& m)
     return;
   const RibbonFigures& f = m.figures;
   std::printf("%s: %zu points, %zu with a frame, %d threads\n",
-              q.input.c_str(),
+              printable(q.input).c_str(),
               m.points,
               m.valid,
               m.threads_used);
@@ -166,7 +166,7 @@ report(const Request& q, const Made& m)
                 m.duplicates);
   for (const std::string& line :
        pcl_ribbons::estimationCautions(m.cautions, pcl_ribbons::RemedyStyle::tool))
-    std::printf("  %s\n", line.c_str());
+    std::printf("  %s\n", printable(line).c_str());
   if (m.origin != Eigen::Vector3d::Zero())
     std::printf("  coordinates relative to the origin %.17g %.17g %.17g (the input's are far from "
                 "zero, stored as double: add it back for them)\n",
@@ -174,7 +174,7 @@ report(const Request& q, const Made& m)
                 m.origin.y(),
                 m.origin.z());
   for (const auto& p : m.written)
-    std::printf("  wrote %s\n", p.c_str());
+    std::printf("  wrote %s\n", printable(p).c_str());
 }
 
 } // namespace ribbons_app::pcd_to_ribbons

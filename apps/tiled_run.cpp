@@ -2,6 +2,8 @@
 #include "pcd_to_ribbons.h"
 
 #include <cstdlib>
+#include <limits>
+#include <vector>
 #include <fstream>
 #include <memory>
 
@@ -226,6 +228,25 @@ takeResult(const pcl_ribbons::TiledResult& r, const Eigen::Vector3d& origin, Mad
   f.uv_abs_cos = r.uv_abs_cos;
 }
 
+/** The largest side of the box of `source`'s finite points (0 for none): one more pass. */
+double
+extentOf(pcl_ribbons::PointSource& source)
+{
+  source.rewind();
+  Eigen::Array3d lo = Eigen::Array3d::Constant(std::numeric_limits<double>::infinity());
+  Eigen::Array3d hi = -lo;
+  std::vector<float> xyz(3 * 4096);
+  for (std::size_t n; (n = source.read(xyz.data(), 4096)) > 0;)
+    for (std::size_t i = 0; i < n; ++i) {
+      const Eigen::Array3d p(xyz[3 * i], xyz[3 * i + 1], xyz[3 * i + 2]);
+      if (p.isFinite().all()) {
+        lo = lo.min(p);
+        hi = hi.max(p);
+      }
+    }
+  return (hi >= lo).all() ? (hi - lo).maxCoeff() : 0.0;
+}
+
 } // namespace
 
 Made
@@ -258,10 +279,7 @@ runTiled(const Request& q, OutputFiles& files)
   if (!q.writes())
     return m; // rank 0 writes and reports
   if (r.valid == 0)
-    throw Failure(no_finite_point,
-                  "no point has a frame: the cloud is degenerate (all points identical or on one "
-                  "line) or too sparse for k = " +
-                    std::to_string(po.k) + ".");
+    throw noFrameFailure(extentOf(source), po.k, 0.0);
   takeResult(r, source.origin(), m);
   progress.detail(std::to_string(r.tiles) + " tiles of " + std::to_string(tile) + ", " +
                   std::to_string(r.halo_points) + " halo points, " +

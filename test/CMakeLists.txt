@@ -71,6 +71,10 @@ pcl_ribbons_add_test(test_hostile_inputs)
 target_compile_definitions(test_hostile_inputs PRIVATE
   PCD_TO_RIBBONS="$<TARGET_FILE:pcd_to_ribbons>" RIBBONS_VIEWER="$<TARGET_FILE:ribbons_viewer>")
 add_dependencies(test_hostile_inputs pcd_to_ribbons ribbons_viewer)
+pcl_ribbons_add_test(test_hostile_round_two)
+target_compile_definitions(test_hostile_round_two PRIVATE
+  PCD_TO_RIBBONS="$<TARGET_FILE:pcd_to_ribbons>" RIBBONS_VIEWER="$<TARGET_FILE:ribbons_viewer>")
+add_dependencies(test_hostile_round_two pcd_to_ribbons ribbons_viewer)
 find_package(VTK REQUIRED COMPONENTS FiltersCore FiltersHybrid IOPLY IOImage RenderingCore RenderingOpenGL2)
 pcl_ribbons_add_test(test_one_rendering_path pcl_ribbons::pcl_ribbons_render
   VTK::FiltersHybrid VTK::IOPLY VTK::IOImage VTK::RenderingCore VTK::RenderingOpenGL2)

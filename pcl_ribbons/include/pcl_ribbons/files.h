@@ -29,6 +29,13 @@ PCL_RIBBONS_EXPORT void unregisterTemporary(int slot) noexcept;
 PCL_RIBBONS_EXPORT void removeTemporaries() noexcept;
 
 /**
+ * \brief The mkstemp pattern of a temporary beside path: its directory, then "." + its name +
+ * ".XXXXXX", the name shortened so that the temporary's name is no longer than the longest name
+ * the file system takes (wherever path's name fits, its temporary's fits).
+ */
+PCL_RIBBONS_EXPORT std::string temporaryPatternFor(const std::string& path);
+
+/**
  * \brief Writes `bytes` to a fresh temporary in path's directory (mkstemp: never an existing
  * file or link), fsyncs it and renames it over path. Throws RibbonFileError; on failure the
  * temporary is removed and path is left as it was.

@@ -91,7 +91,10 @@ PCL_RIBBONS_RENDER_EXPORT Image renderImage(const std::vector<StrokeLayer>& laye
                                             const Camera& camera,
                                             const RenderOptions& options);
 
-/** \brief Writes an image as PNG, whole or not at all. Throws RenderError. */
+/**
+ * \brief Writes an image as PNG, whole or not at all. Throws RenderError where the picture cannot
+ * be encoded, and RibbonFileError where the file cannot be written.
+ */
 PCL_RIBBONS_RENDER_EXPORT void savePNG(const std::string& path, const Image& image);
 
 /**

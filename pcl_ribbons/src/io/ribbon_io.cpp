@@ -66,13 +66,23 @@ removeTemporaries() noexcept
       ::unlink(temporary_path[i]);
 }
 
-AtomicFile::AtomicFile(const std::string& path)
-  : path_(path)
+std::string
+temporaryPatternFor(const std::string& path)
 {
   const auto slash = path.find_last_of('/');
   const std::string dir = slash == std::string::npos ? "" : path.substr(0, slash + 1);
-  const std::string base = slash == std::string::npos ? path : path.substr(slash + 1);
-  tmp_ = dir + "." + base + ".XXXXXX";
+  std::string base = slash == std::string::npos ? path : path.substr(slash + 1);
+  const long longest = ::pathconf(dir.empty() ? "." : dir.c_str(), _PC_NAME_MAX);
+  const std::size_t most = longest > 8 ? static_cast<std::size_t>(longest) : 255;
+  if (base.size() + 8 > most) // "." and ".XXXXXX" around it
+    base.resize(most - 8);
+  return dir + "." + base + ".XXXXXX";
+}
+
+AtomicFile::AtomicFile(const std::string& path)
+  : path_(path)
+{
+  tmp_ = temporaryPatternFor(path);
   fd_ = ::mkstemp(&tmp_[0]);
   if (fd_ < 0)
     throw RibbonFileError("cannot write " + path + ": " + std::strerror(errno) + ".");

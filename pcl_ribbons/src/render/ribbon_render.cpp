@@ -280,13 +280,10 @@ savePNG(const std::string& path, const Image& image)
   vtkUnsignedCharArray* bytes = writer->GetResult();
   if (!bytes || bytes->GetNumberOfValues() == 0)
     throw RenderError("cannot encode the picture for " + path + " as PNG.");
-  try {
-    writeFileAtomically(path,
-                        std::string(reinterpret_cast<const char*>(bytes->GetPointer(0)),
-                                    static_cast<std::size_t>(bytes->GetNumberOfValues())));
-  } catch (const RibbonFileError& e) {
-    throw RenderError(e.what());
-  }
+  // A file that cannot be written is a file error (RibbonFileError), not a rendering one.
+  writeFileAtomically(path,
+                      std::string(reinterpret_cast<const char*>(bytes->GetPointer(0)),
+                                  static_cast<std::size_t>(bytes->GetNumberOfValues())));
 }
 
 void

@@ -1,0 +1,172 @@
+// Hostile input, second round (issue #38): pictures that cannot be written, output names at the
+// file system's longest, terminal escapes in a header, FIFOs as input and output, and messages
+// about tiny numbers. Each case runs through pcd_to_ribbons, its tiled run (--tile-size 0) and
+// ribbons_viewer where they apply, in the test's own directory.
+#include <sys/stat.h>
+#include <unistd.h>
+
+#include <algorithm>
+#include <cmath>
+#include <string>
+#include <vector>
+
+#include <gtest/gtest.h>
+#include <pcl/io/pcd_io.h>
+
+#include "temp_dir.h"
+#include "tool_run.h"
+
+namespace {
+
+using namespace tool_run;
+
+const std::string tool = PCD_TO_RIBBONS;
+const std::string viewer = RIBBONS_VIEWER;
+
+/** A small valid cloud, a bumpy 20 x 20 grid, as a binary PCD in the test's directory. */
+std::string
+gridCloud(const TempDir& dir, const std::string& name = "grid.pcd")
+{
+  pcl::PointCloud<pcl::PointXYZ> c;
+  for (int j = 0; j < 20; ++j)
+    for (int i = 0; i < 20; ++i)
+      c.push_back(pcl::PointXYZ(0.1f * i, 0.17f * j, 0.01f * ((i * 7 + j * 3) % 5)));
+  const std::string p = dir.path(name);
+  pcl::io::savePCDFileBinary(p, c);
+  return p;
+}
+
+int
+lines(const std::string& s)
+{
+  return static_cast<int>(std::count(s.begin(), s.end(), '\n'));
+}
+
+/** Writes beyond 1 KB fail with EFBIG (SIGXFSZ ignored) in the command after this. */
+const std::string tiny_file_limit = "trap '' XFSZ; ulimit -f 1; ";
+
+} // namespace
+
+TEST(HostileRoundTwo, APictureThatCannotBeWrittenIsAFileErrorNamingTheFile)
+{
+  const TempDir dir;
+  const std::string input = gridCloud(dir);
+  for (const std::string& cmd :
+       { tiny_file_limit + tool + " " + input + " -q --png " + dir.path("p.png"),
+         tiny_file_limit + viewer + " " + input + " --screenshot " + dir.path("p.png") +
+           " --exit" }) {
+    const ToolRun r = runCommand(cmd);
+    EXPECT_EQ(r.code, 10) << cmd << "\n" << r.err;
+    EXPECT_EQ(lines(r.err), 1) << r.err;
+    EXPECT_NE(r.err.find("cannot write " + dir.path("p.png") + ":"), std::string::npos) << r.err;
+    EXPECT_EQ(r.err.find(".p.png"), std::string::npos) << "names a temporary: " << r.err;
+    EXPECT_FALSE(exists(dir.path("p.png")));
+    EXPECT_TRUE(temporaries(dir).empty());
+  }
+}
+
+TEST(HostileRoundTwo, AnOutputNameAsLongAsTheFileSystemAllowsIsWritten)
+{
+  const TempDir dir;
+  const std::string input = gridCloud(dir);
+  const long most = ::pathconf(dir.dir().c_str(), _PC_NAME_MAX);
+  ASSERT_GT(most, 16);
+  const std::string stem(static_cast<std::size_t>(most) - 4, 'n'); // + ".ply": the longest name
+  const std::string ply = dir.path(stem + ".ply"), json = dir.path(stem.substr(1) + ".json");
+  for (const std::string& extra : { std::string(), std::string(" --tile-size 0") }) {
+    const ToolRun r = runCommand(tool + " " + input + " -q -o " + ply + " --stats " + json + extra);
+    EXPECT_EQ(r.code, 0) << extra << "\n" << r.err;
+    EXPECT_TRUE(exists(ply)) << extra;
+    EXPECT_TRUE(exists(json)) << extra;
+    EXPECT_TRUE(temporaries(dir).empty()) << extra;
+    ::unlink(ply.c_str());
+    ::unlink(json.c_str());
+  }
+  const std::string png = dir.path(stem + ".png");
+  const ToolRun r = runCommand(tool + " " + input + " -q --png " + png);
+  EXPECT_EQ(r.code, 0) << r.err;
+  EXPECT_TRUE(exists(png));
+  const ToolRun v = runCommand(viewer + " " + input + " --screenshot " + png + " --exit");
+  EXPECT_EQ(v.code, 0) << v.err;
+  EXPECT_TRUE(temporaries(dir).empty());
+}
+
+TEST(HostileRoundTwo, TerminalEscapesFromAHeaderAreShownEscaped)
+{
+  const TempDir dir;
+  // A window title, a screen clear, a C1 control (CSI as UTF-8) and a byte that is not UTF-8.
+  std::string bytes = read(gridCloud(dir));
+  const std::string hostile = "\x1b]0;pwned\x07\x1b[2J\xc2\x9b\xff";
+  const std::size_t at = bytes.find("TYPE F F F");
+  ASSERT_NE(at, std::string::npos);
+  bytes.replace(at, 10, "TYPE F F " + hostile);
+  const std::string input = write(dir, "escapes.pcd", bytes);
+  for (const std::string& cmd : { tool + " " + input + " -q",
+                                  tool + " " + input + " -q --tile-size 0 -o " + dir.path("t.ply"),
+                                  viewer + " " + input + " --exit" }) {
+    const ToolRun r = runCommand(cmd);
+    EXPECT_EQ(r.code, 4) << cmd << "\n" << r.err;
+    EXPECT_EQ(lines(r.err), 1) << r.err;
+    for (const char c : r.err)
+      EXPECT_TRUE(c == '\n' || (static_cast<unsigned char>(c) >= 0x20 &&
+                                static_cast<unsigned char>(c) < 0x7f))
+        << cmd << ": a raw byte " << int(static_cast<unsigned char>(c));
+    EXPECT_NE(r.err.find("\\x1b]0;pwned\\x07\\x1b[2J\\xc2\\x9b\\xff"), std::string::npos) << r.err;
+  }
+  EXPECT_TRUE(temporaries(dir).empty());
+}
+
+TEST(HostileRoundTwo, AFifoIsRefusedAsInputAndAsOutput)
+{
+  const TempDir dir;
+  const std::string input = gridCloud(dir);
+  const std::string fifo_in = dir.path("fifo.pcd"), fifo_out = dir.path("fifo.ply");
+  ASSERT_EQ(::mkfifo(fifo_in.c_str(), 0600), 0);
+  ASSERT_EQ(::mkfifo(fifo_out.c_str(), 0600), 0);
+  // timeout ends a hang with 124: the refusal must come first.
+  for (const std::string& cmd : { "timeout 60 " + tool + " " + fifo_in + " -q",
+                                  "timeout 60 " + tool + " " + fifo_in + " -q --tile-size 0",
+                                  "timeout 60 " + viewer + " " + fifo_in + " --exit" }) {
+    const ToolRun r = runCommand(cmd);
+    EXPECT_EQ(r.code, 4) << cmd << "\n" << r.err;
+    EXPECT_EQ(lines(r.err), 1) << r.err;
+    EXPECT_NE(r.err.find("it is a FIFO, not a regular file."), std::string::npos) << r.err;
+  }
+  for (const std::string& extra : { std::string(), std::string(" --tile-size 0") }) {
+    const ToolRun r = runCommand("timeout 60 " + tool + " " + input + " -q -o " + fifo_out + extra);
+    EXPECT_EQ(r.code, 10) << extra << "\n" << r.err;
+    EXPECT_EQ(lines(r.err), 1) << r.err;
+    EXPECT_NE(r.err.find("is a FIFO, not a regular file"), std::string::npos) << r.err;
+    struct stat st;
+    ASSERT_EQ(::lstat(fifo_out.c_str(), &st), 0);
+    EXPECT_TRUE(S_ISFIFO(st.st_mode)) << "the FIFO was replaced";
+  }
+  EXPECT_TRUE(temporaries(dir).empty());
+}
+
+TEST(HostileRoundTwo, TinyNumbersAreShownAsTheyWereGiven)
+{
+  const TempDir dir;
+  // A sphere of radius 1e-30: its squared distances underflow float.
+  pcl::PointCloud<pcl::PointXYZ> sphere;
+  for (int i = 0; i < 500; ++i) {
+    const double z = 1.0 - 2.0 * (i + 0.5) / 500, r = std::sqrt(1.0 - z * z), t = 2.399 * i;
+    sphere.push_back(pcl::PointXYZ(static_cast<float>(1e-30 * r * std::cos(t)),
+                                   static_cast<float>(1e-30 * r * std::sin(t)),
+                                   static_cast<float>(1e-30 * z)));
+  }
+  const std::string tiny = dir.path("tiny.pcd");
+  ASSERT_EQ(pcl::io::savePCDFileBinary(tiny, sphere), 0);
+  for (const std::string& extra : { std::string(), " --tile-size 0 -o " + dir.path("t.ply") }) {
+    const ToolRun r = runCommand(tool + " " + tiny + " -q" + extra);
+    EXPECT_EQ(r.code, 7) << extra << "\n" << r.err;
+    EXPECT_EQ(lines(r.err), 1) << r.err;
+    EXPECT_NE(r.err.find("too small for float arithmetic"), std::string::npos) << r.err;
+    EXPECT_EQ(r.err.find("degenerate"), std::string::npos) << r.err;
+  }
+  const ToolRun r = runCommand(tool + " " + gridCloud(dir) + " -q --radius 1e-31");
+  EXPECT_EQ(r.code, 7) << r.err;
+  EXPECT_NE(r.err.find("--radius 1e-31"), std::string::npos) << r.err;
+  EXPECT_EQ(r.err.find("0.000000"), std::string::npos) << r.err;
+  EXPECT_TRUE(temporaries(dir).empty());
+}
