@@ -222,6 +222,18 @@ pcdFieldFacts(const PcdHeader& h, std::uint64_t& values_per_point)
 }
 
 /**
+ * Refuses `tail` bytes after the data a binary file declares (`data` bytes) where they are more
+ * than a page or than the data itself: readers would map or read them for nothing.
+ */
+void
+refuseTail(std::uint64_t tail, std::uint64_t data)
+{
+  if (tail > 4096 && tail > data)
+    refuse("the file holds " + std::to_string(tail) + " bytes after the " + std::to_string(data) +
+           " bytes of data its header declares");
+}
+
+/**
  * Checks that the file's data after the header can hold what it promises: binary in full,
  * binary_compressed by its two size words, ascii at two characters a value. Throws Failure.
  */
@@ -244,6 +256,8 @@ checkPCDData(const PcdHeader& h,
       refuse("the PCD is truncated: its header promises " + std::to_string(points) + " points of " +
              std::to_string(facts.point_bytes) + " bytes (" + std::to_string(needed) +
              " bytes) but the file holds " + std::to_string(body));
+    if (points > 0) // an empty cloud is refused as empty (exit 6), unread
+      refuseTail(body - needed, needed);
   }
   else if (data == "binary_compressed") {
     if (points == 0)
@@ -256,6 +270,11 @@ checkPCDData(const PcdHeader& h,
     if (compressed == 0 || compressed > body - 8)
       refuse("the PCD's compressed size (" + std::to_string(compressed) +
              " bytes) does not fit the " + std::to_string(body - 8) + " bytes of data in the file");
+    // LZF expands nothing by more than a byte in 32 and a little: more is not LZF's output.
+    if (compressed > needed + needed / 32 + 16)
+      refuse("the PCD's compressed size (" + std::to_string(compressed) + " bytes) is more than " +
+             "LZF makes of " + std::to_string(needed) + " bytes");
+    refuseTail(body - 8 - compressed, needed);
     if (uncompressed != needed)
       refuse("the PCD's uncompressed size (" + std::to_string(uncompressed) + " bytes) is not " +
              std::to_string(points) + " points of " + std::to_string(facts.point_bytes) + " bytes");
@@ -322,12 +341,20 @@ checkPLYHeader(std::string_view head, std::uint64_t file_size)
   std::string format;
   bool ended = false;
   HeaderFacts facts;
+  std::uint64_t cols = 0, rows = 0; // obj_info num_cols and num_rows; 0 where not given
   while (!ended) {
     if (!nextLine(head, at, line))
       refuse("the PLY header has no end_header line (or the file is cut inside it)");
     const auto w = words(line);
     if (w.empty())
       continue;
+    if (w[0] == "obj_info" && w.size() >= 2 && (w[1] == "num_cols" || w[1] == "num_rows")) {
+      // PCL sizes the cloud from these (width x height), so they must be the vertex count's.
+      std::uint64_t& v = w[1] == "num_cols" ? cols : rows;
+      if (w.size() != 3 || !parseCount(w[2], v) || v == 0 || v > 2147483647u) // PCL's int
+        refuse("the PLY header's line \"" + line.substr(0, 60) + "\" has no positive whole number");
+      continue;
+    }
     if (w[0] == "comment" || w[0] == "obj_info")
       continue;
     if (w[0] == "format") {
@@ -385,6 +412,12 @@ checkPLYHeader(std::string_view head, std::uint64_t file_size)
   for (const char* axis : { "x", "y", "z" })
     if (std::find(vertex->scalars.begin(), vertex->scalars.end(), axis) == vertex->scalars.end())
       refuse("the PLY's vertices have no " + std::string(axis) + ": they hold no point positions");
+  if ((cols > 0 || rows > 0) &&
+      static_cast<long double>(cols > 0 ? cols : 1) * static_cast<long double>(rows > 0 ? rows : 1) !=
+        static_cast<long double>(vertex->count))
+    refuse("the PLY's obj_info num_cols " + std::to_string(cols > 0 ? cols : 1) + " x num_rows " +
+           std::to_string(rows > 0 ? rows : 1) + " is not its " + std::to_string(vertex->count) +
+           " vertices");
   const std::uint64_t body = file_size > at ? file_size - at : 0;
   long double least = 0; // in bytes; long double so that absurd counts do not wrap
   for (const auto& e : elements)
@@ -395,6 +428,11 @@ checkPLYHeader(std::string_view head, std::uint64_t file_size)
     refuse("the PLY's header promises " + std::to_string(vertex->count) + " vertices" +
            (elements.size() > 1 ? " and more" : std::string()) + " but its " +
            std::to_string(body) + " bytes of data cannot hold them");
+  bool lists = false; // a list's items make an element's size unknown from the header
+  for (const auto& e : elements)
+    lists = lists || e.min_values > e.scalars.size();
+  if (format != "ascii" && !lists && vertex->count > 0)
+    refuseTail(body - static_cast<std::uint64_t>(least), static_cast<std::uint64_t>(least));
   facts.points = vertex->count;
   facts.point_bytes = vertex->min_bytes;
   return facts;

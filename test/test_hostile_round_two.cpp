@@ -6,6 +6,7 @@
 #include <unistd.h>
 
 #include <algorithm>
+#include <cstdint>
 #include <cmath>
 #include <string>
 #include <vector>
@@ -168,5 +169,100 @@ TEST(HostileRoundTwo, TinyNumbersAreShownAsTheyWereGiven)
   EXPECT_EQ(r.code, 7) << r.err;
   EXPECT_NE(r.err.find("--radius 1e-31"), std::string::npos) << r.err;
   EXPECT_EQ(r.err.find("0.000000"), std::string::npos) << r.err;
+  EXPECT_TRUE(temporaries(dir).empty());
+}
+
+namespace {
+
+/** A binary little-endian PLY of ten vertices with `extra` header lines before the element. */
+std::string
+tenVertexPLY(const std::string& extra)
+{
+  std::string s = "ply\nformat binary_little_endian 1.0\n" + extra +
+                  "element vertex 10\nproperty float x\nproperty float y\nproperty float z\n"
+                  "end_header\n";
+  for (int i = 0; i < 10; ++i) {
+    const float p[3] = { 0.1f * (i % 5), 0.17f * (i / 5), 0.01f * (i % 3) };
+    s.append(reinterpret_cast<const char*>(p), sizeof p);
+  }
+  return s;
+}
+
+/** The run must end with `code` and one line holding `says`, under a bounded address space. */
+void
+expectRefused(const std::string& args, int code, const std::string& says)
+{
+  // A child's address space of 2 GB: a file that made the tool allocate by its claims fails.
+  const std::string limit = "ulimit -v 2000000; ";
+  for (const std::string& extra : { std::string(), std::string(" --tile-size 0") }) {
+    const ToolRun r = runCommand(limit + "timeout 120 " + tool + " " + args + " -q" + extra);
+    EXPECT_EQ(r.code, code) << args << extra << "\n" << r.err;
+    EXPECT_EQ(lines(r.err), 1) << r.err;
+    EXPECT_NE(r.err.find(says), std::string::npos) << args << extra << "\n" << r.err;
+  }
+}
+
+} // namespace
+
+TEST(HostileRoundTwo, PlyObjInfoSizesMustBeTheVertexCount)
+{
+#ifdef PCL_RIBBONS_SANITIZED
+  GTEST_SKIP() << "AddressSanitizer reserves terabytes of address space: ulimit -v cannot apply";
+#endif
+  const TempDir dir;
+  const std::pair<const char*, const char*> sizes[] = {
+    { "2147437308", "2147529989" }, { "20000", "10000" }, { "2000", "1000" }, { "-5", "3" }
+  };
+  for (const auto& [cols, rows] : sizes) {
+    const std::string path =
+      write(dir,
+            "obj_info.ply",
+            tenVertexPLY("obj_info num_cols " + std::string(cols) + "\nobj_info num_rows " + rows +
+                         "\n"));
+    expectRefused(path, 4, "obj_info num_");
+    const ToolRun v = runCommand(viewer + " " + path + " --exit");
+    EXPECT_EQ(v.code, 4) << cols << " x " << rows << "\n" << v.err;
+  }
+  // Sizes that are the vertex count are the organized cloud PCL writes: read as before.
+  const std::string good =
+    write(dir, "good.ply", tenVertexPLY("obj_info num_cols 5\nobj_info num_rows 2\n"));
+  const ToolRun r = runCommand(tool + " " + good + " -q");
+  EXPECT_EQ(r.code, 0) << r.err;
+  EXPECT_TRUE(temporaries(dir).empty());
+}
+
+TEST(HostileRoundTwo, BytesAfterTheDeclaredDataAreRefusedUnread)
+{
+#ifdef PCL_RIBBONS_SANITIZED
+  GTEST_SKIP() << "AddressSanitizer reserves terabytes of address space: ulimit -v cannot apply";
+#endif
+  const TempDir dir;
+  // Ten binary points and a sparse gigabyte after them (a few KB on disk).
+  std::string pcd = "# .PCD v0.7\nVERSION 0.7\nFIELDS x y z\nSIZE 4 4 4\nTYPE F F F\n"
+                    "COUNT 1 1 1\nWIDTH 10\nHEIGHT 1\nVIEWPOINT 0 0 0 1 0 0 0\nPOINTS 10\n"
+                    "DATA binary\n";
+  const std::string ply = tenVertexPLY("");
+  pcd += ply.substr(ply.size() - 120);
+  const std::string tail_pcd = write(dir, "tail.pcd", pcd);
+  const std::string tail_ply = write(dir, "tail.ply", ply);
+  ASSERT_EQ(::truncate(tail_pcd.c_str(), 1 << 30), 0);
+  ASSERT_EQ(::truncate(tail_ply.c_str(), 1 << 30), 0);
+  expectRefused(tail_pcd, 4, "bytes after the 120 bytes of data its header declares");
+  expectRefused(tail_ply, 4, "bytes after the 120 bytes of data its header declares");
+  // A compressed PCD whose size word claims 4,000,000,000 bytes, over a sparse file that long.
+  std::string packed = read(gridCloud(dir));
+  {
+    pcl::PointCloud<pcl::PointXYZ> c;
+    pcl::io::loadPCDFile(gridCloud(dir), c);
+    pcl::io::savePCDFileBinaryCompressed(dir.path("packed.pcd"), c);
+    packed = read(dir.path("packed.pcd"));
+  }
+  const std::size_t data_at = packed.find("DATA binary_compressed\n") + 23;
+  ASSERT_LT(data_at, packed.size());
+  const std::uint32_t claim = 4000000000u;
+  packed.replace(data_at, 4, reinterpret_cast<const char*>(&claim), 4);
+  const std::string sparse = write(dir, "claims.pcd", packed);
+  ASSERT_EQ(::truncate(sparse.c_str(), static_cast<off_t>(data_at + 8 + claim)), 0);
+  expectRefused(sparse, 4, "compressed size (4000000000 bytes)");
   EXPECT_TRUE(temporaries(dir).empty());
 }
