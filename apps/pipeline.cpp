@@ -3,6 +3,9 @@
 #include "app_internal.h"
 
 #include <algorithm>
+#include <array>
+#include <cstring>
+#include <numeric>
 #include <cmath>
 #include <limits>
 
@@ -195,11 +198,36 @@ withoutOutliers(typename pcl::PointCloud<PointT>::Ptr pts,
   if (!(o.remove_outliers > 0.0))
     return pts;
   progress.stage("finding outliers");
-  std::vector<Eigen::Vector3f> xyz(pts->size());
-  for (std::size_t r = 0; r < pts->size(); ++r)
-    xyz[r] = (*pts)[r].getVector3fMap();
-  const std::vector<std::uint8_t> outlier =
+  // Repeated points are one point, as they are to the estimation ("Repeated points"): the rule
+  // runs on each position once, so copies neither fill the k nearest nor cost a search each.
+  const std::size_t n = pts->size();
+  std::vector<std::array<std::uint32_t, 3>> bits(n);
+  for (std::size_t r = 0; r < n; ++r)
+    std::memcpy(bits[r].data(), &(*pts)[r].x, 3 * sizeof(float));
+  std::vector<std::uint32_t> order(n);
+  std::iota(order.begin(), order.end(), 0u);
+  std::stable_sort(order.begin(), order.end(), [&](std::uint32_t a, std::uint32_t b) {
+    return bits[a] < bits[b];
+  });
+  std::vector<std::uint32_t> first_rows;
+  for (std::size_t i = 0; i < n; ++i)
+    if (i == 0 || bits[order[i]] != bits[order[i - 1]])
+      first_rows.push_back(order[i]);
+  std::sort(first_rows.begin(), first_rows.end()); // in row order, as without copies
+  std::vector<std::uint32_t> rank_of(n);
+  for (std::size_t u = 0; u < first_rows.size(); ++u)
+    rank_of[first_rows[u]] = static_cast<std::uint32_t>(u);
+  std::vector<Eigen::Vector3f> xyz(first_rows.size());
+  for (std::size_t u = 0; u < first_rows.size(); ++u)
+    xyz[u] = (*pts)[first_rows[u]].getVector3fMap();
+  const std::vector<std::uint8_t> unique_outlier =
     pcl_ribbons::statisticalOutliers(xyz, o.k, o.remove_outliers, o.threads);
+  std::vector<std::uint8_t> outlier(n);
+  for (std::size_t u = 0, i = 0; i < n; ++i) {
+    if (i == 0 || bits[order[i]] != bits[order[i - 1]])
+      u = rank_of[order[i]];
+    outlier[order[i]] = unique_outlier[u];
+  }
   const float nan = std::numeric_limits<float>::quiet_NaN();
   for (std::size_t r = 0; r < pts->size(); ++r)
     if (outlier[r]) {

@@ -1,6 +1,8 @@
 // pcd_to_ribbons' tiled run (--tile-size, and pcd_to_ribbons_mpi): ribbons in bounded memory.
 #include "pcd_to_ribbons.h"
 
+#include <algorithm>
+#include <cmath>
 #include <cstdlib>
 #include <limits>
 #include <vector>
@@ -112,6 +114,40 @@ openSource(const Request& q, LoadedCloud& whole, Progress& progress, Timings& t)
   return file_source;
 }
 
+/** The tiles of edge `tile` over the box of `b` (at least 1). */
+double
+tilesOver(const pcl_ribbons::SourceBounds& b, double tile)
+{
+  double cells = 1.0;
+  for (int a = 0; a < 3; ++a)
+    cells *= std::floor(std::max(0.0, b.hi[a] - b.lo[a]) / tile) + 1.0;
+  return cells;
+}
+
+/**
+ * Refuses (exit 2) a tile size that cuts the cloud's box into more tiles than a tile a few dozen
+ * points would make: the tiles' fixed costs would then outweigh their points. The sentence gives
+ * the least size that passes.
+ */
+void
+checkTileCount(double tile, const pcl_ribbons::SourceBounds& b)
+{
+  constexpr double points_a_tile = 64; // the fewest points a tile is worth, on average
+  const double most = std::max(64.0, double(b.usable) / points_a_tile);
+  if (b.usable == 0 || tilesOver(b, tile) <= most)
+    return;
+  double lo = tile, hi = std::max(tile, (b.hi - b.lo).maxCoeff()) * 2.0;
+  for (int i = 0; i < 60; ++i) { // bisection on the edge: the count falls as the edge grows
+    const double mid = 0.5 * (lo + hi);
+    (tilesOver(b, mid) <= most ? hi : lo) = mid;
+  }
+  throw Failure(usage,
+                "--tile-size " + number(tile) + " would cut the cloud into " +
+                  number(tilesOver(b, tile)) + " tiles for " + std::to_string(b.usable) +
+                  " points; the least tile size for it is " + number(hi * (1.0 + 1e-5)) +
+                  " (or --tile-size 0 to size them from the memory).");
+}
+
 /**
  * The tiled run's parameters: the stages' as the options ask, the directory of its temporary
  * files, and the tile size (--tile-size 0: chosen for --memory in a first pass over `source`,
@@ -143,6 +179,10 @@ tiledParams(const Request& q,
     if (tile == 0.0)
       throw Failure(no_finite_point, q.input + " holds no finite point.");
     progress.done();
+  } else {
+    bounds = pcl_ribbons::sourceBounds(source); // the run's own first pass, made here
+    p.bounds = &bounds;
+    checkTileCount(tile, bounds);
   }
   p.tile_size = tile;
   p.exchange = q.exchange;

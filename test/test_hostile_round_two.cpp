@@ -7,6 +7,7 @@
 
 #include <algorithm>
 #include <cstdint>
+#include <cstdlib>
 #include <cmath>
 #include <string>
 #include <vector>
@@ -264,5 +265,41 @@ TEST(HostileRoundTwo, BytesAfterTheDeclaredDataAreRefusedUnread)
   const std::string sparse = write(dir, "claims.pcd", packed);
   ASSERT_EQ(::truncate(sparse.c_str(), static_cast<off_t>(data_at + 8 + claim)), 0);
   expectRefused(sparse, 4, "compressed size (4000000000 bytes)");
+  EXPECT_TRUE(temporaries(dir).empty());
+}
+
+TEST(HostileRoundTwo, OutlierRemovalTakesRepeatedPointsOnce)
+{
+  // 100,000 copies of one point: each position is searched once, so the run ends (timeout: 120 s).
+  const TempDir dir;
+  pcl::PointCloud<pcl::PointXYZ> same(100000, 1, pcl::PointXYZ(0.5f, 0.5f, 0.5f));
+  const std::string path = dir.path("same.pcd");
+  ASSERT_EQ(pcl::io::savePCDFileBinary(path, same), 0);
+  const ToolRun r = runCommand("timeout 120 " + tool + " " + path + " -q --remove-outliers 1");
+  EXPECT_EQ(r.code, 7) << r.err;
+  EXPECT_NE(r.err.find("all the cloud's points are identical"), std::string::npos) << r.err;
+}
+
+TEST(HostileRoundTwo, ATileSizeGivingTooManyTilesIsRefusedWithTheLeastSize)
+{
+  const TempDir dir;
+  pcl::PointCloud<pcl::PointXYZ> c;
+  for (int i = 0; i < 20000; ++i)
+    c.push_back(pcl::PointXYZ(0.01f * (i % 200), 0.01f * (i / 200), 0.001f * (i % 7)));
+  const std::string path = dir.path("plane.pcd");
+  ASSERT_EQ(pcl::io::savePCDFileBinary(path, c), 0);
+  const ToolRun r = runCommand("timeout 120 " + tool + " " + path + " -q --tile-size 0.002 -o " +
+                               dir.path("t.ply"));
+  EXPECT_EQ(r.code, 2) << r.err;
+  EXPECT_EQ(lines(r.err), 1) << r.err;
+  const auto at = r.err.find("the least tile size for it is ");
+  ASSERT_NE(at, std::string::npos) << r.err;
+  const double least = std::atof(r.err.c_str() + at + 30);
+  EXPECT_GT(least, 0.002);
+  EXPECT_FALSE(exists(dir.path("t.ply")));
+  // The least size is accepted.
+  const ToolRun ok = runCommand("timeout 300 " + tool + " " + path + " -q --tile-size " +
+                                std::to_string(least) + " -o " + dir.path("t.ply"));
+  EXPECT_EQ(ok.code, 0) << ok.err;
   EXPECT_TRUE(temporaries(dir).empty());
 }

@@ -279,6 +279,9 @@ PCL_RIBBONS_EXPORT TiledResult computeTiledRibbons(PointSource& source,
  */
 PCL_RIBBONS_EXPORT double automaticTileSize(PointSource& source, double memory_bytes);
 
+/** \brief One pass over `source`: its rows, usable points and their box (for TiledParams::bounds). */
+PCL_RIBBONS_EXPORT SourceBounds sourceBounds(PointSource& source);
+
 /** \brief The same, with the bounds its first pass found (for TiledParams::bounds). */
 PCL_RIBBONS_EXPORT double automaticTileSize(PointSource& source,
                                             double memory_bytes,

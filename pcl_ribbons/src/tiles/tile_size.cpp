@@ -45,6 +45,14 @@ scanBounds(PointSource& source,
 
 using tiles::scanBounds;
 
+SourceBounds
+sourceBounds(PointSource& source)
+{
+  SourceBounds bounds;
+  scanBounds(source, bounds.rows, bounds.usable, bounds.lo, bounds.hi);
+  return bounds;
+}
+
 double
 automaticTileSize(PointSource& source, double memory_bytes)
 {
