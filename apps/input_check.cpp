@@ -349,7 +349,8 @@ checkPLYHeader(std::string_view head, std::uint64_t file_size)
     if (w.empty())
       continue;
     if (w[0] == "obj_info" && w.size() >= 2 && (w[1] == "num_cols" || w[1] == "num_rows")) {
-      // PCL sizes the cloud from these (width x height), so they must be the vertex count's.
+      // PCL sizes the cloud from these (width x height), so they must be the vertex count's (or
+      // the range grid's: a range scan's vertices lie on a grid of that size, some cells empty).
       std::uint64_t& v = w[1] == "num_cols" ? cols : rows;
       if (w.size() != 3 || !parseCount(w[2], v) || v == 0 || v > 2147483647u) // PCL's int
         refuse("the PLY header's line \"" + line.substr(0, 60) + "\" has no positive whole number");
@@ -412,12 +413,17 @@ checkPLYHeader(std::string_view head, std::uint64_t file_size)
   for (const char* axis : { "x", "y", "z" })
     if (std::find(vertex->scalars.begin(), vertex->scalars.end(), axis) == vertex->scalars.end())
       refuse("the PLY's vertices have no " + std::string(axis) + ": they hold no point positions");
-  if ((cols > 0 || rows > 0) &&
-      static_cast<long double>(cols > 0 ? cols : 1) * static_cast<long double>(rows > 0 ? rows : 1) !=
-        static_cast<long double>(vertex->count))
+  const Element* grid = nullptr;
+  for (const auto& e : elements)
+    if (e.name == "range_grid")
+      grid = &e;
+  const std::uint64_t sized = grid ? grid->count : vertex->count;
+  if ((cols > 0 || rows > 0) && static_cast<long double>(cols > 0 ? cols : 1) *
+                                    static_cast<long double>(rows > 0 ? rows : 1) !=
+                                  static_cast<long double>(sized))
     refuse("the PLY's obj_info num_cols " + std::to_string(cols > 0 ? cols : 1) + " x num_rows " +
-           std::to_string(rows > 0 ? rows : 1) + " is not its " + std::to_string(vertex->count) +
-           " vertices");
+           std::to_string(rows > 0 ? rows : 1) + " is not its " + std::to_string(sized) +
+           (grid ? " range grid cells" : " vertices"));
   const std::uint64_t body = file_size > at ? file_size - at : 0;
   long double least = 0; // in bytes; long double so that absurd counts do not wrap
   for (const auto& e : elements)

@@ -765,6 +765,17 @@ TEST(PcdToRibbons, OneTileMendsDepthStepsAsOnePieceDoes)
   EXPECT_TRUE(whole == tiled) << "one tile wrote other ribbons than one piece";
 }
 
+TEST(PcdToRibbons, ARangeScanIsReadOnItsGrid)
+{
+  // bun000.ply: a Stanford range scan, its obj_info num_cols x num_rows the range grid's cells
+  // (512 x 400), not its 40,256 vertices.
+  const TempDir dir;
+  nlohmann::json j;
+  toolReport(test_clouds::dataPath("bun000.ply") + " -o " + dir.path("scan.ply"), j);
+  EXPECT_EQ(j["points"].get<long long>(), 512 * 400) << j.dump();
+  EXPECT_GT(j["valid_points"].get<long long>(), 40000) << j.dump();
+}
+
 TEST(PcdToRibbons, TheStatsRecordThePicturesCamera)
 {
   const TempDir dir;

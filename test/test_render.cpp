@@ -177,7 +177,8 @@ TEST(Render, PngIsWritten)
   EXPECT_EQ(magic[1], 'P');
   EXPECT_EQ(magic[2], 'N');
   EXPECT_EQ(magic[3], 'G');
-  EXPECT_THROW(savePNG("/nonexistent/dir/x.png", im), RenderError);
+  // A file that cannot be written is a file error, not a rendering one.
+  EXPECT_THROW(savePNG("/nonexistent/dir/x.png", im), pcl_ribbons::RibbonFileError);
 }
 
 #include <pcl/visualization/pcl_visualizer.h>
