@@ -207,6 +207,7 @@ pcdFieldFacts(const PcdHeader& h, std::uint64_t& values_per_point)
              "\"; a count is a whole number from 1 to 1048576");
     facts.point_bytes += size * count;
     values_per_point += count;
+    facts.has_normals = facts.has_normals || fields[i] == "normal_x";
     if (fields[i] == "x" || fields[i] == "y" || fields[i] == "z") {
       ++xyz_seen;
       if (t != "F" || count != 1)
@@ -387,6 +388,8 @@ checkPLYHeader(std::string_view head, std::uint64_t file_size)
         e.min_bytes += plySize(w[1]);
         e.min_values += 1;
         e.scalars.push_back(w[2]);
+        facts.has_normals =
+          facts.has_normals || (e.name == "vertex" && (w[2] == "nx" || w[2] == "normal_x"));
         if (e.name == "vertex" && (w[2] == "x" || w[2] == "y" || w[2] == "z")) {
           if (w[1] != "float" && w[1] != "float32" && w[1] != "double" && w[1] != "float64")
             refuse("the PLY's vertex property " + w[2] + " has the unsupported type " + w[1] +
@@ -439,7 +442,7 @@ checkPLYHeader(std::string_view head, std::uint64_t file_size)
     lists = lists || e.min_values > e.scalars.size();
   if (format != "ascii" && !lists && vertex->count > 0)
     refuseTail(body - static_cast<std::uint64_t>(least), static_cast<std::uint64_t>(least));
-  facts.points = vertex->count;
+  facts.points = sized; // PCL loads a range grid's PLY with a row a grid cell
   facts.point_bytes = vertex->min_bytes;
   return facts;
 }

@@ -14,6 +14,7 @@ struct HeaderFacts
   std::uint64_t points = 0;      ///< points (PCD: WIDTH x HEIGHT; PLY: vertices)
   std::uint64_t point_bytes = 0; ///< bytes a point takes once loaded (PCL's point_step)
   bool double_xyz = false;       ///< x, y, z stored as double (converted to float on load)
+  bool has_normals = false;      ///< normal_x (PLY: nx too) among the point's fields
 };
 
 /**

@@ -202,8 +202,11 @@ withoutOutliers(typename pcl::PointCloud<PointT>::Ptr pts,
   // runs on each position once, so copies neither fill the k nearest nor cost a search each.
   const std::size_t n = pts->size();
   std::vector<std::array<std::uint32_t, 3>> bits(n);
-  for (std::size_t r = 0; r < n; ++r)
-    std::memcpy(bits[r].data(), &(*pts)[r].x, 3 * sizeof(float));
+  for (std::size_t r = 0; r < n; ++r) {
+    // + 0.f: -0 and +0 are one position, as they are to the estimation.
+    const float xyz[3] = { (*pts)[r].x + 0.f, (*pts)[r].y + 0.f, (*pts)[r].z + 0.f };
+    std::memcpy(bits[r].data(), xyz, 3 * sizeof(float));
+  }
   std::vector<std::uint32_t> order(n);
   std::iota(order.begin(), order.end(), 0u);
   std::stable_sort(order.begin(), order.end(), [&](std::uint32_t a, std::uint32_t b) {
@@ -264,9 +267,9 @@ checkRadius(const pcl::PointCloud<PointT>& pts, double radius)
   const std::size_t mean = samples ? within / samples : 0;
   if (mean > max_radius_neighbours)
     throw Failure(bad_k,
-                  "--radius " + number(radius) + " would give about " +
-                    std::to_string(mean) + " neighbours a point; at most " +
-                    std::to_string(max_radius_neighbours) + " make sense (try -k instead).");
+                  "--radius " + number(radius) + " would give about " + std::to_string(mean) +
+                    " neighbours a point; at most " + std::to_string(max_radius_neighbours) +
+                    " make sense (try -k instead).");
   checkMemory(n, 0, mean);
 }
 

@@ -187,7 +187,8 @@ tiledParams(const Request& q,
     if (tile == 0.0)
       throw Failure(no_finite_point, q.input + " holds no finite point.");
     progress.done();
-  } else {
+  }
+  else {
     bounds = pcl_ribbons::sourceBounds(source); // the run's own first pass, made here
     p.bounds = &bounds;
     checkTileCount(tile, bounds);
@@ -248,6 +249,7 @@ struct FramesWriter
     file = std::make_unique<pcl_ribbons::AtomicFile>(files.temporaryFor(path));
     const bool doubles = origin != Eigen::Vector3d::Zero();
     std::ostringstream h;
+    h.precision(std::numeric_limits<float>::max_digits10);
     h << "# .PCD v0.7 - Point Cloud Data file format\nVERSION 0.7\n"
       << "FIELDS x y z normal_x normal_y normal_z u_x u_y u_z v_x v_y v_z scale curvature k1 k2 "
          "left right up down valid oriented\n"
@@ -487,6 +489,9 @@ tileWhereNeeded(Request& q)
       std::max(po.k, po.wide_k) > modelled_neighbours)
     return;
   const HeaderFacts facts = checkInput(q.input);
+  // A tiled run reads positions only: a cloud whose normals would be used stays in one piece.
+  if (po.use_normals && facts.has_normals)
+    return;
   current_points = facts.points;
   const double need = onePieceBytes(facts.points, facts.point_bytes, po);
   const double budget = memoryBudget(q);

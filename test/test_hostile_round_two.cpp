@@ -110,8 +110,8 @@ TEST(HostileRoundTwo, TerminalEscapesFromAHeaderAreShownEscaped)
     EXPECT_EQ(r.code, 4) << cmd << "\n" << r.err;
     EXPECT_EQ(lines(r.err), 1) << r.err;
     for (const char c : r.err)
-      EXPECT_TRUE(c == '\n' || (static_cast<unsigned char>(c) >= 0x20 &&
-                                static_cast<unsigned char>(c) < 0x7f))
+      EXPECT_TRUE(c == '\n' ||
+                  (static_cast<unsigned char>(c) >= 0x20 && static_cast<unsigned char>(c) < 0x7f))
         << cmd << ": a raw byte " << int(static_cast<unsigned char>(c));
     EXPECT_NE(r.err.find("\\x1b]0;pwned\\x07\\x1b[2J\\xc2\\x9b\\xff"), std::string::npos) << r.err;
   }
@@ -215,11 +215,10 @@ TEST(HostileRoundTwo, PlyObjInfoSizesMustBeTheVertexCount)
     { "2147437308", "2147529989" }, { "20000", "10000" }, { "2000", "1000" }, { "-5", "3" }
   };
   for (const auto& [cols, rows] : sizes) {
-    const std::string path =
-      write(dir,
-            "obj_info.ply",
-            tenVertexPLY("obj_info num_cols " + std::string(cols) + "\nobj_info num_rows " + rows +
-                         "\n"));
+    const std::string path = write(dir,
+                                   "obj_info.ply",
+                                   tenVertexPLY("obj_info num_cols " + std::string(cols) +
+                                                "\nobj_info num_rows " + rows + "\n"));
     expectRefused(path, 4, "obj_info num_");
     const ToolRun v = runCommand(viewer + " " + path + " --exit");
     EXPECT_EQ(v.code, 4) << cols << " x " << rows << "\n" << v.err;
@@ -294,12 +293,13 @@ TEST(HostileRoundTwo, ATileSizeGivingTooManyTilesIsRefusedWithTheLeastSize)
   EXPECT_EQ(lines(r.err), 1) << r.err;
   const auto at = r.err.find("the least tile size for it is ");
   ASSERT_NE(at, std::string::npos) << r.err;
-  const double least = std::atof(r.err.c_str() + at + 30);
+  const std::string printed = r.err.substr(at + 30, r.err.find(' ', at + 30) - (at + 30));
+  const double least = std::atof(printed.c_str());
   EXPECT_GT(least, 0.002);
   EXPECT_FALSE(exists(dir.path("t.ply")));
   // The least size is accepted.
-  const ToolRun ok = runCommand("timeout 300 " + tool + " " + path + " -q --tile-size " +
-                                std::to_string(least) + " -o " + dir.path("t.ply"));
+  const ToolRun ok = runCommand("timeout 300 " + tool + " " + path + " -q --tile-size " + printed +
+                                " -o " + dir.path("t.ply"));
   EXPECT_EQ(ok.code, 0) << ok.err;
   EXPECT_TRUE(temporaries(dir).empty());
 }

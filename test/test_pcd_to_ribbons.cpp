@@ -829,6 +829,28 @@ TEST(PcdToRibbons, ARunAskingForWhatTilesCannotMakeStaysInOnePiece)
   EXPECT_FALSE(j.contains("tiles"));
 }
 
+TEST(PcdToRibbons, ARunWhoseNormalsWouldBeUsedStaysInOnePiece)
+{
+  // Tiles read positions only: a cloud's given normals would be lost.
+  const TempDir dir;
+  pcl::PointCloud<pcl::PointNormal> cloud;
+  for (const auto& p : *test_clouds::bunnyMesh().cloud) {
+    pcl::PointNormal q;
+    q.getVector3fMap() = p.getVector3fMap();
+    q.getNormalVector3fMap() = Eigen::Vector3f::UnitZ();
+    cloud.push_back(q);
+  }
+  const std::string input = dir.path("with_normals.pcd");
+  ASSERT_EQ(pcl::io::savePCDFileBinary(input, cloud), 0);
+  nlohmann::json j;
+  std::string said = toolReport(input + " --memory 0.01 -o " + dir.path("n.ply"), j);
+  EXPECT_EQ(said.find("in tiles"), std::string::npos) << said;
+  EXPECT_FALSE(j.contains("tiles"));
+  said = toolReport(input + " --memory 0.01 --ignore-normals -o " + dir.path("i.ply"), j);
+  EXPECT_NE(said.find("in tiles"), std::string::npos) << said;
+  EXPECT_TRUE(j.contains("tiles"));
+}
+
 TEST(PcdToRibbons, ARunWithinItsMemoryStaysInOnePiece)
 {
   const TempDir dir;

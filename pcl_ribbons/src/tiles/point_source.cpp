@@ -416,8 +416,8 @@ FilePointSource::Impl::plyHeader()
       std::string name;
       std::uint64_t count = 0;
       w >> name >> count;
-      if (first_element && name != "vertex")
-        return false;
+      if ((first_element && name != "vertex") || name == "range_grid")
+        return false; // PCL loads a range grid's PLY with a row a grid cell: read it whole
       in_vertex = first_element;
       if (first_element)
         rows = count;
