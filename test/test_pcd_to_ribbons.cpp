@@ -833,8 +833,9 @@ TEST(PcdToRibbons, ARunWhoseNormalsWouldBeUsedStaysInOnePiece)
 {
   // Tiles read positions only: a cloud's given normals would be lost.
   const TempDir dir;
+  const auto bunny = test_clouds::bunnyMesh();
   pcl::PointCloud<pcl::PointNormal> cloud;
-  for (const auto& p : *test_clouds::bunnyMesh().cloud) {
+  for (const auto& p : *bunny.cloud) {
     pcl::PointNormal q;
     q.getVector3fMap() = p.getVector3fMap();
     q.getNormalVector3fMap() = Eigen::Vector3f::UnitZ();
