@@ -43,8 +43,10 @@ printable(const std::string& text)
       continue;
     }
     // A whole UTF-8 sequence (shortest form, no surrogate) stays; C1 controls do not.
-    const std::size_t n =
-      c >= 0xf0 && c <= 0xf4 ? 4 : c >= 0xe0 && c < 0xf0 ? 3 : c >= 0xc2 && c < 0xe0 ? 2 : 0;
+    const std::size_t n = c >= 0xf0 && c <= 0xf4  ? 4
+                          : c >= 0xe0 && c < 0xf0 ? 3
+                          : c >= 0xc2 && c < 0xe0 ? 2
+                                                  : 0;
     std::uint32_t cp = n == 2 ? c & 0x1fu : n == 3 ? c & 0x0fu : c & 0x07u;
     bool whole = n > 0 && i + n <= text.size();
     for (std::size_t k = 1; whole && k < n; ++k) {
@@ -57,7 +59,8 @@ printable(const std::string& text)
     if (whole) {
       out.append(text, i, n);
       i += n;
-    } else {
+    }
+    else {
       escaped(c);
       ++i;
     }
@@ -178,12 +181,9 @@ onePieceBytes(std::uint64_t points, std::uint64_t point_bytes, const PipelineOpt
                              (bytes_a_point + bytes_a_neighbour * neighbours + point_bytes));
 }
 
-void
-checkMemory(std::size_t points, std::size_t file_bytes, std::size_t neighbours)
+long double
+availableMemory(long double address_share)
 {
-  const long double need =
-    static_cast<long double>(points) * (bytes_a_point + bytes_a_neighbour * neighbours) +
-    static_cast<long double>(file_bytes);
   long double available = 0;
   std::ifstream meminfo("/proc/meminfo");
   std::string key;
@@ -196,7 +196,17 @@ checkMemory(std::size_t points, std::size_t file_bytes, std::size_t neighbours)
     available = static_cast<long double>(::sysconf(_SC_PHYS_PAGES)) * ::sysconf(_SC_PAGESIZE);
   struct rlimit lim;
   if (::getrlimit(RLIMIT_AS, &lim) == 0 && lim.rlim_cur != RLIM_INFINITY)
-    available = std::min(available, static_cast<long double>(lim.rlim_cur) * 0.8L);
+    available = std::min(available, static_cast<long double>(lim.rlim_cur) * address_share);
+  return available;
+}
+
+void
+checkMemory(std::size_t points, std::size_t file_bytes, std::size_t neighbours)
+{
+  const long double need =
+    static_cast<long double>(points) * (bytes_a_point + bytes_a_neighbour * neighbours) +
+    static_cast<long double>(file_bytes);
+  const long double available = availableMemory(0.8L);
   if (available > 0 && need > available) {
     char b[320];
     std::snprintf(b,

@@ -50,6 +50,12 @@ extern std::size_t current_points;
  */
 void checkMemory(std::size_t points, std::size_t file_bytes, std::size_t neighbours);
 
+/**
+ * The memory there is: MemAvailable (or the machine's), and no more than `address_share` of the
+ * address-space limit where one is set.
+ */
+long double availableMemory(long double address_share);
+
 struct PipelineOptions;
 /**
  * What a run in one piece of `points` points of `point_bytes` each needs at its peak: the loaded

@@ -102,21 +102,14 @@ parse(int argc, char** argv, Request& q, OutputFiles& files)
     requireRibbonsPly(q.input);
   }
   if (q.tile_size >= 0.0) {
-    const char* refused = !q.out.png.empty()         ? "--png"
-                          : !q.out.svg.empty()       ? "--svg"
-                          : po.lod > 0               ? "--lod"
-                          : po.radius > 0.0          ? "--radius"
-                          : po.field == "input"      ? "--field input"
-                          : po.remove_outliers > 0.0 ? "--remove-outliers"
-                                                     : nullptr;
+    const char* refused = notFromTiles(q);
     if (refused)
       throw Failure(usage,
                     std::string(refused) +
                       " needs the whole cloud in memory: a tiled run (--tile-size) makes frames, "
                       "links and ribbons and writes the ribbons (-o, .ply), --frames and --stats "
                       "only.");
-    if (!q.out.ribbons.empty() && !endsWith(q.out.ribbons, ".ply") &&
-        !endsWith(q.out.ribbons, ".PLY"))
+    if (!ribbonsAsPly(q))
       throw Failure(usage,
                     "a tiled run (--tile-size) writes its ribbons as .ply only, not " +
                       q.out.ribbons + ".");

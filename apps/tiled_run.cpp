@@ -58,24 +58,6 @@ private:
   pcl_ribbons::PointSource& s_;
 };
 
-/** Half of MemAvailable (or of the machine's memory), and no more than the address-space limit. */
-double
-defaultMemoryBytes()
-{
-  std::ifstream meminfo("/proc/meminfo");
-  std::string key, unit;
-  double kb = 0, half = 0;
-  while (meminfo >> key >> kb >> unit)
-    if (key == "MemAvailable:")
-      half = 0.5 * kb * 1024.0;
-  if (half == 0)
-    half = 0.5 * static_cast<double>(::sysconf(_SC_PHYS_PAGES)) * ::sysconf(_SC_PAGESIZE);
-  struct rlimit lim;
-  if (::getrlimit(RLIMIT_AS, &lim) == 0 && lim.rlim_cur != RLIM_INFINITY)
-    half = std::min(half, 0.5 * static_cast<double>(lim.rlim_cur));
-  return half;
-}
-
 /** computeTiledRibbons, its refusals turned into the tool's exit codes. */
 pcl_ribbons::TiledResult
 computeTiled(pcl_ribbons::PointSource& source,
@@ -468,20 +450,38 @@ runTiled(const Request& q, OutputFiles& files)
   return m;
 }
 
+const char*
+notFromTiles(const Request& q)
+{
+  const PipelineOptions& po = q.shared.pipeline;
+  return !q.out.png.empty()         ? "--png"
+         : !q.out.svg.empty()       ? "--svg"
+         : po.lod > 0               ? "--lod"
+         : po.radius > 0.0          ? "--radius"
+         : po.field == "input"      ? "--field input"
+         : po.remove_outliers > 0.0 ? "--remove-outliers"
+                                    : nullptr;
+}
+
+bool
+ribbonsAsPly(const Request& q)
+{
+  return q.out.ribbons.empty() || endsWith(q.out.ribbons, ".ply") ||
+         endsWith(q.out.ribbons, ".PLY");
+}
+
 double
 memoryBudget(const Request& q)
 {
-  return q.memory_gb > 0 ? q.memory_gb * 1e9 : defaultMemoryBytes();
+  // Half of the memory there is (and of the address-space limit).
+  return q.memory_gb > 0 ? q.memory_gb * 1e9 : static_cast<double>(0.5L * availableMemory(1.0L));
 }
 
 void
 tileWhereNeeded(Request& q)
 {
   const PipelineOptions& po = q.shared.pipeline;
-  const bool tiles_can =
-    q.out.png.empty() && q.out.svg.empty() && po.lod == 0 && !(po.radius > 0.0) &&
-    po.field != "input" && !(po.remove_outliers > 0.0) &&
-    (q.out.ribbons.empty() || endsWith(q.out.ribbons, ".ply") || endsWith(q.out.ribbons, ".PLY"));
+  const bool tiles_can = !notFromTiles(q) && ribbonsAsPly(q);
   // The tiles' memory model (automaticTileSize's bytes a tile point) holds for neighbourhoods up
   // to this size; beyond it a run stays in one piece and meets checkMemory.
   constexpr int modelled_neighbours = 64;
