@@ -171,6 +171,9 @@ namespace {
 /** The bytes a point and a neighbour slot take at most: chosen as measured: docs/tuning.md. */
 constexpr long double bytes_a_point = 600.0L, bytes_a_neighbour = 8.0L;
 
+/** The bytes a pixel of a --png picture takes at the render's peak: docs/tuning.md. */
+constexpr long double bytes_a_pixel = 48.0L;
+
 } // namespace
 
 double
@@ -214,6 +217,25 @@ checkMemory(std::size_t points, std::size_t file_bytes, std::size_t neighbours)
                   "not enough memory for %zu points: about %.1f GB needed, %.1f GB available "
                   "(pcd_to_ribbons --tile-size 0 makes ribbons in the memory there is).",
                   points,
+                  static_cast<double>(need / 1e9L),
+                  static_cast<double>(available / 1e9L));
+    throw Failure(out_of_memory, b);
+  }
+}
+
+void
+checkPictureMemory(int width, int height)
+{
+  const long double need = static_cast<long double>(width) * height * bytes_a_pixel;
+  const long double available = availableMemory(0.8L);
+  if (available > 0 && need > available) {
+    char b[320];
+    std::snprintf(b,
+                  sizeof b,
+                  "not enough memory for a %d x %d picture: about %.1f GB needed, %.1f GB "
+                  "available (a smaller --size needs less).",
+                  width,
+                  height,
                   static_cast<double>(need / 1e9L),
                   static_cast<double>(available / 1e9L));
     throw Failure(out_of_memory, b);

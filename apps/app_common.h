@@ -56,6 +56,12 @@ void checkMemory(std::size_t points, std::size_t file_bytes, std::size_t neighbo
  */
 long double availableMemory(long double address_share);
 
+/**
+ * Refuses up front (Failure(out_of_memory)) a picture of `width` x `height` pixels that the
+ * off-screen render (its colour and depth buffers and the copies read back) could not get.
+ */
+void checkPictureMemory(int width, int height);
+
 struct PipelineOptions;
 /**
  * What a run in one piece of `points` points of `point_bytes` each needs at its peak: the loaded
@@ -142,6 +148,14 @@ HeaderFacts checkInput(const std::string& path);
 
 /** Reads a .pcd or .ply (a mesh's vertices count as a cloud); throws Failure. */
 LoadedCloud loadCloud(const std::string& path);
+
+/**
+ * The refusals that both readers (loadCloud and the tiles' source) make in the same words: a
+ * finite coordinate beyond pcl_ribbons::max_coordinate at row `row`, and a cloud of `rows` rows
+ * none of which is finite.
+ */
+Failure hugeCoordinate(const std::string& path, const char* axis, double value, std::uint64_t row);
+Failure noFinitePoint(const std::string& path, std::uint64_t rows);
 
 /** Three bytes per point where the input has rgb or rgba fields; empty otherwise. */
 std::vector<std::uint8_t> inputColours(const LoadedCloud& cloud);

@@ -166,7 +166,7 @@ readPCDHeader(std::string_view head)
   if (h.height != 0 && h.width > std::numeric_limits<std::uint64_t>::max() / h.height)
     refuse("the PCD header's WIDTH x HEIGHT overflows");
   if (!have_points)
-    h.points = h.width * h.height;
+    refuse("the PCD header has no POINTS line");
   if (h.points != h.width * h.height)
     refuse("the PCD header's POINTS (" + std::to_string(h.points) + ") is not WIDTH x HEIGHT (" +
            std::to_string(h.width) + " x " + std::to_string(h.height) + ")");
@@ -209,6 +209,8 @@ pcdFieldFacts(const PcdHeader& h, std::uint64_t& values_per_point)
     values_per_point += count;
     facts.has_normals = facts.has_normals || fields[i] == "normal_x";
     if (fields[i] == "x" || fields[i] == "y" || fields[i] == "z") {
+      if (std::find(fields.begin(), fields.begin() + i, fields[i]) != fields.begin() + i)
+        refuse("the PCD header names the field " + fields[i] + " twice");
       ++xyz_seen;
       if (t != "F" || count != 1)
         refuse("field " + fields[i] + " has the unsupported type " + t + sizes[i] +
@@ -391,6 +393,8 @@ checkPLYHeader(std::string_view head, std::uint64_t file_size)
         facts.has_normals =
           facts.has_normals || (e.name == "vertex" && (w[2] == "nx" || w[2] == "normal_x"));
         if (e.name == "vertex" && (w[2] == "x" || w[2] == "y" || w[2] == "z")) {
+          if (std::count(e.scalars.begin(), e.scalars.end(), w[2]) > 1)
+            refuse("the PLY's vertices have the property " + w[2] + " twice");
           if (w[1] != "float" && w[1] != "float32" && w[1] != "double" && w[1] != "float64")
             refuse("the PLY's vertex property " + w[2] + " has the unsupported type " + w[1] +
                    "; x, y and z must be float or double");

@@ -18,6 +18,7 @@
 #include <pcl_ribbons/errors.h>
 #include <pcl_ribbons/ribbon_io.h>
 #include <pcl_ribbons/ribbon_statistics.h>
+#include <pcl_ribbons/tiled_ribbons.h>
 
 namespace ribbons_app {
 
@@ -119,6 +120,49 @@ checkInput(const std::string& path)
   return facts;
 }
 
+Failure
+hugeCoordinate(const std::string& path, const char* axis, double value, std::uint64_t row)
+{
+  char b[200];
+  std::snprintf(b,
+                sizeof b,
+                " has the coordinate %s = %g at point %llu: coordinates beyond 1e18 in magnitude "
+                "overflow the squared distances of the neighbour search.",
+                axis,
+                value,
+                static_cast<unsigned long long>(row));
+  return Failure(unreadable_input, "cannot use " + path + ": it" + b);
+}
+
+Failure
+noFinitePoint(const std::string& path, std::uint64_t rows)
+{
+  return Failure(no_finite_point,
+                 path + " holds " + std::to_string(rows) +
+                   " points but none with finite coordinates.");
+}
+
+/**
+ * Why PCL's reader refused `path`: the tiles' reader, which reads binary files itself, names the
+ * cause where it finds one (compressed data that do not decode, a truncated block), so that both
+ * readers refuse a file in the same words; otherwise the general sentence.
+ */
+std::string
+whyUnreadable(const std::string& path, const std::string& ext)
+{
+  try {
+    if (pcl_ribbons::FilePointSource::canRead(path)) {
+      pcl_ribbons::FilePointSource source(path);
+      std::vector<float> xyz(3 * 65536);
+      while (source.read(xyz.data(), 65536) > 0) {
+      }
+    }
+  } catch (const pcl_ribbons::RibbonFileError& e) {
+    return e.what();
+  }
+  return "cannot read " + path + ": it is not a valid " + ext.substr(1) + " file.";
+}
+
 LoadedCloud
 loadCloud(const std::string& path)
 {
@@ -149,8 +193,7 @@ loadCloud(const std::string& path)
     rc = reader.read(path, c.fields);
   }
   if (rc < 0)
-    throw Failure(unreadable_input,
-                  "cannot read " + path + ": it is not a valid " + ext.substr(1) + " file.");
+    throw Failure(unreadable_input, whyUnreadable(path, ext));
   if (!hasField(c.fields, "x") || !hasField(c.fields, "y") || !hasField(c.fields, "z"))
     throw Failure(unreadable_input,
                   path + " has no x, y and z fields: it holds no point positions.");
@@ -172,24 +215,13 @@ loadCloud(const std::string& path)
     for (const pcl::PCLPointField* f : axis) {
       const float v = readAsFloat(c.fields, i * c.fields.point_step, *f);
       finite = finite && std::isfinite(v);
-      if (std::isfinite(v) && std::abs(v) > pcl_ribbons::max_coordinate) {
-        char b[200];
-        std::snprintf(b,
-                      sizeof b,
-                      " has the coordinate %s = %g at point %zu: coordinates beyond 1e18 in "
-                      "magnitude overflow the squared distances of the neighbour search.",
-                      f->name.c_str(),
-                      v,
-                      i);
-        throw Failure(unreadable_input, "cannot use " + path + ": it" + b);
-      }
+      if (std::isfinite(v) && std::abs(v) > pcl_ribbons::max_coordinate)
+        throw hugeCoordinate(path, f->name.c_str(), v, i);
     }
     c.finite += finite;
   }
   if (c.finite == 0)
-    throw Failure(no_finite_point,
-                  path + " holds " + std::to_string(n) +
-                    " points but none with finite coordinates.");
+    throw noFinitePoint(path, n);
   if (c.double_xyz)
     for (std::size_t i = 0; i < n; ++i) {
       Eigen::Vector3d p;

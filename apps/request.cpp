@@ -114,6 +114,8 @@ parse(int argc, char** argv, Request& q, OutputFiles& files)
                     "a tiled run (--tile-size) writes its ribbons as .ply only, not " +
                       q.out.ribbons + ".");
   }
+  if (!q.out.png.empty())
+    checkPictureMemory(q.width, q.height);
   std::string why;
   if (!q.out.png.empty() && !pcl_ribbons::displayAvailable(&why))
     throw Failure(no_display, "cannot write --png " + q.out.png + ": " + why);

@@ -26,19 +26,23 @@ namespace {
 class InputSource : public pcl_ribbons::PointSource
 {
 public:
-  InputSource(pcl_ribbons::PointSource& s)
+  InputSource(pcl_ribbons::PointSource& s, const std::string& path)
     : s_(s)
+    , path_(path)
   {
   }
   std::uint64_t rows() const override { return s_.rows(); }
   void rewind() override
   {
     guard([&] { s_.rewind(); });
+    next_ = 0;
   }
   std::size_t read(float* xyz, std::size_t max) override
   {
     std::size_t n = 0;
     guard([&] { n = s_.read(xyz, max); });
+    refuseHugeCoordinates(xyz, n);
+    next_ += n;
     return n;
   }
   Eigen::Vector3f sensorOrigin() const override { return s_.sensorOrigin(); }
@@ -46,6 +50,17 @@ public:
   Eigen::Vector3d origin() const override { return s_.origin(); }
 
 private:
+  /** The one piece's refusal (loadCloud): a finite coordinate beyond max_coordinate. */
+  void refuseHugeCoordinates(const float* xyz, std::size_t n) const
+  {
+    static const char* const axis[3] = { "x", "y", "z" };
+    for (std::size_t i = 0; i < n; ++i)
+      for (int a = 0; a < 3; ++a) {
+        const double v = xyz[3 * i + a] + s_.origin()[a];
+        if (std::isfinite(v) && std::abs(v) > pcl_ribbons::max_coordinate)
+          throw hugeCoordinate(path_, axis[a], v, next_ + i);
+      }
+  }
   template<class F>
   void guard(F f)
   {
@@ -56,6 +71,8 @@ private:
     }
   }
   pcl_ribbons::PointSource& s_;
+  std::string path_;
+  std::uint64_t next_ = 0; ///< the row that the next read starts at
 };
 
 /** computeTiledRibbons, its refusals turned into the tool's exit codes. */
@@ -70,7 +87,7 @@ computeTiled(pcl_ribbons::PointSource& source,
   } catch (const pcl_ribbons::InvalidInputError& e) {
     const std::string what = e.what();
     if (what.find("no finite point") != std::string::npos)
-      throw Failure(no_finite_point, input + " holds no finite point.");
+      throw noFinitePoint(input, source.rows());
     throw Failure(usage, what); // a tile size that cuts the cloud into too many tiles
   }
 }
@@ -167,7 +184,7 @@ tiledParams(const Request& q,
     p.bounds = &bounds;
     t.load += seconds(t0); // two reads of the input, one of them the tiled run's first
     if (tile == 0.0)
-      throw Failure(no_finite_point, q.input + " holds no finite point.");
+      throw noFinitePoint(q.input, source.rows());
     progress.done();
   }
   else {
@@ -405,7 +422,7 @@ runTiled(const Request& q, OutputFiles& files)
   std::unique_ptr<pcl_ribbons::PointSource> file_source;
   LoadedCloud whole; // ASCII files are loaded whole
   file_source = openSource(q, whole, progress, m.t);
-  InputSource source(*file_source);
+  InputSource source(*file_source, q.input);
   pcl_ribbons::SourceBounds bounds; // the automatic size's first pass, the tiled run's too
   pcl_ribbons::TiledParams p = tiledParams(q, source, bounds, progress, m.t);
   const double tile = p.tile_size;

@@ -110,6 +110,10 @@ makeCorpus()
     c.emplace_back(tag + "fields_short.pcd", withLine(good, "FIELDS", "FIELDS x y"));
     c.emplace_back(tag + "no_z.pcd", withLine(good, "FIELDS", "FIELDS x y w"));
     c.emplace_back(tag + "points_mismatch.pcd", withLine(good, "POINTS", "POINTS 401"));
+    std::string no_points = good;
+    no_points.erase(no_points.find("\nPOINTS ") + 1, no_points.find("\nDATA") - no_points.find("\nPOINTS "));
+    c.emplace_back(tag + "no_points_line.pcd", no_points);
+    c.emplace_back(tag + "z_twice.pcd", withLine(good, "FIELDS", "FIELDS x z z"));
     c.emplace_back(
       tag + "width_huge.pcd",
       withLine(withLine(good, "WIDTH", "WIDTH 400000000"), "POINTS", "POINTS 400000000"));
@@ -204,6 +208,9 @@ makeCorpus()
     std::string intx = good;
     intx.replace(intx.find("property float x"), 16, "property short x");
     c.emplace_back("ply_short_x.ply", intx);
+    std::string x_twice = good;
+    x_twice.replace(x_twice.find("property float y"), 16, "property float x");
+    c.emplace_back("ply_x_twice.ply", x_twice);
     c.emplace_back("ply_list_float.ply",
                    "ply\nformat ascii 1.0\nelement vertex 1\nproperty float x\nproperty float y\n"
                    "property float z\nelement face 1\nproperty list float int vertex_indices\n"
@@ -305,6 +312,9 @@ TEST(HostileInputs, WhatMustNotWorkIsRefusedWithItsReason)
     { "ply_short_x.ply", "unsupported type short" },
     { "coord_1e30.pcd", "beyond 1e18" },
     { "coord_3e38.pcd", "beyond 1e18" },
+    { "binary_no_points_line.pcd", "has no POINTS line" },
+    { "compressed_z_twice.pcd", "names the field z twice" },
+    { "ply_x_twice.ply", "have the property x twice" },
   };
   for (const auto& [name, words] : refusals) {
     const ToolRun r = runOnCorpusFile(dir, name);
@@ -589,4 +599,23 @@ TEST(NeverLoseAFile, RunningOutOfMemoryIsItsOwnExitCode)
   EXPECT_EQ(r.code, 13) << r.err;
   EXPECT_NE(r.err.find("not enough memory for 200000 points"), std::string::npos) << r.err;
   EXPECT_EQ(std::count(r.err.begin(), r.err.end(), '\n'), 1) << r.err;
+}
+
+TEST(HostileInputs, TilesGiveEveryCorruptFileTheOnePiecesVerdict)
+{
+  // One reader: through --tile-size 0 (tiles chosen for the cloud) every case of the corpus ends
+  // as it does in one piece, with the same exit code and, when refused, the same sentence.
+  const TempDir dir;
+  for (const auto& [name, bytes] : corpus()) {
+    const std::string path = write(dir, name, bytes);
+    const ToolRun whole = runCommand(std::string(PCD_TO_RIBBONS) + " " + path + " -q");
+    const ToolRun tiled =
+      runCommand(std::string(PCD_TO_RIBBONS) + " " + path + " -q --tile-size 0");
+    EXPECT_EQ(tiled.code, whole.code) << name << "\none piece: " << whole.err
+                                      << "tiles: " << tiled.err;
+    if (whole.code != 0 && whole.code == tiled.code)
+      EXPECT_EQ(tiled.err, whole.err) << name;
+    EXPECT_TRUE(temporaries(dir).empty()) << name;
+    std::remove(path.c_str());
+  }
 }

@@ -303,3 +303,28 @@ TEST(HostileRoundTwo, ATileSizeGivingTooManyTilesIsRefusedWithTheLeastSize)
   EXPECT_EQ(ok.code, 0) << ok.err;
   EXPECT_TRUE(temporaries(dir).empty());
 }
+
+TEST(HostileRoundTwo, APictureLargerThanTheMemoryIsRefusedBeforeTheCloudIsRead)
+{
+#ifdef PCL_RIBBONS_SANITIZED
+  GTEST_SKIP() << "AddressSanitizer reserves terabytes of address space: ulimit -v cannot apply";
+#endif
+  const TempDir dir;
+  const std::string input = gridCloud(dir);
+  const std::string limit = "ulimit -v 3000000; ";
+  const std::string png = dir.path("p.png");
+  {
+    const ToolRun r =
+      runCommand(limit + tool + " " + input + " -q --png " + png + " --size 16384x16384");
+    EXPECT_EQ(r.code, 13) << r.err;
+    EXPECT_EQ(lines(r.err), 1) << r.err;
+    EXPECT_NE(r.err.find("not enough memory for a 16384 x 16384 picture"), std::string::npos)
+      << r.err;
+    EXPECT_FALSE(exists(png));
+    EXPECT_TRUE(temporaries(dir).empty());
+  }
+  // A picture of the default size fits in the same limit.
+  const ToolRun ok = runCommand(limit + tool + " " + input + " -q --png " + png);
+  EXPECT_EQ(ok.code, 0) << ok.err;
+  EXPECT_TRUE(exists(png));
+}

@@ -1017,7 +1017,8 @@ TEST(PcdToRibbons, ACloudWithoutAFinitePointIsRefusedWholeAndTiled)
   for (const char* size : { "0", "0.05" }) {
     const ToolRun t = tool(nan + " --tile-size " + size + " -o " + ply);
     EXPECT_EQ(t.code, 7) << size << ": " << t.err;
-    EXPECT_NE(t.err.find("no finite point"), std::string::npos) << t.err;
+    EXPECT_NE(t.err.find("holds 2 points but none with finite coordinates"), std::string::npos)
+      << t.err;
   }
   EXPECT_FALSE(exists(ply));
 }
