@@ -1,17 +1,19 @@
 find_package(CLI11 REQUIRED)
 find_package(nlohmann_json 3 REQUIRED)
 
-# What both tools share: running a tool, the input, the stages, cameras and styles, the options.
+# What both tools (and the Python module, python/) share: running a tool, the input, the stages,
+# cameras and styles, the picture, the options. Position-independent, as every target here.
 add_library(ribbons_app_common STATIC
   app_common.cpp
   camera_style.cpp
   input_check.cpp
   load_input.cpp
   output_files.cpp
+  picture.cpp
   pipeline.cpp
   shared_options.cpp)
 target_link_libraries(ribbons_app_common
-  PUBLIC pcl_ribbons::pcl_ribbons pcl_io CLI11::CLI11
+  PUBLIC pcl_ribbons::pcl_ribbons pcl_ribbons::pcl_ribbons_render pcl_io CLI11::CLI11
   PRIVATE pcl_ribbons_warnings)
 
 # pcd_to_ribbons' parts (pcd_to_ribbons.h); pcd_to_ribbons.cpp holds both programs' main().

@@ -143,6 +143,14 @@ HeaderFacts checkInput(const std::string& path);
 /** Reads a .pcd or .ply (a mesh's vertices count as a cloud); throws Failure. */
 LoadedCloud loadCloud(const std::string& path);
 
+/**
+ * What loadCloud checks once a cloud's fields are read (they must hold x, y and z): that it has
+ * points and their data, no coordinate beyond pcl_ribbons::max_coordinate and at least one finite
+ * point; sets `has_normals`, `finite` and, for x, y, z stored as double, `origin`. The sentences
+ * name the cloud by `path`. Throws Failure.
+ */
+void examinePoints(LoadedCloud& cloud);
+
 /** Three bytes per point where the input has rgb or rgba fields; empty otherwise. */
 std::vector<std::uint8_t> inputColours(const LoadedCloud& cloud);
 

@@ -119,6 +119,58 @@ checkInput(const std::string& path)
   return facts;
 }
 
+void
+examinePoints(LoadedCloud& c)
+{
+  if (c.fields.width * c.fields.height == 0 || c.fields.data.empty())
+    throw Failure(empty_cloud, c.path + " holds no points.");
+  c.has_normals = hasField(c.fields, "normal_x") && hasField(c.fields, "normal_y") &&
+                  hasField(c.fields, "normal_z");
+  // Finite points, read in place (no copy of the cloud): x, y, z as PCL converts them.
+  const std::size_t n = static_cast<std::size_t>(c.fields.width) * c.fields.height;
+  if (c.fields.data.size() < n * c.fields.point_step)
+    throw Failure(unreadable_input,
+                  c.path + " is truncated: it holds less data than its " + std::to_string(n) +
+                    " points need.");
+  const pcl::PCLPointField* axis[3] = { field(c.fields, "x"),
+                                        field(c.fields, "y"),
+                                        field(c.fields, "z") };
+  for (std::size_t i = 0; i < n; ++i) {
+    bool finite = true;
+    for (const pcl::PCLPointField* f : axis) {
+      const float v = readAsFloat(c.fields, i * c.fields.point_step, *f);
+      finite = finite && std::isfinite(v);
+      if (std::isfinite(v) && std::abs(v) > pcl_ribbons::max_coordinate) {
+        char b[200];
+        std::snprintf(b,
+                      sizeof b,
+                      " has the coordinate %s = %g at point %zu: coordinates beyond 1e18 in "
+                      "magnitude overflow the squared distances of the neighbour search.",
+                      f->name.c_str(),
+                      v,
+                      i);
+        throw Failure(unreadable_input, "cannot use " + c.path + ": it" + b);
+      }
+    }
+    c.finite += finite;
+  }
+  if (c.finite == 0)
+    throw Failure(no_finite_point,
+                  c.path + " holds " + std::to_string(n) +
+                    " points but none with finite coordinates.");
+  if (c.double_xyz)
+    for (std::size_t i = 0; i < n; ++i) {
+      Eigen::Vector3d p;
+      for (int a = 0; a < 3; ++a)
+        p[a] = readAsDouble(c.fields, i * c.fields.point_step, *axis[a]);
+      if (p.allFinite()) {
+        c.origin = pcl_ribbons::doubleCoordinatesOrigin(p);
+        c.sensor_origin = (c.sensor_origin.cast<double>() - c.origin).cast<float>();
+        break;
+      }
+    }
+}
+
 LoadedCloud
 loadCloud(const std::string& path)
 {
@@ -154,53 +206,7 @@ loadCloud(const std::string& path)
   if (!hasField(c.fields, "x") || !hasField(c.fields, "y") || !hasField(c.fields, "z"))
     throw Failure(unreadable_input,
                   path + " has no x, y and z fields: it holds no point positions.");
-  if (c.fields.width * c.fields.height == 0 || c.fields.data.empty())
-    throw Failure(empty_cloud, path + " holds no points.");
-  c.has_normals = hasField(c.fields, "normal_x") && hasField(c.fields, "normal_y") &&
-                  hasField(c.fields, "normal_z");
-  // Finite points, read in place (no copy of the cloud): x, y, z as PCL converts them.
-  const std::size_t n = static_cast<std::size_t>(c.fields.width) * c.fields.height;
-  if (c.fields.data.size() < n * c.fields.point_step)
-    throw Failure(unreadable_input,
-                  path + " is truncated: it holds less data than its " + std::to_string(n) +
-                    " points need.");
-  const pcl::PCLPointField* axis[3] = { field(c.fields, "x"),
-                                        field(c.fields, "y"),
-                                        field(c.fields, "z") };
-  for (std::size_t i = 0; i < n; ++i) {
-    bool finite = true;
-    for (const pcl::PCLPointField* f : axis) {
-      const float v = readAsFloat(c.fields, i * c.fields.point_step, *f);
-      finite = finite && std::isfinite(v);
-      if (std::isfinite(v) && std::abs(v) > pcl_ribbons::max_coordinate) {
-        char b[200];
-        std::snprintf(b,
-                      sizeof b,
-                      " has the coordinate %s = %g at point %zu: coordinates beyond 1e18 in "
-                      "magnitude overflow the squared distances of the neighbour search.",
-                      f->name.c_str(),
-                      v,
-                      i);
-        throw Failure(unreadable_input, "cannot use " + path + ": it" + b);
-      }
-    }
-    c.finite += finite;
-  }
-  if (c.finite == 0)
-    throw Failure(no_finite_point,
-                  path + " holds " + std::to_string(n) +
-                    " points but none with finite coordinates.");
-  if (c.double_xyz)
-    for (std::size_t i = 0; i < n; ++i) {
-      Eigen::Vector3d p;
-      for (int a = 0; a < 3; ++a)
-        p[a] = readAsDouble(c.fields, i * c.fields.point_step, *axis[a]);
-      if (p.allFinite()) {
-        c.origin = pcl_ribbons::doubleCoordinatesOrigin(p);
-        c.sensor_origin = (c.sensor_origin.cast<double>() - c.origin).cast<float>();
-        break;
-      }
-    }
+  examinePoints(c);
   return c;
 }
 

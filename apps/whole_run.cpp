@@ -1,5 +1,6 @@
 // pcd_to_ribbons on the whole cloud in memory: reads, estimates, links, decimates, draws, writes.
 #include "pcd_to_ribbons.h"
+#include "picture.h"
 
 #include <optional>
 
@@ -73,30 +74,19 @@ run(const Request& q, OutputFiles& files)
     t0 = std::chrono::steady_clock::now();
     const pcl_ribbons::StrokeParams& style = q.shared.style;
     const pcl_ribbons::StrokeSource source(r.graph, r.drawn(style.style), po.threads);
-    pcl_ribbons::Camera camera = fittedCamera(
+    const pcl_ribbons::Camera camera = pictureCamera(
       *r.graph,
       [&] {
         CameraOptions c = q.shared.cameraFor(q.distance);
         c.origin = full.origin;
         return c;
       }(),
-      static_cast<float>(q.width) / static_cast<float>(q.height));
-    camera.width_px = q.width;
-    camera.height_px = q.height;
+      q.width,
+      q.height);
     drawn = camera;
-    if (!q.out.png.empty()) {
-      pcl_ribbons::StrokeGeometry geometry;
-      pcl_ribbons::buildStrokes(source, camera, style, geometry, po.threads);
-      geometry.scratch.release(); // one picture: its working buffers are not kept for a redraw
-      pcl_ribbons::RenderOptions ro;
-      ro.width = q.width;
-      ro.height = q.height;
-      ro.lit = style.style == pcl_ribbons::StrokeStyle::shaded;
-      const Eigen::Vector3f ink =
-        ro.lit ? Eigen::Vector3f(0.55f, 0.6f, 0.7f) : Eigen::Vector3f::Zero();
+    if (!q.out.png.empty())
       pcl_ribbons::savePNG(files.temporaryFor(q.out.png),
-                           pcl_ribbons::renderImage({ { &geometry, ink } }, camera, ro));
-    }
+                           renderPicture(source, camera, style, po.threads));
     if (!q.out.svg.empty()) {
       pcl_ribbons::SvgOptions so;
       so.width = q.width;
