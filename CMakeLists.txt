@@ -9,6 +9,8 @@ option(PCL_RIBBONS_BUILD_BENCHMARKS "Build ribbons_benchmark" ON)
 option(PCL_RIBBONS_BUILD_APPS "Build pcd_to_ribbons and ribbons_viewer (needs the render component)"
        ON)
 option(BUILD_SHARED_LIBS "Build pcl_ribbons as a shared library" ON)
+option(PCL_RIBBONS_BUILD_PYTHON
+       "Build the Python module pcl_ribbons where pybind11 is found (python/; needs the tools)" ON)
 option(PCL_RIBBONS_BUILD_FUZZ "Build the libFuzzer target for the header check (needs clang)" OFF)
 set(PCL_RIBBONS_SANITIZE "" CACHE STRING
     "Sanitizers for every target, as -fsanitize takes them (address,undefined); empty: none")
@@ -67,6 +69,10 @@ endif()
 if(BUILD_TESTING)
   enable_testing()
   add_subdirectory(test)
+endif()
+
+if(PCL_RIBBONS_BUILD_APPS AND PCL_RIBBONS_BUILD_PYTHON)
+  add_subdirectory(python)
 endif()
 
 if(PCL_RIBBONS_BUILD_FUZZ)

@@ -26,11 +26,16 @@
   <!-- pcd_to_ribbons_mpi, built where OpenMPI is found (rosdep's key installs nothing on Debian,
        where libopenmpi-dev comes with PCL's VTK) -->
   <build_depend>openmpi</build_depend>
+  <!-- The Python module (python/), built where pybind11 is found; it imports numpy -->
+  <build_depend>pybind11-dev</build_depend>
+  <build_depend>python3-dev</build_depend>
+  <exec_depend>python3-numpy</exec_depend>
 
   <test_depend>gtest</test_depend>
   <test_depend>tinyxml2</test_depend>
   <test_depend>python3</test_depend>
   <test_depend>python3-catkin-pkg</test_depend>
+  <test_depend>python3-pytest</test_depend>
   <test_depend>xvfb</test_depend>
 
   <export>

@@ -10,6 +10,7 @@ packages=(
   libcli11-dev nlohmann-json3-dev libtinyxml2-dev
   xvfb xauth libgl1-mesa-dri librsvg2-bin
   libx11-dev liblz4-dev python3 python3-catkin-pkg
+  pybind11-dev python3-dev python3-numpy python3-pytest
   libopenmpi-dev openmpi-bin
 )
 

@@ -14,6 +14,7 @@ KNOWN_ROSDEP_KEYS = {
     "nlohmann-json-dev", "gtest", "tinyxml2", "python3", "python3-catkin-pkg", "xvfb",
     "nanoflann",  # debian: libnanoflann-dev
     "openmpi",  # debian: nothing (libopenmpi-dev comes with PCL's VTK; the set-up script names it)
+    "pybind11-dev", "python3-dev", "python3-numpy", "python3-pytest",
 }
 
 # What each find_package() of the CMake files needs declared, and whether only the tests use it.
@@ -27,6 +28,8 @@ FIND_PACKAGE_KEYS = {
     "nanoflann": ("nanoflann", False),  # header only, the library's sources alone
     "OpenMP": (None, False),  # the compiler's own
     "MPI": ("openmpi", False),  # pcd_to_ribbons_mpi, built where found
+    "Python3": ("python3-dev", False),  # the Python module, built where pybind11 is found
+    "pybind11": ("pybind11-dev", False),
     "GTest": ("gtest", True),
     "tinyxml2": ("tinyxml2", True),
     "pcl_ribbons": (None, True),  # the consumer test finds this package itself

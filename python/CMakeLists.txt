@@ -1,0 +1,49 @@
+# The Python module pcl_ribbons (pybind11): pcd_to_ribbons' stages, statistics and pictures on
+# numpy arrays (docs/python.md). Built where pybind11 and Python's headers are found; it links the
+# tools' shared code (ribbons_app_common), so it comes with the tools.
+
+# Debian's python3, which has numpy (a pyenv or venv python3 first on PATH may not): the module is
+# built for it and its tests run with it. -DPython3_EXECUTABLE=... chooses another.
+if(NOT Python3_EXECUTABLE AND EXISTS /usr/bin/python3)
+  set(Python3_EXECUTABLE /usr/bin/python3 CACHE FILEPATH
+      "The Python the module is built for and tested with")
+endif()
+find_package(Python3 COMPONENTS Interpreter Development.Module)
+if(Python3_FOUND)
+  find_package(pybind11 2.6 CONFIG QUIET)
+endif()
+if(NOT Python3_FOUND OR NOT pybind11_FOUND)
+  message(STATUS "pybind11 or Python's headers not found: the Python module is not built "
+                 "(pybind11-dev python3-dev)")
+  return()
+endif()
+
+pybind11_add_module(pcl_ribbons_python module.cpp)
+# The module's own name (import pcl_ribbons); the C++ library is libpcl_ribbons.so.
+set_target_properties(pcl_ribbons_python PROPERTIES
+  OUTPUT_NAME pcl_ribbons
+  LIBRARY_OUTPUT_DIRECTORY "${CMAKE_CURRENT_BINARY_DIR}")
+target_include_directories(pcl_ribbons_python PRIVATE "${PROJECT_SOURCE_DIR}/apps")
+target_link_libraries(pcl_ribbons_python PRIVATE
+  ribbons_app_common pcl_ribbons::pcl_ribbons_render pcl_ribbons_warnings)
+target_compile_definitions(pcl_ribbons_python PRIVATE PCL_RIBBONS_VERSION="${PROJECT_VERSION}")
+
+# Installed into the interpreter's site-packages below the prefix (lib/python3.11/dist-packages
+# on Debian for /usr/local), finding the libraries relative to itself under any --prefix.
+execute_process(
+  COMMAND "${Python3_EXECUTABLE}" -c "import sysconfig; print(sysconfig.get_path('platlib'))"
+  OUTPUT_VARIABLE _site OUTPUT_STRIP_TRAILING_WHITESPACE)
+file(RELATIVE_PATH _site_in_prefix "${CMAKE_INSTALL_PREFIX}" "${_site}")
+if(_site_in_prefix MATCHES "^\\.\\./" OR IS_ABSOLUTE "${_site_in_prefix}" OR NOT _site)
+  set(_site_in_prefix
+      "${CMAKE_INSTALL_LIBDIR}/python${Python3_VERSION_MAJOR}.${Python3_VERSION_MINOR}/site-packages")
+endif()
+set(PCL_RIBBONS_PYTHON_INSTALL_DIR "${_site_in_prefix}" CACHE STRING
+    "Where cmake --install puts the Python module, relative to the prefix")
+file(RELATIVE_PATH _libs_from_module "/prefix/${PCL_RIBBONS_PYTHON_INSTALL_DIR}"
+     "/prefix/${CMAKE_INSTALL_LIBDIR}")
+set_target_properties(pcl_ribbons_python PROPERTIES INSTALL_RPATH "$ORIGIN/${_libs_from_module}")
+install(TARGETS pcl_ribbons_python LIBRARY DESTINATION "${PCL_RIBBONS_PYTHON_INSTALL_DIR}")
+message(STATUS "pcl_ribbons: the Python module for ${Python3_EXECUTABLE}, installed into "
+               "<prefix>/${PCL_RIBBONS_PYTHON_INSTALL_DIR}")
+
