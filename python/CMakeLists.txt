@@ -47,3 +47,25 @@ install(TARGETS pcl_ribbons_python LIBRARY DESTINATION "${PCL_RIBBONS_PYTHON_INS
 message(STATUS "pcl_ribbons: the Python module for ${Python3_EXECUTABLE}, installed into "
                "<prefix>/${PCL_RIBBONS_PYTHON_INSTALL_DIR}")
 
+if(NOT BUILD_TESTING)
+  return()
+endif()
+
+# pytest through ctest, with the module from the build tree; the rendering tests use the display
+# ctest runs under (xvfb-run), as the tools' tests do.
+add_test(NAME python.pytest
+  COMMAND "${Python3_EXECUTABLE}" -m pytest -q -p no:cacheprovider "${CMAKE_CURRENT_SOURCE_DIR}/tests")
+set_tests_properties(python.pytest PROPERTIES
+  TIMEOUT 600
+  ENVIRONMENT
+    "PYTHONPATH=${CMAKE_CURRENT_BINARY_DIR};PCD_TO_RIBBONS=$<TARGET_FILE:pcd_to_ribbons>;PCL_RIBBONS_TEST_DATA=${PROJECT_SOURCE_DIR}/test/data;PYTHONDONTWRITEBYTECODE=1")
+
+# cmake --install puts an importable module below the prefix.
+add_test(NAME python.installed_module
+  COMMAND ${CMAKE_COMMAND}
+    -DBUILD_DIR=${PROJECT_BINARY_DIR}
+    -DWORK_DIR=${CMAKE_CURRENT_BINARY_DIR}/installed
+    -DPYTHON=${Python3_EXECUTABLE}
+    -DMODULE_DIR=${PCL_RIBBONS_PYTHON_INSTALL_DIR}
+    -P ${CMAKE_CURRENT_SOURCE_DIR}/tests/run_installed.cmake)
+set_tests_properties(python.installed_module PROPERTIES TIMEOUT 600 RESOURCE_LOCK install_prefix)
