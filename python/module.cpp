@@ -9,6 +9,7 @@
 #include <filesystem>
 #include <limits>
 #include <memory>
+#include <mutex>
 #include <string>
 #include <tuple>
 #include <vector>
@@ -593,6 +594,9 @@ draw(const Ribbons& r,
     ra::CameraOptions c = shared.cameraFor(options.distance);
     c.origin = r.origin;
     const pcl_ribbons::Camera cam = ra::pictureCamera(*r.ribbons.graph, c, width, height);
+    // One picture at a time: Xlib, under VTK's window, is not made for several threads at once.
+    static std::mutex rendering;
+    const std::lock_guard<std::mutex> one_at_a_time(rendering);
     *image = ra::renderPicture(source, cam, shared.style, t);
   }
   pcl_ribbons::Image* img = image.release();
