@@ -157,6 +157,14 @@ LoadedCloud loadCloud(const std::string& path);
 Failure hugeCoordinate(const std::string& path, const char* axis, double value, std::uint64_t row);
 Failure noFinitePoint(const std::string& path, std::uint64_t rows);
 
+/**
+ * What loadCloud checks once a cloud's fields are read (they must hold x, y and z): that it has
+ * points and their data, no coordinate beyond pcl_ribbons::max_coordinate and at least one finite
+ * point; sets `has_normals`, `finite` and, for x, y, z stored as double, `origin`. The sentences
+ * name the cloud by `path`. Throws Failure.
+ */
+void examinePoints(LoadedCloud& cloud);
+
 /** Three bytes per point where the input has rgb or rgba fields; empty otherwise. */
 std::vector<std::uint8_t> inputColours(const LoadedCloud& cloud);
 
