@@ -22,6 +22,7 @@ set(PCD_TO_RIBBONS_SOURCES
   frames_pcd.cpp
   request.cpp
   stats_report.cpp
+  tiled_picture.cpp
   tiled_run.cpp
   whole_run.cpp)
 

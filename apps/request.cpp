@@ -107,8 +107,8 @@ parse(int argc, char** argv, Request& q, OutputFiles& files)
       throw Failure(usage,
                     std::string(refused) +
                       " needs the whole cloud in memory: a tiled run (--tile-size) makes frames, "
-                      "links and ribbons and writes the ribbons (-o, .ply), --frames and --stats "
-                      "only.");
+                      "links and ribbons and writes the ribbons (-o, .ply), --frames, --png and "
+                      "--stats only.");
     if (!ribbonsAsPly(q))
       throw Failure(usage,
                     "a tiled run (--tile-size) writes its ribbons as .ply only, not " +

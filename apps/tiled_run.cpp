@@ -1,5 +1,6 @@
 // pcd_to_ribbons' tiled run (--tile-size, and pcd_to_ribbons_mpi): ribbons in bounded memory.
 #include "pcd_to_ribbons.h"
+#include "tiled_picture.h"
 
 #include <algorithm>
 #include <cmath>
@@ -9,6 +10,7 @@
 #include <fstream>
 #include <limits>
 #include <memory>
+#include <optional>
 #include <sstream>
 
 #include <sys/resource.h>
@@ -305,12 +307,16 @@ struct TiledOutputs : pcl_ribbons::TiledRibbonWriter
 {
   std::unique_ptr<LateWriter> ply;
   std::unique_ptr<FramesWriter> pcd;
+  std::unique_ptr<TiledPicture> png;
+  std::string png_temporary; ///< where the picture goes (the --png file's temporary)
   void begin(std::uint64_t rows, std::uint64_t ribbons) override
   {
     if (ply)
       ply->begin(rows, ribbons);
     if (pcd)
       pcd->begin(rows);
+    if (png)
+      png->begin(rows);
   }
   void frames(const pcl_ribbons::FrameRow* f, std::size_t n) override
   {
@@ -318,6 +324,8 @@ struct TiledOutputs : pcl_ribbons::TiledRibbonWriter
       ply->frames(f, n);
     if (pcd)
       pcd->frames(f, n);
+    if (png)
+      png->frames(f, n);
   }
   void ribbon(pcl_ribbons::RibbonDirection d,
               const pcl_ribbons::index_t* rib,
@@ -325,6 +333,8 @@ struct TiledOutputs : pcl_ribbons::TiledRibbonWriter
   {
     if (ply)
       ply->ribbon(d, rib, n);
+    if (png)
+      png->ribbon(d, rib, n);
   }
   void commit() override
   {
@@ -332,6 +342,10 @@ struct TiledOutputs : pcl_ribbons::TiledRibbonWriter
       ply->commit();
     if (pcd)
       pcd->commit();
+    if (png) {
+      png->finish();
+      pcl_ribbons::savePNG(png_temporary, png->image());
+    }
   }
 };
 
@@ -344,15 +358,46 @@ struct Nothing : pcl_ribbons::TiledRibbonWriter
   void commit() override {}
 };
 
-/** computeTiled, writing the ribbons PLY where -o asks for it and this process writes. */
+/** The bytes a point of a batch of the picture takes at its peak: docs/tuning.md. */
+constexpr double picture_bytes_a_point = 600.0;
+
+/** What the picture of a tiled run is drawn with: the one piece's camera, style and sets. */
+TiledPictureOptions
+pictureOptions(const Request& q, const pcl_ribbons::PointSource& source, const pcl_ribbons::TiledParams& p)
+{
+  TiledPictureOptions o;
+  o.camera = q.shared.cameraFor(q.distance);
+  o.camera.origin = source.origin();
+  o.width = q.width;
+  o.height = q.height;
+  o.style = q.shared.style;
+  o.want_u = p.want_u;
+  o.want_v = p.want_v;
+  o.threads = q.shared.pipeline.threads;
+  o.work_dir = p.work_dir;
+  // A quarter of the memory budget for a batch of ribbons (its graph, strokes and their render).
+  o.batch_points = static_cast<std::size_t>(
+    std::clamp(memoryBudget(q) / (4.0 * picture_bytes_a_point), 65536.0, 4194304.0));
+  return o;
+}
+
+/**
+ * computeTiled, writing the ribbons PLY, the frames and the picture where asked for and this
+ * process writes; the picture's camera into `drawn`.
+ */
 pcl_ribbons::TiledResult
 computeAndWrite(const Request& q,
                 OutputFiles& files,
                 pcl_ribbons::PointSource& source,
-                const pcl_ribbons::TiledParams& p)
+                const pcl_ribbons::TiledParams& p,
+                std::optional<pcl_ribbons::Camera>& drawn)
 {
-  if ((!q.out.ribbons.empty() || !q.out.frames.empty()) && q.writes()) {
+  if ((!q.out.ribbons.empty() || !q.out.frames.empty() || !q.out.png.empty()) && q.writes()) {
     TiledOutputs writer;
+    if (!q.out.png.empty()) {
+      writer.png = std::make_unique<TiledPicture>(pictureOptions(q, source, p));
+      writer.png_temporary = files.temporaryFor(q.out.png);
+    }
     if (!q.out.ribbons.empty())
       writer.ply = std::make_unique<LateWriter>(files, q.out.ribbons, source.origin());
     if (!q.out.frames.empty()) {
@@ -360,7 +405,10 @@ computeAndWrite(const Request& q,
         (source.sensorOrigin().cast<double>() + source.origin()).cast<float>();
       writer.pcd.reset(new FramesWriter{ files, q.out.frames, source.origin(), viewpoint, {}, {} });
     }
-    return computeTiled(source, p, writer, q.input);
+    const pcl_ribbons::TiledResult r = computeTiled(source, p, writer, q.input);
+    if (writer.png)
+      drawn = writer.png->camera();
+    return r;
   }
   Nothing nothing;
   return computeTiled(source, p, nothing, q.input);
@@ -435,7 +483,8 @@ runTiled(const Request& q, OutputFiles& files)
     shown = stage;
     progress.stage(stage);
   };
-  const pcl_ribbons::TiledResult r = computeAndWrite(q, files, source, p);
+  std::optional<pcl_ribbons::Camera> drawn; // the picture's camera, for the stats
+  const pcl_ribbons::TiledResult r = computeAndWrite(q, files, source, p, drawn);
   if (!shown.empty())
     progress.done();
   if (!q.writes())
@@ -459,6 +508,8 @@ runTiled(const Request& q, OutputFiles& files)
                    { "cross_tile_links", r.cross_tile_links },
                    { "inexact_points", r.inexact_points },
                    { "links_to_strays", r.links_to_strays } };
+    if (drawn)
+      j["camera"] = cameraJson(*drawn, source.origin());
     j["timings_s"] = timingsJson(m.t, seconds(t0), seconds(t_start));
     pcl_ribbons::writeFileAtomically(files.temporaryFor(q.out.stats), j.dump(2) + "\n");
   }
@@ -471,8 +522,7 @@ const char*
 notFromTiles(const Request& q)
 {
   const PipelineOptions& po = q.shared.pipeline;
-  return !q.out.png.empty()         ? "--png"
-         : !q.out.svg.empty()       ? "--svg"
+  return !q.out.svg.empty()         ? "--svg"
          : po.lod > 0               ? "--lod"
          : po.radius > 0.0          ? "--radius"
          : po.field == "input"      ? "--field input"

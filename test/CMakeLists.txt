@@ -67,6 +67,9 @@ target_compile_definitions(test_pcd_to_ribbons PRIVATE RIBBONS_VIEWER="$<TARGET_
 add_dependencies(test_pcd_to_ribbons ribbons_viewer)
 pcl_ribbons_add_test(test_ribbon_decimator)
 pcl_ribbons_add_test(test_tiled_ribbons)
+pcl_ribbons_add_test(test_tiled_pictures pcl_ribbons::pcl_ribbons_render)
+target_compile_definitions(test_tiled_pictures PRIVATE PCD_TO_RIBBONS="$<TARGET_FILE:pcd_to_ribbons>")
+add_dependencies(test_tiled_pictures pcd_to_ribbons)
 pcl_ribbons_add_test(test_hostile_inputs)
 target_compile_definitions(test_hostile_inputs PRIVATE
   PCD_TO_RIBBONS="$<TARGET_FILE:pcd_to_ribbons>" RIBBONS_VIEWER="$<TARGET_FILE:ribbons_viewer>")

@@ -955,14 +955,14 @@ TEST(PcdToRibbons, TiledRunRefusesWhatNeedsTheWholeCloud)
 {
   const TempDir dir;
   const std::string input = test_clouds::dataPath("bun_zipper.ply");
-  const std::string png = dir.path("tiled.png"), ply = dir.path("tiled_bad.ply"),
+  const std::string svg = dir.path("tiled.svg"), ply = dir.path("tiled_bad.ply"),
                     vtp = dir.path("tiled.vtp");
-  for (const std::string& extra : { " --png " + png, " --lod 1 -o " + ply, " -o " + vtp }) {
+  for (const std::string& extra : { " --svg " + svg, " --lod 1 -o " + ply, " -o " + vtp }) {
     const ToolRun r = tool(input + " --tile-size 0.05" + extra);
     EXPECT_EQ(r.code, 2) << extra << ": " << r.err;
     EXPECT_NE(r.err.find("tile"), std::string::npos) << r.err;
   }
-  EXPECT_FALSE(exists(png));
+  EXPECT_FALSE(exists(svg));
   EXPECT_FALSE(exists(ply));
   EXPECT_FALSE(exists(vtp));
 }

@@ -92,6 +92,34 @@ PCL_RIBBONS_RENDER_EXPORT Image renderImage(const std::vector<StrokeLayer>& laye
                                             const RenderOptions& options);
 
 /**
+ * \brief A picture drawn in parts (a cloud larger than memory, drawn a batch of ribbons at a
+ * time): every part rendered off-screen with the same camera and the same depth range, and kept
+ * where it lies nearer than what the parts before drew, so that the picture is the one a single
+ * render of all the parts would give (hidden lines removed across parts by their depth). Memory: the
+ * picture's colour and depth, and one part's strokes. Throws RenderError without a display.
+ */
+class PCL_RIBBONS_RENDER_EXPORT PictureInParts
+{
+public:
+  /**
+   * \brief `near` and `far` bound the depth, along the view, of everything any part will draw
+   * (a box around the whole cloud gives them): they must be the same for every part.
+   */
+  PictureInParts(const Camera& camera, const RenderOptions& options, float near, float far);
+  ~PictureInParts();
+  PictureInParts(const PictureInParts&) = delete;
+  PictureInParts& operator=(const PictureInParts&) = delete;
+  /** \brief Renders one part's layers into the picture. */
+  void draw(const std::vector<StrokeLayer>& layers);
+  /** \brief The picture so far. */
+  const Image& image() const;
+
+private:
+  struct Impl;
+  std::unique_ptr<Impl> impl_;
+};
+
+/**
  * \brief Writes an image as PNG, whole or not at all. Throws RenderError where the picture cannot
  * be encoded, and RibbonFileError where the file cannot be written.
  */

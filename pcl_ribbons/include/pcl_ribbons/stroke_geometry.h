@@ -306,6 +306,19 @@ PCL_RIBBONS_EXPORT void buildStrokes(const StrokeSource& source,
                                      StrokeGeometry& out,
                                      thread_count threads = 0);
 
+/**
+ * \brief buildStrokes() for the next part of a picture drawn in parts (a cloud too large for
+ * memory, drawn ribbons a batch at a time): `out` takes this part's strips, and with a spacing its
+ * strokes keep apart from those of every part built into `out` since its last buildStrokes() (the
+ * claims of the thinning are kept; a part's own ribbons are thinned longest first, as one piece's).
+ * The camera and style must be the same for every part.
+ */
+PCL_RIBBONS_EXPORT void buildMoreStrokes(const StrokeSource& source,
+                                         const Camera& camera,
+                                         const StrokeParams& style,
+                                         StrokeGeometry& out,
+                                         thread_count threads = 0);
+
 /** \brief One stroke as a polyline: graph nodes in order, with their widths (world units). */
 struct StrokePolyline
 {

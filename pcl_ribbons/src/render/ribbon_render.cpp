@@ -264,6 +264,100 @@ renderImage(const std::vector<StrokeLayer>& layers,
   return image;
 }
 
+struct PictureInParts::Impl
+{
+  Camera camera;
+  RenderOptions options;
+  double near_depth, far_depth;
+  vtkNew<vtkRenderWindow> window;
+  vtkNew<vtkRenderer> renderer;
+  Image picture;
+  std::vector<float> depth; ///< per pixel of `picture`, rows from the top; 1 = nothing drawn
+  std::vector<float> part_depth;
+};
+
+PictureInParts::PictureInParts(const Camera& camera,
+                               const RenderOptions& options,
+                               float near,
+                               float far)
+  : impl_(std::make_unique<Impl>())
+{
+  std::string why;
+  if (!displayAvailable(&why))
+    throw RenderError("cannot render a picture: " + why);
+  if (options.width <= 0 || options.height <= 0 || options.width > 16384 || options.height > 16384)
+    throw RenderError("cannot render a picture of " + std::to_string(options.width) + "x" +
+                      std::to_string(options.height) + " pixels: each side must be 1 to 16384.");
+  Impl& m = *impl_;
+  m.camera = camera;
+  m.options = options;
+  // A near plane at zero would lose all depth precision: a thousandth of the far one at least.
+  m.far_depth = std::max(static_cast<double>(far), 1e-30);
+  m.near_depth = std::max(static_cast<double>(near), 1e-3 * m.far_depth);
+  m.renderer->SetBackground(options.paper.x(), options.paper.y(), options.paper.z());
+  applyCamera(m.renderer->GetActiveCamera(), camera);
+  m.window->SetOffScreenRendering(1);
+  prepareWindow(m.window);
+  m.window->AddRenderer(m.renderer);
+  m.window->SetSize(options.width, options.height);
+  const std::size_t pixels = static_cast<std::size_t>(options.width) * options.height;
+  m.picture.width = options.width;
+  m.picture.height = options.height;
+  m.picture.rgb.resize(3 * pixels);
+  for (std::size_t i = 0; i < pixels; ++i)
+    for (int k = 0; k < 3; ++k)
+      m.picture.rgb[3 * i + k] =
+        static_cast<std::uint8_t>(std::lround(255.f * std::clamp(options.paper[k], 0.f, 1.f)));
+  m.depth.assign(pixels, 1.f);
+}
+
+PictureInParts::~PictureInParts() = default;
+
+void
+PictureInParts::draw(const std::vector<StrokeLayer>& layers)
+{
+  Impl& m = *impl_;
+  m.renderer->RemoveAllViewProps();
+  for (const StrokeLayer& layer : layers) {
+    auto ink = actorFor(toPolyData(layer.geometry->shaded));
+    auto paper = actorFor(toPolyData(layer.geometry->occluders));
+    styleActors(ink, paper, layer.ink, m.options.paper, m.options.lit);
+    m.renderer->AddActor(ink);
+    m.renderer->AddActor(paper);
+  }
+  m.renderer->GetActiveCamera()->SetClippingRange(m.near_depth, m.far_depth);
+  m.window->Render();
+  const int w = m.options.width, h = m.options.height;
+  m.part_depth.resize(static_cast<std::size_t>(w) * h);
+  m.window->GetZbufferData(0, 0, w - 1, h - 1, m.part_depth.data());
+  vtkNew<vtkWindowToImageFilter> grab;
+  grab->SetInput(m.window);
+  grab->SetInputBufferTypeToRGB();
+  grab->ReadFrontBufferOff();
+  grab->ShouldRerenderOff();
+  grab->Update();
+  vtkImageData* data = grab->GetOutput();
+  const auto* src = static_cast<const std::uint8_t*>(data->GetScalarPointer());
+  const int comps = data->GetNumberOfScalarComponents();
+  for (int y = 0; y < h; ++y) // VTK's rows start at the bottom
+    for (int x = 0; x < w; ++x) {
+      const std::size_t from = static_cast<std::size_t>(y) * w + x;
+      const std::size_t to = static_cast<std::size_t>(h - 1 - y) * w + x;
+      if (!(m.part_depth[from] < m.depth[to]))
+        continue;
+      m.depth[to] = m.part_depth[from];
+      for (int k = 0; k < 3; ++k)
+        m.picture.rgb[3 * to + k] = src[comps * from + k];
+    }
+  m.renderer->RemoveAllViewProps();
+}
+
+const Image&
+PictureInParts::image() const
+{
+  return impl_->picture;
+}
+
 void
 savePNG(const std::string& path, const Image& image)
 {

@@ -188,12 +188,15 @@ writeStrips(const Builder& builder,
  * occluder stride and, with a spacing, the runs along the ribbons (§5.3) and the thinning across
  * them; then the strips counted, and written in place.
  */
+namespace {
+
 void
-buildStrokes(const StrokeSource& src,
-             const Camera& camera,
-             const StrokeParams& style,
-             StrokeGeometry& out,
-             thread_count threads_asked)
+buildView(const StrokeSource& src,
+          const Camera& camera,
+          const StrokeParams& style,
+          StrokeGeometry& out,
+          thread_count threads_asked,
+          bool continuing)
 {
   const int threads = resolveThreadCount(threads_asked);
   StrokeLayout fallback;
@@ -219,7 +222,7 @@ buildStrokes(const StrokeSource& src,
         findRuns(layout, width, spacing, visible, r, runs);
       });
     coarseRuns(layout, width, spacing, camera, threads, runs);
-    thinAcross(layout, spacing, runs, threads, scratch.grids, scratch.batch_grids);
+    thinAcross(layout, spacing, runs, threads, scratch.grids, scratch.batch_grids, continuing);
   }
   else {
     layoutWidths(layout, src.graph(), camera, style, visible, threads, width);
@@ -233,6 +236,28 @@ buildStrokes(const StrokeSource& src,
   pieceStarts(builder, runs, count, at, piece_vertex, piece_strip);
   sizeGeometry(layout, at[count], out);
   writeStrips(builder, stride, runs, at, piece_vertex, piece_strip, threads, out);
+}
+
+} // namespace
+
+void
+buildStrokes(const StrokeSource& src,
+             const Camera& camera,
+             const StrokeParams& style,
+             StrokeGeometry& out,
+             thread_count threads)
+{
+  buildView(src, camera, style, out, threads, false);
+}
+
+void
+buildMoreStrokes(const StrokeSource& src,
+                 const Camera& camera,
+                 const StrokeParams& style,
+                 StrokeGeometry& out,
+                 thread_count threads)
+{
+  buildView(src, camera, style, out, threads, true);
 }
 
 } // namespace pcl_ribbons

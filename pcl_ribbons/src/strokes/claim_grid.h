@@ -73,7 +73,20 @@ public:
     touched_.clear();
   }
 
+  /**
+   * Keeps every claim but gives it to no ribbon of the next build (their numbers start again):
+   * the next build's ribbons are all blocked by it.
+   */
+  void retire()
+  {
+    for (const std::uint32_t index : touched_)
+      for (Claim& c : cells_[index].claims)
+        if (c.ribbon != 0)
+          c.ribbon = retired;
+  }
+
 private:
+  static constexpr std::uint32_t retired = 0xffffffffu; ///< no ribbon's number + 1
   struct Claim
   {
     std::uint32_t ribbon = 0; ///< the ribbon + 1; 0 = free

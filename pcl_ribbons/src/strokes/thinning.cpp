@@ -32,7 +32,8 @@ void
 prepareGrids(const StrokeLayout& layout,
              const Spacing& sp,
              std::vector<ClaimGrid>& grids,
-             std::vector<ClaimGrid>& batch_grids)
+             std::vector<ClaimGrid>& batch_grids,
+             bool continuing)
 {
   // Cells three quarters of a spacing wide (chosen as measured: docs/tuning.md), but never more
   // than about 4M of them (16 bytes each) for a tiny spacing or a huge picture.
@@ -44,7 +45,7 @@ prepareGrids(const StrokeLayout& layout,
                    });
   if (fit) {
     for (ClaimGrid& g : grids)
-      g.clear();
+      continuing ? g.retire() : g.clear();
     for (ClaimGrid& g : batch_grids) // clear already, unless a build was cut short
       g.clear();
   }
@@ -287,9 +288,10 @@ thinAcross(const StrokeLayout& layout,
            Runs& runs,
            int threads,
            std::vector<ClaimGrid>& grids,
-           std::vector<ClaimGrid>& batch_grids)
+           std::vector<ClaimGrid>& batch_grids,
+           bool continuing)
 {
-  prepareGrids(layout, sp, grids, batch_grids);
+  prepareGrids(layout, sp, grids, batch_grids, continuing);
   detail::resizeLarge(runs.accept, runs.points());
   const std::vector<std::uint32_t> order = drawOrder(layout, runs);
   Thinning thin{ sp, runs, grids, batch_grids, std::vector<Pieces>(layout.sets()) };

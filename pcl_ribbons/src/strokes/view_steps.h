@@ -293,13 +293,17 @@ void coarseRuns(const StrokeLayout& layout,
                 int threads,
                 Runs& runs);
 
-/** Across: evenly spaced strokes, into runs.drawn. thinning.cpp. */
+/**
+ * Across: evenly spaced strokes, into runs.drawn; `continuing`: also apart from the strokes the
+ * grids hold from earlier builds of the same picture. thinning.cpp.
+ */
 void thinAcross(const StrokeLayout& layout,
                 const Spacing& sp,
                 Runs& runs,
                 int threads,
                 std::vector<ClaimGrid>& grids,
-                std::vector<ClaimGrid>& batch_grids);
+                std::vector<ClaimGrid>& batch_grids,
+                bool continuing);
 
 } // namespace strokes
 } // namespace pcl_ribbons

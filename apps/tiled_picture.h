@@ -1,0 +1,57 @@
+// --png of a tiled run (docs/design.md, "Pictures from tiles"): the rows' frames kept in a
+// scratch file, the camera fitted on the rows, the ribbons drawn a batch at a time into one
+// picture whose depth all batches share. Memory: the picture, one batch and a sample of positions.
+#pragma once
+
+#include <cstdint>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include <pcl_ribbons/ribbon_render.h>
+#include <pcl_ribbons/stroke_geometry.h>
+#include <pcl_ribbons/tiled_ribbons.h>
+
+#include "app_common.h"
+
+namespace ribbons_app {
+
+/** What the picture of a tiled run is drawn with. */
+struct TiledPictureOptions
+{
+  CameraOptions camera;
+  int width = 800, height = 800;
+  pcl_ribbons::StrokeParams style;
+  bool want_u = true, want_v = true; ///< the sets the tiled run makes
+  pcl_ribbons::thread_count threads = 0;
+  std::string work_dir = "/tmp"; ///< where the rows' frames wait (a file unlinked at once)
+  /** Points of ribbons drawn at a time: what a batch's strokes and their halo are built from. */
+  std::size_t batch_points = 1u << 20;
+};
+
+/**
+ * Takes a tiled run's result as a TiledRibbonWriter does (begin, frames, ribbons, commit) and
+ * draws it. Throws Failure, RenderError (no display) and RibbonFileError (the scratch file).
+ */
+class TiledPicture
+{
+public:
+  explicit TiledPicture(const TiledPictureOptions& options);
+  ~TiledPicture();
+  void begin(std::uint64_t rows);
+  void frames(const pcl_ribbons::FrameRow* rows, std::size_t count);
+  void ribbon(pcl_ribbons::RibbonDirection direction,
+              const pcl_ribbons::index_t* rows,
+              std::size_t count);
+  /** Draws what is left; the picture is then image(). */
+  void finish();
+  const pcl_ribbons::Image& image() const;
+  /** The camera the picture is drawn with (known once the first ribbon came, or at finish). */
+  const pcl_ribbons::Camera& camera() const;
+
+private:
+  struct Impl;
+  std::unique_ptr<Impl> impl_;
+};
+
+} // namespace ribbons_app
