@@ -193,6 +193,26 @@ struct StrokeParams
    * 0 draws every ribbon, as the paper does. docs/design.md "Stroke density".
    */
   float spacing = 0.f;
+  /**
+   * The pen: where > 0 and the camera knows its picture's size, the widest stroke (the width at
+   * cos theta = 0, Wmax (1 - tau) times the stroke's scale) is at most this many pixels on
+   * screen, and the paper's rule sets each stroke's share of it; so a sparse cloud, whose H_p
+   * is many pixels, is drawn with the pen of a dense one. Shaded strips, which must cover the
+   * surface, are not capped. 0: no cap (widths follow H_p, or the spacing). docs/design.md
+   * "One pen".
+   */
+  float pen = 0.f;
+  /**
+   * Hatching by a light fixed to the camera: its direction, in degrees right of and above the
+   * eye. Widths are then Wmax (1 - max(0, n.l) - tau) H_p, n the normal turned towards the eye,
+   * l towards the light: what faces the light is left light. 0, 0 (the light at the eye) is the
+   * paper's rule, |n.v|. Hatching and cross-hatching only.
+   */
+  float light_azimuth_deg = 0.f;
+  float light_elevation_deg = 0.f;
+
+  /** Whether the light is not at the eye. */
+  bool lit() const { return light_azimuth_deg != 0.f || light_elevation_deg != 0.f; }
 };
 
 /**
@@ -294,6 +314,13 @@ PCL_RIBBONS_EXPORT float strokeWidth(const StrokeParams& style,
                                      const Eigen::Vector3f& normal,
                                      const Eigen::Vector3f& view_direction,
                                      float scale);
+
+/**
+ * \brief The pen of strokes `style.spacing` pixels apart (StrokeParams::pen): the widest stroke
+ * that spacing gives a dense cloud, Wmax (1 - tau) times the spacing's scale (the stroke gap of
+ * "Stroke density" in docs/design.md). 0 without a spacing.
+ */
+PCL_RIBBONS_EXPORT float spacingPen(const StrokeParams& style);
 
 /**
  * \brief Builds the strips for a camera into `out` (its buffers are reused, so rebuilding for a

@@ -210,6 +210,9 @@ coarseRuns(const StrokeLayout& layout,
           runs.w[q] *= scale / h;
           runs.scale[q] = scale;
         }
+        // The pen holds whatever the filters of reverse subdivision made of the widths.
+        if (sp.pen_px > 0.f && runs.screen[q].depth > 0.f)
+          runs.w[q] = penCapped(runs.w[q], sp.pen_px / ppu);
         // A stroke under a pixel wide on screen (foreshortened where the strip turns its side to
         // the eye) breaks into dots: drawn min_width_px wide instead, with its neighbours as much
         // further away, so that the tone (ink per area) stays; too light for that, not drawn.

@@ -19,6 +19,26 @@ namespace strokes {
 
 using detail::StrokeLayout;
 
+/**
+ * A stroke scale no larger than `cap` (the pen's, in the world): `scale`, or `cap` where it is
+ * larger by more than rounding (a pen computed as the spacing's own stroke leaves that as it is,
+ * to the bit).
+ */
+inline float
+penCapped(float scale, float cap)
+{
+  return scale > cap * 1.0001f ? cap : scale;
+}
+
+/** The pen's largest stroke scale in pixels, pen / (Wmax (1 - tau)); 0: no pen for the style. */
+inline float
+penScalePx(const StrokeParams& style)
+{
+  if (!(style.pen > 0.f) || style.style == StrokeStyle::shaded)
+    return 0.f;
+  return style.pen / (style.wmax * (1.f - style.tau));
+}
+
 /** strokeWidth (§5.1), inline for the builder's loop over every point of a view. */
 inline float
 widthOf(const StrokeParams& style,
@@ -98,6 +118,12 @@ struct Spacing
   float mean_gap = 2.5f;
   /** Pieces shorter than this many spacings on screen are not drawn (they would be specks). */
   float min_length = 3.f;
+  /**
+   * The pen (StrokeParams::pen) as the largest stroke scale in pixels: pen / (Wmax (1 - tau));
+   * 0: none.
+   */
+  float pen_scale_px = 0.f;
+  float pen_px = 0.f; ///< the pen itself (0: none)
   int width = 0, height = 0;
   detail::UninitialisedVector<ScreenPoint> screen; ///< per layout point
 
@@ -108,12 +134,26 @@ struct Spacing
     return s.depth > 0.f && s.x >= 0.f && s.y >= 0.f && s.x < static_cast<float>(width) &&
            s.y < static_cast<float>(height);
   }
-  /** The scale of strokes at a point of H_p h: the larger of h and the mean gap in the world. */
+  /**
+   * The scale of strokes at a point of H_p h: the larger of h and the mean gap in the world, and
+   * no more than the pen allows (penCapped).
+   */
   float strokeScale(const ScreenPoint& s, float h) const
   {
-    return s.depth > 0.f ? std::max(h, mean_gap * px / s.px_per_unit) : h;
+    if (!(s.depth > 0.f))
+      return h;
+    const float scale = std::max(h, mean_gap * px / s.px_per_unit);
+    return pen_scale_px > 0.f ? penCapped(scale, pen_scale_px / s.px_per_unit) : scale;
   }
 };
+
+/** The pen of strokes `spacing` apart (spacingPen): Wmax (1 - tau) times their mean gap. */
+inline float
+penOfSpacing(const StrokeParams& style)
+{
+  return style.spacing > 0.f ? style.wmax * (1.f - style.tau) * (Spacing{}.mean_gap * style.spacing)
+                             : 0.f;
+}
 
 /** Never cuts a run. */
 struct NoCut

@@ -5,6 +5,8 @@
 #include <algorithm>
 #include <atomic>
 #include <cmath>
+
+#include <Eigen/Geometry>
 #include <cstddef>
 
 #include <pcl_ribbons/detail/large_buffers.h>
@@ -41,7 +43,46 @@ strokeWidth(const StrokeParams& style,
   return strokes::widthOf(style, normal, view_direction, scale);
 }
 
+float
+spacingPen(const StrokeParams& style)
+{
+  return strokes::penOfSpacing(style);
+}
+
 namespace strokes {
+
+ViewShading::ViewShading(const Camera& camera, const StrokeParams& style, bool spacing)
+{
+  const Eigen::Vector3f back = (camera.eye - camera.focal).normalized();
+  const Eigen::Vector3f right = camera.up.cross(back).normalized();
+  const Eigen::Vector3f up = back.cross(right);
+  if (style.lit() &&
+      (style.style == StrokeStyle::hatching || style.style == StrokeStyle::cross_hatching)) {
+    // In the camera's axes (x right, y up, z back towards the eye) the light lies at azimuth az
+    // about y and elevation el above the x-z plane: the eye's direction turned by
+    // Ry(az) Rx(el), which takes z to (cos el sin az, sin el, cos el cos az).
+    const float az = style.light_azimuth_deg * static_cast<float>(M_PI) / 180.f;
+    const float el = style.light_elevation_deg * static_cast<float>(M_PI) / 180.f;
+    Eigen::Matrix3f ry, rx, axes;
+    ry << std::cos(az), 0.f, std::sin(az), 0.f, 1.f, 0.f, -std::sin(az), 0.f, std::cos(az);
+    rx << 1.f, 0.f, 0.f, 0.f, std::cos(el), std::sin(el), 0.f, -std::sin(el), std::cos(el);
+    axes.row(0) = right;
+    axes.row(1) = up;
+    axes.row(2) = back;
+    lit = true;
+    turn = axes.transpose() * ry * rx * axes;
+  }
+  if (!spacing && camera.width_px > 0 && camera.height_px > 0) {
+    pen_scale_px = penScalePx(style);
+    pen_px = pen_scale_px > 0.f ? style.pen : 0.f;
+    const Projection project(camera, camera.width_px, camera.height_px);
+    eye = camera.eye;
+    forward = -back;
+    orthographic = camera.orthographic;
+    focal_px = project.focalPx();
+    ortho_px = project.orthoPx();
+  }
+}
 
 /**
  * Where p lies at the edge of the data: the unit tangent direction away from its links. Inside,
@@ -198,6 +239,8 @@ void
 spacingFor(const StrokeLayout& layout, const Camera& camera, const StrokeParams& style, Spacing& s)
 {
   s.px = style.spacing;
+  s.pen_scale_px = penScalePx(style);
+  s.pen_px = s.pen_scale_px > 0.f ? style.pen : 0.f;
   s.width = camera.width_px;
   s.height = camera.height_px;
   if (s.active())

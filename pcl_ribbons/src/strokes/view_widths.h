@@ -27,24 +27,96 @@ namespace strokes {
  */
 Eigen::Vector3f outwardAt(const RibbonGraph& g, index_t p);
 
+/**
+ * What a view's widths need besides the style: the light's turn (StrokeParams::light_*) and,
+ * without a spacing, the pen (StrokeParams::pen) with what it takes to measure pixels. Made once
+ * a view.
+ */
+struct ViewShading
+{
+  /** The light is not at the eye: l = turn (-v), v the view direction at a point. */
+  bool lit = false;
+  Eigen::Matrix3f turn = Eigen::Matrix3f::Identity();
+  /** The pen's largest stroke scale in pixels (0: none here; with a spacing, Spacing's). */
+  float pen_scale_px = 0.f;
+  float pen_px = 0.f;
+  Eigen::Vector3f eye = Eigen::Vector3f::Zero(), forward = -Eigen::Vector3f::UnitZ();
+  bool orthographic = false;
+  float focal_px = 1.f, ortho_px = 1.f;
+
+  ViewShading() = default;
+  /** For `camera` and `style`; `spacing`: the pen is the spacing's (strokeScale), not here. */
+  ViewShading(const Camera& camera, const StrokeParams& style, bool spacing);
+
+  /** H_p `h` at x, no more than the pen allows there. */
+  float scaleAt(const Eigen::Vector3f& x, float h) const
+  {
+    if (!(pen_scale_px > 0.f))
+      return h;
+    float ppu = ortho_px;
+    if (!orthographic) {
+      const float depth = (x - eye).dot(forward);
+      if (!(depth > 0.f))
+        return h;
+      ppu = focal_px / depth;
+    }
+    return penCapped(h, pen_scale_px / ppu);
+  }
+
+  /** A width at x no wider than the pen (the silhouettes' edges, drawn wider, too). */
+  float widthAt(const Eigen::Vector3f& x, float w) const
+  {
+    if (!(pen_px > 0.f))
+      return w;
+    float ppu = ortho_px;
+    if (!orthographic) {
+      const float depth = (x - eye).dot(forward);
+      if (!(depth > 0.f))
+        return w;
+      ppu = focal_px / depth;
+    }
+    return penCapped(w, pen_px / ppu);
+  }
+};
+
+/**
+ * Hatching by the light (StrokeParams::light_*): Wmax (1 - max(0, n.l) - tau) scale, n turned
+ * towards the eye, l the view direction turned to the light (at the eye, |n.v|: widthOf).
+ */
+inline float
+litWidthOf(const StrokeParams& style,
+           const Eigen::Vector3f& normal,
+           const Eigen::Vector3f& view,
+           const Eigen::Matrix3f& turn,
+           float scale)
+{
+  const Eigen::Vector3f towards_eye = -view;
+  const Eigen::Vector3f l = turn * towards_eye;
+  const Eigen::Vector3f n = normal.dot(towards_eye) < 0.f ? Eigen::Vector3f(-normal) : normal;
+  return style.wmax * (1.f - std::max(0.f, n.dot(l)) - style.tau) * scale;
+}
+
 /** A layout point's stroke width for a camera. */
 inline float
 widthAt(const RibbonGraph& g,
         const Camera& camera,
         const StrokeParams& style,
+        const ViewShading& shading,
         const StrokeLayout::Point& p)
 {
   const Eigen::Vector3f view = camera.viewDirection(p.x);
-  float width = widthOf(style, p.normal, view, p.scale);
+  const float scale = shading.scaleAt(p.x, p.scale);
+  float width = shading.lit ? litWidthOf(style, p.normal, view, shading.turn, scale)
+                            : widthOf(style, p.normal, view, scale);
   if (style.style == StrokeStyle::silhouette && style.boundary_tilt < 1.f) {
     // A scan's edge is an occluding contour where the surface, going on past the edge, goes
     // away from the eye (its outward tangent points along the view): it went on out of the
     // sensor's sight. Drawn as a silhouette. Where the data simply ends on a surface that faces
     // the eye, the outward tangent lies across the view, and nothing is drawn.
     if (outwardAt(g, p.index).dot(view) > style.boundary_tilt) // zero inside
-      width = std::max(width, style.boundary_width * style.wmax * (1.f - style.tau) * p.scale);
+      width = std::max(width, style.boundary_width * style.wmax * (1.f - style.tau) * scale);
   }
-  return width;
+  return shading.widthAt(p.x, width);
 }
 
 #if defined(__SSE2__)
@@ -123,6 +195,7 @@ layoutWidths(const StrokeLayout& layout,
              After&& after)
 {
   detail::resizeLarge(width, layout.points.size());
+  const ViewShading shading(camera, style, spacing && spacing->active());
   if (spacing && spacing->active()) {
     const Projection project(camera, spacing->width, spacing->height);
     ScreenPoint* screen = spacing->screen.data();
@@ -130,7 +203,7 @@ layoutWidths(const StrokeLayout& layout,
 #if defined(__SSE2__)
     // Not for silhouettes drawn at data edges (widthAt's outward test).
     sse = !(style.style == StrokeStyle::silhouette && style.boundary_tilt < 1.f) &&
-          !portableStrokeLoops();
+          !shading.lit && !portableStrokeLoops();
     const WidthsAndScreenSse widthsAndScreenSse(project, camera, style);
 #endif
     const std::size_t count = layout.ribbons();
@@ -148,7 +221,7 @@ layoutWidths(const StrokeLayout& layout,
             for (std::size_t i = b; i < e; ++i) {
               const StrokeLayout::Point& p = layout.points[i];
               screen[i] = screenPoint(project, p.x);
-              width[i] = widthAt(g, camera, style, p);
+              width[i] = widthAt(g, camera, style, shading, p);
             }
         }
         after(r);
@@ -157,7 +230,7 @@ layoutWidths(const StrokeLayout& layout,
     return;
   }
   forVisiblePoints(layout, visible, threads, [&](std::size_t i) {
-    width[i] = widthAt(g, camera, style, layout.points[i]);
+    width[i] = widthAt(g, camera, style, shading, layout.points[i]);
   });
 }
 
