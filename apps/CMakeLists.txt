@@ -4,6 +4,7 @@ find_package(nlohmann_json 3 REQUIRED)
 # What both tools share: running a tool, the input, the stages, cameras and styles, the options.
 add_library(ribbons_app_common STATIC
   app_common.cpp
+  camera_file.cpp
   camera_style.cpp
   input_check.cpp
   load_input.cpp

@@ -5,6 +5,7 @@
 
 #include "input_check.h"
 
+#include <cmath>
 #include <cstdint>
 #include <functional>
 #include <memory>
@@ -13,6 +14,7 @@
 #include <vector>
 
 #include <CLI/CLI.hpp>
+#include <Eigen/Geometry>
 #include <pcl/PCLPointCloud2.h>
 
 #include <pcl_ribbons/estimation_params.h>
@@ -265,32 +267,127 @@ PipelineResult runPipeline(const LoadedCloud& cloud,
 /** Style names of --style: shaded, hatching, cross, silhouette. */
 pcl_ribbons::StrokeStyle parseStyle(const std::string& name);
 
-/** The defaults that depend on the style, where --wmax / --tau / --spacing were not given. */
+/**
+ * The defaults that depend on the style, where --wmax / --tau / --spacing / --pen were not given
+ * (the pen's after the others: the width of strokes `spacing` apart for hatching and cross).
+ */
 void applyStyleDefaults(pcl_ribbons::StrokeParams& style,
                         bool wmax_given,
                         bool tau_given,
-                        bool spacing_given = false);
+                        bool spacing_given = false,
+                        bool pen_given = false);
+
+/** The pen the tools draw a style with by default (StrokeParams::pen; 0: none). */
+float defaultPen(const pcl_ribbons::StrokeParams& style);
+
+/** "AZ,EL" of --light: degrees, azimuth in [-360, 360], elevation in [-90, 90]; throws Failure. */
+std::pair<float, float> parseLight(const std::string& text);
+
+/**
+ * What the default camera is chosen from (docs/design.md, "Framing"): the input cloud's grid and
+ * its sensor's pose (a PCD's VIEWPOINT), which is also the pose pcl_viewer draws the points in.
+ */
+struct SensorFacts
+{
+  bool known = false; ///< false: no cloud was read (a ribbons .ply), nothing to go by
+  std::uint32_t width = 0, height = 0;
+  /** VIEWPOINT's translation, in the input's coordinates (not relative to LoadedCloud::origin). */
+  Eigen::Vector3d position = Eigen::Vector3d::Zero();
+  Eigen::Quaterniond orientation = Eigen::Quaterniond::Identity();
+
+  bool organized() const { return height > 1; }
+  /** Translation zero and rotation none (-0 and +0 alike; q and -q alike). */
+  bool identityPose() const;
+};
+
+/** The sensor facts of a cloud as loaded. */
+SensorFacts sensorFacts(const LoadedCloud& cloud);
+
+/**
+ * A camera file in pcl_viewer's format (PCLVisualizer::saveCameraParameters, PCL 1.13): one line
+ * `near,far/focal x,y,z/position x,y,z/view-up x,y,z/vertical view angle in radians/window
+ * width,height/window x,y`, in pcl_viewer's coordinates (the points moved by their VIEWPOINT).
+ */
+struct CameraFile
+{
+  double clip[2] = { 0.01, 1000.01 };
+  Eigen::Vector3d focal = Eigen::Vector3d::Zero(), eye = Eigen::Vector3d::UnitZ(),
+                  up = Eigen::Vector3d::UnitY();
+  double view_angle_rad = 30.0 * M_PI / 180.0;
+  int width = 0, height = 0, x = 0, y = 0;
+};
+
+/**
+ * Reads a camera file (ours or pcl_viewer's); throws Failure: missing_input where there is no
+ * such file, unreadable_input where it is not one such line (one sentence naming what is wrong).
+ */
+CameraFile readCameraFile(const std::string& path);
+
+/** The line of a camera file, every number to the bits of its double. */
+std::string cameraFileText(const CameraFile& file);
 
 /** Where the camera goes: --azimuth, --elevation, --distance, --fit, --camera, --up. */
 struct CameraOptions
 {
   float azimuth = 0.f, elevation = 0.f, distance = 0.f;
-  std::string fit = "bulk";   ///< bulk: leave stray points out of the framing; all: every point
-  std::string camera = "fit"; ///< fit: around the cloud; sensor: as the sensor saw it
-  std::string up;             ///< "" or X,Y,Z
+  std::string fit = "bulk"; ///< bulk: leave stray points out of the framing; all: every point
+  /**
+   * fit: around the cloud; sensor: as the sensor saw it; "" (the default): the sensor's where the
+   * cloud is organized or has a VIEWPOINT other than identity, else fitted (chooseCamera).
+   */
+  std::string camera;
+  std::string up; ///< "" or X,Y,Z
   /** What the graph's coordinates are relative to (PipelineResult::origin): the sensor's frame
    * is the input's, so its origin lies at -origin in the graph's. */
   Eigen::Vector3d origin = Eigen::Vector3d::Zero();
+  SensorFacts sensor;
+  /** --camera-file: the view to draw, as it was saved (with the path, for the first line). */
+  std::shared_ptr<const CameraFile> file;
+  std::string file_path;
+};
+
+/** The camera a picture is drawn with, and why, for the tools' first line. */
+struct CameraChoice
+{
+  std::string camera; ///< "fit", "sensor" or "file"
+  std::string why;    ///< "organized 640x480 cloud", "--camera", ...
+  /** `camera: sensor (organized 640x480 cloud)` */
+  std::string line() const { return "camera: " + camera + " (" + why + ")"; }
 };
 
 /**
- * The camera for a graph's valid points: fitted to their bulk (or all of them) from an azimuth
- * and elevation, or the sensor's own (its view angle fitted to the points in front of it, for a
- * picture of `aspect` = width / height). Throws Failure(usage).
+ * The camera the options ask for: a --camera-file, then --camera, then a fitted one where
+ * --azimuth, --elevation or --distance turn it; otherwise the sensor's for an organized cloud or
+ * one with a VIEWPOINT other than identity, and a fitted one for the rest.
+ */
+CameraChoice chooseCamera(const CameraOptions& options);
+
+/**
+ * The camera for a graph's valid points (chooseCamera): fitted to their bulk (or all of them)
+ * from an azimuth and elevation, the sensor's own (its view angle fitted to the points in front
+ * of it, for a picture of `aspect` = width / height), or the camera file's moved into the graph's
+ * coordinates. `choice`, if given, gets what was chosen and why (a default sensor camera with no
+ * point in front of it gives way to a fitted one). Throws Failure(usage).
  */
 pcl_ribbons::Camera fittedCamera(const pcl_ribbons::RibbonGraph& graph,
                                  const CameraOptions& options,
-                                 float aspect);
+                                 float aspect,
+                                 CameraChoice* choice = nullptr);
+
+/**
+ * `camera` (in the graph's coordinates) as a camera file in pcl_viewer's coordinates, the
+ * clipping range around the graph's valid points, for a window of `width` x `height` at `x`, `y`.
+ */
+/** A camera file's view in the graph's coordinates: cameraFileOf undone. */
+pcl_ribbons::Camera cameraOfFile(const CameraFile& file, const CameraOptions& options);
+
+CameraFile cameraFileOf(const pcl_ribbons::Camera& camera,
+                        const pcl_ribbons::RibbonGraph& graph,
+                        const CameraOptions& options,
+                        int width,
+                        int height,
+                        int x = 0,
+                        int y = 0);
 
 /** "X,Y,Z" as a vector, not zero; throws Failure(usage) naming `option`. */
 Eigen::Vector3f parseTriple(const std::string& text, const std::string& option);
@@ -308,9 +405,16 @@ struct SharedOptions
   CLI::Option* spacing = nullptr;
   CLI::Option* tau = nullptr;
   float azimuth = 0.f, elevation = 0.f;
-  std::string fit = "bulk", camera = "fit", up;
+  std::string fit = "bulk", camera, up;
+  std::string camera_file, save_camera; ///< --camera-file, --save-camera ("" where not given)
+  std::shared_ptr<const CameraFile> file; ///< --camera-file read (finish)
+  /** --light AZ,EL in degrees (StrokeParams::light_azimuth_deg, light_elevation_deg). */
+  std::string light;
+  CLI::Option* pen = nullptr;
   std::string size;
   int max_size = 16384; ///< pixels a side (the viewer's window: 4096)
+
+  bool viewer_ = false;
 
   /** Adds the options to `app`; `viewer` leaves out what only pcd_to_ribbons has. */
   void add(CLI::App& app, bool viewer);

@@ -10,6 +10,9 @@ namespace ribbons_app {
 
 namespace {
 
+/** The silhouettes' pen, in pixels: chosen as measured, docs/tuning.md. */
+constexpr float silhouette_pen = 2.f;
+
 /** "X,Y,Z" into v; false for anything else or a non-finite number. */
 bool
 readTriple(const std::string& text, Eigen::Vector3f& v)
@@ -59,11 +62,40 @@ parseStyle(const std::string& name)
                 "--style must be shaded, hatching, cross or silhouette; got \"" + name + "\".");
 }
 
+float
+defaultPen(const pcl_ribbons::StrokeParams& style)
+{
+  using S = pcl_ribbons::StrokeStyle;
+  // One pen for every density (docs/design.md, "One pen"): hatching's is the width strokes
+  // `spacing` apart have on a dense cloud; silhouettes are thin lines; shaded strips must cover
+  // the surface. Chosen as measured: docs/tuning.md.
+  if ((style.style == S::hatching || style.style == S::cross_hatching) && style.spacing > 0.f)
+    return pcl_ribbons::spacingPen(style);
+  if (style.style == S::silhouette)
+    return silhouette_pen;
+  return 0.f;
+}
+
+std::pair<float, float>
+parseLight(const std::string& text)
+{
+  float az = 0.f, el = 0.f;
+  char comma = 0, rest = 0;
+  if (std::sscanf(text.c_str(), "%f %c %f %c", &az, &comma, &el, &rest) != 3 || comma != ',' ||
+      !std::isfinite(az) || !std::isfinite(el) || std::abs(az) > 360.f || std::abs(el) > 90.f)
+    throw Failure(usage,
+                  "--light must be AZ,EL in degrees, AZ from -360 to 360 right of the eye and "
+                  "EL from -90 to 90 above it (such as 30,20); got " +
+                    text + ".");
+  return { az, el };
+}
+
 void
 applyStyleDefaults(pcl_ribbons::StrokeParams& style,
                    bool wmax_given,
                    bool tau_given,
-                   bool spacing_given)
+                   bool spacing_given,
+                   bool pen_given)
 {
   // Hatching is thinned to strokes 3 px apart (docs/design.md, "Stroke density"). Shaded strips
   // must cover the surface, and silhouettes are lines along the outline, not a texture to thin:
@@ -81,6 +113,8 @@ applyStyleDefaults(pcl_ribbons::StrokeParams& style,
   // The silhouettes' width threshold: chosen as measured: docs/tuning.md.
   if (!tau_given && style.style == pcl_ribbons::StrokeStyle::silhouette)
     style.tau = 0.7f;
+  if (!pen_given)
+    style.pen = defaultPen(style);
 }
 
 namespace {
@@ -123,8 +157,21 @@ bulkOf(const pcl_ribbons::RibbonGraph& g, bool all)
 } // namespace
 
 pcl_ribbons::Camera
-fittedCamera(const pcl_ribbons::RibbonGraph& g, const CameraOptions& o, float aspect)
+fittedCamera(const pcl_ribbons::RibbonGraph& g,
+             const CameraOptions& asked,
+             float aspect,
+             CameraChoice* said)
 {
+  CameraChoice choice = chooseCamera(asked);
+  CameraOptions o = asked;
+  o.camera = choice.camera;
+  if (choice.camera == "file") {
+    pcl_ribbons::Camera cam = cameraOfFile(*o.file, o);
+    if (said)
+      *said = choice;
+    return cam;
+  }
+  const bool by_default = asked.camera.empty();
   const std::vector<Eigen::Vector3f> pts = bulkOf(g, o.fit == "all");
   Eigen::Vector3f lo = Eigen::Vector3f::Constant(std::numeric_limits<float>::max()), hi = -lo;
   for (const auto& p : pts) {
@@ -155,6 +202,15 @@ fittedCamera(const pcl_ribbons::RibbonGraph& g, const CameraOptions& o, float as
       half =
         std::max({ half, std::abs(d.dot(up)) / depth, std::abs(d.dot(right)) / depth / aspect });
     }
+    if (in_front == 0 && by_default) {
+      // Chosen by default for its grid or pose, but the points are not in the sensor's frame.
+      CameraOptions fitted = asked;
+      fitted.camera = "fit";
+      pcl_ribbons::Camera c = fittedCamera(g, fitted, aspect);
+      if (said)
+        *said = { "fit", choice.why + ", but no point in front of its sensor" };
+      return c;
+    }
     if (in_front == 0)
       throw Failure(usage,
                     "--camera sensor: no point lies in front of the sensor (it looks along the "
@@ -182,6 +238,8 @@ fittedCamera(const pcl_ribbons::RibbonGraph& g, const CameraOptions& o, float as
       throw Failure(usage, "--up " + o.up + " points along the view direction; choose another.");
     cam.up = up.normalized();
   }
+  if (said)
+    *said = choice;
   return cam;
 }
 

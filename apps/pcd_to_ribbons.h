@@ -56,6 +56,8 @@ struct Made
   Timings t;
   double total = 0.0;
   std::vector<std::string> written;
+  /** The pictures' camera and why (the first line); empty where nothing was drawn. */
+  CameraChoice camera;
 };
 
 inline double

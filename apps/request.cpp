@@ -64,7 +64,8 @@ parse(int argc, char** argv, Request& q, OutputFiles& files)
                "decimated, written and measured as they are, without estimating again");
   app.add_flag("-q,--quiet", q.quiet, "print nothing but errors");
   app.add_flag("-v,--verbose", q.verbose, "print more about each stage");
-  app.footer("Exit codes: 0 done; 2 bad usage; 3 no such input; 4 unreadable or corrupt input; "
+  app.footer("Exit codes: 0 done; 2 bad usage; 3 no such input (or --camera-file); 4 unreadable "
+             "or corrupt input (or --camera-file); "
              "5 unknown input extension; 6 empty cloud; 7 no finite point or no frame; 8 bad -k or "
              "--radius; 9 --wmax or --tau out of range; 10 an output cannot be written; 11 no "
              "display for --png; 12 an unexpected failure; 13 not enough memory.");
@@ -77,7 +78,9 @@ parse(int argc, char** argv, Request& q, OutputFiles& files)
   po.want_v = q.ribbons != "u";
   q.shared.finish(app);
   std::tie(q.width, q.height) = parseSize(q.shared.size, q.shared.max_size);
-  files.setInputs({ q.input });
+  files.setInputs(q.shared.camera_file.empty()
+                    ? std::vector<std::string>{ q.input }
+                    : std::vector<std::string>{ q.input, q.shared.camera_file });
   if (!q.out.ribbons.empty())
     files.add("-o", q.out.ribbons, { ".ply", ".vtp" });
   if (!q.out.frames.empty())
@@ -88,6 +91,13 @@ parse(int argc, char** argv, Request& q, OutputFiles& files)
     files.add("--svg", q.out.svg, { ".svg" });
   if (!q.out.stats.empty())
     files.add("--stats", q.out.stats, { ".json" });
+  if (!q.shared.save_camera.empty()) {
+    if (q.out.png.empty() && q.out.svg.empty())
+      throw Failure(usage,
+                    "--save-camera writes the camera a picture is drawn with: ask for --png or "
+                    "--svg too.");
+    files.add("--save-camera", q.shared.save_camera, { ".cam" });
+  }
   if (q.ribbons_input) {
     if (!q.out.frames.empty())
       throw Failure(

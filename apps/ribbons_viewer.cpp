@@ -3,7 +3,8 @@
 //   ribbons_viewer INPUT [--style S] [--wmax W] [--tau T] [-k K] ... [--screenshot FILE --exit]
 //
 // Keys: 1 u-hatching, 2 v-hatching, 3 cross-hatching, 4 silhouette, 5 shaded; [ ] tau down/up;
-// , . Wmax down/up; x points on/off; k lists the keys; q quits.
+// , . Wmax down/up; arrows turn the light; v saves the view as a camera file; x points on/off;
+// k lists the keys; q quits.
 #include <cstdio>
 #include <iostream>
 
@@ -17,6 +18,7 @@
 #include <vtkRendererCollection.h>
 
 #include <pcl_ribbons/errors.h>
+#include <pcl_ribbons/files.h>
 #include <pcl_ribbons/ribbon_render.h>
 
 #include "app_common.h"
@@ -27,17 +29,24 @@ using namespace ribbons_app;
 namespace {
 
 const char* const keys_text = "1 u-hatching  2 v-hatching  3 cross  4 silhouette  5 shaded\n"
-                              "[ ] tau -/+   , . Wmax -/+   x points   k keys   q quit";
+                              "[ ] tau -/+   , . Wmax -/+   arrows light   v save camera\n"
+                              "x points   k keys   q quit";
+
+/** The light's step for an arrow key, in degrees. */
+constexpr float light_step = 15.f;
 
 /** The viewer's state: which sets, which style, and the layer that draws them. */
 class Viewer
 {
 public:
-  Viewer(Ribbons ribbons, const pcl_ribbons::StrokeParams& style)
+  Viewer(Ribbons ribbons, const pcl_ribbons::StrokeParams& style, bool pen_given)
     : ribbons_(std::move(ribbons))
     , style_(style)
+    , pen_given_(pen_given)
   {
   }
+
+  const pcl_ribbons::RibbonGraph& graph() const { return *ribbons_.graph; }
 
   void show(pcl::visualization::PCLVisualizer& viewer, bool overlay)
   {
@@ -76,6 +85,18 @@ public:
       style_.tau = std::clamp(style_.tau + (k == "bracketright" ? 0.05f : -0.05f), 0.f, 0.95f);
     else if (k == "comma" || k == "period")
       style_.wmax = std::clamp(style_.wmax * (k == "period" ? 1.25f : 0.8f), 0.05f, 20.f);
+    else if (k == "Left" || k == "Right") {
+      // The light's azimuth, right of the eye, in (-180, 180].
+      float az = style_.light_azimuth_deg + (k == "Right" ? light_step : -light_step);
+      if (az > 180.f)
+        az -= 360.f;
+      if (az <= -180.f)
+        az += 360.f;
+      style_.light_azimuth_deg = az;
+    }
+    else if (k == "Up" || k == "Down")
+      style_.light_elevation_deg =
+        std::clamp(style_.light_elevation_deg + (k == "Up" ? light_step : -light_step), -90.f, 90.f);
     else if (k == "x") {
       togglePoints();
       return;
@@ -90,6 +111,8 @@ public:
       rebuildSource();
       strokes_->setSource(source_);
     }
+    if (!pen_given_)
+      style_.pen = defaultPen(style_); // the style's pen, as the tool draws it
     applyInk();
     strokes_->setStyle(style_);
     if (overlay_)
@@ -100,15 +123,17 @@ private:
   std::string status() const
   {
     static const char* names[] = { "shaded", "hatching", "cross-hatching", "silhouette" };
-    char b[160];
+    char b[200];
     std::snprintf(b,
                   sizeof b,
-                  "%s%s  tau %.2f  Wmax %.2f",
+                  "%s%s  tau %.2f  Wmax %.2f  light %.0f,%.0f",
                   names[static_cast<int>(style_.style)],
                   style_.style == pcl_ribbons::StrokeStyle::hatching ? (hatch_v_ ? " (v)" : " (u)")
                                                                      : "",
                   style_.tau,
-                  style_.wmax);
+                  style_.wmax,
+                  style_.light_azimuth_deg,
+                  style_.light_elevation_deg);
     return b;
   }
 
@@ -146,6 +171,7 @@ private:
 
   Ribbons ribbons_;
   pcl_ribbons::StrokeParams style_;
+  bool pen_given_ = false;
   bool hatch_v_ = true;
   bool overlay_ = true;
   std::shared_ptr<pcl_ribbons::StrokeSource> source_;
@@ -161,6 +187,8 @@ struct Request
   bool exit_after = false;
   bool no_overlay = false, overlay = false;
   bool ribbons_input = false;
+  bool pen_given = false;
+  bool save_camera_now = false; ///< --exit --save-camera: the first frame's camera
   int width = 1000, height = 800;
 };
 
@@ -184,15 +212,30 @@ parse(int argc, char** argv, Request& q, OutputFiles& files)
                "the key help and status text in a --screenshot too (left out there by default, "
                "so that the screenshot is the tool's picture)");
   app.footer(std::string("Keys:\n") + keys_text +
-             "\nExit codes as pcd_to_ribbons (0 and 2 to 13): 11 when there is no display.");
+             "\nExit codes as pcd_to_ribbons (0 and 2 to 13): 11 when there is no display; 3 "
+             "and 4 for a --camera-file that is missing or is not one.");
   const int code = parseCommandLine(app, argc, argv, "ribbons_viewer");
   if (code >= 0)
     return code;
-  files.setInputs({ q.input });
+  files.setInputs(q.shared.camera_file.empty()
+                    ? std::vector<std::string>{ q.input }
+                    : std::vector<std::string>{ q.input, q.shared.camera_file });
   q.shared.finish(app);
+  q.pen_given = q.shared.pen->count() > 0;
   std::tie(q.width, q.height) = parseSize(q.shared.size, q.shared.max_size);
   if (!q.screenshot.empty())
     files.add("--screenshot", q.screenshot, { ".png" });
+  // With --exit the first frame's camera is written with the screenshot; otherwise the v key
+  // writes it, to the default name where none is given.
+  q.save_camera_now = q.exit_after && !q.shared.save_camera.empty();
+  if (q.shared.save_camera.empty())
+    q.shared.save_camera = "ribbons_viewer.cam";
+  if (q.save_camera_now)
+    files.add("--save-camera", q.shared.save_camera, { ".cam" });
+  else if (!q.exit_after && (q.shared.save_camera.size() < 4 ||
+                             q.shared.save_camera.compare(q.shared.save_camera.size() - 4, 4, ".cam") != 0))
+    throw Failure(unwritable_output,
+                  "--save-camera " + q.shared.save_camera + ": a camera file ends in .cam.");
   if (q.ribbons_input) {
     refuseOutliersWithRibbonsInput(q.shared.pipeline);
     requireRibbonsPly(q.input);
@@ -227,21 +270,25 @@ run(const Request& q, OutputFiles& files)
   Progress progress(false, false);
   Timings t;
   PipelineResult result;
+  CameraOptions options = q.shared.cameraFor(0.f);
   if (q.ribbons_input)
     result = loadRibbons(q.input, q.shared.pipeline);
-  else
-    result = runPipeline(loadCloud(q.input), q.shared.pipeline, progress, t);
+  else {
+    const LoadedCloud cloud = loadCloud(q.input);
+    options.sensor = sensorFacts(cloud);
+    result = runPipeline(cloud, q.shared.pipeline, progress, t);
+  }
+  options.origin = result.origin;
+  CameraChoice choice;
+  const pcl_ribbons::Camera cam = fittedCamera(*result.full.graph,
+                                               options,
+                                               static_cast<float>(q.width) /
+                                                 static_cast<float>(q.height),
+                                               &choice);
+  std::printf("%s\n", printable(choice.line()).c_str());
   for (const std::string& line :
        pcl_ribbons::estimationCautions(result.cautions, pcl_ribbons::RemedyStyle::tool))
     std::printf("%s\n", printable(line).c_str());
-  const pcl_ribbons::Camera cam = fittedCamera(
-    *result.full.graph,
-    [&] {
-      CameraOptions c = q.shared.cameraFor(0.f);
-      c.origin = result.origin;
-      return c;
-    }(),
-    static_cast<float>(q.width) / static_cast<float>(q.height));
 
   pcl::visualization::PCLVisualizer viewer("ribbons_viewer", !q.exit_after);
   viewer.setSize(q.width, q.height);
@@ -258,15 +305,45 @@ run(const Request& q, OutputFiles& files)
                            cam.up.z());
   viewer.getRendererCollection()->GetFirstRenderer()->GetActiveCamera()->SetViewAngle(
     cam.view_angle_deg);
-  Viewer state(std::move(result.full), q.shared.style);
+  Viewer state(std::move(result.full), q.shared.style, q.pen_given);
+  // The window's view as a camera file (pcl_viewer's format, in its coordinates).
+  const auto cameraText = [&]() {
+    vtkCamera* c = viewer.getRendererCollection()->GetFirstRenderer()->GetActiveCamera();
+    double eye[3], focal[3], up[3];
+    c->GetPosition(eye);
+    c->GetFocalPoint(focal);
+    c->GetViewUp(up);
+    pcl_ribbons::Camera now;
+    now.eye = Eigen::Vector3d(eye[0], eye[1], eye[2]).cast<float>();
+    now.focal = Eigen::Vector3d(focal[0], focal[1], focal[2]).cast<float>();
+    now.up = Eigen::Vector3d(up[0], up[1], up[2]).cast<float>();
+    now.view_angle_deg = static_cast<float>(c->GetViewAngle());
+    const int* size = viewer.getRenderWindow()->GetSize();
+    const int* at = viewer.getRenderWindow()->GetPosition();
+    return cameraFileText(cameraFileOf(now, state.graph(), options, size[0], size[1], at[0], at[1]));
+  };
   state.show(viewer, !q.no_overlay && (q.screenshot.empty() || q.overlay));
-  viewer.registerKeyboardCallback(
-    [&state](const pcl::visualization::KeyboardEvent& e) { state.key(e); });
+  viewer.registerKeyboardCallback([&](const pcl::visualization::KeyboardEvent& e) {
+    if (e.keyDown() && e.getKeySym() == "v") {
+      try {
+        pcl_ribbons::writeFileAtomically(q.shared.save_camera, cameraText());
+        std::printf("wrote %s\n", printable(q.shared.save_camera).c_str());
+      } catch (const pcl_ribbons::RibbonFileError& error) {
+        std::printf("%s\n", printable(error.what()).c_str());
+      }
+      std::fflush(stdout);
+      return;
+    }
+    state.key(e);
+  });
   viewer.getRenderWindow()->Render();
-  if (!q.screenshot.empty()) {
-    pcl_ribbons::savePNG(files.temporaryFor(q.screenshot), grab(viewer.getRenderWindow()));
-    files.commit();
-    std::printf("wrote %s\n", printable(q.screenshot).c_str());
+  if (!q.screenshot.empty() || q.save_camera_now) {
+    if (!q.screenshot.empty())
+      pcl_ribbons::savePNG(files.temporaryFor(q.screenshot), grab(viewer.getRenderWindow()));
+    if (q.save_camera_now)
+      pcl_ribbons::writeFileAtomically(files.temporaryFor(q.shared.save_camera), cameraText());
+    for (const std::string& written : files.commit())
+      std::printf("wrote %s\n", printable(written).c_str());
   }
   if (q.exit_after)
     return;

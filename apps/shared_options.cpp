@@ -5,6 +5,7 @@
 #include <cctype>
 #include <cmath>
 #include <cstdio>
+#include <tuple>
 
 namespace ribbons_app {
 
@@ -84,6 +85,7 @@ finiteRange(double lo, double hi, bool open_high)
 void
 SharedOptions::add(CLI::App& app, bool viewer)
 {
+  viewer_ = viewer;
   PipelineOptions& po = pipeline;
   app.add_option("-k", po.k, "neighbours per point (H_p, the local spacing)")
     ->check(finiteRange(3, 1000))
@@ -202,9 +204,38 @@ SharedOptions::add(CLI::App& app, bool viewer)
                 camera,
                 "fit: look at the cloud from --azimuth/--elevation; sensor: as the scan's sensor "
                 "saw it (PCL's convention: from the origin of the points' frame along +z, +y "
-                "down in the picture; the PCD's VIEWPOINT is the sensor's pose in the world)")
-    ->check(CLI::IsMember({ "fit", "sensor" }))
-    ->capture_default_str();
+                "down in the picture; the PCD's VIEWPOINT is the sensor's pose in the world); "
+                "default: the sensor's for an organized cloud (height > 1) or one with a "
+                "VIEWPOINT other than identity, fit for the rest (the first line says which)")
+    ->check(CLI::IsMember({ "fit", "sensor" }));
+  app
+    .add_option("--camera-file",
+                camera_file,
+                "draw the view of a camera file (.cam, as --save-camera or pcl_viewer save "
+                "them; without --size, its window size): exit 3 if there is no such file, 4 if "
+                "it is not one");
+  app.add_option("--save-camera",
+                 save_camera,
+                 viewer ? "where the v key saves the view as a camera file (.cam, pcl_viewer's "
+                          "format; with --exit, the first frame's; default ribbons_viewer.cam)"
+                        : "write the picture's camera as a camera file (.cam, pcl_viewer's "
+                          "format, for pcl_viewer -cam or --camera-file)");
+  pen = app
+          .add_option("--pen",
+                      style.pen,
+                      "the widest stroke in pixels on screen (the paper's rule sets each "
+                      "stroke's share of it), so that sparse and dense clouds are drawn with the "
+                      "same pen; 0: widths follow the local spacing H_p (default: the width of "
+                      "strokes --spacing apart, 4.05 px at the defaults, for hatching and cross; "
+                      "2 for silhouette; none for shaded)")
+          ->check(finiteRange(0, 1000));
+  app
+    .add_option("--light",
+                light,
+                "hatch by a light fixed to the camera, AZ,EL degrees right of and above the eye: "
+                "W = Wmax (1 - max(0, n.l) - tau) with n turned towards the eye (0,0, the "
+                "default, is the paper's rule, |n.v|; hatching and cross)")
+    ->check(parsedBy([](const std::string& text) { parseLight(text); }, "AZ,EL"));
   app.add_option("--up", up, "the picture's up direction X,Y,Z (default +y, or the sensor's)")
     ->check(parsedBy([](const std::string& text) { parseTriple(text, "--up"); }, "X,Y,Z"));
 }
@@ -219,6 +250,8 @@ SharedOptions::cameraFor(float distance) const
   c.fit = fit;
   c.camera = camera;
   c.up = up;
+  c.file = file;
+  c.file_path = camera_file;
   return c;
 }
 
@@ -229,11 +262,31 @@ SharedOptions::finish(const CLI::App& app)
     throw Failure(usage,
                   "--azimuth and --elevation turn the fitted camera; --camera sensor looks from "
                   "the sensor itself.");
+  if (!camera_file.empty()) {
+    for (const char* o : { "--camera", "--azimuth", "--elevation", "--distance", "--up", "--fit" })
+      if (app.get_option_no_throw(o) && app.count(o) > 0)
+        throw Failure(usage,
+                      std::string("--camera-file gives the whole view; ") + o +
+                        " would change it.");
+    file = std::make_shared<const CameraFile>(readCameraFile(camera_file));
+    // Its window's size, where --size does not say otherwise (and the tool can make it).
+    if (app.count("--size") == 0 && file->width >= 16 && file->height >= 16 &&
+        file->width <= max_size && file->height <= max_size)
+      size = std::to_string(file->width) + "x" + std::to_string(file->height);
+  }
   pipeline.mutual_links = app.count("--one-sided-links") == 0;
   style.style = parseStyle(style_name);
   if (style.style == pcl_ribbons::StrokeStyle::cross_hatching)
     pipeline.want_u = pipeline.want_v = true;
-  applyStyleDefaults(style, wmax->count() > 0, tau->count() > 0, spacing->count() > 0);
+  applyStyleDefaults(style, wmax->count() > 0, tau->count() > 0, spacing->count() > 0, pen->count() > 0);
+  if (!light.empty()) {
+    std::tie(style.light_azimuth_deg, style.light_elevation_deg) = parseLight(light);
+    if (!viewer_ && (style.style == pcl_ribbons::StrokeStyle::shaded ||
+                     style.style == pcl_ribbons::StrokeStyle::silhouette))
+      throw Failure(usage,
+                    "--light sets the tone of hatching and cross-hatching; --style " + style_name +
+                      " has none.");
+  }
 }
 
 int

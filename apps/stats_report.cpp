@@ -52,7 +52,11 @@ parametersJson(const Request& q)
   p["elevation"] = q.shared.elevation;
   p["distance"] = q.distance;
   p["fit"] = q.shared.fit;
-  p["camera"] = q.shared.camera;
+  p["camera"] = q.shared.camera.empty() ? "auto" : q.shared.camera;
+  p["camera_file"] =
+    q.shared.camera_file.empty() ? nullptr : nlohmann::ordered_json(q.shared.camera_file);
+  p["pen"] = q.shared.style.pen;
+  p["light"] = { q.shared.style.light_azimuth_deg, q.shared.style.light_elevation_deg };
   p["up"] = q.shared.up.empty() ? nullptr : nlohmann::ordered_json(q.shared.up);
   return p;
 }
@@ -130,6 +134,8 @@ report(const Request& q, const Made& m)
   if (q.quiet)
     return;
   const RibbonFigures& f = m.figures;
+  if (!m.camera.camera.empty())
+    std::printf("%s\n", printable(m.camera.line()).c_str());
   std::printf("%s: %zu points, %zu with a frame, %d threads\n",
               printable(q.input).c_str(),
               m.points,

@@ -73,17 +73,21 @@ run(const Request& q, OutputFiles& files)
     t0 = std::chrono::steady_clock::now();
     const pcl_ribbons::StrokeParams& style = q.shared.style;
     const pcl_ribbons::StrokeSource source(r.graph, r.drawn(style.style), po.threads);
+    CameraOptions options = q.shared.cameraFor(q.distance);
+    options.origin = full.origin;
+    if (!q.ribbons_input)
+      options.sensor = sensorFacts(cloud);
+    CameraChoice choice;
     pcl_ribbons::Camera camera = fittedCamera(
-      *r.graph,
-      [&] {
-        CameraOptions c = q.shared.cameraFor(q.distance);
-        c.origin = full.origin;
-        return c;
-      }(),
-      static_cast<float>(q.width) / static_cast<float>(q.height));
+      *r.graph, options, static_cast<float>(q.width) / static_cast<float>(q.height), &choice);
     camera.width_px = q.width;
     camera.height_px = q.height;
     drawn = camera;
+    m.camera = choice;
+    if (!q.shared.save_camera.empty())
+      pcl_ribbons::writeFileAtomically(
+        files.temporaryFor(q.shared.save_camera),
+        cameraFileText(cameraFileOf(camera, *r.graph, options, q.width, q.height)));
     if (!q.out.png.empty()) {
       pcl_ribbons::StrokeGeometry geometry;
       pcl_ribbons::buildStrokes(source, camera, style, geometry, po.threads);
@@ -111,8 +115,11 @@ run(const Request& q, OutputFiles& files)
   m.figures = figures(r);
   if (!q.out.stats.empty()) {
     nlohmann::ordered_json j = statsHead(q, m, parametersJson(q));
-    if (drawn)
+    if (drawn) {
       j["camera"] = cameraJson(*drawn, full.origin);
+      j["camera"]["chosen"] = m.camera.camera;
+      j["camera"]["why"] = m.camera.why;
+    }
     j["timings_s"] = timingsJson(t, seconds(t0), seconds(t_start));
     pcl_ribbons::writeFileAtomically(files.temporaryFor(q.out.stats), j.dump(2) + "\n");
   }

@@ -87,6 +87,13 @@ add_dependencies(test_one_rendering_path pcd_to_ribbons ribbons_viewer)
 # VTK 9's object factories (the OpenGL render window) register only through its autoinit.
 vtk_module_autoinit(TARGETS test_one_rendering_path
   MODULES VTK::FiltersHybrid VTK::IOPLY VTK::IOImage VTK::RenderingCore VTK::RenderingOpenGL2)
+pcl_ribbons_add_test(test_camera_pen_light pcl_ribbons::pcl_ribbons_render
+  VTK::FiltersHybrid VTK::IOPLY VTK::IOImage VTK::RenderingCore VTK::RenderingOpenGL2)
+target_compile_definitions(test_camera_pen_light PRIVATE
+  PCD_TO_RIBBONS="$<TARGET_FILE:pcd_to_ribbons>" RIBBONS_VIEWER="$<TARGET_FILE:ribbons_viewer>")
+add_dependencies(test_camera_pen_light pcd_to_ribbons ribbons_viewer)
+vtk_module_autoinit(TARGETS test_camera_pen_light
+  MODULES VTK::FiltersHybrid VTK::IOPLY VTK::IOImage VTK::RenderingCore VTK::RenderingOpenGL2)
 # Not a test: scores a picture against bun_zipper's mesh (scripts/score-pictures.sh).
 add_executable(score_picture score_picture.cpp)
 target_link_libraries(score_picture PRIVATE pcl_ribbons::pcl_ribbons pcl_io

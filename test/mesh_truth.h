@@ -311,11 +311,39 @@ struct Grey
 
 /**
  * The mesh's tone for a camera: 1 - |n.v| of the surface seen at each pixel (n the mesh's vertex
- * normals, v the direction from the eye), interpolated over the faces, unlit; NaN off the object.
+ * normals, v the direction from the eye), interpolated over the faces; with a light fixed to the
+ * camera (degrees right of and above the eye), 1 - max(0, n.l), the mesh lit by it; NaN off the
+ * object.
  */
 inline Grey
-toneTruth(vtkPolyData* mesh, const pcl_ribbons::Camera& c, int width, int height)
+toneTruth(vtkPolyData* mesh,
+          const pcl_ribbons::Camera& c,
+          int width,
+          int height,
+          float light_azimuth_deg = 0.f,
+          float light_elevation_deg = 0.f)
 {
+  // A light fixed to the camera, azimuth right of the eye and elevation above it: in the
+  // camera's axes (right, up, back) the eye's direction -v turned by Ry(az) Rx(el). At 0, 0 the
+  // tone is the paper's 1 - |n.v|; else 1 - max(0, n.l), n turned towards the eye (what VTK's
+  // two-sided lighting does with a light of no ambient and no specular part).
+  const bool lit = light_azimuth_deg != 0.f || light_elevation_deg != 0.f;
+  const Eigen::Vector3f back = (c.eye - c.focal).normalized();
+  const Eigen::Vector3f right = c.up.cross(back).normalized();
+  const Eigen::Vector3f up = back.cross(right);
+  const float az = light_azimuth_deg * static_cast<float>(M_PI) / 180.f;
+  const float el = light_elevation_deg * static_cast<float>(M_PI) / 180.f;
+  const auto lightAt = [&](const Eigen::Vector3f& view) {
+    const Eigen::Vector3f w(-view.dot(right), -view.dot(up), -view.dot(back));
+    // Rx(el): towards up; then Ry(az): towards right.
+    const Eigen::Vector3f e(w.x(),
+                            std::cos(el) * w.y() + std::sin(el) * w.z(),
+                            -std::sin(el) * w.y() + std::cos(el) * w.z());
+    const Eigen::Vector3f a(std::cos(az) * e.x() + std::sin(az) * e.z(),
+                            e.y(),
+                            -std::sin(az) * e.x() + std::cos(az) * e.z());
+    return Eigen::Vector3f(a.x() * right + a.y() * up + a.z() * back);
+  };
   vtkNew<vtkPolyDataNormals> normals;
   normals->SetInputData(mesh);
   normals->SplittingOff();
@@ -331,7 +359,11 @@ toneTruth(vtkPolyData* mesh, const pcl_ribbons::Camera& c, int width, int height
     m->GetPoint(i, p);
     n->GetTuple(i, nn);
     const Eigen::Vector3f view = c.viewDirection(Eigen::Vector3d(p[0], p[1], p[2]).cast<float>());
-    const float tone = 1.f - std::abs(view.dot(Eigen::Vector3d(nn[0], nn[1], nn[2]).cast<float>()));
+    Eigen::Vector3f normal = Eigen::Vector3d(nn[0], nn[1], nn[2]).cast<float>();
+    if (normal.dot(view) > 0.f)
+      normal = -normal; // towards the eye
+    const float tone =
+      lit ? 1.f - std::max(0.f, normal.dot(lightAt(view))) : 1.f - std::abs(view.dot(normal));
     const auto g = static_cast<unsigned char>(std::lround(std::clamp(tone, 0.f, 1.f) * 250.f));
     rgb->SetTuple3(i, g, g, g);
   }

@@ -501,8 +501,9 @@ TEST(Framing, TheCameraFramesTheBulk)
 {
   const TempDir dir;
   const std::string fitted = dir.path("table_fit.png"), all = dir.path("table_all.png");
-  ASSERT_EQ(drawPng(table_scene, fitted), 0);
-  ASSERT_EQ(drawPng(table_scene + " --fit all", all), 0);
+  // The fitted camera (an organized scan is drawn from its sensor by default).
+  ASSERT_EQ(drawPng(table_scene + " --camera fit", fitted), 0);
+  ASSERT_EQ(drawPng(table_scene + " --camera fit --fit all", all), 0);
   const double fill = fillOf(mesh_truth::inkOfPNG(fitted));
   const double fill_all = fillOf(mesh_truth::inkOfPNG(all));
   EXPECT_GE(fill, 0.6);
