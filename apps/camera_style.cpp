@@ -10,9 +10,6 @@ namespace ribbons_app {
 
 namespace {
 
-/** The silhouettes' pen, in pixels: chosen as measured, docs/tuning.md. */
-constexpr float silhouette_pen = 2.f;
-
 /** "X,Y,Z" into v; false for anything else or a non-finite number. */
 bool
 readTriple(const std::string& text, Eigen::Vector3f& v)
@@ -67,12 +64,10 @@ defaultPen(const pcl_ribbons::StrokeParams& style)
 {
   using S = pcl_ribbons::StrokeStyle;
   // One pen for every density (docs/design.md, "One pen"): hatching's is the width strokes
-  // `spacing` apart have on a dense cloud; silhouettes are thin lines; shaded strips must cover
-  // the surface. Chosen as measured: docs/tuning.md.
+  // `spacing` apart have on a dense cloud. Silhouettes keep their widths (a thin pen broke the
+  // outline: docs/tuning.md); shaded strips must cover the surface.
   if ((style.style == S::hatching || style.style == S::cross_hatching) && style.spacing > 0.f)
     return pcl_ribbons::spacingPen(style);
-  if (style.style == S::silhouette)
-    return silhouette_pen;
   return 0.f;
 }
 

@@ -227,7 +227,7 @@ SharedOptions::add(CLI::App& app, bool viewer)
                       "stroke's share of it), so that sparse and dense clouds are drawn with the "
                       "same pen; 0: widths follow the local spacing H_p (default: the width of "
                       "strokes --spacing apart, 4.05 px at the defaults, for hatching and cross; "
-                      "2 for silhouette; none for shaded)")
+                      "none for silhouette and shaded)")
           ->check(finiteRange(0, 1000));
   app
     .add_option("--light",

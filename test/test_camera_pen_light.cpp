@@ -368,12 +368,12 @@ TEST(OnePen, SilhouettesAreThinLines)
 
 TEST(OnePen, TheToolsDefaultPenIsTheSpacings)
 {
-  // The default is written in the stats: the pen of strokes 3 px apart for hatching, 2 px for
-  // silhouettes.
+  // The default is written in the stats: the pen of strokes 3 px apart for hatching and cross;
+  // none for silhouettes and shaded strips.
   const TempDir dir;
   for (const auto& [style, pen] : { std::pair<std::string, double>{ "hatching", 4.05 },
                                     { "cross", 4.05 },
-                                    { "silhouette", 2.0 },
+                                    { "silhouette", 0.0 },
                                     { "shaded", 0.0 } }) {
     const std::string json = dir.path("s.json");
     ASSERT_EQ(tool(test_clouds::dataPath("bunny.pcd") + " --style " + style + " --stats " + json)
