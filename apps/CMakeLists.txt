@@ -5,6 +5,7 @@ find_package(nlohmann_json 3 REQUIRED)
 # cameras and styles, the picture, the options. Position-independent, as every target here.
 add_library(ribbons_app_common STATIC
   app_common.cpp
+  camera_file.cpp
   camera_style.cpp
   input_check.cpp
   load_input.cpp

@@ -13,7 +13,6 @@
 #include <pcl_ribbons/errors.h>
 #include <pcl_ribbons/ribbon_graph.h>
 
-#include "picture.h"
 
 namespace ribbons_app {
 
@@ -42,6 +41,7 @@ struct TiledPicture::Impl
 
   bool ready = false;
   pcl_ribbons::Camera camera;
+  CameraChoice choice;
   std::unique_ptr<pcl_ribbons::PictureInParts> canvas;
   pcl_ribbons::StrokeGeometry geometry; ///< keeps the thinning's claims from batch to batch
 
@@ -138,7 +138,10 @@ TiledPicture::Impl::prepare()
                                          o.work_dir + ": " + std::strerror(errno) + ".");
     map = static_cast<const pcl_ribbons::FrameRow*>(p);
   }
-  camera = pictureCamera(sample, o.camera, o.width, o.height);
+  camera = fittedCamera(
+    sample, o.camera, static_cast<float>(o.width) / static_cast<float>(o.height), &choice);
+  camera.width_px = o.width;
+  camera.height_px = o.height;
   sample = pcl_ribbons::RibbonGraph();
   // Every part is drawn within the depth of the cloud's box, grown by what strokes reach beyond
   // their points (a few H_p): the same range for all, so that their depths compare.
@@ -275,6 +278,12 @@ const pcl_ribbons::Camera&
 TiledPicture::camera() const
 {
   return impl_->camera;
+}
+
+const CameraChoice&
+TiledPicture::cameraChoice() const
+{
+  return impl_->choice;
 }
 
 } // namespace ribbons_app

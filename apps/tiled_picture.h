@@ -48,6 +48,8 @@ public:
   const pcl_ribbons::Image& image() const;
   /** The camera the picture is drawn with (known once the first ribbon came, or at finish). */
   const pcl_ribbons::Camera& camera() const;
+  /** Which camera that is, and why (the tool's first line). */
+  const CameraChoice& cameraChoice() const;
 
 private:
   struct Impl;

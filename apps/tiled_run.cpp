@@ -1,5 +1,6 @@
 // pcd_to_ribbons' tiled run (--tile-size, and pcd_to_ribbons_mpi): ribbons in bounded memory.
 #include "pcd_to_ribbons.h"
+#include "app_internal.h"
 #include "tiled_picture.h"
 
 #include <algorithm>
@@ -15,6 +16,8 @@
 
 #include <sys/resource.h>
 #include <unistd.h>
+
+#include <pcl/io/pcd_io.h>
 
 #include <pcl_ribbons/errors.h>
 #include <pcl_ribbons/files.h>
@@ -121,6 +124,34 @@ openSource(const Request& q, LoadedCloud& whole, Progress& progress, Timings& t)
     throw Failure(unreadable_input, e.what());
   }
   return file_source;
+}
+
+/**
+ * What the input says of its sensor (sensorFacts): the cloud loaded whole, or a binary PCD's
+ * header (WIDTH, HEIGHT, VIEWPOINT); a binary PLY is one row of points seen from the origin.
+ */
+SensorFacts
+inputSensor(const Request& q, const LoadedCloud& whole)
+{
+  if (!whole.fields.data.empty())
+    return sensorFacts(whole);
+  SensorFacts s;
+  s.known = true;
+  if (lowerExtension(q.input) != ".pcd")
+    return s;
+  pcl::PCDReader reader;
+  pcl::PCLPointCloud2 header;
+  Eigen::Vector4f origin;
+  Eigen::Quaternionf orientation;
+  int version = 0, data_type = 0;
+  unsigned int data_at = 0;
+  if (reader.readHeader(q.input, header, origin, orientation, version, data_type, data_at) < 0)
+    return s; // checked before: does not happen
+  s.width = header.width;
+  s.height = header.height;
+  s.position = origin.head<3>().cast<double>();
+  s.orientation = orientation.cast<double>();
+  return s;
 }
 
 /** The tiles of edge `tile` over the box of `b` (at least 1). */
@@ -363,11 +394,15 @@ constexpr double picture_bytes_a_point = 600.0;
 
 /** What the picture of a tiled run is drawn with: the one piece's camera, style and sets. */
 TiledPictureOptions
-pictureOptions(const Request& q, const pcl_ribbons::PointSource& source, const pcl_ribbons::TiledParams& p)
+pictureOptions(const Request& q,
+               const pcl_ribbons::PointSource& source,
+               const pcl_ribbons::TiledParams& p,
+               const SensorFacts& sensor)
 {
   TiledPictureOptions o;
   o.camera = q.shared.cameraFor(q.distance);
   o.camera.origin = source.origin();
+  o.camera.sensor = sensor;
   o.width = q.width;
   o.height = q.height;
   o.style = q.shared.style;
@@ -390,12 +425,14 @@ computeAndWrite(const Request& q,
                 OutputFiles& files,
                 pcl_ribbons::PointSource& source,
                 const pcl_ribbons::TiledParams& p,
-                std::optional<pcl_ribbons::Camera>& drawn)
+                const SensorFacts& sensor,
+                std::optional<pcl_ribbons::Camera>& drawn,
+                CameraChoice& choice)
 {
   if ((!q.out.ribbons.empty() || !q.out.frames.empty() || !q.out.png.empty()) && q.writes()) {
     TiledOutputs writer;
     if (!q.out.png.empty()) {
-      writer.png = std::make_unique<TiledPicture>(pictureOptions(q, source, p));
+      writer.png = std::make_unique<TiledPicture>(pictureOptions(q, source, p, sensor));
       writer.png_temporary = files.temporaryFor(q.out.png);
     }
     if (!q.out.ribbons.empty())
@@ -406,8 +443,10 @@ computeAndWrite(const Request& q,
       writer.pcd.reset(new FramesWriter{ files, q.out.frames, source.origin(), viewpoint, {}, {} });
     }
     const pcl_ribbons::TiledResult r = computeTiled(source, p, writer, q.input);
-    if (writer.png)
+    if (writer.png) {
       drawn = writer.png->camera();
+      choice = writer.png->cameraChoice();
+    }
     return r;
   }
   Nothing nothing;
@@ -484,7 +523,8 @@ runTiled(const Request& q, OutputFiles& files)
     progress.stage(stage);
   };
   std::optional<pcl_ribbons::Camera> drawn; // the picture's camera, for the stats
-  const pcl_ribbons::TiledResult r = computeAndWrite(q, files, source, p, drawn);
+  const pcl_ribbons::TiledResult r =
+    computeAndWrite(q, files, source, p, inputSensor(q, whole), drawn, m.camera);
   if (!shown.empty())
     progress.done();
   if (!q.writes())
@@ -508,8 +548,11 @@ runTiled(const Request& q, OutputFiles& files)
                    { "cross_tile_links", r.cross_tile_links },
                    { "inexact_points", r.inexact_points },
                    { "links_to_strays", r.links_to_strays } };
-    if (drawn)
+    if (drawn) {
       j["camera"] = cameraJson(*drawn, source.origin());
+      j["camera"]["chosen"] = m.camera.camera;
+      j["camera"]["why"] = m.camera.why;
+    }
     j["timings_s"] = timingsJson(m.t, seconds(t0), seconds(t_start));
     pcl_ribbons::writeFileAtomically(files.temporaryFor(q.out.stats), j.dump(2) + "\n");
   }
@@ -522,7 +565,8 @@ const char*
 notFromTiles(const Request& q)
 {
   const PipelineOptions& po = q.shared.pipeline;
-  return !q.out.svg.empty()         ? "--svg"
+  return !q.out.svg.empty()                 ? "--svg"
+         : !q.shared.save_camera.empty()    ? "--save-camera"
          : po.lod > 0               ? "--lod"
          : po.radius > 0.0          ? "--radius"
          : po.field == "input"      ? "--field input"

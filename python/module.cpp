@@ -564,12 +564,17 @@ draw(const Ribbons& r,
       throw py::value_error("size must be (width, height) or a string WIDTHxHEIGHT.");
     size_text = std::to_string(wh[0]) + "x" + std::to_string(wh[1]);
   }
-  std::vector<std::string> args{
-    "--style",    style,          "--size",      size_text,
-    "--azimuth",  text(azimuth),  "--elevation", text(elevation),
-    "--distance", text(distance), "--fit",       fit,
-    "--camera",   camera,         "--threads",   std::to_string(threads)
-  };
+  std::vector<std::string> args{ "--style", style, "--size",    size_text,
+                                 "--fit",   fit,   "--threads", std::to_string(threads) };
+  // As on the command line: a turned or moved camera is a fitted one, and the camera is the
+  // tool's default unless named.
+  for (const auto& [value, option] : { std::pair{ azimuth, "--azimuth" },
+                                       std::pair{ elevation, "--elevation" },
+                                       std::pair{ distance, "--distance" } })
+    if (value != 0.0)
+      args.insert(args.end(), { option, text(value) });
+  if (!camera.empty())
+    args.insert(args.end(), { "--camera", camera });
   if (!up.is_none())
     args.insert(args.end(), { "--up", triple(up, "up") });
   for (const auto& [value, option] : { std::pair{ &wmax, "--wmax" },
