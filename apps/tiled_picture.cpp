@@ -21,6 +21,41 @@ namespace {
 /** Positions kept for the camera's fit: every row up to this many, else an even sample. */
 constexpr std::uint64_t camera_sample = 4u << 20;
 
+/**
+ * Gives back to the page cache the pages of a mapped file of frame rows read so far, in steps of
+ * 64 MB: a pass reads rows in increasing order, so what lies before its last row is done with.
+ */
+struct PageRelease
+{
+  const pcl_ribbons::FrameRow* map;
+  std::size_t bytes;
+  std::size_t released = 0;
+
+  void upTo(pcl_ribbons::index_t row)
+  {
+    constexpr std::size_t step = std::size_t{ 64 } << 20;
+    const std::size_t at = static_cast<std::size_t>(row) * sizeof(pcl_ribbons::FrameRow);
+    if (at >= released + step)
+      give(at / step * step);
+  }
+  /** Gives back every page read, and starts again from the top for the next pass. */
+  void all()
+  {
+    give(bytes);
+    released = 0;
+  }
+  void give(std::size_t end)
+  {
+    const std::size_t page = static_cast<std::size_t>(::sysconf(_SC_PAGESIZE));
+    end = std::min(bytes, end) / page * page;
+    if (map && end > released)
+      ::madvise(const_cast<char*>(reinterpret_cast<const char*>(map)) + released,
+                end - released,
+                MADV_DONTNEED);
+    released = std::max(released, end);
+  }
+};
+
 } // namespace
 
 struct TiledPicture::Impl
@@ -175,11 +210,19 @@ TiledPicture::Impl::drawBatch()
   if (pending.empty())
     return;
   using pcl_ribbons::index_t;
+  // The scratch file is read in row order, and what was read is given back as the reading goes
+  // on, so that a batch keeps few of its pages however its rows lie in the file.
   std::vector<index_t> nodes_rows = pending;
-  for (const index_t r : pending) {
-    const pcl_ribbons::FrameRow& f = map[r];
+  std::sort(nodes_rows.begin(), nodes_rows.end());
+  nodes_rows.erase(std::unique(nodes_rows.begin(), nodes_rows.end()), nodes_rows.end());
+  const std::size_t ribbon_rows = nodes_rows.size();
+  PageRelease release{ map, map_bytes };
+  for (std::size_t i = 0; i < ribbon_rows; ++i) {
+    const pcl_ribbons::FrameRow& f = map[nodes_rows[i]];
     nodes_rows.insert(nodes_rows.end(), { f.left, f.right, f.up, f.down });
+    release.upTo(nodes_rows[i]);
   }
+  release.all();
   std::sort(nodes_rows.begin(), nodes_rows.end());
   nodes_rows.erase(std::unique(nodes_rows.begin(), nodes_rows.end()), nodes_rows.end());
   const auto nodeOf = [&](index_t row) -> index_t {
@@ -210,7 +253,9 @@ TiledPicture::Impl::drawBatch()
     g.right[i] = link(f.right);
     g.up[i] = link(f.up);
     g.down[i] = link(f.down);
+    release.upTo(nodes_rows[i]);
   }
+  release.all();
   std::vector<std::shared_ptr<const pcl_ribbons::RibbonSet>> sets;
   std::vector<index_t> ribbon;
   for (const pcl_ribbons::RibbonDirection d : drawn) {
@@ -237,9 +282,6 @@ TiledPicture::Impl::drawBatch()
   pending.clear();
   offsets.assign(1, 0);
   directions.clear();
-  // The frames read stay in the page cache, not in this process.
-  if (map)
-    ::madvise(const_cast<pcl_ribbons::FrameRow*>(map), map_bytes, MADV_DONTNEED);
 }
 
 void

@@ -3,7 +3,8 @@
 # of `pcd_to_ribbons -o out.ply --stats s.json`, in one piece, tiled in one process, and over MPI
 # on 1 and 2 ranks, for clouds of the given sizes (default 1M 10M 20M; generated once in
 # $CLOUDS, default /tmp/pcl_ribbons_clouds). Tiled runs get --memory of 120 bytes a point
-# (--tile-size 0). Run after a Release build in build/.
+# (--tile-size 0). With a DISPLAY (xvfb-run -a), also one piece and tiled with --png. Run after a
+# Release build in build/.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 sizes=("$@")
@@ -39,6 +40,10 @@ for n in "${sizes[@]}"; do
   }
   report "one piece" "$(measure bash -c "timed $tool $cloud -o $out/a.ply --stats $out/a.json -q")"
   report "tiled" "$(measure bash -c "timed $tool $cloud --tile-size 0 --memory $memory -o $out/b.ply --stats $out/b.json -q")"
+  if [ -n "${DISPLAY:-}" ]; then
+    report "one piece, --png" "$(measure bash -c "timed $tool $cloud -o $out/a.ply --png $out/a.png -q")"
+    report "tiled, --png" "$(measure bash -c "timed $tool $cloud --tile-size 0 --memory $memory -o $out/d.ply --png $out/d.png -q")"
+  fi
   if [ -x "$mpi_tool" ]; then
     for ranks in 1 2; do
       report "mpi, $ranks rank(s)" "$(measure "${mpirun[@]}" -np "$ranks" bash -c "timed $mpi_tool $cloud --tile-size 0 --memory $memory -o $out/c.ply --stats $out/c.json -q")"

@@ -120,3 +120,18 @@ TEST(TiledPictures, AFullDiskLeavesNoPictureAndNothingInTheTemporaryDirectory)
     EXPECT_TRUE(temporaries(dir).empty()) << limit;
   }
 }
+
+TEST(TiledPictures, ThePictureDoesNotDependOnTheThreads)
+{
+  if (!pcl_ribbons::displayAvailable())
+    GTEST_SKIP() << "no display";
+  const TempDir dir;
+  const std::string input = test_clouds::dataPath("bun_zipper.ply");
+  for (const char* threads : { "1", "2" }) {
+    const ToolRun r = runCommand(tool + " " + input + " -q --tile-size 0.03 --memory 0.01 --png " +
+                                 dir.path(std::string("t") + threads + ".png") + " --threads " +
+                                 threads);
+    ASSERT_EQ(r.code, 0) << r.err;
+  }
+  EXPECT_EQ(read(dir.path("t1.png")), read(dir.path("t2.png")));
+}

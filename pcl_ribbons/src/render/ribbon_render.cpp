@@ -211,12 +211,9 @@ actorFor(vtkPolyData* poly)
   return actor;
 }
 
-} // namespace
-
-Image
-renderImage(const std::vector<StrokeLayer>& layers,
-            const Camera& camera,
-            const RenderOptions& options)
+/** Throws RenderError where there is no display or the picture's size is none VTK can make. */
+void
+checkCanRender(const RenderOptions& options)
 {
   std::string why;
   if (!displayAvailable(&why))
@@ -224,6 +221,16 @@ renderImage(const std::vector<StrokeLayer>& layers,
   if (options.width <= 0 || options.height <= 0 || options.width > 16384 || options.height > 16384)
     throw RenderError("cannot render a picture of " + std::to_string(options.width) + "x" +
                       std::to_string(options.height) + " pixels: each side must be 1 to 16384.");
+}
+
+} // namespace
+
+Image
+renderImage(const std::vector<StrokeLayer>& layers,
+            const Camera& camera,
+            const RenderOptions& options)
+{
+  checkCanRender(options);
   vtkNew<vtkRenderer> renderer;
   renderer->SetBackground(options.paper.x(), options.paper.y(), options.paper.z());
   for (const StrokeLayer& layer : layers) {
@@ -282,12 +289,7 @@ PictureInParts::PictureInParts(const Camera& camera,
                                float far)
   : impl_(std::make_unique<Impl>())
 {
-  std::string why;
-  if (!displayAvailable(&why))
-    throw RenderError("cannot render a picture: " + why);
-  if (options.width <= 0 || options.height <= 0 || options.width > 16384 || options.height > 16384)
-    throw RenderError("cannot render a picture of " + std::to_string(options.width) + "x" +
-                      std::to_string(options.height) + " pixels: each side must be 1 to 16384.");
+  checkCanRender(options);
   Impl& m = *impl_;
   m.camera = camera;
   m.options = options;
