@@ -51,6 +51,23 @@ if(NOT BUILD_TESTING)
   return()
 endif()
 
+# Under -DPCL_RIBBONS_SANITIZE=address the module needs ASan's runtime in the interpreter, which is
+# not built with it: the Python tests preload GCC's libasan (ASan refuses to start otherwise), and
+# libstdc++ with it (else ASan's __cxa_throw finds no real one and the first exception aborts).
+set(_python_preload "")
+if(PCL_RIBBONS_SANITIZE MATCHES "address")
+  foreach(_lib libasan.so libstdc++.so)
+    execute_process(COMMAND ${CMAKE_CXX_COMPILER} -print-file-name=${_lib}
+                    OUTPUT_VARIABLE _path OUTPUT_STRIP_TRAILING_WHITESPACE)
+    if(NOT IS_ABSOLUTE "${_path}" OR NOT EXISTS "${_path}")
+      message(WARNING "pcl_ribbons: no ${_lib} from ${CMAKE_CXX_COMPILER}; the Python tests "
+                      "will not start under AddressSanitizer")
+    endif()
+    string(APPEND _python_preload "${_path}:")
+  endforeach()
+  string(REGEX REPLACE ":$" "" _python_preload "${_python_preload}")
+endif()
+
 # pytest through ctest, with the module from the build tree; the rendering tests use the display
 # ctest runs under (xvfb-run), as the tools' tests do.
 add_test(NAME python.pytest
@@ -59,6 +76,9 @@ set_tests_properties(python.pytest PROPERTIES
   TIMEOUT 600
   ENVIRONMENT
     "PYTHONPATH=${CMAKE_CURRENT_BINARY_DIR};PCD_TO_RIBBONS=$<TARGET_FILE:pcd_to_ribbons>;PCL_RIBBONS_TEST_DATA=${PROJECT_SOURCE_DIR}/test/data;PYTHONDONTWRITEBYTECODE=1")
+if(_python_preload)
+  set_property(TEST python.pytest APPEND PROPERTY ENVIRONMENT "LD_PRELOAD=${_python_preload}")
+endif()
 
 # cmake --install puts an importable module below the prefix.
 add_test(NAME python.installed_module
@@ -67,5 +87,6 @@ add_test(NAME python.installed_module
     -DWORK_DIR=${CMAKE_CURRENT_BINARY_DIR}/installed
     -DPYTHON=${Python3_EXECUTABLE}
     -DMODULE_DIR=${PCL_RIBBONS_PYTHON_INSTALL_DIR}
+    "-DPRELOAD=${_python_preload}"
     -P ${CMAKE_CURRENT_SOURCE_DIR}/tests/run_installed.cmake)
 set_tests_properties(python.installed_module PROPERTIES TIMEOUT 600 RESOURCE_LOCK install_prefix)
