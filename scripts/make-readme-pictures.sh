@@ -68,9 +68,9 @@ for style in hatching shaded; do
   x "$tool" test/data/milk.pcd --style "$style" --size 500x500 -q \
     --png "docs/images/milk_$style.png"
 done
-x "$tool" test/data/table_scene_mug_stereo_textured.pcd --camera sensor \
+x "$tool" test/data/table_scene_mug_stereo_textured.pcd \
   --size 500x500 -q --png docs/images/table_sensor_hatching.png
-x "$tool" test/data/table_scene_mug_stereo_textured.pcd --camera sensor \
+x "$tool" test/data/table_scene_mug_stereo_textured.pcd \
   --size 500x500 -q --spacing 0 --png docs/images/table_sensor_hatching_spacing0.png
 # Direction fields: the paper's aligned frames against the principal curvature directions.
 for cloud in bun_zipper.ply bun000.ply chef.pcd; do

@@ -613,8 +613,9 @@ TEST(HostileInputs, TilesGiveEveryCorruptFileTheOnePiecesVerdict)
       runCommand(std::string(PCD_TO_RIBBONS) + " " + path + " -q --tile-size 0");
     EXPECT_EQ(tiled.code, whole.code) << name << "\none piece: " << whole.err
                                       << "tiles: " << tiled.err;
-    if (whole.code != 0 && whole.code == tiled.code)
+    if (whole.code != 0 && whole.code == tiled.code) {
       EXPECT_EQ(tiled.err, whole.err) << name;
+    }
     EXPECT_TRUE(temporaries(dir).empty()) << name;
     std::remove(path.c_str());
   }

@@ -313,9 +313,9 @@ TEST(HostileRoundTwo, APictureLargerThanTheMemoryIsRefusedBeforeTheCloudIsRead)
   const std::string input = gridCloud(dir);
   const std::string limit = "ulimit -v 3000000; ";
   const std::string png = dir.path("p.png");
-  {
+  for (const char* tiles : { "", " --tile-size 0" }) {
     const ToolRun r =
-      runCommand(limit + tool + " " + input + " -q --png " + png + " --size 16384x16384");
+      runCommand(limit + tool + " " + input + " -q --png " + png + " --size 16384x16384" + tiles);
     EXPECT_EQ(r.code, 13) << r.err;
     EXPECT_EQ(lines(r.err), 1) << r.err;
     EXPECT_NE(r.err.find("not enough memory for a 16384 x 16384 picture"), std::string::npos)
