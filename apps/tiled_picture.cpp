@@ -186,7 +186,8 @@ TiledPicture::Impl::prepare()
   const Eigen::Vector3f dir = (camera.focal - camera.eye).normalized();
   float near = std::numeric_limits<float>::max(), far = 0.f;
   for (int c = 0; c < 8; ++c) {
-    const Eigen::Vector3f corner((c & 1) ? b.x() : a.x(), (c & 2) ? b.y() : a.y(), (c & 4) ? b.z() : a.z());
+    const Eigen::Vector3f corner(
+      (c & 1) ? b.x() : a.x(), (c & 2) ? b.y() : a.y(), (c & 4) ? b.z() : a.z());
     const float depth = (corner - camera.eye).dot(dir);
     near = std::min(near, depth);
     far = std::max(far, depth);
