@@ -97,6 +97,13 @@ target_compile_definitions(test_camera_pen_light PRIVATE
 add_dependencies(test_camera_pen_light pcd_to_ribbons ribbons_viewer)
 vtk_module_autoinit(TARGETS test_camera_pen_light
   MODULES VTK::FiltersHybrid VTK::IOPLY VTK::IOImage VTK::RenderingCore VTK::RenderingOpenGL2)
+pcl_ribbons_add_test(test_scan_silhouettes pcl_ribbons::pcl_ribbons_render
+  VTK::FiltersHybrid VTK::IOPLY VTK::IOImage VTK::RenderingCore VTK::RenderingOpenGL2)
+target_compile_definitions(test_scan_silhouettes PRIVATE
+  PCD_TO_RIBBONS="$<TARGET_FILE:pcd_to_ribbons>")
+add_dependencies(test_scan_silhouettes pcd_to_ribbons)
+vtk_module_autoinit(TARGETS test_scan_silhouettes
+  MODULES VTK::FiltersHybrid VTK::IOPLY VTK::IOImage VTK::RenderingCore VTK::RenderingOpenGL2)
 # Not a test: scores a picture against bun_zipper's mesh (scripts/score-pictures.sh).
 add_executable(score_picture score_picture.cpp)
 target_link_libraries(score_picture PRIVATE pcl_ribbons::pcl_ribbons pcl_io

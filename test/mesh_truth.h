@@ -3,6 +3,8 @@
 #pragma once
 
 #include <algorithm>
+#include <array>
+#include <map>
 #include <cmath>
 #include <cstdint>
 #include <cstdio>
@@ -243,6 +245,136 @@ silhouetteTruth(vtkPolyData* mesh, const pcl_ribbons::Camera& c, int width, int 
   renderer->AddActor(lines);
   renderer->ResetCameraClippingRange();
   return darkPixels(renderer, width, height);
+}
+
+/**
+ * The visible silhouette lines of a triangle soup (shared vertices by equal coordinates) for a
+ * camera, with hidden lines removed exactly: an edge between two faces is a contour where both
+ * faces' third corners lie on the same side of the plane through the eye and the edge (mesh
+ * borders are not drawn, as in silhouetteTruth); each contour edge is sampled every quarter pixel
+ * and a sample is drawn (1 px) only if the ray from the eye to it meets no face in front of it
+ * (ray casting; a relative tolerance of 1e-6 of the distance, far below a pixel, for faces that
+ * meet the sample's own edge).
+ */
+inline Mask
+silhouetteTruthExact(const std::vector<std::array<Eigen::Vector3f, 3>>& tris,
+                     const pcl_ribbons::Camera& c,
+                     int width,
+                     int height)
+{
+  const Eigen::Vector3d eye = c.eye.cast<double>();
+  const Eigen::Vector3d dir = (c.focal - c.eye).cast<double>().normalized();
+  Eigen::Vector3d up = c.up.cast<double>();
+  up = (up - up.dot(dir) * dir).normalized();
+  const Eigen::Vector3d right = dir.cross(up);
+  const double fy = 0.5 * height / std::tan(0.5 * c.view_angle_deg * M_PI / 180.0);
+  // Pixel coordinates (x right, y down from the top row, pixel i spans [i, i+1]) and depth.
+  auto project = [&](const Eigen::Vector3d& p, double& x, double& y) {
+    const Eigen::Vector3d d = p - eye;
+    const double z = d.dot(dir);
+    x = 0.5 * width + fy * d.dot(right) / z;
+    y = 0.5 * height - fy * d.dot(up) / z;
+    return z;
+  };
+  Mask m{ width, height, std::vector<std::uint8_t>(static_cast<std::size_t>(width) * height) };
+  // Faces binned by their screen boxes, cells of 4 px.
+  const int cell = 4, gw = (width + cell - 1) / cell, gh = (height + cell - 1) / cell;
+  std::vector<std::vector<std::uint32_t>> bins(static_cast<std::size_t>(gw) * gh);
+  for (std::size_t i = 0; i < tris.size(); ++i) {
+    double x0 = 1e18, x1 = -1e18, y0 = 1e18, y1 = -1e18;
+    bool front = true;
+    for (const auto& p : tris[i]) {
+      double x, y;
+      if (project(p.cast<double>(), x, y) <= 0.0)
+        front = false;
+      x0 = std::min(x0, x);
+      x1 = std::max(x1, x);
+      y0 = std::min(y0, y);
+      y1 = std::max(y1, y);
+    }
+    if (!front || x1 < 0 || y1 < 0 || x0 >= width || y0 >= height)
+      continue;
+    const int a = std::max(0, static_cast<int>(x0) / cell),
+              b = std::min(gw - 1, static_cast<int>(x1) / cell);
+    const int e = std::max(0, static_cast<int>(y0) / cell),
+              f = std::min(gh - 1, static_cast<int>(y1) / cell);
+    for (int gy = e; gy <= f; ++gy)
+      for (int gx = a; gx <= b; ++gx)
+        bins[static_cast<std::size_t>(gy) * gw + gx].push_back(static_cast<std::uint32_t>(i));
+  }
+  auto hidden = [&](const Eigen::Vector3d& p, double x, double y) {
+    const int gx = static_cast<int>(x) / cell, gy = static_cast<int>(y) / cell;
+    const Eigen::Vector3d d = p - eye; // t = 1 at p
+    for (std::uint32_t i : bins[static_cast<std::size_t>(gy) * gw + gx]) {
+      const Eigen::Vector3d a = tris[i][0].cast<double>() - eye,
+                            e1 = (tris[i][1] - tris[i][0]).cast<double>(),
+                            e2 = (tris[i][2] - tris[i][0]).cast<double>();
+      const Eigen::Vector3d pv = d.cross(e2);
+      const double det = e1.dot(pv);
+      if (std::abs(det) < 1e-30)
+        continue;
+      const Eigen::Vector3d tv = -a;
+      const double b1 = tv.dot(pv) / det;
+      if (b1 < 0.0 || b1 > 1.0)
+        continue;
+      const Eigen::Vector3d qv = tv.cross(e1);
+      const double b2 = d.dot(qv) / det;
+      if (b2 < 0.0 || b1 + b2 > 1.0)
+        continue;
+      const double t = e2.dot(qv) / det;
+      if (t > 1e-9 && t < 1.0 - 1e-6)
+        return true;
+    }
+    return false;
+  };
+  // Edges and the third corners of their faces.
+  struct Key
+  {
+    std::array<float, 6> v;
+    bool operator<(const Key& o) const { return v < o.v; }
+  };
+  std::map<Key, std::vector<Eigen::Vector3f>> edges;
+  for (const auto& t : tris)
+    for (int k = 0; k < 3; ++k) {
+      Eigen::Vector3f a = t[k], b = t[(k + 1) % 3];
+      if (std::lexicographical_compare(b.data(), b.data() + 3, a.data(), a.data() + 3))
+        std::swap(a, b);
+      edges[Key{ { a.x(), a.y(), a.z(), b.x(), b.y(), b.z() } }].push_back(t[(k + 2) % 3]);
+    }
+  for (const auto& [key, thirds] : edges) {
+    if (thirds.size() != 2)
+      continue;
+    const Eigen::Vector3d a(key.v[0], key.v[1], key.v[2]), b(key.v[3], key.v[4], key.v[5]);
+    const Eigen::Vector3d n = (a - eye).cross(b - eye);
+    const double s0 = n.dot(thirds[0].cast<double>() - eye),
+                 s1 = n.dot(thirds[1].cast<double>() - eye);
+    if (!(s0 * s1 > 0.0))
+      continue;
+    double ax, ay, bx, by;
+    if (project(a, ax, ay) <= 0.0 || project(b, bx, by) <= 0.0)
+      continue;
+    const int steps = 1 + static_cast<int>(4.0 * std::max(std::abs(bx - ax), std::abs(by - ay)));
+    for (int i = 0; i <= steps; ++i) {
+      // Samples in screen space (perspective-correct point on the edge).
+      const double s = (i + 0.5) / (steps + 1);
+      const double sx = ax + s * (bx - ax), sy = ay + s * (by - ay);
+      if (sx < 0 || sy < 0 || sx >= width || sy >= height)
+        continue;
+      // The point of the edge under (sx, sy): the edge's point on the ray through it.
+      const Eigen::Vector3d ray =
+        dir + ((sx - 0.5 * width) / fy) * right - ((sy - 0.5 * height) / fy) * up;
+      const Eigen::Vector3d e = b - a, w0 = a - eye;
+      // Closest points of the ray eye + r ray and the line a + q e.
+      const double A = ray.dot(ray), B = ray.dot(e), C = e.dot(e), D = ray.dot(w0),
+                   E = e.dot(w0);
+      const double den = A * C - B * B;
+      const double q = std::abs(den) > 1e-30 ? std::clamp((B * D - A * E) / den, 0.0, 1.0) : s;
+      const Eigen::Vector3d p = a + q * e;
+      if (!hidden(p, sx, sy))
+        m.on[static_cast<std::size_t>(sy) * width + static_cast<std::size_t>(sx)] = 1;
+    }
+  }
+  return m;
 }
 
 /** The pixels the mesh covers for a camera: its faces drawn black, unlit, on white. */

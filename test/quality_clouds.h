@@ -9,6 +9,7 @@
 #include <array>
 #include <cstdint>
 #include <unordered_map>
+#include <utility>
 #include <cmath>
 #include <limits>
 #include <random>
@@ -168,6 +169,173 @@ loadTriangles(const std::string& path)
     t.tris.push_back(tri);
   }
   return t;
+}
+
+/**
+ * bun_zipper (or another mesh) posed for kinectScan: scaled by 2 (its larger extent about 0.3 m),
+ * turned 180 degrees about x (its up to the sensor's -y, its front towards the sensor) and its
+ * bounding box centred at `distance` on the sensor's +z axis. The triangles are in the sensor's
+ * frame: the truth for the scan.
+ */
+inline Triangles
+kinectScanMesh(const std::string& mesh_path, float distance)
+{
+  Triangles t = loadTriangles(mesh_path);
+  Eigen::Vector3f lo = Eigen::Vector3f::Constant(std::numeric_limits<float>::max()), hi = -lo;
+  for (const auto& tri : t.tris)
+    for (const auto& p : tri) {
+      lo = lo.cwiseMin(p);
+      hi = hi.cwiseMax(p);
+    }
+  const Eigen::Vector3f centre = 0.5f * (lo + hi);
+  const float scale = 2.f;
+  for (auto& tri : t.tris)
+    for (auto& p : tri) {
+      const Eigen::Vector3f q = scale * (p - centre);
+      p = Eigen::Vector3f(q.x(), -q.y(), -q.z() + distance);
+    }
+  return t;
+}
+
+/** The Kinect-like sensor of kinectScan: 640 x 480 pixels, focal length 525 px. */
+struct KinectSensor
+{
+  int width = 640, height = 480;
+  float f = 525.f, cx = 319.5f, cy = 239.5f;
+  float baseline = 0.075f;  ///< m, for the disparity
+  float disparity_step = 0.125f; ///< px
+  double flying_share = 0.003;   ///< of the points, on depth edges
+};
+
+/**
+ * The depth (along +z) of `tris` seen by `sensor` through each pixel's centre, by ray casting;
+ * NaN where no triangle is hit. Row-major, top row first (+y down).
+ */
+inline std::vector<float>
+rayCastDepth(const Triangles& tris, const KinectSensor& sensor = {})
+{
+  const int w = sensor.width, h = sensor.height;
+  std::vector<float> depth(static_cast<std::size_t>(w) * h, std::numeric_limits<float>::infinity());
+  for (const auto& tri : tris.tris) {
+    if (tri[0].z() <= 0.f || tri[1].z() <= 0.f || tri[2].z() <= 0.f)
+      continue;
+    float u0 = 1e9f, u1 = -1e9f, v0 = 1e9f, v1 = -1e9f;
+    for (const auto& p : tri) {
+      const float u = sensor.cx + sensor.f * p.x() / p.z(), v = sensor.cy + sensor.f * p.y() / p.z();
+      u0 = std::min(u0, u);
+      u1 = std::max(u1, u);
+      v0 = std::min(v0, v);
+      v1 = std::max(v1, v);
+    }
+    const int ua = std::max(0, static_cast<int>(std::ceil(u0))),
+              ub = std::min(w - 1, static_cast<int>(std::floor(u1)));
+    const int va = std::max(0, static_cast<int>(std::ceil(v0))),
+              vb = std::min(h - 1, static_cast<int>(std::floor(v1)));
+    const Eigen::Vector3d a = tri[0].cast<double>(), e1 = (tri[1] - tri[0]).cast<double>(),
+                          e2 = (tri[2] - tri[0]).cast<double>();
+    for (int v = va; v <= vb; ++v)
+      for (int u = ua; u <= ub; ++u) {
+        // Moller-Trumbore from the origin along the pixel's ray (z = 1).
+        const Eigen::Vector3d d((u - sensor.cx) / sensor.f, (v - sensor.cy) / sensor.f, 1.0);
+        const Eigen::Vector3d pv = d.cross(e2);
+        const double det = e1.dot(pv);
+        if (std::abs(det) < 1e-18)
+          continue;
+        const Eigen::Vector3d tv = -a;
+        const double b1 = tv.dot(pv) / det;
+        if (b1 < 0.0 || b1 > 1.0)
+          continue;
+        const Eigen::Vector3d qv = tv.cross(e1);
+        const double b2 = d.dot(qv) / det;
+        if (b2 < 0.0 || b1 + b2 > 1.0)
+          continue;
+        const double t = e2.dot(qv) / det; // the depth, as d.z() = 1
+        float& z = depth[static_cast<std::size_t>(v) * w + u];
+        if (t > 0.0 && t < z)
+          z = static_cast<float>(t);
+      }
+  }
+  for (auto& z : depth)
+    if (!std::isfinite(z))
+      z = std::numeric_limits<float>::quiet_NaN();
+  return depth;
+}
+
+/**
+ * A Kinect-like organized scan (640 x 480, f = 525 px) of a mesh posed by kinectScanMesh at
+ * `distance`: ray-cast depth, axial noise sigma = 1.2 mm + 1.9 mm (z - 0.4 m)^2 (Nguyen, Izadi,
+ * Lovell 2012), disparity quantised to 1/8 px with a 7.5 cm baseline, flying pixels (about 0.3%
+ * of the points) on depth edges at depths between the two sides, NaN where nothing was hit.
+ * Points in the sensor's frame (at the origin looking along +z, +y down), VIEWPOINT identity.
+ */
+inline Cloud::Ptr
+kinectScan(const std::string& mesh_path, float distance, unsigned seed = 9)
+{
+  const KinectSensor s;
+  std::vector<float> depth = rayCastDepth(kinectScanMesh(mesh_path, distance), s);
+  const int w = s.width, h = s.height;
+  std::mt19937 rng(seed);
+  std::normal_distribution<float> g(0.f, 1.f);
+  std::uniform_real_distribution<float> u01(0.f, 1.f);
+  // Flying pixels: on a depth edge (a 4-neighbour farther by 5 cm or not hit), mixed depths.
+  const float jump = 0.05f;
+  std::vector<std::pair<std::size_t, float>> edge; // pixel and the far side's depth
+  std::size_t valid = 0;
+  for (int v = 0; v < h; ++v)
+    for (int u = 0; u < w; ++u) {
+      const std::size_t i = static_cast<std::size_t>(v) * w + u;
+      const float z = depth[i];
+      if (!std::isfinite(z))
+        continue;
+      ++valid;
+      float far = z;
+      bool on_edge = false;
+      const int du[4] = { 1, -1, 0, 0 }, dv[4] = { 0, 0, 1, -1 };
+      for (int k = 0; k < 4; ++k) {
+        const int uu = u + du[k], vv = v + dv[k];
+        if (uu < 0 || vv < 0 || uu >= w || vv >= h)
+          continue;
+        const float zn = depth[static_cast<std::size_t>(vv) * w + uu];
+        if (!std::isfinite(zn)) {
+          on_edge = true;
+          far = std::max(far, z + 0.3f);
+        }
+        else if (zn > z + jump) {
+          on_edge = true;
+          far = std::max(far, zn);
+        }
+      }
+      if (on_edge)
+        edge.emplace_back(i, far);
+    }
+  std::shuffle(edge.begin(), edge.end(), rng);
+  const std::size_t flying =
+    std::min(edge.size(), static_cast<std::size_t>(std::lround(s.flying_share * valid)));
+  std::vector<float> measured = depth;
+  for (std::size_t k = 0; k < flying; ++k) {
+    const float z = depth[edge[k].first];
+    measured[edge[k].first] = z + (0.1f + 0.8f * u01(rng)) * (edge[k].second - z);
+  }
+  auto cloud = pcl::make_shared<Cloud>(static_cast<std::uint32_t>(w), static_cast<std::uint32_t>(h));
+  cloud->is_dense = false;
+  const float nan = std::numeric_limits<float>::quiet_NaN();
+  for (int v = 0; v < h; ++v)
+    for (int u = 0; u < w; ++u) {
+      const std::size_t i = static_cast<std::size_t>(v) * w + u;
+      float z = measured[i];
+      pcl::PointXYZ& p = (*cloud)(static_cast<std::uint32_t>(u), static_cast<std::uint32_t>(v));
+      if (!std::isfinite(z)) {
+        p = pcl::PointXYZ(nan, nan, nan);
+        continue;
+      }
+      const float sigma = 0.0012f + 0.0019f * (z - 0.4f) * (z - 0.4f);
+      z += sigma * g(rng);
+      const float disparity = s.f * s.baseline / z;
+      const float quantised = std::round(disparity / s.disparity_step) * s.disparity_step;
+      z = s.f * s.baseline / quantised;
+      p = pcl::PointXYZ((u - s.cx) * z / s.f, (v - s.cy) * z / s.f, z);
+    }
+  return cloud;
 }
 
 /** n points uniform on a mesh's faces (area-weighted), in random order; empty if unreadable. */
