@@ -12,6 +12,7 @@
 #include <dirent.h>
 #include <fstream>
 #include <set>
+#include <vector>
 #include <sstream>
 
 #include <gtest/gtest.h>
@@ -546,9 +547,14 @@ TEST(NeverLoseAFile, ARunStoppedByASignalLeavesNoTemporary)
   ASSERT_GT(writing, 0.0) << text;
   removeOutputs();
   int stopped = 0;
+  // Aimed at the writing, and, as a busy machine may run the first run slower than the others,
+  // at a third of the run (which stops it in the estimation, where nothing is written yet).
+  const std::vector<double> delays = { std::max(0.01, elapsed - 0.8 * writing),
+                                       std::max(0.01, elapsed - 0.5 * writing),
+                                       std::max(0.01, elapsed - 0.2 * writing),
+                                       std::max(0.01, elapsed / 3.0) };
   for (const char* signal : { "INT", "TERM" })
-    for (const double share : { 0.8, 0.5, 0.2 }) {
-      const double delay = std::max(0.01, elapsed - share * writing);
+    for (const double delay : delays) {
       const ToolRun r =
         runCommand("timeout -s " + std::string(signal) + " " + std::to_string(delay) + " " + run);
       stopped += r.code == 124; // timeout's code: the signal was sent
