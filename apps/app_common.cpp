@@ -203,43 +203,48 @@ availableMemory(long double address_share)
   return available;
 }
 
+namespace {
+
+/**
+ * Throws Failure(out_of_memory) where `need` bytes exceed the memory there is (MemAvailable, and
+ * 0.8 of the address-space limit): "not enough memory for <what>: about N GB needed, M GB
+ * available (<remedy>)."
+ */
 void
-checkMemory(std::size_t points, std::size_t file_bytes, std::size_t neighbours)
+refuseBeyondMemory(long double need, const std::string& what, const char* remedy)
 {
-  const long double need =
-    static_cast<long double>(points) * (bytes_a_point + bytes_a_neighbour * neighbours) +
-    static_cast<long double>(file_bytes);
   const long double available = availableMemory(0.8L);
   if (available > 0 && need > available) {
     char b[320];
     std::snprintf(b,
                   sizeof b,
-                  "not enough memory for %zu points: about %.1f GB needed, %.1f GB available "
-                  "(pcd_to_ribbons --tile-size 0 makes ribbons in the memory there is).",
-                  points,
+                  "not enough memory for %s: about %.1f GB needed, %.1f GB available (%s).",
+                  what.c_str(),
                   static_cast<double>(need / 1e9L),
-                  static_cast<double>(available / 1e9L));
+                  static_cast<double>(available / 1e9L),
+                  remedy);
     throw Failure(out_of_memory, b);
   }
+}
+
+} // namespace
+
+void
+checkMemory(std::size_t points, std::size_t file_bytes, std::size_t neighbours)
+{
+  refuseBeyondMemory(
+    static_cast<long double>(points) * (bytes_a_point + bytes_a_neighbour * neighbours) +
+      static_cast<long double>(file_bytes),
+    std::to_string(points) + " points",
+    "pcd_to_ribbons --tile-size 0 makes ribbons in the memory there is");
 }
 
 void
 checkPictureMemory(int width, int height)
 {
-  const long double need = static_cast<long double>(width) * height * bytes_a_pixel;
-  const long double available = availableMemory(0.8L);
-  if (available > 0 && need > available) {
-    char b[320];
-    std::snprintf(b,
-                  sizeof b,
-                  "not enough memory for a %d x %d picture: about %.1f GB needed, %.1f GB "
-                  "available (a smaller --size needs less).",
-                  width,
-                  height,
-                  static_cast<double>(need / 1e9L),
-                  static_cast<double>(available / 1e9L));
-    throw Failure(out_of_memory, b);
-  }
+  refuseBeyondMemory(static_cast<long double>(width) * height * bytes_a_pixel,
+                     "a " + std::to_string(width) + " x " + std::to_string(height) + " picture",
+                     "a smaller --size needs less");
 }
 
 } // namespace ribbons_app
