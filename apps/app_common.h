@@ -158,6 +158,8 @@ LoadedCloud loadCloud(const std::string& path);
  */
 Failure hugeCoordinate(const std::string& path, const char* axis, double value, std::uint64_t row);
 Failure noFinitePoint(const std::string& path, std::uint64_t rows);
+/** --field input on a cloud without dir_x, dir_y and dir_z (exit 2). */
+Failure noDirectionField(const std::string& path);
 
 /**
  * What loadCloud checks once a cloud's fields are read (they must hold x, y and z): that it has

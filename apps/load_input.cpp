@@ -135,6 +135,15 @@ hugeCoordinate(const std::string& path, const char* axis, double value, std::uin
 }
 
 Failure
+noDirectionField(const std::string& path)
+{
+  return Failure(usage,
+                 "--field input follows the direction fields dir_x, dir_y and dir_z of the "
+                 "input, and " +
+                   path + " has none of them (or not all three).");
+}
+
+Failure
 noFinitePoint(const std::string& path, std::uint64_t rows)
 {
   return Failure(no_finite_point,

@@ -283,10 +283,7 @@ runPipeline(const LoadedCloud& cloud, const PipelineOptions& o, Progress& progre
     // The user's field: dir_x, dir_y and dir_z of every point.
     if (!hasField(cloud.fields, "dir_x") || !hasField(cloud.fields, "dir_y") ||
         !hasField(cloud.fields, "dir_z"))
-      throw Failure(usage,
-                    "--field input follows the direction fields dir_x, dir_y and dir_z of the "
-                    "input, and " +
-                      cloud.path + " has none of them (or not all three).");
+      throw noDirectionField(cloud.path);
     directions = pcl::make_shared<pcl::PointCloud<pcl_ribbons::Direction>>();
     pcl::fromPCLPointCloud2(cloud.fields, *directions);
   }

@@ -44,8 +44,17 @@ public:
   }
   std::size_t read(float* xyz, std::size_t max) override
   {
+    return readWithVectors(xyz, nullptr, nullptr, max);
+  }
+  bool hasNormals() const override { return s_.hasNormals(); }
+  bool hasDirections() const override { return s_.hasDirections(); }
+  std::size_t readWithVectors(float* xyz,
+                              float* normals,
+                              float* directions,
+                              std::size_t max) override
+  {
     std::size_t n = 0;
-    guard([&] { n = s_.read(xyz, max); });
+    guard([&] { n = s_.readWithVectors(xyz, normals, directions, max); });
     refuseHugeCoordinates(xyz, n);
     next_ += n;
     return n;
@@ -510,6 +519,8 @@ runTiled(const Request& q, OutputFiles& files)
   LoadedCloud whole; // ASCII files are loaded whole
   file_source = openSource(q, whole, progress, m.t);
   InputSource source(*file_source, q.input);
+  if (po.field == "input" && !source.hasDirections())
+    throw noDirectionField(q.input);
   pcl_ribbons::SourceBounds bounds; // the automatic size's first pass, the tiled run's too
   pcl_ribbons::TiledParams p = tiledParams(q, source, bounds, progress, m.t);
   const double tile = p.tile_size;
@@ -569,7 +580,6 @@ notFromTiles(const Request& q)
          : !q.shared.save_camera.empty()    ? "--save-camera"
          : po.lod > 0               ? "--lod"
          : po.radius > 0.0          ? "--radius"
-         : po.field == "input"      ? "--field input"
          : po.remove_outliers > 0.0 ? "--remove-outliers"
                                     : nullptr;
 }
@@ -600,9 +610,6 @@ tileWhereNeeded(Request& q)
       std::max(po.k, po.wide_k) > modelled_neighbours)
     return;
   const HeaderFacts facts = checkInput(q.input);
-  // A tiled run reads positions only: a cloud whose normals would be used stays in one piece.
-  if (po.use_normals && facts.has_normals)
-    return;
   current_points = facts.points;
   const double need = onePieceBytes(facts.points, facts.point_bytes, po);
   const double budget = memoryBudget(q);

@@ -435,15 +435,6 @@ TEST(PcdToRibbons, FieldCurvatureInTilesFollowsTheOnePiecesField)
   EXPECT_GT(static_cast<double>(along), 0.97 * static_cast<double>(framed));
 }
 
-TEST(PcdToRibbons, FieldInputInTilesIsRefused)
-{
-  const TempDir dir;
-  const ToolRun r = tool(test_clouds::dataPath("bun_zipper.ply") +
-                         " --field input --tile-size 0.05 -o " + dir.path("x.ply"));
-  EXPECT_EQ(r.code, 2) << r.err;
-  EXPECT_NE(r.err.find("--field input"), std::string::npos) << r.err;
-}
-
 TEST(PcdToRibbons, FieldInputFollowsTheFilesDirections)
 {
   // --field input: the file's dir_x dir_y dir_z, here 30 degrees off the circles of a cylinder.
@@ -827,29 +818,6 @@ TEST(PcdToRibbons, ARunAskingForWhatTilesCannotMakeStaysInOnePiece)
     test_clouds::dataPath("bun_zipper.ply") + " --memory 0.01 --svg " + dir.path("p.svg"), j);
   EXPECT_EQ(said.find("in tiles"), std::string::npos) << said;
   EXPECT_FALSE(j.contains("tiles"));
-}
-
-TEST(PcdToRibbons, ARunWhoseNormalsWouldBeUsedStaysInOnePiece)
-{
-  // Tiles read positions only: a cloud's given normals would be lost.
-  const TempDir dir;
-  const auto bunny = test_clouds::bunnyMesh();
-  pcl::PointCloud<pcl::PointNormal> cloud;
-  for (const auto& p : *bunny.cloud) {
-    pcl::PointNormal q;
-    q.getVector3fMap() = p.getVector3fMap();
-    q.getNormalVector3fMap() = Eigen::Vector3f::UnitZ();
-    cloud.push_back(q);
-  }
-  const std::string input = dir.path("with_normals.pcd");
-  ASSERT_EQ(pcl::io::savePCDFileBinary(input, cloud), 0);
-  nlohmann::json j;
-  std::string said = toolReport(input + " --memory 0.01 -o " + dir.path("n.ply"), j);
-  EXPECT_EQ(said.find("in tiles"), std::string::npos) << said;
-  EXPECT_FALSE(j.contains("tiles"));
-  said = toolReport(input + " --memory 0.01 --ignore-normals -o " + dir.path("i.ply"), j);
-  EXPECT_NE(said.find("in tiles"), std::string::npos) << said;
-  EXPECT_TRUE(j.contains("tiles"));
 }
 
 TEST(PcdToRibbons, ARunWithinItsMemoryStaysInOnePiece)

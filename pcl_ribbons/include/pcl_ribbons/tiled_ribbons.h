@@ -48,6 +48,18 @@ public:
    * Throws RibbonFileError (errors.h) where the input cannot be read.
    */
   virtual std::size_t read(float* xyz, std::size_t max) = 0;
+  /** \brief Whether the rows carry normals (normal_x, normal_y, normal_z). */
+  virtual bool hasNormals() const { return false; }
+  /** \brief Whether the rows carry directions (dir_x, dir_y, dir_z), for DirectionField::input. */
+  virtual bool hasDirections() const { return false; }
+  /**
+   * \brief read(xyz, max), and the same rows' normals and directions, three floats a row, into
+   * `normals` and `directions` where they are not null (NaN where the source has none).
+   */
+  virtual std::size_t readWithVectors(float* xyz,
+                                      float* normals,
+                                      float* directions,
+                                      std::size_t max);
   /**
    * \brief The sensor's position (a PCD's VIEWPOINT), for Orientation::sensor_origin; relative
    * to origin(), as the rows are.
@@ -81,6 +93,12 @@ public:
   std::uint64_t rows() const override;
   void rewind() override;
   std::size_t read(float* xyz, std::size_t max) override;
+  bool hasNormals() const override;
+  bool hasDirections() const override;
+  std::size_t readWithVectors(float* xyz,
+                              float* normals,
+                              float* directions,
+                              std::size_t max) override;
   Eigen::Vector3f sensorOrigin() const override;
   Eigen::Vector3f sensorAxis() const override;
   Eigen::Vector3d origin() const override;
@@ -100,6 +118,12 @@ public:
   std::uint64_t rows() const override;
   void rewind() override { next_ = 0; }
   std::size_t read(float* xyz, std::size_t max) override;
+  bool hasNormals() const override { return vectors_[0]; }
+  bool hasDirections() const override { return vectors_[1]; }
+  std::size_t readWithVectors(float* xyz,
+                              float* normals,
+                              float* directions,
+                              std::size_t max) override;
   Eigen::Vector3f sensorOrigin() const override { return sensor_; }
   Eigen::Vector3f sensorAxis() const override { return axis_; }
   Eigen::Vector3d origin() const override { return origin_; }
@@ -109,8 +133,10 @@ private:
   Eigen::Vector3f sensor_;
   Eigen::Vector3f axis_;
   Eigen::Vector3d origin_ = Eigen::Vector3d::Zero();
-  std::size_t offset_[3] = { 0, 0, 0 };
-  std::uint8_t type_[3] = { 0, 0, 0 };
+  /** x, y, z, then normal_x, normal_y, normal_z and dir_x, dir_y, dir_z where the cloud has them. */
+  std::size_t offset_[9] = {};
+  std::uint8_t type_[9] = {};
+  bool vectors_[2] = { false, false }; ///< normals, directions
   std::uint64_t next_ = 0;
 };
 
@@ -196,8 +222,9 @@ struct TiledParams
    * The stages' parameters, as RibbonEstimation's (docs/design.md, "Stages"): every tile runs the
    * same stage list. Orientation::sensor_origin turns normals towards the source's sensorOrigin.
    * Strays are judged within each tile against the cloud's median H_p, depth steps found on
-   * samples of the whole cloud (docs/design.md, "Tiles"). A radius search, given normals and
-   * DirectionField::input are not taken (a PointSource gives positions only).
+   * samples of the whole cloud (docs/design.md, "Tiles"). Given normals are taken where
+   * use_input_normals is set and the source hasNormals(); DirectionField::input needs a source
+   * that hasDirections(). A radius search is not taken.
    */
   EstimationParams estimation;
   LinkerParams linker;

@@ -7,6 +7,8 @@
 #include <cstdlib>
 #include <cstring>
 #include <fstream>
+#include <limits>
+#include <algorithm>
 #include <memory>
 #include <sstream>
 
@@ -22,7 +24,8 @@ namespace pcl_ribbons {
 
 namespace {
 
-/** One of x, y, z: where it lies in a point's bytes and how it is stored. */
+/** One of x, y, z (or of a normal or a direction): where it lies in a point's bytes and how it is
+ * stored. */
 struct Axis
 {
   std::size_t offset = 0; ///< in a point's bytes
@@ -173,7 +176,28 @@ pcdFields(const std::string& path,
   return fields;
 }
 
+/** The fields read besides x, y, z: a normal's, then a direction's (DirectionField::input). */
+const char* const vector_fields[2][3] = { { "normal_x", "normal_y", "normal_z" },
+                                          { "dir_x", "dir_y", "dir_z" } };
+
+/** The rows' vectors (normals or directions) that read() does not give: NaN. */
+void
+noVectors(float* to, std::size_t n)
+{
+  if (to)
+    std::fill(to, to + 3 * n, std::numeric_limits<float>::quiet_NaN());
+}
+
 } // namespace
+
+std::size_t
+PointSource::readWithVectors(float* xyz, float* normals, float* directions, std::size_t max)
+{
+  const std::size_t n = read(xyz, max);
+  noVectors(normals, n);
+  noVectors(directions, n);
+  return n;
+}
 
 struct FilePointSource::Impl
 {
@@ -187,7 +211,8 @@ struct FilePointSource::Impl
   std::FILE* file = nullptr;
   std::uint64_t data_start = 0;
   std::size_t point_bytes = 0;
-  Axis axis[3];
+  Axis axis[9]; ///< x, y, z, then the normal's and the direction's where `vectors` says
+  bool vectors[2] = { false, false }; ///< the fields of vector_fields[i] are there
   std::uint64_t next = 0;
   std::vector<std::uint8_t> buffer;
   // binary_compressed: the LZF data, decompressed to a scratch file, field after field.
@@ -200,8 +225,17 @@ struct FilePointSource::Impl
       std::fclose(file);
   }
 
-  /** The next rows, at most max, as double x y z (FilePointSource::read before the shift). */
-  std::size_t readRows(double* xyz, std::size_t max);
+  /**
+   * The next rows, at most max: of each row the axes `which` (count of them), as doubles, one row
+   * after another (FilePointSource::read before the shift).
+   */
+  std::size_t readRows(double* out, std::size_t max, const int* which, int count);
+  /** The same of x, y, z. */
+  std::size_t readRows(double* xyz, std::size_t max)
+  {
+    static const int xyz_axes[3] = { 0, 1, 2 };
+    return readRows(xyz, max, xyz_axes, 3);
+  }
 
   /**
    * LZF (as PCL writes binary_compressed data), decoded from the file a byte at a time into a
@@ -209,7 +243,10 @@ struct FilePointSource::Impl
    */
   void decompress(std::uint32_t packed, std::uint64_t unpacked);
 
-  /** axis[] from the fields named x, y and z; throws where one is missing. */
+  /**
+   * axis[] from the fields named x, y and z (throws where one is missing), and from those of
+   * vector_fields where all three are there.
+   */
   void axesFrom(const std::vector<pcl::PCLPointField>& fields);
 
   /** A binary PCD (not ASCII, not compressed); false for the others. */
@@ -322,6 +359,20 @@ FilePointSource::Impl::axesFrom(const std::vector<pcl::PCLPointField>& fields)
       }
     if (!found)
       throw RibbonFileError(path + " has no x, y and z fields: it holds no point positions.");
+  }
+  for (int v = 0; v < 2; ++v) {
+    int found = 0;
+    for (int c = 0; c < 3; ++c)
+      for (const auto& f : fields)
+        if (f.name == vector_fields[v][c]) {
+          Axis& a = axis[3 + 3 * v + c];
+          a.offset = f.offset;
+          a.datatype = f.datatype;
+          a.bytes = valueSize(f.datatype) * std::max<std::uint32_t>(1, f.count);
+          ++found;
+          break;
+        }
+    vectors[v] = found == 3;
   }
 }
 
@@ -538,19 +589,20 @@ FilePointSource::rewind()
 }
 
 std::size_t
-FilePointSource::Impl::readRows(double* xyz, std::size_t max)
+FilePointSource::Impl::readRows(double* out, std::size_t max, const int* which, int count)
 {
   const std::size_t n = static_cast<std::size_t>(std::min<std::uint64_t>(max, rows - next));
   if (n == 0)
     return 0;
+  const auto width = static_cast<std::size_t>(count);
   if (compressed) {
     // Field after field: x of every point, then y, ...; each axis read from its block.
-    for (int a = 0; a < 3; ++a) {
-      const std::size_t field_bytes = axis[a].bytes;
-      buffer.resize(n * field_bytes);
-      scratch->readAt(rows * axis[a].offset + next * field_bytes, buffer.data(), buffer.size());
+    for (std::size_t k = 0; k < width; ++k) {
+      const Axis& a = axis[which[k]];
+      buffer.resize(n * a.bytes);
+      scratch->readAt(rows * a.offset + next * a.bytes, buffer.data(), buffer.size());
       for (std::size_t i = 0; i < n; ++i)
-        xyz[3 * i + a] = valueAt(buffer.data() + i * field_bytes, axis[a].datatype);
+        out[width * i + k] = valueAt(buffer.data() + i * a.bytes, a.datatype);
     }
     next += n;
     return n;
@@ -561,8 +613,10 @@ FilePointSource::Impl::readRows(double* xyz, std::size_t max)
                           std::to_string(next) + ".");
   const std::uint8_t* data = buffer.data();
   for (std::size_t i = 0; i < n; ++i)
-    for (int a = 0; a < 3; ++a)
-      xyz[3 * i + a] = valueAt(data + i * point_bytes + axis[a].offset, axis[a].datatype);
+    for (std::size_t k = 0; k < width; ++k) {
+      const Axis& a = axis[which[k]];
+      out[width * i + k] = valueAt(data + i * point_bytes + a.offset, a.datatype);
+    }
   next += n;
   return n;
 }
@@ -576,6 +630,51 @@ FilePointSource::read(float* xyz, std::size_t max)
   for (std::size_t i = 0; i < n; ++i)
     for (int a = 0; a < 3; ++a)
       xyz[3 * i + a] = static_cast<float>(m.values[3 * i + a] - m.shift[a]);
+  return n;
+}
+
+bool
+FilePointSource::hasNormals() const
+{
+  return impl_->vectors[0];
+}
+
+bool
+FilePointSource::hasDirections() const
+{
+  return impl_->vectors[1];
+}
+
+std::size_t
+FilePointSource::readWithVectors(float* xyz, float* normals, float* directions, std::size_t max)
+{
+  Impl& m = *impl_;
+  int which[9] = { 0, 1, 2 };
+  int count = 3;
+  float* to[2] = { m.vectors[0] ? normals : nullptr, m.vectors[1] ? directions : nullptr };
+  for (int v = 0; v < 2; ++v)
+    if (to[v])
+      for (int c = 0; c < 3; ++c)
+        which[count++] = 3 + 3 * v + c;
+  const auto width = static_cast<std::size_t>(count);
+  m.values.resize(width * std::min<std::uint64_t>(max, m.rows - m.next));
+  const std::size_t n = m.readRows(m.values.data(), max, which, count);
+  for (std::size_t i = 0; i < n; ++i) {
+    const double* row = &m.values[width * i];
+    for (int a = 0; a < 3; ++a)
+      xyz[3 * i + a] = static_cast<float>(row[a] - m.shift[a]);
+    std::size_t k = 3;
+    for (float* t : to)
+      if (t) {
+        for (int c = 0; c < 3; ++c)
+          t[3 * i + c] = static_cast<float>(row[k + c]);
+        k += 3;
+      }
+  }
+  if (!to[0])
+    noVectors(normals, n);
+  if (!to[1])
+    noVectors(directions, n);
   return n;
 }
 
@@ -603,6 +702,18 @@ CloudPointSource::CloudPointSource(const pcl::PCLPointCloud2& cloud,
       }
     if (!found)
       detail::throwInvalidInput("CloudPointSource: the cloud has no x, y and z fields.");
+  }
+  for (int v = 0; v < 2; ++v) {
+    int found = 0;
+    for (int c = 0; c < 3; ++c)
+      for (const auto& f : cloud.fields)
+        if (f.name == vector_fields[v][c]) {
+          offset_[3 + 3 * v + c] = f.offset;
+          type_[3 + 3 * v + c] = f.datatype;
+          ++found;
+          break;
+        }
+    vectors_[v] = found == 3;
   }
   if (cloud.data.size() < rows() * cloud.point_step)
     detail::throwInvalidInput("CloudPointSource: the cloud holds less data than its points need.");
@@ -634,6 +745,30 @@ CloudPointSource::read(float* xyz, std::size_t max)
       xyz[3 * i + a] = static_cast<float>(
         valueAt(data + i * cloud_.point_step + offset_[a], type_[a]) - origin_[a]);
   next_ += n;
+  return n;
+}
+
+std::size_t
+CloudPointSource::readWithVectors(float* xyz, float* normals, float* directions, std::size_t max)
+{
+  const std::uint64_t first = next_;
+  const std::size_t n = read(xyz, max);
+  float* to[2] = { normals, directions };
+  for (int v = 0; v < 2; ++v) {
+    if (!vectors_[v]) {
+      noVectors(to[v], n);
+      continue;
+    }
+    if (!to[v])
+      continue;
+    const std::uint8_t* data = cloud_.data.data() + first * cloud_.point_step;
+    for (std::size_t i = 0; i < n; ++i)
+      for (int c = 0; c < 3; ++c) {
+        const int a = 3 + 3 * v + c;
+        to[v][3 * i + c] =
+          static_cast<float>(valueAt(data + i * cloud_.point_step + offset_[a], type_[a]));
+      }
+  }
   return n;
 }
 

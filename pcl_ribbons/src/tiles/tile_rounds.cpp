@@ -6,6 +6,7 @@
 #include <cstring>
 #include <limits>
 #include <numeric>
+#include <stdexcept>
 
 #include <pcl_ribbons/detail/large_buffers.h>
 
@@ -61,8 +62,15 @@ TiledRun::computeTile(std::size_t ti, std::vector<char>& bytes)
     ctx.scope.cloud_median = cloud_median_;
     ctx.scope.cloud_depth_steps = &depth_steps_;
     ctx.search_centre = &centre_;
-    ctx.search = [&](detail::StageContext& c) { return haloSearch(ti, c, halo); };
+    ctx.search = [&](detail::StageContext& c) {
+      detail::NeighbourTable table = haloSearch(ti, c, halo);
+      if (node_vectors_)
+        givenVectors(tile, halo.nodes, c);
+      return table;
+    };
   }
+  else if (node_vectors_)
+    givenVectors(tile, {}, ctx);
   detail::runEstimationStages(est_, ctx);
   std::vector<Claim> claims;
   for (const detail::ClaimedSlot& c : ctx.claimed)
@@ -71,6 +79,43 @@ TiledRun::computeTile(std::size_t ti, std::vector<char>& bytes)
                        static_cast<index_t>(tile.first + static_cast<std::size_t>(c.by)) });
   ctx.neighbours = detail::NeighbourTable{};
   appendRecords(ti, ctx, halo, claims, bytes);
+}
+
+/**
+ * The given normals and directions of the tile's rows: its core's nodes, then the halo's, as
+ * the rows of `ctx` are.
+ */
+void
+TiledRun::givenVectors(const Tile& tile,
+                       const std::vector<index_t>& halo,
+                       detail::StageContext& ctx) const
+{
+  const std::size_t core = tile.count;
+  std::vector<VectorRecord> v(core + halo.size());
+  node_vectors_->readAt(
+    std::uint64_t(tile.first) * sizeof(VectorRecord), v.data(), core * sizeof(VectorRecord));
+  for (std::size_t h = 0; h < halo.size();) { // a run of consecutive nodes in one read
+    std::size_t e = h + 1;
+    while (e < halo.size() && halo[e] == halo[e - 1] + 1)
+      ++e;
+    node_vectors_->readAt(std::uint64_t(halo[h]) * sizeof(VectorRecord),
+                          &v[core + h],
+                          (e - h) * sizeof(VectorRecord));
+    h = e;
+  }
+  if (v.size() != ctx.rows.size())
+    throw std::logic_error("computeTiledRibbons: a tile's rows and its halo's nodes differ.");
+  if (take_normals_) {
+    ctx.normals.resize(v.size());
+    for (std::size_t r = 0; r < v.size(); ++r)
+      ctx.normals[r] = Eigen::Vector3f(v[r].normal[0], v[r].normal[1], v[r].normal[2]);
+  }
+  if (take_directions_) {
+    ctx.directions.resize(v.size());
+    for (std::size_t r = 0; r < v.size(); ++r)
+      ctx.directions[r] =
+        Eigen::Vector3f(v[r].direction[0], v[r].direction[1], v[r].direction[2]);
+  }
 }
 
 /** The tile's header, its core's records, its claims and its two-layer separations. */
@@ -108,6 +153,9 @@ TiledRun::appendRecords(std::size_t ti,
   head.depth_share = ctx.depth_steps.share;
   head.depth_step = ctx.depth_steps.step;
   head.depth_roughness = ctx.depth_steps.roughness;
+  head.given_pairs = frames.given_pairs;
+  head.given_opposite = frames.given_opposite;
+  head.given_signs_dropped = frames.given_signs_dropped;
   const std::size_t at = bytes.size();
   bytes.resize(at + sizeof head + core * sizeof(TileRecord) + claims.size() * sizeof(Claim) +
                layers.apart.size() * sizeof(float));
@@ -177,6 +225,9 @@ TiledRun::estimateTiles()
     detail::twoLayersOf(std::move(two_apart_), static_cast<std::size_t>(two_sampled_));
   result_.estimation.two_layer_share = layers.share;
   result_.estimation.two_layer_separation = layers.separation;
+  if (given_pairs_ > 0)
+    result_.estimation.normals_opposite_share =
+      static_cast<double>(given_opposite_) / static_cast<double>(given_pairs_);
 }
 
 /**
@@ -225,6 +276,9 @@ TiledRun::applyRecords(std::size_t ti, const TileHeader& head, const char* at)
   result_.estimation.depth_step = head.depth_step;
   result_.estimation.depth_step_roughness = head.depth_roughness;
   two_sampled_ += head.two_sampled;
+  given_pairs_ += head.given_pairs;
+  given_opposite_ += head.given_opposite;
+  result_.estimation.normal_signs_dropped |= head.given_signs_dropped != 0;
   const std::size_t apart_at =
     sizeof head + head.records * sizeof(TileRecord) + head.claims * sizeof(Claim);
   const std::size_t before = two_apart_.size();

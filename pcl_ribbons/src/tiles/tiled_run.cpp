@@ -29,7 +29,8 @@ void
 wholeCloudOrder(const std::vector<BinRecord>& recs,
                 std::vector<Eigen::Vector3f>& xyz,
                 std::vector<index_t>& row_of,
-                std::vector<std::pair<std::uint32_t, std::uint32_t>>& copies)
+                std::vector<std::pair<std::uint32_t, std::uint32_t>>& copies,
+                std::vector<std::uint32_t>& record_of)
 {
   detail::PointRows all;
   resizeLarge(all.xyz, recs.size());
@@ -40,7 +41,9 @@ wholeCloudOrder(const std::vector<BinRecord>& recs,
   const std::vector<index_t> order = detail::spatialOrder(all, &duplicates, &xyz);
   std::vector<index_t> node_of(recs.size(), -1);
   row_of.resize(order.size());
+  record_of.resize(order.size());
   for (std::size_t i = 0; i < order.size(); ++i) {
+    record_of[i] = static_cast<std::uint32_t>(order[i]);
     row_of[i] = static_cast<index_t>(recs[static_cast<std::size_t>(order[i])].row);
     node_of[static_cast<std::size_t>(order[i])] = static_cast<index_t>(i);
   }
@@ -64,9 +67,11 @@ TiledRun::TiledRun(PointSource& source, const TiledParams& params, TiledRibbonWr
     detail::throwInvalidInput("computeTiledRibbons: k must be at least 1 and wide_k at least 0.");
   if (est_.radius > 0.0)
     detail::throwInvalidInput("computeTiledRibbons: tiles search k nearest, not a radius.");
-  if (est_.field == DirectionField::input)
-    detail::throwInvalidInput("computeTiledRibbons: a PointSource gives no direction field to "
-                              "follow (DirectionField::input).");
+  if (est_.field == DirectionField::input && !source.hasDirections())
+    detail::throwInvalidInput("computeTiledRibbons: the source gives no direction field to "
+                              "follow (DirectionField::input needs dir_x, dir_y, dir_z).");
+  take_normals_ = est_.use_input_normals && source.hasNormals();
+  take_directions_ = est_.field == DirectionField::input;
   if (!params.want_u && !params.want_v)
     detail::throwInvalidInput("computeTiledRibbons: neither u- nor v-ribbons are asked for.");
   threads_ = detail::resolveThreadCount(est_.threads);
@@ -135,11 +140,24 @@ TiledRun::binPoints()
 {
   bins_file_ = std::make_unique<ScratchFile>(params_.work_dir);
   bins_ = std::make_unique<Spill<BinRecord>>(*bins_file_, 0, std::size_t{ 16 } << 10);
+  const bool vectors = take_normals_ || take_directions_;
+  if (vectors) {
+    vectors_file_ = std::make_unique<ScratchFile>(params_.work_dir);
+    vector_bins_ =
+      std::make_unique<Spill<VectorRecord>>(*vectors_file_, 0, std::size_t{ 16 } << 10);
+  }
   constexpr std::size_t block = std::size_t{ 1 } << 16;
-  std::vector<float> xyz(3 * block);
+  std::vector<float> xyz(3 * block), normals, directions;
+  if (take_normals_)
+    normals.resize(3 * block);
+  if (take_directions_)
+    directions.resize(3 * block);
   source_.rewind();
   std::uint32_t row = 0;
-  for (std::size_t n; (n = source_.read(xyz.data(), block)) > 0;) {
+  for (std::size_t n; (n = source_.readWithVectors(xyz.data(),
+                                                   take_normals_ ? normals.data() : nullptr,
+                                                   take_directions_ ? directions.data() : nullptr,
+                                                   block)) > 0;) {
     for (std::size_t i = 0; i < n; ++i, ++row) {
       const float* p = &xyz[3 * i];
       if (!detail::usablePoint(p[0], p[1], p[2]))
@@ -152,11 +170,22 @@ TiledRun::binPoints()
             "computeTiledRibbons: a tile size of " + number(params_.tile_size) +
             " puts points into more than 65536 tiles; choose larger tiles.");
         bins_->addKey();
+        if (vectors)
+          vector_bins_->addKey();
         slot_key_.push_back(key);
         slot_count_.push_back(0);
       }
       ++slot_count_[it->second];
       bins_->add(it->second, BinRecord{ p[0], p[1], p[2], row });
+      if (vectors) {
+        const float nan = std::numeric_limits<float>::quiet_NaN();
+        VectorRecord v;
+        for (int c = 0; c < 3; ++c) {
+          v.normal[c] = take_normals_ ? normals[3 * i + c] : nan;
+          v.direction[c] = take_directions_ ? directions[3 * i + c] : nan;
+        }
+        vector_bins_->add(it->second, v);
+      }
     }
     report_("binning", double(row) / double(std::max<std::uint64_t>(1, result_.rows)));
   }
@@ -164,6 +193,8 @@ TiledRun::binPoints()
     throw RibbonFileError("the cloud changed between two reads (" + std::to_string(result_.rows) +
                           " rows, then " + std::to_string(row) + ").");
   bins_->flushAll();
+  if (vectors)
+    vector_bins_->flushAll();
 }
 
 /** 2. The tiles in key order; their nodes will come tile after tile. */
@@ -236,21 +267,36 @@ TiledRun::makeNodes()
 {
   resizeLarge(whole_.xyz, n_);
   resizeLarge(row_of_, n_);
+  if (vector_bins_)
+    node_vectors_ = std::make_unique<ScratchFile>(params_.work_dir);
   std::vector<BinRecord> recs;
+  std::vector<VectorRecord> vecs;
+  std::vector<std::uint32_t> record_of; // per node of the tile: its record
   std::size_t next = 0;
   for (Tile& t : tiles_) {
     bins_->read(slot_of_.at(t.cell), recs);
     if (one_tile_) {
-      wholeCloudOrder(recs, whole_.xyz, row_of_, copies_);
+      wholeCloudOrder(recs, whole_.xyz, row_of_, copies_, record_of);
       t.first = 0;
       t.count = whole_.xyz.size();
       t.sub.fill(static_cast<std::uint32_t>(t.count)); // one sub-cell holds every node
       t.sub[0] = 0;
       next = t.count;
-      continue;
     }
-    orderTile(t, recs, next);
+    else
+      orderTile(t, recs, next, record_of);
+    if (vector_bins_) { // the binned vectors are in the order of the records
+      vector_bins_->read(slot_of_.at(t.cell), vecs);
+      std::vector<VectorRecord> of_nodes(t.count);
+      for (std::size_t i = 0; i < t.count; ++i)
+        of_nodes[i] = vecs[record_of[i]];
+      node_vectors_->writeAt(std::uint64_t(t.first) * sizeof(VectorRecord),
+                             of_nodes.data(),
+                             of_nodes.size() * sizeof(VectorRecord));
+    }
   }
+  vector_bins_.reset();
+  vectors_file_.reset();
   n_ = next;
   whole_.xyz.resize(n_);
   row_of_.resize(n_);
@@ -262,7 +308,10 @@ TiledRun::makeNodes()
 
 /** One tile's nodes from its records (makeNodes), from node `next` on. */
 void
-TiledRun::orderTile(Tile& t, const std::vector<BinRecord>& recs, std::size_t& next)
+TiledRun::orderTile(Tile& t,
+                    const std::vector<BinRecord>& recs,
+                    std::size_t& next,
+                    std::vector<std::uint32_t>& record_of)
 {
   const Eigen::Vector3d tlo = grid_.tileLo(t.cell);
   const double scale = double(1 << 21) / grid_.size;
@@ -292,6 +341,7 @@ TiledRun::orderTile(Tile& t, const std::vector<BinRecord>& recs, std::size_t& ne
   t.first = next;
   t.sub.fill(0);
   std::vector<std::size_t> node_at(keyed.size());
+  record_of.clear();
   std::size_t kept = 0;
   for (std::size_t i = 0; i < keyed.size(); ++i) {
     const BinRecord& r = recs[keyed[i].second];
@@ -300,6 +350,7 @@ TiledRun::orderTile(Tile& t, const std::vector<BinRecord>& recs, std::size_t& ne
       continue;
     }
     node_at[i] = t.first + kept;
+    record_of.push_back(keyed[i].second);
     whole_.xyz[t.first + kept] = Eigen::Vector3f(r.x, r.y, r.z);
     row_of_[t.first + kept] = static_cast<index_t>(r.row);
     ++kept;

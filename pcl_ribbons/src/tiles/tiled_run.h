@@ -48,7 +48,13 @@ private:
   void eachNeighbour(const Tile& t, std::int64_t reach, F&& f) const;
   void assignRounds();
   void makeNodes();
-  void orderTile(Tile& t, const std::vector<BinRecord>& recs, std::size_t& next);
+  void orderTile(Tile& t,
+                 const std::vector<BinRecord>& recs,
+                 std::size_t& next,
+                 std::vector<std::uint32_t>& record_of);
+  void givenVectors(const Tile& tile,
+                    const std::vector<index_t>& halo,
+                    detail::StageContext& ctx) const;
   // 3. The tiles round after round.
   void prepareRounds();
   std::size_t tileOfNode(std::size_t node) const;
@@ -110,6 +116,12 @@ private:
   Grid grid_;
   std::unique_ptr<ScratchFile> bins_file_;
   std::unique_ptr<Spill<BinRecord>> bins_;
+  /** Given normals and directions: binned beside bins_, then by node (vectorsOfNodes). */
+  bool take_normals_ = false, take_directions_ = false;
+  std::unique_ptr<ScratchFile> vectors_file_;
+  std::unique_ptr<Spill<VectorRecord>> vector_bins_;
+  /** The vectors by node (null: none taken), read by the tiles: a tile's core is one range. */
+  std::unique_ptr<ScratchFile> node_vectors_;
   std::unordered_map<std::uint64_t, std::size_t> slot_of_; ///< tile key -> bin, in order met
   std::vector<std::uint64_t> slot_key_, slot_count_;
 
@@ -138,6 +150,7 @@ private:
   bool keeps_output_ = true;
   std::size_t tiles_done_ = 0;
   std::uint64_t two_sampled_ = 0;
+  std::uint64_t given_pairs_ = 0, given_opposite_ = 0; ///< given normals' sign check, summed
   std::vector<float> two_apart_; ///< the tiles' two-layer separations, in tile order
   RibbonSet u_, v_;
   /** The final links, kept for the rows once the graph is gone: Left, Right, Up, Down. */
