@@ -72,6 +72,11 @@ x "$tool" test/data/table_scene_mug_stereo_textured.pcd \
   --size 500x500 -q --png docs/images/table_sensor_hatching.png
 x "$tool" test/data/table_scene_mug_stereo_textured.pcd \
   --size 500x500 -q --spacing 0 --png docs/images/table_sensor_hatching_spacing0.png
+# PCL's Kinect scene, drawn with defaults (from its sensor), and lit from the upper right.
+x "$tool" test/data/milk_cartoon_all_small_clorox.pcd \
+  --size 500x500 -q --png docs/images/kinect_scene_hatching.png
+x "$tool" test/data/milk_cartoon_all_small_clorox.pcd \
+  --size 500x500 -q --light 40,30 --png docs/images/kinect_scene_light.png
 # Direction fields: the paper's aligned frames against the principal curvature directions.
 for cloud in bun_zipper.ply bun000.ply chef.pcd; do
   for field in paper curvature; do
