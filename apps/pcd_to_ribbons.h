@@ -76,8 +76,8 @@ endsWith(const std::string& s, const std::string& tail)
 int parse(int argc, char** argv, Request& q, OutputFiles& files);
 
 /**
- * The first option asked for that needs the whole cloud in memory (a picture, --lod, --radius,
- * --field input, --remove-outliers), or null: what a tiled run cannot make (tiled_run.cpp).
+ * The first option asked for that needs the whole cloud in memory (--svg, --save-camera, --lod,
+ * --radius, --remove-outliers), or null: what a tiled run cannot make (tiled_run.cpp).
  */
 const char* notFromTiles(const Request& q);
 
