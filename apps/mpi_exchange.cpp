@@ -2,6 +2,7 @@
 #include "mpi_exchange.h"
 
 #include <algorithm>
+#include <csignal>
 #include <cstdint>
 #include <cstdlib>
 #include <cstring>
@@ -21,12 +22,18 @@ MpiExchange::MpiExchange()
 std::vector<char>
 MpiExchange::allGather(const std::vector<char>& mine)
 {
-  // For the tests: a rank that dies after its first round, while the others wait for it.
+  // For the tests: a rank that fails (or is killed, as by the out-of-memory killer) after its
+  // first round, while the others wait for it.
   static const char* fail = std::getenv("PCL_RIBBONS_MPI_TEST_FAIL_RANK");
-  if (fail && std::atoi(fail) == rank_ && ++rounds_ == 2)
-    throw Failure(internal,
-                  "this rank was told to fail in its second round "
-                  "(PCL_RIBBONS_MPI_TEST_FAIL_RANK).");
+  static const char* kill = std::getenv("PCL_RIBBONS_MPI_TEST_KILL_RANK");
+  if ((fail && std::atoi(fail) == rank_) || (kill && std::atoi(kill) == rank_)) {
+    if (++rounds_ == 2 && kill)
+      std::raise(SIGKILL);
+    if (rounds_ == 2)
+      throw Failure(internal,
+                    "this rank was told to fail in its second round "
+                    "(PCL_RIBBONS_MPI_TEST_FAIL_RANK).");
+  }
   std::uint64_t n = mine.size();
   std::vector<std::uint64_t> sizes(static_cast<std::size_t>(size_));
   MPI_Allgather(&n, 1, MPI_UINT64_T, sizes.data(), 1, MPI_UINT64_T, MPI_COMM_WORLD);

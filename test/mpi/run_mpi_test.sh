@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
 # pcd_to_ribbons_mpi on two ranks against pcd_to_ribbons, same tiles: the same bytes; a rank
-# that dies half-way leaves no output and says so. Arguments: the two tools, make_clouds, a
+# that fails half-way, or is killed, leaves no output and nothing in the temporary directory,
+# and says so. Arguments: the two tools, make_clouds, a
 # scratch directory, in which the run works in a fresh directory of its own, removed when it
 # ends (and the scratch directory with it, if nothing else is there).
 set -euo pipefail
@@ -28,3 +29,17 @@ set -e
 if [ "$code" -eq 0 ]; then echo "a dying rank did not fail the run" >&2; exit 1; fi
 if ls dead.ply .dead.ply.* >/dev/null 2>&1; then echo "a dying rank left a file" >&2; exit 1; fi
 grep -q "rank 1" err.txt || { echo "no error names the rank:" >&2; cat err.txt >&2; exit 1; }
+
+# A rank killed half-way (SIGKILL, as the out-of-memory killer does): mpirun ends the others; no
+# output, nothing left in --temp-dir, and the error names the rank and the signal.
+mkdir tmp
+set +e
+PCL_RIBBONS_MPI_TEST_KILL_RANK=1 "${mpirun[@]}" "$mpi_tool" cloud.pcd --tile-size 0.04 \
+  -o killed.ply --frames killed.pcd --stats killed.json --temp-dir tmp -q 2>err.txt
+code=$?
+set -e
+if [ "$code" -eq 0 ]; then echo "a killed rank did not fail the run" >&2; exit 1; fi
+if ls killed.* .killed.* >/dev/null 2>&1; then echo "a killed rank left a file" >&2; exit 1; fi
+if [ -n "$(ls -A tmp)" ]; then echo "a killed rank left temporaries:" >&2; ls -A tmp >&2; exit 1; fi
+grep -q "rank 1" err.txt || { echo "no error names the rank:" >&2; cat err.txt >&2; exit 1; }
+grep -qi "signal 9\|killed" err.txt || { echo "no error names the signal:" >&2; cat err.txt >&2; exit 1; }
