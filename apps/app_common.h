@@ -161,6 +161,11 @@ Failure noFinitePoint(const std::string& path, std::uint64_t rows);
 /** --field input on a cloud without dir_x, dir_y and dir_z (exit 2). */
 Failure noDirectionField(const std::string& path);
 
+/** The most neighbours a point a --radius may give (more are refused, exit 8). */
+constexpr std::uint64_t max_radius_neighbours = 10000;
+/** --radius `radius` that gives about `mean` neighbours a point, more than max_radius_neighbours. */
+Failure tooManyRadiusNeighbours(double radius, std::uint64_t mean);
+
 /**
  * What loadCloud checks once a cloud's fields are read (they must hold x, y and z): that it has
  * points and their data, no coordinate beyond pcl_ribbons::max_coordinate and at least one finite

@@ -77,7 +77,7 @@ int parse(int argc, char** argv, Request& q, OutputFiles& files);
 
 /**
  * The first option asked for that needs the whole cloud in memory (--svg, --save-camera, --lod,
- * --radius, --remove-outliers), or null: what a tiled run cannot make (tiled_run.cpp).
+ * --remove-outliers), or null: what a tiled run cannot make (tiled_run.cpp).
  */
 const char* notFromTiles(const Request& q);
 

@@ -252,7 +252,6 @@ template<typename PointT>
 void
 checkRadius(const pcl::PointCloud<PointT>& pts, double radius)
 {
-  constexpr std::size_t max_radius_neighbours = 10000;
   const std::size_t n = pts.size();
   const float r2 = static_cast<float>(radius * radius);
   std::size_t samples = 0, within = 0;
@@ -266,14 +265,20 @@ checkRadius(const pcl::PointCloud<PointT>& pts, double radius)
   }
   const std::size_t mean = samples ? within / samples : 0;
   if (mean > max_radius_neighbours)
-    throw Failure(bad_k,
-                  "--radius " + number(radius) + " would give about " + std::to_string(mean) +
-                    " neighbours a point; at most " + std::to_string(max_radius_neighbours) +
-                    " make sense (try -k instead).");
+    throw tooManyRadiusNeighbours(radius, mean);
   checkMemory(n, 0, mean);
 }
 
 } // namespace
+
+Failure
+tooManyRadiusNeighbours(double radius, std::uint64_t mean)
+{
+  return Failure(bad_k,
+                 "--radius " + number(radius) + " would give about " + std::to_string(mean) +
+                   " neighbours a point; at most " + std::to_string(max_radius_neighbours) +
+                   " make sense (try -k instead).");
+}
 
 PipelineResult
 runPipeline(const LoadedCloud& cloud, const PipelineOptions& o, Progress& progress, Timings& t)

@@ -486,6 +486,42 @@ takeResult(const pcl_ribbons::TiledResult& r, const Eigen::Vector3d& origin, Mad
   f.uv_abs_cos = r.uv_abs_cos;
 }
 
+/**
+ * The one piece's refusal of a radius that would give more than max_radius_neighbours a point
+ * (checkRadius in pipeline.cpp), counted around the same 16 spread rows in two passes.
+ */
+void
+checkRadius(pcl_ribbons::PointSource& source, double radius)
+{
+  const std::uint64_t n = source.rows();
+  std::vector<Eigen::Vector3f> q;
+  std::vector<std::uint64_t> at;
+  for (std::uint64_t s = 0; s < 16 && n > 0; ++s)
+    at.push_back((s * 2 + 1) * n / 32);
+  std::vector<float> xyz(3 * 4096);
+  source.rewind();
+  std::uint64_t row = 0;
+  for (std::size_t got; (got = source.read(xyz.data(), 4096)) > 0; row += got)
+    for (const std::uint64_t a : at)
+      if (a >= row && a < row + got) {
+        const Eigen::Vector3f p(xyz[3 * (a - row)], xyz[3 * (a - row) + 1], xyz[3 * (a - row) + 2]);
+        if (p.allFinite())
+          q.push_back(p);
+      }
+  const float r2 = static_cast<float>(radius * radius);
+  std::uint64_t within = 0;
+  source.rewind();
+  for (std::size_t got; (got = source.read(xyz.data(), 4096)) > 0;)
+    for (std::size_t i = 0; i < got; ++i) {
+      const Eigen::Vector3f p(xyz[3 * i], xyz[3 * i + 1], xyz[3 * i + 2]);
+      for (const Eigen::Vector3f& c : q)
+        within += (p - c).squaredNorm() <= r2;
+    }
+  const std::uint64_t mean = q.empty() ? 0 : within / q.size();
+  if (mean > max_radius_neighbours)
+    throw tooManyRadiusNeighbours(radius, mean);
+}
+
 /** The largest side of the box of `source`'s finite points (0 for none): one more pass. */
 double
 extentOf(pcl_ribbons::PointSource& source)
@@ -521,6 +557,8 @@ runTiled(const Request& q, OutputFiles& files)
   InputSource source(*file_source, q.input);
   if (po.field == "input" && !source.hasDirections())
     throw noDirectionField(q.input);
+  if (po.radius > 0.0)
+    checkRadius(source, po.radius);
   pcl_ribbons::SourceBounds bounds; // the automatic size's first pass, the tiled run's too
   pcl_ribbons::TiledParams p = tiledParams(q, source, bounds, progress, m.t);
   const double tile = p.tile_size;
@@ -541,7 +579,7 @@ runTiled(const Request& q, OutputFiles& files)
   if (!q.writes())
     return m; // rank 0 writes and reports
   if (r.valid == 0)
-    throw noFrameFailure(extentOf(source), po.k, 0.0);
+    throw noFrameFailure(extentOf(source), po.k, po.radius);
   takeResult(r, source.origin(), m);
   progress.detail(std::to_string(r.tiles) + " tiles of " + std::to_string(tile) + ", " +
                   std::to_string(r.halo_points) + " halo points, " +
@@ -579,7 +617,6 @@ notFromTiles(const Request& q)
   return !q.out.svg.empty()                 ? "--svg"
          : !q.shared.save_camera.empty()    ? "--save-camera"
          : po.lod > 0               ? "--lod"
-         : po.radius > 0.0          ? "--radius"
          : po.remove_outliers > 0.0 ? "--remove-outliers"
                                     : nullptr;
 }
@@ -606,7 +643,7 @@ tileWhereNeeded(Request& q)
   // The tiles' memory model (automaticTileSize's bytes a tile point) holds for neighbourhoods up
   // to this size; beyond it a run stays in one piece and meets checkMemory.
   constexpr int modelled_neighbours = 64;
-  if (q.tile_size >= 0.0 || q.ribbons_input || !tiles_can ||
+  if (q.tile_size >= 0.0 || q.ribbons_input || !tiles_can || po.radius > 0.0 ||
       std::max(po.k, po.wide_k) > modelled_neighbours)
     return;
   const HeaderFacts facts = checkInput(q.input);

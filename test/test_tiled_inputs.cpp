@@ -1,6 +1,7 @@
-// What a tiled run takes from its input besides positions (docs/design.md, "Tiles"): given
+// What a tiled run takes besides positions and k nearest (docs/design.md, "Tiles"): given
 // normals (normal_x, normal_y, normal_z) and the direction field of --field input (dir_x, dir_y,
-// dir_z), read with the rows, binned beside them and given to each tile's rows and halo.
+// dir_z), read with the rows, binned beside them and given to each tile's rows and halo; and a
+// radius search (--radius) in a halo of three radii.
 #include <cmath>
 #include <fstream>
 #include <string>
@@ -201,4 +202,53 @@ TEST(TiledInputs, FieldInputWithoutTheFieldsIsRefusedInTilesAsInOnePiece)
   EXPECT_NE(tiled.err.find("dir_x"), std::string::npos) << tiled.err;
   EXPECT_EQ(one.err, tiled.err);
   EXPECT_FALSE(exists(frames));
+}
+
+TEST(TiledInputs, ARadiusSearchInTilesGivesTheOnePiecesFrames)
+{
+  // --radius in tiles: a halo of three radii holds every core point's neighbours and theirs, so
+  // H_p and the normal of every point are the one piece's (the normal up to the sign Alg. 1
+  // carries in); one tile is the one piece's bytes.
+  const TempDir dir;
+  const std::string input = test_clouds::dataPath("bun_zipper.ply");
+  const std::string whole = dir.path("whole.pcd"), tiled = dir.path("tiled.pcd"),
+                    stats = dir.path("s.json");
+  const std::string radius = " -q --radius 0.003";
+  ASSERT_EQ(runCommand(tool + " " + input + radius + " --frames " + whole + " -o " +
+                       dir.path("one.ply"))
+              .code,
+            0);
+  ToolRun r = runCommand(tool + " " + input + radius + " --tile-size 10 -o " +
+                         dir.path("tile.ply"));
+  ASSERT_EQ(r.code, 0) << r.err;
+  EXPECT_EQ(read(dir.path("one.ply")), read(dir.path("tile.ply")));
+  r = runCommand(tool + " " + input + radius + " --tile-size 0.03 --frames " + tiled +
+                 " --stats " + stats);
+  ASSERT_EQ(r.code, 0) << r.err;
+  EXPECT_GE(tilesIn(stats), 8);
+  const auto a = framesOf(whole), b = framesOf(tiled);
+  ASSERT_EQ(a.size(), b.size());
+  std::size_t framed = 0, same = 0;
+  for (std::size_t i = 0; i < a.size(); ++i) {
+    EXPECT_EQ(a[i].valid, b[i].valid) << i;
+    if (!a[i].valid || !b[i].valid)
+      continue;
+    ++framed;
+    same += a[i].scale == b[i].scale &&
+            std::abs(a[i].getNormalVector3fMap().dot(b[i].getNormalVector3fMap())) > 0.99999f;
+  }
+  EXPECT_GT(framed, 30000u);
+  EXPECT_EQ(same, framed);
+}
+
+TEST(TiledInputs, ARadiusWithTooManyNeighboursIsRefusedInTilesAsInOnePiece)
+{
+  const TempDir dir;
+  const std::string input = test_clouds::dataPath("bun_zipper.ply") + " --radius 1 -o ";
+  const ToolRun one = runCommand(tool + " " + input + dir.path("a.ply"));
+  const ToolRun tiled = runCommand(tool + " " + input + dir.path("b.ply") + " --tile-size 0.05");
+  EXPECT_EQ(one.code, 8) << one.err;
+  EXPECT_EQ(tiled.code, 8) << tiled.err;
+  EXPECT_EQ(one.err, tiled.err);
+  EXPECT_FALSE(exists(dir.path("b.ply")));
 }

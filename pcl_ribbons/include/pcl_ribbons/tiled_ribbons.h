@@ -224,7 +224,7 @@ struct TiledParams
    * Strays are judged within each tile against the cloud's median H_p, depth steps found on
    * samples of the whole cloud (docs/design.md, "Tiles"). Given normals are taken where
    * use_input_normals is set and the source hasNormals(); DirectionField::input needs a source
-   * that hasDirections(). A radius search is not taken.
+   * that hasDirections(). A radius search (k 0) loads halos three radii wide.
    */
   EstimationParams estimation;
   LinkerParams linker;

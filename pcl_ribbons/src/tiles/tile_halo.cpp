@@ -57,7 +57,8 @@ TiledRun::tileReach(std::size_t t)
 /**
  * The `ask_n` nearest other nodes of `node` in the whole cloud, nearest first (ties to the lower
  * node), as (squared distance, node): every node within a ball that grows from `radius` until it
- * holds them; distances as the search rounds them (centred, summed alike).
+ * holds them; distances as the search rounds them (centred, summed alike). `ask_n` 0: every
+ * node within `radius`, the ball not grown.
  */
 Found
 TiledRun::nearestInWhole(std::size_t node, double radius, std::size_t ask_n) const
@@ -105,11 +106,11 @@ TiledRun::nearestInWhole(std::size_t node, double radius, std::size_t ask_n) con
             c[2] <= c1[2])
           scan(t);
       }
-    if (found.size() >= ask_n || r >= extent)
+    if (ask_n == 0 || found.size() >= ask_n || r >= extent)
       break;
     r *= 2.0;
   }
-  const std::size_t keep = std::min(ask_n, found.size());
+  const std::size_t keep = ask_n == 0 ? found.size() : std::min(ask_n, found.size());
   std::partial_sort(found.begin(), found.begin() + keep, found.end());
   found.resize(keep);
   return found;
@@ -218,7 +219,8 @@ TiledRun::sampleCloud()
   if (n_ > 0 && !one_tile_) {
     const std::size_t stride = std::max<std::size_t>(1, n_ / 16384);
     const std::size_t samples = (n_ + stride - 1) / stride;
-    for (std::size_t t = 0; t < tiles_.size(); ++t) // before the parallel loop reads them
+    const bool radius = est_.radius > 0.0;
+    for (std::size_t t = 0; t < tiles_.size() && !radius; ++t) // before the parallel loop
       tileReach(t);
     std::vector<float> h_p(samples, std::numeric_limits<float>::quiet_NaN());
     // Each sample's terrace test (DepthTerrace; `looked` 0 where it had too few neighbours).
@@ -234,10 +236,12 @@ TiledRun::sampleCloud()
 #pragma omp for schedule(dynamic, 64)
       for (std::ptrdiff_t i = 0; i < static_cast<std::ptrdiff_t>(samples); ++i) {
         const std::size_t node = static_cast<std::size_t>(i) * stride;
-        const auto found = nearestInWhole(node, reach_of_[tileOfNode(node)], k_ask);
+        // With a radius, H_p is the mean distance to every point within it (FrameScale 0).
+        const auto found = radius ? nearestInWhole(node, est_.radius, 0)
+                                  : nearestInWhole(node, reach_of_[tileOfNode(node)], k_ask);
         if (found.size() < 2)
           continue;
-        const std::size_t h_count = std::min(k_h, found.size());
+        const std::size_t h_count = radius ? found.size() : std::min(k_h, found.size());
         double sum = 0.0;
         for (std::size_t j = 0; j < h_count; ++j)
           sum += std::sqrt(static_cast<double>(found[j].first));
@@ -319,9 +323,12 @@ TiledRun::loadHalo(std::size_t ti,
   const std::size_t core = tile.count;
   const Eigen::Vector3d tlo = grid_.tileLo(tile.cell);
   const Eigen::Vector3d thi = tlo + Eigen::Vector3d::Constant(grid_.size);
-  const double reach = tileReach(ti);
-  double h = reach > 0 ? 3.0 * reach : grid_.size / 8;
-  const double h_cap = 2.0 * grid_.size;
+  // A radius search is exact for every row within 2 radii of the core in a halo of 3: the core's
+  // neighbours, and theirs, which the stray rule reads. k nearest: grown until exact.
+  const bool radius = est_.radius > 0.0;
+  const double reach = radius ? 0.0 : tileReach(ti);
+  double h = radius ? 3.0 * est_.radius : reach > 0 ? 3.0 * reach : grid_.size / 8;
+  const double h_cap = radius ? h : 2.0 * grid_.size;
   detail::PointRows& rows = ctx.rows;
   std::vector<index_t>& halo = H.nodes;
   for (;;) {
@@ -346,9 +353,11 @@ TiledRun::loadHalo(std::size_t ti,
     for (const index_t q : halo)
       rows.xyz.push_back(whole_.xyz[q]);
     rows.finite.assign(rows.xyz.size(), 1);
-    detail::NeighbourQuery query{ static_cast<int>(ask_), 0.0 };
+    detail::NeighbourQuery query{ static_cast<int>(ask_), radius ? est_.radius : 0.0 };
     query.centre = &centre_;
     table = detail::searchNeighbours(rows, query, threads_);
+    if (radius)
+      break;
     // Exact where the farthest of a core point's neighbours is nearer than anything
     // outside the loaded box can be.
     const bool everything = rows.size() == usable_;

@@ -63,10 +63,10 @@ TiledRun::TiledRun(PointSource& source, const TiledParams& params, TiledRibbonWr
 {
   if (!(params.tile_size > 0.0) || !std::isfinite(params.tile_size))
     detail::throwInvalidInput("computeTiledRibbons: the tile size must be a positive number.");
-  if (est_.k < 1 || est_.wide_k < 0)
-    detail::throwInvalidInput("computeTiledRibbons: k must be at least 1 and wide_k at least 0.");
-  if (est_.radius > 0.0)
-    detail::throwInvalidInput("computeTiledRibbons: tiles search k nearest, not a radius.");
+  if (est_.radius > 0.0 ? !std::isfinite(est_.radius) || est_.k != 0
+                         : est_.k < 1 || est_.wide_k < 0)
+    detail::throwInvalidInput("computeTiledRibbons: k must be at least 1 and wide_k at least 0 "
+                              "(or k 0 with a finite radius).");
   if (est_.field == DirectionField::input && !source.hasDirections())
     detail::throwInvalidInput("computeTiledRibbons: the source gives no direction field to "
                               "follow (DirectionField::input needs dir_x, dir_y, dir_z).");
