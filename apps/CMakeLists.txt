@@ -25,6 +25,7 @@ set(PCD_TO_RIBBONS_SOURCES
   stats_report.cpp
   tiled_picture.cpp
   tiled_run.cpp
+  tiled_writers.cpp
   whole_run.cpp)
 
 add_executable(pcd_to_ribbons ${PCD_TO_RIBBONS_SOURCES})

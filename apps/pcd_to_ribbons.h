@@ -76,13 +76,10 @@ endsWith(const std::string& s, const std::string& tail)
 int parse(int argc, char** argv, Request& q, OutputFiles& files);
 
 /**
- * The first option asked for that needs the whole cloud in memory (a picture, --lod, --radius,
- * --field input, --remove-outliers), or null: what a tiled run cannot make (tiled_run.cpp).
+ * The first option asked for that needs the whole cloud in memory (--save-camera,
+ * --radius, --field input, --remove-outliers), or null: what a tiled run cannot make (tiled_run.cpp).
  */
 const char* notFromTiles(const Request& q);
-
-/** Whether -o, if given, is a ribbons .ply, the one file a tiled run writes its ribbons as. */
-bool ribbonsAsPly(const Request& q);
 
 /** The bytes a run may use: --memory, or half of what is available (tiled_run.cpp). */
 double memoryBudget(const Request& q);

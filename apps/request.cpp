@@ -52,7 +52,8 @@ parse(int argc, char** argv, Request& q, OutputFiles& files)
       "--memory",
       q.memory_gb,
       "GB a run may use (default: half the memory available): a run that needs more in one "
-      "piece, and asks only for what tiles make (-o .ply, --frames, --stats), runs in tiles; "
+      "piece, and asks only for what tiles make (-o, --frames, --lod, --png, --svg, --stats), "
+      "runs in tiles; "
       "--tile-size 0 sizes the tiles from it")
     ->check(finiteRange(0.01, 1e6));
   app.add_option("--temp-dir",
@@ -117,12 +118,8 @@ parse(int argc, char** argv, Request& q, OutputFiles& files)
       throw Failure(usage,
                     std::string(refused) +
                       " needs the whole cloud in memory: a tiled run (--tile-size) makes frames, "
-                      "links and ribbons and writes the ribbons (-o, .ply), --frames, --png and "
-                      "--stats only.");
-    if (!ribbonsAsPly(q))
-      throw Failure(usage,
-                    "a tiled run (--tile-size) writes its ribbons as .ply only, not " +
-                      q.out.ribbons + ".");
+                      "links and ribbons and writes the ribbons (-o, .ply or .vtp), --frames, "
+                      "--lod, --png, --svg and --stats only.");
   }
   if (!q.out.png.empty())
     checkPictureMemory(q.width, q.height);

@@ -1,4 +1,5 @@
 #include "tiled_picture.h"
+#include "scratch.h"
 
 #include <sys/mman.h>
 #include <unistd.h>
@@ -11,8 +12,9 @@
 #include <limits>
 
 #include <pcl_ribbons/errors.h>
+#include <pcl_ribbons/files.h>
 #include <pcl_ribbons/ribbon_graph.h>
-
+#include <pcl_ribbons/svg_export.h>
 
 namespace ribbons_app {
 
@@ -20,41 +22,6 @@ namespace {
 
 /** Positions kept for the camera's fit: every row up to this many, else an even sample. */
 constexpr std::uint64_t camera_sample = 4u << 20;
-
-/**
- * Gives back to the page cache the pages of a mapped file of frame rows read so far, in steps of
- * 64 MB: a pass reads rows in increasing order, so what lies before its last row is done with.
- */
-struct PageRelease
-{
-  const pcl_ribbons::FrameRow* map;
-  std::size_t bytes;
-  std::size_t released = 0;
-
-  void upTo(pcl_ribbons::index_t row)
-  {
-    constexpr std::size_t step = std::size_t{ 64 } << 20;
-    const std::size_t at = static_cast<std::size_t>(row) * sizeof(pcl_ribbons::FrameRow);
-    if (at >= released + step)
-      give(at / step * step);
-  }
-  /** Gives back every page read, and starts again from the top for the next pass. */
-  void all()
-  {
-    give(bytes);
-    released = 0;
-  }
-  void give(std::size_t end)
-  {
-    const std::size_t page = static_cast<std::size_t>(::sysconf(_SC_PAGESIZE));
-    end = std::min(bytes, end) / page * page;
-    if (map && end > released)
-      ::madvise(const_cast<char*>(reinterpret_cast<const char*>(map)) + released,
-                end - released,
-                MADV_DONTNEED);
-    released = std::max(released, end);
-  }
-};
 
 } // namespace
 
@@ -78,7 +45,10 @@ struct TiledPicture::Impl
   pcl_ribbons::Camera camera;
   CameraChoice choice;
   std::unique_ptr<pcl_ribbons::PictureInParts> canvas;
-  pcl_ribbons::StrokeGeometry geometry; ///< keeps the thinning's claims from batch to batch
+  std::unique_ptr<pcl_ribbons::SvgInParts> svg;
+  std::unique_ptr<Scratch> svg_strips;    ///< each batch's ink strips: keepStrips' layout
+  std::vector<std::uint64_t> svg_batches; ///< where each batch's strips start in it
+  pcl_ribbons::StrokeGeometry geometry;   ///< keeps the thinning's claims from batch to batch
 
   // The batch: its ribbons back to back, with their directions.
   std::vector<pcl_ribbons::index_t> pending;
@@ -95,6 +65,7 @@ struct TiledPicture::Impl
 
   void prepare();
   void drawBatch();
+  void keepStrips(const pcl_ribbons::StripMesh& ink);
 };
 
 TiledPicture::TiledPicture(const TiledPictureOptions& options)
@@ -198,7 +169,27 @@ TiledPicture::Impl::prepare()
   ro.width = o.width;
   ro.height = o.height;
   ro.lit = o.style.style == pcl_ribbons::StrokeStyle::shaded;
-  canvas = std::make_unique<pcl_ribbons::PictureInParts>(camera, ro, near, far);
+  if (o.png)
+    canvas = std::make_unique<pcl_ribbons::PictureInParts>(camera, ro, near, far);
+  if (o.svg) {
+    pcl_ribbons::SvgOptions so;
+    so.width = o.width;
+    so.height = o.height;
+    svg = std::make_unique<pcl_ribbons::SvgInParts>(camera, o.style, so);
+    svg_strips = std::make_unique<Scratch>(o.work_dir, "the SVG's strokes");
+  }
+}
+
+/** A batch's ink strips at the end of the SVG's scratch file: counts, offsets, positions. */
+void
+TiledPicture::Impl::keepStrips(const pcl_ribbons::StripMesh& ink)
+{
+  svg_batches.push_back(svg_strips->size());
+  const std::uint64_t counts[2] = { ink.offsets.size(), ink.positions.size() };
+  svg_strips->append(counts, sizeof counts);
+  svg_strips->append(ink.offsets.data(), ink.offsets.size() * sizeof(std::uint32_t));
+  if (!ink.positions.empty())
+    svg_strips->append(ink.positions.data(), ink.positions.size() * sizeof(Eigen::Vector3f));
 }
 
 /**
@@ -274,10 +265,15 @@ TiledPicture::Impl::drawBatch()
   }
   const pcl_ribbons::StrokeSource source(graph, sets, o.threads);
   pcl_ribbons::buildMoreStrokes(source, camera, o.style, geometry, o.threads);
-  const Eigen::Vector3f ink =
-    o.style.style == pcl_ribbons::StrokeStyle::shaded ? Eigen::Vector3f(0.55f, 0.6f, 0.7f)
-                                                      : Eigen::Vector3f::Zero();
-  canvas->draw({ { &geometry, ink } });
+  const Eigen::Vector3f ink = o.style.style == pcl_ribbons::StrokeStyle::shaded
+                                ? Eigen::Vector3f(0.55f, 0.6f, 0.7f)
+                                : Eigen::Vector3f::Zero();
+  if (canvas)
+    canvas->draw({ { &geometry, ink } });
+  if (svg) {
+    svg->occlude(geometry.occluders);
+    keepStrips(geometry.shaded);
+  }
   geometry.shaded.clear();
   geometry.occluders.clear();
   pending.clear();
@@ -315,6 +311,29 @@ const pcl_ribbons::Image&
 TiledPicture::image() const
 {
   return impl_->canvas->image();
+}
+
+void
+TiledPicture::writeSvg(const std::string& path)
+{
+  Impl& m = *impl_;
+  pcl_ribbons::AtomicFile out(path);
+  out.write(m.svg->head());
+  pcl_ribbons::StripMesh ink;
+  for (const std::uint64_t at : m.svg_batches) {
+    std::uint64_t counts[2];
+    m.svg_strips->readAt(at, counts, sizeof counts);
+    ink.offsets.resize(static_cast<std::size_t>(counts[0]));
+    ink.positions.resize(static_cast<std::size_t>(counts[1]));
+    const std::uint64_t positions_at = at + sizeof counts + counts[0] * sizeof(std::uint32_t);
+    m.svg_strips->readAt(
+      at + sizeof counts, ink.offsets.data(), ink.offsets.size() * sizeof(std::uint32_t));
+    m.svg_strips->readAt(
+      positions_at, ink.positions.data(), ink.positions.size() * sizeof(Eigen::Vector3f));
+    out.write(m.svg->paths(ink));
+  }
+  out.write(pcl_ribbons::SvgInParts::tail());
+  out.commit();
 }
 
 const pcl_ribbons::Camera&

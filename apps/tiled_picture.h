@@ -1,6 +1,8 @@
 // --png of a tiled run (docs/design.md, "Pictures from tiles"): the rows' frames kept in a
 // scratch file, the camera fitted on the rows, the ribbons drawn a batch at a time into one
 // picture whose depth all batches share. Memory: the picture, one batch and a sample of positions.
+// --svg too: each batch's occluders go into one z-buffer and its ink strips to a scratch file,
+// cut against the whole picture's depth at the end.
 #pragma once
 
 #include <cstdint>
@@ -27,6 +29,8 @@ struct TiledPictureOptions
   std::string work_dir = "/tmp"; ///< where the rows' frames wait (a file unlinked at once)
   /** Points of ribbons drawn at a time: what a batch's strokes and their halo are built from. */
   std::size_t batch_points = 1u << 20;
+  bool png = true;  ///< draw the picture (an off-screen render: a display)
+  bool svg = false; ///< keep the strokes for writeSvg (no display)
 };
 
 /**
@@ -45,7 +49,13 @@ public:
               std::size_t count);
   /** Draws what is left; the picture is then image(). */
   void finish();
+  /** The picture (options.png). */
   const pcl_ribbons::Image& image() const;
+  /**
+   * After finish (options.svg): the visible strokes of every batch as one SVG at `path` (an
+   * AtomicFile), hidden lines removed against the depth of all batches (SvgInParts).
+   */
+  void writeSvg(const std::string& path);
   /** The camera the picture is drawn with (known once the first ribbon came, or at finish). */
   const pcl_ribbons::Camera& camera() const;
   /** Which camera that is, and why (the tool's first line). */

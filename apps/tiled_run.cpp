@@ -2,6 +2,7 @@
 #include "pcd_to_ribbons.h"
 #include "app_internal.h"
 #include "tiled_picture.h"
+#include "tiled_writers.h"
 
 #include <algorithm>
 #include <cmath>
@@ -230,131 +231,23 @@ tiledParams(const Request& q,
   return p;
 }
 
-/**
- * The ribbons PLY of -o. The temporary is made when the rows come, after every tile: a run
- * stopped before (a rank that dies and takes the others with it) leaves no file at all.
- */
-struct LateWriter : pcl_ribbons::TiledRibbonWriter
+/** The ribbons' outputs: the PLY or VTP of -o, the pictures of --png and --svg; each optional. */
+struct RibbonOutputs : pcl_ribbons::TiledRibbonWriter
 {
-  OutputFiles& files;
-  const std::string& path;
-  Eigen::Vector3d origin;
-  std::unique_ptr<pcl_ribbons::RibbonPlyWriter> w;
-  LateWriter(OutputFiles& f, const std::string& p, const Eigen::Vector3d& o)
-    : files(f)
-    , path(p)
-    , origin(o)
-  {
-  }
+  std::unique_ptr<pcl_ribbons::TiledRibbonWriter> file;
+  std::unique_ptr<TiledPicture> png;        ///< the PNG, the SVG or both
+  std::string png_temporary, svg_temporary; ///< where the pictures go (empty: not asked for)
   void begin(std::uint64_t rows, std::uint64_t ribbons) override
   {
-    w = std::make_unique<pcl_ribbons::RibbonPlyWriter>(files.temporaryFor(path), origin);
-    w->begin(rows, ribbons);
-  }
-  void frames(const pcl_ribbons::FrameRow* f, std::size_t n) override { w->frames(f, n); }
-  void ribbon(pcl_ribbons::RibbonDirection d,
-              const pcl_ribbons::index_t* rib,
-              std::size_t n) override
-  {
-    w->ribbon(d, rib, n);
-  }
-  void commit() override { w->commit(); }
-};
-
-/**
- * --frames of a tiled run: every row's frame as a binary PCD of x, y, z and the RibbonFrame
- * fields (a tiled run reads positions only, so the input's other fields are not in it; k1, k2
- * NaN). Coordinates relative to an origin are written back as doubles with it added. Made, like
- * the PLY, when the rows come.
- */
-struct FramesWriter
-{
-  OutputFiles& files;
-  const std::string& path;
-  Eigen::Vector3d origin;
-  Eigen::Vector3f viewpoint;
-  std::unique_ptr<pcl_ribbons::AtomicFile> file;
-  std::vector<char> block;
-
-  void begin(std::uint64_t rows)
-  {
-    file = std::make_unique<pcl_ribbons::AtomicFile>(files.temporaryFor(path));
-    const bool doubles = origin != Eigen::Vector3d::Zero();
-    std::ostringstream h;
-    h.precision(std::numeric_limits<float>::max_digits10);
-    h << "# .PCD v0.7 - Point Cloud Data file format\nVERSION 0.7\n"
-      << "FIELDS x y z normal_x normal_y normal_z u_x u_y u_z v_x v_y v_z scale curvature k1 k2 "
-         "left right up down valid oriented\n"
-      << "SIZE " << (doubles ? "8 8 8" : "4 4 4") << " 4 4 4 4 4 4 4 4 4 4 4 4 4 4 4 4 4 1 1\n"
-      << "TYPE F F F F F F F F F F F F F F F F I I I I U U\n"
-      << "COUNT 1 1 1 1 1 1 1 1 1 1 1 1 1 1 1 1 1 1 1 1 1 1\n"
-      << "WIDTH " << rows << "\nHEIGHT 1\n"
-      << "VIEWPOINT " << viewpoint.x() << ' ' << viewpoint.y() << ' ' << viewpoint.z()
-      << " 1 0 0 0\nPOINTS " << rows << "\nDATA binary\n";
-    file->write(h.str());
-  }
-  void frames(const pcl_ribbons::FrameRow* f, std::size_t n)
-  {
-    const bool doubles = origin != Eigen::Vector3d::Zero();
-    const std::size_t row_bytes = (doubles ? 24 : 12) + 17 * 4 + 2;
-    block.resize(n * row_bytes);
-    const float nan = std::numeric_limits<float>::quiet_NaN();
-    for (std::size_t i = 0; i < n; ++i) {
-      char* at = block.data() + i * row_bytes;
-      const auto put = [&at](const auto& v) {
-        std::memcpy(at, &v, sizeof v);
-        at += sizeof v;
-      };
-      const pcl_ribbons::FrameRow& r = f[i];
-      if (doubles) {
-        put(double(r.x) + origin.x());
-        put(double(r.y) + origin.y());
-        put(double(r.z) + origin.z());
-      }
-      else {
-        put(r.x);
-        put(r.y);
-        put(r.z);
-      }
-      for (const float* v : { r.normal, r.u, r.v })
-        for (int c = 0; c < 3; ++c)
-          put(v[c]);
-      put(r.scale);
-      put(r.curvature);
-      put(nan);
-      put(nan);
-      for (const pcl_ribbons::index_t l : { r.left, r.right, r.up, r.down })
-        put(l);
-      put(r.valid);
-      put(r.oriented);
-    }
-    file->write(block.data(), block.size());
-  }
-  void commit() { file->commit(); }
-};
-
-/** The tiled run's outputs: the ribbons PLY of -o and the frames PCD of --frames, each optional. */
-struct TiledOutputs : pcl_ribbons::TiledRibbonWriter
-{
-  std::unique_ptr<LateWriter> ply;
-  std::unique_ptr<FramesWriter> pcd;
-  std::unique_ptr<TiledPicture> png;
-  std::string png_temporary; ///< where the picture goes (the --png file's temporary)
-  void begin(std::uint64_t rows, std::uint64_t ribbons) override
-  {
-    if (ply)
-      ply->begin(rows, ribbons);
-    if (pcd)
-      pcd->begin(rows);
+    if (file)
+      file->begin(rows, ribbons);
     if (png)
       png->begin(rows);
   }
   void frames(const pcl_ribbons::FrameRow* f, std::size_t n) override
   {
-    if (ply)
-      ply->frames(f, n);
-    if (pcd)
-      pcd->frames(f, n);
+    if (file)
+      file->frames(f, n);
     if (png)
       png->frames(f, n);
   }
@@ -362,21 +255,61 @@ struct TiledOutputs : pcl_ribbons::TiledRibbonWriter
               const pcl_ribbons::index_t* rib,
               std::size_t n) override
   {
-    if (ply)
-      ply->ribbon(d, rib, n);
+    if (file)
+      file->ribbon(d, rib, n);
     if (png)
       png->ribbon(d, rib, n);
   }
   void commit() override
   {
-    if (ply)
-      ply->commit();
-    if (pcd)
-      pcd->commit();
+    if (file)
+      file->commit();
     if (png) {
       png->finish();
-      pcl_ribbons::savePNG(png_temporary, png->image());
+      if (!png_temporary.empty())
+        pcl_ribbons::savePNG(png_temporary, png->image());
+      if (!svg_temporary.empty())
+        png->writeSvg(svg_temporary);
     }
+  }
+};
+
+/**
+ * The tiled run's outputs: the frames PCD of --frames from the tiles' rows, the ribbons' outputs
+ * from them or, with --lod, from their level of detail.
+ */
+struct TiledOutputs : pcl_ribbons::TiledRibbonWriter
+{
+  std::unique_ptr<TiledFramesWriter> pcd;
+  RibbonOutputs out;
+  std::unique_ptr<TiledLevelOfDetail> lod; ///< between the tiles and `out`
+  pcl_ribbons::TiledRibbonWriter& ribbons()
+  {
+    return lod ? static_cast<pcl_ribbons::TiledRibbonWriter&>(*lod) : out;
+  }
+  void begin(std::uint64_t rows, std::uint64_t ribbon_count) override
+  {
+    if (pcd)
+      pcd->begin(rows);
+    ribbons().begin(rows, ribbon_count);
+  }
+  void frames(const pcl_ribbons::FrameRow* f, std::size_t n) override
+  {
+    if (pcd)
+      pcd->frames(f, n);
+    ribbons().frames(f, n);
+  }
+  void ribbon(pcl_ribbons::RibbonDirection d,
+              const pcl_ribbons::index_t* rib,
+              std::size_t n) override
+  {
+    ribbons().ribbon(d, rib, n);
+  }
+  void commit() override
+  {
+    if (pcd)
+      pcd->commit();
+    ribbons().commit();
   }
 };
 
@@ -417,8 +350,9 @@ pictureOptions(const Request& q,
 }
 
 /**
- * computeTiled, writing the ribbons PLY, the frames and the picture where asked for and this
- * process writes; the picture's camera into `drawn`.
+ * computeTiled, writing the ribbons (PLY or VTP), the frames and the picture where asked for and
+ * this process writes, decimated first with --lod; the picture's camera into `drawn`, the level
+ * of detail's points and seconds into `m`.
  */
 pcl_ribbons::TiledResult
 computeAndWrite(const Request& q,
@@ -427,25 +361,45 @@ computeAndWrite(const Request& q,
                 const pcl_ribbons::TiledParams& p,
                 const SensorFacts& sensor,
                 std::optional<pcl_ribbons::Camera>& drawn,
-                CameraChoice& choice)
+                Made& m)
 {
-  if ((!q.out.ribbons.empty() || !q.out.frames.empty() || !q.out.png.empty()) && q.writes()) {
+  const int lod = q.shared.pipeline.lod;
+  if ((!q.out.ribbons.empty() || !q.out.frames.empty() || !q.out.png.empty() ||
+       !q.out.svg.empty() || (lod > 0 && !q.out.stats.empty())) &&
+      q.writes()) {
     TiledOutputs writer;
-    if (!q.out.png.empty()) {
-      writer.png = std::make_unique<TiledPicture>(pictureOptions(q, source, p, sensor));
-      writer.png_temporary = files.temporaryFor(q.out.png);
-    }
-    if (!q.out.ribbons.empty())
-      writer.ply = std::make_unique<LateWriter>(files, q.out.ribbons, source.origin());
+    TiledPictureOptions picture = pictureOptions(q, source, p, sensor);
+    picture.png = !q.out.png.empty();
+    picture.svg = !q.out.svg.empty();
+    if (picture.png || picture.svg)
+      writer.out.png = std::make_unique<TiledPicture>(picture);
+    if (picture.png)
+      writer.out.png_temporary = files.temporaryFor(q.out.png);
+    if (picture.svg)
+      writer.out.svg_temporary = files.temporaryFor(q.out.svg);
+    const bool vtp = endsWith(q.out.ribbons, ".vtp") || endsWith(q.out.ribbons, ".VTP");
+    if (!q.out.ribbons.empty() && !vtp)
+      writer.out.file = std::make_unique<TiledPlyWriter>(files, q.out.ribbons, source.origin());
+    else if (!q.out.ribbons.empty())
+      writer.out.file =
+        std::make_unique<TiledVtpWriter>(files, q.out.ribbons, source.origin(), p.work_dir);
     if (!q.out.frames.empty()) {
       const Eigen::Vector3f viewpoint =
         (source.sensorOrigin().cast<double>() + source.origin()).cast<float>();
-      writer.pcd.reset(new FramesWriter{ files, q.out.frames, source.origin(), viewpoint, {}, {} });
+      writer.pcd =
+        std::make_unique<TiledFramesWriter>(files, q.out.frames, source.origin(), viewpoint);
     }
+    if (lod > 0) // a batch of ribbons as large as the picture's
+      writer.lod = std::make_unique<TiledLevelOfDetail>(
+        lod, q.shared.pipeline.threads, p.work_dir, picture.batch_points, writer.out);
     const pcl_ribbons::TiledResult r = computeTiled(source, p, writer, q.input);
-    if (writer.png) {
-      drawn = writer.png->camera();
-      choice = writer.png->cameraChoice();
+    if (writer.out.png) {
+      drawn = writer.out.png->camera();
+      m.camera = writer.out.png->cameraChoice();
+    }
+    if (writer.lod) {
+      m.lod_points = writer.lod->coarsePoints();
+      m.t.decimation = writer.lod->seconds();
     }
     return r;
   }
@@ -461,7 +415,7 @@ takeResult(const pcl_ribbons::TiledResult& r, const Eigen::Vector3d& origin, Mad
   t.load += r.seconds_binning;
   t.estimation = r.seconds_estimation;
   t.linking = r.seconds_linking;
-  t.writing = r.seconds_writing;
+  t.writing = r.seconds_writing - t.decimation; // the level of detail runs as the ribbons come
   m.points = r.rows;
   m.origin = origin;
   m.valid = r.valid;
@@ -524,7 +478,7 @@ runTiled(const Request& q, OutputFiles& files)
   };
   std::optional<pcl_ribbons::Camera> drawn; // the picture's camera, for the stats
   const pcl_ribbons::TiledResult r =
-    computeAndWrite(q, files, source, p, inputSensor(q, whole), drawn, m.camera);
+    computeAndWrite(q, files, source, p, inputSensor(q, whole), drawn, m);
   if (!shown.empty())
     progress.done();
   if (!q.writes())
@@ -565,20 +519,11 @@ const char*
 notFromTiles(const Request& q)
 {
   const PipelineOptions& po = q.shared.pipeline;
-  return !q.out.svg.empty()                 ? "--svg"
-         : !q.shared.save_camera.empty()    ? "--save-camera"
-         : po.lod > 0               ? "--lod"
+  return !q.shared.save_camera.empty()    ? "--save-camera"
          : po.radius > 0.0          ? "--radius"
          : po.field == "input"      ? "--field input"
          : po.remove_outliers > 0.0 ? "--remove-outliers"
                                     : nullptr;
-}
-
-bool
-ribbonsAsPly(const Request& q)
-{
-  return q.out.ribbons.empty() || endsWith(q.out.ribbons, ".ply") ||
-         endsWith(q.out.ribbons, ".PLY");
 }
 
 double
@@ -592,7 +537,7 @@ void
 tileWhereNeeded(Request& q)
 {
   const PipelineOptions& po = q.shared.pipeline;
-  const bool tiles_can = !notFromTiles(q) && ribbonsAsPly(q);
+  const bool tiles_can = !notFromTiles(q);
   // The tiles' memory model (automaticTileSize's bytes a tile point) holds for neighbourhoods up
   // to this size; beyond it a run stays in one piece and meets checkMemory.
   constexpr int modelled_neighbours = 64;

@@ -70,6 +70,11 @@ pcl_ribbons_add_test(test_tiled_ribbons)
 pcl_ribbons_add_test(test_tiled_pictures pcl_ribbons::pcl_ribbons_render)
 target_compile_definitions(test_tiled_pictures PRIVATE PCD_TO_RIBBONS="$<TARGET_FILE:pcd_to_ribbons>")
 add_dependencies(test_tiled_pictures pcd_to_ribbons)
+pcl_ribbons_add_test(test_tiled_outputs pcl_ribbons::pcl_ribbons_render VTK::IOXML VTK::CommonDataModel)
+find_program(RSVG_CONVERT rsvg-convert)
+target_compile_definitions(test_tiled_outputs PRIVATE PCD_TO_RIBBONS="$<TARGET_FILE:pcd_to_ribbons>"
+  RSVG_CONVERT="${RSVG_CONVERT}")
+add_dependencies(test_tiled_outputs pcd_to_ribbons)
 pcl_ribbons_add_test(test_hostile_inputs)
 target_compile_definitions(test_hostile_inputs PRIVATE
   PCD_TO_RIBBONS="$<TARGET_FILE:pcd_to_ribbons>" RIBBONS_VIEWER="$<TARGET_FILE:ribbons_viewer>")

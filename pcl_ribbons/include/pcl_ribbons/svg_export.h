@@ -14,6 +14,7 @@
  */
 #pragma once
 
+#include <memory>
 #include <string>
 
 #include <pcl_ribbons/stroke_geometry.h>
@@ -41,6 +42,33 @@ PCL_RIBBONS_EXPORT std::string strokesToSVG(const StrokeSource& source,
                                             const Camera& camera,
                                             const StrokeParams& style,
                                             const SvgOptions& options);
+
+/**
+ * \brief An SVG of strokes built in parts (buildMoreStrokes, a tiled run's batches of ribbons),
+ * with hidden lines removed across all parts: first every part's occluders go into one z-buffer
+ * (occlude), then every part's ink strips are cut against it (paths). The document is head(),
+ * the paths of every part, tail(); strokesToSVG is the same with one part.
+ */
+class PCL_RIBBONS_EXPORT SvgInParts
+{
+public:
+  SvgInParts(const Camera& camera, const StrokeParams& style, const SvgOptions& options);
+  ~SvgInParts();
+  SvgInParts(const SvgInParts&) = delete;
+  SvgInParts& operator=(const SvgInParts&) = delete;
+  /** \brief A part's occluder strips (StrokeGeometry::occluders) into the z-buffer. */
+  void occlude(const StripMesh& occluders);
+  /** \brief The paths of the visible pieces of a part's ink strips (StrokeGeometry::shaded). */
+  std::string paths(const StripMesh& ink) const;
+  /** \brief The document up to the strokes: the page, the paper and the ink's group. */
+  std::string head() const;
+  /** \brief The document's end. */
+  static std::string tail();
+
+private:
+  struct Impl;
+  std::unique_ptr<Impl> impl_;
+};
 
 /** \brief Writes it, whole or not at all. Throws RibbonFileError. */
 PCL_RIBBONS_EXPORT void saveSVG(const std::string& path,

@@ -126,6 +126,11 @@ struct FrameRow
   float scale, curvature;
   index_t left, right, up, down;
   std::uint8_t valid, oriented;
+  /**
+   * 1 where the row repeats an earlier row's point: it takes that row's frame and links and is in
+   * no ribbon (RibbonGraph's rows without a node of their own). Not a vertex property of the PLY.
+   */
+  std::uint8_t repeats;
 };
 
 /** \brief Where the result goes, in this order: begin, every row in order, every ribbon, commit.

@@ -74,18 +74,16 @@ hex(const Eigen::Vector3f& c)
   return b;
 }
 
-/** The nearest depth per pixel of the occluder strips, projected. */
-DepthBuffer
-occluderDepth(const StripMesh& occ, const Projection& project, const SvgOptions& options)
+/** The occluder strips, projected, into the nearest depth per pixel. */
+void
+addOccluders(const StripMesh& occ, const Projection& project, DepthBuffer& z)
 {
-  DepthBuffer z(options.width, options.height);
   std::vector<Eigen::Vector3f> projected(occ.positions.size());
   for (std::size_t i = 0; i < occ.positions.size(); ++i)
     projected[i] = project(occ.positions[i]);
   for (std::size_t s = 0; s < occ.strips(); ++s)
     for (std::uint32_t i = occ.offsets[s]; i + 2 < occ.offsets[s + 1]; ++i)
       z.triangle(projected[i], projected[i + 1], projected[i + 2]);
-  return z;
 }
 
 /** The document up to the strokes: the page, the paper and the ink's group. */
@@ -110,19 +108,54 @@ svgHead(const SvgOptions& options)
 
 } // namespace
 
-std::string
-strokesToSVG(const StrokeSource& src,
-             const Camera& camera,
-             const StrokeParams& style,
-             const SvgOptions& options)
+struct SvgInParts::Impl
 {
-  const Projection project(camera, options.width, options.height);
-  StrokeGeometry geometry;
-  buildStrokes(src, camera, style, geometry);
-  geometry.scratch.release(); // one drawing: its working buffers are not kept for a redraw
-  const DepthBuffer z = occluderDepth(geometry.occluders, project, options);
+  Impl(const Camera& c, const StrokeParams& st, const SvgOptions& o)
+    : style(st)
+    , options(o)
+    , project(c, o.width, o.height)
+    , z(o.width, o.height)
+  {
+  }
+  StrokeParams style;
+  SvgOptions options;
+  Projection project;
+  DepthBuffer z;
+};
 
-  std::string out = svgHead(options);
+SvgInParts::SvgInParts(const Camera& camera, const StrokeParams& style, const SvgOptions& options)
+  : impl_(std::make_unique<Impl>(camera, style, options))
+{
+}
+
+SvgInParts::~SvgInParts() = default;
+
+void
+SvgInParts::occlude(const StripMesh& occluders)
+{
+  addOccluders(occluders, impl_->project, impl_->z);
+}
+
+std::string
+SvgInParts::head() const
+{
+  return svgHead(impl_->options);
+}
+
+std::string
+SvgInParts::tail()
+{
+  return "</g>\n</svg>\n";
+}
+
+std::string
+SvgInParts::paths(const StripMesh& ink) const
+{
+  const SvgOptions& options = impl_->options;
+  const StrokeParams& style = impl_->style;
+  const Projection& project = impl_->project;
+  const DepthBuffer& z = impl_->z;
+  std::string out;
   char buf[96];
 
   // The ink strips the PNG draws, as centre lines: ribbon point i of a strip has its two corners
@@ -130,7 +163,6 @@ strokesToSVG(const StrokeSource& src,
   // (so foreshortening narrows it as in the PNG). Half a segment is drawn where its middle is not
   // behind the occluders' z-buffer (within SvgOptions::depth_tolerance of the segment's length).
   // Consecutive visible pieces of similar width make one path, of their mean width.
-  const StripMesh& ink = geometry.shaded;
   struct Corner
   {
     Eigen::Vector2f centre;
@@ -225,8 +257,21 @@ strokesToSVG(const StrokeSource& src,
       flush();
     }
   }
-  out += "</g>\n</svg>\n";
   return out;
+}
+
+std::string
+strokesToSVG(const StrokeSource& src,
+             const Camera& camera,
+             const StrokeParams& style,
+             const SvgOptions& options)
+{
+  StrokeGeometry geometry;
+  buildStrokes(src, camera, style, geometry);
+  geometry.scratch.release(); // one drawing: its working buffers are not kept for a redraw
+  SvgInParts svg(camera, style, options);
+  svg.occlude(geometry.occluders);
+  return svg.head() + svg.paths(geometry.shaded) + SvgInParts::tail();
 }
 
 void

@@ -389,7 +389,7 @@ TiledRun::writeAll()
         f.normal[c] = f.u[c] = f.v[c] = nan;
       f.scale = f.curvature = nan;
       f.left = f.right = f.up = f.down = static_cast<index_t>(first + i);
-      f.valid = f.oriented = 0;
+      f.valid = f.oriented = f.repeats = 0;
     }
     out_->read(b, recs);
     for (const OutRecord& o : recs) {
@@ -400,6 +400,7 @@ TiledRun::writeAll()
       f.down = row_of_[final_links_[3][o.node]];
       if (!f.valid) // without a frame, a point's later row links to itself, as the first does
         f.left = f.right = f.up = f.down = static_cast<index_t>(o.row);
+      f.repeats = static_cast<std::uint8_t>(row_of_[o.node] != static_cast<index_t>(o.row));
       out_rows[o.row - first] = f;
     }
     writer_.frames(out_rows.data(), count);

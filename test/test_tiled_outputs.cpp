@@ -1,0 +1,498 @@
+// What tiled runs write beside the PLY (docs/design.md, "Tiles"): the .vtp, --lod and --svg,
+// against one piece's, and with a full disk.
+#include <algorithm>
+#include <array>
+#include <cstring>
+#include <cmath>
+#include <map>
+#include <sstream>
+#include <string>
+#include <vector>
+
+#include <sys/stat.h>
+#include <unistd.h>
+
+#include <gtest/gtest.h>
+#include <pcl/io/pcd_io.h>
+
+#include <vtkCellArray.h>
+#include <vtkCellData.h>
+#include <vtkDataArray.h>
+#include <vtkFieldData.h>
+#include <vtkIdList.h>
+#include <vtkNew.h>
+#include <vtkPointData.h>
+#include <vtkPolyData.h>
+#include <vtkSmartPointer.h>
+#include <vtkXMLPolyDataReader.h>
+
+#include <pcl_ribbons/ribbon_io.h>
+#include <pcl_ribbons/ribbon_render.h>
+
+#include "mesh_truth.h"
+#include "quality_clouds.h"
+#include "temp_dir.h"
+#include "test_clouds.h"
+#include "tool_run.h"
+
+namespace {
+
+using namespace tool_run;
+
+const std::string tool = PCD_TO_RIBBONS;
+
+/** `points` points on the bunny's faces, as a binary PCD in `dir`. */
+std::string
+bunnyCloud(const TempDir& dir, std::size_t points)
+{
+  const auto cloud =
+    quality_clouds::randomResampling(test_clouds::dataPath("bun_zipper.ply"), points);
+  const std::string path = dir.path("bunny" + std::to_string(points) + ".pcd");
+  pcl::io::savePCDFileBinary(path, *cloud);
+  return path;
+}
+
+/** The tool on `input` with `args`, expected to succeed. */
+void
+run(const std::string& input, const std::string& args)
+{
+  const ToolRun r = runCommand(tool + " " + input + " -q " + args);
+  ASSERT_EQ(r.code, 0) << args << "\n" << r.err;
+}
+
+vtkSmartPointer<vtkPolyData>
+readVtp(const std::string& path)
+{
+  vtkNew<vtkXMLPolyDataReader> reader;
+  reader->SetFileName(path.c_str());
+  reader->Update();
+  vtkSmartPointer<vtkPolyData> p = reader->GetOutput();
+  EXPECT_EQ(reader->GetErrorCode(), 0u) << path;
+  return p;
+}
+
+/** The "tiles" count of a stats file. */
+int
+tilesIn(const std::string& stats)
+{
+  const std::string s = read(stats);
+  const std::size_t block = s.find("\"tiles\": {");
+  const std::size_t at = s.find("\"tiles\": ", block + 10);
+  return block == std::string::npos || at == std::string::npos ? 0 : std::stoi(s.substr(at + 9));
+}
+
+/** A point's position, as a key. */
+std::array<float, 3>
+at(vtkPolyData& p, vtkIdType i)
+{
+  double x[3];
+  p.GetPoint(i, x);
+  return { float(x[0]), float(x[1]), float(x[2]) };
+}
+
+/** Whether two tuples of an array hold the same bits (NaN frames compare equal). */
+bool
+sameTuple(vtkDataArray& a, vtkIdType i, vtkDataArray& b, vtkIdType j)
+{
+  for (int c = 0; c < a.GetNumberOfComponents(); ++c) {
+    const float x = float(a.GetComponent(i, c)), y = float(b.GetComponent(j, c));
+    if (std::memcmp(&x, &y, sizeof x) != 0)
+      return false;
+  }
+  return true;
+}
+
+/** The ribbons of a ribbon PLY as they lie in the file: direction and rows. */
+std::vector<std::pair<int, std::vector<std::int32_t>>>
+plyRibbons(const std::string& path, std::size_t* vertices = nullptr)
+{
+  const std::string s = read(path);
+  const auto count = [&](const std::string& element) {
+    const std::size_t at = s.find("element " + element + " ");
+    return at == std::string::npos ? 0 : std::stoull(s.substr(at + 9 + element.size()));
+  };
+  const std::size_t n = count("vertex"), ribbons = count("ribbon");
+  if (vertices)
+    *vertices = n;
+  std::size_t at = s.find("end_header\n") + 11 + n * (3 * 4 + 11 * 4 + 4 * 4 + 2);
+  std::vector<std::pair<int, std::vector<std::int32_t>>> out;
+  for (std::size_t k = 0; k < ribbons && at + 5 <= s.size(); ++k) {
+    const int d = static_cast<unsigned char>(s[at]);
+    std::int32_t len = 0;
+    std::memcpy(&len, s.data() + at + 1, 4);
+    at += 5;
+    std::vector<std::int32_t> rows(static_cast<std::size_t>(len));
+    std::memcpy(rows.data(), s.data() + at, 4 * rows.size());
+    at += 4 * rows.size();
+    out.emplace_back(d, std::move(rows));
+  }
+  return out;
+}
+
+/** Paths of an SVG and the length of their polylines (pixels). */
+std::pair<std::size_t, double>
+svgPaths(const std::string& path)
+{
+  const std::string s = read(path);
+  std::size_t paths = 0;
+  double length = 0.0;
+  for (std::size_t at = s.find(" d=\"M"); at != std::string::npos; at = s.find(" d=\"M", at + 1)) {
+    ++paths;
+    std::string d = s.substr(at + 5, s.find('"', at + 5) - at - 5); // "x y Lx y Lx y"
+    std::replace(d.begin(), d.end(), 'L', ' ');
+    std::istringstream in(d);
+    double x0 = 0, y0 = 0, x = 0, y = 0;
+    in >> x0 >> y0;
+    for (; in >> x >> y; x0 = x, y0 = y)
+      length += std::hypot(x - x0, y - y0);
+  }
+  return { paths, length };
+}
+
+/** An SVG rasterised by rsvg-convert: its ink. */
+mesh_truth::Mask
+inkOfSvg(const std::string& svg)
+{
+  const std::string rsvg = RSVG_CONVERT;
+  EXPECT_TRUE(!rsvg.empty() && rsvg.find("NOTFOUND") == std::string::npos)
+    << "rsvg-convert was not found when the build was configured (librsvg2-bin).";
+  const std::string png = svg + ".png";
+  EXPECT_EQ(runCommand(rsvg + " -b white " + svg + " -o " + png).code, 0);
+  return mesh_truth::inkOfPNG(png);
+}
+
+} // namespace
+
+TEST(TiledOutputs, AVtpOfManyTilesIsReadByVtkWithThePlysPointsAndRibbons)
+{
+  const TempDir dir;
+  const std::string input = bunnyCloud(dir, 60000);
+  const std::string tiles = " --tile-size 0.03 --stats " + dir.path("s.json");
+  run(input, "-o " + dir.path("t.ply") + tiles);
+  run(input, "-o " + dir.path("t.vtp") + tiles);
+  EXPECT_GE(tilesIn(dir.path("s.json")), 8);
+  const pcl_ribbons::RibbonFileContents ply = pcl_ribbons::loadRibbonsPLY(dir.path("t.ply"));
+  std::size_t ribbons = 0;
+  for (const auto& s : ply.sets)
+    ribbons += s.size();
+  const auto vtp = readVtp(dir.path("t.vtp"));
+  ASSERT_EQ(static_cast<std::size_t>(vtp->GetNumberOfPoints()), ply.graph.size());
+  ASSERT_EQ(static_cast<std::size_t>(vtp->GetNumberOfLines()), ribbons);
+  for (const char* name : { "Normals", "u", "v", "scale" })
+    ASSERT_NE(vtp->GetPointData()->GetArray(name), nullptr) << name;
+  for (const char* name : { "direction", "ribbon_id", "length" })
+    ASSERT_NE(vtp->GetCellData()->GetArray(name), nullptr) << name;
+  EXPECT_NE(vtp->GetPointData()->GetNormals(), nullptr);
+  // Each line runs through its ribbon's points, in the PLY's order of ribbons (u, then v).
+  vtkDataArray* length = vtp->GetCellData()->GetArray("length");
+  vtkDataArray* direction = vtp->GetCellData()->GetArray("direction");
+  vtkNew<vtkIdList> ids;
+  vtkIdType cell = 0;
+  std::size_t wrong = 0;
+  for (const auto& set : ply.sets)
+    for (std::size_t r = 0; r < set.size(); ++r, ++cell) {
+      const pcl_ribbons::RibbonView rib = set[r];
+      vtp->GetLines()->GetCellAtId(cell, ids);
+      wrong += direction->GetComponent(cell, 0) != double(set.direction);
+      wrong += length->GetComponent(cell, 0) != double(rib.size());
+      for (std::size_t i = 0; i < rib.size(); ++i) {
+        const Eigen::Vector3f& x = ply.graph.xyz[rib[i]];
+        wrong += at(*vtp, ids->GetId(static_cast<vtkIdType>(i))) !=
+                 std::array<float, 3>{ x.x(), x.y(), x.z() };
+      }
+    }
+  EXPECT_EQ(wrong, 0u);
+}
+
+TEST(TiledOutputs, AVtpOfOneTileHoldsTheOnePiecesArraysPointForPoint)
+{
+  const TempDir dir;
+  const std::string input = test_clouds::dataPath("bun_zipper.ply");
+  run(input, "-o " + dir.path("one.vtp"));
+  run(input, "-o " + dir.path("tile.vtp") + " --tile-size 10");
+  const auto one = readVtp(dir.path("one.vtp")), tile = readVtp(dir.path("tile.vtp"));
+  ASSERT_GT(one->GetNumberOfPoints(), 30000);
+  ASSERT_EQ(one->GetNumberOfPoints(), tile->GetNumberOfPoints());
+  ASSERT_EQ(one->GetNumberOfLines(), tile->GetNumberOfLines());
+  // One piece's points lie in its spatial order, the tiles' in row order: matched by position.
+  std::map<std::array<float, 3>, vtkIdType> in_one;
+  for (vtkIdType i = 0; i < one->GetNumberOfPoints(); ++i)
+    in_one[at(*one, i)] = i;
+  ASSERT_EQ(in_one.size(), static_cast<std::size_t>(one->GetNumberOfPoints()));
+  std::vector<vtkIdType> match(static_cast<std::size_t>(tile->GetNumberOfPoints()), -1);
+  for (vtkIdType j = 0; j < tile->GetNumberOfPoints(); ++j) {
+    const auto it = in_one.find(at(*tile, j));
+    ASSERT_NE(it, in_one.end()) << "point " << j;
+    match[static_cast<std::size_t>(j)] = it->second;
+  }
+  for (const char* name : { "Normals", "u", "v", "scale" }) {
+    vtkDataArray* a = one->GetPointData()->GetArray(name);
+    vtkDataArray* b = tile->GetPointData()->GetArray(name);
+    ASSERT_TRUE(a && b) << name;
+    ASSERT_EQ(a->GetNumberOfComponents(), b->GetNumberOfComponents());
+    std::size_t differ = 0;
+    for (vtkIdType j = 0; j < tile->GetNumberOfPoints(); ++j)
+      differ += !sameTuple(*a, match[static_cast<std::size_t>(j)], *b, j);
+    EXPECT_EQ(differ, 0u) << name;
+  }
+  for (const char* name : { "direction", "ribbon_id", "length" }) {
+    vtkDataArray* a = one->GetCellData()->GetArray(name);
+    vtkDataArray* b = tile->GetCellData()->GetArray(name);
+    ASSERT_TRUE(a && b) << name;
+    std::size_t differ = 0;
+    for (vtkIdType c = 0; c < one->GetNumberOfLines(); ++c)
+      differ += a->GetComponent(c, 0) != b->GetComponent(c, 0);
+    EXPECT_EQ(differ, 0u) << name;
+  }
+  vtkNew<vtkIdList> a, b;
+  std::size_t differ = 0;
+  for (vtkIdType c = 0; c < one->GetNumberOfLines(); ++c) {
+    one->GetLines()->GetCellAtId(c, a);
+    tile->GetLines()->GetCellAtId(c, b);
+    ASSERT_EQ(a->GetNumberOfIds(), b->GetNumberOfIds()) << "line " << c;
+    for (vtkIdType i = 0; i < a->GetNumberOfIds(); ++i)
+      differ += a->GetId(i) != match[static_cast<std::size_t>(b->GetId(i))];
+  }
+  EXPECT_EQ(differ, 0u);
+}
+
+TEST(TiledOutputs, AVtpKeepsTheOriginOfCoordinatesFarFromZero)
+{
+  const TempDir dir;
+  const auto near =
+    quality_clouds::randomResampling(test_clouds::dataPath("bun_zipper.ply"), 20000);
+  // x, y, z as doubles 5,000 km away: read relative to an origin that the VTP records.
+  const Eigen::Vector3d offset(512345.678, -5123456.789, 12.3);
+  const pcl::PCLPointCloud2 far =
+    test_clouds::doubleXyzCloud(static_cast<std::uint32_t>(near->size()), 1, [&](std::size_t i) {
+      return Eigen::Vector3d((*near)[i].getVector3fMap().cast<double>() + offset);
+    });
+  const Eigen::Vector3d origin =
+    ((*near)[0].getVector3fMap().cast<double>() + offset).array().round();
+  const std::string input = dir.path("far.pcd");
+  ASSERT_EQ(pcl::PCDWriter().writeBinary(input, far), 0);
+  run(input, "-o " + dir.path("t.vtp") + " --tile-size 0.05");
+  const auto vtp = readVtp(dir.path("t.vtp"));
+  vtkDataArray* recorded = vtp->GetFieldData()->GetArray("origin");
+  ASSERT_NE(recorded, nullptr);
+  ASSERT_EQ(recorded->GetNumberOfComponents(), 3);
+  for (int a = 0; a < 3; ++a)
+    EXPECT_EQ(recorded->GetComponent(0, a), origin[a]);
+  EXPECT_GT(vtp->GetNumberOfLines(), 0);
+}
+
+TEST(TiledOutputs, AFullDiskLeavesNoVtpNorLodAndNothingInTheTemporaryDirectory)
+{
+  const TempDir dir;
+  const std::string input = test_clouds::dataPath("bun_zipper.ply");
+  const std::string out = dir.path("r.vtp");
+  // The bins, the arrays kept, the file put together; then the same for the level of detail.
+  for (const std::string extra : { "", " --lod 1" })
+    for (const char* limit : { "1", "600", "3000", "5000" }) {
+      const ToolRun r =
+        runCommand("trap '' XFSZ; ulimit -f " + std::string(limit) + "; " + tool + " " + input +
+                   " -q --tile-size 0.05 --temp-dir " + dir.dir() + " -o " + out + extra);
+      EXPECT_EQ(r.code, 10) << limit << extra << ": " << r.err;
+      EXPECT_EQ(std::count(r.err.begin(), r.err.end(), '\n'), 1) << r.err;
+      EXPECT_FALSE(exists(out));
+      EXPECT_TRUE(temporaries(dir).empty()) << limit;
+    }
+}
+
+TEST(TiledOutputs, LodOfOneTileWritesTheOnePiecesBytes)
+{
+  const TempDir dir;
+  // 200,000 points and a small memory: the ribbons are decimated in several batches.
+  const std::string input = bunnyCloud(dir, 200000);
+  for (const char* levels : { "1", "2" }) {
+    const std::string lod = std::string(" --lod ") + levels;
+    run(input, "-o " + dir.path("one.ply") + lod);
+    run(input, "-o " + dir.path("tile.ply") + lod + " --tile-size 10 --memory 0.05");
+    const std::string one = read(dir.path("one.ply"));
+    EXPECT_FALSE(one.empty());
+    EXPECT_TRUE(one == read(dir.path("tile.ply"))) << "--lod " << levels;
+  }
+}
+
+TEST(TiledOutputs, LodOfManyTilesIsAPartitionOfItsPointsCloseToOnePieces)
+{
+  const TempDir dir;
+  const std::string input = bunnyCloud(dir, 200000);
+  run(input, "-o " + dir.path("one.ply") + " --lod 1 --stats " + dir.path("one.json"));
+  run(input,
+      "-o " + dir.path("tiles.ply") + " --lod 1 --tile-size 0.04 --memory 0.05 --stats " +
+        dir.path("tiles.json"));
+  EXPECT_GE(tilesIn(dir.path("tiles.json")), 8);
+  std::size_t vertices = 0;
+  const auto ribbons = plyRibbons(dir.path("tiles.ply"), &vertices);
+  ASSERT_GT(vertices, 0u);
+  // Every coarse point is in exactly one ribbon, of one set: the u-ribbons' points, then the
+  // v-ribbons', each ribbon a run of rows.
+  std::vector<int> in(vertices, 0);
+  std::int32_t next = 0;
+  std::size_t not_runs = 0;
+  for (const auto& [d, rows] : ribbons)
+    for (const std::int32_t r : rows) {
+      ASSERT_GE(r, 0);
+      ASSERT_LT(static_cast<std::size_t>(r), vertices);
+      ++in[static_cast<std::size_t>(r)];
+      not_runs += r != next++;
+    }
+  EXPECT_EQ(std::count(in.begin(), in.end(), 1), static_cast<std::ptrdiff_t>(vertices));
+  EXPECT_EQ(not_runs, 0u);
+  // The file is a ribbon PLY the tool reads back.
+  EXPECT_NO_THROW(pcl_ribbons::loadRibbonsPLY(dir.path("tiles.ply")));
+  const auto points = [](const std::string& stats) {
+    const std::string s = read(stats);
+    const std::size_t at = s.find("\"lod_points\": ");
+    return at == std::string::npos ? 0.0 : std::stod(s.substr(at + 14));
+  };
+  const double one = points(dir.path("one.json")), tiles = points(dir.path("tiles.json"));
+  EXPECT_EQ(tiles, double(vertices));
+  EXPECT_NEAR(tiles / one, 1.0, 0.03) << one << " " << tiles;
+  std::size_t one_vertices = 0;
+  plyRibbons(dir.path("one.ply"), &one_vertices);
+  EXPECT_EQ(double(one_vertices), one);
+}
+
+TEST(TiledOutputs, APictureAfterLodOfOneTileIsTheOnePieces)
+{
+  if (!pcl_ribbons::displayAvailable())
+    GTEST_SKIP() << "no display";
+  const TempDir dir;
+  const std::string input = test_clouds::dataPath("bun_zipper.ply");
+  for (const char* style : { "hatching", "cross" }) {
+    const std::string s = std::string(" --lod 1 --style ") + style;
+    run(input, "--png " + dir.path("one.png") + s);
+    run(input, "--png " + dir.path("tile.png") + s + " --tile-size 10");
+    const mesh_truth::Mask one = mesh_truth::inkOfPNG(dir.path("one.png"));
+    const mesh_truth::Mask tile = mesh_truth::inkOfPNG(dir.path("tile.png"));
+    std::size_t ink = 0, differ = 0;
+    for (std::size_t i = 0; i < one.on.size(); ++i) {
+      ink += one.on[i];
+      differ += one.on[i] != tile.on[i];
+    }
+    EXPECT_GT(ink, 1000u);
+    // The same ribbons and camera: only pixels where two strokes meet at one depth may differ.
+    EXPECT_LT(static_cast<double>(differ), 1e-3 * static_cast<double>(ink)) << style;
+  }
+}
+
+TEST(TiledOutputs, AnSvgOfOneTileIsTheOnePieces)
+{
+  const TempDir dir;
+  const std::string input = test_clouds::dataPath("bun_zipper.ply");
+  for (const char* style : { "hatching", "silhouette" }) {
+    const std::string s = std::string(" --style ") + style;
+    run(input, "--svg " + dir.path("one.svg") + s);
+    run(input, "--svg " + dir.path("tile.svg") + s + " --tile-size 10");
+    const auto [one_paths, one_length] = svgPaths(dir.path("one.svg"));
+    const auto [tile_paths, tile_length] = svgPaths(dir.path("tile.svg"));
+    EXPECT_GT(one_paths, 500u) << style;
+    // The same strokes and the same z-buffer: the same paths, perhaps in another order.
+    EXPECT_NEAR(double(tile_paths), double(one_paths), 0.002 * double(one_paths)) << style;
+    EXPECT_NEAR(tile_length, one_length, 0.002 * one_length) << style;
+    const mesh_truth::Mask a = inkOfSvg(dir.path("one.svg")), b = inkOfSvg(dir.path("tile.svg"));
+    EXPECT_GE(mesh_truth::iou(a, b, 0), 0.99) << style;
+  }
+}
+
+TEST(TiledOutputs, AnSvgOfManyTilesAndBatchesHidesLinesAcrossThemAsOnePiece)
+{
+  const TempDir dir;
+  const std::string input = bunnyCloud(dir, 200000);
+  // Tiles of 4 cm over a 15 cm bunny, and a memory budget that draws the ribbons in batches.
+  const std::string tiled = " --tile-size 0.04 --memory 0.05 --stats " + dir.path("s.json");
+  for (const char* style : { "cross", "silhouette" }) {
+    const std::string s = std::string(" --style ") + style;
+    run(input, "--svg " + dir.path("one.svg") + s);
+    run(input, "--svg " + dir.path("tiles.svg") + s + tiled);
+    const double iou =
+      mesh_truth::iou(inkOfSvg(dir.path("one.svg")), inkOfSvg(dir.path("tiles.svg")), 2);
+    EXPECT_GE(iou, 0.8) << style;
+    // Lines hidden by another batch's surface are cut: as much ink as one piece's, not more.
+    const double one = svgPaths(dir.path("one.svg")).second,
+                 tiles = svgPaths(dir.path("tiles.svg")).second;
+    EXPECT_NEAR(tiles / one, 1.0, 0.1) << style;
+  }
+  EXPECT_GE(tilesIn(dir.path("s.json")), 8);
+}
+
+TEST(TiledOutputs, AFullDiskLeavesNoSvgAndNothingInTheTemporaryDirectory)
+{
+  const TempDir dir;
+  const std::string input = test_clouds::dataPath("bun_zipper.ply");
+  const std::string svg = dir.path("p.svg");
+  for (const char* limit :
+       { "1", "600", "3000" }) { // the bins, the frames and strokes kept, the SVG
+    const ToolRun r =
+      runCommand("trap '' XFSZ; ulimit -f " + std::string(limit) + "; " + tool + " " + input +
+                 " -q --tile-size 0.05 --temp-dir " + dir.dir() + " --svg " + svg);
+    EXPECT_EQ(r.code, 10) << limit << ": " << r.err;
+    EXPECT_EQ(std::count(r.err.begin(), r.err.end(), '\n'), 1) << r.err;
+    EXPECT_FALSE(exists(svg));
+    EXPECT_TRUE(temporaries(dir).empty()) << limit;
+  }
+}
+
+namespace {
+
+/** A file system of `megabytes` at `dir` while it lives (tmpfs: where mounting is permitted). */
+struct SmallDisk
+{
+  std::string dir;
+  bool mounted = false;
+  SmallDisk(const std::string& d, int megabytes)
+    : dir(d)
+  {
+    ::mkdir(dir.c_str(), 0700);
+    mounted =
+      runCommand("mount -t tmpfs -o size=" + std::to_string(megabytes) + "m tmpfs " + dir).code ==
+      0;
+  }
+  ~SmallDisk()
+  {
+    if (mounted)
+      runCommand("umount " + dir);
+    ::rmdir(dir.c_str());
+  }
+};
+
+} // namespace
+
+TEST(TiledOutputs, AFullDiskUnderTheWritersOwnFilesLeavesNothing)
+{
+  // Where the temporary directory fills while the writers keep their arrays, rows or strokes, and
+  // where the output's own disk is full when the file is put together. Needs a tmpfs, which only
+  // a process allowed to mount (root in a container) can make.
+  const TempDir dir;
+  const std::string input = test_clouds::dataPath("bun_zipper.ply");
+  struct Case
+  {
+    int temp_mb, out_mb;
+    std::string output;
+    const char* says; ///< the stage the sentence names
+  };
+  for (const Case& c : { Case{ 6, 0, "-o r.vtp", "arrays of" },
+                         Case{ 8, 0, "-o r.ply --lod 1", "level of detail" },
+                         Case{ 8, 0, "--svg r.svg", "SVG's strokes" },
+                         Case{ 0, 1, "-o r.vtp", "cannot write" },
+                         Case{ 0, 1, "-o r.ply --lod 1", "cannot write" } }) {
+    // A size of 0: large enough (64 MB).
+    const SmallDisk temp(dir.path("temp"), c.temp_mb > 0 ? c.temp_mb : 64),
+      out(dir.path("out"), c.out_mb > 0 ? c.out_mb : 64);
+    if (!temp.mounted || !out.mounted)
+      GTEST_SKIP() << "this process cannot mount a tmpfs";
+    const std::size_t name = c.output.find(' ') + 1;
+    const std::string made = out.dir + "/" + c.output.substr(name, c.output.find(' ', name) - name);
+    const std::string output = c.output.substr(0, name) + out.dir + "/" + c.output.substr(name);
+    const ToolRun r =
+      runCommand(tool + " " + input + " -q --tile-size 0.05 --temp-dir " + temp.dir + " " + output);
+    EXPECT_EQ(r.code, 10) << output << ": " << r.err;
+    EXPECT_EQ(std::count(r.err.begin(), r.err.end(), '\n'), 1) << r.err;
+    EXPECT_NE(r.err.find(c.says), std::string::npos) << r.err;
+    EXPECT_FALSE(exists(made)) << made;
+    EXPECT_EQ(runCommand("find " + temp.dir + " " + out.dir + " -mindepth 1 | grep -q .").code, 1)
+      << output << ": something stayed behind";
+  }
+}
