@@ -2,6 +2,7 @@
 #include "mpi_exchange.h"
 
 #include <algorithm>
+#include <chrono>
 #include <csignal>
 #include <cstdint>
 #include <cstdlib>
@@ -34,7 +35,9 @@ MpiExchange::allGather(const std::vector<char>& mine)
                     "this rank was told to fail in its second round "
                     "(PCL_RIBBONS_MPI_TEST_FAIL_RANK).");
   }
+  const auto t0 = std::chrono::steady_clock::now();
   std::uint64_t n = mine.size();
+  sent_ += n;
   std::vector<std::uint64_t> sizes(static_cast<std::size_t>(size_));
   MPI_Allgather(&n, 1, MPI_UINT64_T, sizes.data(), 1, MPI_UINT64_T, MPI_COMM_WORLD);
   std::vector<std::uint64_t> offset(sizes.size() + 1, 0);
@@ -65,10 +68,25 @@ MpiExchange::allGather(const std::vector<char>& mine)
     for (std::size_t r = 0; r < sizes.size(); ++r)
       if (counts[r] > 0) // a rank with nothing this piece: no pointer for memcpy
         std::memcpy(all.data() + offset[r] + done,
-                  buffer.data() + displs[r],
-                  static_cast<std::size_t>(counts[r]));
+                    buffer.data() + displs[r],
+                    static_cast<std::size_t>(counts[r]));
   }
+  exchange_seconds_ += std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
   return all;
+}
+
+std::vector<RankReport>
+MpiExchange::gather(const RankReport& mine) const
+{
+  const double values[4] = {
+    mine.bytes_read, mine.bytes_sent, mine.exchange_seconds, mine.seconds
+  };
+  std::vector<double> all(rank_ == 0 ? 4 * static_cast<std::size_t>(size_) : 0);
+  MPI_Gather(values, 4, MPI_DOUBLE, all.data(), 4, MPI_DOUBLE, 0, MPI_COMM_WORLD);
+  std::vector<RankReport> reports;
+  for (std::size_t r = 0; 4 * r < all.size(); ++r)
+    reports.push_back({ all[4 * r], all[4 * r + 1], all[4 * r + 2], all[4 * r + 3] });
+  return reports;
 }
 
 } // namespace ribbons_app::pcd_to_ribbons

@@ -5,6 +5,8 @@
 
 #include <pcl_ribbons/tiled_ribbons.h>
 
+#include "pcd_to_ribbons.h"
+
 namespace ribbons_app::pcd_to_ribbons {
 
 /** The tiles of a round shared over MPI_COMM_WORLD, in pieces that MPI's int counts can take. */
@@ -15,10 +17,16 @@ public:
   int rank() const override { return rank_; }
   int size() const override { return size_; }
   std::vector<char> allGather(const std::vector<char>& mine) override;
+  std::uint64_t bytesSent() const { return sent_; }
+  double exchangeSeconds() const { return exchange_seconds_; }
+  /** Every rank's `mine`, in rank order, on rank 0; empty on the others (collective). */
+  std::vector<RankReport> gather(const RankReport& mine) const;
 
 private:
   int rank_ = 0, size_ = 1;
   int rounds_ = 0;
+  std::uint64_t sent_ = 0;
+  double exchange_seconds_ = 0;
 };
 
 } // namespace ribbons_app::pcd_to_ribbons

@@ -73,6 +73,15 @@ endsWith(const std::string& s, const std::string& tail)
 }
 
 /** Parses and checks the command line; returns -1 to go on, or the exit code (request.cpp). */
+/** What one rank did (the stats' "mpi"): gathered on rank 0 at the end of the run. */
+struct RankReport
+{
+  double bytes_read = 0;       ///< of the input, over every pass
+  double bytes_sent = 0;       ///< given to allGather, over every round
+  double exchange_seconds = 0; ///< in allGather: sending, and waiting for the other ranks
+  double seconds = 0;          ///< the whole run
+};
+
 int parse(int argc, char** argv, Request& q, OutputFiles& files);
 
 /**

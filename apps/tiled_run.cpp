@@ -2,6 +2,9 @@
 #include "pcd_to_ribbons.h"
 #include "app_internal.h"
 #include "tiled_picture.h"
+#ifdef PCL_RIBBONS_MPI
+#include "mpi_exchange.h"
+#endif
 #include "tiled_writers.h"
 
 #include <algorithm>
@@ -58,6 +61,7 @@ public:
     guard([&] { n = s_.readWithVectors(xyz, normals, directions, max); });
     refuseHugeCoordinates(xyz, n);
     next_ += n;
+    rows_read_ += n;
     return n;
   }
   Eigen::Vector3f sensorOrigin() const override { return s_.sensorOrigin(); }
@@ -87,7 +91,11 @@ private:
   }
   pcl_ribbons::PointSource& s_;
   std::string path_;
-  std::uint64_t next_ = 0; ///< the row that the next read starts at
+  std::uint64_t next_ = 0;      ///< the row that the next read starts at
+  std::uint64_t rows_read_ = 0; ///< over every pass
+
+public:
+  std::uint64_t rowsRead() const { return rows_read_; }
 };
 
 /** computeTiledRibbons, its refusals turned into the tool's exit codes. */
@@ -476,6 +484,43 @@ checkRadius(pcl_ribbons::PointSource& source, double radius)
     throw tooManyRadiusNeighbours(radius, mean);
 }
 
+/**
+ * Every rank's report on rank 0 (pcd_to_ribbons_mpi: collective, every rank calls it); empty in
+ * one process and on the other ranks.
+ */
+std::vector<RankReport>
+rankReports(const Request& q, double bytes_read, double run_seconds)
+{
+#ifdef PCL_RIBBONS_MPI
+  if (const auto* mpi = dynamic_cast<const MpiExchange*>(q.exchange))
+    return mpi->gather(
+      { bytes_read, double(mpi->bytesSent()), mpi->exchangeSeconds(), run_seconds });
+#else
+  (void)q;
+  (void)bytes_read;
+  (void)run_seconds;
+#endif
+  return {};
+}
+
+/** The stats' "mpi": per rank what it read and sent, and its share of the run in the exchange. */
+nlohmann::ordered_json
+mpiJson(const std::vector<RankReport>& ranks, std::uint64_t points)
+{
+  nlohmann::ordered_json per_rank = nlohmann::ordered_json::array();
+  for (std::size_t r = 0; r < ranks.size(); ++r) {
+    const RankReport& k = ranks[r];
+    per_rank.push_back(
+      { { "rank", r },
+        { "bytes_read", k.bytes_read },
+        { "bytes_sent", k.bytes_sent },
+        { "bytes_sent_a_point", points ? k.bytes_sent / double(points) : 0.0 },
+        { "seconds", k.seconds },
+        { "exchange_share", k.seconds > 0 ? k.exchange_seconds / k.seconds : 0.0 } });
+  }
+  return { { "ranks", ranks.size() }, { "per_rank", per_rank } };
+}
+
 /** The largest side of the box of `source`'s finite points (0 for none): one more pass. */
 double
 extentOf(pcl_ribbons::PointSource& source)
@@ -504,7 +549,7 @@ runTiled(const Request& q, OutputFiles& files)
   Made m;
   Progress progress(q.quiet, q.verbose);
   const PipelineOptions& po = q.shared.pipeline;
-  checkInput(q.input);
+  const HeaderFacts facts = checkInput(q.input);
   std::unique_ptr<pcl_ribbons::PointSource> file_source;
   LoadedCloud whole; // ASCII files are loaded whole
   file_source = openSource(q, whole, progress, m.t);
@@ -530,6 +575,8 @@ runTiled(const Request& q, OutputFiles& files)
     computeAndWrite(q, files, source, p, inputSensor(q, whole), drawn, m);
   if (!shown.empty())
     progress.done();
+  const std::vector<RankReport> ranks =
+    rankReports(q, double(source.rowsRead()) * double(facts.point_bytes), seconds(t_start));
   if (!q.writes())
     return m; // rank 0 writes and reports
   if (r.valid == 0)
@@ -556,6 +603,8 @@ runTiled(const Request& q, OutputFiles& files)
       j["camera"]["chosen"] = m.camera.camera;
       j["camera"]["why"] = m.camera.why;
     }
+    if (!ranks.empty())
+      j["mpi"] = mpiJson(ranks, r.points);
     j["timings_s"] = timingsJson(m.t, seconds(t0), seconds(t_start));
     pcl_ribbons::writeFileAtomically(files.temporaryFor(q.out.stats), j.dump(2) + "\n");
   }

@@ -21,6 +21,7 @@ mpirun=(mpirun --allow-run-as-root --oversubscribe -np 2)
 "${mpirun[@]}" "$mpi_tool" cloud.pcd --tile-size 0.04 -o mpi.ply --stats mpi.json -q
 cmp one.ply mpi.ply
 grep -q '"tiles"' mpi.json
+/usr/bin/env python3 -c "import json,sys; m=json.load(open(\"mpi.json\"))[\"mpi\"]; r=m[\"per_rank\"]; sys.exit(0 if m[\"ranks\"]==2 and len(r)==2 and all(x[\"bytes_read\"]>0 and x[\"bytes_sent\"]>0 and 0<=x[\"exchange_share\"]<=1 for x in r) else 1)" || { echo "the stats lack a report per rank" >&2; exit 1; }
 set +e
 PCL_RIBBONS_MPI_TEST_FAIL_RANK=1 "${mpirun[@]}" "$mpi_tool" cloud.pcd --tile-size 0.04 \
   -o dead.ply -q 2>err.txt
