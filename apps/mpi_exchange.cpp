@@ -28,7 +28,7 @@ MpiExchange::allGather(const std::vector<char>& mine)
   static const char* fail = std::getenv("PCL_RIBBONS_MPI_TEST_FAIL_RANK");
   static const char* kill = std::getenv("PCL_RIBBONS_MPI_TEST_KILL_RANK");
   if ((fail && std::atoi(fail) == rank_) || (kill && std::atoi(kill) == rank_)) {
-    if (++rounds_ == 2 && kill)
+    if (++rounds_ == 2 && kill && std::atoi(kill) == rank_)
       std::raise(SIGKILL);
     if (rounds_ == 2)
       throw Failure(internal,

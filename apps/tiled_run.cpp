@@ -252,8 +252,13 @@ tiledParams(const Request& q,
 struct RibbonOutputs : pcl_ribbons::TiledRibbonWriter
 {
   std::unique_ptr<pcl_ribbons::TiledRibbonWriter> file;
-  std::unique_ptr<TiledPicture> png;        ///< the PNG, the SVG or both
-  std::string png_temporary, svg_temporary; ///< where the pictures go (empty: not asked for)
+  std::unique_ptr<TiledPicture> png; ///< the PNG, the SVG or both
+  /**
+   * Where the pictures go (empty: not asked for). Their temporaries are made at commit, after
+   * every tile: a run killed before (a rank that dies) leaves no file.
+   */
+  OutputFiles* files = nullptr;
+  std::string png_path, svg_path;
   void begin(std::uint64_t rows, std::uint64_t ribbons) override
   {
     if (file)
@@ -283,10 +288,10 @@ struct RibbonOutputs : pcl_ribbons::TiledRibbonWriter
       file->commit();
     if (png) {
       png->finish();
-      if (!png_temporary.empty())
-        pcl_ribbons::savePNG(png_temporary, png->image());
-      if (!svg_temporary.empty())
-        png->writeSvg(svg_temporary);
+      if (!png_path.empty())
+        pcl_ribbons::savePNG(files->temporaryFor(png_path), png->image());
+      if (!svg_path.empty())
+        png->writeSvg(files->temporaryFor(svg_path));
     }
   }
 };
@@ -390,10 +395,11 @@ computeAndWrite(const Request& q,
     picture.svg = !q.out.svg.empty();
     if (picture.png || picture.svg)
       writer.out.png = std::make_unique<TiledPicture>(picture);
+    writer.out.files = &files;
     if (picture.png)
-      writer.out.png_temporary = files.temporaryFor(q.out.png);
+      writer.out.png_path = q.out.png;
     if (picture.svg)
-      writer.out.svg_temporary = files.temporaryFor(q.out.svg);
+      writer.out.svg_path = q.out.svg;
     const bool vtp = endsWith(q.out.ribbons, ".vtp") || endsWith(q.out.ribbons, ".VTP");
     if (!q.out.ribbons.empty() && !vtp)
       writer.out.file = std::make_unique<TiledPlyWriter>(files, q.out.ribbons, source.origin());

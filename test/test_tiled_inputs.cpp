@@ -42,6 +42,23 @@ bunnyWithNormals(const TempDir& dir)
   return path;
 }
 
+/**
+ * The same normals each turned towards the origin (as PCL's NormalEstimation does by default):
+ * on a surface seen from around, their signs flip along the curve where it turns away.
+ */
+std::string
+bunnyWithTurnedNormals(const TempDir& dir)
+{
+  pcl::PointCloud<pcl::PointNormal> cloud;
+  pcl::io::loadPCDFile(bunnyWithNormals(dir), cloud);
+  for (auto& p : cloud)
+    if (p.getNormalVector3fMap().dot(-p.getVector3fMap()) < 0.f)
+      p.getNormalVector3fMap() *= -1.f;
+  const std::string path = dir.path("bunny_turned.pcd");
+  pcl::io::savePCDFileBinary(path, cloud);
+  return path;
+}
+
 /** The "tiles" count of a stats file (0: not a tiled run). */
 int
 tilesIn(const std::string& stats)
@@ -251,4 +268,33 @@ TEST(TiledInputs, ARadiusWithTooManyNeighboursIsRefusedInTilesAsInOnePiece)
   EXPECT_EQ(tiled.code, 8) << tiled.err;
   EXPECT_EQ(one.err, tiled.err);
   EXPECT_FALSE(exists(dir.path("b.ply")));
+}
+
+TEST(TiledInputs, TheGivenNormalsSignsAreJudgedOnceForTheWholeCloud)
+{
+  // Normals turned towards the origin on the closed bunny: one piece drops their signs. Every
+  // tile takes the cloud's verdict, so no frame of any tile is oriented, though most tiles hold
+  // no pair that flips.
+  const TempDir dir;
+  const std::string input = bunnyWithTurnedNormals(dir);
+  const std::string one = dir.path("one.json"), tiled = dir.path("tiled.json"),
+                    frames = dir.path("frames.pcd");
+  ASSERT_EQ(runCommand(tool + " " + input + " -q --stats " + one).code, 0);
+  const ToolRun r = runCommand(tool + " " + input + " -q --tile-size 0.03 --frames " + frames +
+                               " --stats " + tiled);
+  ASSERT_EQ(r.code, 0) << r.err;
+  EXPECT_GE(tilesIn(tiled), 8);
+  std::ifstream a(one), b(tiled);
+  const nlohmann::json ja = nlohmann::json::parse(a), jb = nlohmann::json::parse(b);
+  EXPECT_FALSE(ja["input_normals"]["signs_used"].get<bool>());
+  EXPECT_FALSE(jb["input_normals"]["signs_used"].get<bool>());
+  EXPECT_GT(jb["input_normals"]["opposite_pairs"].get<double>(), 0.0);
+  std::size_t framed = 0, oriented = 0;
+  for (const auto& f : framesOf(frames)) {
+    framed += f.valid;
+    oriented += f.valid && f.oriented;
+  }
+  EXPECT_GT(framed, 34000u);
+  EXPECT_EQ(oriented, 0u);
+  // Outward normals keep their signs in every tile (GivenNormalsAreTheFramesNormalsInManyTiles).
 }

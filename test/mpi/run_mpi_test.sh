@@ -36,7 +36,8 @@ grep -q "rank 1" err.txt || { echo "no error names the rank:" >&2; cat err.txt >
 mkdir tmp
 set +e
 PCL_RIBBONS_MPI_TEST_KILL_RANK=1 "${mpirun[@]}" "$mpi_tool" cloud.pcd --tile-size 0.04 \
-  -o killed.ply --frames killed.pcd --stats killed.json --temp-dir tmp -q 2>err.txt
+  -o killed.ply --frames killed.pcd --stats killed.json --svg killed.svg --temp-dir tmp -q \
+  2>err.txt
 code=$?
 set -e
 if [ "$code" -eq 0 ]; then echo "a killed rank did not fail the run" >&2; exit 1; fi

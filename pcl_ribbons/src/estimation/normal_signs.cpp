@@ -41,14 +41,25 @@ checkGivenNormalSigns(const PointRows& points,
   }
   frames.given_pairs = pairs;
   frames.given_opposite = opposite;
+  if (GivenSignCounts{ pairs, opposite, given, facing, facing_origin }.signsMeanNothing())
+    dropGivenNormalSigns(frames);
+}
+
+bool
+GivenSignCounts::signsMeanNothing() const
+{
   const double share = pairs > 0 ? static_cast<double>(opposite) / static_cast<double>(pairs) : 0.0;
   const double most = viewpoint_turned_share * static_cast<double>(given);
   const bool turned = given > 0 && (static_cast<double>(facing) >= most ||
                                     static_cast<double>(facing_origin) >= most);
-  if (share >= random_signs_share || (turned && share >= turned_opposite_share)) {
-    frames.given_signs_dropped = true;
-    std::fill(frames.oriented.begin(), frames.oriented.end(), std::uint8_t{ 0 });
-  }
+  return share >= random_signs_share || (turned && share >= turned_opposite_share);
+}
+
+void
+dropGivenNormalSigns(LocalFrames& frames)
+{
+  frames.given_signs_dropped = true;
+  std::fill(frames.oriented.begin(), frames.oriented.end(), std::uint8_t{ 0 });
 }
 
 } // namespace detail

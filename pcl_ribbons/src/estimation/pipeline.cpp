@@ -87,8 +87,12 @@ framesStage(const EstimationParams&, StageContext& c)
 void
 normalSignsStage(const EstimationParams&, StageContext& c)
 {
-  if (!c.normals.empty())
+  if (c.normals.empty())
+    return;
+  if (c.scope.given_signs_dropped < 0)
     checkGivenNormalSigns(c.rows, c.neighbours, c.scale, c.sensor_origin, c.threads, c.frames);
+  else if (c.scope.given_signs_dropped > 0)
+    dropGivenNormalSigns(c.frames);
 }
 
 /** Strays: strays lose their frames; a finished row keeps its tile's decision. */

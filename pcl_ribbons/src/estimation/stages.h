@@ -176,6 +176,17 @@ void checkGivenNormalSigns(const PointRows& points,
                            thread_count threads,
                            LocalFrames& frames);
 
+/** \brief What checkGivenNormalSigns counts, and its rule on them. */
+struct GivenSignCounts
+{
+  std::size_t pairs = 0, opposite = 0, given = 0, facing = 0, facing_origin = 0;
+  /** Whether the signs mean nothing (random, or turned towards a viewpoint on a closed surface). */
+  bool signsMeanNothing() const;
+};
+
+/** \brief The cloud's verdict given to every row: no row stays oriented (given_signs_dropped). */
+void dropGivenNormalSigns(LocalFrames& frames);
+
 /**
  * \brief A stray is at least this many times farther from its H_p's k nearest than they are from
  * theirs (the median of their H_p): a point off the surface near it, as dust, a flying pixel or a

@@ -226,6 +226,10 @@ TiledRun::sampleCloud()
     // Each sample's terrace test (DepthTerrace; `looked` 0 where it had too few neighbours).
     std::vector<detail::DepthTerrace> terrace_of(samples);
     std::vector<std::uint8_t> looked(samples, 0);
+    // The given normals' sign check (checkGivenNormalSigns) on the samples and their H_p's
+    // nearest, so that every tile takes one verdict.
+    std::size_t pairs = 0, opposite = 0, given = 0, facing = 0, facing_origin = 0;
+    const Eigen::Vector3f viewpoint = sensor_origin_;
     const auto k_h = static_cast<std::size_t>(est_.k);
     const std::size_t k_ask = std::max(ask_, k_h);
     const Eigen::Vector3d o = sensor_origin_.cast<double>(), a = sensor_axis_.cast<double>();
@@ -233,7 +237,7 @@ TiledRun::sampleCloud()
     {
       std::vector<Eigen::Vector3d> offsets;
       std::vector<double> depth;
-#pragma omp for schedule(dynamic, 64)
+#pragma omp for schedule(dynamic, 64) reduction(+ : pairs, opposite, given, facing, facing_origin)
       for (std::ptrdiff_t i = 0; i < static_cast<std::ptrdiff_t>(samples); ++i) {
         const std::size_t node = static_cast<std::size_t>(i) * stride;
         // With a radius, H_p is the mean distance to every point within it (FrameScale 0).
@@ -242,6 +246,22 @@ TiledRun::sampleCloud()
         if (found.size() < 2)
           continue;
         const std::size_t h_count = radius ? found.size() : std::min(k_h, found.size());
+        if (node_vectors_ && take_normals_) {
+          const Eigen::Vector3f n = givenNormal(node);
+          if (n.allFinite() && n.norm() > 1e-6f) {
+            const Eigen::Vector3f& p = whole_.xyz[node];
+            ++given;
+            facing += n.dot(viewpoint - p) >= 0.f ? 1 : 0;
+            facing_origin += n.dot(p) <= 0.f ? 1 : 0;
+            for (std::size_t j = 0; j < h_count; ++j) {
+              const Eigen::Vector3f m = givenNormal(found[j].second);
+              if (!m.allFinite() || !(m.norm() > 1e-6f))
+                continue;
+              ++pairs;
+              opposite += n.dot(m) < 0.f ? 1 : 0;
+            }
+          }
+        }
         double sum = 0.0;
         for (std::size_t j = 0; j < h_count; ++j)
           sum += std::sqrt(static_cast<double>(found[j].first));
@@ -269,6 +289,14 @@ TiledRun::sampleCloud()
         }
       }
     depth_steps_ = detail::depthStepsOf(std::move(steps), std::move(roughness), step_sampled);
+    if (node_vectors_ && take_normals_) {
+      const detail::GivenSignCounts signs{ pairs, opposite, given, facing, facing_origin };
+      given_signs_dropped_ = signs.signsMeanNothing() ? 1 : 0;
+      result_.estimation.normal_signs_dropped = given_signs_dropped_ == 1;
+      if (signs.pairs > 0)
+        result_.estimation.normals_opposite_share =
+          static_cast<double>(signs.opposite) / static_cast<double>(signs.pairs);
+    }
     h_p.erase(std::remove_if(h_p.begin(), h_p.end(), [](float x) { return !(x > 0.f); }),
               h_p.end());
     cloud_median_ = detail::medianOf(h_p);

@@ -155,8 +155,6 @@ struct TileHeader
   std::uint64_t two_sampled, two_layers;
   /** Core rows whose frames were estimated with their depth steps mended. */
   std::uint64_t depth_mended;
-  /** Given normals: neighbouring pairs checked, those facing opposite ways, signs dropped (0/1). */
-  std::uint64_t given_pairs, given_opposite, given_signs_dropped;
   /** The depth steps' share, step and roughness the tile's run took (the cloud's). */
   double depth_share, depth_step, depth_roughness;
 };

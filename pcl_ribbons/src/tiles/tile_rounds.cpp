@@ -59,6 +59,7 @@ TiledRun::computeTile(std::size_t ti, std::vector<char>& bytes)
   ctx.rows.finite.assign(core, 1);
   if (!one_tile_) {
     ctx.scope.core = core;
+    ctx.scope.given_signs_dropped = given_signs_dropped_;
     ctx.scope.cloud_median = cloud_median_;
     ctx.scope.cloud_depth_steps = &depth_steps_;
     ctx.search_centre = &centre_;
@@ -79,6 +80,15 @@ TiledRun::computeTile(std::size_t ti, std::vector<char>& bytes)
                        static_cast<index_t>(tile.first + static_cast<std::size_t>(c.by)) });
   ctx.neighbours = detail::NeighbourTable{};
   appendRecords(ti, ctx, halo, claims, bytes);
+}
+
+/** A node's given normal (NaN where it has none). */
+Eigen::Vector3f
+TiledRun::givenNormal(std::size_t node) const
+{
+  VectorRecord v;
+  node_vectors_->readAt(std::uint64_t(node) * sizeof(VectorRecord), &v, sizeof v);
+  return Eigen::Vector3f(v.normal[0], v.normal[1], v.normal[2]);
 }
 
 /**
@@ -153,9 +163,6 @@ TiledRun::appendRecords(std::size_t ti,
   head.depth_share = ctx.depth_steps.share;
   head.depth_step = ctx.depth_steps.step;
   head.depth_roughness = ctx.depth_steps.roughness;
-  head.given_pairs = frames.given_pairs;
-  head.given_opposite = frames.given_opposite;
-  head.given_signs_dropped = frames.given_signs_dropped;
   const std::size_t at = bytes.size();
   bytes.resize(at + sizeof head + core * sizeof(TileRecord) + claims.size() * sizeof(Claim) +
                layers.apart.size() * sizeof(float));
@@ -225,9 +232,6 @@ TiledRun::estimateTiles()
     detail::twoLayersOf(std::move(two_apart_), static_cast<std::size_t>(two_sampled_));
   result_.estimation.two_layer_share = layers.share;
   result_.estimation.two_layer_separation = layers.separation;
-  if (given_pairs_ > 0)
-    result_.estimation.normals_opposite_share =
-      static_cast<double>(given_opposite_) / static_cast<double>(given_pairs_);
 }
 
 /**
@@ -276,9 +280,6 @@ TiledRun::applyRecords(std::size_t ti, const TileHeader& head, const char* at)
   result_.estimation.depth_step = head.depth_step;
   result_.estimation.depth_step_roughness = head.depth_roughness;
   two_sampled_ += head.two_sampled;
-  given_pairs_ += head.given_pairs;
-  given_opposite_ += head.given_opposite;
-  result_.estimation.normal_signs_dropped |= head.given_signs_dropped != 0;
   const std::size_t apart_at =
     sizeof head + head.records * sizeof(TileRecord) + head.claims * sizeof(Claim);
   const std::size_t before = two_apart_.size();

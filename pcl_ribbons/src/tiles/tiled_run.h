@@ -52,6 +52,7 @@ private:
                  const std::vector<BinRecord>& recs,
                  std::size_t& next,
                  std::vector<std::uint32_t>& record_of);
+  Eigen::Vector3f givenNormal(std::size_t node) const;
   void givenVectors(const Tile& tile,
                     const std::vector<index_t>& halo,
                     detail::StageContext& ctx) const;
@@ -150,7 +151,8 @@ private:
   bool keeps_output_ = true;
   std::size_t tiles_done_ = 0;
   std::uint64_t two_sampled_ = 0;
-  std::uint64_t given_pairs_ = 0, given_opposite_ = 0; ///< given normals' sign check, summed
+  /** The given normals' signs, judged on the cloud's samples: 0 kept, 1 dropped (TileScope). */
+  int given_signs_dropped_ = 0;
   std::vector<float> two_apart_; ///< the tiles' two-layer separations, in tile order
   RibbonSet u_, v_;
   /** The final links, kept for the rows once the graph is gone: Left, Right, Up, Down. */

@@ -58,6 +58,11 @@ struct TileScope
   const DepthSteps* cloud_depth_steps = nullptr;
   /** Halo rows of finished tiles, in row order. */
   std::vector<FinishedFrame> finished;
+  /**
+   * Whether given normals' signs mean nothing, decided on samples of the whole cloud (-1:
+   * decided on these rows; 0: kept; 1: dropped): every tile takes the one verdict.
+   */
+  int given_signs_dropped = -1;
 };
 
 /** \brief The one value every stage reads and writes. */
