@@ -8,6 +8,7 @@
 #include <cmath>
 #include <cstdint>
 #include <functional>
+#include <limits>
 #include <memory>
 #include <stdexcept>
 #include <string>
@@ -403,15 +404,31 @@ pcl_ribbons::Camera fittedCamera(const pcl_ribbons::RibbonGraph& graph,
                                  float aspect,
                                  CameraChoice* choice = nullptr);
 
-/**
- * `camera` (in the graph's coordinates) as a camera file in pcl_viewer's coordinates, the
- * clipping range around the graph's valid points, for a window of `width` x `height` at `x`, `y`.
- */
 /** A camera file's view in the graph's coordinates: cameraFileOf undone. */
 pcl_ribbons::Camera cameraOfFile(const CameraFile& file, const CameraOptions& options);
 
+/** The depths along a camera's view of the points in front of its eye: the clipping range. */
+struct DepthSpan
+{
+  float near = std::numeric_limits<float>::max(), far = 0.f;
+  /** Takes point `p` (in the graph's coordinates) into the span. */
+  void add(const pcl_ribbons::Camera& camera, const Eigen::Vector3f& p);
+};
+
+/**
+ * `camera` (in the graph's coordinates) as a camera file in pcl_viewer's coordinates, the
+ * clipping range around the graph's valid points (or `span`), for a window of `width` x `height`
+ * at `x`, `y`.
+ */
 CameraFile cameraFileOf(const pcl_ribbons::Camera& camera,
                         const pcl_ribbons::RibbonGraph& graph,
+                        const CameraOptions& options,
+                        int width,
+                        int height,
+                        int x = 0,
+                        int y = 0);
+CameraFile cameraFileOf(const pcl_ribbons::Camera& camera,
+                        const DepthSpan& span,
                         const CameraOptions& options,
                         int width,
                         int height,

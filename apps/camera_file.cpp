@@ -120,10 +120,10 @@ readCameraFile(const std::string& path)
       throw bad("it has more than one line");
   const std::vector<std::string> parts = split(line, '/');
   if (parts.size() != 7)
-    throw bad("it has " + std::to_string(line.find_first_not_of(" \t\r") == std::string::npos
-                                           ? 0
-                                           : parts.size()) +
-              " parts separated by '/', not 7");
+    throw bad(
+      "it has " +
+      std::to_string(line.find_first_not_of(" \t\r") == std::string::npos ? 0 : parts.size()) +
+      " parts separated by '/', not 7");
   CameraFile f;
   double focal[3], eye[3], up[3], angle[1], size[2], pos[2];
   if (!numbers(parts[0], 2, f.clip))
@@ -196,9 +196,36 @@ chooseCamera(const CameraOptions& o)
   return { "fit", "unorganized cloud, VIEWPOINT identity" };
 }
 
+void
+DepthSpan::add(const pcl_ribbons::Camera& camera, const Eigen::Vector3f& p)
+{
+  const Eigen::Vector3f dir = (camera.focal - camera.eye).normalized();
+  const float d = (p - camera.eye).dot(dir);
+  if (d > 0.f) {
+    near = std::min(near, d);
+    far = std::max(far, d);
+  }
+}
+
 CameraFile
 cameraFileOf(const pcl_ribbons::Camera& camera,
              const pcl_ribbons::RibbonGraph& graph,
+             const CameraOptions& o,
+             int width,
+             int height,
+             int x,
+             int y)
+{
+  DepthSpan span;
+  for (std::size_t i = 0; i < graph.size(); ++i)
+    if (graph.valid[i])
+      span.add(camera, graph.xyz[i]);
+  return cameraFileOf(camera, span, o, width, height, x, y);
+}
+
+CameraFile
+cameraFileOf(const pcl_ribbons::Camera& camera,
+             const DepthSpan& span,
              const CameraOptions& o,
              int width,
              int height,
@@ -223,20 +250,9 @@ cameraFileOf(const pcl_ribbons::Camera& camera,
   f.x = x;
   f.y = y;
   // The clipping range around the points in front of the eye (rigid moves keep depths).
-  const Eigen::Vector3f dir = (camera.focal - camera.eye).normalized();
-  float near = std::numeric_limits<float>::max(), far = 0.f;
-  for (std::size_t i = 0; i < graph.size(); ++i) {
-    if (!graph.valid[i])
-      continue;
-    const float d = (graph.xyz[i] - camera.eye).dot(dir);
-    if (d > 0.f) {
-      near = std::min(near, d);
-      far = std::max(far, d);
-    }
-  }
-  if (far > 0.f) {
-    f.clip[1] = 1.1 * far;
-    f.clip[0] = std::max(0.9 * near, 1e-3 * f.clip[1]);
+  if (span.far > 0.f) {
+    f.clip[1] = 1.1 * span.far;
+    f.clip[0] = std::max(0.9 * span.near, 1e-3 * f.clip[1]);
   }
   return f;
 }

@@ -348,4 +348,17 @@ TiledPicture::cameraChoice() const
   return impl_->choice;
 }
 
+DepthSpan
+TiledPicture::depthSpan() const
+{
+  const Impl& m = *impl_;
+  DepthSpan span;
+  for (std::uint64_t r = 0; r < m.rows && m.map; ++r) {
+    const pcl_ribbons::FrameRow& f = m.map[r];
+    if (f.valid)
+      span.add(m.camera, Eigen::Vector3f(f.x, f.y, f.z));
+  }
+  return span;
+}
+
 } // namespace ribbons_app

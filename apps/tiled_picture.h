@@ -60,6 +60,8 @@ public:
   const pcl_ribbons::Camera& camera() const;
   /** Which camera that is, and why (the tool's first line). */
   const CameraChoice& cameraChoice() const;
+  /** After finish: the depths of the valid rows along the camera's view (for --save-camera). */
+  DepthSpan depthSpan() const;
 
 private:
   struct Impl;

@@ -259,6 +259,9 @@ struct RibbonOutputs : pcl_ribbons::TiledRibbonWriter
    */
   OutputFiles* files = nullptr;
   std::string png_path, svg_path;
+  std::string camera_path;      ///< --save-camera (empty: not asked for)
+  CameraOptions camera_options; ///< the picture's, for the camera file's coordinates
+  int width = 0, height = 0;
   void begin(std::uint64_t rows, std::uint64_t ribbons) override
   {
     if (file)
@@ -292,6 +295,11 @@ struct RibbonOutputs : pcl_ribbons::TiledRibbonWriter
         pcl_ribbons::savePNG(files->temporaryFor(png_path), png->image());
       if (!svg_path.empty())
         png->writeSvg(files->temporaryFor(svg_path));
+      if (!camera_path.empty())
+        pcl_ribbons::writeFileAtomically(
+          files->temporaryFor(camera_path),
+          cameraFileText(
+            cameraFileOf(png->camera(), png->depthSpan(), camera_options, width, height)));
     }
   }
 };
@@ -400,6 +408,10 @@ computeAndWrite(const Request& q,
       writer.out.png_path = q.out.png;
     if (picture.svg)
       writer.out.svg_path = q.out.svg;
+    writer.out.camera_path = q.shared.save_camera;
+    writer.out.camera_options = picture.camera;
+    writer.out.width = q.width;
+    writer.out.height = q.height;
     const bool vtp = endsWith(q.out.ribbons, ".vtp") || endsWith(q.out.ribbons, ".VTP");
     if (!q.out.ribbons.empty() && !vtp)
       writer.out.file = std::make_unique<TiledPlyWriter>(files, q.out.ribbons, source.origin());
@@ -623,9 +635,7 @@ const char*
 notFromTiles(const Request& q)
 {
   const PipelineOptions& po = q.shared.pipeline;
-  return !q.shared.save_camera.empty() ? "--save-camera"
-         : po.remove_outliers > 0.0    ? "--remove-outliers"
-                                       : nullptr;
+  return po.remove_outliers > 0.0 ? "--remove-outliers" : nullptr;
 }
 
 double

@@ -814,10 +814,10 @@ TEST(PcdToRibbons, ARunAskingForWhatTilesCannotMakeStaysInOnePiece)
 {
   const TempDir dir;
   nlohmann::json j;
-  const std::string said = toolReport(test_clouds::dataPath("bun_zipper.ply") +
-                                        " --memory 0.01 --svg " + dir.path("p.svg") +
-                                        " --save-camera " + dir.path("c.cam"),
-                                      j);
+  const std::string said =
+    toolReport(test_clouds::dataPath("bun_zipper.ply") + " --memory 0.01 --svg " +
+                 dir.path("p.svg") + " --remove-outliers 2",
+               j);
   EXPECT_EQ(said.find("in tiles"), std::string::npos) << said;
   EXPECT_FALSE(j.contains("tiles"));
 }
@@ -925,17 +925,15 @@ TEST(PcdToRibbons, TiledRunRefusesWhatNeedsTheWholeCloud)
 {
   const TempDir dir;
   const std::string input = test_clouds::dataPath("bun_zipper.ply");
-  const std::string svg = dir.path("tiled.svg"), ply = dir.path("tiled_bad.ply"),
-                    camera = dir.path("camera.cam");
-  for (const std::string& extra : { " --svg " + svg + " --save-camera " + camera,
-                                    " --remove-outliers 2 -o " + ply }) {
+  const std::string svg = dir.path("tiled.svg"), ply = dir.path("tiled_bad.ply");
+  for (const std::string& extra :
+       { " --svg " + svg + " --remove-outliers 2", " --remove-outliers 2 -o " + ply }) {
     const ToolRun r = tool(input + " --tile-size 0.05" + extra);
     EXPECT_EQ(r.code, 2) << extra << ": " << r.err;
     EXPECT_NE(r.err.find("tile"), std::string::npos) << r.err;
   }
   EXPECT_FALSE(exists(svg));
   EXPECT_FALSE(exists(ply));
-  EXPECT_FALSE(exists(camera));
 }
 
 namespace {

@@ -111,9 +111,9 @@ TEST(TiledPictures, AFullDiskLeavesNoPictureAndNothingInTheTemporaryDirectory)
   const std::string input = test_clouds::dataPath("bun_zipper.ply");
   const std::string png = dir.path("p.png");
   for (const char* limit : { "1", "600", "3000" }) { // the bins, the frames kept, the picture
-    const ToolRun r = runCommand("trap '' XFSZ; ulimit -f " + std::string(limit) + "; " + tool +
-                                 " " + input + " -q --tile-size 0.05 --temp-dir " + dir.dir() +
-                                 " --png " + png);
+    const ToolRun r =
+      runCommand("trap '' XFSZ; ulimit -f " + std::string(limit) + "; " + tool + " " + input +
+                 " -q --tile-size 0.05 --temp-dir " + dir.dir() + " --png " + png);
     EXPECT_EQ(r.code, 10) << limit << ": " << r.err;
     EXPECT_EQ(std::count(r.err.begin(), r.err.end(), '\n'), 1) << r.err;
     EXPECT_FALSE(exists(png));
@@ -128,10 +128,37 @@ TEST(TiledPictures, ThePictureDoesNotDependOnTheThreads)
   const TempDir dir;
   const std::string input = test_clouds::dataPath("bun_zipper.ply");
   for (const char* threads : { "1", "2" }) {
-    const ToolRun r = runCommand(tool + " " + input + " -q --tile-size 0.03 --memory 0.01 --png " +
-                                 dir.path(std::string("t") + threads + ".png") + " --threads " +
-                                 threads);
+    const ToolRun r =
+      runCommand(tool + " " + input + " -q --tile-size 0.03 --memory 0.01 --png " +
+                 dir.path(std::string("t") + threads + ".png") + " --threads " + threads);
     ASSERT_EQ(r.code, 0) << r.err;
   }
   EXPECT_EQ(read(dir.path("t1.png")), read(dir.path("t2.png")));
+}
+
+TEST(TiledPictures, TheSavedCameraIsTheOnePiecesAndRedrawsThePicture)
+{
+  // --save-camera from tiles: the camera the picture was drawn with, its clipping range over
+  // every valid row. One tile: the one piece's file, byte for byte. Many tiles: drawn again
+  // with --camera-file, the same picture.
+  if (!pcl_ribbons::displayAvailable())
+    GTEST_SKIP() << "no display";
+  const TempDir dir;
+  const std::string input = test_clouds::dataPath("bun_zipper.ply");
+  ToolRun r = runCommand(tool + " " + input + " -q --png " + dir.path("one.png") +
+                         " --save-camera " + dir.path("one.cam"));
+  ASSERT_EQ(r.code, 0) << r.err;
+  r = runCommand(tool + " " + input + " -q --tile-size 10 --svg " + dir.path("tile.svg") +
+                 " --save-camera " + dir.path("tile.cam"));
+  ASSERT_EQ(r.code, 0) << r.err;
+  EXPECT_EQ(read(dir.path("one.cam")), read(dir.path("tile.cam")));
+  const std::string tiles = " -q --tile-size 0.03 --azimuth 40 --png ";
+  r = runCommand(tool + " " + input + tiles + dir.path("a.png") + " --save-camera " +
+                 dir.path("a.cam"));
+  ASSERT_EQ(r.code, 0) << r.err;
+  r = runCommand(tool + " " + input + " -q --tile-size 0.03 --png " + dir.path("b.png") +
+                 " --camera-file " + dir.path("a.cam"));
+  ASSERT_EQ(r.code, 0) << r.err;
+  EXPECT_FALSE(read(dir.path("a.cam")).empty());
+  EXPECT_EQ(read(dir.path("a.png")), read(dir.path("b.png")));
 }
