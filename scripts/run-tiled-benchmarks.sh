@@ -3,8 +3,8 @@
 # of `pcd_to_ribbons -o out.ply --stats s.json`, in one piece, tiled in one process, and over MPI
 # on 1 and 2 ranks, for clouds of the given sizes (default 1M 10M 20M; generated once in
 # $CLOUDS, default /tmp/pcl_ribbons_clouds). Tiled runs get --memory of 120 bytes a point
-# (--tile-size 0). With a DISPLAY (xvfb-run -a), also one piece and tiled with --png. Run after a
-# Release build in build/.
+# (--tile-size 0); tiled also with -o .vtp, --lod 1 and --svg. With a DISPLAY (xvfb-run -a), also
+# one piece and tiled with --png. Run after a Release build in build/.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 sizes=("$@")
@@ -40,6 +40,10 @@ for n in "${sizes[@]}"; do
   }
   report "one piece" "$(measure bash -c "timed $tool $cloud -o $out/a.ply --stats $out/a.json -q")"
   report "tiled" "$(measure bash -c "timed $tool $cloud --tile-size 0 --memory $memory -o $out/b.ply --stats $out/b.json -q")"
+  # What tiles write beside the PLY: the VTP, the level of detail, the SVG.
+  report "tiled, .vtp" "$(measure bash -c "timed $tool $cloud --tile-size 0 --memory $memory -o $out/e.vtp -q")"
+  report "tiled, --lod 1" "$(measure bash -c "timed $tool $cloud --tile-size 0 --memory $memory -o $out/f.ply --lod 1 -q")"
+  report "tiled, --svg" "$(measure bash -c "timed $tool $cloud --tile-size 0 --memory $memory -o $out/g.ply --svg $out/g.svg -q")"
   if [ -n "${DISPLAY:-}" ]; then
     report "one piece, --png" "$(measure bash -c "timed $tool $cloud -o $out/a.ply --png $out/a.png -q")"
     report "tiled, --png" "$(measure bash -c "timed $tool $cloud --tile-size 0 --memory $memory -o $out/d.ply --png $out/d.png -q")"
