@@ -400,6 +400,13 @@ computeAndWrite(const Request& q,
     if (writer.lod) {
       m.lod_points = writer.lod->coarsePoints();
       m.t.decimation = writer.lod->seconds();
+      // One piece's figures after --lod are the coarse ribbons', on clouds of their own.
+      m.figures.has_u = p.want_u;
+      m.figures.has_v = p.want_v;
+      if (p.want_u)
+        m.figures.u = writer.lod->statistics(pcl_ribbons::RibbonDirection::u);
+      if (p.want_v)
+        m.figures.v = writer.lod->statistics(pcl_ribbons::RibbonDirection::v);
     }
     return r;
   }
@@ -422,6 +429,8 @@ takeResult(const pcl_ribbons::TiledResult& r, const Eigen::Vector3d& origin, Mad
   m.duplicates = r.duplicates;
   m.cautions = r.estimation;
   m.threads_used = r.estimation.threads_used;
+  if (m.lod_points > 0)
+    return; // the figures are the level of detail's (computeAndWrite)
   RibbonFigures& f = m.figures;
   f.has_u = r.has_u;
   f.has_v = r.has_v;

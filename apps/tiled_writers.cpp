@@ -395,6 +395,14 @@ struct TiledLevelOfDetail::Impl
   std::vector<pcl_ribbons::RibbonDirection> directions; ///< theirs
   double seconds = 0.0;
 
+  /** computeRibbonStatistics' sums over one set's coarse ribbons, batch after batch. */
+  struct Sums
+  {
+    std::size_t ribbons = 0, points = 0, singletons = 0, turns = 0;
+    double sum_sq = 0.0, turning = 0.0;
+    std::vector<float> steps;
+  } sums[2];
+
   // The batch: ribbons of one set back to back.
   std::vector<pcl_ribbons::index_t> pending;
   std::vector<std::size_t> offsets{ 0 };
@@ -486,9 +494,29 @@ TiledLevelOfDetail::Impl::decimateBatch()
   }
   coarse_file->append(block.data(), block.size() * sizeof(pcl_ribbons::FrameRow));
   coarse += c.size();
+  Sums& t = sums[direction == pcl_ribbons::RibbonDirection::u ? 0 : 1];
   for (std::size_t k = 0; k < level.ribbons.size(); ++k) {
-    lengths.push_back(static_cast<std::uint32_t>(level.ribbons[k].size()));
+    const pcl_ribbons::RibbonView rib = level.ribbons[k];
+    lengths.push_back(static_cast<std::uint32_t>(rib.size()));
     directions.push_back(direction);
+    // As computeRibbonStatistics (ribbon_statistics.cpp) sums them.
+    ++t.ribbons;
+    t.points += rib.size();
+    t.sum_sq += static_cast<double>(rib.size()) * static_cast<double>(rib.size());
+    t.singletons += rib.size() == 1;
+    for (std::size_t i = 0; i + 1 < rib.size(); ++i) {
+      const Eigen::Vector3f d = c.xyz[rib[i + 1]] - c.xyz[rib[i]];
+      if (c.scale[rib[i]] > 0.f)
+        t.steps.push_back(d.norm() / c.scale[rib[i]]);
+      if (i + 2 < rib.size()) {
+        const Eigen::Vector3f e = c.xyz[rib[i + 2]] - c.xyz[rib[i + 1]];
+        const double cos = d.dot(e) / (static_cast<double>(d.norm()) * e.norm());
+        if (std::isfinite(cos)) {
+          t.turning += std::acos(std::max(-1.0, std::min(1.0, cos)));
+          ++t.turns;
+        }
+      }
+    }
   }
   pending.clear();
   offsets.assign(1, 0);
@@ -580,6 +608,33 @@ double
 TiledLevelOfDetail::seconds() const
 {
   return impl_->seconds;
+}
+
+pcl_ribbons::RibbonStatistics
+TiledLevelOfDetail::statistics(pcl_ribbons::RibbonDirection direction) const
+{
+  Impl::Sums& t = impl_->sums[direction == pcl_ribbons::RibbonDirection::u ? 0 : 1];
+  pcl_ribbons::RibbonStatistics s;
+  s.ribbons = t.ribbons;
+  s.points = t.points;
+  if (s.ribbons > 0) {
+    s.mean_length = static_cast<double>(s.points) / static_cast<double>(s.ribbons);
+    s.weighted_mean_length = t.sum_sq / static_cast<double>(s.points);
+    s.singleton_fraction = static_cast<double>(t.singletons) / static_cast<double>(s.points);
+  }
+  const auto quantile = [&t](double q) { // ribbon_statistics.cpp's
+    if (t.steps.empty())
+      return 0.0;
+    const auto k = static_cast<std::size_t>(q * static_cast<double>(t.steps.size() - 1) + 0.5);
+    std::nth_element(
+      t.steps.begin(), t.steps.begin() + static_cast<std::ptrdiff_t>(k), t.steps.end());
+    return static_cast<double>(t.steps[k]);
+  };
+  s.step_over_h_median = quantile(0.5);
+  s.step_over_h_p95 = quantile(0.95);
+  s.turning_angle_deg_mean =
+    t.turns > 0 ? t.turning / static_cast<double>(t.turns) * 180.0 / M_PI : 0.0;
+  return s;
 }
 
 } // namespace ribbons_app

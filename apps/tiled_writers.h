@@ -12,6 +12,7 @@
 #include <Eigen/Core>
 
 #include <pcl_ribbons/files.h>
+#include <pcl_ribbons/ribbon_statistics.h>
 #include <pcl_ribbons/tiled_ribbons.h>
 
 #include "output_files.h"
@@ -121,6 +122,11 @@ public:
   std::uint64_t coarsePoints() const;
   /** Seconds spent decimating (the batches' reverse subdivision). */
   double seconds() const;
+  /**
+   * computeRibbonStatistics of the coarse ribbons of one set, as one piece's figures after --lod
+   * (the same sums in the same order; the steps over H_p are kept, 4 bytes a coarse step).
+   */
+  pcl_ribbons::RibbonStatistics statistics(pcl_ribbons::RibbonDirection direction) const;
 
 private:
   struct Impl;

@@ -306,11 +306,23 @@ TEST(TiledOutputs, LodOfOneTileWritesTheOnePiecesBytes)
   const std::string input = bunnyCloud(dir, 200000);
   for (const char* levels : { "1", "2" }) {
     const std::string lod = std::string(" --lod ") + levels;
-    run(input, "-o " + dir.path("one.ply") + lod);
-    run(input, "-o " + dir.path("tile.ply") + lod + " --tile-size 10 --memory 0.05");
+    run(input, "-o " + dir.path("one.ply") + lod + " --stats " + dir.path("one.json"));
+    run(input,
+        "-o " + dir.path("tile.ply") + lod + " --tile-size 10 --memory 0.05 --stats " +
+          dir.path("tile.json"));
     const std::string one = read(dir.path("one.ply"));
     EXPECT_FALSE(one.empty());
     EXPECT_TRUE(one == read(dir.path("tile.ply"))) << "--lod " << levels;
+    // The statistics are the coarse ribbons', as one piece's.
+    const auto set = [](const std::string& stats, const char* name) {
+      const std::size_t at = stats.find(std::string("\"") + name + "\": {");
+      return at == std::string::npos ? std::string() : stats.substr(at, stats.find('}', at) - at);
+    };
+    const std::string a = read(dir.path("one.json")), b = read(dir.path("tile.json"));
+    for (const char* name : { "u", "v" }) {
+      EXPECT_FALSE(set(a, name).empty()) << name;
+      EXPECT_EQ(set(a, name), set(b, name)) << name;
+    }
   }
 }
 
@@ -495,4 +507,19 @@ TEST(TiledOutputs, AFullDiskUnderTheWritersOwnFilesLeavesNothing)
     EXPECT_EQ(runCommand("find " + temp.dir + " " + out.dir + " -mindepth 1 | grep -q .").code, 1)
       << output << ": something stayed behind";
   }
+}
+
+TEST(TiledOutputs, TheVtpLodAndSvgDoNotDependOnTheThreads)
+{
+  const TempDir dir;
+  const std::string input = test_clouds::dataPath("bun_zipper.ply");
+  for (const char* threads : { "1", "2" }) {
+    const std::string t = threads;
+    run(input,
+        "--tile-size 0.03 --memory 0.01 --threads " + t + " --lod 1 -o " +
+          dir.path("t" + t + ".vtp") + " --svg " + dir.path("t" + t + ".svg"));
+  }
+  EXPECT_FALSE(read(dir.path("t1.vtp")).empty());
+  EXPECT_TRUE(read(dir.path("t1.vtp")) == read(dir.path("t2.vtp")));
+  EXPECT_TRUE(read(dir.path("t1.svg")) == read(dir.path("t2.svg")));
 }
