@@ -392,20 +392,20 @@ TEST(TiledOutputs, APictureAfterLodOfOneTileIsTheOnePieces)
 
 TEST(TiledOutputs, AnSvgOfOneTileIsTheOnePieces)
 {
+  // One tile, one batch: the same strokes and the same z-buffer, so the same paths in the same
+  // order; with --lod too.
   const TempDir dir;
   const std::string input = test_clouds::dataPath("bun_zipper.ply");
-  for (const char* style : { "hatching", "silhouette" }) {
-    const std::string s = std::string(" --style ") + style;
+  for (const char* extra : { "--style hatching",
+                             "--style cross",
+                             "--style silhouette",
+                             "--style shaded",
+                             "--lod 1" }) {
+    const std::string s = std::string(" ") + extra;
     run(input, "--svg " + dir.path("one.svg") + s);
     run(input, "--svg " + dir.path("tile.svg") + s + " --tile-size 10");
-    const auto [one_paths, one_length] = svgPaths(dir.path("one.svg"));
-    const auto [tile_paths, tile_length] = svgPaths(dir.path("tile.svg"));
-    EXPECT_GT(one_paths, 500u) << style;
-    // The same strokes and the same z-buffer: the same paths, perhaps in another order.
-    EXPECT_NEAR(double(tile_paths), double(one_paths), 0.002 * double(one_paths)) << style;
-    EXPECT_NEAR(tile_length, one_length, 0.002 * one_length) << style;
-    const mesh_truth::Mask a = inkOfSvg(dir.path("one.svg")), b = inkOfSvg(dir.path("tile.svg"));
-    EXPECT_GE(mesh_truth::iou(a, b, 0), 0.99) << style;
+    EXPECT_GT(svgPaths(dir.path("one.svg")).first, 500u) << extra;
+    EXPECT_TRUE(read(dir.path("one.svg")) == read(dir.path("tile.svg"))) << extra;
   }
 }
 
