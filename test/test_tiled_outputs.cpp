@@ -523,3 +523,16 @@ TEST(TiledOutputs, TheVtpLodAndSvgDoNotDependOnTheThreads)
   EXPECT_TRUE(read(dir.path("t1.vtp")) == read(dir.path("t2.vtp")));
   EXPECT_TRUE(read(dir.path("t1.svg")) == read(dir.path("t2.svg")));
 }
+
+TEST(TiledOutputs, ARunAskingForAVtpLodOrSvgBeyondItsMemoryTilesItself)
+{
+  const TempDir dir;
+  const std::string stats = dir.path("s.json");
+  run(test_clouds::dataPath("bun_zipper.ply"),
+      "--memory 0.01 --lod 1 -o " + dir.path("r.vtp") + " --svg " + dir.path("p.svg") +
+        " --stats " + stats);
+  EXPECT_NE(read(stats).find("\"automatic_tiles\": true"), std::string::npos);
+  EXPECT_GT(tilesIn(stats), 1);
+  EXPECT_GT(readVtp(dir.path("r.vtp"))->GetNumberOfLines(), 0);
+  EXPECT_GT(svgPaths(dir.path("p.svg")).first, 0u);
+}
