@@ -396,11 +396,8 @@ TEST(TiledOutputs, AnSvgOfOneTileIsTheOnePieces)
   // order; with --lod too.
   const TempDir dir;
   const std::string input = test_clouds::dataPath("bun_zipper.ply");
-  for (const char* extra : { "--style hatching",
-                             "--style cross",
-                             "--style silhouette",
-                             "--style shaded",
-                             "--lod 1" }) {
+  for (const char* extra :
+       { "--style hatching", "--style cross", "--style silhouette", "--style shaded", "--lod 1" }) {
     const std::string s = std::string(" ") + extra;
     run(input, "--svg " + dir.path("one.svg") + s);
     run(input, "--svg " + dir.path("tile.svg") + s + " --tile-size 10");
