@@ -306,11 +306,23 @@ TEST(TiledOutputs, LodOfOneTileWritesTheOnePiecesBytes)
   const std::string input = bunnyCloud(dir, 200000);
   for (const char* levels : { "1", "2" }) {
     const std::string lod = std::string(" --lod ") + levels;
-    run(input, "-o " + dir.path("one.ply") + lod);
-    run(input, "-o " + dir.path("tile.ply") + lod + " --tile-size 10 --memory 0.05");
+    run(input, "-o " + dir.path("one.ply") + lod + " --stats " + dir.path("one.json"));
+    run(input,
+        "-o " + dir.path("tile.ply") + lod + " --tile-size 10 --memory 0.05 --stats " +
+          dir.path("tile.json"));
     const std::string one = read(dir.path("one.ply"));
     EXPECT_FALSE(one.empty());
     EXPECT_TRUE(one == read(dir.path("tile.ply"))) << "--lod " << levels;
+    // The statistics are the coarse ribbons', as one piece's.
+    const auto set = [](const std::string& stats, const char* name) {
+      const std::size_t at = stats.find(std::string("\"") + name + "\": {");
+      return at == std::string::npos ? std::string() : stats.substr(at, stats.find('}', at) - at);
+    };
+    const std::string a = read(dir.path("one.json")), b = read(dir.path("tile.json"));
+    for (const char* name : { "u", "v" }) {
+      EXPECT_FALSE(set(a, name).empty()) << name;
+      EXPECT_EQ(set(a, name), set(b, name)) << name;
+    }
   }
 }
 
@@ -380,20 +392,17 @@ TEST(TiledOutputs, APictureAfterLodOfOneTileIsTheOnePieces)
 
 TEST(TiledOutputs, AnSvgOfOneTileIsTheOnePieces)
 {
+  // One tile, one batch: the same strokes and the same z-buffer, so the same paths in the same
+  // order; with --lod too.
   const TempDir dir;
   const std::string input = test_clouds::dataPath("bun_zipper.ply");
-  for (const char* style : { "hatching", "silhouette" }) {
-    const std::string s = std::string(" --style ") + style;
+  for (const char* extra :
+       { "--style hatching", "--style cross", "--style silhouette", "--style shaded", "--lod 1" }) {
+    const std::string s = std::string(" ") + extra;
     run(input, "--svg " + dir.path("one.svg") + s);
     run(input, "--svg " + dir.path("tile.svg") + s + " --tile-size 10");
-    const auto [one_paths, one_length] = svgPaths(dir.path("one.svg"));
-    const auto [tile_paths, tile_length] = svgPaths(dir.path("tile.svg"));
-    EXPECT_GT(one_paths, 500u) << style;
-    // The same strokes and the same z-buffer: the same paths, perhaps in another order.
-    EXPECT_NEAR(double(tile_paths), double(one_paths), 0.002 * double(one_paths)) << style;
-    EXPECT_NEAR(tile_length, one_length, 0.002 * one_length) << style;
-    const mesh_truth::Mask a = inkOfSvg(dir.path("one.svg")), b = inkOfSvg(dir.path("tile.svg"));
-    EXPECT_GE(mesh_truth::iou(a, b, 0), 0.99) << style;
+    EXPECT_GT(svgPaths(dir.path("one.svg")).first, 500u) << extra;
+    EXPECT_TRUE(read(dir.path("one.svg")) == read(dir.path("tile.svg"))) << extra;
   }
 }
 
@@ -495,4 +504,32 @@ TEST(TiledOutputs, AFullDiskUnderTheWritersOwnFilesLeavesNothing)
     EXPECT_EQ(runCommand("find " + temp.dir + " " + out.dir + " -mindepth 1 | grep -q .").code, 1)
       << output << ": something stayed behind";
   }
+}
+
+TEST(TiledOutputs, TheVtpLodAndSvgDoNotDependOnTheThreads)
+{
+  const TempDir dir;
+  const std::string input = test_clouds::dataPath("bun_zipper.ply");
+  for (const char* threads : { "1", "2" }) {
+    const std::string t = threads;
+    run(input,
+        "--tile-size 0.03 --memory 0.01 --threads " + t + " --lod 1 -o " +
+          dir.path("t" + t + ".vtp") + " --svg " + dir.path("t" + t + ".svg"));
+  }
+  EXPECT_FALSE(read(dir.path("t1.vtp")).empty());
+  EXPECT_TRUE(read(dir.path("t1.vtp")) == read(dir.path("t2.vtp")));
+  EXPECT_TRUE(read(dir.path("t1.svg")) == read(dir.path("t2.svg")));
+}
+
+TEST(TiledOutputs, ARunAskingForAVtpLodOrSvgBeyondItsMemoryTilesItself)
+{
+  const TempDir dir;
+  const std::string stats = dir.path("s.json");
+  run(test_clouds::dataPath("bun_zipper.ply"),
+      "--memory 0.01 --lod 1 -o " + dir.path("r.vtp") + " --svg " + dir.path("p.svg") +
+        " --stats " + stats);
+  EXPECT_NE(read(stats).find("\"automatic_tiles\": true"), std::string::npos);
+  EXPECT_GT(tilesIn(stats), 1);
+  EXPECT_GT(readVtp(dir.path("r.vtp"))->GetNumberOfLines(), 0);
+  EXPECT_GT(svgPaths(dir.path("p.svg")).first, 0u);
 }
