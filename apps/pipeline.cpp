@@ -87,7 +87,7 @@ estimateAndLink(const typename pcl::PointCloud<PointT>::Ptr& cloud,
   est.setParams(estimationParams(o, origin));
   if (directions)
     est.setInputDirections(directions);
-  pcl_ribbons::reserveFrameCloud(r.frames, cloud->size());
+  pcl_ribbons::reserveFrameCloud(r.frames, cloud->size(), o.threads);
   est.compute(r.frames);
   t.estimation = now() - t0;
   r.threads_used = est.getReport().threads_used;

@@ -42,6 +42,8 @@ struct Options
   std::string mesh = PCL_RIBBONS_BENCHMARK_MESH;
   bool quality = true;
   bool speed = true;
+  /** Only the estimation, the warm k-NN, the linking and PCL at the searched k (no drawing). */
+  bool core = false;
 };
 
 [[noreturn]] void
@@ -51,7 +53,7 @@ usage(const char* why)
     stderr,
     "ribbons_benchmark: %s\n"
     "usage: ribbons_benchmark [--points N] [--threads T] [--k K] [--wide-k W] [--seed S] "
-    "[--mesh FILE.ply] [--quality-only | --speed-only]\n",
+    "[--mesh FILE.ply] [--quality-only | --speed-only | --core-only]\n",
     why);
   std::exit(2);
 }
@@ -64,6 +66,11 @@ parse(int argc, char** argv)
     const std::string a = argv[i];
     if (a == "--quality-only" || a == "--speed-only") {
       (a == "--quality-only" ? o.speed : o.quality) = false;
+      continue;
+    }
+    if (a == "--core-only") {
+      o.quality = false;
+      o.core = true;
       continue;
     }
     if (i + 1 >= argc)
@@ -171,7 +178,8 @@ timeEstimation(const Options& opt,
   est.setParams(p);
   pcl::PointCloud<pcl_ribbons::RibbonFrame> frames;
   const auto t_ribbons = std::chrono::steady_clock::now();
-  pcl_ribbons::reserveFrameCloud(frames, cloud->size()); // as the tool does, counted in the time
+  // As the tool does, counted in the time.
+  pcl_ribbons::reserveFrameCloud(frames, cloud->size(), static_cast<unsigned>(opt.threads));
   est.compute(frames);
   const double ribbons_s = secondsSince(t_ribbons);
   const auto& t = est.getReport().timings;
@@ -183,6 +191,11 @@ timeEstimation(const Options& opt,
               rate(opt, t.alignment));
   std::printf(
     "estimation_total_s %.3f (threads used %d)\n", ribbons_s, est.getReport().threads_used);
+  for (const auto& stage : t.stages) {
+    std::string name = stage.first;
+    std::replace(name.begin(), name.end(), ' ', '_');
+    std::printf("stage_%s_s %.3f\n", name.c_str(), stage.second);
+  }
   return ribbons_s;
 }
 
@@ -216,9 +229,10 @@ timeKnn(const Options& opt, const pcl::PointCloud<pcl::PointXYZ>& cloud)
       double& b = best[method == pcl_ribbons::detail::KnnMethod::grid ? 0 : 1];
       b = std::min(b, secondsSince(t0));
       if (first.empty())
-        first = table.indices;
+        first.assign(table.indices.begin(), table.indices.end());
       else
-        same = same && first == table.indices;
+        same = same &&
+               std::equal(first.begin(), first.end(), table.indices.begin(), table.indices.end());
     }
   }
   std::printf("knn_grid_s %.3f (least of 3; %.0f points/s/thread)\n", best[0], rate(opt, best[0]));
@@ -377,7 +391,10 @@ timeDrawing(const Options& opt,
  * line counts frames, links and both sets against PCL at k.
  */
 void
-timePclNormals(const Options& opt, const pcl::PointCloud<pcl::PointXYZ>::Ptr& cloud, double ours_s)
+timePclNormals(const Options& opt,
+               const pcl::PointCloud<pcl::PointXYZ>::Ptr& cloud,
+               double ours_s,
+               bool searched_only)
 {
   const auto pclNormals = [&](int k) {
     pcl::NormalEstimationOMP<pcl::PointXYZ, pcl::Normal> ne(opt.threads);
@@ -393,6 +410,8 @@ timePclNormals(const Options& opt, const pcl::PointCloud<pcl::PointXYZ>::Ptr& cl
     const double wide_s = pclNormals(searched);
     std::printf("pcl_normal_estimation_omp_k%d_s %.3f\n", searched, wide_s);
     std::printf("ratio_vs_pcl_normals_k%d %.3f\n", searched, ours_s / wide_s);
+    if (searched_only)
+      return;
   }
   const double pcl_s = pclNormals(opt.k);
   std::printf("pcl_normal_estimation_omp_s %.3f\n", pcl_s);
@@ -420,11 +439,14 @@ main(int argc, char** argv)
   const double ribbons_s = timeEstimation(opt, cloud, est);
   timeKnn(opt, *cloud);
   const auto graph = est.getGraph();
-  timeField(opt, cloud, ribbons_s);
+  if (!opt.core)
+    timeField(opt, cloud, ribbons_s);
   std::shared_ptr<pcl_ribbons::RibbonSet> u, v;
   const double link_s = timeLinker(opt, graph, ribbons_s, u, v);
-  timeDecimation(opt, graph, v, ribbons_s);
-  timeDrawing(opt, graph, u, v, ribbons_s);
-  timePclNormals(opt, cloud, ribbons_s + link_s);
+  if (!opt.core) {
+    timeDecimation(opt, graph, v, ribbons_s);
+    timeDrawing(opt, graph, u, v, ribbons_s);
+  }
+  timePclNormals(opt, cloud, ribbons_s + link_s, opt.core);
   return 0;
 }

@@ -40,6 +40,21 @@ adviseHugePages(const void* data, std::size_t bytes) noexcept
 #endif
 }
 
+void
+touchPages(void* data, std::size_t bytes, int threads) noexcept
+{
+  if (data == nullptr || threads < 2 || bytes < large_buffer_bytes)
+    return;
+  // One byte a 4 KiB page (a 2 MiB page where the kernel gives huge pages: its first byte faults
+  // the whole page in), in blocks of pages so that each thread's faults stay together.
+  constexpr std::size_t page = 4096;
+  auto* const bytes_at = static_cast<volatile unsigned char*>(data);
+  const auto pages = static_cast<std::ptrdiff_t>((bytes + page - 1) / page);
+#pragma omp parallel for num_threads(threads) schedule(static, 512)
+  for (std::ptrdiff_t i = 0; i < pages; ++i)
+    bytes_at[static_cast<std::size_t>(i) * page] = 0;
+}
+
 } // namespace detail
 
 int

@@ -162,10 +162,13 @@ PCL_RIBBONS_EXPORT pcl::PointCloud<RibbonFrame> toFrameCloud(const RibbonGraph& 
 
 /**
  * \brief Optional, before RibbonEstimation::compute(cloud): reserves `rows` rows with transparent
- * huge pages asked for, so that the estimation's output is not first touched 4 KiB at a time
- * (docs/tuning.md). Does nothing where the capacity is there already.
+ * huge pages asked for, and touches their pages first on `threads` threads (0: every core), so
+ * that the estimation's output, which PCL's compute() sizes on one thread, is not first touched
+ * there (docs/tuning.md). Does nothing where the capacity is there already.
  */
-PCL_RIBBONS_EXPORT void reserveFrameCloud(pcl::PointCloud<RibbonFrame>& cloud, std::size_t rows);
+PCL_RIBBONS_EXPORT void reserveFrameCloud(pcl::PointCloud<RibbonFrame>& cloud,
+                                          std::size_t rows,
+                                          thread_count threads = 0);
 
 namespace detail {
 /** \brief Internal: writes graph.rows() rows of RibbonFrame at `out` (toFrameCloud's loop). */

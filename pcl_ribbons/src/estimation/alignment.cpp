@@ -207,7 +207,7 @@ alignFramesAndLink(const PointRows& points,
   threads = resolveThreadCount(threads);
   const std::size_t n = frames.size();
   Links links;
-  links.resize(n);
+  links.resize(n, static_cast<int>(threads));
   // Links from final frames, for all points in parallel (one-sided, then mutual).
   auto linkAll = [&]() {
     if (params.mutual_links) {

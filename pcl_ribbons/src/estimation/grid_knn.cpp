@@ -197,10 +197,10 @@ struct CellGrid
   {
     std::vector<std::uint64_t> key, sorted_key;
     std::vector<std::uint32_t> sorted_order;
-    resizeLarge(key, m);
-    resizeLarge(order, m);
-    resizeLarge(sorted_key, m);
-    resizeLarge(sorted_order, m);
+    resizeLarge(key, m, threads);
+    resizeLarge(order, m, threads);
+    resizeLarge(sorted_key, m, threads);
+    resizeLarge(sorted_order, m, threads);
 #pragma omp parallel for num_threads(threads) schedule(static)
     for (std::ptrdiff_t i = 0; i < static_cast<std::ptrdiff_t>(m); ++i) {
       const float* p = xyz + 3 * i;
@@ -237,9 +237,9 @@ struct CellGrid
     cell_start.push_back(static_cast<std::uint32_t>(m));
     std::vector<std::uint64_t>().swap(key);
     cells = cell_key.size();
-    resizeLarge(px, m);
-    resizeLarge(py, m);
-    resizeLarge(pz, m);
+    resizeLarge(px, m, threads);
+    resizeLarge(py, m, threads);
+    resizeLarge(pz, m, threads);
 #pragma omp parallel for num_threads(threads) schedule(static)
     for (std::ptrdiff_t i = 0; i < static_cast<std::ptrdiff_t>(m); ++i) {
       const float* p = xyz + 3 * static_cast<std::size_t>(order[i]);

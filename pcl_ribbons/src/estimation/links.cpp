@@ -37,16 +37,15 @@ usePortableLinkLoops(bool portable)
 }
 
 void
-Links::resize(std::size_t n)
+Links::resize(std::size_t n, int threads)
 {
-  resizeLarge(left, n);
-  resizeLarge(right, n);
-  resizeLarge(up, n);
-  resizeLarge(down, n);
-  std::iota(left.begin(), left.end(), 0);
-  std::iota(right.begin(), right.end(), 0);
-  std::iota(up.begin(), up.end(), 0);
-  std::iota(down.begin(), down.end(), 0);
+  for (std::vector<index_t>* slot : { &left, &right, &up, &down }) {
+    resizeLarge(*slot, n, threads);
+    index_t* const at = slot->data();
+#pragma omp parallel for num_threads(threads) schedule(static)
+    for (std::ptrdiff_t r = 0; r < static_cast<std::ptrdiff_t>(n); ++r)
+      at[r] = static_cast<index_t>(r);
+  }
 }
 
 namespace {
@@ -226,11 +225,11 @@ struct LinkRow
   float pairs[6];
 };
 
-/** The rows of forEachMutualCandidateSse. */
-std::vector<LinkRow>
+/** The rows of forEachMutualCandidateSse (not zeroed: the parallel loop writes every one). */
+UninitialisedVector<LinkRow>
 linkRows(const ArraysView& view, thread_count threads)
 {
-  std::vector<LinkRow> rows;
+  UninitialisedVector<LinkRow> rows;
   resizeLarge(rows, view.points.size());
   const float nan = std::numeric_limits<float>::quiet_NaN();
 #pragma omp parallel for num_threads(threads) schedule(static, 4096)
@@ -282,7 +281,7 @@ constexpr SideTable side_table{};
 template<typename Take>
 void
 forEachMutualCandidateSse(std::size_t p,
-                          const std::vector<LinkRow>& rows,
+                          const UninitialisedVector<LinkRow>& rows,
                           const NeighbourTable& neighbours,
                           const LinkParams& params,
                           float scale,
@@ -334,7 +333,7 @@ forEachMutualCandidateSse(std::size_t p,
  */
 void
 oneSidedLinksSse(std::size_t p,
-                 const std::vector<LinkRow>& rows,
+                 const UninitialisedVector<LinkRow>& rows,
                  const NeighbourTable& neighbours,
                  const LocalFrames& frames,
                  const LinkParams& params,
@@ -504,8 +503,8 @@ struct MutualMatching
     , view{ points, frames_in }
     , slot{ &links.right, &links.left, &links.up, &links.down }
   {
-    resizeLarge(offsets, per_point * n);
-    assignLarge(counts, 4 * n, 0);
+    resizeLarge(offsets, per_point * n); // not zeroed: a side's first `count` only are read
+    assignLarge(counts, 4 * n, std::uint8_t{ 0 }, static_cast<int>(threads));
 #if defined(__SSE2__)
     sse = !portable_link_loops.load();
     if (sse)
@@ -522,11 +521,11 @@ struct MutualMatching
   const LinkParams& params;
   std::size_t n;
   ArraysView view;
-  std::vector<std::uint8_t> offsets; // per point and side, the kept candidates' row offsets
-  std::vector<std::uint8_t> counts;  // per point and side: count, bit 7 set where truncated
+  UninitialisedVector<std::uint8_t> offsets; // per point and side, the kept candidates' offsets
+  std::vector<std::uint8_t> counts;          // per point and side: count, bit 7 set where truncated
 #if defined(__SSE2__)
   bool sse = false;
-  std::vector<LinkRow> link_rows;
+  UninitialisedVector<LinkRow> link_rows;
 #endif
   std::vector<index_t>* slot[4];
   std::vector<std::uint8_t> matched;

@@ -23,19 +23,19 @@ LocalFrames::linearRows() const
 }
 
 void
-LocalFrames::resize(std::size_t n)
+LocalFrames::resize(std::size_t n, int threads)
 {
-  assignLarge(alpha1, n, Eigen::Vector3f::Zero());
-  assignLarge(alpha2, n, Eigen::Vector3f::Zero());
-  assignLarge(alpha3, n, Eigen::Vector3f::Zero());
-  assignLarge(scale, n, 0.f);
-  assignLarge(curvature, n, 0.f);
-  assignLarge(k1, n, std::numeric_limits<float>::quiet_NaN());
-  assignLarge(k2, n, std::numeric_limits<float>::quiet_NaN());
-  assignLarge(valid, n, 0);
-  assignLarge(oriented, n, 0);
-  assignLarge(linear, n, 0);
-  assignLarge(stray, n, 0);
+  assignLarge(alpha1, n, Eigen::Vector3f::Zero(), threads);
+  assignLarge(alpha2, n, Eigen::Vector3f::Zero(), threads);
+  assignLarge(alpha3, n, Eigen::Vector3f::Zero(), threads);
+  assignLarge(scale, n, 0.f, threads);
+  assignLarge(curvature, n, 0.f, threads);
+  assignLarge(k1, n, std::numeric_limits<float>::quiet_NaN(), threads);
+  assignLarge(k2, n, std::numeric_limits<float>::quiet_NaN(), threads);
+  assignLarge(valid, n, std::uint8_t{ 0 }, threads);
+  assignLarge(oriented, n, std::uint8_t{ 0 }, threads);
+  assignLarge(linear, n, std::uint8_t{ 0 }, threads);
+  assignLarge(stray, n, std::uint8_t{ 0 }, threads);
   given_pairs = given_opposite = 0;
   given_signs_dropped = false;
   field = false;
@@ -301,7 +301,7 @@ estimateLocalFrames(const PointRows& points,
   threads = resolveThreadCount(threads);
   const std::size_t n = points.size();
   LocalFrames out;
-  out.resize(n);
+  out.resize(n, static_cast<int>(threads));
 #pragma omp parallel for num_threads(threads) schedule(static, 256)
   for (std::ptrdiff_t r = 0; r < static_cast<std::ptrdiff_t>(n); ++r) {
     if (estimateOneFrame(r, points, neighbours, normals, scale, out))

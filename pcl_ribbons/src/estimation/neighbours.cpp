@@ -133,12 +133,13 @@ struct TableRows : KnnRowSink
 {
   TableRows(NeighbourTable& table_in,
             const std::vector<index_t>& data_to_row_in,
-            std::size_t keep_in)
+            std::size_t keep_in,
+            int threads)
     : table(table_in)
     , data_to_row(data_to_row_in)
     , keep(keep_in)
-    , found(data_to_row_in.size())
   {
+    assignLarge(found, data_to_row_in.size(), 0u, threads);
   }
 
   NeighbourTable& table;
@@ -173,11 +174,13 @@ struct TableRows : KnnRowSink
 void
 centredCopy(const PointRows& points,
             const NeighbourQuery& query,
+            int threads,
             std::vector<index_t>& data_to_row,
             std::vector<float>& data)
 {
   const std::size_t n = points.size();
   reserveLarge(data_to_row, n);
+  touchPages(data_to_row.data(), data_to_row.capacity() * sizeof(index_t), threads);
   Eigen::Vector3f lo = Eigen::Vector3f::Constant(std::numeric_limits<float>::max());
   Eigen::Vector3f hi = -lo;
   for (std::size_t r = 0; r < n; ++r)
@@ -190,7 +193,7 @@ centredCopy(const PointRows& points,
   if (m < 2)
     return;
   const Eigen::Vector3f centre = query.centre ? *query.centre : Eigen::Vector3f(0.5f * (lo + hi));
-  resizeLarge(data, 3 * m);
+  resizeLarge(data, 3 * m, threads);
   for (std::size_t i = 0; i < m; ++i) {
     const Eigen::Vector3f q = points.xyz[data_to_row[i]] - centre;
     data[3 * i] = q.x();
@@ -340,7 +343,7 @@ nearestRows(const NeighbourQuery& query,
   const std::size_t ask = keep + 1;
   resizeLarge(table.indices, m * keep);
   resizeLarge(table.sqr_distances, m * keep);
-  TableRows rows(table, data_to_row, keep);
+  TableRows rows(table, data_to_row, keep, threads);
   std::vector<HardRow> hard;
   const bool gridded =
     query.method == KnnMethod::grid && gridNearest(data.data(), m, ask, threads, rows, hard);
@@ -404,11 +407,12 @@ searchNeighbours(const PointRows& points, const NeighbourQuery& query, thread_co
   threads = resolveThreadCount(threads);
   const std::size_t n = points.size();
   NeighbourTable table;
-  assignLarge(table.offsets, n + 1, 0);
+  const int nt = static_cast<int>(threads);
+  assignLarge(table.offsets, n + 1, std::size_t{ 0 }, nt);
   // The tree and the queries share one centred copy of the finite rows, in row order.
   std::vector<index_t> data_to_row;
   std::vector<float> data;
-  centredCopy(points, query, data_to_row, data);
+  centredCopy(points, query, nt, data_to_row, data);
   if (data_to_row.size() < 2)
     return table;
   if (query.k > 0)

@@ -22,7 +22,7 @@ spatialOrderStage(const EstimationParams&, StageContext& c)
 {
   if (c.ordered)
     return;
-  c.order = spatialOrder(c.input, &c.duplicates, &c.rows.xyz);
+  c.order = spatialOrder(c.input, &c.duplicates, &c.rows.xyz, c.threads);
   c.rows.finite.assign(c.order.size(), 1);
   if (!c.input_normals.empty()) {
     c.normals.resize(c.order.size());

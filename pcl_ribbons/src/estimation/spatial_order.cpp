@@ -50,7 +50,8 @@ dropDuplicates(const std::vector<std::uint32_t>& key,
 std::vector<index_t>
 spatialOrder(const PointRows& points,
              std::vector<DuplicateRow>* duplicates,
-             std::vector<Eigen::Vector3f>* xyz_in_order)
+             std::vector<Eigen::Vector3f>* xyz_in_order,
+             int threads)
 {
   if (duplicates)
     duplicates->clear();
@@ -58,6 +59,7 @@ spatialOrder(const PointRows& points,
   Eigen::Vector3f hi = -lo;
   std::vector<index_t> rows;
   reserveLarge(rows, points.size());
+  touchPages(rows.data(), rows.capacity() * sizeof(index_t), threads);
   for (std::size_t r = 0; r < points.size(); ++r) {
     if (!points.finite[r])
       continue;
@@ -72,7 +74,7 @@ spatialOrder(const PointRows& points,
   const float extent = std::max((hi - lo).maxCoeff(), std::numeric_limits<float>::min());
   const float cells = 1023.f;
   std::vector<std::uint32_t> key;
-  resizeLarge(key, rows.size());
+  resizeLarge(key, rows.size(), threads);
   for (std::size_t i = 0; i < rows.size(); ++i) {
     const Eigen::Vector3f q = (points.xyz[rows[i]] - lo) / extent * cells;
     std::uint64_t code = 0;
@@ -81,9 +83,9 @@ spatialOrder(const PointRows& points,
     key[i] = static_cast<std::uint32_t>(code);
   }
   std::vector<index_t> sorted;
-  resizeLarge(sorted, rows.size());
+  resizeLarge(sorted, rows.size(), threads);
   std::vector<std::uint32_t> sorted_key;
-  resizeLarge(sorted_key, rows.size());
+  resizeLarge(sorted_key, rows.size(), threads);
   for (int shift = 0; shift < 30; shift += 10) {
     std::size_t count[1025] = { 0 };
     for (const std::uint32_t k : key)
@@ -102,7 +104,7 @@ spatialOrder(const PointRows& points,
     // The positions in this order, gathered once (the caller's copy, where it asks for one).
     std::vector<Eigen::Vector3f> own;
     std::vector<Eigen::Vector3f>& pos = xyz_in_order ? *xyz_in_order : own;
-    resizeLarge(pos, rows.size());
+    resizeLarge(pos, rows.size(), threads);
     for (std::size_t i = 0; i < rows.size(); ++i)
       pos[i] = points.xyz[rows[i]];
     if (duplicates)

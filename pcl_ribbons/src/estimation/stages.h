@@ -106,7 +106,8 @@ firstCopies(std::size_t n, const SameKey& sameKey, const At& at, std::vector<std
  */
 std::vector<index_t> spatialOrder(const PointRows& points,
                                   std::vector<DuplicateRow>* duplicates = nullptr,
-                                  std::vector<Eigen::Vector3f>* xyz_in_order = nullptr);
+                                  std::vector<Eigen::Vector3f>* xyz_in_order = nullptr,
+                                  int threads = 1);
 
 /**
  * \brief The neighbours stage: one k-NN (or radius) pass over all finite rows.

@@ -361,16 +361,21 @@ writeFrameRows(const RibbonGraph& g, RibbonFrame* out, thread_count threads)
 } // namespace detail
 
 void
-reserveFrameCloud(pcl::PointCloud<RibbonFrame>& cloud, std::size_t rows)
+reserveFrameCloud(pcl::PointCloud<RibbonFrame>& cloud, std::size_t rows, thread_count threads)
 {
+  if (cloud.points.capacity() >= rows)
+    return;
   reserveLarge(cloud.points, rows);
+  detail::touchPages(cloud.points.data() + cloud.points.size(),
+                     (cloud.points.capacity() - cloud.points.size()) * sizeof(RibbonFrame),
+                     resolveThreadCount(threads));
 }
 
 pcl::PointCloud<RibbonFrame>
 toFrameCloud(const RibbonGraph& graph, thread_count threads)
 {
   pcl::PointCloud<RibbonFrame> cloud;
-  reserveFrameCloud(cloud, graph.rows());
+  reserveFrameCloud(cloud, graph.rows(), threads);
   cloud.resize(graph.rows());
   detail::writeFrameRows(graph, cloud.data(), threads);
   std::size_t valid = 0;

@@ -37,6 +37,16 @@ constexpr std::size_t large_buffer_bytes = std::size_t{ 4 } << 20;
 PCL_RIBBONS_EXPORT void adviseHugePages(const void* data, std::size_t bytes) noexcept;
 
 /**
+ * \brief Writes one byte in every page of [data, data + bytes) on `threads` threads at once, so
+ * that the first touch of fresh memory (the kernel's page faults, and on a virtual machine its
+ * host's first touch of memory it had not backed) is paid in parallel rather than by the serial
+ * pass that fills the buffer next (docs/benchmarks.md, "First touch"). For storage that holds no
+ * objects yet (a vector's capacity past its size); does nothing for one thread or fewer than
+ * large_buffer_bytes.
+ */
+PCL_RIBBONS_EXPORT void touchPages(void* data, std::size_t bytes, int threads) noexcept;
+
+/**
  * \brief v.reserve(n), with huge pages asked for on the part of the buffer not yet written.
  * Call it before the resize or assign that first writes the buffer.
  */
@@ -66,6 +76,29 @@ assignLarge(Vector& v, std::size_t n, const T& value)
 {
   reserveLarge(v, n);
   v.assign(n, value);
+}
+
+/**
+ * \brief assignLarge with the fresh part of the buffer first touched on `threads` threads
+ * (touchPages); the assignment itself then writes pages that are in memory already.
+ */
+template<typename Vector, typename T>
+void
+assignLarge(Vector& v, std::size_t n, const T& value, int threads)
+{
+  reserveLarge(v, n);
+  touchPages(v.data() + v.size(), (v.capacity() - v.size()) * sizeof(*v.data()), threads);
+  v.assign(n, value);
+}
+
+/** \brief resizeLarge with the fresh part of the buffer first touched on `threads` threads. */
+template<typename Vector>
+void
+resizeLarge(Vector& v, std::size_t n, int threads)
+{
+  reserveLarge(v, n);
+  touchPages(v.data() + v.size(), (v.capacity() - v.size()) * sizeof(*v.data()), threads);
+  v.resize(n);
 }
 
 /**

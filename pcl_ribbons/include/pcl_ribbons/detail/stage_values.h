@@ -20,6 +20,7 @@
 
 #include <Eigen/Core>
 
+#include <pcl_ribbons/detail/large_buffers.h>
 #include <pcl_ribbons/direction_field.h>
 #include <pcl_ribbons/link_params.h>
 #include <pcl_ribbons/ribbon_graph.h>
@@ -44,8 +45,12 @@ struct PointRows
 struct NeighbourTable
 {
   std::vector<std::size_t> offsets{ 0 };
-  std::vector<index_t> indices;
-  std::vector<float> sqr_distances;
+  /**
+   * Not zeroed when sized (UninitialisedVector): the search's threads write every entry, so the
+   * pages are first touched by the threads that fill them, in parallel.
+   */
+  UninitialisedVector<index_t> indices;
+  UninitialisedVector<float> sqr_distances;
 
   std::size_t rows() const { return offsets.size() - 1; }
   std::size_t count(std::size_t r) const { return offsets[r + 1] - offsets[r]; }
@@ -95,7 +100,8 @@ struct LocalFrames
    */
   std::vector<std::uint8_t> free_arm;
 
-  void resize(std::size_t n);
+  /** Every array sized n and reset; fresh pages first touched on `threads` threads. */
+  void resize(std::size_t n, int threads = 1);
   std::size_t size() const { return valid.size(); }
 };
 
@@ -172,7 +178,8 @@ struct Links
 {
   std::vector<index_t> left, right, up, down;
 
-  void resize(std::size_t n);
+  /** Every slot of n rows its own row (no link), on `threads` threads. */
+  void resize(std::size_t n, int threads = 1);
   std::size_t size() const { return left.size(); }
 };
 
