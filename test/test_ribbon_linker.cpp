@@ -154,6 +154,29 @@ TEST(RibbonLinker, SameSeedSameRibbonsWithOneAndTwoThreads)
   }
 }
 
+TEST(RibbonLinker, BothSetsAtOnceAreEachSetAloneOnAnyThreadCount)
+{
+  const auto bunny = test_clouds::bunnyMesh();
+  const auto graph = std::make_shared<const RibbonGraph>(graphOf<pcl::PointXYZ>(bunny.cloud));
+  const RibbonSet u1 = linkRibbons(*graph, RibbonDirection::u);
+  const RibbonSet v1 = linkRibbons(*graph, RibbonDirection::v);
+  ASSERT_GT(u1.size(), 10u);
+  for (const thread_count threads : { 1u, 2u, 3u, 0u }) {
+    RibbonLinker linker;
+    linker.setInputGraph(graph);
+    linker.setNumberOfThreads(threads);
+    RibbonSet u, v;
+    linker.compute(u, v);
+    EXPECT_EQ(u.points, u1.points) << threads;
+    EXPECT_EQ(u.offsets, u1.offsets) << threads;
+    EXPECT_EQ(v.points, v1.points) << threads;
+    EXPECT_EQ(v.offsets, v1.offsets) << threads;
+    EXPECT_EQ(u.ribbon_of, u1.ribbon_of) << threads;
+    EXPECT_EQ(v.position_of, v1.position_of) << threads;
+    EXPECT_EQ(linker.compute(RibbonDirection::v).points, v1.points) << threads;
+  }
+}
+
 TEST(RibbonLinker, BunnyRibbonQuality)
 {
   const auto bunny = test_clouds::bunnyMesh();

@@ -5,6 +5,7 @@
 #include <algorithm>
 #include <cmath>
 #include <cstring>
+#include <exception>
 #include <limits>
 #include <numeric>
 
@@ -336,14 +337,32 @@ TiledRun::linkWhole()
   report_("linking ribbons", 0.0);
   result_.has_u = params_.want_u;
   result_.has_v = params_.want_v;
-  if (params_.want_u) {
-    u_ = detail::linkRibbonsOnLinks(whole_, RibbonDirection::u, params_.linker);
-    result_.u = computeRibbonStatistics(u_, whole_);
+  // The two sets are independent (RibbonLinker::compute(u, v)): on two threads at once, each
+  // section's exception (a bad graph, memory) kept and thrown after them.
+  std::exception_ptr failed[2];
+  const auto linkOne = [&](int which) {
+    try {
+      const RibbonDirection dir = which == 0 ? RibbonDirection::u : RibbonDirection::v;
+      RibbonSet& set = which == 0 ? u_ : v_;
+      set = detail::linkRibbonsOnLinks(whole_, dir, params_.linker);
+      (which == 0 ? result_.u : result_.v) = computeRibbonStatistics(set, whole_);
+    } catch (...) {
+      failed[which] = std::current_exception();
+    }
+  };
+  const bool both = params_.want_u && params_.want_v;
+#pragma omp parallel sections num_threads(both ? std::min(threads_, 2) : 1)
+  {
+#pragma omp section
+    if (params_.want_u)
+      linkOne(0);
+#pragma omp section
+    if (params_.want_v)
+      linkOne(1);
   }
-  if (params_.want_v) {
-    v_ = detail::linkRibbonsOnLinks(whole_, RibbonDirection::v, params_.linker);
-    result_.v = computeRibbonStatistics(v_, whole_);
-  }
+  for (const std::exception_ptr& e : failed)
+    if (e)
+      std::rethrow_exception(e);
   if (params_.want_u && params_.want_v)
     result_.uv_abs_cos = meanUVAbsCos(u_, v_, whole_);
   result_.estimation.float_step = floatStepOverSpacing(whole_);
