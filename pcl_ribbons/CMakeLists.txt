@@ -28,6 +28,7 @@ add_library(pcl_ribbons
   src/strokes/runs.cpp
   src/strokes/thinning.cpp
   src/strokes/strips.cpp
+  src/strokes/contours.cpp
   src/strokes/build_strokes.cpp
   src/strokes/svg_export.cpp
   # Tiles: clouds larger than memory.

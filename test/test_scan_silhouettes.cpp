@@ -80,6 +80,7 @@ scanSilhouette(float distance)
     const std::string stem = std::string(keep) + "/kinect_" + std::to_string(distance);
     mesh_truth::savePGM(truth, stem + "_truth.pgm");
     mesh_truth::savePGM(ink, stem + "_ink.pgm");
+    std::ofstream(stem + ".pcd", std::ios::binary) << fileText(pcd);
   }
   if (ink.width != 640 || ink.height != 480)
     return {};
@@ -113,13 +114,15 @@ TEST(ScanSilhouettes, TheKinectLikeScanIsOrganizedWithNoiseAndHoles)
 TEST(ScanSilhouettes, AtSixtyCentimetresTheOutlineIsFound)
 {
   const auto s = scanSilhouette(0.6f);
-  // The floor is 0.75; this one is what the tool reaches now (docs/benchmarks.md).
-  EXPECT_GE(s.f1, 0.28) << "precision " << s.precision << " recall " << s.recall;
+  // The floor is 0.75. Measured with contour lines: P 0.74 R 0.95 F1 0.84 (fins: F1 0.31,
+  // docs/benchmarks.md).
+  EXPECT_GE(s.f1, 0.8) << "precision " << s.precision << " recall " << s.recall;
 }
 
 TEST(ScanSilhouettes, AtOneMetreTheOutlineIsFound)
 {
   const auto s = scanSilhouette(1.0f);
-  // The floor is 0.6; this one is what the tool reaches now (docs/benchmarks.md).
-  EXPECT_GE(s.f1, 0.45) << "precision " << s.precision << " recall " << s.recall;
+  // The floor is 0.6. Measured with contour lines: P 0.80 R 0.88 F1 0.83 (fins: F1 0.48,
+  // docs/benchmarks.md).
+  EXPECT_GE(s.f1, 0.78) << "precision " << s.precision << " recall " << s.recall;
 }

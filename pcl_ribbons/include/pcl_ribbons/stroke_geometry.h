@@ -175,6 +175,16 @@ struct StrokeParams
   float boundary_tilt = 0.2f;
   /** The width of an edge's outline, as a share of the widest silhouette stroke (lighter). */
   float boundary_width = 0.75f;
+  /**
+   * Silhouettes as contour lines instead of the paper's fins: lines through the points between
+   * samples where n.v changes sign along the links (interpolated, as mesh line drawings do on
+   * edges), chained into polylines, and along the data's edges that are outlines (boundary_tilt),
+   * all `contour_px` pixels wide on screen whatever H_p (the pen's width where `pen` > 0). No
+   * line crosses a link that spans a depth jump. docs/design.md "Contour lines".
+   */
+  bool contours = false;
+  /** The contour lines' width in pixels (used where the camera knows its picture's size). */
+  float contour_px = 1.5f;
   bool one_sided_when_oriented = true; ///< oriented normals: one shaded strip instead of two
   /**
    * Unoriented normals: one shaded strip, on the eye's side of the surface at each point (the

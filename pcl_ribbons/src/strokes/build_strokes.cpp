@@ -14,6 +14,7 @@
 #include <pcl_ribbons/types.h>
 
 #include "claim_grid.h"
+#include "contours.h"
 #include "view_steps.h"
 #include "view_widths.h"
 
@@ -193,12 +194,17 @@ namespace {
 void
 buildView(const StrokeSource& src,
           const Camera& camera,
-          const StrokeParams& style,
+          const StrokeParams& style_asked,
           StrokeGeometry& out,
           thread_count threads_asked,
           bool continuing)
 {
   const int threads = resolveThreadCount(threads_asked);
+  // Contour silhouettes are lines, not a texture to thin: every ribbon's occluder, no fins.
+  const bool contours = style_asked.style == StrokeStyle::silhouette && style_asked.contours;
+  StrokeParams unthinned = style_asked;
+  unthinned.spacing = 0.f;
+  const StrokeParams& style = contours ? unthinned : style_asked;
   StrokeLayout fallback;
   const StrokeLayout& layout = layoutFor(src, style, fallback, threads);
   const std::vector<std::uint8_t> visible = visibleRibbons(layout, camera, style, threads);
@@ -224,6 +230,14 @@ buildView(const StrokeSource& src,
     coarseRuns(layout, width, spacing, camera, threads, runs);
     thinAcross(layout, spacing, runs, threads, scratch.grids, scratch.batch_grids, continuing);
   }
+  else if (contours) {
+    // No point draws a fin.
+    detail::resizeLarge(width, layout.points.size());
+    std::fill(width.begin(), width.end(), 0.f);
+#pragma omp parallel for num_threads(threads) schedule(static, 1024)
+    for (std::ptrdiff_t r = 0; r < static_cast<std::ptrdiff_t>(count); ++r)
+      stride[r] = builder.occluderStride(r, k);
+  }
   else {
     layoutWidths(layout, src.graph(), camera, style, visible, threads, width);
 #pragma omp parallel for num_threads(threads) schedule(static, 1024)
@@ -236,6 +250,8 @@ buildView(const StrokeSource& src,
   pieceStarts(builder, runs, count, at, piece_vertex, piece_strip);
   sizeGeometry(layout, at[count], out);
   writeStrips(builder, stride, runs, at, piece_vertex, piece_strip, threads, out);
+  if (contours)
+    appendContours(layout, src.graph(), camera, style, out.shaded);
 }
 
 } // namespace

@@ -93,9 +93,11 @@ Builder::run(std::size_t r, std::uint32_t stride, StrokeGeometry* mesh, Counts a
     c.occluder_strips = 1;
     if (mesh) {
       Eigen::Vector3f* out = mesh->occluders.positions.data() + at.occluder_vertices;
-      // Behind the surface for strokes on it; on the surface for silhouette fins, where a deeper
-      // occluder lets fins of the far side of a rim through (as measured: docs/tuning.md).
-      const float depth = style.style == StrokeStyle::silhouette ? 0.f : style.occluder_depth;
+      // Behind the surface for strokes on it (contour lines too); on the surface for silhouette
+      // fins, where a deeper occluder lets fins of the far side of a rim through (as measured:
+      // docs/tuning.md).
+      const bool fins = style.style == StrokeStyle::silhouette && !style.contours;
+      const float depth = fins ? 0.f : style.occluder_depth;
       const std::size_t o = layout.offsets[r];
       for (std::size_t i = 0;; i = std::min(i + stride, m - 1)) {
         const float half = k * pts[i].scale;

@@ -7,6 +7,7 @@
 #include <cstddef>
 #include <limits>
 #include <numeric>
+#include <utility>
 
 #include <Eigen/Geometry>
 
@@ -162,7 +163,7 @@ detail::layoutStrokes(const RibbonGraph& g,
   for (std::size_t r = 0; r < ribbons.size(); ++r)
     layout.offsets[r + 1] += layout.offsets[r];
   detail::resizeLarge(layout.points, layout.offsets.back());
-  const std::vector<Eigen::Vector3f> smoothed = drawingNormals(g, threads);
+  std::vector<Eigen::Vector3f> smoothed = drawingNormals(g, threads);
   const std::vector<Eigen::Vector3f>& normals = smoothed.empty() ? g.normal : smoothed;
   layout.box_min.resize(ribbons.size());
   layout.box_max.resize(ribbons.size());
@@ -199,6 +200,7 @@ detail::layoutStrokes(const RibbonGraph& g,
     layout.box_max[r] = hi;
     layout.max_scale[r] = scale;
   }
+  layout.node_normals = std::move(smoothed);
   layout.set_begin.assign(1, 0);
   for (const auto& set : sets)
     layout.set_begin.push_back(layout.set_begin.back() + static_cast<std::uint32_t>(set->size()));

@@ -40,6 +40,8 @@ struct StrokeLayout
   /** Per ribbon: the box of its points (min, max) and their largest H_p, to skip a view misses. */
   std::vector<Eigen::Vector3f> box_min, box_max;
   std::vector<float> max_scale;
+  /** Per graph node, the normals the strokes are drawn with (empty: the graph's own). */
+  std::vector<Eigen::Vector3f> node_normals;
   bool extended = false;
 
   std::size_t ribbons() const { return offsets.size() - 1; }

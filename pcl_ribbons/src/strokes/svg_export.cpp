@@ -162,9 +162,9 @@ strokesToSVG(const StrokeSource& src,
   };
   const float w = static_cast<float>(options.width), h = static_cast<float>(options.height);
   // Silhouette fins stand out of the surface, and often only their outer half shows: they are
-  // drawn as two lanes of half the width, each tested on its own. Other strokes lie on the
-  // surface and are drawn whole.
-  const bool lanes = style.style == StrokeStyle::silhouette;
+  // drawn as two lanes of half the width, each tested on its own. Other strokes (contour lines
+  // too) lie on the surface and are drawn whole.
+  const bool lanes = style.style == StrokeStyle::silhouette && !style.contours;
   const float lane_offsets_split[2] = { 0.5f, -0.5f };
   const float lane_offsets_whole[1] = { 0.f };
   const float* lane_offset = lanes ? lane_offsets_split : lane_offsets_whole;
