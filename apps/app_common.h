@@ -422,8 +422,8 @@ struct SharedOptions
 {
   PipelineOptions pipeline;
   std::string style_name = "hatching";
-  /** --fins: silhouettes as the paper's fins, not contour lines. */
-  bool fins = false;
+  /** --contours: silhouettes as contour lines, not the paper's fins. */
+  bool contours = false;
   pcl_ribbons::StrokeParams style;
   CLI::Option* wmax = nullptr;
   CLI::Option* spacing = nullptr;

@@ -64,7 +64,7 @@ scanSilhouette(float distance)
   EXPECT_EQ(cloud->height, 480u);
   EXPECT_EQ(pcl::io::savePCDFileBinary(pcd, *cloud), 0);
   const std::string cmd = std::string(PCD_TO_RIBBONS) + " " + pcd +
-                          " -q --style silhouette --size 640x480 --png " + png +
+                          " -q --style silhouette --contours --size 640x480 --png " + png +
                           " --save-camera " + cam + " >" + dir.path("out.txt") + " 2>&1";
   const int status = std::system(cmd.c_str());
   EXPECT_TRUE(WIFEXITED(status) && WEXITSTATUS(status) == 0) << fileText(dir.path("out.txt"));
