@@ -446,6 +446,8 @@ struct SharedOptions
 {
   PipelineOptions pipeline;
   std::string style_name = "hatching";
+  /** --contours: silhouettes as contour lines, not the paper's fins. */
+  bool contours = false;
   pcl_ribbons::StrokeParams style;
   CLI::Option* wmax = nullptr;
   CLI::Option* spacing = nullptr;
