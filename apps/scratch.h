@@ -10,12 +10,29 @@
 #include <cstdint>
 #include <cstdlib>
 #include <cstring>
+#include <limits>
 #include <string>
 
 #include <pcl_ribbons/errors.h>
+#include <pcl_ribbons/ribbon_graph.h>
 #include <pcl_ribbons/tiled_ribbons.h>
 
 namespace ribbons_app {
+
+/** A row's frame (as a scratch file of FrameRows holds it) as node `i` of `g`; no k1, k2. */
+inline void
+nodeFromRow(pcl_ribbons::RibbonGraph& g, std::size_t i, const pcl_ribbons::FrameRow& f)
+{
+  g.xyz[i] = Eigen::Vector3f(f.x, f.y, f.z);
+  g.normal[i] = Eigen::Vector3f(f.normal[0], f.normal[1], f.normal[2]);
+  g.u[i] = Eigen::Vector3f(f.u[0], f.u[1], f.u[2]);
+  g.v[i] = Eigen::Vector3f(f.v[0], f.v[1], f.v[2]);
+  g.scale[i] = f.scale;
+  g.curvature[i] = f.curvature;
+  g.k1[i] = g.k2[i] = std::numeric_limits<float>::quiet_NaN();
+  g.valid[i] = f.valid;
+  g.oriented[i] = f.oriented;
+}
 
 /**
  * A file in `dir` written at its end and read back at offsets or mapped. `what` names it in the

@@ -228,15 +228,7 @@ TiledPicture::Impl::drawBatch()
   g.resizeIdentity(n);
   for (std::size_t i = 0; i < n; ++i) {
     const pcl_ribbons::FrameRow& f = map[nodes_rows[i]];
-    g.xyz[i] = Eigen::Vector3f(f.x, f.y, f.z);
-    g.normal[i] = Eigen::Vector3f(f.normal[0], f.normal[1], f.normal[2]);
-    g.u[i] = Eigen::Vector3f(f.u[0], f.u[1], f.u[2]);
-    g.v[i] = Eigen::Vector3f(f.v[0], f.v[1], f.v[2]);
-    g.scale[i] = f.scale;
-    g.curvature[i] = f.curvature;
-    g.k1[i] = g.k2[i] = std::numeric_limits<float>::quiet_NaN();
-    g.valid[i] = f.valid;
-    g.oriented[i] = f.oriented;
+    nodeFromRow(g, i, f);
     const auto link = [&](index_t row) {
       const index_t k = nodeOf(row);
       return k == index_t(-1) ? static_cast<index_t>(i) : k; // beyond the halo: no link

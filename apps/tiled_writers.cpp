@@ -445,16 +445,7 @@ TiledLevelOfDetail::Impl::decimateBatch()
   g.resizeIdentity(n);
   PageRelease release{ map, static_cast<std::size_t>(rows) * sizeof(pcl_ribbons::FrameRow) };
   for (const std::uint32_t i : by_row) {
-    const pcl_ribbons::FrameRow& f = map[pending[i]];
-    g.xyz[i] = Eigen::Vector3f(f.x, f.y, f.z);
-    g.normal[i] = Eigen::Vector3f(f.normal[0], f.normal[1], f.normal[2]);
-    g.u[i] = Eigen::Vector3f(f.u[0], f.u[1], f.u[2]);
-    g.v[i] = Eigen::Vector3f(f.v[0], f.v[1], f.v[2]);
-    g.scale[i] = f.scale;
-    g.curvature[i] = f.curvature;
-    g.k1[i] = g.k2[i] = std::numeric_limits<float>::quiet_NaN();
-    g.valid[i] = f.valid;
-    g.oriented[i] = f.oriented;
+    nodeFromRow(g, i, map[pending[i]]);
     release.upTo(pending[i]);
   }
   release.all();
