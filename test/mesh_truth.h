@@ -11,6 +11,8 @@
 #include <string>
 #include <vector>
 
+#include "ray_triangle.h"
+
 #include <vtkActor.h>
 #include <vtkCamera.h>
 #include <vtkImageData.h>
@@ -309,20 +311,8 @@ silhouetteTruthExact(const std::vector<std::array<Eigen::Vector3f, 3>>& tris,
       const Eigen::Vector3d a = tris[i][0].cast<double>() - eye,
                             e1 = (tris[i][1] - tris[i][0]).cast<double>(),
                             e2 = (tris[i][2] - tris[i][0]).cast<double>();
-      const Eigen::Vector3d pv = d.cross(e2);
-      const double det = e1.dot(pv);
-      if (std::abs(det) < 1e-30)
-        continue;
-      const Eigen::Vector3d tv = -a;
-      const double b1 = tv.dot(pv) / det;
-      if (b1 < 0.0 || b1 > 1.0)
-        continue;
-      const Eigen::Vector3d qv = tv.cross(e1);
-      const double b2 = d.dot(qv) / det;
-      if (b2 < 0.0 || b1 + b2 > 1.0)
-        continue;
-      const double t = e2.dot(qv) / det;
-      if (t > 1e-9 && t < 1.0 - 1e-6)
+      double t = 0.0;
+      if (ray_triangle::hit(a, e1, e2, d, 1e-30, t) && t > 1e-9 && t < 1.0 - 1e-6)
         return true;
     }
     return false;

@@ -22,6 +22,8 @@
 #include <pcl/point_cloud.h>
 #include <pcl/point_types.h>
 
+#include "ray_triangle.h"
+
 namespace quality_clouds {
 
 using Cloud = pcl::PointCloud<pcl::PointXYZ>;
@@ -235,21 +237,11 @@ rayCastDepth(const Triangles& tris, const KinectSensor& sensor = {})
                           e2 = (tri[2] - tri[0]).cast<double>();
     for (int v = va; v <= vb; ++v)
       for (int u = ua; u <= ub; ++u) {
-        // Moller-Trumbore from the origin along the pixel's ray (z = 1).
+        // From the origin along the pixel's ray (z = 1): t is the depth.
         const Eigen::Vector3d d((u - sensor.cx) / sensor.f, (v - sensor.cy) / sensor.f, 1.0);
-        const Eigen::Vector3d pv = d.cross(e2);
-        const double det = e1.dot(pv);
-        if (std::abs(det) < 1e-18)
+        double t = 0.0;
+        if (!ray_triangle::hit(a, e1, e2, d, 1e-18, t))
           continue;
-        const Eigen::Vector3d tv = -a;
-        const double b1 = tv.dot(pv) / det;
-        if (b1 < 0.0 || b1 > 1.0)
-          continue;
-        const Eigen::Vector3d qv = tv.cross(e1);
-        const double b2 = d.dot(qv) / det;
-        if (b2 < 0.0 || b1 + b2 > 1.0)
-          continue;
-        const double t = e2.dot(qv) / det; // the depth, as d.z() = 1
         float& z = depth[static_cast<std::size_t>(v) * w + u];
         if (t > 0.0 && t < z)
           z = static_cast<float>(t);

@@ -59,15 +59,6 @@ bunnyWithTurnedNormals(const TempDir& dir)
   return path;
 }
 
-/** The "tiles" count of a stats file (0: not a tiled run). */
-int
-tilesIn(const std::string& stats)
-{
-  std::ifstream in(stats);
-  const nlohmann::json j = nlohmann::json::parse(in);
-  return j.contains("tiles") ? j["tiles"]["tiles"].get<int>() : 0;
-}
-
 pcl::PointCloud<pcl_ribbons::RibbonFrame>
 framesOf(const std::string& path)
 {

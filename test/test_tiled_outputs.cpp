@@ -71,16 +71,6 @@ readVtp(const std::string& path)
   return p;
 }
 
-/** The "tiles" count of a stats file. */
-int
-tilesIn(const std::string& stats)
-{
-  const std::string s = read(stats);
-  const std::size_t block = s.find("\"tiles\": {");
-  const std::size_t at = s.find("\"tiles\": ", block + 10);
-  return block == std::string::npos || at == std::string::npos ? 0 : std::stoi(s.substr(at + 9));
-}
-
 /** A point's position, as a key. */
 std::array<float, 3>
 at(vtkPolyData& p, vtkIdType i)

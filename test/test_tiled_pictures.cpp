@@ -43,16 +43,6 @@ inkOf(const TempDir& dir, const std::string& input, const std::string& args)
   return mesh_truth::inkOfPNG(png);
 }
 
-/** The "tiles" count of a stats file. */
-int
-tilesIn(const std::string& stats)
-{
-  const std::string s = read(stats);
-  const std::size_t block = s.find("\"tiles\": {");
-  const std::size_t at = s.find("\"tiles\": ", block + 10);
-  return block == std::string::npos || at == std::string::npos ? 0 : std::stoi(s.substr(at + 9));
-}
-
 } // namespace
 
 TEST(TiledPictures, InkOfManyTilesAndBatchesIsTheOnePiecesWithinTheSpreadOfSeeds)

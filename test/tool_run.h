@@ -53,6 +53,16 @@ read(const std::string& path)
   return std::string((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
 }
 
+/** The "tiles" count of a tool's stats file (0: not a tiled run). */
+inline int
+tilesIn(const std::string& stats)
+{
+  const std::string s = read(stats);
+  const std::size_t block = s.find("\"tiles\": {");
+  const std::size_t at = s.find("\"tiles\": ", block + 10);
+  return block == std::string::npos || at == std::string::npos ? 0 : std::stoi(s.substr(at + 9));
+}
+
 inline bool
 exists(const std::string& path)
 {
