@@ -229,7 +229,6 @@ TiledRun::sampleCloud()
     // The given normals' sign check (checkGivenNormalSigns) on the samples and their H_p's
     // nearest, so that every tile takes one verdict.
     std::size_t pairs = 0, opposite = 0, given = 0, facing = 0, facing_origin = 0;
-    const Eigen::Vector3f viewpoint = sensor_origin_;
     const auto k_h = static_cast<std::size_t>(est_.k);
     const std::size_t k_ask = std::max(ask_, k_h);
     const Eigen::Vector3d o = sensor_origin_.cast<double>(), a = sensor_axis_.cast<double>();
@@ -247,20 +246,13 @@ TiledRun::sampleCloud()
           continue;
         const std::size_t h_count = radius ? found.size() : std::min(k_h, found.size());
         if (node_vectors_ && take_normals_) {
-          const Eigen::Vector3f n = givenNormal(node);
-          if (n.allFinite() && n.norm() > 1e-6f) {
-            const Eigen::Vector3f& p = whole_.xyz[node];
-            ++given;
-            facing += n.dot(viewpoint - p) >= 0.f ? 1 : 0;
-            facing_origin += n.dot(p) <= 0.f ? 1 : 0;
-            for (std::size_t j = 0; j < h_count; ++j) {
-              const Eigen::Vector3f m = givenNormal(found[j].second);
-              if (!m.allFinite() || !(m.norm() > 1e-6f))
-                continue;
-              ++pairs;
-              opposite += n.dot(m) < 0.f ? 1 : 0;
-            }
-          }
+          detail::GivenSignCounts c;
+          countGivenSigns(node, found, h_count, c);
+          pairs += c.pairs;
+          opposite += c.opposite;
+          given += c.given;
+          facing += c.facing;
+          facing_origin += c.facing_origin;
         }
         double sum = 0.0;
         for (std::size_t j = 0; j < h_count; ++j)
@@ -300,6 +292,33 @@ TiledRun::sampleCloud()
     h_p.erase(std::remove_if(h_p.begin(), h_p.end(), [](float x) { return !(x > 0.f); }),
               h_p.end());
     cloud_median_ = detail::medianOf(h_p);
+  }
+}
+
+/**
+ * checkGivenNormalSigns' counts at `node` and its first `h_count` of `found`, from their given
+ * normals (a normal that is not finite or zero counts as none), into `c`.
+ */
+void
+TiledRun::countGivenSigns(std::size_t node,
+                          const Found& found,
+                          std::size_t h_count,
+                          detail::GivenSignCounts& c) const
+{
+  const auto usable = [](const Eigen::Vector3f& n) { return n.allFinite() && n.norm() > 1e-6f; };
+  const Eigen::Vector3f n = givenNormal(node);
+  if (!usable(n))
+    return;
+  const Eigen::Vector3f& p = whole_.xyz[node];
+  ++c.given;
+  c.facing += n.dot(sensor_origin_ - p) >= 0.f ? 1 : 0;
+  c.facing_origin += n.dot(p) <= 0.f ? 1 : 0;
+  for (std::size_t j = 0; j < h_count; ++j) {
+    const Eigen::Vector3f m = givenNormal(found[j].second);
+    if (!usable(m))
+      continue;
+    ++c.pairs;
+    c.opposite += n.dot(m) < 0.f ? 1 : 0;
   }
 }
 

@@ -18,6 +18,9 @@
 #include "tile_records.h"
 
 namespace pcl_ribbons {
+namespace detail {
+struct GivenSignCounts;
+} // namespace detail
 namespace tiles {
 
 /** (squared distance, node) of a search in the whole cloud. */
@@ -53,6 +56,10 @@ private:
                  std::size_t& next,
                  std::vector<std::uint32_t>& record_of);
   Eigen::Vector3f givenNormal(std::size_t node) const;
+  void countGivenSigns(std::size_t node,
+                       const Found& found,
+                       std::size_t h_count,
+                       detail::GivenSignCounts& c) const;
   void givenVectors(const Tile& tile,
                     const std::vector<index_t>& halo,
                     detail::StageContext& ctx) const;
