@@ -441,13 +441,31 @@ Eigen::Vector3f parseTriple(const std::string& text, const std::string& option);
 /** Parses "WxH" with each side 16 to `most` pixels; throws Failure(usage). */
 std::pair<int, int> parseSize(const std::string& text, int most = 16384);
 
+/** What silhouettes are drawn as: --contours, --fins, or by the camera (the default). */
+enum class SilhouetteLines
+{
+  by_camera, ///< contour lines where the picture is seen from the cloud's sensor, fins otherwise
+  contours,  ///< --contours
+  fins       ///< --fins: the paper's fins (section 5.2)
+};
+
+/**
+ * The style a picture drawn by `camera` takes: `style` with StrokeParams::contours set as `lines`
+ * says. By default a scan seen from its sensor gets contour lines, which follow its outline where
+ * the fins break up, and any other cloud the fins, which win on irregular sampling
+ * (docs/design.md, "Contour lines").
+ */
+pcl_ribbons::StrokeParams drawnStyle(pcl_ribbons::StrokeParams style,
+                                     SilhouetteLines lines,
+                                     const CameraChoice& camera);
+
 /** The command-line options both tools share (the pipeline's and the style's), with checks. */
 struct SharedOptions
 {
   PipelineOptions pipeline;
   std::string style_name = "hatching";
-  /** --contours: silhouettes as contour lines, not the paper's fins. */
-  bool contours = false;
+  bool contours = false, fins = false; ///< --contours, --fins
+  SilhouetteLines lines = SilhouetteLines::by_camera;
   pcl_ribbons::StrokeParams style;
   CLI::Option* wmax = nullptr;
   CLI::Option* spacing = nullptr;

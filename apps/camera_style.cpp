@@ -251,4 +251,12 @@ parseSize(const std::string& text, int most)
   return { w, h };
 }
 
+pcl_ribbons::StrokeParams
+drawnStyle(pcl_ribbons::StrokeParams style, SilhouetteLines lines, const CameraChoice& camera)
+{
+  style.contours = lines == SilhouetteLines::contours ||
+                   (lines == SilhouetteLines::by_camera && camera.camera == "sensor");
+  return style;
+}
+
 } // namespace ribbons_app

@@ -58,6 +58,7 @@ struct Made
   std::vector<std::string> written;
   /** The pictures' camera and why (the first line); empty where nothing was drawn. */
   CameraChoice camera;
+  bool contours = false; ///< silhouettes drawn as contour lines (drawnStyle)
 };
 
 inline double
@@ -131,9 +132,13 @@ nlohmann::ordered_json timingsJson(const Timings& t, double statistics, double t
 
 /**
  * The camera a picture was drawn with, in the input's coordinates (`origin` added back): eye,
- * focal point, up, the vertical view angle and the picture's size (stats_report.cpp).
+ * focal point, up, the vertical view angle and the picture's size; which camera it is and why, and
+ * for silhouettes whether they are contours or fins (stats_report.cpp).
  */
-nlohmann::ordered_json cameraJson(const pcl_ribbons::Camera& camera, const Eigen::Vector3d& origin);
+nlohmann::ordered_json cameraJson(const pcl_ribbons::Camera& camera,
+                                  const Eigen::Vector3d& origin,
+                                  const Request& q,
+                                  const Made& m);
 
 /** The summary on stdout. */
 void report(const Request& q, const Made& m);

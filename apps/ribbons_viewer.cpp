@@ -305,7 +305,8 @@ run(const Request& q, OutputFiles& files)
                            cam.up.z());
   viewer.getRendererCollection()->GetFirstRenderer()->GetActiveCamera()->SetViewAngle(
     cam.view_angle_deg);
-  Viewer state(std::move(result.full), q.shared.style, q.pen_given);
+  Viewer state(
+    std::move(result.full), drawnStyle(q.shared.style, q.shared.lines, choice), q.pen_given);
   // The window's view as a camera file (pcl_viewer's format, in its coordinates).
   const auto cameraText = [&]() {
     vtkCamera* c = viewer.getRendererCollection()->GetFirstRenderer()->GetActiveCamera();

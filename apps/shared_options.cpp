@@ -163,11 +163,18 @@ SharedOptions::add(CLI::App& app, bool viewer)
   app.add_option("--style", style_name, "picture style")
     ->check(CLI::IsMember({ "shaded", "hatching", "cross", "silhouette" }))
     ->capture_default_str();
-  app.add_flag("--contours",
-               contours,
-               "silhouette: draw contour lines one pen wide (where n.v changes sign between "
-               "samples, at points seen edge on and along the data's edges that are outlines; "
-               "docs/design.md) instead of the paper's fins (section 5.2)");
+  CLI::Option* contour_flag =
+    app.add_flag("--contours",
+                 contours,
+                 "silhouette: draw contour lines one pen wide (where n.v changes sign between "
+                 "samples, at points seen edge on and along the data's edges that are outlines; "
+                 "docs/design.md) instead of the paper's fins (section 5.2); the default for a "
+                 "picture seen from the cloud's sensor");
+  app.add_flag("--fins",
+               fins,
+               "silhouette: draw the paper's fins (section 5.2), even from the cloud's sensor; the "
+               "default for other pictures")
+    ->excludes(contour_flag);
   wmax = app
            .add_option("--wmax",
                        style.wmax,
@@ -281,7 +288,8 @@ SharedOptions::finish(const CLI::App& app)
   }
   pipeline.mutual_links = app.count("--one-sided-links") == 0;
   style.style = parseStyle(style_name);
-  style.contours = contours;
+  lines = contours ? SilhouetteLines::contours
+                   : (fins ? SilhouetteLines::fins : SilhouetteLines::by_camera);
   if (style.style == pcl_ribbons::StrokeStyle::cross_hatching)
     pipeline.want_u = pipeline.want_v = true;
   applyStyleDefaults(style, wmax->count() > 0, tau->count() > 0, spacing->count() > 0, pen->count() > 0);

@@ -134,8 +134,12 @@ report(const Request& q, const Made& m)
   if (q.quiet)
     return;
   const RibbonFigures& f = m.figures;
-  if (!m.camera.camera.empty())
-    std::printf("%s\n", printable(m.camera.line()).c_str());
+  if (!m.camera.camera.empty()) {
+    std::string line = m.camera.line();
+    if (q.shared.style.style == pcl_ribbons::StrokeStyle::silhouette)
+      line += m.contours ? ", silhouettes as contour lines" : ", silhouettes as fins";
+    std::printf("%s\n", printable(line).c_str());
+  }
   std::printf("%s: %zu points, %zu with a frame, %d threads\n",
               printable(q.input).c_str(),
               m.points,
@@ -184,7 +188,10 @@ report(const Request& q, const Made& m)
 }
 
 nlohmann::ordered_json
-cameraJson(const pcl_ribbons::Camera& camera, const Eigen::Vector3d& origin)
+cameraJson(const pcl_ribbons::Camera& camera,
+           const Eigen::Vector3d& origin,
+           const Request& q,
+           const Made& m)
 {
   const auto point = [&](const Eigen::Vector3f& p) {
     const Eigen::Vector3d q = p.cast<double>() + origin;
@@ -198,6 +205,10 @@ cameraJson(const pcl_ribbons::Camera& camera, const Eigen::Vector3d& origin)
   j["view_angle_deg"] = camera.view_angle_deg;
   j["orthographic"] = camera.orthographic;
   j["size"] = nlohmann::ordered_json::array({ camera.width_px, camera.height_px });
+  j["chosen"] = m.camera.camera;
+  j["why"] = m.camera.why;
+  if (q.shared.style.style == pcl_ribbons::StrokeStyle::silhouette)
+    j["silhouettes"] = m.contours ? "contours" : "fins";
   return j;
 }
 

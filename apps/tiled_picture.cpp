@@ -148,6 +148,7 @@ TiledPicture::Impl::prepare()
     sample, o.camera, static_cast<float>(o.width) / static_cast<float>(o.height), &choice);
   camera.width_px = o.width;
   camera.height_px = o.height;
+  o.style = drawnStyle(o.style, o.lines, choice);
   sample = pcl_ribbons::RibbonGraph();
   // Every part is drawn within the depth of the cloud's box, grown by what strokes reach beyond
   // their points (a few H_p): the same range for all, so that their depths compare.
@@ -338,6 +339,12 @@ const CameraChoice&
 TiledPicture::cameraChoice() const
 {
   return impl_->choice;
+}
+
+bool
+TiledPicture::contours() const
+{
+  return impl_->o.style.contours;
 }
 
 DepthSpan

@@ -24,6 +24,7 @@ struct TiledPictureOptions
   CameraOptions camera;
   int width = 800, height = 800;
   pcl_ribbons::StrokeParams style;
+  SilhouetteLines lines = SilhouetteLines::by_camera; ///< drawnStyle's, once the camera is fitted
   bool want_u = true, want_v = true; ///< the sets the tiled run makes
   pcl_ribbons::thread_count threads = 0;
   std::string work_dir = "/tmp"; ///< where the rows' frames wait (a file unlinked at once)
@@ -60,6 +61,8 @@ public:
   const pcl_ribbons::Camera& camera() const;
   /** Which camera that is, and why (the tool's first line). */
   const CameraChoice& cameraChoice() const;
+  /** Whether the silhouettes are contour lines (drawnStyle); after the first ribbons. */
+  bool contours() const;
   /** After finish: the depths of the valid rows along the camera's view (for --save-camera). */
   DepthSpan depthSpan() const;
 

@@ -369,6 +369,7 @@ pictureOptions(const Request& q,
   o.width = q.width;
   o.height = q.height;
   o.style = q.shared.style;
+  o.lines = q.shared.lines;
   o.want_u = p.want_u;
   o.want_v = p.want_v;
   o.threads = q.shared.pipeline.threads;
@@ -431,6 +432,7 @@ computeAndWrite(const Request& q,
     if (writer.out.png) {
       drawn = writer.out.png->camera();
       m.camera = writer.out.png->cameraChoice();
+      m.contours = writer.out.png->contours();
     }
     if (writer.lod) {
       m.lod_points = writer.lod->coarsePoints();
@@ -625,11 +627,8 @@ runTiled(const Request& q, OutputFiles& files)
                    { "cross_tile_links", r.cross_tile_links },
                    { "inexact_points", r.inexact_points },
                    { "links_to_strays", r.links_to_strays } };
-    if (drawn) {
-      j["camera"] = cameraJson(*drawn, source.origin());
-      j["camera"]["chosen"] = m.camera.camera;
-      j["camera"]["why"] = m.camera.why;
-    }
+    if (drawn)
+      j["camera"] = cameraJson(*drawn, source.origin(), q, m);
     if (!ranks.empty())
       j["mpi"] = mpiJson(ranks, r.points);
     j["timings_s"] = timingsJson(m.t, seconds(t0), seconds(t_start));

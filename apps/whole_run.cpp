@@ -72,8 +72,7 @@ run(const Request& q, OutputFiles& files)
   if (!q.out.png.empty() || !q.out.svg.empty()) {
     progress.stage("drawing");
     t0 = std::chrono::steady_clock::now();
-    const pcl_ribbons::StrokeParams& style = q.shared.style;
-    const pcl_ribbons::StrokeSource source(r.graph, r.drawn(style.style), po.threads);
+    const pcl_ribbons::StrokeSource source(r.graph, r.drawn(q.shared.style.style), po.threads);
     CameraOptions options = q.shared.cameraFor(q.distance);
     options.origin = full.origin;
     if (!q.ribbons_input)
@@ -81,6 +80,8 @@ run(const Request& q, OutputFiles& files)
     CameraChoice choice;
     pcl_ribbons::Camera camera = fittedCamera(
       *r.graph, options, static_cast<float>(q.width) / static_cast<float>(q.height), &choice);
+    const pcl_ribbons::StrokeParams style = drawnStyle(q.shared.style, q.shared.lines, choice);
+    m.contours = style.contours;
     camera.width_px = q.width;
     camera.height_px = q.height;
     drawn = camera;
@@ -106,11 +107,8 @@ run(const Request& q, OutputFiles& files)
   m.figures = figures(r);
   if (!q.out.stats.empty()) {
     nlohmann::ordered_json j = statsHead(q, m, parametersJson(q));
-    if (drawn) {
-      j["camera"] = cameraJson(*drawn, full.origin);
-      j["camera"]["chosen"] = m.camera.camera;
-      j["camera"]["why"] = m.camera.why;
-    }
+    if (drawn)
+      j["camera"] = cameraJson(*drawn, full.origin, q, m);
     j["timings_s"] = timingsJson(t, seconds(t0), seconds(t_start));
     pcl_ribbons::writeFileAtomically(files.temporaryFor(q.out.stats), j.dump(2) + "\n");
   }

@@ -78,7 +78,7 @@ x "$tool" test/data/milk_cartoon_all_small_clorox.pcd \
 x "$tool" test/data/milk_cartoon_all_small_clorox.pcd \
   --size 500x500 -q --light 40,30 --png docs/images/kinect_scene_light.png
 x "$tool" test/data/milk_cartoon_all_small_clorox.pcd \
-  --size 500x500 -q --style silhouette --contours --png docs/images/kinect_scene_contours.png
+  --size 500x500 -q --style silhouette --png docs/images/kinect_scene_contours.png
 # Direction fields: the paper's aligned frames against the principal curvature directions.
 for cloud in bun_zipper.ply bun000.ply chef.pcd; do
   for field in paper curvature; do

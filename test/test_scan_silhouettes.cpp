@@ -1,7 +1,8 @@
 // Silhouettes of scans (issue 35 item 3): Kinect-like organized scans of bun_zipper's mesh
-// (quality_clouds::kinectScan) drawn by pcd_to_ribbons with its defaults (the sensor's camera),
-// scored against the mesh's visible silhouette lines seen by the same camera, hidden lines
-// removed by ray casting (mesh_truth::silhouetteTruthExact).
+// (quality_clouds::kinectScan) drawn by pcd_to_ribbons with its defaults (the sensor's camera, and
+// so contour lines), scored against the mesh's visible silhouette lines seen by the same camera,
+// hidden lines removed by ray casting (mesh_truth::silhouetteTruthExact). Which lines a picture
+// takes: contours from the sensor, fins otherwise, --contours and --fins to force one.
 #include <sys/wait.h>
 
 #include <algorithm>
@@ -22,6 +23,7 @@
 #include "quality_clouds.h"
 #include "temp_dir.h"
 #include "test_clouds.h"
+#include "tool_run.h"
 
 namespace {
 
@@ -64,7 +66,7 @@ scanSilhouette(float distance)
   EXPECT_EQ(cloud->height, 480u);
   EXPECT_EQ(pcl::io::savePCDFileBinary(pcd, *cloud), 0);
   const std::string cmd = std::string(PCD_TO_RIBBONS) + " " + pcd +
-                          " -q --style silhouette --contours --size 640x480 --png " + png +
+                          " -q --style silhouette --size 640x480 --png " + png +
                           " --save-camera " + cam + " >" + dir.path("out.txt") + " 2>&1";
   const int status = std::system(cmd.c_str());
   EXPECT_TRUE(WIFEXITED(status) && WEXITSTATUS(status) == 0) << fileText(dir.path("out.txt"));
@@ -125,4 +127,90 @@ TEST(ScanSilhouettes, AtOneMetreTheOutlineIsFound)
   // The issue's floor is 0.6. Measured with contour lines: P 0.80 R 0.88 F1 0.83 (fins: F1 0.48,
   // docs/benchmarks.md).
   EXPECT_GE(s.f1, 0.78) << "precision " << s.precision << " recall " << s.recall;
+}
+
+namespace {
+
+const std::string kinect_scene = test_clouds::dataPath("milk_cartoon_all_small_clorox.pcd");
+
+/** The stats' camera "silhouettes" of a silhouette SVG of `input` drawn with `args`, and the SVG. */
+struct Lines
+{
+  int code = -1;
+  std::string first_line, silhouettes, svg, err;
+  int tiles = 0;
+};
+
+Lines
+silhouettesOf(const std::string& input, const std::string& args)
+{
+  const TempDir dir;
+  const std::string svg = dir.path("s.svg"), stats = dir.path("s.json");
+  const std::string out = dir.path("out.txt"), err = dir.path("err.txt");
+  const int status = std::system((std::string(PCD_TO_RIBBONS) + " " + input +
+                                  " --style silhouette --size 320x240 " + args + " --svg " + svg +
+                                  " --stats " + stats + " >" + out + " 2>" + err)
+                                   .c_str());
+  Lines l;
+  l.code = WIFEXITED(status) ? WEXITSTATUS(status) : -1;
+  l.err = fileText(err);
+  const std::string printed = fileText(out);
+  l.first_line = printed.substr(0, printed.find('\n'));
+  l.svg = fileText(svg);
+  l.tiles = tool_run::tilesIn(stats);
+  const std::string j = fileText(stats);
+  const std::size_t at = j.find("\"silhouettes\": \"");
+  if (at != std::string::npos)
+    l.silhouettes = j.substr(at + 16, j.find('"', at + 16) - at - 16);
+  return l;
+}
+
+} // namespace
+
+TEST(ScanSilhouettes, FromItsSensorAScanTakesContourLinesByDefault)
+{
+  const Lines byDefault = silhouettesOf(kinect_scene, "");
+  ASSERT_EQ(byDefault.code, 0) << byDefault.err;
+  EXPECT_EQ(byDefault.first_line,
+            "camera: sensor (organized 640x480 cloud), silhouettes as contour lines");
+  EXPECT_EQ(byDefault.silhouettes, "contours");
+  const Lines asked = silhouettesOf(kinect_scene, "--contours");
+  EXPECT_EQ(asked.svg, byDefault.svg);
+  // --fins forces the paper's fins, and they are another picture.
+  const Lines fins = silhouettesOf(kinect_scene, "--fins");
+  ASSERT_EQ(fins.code, 0) << fins.err;
+  EXPECT_EQ(fins.silhouettes, "fins");
+  EXPECT_EQ(fins.first_line, "camera: sensor (organized 640x480 cloud), silhouettes as fins");
+  EXPECT_NE(fins.svg, byDefault.svg);
+}
+
+TEST(ScanSilhouettes, AFittedCameraTakesFinsByDefault)
+{
+  const Lines fitted = silhouettesOf(kinect_scene, "--camera fit");
+  ASSERT_EQ(fitted.code, 0) << fitted.err;
+  EXPECT_EQ(fitted.silhouettes, "fins");
+  EXPECT_EQ(fitted.svg, silhouettesOf(kinect_scene, "--camera fit --fins").svg);
+  const Lines cloud = silhouettesOf(test_clouds::dataPath("bunny.pcd"), "");
+  ASSERT_EQ(cloud.code, 0) << cloud.err;
+  EXPECT_EQ(cloud.first_line,
+            "camera: fit (unorganized cloud, VIEWPOINT identity), silhouettes as fins");
+  EXPECT_EQ(silhouettesOf(test_clouds::dataPath("bunny.pcd"), "--contours").silhouettes,
+            "contours");
+}
+
+TEST(ScanSilhouettes, TilesTakeTheLinesOfOnePiece)
+{
+  const Lines tiled = silhouettesOf(kinect_scene, "--tile-size 0.3");
+  ASSERT_EQ(tiled.code, 0) << tiled.err;
+  EXPECT_GT(tiled.tiles, 1);
+  EXPECT_EQ(tiled.silhouettes, "contours");
+  EXPECT_EQ(silhouettesOf(kinect_scene, "--tile-size 0.3 --fins").silhouettes, "fins");
+}
+
+TEST(ScanSilhouettes, ContoursAndFinsAtOnceAreRefused)
+{
+  const Lines both = silhouettesOf(kinect_scene, "--contours --fins");
+  EXPECT_EQ(both.code, 2);
+  EXPECT_NE(both.err.find("--fins"), std::string::npos) << both.err;
+  EXPECT_TRUE(both.svg.empty());
 }
