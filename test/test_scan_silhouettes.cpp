@@ -2,7 +2,8 @@
 // (quality_clouds::kinectScan) drawn by pcd_to_ribbons with its defaults (the sensor's camera, and
 // so contour lines), scored against the mesh's visible silhouette lines seen by the same camera,
 // hidden lines removed by ray casting (mesh_truth::silhouetteTruthExact). Which lines a picture
-// takes: contours from the sensor, fins otherwise, --contours and --fins to force one.
+// takes: contours from the sensor, fins otherwise, --contours and --fins to force one. The same
+// scans hatched by default and by a light, against the mesh's tone from the same camera.
 #include <sys/wait.h>
 
 #include <algorithm>
@@ -14,6 +15,10 @@
 #include <vector>
 
 #include <gtest/gtest.h>
+
+#include <vtkCellArray.h>
+#include <vtkCleanPolyData.h>
+#include <vtkPoints.h>
 
 #include <pcl/io/pcd_io.h>
 
@@ -213,4 +218,70 @@ TEST(ScanSilhouettes, ContoursAndFinsAtOnceAreRefused)
   EXPECT_EQ(both.code, 2);
   EXPECT_NE(both.err.find("--fins"), std::string::npos) << both.err;
   EXPECT_TRUE(both.svg.empty());
+}
+
+namespace {
+
+/** Triangles as a VTK mesh, their shared corners merged (smooth normals for mesh_truth). */
+vtkSmartPointer<vtkPolyData>
+polyDataOf(const std::vector<std::array<Eigen::Vector3f, 3>>& tris)
+{
+  vtkNew<vtkPoints> points;
+  vtkNew<vtkCellArray> cells;
+  for (const auto& t : tris) {
+    vtkIdType ids[3];
+    for (int c = 0; c < 3; ++c)
+      ids[c] = points->InsertNextPoint(t[c].x(), t[c].y(), t[c].z());
+    cells->InsertNextCell(3, ids);
+  }
+  vtkNew<vtkPolyData> soup;
+  soup->SetPoints(points);
+  soup->SetPolys(cells);
+  vtkNew<vtkCleanPolyData> clean;
+  clean->SetInputData(soup);
+  clean->PointMergingOn();
+  clean->SetTolerance(0.0);
+  clean->Update();
+  return clean->GetOutput();
+}
+
+/**
+ * The tone correlation of the tool's default hatching (`flags` added) of a Kinect-like scan at
+ * `distance` with the mesh's 1 - |n.v| (or its light's) seen by the same camera.
+ */
+double
+scanTone(float distance, const std::string& flags = "", float light_az = 0.f, float light_el = 0.f)
+{
+  const TempDir dir;
+  const std::string pcd = dir.path("scan.pcd"), png = dir.path("scan.png"),
+                    cam = dir.path("scan.cam");
+  EXPECT_EQ(pcl::io::savePCDFileBinary(pcd, *quality_clouds::kinectScan(bunny_mesh, distance)), 0);
+  const std::string cmd = std::string(PCD_TO_RIBBONS) + " " + pcd + " -q --size 640x480 " + flags +
+                          " --png " + png + " --save-camera " + cam + " >" +
+                          dir.path("out.txt") + " 2>&1";
+  const int status = std::system(cmd.c_str());
+  EXPECT_TRUE(WIFEXITED(status) && WEXITSTATUS(status) == 0) << fileText(dir.path("out.txt"));
+  pcl_ribbons::Camera camera;
+  EXPECT_TRUE(readCamera(cam, camera)) << fileText(cam);
+  const auto mesh = polyDataOf(quality_clouds::kinectScanMesh(bunny_mesh, distance).tris);
+  const auto tone = mesh_truth::toneTruth(mesh, camera, 640, 480, light_az, light_el);
+  return mesh_truth::toneCorrelation(mesh_truth::inkOfPNG(png), tone);
+}
+
+} // namespace
+
+// Default-flag hatching of the Kinect-like scans (from the sensor, as the tool chooses), and lit by
+// --light 40,30, against the mesh's tone seen by the same camera. The figures are in
+// docs/benchmarks.md ("Silhouettes"); the floors sit a little under them.
+
+TEST(ScanHatching, AtSixtyCentimetresItHasTheSurfacesTone)
+{
+  EXPECT_GE(scanTone(0.6f), 0.8);
+  EXPECT_GE(scanTone(0.6f, "--light 40,30", 40.f, 30.f), 0.85);
+}
+
+TEST(ScanHatching, AtOneMetreItHasTheSurfacesTone)
+{
+  EXPECT_GE(scanTone(1.0f), 0.78);
+  EXPECT_GE(scanTone(1.0f, "--light 40,30", 40.f, 30.f), 0.83);
 }
