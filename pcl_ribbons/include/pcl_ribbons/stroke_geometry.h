@@ -367,6 +367,8 @@ struct StrokePolyline
  * \brief The centre lines of the shaded strips buildStrokes() makes with `spacing` 0 (one per
  * run of points with W > 0, ends extended as set), on the surface itself, as graph nodes: every
  * ribbon, whatever StrokeParams::spacing says (thinned strokes are no longer graph nodes).
+ * Silhouettes are the fins' centre lines even with StrokeParams::contours: contour lines run
+ * between the nodes, so they exist only as buildStrokes()' strips.
  */
 PCL_RIBBONS_EXPORT std::vector<StrokePolyline> strokePolylines(const StrokeSource& source,
                                                                const Camera& camera,
