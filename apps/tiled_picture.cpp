@@ -6,6 +6,7 @@
 
 #include <algorithm>
 #include <cerrno>
+#include <chrono>
 #include <cmath>
 #include <cstdlib>
 #include <cstring>
@@ -22,6 +23,78 @@ namespace {
 
 /** Positions kept for the camera's fit: every row up to this many, else an even sample. */
 constexpr std::uint64_t camera_sample = 4u << 20;
+
+/**
+ * A batch's rows to their nodes (their places in `rows`): open addressing with linear probing in
+ * at least twice as many slots, one cache line read a lookup where a binary search over the
+ * batch's rows reads many.
+ */
+class RowIndex
+{
+public:
+  explicit RowIndex(const std::vector<pcl_ribbons::index_t>& rows)
+  {
+    std::size_t size = 16;
+    while (size < 2 * rows.size())
+      size <<= 1;
+    mask_ = size - 1;
+    slots_.assign(size, Slot{ none, none });
+    for (std::size_t i = 0; i < rows.size(); ++i) {
+      std::size_t s = slotOf(rows[i]);
+      while (slots_[s].row != none)
+        s = (s + 1) & mask_;
+      slots_[s] = { rows[i], static_cast<pcl_ribbons::index_t>(i) };
+    }
+  }
+
+  /** The node of `row`, or -1 where the batch does not hold it. */
+  pcl_ribbons::index_t find(pcl_ribbons::index_t row) const
+  {
+    for (std::size_t s = slotOf(row);; s = (s + 1) & mask_) {
+      if (slots_[s].row == row)
+        return slots_[s].node;
+      if (slots_[s].row == none)
+        return none;
+    }
+  }
+
+private:
+  static constexpr pcl_ribbons::index_t none = -1;
+  struct Slot
+  {
+    pcl_ribbons::index_t row, node;
+  };
+  std::size_t slotOf(pcl_ribbons::index_t row) const
+  {
+    return static_cast<std::size_t>((static_cast<std::uint64_t>(static_cast<std::uint32_t>(row)) *
+                                     0x9E3779B97F4A7C15ull) >>
+                                    32) &
+           mask_;
+  }
+  std::size_t mask_ = 0;
+  std::vector<Slot> slots_;
+};
+
+/**
+ * `rows` (row numbers, not negative) sorted and made unique: a least-significant-digit radix sort
+ * in three passes of 11 bits, as a batch sorts millions of rows serially.
+ */
+void
+sortUniqueRows(std::vector<pcl_ribbons::index_t>& rows)
+{
+  std::vector<pcl_ribbons::index_t> other(rows.size());
+  for (int shift = 0; shift < 33; shift += 11) {
+    std::vector<std::size_t> start((1u << 11) + 1, 0);
+    for (const pcl_ribbons::index_t r : rows)
+      ++start[((static_cast<std::uint32_t>(r) >> shift) & 2047u) + 1];
+    for (std::size_t d = 1; d < start.size(); ++d)
+      start[d] += start[d - 1];
+    for (const pcl_ribbons::index_t r : rows)
+      other[start[(static_cast<std::uint32_t>(r) >> shift) & 2047u]++] = r;
+    rows.swap(other);
+  }
+  rows.erase(std::unique(rows.begin(), rows.end()), rows.end());
+}
 
 } // namespace
 
@@ -42,6 +115,7 @@ struct TiledPicture::Impl
   float max_scale = 0.f;
 
   bool ready = false;
+  double seconds = 0.0; ///< in prepare and drawBatch: the drawing's own time
   pcl_ribbons::Camera camera;
   CameraChoice choice;
   std::unique_ptr<pcl_ribbons::PictureInParts> canvas;
@@ -135,6 +209,7 @@ TiledPicture::frames(const pcl_ribbons::FrameRow* f, std::size_t n)
 void
 TiledPicture::Impl::prepare()
 {
+  const auto t0 = std::chrono::steady_clock::now();
   ready = true;
   map_bytes = static_cast<std::size_t>(rows) * sizeof(pcl_ribbons::FrameRow);
   if (map_bytes > 0) {
@@ -179,6 +254,7 @@ TiledPicture::Impl::prepare()
     svg = std::make_unique<pcl_ribbons::SvgInParts>(camera, o.style, so);
     svg_strips = std::make_unique<Scratch>(o.work_dir, "the SVG's strokes");
   }
+  seconds += std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
 }
 
 /** A batch's ink strips at the end of the SVG's scratch file: counts, offsets, positions. */
@@ -202,12 +278,12 @@ TiledPicture::Impl::drawBatch()
 {
   if (pending.empty())
     return;
+  const auto t0 = std::chrono::steady_clock::now();
   using pcl_ribbons::index_t;
   // The scratch file is read in row order, and what was read is given back as the reading goes
   // on, so that a batch keeps few of its pages however its rows lie in the file.
   std::vector<index_t> nodes_rows = pending;
-  std::sort(nodes_rows.begin(), nodes_rows.end());
-  nodes_rows.erase(std::unique(nodes_rows.begin(), nodes_rows.end()), nodes_rows.end());
+  sortUniqueRows(nodes_rows);
   const std::size_t ribbon_rows = nodes_rows.size();
   PageRelease release{ map, map_bytes };
   for (std::size_t i = 0; i < ribbon_rows; ++i) {
@@ -216,13 +292,9 @@ TiledPicture::Impl::drawBatch()
     release.upTo(nodes_rows[i]);
   }
   release.all();
-  std::sort(nodes_rows.begin(), nodes_rows.end());
-  nodes_rows.erase(std::unique(nodes_rows.begin(), nodes_rows.end()), nodes_rows.end());
-  const auto nodeOf = [&](index_t row) -> index_t {
-    const auto it = std::lower_bound(nodes_rows.begin(), nodes_rows.end(), row);
-    return it != nodes_rows.end() && *it == row ? static_cast<index_t>(it - nodes_rows.begin())
-                                                : index_t(-1);
-  };
+  sortUniqueRows(nodes_rows);
+  const RowIndex index(nodes_rows);
+  const auto nodeOf = [&](index_t row) { return index.find(row); };
   auto graph = std::make_shared<pcl_ribbons::RibbonGraph>();
   pcl_ribbons::RibbonGraph& g = *graph;
   const std::size_t n = nodes_rows.size();
@@ -272,6 +344,7 @@ TiledPicture::Impl::drawBatch()
   pending.clear();
   offsets.assign(1, 0);
   directions.clear();
+  seconds += std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
 }
 
 void
@@ -345,6 +418,12 @@ bool
 TiledPicture::contours() const
 {
   return impl_->o.style.contours;
+}
+
+double
+TiledPicture::seconds() const
+{
+  return impl_->seconds;
 }
 
 DepthSpan

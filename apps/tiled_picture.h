@@ -63,6 +63,8 @@ public:
   const CameraChoice& cameraChoice() const;
   /** Whether the silhouettes are contour lines (drawnStyle); after the first ribbons. */
   bool contours() const;
+  /** Seconds spent drawing (the camera's fit, the batches' graphs, strokes and renders). */
+  double seconds() const;
   /** After finish: the depths of the valid rows along the camera's view (for --save-camera). */
   DepthSpan depthSpan() const;
 

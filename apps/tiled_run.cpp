@@ -433,6 +433,7 @@ computeAndWrite(const Request& q,
       drawn = writer.out.png->camera();
       m.camera = writer.out.png->cameraChoice();
       m.contours = writer.out.png->contours();
+      m.t.rendering = writer.out.png->seconds();
     }
     if (writer.lod) {
       m.lod_points = writer.lod->coarsePoints();
@@ -459,7 +460,8 @@ takeResult(const pcl_ribbons::TiledResult& r, const Eigen::Vector3d& origin, Mad
   t.load += r.seconds_binning;
   t.estimation = r.seconds_estimation;
   t.linking = r.seconds_linking;
-  t.writing = r.seconds_writing - t.decimation; // the level of detail runs as the ribbons come
+  // The level of detail and the picture run as the ribbons come.
+  t.writing = r.seconds_writing - t.decimation - t.rendering;
   m.points = r.rows;
   m.origin = origin;
   m.valid = r.valid;

@@ -91,6 +91,13 @@ TEST(TiledPictures, OneTileDrawsTheOnePiecesPicture)
   const std::string a = camera(read(dir.path("one.json")));
   EXPECT_FALSE(a.empty());
   EXPECT_EQ(a, camera(read(dir.path("t.json"))));
+  // The drawing's time is the stats' rendering, as one piece's, not folded into the writing.
+  const auto rendering = [](const std::string& stats) {
+    const std::size_t at = stats.find("\"rendering\": ");
+    return at == std::string::npos ? -1.0 : std::stod(stats.substr(at + 13));
+  };
+  EXPECT_GT(rendering(read(dir.path("one.json"))), 0.0);
+  EXPECT_GT(rendering(read(dir.path("t.json"))), 0.0);
 }
 
 TEST(TiledPictures, AFullDiskLeavesNoPictureAndNothingInTheTemporaryDirectory)
