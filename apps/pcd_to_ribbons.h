@@ -84,19 +84,13 @@ struct RankReport
 
 int parse(int argc, char** argv, Request& q, OutputFiles& files);
 
-/**
- * The first option asked for that needs the whole cloud in memory (--save-camera,
- * --remove-outliers), or null: what a tiled run cannot make (tiled_run.cpp).
- */
-const char* notFromTiles(const Request& q);
-
 /** The bytes a run may use: --memory, or half of what is available (tiled_run.cpp). */
 double memoryBudget(const Request& q);
 
 /**
- * Without --tile-size: where the one piece would need more than memoryBudget and everything asked
- * for can be made in tiles, the run is tiled (tile_size 0, automatic_tiles) and says so in one
- * line (tiled_run.cpp).
+ * Without --tile-size: where the one piece would need more than memoryBudget and its
+ * neighbourhood is k nearest, up to what the tiles' memory model covers, the run is tiled
+ * (tile_size 0, automatic_tiles) and says so in one line (tiled_run.cpp).
  */
 void tileWhereNeeded(Request& q);
 

@@ -112,15 +112,6 @@ parse(int argc, char** argv, Request& q, OutputFiles& files)
     refuseOutliersWithRibbonsInput(q.shared.pipeline);
     requireRibbonsPly(q.input);
   }
-  if (q.tile_size >= 0.0) {
-    const char* refused = notFromTiles(q);
-    if (refused)
-      throw Failure(usage,
-                    std::string(refused) +
-                      " needs the whole cloud in memory: a tiled run (--tile-size) makes frames, "
-                      "links and ribbons and writes the ribbons (-o, .ply or .vtp), --frames, "
-                      "--lod, --png, --svg and --stats only.");
-  }
   if (!q.out.png.empty())
     checkPictureMemory(q.width, q.height);
   std::string why;

@@ -245,6 +245,8 @@ tiledParams(const Request& q,
   }
   p.tile_size = tile;
   p.exchange = q.exchange;
+  p.remove_outliers = po.remove_outliers;
+  p.outlier_k = po.k; // one piece's rule takes -k, with --radius too
   return p;
 }
 
@@ -462,6 +464,7 @@ takeResult(const pcl_ribbons::TiledResult& r, const Eigen::Vector3d& origin, Mad
   m.origin = origin;
   m.valid = r.valid;
   m.duplicates = r.duplicates;
+  m.outliers = r.outliers;
   m.cautions = r.estimation;
   m.threads_used = r.estimation.threads_used;
   if (m.lod_points > 0)
@@ -640,13 +643,6 @@ runTiled(const Request& q, OutputFiles& files)
   return m;
 }
 
-const char*
-notFromTiles(const Request& q)
-{
-  const PipelineOptions& po = q.shared.pipeline;
-  return po.remove_outliers > 0.0 ? "--remove-outliers" : nullptr;
-}
-
 double
 memoryBudget(const Request& q)
 {
@@ -658,11 +654,10 @@ void
 tileWhereNeeded(Request& q)
 {
   const PipelineOptions& po = q.shared.pipeline;
-  const bool tiles_can = !notFromTiles(q);
   // The tiles' memory model (automaticTileSize's bytes a tile point) holds for neighbourhoods up
   // to this size; beyond it a run stays in one piece and meets checkMemory.
   constexpr int modelled_neighbours = 64;
-  if (q.tile_size >= 0.0 || q.ribbons_input || !tiles_can || po.radius > 0.0 ||
+  if (q.tile_size >= 0.0 || q.ribbons_input || po.radius > 0.0 ||
       std::max(po.k, po.wide_k) > modelled_neighbours)
     return;
   const HeaderFacts facts = checkInput(q.input);

@@ -35,6 +35,7 @@ add_library(pcl_ribbons
   src/tiles/tiled_ribbons.cpp
   src/tiles/tiled_run.cpp
   src/tiles/tile_halo.cpp
+  src/tiles/tile_outliers.cpp
   src/tiles/tile_rounds.cpp
   src/tiles/tile_size.cpp
   src/tiles/point_source.cpp

@@ -1,9 +1,12 @@
 // What a tiled run takes besides positions and k nearest (docs/design.md, "Tiles"): given
 // normals (normal_x, normal_y, normal_z) and the direction field of --field input (dir_x, dir_y,
-// dir_z), read with the rows, binned beside them and given to each tile's rows and halo; and a
-// radius search (--radius) in a halo of three radii.
+// dir_z), read with the rows, binned beside them and given to each tile's rows and halo; a
+// radius search (--radius) in a halo of three radii; and --remove-outliers, a pass of its own
+// over the tiles before the frames.
 #include <cmath>
 #include <fstream>
+#include <random>
+#include <set>
 #include <string>
 
 #include <gtest/gtest.h>
@@ -13,7 +16,9 @@
 #include <pcl/point_types.h>
 
 #include <pcl_ribbons/ribbon_frame.h>
+#include <pcl_ribbons/ribbon_io.h>
 
+#include "quality_clouds.h"
 #include "temp_dir.h"
 #include "test_clouds.h"
 #include "tool_run.h"
@@ -112,6 +117,56 @@ meanAngleToDirections(const std::string& input, const std::string& frames)
     }
   EXPECT_GT(n, 0.9 * static_cast<double>(f.size()));
   return n ? angle / static_cast<double>(n) * 180.0 / M_PI : 180.0;
+}
+
+/**
+ * `points` points on the bunny's faces and, after every points / outliers of them, one more up
+ * to 2 cm off the surface, as a binary PCD.
+ */
+std::string
+bunnyWithOutliers(const TempDir& dir, std::size_t points, std::size_t outliers)
+{
+  const auto surface =
+    quality_clouds::randomResampling(test_clouds::dataPath("bun_zipper.ply"), points);
+  std::mt19937 rng(11);
+  std::uniform_real_distribution<float> off(-0.02f, 0.02f);
+  pcl::PointCloud<pcl::PointXYZ> cloud;
+  const std::size_t stride = points / outliers;
+  for (std::size_t i = 0; i < surface->size(); ++i) {
+    cloud.push_back((*surface)[i]);
+    if (i % stride == stride - 1) {
+      pcl::PointXYZ q = (*surface)[i];
+      q.x += off(rng);
+      q.y += off(rng);
+      q.z += off(rng);
+      cloud.push_back(q);
+    }
+  }
+  const std::string path = dir.path("outliers" + std::to_string(points) + ".pcd");
+  pcl::io::savePCDFileBinary(path, cloud);
+  return path;
+}
+
+/** The rows a run took out: finite in the input, without a point in the run's ribbons PLY. */
+std::set<std::size_t>
+removedRows(const std::string& input, const std::string& ply)
+{
+  pcl::PointCloud<pcl::PointXYZ> in;
+  EXPECT_EQ(pcl::io::loadPCDFile(input, in), 0);
+  const pcl_ribbons::RibbonFileContents r = pcl_ribbons::loadRibbonsPLY(ply);
+  EXPECT_EQ(in.size(), r.graph.rows());
+  std::set<std::size_t> removed;
+  for (std::size_t i = 0; i < in.size() && i < r.graph.rows(); ++i)
+    if (std::isfinite(in[i].x) && r.graph.node[i] < 0)
+      removed.insert(i);
+  return removed;
+}
+
+nlohmann::json
+statsOf(const std::string& path)
+{
+  std::ifstream in(path);
+  return nlohmann::json::parse(in);
 }
 
 } // namespace
@@ -288,4 +343,85 @@ TEST(TiledInputs, TheGivenNormalsSignsAreJudgedOnceForTheWholeCloud)
   EXPECT_GT(framed, 34000u);
   EXPECT_EQ(oriented, 0u);
   // Outward normals keep their signs in every tile (GivenNormalsAreTheFramesNormalsInManyTiles).
+}
+
+TEST(TiledInputs, OutliersRemovedInOneTileAreTheOnePiecesBytes)
+{
+  const TempDir dir;
+  const std::string input = bunnyWithOutliers(dir, 40000, 200);
+  const std::string one = dir.path("one.ply"), tile = dir.path("tile.ply");
+  ASSERT_EQ(runCommand(tool + " " + input + " -q --remove-outliers 2 -o " + one + " --stats " +
+                       dir.path("one.json"))
+              .code,
+            0);
+  const ToolRun r = runCommand(tool + " " + input + " -q --remove-outliers 2 --tile-size 10 -o " +
+                               tile + " --stats " + dir.path("tile.json"));
+  ASSERT_EQ(r.code, 0) << r.err;
+  EXPECT_EQ(tilesIn(dir.path("tile.json")), 1);
+  EXPECT_TRUE(read(one) == read(tile));
+  const auto removed = statsOf(dir.path("one.json"))["outliers_removed"].get<std::size_t>();
+  EXPECT_GT(removed, 150u);
+  EXPECT_EQ(statsOf(dir.path("tile.json"))["outliers_removed"].get<std::size_t>(), removed);
+}
+
+TEST(TiledInputs, OutliersRemovedInManyTilesAreTheOnePieces)
+{
+  // Each point's mean distance to its k nearest is the one piece's to the bit (the halo makes
+  // them exact, the search is centred alike); the cloud's mean and deviation are summed tile by
+  // tile, in another order than one piece's, which could move the limit by a rounding: only a
+  // point whose mean lies within that rounding of the limit could be judged otherwise.
+  const TempDir dir;
+  const std::string input = bunnyWithOutliers(dir, 300000, 600);
+  const std::string whole = dir.path("whole.pcd"), tiled = dir.path("tiled.pcd");
+  const std::string rule = " -q --remove-outliers 2 --frames ";
+  ASSERT_EQ(runCommand(tool + " " + input + rule + whole + " -o " + dir.path("one.ply") +
+                       " --stats " + dir.path("one.json"))
+              .code,
+            0);
+  const ToolRun r = runCommand(tool + " " + input + rule + tiled + " -o " + dir.path("tiled.ply") +
+                               " --tile-size 0.03 --stats " + dir.path("tiled.json"));
+  ASSERT_EQ(r.code, 0) << r.err;
+  EXPECT_GE(tilesIn(dir.path("tiled.json")), 8);
+  const auto a = framesOf(whole), b = framesOf(tiled);
+  const std::set<std::size_t> one_removed = removedRows(input, dir.path("one.ply"));
+  const std::set<std::size_t> tiles_removed = removedRows(input, dir.path("tiled.ply"));
+  EXPECT_GT(one_removed.size(), 500u);
+  EXPECT_TRUE(one_removed == tiles_removed)
+    << one_removed.size() << " rows in one piece, " << tiles_removed.size() << " in tiles";
+  EXPECT_EQ(statsOf(dir.path("tiled.json"))["outliers_removed"].get<std::size_t>(),
+            tiles_removed.size());
+  EXPECT_EQ(statsOf(dir.path("one.json"))["outliers_removed"].get<std::size_t>(),
+            one_removed.size());
+  // A removed row has no frame and no links; no point was its neighbour: the frames' H_p are
+  // the one piece's.
+  std::size_t framed = 0, same = 0, linked = 0;
+  for (std::size_t i = 0; i < b.size() && i < a.size(); ++i) {
+    if (tiles_removed.count(i)) {
+      EXPECT_FALSE(b[i].valid) << i;
+      continue;
+    }
+    for (const int l : { b[i].left, b[i].right, b[i].up, b[i].down })
+      linked += tiles_removed.count(static_cast<std::size_t>(l));
+    if (a[i].valid && b[i].valid) {
+      ++framed;
+      same += a[i].scale == b[i].scale;
+    }
+  }
+  EXPECT_EQ(linked, 0u);
+  EXPECT_GT(framed, 250000u);
+  EXPECT_EQ(same, framed);
+}
+
+TEST(TiledInputs, ARunRemovingOutliersBeyondItsMemoryTilesItself)
+{
+  const TempDir dir;
+  const std::string input = bunnyWithOutliers(dir, 40000, 200);
+  const std::string stats = dir.path("s.json");
+  const ToolRun r = runCommand(tool + " " + input + " --memory 0.01 --remove-outliers 2 -o " +
+                               dir.path("r.ply") + " --stats " + stats);
+  ASSERT_EQ(r.code, 0) << r.err;
+  const nlohmann::json j = statsOf(stats);
+  EXPECT_TRUE(j["parameters"]["automatic_tiles"].get<bool>());
+  EXPECT_GE(tilesIn(stats), 2);
+  EXPECT_GT(j["outliers_removed"].get<std::size_t>(), 150u);
 }

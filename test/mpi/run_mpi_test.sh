@@ -1,5 +1,6 @@
 #!/usr/bin/env bash
-# pcd_to_ribbons_mpi on two ranks against pcd_to_ribbons, same tiles: the same bytes; a rank
+# pcd_to_ribbons_mpi on two ranks against pcd_to_ribbons, same tiles: the same bytes, with
+# --remove-outliers too; a rank
 # that fails half-way, or is killed, leaves no output and nothing in the temporary directory,
 # and says so. Arguments: the two tools, make_clouds, a
 # scratch directory, in which the run works in a fresh directory of its own, removed when it
@@ -20,6 +21,11 @@ mpirun=(mpirun --allow-run-as-root --oversubscribe -np 2)
 "$tool" cloud.pcd --tile-size 0.04 -o one.ply -q
 "${mpirun[@]}" "$mpi_tool" cloud.pcd --tile-size 0.04 -o mpi.ply --stats mpi.json -q
 cmp one.ply mpi.ply
+# --remove-outliers: the ranks share the outlier pass's tiles and exchange its sums and outliers.
+"$tool" cloud.pcd --tile-size 0.04 --remove-outliers 2 -o one_out.ply -q
+"${mpirun[@]}" "$mpi_tool" cloud.pcd --tile-size 0.04 --remove-outliers 2 -o mpi_out.ply -q
+cmp one_out.ply mpi_out.ply
+cmp -s one.ply one_out.ply && { echo "--remove-outliers took nothing out" >&2; exit 1; }
 grep -q '"tiles"' mpi.json
 /usr/bin/env python3 -c "import json,sys; m=json.load(open(\"mpi.json\"))[\"mpi\"]; r=m[\"per_rank\"]; sys.exit(0 if m[\"ranks\"]==2 and len(r)==2 and all(x[\"bytes_read\"]>0 and x[\"bytes_sent\"]>0 and 0<=x[\"exchange_share\"]<=1 for x in r) else 1)" || { echo "the stats lack a report per rank" >&2; exit 1; }
 set +e

@@ -245,6 +245,15 @@ struct TiledParams
    * skips its own first pass (one read of a cloud larger than memory fewer). Null: it reads them.
    */
   const SourceBounds* bounds = nullptr;
+  /**
+   * Above 0 (the tool's --remove-outliers): before the frames, the points whose mean distance to
+   * their `outlier_k` nearest (themselves not counted) exceeds the whole cloud's mean of those by
+   * more than this many standard deviations are taken out, as statisticalOutliers (outliers.h)
+   * does in one piece: their rows get no frame and they are no point's neighbour. A pass of its
+   * own over the tiles finds them (docs/design.md, "Tiles").
+   */
+  double remove_outliers = 0.0;
+  int outlier_k = 0; ///< the rule's k (0: estimation.k)
 };
 
 /** \brief What computeTiledRibbons did. */
@@ -271,6 +280,8 @@ struct TiledResult
    * tile and found a stray by its own (or the other way round).
    */
   std::uint64_t links_to_strays = 0;
+  /** Rows TiledParams::remove_outliers took out (a point's later rows with it). */
+  std::uint64_t outliers = 0;
   /**
    * The stages' report over every tile's core: strays, linear neighbourhoods and mended depth
    * steps summed, two layers over every tile's samples, the depth steps' share from about 16,384

@@ -26,13 +26,6 @@ namespace {
  */
 constexpr int own_search_depth = 4;
 
-/** Inexact core rows a tile searches on their own instead of widening its halo for them. */
-std::size_t
-few_inexact(std::size_t core)
-{
-  return std::max<std::size_t>(256, core / 32);
-}
-
 } // namespace
 
 std::size_t
@@ -383,18 +376,9 @@ TiledRun::loadHalo(std::size_t ti,
     H.from_done.clear();
     const Eigen::Vector3d blo = tlo - Eigen::Vector3d::Constant(h);
     const Eigen::Vector3d bhi = thi + Eigen::Vector3d::Constant(h);
-    const auto tiles_out = static_cast<std::int64_t>(std::ceil(h / grid_.size));
-    eachNeighbour(tile, tiles_out, [&](std::size_t o) {
-      const Tile& other = tiles_[o];
-      eachNodeInSubsMeeting(
-        other, grid_.tileLo(other.cell), grid_.size, blo, bhi, [&](std::size_t node) {
-          const Eigen::Vector3f& p = whole_.xyz[node];
-          if (p.x() >= blo.x() && p.x() <= bhi.x() && p.y() >= blo.y() && p.y() <= bhi.y() &&
-              p.z() >= blo.z() && p.z() <= bhi.z()) {
-            halo.push_back(static_cast<index_t>(node));
-            H.from_done.push_back(other.round < tile.round);
-          }
-        });
+    eachNodeAround(tile, h, blo, bhi, [&](std::size_t node, const Tile& other) {
+      halo.push_back(static_cast<index_t>(node));
+      H.from_done.push_back(other.round < tile.round);
     });
     rows.xyz.assign(whole_.xyz.begin() + tile.first, whole_.xyz.begin() + tile.first + core);
     for (const index_t q : halo)

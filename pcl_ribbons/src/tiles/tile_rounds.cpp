@@ -15,11 +15,25 @@
 namespace pcl_ribbons {
 namespace tiles {
 
+/**
+ * 3. The search's centre (the whole cloud's, as one piece's), each tile's first node and its
+ * reach to come: for the rounds and the outlier pass.
+ */
+void
+TiledRun::prepareLookups()
+{
+  centre_ = 0.5f * (lo_.cast<float>() + hi_.cast<float>());
+  firsts_.resize(tiles_.size());
+  for (std::size_t t = 0; t < tiles_.size(); ++t)
+    firsts_[t] = tiles_[t].first;
+  reach_of_.assign(tiles_.size(), -1.0);
+}
+
 /** 3. The files, buckets, schedule and per-tile lookups the rounds use. */
 void
 TiledRun::prepareRounds()
 {
-  centre_ = 0.5f * (lo_.cast<float>() + hi_.cast<float>());
+  prepareLookups();
   frames_file_ = std::make_unique<ScratchFile>(params_.work_dir);
   out_file_ = std::make_unique<ScratchFile>(params_.work_dir);
   buckets_ = (result_.rows + bucket_rows - 1) / bucket_rows;
@@ -34,10 +48,6 @@ TiledRun::prepareRounds()
   std::stable_sort(schedule_.begin(), schedule_.end(), [&](std::size_t a, std::size_t b) {
     return tiles_[a].round < tiles_[b].round;
   });
-  firsts_.resize(tiles_.size());
-  for (std::size_t t = 0; t < tiles_.size(); ++t)
-    firsts_[t] = tiles_[t].first;
-  reach_of_.assign(tiles_.size(), -1.0);
   sensor_origin_ = source_.sensorOrigin();
   sensor_axis_ = source_.sensorAxis().normalized();
 }

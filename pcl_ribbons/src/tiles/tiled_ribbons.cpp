@@ -12,6 +12,8 @@ TileExchange::~TileExchange() = default;
 TiledResult
 computeTiledRibbons(PointSource& source, const TiledParams& params, TiledRibbonWriter& writer)
 {
+  if (params.remove_outliers > 0.0)
+    return tiles::runWithoutOutliers(source, params, writer);
   return tiles::TiledRun(source, params, writer).run();
 }
 

@@ -23,6 +23,13 @@ struct GivenSignCounts;
 } // namespace detail
 namespace tiles {
 
+/** Inexact core rows a tile searches on their own instead of widening its halo for them. */
+inline std::size_t
+few_inexact(std::size_t core)
+{
+  return std::max<std::size_t>(256, core / 32);
+}
+
 /** (squared distance, node) of a search in the whole cloud. */
 using Found = std::vector<std::pair<float, std::uint32_t>>;
 
@@ -35,13 +42,28 @@ struct Halo
   std::size_t widenings = 0;
 };
 
+/** What the outlier pass found (TiledParams::remove_outliers). */
+struct OutlierRows
+{
+  std::vector<bool> row; ///< per row: taken out
+  std::uint64_t count = 0;
+  SourceBounds kept; ///< the rows, and the usable points left and their box
+};
+
 class TiledRun
 {
 public:
   TiledRun(PointSource& source, const TiledParams& params, TiledRibbonWriter& writer);
   TiledResult run();
+  /** The outlier pass instead of run(): bounds, bins and nodes, then the rule tile by tile. */
+  OutlierRows findOutliers();
 
 private:
+  // 0. The outlier pass (tile_outliers.cpp).
+  std::vector<std::uint8_t> onePieceOutliers() const;
+  std::vector<std::uint8_t> tiledOutliers();
+  void outlierMeans(std::size_t ti, std::vector<double>& mean);
+  OutlierRows outlierRows(const std::vector<std::uint8_t>& outlier) const;
   // 1. Bounds and bins.
   void readBounds();
   void binPoints();
@@ -49,6 +71,12 @@ private:
   void makeTiles();
   template<typename F>
   void eachNeighbour(const Tile& t, std::int64_t reach, F&& f) const;
+  template<typename F>
+  void eachNodeAround(const Tile& t,
+                      double h,
+                      const Eigen::Vector3d& blo,
+                      const Eigen::Vector3d& bhi,
+                      F&& f) const;
   void assignRounds();
   void makeNodes();
   void orderTile(Tile& t,
@@ -64,6 +92,7 @@ private:
                     const std::vector<index_t>& halo,
                     detail::StageContext& ctx) const;
   // 3. The tiles round after round.
+  void prepareLookups();
   void prepareRounds();
   std::size_t tileOfNode(std::size_t node) const;
   double tileReach(std::size_t t);
@@ -186,6 +215,39 @@ TiledRun::eachNeighbour(const Tile& t, std::int64_t reach, F&& f) const
           f(it->second);
       }
 }
+
+/**
+ * f(node, tile) for the nodes of the other tiles within [blo, bhi], the box of t's cube h wider
+ * each way: a halo.
+ */
+template<typename F>
+inline void
+TiledRun::eachNodeAround(const Tile& t,
+                         double h,
+                         const Eigen::Vector3d& blo,
+                         const Eigen::Vector3d& bhi,
+                         F&& f) const
+{
+  const auto tiles_out = static_cast<std::int64_t>(std::ceil(h / grid_.size));
+  eachNeighbour(t, tiles_out, [&](std::size_t o) {
+    const Tile& other = tiles_[o];
+    eachNodeInSubsMeeting(
+      other, grid_.tileLo(other.cell), grid_.size, blo, bhi, [&](std::size_t node) {
+        const Eigen::Vector3f& p = whole_.xyz[node];
+        if (p.x() >= blo.x() && p.x() <= bhi.x() && p.y() >= blo.y() && p.y() <= bhi.y() &&
+            p.z() >= blo.z() && p.z() <= bhi.z())
+          f(node, other);
+      });
+  });
+}
+
+/**
+ * computeTiledRibbons with TiledParams::remove_outliers: the outlier pass, then the run on the
+ * source with the outliers' rows not finite (tile_outliers.cpp).
+ */
+TiledResult runWithoutOutliers(PointSource& source,
+                               const TiledParams& params,
+                               TiledRibbonWriter& writer);
 
 } // namespace tiles
 } // namespace pcl_ribbons
