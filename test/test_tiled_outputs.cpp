@@ -4,7 +4,10 @@
 #include <array>
 #include <cstring>
 #include <cmath>
+#include <limits>
 #include <map>
+#include <numeric>
+#include <set>
 #include <sstream>
 #include <string>
 #include <vector>
@@ -13,7 +16,9 @@
 #include <unistd.h>
 
 #include <gtest/gtest.h>
+#include <pcl/common/io.h>
 #include <pcl/io/pcd_io.h>
+#include <pcl/point_types.h>
 
 #include <vtkCellArray.h>
 #include <vtkCellData.h>
@@ -26,6 +31,7 @@
 #include <vtkSmartPointer.h>
 #include <vtkXMLPolyDataReader.h>
 
+#include <pcl_ribbons/ribbon_frame.h>
 #include <pcl_ribbons/ribbon_io.h>
 #include <pcl_ribbons/ribbon_render.h>
 
@@ -119,6 +125,186 @@ plyRibbons(const std::string& path, std::size_t* vertices = nullptr)
   return out;
 }
 
+/**
+ * bun_zipper's vertices, with the mesh's vertex normals where `normals`, a row of NaN after every
+ * 97th and, after every 41st, the row 7 before it again (the same point and normal): as a binary
+ * PCD in `dir`.
+ */
+std::string
+messyBunny(const TempDir& dir, bool normals)
+{
+  const auto bunny = test_clouds::bunnyMesh();
+  const std::vector<Eigen::Vector3f> n = test_clouds::vertexNormals(bunny);
+  pcl::PointCloud<pcl::PointNormal> cloud;
+  const float nan = std::numeric_limits<float>::quiet_NaN();
+  for (std::size_t i = 0; i < bunny.cloud->size(); ++i) {
+    pcl::PointNormal q;
+    q.getVector3fMap() = (*bunny.cloud)[i].getVector3fMap();
+    q.getNormalVector3fMap() = n[i].norm() > 0.f ? n[i].normalized() : Eigen::Vector3f::Zero();
+    cloud.push_back(q);
+    if (i % 97 == 96) {
+      q.x = q.y = q.z = nan;
+      cloud.push_back(q);
+    }
+    if (i % 41 == 40)
+      cloud.push_back(cloud[cloud.size() - 8]);
+  }
+  cloud.is_dense = false;
+  const std::string path = dir.path(normals ? "messy_normals.pcd" : "messy.pcd");
+  if (normals)
+    pcl::io::savePCDFileBinary(path, cloud);
+  else {
+    pcl::PointCloud<pcl::PointXYZ> xyz;
+    pcl::copyPointCloud(cloud, xyz);
+    pcl::io::savePCDFileBinary(path, xyz);
+  }
+  return path;
+}
+
+/**
+ * Two VTPs of the same ribbons, one piece's and a tiled run's: every array the same, point for
+ * point. One piece's points lie in its spatial order, the tiles' in row order, so they are
+ * matched by position; after --lod both are the coarse points in ribbon order (`in_order`), where
+ * a u- and a v-ribbon may end at one point.
+ */
+void
+expectTheSameVtp(vtkPolyData& one, vtkPolyData& tile, bool in_order = false)
+{
+  ASSERT_EQ(one.GetNumberOfPoints(), tile.GetNumberOfPoints());
+  ASSERT_EQ(one.GetNumberOfLines(), tile.GetNumberOfLines());
+  std::vector<vtkIdType> match(static_cast<std::size_t>(tile.GetNumberOfPoints()), -1);
+  std::iota(match.begin(), match.end(), vtkIdType{ 0 });
+  std::map<std::array<float, 3>, vtkIdType> in_one;
+  for (vtkIdType i = 0; i < one.GetNumberOfPoints() && !in_order; ++i)
+    in_one[at(one, i)] = i;
+  if (!in_order)
+    ASSERT_EQ(in_one.size(), static_cast<std::size_t>(one.GetNumberOfPoints()));
+  for (vtkIdType j = 0; j < tile.GetNumberOfPoints(); ++j) {
+    const auto it = in_one.find(at(tile, j));
+    if (in_order) {
+      EXPECT_TRUE(at(one, j) == at(tile, j)) << "point " << j;
+      continue;
+    }
+    ASSERT_NE(it, in_one.end()) << "point " << j;
+    match[static_cast<std::size_t>(j)] = it->second;
+  }
+  for (const char* name : { "Normals", "u", "v", "scale" }) {
+    vtkDataArray* a = one.GetPointData()->GetArray(name);
+    vtkDataArray* b = tile.GetPointData()->GetArray(name);
+    ASSERT_TRUE(a && b) << name;
+    ASSERT_EQ(a->GetNumberOfComponents(), b->GetNumberOfComponents());
+    std::size_t differ = 0;
+    for (vtkIdType j = 0; j < tile.GetNumberOfPoints(); ++j)
+      differ += !sameTuple(*a, match[static_cast<std::size_t>(j)], *b, j);
+    EXPECT_EQ(differ, 0u) << name;
+  }
+  for (const char* name : { "direction", "ribbon_id", "length" }) {
+    vtkDataArray* a = one.GetCellData()->GetArray(name);
+    vtkDataArray* b = tile.GetCellData()->GetArray(name);
+    ASSERT_TRUE(a && b) << name;
+    std::size_t differ = 0;
+    for (vtkIdType c = 0; c < one.GetNumberOfLines(); ++c)
+      differ += a->GetComponent(c, 0) != b->GetComponent(c, 0);
+    EXPECT_EQ(differ, 0u) << name;
+  }
+  vtkNew<vtkIdList> a, b;
+  std::size_t differ = 0;
+  for (vtkIdType c = 0; c < one.GetNumberOfLines(); ++c) {
+    one.GetLines()->GetCellAtId(c, a);
+    tile.GetLines()->GetCellAtId(c, b);
+    ASSERT_EQ(a->GetNumberOfIds(), b->GetNumberOfIds()) << "line " << c;
+    for (vtkIdType i = 0; i < a->GetNumberOfIds(); ++i)
+      differ += a->GetId(i) != match[static_cast<std::size_t>(b->GetId(i))];
+  }
+  EXPECT_EQ(differ, 0u);
+}
+
+/**
+ * Where a VTP's lines and cells differ from the ribbons of the PLY of the same run: each line
+ * through its ribbon's points in the PLY's order of ribbons (u, then v), with its direction and
+ * length. The count of what differs.
+ */
+std::size_t
+linesOffThePly(vtkPolyData& vtp, const pcl_ribbons::RibbonFileContents& ply)
+{
+  std::size_t ribbons = 0;
+  for (const auto& s : ply.sets)
+    ribbons += s.size();
+  if (static_cast<std::size_t>(vtp.GetNumberOfLines()) != ribbons)
+    return ribbons + 1;
+  vtkDataArray* length = vtp.GetCellData()->GetArray("length");
+  vtkDataArray* direction = vtp.GetCellData()->GetArray("direction");
+  if (!length || !direction)
+    return ribbons + 1;
+  vtkNew<vtkIdList> ids;
+  vtkIdType cell = 0;
+  std::size_t wrong = 0;
+  for (const auto& set : ply.sets)
+    for (std::size_t r = 0; r < set.size(); ++r, ++cell) {
+      const pcl_ribbons::RibbonView rib = set[r];
+      vtp.GetLines()->GetCellAtId(cell, ids);
+      wrong += direction->GetComponent(cell, 0) != double(set.direction);
+      wrong += length->GetComponent(cell, 0) != double(rib.size());
+      for (std::size_t i = 0; i < rib.size(); ++i) {
+        const Eigen::Vector3f& x = ply.graph.xyz[rib[i]];
+        wrong += at(vtp, ids->GetId(static_cast<vtkIdType>(i))) !=
+                 std::array<float, 3>{ x.x(), x.y(), x.z() };
+      }
+    }
+  return wrong;
+}
+
+/**
+ * A --lod PLY's points are a partition: every coarse point in exactly one ribbon, the u-ribbons'
+ * points then the v-ribbons', each ribbon a run of rows. Its vertices.
+ */
+std::size_t
+expectAPartition(const std::string& path)
+{
+  std::size_t vertices = 0;
+  const auto ribbons = plyRibbons(path, &vertices);
+  EXPECT_GT(vertices, 0u);
+  std::vector<int> in(vertices, 0);
+  std::int32_t next = 0;
+  std::size_t not_runs = 0, outside = 0;
+  for (const auto& [d, rows] : ribbons)
+    for (const std::int32_t r : rows) {
+      if (r < 0 || static_cast<std::size_t>(r) >= vertices) {
+        ++outside;
+        continue;
+      }
+      ++in[static_cast<std::size_t>(r)];
+      not_runs += r != next++;
+    }
+  EXPECT_EQ(outside, 0u);
+  EXPECT_EQ(std::count(in.begin(), in.end(), 1), static_cast<std::ptrdiff_t>(vertices));
+  EXPECT_EQ(not_runs, 0u);
+  return vertices;
+}
+
+/**
+ * Rows whose frames differ between two --frames files: every RibbonFrame field but k1 and k2
+ * (NaN in tiles), bit for bit; the count of rows too if that differs.
+ */
+std::size_t
+framesDiffer(const std::string& a_path, const std::string& b_path)
+{
+  pcl::PointCloud<pcl_ribbons::RibbonFrame> a, b;
+  EXPECT_EQ(pcl::io::loadPCDFile(a_path, a), 0);
+  EXPECT_EQ(pcl::io::loadPCDFile(b_path, b), 0);
+  std::size_t differ = a.size() != b.size() ? a.size() + b.size() : 0;
+  for (std::size_t i = 0; i < a.size() && i < b.size(); ++i) {
+    const pcl_ribbons::RibbonFrame &x = a[i], &y = b[i];
+    differ += std::memcmp(x.data_n, y.data_n, 3 * sizeof(float)) != 0 ||
+              std::memcmp(x.data_u, y.data_u, 3 * sizeof(float)) != 0 ||
+              std::memcmp(x.data_v, y.data_v, 3 * sizeof(float)) != 0 ||
+              std::memcmp(&x.scale, &y.scale, 2 * sizeof(float)) != 0 || x.left != y.left ||
+              x.right != y.right || x.up != y.up || x.down != y.down || x.valid != y.valid ||
+              x.oriented != y.oriented;
+  }
+  return differ;
+}
+
 /** Paths of an SVG and the length of their polylines (pixels). */
 std::pair<std::size_t, double>
 svgPaths(const std::string& path)
@@ -173,25 +359,7 @@ TEST(TiledOutputs, AVtpOfManyTilesIsReadByVtkWithThePlysPointsAndRibbons)
   for (const char* name : { "direction", "ribbon_id", "length" })
     ASSERT_NE(vtp->GetCellData()->GetArray(name), nullptr) << name;
   EXPECT_NE(vtp->GetPointData()->GetNormals(), nullptr);
-  // Each line runs through its ribbon's points, in the PLY's order of ribbons (u, then v).
-  vtkDataArray* length = vtp->GetCellData()->GetArray("length");
-  vtkDataArray* direction = vtp->GetCellData()->GetArray("direction");
-  vtkNew<vtkIdList> ids;
-  vtkIdType cell = 0;
-  std::size_t wrong = 0;
-  for (const auto& set : ply.sets)
-    for (std::size_t r = 0; r < set.size(); ++r, ++cell) {
-      const pcl_ribbons::RibbonView rib = set[r];
-      vtp->GetLines()->GetCellAtId(cell, ids);
-      wrong += direction->GetComponent(cell, 0) != double(set.direction);
-      wrong += length->GetComponent(cell, 0) != double(rib.size());
-      for (std::size_t i = 0; i < rib.size(); ++i) {
-        const Eigen::Vector3f& x = ply.graph.xyz[rib[i]];
-        wrong += at(*vtp, ids->GetId(static_cast<vtkIdType>(i))) !=
-                 std::array<float, 3>{ x.x(), x.y(), x.z() };
-      }
-    }
-  EXPECT_EQ(wrong, 0u);
+  EXPECT_EQ(linesOffThePly(*vtp, ply), 0u);
 }
 
 TEST(TiledOutputs, AVtpOfOneTileHoldsTheOnePiecesArraysPointForPoint)
@@ -202,48 +370,7 @@ TEST(TiledOutputs, AVtpOfOneTileHoldsTheOnePiecesArraysPointForPoint)
   run(input, "-o " + dir.path("tile.vtp") + " --tile-size 10");
   const auto one = readVtp(dir.path("one.vtp")), tile = readVtp(dir.path("tile.vtp"));
   ASSERT_GT(one->GetNumberOfPoints(), 30000);
-  ASSERT_EQ(one->GetNumberOfPoints(), tile->GetNumberOfPoints());
-  ASSERT_EQ(one->GetNumberOfLines(), tile->GetNumberOfLines());
-  // One piece's points lie in its spatial order, the tiles' in row order: matched by position.
-  std::map<std::array<float, 3>, vtkIdType> in_one;
-  for (vtkIdType i = 0; i < one->GetNumberOfPoints(); ++i)
-    in_one[at(*one, i)] = i;
-  ASSERT_EQ(in_one.size(), static_cast<std::size_t>(one->GetNumberOfPoints()));
-  std::vector<vtkIdType> match(static_cast<std::size_t>(tile->GetNumberOfPoints()), -1);
-  for (vtkIdType j = 0; j < tile->GetNumberOfPoints(); ++j) {
-    const auto it = in_one.find(at(*tile, j));
-    ASSERT_NE(it, in_one.end()) << "point " << j;
-    match[static_cast<std::size_t>(j)] = it->second;
-  }
-  for (const char* name : { "Normals", "u", "v", "scale" }) {
-    vtkDataArray* a = one->GetPointData()->GetArray(name);
-    vtkDataArray* b = tile->GetPointData()->GetArray(name);
-    ASSERT_TRUE(a && b) << name;
-    ASSERT_EQ(a->GetNumberOfComponents(), b->GetNumberOfComponents());
-    std::size_t differ = 0;
-    for (vtkIdType j = 0; j < tile->GetNumberOfPoints(); ++j)
-      differ += !sameTuple(*a, match[static_cast<std::size_t>(j)], *b, j);
-    EXPECT_EQ(differ, 0u) << name;
-  }
-  for (const char* name : { "direction", "ribbon_id", "length" }) {
-    vtkDataArray* a = one->GetCellData()->GetArray(name);
-    vtkDataArray* b = tile->GetCellData()->GetArray(name);
-    ASSERT_TRUE(a && b) << name;
-    std::size_t differ = 0;
-    for (vtkIdType c = 0; c < one->GetNumberOfLines(); ++c)
-      differ += a->GetComponent(c, 0) != b->GetComponent(c, 0);
-    EXPECT_EQ(differ, 0u) << name;
-  }
-  vtkNew<vtkIdList> a, b;
-  std::size_t differ = 0;
-  for (vtkIdType c = 0; c < one->GetNumberOfLines(); ++c) {
-    one->GetLines()->GetCellAtId(c, a);
-    tile->GetLines()->GetCellAtId(c, b);
-    ASSERT_EQ(a->GetNumberOfIds(), b->GetNumberOfIds()) << "line " << c;
-    for (vtkIdType i = 0; i < a->GetNumberOfIds(); ++i)
-      differ += a->GetId(i) != match[static_cast<std::size_t>(b->GetId(i))];
-  }
-  EXPECT_EQ(differ, 0u);
+  expectTheSameVtp(*one, *tile);
 }
 
 TEST(TiledOutputs, AVtpKeepsTheOriginOfCoordinatesFarFromZero)
@@ -325,23 +452,7 @@ TEST(TiledOutputs, LodOfManyTilesIsAPartitionOfItsPointsCloseToOnePieces)
       "-o " + dir.path("tiles.ply") + " --lod 1 --tile-size 0.04 --memory 0.05 --stats " +
         dir.path("tiles.json"));
   EXPECT_GE(tilesIn(dir.path("tiles.json")), 8);
-  std::size_t vertices = 0;
-  const auto ribbons = plyRibbons(dir.path("tiles.ply"), &vertices);
-  ASSERT_GT(vertices, 0u);
-  // Every coarse point is in exactly one ribbon, of one set: the u-ribbons' points, then the
-  // v-ribbons', each ribbon a run of rows.
-  std::vector<int> in(vertices, 0);
-  std::int32_t next = 0;
-  std::size_t not_runs = 0;
-  for (const auto& [d, rows] : ribbons)
-    for (const std::int32_t r : rows) {
-      ASSERT_GE(r, 0);
-      ASSERT_LT(static_cast<std::size_t>(r), vertices);
-      ++in[static_cast<std::size_t>(r)];
-      not_runs += r != next++;
-    }
-  EXPECT_EQ(std::count(in.begin(), in.end(), 1), static_cast<std::ptrdiff_t>(vertices));
-  EXPECT_EQ(not_runs, 0u);
+  const std::size_t vertices = expectAPartition(dir.path("tiles.ply"));
   // The file is a ribbon PLY the tool reads back.
   EXPECT_NO_THROW(pcl_ribbons::loadRibbonsPLY(dir.path("tiles.ply")));
   const auto points = [](const std::string& stats) {
@@ -522,4 +633,143 @@ TEST(TiledOutputs, ARunAskingForAVtpLodOrSvgBeyondItsMemoryTilesItself)
   EXPECT_GT(tilesIn(stats), 1);
   EXPECT_GT(readVtp(dir.path("r.vtp"))->GetNumberOfLines(), 0);
   EXPECT_GT(svgPaths(dir.path("p.svg")).first, 0u);
+}
+
+TEST(TiledOutputs, NanAndRepeatedRowsInOneTileGiveTheOnePiecesFiles)
+{
+  // A row of NaN is no point, a point given in several rows is one (its later rows take its
+  // frame): with and without given normals, the PLY, the --lod PLY and the VTP of one tile are
+  // the one piece's.
+  const TempDir dir;
+  for (const bool normals : { false, true }) {
+    const std::string input = messyBunny(dir, normals);
+    const std::string with = normals ? " (given normals)" : "";
+    for (const char* lod : { "", " --lod 1" }) {
+      run(input, "-o " + dir.path("one.ply") + lod + " --frames " + dir.path("one.pcd"));
+      run(input,
+          "-o " + dir.path("tile.ply") + lod + " --frames " + dir.path("tile.pcd") +
+            " --tile-size 10");
+      EXPECT_FALSE(read(dir.path("one.ply")).empty());
+      EXPECT_TRUE(read(dir.path("one.ply")) == read(dir.path("tile.ply"))) << lod << with;
+      EXPECT_EQ(framesDiffer(dir.path("one.pcd"), dir.path("tile.pcd")), 0u) << lod << with;
+    }
+    for (const char* lod : { "", " --lod 1" }) {
+      run(input, "-o " + dir.path("one.vtp") + lod);
+      run(input, "-o " + dir.path("tile.vtp") + lod + " --tile-size 10");
+      const auto one = readVtp(dir.path("one.vtp")), tile = readVtp(dir.path("tile.vtp"));
+      ASSERT_GT(one->GetNumberOfPoints(), 15000) << lod << with;
+      expectTheSameVtp(*one, *tile, *lod != 0);
+    }
+  }
+}
+
+TEST(TiledOutputs, AVtpOfManyTilesHoldsItsRowsPointsAndFrames)
+{
+  // With NaN and repeated rows, with and without given normals: the VTP's points are the rows
+  // with a point of their own (finite, not an earlier row's point again), in row order; their
+  // Normals, u, v and scale are those rows' frames in the --frames of the same run; its lines
+  // run through the PLY's ribbons. In the frames, a NaN row has no frame and a repeated row
+  // its first row's.
+  const TempDir dir;
+  for (const bool normals : { false, true }) {
+    const std::string input = messyBunny(dir, normals);
+    const std::string with = normals ? " (given normals)" : "";
+    const std::string tiles = " --tile-size 0.03 --stats " + dir.path("s.json");
+    run(input, "-o " + dir.path("t.vtp") + " --frames " + dir.path("f.pcd") + tiles);
+    run(input, "-o " + dir.path("t.ply") + tiles);
+    EXPECT_GE(tilesIn(dir.path("s.json")), 8);
+    pcl::PointCloud<pcl::PointNormal> rows;
+    pcl::PointCloud<pcl::PointXYZ> xyz;
+    ASSERT_EQ(normals ? pcl::io::loadPCDFile(input, rows) : pcl::io::loadPCDFile(input, xyz), 0);
+    if (!normals)
+      pcl::copyPointCloud(xyz, rows);
+    pcl::PointCloud<pcl_ribbons::RibbonFrame> f;
+    ASSERT_EQ(pcl::io::loadPCDFile(dir.path("f.pcd"), f), 0);
+    ASSERT_EQ(f.size(), rows.size());
+    std::map<std::array<float, 3>, std::size_t> first; // a point's first row
+    std::vector<std::size_t> own;
+    std::size_t nan_framed = 0, copies_differ = 0, links_off = 0, given_off = 0;
+    for (std::size_t i = 0; i < rows.size(); ++i) {
+      const pcl_ribbons::RibbonFrame& r = f[i];
+      if (!std::isfinite(rows[i].x)) { // no frame, and links to itself only
+        nan_framed += r.valid || std::isfinite(r.normal_x);
+        for (const int l : { r.left, r.right, r.up, r.down })
+          links_off += l != static_cast<int>(i);
+        continue;
+      }
+      for (const int l : { r.left, r.right, r.up, r.down })
+        links_off += l < 0 || static_cast<std::size_t>(l) >= rows.size() ||
+                     !std::isfinite(rows[static_cast<std::size_t>(l)].x);
+      const auto [it, fresh] = first.emplace(std::array<float, 3>{ rows[i].x, rows[i].y, rows[i].z }, i);
+      if (fresh)
+        own.push_back(i);
+      else
+        copies_differ += std::memcmp(&f[it->second].normal_x, &r.normal_x, 3 * sizeof(float)) != 0 ||
+                         std::memcmp(&f[it->second].u_x, &r.u_x, 3 * sizeof(float)) != 0 ||
+                         f[it->second].left != r.left || f[it->second].valid != r.valid;
+      const Eigen::Vector3f given = rows[i].getNormalVector3fMap();
+      if (normals && r.valid && given.norm() > 0.f)
+        given_off += std::abs(r.getNormalVector3fMap().dot(given)) < 0.9999f;
+    }
+    EXPECT_EQ(nan_framed, 0u) << with;
+    EXPECT_EQ(copies_differ, 0u) << with;
+    EXPECT_EQ(links_off, 0u) << with;
+    EXPECT_EQ(given_off, 0u) << with;
+    const auto vtp = readVtp(dir.path("t.vtp"));
+    ASSERT_EQ(static_cast<std::size_t>(vtp->GetNumberOfPoints()), own.size()) << with;
+    vtkDataArray* normal = vtp->GetPointData()->GetArray("Normals");
+    vtkDataArray* u = vtp->GetPointData()->GetArray("u");
+    vtkDataArray* v = vtp->GetPointData()->GetArray("v");
+    vtkDataArray* scale = vtp->GetPointData()->GetArray("scale");
+    ASSERT_TRUE(normal && u && v && scale);
+    std::size_t wrong = 0;
+    const auto same = [](vtkDataArray& a, vtkIdType j, const float* x) {
+      for (int c = 0; c < a.GetNumberOfComponents(); ++c) {
+        const float y = float(a.GetComponent(j, c));
+        if (std::memcmp(&x[c], &y, sizeof y) != 0)
+          return false;
+      }
+      return true;
+    };
+    for (std::size_t j = 0; j < own.size(); ++j) {
+      const auto id = static_cast<vtkIdType>(j);
+      const pcl::PointNormal& p = rows[own[j]];
+      const pcl_ribbons::RibbonFrame& r = f[own[j]];
+      wrong += at(*vtp, id) != std::array<float, 3>{ p.x, p.y, p.z };
+      wrong += !same(*normal, id, &r.normal_x) + !same(*u, id, &r.u_x) + !same(*v, id, &r.v_x) +
+               !same(*scale, id, &r.scale);
+    }
+    EXPECT_EQ(wrong, 0u) << with;
+    EXPECT_EQ(linesOffThePly(*vtp, pcl_ribbons::loadRibbonsPLY(dir.path("t.ply"))), 0u) << with;
+  }
+}
+
+TEST(TiledOutputs, LodOfManyTilesWithNanAndRepeatedRowsIsAPartitionAndItsVtpThePlys)
+{
+  // The level of detail reads its ribbons' rows only: NaN and repeated rows are in none. Its
+  // VTP holds the PLY's coarse points and ribbons, with and without given normals.
+  const TempDir dir;
+  for (const bool normals : { false, true }) {
+    const std::string input = messyBunny(dir, normals);
+    const std::string with = normals ? " (given normals)" : "";
+    const std::string lod = " --lod 1 --tile-size 0.03 --memory 0.02 --stats " + dir.path("s.json");
+    run(input, "-o " + dir.path("lod.ply") + lod);
+    EXPECT_GE(tilesIn(dir.path("s.json")), 8);
+    const std::size_t vertices = expectAPartition(dir.path("lod.ply"));
+    const std::string stats = read(dir.path("s.json"));
+    const std::size_t at_points = stats.find("\"lod_points\": ");
+    ASSERT_NE(at_points, std::string::npos);
+    EXPECT_EQ(std::stod(stats.substr(at_points + 14)), double(vertices)) << with;
+    run(input, "-o " + dir.path("lod.vtp") + lod);
+    const auto vtp = readVtp(dir.path("lod.vtp"));
+    const pcl_ribbons::RibbonFileContents ply = pcl_ribbons::loadRibbonsPLY(dir.path("lod.ply"));
+    ASSERT_EQ(static_cast<std::size_t>(vtp->GetNumberOfPoints()), vertices) << with;
+    std::size_t wrong = 0;
+    for (std::size_t i = 0; i < vertices; ++i) {
+      const Eigen::Vector3f& x = ply.graph.xyz[static_cast<std::size_t>(ply.graph.node[i])];
+      wrong += at(*vtp, static_cast<vtkIdType>(i)) != std::array<float, 3>{ x.x(), x.y(), x.z() };
+    }
+    EXPECT_EQ(wrong, 0u) << with;
+    EXPECT_EQ(linesOffThePly(*vtp, ply), 0u) << with;
+  }
 }
