@@ -921,19 +921,22 @@ TEST(PcdToRibbons, TiledRunLoadsAnAsciiPlyWholeAndTilesIt)
             test_clouds::bunnyMesh().cloud->size());
 }
 
-TEST(PcdToRibbons, TiledRunRefusesWhatNeedsTheWholeCloud)
+TEST(PcdToRibbons, ATiledRunRemovesOutliersFromACloudLoadedWhole)
 {
+  // An ASCII cloud is loaded whole, then tiled: --remove-outliers takes out the one piece's rows
+  // (one tile is the one piece's bytes), and many tiles write their picture and ribbons.
   const TempDir dir;
-  const std::string input = test_clouds::dataPath("bun_zipper.ply");
-  const std::string svg = dir.path("tiled.svg"), ply = dir.path("tiled_bad.ply");
-  for (const std::string& extra :
-       { " --svg " + svg + " --remove-outliers 2", " --remove-outliers 2 -o " + ply }) {
-    const ToolRun r = tool(input + " --tile-size 0.05" + extra);
-    EXPECT_EQ(r.code, 2) << extra << ": " << r.err;
-    EXPECT_NE(r.err.find("tile"), std::string::npos) << r.err;
-  }
-  EXPECT_FALSE(exists(svg));
-  EXPECT_FALSE(exists(ply));
+  const std::string input = test_clouds::dataPath("bun_zipper.ply") + " --remove-outliers 1";
+  const std::string one = dir.path("one.ply"), tile = dir.path("tile.ply");
+  ASSERT_EQ(tool(input + " -o " + one).code, 0);
+  const ToolRun r = tool(input + " --tile-size 10 -o " + tile);
+  ASSERT_EQ(r.code, 0) << r.err;
+  EXPECT_TRUE(fileText(one) == fileText(tile));
+  const std::string svg = dir.path("tiled.svg"), ply = dir.path("tiled.ply");
+  const ToolRun many = tool(input + " --tile-size 0.05 --svg " + svg + " -o " + ply);
+  ASSERT_EQ(many.code, 0) << many.err;
+  EXPECT_TRUE(exists(svg));
+  EXPECT_TRUE(exists(ply));
 }
 
 namespace {
