@@ -810,13 +810,14 @@ TEST(PcdToRibbons, ARunThatNeedsMoreThanItsMemoryTilesItself)
   EXPECT_EQ(c.sets.size(), 2u);
 }
 
-TEST(PcdToRibbons, ARunAskingForWhatTilesCannotMakeStaysInOnePiece)
+TEST(PcdToRibbons, ARunWithARadiusStaysInOnePiece)
 {
+  // The tiles' memory model was measured for k nearest: a radius search never tiles itself.
   const TempDir dir;
   nlohmann::json j;
   const std::string said =
     toolReport(test_clouds::dataPath("bun_zipper.ply") + " --memory 0.01 --svg " +
-                 dir.path("p.svg") + " --remove-outliers 2",
+                 dir.path("p.svg") + " --radius 0.003",
                j);
   EXPECT_EQ(said.find("in tiles"), std::string::npos) << said;
   EXPECT_FALSE(j.contains("tiles"));

@@ -177,8 +177,9 @@ expectTheSameVtp(vtkPolyData& one, vtkPolyData& tile, bool in_order = false)
   std::map<std::array<float, 3>, vtkIdType> in_one;
   for (vtkIdType i = 0; i < one.GetNumberOfPoints() && !in_order; ++i)
     in_one[at(one, i)] = i;
-  if (!in_order)
+  if (!in_order) {
     ASSERT_EQ(in_one.size(), static_cast<std::size_t>(one.GetNumberOfPoints()));
+  }
   for (vtkIdType j = 0; j < tile.GetNumberOfPoints(); ++j) {
     const auto it = in_one.find(at(tile, j));
     if (in_order) {
@@ -700,13 +701,15 @@ TEST(TiledOutputs, AVtpOfManyTilesHoldsItsRowsPointsAndFrames)
       for (const int l : { r.left, r.right, r.up, r.down })
         links_off += l < 0 || static_cast<std::size_t>(l) >= rows.size() ||
                      !std::isfinite(rows[static_cast<std::size_t>(l)].x);
-      const auto [it, fresh] = first.emplace(std::array<float, 3>{ rows[i].x, rows[i].y, rows[i].z }, i);
+      const std::array<float, 3> p{ rows[i].x, rows[i].y, rows[i].z };
+      const auto [it, fresh] = first.emplace(p, i);
+      const pcl_ribbons::RibbonFrame& q = f[it->second];
       if (fresh)
         own.push_back(i);
       else
-        copies_differ += std::memcmp(&f[it->second].normal_x, &r.normal_x, 3 * sizeof(float)) != 0 ||
-                         std::memcmp(&f[it->second].u_x, &r.u_x, 3 * sizeof(float)) != 0 ||
-                         f[it->second].left != r.left || f[it->second].valid != r.valid;
+        copies_differ += std::memcmp(q.data_n, r.data_n, 3 * sizeof(float)) != 0 ||
+                         std::memcmp(q.data_u, r.data_u, 3 * sizeof(float)) != 0 ||
+                         q.left != r.left || q.valid != r.valid;
       const Eigen::Vector3f given = rows[i].getNormalVector3fMap();
       if (normals && r.valid && given.norm() > 0.f)
         given_off += std::abs(r.getNormalVector3fMap().dot(given)) < 0.9999f;
