@@ -31,13 +31,6 @@ meanDistance(const SquaredDistances& d, std::size_t from, std::size_t to)
   return sum / static_cast<double>(to - from);
 }
 
-/** A tile's share of the cloud's sums: its nodes' means, in node order. */
-struct TileSums
-{
-  std::uint64_t tile = 0, counted = 0;
-  double sum = 0.0, sum2 = 0.0;
-};
-
 /** The source with some rows not finite: the run after the outlier pass reads it. */
 class RowsLeftOut : public PointSource
 {
@@ -131,6 +124,45 @@ TiledRun::onePieceOutliers() const
   return outlier;
 }
 
+/** Every process's `mine`, in rank order (this process's alone without an exchange). */
+template<typename T>
+std::vector<T>
+TiledRun::everyones(const std::vector<T>& mine) const
+{
+  if (!params_.exchange)
+    return mine;
+  std::vector<char> bytes(mine.size() * sizeof(T));
+  detail::copyBytes(bytes.data(), mine.data(), bytes.size());
+  bytes = params_.exchange->allGather(bytes);
+  std::vector<T> all(bytes.size() / sizeof(T));
+  detail::copyBytes(all.data(), bytes.data(), all.size() * sizeof(T));
+  return all;
+}
+
+/**
+ * The rule's limit, the cloud's mean plus remove_outliers standard deviations, from every tile's
+ * sums added in tile order; NaN (no outlier) under two means, as statisticalOutliers.
+ */
+double
+TiledRun::outlierLimit(const std::vector<TileSums>& every) const
+{
+  std::vector<TileSums> in_order(tiles_.size());
+  for (const TileSums& s : every)
+    in_order[s.tile] = s;
+  double sum = 0.0, sum2 = 0.0;
+  std::uint64_t counted = 0;
+  for (const TileSums& s : in_order) {
+    sum += s.sum;
+    sum2 += s.sum2;
+    counted += s.counted;
+  }
+  if (counted < 2)
+    return std::numeric_limits<double>::quiet_NaN();
+  const double c = static_cast<double>(counted);
+  const double sigma = std::sqrt(std::max(0.0, (sum2 - sum * sum / c) / (c - 1.0)));
+  return sum / c + params_.remove_outliers * sigma;
+}
+
 /**
  * Tiles: each node's mean distance to its k nearest (outlierMeans), each tile's sums of them, the
  * cloud's sums in tile order (the same in any number of processes: each does its share of the
@@ -141,12 +173,13 @@ TiledRun::tiledOutliers()
 {
   const int ranks = params_.exchange ? params_.exchange->size() : 1;
   const int rank = params_.exchange ? params_.exchange->rank() : 0;
-  const auto mine = [&](std::size_t ti) { return static_cast<int>(ti % std::size_t(ranks)) == rank; };
+  std::vector<std::size_t> mine; // this process's tiles
+  for (std::size_t ti = 0; ti < tiles_.size(); ++ti)
+    if (static_cast<int>(ti % std::size_t(ranks)) == rank)
+      mine.push_back(ti);
   std::vector<double> mean(n_, std::numeric_limits<double>::quiet_NaN()); // NaN: no neighbour
   std::vector<TileSums> sums;
-  for (std::size_t ti = 0; ti < tiles_.size(); ++ti) {
-    if (!mine(ti))
-      continue;
+  for (const std::size_t ti : mine) {
     outlierMeans(ti, mean);
     TileSums s;
     s.tile = ti;
@@ -159,44 +192,15 @@ TiledRun::tiledOutliers()
     sums.push_back(s);
     report_("finding outliers", double(ti + 1) / double(tiles_.size()));
   }
-  std::vector<char> bytes(sums.size() * sizeof(TileSums));
-  detail::copyBytes(bytes.data(), sums.data(), bytes.size());
-  if (params_.exchange)
-    bytes = params_.exchange->allGather(bytes);
-  std::vector<TileSums> all(tiles_.size());
-  for (std::size_t at = 0; at + sizeof(TileSums) <= bytes.size(); at += sizeof(TileSums)) {
-    TileSums s;
-    std::memcpy(&s, bytes.data() + at, sizeof s);
-    all[s.tile] = s;
-  }
-  double sum = 0.0, sum2 = 0.0;
-  std::uint64_t counted = 0;
-  for (const TileSums& s : all) {
-    sum += s.sum;
-    sum2 += s.sum2;
-    counted += s.counted;
-  }
-  std::vector<std::uint8_t> outlier(n_, 0);
-  if (counted < 2) // as statisticalOutliers: no spread, no outlier
-    return outlier;
-  const double c = static_cast<double>(counted);
-  const double sigma = std::sqrt(std::max(0.0, (sum2 - sum * sum / c) / (c - 1.0)));
-  const double limit = sum / c + params_.remove_outliers * sigma;
+  const double limit = outlierLimit(everyones(sums));
   std::vector<std::uint32_t> found;
-  for (std::size_t ti = 0; ti < tiles_.size(); ++ti)
-    for (std::size_t node = tiles_[ti].first; mine(ti) && node < tiles_[ti].first + tiles_[ti].count;
-         ++node)
+  for (const std::size_t ti : mine)
+    for (std::size_t node = tiles_[ti].first; node < tiles_[ti].first + tiles_[ti].count; ++node)
       if (mean[node] > limit)
         found.push_back(static_cast<std::uint32_t>(node));
-  bytes.resize(found.size() * sizeof(std::uint32_t));
-  detail::copyBytes(bytes.data(), found.data(), bytes.size());
-  if (params_.exchange)
-    bytes = params_.exchange->allGather(bytes);
-  for (std::size_t at = 0; at + sizeof(std::uint32_t) <= bytes.size(); at += sizeof(std::uint32_t)) {
-    std::uint32_t node;
-    std::memcpy(&node, bytes.data() + at, sizeof node);
+  std::vector<std::uint8_t> outlier(n_, 0);
+  for (const std::uint32_t node : everyones(found))
     outlier[node] = 1;
-  }
   return outlier;
 }
 
@@ -245,18 +249,18 @@ TiledRun::outlierMeans(std::size_t ti, std::vector<double>& mean)
   }
   for (std::size_t r = 0; r < core; ++r)
     if (table.count(r) > 0)
-      mean[tile.first + r] = meanDistance(table.sqr_distances, table.offsets[r], table.offsets[r + 1]);
+      mean[tile.first + r] =
+        meanDistance(table.sqr_distances, table.offsets[r], table.offsets[r + 1]);
 #pragma omp parallel for num_threads(threads_) schedule(dynamic, 1)
   for (std::ptrdiff_t i = 0; i < static_cast<std::ptrdiff_t>(inexact.size()); ++i) {
     const std::size_t r = inexact[static_cast<std::size_t>(i)];
-    const double start = table.count(r) > 0
-                           ? std::sqrt(double(table.sqr_distances[table.offsets[r + 1] - 1]))
-                           : reach;
+    const double start =
+      table.count(r) > 0 ? std::sqrt(double(table.sqr_distances[table.offsets[r + 1] - 1])) : reach;
     std::vector<float> d;
     for (const auto& [d2, q] : nearestInWhole(tile.first + r, start, ask_))
       d.push_back(d2);
-    mean[tile.first + r] = d.empty() ? std::numeric_limits<double>::quiet_NaN()
-                                     : meanDistance(d, 0, d.size());
+    mean[tile.first + r] =
+      d.empty() ? std::numeric_limits<double>::quiet_NaN() : meanDistance(d, 0, d.size());
   }
 }
 

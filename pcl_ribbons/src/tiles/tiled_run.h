@@ -50,6 +50,13 @@ struct OutlierRows
   SourceBounds kept; ///< the rows, and the usable points left and their box
 };
 
+/** A tile's share of the outlier rule's sums: its nodes' mean distances, in node order. */
+struct TileSums
+{
+  std::uint64_t tile = 0, counted = 0;
+  double sum = 0.0, sum2 = 0.0;
+};
+
 class TiledRun
 {
 public:
@@ -63,6 +70,9 @@ private:
   std::vector<std::uint8_t> onePieceOutliers() const;
   std::vector<std::uint8_t> tiledOutliers();
   void outlierMeans(std::size_t ti, std::vector<double>& mean);
+  template<typename T>
+  std::vector<T> everyones(const std::vector<T>& mine) const;
+  double outlierLimit(const std::vector<TileSums>& every) const;
   OutlierRows outlierRows(const std::vector<std::uint8_t>& outlier) const;
   // 1. Bounds and bins.
   void readBounds();
