@@ -20,8 +20,8 @@ MpiExchange::MpiExchange()
   MPI_Comm_size(MPI_COMM_WORLD, &size_);
 }
 
-std::vector<char>
-MpiExchange::allGather(const std::vector<char>& mine)
+void
+MpiExchange::failWhereTold()
 {
   // For the tests: a rank that fails (or is killed, as by the out-of-memory killer) after its
   // first round, while the others wait for it.
@@ -35,6 +35,12 @@ MpiExchange::allGather(const std::vector<char>& mine)
                     "this rank was told to fail in its second round "
                     "(PCL_RIBBONS_MPI_TEST_FAIL_RANK).");
   }
+}
+
+std::vector<char>
+MpiExchange::allGather(const std::vector<char>& mine)
+{
+  failWhereTold();
   const auto t0 = std::chrono::steady_clock::now();
   std::uint64_t n = mine.size();
   sent_ += n;
@@ -75,17 +81,60 @@ MpiExchange::allGather(const std::vector<char>& mine)
   return all;
 }
 
+std::vector<char>
+MpiExchange::gatherOnFirst(const std::vector<char>& mine)
+{
+  failWhereTold();
+  const auto t0 = std::chrono::steady_clock::now();
+  std::uint64_t n = mine.size();
+  sent_ += rank_ == 0 ? 0 : n;
+  std::vector<std::uint64_t> sizes(rank_ == 0 ? static_cast<std::size_t>(size_) : 0);
+  MPI_Gather(&n, 1, MPI_UINT64_T, sizes.data(), 1, MPI_UINT64_T, 0, MPI_COMM_WORLD);
+  std::vector<std::uint64_t> offset(sizes.size() + 1, 0);
+  for (std::size_t r = 0; r < sizes.size(); ++r)
+    offset[r + 1] = offset[r] + sizes[r];
+  std::vector<char> all(offset.back());
+  // Each rank's bytes in pieces that MPI's int counts can take, straight to their place.
+  const int piece = 1 << 30;
+  for (int r = 1; r < size_; ++r) {
+    if (rank_ != 0 && rank_ != r)
+      continue;
+    const std::uint64_t count = rank_ == 0 ? sizes[static_cast<std::size_t>(r)] : n;
+    for (std::uint64_t done = 0; done < count; done += piece) {
+      const int part = static_cast<int>(std::min<std::uint64_t>(piece, count - done));
+      if (rank_ == 0)
+        MPI_Recv(all.data() + offset[static_cast<std::size_t>(r)] + done, part, MPI_BYTE, r, 0,
+                 MPI_COMM_WORLD, MPI_STATUS_IGNORE);
+      else
+        MPI_Send(mine.data() + done, part, MPI_BYTE, 0, 0, MPI_COMM_WORLD);
+    }
+  }
+  if (rank_ == 0 && n > 0)
+    std::memcpy(all.data(), mine.data(), n);
+  exchange_seconds_ += std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  return all;
+}
+
 std::vector<RankReport>
 MpiExchange::gather(const RankReport& mine) const
 {
-  const double values[4] = {
-    mine.bytes_read, mine.bytes_sent, mine.exchange_seconds, mine.seconds
-  };
-  std::vector<double> all(rank_ == 0 ? 4 * static_cast<std::size_t>(size_) : 0);
-  MPI_Gather(values, 4, MPI_DOUBLE, all.data(), 4, MPI_DOUBLE, 0, MPI_COMM_WORLD);
+  constexpr int fields = 8;
+  const double values[fields] = { mine.bytes_read,       mine.bytes_sent,
+                                  mine.exchange_seconds, mine.seconds,
+                                  mine.binning_seconds,  mine.tiles_seconds,
+                                  mine.linking_seconds,  mine.writing_seconds };
+  std::vector<double> all(rank_ == 0 ? fields * static_cast<std::size_t>(size_) : 0);
+  MPI_Gather(values, fields, MPI_DOUBLE, all.data(), fields, MPI_DOUBLE, 0, MPI_COMM_WORLD);
   std::vector<RankReport> reports;
-  for (std::size_t r = 0; 4 * r < all.size(); ++r)
-    reports.push_back({ all[4 * r], all[4 * r + 1], all[4 * r + 2], all[4 * r + 3] });
+  for (std::size_t at = 0; at < all.size(); at += fields)
+    reports.push_back({ all[at],
+                        all[at + 1],
+                        all[at + 2],
+                        all[at + 3],
+                        all[at + 4],
+                        all[at + 5],
+                        all[at + 6],
+                        all[at + 7] });
   return reports;
 }
 

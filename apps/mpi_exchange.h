@@ -17,12 +17,16 @@ public:
   int rank() const override { return rank_; }
   int size() const override { return size_; }
   std::vector<char> allGather(const std::vector<char>& mine) override;
+  std::vector<char> gatherOnFirst(const std::vector<char>& mine) override;
   std::uint64_t bytesSent() const { return sent_; }
   double exchangeSeconds() const { return exchange_seconds_; }
   /** Every rank's `mine`, in rank order, on rank 0; empty on the others (collective). */
   std::vector<RankReport> gather(const RankReport& mine) const;
 
 private:
+  /** The fault the tests ask for (PCL_RIBBONS_MPI_TEST_FAIL_RANK, _KILL_RANK), in round two. */
+  void failWhereTold();
+
   int rank_ = 0, size_ = 1;
   int rounds_ = 0;
   std::uint64_t sent_ = 0;

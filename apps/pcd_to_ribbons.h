@@ -80,6 +80,8 @@ struct RankReport
   double bytes_sent = 0;       ///< given to allGather, over every round
   double exchange_seconds = 0; ///< in allGather: sending, and waiting for the other ranks
   double seconds = 0;          ///< the whole run
+  /** The tiled run's stages on this rank (TiledResult's seconds), exchanges included. */
+  double binning_seconds = 0, tiles_seconds = 0, linking_seconds = 0, writing_seconds = 0;
 };
 
 int parse(int argc, char** argv, Request& q, OutputFiles& files);

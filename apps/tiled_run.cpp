@@ -516,21 +516,34 @@ checkRadius(pcl_ribbons::PointSource& source, double radius)
  * one process and on the other ranks.
  */
 std::vector<RankReport>
-rankReports(const Request& q, double bytes_read, double run_seconds)
+rankReports(const Request& q,
+            double bytes_read,
+            const pcl_ribbons::TiledResult& r,
+            double run_seconds)
 {
 #ifdef PCL_RIBBONS_MPI
   if (const auto* mpi = dynamic_cast<const MpiExchange*>(q.exchange))
-    return mpi->gather(
-      { bytes_read, double(mpi->bytesSent()), mpi->exchangeSeconds(), run_seconds });
+    return mpi->gather({ bytes_read,
+                         double(mpi->bytesSent()),
+                         mpi->exchangeSeconds(),
+                         run_seconds,
+                         r.seconds_binning,
+                         r.seconds_estimation,
+                         r.seconds_linking,
+                         r.seconds_writing });
 #else
   (void)q;
   (void)bytes_read;
+  (void)r;
   (void)run_seconds;
 #endif
   return {};
 }
 
-/** The stats' "mpi": per rank what it read and sent, and its share of the run in the exchange. */
+/**
+ * The stats' "mpi": per rank what it read and sent, its share of the run in the exchange (idle:
+ * waiting for the other ranks, or sending) and its stages' seconds, exchanges included.
+ */
 nlohmann::ordered_json
 mpiJson(const std::vector<RankReport>& ranks, std::uint64_t points)
 {
@@ -543,7 +556,12 @@ mpiJson(const std::vector<RankReport>& ranks, std::uint64_t points)
         { "bytes_sent", k.bytes_sent },
         { "bytes_sent_a_point", points ? k.bytes_sent / double(points) : 0.0 },
         { "seconds", k.seconds },
-        { "exchange_share", k.seconds > 0 ? k.exchange_seconds / k.seconds : 0.0 } });
+        { "exchange_share", k.seconds > 0 ? k.exchange_seconds / k.seconds : 0.0 },
+        { "timings_s",
+          { { "binning", k.binning_seconds },
+            { "tiles", k.tiles_seconds },
+            { "linking", k.linking_seconds },
+            { "writing", k.writing_seconds } } } });
   }
   return { { "ranks", ranks.size() }, { "per_rank", per_rank } };
 }
@@ -603,7 +621,7 @@ runTiled(const Request& q, OutputFiles& files)
   if (!shown.empty())
     progress.done();
   const std::vector<RankReport> ranks =
-    rankReports(q, double(source.rowsRead()) * double(facts.point_bytes), seconds(t_start));
+    rankReports(q, double(source.rowsRead()) * double(facts.point_bytes), r, seconds(t_start));
   if (!q.writes())
     return m; // rank 0 writes and reports
   if (r.valid == 0)

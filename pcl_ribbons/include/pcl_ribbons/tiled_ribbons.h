@@ -196,9 +196,10 @@ private:
 
 /**
  * \brief How several processes share the tiles of each round (pcd_to_ribbons_mpi implements it
- * over MPI): process `rank()` of `size()` does the round's tiles j with j % size == rank, and
- * allGather gives every process what all did. Only rank 0 links and writes; the result is the
- * same bytes as in one process.
+ * over MPI): each process does its share of the round's tiles, and allGather gives every process
+ * what all did. With both sets asked for and two processes or more, rank 1 links the v-ribbons
+ * while rank 0 links the u-ribbons, and sends them to rank 0 (gatherOnFirst); rank 0 writes. The
+ * result is the same bytes as in one process.
  */
 class PCL_RIBBONS_EXPORT TileExchange
 {
@@ -208,6 +209,11 @@ public:
   virtual int size() const = 0;
   /** \brief Every process's `mine`, concatenated in rank order (collective: all call it). */
   virtual std::vector<char> allGather(const std::vector<char>& mine) = 0;
+  /**
+   * \brief Every process's `mine`, concatenated in rank order, on rank 0; empty on the others
+   * (collective). By default through allGather; an override need not give the others a copy.
+   */
+  virtual std::vector<char> gatherOnFirst(const std::vector<char>& mine);
 };
 
 /** \brief What one pass over a source finds: its rows, and the count and box of its usable points.

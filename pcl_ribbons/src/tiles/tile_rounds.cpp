@@ -202,12 +202,40 @@ TiledRun::appendRecords(std::size_t ti,
               layers.apart.size() * sizeof(float));
 }
 
+/**
+ * The rank that does each tile of the round schedule_[first, last): the fullest first, each to
+ * the rank with the fewest points of the round so far (the lowest of equals), so that no rank
+ * waits long for another. Every rank finds the same; which rank does a tile never changes its
+ * records.
+ */
+std::vector<int>
+TiledRun::roundOwners(std::size_t first, std::size_t last) const
+{
+  const int ranks = params_.exchange ? params_.exchange->size() : 1;
+  std::vector<int> owner(last - first, 0);
+  if (ranks == 1)
+    return owner;
+  std::vector<std::size_t> by_points(last - first);
+  std::iota(by_points.begin(), by_points.end(), 0);
+  std::stable_sort(by_points.begin(), by_points.end(), [&](std::size_t a, std::size_t b) {
+    return tiles_[schedule_[first + a]].count > tiles_[schedule_[first + b]].count;
+  });
+  std::vector<std::size_t> load(static_cast<std::size_t>(ranks), 0);
+  for (const std::size_t j : by_points) {
+    const auto least = std::min_element(load.begin(), load.end());
+    owner[j] = static_cast<int>(least - load.begin());
+    *least += tiles_[schedule_[first + j]].count;
+  }
+  return owner;
+}
+
 /** The tiles round after round; a round's tiles shared over the processes of `exchange`. */
 void
 TiledRun::estimateTiles()
 {
   keeps_output_ = !params_.exchange || params_.exchange->rank() == 0;
-  if (keeps_output_) {
+  keeps_graph_ = keeps_output_ || (linksVElsewhere() && params_.exchange->rank() == 1);
+  if (keeps_graph_) {
     for (std::vector<index_t>* l : { &whole_.left, &whole_.right, &whole_.up, &whole_.down })
       resizeLarge(*l, n_);
     resizeLarge(whole_.valid, n_);
@@ -219,10 +247,10 @@ TiledRun::estimateTiles()
            tiles_[schedule_[last]].round == tiles_[schedule_[first]].round)
       ++last;
     std::vector<char> mine;
-    const int ranks = params_.exchange ? params_.exchange->size() : 1;
     const int rank = params_.exchange ? params_.exchange->rank() : 0;
+    const std::vector<int> owner = roundOwners(first, last);
     for (std::size_t j = first; j < last; ++j)
-      if (static_cast<int>((j - first) % static_cast<std::size_t>(ranks)) == rank)
+      if (owner[j - first] == rank)
         computeTile(schedule_[j], mine);
     applyRound(params_.exchange ? params_.exchange->allGather(mine) : mine);
     first = last;
@@ -301,7 +329,7 @@ TiledRun::applyRecords(std::size_t ti, const TileHeader& head, const char* at)
       ++copy_end;
     result_.valid += fr.valid * (1 + static_cast<std::uint64_t>(copy_end - copy_begin));
     result_.estimation.framed += fr.valid;
-    if (!keeps_output_)
+    if (!keeps_graph_)
       continue;
     whole_.right[node] = fr.link[0];
     whole_.left[node] = fr.link[1];
@@ -309,6 +337,8 @@ TiledRun::applyRecords(std::size_t ti, const TileHeader& head, const char* at)
     whole_.down[node] = fr.link[3];
     whole_.valid[node] = fr.valid;
     whole_.scale[node] = t.scale;
+    if (!keeps_output_)
+      continue;
     OutRecord o{};
     o.row = static_cast<std::uint32_t>(row_of_[node]);
     o.node = static_cast<std::uint32_t>(node);
@@ -357,7 +387,7 @@ TiledRun::applyClaims(const TileHeader& head, const char* at)
     f.link[c.slot] = c.q;
     f.mutual |= static_cast<std::uint8_t>(1 << c.slot);
     frames_file_->writeAt(pos, &f, sizeof f);
-    if (keeps_output_)
+    if (keeps_graph_)
       (*whole_slot[c.slot])[static_cast<std::size_t>(c.p)] = c.q;
     ++result_.claimed_links;
   }

@@ -9,6 +9,13 @@ PointSource::~PointSource() = default;
 TiledRibbonWriter::~TiledRibbonWriter() = default;
 TileExchange::~TileExchange() = default;
 
+std::vector<char>
+TileExchange::gatherOnFirst(const std::vector<char>& mine)
+{
+  std::vector<char> all = allGather(mine);
+  return rank() == 0 ? all : std::vector<char>{};
+}
+
 TiledResult
 computeTiledRibbons(PointSource& source, const TiledParams& params, TiledRibbonWriter& writer)
 {

@@ -8,6 +8,8 @@
 #include <exception>
 #include <limits>
 #include <numeric>
+#include <stdexcept>
+#include <utility>
 
 #include "estimation/stages.h"
 #include "estimation/grid_knn.h"
@@ -97,10 +99,11 @@ TiledRun::run()
   sampleCloud();
   estimateTiles();
   result_.seconds_estimation = seconds(t0_);
-  if (!keeps_output_)
-    return result_; // rank 0 links and writes
-  dropLinksToStrays();
+  if (keeps_graph_)
+    dropLinksToStrays();
   linkWhole();
+  if (!keeps_output_)
+    return result_; // rank 0 writes
   writeAll();
   return result_;
 }
@@ -380,16 +383,66 @@ TiledRun::dropLinksToStrays()
     }
 }
 
-/** 4. Ribbons over the whole cloud (Alg. 2, §3.2.2) and their statistics. */
-void
-TiledRun::linkWhole()
+namespace {
+
+/** A ribbon set's ribbons and statistics as bytes (what rank 1 sends rank 0). */
+std::vector<char>
+setBytes(const RibbonSet& set, const RibbonStatistics& stats)
 {
-  t0_ = std::chrono::steady_clock::now();
-  report_("linking ribbons", 0.0);
-  result_.has_u = params_.want_u;
-  result_.has_v = params_.want_v;
-  // The two sets are independent (RibbonLinker::compute(u, v)): on two threads at once, each
-  // section's exception (a bad graph, memory) kept and thrown after them.
+  const std::uint64_t counts[2] = { set.size(), set.points.size() };
+  std::vector<char> bytes(sizeof stats + sizeof counts + set.offsets.size() * sizeof(std::size_t) +
+                          set.points.size() * sizeof(index_t));
+  char* at = bytes.data();
+  for (const auto& [from, n] : { std::pair<const void*, std::size_t>{ &stats, sizeof stats },
+                                 { counts, sizeof counts },
+                                 { set.offsets.data(), set.offsets.size() * sizeof(std::size_t) },
+                                 { set.points.data(), set.points.size() * sizeof(index_t) } }) {
+    detail::copyBytes(at, from, n);
+    at += n;
+  }
+  return bytes;
+}
+
+/** setBytes' set back, indexed over `nodes` nodes. */
+void
+setFromBytes(const std::vector<char>& bytes, std::size_t nodes, RibbonSet& set, RibbonStatistics& stats)
+{
+  std::uint64_t counts[2];
+  if (bytes.size() < sizeof stats + sizeof counts)
+    throw std::logic_error("computeTiledRibbons: rank 1 sent no v-ribbons.");
+  const char* at = bytes.data();
+  std::memcpy(&stats, at, sizeof stats);
+  std::memcpy(counts, at + sizeof stats, sizeof counts);
+  at += sizeof stats + sizeof counts;
+  set.offsets.resize(static_cast<std::size_t>(counts[0]) + 1);
+  set.points.resize(static_cast<std::size_t>(counts[1]));
+  detail::copyBytes(set.offsets.data(), at, set.offsets.size() * sizeof(std::size_t));
+  at += set.offsets.size() * sizeof(std::size_t);
+  detail::copyBytes(set.points.data(), at, set.points.size() * sizeof(index_t));
+  set.direction = RibbonDirection::v;
+  set.indexPoints(nodes);
+}
+
+} // namespace
+
+/**
+ * 4. Whether rank 1 links the v-ribbons while rank 0 links the u-ribbons: with both sets asked
+ * for and two processes or more, so that neither set waits for the other on one thread.
+ */
+bool
+TiledRun::linksVElsewhere() const
+{
+  return params_.exchange && params_.exchange->size() > 1 && params_.want_u && params_.want_v;
+}
+
+/**
+ * 4. The sets asked for here, and their statistics. The two are independent
+ * (RibbonLinker::compute(u, v)): on two threads at once, each section's exception (a bad graph,
+ * memory) kept and thrown after them.
+ */
+void
+TiledRun::linkSets(bool u, bool v)
+{
   std::exception_ptr failed[2];
   const auto linkOne = [&](int which) {
     try {
@@ -401,19 +454,58 @@ TiledRun::linkWhole()
       failed[which] = std::current_exception();
     }
   };
-  const bool both = params_.want_u && params_.want_v;
-#pragma omp parallel sections num_threads(both ? std::min(threads_, 2) : 1)
+#pragma omp parallel sections num_threads(u && v ? std::min(threads_, 2) : 1)
   {
 #pragma omp section
-    if (params_.want_u)
+    if (u)
       linkOne(0);
 #pragma omp section
-    if (params_.want_v)
+    if (v)
       linkOne(1);
   }
   for (const std::exception_ptr& e : failed)
     if (e)
       std::rethrow_exception(e);
+}
+
+/** 4. Rank 1's v-ribbons and their statistics to rank 0 (collective: every rank calls it). */
+void
+TiledRun::gatherV()
+{
+  const bool sends = params_.exchange->rank() == 1;
+  const std::vector<char> got =
+    params_.exchange->gatherOnFirst(sends ? setBytes(v_, result_.v) : std::vector<char>{});
+  if (sends)
+    v_ = RibbonSet{};
+  if (keeps_output_)
+    setFromBytes(got, n_, v_, result_.v);
+}
+
+/**
+ * 4. Ribbons over the whole cloud (Alg. 2, §3.2.2) and their statistics: both sets here, or u on
+ * rank 0 and v on rank 1 (linksVElsewhere), rank 1's then sent to rank 0.
+ */
+void
+TiledRun::linkWhole()
+{
+  t0_ = std::chrono::steady_clock::now();
+  report_("linking ribbons", 0.0);
+  result_.has_u = params_.want_u;
+  result_.has_v = params_.want_v;
+  if (!linksVElsewhere()) {
+    if (keeps_output_)
+      linkSets(params_.want_u, params_.want_v);
+  }
+  else {
+    const int rank = params_.exchange->rank();
+    linkSets(rank == 0, rank == 1);
+    gatherV();
+  }
+  if (!keeps_output_) {
+    whole_ = RibbonGraph{};
+    result_.seconds_linking = seconds(t0_);
+    return;
+  }
   if (params_.want_u && params_.want_v)
     result_.uv_abs_cos = meanUVAbsCos(u_, v_, whole_);
   result_.estimation.float_step = floatStepOverSpacing(whole_);

@@ -100,12 +100,16 @@ private:
                      const Halo& halo,
                      const std::vector<Claim>& claims,
                      std::vector<char>& bytes) const;
+  std::vector<int> roundOwners(std::size_t first, std::size_t last) const;
   void estimateTiles();
   void applyRound(const std::vector<char>& bytes);
   void applyRecords(std::size_t ti, const TileHeader& head, const char* at);
   void applyClaims(const TileHeader& head, const char* at);
   // 4. Ribbons over the whole cloud; 5. the rows and ribbons written.
   void dropLinksToStrays();
+  bool linksVElsewhere() const;
+  void linkSets(bool u, bool v);
+  void gatherV();
   void linkWhole();
   void writeAll();
 
@@ -155,7 +159,9 @@ private:
   double cloud_median_ = 0.0;
   detail::DepthSteps depth_steps_;
   Eigen::Vector3f sensor_origin_, sensor_axis_;
-  bool keeps_output_ = true;
+  bool keeps_output_ = true; ///< rank 0 (or no exchange): the rows, the u-ribbons, the writing
+  /** The whole cloud's links, `valid` and H_p: rank 0, and rank 1 where it links the v-ribbons. */
+  bool keeps_graph_ = true;
   std::size_t tiles_done_ = 0;
   std::uint64_t two_sampled_ = 0;
   /** The given normals' signs, judged on the cloud's samples: 0 kept, 1 dropped (TileScope). */
