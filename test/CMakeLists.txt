@@ -128,4 +128,9 @@ if(TARGET pcd_to_ribbons_mpi AND TARGET make_clouds)
       $<TARGET_FILE:pcd_to_ribbons> $<TARGET_FILE:pcd_to_ribbons_mpi> $<TARGET_FILE:make_clouds>
       ${CMAKE_CURRENT_BINARY_DIR}/mpi_scratch)
   set_tests_properties(mpi.two_ranks_write_the_same_bytes PROPERTIES TIMEOUT 600)
+  add_test(NAME mpi.v_ribbons_linked_on_rank_one_give_the_same_bytes
+    COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/mpi/run_mpi_ranks_test.sh
+      $<TARGET_FILE:pcd_to_ribbons> $<TARGET_FILE:pcd_to_ribbons_mpi> $<TARGET_FILE:make_clouds>
+      ${CMAKE_CURRENT_BINARY_DIR}/mpi_ranks_scratch)
+  set_tests_properties(mpi.v_ribbons_linked_on_rank_one_give_the_same_bytes PROPERTIES TIMEOUT 600)
 endif()

@@ -431,25 +431,21 @@ private:
   int arrived_ = 0, generation_ = 0;
 };
 
-TEST(TiledRibbons, TilesSharedAmongThreeProcessesGiveTheSameResult)
+/**
+ * computeTiledRibbons on `ranks` threads that share the tiles as processes would (ThreadExchange),
+ * seed 3, one thread each: each rank's result, its writes in `writers`.
+ */
+std::vector<TiledResult>
+runShared(const pcl::PointCloud<pcl::PointXYZ>& cloud, int ranks, std::vector<MemoryWriter>& writers)
 {
-  // With 1% strays: their decisions (and the links taken out for them) are the same too.
-  const auto cloud =
-    quality_clouds::withStrays(*quality_clouds::randomResampling(
-                                 std::string(PCL_RIBBONS_TEST_DATA) + "/bun_zipper.ply", 60000, 6),
-                               0.01);
-  MemoryWriter alone;
-  const TiledResult one = runTiled(*cloud, tile, 3, 1, alone);
-  EXPECT_GT(one.estimation.strays, 300u);
-
   pcl::PCLPointCloud2 c2;
-  pcl::toPCLPointCloud2(*cloud, c2);
-  ThreadExchange shared(3);
-  std::vector<MemoryWriter> writers(3);
-  std::vector<TiledResult> results(3);
-  std::vector<std::thread> ranks;
-  for (int r = 0; r < 3; ++r)
-    ranks.emplace_back([&, r] {
+  pcl::toPCLPointCloud2(cloud, c2);
+  ThreadExchange shared(ranks);
+  writers = std::vector<MemoryWriter>(static_cast<std::size_t>(ranks));
+  std::vector<TiledResult> results(static_cast<std::size_t>(ranks));
+  std::vector<std::thread> threads;
+  for (int r = 0; r < ranks; ++r)
+    threads.emplace_back([&, r] {
       ThreadExchange::Rank rank;
       rank.shared = &shared;
       rank.r = r;
@@ -462,8 +458,24 @@ TEST(TiledRibbons, TilesSharedAmongThreeProcessesGiveTheSameResult)
       results[static_cast<std::size_t>(r)] =
         computeTiledRibbons(source, p, writers[static_cast<std::size_t>(r)]);
     });
-  for (auto& t : ranks)
+  for (auto& t : threads)
     t.join();
+  return results;
+}
+
+TEST(TiledRibbons, TilesSharedAmongThreeProcessesGiveTheSameResult)
+{
+  // With 1% strays: their decisions (and the links taken out for them) are the same too.
+  const auto cloud =
+    quality_clouds::withStrays(*quality_clouds::randomResampling(
+                                 std::string(PCL_RIBBONS_TEST_DATA) + "/bun_zipper.ply", 60000, 6),
+                               0.01);
+  MemoryWriter alone;
+  const TiledResult one = runTiled(*cloud, tile, 3, 1, alone);
+  EXPECT_GT(one.estimation.strays, 300u);
+
+  std::vector<MemoryWriter> writers;
+  const std::vector<TiledResult> results = runShared(*cloud, 3, writers);
   ASSERT_TRUE(writers[0].committed);
   EXPECT_FALSE(writers[1].committed); // only rank 0 writes
   EXPECT_TRUE(writers[2].rows.empty());
@@ -476,6 +488,43 @@ TEST(TiledRibbons, TilesSharedAmongThreeProcessesGiveTheSameResult)
   EXPECT_EQ(results[0].estimation.strays, one.estimation.strays);
   EXPECT_EQ(results[2].estimation.strays, one.estimation.strays);
   EXPECT_GT(results[0].claimed_links, 0u);
+}
+
+TEST(TiledRibbons, RankOneLinksTheVRibbonsAndRankZeroWritesOneProcesssBytes)
+{
+  // Two and three processes: rank 1 links the v-ribbons while rank 0 links the u-ribbons, and
+  // rank 0 writes them with the rows as one process does; a third rank links nothing.
+  const auto cloud = quality_clouds::randomResampling(
+    std::string(PCL_RIBBONS_TEST_DATA) + "/bun_zipper.ply", 60000, 6);
+  MemoryWriter alone;
+  const TiledResult one = runTiled(*cloud, tile, 3, 1, alone);
+  ASSERT_GT(one.v.ribbons, 0u);
+  for (const int ranks : { 2, 3 }) {
+    SCOPED_TRACE(std::to_string(ranks) + " ranks");
+    std::vector<MemoryWriter> writers;
+    const std::vector<TiledResult> results = runShared(*cloud, ranks, writers);
+    ASSERT_TRUE(writers[0].committed);
+    ASSERT_EQ(writers[0].rows.size(), alone.rows.size());
+    EXPECT_EQ(
+      std::memcmp(writers[0].rows.data(), alone.rows.data(), alone.rows.size() * sizeof(FrameRow)),
+      0);
+    EXPECT_EQ(writers[0].ribbons, alone.ribbons);
+    EXPECT_EQ(writers[0].promised_ribbons, alone.promised_ribbons);
+    const TiledResult& r0 = results[0];
+    EXPECT_EQ(r0.v.ribbons, one.v.ribbons);
+    EXPECT_EQ(r0.v.weighted_mean_length, one.v.weighted_mean_length);
+    EXPECT_EQ(r0.v.step_over_h_p95, one.v.step_over_h_p95);
+    EXPECT_EQ(r0.u.turning_angle_deg_mean, one.u.turning_angle_deg_mean);
+    EXPECT_EQ(r0.uv_abs_cos, one.uv_abs_cos);
+    EXPECT_EQ(r0.cross_tile_links, one.cross_tile_links);
+    // Rank 1 linked the v-set (its statistics are its own), not the u-set.
+    EXPECT_EQ(results[1].v.ribbons, one.v.ribbons);
+    EXPECT_EQ(results[1].u.ribbons, 0u);
+    EXPECT_FALSE(writers[1].committed);
+    if (ranks == 3) {
+      EXPECT_EQ(results[2].v.ribbons + results[2].u.ribbons, 0u);
+    }
+  }
 }
 
 /** A source whose second pass fails half-way, as a disk or a network file system can. */
