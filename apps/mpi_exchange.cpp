@@ -103,8 +103,13 @@ MpiExchange::gatherOnFirst(const std::vector<char>& mine)
     for (std::uint64_t done = 0; done < count; done += piece) {
       const int part = static_cast<int>(std::min<std::uint64_t>(piece, count - done));
       if (rank_ == 0)
-        MPI_Recv(all.data() + offset[static_cast<std::size_t>(r)] + done, part, MPI_BYTE, r, 0,
-                 MPI_COMM_WORLD, MPI_STATUS_IGNORE);
+        MPI_Recv(all.data() + offset[static_cast<std::size_t>(r)] + done,
+                 part,
+                 MPI_BYTE,
+                 r,
+                 0,
+                 MPI_COMM_WORLD,
+                 MPI_STATUS_IGNORE);
       else
         MPI_Send(mine.data() + done, part, MPI_BYTE, 0, 0, MPI_COMM_WORLD);
     }
@@ -119,10 +124,9 @@ std::vector<RankReport>
 MpiExchange::gather(const RankReport& mine) const
 {
   constexpr int fields = 8;
-  const double values[fields] = { mine.bytes_read,       mine.bytes_sent,
-                                  mine.exchange_seconds, mine.seconds,
-                                  mine.binning_seconds,  mine.tiles_seconds,
-                                  mine.linking_seconds,  mine.writing_seconds };
+  const double values[fields] = { mine.bytes_read,      mine.bytes_sent,      mine.exchange_seconds,
+                                  mine.seconds,         mine.binning_seconds, mine.tiles_seconds,
+                                  mine.linking_seconds, mine.writing_seconds };
   std::vector<double> all(rank_ == 0 ? fields * static_cast<std::size_t>(size_) : 0);
   MPI_Gather(values, fields, MPI_DOUBLE, all.data(), fields, MPI_DOUBLE, 0, MPI_COMM_WORLD);
   std::vector<RankReport> reports;

@@ -550,18 +550,17 @@ mpiJson(const std::vector<RankReport>& ranks, std::uint64_t points)
   nlohmann::ordered_json per_rank = nlohmann::ordered_json::array();
   for (std::size_t r = 0; r < ranks.size(); ++r) {
     const RankReport& k = ranks[r];
-    per_rank.push_back(
-      { { "rank", r },
-        { "bytes_read", k.bytes_read },
-        { "bytes_sent", k.bytes_sent },
-        { "bytes_sent_a_point", points ? k.bytes_sent / double(points) : 0.0 },
-        { "seconds", k.seconds },
-        { "exchange_share", k.seconds > 0 ? k.exchange_seconds / k.seconds : 0.0 },
-        { "timings_s",
-          { { "binning", k.binning_seconds },
-            { "tiles", k.tiles_seconds },
-            { "linking", k.linking_seconds },
-            { "writing", k.writing_seconds } } } });
+    per_rank.push_back({ { "rank", r },
+                         { "bytes_read", k.bytes_read },
+                         { "bytes_sent", k.bytes_sent },
+                         { "bytes_sent_a_point", points ? k.bytes_sent / double(points) : 0.0 },
+                         { "seconds", k.seconds },
+                         { "exchange_share", k.seconds > 0 ? k.exchange_seconds / k.seconds : 0.0 },
+                         { "timings_s",
+                           { { "binning", k.binning_seconds },
+                             { "tiles", k.tiles_seconds },
+                             { "linking", k.linking_seconds },
+                             { "writing", k.writing_seconds } } } });
   }
   return { { "ranks", ranks.size() }, { "per_rank", per_rank } };
 }

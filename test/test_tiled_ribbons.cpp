@@ -436,7 +436,9 @@ private:
  * seed 3, one thread each: each rank's result, its writes in `writers`.
  */
 std::vector<TiledResult>
-runShared(const pcl::PointCloud<pcl::PointXYZ>& cloud, int ranks, std::vector<MemoryWriter>& writers)
+runShared(const pcl::PointCloud<pcl::PointXYZ>& cloud,
+          int ranks,
+          std::vector<MemoryWriter>& writers)
 {
   pcl::PCLPointCloud2 c2;
   pcl::toPCLPointCloud2(cloud, c2);

@@ -405,7 +405,10 @@ setBytes(const RibbonSet& set, const RibbonStatistics& stats)
 
 /** setBytes' set back, indexed over `nodes` nodes. */
 void
-setFromBytes(const std::vector<char>& bytes, std::size_t nodes, RibbonSet& set, RibbonStatistics& stats)
+setFromBytes(const std::vector<char>& bytes,
+             std::size_t nodes,
+             RibbonSet& set,
+             RibbonStatistics& stats)
 {
   std::uint64_t counts[2];
   if (bytes.size() < sizeof stats + sizeof counts)
@@ -454,7 +457,8 @@ TiledRun::linkSets(bool u, bool v)
       failed[which] = std::current_exception();
     }
   };
-#pragma omp parallel sections num_threads(u && v ? std::min(threads_, 2) : 1)
+  const bool both = u && v;
+#pragma omp parallel sections num_threads(both ? std::min(threads_, 2) : 1)
   {
 #pragma omp section
     if (u)
