@@ -1,10 +1,9 @@
 #!/usr/bin/env bash
 # pcd_to_ribbons_mpi on two ranks against pcd_to_ribbons, same tiles: the same bytes, with
-# --remove-outliers too; a rank
-# that fails half-way, or is killed, leaves no output and nothing in the temporary directory,
-# and says so. Arguments: the two tools, make_clouds, a
-# scratch directory, in which the run works in a fresh directory of its own, removed when it
-# ends (and the scratch directory with it, if nothing else is there).
+# --remove-outliers too; a rank that fails half-way, or is killed, leaves no output and nothing
+# in the temporary directory, and says so. Arguments: the two tools, make_clouds, a scratch
+# directory, in which the run works in a fresh directory of its own, removed when it ends (and
+# the scratch directory with it, if nothing else is there).
 set -euo pipefail
 tool=$1 mpi_tool=$2 make_clouds=$3 dir=$4
 mkdir -p "$dir"
