@@ -255,8 +255,9 @@ struct TiledParams
    * Above 0 (the tool's --remove-outliers): before the frames, the points whose mean distance to
    * their `outlier_k` nearest (themselves not counted) exceeds the whole cloud's mean of those by
    * more than this many standard deviations are taken out, as statisticalOutliers (outliers.h)
-   * does in one piece: their rows get no frame and they are no point's neighbour. A pass of its
-   * own over the tiles finds them (docs/design.md, "Tiles").
+   * does in one piece (the limit summed tile by tile, so equal to one piece's up to a rounding):
+   * their rows get no frame and they are no point's neighbour. A pass of its own over the tiles
+   * finds them (docs/design.md, "Tiles").
    */
   double remove_outliers = 0.0;
   int outlier_k = 0; ///< the rule's k (0: estimation.k)

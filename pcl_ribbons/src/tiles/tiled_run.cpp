@@ -417,6 +417,11 @@ setFromBytes(const std::vector<char>& bytes,
   std::memcpy(&stats, at, sizeof stats);
   std::memcpy(counts, at + sizeof stats, sizeof counts);
   at += sizeof stats + sizeof counts;
+  // The sizes must be what setBytes wrote: a short or long message is a broken exchange.
+  const std::uint64_t body = bytes.size() - sizeof stats - sizeof counts;
+  if (counts[0] >= body / sizeof(std::size_t) || counts[1] > body / sizeof(index_t) ||
+      body != (counts[0] + 1) * sizeof(std::size_t) + counts[1] * sizeof(index_t))
+    throw std::logic_error("computeTiledRibbons: rank 1's v-ribbons came with the wrong size.");
   set.offsets.resize(static_cast<std::size_t>(counts[0]) + 1);
   set.points.resize(static_cast<std::size_t>(counts[1]));
   detail::copyBytes(set.offsets.data(), at, set.offsets.size() * sizeof(std::size_t));
