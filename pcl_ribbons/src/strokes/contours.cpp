@@ -3,6 +3,7 @@
 // the links, chained into polylines; and the data's own edges where the surface went on out of
 // sight. Both are thin lines facing the eye, one pen wide in pixels.
 #include "contours.h"
+#include "view_widths.h"
 
 #include <algorithm>
 #include <cmath>
@@ -205,20 +206,6 @@ private:
         continue;
       const auto i = static_cast<index_t>(p);
       const Eigen::Vector3f& n = normal_[p];
-      Eigen::Vector3f sum = Eigen::Vector3f::Zero();
-      int missing = 0;
-      for (const index_t q : { g_.left[p], g_.right[p], g_.up[p], g_.down[p] }) {
-        if (q == i || !g_.valid[q] || jump(i, q)) {
-          ++missing;
-          continue;
-        }
-        Eigen::Vector3f d = g_.xyz[q] - g_.xyz[p];
-        d -= d.dot(n) * n;
-        const float len = d.norm();
-        if (len > 0.f)
-          sum += d / len;
-      }
-      const float len = sum.norm();
       const Eigen::Vector3f& x = g_.xyz[p];
       const Eigen::Vector3f view = camera_.viewDirection(x);
       Eigen::Vector3f along;
@@ -229,9 +216,11 @@ private:
         piece = grazing_piece;
       }
       else {
-        if (missing == 0 || missing == 4 || !(len > 0.5f))
+        const Eigen::Vector3f out = outwardFrom(g_, i, n, [&](index_t q) {
+          return q != i && g_.valid[q] && !jump(i, q);
+        });
+        if (out.squaredNorm() == 0.f)
           continue;
-        const Eigen::Vector3f out = -sum / len;
         // An edge across the view: the surface went on out of sight, or behind what lies in
         // front. Only an edge whose outward tangent lies in the screen's plane (on a surface
         // that faces the eye) is where the data just ends.

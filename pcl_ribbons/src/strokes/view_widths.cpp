@@ -96,24 +96,7 @@ outwardAt(const RibbonGraph& g, index_t p)
   const int links = (g.left[p] != p) + (g.right[p] != p) + (g.up[p] != p) + (g.down[p] != p);
   if (links == 0 || links == 4)
     return Eigen::Vector3f::Zero();
-  const Eigen::Vector3f& n = g.normal[p];
-  Eigen::Vector3f sum = Eigen::Vector3f::Zero();
-  int missing = 0;
-  for (const index_t q : { g.left[p], g.right[p], g.up[p], g.down[p] }) {
-    if (q == p) {
-      ++missing;
-      continue;
-    }
-    Eigen::Vector3f d = g.xyz[q] - g.xyz[p];
-    d -= d.dot(n) * n;
-    const float len = d.norm();
-    if (len > 0.f)
-      sum += d / len;
-  }
-  const float len = sum.norm();
-  if (missing == 0 || missing == 4 || !(len > 0.5f))
-    return Eigen::Vector3f::Zero();
-  return -sum / len;
+  return outwardFrom(g, p, g.normal[p], [p](index_t q) { return q != p; });
 }
 
 #if defined(__SSE2__)

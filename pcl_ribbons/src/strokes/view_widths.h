@@ -22,6 +22,35 @@ namespace pcl_ribbons {
 namespace strokes {
 
 /**
+ * The unit direction in the tangent plane of `n` away from p's links (Left/Right/Up/Down) that
+ * `counts(q)` keeps: zero where it keeps all four or none, or where they do not lean one way
+ * (their mean direction under 0.5 long). outwardAt's, and the contour lines' edges (which count a
+ * link across a depth jump as missing).
+ */
+template <class Counts>
+Eigen::Vector3f
+outwardFrom(const RibbonGraph& g, index_t p, const Eigen::Vector3f& n, Counts counts)
+{
+  Eigen::Vector3f sum = Eigen::Vector3f::Zero();
+  int missing = 0;
+  for (const index_t q : { g.left[p], g.right[p], g.up[p], g.down[p] }) {
+    if (!counts(q)) {
+      ++missing;
+      continue;
+    }
+    Eigen::Vector3f d = g.xyz[q] - g.xyz[p];
+    d -= d.dot(n) * n;
+    const float len = d.norm();
+    if (len > 0.f)
+      sum += d / len;
+  }
+  const float len = sum.norm();
+  if (missing == 0 || missing == 4 || !(len > 0.5f))
+    return Eigen::Vector3f::Zero();
+  return -sum / len;
+}
+
+/**
  * Where p lies at the edge of the data: the unit tangent direction away from its links (zero
  * inside). view_widths.cpp.
  */
