@@ -121,16 +121,16 @@ TEST(ScanSilhouettes, TheKinectLikeScanIsOrganizedWithNoiseAndHoles)
 TEST(ScanSilhouettes, AtSixtyCentimetresTheOutlineIsFound)
 {
   const auto s = scanSilhouette(0.6f);
-  // The floor is 0.75. Measured with contour lines: P 0.74 R 0.95 F1 0.84 (fins: F1 0.31,
-  // docs/benchmarks.md).
+  // The floor is 0.75; this one sits a little under the measured F1 (docs/benchmarks.md,
+  // "Silhouettes").
   EXPECT_GE(s.f1, 0.8) << "precision " << s.precision << " recall " << s.recall;
 }
 
 TEST(ScanSilhouettes, AtOneMetreTheOutlineIsFound)
 {
   const auto s = scanSilhouette(1.0f);
-  // The floor is 0.6. Measured with contour lines: P 0.80 R 0.88 F1 0.83 (fins: F1 0.48,
-  // docs/benchmarks.md).
+  // The floor is 0.6; this one sits a little under the measured F1 (docs/benchmarks.md,
+  // "Silhouettes").
   EXPECT_GE(s.f1, 0.78) << "precision " << s.precision << " recall " << s.recall;
 }
 
