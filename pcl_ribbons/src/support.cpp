@@ -7,11 +7,6 @@
 #ifdef _OPENMP
 #include <omp.h>
 #endif
-#if defined(__linux__)
-#include <sys/mman.h>
-
-#include "estimation/stages.h"
-#endif
 
 namespace pcl_ribbons {
 namespace detail {
@@ -23,30 +18,12 @@ throwInvalidInput(const std::string& what)
 }
 
 void
-adviseHugePages(const void* data, std::size_t bytes) noexcept
-{
-#if defined(__linux__) && defined(MADV_HUGEPAGE)
-  if (data == nullptr || bytes < large_buffer_bytes)
-    return;
-  constexpr std::uintptr_t huge = std::uintptr_t{ 2 } << 20;
-  const auto first = reinterpret_cast<std::uintptr_t>(data);
-  const std::uintptr_t begin = (first + huge - 1) & ~(huge - 1);
-  const std::uintptr_t end = (first + bytes) & ~(huge - 1);
-  if (end > begin)
-    (void)madvise(reinterpret_cast<void*>(begin), end - begin, MADV_HUGEPAGE);
-#else
-  (void)data;
-  (void)bytes;
-#endif
-}
-
-void
 touchPages(void* data, std::size_t bytes, int threads) noexcept
 {
   if (data == nullptr || threads < 2 || bytes < large_buffer_bytes)
     return;
-  // One byte a 4 KiB page (a 2 MiB page where the kernel gives huge pages: its first byte faults
-  // the whole page in), in blocks of pages so that each thread's faults stay together.
+  // One byte a 4 KiB page, in blocks of 512 pages (2 MiB) so that each thread's faults stay
+  // together.
   constexpr std::size_t page = 4096;
   auto* const bytes_at = static_cast<volatile unsigned char*>(data);
   const auto pages = static_cast<std::ptrdiff_t>((bytes + page - 1) / page);

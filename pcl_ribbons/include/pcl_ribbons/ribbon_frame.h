@@ -161,8 +161,8 @@ PCL_RIBBONS_EXPORT pcl::PointCloud<RibbonFrame> toFrameCloud(const RibbonGraph& 
                                                              thread_count threads = 0);
 
 /**
- * \brief Optional, before RibbonEstimation::compute(cloud): reserves `rows` rows with transparent
- * huge pages asked for, and touches their pages first on `threads` threads (0: every core), so
+ * \brief Optional, before RibbonEstimation::compute(cloud): reserves `rows` rows and touches
+ * their pages first on `threads` threads (0: every core), so
  * that the estimation's output, which PCL's compute() sizes on one thread, is not first touched
  * there (docs/tuning.md). Does nothing where the capacity is there already.
  */

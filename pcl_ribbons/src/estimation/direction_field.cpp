@@ -296,7 +296,7 @@ edgeCount(const NeighbourTable& neighbours, std::ptrdiff_t r, int wanted)
  * numbers: a direction at angle phi is exp(i phi); a line (u ~ -u) exp(2i phi); a cross
  * (u ~ v ~ -u ~ -v) exp(4i phi). A curvature tensor is its mean curvature h = (k_a + k_b) / 2 and
  * its deviator D = (k_a - k_b) / 2 exp(2i theta_a) (k_a >= k_b, theta_a the direction of k_a).
- * Per-point buffers huge-page backed, as the other stages' (detail/large_buffers.h). The field's
+ * Per-point buffers sized as the other stages' (detail/large_buffers.h). The field's
  * design: docs/design.md, "Direction fields".
  */
 struct RawField

@@ -1,14 +1,15 @@
 /**
  * \file detail/large_buffers.h
- * \brief Sizing the large per-point buffers of the pipeline with transparent huge pages.
+ * \brief Sizing and first touching the large per-point buffers of the pipeline.
  *
  * Every stage writes a few fresh buffers of one to a hundred bytes a point. At a million points
- * the kernel's first-touch page faults on them in 4 KiB pages can cost more than the arithmetic,
- * and far less in 2 MiB pages (docs/benchmarks.md, "Linking and decimation"). Linux backs a
- * range with huge pages when it is asked to (`madvise(MADV_HUGEPAGE)`, transparent huge pages
- * in "madvise" or "always" mode), so the stages reserve their large buffers first, ask, and only
- * then fill them. It is a hint: where the kernel says no, or on other systems, nothing changes
- * but the speed.
+ * the first touch of that memory (the kernel's page faults and zeroing, and on a virtual machine
+ * its host's backing of pages it had taken back) can cost more than the arithmetic. The stages
+ * reserve their large buffers first and touch the fresh pages on every thread (touchPages)
+ * before a serial pass fills them. They do not ask for transparent huge pages: on the virtual
+ * machines measured, a huge page comes from a free 2 MiB block, which is just what the host has
+ * taken back, and touching it was slower than touching 4 KiB pages (docs/benchmarks.md,
+ * "First touch").
  */
 #pragma once
 
@@ -25,16 +26,10 @@ namespace pcl_ribbons {
 namespace detail {
 
 /**
- * \brief Buffers smaller than this are left alone (a huge page is 2 MiB); chosen as measured:
- * docs/tuning.md.
+ * \brief Buffers smaller than this are not touched in parallel (a thread's block is 2 MiB);
+ * chosen as measured: docs/tuning.md.
  */
 constexpr std::size_t large_buffer_bytes = std::size_t{ 4 } << 20;
-
-/**
- * \brief Asks the kernel to back the whole 2 MiB pages inside [data, data + bytes) with huge
- * pages; does nothing for fewer than large_buffer_bytes or off Linux.
- */
-PCL_RIBBONS_EXPORT void adviseHugePages(const void* data, std::size_t bytes) noexcept;
 
 /**
  * \brief Writes one byte in every page of [data, data + bytes) on `threads` threads at once, so
@@ -47,17 +42,14 @@ PCL_RIBBONS_EXPORT void adviseHugePages(const void* data, std::size_t bytes) noe
 PCL_RIBBONS_EXPORT void touchPages(void* data, std::size_t bytes, int threads) noexcept;
 
 /**
- * \brief v.reserve(n), with huge pages asked for on the part of the buffer not yet written.
- * Call it before the resize or assign that first writes the buffer.
+ * \brief v.reserve(n). Call it before the resize or assign that first writes the buffer.
  */
 template<typename Vector>
 void
 reserveLarge(Vector& v, std::size_t n)
 {
-  if (v.capacity() >= n)
-    return;
-  v.reserve(n);
-  adviseHugePages(v.data() + v.size(), (v.capacity() - v.size()) * sizeof(*v.data()));
+  if (v.capacity() < n)
+    v.reserve(n);
 }
 
 /** \brief v.resize(n) into a buffer reserved by reserveLarge. */
