@@ -231,7 +231,9 @@ tiledParams(const Request& q,
     progress.stage("choosing the tile size");
     const auto t0 = std::chrono::steady_clock::now();
     const double memory = memoryBudget(q);
-    tile = pcl_ribbons::automaticTileSize(source, memory, bounds);
+    const int ranks = q.exchange ? q.exchange->size() : 1;
+    tile = pcl_ribbons::automaticTileSize(
+      source, memory, bounds, pcl_ribbons::minTilesForRanks(ranks));
     p.bounds = &bounds;
     t.load += seconds(t0); // two reads of the input, one of them the tiled run's first
     if (tile == 0.0)

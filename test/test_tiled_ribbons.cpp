@@ -604,6 +604,35 @@ TEST(TiledRibbons, TheAutomaticSizesBoundsSpareTheRunItsFirstRead)
   EXPECT_EQ(ra.tiles, rb.tiles);
 }
 
+TEST(TiledRibbons, AutomaticTilesForRanksAreEnoughToShareOut)
+{
+  // One process where the cloud fits takes one tile; ranks that share the tiles ask 16 ranks^2,
+  // as far as the cloud has min_tiles_points a tile: 60,000 points give 6 tiles at most.
+  const auto cloud = quality_clouds::randomResampling(
+    std::string(PCL_RIBBONS_TEST_DATA) + "/bun_zipper.ply", 60000, 4);
+  pcl::PCLPointCloud2 c2;
+  pcl::toPCLPointCloud2(*cloud, c2);
+  EXPECT_EQ(minTilesForRanks(1), 1u);
+  EXPECT_EQ(minTilesForRanks(2), 64u);
+  EXPECT_EQ(minTilesForRanks(3), 144u);
+  const double plenty = 1e12;
+  SourceBounds bounds;
+  CloudPointSource one(c2), shared(c2), tight(c2), tight_one(c2);
+  const double whole = automaticTileSize(one, plenty, bounds, minTilesForRanks(1));
+  EXPECT_GE(whole, (bounds.hi - bounds.lo).maxCoeff());
+  const double size = automaticTileSize(shared, plenty, bounds, minTilesForRanks(2));
+  ASSERT_GT(size, 0.0);
+  EXPECT_LT(size, whole);
+  TiledParams p;
+  p.tile_size = size;
+  MemoryWriter out;
+  const TiledResult r = computeTiledRibbons(shared, p, out);
+  EXPECT_GE(r.tiles, 60000u / min_tiles_points);
+  // Where memory asks for more tiles than the ranks do, the memory's size stands.
+  const double memory = 120.0 * static_cast<double>(cloud->size()) + 40.0 * 60000;
+  EXPECT_EQ(automaticTileSize(tight, memory, bounds, 2), automaticTileSize(tight_one, memory, bounds));
+}
+
 /** 300,000 points on bun_zipper's faces. */
 pcl::PointCloud<pcl::PointXYZ>::Ptr
 failingCloud()

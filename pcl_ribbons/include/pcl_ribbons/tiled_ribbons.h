@@ -337,4 +337,26 @@ PCL_RIBBONS_EXPORT double automaticTileSize(PointSource& source,
                                             double memory_bytes,
                                             SourceBounds& bounds);
 
+/**
+ * \brief The same, with at least `min_tiles` non-empty tiles where the cloud has points enough
+ * (min_tiles_points a tile on average; fewer tiles otherwise). For processes that share the tiles
+ * (TileExchange): a round's tiles are shared out whole, so a round of one or two tiles leaves
+ * every process but one waiting; minTilesForRanks gives the count. Tiles of another size give
+ * other ribbons, so the same bytes as one process need the same tile size.
+ */
+PCL_RIBBONS_EXPORT double automaticTileSize(PointSource& source,
+                                            double memory_bytes,
+                                            SourceBounds& bounds,
+                                            std::size_t min_tiles);
+
+/** \brief Below this many points a tile on average, automaticTileSize makes no more tiles. */
+constexpr std::uint64_t min_tiles_points = 10000;
+
+/**
+ * \brief The tiles automaticTileSize should make at least for `ranks` processes sharing them:
+ * 16 ranks^2 (1 for one process), so that each round holds several tiles a rank; chosen as
+ * measured: docs/tuning.md.
+ */
+PCL_RIBBONS_EXPORT std::size_t minTilesForRanks(int ranks);
+
 } // namespace pcl_ribbons

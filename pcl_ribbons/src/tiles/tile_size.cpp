@@ -63,6 +63,21 @@ automaticTileSize(PointSource& source, double memory_bytes)
 double
 automaticTileSize(PointSource& source, double memory_bytes, SourceBounds& bounds)
 {
+  return automaticTileSize(source, memory_bytes, bounds, 1);
+}
+
+std::size_t
+minTilesForRanks(int ranks)
+{
+  return ranks > 1 ? 16 * std::size_t(ranks) * std::size_t(ranks) : 1;
+}
+
+double
+automaticTileSize(PointSource& source,
+                  double memory_bytes,
+                  SourceBounds& bounds,
+                  std::size_t min_tiles)
+{
   scanBounds(source, bounds.rows, bounds.usable, bounds.lo, bounds.hi);
   const std::uint64_t usable = bounds.usable;
   const Eigen::Vector3d& lo = bounds.lo;
@@ -76,7 +91,9 @@ automaticTileSize(PointSource& source, double memory_bytes, SourceBounds& bounds
   const double per_tile_point = 650.0;
   const double budget_points = (memory_bytes - whole) / per_tile_point;
   const double extent = std::max((hi - lo).maxCoeff(), 1e-30);
-  if (budget_points >= double(usable))
+  const std::size_t wanted =
+    std::max<std::size_t>(1, std::min<std::uint64_t>(min_tiles, usable / min_tiles_points));
+  if (budget_points >= double(usable) && wanted == 1)
     return extent * (1.0 + 1e-6); // one tile
   constexpr int cells = 128;
   const double cell = extent / cells * (1.0 + 1e-9);
@@ -102,7 +119,10 @@ automaticTileSize(PointSource& source, double memory_bytes, SourceBounds& bounds
         for (int x = 0; x < cells; ++x)
           count[(std::size_t(z / s) * t + y / s) * t + x / s] +=
             hist[(std::size_t(z) * cells + y) * cells + x];
-    if (double(*std::max_element(count.begin(), count.end())) <= std::max(budget_points, 0.0))
+    const auto tiles = static_cast<std::size_t>(
+      std::count_if(count.begin(), count.end(), [](std::uint64_t c) { return c > 0; }));
+    if (double(*std::max_element(count.begin(), count.end())) <= std::max(budget_points, 0.0) &&
+        tiles >= wanted)
       return s * cell;
   }
   return cell; // the densest cell alone is over the budget: the smallest tiles the grid gives
