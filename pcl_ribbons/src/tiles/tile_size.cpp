@@ -125,7 +125,9 @@ automaticTileSize(PointSource& source,
         tiles >= wanted)
       return s * cell;
   }
-  return cell; // the densest cell alone is over the budget: the smallest tiles the grid gives
+  // The densest cell alone is over the budget, or the points fill fewer cells than the tiles
+  // wanted: the smallest tiles the grid gives.
+  return cell;
 }
 
 } // namespace pcl_ribbons
