@@ -232,8 +232,8 @@ tiledParams(const Request& q,
     const auto t0 = std::chrono::steady_clock::now();
     const double memory = memoryBudget(q);
     const int ranks = q.exchange ? q.exchange->size() : 1;
-    tile = pcl_ribbons::automaticTileSize(
-      source, memory, bounds, pcl_ribbons::minTilesForRanks(ranks));
+    tile =
+      pcl_ribbons::automaticTileSize(source, memory, bounds, pcl_ribbons::minTilesForRanks(ranks));
     p.bounds = &bounds;
     t.load += seconds(t0); // two reads of the input, one of them the tiled run's first
     if (tile == 0.0)

@@ -630,7 +630,8 @@ TEST(TiledRibbons, AutomaticTilesForRanksAreEnoughToShareOut)
   EXPECT_GE(r.tiles, 60000u / min_tiles_points);
   // Where memory asks for more tiles than the ranks do, the memory's size stands.
   const double memory = 120.0 * static_cast<double>(cloud->size()) + 40.0 * 60000;
-  EXPECT_EQ(automaticTileSize(tight, memory, bounds, 2), automaticTileSize(tight_one, memory, bounds));
+  EXPECT_EQ(automaticTileSize(tight, memory, bounds, 2),
+            automaticTileSize(tight_one, memory, bounds));
 }
 
 /** 300,000 points on bun_zipper's faces. */
