@@ -7,10 +7,11 @@ pcl_ribbons::Camera
 pictureCamera(const pcl_ribbons::RibbonGraph& graph,
               const CameraOptions& options,
               int width,
-              int height)
+              int height,
+              CameraChoice* choice)
 {
   pcl_ribbons::Camera camera =
-    fittedCamera(graph, options, static_cast<float>(width) / static_cast<float>(height));
+    fittedCamera(graph, options, static_cast<float>(width) / static_cast<float>(height), choice);
   camera.width_px = width;
   camera.height_px = height;
   return camera;

@@ -11,12 +11,14 @@ namespace ribbons_app {
 
 /**
  * The camera of a picture of `width` x `height` pixels of a graph: fittedCamera for that aspect,
- * with the picture's size (what StrokeParams::spacing is measured in). Throws Failure(usage).
+ * with the picture's size (what StrokeParams::spacing is measured in); `choice`, if given, gets
+ * fittedCamera's. Throws Failure(usage).
  */
 pcl_ribbons::Camera pictureCamera(const pcl_ribbons::RibbonGraph& graph,
                                   const CameraOptions& options,
                                   int width,
-                                  int height);
+                                  int height,
+                                  CameraChoice* choice = nullptr);
 
 /**
  * The strokes of `source` for `camera`, rendered off-screen at the camera's size: black ink on

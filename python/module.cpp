@@ -553,6 +553,7 @@ draw(const Ribbons& r,
      const py::object& wmax,
      const py::object& tau,
      const py::object& spacing,
+     const std::string& silhouettes,
      long long threads)
 {
   std::string size_text;
@@ -582,6 +583,11 @@ draw(const Ribbons& r,
                                        std::pair{ &spacing, "--spacing" } })
     if (!value->is_none())
       args.insert(args.end(), { option, text(value->cast<double>()) });
+  if (silhouettes == "contours" || silhouettes == "fins")
+    args.push_back("--" + silhouettes);
+  else if (silhouettes != "auto")
+    throw py::value_error("silhouettes must be \"auto\", \"contours\" or \"fins\", not \"" +
+                          silhouettes + "\".");
   ToolOptions options;
   options.parse(args);
   const ra::SharedOptions& shared = options.shared;
@@ -598,11 +604,12 @@ draw(const Ribbons& r,
     const pcl_ribbons::StrokeSource source(r.ribbons.graph, r.ribbons.drawn(shared.style.style), t);
     ra::CameraOptions c = shared.cameraFor(options.distance);
     c.origin = r.origin;
-    const pcl_ribbons::Camera cam = ra::pictureCamera(*r.ribbons.graph, c, width, height);
+    ra::CameraChoice choice;
+    const pcl_ribbons::Camera cam = ra::pictureCamera(*r.ribbons.graph, c, width, height, &choice);
     // One picture at a time: Xlib, under VTK's window, is not made for several threads at once.
     static std::mutex rendering;
     const std::lock_guard<std::mutex> one_at_a_time(rendering);
-    *image = ra::renderPicture(source, cam, shared.style, t);
+    *image = ra::renderPicture(source, cam, ra::drawnStyle(shared.style, shared.lines, choice), t);
   }
   pcl_ribbons::Image* img = image.release();
   const py::capsule owner(img, [](void* p) { delete static_cast<pcl_ribbons::Image*>(p); });
@@ -809,6 +816,7 @@ PYBIND11_MODULE(pcl_ribbons, m)
         py::arg("wmax") = py::none(),
         py::arg("tau") = py::none(),
         py::arg("spacing") = py::none(),
+        py::arg("silhouettes") = "auto",
         py::arg("threads") = po.threads);
   m.def("save",
         &save,

@@ -24,6 +24,10 @@ def test_draw_is_the_tools_png(bunny, tool_default):
      dict(style="silhouette", size="256x256", fit="all", tau=0.6)),
     (["--style", "hatching", "--size", "400x300", "--spacing", 0, "--distance", 0.5],
      dict(style="hatching", size=(400, 300), spacing=0, distance=0.5)),
+    (["--style", "silhouette", "--size", "256x256", "--contours"],
+     dict(style="silhouette", size=(256, 256), silhouettes="contours")),
+    (["--style", "silhouette", "--size", "256x256", "--fins"],
+     dict(style="silhouette", size=(256, 256), silhouettes="fins")),
 ])
 def test_styles_and_cameras_are_the_tools(bunny, tmp_path, options, keywords):
     png = tmp_path / "picture.png"
@@ -44,3 +48,13 @@ def test_draw_after_decimate_is_the_tools_lod(bunny, tmp_path):
 def test_draw_does_not_depend_on_threads(bunny):
     assert np.array_equal(pr.draw(bunny, size=(320, 320), threads=1),
                           pr.draw(bunny, size=(320, 320), threads=2))
+
+
+def test_silhouettes_contours_and_fins_differ_and_a_bad_name_is_refused(bunny):
+    contours = pr.draw(bunny, style="silhouette", size=(256, 256), silhouettes="contours")
+    fins = pr.draw(bunny, style="silhouette", size=(256, 256), silhouettes="fins")
+    # A fitted camera takes fins by default, as the tool does.
+    assert np.array_equal(pr.draw(bunny, style="silhouette", size=(256, 256)), fins)
+    assert not np.array_equal(contours, fins)
+    with pytest.raises(ValueError, match='silhouettes must be "auto", "contours" or "fins"'):
+        pr.draw(bunny, silhouettes="outline")
