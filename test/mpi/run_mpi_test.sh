@@ -2,20 +2,9 @@
 # pcd_to_ribbons_mpi on two ranks against pcd_to_ribbons, same tiles: the same bytes, with
 # --remove-outliers too; a rank that fails half-way, or is killed, leaves no output and nothing
 # in the temporary directory, and says so. Arguments: the two tools, make_clouds, a scratch
-# directory, in which the run works in a fresh directory of its own, removed when it ends (and
-# the scratch directory with it, if nothing else is there).
+# directory (mpi_test_setup.sh makes the run's work directory in it and the cloud).
 set -euo pipefail
-tool=$1 mpi_tool=$2 make_clouds=$3 dir=$4
-mkdir -p "$dir"
-work=$(mktemp -d "$dir/run.XXXXXX")
-cleanup() {
-  cd /
-  rm -rf "$work"
-  rmdir "$dir" 2>/dev/null || true
-}
-trap cleanup EXIT
-cd "$work"
-"$make_clouds" random 200000 cloud.pcd >/dev/null
+source "$(dirname "$0")/mpi_test_setup.sh"
 mpirun=(mpirun --allow-run-as-root --oversubscribe -np 2)
 "$tool" cloud.pcd --tile-size 0.04 -o one.ply -q
 "${mpirun[@]}" "$mpi_tool" cloud.pcd --tile-size 0.04 -o mpi.ply --stats mpi.json -q
