@@ -302,6 +302,42 @@ timeLinker(const Options& opt,
   return link_s;
 }
 
+/**
+ * One set (u) on one thread and on the run's threads, at least four, as a set grows ahead from
+ * three on (docs/design.md, "Linking in parallel"): the time of each, what the threads did,
+ * and whether the ribbons are the same. Four threads on fewer cores show the cost, not the gain.
+ */
+void
+timeOneSetOnThreads(const Options& opt, const pcl_ribbons::RibbonGraph& graph)
+{
+  using pcl_ribbons::detail::LinkingCounts;
+  const auto run = [&](pcl_ribbons::thread_count threads, LinkingCounts& counts, double& s) {
+    const auto t = std::chrono::steady_clock::now();
+    auto set = pcl_ribbons::detail::linkRibbonsOnLinks(
+      graph, pcl_ribbons::RibbonDirection::u, {}, threads, &counts);
+    s = secondsSince(t);
+    return set;
+  };
+  LinkingCounts one_counts, many_counts;
+  double one_s = 0.0, many_s = 0.0;
+  const auto one = run(1, one_counts, one_s);
+  const int threads = std::max(opt.threads, 4);
+  const auto many = run(static_cast<pcl_ribbons::thread_count>(threads), many_counts, many_s);
+  std::printf("linker_u_one_thread_s %.3f\n", one_s);
+  std::printf(
+    "linker_u_threads_s %.3f (%d threads, %.2fx; %zu of %zu blocks grown ahead, %zu ribbons "
+    "replayed, %zu grown again; %s)\n",
+    many_s,
+    threads,
+    one_s / many_s,
+    many_counts.blocks_ahead,
+    many_counts.blocks,
+    many_counts.ribbons_replayed,
+    many_counts.ribbons_regrown,
+    one.points == many.points && one.offsets == many.offsets ? "the same ribbons"
+                                                             : "DIFFERENT RIBBONS");
+}
+
 /** One level of reverse subdivision of the v-ribbons. */
 void
 timeDecimation(const Options& opt,
@@ -443,6 +479,7 @@ main(int argc, char** argv)
     timeField(opt, cloud, ribbons_s);
   std::shared_ptr<pcl_ribbons::RibbonSet> u, v;
   const double link_s = timeLinker(opt, graph, ribbons_s, u, v);
+  timeOneSetOnThreads(opt, *graph);
   if (!opt.core) {
     timeDecimation(opt, graph, v, ribbons_s);
     timeDrawing(opt, graph, u, v, ribbons_s);

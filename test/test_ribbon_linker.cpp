@@ -316,3 +316,35 @@ TEST(RibbonSet, AppendRefusesANodeOutsideItsMaps)
   EXPECT_EQ(set.ribbon_of[2], 0);
   EXPECT_EQ(set.position_of[3], 2);
 }
+
+TEST(RibbonLinker, ThreadsGrowingAheadGiveTheRibbonsOfOne)
+{
+  // 120,000 points are 30 start blocks: enough for blocks grown ahead whose ribbons an earlier
+  // block changed, and others that it did not.
+  const auto cloud = test_clouds::sphere(120000, 1.f, 5);
+  const RibbonGraph g = graphOf<pcl::PointXYZ>(cloud);
+  detail::LinkingCounts all;
+  for (const bool detours : { true, false }) {
+    for (const auto dir : { RibbonDirection::u, RibbonDirection::v }) {
+      const LinkerParams params{ 9, detours };
+      const RibbonSet one = detail::linkRibbonsOnLinks(g, dir, params, 1);
+      for (const thread_count threads : { 2u, 3u, 4u, 8u }) {
+        detail::LinkingCounts counts;
+        const RibbonSet many = detail::linkRibbonsOnLinks(g, dir, params, threads, &counts);
+        EXPECT_EQ(many.points, one.points) << threads;
+        EXPECT_EQ(many.offsets, one.offsets) << threads;
+        EXPECT_EQ(counts.blocks, 30u);
+        if (threads < 3) {
+          EXPECT_EQ(counts.blocks_ahead, 0u) << "two threads are no faster than one";
+        }
+        all.blocks_ahead += counts.blocks_ahead;
+        all.ribbons_replayed += counts.ribbons_replayed;
+        all.ribbons_regrown += counts.ribbons_regrown;
+      }
+    }
+  }
+  // Both ways of committing a block grown ahead were taken.
+  EXPECT_GT(all.blocks_ahead, 0u);
+  EXPECT_GT(all.ribbons_replayed, 0u);
+  EXPECT_GT(all.ribbons_regrown, 0u);
+}

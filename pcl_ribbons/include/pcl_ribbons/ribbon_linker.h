@@ -4,6 +4,7 @@
  */
 #pragma once
 
+#include <cstddef>
 #include <cstdint>
 #include <memory>
 
@@ -34,23 +35,43 @@ struct LinkerParams
  * is already in a ribbon or there is none; where that node is an end of another ribbon, the two
  * are joined. See LinkerParams::reverse_link_detours for the one departure from the paper.
  * Consecutive points of a ribbon are always linked, so separate objects are never joined.
- * Linear in the number of nodes, serial, and the same for the same graph and seed. Throws
- * InvalidInputError (errors.h) for a graph whose arrays or links are inconsistent.
+ * Linear in the number of nodes, and the same for the same graph and seed on any number of
+ * threads (0 = all cores): from three on, threads grow blocks of starts ahead and commit them in
+ * the start order (docs/design.md, "Linking in parallel"). Throws InvalidInputError (errors.h) for
+ * a graph whose arrays or links are inconsistent.
  */
 PCL_RIBBONS_EXPORT RibbonSet linkRibbons(const RibbonGraph& graph,
                                          RibbonDirection direction,
-                                         const LinkerParams& params = {});
+                                         const LinkerParams& params = {},
+                                         thread_count threads = 1);
 
 namespace detail {
+
+/** \brief What the threads of one linking did (for tests and benchmarks). */
+struct LinkingCounts
+{
+  std::size_t blocks = 0;           ///< start blocks
+  std::size_t blocks_ahead = 0;     ///< of them, grown ahead of their turn
+  std::size_t ribbons_replayed = 0; ///< ribbons grown ahead and still right at their turn
+  std::size_t ribbons_regrown = 0;  ///< ribbons grown ahead that an earlier block changed
+};
 
 /**
  * \brief linkRibbons for a graph that holds positions, links and `valid` only (the other
  * arrays may be empty): the tiled pipeline's whole-cloud graph (tiled_ribbons.h). Checks the
- * links' range; throws InvalidInputError.
+ * links' range; throws InvalidInputError. `counts`, where given, receives what the threads did.
  */
 PCL_RIBBONS_EXPORT RibbonSet linkRibbonsOnLinks(const RibbonGraph& graph,
                                                 RibbonDirection direction,
-                                                const LinkerParams& params = {});
+                                                const LinkerParams& params = {},
+                                                thread_count threads = 1,
+                                                LinkingCounts* counts = nullptr);
+
+/**
+ * \brief How both sets, linked at once, share `threads` (0 = all cores): u the larger half, v
+ * the rest, each at least one.
+ */
+PCL_RIBBONS_EXPORT void shareThreads(thread_count threads, thread_count& u, thread_count& v);
 
 } // namespace detail
 
@@ -65,7 +86,10 @@ public:
   void setInputGraph(std::shared_ptr<const RibbonGraph> graph);
   void setSeed(std::uint64_t seed) { params_.seed = seed; }
   void setReverseLinkDetours(bool on) { params_.reverse_link_detours = on; }
-  /** \brief Threads (0 = all cores); the two sets of compute(u, v) grow at once on two. */
+  /**
+   * \brief Threads (0 = all cores). compute(u, v) grows the two sets at once, each on its share
+   * (detail::shareThreads); the ribbons are the same on any number.
+   */
   void setNumberOfThreads(thread_count threads) { threads_ = threads; }
 
   /** \brief One set. Throws InvalidInputError where no graph was given. */

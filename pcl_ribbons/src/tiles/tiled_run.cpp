@@ -67,7 +67,7 @@ TiledRun::TiledRun(PointSource& source, const TiledParams& params, TiledRibbonWr
   if (!(params.tile_size > 0.0) || !std::isfinite(params.tile_size))
     detail::throwInvalidInput("computeTiledRibbons: the tile size must be a positive number.");
   if (est_.radius > 0.0 ? !std::isfinite(est_.radius) || est_.k != 0
-                         : est_.k < 1 || est_.wide_k < 0)
+                        : est_.k < 1 || est_.wide_k < 0)
     detail::throwInvalidInput("computeTiledRibbons: k must be at least 1 and wide_k at least 0 "
                               "(or k 0 with a finite radius).");
   if (est_.field == DirectionField::input && !source.hasDirections())
@@ -452,11 +452,16 @@ void
 TiledRun::linkSets(bool u, bool v)
 {
   std::exception_ptr failed[2];
+  thread_count share[2] = { static_cast<thread_count>(threads_), 0 };
+  if (u && v)
+    detail::shareThreads(static_cast<thread_count>(threads_), share[0], share[1]);
+  else
+    share[1] = share[0];
   const auto linkOne = [&](int which) {
     try {
       const RibbonDirection dir = which == 0 ? RibbonDirection::u : RibbonDirection::v;
       RibbonSet& set = which == 0 ? u_ : v_;
-      set = detail::linkRibbonsOnLinks(whole_, dir, params_.linker);
+      set = detail::linkRibbonsOnLinks(whole_, dir, params_.linker, share[which]);
       (which == 0 ? result_.u : result_.v) = computeRibbonStatistics(set, whole_);
     } catch (...) {
       failed[which] = std::current_exception();
