@@ -1,5 +1,7 @@
 // The tiled pipeline (tiled_ribbons.h, docs/design.md "Tiles") against one piece.
 #include <cmath>
+#include <csignal>
+#include <filesystem>
 #include <cstring>
 #include <limits>
 #include <condition_variable>
@@ -7,6 +9,7 @@
 #include <mutex>
 #include <thread>
 
+#include <sys/resource.h>
 #include <sys/stat.h>
 #include <unistd.h>
 
@@ -654,6 +657,45 @@ TEST(TiledRibbons, AReadThatFailsHalfWayLeavesNoFile)
   EXPECT_THROW(computeTiledRibbons(source, p, writer), RibbonFileError);
   struct stat st;
   EXPECT_NE(::stat(path.c_str(), &st), 0);
+}
+
+TEST(TiledRibbons, AWriteThatFailsHalfWayIsThrownAndLeavesNoFile)
+{
+  // The writer's blocks go to the file on a thread of their own: a write refused there (the file
+  // size limit, as a full disk) is thrown to the caller, and nothing is left. 400,000 rows are 33
+  // MB, several blocks; the limit of 10 MB stops the file in the middle.
+  const TempDir dir;
+  const std::string path = dir.path("cut.ply");
+  std::vector<FrameRow> rows(400000);
+  for (std::size_t i = 0; i < rows.size(); ++i) {
+    FrameRow& f = rows[i];
+    std::memset(&f, 0, sizeof f);
+    f.left = f.right = f.up = f.down = static_cast<index_t>(i);
+  }
+  struct rlimit before;
+  ASSERT_EQ(::getrlimit(RLIMIT_FSIZE, &before), 0);
+  const auto xfsz = std::signal(SIGXFSZ, SIG_IGN);
+  struct rlimit small = before;
+  small.rlim_cur = 10u << 20;
+  ASSERT_EQ(::setrlimit(RLIMIT_FSIZE, &small), 0);
+  bool thrown = false;
+  try {
+    RibbonPlyWriter writer(path);
+    writer.begin(rows.size(), 0);
+    for (std::size_t at = 0; at < rows.size(); at += 1000)
+      writer.frames(rows.data() + at, 1000);
+    writer.commit();
+  } catch (const RibbonFileError& e) {
+    thrown = true;
+    EXPECT_NE(std::string(e.what()).find("cannot write " + path), std::string::npos) << e.what();
+  }
+  ::setrlimit(RLIMIT_FSIZE, &before);
+  std::signal(SIGXFSZ, xfsz);
+  EXPECT_TRUE(thrown);
+  EXPECT_EQ(std::distance(std::filesystem::directory_iterator(dir.dir()),
+                          std::filesystem::directory_iterator()),
+            0)
+    << "a file or a temporary stayed behind";
 }
 
 TEST(TiledRibbons, ABinaryPcdCutShortIsRefusedWhenOpenedWithTheReason)
