@@ -319,15 +319,23 @@ TEST(RibbonSet, AppendRefusesANodeOutsideItsMaps)
 
 TEST(RibbonLinker, ThreadsGrowingAheadGiveTheRibbonsOfOne)
 {
-  // 120,000 points are 30 start blocks: enough for blocks grown ahead whose ribbons an earlier
-  // block changed, and others that it did not.
+  // 120,000 points are 30 start blocks. Every block grown ahead on the untouched forest and then
+  // committed in order is the timing with the most ribbons grown again; the threads take some
+  // timing in between.
   const auto cloud = test_clouds::sphere(120000, 1.f, 5);
   const RibbonGraph g = graphOf<pcl::PointXYZ>(cloud);
-  detail::LinkingCounts all;
   for (const bool detours : { true, false }) {
     for (const auto dir : { RibbonDirection::u, RibbonDirection::v }) {
       const LinkerParams params{ 9, detours };
       const RibbonSet one = detail::linkRibbonsOnLinks(g, dir, params, 1);
+      detail::LinkingCounts ahead;
+      const RibbonSet all = detail::linkRibbonsAllAhead(g, dir, params, ahead);
+      EXPECT_EQ(all.points, one.points);
+      EXPECT_EQ(all.offsets, one.offsets);
+      EXPECT_EQ(ahead.blocks, 30u);
+      // Both ways of committing a ribbon grown ahead are taken.
+      EXPECT_GT(ahead.ribbons_replayed, 1000u);
+      EXPECT_GT(ahead.ribbons_regrown, 100u);
       for (const thread_count threads : { 2u, 3u, 4u, 8u }) {
         detail::LinkingCounts counts;
         const RibbonSet many = detail::linkRibbonsOnLinks(g, dir, params, threads, &counts);
@@ -337,14 +345,16 @@ TEST(RibbonLinker, ThreadsGrowingAheadGiveTheRibbonsOfOne)
         if (threads < 3) {
           EXPECT_EQ(counts.blocks_ahead, 0u) << "two threads are no faster than one";
         }
-        all.blocks_ahead += counts.blocks_ahead;
-        all.ribbons_replayed += counts.ribbons_replayed;
-        all.ribbons_regrown += counts.ribbons_regrown;
       }
     }
   }
-  // Both ways of committing a block grown ahead were taken.
-  EXPECT_GT(all.blocks_ahead, 0u);
-  EXPECT_GT(all.ribbons_replayed, 0u);
-  EXPECT_GT(all.ribbons_regrown, 0u);
+  // The threaded paths of the wrapper: both sets at once on shares of three and more.
+  const auto graph = std::make_shared<const RibbonGraph>(g);
+  RibbonLinker linker;
+  linker.setInputGraph(graph);
+  linker.setNumberOfThreads(6);
+  RibbonSet u, v;
+  linker.compute(u, v);
+  EXPECT_EQ(u.points, linkRibbons(g, RibbonDirection::u).points);
+  EXPECT_EQ(v.points, linkRibbons(g, RibbonDirection::v).points);
 }

@@ -68,6 +68,16 @@ PCL_RIBBONS_EXPORT RibbonSet linkRibbonsOnLinks(const RibbonGraph& graph,
                                                 LinkingCounts* counts = nullptr);
 
 /**
+ * \brief For tests: linkRibbonsOnLinks with every start block grown ahead on the forest before
+ * any block is committed, then committed in order, on one thread. It is a timing the threads may
+ * take, the one with the most ribbons grown again, and its ribbons are linkRibbons' all the same.
+ */
+PCL_RIBBONS_EXPORT RibbonSet linkRibbonsAllAhead(const RibbonGraph& graph,
+                                                 RibbonDirection direction,
+                                                 const LinkerParams& params,
+                                                 LinkingCounts& counts);
+
+/**
  * \brief How both sets, linked at once, share `threads` (0 = all cores): u the larger half, v
  * the rest, each at least one.
  */

@@ -8,8 +8,8 @@
 #include <exception>
 #include <optional>
 #include <stdexcept>
-#include <string>
 #include <mutex>
+#include <string>
 #include <system_error>
 #include <thread>
 
@@ -28,9 +28,11 @@ namespace {
 
 /**
  * Loads and stores of the growing forest. Threads that grow ribbons ahead read it while one
- * thread writes it (docs/design.md, "Linking in parallel"); what they read is checked before it
- * is used, so any value will do, but each must be one whole value: relaxed atomics, plain moves
- * on x86.
+ * thread writes it (docs/design.md, "Linking in parallel"). What they see of a point is checked
+ * at their turn before it decides anything, so a stale value only costs a ribbon grown again;
+ * but each value must be whole (relaxed atomics, plain moves on x86), and a point's other end may
+ * still read -1 just after it was taken (ForestAhead::join). While the ribbons grow, a point only
+ * goes from free to in a ribbon, and no store names a free point.
  */
 template<typename T>
 T
@@ -258,7 +260,8 @@ public:
   bool join(index_t a, index_t b)
   {
     const index_t fa = write(a).node.other_end, fb = write(b).node.other_end;
-    if (fa == b || a == b)
+    // -1: b was read as taken before its other end was stored; its turn makes the join again.
+    if (fa < 0 || fb < 0 || fa == b || a == b)
       return false;
     attach(write(a).node, b);
     attach(write(b).node, a);
@@ -599,7 +602,8 @@ growAhead(const std::vector<index_t>& starts,
 void
 commitAhead(const std::vector<index_t>& starts,
             const ReverseLinks* rev,
-            const ForestAhead& ahead,
+            const std::vector<Look>& looks,
+            const std::vector<index_t>& path,
             const std::vector<RibbonAhead>& grown,
             PathForest& forest,
             detail::LinkingCounts& counts)
@@ -610,21 +614,22 @@ commitAhead(const std::vector<index_t>& starts,
     if (!forest.isFree(p))
       continue;
     const bool still =
-      r && std::all_of(ahead.looks.begin() + r->looks_begin,
-                       ahead.looks.begin() + r->looks_end,
+      r && std::all_of(looks.begin() + r->looks_begin,
+                       looks.begin() + r->looks_end,
                        [&](const Look& l) { return forest.seen(l.point) == l.seen; });
     if (!still) {
       growRibbon(rev, p, forest);
-      ++counts.ribbons_regrown;
+      if (r) // else an earlier ribbon of this block took it ahead, and grew otherwise here
+        ++counts.ribbons_regrown;
       continue;
     }
     forest.start(p);
     index_t cur = p;
     for (std::uint32_t i = r->path_begin; i < r->path_back; ++i)
-      cur = forest.extend(cur, ahead.path[i]);
+      cur = forest.extend(cur, path[i]);
     cur = p;
     for (std::uint32_t i = r->path_back; i < r->path_end; ++i)
-      cur = forest.extend(cur, ahead.path[i]);
+      cur = forest.extend(cur, path[i]);
     linkAt(r->front, forest);
     linkAt(r->back, forest);
     ++counts.ribbons_replayed;
@@ -654,7 +659,7 @@ growAll(const StartOrder& order,
         detail::LinkingCounts& counts)
 {
   const std::size_t blocks = order.blocks();
-  counts.blocks = blocks;
+  counts.blocks += blocks;
   std::atomic<std::size_t> next{ 0 }, turn{ 0 };
   std::atomic<bool> failed{ false };
   std::exception_ptr error;
@@ -665,7 +670,7 @@ growAll(const StartOrder& order,
       std::vector<index_t> starts;
       std::optional<ForestAhead> ahead;
       std::vector<RibbonAhead> grown;
-      for (std::size_t k; (k = next.fetch_add(1)) < blocks;) {
+      for (std::size_t k; !failed.load() && (k = next.fetch_add(1)) < blocks;) {
         order.block(k, starts);
         if (turn.load(std::memory_order_acquire) == k) {
           for (const index_t p : starts)
@@ -681,7 +686,7 @@ growAll(const StartOrder& order,
               return;
             std::this_thread::yield();
           }
-          commitAhead(starts, rev, *ahead, grown, forest, mine);
+          commitAhead(starts, rev, ahead->looks, ahead->path, grown, forest, mine);
           ++mine.blocks_ahead;
         }
         turn.store(k + 1, std::memory_order_release);
@@ -698,6 +703,7 @@ growAll(const StartOrder& order,
     counts.ribbons_regrown += mine.ribbons_regrown;
   };
   std::vector<std::thread> helpers;
+  helpers.reserve(static_cast<std::size_t>(std::max(threads, 1))); // no throw between threads
   for (int t = 1;
        threads >= min_threads_ahead && t < threads && static_cast<std::size_t>(t) < blocks;
        ++t) {
@@ -735,6 +741,41 @@ linkChecked(const RibbonGraph& g,
 }
 
 } // namespace
+
+RibbonSet
+detail::linkRibbonsAllAhead(const RibbonGraph& g,
+                            RibbonDirection dir,
+                            const LinkerParams& params,
+                            LinkingCounts& counts)
+{
+  g.checkLinks();
+  PathForest forest(g, dir);
+  const std::optional<ReverseLinks> reverse =
+    params.reverse_link_detours ? std::optional<ReverseLinks>(std::in_place, forest) : std::nullopt;
+  const ReverseLinks* rev = reverse ? &*reverse : nullptr;
+  const StartOrder order(g.size(), params.seed);
+  struct Ahead
+  {
+    std::vector<index_t> starts;
+    std::vector<RibbonAhead> grown;
+    std::vector<Look> looks;
+    std::vector<index_t> path;
+  };
+  std::vector<Ahead> blocks(order.blocks());
+  ForestAhead ahead(forest);
+  for (std::size_t k = 0; k < blocks.size(); ++k) {
+    Ahead& b = blocks[k];
+    order.block(k, b.starts);
+    growAhead(b.starts, rev, ahead, b.grown);
+    b.looks = ahead.looks;
+    b.path = ahead.path;
+  }
+  for (const Ahead& b : blocks)
+    commitAhead(b.starts, rev, b.looks, b.path, b.grown, forest, counts);
+  counts.blocks += blocks.size();
+  counts.blocks_ahead += blocks.size();
+  return flatten(dir, forest);
+}
 
 RibbonSet
 linkRibbons(const RibbonGraph& g,
