@@ -53,7 +53,7 @@ struct LinkingCounts
   std::size_t blocks = 0;           ///< start blocks
   std::size_t blocks_ahead = 0;     ///< of them, grown ahead of their turn
   std::size_t ribbons_replayed = 0; ///< ribbons grown ahead and still right at their turn
-  std::size_t ribbons_regrown = 0;  ///< ribbons grown ahead that an earlier block changed
+  std::size_t ribbons_regrown = 0;  ///< ribbons grown ahead whose looks had changed by their turn
 };
 
 /**
