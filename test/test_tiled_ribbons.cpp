@@ -661,9 +661,9 @@ TEST(TiledRibbons, AReadThatFailsHalfWayLeavesNoFile)
 
 TEST(TiledRibbons, AWriteThatFailsHalfWayIsThrownAndLeavesNoFile)
 {
-  // The writer's blocks go to the file on a thread of their own: a write refused there (the file
-  // size limit, as a full disk) is thrown to the caller, and nothing is left. 400,000 rows are 33
-  // MB, several blocks; the limit of 10 MB stops the file in the middle.
+  // A write the disk refuses half-way (here the file size limit, as a full disk would) is thrown
+  // to the caller with its sentence, and nothing is left. 400,000 rows are 33 MB, several of the
+  // writer's blocks; the limit of 10 MB stops the file in the middle.
   const TempDir dir;
   const std::string path = dir.path("cut.ply");
   std::vector<FrameRow> rows(400000);
