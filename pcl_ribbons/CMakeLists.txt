@@ -19,6 +19,7 @@ add_library(pcl_ribbons
   # Ribbons (§3.2) and their levels of detail (§4).
   src/ribbons/ribbon_graph.cpp
   src/ribbons/ribbon_linker.cpp
+  src/ribbons/blocks_ahead.cpp
   src/ribbons/ribbon_decimator.cpp
   src/ribbons/ribbon_statistics.cpp
   # Strokes (§5) and their SVG.
