@@ -211,6 +211,8 @@ struct PipelineOptions
 struct Timings
 {
   double load = 0, estimation = 0, linking = 0, decimation = 0, rendering = 0, writing = 0;
+  /** The estimation's stages by name, in the order run (one piece only; empty from tiles). */
+  std::vector<std::pair<std::string, double>> estimation_stages;
   double total() const { return load + estimation + linking + decimation + rendering + writing; }
 };
 

@@ -90,6 +90,7 @@ estimateAndLink(const typename pcl::PointCloud<PointT>::Ptr& cloud,
   pcl_ribbons::reserveFrameCloud(r.frames, cloud->size(), o.threads);
   est.compute(r.frames);
   t.estimation = now() - t0;
+  t.estimation_stages = est.getReport().timings.stages;
   r.threads_used = est.getReport().threads_used;
   progress.done();
   if (r.frames.size() != cloud->size() || !est.getGraph())

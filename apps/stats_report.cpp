@@ -125,6 +125,16 @@ timingsJson(const Timings& t, double statistics, double total)
   timings["statistics"] = statistics;
   timings["other"] = std::max(0.0, total - staged);
   timings["total"] = std::max(total, staged);
+  if (!t.estimation_stages.empty()) {
+    // Inside "estimation", so not added into the total.
+    nlohmann::ordered_json stages;
+    for (const auto& stage : t.estimation_stages) {
+      std::string name = stage.first; // "spatial order" -> "spatial_order"
+      std::replace(name.begin(), name.end(), ' ', '_');
+      stages[name] = stage.second;
+    }
+    timings["estimation_stages"] = stages;
+  }
   return timings;
 }
 

@@ -216,6 +216,15 @@ TEST(PcdToRibbons, EveryOutputLoadsBackAndAgreesWithTheLibrary)
   EXPECT_DOUBLE_EQ(j["uv_abs_cos_mean"].get<double>(), pcl_ribbons::meanUVAbsCos(u, v, graph));
   expectEverySecondCounted(j);
   EXPECT_GT(j["timings_s"]["writing"].get<double>(), 0.0);
+  // One piece names the estimation's stages; their seconds lie inside "estimation".
+  const auto& stages = j["timings_s"]["estimation_stages"];
+  ASSERT_TRUE(stages.is_object());
+  EXPECT_TRUE(stages.contains("neighbours"));
+  EXPECT_TRUE(stages.contains("frames"));
+  double staged = 0.0;
+  for (const auto& s : stages.items())
+    staged += s.value().get<double>();
+  EXPECT_LE(staged, j["timings_s"]["estimation"].get<double>());
   EXPECT_FALSE(j["version"].get<std::string>().empty());
   EXPECT_EQ(j["input"]["path"], input);
   EXPECT_EQ(j["input"]["points"], bunny.cloud->size());
@@ -909,6 +918,7 @@ TEST(PcdToRibbons, TiledRunWritesRibbonsThatLoadBackTheSameForAnyThreadCount)
   EXPECT_EQ(j["tiles"]["inexact_points"].get<int>(), 0);
   EXPECT_GT(j["u"]["weighted_mean_length"].get<double>(), 20.0);
   expectEverySecondCounted(j);
+  EXPECT_FALSE(j["timings_s"].contains("estimation_stages")); // tiles have no one list
 }
 
 TEST(PcdToRibbons, TiledRunLoadsAnAsciiPlyWholeAndTilesIt)
