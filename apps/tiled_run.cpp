@@ -224,6 +224,7 @@ tiledParams(const Request& q,
   p.linker.seed = po.seed;
   p.want_u = po.want_u;
   p.want_v = po.want_v;
+  p.reuse_tile_pages = true; // the tool's process is the run's own
   const char* tmp = std::getenv("TMPDIR");
   p.work_dir = !q.temp_dir.empty() ? q.temp_dir : tmp && *tmp ? tmp : "/tmp";
   double tile = q.tile_size;

@@ -77,7 +77,8 @@ runTiled(const pcl::PointCloud<pcl::PointXYZ>& cloud,
          std::uint64_t seed,
          thread_count threads,
          MemoryWriter& out,
-         bool reject_strays = true)
+         bool reject_strays = true,
+         bool reuse_tile_pages = false)
 {
   pcl::PCLPointCloud2 c2;
   pcl::toPCLPointCloud2(cloud, c2);
@@ -88,6 +89,7 @@ runTiled(const pcl::PointCloud<pcl::PointXYZ>& cloud,
   p.linker.seed = seed;
   p.estimation.threads = threads;
   p.estimation.reject_strays = reject_strays;
+  p.reuse_tile_pages = reuse_tile_pages;
   return computeTiledRibbons(source, p, out);
 }
 
@@ -236,6 +238,24 @@ TEST(TiledRibbons, SameResultForAnyThreadCount)
   ASSERT_EQ(one.rows.size(), two.rows.size());
   EXPECT_EQ(std::memcmp(one.rows.data(), two.rows.data(), one.rows.size() * sizeof(FrameRow)), 0);
   EXPECT_EQ(one.ribbons, two.ribbons);
+}
+
+TEST(TiledRibbons, TilesOnReusedPagesGiveTheSameBytes)
+{
+  // With the heap kept from tile to tile a tile's buffers land on what another tile (here also
+  // another cloud's run) left there, not on fresh zeroed pages: nothing may read them unwritten.
+  const std::string bunny = std::string(PCL_RIBBONS_TEST_DATA) + "/bun_zipper.ply";
+  const auto cloud = quality_clouds::randomResampling(bunny, 60000, 3);
+  const auto other = quality_clouds::randomResampling(bunny, 80000, 5);
+  MemoryWriter fresh, before, reused;
+  runTiled(*cloud, tile, 7, 2, fresh);
+  runTiled(*other, tile, 9, 2, before, true, true);
+  const TiledResult r = runTiled(*cloud, tile, 7, 2, reused, true, true);
+  EXPECT_GE(r.tiles, 8u);
+  ASSERT_EQ(fresh.rows.size(), reused.rows.size());
+  EXPECT_EQ(
+    std::memcmp(fresh.rows.data(), reused.rows.data(), fresh.rows.size() * sizeof(FrameRow)), 0);
+  EXPECT_EQ(fresh.ribbons, reused.ribbons);
 }
 
 /**

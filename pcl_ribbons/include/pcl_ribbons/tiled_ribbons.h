@@ -261,6 +261,15 @@ struct TiledParams
    */
   double remove_outliers = 0.0;
   int outlier_k = 0; ///< the rule's k (0: estimation.k)
+  /**
+   * While the tiles run, keep large blocks in the heap from tile to tile (glibc's malloc: no
+   * mmap for them, no trimming; trimmed after the tiles), so that a tile's buffers reuse the
+   * pages the tile before freed instead of fresh pages to fault in and zero (docs/design.md,
+   * "A tile's pages"). It changes malloc's settings for the whole process while the tiles run,
+   * and leaves glibc's dynamic mmap threshold fixed after; hence off unless asked for (the
+   * tools ask). The result is the same either way.
+   */
+  bool reuse_tile_pages = false;
 };
 
 /** \brief What computeTiledRibbons did. */

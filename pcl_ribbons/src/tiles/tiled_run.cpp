@@ -13,6 +13,7 @@
 
 #include "estimation/stages.h"
 #include "estimation/grid_knn.h"
+#include "heap_reuse.h"
 #include <pcl_ribbons/errors.h>
 
 namespace pcl_ribbons {
@@ -95,9 +96,12 @@ TiledRun::run()
   result_.seconds_binning = seconds(t0_);
 
   t0_ = std::chrono::steady_clock::now();
-  prepareRounds();
-  sampleCloud();
-  estimateTiles();
+  {
+    const HeapReuse reuse(params_.reuse_tile_pages);
+    prepareRounds();
+    sampleCloud();
+    estimateTiles();
+  }
   result_.seconds_estimation = seconds(t0_);
   if (keeps_graph_)
     dropLinksToStrays();
