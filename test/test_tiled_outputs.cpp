@@ -404,9 +404,10 @@ TEST(TiledOutputs, AFullDiskLeavesNoVtpNorLodAndNothingInTheTemporaryDirectory)
   const TempDir dir;
   const std::string input = test_clouds::dataPath("bun_zipper.ply");
   const std::string out = dir.path("r.vtp");
-  // The bins, the arrays kept, the file put together; then the same for the level of detail.
+  // The run's scratch files (the bins, the tiles' frames, the rows' buckets), then the file put
+  // together, or with --lod the level of detail's frames (sh's ulimit counts 512-byte blocks).
   for (const std::string extra : { "", " --lod 1" })
-    for (const char* limit : { "1", "600", "3000", "5000" }) {
+    for (const char* limit : { "1", "600", "3000", "4500" }) {
       const ToolRun r =
         runCommand("trap '' XFSZ; ulimit -f " + std::string(limit) + "; " + tool + " " + input +
                    " -q --tile-size 0.05 --temp-dir " + dir.dir() + " -o " + out + extra);
@@ -571,24 +572,50 @@ struct SmallDisk
 
 } // namespace
 
+TEST(TiledOutputs, TheRunGivesItsScratchFilesBackAsItGoes)
+{
+  // The bins go once the points are nodes, the tiles' frames after the rounds, each bucket of
+  // rows as it is written: bun_zipper's VTP in 5 cm tiles fits in 4 MB of temporary space, where
+  // keeping them all took over 5.6 MB. Needs a tmpfs (root in a container).
+  const TempDir dir;
+  const SmallDisk temp(dir.path("temp"), 4), out(dir.path("out"), 64);
+  if (!temp.mounted || !out.mounted)
+    GTEST_SKIP() << "this process cannot mount a tmpfs";
+  const ToolRun r = runCommand(tool + " " + test_clouds::dataPath("bun_zipper.ply") +
+                               " -q --tile-size 0.05 --temp-dir " + temp.dir + " -o " + out.dir +
+                               "/r.vtp");
+  EXPECT_EQ(r.code, 0) << r.err;
+  EXPECT_TRUE(exists(out.dir + "/r.vtp"));
+}
+
 TEST(TiledOutputs, AFullDiskUnderTheWritersOwnFilesLeavesNothing)
 {
-  // Where the temporary directory fills while the writers keep their arrays, rows or strokes, and
-  // where the output's own disk is full when the file is put together. Needs a tmpfs, which only
-  // a process allowed to mount (root in a container) can make.
+  // Where the temporary directory fills while the run keeps its own rows, while the writers keep
+  // the level of detail's points or the picture's frames, and where the output's own disk is full
+  // when the file is put together. The run gives its scratch files back before the writers start,
+  // so a writer's files fill the disk first only where they outgrow the run's: the level of
+  // detail's, and the picture's frames of a cloud with many rows without a point (the run keeps
+  // only points). Needs a tmpfs, which only a process allowed to mount (root in a container) can
+  // make.
   const TempDir dir;
-  const std::string input = test_clouds::dataPath("bun_zipper.ply");
+  const std::string bunny = test_clouds::dataPath("bun_zipper.ply");
+  const auto points = quality_clouds::randomResampling(bunny, 20000, 3);
+  pcl::PointCloud<pcl::PointXYZ> holes = *points; // 20,000 points and 100,000 rows without one
+  holes.resize(120000, pcl::PointXYZ(std::nanf(""), std::nanf(""), std::nanf("")));
+  holes.is_dense = false;
+  const std::string with_holes = dir.path("holes.pcd");
+  ASSERT_EQ(pcl::io::savePCDFileBinary(with_holes, holes), 0);
   struct Case
   {
     int temp_mb, out_mb;
-    std::string output;
+    std::string input, output;
     const char* says; ///< the stage the sentence names
   };
-  for (const Case& c : { Case{ 6, 0, "-o r.vtp", "arrays of" },
-                         Case{ 8, 0, "-o r.ply --lod 1", "level of detail" },
-                         Case{ 8, 0, "--svg r.svg", "SVG's strokes" },
-                         Case{ 0, 1, "-o r.vtp", "cannot write" },
-                         Case{ 0, 1, "-o r.ply --lod 1", "cannot write" } }) {
+  for (const Case& c : { Case{ 3, 0, bunny, "-o r.vtp", "temporary file" },
+                         Case{ 4, 0, bunny, "-o r.ply --lod 1", "level of detail" },
+                         Case{ 6, 0, with_holes, "--svg r.svg", "picture's frames" },
+                         Case{ 0, 1, bunny, "-o r.vtp", "cannot write" },
+                         Case{ 0, 1, bunny, "-o r.ply --lod 1", "cannot write" } }) {
     // A size of 0: large enough (64 MB).
     const SmallDisk temp(dir.path("temp"), c.temp_mb > 0 ? c.temp_mb : 64),
       out(dir.path("out"), c.out_mb > 0 ? c.out_mb : 64);
@@ -597,8 +624,8 @@ TEST(TiledOutputs, AFullDiskUnderTheWritersOwnFilesLeavesNothing)
     const std::size_t name = c.output.find(' ') + 1;
     const std::string made = out.dir + "/" + c.output.substr(name, c.output.find(' ', name) - name);
     const std::string output = c.output.substr(0, name) + out.dir + "/" + c.output.substr(name);
-    const ToolRun r =
-      runCommand(tool + " " + input + " -q --tile-size 0.05 --temp-dir " + temp.dir + " " + output);
+    const ToolRun r = runCommand(tool + " " + c.input + " -q --tile-size 0.05 --temp-dir " +
+                                 temp.dir + " " + output);
     EXPECT_EQ(r.code, 10) << output << ": " << r.err;
     EXPECT_EQ(std::count(r.err.begin(), r.err.end(), '\n'), 1) << r.err;
     EXPECT_NE(r.err.find(c.says), std::string::npos) << r.err;

@@ -26,7 +26,7 @@ public:
 #if defined(__GLIBC__)
     if (on_) {
       mallopt(M_MMAP_MAX, 0);
-      mallopt(M_TRIM_THRESHOLD, max_trim_threshold);
+      mallopt(M_TRIM_THRESHOLD, -1); // -1: no trimming at all (mallopt(3))
     }
 #endif
   }
@@ -44,11 +44,9 @@ public:
   HeapReuse& operator=(const HeapReuse&) = delete;
 
 private:
-  // glibc's defaults (malloc/malloc.c: DEFAULT_MMAP_MAX, DEFAULT_TRIM_THRESHOLD), and the
-  // largest trim threshold mallopt's int takes.
+  // glibc's defaults (malloc/malloc.c: DEFAULT_MMAP_MAX, DEFAULT_TRIM_THRESHOLD).
   static constexpr int default_mmap_max = 65536;
   static constexpr int default_trim_threshold = 128 * 1024;
-  static constexpr int max_trim_threshold = 0x7fffffff;
   bool on_;
 };
 

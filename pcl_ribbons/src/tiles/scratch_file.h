@@ -80,6 +80,23 @@ public:
     }
   }
 
+  /**
+   * Bytes never read again: their pages go (a hole punched in the file), so that the page cache
+   * neither keeps them nor writes them to disk. Where the file system cannot, they stay.
+   */
+  void release(std::uint64_t at, std::uint64_t bytes)
+  {
+#if defined(FALLOC_FL_PUNCH_HOLE)
+    (void)::fallocate(fd_,
+                      FALLOC_FL_PUNCH_HOLE | FALLOC_FL_KEEP_SIZE,
+                      static_cast<off_t>(at),
+                      static_cast<off_t>(bytes));
+#else
+    (void)at;
+    (void)bytes;
+#endif
+  }
+
 private:
   int fd_ = -1;
   std::string dir_;

@@ -98,8 +98,6 @@ TiledRun::findOutliers()
   binPoints();
   makeTiles();
   makeNodes();
-  bins_.reset();
-  bins_file_.reset();
   prepareLookups();
   return outlierRows(one_tile_ ? onePieceOutliers() : tiledOutliers());
 }

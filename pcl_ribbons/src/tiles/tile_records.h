@@ -94,6 +94,15 @@ public:
     }
   }
 
+  /** read(), then the key's chunks given back to the file system (never read again). */
+  void readOnce(std::size_t key, std::vector<Rec>& out)
+  {
+    read(key, out);
+    for (const Chunk& c : chunks_[key])
+      file_.release(c.offset, c.count * sizeof(Rec));
+    std::vector<Chunk>().swap(chunks_[key]);
+  }
+
 private:
   struct Chunk
   {
@@ -118,10 +127,17 @@ struct VectorRecord
   float normal[3], direction[3];
 };
 
+/**
+ * A row's frame waiting in its bucket to be written. Its position is the node's (kept in the
+ * run) and its links the whole cloud's at the end (a later tile may change one), so neither is
+ * stored: 56 bytes a row instead of a FrameRow's 84.
+ */
 struct OutRecord
 {
   std::uint32_t row, node;
-  FrameRow f; ///< links: see the whole cloud's (a later tile may change one)
+  float normal[3], u[3], v[3];
+  float scale, curvature;
+  std::uint8_t valid, oriented;
 };
 
 /** A tile's final frames, kept for the tiles after it (their Alg. 1 starts from them). */

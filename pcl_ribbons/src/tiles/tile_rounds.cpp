@@ -266,6 +266,9 @@ TiledRun::estimateTiles()
     first = last;
   }
   out_->flushAll();
+  // The done tiles' frames and the given vectors are read by later tiles only.
+  frames_file_.reset();
+  node_vectors_.reset();
   const detail::TwoLayers layers =
     detail::twoLayersOf(std::move(two_apart_), static_cast<std::size_t>(two_sampled_));
   result_.estimation.two_layer_share = layers.share;
@@ -352,20 +355,15 @@ TiledRun::applyRecords(std::size_t ti, const TileHeader& head, const char* at)
     OutRecord o{};
     o.row = static_cast<std::uint32_t>(row_of_[node]);
     o.node = static_cast<std::uint32_t>(node);
-    FrameRow& f = o.f;
-    f.x = whole_.xyz[node].x();
-    f.y = whole_.xyz[node].y();
-    f.z = whole_.xyz[node].z();
     for (int c = 0; c < 3; ++c) {
-      f.normal[c] = fr.a3[c];
-      f.u[c] = fr.a1[c];
-      f.v[c] = fr.a2[c];
+      o.normal[c] = fr.a3[c];
+      o.u[c] = fr.a1[c];
+      o.v[c] = fr.a2[c];
     }
-    f.scale = t.scale;
-    f.curvature = t.curvature;
-    f.left = f.right = f.up = f.down = 0; // the whole_ cloud's links, when written
-    f.valid = fr.valid;
-    f.oriented = fr.oriented;
+    o.scale = t.scale;
+    o.curvature = t.curvature;
+    o.valid = fr.valid;
+    o.oriented = fr.oriented;
     out_->add(o.row / bucket_rows, o);
     for (auto c = copy_begin; c != copy_end; ++c) {
       OutRecord copy = o;

@@ -305,6 +305,8 @@ TiledRun::makeNodes()
   }
   vector_bins_.reset();
   vectors_file_.reset();
+  bins_.reset(); // every point is a node now
+  bins_file_.reset();
   n_ = next;
   whole_.xyz.resize(n_);
   row_of_.resize(n_);
@@ -532,6 +534,7 @@ TiledRun::linkWhole()
   final_links_[1] = std::move(whole_.right);
   final_links_[2] = std::move(whole_.up);
   final_links_[3] = std::move(whole_.down);
+  final_xyz_ = std::move(whole_.xyz); // the rows' positions, 12 bytes a point
   whole_ = RibbonGraph{};
   for (std::size_t node = 0; node < n_; ++node) {
     const auto own = tileOfNode(node);
@@ -571,9 +574,22 @@ TiledRun::writeAll()
       f.left = f.right = f.up = f.down = static_cast<index_t>(first + i);
       f.valid = f.oriented = f.repeats = 0;
     }
-    out_->read(b, recs);
+    out_->readOnce(b, recs);
     for (const OutRecord& o : recs) {
-      FrameRow f = o.f;
+      FrameRow f{};
+      const Eigen::Vector3f& p = final_xyz_[o.node];
+      f.x = p.x();
+      f.y = p.y();
+      f.z = p.z();
+      for (int c = 0; c < 3; ++c) {
+        f.normal[c] = o.normal[c];
+        f.u[c] = o.u[c];
+        f.v[c] = o.v[c];
+      }
+      f.scale = o.scale;
+      f.curvature = o.curvature;
+      f.valid = o.valid;
+      f.oriented = o.oriented;
       f.left = row_of_[final_links_[0][o.node]];
       f.right = row_of_[final_links_[1][o.node]];
       f.up = row_of_[final_links_[2][o.node]];

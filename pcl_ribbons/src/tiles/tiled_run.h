@@ -209,6 +209,7 @@ private:
   RibbonSet u_, v_;
   /** The final links, kept for the rows once the graph is gone: Left, Right, Up, Down. */
   std::vector<index_t> final_links_[4];
+  std::vector<Eigen::Vector3f> final_xyz_; ///< whole_.xyz, kept for the rows after the linking
 };
 
 /** f(tile) for the tiles within `reach` cells of t, t itself not. */
