@@ -56,6 +56,32 @@ wholeCloudOrder(const std::vector<BinRecord>& recs,
                         recs[static_cast<std::size_t>(later)].row);
 }
 
+/**
+ * (key, record) pairs, given in record order, sorted as std::sort sorts them (by key, then
+ * record): a stable least-significant-digit radix sort of the 63-bit keys, 11 bits a pass, a pass
+ * skipped where every key has the same digit.
+ */
+void
+sortByKey(std::vector<std::pair<std::uint64_t, std::uint32_t>>& keyed)
+{
+  constexpr int digit_bits = 11;
+  constexpr std::size_t digits = std::size_t{ 1 } << digit_bits;
+  std::vector<std::pair<std::uint64_t, std::uint32_t>> other(keyed.size());
+  std::vector<std::size_t> count(digits + 1);
+  for (int shift = 0; shift < 64; shift += digit_bits) {
+    std::fill(count.begin(), count.end(), 0);
+    for (const auto& k : keyed)
+      ++count[((k.first >> shift) & (digits - 1)) + 1];
+    if (std::find(count.begin(), count.end(), keyed.size()) != count.end())
+      continue; // one digit for all: the order stays
+    for (std::size_t d = 0; d < digits; ++d)
+      count[d + 1] += count[d];
+    for (const auto& k : keyed)
+      other[count[(k.first >> shift) & (digits - 1)]++] = k;
+    keyed.swap(other);
+  }
+}
+
 } // namespace
 
 TiledRun::TiledRun(PointSource& source, const TiledParams& params, TiledRibbonWriter& writer)
@@ -336,7 +362,7 @@ TiledRun::orderTile(Tile& t,
     }
     keyed[i] = { key, static_cast<std::uint32_t>(i) };
   }
-  std::sort(keyed.begin(), keyed.end());
+  sortByKey(keyed);
   // Equal points have equal keys, and within equal keys the records come in row order: each
   // later row of a point is marked with the position of its first.
   std::vector<std::uint32_t> first_of; // per record in key order: its point's first copy
