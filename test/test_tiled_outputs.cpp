@@ -575,8 +575,9 @@ struct SmallDisk
 TEST(TiledOutputs, TheRunGivesItsScratchFilesBackAsItGoes)
 {
   // The bins go once the points are nodes, the tiles' frames after the rounds, each bucket of
-  // rows as it is written: bun_zipper's VTP in 5 cm tiles fits in 4 MB of temporary space, where
-  // keeping them all took over 5.6 MB. Needs a tmpfs (root in a container).
+  // rows as it is written: bun_zipper's VTP in 5 cm tiles fits in 4 MB of temporary space, which
+  // the bins, frames and buckets kept together to the end would not. Needs a tmpfs (root in a
+  // container).
   const TempDir dir;
   const SmallDisk temp(dir.path("temp"), 4), out(dir.path("out"), 64);
   if (!temp.mounted || !out.mounted)
