@@ -285,7 +285,7 @@ struct RibbonFigures
   pcl_ribbons::RibbonStatistics u, v;
   double uv_abs_cos = 0.0;
 };
-RibbonFigures figures(const Ribbons& r);
+RibbonFigures figures(const Ribbons& r, pcl_ribbons::thread_count threads);
 
 /** "X,Y,Z" as a point; throws Failure (usage) on anything else. */
 Eigen::Vector3f parseViewpoint(const std::string& text);

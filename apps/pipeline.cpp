@@ -382,19 +382,19 @@ Ribbons::drawn(pcl_ribbons::StrokeStyle style, bool hatch_v) const
 }
 
 RibbonFigures
-figures(const Ribbons& r)
+figures(const Ribbons& r, pcl_ribbons::thread_count threads)
 {
   RibbonFigures f;
   f.has_u = r.u != nullptr;
   f.has_v = r.v != nullptr;
   if (f.has_u)
-    f.u = pcl_ribbons::computeRibbonStatistics(*r.u, *r.graph);
+    f.u = pcl_ribbons::computeRibbonStatistics(*r.u, *r.graph, threads);
   if (f.has_v)
-    f.v = pcl_ribbons::computeRibbonStatistics(*r.v, *r.graph);
+    f.v = pcl_ribbons::computeRibbonStatistics(*r.v, *r.graph, threads);
   // After --lod the u- and v-ribbons lie on different clouds: they cross at no common point.
   f.crossing = f.has_u && f.has_v && r.sets_share_nodes;
   if (f.crossing)
-    f.uv_abs_cos = pcl_ribbons::meanUVAbsCos(*r.u, *r.v, *r.graph);
+    f.uv_abs_cos = pcl_ribbons::meanUVAbsCos(*r.u, *r.v, *r.graph, threads);
   return f;
 }
 

@@ -400,6 +400,7 @@ struct TiledLevelOfDetail::Impl
   {
     std::size_t ribbons = 0, points = 0, singletons = 0, turns = 0;
     double sum_sq = 0.0, turning = 0.0;
+    double chunk_turning = 0.0; ///< the chunk's (detail::statistics_chunk) not yet in `turning`
     std::vector<float> steps;
   } sums[2];
 
@@ -490,7 +491,11 @@ TiledLevelOfDetail::Impl::decimateBatch()
     const pcl_ribbons::RibbonView rib = level.ribbons[k];
     lengths.push_back(static_cast<std::uint32_t>(rib.size()));
     directions.push_back(direction);
-    // As computeRibbonStatistics (ribbon_statistics.cpp) sums them.
+    // As computeRibbonStatistics (ribbon_statistics.cpp) sums them: the turning chunk by chunk.
+    if (t.ribbons > 0 && t.ribbons % pcl_ribbons::detail::statistics_chunk == 0) {
+      t.turning += t.chunk_turning;
+      t.chunk_turning = 0.0;
+    }
     ++t.ribbons;
     t.points += rib.size();
     t.sum_sq += static_cast<double>(rib.size()) * static_cast<double>(rib.size());
@@ -503,7 +508,7 @@ TiledLevelOfDetail::Impl::decimateBatch()
         const Eigen::Vector3f e = c.xyz[rib[i + 2]] - c.xyz[rib[i + 1]];
         const double cos = d.dot(e) / (static_cast<double>(d.norm()) * e.norm());
         if (std::isfinite(cos)) {
-          t.turning += std::acos(std::max(-1.0, std::min(1.0, cos)));
+          t.chunk_turning += std::acos(std::max(-1.0, std::min(1.0, cos)));
           ++t.turns;
         }
       }
@@ -624,7 +629,7 @@ TiledLevelOfDetail::statistics(pcl_ribbons::RibbonDirection direction) const
   s.step_over_h_median = quantile(0.5);
   s.step_over_h_p95 = quantile(0.95);
   s.turning_angle_deg_mean =
-    t.turns > 0 ? t.turning / static_cast<double>(t.turns) * 180.0 / M_PI : 0.0;
+    t.turns > 0 ? (t.turning + t.chunk_turning) / static_cast<double>(t.turns) * 180.0 / M_PI : 0.0;
   return s;
 }
 

@@ -104,7 +104,7 @@ run(const Request& q, OutputFiles& files)
   }
 
   t0 = std::chrono::steady_clock::now();
-  m.figures = figures(r);
+  m.figures = figures(r, po.threads);
   if (!q.out.stats.empty()) {
     nlohmann::ordered_json j = statsHead(q, m, parametersJson(q));
     if (drawn)

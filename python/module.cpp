@@ -529,7 +529,7 @@ stats(const Ribbons& r)
   ra::RibbonFigures f;
   {
     py::gil_scoped_release release;
-    f = ra::figures(r.ribbons);
+    f = ra::figures(r.ribbons, static_cast<pcl_ribbons::thread_count>(r.threads_used));
   }
   py::dict j;
   if (f.has_u)

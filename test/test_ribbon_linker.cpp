@@ -358,3 +358,30 @@ TEST(RibbonLinker, ThreadsGrowingAheadGiveTheRibbonsOfOne)
   EXPECT_EQ(u.points, linkRibbons(g, RibbonDirection::u).points);
   EXPECT_EQ(v.points, linkRibbons(g, RibbonDirection::v).points);
 }
+
+TEST(RibbonStatistics, TheFiguresDoNotDependOnTheThreads)
+{
+  // A sphere's 60,000 points give more ribbons than one chunk of the sums holds.
+  const auto cloud = test_clouds::sphere(60000, 1.f);
+  const RibbonGraph g = graphOf<pcl::PointXYZ>(cloud);
+  const RibbonSet u = linkRibbons(g, RibbonDirection::u);
+  const RibbonSet v = linkRibbons(g, RibbonDirection::v);
+  ASSERT_GT(u.size(), 2 * detail::statistics_chunk);
+  const RibbonStatistics one = computeRibbonStatistics(u, g, 1);
+  for (const thread_count threads : { 2u, 3u, 0u }) {
+    const RibbonStatistics many = computeRibbonStatistics(u, g, threads);
+    EXPECT_EQ(many.ribbons, one.ribbons);
+    EXPECT_EQ(many.points, one.points);
+    EXPECT_EQ(many.weighted_mean_length, one.weighted_mean_length);
+    EXPECT_EQ(many.singleton_fraction, one.singleton_fraction);
+    EXPECT_EQ(many.step_over_h_median, one.step_over_h_median);
+    EXPECT_EQ(many.step_over_h_p95, one.step_over_h_p95);
+    EXPECT_EQ(many.turning_angle_deg_mean, one.turning_angle_deg_mean) << threads << " threads";
+    EXPECT_EQ(meanUVAbsCos(u, v, g, threads), meanUVAbsCos(u, v, g, 1)) << threads << " threads";
+  }
+  // The figures themselves: every valid node in one ribbon, steps about H_p apart.
+  EXPECT_EQ(one.points, g.size() - std::count(g.valid.begin(), g.valid.end(), 0));
+  EXPECT_GT(one.step_over_h_median, 0.5);
+  EXPECT_LT(one.step_over_h_median, 3.0);
+  EXPECT_GT(one.turning_angle_deg_mean, 0.0);
+}

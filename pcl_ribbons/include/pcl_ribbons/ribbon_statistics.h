@@ -8,6 +8,7 @@
 #include <vector>
 
 #include <pcl_ribbons/ribbon_graph.h>
+#include <pcl_ribbons/types.h>
 
 namespace pcl_ribbons {
 
@@ -24,20 +25,33 @@ struct RibbonStatistics
   double turning_angle_deg_mean = 0.0; ///< angle between consecutive segments, mean
 };
 
+namespace detail {
 /**
- * \brief Statistics of one set over the graph it was grown on. Throws InvalidInputError for a set
- * grown on another graph.
+ * Ribbons (nodes for meanUVAbsCos) a chunk of the statistics' sums holds: each chunk is summed on
+ * one thread and the chunks' sums are added in order, so the figures do not depend on the thread
+ * count. A sum made elsewhere that must give the same bits groups its terms so too.
+ */
+inline constexpr std::size_t statistics_chunk = 4096;
+} // namespace detail
+
+/**
+ * \brief Statistics of one set over the graph it was grown on, on `threads` threads (0: every
+ * core; the figures are the same for any count). Throws InvalidInputError for a set grown on
+ * another graph.
  */
 PCL_RIBBONS_EXPORT RibbonStatistics computeRibbonStatistics(const RibbonSet& set,
-                                                            const RibbonGraph& graph);
+                                                            const RibbonGraph& graph,
+                                                            thread_count threads = 1);
 
 /**
  * \brief Mean |cos| of the angle between the u-ribbon and the v-ribbon tangents at the points
- * that lie inside a ribbon of both sets (0: everywhere crossing at right angles).
+ * that lie inside a ribbon of both sets (0: everywhere crossing at right angles), on `threads`
+ * threads (the same figure for any count).
  */
 PCL_RIBBONS_EXPORT double meanUVAbsCos(const RibbonSet& u,
                                        const RibbonSet& v,
-                                       const RibbonGraph& graph);
+                                       const RibbonGraph& graph,
+                                       thread_count threads = 1);
 
 /**
  * \brief The step between neighbouring floats at the largest coordinate of the given positions

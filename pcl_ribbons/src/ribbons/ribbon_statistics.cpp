@@ -39,35 +39,59 @@ tangentAt(const RibbonView& r, std::size_t i, const RibbonGraph& g, Eigen::Vecto
 
 } // namespace
 
+using detail::statistics_chunk;
+
 RibbonStatistics
-computeRibbonStatistics(const RibbonSet& set, const RibbonGraph& g)
+computeRibbonStatistics(const RibbonSet& set, const RibbonGraph& g, thread_count threads)
 {
   g.checkSet(set);
   RibbonStatistics s;
   s.ribbons = set.size();
-  double sum_sq = 0.0, turning = 0.0;
-  std::size_t singletons = 0, turns = 0;
-  std::vector<float> steps;
-  steps.reserve(set.points.size());
-  for (std::size_t r = 0; r < set.size(); ++r) {
-    const RibbonView rib = set[r];
-    s.points += rib.size();
-    sum_sq += static_cast<double>(rib.size()) * static_cast<double>(rib.size());
-    singletons += rib.size() == 1;
-    for (std::size_t i = 0; i + 1 < rib.size(); ++i) {
-      const Eigen::Vector3f d = g.xyz[rib[i + 1]] - g.xyz[rib[i]];
-      if (g.scale[rib[i]] > 0.f)
-        steps.push_back(d.norm() / g.scale[rib[i]]);
-      if (i + 2 < rib.size()) {
-        const Eigen::Vector3f e = g.xyz[rib[i + 2]] - g.xyz[rib[i + 1]];
-        const double c = d.dot(e) / (static_cast<double>(d.norm()) * e.norm());
-        if (std::isfinite(c)) {
-          turning += std::acos(std::max(-1.0, std::min(1.0, c)));
-          ++turns;
+  struct Sums
+  {
+    std::size_t points = 0, singletons = 0, turns = 0;
+    double sum_sq = 0.0, turning = 0.0;
+  };
+  const std::size_t chunks = (set.size() + statistics_chunk - 1) / statistics_chunk;
+  std::vector<Sums> sums(chunks);
+  // Ribbon r's steps in its own slots (one fewer than its points); NaN where a step is not taken.
+  std::vector<float> steps(set.points.size(), std::numeric_limits<float>::quiet_NaN());
+#pragma omp parallel for num_threads(resolveThreadCount(threads)) schedule(dynamic, 1)
+  for (std::ptrdiff_t c = 0; c < static_cast<std::ptrdiff_t>(chunks); ++c) {
+    Sums& t = sums[static_cast<std::size_t>(c)];
+    const std::size_t first = static_cast<std::size_t>(c) * statistics_chunk;
+    for (std::size_t r = first; r < std::min(set.size(), first + statistics_chunk); ++r) {
+      const RibbonView rib = set[r];
+      float* step = steps.data() + set.offsets[r] - r;
+      t.points += rib.size();
+      t.sum_sq += static_cast<double>(rib.size()) * static_cast<double>(rib.size());
+      t.singletons += rib.size() == 1;
+      for (std::size_t i = 0; i + 1 < rib.size(); ++i) {
+        const Eigen::Vector3f d = g.xyz[rib[i + 1]] - g.xyz[rib[i]];
+        if (g.scale[rib[i]] > 0.f)
+          step[i] = d.norm() / g.scale[rib[i]];
+        if (i + 2 < rib.size()) {
+          const Eigen::Vector3f e = g.xyz[rib[i + 2]] - g.xyz[rib[i + 1]];
+          const double cos = d.dot(e) / (static_cast<double>(d.norm()) * e.norm());
+          if (std::isfinite(cos)) {
+            t.turning += std::acos(std::max(-1.0, std::min(1.0, cos)));
+            ++t.turns;
+          }
         }
       }
     }
   }
+  double sum_sq = 0.0, turning = 0.0;
+  std::size_t singletons = 0, turns = 0;
+  for (const Sums& t : sums) {
+    s.points += t.points;
+    sum_sq += t.sum_sq;
+    singletons += t.singletons;
+    turning += t.turning;
+    turns += t.turns;
+  }
+  steps.erase(std::remove_if(steps.begin(), steps.end(), [](float x) { return std::isnan(x); }),
+              steps.end());
   if (s.ribbons > 0) {
     s.mean_length = static_cast<double>(s.points) / static_cast<double>(s.ribbons);
     s.weighted_mean_length = sum_sq / static_cast<double>(s.points);
@@ -80,22 +104,33 @@ computeRibbonStatistics(const RibbonSet& set, const RibbonGraph& g)
 }
 
 double
-meanUVAbsCos(const RibbonSet& u, const RibbonSet& v, const RibbonGraph& g)
+meanUVAbsCos(const RibbonSet& u, const RibbonSet& v, const RibbonGraph& g, thread_count threads)
 {
   g.checkSet(u);
   g.checkSet(v);
+  const std::size_t chunks = (g.size() + statistics_chunk - 1) / statistics_chunk;
+  std::vector<std::pair<double, std::size_t>> sums(chunks, { 0.0, 0 });
+#pragma omp parallel for num_threads(resolveThreadCount(threads)) schedule(static, 16)
+  for (std::ptrdiff_t c = 0; c < static_cast<std::ptrdiff_t>(chunks); ++c) {
+    auto& [sum, n] = sums[static_cast<std::size_t>(c)];
+    const std::size_t first = static_cast<std::size_t>(c) * statistics_chunk;
+    for (std::size_t p = first; p < std::min(g.size(), first + statistics_chunk); ++p) {
+      if (p >= u.ribbon_of.size() || p >= v.ribbon_of.size() || u.ribbon_of[p] < 0 ||
+          v.ribbon_of[p] < 0)
+        continue;
+      Eigen::Vector3f tu, tv;
+      if (!tangentAt(u[u.ribbon_of[p]], u.position_of[p], g, tu) ||
+          !tangentAt(v[v.ribbon_of[p]], v.position_of[p], g, tv))
+        continue;
+      sum += std::abs(tu.dot(tv));
+      ++n;
+    }
+  }
   double sum = 0.0;
   std::size_t n = 0;
-  for (std::size_t p = 0; p < g.size(); ++p) {
-    if (p >= u.ribbon_of.size() || p >= v.ribbon_of.size() || u.ribbon_of[p] < 0 ||
-        v.ribbon_of[p] < 0)
-      continue;
-    Eigen::Vector3f tu, tv;
-    if (!tangentAt(u[u.ribbon_of[p]], u.position_of[p], g, tu) ||
-        !tangentAt(v[v.ribbon_of[p]], v.position_of[p], g, tv))
-      continue;
-    sum += std::abs(tu.dot(tv));
-    ++n;
+  for (const auto& [chunk_sum, chunk_n] : sums) {
+    sum += chunk_sum;
+    n += chunk_n;
   }
   return n > 0 ? sum / static_cast<double>(n) : 0.0;
 }

@@ -612,11 +612,23 @@ FilePointSource::Impl::readRows(double* out, std::size_t max, const int* which, 
     throw RibbonFileError(path + " is truncated or cannot be read after point " +
                           std::to_string(next) + ".");
   const std::uint8_t* data = buffer.data();
-  for (std::size_t i = 0; i < n; ++i)
-    for (std::size_t k = 0; k < width; ++k) {
-      const Axis& a = axis[which[k]];
-      out[width * i + k] = valueAt(data + i * point_bytes + a.offset, a.datatype);
-    }
+  // Fields stored as float (the common case) without a type to look at per value.
+  std::size_t float_at[9];
+  bool floats = true;
+  for (std::size_t k = 0; k < width; ++k) {
+    floats = floats && axis[which[k]].datatype == pcl::PCLPointField::FLOAT32;
+    float_at[k] = axis[which[k]].offset;
+  }
+  if (floats)
+    for (std::size_t i = 0; i < n; ++i)
+      for (std::size_t k = 0; k < width; ++k)
+        out[width * i + k] = storedAs<float>(data + i * point_bytes + float_at[k]);
+  else
+    for (std::size_t i = 0; i < n; ++i)
+      for (std::size_t k = 0; k < width; ++k) {
+        const Axis& a = axis[which[k]];
+        out[width * i + k] = valueAt(data + i * point_bytes + a.offset, a.datatype);
+      }
   next += n;
   return n;
 }

@@ -213,8 +213,11 @@ TiledRun::sampleCloud()
     const std::size_t stride = std::max<std::size_t>(1, n_ / 16384);
     const std::size_t samples = (n_ + stride - 1) / stride;
     const bool radius = est_.radius > 0.0;
-    for (std::size_t t = 0; t < tiles_.size() && !radius; ++t) // before the parallel loop
-      tileReach(t);
+    // Each tile's reach before the samples' loop reads them (each from its own points only).
+#pragma omp parallel for num_threads(threads_) schedule(dynamic, 1) if (!radius)
+    for (std::ptrdiff_t t = 0; t < static_cast<std::ptrdiff_t>(tiles_.size()); ++t)
+      if (!radius)
+        tileReach(static_cast<std::size_t>(t));
     std::vector<float> h_p(samples, std::numeric_limits<float>::quiet_NaN());
     // Each sample's terrace test (DepthTerrace; `looked` 0 where it had too few neighbours).
     std::vector<detail::DepthTerrace> terrace_of(samples);

@@ -303,32 +303,65 @@ TiledRun::makeNodes()
   resizeLarge(row_of_, n_);
   if (vector_bins_)
     node_vectors_ = std::make_unique<ScratchFile>(params_.work_dir);
-  std::vector<BinRecord> recs;
   std::vector<VectorRecord> vecs;
-  std::vector<std::uint32_t> record_of; // per node of the tile: its record
   std::size_t next = 0;
-  for (Tile& t : tiles_) {
-    bins_->read(slot_of_.at(t.cell), recs);
-    if (one_tile_) {
-      wholeCloudOrder(recs, whole_.xyz, row_of_, copies_, record_of);
-      t.first = 0;
-      t.count = whole_.xyz.size();
-      t.sub.fill(static_cast<std::uint32_t>(t.count)); // one sub-cell holds every node
-      t.sub[0] = 0;
-      next = t.count;
+  // Tiles a few at a time, each read and sorted on its own thread, then placed in tile order. A
+  // batch holds at most eight tiles' records and keys (about 60 bytes a point), less than one
+  // tile's estimation takes with its halo (about 500).
+  const std::size_t batch = one_tile_ ? 1 : static_cast<std::size_t>(std::clamp(threads_, 1, 8));
+  std::vector<OrderedTile> ordered(batch);
+  for (std::size_t b0 = 0; b0 < tiles_.size(); b0 += batch) {
+    const std::size_t b1 = std::min(tiles_.size(), b0 + batch);
+    std::vector<std::exception_ptr> failed(b1 - b0);
+#pragma omp parallel for num_threads(threads_) schedule(dynamic, 1) if (b1 - b0 > 1)
+    for (std::ptrdiff_t i = 0; i < static_cast<std::ptrdiff_t>(b1 - b0); ++i)
+      try {
+        OrderedTile& o = ordered[static_cast<std::size_t>(i)];
+        bins_->read(slot_of_.at(tiles_[b0 + static_cast<std::size_t>(i)].cell), o.recs);
+        if (!one_tile_)
+          orderTile(tiles_[b0 + static_cast<std::size_t>(i)], o);
+      } catch (...) {
+        failed[static_cast<std::size_t>(i)] = std::current_exception();
+      }
+    for (const std::exception_ptr& e : failed)
+      if (e)
+        std::rethrow_exception(e);
+    for (std::size_t i = 0; i < b1 - b0; ++i) {
+      Tile& t = tiles_[b0 + i];
+      OrderedTile& o = ordered[i];
+      if (one_tile_) {
+        wholeCloudOrder(o.recs, whole_.xyz, row_of_, copies_, o.record_of);
+        t.first = 0;
+        t.count = whole_.xyz.size();
+        t.sub.fill(static_cast<std::uint32_t>(t.count)); // one sub-cell holds every node
+        t.sub[0] = 0;
+        next = t.count;
+      }
+      else {
+        t.first = next;
+        next += o.kept;
+      }
     }
-    else
-      orderTile(t, recs, next, record_of);
-    if (vector_bins_) { // the binned vectors are in the order of the records
-      vector_bins_->read(slot_of_.at(t.cell), vecs);
-      std::vector<VectorRecord> of_nodes(t.count);
-      for (std::size_t i = 0; i < t.count; ++i)
-        of_nodes[i] = vecs[record_of[i]];
-      node_vectors_->writeAt(std::uint64_t(t.first) * sizeof(VectorRecord),
-                             of_nodes.data(),
-                             of_nodes.size() * sizeof(VectorRecord));
+#pragma omp parallel for num_threads(threads_) schedule(dynamic, 1) if (b1 - b0 > 1)
+    for (std::ptrdiff_t i = 0; i < static_cast<std::ptrdiff_t>(b1 - b0); ++i)
+      if (!one_tile_)
+        placeTile(tiles_[b0 + static_cast<std::size_t>(i)], ordered[static_cast<std::size_t>(i)]);
+    for (std::size_t i = 0; i < b1 - b0; ++i) {
+      const Tile& t = tiles_[b0 + i];
+      OrderedTile& o = ordered[i];
+      copies_.insert(copies_.end(), o.copies.begin(), o.copies.end());
+      if (vector_bins_) { // the binned vectors are in the order of the records
+        vector_bins_->read(slot_of_.at(t.cell), vecs);
+        std::vector<VectorRecord> of_nodes(t.count);
+        for (std::size_t j = 0; j < t.count; ++j)
+          of_nodes[j] = vecs[o.record_of[j]];
+        node_vectors_->writeAt(std::uint64_t(t.first) * sizeof(VectorRecord),
+                               of_nodes.data(),
+                               of_nodes.size() * sizeof(VectorRecord));
+      }
     }
   }
+  ordered.clear();
   vector_bins_.reset();
   vectors_file_.reset();
   bins_.reset(); // every point is a node now
@@ -342,16 +375,17 @@ TiledRun::makeNodes()
   result_.duplicates = copies_.size();
 }
 
-/** One tile's nodes from its records (makeNodes), from node `next` on. */
+/**
+ * One tile's records in node order (makeNodes): sorted along the tile's Morton curve, each later
+ * row of a point marked with its first; reads only the tile and the grid.
+ */
 void
-TiledRun::orderTile(Tile& t,
-                    const std::vector<BinRecord>& recs,
-                    std::size_t& next,
-                    std::vector<std::uint32_t>& record_of)
+TiledRun::orderTile(const Tile& t, OrderedTile& o) const
 {
+  const std::vector<BinRecord>& recs = o.recs;
   const Eigen::Vector3d tlo = grid_.tileLo(t.cell);
   const double scale = double(1 << 21) / grid_.size;
-  std::vector<std::pair<std::uint64_t, std::uint32_t>> keyed(recs.size());
+  o.keyed.resize(recs.size());
   for (std::size_t i = 0; i < recs.size(); ++i) {
     std::uint64_t key = 0;
     const double p[3] = { recs[i].x, recs[i].y, recs[i].z };
@@ -360,40 +394,47 @@ TiledRun::orderTile(Tile& t,
         static_cast<std::uint64_t>(std::clamp((p[a] - tlo[a]) * scale, 0.0, double((1 << 21) - 1)));
       key |= detail::spreadBits(q) << a;
     }
-    keyed[i] = { key, static_cast<std::uint32_t>(i) };
+    o.keyed[i] = { key, static_cast<std::uint32_t>(i) };
   }
-  sortByKey(keyed);
+  sortByKey(o.keyed);
   // Equal points have equal keys, and within equal keys the records come in row order: each
   // later row of a point is marked with the position of its first.
-  std::vector<std::uint32_t> first_of; // per record in key order: its point's first copy
   detail::firstCopies(
-    keyed.size(),
-    [&](std::size_t i, std::size_t j) { return keyed[i].first == keyed[j].first; },
+    o.keyed.size(),
+    [&](std::size_t i, std::size_t j) { return o.keyed[i].first == o.keyed[j].first; },
     [&](std::size_t i) {
-      const BinRecord& r = recs[keyed[i].second];
+      const BinRecord& r = recs[o.keyed[i].second];
       return Eigen::Vector3f(r.x, r.y, r.z);
     },
-    first_of);
-  t.first = next;
+    o.first_of);
+  o.kept = 0;
+  for (std::size_t i = 0; i < o.first_of.size(); ++i)
+    o.kept += o.first_of[i] == i;
+}
+
+/** One ordered tile's nodes [t.first, t.first + kept): positions, rows, sub-cells, copies. */
+void
+TiledRun::placeTile(Tile& t, OrderedTile& o)
+{
   t.sub.fill(0);
-  std::vector<std::size_t> node_at(keyed.size());
-  record_of.clear();
+  std::vector<std::size_t> node_at(o.keyed.size());
+  o.record_of.clear();
+  o.copies.clear();
   std::size_t kept = 0;
-  for (std::size_t i = 0; i < keyed.size(); ++i) {
-    const BinRecord& r = recs[keyed[i].second];
-    if (first_of[i] != i) {
-      copies_.emplace_back(static_cast<std::uint32_t>(node_at[first_of[i]]), r.row);
+  for (std::size_t i = 0; i < o.keyed.size(); ++i) {
+    const BinRecord& r = o.recs[o.keyed[i].second];
+    if (o.first_of[i] != i) {
+      o.copies.emplace_back(static_cast<std::uint32_t>(node_at[o.first_of[i]]), r.row);
       continue;
     }
     node_at[i] = t.first + kept;
-    record_of.push_back(keyed[i].second);
+    o.record_of.push_back(o.keyed[i].second);
     whole_.xyz[t.first + kept] = Eigen::Vector3f(r.x, r.y, r.z);
     row_of_[t.first + kept] = static_cast<index_t>(r.row);
     ++kept;
-    ++t.sub[(keyed[i].first >> (63 - 3 * sub_bits)) + 1];
+    ++t.sub[(o.keyed[i].first >> (63 - 3 * sub_bits)) + 1];
   }
   t.count = kept;
-  next += kept;
   for (std::size_t s = 0; s < subs; ++s)
     t.sub[s + 1] += t.sub[s];
 }
@@ -494,7 +535,6 @@ TiledRun::linkSets(bool u, bool v)
       const RibbonDirection dir = which == 0 ? RibbonDirection::u : RibbonDirection::v;
       RibbonSet& set = which == 0 ? u_ : v_;
       set = detail::linkRibbonsOnLinks(whole_, dir, params_.linker, share[which]);
-      (which == 0 ? result_.u : result_.v) = computeRibbonStatistics(set, whole_);
     } catch (...) {
       failed[which] = std::current_exception();
     }
@@ -512,6 +552,12 @@ TiledRun::linkSets(bool u, bool v)
   for (const std::exception_ptr& e : failed)
     if (e)
       std::rethrow_exception(e);
+  // The statistics once both sets are linked, each on every thread: the thread that linked the
+  // quicker set does not wait for the other.
+  if (u)
+    result_.u = computeRibbonStatistics(u_, whole_, static_cast<thread_count>(threads_));
+  if (v)
+    result_.v = computeRibbonStatistics(v_, whole_, static_cast<thread_count>(threads_));
 }
 
 /** 4. Rank 1's v-ribbons and their statistics to rank 0 (collective: every rank calls it). */
@@ -553,7 +599,7 @@ TiledRun::linkWhole()
     return;
   }
   if (params_.want_u && params_.want_v)
-    result_.uv_abs_cos = meanUVAbsCos(u_, v_, whole_);
+    result_.uv_abs_cos = meanUVAbsCos(u_, v_, whole_, static_cast<thread_count>(threads_));
   result_.estimation.float_step = floatStepOverSpacing(whole_);
   // The links stay for the rows (a later tile may have changed a done tile's): 16 bytes a point.
   final_links_[0] = std::move(whole_.left);
@@ -562,13 +608,17 @@ TiledRun::linkWhole()
   final_links_[3] = std::move(whole_.down);
   final_xyz_ = std::move(whole_.xyz); // the rows' positions, 12 bytes a point
   whole_ = RibbonGraph{};
-  for (std::size_t node = 0; node < n_; ++node) {
+  std::uint64_t cross = 0;
+#pragma omp parallel for num_threads(threads_) schedule(static, 65536) reduction(+ : cross)
+  for (std::ptrdiff_t at = 0; at < static_cast<std::ptrdiff_t>(n_); ++at) {
+    const auto node = static_cast<std::size_t>(at);
     const auto own = tileOfNode(node);
     for (const auto& l : final_links_) {
       const auto q = static_cast<std::size_t>(l[node]);
-      result_.cross_tile_links += q != node && tileOfNode(q) != own;
+      cross += q != node && tileOfNode(q) != own;
     }
   }
+  result_.cross_tile_links += cross;
   for (RibbonSet* s : { &u_, &v_ }) {
     std::vector<index_t>().swap(s->ribbon_of);
     std::vector<index_t>().swap(s->position_of);
@@ -601,7 +651,10 @@ TiledRun::writeAll()
       f.valid = f.oriented = f.repeats = 0;
     }
     out_->readOnce(b, recs);
-    for (const OutRecord& o : recs) {
+    // Each record fills its own row (a row has one record), scattered reads of the node arrays.
+#pragma omp parallel for num_threads(threads_) schedule(static, 4096)
+    for (std::ptrdiff_t at = 0; at < static_cast<std::ptrdiff_t>(recs.size()); ++at) {
+      const OutRecord& o = recs[static_cast<std::size_t>(at)];
       FrameRow f{};
       const Eigen::Vector3f& p = final_xyz_[o.node];
       f.x = p.x();

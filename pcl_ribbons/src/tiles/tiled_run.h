@@ -57,6 +57,17 @@ struct TileSums
   double sum = 0.0, sum2 = 0.0;
 };
 
+/** One tile's records on their way to nodes (TiledRun::makeNodes). */
+struct OrderedTile
+{
+  std::vector<BinRecord> recs;
+  std::vector<std::pair<std::uint64_t, std::uint32_t>> keyed; ///< (Morton key, record), sorted
+  std::vector<std::uint32_t> first_of; ///< per position in `keyed`: its point's first copy
+  std::size_t kept = 0;                ///< distinct points: the tile's nodes
+  std::vector<std::uint32_t> record_of;                       ///< per node: its record
+  std::vector<std::pair<std::uint32_t, std::uint32_t>> copies; ///< (node, row) of later rows
+};
+
 class TiledRun
 {
 public:
@@ -89,10 +100,8 @@ private:
                       F&& f) const;
   void assignRounds();
   void makeNodes();
-  void orderTile(Tile& t,
-                 const std::vector<BinRecord>& recs,
-                 std::size_t& next,
-                 std::vector<std::uint32_t>& record_of);
+  void orderTile(const Tile& t, OrderedTile& o) const;
+  void placeTile(Tile& t, OrderedTile& o);
   Eigen::Vector3f givenNormal(std::size_t node) const;
   void countGivenSigns(std::size_t node,
                        const Found& found,
