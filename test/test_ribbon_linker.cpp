@@ -361,8 +361,8 @@ TEST(RibbonLinker, ThreadsGrowingAheadGiveTheRibbonsOfOne)
 
 TEST(RibbonStatistics, TheFiguresDoNotDependOnTheThreads)
 {
-  // A sphere's 60,000 points give more ribbons than one chunk of the sums holds.
-  const auto cloud = test_clouds::sphere(60000, 1.f);
+  // A sphere's 200,000 points give ribbons for several chunks of the sums.
+  const auto cloud = test_clouds::sphere(200000, 1.f);
   const RibbonGraph g = graphOf<pcl::PointXYZ>(cloud);
   const RibbonSet u = linkRibbons(g, RibbonDirection::u);
   const RibbonSet v = linkRibbons(g, RibbonDirection::v);
