@@ -640,8 +640,10 @@ TiledRun::writeAll()
     const std::size_t first = b * bucket_rows;
     const std::size_t count = std::min<std::size_t>(bucket_rows, result_.rows - first);
     out_rows.resize(count);
-    for (std::size_t i = 0; i < count; ++i) {
+#pragma omp parallel for num_threads(threads_) schedule(static, 16384)
+    for (std::ptrdiff_t at = 0; at < static_cast<std::ptrdiff_t>(count); ++at) {
       // A row without a node (not finite), as RibbonEstimation writes it.
+      const auto i = static_cast<std::size_t>(at);
       FrameRow& f = out_rows[i];
       f.x = f.y = f.z = nan;
       for (int c = 0; c < 3; ++c)
