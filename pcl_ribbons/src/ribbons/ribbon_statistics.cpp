@@ -1,6 +1,7 @@
 // The numbers by which ribbons are judged: lengths, steps over H_p, turning and u/v crossing
 // angles, and the float step against the spacing.
 #include <pcl_ribbons/ribbon_statistics.h>
+#include <pcl_ribbons/detail/large_buffers.h>
 
 #include <algorithm>
 #include <cmath>
@@ -11,13 +12,28 @@ namespace pcl_ribbons {
 
 namespace {
 
+/** Where the q-quantile of n values lies once they are sorted. */
+std::size_t
+quantileAt(std::size_t n, double q)
+{
+  return static_cast<std::size_t>(q * static_cast<double>(n - 1) + 0.5);
+}
+
+/**
+ * The q-quantile of `values` (reordered). Those before `from` must lie at or below every one
+ * after it, as a quantile's selection leaves them, and the q-quantile's place at or after it: only
+ * the rest is looked at.
+ */
+template<typename Vector>
 double
-quantile(std::vector<float>& values, double q)
+quantile(Vector& values, double q, std::size_t from = 0)
 {
   if (values.empty())
     return 0.0;
-  const auto k = static_cast<std::size_t>(q * static_cast<double>(values.size() - 1) + 0.5);
-  std::nth_element(values.begin(), values.begin() + k, values.end());
+  const std::size_t k = quantileAt(values.size(), q);
+  std::nth_element(values.begin() + static_cast<std::ptrdiff_t>(from),
+                   values.begin() + static_cast<std::ptrdiff_t>(k),
+                   values.end());
   return values[k];
 }
 
@@ -54,22 +70,26 @@ computeRibbonStatistics(const RibbonSet& set, const RibbonGraph& g, thread_count
   };
   const std::size_t chunks = (set.size() + statistics_chunk - 1) / statistics_chunk;
   std::vector<Sums> sums(chunks);
-  // Ribbon r's steps in its own slots (one fewer than its points); NaN where a step is not taken.
-  std::vector<float> steps(set.points.size(), std::numeric_limits<float>::quiet_NaN());
+  // Ribbon r's steps in its own slots from first_step[r] (one fewer than its points, none for an
+  // empty one), each written by its ribbon's thread; NaN where a step is not taken.
+  std::vector<std::size_t> first_step(set.size() + 1, 0);
+  for (std::size_t r = 0; r < set.size(); ++r)
+    first_step[r + 1] = first_step[r] + std::max<std::size_t>(set[r].size(), 1) - 1;
+  detail::UninitialisedVector<float> steps(first_step.back());
 #pragma omp parallel for num_threads(resolveThreadCount(threads)) schedule(dynamic, 1)
   for (std::ptrdiff_t c = 0; c < static_cast<std::ptrdiff_t>(chunks); ++c) {
     Sums& t = sums[static_cast<std::size_t>(c)];
     const std::size_t first = static_cast<std::size_t>(c) * statistics_chunk;
     for (std::size_t r = first; r < std::min(set.size(), first + statistics_chunk); ++r) {
       const RibbonView rib = set[r];
-      float* step = steps.data() + set.offsets[r] - r;
+      float* step = steps.data() + first_step[r];
       t.points += rib.size();
       t.sum_sq += static_cast<double>(rib.size()) * static_cast<double>(rib.size());
       t.singletons += rib.size() == 1;
       for (std::size_t i = 0; i + 1 < rib.size(); ++i) {
         const Eigen::Vector3f d = g.xyz[rib[i + 1]] - g.xyz[rib[i]];
-        if (g.scale[rib[i]] > 0.f)
-          step[i] = d.norm() / g.scale[rib[i]];
+        step[i] = g.scale[rib[i]] > 0.f ? d.norm() / g.scale[rib[i]]
+                                         : std::numeric_limits<float>::quiet_NaN();
         if (i + 2 < rib.size()) {
           const Eigen::Vector3f e = g.xyz[rib[i + 2]] - g.xyz[rib[i + 1]];
           const double cos = d.dot(e) / (static_cast<double>(d.norm()) * e.norm());
@@ -97,8 +117,9 @@ computeRibbonStatistics(const RibbonSet& set, const RibbonGraph& g, thread_count
     s.weighted_mean_length = sum_sq / static_cast<double>(s.points);
     s.singleton_fraction = static_cast<double>(singletons) / static_cast<double>(s.points);
   }
+  // The 95th percentile lies above the median: its selection looks above the median only.
   s.step_over_h_median = quantile(steps, 0.5);
-  s.step_over_h_p95 = quantile(steps, 0.95);
+  s.step_over_h_p95 = steps.empty() ? 0.0 : quantile(steps, 0.95, quantileAt(steps.size(), 0.5));
   s.turning_angle_deg_mean = turns > 0 ? turning / static_cast<double>(turns) * 180.0 / M_PI : 0.0;
   return s;
 }
