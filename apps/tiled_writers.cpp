@@ -395,12 +395,13 @@ struct TiledLevelOfDetail::Impl
   std::vector<pcl_ribbons::RibbonDirection> directions; ///< theirs
   double seconds = 0.0;
 
-  /** computeRibbonStatistics' sums over one set's coarse ribbons, batch after batch. */
+  /**
+   * computeRibbonStatistics' sums over one set's coarse ribbons, batch after batch, in its chunks
+   * (detail::statistics_chunk ribbons), so that the figures are its own to the bit.
+   */
   struct Sums
   {
-    std::size_t ribbons = 0, points = 0, singletons = 0, turns = 0;
-    double sum_sq = 0.0, turning = 0.0;
-    double chunk_turning = 0.0; ///< the chunk's (detail::statistics_chunk) not yet in `turning`
+    pcl_ribbons::detail::RibbonSums done, chunk; ///< the whole chunks; the one being summed
     std::vector<float> steps;
   } sums[2];
 
@@ -491,28 +492,14 @@ TiledLevelOfDetail::Impl::decimateBatch()
     const pcl_ribbons::RibbonView rib = level.ribbons[k];
     lengths.push_back(static_cast<std::uint32_t>(rib.size()));
     directions.push_back(direction);
-    // As computeRibbonStatistics (ribbon_statistics.cpp) sums them: the turning chunk by chunk.
-    if (t.ribbons > 0 && t.ribbons % pcl_ribbons::detail::statistics_chunk == 0) {
-      t.turning += t.chunk_turning;
-      t.chunk_turning = 0.0;
+    if (t.chunk.ribbons == pcl_ribbons::detail::statistics_chunk) {
+      t.done.add(t.chunk);
+      t.chunk = {};
     }
-    ++t.ribbons;
-    t.points += rib.size();
-    t.sum_sq += static_cast<double>(rib.size()) * static_cast<double>(rib.size());
-    t.singletons += rib.size() == 1;
-    for (std::size_t i = 0; i + 1 < rib.size(); ++i) {
-      const Eigen::Vector3f d = c.xyz[rib[i + 1]] - c.xyz[rib[i]];
-      if (c.scale[rib[i]] > 0.f)
-        t.steps.push_back(d.norm() / c.scale[rib[i]]);
-      if (i + 2 < rib.size()) {
-        const Eigen::Vector3f e = c.xyz[rib[i + 2]] - c.xyz[rib[i + 1]];
-        const double cos = d.dot(e) / (static_cast<double>(d.norm()) * e.norm());
-        if (std::isfinite(cos)) {
-          t.chunk_turning += std::acos(std::max(-1.0, std::min(1.0, cos)));
-          ++t.turns;
-        }
-      }
-    }
+    t.chunk.add(rib, c, [&t](std::size_t, float s) {
+      if (!std::isnan(s))
+        t.steps.push_back(s);
+    });
   }
   pending.clear();
   offsets.assign(1, 0);
@@ -610,27 +597,9 @@ pcl_ribbons::RibbonStatistics
 TiledLevelOfDetail::statistics(pcl_ribbons::RibbonDirection direction) const
 {
   Impl::Sums& t = impl_->sums[direction == pcl_ribbons::RibbonDirection::u ? 0 : 1];
-  pcl_ribbons::RibbonStatistics s;
-  s.ribbons = t.ribbons;
-  s.points = t.points;
-  if (s.ribbons > 0) {
-    s.mean_length = static_cast<double>(s.points) / static_cast<double>(s.ribbons);
-    s.weighted_mean_length = t.sum_sq / static_cast<double>(s.points);
-    s.singleton_fraction = static_cast<double>(t.singletons) / static_cast<double>(s.points);
-  }
-  const auto quantile = [&t](double q) { // ribbon_statistics.cpp's
-    if (t.steps.empty())
-      return 0.0;
-    const auto k = static_cast<std::size_t>(q * static_cast<double>(t.steps.size() - 1) + 0.5);
-    std::nth_element(
-      t.steps.begin(), t.steps.begin() + static_cast<std::ptrdiff_t>(k), t.steps.end());
-    return static_cast<double>(t.steps[k]);
-  };
-  s.step_over_h_median = quantile(0.5);
-  s.step_over_h_p95 = quantile(0.95);
-  s.turning_angle_deg_mean =
-    t.turns > 0 ? (t.turning + t.chunk_turning) / static_cast<double>(t.turns) * 180.0 / M_PI : 0.0;
-  return s;
+  pcl_ribbons::detail::RibbonSums all = t.done;
+  all.add(t.chunk);
+  return all.figures(t.steps.data(), t.steps.size());
 }
 
 } // namespace ribbons_app

@@ -4,7 +4,10 @@
  */
 #pragma once
 
+#include <algorithm>
+#include <cmath>
 #include <cstddef>
+#include <limits>
 #include <vector>
 
 #include <pcl_ribbons/ribbon_graph.h>
@@ -32,6 +35,53 @@ namespace detail {
  * count. A sum made elsewhere that must give the same bits groups its terms so too.
  */
 inline constexpr std::size_t statistics_chunk = 4096;
+
+/**
+ * The sums of computeRibbonStatistics over some ribbons, added ribbon by ribbon; a chunk's sums
+ * are added to the whole's in chunk order. The tiled level of detail sums its coarse ribbons with
+ * it, so that its figures are computeRibbonStatistics' to the bit.
+ */
+struct PCL_RIBBONS_EXPORT RibbonSums
+{
+  std::size_t ribbons = 0, points = 0, singletons = 0, turns = 0;
+  double sum_sq = 0.0, turning = 0.0;
+
+  /**
+   * Adds ribbon `rib` of `g`; step(i, s) takes its i-th step over H_p (NaN where H_p is not
+   * positive).
+   */
+  template<typename TakeStep>
+  void add(const RibbonView& rib, const RibbonGraph& g, TakeStep&& step)
+  {
+    ++ribbons;
+    points += rib.size();
+    sum_sq += static_cast<double>(rib.size()) * static_cast<double>(rib.size());
+    singletons += rib.size() == 1;
+    for (std::size_t i = 0; i + 1 < rib.size(); ++i) {
+      const Eigen::Vector3f d = g.xyz[rib[i + 1]] - g.xyz[rib[i]];
+      step(i,
+           g.scale[rib[i]] > 0.f ? d.norm() / g.scale[rib[i]]
+                                 : std::numeric_limits<float>::quiet_NaN());
+      if (i + 2 < rib.size()) {
+        const Eigen::Vector3f e = g.xyz[rib[i + 2]] - g.xyz[rib[i + 1]];
+        const double cos = d.dot(e) / (static_cast<double>(d.norm()) * e.norm());
+        if (std::isfinite(cos)) {
+          turning += std::acos(std::max(-1.0, std::min(1.0, cos)));
+          ++turns;
+        }
+      }
+    }
+  }
+
+  /** Adds the sums of later ribbons (the next chunk). */
+  void add(const RibbonSums& later);
+
+  /**
+   * The figures of these sums and of their `count` steps over H_p (none NaN; reordered for the
+   * quantiles).
+   */
+  RibbonStatistics figures(float* steps, std::size_t count) const;
+};
 } // namespace detail
 
 /**

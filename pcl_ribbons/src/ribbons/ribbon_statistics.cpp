@@ -20,20 +20,17 @@ quantileAt(std::size_t n, double q)
 }
 
 /**
- * The q-quantile of `values` (reordered). Those before `from` must lie at or below every one
- * after it, as a quantile's selection leaves them, and the q-quantile's place at or after it: only
- * the rest is looked at.
+ * The q-quantile of the n values from `values` (reordered). Those before `from` must lie at or
+ * below every one after it, as a quantile's selection leaves them, and the q-quantile's place at
+ * or after it: only the rest is looked at.
  */
-template<typename Vector>
 double
-quantile(Vector& values, double q, std::size_t from = 0)
+quantile(float* values, std::size_t n, double q, std::size_t from = 0)
 {
-  if (values.empty())
+  if (n == 0)
     return 0.0;
-  const std::size_t k = quantileAt(values.size(), q);
-  std::nth_element(values.begin() + static_cast<std::ptrdiff_t>(from),
-                   values.begin() + static_cast<std::ptrdiff_t>(k),
-                   values.end());
+  const std::size_t k = quantileAt(n, q);
+  std::nth_element(values + from, values + k, values + n);
   return values[k];
 }
 
@@ -57,19 +54,45 @@ tangentAt(const RibbonView& r, std::size_t i, const RibbonGraph& g, Eigen::Vecto
 
 using detail::statistics_chunk;
 
+namespace detail {
+
+void
+RibbonSums::add(const RibbonSums& later)
+{
+  ribbons += later.ribbons;
+  points += later.points;
+  singletons += later.singletons;
+  turns += later.turns;
+  sum_sq += later.sum_sq;
+  turning += later.turning;
+}
+
+RibbonStatistics
+RibbonSums::figures(float* steps, std::size_t count) const
+{
+  RibbonStatistics s;
+  s.ribbons = ribbons;
+  s.points = points;
+  if (ribbons > 0) {
+    s.mean_length = static_cast<double>(points) / static_cast<double>(ribbons);
+    s.weighted_mean_length = sum_sq / static_cast<double>(points);
+    s.singleton_fraction = static_cast<double>(singletons) / static_cast<double>(points);
+  }
+  // The 95th percentile lies above the median: its selection looks above the median only.
+  s.step_over_h_median = quantile(steps, count, 0.5);
+  s.step_over_h_p95 = count == 0 ? 0.0 : quantile(steps, count, 0.95, quantileAt(count, 0.5));
+  s.turning_angle_deg_mean = turns > 0 ? turning / static_cast<double>(turns) * 180.0 / M_PI : 0.0;
+  return s;
+}
+
+} // namespace detail
+
 RibbonStatistics
 computeRibbonStatistics(const RibbonSet& set, const RibbonGraph& g, thread_count threads)
 {
   g.checkSet(set);
-  RibbonStatistics s;
-  s.ribbons = set.size();
-  struct Sums
-  {
-    std::size_t points = 0, singletons = 0, turns = 0;
-    double sum_sq = 0.0, turning = 0.0;
-  };
   const std::size_t chunks = (set.size() + statistics_chunk - 1) / statistics_chunk;
-  std::vector<Sums> sums(chunks);
+  std::vector<detail::RibbonSums> sums(chunks);
   // Ribbon r's steps in its own slots from first_step[r] (one fewer than its points, none for an
   // empty one), each written by its ribbon's thread; NaN where a step is not taken.
   std::vector<std::size_t> first_step(set.size() + 1, 0);
@@ -78,50 +101,19 @@ computeRibbonStatistics(const RibbonSet& set, const RibbonGraph& g, thread_count
   detail::UninitialisedVector<float> steps(first_step.back());
 #pragma omp parallel for num_threads(resolveThreadCount(threads)) schedule(dynamic, 1)
   for (std::ptrdiff_t c = 0; c < static_cast<std::ptrdiff_t>(chunks); ++c) {
-    Sums& t = sums[static_cast<std::size_t>(c)];
     const std::size_t first = static_cast<std::size_t>(c) * statistics_chunk;
     for (std::size_t r = first; r < std::min(set.size(), first + statistics_chunk); ++r) {
-      const RibbonView rib = set[r];
       float* step = steps.data() + first_step[r];
-      t.points += rib.size();
-      t.sum_sq += static_cast<double>(rib.size()) * static_cast<double>(rib.size());
-      t.singletons += rib.size() == 1;
-      for (std::size_t i = 0; i + 1 < rib.size(); ++i) {
-        const Eigen::Vector3f d = g.xyz[rib[i + 1]] - g.xyz[rib[i]];
-        step[i] = g.scale[rib[i]] > 0.f ? d.norm() / g.scale[rib[i]]
-                                         : std::numeric_limits<float>::quiet_NaN();
-        if (i + 2 < rib.size()) {
-          const Eigen::Vector3f e = g.xyz[rib[i + 2]] - g.xyz[rib[i + 1]];
-          const double cos = d.dot(e) / (static_cast<double>(d.norm()) * e.norm());
-          if (std::isfinite(cos)) {
-            t.turning += std::acos(std::max(-1.0, std::min(1.0, cos)));
-            ++t.turns;
-          }
-        }
-      }
+      sums[static_cast<std::size_t>(c)].add(
+        set[r], g, [step](std::size_t i, float s) { step[i] = s; });
     }
   }
-  double sum_sq = 0.0, turning = 0.0;
-  std::size_t singletons = 0, turns = 0;
-  for (const Sums& t : sums) {
-    s.points += t.points;
-    sum_sq += t.sum_sq;
-    singletons += t.singletons;
-    turning += t.turning;
-    turns += t.turns;
-  }
+  detail::RibbonSums all;
+  for (const detail::RibbonSums& chunk : sums)
+    all.add(chunk);
   steps.erase(std::remove_if(steps.begin(), steps.end(), [](float x) { return std::isnan(x); }),
               steps.end());
-  if (s.ribbons > 0) {
-    s.mean_length = static_cast<double>(s.points) / static_cast<double>(s.ribbons);
-    s.weighted_mean_length = sum_sq / static_cast<double>(s.points);
-    s.singleton_fraction = static_cast<double>(singletons) / static_cast<double>(s.points);
-  }
-  // The 95th percentile lies above the median: its selection looks above the median only.
-  s.step_over_h_median = quantile(steps, 0.5);
-  s.step_over_h_p95 = steps.empty() ? 0.0 : quantile(steps, 0.95, quantileAt(steps.size(), 0.5));
-  s.turning_angle_deg_mean = turns > 0 ? turning / static_cast<double>(turns) * 180.0 / M_PI : 0.0;
-  return s;
+  return all.figures(steps.data(), steps.size());
 }
 
 double
@@ -168,7 +160,7 @@ floatStepOverSpacing(float largest_abs_coordinate, std::vector<float> spacings)
     return 0.0;
   const double step =
     static_cast<double>(std::nextafter(m, std::numeric_limits<float>::infinity())) - m;
-  return step / quantile(spacings, 0.5);
+  return step / quantile(spacings.data(), spacings.size(), 0.5);
 }
 
 double
