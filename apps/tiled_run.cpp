@@ -46,6 +46,11 @@ public:
     guard([&] { s_.rewind(); });
     next_ = 0;
   }
+  void seek(std::uint64_t row) override
+  {
+    guard([&] { s_.seek(row); });
+    next_ = row;
+  }
   std::size_t read(float* xyz, std::size_t max) override
   {
     return readWithVectors(xyz, nullptr, nullptr, max);
@@ -233,8 +238,8 @@ tiledParams(const Request& q,
     const auto t0 = std::chrono::steady_clock::now();
     const double memory = memoryBudget(q);
     const int ranks = q.exchange ? q.exchange->size() : 1;
-    tile =
-      pcl_ribbons::automaticTileSize(source, memory, bounds, pcl_ribbons::minTilesForRanks(ranks));
+    tile = pcl_ribbons::automaticTileSize(
+      source, memory, bounds, pcl_ribbons::minTilesForRanks(ranks), q.exchange);
     p.bounds = &bounds;
     t.load += seconds(t0); // two reads of the input, one of them the tiled run's first
     if (tile == 0.0)
@@ -242,7 +247,7 @@ tiledParams(const Request& q,
     progress.done();
   }
   else {
-    bounds = pcl_ribbons::sourceBounds(source); // the run's own first pass, made here
+    bounds = pcl_ribbons::sourceBounds(source, q.exchange); // the run's own first pass, made here
     p.bounds = &bounds;
     checkTileCount(tile, bounds);
   }

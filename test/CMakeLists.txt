@@ -131,6 +131,7 @@ if(TARGET pcd_to_ribbons_mpi AND TARGET make_clouds)
   add_test(NAME mpi.v_ribbons_linked_on_rank_one_give_the_same_bytes
     COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/mpi/run_mpi_ranks_test.sh
       $<TARGET_FILE:pcd_to_ribbons> $<TARGET_FILE:pcd_to_ribbons_mpi> $<TARGET_FILE:make_clouds>
-      ${CMAKE_CURRENT_BINARY_DIR}/mpi_ranks_scratch)
+      ${CMAKE_CURRENT_BINARY_DIR}/mpi_ranks_scratch
+      ${CMAKE_CURRENT_SOURCE_DIR}/data/table_scene_mug_stereo_textured.pcd)
   set_tests_properties(mpi.v_ribbons_linked_on_rank_one_give_the_same_bytes PROPERTIES TIMEOUT 600)
 endif()

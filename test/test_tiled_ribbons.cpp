@@ -552,6 +552,126 @@ TEST(TiledRibbons, RankOneLinksTheVRibbonsAndRankZeroWritesOneProcesssBytes)
   }
 }
 
+/** A source in memory that counts the rows read from it, and forwards seek(). */
+struct RowCounting : PointSource
+{
+  CloudPointSource& inner;
+  std::uint64_t rows_read = 0;
+  int seeks = 0;
+  explicit RowCounting(CloudPointSource& s)
+    : inner(s)
+  {
+  }
+  std::uint64_t rows() const override { return inner.rows(); }
+  void rewind() override { inner.rewind(); }
+  void seek(std::uint64_t row) override
+  {
+    ++seeks;
+    inner.seek(row);
+  }
+  std::size_t read(float* xyz, std::size_t max) override
+  {
+    return readWithVectors(xyz, nullptr, nullptr, max);
+  }
+  bool hasNormals() const override { return inner.hasNormals(); }
+  std::size_t readWithVectors(float* xyz, float* normals, float* directions, std::size_t max) override
+  {
+    const std::size_t n = inner.readWithVectors(xyz, normals, directions, max);
+    rows_read += n;
+    return n;
+  }
+};
+
+TEST(TiledRibbons, EachProcessReadsItsOwnRowsAndAllGetOneProcesssBytes)
+{
+  // Three processes with given normals and automatic tiles: each reads its third of the rows in
+  // each of its three passes (the tile size's two, the binning), the tiles' points and given
+  // normals are gathered from all, and rank 0 writes one process's bytes for that tile size.
+  const auto xyz = quality_clouds::randomResampling(
+    std::string(PCL_RIBBONS_TEST_DATA) + "/bun_zipper.ply", 60000, 8);
+  pcl::PointCloud<pcl::PointNormal> cloud;
+  const Eigen::Vector3f centre(-0.03f, 0.1f, 0.0f);
+  for (const auto& q : *xyz) {
+    pcl::PointNormal p;
+    p.getVector3fMap() = q.getVector3fMap();
+    p.getNormalVector3fMap() = (q.getVector3fMap() - centre).normalized();
+    cloud.push_back(p);
+  }
+  pcl::PCLPointCloud2 c2;
+  pcl::toPCLPointCloud2(cloud, c2);
+  const double memory = 120.0 * double(cloud.size()) + 40.0 * double(cloud.size());
+  auto params = [&](double tile_size) {
+    TiledParams p;
+    p.tile_size = tile_size;
+    p.estimation.links.seed = p.linker.seed = 3;
+    p.estimation.threads = 1;
+    p.estimation.use_input_normals = true;
+    return p;
+  };
+  constexpr int ranks = 3;
+  ThreadExchange shared(ranks);
+  std::vector<MemoryWriter> writers(ranks);
+  std::vector<std::uint64_t> rows_read(ranks);
+  std::vector<double> sizes(ranks);
+  std::vector<int> seeks(ranks);
+  std::vector<std::thread> threads;
+  for (int r = 0; r < ranks; ++r)
+    threads.emplace_back([&, r] {
+      ThreadExchange::Rank rank;
+      rank.shared = &shared;
+      rank.r = r;
+      CloudPointSource inner(c2);
+      RowCounting source(inner);
+      SourceBounds bounds;
+      TiledParams p = params(automaticTileSize(source, memory, bounds, 1, &rank));
+      p.bounds = &bounds;
+      p.exchange = &rank;
+      computeTiledRibbons(source, p, writers[static_cast<std::size_t>(r)]);
+      sizes[static_cast<std::size_t>(r)] = p.tile_size;
+      rows_read[static_cast<std::size_t>(r)] = source.rows_read;
+      seeks[static_cast<std::size_t>(r)] = source.seeks;
+    });
+  for (auto& t : threads)
+    t.join();
+  for (int r = 0; r < ranks; ++r) {
+    SCOPED_TRACE("rank " + std::to_string(r));
+    EXPECT_EQ(sizes[static_cast<std::size_t>(r)], sizes[0]);
+    EXPECT_EQ(rows_read[static_cast<std::size_t>(r)],
+              3 * rowsOfRank(cloud.size(), r, ranks).count);
+    EXPECT_EQ(seeks[static_cast<std::size_t>(r)], r == 0 ? 0 : 3);
+  }
+  EXPECT_EQ(rows_read[0] + rows_read[1] + rows_read[2], 3 * cloud.size());
+
+  CloudPointSource one_source(c2);
+  MemoryWriter alone;
+  const TiledResult one = computeTiledRibbons(one_source, params(sizes[0]), alone);
+  EXPECT_GT(one.tiles, 3u);
+  ASSERT_TRUE(writers[0].committed);
+  ASSERT_EQ(writers[0].rows.size(), alone.rows.size());
+  EXPECT_EQ(
+    std::memcmp(writers[0].rows.data(), alone.rows.data(), alone.rows.size() * sizeof(FrameRow)),
+    0);
+  EXPECT_EQ(writers[0].ribbons, alone.ribbons);
+}
+
+TEST(TiledRibbons, RowsOfRanksFollowEachOtherAndCoverTheSource)
+{
+  for (const std::uint64_t rows : { std::uint64_t{ 0 }, std::uint64_t{ 1 }, std::uint64_t{ 7 },
+                                    std::uint64_t{ 1000003 }, ~std::uint64_t{ 0 } / 2 })
+    for (const int ranks : { 1, 2, 3, 16 }) {
+      std::uint64_t next = 0, most = 0, least = ~std::uint64_t{ 0 };
+      for (int r = 0; r < ranks; ++r) {
+        const RowRange g = rowsOfRank(rows, r, ranks);
+        EXPECT_EQ(g.first, next);
+        next += g.count;
+        most = std::max(most, g.count);
+        least = std::min(least, g.count);
+      }
+      EXPECT_EQ(next, rows);
+      EXPECT_LE(most - least, 1u);
+    }
+}
+
 /** A source whose second pass fails half-way, as a disk or a network file system can. */
 struct FailingSource : PointSource
 {

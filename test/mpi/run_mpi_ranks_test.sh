@@ -1,9 +1,11 @@
 #!/usr/bin/env bash
 # pcd_to_ribbons_mpi on one, two and three ranks against pcd_to_ribbons, same tiles: the same
 # bytes, with the v-ribbons linked on rank 1 where there are two ranks or more (the stats' mpi
-# block gives each rank's linking seconds). Arguments: the two tools, make_clouds, a scratch
-# directory (mpi_test_setup.sh makes the run's work directory in it and the cloud).
+# block gives each rank's linking seconds), each rank reading its share of the rows; and the same
+# of a binary_compressed PCD. Arguments: the two tools, make_clouds, a scratch directory
+# (mpi_test_setup.sh makes the run's work directory in it and the cloud), the compressed PCD.
 set -euo pipefail
+compressed=$5
 source "$(dirname "$0")/mpi_test_setup.sh"
 "$tool" cloud.pcd --tile-size 0.04 -o one.ply -q
 for ranks in 1 2 3; do
@@ -21,3 +23,19 @@ for ranks in (2, 3):
     if not (r[1]["timings_s"]["linking"] > 0 and r[0]["timings_s"]["linking"] > 0):
         sys.exit(1)
 PY
+# Each rank reads its own rows in every pass: of all that the ranks read, one rank's share is its
+# share of the rows, and together they read what one rank does.
+/usr/bin/env python3 - <<'PY' || { echo "the ranks did not each read their own rows" >&2; exit 1; }
+import json, sys
+alone = json.load(open("mpi1.json"))["mpi"]["per_rank"][0]["bytes_read"]
+for ranks in (2, 3):
+    read = [x["bytes_read"] for x in json.load(open(f"mpi{ranks}.json"))["mpi"]["per_rank"]]
+    if abs(sum(read) - alone) > 1e-6 * alone or max(read) > (1.0 / ranks + 0.01) * alone:
+        print(ranks, "ranks read", read, "of", alone, file=sys.stderr)
+        sys.exit(1)
+PY
+# A binary_compressed PCD (each rank decodes it whole, then bins its own rows), in 32 tiles.
+"$tool" "$compressed" --tile-size 0.25 -o packed_one.ply -q
+mpirun --allow-run-as-root --oversubscribe -np 2 "$mpi_tool" "$compressed" --tile-size 0.25 \
+  -o packed_mpi.ply -q
+cmp packed_one.ply packed_mpi.ply || { echo "two ranks wrote other bytes of $compressed" >&2; exit 1; }

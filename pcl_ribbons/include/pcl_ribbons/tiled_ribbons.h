@@ -14,6 +14,7 @@
  */
 #pragma once
 
+#include <algorithm>
 #include <cstddef>
 #include <cstdint>
 #include <functional>
@@ -33,7 +34,8 @@ namespace pcl_ribbons {
 
 /**
  * \brief Where the points come from: read twice from the start (once for the bounds, once to
- * bin them), a block at a time.
+ * bin them), a block at a time; processes sharing the tiles (TileExchange) each read their own
+ * rows (seek).
  */
 class PCL_RIBBONS_EXPORT PointSource
 {
@@ -43,6 +45,12 @@ public:
   virtual std::uint64_t rows() const = 0;
   /** \brief Back to the first row. */
   virtual void rewind() = 0;
+  /**
+   * \brief To row `row` (at most rows()): the next read starts there. By default rewind() and
+   * the rows before `row` read and dropped; FilePointSource and CloudPointSource go straight
+   * there (a compressed PCD from the copy it decoded when opened).
+   */
+  virtual void seek(std::uint64_t row);
   /**
    * \brief The next rows, at most `max`, as x y z floats one row after another; 0 at the end.
    * Throws RibbonFileError (errors.h) where the input cannot be read.
@@ -92,6 +100,7 @@ public:
   static bool canRead(const std::string& path);
   std::uint64_t rows() const override;
   void rewind() override;
+  void seek(std::uint64_t row) override;
   std::size_t read(float* xyz, std::size_t max) override;
   bool hasNormals() const override;
   bool hasDirections() const override;
@@ -117,6 +126,7 @@ public:
                    Eigen::Vector3f sensor_axis = Eigen::Vector3f::UnitZ());
   std::uint64_t rows() const override;
   void rewind() override { next_ = 0; }
+  void seek(std::uint64_t row) override { next_ = std::min(row, rows()); }
   std::size_t read(float* xyz, std::size_t max) override;
   bool hasNormals() const override { return vectors_[0]; }
   bool hasDirections() const override { return vectors_[1]; }
@@ -196,8 +206,9 @@ private:
 
 /**
  * \brief How several processes share the tiles of each round (pcd_to_ribbons_mpi implements it
- * over MPI): each process does its share of the round's tiles, and allGather gives every process
- * what all did. With both sets asked for and two processes or more, rank 1 links the v-ribbons
+ * over MPI): each process reads its own share of the rows (rowsOfRank), sends its points of each
+ * tile to all, does its share of the round's tiles, and allGather gives every process what all
+ * did. With both sets asked for and two processes or more, rank 1 links the v-ribbons
  * while rank 0 links the u-ribbons, and sends them to rank 0 (gatherOnFirst); rank 0 writes. The
  * result is the same bytes as in one process.
  */
@@ -224,6 +235,19 @@ struct SourceBounds
   Eigen::Vector3d lo = Eigen::Vector3d::Zero(), hi = Eigen::Vector3d::Zero();
 };
 
+/** \brief Rows [first, first + count) of a source. */
+struct RowRange
+{
+  std::uint64_t first = 0, count = 0;
+};
+
+/**
+ * \brief The rows that process `rank` of `ranks` reads of a source of `rows` rows: the rank-th of
+ * `ranks` consecutive ranges as equal as can be, so that the ranks' rows in rank order are the
+ * source's in row order.
+ */
+PCL_RIBBONS_EXPORT RowRange rowsOfRank(std::uint64_t rows, int rank, int ranks);
+
 /** \brief Parameters of computeTiledRibbons. */
 struct TiledParams
 {
@@ -249,6 +273,7 @@ struct TiledParams
   /**
    * The source's bounds from a pass already made (automaticTileSize's): computeTiledRibbons then
    * skips its own first pass (one read of a cloud larger than memory fewer). Null: it reads them.
+   * With `exchange`, the whole source's (sourceBounds and automaticTileSize given the exchange).
    */
   const SourceBounds* bounds = nullptr;
   /**
@@ -338,8 +363,12 @@ PCL_RIBBONS_EXPORT TiledResult computeTiledRibbons(PointSource& source,
  */
 PCL_RIBBONS_EXPORT double automaticTileSize(PointSource& source, double memory_bytes);
 
-/** \brief One pass over `source`: its rows, usable points and their box (for TiledParams::bounds). */
-PCL_RIBBONS_EXPORT SourceBounds sourceBounds(PointSource& source);
+/**
+ * \brief One pass over `source`: its rows, usable points and their box (for TiledParams::bounds).
+ * With `exchange`, each process reads its rows (rowsOfRank) and all get the whole source's
+ * (collective: all call it).
+ */
+PCL_RIBBONS_EXPORT SourceBounds sourceBounds(PointSource& source, TileExchange* exchange = nullptr);
 
 /** \brief The same, with the bounds its first pass found (for TiledParams::bounds). */
 PCL_RIBBONS_EXPORT double automaticTileSize(PointSource& source,
@@ -351,12 +380,15 @@ PCL_RIBBONS_EXPORT double automaticTileSize(PointSource& source,
  * (min_tiles_points a tile on average; fewer tiles otherwise). For processes that share the tiles
  * (TileExchange): a round's tiles are shared out whole, so a round of one or two tiles leaves
  * every process but one waiting; minTilesForRanks gives the count. Tiles of another size give
- * other ribbons, so the same bytes as one process need the same tile size.
+ * other ribbons, so the same bytes as one process need the same tile size. With `exchange`, each
+ * process reads its own rows (rowsOfRank) and all get the same size and whole bounds
+ * (collective).
  */
 PCL_RIBBONS_EXPORT double automaticTileSize(PointSource& source,
                                             double memory_bytes,
                                             SourceBounds& bounds,
-                                            std::size_t min_tiles);
+                                            std::size_t min_tiles,
+                                            TileExchange* exchange = nullptr);
 
 /** \brief Below this many points a tile on average, automaticTileSize makes no more tiles. */
 constexpr std::uint64_t min_tiles_points = 10000;

@@ -190,6 +190,19 @@ noVectors(float* to, std::size_t n)
 
 } // namespace
 
+void
+PointSource::seek(std::uint64_t row)
+{
+  rewind();
+  std::vector<float> xyz(3 * 4096);
+  for (std::uint64_t left = row; left > 0;) {
+    const std::size_t n = read(xyz.data(), static_cast<std::size_t>(std::min<std::uint64_t>(left, 4096)));
+    if (n == 0)
+      return;
+    left -= n;
+  }
+}
+
 std::size_t
 PointSource::readWithVectors(float* xyz, float* normals, float* directions, std::size_t max)
 {
@@ -586,6 +599,16 @@ FilePointSource::rewind()
   if (!impl_->compressed &&
       std::fseek(impl_->file, static_cast<long>(impl_->data_start), SEEK_SET) != 0)
     throw RibbonFileError("cannot read " + impl_->path + ": " + std::strerror(errno) + ".");
+}
+
+void
+FilePointSource::seek(std::uint64_t row)
+{
+  Impl& m = *impl_;
+  m.next = std::min(row, m.rows);
+  if (!m.compressed &&
+      std::fseek(m.file, static_cast<long>(m.data_start + m.next * m.point_bytes), SEEK_SET) != 0)
+    throw RibbonFileError("cannot read " + m.path + ": " + std::strerror(errno) + ".");
 }
 
 std::size_t

@@ -46,6 +46,11 @@ public:
     s_.rewind();
     next_ = 0;
   }
+  void seek(std::uint64_t row) override
+  {
+    s_.seek(row);
+    next_ = row;
+  }
   std::size_t read(float* xyz, std::size_t max) override
   {
     return readWithVectors(xyz, nullptr, nullptr, max);
@@ -122,21 +127,6 @@ TiledRun::onePieceOutliers() const
   return outlier;
 }
 
-/** Every process's `mine`, in rank order (this process's alone without an exchange). */
-template<typename T>
-std::vector<T>
-TiledRun::everyones(const std::vector<T>& mine) const
-{
-  if (!params_.exchange)
-    return mine;
-  std::vector<char> bytes(mine.size() * sizeof(T));
-  detail::copyBytes(bytes.data(), mine.data(), bytes.size());
-  bytes = params_.exchange->allGather(bytes);
-  std::vector<T> all(bytes.size() / sizeof(T));
-  detail::copyBytes(all.data(), bytes.data(), all.size() * sizeof(T));
-  return all;
-}
-
 /**
  * The rule's limit, the cloud's mean plus remove_outliers standard deviations, from every tile's
  * sums added in tile order; NaN (no outlier) under two means, as statisticalOutliers.
@@ -190,14 +180,14 @@ TiledRun::tiledOutliers()
     sums.push_back(s);
     report_("finding outliers", double(ti + 1) / double(tiles_.size()));
   }
-  const double limit = outlierLimit(everyones(sums));
+  const double limit = outlierLimit(gathered(sums, params_.exchange));
   std::vector<std::uint32_t> found;
   for (const std::size_t ti : mine)
     for (std::size_t node = tiles_[ti].first; node < tiles_[ti].first + tiles_[ti].count; ++node)
       if (mean[node] > limit)
         found.push_back(static_cast<std::uint32_t>(node));
   std::vector<std::uint8_t> outlier(n_, 0);
-  for (const std::uint32_t node : everyones(found))
+  for (const std::uint32_t node : gathered(found, params_.exchange))
     outlier[node] = 1;
   return outlier;
 }

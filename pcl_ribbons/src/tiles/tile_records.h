@@ -8,6 +8,7 @@
 #include <cmath>
 #include <cstdint>
 #include <functional>
+#include <limits>
 #include <sstream>
 #include <string>
 #include <vector>
@@ -292,12 +293,70 @@ struct Reporter
   }
 };
 
-/** Reads the source once: the rows, and the bounds and count of the usable points. */
-void scanBounds(PointSource& source,
-                std::uint64_t& rows,
-                std::uint64_t& usable,
-                Eigen::Vector3d& lo,
-                Eigen::Vector3d& hi);
+/** Every process's `mine`, in rank order (this process's alone without an exchange). */
+template<typename T>
+std::vector<T>
+gathered(const std::vector<T>& mine, TileExchange* exchange)
+{
+  if (!exchange || exchange->size() <= 1)
+    return mine;
+  std::vector<char> bytes(mine.size() * sizeof(T));
+  detail::copyBytes(bytes.data(), mine.data(), bytes.size());
+  bytes = exchange->allGather(bytes);
+  std::vector<T> all(bytes.size() / sizeof(T));
+  detail::copyBytes(all.data(), bytes.data(), all.size() * sizeof(T));
+  return all;
+}
+
+/**
+ * The rows this process reads: the whole source (to its end) alone or on one rank, its
+ * rowsOfRank with an exchange of several.
+ */
+inline RowRange
+ownRows(const PointSource& source, const TileExchange* exchange)
+{
+  if (!exchange || exchange->size() <= 1)
+    return { 0, std::numeric_limits<std::uint64_t>::max() };
+  return rowsOfRank(source.rows(), exchange->rank(), exchange->size());
+}
+
+/** The rows of a RowRange, a block at a time (to the source's end where the range is longer). */
+class RangeReader
+{
+public:
+  RangeReader(PointSource& source, RowRange range)
+    : source_(source)
+    , left_(range.count)
+  {
+    if (range.first == 0)
+      source.rewind();
+    else
+      source.seek(range.first);
+  }
+  /** PointSource::readWithVectors of at most `max` of the range's rows; 0 at its end. */
+  std::size_t read(float* xyz, float* normals, float* directions, std::size_t max)
+  {
+    const auto ask = static_cast<std::size_t>(std::min<std::uint64_t>(max, left_));
+    if (ask == 0)
+      return 0;
+    const std::size_t n = normals || directions
+                            ? source_.readWithVectors(xyz, normals, directions, ask)
+                            : source_.read(xyz, ask);
+    left_ -= n;
+    return n;
+  }
+
+private:
+  PointSource& source_;
+  std::uint64_t left_;
+};
+
+/**
+ * Reads this process's rows once (ownRows): the rows read, and the bounds and count of the
+ * usable points; with an exchange of several, the whole source's, every process's added
+ * (collective).
+ */
+SourceBounds scanBounds(PointSource& source, TileExchange* exchange);
 
 /** A number as a message shows it. */
 inline std::string

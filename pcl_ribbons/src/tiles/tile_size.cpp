@@ -13,44 +13,65 @@
 namespace pcl_ribbons {
 namespace tiles {
 
-void
-scanBounds(PointSource& source,
-           std::uint64_t& rows,
-           std::uint64_t& usable,
-           Eigen::Vector3d& lo,
-           Eigen::Vector3d& hi)
+SourceBounds
+scanBounds(PointSource& source, TileExchange* exchange)
 {
   constexpr std::size_t block = std::size_t{ 1 } << 16;
   std::vector<float> xyz(3 * block);
-  source.rewind();
-  lo.setConstant(std::numeric_limits<double>::infinity());
-  hi.setConstant(-std::numeric_limits<double>::infinity());
-  rows = usable = 0;
-  for (std::size_t n; (n = source.read(xyz.data(), block)) > 0;) {
+  RangeReader rows(source, ownRows(source, exchange));
+  SourceBounds b;
+  b.lo.setConstant(std::numeric_limits<double>::infinity());
+  b.hi.setConstant(-std::numeric_limits<double>::infinity());
+  for (std::size_t n; (n = rows.read(xyz.data(), nullptr, nullptr, block)) > 0;) {
     for (std::size_t i = 0; i < n; ++i) {
       const float* p = &xyz[3 * i];
       if (!detail::usablePoint(p[0], p[1], p[2]))
         continue;
-      ++usable;
+      ++b.usable;
       for (int a = 0; a < 3; ++a) {
-        lo[a] = std::min(lo[a], double(p[a]));
-        hi[a] = std::max(hi[a], double(p[a]));
+        b.lo[a] = std::min(b.lo[a], double(p[a]));
+        b.hi[a] = std::max(b.hi[a], double(p[a]));
       }
     }
-    rows += n;
+    b.rows += n;
   }
+  if (!exchange || exchange->size() <= 1)
+    return b;
+  // The processes' bounds: counts added, boxes joined (the same in any order).
+  const std::vector<SourceBounds> every = gathered(std::vector<SourceBounds>{ b }, exchange);
+  SourceBounds all = every.front();
+  for (std::size_t r = 1; r < every.size(); ++r) {
+    all.rows += every[r].rows;
+    all.usable += every[r].usable;
+    all.lo = all.lo.cwiseMin(every[r].lo);
+    all.hi = all.hi.cwiseMax(every[r].hi);
+  }
+  return all;
 }
 
 } // namespace tiles
 
+using tiles::gathered;
+using tiles::RangeReader;
 using tiles::scanBounds;
 
-SourceBounds
-sourceBounds(PointSource& source)
+RowRange
+rowsOfRank(std::uint64_t rows, int rank, int ranks)
 {
-  SourceBounds bounds;
-  scanBounds(source, bounds.rows, bounds.usable, bounds.lo, bounds.hi);
-  return bounds;
+  if (ranks <= 1)
+    return { 0, rows };
+  // rows * rank / ranks without overflow for any 64-bit row count.
+  const auto at = [&](int r) {
+    const std::uint64_t k = static_cast<std::uint64_t>(r), n = static_cast<std::uint64_t>(ranks);
+    return rows / n * k + rows % n * k / n;
+  };
+  return { at(rank), at(rank + 1) - at(rank) };
+}
+
+SourceBounds
+sourceBounds(PointSource& source, TileExchange* exchange)
+{
+  return scanBounds(source, exchange);
 }
 
 double
@@ -76,9 +97,10 @@ double
 automaticTileSize(PointSource& source,
                   double memory_bytes,
                   SourceBounds& bounds,
-                  std::size_t min_tiles)
+                  std::size_t min_tiles,
+                  TileExchange* exchange)
 {
-  scanBounds(source, bounds.rows, bounds.usable, bounds.lo, bounds.hi);
+  bounds = scanBounds(source, exchange);
   const std::uint64_t usable = bounds.usable;
   const Eigen::Vector3d& lo = bounds.lo;
   const Eigen::Vector3d& hi = bounds.hi;
@@ -100,8 +122,8 @@ automaticTileSize(PointSource& source,
   std::vector<std::uint32_t> hist(std::size_t(cells) * cells * cells, 0);
   constexpr std::size_t block = std::size_t{ 1 } << 16;
   std::vector<float> xyz(3 * block);
-  source.rewind();
-  for (std::size_t n; (n = source.read(xyz.data(), block)) > 0;)
+  RangeReader rows(source, tiles::ownRows(source, exchange));
+  for (std::size_t n; (n = rows.read(xyz.data(), nullptr, nullptr, block)) > 0;)
     for (std::size_t i = 0; i < n; ++i) {
       const float* p = &xyz[3 * i];
       if (!detail::usablePoint(p[0], p[1], p[2]))
@@ -111,6 +133,16 @@ automaticTileSize(PointSource& source,
         c[a] = std::clamp(static_cast<int>((p[a] - lo[a]) / cell), 0, cells - 1);
       ++hist[(std::size_t(c[2]) * cells + c[1]) * cells + c[0]];
     }
+  if (exchange && exchange->size() > 1) {
+    // Every process's counts added, sent as (cell, count) of its cells holding points.
+    std::vector<std::array<std::uint32_t, 2>> mine;
+    for (std::size_t c = 0; c < hist.size(); ++c)
+      if (hist[c] > 0)
+        mine.push_back({ static_cast<std::uint32_t>(c), hist[c] });
+    std::fill(hist.begin(), hist.end(), 0);
+    for (const auto& [c, count] : gathered(mine, exchange))
+      hist[c] += count;
+  }
   for (int s = cells; s >= 1; --s) {
     const int t = (cells + s - 1) / s;
     std::vector<std::uint64_t> count(std::size_t(t) * t * t, 0);

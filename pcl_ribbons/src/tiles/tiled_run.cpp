@@ -3,10 +3,12 @@
 #include "tiled_run.h"
 
 #include <algorithm>
+#include <array>
 #include <cmath>
 #include <cstring>
 #include <exception>
 #include <limits>
+#include <map>
 #include <numeric>
 #include <stdexcept>
 #include <utility>
@@ -149,8 +151,13 @@ TiledRun::readBounds()
     lo_ = params_.bounds->lo;
     hi_ = params_.bounds->hi;
   }
-  else
-    scanBounds(source_, result_.rows, usable_, lo_, hi_);
+  else {
+    const SourceBounds b = scanBounds(source_, params_.exchange);
+    result_.rows = b.rows;
+    usable_ = b.usable;
+    lo_ = b.lo;
+    hi_ = b.hi;
+  }
   if (usable_ == 0)
     detail::throwInvalidInput("computeTiledRibbons: the cloud has no finite point.");
   if (result_.rows > static_cast<std::uint64_t>(std::numeric_limits<index_t>::max()))
@@ -168,7 +175,11 @@ TiledRun::readBounds()
   }
 }
 
-/** 1. The points binned into tiles on disk, each tile's records in row order. */
+/**
+ * 1. The points binned into tiles on disk, each tile's records in row order: this process's rows
+ * (ownRows); with an exchange of several, the tiles are every process's (makeNodes gathers their
+ * points).
+ */
 void
 TiledRun::binPoints()
 {
@@ -186,12 +197,15 @@ TiledRun::binPoints()
     normals.resize(3 * block);
   if (take_directions_)
     directions.resize(3 * block);
-  source_.rewind();
-  std::uint32_t row = 0;
-  for (std::size_t n; (n = source_.readWithVectors(xyz.data(),
-                                                   take_normals_ ? normals.data() : nullptr,
-                                                   take_directions_ ? directions.data() : nullptr,
-                                                   block)) > 0;) {
+  const RowRange own = ownRows(source_, params_.exchange);
+  const std::uint64_t expected =
+    own.count == std::numeric_limits<std::uint64_t>::max() ? result_.rows : own.count;
+  RangeReader rows(source_, own);
+  auto row = static_cast<std::uint32_t>(own.first);
+  for (std::size_t n; (n = rows.read(xyz.data(),
+                                     take_normals_ ? normals.data() : nullptr,
+                                     take_directions_ ? directions.data() : nullptr,
+                                     block)) > 0;) {
     for (std::size_t i = 0; i < n; ++i, ++row) {
       const float* p = &xyz[3 * i];
       if (!detail::usablePoint(p[0], p[1], p[2]))
@@ -221,14 +235,40 @@ TiledRun::binPoints()
         vector_bins_->add(it->second, v);
       }
     }
-    report_("binning", double(row) / double(std::max<std::uint64_t>(1, result_.rows)));
+    report_("binning", double(row - own.first) / double(std::max<std::uint64_t>(1, expected)));
   }
-  if (row != result_.rows)
-    throw RibbonFileError("the cloud changed between two reads (" + std::to_string(result_.rows) +
-                          " rows, then " + std::to_string(row) + ").");
+  if (row - own.first != expected)
+    throw RibbonFileError("the cloud changed between two reads (" + std::to_string(expected) +
+                          " rows, then " + std::to_string(row - own.first) + ").");
   bins_->flushAll();
   if (vectors)
     vector_bins_->flushAll();
+  if (params_.exchange && params_.exchange->size() > 1)
+    everyonesTiles();
+}
+
+/**
+ * 1. With an exchange of several: the tiles of every process's points, each tile's count theirs
+ * added, in the order of the keys (slot_of_ stays this process's bins).
+ */
+void
+TiledRun::everyonesTiles()
+{
+  std::vector<std::array<std::uint64_t, 2>> mine(slot_key_.size());
+  for (std::size_t i = 0; i < slot_key_.size(); ++i)
+    mine[i] = { slot_key_[i], slot_count_[i] };
+  std::map<std::uint64_t, std::uint64_t> count_of;
+  for (const auto& [key, count] : gathered(mine, params_.exchange))
+    count_of[key] += count;
+  if (count_of.size() > max_tiles)
+    detail::throwInvalidInput("computeTiledRibbons: a tile size of " + number(params_.tile_size) +
+                              " puts points into more than 65536 tiles; choose larger tiles.");
+  slot_key_.clear();
+  slot_count_.clear();
+  for (const auto& [key, count] : count_of) {
+    slot_key_.push_back(key);
+    slot_count_.push_back(count);
+  }
 }
 
 /** 2. The tiles in key order; their nodes will come tile after tile. */
@@ -303,21 +343,28 @@ TiledRun::makeNodes()
   resizeLarge(row_of_, n_);
   if (vector_bins_)
     node_vectors_ = std::make_unique<ScratchFile>(params_.work_dir);
-  std::vector<VectorRecord> vecs;
   std::size_t next = 0;
   // Tiles a few at a time, each read and sorted on its own thread, then placed in tile order. A
   // batch holds at most eight tiles' records and keys (about 60 bytes a point), less than one
   // tile's estimation takes with its halo (about 500).
   const std::size_t batch = one_tile_ ? 1 : static_cast<std::size_t>(std::clamp(threads_, 1, 8));
   std::vector<OrderedTile> ordered(batch);
+  const bool shared = params_.exchange && params_.exchange->size() > 1;
   for (std::size_t b0 = 0; b0 < tiles_.size(); b0 += batch) {
     const std::size_t b1 = std::min(tiles_.size(), b0 + batch);
+    if (shared)
+      gatherBatch(b0, b1, ordered);
     std::vector<std::exception_ptr> failed(b1 - b0);
 #pragma omp parallel for num_threads(threads_) schedule(dynamic, 1) if (b1 - b0 > 1)
     for (std::ptrdiff_t i = 0; i < static_cast<std::ptrdiff_t>(b1 - b0); ++i)
       try {
         OrderedTile& o = ordered[static_cast<std::size_t>(i)];
-        bins_->read(slot_of_.at(tiles_[b0 + static_cast<std::size_t>(i)].cell), o.recs);
+        if (!shared) {
+          const std::size_t slot = slot_of_.at(tiles_[b0 + static_cast<std::size_t>(i)].cell);
+          bins_->read(slot, o.recs);
+          if (vector_bins_) // the binned vectors are in the order of the records
+            vector_bins_->read(slot, o.vecs);
+        }
         if (!one_tile_)
           orderTile(tiles_[b0 + static_cast<std::size_t>(i)], o);
       } catch (...) {
@@ -350,11 +397,10 @@ TiledRun::makeNodes()
       const Tile& t = tiles_[b0 + i];
       OrderedTile& o = ordered[i];
       copies_.insert(copies_.end(), o.copies.begin(), o.copies.end());
-      if (vector_bins_) { // the binned vectors are in the order of the records
-        vector_bins_->read(slot_of_.at(t.cell), vecs);
+      if (vector_bins_) {
         std::vector<VectorRecord> of_nodes(t.count);
         for (std::size_t j = 0; j < t.count; ++j)
-          of_nodes[j] = vecs[o.record_of[j]];
+          of_nodes[j] = o.vecs[o.record_of[j]];
         node_vectors_->writeAt(std::uint64_t(t.first) * sizeof(VectorRecord),
                                of_nodes.data(),
                                of_nodes.size() * sizeof(VectorRecord));
@@ -373,6 +419,65 @@ TiledRun::makeNodes()
   result_.estimation.points = n_;
   std::sort(copies_.begin(), copies_.end());
   result_.duplicates = copies_.size();
+}
+
+/**
+ * With an exchange of several (makeNodes): the records of tiles [b0, b1) from every process,
+ * and their vectors where binned. The processes' rows follow each other in rank order
+ * (rowsOfRank), so each tile's records come in row order, as one process bins them.
+ */
+void
+TiledRun::gatherBatch(std::size_t b0, std::size_t b1, std::vector<OrderedTile>& ordered) const
+{
+  const bool vectors = vector_bins_ != nullptr;
+  const std::size_t per_record = sizeof(BinRecord) + (vectors ? sizeof(VectorRecord) : 0);
+  std::vector<char> mine;
+  std::vector<BinRecord> recs;
+  std::vector<VectorRecord> vecs;
+  for (std::size_t t = b0; t < b1; ++t) {
+    recs.clear();
+    vecs.clear();
+    const auto it = slot_of_.find(tiles_[t].cell);
+    if (it != slot_of_.end()) {
+      bins_->read(it->second, recs);
+      if (vectors)
+        vector_bins_->read(it->second, vecs);
+    }
+    const std::uint64_t n = recs.size();
+    const std::size_t at = mine.size();
+    mine.resize(at + sizeof n + n * per_record);
+    detail::copyBytes(mine.data() + at, &n, sizeof n);
+    detail::copyBytes(mine.data() + at + sizeof n, recs.data(), n * sizeof(BinRecord));
+    if (vectors)
+      detail::copyBytes(mine.data() + at + sizeof n + n * sizeof(BinRecord),
+                        vecs.data(),
+                        n * sizeof(VectorRecord));
+  }
+  mine = params_.exchange->allGather(mine); // every process's, in rank order
+  for (std::size_t t = b0; t < b1; ++t) {
+    ordered[t - b0].recs.clear();
+    ordered[t - b0].vecs.clear();
+  }
+  for (const char* at = mine.data(); at < mine.data() + mine.size();) // rank after rank
+    for (std::size_t t = b0; t < b1; ++t) {
+      OrderedTile& o = ordered[t - b0];
+      std::uint64_t n = 0;
+      detail::copyBytes(&n, at, sizeof n);
+      at += sizeof n;
+      const std::size_t had = o.recs.size();
+      o.recs.resize(had + n);
+      detail::copyBytes(o.recs.data() + had, at, n * sizeof(BinRecord));
+      at += n * sizeof(BinRecord);
+      if (vectors) {
+        o.vecs.resize(had + n);
+        detail::copyBytes(o.vecs.data() + had, at, n * sizeof(VectorRecord));
+        at += n * sizeof(VectorRecord);
+      }
+    }
+  for (std::size_t t = b0; t < b1; ++t)
+    if (ordered[t - b0].recs.size() != tiles_[t].count)
+      throw std::logic_error("computeTiledRibbons: the processes sent a tile's points other than "
+                             "its count.");
 }
 
 /**

@@ -61,6 +61,7 @@ struct TileSums
 struct OrderedTile
 {
   std::vector<BinRecord> recs;
+  std::vector<VectorRecord> vecs; ///< the records' given vectors, where binned
   std::vector<std::pair<std::uint64_t, std::uint32_t>> keyed; ///< (Morton key, record), sorted
   std::vector<std::uint32_t> first_of; ///< per position in `keyed`: its point's first copy
   std::size_t kept = 0;                ///< distinct points: the tile's nodes
@@ -81,13 +82,12 @@ private:
   std::vector<std::uint8_t> onePieceOutliers() const;
   std::vector<std::uint8_t> tiledOutliers();
   void outlierMeans(std::size_t ti, std::vector<double>& mean);
-  template<typename T>
-  std::vector<T> everyones(const std::vector<T>& mine) const;
   double outlierLimit(const std::vector<TileSums>& every) const;
   OutlierRows outlierRows(const std::vector<std::uint8_t>& outlier) const;
   // 1. Bounds and bins.
   void readBounds();
   void binPoints();
+  void everyonesTiles();
   // 2. Tiles, their rounds and their nodes.
   void makeTiles();
   template<typename F>
@@ -100,6 +100,7 @@ private:
                       F&& f) const;
   void assignRounds();
   void makeNodes();
+  void gatherBatch(std::size_t b0, std::size_t b1, std::vector<OrderedTile>& ordered) const;
   void orderTile(const Tile& t, OrderedTile& o) const;
   void placeTile(Tile& t, OrderedTile& o);
   Eigen::Vector3f givenNormal(std::size_t node) const;
