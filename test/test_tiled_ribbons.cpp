@@ -749,15 +749,15 @@ TEST(TiledRibbons, TheAutomaticSizesBoundsSpareTheRunItsFirstRead)
 
 TEST(TiledRibbons, AutomaticTilesForRanksAreEnoughToShareOut)
 {
-  // One process where the cloud fits takes one tile; ranks that share the tiles ask 16 ranks^2,
+  // One process where the cloud fits takes one tile; ranks that share the tiles ask 32 ranks^2,
   // as far as the cloud has min_tiles_points a tile: 60,000 points give 6 tiles at most.
   const auto cloud = quality_clouds::randomResampling(
     std::string(PCL_RIBBONS_TEST_DATA) + "/bun_zipper.ply", 60000, 4);
   pcl::PCLPointCloud2 c2;
   pcl::toPCLPointCloud2(*cloud, c2);
   EXPECT_EQ(minTilesForRanks(1), 1u);
-  EXPECT_EQ(minTilesForRanks(2), 64u);
-  EXPECT_EQ(minTilesForRanks(3), 144u);
+  EXPECT_EQ(minTilesForRanks(2), 128u);
+  EXPECT_EQ(minTilesForRanks(3), 288u);
   const double plenty = 1e12;
   SourceBounds bounds;
   CloudPointSource one(c2), shared(c2), tight(c2), tight_one(c2);

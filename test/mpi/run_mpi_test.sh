@@ -16,7 +16,7 @@ cmp one_out.ply mpi_out.ply
 cmp -s one.ply one_out.ply && { echo "--remove-outliers took nothing out" >&2; exit 1; }
 grep -q '"tiles"' mpi.json
 /usr/bin/env python3 -c "import json,sys; m=json.load(open(\"mpi.json\"))[\"mpi\"]; r=m[\"per_rank\"]; sys.exit(0 if m[\"ranks\"]==2 and len(r)==2 and all(x[\"bytes_read\"]>0 and x[\"bytes_sent\"]>0 and 0<=x[\"exchange_share\"]<=1 for x in r) else 1)" || { echo "the stats lack a report per rank" >&2; exit 1; }
-# Automatic tiles on two ranks: at least 16 x 2^2 tiles, as far as 10,000 points a tile allow
+# Automatic tiles on two ranks: at least 32 x 2^2 tiles, as far as 10,000 points a tile allow
 # (20 here), and the same bytes as one process given the tile size they chose.
 "${mpirun[@]}" "$mpi_tool" cloud.pcd --tile-size 0 -o auto.ply --stats auto.json -q
 read -r tiles size < <(/usr/bin/env python3 -c "import json; j=json.load(open('auto.json')); print(j['tiles']['tiles'], repr(j['parameters']['tile_size']))")

@@ -395,7 +395,7 @@ constexpr std::uint64_t min_tiles_points = 10000;
 
 /**
  * \brief The tiles automaticTileSize should make at least for `ranks` processes sharing them:
- * 16 ranks^2 (1 for one process), so that each round holds several tiles a rank; chosen as
+ * 32 ranks^2 (1 for one process), so that each round holds several tiles a rank; chosen as
  * measured: docs/tuning.md.
  */
 PCL_RIBBONS_EXPORT std::size_t minTilesForRanks(int ranks);

@@ -90,7 +90,7 @@ automaticTileSize(PointSource& source, double memory_bytes, SourceBounds& bounds
 std::size_t
 minTilesForRanks(int ranks)
 {
-  return ranks > 1 ? 16 * std::size_t(ranks) * std::size_t(ranks) : 1;
+  return ranks > 1 ? 32 * std::size_t(ranks) * std::size_t(ranks) : 1;
 }
 
 double
