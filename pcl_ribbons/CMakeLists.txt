@@ -35,6 +35,7 @@ add_library(pcl_ribbons
   # Tiles: clouds larger than memory.
   src/tiles/tiled_ribbons.cpp
   src/tiles/tiled_run.cpp
+  src/tiles/tile_bins.cpp
   src/tiles/tile_halo.cpp
   src/tiles/tile_outliers.cpp
   src/tiles/tile_rounds.cpp

@@ -2,8 +2,9 @@
 # pcd_to_ribbons_mpi on one, two and three ranks against pcd_to_ribbons, same tiles: the same
 # bytes, with the v-ribbons linked on rank 1 where there are two ranks or more (the stats' mpi
 # block gives each rank's linking seconds), each rank reading its share of the rows; and the same
-# of a binary_compressed PCD. Arguments: the two tools, make_clouds, a scratch directory
-# (mpi_test_setup.sh makes the run's work directory in it and the cloud), the compressed PCD.
+# of a binary_compressed PCD and of a binary PLY. Arguments: the two tools, make_clouds, a scratch
+# directory (mpi_test_setup.sh makes the run's work directory in it and the cloud), the
+# compressed PCD.
 set -euo pipefail
 compressed=$5
 source "$(dirname "$0")/mpi_test_setup.sh"
@@ -39,3 +40,7 @@ PY
 mpirun --allow-run-as-root --oversubscribe -np 2 "$mpi_tool" "$compressed" --tile-size 0.25 \
   -o packed_mpi.ply -q
 cmp packed_one.ply packed_mpi.ply || { echo "two ranks wrote other bytes of $compressed" >&2; exit 1; }
+# A binary PLY (the ribbons' own, whose vertices come first): the ranks seek to their rows in it.
+"$tool" one.ply --tile-size 0.04 -o ply_one.ply -q
+mpirun --allow-run-as-root --oversubscribe -np 2 "$mpi_tool" one.ply --tile-size 0.04 -o ply_mpi.ply -q
+cmp ply_one.ply ply_mpi.ply || { echo "two ranks wrote other bytes of a binary PLY" >&2; exit 1; }
