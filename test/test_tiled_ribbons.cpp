@@ -454,6 +454,24 @@ private:
   int arrived_ = 0, generation_ = 0;
 };
 
+/** f(exchange, r) on `ranks` threads at once, each rank r of one ThreadExchange. */
+template<typename F>
+void
+onRanks(int ranks, F&& f)
+{
+  ThreadExchange shared(ranks);
+  std::vector<std::thread> threads;
+  for (int r = 0; r < ranks; ++r)
+    threads.emplace_back([&, r] {
+      ThreadExchange::Rank rank;
+      rank.shared = &shared;
+      rank.r = r;
+      f(rank, static_cast<std::size_t>(r));
+    });
+  for (auto& t : threads)
+    t.join();
+}
+
 /**
  * computeTiledRibbons on `ranks` threads that share the tiles as processes would (ThreadExchange),
  * seed 3, one thread each: each rank's result, its writes in `writers`.
@@ -465,26 +483,17 @@ runShared(const pcl::PointCloud<pcl::PointXYZ>& cloud,
 {
   pcl::PCLPointCloud2 c2;
   pcl::toPCLPointCloud2(cloud, c2);
-  ThreadExchange shared(ranks);
   writers = std::vector<MemoryWriter>(static_cast<std::size_t>(ranks));
   std::vector<TiledResult> results(static_cast<std::size_t>(ranks));
-  std::vector<std::thread> threads;
-  for (int r = 0; r < ranks; ++r)
-    threads.emplace_back([&, r] {
-      ThreadExchange::Rank rank;
-      rank.shared = &shared;
-      rank.r = r;
-      CloudPointSource source(c2);
-      TiledParams p;
-      p.tile_size = tile;
-      p.estimation.links.seed = p.linker.seed = 3;
-      p.estimation.threads = 1;
-      p.exchange = &rank;
-      results[static_cast<std::size_t>(r)] =
-        computeTiledRibbons(source, p, writers[static_cast<std::size_t>(r)]);
-    });
-  for (auto& t : threads)
-    t.join();
+  onRanks(ranks, [&](TileExchange& rank, std::size_t r) {
+    CloudPointSource source(c2);
+    TiledParams p;
+    p.tile_size = tile;
+    p.estimation.links.seed = p.linker.seed = 3;
+    p.estimation.threads = 1;
+    p.exchange = &rank;
+    results[r] = computeTiledRibbons(source, p, writers[r]);
+  });
   return results;
 }
 
@@ -609,30 +618,22 @@ TEST(TiledRibbons, EachProcessReadsItsOwnRowsAndAllGetOneProcesssBytes)
     return p;
   };
   constexpr int ranks = 3;
-  ThreadExchange shared(ranks);
   std::vector<MemoryWriter> writers(ranks);
   std::vector<std::uint64_t> rows_read(ranks);
   std::vector<double> sizes(ranks);
   std::vector<int> seeks(ranks);
-  std::vector<std::thread> threads;
-  for (int r = 0; r < ranks; ++r)
-    threads.emplace_back([&, r] {
-      ThreadExchange::Rank rank;
-      rank.shared = &shared;
-      rank.r = r;
-      CloudPointSource inner(c2);
-      RowCounting source(inner);
-      SourceBounds bounds;
-      TiledParams p = params(automaticTileSize(source, memory, bounds, 1, &rank));
-      p.bounds = &bounds;
-      p.exchange = &rank;
-      computeTiledRibbons(source, p, writers[static_cast<std::size_t>(r)]);
-      sizes[static_cast<std::size_t>(r)] = p.tile_size;
-      rows_read[static_cast<std::size_t>(r)] = source.rows_read;
-      seeks[static_cast<std::size_t>(r)] = source.seeks;
-    });
-  for (auto& t : threads)
-    t.join();
+  onRanks(ranks, [&](TileExchange& rank, std::size_t r) {
+    CloudPointSource inner(c2);
+    RowCounting source(inner);
+    SourceBounds bounds;
+    TiledParams p = params(automaticTileSize(source, memory, bounds, 1, &rank));
+    p.bounds = &bounds;
+    p.exchange = &rank;
+    computeTiledRibbons(source, p, writers[r]);
+    sizes[r] = p.tile_size;
+    rows_read[r] = source.rows_read;
+    seeks[r] = source.seeks;
+  });
   for (int r = 0; r < ranks; ++r) {
     SCOPED_TRACE("rank " + std::to_string(r));
     EXPECT_EQ(sizes[static_cast<std::size_t>(r)], sizes[0]);

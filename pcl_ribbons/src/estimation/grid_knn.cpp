@@ -11,6 +11,7 @@
 
 #include "float_points.h"
 #include "knn_loops.h"
+#include "radix_sort.h"
 
 #ifdef _OPENMP
 #include <omp.h>
@@ -195,34 +196,16 @@ struct CellGrid
    */
   std::vector<std::uint64_t> sortByCell(int threads)
   {
-    std::vector<std::uint64_t> key, sorted_key;
-    std::vector<std::uint32_t> sorted_order;
+    std::vector<std::uint64_t> key;
     resizeLarge(key, m, threads);
     resizeLarge(order, m, threads);
-    resizeLarge(sorted_key, m, threads);
-    resizeLarge(sorted_order, m, threads);
 #pragma omp parallel for num_threads(threads) schedule(static)
     for (std::ptrdiff_t i = 0; i < static_cast<std::ptrdiff_t>(m); ++i) {
       const float* p = xyz + 3 * i;
       key[i] = cellKey(cellOf(p, 0), cellOf(p, 1), cellOf(p, 2));
       order[i] = static_cast<std::uint32_t>(i);
     }
-    constexpr int digit = 11;
-    for (int shift = 0; shift < 3 * bits; shift += digit) {
-      std::vector<std::size_t> count((std::size_t{ 1 } << digit) + 1, 0);
-      const std::uint64_t mask = (std::uint64_t{ 1 } << digit) - 1;
-      for (std::size_t i = 0; i < m; ++i)
-        ++count[((key[i] >> shift) & mask) + 1];
-      for (std::size_t d = 1; d < count.size(); ++d)
-        count[d] += count[d - 1];
-      for (std::size_t i = 0; i < m; ++i) {
-        const std::size_t at = count[(key[i] >> shift) & mask]++;
-        sorted_key[at] = key[i];
-        sorted_order[at] = order[i];
-      }
-      key.swap(sorted_key);
-      order.swap(sorted_order);
-    }
+    stableRadixSort(key, order, 3 * bits, 11, threads);
     return key;
   }
 

@@ -1,6 +1,7 @@
 // Stage "spatial order": the nodes, the finite points each once, along a Morton curve of their box.
 #include "stages.h"
 #include "grid_knn.h"
+#include "radix_sort.h"
 #include <pcl_ribbons/detail/large_buffers.h>
 
 #include <algorithm>
@@ -82,24 +83,7 @@ spatialOrder(const PointRows& points,
       code |= spreadBits(static_cast<std::uint64_t>(std::min(std::max(q[a], 0.f), cells))) << a;
     key[i] = static_cast<std::uint32_t>(code);
   }
-  std::vector<index_t> sorted;
-  resizeLarge(sorted, rows.size(), threads);
-  std::vector<std::uint32_t> sorted_key;
-  resizeLarge(sorted_key, rows.size(), threads);
-  for (int shift = 0; shift < 30; shift += 10) {
-    std::size_t count[1025] = { 0 };
-    for (const std::uint32_t k : key)
-      ++count[((k >> shift) & 1023u) + 1];
-    for (int d = 0; d < 1024; ++d)
-      count[d + 1] += count[d];
-    for (std::size_t i = 0; i < rows.size(); ++i) {
-      const std::size_t at = count[(key[i] >> shift) & 1023u]++;
-      sorted[at] = rows[i];
-      sorted_key[at] = key[i];
-    }
-    rows.swap(sorted);
-    key.swap(sorted_key);
-  }
+  stableRadixSort(key, rows, 30, 10, threads);
   if (duplicates || xyz_in_order) {
     // The positions in this order, gathered once (the caller's copy, where it asks for one).
     std::vector<Eigen::Vector3f> own;

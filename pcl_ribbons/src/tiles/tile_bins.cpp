@@ -13,6 +13,7 @@
 #include <utility>
 
 #include "estimation/grid_knn.h"
+#include "estimation/radix_sort.h"
 #include "estimation/stages.h"
 #include <pcl_ribbons/errors.h>
 
@@ -54,32 +55,6 @@ wholeCloudOrder(const std::vector<BinRecord>& recs,
   for (const auto& [later, first] : duplicates)
     copies.emplace_back(static_cast<std::uint32_t>(node_of[static_cast<std::size_t>(first)]),
                         recs[static_cast<std::size_t>(later)].row);
-}
-
-/**
- * (key, record) pairs, given in record order, sorted as std::sort sorts them (by key, then
- * record): a stable least-significant-digit radix sort of the 63-bit keys, 11 bits a pass, a pass
- * skipped where every key has the same digit.
- */
-void
-sortByKey(std::vector<std::pair<std::uint64_t, std::uint32_t>>& keyed)
-{
-  constexpr int digit_bits = 11;
-  constexpr std::size_t digits = std::size_t{ 1 } << digit_bits;
-  std::vector<std::pair<std::uint64_t, std::uint32_t>> other(keyed.size());
-  std::vector<std::size_t> count(digits + 1);
-  for (int shift = 0; shift < 64; shift += digit_bits) {
-    std::fill(count.begin(), count.end(), 0);
-    for (const auto& k : keyed)
-      ++count[((k.first >> shift) & (digits - 1)) + 1];
-    if (std::find(count.begin(), count.end(), keyed.size()) != count.end())
-      continue; // one digit for all: the order stays
-    for (std::size_t d = 0; d < digits; ++d)
-      count[d + 1] += count[d];
-    for (const auto& k : keyed)
-      other[count[(k.first >> shift) & (digits - 1)]++] = k;
-    keyed.swap(other);
-  }
 }
 
 } // namespace
@@ -434,7 +409,8 @@ TiledRun::orderTile(const Tile& t, OrderedTile& o) const
   const std::vector<BinRecord>& recs = o.recs;
   const Eigen::Vector3d tlo = grid_.tileLo(t.cell);
   const double scale = double(1 << 21) / grid_.size;
-  o.keyed.resize(recs.size());
+  o.key.resize(recs.size());
+  o.record.resize(recs.size());
   for (std::size_t i = 0; i < recs.size(); ++i) {
     std::uint64_t key = 0;
     const double p[3] = { recs[i].x, recs[i].y, recs[i].z };
@@ -443,16 +419,17 @@ TiledRun::orderTile(const Tile& t, OrderedTile& o) const
         static_cast<std::uint64_t>(std::clamp((p[a] - tlo[a]) * scale, 0.0, double((1 << 21) - 1)));
       key |= detail::spreadBits(q) << a;
     }
-    o.keyed[i] = { key, static_cast<std::uint32_t>(i) };
+    o.key[i] = key;
+    o.record[i] = static_cast<std::uint32_t>(i);
   }
-  sortByKey(o.keyed);
+  detail::stableRadixSort(o.key, o.record, 63, 11);
   // Equal points have equal keys, and within equal keys the records come in row order: each
   // later row of a point is marked with the position of its first.
   detail::firstCopies(
-    o.keyed.size(),
-    [&](std::size_t i, std::size_t j) { return o.keyed[i].first == o.keyed[j].first; },
+    o.key.size(),
+    [&](std::size_t i, std::size_t j) { return o.key[i] == o.key[j]; },
     [&](std::size_t i) {
-      const BinRecord& r = recs[o.keyed[i].second];
+      const BinRecord& r = recs[o.record[i]];
       return Eigen::Vector3f(r.x, r.y, r.z);
     },
     o.first_of);
@@ -466,22 +443,22 @@ void
 TiledRun::placeTile(Tile& t, OrderedTile& o)
 {
   t.sub.fill(0);
-  std::vector<std::size_t> node_at(o.keyed.size());
+  std::vector<std::size_t> node_at(o.key.size());
   o.record_of.clear();
   o.copies.clear();
   std::size_t kept = 0;
-  for (std::size_t i = 0; i < o.keyed.size(); ++i) {
-    const BinRecord& r = o.recs[o.keyed[i].second];
+  for (std::size_t i = 0; i < o.key.size(); ++i) {
+    const BinRecord& r = o.recs[o.record[i]];
     if (o.first_of[i] != i) {
       o.copies.emplace_back(static_cast<std::uint32_t>(node_at[o.first_of[i]]), r.row);
       continue;
     }
     node_at[i] = t.first + kept;
-    o.record_of.push_back(o.keyed[i].second);
+    o.record_of.push_back(o.record[i]);
     whole_.xyz[t.first + kept] = Eigen::Vector3f(r.x, r.y, r.z);
     row_of_[t.first + kept] = static_cast<index_t>(r.row);
     ++kept;
-    ++t.sub[(o.keyed[i].first >> (63 - 3 * sub_bits)) + 1];
+    ++t.sub[(o.key[i] >> (63 - 3 * sub_bits)) + 1];
   }
   t.count = kept;
   for (std::size_t s = 0; s < subs; ++s)

@@ -62,8 +62,9 @@ struct OrderedTile
 {
   std::vector<BinRecord> recs;
   std::vector<VectorRecord> vecs; ///< the records' given vectors, where binned
-  std::vector<std::pair<std::uint64_t, std::uint32_t>> keyed; ///< (Morton key, record), sorted
-  std::vector<std::uint32_t> first_of; ///< per position in `keyed`: its point's first copy
+  std::vector<std::uint64_t> key;     ///< the records' Morton keys, sorted
+  std::vector<std::uint32_t> record;  ///< beside each key: its record
+  std::vector<std::uint32_t> first_of; ///< per position in `key`: its point's first copy
   std::size_t kept = 0;                ///< distinct points: the tile's nodes
   std::vector<std::uint32_t> record_of;                       ///< per node: its record
   std::vector<std::pair<std::uint32_t, std::uint32_t>> copies; ///< (node, row) of later rows
