@@ -454,6 +454,16 @@ private:
   int arrived_ = 0, generation_ = 0;
 };
 
+/** `got` committed the rows and ribbons of `want`, byte for byte. */
+void
+expectTheSameWrites(const MemoryWriter& got, const MemoryWriter& want)
+{
+  ASSERT_TRUE(got.committed);
+  ASSERT_EQ(got.rows.size(), want.rows.size());
+  EXPECT_EQ(std::memcmp(got.rows.data(), want.rows.data(), want.rows.size() * sizeof(FrameRow)), 0);
+  EXPECT_EQ(got.ribbons, want.ribbons);
+}
+
 /** f(exchange, r) on `ranks` threads at once, each rank r of one ThreadExchange. */
 template<typename F>
 void
@@ -537,12 +547,7 @@ TEST(TiledRibbons, RankOneLinksTheVRibbonsAndRankZeroWritesOneProcesssBytes)
     SCOPED_TRACE(std::to_string(ranks) + " ranks");
     std::vector<MemoryWriter> writers;
     const std::vector<TiledResult> results = runShared(*cloud, ranks, writers);
-    ASSERT_TRUE(writers[0].committed);
-    ASSERT_EQ(writers[0].rows.size(), alone.rows.size());
-    EXPECT_EQ(
-      std::memcmp(writers[0].rows.data(), alone.rows.data(), alone.rows.size() * sizeof(FrameRow)),
-      0);
-    EXPECT_EQ(writers[0].ribbons, alone.ribbons);
+    expectTheSameWrites(writers[0], alone);
     EXPECT_EQ(writers[0].promised_ribbons, alone.promised_ribbons);
     const TiledResult& r0 = results[0];
     EXPECT_EQ(r0.v.ribbons, one.v.ribbons);
@@ -647,12 +652,7 @@ TEST(TiledRibbons, EachProcessReadsItsOwnRowsAndAllGetOneProcesssBytes)
   MemoryWriter alone;
   const TiledResult one = computeTiledRibbons(one_source, params(sizes[0]), alone);
   EXPECT_GT(one.tiles, 3u);
-  ASSERT_TRUE(writers[0].committed);
-  ASSERT_EQ(writers[0].rows.size(), alone.rows.size());
-  EXPECT_EQ(
-    std::memcmp(writers[0].rows.data(), alone.rows.data(), alone.rows.size() * sizeof(FrameRow)),
-    0);
-  EXPECT_EQ(writers[0].ribbons, alone.ribbons);
+  expectTheSameWrites(writers[0], alone);
 }
 
 TEST(TiledRibbons, RowsOfRanksFollowEachOtherAndCoverTheSource)
