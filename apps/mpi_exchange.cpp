@@ -9,6 +9,7 @@
 #include <cstring>
 
 #include <mpi.h>
+#include <sched.h>
 
 #include "app_common.h"
 
@@ -118,6 +119,22 @@ MpiExchange::gatherOnFirst(const std::vector<char>& mine)
     std::memcpy(all.data(), mine.data(), n);
   exchange_seconds_ += std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
   return all;
+}
+
+int
+MpiExchange::threadsOfMachine(int mine) const
+{
+  MPI_Comm machine;
+  MPI_Comm_split_type(MPI_COMM_WORLD, MPI_COMM_TYPE_SHARED, rank_, MPI_INFO_NULL, &machine);
+  int sum = mine;
+  MPI_Allreduce(&mine, &sum, 1, MPI_INT, MPI_SUM, machine);
+  MPI_Comm_free(&machine);
+  // Bound to fewer processors (mpirun's --bind-to core), more threads would only share them.
+  cpu_set_t allowed;
+  CPU_ZERO(&allowed);
+  const int cpus =
+    ::sched_getaffinity(0, sizeof allowed, &allowed) == 0 ? CPU_COUNT(&allowed) : mine;
+  return std::max(mine, std::min(sum, cpus));
 }
 
 std::vector<RankReport>

@@ -22,6 +22,11 @@ public:
   double exchangeSeconds() const { return exchange_seconds_; }
   /** Every rank's `mine`, in rank order, on rank 0; empty on the others (collective). */
   std::vector<RankReport> gather(const RankReport& mine) const;
+  /**
+   * The threads of the ranks on this rank's machine, `mine` each, added, at most the processors
+   * this process may run on and at least `mine` (collective).
+   */
+  int threadsOfMachine(int mine) const;
 
 private:
   /** The fault the tests ask for (PCL_RIBBONS_MPI_TEST_FAIL_RANK, _KILL_RANK), in round two. */

@@ -64,6 +64,8 @@ main(int argc, char** argv)
   }
   if (q.tile_size < 0.0)
     q.tile_size = 0.0; // tiles are the point of this tool: sized from --memory
+  q.tail_threads =
+    exchange.threadsOfMachine(pcl_ribbons::resolveThreadCount(q.shared.pipeline.threads));
   if (exchange.rank() != 0)
     q.quiet = true;
   const int code = runTool(name.c_str(), [&] {

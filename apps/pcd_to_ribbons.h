@@ -41,6 +41,17 @@ struct Request
   /** pcd_to_ribbons_mpi: the tiles shared among processes; only rank 0 writes. */
   pcl_ribbons::TileExchange* exchange = nullptr;
   bool writes() const { return !exchange || exchange->rank() == 0; }
+  /**
+   * pcd_to_ribbons_mpi: the threads rank 0 takes once the others are done (TiledParams::
+   * tail_threads), those of the ranks on its machine; 0: --threads.
+   */
+  int tail_threads = 0;
+  /** The threads of what follows the linking in the process that writes. */
+  pcl_ribbons::thread_count writingThreads() const
+  {
+    return tail_threads > 0 ? static_cast<pcl_ribbons::thread_count>(tail_threads)
+                            : shared.pipeline.threads;
+  }
 };
 
 /** What a run made, for the report. */

@@ -253,6 +253,7 @@ tiledParams(const Request& q,
   }
   p.tile_size = tile;
   p.exchange = q.exchange;
+  p.tail_threads = q.tail_threads;
   p.remove_outliers = po.remove_outliers;
   p.outlier_k = po.k; // one piece's rule takes -k, with --radius too
   return p;
@@ -382,7 +383,7 @@ pictureOptions(const Request& q,
   o.lines = q.shared.lines;
   o.want_u = p.want_u;
   o.want_v = p.want_v;
-  o.threads = q.shared.pipeline.threads;
+  o.threads = q.writingThreads();
   o.work_dir = p.work_dir;
   // A quarter of the memory budget for a batch of ribbons (its graph, strokes and their render).
   o.batch_points = static_cast<std::size_t>(
@@ -437,7 +438,7 @@ computeAndWrite(const Request& q,
     }
     if (lod > 0) // a batch of ribbons as large as the picture's
       writer.lod = std::make_unique<TiledLevelOfDetail>(
-        lod, q.shared.pipeline.threads, p.work_dir, picture.batch_points, writer.out);
+        lod, q.writingThreads(), p.work_dir, picture.batch_points, writer.out);
     const pcl_ribbons::TiledResult r = computeTiled(source, p, writer, q.input);
     if (writer.out.png) {
       drawn = writer.out.png->camera();
@@ -557,10 +558,11 @@ rankReports(const Request& q,
 
 /**
  * The stats' "mpi": per rank what it read and sent, its share of the run in the exchange (idle:
- * waiting for the other ranks, or sending) and its stages' seconds, exchanges included.
+ * waiting for the other ranks, or sending) and its stages' seconds, exchanges included; and the
+ * threads rank 0 took once the others were done.
  */
 nlohmann::ordered_json
-mpiJson(const std::vector<RankReport>& ranks, std::uint64_t points)
+mpiJson(const std::vector<RankReport>& ranks, std::uint64_t points, int writing_threads)
 {
   nlohmann::ordered_json per_rank = nlohmann::ordered_json::array();
   for (std::size_t r = 0; r < ranks.size(); ++r) {
@@ -577,7 +579,9 @@ mpiJson(const std::vector<RankReport>& ranks, std::uint64_t points)
                              { "linking", k.linking_seconds },
                              { "writing", k.writing_seconds } } } });
   }
-  return { { "ranks", ranks.size() }, { "per_rank", per_rank } };
+  return { { "ranks", ranks.size() },
+           { "writing_threads", writing_threads },
+           { "per_rank", per_rank } };
 }
 
 /** The largest side of the box of `source`'s finite points (0 for none): one more pass. */
@@ -660,7 +664,8 @@ runTiled(const Request& q, OutputFiles& files)
     if (drawn)
       j["camera"] = cameraJson(*drawn, source.origin(), q, m);
     if (!ranks.empty())
-      j["mpi"] = mpiJson(ranks, r.points);
+      j["mpi"] = mpiJson(
+        ranks, r.points, static_cast<int>(pcl_ribbons::resolveThreadCount(q.writingThreads())));
     j["timings_s"] = timingsJson(m.t, seconds(t0), seconds(t_start));
     pcl_ribbons::writeFileAtomically(files.temporaryFor(q.out.stats), j.dump(2) + "\n");
   }

@@ -1,8 +1,9 @@
 #!/usr/bin/env bash
 # pcd_to_ribbons_mpi on one, two and three ranks against pcd_to_ribbons, same tiles: the same
 # bytes, with the v-ribbons linked on rank 1 where there are two ranks or more (the stats' mpi
-# block gives each rank's linking seconds), each rank reading its share of the rows; and the same
-# of a binary_compressed PCD and of a binary PLY. Arguments: the two tools, make_clouds, a scratch
+# block gives each rank's linking seconds), each rank reading its share of the rows, and rank 0
+# writing on the threads of the ranks on its machine once they are done; and the same of a
+# binary_compressed PCD and of a binary PLY. Arguments: the two tools, make_clouds, a scratch
 # directory (mpi_test_setup.sh makes the run's work directory in it and the cloud), the
 # compressed PCD.
 set -euo pipefail
@@ -14,6 +15,19 @@ for ranks in 1 2 3; do
     -o "mpi$ranks.ply" --stats "mpi$ranks.json" -q
   cmp one.ply "mpi$ranks.ply" || { echo "$ranks ranks wrote other bytes" >&2; exit 1; }
 done
+# Two ranks of one thread, not bound to a core: once rank 1 is done, rank 0 writes on both ranks'
+# threads (as many as the machine has), and the bytes stay one process's.
+mpirun --allow-run-as-root --oversubscribe -np 2 --bind-to none "$mpi_tool" cloud.pcd \
+  --tile-size 0.04 --threads 1 -o tail.ply --stats tail.json -q
+cmp one.ply tail.ply || { echo "rank 0 on its machine's threads wrote other bytes" >&2; exit 1; }
+/usr/bin/env python3 - "$(nproc)" <<'PY' || { echo "rank 0 did not take the machine's threads" >&2; exit 1; }
+import json, sys
+got = json.load(open("tail.json"))["mpi"]["writing_threads"]
+want = min(2, int(sys.argv[1]))
+if got != want:
+    print("writing_threads", got, "where", want, "were expected", file=sys.stderr)
+    sys.exit(1)
+PY
 # With two ranks or more, rank 1 links (the v-ribbons) and sends what it linked to rank 0.
 /usr/bin/env python3 - <<'PY' || { echo "rank 1 did not link the v-ribbons" >&2; exit 1; }
 import json, sys

@@ -268,6 +268,14 @@ struct TiledParams
   std::string work_dir = "/tmp";
   /** Null: every tile in this process. Else the tiles are shared (TileExchange). */
   TileExchange* exchange = nullptr;
+  /**
+   * Threads for what the writing process does once the others are done (with an exchange: after
+   * the tiles, or after the v-ribbons came where rank 1 links them): the linking where it is
+   * this process's alone, the crossing, the rows and the writer's calls. 0: the estimation's.
+   * pcd_to_ribbons_mpi gives rank 0 the threads of the ranks on its machine, idle by then
+   * (docs/design.md, "MPI"). The result is the same for any count.
+   */
+  int tail_threads = 0;
   /** Called now and then with a stage's name and how far it is (0..1). */
   std::function<void(const std::string& stage, double done)> progress;
   /**

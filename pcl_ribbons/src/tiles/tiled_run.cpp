@@ -219,9 +219,16 @@ TiledRun::linkWhole()
   report_("linking ribbons", 0.0);
   result_.has_u = params_.want_u;
   result_.has_v = params_.want_v;
+  // Once the other processes are done, what is left here may take their threads.
+  const auto takeTailThreads = [&] {
+    if (params_.tail_threads > 0)
+      threads_ = detail::resolveThreadCount(static_cast<thread_count>(params_.tail_threads));
+  };
   if (!linksVElsewhere()) {
-    if (keeps_output_)
+    if (keeps_output_) {
+      takeTailThreads(); // the others link nothing
       linkSets(params_.want_u, params_.want_v);
+    }
   }
   else {
     const int rank = params_.exchange->rank();
@@ -233,6 +240,7 @@ TiledRun::linkWhole()
     result_.seconds_linking = seconds(t0_);
     return;
   }
+  takeTailThreads();
   if (params_.want_u && params_.want_v)
     result_.uv_abs_cos = meanUVAbsCos(u_, v_, whole_, static_cast<thread_count>(threads_));
   result_.estimation.float_step = floatStepOverSpacing(whole_);
