@@ -24,8 +24,8 @@ MpiExchange::MpiExchange()
 void
 MpiExchange::failWhereTold()
 {
-  // For the tests: a rank that fails (or is killed, as by the out-of-memory killer) after its
-  // first round, while the others wait for it.
+  // For the tests: a rank that fails (or is killed, as by the out-of-memory killer) at its
+  // second exchange, with its scratch files made, while the others wait for it.
   static const char* fail = std::getenv("PCL_RIBBONS_MPI_TEST_FAIL_RANK");
   static const char* kill = std::getenv("PCL_RIBBONS_MPI_TEST_KILL_RANK");
   if ((fail && std::atoi(fail) == rank_) || (kill && std::atoi(kill) == rank_)) {
@@ -33,7 +33,7 @@ MpiExchange::failWhereTold()
       std::raise(SIGKILL);
     if (rounds_ == 2)
       throw Failure(internal,
-                    "this rank was told to fail in its second round "
+                    "this rank was told to fail at its second exchange "
                     "(PCL_RIBBONS_MPI_TEST_FAIL_RANK).");
   }
 }
@@ -135,6 +135,13 @@ MpiExchange::threadsOfMachine(int mine) const
   const int cpus =
     ::sched_getaffinity(0, sizeof allowed, &allowed) == 0 ? CPU_COUNT(&allowed) : mine;
   return std::max(mine, std::min(sum, cpus));
+}
+
+double
+MpiExchange::fromFirst(double value) const
+{
+  MPI_Bcast(&value, 1, MPI_DOUBLE, 0, MPI_COMM_WORLD);
+  return value;
 }
 
 std::vector<RankReport>

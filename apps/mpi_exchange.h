@@ -27,9 +27,14 @@ public:
    * this process may run on and at least `mine` (collective).
    */
   int threadsOfMachine(int mine) const;
+  /** Rank 0's `value` on every rank (collective). */
+  double fromFirst(double value) const;
 
 private:
-  /** The fault the tests ask for (PCL_RIBBONS_MPI_TEST_FAIL_RANK, _KILL_RANK), in round two. */
+  /**
+   * The fault the tests ask for (PCL_RIBBONS_MPI_TEST_FAIL_RANK, _KILL_RANK), at the rank's second
+   * exchange (with the tests' --tile-size: the ranks' tiles, its bins on disk).
+   */
   void failWhereTold();
 
   int rank_ = 0, size_ = 1;

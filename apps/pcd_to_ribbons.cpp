@@ -66,6 +66,8 @@ main(int argc, char** argv)
     q.tile_size = 0.0; // tiles are the point of this tool: sized from --memory
   q.tail_threads =
     exchange.threadsOfMachine(pcl_ribbons::resolveThreadCount(q.shared.pipeline.threads));
+  // One memory budget for all (rank 0's), so that all choose the same tiles.
+  q.memory_gb = exchange.fromFirst(memoryBudget(q)) / 1e9;
   if (exchange.rank() != 0)
     q.quiet = true;
   const int code = runTool(name.c_str(), [&] {

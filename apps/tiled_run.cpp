@@ -619,7 +619,7 @@ runTiled(const Request& q, OutputFiles& files)
   InputSource source(*file_source, q.input);
   if (po.field == "input" && !source.hasDirections())
     throw noDirectionField(q.input);
-  if (po.radius > 0.0)
+  if (po.radius > 0.0 && q.writes()) // rank 0's refusal stops every rank (MPI_Abort)
     checkRadius(source, po.radius);
   pcl_ribbons::SourceBounds bounds; // the automatic size's first pass, the tiled run's too
   pcl_ribbons::TiledParams p = tiledParams(q, source, bounds, progress, m.t);

@@ -18,6 +18,7 @@
 
 #include "estimation/stages.h"
 #include "estimation/grid_knn.h"
+#include "estimation/radix_sort.h"
 #include <pcl_ribbons/ribbon_estimation.h>
 
 #include "normal_errors.h"
@@ -129,6 +130,35 @@ seedStartingAt(std::size_t n, const std::function<bool(pcl_ribbons::index_t)>& w
 }
 
 } // namespace
+
+TEST(RadixSort, OrdersAsAStableSortByKeyDoes)
+{
+  // The widths the library sorts with: tiles' Morton keys (63 bits, 11 a pass), the spatial
+  // order's (30, 10) and the grid's cells (here 48, 11); many equal keys, and keys whose high
+  // digits are all alike (those passes are skipped).
+  std::mt19937_64 rng(5);
+  const std::pair<int, int> widths[] = { { 63, 11 }, { 30, 10 }, { 48, 11 }, { 12, 11 } };
+  for (const auto& [bits, digit] : widths)
+    for (const std::size_t n : { std::size_t{ 0 }, std::size_t{ 1 }, std::size_t{ 5000 } }) {
+      std::vector<std::uint64_t> key(n);
+      std::vector<std::uint32_t> value(n);
+      for (std::size_t i = 0; i < n; ++i) {
+        // A quarter of the keys from 64 values (runs of equals), the rest anywhere below 2^bits.
+        const std::uint64_t k = rng() & ((std::uint64_t{ 1 } << bits) - 1);
+        key[i] = i % 4 == 0 ? (k & 63) : k;
+        value[i] = static_cast<std::uint32_t>(i);
+      }
+      std::vector<std::uint32_t> want(value);
+      std::stable_sort(want.begin(), want.end(), [&](std::uint32_t a, std::uint32_t b) {
+        return key[a] < key[b];
+      });
+      std::vector<std::uint64_t> sorted_key(key);
+      pcl_ribbons::detail::stableRadixSort(sorted_key, value, bits, digit, 2);
+      EXPECT_EQ(value, want) << bits << " bits, " << n << " keys";
+      for (std::size_t i = 0; i < n; ++i)
+        ASSERT_EQ(sorted_key[i], key[want[i]]);
+    }
+}
 
 TEST(RibbonEstimation, AnisotropicGridLinksRowsAndColumns)
 {

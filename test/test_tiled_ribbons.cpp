@@ -484,12 +484,15 @@ onRanks(int ranks, F&& f)
 
 /**
  * computeTiledRibbons on `ranks` threads that share the tiles as processes would (ThreadExchange),
- * seed 3, one thread each: each rank's result, its writes in `writers`.
+ * seed 3, one thread each (or `threads[r]` for rank r, and `tail` threads for rank 0 once the
+ * others are done): each rank's result, its writes in `writers`.
  */
 std::vector<TiledResult>
 runShared(const pcl::PointCloud<pcl::PointXYZ>& cloud,
           int ranks,
-          std::vector<MemoryWriter>& writers)
+          std::vector<MemoryWriter>& writers,
+          const std::vector<int>& threads = {},
+          int tail = 0)
 {
   pcl::PCLPointCloud2 c2;
   pcl::toPCLPointCloud2(cloud, c2);
@@ -500,11 +503,26 @@ runShared(const pcl::PointCloud<pcl::PointXYZ>& cloud,
     TiledParams p;
     p.tile_size = tile;
     p.estimation.links.seed = p.linker.seed = 3;
-    p.estimation.threads = 1;
+    p.estimation.threads = threads.empty() ? 1 : static_cast<thread_count>(threads[r]);
+    p.tail_threads = r == 0 ? tail : 0;
     p.exchange = &rank;
     results[r] = computeTiledRibbons(source, p, writers[r]);
   });
   return results;
+}
+
+TEST(TiledRibbons, RanksOfDifferentThreadCountsGiveOneProcesssBytes)
+{
+  // Each rank's batch of tiles to gather would follow its threads (one exchange a batch): the
+  // ranks take the least. Rank 0 then writes on more threads than it estimated with.
+  const auto cloud = quality_clouds::randomResampling(
+    std::string(PCL_RIBBONS_TEST_DATA) + "/bun_zipper.ply", 60000, 6);
+  MemoryWriter alone;
+  runTiled(*cloud, tile, 3, 1, alone);
+  std::vector<MemoryWriter> writers;
+  const std::vector<TiledResult> results = runShared(*cloud, 3, writers, { 1, 3, 2 }, 4);
+  EXPECT_GE(results[0].tiles, 8u);
+  expectTheSameWrites(writers[0], alone);
 }
 
 TEST(TiledRibbons, TilesSharedAmongThreeProcessesGiveTheSameResult)

@@ -33,9 +33,9 @@
 namespace pcl_ribbons {
 
 /**
- * \brief Where the points come from: read twice from the start (once for the bounds, once to
- * bin them), a block at a time; processes sharing the tiles (TileExchange) each read their own
- * rows (seek).
+ * \brief Where the points come from: read in passes (the bounds, the bins; the tile size's and
+ * the outliers' where asked for), a block at a time, from the start (rewind) or, where processes
+ * share the tiles (TileExchange), each from its own first row (seek).
  */
 class PCL_RIBBONS_EXPORT PointSource
 {
@@ -403,8 +403,8 @@ constexpr std::uint64_t min_tiles_points = 10000;
 
 /**
  * \brief The tiles automaticTileSize should make at least for `ranks` processes sharing them:
- * 32 ranks^2 (1 for one process), so that each round holds several tiles a rank; chosen as
- * measured: docs/tuning.md.
+ * 32 ranks^2 (1 for one process), so that each round holds several tiles a rank, at most 16384
+ * (a quarter of the tiles a run may have); chosen as measured: docs/tuning.md.
  */
 PCL_RIBBONS_EXPORT std::size_t minTilesForRanks(int ranks);
 

@@ -18,6 +18,8 @@
 #include <pcl_ribbons/errors.h>
 #include <pcl_ribbons/ribbon_io.h>
 
+#include <sys/types.h>
+
 #include "scratch_file.h"
 
 namespace pcl_ribbons {
@@ -196,7 +198,8 @@ PointSource::seek(std::uint64_t row)
   rewind();
   std::vector<float> xyz(3 * 4096);
   for (std::uint64_t left = row; left > 0;) {
-    const std::size_t n = read(xyz.data(), static_cast<std::size_t>(std::min<std::uint64_t>(left, 4096)));
+    const std::size_t n =
+      read(xyz.data(), static_cast<std::size_t>(std::min<std::uint64_t>(left, 4096)));
     if (n == 0)
       return;
     left -= n;
@@ -607,7 +610,7 @@ FilePointSource::seek(std::uint64_t row)
   Impl& m = *impl_;
   m.next = std::min(row, m.rows);
   if (!m.compressed &&
-      std::fseek(m.file, static_cast<long>(m.data_start + m.next * m.point_bytes), SEEK_SET) != 0)
+      ::fseeko(m.file, static_cast<off_t>(m.data_start + m.next * m.point_bytes), SEEK_SET) != 0)
     throw RibbonFileError("cannot read " + m.path + ": " + std::strerror(errno) + ".");
 }
 

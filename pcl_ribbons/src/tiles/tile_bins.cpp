@@ -25,6 +25,13 @@ namespace {
 /** Tiles a run may have: 2 KB each for its sub-cells. */
 constexpr std::size_t max_tiles = std::size_t{ 1 } << 16;
 
+[[noreturn]] void
+throwTooManyTiles(double tile_size)
+{
+  detail::throwInvalidInput("computeTiledRibbons: a tile size of " + number(tile_size) +
+                            " puts points into more than 65536 tiles; choose larger tiles.");
+}
+
 /**
  * The nodes of a cloud that is one tile, as RibbonEstimation orders them (detail::spatialOrder
  * over the records, in row order): positions, their rows, and the (node, row) of each later row
@@ -133,9 +140,7 @@ TiledRun::binPoints()
       auto [it, fresh] = slot_of_.emplace(key, slot_key_.size());
       if (fresh) {
         if (slot_key_.size() == max_tiles)
-          detail::throwInvalidInput(
-            "computeTiledRibbons: a tile size of " + number(params_.tile_size) +
-            " puts points into more than 65536 tiles; choose larger tiles.");
+          throwTooManyTiles(params_.tile_size);
         bins_->addKey();
         if (vectors)
           vector_bins_->addKey();
@@ -180,8 +185,7 @@ TiledRun::everyonesTiles()
   for (const auto& [key, count] : gathered(mine, params_.exchange))
     count_of[key] += count;
   if (count_of.size() > max_tiles)
-    detail::throwInvalidInput("computeTiledRibbons: a tile size of " + number(params_.tile_size) +
-                              " puts points into more than 65536 tiles; choose larger tiles.");
+    throwTooManyTiles(params_.tile_size);
   slot_key_.clear();
   slot_count_.clear();
   for (const auto& [key, count] : count_of) {
@@ -266,9 +270,14 @@ TiledRun::makeNodes()
   // Tiles a few at a time, each read and sorted on its own thread, then placed in tile order. A
   // batch holds at most eight tiles' records and keys (about 60 bytes a point), less than one
   // tile's estimation takes with its halo (about 500).
-  const std::size_t batch = one_tile_ ? 1 : static_cast<std::size_t>(std::clamp(threads_, 1, 8));
-  std::vector<OrderedTile> ordered(batch);
+  std::size_t batch = one_tile_ ? 1 : static_cast<std::size_t>(std::clamp(threads_, 1, 8));
   const bool shared = params_.exchange && params_.exchange->size() > 1;
+  if (shared) { // a batch is one exchange: every process takes the least of theirs
+    const std::vector<std::uint64_t> all =
+      gathered(std::vector<std::uint64_t>{ batch }, params_.exchange);
+    batch = static_cast<std::size_t>(*std::min_element(all.begin(), all.end()));
+  }
+  std::vector<OrderedTile> ordered(batch);
   for (std::size_t b0 = 0; b0 < tiles_.size(); b0 += batch) {
     const std::size_t b1 = std::min(tiles_.size(), b0 + batch);
     if (shared)
@@ -368,9 +377,8 @@ TiledRun::gatherBatch(std::size_t b0, std::size_t b1, std::vector<OrderedTile>& 
     detail::copyBytes(mine.data() + at, &n, sizeof n);
     detail::copyBytes(mine.data() + at + sizeof n, recs.data(), n * sizeof(BinRecord));
     if (vectors)
-      detail::copyBytes(mine.data() + at + sizeof n + n * sizeof(BinRecord),
-                        vecs.data(),
-                        n * sizeof(VectorRecord));
+      detail::copyBytes(
+        mine.data() + at + sizeof n + n * sizeof(BinRecord), vecs.data(), n * sizeof(VectorRecord));
   }
   mine = params_.exchange->allGather(mine); // every process's, in rank order
   for (std::size_t t = b0; t < b1; ++t) {

@@ -2,6 +2,7 @@
 #include <pcl_ribbons/tiled_ribbons.h>
 
 #include <algorithm>
+#include <array>
 #include <cmath>
 #include <limits>
 #include <vector>
@@ -90,7 +91,8 @@ automaticTileSize(PointSource& source, double memory_bytes, SourceBounds& bounds
 std::size_t
 minTilesForRanks(int ranks)
 {
-  return ranks > 1 ? 32 * std::size_t(ranks) * std::size_t(ranks) : 1;
+  // At most a quarter of the 65536 tiles a run may have (from 23 ranks on).
+  return ranks > 1 ? std::min<std::size_t>(32 * std::size_t(ranks) * std::size_t(ranks), 16384) : 1;
 }
 
 double
