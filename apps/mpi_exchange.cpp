@@ -7,6 +7,7 @@
 #include <cstdint>
 #include <cstdlib>
 #include <cstring>
+#include <string>
 
 #include <mpi.h>
 #include <sched.h>
@@ -21,21 +22,38 @@ MpiExchange::MpiExchange()
   MPI_Comm_size(MPI_COMM_WORLD, &size_);
 }
 
+namespace {
+
+/**
+ * The exchange at which a test's variable ("R" or "R:N": rank R, at its N-th exchange, the second
+ * without N) tells this rank to fail; 0: never.
+ */
+std::uint64_t
+toldAt(const char* variable, int rank)
+{
+  const char* told = std::getenv(variable);
+  if (!told || std::atoi(told) != rank)
+    return 0;
+  const char* at = std::strchr(told, ':');
+  return at ? std::strtoull(at + 1, nullptr, 10) : 2;
+}
+
+} // namespace
+
 void
 MpiExchange::failWhereTold()
 {
-  // For the tests: a rank that fails (or is killed, as by the out-of-memory killer) at its
-  // second exchange, with its scratch files made, while the others wait for it.
-  static const char* fail = std::getenv("PCL_RIBBONS_MPI_TEST_FAIL_RANK");
-  static const char* kill = std::getenv("PCL_RIBBONS_MPI_TEST_KILL_RANK");
-  if ((fail && std::atoi(fail) == rank_) || (kill && std::atoi(kill) == rank_)) {
-    if (++rounds_ == 2 && kill && std::atoi(kill) == rank_)
-      std::raise(SIGKILL);
-    if (rounds_ == 2)
-      throw Failure(internal,
-                    "this rank was told to fail at its second exchange "
-                    "(PCL_RIBBONS_MPI_TEST_FAIL_RANK).");
-  }
+  // For the tests: a rank that fails (or is killed, as by the out-of-memory killer) at the
+  // exchange it is told, while the others wait for it.
+  static const std::uint64_t fail_at = toldAt("PCL_RIBBONS_MPI_TEST_FAIL_RANK", rank_);
+  static const std::uint64_t kill_at = toldAt("PCL_RIBBONS_MPI_TEST_KILL_RANK", rank_);
+  ++exchanges_;
+  if (exchanges_ == kill_at)
+    std::raise(SIGKILL);
+  if (exchanges_ == fail_at)
+    throw Failure(internal,
+                  "this rank was told to fail at its exchange " + std::to_string(fail_at) +
+                    " (PCL_RIBBONS_MPI_TEST_FAIL_RANK).");
 }
 
 std::vector<char>
@@ -147,10 +165,10 @@ MpiExchange::fromFirst(double value) const
 std::vector<RankReport>
 MpiExchange::gather(const RankReport& mine) const
 {
-  constexpr int fields = 8;
+  constexpr int fields = 9;
   const double values[fields] = { mine.bytes_read,      mine.bytes_sent,      mine.exchange_seconds,
                                   mine.seconds,         mine.binning_seconds, mine.tiles_seconds,
-                                  mine.linking_seconds, mine.writing_seconds };
+                                  mine.linking_seconds, mine.writing_seconds, mine.exchanges };
   std::vector<double> all(rank_ == 0 ? fields * static_cast<std::size_t>(size_) : 0);
   MPI_Gather(values, fields, MPI_DOUBLE, all.data(), fields, MPI_DOUBLE, 0, MPI_COMM_WORLD);
   std::vector<RankReport> reports;
@@ -162,7 +180,8 @@ MpiExchange::gather(const RankReport& mine) const
                         all[at + 4],
                         all[at + 5],
                         all[at + 6],
-                        all[at + 7] });
+                        all[at + 7],
+                        all[at + 8] });
   return reports;
 }
 

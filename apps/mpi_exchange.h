@@ -20,6 +20,8 @@ public:
   std::vector<char> gatherOnFirst(const std::vector<char>& mine) override;
   std::uint64_t bytesSent() const { return sent_; }
   double exchangeSeconds() const { return exchange_seconds_; }
+  /** allGather and gatherOnFirst calls so far. */
+  std::uint64_t exchanges() const { return exchanges_; }
   /** Every rank's `mine`, in rank order, on rank 0; empty on the others (collective). */
   std::vector<RankReport> gather(const RankReport& mine) const;
   /**
@@ -32,13 +34,13 @@ public:
 
 private:
   /**
-   * The fault the tests ask for (PCL_RIBBONS_MPI_TEST_FAIL_RANK, _KILL_RANK), at the rank's second
-   * exchange (with the tests' --tile-size: the ranks' tiles, its bins on disk).
+   * Counts the exchanges, and makes the fault the tests ask for (PCL_RIBBONS_MPI_TEST_FAIL_RANK,
+   * _KILL_RANK: "R" for rank R at its second exchange, "R:N" at its N-th).
    */
   void failWhereTold();
 
   int rank_ = 0, size_ = 1;
-  int rounds_ = 0;
+  std::uint64_t exchanges_ = 0;
   std::uint64_t sent_ = 0;
   double exchange_seconds_ = 0;
 };

@@ -94,6 +94,7 @@ struct RankReport
   double seconds = 0;          ///< the whole run
   /** The tiled run's stages on this rank (TiledResult's seconds), exchanges included. */
   double binning_seconds = 0, tiles_seconds = 0, linking_seconds = 0, writing_seconds = 0;
+  double exchanges = 0; ///< collective calls (the tests' faults are told one)
 };
 
 int parse(int argc, char** argv, Request& q, OutputFiles& files);

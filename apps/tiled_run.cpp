@@ -546,7 +546,8 @@ rankReports(const Request& q,
                          r.seconds_binning,
                          r.seconds_estimation,
                          r.seconds_linking,
-                         r.seconds_writing });
+                         r.seconds_writing,
+                         double(mpi->exchanges()) });
 #else
   (void)q;
   (void)bytes_read;
@@ -573,6 +574,7 @@ mpiJson(const std::vector<RankReport>& ranks, std::uint64_t points, int writing_
                          { "bytes_sent_a_point", points ? k.bytes_sent / double(points) : 0.0 },
                          { "seconds", k.seconds },
                          { "exchange_share", k.seconds > 0 ? k.exchange_seconds / k.seconds : 0.0 },
+                         { "exchanges", k.exchanges },
                          { "timings_s",
                            { { "binning", k.binning_seconds },
                              { "tiles", k.tiles_seconds },

@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # pcd_to_ribbons_mpi on two ranks against pcd_to_ribbons, same tiles: the same bytes, with
-# --remove-outliers too; a rank that fails half-way, or is killed, leaves no output and nothing
-# in the temporary directory, and says so. Arguments: the two tools, make_clouds, a scratch
+# --remove-outliers too; a rank that fails while it bins, or is killed in the last round, leaves
+# no output and nothing in the temporary directory, and says so. Arguments: the two tools, make_clouds, a scratch
 # directory (mpi_test_setup.sh makes the run's work directory in it and the cloud).
 set -euo pipefail
 source "$(dirname "$0")/mpi_test_setup.sh"
@@ -32,11 +32,14 @@ if [ "$code" -eq 0 ]; then echo "a dying rank did not fail the run" >&2; exit 1;
 if ls dead.ply .dead.ply.* >/dev/null 2>&1; then echo "a dying rank left a file" >&2; exit 1; fi
 grep -q "rank 1" err.txt || { echo "no error names the rank:" >&2; cat err.txt >&2; exit 1; }
 
-# A rank killed half-way (SIGKILL, as the out-of-memory killer does): mpirun ends the others; no
+# A rank killed half-way (SIGKILL, as the out-of-memory killer does), at its exchange before the
+# last (the last round's; the fault above came while it binned): mpirun ends the others; no
 # output, nothing left in --temp-dir, and the error names the rank and the signal.
+late=$(/usr/bin/env python3 -c "import json; print(int(json.load(open('mpi.json'))['mpi']['per_rank'][1]['exchanges']) - 1)")
+if [ "$late" -lt 4 ]; then echo "rank 1 made only $((late + 1)) exchanges" >&2; exit 1; fi
 mkdir tmp
 set +e
-PCL_RIBBONS_MPI_TEST_KILL_RANK=1 "${mpirun[@]}" "$mpi_tool" cloud.pcd --tile-size 0.04 \
+PCL_RIBBONS_MPI_TEST_KILL_RANK=1:$late "${mpirun[@]}" "$mpi_tool" cloud.pcd --tile-size 0.04 \
   -o killed.ply --frames killed.pcd --stats killed.json --svg killed.svg --temp-dir tmp -q \
   2>err.txt
 code=$?
