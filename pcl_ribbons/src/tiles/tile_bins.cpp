@@ -22,9 +22,6 @@ namespace tiles {
 
 namespace {
 
-/** Tiles a run may have: 2 KB each for its sub-cells. */
-constexpr std::size_t max_tiles = std::size_t{ 1 } << 16;
-
 [[noreturn]] void
 throwTooManyTiles(double tile_size)
 {

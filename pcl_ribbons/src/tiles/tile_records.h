@@ -293,6 +293,9 @@ struct Reporter
   }
 };
 
+/** Tiles a run may have: 2 KB each for its sub-cells. */
+constexpr std::size_t max_tiles = std::size_t{ 1 } << 16;
+
 /** Every process's `mine`, in rank order (this process's alone without an exchange). */
 template<typename T>
 std::vector<T>

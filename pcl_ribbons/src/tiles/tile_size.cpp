@@ -91,8 +91,9 @@ automaticTileSize(PointSource& source, double memory_bytes, SourceBounds& bounds
 std::size_t
 minTilesForRanks(int ranks)
 {
-  // At most a quarter of the 65536 tiles a run may have (from 23 ranks on).
-  return ranks > 1 ? std::min<std::size_t>(32 * std::size_t(ranks) * std::size_t(ranks), 16384) : 1;
+  // At most a quarter of the tiles a run may have (from 23 ranks on).
+  return ranks > 1 ? std::min(32 * std::size_t(ranks) * std::size_t(ranks), tiles::max_tiles / 4)
+                   : 1;
 }
 
 double
