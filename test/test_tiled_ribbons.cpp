@@ -1,4 +1,5 @@
 // The tiled pipeline (tiled_ribbons.h, docs/design.md "Tiles") against one piece.
+#include <array>
 #include <cmath>
 #include <csignal>
 #include <filesystem>
@@ -794,6 +795,43 @@ TEST(TiledRibbons, AutomaticTilesForRanksAreEnoughToShareOut)
   const double memory = 120.0 * static_cast<double>(cloud->size()) + 40.0 * 60000;
   EXPECT_EQ(automaticTileSize(tight, memory, bounds, 2),
             automaticTileSize(tight_one, memory, bounds));
+}
+
+TEST(TiledRibbons, AutomaticTilesHoldNoMoreThanTheFastestSizeWhateverTheMemory)
+{
+  // 2.5M points spread evenly over a square, and memory for tiles of 2.4M: the memory alone
+  // gives four tiles, the fullest of 2.38M points (125 of the 128 histogram cells a side); no
+  // tile may hold more than max_automatic_tile_points. Where the whole cloud fits, one tile.
+  constexpr std::size_t n = 2500000;
+  pcl::PointCloud<pcl::PointXYZ> cloud;
+  cloud.resize(n);
+  std::uint64_t state = 12345;
+  const auto uniform = [&state] {
+    state = state * 6364136223846793005ULL + 1442695040888963407ULL;
+    return static_cast<float>(state >> 40) / float(1 << 24);
+  };
+  for (pcl::PointXYZ& p : cloud) {
+    p.x = uniform();
+    p.y = uniform();
+    p.z = 1e-3f * uniform();
+  }
+  pcl::PCLPointCloud2 c2;
+  pcl::toPCLPointCloud2(cloud, c2);
+  CloudPointSource source(c2), fits(c2);
+  SourceBounds bounds;
+  const double memory = 40.0 * n + 650.0 * 2.4e6;
+  const double size = automaticTileSize(source, memory, bounds);
+  ASSERT_GT(size, 0.0);
+  std::map<std::array<std::int64_t, 2>, std::uint64_t> in_tile;
+  for (const pcl::PointXYZ& p : cloud)
+    ++in_tile[{ static_cast<std::int64_t>(std::floor((p.x - bounds.lo.x()) / size)),
+                static_cast<std::int64_t>(std::floor((p.y - bounds.lo.y()) / size)) }];
+  std::uint64_t fullest = 0;
+  for (const auto& [tile, count] : in_tile)
+    fullest = std::max(fullest, count);
+  EXPECT_LE(fullest, max_automatic_tile_points);
+  EXPECT_GT(fullest, max_automatic_tile_points / 8); // not needlessly small
+  EXPECT_GE(automaticTileSize(fits, 1e12, bounds), (bounds.hi - bounds.lo).maxCoeff());
 }
 
 /** 300,000 points on bun_zipper's faces. */

@@ -363,11 +363,12 @@ PCL_RIBBONS_EXPORT TiledResult computeTiledRibbons(PointSource& source,
                                                    TiledRibbonWriter& writer);
 
 /**
- * \brief A tile size for `source` such that the tiles fit `memory_bytes`: the largest edge, in
- * steps of 1/128 of the bounds' largest side, whose fullest tile holds at most (memory_bytes - 40
- * bytes a point) / 650 bytes of points (docs/design.md, "Tiles"), or a tile holding the whole
- * cloud where that fits. Reads the source twice; 0 for a cloud without a finite point. The
- * linking after the tiles needs a few arrays of the whole cloud whatever the tile size.
+ * \brief A tile size for `source` such that the tiles fit `memory_bytes`: a tile holding the whole
+ * cloud where that fits, else the largest edge, in steps of 1/128 of the bounds' largest side,
+ * whose fullest tile holds at most (memory_bytes - 40 bytes a point) / 650 bytes of points and at
+ * most max_automatic_tile_points (docs/design.md, "Tiles"). Reads the source twice; 0 for a cloud
+ * without a finite point. The linking after the tiles needs a few arrays of the whole cloud
+ * whatever the tile size.
  */
 PCL_RIBBONS_EXPORT double automaticTileSize(PointSource& source, double memory_bytes);
 
@@ -400,6 +401,13 @@ PCL_RIBBONS_EXPORT double automaticTileSize(PointSource& source,
 
 /** \brief Below this many points a tile on average, automaticTileSize makes no more tiles. */
 constexpr std::uint64_t min_tiles_points = 10000;
+
+/**
+ * \brief Where the cloud does not fit in one tile, automaticTileSize's fullest tile holds at most
+ * this many points, whatever the memory allows: larger tiles made the run slower, not faster (a
+ * larger tile's buffers are more fresh pages to fault in); chosen as measured: docs/tuning.md.
+ */
+constexpr std::uint64_t max_automatic_tile_points = 2000000;
 
 /**
  * \brief The tiles automaticTileSize should make at least for `ranks` processes sharing them:

@@ -114,12 +114,13 @@ automaticTileSize(PointSource& source,
   // a margin: docs/tuning.md).
   const double whole = 40.0 * double(usable);
   const double per_tile_point = 650.0;
-  const double budget_points = (memory_bytes - whole) / per_tile_point;
+  const double memory_points = (memory_bytes - whole) / per_tile_point;
   const double extent = std::max((hi - lo).maxCoeff(), 1e-30);
   const std::size_t wanted =
     std::max<std::size_t>(1, std::min<std::uint64_t>(min_tiles, usable / min_tiles_points));
-  if (budget_points >= double(usable) && wanted == 1)
+  if (memory_points >= double(usable) && wanted == 1)
     return extent * (1.0 + 1e-6); // one tile
+  const double budget_points = std::min(memory_points, double(max_automatic_tile_points));
   constexpr int cells = 128;
   const double cell = extent / cells * (1.0 + 1e-9);
   std::vector<std::uint32_t> hist(std::size_t(cells) * cells * cells, 0);
