@@ -171,6 +171,12 @@ namespace {
 /** The bytes a point and a neighbour slot take at most: chosen as measured: docs/tuning.md. */
 constexpr long double bytes_a_point = 600.0L, bytes_a_neighbour = 8.0L;
 
+/**
+ * The bytes a point of the whole cloud a tiled run holds at its peak whatever its tiles (the
+ * arrays of the linking after the rounds): chosen as measured: docs/tuning.md.
+ */
+constexpr long double tiled_bytes_a_point = 120.0L;
+
 /** The bytes a pixel of a --png picture takes at the render's peak: docs/tuning.md. */
 constexpr long double bytes_a_pixel = 48.0L;
 
@@ -211,7 +217,7 @@ namespace {
  * available (<remedy>)."
  */
 void
-refuseBeyondMemory(long double need, const std::string& what, const char* remedy)
+refuseBeyondMemory(long double need, const std::string& what, const std::string& remedy)
 {
   const long double available = availableMemory(0.8L);
   if (available > 0 && need > available) {
@@ -222,7 +228,7 @@ refuseBeyondMemory(long double need, const std::string& what, const char* remedy
                   what.c_str(),
                   static_cast<double>(need / 1e9L),
                   static_cast<double>(available / 1e9L),
-                  remedy);
+                  remedy.c_str());
     throw Failure(out_of_memory, b);
   }
 }
@@ -237,6 +243,22 @@ checkMemory(std::size_t points, std::size_t file_bytes, std::size_t neighbours)
       static_cast<long double>(file_bytes),
     std::to_string(points) + " points",
     "pcd_to_ribbons --tile-size 0 makes ribbons in the memory there is");
+}
+
+double
+tiledFloorBytes(std::uint64_t points)
+{
+  return static_cast<double>(static_cast<long double>(points) * tiled_bytes_a_point);
+}
+
+void
+checkTiledMemory(std::uint64_t points)
+{
+  refuseBeyondMemory(tiledFloorBytes(points),
+                     std::to_string(points) + " points in tiles",
+                     "whatever the tile size, a tiled run keeps about " +
+                       std::to_string(static_cast<int>(tiled_bytes_a_point)) +
+                       " bytes a point of the whole cloud while it links the ribbons");
 }
 
 void

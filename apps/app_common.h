@@ -60,6 +60,18 @@ void checkMemory(std::size_t points, std::size_t file_bytes, std::size_t neighbo
 long double availableMemory(long double address_share);
 
 /**
+ * What a tiled run of `points` points needs at its peak whatever its tiles: the whole cloud's
+ * arrays while the ribbons are linked.
+ */
+double tiledFloorBytes(std::uint64_t points);
+
+/**
+ * Refuses up front (Failure(out_of_memory)) a tiled run whose tiledFloorBytes exceed the memory
+ * there is (checkMemory's rule), rather than failing after its rounds.
+ */
+void checkTiledMemory(std::uint64_t points);
+
+/**
  * Refuses up front (Failure(out_of_memory)) a picture of `width` x `height` pixels that the
  * off-screen render (its colour and depth buffers and the copies read back) could not get.
  */

@@ -9,6 +9,8 @@
 #include <cstdint>
 #include <cstdlib>
 #include <cmath>
+#include <filesystem>
+#include <fstream>
 #include <string>
 #include <vector>
 
@@ -302,6 +304,50 @@ TEST(HostileRoundTwo, ATileSizeGivingTooManyTilesIsRefusedWithTheLeastSize)
                                 " -o " + dir.path("t.ply"));
   EXPECT_EQ(ok.code, 0) << ok.err;
   EXPECT_TRUE(temporaries(dir).empty());
+}
+
+TEST(HostileRoundTwo, ATiledRunLargerThanTheMemoryIsRefusedBeforeTheCloudIsRead)
+{
+#ifdef PCL_RIBBONS_SANITIZED
+  GTEST_SKIP() << "AddressSanitizer reserves terabytes of address space: ulimit -v cannot apply";
+#endif
+  // A binary PCD of 20M points (a sparse file: 240 MB that take no disk). Whatever its tiles, a
+  // tiled run of it keeps the whole cloud's arrays while it links, about 2.4 GB: under a 1.5 GB
+  // address space it is refused up front, with or without --tile-size, not after its rounds.
+  const TempDir dir;
+  const std::string input = dir.path("big.pcd");
+  constexpr std::uintmax_t points = 20000000;
+  {
+    std::ofstream f(input, std::ios::binary);
+    f << "# .PCD v0.7\nVERSION 0.7\nFIELDS x y z\nSIZE 4 4 4\nTYPE F F F\nCOUNT 1 1 1\nWIDTH "
+      << points << "\nHEIGHT 1\nVIEWPOINT 0 0 0 1 0 0 0\nPOINTS " << points << "\nDATA binary\n";
+  }
+  std::filesystem::resize_file(input, std::filesystem::file_size(input) + 12 * points);
+  const std::string out = dir.path("t.ply");
+  for (const char* tiles : { "", " --tile-size 0" }) {
+    const ToolRun r =
+      runCommand("ulimit -v 1500000; timeout 120 " + tool + " " + input + " -q -o " + out + tiles);
+    EXPECT_EQ(r.code, 13) << r.err;
+    EXPECT_EQ(lines(r.err), 1) << r.err;
+    EXPECT_NE(r.err.find("not enough memory for 20000000 points in tiles"), std::string::npos)
+      << r.err;
+    EXPECT_FALSE(exists(out));
+    EXPECT_TRUE(temporaries(dir).empty());
+  }
+  // Where the machine has the memory but --memory is below that floor, the run says so and runs:
+  // 90,000 points keep about 10.8 MB, over --memory 0.01.
+  pcl::PointCloud<pcl::PointXYZ> c;
+  for (int j = 0; j < 300; ++j)
+    for (int i = 0; i < 300; ++i)
+      c.push_back(pcl::PointXYZ(0.01f * i, 0.017f * j, 0.001f * ((i * 7 + j * 3) % 5)));
+  const std::string grid = dir.path("grid.pcd");
+  pcl::io::savePCDFileBinary(grid, c);
+  const ToolRun r = runCommand("(" + tool + " " + grid + " --memory 0.01 -o " + out + " 1>&2)");
+  EXPECT_EQ(r.code, 0) << r.err;
+  EXPECT_NE(r.err.find("90000 points in tiles need about 0.01 GB whatever the tile size"),
+            std::string::npos)
+    << r.err;
+  EXPECT_TRUE(exists(out));
 }
 
 TEST(HostileRoundTwo, APictureLargerThanTheMemoryIsRefusedBeforeTheCloudIsRead)
