@@ -13,6 +13,7 @@
 #include <nlohmann/json.hpp>
 #include <pcl/common/io.h>
 #include <pcl/io/pcd_io.h>
+#include <pcl/io/ply_io.h>
 #include <pcl/point_types.h>
 
 #include <pcl_ribbons/ribbon_frame.h>
@@ -173,15 +174,23 @@ statsOf(const std::string& path)
 
 TEST(TiledInputs, GivenNormalsInOneTileAreTheOnePiecesBytes)
 {
+  // As a PCD (normal_x, normal_y, normal_z) and as a binary PLY (nx, ny, nz, as PCL, Open3D and
+  // scanners write them).
   const TempDir dir;
-  const std::string input = bunnyWithNormals(dir);
-  const std::string one = dir.path("one.ply"), tile = dir.path("tile.ply");
-  ASSERT_EQ(runCommand(tool + " " + input + " -q -o " + one).code, 0);
-  const ToolRun r = runCommand(tool + " " + input + " -q --tile-size 10 -o " + tile +
-                               " --stats " + dir.path("s.json"));
-  ASSERT_EQ(r.code, 0) << r.err;
-  EXPECT_EQ(tilesIn(dir.path("s.json")), 1);
-  EXPECT_EQ(read(one), read(tile));
+  const std::string pcd = bunnyWithNormals(dir), ply = dir.path("bunny_normals.ply");
+  pcl::PointCloud<pcl::PointNormal> cloud;
+  ASSERT_EQ(pcl::io::loadPCDFile(pcd, cloud), 0);
+  ASSERT_EQ(pcl::io::savePLYFileBinary(ply, cloud), 0);
+  for (const std::string& input : { pcd, ply }) {
+    SCOPED_TRACE(input);
+    const std::string one = dir.path("one.ply"), tile = dir.path("tile.ply");
+    ASSERT_EQ(runCommand(tool + " " + input + " -q -o " + one).code, 0);
+    const ToolRun r = runCommand(tool + " " + input + " -q --tile-size 10 -o " + tile +
+                                 " --stats " + dir.path("s.json"));
+    ASSERT_EQ(r.code, 0) << r.err;
+    EXPECT_EQ(tilesIn(dir.path("s.json")), 1);
+    EXPECT_EQ(read(one), read(tile));
+  }
 }
 
 TEST(TiledInputs, GivenNormalsAreTheFramesNormalsInManyTiles)

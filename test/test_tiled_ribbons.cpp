@@ -388,6 +388,81 @@ TEST(TiledRibbons, FilePointSourceReadsBinaryAndCompressedPcdAndBinaryPlyBlockBy
   }
 }
 
+TEST(TiledRibbons, EverySourceSeeksToAnyRowAndReadsOnFromThere)
+{
+  // What each process of a shared run does with its own rows (rowsOfRank): seek, then read on.
+  // The rows and their normals from there must be the file's, forwards and backwards, in each
+  // format, in memory and through PointSource's default seek (a rewind and rows dropped).
+  const TempDir dir;
+  const auto xyz = sourceCloud();
+  pcl::PointCloud<pcl::PointNormal> cloud;
+  for (std::size_t i = 0; i < xyz->size(); ++i) {
+    pcl::PointNormal p;
+    p.getVector3fMap() = (*xyz)[i].getVector3fMap();
+    p.normal_x = 1e-3f * static_cast<float>(i % 1000);
+    p.normal_y = -1.f;
+    p.normal_z = static_cast<float>(i % 3);
+    cloud.push_back(p);
+  }
+  const std::string binary = dir.path("seek.pcd"), packed = dir.path("seek_packed.pcd"),
+                    ply = dir.path("seek.ply");
+  ASSERT_EQ(pcl::io::savePCDFileBinary(binary, cloud), 0);
+  ASSERT_EQ(pcl::io::savePCDFileBinaryCompressed(packed, cloud), 0);
+  ASSERT_EQ(pcl::io::savePLYFileBinary(ply, cloud), 0);
+  pcl::PCLPointCloud2 c2;
+  pcl::toPCLPointCloud2(cloud, c2);
+  /** A source with only rewind and read: seek is PointSource's own. */
+  struct Plain : PointSource
+  {
+    explicit Plain(const pcl::PCLPointCloud2& c)
+      : inner(c)
+    {
+    }
+    CloudPointSource inner;
+    std::uint64_t rows() const override { return inner.rows(); }
+    void rewind() override { inner.rewind(); }
+    std::size_t read(float* p, std::size_t max) override { return inner.read(p, max); }
+  };
+  std::vector<std::unique_ptr<PointSource>> sources;
+  for (const std::string& path : { binary, packed, ply })
+    sources.push_back(std::make_unique<FilePointSource>(path));
+  sources.push_back(std::make_unique<CloudPointSource>(c2));
+  sources.push_back(std::make_unique<Plain>(c2));
+  const std::uint64_t n = cloud.size();
+  std::vector<float> p(3 * 1000), nv(3 * 1000);
+  for (std::size_t s = 0; s < sources.size(); ++s) {
+    SCOPED_TRACE(s);
+    PointSource& source = *sources[s];
+    ASSERT_EQ(source.rows(), n);
+    const bool normals = s != 4; // Plain reads no normals
+    EXPECT_EQ(source.hasNormals(), normals);
+    for (const std::uint64_t first : { std::uint64_t{ 77777 },
+                                       std::uint64_t{ 0 },
+                                       n - 1,
+                                       std::uint64_t{ 4096 },
+                                       std::uint64_t{ 1 },
+                                       n,
+                                       std::uint64_t{ 4095 } }) {
+      SCOPED_TRACE(first);
+      source.seek(first);
+      std::uint64_t row = first, wrong = 0;
+      for (std::size_t got; (got = source.readWithVectors(p.data(), nv.data(), nullptr, 1000)) > 0;)
+        for (std::size_t i = 0; i < got; ++i, ++row) {
+          const pcl::PointNormal& want = cloud[row];
+          for (int a = 0; a < 3; ++a) {
+            const float w = want.data[a];
+            if (!(w == p[3 * i + a] || (std::isnan(w) && std::isnan(p[3 * i + a]))))
+              ++wrong;
+            if (normals && want.data_n[a] != nv[3 * i + a])
+              ++wrong;
+          }
+        }
+      EXPECT_EQ(row, n);
+      EXPECT_EQ(wrong, 0u);
+    }
+  }
+}
+
 TEST(TiledRibbons, CompressedDataCutShortAreRefusedWithTheReason)
 {
   const TempDir dir;

@@ -498,7 +498,12 @@ FilePointSource::Impl::plyHeader()
       if (size == 0) // a list, or a type we do not know: PCL reads it
         return false;
       pcl::PCLPointField f;
-      f.name = name;
+      // A PLY's normals are nx, ny, nz (PCL's writer, Open3D, most scanners); PCL's reader, and
+      // so one piece, reads them as normal_x, normal_y, normal_z.
+      f.name = name == "nx"   ? "normal_x"
+               : name == "ny" ? "normal_y"
+               : name == "nz" ? "normal_z"
+                              : name;
       f.offset = static_cast<std::uint32_t>(bytes);
       f.datatype = t;
       f.count = 1;
