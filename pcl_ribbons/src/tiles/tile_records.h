@@ -11,6 +11,7 @@
 #include <limits>
 #include <sstream>
 #include <string>
+#include <type_traits>
 #include <vector>
 
 #include <Eigen/Core>
@@ -296,11 +297,15 @@ struct Reporter
 /** Tiles a run may have: 2 KB each for its sub-cells. */
 constexpr std::size_t max_tiles = std::size_t{ 1 } << 16;
 
-/** Every process's `mine`, in rank order (this process's alone without an exchange). */
+/**
+ * Every process's `mine`, in rank order (this process's alone without an exchange); sent as
+ * bytes, so for trivially copyable types only.
+ */
 template<typename T>
 std::vector<T>
 gathered(const std::vector<T>& mine, TileExchange* exchange)
 {
+  static_assert(std::is_trivially_copyable_v<T>, "gathered sends T as its bytes");
   if (!exchange || exchange->size() <= 1)
     return mine;
   std::vector<char> bytes(mine.size() * sizeof(T));

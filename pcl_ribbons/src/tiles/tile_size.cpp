@@ -38,14 +38,24 @@ scanBounds(PointSource& source, TileExchange* exchange)
   }
   if (!exchange || exchange->size() <= 1)
     return b;
-  // The processes' bounds: counts added, boxes joined (the same in any order).
-  const std::vector<SourceBounds> every = gathered(std::vector<SourceBounds>{ b }, exchange);
-  SourceBounds all = every.front();
-  for (std::size_t r = 1; r < every.size(); ++r) {
-    all.rows += every[r].rows;
-    all.usable += every[r].usable;
-    all.lo = all.lo.cwiseMin(every[r].lo);
-    all.hi = all.hi.cwiseMax(every[r].hi);
+  // The processes' bounds: counts added, boxes joined (the same in any order); sent as plain
+  // numbers (an Eigen vector is not trivially copyable).
+  struct Box
+  {
+    std::uint64_t rows, usable;
+    double lo[3], hi[3];
+  };
+  const Box mine{ b.rows, b.usable, { b.lo[0], b.lo[1], b.lo[2] }, { b.hi[0], b.hi[1], b.hi[2] } };
+  SourceBounds all;
+  all.lo = b.lo;
+  all.hi = b.hi;
+  for (const Box& r : gathered(std::vector<Box>{ mine }, exchange)) {
+    all.rows += r.rows;
+    all.usable += r.usable;
+    for (int a = 0; a < 3; ++a) {
+      all.lo[a] = std::min(all.lo[a], r.lo[a]);
+      all.hi[a] = std::max(all.hi[a], r.hi[a]);
+    }
   }
   return all;
 }
