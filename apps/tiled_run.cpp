@@ -49,7 +49,7 @@ public:
   void seek(std::uint64_t row) override
   {
     guard([&] { s_.seek(row); });
-    next_ = row;
+    next_ = std::min(row, rows()); // as the sources clamp
   }
   std::size_t read(float* xyz, std::size_t max) override
   {
@@ -78,9 +78,10 @@ private:
   void refuseHugeCoordinates(const float* xyz, std::size_t n) const
   {
     static const char* const axis[3] = { "x", "y", "z" };
+    const Eigen::Vector3d origin = s_.origin();
     for (std::size_t i = 0; i < n; ++i)
       for (int a = 0; a < 3; ++a) {
-        const double v = xyz[3 * i + a] + s_.origin()[a];
+        const double v = xyz[3 * i + a] + origin[a];
         if (std::isfinite(v) && std::abs(v) > pcl_ribbons::max_coordinate)
           throw hugeCoordinate(path_, axis[a], v, next_ + i);
       }

@@ -125,6 +125,33 @@ TiledRun::binPoints()
     own.count == std::numeric_limits<std::uint64_t>::max() ? result_.rows : own.count;
   RangeReader rows(source_, own);
   auto row = static_cast<std::uint32_t>(own.first);
+  // Where the grid's box has few cells, a point's bin is found in an array over them, not by a
+  // hash lookup (slot_of_ still gets every bin, for the later lookups by key).
+  const std::int64_t plane = grid_.dims[0] * grid_.dims[1]; // each at most 2^21
+  const bool dense_fits = plane <= dense_bin_cells && plane * grid_.dims[2] <= dense_bin_cells;
+  std::vector<std::int32_t> dense_slot(dense_fits ? std::size_t(plane * grid_.dims[2]) : 0, -1);
+  const auto slotOf = [&](const std::array<std::int64_t, 3>& c) -> std::size_t {
+    std::int32_t* dense = nullptr;
+    if (!dense_slot.empty()) {
+      dense = &dense_slot[std::size_t((c[2] * grid_.dims[1] + c[1]) * grid_.dims[0] + c[0])];
+      if (*dense >= 0)
+        return std::size_t(*dense);
+    }
+    const std::uint64_t key = Grid::key(c);
+    auto [it, fresh] = slot_of_.emplace(key, slot_key_.size());
+    if (fresh) {
+      if (slot_key_.size() == max_tiles)
+        throwTooManyTiles(params_.tile_size);
+      bins_->addKey();
+      if (vectors)
+        vector_bins_->addKey();
+      slot_key_.push_back(key);
+      slot_count_.push_back(0);
+    }
+    if (dense)
+      *dense = static_cast<std::int32_t>(it->second);
+    return it->second;
+  };
   for (std::size_t n; (n = rows.read(xyz.data(),
                                      take_normals_ ? normals.data() : nullptr,
                                      take_directions_ ? directions.data() : nullptr,
@@ -133,19 +160,9 @@ TiledRun::binPoints()
       const float* p = &xyz[3 * i];
       if (!detail::usablePoint(p[0], p[1], p[2]))
         continue;
-      const std::uint64_t key = Grid::key(grid_.coord(p[0], p[1], p[2]));
-      auto [it, fresh] = slot_of_.emplace(key, slot_key_.size());
-      if (fresh) {
-        if (slot_key_.size() == max_tiles)
-          throwTooManyTiles(params_.tile_size);
-        bins_->addKey();
-        if (vectors)
-          vector_bins_->addKey();
-        slot_key_.push_back(key);
-        slot_count_.push_back(0);
-      }
-      ++slot_count_[it->second];
-      bins_->add(it->second, BinRecord{ p[0], p[1], p[2], row });
+      const std::size_t slot = slotOf(grid_.coord(p[0], p[1], p[2]));
+      ++slot_count_[slot];
+      bins_->add(slot, BinRecord{ p[0], p[1], p[2], row });
       if (vectors) {
         const float nan = std::numeric_limits<float>::quiet_NaN();
         VectorRecord v;
@@ -153,7 +170,7 @@ TiledRun::binPoints()
           v.normal[c] = take_normals_ ? normals[3 * i + c] : nan;
           v.direction[c] = take_directions_ ? directions[3 * i + c] : nan;
         }
-        vector_bins_->add(it->second, v);
+        vector_bins_->add(slot, v);
       }
     }
     report_("binning", double(row - own.first) / double(std::max<std::uint64_t>(1, expected)));

@@ -49,7 +49,7 @@ public:
   void seek(std::uint64_t row) override
   {
     s_.seek(row);
-    next_ = row;
+    next_ = std::min(row, rows()); // as the sources clamp
   }
   std::size_t read(float* xyz, std::size_t max) override
   {

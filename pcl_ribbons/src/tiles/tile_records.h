@@ -298,6 +298,12 @@ struct Reporter
 constexpr std::size_t max_tiles = std::size_t{ 1 } << 16;
 
 /**
+ * Binning finds a point's bin in an array over the grid's box where the box has at most this many
+ * cells (16 MB), else by a hash lookup.
+ */
+constexpr std::int64_t dense_bin_cells = std::int64_t{ 1 } << 22;
+
+/**
  * Every process's `mine`, in rank order (this process's alone without an exchange); sent as
  * bytes, so for trivially copyable types only.
  */
