@@ -54,7 +54,8 @@ parse(int argc, char** argv, Request& q, OutputFiles& files)
       "GB a run may use (default: half the memory available): a run that needs more in one "
       "piece, and asks only for what tiles make (-o, --frames, --lod, --png, --svg, --stats), "
       "runs in tiles; "
-      "--tile-size 0 sizes the tiles from it (a tiled run still keeps about 120 bytes a point)")
+      "--tile-size 0 sizes the tiles from it (a tiled run still keeps about " +
+        std::to_string(static_cast<int>(tiledFloorBytes(1))) + " bytes a point)")
     ->check(finiteRange(0.01, 1e6));
   app.add_option("--temp-dir",
                  q.temp_dir,

@@ -617,13 +617,13 @@ runTiled(const Request& q, OutputFiles& files)
   const PipelineOptions& po = q.shared.pipeline;
   const HeaderFacts facts = checkInput(q.input);
   checkTiledMemory(facts.points);
-  if (q.memory_gb > 0 && tiledFloorBytes(facts.points) > q.memory_gb * 1e9 && q.writes() &&
-      !q.quiet)
+  const double floor_bytes = tiledFloorBytes(facts.points);
+  if (q.memory_gb > 0 && floor_bytes > q.memory_gb * 1e9 && q.writes() && !q.quiet)
     std::printf("%llu points in tiles need about %.2f GB whatever the tile size (the whole "
                 "cloud's arrays while the ribbons are linked), more than --memory %.2f GB: the "
                 "tiles are sized for --memory, the linking takes more.\n",
                 static_cast<unsigned long long>(facts.points),
-                tiledFloorBytes(facts.points) / 1e9,
+                floor_bytes / 1e9,
                 q.memory_gb);
   std::unique_ptr<pcl_ribbons::PointSource> file_source;
   LoadedCloud whole; // ASCII files are loaded whole

@@ -1,8 +1,9 @@
 #!/usr/bin/env bash
 # pcd_to_ribbons_mpi on two ranks against pcd_to_ribbons, same tiles: the same bytes, with
 # --remove-outliers too; a rank that fails while it bins, or is killed in the last round, leaves
-# no output and nothing in the temporary directory, and says so. Arguments: the two tools, make_clouds, a scratch
-# directory (mpi_test_setup.sh makes the run's work directory in it and the cloud).
+# no output and nothing in the temporary directory, and says so. Arguments: the two tools,
+# make_clouds, a scratch directory (mpi_test_setup.sh makes the run's work directory in it and the
+# cloud).
 set -euo pipefail
 source "$(dirname "$0")/mpi_test_setup.sh"
 mpirun=(mpirun --allow-run-as-root --oversubscribe -np 2)
